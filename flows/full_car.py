@@ -1,0 +1,103 @@
+"""The full-car flow: every stage of carparam for one car, cached on content.
+
+    python -m flows.full_car [--car data/cars/f3-ref] [--out out]
+
+Writes ``<out>/<car id>/parameters.xlsx`` and ``parameters.json`` (atomically) and the stage
+artefacts under ``<out>/<car id>/artefacts``. Stages whose inputs (file contents, options, the
+carparam source they use) did not change are taken from the cache.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
+os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+os.environ.setdefault("PREFECT_UI_ENABLED", "true")
+
+from prefect import flow, get_run_logger  # noqa: E402
+
+from carparam.artefacts import code_version  # noqa: E402
+from carparam.car import file_record, load_car  # noqa: E402
+from carparam.errors import CarparamError  # noqa: E402
+from carparam.vehicle import read_vehicle  # noqa: E402
+from tasks.publish import write_outputs_task  # noqa: E402
+from tasks.stages import braking_stage, static_stage, tyre_stage  # noqa: E402
+
+DEFAULT_CAR = "data/cars/f3-ref"
+
+
+def _car_inputs(car_dir: str) -> dict:
+    """File records of everything the car is made of (read once, before any stage)."""
+    car = load_car(car_dir)
+    vehicle = read_vehicle(car.vehicle_xml, car.vehicle_mapping)
+    static = car.experiment("static")
+    return {
+        "car": car,
+        "vehicle_xml": file_record(car.vehicle_xml),
+        "vehicle_mapping": file_record(car.vehicle_mapping),
+        "tyre_front": file_record(vehicle.resolve_path(vehicle["front.tyre_file"])),
+        "tyre_rear": file_record(vehicle.resolve_path(vehicle["rear.tyre_file"])),
+        "static_fmu": file_record(static["fmu"]),
+        "static_mapping": file_record(static["mapping"]),
+    }
+
+
+@flow(name="full-car", log_prints=True)
+def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_address: str | None = None) -> dict:
+    """Derive every parameter of the simple lap-time model for one car.
+
+    Parameters
+    ----------
+    car : str
+        Car folder (with ``car.toml``).
+    out : str
+        Output root; results go to ``<out>/<car id>``.
+    n_jobs : int
+        Local worker processes for FMU sweeps.
+    dask_address : str, optional
+        ``tcp://host:port`` of a Dask scheduler for the sweeps.
+    """
+    logger = get_run_logger()
+    inp = _car_inputs(car)
+    cfg = inp["car"]
+    out_dir = str((Path(out) / cfg.id).resolve())
+    cache = Path(out_dir) / ".cache"
+    opts = dict(result_storage=cache)
+    static = static_stage.with_options(**opts)(
+        cfg.id, inp["static_fmu"], inp["static_mapping"], inp["vehicle_xml"], inp["vehicle_mapping"],
+        inp["tyre_front"], inp["tyre_rear"], cfg.stage_options("static"), out_dir)
+    braking = braking_stage.with_options(**opts)(
+        cfg.id, inp["vehicle_xml"], inp["vehicle_mapping"], cfg.stage_options("braking"), out_dir)
+    tyre = tyre_stage.with_options(**opts)(
+        cfg.id, inp["tyre_front"], inp["tyre_rear"], static["artefacts"]["parameters"], cfg.stage_options("tyre"),
+        out_dir)
+    stages = [static, braking, tyre]
+    inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict)}
+    paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version())
+    logger.info("parameters written: %s", paths["xlsx"])
+    return {"car": cfg.id, "out_dir": out_dir, **paths}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m flows.full_car", description=__doc__.splitlines()[0])
+    ap.add_argument("--car", default=DEFAULT_CAR, help="car folder with car.toml (default: %(default)s)")
+    ap.add_argument("--out", default="out", help="output root (default: %(default)s)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes for FMU sweeps (default: %(default)s)")
+    ap.add_argument("--dask-address", default=None, help="tcp://host:port of a Dask scheduler for the sweeps")
+    args = ap.parse_args(argv)
+    try:
+        result = full_car(car=args.car, out=args.out, n_jobs=args.jobs, dask_address=args.dask_address)
+    except CarparamError as exc:
+        print(f"\ncarparam: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"\nparameters: {result['xlsx']}\n            {result['json']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,462 @@
+"""Acceleration experiment: a clean wheel-torque curve from a simulated straight-line run.
+
+Method 2 of the acceleration analysis (thesis, sec. 4.1.2). A full-throttle run (an FMU, e.g. the
+reference car's ``acceleration`` experiment) logs time, driven-wheel speed, wheel torque and the
+clutch engagement. The raw torque versus wheel speed has spikes and gaps at each upshift (torque
+interruption, slipping re-engagement) and a transient at the start. The post-processing:
+
+1. finds shift windows: runs of samples with ``clutch < clutch_threshold``, widened by
+   ``margin_before_s`` / ``margin_after_s`` (overlapping windows merge);
+2. drops the samples inside the windows and the first ``start_transient_s`` of the run;
+3. splits what is left into segments (between windows), keeps in each segment the samples where
+   the wheel speed reaches a new maximum (so each segment is a function of wheel speed), puts each
+   segment on a regular wheel-speed grid (``speed_step_rad_s`` or ``n_points``), takes the upper
+   envelope where segments overlap in speed, and interpolates linearly across speeds no segment
+   covers (the speed the car gained during a shift); those grid points are flagged ``filled``.
+
+:func:`compare_to_envelope` checks the result against the engine-analysis envelope
+(:func:`carparam.engine.wheel_torque_envelope`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from carparam.errors import InputFileError, StageError
+
+__all__ = [
+    "DEFAULTS",
+    "DEFAULT_MAPPING",
+    "AccelerationLog",
+    "ExperimentCurve",
+    "EnvelopeComparison",
+    "acceleration_log_from_signals",
+    "extract_wheel_torque_curve",
+    "compare_to_envelope",
+    "plot_experiment_curve",
+]
+
+#: Filter options of the post-processing (one place). Times [s], speeds [rad/s].
+DEFAULTS: dict = {
+    "clutch_threshold": 0.99,    # clutch engagement below this marks a shift [1]
+    "margin_before_s": 0.02,     # window widened before the clutch starts to open [s]
+    "margin_after_s": 0.15,      # ... and after it is closed again (slip, tyre transient) [s]
+    "start_transient_s": 0.5,    # dropped at the start of the run (tyre slip build-up) [s]
+    "speed_step_rad_s": 1.0,     # output grid step in wheel speed [rad/s]
+    "plot_dpi": 120,
+}
+
+#: Semantic signal name -> log column (override per FMU, e.g. with refcar's SIGNAL_MAPPING).
+DEFAULT_MAPPING: dict = {
+    "time": "time",
+    "wheel_speed": "wheel_speed",
+    "wheel_torque": "wheel_torque",
+    "clutch": "clutch",
+    "gear": "gear",
+}
+
+_TIME_TOL_S = 1e-9  # window edges that fall on a sample include it despite rounding [s]
+_REQUIRED = ("time", "wheel_speed", "wheel_torque", "clutch")
+
+
+@dataclass(frozen=True)
+class AccelerationLog:
+    """Logged signals of a straight-line acceleration run.
+
+    Attributes
+    ----------
+    time_s : numpy.ndarray
+        Time, strictly increasing [s].
+    wheel_speed_rad_s : numpy.ndarray
+        Driven-wheel rotational speed [rad/s].
+    wheel_torque_nm : numpy.ndarray
+        Powertrain torque at the driven wheels [N m].
+    clutch : numpy.ndarray
+        Clutch engagement, 0 open .. 1 closed [1].
+    gear : numpy.ndarray or None
+        Engaged gear (1-based), if logged.
+    """
+
+    time_s: np.ndarray
+    wheel_speed_rad_s: np.ndarray
+    wheel_torque_nm: np.ndarray
+    clutch: np.ndarray
+    gear: np.ndarray | None = None
+
+    def __post_init__(self):
+        n = np.asarray(self.time_s).size
+        for name in ("wheel_speed_rad_s", "wheel_torque_nm", "clutch", "gear"):
+            value = getattr(self, name)
+            if value is not None and np.asarray(value).size != n:
+                raise InputFileError(f"acceleration log: {name} has {np.asarray(value).size} samples; "
+                                     f"expected {n} (as time)")
+        t = np.asarray(self.time_s, dtype=float)
+        if n < 2 or np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
+            raise InputFileError(f"acceleration log: time has {n} samples, not all finite and strictly "
+                                 "increasing; expected a strictly increasing time vector of >= 2 samples")
+        for name in ("wheel_speed_rad_s", "wheel_torque_nm", "clutch"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if not np.all(np.isfinite(value)):
+                k = int(np.flatnonzero(~np.isfinite(value))[0])
+                raise InputFileError(f"acceleration log: {name}[{k}] = {value[k]} at t = {t[k]:g} s; "
+                                     "expected a finite number")
+
+
+@dataclass(frozen=True)
+class ExperimentCurve:
+    """Clean wheel-torque curve of an acceleration run.
+
+    Attributes
+    ----------
+    wheel_speed : numpy.ndarray
+        Regular wheel-speed grid, strictly increasing [rad/s].
+    wheel_torque : numpy.ndarray
+        Wheel torque on the grid (upper envelope of the kept samples) [N m].
+    filled : numpy.ndarray
+        True where no kept sample covers the grid point and the torque is interpolated.
+    gear : numpy.ndarray
+        Gear of the samples that gave each grid value (0 where filled or gear not logged).
+    shift_windows : numpy.ndarray
+        Removed time windows, shape (n_shifts, 2) [s].
+    shift_wheel_speed_ranges : numpy.ndarray
+        Wheel-speed range seen inside each window, shape (n_shifts, 2) [rad/s].
+    points_removed_per_shift : numpy.ndarray
+        Log samples removed in each shift window (int).
+    points_removed_start : int
+        Log samples removed as start transient (outside shift windows).
+    points_removed_total : int
+        All removed log samples.
+    kept : numpy.ndarray
+        Mask over the log samples that were used.
+    options : dict
+        Filter options used.
+    """
+
+    wheel_speed: np.ndarray
+    wheel_torque: np.ndarray
+    filled: np.ndarray
+    gear: np.ndarray
+    shift_windows: np.ndarray
+    shift_wheel_speed_ranges: np.ndarray
+    points_removed_per_shift: np.ndarray
+    points_removed_start: int
+    points_removed_total: int
+    kept: np.ndarray
+    options: dict = field(default_factory=dict)
+
+    @property
+    def n_shifts(self) -> int:
+        """Number of shift windows found."""
+        return int(self.shift_windows.shape[0])
+
+
+@dataclass(frozen=True)
+class EnvelopeComparison:
+    """Experiment curve against the engine-analysis envelope.
+
+    Attributes
+    ----------
+    wheel_speed : numpy.ndarray
+        Grid points compared [rad/s].
+    relative_difference : numpy.ndarray
+        (experiment - envelope) / envelope at those points [1].
+    max_abs_relative_difference : float
+        Largest |relative difference| [1].
+    mean_abs_relative_difference : float
+        Mean |relative difference| [1].
+    mean_relative_difference : float
+        Signed mean relative difference (> 0: experiment above the envelope) [1].
+    mean_difference_nm : float
+        Signed mean of experiment - envelope [N m].
+    n_points : int
+        Number of points compared.
+    """
+
+    wheel_speed: np.ndarray
+    relative_difference: np.ndarray
+    difference_nm: np.ndarray
+    max_abs_relative_difference: float
+    mean_abs_relative_difference: float
+    mean_relative_difference: float
+    mean_difference_nm: float
+    n_points: int
+
+
+def _column(signals, name):
+    names = getattr(getattr(signals, "dtype", None), "names", None)
+    if names is not None:
+        return (name in names), (lambda: signals[name]), list(names)
+    keys = list(signals.keys()) if hasattr(signals, "keys") else list(getattr(signals, "columns", []))
+    return (name in keys), (lambda: signals[name]), keys
+
+
+def acceleration_log_from_signals(signals, mapping: dict | None = None) -> AccelerationLog:
+    """Pick the acceleration-run signals out of a log by a semantic mapping.
+
+    Parameters
+    ----------
+    signals : numpy structured array, dict of arrays or pandas.DataFrame
+        The log (e.g. the result of ``carparam.fmu.simulate_fmu``).
+    mapping : dict, optional
+        Semantic name -> column name for ``time``, ``wheel_speed``, ``wheel_torque``, ``clutch``
+        and optionally ``gear`` (default :data:`DEFAULT_MAPPING`; given keys override it).
+
+    Returns
+    -------
+    AccelerationLog
+
+    Raises
+    ------
+    InputFileError
+        A required mapping key is missing or its column is not in the log.
+    """
+    full = dict(DEFAULT_MAPPING)
+    if mapping is not None:
+        full = {k: v for k, v in full.items() if k not in _REQUIRED or k in mapping} | dict(mapping)
+    values = {}
+    for key in _REQUIRED + ("gear",):
+        if key not in full or full[key] is None:
+            if key == "gear":
+                values[key] = None
+                continue
+            raise InputFileError(f"mapping key '{key}' missing; expected the log column of the {key} signal"
+                                 + (" (the shift detection needs the clutch engagement)" if key == "clutch" else ""))
+        present, get, cols = _column(signals, full[key])
+        if not present:
+            if key == "gear" and (mapping is None or "gear" not in mapping):
+                values[key] = None
+                continue
+            raise InputFileError(f"mapping key '{key}' -> column '{full[key]}' not in the log (columns: "
+                                 f"{', '.join(map(str, cols[:20]))}); expected the {key} signal"
+                                 + (" (the shift detection needs the clutch engagement)" if key == "clutch" else ""))
+        values[key] = np.asarray(get(), dtype=float)
+    return AccelerationLog(values["time"], values["wheel_speed"], values["wheel_torque"], values["clutch"],
+                           values["gear"])
+
+
+def _runs(mask: np.ndarray) -> np.ndarray:
+    """Start/stop indices (stop exclusive) of the True runs of a boolean mask, shape (n, 2)."""
+    d = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    return np.column_stack((np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def extract_wheel_torque_curve(log: AccelerationLog, *, clutch_threshold: float | None = None,
+                               margin_before_s: float | None = None, margin_after_s: float | None = None,
+                               start_transient_s: float | None = None, speed_step_rad_s: float | None = None,
+                               n_points: int | None = None) -> ExperimentCurve:
+    """Clean wheel-torque curve over wheel speed from an acceleration run.
+
+    Parameters
+    ----------
+    log : AccelerationLog
+        The run's signals.
+    clutch_threshold : float, optional
+        Clutch engagement below which a sample is in a shift [1].
+    margin_before_s, margin_after_s : float, optional
+        Widening of each shift window before / after [s].
+    start_transient_s : float, optional
+        Time dropped at the start of the run [s].
+    speed_step_rad_s : float, optional
+        Output grid step [rad/s]; ignored when ``n_points`` is given.
+    n_points : int, optional
+        Number of output grid points instead of a step.
+
+    Returns
+    -------
+    ExperimentCurve
+
+    Raises
+    ------
+    StageError
+        The clutch never drops below the threshold (the run reaches no shift), or no sample is
+        left after filtering.
+    InputFileError
+        A filter option out of range.
+    """
+    opt = {
+        "clutch_threshold": DEFAULTS["clutch_threshold"] if clutch_threshold is None else float(clutch_threshold),
+        "margin_before_s": DEFAULTS["margin_before_s"] if margin_before_s is None else float(margin_before_s),
+        "margin_after_s": DEFAULTS["margin_after_s"] if margin_after_s is None else float(margin_after_s),
+        "start_transient_s": DEFAULTS["start_transient_s"] if start_transient_s is None else float(start_transient_s),
+        "speed_step_rad_s": DEFAULTS["speed_step_rad_s"] if speed_step_rad_s is None else float(speed_step_rad_s),
+        "n_points": None if n_points is None else int(n_points),
+    }
+    for key in ("margin_before_s", "margin_after_s", "start_transient_s"):
+        if not opt[key] >= 0:
+            raise InputFileError(f"acceleration filter option {key} = {opt[key]} s; expected >= 0")
+    if opt["n_points"] is None and not opt["speed_step_rad_s"] > 0:
+        raise InputFileError(f"acceleration filter option speed_step_rad_s = {opt['speed_step_rad_s']} rad/s; "
+                             "expected > 0")
+    if opt["n_points"] is not None and opt["n_points"] < 2:
+        raise InputFileError(f"acceleration filter option n_points = {opt['n_points']}; expected >= 2")
+
+    t = np.asarray(log.time_s, dtype=float)
+    w = np.asarray(log.wheel_speed_rad_s, dtype=float)
+    tq = np.asarray(log.wheel_torque_nm, dtype=float)
+    c = np.asarray(log.clutch, dtype=float)
+    gear = None if log.gear is None else np.asarray(log.gear, dtype=float)
+
+    low = c < opt["clutch_threshold"]
+    if not np.any(low):
+        raise StageError(
+            f"acceleration log: clutch never below {opt['clutch_threshold']:g} (min {c.min():.4g} over "
+            f"t = {t[0]:g}..{t[-1]:g} s): the run reaches no shift; expected at least one upshift "
+            "(run longer, start slower or lower the upshift engine speed)")
+    runs = _runs(low)
+    win = np.column_stack((t[runs[:, 0]] - opt["margin_before_s"], t[runs[:, 1] - 1] + opt["margin_after_s"]))
+    merged = [win[0].copy()]
+    for a, b in win[1:]:
+        if a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append(np.array([a, b]))
+    windows = np.array(merged)
+    in_win = np.zeros(t.size, dtype=bool)
+    per_shift = np.zeros(len(windows), dtype=int)
+    ranges = np.zeros((len(windows), 2))
+    for k, (a, b) in enumerate(windows):
+        sel = (t >= a - _TIME_TOL_S) & (t <= b + _TIME_TOL_S)
+        in_win |= sel
+        per_shift[k] = int(sel.sum())
+        ranges[k] = (w[sel].min(), w[sel].max()) if sel.any() else (np.nan, np.nan)
+    start = (t < t[0] + opt["start_transient_s"] - _TIME_TOL_S) & ~in_win
+    kept = ~in_win & ~start
+    if kept.sum() < 2:
+        raise StageError(f"acceleration log: {int(kept.sum())} sample(s) left after removing "
+                         f"{len(windows)} shift window(s) and the start transient; expected a longer run")
+
+    # segments of kept samples; each made a function of wheel speed (running maximum)
+    segs = []
+    for a, b in _runs(kept):
+        ws, ts = w[a:b], tq[a:b]
+        new_max = np.concatenate(([True], ws[1:] > np.maximum.accumulate(ws)[:-1]))
+        if new_max.sum() < 2:
+            continue
+        g = 0.0
+        if gear is not None:
+            vals, counts = np.unique(gear[a:b], return_counts=True)
+            g = float(vals[np.argmax(counts)])
+        segs.append((ws[new_max], ts[new_max], g))
+    if not segs:
+        raise StageError("acceleration log: no segment with increasing wheel speed left after filtering; "
+                         "expected the wheel speed to rise between shifts")
+    lo = min(s[0][0] for s in segs)
+    hi = max(s[0][-1] for s in segs)
+    if opt["n_points"] is not None:
+        grid = np.linspace(lo, hi, opt["n_points"])
+    else:
+        step = opt["speed_step_rad_s"]
+        grid = np.arange(np.ceil(lo / step) * step, hi + 1e-12, step)
+        if grid.size < 2:
+            grid = np.array([lo, hi])
+    best = np.full(grid.size, -np.inf)
+    best_gear = np.zeros(grid.size)
+    for ws, ts, g in segs:
+        inside = (grid >= ws[0]) & (grid <= ws[-1])
+        vals = np.interp(grid[inside], ws, ts)
+        idx = np.flatnonzero(inside)
+        better = vals > best[idx]
+        best[idx[better]] = vals[better]
+        best_gear[idx[better]] = g
+    filled = ~np.isfinite(best)
+    torque = best.copy()
+    if filled.any():
+        torque[filled] = np.interp(grid[filled], grid[~filled], best[~filled])
+    return ExperimentCurve(grid, torque, filled, best_gear.astype(int), windows, ranges, per_shift,
+                           int(start.sum()), int((~kept).sum()), kept, opt)
+
+
+def compare_to_envelope(experiment: ExperimentCurve, envelope, *, same_gear_only: bool = False,
+                        speed_range: tuple[float, float] | None = None) -> EnvelopeComparison:
+    """Relative difference of an experiment curve to the engine-analysis envelope.
+
+    Only grid points backed by kept samples (not ``filled``, i.e. outside the shift windows) and
+    inside the envelope's speed range are compared.
+
+    Parameters
+    ----------
+    experiment : ExperimentCurve
+        From :func:`extract_wheel_torque_curve`.
+    envelope : carparam.engine.WheelTorqueEnvelope
+        From :func:`carparam.engine.wheel_torque_envelope`.
+    same_gear_only : bool
+        Compare only where the experiment's gear equals the envelope's gear (needs the gear log).
+    speed_range : (float, float), optional
+        Restrict to this wheel-speed range [rad/s].
+
+    Returns
+    -------
+    EnvelopeComparison
+
+    Raises
+    ------
+    StageError
+        No grid point is left to compare.
+    """
+    w = experiment.wheel_speed
+    sel = ~experiment.filled & (w >= envelope.wheel_speed[0]) & (w <= envelope.wheel_speed[-1])
+    if speed_range is not None:
+        sel &= (w >= speed_range[0]) & (w <= speed_range[1])
+    if same_gear_only:
+        sel &= experiment.gear == envelope.gear_at(w)
+    if not np.any(sel):
+        raise StageError("envelope comparison: no experiment point inside the envelope's speed range "
+                         f"{envelope.wheel_speed[0]:.4g}..{envelope.wheel_speed[-1]:.4g} rad/s outside the "
+                         "shift windows; expected overlapping speed ranges")
+    ref = envelope.torque_at(w[sel])
+    diff = experiment.wheel_torque[sel] - ref
+    rel = diff / ref
+    return EnvelopeComparison(w[sel], rel, diff, float(np.max(np.abs(rel))), float(np.mean(np.abs(rel))),
+                              float(np.mean(rel)), float(np.mean(diff)), int(sel.sum()))
+
+
+def plot_experiment_curve(log: AccelerationLog, result: ExperimentCurve, path, *, envelope=None,
+                          title: str | None = None):
+    """Plot the raw and cleaned experiment curve, shift windows shaded.
+
+    Parameters
+    ----------
+    log : AccelerationLog
+        The raw run.
+    result : ExperimentCurve
+        The cleaned curve.
+    path : str or os.PathLike
+        Image file to write.
+    envelope : carparam.engine.WheelTorqueEnvelope, optional
+        Drawn for comparison if given.
+    title : str, optional
+        Figure title.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from pathlib import Path
+
+    import matplotlib
+    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for k, (a, b) in enumerate(result.shift_wheel_speed_ranges):
+        if np.isfinite(a):
+            ax.axvspan(a, max(b, a + 1e-3), color="0.85", label="shift window" if k == 0 else None)
+    ax.plot(log.wheel_speed_rad_s, log.wheel_torque_nm, color="tab:red", lw=0.6, alpha=0.7, label="raw")
+    ax.plot(result.wheel_speed, result.wheel_torque, color="k", lw=1.8, label="cleaned")
+    if envelope is not None:
+        ax.plot(envelope.wheel_speed, envelope.wheel_torque, "--", color="tab:blue", lw=1.2,
+                label="engine-analysis envelope")
+    ax.set_xlabel("wheel speed [rad/s]")
+    ax.set_ylabel("wheel torque [N m]")
+    ax.set_title(title or f"Acceleration experiment: {result.n_shifts} shifts, "
+                          f"{result.points_removed_total} samples removed")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DEFAULTS["plot_dpi"], bbox_inches="tight")
+    plt.close(fig)
+    return path

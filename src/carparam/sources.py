@@ -1,0 +1,44 @@
+"""Resolve the ``source = "kind:key"`` entries of experiment mappings to SI values."""
+
+from __future__ import annotations
+
+from carparam.errors import InputFileError
+
+__all__ = ["make_resolver"]
+
+
+def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None = None, mapping_path=None):
+    """Return ``resolve(kind, key) -> float`` over a vehicle, its tyres and stage options.
+
+    ``kind`` is ``vehicle`` (a canonical vehicle parameter), ``tir.front``/``tir.rear`` (a .tir key,
+    in SI) or ``option`` (a stage option).
+    """
+    tyres = tyres or {}
+    options = options or {}
+
+    def resolve(kind: str, key: str) -> float:
+        if kind == "vehicle":
+            if vehicle is None:
+                raise InputFileError(f"source vehicle:{key} needs the vehicle XML", mapping_path)
+            value = vehicle[key]
+        elif kind.startswith("tir."):
+            axle = kind.split(".", 1)[1]
+            tyre = tyres.get(axle)
+            if tyre is None:
+                raise InputFileError(f"source {kind}:{key}: no {axle} tyre file given", mapping_path)
+            if key not in tyre.params:
+                raise InputFileError(f"source {kind}:{key}: key {key} not in the tyre file", tyre.source)
+            value = tyre.params[key]
+        elif kind == "option":
+            if key not in options:
+                raise InputFileError(f"source option:{key}: no such stage option (have: {', '.join(options)})",
+                                     mapping_path)
+            value = options[key]
+        else:  # pragma: no cover - the mapping reader checks kinds
+            raise InputFileError(f"unknown source kind {kind!r}", mapping_path)
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise InputFileError(f"source {kind}:{key} = {value!r} is not a number", mapping_path) from None
+
+    return resolve

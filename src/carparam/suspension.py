@@ -1,0 +1,576 @@
+"""Suspension stage: motion-ratio tables, polynomial MR fits, the CSV route and the stage function.
+
+Motion ratios follow the thesis (chapter 6, virtual work), with MR = wheel travel over element
+travel: corner damper ``dz_w/ds``, torsion bar ``dz_w/dtheta_rocker`` [m/rad], heave elements
+``2 dz_avg/ds``, anti-roll bar ``t dtheta_car/dtheta_arb`` [m/rad] with
+``theta_car = (z_L - z_R)/(y_L - y_R)``. Element displacements are counted positive in compression.
+
+A sweep table (one per axle) is a pandas DataFrame with the semantic columns of
+:data:`SEMANTIC_COLUMNS` in SI units, from either source:
+
+- the reference car's sweep FMU (``refcar.suspension.run_sweep``) or a user's FMU run through
+  :func:`carparam.fmu.run_batch`, mapped with a ``{semantic_name: column}`` dict
+  (:func:`select_columns`);
+- CSV files exported from the user's own batch runs (thesis: Dymola scripts), read by
+  :func:`read_suspension_csv` with a mapping of column names and units (``docs/suspension-csv.md``).
+
+Fits (thesis 6.3): corner elements a cubic in the wheel's travel (rows at one opposite-wheel
+position and zero steer); heave elements a cubic surface in (z_avg, steer) at the front, a cubic in
+z_avg at the rear (rows at parallel travel only); ARB a full quadratic in (dz, z_avg, steer) at the
+front, in (dz, z_avg) at the rear.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from carparam.errors import InputFileError, StageError
+
+__all__ = [
+    "DEFAULTS", "SEMANTIC_COLUMNS", "FMU_COLUMNS", "PolynomialFit", "SuspensionStageResult",
+    "polynomial_basis", "fit_polynomial", "select_columns", "read_suspension_csv", "parse_csv_mapping",
+    "read_csv_mapping", "fit_axle", "compute_suspension_parameters", "plot_suspension_fits",
+]
+
+#: Options of the suspension stage (one place).
+DEFAULTS = {
+    "opposite_wheel_m": 0.0,       # opposite-wheel travel of the corner rows [m]
+    "position_tol_m": 5e-4,        # tolerance selecting the corner rows' opposite travel [m]
+    "parallel_tol_m": 5e-4,        # |z_left - z_right| below which a row is parallel travel [m]
+    "steer_zero_tol": 1e-6,        # |steer| below which a row is at zero steer [m or rad]
+    "corner_degree": 3,
+    "heave_degree": 3,
+    "arb_degree": 2,
+    "arb_min_dz_m": 1e-3,          # rows with |dz| below this are left out of the ARB fit [m]
+}
+
+#: Semantic columns of a sweep table: name -> (kind, SI unit, description).
+SEMANTIC_COLUMNS = {
+    "z_left": ("length", "m", "left wheel-centre travel, positive in bump"),
+    "z_right": ("length", "m", "right wheel-centre travel, positive in bump"),
+    "steer": ("steer", "m or rad", "rack travel [m] or steering angle [rad] (front only)"),
+    "mr_corner_damper": ("ratio", "1", "left corner damper MR dz_w/ds"),
+    "mr_torsion_bar": ("ratio_per_angle", "m/rad", "left torsion bar MR dz_w/dtheta_rocker"),
+    "mr_heave_spring": ("ratio", "1", "heave spring MR 2 dz_avg/ds"),
+    "mr_heave_damper": ("ratio", "1", "heave damper MR 2 dz_avg/ds"),
+    "mr_arb": ("ratio_per_angle", "m/rad", "ARB MR t dtheta_car/dtheta_arb"),
+}
+
+#: Default mapping of semantic names to the reference sweep FMU's variables.
+FMU_COLUMNS = {
+    "z_left": "z_wheel_left", "z_right": "z_wheel_right", "steer": "rack_travel_used",
+    "mr_corner_damper": "mr_damper_left", "mr_torsion_bar": "mr_torsion_left",
+    "mr_heave_spring": "mr_heave_spring", "mr_heave_damper": "mr_heave_damper", "mr_arb": "mr_arb",
+}
+
+# unit -> (factor to SI, kind); the CSV route accepts these
+_UNITS = {
+    "length": {"m": 1.0, "mm": 1e-3},
+    "steer": {"m": 1.0, "mm": 1e-3, "rad": 1.0, "deg": math.pi / 180.0},
+    "ratio": {"1": 1.0, "-": 1.0, "m/m": 1.0, "mm/mm": 1.0},
+    "ratio_per_angle": {"m/rad": 1.0, "mm/rad": 1e-3, "mm/deg": 180.0 / math.pi * 1e-3,
+                        "m/deg": 180.0 / math.pi},
+}
+_STEER_SI = {"m": "m", "mm": "m", "rad": "rad", "deg": "rad"}
+
+#: Elements: parameter suffix -> (semantic MR column, unit).
+ELEMENTS = {
+    "corner_damper": ("mr_corner_damper", "1"),
+    "torsion_bar": ("mr_torsion_bar", "m/rad"),
+    "heave_spring": ("mr_heave_spring", "1"),
+    "heave_damper": ("mr_heave_damper", "1"),
+    "arb": ("mr_arb", "m/rad"),
+}
+
+
+# ------------------------------------------------------------------------------ fitting
+def polynomial_basis(variables: tuple[str, ...], degree: int) -> list[tuple[str, ...]]:
+    """Monomials of total degree <= ``degree``, graded (thesis order): [(), (a,), (b,), (a, a), ...]."""
+    out = []
+    for d in range(degree + 1):
+        out += list(itertools.combinations_with_replacement(variables, d))
+    return out
+
+
+def _term_name(mono: tuple[str, ...]) -> str:
+    if not mono:
+        return "1"
+    parts = []
+    for v in dict.fromkeys(mono):
+        k = mono.count(v)
+        parts.append(v if k == 1 else f"{v}^{k}")
+    return "*".join(parts)
+
+
+@dataclass(frozen=True)
+class PolynomialFit:
+    """A least-squares polynomial MR fit.
+
+    Attributes
+    ----------
+    name : str
+        Parameter name, e.g. ``front_heave_spring``.
+    variables : tuple of str
+        Input variables (``z``, ``z_avg``, ``dz``, ``steer``).
+    basis : list of str
+        The monomials, e.g. ``["1", "z", "z^2", "z^3"]``, in coefficient order.
+    coefficients : numpy.ndarray
+        One per basis term, SI units of MR over SI units of the monomial.
+    unit : str
+        Unit of the MR (``1`` or ``m/rad``).
+    r2, rms, max_residual : float
+        Coefficient of determination [-]; RMS and largest absolute residual [unit].
+    range : dict
+        ``{variable: [min, max]}`` of the rows fitted (the valid input range, SI).
+    n_rows : int
+        Rows used.
+    variable_units : dict
+        SI unit of each variable.
+    """
+
+    name: str
+    variables: tuple
+    basis: list
+    coefficients: np.ndarray
+    unit: str
+    r2: float
+    rms: float
+    max_residual: float
+    range: dict
+    n_rows: int
+    variable_units: dict = field(default_factory=dict)
+    monomials: tuple = ()
+
+    def evaluate(self, **values) -> np.ndarray:
+        """MR at the given variable values (arrays broadcast) [unit]."""
+        missing = [v for v in self.variables if v not in values]
+        if missing:
+            raise TypeError(f"{self.name}: missing variable(s) {missing}; expected {list(self.variables)}")
+        arrs = {v: np.asarray(values[v], float) for v in self.variables}
+        out = 0.0
+        for c, mono in zip(self.coefficients, self.monomials):
+            term = np.ones(np.broadcast(*arrs.values()).shape)
+            for v in mono:
+                term = term * arrs[v]
+            out = out + c * term
+        return np.asarray(out)
+
+    def as_parameter(self) -> dict:
+        """The published entry: value, unit, basis, r2, rms, max_residual, range."""
+        return {"value": [float(c) for c in self.coefficients], "unit": self.unit, "basis": list(self.basis),
+                "variables": {v: self.variable_units.get(v, "") for v in self.variables},
+                "r2": float(self.r2), "rms": float(self.rms), "max_residual": float(self.max_residual),
+                "range": {k: [float(a), float(b)] for k, (a, b) in self.range.items()}, "n_rows": self.n_rows}
+
+
+def fit_polynomial(name: str, data: dict, response: np.ndarray, degree: int, *, unit: str = "1",
+                   variable_units: dict | None = None) -> PolynomialFit:
+    """Least-squares fit of a full polynomial of total degree ``degree`` in ``data``'s variables.
+
+    Parameters
+    ----------
+    name : str
+        Name used in messages and in the result.
+    data : dict of str -> array
+        Input variables (SI), in basis order.
+    response : array
+        The MR values [unit].
+    degree : int
+        Total degree (3: cubic, 2: quadratic).
+
+    Raises
+    ------
+    StageError
+        Fewer rows than basis terms, rank-deficient data (too few distinct values of a variable),
+        or non-finite values.
+    """
+    variables = tuple(data)
+    y = np.asarray(response, float).ravel()
+    X = {v: np.asarray(data[v], float).ravel() for v in variables}
+    monos = polynomial_basis(variables, degree)
+    n = len(y)
+    if n < len(monos):
+        raise StageError(f"{name}: {n} rows; expected at least {len(monos)} for a degree-{degree} polynomial in "
+                         f"({', '.join(variables)})")
+    bad = ~np.isfinite(y)
+    for v in variables:
+        bad |= ~np.isfinite(X[v])
+    if bad.any():
+        raise StageError(f"{name}: {int(bad.sum())} rows with non-finite values; expected finite MRs and inputs")
+    scale = {v: (np.max(np.abs(X[v])) or 1.0) for v in variables}
+    A = np.column_stack([np.prod([X[v] / scale[v] for v in m], axis=0) if m else np.ones(n) for m in monos])
+    coef_s, _, rank, _ = np.linalg.lstsq(A, y, rcond=None)
+    if rank < len(monos):
+        distinct = {v: len(np.unique(np.round(X[v], 9))) for v in variables}
+        raise StageError(f"{name}: the rows do not determine a degree-{degree} polynomial (rank {rank} of "
+                         f"{len(monos)}; distinct values {distinct}); expected at least {degree + 1} distinct "
+                         "values of each variable")
+    coef = np.array([c / np.prod([scale[v] for v in m]) if m else c for c, m in zip(coef_s, monos)])
+    res = y - A @ coef_s
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    r2 = 1.0 - float(np.sum(res ** 2)) / ss_tot if ss_tot > 0 else 1.0
+    return PolynomialFit(name=name, variables=variables, basis=[_term_name(m) for m in monos], coefficients=coef,
+                         unit=unit, r2=r2, rms=float(np.sqrt(np.mean(res ** 2))),
+                         max_residual=float(np.max(np.abs(res))),
+                         range={v: (float(X[v].min()), float(X[v].max())) for v in variables}, n_rows=n,
+                         variable_units=dict(variable_units or {}), monomials=tuple(monos))
+
+
+# ------------------------------------------------------------------------ table sources
+def select_columns(table, columns: dict | None = None, *, source: str = "table"):
+    """Rename a table's columns to the semantic names of :data:`SEMANTIC_COLUMNS`.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        A sweep table (e.g. from the sweep FMU), SI units.
+    columns : dict, optional
+        ``{semantic_name: column}``; default :data:`FMU_COLUMNS` for names absent from the table.
+    source : str
+        Name used in messages.
+
+    Raises
+    ------
+    StageError
+        A mapped column is missing (lists the closest names).
+    """
+    import difflib
+
+    import pandas as pd
+
+    columns = dict(columns or {})
+    unknown = set(columns) - set(SEMANTIC_COLUMNS)
+    if unknown:
+        raise StageError(f"{source}: unknown semantic name(s) {sorted(unknown)}; expected some of "
+                         f"{sorted(SEMANTIC_COLUMNS)}")
+    out = {}
+    for sem in SEMANTIC_COLUMNS:
+        col = columns.get(sem)
+        if col is None:
+            col = sem if sem in table.columns else FMU_COLUMNS[sem]
+        if col in table.columns:
+            out[sem] = table[col].to_numpy(dtype=float)
+        elif sem in columns:
+            close = difflib.get_close_matches(col, list(map(str, table.columns)), n=3)
+            raise StageError(f"{source}: column {col!r} (for {sem}) missing; closest: {close}")
+    keep = [c for c in ("experiment", "case") if c in table.columns]
+    df = pd.DataFrame(out)
+    for c in keep:
+        df[c] = table[c].to_numpy()
+    return df
+
+
+def parse_csv_mapping(doc: dict, path=None) -> dict:
+    """Validate a CSV mapping ``{semantic: {"column": str, "unit": str}}`` (or a TOML ``[columns]`` doc)."""
+    cols = doc.get("columns", doc)
+    out = {}
+    for sem, spec in cols.items():
+        if sem not in SEMANTIC_COLUMNS:
+            raise InputFileError(f"[columns] {sem}: unknown semantic name; expected one of "
+                                 f"{sorted(SEMANTIC_COLUMNS)}", path)
+        if isinstance(spec, str):
+            spec = {"column": spec}
+        kind = SEMANTIC_COLUMNS[sem][0]
+        unit = str(spec.get("unit", "1" if kind == "ratio" else ""))
+        if unit not in _UNITS[kind]:
+            raise InputFileError(f"[columns] {sem}: unit {unit!r}; expected one of {sorted(_UNITS[kind])}", path)
+        if "column" not in spec:
+            raise InputFileError(f"[columns] {sem}: no 'column'; expected the CSV header name", path)
+        out[sem] = {"column": str(spec["column"]), "unit": unit}
+    return out
+
+
+def read_csv_mapping(path: str | os.PathLike) -> dict:
+    """Read a TOML CSV mapping (``[columns] z_left = {column = "...", unit = "mm"}``)."""
+    p = Path(path)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputFileError(f"not valid TOML: {exc}", p) from None
+    return parse_csv_mapping(doc, p)
+
+
+def _split_header(name: str) -> tuple[str, str | None]:
+    name = name.strip()
+    if name.endswith("]") and "[" in name:
+        i = name.rindex("[")
+        return name[:i].strip(), name[i + 1:-1].strip()
+    return name, None
+
+
+def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLike, *,
+                        required=("z_left", "z_right")):
+    """Read one sweep-result CSV into a semantic table in SI units.
+
+    Header names may carry their unit in brackets (``z_L [mm]``); it must then match the mapping's
+    unit. See ``docs/suspension-csv.md``.
+
+    Parameters
+    ----------
+    path : path
+        The CSV (comma separated, one header row).
+    mapping : dict or path
+        ``{semantic: {"column": name, "unit": unit}}`` or a TOML file of that shape.
+    required : sequence of str
+        Semantic columns that must be mapped.
+
+    Raises
+    ------
+    InputFileError
+        Missing column, unit mismatch, non-numeric value (names the file, column, unit seen and expected).
+    """
+    import pandas as pd
+
+    p = Path(path)
+    if not isinstance(mapping, dict):
+        mapping = read_csv_mapping(mapping)
+    else:
+        mapping = parse_csv_mapping(mapping)
+    for sem in required:
+        if sem not in mapping:
+            raise InputFileError(f"mapping has no {sem!r}; expected a column for it", p)
+    try:
+        raw = pd.read_csv(p)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise InputFileError(f"cannot read CSV: {exc}", p) from None
+    headers = {}
+    for h in raw.columns:
+        base, unit = _split_header(str(h))
+        headers[base] = (h, unit)
+    out, steer_unit = {}, None
+    for sem, spec in mapping.items():
+        base, unit_in_name = _split_header(spec["column"])
+        if base not in headers:
+            import difflib
+
+            close = difflib.get_close_matches(base, list(headers), n=3)
+            raise InputFileError(f"column {spec['column']!r} (for {sem}) missing; closest: {close}", p, 1)
+        h, unit_seen = headers[base]
+        unit_seen = unit_seen if unit_seen is not None else unit_in_name
+        if unit_seen is not None and unit_seen != spec["unit"]:
+            raise InputFileError(f"column {base!r} (for {sem}): unit {unit_seen!r} seen; expected "
+                                 f"{spec['unit']!r} (the mapping's unit)", p, 1)
+        values = pd.to_numeric(raw[h], errors="coerce").to_numpy(dtype=float)
+        if np.isnan(values).any():
+            row = int(np.argmax(np.isnan(values)))
+            raise InputFileError(f"column {base!r} (for {sem}): value {raw[h].iloc[row]!r} at data row {row + 1}; "
+                                 "expected a number", p, row + 2)
+        kind = SEMANTIC_COLUMNS[sem][0]
+        out[sem] = values * _UNITS[kind][spec["unit"]]
+        if sem == "steer":
+            steer_unit = _STEER_SI[spec["unit"]]
+    df = pd.DataFrame(out)
+    df.attrs["source"] = str(p)
+    df.attrs["steer_unit"] = steer_unit
+    return df
+
+
+# --------------------------------------------------------------------------- stage
+@dataclass(frozen=True)
+class SuspensionStageResult:
+    """Outputs of the suspension stage.
+
+    Attributes
+    ----------
+    parameters : dict
+        One entry per element and axle (``front_corner_damper`` ... ``rear_arb``), each
+        ``{"value": [coefficients], "unit", "basis", "r2", "rms", "max_residual", "range", ...}``.
+    fits : dict of str -> PolynomialFit
+        The same fits as objects (``evaluate``).
+    tables : dict of str -> pandas.DataFrame
+        The semantic tables used, per axle.
+    """
+
+    parameters: dict
+    fits: dict
+    tables: dict
+
+
+def _as_table(table, name: str, opts: dict):
+    import pandas as pd
+
+    if isinstance(table, (str, os.PathLike)):
+        if opts.get("csv_mapping") is None:
+            raise StageError(f"{name} table is a CSV path ({table}); expected options['csv_mapping']")
+        mp = opts["csv_mapping"]
+        mp = mp.get(name, mp) if isinstance(mp, dict) and name in mp else mp
+        return read_suspension_csv(table, mp)
+    if isinstance(table, pd.DataFrame):
+        cols = opts.get("columns") or {}
+        cols = cols.get(name, cols) if name in cols and isinstance(cols.get(name), dict) else cols
+        return select_columns(table, cols, source=f"{name} table")
+    raise StageError(f"{name} table: {type(table).__name__}; expected a pandas DataFrame or a CSV path")
+
+
+def _steer_unit(df, opts):
+    return opts.get("steer_unit") or df.attrs.get("steer_unit") or "m"
+
+
+def fit_axle(table, axle: str, *, steer: bool, options: dict | None = None) -> dict:
+    """Fit every element MR of one axle from its semantic table; ``{parameter_name: PolynomialFit}``.
+
+    Raises
+    ------
+    StageError
+        A needed column is missing or too few rows for a fit.
+    """
+    opts = {**DEFAULTS, **(options or {})}
+    for c in ("z_left", "z_right") + (("steer",) if steer else ()):
+        if c not in table.columns:
+            raise StageError(f"{axle} table: column {c!r} missing; expected {c} ({SEMANTIC_COLUMNS[c][2]})")
+    zl, zr = table["z_left"].to_numpy(float), table["z_right"].to_numpy(float)
+    st = table["steer"].to_numpy(float) if steer else np.zeros(len(table))
+    su = _steer_unit(table, opts)
+    units = {"z": "m", "z_avg": "m", "dz": "m", "steer": su}
+    fits = {}
+
+    def mr(col):
+        if col not in table.columns:
+            raise StageError(f"{axle} table: column {col!r} missing; expected {SEMANTIC_COLUMNS[col][2]}")
+        return table[col].to_numpy(float)
+
+    corner = (np.abs(zr - opts["opposite_wheel_m"]) <= opts["position_tol_m"]) & (np.abs(st) <= opts["steer_zero_tol"])
+    parallel = np.abs(zl - zr) <= opts["parallel_tol_m"]
+    za = 0.5 * (zl + zr)
+    dz = zl - zr
+    for elem, (col, unit) in ELEMENTS.items():
+        if col not in table.columns:
+            continue
+        name = f"{axle}_{elem}"
+        y = mr(col)
+        if elem in ("corner_damper", "torsion_bar"):
+            m = corner
+            data = {"z": zl[m]}
+            deg = opts["corner_degree"]
+            what = f"rows at opposite-wheel travel {opts['opposite_wheel_m'] * 1e3:g} mm and zero steer"
+        elif elem in ("heave_spring", "heave_damper"):
+            m = parallel
+            data = {"z_avg": za[m]} | ({"steer": st[m]} if steer else {})
+            deg = opts["heave_degree"]
+            what = "rows at parallel travel"
+        else:
+            m = np.abs(dz) >= opts["arb_min_dz_m"]
+            data = {"dz": dz[m], "z_avg": za[m]} | ({"steer": st[m]} if steer else {})
+            deg = opts["arb_degree"]
+            what = "rows with a travel difference"
+        try:
+            fits[name] = fit_polynomial(name, data, y[m], deg, unit=unit,
+                                        variable_units={v: units[v] for v in data})
+        except StageError as exc:
+            raise StageError(f"{exc} ({what}: {int(m.sum())} of {len(m)})") from None
+    return fits
+
+
+def compute_suspension_parameters(front_table, rear_table, *, options: dict | None = None) -> SuspensionStageResult:
+    """Fit the suspension MR polynomials of both axles.
+
+    Parameters
+    ----------
+    front_table, rear_table : pandas.DataFrame or path
+        Sweep tables (FMU route; columns mapped by ``options["columns"]``, default
+        :data:`FMU_COLUMNS`) or CSV files (``options["csv_mapping"]``: a mapping dict / TOML path, or
+        ``{"front": ..., "rear": ...}``).
+    options : dict, optional
+        Overrides of :data:`DEFAULTS`, plus ``columns``, ``csv_mapping``, ``steer_unit``.
+
+    Returns
+    -------
+    SuspensionStageResult
+        ``parameters`` with ``front_corner_damper``, ``front_torsion_bar``, ``front_heave_spring``,
+        ``front_heave_damper``, ``front_arb`` and the same for ``rear_``.
+
+    Raises
+    ------
+    StageError, InputFileError
+        Missing columns, wrong units, too few rows.
+    """
+    opts = dict(options or {})
+    unknown = set(opts) - set(DEFAULTS) - {"columns", "csv_mapping", "steer_unit"}
+    if unknown:
+        raise TypeError(f"unknown suspension option(s) {sorted(unknown)}")
+    fit_opts = {k: v for k, v in opts.items() if k in DEFAULTS}
+    tables, fits = {}, {}
+    for axle, table, steer in (("front", front_table, True), ("rear", rear_table, False)):
+        df = _as_table(table, axle, opts)
+        if "steer_unit" in opts:
+            df.attrs["steer_unit"] = opts["steer_unit"]
+        tables[axle] = df
+        fits.update(fit_axle(df, axle, steer=steer, options=fit_opts))
+    return SuspensionStageResult({k: f.as_parameter() for k, f in fits.items()}, fits, tables)
+
+
+# --------------------------------------------------------------------------- plots
+def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLike, *,
+                         options: dict | None = None) -> list[Path]:
+    """One PNG per fitted element: MR data and fit (curves), or contour plots of surfaces.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written (``<parameter>.png``).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    opts = {**DEFAULTS, **(options or {})}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fit in result.fits.items():
+        axle = name.split("_", 1)[0]
+        df = result.tables[axle]
+        col = ELEMENTS[name.split("_", 1)[1]][0]
+        zl, zr = df["z_left"].to_numpy(float), df["z_right"].to_numpy(float)
+        data = {"z": zl, "z_avg": 0.5 * (zl + zr), "dz": zl - zr,
+                "steer": df["steer"].to_numpy(float) if "steer" in df else np.zeros(len(df))}
+        y = df[col].to_numpy(float)
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        v = fit.variables
+        if len(v) == 1:
+            lo, hi = fit.range[v[0]]
+            x = data[v[0]]
+            sel = (x >= lo) & (x <= hi)
+            if v[0] == "z":
+                sel &= np.abs(zr - opts["opposite_wheel_m"]) <= opts["position_tol_m"]
+            else:
+                sel &= np.abs(zl - zr) <= opts["parallel_tol_m"]
+            xs = np.linspace(lo, hi, 200)
+            ax.plot(x[sel] * 1e3, y[sel], "o", ms=3, label="data")
+            ax.plot(xs * 1e3, fit.evaluate(**{v[0]: xs}), "-", label="cubic fit")
+            ax.set_xlabel(f"{v[0]} [mm]")
+            ax.set_ylabel(f"MR [{fit.unit}]")
+            ax.legend()
+        else:
+            a, b = v[0], v[-1]
+            ga = np.linspace(*fit.range[a], 60)
+            gb = np.linspace(*fit.range[b], 60)
+            A, B = np.meshgrid(ga, gb)
+            kw = {a: A, b: B}
+            for other in v[1:-1]:
+                kw[other] = np.zeros_like(A)
+            cs = ax.contourf(A * 1e3, B * (1e3 if fit.variable_units.get(b) == "m" else 1.0), fit.evaluate(**kw),
+                             levels=20)
+            fig.colorbar(cs, ax=ax, label=f"MR fit [{fit.unit}]")
+            ax.scatter(data[a] * 1e3, data[b] * (1e3 if fit.variable_units.get(b) == "m" else 1.0), s=2, c="k",
+                       alpha=0.3, label="data points")
+            ax.set_xlabel(f"{a} [mm]")
+            ax.set_ylabel(f"{b} [{'mm' if fit.variable_units.get(b) == 'm' else fit.variable_units.get(b)}]")
+            if len(v) == 3:
+                ax.set_title(f"{name} ({', '.join(v[1:-1])} = 0)", fontsize=9)
+        ax.set_title((ax.get_title() + "\n" if ax.get_title() else "")
+                     + f"{name}: R2 {fit.r2:.5f}, RMS {fit.rms:.2g} {fit.unit}", fontsize=9)
+        fig.tight_layout()
+        p = out / f"{name}.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    return paths

@@ -1,0 +1,540 @@
+"""Reader of TYDEX / ADAMS tyre property files (.tir) for the MF5.2 model.
+
+``read_tir(path)`` opens a file and ``parse_tir(text)`` does the work (pvlib's
+``read_epw`` / ``_parse_epw`` split). The result is a frozen :class:`TyreProperties`
+whose ``params`` hold SI floats keyed by the upper-case .tir key.
+
+What is read
+------------
+* MF-Tyre 5.2 files (``FITTYP = 6`` or ``21``) and Adams PAC2002 files without a FITTYP
+  line (treated as FITTYP 6). MF6.1 / MF6.2 (FITTYP 61 / 62), MF5.0/5.1 (FITTYP 5) and
+  other FITTYP values are refused with :class:`~carparam.errors.InputFileError`.
+* ``KEY = value`` rows in any section; ``$`` starts a comment (also after a value, and a
+  comment may hold another ``=``); ``!`` lines are comments; quoted strings (``'...'`` or
+  ``"..."``); CRLF line ends; tabs; files without ``[MDI_HEADER]``.
+* Table sections whose rows have no ``=`` (e.g. ``[SHAPE]`` with a ``{radial width}``
+  header) are kept in ``tables`` as tuples of float rows.
+* ``IP`` / ``IP_NOM`` (Adams) are copied to ``INFLPRES`` / ``NOMPRES`` (TNO) when those are
+  absent, and the other way round.
+
+Units
+-----
+The ``[UNITS]`` section is honoured for the dimensional keys listed in
+:data:`UNIT_DIMENSIONS` (lengths, forces, angles, pressures, masses, times and their
+products, e.g. VERTICAL_STIFFNESS is FORCE/LENGTH, LONGVL is LENGTH/TIME). All other
+numeric keys, in particular every Pacejka coefficient (P*, Q*, R*, S*), every scaling
+factor (L*), BREFF, DREFF, FREFF, the slip limits KPUMIN/KPUMAX and ASPECT_RATIO are
+dimensionless by definition of the Magic Formula (its coefficients relate to SI units
+whatever [UNITS] says) and are taken as written.
+
+Missing keys
+------------
+Scaling factors (L*) default to 1. Coefficients the MF5.2 force equations need and that
+are absent take MFeval-like defaults (:data:`MF52_DEFAULTS`, after MFeval 4.3.1
+``readTIR``: e.g. PKX1 = 20, RBX1 = 20, RBX2 = 15, PKY1 = -20, RBY1 = 10, RVY4 = 20,
+FZMAX = 10000 N, CAMMIN/CAMMAX = -/+0.175 rad, LONGVL = 16.7 m/s, INFLPRES = NOMPRES =
+220000 Pa); every key filled this way is listed in ``TyreProperties.defaulted`` so nothing
+is silently zero. FNOMIN has no default: it must be present and > 0.
+
+References
+----------
+H. B. Pacejka, *Tire and Vehicle Dynamics*, 3rd ed., Butterworth-Heinemann, 2012,
+ISBN 978-0-08-097016-5, sec. 4.3.2.
+M. Gonzalez, MFeval 4.3.1 (BSD-3), ``readTIR`` and ``Solver`` (MathWorks File Exchange).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from carparam.errors import InputFileError
+
+__all__ = [
+    "TyreProperties",
+    "read_tir",
+    "parse_tir",
+    "effective_rolling_radius_m",
+    "loaded_radius_m",
+    "MF52_DEFAULTS",
+    "UNIT_DIMENSIONS",
+    "UNIT_FACTORS",
+]
+
+#: FITTYP values accepted as MF5.2.
+MF52_FITTYPS = (6, 21)
+
+#: Conversion factors to SI, per [UNITS] dimension, keyed by lower-case unit name.
+UNIT_FACTORS: dict[str, dict[str, float]] = {
+    "LENGTH": {
+        "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0, "m": 1.0,
+        "millimeter": 1e-3, "millimeters": 1e-3, "millimetre": 1e-3, "millimetres": 1e-3, "mm": 1e-3,
+        "centimeter": 1e-2, "centimeters": 1e-2, "centimetre": 1e-2, "cm": 1e-2,
+        "kilometer": 1e3, "kilometre": 1e3, "km": 1e3,
+        "inch": 0.0254, "inches": 0.0254, "in": 0.0254,
+        "foot": 0.3048, "feet": 0.3048, "ft": 0.3048,
+    },
+    "FORCE": {
+        "newton": 1.0, "newtons": 1.0, "n": 1.0,
+        "kilonewton": 1e3, "kilonewtons": 1e3, "kn": 1e3,
+        "pound_force": 4.4482216152605, "lbf": 4.4482216152605,
+        "kilogram_force": 9.80665, "kgf": 9.80665,
+    },
+    "ANGLE": {
+        "radian": 1.0, "radians": 1.0, "rad": 1.0,
+        "degree": math.pi / 180.0, "degrees": math.pi / 180.0, "deg": math.pi / 180.0,
+    },
+    "MASS": {
+        "kg": 1.0, "kilogram": 1.0, "kilograms": 1.0,
+        "gram": 1e-3, "grams": 1e-3, "g": 1e-3,
+        "tonne": 1e3, "tonnes": 1e3, "t": 1e3,
+        "pound_mass": 0.45359237, "lbm": 0.45359237,
+    },
+    "TIME": {
+        "second": 1.0, "seconds": 1.0, "sec": 1.0, "s": 1.0,
+        "millisecond": 1e-3, "milliseconds": 1e-3, "ms": 1e-3,
+        "minute": 60.0, "minutes": 60.0, "min": 60.0,
+        "hour": 3600.0, "hours": 3600.0, "h": 3600.0,
+    },
+    "PRESSURE": {
+        "pascal": 1.0, "pascals": 1.0, "pa": 1.0,
+        "kilopascal": 1e3, "kpa": 1e3,
+        "megapascal": 1e6, "mpa": 1e6,
+        "bar": 1e5, "mbar": 1e2,
+        "psi": 6894.757293168, "pound_per_square_inch": 6894.757293168,
+    },
+}
+
+#: Dimension of every key the reader converts, as exponents of the [UNITS] base dimensions.
+#: Keys not listed here are dimensionless (see module docstring).
+UNIT_DIMENSIONS: dict[str, dict[str, int]] = {
+    # lengths
+    **{k: {"LENGTH": 1} for k in (
+        "UNLOADED_RADIUS", "WIDTH", "RIM_RADIUS", "RIM_WIDTH", "BOTTOMING_RADIUS",
+        "ROAD_INCREMENT", "BOTTOM_OFFST", "ELLIPS_MAX_STEP")},
+    # speeds
+    **{k: {"LENGTH": 1, "TIME": -1} for k in ("LONGVL", "VXLOW")},
+    # forces
+    **{k: {"FORCE": 1} for k in ("FNOMIN", "FZMIN", "FZMAX")},
+    # stiffnesses and damping
+    **{k: {"FORCE": 1, "LENGTH": -1} for k in (
+        "VERTICAL_STIFFNESS", "LONGITUDINAL_STIFFNESS", "LATERAL_STIFFNESS", "BOTTOM_STIFF",
+        "DYNAMIC_STIFFNESS")},
+    **{k: {"FORCE": 1, "TIME": 1, "LENGTH": -1} for k in ("VERTICAL_DAMPING", "DYNAMIC_DAMPING")},
+    "YAW_STIFFNESS": {"FORCE": 1, "LENGTH": 1, "ANGLE": -1},
+    # angles
+    **{k: {"ANGLE": 1} for k in ("ALPMIN", "ALPMAX", "CAMMIN", "CAMMAX")},
+    # pressures
+    **{k: {"PRESSURE": 1} for k in ("IP", "IP_NOM", "INFLPRES", "NOMPRES", "PRESMIN", "PRESMAX")},
+    # masses and inertias
+    **{k: {"MASS": 1} for k in ("MASS", "BELT_MASS")},
+    **{k: {"MASS": 1, "LENGTH": 2} for k in ("IXX", "IYY", "BELT_IXX", "BELT_IYY")},
+}
+
+#: MFeval-like defaults (MFeval 4.3.1 readTIR) for keys the MF5.2 force equations or the
+#: limit checks need, used when a file lacks them. SI units. Scaling factors (L*) not listed
+#: here also default to 1 (see :data:`SCALING_KEYS`).
+MF52_DEFAULTS: dict[str, float] = {
+    # [MODEL]
+    "LONGVL": 16.7, "VXLOW": 1.0,
+    # [OPERATING_CONDITIONS]
+    "INFLPRES": 220000.0, "NOMPRES": 220000.0,
+    # ranges
+    "FZMIN": 100.0, "FZMAX": 10000.0,
+    "KPUMIN": -1.5, "KPUMAX": 1.5,
+    "ALPMIN": -1.5, "ALPMAX": 1.5,
+    "CAMMIN": -0.175, "CAMMAX": 0.175,
+    # longitudinal
+    "PCX1": 1.65, "PDX1": 1.3, "PDX2": -0.15, "PDX3": 0.0,
+    "PEX1": 0.0, "PEX2": 0.0, "PEX3": 0.0, "PEX4": 0.0,
+    "PKX1": 20.0, "PKX2": 0.0, "PKX3": 0.0,
+    "PHX1": 0.0, "PHX2": 0.0, "PVX1": 0.0, "PVX2": 0.0,
+    "RBX1": 20.0, "RBX2": 15.0, "RCX1": 1.0, "REX1": 0.0, "REX2": 0.0, "RHX1": 0.0,
+    # lateral
+    "PCY1": 1.3, "PDY1": 1.1, "PDY2": -0.15, "PDY3": 0.0,
+    "PEY1": 0.0, "PEY2": 0.0, "PEY3": 0.0, "PEY4": 0.0,
+    "PKY1": -20.0, "PKY2": 1.0, "PKY3": 0.0,
+    "PHY1": 0.0, "PHY2": 0.0, "PHY3": 0.0,
+    "PVY1": 0.0, "PVY2": 0.0, "PVY3": 0.0, "PVY4": 0.0,
+    "RBY1": 10.0, "RBY2": 10.0, "RBY3": 0.0, "RCY1": 1.0, "REY1": 0.0, "REY2": 0.0,
+    "RHY1": 0.0, "RHY2": 0.0,
+    "RVY1": 0.0, "RVY2": 0.0, "RVY3": 0.0, "RVY4": 20.0, "RVY5": 2.0, "RVY6": 10.0,
+}
+
+#: Scaling factors; every one defaults to 1 when absent.
+SCALING_KEYS: tuple[str, ...] = (
+    "LFZO", "LCX", "LMUX", "LEX", "LKX", "LHX", "LVX", "LGAX",
+    "LCY", "LMUY", "LEY", "LKY", "LHY", "LVY", "LGAY",
+    "LTR", "LRES", "LGAZ", "LXAL", "LYKA", "LVYKA", "LS", "LSGKP", "LSGAL", "LGYR",
+    "LMX", "LVMX", "LMY", "LKYC", "LKZC", "LCZ", "LIP", "LMP", "LKG",
+)
+
+_REFUSED_FORMATS = ("PAC2006", "MF61", "MF_61", "MF62", "MF_62", "PAC_MC", "MF-SWIFT", "MFSWIFT")
+
+
+@dataclass(frozen=True, eq=False)
+class TyreProperties:
+    """Contents of one .tir file, numeric values in SI units.
+
+    Attributes
+    ----------
+    source : str
+        Path of the file read (or the ``source`` label given to :func:`parse_tir`).
+    fittyp : int
+        Magic Formula version: 6 or 21 (MF5.2). PAC2002 files without FITTYP get 6.
+    params : dict of str to float
+        Every numeric key of the file, upper case, converted to SI, plus the defaults in
+        ``defaulted``. Treat as read-only.
+    strings : dict of str to str
+        String-valued keys (quotes removed), e.g. ``TYRESIDE``, ``PROPERTY_FILE_FORMAT``.
+    sections : dict of str to tuple of str
+        Keys seen in each section, in file order (``[SHAPE]``-like tables are in ``tables``).
+    units : dict of str to str
+        The [UNITS] entries as written (lower case), e.g. ``{"LENGTH": "meter"}``.
+    tables : dict of str to tuple
+        Rows without ``=`` per section, each row a tuple of floats.
+    tyreside : str
+        ``"LEFT"`` or ``"RIGHT"`` (file's TYRESIDE, upper case; ``"LEFT"`` when absent).
+    defaulted : tuple of str
+        Keys absent from the file and filled with a default (:data:`MF52_DEFAULTS`, scaling = 1).
+    model_kind : str
+        ``"MF5.2"`` (FITTYP line present) or ``"PAC2002"`` (no FITTYP line).
+    """
+
+    source: str
+    fittyp: int
+    params: dict[str, float]
+    strings: dict[str, str] = field(default_factory=dict)
+    sections: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    tables: dict[str, tuple[tuple[float, ...], ...]] = field(default_factory=dict)
+    tyreside: str = "LEFT"
+    defaulted: tuple[str, ...] = ()
+    model_kind: str = "MF5.2"
+
+    @property
+    def name(self) -> str:
+        """File name of the source (for messages)."""
+        return os.path.basename(self.source)
+
+    def require(self, key: str) -> float:
+        """Value of ``key`` [SI]; raise :class:`InputFileError` naming the key if absent."""
+        try:
+            return self.params[key]
+        except KeyError:
+            raise InputFileError(f"{key} is missing; expected a numeric value in the .tir file",
+                                 self.source) from None
+
+    @property
+    def fnomin_n(self) -> float:
+        """Nominal wheel load FNOMIN [N]."""
+        return self.params["FNOMIN"]
+
+    @property
+    def unloaded_radius_m(self) -> float:
+        """Free tyre radius UNLOADED_RADIUS [m]."""
+        return self.require("UNLOADED_RADIUS")
+
+    @property
+    def vertical_stiffness_n_per_m(self) -> float:
+        """Tyre vertical stiffness VERTICAL_STIFFNESS [N/m]."""
+        return self.require("VERTICAL_STIFFNESS")
+
+    @property
+    def width_m(self) -> float:
+        """Nominal section width WIDTH [m]."""
+        return self.require("WIDTH")
+
+
+def effective_rolling_radius_m(tyre: TyreProperties, fz_n):
+    """Effective rolling radius of a free-rolling tyre at load ``fz_n`` [m].
+
+    MF5.2 (MF-Tyre / MFeval, zero speed so R_omega = R0)::
+
+        Re = R0 - (Fz0 / Cz) * (DREFF * atan(BREFF * Fz / Fz0) + FREFF * Fz / Fz0)
+
+    with R0 = UNLOADED_RADIUS, Cz = VERTICAL_STIFFNESS and Fz0 = FNOMIN (not scaled by
+    LFZO, as in MFeval). When any of BREFF, DREFF, FREFF is absent from the file, the
+    classic approximation ``Re = R0 - Fz / Cz / 3`` (a third of the static deflection) is
+    used instead.
+
+    Parameters
+    ----------
+    tyre : TyreProperties
+        Tyre read by :func:`read_tir`.
+    fz_n : float or array_like
+        Vertical wheel load [N].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Effective rolling radius [m].
+    """
+    import numpy as np
+
+    fz = np.asarray(fz_n, dtype=float)
+    r0 = tyre.unloaded_radius_m
+    cz = tyre.vertical_stiffness_n_per_m
+    p = tyre.params
+    if all(k in p and k not in tyre.defaulted for k in ("BREFF", "DREFF", "FREFF")):
+        fz0 = tyre.fnomin_n
+        re = r0 - (fz0 / cz) * (p["DREFF"] * np.arctan(p["BREFF"] * fz / fz0) + p["FREFF"] * fz / fz0)
+    else:
+        re = r0 - fz / cz / 3.0
+    return float(re) if re.ndim == 0 else re
+
+
+def loaded_radius_m(tyre: TyreProperties, fz_n):
+    """Loaded radius with a linear vertical spring, ``R0 - Fz / Cz`` [m].
+
+    Parameters
+    ----------
+    tyre : TyreProperties
+        Tyre read by :func:`read_tir`.
+    fz_n : float or array_like
+        Vertical wheel load [N].
+    """
+    import numpy as np
+
+    re = tyre.unloaded_radius_m - np.asarray(fz_n, dtype=float) / tyre.vertical_stiffness_n_per_m
+    return float(re) if re.ndim == 0 else re
+
+
+def read_tir(path) -> TyreProperties:
+    """Read a .tir tyre property file (MF5.2 / PAC2002).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+
+    Returns
+    -------
+    TyreProperties
+        Parsed properties in SI units.
+
+    Raises
+    ------
+    InputFileError
+        File unreadable, malformed, an MF6.x file, a non-numeric value, FNOMIN absent
+        or <= 0, an unknown unit.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputFileError(f"cannot read tyre property file: {exc.strerror}", path) from None
+    text = raw.decode("utf-8", errors="replace")
+    return parse_tir(text, source=str(path))
+
+
+_SECTION_RE = re.compile(r"^\[\s*([A-Za-z0-9_]+)\s*\]")
+_KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_FORTRAN_EXP_RE = re.compile(r"^([-+]?(?:\d+\.?\d*|\.\d+))[dD]([-+]?\d+)$")
+
+
+def _strip_comment(line: str) -> str:
+    """Cut a ``$`` comment that is not inside quotes."""
+    quote = None
+    for i, ch in enumerate(line):
+        if quote:
+            if ch == quote:
+                quote = None
+        elif ch in "'\"":
+            quote = ch
+        elif ch == "$":
+            return line[:i]
+    return line
+
+
+def _to_float(text: str) -> float:
+    m = _FORTRAN_EXP_RE.match(text)
+    if m:
+        text = f"{m.group(1)}e{m.group(2)}"
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(text)
+    return value
+
+
+def parse_tir(text: str, source: str = "<string>") -> TyreProperties:
+    """Parse the text of a .tir file (see :func:`read_tir`).
+
+    Parameters
+    ----------
+    text : str
+        File contents (any line ends).
+    source : str, optional
+        Name used in messages and stored in ``TyreProperties.source``.
+
+    Returns
+    -------
+    TyreProperties
+        Parsed properties in SI units.
+
+    Raises
+    ------
+    InputFileError
+        See :func:`read_tir`.
+    """
+    name = os.path.basename(source)
+    raw_values: dict[str, tuple[float, str, int]] = {}  # key -> (value as written, section, line)
+    strings: dict[str, str] = {}
+    sections: dict[str, list[str]] = {}
+    tables: dict[str, list[tuple[float, ...]]] = {}
+    units: dict[str, str] = {}
+    section = ""
+
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip().replace("\t", " ")
+        if not stripped or stripped[0] in "$!#":
+            continue
+        m = _SECTION_RE.match(stripped)
+        if m:
+            section = m.group(1).upper()
+            sections.setdefault(section, [])
+            continue
+        body = _strip_comment(stripped).strip()
+        if not body:
+            continue
+        if "=" not in body:
+            # table row (e.g. [SHAPE]); a {header} row names the columns
+            if body.startswith("{"):
+                continue
+            try:
+                row = tuple(_to_float(t) for t in body.split())
+            except ValueError:
+                raise InputFileError(
+                    f"{name} [{section}] row {body!r} is neither 'KEY = value' nor a row of numbers",
+                    source, lineno) from None
+            tables.setdefault(section, []).append(row)
+            continue
+        key, value = (s.strip() for s in body.split("=", 1))
+        key = key.upper()
+        if not _KEY_RE.match(key):
+            raise InputFileError(f"{name} [{section}] key {key!r} is not a valid .tir key", source, lineno)
+        sections.setdefault(section, []).append(key)
+        if len(value) >= 2 and value[0] in "'\"" and value[-1] == value[0]:
+            sval = value[1:-1].strip()
+            if section == "UNITS":
+                units[key] = sval.lower()
+            else:
+                strings[key] = sval
+            continue
+        if value[:1] in "'\"":
+            raise InputFileError(f"{name} [{section}] {key} = {value}: unterminated quoted string",
+                                 source, lineno)
+        try:
+            num = _to_float(value)
+        except ValueError:
+            raise InputFileError(
+                f"{name} [{section}] {key} = {value!r}; expected a number", source, lineno) from None
+        if key in raw_values and raw_values[key][0] != num:
+            prev = raw_values[key]
+            raise InputFileError(
+                f"{name} [{section}] {key} = {num:g} repeats [{prev[1]}] {key} = {prev[0]:g} "
+                f"(line {prev[2]}) with another value; expected one value", source, lineno)
+        raw_values[key] = (num, section, lineno)
+
+    # ---- model version -------------------------------------------------------------------
+    fmt = strings.get("PROPERTY_FILE_FORMAT", "").upper()
+    if "FITTYP" in raw_values:
+        fitval, _, fitline = raw_values["FITTYP"]
+        fittyp = int(fitval)
+        if fittyp in (61, 62):
+            raise InputFileError(
+                f"{name} [MODEL] FITTYP = {fittyp} is MF6.{fittyp - 60}; expected 6 or 21 (MF5.2): "
+                "this reader and model implement MF5.2 only", source, fitline)
+        if fittyp not in MF52_FITTYPS or fitval != fittyp:
+            raise InputFileError(
+                f"{name} [MODEL] FITTYP = {fitval:g} is not supported; expected 6 or 21 (MF5.2)",
+                source, fitline)
+        model_kind = "MF5.2"
+    else:
+        if any(f in fmt.replace(" ", "") for f in _REFUSED_FORMATS):
+            raise InputFileError(
+                f"{name} [MODEL] PROPERTY_FILE_FORMAT = '{fmt}' without FITTYP is an MF6.x file; "
+                "expected MF5.2 / PAC2002", source)
+        fittyp = 6
+        model_kind = "PAC2002"
+
+    # ---- units -----------------------------------------------------------------------------
+    factors: dict[str, float] = {}
+    for dim, table in UNIT_FACTORS.items():
+        unit = units.get(dim)
+        if unit is None:
+            factors[dim] = 1.0
+            continue
+        key = unit.replace(" ", "_")
+        if key not in table:
+            raise InputFileError(
+                f"{name} [UNITS] {dim} = '{unit}' is not a known unit; expected one of "
+                f"{', '.join(sorted(set(table)))}", source)
+        factors[dim] = table[key]
+
+    params: dict[str, float] = {}
+    for key, (value, _sec, _line) in raw_values.items():
+        dims = UNIT_DIMENSIONS.get(key)
+        if dims:
+            scale = 1.0
+            for dim, exp in dims.items():
+                scale *= factors[dim] ** exp
+            value = value * scale
+        params[key] = value
+
+    # ---- pressures: Adams IP / IP_NOM <-> TNO INFLPRES / NOMPRES ------------------------------
+    for adams, tno in (("IP", "INFLPRES"), ("IP_NOM", "NOMPRES")):
+        if adams in params and tno not in params:
+            params[tno] = params[adams]
+        elif tno in params and adams not in params:
+            params[adams] = params[tno]
+
+    # ---- checks -------------------------------------------------------------------------------
+    if "FNOMIN" not in params:
+        raise InputFileError(f"{name} [VERTICAL] FNOMIN is missing; expected the nominal wheel load > 0 N",
+                             source)
+    if params["FNOMIN"] <= 0.0:
+        raise InputFileError(
+            f"{name} [VERTICAL] FNOMIN = {params['FNOMIN']:g} N; expected > 0", source,
+            raw_values["FNOMIN"][2])
+    if "LFZO" in params and params["LFZO"] <= 0.0:
+        raise InputFileError(
+            f"{name} [SCALING_COEFFICIENTS] LFZO = {params['LFZO']:g}; expected > 0", source,
+            raw_values["LFZO"][2])
+
+    # ---- defaults -----------------------------------------------------------------------------
+    defaulted: list[str] = []
+    for key in SCALING_KEYS:
+        if key not in params:
+            params[key] = 1.0
+            defaulted.append(key)
+    for key, value in MF52_DEFAULTS.items():
+        if key not in params:
+            params[key] = value
+            defaulted.append(key)
+    for key in ("IP", "IP_NOM"):
+        if key not in params:
+            params[key] = params["INFLPRES" if key == "IP" else "NOMPRES"]
+            defaulted.append(key)
+
+    side = strings.get("TYRESIDE", "LEFT").strip().upper() or "LEFT"
+    if side not in ("LEFT", "RIGHT", "SYMMETRIC"):
+        raise InputFileError(f"{name} [MODEL] TYRESIDE = '{side}'; expected 'LEFT' or 'RIGHT'", source)
+    if side == "SYMMETRIC":
+        side = "LEFT"
+
+    return TyreProperties(
+        source=source,
+        fittyp=fittyp,
+        params=params,
+        strings=strings,
+        sections={k: tuple(v) for k, v in sections.items()},
+        units=units,
+        tables={k: tuple(v) for k, v in tables.items()},
+        tyreside=side,
+        defaulted=tuple(defaulted),
+        model_kind=model_kind,
+    )

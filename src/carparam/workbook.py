@@ -1,0 +1,105 @@
+"""The run's outputs: ``parameters.xlsx`` (one sheet per stage + Provenance) and ``parameters.json``.
+
+Both are written atomically (temporary file + rename), so a reader never sees half a workbook and
+a failed run leaves the previous outputs untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from carparam.atomic import atomic_path, atomic_write_text
+
+__all__ = ["write_outputs", "read_workbook"]
+
+_HEADER = ("parameter", "value", "unit", "source", "description")
+
+
+def _cell(value):
+    if isinstance(value, (list, tuple)):
+        return json.dumps(value)
+    return value
+
+
+def write_outputs(out_dir: str | os.PathLike, *, car: str, inputs: dict, stages: dict, code_version: str,
+                  curves: dict | None = None, extra: dict | None = None) -> tuple[Path, Path]:
+    """Write ``parameters.json`` and ``parameters.xlsx`` into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path
+        ``out/<car>``.
+    car : str
+        Car id.
+    inputs : dict
+        Input name -> sha256.
+    stages : dict
+        Stage -> {parameter: {"value", "unit", ...}} (JSON shape of :class:`StageResult`).
+    code_version : str
+        carparam source hash.
+    curves : dict, optional
+        Sheet name -> {column name: list of values} (e.g. the traction curve), one sheet each.
+    """
+    from openpyxl import Workbook
+    from openpyxl.styles import Font
+
+    out_dir = Path(out_dir)
+    doc = {"car": car, "code_version": code_version, "inputs": inputs, "stages": stages, **(extra or {})}
+    wb = Workbook()
+    wb.remove(wb.active)
+    bold = Font(bold=True)
+    for stage, params in stages.items():
+        ws = wb.create_sheet(stage[:31])
+        ws.append(_HEADER)
+        for c in ws[1]:
+            c.font = bold
+        for name, p in params.items():
+            ws.append((name, _cell(p.get("value")), p.get("unit", ""), p.get("source", ""), p.get("description", "")))
+        ws.column_dimensions["A"].width = 32
+        ws.column_dimensions["B"].width = 22
+        ws.column_dimensions["D"].width = 28
+        ws.column_dimensions["E"].width = 60
+    for sheet, columns in (curves or {}).items():
+        ws = wb.create_sheet(sheet[:31])
+        names = list(columns)
+        ws.append(names)
+        for c in ws[1]:
+            c.font = bold
+        n = max((len(v) for v in columns.values()), default=0)
+        for i in range(n):
+            ws.append([columns[k][i] if i < len(columns[k]) else None for k in names])
+    ws = wb.create_sheet("Provenance")
+    ws.append(("item", "value"))
+    for c in ws[1]:
+        c.font = bold
+    ws.append(("car", car))
+    ws.append(("code_version", code_version))
+    for name, sha in inputs.items():
+        ws.append((f"input:{name}", sha))
+    ws.column_dimensions["A"].width = 40
+    ws.column_dimensions["B"].width = 70
+    xlsx = out_dir / "parameters.xlsx"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with atomic_path(xlsx) as tmp:
+        wb.save(tmp)
+    js = atomic_write_text(out_dir / "parameters.json", json.dumps(doc, indent=2, sort_keys=False))
+    return xlsx, js
+
+
+def read_workbook(path: str | os.PathLike) -> dict:
+    """Read a workbook back: sheet -> {parameter: (value, unit)} (Provenance: item -> value)."""
+    from openpyxl import load_workbook
+
+    wb = load_workbook(path, read_only=True)
+    out = {}
+    for ws in wb.worksheets:
+        rows = list(ws.iter_rows(values_only=True))
+        if ws.title == "Provenance":
+            out[ws.title] = {r[0]: r[1] for r in rows[1:]}
+        elif rows and tuple(rows[0][:5]) == _HEADER:
+            out[ws.title] = {r[0]: (r[1], r[2]) for r in rows[1:]}
+        else:
+            out[ws.title] = rows
+    return out

@@ -1,0 +1,84 @@
+"""Build the reference car's FMUs (only those whose sources or XML-derived start values changed).
+
+    python -m refcar.build [--car data/cars/f3-ref] [--force]
+
+Each FMU is built from ``src/refcar/fmus/<model>/`` with start values taken from the car's vehicle
+XML and .tir files through the experiment's mapping file, into the path that ``car.toml`` names.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from carparam.car import load_car
+from carparam.errors import CarparamError
+from carparam.fmu.mapping import read_experiment_mapping
+from carparam.sources import make_resolver
+from carparam.tyre import read_tir
+from carparam.vehicle import read_vehicle
+from refcar.fmubuild import BuildError, build_fmu
+
+FMUS_DIR = Path(__file__).resolve().parent / "fmus"
+
+# experiment name in car.toml -> model folder, and a hook giving (start values, generated sources)
+EXPERIMENTS: dict[str, tuple[str, object]] = {
+    "static": ("static", None),
+}
+
+
+def register(name: str, model: str, hook=None) -> None:
+    """Register an experiment FMU: ``hook(car, vehicle, tyres) -> (start_values, generated_sources)``."""
+    EXPERIMENTS[name] = (model, hook)
+
+
+def _load_optional_hooks():
+    for mod in ("refcar.acceleration", "refcar.suspension", "refcar.aeromap"):
+        try:
+            m = __import__(mod, fromlist=["register_experiments"])
+        except ImportError:
+            continue
+        if hasattr(m, "register_experiments"):
+            m.register_experiments(register)
+
+
+def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] | None = None) -> dict[str, Path]:
+    """Build every registered experiment FMU named in the car's ``car.toml``; return name -> path."""
+    _load_optional_hooks()
+    car = load_car(car_dir)
+    vehicle = read_vehicle(car.vehicle_xml, car.vehicle_mapping)
+    tyres = {axle: read_tir(vehicle.resolve_path(vehicle[f"{axle}.tyre_file"])) for axle in ("front", "rear")}
+    built = {}
+    for name, exp in car.experiments.items():
+        if name not in EXPERIMENTS or (only and name not in only):
+            continue
+        model, hook = EXPERIMENTS[name]
+        mapping = read_experiment_mapping(exp["mapping"])
+        resolve = make_resolver(vehicle, tyres, car.stage_options(name), mapping.path)
+        start_values = {k: v for k, v in mapping.start_values(resolve).items()}
+        generated = {}
+        if hook is not None:
+            extra_start, generated = hook(car, vehicle, tyres)
+            start_values.update(extra_start)
+        built[name] = build_fmu(FMUS_DIR / model, exp["fmu"], start_values, generated, force=force)
+    return built
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--car", default="data/cars/f3-ref", help="car folder (default: %(default)s)")
+    ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    args = ap.parse_args(argv)
+    try:
+        built = build_car_fmus(args.car, force=args.force)
+    except (CarparamError, BuildError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    for name, path in built.items():
+        print(f"{name}: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

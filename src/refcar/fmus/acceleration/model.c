@@ -1,0 +1,332 @@
+/* model.c: straight-line full-throttle acceleration experiment of the reference car.
+ *
+ * States (locals st_*): vehicle speed v, driven-wheel speed ww, engine speed we, distance x,
+ * motor energy used; discrete: gear, shift phase + its timer, clutch locked flag, last
+ * acceleration (for the load transfer). Integrated with fixed-step RK4 sub-steps of at most
+ * max_substep inside each communication step; discrete modes are updated between sub-steps.
+ *
+ * Driveline (N = gear ratio x final drive x primary ratio, eta = efficiency on torque):
+ *   clutch locked : we = N ww,   (I_w + eta N^2 I_e) dww/dt = eta N T_e + T_m - R Fx
+ *                   T_cl = T_e - I_e N dww/dt  (unlocks when |T_cl| > c T_cap)
+ *   clutch slipping: T_cl = c T_cap sgn(we - N ww)
+ *                   I_e dwe/dt = T_e - T_cl,  I_w dww/dt = eta N T_cl + T_m - R Fx
+ *                   (locks when the slip speed changes sign and the locked torque fits)
+ *   vehicle       : (m + I_f / R_f^2) dv/dt = Fx - F_drag - F_roll
+ * Tyre: MF5.2 pure longitudinal Fx0 per driven tyre (see ../shared/reference/MF52_EQUATIONS.md),
+ * zero camber, E clipped to <= 1, Fz = half the rear axle load:
+ *   Fz_r = m g lf / L + m a h / L + 0.5 rho ClA_r v^2   (a = acceleration of the previous sub-step)
+ * Upshift at engine speed >= upshift_rpm[gear]: clutch opens (ramp, throttle cut), gear changes
+ * with the clutch open, clutch re-engages (ramp, full throttle) and slips until synchronised.
+ * Motor (hybrid_enabled = 1): T_m = min(T_max_wheel, P_max / ww) while v is inside the speed window
+ * and the used energy is below motor_energy_max.
+ */
+#include "refcar_model.h"
+#include "acceleration_tables.h"
+
+#define R(name) (m->r[VR_##name])
+#define RPM_TO_RAD_S (3.14159265358979323846 / 30.0)
+#define EPS_MF 1e-6
+#define MAX_GEARS 8
+
+typedef struct {
+    double T_e, T_m, T_cl, T_wheel, Fx, Fz_r, F_drag, F_roll, kappa, throttle, c;
+    double dv, dww, dwe, dx, denergy;
+} Eval;
+
+static double sgn1(double x) { return x < 0.0 ? -1.0 : 1.0; } /* sgn(0) := 1 */
+
+static double clamp(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+static int bracket(const double *xs, int n, double x, double *frac) {
+    if (x <= xs[0]) { *frac = 0.0; return 0; }
+    if (x >= xs[n - 1]) { *frac = 1.0; return n - 2; }
+    int lo = 0, hi = n - 1;
+    while (hi - lo > 1) {
+        int mid = (lo + hi) / 2;
+        if (xs[mid] <= x) lo = mid; else hi = mid;
+    }
+    *frac = (x - xs[lo]) / (xs[lo + 1] - xs[lo]);
+    return lo;
+}
+
+/* bilinear engine map, clamped at its edges [N m] */
+static double engine_torque(double rpm, double throttle) {
+    double fs, ft;
+    int i = bracket(ENGINE_MAP_SPEED_RPM, ENGINE_MAP_N_SPEED, rpm, &fs);
+    if (ENGINE_MAP_N_THROTTLE == 1) {
+        return (1 - fs) * ENGINE_MAP_TORQUE_NM[i] + fs * ENGINE_MAP_TORQUE_NM[i + 1];
+    }
+    int j = bracket(ENGINE_MAP_THROTTLE, ENGINE_MAP_N_THROTTLE, throttle, &ft);
+    const int nt = ENGINE_MAP_N_THROTTLE;
+    double t00 = ENGINE_MAP_TORQUE_NM[i * nt + j], t01 = ENGINE_MAP_TORQUE_NM[i * nt + j + 1];
+    double t10 = ENGINE_MAP_TORQUE_NM[(i + 1) * nt + j], t11 = ENGINE_MAP_TORQUE_NM[(i + 1) * nt + j + 1];
+    return (1 - fs) * ((1 - ft) * t00 + ft * t01) + fs * ((1 - ft) * t10 + ft * t11);
+}
+
+/* MF5.2 pure longitudinal force of one tyre [N] (ISO-W, kappa > 0 driving, zero camber) */
+static double mf52_fx0(const ModelInstance *m, double kappa, double fz) {
+    if (fz <= 0.0) return 0.0;
+    double fz0 = R(tyre_LFZO) * R(tyre_FNOMIN);
+    double dfz = (fz - fz0) / fz0;
+    double shx = (R(tyre_PHX1) + R(tyre_PHX2) * dfz) * R(tyre_LHX);
+    double kx = kappa + shx;
+    double cx = R(tyre_PCX1) * R(tyre_LCX);
+    double mux = (R(tyre_PDX1) + R(tyre_PDX2) * dfz) * R(tyre_LMUX);
+    double dx = mux * fz;
+    double ex = (R(tyre_PEX1) + R(tyre_PEX2) * dfz + R(tyre_PEX3) * dfz * dfz) * (1.0 - R(tyre_PEX4) * sgn1(kx))
+                * R(tyre_LEX);
+    if (ex > 1.0) ex = 1.0;
+    double kxk = fz * (R(tyre_PKX1) + R(tyre_PKX2) * dfz) * exp(R(tyre_PKX3) * dfz) * R(tyre_LKX);
+    double bx = kxk / (cx * dx + EPS_MF * sgn1(dx));
+    double svx = fz * (R(tyre_PVX1) + R(tyre_PVX2) * dfz) * R(tyre_LVX) * R(tyre_LMUX);
+    double bk = bx * kx;
+    return dx * sin(cx * atan(bk - ex * (bk - atan(bk)))) + svx;
+}
+
+static double overall_ratio(const ModelInstance *m, int gear) {
+    return m->r[VR_gear_ratio + gear - 1] * R(final_drive) * R(primary_ratio);
+}
+
+static double clutch_command(const ModelInstance *m, int phase, double tp) {
+    switch (phase) {
+    case 1: return clamp(1.0 - tp / R(shift_open_time), 0.0, 1.0);
+    case 2: return 0.0;
+    case 3: return clamp(tp / R(shift_close_time), 0.0, 1.0);
+    default: return 1.0;
+    }
+}
+
+/* right-hand side for the continuous states y = {v, ww, we, x, energy} in the current modes */
+static void evaluate(const ModelInstance *m, const double *y, int gear, int phase, double tp, int locked,
+                     double slip_sign, double accel_prev, Eval *e) {
+    double v = y[0], ww = y[1], we = y[2], energy = y[4];
+    double N = overall_ratio(m, gear), eta = R(driveline_efficiency);
+    double Iw = R(rear_axle_inertia), Ie = R(engine_inertia);
+    double rho = R(air_density), Rr = R(rear_rolling_radius), g = R(gravity), M = R(mass);
+    double rpm = we / RPM_TO_RAD_S;
+
+    double thr = (phase == 1 || phase == 2) ? R(shift_throttle) : R(throttle_demand);
+    double lim = R(rev_limit_rpm);
+    thr *= clamp((lim + 100.0 - rpm) / 100.0, 0.0, 1.0); /* rev limiter: ramp to 0 over 100 rpm above it */
+    e->throttle = thr;
+    e->T_e = engine_torque(rpm, thr);
+    e->c = clutch_command(m, phase, tp);
+
+    double T_m = 0.0;
+    if (R(hybrid_enabled) > 0.5 && v >= R(motor_speed_min) && v <= R(motor_speed_max)
+        && energy < R(motor_energy_max)) {
+        T_m = R(motor_torque_max_wheel);
+        if (ww > 1e-6 && R(motor_power_max) / ww < T_m) T_m = R(motor_power_max) / ww;
+        if (T_m < 0.0) T_m = 0.0;
+    }
+    e->T_m = T_m;
+
+    double q = 0.5 * rho * v * v;
+    e->F_drag = q * R(cda) * (v >= 0 ? 1.0 : -1.0);
+    e->Fz_r = M * g * R(cog_to_front_axle) / R(wheelbase) + M * accel_prev * R(cog_height) / R(wheelbase)
+              + q * R(cla_rear);
+    e->F_roll = R(rolling_resistance) * (M * g + q * (R(cla_front) + R(cla_rear))) * (v >= 0 ? 1.0 : -1.0);
+    double vref = fabs(v) > R(slip_speed_min) ? fabs(v) : R(slip_speed_min);
+    e->kappa = (ww * Rr - v) / vref;
+    e->Fx = 2.0 * mf52_fx0(m, e->kappa, 0.5 * e->Fz_r);
+
+    if (locked) {
+        e->dww = (eta * N * e->T_e + T_m - Rr * e->Fx) / (Iw + eta * N * N * Ie);
+        e->dwe = N * e->dww;
+        e->T_cl = e->T_e - Ie * e->dwe;
+    } else {
+        /* friction direction held over the sub-step (a sign change inside it is the lock event) */
+        e->T_cl = e->c * R(clutch_capacity) * slip_sign;
+        if (e->c <= 0.0) e->T_cl = 0.0;
+        e->dwe = (e->T_e - e->T_cl) / Ie;
+        e->dww = (eta * N * e->T_cl + T_m - Rr * e->Fx) / Iw;
+    }
+    e->T_wheel = eta * N * e->T_cl + T_m;
+    double Rf = R(front_rolling_radius);
+    e->dv = (e->Fx - e->F_drag - e->F_roll) / (M + R(front_axle_inertia) / (Rf * Rf));
+    e->dx = v;
+    e->denergy = T_m * ww;
+}
+
+static void write_outputs(ModelInstance *m, const Eval *e) {
+    int gear = (int)R(st_gear);
+    R(vehicle_speed) = R(st_v);
+    R(wheel_speed) = R(st_ww);
+    R(driven_axle_wheel_torque) = e->T_wheel;
+    R(clutch_engagement) = e->c;
+    R(gear) = gear;
+    R(engine_speed) = R(st_we) / RPM_TO_RAD_S;
+    R(motor_torque_wheel) = e->T_m;
+    R(engine_torque) = e->T_e;
+    R(clutch_torque) = e->T_cl;
+    R(clutch_slip_speed) = R(st_we) - overall_ratio(m, gear) * R(st_ww);
+    R(clutch_locked) = R(st_locked);
+    R(throttle) = e->throttle;
+    R(longitudinal_acceleration) = e->dv;
+    R(slip_ratio) = e->kappa;
+    R(tyre_force_x) = e->Fx;
+    R(rear_axle_load) = e->Fz_r;
+    R(drag_force) = e->F_drag;
+    R(distance) = R(st_x);
+    R(motor_energy_used) = R(st_energy);
+    R(shift_phase) = R(st_phase);
+}
+
+static void load_state(const ModelInstance *m, double *y) {
+    y[0] = R(st_v); y[1] = R(st_ww); y[2] = R(st_we); y[3] = R(st_x); y[4] = R(st_energy);
+}
+
+/* direction of the clutch friction torque while slipping: sign of the slip speed, or at zero slip
+   the sign of the torque the locked clutch would have to carry */
+static double slip_direction(const ModelInstance *m) {
+    double N = overall_ratio(m, (int)R(st_gear));
+    double slip = R(st_we) - N * R(st_ww);
+    if (slip > 1e-12) return 1.0;
+    if (slip < -1e-12) return -1.0;
+    double y[5];
+    Eval e;
+    load_state(m, y);
+    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), 1, 1.0, R(st_accel), &e);
+    return e.T_cl >= 0.0 ? 1.0 : -1.0;
+}
+
+static void current(const ModelInstance *m, Eval *e) {
+    double y[5];
+    int locked = R(st_locked) > 0.5;
+    load_state(m, y);
+    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), locked,
+             locked ? 1.0 : slip_direction(m), R(st_accel), e);
+}
+
+#define CHECK(cond, ...) do { if (!(cond)) { model_log(m, __VA_ARGS__); return 1; } } while (0)
+
+int model_setup(ModelInstance *m) {
+    int ng = (int)R(n_gears);
+    CHECK(R(n_gears) >= 1 && R(n_gears) <= MAX_GEARS && R(n_gears) == ng,
+          "n_gears = %g; expected an integer 1..%d", R(n_gears), MAX_GEARS);
+    for (int k = 0; k < ng; k++) {
+        CHECK(m->r[VR_gear_ratio + k] > 0, "gear_ratio[%d] = %g; expected > 0", k + 1, m->r[VR_gear_ratio + k]);
+    }
+    CHECK(R(final_drive) > 0, "final_drive = %g; expected > 0", R(final_drive));
+    CHECK(R(primary_ratio) > 0, "primary_ratio = %g; expected > 0", R(primary_ratio));
+    CHECK(R(driveline_efficiency) > 0 && R(driveline_efficiency) <= 1,
+          "driveline_efficiency = %g; expected in (0, 1]", R(driveline_efficiency));
+    CHECK(R(mass) > 0, "mass = %g kg; expected > 0", R(mass));
+    CHECK(R(wheelbase) > 0, "wheelbase = %g m; expected > 0", R(wheelbase));
+    CHECK(R(rear_rolling_radius) > 0, "rear_rolling_radius = %g m; expected > 0", R(rear_rolling_radius));
+    CHECK(R(front_rolling_radius) > 0, "front_rolling_radius = %g m; expected > 0", R(front_rolling_radius));
+    CHECK(R(engine_inertia) > 0, "engine_inertia = %g kg m2; expected > 0", R(engine_inertia));
+    CHECK(R(rear_axle_inertia) > 0, "rear_axle_inertia = %g kg m2; expected > 0", R(rear_axle_inertia));
+    CHECK(R(front_axle_inertia) >= 0, "front_axle_inertia = %g kg m2; expected >= 0", R(front_axle_inertia));
+    CHECK(R(clutch_capacity) > 0, "clutch_capacity = %g N m; expected > 0", R(clutch_capacity));
+    CHECK(R(shift_open_time) > 0 && R(shift_close_time) > 0 && R(shift_gap_time) >= 0,
+          "shift times open/gap/close = %g/%g/%g s; expected > 0, >= 0, > 0",
+          R(shift_open_time), R(shift_gap_time), R(shift_close_time));
+    CHECK(R(vehicle_speed_start) > 0, "vehicle_speed_start = %g m/s; expected > 0", R(vehicle_speed_start));
+    CHECK(R(slip_speed_min) > 0, "slip_speed_min = %g m/s; expected > 0", R(slip_speed_min));
+    CHECK(R(max_substep) > 0, "max_substep = %g s; expected > 0", R(max_substep));
+    CHECK(R(tyre_FNOMIN) > 0 && R(tyre_LFZO) > 0, "tyre FNOMIN*LFZO = %g N; expected > 0",
+          R(tyre_FNOMIN) * R(tyre_LFZO));
+
+    double v0 = R(vehicle_speed_start);
+    double ww0 = v0 / R(rear_rolling_radius);
+    int gear = 1;
+    while (gear < ng && overall_ratio(m, gear) * ww0 >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) gear++;
+    R(st_v) = v0;
+    R(st_ww) = ww0;
+    R(st_we) = overall_ratio(m, gear) * ww0;
+    R(st_x) = 0.0;
+    R(st_energy) = 0.0;
+    R(st_gear) = gear;
+    R(st_phase) = 0;
+    R(st_phase_time) = 0.0;
+    R(st_locked) = 1.0;
+    R(st_accel) = 0.0;
+    Eval e;
+    current(m, &e);
+    write_outputs(m, &e);
+    return 0;
+}
+
+/* discrete updates between sub-steps: shift sequence, clutch lock/unlock */
+static void update_modes(ModelInstance *m) {
+    int gear = (int)R(st_gear), phase = (int)R(st_phase), ng = (int)R(n_gears);
+    double tp = R(st_phase_time);
+    if (phase == 0 && gear < ng && R(st_we) >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) {
+        phase = 1; tp = 0.0;
+    } else if (phase == 1 && tp >= R(shift_open_time)) {
+        phase = 2; tp = 0.0; gear += 1;
+        R(st_locked) = 0.0;
+    } else if (phase == 2 && tp >= R(shift_gap_time)) {
+        phase = 3; tp = 0.0;
+    } else if (phase == 3 && tp >= R(shift_close_time)) {
+        phase = 0; tp = 0.0;
+    }
+    R(st_gear) = gear; R(st_phase) = phase; R(st_phase_time) = tp;
+
+    Eval e;
+    if (R(st_locked) > 0.5) {
+        current(m, &e);
+        if (fabs(e.T_cl) > e.c * R(clutch_capacity)) R(st_locked) = 0.0;
+    }
+}
+
+static void try_lock(ModelInstance *m, double slip_sign) {
+    if (R(st_locked) > 0.5 || (int)R(st_phase) == 2) return;
+    double N = overall_ratio(m, (int)R(st_gear));
+    double slip = R(st_we) - N * R(st_ww);
+    if (slip * slip_sign > 0.0) return; /* the slip has not reached zero */
+    R(st_locked) = 1.0;
+    Eval e;
+    current(m, &e);
+    if (fabs(e.T_cl) > e.c * R(clutch_capacity)) { R(st_locked) = 0.0; return; }
+    /* stick: put both sides on the common speed (momentum-weighted) */
+    double Ie = R(engine_inertia), Iw = R(rear_axle_inertia), eta = R(driveline_efficiency);
+    double ww = (Iw * R(st_ww) + eta * N * Ie * R(st_we)) / (Iw + eta * N * N * Ie);
+    R(st_ww) = ww;
+    R(st_we) = N * ww;
+}
+
+int model_step(ModelInstance *m, double t, double h) {
+    (void)t;
+    if (h <= 0.0) return 0;
+    int n = (int)ceil(h / R(max_substep) - 1e-9);
+    if (n < 1) n = 1;
+    double dt = h / n;
+    for (int s = 0; s < n; s++) {
+        update_modes(m);
+        int gear = (int)R(st_gear), phase = (int)R(st_phase), locked = R(st_locked) > 0.5;
+        double tp = R(st_phase_time), ap = R(st_accel);
+        double N = overall_ratio(m, gear);
+        double y[5], yt[5], k1[5], k2[5], k3[5], k4[5];
+        Eval e;
+        load_state(m, y);
+        double sgn = locked ? 1.0 : slip_direction(m);
+#define DERIV(k, yy, tt) do { evaluate(m, yy, gear, phase, tt, locked, sgn, ap, &e); \
+        k[0] = e.dv; k[1] = e.dww; k[2] = e.dwe; k[3] = e.dx; k[4] = e.denergy; } while (0)
+        DERIV(k1, y, tp);
+        for (int i = 0; i < 5; i++) yt[i] = y[i] + 0.5 * dt * k1[i];
+        DERIV(k2, yt, tp + 0.5 * dt);
+        for (int i = 0; i < 5; i++) yt[i] = y[i] + 0.5 * dt * k2[i];
+        DERIV(k3, yt, tp + 0.5 * dt);
+        for (int i = 0; i < 5; i++) yt[i] = y[i] + dt * k3[i];
+        DERIV(k4, yt, tp + dt);
+#undef DERIV
+        for (int i = 0; i < 5; i++) y[i] += dt / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+        if (locked) y[2] = N * y[1];
+        for (int i = 0; i < 5; i++) {
+            if (!isfinite(y[i])) {
+                model_log(m, "state %d became %g at t = %g s (gear %d, phase %d)", i, y[i], t + s * dt, gear, phase);
+                return 1;
+            }
+        }
+        R(st_v) = y[0]; R(st_ww) = y[1]; R(st_we) = y[2]; R(st_x) = y[3]; R(st_energy) = y[4];
+        R(st_phase_time) = tp + dt;
+        R(st_accel) = k1[0] / 6.0 + k2[0] / 3.0 + k3[0] / 3.0 + k4[0] / 6.0;
+        if (!locked) try_lock(m, sgn);
+    }
+    Eval e;
+    current(m, &e);
+    write_outputs(m, &e);
+    return 0;
+}

@@ -1,0 +1,94 @@
+"""Prefect plumbing shared by every stage task: content cache keys, result storage, UI artifacts.
+
+Cache key of a stage = sha256 of
+  * the stage name,
+  * every argument, with each file record ``{"path", "sha256"}`` reduced to its sha256 (so touching
+    or moving a file reruns nothing, editing its content reruns the stage),
+  * the hash of the carparam source modules the stage uses (``STAGE_MODULES``): Prefect's
+    TASK_SOURCE sees only the task function's own lines, not ``src/``.
+Results are persisted as JSON next to the run's artefacts (``out/<car>/.cache``), so deleting an
+output folder also forgets its cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from carparam.artefacts import code_version
+
+__all__ = ["STAGE_MODULES", "stage_cache_key", "stage_code_version", "strip_records", "publish_table",
+           "publish_markdown", "publish_link"]
+
+#: carparam modules (relative to src/carparam) whose source is part of each stage's cache key
+STAGE_MODULES: dict[str, list[str]] = {
+    "static": ["static.py", "fmu", "vehicle.py", "units.py", "xmlsafe.py", "sources.py", "results.py",
+               "artefacts.py", "car.py", "tyre/tir.py", "errors.py"],
+    "braking": ["braking.py", "vehicle.py", "units.py", "xmlsafe.py", "results.py", "artefacts.py", "car.py",
+                "errors.py"],
+    "tyre": ["tyre", "results.py", "artefacts.py", "errors.py", "units.py"],
+}
+
+
+def stage_code_version(stage: str) -> str:
+    """Hash of the carparam sources one stage depends on."""
+    return code_version(STAGE_MODULES.get(stage))
+
+
+def strip_records(obj):
+    """Replace each file record by its sha256, recursively (paths do not enter cache keys)."""
+    if isinstance(obj, dict):
+        if set(obj) >= {"path", "sha256"} and len(obj) <= 3:
+            return {"sha256": obj["sha256"]}
+        return {k: strip_records(v) for k, v in sorted(obj.items())}
+    if isinstance(obj, (list, tuple)):
+        return [strip_records(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def stage_cache_key(context, parameters: dict) -> str:
+    """Prefect ``cache_key_fn``: stage name + content of the arguments + stage source hash."""
+    stage = context.task.name
+    h = hashlib.sha256()
+    h.update(stage.encode())
+    h.update(json.dumps(strip_records(parameters), sort_keys=True, default=str).encode())
+    h.update(stage_code_version(stage).encode())
+    return h.hexdigest()
+
+
+def _artifact_key(*parts: str) -> str:
+    key = "-".join(parts).lower().replace("_", "-")
+    return "".join(ch for ch in key if ch.isalnum() or ch == "-")[:100]
+
+
+def publish_table(car: str, stage: str, params: dict) -> None:
+    """A Prefect table artifact ``<car>-<stage>-parameters`` with the stage's parameters."""
+    from prefect.artifacts import create_table_artifact
+
+    rows = []
+    for name, p in params.items():
+        v = p["value"]
+        if isinstance(v, list):
+            v = f"[{len(v)} values]"
+        elif isinstance(v, float):
+            v = float(f"{v:.6g}")
+        rows.append({"parameter": name, "value": v, "unit": p.get("unit", "")})
+    create_table_artifact(key=_artifact_key(car, stage, "parameters"), table=rows,
+                          description=f"{car}: {stage} stage parameters")
+
+
+def publish_markdown(car: str, what: str, markdown: str, description: str = "") -> None:
+    from prefect.artifacts import create_markdown_artifact
+
+    create_markdown_artifact(key=_artifact_key(car, what), markdown=markdown, description=description)
+
+
+def publish_link(car: str, stage: str, what: str, path: Path, description: str = "") -> None:
+    """A Prefect link artifact pointing at a file of the run (figure, table)."""
+    from prefect.artifacts import create_link_artifact
+
+    create_link_artifact(key=_artifact_key(car, stage, what), link=Path(path).resolve().as_uri(),
+                         link_text=Path(path).name, description=description)
