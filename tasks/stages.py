@@ -72,7 +72,9 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
     store = ArtefactStore(out_dir)
     artefacts = {
         "settling": store.write_table("static", "settling", pd.DataFrame(signals), inputs=inputs, code=code),
-        "parameters": store.write_json("static", "parameters", params, inputs=inputs, code=code),
+        # the stage's code version is part of the content, so a code edit reruns the dependants too
+        "parameters": store.write_json("static", "parameters", {"stage": "static", "code_version": code,
+                                                                "parameters": params}, inputs=inputs, code=code),
     }
     publish_table(car_id, "static", params)
     return {"stage": "static", "parameters": params, "metrics": stage.metrics, "artefacts": artefacts}
@@ -117,7 +119,7 @@ def tyre_stage(car_id: str, tyre_front: dict, tyre_rear: dict, static_parameters
     code = stage_code_version("tyre")
     inputs = _inputs(tyre_front=tyre_front, tyre_rear=tyre_rear, static_parameters=static_parameters)
     store = ArtefactStore(out_dir)
-    static = store.read_json(static_parameters)
+    static = store.read_json(static_parameters)["parameters"]
     fit_options = TyreFitOptions(**options) if options else TyreFitOptions()
     result = compute_tyre_parameters(
         read_tir(tyre_front["path"]), read_tir(tyre_rear["path"]),

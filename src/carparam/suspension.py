@@ -399,14 +399,18 @@ def _as_table(table, name: str, opts: dict):
     if isinstance(table, (str, os.PathLike)):
         if opts.get("csv_mapping") is None:
             raise StageError(f"{name} table is a CSV path ({table}); expected options['csv_mapping']")
-        mp = opts["csv_mapping"]
-        mp = mp.get(name, mp) if isinstance(mp, dict) and name in mp else mp
-        return read_suspension_csv(table, mp)
+        mp = _per_axle(opts["csv_mapping"], name)
+        return read_suspension_csv(table, mp, required=("z_left", "z_right") + (("steer",) if name == "front" else ()))
     if isinstance(table, pd.DataFrame):
-        cols = opts.get("columns") or {}
-        cols = cols.get(name, cols) if name in cols and isinstance(cols.get(name), dict) else cols
-        return select_columns(table, cols, source=f"{name} table")
+        return select_columns(table, _per_axle(opts.get("columns") or {}, name), source=f"{name} table")
     raise StageError(f"{name} table: {type(table).__name__}; expected a pandas DataFrame or a CSV path")
+
+
+def _per_axle(value, axle: str):
+    """``{"front": x, "rear": y}`` -> the axle's entry; anything else is shared by both axles."""
+    if isinstance(value, dict) and value and set(value) <= {"front", "rear"}:
+        return value.get(axle, {})
+    return value
 
 
 def _steer_unit(df, opts):

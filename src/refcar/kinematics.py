@@ -49,7 +49,7 @@ DEFAULTS = {
     "newton_max_iter": 30,
     "max_step_m": 0.002,          # continuation step in wheel travel [m]
     "max_step_rack_m": 0.004,     # continuation step in rack travel [m]
-    "cond_max": 1e6,              # Jacobian condition number above which the linkage is near toggle
+    "cond_max": 1e3,              # Jacobian condition number above which the linkage is near toggle
     "max_bisections": 8,
 }
 

@@ -115,7 +115,7 @@ def test_bad_training_inputs():
 
 
 def test_reference_car_offgrid_and_lap_accuracy(tmp_path):
-    """Small, fast training (2 x 50, <= 25 s) on the reference map: off-grid p99 below 4 % of range."""
+    """Small, fast training (2 x 50, <= 25 s) on the reference map: off-grid p99 below 2.5 % of range."""
     m = make_reference_map()
     tab = build_input_table()
     tab[list(OUTPUT_NAMES)] = interpolate_map(m.axes, m.tables, tab.to_numpy())
@@ -123,9 +123,9 @@ def test_reference_car_offgrid_and_lap_accuracy(tmp_path):
     lap = make_logged_lap(m)
     val = validate_network(res.network, m.axes, m.tables, lap)
     for c in OUTPUT_NAMES:
-        assert val.metrics["offgrid"][c]["p99_pct"] < 4.0, (c, val.metrics["offgrid"][c])
+        assert val.metrics["offgrid"][c]["p99_pct"] < 2.5, (c, val.metrics["offgrid"][c])
     for c in ("Cx", "Czf", "Czr"):
-        assert val.metrics["lap"]["network_vs_interpolation"][c]["max_pct"] < 4.0
+        assert val.metrics["lap"]["network_vs_interpolation"][c]["max_pct"] < 2.5
         # both models sit inside the logged noise: their error to the log is the noise, not the model
         n_vs_log = val.metrics["lap"]["network_vs_logged"][c]["mean_pct"]
         i_vs_log = val.metrics["lap"]["interpolation_vs_logged"][c]["mean_pct"]

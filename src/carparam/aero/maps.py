@@ -262,6 +262,9 @@ def interpolate_map(axes: dict, tables: dict, points, names=OUTPUT_NAMES) -> np.
     single = p.ndim == 1
     p = np.atleast_2d(p)
     check_inside(axes, p)
+    lo = np.array([axes[n][0] for n in INPUT_NAMES], dtype=float)
+    hi = np.array([axes[n][-1] for n in INPUT_NAMES], dtype=float)
+    p = np.clip(p, lo, hi)  # only round-off beyond the bounds is left after the check
     out = make_interpolator(axes, tables, names)(p)
     return out[0] if single else out
 

@@ -77,7 +77,9 @@ def axis_values(name: str, start: float, stop: float, step: float) -> np.ndarray
     if abs(n - round(n)) > 1e-6:
         raise StageError(f"training range {name}: span {stop - start:g} is {n:.4g} steps of {step:g}; "
                          "expected a whole number of steps")
-    return start + step * np.arange(int(round(n)) + 1)
+    values = start + step * np.arange(int(round(n)) + 1)
+    values[-1] = stop  # exactly: no rounding past the end of a map axis
+    return values
 
 
 def build_input_table(ranges: dict | None = None, names=INPUT_NAMES):

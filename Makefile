@@ -1,0 +1,50 @@
+# carparam: `make run` derives the reference car's parameters; `make test` runs the tests.
+# Both set everything up on a fresh machine (Python 3.11 + gcc): virtualenv, install, FMUs.
+
+PYTHON_BOOT ?= python3.11
+VENV        := .venv
+PY          := $(VENV)/bin/python
+STAMP       := $(VENV)/.carparam-installed
+CAR         ?= data/cars/f3-ref
+OUT         ?= out
+PREFECT_PORT ?= 4200
+
+export PREFECT_HOME := $(CURDIR)/.prefect
+export PREFECT_SERVER_ANALYTICS_ENABLED := false
+export PYTHONUNBUFFERED := 1
+
+.PHONY: all setup fmus run server stop-server test bench serve clean
+
+all: run
+
+$(STAMP): pyproject.toml
+	@command -v $(PYTHON_BOOT) >/dev/null 2>&1 || { echo "need $(PYTHON_BOOT) (set PYTHON_BOOT=...)"; exit 1; }
+	@test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check --upgrade pip
+	$(PY) -m pip install -q --disable-pip-version-check -e ".[test]"
+	@touch $(STAMP)
+
+setup: $(STAMP)
+
+# rebuilds only FMUs whose sources or XML-derived start values changed
+fmus: $(STAMP)
+	$(PY) -m refcar.build --car $(CAR)
+
+server: $(STAMP)
+	$(PY) -m deployments.server ensure --port $(PREFECT_PORT)
+
+stop-server: $(STAMP)
+	$(PY) -m deployments.server stop --port $(PREFECT_PORT)
+
+run: fmus server
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m flows.full_car --car $(CAR) --out $(OUT)
+	@echo "Prefect UI: http://127.0.0.1:$(PREFECT_PORT)"
+
+test: fmus
+	$(PY) -m pytest -q -rs
+
+bench: fmus server
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) bench/run_all.py
+
+clean:
+	rm -rf $(OUT) build .pytest_cache data/cars/*/fmus

@@ -1,0 +1,87 @@
+"""Test configuration shared by every layer.
+
+* ``shared_dir``: the public sample files in ``../shared`` (tests that need them skip with a reason
+  where that folder is absent, as on a user's fresh clone).
+* Prefect: every test session gets its own PREFECT_HOME and, for the flow tests, a real
+  ``prefect server`` on a free 127.0.0.1 port (set before prefect is first imported).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import tempfile
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+_PREFECT_HOME = tempfile.mkdtemp(prefix="carparam-test-prefect-")
+_PREFECT_PORT = _free_port()
+os.environ["PREFECT_HOME"] = _PREFECT_HOME
+os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
+os.environ["PREFECT_API_URL"] = f"http://127.0.0.1:{_PREFECT_PORT}/api"
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    """``../shared`` beside the repository, or skip."""
+    if not SHARED.is_dir():
+        pytest.skip("../shared is absent (a fresh clone without the shared samples); sample-file tests skipped")
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    return REPO
+
+
+@pytest.fixture(scope="session")
+def prefect_server():
+    """A real Prefect server (SQLite) on 127.0.0.1 for this test session; yields the API URL."""
+    from deployments.server import start
+
+    proc = start(_PREFECT_PORT, wait_s=120.0, log=Path(_PREFECT_HOME) / "server.log")
+    try:
+        yield os.environ["PREFECT_API_URL"]
+    finally:
+        import signal
+
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=20)
+        except (ProcessLookupError, Exception):
+            pass
+
+
+@pytest.fixture(scope="session")
+def reference_car_built(repo_root) -> Path:
+    """The reference car folder with its FMUs built (``make test`` builds them; this is a fallback)."""
+    from refcar.build import build_car_fmus
+
+    car = repo_root / "data" / "cars" / "f3-ref"
+    build_car_fmus(car)
+    return car
+
+
+@pytest.fixture
+def car_copy(reference_car_built, tmp_path) -> Path:
+    """A private copy of the reference car folder (built FMUs included) that a test may edit."""
+    dst = tmp_path / "f3-ref"
+    shutil.copytree(reference_car_built, dst)
+    return dst
+
+
+def pytest_sessionfinish(session, exitstatus):
+    shutil.rmtree(_PREFECT_HOME, ignore_errors=True)

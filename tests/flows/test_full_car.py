@@ -1,0 +1,133 @@
+"""The full-car flow against a real Prefect server: outputs, cache behaviour, bad input.
+
+Cache behaviour is asserted from the task-run states the server recorded for each flow run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+STAGES = ("static", "braking", "tyre")
+
+
+def _run(car: Path, out: Path):
+    from flows.full_car import full_car
+
+    state = full_car(car=str(car), out=str(out), return_state=True)
+    assert state.is_completed(), state
+    return state
+
+
+def _task_states(state) -> dict[str, str]:
+    """Stage name -> state name ('Completed' or 'Cached') of one flow run, read from the server."""
+    import anyio
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    async def read():
+        async with get_client() as client:
+            runs = await client.read_task_runs(
+                flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id])))
+            return {r.name.rsplit("-", 1)[0]: r.state.name for r in runs}
+
+    return anyio.run(read)
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture
+def first_run(prefect_server, car_copy, tmp_path):
+    out = tmp_path / "out"
+    state = _run(car_copy, out)
+    return car_copy, out, state
+
+
+def test_cold_run_writes_workbook_and_json(first_run):
+    from openpyxl import load_workbook
+
+    car, out, state = first_run
+    states = _task_states(state)
+    assert {s: states[s] for s in STAGES} == {s: "Completed" for s in STAGES}
+    doc = json.loads((out / "f3-ref" / "parameters.json").read_text())
+    assert doc["car"] == "f3-ref"
+    assert doc["stages"]["static"]["total_mass"] == {**doc["stages"]["static"]["total_mass"], "value": 673.0,
+                                                     "unit": "kg"}
+    assert abs(doc["stages"]["static"]["wheelbase"]["value"] - 2.88) < 1e-3
+    wb = load_workbook(out / "f3-ref" / "parameters.xlsx", read_only=True)
+    assert {"static", "braking", "tyre", "Provenance"} <= set(wb.sheetnames)
+    rows = {r[0]: r for r in wb["braking"].iter_rows(values_only=True)}
+    # 2 BB p A R mu by hand: 2 * 0.6 * 120e5 Pa * 4072e-6 m2 * 0.115 m * 0.45
+    assert rows["max_brake_torque_front"][1] == pytest.approx(2 * 0.6 * 120e5 * 4072e-6 * 0.115 * 0.45, rel=1e-12)
+    prov = {r[0]: r[1] for r in wb["Provenance"].iter_rows(values_only=True)}
+    assert prov["input:vehicle_xml"] == _sha(car / "vehicle.xml")
+
+
+def test_rerun_and_touch_rerun_nothing(first_run):
+    car, out, _ = first_run
+    states = _task_states(_run(car, out))
+    assert {s: states[s] for s in STAGES} == {s: "Cached" for s in STAGES}
+    os.utime(car / "vehicle.xml")  # touch: same content
+    os.utime(car / "tyres" / "front.tir")
+    states = _task_states(_run(car, out))
+    assert {s: states[s] for s in STAGES} == {s: "Cached" for s in STAGES}
+
+
+def test_editing_an_input_reruns_exactly_its_dependants(first_run):
+    car, out, _ = first_run
+    before = json.loads((out / "f3-ref" / "parameters.json").read_text())
+    xml = car / "vehicle.xml"
+    text = xml.read_text()
+    assert text.count('<brake_pad friction="0.45"/>') == 2
+    xml.write_text(text.replace('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>', 1))
+    states = _task_states(_run(car, out))
+    # static and braking read the XML: both rerun; static's output is unchanged, so tyre is cached
+    assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Completed", "Cached")
+    after = json.loads((out / "f3-ref" / "parameters.json").read_text())
+    ratio = after["stages"]["braking"]["max_brake_torque_front"]["value"] / \
+        before["stages"]["braking"]["max_brake_torque_front"]["value"]
+    assert ratio == pytest.approx(0.50 / 0.45, rel=1e-12)
+    assert after["stages"]["static"] == before["stages"]["static"]
+    # a .tir edit reruns the stages that read it (static reads R0/Cz, tyre fits), not braking
+    tir = car / "tyres" / "rear.tir"
+    t = tir.read_text()
+    assert "LMUY" in t
+    tir.write_text(t + "\n$ edited by a test\n")
+    states = _task_states(_run(car, out))
+    assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Cached", "Completed")
+
+
+def test_editing_stage_source_reruns_stage_and_dependants(first_run, repo_root):
+    car, out, _ = first_run
+    src = repo_root / "src" / "carparam" / "static.py"
+    original = src.read_bytes()
+    try:
+        src.write_bytes(original + b"\n# edited by test_editing_stage_source_reruns_stage_and_dependants\n")
+        states = _task_states(_run(car, out))
+    finally:
+        src.write_bytes(original)
+    assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Cached", "Completed")
+
+
+def test_bad_input_fails_with_clear_message_and_keeps_workbook(first_run):
+    car, out, _ = first_run
+    xlsx = out / "f3-ref" / "parameters.xlsx"
+    before = _sha(xlsx)
+    xml = car / "vehicle.xml"
+    xml.write_text(xml.read_text().replace("<mass unit=\"kg\">497.0</mass>", "<mass unit=\"kg\">-497.0</mass>"))
+    proc = subprocess.run([sys.executable, "-m", "flows.full_car", "--car", str(car), "--out", str(out)],
+                          capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert proc.returncode == 1
+    assert "chassis.mass = -497 kg" in proc.stderr and "vehicle.xml" in proc.stderr
+    assert "expected 1 .. 5000 kg" in proc.stderr
+    assert _sha(xlsx) == before

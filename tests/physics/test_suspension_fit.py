@@ -1,0 +1,138 @@
+"""MR fits: known polynomials recovered, the CSV route, the stage function, bad input."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+from carparam.errors import InputFileError, StageError
+from carparam.suspension import (compute_suspension_parameters, fit_polynomial, plot_suspension_fits,
+                                 polynomial_basis, read_suspension_csv)
+
+RES = Path(__file__).resolve().parents[1] / "resources" / "suspension"
+
+# the polynomials the resource CSVs were written from (SI: m, rad)
+CORNER_DAMPER = [1.0, -2.0, 30.0, 150.0]
+TORSION = [0.09, -0.03, -5.0, 4.0]
+HEAVE_SPRING = [1.0, -0.3, 0.05, 10.0, 0.2, 0.4, 40.0, 1.0, 0.3, 0.1]
+HEAVE_DAMPER_REAR = [1.03, 2.6, 19.0, 200.0]
+ARB_FRONT = [0.089, -0.001, -0.48, 0.01, 0.5, 0.2, 0.03, 3.0, 0.05, 0.02]
+ARB_REAR = [0.089, -0.001, -0.48, 0.5, 0.2, 3.0]
+
+
+def test_basis_order_is_the_thesis_order():
+    names = fit_polynomial("t", {"z_avg": np.linspace(-1, 1, 30), "steer": np.tile([-1, -.3, .3, 1], 8)[:30]},
+                           np.ones(30), 3).basis
+    assert names == ["1", "z_avg", "steer", "z_avg^2", "z_avg*steer", "steer^2", "z_avg^3", "z_avg^2*steer",
+                     "z_avg*steer^2", "steer^3"]
+    assert len(polynomial_basis(("dz", "z_avg", "steer"), 2)) == 10
+
+
+def test_fit_recovers_known_cubic_exactly():
+    z = np.linspace(-0.03, 0.03, 25)
+    y = np.polyval(CORNER_DAMPER[::-1], z)
+    fit = fit_polynomial("c", {"z": z}, y, 3)
+    assert_allclose(fit.coefficients, CORNER_DAMPER, rtol=1e-8)
+    assert fit.r2 == pytest.approx(1.0) and fit.max_residual < 1e-12
+    assert fit.range == {"z": (-0.03, 0.03)}
+    assert_allclose(fit.evaluate(z=0.01), np.polyval(CORNER_DAMPER[::-1], 0.01))
+
+
+def test_fit_statistics_on_known_noise():
+    rng = np.random.default_rng(1)
+    z = np.linspace(-0.03, 0.03, 2001)
+    noise = rng.choice([-1e-3, 1e-3], size=z.size)
+    fit = fit_polynomial("c", {"z": z}, np.polyval(CORNER_DAMPER[::-1], z) + noise, 3)
+    assert fit.rms == pytest.approx(1e-3, rel=0.01)         # +-1e-3 noise: RMS 1e-3
+    assert fit.max_residual == pytest.approx(1e-3, rel=0.05)
+
+
+@pytest.fixture(scope="module")
+def csv_result():
+    return compute_suspension_parameters(
+        RES / "front_sweep.csv", RES / "rear_sweep.csv",
+        options={"csv_mapping": {"front": RES / "mapping.toml", "rear": RES / "mapping_rear.toml"}})
+
+
+def test_stage_from_csv_recovers_known_polynomials(csv_result):
+    p = csv_result.parameters
+    assert set(p) == {f"{a}_{e}" for a in ("front", "rear")
+                      for e in ("corner_damper", "torsion_bar", "heave_spring", "heave_damper", "arb")}
+    assert_allclose(p["front_corner_damper"]["value"], CORNER_DAMPER, rtol=1e-7, atol=1e-9)
+    assert p["front_corner_damper"]["basis"] == ["1", "z", "z^2", "z^3"]
+    assert_allclose(p["front_torsion_bar"]["value"], TORSION, rtol=1e-7)     # mm/deg -> m/rad
+    assert p["front_torsion_bar"]["unit"] == "m/rad"
+    assert_allclose(p["front_heave_spring"]["value"], HEAVE_SPRING, rtol=1e-6, atol=1e-9)   # deg -> rad
+    assert_allclose(p["front_arb"]["value"], ARB_FRONT, rtol=1e-6, atol=1e-9)
+    assert p["front_arb"]["basis"][:4] == ["1", "dz", "z_avg", "steer"]
+    assert_allclose(p["rear_heave_damper"]["value"], HEAVE_DAMPER_REAR, rtol=1e-7)
+    assert_allclose(p["rear_arb"]["value"], ARB_REAR, rtol=1e-6, atol=1e-9)
+    assert p["front_heave_spring"]["range"]["steer"] == pytest.approx([-math.radians(10), math.radians(10)])
+    assert p["rear_corner_damper"]["range"]["z"] == pytest.approx([-0.03, 0.03])
+    for v in p.values():
+        assert v["r2"] == pytest.approx(1.0, abs=1e-9) and v["rms"] < 1e-9
+
+
+def test_stage_from_fmu_style_table_with_column_mapping():
+    # a table named like a user's FMU outputs, mapped {semantic: column}
+    df = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
+    renamed = df.rename(columns={"z_left": "wtL", "z_right": "wtR", "mr_corner_damper": "mrD"})
+    cols = {"z_left": "wtL", "z_right": "wtR", "mr_corner_damper": "mrD"}
+    front = read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml")
+    res = compute_suspension_parameters(front, renamed, options={"columns": {"rear": cols}, "steer_unit": "rad"})
+    assert_allclose(res.parameters["rear_corner_damper"]["value"], CORNER_DAMPER, rtol=1e-7)
+
+
+def test_plots_written(csv_result, tmp_path):
+    paths = plot_suspension_fits(csv_result, tmp_path)
+    assert len(paths) == 10 and all(p.stat().st_size > 5000 for p in paths)
+
+
+# --- bad input ------------------------------------------------------------------------
+def _mapping():
+    import tomllib
+
+    return tomllib.loads((RES / "mapping.toml").read_text())["columns"]
+
+
+def test_csv_missing_column(tmp_path):
+    df = pd.read_csv(RES / "front_sweep.csv").drop(columns=["MR_ARB [mm/deg]"])
+    path = tmp_path / "front.csv"
+    df.to_csv(path, index=False)
+    with pytest.raises(InputFileError, match=r"front\.csv:1: column 'MR_ARB' \(for mr_arb\) missing"):
+        read_suspension_csv(path, _mapping())
+
+
+def test_csv_wrong_unit(tmp_path):
+    m = _mapping()
+    m["z_left"] = {"column": "wheelTravel_L", "unit": "m"}
+    with pytest.raises(InputFileError, match=r"front_sweep\.csv:1: column 'wheelTravel_L' \(for z_left\): "
+                                             r"unit 'mm' seen; expected 'm'"):
+        read_suspension_csv(RES / "front_sweep.csv", m)
+    m["z_left"] = {"column": "wheelTravel_L", "unit": "deg"}
+    with pytest.raises(InputFileError, match=r"z_left: unit 'deg'; expected one of \['m', 'mm'\]"):
+        read_suspension_csv(RES / "front_sweep.csv", m)
+
+
+def test_too_few_rows():
+    df = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
+    few = df[(df["z_right"] == 0.0) & (df["z_left"] < -0.015)]       # 3 corner rows: -30, -25, -20 mm
+    with pytest.raises(StageError, match=r"rear_corner_damper: 3 rows; expected at least 4 .*opposite-wheel"):
+        compute_suspension_parameters(read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml"), few)
+
+
+def test_too_few_distinct_steer_values():
+    front = read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml")
+    two = front[front["steer"].abs() > math.radians(6)]                # steer only +-10 deg
+    two = pd.concat([two, front[front["steer"] == 0.0]])               # and 0: 3 values for a cubic
+    rear = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
+    with pytest.raises(StageError, match=r"front_heave_spring: the rows do not determine"):
+        compute_suspension_parameters(two, rear)
