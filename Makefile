@@ -27,8 +27,10 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 # rebuilds only FMUs whose sources or XML-derived start values changed
+REFERENCE_CARS := data/cars/f3-ref data/cars/f3-ref-hybrid
+
 fmus: $(STAMP)
-	$(PY) -m refcar.build --car $(CAR)
+	$(PY) -m refcar.build $(foreach c,$(sort $(CAR) $(REFERENCE_CARS)),--car $(c))
 
 server: $(STAMP)
 	$(PY) -m deployments.server ensure --port $(PREFECT_PORT)

@@ -24,9 +24,8 @@ from prefect import flow, get_run_logger  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.car import file_record, load_car  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
-from carparam.vehicle import read_vehicle  # noqa: E402
-from tasks.publish import write_outputs_task  # noqa: E402
-from tasks.stages import braking_stage, static_stage, tyre_stage  # noqa: E402
+from tasks.publish import traction_curve, write_outputs_task  # noqa: E402
+from tasks.stages import acceleration_stage, braking_stage, engine_stage, static_stage, tyre_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
 
@@ -34,10 +33,16 @@ DEFAULT_CAR = "data/cars/f3-ref"
 def _car_inputs(car_dir: str) -> dict:
     """File records of everything the car is made of (read once, before any stage)."""
     car = load_car(car_dir)
-    vehicle = read_vehicle(car.vehicle_xml, car.vehicle_mapping)
+    vehicle = car.read_vehicle()
     static = car.experiment("static")
+    records = {}
+    if "acceleration" in car.experiments:
+        records["acceleration_fmu"] = file_record(car.experiments["acceleration"]["fmu"])
+        records["acceleration_mapping"] = file_record(car.experiments["acceleration"]["mapping"])
     return {
         "car": car,
+        "method": vehicle.get("powertrain.method") or "engine",
+        **records,
         "vehicle_xml": file_record(car.vehicle_xml),
         "vehicle_mapping": file_record(car.vehicle_mapping),
         "tyre_front": file_record(vehicle.resolve_path(vehicle["front.tyre_file"])),
@@ -68,17 +73,23 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
     out_dir = str((Path(out) / cfg.id).resolve())
     cache = Path(out_dir) / ".cache"
     opts = dict(result_storage=cache)
+    xml, vmap, ovr = inp["vehicle_xml"], inp["vehicle_mapping"], cfg.vehicle_overrides
     static = static_stage.with_options(**opts)(
-        cfg.id, inp["static_fmu"], inp["static_mapping"], inp["vehicle_xml"], inp["vehicle_mapping"],
-        inp["tyre_front"], inp["tyre_rear"], cfg.stage_options("static"), out_dir)
-    braking = braking_stage.with_options(**opts)(
-        cfg.id, inp["vehicle_xml"], inp["vehicle_mapping"], cfg.stage_options("braking"), out_dir)
+        cfg.id, inp["static_fmu"], inp["static_mapping"], xml, vmap, ovr, inp["tyre_front"], inp["tyre_rear"],
+        cfg.stage_options("static"), out_dir)
+    braking = braking_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("braking"), out_dir)
     tyre = tyre_stage.with_options(**opts)(
         cfg.id, inp["tyre_front"], inp["tyre_rear"], static["artefacts"]["parameters"], cfg.stage_options("tyre"),
         out_dir)
-    stages = [static, braking, tyre]
+    engine = engine_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("engine"), out_dir)
+    stages = [static, braking, tyre, engine]
+    if "acceleration_fmu" in inp:
+        stages.append(acceleration_stage.with_options(**opts)(
+            cfg.id, inp["acceleration_fmu"], inp["acceleration_mapping"], xml, vmap, ovr, inp["tyre_front"],
+            inp["tyre_rear"], engine["artefacts"]["parameters"], cfg.stage_options("acceleration"), out_dir))
     inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict)}
-    paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version())
+    curves = {"traction": traction_curve(stages, inp["method"])}
+    paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves)
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": cfg.id, "out_dir": out_dir, **paths}
 

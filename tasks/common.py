@@ -28,6 +28,9 @@ STAGE_MODULES: dict[str, list[str]] = {
     "braking": ["braking.py", "vehicle.py", "units.py", "xmlsafe.py", "results.py", "artefacts.py", "car.py",
                 "errors.py"],
     "tyre": ["tyre", "results.py", "artefacts.py", "errors.py", "units.py"],
+    "engine": ["engine.py", "vehicle.py", "units.py", "xmlsafe.py", "artefacts.py", "errors.py"],
+    "acceleration": ["acceleration.py", "engine.py", "fmu", "vehicle.py", "units.py", "xmlsafe.py", "sources.py",
+                     "artefacts.py", "errors.py", "tyre/tir.py"],
 }
 
 

@@ -6,7 +6,31 @@ from prefect import task
 
 from tasks.common import publish_link, publish_markdown
 
-__all__ = ["write_outputs_task"]
+__all__ = ["write_outputs_task", "traction_curve"]
+
+
+def traction_curve(stages: list[dict], method: str) -> dict:
+    """The workbook's traction sheet: wheel torque vs wheel speed from the chosen method.
+
+    ``method`` (the XML's ``powertrain.method``) is ``engine`` (the engine-map envelope) or
+    ``experiment`` (the cleaned acceleration run, completed below its start speed by the envelope).
+    """
+    from carparam.errors import StageError
+
+    by = {s["stage"]: s["parameters"] for s in stages}
+    if method not in ("engine", "experiment"):
+        raise StageError(f"powertrain.method = {method!r}; expected 'engine' or 'experiment'")
+    env_w, env_t = by["engine"]["wheel_speed"]["value"], by["engine"]["wheel_torque"]["value"]
+    if method == "engine":
+        return {"method": ["engine"] + [None] * (len(env_w) - 1), "wheel_speed [rad/s]": env_w,
+                "wheel_torque [N.m]": env_t}
+    if "acceleration" not in by:
+        raise StageError("powertrain.method = 'experiment' but the car has no [experiments.acceleration]")
+    exp_w, exp_t = by["acceleration"]["wheel_speed"]["value"], by["acceleration"]["wheel_torque"]["value"]
+    low = [(w, t) for w, t in zip(env_w, env_t) if w < exp_w[0]]
+    w = [p[0] for p in low] + list(exp_w)
+    t = [p[1] for p in low] + list(exp_t)
+    return {"method": ["experiment"] + [None] * (len(w) - 1), "wheel_speed [rad/s]": w, "wheel_torque [N.m]": t}
 
 
 def _summary_markdown(car: str, stages: list[dict]) -> str:

@@ -18,7 +18,8 @@ from prefect import task
 
 from tasks.common import publish_link, publish_table, stage_cache_key, stage_code_version
 
-__all__ = ["static_stage", "braking_stage", "tyre_stage", "STAGE_TASK_OPTIONS"]
+__all__ = ["static_stage", "braking_stage", "tyre_stage", "engine_stage", "acceleration_stage",
+           "STAGE_TASK_OPTIONS"]
 
 #: options common to every stage task
 STAGE_TASK_OPTIONS = dict(cache_key_fn=stage_cache_key, persist_result=True, result_serializer="json")
@@ -38,7 +39,7 @@ def _store_pngs(store, stage: str, folder: Path, inputs: dict, code: str) -> dic
 
 @task(name="static", **STAGE_TASK_OPTIONS)
 def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, vehicle_mapping: dict,
-                 tyre_front: dict, tyre_rear: dict, options: dict, out_dir: str) -> dict:
+                 vehicle_overrides: dict, tyre_front: dict, tyre_rear: dict, options: dict, out_dir: str) -> dict:
     """Run the static-equilibrium FMU and derive mass, inertia and geometry."""
     import pandas as pd
 
@@ -53,7 +54,7 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
     code = stage_code_version("static")
     inputs = _inputs(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
                      tyre_front=tyre_front, tyre_rear=tyre_rear)
-    vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"])
+    vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
     tyres = {"front": read_tir(tyre_front["path"]), "rear": read_tir(tyre_rear["path"])}
     mapping = read_experiment_mapping(fmu_mapping["path"])
     outputs = mapping.output_variables(STATIC_SIGNALS)
@@ -81,7 +82,8 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
 
 
 @task(name="braking", **STAGE_TASK_OPTIONS)
-def braking_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, options: dict, out_dir: str) -> dict:
+def braking_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, vehicle_overrides: dict, options: dict,
+                  out_dir: str) -> dict:
     """Maximum brake torque per axle from the XML's brake system and the run's pressure and bias."""
     from carparam.artefacts import ArtefactStore
     from carparam.braking import BrakeAxle, compute_braking_parameters
@@ -91,7 +93,7 @@ def braking_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, options
 
     code = stage_code_version("braking")
     inputs = _inputs(vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
-    vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"])
+    vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
     axles = {a: BrakeAxle(vehicle[f"{a}.brake_piston_area"], vehicle[f"{a}.brake_effective_radius"],
                           vehicle[f"{a}.brake_pad_friction"]) for a in ("front", "rear")}
     for key in ("max_pressure_bar", "brake_bias_front"):
@@ -138,3 +140,147 @@ def tyre_stage(car_id: str, tyre_front: dict, tyre_rear: dict, static_parameters
             publish_link(car_id, "tyre", what.split(":", 1)[1], store.path(rec), "MF5.2 vs fitted simple MF")
     return {"stage": "tyre", "parameters": params, "metrics": {"all_success": result.all_success},
             "artefacts": artefacts}
+
+
+class _EnvelopeCurve:
+    """The engine stage's published envelope as the comparison needs it (interpolated, with gears)."""
+
+    def __init__(self, params: dict):
+        import numpy as np
+
+        self.wheel_speed = np.asarray(params["wheel_speed"]["value"], dtype=float)
+        self.wheel_torque = np.asarray(params["wheel_torque"]["value"], dtype=float)
+        self.gear = np.asarray(params["gear"]["value"], dtype=float)
+
+    def torque_at(self, w):
+        import numpy as np
+
+        return np.interp(w, self.wheel_speed, self.wheel_torque)
+
+    def gear_at(self, w):
+        import numpy as np
+
+        idx = np.clip(np.searchsorted(self.wheel_speed, w, side="right") - 1, 0, len(self.gear) - 1)
+        return self.gear[idx]
+
+
+@task(name="engine", **STAGE_TASK_OPTIONS)
+def engine_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, vehicle_overrides: dict, options: dict,
+                 out_dir: str) -> dict:
+    """Full-throttle wheel-torque envelope with exact shift points, from the XML's engine map."""
+    import math
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from carparam.artefacts import ArtefactStore
+    from carparam.engine import full_throttle_curve, plot_wheel_torque_per_gear, wheel_torque_envelope
+    from carparam.vehicle import read_vehicle
+
+    code = stage_code_version("engine")
+    inputs = _inputs(vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
+    v = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
+    rpm = 60.0 / (2.0 * math.pi)
+    curve = full_throttle_curve(v["engine.speed"] * rpm, v["engine.throttle"], v["engine.torque"])
+    env = wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, v["drivetrain.gear_ratios"],
+                                v["drivetrain.final_drive"], v["drivetrain.primary_ratio"],
+                                v["drivetrain.efficiency"])
+    src = "engine map x gear x final drive x primary x efficiency; exact crossings"
+    params = {
+        "wheel_speed": {"value": env.wheel_speed.tolist(), "unit": "rad/s", "source": src,
+                        "description": "wheel speed of the traction envelope"},
+        "wheel_torque": {"value": env.wheel_torque.tolist(), "unit": "N.m", "source": src,
+                         "description": "maximum driven-axle wheel torque (ideal shifts)"},
+        "gear": {"value": env.gear.astype(float).tolist(), "unit": "1", "source": src,
+                 "description": "gear in use at each envelope point"},
+        "shift_engine_speed": {"value": env.shift_engine_speed.tolist(), "unit": "rpm", "source": src,
+                               "description": "engine speed at each ideal upshift"},
+        "shift_wheel_speed": {"value": env.shift_wheel_speed.tolist(), "unit": "rad/s", "source": src,
+                              "description": "wheel speed at each ideal upshift"},
+    }
+    store = ArtefactStore(out_dir)
+    artefacts = {"parameters": store.write_json("engine", "parameters", {"code_version": code, "parameters": params},
+                                                inputs=inputs, code=code)}
+    with tempfile.TemporaryDirectory() as tmp:
+        plot_wheel_torque_per_gear(env, Path(tmp) / "wheel_torque_per_gear.png", title=f"{car_id}: wheel torque per gear")
+        artefacts.update(_store_pngs(store, "engine", Path(tmp), inputs, code))
+    publish_table(car_id, "engine", params)
+    for what, rec in artefacts.items():
+        if what.startswith("figure:"):
+            publish_link(car_id, "engine", what.split(":", 1)[1], store.path(rec), "wheel torque per gear, shifts")
+    return {"stage": "engine", "parameters": params, "metrics": {"n_shifts": int(env.shift_engine_speed.size)},
+            "artefacts": artefacts}
+
+
+@task(name="acceleration", **STAGE_TASK_OPTIONS)
+def acceleration_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, vehicle_mapping: dict,
+                       vehicle_overrides: dict, tyre_front: dict, tyre_rear: dict, engine_parameters: dict,
+                       options: dict, out_dir: str) -> dict:
+    """Straight-line acceleration FMU run, shift spikes removed by the clutch signal, cross-checked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from carparam.acceleration import (acceleration_log_from_signals, compare_to_envelope,
+                                       extract_wheel_torque_curve, plot_experiment_curve)
+    from carparam.artefacts import ArtefactStore
+    from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+    from carparam.sources import make_resolver
+    from carparam.tyre import read_tir
+    from carparam.vehicle import read_vehicle
+
+    code = stage_code_version("acceleration")
+    inputs = _inputs(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
+                     engine_parameters=engine_parameters)
+    store = ArtefactStore(out_dir)
+    envelope = _EnvelopeCurve(store.read_json(engine_parameters)["parameters"])
+    v = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
+    tyres = {"front": read_tir(tyre_front["path"]), "rear": read_tir(tyre_rear["path"])}
+    mapping = read_experiment_mapping(fmu_mapping["path"])
+    signals = [s for s in ("wheel_speed", "wheel_torque", "clutch", "gear") if s in mapping.signals or s != "gear"]
+    outputs = mapping.output_variables(signals)
+    check_variables(fmu["path"], outputs + list(mapping.parameters), mapping_file=mapping.path)
+    filter_keys = ("clutch_threshold", "margin_before_s", "margin_after_s", "start_transient_s", "speed_step_rad_s",
+                   "n_points")
+    run_options = {k: val for k, val in options.items() if k not in filter_keys}
+    resolve = make_resolver(v, tyres, run_options, mapping.path)
+    result = simulate_fmu(fmu["path"], start_values=mapping.start_values(resolve), output=outputs,
+                          start_time=mapping.start_time, stop_time=mapping.stop_time, step_size=mapping.step_size)
+    sig = mapping.to_semantic(result, signals)
+    log = acceleration_log_from_signals(sig, {s: s for s in ["time", *signals]})
+    curve = extract_wheel_torque_curve(log, **{k: options[k] for k in filter_keys if k in options})
+    cmp = compare_to_envelope(curve, envelope)
+    src = f"acceleration experiment ({Path(fmu['path']).name}), shift windows removed by the clutch signal"
+    params = {
+        "wheel_speed": {"value": curve.wheel_speed.tolist(), "unit": "rad/s", "source": src,
+                        "description": "wheel speed grid of the cleaned experiment curve"},
+        "wheel_torque": {"value": curve.wheel_torque.tolist(), "unit": "N.m", "source": src,
+                         "description": "driven-axle wheel torque, cleaned"},
+        "points_removed": {"value": [int(n) for n in curve.points_removed_per_shift], "unit": "1", "source": src,
+                           "description": "samples removed per shift window"},
+        "points_removed_total": {"value": int(curve.points_removed_total), "unit": "1", "source": src,
+                                 "description": "samples removed in all (shifts and start transient)"},
+        "envelope_max_abs_relative_difference": {
+            "value": cmp.max_abs_relative_difference, "unit": "1", "source": "comparison with the engine stage",
+            "description": "largest |experiment - envelope| / envelope outside the shift windows"},
+        "envelope_mean_relative_difference": {
+            "value": cmp.mean_relative_difference, "unit": "1", "source": "comparison with the engine stage",
+            "description": "signed mean (experiment - envelope) / envelope (> 0: above, e.g. a hybrid motor)"},
+    }
+    artefacts = {
+        "log": store.write_table("acceleration", "log", pd.DataFrame(sig), inputs=inputs, code=code),
+        "parameters": store.write_json("acceleration", "parameters", {"code_version": code, "parameters": params},
+                                       inputs=inputs, code=code),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        plot_experiment_curve(log, curve, Path(tmp) / "experiment_curve.png", envelope=envelope,
+                              title=f"{car_id}: acceleration experiment, raw vs cleaned")
+        artefacts.update(_store_pngs(store, "acceleration", Path(tmp), inputs, code))
+    publish_table(car_id, "acceleration", params)
+    for what, rec in artefacts.items():
+        if what.startswith("figure:"):
+            publish_link(car_id, "acceleration", what.split(":", 1)[1], store.path(rec), "raw vs cleaned curve")
+    metrics = {"max_abs_relative_difference": cmp.max_abs_relative_difference,
+               "mean_relative_difference": cmp.mean_relative_difference, "n_compared": cmp.n_points}
+    return {"stage": "acceleration", "parameters": params, "metrics": metrics, "artefacts": artefacts}

@@ -50,6 +50,13 @@ class CarConfig:
     vehicle_mapping: Path
     experiments: dict = field(default_factory=dict)  # name -> {"fmu": Path, "mapping": Path}
     options: dict = field(default_factory=dict)      # stage -> dict
+    vehicle_overrides: dict = field(default_factory=dict)  # canonical parameter -> SI value
+
+    def read_vehicle(self):
+        """The car's vehicle parameters (XML through its mapping, with this car's overrides)."""
+        from carparam.vehicle import read_vehicle
+
+        return read_vehicle(self.vehicle_xml, self.vehicle_mapping, self.vehicle_overrides)
 
     def experiment(self, name: str) -> dict:
         try:
@@ -88,6 +95,8 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
     for name, entry in doc.get("experiments", {}).items():
         if not isinstance(entry, dict) or "fmu" not in entry or "mapping" not in entry:
             raise InputFileError(f"[experiments.{name}] needs fmu = \"...\" and mapping = \"...\"", path)
-        experiments[name] = {k: (folder / v) if k in ("fmu", "mapping", "csv") else v for k, v in entry.items()}
-    return CarConfig(folder, car["id"], car.get("name", car["id"]), folder / car["vehicle_xml"],
-                     folder / car["vehicle_mapping"], experiments, doc.get("options", {}))
+        experiments[name] = {k: (folder / v).resolve() if k in ("fmu", "mapping", "csv") else v
+                             for k, v in entry.items()}
+    return CarConfig(folder, car["id"], car.get("name", car["id"]), (folder / car["vehicle_xml"]).resolve(),
+                     (folder / car["vehicle_mapping"]).resolve(), experiments, doc.get("options", {}),
+                     dict(doc.get("vehicle_overrides", {})))

@@ -234,7 +234,8 @@ def _numbers(text: str) -> list[float]:
     return [float(t) for t in text.replace(",", " ").split()]
 
 
-def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike) -> VehicleParameters:
+def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
+                 overrides: dict | None = None) -> VehicleParameters:
     """Read a vehicle parameters XML through its mapping into SI values.
 
     Parameters
@@ -243,6 +244,9 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike) -
         The vehicle parameters XML.
     mapping_path : path
         The vehicle mapping TOML (see module docstring).
+    overrides : dict, optional
+        Canonical parameter -> SI value replacing the XML's (a car variant, e.g. ``car.toml``'s
+        ``[vehicle_overrides]``); range-checked like XML values.
 
     Returns
     -------
@@ -332,6 +336,19 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike) -
                             f"{p.low:g} .. {p.high:g} {p.unit}")
             continue
         values[name] = value
+    for name, value in (overrides or {}).items():
+        p = PARAMETERS.get(name)
+        if p is None:
+            problems.append(f"override {name!r} is not a carparam parameter")
+            continue
+        if p.kind == "text":
+            values[name] = str(value)
+            continue
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+        if not np.all(np.isfinite(arr)) or np.any(arr < p.low) or np.any(arr > p.high):
+            problems.append(f"override {name} = {value!r} {p.unit}; expected {p.low:g} .. {p.high:g} {p.unit}")
+            continue
+        values[name] = float(arr[0]) if p.kind == "scalar" else arr
     if problems:
         raise VehicleParameterError(problems, xml_path)
     return VehicleParameters(str(xml_path), sha, values, doc, mapping)

@@ -17,7 +17,6 @@ from carparam.errors import CarparamError
 from carparam.fmu.mapping import read_experiment_mapping
 from carparam.sources import make_resolver
 from carparam.tyre import read_tir
-from carparam.vehicle import read_vehicle
 from refcar.fmubuild import BuildError, build_fmu
 
 FMUS_DIR = Path(__file__).resolve().parent / "fmus"
@@ -34,7 +33,7 @@ def register(name: str, model: str, hook=None) -> None:
 
 
 def _load_optional_hooks():
-    for mod in ("refcar.acceleration", "refcar.suspension", "refcar.aeromap"):
+    for mod in ("refcar.experiments", "refcar.suspension", "refcar.aeromap"):
         try:
             m = __import__(mod, fromlist=["register_experiments"])
         except ImportError:
@@ -47,7 +46,7 @@ def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] 
     """Build every registered experiment FMU named in the car's ``car.toml``; return name -> path."""
     _load_optional_hooks()
     car = load_car(car_dir)
-    vehicle = read_vehicle(car.vehicle_xml, car.vehicle_mapping)
+    vehicle = car.read_vehicle()
     tyres = {axle: read_tir(vehicle.resolve_path(vehicle[f"{axle}.tyre_file"])) for axle in ("front", "rear")}
     built = {}
     for name, exp in car.experiments.items():
@@ -67,16 +66,17 @@ def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--car", default="data/cars/f3-ref", help="car folder (default: %(default)s)")
+    ap.add_argument("--car", action="append", help="car folder (repeatable; default: data/cars/f3-ref)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     args = ap.parse_args(argv)
-    try:
-        built = build_car_fmus(args.car, force=args.force)
-    except (CarparamError, BuildError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    for name, path in built.items():
-        print(f"{name}: {path}")
+    for car in args.car or ["data/cars/f3-ref"]:
+        try:
+            built = build_car_fmus(car, force=args.force)
+        except (CarparamError, BuildError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        for name, path in built.items():
+            print(f"{car}: {name}: {path}")
     return 0
 
 

@@ -27,7 +27,7 @@ centre; SI units ([m], [rad]) everywhere inside.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from functools import lru_cache
 
 import casadi as ca

@@ -26,7 +26,7 @@ from refcar.kinematics import (DEFAULTS, N_PARAM, OUTPUT_NAMES, PARAM_LAYOUT, PO
 
 __all__ = ["MODEL_DIR", "FMU_OUTPUTS", "SweepCase", "generate_kinematics_sources", "write_generated_sources",
            "fmu_start_values", "build_suspension_fmu", "sweep_cases", "run_sweep", "reference_sweep",
-           "SWEEP_DEFAULTS"]
+           "SWEEP_DEFAULTS", "register_experiments"]
 
 MODEL_DIR = Path(__file__).resolve().parent / "fmus" / "suspension"
 
@@ -232,3 +232,24 @@ def reference_sweep(axle: AxleKinematics, cases: list[SweepCase], *, options: di
         out["rack_travel_used"] = out["rack_travel"]
         rows.append((k, c, {n: out[n] for n in FMU_OUTPUTS}))
     return _table(rows)
+
+
+def _axle_hook(axle_name: str):
+    def hook(car, vehicle, tyres):
+        """Start values (hardpoints from the car's vehicle XML ``<kinematics>``), no generated sources."""
+        from refcar.kinematics import read_kinematics_xml
+
+        axles = read_kinematics_xml(car.vehicle_xml)
+        if axle_name not in axles:
+            from carparam.errors import VehicleParameterError
+
+            raise VehicleParameterError(f"<kinematics> has no <axle name={axle_name!r}>; expected front and rear",
+                                        car.vehicle_xml)
+        return fmu_start_values(axles[axle_name]), {}
+    return hook
+
+
+def register_experiments(register) -> None:
+    """Hook for ``refcar.build``: experiments ``suspension_front`` / ``suspension_rear`` -> model ``suspension``."""
+    register("suspension_front", "suspension", _axle_hook("front"))
+    register("suspension_rear", "suspension", _axle_hook("rear"))

@@ -74,7 +74,7 @@
         -48.2 47.3 142.9 238.4 334.0
         -50.0 35.0 120.0 205.0 290.0
     </torque>
-    <inertia unit="kg.m2">0.12</inertia>
+    <inertia unit="kg.m2">0.05</inertia>
   </engine>
   <drivetrain>
     <gear_ratios>2.92 2.17 1.76 1.49 1.30 1.16</gear_ratios>

@@ -1,0 +1,71 @@
+"""Build hooks of the reference car's experiment FMUs: XML (and .tir) -> FMU start values and tables.
+
+Each hook turns the car's vehicle parameters into what ``refcar.fmubuild.build_fmu`` needs for one
+experiment: scalar start values and generated C tables. What the vehicle XML does not describe
+(clutch capacity, shift phases, constant aero coefficients of the straight-line run) stays at the
+model's own defaults (``refcar.acceleration.REFERENCE``): they are internals of the reference
+"multibody model", as they would be of a Dymola export.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from carparam.engine import full_throttle_curve, wheel_torque_envelope
+from carparam.tyre import effective_rolling_radius_m
+from refcar import acceleration as acc
+
+RPM = 60.0 / (2.0 * math.pi)
+
+
+def _mass_properties(v) -> tuple[float, float, float]:
+    """Total mass [kg], CoG x behind the front axle [m] and CoG height at design [m], by hand."""
+    parts = [(v["chassis.mass"], v["chassis.cog_x"], v["chassis.cog_z"]),
+             (v["driver.mass"], v["driver.cog_x"], v["driver.cog_z"]),
+             (v["ballast.mass"], v["ballast.cog_x"], v["ballast.cog_z"])]
+    for axle in ("front", "rear"):
+        parts += [(v[f"{axle}.unsprung_mass"], v[f"{axle}.wheel_centre_x"], 0.29)] * 2
+    m = sum(p[0] for p in parts)
+    x = sum(p[0] * p[1] for p in parts) / m - v["front.wheel_centre_x"]
+    z = sum(p[0] * p[2] for p in parts) / m
+    return m, x, z
+
+
+def acceleration_hook(car, vehicle, tyres):
+    """Start values and engine-map header of the acceleration FMU from the car's XML and rear .tir."""
+    v = vehicle
+    speed_rpm = np.asarray(v["engine.speed"]) * RPM
+    throttle = np.asarray(v["engine.throttle"])
+    torque = np.asarray(v["engine.torque"])
+    curve = full_throttle_curve(speed_rpm, throttle, torque)
+    gears = np.asarray(v["drivetrain.gear_ratios"])
+    env = wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, gears, v["drivetrain.final_drive"],
+                                v["drivetrain.primary_ratio"], v["drivetrain.efficiency"])
+    mass, cog_x, cog_z = _mass_properties(v)
+    wheelbase = v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]
+    rear_load = mass * 9.80665 * cog_x / wheelbase / 2.0
+    front_load = mass * 9.80665 * (wheelbase - cog_x) / wheelbase / 2.0
+    hybrid = v["hybrid.motor_max_torque"] > 0 and v["hybrid.motor_max_power"] > 0
+    shift = float(v["drivetrain.shift_time"])
+    start, sources = acc.fmu_build_inputs(
+        speed_rpm, throttle, torque, gears, v["drivetrain.final_drive"],
+        primary_ratio=v["drivetrain.primary_ratio"], driveline_efficiency=v["drivetrain.efficiency"],
+        tyre_params=tyres["rear"].params, upshift_engine_speed_rpm=env.shift_engine_speed, hybrid_enabled=hybrid,
+        mass=mass, wheelbase=wheelbase, cog_to_front_axle=cog_x, cog_height=cog_z,
+        rear_rolling_radius=float(effective_rolling_radius_m(tyres["rear"], rear_load)),
+        front_rolling_radius=float(effective_rolling_radius_m(tyres["front"], front_load)),
+        engine_inertia=max(v["engine.inertia"], 1e-3),
+        rear_axle_inertia=2.0 * v["rear.wheel_spin_inertia"] + 0.1,
+        front_axle_inertia=2.0 * v["front.wheel_spin_inertia"],
+        rev_limit_rpm=float(speed_rpm[-1]),
+        shift_open_time=shift / 3.0, shift_gap_time=shift / 3.0, shift_close_time=shift / 3.0 * 2.0,
+        motor_torque_max_wheel=v["hybrid.motor_max_torque"] if hybrid else 0.0,
+        motor_power_max=v["hybrid.motor_max_power"] if hybrid else 0.0,
+    )
+    return start, sources
+
+
+def register_experiments(register) -> None:
+    register("acceleration", "acceleration", acceleration_hook)

@@ -1,0 +1,272 @@
+"""carparam.fmu: simulate_fmu / run_batch against closed forms, bad FMUs, failures, mappings."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from carparam.errors import FmuError, InputFileError
+from carparam.fmu import BatchCase, check_variables, read_experiment_mapping, run_batch, simulate_fmu
+
+REPO = Path(__file__).resolve().parents[2]
+RES = REPO / "tests" / "resources" / "fmus"
+STATIC_MAPPING = REPO / "data" / "cars" / "f3-ref" / "mappings" / "static.toml"
+
+pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is None, reason="needs gcc")
+
+# oscillator defaults (tests/resources/fmus/oscillator/variables.toml)
+M, K, C, X0 = 2.0, 300.0, 1.5, 0.01
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    from refcar.fmubuild import build_fmu
+
+    d = tmp_path_factory.mktemp("fmus")
+    return {n: build_fmu(RES / n, d / f"{n}.fmu") for n in ("oscillator", "nan_model", "failing_model")}
+
+
+def _free_response(t, x0, v0, m, k, c):
+    wn = np.sqrt(k / m)
+    zeta = c / (2.0 * np.sqrt(k * m))
+    wd = wn * np.sqrt(1.0 - zeta**2)
+    return np.exp(-zeta * wn * t) * (x0 * np.cos(wd * t) + (v0 + zeta * wn * x0) / wd * np.sin(wd * t))
+
+
+def test_free_oscillation_matches_closed_form(fmus):
+    r = simulate_fmu(fmus["oscillator"], start_values={"v0": 0.2}, output=["pos", "vel"])
+    t = r["time"]
+    assert t[0] == 0.0 and t[-1] == pytest.approx(2.0) and len(t) == 2001
+    assert_allclose(r["pos"], _free_response(t, X0, 0.2, M, K, C), rtol=0, atol=1e-10)
+
+
+def _zoh_reference(times, u, x0, v0):
+    """Exact discretisation of m x'' + c x' + k x = u with u held over each step (matrix exponential)."""
+    from scipy.linalg import expm
+
+    a = np.array([[0.0, 1.0], [-K / M, -C / M]])
+    b = np.array([0.0, 1.0 / M])
+    h = times[1] - times[0]
+    big = np.zeros((3, 3))
+    big[:2, :2] = a * h
+    big[:2, 2] = b * h
+    e = expm(big)
+    ad, bd = e[:2, :2], e[:2, 2]
+    s = np.empty((len(times), 2))
+    s[0] = (x0, v0)
+    for i in range(1, len(times)):
+        s[i] = ad @ s[i - 1] + bd * u[i - 1]
+    return s
+
+
+def test_input_time_series_matches_independent_integrations(fmus):
+    from scipy.integrate import solve_ivp
+
+    tin = np.array([0.0, 0.4, 0.8, 1.2, 2.0])
+    uin = np.array([0.0, 6.0, 6.0, -3.0, 0.0])  # [N]
+    inputs = np.zeros(len(tin), dtype=[("time", float), ("u", float)])
+    inputs["time"], inputs["u"] = tin, uin
+    r = simulate_fmu(fmus["oscillator"], inputs=inputs, start_values={"x0": 0.0}, output=["pos", "vel"])
+    t = r["time"]
+    # 1) the documented semantics: u linearly interpolated at each communication point, held over the step
+    ref = _zoh_reference(t, np.interp(t, tin, uin), 0.0, 0.0)
+    assert_allclose(r["pos"], ref[:, 0], rtol=0, atol=1e-11)
+    assert_allclose(r["vel"], ref[:, 1], rtol=0, atol=1e-9)
+    # 2) an adaptive integration of the continuous input: agrees to O(step) (step 1 ms)
+    sol = solve_ivp(lambda tt, y: [y[1], (np.interp(tt, tin, uin) - C * y[1] - K * y[0]) / M],
+                    (0.0, 2.0), [0.0, 0.0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.01)
+    amplitude = np.max(np.abs(sol.y[0]))
+    assert amplitude > 0.01  # the input really moved the mass (6 N / 300 N/m = 20 mm)
+    assert np.max(np.abs(r["pos"] - sol.y[0])) < 2e-3 * amplitude
+    # static deflection where the input is constant and the transient has decayed a little
+    assert r["pos"][-1] == pytest.approx(ref[-1, 0], abs=1e-12)
+
+
+def test_output_interval_and_stop_time(fmus):
+    r = simulate_fmu(fmus["oscillator"], output=["pos"], stop_time=0.5, output_interval=0.1)
+    assert_allclose(r["time"], [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], atol=1e-12)
+    assert_allclose(r["pos"], _free_response(r["time"], X0, 0.0, M, K, C), atol=1e-10)
+    full = simulate_fmu(fmus["oscillator"], output=["pos"], stop_time=0.5)
+    assert_allclose(full["pos"][::100], r["pos"], rtol=0, atol=0)  # same steps, just fewer recorded
+
+
+def test_run_batch_parallel_equals_serial_bitwise(fmus):
+    cases = [BatchCase(start_values={"k": 100.0 + 20.0 * i, "x0": 0.001 * i}) for i in range(12)]
+    cases.append(BatchCase(start_values={"k": 250.0}, stop_time=0.3))
+    seen = []
+    serial = run_batch(fmus["oscillator"], cases, output=["pos", "vel"], n_jobs=1, stop_time=1.0,
+                       progress=lambda done, total: seen.append((done, total)))
+    parallel = run_batch(fmus["oscillator"], cases, output=["pos", "vel"], n_jobs=2, chunk_size=3, stop_time=1.0)
+    assert len(serial) == len(parallel) == len(cases)
+    for a, b in zip(serial, parallel):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    # case order kept, each case its own parameters: compare with the closed form
+    for i in (0, 5, 11):
+        assert_allclose(serial[i]["pos"], _free_response(serial[i]["time"], 0.001 * i, 0.0, M, 100.0 + 20.0 * i, C),
+                        atol=1e-10)
+    assert serial[-1]["time"][-1] == pytest.approx(0.3)  # per-case stop time wins over the batch option
+    assert seen[-1] == (len(cases), len(cases)) and [d for d, _ in seen] == sorted(d for d, _ in seen)
+    assert run_batch(fmus["oscillator"], [], output=["pos"]) == []
+
+
+def test_missing_variable_lists_closest_names(fmus):
+    with pytest.raises(FmuError, match=r"'posn' \(closest: pos"):
+        simulate_fmu(fmus["oscillator"], output=["posn"])
+    with pytest.raises(FmuError, match=r"2 .*not in the FMU: 'vell' \(closest: vel.*'kk' \(closest: k"):
+        run_batch(fmus["oscillator"], [BatchCase(start_values={"kk": 1.0})], output=["vell"])
+    with pytest.raises(FmuError, match=r"\(mapping my\.toml\).*'total_mas' \(closest: total_mass"):
+        check_variables(_static_fmu_path(fmus), ["total_mas", "total_mass"], mapping_file="my.toml")
+
+
+def _static_fmu_path(fmus) -> Path:
+    from refcar.fmubuild import build_fmu
+
+    return build_fmu(REPO / "src" / "refcar" / "fmus" / "static", fmus["oscillator"].parent / "static.fmu")
+
+
+def test_input_must_be_an_input_variable(fmus):
+    bad = np.zeros(2, dtype=[("time", float), ("k", float)])
+    bad["time"] = [0.0, 1.0]
+    with pytest.raises(FmuError, match=r"'k' is given as an input but its causality is parameter"):
+        simulate_fmu(fmus["oscillator"], inputs=bad)
+    with pytest.raises(FmuError, match=r"structured array with a 'time' field"):
+        simulate_fmu(fmus["oscillator"], inputs=np.zeros((2, 2)))
+
+
+def test_not_an_fmu(tmp_path):
+    text = tmp_path / "notes.fmu"
+    text.write_text("this is not a zip archive\n")
+    with pytest.raises(FmuError, match=r"notes\.fmu: not an FMU \(not a zip archive\)"):
+        simulate_fmu(text)
+    empty = tmp_path / "empty.fmu"
+    with zipfile.ZipFile(empty, "w") as z:
+        z.writestr("readme.txt", "no model description here")
+    with pytest.raises(FmuError, match=r"empty\.fmu: not an FMU \(no modelDescription\.xml inside\)"):
+        simulate_fmu(empty)
+    with pytest.raises(FmuError, match=r"not an FMU"):
+        run_batch(empty, [BatchCase()], output=["y"])
+    with pytest.raises(FmuError, match=r"FMU not found"):
+        simulate_fmu(tmp_path / "missing.fmu")
+    broken = tmp_path / "broken.fmu"
+    with zipfile.ZipFile(broken, "w") as z:
+        z.writestr("modelDescription.xml", "<fmiModelDescription fmiVersion='2.0'")
+    with pytest.raises(FmuError, match=r"unreadable modelDescription\.xml"):
+        simulate_fmu(broken)
+
+
+def test_nan_output_names_the_variable_and_time(fmus):
+    with pytest.raises(FmuError, match=r"output 'y' is nan at t = 0\.5 s"):
+        simulate_fmu(fmus["nan_model"])
+    # a non-output recorded variable turning NaN is caught by the runner's own check
+    with pytest.raises(FmuError, match=r"output 'z' is nan at t = 0\.3 s"):
+        simulate_fmu(fmus["nan_model"], start_values={"t_nan": 10.0, "t_nan_local": 0.3}, output=["y", "z"])
+    r = simulate_fmu(fmus["nan_model"], start_values={"t_nan": 10.0, "t_nan_local": 0.3}, output=["z"],
+                     check_finite=False)
+    assert np.isnan(r["z"][-1]) and r["z"][0] == 1.0
+    # and after the failures the same FMU runs cleanly
+    ok = simulate_fmu(fmus["nan_model"], start_values={"t_nan": 10.0})
+    assert_allclose(ok["y"], np.sin(ok["time"]), atol=1e-15)
+
+
+def test_failing_model_reports_its_message_and_reuse_works(fmus):
+    f = fmus["failing_model"]
+    with pytest.raises(FmuError, match=r"parameter p = -1; expected > 0 \(test model refuses\)"):
+        simulate_fmu(f)
+    r = simulate_fmu(f, start_values={"p": 2.0})
+    assert_allclose(r["y"], 2.0 * r["time"], rtol=1e-15)
+    with pytest.raises(FmuError, match=r"solver blew up at t = 0\.5 s"):
+        simulate_fmu(f, start_values={"p": 2.0, "fail_at": 0.5})
+    # the failed run's start values must not leak into the next run (reset to the FMU's own starts)
+    with pytest.raises(FmuError, match=r"parameter p = -1"):
+        simulate_fmu(f)
+    r = simulate_fmu(f, start_values={"p": 3.0})
+    assert r["y"][-1] == pytest.approx(3.0)
+    # a batch with one failing case raises; the next batch succeeds
+    with pytest.raises(FmuError, match=r"p = -4"):
+        run_batch(f, [BatchCase({"p": 1.0}), BatchCase({"p": -4.0})], output=["y"])
+    out = run_batch(f, [BatchCase({"p": 1.0}), BatchCase({"p": 5.0})], output=["y"])
+    assert [o["y"][-1] for o in out] == pytest.approx([1.0, 5.0])
+
+
+def test_rebuilt_fmu_at_same_path_is_reopened(tmp_path):
+    from refcar.fmubuild import build_fmu
+
+    path = build_fmu(RES / "oscillator", tmp_path / "osc.fmu", {"x0": 0.01})
+    assert simulate_fmu(path, output=["pos"])["pos"][0] == 0.01
+    build_fmu(RES / "oscillator", path, {"x0": 0.03})
+    assert simulate_fmu(path, output=["pos"])["pos"][0] == 0.03
+
+
+# --- experiment mappings ---------------------------------------------------------------------------
+
+def test_read_static_mapping():
+    m = read_experiment_mapping(STATIC_MAPPING)
+    assert m.stop_time == 3.0 and m.step_size == 0.005
+    assert m.variable("yaw_inertia") == "total_izz"
+    assert m.signals["settle_residual"].variable == "max_speed_residual"
+    assert m.parameters["m_chassis"].kind == "vehicle" and m.parameters["m_chassis"].key == "chassis.mass"
+    assert m.parameters["f_tyre_cz"].kind == "tir.front" and m.parameters["f_tyre_cz"].key == "VERTICAL_STIFFNESS"
+    from carparam.static import STATIC_SIGNALS
+
+    assert set(STATIC_SIGNALS) <= set(m.signals)
+    assert len(m.output_variables(STATIC_SIGNALS)) == len(STATIC_SIGNALS)
+
+
+def _mapping(tmp_path, text) -> Path:
+    p = tmp_path / "m.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("text, match", [
+    ('[parameters]\nk = { source = "xml:chassis.mass" }\n', r"\[parameters\] k: source kind 'xml'"),
+    ('[parameters]\nk = { source = "chassis.mass" }\n', r"\[parameters\] k = .*expected \{ source = \"kind:key\" \}"),
+    ('[signals]\nposition = { unit = "mm" }\n', r"\[signals\] position = .*expected \{ variable ="),
+    ('[signals]\nposition = { variable = "pos", unit = "furlong" }\n', r"\[signals\] position: unknown unit 'furlong'"),
+    ('[parameters]\nk = { source = "option:k", unit = "parsec" }\n', r"\[parameters\] k: unknown unit 'parsec'"),
+    ('[signals\n', r"not valid TOML"),
+])
+def test_bad_mapping_raises_input_file_error(tmp_path, text, match):
+    with pytest.raises(InputFileError, match=match) as info:
+        read_experiment_mapping(_mapping(tmp_path, text))
+    assert info.value.path.endswith("m.toml")
+
+
+def test_missing_signal_key_names_the_mapping(tmp_path):
+    m = read_experiment_mapping(_mapping(tmp_path, '[signals]\nposition = "pos"\n'))
+    with pytest.raises(InputFileError, match=r"m\.toml: mapping key 'velocity' missing in \[signals\].*have: position"):
+        m.variable("velocity")
+    with pytest.raises(InputFileError, match=r"mapping key 'velocity'"):
+        m.output_variables(["position", "velocity"])
+    with pytest.raises(InputFileError, match="mapping file not found"):
+        read_experiment_mapping(tmp_path / "nope.toml")
+
+
+def test_to_semantic_and_start_values_convert_units(fmus, tmp_path):
+    m = read_experiment_mapping(_mapping(tmp_path, """
+[signals]
+position = { variable = "pos_mm", unit = "mm" }
+position_m = { variable = "pos", unit = "m" }
+velocity = { variable = "vel", unit = "km/h" }
+
+[parameters]
+k = { source = "option:spring_rate", unit = "N/mm" }
+x0 = { source = "option:x0" }
+c = 1.5
+m = { source = "value:2.0" }
+"""))
+    sv = m.start_values(lambda kind, key: {"spring_rate": 300000.0, "x0": 0.004}[key])
+    assert sv == {"k": 300.0, "x0": 0.004, "c": 1.5, "m": 2.0}  # 300000 N/m -> 300 N/mm
+    r = simulate_fmu(fmus["oscillator"], start_values={"x0": 0.004}, output=m.output_variables())
+    s = m.to_semantic(r)
+    assert set(s) == {"time", "position", "position_m", "velocity"}
+    assert_allclose(s["position"], r["pos_mm"] / 1000.0, rtol=1e-15)
+    assert_allclose(s["position"], s["position_m"], rtol=1e-12, atol=1e-18)
+    assert_allclose(s["velocity"], r["vel"] / 3.6, rtol=1e-15)
+    assert s["position"][0] == pytest.approx(0.004, rel=1e-15)
