@@ -1,7 +1,7 @@
 # carparam: `make run` derives the reference car's parameters; `make test` runs the tests.
 # Both set everything up on a fresh machine (Python 3.11 + gcc): virtualenv, install, FMUs.
 
-PYTHON_BOOT ?= python3.11
+PYTHON_BOOT ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
 VENV        := .venv
 PY          := $(VENV)/bin/python
 STAMP       := $(VENV)/.carparam-installed

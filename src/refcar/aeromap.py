@@ -226,6 +226,36 @@ def fmu_build_inputs(axes: dict, tables: dict) -> tuple[dict, dict]:
     return start_values, {"aero_table.c": "\n".join(parts) + "\n"}
 
 
+def aero_map_hook(car, vehicle, tyres) -> tuple[dict, dict]:
+    """``refcar.build`` hook of the aero-map FMU: the map from the car's vehicle XML ``<aero>``.
+
+    The element is found through the vehicle mapping's ``[groups] aero`` (the same element the
+    aero stages read); start values and the generated table come from :func:`fmu_build_inputs`.
+
+    Parameters
+    ----------
+    car : carparam.car.CarConfig
+        The car (its ``vehicle_xml`` names the file in messages).
+    vehicle : carparam.vehicle.VehicleParameters
+        The car's vehicle parameters.
+    tyres : dict
+        Unused (the hook signature of ``refcar.build``).
+
+    Returns
+    -------
+    start_values, generated_sources : dict
+    """
+    from carparam.aero.maps import parse_aero_element
+
+    aero_map = parse_aero_element(vehicle.group("aero"), path=str(car.vehicle_xml))
+    return fmu_build_inputs(aero_map.axes, aero_map.tables)
+
+
+def register_experiments(register) -> None:
+    """Hook for ``refcar.build``: experiment ``aero_map`` -> model ``aero_map``."""
+    register("aero_map", "aero_map", aero_map_hook)
+
+
 # ---------------------------------------------------------------- logged lap (synthetic)
 
 #: Synthetic circuit: (length [m], curvature [1/m]; > 0 left-hand) segments of about 3.1 km.

@@ -78,12 +78,13 @@ def test_input_time_series_matches_independent_integrations(fmus):
     ref = _zoh_reference(t, np.interp(t, tin, uin), 0.0, 0.0)
     assert_allclose(r["pos"], ref[:, 0], rtol=0, atol=1e-11)
     assert_allclose(r["vel"], ref[:, 1], rtol=0, atol=1e-9)
-    # 2) an adaptive integration of the continuous input: agrees to O(step) (step 1 ms)
+    # 2) an adaptive integration of the continuous input: agrees to O(step) (step 1 ms; holding u over a
+    #    step lags it by half a step, about 0.4 % of the amplitude here; a whole-step lag would double it)
     sol = solve_ivp(lambda tt, y: [y[1], (np.interp(tt, tin, uin) - C * y[1] - K * y[0]) / M],
                     (0.0, 2.0), [0.0, 0.0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.01)
     amplitude = np.max(np.abs(sol.y[0]))
     assert amplitude > 0.01  # the input really moved the mass (6 N / 300 N/m = 20 mm)
-    assert np.max(np.abs(r["pos"] - sol.y[0])) < 2e-3 * amplitude
+    assert np.max(np.abs(r["pos"] - sol.y[0])) < 5e-3 * amplitude
     # static deflection where the input is constant and the transient has decayed a little
     assert r["pos"][-1] == pytest.approx(ref[-1, 0], abs=1e-12)
 
@@ -118,7 +119,7 @@ def test_run_batch_parallel_equals_serial_bitwise(fmus):
 def test_missing_variable_lists_closest_names(fmus):
     with pytest.raises(FmuError, match=r"'posn' \(closest: pos"):
         simulate_fmu(fmus["oscillator"], output=["posn"])
-    with pytest.raises(FmuError, match=r"2 .*not in the FMU: 'vell' \(closest: vel.*'kk' \(closest: k"):
+    with pytest.raises(FmuError, match=r"2 .*not in the FMU: 'kk' \(closest: k\); 'vell' \(closest: vel"):
         run_batch(fmus["oscillator"], [BatchCase(start_values={"kk": 1.0})], output=["vell"])
     with pytest.raises(FmuError, match=r"\(mapping my\.toml\).*'total_mas' \(closest: total_mass"):
         check_variables(_static_fmu_path(fmus), ["total_mas", "total_mass"], mapping_file="my.toml")
@@ -152,12 +153,17 @@ def test_not_an_fmu(tmp_path):
     with pytest.raises(FmuError, match=r"not an FMU"):
         run_batch(empty, [BatchCase()], output=["y"])
     with pytest.raises(FmuError, match=r"FMU not found"):
-        simulate_fmu(tmp_path / "missing.fmu")
+        run_batch(tmp_path / "missing.fmu", [BatchCase()], output=["y"])
     broken = tmp_path / "broken.fmu"
     with zipfile.ZipFile(broken, "w") as z:
         z.writestr("modelDescription.xml", "<fmiModelDescription fmiVersion='2.0'")
     with pytest.raises(FmuError, match=r"unreadable modelDescription\.xml"):
         simulate_fmu(broken)
+
+
+def test_missing_fmu_file_raises_fmu_error(tmp_path):
+    with pytest.raises(FmuError, match=r"missing\.fmu: FMU not found"):
+        simulate_fmu(tmp_path / "missing.fmu")
 
 
 def test_nan_output_names_the_variable_and_time(fmus):

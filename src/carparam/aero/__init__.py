@@ -16,7 +16,7 @@ from carparam.aero.maps import (AeroMap, interpolate_map, make_interpolator, par
                                 validate_map)
 from carparam.aero.network import AeroNetwork
 from carparam.aero.training_data import (REFERENCE_MAPPING, build_input_table, check_ranges_inside,
-                                         evaluate_map_fmu, generate_training_data)
+                                         evaluate_map_fmu, generate_training_data, ranges_from_options)
 from carparam.aero.training import TrainingOptions, TrainingResult, train_network, write_training_outputs
 from carparam.aero.validation import (ValidationOptions, ValidationResult, check_logged_lap, error_stats,
                                       read_logged_lap, validate_network)
@@ -27,7 +27,7 @@ __all__ = [
     "DEFAULTS", "INPUT_NAMES", "INPUT_UNITS", "OUTPUT_NAMES", "OUTPUT_UNITS", "LAP_OUTPUT_NAMES",
     "AeroMap", "read_aero_map", "parse_aero_element", "validate_map", "interpolate_map", "make_interpolator",
     "AeroNetwork", "REFERENCE_MAPPING", "build_input_table", "check_ranges_inside", "evaluate_map_fmu",
-    "generate_training_data", "TrainingOptions", "TrainingResult", "train_network", "write_training_outputs",
+    "generate_training_data", "ranges_from_options", "TrainingOptions", "TrainingResult", "train_network", "write_training_outputs",
     "ValidationOptions", "ValidationResult", "validate_network", "read_logged_lap", "check_logged_lap",
     "error_stats", "SensitivityResult", "run_sensitivity_study", "plot_training_curve", "plot_lap_comparison",
     "plot_offgrid_errors", "plot_sensitivity",

@@ -132,6 +132,57 @@ def check_ranges_inside(ranges: dict, domain: dict) -> None:
         raise StageError("; ".join(problems) + "; expected training ranges inside the map (no extrapolation)")
 
 
+def ranges_from_options(options: dict | None) -> dict:
+    """Training ranges from stage options (e.g. ``[options.aero_training_data]`` of car.toml).
+
+    Each input may be given as ``<input>_<unit> = [start, stop, step]`` (``front_ride_height_mm``,
+    ``yaw_angle_deg``) or, in SI, ``<input> = [start, stop, step]``; inputs not given keep
+    ``DEFAULTS["training_ranges"]``.
+
+    Parameters
+    ----------
+    options : dict or None
+        Stage options; keys that do not start with an input name are ignored.
+
+    Returns
+    -------
+    dict
+        ``name -> (start, stop, step)`` [SI] for every input of ``INPUT_NAMES``.
+
+    Raises
+    ------
+    StageError
+        A value that is not three numbers, an unknown unit, a unit of the wrong dimension, or an
+        input given twice.
+    """
+    from carparam.units import UnitError, si_unit, to_si
+
+    ranges = dict(DEFAULTS["training_ranges"])
+    seen: dict = {}
+    for key, value in (options or {}).items():
+        name = next((n for n in INPUT_NAMES if key == n or key.startswith(n + "_")), None)
+        if name is None:
+            continue
+        unit = key[len(name) + 1:] or INPUT_UNITS[name]
+        try:
+            ok_unit = si_unit(unit) == INPUT_UNITS[name]
+        except UnitError:
+            ok_unit = False
+        if not ok_unit:
+            raise StageError(f"training range option {key}: unit {unit!r}; expected a unit of "
+                             f"{INPUT_UNITS[name]!r} (e.g. {name}_{'mm' if INPUT_UNITS[name] == 'm' else 'deg'})")
+        if name in seen:
+            raise StageError(f"training range of {name} given twice ({seen[name]} and {key}); expected one key")
+        try:
+            start, stop, step = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise StageError(f"training range option {key} = {value!r}; expected [start, stop, step] "
+                             f"in {unit}") from None
+        seen[name] = key
+        ranges[name] = tuple(float(to_si(v, unit)) for v in (start, stop, step))
+    return ranges
+
+
 def _series(points: np.ndarray, in_vars, in_units) -> np.ndarray:
     arr = np.empty(len(points), dtype=[("time", float)] + [(v, float) for v in in_vars])
     arr["time"] = np.arange(len(points), dtype=float)
@@ -141,7 +192,8 @@ def _series(points: np.ndarray, in_vars, in_units) -> np.ndarray:
 
 
 def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: int = DEFAULTS["chunk_size"],
-                     dask_address: str | None = None, progress=None, outputs=OUTPUT_NAMES) -> np.ndarray:
+                     dask_address: str | None = None, progress=None, outputs=OUTPUT_NAMES,
+                     chunk_cache=None) -> np.ndarray:
     """Evaluate the map FMU at many points, chunk by chunk (one FMU run per chunk).
 
     Parameters
@@ -156,6 +208,9 @@ def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: 
         Fan-out (see :func:`carparam.fmu.run_batch`); ``progress(done_points, total_points)``.
     outputs : sequence of str
         Outputs wanted.
+    chunk_cache : path, optional
+        Folder of finished FMU runs (see :func:`carparam.fmu.run_batch`): a rerun after a crash
+        runs only the chunks not stored there.
 
     Returns
     -------
@@ -189,8 +244,9 @@ def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: 
     sizes = [len(points[s:s + chunk_size]) for s in starts]
     cum = np.cumsum([0] + sizes)
     cb = None if progress is None else (lambda done, total: progress(int(cum[done]), len(points)))
+    extra = {} if chunk_cache is None else {"chunk_cache": str(chunk_cache)}
     results = run_batch(fmu_path, cases, output=record, n_jobs=n_jobs, chunk_size=1,
-                        dask_address=dask_address, progress=cb, start_time=0.0, step_size=1.0)
+                        dask_address=dask_address, progress=cb, start_time=0.0, step_size=1.0, **extra)
     out = np.empty((len(points), len(outputs)))
     for s, n, res in zip(starts, sizes, results):
         rows = res[1:n + 1]
@@ -216,7 +272,7 @@ def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: 
 
 def generate_training_data(fmu_path, mapping, ranges: dict | None = None, *, n_jobs: int = DEFAULTS["n_jobs"],
                            chunk_size: int = DEFAULTS["chunk_size"], dask_address: str | None = None,
-                           progress=None, domain: dict | None = None, outputs=OUTPUT_NAMES):
+                           progress=None, domain: dict | None = None, outputs=OUTPUT_NAMES, chunk_cache=None):
     """Training table: every combination of the ranges, evaluated through the map FMU.
 
     Parameters
@@ -243,6 +299,8 @@ def generate_training_data(fmu_path, mapping, ranges: dict | None = None, *, n_j
         checked with the FMU's ``out_of_range`` flag (when mapped).
     outputs : sequence of str
         Outputs to record.
+    chunk_cache : path, optional
+        Folder of finished FMU runs, reused after a crash (see :func:`carparam.fmu.run_batch`).
 
     Returns
     -------
@@ -266,7 +324,8 @@ def generate_training_data(fmu_path, mapping, ranges: dict | None = None, *, n_j
                                                     for n in INPUT_NAMES])))
         evaluate_map_fmu(fmu_path, mapping, corners, n_jobs=1, chunk_size=len(corners), outputs=outputs[:1])
     values = evaluate_map_fmu(fmu_path, mapping, table.to_numpy(), n_jobs=n_jobs, chunk_size=chunk_size,
-                              dask_address=dask_address, progress=progress, outputs=outputs)
+                              dask_address=dask_address, progress=progress, outputs=outputs,
+                              chunk_cache=chunk_cache)
     for j, n in enumerate(outputs):
         table[n] = values[:, j]
     return table

@@ -162,6 +162,8 @@ class _OpenFmu:
 
 
 def _open(path: Path) -> _OpenFmu:
+    if not path.is_file():
+        raise FmuError(f"{path}: FMU not found")
     key = (str(path.resolve()), _sha256_file(path))
     with _LOCK:
         fmu = _CACHE.get(key)
@@ -321,10 +323,40 @@ def _chunks(n: int, chunk_size: int) -> list[range]:
     return [range(i, min(n, i + chunk_size)) for i in range(0, n, chunk_size)]
 
 
+def _chunk_key(fmu_sha: str, cases: list[BatchCase], output: list[str], options: dict) -> str:
+    h = hashlib.sha256()
+    h.update(fmu_sha.encode())
+    h.update(repr((output, sorted(options.items()))).encode())
+    for c in cases:
+        h.update(repr(sorted((c.start_values or {}).items())).encode())
+        h.update(repr(c.stop_time).encode())
+        if c.inputs is not None:
+            h.update(repr(c.inputs.dtype.descr).encode())
+            h.update(np.ascontiguousarray(c.inputs).tobytes())
+    return h.hexdigest()
+
+
+def _load_chunk(path: Path, n: int) -> list[np.ndarray] | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            res = [z[f"r{i}"] for i in range(n)]
+        return res
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _save_chunk(path: Path, results: list[np.ndarray]) -> None:
+    from carparam.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **{f"r{i}": r for i, r in enumerate(results)})
+
+
 def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output: Sequence[str],
               n_jobs: int = 1, chunk_size: int | None = None, dask_address: str | None = None,
               progress: Callable[[int, int], None] | None = None, dask_timeout_s: float = 10.0,
-              **options) -> list[np.ndarray]:
+              chunk_cache: str | os.PathLike | None = None, **options) -> list[np.ndarray]:
     """Run many cases of one FMU, fanned out in chunks over processes or a Dask cluster.
 
     Parameters
@@ -345,6 +377,10 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
         Called as ``progress(done_cases, total_cases)`` after each finished chunk.
     dask_timeout_s : float
         How long to wait for the Dask scheduler to answer [s].
+    chunk_cache : path, optional
+        Folder where every finished chunk is stored (``<sha256>.npz``, written atomically), keyed by
+        the FMU's content, the chunk's cases and the options. A rerun after a crash (or of an
+        unchanged sweep) loads the finished chunks and runs only the others.
     **options
         Passed to :func:`simulate_fmu` (``start_time``, ``stop_time``, ``step_size``, ``output_interval``).
 
@@ -370,23 +406,43 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
     workers = max(1, n_jobs)
     if chunk_size is None:
         chunk_size = max(1, -(-n // (4 * workers)))
-    chunks = _chunks(n, chunk_size)
+    all_chunks = _chunks(n, chunk_size)
     results: list[np.ndarray | None] = [None] * n
     done = 0
+    keys: dict[int, Path] = {}
 
-    def _store(rng, res):
+    def _store(rng, res, save=True):
         nonlocal done
         for i, r in zip(rng, res):
             results[i] = r
         done += len(rng)
+        if save and rng.start in keys:
+            _save_chunk(keys[rng.start], res)
         if progress is not None:
             progress(done, n)
+
+    chunks = all_chunks
+    if chunk_cache is not None:
+        cache_dir = Path(chunk_cache)
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        fmu_sha = _sha256_file(Path(path))
+        chunks = []
+        for rng in all_chunks:
+            key = cache_dir / (_chunk_key(fmu_sha, [cases[i] for i in rng], output, options) + ".npz")
+            keys[rng.start] = key
+            cached = _load_chunk(key, len(rng)) if key.exists() else None
+            if cached is not None:
+                _store(rng, cached, save=False)
+            else:
+                chunks.append(rng)
 
     if dask_address:
         from carparam.fmu.dask_runner import run_chunks_on_dask
         for rng, res in run_chunks_on_dask(dask_address, _run_chunk, path, cases, chunks, output, options,
                                            timeout_s=dask_timeout_s):
             _store(rng, res)
+    elif not chunks:
+        pass
     elif workers == 1 or len(chunks) == 1:
         for rng in chunks:
             _store(rng, _run_chunk(path, [cases[i] for i in rng], output, options))

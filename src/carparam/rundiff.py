@@ -1,0 +1,349 @@
+"""What changed between two runs of the toolchain: parameters (old -> new, unit) and the inputs behind them.
+
+A run is its ``parameters.json`` document (see :mod:`carparam.workbook`)::
+
+    {"car", "code_version", "inputs": {name: sha256}, "stages": {stage: {name: {"value", "unit", ...}}},
+     "artefacts": {stage: {what: {"path", "sha256"}}}}
+
+:func:`diff_parameters` compares two such documents (pure); :func:`stage_input_changes` says, per stage,
+which of the stage's own inputs changed (read from the artefact sidecars, which list the input sha256s a
+stage saw); :func:`changes_markdown` puts both into the markdown shown in the Prefect UI, and
+:func:`format_diff` into the text printed by ``carparam diff``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from carparam.errors import InputFileError
+
+__all__ = ["DEFAULTS", "ParameterChange", "InputChange", "load_run", "diff_parameters", "diff_inputs",
+           "stage_input_changes", "format_value", "format_diff", "changes_markdown", "archive_run"]
+
+#: comparison tolerances and display settings (one place)
+DEFAULTS = {
+    "rel_tol": 1e-12,       # relative tolerance below which two floats count as equal [-]
+    "abs_tol": 0.0,         # absolute tolerance (in the parameter's unit)
+    "digits": 6,            # significant digits shown
+    "history_dir": "history",  # archived parameters.json of past runs, inside out/<car>
+}
+
+
+@dataclass(frozen=True)
+class ParameterChange:
+    """One parameter that differs between two runs.
+
+    Attributes
+    ----------
+    stage, name : str
+        Where the parameter lives (``stages[stage][name]``).
+    kind : str
+        ``"changed"``, ``"added"`` (only in the new run) or ``"removed"`` (only in the old run).
+    old, new
+        The values (``None`` when absent); lists for curves.
+    unit : str
+        Unit of the new value (of the old one when removed).
+    old_unit : str
+        Unit of the old value (differs from ``unit`` only when the unit itself changed).
+    causes : tuple of str
+        Inputs of the stage that changed (filled by :func:`changes_markdown` and the CLI), e.g.
+        ``("vehicle_xml",)``; empty when unknown.
+    """
+
+    stage: str
+    name: str
+    kind: str
+    old: object
+    new: object
+    unit: str = ""
+    old_unit: str = ""
+    causes: tuple = field(default=())
+
+    @property
+    def relative_change(self) -> float | None:
+        """(new - old) / |old| for scalar numbers, else None [-]."""
+        if _is_number(self.old) and _is_number(self.new) and self.old != 0:
+            return (self.new - self.old) / abs(self.old)
+        return None
+
+    def to_json(self) -> dict:
+        return {"stage": self.stage, "name": self.name, "kind": self.kind, "old": self.old, "new": self.new,
+                "unit": self.unit, "old_unit": self.old_unit, "causes": list(self.causes)}
+
+
+@dataclass(frozen=True)
+class InputChange:
+    """One input file whose content (sha256) differs between two runs (``None`` = absent)."""
+
+    name: str
+    old_sha256: str | None
+    new_sha256: str | None
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _equal(a, b, rel_tol: float, abs_tol: float) -> bool:
+    if _is_number(a) and _is_number(b):
+        if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+            return True
+        return math.isclose(a, b, rel_tol=rel_tol, abs_tol=abs_tol)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_equal(x, y, rel_tol, abs_tol) for x, y in zip(a, b))
+    return a == b
+
+
+def load_run(run: str | os.PathLike) -> dict:
+    """Read one run's ``parameters.json``.
+
+    Parameters
+    ----------
+    run : path
+        The ``parameters.json`` file, a car output folder holding one (``out/<car>``), an output root
+        holding exactly one car folder (``out``), or an archived run (``out/<car>/history/<run>.json``).
+
+    Raises
+    ------
+    InputFileError
+        Nothing found there, several cars in an output root, or not a parameters document.
+    """
+    p = Path(run)
+    if p.is_dir():
+        if (p / "parameters.json").is_file():
+            p = p / "parameters.json"
+        else:
+            found = sorted(p.glob("*/parameters.json"))
+            if len(found) != 1:
+                what = "no car folder with parameters.json" if not found else \
+                    f"{len(found)} car folders ({', '.join(f.parent.name for f in found)}); name one"
+                raise InputFileError(f"{what}; expected a parameters.json or an out/<car> folder", p)
+            p = found[0]
+    elif not p.is_file():
+        raise InputFileError("run not found; expected a parameters.json file or an out/<car> folder", p)
+    try:
+        doc = json.loads(p.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputFileError(f"not valid JSON: {exc}", p) from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("stages"), dict):
+        raise InputFileError("no 'stages' object; expected a carparam parameters.json", p)
+    doc.setdefault("inputs", {})
+    return doc
+
+
+def diff_parameters(a: dict, b: dict, *, rel_tol: float = DEFAULTS["rel_tol"],
+                    abs_tol: float = DEFAULTS["abs_tol"]) -> list[ParameterChange]:
+    """Parameters that differ between run ``a`` (old) and run ``b`` (new).
+
+    Parameters
+    ----------
+    a, b : dict
+        ``parameters.json`` documents (or just their ``{"stages": ...}``).
+    rel_tol, abs_tol : float
+        Numbers within ``math.isclose(rel_tol, abs_tol)`` count as equal (elementwise for curves).
+
+    Returns
+    -------
+    list of ParameterChange
+        In the new run's stage and parameter order; stages or parameters only in the old run come last.
+        A unit change alone counts as a change.
+    """
+    sa, sb = a.get("stages", {}), b.get("stages", {})
+    out = []
+    stages = list(sb) + [s for s in sa if s not in sb]
+    for stage in stages:
+        pa, pb = sa.get(stage, {}), sb.get(stage, {})
+        for name in list(pb) + [n for n in pa if n not in pb]:
+            old, new = pa.get(name), pb.get(name)
+            if old is None:
+                out.append(ParameterChange(stage, name, "added", None, new.get("value"), new.get("unit", "")))
+            elif new is None:
+                out.append(ParameterChange(stage, name, "removed", old.get("value"), None, old.get("unit", ""),
+                                           old.get("unit", "")))
+            elif not (_equal(old.get("value"), new.get("value"), rel_tol, abs_tol)
+                      and old.get("unit", "") == new.get("unit", "")):
+                out.append(ParameterChange(stage, name, "changed", old.get("value"), new.get("value"),
+                                           new.get("unit", ""), old.get("unit", "")))
+    return out
+
+
+def diff_inputs(a: dict, b: dict) -> list[InputChange]:
+    """Inputs (``inputs`` {name: sha256} of each document) whose content differs, in the new run's order."""
+    ia, ib = a.get("inputs", {}) or {}, b.get("inputs", {}) or {}
+    return [InputChange(n, ia.get(n), ib.get(n)) for n in list(ib) + [n for n in ia if n not in ib]
+            if ia.get(n) != ib.get(n)]
+
+
+def _sidecar_inputs(out_dir: Path, record: dict | None) -> tuple[dict, str | None] | None:
+    """(inputs {name: sha}, code version) of an artefact from its sidecar, or None when unreadable."""
+    if not record or "path" not in record:
+        return None
+    try:
+        meta = json.loads((out_dir / (record["path"] + ".json")).read_text())
+    except (OSError, ValueError):
+        return None
+    return dict(meta.get("inputs", {})), meta.get("code_version")
+
+
+def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None) -> dict:
+    """Per stage, the names of the inputs that changed between two runs.
+
+    With ``out_dir`` (the car's output folder) the answer is exact: each stage's ``parameters`` artefact
+    has a sidecar listing the sha256 of every input the stage read (its files and upstream artefacts),
+    and the code version of its carparam sources. A stage-local name is reported under the run's input
+    name when the sha matches one (``fmu`` -> ``static_fmu``); upstream artefacts keep theirs
+    (``static_parameters``); a changed source is ``carparam code``. Without ``out_dir`` (or without
+    sidecars) every stage gets the list of changed run inputs.
+
+    Returns
+    -------
+    dict
+        stage -> list of str (empty when nothing the stage reads changed).
+    """
+    changed_run = [c.name for c in diff_inputs(previous, current)]
+    if previous.get("code_version") != current.get("code_version") and out_dir is None:
+        changed_run.append("carparam code")
+    stages = list(current.get("stages", {})) + [s for s in previous.get("stages", {})
+                                                if s not in current.get("stages", {})]
+    if out_dir is None:
+        return {s: list(changed_run) for s in stages}
+    out_dir = Path(out_dir)
+    by_sha = {}
+    for doc in (previous, current):
+        for n, sha in (doc.get("inputs") or {}).items():
+            by_sha.setdefault(sha, n)
+    result = {}
+    for stage in stages:
+        rec_a = (previous.get("artefacts") or {}).get(stage, {}).get("parameters")
+        rec_b = (current.get("artefacts") or {}).get(stage, {}).get("parameters")
+        ma, mb = _sidecar_inputs(out_dir, rec_a), _sidecar_inputs(out_dir, rec_b)
+        if ma is None or mb is None:
+            result[stage] = list(changed_run) if (ma is None) != (mb is None) or rec_a != rec_b else []
+            continue
+        (ia, ca), (ib, cb) = ma, mb
+        names = []
+        for local in list(ib) + [n for n in ia if n not in ib]:
+            if ia.get(local) != ib.get(local):
+                name = by_sha.get(ib.get(local)) or by_sha.get(ia.get(local)) or local
+                if name not in names:
+                    names.append(name)
+        if ca != cb:
+            names.append("carparam code")
+        result[stage] = names
+    return result
+
+
+def format_value(value, unit: str = "", digits: int = DEFAULTS["digits"]) -> str:
+    """A value as shown to people: floats to ``digits`` significant digits, curves summarised."""
+    if value is None:
+        return "-"
+    if isinstance(value, (list, tuple)):
+        nums = [v for v in value if _is_number(v)]
+        if nums and len(nums) == len(value):
+            text = f"[{len(value)} values, {min(nums):.{digits}g} .. {max(nums):.{digits}g}]"
+        else:
+            text = f"[{len(value)} values]"
+    elif isinstance(value, float):
+        text = f"{value:.{digits}g}"
+    else:
+        text = str(value)
+    return f"{text} {unit}".rstrip() if unit else text
+
+
+def _delta(c: ParameterChange, digits: int) -> str:
+    r = c.relative_change
+    if r is not None:
+        return f"{r * 100:+.{max(digits - 3, 2)}g} %"
+    if isinstance(c.old, (list, tuple)) and isinstance(c.new, (list, tuple)):
+        if len(c.old) != len(c.new):
+            return f"{len(c.old)} -> {len(c.new)} points"
+        d = [abs(x - y) for x, y in zip(c.old, c.new) if _is_number(x) and _is_number(y)]
+        if d:
+            return f"max |change| {max(d):.{digits}g}"
+    return ""
+
+
+def _with_causes(changes: list[ParameterChange], causes: dict) -> list[ParameterChange]:
+    from dataclasses import replace
+
+    return [replace(c, causes=tuple(causes.get(c.stage, ()))) for c in changes]
+
+
+def format_diff(changes: list[ParameterChange], inputs: list[InputChange] | None = None, *,
+                digits: int = DEFAULTS["digits"]) -> str:
+    """Plain text for a terminal: changed inputs, then ``stage.name: old -> new unit (delta)`` per line."""
+    lines = []
+    for i in inputs or []:
+        lines.append(f"input {i.name}: {(i.old_sha256 or '-')[:12]} -> {(i.new_sha256 or '-')[:12]}")
+    if inputs:
+        lines.append("")
+    if not changes:
+        lines.append("no parameter changed")
+    for c in changes:
+        old = format_value(c.old, c.old_unit or c.unit, digits)
+        new = format_value(c.new, c.unit, digits)
+        extra = [x for x in (_delta(c, digits), f"{c.kind}" if c.kind != "changed" else "",
+                             ("input: " + ", ".join(c.causes)) if c.causes else "") if x]
+        lines.append(f"{c.stage}.{c.name}: {old} -> {new}" + (f"  ({'; '.join(extra)})" if extra else ""))
+    return "\n".join(lines)
+
+
+def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.PathLike | None = None,
+                     digits: int = DEFAULTS["digits"]) -> str:
+    """Markdown "what changed since the previous run of this car".
+
+    Parameters
+    ----------
+    previous : dict or None
+        The previous run's ``parameters.json`` document (read BEFORE it is overwritten), or None for the
+        first run.
+    current : dict
+        This run's document.
+    out_dir : path, optional
+        The car's output folder: attributes each change to the stage inputs that changed (see
+        :func:`stage_input_changes`).
+
+    Returns
+    -------
+    str
+        A ``## Changes since the previous run`` section: a table parameter | old | new | change | input
+        that changed, preceded by the changed input files (old and new sha256, 12 digits).
+    """
+    head = "## Changes since the previous run"
+    if previous is None:
+        return f"{head}\n\nFirst run of this car in this output folder: nothing to compare with.\n"
+    inputs = diff_inputs(previous, current)
+    changes = _with_causes(diff_parameters(previous, current),
+                           stage_input_changes(previous, current, out_dir=out_dir))
+    lines = [head, ""]
+    if inputs:
+        lines += ["| input | previous sha256 | new sha256 |", "|---|---|---|"]
+        lines += [f"| {i.name} | `{(i.old_sha256 or '-')[:12]}` | `{(i.new_sha256 or '-')[:12]}` |"
+                  for i in inputs]
+        lines.append("")
+    else:
+        lines += ["No input file changed.", ""]
+    if previous.get("code_version") != current.get("code_version"):
+        lines += [f"carparam code: `{previous.get('code_version')}` -> `{current.get('code_version')}`", ""]
+    if not changes:
+        lines.append("No parameter changed.")
+        return "\n".join(lines) + "\n"
+    lines += ["| parameter | old | new | change | input that changed |", "|---|---|---|---|---|"]
+    for c in changes:
+        kind = "" if c.kind == "changed" else f" ({c.kind})"
+        lines.append(f"| {c.stage}.{c.name}{kind} | {format_value(c.old, c.old_unit or c.unit, digits)} | "
+                     f"{format_value(c.new, c.unit, digits)} | {_delta(c, digits)} | "
+                     f"{', '.join(c.causes) or '-'} |")
+    return "\n".join(lines) + "\n"
+
+
+def archive_run(out_dir: str | os.PathLike, doc: dict, run_name: str) -> Path:
+    """Keep a copy of a run's document as ``<out_dir>/history/<run_name>.json`` (atomic) for ``carparam diff``."""
+    from carparam.atomic import atomic_write_text
+
+    safe = "".join(ch if ch.isalnum() or ch in "-_." else "-" for ch in str(run_name))
+    return atomic_write_text(Path(out_dir) / DEFAULTS["history_dir"] / f"{safe}.json", json.dumps(doc, indent=1))
