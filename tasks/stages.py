@@ -47,7 +47,7 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
     from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
     from carparam.results import ParameterValue
     from carparam.sources import make_resolver
-    from carparam.static import STATIC_SIGNALS, compute_static_parameters
+    from carparam.static import STATIC_SIGNALS, compute_static_parameters, plot_settling
     from carparam.tyre import read_tir
     from carparam.vehicle import read_vehicle
 
@@ -77,7 +77,13 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
         "parameters": store.write_json("static", "parameters", {"stage": "static", "code_version": code,
                                                                 "parameters": params}, inputs=inputs, code=code),
     }
+    with tempfile.TemporaryDirectory() as tmp:
+        plot_settling(signals, Path(tmp) / "settling.png")
+        artefacts.update(_store_pngs(store, "static", Path(tmp), inputs, code))
     publish_table(car_id, "static", params)
+    for what, rec in artefacts.items():
+        if what.startswith("figure:"):
+            publish_link(car_id, "static", what.split(":", 1)[1], store.path(rec), "ride heights and loads vs time")
     return {"stage": "static", "parameters": params, "metrics": stage.metrics, "artefacts": artefacts}
 
 

@@ -205,7 +205,7 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
         stage -> list of str (empty when nothing the stage reads changed).
     """
     changed_run = [c.name for c in diff_inputs(previous, current)]
-    if previous.get("code_version") != current.get("code_version") and out_dir is None:
+    if previous.get("code_version") != current.get("code_version"):
         changed_run.append("carparam code")
     stages = list(current.get("stages", {})) + [s for s in previous.get("stages", {})
                                                 if s not in current.get("stages", {})]
@@ -222,7 +222,7 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
         rec_b = (current.get("artefacts") or {}).get(stage, {}).get("parameters")
         ma, mb = _sidecar_inputs(out_dir, rec_a), _sidecar_inputs(out_dir, rec_b)
         if ma is None or mb is None:
-            result[stage] = list(changed_run) if (ma is None) != (mb is None) or rec_a != rec_b else []
+            result[stage] = list(changed_run) if rec_a != rec_b else []
             continue
         (ia, ca), (ib, cb) = ma, mb
         names = []

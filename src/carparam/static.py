@@ -115,3 +115,40 @@ def compute_static_parameters(signals: dict[str, float], *, settle_tolerance_m_p
     metrics = {"load_balance_error": total_load / (s["total_mass"] * g) - 1.0,
                "settle_residual": s["settle_residual"]}
     return StageResult("static", params, metrics)
+
+
+def plot_settling(signals: dict, path) -> "Path":
+    """Ride heights and tyre loads against time of the static experiment (did it settle?).
+
+    Parameters
+    ----------
+    signals : dict
+        Semantic signal -> time series [SI], with ``time``.
+    path : path
+        PNG to write.
+    """
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = signals["time"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    a1.plot(t, 1e3 * signals["ride_height_front"], label="front")
+    a1.plot(t, 1e3 * signals["ride_height_rear"], label="rear")
+    a1.set_ylabel("ride height [mm]")
+    a1.legend()
+    a1.grid(True, alpha=0.3)
+    for c in CORNERS:
+        a2.plot(t, signals[f"wheel_load_{c}"], label=c.upper())
+    a2.set_ylabel("tyre vertical load [N]")
+    a2.set_xlabel("time [s]")
+    a2.legend(ncol=4)
+    a2.grid(True, alpha=0.3)
+    fig.suptitle("static experiment: settling under gravity")
+    path = Path(path)
+    fig.savefig(path, dpi=110, bbox_inches="tight", metadata={"Software": None})
+    plt.close(fig)
+    return path

@@ -8,8 +8,10 @@ travel: corner damper ``dz_w/ds``, torsion bar ``dz_w/dtheta_rocker`` [m/rad], h
 A sweep table (one per axle) is a pandas DataFrame with the semantic columns of
 :data:`SEMANTIC_COLUMNS` in SI units, from either source:
 
-- the reference car's sweep FMU (``refcar.suspension.run_sweep``) or a user's FMU run through
-  :func:`carparam.fmu.run_batch`, mapped with a ``{semantic_name: column}`` dict
+- a sweep FMU (the reference car's or a user's): the sweep set of :func:`sweep_cases` (from a
+  :class:`SweepSpec`, i.e. the ranges in ``[options.suspension]``) run by :func:`run_sweep` through
+  :func:`carparam.fmu.run_batch` with an experiment mapping (``[inputs]`` and ``[signals]``:
+  semantic names -> FMU variables), or any table mapped with a ``{semantic_name: column}`` dict
   (:func:`select_columns`);
 - CSV files exported from the user's own batch runs (thesis: Dymola scripts), read by
   :func:`read_suspension_csv` with a mapping of column names and units (``docs/suspension-csv.md``).
@@ -37,6 +39,8 @@ __all__ = [
     "DEFAULTS", "SEMANTIC_COLUMNS", "FMU_COLUMNS", "PolynomialFit", "SuspensionStageResult",
     "polynomial_basis", "fit_polynomial", "select_columns", "read_suspension_csv", "parse_csv_mapping",
     "read_csv_mapping", "fit_axle", "compute_suspension_parameters", "plot_suspension_fits",
+    "SWEEP_DEFAULTS", "EXPERIMENTS", "SWEEP_INPUTS", "SweepSpec", "SweepCase", "sweep_cases", "sweep_inputs",
+    "sweep_start_values", "sweep_table", "run_sweep",
 ]
 
 #: Options of the suspension stage (one place).
@@ -264,6 +268,7 @@ def select_columns(table, columns: dict | None = None, *, source: str = "table")
     df = pd.DataFrame(out)
     for c in keep:
         df[c] = table[c].to_numpy()
+    df.attrs.update(getattr(table, "attrs", {}))
     return df
 
 
