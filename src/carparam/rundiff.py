@@ -22,7 +22,7 @@ from pathlib import Path
 from carparam.errors import InputFileError
 
 __all__ = ["DEFAULTS", "ParameterChange", "InputChange", "load_run", "diff_parameters", "diff_inputs",
-           "stage_input_changes", "format_value", "format_diff", "changes_markdown", "archive_run"]
+           "stage_input_changes", "attribute_changes", "format_value", "format_diff", "changes_markdown", "archive_run"]
 
 #: comparison tolerances and display settings (one place)
 DEFAULTS = {
@@ -267,10 +267,22 @@ def _delta(c: ParameterChange, digits: int) -> str:
     return ""
 
 
-def _with_causes(changes: list[ParameterChange], causes: dict) -> list[ParameterChange]:
+def _with_causes(changes: list[ParameterChange], causes: dict, fallback: list[str]) -> list[ParameterChange]:
+    """Attach the stage's changed inputs to each change (the run's changed inputs when none is known)."""
     from dataclasses import replace
 
-    return [replace(c, causes=tuple(causes.get(c.stage, ()))) for c in changes]
+    return [replace(c, causes=tuple(causes.get(c.stage) or fallback)) for c in changes]
+
+
+def attribute_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None,
+                      rel_tol: float = DEFAULTS["rel_tol"], abs_tol: float = DEFAULTS["abs_tol"]
+                      ) -> list[ParameterChange]:
+    """:func:`diff_parameters` with each change's ``causes`` filled from :func:`stage_input_changes`."""
+    fallback = [c.name for c in diff_inputs(previous, current)]
+    if previous.get("code_version") != current.get("code_version"):
+        fallback.append("carparam code")
+    return _with_causes(diff_parameters(previous, current, rel_tol=rel_tol, abs_tol=abs_tol),
+                        stage_input_changes(previous, current, out_dir=out_dir), fallback)
 
 
 def format_diff(changes: list[ParameterChange], inputs: list[InputChange] | None = None, *,
@@ -317,8 +329,7 @@ def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.
     if previous is None:
         return f"{head}\n\nFirst run of this car in this output folder: nothing to compare with.\n"
     inputs = diff_inputs(previous, current)
-    changes = _with_causes(diff_parameters(previous, current),
-                           stage_input_changes(previous, current, out_dir=out_dir))
+    changes = attribute_changes(previous, current, out_dir=out_dir)
     lines = [head, ""]
     if inputs:
         lines += ["| input | previous sha256 | new sha256 |", "|---|---|---|"]

@@ -10,7 +10,7 @@ import json
 import os
 from pathlib import Path
 
-from carparam.atomic import atomic_path, atomic_write_text
+from carparam.atomic import atomic_path
 
 __all__ = ["write_outputs", "read_workbook"]
 
@@ -81,10 +81,14 @@ def write_outputs(out_dir: str | os.PathLike, *, car: str, inputs: dict, stages:
     ws.column_dimensions["A"].width = 40
     ws.column_dimensions["B"].width = 70
     xlsx = out_dir / "parameters.xlsx"
+    js = out_dir / "parameters.json"
     out_dir.mkdir(parents=True, exist_ok=True)
-    with atomic_path(xlsx) as tmp:
-        wb.save(tmp)
-    js = atomic_write_text(out_dir / "parameters.json", json.dumps(doc, indent=2, sort_keys=False))
+    text = json.dumps(doc, indent=2, sort_keys=False)
+    # both files are complete in temporary files before either replaces the previous one
+    with atomic_path(js) as tmp_json:
+        Path(tmp_json).write_text(text)
+        with atomic_path(xlsx) as tmp_xlsx:
+            wb.save(tmp_xlsx)
     return xlsx, js
 
 

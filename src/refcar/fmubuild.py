@@ -169,10 +169,12 @@ def _apply_start_values(spec: ModelSpec, start_values: dict | None) -> list[floa
     for key, value in (start_values or {}).items():
         if key in spec.arrays:  # a whole array given as a sequence
             first, dims = spec.arrays[key]
-            flat = [float(x) for x in _flatten(value)]
             size = 1
             for d in dims:
                 size *= d
+            flat = [float(x) for x in _flatten(value)]
+            if len(flat) == 1:  # a scalar fills the whole array, as a scalar `start` in variables.toml does
+                flat = flat * size
             if len(flat) > size:
                 raise BuildError(f"start value for array {key!r}: {len(flat)} values; at most {size} fit")
             for j, x in enumerate(flat):

@@ -11,21 +11,27 @@ they are current. One model folder serves both axles: the build bakes in an axle
 Sweeps (thesis 6.2): ``one_wheel`` ramps the left wheel from full rebound to full bump with the
 rack and the right wheel held at discrete values; ``parallel`` ramps both wheels together at each
 rack travel; ``opposite`` ramps the travel difference at discrete average travels and rack travels.
+The sweep set and the table are carparam's generic ones (:mod:`carparam.suspension`); this module
+keeps what is the reference car's own: the FMU build, its start values from the XML, the Python
+reference of the same table, and the FMU-named sweep used by the kinematics tests.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from carparam.fmu.mapping import ExperimentMapping, SignalMap
+from carparam.suspension import SweepCase, SweepSpec, sweep_table
+from carparam.suspension import run_sweep as generic_run_sweep
+from carparam.suspension import sweep_cases as generic_sweep_cases
 from refcar.kinematics import (DEFAULTS, N_PARAM, OUTPUT_NAMES, PARAM_LAYOUT, POINT_NAMES, AXIS_NAMES,
                                AxleKinematics, AxleModel, build_axle_function, corner_parameter_vector)
 
 __all__ = ["MODEL_DIR", "FMU_OUTPUTS", "SweepCase", "generate_kinematics_sources", "write_generated_sources",
-           "fmu_start_values", "build_suspension_fmu", "sweep_cases", "run_sweep", "reference_sweep",
+           "fmu_start_values", "build_suspension_fmu", "sweep_spec", "sweep_cases", "run_sweep", "reference_sweep",
            "SWEEP_DEFAULTS", "register_experiments"]
 
 MODEL_DIR = Path(__file__).resolve().parent / "fmus" / "suspension"
@@ -99,46 +105,22 @@ def build_suspension_fmu(axle: AxleKinematics, out_fmu: str | os.PathLike, *, op
     return Path(out_fmu)
 
 
-@dataclass(frozen=True)
-class SweepCase:
-    """One sweep run: experiment, held values and input time series.
+def sweep_spec(axle: AxleKinematics, *, experiments=None, ramp_time_s: float | None = None) -> SweepSpec:
+    """The generic sweep spec (:class:`carparam.suspension.SweepSpec`) of an axle's XML ``<sweep>``.
 
-    Attributes
-    ----------
-    experiment : str
-        ``one_wheel``, ``parallel`` or ``opposite``.
-    rack_m : float
-        Rack travel held during the run [m].
-    held_m : float
-        Right-wheel travel (``one_wheel``) or average travel (``opposite``) held [m]; 0 for ``parallel``.
-    time_s, z_left_m, z_right_m : numpy.ndarray
-        Input time series [s], [m].
+    The steer is the rack travel [m]. The same ranges go into the car's ``[options.suspension]``
+    (the stage reads them from there, as it does for a user's car).
     """
-
-    experiment: str
-    rack_m: float
-    held_m: float
-    time_s: np.ndarray
-    z_left_m: np.ndarray
-    z_right_m: np.ndarray
-
-    def inputs(self) -> np.ndarray:
-        """Structured input array for :func:`carparam.fmu.simulate_fmu`."""
-        a = np.empty(len(self.time_s), dtype=[("time", float), ("z_left", float), ("z_right", float),
-                                              ("rack_travel", float)])
-        a["time"], a["z_left"], a["z_right"] = self.time_s, self.z_left_m, self.z_right_m
-        a["rack_travel"] = self.rack_m
-        return a
-
-
-def _smooth_ramp(n: int) -> np.ndarray:
-    """0 -> 1 in n samples, cosine-smoothed (zero slope at both ends)."""
-    s = np.linspace(0.0, 1.0, n)
-    return 0.5 * (1.0 - np.cos(np.pi * s))
+    sw = axle.sweep
+    return SweepSpec(wheel_travel_min_m=sw.wheel_travel_min_m, wheel_travel_max_m=sw.wheel_travel_max_m,
+                     steer_min=sw.rack_travel_min_m, steer_max=sw.rack_travel_max_m, steer_steps=sw.steer_steps,
+                     opposite_steps=sw.opposite_steps, ramp_points=sw.ramp_points,
+                     ramp_time_s=float(ramp_time_s or SWEEP_DEFAULTS["ramp_time_s"]), steer_unit="m",
+                     experiments=tuple(experiments or SWEEP_DEFAULTS["experiments"]))
 
 
 def sweep_cases(axle: AxleKinematics, *, experiments=None, ramp_time_s: float | None = None) -> list[SweepCase]:
-    """The sweep set of an axle: experiments x rack travels x held wheel positions.
+    """The sweep set of an axle (:func:`carparam.suspension.sweep_cases` of :func:`sweep_spec`).
 
     Parameters
     ----------
@@ -151,87 +133,46 @@ def sweep_cases(axle: AxleKinematics, *, experiments=None, ramp_time_s: float | 
 
     Returns
     -------
-    list of SweepCase
+    list of carparam.suspension.SweepCase
     """
-    experiments = tuple(experiments or SWEEP_DEFAULTS["experiments"])
-    bad = set(experiments) - {"one_wheel", "parallel", "opposite"}
-    if bad:
-        raise ValueError(f"experiments {sorted(bad)}; expected some of one_wheel, parallel, opposite")
-    T = float(ramp_time_s or SWEEP_DEFAULTS["ramp_time_s"])
-    sw = axle.sweep
-    n = sw.ramp_points
-    t = np.linspace(0.0, T, n)
-    ramp = _smooth_ramp(n)
-    zlo, zhi = sw.wheel_travel_min_m, sw.wheel_travel_max_m
-    full = zlo + (zhi - zlo) * ramp
-    cases = []
-    for u in sw.steer_values_m():
-        if "one_wheel" in experiments:
-            for zo in sw.opposite_values_m():
-                cases.append(SweepCase("one_wheel", float(u), float(zo), t, full, np.full(n, zo)))
-        if "parallel" in experiments:
-            cases.append(SweepCase("parallel", float(u), 0.0, t, full, full.copy()))
-        if "opposite" in experiments:
-            k = max(sw.opposite_steps, 1)
-            avgs = np.linspace(0.5 * zlo, 0.5 * zhi, k) if k > 1 else np.array([0.0])
-            for za in avgs:
-                half = min(zhi - za, za - zlo)
-                dz = -2 * half + 4 * half * ramp
-                cases.append(SweepCase("opposite", float(u), float(za), t, za + 0.5 * dz, za - 0.5 * dz))
-    return cases
+    return generic_sweep_cases(sweep_spec(axle, experiments=experiments, ramp_time_s=ramp_time_s))
 
 
-def _table(case_rows: list[tuple[int, SweepCase, dict]]):
-    import pandas as pd
+#: Mapping of the sweep FMU with its own variable names as column names (every output, SI).
+_FMU_KEYS = ("z_wheel_left", "z_wheel_right", "rack_travel_used")
 
-    frames = []
-    for k, case, data in case_rows:
-        df = pd.DataFrame({n: np.asarray(v, float) for n, v in data.items()})
-        keep = np.ones(len(df), bool)
-        zz = df[["z_wheel_left", "z_wheel_right", "rack_travel_used"]].to_numpy()
-        keep[1:] = np.any(np.abs(np.diff(zz, axis=0)) > 1e-15, axis=1)  # the runner repeats the first sample
-        df = df[keep]
-        df.insert(0, "held_m", case.held_m)
-        df.insert(0, "rack_held_m", case.rack_m)
-        df.insert(0, "experiment", case.experiment)
-        df.insert(0, "case", k)
-        frames.append(df)
-    return pd.concat(frames, ignore_index=True)
+
+def _fmu_named_mapping(output) -> ExperimentMapping:
+    signals = {n: SignalMap(n, n, "1") for n in output}
+    inputs = {"z_left": {"variable": "z_left", "unit": "m"}, "z_right": {"variable": "z_right", "unit": "m"},
+              "steer": {"variable": "rack_travel", "unit": "m"}}
+    return ExperimentMapping("refcar.suspension", signals, {}, extra={"inputs": inputs})
 
 
 def run_sweep(fmu_path: str | os.PathLike, cases: list[SweepCase], *, n_jobs: int = 1,
               output=FMU_OUTPUTS, dask_address: str | None = None):
-    """Run a sweep set on the FMU with :func:`carparam.fmu.run_batch`; one tidy table.
+    """Run a sweep set on the FMU (:func:`carparam.suspension.run_sweep`), columns named as the FMU's.
 
     Returns
     -------
     pandas.DataFrame
-        Columns ``case``, ``experiment``, ``rack_held_m``, ``held_m`` then every FMU output (SI).
+        Columns ``case``, ``experiment``, ``steer_held`` (rack [m]), ``held_m`` then every
+        FMU output (SI).
     """
-    from carparam.fmu import BatchCase, run_batch
-
-    batch = []
-    for c in cases:
-        dt = float(c.time_s[1] - c.time_s[0])
-        inp = c.inputs()
-        inp = np.concatenate([inp, inp[-1:]])
-        inp["time"][-1] += dt
-        batch.append(BatchCase(start_values=None, inputs=inp, stop_time=float(inp["time"][-1])))
-    dt = float(cases[0].time_s[1] - cases[0].time_s[0])
-    res = run_batch(fmu_path, batch, output=list(output), n_jobs=n_jobs, dask_address=dask_address,
-                    step_size=dt)
-    return _table([(k, c, {n: r[n] for n in output}) for k, (c, r) in enumerate(zip(cases, res))])
+    table = generic_run_sweep(fmu_path, cases, _fmu_named_mapping(output), n_jobs=n_jobs, dask_address=dask_address,
+                              key_columns=_FMU_KEYS)
+    return table.drop(columns=["steer"], errors="ignore")
 
 
 def reference_sweep(axle: AxleKinematics, cases: list[SweepCase], *, options: dict | None = None):
     """The same table as :func:`run_sweep`, from the Python reference kinematics."""
     model = AxleModel(axle, options=options)
     rows = []
-    for k, c in enumerate(cases):
+    for c in cases:
         out = model.solve_path(c.z_left_m, c.z_right_m, np.full(len(c.time_s), c.rack_m))
         out["rack_travel_used"] = out["rack_travel"]
-        rows.append((k, c, {n: out[n] for n in FMU_OUTPUTS}))
-    return _table(rows)
+        rows.append({n: out[n] for n in FMU_OUTPUTS})
+    return sweep_table(cases, rows, key_columns=_FMU_KEYS)
 
 
 def _axle_hook(axle_name: str):

@@ -97,6 +97,68 @@ def test_output_interval_and_stop_time(fmus):
     assert_allclose(full["pos"][::100], r["pos"], rtol=0, atol=0)  # same steps, just fewer recorded
 
 
+@pytest.mark.parametrize("step", [0.3, 0.28])
+def test_run_ends_exactly_at_stop_time(fmus, step):
+    r = simulate_fmu(fmus["oscillator"], output=["pos"], stop_time=1.0, step_size=step)
+    assert r["time"][-1] == pytest.approx(1.0, abs=1e-12)
+    assert r["pos"][-1] == pytest.approx(_free_response(1.0, X0, 0.0, M, K, C), abs=1e-9)
+
+
+def test_concurrent_threads_get_their_own_results(fmus):
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    ks = [100.0 + 10.0 * i for i in range(24)]
+    serial = [simulate_fmu(fmus["oscillator"], start_values={"k": k}, output=["pos"], stop_time=1.0)["pos"][-1]
+              for k in ks]
+    barrier = threading.Barrier(4)
+
+    def run(k):
+        try:
+            barrier.wait(timeout=5)
+        except threading.BrokenBarrierError:
+            pass
+        return simulate_fmu(fmus["oscillator"], start_values={"k": k}, output=["pos"], stop_time=1.0)["pos"][-1]
+
+    with ThreadPoolExecutor(4) as ex:
+        futures = [ex.submit(run, k) for k in ks]
+    got = []
+    for f in futures:
+        try:
+            got.append(f.result())
+        except FmuError:
+            got.append(None)
+    assert got == serial
+
+
+def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatch):
+    import carparam.fmu.runner as runner
+
+    cases = [BatchCase(start_values={"k": 100.0 + 50.0 * i}) for i in range(6)]
+    first = run_batch(fmus["oscillator"], cases, output=["pos"], chunk_size=2, stop_time=0.5,
+                      chunk_cache=tmp_path / "chunks")
+    assert len(list((tmp_path / "chunks").glob("*.npz"))) == 3
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("a cached chunk was simulated again")
+
+    monkeypatch.setattr(runner, "_run_chunk", must_not_run)
+    again = run_batch(fmus["oscillator"], cases, output=["pos"], chunk_size=2, stop_time=0.5,
+                      chunk_cache=tmp_path / "chunks")
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(first, again))
+    monkeypatch.undo()
+    # a changed case re-runs its chunk only
+    calls = []
+    real = runner._run_chunk
+    monkeypatch.setattr(runner, "_run_chunk", lambda *a, **k: calls.append(len(a[1])) or real(*a, **k))
+    changed = cases[:5] + [BatchCase(start_values={"k": 999.0})]
+    out = run_batch(fmus["oscillator"], changed, output=["pos"], chunk_size=2, stop_time=0.5,
+                    chunk_cache=tmp_path / "chunks")
+    assert calls == [2]
+    assert out[5]["pos"][-1] == pytest.approx(_free_response(0.5, X0, 0.0, M, 999.0, C), abs=1e-10)
+    assert out[0].tobytes() == first[0].tobytes()
+
+
 def test_run_batch_parallel_equals_serial_bitwise(fmus):
     cases = [BatchCase(start_values={"k": 100.0 + 20.0 * i, "x0": 0.001 * i}) for i in range(12)]
     cases.append(BatchCase(start_values={"k": 250.0}, stop_time=0.3))
@@ -252,6 +314,13 @@ def test_missing_signal_key_names_the_mapping(tmp_path):
         m.output_variables(["position", "velocity"])
     with pytest.raises(InputFileError, match="mapping file not found"):
         read_experiment_mapping(tmp_path / "nope.toml")
+
+
+def test_to_semantic_missing_signal_is_input_file_error(tmp_path):
+    m = read_experiment_mapping(_mapping(tmp_path, '[signals]\nposition = "pos"\n'))
+    result = np.zeros(2, dtype=[("time", float), ("pos", float)])
+    with pytest.raises(InputFileError, match=r"mapping key 'velocity' missing"):
+        m.to_semantic(result, ["position", "velocity"])
 
 
 def test_to_semantic_and_start_values_convert_units(fmus, tmp_path):

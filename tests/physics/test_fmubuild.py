@@ -268,3 +268,12 @@ def test_fixed_parameter_cannot_be_set_after_initialisation(static_fmu, tmp_path
             slave.setReal([vrs["m_driver"]], [1.0])
     finally:
         slave.freeInstance()
+
+
+def test_scalar_start_value_for_an_array_fills_it_or_is_refused(tmp_path):
+    try:
+        f = build_fmu(RES / "array_model", tmp_path / "a.fmu", {"p": 2.0})
+    except BuildError:
+        return
+    starts = [_start(f, f"p[{i},{j}]") for i in (1, 2) for j in (1, 2, 3)]
+    assert starts == [2.0] * 6

@@ -109,10 +109,6 @@ def test_atomic_write_helpers(tmp_path):
     assert [q.name for q in p.parent.iterdir()] == ["f.txt"]
 
 
-@pytest.mark.xfail(strict=True, reason="atomic_path writes through tempfile.mkstemp, which creates mode 0600, and "
-                   "os.replace keeps it: outputs (parameters.xlsx, artefacts) become unreadable to group/others "
-                   "and an existing file's mode is lost. Fix: chmod the temp file before the replace "
-                   "(existing file's mode, else 0o666 & ~umask)")
 def test_atomic_write_keeps_normal_file_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)

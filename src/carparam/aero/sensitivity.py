@@ -31,7 +31,7 @@ class SensitivityResult:
 
 
 def run_sensitivity_study(table, nodes=DEFAULTS["sensitivity_nodes"], options: TrainingOptions | None = None,
-                          *, n_hidden_layers: int = 2) -> SensitivityResult:
+                          *, n_hidden_layers: int = 2, progress=None) -> SensitivityResult:
     """Train one network per size and tabulate accuracy and training time.
 
     Parameters
@@ -44,6 +44,8 @@ def run_sensitivity_study(table, nodes=DEFAULTS["sensitivity_nodes"], options: T
         Everything but ``hidden_layers`` (same seed and split for every size).
     n_hidden_layers : int
         Hidden layers of each network.
+    progress : callable, optional
+        ``progress(done_networks, total_networks)`` after each training.
 
     Returns
     -------
@@ -52,6 +54,7 @@ def run_sensitivity_study(table, nodes=DEFAULTS["sensitivity_nodes"], options: T
     import pandas as pd
 
     base = options or TrainingOptions()
+    nodes = list(nodes)
     rows, results = [], []
     for n in nodes:
         opt = dataclasses.replace(base, hidden_layers=(int(n),) * n_hidden_layers)
@@ -68,4 +71,6 @@ def run_sensitivity_study(table, nodes=DEFAULTS["sensitivity_nodes"], options: T
                      "validation_p99_pct": float(np.max(np.percentile(e, 99, axis=0))),
                      "iterations": int(res.iterations[-1]), "stop_reason": res.stop_reason})
         results.append(res)
+        if progress is not None:
+            progress(len(results), len(nodes))
     return SensitivityResult(table=pd.DataFrame(rows), results=results)

@@ -84,7 +84,9 @@ class ExperimentMapping:
         """Turn an FMU result (structured array) into ``{semantic name: SI array}``."""
         out = {"time": np.asarray(result["time"], dtype=float)}
         for s in (self.signals if signals is None else signals):
-            m = self.signals[s]
+            m = self.signals.get(s)
+            if m is None:
+                self.variable(s)  # raises InputFileError naming the mapping key
             out[s] = to_si(np.asarray(result[m.variable], dtype=float), m.unit)
         return out
 

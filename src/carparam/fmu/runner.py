@@ -27,7 +27,7 @@ from carparam.errors import FmuError
 __all__ = ["BatchCase", "simulate_fmu", "run_batch", "check_variables", "model_variables",
            "read_fmu_description"]
 
-_CACHE: dict[tuple[str, str], "_OpenFmu"] = {}
+_CACHE: dict[tuple[str, str, int], "_OpenFmu"] = {}
 _LOCK = threading.Lock()
 
 
@@ -164,11 +164,12 @@ class _OpenFmu:
 def _open(path: Path) -> _OpenFmu:
     if not path.is_file():
         raise FmuError(f"{path}: FMU not found")
-    key = (str(path.resolve()), _sha256_file(path))
+    # one instance per (file, content, thread): Dask workers run tasks in threads
+    key = (str(path.resolve()), _sha256_file(path), threading.get_ident())
     with _LOCK:
         fmu = _CACHE.get(key)
         if fmu is None:
-            for old_key in [k for k in _CACHE if k[0] == key[0]]:
+            for old_key in [k for k in _CACHE if k[0] == key[0] and k[2] == key[2]]:
                 _CACHE.pop(old_key).close()
             fmu = _OpenFmu(path)
             _CACHE[key] = fmu
@@ -246,8 +247,9 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
         if fmu.vars[n].causality != "input":
             raise FmuError(f"{path}: '{n}' is given as an input but its causality is {fmu.vars[n].causality}")
 
-    n_steps = int(round((t1 - t0) / step_size))
-    times = t0 + step_size * np.arange(n_steps + 1)
+    n_steps = max(1, int(np.ceil((t1 - t0) / step_size - 1e-9)))
+    times = np.minimum(t0 + step_size * np.arange(n_steps + 1), t1)
+    times[-1] = t1  # the last step is shortened so the run ends exactly at stop_time
     every = 1 if output_interval is None else max(1, int(round(output_interval / step_size)))
     if inputs is not None and in_names:
         tin = np.asarray(inputs["time"], dtype=float)
@@ -283,7 +285,7 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
             t = times[i - 1]
             if in_values is not None:
                 set_real(in_vrs, in_values[i - 1].tolist())
-            step(currentCommunicationPoint=t, communicationStepSize=step_size)
+            step(currentCommunicationPoint=t, communicationStepSize=times[i] - t)
             if i == next_rec:
                 data[k] = get(out_vrs)
                 k += 1
@@ -297,7 +299,7 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
             slave.reset()
         except Exception:
             with _LOCK:
-                _CACHE.pop((str(path.resolve()), _sha256_file(path)), None)
+                _CACHE.pop((str(path.resolve()), _sha256_file(path), threading.get_ident()), None)
         raise FmuError(f"{path}: simulation failed at t = {t:g} s: {detail}") from None
     result = np.empty(len(rec_idx), dtype=[("time", float)] + [(n, float) for n in output])
     result["time"] = times[rec_idx]

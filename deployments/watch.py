@@ -1,0 +1,261 @@
+"""Watch car folders; emit a Prefect event when the CONTENT of one of a car's files changes.
+
+    python -m deployments.watch DIR... [--state FILE] [--poll SECONDS] [--once]
+    carparam watch DIR...
+
+DIR is a car folder (with ``car.toml``) or a folder of car folders (e.g. ``data/cars``). Watched are the
+files a car is made of: ``*.xml``, ``*.tir``, ``*.fmu``, ``*.toml`` under the car folder (hidden files and
+``*.partial`` temporaries of atomic writes ignored). The sha256 of each is kept in a state file; an event
+
+    carparam.car.changed   resource {"prefect.resource.id": "carparam.car.<id>", "carparam.car-dir": ...,
+                                     "carparam.car-id": <id>}
+                           payload  {"changed": [{"path", "old_sha256", "new_sha256"}, ...]}
+
+is emitted only when a sha256 changes (touching a file, or saving it unchanged, emits nothing). The
+``on-change`` deployment (``python -m deployments.serve``) has a trigger on this event that starts a
+``full-car`` run with the changed car as parameter. At start the state file is compared with the
+folders: changes made while the watcher was down are emitted; a car seen for the first time only
+records its baseline.
+
+Stop it with SIGINT (Ctrl-C) or SIGTERM: it finishes the check in progress, flushes the events and exits 0.
+A missing folder, or one without any car, is an error (exit status 2) before anything is watched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import signal
+import sys
+import threading
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from carparam.atomic import atomic_write_text
+from carparam.errors import CarparamError, InputFileError
+
+REPO = Path(__file__).resolve().parents[1]
+
+__all__ = ["DEFAULTS", "EVENT", "CarChange", "find_cars", "car_id", "scan_car", "CarWatcher", "prefect_emitter",
+           "main"]
+
+EVENT = "carparam.car.changed"
+
+#: watcher settings (one place)
+DEFAULTS = {
+    "suffixes": (".xml", ".tir", ".fmu", ".toml"),
+    "debounce_ms": 400,     # watchfiles: group the events of one save
+    "rust_timeout_ms": 500,  # watchfiles: how often the stop flag is checked
+    "poll_s": 1.0,          # polling interval with --poll
+    "state_name": "carparam-watch.json",
+}
+
+
+@dataclass(frozen=True)
+class CarChange:
+    """The files of one car whose sha256 changed in one check."""
+
+    car_id: str
+    car_dir: Path
+    changed: tuple  # of {"path": relative to the car folder, "old_sha256", "new_sha256"} (None = absent)
+
+    def resource(self) -> dict:
+        return {"prefect.resource.id": f"carparam.car.{self.car_id}", "prefect.resource.name": self.car_id,
+                "carparam.car-dir": str(self.car_dir), "carparam.car-id": self.car_id}
+
+    def payload(self) -> dict:
+        return {"changed": [dict(c) for c in self.changed]}
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def find_cars(dirs: list[str | os.PathLike]) -> list[Path]:
+    """Car folders (with ``car.toml``) named by ``dirs``: each a car folder or a folder of car folders.
+
+    Raises
+    ------
+    InputFileError
+        A folder does not exist, or holds no car.
+    """
+    cars = []
+    for d in dirs:
+        p = Path(d).resolve()
+        if not p.is_dir():
+            raise InputFileError("folder to watch does not exist; expected a car folder (with car.toml) "
+                                 "or a folder of car folders", p)
+        found = [p] if (p / "car.toml").is_file() else sorted(c.parent for c in p.glob("*/car.toml"))
+        if not found:
+            raise InputFileError("no car.toml in this folder nor in its subfolders; expected a car folder "
+                                 "or a folder of car folders", p)
+        cars += [c for c in found if c not in cars]
+    return cars
+
+
+def car_id(car_dir: Path) -> str:
+    """``[car] id`` of ``car.toml`` (the folder name when unreadable: the flow reports that error)."""
+    try:
+        cid = tomllib.loads((Path(car_dir) / "car.toml").read_text()).get("car", {}).get("id")
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        cid = None
+    return cid if isinstance(cid, str) and cid else Path(car_dir).name
+
+
+def _watched(path: Path, suffixes=DEFAULTS["suffixes"]) -> bool:
+    return path.suffix.lower() in suffixes and not any(part.startswith(".") for part in path.parts)
+
+
+def scan_car(car_dir: Path, suffixes=DEFAULTS["suffixes"]) -> dict:
+    """{path relative to the car folder: sha256} of the car's watched files."""
+    car_dir = Path(car_dir)
+    out = {}
+    for f in sorted(car_dir.rglob("*")):
+        rel = f.relative_to(car_dir)
+        if f.is_file() and _watched(rel, suffixes):
+            try:
+                out[rel.as_posix()] = _sha256(f)
+            except FileNotFoundError:  # removed between listing and reading
+                pass
+    return out
+
+
+class CarWatcher:
+    """Content-change detector for a set of car folders, with a persistent sha256 state.
+
+    Parameters
+    ----------
+    cars : list of Path
+        Car folders (see :func:`find_cars`).
+    state_path : path
+        JSON file ``{"cars": {car dir: {relative path: sha256}}}``, written atomically after each check.
+    emit : callable
+        ``emit(change: CarChange)``, called once per car whose files changed.
+    """
+
+    def __init__(self, cars: list[Path], state_path: str | os.PathLike, emit):
+        self.cars = [Path(c).resolve() for c in cars]
+        self.state_path = Path(state_path)
+        self.emit = emit
+        try:
+            self.state = json.loads(self.state_path.read_text()).get("cars", {})
+        except (OSError, ValueError):
+            self.state = {}
+
+    def _save(self) -> None:
+        atomic_write_text(self.state_path, json.dumps({"cars": self.state}, indent=1, sort_keys=True))
+
+    def check(self, cars: list[Path] | None = None) -> list[CarChange]:
+        """Rescan ``cars`` (default all); emit and return one :class:`CarChange` per car whose content changed."""
+        changes = []
+        for car in (self.cars if cars is None else cars):
+            key = str(car)
+            new = scan_car(car)
+            old = self.state.get(key)
+            self.state[key] = new
+            if old is None:  # first sight: baseline only
+                continue
+            diff = tuple({"path": p, "old_sha256": old.get(p), "new_sha256": new.get(p)}
+                         for p in sorted(set(old) | set(new)) if old.get(p) != new.get(p))
+            if diff:
+                change = CarChange(car_id(car), car, diff)
+                self.emit(change)
+                changes.append(change)
+        self._save()
+        return changes
+
+    def car_of(self, path: str | os.PathLike) -> Path | None:
+        """The watched car folder a file path belongs to (None when none or not a watched kind)."""
+        p = Path(path).resolve()
+        for car in self.cars:
+            if p.is_relative_to(car) and _watched(p.relative_to(car)):
+                return car
+        return None
+
+    def run(self, stop: threading.Event, *, poll_s: float | None = None, on_ready=None) -> None:
+        """Check once, then on every file-system change (watchfiles) or every ``poll_s`` seconds, until ``stop``."""
+        self.check()
+        if on_ready:
+            on_ready()
+        if poll_s:
+            while not stop.wait(poll_s):
+                self.check()
+            return
+        import watchfiles
+
+        for batch in watchfiles.watch(*self.cars, stop_event=stop, debounce=DEFAULTS["debounce_ms"],
+                                      rust_timeout=DEFAULTS["rust_timeout_ms"], raise_interrupt=False,
+                                      watch_filter=lambda _c, p: self.car_of(p) is not None):
+            cars = sorted({c for _kind, p in batch if (c := self.car_of(p)) is not None})
+            if cars:
+                self.check(cars)
+
+
+def prefect_emitter(change: CarChange) -> None:
+    """Send the change as a Prefect event ``carparam.car.changed`` (prints one line)."""
+    from prefect.events import emit_event
+
+    emit_event(event=EVENT, resource=change.resource(), payload=change.payload())
+    files = ", ".join(c["path"] for c in change.changed)
+    print(f"{time.strftime('%H:%M:%S')} {change.car_id}: changed {files} -> event {EVENT}", flush=True)
+
+
+def _flush_events(timeout_s: float = 10.0) -> None:
+    try:
+        from prefect.events.worker import EventsWorker
+
+        EventsWorker.drain_all(timeout=timeout_s)
+    except Exception:  # noqa: BLE001 - best effort at exit
+        pass
+
+
+def default_state_path() -> Path:
+    return Path(os.environ.get("PREFECT_HOME", REPO / ".prefect")) / DEFAULTS["state_name"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m deployments.watch", description=__doc__.splitlines()[0])
+    ap.add_argument("dirs", nargs="+", metavar="DIR", help="car folder, or folder of car folders")
+    ap.add_argument("--state", default=None, help="sha256 state file (default: $PREFECT_HOME/%s)"
+                    % DEFAULTS["state_name"])
+    ap.add_argument("--poll", type=float, default=None, metavar="SECONDS",
+                    help="poll every SECONDS instead of file-system notifications")
+    ap.add_argument("--once", action="store_true", help="check once (emit for changes since the last check), exit")
+    args = ap.parse_args(argv)
+    try:
+        cars = find_cars(args.dirs)
+    except CarparamError as exc:
+        print(f"carparam watch: error: {exc}", file=sys.stderr)
+        return 2
+    if not os.environ.get("PREFECT_API_URL"):
+        print("carparam watch: warning: PREFECT_API_URL is not set; events go to no server", file=sys.stderr)
+    watcher = CarWatcher(cars, args.state or default_state_path(), prefect_emitter)
+    try:
+        if args.once:
+            watcher.check()
+            return 0
+        stop = threading.Event()
+
+        def _stop(signum, _frame):
+            print(f"carparam watch: {signal.Signals(signum).name} received, stopping", flush=True)
+            stop.set()
+
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, _stop)
+        watcher.run(stop, poll_s=args.poll, on_ready=lambda: print(
+            f"watching {len(cars)} car(s): " + ", ".join(f"{car_id(c)} ({c})" for c in cars), flush=True))
+        return 0
+    finally:
+        _flush_events()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,110 @@
+"""The aero sensitivity flow: nodes per hidden layer vs validation accuracy vs training time.
+
+    python -m flows.aero_sensitivity [--car data/cars/f3-ref] [--out out] [--nodes 25 50 75 100 150]
+
+Reuses the full-car flow's training-data stage (same cache: an unchanged map FMU, mapping, map and
+ranges take the table from ``<out>/<car id>/.cache``), then trains one network per node count
+(two hidden layers each) with the car's ``[options.aero_sensitivity]`` (or, without it,
+``[options.aero_training]``). Writes the table (CSV) and the plot (PNG) under
+``<out>/<car id>/artefacts/aero_sensitivity``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
+os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+os.environ.setdefault("PREFECT_UI_ENABLED", "true")
+
+from prefect import flow, get_run_logger  # noqa: E402
+
+from carparam.car import file_record, load_car  # noqa: E402
+from carparam.errors import CarparamError  # noqa: E402
+from tasks.aero import aero_sensitivity, aero_training_data  # noqa: E402
+
+DEFAULT_CAR = "data/cars/f3-ref"
+DEFAULT_NODES = (25, 50, 75, 100, 150)
+
+
+@flow(name="aero-sensitivity", log_prints=True)
+def aero_sensitivity_flow(car: str = DEFAULT_CAR, out: str = "out", nodes: list[int] | None = None,
+                          n_jobs: int = 2, dask_address: str | None = None,
+                          training_overrides: dict | None = None) -> dict:
+    """Train one aero network per node count on the car's training data.
+
+    Parameters
+    ----------
+    car : str
+        Car folder (with ``car.toml`` and ``[experiments.aero_map]``).
+    out : str
+        Output root; results go to ``<out>/<car id>``.
+    nodes : list of int, optional
+        Nodes per hidden layer, one network each (default 25, 50, 75, 100, 150).
+    n_jobs : int
+        Local worker processes for the FMU runs of the training data.
+    dask_address : str, optional
+        ``tcp://host:port`` of a Dask scheduler for those runs.
+    training_overrides : dict, optional
+        Training options replacing the car's (e.g. ``{"max_iterations": 400}``).
+
+    Returns
+    -------
+    dict
+        ``car``, ``out_dir``, ``table`` and ``figure`` (paths) and ``rows`` (the table).
+    """
+    logger = get_run_logger()
+    cfg = load_car(car)
+    exp = cfg.experiment("aero_map")
+    out_dir = str((Path(out) / cfg.id).resolve())
+    opts = dict(result_storage=Path(out_dir) / ".cache")
+    data = aero_training_data.with_options(**opts)(
+        cfg.id, file_record(exp["fmu"]), file_record(exp["mapping"]), file_record(cfg.vehicle_xml),
+        file_record(cfg.vehicle_mapping), cfg.stage_options("aero_training_data"), out_dir, n_jobs, dask_address)
+    training = cfg.stage_options("aero_sensitivity") or cfg.stage_options("aero_training")
+    training.update(training_overrides or {})
+    study = aero_sensitivity.with_options(**opts)(
+        cfg.id, data["artefacts"]["table"], [int(n) for n in (nodes or DEFAULT_NODES)], training, out_dir)
+    rows = study["metrics"]["rows"]
+    lines = [f"{'nodes':>6} {'time [s]':>9} {'accuracy [%]':>13} {'p99 [%]':>8}  stop"]
+    lines += [f"{r['nodes']:>6d} {r['training_time_s']:>9.1f} {r['validation_accuracy_pct']:>13.3f} "
+              f"{r['validation_p99_pct']:>8.3f}  {r['stop_reason']}" for r in rows]
+    print("\n".join(lines))
+    table = str(Path(out_dir) / study["artefacts"]["table"]["path"])
+    figure = str(Path(out_dir) / study["artefacts"]["figure:sensitivity"]["path"])
+    logger.info("sensitivity table: %s", table)
+    return {"car": cfg.id, "out_dir": out_dir, "table": table, "figure": figure, "rows": rows}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m flows.aero_sensitivity", description=__doc__.splitlines()[0])
+    ap.add_argument("--car", default=DEFAULT_CAR, help="car folder with car.toml (default: %(default)s)")
+    ap.add_argument("--out", default="out", help="output root (default: %(default)s)")
+    ap.add_argument("--nodes", type=int, nargs="+", default=list(DEFAULT_NODES),
+                    help="nodes per hidden layer, one network each (default: %(default)s)")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes for the FMU runs (default: %(default)s)")
+    ap.add_argument("--dask-address", default=None, help="tcp://host:port of a Dask scheduler for the FMU runs")
+    ap.add_argument("--max-iterations", type=int, default=None, help="epochs per training (default: car.toml)")
+    ap.add_argument("--time-limit-s", type=float, default=None, help="time cap per training [s] (default: car.toml)")
+    args = ap.parse_args(argv)
+    overrides = {k: v for k, v in (("max_iterations", args.max_iterations), ("time_limit_s", args.time_limit_s))
+                 if v is not None}
+    if any(n < 1 for n in args.nodes):
+        print(f"carparam: error: --nodes {args.nodes}; expected positive integers", file=sys.stderr)
+        return 2
+    try:
+        result = aero_sensitivity_flow(car=args.car, out=args.out, nodes=args.nodes, n_jobs=args.jobs,
+                                       dask_address=args.dask_address, training_overrides=overrides)
+    except CarparamError as exc:
+        print(f"\ncarparam: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"\nsensitivity: {result['table']}\n             {result['figure']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""The run's HTML report (``out/<car>/report.html``): every figure, the parameter table of each stage, provenance.
+
+The report is one self-contained file: figures are embedded as PNG data URIs (and linked by their path
+relative to the report, so the full-size file opens from it), other artefacts (CSV, JSON) are linked
+relatively. Nothing here imports Prefect: the flow's publishing task calls :func:`write_report` and links
+the file from a Prefect artifact.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import os
+from pathlib import Path
+
+from carparam.atomic import atomic_write_text
+from carparam.rundiff import attribute_changes, diff_inputs, diff_parameters, format_value
+
+__all__ = ["DEFAULTS", "figure_records", "build_report_html", "write_report"]
+
+#: report settings (one place)
+DEFAULTS = {
+    "filename": "report.html",
+    "digits": 6,           # significant digits of values in the tables
+    "embed_figures": True,  # PNGs as data URIs (self-contained) in addition to the relative link
+    "max_curve_points_shown": 400,  # longer curves are summarised only
+}
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:2em auto;max-width:1100px;
+color:#222;padding:0 1em}
+h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
+table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
+th,td{border:1px solid #ddd;padding:.25em .6em;text-align:left;vertical-align:top}
+th{background:#f4f4f4}td.num{text-align:right;font-variant-numeric:tabular-nums}
+code{font-size:.9em}.figs{display:flex;flex-wrap:wrap;gap:1em}
+figure{margin:0;max-width:520px}figure img{max-width:100%;border:1px solid #eee}
+figcaption{font-size:.85em;color:#555}details{font-size:.85em}nav a{margin-right:.8em}
+.changed{background:#fff6d6}
+"""
+
+
+def _e(x) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def figure_records(doc: dict) -> dict:
+    """stage -> list of (what, record) of the PNG artefacts of each stage (from ``doc["artefacts"]``)."""
+    out = {}
+    for stage, recs in (doc.get("artefacts") or {}).items():
+        figs = [(what.removeprefix("figure:"), r) for what, r in (recs or {}).items()
+                if isinstance(r, dict) and str(r.get("path", "")).lower().endswith(".png")]
+        if figs:
+            out[stage] = figs
+    return out
+
+
+def _value_cell(value, digits: int, max_points: int) -> str:
+    if isinstance(value, (list, tuple)):
+        summary = _e(format_value(value, "", digits))
+        if len(value) <= max_points:
+            body = ", ".join(_e(format_value(v, "", digits)) for v in value)
+            return f"<td><details><summary>{summary}</summary>{body}</details></td>"
+        return f"<td>{summary}</td>"
+    cls = ' class="num"' if isinstance(value, (int, float)) and not isinstance(value, bool) else ""
+    return f"<td{cls}>{_e(format_value(value, '', digits))}</td>"
+
+
+def _param_table(params: dict, changed: set, digits: int, max_points: int) -> str:
+    rows = ["<table><tr><th>parameter</th><th>value</th><th>unit</th><th>source</th><th>description</th></tr>"]
+    for name, p in params.items():
+        cell = _value_cell(p.get("value"), digits, max_points)
+        cls = ' class="changed"' if name in changed else ""
+        rows.append(f"<tr{cls}><td><code>{_e(name)}</code></td>{cell}<td>{_e(p.get('unit', ''))}</td>"
+                    f"<td>{_e(p.get('source', ''))}</td><td>{_e(p.get('description', ''))}</td></tr>")
+    rows.append("</table>")
+    return "\n".join(rows)
+
+
+def _figure(out_dir: Path | None, what: str, rec: dict, embed: bool) -> str:
+    rel = rec["path"]
+    src = _e(rel)
+    if embed and out_dir is not None:
+        f = out_dir / rel
+        if f.is_file():
+            src = "data:image/png;base64," + base64.b64encode(f.read_bytes()).decode("ascii")
+    return (f'<figure><a href="{_e(rel)}"><img src="{src}" alt="{_e(what)}"></a>'
+            f"<figcaption>{_e(what)} (<code>{_e(rel)}</code>)</figcaption></figure>")
+
+
+def _changes_section(previous: dict, doc: dict, out_dir: Path | None, digits: int) -> str:
+    inputs = diff_inputs(previous, doc)
+    changes = attribute_changes(previous, doc, out_dir=out_dir)
+    parts = ["<h2 id=\"changes\">Changes since the previous run</h2>"]
+    if inputs:
+        parts.append("<table><tr><th>input</th><th>previous sha256</th><th>new sha256</th></tr>")
+        parts += [f"<tr><td>{_e(i.name)}</td><td><code>{_e((i.old_sha256 or '-')[:12])}</code></td>"
+                  f"<td><code>{_e((i.new_sha256 or '-')[:12])}</code></td></tr>" for i in inputs]
+        parts.append("</table>")
+    else:
+        parts.append("<p>No input file changed.</p>")
+    if not changes:
+        parts.append("<p>No parameter changed.</p>")
+        return "\n".join(parts)
+    parts.append("<table><tr><th>parameter</th><th>old</th><th>new</th><th>input that changed</th></tr>")
+    for c in changes:
+        parts.append(f"<tr><td><code>{_e(c.stage)}.{_e(c.name)}</code>{'' if c.kind == 'changed' else ' (' + c.kind + ')'}"
+                     f"</td><td>{_e(format_value(c.old, c.old_unit or c.unit, digits))}</td>"
+                     f"<td>{_e(format_value(c.new, c.unit, digits))}</td>"
+                     f"<td>{_e(', '.join(c.causes) or '-')}</td></tr>")
+    parts.append("</table>")
+    return "\n".join(parts)
+
+
+def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, previous: dict | None = None,
+                      run_info: dict | None = None, embed_figures: bool = DEFAULTS["embed_figures"],
+                      digits: int = DEFAULTS["digits"]) -> str:
+    """The report of one run as an HTML string.
+
+    Parameters
+    ----------
+    doc : dict
+        The run's ``parameters.json`` document (``car``, ``code_version``, ``inputs``, ``stages``,
+        ``artefacts``).
+    out_dir : path, optional
+        The car's output folder (``out/<car>``), where artefact paths are relative to; needed to embed
+        figures and to attribute changes to inputs. Without it figures are linked only.
+    previous : dict, optional
+        The previous run's document: adds a "changes since the previous run" section.
+    run_info : dict, optional
+        Extra provenance rows (e.g. ``{"flow run": name, "started": iso time}``).
+    embed_figures : bool
+        Embed PNGs as data URIs (self-contained file).
+
+    Returns
+    -------
+    str
+        A complete HTML document.
+    """
+    out_dir = None if out_dir is None else Path(out_dir)
+    car = doc.get("car", "?")
+    stages = doc.get("stages", {})
+    figs = figure_records(doc)
+    changed = {}
+    if previous is not None:
+        for c in diff_parameters(previous, doc):
+            changed.setdefault(c.stage, set()).add(c.name)
+    max_points = DEFAULTS["max_curve_points_shown"]
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+             f"<title>{_e(car)}: carparam report</title><style>{_CSS}</style></head><body>",
+             f"<h1>{_e(car)}: parameters of the lap-time model</h1>",
+             "<nav>" + "".join(f'<a href="#stage-{_e(s)}">{_e(s)}</a>' for s in stages)
+             + ('<a href="#changes">changes</a>' if previous is not None else "")
+             + '<a href="#provenance">provenance</a></nav>']
+    if previous is not None:
+        parts.append(_changes_section(previous, doc, out_dir, digits))
+    for stage, params in stages.items():
+        parts.append(f'<h2 id="stage-{_e(stage)}">{_e(stage)}</h2>')
+        parts.append(_param_table(params, changed.get(stage, set()), digits, max_points))
+        if stage in figs:
+            parts.append('<div class="figs">' + "".join(_figure(out_dir, w, r, embed_figures) for w, r in figs[stage])
+                         + "</div>")
+        others = [(w, r) for w, r in ((doc.get("artefacts") or {}).get(stage) or {}).items()
+                  if isinstance(r, dict) and "path" in r and not str(r["path"]).lower().endswith(".png")]
+        if others:
+            parts.append("<p>Artefacts: " + ", ".join(f'<a href="{_e(r["path"])}">{_e(w)}</a>' for w, r in others)
+                         + "</p>")
+    parts.append('<h2 id="provenance">Provenance</h2><table><tr><th>item</th><th>value</th></tr>')
+    rows = [("car", car), ("code version (carparam sources)", doc.get("code_version", ""))]
+    rows += [(k, v) for k, v in (run_info or {}).items()]
+    rows += [(f"input: {k}", v) for k, v in (doc.get("inputs") or {}).items()]
+    parts += [f"<tr><td>{_e(k)}</td><td><code>{_e(v)}</code></td></tr>" for k, v in rows]
+    parts.append('</table><p>Workbook: <a href="parameters.xlsx">parameters.xlsx</a>, '
+                 'JSON: <a href="parameters.json">parameters.json</a></p></body></html>')
+    return "\n".join(parts) + "\n"
+
+
+def write_report(out_dir: str | os.PathLike, doc: dict, *, previous: dict | None = None,
+                 run_info: dict | None = None) -> Path:
+    """Write ``<out_dir>/report.html`` atomically; return its path."""
+    out_dir = Path(out_dir)
+    text = build_report_html(doc, out_dir=out_dir, previous=previous, run_info=run_info)
+    return atomic_write_text(out_dir / DEFAULTS["filename"], text)

@@ -1,0 +1,428 @@
+"""Prefect tasks of the aero module: training data, training, validation (and the sensitivity study).
+
+Three stages of the full-car flow, each cached on its own inputs only, so that changing only the
+training options retrains without regenerating the data, and changing only the validation options
+revalidates without retraining::
+
+    aero_training_data(map FMU, its mapping, vehicle XML + mapping (map domain), options)
+        -> training table (CSV)
+    aero_training(training table, options)           -> aero_nn.json, training curve (CSV, PNG)
+    aero_validation(aero_nn.json, vehicle XML + mapping (the map), logged lap, options)
+        -> stage "aero": network path + error metrics, lap traces and off-grid figures
+
+``aero_sensitivity(training table, nodes, options)`` (flow ``flows.aero_sensitivity``) trains one
+network per node count. Every task returns ``{"stage", "parameters", "metrics", "artefacts"}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+from pathlib import Path
+
+from prefect import task
+
+from tasks.common import STAGE_MODULES, publish_link, publish_table, stage_cache_key, stage_code_version
+from tasks.progress import task_progress
+from tasks.stages import STAGE_TASK_OPTIONS
+
+__all__ = ["aero_training_data", "aero_training", "aero_validation", "aero_sensitivity", "AERO_STAGE"]
+
+#: Stage name of the validation result in parameters.json / the workbook (``stages.aero``).
+AERO_STAGE = "aero"
+
+_COMMON = ["aero/defaults.py", "artefacts.py", "errors.py"]
+STAGE_MODULES["aero_training_data"] = _COMMON + ["aero/training_data.py", "aero/maps.py", "fmu", "vehicle.py",
+                                                 "xmlsafe.py", "units.py"]
+STAGE_MODULES["aero_training"] = _COMMON + ["aero/training.py", "aero/network.py", "aero/plots.py"]
+STAGE_MODULES["aero_validation"] = _COMMON + ["aero/validation.py", "aero/network.py", "aero/maps.py",
+                                              "aero/plots.py", "vehicle.py", "xmlsafe.py", "units.py"]
+STAGE_MODULES["aero_sensitivity"] = _COMMON + ["aero/sensitivity.py", "aero/training.py", "aero/network.py",
+                                               "aero/plots.py"]
+
+#: Arguments that change how a stage runs, not what it computes: kept out of the cache key.
+_RUN_ONLY_ARGUMENTS = ("n_jobs", "dask_address")
+
+
+def _aero_cache_key(context, parameters: dict) -> str:
+    """:func:`tasks.common.stage_cache_key` without the fan-out arguments (``n_jobs``, ``dask_address``)."""
+    return stage_cache_key(context, {k: v for k, v in parameters.items() if k not in _RUN_ONLY_ARGUMENTS})
+
+
+_DATA_TASK_OPTIONS = dict(STAGE_TASK_OPTIONS, cache_key_fn=_aero_cache_key)
+
+
+def _inputs(**records) -> dict:
+    return {k: v["sha256"] for k, v in records.items() if isinstance(v, dict) and "sha256" in v}
+
+
+def _store_pngs(store, stage: str, folder: Path, inputs: dict, code: str) -> dict:
+    out = {}
+    for png in sorted(Path(folder).glob("*.png")):
+        what = png.stem.lower().replace(" ", "-")
+        out[f"figure:{what}"] = store.write_bytes(stage, what, "png", png.read_bytes(), inputs=inputs, code=code)
+    return out
+
+
+def _publish_figures(car_id: str, stage: str, store, artefacts: dict, description: str) -> None:
+    for what, rec in artefacts.items():
+        if what.startswith("figure:"):
+            publish_link(car_id, stage, what.split(":", 1)[1], store.path(rec), description)
+
+
+def _read_aero_map(vehicle_xml: dict, vehicle_mapping: dict):
+    """The car's aero map: the vehicle mapping's ``[groups] aero`` element of the vehicle XML."""
+    from carparam.aero.maps import parse_aero_element
+    from carparam.vehicle import read_vehicle
+
+    vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"])
+    return parse_aero_element(vehicle.group("aero"), path=vehicle_xml["path"])
+
+
+def _read_artefact_table(store, record: dict, what: str):
+    import pandas as pd
+
+    from carparam.errors import StageError
+
+    if not store.verify(record):
+        raise StageError(f"{what} artefact {record['path']} is missing or changed since it was written; "
+                         "delete the output folder's .cache to regenerate it")
+    return pd.read_csv(store.path(record))
+
+
+def _training_options(options: dict | None):
+    """``TrainingOptions`` from a car.toml options table (lists become tuples; unknown keys raise)."""
+    from carparam.aero import TrainingOptions
+    from carparam.errors import StageError
+
+    options = dict(options or {})
+    known = {f.name for f in dataclasses.fields(TrainingOptions)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise StageError(f"aero training options {unknown} unknown; expected some of {sorted(known)}")
+    return TrainingOptions(**{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
+
+
+# ----------------------------------------------------------------------------- training data
+
+@task(name="aero_training_data", **_DATA_TASK_OPTIONS)
+def aero_training_data(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, vehicle_mapping: dict,
+                       options: dict, out_dir: str, n_jobs: int = 1, dask_address: str | None = None) -> dict:
+    """Training table: every combination of the configured ranges, evaluated through the map FMU.
+
+    Parameters
+    ----------
+    car_id : str
+        Car id (artifact keys, progress bar).
+    fmu, fmu_mapping : dict
+        File records of the aero-map FMU and its experiment mapping (``mappings/aero_map.toml``).
+    vehicle_xml, vehicle_mapping : dict
+        File records of the vehicle XML and its mapping: the map's axes (``[groups] aero``) are the
+        domain the ranges are checked against before any FMU run.
+    options : dict
+        ``[options.aero_training_data]``: ranges as ``<input>_<unit> = [start, stop, step]`` (see
+        :func:`carparam.aero.ranges_from_options`; inputs not given keep the defaults) and
+        ``chunk_size`` (points per FMU run).
+    out_dir : str
+        Output folder of the car's run; finished FMU runs are kept in ``<out_dir>/.chunks``.
+    n_jobs : int
+        Local worker processes (not part of the cache key).
+    dask_address : str, optional
+        Dask scheduler for the chunks (not part of the cache key).
+
+    Returns
+    -------
+    dict
+        Stage result; ``artefacts["table"]`` is the table (CSV, inputs then outputs, SI).
+    """
+    from carparam.aero import (DEFAULTS, INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS, build_input_table,
+                               generate_training_data, ranges_from_options)
+    from carparam.artefacts import ArtefactStore
+    from carparam.errors import StageError
+    from carparam.fmu import read_experiment_mapping
+
+    stage = "aero_training_data"
+    code = stage_code_version(stage)
+    inputs = _inputs(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
+    options = dict(options or {})
+    chunk_size = int(options.pop("chunk_size", DEFAULTS["chunk_size"]))
+    ranges = ranges_from_options(options)
+    leftover = sorted(k for k in options if not any(k == n or k.startswith(n + "_") for n in INPUT_NAMES))
+    if leftover:
+        raise StageError(f"[options.{stage}] {leftover} unknown; expected chunk_size and "
+                         f"<input>_<unit> = [start, stop, step] for inputs {list(INPUT_NAMES)}")
+    aero_map = _read_aero_map(vehicle_xml, vehicle_mapping)
+    mapping = read_experiment_mapping(fmu_mapping["path"])
+    n_points = len(build_input_table(ranges))
+    t0 = time.perf_counter()
+    with task_progress(car_id, stage, n_points, what="points") as progress:
+        table = generate_training_data(fmu["path"], mapping, ranges, n_jobs=n_jobs, chunk_size=chunk_size,
+                                       dask_address=dask_address, progress=progress, domain=aero_map.axes,
+                                       chunk_cache=str(Path(out_dir) / ".chunks"))
+    elapsed = time.perf_counter() - t0
+    units = {**{n: INPUT_UNITS[n] for n in INPUT_NAMES}, **{n: OUTPUT_UNITS[n] for n in OUTPUT_UNITS}}
+    store = ArtefactStore(out_dir)
+    artefacts = {"table": store.write_table(stage, "table", table, inputs=inputs, units=units, code=code,
+                                            meta={"ranges_si": {n: list(r) for n, r in ranges.items()}})}
+    src = f"aero-map FMU ({Path(fmu['path']).name}), all combinations of the configured ranges"
+    params = {
+        "training_points": {"value": int(len(table)), "unit": "1", "source": src,
+                            "description": "points of the training table (one per input combination)"},
+        "fmu_runs": {"value": int(-(-len(table) // max(1, chunk_size))), "unit": "1", "source": src,
+                     "description": f"FMU runs (chunks of up to {chunk_size} points as a time series)"},
+    }
+    metrics = {"n_points": int(len(table)), "chunk_size": chunk_size, "generation_time_s": round(elapsed, 3),
+               "ranges_si": {n: list(r) for n, r in ranges.items()},
+               "output_min": {n: float(table[n].min()) for n in OUTPUT_UNITS},
+               "output_max": {n: float(table[n].max()) for n in OUTPUT_UNITS}}
+    publish_table(car_id, stage, params)
+    return {"stage": stage, "parameters": params, "metrics": metrics, "artefacts": artefacts}
+
+
+# ----------------------------------------------------------------------------- training
+
+@task(name="aero_training", **STAGE_TASK_OPTIONS)
+def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str) -> dict:
+    """Train the aero network on the training table; export ``aero_nn.json``.
+
+    Parameters
+    ----------
+    car_id : str
+        Car id (artifact keys).
+    training_data : dict
+        Artefact record of the training table (``aero_training_data``'s ``artefacts["table"]``).
+    options : dict
+        ``[options.aero_training]``: fields of :class:`carparam.aero.TrainingOptions`
+        (``hidden_layers``, ``max_iterations`` (epochs), ``time_limit_s`` ...).
+    out_dir : str
+        Output folder of the car's run.
+
+    Returns
+    -------
+    dict
+        Stage result; ``artefacts["network"]`` is ``aero_nn.json``, ``parameters["network"]`` its
+        path relative to ``out_dir``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from carparam.aero import train_network, write_training_outputs
+    from carparam.artefacts import ArtefactStore
+
+    stage = "aero_training"
+    code = stage_code_version(stage)
+    inputs = _inputs(training_data=training_data)
+    store = ArtefactStore(out_dir)
+    table = _read_artefact_table(store, training_data, "training table")
+    opt = _training_options(options)
+    result = train_network(table, opt)
+    with tempfile.TemporaryDirectory() as tmp:
+        files = write_training_outputs(result, tmp)
+        artefacts = {
+            "network": store.write_bytes(stage, "aero_nn", "json", Path(files["aero_nn.json"]).read_bytes(),
+                                         inputs=inputs, code=code, meta={"format": "carparam-aero-nn v1"}),
+            "training_curve": store.write_bytes(stage, "training_curve", "csv",
+                                                Path(files["training_curve.csv"]).read_bytes(), inputs=inputs,
+                                                code=code, units={"train_loss": "1", "validation_loss": "1"}),
+        }
+        artefacts.update(_store_pngs(store, stage, Path(tmp), inputs, code))
+    src = f"torch training ({'-'.join(str(n) for n in result.network.layer_sizes)} {opt.activation}, {opt.optimizer})"
+    params = {
+        "network": {"value": artefacts["network"]["path"], "unit": "", "source": src,
+                    "description": "aero_nn.json (carparam-aero-nn v1), relative to the output folder"},
+        "training_time": {"value": round(result.training_time_s, 3), "unit": "s", "source": src,
+                          "description": f"wall time of the training (stopped by: {result.stop_reason})"},
+        "epochs": {"value": int(result.iterations[-1]), "unit": "1", "source": src,
+                   "description": "epochs (Adam) or iterations (L-BFGS) run"},
+        "validation_accuracy": {"value": result.validation_accuracy_pct, "unit": "%", "source": src,
+                                "description": "100 - mean abs error on the held-out split, % of range, "
+                                               "averaged over outputs"},
+    }
+    metrics = {"training_time_s": result.training_time_s, "stop_reason": result.stop_reason,
+               "iterations": int(result.iterations[-1]), "best_iteration": result.best_iteration,
+               "n_train": result.n_train, "n_validation": result.n_validation,
+               "layer_sizes": list(result.network.layer_sizes),
+               "validation_rms_pct": result.validation_rms_pct,
+               "validation_mean_abs_pct": result.validation_mean_abs_pct,
+               "validation_accuracy_pct": result.validation_accuracy_pct}
+    publish_table(car_id, stage, params)
+    _publish_figures(car_id, stage, store, artefacts, "aero network training curve")
+    return {"stage": stage, "parameters": params, "metrics": metrics, "artefacts": artefacts}
+
+
+# ----------------------------------------------------------------------------- validation
+
+_STATS = (("mean_pct", "mean"), ("p99_pct", "p99"), ("max_pct", "max"))
+_COMPARISONS = {"network_vs_interpolation": "|network - multilinear interpolation|",
+                "network_vs_logged": "|network - logged|",
+                "interpolation_vs_logged": "|multilinear interpolation - logged|"}
+
+
+def _validation_parameters(metrics: dict, network_record: dict, network, src_offgrid: str, src_lap: str) -> dict:
+    params = {
+        "network": {"value": network_record["path"], "unit": "", "source": "aero_training stage",
+                    "description": "aero_nn.json (carparam-aero-nn v1), path relative to the output folder"},
+        "network_layer_sizes": {"value": [int(n) for n in network.layer_sizes], "unit": "1",
+                                "source": "aero_training stage", "description": "nodes per layer, inputs first"},
+    }
+    n = metrics["n_offgrid_points"]
+    for coef, stats in metrics["offgrid"].items():
+        for key, label in _STATS:
+            params[f"offgrid_{coef}_{label}_error"] = {
+                "value": stats[key], "unit": "%", "source": src_offgrid,
+                "description": f"{label} |network - multilinear interpolation| of {coef} at {n} random off-grid "
+                               "points, % of its range over the training data"}
+    for comp, what in _COMPARISONS.items():
+        for coef, stats in metrics.get("lap", {}).get(comp, {}).items():
+            for key, label in _STATS:
+                params[f"lap_{coef}_{comp}_{label}_error"] = {
+                    "value": stats[key], "unit": "%", "source": src_lap,
+                    "description": f"{label} {what} of {coef} over the logged lap, % of its range"}
+    return params
+
+
+@task(name="aero_validation", **STAGE_TASK_OPTIONS)
+def aero_validation(car_id: str, network: dict, vehicle_xml: dict, vehicle_mapping: dict, logged_lap: dict | None,
+                    options: dict, out_dir: str) -> dict:
+    """Validate the network against the map (off the grid) and a logged lap; the ``aero`` stage result.
+
+    Parameters
+    ----------
+    car_id : str
+        Car id (artifact keys).
+    network : dict
+        Artefact record of ``aero_nn.json`` (``aero_training``'s ``artefacts["network"]``).
+    vehicle_xml, vehicle_mapping : dict
+        File records: the map (``[groups] aero``) is the interpolation reference.
+    logged_lap : dict or None
+        File record of the logged lap CSV (``time``, the five inputs, ``Cx, Czf, Czr``; SI); None
+        skips the lap comparison.
+    options : dict
+        ``[options.aero_validation]``: ``n_offgrid_points``, ``seed``.
+    out_dir : str
+        Output folder of the car's run.
+
+    Returns
+    -------
+    dict
+        ``stage = "aero"``: ``parameters["network"]`` (path of aero_nn.json relative to
+        ``out_dir``) and the errors (mean/p99/max, % of each coefficient's range) off the grid
+        and on the lap; artefacts: metrics JSON, lap traces CSV, off-grid points CSV, figures.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from carparam.aero import (INPUT_NAMES, AeroNetwork, ValidationOptions, plot_lap_comparison,
+                               plot_offgrid_errors, read_logged_lap, validate_network)
+    from carparam.artefacts import ArtefactStore
+    from carparam.errors import StageError
+
+    stage = "aero_validation"
+    code = stage_code_version(stage)
+    inputs = _inputs(network=network, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
+                     logged_lap=logged_lap)
+    store = ArtefactStore(out_dir)
+    if not store.verify(network):
+        raise StageError(f"aero network artefact {network['path']} is missing or changed since it was written; "
+                         "delete the output folder's .cache to retrain")
+    net = AeroNetwork.load(store.path(network))
+    options = dict(options or {})
+    known = {f.name for f in dataclasses.fields(ValidationOptions)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise StageError(f"[options.aero_validation] {unknown} unknown; expected some of {sorted(known)}")
+    opt = ValidationOptions(**{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
+    aero_map = _read_aero_map(vehicle_xml, vehicle_mapping)
+    lap = read_logged_lap(logged_lap["path"]) if logged_lap is not None else None
+    result = validate_network(net, aero_map.axes, aero_map.tables, lap, opt)
+    metrics = result.metrics
+
+    offgrid = pd.DataFrame(result.offgrid_points, columns=list(INPUT_NAMES))
+    for j, c in enumerate(result.output_names):
+        offgrid[f"{c}_interpolation"] = result.offgrid_interpolation[:, j]
+        offgrid[f"{c}_network"] = result.offgrid_network[:, j]
+    artefacts = {
+        "network": network,
+        "metrics": store.write_json(stage, "metrics", metrics, inputs=inputs, code=code, units={"*_pct": "%"}),
+        "offgrid": store.write_table(stage, "offgrid", offgrid, inputs=inputs, code=code),
+    }
+    if result.lap is not None:
+        artefacts["lap_traces"] = store.write_table(stage, "lap_traces", result.lap, inputs=inputs, code=code)
+    with tempfile.TemporaryDirectory() as tmp:
+        plot_offgrid_errors(result, tmp)
+        plot_lap_comparison(result, tmp)
+        artefacts.update(_store_pngs(store, stage, Path(tmp), inputs, code))
+    src_offgrid = f"validation vs multilinear interpolation of the map ({Path(vehicle_xml['path']).name} <aero>)"
+    src_lap = ("validation on the logged lap" + (f" ({Path(logged_lap['path']).name})" if logged_lap else ""))
+    params = _validation_parameters(metrics, network, net, src_offgrid, src_lap)
+    publish_table(car_id, AERO_STAGE, params)
+    _publish_figures(car_id, AERO_STAGE, store, artefacts, "aero network vs interpolation vs logged")
+    return {"stage": AERO_STAGE, "parameters": params, "metrics": metrics, "artefacts": artefacts}
+
+
+# ----------------------------------------------------------------------------- sensitivity study
+
+@task(name="aero_sensitivity", **STAGE_TASK_OPTIONS)
+def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dict, out_dir: str) -> dict:
+    """One network per node count (two hidden layers each): accuracy and training time.
+
+    Parameters
+    ----------
+    car_id : str
+        Car id (artifact keys, progress bar).
+    training_data : dict
+        Artefact record of the training table.
+    nodes : list of int
+        Nodes of each hidden layer, one network per entry.
+    options : dict
+        Training options (fields of :class:`carparam.aero.TrainingOptions`; ``hidden_layers``
+        is set per network).
+    out_dir : str
+        Output folder of the car's run.
+
+    Returns
+    -------
+    dict
+        ``artefacts["table"]`` (CSV: nodes, training_time_s, validation_accuracy_pct, ...) and
+        ``artefacts["figure:sensitivity"]`` (PNG).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from carparam.aero import plot_sensitivity, run_sensitivity_study
+    from carparam.artefacts import ArtefactStore
+
+    stage = "aero_sensitivity"
+    code = stage_code_version(stage)
+    inputs = _inputs(training_data=training_data)
+    store = ArtefactStore(out_dir)
+    table = _read_artefact_table(store, training_data, "training table")
+    opt = _training_options({k: v for k, v in (options or {}).items() if k != "hidden_layers"})
+    nodes = [int(n) for n in nodes]
+    with task_progress(car_id, stage, len(nodes), what="networks") as progress:
+        study = run_sensitivity_study(table, nodes, opt, progress=progress)
+    t = study.table
+    artefacts = {"table": store.write_table(stage, "table", t, inputs=inputs, code=code,
+                                            units={"training_time_s": "s", "validation_accuracy_pct": "%",
+                                                   "validation_rms_pct": "%", "validation_p99_pct": "%"})}
+    with tempfile.TemporaryDirectory() as tmp:
+        plot_sensitivity(study, tmp)
+        artefacts.update(_store_pngs(store, stage, Path(tmp), inputs, code))
+    src = "one training per node count, same data, split and seed"
+    params = {
+        "nodes": {"value": t["nodes"].astype(int).tolist(), "unit": "1", "source": src,
+                  "description": "nodes per hidden layer (two layers)"},
+        "training_time": {"value": t["training_time_s"].astype(float).tolist(), "unit": "s", "source": src,
+                          "description": "wall time of each training"},
+        "validation_accuracy": {"value": t["validation_accuracy_pct"].astype(float).tolist(), "unit": "%",
+                                "source": src, "description": "100 - mean abs validation error, % of range"},
+        "validation_p99_error": {"value": t["validation_p99_pct"].astype(float).tolist(), "unit": "%",
+                                 "source": src, "description": "largest p99 abs validation error over outputs"},
+    }
+    metrics = {"rows": t.to_dict(orient="records")}
+    publish_table(car_id, stage, params)
+    _publish_figures(car_id, stage, store, artefacts, "nodes vs validation accuracy vs training time")
+    return {"stage": stage, "parameters": params, "metrics": metrics, "artefacts": artefacts}

@@ -1,0 +1,237 @@
+"""The aero stage tasks through ``.fn()``: training data, training, validation, sensitivity.
+
+The aero-map FMU is built into a private copy of the reference car; the Prefect artifacts
+(``publish_*``, the progress artifact) are replaced by no-ops / a recorder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from carparam.aero import INPUT_NAMES, OUTPUT_NAMES, AeroNetwork, interpolate_map, read_aero_map
+from carparam.car import file_record, load_car
+from carparam.errors import InputFileError, StageError
+
+REPO = Path(__file__).resolve().parents[2]
+
+#: A small training grid: 7 x 8 x 5 x 5 x 5 = 7,000 points (ranges in mm / deg as in car.toml).
+SMALL_RANGES = {"front_ride_height_mm": [12.0, 48.0, 6.0], "rear_ride_height_mm": [20.0, 90.0, 10.0],
+                "yaw_angle_deg": [-6.0, 6.0, 3.0], "roll_angle_deg": [-3.0, 3.0, 1.5],
+                "steer_angle_deg": [-10.0, 10.0, 5.0], "chunk_size": 1500}
+N_SMALL = 7 * 8 * 5 * 5 * 5
+#: Fast training for tests (a couple of seconds).
+FAST_TRAINING = {"hidden_layers": [24, 24], "max_iterations": 40, "time_limit_s": 20.0, "seed": 0}
+#: Off-grid p99 error bound of the fast network [% of range] (measured: 1.5-4 %).
+OFFGRID_P99_BOUND_PCT = 8.0
+
+
+@pytest.fixture(scope="module")
+def ta():
+    pytest.importorskip("torch")
+    import tasks.aero as module
+
+    return module
+
+
+@pytest.fixture(scope="module")
+def progress_calls():
+    return []
+
+
+@pytest.fixture(scope="module", autouse=True)
+def no_prefect_artifacts(ta, progress_calls):
+    """publish_* and the progress artifact need a Prefect run: no-ops (progress calls recorded)."""
+    @contextlib.contextmanager
+    def recorder(car, stage, total, **kw):
+        yield lambda done, total_: progress_calls.append((stage, done, total_))
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(ta, "publish_table", lambda *a, **k: None)
+    mp.setattr(ta, "publish_link", lambda *a, **k: None)
+    mp.setattr(ta, "task_progress", recorder)
+    yield
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def car(tmp_path_factory):
+    """A copy of the reference car with its aero-map FMU built from the copy's vehicle XML."""
+    from refcar.build import build_car_fmus
+
+    folder = tmp_path_factory.mktemp("car") / "f3-ref"
+    shutil.copytree(REPO / "data/cars/f3-ref", folder, ignore=shutil.ignore_patterns("fmus"))
+    built = build_car_fmus(folder, only=["aero_map"])
+    assert built["aero_map"].is_file()
+    return load_car(folder)
+
+
+@pytest.fixture(scope="module")
+def records(car):
+    exp = car.experiments["aero_map"]
+    return {"fmu": file_record(exp["fmu"]), "fmu_mapping": file_record(exp["mapping"]),
+            "vehicle_xml": file_record(car.vehicle_xml), "vehicle_mapping": file_record(car.vehicle_mapping),
+            "logged_lap": file_record(car.folder / exp["logged_lap"])}
+
+
+@pytest.fixture(scope="module")
+def out_dir(tmp_path_factory):
+    return str(tmp_path_factory.mktemp("out") / "f3-ref")
+
+
+@pytest.fixture(scope="module")
+def data(ta, car, records, out_dir):
+    r = records
+    return ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
+                                    dict(SMALL_RANGES), out_dir, 1, None)
+
+
+@pytest.fixture(scope="module")
+def training(ta, car, data, out_dir):
+    return ta.aero_training.fn(car.id, data["artefacts"]["table"], dict(FAST_TRAINING), out_dir)
+
+
+@pytest.fixture(scope="module")
+def validation(ta, car, records, training, out_dir):
+    r = records
+    return ta.aero_validation.fn(car.id, training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
+                                 r["logged_lap"], {"n_offgrid_points": 500}, out_dir)
+
+
+# ------------------------------------------------------------------------------------ data
+
+def test_training_table_is_the_grid_through_the_fmu(data, car, out_dir, progress_calls):
+    table = pd.read_csv(Path(out_dir) / data["artefacts"]["table"]["path"])
+    assert list(table.columns) == [*INPUT_NAMES, *OUTPUT_NAMES]
+    assert len(table) == N_SMALL == data["parameters"]["training_points"]["value"]
+    assert data["parameters"]["fmu_runs"]["value"] == -(-N_SMALL // 1500)
+    # every combination once, in SI: 12..48 mm step 6, -6..6 deg step 3
+    assert np.allclose(np.unique(table["front_ride_height"]), np.arange(12, 49, 6) * 1e-3)
+    assert np.allclose(np.unique(table["yaw_angle"]), np.deg2rad(np.arange(-6, 7, 3)))
+    assert not table[list(INPUT_NAMES)].duplicated().any()
+    # the FMU's outputs equal multilinear interpolation of the XML map (scipy, independent of the C code)
+    m = read_aero_map(car.vehicle_xml)
+    ref = interpolate_map(m.axes, m.tables, table[list(INPUT_NAMES)].to_numpy())
+    np.testing.assert_allclose(table[list(OUTPUT_NAMES)].to_numpy(), ref, rtol=1e-10, atol=1e-12)
+    assert ("aero_training_data", N_SMALL, N_SMALL) in progress_calls
+    assert any(Path(out_dir, ".chunks").iterdir())  # finished FMU runs kept for a crash rerun
+
+
+def test_data_cache_key_ignores_fan_out_and_sees_ranges(ta, records):
+    ctx = SimpleNamespace(task=SimpleNamespace(name="aero_training_data"))
+    base = {"car_id": "f3-ref", **{k: v for k, v in records.items() if k != "logged_lap"},
+            "options": dict(SMALL_RANGES), "out_dir": "/x", "n_jobs": 1, "dask_address": None}
+    key = ta._aero_cache_key(ctx, base)
+    assert ta._aero_cache_key(ctx, {**base, "n_jobs": 8, "dask_address": "tcp://h:8786"}) == key
+    assert ta._aero_cache_key(ctx, {**base, "options": {**SMALL_RANGES, "chunk_size": 999}}) != key
+    moved = {**base, "fmu": {"path": "/elsewhere/aero_map.fmu", "sha256": records["fmu"]["sha256"]}}
+    assert ta._aero_cache_key(ctx, moved) == key  # content, not path
+    # the training options are no argument of the data stage at all
+    import inspect
+
+    assert "hidden_layers" not in inspect.signature(ta.aero_training_data.fn).parameters
+    assert set(inspect.signature(ta.aero_training.fn).parameters) == {"car_id", "training_data", "options",
+                                                                      "out_dir"}
+
+
+def test_training_range_outside_map_raises(ta, car, records, tmp_path):
+    r = records
+    bad = {**SMALL_RANGES, "front_ride_height_mm": [12.0, 60.0, 6.0]}  # the map ends at 48 mm
+    with pytest.raises(StageError, match=r"front_ride_height = \[0.012, 0.06\] m leaves the aero map axis"):
+        ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
+                                 bad, str(tmp_path), 1, None)
+    with pytest.raises(StageError, match=r"unit 'kg'; expected a unit of 'm'"):
+        ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
+                                 {"front_ride_height_kg": [1, 2, 1]}, str(tmp_path), 1, None)
+    with pytest.raises(StageError, match=r"\['n_points'\] unknown"):
+        ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
+                                 {"n_points": 3}, str(tmp_path), 1, None)
+
+
+# ------------------------------------------------------------------------------- training
+
+def test_training_exports_network(training, data, out_dir):
+    rec = training["artefacts"]["network"]
+    assert training["parameters"]["network"]["value"] == rec["path"]
+    assert rec["path"].startswith("artefacts/aero_training/aero_nn__") and rec["path"].endswith(".json")
+    net = AeroNetwork.load(Path(out_dir) / rec["path"])
+    assert net.layer_sizes == (5, 24, 24, 6)
+    assert net.metadata["n_points"] == N_SMALL
+    # the network reproduces its training table to a few % of each coefficient's range
+    table = pd.read_csv(Path(out_dir) / data["artefacts"]["table"]["path"])
+    y = table[list(OUTPUT_NAMES)].to_numpy()
+    err = np.abs(net.evaluate(table[list(INPUT_NAMES)].to_numpy()) - y) / np.ptp(y, axis=0) * 100
+    assert np.mean(err) < 2.0
+    curve = pd.read_csv(Path(out_dir) / training["artefacts"]["training_curve"]["path"])
+    assert list(curve.columns) == ["iteration", "train_loss", "validation_loss"]
+    assert curve["validation_loss"].iloc[-1] < curve["validation_loss"].iloc[0] / 10
+    assert (Path(out_dir) / training["artefacts"]["figure:training_curve"]["path"]).is_file()
+    assert training["metrics"]["iterations"] <= FAST_TRAINING["max_iterations"]
+
+
+def test_training_rejects_unknown_option(ta, data, out_dir):
+    with pytest.raises(StageError, match=r"aero training options \['epochs'\] unknown"):
+        ta.aero_training.fn("f3-ref", data["artefacts"]["table"], {"epochs": 5}, out_dir)
+
+
+# ----------------------------------------------------------------------------- validation
+
+def test_validation_parameters_and_artefacts(validation, training, out_dir):
+    assert validation["stage"] == "aero"
+    p = validation["parameters"]
+    assert p["network"]["value"] == training["artefacts"]["network"]["path"]
+    assert AeroNetwork.load(Path(out_dir) / p["network"]["value"]).layer_sizes == tuple(p["network_layer_sizes"]["value"])
+    for c in OUTPUT_NAMES:
+        for s in ("mean", "p99", "max"):
+            assert p[f"offgrid_{c}_{s}_error"]["unit"] == "%"
+        assert 0 < p[f"offgrid_{c}_mean_error"]["value"] <= p[f"offgrid_{c}_p99_error"]["value"] \
+            <= p[f"offgrid_{c}_max_error"]["value"]
+        assert p[f"offgrid_{c}_p99_error"]["value"] < OFFGRID_P99_BOUND_PCT, c
+    for c in ("Cx", "Czf", "Czr"):
+        for comp in ("network_vs_interpolation", "network_vs_logged", "interpolation_vs_logged"):
+            assert p[f"lap_{c}_{comp}_p99_error"]["unit"] == "%"
+        # the log is the map plus noise: interpolation is nearer the log than zero error, never exact
+        assert p[f"lap_{c}_interpolation_vs_logged_mean_error"]["value"] > 0.1
+    assert validation["metrics"]["n_offgrid_points"] == 500
+    assert validation["metrics"]["lap_points_outside_training_domain"] >= 0
+    lap = pd.read_csv(Path(out_dir) / validation["artefacts"]["lap_traces"]["path"])
+    assert {"time", "Cx_logged", "Cx_interpolation", "Cx_network", "Czr_network"} <= set(lap.columns)
+    assert len(lap) == validation["metrics"]["n_lap_points"] > 1000
+    for what in ("figure:lap_cx", "figure:lap_czf", "figure:lap_czr", "figure:offgrid_errors"):
+        assert (Path(out_dir) / validation["artefacts"][what]["path"]).is_file(), what
+    offgrid = pd.read_csv(Path(out_dir) / validation["artefacts"]["offgrid"]["path"])
+    assert len(offgrid) == 500 and "Czf_network" in offgrid
+
+
+def test_validation_without_lap_and_with_bad_lap(ta, records, training, out_dir, tmp_path):
+    r = records
+    res = ta.aero_validation.fn("f3-ref", training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
+                                None, {"n_offgrid_points": 100}, out_dir)
+    assert "lap" not in res["metrics"] and not any(k.startswith("lap_") for k in res["parameters"])
+    lap = pd.read_csv(r["logged_lap"]["path"], comment="#").drop(columns=["Czr"])
+    bad = tmp_path / "lap.csv"
+    lap.to_csv(bad, index=False)
+    with pytest.raises(InputFileError, match=r"logged lap lacks column\(s\) \['Czr'\]"):
+        ta.aero_validation.fn("f3-ref", training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
+                              file_record(bad), {}, out_dir)
+    with pytest.raises(StageError, match=r"\['points'\] unknown"):
+        ta.aero_validation.fn("f3-ref", training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
+                              None, {"points": 3}, out_dir)
+
+
+# ---------------------------------------------------------------------------- sensitivity
+
+def test_sensitivity_task(ta, data, out_dir, progress_calls):
+    res = ta.aero_sensitivity.fn("f3-ref", data["artefacts"]["table"], [8, 16],
+                                 {"max_iterations": 5, "time_limit_s": 10.0}, out_dir)
+    t = pd.read_csv(Path(out_dir) / res["artefacts"]["table"]["path"])
+    assert t["nodes"].tolist() == [8, 16] == res["parameters"]["nodes"]["value"]
+    assert (t["training_time_s"] > 0).all() and (t["validation_accuracy_pct"] < 100).all()
+    assert (Path(out_dir) / res["artefacts"]["figure:sensitivity"]["path"]).is_file()
+    assert ("aero_sensitivity", 2, 2) in progress_calls
