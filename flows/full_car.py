@@ -24,7 +24,9 @@ from prefect import flow, get_run_logger  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.car import file_record, load_car  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
+from carparam.suspension import sweep_start_values  # noqa: E402
 from tasks.publish import traction_curve, write_outputs_task  # noqa: E402
+from tasks.suspension import suspension_stage  # noqa: E402
 from tasks.stages import acceleration_stage, braking_stage, engine_stage, static_stage, tyre_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
@@ -39,7 +41,20 @@ def _car_inputs(car_dir: str) -> dict:
     if "acceleration" in car.experiments:
         records["acceleration_fmu"] = file_record(car.experiments["acceleration"]["fmu"])
         records["acceleration_mapping"] = file_record(car.experiments["acceleration"]["mapping"])
+    susp_sv = {}
+    for axle in ("front", "rear"):
+        exp = car.experiments.get(f"suspension_{axle}")
+        if exp is None:
+            continue
+        records[f"suspension_{axle}_mapping"] = file_record(exp["mapping"])
+        if "csv" in exp:
+            records[f"suspension_{axle}_csv"] = file_record(exp["csv"])
+        else:
+            records[f"suspension_{axle}_fmu"] = file_record(exp["fmu"])
+            susp_sv[axle] = sweep_start_values(exp["mapping"], vehicle=vehicle,
+                                               options=car.stage_options("suspension"))
     return {
+        "suspension_start_values": susp_sv,
         "car": car,
         "method": vehicle.get("powertrain.method") or "engine",
         **records,
@@ -87,7 +102,13 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
         stages.append(acceleration_stage.with_options(**opts)(
             cfg.id, inp["acceleration_fmu"], inp["acceleration_mapping"], xml, vmap, ovr, inp["tyre_front"],
             inp["tyre_rear"], engine["artefacts"]["parameters"], cfg.stage_options("acceleration"), out_dir))
-    inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict)}
+    if "suspension_front_mapping" in inp and "suspension_rear_mapping" in inp:
+        stages.append(suspension_stage.with_options(**opts)(
+            cfg.id, inp.get("suspension_front_fmu"), inp["suspension_front_mapping"],
+            inp.get("suspension_rear_fmu"), inp["suspension_rear_mapping"], cfg.stage_options("suspension"),
+            out_dir, n_jobs=n_jobs, dask_address=dask_address, front_csv=inp.get("suspension_front_csv"),
+            rear_csv=inp.get("suspension_rear_csv"), start_values=inp["suspension_start_values"]))
+    inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict) and "sha256" in v}
     curves = {"traction": traction_curve(stages, inp["method"])}
     paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves)
     logger.info("parameters written: %s", paths["xlsx"])

@@ -52,9 +52,18 @@ def strip_records(obj):
     return obj
 
 
+#: task arguments that change where or how fast a stage runs, not what it computes
+RUN_ONLY_ARGUMENTS = ("n_jobs", "dask_address")
+
+
 def stage_cache_key(context, parameters: dict) -> str:
-    """Prefect ``cache_key_fn``: stage name + content of the arguments + stage source hash."""
+    """Prefect ``cache_key_fn``: stage name + content of the arguments + stage source hash.
+
+    ``RUN_ONLY_ARGUMENTS`` (worker count, Dask address) are left out: a sweep fanned out elsewhere
+    gives the same result.
+    """
     stage = context.task.name
+    parameters = {k: v for k, v in parameters.items() if k not in RUN_ONLY_ARGUMENTS}
     h = hashlib.sha256()
     h.update(stage.encode())
     h.update(json.dumps(strip_records(parameters), sort_keys=True, default=str).encode())

@@ -93,9 +93,10 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
             raise InputFileError(f"[car] {key} missing; expected a string", path)
     experiments = {}
     for name, entry in doc.get("experiments", {}).items():
-        if not isinstance(entry, dict) or "fmu" not in entry or "mapping" not in entry:
-            raise InputFileError(f"[experiments.{name}] needs fmu = \"...\" and mapping = \"...\"", path)
-        experiments[name] = {k: (folder / v).resolve() if k in ("fmu", "mapping", "csv") else v
+        if not isinstance(entry, dict) or "mapping" not in entry or not ("fmu" in entry or "csv" in entry):
+            raise InputFileError(f"[experiments.{name}] needs mapping = \"...\" and either fmu = \"...\" or "
+                                 "csv = \"...\" (results of your own batch runs)", path)
+        experiments[name] = {k: (folder / v).resolve() if k in ("fmu", "mapping", "csv", "logged_lap") else v
                              for k, v in entry.items()}
     return CarConfig(folder, car["id"], car.get("name", car["id"]), (folder / car["vehicle_xml"]).resolve(),
                      (folder / car["vehicle_mapping"]).resolve(), experiments, doc.get("options", {}),

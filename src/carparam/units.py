@@ -40,6 +40,10 @@ UNITS: dict[str, tuple[float, str, str]] = {
     "W": (1.0, "power", "W"), "kW": (1e3, "power", "W"), "J": (1.0, "energy", "J"), "kJ": (1e3, "energy", "J"),
     "MJ": (1e6, "energy", "J"),
     "kg/m3": (1.0, "density", "kg/m3"),
+    "m/rad": (1.0, "length per angle", "m/rad"), "mm/rad": (1e-3, "length per angle", "m/rad"),
+    "m/deg": (180.0 / math.pi, "length per angle", "m/rad"),
+    "mm/deg": (1e-3 * 180.0 / math.pi, "length per angle", "m/rad"),
+    "rad/m": (1.0, "angle per length", "rad/m"), "deg/mm": (math.pi / 180.0 * 1e3, "angle per length", "rad/m"),
 }
 
 

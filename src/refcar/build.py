@@ -50,7 +50,7 @@ def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] 
     tyres = {axle: read_tir(vehicle.resolve_path(vehicle[f"{axle}.tyre_file"])) for axle in ("front", "rear")}
     built = {}
     for name, exp in car.experiments.items():
-        if name not in EXPERIMENTS or (only and name not in only):
+        if name not in EXPERIMENTS or "fmu" not in exp or (only and name not in only):
             continue
         model, hook = EXPERIMENTS[name]
         mapping = read_experiment_mapping(exp["mapping"])

@@ -186,7 +186,8 @@ def test_validation_parameters_and_artefacts(validation, training, out_dir):
     assert validation["stage"] == "aero"
     p = validation["parameters"]
     assert p["network"]["value"] == training["artefacts"]["network"]["path"]
-    assert AeroNetwork.load(Path(out_dir) / p["network"]["value"]).layer_sizes == tuple(p["network_layer_sizes"]["value"])
+    net = AeroNetwork.load(Path(out_dir) / p["network"]["value"])
+    assert net.layer_sizes == tuple(p["network_layer_sizes"]["value"])
     for c in OUTPUT_NAMES:
         for s in ("mean", "p99", "max"):
             assert p[f"offgrid_{c}_{s}_error"]["unit"] == "%"

@@ -1,0 +1,61 @@
+# carparam deployments for a Prefect work pool (run as services: see docs/operations.md).
+#
+#   prefect work-pool create carparam --type process          # once
+#   prefect deploy --prefect-file deployments/prefect.yaml --all   # from the repository root
+#   prefect worker start --pool carparam                      # the service that runs them
+#
+# Without pull steps, `prefect deploy` records the folder it is run from (the repository root) as the
+# runs' working folder, so the relative paths below are relative to the repository.
+# For one process without a work pool, `make serve` (python -m deployments.serve) serves the same three
+# deployments.
+
+name: carparam
+prefect-version: 3.9.4
+
+definitions:
+  parameters: &default_parameters
+    car: data/cars/f3-ref
+    out: out
+    n_jobs: 2
+  work_pool: &work_pool
+    name: carparam
+    work_queue_name: default
+
+deployments:
+  - name: full-car
+    description: Derive the parameters of one car on demand (set `car` to its folder).
+    entrypoint: flows/full_car.py:full_car
+    tags: [carparam]
+    parameters: *default_parameters
+    work_pool: *work_pool
+
+  - name: nightly
+    description: Scheduled rerun of the reference car; cached stages cost nothing when nothing changed.
+    entrypoint: flows/full_car.py:full_car
+    tags: [carparam]
+    parameters: *default_parameters
+    work_pool: *work_pool
+    schedules:
+      - slug: nightly-f3-ref
+        cron: "0 2 * * *"
+        timezone: UTC
+        active: true
+
+  - name: on-change
+    description: Started by the watcher's carparam.car.changed event, with the changed car as `car`.
+    entrypoint: flows/full_car.py:full_car
+    tags: [carparam]
+    parameters: *default_parameters
+    work_pool: *work_pool
+    triggers:
+      - type: event
+        name: carparam car content changed
+        enabled: true
+        posture: Reactive
+        threshold: 1
+        match:
+          prefect.resource.id: carparam.car.*
+        expect:
+          - carparam.car.changed
+        parameters:
+          car: "{{ event.resource['carparam.car-dir'] }}"
