@@ -43,8 +43,8 @@ def diff_runs(run_a: str, run_b: str, *, out_root: str | Path = "out", rel_tol: 
     """(parameter changes with their causes, input changes) from run A (old) to run B (new)."""
     a, dir_a = resolve_run(run_a, out_root)
     b, dir_b = resolve_run(run_b, out_root)
-    out_dir = dir_b if dir_a.resolve() == dir_b.resolve() else None
-    return attribute_changes(a, b, out_dir=out_dir, rel_tol=rel_tol), diff_inputs(a, b)
+    changes = attribute_changes(a, b, out_dir=dir_b, previous_out_dir=dir_a, rel_tol=rel_tol)
+    return changes, diff_inputs(a, b)
 
 
 def main(argv=None) -> int:

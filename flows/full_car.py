@@ -25,6 +25,7 @@ from carparam.artefacts import code_version  # noqa: E402
 from carparam.car import file_record, load_car  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
 from carparam.suspension import sweep_start_values  # noqa: E402
+from tasks.aero import aero_training, aero_training_data, aero_validation  # noqa: E402
 from tasks.publish import traction_curve, write_outputs_task  # noqa: E402
 from tasks.suspension import suspension_stage  # noqa: E402
 from tasks.stages import acceleration_stage, braking_stage, engine_stage, static_stage, tyre_stage  # noqa: E402
@@ -53,6 +54,12 @@ def _car_inputs(car_dir: str) -> dict:
             records[f"suspension_{axle}_fmu"] = file_record(exp["fmu"])
             susp_sv[axle] = sweep_start_values(exp["mapping"], vehicle=vehicle,
                                                options=car.stage_options("suspension"))
+    if "aero_map" in car.experiments:
+        aero = car.experiments["aero_map"]
+        records["aero_fmu"] = file_record(aero["fmu"])
+        records["aero_mapping"] = file_record(aero["mapping"])
+        if "logged_lap" in aero:
+            records["aero_logged_lap"] = file_record(aero["logged_lap"])
     return {
         "suspension_start_values": susp_sv,
         "car": car,
@@ -108,6 +115,15 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
             inp.get("suspension_rear_fmu"), inp["suspension_rear_mapping"], cfg.stage_options("suspension"),
             out_dir, n_jobs=n_jobs, dask_address=dask_address, front_csv=inp.get("suspension_front_csv"),
             rear_csv=inp.get("suspension_rear_csv"), start_values=inp["suspension_start_values"]))
+    if "aero_fmu" in inp:
+        aero_data = aero_training_data.with_options(**opts)(
+            cfg.id, inp["aero_fmu"], inp["aero_mapping"], xml, vmap, cfg.stage_options("aero_training_data"),
+            out_dir, n_jobs, dask_address)
+        aero_net = aero_training.with_options(**opts)(
+            cfg.id, aero_data["artefacts"]["table"], cfg.stage_options("aero_training"), out_dir)
+        stages.append(aero_validation.with_options(**opts)(
+            cfg.id, aero_net["artefacts"]["network"], xml, vmap, inp.get("aero_logged_lap"),
+            cfg.stage_options("aero_validation"), out_dir))
     inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict) and "sha256" in v}
     curves = {"traction": traction_curve(stages, inp["method"])}
     paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves)

@@ -22,12 +22,17 @@ def task_progress(car: str, stage: str, total: int, *, what: str = "runs", min_i
                disable=None)  # disabled when stderr is not a terminal
     artifact_id = None
     last = 0.0
+    update_progress_artifact = None
     try:
         from prefect.artifacts import create_progress_artifact, update_progress_artifact
+        from prefect.context import FlowRunContext, TaskRunContext
+
+        if TaskRunContext.get() is None and FlowRunContext.get() is None:
+            raise LookupError("not inside a Prefect run")  # a plain call: no temporary server
         artifact_id = create_progress_artifact(progress=0.0, key=f"{car}-{stage}-progress".lower().replace("_", "-"),
                                                description=f"{stage}: {total} {what}")
     except Exception:  # outside a Prefect run (plain function call): terminal bar only
-        update_progress_artifact = None
+        artifact_id = None
 
     def progress(done: int, total_: int) -> None:
         nonlocal last

@@ -189,7 +189,8 @@ def _sidecar_inputs(out_dir: Path, record: dict | None) -> tuple[dict, str | Non
     return dict(meta.get("inputs", {})), meta.get("code_version")
 
 
-def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None) -> dict:
+def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None,
+                        previous_out_dir: str | os.PathLike | None = None) -> dict:
     """Per stage, the names of the inputs that changed between two runs.
 
     With ``out_dir`` (the car's output folder) the answer is exact: each stage's ``parameters`` artefact
@@ -197,7 +198,8 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
     and the code version of its carparam sources. A stage-local name is reported under the run's input
     name when the sha matches one (``fmu`` -> ``static_fmu``); upstream artefacts keep theirs
     (``static_parameters``); a changed source is ``carparam code``. Without ``out_dir`` (or without
-    sidecars) every stage gets the list of changed run inputs.
+    sidecars) every stage gets the list of changed run inputs. ``previous_out_dir`` is the previous
+    run's folder when it is not ``out_dir`` (comparing runs of two output roots).
 
     Returns
     -------
@@ -212,6 +214,7 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
     if out_dir is None:
         return {s: list(changed_run) for s in stages}
     out_dir = Path(out_dir)
+    prev_dir = out_dir if previous_out_dir is None else Path(previous_out_dir)
     by_sha = {}
     for doc in (previous, current):
         for n, sha in (doc.get("inputs") or {}).items():
@@ -220,7 +223,7 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
     for stage in stages:
         rec_a = (previous.get("artefacts") or {}).get(stage, {}).get("parameters")
         rec_b = (current.get("artefacts") or {}).get(stage, {}).get("parameters")
-        ma, mb = _sidecar_inputs(out_dir, rec_a), _sidecar_inputs(out_dir, rec_b)
+        ma, mb = _sidecar_inputs(prev_dir, rec_a), _sidecar_inputs(out_dir, rec_b)
         if ma is None or mb is None:
             result[stage] = list(changed_run) if rec_a != rec_b else []
             continue
@@ -275,14 +278,15 @@ def _with_causes(changes: list[ParameterChange], causes: dict, fallback: list[st
 
 
 def attribute_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None,
-                      rel_tol: float = DEFAULTS["rel_tol"], abs_tol: float = DEFAULTS["abs_tol"]
+                      previous_out_dir: str | os.PathLike | None = None, rel_tol: float = DEFAULTS["rel_tol"], abs_tol: float = DEFAULTS["abs_tol"]
                       ) -> list[ParameterChange]:
     """:func:`diff_parameters` with each change's ``causes`` filled from :func:`stage_input_changes`."""
     fallback = [c.name for c in diff_inputs(previous, current)]
     if previous.get("code_version") != current.get("code_version"):
         fallback.append("carparam code")
     return _with_causes(diff_parameters(previous, current, rel_tol=rel_tol, abs_tol=abs_tol),
-                        stage_input_changes(previous, current, out_dir=out_dir), fallback)
+                        stage_input_changes(previous, current, out_dir=out_dir,
+                                            previous_out_dir=previous_out_dir), fallback)
 
 
 def format_diff(changes: list[ParameterChange], inputs: list[InputChange] | None = None, *,

@@ -36,6 +36,7 @@ UNITS: dict[str, tuple[float, str, str]] = {
     "m/s2": (1.0, "acceleration", "m/s2"),
     "Pa": (1.0, "pressure", "Pa"), "kPa": (1e3, "pressure", "Pa"), "bar": (1e5, "pressure", "Pa"),
     "MPa": (1e6, "pressure", "Pa"),
+    "m3": (1.0, "volume", "m3"),
     "m2": (1.0, "area", "m2"), "mm2": (1e-6, "area", "m2"), "cm2": (1e-4, "area", "m2"),
     "W": (1.0, "power", "W"), "kW": (1e3, "power", "W"), "J": (1.0, "energy", "J"), "kJ": (1e3, "energy", "J"),
     "MJ": (1e6, "energy", "J"),
