@@ -13,7 +13,7 @@ export PREFECT_HOME := $(CURDIR)/.prefect
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PYTHONUNBUFFERED := 1
 
-.PHONY: all setup fmus run server stop-server test bench serve clean
+.PHONY: all setup fmus run server stop-server test bench serve watch clean
 
 all: run
 
@@ -41,6 +41,14 @@ stop-server: $(STAMP)
 run: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m flows.full_car --car $(CAR) --out $(OUT)
 	@echo "Prefect UI: http://127.0.0.1:$(PREFECT_PORT)"
+
+# serves full-car (on demand), nightly (cron) and on-change (watcher event) from one process; Ctrl-C stops it
+serve: fmus server
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.serve --car $(CAR) --out $(OUT)
+
+# emits carparam.car.changed when the content of a file of $(CAR) changes (run beside `make serve`)
+watch: fmus server
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch $(CAR)
 
 test: fmus
 	$(PY) -m pytest -q -rs

@@ -11,12 +11,13 @@ from __future__ import annotations
 import base64
 import html
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 from carparam.atomic import atomic_write_text
-from carparam.rundiff import attribute_changes, diff_inputs, diff_parameters, format_value
+from carparam.rundiff import archive_run, attribute_changes, changes_markdown, diff_inputs, diff_parameters, format_value
 
-__all__ = ["DEFAULTS", "figure_records", "build_report_html", "write_report"]
+__all__ = ["DEFAULTS", "figure_records", "build_report_html", "write_report", "RunReport", "finish_run"]
 
 #: report settings (one place)
 DEFAULTS = {
@@ -181,3 +182,37 @@ def write_report(out_dir: str | os.PathLike, doc: dict, *, previous: dict | None
     out_dir = Path(out_dir)
     text = build_report_html(doc, out_dir=out_dir, previous=previous, run_info=run_info)
     return atomic_write_text(out_dir / DEFAULTS["filename"], text)
+
+
+@dataclass(frozen=True)
+class RunReport:
+    """What :func:`finish_run` wrote and computed for one run."""
+
+    report_path: Path      #: ``out/<car>/report.html``
+    changes_markdown: str  #: the "Changes since the previous run" markdown section
+    archive_path: Path | None  #: ``out/<car>/history/<run name>.json`` (None without a run name)
+
+
+def finish_run(out_dir: str | os.PathLike, doc: dict, *, previous: dict | None, run_name: str | None = None,
+               run_info: dict | None = None) -> RunReport:
+    """After the outputs are written: the report, the changes markdown and the archived copy of the run.
+
+    Parameters
+    ----------
+    out_dir : path
+        ``out/<car>``.
+    doc : dict
+        This run's ``parameters.json`` document.
+    previous : dict or None
+        The previous document, read with :func:`carparam.rundiff.read_previous_run` BEFORE it was overwritten.
+    run_name : str, optional
+        Name of the run (e.g. the Prefect flow-run name): the document is archived under it for
+        ``carparam diff``.
+    run_info : dict, optional
+        Extra provenance rows of the report.
+    """
+    out_dir = Path(out_dir)
+    md = changes_markdown(previous, doc, out_dir=out_dir)
+    path = write_report(out_dir, doc, previous=previous, run_info=run_info)
+    archived = archive_run(out_dir, doc, run_name) if run_name else None
+    return RunReport(path, md, archived)

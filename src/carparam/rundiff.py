@@ -22,7 +22,7 @@ from pathlib import Path
 from carparam.errors import InputFileError
 
 __all__ = ["DEFAULTS", "ParameterChange", "InputChange", "load_run", "diff_parameters", "diff_inputs",
-           "stage_input_changes", "attribute_changes", "format_value", "format_diff", "changes_markdown", "archive_run"]
+           "stage_input_changes", "attribute_changes", "format_value", "format_diff", "changes_markdown", "read_previous_run", "archive_run"]
 
 #: comparison tolerances and display settings (one place)
 DEFAULTS = {
@@ -354,6 +354,18 @@ def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.
                      f"{format_value(c.new, c.unit, digits)} | {_delta(c, digits)} | "
                      f"{', '.join(c.causes) or '-'} |")
     return "\n".join(lines) + "\n"
+
+
+def read_previous_run(out_dir: str | os.PathLike) -> dict | None:
+    """The ``parameters.json`` document in ``out_dir`` (call BEFORE a new run overwrites it), or None.
+
+    A missing or unreadable file (first run, or a corrupt file) gives None, not an error: the
+    "changes since the previous run" then says it is the first run.
+    """
+    try:
+        return load_run(Path(out_dir) / "parameters.json")
+    except InputFileError:
+        return None
 
 
 def archive_run(out_dir: str | os.PathLike, doc: dict, run_name: str) -> Path:

@@ -16,7 +16,8 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-STAGES = ("static", "braking", "tyre")
+STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training_data",
+          "aero_training", "aero_validation")
 
 
 def _run(car: Path, out: Path):
@@ -27,8 +28,14 @@ def _run(car: Path, out: Path):
     return state
 
 
-def _task_states(state) -> dict[str, str]:
-    """Stage name -> state name ('Completed' or 'Cached') of one flow run, read from the server."""
+def _task_states(state, expected=STAGES + ("write-outputs",), timeout_s: float = 60.0) -> dict[str, str]:
+    """Stage name -> state name ('Completed' or 'Cached') of one flow run, read from the server.
+
+    Task-run states reach the server as events, a little after the flow returns: poll (bounded)
+    until every expected task run is there in a final state.
+    """
+    import time
+
     import anyio
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
@@ -37,17 +44,31 @@ def _task_states(state) -> dict[str, str]:
         async with get_client() as client:
             runs = await client.read_task_runs(
                 flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id])))
-            return {r.name.rsplit("-", 1)[0]: r.state.name for r in runs}
+            return {r.name.rsplit("-", 1)[0]: (r.state.name if r.state else None) for r in runs}
 
-    return anyio.run(read)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        states = anyio.run(read)
+        if all(states.get(name) in ("Completed", "Cached") for name in expected) or time.monotonic() > deadline:
+            return states
+        time.sleep(0.5)
 
 
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _short_training(car: Path) -> None:
+    """Keep the aero training of the test car short (the flow's behaviour, not the net, is tested)."""
+    toml = car / "car.toml"
+    text = toml.read_text()
+    assert "max_iterations = 100" in text
+    toml.write_text(text.replace("max_iterations = 100", "max_iterations = 3"))
+
+
 @pytest.fixture
 def first_run(prefect_server, car_copy, tmp_path):
+    _short_training(car_copy)
     out = tmp_path / "out"
     state = _run(car_copy, out)
     return car_copy, out, state
@@ -91,8 +112,12 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     assert text.count('<brake_pad friction="0.45"/>') == 2
     xml.write_text(text.replace('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>', 1))
     states = _task_states(_run(car, out))
-    # static and braking read the XML: both rerun; static's output is unchanged, so tyre is cached
+    # every stage that reads the XML reruns; static's output is unchanged, so tyre is cached; the
+    # aero training reads only the training table (unchanged), so it is cached too
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Completed", "Cached")
+    assert (states["engine"], states["aero_training_data"], states["aero_training"]) == (
+        "Completed", "Completed", "Cached")
+    assert states["suspension"] == "Cached"  # reads only its FMUs, mappings and options
     after = json.loads((out / "f3-ref" / "parameters.json").read_text())
     ratio = after["stages"]["braking"]["max_brake_torque_front"]["value"] / \
         before["stages"]["braking"]["max_brake_torque_front"]["value"]
@@ -105,6 +130,9 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     tir.write_text(t + "\n$ edited by a test\n")
     states = _task_states(_run(car, out))
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Cached", "Completed")
+    assert (states["acceleration"], states["engine"], states["suspension"], states["aero_training"]) == (
+        "Completed", "Cached", "Cached", "Cached")
+    assert (states["engine"], states["suspension"], states["aero_training"]) == ("Cached", "Cached", "Cached")
 
 
 def test_editing_stage_source_reruns_stage_and_dependants(first_run, repo_root):
@@ -117,6 +145,7 @@ def test_editing_stage_source_reruns_stage_and_dependants(first_run, repo_root):
     finally:
         src.write_bytes(original)
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Cached", "Completed")
+    assert (states["engine"], states["acceleration"], states["aero_validation"]) == ("Cached", "Cached", "Cached")
 
 
 def test_bad_input_fails_with_clear_message_and_keeps_workbook(first_run):

@@ -1,0 +1,175 @@
+"""Benchmark of the operations layer: edit-to-finished latency of the XML trigger, warm rerun vs cold run.
+
+    python bench/bench_operations.py [--edits 3] [--poll 1]
+
+Starts a private Prefect server (temporary PREFECT_HOME, free port; the deployments served here must
+not replace those of a user's ``make serve``). Serves the deployments (``python -m deployments.serve``) with a temporary output root,
+runs ``full-car`` cold and warm on a temporary copy of the reference car (through the deployment, as a
+user would: ``prefect deployment run``), then starts the watcher and edits the XML's brake pad friction
+``--edits`` times, timing each edit until its triggered flow run is finished (server timestamps).
+Prints a small table. The served runner polls every ``--poll`` seconds (its default is 5 s, which adds
+up to that to the CLI-run and trigger latencies).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+FINAL = {"COMPLETED", "FAILED", "CRASHED", "CANCELLED"}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _api(fn):
+    import anyio
+    from prefect.client.orchestration import get_client
+
+    async def go():
+        async with get_client() as c:
+            return await fn(c)
+
+    return anyio.run(go)
+
+
+def _wait(run_id, timeout_s=300):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        fr = _api(lambda c: c.read_flow_run(run_id))
+        if fr.state and fr.state.type.value in FINAL:
+            return fr
+        time.sleep(0.25)
+    raise TimeoutError(f"flow run {run_id} not finished in {timeout_s} s")
+
+
+def _cli_run(car: Path) -> str:
+    out = subprocess.run([str(Path(sys.executable).with_name("prefect")), "deployment", "run", "full-car/full-car",
+                          "-p", f"car={car}"], capture_output=True, text=True, timeout=120, check=True).stdout
+    return re.search(r"UUID:\s*([0-9a-f-]{36})", out).group(1)
+
+
+def _stop(proc):
+    if proc and proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--edits", type=int, default=3)
+    ap.add_argument("--poll", type=float, default=1.0, help="runner poll interval [s]")
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="carparam-bench-ops-"))
+    server = serve = watch = None
+    try:
+        from deployments.server import start
+
+        # always a private server: serving here must not replace the deployments of a user's `make serve`
+        port = _free_port()
+        os.environ["PREFECT_HOME"] = str(tmp / "prefect")
+        os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
+        server = start(port, wait_s=120, log=tmp / "server.log")
+        os.environ["PREFECT_API_URL"] = f"http://127.0.0.1:{port}/api"
+        from refcar.build import build_car_fmus
+
+        ref = REPO / "data" / "cars" / "f3-ref"
+        build_car_fmus(ref)
+        car = tmp / "cars" / "f3-ref"
+        shutil.copytree(ref, car)
+        out = tmp / "out"
+        slog = open(tmp / "serve.log", "w")
+        serve = subprocess.Popen([sys.executable, "-m", "deployments.serve", "--car", str(car), "--out", str(out),
+                                  "--poll", str(args.poll)], cwd=REPO, stdout=slog, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+        while "being served" not in (tmp / "serve.log").read_text():
+            if serve.poll() is not None:
+                raise RuntimeError((tmp / "serve.log").read_text())
+            time.sleep(0.2)
+
+        rows = []
+        for label in ("cold run (empty cache)", "warm rerun (nothing changed)"):
+            t0 = time.monotonic()
+            fr = _wait(_cli_run(car))
+            wall = time.monotonic() - t0
+            assert fr.state.type.value == "COMPLETED", fr.state.message
+            rows.append((label, (fr.end_time - fr.start_time).total_seconds(), wall))
+        cold, warm = rows[0][1], rows[1][1]
+
+        wlog = open(tmp / "watch.log", "w")
+        watch = subprocess.Popen([sys.executable, "-m", "deployments.watch", str(car), "--state",
+                                  str(tmp / "watch.json")], cwd=REPO, stdout=wlog, stderr=subprocess.STDOUT,
+                                 start_new_session=True)
+        while "watching" not in (tmp / "watch.log").read_text():
+            time.sleep(0.2)
+        from prefect.client.schemas.filters import DeploymentFilter, DeploymentFilterId
+        from prefect.client.schemas.sorting import FlowRunSort
+
+        dep = _api(lambda c: c.read_deployment_by_name("full-car/on-change"))
+        flt = DeploymentFilter(id=DeploymentFilterId(any_=[dep.id]))
+        seen = {r.id for r in _api(lambda c: c.read_flow_runs(deployment_filter=flt))}
+        lat, lat_run = [], []
+        xml = car / "vehicle.xml"
+        friction = "0.45"
+        for i in range(args.edits):
+            new = f"{0.46 + 0.01 * i:.2f}"
+            text = xml.read_text()
+            from datetime import datetime, timezone
+
+            t_edit = datetime.now(timezone.utc)
+            xml.write_text(text.replace(f'<brake_pad friction="{friction}"/>', f'<brake_pad friction="{new}"/>', 1))
+            friction = new
+            deadline = time.monotonic() + 180
+            run = None
+            while run is None and time.monotonic() < deadline:
+                runs = _api(lambda c: c.read_flow_runs(deployment_filter=flt, sort=FlowRunSort.EXPECTED_START_TIME_DESC))
+                fresh = [r for r in runs if r.id not in seen]
+                run = fresh[0] if fresh else None
+                time.sleep(0.25)
+            if run is None:
+                raise TimeoutError("no triggered run")
+            seen.add(run.id)
+            fr = _wait(run.id)
+            assert fr.state.type.value == "COMPLETED", fr.state.message
+            lat.append((fr.end_time - t_edit).total_seconds())
+            lat_run.append((fr.end_time - fr.start_time).total_seconds())
+
+        print(f"\nbench_operations (runner poll {args.poll:g} s; server timestamps)\n")
+        print(f"{'case':<40} {'flow run [s]':>12} {'CLI->done [s]':>14}")
+        for label, d, wall in rows:
+            print(f"{label:<40} {d:>12.2f} {wall:>14.2f}")
+        print(f"{'warm / cold (flow run)':<40} {warm / cold:>12.3f}")
+        print(f"\n{'XML edit -> triggered run finished':<40} {'median':>8} {'min':>8} {'max':>8}  (n={len(lat)})")
+        print(f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} {max(lat):>8.2f}")
+        print(f"{'  of which the flow run itself [s]':<40} {statistics.median(lat_run):>8.2f} {min(lat_run):>8.2f} "
+              f"{max(lat_run):>8.2f}")
+        return 0
+    finally:
+        _stop(watch)
+        _stop(serve)
+        if server is not None:
+            _stop(server)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
