@@ -3,10 +3,11 @@
     python bench/bench_operations.py [--edits 3] [--poll 1]
 
 Starts a private Prefect server (temporary PREFECT_HOME, free port; the deployments served here must
-not replace those of a user's ``make serve``). Serves the deployments (``python -m deployments.serve``) with a temporary output root,
-runs ``full-car`` cold and warm on a temporary copy of the reference car (through the deployment, as a
-user would: ``prefect deployment run``), then starts the watcher and edits the XML's brake pad friction
-``--edits`` times, timing each edit until its triggered flow run is finished (server timestamps).
+not replace those of a user's ``make serve``). Serves the deployments (``python -m deployments.serve``)
+with a temporary output root, runs ``full-car`` cold and warm on a temporary copy of the reference car
+(through the deployment, as a user would: ``prefect deployment run``), then starts the watcher and
+edits the XML's brake pad friction ``--edits`` times, timing each edit until its triggered flow run is
+finished (server timestamps).
 Prints a small table. The served runner polls every ``--poll`` seconds (its default is 5 s, which adds
 up to that to the CLI-run and trigger latencies).
 """
@@ -141,7 +142,8 @@ def main(argv=None) -> int:
             deadline = time.monotonic() + 180
             run = None
             while run is None and time.monotonic() < deadline:
-                runs = _api(lambda c: c.read_flow_runs(deployment_filter=flt, sort=FlowRunSort.EXPECTED_START_TIME_DESC))
+                runs = _api(lambda c: c.read_flow_runs(deployment_filter=flt,
+                                                       sort=FlowRunSort.EXPECTED_START_TIME_DESC))
                 fresh = [r for r in runs if r.id not in seen]
                 run = fresh[0] if fresh else None
                 time.sleep(0.25)
@@ -159,7 +161,8 @@ def main(argv=None) -> int:
             print(f"{label:<40} {d:>12.2f} {wall:>14.2f}")
         print(f"{'warm / cold (flow run)':<40} {warm / cold:>12.3f}")
         print(f"\n{'XML edit -> triggered run finished':<40} {'median':>8} {'min':>8} {'max':>8}  (n={len(lat)})")
-        print(f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} {max(lat):>8.2f}")
+        print(f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} "
+              f"{max(lat):>8.2f}")
         print(f"{'  of which the flow run itself [s]':<40} {statistics.median(lat_run):>8.2f} {min(lat_run):>8.2f} "
               f"{max(lat_run):>8.2f}")
         return 0

@@ -48,12 +48,31 @@ def _summary_markdown(car: str, stages: list[dict]) -> str:
 @task(name="write-outputs")
 def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict], code_version: str,
                        curves: dict | None = None) -> dict:
-    """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded)."""
+    """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
+
+    Also the HTML report (``report.html``: every figure and parameter table), the archived copy of
+    the run (``history/``, for ``carparam diff``) and the summary artifact with what changed since
+    the previous run of this car (old value, new value, which input changed).
+    """
+    import json
+    from pathlib import Path
+
+    from prefect.runtime import flow_run
+
+    from carparam.report import finish_run
+    from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
 
+    previous = read_previous_run(out_dir)  # before write_outputs replaces it
     xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version,
                              stages={s["stage"]: s["parameters"] for s in stages}, curves=curves,
                              extra={"artefacts": {s["stage"]: s["artefacts"] for s in stages}})
-    publish_markdown(car, "summary", _summary_markdown(car, stages), "key parameters of this run")
+    doc = json.loads(Path(js).read_text())
+    run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
+                     run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
+                               "scheduled start": str(flow_run.scheduled_start_time)})
+    publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + run.changes_markdown
+                     + f"\n[HTML report]({run.report_path.resolve().as_uri()})\n", "key parameters of this run")
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
-    return {"xlsx": str(xlsx), "json": str(js)}
+    publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")
+    return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path)}

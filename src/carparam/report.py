@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from carparam.atomic import atomic_write_text
-from carparam.rundiff import archive_run, attribute_changes, changes_markdown, diff_inputs, diff_parameters, format_value
+from carparam.rundiff import (archive_run, attribute_changes, changes_markdown, diff_inputs, diff_parameters,
+                              format_value)
 
 __all__ = ["DEFAULTS", "figure_records", "build_report_html", "write_report", "RunReport", "finish_run"]
 
@@ -105,7 +106,8 @@ def _changes_section(previous: dict, doc: dict, out_dir: Path | None, digits: in
         return "\n".join(parts)
     parts.append("<table><tr><th>parameter</th><th>old</th><th>new</th><th>input that changed</th></tr>")
     for c in changes:
-        parts.append(f"<tr><td><code>{_e(c.stage)}.{_e(c.name)}</code>{'' if c.kind == 'changed' else ' (' + c.kind + ')'}"
+        kind = "" if c.kind == "changed" else f" ({c.kind})"
+        parts.append(f"<tr><td><code>{_e(c.stage)}.{_e(c.name)}</code>{kind}"
                      f"</td><td>{_e(format_value(c.old, c.old_unit or c.unit, digits))}</td>"
                      f"<td>{_e(format_value(c.new, c.unit, digits))}</td>"
                      f"<td>{_e(', '.join(c.causes) or '-')}</td></tr>")

@@ -22,7 +22,8 @@ from pathlib import Path
 from carparam.errors import InputFileError
 
 __all__ = ["DEFAULTS", "ParameterChange", "InputChange", "load_run", "diff_parameters", "diff_inputs",
-           "stage_input_changes", "attribute_changes", "format_value", "format_diff", "changes_markdown", "read_previous_run", "archive_run"]
+           "stage_input_changes", "attribute_changes", "format_value", "format_diff", "changes_markdown",
+           "read_previous_run", "archive_run"]
 
 #: comparison tolerances and display settings (one place)
 DEFAULTS = {
@@ -278,7 +279,8 @@ def _with_causes(changes: list[ParameterChange], causes: dict, fallback: list[st
 
 
 def attribute_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None,
-                      previous_out_dir: str | os.PathLike | None = None, rel_tol: float = DEFAULTS["rel_tol"], abs_tol: float = DEFAULTS["abs_tol"]
+                      previous_out_dir: str | os.PathLike | None = None, rel_tol: float = DEFAULTS["rel_tol"],
+                      abs_tol: float = DEFAULTS["abs_tol"]
                       ) -> list[ParameterChange]:
     """:func:`diff_parameters` with each change's ``causes`` filled from :func:`stage_input_changes`."""
     fallback = [c.name for c in diff_inputs(previous, current)]

@@ -69,11 +69,21 @@ def _wait_final(run_id, log: Path, wait_s: float = WAIT_S):
     raise AssertionError(f"flow run {run_id} not finished after {wait_s} s; serve log:\n{log.read_text()[-4000:]}")
 
 
-def _task_states(run_id) -> dict[str, str]:
+def _task_states(run_id, expected=("static", "braking", "tyre", "write-outputs"), timeout_s=60.0) -> dict[str, str]:
+    """Task name -> state name of one flow run; polled (bounded) until the expected ones are final.
+
+    Task-run states reach the server as events, a little after the flow run is final.
+    """
     from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
 
-    runs = _api(lambda c: c.read_task_runs(flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[run_id]))))
-    return {r.name.rsplit("-", 1)[0]: r.state.name for r in runs}
+    flt = FlowRunFilter(id=FlowRunFilterId(any_=[run_id]))
+    deadline = time.monotonic() + timeout_s
+    while True:
+        runs = _api(lambda c: c.read_task_runs(flow_run_filter=flt))
+        states = {r.name.rsplit("-", 1)[0]: (r.state.name if r.state else None) for r in runs}
+        if all(states.get(n) in ("Completed", "Cached") for n in expected) or time.monotonic() > deadline:
+            return states
+        time.sleep(0.5)
 
 
 def _cli_run(*params: str) -> str:

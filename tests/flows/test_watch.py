@@ -120,8 +120,8 @@ def _events_for(car: Path) -> list:
     from prefect.events.filters import EventFilter, EventNameFilter, EventResourceFilter
     from prefect.events.schemas.events import ResourceSpecification
 
-    flt = EventFilter(event=EventNameFilter(name=["carparam.car.changed"]),
-                      resource=EventResourceFilter(labels=ResourceSpecification({"carparam.car-dir": str(car.resolve())})))
+    label = ResourceSpecification({"carparam.car-dir": str(car.resolve())})
+    flt = EventFilter(event=EventNameFilter(name=["carparam.car.changed"]), resource=EventResourceFilter(labels=label))
 
     async def read():
         async with get_client() as client:

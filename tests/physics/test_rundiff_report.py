@@ -22,7 +22,8 @@ from carparam.rundiff import (archive_run, attribute_changes, changes_markdown, 
 SHA = {k: hashlib.sha256(k.encode()).hexdigest() for k in ("xml-a", "xml-b", "tir-f", "tir-r", "fmu", "map")}
 
 # a 1x1 PNG (valid file signature + IHDR/IDAT/IEND)
-PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg==")
+PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9aw"
+                       "AAAABJRU5ErkJggg==")
 
 
 def _p(value, unit="", description="", source="test"):
@@ -241,3 +242,18 @@ def test_finish_run_writes_report_archive_and_markdown(tmp_path, capsys):
     assert main(["brave-otter", "calm-lynx", "--out", str(tmp_path), "--json"]) == 0
     (change,) = json.loads(capsys.readouterr().out)["parameters"]
     assert (change["name"], change["causes"]) == ("max_brake_torque_front", ["vehicle_xml"])
+
+
+def test_carparam_command_dispatch(tmp_path, capsys):
+    from flows.cli import main
+
+    assert main(["--help"]) == 0 and "carparam diff" in capsys.readouterr().out
+    assert main(["frobnicate"]) == 2 and "unknown command 'frobnicate'" in capsys.readouterr().err
+    out = tmp_path / "f3-ref"
+    doc = _with_artefacts(_doc(), out, xml="xml-a")
+    (out / "parameters.json").write_text(json.dumps(doc))
+    assert main(["report", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == str(out / "report.html")
+    assert "<code>total_mass</code>" in (out / "report.html").read_text()
+    assert main(["diff", str(out), str(out)]) == 0 and "no parameter changed" in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "nothing")]) == 2 and "run not found" in capsys.readouterr().err

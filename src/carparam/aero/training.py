@@ -306,9 +306,11 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         torch.set_num_threads(prev_threads)
         torch.use_deterministic_algorithms(prev_det)
 
+    # no wall-clock figures in the exported file: the same data and options give the same bytes
+    # (training_time_s stays on the result object)
     meta = {
         "n_points": int(len(x)), "n_train": int(len(i_train)), "n_validation": int(len(i_val)),
-        "best_iteration": int(best[1]), "stop_reason": stop, "training_time_s": round(elapsed, 3),
+        "best_iteration": int(best[1]), "stop_reason": stop,
         "final_validation_loss": best[0], "options": _jsonable(asdict(opt)),
         "loss": "mean squared error of standardised outputs",
         "torch_version": torch.__version__,
