@@ -23,9 +23,9 @@ from pathlib import Path
 
 from prefect import task
 
-from tasks.common import STAGE_MODULES, publish_link, publish_table, stage_cache_key, stage_code_version
+from tasks.common import (STAGE_MODULES, STAGE_TASK_OPTIONS, input_hashes, publish_figures, publish_table,
+                          stage_code_version, store_figures)
 from tasks.progress import task_progress
-from tasks.stages import STAGE_TASK_OPTIONS
 
 __all__ = ["aero_training_data", "aero_training", "aero_validation", "aero_sensitivity", "AERO_STAGE"]
 
@@ -40,35 +40,6 @@ STAGE_MODULES["aero_validation"] = _COMMON + ["aero/validation.py", "aero/networ
                                               "aero/plots.py", "vehicle.py", "xmlsafe.py", "units.py"]
 STAGE_MODULES["aero_sensitivity"] = _COMMON + ["aero/sensitivity.py", "aero/training.py", "aero/network.py",
                                                "aero/plots.py"]
-
-#: Arguments that change how a stage runs, not what it computes: kept out of the cache key.
-_RUN_ONLY_ARGUMENTS = ("n_jobs", "dask_address")
-
-
-def _aero_cache_key(context, parameters: dict) -> str:
-    """:func:`tasks.common.stage_cache_key` without the fan-out arguments (``n_jobs``, ``dask_address``)."""
-    return stage_cache_key(context, {k: v for k, v in parameters.items() if k not in _RUN_ONLY_ARGUMENTS})
-
-
-_DATA_TASK_OPTIONS = dict(STAGE_TASK_OPTIONS, cache_key_fn=_aero_cache_key)
-
-
-def _inputs(**records) -> dict:
-    return {k: v["sha256"] for k, v in records.items() if isinstance(v, dict) and "sha256" in v}
-
-
-def _store_pngs(store, stage: str, folder: Path, inputs: dict, code: str) -> dict:
-    out = {}
-    for png in sorted(Path(folder).glob("*.png")):
-        what = png.stem.lower().replace(" ", "-")
-        out[f"figure:{what}"] = store.write_bytes(stage, what, "png", png.read_bytes(), inputs=inputs, code=code)
-    return out
-
-
-def _publish_figures(car_id: str, stage: str, store, artefacts: dict, description: str) -> None:
-    for what, rec in artefacts.items():
-        if what.startswith("figure:"):
-            publish_link(car_id, stage, what.split(":", 1)[1], store.path(rec), description)
 
 
 def _read_aero_map(vehicle_xml: dict, vehicle_mapping: dict):
@@ -106,7 +77,7 @@ def _training_options(options: dict | None):
 
 # ----------------------------------------------------------------------------- training data
 
-@task(name="aero_training_data", **_DATA_TASK_OPTIONS)
+@task(name="aero_training_data", **STAGE_TASK_OPTIONS)
 def aero_training_data(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, vehicle_mapping: dict,
                        options: dict, out_dir: str, n_jobs: int = 1, dask_address: str | None = None) -> dict:
     """Training table: every combination of the configured ranges, evaluated through the map FMU.
@@ -144,7 +115,7 @@ def aero_training_data(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
 
     stage = "aero_training_data"
     code = stage_code_version(stage)
-    inputs = _inputs(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
+    inputs = input_hashes(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
     options = dict(options or {})
     chunk_size = int(options.pop("chunk_size", DEFAULTS["chunk_size"]))
     ranges = ranges_from_options(options)
@@ -212,7 +183,7 @@ def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str)
 
     stage = "aero_training"
     code = stage_code_version(stage)
-    inputs = _inputs(training_data=training_data)
+    inputs = input_hashes(training_data=training_data)
     store = ArtefactStore(out_dir)
     table = _read_artefact_table(store, training_data, "training table")
     opt = _training_options(options)
@@ -226,7 +197,7 @@ def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str)
                                                 Path(files["training_curve.csv"]).read_bytes(), inputs=inputs,
                                                 code=code, units={"train_loss": "1", "validation_loss": "1"}),
         }
-        artefacts.update(_store_pngs(store, stage, Path(tmp), inputs, code))
+        artefacts.update(store_figures(store, stage, Path(tmp), inputs, code))
     src = f"torch training ({'-'.join(str(n) for n in result.network.layer_sizes)} {opt.activation}, {opt.optimizer})"
     params = {
         "network": {"value": artefacts["network"]["path"], "unit": "", "source": src,
@@ -247,7 +218,7 @@ def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str)
                "validation_mean_abs_pct": result.validation_mean_abs_pct,
                "validation_accuracy_pct": result.validation_accuracy_pct}
     publish_table(car_id, stage, params)
-    _publish_figures(car_id, stage, store, artefacts, "aero network training curve")
+    publish_figures(car_id, stage, store, artefacts, "aero network training curve")
     return {"stage": stage, "parameters": params, "metrics": metrics, "artefacts": artefacts}
 
 
@@ -322,7 +293,7 @@ def aero_validation(car_id: str, network: dict, vehicle_xml: dict, vehicle_mappi
 
     stage = "aero_validation"
     code = stage_code_version(stage)
-    inputs = _inputs(network=network, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
+    inputs = input_hashes(network=network, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
                      logged_lap=logged_lap)
     store = ArtefactStore(out_dir)
     if not store.verify(network):
@@ -354,12 +325,12 @@ def aero_validation(car_id: str, network: dict, vehicle_xml: dict, vehicle_mappi
     with tempfile.TemporaryDirectory() as tmp:
         plot_offgrid_errors(result, tmp)
         plot_lap_comparison(result, tmp)
-        artefacts.update(_store_pngs(store, stage, Path(tmp), inputs, code))
+        artefacts.update(store_figures(store, stage, Path(tmp), inputs, code))
     src_offgrid = f"validation vs multilinear interpolation of the map ({Path(vehicle_xml['path']).name} <aero>)"
     src_lap = ("validation on the logged lap" + (f" ({Path(logged_lap['path']).name})" if logged_lap else ""))
     params = _validation_parameters(metrics, network, net, src_offgrid, src_lap)
     publish_table(car_id, AERO_STAGE, params)
-    _publish_figures(car_id, AERO_STAGE, store, artefacts, "aero network vs interpolation vs logged")
+    publish_figures(car_id, AERO_STAGE, store, artefacts, "aero network vs interpolation vs logged")
     return {"stage": AERO_STAGE, "parameters": params, "metrics": metrics, "artefacts": artefacts}
 
 
@@ -397,7 +368,7 @@ def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dic
 
     stage = "aero_sensitivity"
     code = stage_code_version(stage)
-    inputs = _inputs(training_data=training_data)
+    inputs = input_hashes(training_data=training_data)
     store = ArtefactStore(out_dir)
     table = _read_artefact_table(store, training_data, "training table")
     opt = _training_options({k: v for k, v in (options or {}).items() if k != "hidden_layers"})
@@ -410,7 +381,7 @@ def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dic
                                                    "validation_rms_pct": "%", "validation_p99_pct": "%"})}
     with tempfile.TemporaryDirectory() as tmp:
         plot_sensitivity(study, tmp)
-        artefacts.update(_store_pngs(store, stage, Path(tmp), inputs, code))
+        artefacts.update(store_figures(store, stage, Path(tmp), inputs, code))
     src = "one training per node count, same data, split and seed"
     params = {
         "nodes": {"value": t["nodes"].astype(int).tolist(), "unit": "1", "source": src,
@@ -424,5 +395,5 @@ def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dic
     }
     metrics = {"rows": t.to_dict(orient="records")}
     publish_table(car_id, stage, params)
-    _publish_figures(car_id, stage, store, artefacts, "nodes vs validation accuracy vs training time")
+    publish_figures(car_id, stage, store, artefacts, "nodes vs validation accuracy vs training time")
     return {"stage": stage, "parameters": params, "metrics": metrics, "artefacts": artefacts}

@@ -18,8 +18,8 @@ from pathlib import Path
 
 from carparam.artefacts import code_version
 
-__all__ = ["STAGE_MODULES", "stage_cache_key", "stage_code_version", "strip_records", "publish_table",
-           "publish_markdown", "publish_link"]
+__all__ = ["STAGE_MODULES", "STAGE_TASK_OPTIONS", "stage_cache_key", "stage_code_version", "strip_records",
+           "input_hashes", "store_figures", "publish_table", "publish_markdown", "publish_link", "publish_figures"]
 
 #: carparam modules (relative to src/carparam) whose source is part of each stage's cache key
 STAGE_MODULES: dict[str, list[str]] = {
@@ -71,6 +71,31 @@ def stage_cache_key(context, parameters: dict) -> str:
     return h.hexdigest()
 
 
+#: options common to every stage task
+STAGE_TASK_OPTIONS = dict(cache_key_fn=stage_cache_key, persist_result=True, result_serializer="json")
+
+
+def input_hashes(**records) -> dict:
+    """``{name: sha256}`` of the file/artefact records given (for artefact sidecars)."""
+    return {k: v["sha256"] for k, v in records.items() if isinstance(v, dict) and "sha256" in v}
+
+
+def store_figures(store, stage: str, folder: Path, inputs: dict, code: str) -> dict:
+    """Store every PNG of ``folder`` as an artefact; ``{"figure:<name>": record}``."""
+    out = {}
+    for png in sorted(Path(folder).glob("*.png")):
+        what = png.stem.lower().replace(" ", "-")
+        out[f"figure:{what}"] = store.write_bytes(stage, what, "png", png.read_bytes(), inputs=inputs, code=code)
+    return out
+
+
+def _in_prefect_run() -> bool:
+    """True inside a flow or task run (UI artifacts are published only there, not for ``task.fn()``)."""
+    from prefect.context import FlowRunContext, TaskRunContext
+
+    return TaskRunContext.get() is not None or FlowRunContext.get() is not None
+
+
 def _artifact_key(*parts: str) -> str:
     key = "-".join(parts).lower().replace("_", "-")
     return "".join(ch for ch in key if ch.isalnum() or ch == "-")[:100]
@@ -78,6 +103,8 @@ def _artifact_key(*parts: str) -> str:
 
 def publish_table(car: str, stage: str, params: dict) -> None:
     """A Prefect table artifact ``<car>-<stage>-parameters`` with the stage's parameters."""
+    if not _in_prefect_run():
+        return
     from prefect.artifacts import create_table_artifact
 
     rows = []
@@ -93,6 +120,8 @@ def publish_table(car: str, stage: str, params: dict) -> None:
 
 
 def publish_markdown(car: str, what: str, markdown: str, description: str = "") -> None:
+    if not _in_prefect_run():
+        return
     from prefect.artifacts import create_markdown_artifact
 
     create_markdown_artifact(key=_artifact_key(car, what), markdown=markdown, description=description)
@@ -100,7 +129,16 @@ def publish_markdown(car: str, what: str, markdown: str, description: str = "") 
 
 def publish_link(car: str, stage: str, what: str, path: Path, description: str = "") -> None:
     """A Prefect link artifact pointing at a file of the run (figure, table)."""
+    if not _in_prefect_run():
+        return
     from prefect.artifacts import create_link_artifact
 
     create_link_artifact(key=_artifact_key(car, stage, what), link=Path(path).resolve().as_uri(),
                          link_text=Path(path).name, description=description)
+
+
+def publish_figures(car: str, stage: str, store, artefacts: dict, description: str) -> None:
+    """A link artifact for every ``figure:*`` artefact of a stage."""
+    for what, rec in artefacts.items():
+        if what.startswith("figure:"):
+            publish_link(car, stage, what.split(":", 1)[1], store.path(rec), description)

@@ -16,25 +16,12 @@ from pathlib import Path
 
 from prefect import task
 
-from tasks.common import publish_link, publish_table, stage_cache_key, stage_code_version
+from tasks.common import (STAGE_TASK_OPTIONS, input_hashes, publish_figures, publish_table, stage_code_version,
+                          store_figures)
 
 __all__ = ["static_stage", "braking_stage", "tyre_stage", "engine_stage", "acceleration_stage",
            "STAGE_TASK_OPTIONS"]
 
-#: options common to every stage task
-STAGE_TASK_OPTIONS = dict(cache_key_fn=stage_cache_key, persist_result=True, result_serializer="json")
-
-
-def _inputs(**records) -> dict:
-    return {k: v["sha256"] for k, v in records.items() if isinstance(v, dict) and "sha256" in v}
-
-
-def _store_pngs(store, stage: str, folder: Path, inputs: dict, code: str) -> dict:
-    out = {}
-    for png in sorted(Path(folder).glob("*.png")):
-        what = png.stem.lower().replace(" ", "-")
-        out[f"figure:{what}"] = store.write_bytes(stage, what, "png", png.read_bytes(), inputs=inputs, code=code)
-    return out
 
 
 @task(name="static", **STAGE_TASK_OPTIONS)
@@ -52,7 +39,7 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
     from carparam.vehicle import read_vehicle
 
     code = stage_code_version("static")
-    inputs = _inputs(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
+    inputs = input_hashes(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
                      tyre_front=tyre_front, tyre_rear=tyre_rear)
     vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
     tyres = {"front": read_tir(tyre_front["path"]), "rear": read_tir(tyre_rear["path"])}
@@ -79,11 +66,9 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
     }
     with tempfile.TemporaryDirectory() as tmp:
         plot_settling(signals, Path(tmp) / "settling.png")
-        artefacts.update(_store_pngs(store, "static", Path(tmp), inputs, code))
+        artefacts.update(store_figures(store, "static", Path(tmp), inputs, code))
     publish_table(car_id, "static", params)
-    for what, rec in artefacts.items():
-        if what.startswith("figure:"):
-            publish_link(car_id, "static", what.split(":", 1)[1], store.path(rec), "ride heights and loads vs time")
+    publish_figures(car_id, "static", store, artefacts, "ride heights and loads vs time")
     return {"stage": "static", "parameters": params, "metrics": stage.metrics, "artefacts": artefacts}
 
 
@@ -98,7 +83,7 @@ def braking_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, vehicle
     from carparam.vehicle import read_vehicle
 
     code = stage_code_version("braking")
-    inputs = _inputs(vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
+    inputs = input_hashes(vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
     vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
     axles = {a: BrakeAxle(vehicle[f"{a}.brake_piston_area"], vehicle[f"{a}.brake_effective_radius"],
                           vehicle[f"{a}.brake_pad_friction"]) for a in ("front", "rear")}
@@ -125,7 +110,7 @@ def tyre_stage(car_id: str, tyre_front: dict, tyre_rear: dict, static_parameters
     from carparam.tyre.plot import plot_tyre_fits
 
     code = stage_code_version("tyre")
-    inputs = _inputs(tyre_front=tyre_front, tyre_rear=tyre_rear, static_parameters=static_parameters)
+    inputs = input_hashes(tyre_front=tyre_front, tyre_rear=tyre_rear, static_parameters=static_parameters)
     store = ArtefactStore(out_dir)
     static = store.read_json(static_parameters)["parameters"]
     fit_options = TyreFitOptions(**options) if options else TyreFitOptions()
@@ -139,11 +124,9 @@ def tyre_stage(car_id: str, tyre_front: dict, tyre_rear: dict, static_parameters
     artefacts = {"parameters": store.write_json("tyre", "parameters", params, inputs=inputs, code=code)}
     with tempfile.TemporaryDirectory() as tmp:
         plot_tyre_fits(result, tmp)
-        artefacts.update(_store_pngs(store, "tyre", Path(tmp), inputs, code))
+        artefacts.update(store_figures(store, "tyre", Path(tmp), inputs, code))
     publish_table(car_id, "tyre", params)
-    for what, rec in artefacts.items():
-        if what.startswith("figure:"):
-            publish_link(car_id, "tyre", what.split(":", 1)[1], store.path(rec), "MF5.2 vs fitted simple MF")
+    publish_figures(car_id, "tyre", store, artefacts, "MF5.2 vs fitted simple MF")
     return {"stage": "tyre", "parameters": params, "metrics": {"all_success": result.all_success},
             "artefacts": artefacts}
 
@@ -184,7 +167,7 @@ def engine_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, vehicle_
     from carparam.vehicle import read_vehicle
 
     code = stage_code_version("engine")
-    inputs = _inputs(vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
+    inputs = input_hashes(vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
     v = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
     rpm = 60.0 / (2.0 * math.pi)
     curve = full_throttle_curve(v["engine.speed"] * rpm, v["engine.throttle"], v["engine.torque"])
@@ -209,11 +192,9 @@ def engine_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, vehicle_
                                                 inputs=inputs, code=code)}
     with tempfile.TemporaryDirectory() as tmp:
         plot_wheel_torque_per_gear(env, Path(tmp) / "wheel_torque_per_gear.png", title=f"{car_id}: wheel torque per gear")
-        artefacts.update(_store_pngs(store, "engine", Path(tmp), inputs, code))
+        artefacts.update(store_figures(store, "engine", Path(tmp), inputs, code))
     publish_table(car_id, "engine", params)
-    for what, rec in artefacts.items():
-        if what.startswith("figure:"):
-            publish_link(car_id, "engine", what.split(":", 1)[1], store.path(rec), "wheel torque per gear, shifts")
+    publish_figures(car_id, "engine", store, artefacts, "wheel torque per gear, shifts")
     return {"stage": "engine", "parameters": params, "metrics": {"n_shifts": int(env.shift_engine_speed.size)},
             "artefacts": artefacts}
 
@@ -237,7 +218,7 @@ def acceleration_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
     from carparam.vehicle import read_vehicle
 
     code = stage_code_version("acceleration")
-    inputs = _inputs(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
+    inputs = input_hashes(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
                      engine_parameters=engine_parameters)
     store = ArtefactStore(out_dir)
     envelope = _EnvelopeCurve(store.read_json(engine_parameters)["parameters"])
@@ -282,11 +263,9 @@ def acceleration_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
     with tempfile.TemporaryDirectory() as tmp:
         plot_experiment_curve(log, curve, Path(tmp) / "experiment_curve.png", envelope=envelope,
                               title=f"{car_id}: acceleration experiment, raw vs cleaned")
-        artefacts.update(_store_pngs(store, "acceleration", Path(tmp), inputs, code))
+        artefacts.update(store_figures(store, "acceleration", Path(tmp), inputs, code))
     publish_table(car_id, "acceleration", params)
-    for what, rec in artefacts.items():
-        if what.startswith("figure:"):
-            publish_link(car_id, "acceleration", what.split(":", 1)[1], store.path(rec), "raw vs cleaned curve")
+    publish_figures(car_id, "acceleration", store, artefacts, "raw vs cleaned curve")
     metrics = {"max_abs_relative_difference": cmp.max_abs_relative_difference,
                "mean_relative_difference": cmp.mean_relative_difference, "n_compared": cmp.n_points}
     return {"stage": "acceleration", "parameters": params, "metrics": metrics, "artefacts": artefacts}

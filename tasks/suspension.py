@@ -21,9 +21,9 @@ from pathlib import Path
 
 from prefect import task
 
-from tasks.common import STAGE_MODULES, publish_link, publish_table, stage_cache_key, stage_code_version
+from tasks.common import (STAGE_MODULES, STAGE_TASK_OPTIONS, input_hashes, publish_link, publish_table,
+                          stage_code_version)
 from tasks.progress import task_progress
-from tasks.stages import STAGE_TASK_OPTIONS
 
 __all__ = ["suspension_stage", "SWEEP_OPTION_KEYS"]
 
@@ -32,21 +32,6 @@ STAGE_MODULES[STAGE] = ["suspension.py", "fmu", "artefacts.py", "units.py", "sou
 
 #: Top-level keys of ``[options.suspension]`` shared by both axles' sweep specs (an axle's own table wins).
 SWEEP_OPTION_KEYS = ("ramp_time_s", "experiments")
-
-#: Arguments that change how the stage runs, not what it computes: kept out of the cache key.
-_RUN_ONLY_ARGUMENTS = ("n_jobs", "dask_address")
-
-
-def _suspension_cache_key(context, parameters: dict) -> str:
-    """:func:`tasks.common.stage_cache_key` without the fan-out arguments (``n_jobs``, ``dask_address``)."""
-    return stage_cache_key(context, {k: v for k, v in parameters.items() if k not in _RUN_ONLY_ARGUMENTS})
-
-
-_TASK_OPTIONS = dict(STAGE_TASK_OPTIONS, cache_key_fn=_suspension_cache_key)
-
-
-def _inputs(**records) -> dict:
-    return {k: v["sha256"] for k, v in records.items() if isinstance(v, dict) and "sha256" in v}
 
 
 def _split_options(options: dict | None) -> tuple[dict, dict]:
@@ -87,7 +72,7 @@ def _column_units(table, mapping) -> dict:
     return units
 
 
-@task(name=STAGE, **_TASK_OPTIONS)
+@task(name=STAGE, **STAGE_TASK_OPTIONS)
 def suspension_stage(car_id: str, front_fmu: dict | None, front_mapping: dict, rear_fmu: dict | None,
                      rear_mapping: dict, options: dict, out_dir: str, n_jobs: int = 1,
                      dask_address: str | None = None, front_csv: dict | None = None, rear_csv: dict | None = None,
@@ -134,7 +119,7 @@ def suspension_stage(car_id: str, front_fmu: dict | None, front_mapping: dict, r
                                      read_suspension_csv, run_sweep, sweep_cases)
 
     code = stage_code_version(STAGE)
-    inputs = _inputs(front_fmu=front_fmu, front_mapping=front_mapping, rear_fmu=rear_fmu, rear_mapping=rear_mapping,
+    inputs = input_hashes(front_fmu=front_fmu, front_mapping=front_mapping, rear_fmu=rear_fmu, rear_mapping=rear_mapping,
                      front_csv=front_csv, rear_csv=rear_csv)
     sweeps, fit_opts = _split_options(options)
     sources = {"front": (front_fmu, front_mapping, front_csv), "rear": (rear_fmu, rear_mapping, rear_csv)}

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from carparam.errors import InputFileError
+from carparam.tomlfile import read_toml
 
 __all__ = ["CarConfig", "load_car", "file_record", "sha256_file"]
 
@@ -81,12 +81,7 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
     path = folder / "car.toml"
     if not folder.is_dir():
         raise InputFileError("car folder does not exist; expected a folder with car.toml", folder)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError("car.toml not found in the car folder", path) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputFileError(f"not valid TOML: {exc}", path) from None
+    doc = read_toml(path, "car.toml (in the car folder)")
     car = doc.get("car", {})
     for key in ("id", "vehicle_xml", "vehicle_mapping"):
         if not isinstance(car.get(key), str):

@@ -8,6 +8,8 @@ quantities the FMU does not output directly (wheelbase, tracks, CoG behind the f
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from carparam.errors import StageError
@@ -117,7 +119,7 @@ def compute_static_parameters(signals: dict[str, float], *, settle_tolerance_m_p
     return StageResult("static", params, metrics)
 
 
-def plot_settling(signals: dict, path) -> "Path":
+def plot_settling(signals: dict, path) -> Path:
     """Ride heights and tyre loads against time of the static experiment (did it settle?).
 
     Parameters
@@ -127,8 +129,6 @@ def plot_settling(signals: dict, path) -> "Path":
     path : path
         PNG to write.
     """
-    from pathlib import Path
-
     import matplotlib
 
     matplotlib.use("Agg")

@@ -24,15 +24,15 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from carparam.errors import InputFileError, VehicleParameterError
+from carparam.errors import VehicleParameterError
 from carparam.units import UnitError, dimension, to_si
 from carparam.xmlsafe import XmlDocument, parse_xml
+from carparam.tomlfile import read_toml
 
 __all__ = ["Parameter", "PARAMETERS", "VehicleParameters", "read_vehicle", "read_vehicle_mapping"]
 
@@ -154,12 +154,7 @@ class VehicleMapping:
 def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
     """Read a vehicle mapping file (TOML); unknown parameter names are an error."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError("vehicle mapping file not found", path) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputFileError(f"not valid TOML: {exc}", path) from None
+    doc = read_toml(path, "vehicle mapping file")
     entries = {}
     problems = []
     for name, entry in doc.get("parameters", {}).items():

@@ -15,6 +15,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tasks.common import stage_cache_key
+
 from carparam.aero import INPUT_NAMES, OUTPUT_NAMES, AeroNetwork, interpolate_map, read_aero_map
 from carparam.car import file_record, load_car
 from carparam.errors import InputFileError, StageError
@@ -53,8 +55,6 @@ def no_prefect_artifacts(ta, progress_calls):
         yield lambda done, total_: progress_calls.append((stage, done, total_))
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(ta, "publish_table", lambda *a, **k: None)
-    mp.setattr(ta, "publish_link", lambda *a, **k: None)
     mp.setattr(ta, "task_progress", recorder)
     yield
     mp.undo()
@@ -127,11 +127,11 @@ def test_data_cache_key_ignores_fan_out_and_sees_ranges(ta, records):
     ctx = SimpleNamespace(task=SimpleNamespace(name="aero_training_data"))
     base = {"car_id": "f3-ref", **{k: v for k, v in records.items() if k != "logged_lap"},
             "options": dict(SMALL_RANGES), "out_dir": "/x", "n_jobs": 1, "dask_address": None}
-    key = ta._aero_cache_key(ctx, base)
-    assert ta._aero_cache_key(ctx, {**base, "n_jobs": 8, "dask_address": "tcp://h:8786"}) == key
-    assert ta._aero_cache_key(ctx, {**base, "options": {**SMALL_RANGES, "chunk_size": 999}}) != key
+    key = stage_cache_key(ctx, base)
+    assert stage_cache_key(ctx, {**base, "n_jobs": 8, "dask_address": "tcp://h:8786"}) == key
+    assert stage_cache_key(ctx, {**base, "options": {**SMALL_RANGES, "chunk_size": 999}}) != key
     moved = {**base, "fmu": {"path": "/elsewhere/aero_map.fmu", "sha256": records["fmu"]["sha256"]}}
-    assert ta._aero_cache_key(ctx, moved) == key  # content, not path
+    assert stage_cache_key(ctx, moved) == key  # content, not path
     # the training options are no argument of the data stage at all
     import inspect
 

@@ -19,6 +19,8 @@ matplotlib.use("Agg")
 import numpy as np
 import pandas as pd
 import pytest
+
+from tasks.common import stage_cache_key
 from numpy.testing import assert_allclose
 
 import tasks.suspension as ts
@@ -44,8 +46,6 @@ def _no_prefect(calls: list):
         yield lambda done, n: calls.append((done, n))
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(ts, "publish_table", lambda *a, **k: None)
-        mp.setattr(ts, "publish_link", lambda *a, **k: None)
         mp.setattr(ts, "task_progress", progress)
         yield
 
@@ -208,11 +208,11 @@ def test_cache_key_ignores_fan_out_but_not_options():
     ctx = SimpleNamespace(task=SimpleNamespace(name="suspension"))
     base = {"car_id": "c", "front_fmu": {"path": "/a", "sha256": "1"}, "options": {"front": {"ramp_points": 61}},
             "n_jobs": 1, "dask_address": None}
-    k = ts._suspension_cache_key(ctx, base)
-    assert k == ts._suspension_cache_key(ctx, {**base, "n_jobs": 8, "dask_address": "tcp://h:1"})
-    assert k == ts._suspension_cache_key(ctx, {**base, "front_fmu": {"path": "/moved", "sha256": "1"}})
-    assert k != ts._suspension_cache_key(ctx, {**base, "options": {"front": {"ramp_points": 31}}})
-    assert k != ts._suspension_cache_key(ctx, {**base, "front_fmu": {"path": "/a", "sha256": "2"}})
+    k = stage_cache_key(ctx, base)
+    assert k == stage_cache_key(ctx, {**base, "n_jobs": 8, "dask_address": "tcp://h:1"})
+    assert k == stage_cache_key(ctx, {**base, "front_fmu": {"path": "/moved", "sha256": "1"}})
+    assert k != stage_cache_key(ctx, {**base, "options": {"front": {"ramp_points": 31}}})
+    assert k != stage_cache_key(ctx, {**base, "front_fmu": {"path": "/a", "sha256": "2"}})
 
 
 def test_stage_bad_input(tmp_path):

@@ -23,7 +23,6 @@ to the FMU's unit (``unit`` of the entry, default SI) when set.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import numpy as np
 
 from carparam.errors import InputFileError
 from carparam.units import UnitError, from_si, to_si
+from carparam.tomlfile import read_toml
 
 __all__ = ["SignalMap", "ParameterSource", "ExperimentMapping", "read_experiment_mapping"]
 
@@ -113,12 +113,7 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
         Malformed TOML, an entry without ``variable``/``source``, or an unknown unit.
     """
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError("mapping file not found", path) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputFileError(f"not valid TOML: {exc}", path) from None
+    doc = read_toml(path, "mapping file")
     signals = {}
     for name, entry in doc.get("signals", {}).items():
         if isinstance(entry, str):
