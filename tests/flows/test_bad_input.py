@@ -1,0 +1,99 @@
+"""Bad input stops the full-car flow with one clear message and leaves the previous workbook as it was."""
+
+from __future__ import annotations
+
+import hashlib
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from carparam.errors import CarparamError
+
+pytestmark = pytest.mark.slow
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _xml_edit(old: str, new: str):
+    def edit(car: Path):
+        xml = car / "vehicle.xml"
+        text = xml.read_text()
+        assert old in text, old
+        xml.write_text(text.replace(old, new, 1))
+    return edit
+
+
+def _not_an_fmu(car: Path):
+    (car / "fmus" / "static.fmu").write_text("this is not a zip archive")
+
+
+def _fmu_missing_variable(car: Path):
+    mapping = car / "mappings" / "static.toml"
+    mapping.write_text(mapping.read_text().replace('variable = "wc_fl_z"', 'variable = "wc_fl_zz"'))
+
+
+def _nan_in_simulation(car: Path):
+    # a zero tyre stiffness in the .tir makes the static model refuse to initialise
+    tir = car / "tyres" / "front.tir"
+    lines = tir.read_text().splitlines()
+    out = [("VERTICAL_STIFFNESS       = 0" if ln.strip().startswith("VERTICAL_STIFFNESS") else ln) for ln in lines]
+    tir.write_text("\n".join(out) + "\n")
+
+
+def _gears_not_decreasing(car: Path):
+    _xml_edit("<gear_ratios>2.92 2.17 1.76 1.49 1.30 1.16</gear_ratios>",
+              "<gear_ratios>2.92 2.17 2.30 1.49 1.30 1.16</gear_ratios>")(car)
+
+
+CASES = {
+    "malformed XML": (_xml_edit("<driver>", "<driver"), r"vehicle\.xml:\d+: malformed XML"),
+    "missing parameter": (_xml_edit('<final_drive>3.10</final_drive>', ''),
+                          r"required parameter drivetrain\.final_drive missing"),
+    "wrong unit": (_xml_edit('<mass unit="kg">80.0</mass>', '<mass unit="mm">80.0</mass>'),
+                   r"driver\.mass given in 'mm', a length; expected a mass"),
+    "negative mass": (_xml_edit('<mass unit="kg">10.0</mass>', '<mass unit="kg">-10.0</mass>'),
+                      r"ballast\.mass = -10 kg \(SI\) out of physical range; expected 0 \.\. 500 kg"),
+    "not an FMU": (_not_an_fmu, r"static\.fmu: not an FMU \(not a zip archive\)"),
+    "FMU missing a mapped variable": (_fmu_missing_variable, r"'wc_fl_zz' \(closest: wc_fl_z"),
+    "failed simulation": (_nan_in_simulation, r"tyre vertical stiffness 0 N/m; expected > 0"),
+    "gear ratios not decreasing": (_gears_not_decreasing, r"gear.*decreasing"),
+}
+
+
+@pytest.fixture(scope="module")
+def good_run(prefect_server, reference_car_built, tmp_path_factory):
+    """One good run of a car copy; each case then breaks a fresh copy of it into the same out folder."""
+    import shutil
+
+    from flows.full_car import full_car
+
+    base = tmp_path_factory.mktemp("bad-input")
+    car = base / "f3-ref"
+    shutil.copytree(reference_car_built, car)
+    toml = car / "car.toml"
+    toml.write_text(toml.read_text().replace("max_iterations = 100", "max_iterations = 3"))
+    out = base / "out"
+    full_car(car=str(car), out=str(out))
+    return car, out
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_names_the_problem_and_keeps_the_workbook(good_run, tmp_path, case):
+    import shutil
+
+    from flows.full_car import full_car
+
+    car, out = good_run
+    broken = tmp_path / "f3-ref"
+    shutil.copytree(car, broken)
+    edit, message = CASES[case]
+    edit(broken)
+    xlsx, js = out / "f3-ref" / "parameters.xlsx", out / "f3-ref" / "parameters.json"
+    before = (_sha(xlsx), _sha(js))
+    with pytest.raises(CarparamError, match=message):
+        full_car(car=str(broken), out=str(out))
+    assert (_sha(xlsx), _sha(js)) == before
+    assert zipfile.is_zipfile(xlsx)
