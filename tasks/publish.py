@@ -68,6 +68,11 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict],
                              stages={s["stage"]: s["parameters"] for s in stages}, curves=curves,
                              extra={"artefacts": {s["stage"]: s["artefacts"] for s in stages}})
     doc = json.loads(Path(js).read_text())
+    aero = next((s for s in stages if s["stage"] == "aero"), None)
+    if aero is not None:  # the network also at a fixed name beside the workbook, ready to load
+        from carparam.atomic import atomic_write_bytes
+
+        atomic_write_bytes(Path(out_dir) / "aero_nn.json", (Path(out_dir) / aero["parameters"]["network"]["value"]).read_bytes())
     run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
                                "scheduled start": str(flow_run.scheduled_start_time)})

@@ -90,6 +90,11 @@ def test_cold_run_writes_workbook_and_json(first_run):
     rows = {r[0]: r for r in wb["braking"].iter_rows(values_only=True)}
     # 2 BB p A R mu by hand: 2 * 0.6 * 120e5 Pa * 4072e-6 m2 * 0.115 m * 0.45
     assert rows["max_brake_torque_front"][1] == pytest.approx(2 * 0.6 * 120e5 * 4072e-6 * 0.115 * 0.45, rel=1e-12)
+    net = out / "f3-ref" / doc["stages"]["aero"]["network"]["value"]
+    assert (out / "f3-ref" / "aero_nn.json").read_bytes() == net.read_bytes()
+    from carparam.aero import AeroNetwork
+
+    assert AeroNetwork.load(out / "f3-ref" / "aero_nn.json").evaluate([0.03, 0.05, 0.0, 0.0, 0.0]).shape[-1] == 6
     prov = {r[0]: r[1] for r in wb["Provenance"].iter_rows(values_only=True)}
     assert prov["input:vehicle_xml"] == _sha(car / "vehicle.xml")
 
