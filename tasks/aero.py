@@ -294,7 +294,7 @@ def aero_validation(car_id: str, network: dict, vehicle_xml: dict, vehicle_mappi
     stage = "aero_validation"
     code = stage_code_version(stage)
     inputs = input_hashes(network=network, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
-                     logged_lap=logged_lap)
+                          logged_lap=logged_lap)
     store = ArtefactStore(out_dir)
     if not store.verify(network):
         raise StageError(f"aero network artefact {network['path']} is missing or changed since it was written; "

@@ -72,7 +72,8 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict],
     if aero is not None:  # the network also at a fixed name beside the workbook, ready to load
         from carparam.atomic import atomic_write_bytes
 
-        atomic_write_bytes(Path(out_dir) / "aero_nn.json", (Path(out_dir) / aero["parameters"]["network"]["value"]).read_bytes())
+        network = Path(out_dir) / aero["parameters"]["network"]["value"]
+        atomic_write_bytes(Path(out_dir) / "aero_nn.json", network.read_bytes())
     run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
                                "scheduled start": str(flow_run.scheduled_start_time)})

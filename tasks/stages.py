@@ -40,7 +40,7 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
 
     code = stage_code_version("static")
     inputs = input_hashes(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
-                     tyre_front=tyre_front, tyre_rear=tyre_rear)
+                          tyre_front=tyre_front, tyre_rear=tyre_rear)
     vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
     tyres = {"front": read_tir(tyre_front["path"]), "rear": read_tir(tyre_rear["path"])}
     mapping = read_experiment_mapping(fmu_mapping["path"])
@@ -219,7 +219,7 @@ def acceleration_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
 
     code = stage_code_version("acceleration")
     inputs = input_hashes(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
-                     engine_parameters=engine_parameters)
+                          engine_parameters=engine_parameters)
     store = ArtefactStore(out_dir)
     envelope = _EnvelopeCurve(store.read_json(engine_parameters)["parameters"])
     v = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)

@@ -120,7 +120,7 @@ def suspension_stage(car_id: str, front_fmu: dict | None, front_mapping: dict, r
 
     code = stage_code_version(STAGE)
     inputs = input_hashes(front_fmu=front_fmu, front_mapping=front_mapping, rear_fmu=rear_fmu, rear_mapping=rear_mapping,
-                     front_csv=front_csv, rear_csv=rear_csv)
+                          front_csv=front_csv, rear_csv=rear_csv)
     sweeps, fit_opts = _split_options(options)
     sources = {"front": (front_fmu, front_mapping, front_csv), "rear": (rear_fmu, rear_mapping, rear_csv)}
     plans, total = {}, 0
