@@ -100,20 +100,42 @@ def braking_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, vehicle
     return {"stage": "braking", "parameters": params, "metrics": {}, "artefacts": artefacts}
 
 
+def _tyre_options(options: dict | None):
+    """``[options.tyre]`` of car.toml -> TyreFitOptions, with a clear error for a bad key or value."""
+    import dataclasses
+
+    from carparam.errors import InputFileError
+    from carparam.tyre.fit import TyreFitOptions
+
+    options = dict(options or {})
+    known = {f.name for f in dataclasses.fields(TyreFitOptions)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise InputFileError(f"[options.tyre] unknown option(s) {', '.join(unknown)}; expected some of "
+                             f"{', '.join(sorted(known))}")
+    for key in ("kappa_range", "alpha_range_rad", "load_factors"):
+        if key in options:
+            options[key] = tuple(options[key])
+    try:
+        return TyreFitOptions(**options)
+    except (TypeError, ValueError) as exc:
+        raise InputFileError(f"[options.tyre]: {exc}") from None
+
+
 @task(name="tyre", **STAGE_TASK_OPTIONS)
 def tyre_stage(car_id: str, tyre_front: dict, tyre_rear: dict, static_parameters: dict, options: dict,
                out_dir: str) -> dict:
     """Fit the simple Magic Formula per axle at the static wheel loads (from the static stage)."""
     from carparam.artefacts import ArtefactStore
     from carparam.tyre import read_tir
-    from carparam.tyre.fit import TyreFitOptions, compute_tyre_parameters
+    from carparam.tyre.fit import compute_tyre_parameters
     from carparam.tyre.plot import plot_tyre_fits
 
     code = stage_code_version("tyre")
     inputs = input_hashes(tyre_front=tyre_front, tyre_rear=tyre_rear, static_parameters=static_parameters)
     store = ArtefactStore(out_dir)
     static = store.read_json(static_parameters)["parameters"]
-    fit_options = TyreFitOptions(**options) if options else TyreFitOptions()
+    fit_options = _tyre_options(options)
     result = compute_tyre_parameters(
         read_tir(tyre_front["path"]), read_tir(tyre_rear["path"]),
         wheel_load_front_n=static["wheel_load_front"]["value"], wheel_load_rear_n=static["wheel_load_rear"]["value"],

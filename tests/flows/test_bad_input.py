@@ -48,6 +48,18 @@ def _gears_not_decreasing(car: Path):
               "<gear_ratios>2.92 2.17 2.30 1.49 1.30 1.16</gear_ratios>")(car)
 
 
+def _tyre_fit_cannot_converge(car: Path):
+    toml = car / "car.toml"
+    text = toml.read_text()
+    assert "max_iter = 500" in text
+    toml.write_text(text.replace("max_iter = 500", "max_iter = 1"))
+
+
+def _unknown_tyre_option(car: Path):
+    toml = car / "car.toml"
+    toml.write_text(toml.read_text().replace("n_points = 61", "n_point = 61"))
+
+
 CASES = {
     "malformed XML": (_xml_edit("<driver>", "<driver"), r"vehicle\.xml:\d+: malformed XML"),
     "missing parameter": (_xml_edit('<final_drive>3.10</final_drive>', ''),
@@ -60,6 +72,8 @@ CASES = {
     "FMU missing a mapped variable": (_fmu_missing_variable, r"'wc_fl_zz' \(closest: wc_fl_z"),
     "failed simulation": (_nan_in_simulation, r"tyre vertical stiffness 0 N/m; expected > 0"),
     "gear ratios not decreasing": (_gears_not_decreasing, r"gear.*decreasing"),
+    "tyre fit does not converge": (_tyre_fit_cannot_converge, r"tyre stage: .*(did not converge|Maximum_Iterations)"),
+    "unknown tyre option": (_unknown_tyre_option, r"\[options\.tyre\] unknown option\(s\) n_point"),
 }
 
 
