@@ -16,6 +16,40 @@ __all__ = ["write_outputs", "read_workbook"]
 
 _HEADER = ("parameter", "value", "unit", "source", "description")
 
+#: list values longer than this go to a "<stage> curves" sheet, one column each
+CURVE_MIN_LENGTH = 13
+
+
+def _rows(stage: str, params: dict, curve_sheet: dict) -> list[tuple]:
+    """Stage sheet rows; curves move to ``curve_sheet`` (column -> values), fits are expanded.
+
+    * a list of at least ``CURVE_MIN_LENGTH`` numbers (a curve such as the traction envelope): a column
+      of the ``<stage> curves`` sheet; its row says where;
+    * a fit (a ``value`` list with a ``basis`` of the same length): one row per coefficient,
+      ``name[k]``, with its basis term, plus ``name.r2`` and ``name.range``;
+    * anything else: one row (short lists as JSON text).
+    """
+    rows = []
+    sheet = f"{stage} curves"[:31]
+    for name, p in params.items():
+        v, unit, src, desc = p.get("value"), p.get("unit", ""), p.get("source", ""), p.get("description", "")
+        basis = p.get("basis")
+        if isinstance(v, list) and isinstance(basis, list) and len(basis) == len(v):
+            rows.append((name, f"{len(v)} coefficients (rows below)", unit, src, desc))
+            for k, (coef, term) in enumerate(zip(v, basis)):
+                rows.append((f"{name}[{k}]", coef, unit, src, f"coefficient of {term}"))
+            if "r2" in p:
+                rows.append((f"{name}.r2", p["r2"], "1", src, "coefficient of determination of the fit"))
+            if "range" in p:
+                rows.append((f"{name}.range", json.dumps(p["range"]), "", src, "input range the fit is valid for"))
+        elif isinstance(v, list) and len(v) >= CURVE_MIN_LENGTH:
+            column = f"{name} [{unit}]" if unit else name
+            curve_sheet[column] = v
+            rows.append((name, f"{len(v)} values: sheet '{sheet}', column '{column}'", unit, src, desc))
+        else:
+            rows.append((name, _cell(v), unit, src, desc))
+    return rows
+
 
 def _cell(value):
     if isinstance(value, (list, tuple)):
@@ -41,6 +75,7 @@ def write_outputs(out_dir: str | os.PathLike, *, car: str, inputs: dict, stages:
         carparam source hash.
     curves : dict, optional
         Sheet name -> {column name: list of values} (e.g. the traction curve), one sheet each.
+        Long list values of the stages get their own ``<stage> curves`` sheets (see ``_rows``).
     """
     from openpyxl import Workbook
     from openpyxl.styles import Font
@@ -50,18 +85,22 @@ def write_outputs(out_dir: str | os.PathLike, *, car: str, inputs: dict, stages:
     wb = Workbook()
     wb.remove(wb.active)
     bold = Font(bold=True)
+    curves = dict(curves or {})
     for stage, params in stages.items():
         ws = wb.create_sheet(stage[:31])
         ws.append(_HEADER)
         for c in ws[1]:
             c.font = bold
-        for name, p in params.items():
-            ws.append((name, _cell(p.get("value")), p.get("unit", ""), p.get("source", ""), p.get("description", "")))
+        stage_curves: dict = {}
+        for row in _rows(stage, params, stage_curves):
+            ws.append(row)
+        if stage_curves:
+            curves[f"{stage} curves"[:31]] = stage_curves
         ws.column_dimensions["A"].width = 32
         ws.column_dimensions["B"].width = 22
         ws.column_dimensions["D"].width = 28
         ws.column_dimensions["E"].width = 60
-    for sheet, columns in (curves or {}).items():
+    for sheet, columns in curves.items():
         ws = wb.create_sheet(sheet[:31])
         names = list(columns)
         ws.append(names)

@@ -176,3 +176,26 @@ def test_artefact_names_and_tables(tmp_path):
     back = pd.read_csv(store.path(rec))
     assert back["x"].tolist() == frame["x"].tolist()  # full float precision
     assert store.write_table("static", "settling", frame) == rec  # deterministic
+
+
+def test_curves_get_their_own_sheet_and_fits_one_row_per_coefficient(tmp_path):
+    from openpyxl import load_workbook
+
+    speed = [float(i) for i in range(20)]
+    stages = {"engine": {"wheel_speed": {"value": speed, "unit": "rad/s"},
+                         "shift_engine_speed": {"value": [8000.0, 7900.0], "unit": "rpm"}},
+              "suspension": {"front_corner_damper": {"value": [1.0, -2.0, 3.0], "unit": "1",
+                                                     "basis": ["1", "z", "z^2"], "r2": 0.999,
+                                                     "range": {"z": [-0.03, 0.03]}}}}
+    xlsx, _ = write_outputs(tmp_path, car="c", inputs={}, stages=stages, code_version="v")
+    wb = load_workbook(xlsx, read_only=True)
+    assert "engine curves" in wb.sheetnames
+    rows = list(wb["engine curves"].iter_rows(values_only=True))
+    assert rows[0] == ("wheel_speed [rad/s]",) and [r[0] for r in rows[1:]] == speed
+    engine = {r[0]: r[1] for r in wb["engine"].iter_rows(values_only=True)}
+    assert "sheet 'engine curves'" in engine["wheel_speed"]
+    assert json.loads(engine["shift_engine_speed"]) == [8000.0, 7900.0]
+    susp = {r[0]: (r[1], r[4]) for r in wb["suspension"].iter_rows(values_only=True)}
+    assert [susp[f"front_corner_damper[{k}]"][0] for k in range(3)] == [1.0, -2.0, 3.0]
+    assert susp["front_corner_damper[2]"][1] == "coefficient of z^2"
+    assert susp["front_corner_damper.r2"][0] == 0.999
