@@ -19,7 +19,7 @@ from pathlib import Path
 from carparam.artefacts import code_version
 
 __all__ = ["STAGE_MODULES", "STAGE_TASK_OPTIONS", "stage_cache_key", "stage_code_version", "strip_records",
-           "input_hashes", "store_figures", "publish_table", "publish_markdown", "publish_link", "publish_figures"]
+           "input_hashes", "store_figures", "check_option_keys", "publish_table", "publish_markdown", "publish_link", "publish_figures"]
 
 #: carparam modules (relative to src/carparam) whose source is part of each stage's cache key
 STAGE_MODULES: dict[str, list[str]] = {
@@ -87,6 +87,16 @@ def store_figures(store, stage: str, folder: Path, inputs: dict, code: str) -> d
         what = png.stem.lower().replace(" ", "-")
         out[f"figure:{what}"] = store.write_bytes(stage, what, "png", png.read_bytes(), inputs=inputs, code=code)
     return out
+
+
+def check_option_keys(stage: str, options: dict, known) -> None:
+    """Refuse ``[options.<stage>]`` keys the stage does not know (a typo would be silently ignored)."""
+    from carparam.errors import InputFileError
+
+    unknown = sorted(set(options or {}) - set(known))
+    if unknown:
+        raise InputFileError(f"[options.{stage}] unknown option(s) {', '.join(unknown)}; expected some of "
+                             f"{', '.join(sorted(known))}")
 
 
 def _in_prefect_run() -> bool:

@@ -16,8 +16,8 @@ from pathlib import Path
 
 from prefect import task
 
-from tasks.common import (STAGE_TASK_OPTIONS, input_hashes, publish_figures, publish_table, stage_code_version,
-                          store_figures)
+from tasks.common import (STAGE_TASK_OPTIONS, check_option_keys, input_hashes, publish_figures, publish_table,
+                          stage_code_version, store_figures)
 
 __all__ = ["static_stage", "braking_stage", "tyre_stage", "engine_stage", "acceleration_stage",
            "STAGE_TASK_OPTIONS"]
@@ -38,6 +38,7 @@ def static_stage(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: dict, v
     from carparam.tyre import read_tir
     from carparam.vehicle import read_vehicle
 
+    check_option_keys("static", options, ("settle_tolerance_m_per_s",))
     code = stage_code_version("static")
     inputs = input_hashes(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping,
                           tyre_front=tyre_front, tyre_rear=tyre_rear)
@@ -82,6 +83,7 @@ def braking_stage(car_id: str, vehicle_xml: dict, vehicle_mapping: dict, vehicle
     from carparam.units import to_si
     from carparam.vehicle import read_vehicle
 
+    check_option_keys("braking", options, ("max_pressure_bar", "brake_bias_front"))
     code = stage_code_version("braking")
     inputs = input_hashes(vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
     vehicle = read_vehicle(vehicle_xml["path"], vehicle_mapping["path"], vehicle_overrides)
@@ -108,11 +110,7 @@ def _tyre_options(options: dict | None):
     from carparam.tyre.fit import TyreFitOptions
 
     options = dict(options or {})
-    known = {f.name for f in dataclasses.fields(TyreFitOptions)}
-    unknown = sorted(set(options) - known)
-    if unknown:
-        raise InputFileError(f"[options.tyre] unknown option(s) {', '.join(unknown)}; expected some of "
-                             f"{', '.join(sorted(known))}")
+    check_option_keys("tyre", options, {f.name for f in dataclasses.fields(TyreFitOptions)})
     for key in ("kappa_range", "alpha_range_rad", "load_factors"):
         if key in options:
             options[key] = tuple(options[key])
