@@ -24,7 +24,6 @@ A missing folder, or one without any car, is an error (exit status 2) before any
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import signal
@@ -36,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from carparam.atomic import atomic_write_text
+from carparam.car import sha256_file as _sha256
 from carparam.errors import CarparamError, InputFileError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -69,14 +69,6 @@ class CarChange:
 
     def payload(self) -> dict:
         return {"changed": [dict(c) for c in self.changed]}
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def find_cars(dirs: list[str | os.PathLike]) -> list[Path]:

@@ -22,6 +22,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from carparam.car import sha256_file as _sha256_file
 from carparam.errors import FmuError
 
 __all__ = ["BatchCase", "simulate_fmu", "run_batch", "check_variables", "model_variables",
@@ -48,14 +49,6 @@ class BatchCase:
     start_values: dict | None = None
     inputs: np.ndarray | None = None
     stop_time: float | None = None
-
-
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def read_fmu_description(path: str | os.PathLike):
