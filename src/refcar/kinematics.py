@@ -218,18 +218,6 @@ class SweepRange:
             if getattr(self, name) < 1:
                 raise VehicleParameterError(f"sweep {name} = {getattr(self, name)}; expected >= 1")
 
-    def steer_values_m(self) -> np.ndarray:
-        """Discrete rack travels [m]."""
-        if self.steer_steps == 1:
-            return np.array([0.5 * (self.rack_travel_min_m + self.rack_travel_max_m)])
-        return np.linspace(self.rack_travel_min_m, self.rack_travel_max_m, self.steer_steps)
-
-    def opposite_values_m(self) -> np.ndarray:
-        """Discrete opposite-wheel travels [m]."""
-        if self.opposite_steps == 1:
-            return np.array([0.0])
-        return np.linspace(self.wheel_travel_min_m, self.wheel_travel_max_m, self.opposite_steps)
-
 
 @dataclass(frozen=True)
 class AxleKinematics:
