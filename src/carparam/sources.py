@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from carparam.errors import InputFileError
 
 __all__ = ["make_resolver"]
 
 
 def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None = None, mapping_path=None):
-    """Return ``resolve(kind, key) -> float`` over a vehicle, its tyres and stage options.
+    """Return ``resolve(kind, key)`` over a vehicle, its tyres and stage options.
 
     ``kind`` is ``vehicle`` (a canonical vehicle parameter), ``tir.front``/``tir.rear`` (a .tir key,
-    in SI) or ``option`` (a stage option).
+    in SI) or ``option`` (a stage option). ``resolve`` returns a float [SI], or for a list
+    (``vehicle:drivetrain.gear_ratios``, a list option) a 1-D float array [SI] that a mapping entry
+    indexes (``[1]``) or spreads over an FMU array (:meth:`carparam.fmu.mapping.ParameterSource.pick`).
     """
     tyres = tyres or {}
     options = options or {}
@@ -37,8 +41,14 @@ def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None 
         else:  # pragma: no cover - the mapping reader checks kinds
             raise InputFileError(f"unknown source kind {kind!r}", mapping_path)
         try:
-            return float(value)
+            arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
             raise InputFileError(f"source {kind}:{key} = {value!r} is not a number", mapping_path) from None
+        if arr.ndim == 0:
+            return float(arr)
+        if arr.ndim > 1:
+            raise InputFileError(f"source {kind}:{key} is a {arr.ndim}-D table; expected a number or a list",
+                                 mapping_path)
+        return arr
 
     return resolve
