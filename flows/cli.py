@@ -5,6 +5,8 @@
     carparam watch  DIR... [--state FILE] [--poll S] [--once]                         (= python -m deployments.watch)
     carparam serve  [--car DIR ...] [--out out] [--cron "0 2 * * *"]                  (= python -m deployments.serve)
     carparam report [OUT_CAR_DIR]       rewrite out/<car>/report.html from its parameters.json
+    carparam new-car DIR --xml X [--fmu EXPERIMENT=F ...] [--tir front=T --tir rear=T] [--force]
+                                        scaffold a car folder: car.toml and mapping skeletons to confirm
 
 Prefect is imported only by the subcommands that need it (``diff`` and ``report`` work offline).
 """
@@ -45,6 +47,49 @@ def _report(argv) -> int:
     return 0
 
 
+def _pairs(items, what: str) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key or not value:
+            raise SystemExit(f"carparam new-car: error: {what} {item!r}; expected NAME=PATH")
+        out[key] = value
+    return out
+
+
+def _new_car(argv) -> int:
+    import argparse
+
+    from carparam.errors import CarparamError
+    from carparam.scaffold import CONFIRM, scaffold_car
+
+    ap = argparse.ArgumentParser(prog="carparam new-car",
+                                 description="Scaffold a car folder from your XML, FMUs and .tir files: copies "
+                                             "them in and writes car.toml and mapping skeletons whose suggestions "
+                                             f"('{CONFIRM.strip()}' lines) you check and uncomment.")
+    ap.add_argument("folder", help="the car folder to create")
+    ap.add_argument("--xml", required=True, help="your vehicle parameters XML")
+    ap.add_argument("--fmu", action="append", metavar="EXPERIMENT=PATH",
+                    help="an experiment FMU: static, acceleration, suspension_front, suspension_rear, aero_map")
+    ap.add_argument("--tir", action="append", metavar="AXLE=PATH", help="a tyre file: front=... and rear=...")
+    ap.add_argument("--id", default=None, help="[car] id (default: the folder's name)")
+    ap.add_argument("--force", action="store_true", help="write into an existing folder")
+    args = ap.parse_args(argv)
+    try:
+        result = scaffold_car(args.folder, xml=args.xml, fmus=_pairs(args.fmu, "--fmu"),
+                              tyres=_pairs(args.tir, "--tir"), car_id=args.id, force=args.force)
+    except CarparamError as exc:
+        print(f"carparam new-car: error: {exc}", file=sys.stderr)
+        return 2
+    for f in result.files:
+        print(f"wrote {f}")
+    for note in result.notes:
+        print(f"note: {note}")
+    print(f"{result.to_confirm} suggestions to check in {result.folder}: lines starting with '{CONFIRM.strip()}' "
+          "(delete the prefix to accept one); then run: carparam run --car " + str(result.folder))
+    return 0
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -61,6 +106,8 @@ def main(argv=None) -> int:
         from deployments.serve import main as run
     elif cmd == "report":
         run = _report
+    elif cmd == "new-car":
+        run = _new_car
     else:
         print(f"carparam: unknown command {cmd!r}\nusage:\n{_USAGE}", file=sys.stderr)
         return 2

@@ -1,0 +1,665 @@
+"""Scaffold a car folder from a user's XML, FMUs and .tir files (``carparam new-car``).
+
+:func:`scaffold_car` copies the files into a new car folder and writes ``car.toml`` and one mapping
+skeleton per file: ``mappings/vehicle.toml`` with, for every carparam vehicle parameter, the XML
+element or attribute that looks most like it, and one experiment mapping per FMU with, for every
+signal of :data:`carparam.signals.EXPERIMENT_SIGNALS`, the closest FMU variables and their units
+(and, under ``[parameters]``, vehicle parameters or .tir keys for the FMU's own parameters).
+
+Every suggestion is written as a comment starting with :data:`CONFIRM` (``# confirm: ``): it takes
+effect only once the user has checked it and deleted that prefix, so a wrong guess never turns into
+a silently wrong number. :func:`unconfirmed_lines` lists the suggestions still waiting. Where no
+unit can be read from the file the suggestion says ``unit = "?"``, which the readers refuse until
+it is replaced.
+
+Matching is by words: names and descriptions are split into lower-case tokens (``wheelFL.r_0[3]``
+-> ``wheel fl r 0 3``, a few synonyms such as ``cg`` -> ``cog``), scored by shared tokens and name
+similarity, and filtered by unit dimension (a variable in ``mm`` is never suggested for a mass) and,
+for XML values, by the parameter's physical range and kind (number, list, table, text).
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from carparam.errors import InputFileError
+from carparam.signals import EXPERIMENT_SIGNALS, Signal
+from carparam.units import UNITS, UnitError, dimension, to_si
+
+__all__ = ["CONFIRM", "XmlValue", "FmuVariable", "Candidate", "ScaffoldResult", "xml_values", "fmu_variables",
+           "suggest_xml_paths", "suggest_fmu_variables", "scaffold_car", "unconfirmed_lines"]
+
+#: prefix of every suggestion line the user has to check (delete it to accept the suggestion)
+CONFIRM = "# confirm: "
+
+_STOP = {"a", "an", "the", "of", "at", "to", "in", "on", "and", "or", "per", "by", "for", "from", "with", "incl",
+         "about", "its", "is", "own", "be", "as", "any", "one", "all", "this", "that", "value", "values"}
+_SYNONYMS = {
+    "f": "front", "r": "rear", "frt": "front", "rr": "rr", "cg": "cog", "com": "cog", "centre": "centre",
+    "center": "centre", "weight": "mass", "m": "mass", "stiffness": "rate", "k": "rate", "damping": "damper",
+    "c": "damper", "antiroll": "arb", "sway": "arb", "stabilizer": "arb", "stabiliser": "arb",
+    "mr": "motion ratio",
+    "wc": "wheel centre", "ixx": "ixx roll inertia", "iyy": "iyy pitch inertia", "izz": "izz yaw inertia",
+    "pos": "position", "vel": "speed", "velocity": "speed", "omega": "speed", "trq": "torque", "tq": "torque",
+    "rpm": "speed", "fz": "load", "re": "rolling radius", "rh": "ride height", "ratios": "ratio", "gears": "gear",
+    "tyre": "tyre", "tire": "tyre", "tires": "tyre", "tyres": "tyre", "wheels": "wheel", "pads": "pad",
+    "body": "chassis", "pilot": "driver", "third": "heave", "pedal": "throttle", "gearbox": "gear",
+}
+
+
+def _tokens(text: str) -> set[str]:
+    """Lower-case word tokens of a name or description, camelCase split, synonyms expanded."""
+    text = re.sub(r"(?i)cog", " cog ", text or "")
+    text = re.sub(r"([a-z])([A-Z])", r"\1 \2", text)
+    out: set[str] = set()
+    for t in re.split(r"[^A-Za-z0-9]+", text.lower()):
+        if not t or t in _STOP:
+            continue
+        if len(t) > 4 and t.endswith("s") and not t.endswith(("ss", "us", "is")):
+            t = t[:-1]  # plural -> singular (ratios, wheels, tyres)
+        out.add(t)
+        if t in _SYNONYMS:
+            out.update(_SYNONYMS[t].split())
+    if {"anti", "roll"} <= out:
+        out.add("arb")
+    if {"centre", "gravity"} <= out:
+        out.add("cog")
+    return out
+
+
+_SIDES = {"front": {"front", "fl", "fr"}, "rear": {"rear", "rl", "rr"}}
+
+
+def _side_conflict(a: set[str], b: set[str]) -> bool:
+    """One names the front and the other the rear (or another corner): never a match."""
+    corners = {"fl", "fr", "rl", "rr"}
+    ca, cb = a & corners, b & corners
+    if ca and cb and not ca & cb:
+        return True
+    for side, other in (("front", "rear"), ("rear", "front")):
+        if (a & _SIDES[side]) and not (a & _SIDES[other]) and (b & _SIDES[other]) and not (b & _SIDES[side]):
+            return True
+    return False
+
+
+def _score(target_name: str, target_text: str, name: str, text: str) -> float:
+    """Similarity in [0, ~2] of a target (signal, parameter) and a candidate (variable, XML path)."""
+    tn, tt = _tokens(target_name), _tokens(target_text)
+    cn, ct = _tokens(name), _tokens(text)
+    if _side_conflict(tn | tt, cn | ct):
+        return 0.0
+    axes = {"x", "y", "z"}
+    if (tn & axes) and (cn & axes) and not (tn & cn & axes):
+        return 0.0
+    shared_names = len(tn & cn) / max(len(tn), 1) ** 0.5 / max(len(cn), 1) ** 0.5  # cosine of the name words
+    shared_all = len((tn | tt) & (cn | ct)) / max(len(tn | tt), 1)
+    seq = difflib.SequenceMatcher(None, target_name.lower(), name.lower()).ratio()
+    score = 2.0 * shared_names + 0.5 * shared_all + 0.5 * seq
+    sides = _SIDES["front"] | _SIDES["rear"]
+    if not (tn | tt) & sides and cn & sides:
+        score *= 0.7  # a whole-car quantity is seldom found under one axle
+    return score
+
+
+def _unit_dimension(unit: str | None) -> str | None:
+    try:
+        return dimension(unit) if unit else None
+    except UnitError:
+        return None
+
+
+# ----------------------------------------------------------------------------------------- the XML
+
+
+@dataclass(frozen=True)
+class XmlValue:
+    """One value of the user's XML: an element's text or one attribute.
+
+    ``path`` is the ElementTree path the vehicle mapping takes (``@attr`` for an attribute);
+    ``unit`` the unit the XML states for it (``unit`` / ``<attr>_unit`` attribute), if any.
+    """
+
+    path: str
+    raw: str
+    line: int | None
+    unit: str | None
+    numbers: tuple[float, ...] | None  # None: not numeric
+    rows: int = 1
+
+
+def _numbers(raw: str):
+    try:
+        return tuple(float(t) for t in raw.replace(",", " ").split())
+    except ValueError:
+        return None
+
+
+def xml_values(xml_path: str | os.PathLike) -> list[XmlValue]:
+    """Every element text and attribute of an XML file, with the path a vehicle mapping would use.
+
+    Siblings of one tag are told apart by a ``name``/``id``/``side``/``position`` attribute
+    (``axle[@name='front']``) or else by position (``axle[2]``, 1-based).
+
+    Raises
+    ------
+    InputFileError
+        The file is not well-formed XML (line and column).
+    """
+    from carparam.xmlsafe import parse_xml
+
+    doc = parse_xml(xml_path)
+    out: list[XmlValue] = []
+    unit_attrs = {"unit", "units"}
+
+    def walk(el, path):
+        a_unit = el.get("unit") or el.get("units")
+        for attr, raw in el.attrib.items():
+            if attr in unit_attrs or attr.endswith("_unit"):
+                continue
+            unit = el.get(f"{attr}_unit") or a_unit
+            out.append(XmlValue(f"{path}@{attr}", raw, doc.line_of(el), unit, _numbers(raw)))
+        text = (el.text or "").strip()
+        if text:
+            rows = [r for r in text.splitlines() if r.strip()]
+            out.append(XmlValue(path or ".", text, doc.line_of(el), a_unit, _numbers(text), len(rows)))
+        children = list(el)
+        for tag in dict.fromkeys(c.tag for c in children):
+            same = [c for c in children if c.tag == tag]
+            for k, c in enumerate(same, start=1):
+                key = next((a for a in ("name", "id", "side", "position", "axle", "corner") if a in c.attrib), None)
+                if len(same) == 1:
+                    step = tag
+                elif key is not None and sum(1 for s in same if s.get(key) == c.get(key)) == 1:
+                    step = f"{tag}[@{key}='{c.get(key)}']"
+                else:
+                    step = f"{tag}[{k}]"
+                walk(c, f"{path}/{step}" if path else step)
+
+    walk(doc.root, "")
+    return out
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A suggested match: what (XML path or FMU variable), its unit, score and a note for the user."""
+
+    name: str
+    unit: str | None
+    score: float
+    note: str = ""
+
+
+def _plausible(p, v: XmlValue) -> tuple[bool, str]:
+    """Kind, unit dimension and physical range of XML value ``v`` for vehicle parameter ``p``."""
+    if p.kind == "text":
+        if p.name.endswith("tyre_file"):
+            return v.raw.lower().endswith(".tir"), ""
+        return v.numbers is None, ""
+    if v.numbers is None or not v.numbers:
+        return False, ""
+    n = len(v.numbers)
+    if p.kind == "scalar" and n != 1 or p.kind == "list" and (n < 2 or v.rows != 1) or \
+            p.kind == "table" and v.rows < 2:
+        return False, ""
+    if v.unit is not None:
+        if _unit_dimension(v.unit) != _unit_dimension(p.unit):
+            return False, ""
+        si = [to_si(x, v.unit) for x in v.numbers]
+        if any(not (p.low <= x <= p.high) for x in si):
+            return False, ""
+        return True, ""
+    # no unit in the XML: some unit of the parameter's dimension must put it in range; when all such
+    # units are one and the same (a gear ratio of 2.92 is no percentage), that one is the suggestion
+    units = [u for u, (_, dim, _) in UNITS.items() if u and dim == _unit_dimension(p.unit)]
+    fits = [u for u in units if all(p.low <= to_si(x, u) <= p.high for x in v.numbers)]
+    if fits and len({UNITS[u][0] for u in fits}) == 1:
+        return True, p.unit if p.unit in fits else fits[0]
+    return bool(fits), ""
+
+
+def suggest_xml_paths(xml_path: str | os.PathLike, *, n: int = 3) -> dict[str, list[Candidate]]:
+    """For every carparam vehicle parameter, the XML values that look most like it (best first).
+
+    Parameters
+    ----------
+    xml_path : path
+        The user's vehicle parameters XML.
+    n : int
+        Candidates kept per parameter.
+
+    Returns
+    -------
+    dict
+        Parameter name (``carparam.vehicle.PARAMETERS``) -> up to ``n`` :class:`Candidate`
+        (``name`` the mapping path, ``unit`` the XML's unit or ``None``); empty when nothing fits.
+    """
+    from carparam.vehicle import PARAMETERS
+
+    values = xml_values(xml_path)
+    groups = {"chassis", "driver", "ballast"}
+    out = {}
+    for p in PARAMETERS.values():
+        scored = []
+        group = p.name.split(".")[0]
+        for v in values:
+            ok, only_unit = _plausible(p, v)
+            if not ok:
+                continue
+            path_tokens = _tokens(v.path)
+            if group in groups and (path_tokens & groups) - {group}:
+                continue  # the driver's CoG is not under the ballast
+            if not _tokens(p.name.split(".")[-1]) & path_tokens:
+                continue  # not one word of the quantity itself (cog_y: cog, y)
+            s = _score(p.name, p.description, v.path, "")
+            if v.unit is not None and p.unit != "1":
+                s += 0.3  # the XML states a unit of the right dimension
+            if s > 0.35:
+                shown = v.raw if len(v.raw) <= 40 else v.raw[:37] + "..."
+                if v.unit:
+                    note = f"line {v.line}: {shown!r} {v.unit}"
+                elif only_unit:
+                    note = (f"line {v.line}: {shown!r}, no unit in the XML; {only_unit!r} is the only unit that "
+                            "puts it in range")
+                else:
+                    note = f"line {v.line}: {shown!r}, no unit in the XML"
+                scored.append(Candidate(v.path, v.unit or only_unit or None, s, note))
+        scored.sort(key=lambda c: -c.score)
+        out[p.name] = scored[:n]
+    return out
+
+
+# ------------------------------------------------------------------------------------------ the FMUs
+
+
+@dataclass(frozen=True)
+class FmuVariable:
+    """One variable of an FMU's model description."""
+
+    name: str
+    causality: str
+    unit: str | None
+    description: str
+
+
+def fmu_variables(fmu_path: str | os.PathLike) -> list[FmuVariable]:
+    """The model variables of an FMU (name, causality, unit, description), in file order.
+
+    Raises
+    ------
+    FmuError
+        Not an FMI 2.0 co-simulation FMU.
+    """
+    from carparam.fmu.runner import read_fmu_description
+
+    md = read_fmu_description(fmu_path)
+    out = []
+    for v in md.modelVariables:
+        unit = getattr(v, "unit", None) or (v.declaredType.unit if getattr(v, "declaredType", None) else None)
+        out.append(FmuVariable(v.name, v.causality or "local", unit, v.description or ""))
+    return out
+
+
+def _fmu_unit(unit: str | None, si: str) -> tuple[str, str]:
+    """(unit to write in the mapping, note): the FMU's unit when carparam knows it and it fits."""
+    if unit is None:
+        return "?", "the FMU states no unit"
+    if _unit_dimension(unit) is None:
+        return "?", f"FMU unit {unit!r} is not one carparam knows (docs/fmu-mapping.md lists them)"
+    dims = {_unit_dimension(u) for u in si.split(" or ")}
+    if _unit_dimension(unit) not in dims:
+        return "?", f"FMU unit {unit!r} is a {_unit_dimension(unit)}; expected a {' or '.join(sorted(dims))}"
+    return unit, ""
+
+
+def suggest_fmu_variables(signals: tuple[Signal, ...], variables: list[FmuVariable], *,
+                          n: int = 3) -> dict[tuple[str, str], list[Candidate]]:
+    """For each signal, the FMU variables that look most like it (best first).
+
+    Parameters
+    ----------
+    signals : tuple of Signal
+        An experiment's signals (:data:`carparam.signals.EXPERIMENT_SIGNALS`).
+    variables : list of FmuVariable
+        The FMU's variables (:func:`fmu_variables`).
+    n : int
+        Candidates kept per signal.
+
+    Returns
+    -------
+    dict
+        ``(section, signal name)`` -> up to ``n`` :class:`Candidate` whose unit has the signal's
+        dimension (or states none); ``[inputs]`` signals take FMU inputs only, ``[signals]`` any
+        variable but parameters.
+    """
+    out = {}
+    for s in signals:
+        want = {_unit_dimension(u) for u in s.unit.split(" or ")}
+        scored = []
+        for v in variables:
+            if s.section == "inputs" and v.causality != "input":
+                continue
+            if s.section == "signals" and v.causality in ("parameter", "independent"):
+                continue
+            dim = _unit_dimension(v.unit)
+            if v.unit and dim is not None and dim not in want:
+                continue
+            score = _score(s.name, s.description, v.name, v.description)
+            if score > 0.35:
+                scored.append(Candidate(v.name, v.unit, score, f"{v.causality} [{v.unit or 'no unit'}] "
+                                                               f"{v.description[:50]!r}"))
+        scored.sort(key=lambda c: -c.score)
+        out[(s.section, s.name)] = scored[:n]
+    return out
+
+
+_ARRAY = re.compile(r"^(?P<base>.+)\[(?P<i>\d+)\]$")
+
+
+def _fmu_parameters(variables: list[FmuVariable]) -> list[tuple[str, FmuVariable, int]]:
+    """FMU parameters as (mapping key, first variable, array length); arrays ``a[1]..a[n]`` as one."""
+    out, arrays = [], {}
+    for v in variables:
+        if v.causality != "parameter":
+            continue
+        m = _ARRAY.match(v.name)
+        if m:
+            arrays.setdefault(m["base"], []).append((int(m["i"]), v))
+            continue
+        out.append((v.name, v, 1))
+    for base, items in arrays.items():
+        idx = sorted(i for i, _ in items)
+        out.append((f"{base}[{idx[0]}..{idx[-1]}]", items[0][1], len(idx)))
+    return out
+
+
+def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) -> list[tuple[str, str, str]]:
+    """(mapping key, suggested source, note) for the FMU's parameters with a plausible source."""
+    from carparam.vehicle import PARAMETERS
+
+    lines = []
+    for key, v, length in _fmu_parameters(variables):
+        toks = _tokens(v.name) | _tokens(v.description)
+        best, best_score, note = None, 0.0, ""
+        dim = _unit_dimension(v.unit)
+        scored = []
+        for p in PARAMETERS.values():
+            if p.kind in ("text", "table") or (length > 1) != (p.kind == "list"):
+                continue
+            if dim is not None and v.unit and dim != _unit_dimension(p.unit):
+                continue
+            name_tokens = _tokens(p.name) - {"drivetrain"}  # a group FMU names seldom repeat
+            coverage = len(name_tokens & toks) / max(len(name_tokens), 1)
+            if coverage >= 0.75:  # the FMU's words must cover the parameter's name
+                scored.append((_score(p.name, p.description, v.name, v.description), p.name))
+        scored.sort(reverse=True)
+        if scored and scored[0][0] >= 0.7:
+            best, best_score = f"vehicle:{scored[0][1]}", scored[0][0]
+        for axle, keys in tyres.items():
+            if length > 1 or not ({axle} & toks or {"tyre"} & toks):
+                continue
+            if (axle == "front" and "rear" in toks) or (axle == "rear" and "front" in toks):
+                continue
+            for k in keys:
+                if k.lower() in toks or set(k.lower().split("_")) <= toks:
+                    s = 1.5 + 0.1 * len(k.split("_"))
+                    if s > best_score:
+                        best, best_score = f"tir.{axle}:{k}", s
+        if best is None:
+            continue
+        if length > 1:
+            base = key.split("[")[0]
+            first = int(key.split("[")[1].split("..")[0])
+            n_list = vehicle_lists.get(best.split(":", 1)[1])
+            if n_list is not None and n_list > length:
+                continue  # the list would not fit the FMU's array
+            if n_list is not None:
+                if n_list != length:
+                    note = f"; the FMU array has {length} elements, your XML list {n_list}"
+                key = f"{base}[{first}..{first + n_list - 1}]"
+        lines.append((key, best, f"FMU parameter [{v.unit or 'no unit'}] {v.description[:50]!r}{note}"))
+    return lines
+
+
+# ------------------------------------------------------------------------------------------ writing
+
+
+def _toml_str(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _key(s: str) -> str:
+    return s if re.fullmatch(r"[A-Za-z0-9_-]+", s) else _toml_str(s)
+
+
+def _vehicle_mapping_text(suggestions: dict[str, list[Candidate]], xml_name: str) -> str:
+    from carparam.vehicle import PARAMETERS
+
+    out = [f"# Where each carparam parameter sits in {xml_name} (written by carparam new-car).",
+           "# Every line starting with \"# confirm: \" is a suggestion: check the path and the unit against your XML,",
+           "# then delete that prefix. unit = \"?\": your XML states no unit there; write the one it uses.",
+           "# Parameters, meaning and SI units: docs/vehicle-xml.md. Paths: ElementTree paths, @attr for attributes.",
+           "", "[parameters]"]
+    for name, p in PARAMETERS.items():
+        cands = suggestions.get(name, [])
+        need = "required" if p.required else "optional" + (f", default {p.default:g}" if p.default is not None else "")
+        out.append(f"# {name}: {p.description} ({need})")
+        if not cands:
+            unit = "" if p.kind == "text" else f", unit = \"{p.unit}\""
+            out.append(f"# not found in your XML: {_key(name)} = {{ path = \"?\"{unit} }}")
+            continue
+        best = cands[0]
+        unit = "" if p.kind == "text" else f", unit = {_toml_str(best.unit or '?')}"
+        also = "; also: " + ", ".join(c.name for c in cands[1:]) if len(cands) > 1 else ""
+        out.append(f"{CONFIRM}{_key(name)} = {{ path = {_toml_str(best.name)}{unit} }}   # {best.note}{also}")
+    out += ["", "[groups]", "# whole XML elements read by a module's own reader, e.g. aero = \"aero\" "
+            "(the reference car's aero map), kinematics = \"kinematics\"", ""]
+    return "\n".join(out)
+
+
+def _experiment_mapping_text(experiment: str, fmu_name: str, md_variables: list[FmuVariable], default_exp: dict,
+                             vehicle_lists: dict[str, int], tyres: dict) -> str:
+    signals = EXPERIMENT_SIGNALS[experiment]
+    sugg = suggest_fmu_variables(signals, md_variables)
+    out = [f"# {experiment} experiment: carparam's signals <- the variables of {fmu_name} (written by carparam "
+           "new-car).",
+           "# Every line starting with \"# confirm: \" is a suggestion: check variable and unit against your FMU, then",
+           "# delete that prefix. unit = \"?\": write the FMU's unit. Signals, meaning, SI units: docs/fmu-mapping.md.",
+           "", "[experiment]"]
+    for key, val in default_exp.items():
+        out.append(f"# {key} = {val:g}   # the FMU's default experiment (set here to override it)")
+    for section in ("inputs", "signals"):
+        rows = [s for s in signals if s.section == section]
+        if not rows:
+            continue
+        out += ["", f"[{section}]"]
+        for s in rows:
+            need = "required" if s.required else "optional"
+            if s.note:
+                need += f" ({'needed for ' if not s.required else ''}{s.note})"
+            out.append(f"# {s.name} [{s.unit}], {need}: {s.description}")
+            cands = sugg[(section, s.name)]
+            if not cands:
+                out.append(f"# no FMU variable looks like it: {s.name} = {{ variable = \"?\", unit = "
+                           f"\"{s.unit.split(' or ')[0]}\" }}")
+                continue
+            best = cands[0]
+            unit, why = _fmu_unit(best.unit, s.unit)
+            also = "; also: " + ", ".join(c.name for c in cands[1:]) if len(cands) > 1 else ""
+            out.append(f"{CONFIRM}{s.name} = {{ variable = {_toml_str(best.name)}, unit = {_toml_str(unit)} }}"
+                       f"   # {best.note}{'; ' + why if why else ''}{also}")
+    params = _parameter_sources(md_variables, vehicle_lists, tyres)
+    suggested = {k.split("[")[0] for k, _, _ in params}
+    rest = [k for k, _, _ in _fmu_parameters(md_variables) if k.split("[")[0] not in suggested]
+    out += ["", "# FMU start values set from your XML (SI) or .tir files, converted to the FMU's unit (`unit`).",
+            "# Leave this section empty when your FMU reads its parameters itself (docs/fmu-mapping.md).",
+            "[parameters]"]
+    for key, src, note in params:
+        out.append(f"{CONFIRM}{_key(key)} = {{ source = {_toml_str(src)} }}   # {note}")
+    if rest:
+        out.append("# FMU parameters without a suggestion (their built-in start values stay): " + ", ".join(rest))
+    out.append("")
+    return "\n".join(out)
+
+
+@dataclass(frozen=True)
+class ScaffoldResult:
+    """What :func:`scaffold_car` wrote: the folder, the files and the number of suggestions to check."""
+
+    folder: Path
+    files: list[Path] = field(default_factory=list)
+    to_confirm: int = 0
+    notes: list[str] = field(default_factory=list)
+
+
+_EXPERIMENT_OPTIONS = {
+    "static": ["[options.static]", "settle_tolerance_m_per_s = 1e-3   # largest DOF speed accepted as settled"],
+    "acceleration": ["[options.acceleration]",
+                     "# filter options (carparam.acceleration): clutch_threshold, margin_before_s, margin_after_s,",
+                     "# start_transient_s, speed_step_rad_s, n_points; other keys are stage options that",
+                     "# mappings may use as sources (option:<key>), e.g. start_speed_m_s = 35.0"],
+    "aero_map": ["[options.aero_training_data]",
+                 "# training grid [start, stop, step] per input (docs/aero.md), e.g. front_ride_height_mm = "
+                 "[12.0, 48.0, 4.0]"],
+}
+
+
+def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dict | None = None,
+                 tyres: dict | None = None, car_id: str | None = None, force: bool = False) -> ScaffoldResult:
+    """Create a car folder from a user's files: copies of them, car.toml and mapping skeletons.
+
+    Parameters
+    ----------
+    folder : path
+        The car folder to create.
+    xml : path
+        The vehicle parameters XML (any layout).
+    fmus : dict, optional
+        Experiment name (``static``, ``acceleration``, ``suspension_front``, ``suspension_rear``,
+        ``aero_map``) -> FMU path.
+    tyres : dict, optional
+        ``front`` / ``rear`` -> .tir path. Each is copied to the place the XML's tyre entry names
+        (relative to the XML) when it names one, else to ``tyres/``.
+    car_id : str, optional
+        ``[car] id`` (default: the folder's name).
+    force : bool
+        Write into an existing folder (its files of the same names are replaced).
+
+    Returns
+    -------
+    ScaffoldResult
+
+    Raises
+    ------
+    InputFileError
+        The folder exists (and not ``force``), an input file is missing, an experiment name or
+        tyre axle is unknown, or the XML is malformed.
+    FmuError
+        A file given as an FMU is not an FMI 2.0 co-simulation FMU.
+    """
+    from carparam.tyre import read_tir
+
+    folder = Path(folder)
+    fmus = dict(fmus or {})
+    tyres = dict(tyres or {})
+    if folder.exists() and not force:
+        raise InputFileError("car folder exists already; expected a new folder (or --force to write into it)",
+                             folder)
+    xml = Path(xml)
+    for what, p in [("vehicle XML", xml), *[(f"FMU {k}", v) for k, v in fmus.items()],
+                    *[(f"tyre {k}", v) for k, v in tyres.items()]]:
+        if not Path(p).is_file():
+            raise InputFileError(f"{what}: file not found", p)
+    bad = sorted(set(fmus) - set(EXPERIMENT_SIGNALS))
+    if bad:
+        raise InputFileError(f"unknown experiment(s) {bad}; expected some of {list(EXPERIMENT_SIGNALS)}")
+    bad = sorted(set(tyres) - {"front", "rear"})
+    if bad:
+        raise InputFileError(f"unknown tyre axle(s) {bad}; expected front and rear")
+    values = xml_values(xml)  # malformed XML stops here, before anything is written
+    suggestions = suggest_xml_paths(xml)
+    variables = {name: fmu_variables(p) for name, p in fmus.items()}
+    tir_keys = {axle: sorted(read_tir(p).params) for axle, p in tyres.items()}
+    from carparam.fmu.runner import read_fmu_description
+
+    files, notes = [], []
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "mappings").mkdir(exist_ok=True)
+    xml_dest = folder / xml.name
+    shutil.copyfile(xml, xml_dest)
+    files.append(xml_dest)
+    for axle, p in tyres.items():
+        cand = suggestions.get(f"{axle}.tyre_file") or []
+        rel = next((v.raw for v in values if v.path == cand[0].name), None) if cand else None
+        if rel and not Path(rel).is_absolute() and ".." not in Path(rel).parts:
+            dest = folder / rel
+        else:
+            dest = folder / "tyres" / Path(p).name
+            notes.append(f"{axle} tyre copied to {dest.relative_to(folder)}; the XML's {axle}.tyre_file must name "
+                         "it (relative to the XML)")
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(p, dest)
+        files.append(dest)
+    vehicle_lists = {}
+    for name, cands in suggestions.items():
+        if cands:
+            v = next((x for x in values if x.path == cands[0].name), None)
+            if v is not None and v.numbers:
+                vehicle_lists[name] = len(v.numbers)
+    car_id = car_id or folder.resolve().name
+    toml = [f"# The car {car_id!r}: which files make it, and the run options of each stage (written by carparam",
+            "# new-car; paths relative to this folder). Lines starting with \"# confirm: \" are values to check and",
+            "# uncomment. Schema: README (\"Point it at your own car\") and docs/.", "",
+            "[car]", f"id = {_toml_str(car_id)}", f"name = {_toml_str(car_id)}",
+            f"vehicle_xml = {_toml_str(xml.name)}", 'vehicle_mapping = "mappings/vehicle.toml"']
+    for name, p in fmus.items():
+        dest = folder / "fmus" / f"{name}.fmu"
+        dest.parent.mkdir(exist_ok=True)
+        shutil.copyfile(p, dest)
+        files.append(dest)
+        md = read_fmu_description(p)
+        de = md.defaultExperiment
+        default_exp = {k: float(getattr(de, a)) for k, a in (("start_time", "startTime"), ("stop_time", "stopTime"),
+                                                              ("step_size", "stepSize"))
+                       if de is not None and getattr(de, a, None) not in (None, "")}
+        mpath = folder / "mappings" / f"{name}.toml"
+        mpath.write_text(_experiment_mapping_text(name, Path(p).name, variables[name], default_exp, vehicle_lists,
+                                                  tir_keys))
+        files.append(mpath)
+        toml += ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
+        if name in _EXPERIMENT_OPTIONS:
+            toml += [""] + _EXPERIMENT_OPTIONS[name]
+    if "static" not in fmus:
+        toml += ["", "# [experiments.static] is required: fmu = \"fmus/static.fmu\", mapping = \"mappings/static.toml\""]
+        notes.append("no static FMU given: the flow needs [experiments.static]")
+    toml += ["", "[options.braking]", "# driver inputs, not in the vehicle XML (required by the braking stage):",
+             f"{CONFIRM}max_pressure_bar = 120.0    # brake line pressure at full pedal [bar]",
+             f"{CONFIRM}brake_bias_front = 0.60     # front share of the brake pressure [-]",
+             "", "[options.tyre]", "# fields of carparam.tyre.fit.TyreFitOptions (SI), e.g. kappa_range = [-0.3, 0.3]"]
+    if {"suspension_front", "suspension_rear"} & set(fmus):
+        toml += ["", "[options.suspension]", "# sweep ranges per axle (docs/suspension.md):",
+                 f"{CONFIRM}front = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, rack_travel_min_mm = "
+                 "-44.0, rack_travel_max_mm = 44.0, steer_steps = 5, opposite_steps = 5, ramp_points = 61 }",
+                 f"{CONFIRM}rear = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, opposite_steps = 5, "
+                 "ramp_points = 61 }"]
+    toml.append("")
+    car_toml = folder / "car.toml"
+    car_toml.write_text("\n".join(toml))
+    vmap = folder / "mappings" / "vehicle.toml"
+    vmap.write_text(_vehicle_mapping_text(suggestions, xml.name))
+    files += [car_toml, vmap]
+    to_confirm = sum(len(unconfirmed_lines(f)) for f in {car_toml, *(folder / "mappings").glob("*.toml")})
+    return ScaffoldResult(folder, files, to_confirm, notes)
+
+
+def unconfirmed_lines(path: str | os.PathLike) -> list[tuple[int, str]]:
+    """The suggestions of a scaffolded file still waiting for the user: ``(line number, text)``."""
+    out = []
+    for i, line in enumerate(Path(path).read_text().splitlines(), start=1):
+        if line.startswith(CONFIRM):
+            out.append((i, line[len(CONFIRM):]))
+    return out
