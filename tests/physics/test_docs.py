@@ -18,3 +18,90 @@ def test_reference_mapping_maps_every_parameter_that_the_reference_xml_has():
 
     mapping = tomllib.loads((REPO / "data/cars/f3-ref/mappings/vehicle.toml").read_text())["parameters"]
     assert set(mapping) == set(PARAMETERS)
+
+
+def test_fmu_mapping_doc_tables_are_the_generated_ones():
+    """docs/fmu-mapping.md lists every experiment's signals and the accepted units as the code defines them."""
+    from carparam.doctables import render
+    from carparam.signals import EXPERIMENT_SIGNALS
+
+    text = (REPO / "docs" / "fmu-mapping.md").read_text()
+    assert render(text) == text, "run: python -m carparam.doctables docs/fmu-mapping.md"
+    for experiment in ("static", "acceleration", "suspension_front", "aero_map"):
+        assert f"<!-- generated: signals {experiment} -->" in text
+    for signals in EXPERIMENT_SIGNALS.values():
+        missing = [s.name for s in signals if f"| `{s.name}` |" not in text]
+        assert missing == []
+    from carparam.units import UNITS
+
+    assert [u for u in UNITS if u and f"`{u}`" not in text] == []
+
+
+def test_signal_tables_name_what_the_stages_read():
+    """carparam.signals agrees with each stage's own list of the signals it reads."""
+    from carparam.acceleration import _REQUIRED
+    from carparam.aero import INPUT_NAMES, OUTPUT_NAMES
+    from carparam.signals import signal_names
+    from carparam.static import STATIC_SIGNALS
+    from carparam.suspension import SEMANTIC_COLUMNS, SWEEP_INPUTS
+
+    assert signal_names("static") == STATIC_SIGNALS
+    assert signal_names("static", required_only=True) == STATIC_SIGNALS  # compute_static_parameters needs all
+    assert set(signal_names("acceleration", required_only=True)) == set(_REQUIRED) - {"time"}
+    assert "gear" in signal_names("acceleration")
+    for axle in ("suspension_front", "suspension_rear"):
+        assert set(signal_names(axle, section="inputs")) == set(SWEEP_INPUTS)
+        assert set(signal_names(axle)) == set(SEMANTIC_COLUMNS)
+        assert signal_names(axle, section="inputs", required_only=True) == ("z_left", "z_right")
+    assert signal_names("aero_map", required_only=True) == (*INPUT_NAMES, *OUTPUT_NAMES)
+
+
+def test_a_signal_table_unit_is_a_carparam_si_unit():
+    from carparam.signals import EXPERIMENT_SIGNALS
+    from carparam.units import si_unit
+
+    for signals in EXPERIMENT_SIGNALS.values():
+        for s in signals:
+            for unit in s.unit.split(" or "):
+                assert si_unit(unit) == unit, (s.name, unit)
+
+
+def test_worked_mapping_of_the_fmu_mapping_doc_fits_the_fmu_and_the_xml(tmp_path):
+    """The doc's worked example: every name is in the acceleration FMU, each unit the one the FMU
+    declares, and the values are the reference car's (gear list typed here from its vehicle.xml)."""
+    import os
+    import re
+    import shutil
+
+    import pytest
+
+    if shutil.which(os.environ.get("CC", "gcc")) is None:
+        pytest.skip("needs gcc (refcar.build)")
+    from refcar.build import build_car_fmus
+
+    from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+    from carparam.scaffold import fmu_variables
+    from carparam.sources import make_resolver
+    from carparam.tyre import read_tir
+    from carparam.vehicle import read_vehicle
+
+    text = (REPO / "docs" / "fmu-mapping.md").read_text()
+    block = re.search(r"<!-- worked-example -->\n```toml\n(.*?)```", text, re.S).group(1)
+    (tmp_path / "acceleration.toml").write_text(block)
+    mapping = read_experiment_mapping(tmp_path / "acceleration.toml")
+    car = tmp_path / "f3-ref"
+    shutil.copytree(REPO / "data/cars/f3-ref", car, ignore=shutil.ignore_patterns("fmus", "*.fmu"))
+    fmu = build_car_fmus(car, only=["acceleration"])["acceleration"]
+    names = mapping.output_variables() + list(mapping.parameters)
+    check_variables(fmu, names, mapping_file=mapping.path)
+    declared = {v.name: v.unit for v in fmu_variables(fmu)}
+    assert {v: p.unit for v, p in mapping.parameters.items() if p.unit and p.unit != declared[v]} == {}
+    assert {s.name: s.unit for s in mapping.signals.values() if s.unit != declared[s.variable]} == {}
+    vehicle = read_vehicle(car / "vehicle.xml", car / "mappings" / "vehicle.toml")
+    tyres = {a: read_tir(car / "tyres" / f"{a}.tir") for a in ("front", "rear")}
+    sv = mapping.start_values(make_resolver(vehicle, tyres, {"start_speed_m_s": 35.0}, mapping.path))
+    assert [sv[f"gear_ratio[{i}]"] for i in range(1, 7)] == [2.92, 2.17, 1.76, 1.49, 1.30, 1.16]
+    assert sv["tyre_FNOMIN"] == tyres["rear"].params["FNOMIN"] and sv["n_gears"] == 6
+    assert sv["vehicle_speed_start"] == 35.0 and sv["driveline_efficiency"] == 0.92
+    r = simulate_fmu(fmu, start_values=sv, output=["gear_ratio[6]", "vehicle_speed"], stop_time=0.01, step_size=0.001)
+    assert r["gear_ratio[6]"][-1] == 1.16 and abs(r["vehicle_speed"][0] - 35.0) < 1e-9

@@ -1,0 +1,77 @@
+"""Tables of the documentation generated from the code: experiment signals and accepted units.
+
+A document marks each generated block with ``<!-- generated: signals static -->`` (or
+``<!-- generated: units -->``) and ``<!-- end generated -->``; :func:`render` rewrites what lies
+between the marks. ``python -m carparam.doctables docs/fmu-mapping.md`` updates a file in place;
+``tests/physics/test_docs.py`` checks that the committed docs equal their rendering.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+from carparam.atomic import atomic_write_text
+from carparam.signals import EXPERIMENT_SIGNALS
+from carparam.units import UNITS
+
+__all__ = ["signal_table", "units_table", "render"]
+
+_BLOCK = re.compile(r"(<!-- generated: (?P<what>[a-z_ ]+) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
+
+
+def signal_table(experiment: str) -> str:
+    """Markdown table of one experiment's signals: section, name, meaning, SI unit, required."""
+    rows = ["| section | signal | meaning | SI unit | required |", "|---|---|---|---|---|"]
+    for s in EXPERIMENT_SIGNALS[experiment]:
+        need = "yes" if s.required else ("for " + s.note if s.note else "no")
+        rows.append(f"| `[{s.section}]` | `{s.name}` | {s.description} | `{s.unit}` | {need} |")
+    return "\n".join(rows) + "\n"
+
+
+def units_table() -> str:
+    """Markdown table of every unit carparam converts, grouped by dimension, with its SI factor."""
+    dims: dict[str, list[tuple[str, float]]] = {}
+    si: dict[str, str] = {}
+    for unit, (factor, dim, si_unit) in UNITS.items():
+        if unit == "":
+            continue
+        dims.setdefault(dim, []).append((unit, factor))
+        si[dim] = si_unit
+    rows = ["| dimension | SI unit | accepted units (x factor = SI) |", "|---|---|---|"]
+    for dim, units in dims.items():
+        listed = ", ".join(f"`{u}`" + ("" if f == 1.0 else f" (x {f:.10g})") for u, f in units)
+        rows.append(f"| {dim} | `{si[dim]}` | {listed} |")
+    return "\n".join(rows) + "\n"
+
+
+def _generate(what: str) -> str:
+    parts = what.split()
+    if parts[0] == "units" and len(parts) == 1:
+        return units_table()
+    if parts[0] == "signals" and len(parts) == 2 and parts[1] in EXPERIMENT_SIGNALS:
+        return signal_table(parts[1])
+    raise ValueError(f"unknown generated block {what!r}; expected 'units' or 'signals <experiment>' with "
+                     f"experiment one of {list(EXPERIMENT_SIGNALS)}")
+
+
+def render(text: str) -> str:
+    """``text`` with every generated block replaced by its current content."""
+    return _BLOCK.sub(lambda m: m.group(1) + _generate(m["what"].strip()) + m.group(4), text)
+
+
+def main(argv=None) -> int:
+    """Rewrite the generated blocks of the given markdown files in place."""
+    for name in (sys.argv[1:] if argv is None else argv):
+        path = Path(name)
+        text = path.read_text()
+        new = render(text)
+        if new != text:
+            atomic_write_text(path, new)
+            print(f"updated {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
