@@ -105,3 +105,36 @@ def test_worked_mapping_of_the_fmu_mapping_doc_fits_the_fmu_and_the_xml(tmp_path
     assert sv["vehicle_speed_start"] == 35.0 and sv["driveline_efficiency"] == 0.92
     r = simulate_fmu(fmu, start_values=sv, output=["gear_ratio[6]", "vehicle_speed"], stop_time=0.01, step_size=0.001)
     assert r["gear_ratio[6]"][-1] == 1.16 and abs(r["vehicle_speed"][0] - 35.0) < 1e-9
+
+
+def test_csv_route_car_toml_of_the_doc_loads_and_fits_without_an_fmu(tmp_path):
+    """docs/suspension-csv.md's car.toml keys: a car with both axles as CSVs, no FMU, recovers the
+    known polynomials of the synthetic CSVs (tests/resources/suspension, made from them)."""
+    import re
+    import shutil
+
+    from numpy.testing import assert_allclose
+
+    from carparam.car import load_car
+    from carparam.suspension import DEFAULTS, compute_suspension_parameters
+
+    text = (REPO / "docs" / "suspension-csv.md").read_text()
+    block = re.search(r"<!-- csv-route-car-toml -->\n```toml\n(.*?)```", text, re.S).group(1)
+    res = REPO / "tests" / "resources" / "suspension"
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "mappings").mkdir()
+    for src, dst in (("front_sweep.csv", "sweeps/front.csv"), ("rear_sweep.csv", "sweeps/rear.csv"),
+                     ("mapping.toml", "mappings/suspension_front.toml"),
+                     ("mapping_rear.toml", "mappings/suspension_rear.toml")):
+        shutil.copyfile(res / src, tmp_path / dst)
+    (tmp_path / "car.toml").write_text('[car]\nid = "csv-car"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n\n'
+                                       + block)
+    car = load_car(tmp_path)
+    exps = {a: car.experiment(f"suspension_{a}") for a in ("front", "rear")}
+    assert all("fmu" not in e and e["csv"].is_file() for e in exps.values())
+    opts = car.stage_options("suspension")
+    assert opts == DEFAULTS  # the doc lists every fit option with its default
+    result = compute_suspension_parameters(exps["front"]["csv"], exps["rear"]["csv"], options={
+        **opts, "csv_mapping": {a: exps[a]["mapping"] for a in ("front", "rear")}})
+    # tests/physics/test_suspension_fit.py: the corner damper polynomial the CSVs were made from
+    assert_allclose(result.parameters["front_corner_damper"]["value"], [1.0, -2.0, 30.0, 150.0], rtol=1e-7, atol=1e-9)
