@@ -27,6 +27,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from carparam.atomic import atomic_write_text
 from carparam.errors import InputFileError
 from carparam.signals import EXPERIMENT_SIGNALS, Signal
 from carparam.units import UNITS, UnitError, dimension, to_si
@@ -627,8 +628,8 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
                                                               ("step_size", "stepSize"))
                        if de is not None and getattr(de, a, None) not in (None, "")}
         mpath = folder / "mappings" / f"{name}.toml"
-        mpath.write_text(_experiment_mapping_text(name, Path(p).name, variables[name], default_exp, vehicle_lists,
-                                                  tir_keys))
+        atomic_write_text(mpath, _experiment_mapping_text(name, Path(p).name, variables[name], default_exp,
+                                                          vehicle_lists, tir_keys))
         files.append(mpath)
         toml += ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
         if name in _EXPERIMENT_OPTIONS:
@@ -648,9 +649,9 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
                  "ramp_points = 61 }"]
     toml.append("")
     car_toml = folder / "car.toml"
-    car_toml.write_text("\n".join(toml))
+    atomic_write_text(car_toml, "\n".join(toml))
     vmap = folder / "mappings" / "vehicle.toml"
-    vmap.write_text(_vehicle_mapping_text(suggestions, xml.name))
+    atomic_write_text(vmap, _vehicle_mapping_text(suggestions, xml.name))
     files += [car_toml, vmap]
     to_confirm = sum(len(unconfirmed_lines(f)) for f in {car_toml, *(folder / "mappings").glob("*.toml")})
     return ScaffoldResult(folder, files, to_confirm, notes)
