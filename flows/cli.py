@@ -5,7 +5,7 @@
     carparam watch  DIR... [--state FILE] [--poll S] [--once]                         (= python -m deployments.watch)
     carparam serve  [--car DIR ...] [--out out] [--cron "0 2 * * *"]                  (= python -m deployments.serve)
     carparam report [OUT_CAR_DIR]       rewrite out/<car>/report.html from its parameters.json
-    carparam new-car DIR --xml X [--fmu EXPERIMENT=F ...] [--tir front=T --tir rear=T] [--force]
+    carparam new-car DIR --xml X [--fmu EXPERIMENT=F ...] [--tir front=T --tir rear=T] [--csv ...] [--force]
                                         scaffold a car folder: car.toml and mapping skeletons to confirm
 
 Prefect is imported only by the subcommands that need it (``diff`` and ``report`` work offline).
@@ -72,12 +72,15 @@ def _new_car(argv) -> int:
     ap.add_argument("--fmu", action="append", metavar="EXPERIMENT=PATH",
                     help="an experiment FMU: static, acceleration, suspension_front, suspension_rear, aero_map")
     ap.add_argument("--tir", action="append", metavar="AXLE=PATH", help="a tyre file: front=... and rear=...")
+    ap.add_argument("--csv", action="append", metavar="EXPERIMENT=PATH",
+                    help="suspension sweep results instead of an FMU: suspension_front=..., suspension_rear=...")
     ap.add_argument("--id", default=None, help="[car] id (default: the folder's name)")
     ap.add_argument("--force", action="store_true", help="write into an existing folder")
     args = ap.parse_args(argv)
     try:
         result = scaffold_car(args.folder, xml=args.xml, fmus=_pairs(args.fmu, "--fmu"),
-                              tyres=_pairs(args.tir, "--tir"), car_id=args.id, force=args.force)
+                              tyres=_pairs(args.tir, "--tir"), csvs=_pairs(args.csv, "--csv"), car_id=args.id,
+                              force=args.force)
     except CarparamError as exc:
         print(f"carparam new-car: error: {exc}", file=sys.stderr)
         return 2

@@ -41,7 +41,7 @@ CONFIRM = "# confirm: "
 _STOP = {"a", "an", "the", "of", "at", "to", "in", "on", "and", "or", "per", "by", "for", "from", "with", "incl",
          "about", "its", "is", "own", "be", "as", "any", "one", "all", "this", "that", "value", "values"}
 _SYNONYMS = {
-    "f": "front", "r": "rear", "frt": "front", "rr": "rr", "cg": "cog", "com": "cog", "centre": "centre",
+    "f": "front", "r": "rear right", "l": "left", "lh": "left", "rh": "right", "frt": "front", "rr": "rr", "cg": "cog", "com": "cog", "centre": "centre",
     "center": "centre", "weight": "mass", "m": "mass", "stiffness": "rate", "k": "rate", "damping": "damper",
     "c": "damper", "antiroll": "arb", "sway": "arb", "stabilizer": "arb", "stabiliser": "arb",
     "mr": "motion ratio",
@@ -49,7 +49,7 @@ _SYNONYMS = {
     "pos": "position", "vel": "speed", "velocity": "speed", "omega": "speed", "trq": "torque", "tq": "torque",
     "rpm": "speed", "fz": "load", "re": "rolling radius", "rh": "ride height", "ratios": "ratio", "gears": "gear",
     "tyre": "tyre", "tire": "tyre", "tires": "tyre", "tyres": "tyre", "wheels": "wheel", "pads": "pad",
-    "body": "chassis", "pilot": "driver", "third": "heave", "pedal": "throttle", "gearbox": "gear",
+    "rack": "steer", "steering": "steer", "body": "chassis", "pilot": "driver", "third": "heave", "pedal": "throttle", "gearbox": "gear",
 }
 
 
@@ -82,8 +82,9 @@ def _side_conflict(a: set[str], b: set[str]) -> bool:
     ca, cb = a & corners, b & corners
     if ca and cb and not ca & cb:
         return True
-    for side, other in (("front", "rear"), ("rear", "front")):
-        if (a & _SIDES[side]) and not (a & _SIDES[other]) and (b & _SIDES[other]) and not (b & _SIDES[side]):
+    sides = {**_SIDES, "left": {"left"}, "right": {"right"}}
+    for side, other in (("front", "rear"), ("rear", "front"), ("left", "right"), ("right", "left")):
+        if (a & sides[side]) and not (a & sides[other]) and (b & sides[other]) and not (b & sides[side]):
             return True
     return False
 
@@ -96,6 +97,10 @@ def _score(target_name: str, target_text: str, name: str, text: str) -> float:
         return 0.0
     axes = {"x", "y", "z"}
     if (tn & axes) and (cn & axes) and not (tn & cn & axes):
+        return 0.0
+    elements = {"heave", "arb", "torsion"}  # a heave spring is not the corner spring
+    te, ce = (tn | tt) & elements, (cn | ct) & elements
+    if ce - te and (te or "corner" in tn | tt):
         return 0.0
     shared_names = len(tn & cn) / max(len(tn), 1) ** 0.5 / max(len(cn), 1) ** 0.5  # cosine of the name words
     shared_all = len((tn | tt) & (cn | ct)) / max(len(tn | tt), 1)
@@ -342,20 +347,27 @@ def suggest_fmu_variables(signals: tuple[Signal, ...], variables: list[FmuVariab
         want = {_unit_dimension(u) for u in s.unit.split(" or ")}
         scored = []
         for v in variables:
-            if s.section == "inputs" and v.causality != "input":
+            if s.fmu_causality == "input" and v.causality != "input":
                 continue
-            if s.section == "signals" and v.causality in ("parameter", "independent"):
+            if v.causality in ("parameter", "independent"):
                 continue
             dim = _unit_dimension(v.unit)
             if v.unit and dim is not None and dim not in want:
                 continue
             score = _score(s.name, s.description, v.name, v.description)
+            if s.fmu_causality == "output" and v.causality == "output":
+                score += 0.3  # what the stage reads is best an FMU output
             if score > 0.35:
                 scored.append(Candidate(v.name, v.unit, score, f"{v.causality} [{v.unit or 'no unit'}] "
                                                                f"{v.description[:50]!r}"))
         scored.sort(key=lambda c: -c.score)
-        out[(s.section, s.name)] = scored[:n]
-    return out
+        out[(s.section, s.name)] = scored
+    # a recorded steer must be the quantity the sweep drives: rack travel (length) or angle
+    driven = out.get(("inputs", "steer"))
+    if driven and ("signals", "steer") in out and _unit_dimension(driven[0].unit):
+        dim = _unit_dimension(driven[0].unit)
+        out[("signals", "steer")] = [c for c in out[("signals", "steer")] if _unit_dimension(c.unit) in (dim, None)]
+    return {k: v[:n] for k, v in out.items()}
 
 
 _ARRAY = re.compile(r"^(?P<base>.+)\[(?P<i>\d+)\]$")
@@ -507,6 +519,47 @@ def _experiment_mapping_text(experiment: str, fmu_name: str, md_variables: list[
     return "\n".join(out)
 
 
+def _csv_mapping_text(experiment: str, csv_path) -> str:
+    """``[columns]`` skeleton of a sweep CSV: each semantic column with the closest header."""
+    import csv
+
+    from carparam.signals import SUSPENSION
+    from carparam.suspension import _UNITS, SEMANTIC_COLUMNS
+
+    with open(csv_path, newline="", encoding="utf-8") as f:
+        header = next(csv.reader(f), [])
+    columns = []
+    for raw in header:
+        name, unit = raw.strip(), None
+        if name.endswith("]") and "[" in name:
+            name, unit = name[:name.rindex("[")].strip(), name[name.rindex("[") + 1:-1].strip()
+        columns.append(FmuVariable(name, "output", unit, ""))
+    front = experiment.endswith("front")
+    out = [f"# {experiment}, CSV route: carparam's columns <- the columns of {Path(csv_path).name} (written by "
+           "carparam new-car).",
+           "# Every line starting with \"# confirm: \" is a suggestion: check column and unit, then delete that prefix.",
+           "# unit = \"?\": the header states none; write the one of your file. Schema: docs/suspension-csv.md.",
+           "", "[columns]"]
+    for sig in SUSPENSION:
+        kind = SEMANTIC_COLUMNS[sig.name][0]
+        accepted = list(_UNITS[kind])
+        need = "required" if sig.name in ("z_left", "z_right") or (front and sig.name == "steer") else \
+            "optional (absent: that fit is skipped)" if sig.name.startswith("mr_") else "optional"
+        out.append(f"# {sig.name} [{sig.unit}], {need}: {sig.description}; units: {', '.join(accepted)}")
+        scored = sorted(((_score(sig.name, sig.description, c.name, ""), c) for c in columns
+                         if c.unit is None or c.unit in accepted), key=lambda t: -t[0])
+        scored = [t for t in scored if t[0] > 0.35][:3]
+        if not scored:
+            out.append(f"# no column looks like it: {sig.name} = {{ column = \"?\", unit = \"{accepted[0]}\" }}")
+            continue
+        best = scored[0][1]
+        also = "; also: " + ", ".join(c.name for _, c in scored[1:]) if len(scored) > 1 else ""
+        out.append(f"{CONFIRM}{sig.name} = {{ column = {_toml_str(best.name)}, unit = {_toml_str(best.unit or '?')} }}"
+                   f"   # header {best.name!r}" + (f" [{best.unit}]" if best.unit else " (no unit)") + also)
+    out.append("")
+    return "\n".join(out)
+
+
 @dataclass(frozen=True)
 class ScaffoldResult:
     """What :func:`scaffold_car` wrote: the folder, the files and the number of suggestions to check."""
@@ -530,7 +583,8 @@ _EXPERIMENT_OPTIONS = {
 
 
 def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dict | None = None,
-                 tyres: dict | None = None, car_id: str | None = None, force: bool = False) -> ScaffoldResult:
+                 tyres: dict | None = None, csvs: dict | None = None, car_id: str | None = None,
+                 force: bool = False) -> ScaffoldResult:
     """Create a car folder from a user's files: copies of them, car.toml and mapping skeletons.
 
     Parameters
@@ -542,6 +596,9 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
     fmus : dict, optional
         Experiment name (``static``, ``acceleration``, ``suspension_front``, ``suspension_rear``,
         ``aero_map``) -> FMU path.
+    csvs : dict, optional
+        ``suspension_front`` / ``suspension_rear`` -> sweep-result CSV (the CSV route,
+        ``docs/suspension-csv.md``): copied to ``sweeps/`` with a ``[columns]`` mapping skeleton.
     tyres : dict, optional
         ``front`` / ``rear`` -> .tir path. Each is copied to the place the XML's tyre entry names
         (relative to the XML) when it names one, else to ``tyres/``.
@@ -571,13 +628,20 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
         raise InputFileError("car folder exists already; expected a new folder (or --force to write into it)",
                              folder)
     xml = Path(xml)
+    csvs = dict(csvs or {})
     for what, p in [("vehicle XML", xml), *[(f"FMU {k}", v) for k, v in fmus.items()],
-                    *[(f"tyre {k}", v) for k, v in tyres.items()]]:
+                    *[(f"tyre {k}", v) for k, v in tyres.items()], *[(f"CSV {k}", v) for k, v in csvs.items()]]:
         if not Path(p).is_file():
             raise InputFileError(f"{what}: file not found", p)
     bad = sorted(set(fmus) - set(EXPERIMENT_SIGNALS))
     if bad:
         raise InputFileError(f"unknown experiment(s) {bad}; expected some of {list(EXPERIMENT_SIGNALS)}")
+    bad = sorted(set(csvs) - {"suspension_front", "suspension_rear"})
+    if bad:
+        raise InputFileError(f"unknown CSV experiment(s) {bad}; expected suspension_front, suspension_rear")
+    both = sorted(set(csvs) & set(fmus))
+    if both:
+        raise InputFileError(f"{both}: given both as FMU and as CSV; expected one route per axle")
     bad = sorted(set(tyres) - {"front", "rear"})
     if bad:
         raise InputFileError(f"unknown tyre axle(s) {bad}; expected front and rear")
@@ -634,6 +698,14 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
         toml += ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
         if name in _EXPERIMENT_OPTIONS:
             toml += [""] + _EXPERIMENT_OPTIONS[name]
+    for name, p in csvs.items():
+        dest = folder / "sweeps" / f"{name.split('_')[1]}.csv"
+        dest.parent.mkdir(exist_ok=True)
+        shutil.copyfile(p, dest)
+        mpath = folder / "mappings" / f"{name}.toml"
+        atomic_write_text(mpath, _csv_mapping_text(name, p))
+        files += [dest, mpath]
+        toml += ["", f"[experiments.{name}]", f'csv = "sweeps/{dest.name}"', f'mapping = "mappings/{name}.toml"']
     if "static" not in fmus:
         toml += ["", "# [experiments.static] is required: fmu = \"fmus/static.fmu\", mapping = \"mappings/static.toml\""]
         notes.append("no static FMU given: the flow needs [experiments.static]")

@@ -41,6 +41,9 @@ class Signal:
         ``"signals"`` (read from the FMU) or ``"inputs"`` (driven by the stage).
     note : str
         When the signal is needed, if not always (e.g. "front axle", "for that fit").
+    fmu_causality : str
+        What the FMU variable is: ``"output"`` (the stage reads it) or ``"input"`` (the stage
+        sets it as a time series).
     """
 
     name: str
@@ -49,6 +52,7 @@ class Signal:
     required: bool = True
     section: str = "signals"
     note: str = ""
+    fmu_causality: str = "output"
 
 
 STATIC: tuple[Signal, ...] = (
@@ -85,10 +89,10 @@ ACCELERATION: tuple[Signal, ...] = (
 )
 
 SUSPENSION_INPUTS: tuple[Signal, ...] = (
-    Signal("z_left", "m", "left wheel-centre travel the sweep drives, positive in bump", section="inputs"),
-    Signal("z_right", "m", "right wheel-centre travel the sweep drives, positive in bump", section="inputs"),
+    Signal("z_left", "m", "left wheel-centre travel the sweep drives, positive in bump", section="inputs", fmu_causality="input"),
+    Signal("z_right", "m", "right wheel-centre travel the sweep drives, positive in bump", section="inputs", fmu_causality="input"),
     Signal("steer", "m or rad", "rack travel (a length unit) or steering angle (an angle unit) the sweep drives",
-           required=False, section="inputs", note="a steered axle"),
+           required=False, section="inputs", note="a steered axle", fmu_causality="input"),
 )
 
 SUSPENSION: tuple[Signal, ...] = (
@@ -117,8 +121,8 @@ _AERO_OUTPUT_TEXT = {
     "Cyr": "rear side-force coefficient x area", "Cmx": "rolling moment over dynamic pressure (moment = q Cmx)"}
 
 AERO_MAP: tuple[Signal, ...] = (
-    *[Signal(n, AERO_INPUT_UNITS[n], f"{_AERO_INPUT_TEXT[n]}, set by the stage (one grid point per step)")
-      for n in AERO_INPUT_NAMES],
+    *[Signal(n, AERO_INPUT_UNITS[n], f"{_AERO_INPUT_TEXT[n]}, set by the stage (one grid point per step)",
+             fmu_causality="input") for n in AERO_INPUT_NAMES],
     *[Signal(n, AERO_OUTPUT_UNITS[n], _AERO_OUTPUT_TEXT[n]) for n in AERO_OUTPUT_NAMES],
     Signal("out_of_range", "1", "1 when the FMU clamped an input to its map's bounds (such points are refused)",
            required=False),

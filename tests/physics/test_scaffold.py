@@ -147,3 +147,23 @@ def test_list_parameters_of_an_fmu_are_suggested_as_a_range_of_the_xml_list(tmp_
     lines = [t for _, t in unconfirmed_lines(tmp_path / "car" / "mappings" / "acceleration.toml")]
     # the FMU has gear_ratio[1..8]; the XML lists 6 gears
     assert '"gear_ratio[1..6]" = { source = "vehicle:drivetrain.gear_ratios" }' in "\n".join(lines)
+
+
+def test_csv_route_mappings_equal_the_hand_written_column_mappings(tmp_path):
+    """--csv: each sweep CSV copied to sweeps/, its [columns] suggested from the header (with units)."""
+    from carparam.car import load_car
+
+    res = REPO / "tests" / "resources" / "suspension"
+    scaffold_car(tmp_path / "car", xml=OWN_XML, csvs={"suspension_front": res / "front_sweep.csv",
+                                                      "suspension_rear": res / "rear_sweep.csv"})
+    for axle, hand in (("front", "mapping.toml"), ("rear", "mapping_rear.toml")):
+        got = confirm_all(tmp_path / "car" / "mappings" / f"suspension_{axle}.toml")["columns"]
+        assert got == tomllib.loads((res / hand).read_text())["columns"], axle
+    exp = load_car(tmp_path / "car").experiment("suspension_front")
+    assert "fmu" not in exp and exp["csv"].read_bytes() == (res / "front_sweep.csv").read_bytes()
+
+
+def test_an_axle_given_both_as_fmu_and_csv_is_refused(tmp_path):
+    csv = REPO / "tests" / "resources" / "suspension" / "front_sweep.csv"
+    with pytest.raises(InputFileError, match=r"\['suspension_front'\]: given both as FMU and as CSV"):
+        scaffold_car(tmp_path / "car", xml=OWN_XML, fmus={"suspension_front": csv}, csvs={"suspension_front": csv})
