@@ -726,6 +726,19 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
     atomic_write_text(vmap, _vehicle_mapping_text(suggestions, xml.name))
     files += [car_toml, vmap]
     to_confirm = sum(len(unconfirmed_lines(f)) for f in {car_toml, *(folder / "mappings").glob("*.toml")})
+    from carparam.vehicle import PARAMETERS
+
+    lost = [n for n, c in suggestions.items() if not c and PARAMETERS[n].required]
+    if lost:
+        notes.append(f"required vehicle parameters not found in {xml.name} (write their paths in "
+                     f"mappings/vehicle.toml): {', '.join(lost)}")
+    for name in fmus:
+        text = (folder / "mappings" / f"{name}.toml").read_text()
+        lost = [s.name for s in EXPERIMENT_SIGNALS[name] if s.required and
+                f"# no FMU variable looks like it: {s.name} = " in text]
+        if lost:
+            notes.append(f"required {name} signals with no FMU variable like them (mappings/{name}.toml): "
+                         f"{', '.join(lost)}")
     return ScaffoldResult(folder, files, to_confirm, notes)
 
 
