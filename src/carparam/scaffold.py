@@ -41,7 +41,8 @@ CONFIRM = "# confirm: "
 _STOP = {"a", "an", "the", "of", "at", "to", "in", "on", "and", "or", "per", "by", "for", "from", "with", "incl",
          "about", "its", "is", "own", "be", "as", "any", "one", "all", "this", "that", "value", "values"}
 _SYNONYMS = {
-    "f": "front", "r": "rear right", "l": "left", "lh": "left", "rh": "right", "frt": "front", "rr": "rr", "cg": "cog", "com": "cog", "centre": "centre",
+    "f": "front", "r": "rear right", "l": "left", "lh": "left", "rh": "right", "frt": "front", "rr": "rr",
+    "cg": "cog", "com": "cog", "centre": "centre",
     "center": "centre", "weight": "mass", "m": "mass", "stiffness": "rate", "k": "rate", "damping": "damper",
     "c": "damper", "antiroll": "arb", "sway": "arb", "stabilizer": "arb", "stabiliser": "arb",
     "mr": "motion ratio",
@@ -49,7 +50,8 @@ _SYNONYMS = {
     "pos": "position", "vel": "speed", "velocity": "speed", "omega": "speed", "trq": "torque", "tq": "torque",
     "rpm": "speed", "fz": "load", "re": "rolling radius", "rh": "ride height", "ratios": "ratio", "gears": "gear",
     "tyre": "tyre", "tire": "tyre", "tires": "tyre", "tyres": "tyre", "wheels": "wheel", "pads": "pad",
-    "rack": "steer", "steering": "steer", "body": "chassis", "pilot": "driver", "third": "heave", "pedal": "throttle", "gearbox": "gear",
+    "rack": "steer", "steering": "steer", "body": "chassis", "pilot": "driver", "third": "heave", "pedal": "throttle",
+    "gearbox": "gear",
 }
 
 
@@ -537,7 +539,8 @@ def _csv_mapping_text(experiment: str, csv_path) -> str:
     front = experiment.endswith("front")
     out = [f"# {experiment}, CSV route: carparam's columns <- the columns of {Path(csv_path).name} (written by "
            "carparam new-car).",
-           "# Every line starting with \"# confirm: \" is a suggestion: check column and unit, then delete that prefix.",
+           "# Every line starting with \"# confirm: \" is a suggestion: check column and unit, then delete that",
+           "# prefix.",
            "# unit = \"?\": the header states none; write the one of your file. Schema: docs/suspension-csv.md.",
            "", "[columns]"]
     for sig in SUSPENSION:
@@ -707,7 +710,8 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
         files += [dest, mpath]
         toml += ["", f"[experiments.{name}]", f'csv = "sweeps/{dest.name}"', f'mapping = "mappings/{name}.toml"']
     if "static" not in fmus:
-        toml += ["", "# [experiments.static] is required: fmu = \"fmus/static.fmu\", mapping = \"mappings/static.toml\""]
+        toml += ["", "# [experiments.static] is required: fmu = \"fmus/static.fmu\", "
+                 "mapping = \"mappings/static.toml\""]
         notes.append("no static FMU given: the flow needs [experiments.static]")
     toml += ["", "[options.braking]", "# driver inputs, not in the vehicle XML (required by the braking stage):",
              f"{CONFIRM}max_pressure_bar = 120.0    # brake line pressure at full pedal [bar]",

@@ -89,8 +89,10 @@ ACCELERATION: tuple[Signal, ...] = (
 )
 
 SUSPENSION_INPUTS: tuple[Signal, ...] = (
-    Signal("z_left", "m", "left wheel-centre travel the sweep drives, positive in bump", section="inputs", fmu_causality="input"),
-    Signal("z_right", "m", "right wheel-centre travel the sweep drives, positive in bump", section="inputs", fmu_causality="input"),
+    Signal("z_left", "m", "left wheel-centre travel the sweep drives, positive in bump", section="inputs",
+           fmu_causality="input"),
+    Signal("z_right", "m", "right wheel-centre travel the sweep drives, positive in bump", section="inputs",
+           fmu_causality="input"),
     Signal("steer", "m or rad", "rack travel (a length unit) or steering angle (an angle unit) the sweep drives",
            required=False, section="inputs", note="a steered axle", fmu_causality="input"),
 )

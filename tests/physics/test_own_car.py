@@ -67,7 +67,8 @@ OWN_VEHICLE_MAPPING = """
 """
 _CORNER = {
     "wheel_centre_x": "WheelCentre@X", "wheel_centre_y": "WheelCentre@HalfTrack", "unsprung_mass": "UnsprungWeight",
-    "wheel_spin_inertia": "WheelInertia", "spring_rate": "Spring@Stiffness", "spring_motion_ratio": "Spring@MotionRatio",
+    "wheel_spin_inertia": "WheelInertia", "spring_rate": "Spring@Stiffness",
+    "spring_motion_ratio": "Spring@MotionRatio",
     "heave_spring_rate": "ThirdSpring@Stiffness", "heave_motion_ratio": "ThirdSpring@MotionRatio",
     "arb_rate": "Stabiliser@Stiffness", "arb_motion_ratio": "Stabiliser@Ratio", "damper_rate": "Damper@Coefficient",
     "heave_damper_rate": "ThirdDamper@Coefficient", "static_camber": "Camber", "tyre_file": "Tyre@File",

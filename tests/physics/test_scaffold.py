@@ -105,7 +105,8 @@ def test_a_unit_the_xml_does_not_state_stays_unknown_until_the_user_writes_it(tm
     lines = dict((text.split(" = ")[0], text) for _, text in unconfirmed_lines(vmap))
     # 1.0 could be a length in m or mm: no guess; a gear ratio of 2.92 can only be unit "1"
     assert '"Transmission/Gears", unit = "1"' in lines['"drivetrain.gear_ratios"']
-    assert lines['"front.tyre_file"'].startswith('"front.tyre_file" = { path = "Suspension/Corner[@side=\'F\']/Tyre@File" }')
+    assert lines['"front.tyre_file"'].startswith(
+        '"front.tyre_file" = { path = "Suspension/Corner[@side=\'F\']/Tyre@File" }')
     mapping = tmp_path / "m.toml"
     mapping.write_text('[parameters]\n"chassis.cog_x" = { path = "Body/CentreOfGravity@X", unit = "?" }\n')
     with pytest.raises(VehicleParameterError, match=r"chassis\.cog_x: unit '\?'"):
