@@ -407,6 +407,11 @@ def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) ->
                 continue
             if dim is not None and v.unit and dim != _unit_dimension(p.unit):
                 continue
+            ptoks = _tokens(p.name) | _tokens(p.description)
+            if toks & {"vehicle", "total", "whole"} and not ptoks & {"vehicle", "total", "whole"}:
+                continue  # the FMU wants the whole car's value (vehicle mass), not a part's (driver mass)
+            if "both" in toks and "corner" in ptoks:
+                continue  # both wheels together is not one corner's value
             name_tokens = _tokens(p.name) - {"drivetrain"}  # a group FMU names seldom repeat
             coverage = len(name_tokens & toks) / max(len(name_tokens), 1)
             if coverage >= 0.75:  # the FMU's words must cover the parameter's name
@@ -436,8 +441,13 @@ def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) ->
                 if n_list != length:
                     note = f"; the FMU array has {length} elements, your XML list {n_list}"
                 key = f"{base}[{first}..{first + n_list - 1}]"
-        lines.append((key, best, f"FMU parameter [{v.unit or 'no unit'}] {v.description[:50]!r}{note}"))
-    return lines
+        lines.append((key, best, f"FMU parameter [{v.unit or 'no unit'}] {v.description[:50]!r}{note}", best_score))
+    # one vehicle value for several FMU parameters is a guess for all but the closest one
+    keep = {}
+    for key, src, note, score in lines:
+        if src not in keep or score > keep[src][3]:
+            keep[src] = (key, src, note, score)
+    return [(k, s, n) for k, s, n, _ in lines if keep[s][0] == k]
 
 
 # ------------------------------------------------------------------------------------------ writing
