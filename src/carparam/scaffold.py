@@ -203,7 +203,11 @@ class Candidate:
 
 
 def _plausible(p, v: XmlValue) -> tuple[bool, str]:
-    """Kind, unit dimension and physical range of XML value ``v`` for vehicle parameter ``p``."""
+    """Whether XML value ``v`` can be vehicle parameter ``p`` (kind, unit dimension, physical range).
+
+    Returns ``(plausible, unit)``: ``unit`` is the one unit that puts a value without a stated unit
+    in range, when there is exactly one (else ``""``).
+    """
     if p.kind == "text":
         if p.name.endswith("tyre_file"):
             return v.raw.lower().endswith(".tir"), ""
