@@ -37,6 +37,7 @@ MINIMAL = """[MODEL]
 FITTYP = 6
 [VERTICAL]
 FNOMIN = 4000
+VERTICAL_STIFFNESS = 200000
 [DIMENSION]
 UNLOADED_RADIUS = 0.3
 """
@@ -117,8 +118,9 @@ def test_comments_crlf_tabs_quotes_and_no_header():
         " 0.9  1.0\r\n"
         "[LATERAL_COEFFICIENTS]\r\n"
         "PKY1 = -2.2E+01 $ stiffness = big\r\n"
+        "[DIMENSION]\r\nUNLOADED_RADIUS = 0.3\r\n"
     )
-    tyre = parse_tir(text, source="x.tir")
+    tyre = parse_tir(text, source="x.tir", allow_defaults=True)
     assert tyre.fittyp == 6 and tyre.model_kind == "PAC2002"
     assert tyre.params["FNOMIN"] == 4000.0
     assert tyre.params["VERTICAL_STIFFNESS"] == 250000.0  # Fortran D exponent, lower-case key
@@ -156,7 +158,7 @@ MASS = 9300
 PKY1 = -20
 PHY1 = 0.003
 """
-    tyre = parse_tir(text, source="units.tir")
+    tyre = parse_tir(text, source="units.tir", allow_defaults=True)
     p = tyre.params
     assert tyre.fittyp == 21
     assert p["UNLOADED_RADIUS"] == pytest.approx(0.29)
@@ -172,7 +174,7 @@ PHY1 = 0.003
 
 
 def test_defaults_for_missing_keys_are_recorded():
-    tyre = parse_tir(MINIMAL, source="min.tir")
+    tyre = parse_tir(MINIMAL, source="min.tir", allow_defaults=True)
     assert tyre.params["LMUX"] == 1.0 and "LMUX" in tyre.defaulted
     assert tyre.params["RBX1"] == 20.0 and tyre.params["RBX2"] == 15.0 and "RBX1" in tyre.defaulted
     assert tyre.params["PKY1"] == -20.0 and tyre.params["RVY4"] == 20.0
@@ -186,17 +188,17 @@ def test_defaults_for_missing_keys_are_recorded():
 def test_non_numeric_value_names_file_line_key(tmp_path):
     path = tmp_path / "bad.tir"
     path.write_text(MINIMAL + "[LONGITUDINAL_COEFFICIENTS]\nPCX1 = 1.6\nPKX1 = abc $ typo\n")
-    with pytest.raises(InputFileError, match=r"bad\.tir:9: bad\.tir \[LONGITUDINAL_COEFFICIENTS\] "
+    with pytest.raises(InputFileError, match=r"bad\.tir:10: bad\.tir \[LONGITUDINAL_COEFFICIENTS\] "
                                              r"PKX1 = 'abc'; expected a number") as info:
         read_tir(path)
-    assert info.value.line == 9
+    assert info.value.line == 10
 
 
 @pytest.mark.parametrize("value", ["0", "-3000"])
 def test_fnomin_not_positive(value):
     text = MINIMAL.replace("FNOMIN = 4000", f"FNOMIN = {value}")
     with pytest.raises(InputFileError, match=rf"front\.tir \[VERTICAL\] FNOMIN = {value} N; expected > 0"):
-        parse_tir(text, source="front.tir")
+        parse_tir(text, source="front.tir", allow_defaults=True)
 
 
 def test_fnomin_missing():
@@ -208,12 +210,12 @@ def test_fnomin_missing():
     ("61", r"FITTYP = 61 is MF6\.1"), ("62", r"FITTYP = 62 is MF6\.2"), ("5", r"FITTYP = 5 is not supported")])
 def test_other_fittyp_refused(fittyp, pattern):
     with pytest.raises(InputFileError, match=pattern):
-        parse_tir(MINIMAL.replace("FITTYP = 6", f"FITTYP = {fittyp}"), source="t.tir")
+        parse_tir(MINIMAL.replace("FITTYP = 6", f"FITTYP = {fittyp}"), source="t.tir", allow_defaults=True)
 
 
 def test_unknown_unit_refused():
     with pytest.raises(InputFileError, match=r"\[UNITS\] LENGTH = 'furlong' is not a known unit"):
-        parse_tir("[UNITS]\nLENGTH = 'furlong'\n" + MINIMAL, source="t.tir")
+        parse_tir("[UNITS]\nLENGTH = 'furlong'\n" + MINIMAL, source="t.tir", allow_defaults=True)
 
 
 def test_missing_file():
@@ -221,18 +223,19 @@ def test_missing_file():
         read_tir(REPO / "does-not-exist.tir")
 
 
-def test_missing_radius_is_a_clear_error():
-    tyre = parse_tir(MINIMAL, source="t.tir")
-    with pytest.raises(InputFileError, match="VERTICAL_STIFFNESS is missing"):
-        tyre.vertical_stiffness_n_per_m
+def test_missing_stiffness_is_refused_even_with_defaults():
+    # the stages use VERTICAL_STIFFNESS; it has no default, so allow_defaults cannot fill it
+    with pytest.raises(InputFileError, match=r"lacks 1 required key\(s\): \[VERTICAL\] VERTICAL_STIFFNESS;.*"
+                                             r"have no default"):
+        parse_tir(MINIMAL.replace("VERTICAL_STIFFNESS = 200000\n", ""), source="t.tir", allow_defaults=True)
 
 
 # ---------------------------------------------------------------------------- radii
 
 def test_effective_rolling_radius_hand_computed():
-    text = MINIMAL + "VERTICAL_STIFFNESS = 200000\nBREFF = 8.0\nDREFF = 0.3\nFREFF = 0.05\n"
+    text = MINIMAL + "BREFF = 8.0\nDREFF = 0.3\nFREFF = 0.05\n"
     text = text.replace("[DIMENSION]\nUNLOADED_RADIUS = 0.3\n", "") + "[DIMENSION]\nUNLOADED_RADIUS = 0.3\n"
-    tyre = parse_tir(text, source="t.tir")
+    tyre = parse_tir(text, source="t.tir", allow_defaults=True)
     # Re = R0 - Fz0/Cz (DREFF atan(BREFF Fz/Fz0) + FREFF Fz/Fz0), Fz = 2000 N, Fz0 = 4000 N
     ratio = 2000.0 / 4000.0                      # 0.5
     bracket = 0.3 * math.atan(8.0 * ratio) + 0.05 * ratio   # 0.3 atan(4) + 0.025
@@ -243,7 +246,132 @@ def test_effective_rolling_radius_hand_computed():
 
 
 def test_effective_rolling_radius_fallback_without_breff():
-    tyre = parse_tir(MINIMAL.replace("FNOMIN = 4000", "FNOMIN = 4000\nVERTICAL_STIFFNESS = 200000"),
-                     source="t.tir")
+    tyre = parse_tir(MINIMAL, source="t.tir", allow_defaults=True)
     # R0 - Fz/Cz/3 = 0.3 - 3000/200000/3 = 0.3 - 0.005
     assert effective_rolling_radius_m(tyre, 3000.0) == pytest.approx(0.295)
+
+
+# ---------------------------------------------------------------------------- completeness (issue 14)
+
+def _truncated_front(tmp_path, marker="PEY1"):
+    """The reference front.tir cut in the middle of [LATERAL_COEFFICIENTS], just before ``marker``."""
+    text = (REFERENCE / "front.tir").read_text()
+    cut = text.index(f"\n{marker} ") + 1
+    path = tmp_path / "front.tir"
+    path.write_text(text[:cut])
+    return path
+
+
+def test_truncated_file_refused_naming_section_and_keys(tmp_path):
+    path = _truncated_front(tmp_path)
+    with pytest.raises(InputFileError) as info:
+        read_tir(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: front.tir (FITTYP 6, MF5.2) lacks ")
+    # [LATERAL_COEFFICIENTS] from PEY1 on is gone (and every section after it)
+    assert "[LATERAL_COEFFICIENTS] PEY1, PEY2, PEY3, PEY4, PKY1," in msg
+    # written before the cut: not listed
+    for kept in ("PCY1", "PDY1", "PDY3", "PCX1", "FZMAX"):
+        assert f" {kept}," not in msg and f" {kept};" not in msg
+    assert "allow_defaults" in msg
+
+
+def test_truncated_file_with_defaults_lists_them(tmp_path):
+    path = _truncated_front(tmp_path)
+    tyre = read_tir(path, allow_defaults=True)
+    assert "PEY1" in tyre.defaulted and "RVY4" in tyre.defaulted
+    assert tyre.params["RVY4"] == MF52_DEFAULTS["RVY4"] == 20.0
+    assert "PDY1" not in tyre.defaulted          # read from the file
+    full = read_tir(REFERENCE / "front.tir")
+    assert tyre.params["PDY1"] == full.params["PDY1"] == 1.75
+
+
+def test_only_named_defaults_are_allowed(tmp_path):
+    path = _truncated_front(tmp_path, marker="RVY6")     # only RVY6 (the file's last lateral key) cut off
+    text = path.read_text()
+    assert "RVY5" in text and "\nRVY6" not in text
+    with pytest.raises(InputFileError, match=r"lacks 1 required key\(s\): \[LATERAL_COEFFICIENTS\] RVY6;"):
+        read_tir(path, allow_defaults=["PEY1"])
+    tyre = read_tir(path, allow_defaults=["rvy6"])
+    assert tyre.params["RVY6"] == 10.0 and "RVY6" in tyre.defaulted
+
+
+@pytest.mark.parametrize("edit, pattern", [
+    (("LONGVL                   = 16.7", "LONGVL = -16.7"), r"\[MODEL\] LONGVL = -16\.7 m/s; expected > 0"),
+    (("UNLOADED_RADIUS", "UNLOADED_RADIUS = 0 $"), r"\[DIMENSION\] UNLOADED_RADIUS = 0 m; expected > 0 m"),
+    (("VERTICAL_STIFFNESS       = 240000", "VERTICAL_STIFFNESS = -1"),
+     r"\[VERTICAL\] VERTICAL_STIFFNESS = -1 N/m; expected > 0"),
+    (("FZMAX                    = 6000", "FZMAX = 100"), r"\[VERTICAL_FORCE_RANGE\] FZMAX = 100 N; expected > FZMIN = 150 N"),
+    (("ALPMAX                   = 0.40", "ALPMAX = -0.5"), r"ALPMAX = -0\.5 rad; expected > ALPMIN = -0\.4 rad"),
+])
+def test_sign_and_range_checks(tmp_path, edit, pattern):
+    text = (REFERENCE / "front.tir").read_text()
+    old, new = edit
+    assert old in text
+    line = text[:text.index(old)].count("\n") + 1
+    path = tmp_path / "front.tir"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(InputFileError, match=pattern) as info:
+        read_tir(path)
+    assert info.value.line == line
+
+
+def test_several_range_problems_reported_at_once(tmp_path):
+    text = (REFERENCE / "front.tir").read_text()
+    text = text.replace("LONGVL                   = 16.7", "LONGVL = -1").replace(
+        "FZMAX                    = 6000", "FZMAX = 10")
+    path = tmp_path / "front.tir"
+    path.write_text(text)
+    with pytest.raises(InputFileError, match=r"LONGVL = -1 m/s; expected > 0.*; .*FZMAX = 10 N; expected > FZMIN"):
+        read_tir(path)
+
+
+def test_binary_file_refused_without_echo(tmp_path):
+    path = tmp_path / "front.tir"
+    secret = b"root:x:0:0:SECRET-FIRST-LINE"
+    path.write_bytes(secret + b"\x00\x01\x02" * 10)
+    with pytest.raises(InputFileError, match="not a .tir text file") as info:
+        read_tir(path)
+    assert "SECRET" not in str(info.value)
+
+
+# ---------------------------------------------------------------------------- operating range
+
+def test_operating_range_inside_passes():
+    from carparam.tyre.tir import check_operating_range
+
+    tyre = read_tir(REFERENCE / "front.tir")   # FZMIN/FZMAX 150/6000 N, KPU +-1, ALP +-0.4, CAM +-0.105
+    assert check_operating_range(tyre, loads_n=[150.0, 6000.0], kappa_range=(-1.0, 1.0),
+                                 alpha_range_rad=(-0.4, 0.4), inclination_rad=[-0.105, 0.105]) == ()
+
+
+def test_operating_range_load_above_fzmax_refused_or_warned():
+    from carparam.tyre.tir import check_operating_range
+
+    tyre = read_tir(REFERENCE / "front.tir")
+    with pytest.raises(InputFileError, match=r"wheel load 6500 N used by the stage lies outside "
+                                             r"\[FZMIN, FZMAX\] = \[150, 6000\] N"):
+        check_operating_range(tyre, loads_n=[1000.0, 6500.0])
+    msgs = check_operating_range(tyre, loads_n=[100.0], kappa_range=(-0.3, 1.2), alpha_range_rad=(-0.5, 0.2),
+                                 inclination_rad=[0.2, -0.2], policy="warn")
+    assert len(msgs) == 4
+    assert "wheel load 100 N" in msgs[0] and "longitudinal slip 1.2" in msgs[1]
+    assert "slip angle -0.5 rad" in msgs[2] and "inclination angle -0.2 rad" in msgs[3]
+    with pytest.raises(InputFileError, match="tyre range policy = 'clip'"):
+        check_operating_range(tyre, loads_n=[1000.0], policy="clip")
+
+
+def test_tyre_stage_refuses_fzmax_below_the_loads_it_fits(tmp_path):
+    """FZMAX below 1.4 x the static load: the stage stops before any (clipped) fit."""
+    from carparam.tyre.fit import TyreFitOptions, compute_tyre_parameters
+
+    text = (REFERENCE / "front.tir").read_text().replace("FZMAX                    = 6000", "FZMAX = 1500")
+    path = tmp_path / "front.tir"
+    path.write_text(text)
+    front = read_tir(path)
+    rear = read_tir(REFERENCE / "rear.tir")
+    with pytest.raises(InputFileError, match=r"front\.tir: wheel load 1680 N .* \[150, 1500\] N"):
+        compute_tyre_parameters(front, rear, wheel_load_front_n=1200.0, wheel_load_rear_n=1800.0,
+                                camber_front_rad=-0.05, camber_rear_rad=-0.03, options=TyreFitOptions())
+    with pytest.raises(ValueError, match="out_of_range = 'ignore'"):
+        TyreFitOptions(out_of_range="ignore")

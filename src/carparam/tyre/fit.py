@@ -45,7 +45,8 @@ import numpy as np
 
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.tyre.mf52 import mf52_forces
-from carparam.tyre.tir import TyreProperties, effective_rolling_radius_m, loaded_radius_m
+from carparam.tyre.tir import (RANGE_POLICIES, TyreProperties, check_operating_range,
+                               effective_rolling_radius_m, loaded_radius_m)
 
 __all__ = [
     "DEFAULTS",
@@ -76,6 +77,7 @@ DEFAULTS: dict = {
     "check_limits": True,                  # MF5.2 as MF-Tyre with limit checks
     "vx_mps": None,                        # wheel speed for MF5.2 low-speed terms (None: off)
     "max_iter": 500,                       # IPOPT iterations
+    "out_of_range": "error",               # loads/slips/camber outside the .tir ranges: "error" or "warn"
     "tol": 1e-12,                          # IPOPT tolerance (scaled cost)
     "extra_start_c": (1.2, 1.5, 1.9),      # further starts of the fit (shape factor C)
     "mu_init": 1e-6,                       # IPOPT initial barrier parameter (small: the cost is
@@ -111,6 +113,11 @@ class TyreFitOptions:
         IPOPT maximum iterations.
     tol : float
         IPOPT tolerance on the scaled cost.
+    out_of_range : {"error", "warn"}
+        What a wheel load (times ``load_factors``), slip range or camber outside the .tir file's
+        FZMIN/FZMAX, KPUMIN/KPUMAX, ALPMIN/ALPMAX, CAMMIN/CAMMAX does: refuse the stage, or go
+        on and list it in ``TyreStageResult.warnings``
+        (:func:`carparam.tyre.tir.check_operating_range`).
     """
 
     kappa_range: tuple[float, float] = DEFAULTS["kappa_range"]
@@ -121,8 +128,12 @@ class TyreFitOptions:
     vx_mps: float | None = DEFAULTS["vx_mps"]
     max_iter: int = DEFAULTS["max_iter"]
     tol: float = DEFAULTS["tol"]
+    out_of_range: str = DEFAULTS["out_of_range"]
 
     def __post_init__(self):
+        if self.out_of_range not in RANGE_POLICIES:
+            raise ValueError(f"TyreFitOptions.out_of_range = {self.out_of_range!r}; expected one of "
+                             f"{', '.join(RANGE_POLICIES)}")
         for name in ("kappa_range", "alpha_range_rad"):
             lo, hi = getattr(self, name)
             if not hi > lo:
@@ -342,12 +353,15 @@ class TyreStageResult:
         ``(position, channel)`` -> :class:`LoadSensitivityResult`.
     options : TyreFitOptions
         Options used.
+    warnings : tuple of str
+        Loads, slips or cambers outside a .tir file's validity ranges (``out_of_range="warn"``).
     """
 
     parameters: "OrderedDict[str, tuple[float, str, str]]"
     fits: dict
     load_sensitivity: dict
     options: TyreFitOptions
+    warnings: tuple[str, ...] = ()
 
     @property
     def all_success(self) -> bool:
@@ -761,11 +775,14 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
     ------
     StageError
         A wheel load <= 0 or a fit that did not converge.
+    InputFileError
+        A load, slip or camber outside a .tir file's validity ranges (``out_of_range="error"``).
     """
     opt = options or TyreFitOptions()
     params: OrderedDict[str, tuple[float, str, str]] = OrderedDict()
     fits: dict = {}
     sens: dict = {}
+    warnings: list[str] = []
     axles = (("front", front, wheel_load_front_n, camber_front_rad),
              ("rear", rear, wheel_load_rear_n, camber_rear_rad))
     for pos, tyre, fz, camber in axles:
@@ -773,6 +790,10 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
             raise StageError(f"tyre stage: {pos} wheel load = {fz} N; expected > 0 (from the static stage)")
         if not np.isfinite(camber):
             raise StageError(f"tyre stage: {pos} camber = {camber} rad; expected a finite angle")
+        warnings.extend(check_operating_range(
+            tyre, loads_n=[fz, *(f * fz for f in opt.load_factors)], kappa_range=opt.kappa_range,
+            alpha_range_rad=opt.alpha_range_rad, inclination_rad=[camber, -camber], policy=opt.out_of_range))
+    for pos, tyre, fz, camber in axles:
         for ch in ("fx", "fy"):
             try:
                 cf = fit_axle_curve(tyre, ch, fz, camber, position=pos, options=opt, raise_on_failure=True)
@@ -814,4 +835,5 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
             params[f"{pos}_rolling_radius_m"] = (
                 float(effective_rolling_radius_m(tyre, fz)), "m",
                 f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load")
-    return TyreStageResult(parameters=params, fits=fits, load_sensitivity=sens, options=opt)
+    return TyreStageResult(parameters=params, fits=fits, load_sensitivity=sens, options=opt,
+                           warnings=tuple(warnings))

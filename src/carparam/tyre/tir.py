@@ -29,12 +29,27 @@ whatever [UNITS] says) and are taken as written.
 
 Missing keys
 ------------
-Scaling factors (L*) default to 1. Coefficients the MF5.2 force equations need and that
-are absent take MFeval-like defaults (:data:`MF52_DEFAULTS`, after MFeval 4.3.1
-``readTIR``: e.g. PKX1 = 20, RBX1 = 20, RBX2 = 15, PKY1 = -20, RBY1 = 10, RVY4 = 20,
-FZMAX = 10000 N, CAMMIN/CAMMAX = -/+0.175 rad, LONGVL = 16.7 m/s, INFLPRES = NOMPRES =
-220000 Pa); every key filled this way is listed in ``TyreProperties.defaulted`` so nothing
-is silently zero. FNOMIN has no default: it must be present and > 0.
+A file must hold every coefficient its declared FITTYP needs (:data:`MF52_REQUIRED`: each
+coefficient of the MF5.2 pure- and combined-slip force equations, the validity ranges FZMIN/FZMAX,
+KPUMIN/KPUMAX, ALPMIN/ALPMAX, CAMMIN/CAMMAX, VXLOW/LONGVL, and UNLOADED_RADIUS and
+VERTICAL_STIFFNESS, which the stages use). A file lacking any of them is refused with one
+:class:`~carparam.errors.InputFileError` naming the file and, per section, the missing keys.
+``allow_defaults=True`` (or a collection of key names) fills those keys from MFeval-like
+defaults (:data:`MF52_DEFAULTS`, after MFeval 4.3.1 ``readTIR``: e.g. PKX1 = 20, RBX1 = 20,
+PKY1 = -20, FZMAX = 10000 N) instead; every key filled this way is listed in
+``TyreProperties.defaulted``. Two groups are optional by definition and always take their
+documented default, also listed in ``defaulted``: the scaling factors (L* = 1, the TNO
+definition of an unscaled tyre) and the pressures INFLPRES/NOMPRES/IP/IP_NOM (220000 Pa;
+MF5.2 has no pressure terms, so they change no force). FNOMIN has no default: it must be
+present and > 0.
+
+Checks
+------
+Signs and ranges of the [MODEL]/[DIMENSION]/[VERTICAL]/range values the stages use are checked
+on reading (e.g. UNLOADED_RADIUS > 0, LONGVL > 0, FZMAX > FZMIN >= 0, KPUMIN < KPUMAX); every
+problem of a file is reported at once. :func:`check_operating_range` checks the loads, slips
+and cambers a stage is about to evaluate against the file's validity ranges (refuse or warn,
+never clip silently).
 
 References
 ----------
@@ -48,6 +63,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,6 +76,10 @@ __all__ = [
     "effective_rolling_radius_m",
     "loaded_radius_m",
     "MF52_DEFAULTS",
+    "MF52_REQUIRED",
+    "OPTIONAL_DEFAULTS",
+    "check_operating_range",
+    "RANGE_POLICIES",
     "UNIT_DIMENSIONS",
     "UNIT_FACTORS",
 ]
@@ -172,6 +192,28 @@ SCALING_KEYS: tuple[str, ...] = (
     "LMX", "LVMX", "LMY", "LKYC", "LKZC", "LCZ", "LIP", "LMP", "LKG",
 )
 
+#: Section of each key a FITTYP 6 / 21 (MF5.2) file must hold, in the order messages list them.
+MF52_REQUIRED: dict[str, str] = {
+    "LONGVL": "MODEL", "VXLOW": "MODEL",
+    "UNLOADED_RADIUS": "DIMENSION",
+    "VERTICAL_STIFFNESS": "VERTICAL",
+    "KPUMIN": "LONG_SLIP_RANGE", "KPUMAX": "LONG_SLIP_RANGE",
+    "ALPMIN": "SLIP_ANGLE_RANGE", "ALPMAX": "SLIP_ANGLE_RANGE",
+    "CAMMIN": "INCLINATION_ANGLE_RANGE", "CAMMAX": "INCLINATION_ANGLE_RANGE",
+    "FZMIN": "VERTICAL_FORCE_RANGE", "FZMAX": "VERTICAL_FORCE_RANGE",
+    **{k: "LONGITUDINAL_COEFFICIENTS" for k in (
+        "PCX1", "PDX1", "PDX2", "PDX3", "PEX1", "PEX2", "PEX3", "PEX4", "PKX1", "PKX2", "PKX3",
+        "PHX1", "PHX2", "PVX1", "PVX2", "RBX1", "RBX2", "RCX1", "REX1", "REX2", "RHX1")},
+    **{k: "LATERAL_COEFFICIENTS" for k in (
+        "PCY1", "PDY1", "PDY2", "PDY3", "PEY1", "PEY2", "PEY3", "PEY4", "PKY1", "PKY2", "PKY3",
+        "PHY1", "PHY2", "PHY3", "PVY1", "PVY2", "PVY3", "PVY4", "RBY1", "RBY2", "RBY3", "RCY1",
+        "REY1", "REY2", "RHY1", "RHY2", "RVY1", "RVY2", "RVY3", "RVY4", "RVY5", "RVY6")},
+}
+
+#: Keys that are optional by definition and take a documented default when absent [SI]
+#: (pressures: MF5.2 has no pressure terms). Scaling factors (:data:`SCALING_KEYS`) default to 1.
+OPTIONAL_DEFAULTS: dict[str, float] = {"INFLPRES": 220000.0, "NOMPRES": 220000.0}
+
 _REFUSED_FORMATS = ("PAC2006", "MF61", "MF_61", "MF62", "MF_62", "PAC_MC", "MF-SWIFT", "MFSWIFT")
 
 
@@ -199,7 +241,9 @@ class TyreProperties:
     tyreside : str
         ``"LEFT"`` or ``"RIGHT"`` (file's TYRESIDE, upper case; ``"LEFT"`` when absent).
     defaulted : tuple of str
-        Keys absent from the file and filled with a default (:data:`MF52_DEFAULTS`, scaling = 1).
+        Keys absent from the file and filled with a default: scaling factors (1), pressures
+        (:data:`OPTIONAL_DEFAULTS`) and, only where ``allow_defaults`` permitted it, required
+        coefficients (:data:`MF52_DEFAULTS`). Show these to the user (workbook, run summary).
     model_kind : str
         ``"MF5.2"`` (FITTYP line present) or ``"PAC2002"`` (no FITTYP line).
     """
@@ -303,13 +347,17 @@ def loaded_radius_m(tyre: TyreProperties, fz_n):
     return float(re) if re.ndim == 0 else re
 
 
-def read_tir(path) -> TyreProperties:
+def read_tir(path, *, allow_defaults: bool | Collection[str] = False) -> TyreProperties:
     """Read a .tir tyre property file (MF5.2 / PAC2002).
 
     Parameters
     ----------
     path : str or os.PathLike
         The file.
+    allow_defaults : bool or collection of str, optional
+        False (default): a missing required coefficient (:data:`MF52_REQUIRED`) is an error.
+        True: every missing one with a default in :data:`MF52_DEFAULTS` takes it; a collection
+        of key names: only those may. Defaulted keys are listed in ``defaulted``.
 
     Returns
     -------
@@ -319,16 +367,21 @@ def read_tir(path) -> TyreProperties:
     Raises
     ------
     InputFileError
-        File unreadable, malformed, an MF6.x file, a non-numeric value, FNOMIN absent
-        or <= 0, an unknown unit.
+        File unreadable, not a text file, malformed, an MF6.x file, a non-numeric value,
+        a missing required coefficient, FNOMIN absent or <= 0, a value of the wrong sign or
+        range, an unknown unit.
     """
     path = Path(path)
     try:
         raw = path.read_bytes()
     except OSError as exc:
         raise InputFileError(f"cannot read tyre property file: {exc.strerror}", path) from None
+    if b"\x00" in raw[:65536]:
+        # never echo any of it: a binary file (or something else entirely) named as a tyre file
+        raise InputFileError("is not a .tir text file (binary content); expected a TYDEX/ADAMS tyre "
+                             "property file", path)
     text = raw.decode("utf-8", errors="replace")
-    return parse_tir(text, source=str(path))
+    return parse_tir(text, source=str(path), allow_defaults=allow_defaults)
 
 
 _SECTION_RE = re.compile(r"^\[\s*([A-Za-z0-9_]+)\s*\]")
@@ -360,7 +413,8 @@ def _to_float(text: str) -> float:
     return value
 
 
-def parse_tir(text: str, source: str = "<string>") -> TyreProperties:
+def parse_tir(text: str, source: str = "<string>", *,
+              allow_defaults: bool | Collection[str] = False) -> TyreProperties:
     """Parse the text of a .tir file (see :func:`read_tir`).
 
     Parameters
@@ -369,6 +423,8 @@ def parse_tir(text: str, source: str = "<string>") -> TyreProperties:
         File contents (any line ends).
     source : str, optional
         Name used in messages and stored in ``TyreProperties.source``.
+    allow_defaults : bool or collection of str, optional
+        See :func:`read_tir`.
 
     Returns
     -------
@@ -492,26 +548,77 @@ def parse_tir(text: str, source: str = "<string>") -> TyreProperties:
         elif tno in params and adams not in params:
             params[adams] = params[tno]
 
-    # ---- checks -------------------------------------------------------------------------------
     if "FNOMIN" not in params:
         raise InputFileError(f"{name} [VERTICAL] FNOMIN is missing; expected the nominal wheel load > 0 N",
                              source)
-    if params["FNOMIN"] <= 0.0:
-        raise InputFileError(
-            f"{name} [VERTICAL] FNOMIN = {params['FNOMIN']:g} N; expected > 0", source,
-            raw_values["FNOMIN"][2])
-    if "LFZO" in params and params["LFZO"] <= 0.0:
-        raise InputFileError(
-            f"{name} [SCALING_COEFFICIENTS] LFZO = {params['LFZO']:g}; expected > 0", source,
-            raw_values["LFZO"][2])
 
-    # ---- defaults -----------------------------------------------------------------------------
+    # ---- completeness ---------------------------------------------------------------------------
     defaulted: list[str] = []
+    missing = [k for k in MF52_REQUIRED if k not in params]
+    if allow_defaults is True:
+        may_default = set(MF52_DEFAULTS)
+    elif allow_defaults is False or allow_defaults is None:
+        may_default = set()
+    else:
+        may_default = {str(k).upper() for k in allow_defaults} & set(MF52_DEFAULTS)
+    refused = [k for k in missing if k not in may_default]
+    if refused:
+        by_section: dict[str, list[str]] = {}
+        for k in refused:
+            by_section.setdefault(MF52_REQUIRED[k], []).append(k)
+        listing = "; ".join(f"[{sec}] {', '.join(keys)}" for sec, keys in by_section.items())
+        hint = ("" if all(k in MF52_DEFAULTS for k in refused) else
+                " (UNLOADED_RADIUS and VERTICAL_STIFFNESS have no default)")
+        raise InputFileError(
+            f"{name} (FITTYP {fittyp}, {model_kind}) lacks {len(refused)} required key(s): {listing}; "
+            f"expected every coefficient MF5.2 needs. To fill them from MFeval defaults instead, "
+            f"allow named defaults (allow_defaults){hint}", source)
+    for key in missing:
+        params[key] = MF52_DEFAULTS[key]
+        defaulted.append(key)
+
+    # ---- signs and ranges ---------------------------------------------------------------------
+    problems: list[tuple[str, int | None]] = []
+
+    def where(key):
+        entry = raw_values.get(key)
+        return (f"[{entry[1]}] " if entry and entry[1] else ""), (entry[2] if entry else None)
+
+    def need(key, ok, expected, unit=""):
+        if key in params and not ok(params[key]):
+            sec, line = where(key)
+            shown = f"{params[key]:g}{' ' + unit if unit else ''}"
+            problems.append((f"{sec}{key} = {shown}{' (default)' if key in defaulted else ''}; "
+                             f"expected {expected}", line))
+
+    need("FNOMIN", lambda v: v > 0.0, "> 0", "N")
+    need("LFZO", lambda v: v > 0.0, "> 0")
+    need("UNLOADED_RADIUS", lambda v: v > 0.0, "> 0 m", "m")
+    need("WIDTH", lambda v: v > 0.0, "> 0 m", "m")
+    need("RIM_RADIUS", lambda v: 0.0 < v < params.get("UNLOADED_RADIUS", math.inf) or params.get(
+        "UNLOADED_RADIUS", 1.0) <= 0.0,
+         "> 0 m and below UNLOADED_RADIUS", "m")
+    need("VERTICAL_STIFFNESS", lambda v: v > 0.0, "> 0 N/m", "N/m")
+    need("VERTICAL_DAMPING", lambda v: v >= 0.0, ">= 0 N s/m", "N s/m")
+    need("LONGVL", lambda v: v > 0.0, "> 0 m/s (the measurement speed)", "m/s")
+    need("VXLOW", lambda v: v > 0.0, "> 0 m/s", "m/s")
+    need("FZMIN", lambda v: v >= 0.0, ">= 0 N", "N")
+    for lo, hi, unit in (("FZMIN", "FZMAX", "N"), ("KPUMIN", "KPUMAX", ""), ("ALPMIN", "ALPMAX", "rad"),
+                         ("CAMMIN", "CAMMAX", "rad")):
+        need(hi, lambda v, lo=lo: v > params[lo], f"> {lo} = {params[lo]:g}{' ' + unit if unit else ''}", unit)
+    for key in ("INFLPRES", "NOMPRES"):
+        need(key, lambda v: v > 0.0, "> 0 Pa", "Pa")
+    if problems:
+        text_ = problems[0][0] if len(problems) == 1 else "; ".join(
+            msg + (f" (line {line})" if line else "") for msg, line in problems)
+        raise InputFileError(f"{name} {text_}", source, problems[0][1])
+
+    # ---- optional keys with a documented default ----------------------------------------------
     for key in SCALING_KEYS:
         if key not in params:
             params[key] = 1.0
             defaulted.append(key)
-    for key, value in MF52_DEFAULTS.items():
+    for key, value in OPTIONAL_DEFAULTS.items():
         if key not in params:
             params[key] = value
             defaulted.append(key)
@@ -538,3 +645,72 @@ def parse_tir(text: str, source: str = "<string>") -> TyreProperties:
         defaulted=tuple(defaulted),
         model_kind=model_kind,
     )
+
+
+#: What :func:`check_operating_range` may do with an input outside the file's validity range.
+RANGE_POLICIES = ("error", "warn")
+
+
+def check_operating_range(tyre: TyreProperties, *, loads_n, kappa_range=None, alpha_range_rad=None,
+                          inclination_rad=None, policy: str = "error") -> tuple[str, ...]:
+    """Check the loads, slips and inclinations a stage evaluates against the file's ranges.
+
+    MF-Tyre saturates its inputs at FZMAX, KPUMIN/KPUMAX, ALPMIN/ALPMAX and CAMMIN/CAMMAX; a
+    stage that evaluates beyond them would get a clipped (silently wrong) force. This check
+    makes that visible before any evaluation.
+
+    Parameters
+    ----------
+    tyre : TyreProperties
+        Tyre read by :func:`read_tir`.
+    loads_n : float or array_like
+        Vertical loads the stage evaluates [N].
+    kappa_range : (float, float), optional
+        Longitudinal slip range of the stage [-].
+    alpha_range_rad : (float, float), optional
+        Slip angle range of the stage [rad].
+    inclination_rad : float or array_like, optional
+        Inclination angles of the stage [rad] (ISO, both sides: pass ``+c`` and ``-c``).
+    policy : {"error", "warn"}
+        ``"error"``: raise on the first check that fails (all failures named); ``"warn"``:
+        return the messages.
+
+    Returns
+    -------
+    tuple of str
+        One message per value outside its range (empty when all are inside).
+
+    Raises
+    ------
+    InputFileError
+        ``policy="error"`` and a value outside its range, or an unknown policy.
+    """
+    import numpy as np
+
+    if policy not in RANGE_POLICIES:
+        raise InputFileError(f"tyre range policy = {policy!r}; expected one of {', '.join(RANGE_POLICIES)}")
+    p = tyre.params
+    out: list[str] = []
+
+    def check(what, values, lo_key, hi_key, unit):
+        arr = np.atleast_1d(np.asarray(values, dtype=float))
+        lo, hi = p[lo_key], p[hi_key]
+        low, high = float(arr.min()), float(arr.max())
+        if low < lo or high > hi:
+            bad = low if low < lo else high
+            out.append(f"{tyre.name}: {what} {bad:g} {unit} used by the stage lies outside "
+                       f"[{lo_key}, {hi_key}] = [{lo:g}, {hi:g}] {unit}"
+                       f"{' (defaulted)' if lo_key in tyre.defaulted or hi_key in tyre.defaulted else ''}; "
+                       f"MF5.2 would be clipped or extrapolated there")
+
+    check("wheel load", loads_n, "FZMIN", "FZMAX", "N")
+    if kappa_range is not None:
+        check("longitudinal slip", kappa_range, "KPUMIN", "KPUMAX", "")
+    if alpha_range_rad is not None:
+        check("slip angle", alpha_range_rad, "ALPMIN", "ALPMAX", "rad")
+    if inclination_rad is not None:
+        check("inclination angle", inclination_rad, "CAMMIN", "CAMMAX", "rad")
+    if out and policy == "error":
+        raise InputFileError("; ".join(out) + ". Widen the stage's range, fix the file, or set the "
+                             "tyre stage's out_of_range = \"warn\" to accept it", tyre.source)
+    return tuple(out)
