@@ -7,19 +7,32 @@
         vehicle.xml         # the vehicle parameters file (any layout, via the vehicle mapping)
         mappings/*.toml     # vehicle mapping and one mapping per experiment FMU
         tyres/*.tir
+
+``car.toml`` is read strictly (``docs/car-toml.md``): an unknown table or key, an experiment no
+stage knows (:data:`EXPERIMENTS`), an option table of no stage (:data:`OPTION_TABLES`), a car id
+that is not ``^[a-z0-9][a-z0-9_-]*$`` or an input path that resolves outside the car folder and
+the ``[car] allowed_roots`` it declares is one :class:`~carparam.errors.InputFileError` naming the
+file, the key, the value seen and what was expected (with the closest valid names).
 """
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from carparam.errors import InputFileError
 from carparam.tomlfile import read_toml
 
-__all__ = ["CarConfig", "load_car", "file_record", "sha256_file"]
+__all__ = ["CarConfig", "ExperimentSpec", "EXPERIMENTS", "OPTION_TABLES", "CAR_ID_PATTERN", "load_car",
+           "register_experiment", "register_option_table", "resolve_inside", "closest", "file_record",
+           "sha256_file"]
+
+#: What a car id must look like (it names the output folder ``<out>/<id>``).
+CAR_ID_PATTERN = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -39,9 +52,122 @@ def file_record(path: str | os.PathLike) -> dict:
     return {"path": str(p), "sha256": sha256_file(p)}
 
 
+def closest(word: str, choices) -> str:
+    """``"; closest: a, b"`` for the valid names nearest ``word`` (empty when none is near)."""
+    near = difflib.get_close_matches(str(word), sorted(map(str, choices)), n=3, cutoff=0.6)
+    return f"; closest: {', '.join(near)}" if near else ""
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """Keys an ``[experiments.<name>]`` table may hold.
+
+    Attributes
+    ----------
+    name : str
+        Experiment name, e.g. ``"static"``.
+    required : tuple of str
+        Keys that must be present.
+    one_of : tuple of str
+        Exactly one of these must be present (e.g. ``("fmu", "csv")``); empty: no such rule.
+    optional : tuple of str
+        Further keys allowed.
+    paths : tuple of str
+        Keys whose value is a path (relative to the car folder), resolved and checked to stay
+        inside the car folder or an allowed root.
+    """
+
+    name: str
+    required: tuple[str, ...] = ("mapping",)
+    one_of: tuple[str, ...] = ("fmu",)
+    optional: tuple[str, ...] = ()
+    paths: tuple[str, ...] = ("fmu", "mapping", "csv", "logged_lap")
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return self.required + self.one_of + self.optional
+
+
+#: Experiments some stage runs: the one list, which a new stage extends with :func:`register_experiment`.
+EXPERIMENTS: dict[str, ExperimentSpec] = {}
+
+#: ``[options.<name>]`` tables some stage or flow reads; extended with :func:`register_option_table`.
+OPTION_TABLES: set[str] = set()
+
+
+def register_experiment(spec: ExperimentSpec) -> ExperimentSpec:
+    """Make an experiment name known to :func:`load_car` (call at import of the stage's module)."""
+    EXPERIMENTS[spec.name] = spec
+    return spec
+
+
+def register_option_table(name: str) -> str:
+    """Make ``[options.<name>]`` known to :func:`load_car`."""
+    OPTION_TABLES.add(name)
+    return name
+
+
+for _spec in (ExperimentSpec("static"), ExperimentSpec("acceleration"),
+              ExperimentSpec("suspension_front", one_of=("fmu", "csv")),
+              ExperimentSpec("suspension_rear", one_of=("fmu", "csv")),
+              ExperimentSpec("aero_map", optional=("logged_lap",)),
+              ExperimentSpec("vehicle")):
+    register_experiment(_spec)
+for _name in ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training_data",
+              "aero_training", "aero_validation", "aero_sensitivity", "vehicle"):
+    register_option_table(_name)
+
+#: Tables and keys of car.toml (``experiments``/``options`` are checked against the registries).
+TOP_TABLES = ("car", "experiments", "options", "vehicle_overrides")
+CAR_KEYS = ("id", "name", "vehicle_xml", "vehicle_mapping", "allowed_roots")
+
+
+def resolve_inside(relative, base: Path, roots, *, what: str, file) -> Path:
+    """Resolve ``relative`` against ``base`` and refuse it unless it lies inside one of ``roots``.
+
+    Symlinks are followed first, so a link that leaves the car folder is refused too.
+
+    Parameters
+    ----------
+    relative : str or os.PathLike
+        The path as written in the input file.
+    base : pathlib.Path
+        Folder it is relative to.
+    roots : iterable of pathlib.Path
+        Resolved folders the path may lie in (the car folder and its allowed roots).
+    what : str
+        The field, for the message (e.g. ``"[experiments.static] fmu"``).
+    file : path
+        The file that names the path, for the message.
+
+    Raises
+    ------
+    InputFileError
+        Not a string, a symlink loop, or outside every root.
+    """
+    if not isinstance(relative, (str, os.PathLike)) or not str(relative).strip():
+        raise InputFileError(f"{what} = {relative!r}; expected a non-empty path string", file)
+    try:
+        path = (base / relative).resolve(strict=False)
+    except (RuntimeError, OSError) as exc:   # symlink loop (RuntimeError before Python 3.13)
+        raise InputFileError(f"{what} = {str(relative)!r} cannot be resolved ({type(exc).__name__}: a symlink "
+                             "loop?); expected a path to a file", file) from None
+    roots = [Path(r) for r in roots]
+    if not any(path == r or path.is_relative_to(r) for r in roots):
+        raise InputFileError(
+            f"{what} = {str(relative)!r} resolves to {path}, outside the car folder and its allowed roots "
+            f"({', '.join(str(r) for r in roots)}); expected a path inside them (declare another folder in "
+            "[car] allowed_roots of car.toml)", file)
+    return path
+
+
 @dataclass(frozen=True)
 class CarConfig:
-    """A parsed ``car.toml`` with every path resolved against the car folder."""
+    """A parsed ``car.toml`` with every path resolved against the car folder.
+
+    ``allowed_roots`` are the resolved folders input paths may lie in: the car folder first, then
+    the ``[car] allowed_roots`` of car.toml.
+    """
 
     folder: Path
     id: str
@@ -51,12 +177,14 @@ class CarConfig:
     experiments: dict = field(default_factory=dict)  # name -> {"fmu": Path, "mapping": Path}
     options: dict = field(default_factory=dict)      # stage -> dict
     vehicle_overrides: dict = field(default_factory=dict)  # canonical parameter -> SI value
+    allowed_roots: tuple = ()                        # resolved folders, car folder first
 
     def read_vehicle(self):
         """The car's vehicle parameters (XML through its mapping, with this car's overrides)."""
         from carparam.vehicle import read_vehicle
 
-        return read_vehicle(self.vehicle_xml, self.vehicle_mapping, self.vehicle_overrides)
+        return read_vehicle(self.vehicle_xml, self.vehicle_mapping, self.vehicle_overrides,
+                            allowed_roots=self.allowed_roots or (self.folder,))
 
     def experiment(self, name: str) -> dict:
         try:
@@ -69,30 +197,94 @@ class CarConfig:
         return dict(self.options.get(stage, {}))
 
 
+def _table(doc: dict, key: str, path: Path) -> dict:
+    value = doc.get(key, {})
+    if not isinstance(value, dict):
+        raise InputFileError(f"{key} = {value!r}; expected a table [{key}]", path)
+    return value
+
+
 def load_car(folder: str | os.PathLike) -> CarConfig:
-    """Read ``<folder>/car.toml``.
+    """Read ``<folder>/car.toml`` strictly.
 
     Raises
     ------
     InputFileError
-        Folder or car.toml missing, malformed TOML, or a required key missing.
+        Folder or car.toml missing, malformed TOML, a required key missing, an unknown table,
+        key, experiment or option table (with the closest valid names), a bad car id, or an input
+        path outside the car folder and its allowed roots.
     """
     folder = Path(folder).resolve()
     path = folder / "car.toml"
     if not folder.is_dir():
         raise InputFileError("car folder does not exist; expected a folder with car.toml", folder)
     doc = read_toml(path, "car.toml (in the car folder)")
-    car = doc.get("car", {})
+    for key in doc:
+        if key not in TOP_TABLES:
+            raise InputFileError(f"unknown table [{key}]{closest(key, TOP_TABLES)}; expected some of "
+                                 f"{', '.join(TOP_TABLES)}", path)
+    car = _table(doc, "car", path)
+    for key in car:
+        if key not in CAR_KEYS:
+            raise InputFileError(f"[car] unknown key {key!r}{closest(key, CAR_KEYS)}; expected some of "
+                                 f"{', '.join(CAR_KEYS)}", path)
     for key in ("id", "vehicle_xml", "vehicle_mapping"):
         if not isinstance(car.get(key), str):
             raise InputFileError(f"[car] {key} missing; expected a string", path)
+    if "name" in car and not isinstance(car["name"], str):
+        raise InputFileError(f"[car] name = {car['name']!r}; expected a string", path)
+    if not CAR_ID_PATTERN.match(car["id"]):
+        raise InputFileError(f"[car] id = {car['id']!r}; expected lower-case letters, digits, '_' and '-', "
+                             f"starting with a letter or digit ({CAR_ID_PATTERN.pattern}): it names the "
+                             "output folder", path)
+    extra = car.get("allowed_roots", [])
+    if not isinstance(extra, list) or not all(isinstance(r, str) and r.strip() for r in extra):
+        raise InputFileError(f"[car] allowed_roots = {extra!r}; expected a list of folder paths (relative to "
+                             "the car folder)", path)
+    roots = [folder]
+    for r in extra:
+        root = (folder / r).resolve()
+        if not root.is_dir():
+            raise InputFileError(f"[car] allowed_roots entry {r!r} resolves to {root}, not a folder; expected "
+                                 "an existing folder", path)
+        roots.append(root)
+
+    def inside(rel, what):
+        return resolve_inside(rel, folder, roots, what=what, file=path)
+
     experiments = {}
-    for name, entry in doc.get("experiments", {}).items():
-        if not isinstance(entry, dict) or "mapping" not in entry or not ("fmu" in entry or "csv" in entry):
-            raise InputFileError(f"[experiments.{name}] needs mapping = \"...\" and either fmu = \"...\" or "
-                                 "csv = \"...\" (results of your own batch runs)", path)
-        experiments[name] = {k: (folder / v).resolve() if k in ("fmu", "mapping", "csv", "logged_lap") else v
+    for name, entry in _table(doc, "experiments", path).items():
+        spec = EXPERIMENTS.get(name)
+        if spec is None:
+            raise InputFileError(f"[experiments.{name}]: no stage runs an experiment named {name!r}"
+                                 f"{closest(name, EXPERIMENTS)}; expected one of {', '.join(sorted(EXPERIMENTS))}",
+                                 path)
+        if not isinstance(entry, dict):
+            raise InputFileError(f"[experiments.{name}] = {entry!r}; expected a table", path)
+        for key in entry:
+            if key not in spec.keys:
+                raise InputFileError(f"[experiments.{name}] unknown key {key!r}{closest(key, spec.keys)}; "
+                                     f"expected some of {', '.join(spec.keys)}", path)
+        given = [k for k in spec.one_of if k in entry]
+        missing = [k for k in spec.required if k not in entry]
+        if missing or (spec.one_of and len(given) != 1):
+            need = " and ".join(f'{k} = "..."' for k in spec.required)
+            alt = " or ".join(f'{k} = "..."' for k in spec.one_of)
+            raise InputFileError(f"[experiments.{name}] needs {need}" + (
+                f" and exactly one of {alt}" if len(spec.one_of) > 1 else f" and {alt}" if spec.one_of else "")
+                + (" (results of your own batch runs)" if "csv" in spec.one_of else ""), path)
+        experiments[name] = {k: inside(v, f"[experiments.{name}] {k}") if k in spec.paths else v
                              for k, v in entry.items()}
-    return CarConfig(folder, car["id"], car.get("name", car["id"]), (folder / car["vehicle_xml"]).resolve(),
-                     (folder / car["vehicle_mapping"]).resolve(), experiments, doc.get("options", {}),
-                     dict(doc.get("vehicle_overrides", {})))
+    options = _table(doc, "options", path)
+    for name, table in options.items():
+        if name not in OPTION_TABLES:
+            raise InputFileError(f"[options.{name}]: no stage reads options named {name!r}"
+                                 f"{closest(name, OPTION_TABLES)}; expected one of {', '.join(sorted(OPTION_TABLES))}",
+                                 path)
+        if not isinstance(table, dict):
+            raise InputFileError(f"[options.{name}] = {table!r}; expected a table", path)
+    overrides = _table(doc, "vehicle_overrides", path)
+    return CarConfig(folder, car["id"], car.get("name", car["id"]),
+                     inside(car["vehicle_xml"], "[car] vehicle_xml"),
+                     inside(car["vehicle_mapping"], "[car] vehicle_mapping"), experiments, options,
+                     dict(overrides), tuple(roots))

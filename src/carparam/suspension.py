@@ -329,7 +329,9 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     Raises
     ------
     InputFileError
-        Missing column, unit mismatch, non-numeric value (names the file, column, unit seen and expected).
+        Missing column, unit mismatch, non-numeric value, duplicated header, no data rows, a row
+        of another width (decimal commas) (names the file, line, column, value seen and expected;
+        :mod:`carparam.csvfile`).
     """
     import pandas as pd
 
@@ -341,13 +343,15 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     for sem in required:
         if sem not in mapping:
             raise InputFileError(f"mapping has no {sem!r}; expected a column for it", p)
-    try:
-        raw = pd.read_csv(p)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputFileError(f"cannot read CSV: {exc}", p) from None
+    from carparam.csvfile import numeric_column, read_csv_table
+
+    raw = read_csv_table(p, what="suspension CSV")
     headers = {}
     for h in raw.columns:
         base, unit = _split_header(str(h))
+        if base in headers:
+            raise InputFileError(f"suspension CSV: headers {headers[base][0]!r} and {h!r} name the same column "
+                                 f"{base!r}; expected unique column names", p, 1)
         headers[base] = (h, unit)
     out, steer_unit = {}, None
     for sem, spec in mapping.items():
@@ -362,11 +366,7 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
         if unit_seen is not None and unit_seen != spec["unit"]:
             raise InputFileError(f"column {base!r} (for {sem}): unit {unit_seen!r} seen; expected "
                                  f"{spec['unit']!r} (the mapping's unit)", p, 1)
-        values = pd.to_numeric(raw[h], errors="coerce").to_numpy(dtype=float)
-        if np.isnan(values).any():
-            row = int(np.argmax(np.isnan(values)))
-            raise InputFileError(f"column {base!r} (for {sem}): value {raw[h].iloc[row]!r} at data row {row + 1}; "
-                                 "expected a number", p, row + 2)
+        values = numeric_column(raw, h, what="suspension CSV", label=f"{base}' (for {sem})'")
         kind = SEMANTIC_COLUMNS[sem][0]
         out[sem] = values * _UNITS[kind][spec["unit"]]
         if sem == "steer":

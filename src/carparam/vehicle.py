@@ -12,16 +12,24 @@ unit it is written there, so a user's own parameters file plugs in without code 
     [groups]                      # whole XML elements handed to a module's own reader
     aero = "aero"
 
+    ignore = ["meta"]             # optional: elements carparam reads nothing from (their subtrees)
+
 ``path`` is an ElementTree path from the root, with ``@attr`` for an attribute. Units written in the
 XML win over the mapping's ``unit``: for an attribute ``attr`` the element's ``attr_unit`` attribute,
-else its ``unit`` attribute; for element text the ``unit`` attribute. Every problem of a file (missing, malformed, wrong unit, out of range) is
-collected and raised once, each naming file, line, field, value seen and what was expected.
-See ``docs/vehicle-xml.md``.
+else its ``unit`` attribute; for element text the ``unit`` attribute.
+
+The XML is read strictly: an element that no mapped parameter, group or ``ignore`` entry covers
+(e.g. a misspelt ``<heave_sprng>``), a parameter element that appears more than once, and a value
+that is present but empty (``<mass> </mass>``, ``rate=""``) are errors naming the line. An
+optional parameter that is absent (not mapped, no element, no attribute) takes its documented
+default and is listed in ``VehicleParameters.defaulted``. Every problem of a file (missing,
+malformed, wrong unit, out of range, unknown, duplicated, empty) is collected and raised once,
+each naming file, line, field, value seen and what was expected. See ``docs/vehicle-xml.md``.
 """
 
 from __future__ import annotations
 
-import hashlib
+import difflib
 import math
 import os
 from dataclasses import dataclass, field
@@ -144,11 +152,22 @@ class MappingEntry:
 
 @dataclass(frozen=True)
 class VehicleMapping:
-    """Parsed vehicle mapping file."""
+    """Parsed vehicle mapping file (``ignore``: element paths whose subtrees carparam does not read)."""
 
     path: str
     entries: dict[str, MappingEntry]
     groups: dict[str, str]
+    ignore: tuple[str, ...] = ()
+
+
+#: Top-level keys of a vehicle mapping file, and the keys of one ``[parameters]`` entry.
+MAPPING_TABLES = ("parameters", "groups", "ignore")
+MAPPING_ENTRY_KEYS = ("path", "unit")
+
+
+def _closest(word, choices) -> str:
+    near = difflib.get_close_matches(str(word), sorted(map(str, choices)), n=3, cutoff=0.6)
+    return f"; closest: {', '.join(near)}" if near else ""
 
 
 def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
@@ -157,14 +176,27 @@ def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
     doc = read_toml(path, "vehicle mapping file")
     entries = {}
     problems = []
+    for key in doc:
+        if key not in MAPPING_TABLES:
+            problems.append(f"unknown table or key {key!r}{_closest(key, MAPPING_TABLES)}; expected some of "
+                            f"{', '.join(MAPPING_TABLES)}")
     for name, entry in doc.get("parameters", {}).items():
         if name not in PARAMETERS:
-            problems.append(f"[parameters] {name!r} is not a carparam parameter (known: see docs/vehicle-xml.md)")
+            problems.append(f"[parameters] {name!r} is not a carparam parameter{_closest(name, PARAMETERS)} "
+                            "(known: see docs/vehicle-xml.md)")
             continue
         if isinstance(entry, str):
             entry = {"path": entry}
         if not isinstance(entry, dict) or not isinstance(entry.get("path"), str):
             problems.append(f"[parameters] {name} = {entry!r}; expected {{ path = \"...\", unit = \"...\" }}")
+            continue
+        bad = [k for k in entry if k not in MAPPING_ENTRY_KEYS]
+        if bad:
+            problems.append(f"[parameters] {name}: unknown key {bad[0]!r}{_closest(bad[0], MAPPING_ENTRY_KEYS)}; "
+                            f"expected some of {', '.join(MAPPING_ENTRY_KEYS)}")
+            continue
+        if entry.get("unit") is not None and not isinstance(entry["unit"], str):
+            problems.append(f"[parameters] {name}: unit = {entry['unit']!r}; expected a unit string")
             continue
         unit = entry.get("unit")
         if unit is not None:
@@ -177,10 +209,17 @@ def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
     for name, p in PARAMETERS.items():
         if p.required and name not in entries and not any(q.startswith(name) for q in problems):
             problems.append(f"[parameters] {name!r} not mapped; it is required ({p.description})")
+    groups = doc.get("groups", {})
+    if not isinstance(groups, dict) or not all(isinstance(v, str) for v in groups.values()):
+        problems.append(f"[groups] = {groups!r}; expected name = \"element path\" entries")
+        groups = {}
+    ignore = doc.get("ignore", [])
+    if not isinstance(ignore, list) or not all(isinstance(v, str) and v.strip() for v in ignore):
+        problems.append(f"ignore = {ignore!r}; expected a list of element paths")
+        ignore = []
     if problems:
         raise VehicleParameterError(problems, path)
-    groups = {k: str(v) for k, v in doc.get("groups", {}).items()}
-    return VehicleMapping(str(path), entries, groups)
+    return VehicleMapping(str(path), entries, dict(groups), tuple(ignore))
 
 
 @dataclass(frozen=True)
@@ -192,6 +231,10 @@ class VehicleParameters:
     values: dict
     document: XmlDocument = field(repr=False)
     mapping: VehicleMapping = field(repr=False)
+    #: optional parameters absent from the mapping or the XML that took their documented default
+    defaulted: tuple[str, ...] = ()
+    #: resolved folders files named in the XML may lie in (empty: the XML's folder)
+    allowed_roots: tuple = ()
 
     def __getitem__(self, name: str):
         try:
@@ -212,9 +255,23 @@ class VehicleParameters:
             raise VehicleParameterError(f"group {name!r}: element '{path}' not found", self.path)
         return el
 
-    def resolve_path(self, relative: str) -> Path:
-        """A file named in the XML, relative to the XML's folder."""
-        return (Path(self.path).parent / relative).resolve()
+    def resolve_path(self, relative: str, what: str = "file named in the XML") -> Path:
+        """A file named in the XML, relative to the XML's folder, checked to stay inside the allowed roots.
+
+        Raises
+        ------
+        VehicleParameterError
+            The path resolves outside the car folder and its allowed roots (or the XML's folder
+            when none were given), or cannot be resolved (symlink loop).
+        """
+        from carparam.car import resolve_inside
+        from carparam.errors import InputFileError
+
+        roots = self.allowed_roots or (Path(self.path).resolve().parent,)
+        try:
+            return resolve_inside(relative, Path(self.path).parent, roots, what=what, file=self.path)
+        except InputFileError as exc:
+            raise VehicleParameterError(exc.detail, self.path) from None
 
 
 def _split_attr(path: str) -> tuple[str, str]:
@@ -229,8 +286,44 @@ def _numbers(text: str) -> list[float]:
     return [float(t) for t in text.replace(",", " ").split()]
 
 
+def _covered_elements(doc: XmlDocument, mapping: VehicleMapping) -> tuple[set[int], dict]:
+    """ids of the elements the mapping covers (mapped, their ancestors, group/ignore subtrees)."""
+    parent = {id(c): p for p in doc.root.iter() for c in p}
+    covered: set[int] = {id(doc.root)}
+
+    def mark_up(el):
+        key = id(el)
+        while key not in covered:
+            covered.add(key)
+            up = parent.get(key)
+            if up is None:
+                break
+            key = id(up)
+
+    def mark_subtree(el):
+        for sub in el.iter():
+            covered.add(id(sub))
+        mark_up(el)
+
+    for entry in mapping.entries.values():
+        elpath, _attr = _split_attr(entry.path)
+        try:
+            found = [doc.root] if elpath in ("", ".") else doc.root.findall(elpath)
+        except SyntaxError:
+            continue
+        for el in found:
+            mark_up(el)
+    for path in (*mapping.groups.values(), *mapping.ignore):
+        try:
+            for el in doc.root.findall(path):
+                mark_subtree(el)
+        except SyntaxError:
+            continue
+    return covered, parent
+
+
 def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
-                 overrides: dict | None = None) -> VehicleParameters:
+                 overrides: dict | None = None, *, allowed_roots=None) -> VehicleParameters:
     """Read a vehicle parameters XML through its mapping into SI values.
 
     Parameters
@@ -242,6 +335,8 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
     overrides : dict, optional
         Canonical parameter -> SI value replacing the XML's (a car variant, e.g. ``car.toml``'s
         ``[vehicle_overrides]``); range-checked like XML values.
+    allowed_roots : sequence of path, optional
+        Folders the files named in the XML (tyre files) may lie in; default: the XML's folder.
 
     Returns
     -------
@@ -252,42 +347,60 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
     InputFileError
         Malformed XML (line and column).
     VehicleParameterError
-        Every missing, malformed, wrong-unit or out-of-range parameter, all at once.
+        Every missing, malformed, wrong-unit, out-of-range, empty or duplicated parameter and every
+        element the mapping does not cover, all at once.
     """
     xml_path = Path(xml_path)
     mapping = read_vehicle_mapping(mapping_path)
     doc = parse_xml(xml_path)
-    sha = hashlib.sha256(xml_path.read_bytes()).hexdigest()
+    sha = doc.sha256
     values: dict = {}
+    defaulted: list[str] = []
     problems: list[str] = []
     fname = xml_path.name
+
+    def use_default(name, p):
+        if p.default is not None:
+            values[name] = p.default
+            defaulted.append(name)
+
     for name, p in PARAMETERS.items():
         entry = mapping.entries.get(name)
         if entry is None:
-            if p.default is not None:
-                values[name] = p.default
+            use_default(name, p)
             continue
         elpath, attr = _split_attr(entry.path)
         try:
-            el = doc.root.find(elpath) if elpath not in ("", ".") else doc.root
+            found = doc.root.findall(elpath) if elpath not in ("", ".") else [doc.root]
         except SyntaxError as exc:
             problems.append(f"mapping path {entry.path!r} for {name} is not a valid path: {exc}")
             continue
+        if len(found) > 1:
+            lines = ", ".join(str(doc.line_of(e)) for e in found)
+            problems.append(f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: {name} (path '{elpath}') is given "
+                            f"{len(found)} times, at lines {lines}; expected one element")
+            continue
+        el = found[0] if found else None
         if el is None:
             if p.required:
                 problems.append(f"{fname}: required parameter {name} missing: no element '{elpath}' "
                                 f"(expected {p.description})")
-            elif p.default is not None:
-                values[name] = p.default
+            else:
+                use_default(name, p)
             continue
         line = doc.line_of(el)
         where = f"{fname}:{line} <{el.tag}>" + (f" @{attr}" if attr else "")
         raw = el.get(attr) if attr else (el.text or "")
-        if raw is None or not raw.strip():
+        if attr and raw is None:
             if p.required:
                 problems.append(f"{where}: {name} has no value; expected {p.description}")
-            elif p.default is not None:
-                values[name] = p.default
+            else:
+                use_default(name, p)
+            continue
+        if not raw.strip():
+            problems.append(f"{where}: {name} is present but empty; expected {p.description}"
+                            + ("" if p.required else " (or leave the element out for the default "
+                                                     f"{p.default if p.default is not None else 'none'})"))
             continue
         if p.kind == "text":
             values[name] = raw.strip()
@@ -331,10 +444,17 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
                             f"{p.low:g} .. {p.high:g} {p.unit}")
             continue
         values[name] = value
+    covered, _parent = _covered_elements(doc, mapping)
+    known_tags = sorted({e.tag for e in doc.root.iter() if id(e) in covered})
+    for el in doc.root.iter():
+        if id(el) not in covered:
+            problems.append(f"{fname}:{doc.line_of(el)} <{el.tag}>: element not known to the mapping "
+                            f"{Path(mapping.path).name} (no parameter, group or ignore entry covers it)"
+                            f"{_closest(el.tag, known_tags)}; expected a mapped element (or list it in ignore)")
     for name, value in (overrides or {}).items():
         p = PARAMETERS.get(name)
         if p is None:
-            problems.append(f"override {name!r} is not a carparam parameter")
+            problems.append(f"override {name!r} is not a carparam parameter{_closest(name, PARAMETERS)}")
             continue
         if p.kind == "text":
             values[name] = str(value)
@@ -344,6 +464,9 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
             problems.append(f"override {name} = {value!r} {p.unit}; expected {p.low:g} .. {p.high:g} {p.unit}")
             continue
         values[name] = float(arr[0]) if p.kind == "scalar" else arr
+        if name in defaulted:
+            defaulted.remove(name)
     if problems:
         raise VehicleParameterError(problems, xml_path)
-    return VehicleParameters(str(xml_path), sha, values, doc, mapping)
+    roots = tuple(Path(r).resolve() for r in allowed_roots) if allowed_roots else ()
+    return VehicleParameters(str(xml_path), sha, values, doc, mapping, tuple(defaulted), roots)

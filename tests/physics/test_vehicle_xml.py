@@ -239,7 +239,7 @@ def _write_alternative(ref, tmp_path: Path) -> tuple[Path, Path]:
     """A flat ``<param name=...>`` layout: units in the XML for every second entry, else in the mapping."""
     (tmp_path / "tyres").mkdir()
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<setup>", "  <meta team=\"test\"/>", "  <parameters>"]
-    mapping = ["[parameters]"]
+    mapping = ['ignore = ["meta"]             # carparam reads nothing from <meta>', "[parameters]"]
     for k, name in enumerate(n for n in ref.mapping.entries):
         p = PARAMETERS[name]
         value = ref[name]
@@ -285,3 +285,9 @@ def test_other_layout_through_other_mapping_gives_same_values(ref, tmp_path):
     assert alt["chassis.mass"] == pytest.approx(497.0, rel=1e-12)
     assert alt["engine.torque"].shape == (16, 5)
     assert '<param name="front__spring_rate"' in xml.read_text()
+    # without the ignore entry the <meta> element is unknown to the mapping: refused, naming its line
+    mp.write_text(mp.read_text().replace('ignore = ["meta"]', ""))
+    with pytest.raises(VehicleParameterError, match=r"setup\.xml:3 <meta>: element not known to the mapping "
+                                                    r"setup_mapping\.toml") as info:
+        read_vehicle(xml, mp)
+    assert len(info.value.problems) == 1

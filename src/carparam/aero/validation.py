@@ -67,17 +67,29 @@ class ValidationResult:
 def read_logged_lap(path):
     """Read a logged lap CSV (``#`` comment lines allowed) and check its columns.
 
+    Read strictly (:mod:`carparam.csvfile`): duplicated headers, 0 rows, rows of another width
+    (decimal commas), non-numeric values and a ``time`` column that is not strictly increasing
+    (unsorted or repeated rows) are each one error naming the file and line.
+
     Raises
     ------
     InputFileError
-        Unreadable file, a missing column, or non-finite values.
+        Unreadable file, a missing column, non-finite values, or a defect listed above.
     """
-    import pandas as pd
+    from carparam.csvfile import check_increasing, numeric_column, read_csv_table
 
-    try:
-        df = pd.read_csv(path, comment="#")
-    except Exception as exc:
-        raise InputFileError(f"cannot read logged lap CSV: {exc}", path) from None
+    what = "logged lap CSV"
+    table = read_csv_table(path, what=what, comment="#")
+    need = ["time", *INPUT_NAMES, *LAP_OUTPUT_NAMES]
+    missing = [c for c in need if c not in table.columns]
+    if missing:
+        raise InputFileError(f"logged lap lacks column(s) {missing}; expected {need} (have {list(table.columns)})",
+                             path)
+    df = table.copy()
+    for c in table.columns:
+        if c in need:
+            df[c] = numeric_column(table, c, what=what)
+    check_increasing(table, df["time"].to_numpy(dtype=float), column="time", what=what)
     check_logged_lap(df, path=path)
     return df
 

@@ -32,7 +32,47 @@ from carparam.errors import InputFileError
 from carparam.units import UnitError, from_si, to_si
 from carparam.tomlfile import read_toml
 
-__all__ = ["SignalMap", "ParameterSource", "ExperimentMapping", "read_experiment_mapping"]
+__all__ = ["SignalMap", "ParameterSource", "ExperimentMapping", "read_experiment_mapping", "MAPPING_SCHEMA"]
+
+#: Tables of an experiment mapping file and the keys each entry (or ``[experiment]``) may hold;
+#: anything else is an error naming the closest valid name. ``inputs`` is the sweep mappings' table.
+MAPPING_SCHEMA: dict[str, tuple[str, ...]] = {
+    "experiment": ("start_time", "stop_time", "step_size"),
+    "signals": ("variable", "unit"),
+    "parameters": ("source", "unit"),
+    "inputs": ("variable", "unit"),
+}
+
+
+def _check_schema(doc: dict, path) -> None:
+    """Refuse unknown tables, entry keys and ``[experiment]`` keys (a typo would be silently ignored)."""
+    import difflib
+
+    def near(word, choices):
+        m = difflib.get_close_matches(str(word), list(choices), n=3, cutoff=0.6)
+        return f"; closest: {', '.join(m)}" if m else ""
+
+    for table, value in doc.items():
+        if table not in MAPPING_SCHEMA:
+            raise InputFileError(f"unknown table [{table}]{near(table, MAPPING_SCHEMA)}; expected some of "
+                                 f"{', '.join(MAPPING_SCHEMA)}", path)
+        if not isinstance(value, dict):
+            raise InputFileError(f"{table} = {value!r}; expected a table [{table}]", path)
+        keys = MAPPING_SCHEMA[table]
+        if table == "experiment":
+            for key, v in value.items():
+                if key not in keys:
+                    raise InputFileError(f"[experiment] unknown key {key!r}{near(key, keys)}; expected some of "
+                                         f"{', '.join(keys)}", path)
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise InputFileError(f"[experiment] {key} = {v!r}; expected a number [s]", path)
+            continue
+        for name, entry in value.items():
+            if isinstance(entry, dict):
+                for key in entry:
+                    if key not in keys:
+                        raise InputFileError(f"[{table}] {name}: unknown key {key!r}{near(key, keys)}; expected "
+                                             f"some of {', '.join(keys)}", path)
 
 
 @dataclass(frozen=True)
@@ -110,10 +150,12 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
     Raises
     ------
     InputFileError
-        Malformed TOML, an entry without ``variable``/``source``, or an unknown unit.
+        Malformed TOML, an entry without ``variable``/``source``, an unknown unit, or an unknown
+        table or key (:data:`MAPPING_SCHEMA`, with the closest valid names).
     """
     path = Path(path)
     doc = read_toml(path, "mapping file")
+    _check_schema(doc, path)
     signals = {}
     for name, entry in doc.get("signals", {}).items():
         if isinstance(entry, str):
