@@ -84,6 +84,9 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
                     raise InputFileError(f"{what}: header {name!r} appears twice (columns {seen[name] + 1} and "
                                          f"{k + 1}); expected unique column names", p, lineno)
                 seen[name] = k
+            if len(fields) == 1 and ";" in fields[0]:
+                raise InputFileError(f"{what}: header {fields[0][:80]!r} is one ';'-separated field; expected ',' "
+                                     "between fields and '.' as decimal point", p, lineno)
             if any(not name for name in fields):
                 raise InputFileError(f"{what}: empty header name in column {fields.index('') + 1}; expected a "
                                      "name for every column", p, lineno)
@@ -98,9 +101,6 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
         lines.append(lineno)
     if header is None:
         raise InputFileError(f"{what}: empty file; expected a header row and data rows", p)
-    if len(header) == 1 and ";" in header[0]:
-        raise InputFileError(f"{what}: header {header[0][:80]!r} is one ';'-separated field; expected ',' "
-                             "between fields and '.' as decimal point", p, header_line)
     if not rows:
         raise InputFileError(f"{what}: 0 data rows after the header; expected at least one row", p, header_line)
     df = pd.DataFrame(rows, columns=header)
@@ -109,7 +109,8 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
     return df
 
 
-def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = None) -> np.ndarray:
+def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = None,
+                   context: str = "") -> np.ndarray:
     """Column ``column`` of a :func:`read_csv_table` table as floats, or an error naming the line.
 
     Parameters
@@ -122,6 +123,8 @@ def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = No
         What the file is, for messages.
     label : str, optional
         How to call the column in messages (default ``column``).
+    context : str, optional
+        Appended after the column name, e.g. ``" (for z_left)"``.
 
     Raises
     ------
@@ -136,7 +139,7 @@ def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = No
         k = int(np.flatnonzero(bad)[0])
         seen = str(df[column].iloc[k])
         hint = "; a decimal comma? expected '.' as decimal point" if _DECIMAL_COMMA.search(seen) else ""
-        raise InputFileError(f"{what}: column {label or column!r} value {seen[:40]!r} is not a finite number{hint}; "
+        raise InputFileError(f"{what}: column {label or column!r}{context} value {seen[:40]!r} is not a finite number{hint}; "
                              "expected a number", df.attrs.get("source"), df.attrs["lines"][k])
     return values
 

@@ -366,7 +366,7 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
         if unit_seen is not None and unit_seen != spec["unit"]:
             raise InputFileError(f"column {base!r} (for {sem}): unit {unit_seen!r} seen; expected "
                                  f"{spec['unit']!r} (the mapping's unit)", p, 1)
-        values = numeric_column(raw, h, what="suspension CSV", label=f"{base}' (for {sem})'")
+        values = numeric_column(raw, h, what="suspension CSV", label=base, context=f" (for {sem})")
         kind = SEMANTIC_COLUMNS[sem][0]
         out[sem] = values * _UNITS[kind][spec["unit"]]
         if sem == "steer":

@@ -463,6 +463,12 @@ def parse_tir(text: str, source: str = "<string>", *,
             try:
                 row = tuple(_to_float(t) for t in body.split())
             except ValueError:
+                if not section and not raw_values and not strings:
+                    # nothing .tir-like before it: do not echo the content of a file of another kind
+                    raise InputFileError(
+                        f"{name} does not look like a .tir file (line {lineno} comes before any [SECTION] or "
+                        "KEY = value line and is neither); expected a TYDEX/ADAMS tyre property file",
+                        source, lineno) from None
                 raise InputFileError(
                     f"{name} [{section}] row {body!r} is neither 'KEY = value' nor a row of numbers",
                     source, lineno) from None
@@ -470,6 +476,10 @@ def parse_tir(text: str, source: str = "<string>", *,
             continue
         key, value = (s.strip() for s in body.split("=", 1))
         key = key.upper()
+        if not _KEY_RE.match(key) and not section and not raw_values and not strings:
+            raise InputFileError(f"{name} does not look like a .tir file (line {lineno} comes before any "
+                                 "[SECTION] and is not a .tir KEY = value line); expected a TYDEX/ADAMS tyre "
+                                 "property file", source, lineno)
         if not _KEY_RE.match(key):
             raise InputFileError(f"{name} [{section}] key {key!r} is not a valid .tir key", source, lineno)
         sections.setdefault(section, []).append(key)
@@ -486,6 +496,10 @@ def parse_tir(text: str, source: str = "<string>", *,
         try:
             num = _to_float(value)
         except ValueError:
+            if not section and not raw_values and not strings:
+                raise InputFileError(f"{name} does not look like a .tir file (line {lineno}, before any "
+                                     "[SECTION], holds a non-numeric KEY = value); expected a TYDEX/ADAMS tyre "
+                                     "property file", source, lineno) from None
             raise InputFileError(
                 f"{name} [{section}] {key} = {value!r}; expected a number", source, lineno) from None
         if key in raw_values and raw_values[key][0] != num:
