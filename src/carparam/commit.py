@@ -1,0 +1,266 @@
+"""One commit of a run's outputs: the whole set becomes visible at once, or not at all.
+
+A run's published files (``parameters.xlsx``, ``parameters.json``, ``aero_nn.json``,
+``report.html``: :data:`OUTPUT_NAMES`) are written into a fresh run folder, which one atomic
+``rename`` of a symlink then makes current::
+
+    out/<car>/
+        runs/<run id>/parameters.xlsx ...   # one complete folder per committed run (last `keep` kept)
+        current -> runs/<run id>            # the one atomic switch
+        parameters.xlsx -> current/parameters.xlsx   # the stable names, fixed symlinks
+        parameters.json -> current/parameters.json
+        ...
+
+Steps of :meth:`OutputCommit.commit` (a kill at any instant leaves the previous or the new set,
+each complete, never a mix):
+
+1. the files are written into ``runs/<run id>.partial/`` and fsynced; a kill here leaves only a
+   ``.partial`` folder, which the next commit removes (:func:`clean_stale`);
+2. the folder is renamed ``runs/<run id>`` (atomic; still not visible);
+3. the stable names are made symlinks through ``current`` (once; an older layout's regular
+   files are first moved into a run folder of their own, so the previous set stays visible);
+4. ``current`` is replaced by a symlink to the new run folder: ``os.replace``, atomic on POSIX;
+5. run folders beyond the last ``keep`` are removed.
+
+A name the new set lacks (a car without an aero stage has no ``aero_nn.json``) then resolves to
+nothing: it is not part of that set. One writer per output folder at a time (the flow of one
+car); readers need nothing but the stable names. POSIX symlinks are required.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import time
+import uuid
+from pathlib import Path
+
+__all__ = ["OUTPUT_NAMES", "OutputCommit", "commit_outputs", "clean_stale", "current_run", "read_output_set"]
+
+#: The files of one run that must be visible together.
+OUTPUT_NAMES: tuple[str, ...] = ("parameters.xlsx", "parameters.json", "aero_nn.json", "report.html")
+
+RUNS = "runs"
+CURRENT = "current"
+_RUN_ID = re.compile(r"^([0-9]{8}T[0-9]{6}\.[0-9]{9}|legacy)-[0-9a-f]{8}$")
+
+
+def _checkpoint(step: str) -> None:
+    """Hook between the steps of a commit (the crash test kills the writer here); no-op otherwise."""
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _new_run_id() -> str:
+    """``<UTC time to the ns>-<random>``: names sort in creation order."""
+    ns = time.time_ns()
+    return (time.strftime("%Y%m%dT%H%M%S", time.gmtime(ns // 1_000_000_000)) + f".{ns % 1_000_000_000:09d}-"
+            + uuid.uuid4().hex[:8])
+
+
+def clean_stale(out_dir: str | os.PathLike) -> list[Path]:
+    """Remove what a killed writer left: ``runs/*.partial`` folders, ``.*.partial`` files, temp links.
+
+    Returns
+    -------
+    list of pathlib.Path
+        What was removed.
+    """
+    out = Path(out_dir)
+    removed: list[Path] = []
+    runs = out / RUNS
+    if runs.is_dir():
+        for p in runs.iterdir():
+            if p.name.endswith(".partial"):
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() and not p.is_symlink() else p.unlink()
+                removed.append(p)
+    if out.is_dir():
+        for p in out.iterdir():
+            if p.name.startswith(".") and (p.name.endswith(".partial") or p.name.endswith(".link-tmp")):
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink()
+                removed.append(p)
+    return removed
+
+
+def current_run(out_dir: str | os.PathLike) -> Path | None:
+    """The committed run folder the stable names point at (None before the first commit)."""
+    link = Path(out_dir) / CURRENT
+    if not link.is_symlink():
+        return None
+    return (link.parent / os.readlink(link)).resolve()
+
+
+def read_output_set(out_dir: str | os.PathLike, names=OUTPUT_NAMES) -> dict[str, bytes]:
+    """Content of each stable name that exists, read through one resolution of ``current``.
+
+    Resolving ``current`` once makes the set read consistent even while a commit swaps it.
+    """
+    out = Path(out_dir)
+    run = current_run(out)
+    base = run if run is not None else out
+    result = {}
+    for name in names:
+        p = base / name
+        if p.is_file():
+            result[name] = p.read_bytes()
+    return result
+
+
+def _swap_symlink(link: Path, target: str) -> None:
+    """Point ``link`` at ``target`` atomically (temp symlink + ``os.replace``)."""
+    tmp = link.parent / f".{link.name}.{uuid.uuid4().hex[:8]}.link-tmp"
+    os.symlink(target, tmp)
+    os.replace(tmp, link)
+
+
+class OutputCommit:
+    """A run folder being filled; :meth:`commit` makes it the visible output set.
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        ``out/<car>``.
+    names : sequence of str, optional
+        The stable names of the set (default :data:`OUTPUT_NAMES`).
+    keep : int, optional
+        Committed run folders kept (the current one included), >= 1.
+
+    Examples
+    --------
+    >>> with OutputCommit(out_dir) as staged:             # doctest: +SKIP
+    ...     write_outputs(staged.folder, ...)             # parameters.xlsx / .json into the run folder
+    ...     (staged.folder / "aero_nn.json").write_bytes(network_bytes)
+    ...     (staged.folder / "report.html").write_text(html)
+    # leaving the block without an exception commits; with one, the staged folder is removed
+    """
+
+    def __init__(self, out_dir: str | os.PathLike, names=OUTPUT_NAMES, *, keep: int = 3):
+        if keep < 1:
+            raise ValueError(f"keep = {keep}; expected >= 1")
+        self.out_dir = Path(out_dir)
+        self.names = tuple(names)
+        self.keep = keep
+        self.run_id = _new_run_id()
+        self.folder = self.out_dir / RUNS / f"{self.run_id}.partial"
+        self.committed: Path | None = None
+
+    def __enter__(self) -> "OutputCommit":
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        clean_stale(self.out_dir)
+        self.folder.mkdir(parents=True)
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            try:
+                self.commit()
+            except BaseException:
+                shutil.rmtree(self.folder, ignore_errors=True)
+                raise
+        else:
+            shutil.rmtree(self.folder, ignore_errors=True)
+        return False
+
+    def commit(self) -> Path:
+        """Make the staged folder the visible set (steps 1-5 of the module docstring)."""
+        unknown = sorted(p.name for p in self.folder.iterdir() if p.name not in self.names)
+        if unknown:
+            raise ValueError(f"staged files {unknown} are not output names {list(self.names)}")
+        for p in self.folder.iterdir():
+            with open(p, "rb") as f:
+                os.fsync(f.fileno())
+        _fsync_dir(self.folder)
+        _checkpoint("staged")
+        final = self.out_dir / RUNS / self.run_id
+        os.replace(self.folder, final)
+        _fsync_dir(final.parent)
+        _checkpoint("renamed")
+        self._stable_names()
+        _checkpoint("linked")
+        _swap_symlink(self.out_dir / CURRENT, f"{RUNS}/{self.run_id}")
+        _fsync_dir(self.out_dir)
+        _checkpoint("swapped")
+        self._prune()
+        _checkpoint("pruned")
+        self.committed = final
+        return final
+
+    def _stable_names(self) -> None:
+        """Make each stable name a symlink ``current/<name>``; keep an older layout's files visible."""
+        out = self.out_dir
+        wanted = {name: f"{CURRENT}/{name}" for name in self.names}
+        if all((out / n).is_symlink() and os.readlink(out / n) == t for n, t in wanted.items()) \
+                and (out / CURRENT).is_symlink():
+            return
+        if not (out / CURRENT).is_symlink():
+            # first commit here: the previous set (regular files of the older layout, if any) gets a run
+            # folder of its own and becomes current, so swapping names to links changes nothing visible
+            legacy_id = "legacy-" + uuid.uuid4().hex[:8]   # sorts as the oldest run
+            staging = out / RUNS / f"{legacy_id}.partial"
+            staging.mkdir(parents=True)
+            for name in self.names:
+                p = out / name
+                if p.is_file() and not p.is_symlink():
+                    shutil.copy2(p, staging / name)
+            _fsync_dir(staging)
+            os.replace(staging, out / RUNS / legacy_id)
+            _checkpoint("legacy-staged")
+            _swap_symlink(out / CURRENT, f"{RUNS}/{legacy_id}")
+            _checkpoint("legacy-current")
+        for name, target in wanted.items():
+            link = out / name
+            if link.is_symlink() and os.readlink(link) == target:
+                continue
+            _swap_symlink(link, target)
+            _checkpoint(f"link:{name}")
+        _fsync_dir(out)
+
+    def _prune(self) -> None:
+        runs = self.out_dir / RUNS
+        current = current_run(self.out_dir)
+        done = sorted((p for p in runs.iterdir() if p.is_dir() and _RUN_ID.match(p.name)),
+                      key=lambda p: (not p.name.startswith("legacy-"), p.name))
+        for p in done[:-self.keep]:
+            if current is not None and p.resolve() == current:
+                continue
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def commit_outputs(out_dir: str | os.PathLike, files: dict, *, names=OUTPUT_NAMES, keep: int = 3) -> Path:
+    """Write ``files`` (name -> bytes, str or a path to copy) as one committed output set.
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        ``out/<car>``.
+    files : dict
+        Output name (one of ``names``) -> content: ``bytes``, ``str`` (UTF-8) or a path to copy.
+    names, keep
+        See :class:`OutputCommit`.
+
+    Returns
+    -------
+    pathlib.Path
+        The committed run folder.
+    """
+    with OutputCommit(out_dir, names, keep=keep) as staged:
+        for name, content in files.items():
+            dst = staged.folder / name
+            if isinstance(content, bytes):
+                dst.write_bytes(content)
+            elif isinstance(content, str):
+                dst.write_text(content, encoding="utf-8")
+            else:
+                shutil.copyfile(content, dst)
+            _checkpoint(f"wrote:{name}")
+    return staged.committed

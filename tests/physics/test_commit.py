@@ -1,0 +1,151 @@
+"""carparam.commit: a run's outputs visible together or not at all, even when the writer is SIGKILLed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from carparam.commit import OUTPUT_NAMES, OutputCommit, clean_stale, commit_outputs, current_run, read_output_set
+
+REPO = Path(__file__).resolve().parents[2]
+
+_WRITER = textwrap.dedent("""
+    import os, signal, sys
+    import carparam.commit as c
+
+    out, tag, kill_at = sys.argv[1], sys.argv[2], sys.argv[3]
+    seen = []
+
+    def checkpoint(step):
+        seen.append(step)
+        if step == kill_at:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    c._checkpoint = checkpoint
+    c.commit_outputs(out, {name: f"{tag} {name}\\n" * 1000 for name in c.OUTPUT_NAMES})
+    print(" ".join(seen))
+""")
+
+
+def _write(out: Path, tag: str, kill_at: str = "") -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
+    return subprocess.run([sys.executable, "-c", _WRITER, str(out), tag, kill_at], capture_output=True, text=True,
+                          env=env, timeout=60)
+
+
+def _visible(out: Path) -> dict[str, str]:
+    """What a reader sees under the stable names, file by file (as a user opens them)."""
+    return {name: (out / name).read_text() for name in OUTPUT_NAMES if (out / name).is_file()}
+
+
+def _tags(out: Path) -> set[str]:
+    seen = _visible(out)
+    assert set(seen) == set(OUTPUT_NAMES), f"incomplete set: {sorted(seen)}"
+    for name, text in seen.items():
+        assert text == f"{text.split()[0]} {name}\n" * 1000, f"{name} is not a complete file"
+    return {text.split()[0] for text in seen.values()}
+
+
+def _legacy(out: Path, tag: str) -> None:
+    """The older layout: regular files written one by one."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name in OUTPUT_NAMES:
+        (out / name).write_text(f"{tag} {name}\n" * 1000)
+
+
+def _steps(out: Path, tag: str) -> list[str]:
+    probe = out.parent / f"probe-{tag}"
+    if out.exists():
+        import shutil
+
+        shutil.copytree(out, probe, symlinks=True)
+    res = _write(probe, tag)
+    assert res.returncode == 0, res.stderr
+    return res.stdout.split()
+
+
+@pytest.mark.parametrize("layout", ["legacy", "committed"])
+def test_sigkill_at_every_step_leaves_the_old_or_the_new_set(tmp_path, layout):
+    out = tmp_path / "out" / "car"
+    if layout == "legacy":
+        _legacy(out, "old")
+    else:
+        assert _write(out, "old").returncode == 0
+    steps = _steps(out, "probe")
+    expected = {f"wrote:{n}" for n in OUTPUT_NAMES} | {"staged", "renamed", "linked", "swapped", "pruned"}
+    if layout == "legacy":
+        expected |= {"legacy-staged", "legacy-current"} | {f"link:{n}" for n in OUTPUT_NAMES}
+    assert expected <= set(steps), steps
+    prev = "old"
+    for k, step in enumerate(steps):
+        tag = f"new{k}"
+        res = _write(out, tag, kill_at=step)
+        assert res.returncode == -signal.SIGKILL, (step, res.returncode, res.stderr)
+        tags = _tags(out)
+        assert len(tags) == 1, (step, tags)                   # never a mix of two runs
+        now = tags.pop()
+        assert now in (prev, tag), (step, now)
+        # visible only once `current` was swapped
+        assert (now == tag) == (steps.index(step) >= steps.index("swapped")), (step, now)
+        prev = now
+    # the next run cleans the .partial leftovers and commits normally
+    assert _write(out, "final").returncode == 0
+    assert _tags(out) == {"final"}
+    leftovers = [p for p in out.rglob("*") if p.name.endswith(".partial") or p.name.endswith(".link-tmp")]
+    assert leftovers == []
+    runs = sorted(p.name for p in (out / "runs").iterdir())
+    assert len(runs) == 3                                      # keep = 3
+    assert current_run(out).name in runs
+
+
+def test_random_time_kills_never_show_a_mix(tmp_path):
+    """Kill the writer at arbitrary instants (not only at the checkpoints)."""
+    import time
+
+    out = tmp_path / "car"
+    assert _write(out, "r0").returncode == 0
+    env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
+    for k, delay in enumerate([0.02, 0.05, 0.08, 0.11, 0.14, 0.2]):
+        proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(out), f"r{k + 1}", ""], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+        assert len(_tags(out)) == 1
+
+
+def test_failed_run_leaves_previous_set_and_no_staging(tmp_path):
+    out = tmp_path / "car"
+    commit_outputs(out, {n: f"A {n}" for n in OUTPUT_NAMES})
+    with pytest.raises(RuntimeError, match="stage failed"):
+        with OutputCommit(out) as staged:
+            (staged.folder / "parameters.json").write_text("B")
+            raise RuntimeError("stage failed")
+    assert read_output_set(out) == {n: f"A {n}".encode() for n in OUTPUT_NAMES}
+    assert not any(p.name.endswith(".partial") for p in (out / "runs").iterdir())
+
+
+def test_a_name_the_new_set_lacks_is_not_visible(tmp_path):
+    out = tmp_path / "car"
+    commit_outputs(out, {n: f"A {n}" for n in OUTPUT_NAMES})
+    commit_outputs(out, {"parameters.json": "B json", "parameters.xlsx": "B xlsx", "report.html": "B html"})
+    assert (out / "parameters.json").read_text() == "B json"
+    assert not (out / "aero_nn.json").exists()              # the old network is not shown beside the new set
+
+
+def test_unknown_names_and_stale_partials(tmp_path):
+    out = tmp_path / "car"
+    with pytest.raises(ValueError, match=r"staged files \['notes.txt'\] are not output names"):
+        commit_outputs(out, {"notes.txt": "x"})
+    (out / ".parameters.json.abc.partial").write_text("half")
+    (out / "runs" / "20260101T000000.000000000-deadbeef.partial").mkdir(parents=True)
+    removed = clean_stale(out)
+    assert sorted(p.name for p in removed) == [".parameters.json.abc.partial",
+                                               "20260101T000000.000000000-deadbeef.partial"]
+    assert not any(p.name.endswith(".partial") for p in out.rglob("*"))
