@@ -12,7 +12,8 @@ never a silently renamed column or a shape error without a place:
 * a value that is not a number in a numeric column (:func:`numeric_column`).
 
 The table comes back as a :class:`pandas.DataFrame` of strings with ``attrs["lines"]`` (the
-1-based file line of each data row) and ``attrs["source"]``.
+1-based file line of each data row), ``attrs["header_line"]`` and ``attrs["source"]``. Messages
+never echo more of the file than a header name or the one offending value.
 """
 
 from __future__ import annotations
@@ -85,8 +86,8 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
                                          f"{k + 1}); expected unique column names", p, lineno)
                 seen[name] = k
             if len(fields) == 1 and ";" in fields[0]:
-                raise InputFileError(f"{what}: header {fields[0][:80]!r} is one ';'-separated field; expected ',' "
-                                     "between fields and '.' as decimal point", p, lineno)
+                raise InputFileError(f"{what}: the header is one ';'-separated field; expected ',' between "
+                                     "fields and '.' as decimal point", p, lineno)
             if any(not name for name in fields):
                 raise InputFileError(f"{what}: empty header name in column {fields.index('') + 1}; expected a "
                                      "name for every column", p, lineno)
@@ -105,6 +106,7 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
         raise InputFileError(f"{what}: 0 data rows after the header; expected at least one row", p, header_line)
     df = pd.DataFrame(rows, columns=header)
     df.attrs["lines"] = lines
+    df.attrs["header_line"] = header_line
     df.attrs["source"] = str(p)
     return df
 

@@ -373,7 +373,7 @@ def test_logged_lap_zero_rows_and_decimal_commas(tmp_path):
         read_logged_lap(path)
     semi = [line.replace(",", ";").replace(".", ",") if i >= h else line for i, line in enumerate(lines)]
     path.write_text("\n".join(semi) + "\n")
-    with pytest.raises(InputFileError, match=rf"lap\.csv:{h + 1}: logged lap CSV: header .* is one ';'-separated"):
+    with pytest.raises(InputFileError, match=rf"lap\.csv:{h + 1}: logged lap CSV: the header is one ';'-separated"):
         read_logged_lap(path)
     commas = lines[:h + 1] + [lines[h + 1].replace(".", ",", 1)] + lines[h + 2:]
     path.write_text("\n".join(commas) + "\n")
@@ -390,3 +390,7 @@ def test_binary_csv_not_echoed(tmp_path):
     with pytest.raises(InputFileError, match="is not a text file") as info:
         read_logged_lap(path)
     assert "SECRET" not in str(info.value)
+    path.write_text(SECRET + "\ndaemon:x:1:1::/usr/sbin:/usr/sbin/nologin\n")      # text, but not a logged lap
+    with pytest.raises(InputFileError, match=r"lap\.csv:1: logged lap CSV: none of the expected columns") as info:
+        read_logged_lap(path)
+    assert "SECRET" not in str(info.value) and "nologin" not in str(info.value)

@@ -375,3 +375,18 @@ def test_tyre_stage_refuses_fzmax_below_the_loads_it_fits(tmp_path):
                                 camber_front_rad=-0.05, camber_rear_rad=-0.03, options=TyreFitOptions())
     with pytest.raises(ValueError, match="out_of_range = 'ignore'"):
         TyreFitOptions(out_of_range="ignore")
+
+
+def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
+    """out_of_range = "warn": the fits run, and the clipped load is listed, not hidden."""
+    from carparam.tyre.fit import TyreFitOptions, compute_tyre_parameters
+
+    text = (REFERENCE / "front.tir").read_text().replace("FZMAX                    = 6000", "FZMAX = 1500")
+    path = tmp_path / "front.tir"
+    path.write_text(text)
+    result = compute_tyre_parameters(read_tir(path), read_tir(REFERENCE / "rear.tir"), wheel_load_front_n=1200.0,
+                                     wheel_load_rear_n=1800.0, camber_front_rad=-0.05, camber_rear_rad=-0.03,
+                                     options=TyreFitOptions(out_of_range="warn"))
+    assert len(result.warnings) == 1
+    assert "wheel load 1680 N" in result.warnings[0] and "[150, 1500] N" in result.warnings[0]
+    assert result.parameters["front_fx_D"][0] > 0

@@ -82,6 +82,10 @@ def read_logged_lap(path):
     table = read_csv_table(path, what=what, comment="#")
     need = ["time", *INPUT_NAMES, *LAP_OUTPUT_NAMES]
     missing = [c for c in need if c not in table.columns]
+    if len(missing) == len(need):
+        # none of the expected columns: maybe not a logged lap at all; echo none of its content
+        raise InputFileError(f"{what}: none of the expected columns {need} in the header; expected a logged lap",
+                             path, table.attrs["header_line"])
     if missing:
         raise InputFileError(f"logged lap lacks column(s) {missing}; expected {need} (have {list(table.columns)})",
                              path)
