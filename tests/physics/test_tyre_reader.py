@@ -282,6 +282,8 @@ def test_truncated_file_with_defaults_lists_them(tmp_path):
     assert "PEY1" in tyre.defaulted and "RVY4" in tyre.defaulted
     assert tyre.params["RVY4"] == MF52_DEFAULTS["RVY4"] == 20.0
     assert "PDY1" not in tyre.defaulted          # read from the file
+    assert tyre.defaulted_required[:4] == ("PEY1", "PEY2", "PEY3", "PEY4")
+    assert not [k for k in tyre.defaulted_required if k.startswith("L")]    # scaling factors are not "required"
     full = read_tir(REFERENCE / "front.tir")
     assert tyre.params["PDY1"] == full.params["PDY1"] == 1.75
 
@@ -390,3 +392,9 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     assert len(result.warnings) == 1
     assert "wheel load 1680 N" in result.warnings[0] and "[150, 1500] N" in result.warnings[0]
     assert result.parameters["front_fx_D"][0] > 0
+    # and in the tyre sheet: a count with the messages in the description
+    value, unit, text = result.parameters["front_tir_range_warnings"]
+    assert value == 1.0 and "wheel load 1680 N" in text
+    assert result.parameters["rear_tir_range_warnings"][0] == 0.0
+    assert result.parameters["front_tir_defaulted_coefficients"] == (
+        0.0, "1", "required coefficients absent from front.tir and taken from MFeval defaults (allow_defaults): none")

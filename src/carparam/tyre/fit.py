@@ -768,7 +768,9 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
         front/rear and ``ch`` in fx/fy: ``{pos}_{ch}_B``, ``_C``, ``_D``, ``_E``,
         ``{pos}_{ch}_rms_error_pct``, ``{pos}_{ch}_max_error_pct``, ``{pos}_{ch}_offset_n``,
         ``{pos}_{ch}_even_part_max_n``, ``{pos}_{ch}_D0``, ``{pos}_{ch}_D1``,
-        ``{pos}_{ch}_dD_dFz``; and ``{pos}_wheel_load_n``, ``{pos}_camber_rad``,
+        ``{pos}_{ch}_dD_dFz``; ``{pos}_tir_defaulted_coefficients`` (count, keys in the
+        description), ``{pos}_tir_range_warnings`` (count, messages in the description); and
+        ``{pos}_wheel_load_n``, ``{pos}_camber_rad``,
         ``{pos}_unloaded_radius_m``, ``{pos}_loaded_radius_m``, ``{pos}_rolling_radius_m``.
 
     Raises
@@ -783,6 +785,7 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
     fits: dict = {}
     sens: dict = {}
     warnings: list[str] = []
+    axle_warnings: dict[str, tuple[str, ...]] = {}
     axles = (("front", front, wheel_load_front_n, camber_front_rad),
              ("rear", rear, wheel_load_rear_n, camber_rear_rad))
     for pos, tyre, fz, camber in axles:
@@ -790,9 +793,10 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
             raise StageError(f"tyre stage: {pos} wheel load = {fz} N; expected > 0 (from the static stage)")
         if not np.isfinite(camber):
             raise StageError(f"tyre stage: {pos} camber = {camber} rad; expected a finite angle")
-        warnings.extend(check_operating_range(
+        axle_warnings[pos] = check_operating_range(
             tyre, loads_n=[fz, *(f * fz for f in opt.load_factors)], kappa_range=opt.kappa_range,
-            alpha_range_rad=opt.alpha_range_rad, inclination_rad=[camber, -camber], policy=opt.out_of_range))
+            alpha_range_rad=opt.alpha_range_rad, inclination_rad=[camber, -camber], policy=opt.out_of_range)
+        warnings.extend(axle_warnings[pos])
     for pos, tyre, fz, camber in axles:
         for ch in ("fx", "fy"):
             try:
@@ -826,6 +830,14 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
             params[f"{pos}_{ch}_D0"] = (ls.d0, "1", f"D at the wheel load from the line D = D0 + D1 (Fz - Fz_ref)/Fz_ref; fits at ({loads}) x Fz; {pos} {ch}")
             params[f"{pos}_{ch}_D1"] = (ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}")
             params[f"{pos}_{ch}_dD_dFz"] = (ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}")
+        keys = tyre.defaulted_required
+        params[f"{pos}_tir_defaulted_coefficients"] = (
+            float(len(keys)), "1", f"required coefficients absent from {tyre.name} and taken from MFeval defaults "
+            f"(allow_defaults): {', '.join(keys) if keys else 'none'}")
+        mine = axle_warnings[pos]
+        params[f"{pos}_tir_range_warnings"] = (
+            float(len(mine)), "1", "loads/slips/camber outside the .tir validity ranges (out_of_range = warn): "
+            + ("; ".join(mine) if mine else "none"))
         params[f"{pos}_wheel_load_n"] = (float(fz), "N", f"static vertical load per {pos} tyre used for the fits")
         params[f"{pos}_camber_rad"] = (float(camber), "rad", f"static {pos} camber (negative: top towards the car centre)")
         if "UNLOADED_RADIUS" in tyre.params and "VERTICAL_STIFFNESS" in tyre.params:

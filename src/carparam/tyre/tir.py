@@ -273,6 +273,11 @@ class TyreProperties:
                                  self.source) from None
 
     @property
+    def defaulted_required(self) -> tuple[str, ...]:
+        """Required coefficients (:data:`MF52_REQUIRED`) filled from defaults (only with ``allow_defaults``)."""
+        return tuple(k for k in self.defaulted if k in MF52_REQUIRED)
+
+    @property
     def fnomin_n(self) -> float:
         """Nominal wheel load FNOMIN [N]."""
         return self.params["FNOMIN"]
