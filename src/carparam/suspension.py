@@ -274,14 +274,31 @@ def select_columns(table, columns: dict | None = None, *, source: str = "table")
 
 def parse_csv_mapping(doc: dict, path=None) -> dict:
     """Validate a CSV mapping ``{semantic: {"column": str, "unit": str}}`` (or a TOML ``[columns]`` doc)."""
+    import difflib
+
+    def near(word, choices):
+        m = difflib.get_close_matches(str(word), sorted(choices), n=3, cutoff=0.6)
+        return f"; closest: {', '.join(m)}" if m else ""
+
+    if "columns" in doc:
+        extra = [k for k in doc if k != "columns"]
+        if extra:
+            raise InputFileError(f"unknown table or key {extra[0]!r} beside [columns]; a CSV mapping holds only "
+                                 "[columns]", path)
     cols = doc.get("columns", doc)
     out = {}
     for sem, spec in cols.items():
         if sem not in SEMANTIC_COLUMNS:
-            raise InputFileError(f"[columns] {sem}: unknown semantic name; expected one of "
+            raise InputFileError(f"[columns] {sem}: unknown semantic name{near(sem, SEMANTIC_COLUMNS)}; expected one of "
                                  f"{sorted(SEMANTIC_COLUMNS)}", path)
         if isinstance(spec, str):
             spec = {"column": spec}
+        if not isinstance(spec, dict):
+            raise InputFileError(f"[columns] {sem} = {spec!r}; expected {{ column = \"...\", unit = \"...\" }}", path)
+        bad = [k for k in spec if k not in ("column", "unit")]
+        if bad:
+            raise InputFileError(f"[columns] {sem}: unknown key {bad[0]!r}{near(bad[0], ('column', 'unit'))}; "
+                                 "expected column and unit", path)
         kind = SEMANTIC_COLUMNS[sem][0]
         unit = str(spec.get("unit", "1" if kind == "ratio" else ""))
         if unit not in _UNITS[kind]:

@@ -394,3 +394,18 @@ def test_binary_csv_not_echoed(tmp_path):
     with pytest.raises(InputFileError, match=r"lap\.csv:1: logged lap CSV: none of the expected columns") as info:
         read_logged_lap(path)
     assert "SECRET" not in str(info.value) and "nologin" not in str(info.value)
+
+
+def test_csv_mapping_unknown_keys(tmp_path):
+    from carparam.suspension import read_csv_mapping
+
+    text = (SUSP / "mapping_rear.toml").read_text()
+    path = tmp_path / "map.toml"
+    assert 'column = "MR_damper_L"' in text
+    path.write_text(text.replace('column = "MR_damper_L"', 'column = "MR_damper_L", units = "1"', 1))
+    with pytest.raises(InputFileError, match=r"map\.toml: \[columns\] mr_corner_damper: unknown key 'units'; "
+                                             r"closest: unit"):
+        read_csv_mapping(path)
+    path.write_text(text + "\n[sweep]\nn = 1\n")
+    with pytest.raises(InputFileError, match=r"unknown table or key 'sweep' beside \[columns\]"):
+        read_csv_mapping(path)
