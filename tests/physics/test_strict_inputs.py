@@ -409,3 +409,15 @@ def test_csv_mapping_unknown_keys(tmp_path):
     path.write_text(text + "\n[sweep]\nn = 1\n")
     with pytest.raises(InputFileError, match=r"unknown table or key 'sweep' beside \[columns\]"):
         read_csv_mapping(path)
+
+
+def test_binary_or_folder_toml_is_one_message(tmp_path):
+    from carparam.tomlfile import read_toml
+
+    path = tmp_path / "car.toml"
+    path.write_bytes(SECRET.encode() + b"\xff\xfe\x00")
+    with pytest.raises(InputFileError, match=r"car\.toml: mapping file is not UTF-8 text \(byte 41\)") as info:
+        read_toml(path, "mapping file")
+    assert "SECRET" not in str(info.value)
+    with pytest.raises(InputFileError, match="is a folder; expected a TOML file"):
+        read_toml(tmp_path, "mapping file")
