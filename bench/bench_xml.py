@@ -9,7 +9,8 @@ size (one large element: the case that was quadratic) is parsed by
 * ``carparam.xmlsafe.parse_xml_bytes`` (line numbers kept, DTD/entities refused), cold,
 * ``carparam.xmlsafe.parse_xml`` a second time on the same file (memo hit: read + sha256 only),
 
-and, at the smallest size only, the previous reader's per-chunk string concatenation (quadratic).
+and, on small files only (``--quadratic-sizes``, default 1 2 4 MB), the previous reader's per-chunk
+string concatenation (quadratic: its time grows with the square of the element's size).
 Every ratio is measured side by side in this one run. Target: 50 MB in under 2 s.
 """
 
@@ -77,12 +78,22 @@ def main() -> int:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=float, nargs="+", default=[1.0, 10.0, 50.0])
+    ap.add_argument("--quadratic-sizes", type=float, nargs="*", default=[1.0, 2.0, 4.0])
     args = ap.parse_args()
     print(f"machine: {os.cpu_count()} CPUs; best of 3 (1 for the quadratic reader)")
     print(f"{'size':>8} {'ElementTree':>12} {'xmlsafe':>10} {'ratio':>7} {'memo hit':>9} {'quadratic':>10}")
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
-        for k, size in enumerate(args.sizes):
+        for size in args.quadratic_sizes:
+            data = _grown(size, Path(tmp)).read_bytes()
+            t_et = _best(lambda: ET.fromstring(data))
+            t_safe = _best(lambda: parse_xml_bytes(data))
+            t0 = time.perf_counter()
+            _quadratic_reference(data)
+            t_quad = time.perf_counter() - t0
+            print(f"{len(data) / 1e6:6.1f}MB {t_et:11.3f}s {t_safe:9.3f}s {t_safe / t_et:6.1f}x {'':>9} "
+                  f"{t_quad:9.2f}s  (previous reader: {t_quad / t_safe:.0f}x xmlsafe)")
+        for size in args.sizes:
             path = _grown(size, Path(tmp))
             data = path.read_bytes()
             mb = len(data) / 1e6
@@ -91,11 +102,7 @@ def main() -> int:
             clear_xml_cache()
             parse_xml(path)
             t_hit = _best(lambda: parse_xml(path))
-            quad = ""
-            if k == 0:
-                t0 = time.perf_counter()
-                _quadratic_reference(data)
-                quad = f"{time.perf_counter() - t0:9.2f}s"
+            quad = "-"
             assert parse_xml_bytes(data).root.find("aero/table").text == ET.fromstring(data).find("aero/table").text
             print(f"{mb:6.1f}MB {t_et:11.3f}s {t_safe:9.3f}s {t_safe / t_et:6.1f}x {t_hit:8.3f}s {quad:>10}")
             if mb >= 49 and t_safe >= 2.0:
