@@ -444,6 +444,16 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
                             f"{p.low:g} .. {p.high:g} {p.unit}")
             continue
         values[name] = value
+    for gname, gpath in mapping.groups.items():
+        try:
+            found = doc.root.findall(gpath)
+        except SyntaxError as exc:
+            problems.append(f"[groups] {gname} = {gpath!r} is not a valid path: {exc}")
+            continue
+        if len(found) > 1:
+            problems.append(f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: group {gname} (path '{gpath}') is "
+                            f"given {len(found)} times, at lines {', '.join(str(doc.line_of(e)) for e in found)}; "
+                            "expected one element")
     covered, _parent = _covered_elements(doc, mapping)
     known_tags = sorted({e.tag for e in doc.root.iter() if id(e) in covered})
     for el in doc.root.iter():

@@ -35,12 +35,20 @@ def _fmu_missing_variable(car: Path):
     mapping.write_text(mapping.read_text().replace('variable = "wc_fl_z"', 'variable = "wc_fl_zz"'))
 
 
-def _nan_in_simulation(car: Path):
-    # a zero tyre stiffness in the .tir makes the static model refuse to initialise
+def _zero_tyre_stiffness(car: Path):
     tir = car / "tyres" / "front.tir"
     lines = tir.read_text().splitlines()
     out = [("VERTICAL_STIFFNESS       = 0" if ln.strip().startswith("VERTICAL_STIFFNESS") else ln) for ln in lines]
     tir.write_text("\n".join(out) + "\n")
+
+
+def _nan_in_simulation(car: Path):
+    # a zero tyre stiffness given to the static model (the .tir reader would refuse it in the file, so the
+    # mapping sets it directly) makes the model refuse to initialise
+    mapping = car / "mappings" / "static.toml"
+    old = 'f_tyre_cz = { source = "tir.front:VERTICAL_STIFFNESS" }'
+    assert old in mapping.read_text()
+    mapping.write_text(mapping.read_text().replace(old, "f_tyre_cz = 0.0"))
 
 
 def _gears_not_decreasing(car: Path):
@@ -71,6 +79,8 @@ CASES = {
     "not an FMU": (_not_an_fmu, r"static\.fmu: not an FMU \(not a zip archive\)"),
     "FMU missing a mapped variable": (_fmu_missing_variable, r"'wc_fl_zz' \(closest: wc_fl_z"),
     "failed simulation": (_nan_in_simulation, r"tyre vertical stiffness 0 N/m; expected > 0"),
+    "zero tyre stiffness in the .tir": (_zero_tyre_stiffness,
+                                        r"front\.tir \[VERTICAL\] VERTICAL_STIFFNESS = 0 N/m; expected > 0 N/m"),
     "gear ratios not decreasing": (_gears_not_decreasing, r"gear.*decreasing"),
     "tyre fit does not converge": (_tyre_fit_cannot_converge, r"tyre stage: .*(did not converge|Maximum_Iterations)"),
     "unknown tyre option": (_unknown_tyre_option, r"\[options\.tyre\] unknown option\(s\) n_point"),

@@ -421,3 +421,10 @@ def test_binary_or_folder_toml_is_one_message(tmp_path):
     assert "SECRET" not in str(info.value)
     with pytest.raises(InputFileError, match="is a folder; expected a TOML file"):
         read_toml(tmp_path, "mapping file")
+
+
+def test_duplicated_group_element_is_an_error(tmp_path):
+    path = _xml_copy(tmp_path, "  <kinematics>", "  <kinematics/>\n  <kinematics>")
+    with pytest.raises(VehicleParameterError, match=r"<kinematics>: group kinematics \(path 'kinematics'\) is given "
+                                                    r"2 times"):
+        read_vehicle(path, MAPPING)
