@@ -274,14 +274,31 @@ def select_columns(table, columns: dict | None = None, *, source: str = "table")
 
 def parse_csv_mapping(doc: dict, path=None) -> dict:
     """Validate a CSV mapping ``{semantic: {"column": str, "unit": str}}`` (or a TOML ``[columns]`` doc)."""
+    import difflib
+
+    def near(word, choices):
+        m = difflib.get_close_matches(str(word), sorted(choices), n=3, cutoff=0.6)
+        return f"; closest: {', '.join(m)}" if m else ""
+
+    if "columns" in doc:
+        extra = [k for k in doc if k != "columns"]
+        if extra:
+            raise InputFileError(f"unknown table or key {extra[0]!r} beside [columns]; a CSV mapping holds only "
+                                 "[columns]", path)
     cols = doc.get("columns", doc)
     out = {}
     for sem, spec in cols.items():
         if sem not in SEMANTIC_COLUMNS:
-            raise InputFileError(f"[columns] {sem}: unknown semantic name; expected one of "
+            raise InputFileError(f"[columns] {sem}: unknown semantic name{near(sem, SEMANTIC_COLUMNS)}; expected one of "
                                  f"{sorted(SEMANTIC_COLUMNS)}", path)
         if isinstance(spec, str):
             spec = {"column": spec}
+        if not isinstance(spec, dict):
+            raise InputFileError(f"[columns] {sem} = {spec!r}; expected {{ column = \"...\", unit = \"...\" }}", path)
+        bad = [k for k in spec if k not in ("column", "unit")]
+        if bad:
+            raise InputFileError(f"[columns] {sem}: unknown key {bad[0]!r}{near(bad[0], ('column', 'unit'))}; "
+                                 "expected column and unit", path)
         kind = SEMANTIC_COLUMNS[sem][0]
         unit = str(spec.get("unit", "1" if kind == "ratio" else ""))
         if unit not in _UNITS[kind]:
@@ -329,7 +346,9 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     Raises
     ------
     InputFileError
-        Missing column, unit mismatch, non-numeric value (names the file, column, unit seen and expected).
+        Missing column, unit mismatch, non-numeric value, duplicated header, no data rows, a row
+        of another width (decimal commas) (names the file, line, column, value seen and expected;
+        :mod:`carparam.csvfile`).
     """
     import pandas as pd
 
@@ -341,13 +360,15 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     for sem in required:
         if sem not in mapping:
             raise InputFileError(f"mapping has no {sem!r}; expected a column for it", p)
-    try:
-        raw = pd.read_csv(p)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputFileError(f"cannot read CSV: {exc}", p) from None
+    from carparam.csvfile import numeric_column, read_csv_table
+
+    raw = read_csv_table(p, what="suspension CSV")
     headers = {}
     for h in raw.columns:
         base, unit = _split_header(str(h))
+        if base in headers:
+            raise InputFileError(f"suspension CSV: headers {headers[base][0]!r} and {h!r} name the same column "
+                                 f"{base!r}; expected unique column names", p, 1)
         headers[base] = (h, unit)
     out, steer_unit = {}, None
     for sem, spec in mapping.items():
@@ -362,11 +383,7 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
         if unit_seen is not None and unit_seen != spec["unit"]:
             raise InputFileError(f"column {base!r} (for {sem}): unit {unit_seen!r} seen; expected "
                                  f"{spec['unit']!r} (the mapping's unit)", p, 1)
-        values = pd.to_numeric(raw[h], errors="coerce").to_numpy(dtype=float)
-        if np.isnan(values).any():
-            row = int(np.argmax(np.isnan(values)))
-            raise InputFileError(f"column {base!r} (for {sem}): value {raw[h].iloc[row]!r} at data row {row + 1}; "
-                                 "expected a number", p, row + 2)
+        values = numeric_column(raw, h, what="suspension CSV", label=base, context=f" (for {sem})")
         kind = SEMANTIC_COLUMNS[sem][0]
         out[sem] = values * _UNITS[kind][spec["unit"]]
         if sem == "steer":
