@@ -1,12 +1,18 @@
-"""Build FMI 2.0 co-simulation FMUs of the reference car from the project's own C sources.
+"""Build FMUs of the reference car (FMI 2.0 / 3.0, co-simulation / model exchange) from its C sources.
 
 A model is a folder with ``variables.toml`` and ``model.c`` (see ``docs/fmu-models.md``). The builder
 generates ``model_vars.h`` and ``modelDescription.xml``, compiles the model with the project's
-generic wrapper (``refcar/fmi2/fmi2_cs.c``) using gcc, and zips the FMU with its sources inside
-(``sources/`` + ``buildDescription.xml``), so that ``fmpy compile`` can rebuild it elsewhere.
+generic wrapper of the requested kind (:data:`KINDS`: ``refcar/fmi2/fmi2_cs.c`` (+ ``fmi2_me.c``) or
+``refcar/fmi3/fmi3_wrapper.c``) using gcc, and zips the FMU with its sources inside (``sources/`` +
+``buildDescription.xml``), so that ``fmpy compile`` can rebuild it elsewhere.
+
+Model exchange: a model that lists continuous ``states`` in ``[model]`` (and implements
+``model_derivatives``) is integrated by the importer; a model without states is a sampled model,
+stepped at time events every ``step_size`` seconds with its inputs held over the period, as
+co-simulation steps it.
 
 A build is skipped when the FMU at the target path carries a stamp of the same sources, generated
-sources and start values.
+sources, start values and kind.
 """
 
 from __future__ import annotations
@@ -24,11 +30,38 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-__all__ = ["ModelVariable", "ModelSpec", "read_model_spec", "build_fmu", "BuildError"]
+__all__ = ["ModelVariable", "ModelSpec", "read_model_spec", "build_fmu", "BuildError", "KINDS", "kind_of_path",
+           "kind_path"]
 
 WRAPPER_DIR = Path(__file__).resolve().parent / "fmi2"
+WRAPPER3_DIR = Path(__file__).resolve().parent / "fmi3"
 STAMP_NAME = "resources/refcar_build_stamp.json"
-BUILDER_VERSION = "1"
+BUILDER_VERSION = "2"
+
+#: FMU kinds: name -> (FMI major version, co-simulation interface, model-exchange interface).
+#: ``cs2`` is the default; ``csme2`` / ``csme3`` carry both interfaces.
+KINDS: dict[str, tuple[int, bool, bool]] = {
+    "cs2": (2, True, False), "me2": (2, False, True), "cs3": (3, True, False), "me3": (3, False, True),
+    "csme2": (2, True, True), "csme3": (3, True, True),
+}
+
+
+def kind_of_path(path: str | os.PathLike) -> str:
+    """The FMU kind a file name asks for: ``static_me3.fmu`` -> ``me3``; no kind suffix -> ``cs2``."""
+    stem = Path(path).stem
+    suffix = stem.rsplit("_", 1)[-1] if "_" in stem else ""
+    return suffix if suffix in KINDS else "cs2"
+
+
+def kind_path(path: str | os.PathLike, kind: str) -> Path:
+    """The path of the ``kind`` variant of an FMU path: ``fmus/static.fmu``, ``me2`` -> ``fmus/static_me2.fmu``."""
+    if kind not in KINDS:
+        raise BuildError(f"FMU kind {kind!r}; expected one of {', '.join(KINDS)}")
+    path = Path(path)
+    stem = path.stem
+    if kind_of_path(path) != "cs2" or stem.endswith("_cs2"):
+        stem = stem.rsplit("_", 1)[0]
+    return path.with_name(stem + ("" if kind == "cs2" else f"_{kind}") + path.suffix)
 
 _CAUSALITIES = {"parameter", "input", "output", "local"}
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -77,6 +110,8 @@ class ModelSpec:
     step_size: float
     variables: tuple[ModelVariable, ...]
     arrays: dict = field(default_factory=dict)  # base name -> (first index, dims)
+    states: tuple[int, ...] = ()  # indices (into variables) of the continuous states, in order
+    state_nominals: tuple[float, ...] = ()  # nominal value of each state (model exchange tolerances)
 
     def index(self, name: str) -> int:
         for i, v in enumerate(self.variables):
@@ -158,9 +193,45 @@ def read_model_spec(folder: str | os.PathLike) -> ModelSpec:
                                            str(entry.get("description", "")), name))
     if not variables:
         raise BuildError(f"{path}: declares no variable")
+    states, nominals = _read_states(path, model, doc, variables, arrays)
     return ModelSpec(folder, model["name"], model["identifier"], str(model.get("description", "")),
                      float(model.get("start_time", 0.0)), float(model.get("stop_time", 1.0)),
-                     float(model.get("step_size", 1e-3)), tuple(variables), arrays)
+                     float(model.get("step_size", 1e-3)), tuple(variables), arrays, states, nominals)
+
+
+def _read_states(path: Path, model: dict, doc: dict, variables: list[ModelVariable], arrays: dict):
+    """Indices and nominal values of ``[model] states`` (local continuous variables, arrays by base name)."""
+    names = model.get("states", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise BuildError(f"{path} [model] states = {names!r}; expected a list of variable names")
+    nominal_of = {e.get("name"): e.get("nominal", 1.0) for e in doc.get("variable", [])}
+    index = {v.name: i for i, v in enumerate(variables)}
+    states: list[int] = []
+    nominals: list[float] = []
+    for n in names:
+        if n in arrays:
+            first, dims = arrays[n]
+            size = 1
+            for d in dims:
+                size *= d
+            idx = list(range(first, first + size))
+        elif n in index:
+            idx = [index[n]]
+        else:
+            raise BuildError(f"{path} [model] states: {n!r} is not a declared variable")
+        for i in idx:
+            v = variables[i]
+            if v.causality != "local" or v.variability != "continuous":
+                raise BuildError(f"{path} [model] states: {v.name!r} is {v.causality}/{v.variability}; "
+                                 "expected a local continuous variable")
+            if i in states:
+                raise BuildError(f"{path} [model] states: {v.name!r} listed twice")
+            nominal = nominal_of.get(v.base, 1.0)
+            if not isinstance(nominal, (int, float)) or not nominal > 0:
+                raise BuildError(f"{path} variable {v.base!r}: nominal = {nominal!r}; expected a number > 0")
+            states.append(i)
+            nominals.append(float(nominal))
+    return tuple(states), tuple(nominals)
 
 
 def _apply_start_values(spec: ModelSpec, start_values: dict | None) -> list[float | None]:
@@ -203,11 +274,22 @@ def _c_double(x: float) -> str:
     return repr(float(x)) if x == x and abs(x) != float("inf") else "0.0"
 
 
-def _vars_header(spec: ModelSpec, starts: list[float | None], guid: str) -> str:
+def _vars_header(spec: ModelSpec, starts: list[float | None], guid: str, kind: str = "cs2") -> str:
     n = len(spec.variables)
+    _, has_cs, has_me = KINDS[kind]
     lines = ["/* generated by refcar.fmubuild: do not edit */", "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H",
              f'#define MODEL_IDENTIFIER "{spec.identifier}"', f'#define MODEL_GUID "{guid}"',
-             f"#define NUM_REALS {n}"]
+             f"#define NUM_REALS {n}", f"#define NUM_STATES {len(spec.states)}",
+             f"#define FMU_HAS_CS {int(has_cs)}", f"#define FMU_HAS_ME {int(has_me)}",
+             f"#define MODEL_SAMPLE_PERIOD {spec.step_size!r}"]
+    if spec.states:
+        unused0 = "__attribute__((unused))"
+        lines.append(f"static const int STATE_VR[NUM_STATES] {unused0} = {{" + ", ".join(map(str, spec.states)) + "};")
+        lines.append(f"static const double STATE_NOMINAL[NUM_STATES] {unused0} = {{"
+                     + ", ".join(repr(x) for x in spec.state_nominals) + "};")
+    else:
+        lines.append("static const int STATE_VR[1] __attribute__((unused)) = {0};")
+        lines.append("static const double STATE_NOMINAL[1] __attribute__((unused)) = {1.0};")
     declared = set()
     for i, v in enumerate(spec.variables):
         if v.base in spec.arrays:
@@ -233,17 +315,9 @@ def _vars_header(spec: ModelSpec, starts: list[float | None], guid: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _model_description(spec: ModelSpec, starts: list[float | None], guid: str, sources: list[str]) -> str:
-    units = sorted({v.unit for v in spec.variables if v.unit})
-    out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f'<fmiModelDescription fmiVersion="2.0" modelName="{escape(spec.name)}" guid="{guid}"'
-           f' description="{escape(spec.description, {chr(34): "&quot;"})}" generationTool="refcar.fmubuild {BUILDER_VERSION}"'
-           ' variableNamingConvention="structured" numberOfEventIndicators="0">',
-           f'  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"'
-           ' canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true">',
-           "    <SourceFiles>"]
-    out += [f'      <File name="{s}"/>' for s in sources if s.endswith(".c")]
-    out += ["    </SourceFiles>", "  </CoSimulation>", "  <UnitDefinitions>"]
+def _units_xml(spec: ModelSpec, extra: tuple[str, ...] = ()) -> list[str]:
+    units = sorted({v.unit for v in spec.variables if v.unit} | set(extra))
+    out = ["  <UnitDefinitions>"]
     for u in units:
         base = _BASE_UNITS.get(u)
         if base is None:
@@ -255,6 +329,33 @@ def _model_description(spec: ModelSpec, starts: list[float | None], guid: str, s
             out.append(f'    <Unit name="{escape(u)}"><BaseUnit {attrs}/></Unit>' if attrs
                        else f'    <Unit name="{escape(u)}"><BaseUnit/></Unit>')
     out.append("  </UnitDefinitions>")
+    return out
+
+
+def _attr(text: str) -> str:
+    return escape(text, {chr(34): "&quot;"})
+
+
+def _model_description(spec: ModelSpec, starts: list[float | None], guid: str, sources: list[str],
+                       kind: str = "cs2") -> str:
+    version, has_cs, has_me = KINDS[kind]
+    if version == 3:
+        return _model_description3(spec, starts, guid, kind)
+    n = len(spec.variables)
+    files = ["    <SourceFiles>"] + [f'      <File name="{s}"/>' for s in sources if s.endswith(".c")] + \
+        ["    </SourceFiles>"]
+    caps = 'canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true"'
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<fmiModelDescription fmiVersion="2.0" modelName="{escape(spec.name)}" guid="{guid}"'
+           f' description="{_attr(spec.description)}" generationTool="refcar.fmubuild {BUILDER_VERSION}"'
+           ' variableNamingConvention="structured" numberOfEventIndicators="0">']
+    if has_me:
+        out += [f'  <ModelExchange modelIdentifier="{spec.identifier}" completedIntegratorStepNotNeeded="true"'
+                f' {caps}>'] + files + ["  </ModelExchange>"]
+    if has_cs:
+        out += [f'  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"'
+                f' {caps}>'] + files + ["  </CoSimulation>"]
+    out += _units_xml(spec)
     out.append(f'  <DefaultExperiment startTime="{spec.start_time!r}" stopTime="{spec.stop_time!r}"'
                f' stepSize="{spec.step_size!r}"/>')
     out.append("  <ModelVariables>")
@@ -269,21 +370,89 @@ def _model_description(spec: ModelSpec, starts: list[float | None], guid: str, s
         elif v.causality == "parameter":
             attrs += ' initial="exact"'
         if v.description:
-            attrs += f' description="{escape(v.description, {chr(34): "&quot;"})}"'
+            attrs += f' description="{_attr(v.description)}"'
         real = f'unit="{escape(v.unit)}"' if v.unit else ""
-        if s is not None and not (v.causality == "local" and False):
-            if v.causality != "output":
-                real += f' start="{float(s)!r}"'
+        if s is not None and v.causality != "output":
+            real += f' start="{float(s)!r}"'
         out.append(f"    <ScalarVariable {attrs}><Real {real.strip()}/></ScalarVariable>")
+    derivatives = []
+    if has_me:
+        for k, i in enumerate(spec.states):
+            v = spec.variables[i]
+            derivatives.append(n + k + 1)
+            out.append(f'    <ScalarVariable name="der({escape(v.name)})" valueReference="{n + k}" causality="local"'
+                       f' variability="continuous" initial="calculated"'
+                       f' description="time derivative of {escape(v.name)}"><Real derivative="{i + 1}"/></ScalarVariable>')
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
     if outputs:
         out.append("    <Outputs>")
         out += [f'      <Unknown index="{k}"/>' for k in outputs]
         out.append("    </Outputs>")
+    if derivatives:
+        out.append("    <Derivatives>")
+        out += [f'      <Unknown index="{k}"/>' for k in derivatives]
+        out.append("    </Derivatives>")
+    if outputs or derivatives:
         out.append("    <InitialUnknowns>")
-        out += [f'      <Unknown index="{k}"/>' for k in outputs]
+        out += [f'      <Unknown index="{k}"/>' for k in sorted(outputs + derivatives)]
         out.append("    </InitialUnknowns>")
+    out.append("  </ModelStructure>")
+    out.append("</fmiModelDescription>")
+    return "\n".join(out) + "\n"
+
+
+def _model_description3(spec: ModelSpec, starts: list[float | None], token: str, kind: str) -> str:
+    """FMI 3.0 model description: value reference 0 is ``time``, variable i has i + 1."""
+    _, has_cs, has_me = KINDS[kind]
+    n = len(spec.variables)
+    caps = 'canGetAndSetFMUState="true" canSerializeFMUState="true"'
+    out = ['<?xml version="1.0" encoding="UTF-8"?>',
+           f'<fmiModelDescription fmiVersion="3.0" modelName="{escape(spec.name)}" instantiationToken="{token}"'
+           f' description="{_attr(spec.description)}" generationTool="refcar.fmubuild {BUILDER_VERSION}"'
+           ' variableNamingConvention="structured">']
+    if has_me:
+        out.append(f'  <ModelExchange modelIdentifier="{spec.identifier}" needsCompletedIntegratorStep="false" {caps}/>')
+    if has_cs:
+        out.append(f'  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"'
+                   f' {caps}/>')
+    out += _units_xml(spec, ("s",))
+    out.append(f'  <DefaultExperiment startTime="{spec.start_time!r}" stopTime="{spec.stop_time!r}"'
+               f' stepSize="{spec.step_size!r}"/>')
+    out.append("  <ModelVariables>")
+    out.append('    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"'
+               ' description="simulation time" unit="s"/>')
+    outputs = []
+    for i, (v, s) in enumerate(zip(spec.variables, starts)):
+        attrs = f'name="{escape(v.name)}" valueReference="{i + 1}" causality="{v.causality}" variability="{v.variability}"'
+        if v.causality == "output":
+            attrs += ' initial="calculated"'
+            outputs.append(i + 1)
+        elif v.causality == "local":
+            attrs += ' initial="exact"' if s is not None else ' initial="calculated"'
+        elif v.causality == "parameter":
+            attrs += ' initial="exact"'
+        if v.description:
+            attrs += f' description="{_attr(v.description)}"'
+        if v.unit:
+            attrs += f' unit="{escape(v.unit)}"'
+        if s is not None and v.causality != "output":
+            attrs += f' start="{float(s)!r}"'
+        out.append(f"    <Float64 {attrs}/>")
+    derivatives = []
+    if has_me:
+        for k, i in enumerate(spec.states):
+            v = spec.variables[i]
+            vr = n + 1 + k
+            derivatives.append(vr)
+            out.append(f'    <Float64 name="der({escape(v.name)})" valueReference="{vr}" causality="local"'
+                       f' variability="continuous" initial="calculated" derivative="{i + 1}"'
+                       f' description="time derivative of {escape(v.name)}"/>')
+    out.append("  </ModelVariables>")
+    out.append("  <ModelStructure>")
+    out += [f'    <Output valueReference="{k}"/>' for k in outputs]
+    out += [f'    <ContinuousStateDerivative valueReference="{k}"/>' for k in derivatives]
+    out += [f'    <InitialUnknown valueReference="{k}"/>' for k in sorted(outputs + derivatives)]
     out.append("  </ModelStructure>")
     out.append("</fmiModelDescription>")
     return "\n".join(out) + "\n"
@@ -299,17 +468,30 @@ def _build_description(identifier: str, sources: list[str]) -> str:
             "    </SourceFileSet>\n    <Library name=\"m\"/>\n  </BuildConfiguration>\n</fmiBuildDescription>\n")
 
 
-def _fingerprint(spec: ModelSpec, starts, generated_sources: dict[str, str]) -> str:
+def _wrapper_files(kind: str) -> list[Path]:
+    """The wrapper sources an FMU of this kind is compiled with."""
+    version, _, has_me = KINDS[kind]
+    common = [WRAPPER_DIR / "refcar_model.h", WRAPPER_DIR / "refcar_sample.c"]
+    if version == 2:
+        names = ["fmi2_cs.c", "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"]
+        if has_me:
+            names.append("fmi2_me.c")
+        return common + [WRAPPER_DIR / n for n in names]
+    return common + [WRAPPER3_DIR / n for n in ("fmi3_wrapper.c", "fmi3Functions.h", "fmi3FunctionTypes.h",
+                                                "fmi3PlatformTypes.h")]
+
+
+def _fingerprint(spec: ModelSpec, starts, generated_sources: dict[str, str], kind: str = "cs2") -> str:
     h = hashlib.sha256()
     h.update(BUILDER_VERSION.encode())
+    h.update(kind.encode())
     for path in sorted(spec.folder.iterdir()):
         if path.is_file() and path.suffix in (".c", ".h", ".toml"):
             h.update(path.name.encode())
             h.update(path.read_bytes())
-    for path in sorted(WRAPPER_DIR.iterdir()):
-        if path.is_file():
-            h.update(path.name.encode())
-            h.update(path.read_bytes())
+    for path in _wrapper_files(kind):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
     for name in sorted(generated_sources):
         h.update(name.encode())
         h.update(generated_sources[name].encode())
@@ -327,7 +509,7 @@ def _existing_stamp(fmu: Path) -> str | None:
 
 def build_fmu(model_dir: str | os.PathLike, out_fmu: str | os.PathLike, start_values: dict | None = None,
               generated_sources: dict[str, str] | None = None, *, force: bool = False,
-              cc: str | None = None) -> Path:
+              cc: str | None = None, kind: str | None = None) -> Path:
     """Build (or reuse) the FMU of one reference-car model.
 
     Parameters
@@ -345,6 +527,10 @@ def build_fmu(model_dir: str | os.PathLike, out_fmu: str | os.PathLike, start_va
         Rebuild even when the stamp matches.
     cc : str, optional
         C compiler (default: ``$CC`` or ``gcc``).
+    kind : str, optional
+        FMU kind, one of :data:`KINDS` (``cs2``: FMI 2.0 co-simulation, ``me2``, ``cs3``, ``me3``,
+        ``csme2``/``csme3``: both interfaces); default: from the file name (:func:`kind_of_path`,
+        ``static_me3.fmu`` -> ``me3``), else ``cs2``.
 
     Returns
     -------
@@ -359,9 +545,12 @@ def build_fmu(model_dir: str | os.PathLike, out_fmu: str | os.PathLike, start_va
     model_dir = Path(model_dir)
     out_fmu = Path(out_fmu)
     generated_sources = dict(generated_sources or {})
+    kind = kind_of_path(out_fmu) if kind is None else kind
+    if kind not in KINDS:
+        raise BuildError(f"FMU kind {kind!r} for {out_fmu}; expected one of {', '.join(KINDS)}")
     spec = read_model_spec(model_dir)
     starts = _apply_start_values(spec, start_values)
-    fingerprint = _fingerprint(spec, starts, generated_sources)
+    fingerprint = _fingerprint(spec, starts, generated_sources, kind)
     if not force and out_fmu.exists() and _existing_stamp(out_fmu) == fingerprint:
         return out_fmu
     guid = "{" + str(_uuid_from(fingerprint)) + "}"
@@ -377,14 +566,13 @@ def build_fmu(model_dir: str | os.PathLike, out_fmu: str | os.PathLike, start_va
             if "/" in name or not name.endswith((".c", ".h")):
                 raise BuildError(f"generated source name {name!r}: expected a plain *.c or *.h file name")
             (src / name).write_text(text)
-        for path in WRAPPER_DIR.iterdir():
-            if path.is_file() and path.suffix in (".c", ".h"):
-                shutil.copy2(path, src / path.name)
-        (src / "model_vars.h").write_text(_vars_header(spec, starts, guid))
+        for path in _wrapper_files(kind):
+            shutil.copy2(path, src / path.name)
+        (src / "model_vars.h").write_text(_vars_header(spec, starts, guid, kind))
         sources = sorted(p.name for p in src.iterdir())
         (src / "buildDescription.xml").write_text(_build_description(spec.identifier, sources))
-        (tmp / "fmu" / "modelDescription.xml").write_text(_model_description(spec, starts, guid, sources))
-        bindir = tmp / "fmu" / "binaries" / "linux64"
+        (tmp / "fmu" / "modelDescription.xml").write_text(_model_description(spec, starts, guid, sources, kind))
+        bindir = tmp / "fmu" / "binaries" / ("linux64" if KINDS[kind][0] == 2 else "x86_64-linux")
         bindir.mkdir(parents=True)
         compiler = cc or os.environ.get("CC", "gcc")
         cmd = [compiler, "-shared", "-fPIC", "-O2", "-std=gnu99", "-fvisibility=default", "-I", str(src),

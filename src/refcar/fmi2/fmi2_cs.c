@@ -1,8 +1,12 @@
-/* fmi2_cs.c: the project's generic FMI 2.0 co-simulation wrapper for reference-car models.
+/* fmi2_cs.c: the project's generic FMI 2.0 wrapper for reference-car models: the common functions and
+ * co-simulation. Model exchange adds fmi2_me.c (its functions), built when model_vars.h says
+ * FMU_HAS_ME.
  *
  * Every variable is a Real held in ModelInstance.r (indexed by value reference); the model
- * provides model_setup() and model_step() (see refcar_model.h and docs/fmu-models.md).
- * FMU state = a copy of the instance, so get/set/serialise FMU state and reset are exact.
+ * provides model_setup() and model_step() (see refcar_model.h and docs/fmu-models.md), and
+ * model_derivatives() when it declares continuous states. The derivatives of the states have the
+ * value references NUM_REALS + i. FMU state = a copy of the instance, so get/set/serialise FMU state
+ * and reset are exact.
  */
 #include <stdarg.h>
 #include <stdio.h>
@@ -39,7 +43,28 @@ static fmi2Status fail(ModelInstance *m, const char *fmt, ...) {
 
 static void load_start_values(ModelInstance *m) {
     for (int i = 0; i < NUM_REALS; i++) m->r[i] = VAR_START[i];
+    for (int i = 0; i < NUM_STATES; i++) m->der[i] = 0.0;
     m->time = 0.0;
+    m->start_time = 0.0;
+    m->last_sample = 0.0;
+    m->sample_count = 0;
+    m->dirty = 1;
+}
+
+/* model exchange: bring derivatives and outputs up to date with the states, time and inputs */
+int refcar_refresh(ModelInstance *m) {
+#if NUM_STATES > 0
+    if (m->interface == 1 && m->dirty && (m->phase == 2 || m->phase == 5)) {
+        if (model_derivatives(m, m->time, m->der) != 0) {
+            m->phase = 4;
+            return 1;
+        }
+        m->dirty = 0;
+    }
+#else
+    (void)m;
+#endif
+    return 0;
 }
 
 static fmi2Status check_outputs(ModelInstance *m) {
@@ -65,7 +90,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String resourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     (void)resourceLocation; (void)visible;
-    if (fmuType != fmi2CoSimulation) return NULL;
+    if (!((fmuType == fmi2CoSimulation && FMU_HAS_CS) || (fmuType == fmi2ModelExchange && FMU_HAS_ME))) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                              "fmi2Instantiate: interface type %d not provided by this FMU", (int)fmuType);
+        return NULL;
+    }
     if (guid == NULL || strcmp(guid, MODEL_GUID) != 0) {
         if (functions && functions->logger)
             functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
@@ -78,6 +108,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     m->component_env = functions ? functions->componentEnvironment : NULL;
     m->logger = functions ? (void *)functions->logger : NULL;
     m->logging_on = loggingOn;
+    m->interface = fmuType == fmi2ModelExchange ? 1 : 0;
     load_start_values(m);
     m->phase = 0;
     return m;
@@ -93,7 +124,10 @@ void fmi2FreeInstance(fmi2Component c) {
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    ((ModelInstance *)c)->time = startTime;
+    ModelInstance *m = (ModelInstance *)c;
+    m->time = startTime;
+    m->start_time = startTime;
+    m->last_sample = startTime;
     return fmi2OK;
 }
 
@@ -108,7 +142,11 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         m->phase = 4;
         return fmi2Error;
     }
-    m->phase = 2;
+    m->phase = m->interface == 1 ? 5 : 2; /* model exchange: initialisation ends in event mode */
+    m->dirty = 1;
+    m->last_sample = m->time;
+    m->sample_count = 0;
+    refcar_hold_inputs(m);
     return check_outputs(m);
 }
 
@@ -127,9 +165,10 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     ModelInstance *m = (ModelInstance *)c;
+    if (refcar_refresh(m)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] >= NUM_REALS) return fail(m, "fmi2GetReal: value reference %u out of range", vr[i]);
-        value[i] = m->r[vr[i]];
+        if (vr[i] >= NUM_REALS + NUM_STATES) return fail(m, "fmi2GetReal: value reference %u out of range", vr[i]);
+        value[i] = vr[i] < NUM_REALS ? m->r[vr[i]] : m->der[vr[i] - NUM_REALS];
     }
     return fmi2OK;
 }
@@ -153,10 +192,11 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     ModelInstance *m = (ModelInstance *)c;
     for (size_t i = 0; i < nvr; i++) {
         if (vr[i] >= NUM_REALS) return fail(m, "fmi2SetReal: value reference %u out of range", vr[i]);
-        if (m->phase == 2 && !VAR_IS_INPUT[vr[i]] && !VAR_IS_TUNABLE[vr[i]])
+        if ((m->phase == 2 || m->phase == 5) && !VAR_IS_INPUT[vr[i]] && !VAR_IS_TUNABLE[vr[i]])
             return fail(m, "fmi2SetReal: '%s' cannot be set after initialisation", VAR_NAMES[vr[i]]);
         m->r[vr[i]] = value[i];
     }
+    m->dirty = 1;
     return fmi2OK;
 }
 
@@ -190,8 +230,13 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     const ModelInstance *s = (const ModelInstance *)state;
     if (!s) return fail(m, "fmi2SetFMUstate: null state");
     memcpy(m->r, s->r, sizeof(m->r));
+    memcpy(m->der, s->der, sizeof(m->der));
     m->time = s->time;
+    m->start_time = s->start_time;
+    m->last_sample = s->last_sample;
+    m->sample_count = s->sample_count;
     m->phase = s->phase;
+    m->dirty = 1;
     return fmi2OK;
 }
 
@@ -201,7 +246,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     return fmi2OK;
 }
 
-#define STATE_BYTES (sizeof(double) * (NUM_REALS + 1) + sizeof(int))
+#define STATE_BYTES (sizeof(double) * (NUM_REALS + 4) + sizeof(int))
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
     (void)c; (void)state;
@@ -212,9 +257,10 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
     const ModelInstance *s = (const ModelInstance *)state;
     if (size < STATE_BYTES) return fail((ModelInstance *)c, "fmi2SerializeFMUstate: buffer too small");
+    double extra[4] = {s->time, s->start_time, s->last_sample, (double)s->sample_count};
     memcpy(bytes, s->r, sizeof(double) * NUM_REALS);
-    memcpy(bytes + sizeof(double) * NUM_REALS, &s->time, sizeof(double));
-    memcpy(bytes + sizeof(double) * (NUM_REALS + 1), &s->phase, sizeof(int));
+    memcpy(bytes + sizeof(double) * NUM_REALS, extra, sizeof extra);
+    memcpy(bytes + sizeof(double) * (NUM_REALS + 4), &s->phase, sizeof(int));
     return fmi2OK;
 }
 
@@ -224,9 +270,15 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     ModelInstance *s = *state ? (ModelInstance *)*state : (ModelInstance *)malloc(sizeof(ModelInstance));
     if (!s) return fail(m, "fmi2DeSerializeFMUstate: out of memory");
     memcpy(s, m, sizeof(ModelInstance));
+    double extra[4];
     memcpy(s->r, bytes, sizeof(double) * NUM_REALS);
-    memcpy(&s->time, bytes + sizeof(double) * NUM_REALS, sizeof(double));
-    memcpy(&s->phase, bytes + sizeof(double) * (NUM_REALS + 1), sizeof(int));
+    memcpy(extra, bytes + sizeof(double) * NUM_REALS, sizeof extra);
+    memcpy(&s->phase, bytes + sizeof(double) * (NUM_REALS + 4), sizeof(int));
+    s->time = extra[0];
+    s->start_time = extra[1];
+    s->last_sample = extra[2];
+    s->sample_count = (long)extra[3];
+    s->dirty = 1;
     *state = s;
     return fmi2OK;
 }
@@ -255,7 +307,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
     ModelInstance *m = (ModelInstance *)c;
-    if (m->phase != 2) return fail(m, "fmi2DoStep called outside step mode");
+    if (m->phase != 2 || m->interface != 0) return fail(m, "fmi2DoStep called outside step mode");
     if (!(communicationStepSize > 0.0)) return fail(m, "fmi2DoStep: step size %g <= 0", communicationStepSize);
     if (model_step(m, currentCommunicationPoint, communicationStepSize) != 0) {
         m->phase = 4;

@@ -12,6 +12,8 @@
  * Tyre: linear vertical spring and damper, no tension (lift-off gives Fz = 0).
  * Effective rolling radius (MF-Tyre 5.2): Re = R0 - rhoFz0 (DREFF atan(BREFF rho_d) + FREFF rho_d),
  *   rhoFz0 = Fz0/Cz, rho_d = deflection / rhoFz0.
+ * Co-simulation integrates by semi-implicit Euler sub-steps (substep); model exchange exposes the
+ * states q, qd and their derivatives qd, qdd (model_derivatives) to the importer's solver.
  */
 #include "refcar_model.h"
 
@@ -190,6 +192,21 @@ int model_step(ModelInstance *m, double t, double h) {
         for (int i = 0; i < 7; i++) {
             if (!isfinite(q[i])) { model_log(m, "state %d diverged at t = %g s", i, t + k * dt); return 1; }
         }
+    }
+    outputs(m, &c);
+    return 0;
+}
+
+int model_derivatives(ModelInstance *m, double t, double *der) {
+    (void)t;
+    Car c;
+    car_from(m, &c);
+    const double *q = &m->r[VR_q], *qd = &m->r[VR_qd];
+    double qdd[7], fz[4];
+    dynamics(&c, R(g), q, qd, qdd, fz);
+    for (int i = 0; i < 7; i++) {
+        der[i] = qd[i];
+        der[7 + i] = qdd[i];
     }
     outputs(m, &c);
     return 0;

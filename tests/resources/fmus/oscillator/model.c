@@ -1,4 +1,5 @@
-/* 1-DOF mass-spring-damper m x'' + c x' + k x = u, RK4 sub-steps, u held over the step. */
+/* 1-DOF mass-spring-damper m x'' + c x' + k x = u: co-simulation by RK4 sub-steps (u held over the step);
+   model exchange: states x, v and their derivatives (model_derivatives). */
 #include "refcar_model.h"
 
 #define R(name) (m->r[VR_##name])
@@ -39,6 +40,13 @@ int model_step(ModelInstance *m, double t, double h) {
     }
     R(x) = x;
     R(v) = v;
+    outputs(m);
+    return 0;
+}
+
+int model_derivatives(ModelInstance *m, double t, double *der) {
+    (void)t;
+    f(m, R(x), R(v), &der[0], &der[1]);
     outputs(m);
     return 0;
 }
