@@ -1,9 +1,12 @@
-"""Run FMI 2.0 co-simulation FMUs: one ``simulate_fmu``-shaped entry point and a batch runner.
+"""Run FMUs of every kind (FMI 2.0 / 3.0, co-simulation / model exchange): one entry point and a batch runner.
 
 Design (measured in ``../shared/notes/STACK_FINDINGS.md``): extract each FMU once per process and
-read its model description once, keep one instance alive and ``reset()`` it between runs, step in a
-lean loop recording only the requested outputs, feed inputs as time series, and fan chunks of runs
-out over processes (joblib) or a Dask cluster. FMU instances cannot be pickled: workers receive the
+read its model description once, keep one instance alive and reset it between runs, step in a lean
+loop that calls the FMU's C functions directly with preallocated buffers, recording only the
+requested outputs, feed inputs as time series, and fan chunks of runs out over worker processes
+(:class:`carparam.fmu.pool.FmuPool`, killed and reported on a hang or a crash) or a Dask cluster.
+Model exchange is integrated with FMPy's CVode (BDF, dense direct linear solver), state and time
+events handled as FMPy's own loop handles them. FMU instances cannot be pickled: workers receive the
 FMU path and open it themselves.
 """
 
@@ -16,6 +19,7 @@ import shutil
 import tempfile
 import threading
 import zipfile
+from ctypes import byref, c_bool, c_double, c_int, c_uint
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -26,10 +30,19 @@ from carparam.car import sha256_file as _sha256_file
 from carparam.errors import FmuError
 
 __all__ = ["BatchCase", "simulate_fmu", "run_batch", "check_variables", "model_variables",
-           "read_fmu_description"]
+           "read_fmu_description", "fmu_kind", "default_timeout_s"]
 
-_CACHE: dict[tuple[str, str, int], "_OpenFmu"] = {}
+_CACHE: dict[tuple, "_OpenFmu"] = {}
 _LOCK = threading.Lock()
+
+#: Binary folder of this platform, per FMI major version.
+_PLATFORM_DIRS = {"2": "linux64", "3": "x86_64-linux"}
+#: Defaults of the runner (one place): model-exchange relative tolerance (FMPy's), per-run timeout.
+DEFAULTS = {"relative_tolerance": 1e-5, "timeout_floor_s": 60.0, "timeout_per_simulated_s": 100.0}
+
+#: Progress of the run in progress in this process, when it runs in a pool worker: a shared
+#: ``[simulated time [s], case index, wall-clock start of the case [s]]`` the parent reads.
+_PROGRESS: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -51,27 +64,74 @@ class BatchCase:
     stop_time: float | None = None
 
 
+def default_timeout_s(simulated_span_s: float) -> float:
+    """Default wall-clock limit of one run [s]: 100 s per simulated second, at least 60 s."""
+    return max(DEFAULTS["timeout_floor_s"], DEFAULTS["timeout_per_simulated_s"] * float(simulated_span_s))
+
+
+def _check_archive(path: Path, z: zipfile.ZipFile) -> None:
+    for name in z.namelist():
+        parts = name.replace("\\", "/").split("/")
+        if name.startswith(("/", "\\")) or ".." in parts or (len(name) > 1 and name[1] == ":"):
+            raise FmuError(f"{path}: archive entry {name!r} escapes the extraction folder; refused "
+                           "(expected paths inside the FMU)")
+
+
 def read_fmu_description(path: str | os.PathLike):
-    """Read an FMU's model description, raising :class:`FmuError` if it is not an FMU."""
+    """Read an FMU's model description (FMI 2.0 or 3.0), raising :class:`FmuError` if it is not a usable FMU.
+
+    Refused with a message naming what was found: not a zip, no ``modelDescription.xml``, malformed
+    XML, an archive entry that escapes the extraction folder (``../``), FMI 1.0, or no interface.
+    """
     import fmpy
 
     path = Path(path)
     if not path.exists():
         raise FmuError(f"{path}: FMU not found")
     if not zipfile.is_zipfile(path):
-        raise FmuError(f"{path}: not an FMU (not a zip archive); expected an FMI 2.0 co-simulation .fmu")
+        raise FmuError(f"{path}: not an FMU (not a zip archive); expected an FMI 2.0 or 3.0 .fmu")
     with zipfile.ZipFile(path) as z:
         if "modelDescription.xml" not in z.namelist():
             raise FmuError(f"{path}: not an FMU (no modelDescription.xml inside)")
+        _check_archive(path, z)
     try:
         md = fmpy.read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises plain exceptions on malformed XML
         raise FmuError(f"{path}: unreadable modelDescription.xml: {exc}") from None
-    if md.fmiVersion != "2.0":
-        raise FmuError(f"{path}: FMI version {md.fmiVersion}; expected 2.0")
-    if md.coSimulation is None:
-        raise FmuError(f"{path}: no CoSimulation interface; expected an FMI 2.0 co-simulation FMU")
+    version = str(md.fmiVersion)
+    if not (version == "2.0" or version.startswith("3.")):
+        raise FmuError(f"{path}: FMI version {version}; expected 2.0 or 3.0 (FMI 1.0 is not supported)")
+    if md.coSimulation is None and md.modelExchange is None:
+        raise FmuError(f"{path}: neither a CoSimulation nor a ModelExchange interface in modelDescription.xml")
     return md
+
+
+def fmu_kind(path: str | os.PathLike, interface: str = "auto") -> str:
+    """The kind a run of this FMU uses: ``cs2``, ``me2``, ``cs3`` or ``me3``.
+
+    Parameters
+    ----------
+    path : path
+        The ``.fmu``.
+    interface : {"auto", "cs", "me"}
+        ``auto``: co-simulation where the FMU has it, else model exchange.
+    """
+    md = read_fmu_description(path)
+    return _pick_interface(Path(path), md, interface) + ("2" if md.fmiVersion == "2.0" else "3")
+
+
+def _pick_interface(path: Path, md, interface: str) -> str:
+    if interface not in ("auto", "cs", "me"):
+        raise FmuError(f"{path}: interface = {interface!r}; expected 'auto', 'cs' or 'me'")
+    has = {"cs": md.coSimulation is not None, "me": md.modelExchange is not None}
+    if interface == "auto":
+        return "cs" if has["cs"] else "me"
+    if not has[interface]:
+        name = {"cs": "CoSimulation", "me": "ModelExchange"}[interface]
+        other = [k for k, v in has.items() if v]
+        raise FmuError(f"{path}: interface = {interface!r} asked but the FMU has no {name} interface "
+                       f"(it has: {', '.join(other)})")
+    return interface
 
 
 def model_variables(path: str | os.PathLike) -> dict:
@@ -99,74 +159,205 @@ def check_variables(path: str | os.PathLike, names: Iterable[str], *, what: str 
     raise FmuError(f"{path}: {len(missing)} {what}(s){src} not in the FMU: " + "; ".join(lines))
 
 
+def _extract(path: Path, md, interface: str) -> str:
+    """Extract the FMU into a fresh folder, after checking every entry and this platform's binary."""
+    version = "2" if md.fmiVersion == "2.0" else "3"
+    ident = (md.coSimulation if interface == "cs" else md.modelExchange).modelIdentifier
+    platform_dir = _PLATFORM_DIRS[version]
+    with zipfile.ZipFile(path) as z:
+        _check_archive(path, z)
+        names = z.namelist()
+        binary = f"binaries/{platform_dir}/{ident}.so"
+        if binary not in names:
+            have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
+                           and n.split("/")[1]})
+            src = " (it carries C sources: build a binary with `fmpy compile`)" if any(
+                n.startswith("sources/") and n.endswith(".c") for n in names) else ""
+            raise FmuError(f"{path}: no binary for this platform ({binary}); the FMU has binaries for: "
+                           f"{', '.join(have) if have else 'none'}{src}")
+        folder = tempfile.mkdtemp(prefix="carparam-fmu-")
+        root = os.path.realpath(folder)
+        for info in z.infolist():
+            target = os.path.realpath(os.path.join(root, info.filename))
+            if not target.startswith(root + os.sep) and target != root:  # pragma: no cover - checked above
+                shutil.rmtree(folder, ignore_errors=True)
+                raise FmuError(f"{path}: archive entry {info.filename!r} escapes the extraction folder; refused")
+        z.extractall(folder)
+    return folder
+
+
 class _OpenFmu:
-    """An extracted FMU with one live instance, reused across runs in this process."""
+    """An extracted FMU with one live instance of one interface, reused across runs in this process."""
 
-    def __init__(self, path: Path):
-        from fmpy import extract
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-        from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-        from ctypes import CDLL
-        import ctypes.util
-
+    def __init__(self, path: Path, interface: str = "auto"):
         self.path = path
         self.md = read_fmu_description(path)
-        self.dir = tempfile.mkdtemp(prefix="carparam-fmu-")
-        extract(str(path), self.dir)
+        self.version = 2 if self.md.fmiVersion == "2.0" else 3
+        self.interface = _pick_interface(path, self.md, interface)
+        self.kind = f"{self.interface}{self.version}"
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.messages: list[str] = []
-
-        def _log(component, instance, status, category, message):
-            text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-            if status >= 2:  # discard, error, fatal
-                self.messages.append(text)
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(_log)
-        libc = CDLL(ctypes.util.find_library("c"))
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+        self.dir = _extract(path, self.md, self.interface)
         try:
-            from fmpy.logging import addLoggerProxy
-            from ctypes import byref
-            addLoggerProxy(byref(callbacks))
-        except Exception:  # pragma: no cover - proxy only formats varargs
-            pass
-        self._keep = (callbacks, _log, libc)
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier,
-                               instanceName="carparam")
-        try:
-            self.slave.instantiate(callbacks=callbacks)
-        except Exception as exc:
-            raise FmuError(f"{path}: cannot instantiate: {exc}; {' '.join(self.messages)}") from None
+            self._instantiate()
+        except BaseException:
+            shutil.rmtree(self.dir, ignore_errors=True)
+            raise
         self.fresh = True
+        if self.interface == "me":
+            self.states = [v for v in self.md.modelVariables if getattr(v, "derivative", None) is not None]
+            self.nx = int(self.md.numberOfContinuousStates)
+            self.nz = int(self.md.numberOfEventIndicators or 0)
+
+    def _instantiate(self):
+        md, path = self.md, self.path
+        unit = md.coSimulation if self.interface == "cs" else md.modelExchange
+
+        def _text(message):
+            return message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+
+        if self.version == 2:
+            from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+            from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+            from ctypes import CDLL
+            import ctypes.util
+
+            def _log(component, instance, status, category, message):
+                if status >= 2:  # discard, error, fatal
+                    self.messages.append(_text(message))
+
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(_log)
+            libc = CDLL(ctypes.util.find_library("c"))
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
+            try:
+                from fmpy.logging import addLoggerProxy
+                addLoggerProxy(byref(callbacks))
+            except Exception:  # pragma: no cover - proxy only formats varargs
+                pass
+            self._keep = (callbacks, _log, libc)
+            cls = FMU2Slave if self.interface == "cs" else FMU2Model
+            self.fmu = cls(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=unit.modelIdentifier,
+                           instanceName="carparam")
+            try:
+                self.fmu.instantiate(callbacks=callbacks)
+            except Exception as exc:
+                raise FmuError(f"{path}: cannot instantiate: {exc}; {' '.join(self.messages)}") from None
+            f = self.fmu._functions
+            self.c_get, self.c_set = f["fmi2GetReal"], f["fmi2SetReal"]
+            if self.interface == "cs":
+                self.c_step = f["fmi2DoStep"]
+        else:
+            from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+            def _log3(env, status, category, message):
+                if status >= 2:
+                    self.messages.append(_text(message))
+
+            self._keep = (_log3,)
+            cls = FMU3Slave if self.interface == "cs" else FMU3Model
+            self.fmu = cls(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=unit.modelIdentifier,
+                           instanceName="carparam")
+            try:
+                self.fmu.instantiate(logMessage=_log3)
+            except Exception as exc:
+                raise FmuError(f"{path}: cannot instantiate: {exc}; {' '.join(self.messages)}") from None
+            f = self.fmu._functions
+            self.c_get, self.c_set = f["fmi3GetFloat64"], f["fmi3SetFloat64"]
+            if self.interface == "cs":
+                self.c_step = f["fmi3DoStep"]
+
+    # --- fast access to Float64 / Real variables through preallocated buffers ---------------------
+    def getter(self, vrs: list[int]):
+        """A function returning the values of ``vrs`` as a numpy view (valid until its next call)."""
+        n = len(vrs)
+        vr_arr = (c_uint * max(n, 1))(*vrs)
+        buf = (c_double * max(n, 1))()
+        view = np.ctypeslib.as_array(buf)[:n]
+        comp, fn, version = self.fmu.component, self.c_get, self.version
+
+        def get():
+            status = fn(comp, vr_arr, n, buf) if version == 2 else fn(comp, vr_arr, n, buf, n)
+            if status > 1:
+                raise FmuError(f"get{'Real' if version == 2 else 'Float64'} returned status {status}")
+            return view
+        return get
+
+    def setter(self, vrs: list[int]):
+        n = len(vrs)
+        vr_arr = (c_uint * max(n, 1))(*vrs)
+        buf = (c_double * max(n, 1))()
+        view = np.ctypeslib.as_array(buf)[:n]
+        comp, fn, version = self.fmu.component, self.c_set, self.version
+
+        def set_(values):
+            view[:] = values
+            status = fn(comp, vr_arr, n, buf) if version == 2 else fn(comp, vr_arr, n, buf, n)
+            if status > 1:
+                raise FmuError(f"set{'Real' if version == 2 else 'Float64'} returned status {status}")
+        return set_
+
+    def set_start_values(self, start_values: dict) -> None:
+        """Set start values of any type (Real/Float64 fast; Integer, Boolean, String, other FMI 3.0 types)."""
+        reals, others = {}, {}
+        for name, value in start_values.items():
+            t = self.vars[name].type
+            (reals if t in ("Real", "Float64") else others)[name] = value
+        if reals:
+            vrs = [self.vars[n].valueReference for n in reals]
+            try:
+                values = [float(v) for v in reals.values()]
+            except (TypeError, ValueError):
+                bad = next(n for n, v in reals.items() if not isinstance(v, (int, float, np.floating, np.integer)))
+                raise FmuError(f"{self.path}: start value of '{bad}' = {reals[bad]!r}; expected a number") from None
+            self.setter(vrs)(values)
+        if others:
+            from fmpy.simulation import apply_start_values
+
+            left = apply_start_values(self.fmu, self.md, dict(others))
+            if left:
+                raise FmuError(f"{self.path}: start values could not be set: {', '.join(left)}")
 
     def close(self):
         try:
-            self.slave.terminate()
+            self.fmu.terminate()
         except Exception:
             pass
         try:
-            self.slave.freeInstance()
+            self.fmu.freeInstance()
         except Exception:
             pass
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def _open(path: Path) -> _OpenFmu:
+def _stat_key(path: Path) -> tuple:
+    st = path.stat()
+    return (st.st_mtime_ns, st.st_size, st.st_ino)
+
+
+def _open(path: Path, interface: str = "auto") -> _OpenFmu:
     if not path.is_file():
         raise FmuError(f"{path}: FMU not found")
-    # one instance per (file, content, thread): Dask workers run tasks in threads
-    key = (str(path.resolve()), _sha256_file(path), threading.get_ident())
+    # one instance per (file, content, thread, interface): Dask workers run tasks in threads. The
+    # content is known by the file's stat (mtime, size, inode): no re-hashing on every call.
+    resolved = str(path.resolve())
+    key = (resolved, _stat_key(path), threading.get_ident(), interface)
     with _LOCK:
         fmu = _CACHE.get(key)
         if fmu is None:
-            for old_key in [k for k in _CACHE if k[0] == key[0] and k[2] == key[2]]:
+            for old_key in [k for k in _CACHE if k[0] == key[0] and k[2] == key[2] and k[3] == key[3]]:
                 _CACHE.pop(old_key).close()
-            fmu = _OpenFmu(path)
+            fmu = _OpenFmu(path, interface)
             _CACHE[key] = fmu
         return fmu
+
+
+def _drop(path: Path, interface: str) -> None:
+    resolved = str(path.resolve())
+    with _LOCK:
+        for k in [k for k in _CACHE if k[0] == resolved and k[2] == threading.get_ident() and k[3] == interface]:
+            _CACHE.pop(k).close()
 
 
 def _vr(fmu: _OpenFmu, names: Sequence[str], what: str) -> list[int]:
@@ -180,8 +371,9 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
                  inputs: np.ndarray | None = None, output: Sequence[str] | None = None,
                  start_time: float | None = None, stop_time: float | None = None,
                  step_size: float | None = None, output_interval: float | None = None,
-                 check_finite: bool = True) -> np.ndarray:
-    """Simulate an FMI 2.0 co-simulation FMU.
+                 check_finite: bool = True, interface: str = "auto", relative_tolerance: float | None = None,
+                 max_step: float | None = None) -> np.ndarray:
+    """Simulate an FMU: FMI 2.0 or 3.0, co-simulation or model exchange.
 
     Shaped like ``fmpy.simulate_fmu``, but reuses one extracted FMU and one instance per process.
 
@@ -190,18 +382,28 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
     filename : path
         The ``.fmu``.
     start_values : dict, optional
-        Start values by variable name (parameters, inputs). Values in SI / the FMU's units.
+        Start values by variable name (parameters, inputs). Values in SI / the FMU's units;
+        Integer / Boolean / String (and FMI 3.0's other types) variables take values of their type.
     inputs : numpy structured array, optional
         Field ``time`` [s] and one field per input variable; linearly interpolated at each
-        communication point (held constant outside the given times).
+        communication (model exchange: output) point, held constant outside the given times.
     output : sequence of str, optional
         Variables to record; ``None`` = every output of the FMU.
     start_time, stop_time, step_size : float, optional
         ``None`` = the FMU's default experiment (step size: its ``stepSize``, else 1/500 of the span).
+        Co-simulation: the communication step [s]. Model exchange: the default output interval.
     output_interval : float, optional
-        Record every this many seconds (a multiple of the step size); ``None`` = every step.
+        Record every this many seconds (co-simulation: a multiple of the step size); ``None`` = every
+        step (co-simulation), every ``step_size`` (model exchange).
     check_finite : bool
         Raise :class:`FmuError` when a recorded output is NaN or infinite.
+    interface : {"auto", "cs", "me"}
+        Which interface runs: ``auto`` = co-simulation where the FMU has it, else model exchange.
+    relative_tolerance : float, optional
+        Model exchange: CVode's relative tolerance [-] (absolute: this times each state's nominal);
+        ``None`` = the default experiment's tolerance, else 1e-5.
+    max_step : float, optional
+        Model exchange: the largest step CVode may take [s]; ``None`` = 1/50 of the span (FMPy's).
 
     Returns
     -------
@@ -211,10 +413,11 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
     Raises
     ------
     FmuError
-        Not an FMU, a missing variable (with the closest names), or a failed / non-finite run.
+        Not a usable FMU, a missing variable (with the closest names), or a failed / non-finite run
+        (model exchange: the solver's message with the time and the states reached).
     """
     path = Path(filename)
-    fmu = _open(path)
+    fmu = _open(path, interface)
     md = fmu.md
     de = md.defaultExperiment
     t0 = float(start_time if start_time is not None else (de.startTime if de and de.startTime else 0.0))
@@ -228,8 +431,7 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
     output = list(output)
     out_vrs = _vr(fmu, output, "output variable")
     start_values = dict(start_values or {})
-    sv_names = list(start_values)
-    sv_vrs = _vr(fmu, sv_names, "start-value variable")
+    _vr(fmu, list(start_values), "start-value variable")
     in_names: list[str] = []
     if inputs is not None:
         if inputs.dtype.names is None or "time" not in inputs.dtype.names:
@@ -239,61 +441,18 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
     for n in in_names:
         if fmu.vars[n].causality != "input":
             raise FmuError(f"{path}: '{n}' is given as an input but its causality is {fmu.vars[n].causality}")
-
-    n_steps = max(1, int(np.ceil((t1 - t0) / step_size - 1e-9)))
-    times = np.minimum(t0 + step_size * np.arange(n_steps + 1), t1)
-    times[-1] = t1  # the last step is shortened so the run ends exactly at stop_time
-    every = 1 if output_interval is None else max(1, int(round(output_interval / step_size)))
-    if inputs is not None and in_names:
-        tin = np.asarray(inputs["time"], dtype=float)
-        in_values = np.column_stack([np.interp(times, tin, np.asarray(inputs[n], dtype=float)) for n in in_names])
+    for n in output:
+        if fmu.vars[n].type not in ("Real", "Float64"):
+            raise FmuError(f"{path}: output '{n}' is of type {fmu.vars[n].type}; recorded outputs must be "
+                           "Real (FMI 2.0) or Float64 (FMI 3.0)")
+    if fmu.interface == "cs":
+        times, rec_idx, data, t = _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names,
+                                          in_vrs, out_vrs)
     else:
-        in_values = None
-
-    slave = fmu.slave
-    fmu.messages.clear()
-    rec_idx = list(range(0, n_steps + 1, every))
-    if rec_idx[-1] != n_steps:
-        rec_idx.append(n_steps)
-    data = np.empty((len(rec_idx), len(output)))
-    k = 0
-    t = t0
-    try:
-        if not fmu.fresh:
-            slave.reset()
-        fmu.fresh = False
-        slave.setupExperiment(startTime=t0, stopTime=t1)
-        if sv_vrs:
-            slave.setReal(sv_vrs, [float(start_values[n]) for n in sv_names])
-        if in_values is not None:
-            slave.setReal(in_vrs, in_values[0].tolist())
-        slave.enterInitializationMode()
-        slave.exitInitializationMode()
-        get, step, set_real = slave.getReal, slave.doStep, slave.setReal
-        if rec_idx[0] == 0:
-            data[0] = get(out_vrs)
-            k = 1
-        next_rec = rec_idx[k] if k < len(rec_idx) else -1
-        for i in range(1, n_steps + 1):
-            t = times[i - 1]
-            if in_values is not None:
-                set_real(in_vrs, in_values[i - 1].tolist())
-            step(currentCommunicationPoint=t, communicationStepSize=times[i] - t)
-            if i == next_rec:
-                data[k] = get(out_vrs)
-                k += 1
-                next_rec = rec_idx[k] if k < len(rec_idx) else -1
-    except FmuError:
-        raise
-    except Exception as exc:
-        detail = "; ".join(fmu.messages) or str(exc)
-        fmu.fresh = True
-        try:
-            slave.reset()
-        except Exception:
-            with _LOCK:
-                _CACHE.pop((str(path.resolve()), _sha256_file(path), threading.get_ident()), None)
-        raise FmuError(f"{path}: simulation failed at t = {t:g} s: {detail}") from None
+        tol = relative_tolerance if relative_tolerance is not None else (
+            float(de.tolerance) if de is not None and de.tolerance else DEFAULTS["relative_tolerance"])
+        times, rec_idx, data, t = _run_me(fmu, t0, t1, output_interval or step_size, start_values, inputs, in_names,
+                                          in_vrs, out_vrs, tol, max_step if max_step else (t1 - t0) / 50.0)
     result = np.empty(len(rec_idx), dtype=[("time", float)] + [(n, float) for n in output])
     result["time"] = times[rec_idx]
     for j, n in enumerate(output):
@@ -305,6 +464,201 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
             raise FmuError(f"{path}: output '{bad[0]}' is {result[bad[0]][first]} at t = {result['time'][first]:g} s"
                            + (f" (also non-finite: {', '.join(bad[1:])})" if len(bad) > 1 else ""))
     return result
+
+
+def _grid(t0: float, t1: float, step: float, output_interval: float | None):
+    n_steps = max(1, int(np.ceil((t1 - t0) / step - 1e-9)))
+    times = np.minimum(t0 + step * np.arange(n_steps + 1), t1)
+    times[-1] = t1  # the last step is shortened so the run ends exactly at stop_time
+    every = 1 if output_interval is None else max(1, int(round(output_interval / step)))
+    rec_idx = list(range(0, n_steps + 1, every))
+    if rec_idx[-1] != n_steps:
+        rec_idx.append(n_steps)
+    return n_steps, times, rec_idx
+
+
+def _fail(fmu: _OpenFmu, t: float, exc: BaseException, what: str = "simulation failed") -> FmuError:
+    detail = "; ".join(fmu.messages) or str(exc)
+    fmu.fresh = True
+    try:
+        fmu.fmu.reset()
+    except Exception:
+        _drop(fmu.path, fmu.interface)
+    return FmuError(f"{fmu.path}: {what} at t = {t:g} s: {detail}")
+
+
+def _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs):
+    n_steps, times, rec_idx = _grid(t0, t1, step_size, output_interval)
+    in_values = None
+    if inputs is not None and in_names:
+        tin = np.asarray(inputs["time"], dtype=float)
+        in_values = np.column_stack([np.interp(times, tin, np.asarray(inputs[n], dtype=float)) for n in in_names])
+    f = fmu.fmu
+    fmu.messages.clear()
+    data = np.empty((len(rec_idx), len(out_vrs)))
+    progress = _PROGRESS
+    k = 0
+    t = t0
+    try:
+        if not fmu.fresh:
+            f.reset()
+        fmu.fresh = False
+        if fmu.version == 2:
+            f.setupExperiment(startTime=t0, stopTime=t1)
+            fmu.set_start_values(start_values)
+            set_in = fmu.setter(in_vrs) if in_values is not None else None
+            if set_in:
+                set_in(in_values[0])
+            f.enterInitializationMode()
+            f.exitInitializationMode()
+        else:
+            fmu.set_start_values(start_values)
+            set_in = fmu.setter(in_vrs) if in_values is not None else None
+            if set_in:
+                set_in(in_values[0])
+            f.enterInitializationMode(startTime=t0, stopTime=t1)
+            f.exitInitializationMode()
+        get = fmu.getter(out_vrs)
+        comp, c_step = f.component, fmu.c_step
+        if fmu.version == 3:
+            ev, term, early, last = c_bool(), c_bool(), c_bool(), c_double()
+            refs = (byref(ev), byref(term), byref(early), byref(last))
+        if rec_idx[0] == 0:
+            data[0] = get()
+            k = 1
+        next_rec = rec_idx[k] if k < len(rec_idx) else -1
+        for i in range(1, n_steps + 1):
+            t = times[i - 1]
+            if progress is not None:
+                progress[0] = t
+            if set_in is not None:
+                set_in(in_values[i - 1])
+            if fmu.version == 2:
+                status = c_step(comp, t, times[i] - t, 1)
+            else:
+                status = c_step(comp, t, times[i] - t, True, *refs)
+                if status <= 1 and term.value:
+                    raise FmuError(f"the FMU asked to terminate at t = {last.value:g} s")
+            if status > 1:
+                raise FmuError(f"doStep returned status {status}")
+            if i == next_rec:
+                data[k] = get()
+                k += 1
+                next_rec = rec_idx[k] if k < len(rec_idx) else -1
+    except Exception as exc:
+        raise _fail(fmu, t, exc) from None
+    return times, rec_idx, data, t
+
+
+class _Inputs:
+    """Inputs of a model-exchange run, linearly interpolated and set at the given times (FMPy's ``Input``)."""
+
+    def __init__(self, fmu: _OpenFmu, inputs, in_names, in_vrs):
+        self.set = fmu.setter(in_vrs) if in_names else None
+        if self.set is not None:
+            self.t = np.asarray(inputs["time"], dtype=float)
+            self.u = [np.asarray(inputs[n], dtype=float) for n in in_names]
+
+    def apply(self, time, continuous=True, discrete=True, after_event=False):
+        if self.set is not None:
+            self.set([np.interp(time, self.t, u) for u in self.u])
+
+    def nextEvent(self, time):  # noqa: N802 - FMPy's name
+        return float("inf")
+
+
+def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs, out_vrs, rtol, max_step):
+    from fmpy.sundials import CVodeSolver
+
+    n_out, times, rec_idx = _grid(t0, t1, output_interval, None)
+    f = fmu.fmu
+    fmu.messages.clear()
+    data = np.empty((len(rec_idx), len(out_vrs)))
+    progress = _PROGRESS
+    t = t0
+    solver = None
+    v2 = fmu.version == 2
+
+    def update_discrete():
+        while True:
+            res = f.newDiscreteStates() if v2 else f.updateDiscreteStates()
+            need, terminate, _, _, defined, next_time = res
+            if terminate:
+                raise FmuError(f"the FMU asked to terminate at t = {t:g} s")
+            if not need:
+                return defined, next_time
+
+    try:
+        if not fmu.fresh:
+            f.reset()
+        fmu.fresh = False
+        inp = _Inputs(fmu, inputs, in_names, in_vrs)
+        if v2:
+            f.setupExperiment(startTime=t0, stopTime=t1)
+            fmu.set_start_values(start_values)
+            f.enterInitializationMode()
+            inp.apply(t0)
+            f.exitInitializationMode()
+        else:
+            fmu.set_start_values(start_values)
+            f.enterInitializationMode(startTime=t0, stopTime=t1)
+            inp.apply(t0)
+            f.exitInitializationMode()
+        event_defined, next_event = update_discrete()
+        f.enterContinuousTimeMode()
+        get = fmu.getter(out_vrs)
+        data[0] = get()
+        solver = CVodeSolver(nx=fmu.nx, nz=fmu.nz, get_x=f.getContinuousStates, set_x=f.setContinuousStates,
+                             get_dx=f.getDerivatives if v2 else f.getContinuousStateDerivatives,
+                             get_z=f.getEventIndicators, get_nominals=f.getNominalsOfContinuousStates,
+                             set_time=f.setTime, input=inp, startTime=t0, maxStep=max_step,
+                             relativeTolerance=rtol, maxNumSteps=100000)
+        needs_completed = bool(getattr(f, "fmi2CompletedIntegratorStep", None) and
+                               fmu.md.modelExchange.needsCompletedIntegratorStep)
+        k = 1
+        eps = 1e-12 * max(1.0, abs(t1))
+        while k < len(rec_idx):
+            target = times[rec_idx[k]]
+            t_next = target
+            if event_defined and next_event < t_next - eps:
+                t_next = next_event
+            if progress is not None:
+                progress[0] = t
+            state_event, _, t = solver.step(t, t_next)
+            f.setTime(t)
+            inp.apply(t)
+            step_event = False
+            if needs_completed:
+                step_event, terminate = f.completedIntegratorStep()
+                if terminate:
+                    raise FmuError(f"the FMU asked to terminate at t = {t:g} s")
+            time_event = event_defined and abs(t - next_event) <= eps + 1e-9 * abs(next_event)
+            if state_event or time_event or step_event:
+                f.enterEventMode()
+                event_defined, next_event = update_discrete()
+                f.enterContinuousTimeMode()
+                solver.reset(t)
+            if abs(t - target) <= eps:
+                data[k] = get()
+                k += 1
+    except Exception as exc:
+        state = ""
+        try:
+            x = np.zeros(max(fmu.nx, 1))
+            f.getContinuousStates(x.ctypes.data_as(__import__("ctypes").POINTER(c_double)), fmu.nx)
+            names = [v.name for v in fmu.states] if len(fmu.states) == fmu.nx else [f"x{i}" for i in range(fmu.nx)]
+            state = "; states: " + ", ".join(f"{n} = {x[i]:.6g}" for i, n in enumerate(names[:12]))
+            if fmu.nx > 12:
+                state += f" (+{fmu.nx - 12} more)"
+        except Exception:
+            pass
+        what = "model-exchange solver failed" if isinstance(exc, RuntimeError) and "CVode" in str(exc) \
+            else "simulation failed"
+        err = _fail(fmu, t, exc, what)
+        raise FmuError(str(err) + state) from None
+    finally:
+        del solver
+    return times, rec_idx, data, t
 
 
 def _run_chunk(path: str, cases: list[BatchCase], output: list[str], options: dict) -> list[np.ndarray]:
