@@ -205,7 +205,10 @@ class _OpenFmu:
             raise
         self.fresh = True
         if self.interface == "me":
-            self.states = [v for v in self.md.modelVariables if getattr(v, "derivative", None) is not None]
+            # the state variables, in the order of the derivatives (FMI 2.0 ModelStructure / FMI 3.0)
+            derivs = [u.variable for u in self.md.derivatives] or \
+                [v for v in self.md.modelVariables if getattr(v, "derivative", None) is not None]
+            self.states = [d.derivative for d in derivs if getattr(d, "derivative", None) is not None]
             self.nx = int(self.md.numberOfContinuousStates)
             self.nz = int(self.md.numberOfEventIndicators or 0)
 
@@ -661,11 +664,18 @@ def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs
     return times, rec_idx, data, t
 
 
-def _run_chunk(path: str, cases: list[BatchCase], output: list[str], options: dict) -> list[np.ndarray]:
-    return [simulate_fmu(path, start_values=c.start_values, inputs=c.inputs, output=output,
-                         stop_time=c.stop_time if c.stop_time is not None else options.get("stop_time"),
-                         **{k: v for k, v in options.items() if k != "stop_time"})
-            for c in cases]
+def _run_chunk(path: str, cases: list[BatchCase], output: list[str], options: dict, *,
+               first_index: int = 0) -> list[np.ndarray]:
+    import time as _time
+
+    out = []
+    for j, c in enumerate(cases):
+        if _PROGRESS is not None:
+            _PROGRESS[:] = (np.nan, first_index + j, _time.time())
+        out.append(simulate_fmu(path, start_values=c.start_values, inputs=c.inputs, output=output,
+                                stop_time=c.stop_time if c.stop_time is not None else options.get("stop_time"),
+                                **{k: v for k, v in options.items() if k != "stop_time"}))
+    return out
 
 
 def _chunks(n: int, chunk_size: int) -> list[range]:
@@ -702,11 +712,17 @@ def _save_chunk(path: Path, results: list[np.ndarray]) -> None:
             np.savez(f, **{f"r{i}": r for i, r in enumerate(results)})
 
 
+#: Estimated cost of starting worker processes (spawn, imports) [s], used to decide whether fanning a
+#: batch out over new workers pays (measured by bench/bench_fanout.py: see docs/fmu-models.md).
+WORKER_START_S = 0.6
+
+
 def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output: Sequence[str],
               n_jobs: int = 1, chunk_size: int | None = None, dask_address: str | None = None,
               progress: Callable[[int, int], None] | None = None, dask_timeout_s: float = 10.0,
-              chunk_cache: str | os.PathLike | None = None, **options) -> list[np.ndarray]:
-    """Run many cases of one FMU, fanned out in chunks over processes or a Dask cluster.
+              chunk_cache: str | os.PathLike | None = None, pool=None, timeout_s: float | None = None,
+              isolate: bool = False, auto_workers: bool = True, **options) -> list[np.ndarray]:
+    """Run many cases of one FMU, fanned out in chunks over worker processes or a Dask cluster.
 
     Parameters
     ----------
@@ -717,7 +733,8 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
     output : sequence of str
         Variables to record in every run.
     n_jobs : int
-        Local worker processes (joblib/loky); 1 runs in this process.
+        Local worker processes at most; 1 runs in this process. With ``auto_workers``, a batch too
+        light to pay for starting the workers runs in this process.
     chunk_size : int, optional
         Cases per chunk (one task per chunk); default splits the batch into about 4 chunks per worker.
     dask_address : str, optional
@@ -730,16 +747,40 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
         Folder where every finished chunk is stored (``<sha256>.npz``, written atomically), keyed by
         the FMU's content, the chunk's cases and the options. A rerun after a crash (or of an
         unchanged sweep) loads the finished chunks and runs only the others.
+    pool : carparam.fmu.FmuPool, optional
+        Started worker processes to run on (one pool per flow run, shared by the stages); overrides
+        ``n_jobs``. The chunks go to at most as many workers as there are chunks.
+    timeout_s : float, optional
+        Wall-clock limit of one run [s] in a worker (pool, ``n_jobs`` > 1 or ``isolate``): a run
+        past it is killed and reported with its case, start values and the simulated time reached.
+        ``None`` = :func:`default_timeout_s` of the run's simulated span (100 s per simulated second,
+        at least 60 s). Runs in this process cannot be killed: use ``isolate=True`` to guard them.
+    isolate : bool
+        Run in a worker process even with ``n_jobs=1`` (a hang or crash of the FMU is then reported
+        instead of taking this process down).
+    auto_workers : bool
+        With ``n_jobs`` > 1 and no pool: time the first case here and start workers only when the
+        batch's estimated serial time exceeds what starting them costs (:data:`WORKER_START_S`).
     **options
-        Passed to :func:`simulate_fmu` (``start_time``, ``stop_time``, ``step_size``, ``output_interval``).
+        Passed to :func:`simulate_fmu` (``start_time``, ``stop_time``, ``step_size``, ``output_interval``,
+        ``interface``, ``relative_tolerance``, ``max_step``).
 
     Returns
     -------
     list of numpy structured arrays
         One per case, in case order.
+
+    Raises
+    ------
+    FmuError
+        A bad FMU or name, a failed run, or a run that hung or crashed in a worker (the FMU, the case,
+        its start values and the simulated time reached); the chunks finished before are kept in
+        ``chunk_cache``.
     """
+    import time as _time
+
     path = str(Path(filename).resolve())
-    read_fmu_description(path)
+    md = read_fmu_description(path)
     output = list(output)
     cases = list(cases)
     n = len(cases)
@@ -752,7 +793,7 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
         if c.inputs is not None:
             names.update(x for x in c.inputs.dtype.names if x != "time")
     check_variables(path, sorted(names))
-    workers = max(1, n_jobs)
+    workers = pool.n_workers if pool is not None else max(1, n_jobs)
     if chunk_size is None:
         chunk_size = max(1, -(-n // (4 * workers)))
     all_chunks = _chunks(n, chunk_size)
@@ -785,20 +826,64 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
             else:
                 chunks.append(rng)
 
+    de = md.defaultExperiment
+    t_start = float(options.get("start_time") if options.get("start_time") is not None else
+                    (de.startTime if de and de.startTime else 0.0))
+
+    def _timeout(case: BatchCase) -> float:
+        if timeout_s is not None:
+            return float(timeout_s)
+        stop = case.stop_time if case.stop_time is not None else options.get("stop_time")
+        if stop is None:
+            stop = de.stopTime if de and de.stopTime else t_start + 1.0
+        return default_timeout_s(float(stop) - t_start)
+
     if dask_address:
         from carparam.fmu.dask_runner import run_chunks_on_dask
         for rng, res in run_chunks_on_dask(dask_address, _run_chunk, path, cases, chunks, output, options,
                                            timeout_s=dask_timeout_s):
             _store(rng, res)
-    elif not chunks:
-        pass
-    elif workers == 1 or len(chunks) == 1:
+        return results  # type: ignore[return-value]
+    if not chunks:
+        return results  # type: ignore[return-value]
+    if pool is not None:
+        pool.run_chunks(path, cases, chunks, output, options, store=_store, timeout_s=_timeout,
+                        n_workers=min(pool.n_workers, len(chunks)))
+        return results  # type: ignore[return-value]
+    if workers > 1 and len(chunks) > 1 and auto_workers and not isolate:
+        # time the first case here; fan out only when the rest of the batch pays for starting workers
+        first = chunks[0]
+        t0 = _time.perf_counter()
+        head = _run_chunk(path, [cases[first.start]], output, options)
+        per_case = _time.perf_counter() - t0
+        rest = n - done - 1
+        serial = per_case * rest
+        w = workers
+        while w > 1 and not (serial / w + WORKER_START_S < serial):
+            w -= 1
+        if w == 1:
+            tail = _run_chunk(path, [cases[i] for i in first[1:]], output, options) if len(first) > 1 else []
+            _store(first, head + tail)
+            for rng in chunks[1:]:
+                _store(rng, _run_chunk(path, [cases[i] for i in rng], output, options))
+            return results  # type: ignore[return-value]
+        results[first.start] = head[0]
+        rest_first = range(first.start + 1, first.stop)
+        chunks = ([rest_first] if len(rest_first) else []) + chunks[1:]
+        workers = w
+        first_key = keys.pop(first.start, None)  # the first chunk is split: stored whole once complete
+        done += 1
+    if workers == 1 and not isolate:
         for rng in chunks:
             _store(rng, _run_chunk(path, [cases[i] for i in rng], output, options))
-    else:
-        from joblib import Parallel, delayed
-        par = Parallel(n_jobs=workers, backend="loky", return_as="generator")
-        gen = par(delayed(_run_chunk)(path, [cases[i] for i in rng], output, options) for rng in chunks)
-        for rng, res in zip(chunks, gen):
-            _store(rng, res)
+        return results  # type: ignore[return-value]
+    from carparam.fmu.pool import FmuPool
+
+    first_key = locals().get("first_key")
+    try:
+        with FmuPool(min(workers, len(chunks))) as tmp_pool:
+            tmp_pool.run_chunks(path, cases, chunks, output, options, store=_store, timeout_s=_timeout)
+    finally:
+        if first_key is not None and all(results[i] is not None for i in all_chunks[0]):
+            _save_chunk(first_key, [results[i] for i in all_chunks[0]])
     return results  # type: ignore[return-value]

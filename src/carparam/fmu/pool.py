@@ -1,0 +1,234 @@
+"""Worker processes for FMU batches: started once, reused by every batch, killed on a hang or a crash.
+
+``FmuPool`` holds ``n_workers`` processes (``spawn``: safe beside the threads of a Prefect flow).
+Each worker opens FMUs by path and keeps them open (the runner's per-process cache), so the second
+batch on the same FMU pays neither process start nor extraction. A worker publishes the simulated
+time and the case it runs in shared memory; the parent kills a worker whose case runs longer than
+its timeout and reports the FMU, the case's start values and the simulated time reached. A worker
+that dies (segfault, abort) is reported the same way and replaced; the pool stays usable.
+
+Use from a flow (one pool per flow run)::
+
+    with FmuPool(2) as pool:
+        run_batch(fmu, cases, output=..., pool=pool)   # every stage that fans out passes the pool
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import time
+from multiprocessing.connection import wait
+from typing import Callable
+
+import numpy as np
+
+from carparam.errors import FmuError
+
+__all__ = ["FmuPool"]
+
+
+def _worker_main(conn, progress_raw):
+    import carparam.fmu.runner as runner
+
+    runner._PROGRESS = np.frombuffer(progress_raw, dtype=np.float64)
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        task_id, path, cases, output, options, first_index = msg
+        try:
+            res = runner._run_chunk(path, cases, output, options, first_index=first_index)
+            conn.send(("ok", task_id, res))
+        except Exception as exc:  # noqa: BLE001 - sent back to the parent as text
+            conn.send(("err", task_id, f"{type(exc).__name__}: {exc}" if not isinstance(exc, FmuError)
+                       else str(exc)))
+
+
+class _Worker:
+    def __init__(self, ctx):
+        self.progress_raw = ctx.RawArray("d", 3)
+        self.progress = np.frombuffer(self.progress_raw, dtype=np.float64)
+        self.progress[:] = (np.nan, -1.0, 0.0)
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child, self.progress_raw), daemon=True)
+        self.proc.start()
+        child.close()
+        self.task = None  # (task_id, chunk range, cases)
+
+    def alive(self) -> bool:
+        return self.proc.is_alive()
+
+    def kill(self):
+        try:
+            self.proc.kill()
+        except Exception:  # pragma: no cover
+            pass
+        self.proc.join(5)
+        self.conn.close()
+
+
+class FmuPool:
+    """Worker processes for :func:`carparam.fmu.run_batch`, started once and reused.
+
+    Parameters
+    ----------
+    n_workers : int
+        Number of worker processes.
+    start : bool
+        Start the workers now (else on first use).
+
+    Notes
+    -----
+    Close it (``with`` block or :meth:`close`) when the flow run ends.
+    """
+
+    def __init__(self, n_workers: int = 2, *, start: bool = True):
+        if not (isinstance(n_workers, int) and n_workers >= 1):
+            raise ValueError(f"n_workers = {n_workers!r}; expected an integer >= 1")
+        self.n_workers = n_workers
+        self._ctx = mp.get_context("spawn")
+        self._workers: list[_Worker] = []
+        self._next_id = 0
+        self.started_at: float | None = None
+        if start:
+            self.start()
+
+    def start(self) -> "FmuPool":
+        """Start the missing workers (all of them the first time)."""
+        while len(self._workers) < self.n_workers:
+            self._workers.append(_Worker(self._ctx))
+        if self.started_at is None:
+            self.started_at = time.perf_counter()
+        return self
+
+    @property
+    def warm(self) -> bool:
+        """Whether every worker is already started."""
+        return len(self._workers) == self.n_workers and all(w.alive() for w in self._workers)
+
+    def __enter__(self) -> "FmuPool":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop every worker."""
+        for w in self._workers:
+            try:
+                w.conn.send(None)
+            except Exception:
+                pass
+        for w in self._workers:
+            w.proc.join(2)
+            if w.proc.is_alive():
+                w.kill()
+        self._workers = []
+
+    def __del__(self):  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    def run_chunks(self, path: str, cases: list, chunks: list[range], output: list[str], options: dict, *,
+                   store: Callable[[range, list], None], timeout_s: Callable[[object], float],
+                   n_workers: int | None = None) -> None:
+        """Run the chunks on the workers; ``store(range, results)`` is called for each finished chunk.
+
+        On a failed, hung or crashed case, the chunks already running finish (and are stored), no new
+        chunk starts, and one :class:`FmuError` names the FMU, the case and what happened.
+        """
+        self.start()
+        for i, w in enumerate(self._workers):  # replace workers that died since the last batch
+            if not w.alive():
+                w.kill()
+                self._workers[i] = _Worker(self._ctx)
+        workers = self._workers[: (n_workers or self.n_workers)]
+        todo = list(chunks)
+        error: str | None = None
+        busy: dict[int, _Worker] = {}
+        while todo or busy:
+            for w in workers:
+                if w.task is None and todo and error is None:
+                    rng = todo.pop(0)
+                    self._next_id += 1
+                    chunk_cases = [cases[i] for i in rng]
+                    w.progress[:] = (np.nan, -1.0, time.time())
+                    w.task = (self._next_id, rng, chunk_cases)
+                    w.conn.send((self._next_id, path, chunk_cases, output, options, rng.start))
+                    busy[id(w)] = w
+            if not busy:
+                break
+            deadline = None
+            for w in busy.values():
+                case = int(w.progress[1])
+                if case >= 0:
+                    limit = w.progress[2] + timeout_s(cases[case])
+                    deadline = limit if deadline is None else min(deadline, limit)
+            wait_s = 0.5 if deadline is None else max(0.0, min(0.5, deadline - time.time()))
+            ready = wait([w.conn for w in busy.values()] + [w.proc.sentinel for w in busy.values()], wait_s)
+            for w in list(busy.values()):
+                if w.conn in ready:
+                    try:
+                        status, task_id, payload = w.conn.recv()
+                    except (EOFError, OSError):
+                        status, payload = "died", None
+                    if status == "ok":
+                        rng = w.task[1]
+                        w.task = None
+                        busy.pop(id(w))
+                        store(rng, payload)
+                        continue
+                    if status == "err":
+                        w.task = None
+                        busy.pop(id(w))
+                        error = error or payload
+                        continue
+                if w.proc.sentinel in ready or not w.alive():
+                    w.proc.join(1)
+                    error = error or self._describe(path, w, cases, "crashed", self._exit_text(w.proc.exitcode))
+                    self._replace(w, workers)
+                    busy.pop(id(w))
+                    continue
+                case = int(w.progress[1])
+                if case >= 0 and time.time() - w.progress[2] > timeout_s(cases[case]):
+                    limit = timeout_s(cases[case])
+                    error = error or self._describe(path, w, cases, "hung",
+                                                    f"no result within the {limit:g} s timeout; worker killed")
+                    self._replace(w, workers)
+                    busy.pop(id(w))
+        if error is not None:
+            raise FmuError(error)
+
+    def _replace(self, w: _Worker, workers: list) -> None:
+        w.kill()
+        new = _Worker(self._ctx)
+        self._workers[self._workers.index(w)] = new
+        if w in workers:
+            workers[workers.index(w)] = new
+
+    @staticmethod
+    def _exit_text(code) -> str:
+        if code is not None and code < 0:
+            try:
+                return f"worker died with signal {signal.Signals(-code).name}"
+            except ValueError:
+                return f"worker died with signal {-code}"
+        return f"worker exited with code {code}"
+
+    @staticmethod
+    def _describe(path: str, w: _Worker, cases: list, what: str, detail: str) -> str:
+        case = int(w.progress[1])
+        t = w.progress[0]
+        if case < 0:
+            return f"{path}: FMU {what} before its first case started: {detail}"
+        sv = cases[case].start_values or {}
+        shown = ", ".join(f"{k} = {v!r}" for k, v in list(sv.items())[:10]) + (" ..." if len(sv) > 10 else "")
+        reached = "before the first step" if np.isnan(t) else f"at simulated t = {t:g} s"
+        return (f"{path}: FMU {what} in case {case} (start values: {shown or 'the FMU defaults'}) {reached}: "
+                f"{detail}")
