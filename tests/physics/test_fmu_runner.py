@@ -345,3 +345,210 @@ m = { source = "value:2.0" }
     assert_allclose(s["position"], s["position_m"], rtol=1e-12, atol=1e-18)
     assert_allclose(s["velocity"], r["vel"] / 3.6, rtol=1e-15)
     assert s["position"][0] == pytest.approx(0.004, rel=1e-15)
+
+
+# --- every FMU kind, bad input, hangs and crashes ---------------------------------------------------
+
+KINDS = ("cs2", "me2", "cs3", "me3")
+
+
+@pytest.fixture(scope="module")
+def kinds(tmp_path_factory):
+    """The oscillator and the static model built as every kind (FMI 2.0 / 3.0, CS / ME)."""
+    from refcar.fmubuild import build_fmu
+
+    d = tmp_path_factory.mktemp("kinds")
+    out = {}
+    for kind in KINDS + ("csme3",):
+        out["oscillator", kind] = build_fmu(RES / "oscillator", d / f"oscillator_{kind}.fmu")
+        out["static", kind] = build_fmu(REPO / "src" / "refcar" / "fmus" / "static", d / f"static_{kind}.fmu")
+    out["misbehaving", "cs2"] = build_fmu(RES / "misbehaving_model", d / "misbehaving.fmu")
+    out["misbehaving", "me2"] = build_fmu(RES / "misbehaving_model", d / "misbehaving_me2.fmu")
+    return out
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_matches_fmpy_on_the_same_fmu(kinds, kind):
+    import fmpy
+
+    from carparam.fmu import fmu_kind
+
+    for model, outs in (("oscillator", ["pos", "vel"]), ("static", ["cog_z", "fz_fl", "body_pitch"])):
+        f = kinds[model, kind]
+        assert fmu_kind(f) == kind
+        step = 0.001 if model == "oscillator" else 0.005
+        mine = simulate_fmu(f, output=outs, step_size=step, output_interval=step)
+        ref = fmpy.simulate_fmu(str(f), output=outs, step_size=step, output_interval=step, record_events=False)
+        assert len(mine) == len(ref)
+        assert_allclose(mine["time"], ref["time"], rtol=0, atol=1e-12)
+        for o in outs:
+            # co-simulation: the same communication steps; model exchange: the same CVode settings
+            assert_allclose(mine[o], ref[o], rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(ref[o]))))
+
+
+def test_model_exchange_agrees_with_closed_form_and_co_simulation(kinds):
+    for kind in ("me2", "me3"):
+        r = simulate_fmu(kinds["oscillator", kind], start_values={"v0": 0.2}, output=["pos"], relative_tolerance=1e-9,
+                         output_interval=0.01)
+        # CVode at rtol 1e-9 (absolute 1e-9 x nominal 1): within 1e-7 of the exact free response
+        assert_allclose(r["pos"], _free_response(r["time"], X0, 0.2, M, K, C), rtol=0, atol=1e-7)
+        cs = simulate_fmu(kinds["oscillator", "cs2"], start_values={"v0": 0.2}, output=["pos"], output_interval=0.01)
+        assert_allclose(r["pos"], cs["pos"], rtol=0, atol=1e-7)
+    # static equilibrium: the settled state of CS (semi-implicit Euler) and ME (CVode, rtol 1e-5) within 1e-5 m
+    cs = simulate_fmu(kinds["static", "cs2"], output=["cog_z", "ride_height_front", "fz_fl"])
+    for kind in ("me2", "me3"):
+        me = simulate_fmu(kinds["static", kind], output=["cog_z", "ride_height_front", "fz_fl"])
+        assert abs(me["cog_z"][-1] - cs["cog_z"][-1]) < 1e-5
+        assert abs(me["ride_height_front"][-1] - cs["ride_height_front"][-1]) < 1e-5
+        # wheel load: 1e-4 relative (the run ends at 3 s with the body still settling by < 1 mm/s)
+        assert abs(me["fz_fl"][-1] - cs["fz_fl"][-1]) < 1e-4 * cs["fz_fl"][-1]
+
+
+def test_interface_option_on_an_fmu_with_both(kinds):
+    f = kinds["oscillator", "csme3"]
+    auto = simulate_fmu(f, output=["pos"], output_interval=0.01)
+    cs = simulate_fmu(kinds["oscillator", "cs3"], output=["pos"], output_interval=0.01)
+    me = simulate_fmu(f, output=["pos"], output_interval=0.01, interface="me", relative_tolerance=1e-9)
+    assert auto.tobytes() == cs.tobytes()  # co-simulation unless asked otherwise
+    assert me.tobytes() != cs.tobytes() and np.max(np.abs(me["pos"] - cs["pos"])) < 1e-7
+    with pytest.raises(FmuError, match=r"interface = 'cs' asked but the FMU has no CoSimulation interface"):
+        simulate_fmu(kinds["oscillator", "me2"], output=["pos"], interface="cs")
+
+
+def test_model_exchange_inputs_and_batch(kinds):
+    tin = np.array([0.0, 1.0, 2.0])
+    inputs = np.zeros(3, dtype=[("time", float), ("u", float)])
+    inputs["time"], inputs["u"] = tin, [0.0, 6.0, 6.0]
+    cases = [BatchCase(start_values={"k": 200.0 + 50.0 * i}, inputs=inputs) for i in range(3)]
+    for kind in ("me2", "me3"):
+        out = run_batch(kinds["oscillator", kind], cases, output=["pos"], output_interval=0.01)
+        one = simulate_fmu(kinds["oscillator", kind], start_values={"k": 300.0}, inputs=inputs, output=["pos"],
+                           output_interval=0.01)
+        assert out[2].tobytes() == one.tobytes()
+        # an adaptive integration of the continuous input: the ME run holds u between output points (10 ms)
+        from scipy.integrate import solve_ivp
+
+        t = one["time"]
+        sol = solve_ivp(lambda tt, y: [y[1], (np.interp(tt, tin, inputs["u"]) - C * y[1] - 300.0 * y[0]) / M],
+                        (0.0, 2.0), [X0, 0.0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.01)
+        amplitude = np.max(np.abs(sol.y[0]))
+        assert np.max(np.abs(one["pos"] - sol.y[0])) < 2e-2 * amplitude
+
+
+def test_model_exchange_solver_failure_names_time_and_state(kinds):
+    # der(x) = a x^3 from x = 1 blows up at t = 1 / (2 a) = 0.5 s
+    with pytest.raises(FmuError, match=r"model-exchange solver failed at t = 0\.4\d* s: CVode error.*states: x = "):
+        simulate_fmu(kinds["misbehaving", "me2"], start_values={"blowup_rate": 1.0}, output=["xo"])
+
+
+def _fmu_with(tmp_path, src: Path, name: str, edit) -> Path:
+    out = tmp_path / name
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(out, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info.filename)
+            res = edit(info.filename, data)
+            if res is None:
+                continue
+            zout.writestr(res[0], res[1])
+    return out
+
+
+def test_fmi_1_is_refused_naming_the_version(kinds, tmp_path):
+    f = _fmu_with(tmp_path, kinds["oscillator", "cs2"], "fmi1.fmu", lambda n, d: (n, d.replace(
+        b'fmiVersion="2.0"', b'fmiVersion="1.0"') if n == "modelDescription.xml" else d))
+    with pytest.raises(FmuError, match=r"fmi1\.fmu: FMI version 1\.0; expected 2\.0 or 3\.0"):
+        simulate_fmu(f)
+
+
+def test_no_binary_for_this_platform_lists_those_present(kinds, tmp_path):
+    f = _fmu_with(tmp_path, kinds["oscillator", "cs2"], "win.fmu",
+                  lambda n, d: (n.replace("binaries/linux64/oscillator.so", "binaries/win64/oscillator.dll"), d))
+    with pytest.raises(FmuError, match=r"no binary for this platform \(binaries/linux64/oscillator\.so\); "
+                                       r"the FMU has binaries for: win64 \(it carries C sources"):
+        simulate_fmu(f)
+
+
+def test_malformed_model_description(kinds, tmp_path):
+    f = _fmu_with(tmp_path, kinds["oscillator", "cs3"], "bad.fmu", lambda n, d: (n, d[:200] if n ==
+                                                                                   "modelDescription.xml" else d))
+    with pytest.raises(FmuError, match=r"bad\.fmu: unreadable modelDescription\.xml"):
+        simulate_fmu(f)
+
+
+def test_zip_entry_escaping_the_folder_is_refused_and_nothing_written(kinds, tmp_path):
+    victim = tmp_path / "outside" / "evil.txt"
+    f = _fmu_with(tmp_path, kinds["oscillator", "cs2"], "slip.fmu", lambda n, d: (n, d))
+    with zipfile.ZipFile(f, "a") as z:
+        z.writestr("../../outside/evil.txt", "written outside")
+        z.writestr("resources/../../../outside/evil.txt", "written outside")
+    import tempfile
+
+    before = set(os.listdir(tempfile.gettempdir()))
+    with pytest.raises(FmuError, match=r"archive entry '\.\./\.\./outside/evil\.txt' escapes the extraction folder"):
+        simulate_fmu(f)
+    with pytest.raises(FmuError, match=r"escapes the extraction folder"):
+        run_batch(f, [BatchCase()], output=["pos"])
+    assert not victim.exists()
+    assert not [n for n in set(os.listdir(tempfile.gettempdir())) - before if n.startswith("carparam-fmu-")]
+
+
+def test_hang_is_killed_and_reported_and_the_pool_goes_on(kinds, tmp_path):
+    import time
+
+    from carparam.fmu import FmuPool
+
+    f = kinds["misbehaving", "cs2"]
+    cases = [BatchCase({"hang_at": 2.0 + i}) for i in range(8)]
+    cases[3] = BatchCase({"hang_at": 0.5})
+    with FmuPool(2) as pool:
+        t0 = time.perf_counter()
+        with pytest.raises(FmuError, match=r"misbehaving\.fmu: FMU hung in case 3 \(start values: hang_at = 0\.5\) "
+                                           r"at simulated t = 0\.5 s: no result within the 1\.5 s timeout"):
+            run_batch(f, cases, output=["y"], pool=pool, timeout_s=1.5, chunk_size=1,
+                      chunk_cache=tmp_path / "chunks")
+        assert time.perf_counter() - t0 < 20
+        finished = len(list((tmp_path / "chunks").glob("*.npz")))
+        assert finished >= 3  # the cases before the hang are kept
+        # a rerun with the case fixed resumes: only the other chunks run
+        fixed = cases[:3] + [BatchCase({"hang_at": 5.0})] + cases[4:]
+        out = run_batch(f, fixed, output=["y"], pool=pool, timeout_s=1.5, chunk_size=1,
+                        chunk_cache=tmp_path / "chunks")
+        assert [o["y"][-1] for o in out] == pytest.approx([1.0] * 8)
+
+
+@pytest.mark.parametrize("param, signal_name", [("crash_at", "SIGSEGV"), ("abort_at", "SIGABRT")])
+def test_crash_in_a_worker_names_fmu_and_case(kinds, param, signal_name):
+    from carparam.fmu import FmuPool
+
+    f = kinds["misbehaving", "cs2"]
+    cases = [BatchCase()] * 2 + [BatchCase({param: 0.25})] + [BatchCase()]
+    with FmuPool(2) as pool:
+        with pytest.raises(FmuError, match=rf"misbehaving\.fmu: FMU crashed in case 2 \(start values: {param} = "
+                                           rf"0\.25\) at simulated t = 0\.25 s: worker died with signal {signal_name}"):
+            run_batch(f, cases, output=["y"], pool=pool, chunk_size=1)
+        out = run_batch(f, [BatchCase()] * 4, output=["y"], pool=pool, chunk_size=1)  # the pool is usable again
+        assert len(out) == 4 and out[3]["y"][-1] == pytest.approx(1.0)
+    # without a pool: isolate=True guards a single-process batch the same way
+    with pytest.raises(FmuError, match=rf"FMU crashed in case 2 .* {signal_name}"):
+        run_batch(f, cases, output=["y"], isolate=True)
+
+
+def test_pool_results_equal_in_process_bitwise(kinds):
+    from carparam.fmu import FmuPool
+
+    cases = [BatchCase(start_values={"m_driver": 60.0 + 5.0 * i}) for i in range(8)]
+    for kind in ("cs3", "me2"):
+        f = kinds["static", kind]
+        serial = run_batch(f, cases, output=["cog_z", "fz_fl"])
+        with FmuPool(2) as pool:
+            par = run_batch(f, cases, output=["cog_z", "fz_fl"], pool=pool, chunk_size=2)
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(serial, par))
+        # the driver's mass moves the CoG: the cases really differ
+        assert serial[0]["fz_fl"][-1] != serial[-1]["fz_fl"][-1]
+
+
+def test_default_timeout_scales_with_the_simulated_span():
+    from carparam.fmu import default_timeout_s
+
+    assert default_timeout_s(0.1) == 60.0
+    assert default_timeout_s(3.0) == 300.0

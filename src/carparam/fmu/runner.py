@@ -94,6 +94,9 @@ def read_fmu_description(path: str | os.PathLike):
         if "modelDescription.xml" not in z.namelist():
             raise FmuError(f"{path}: not an FMU (no modelDescription.xml inside)")
         _check_archive(path, z)
+        version = _declared_version(z.read("modelDescription.xml"))
+    if version is not None and not (version == "2.0" or version.startswith("3.")):
+        raise FmuError(f"{path}: FMI version {version}; expected 2.0 or 3.0 (FMI 1.0 is not supported)")
     try:
         md = fmpy.read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises plain exceptions on malformed XML
@@ -104,6 +107,14 @@ def read_fmu_description(path: str | os.PathLike):
     if md.coSimulation is None and md.modelExchange is None:
         raise FmuError(f"{path}: neither a CoSimulation nor a ModelExchange interface in modelDescription.xml")
     return md
+
+
+def _declared_version(xml: bytes) -> str | None:
+    """The ``fmiVersion`` of the root element, read before the full parse (None if unreadable)."""
+    import re
+
+    m = re.search(rb"<fmiModelDescription[^>]*?\sfmiVersion\s*=\s*[\"']([^\"']*)[\"']", xml[:4096])
+    return m.group(1).decode("ascii", "replace") if m else None
 
 
 def fmu_kind(path: str | os.PathLike, interface: str = "auto") -> str:
