@@ -17,7 +17,7 @@ from carparam.errors import CarparamError
 from carparam.fmu.mapping import read_experiment_mapping
 from carparam.sources import make_resolver
 from carparam.tyre import read_tir
-from refcar.fmubuild import BuildError, build_fmu
+from refcar.fmubuild import BuildError, build_fmu, kind_path
 
 FMUS_DIR = Path(__file__).resolve().parent / "fmus"
 
@@ -42,8 +42,19 @@ def _load_optional_hooks():
             m.register_experiments(register)
 
 
-def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] | None = None) -> dict[str, Path]:
-    """Build every registered experiment FMU named in the car's ``car.toml``; return name -> path."""
+#: The kinds built beside each FMU that car.toml names (``fmus/static.fmu`` -> ``fmus/static_me2.fmu``, ...),
+#: so that an experiment switches kind by its file name in car.toml alone.
+EXTRA_KINDS = ("cs2", "me2", "cs3", "me3")
+
+
+def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] | None = None,
+                   kinds: tuple[str, ...] | None = EXTRA_KINDS) -> dict[str, Path]:
+    """Build every registered experiment FMU named in the car's ``car.toml``; return name -> path.
+
+    The FMU's kind comes from its file name (``static_me3.fmu``: FMI 3.0 model exchange; no suffix:
+    FMI 2.0 co-simulation). Beside it, the same experiment is built as every kind in ``kinds``
+    (``None`` or ``()``: none), at :func:`refcar.fmubuild.kind_path` of the named path.
+    """
     _load_optional_hooks()
     car = load_car(car_dir)
     vehicle = car.read_vehicle()
@@ -61,6 +72,10 @@ def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] 
             extra_start, generated = hook(car, vehicle, tyres)
             start_values.update(extra_start)
         built[name] = build_fmu(FMUS_DIR / model, exp["fmu"], start_values, generated, force=force)
+        for kind in kinds or ():
+            extra = kind_path(exp["fmu"], kind)
+            if extra != Path(exp["fmu"]):
+                build_fmu(FMUS_DIR / model, extra, start_values, generated, force=force, kind=kind)
     return built
 
 
