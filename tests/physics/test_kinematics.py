@@ -193,11 +193,20 @@ def test_bad_hardpoint_values():
 
 
 # --- the sweep FMU ------------------------------------------------------------------------
-def test_generated_c_is_current():
-    from refcar.suspension import MODEL_DIR, generate_kinematics_sources
+def test_generated_header_is_current_and_c_is_generated_by_the_build(tmp_path):
+    import zipfile
 
-    for name, text in generate_kinematics_sources().items():
-        assert (MODEL_DIR / name).read_text() == text, f"{name} is stale: run refcar.suspension.write_generated_sources()"
+    from refcar.suspension import (COMMITTED_GENERATED, MODEL_DIR, build_suspension_fmu,
+                                   generate_kinematics_sources)
+
+    generated = generate_kinematics_sources()
+    for name in COMMITTED_GENERATED:
+        assert (MODEL_DIR / name).read_text() == generated[name], \
+            f"{name} is stale: run refcar.suspension.write_generated_sources()"
+    assert not (MODEL_DIR / "kinematics_gen.c").exists()  # generated at build time, not committed
+    fmu = build_suspension_fmu(AXLES["front"], tmp_path / "s.fmu")
+    with zipfile.ZipFile(fmu) as z:
+        assert z.read("sources/kinematics_gen.c").decode() == generated["kinematics_gen.c"]
 
 
 @pytest.fixture(scope="module")
