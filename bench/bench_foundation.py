@@ -4,7 +4,8 @@
     CARPARAM_BENCH_FLOW=1 python bench/bench_foundation.py   # also: cold vs warm full-car flow
 
 (a) ``run_batch(n_jobs=1)`` vs a plain loop of ``fmpy.simulate_fmu`` on the static FMU (same outputs),
-(b) ``run_batch`` with 2 processes vs 1, (c) optionally ``python -m flows.full_car`` cold vs warm.
+(b) ``run_batch`` with 2 worker processes (a fresh ``FmuPool``, a warm one, and ``n_jobs=2`` choosing
+by itself) vs 1, (c) optionally ``python -m flows.full_car`` cold vs warm.
 Every ratio is measured side by side in this one run; the printout names the machine's CPU count.
 """
 
@@ -52,8 +53,17 @@ def bench_runner(fmu: Path, n: int) -> list[tuple[str, float, str]]:
 
     t_plain, ref = _timed(plain)
     t_one, one = _timed(lambda: run_batch(fmu, cases, n_jobs=1, **opts))
-    t_two_cold, two = _timed(lambda: run_batch(fmu, cases, n_jobs=2, **opts))
-    t_two_warm, two_b = _timed(lambda: run_batch(fmu, cases, n_jobs=2, **opts))
+    from carparam.fmu import FmuPool
+
+    def cold():
+        with FmuPool(2) as pool:
+            return run_batch(fmu, cases, pool=pool, **opts)
+
+    t_two_cold, two = _timed(cold)
+    with FmuPool(2) as pool:
+        run_batch(fmu, cases[:2], pool=pool, chunk_size=1, **opts)
+        t_two_warm, two_b = _timed(lambda: run_batch(fmu, cases, pool=pool, **opts))
+    t_auto, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=2, **opts))
     t_one_b, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=1, **opts))
 
     diff = max(float(np.max(np.abs(np.array([a[-1][k] for k in OUTPUTS]) - np.array([b[-1][k] for k in OUTPUTS]))))
@@ -69,6 +79,7 @@ def bench_runner(fmu: Path, n: int) -> list[tuple[str, float, str]]:
         ("run_batch n_jobs=2 (workers start)", t_two_cold, f"{t_one / t_two_cold:.2f}x vs n_jobs=1"),
         ("run_batch n_jobs=2 (warm workers)", t_two_warm, f"{t_one_b / t_two_warm:.2f}x vs n_jobs=1; bitwise equal "
                                                           f"{bitwise}"),
+        ("run_batch n_jobs=2 (auto: chooses workers)", t_auto, f"{t_one_b / t_auto:.2f}x vs n_jobs=1"),
     ]
     return rows
 

@@ -1,6 +1,8 @@
 """Worker processes for FMU batches: started once, reused by every batch, killed on a hang or a crash.
 
-``FmuPool`` holds ``n_workers`` processes (``spawn``: safe beside the threads of a Prefect flow).
+``FmuPool`` holds ``n_workers`` processes, forked from a ``forkserver`` that has imported the runner
+and FMPy once (safe beside the threads of a Prefect flow, which the fork server does not have; a
+worker then starts in milliseconds, and the import cost is paid once per flow process).
 Each worker opens FMUs by path and keeps them open (the runner's per-process cache), so the second
 batch on the same FMU pays neither process start nor extraction. A worker publishes the simulated
 time and the case it runs in shared memory; the parent kills a worker whose case runs longer than
@@ -25,7 +27,29 @@ import numpy as np
 
 from carparam.errors import FmuError
 
-__all__ = ["FmuPool"]
+__all__ = ["FmuPool", "worker_start_estimate_s"]
+
+#: Modules the fork server imports once, so that every worker forked from it has them.
+PRELOAD = ["carparam.fmu.runner", "fmpy", "fmpy.fmi2", "fmpy.fmi3", "fmpy.sundials", "fmpy.simulation"]
+_SERVER_STARTED = False
+#: Cost of starting workers [s]: the fork server's imports the first time, a fork afterwards.
+START_COST_S = {"first": 0.6, "later": 0.05}
+
+
+def worker_start_estimate_s() -> float:
+    """Estimated wall time to start a pool's workers now [s] (the fork server, if not yet running)."""
+    return START_COST_S["later"] if _SERVER_STARTED else START_COST_S["first"]
+
+
+def _context():
+    global _SERVER_STARTED
+    try:
+        ctx = mp.get_context("forkserver")
+        if not _SERVER_STARTED:
+            ctx.set_forkserver_preload(PRELOAD)
+    except ValueError:  # pragma: no cover - platforms without fork
+        ctx = mp.get_context("spawn")
+    return ctx
 
 
 def _worker_main(conn, progress_raw):
@@ -90,7 +114,7 @@ class FmuPool:
         if not (isinstance(n_workers, int) and n_workers >= 1):
             raise ValueError(f"n_workers = {n_workers!r}; expected an integer >= 1")
         self.n_workers = n_workers
-        self._ctx = mp.get_context("spawn")
+        self._ctx = _context()
         self._workers: list[_Worker] = []
         self._next_id = 0
         self.started_at: float | None = None
@@ -99,8 +123,10 @@ class FmuPool:
 
     def start(self) -> "FmuPool":
         """Start the missing workers (all of them the first time)."""
+        global _SERVER_STARTED
         while len(self._workers) < self.n_workers:
             self._workers.append(_Worker(self._ctx))
+        _SERVER_STARTED = True
         if self.started_at is None:
             self.started_at = time.perf_counter()
         return self

@@ -298,6 +298,25 @@ class _OpenFmu:
             return view
         return get
 
+    def row_getter(self, vrs: list[int], n_rows: int):
+        """``(data, get_row)``: ``get_row(k)`` writes the values of ``vrs`` straight into row k of ``data``."""
+        n = len(vrs)
+        vr_arr = (c_uint * max(n, 1))(*vrs)
+        buf = (c_double * max(n * n_rows, 1))()
+        data = np.ctypeslib.as_array(buf)[: n * n_rows].reshape(n_rows, n)
+        comp, fn, version, row_bytes = self.fmu.component, self.c_get, self.version, 8 * n
+        first = c_double.from_buffer(buf)  # byref(first, offset): a double* into the buffer
+
+        if version == 2:
+            def get_row(k):
+                if fn(comp, vr_arr, n, byref(first, k * row_bytes)) > 1:
+                    raise FmuError("getReal failed")
+        else:
+            def get_row(k):
+                if fn(comp, vr_arr, n, byref(first, k * row_bytes), n) > 1:
+                    raise FmuError("getFloat64 failed")
+        return data, get_row
+
     def setter(self, vrs: list[int]):
         n = len(vrs)
         vr_arr = (c_uint * max(n, 1))(*vrs)
@@ -509,10 +528,14 @@ def _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_na
         in_values = np.column_stack([np.interp(times, tin, np.asarray(inputs[n], dtype=float)) for n in in_names])
     f = fmu.fmu
     fmu.messages.clear()
-    data = np.empty((len(rec_idx), len(out_vrs)))
     progress = _PROGRESS
     k = 0
     t = t0
+    ts = times.tolist()
+    hs = np.diff(times).tolist()
+    rec = [False] * (n_steps + 1)
+    for j in rec_idx:
+        rec[j] = True
     try:
         if not fmu.fresh:
             f.reset()
@@ -532,33 +555,31 @@ def _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_na
                 set_in(in_values[0])
             f.enterInitializationMode(startTime=t0, stopTime=t1)
             f.exitInitializationMode()
-        get = fmu.getter(out_vrs)
+        data, get_row = fmu.row_getter(out_vrs, len(rec_idx))
         comp, c_step = f.component, fmu.c_step
-        if fmu.version == 3:
+        v2 = fmu.version == 2
+        if not v2:
             ev, term, early, last = c_bool(), c_bool(), c_bool(), c_double()
             refs = (byref(ev), byref(term), byref(early), byref(last))
-        if rec_idx[0] == 0:
-            data[0] = get()
-            k = 1
-        next_rec = rec_idx[k] if k < len(rec_idx) else -1
+        get_row(0)
+        k = 1
         for i in range(1, n_steps + 1):
-            t = times[i - 1]
+            t = ts[i - 1]
             if progress is not None:
                 progress[0] = t
             if set_in is not None:
                 set_in(in_values[i - 1])
-            if fmu.version == 2:
-                status = c_step(comp, t, times[i] - t, 1)
+            if v2:
+                status = c_step(comp, t, hs[i - 1], 1)
             else:
-                status = c_step(comp, t, times[i] - t, True, *refs)
+                status = c_step(comp, t, hs[i - 1], True, *refs)
                 if status <= 1 and term.value:
                     raise FmuError(f"the FMU asked to terminate at t = {last.value:g} s")
             if status > 1:
                 raise FmuError(f"doStep returned status {status}")
-            if i == next_rec:
-                data[k] = get()
+            if rec[i]:
+                get_row(k)
                 k += 1
-                next_rec = rec_idx[k] if k < len(rec_idx) else -1
     except Exception as exc:
         raise _fail(fmu, t, exc) from None
     return times, rec_idx, data, t
@@ -723,11 +744,6 @@ def _save_chunk(path: Path, results: list[np.ndarray]) -> None:
             np.savez(f, **{f"r{i}": r for i, r in enumerate(results)})
 
 
-#: Estimated cost of starting worker processes (spawn, imports) [s], used to decide whether fanning a
-#: batch out over new workers pays (measured by bench/bench_fanout.py: see docs/fmu-models.md).
-WORKER_START_S = 0.6
-
-
 def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output: Sequence[str],
               n_jobs: int = 1, chunk_size: int | None = None, dask_address: str | None = None,
               progress: Callable[[int, int], None] | None = None, dask_timeout_s: float = 10.0,
@@ -771,7 +787,8 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
         instead of taking this process down).
     auto_workers : bool
         With ``n_jobs`` > 1 and no pool: time the first case here and start workers only when the
-        batch's estimated serial time exceeds what starting them costs (:data:`WORKER_START_S`).
+        batch's estimated serial time exceeds what starting them costs
+        (:func:`carparam.fmu.pool.worker_start_estimate_s`).
     **options
         Passed to :func:`simulate_fmu` (``start_time``, ``stop_time``, ``step_size``, ``output_interval``,
         ``interface``, ``relative_tolerance``, ``max_step``).
@@ -869,8 +886,11 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
         per_case = _time.perf_counter() - t0
         rest = n - done - 1
         serial = per_case * rest
+        from carparam.fmu.pool import worker_start_estimate_s
+
+        start_s = worker_start_estimate_s()
         w = workers
-        while w > 1 and not (serial / w + WORKER_START_S < serial):
+        while w > 1 and not (serial / w + start_s < serial):
             w -= 1
         if w == 1:
             tail = _run_chunk(path, [cases[i] for i in first[1:]], output, options) if len(first) > 1 else []
