@@ -45,3 +45,66 @@ def test_sampled_model_exchange_equals_co_simulation(repo_root, experiment, outp
         assert len(r) == len(ref)
         for o in outputs:
             np.testing.assert_allclose(r[o], ref[o], rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(ref[o]))))
+
+
+def _stage_inputs(repo_root, experiment, options=None):
+    from carparam.car import load_car
+    from carparam.fmu import read_experiment_mapping
+    from carparam.sources import make_resolver
+    from carparam.tyre import read_tir
+    from refcar.build import build_car_fmus
+
+    car_dir = repo_root / "data" / "cars" / "f3-ref"
+    build_car_fmus(car_dir, only=[experiment])
+    car = load_car(car_dir)
+    vehicle = car.read_vehicle()
+    tyres = {a: read_tir(vehicle.resolve_path(vehicle[f"{a}.tyre_file"])) for a in ("front", "rear")}
+    mapping = read_experiment_mapping(car.experiments[experiment]["mapping"])
+    resolve = make_resolver(vehicle, tyres, options or {}, mapping.path)
+    return car.experiments[experiment]["fmu"], mapping, mapping.start_values(resolve)
+
+
+def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
+    from carparam.fmu import simulate_fmu
+    from carparam.static import STATIC_SIGNALS, compute_static_parameters
+    from refcar.fmubuild import kind_path
+
+    fmu, m, sv = _stage_inputs(repo_root, "static")
+
+    def stage(path):
+        r = simulate_fmu(path, start_values=sv, output=m.output_variables(STATIC_SIGNALS), start_time=m.start_time,
+                         stop_time=m.stop_time, step_size=m.step_size)
+        final = {k: float(v[-1]) for k, v in m.to_semantic(r, STATIC_SIGNALS).items() if k != "time"}
+        return {k: p.value for k, p in compute_static_parameters(final).parameters.items()}
+
+    ref = stage(fmu)
+    for kind in ("cs3", "me2", "me3"):
+        got = stage(kind_path(fmu, kind))
+        assert set(got) == set(ref)
+        for k, v in ref.items():
+            # CS 3.0: the same arithmetic, bit for bit; ME: CVode (rtol 1e-5) vs the CS semi-implicit Euler,
+            # both settled to < 1 mm/s: 1e-4 relative (masses and inertias are exact in both)
+            tol = 0.0 if kind == "cs3" else 1e-4 * max(abs(v), 1e-3)
+            assert abs(got[k] - v) <= tol, (kind, k, got[k], v)
+
+
+def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
+    from carparam.acceleration import acceleration_log_from_signals, extract_wheel_torque_curve
+    from carparam.fmu import simulate_fmu
+    from refcar.fmubuild import kind_path
+
+    fmu, m, sv = _stage_inputs(repo_root, "acceleration", {"start_speed_m_s": 35.0})
+    signals = [s for s in ("wheel_speed", "wheel_torque", "clutch", "gear") if s in m.signals or s != "gear"]
+
+    def curve(path):
+        r = simulate_fmu(path, start_values=sv, output=m.output_variables(signals), start_time=m.start_time,
+                         stop_time=m.stop_time, step_size=m.step_size)
+        log = acceleration_log_from_signals(m.to_semantic(r, signals), {s: s for s in ["time", *signals]})
+        return extract_wheel_torque_curve(log)
+
+    ref = curve(fmu)
+    assert len(ref.wheel_speed) > 10
+    for kind in ("cs3", "me2", "me3"):  # a sampled model in ME: the same steps as CS
+        c = curve(kind_path(fmu, kind))
+        np.testing.assert_allclose(c.wheel_speed, ref.wheel_speed, rtol=0, atol=1e-12 * np.max(ref.wheel_speed))
+        np.testing.assert_allclose(c.wheel_torque, ref.wheel_torque, rtol=0, atol=1e-12 * np.max(ref.wheel_torque))
