@@ -552,3 +552,17 @@ def test_default_timeout_scales_with_the_simulated_span():
 
     assert default_timeout_s(0.1) == 60.0
     assert default_timeout_s(3.0) == 300.0
+
+
+def test_start_values_of_other_types_are_converted_never_rounded():
+    from carparam.fmu.runner import coerce_start_value
+
+    assert coerce_start_value("x.fmu", "n", "Integer", 6.0) == 6 and coerce_start_value("x.fmu", "n", "Int32", 3) == 3
+    assert coerce_start_value("x.fmu", "b", "Boolean", 1.0) is True
+    assert coerce_start_value("x.fmu", "b", "Boolean", "false") is False
+    with pytest.raises(FmuError, match=r"x\.fmu: start value of 'n' = 6\.5; expected a whole number \(Int64"):
+        coerce_start_value("x.fmu", "n", "Int64", 6.5)
+    with pytest.raises(FmuError, match=r"start value of 'b' = 0\.5; expected 0, 1, true or false"):
+        coerce_start_value("x.fmu", "b", "Boolean", 0.5)
+    with pytest.raises(FmuError, match=r"start value of 's' = 2\.0; expected a string"):
+        coerce_start_value("x.fmu", "s", "String", 2.0)

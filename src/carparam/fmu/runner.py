@@ -348,7 +348,11 @@ class _OpenFmu:
         if others:
             from fmpy.simulation import apply_start_values
 
-            left = apply_start_values(self.fmu, self.md, dict(others))
+            others = {n: coerce_start_value(self.path, n, self.vars[n].type, v) for n, v in others.items()}
+            try:
+                left = apply_start_values(self.fmu, self.md, dict(others))
+            except Exception as exc:  # fmpy raises plain exceptions on a refused value
+                raise FmuError(f"{self.path}: start values {sorted(others)}: {exc}") from None
             if left:
                 raise FmuError(f"{self.path}: start values could not be set: {', '.join(left)}")
 
@@ -362,6 +366,35 @@ class _OpenFmu:
         except Exception:
             pass
         shutil.rmtree(self.dir, ignore_errors=True)
+
+
+_INTEGER_TYPES = {"Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"}
+
+
+def coerce_start_value(path, name: str, type_name: str, value):
+    """A start value as the variable's type wants it; a number that does not fit is refused, never rounded.
+
+    Mapping files give numbers (floats): an Integer / Enumeration / IntN variable takes a whole
+    number (``6.0`` -> ``6``; ``6.5`` is an error), a Boolean takes 0 / 1 or true / false, a String
+    takes a string. Other values pass through unchanged.
+    """
+    if type_name in _INTEGER_TYPES and not isinstance(value, (bool, np.bool_)):
+        if isinstance(value, (int, np.integer)):
+            return int(value)
+        if isinstance(value, (float, np.floating)) and np.isfinite(value) and float(value).is_integer():
+            return int(value)
+        raise FmuError(f"{path}: start value of '{name}' = {value!r}; expected a whole number ({type_name} variable)")
+    if type_name == "Boolean":
+        if isinstance(value, (bool, np.bool_)):
+            return bool(value)
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            return value.lower() == "true"
+        if isinstance(value, (int, float, np.integer, np.floating)) and value in (0, 1):
+            return bool(value)
+        raise FmuError(f"{path}: start value of '{name}' = {value!r}; expected 0, 1, true or false (Boolean variable)")
+    if type_name == "String" and not isinstance(value, str):
+        raise FmuError(f"{path}: start value of '{name}' = {value!r}; expected a string (String variable)")
+    return value
 
 
 def _stat_key(path: Path) -> tuple:
