@@ -29,12 +29,29 @@ REPO = Path(__file__).resolve().parents[1]
 STATIC_MODEL = REPO / "src" / "refcar" / "fmus" / "static"
 OUTPUTS = ["total_mass", "cog_x", "fz_fl", "fz_rl", "wc_fl_z", "max_speed_residual"]
 STEP_S = 0.005
+REPS = 3  # interleaved repeats of every timing; the fastest counts
 
 
 def _timed(fn):
     t0 = time.perf_counter()
     out = fn()
     return time.perf_counter() - t0, out
+
+
+def _side_by_side(fns: dict, reps: int) -> tuple[dict, dict]:
+    """Run each function ``reps`` times, interleaved (a, b, a, b, ...); the fastest time of each and its result.
+
+    On a shared machine the fastest of interleaved repeats is the run least disturbed by others.
+    """
+    best: dict = {}
+    out: dict = {}
+    for _ in range(reps):
+        for name, fn in fns.items():
+            t, res = _timed(fn)
+            if name not in best or t < best[name]:
+                best[name] = t
+            out[name] = res
+    return best, out
 
 
 def bench_kinds(tmp: Path, n: int) -> list[tuple[str, float, str]]:
@@ -55,9 +72,9 @@ def bench_kinds(tmp: Path, n: int) -> list[tuple[str, float, str]]:
                                       step_size=STEP_S, output_interval=STEP_S, record_events=False)
                     for m in masses]
 
-        t_plain, ref = _timed(plain)
-        t_one, one = _timed(lambda: run_batch(fmu, cases, output=OUTPUTS, stop_time=3.0, step_size=STEP_S,
-                                              output_interval=STEP_S))
+        best, res = _side_by_side({"plain": plain, "one": lambda: run_batch(
+            fmu, cases, output=OUTPUTS, stop_time=3.0, step_size=STEP_S, output_interval=STEP_S)}, REPS)
+        t_plain, t_one, ref, one = best["plain"], best["one"], res["plain"], res["one"]
         diff = max(float(np.max(np.abs(a[k] - b[k]))) for a, b in zip(ref, one) for k in OUTPUTS)
         goal = "goal 4x" if kind.startswith("cs") else "goal 2x"
         rows.append((f"[{kind}] fmpy.simulate_fmu loop, {n} cases", t_plain, "baseline"))
@@ -78,18 +95,19 @@ def bench_heavy(n: int, use_dask: bool) -> list[tuple[str, float, str]]:
     cases = [BatchCase(start_values={"vehicle_speed_start": v}) for v in np.linspace(30.0, 40.0, n)]
     opts = dict(output=out, stop_time=3.0, output_interval=0.01)
     run_batch(fmu, cases[:1], **opts)
-    t_one, one = _timed(lambda: run_batch(fmu, cases, n_jobs=1, **opts))
-    per_run_ms = 1e3 * t_one / n
 
     def cold():
         with FmuPool(2) as pool:
             return run_batch(fmu, cases, pool=pool, **opts)
 
-    t_cold, two = _timed(cold)
     with FmuPool(2) as pool:
         run_batch(fmu, cases[:2], pool=pool, chunk_size=1, **opts)  # workers started, FMU opened
-        t_warm, two_b = _timed(lambda: run_batch(fmu, cases, pool=pool, **opts))
-    t_auto, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=2, **opts))
+        best, res = _side_by_side({"one": lambda: run_batch(fmu, cases, n_jobs=1, **opts), "cold": cold,
+                                   "warm": lambda: run_batch(fmu, cases, pool=pool, **opts),
+                                   "auto": lambda: run_batch(fmu, cases, n_jobs=2, **opts)}, REPS)
+    t_one, t_cold, t_warm, t_auto = best["one"], best["cold"], best["warm"], best["auto"]
+    one, two, two_b = res["one"], res["cold"], res["warm"]
+    per_run_ms = 1e3 * t_one / n
     same = all(a.tobytes() == b.tobytes() for a, b in zip(one, two)) and \
         all(a.tobytes() == b.tobytes() for a, b in zip(one, two_b))
     rows = [(f"heavy: acceleration 3 s, {n} cases, 1 process", t_one, f"{per_run_ms:.0f} ms a run"),
@@ -103,15 +121,18 @@ def bench_heavy(n: int, use_dask: bool) -> list[tuple[str, float, str]]:
             with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
                 return run_batch(fmu, cases, dask_address=cl.scheduler_address, **opts), cl
 
-        t_dcold, _ = _timed(lambda: dask_cold()[0])
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
             with Client(cl) as client:
                 client.wait_for_workers(2)
             run_batch(fmu, cases[:4], dask_address=cl.scheduler_address, chunk_size=1, **opts)
-            t_dwarm, dres = _timed(lambda: run_batch(fmu, cases, dask_address=cl.scheduler_address, chunk_size=max(
-                1, n // 8), **opts))
+            best, res = _side_by_side({
+                "one": lambda: run_batch(fmu, cases, n_jobs=1, **opts), "cold": lambda: dask_cold()[0],
+                "warm": lambda: run_batch(fmu, cases, dask_address=cl.scheduler_address, chunk_size=max(1, n // 8),
+                                          **opts)}, REPS)
+        t_one, t_dcold, t_dwarm, dres = best["one"], best["cold"], best["warm"], res["warm"]
         dsame = all(a.tobytes() == b.tobytes() for a, b in zip(one, dres))
-        rows += [("heavy: Dask LocalCluster 2 workers, including its start", t_dcold,
+        rows += [("heavy: 1 process (again, beside Dask)", t_one, ""),
+                 ("heavy: Dask LocalCluster 2 workers, including its start", t_dcold,
                   f"{t_one / t_dcold:.2f}x vs 1 process"),
                  ("heavy: Dask LocalCluster 2 workers, warm", t_dwarm,
                   f"{t_one / t_dwarm:.2f}x vs 1 process (goal 1.8x); bitwise equal {dsame}")]
@@ -125,26 +146,38 @@ def bench_crossover(tmp: Path) -> list[tuple[str, float, str]]:
     fmu = build_fmu(STATIC_MODEL, tmp / "static.fmu")
     opts = dict(output=OUTPUTS, stop_time=3.0)
     rows = []
-    crossing_cold = crossing_warm = None
+    fits = []
     with FmuPool(2) as pool:
         run_batch(fmu, [BatchCase()] * 2, pool=pool, chunk_size=1, **opts)
         for n in (8, 32, 128, 512):
             cases = [BatchCase(start_values={"m_driver": m}) for m in np.linspace(60.0, 100.0, n)]
-            t_one, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=1, **opts))
-            t_cold, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=2, auto_workers=False, **opts))
-            t_warm, _ = _timed(lambda: run_batch(fmu, cases, pool=pool, **opts))
-            t_auto, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=2, **opts))
-            if crossing_cold is None and t_cold < t_one:
-                crossing_cold = (n, t_one)
-            if crossing_warm is None and t_warm < t_one:
-                crossing_warm = (n, t_one)
+            best, _ = _side_by_side({
+                "one": lambda: run_batch(fmu, cases, n_jobs=1, **opts),
+                "cold": lambda: run_batch(fmu, cases, n_jobs=2, auto_workers=False, **opts),
+                "warm": lambda: run_batch(fmu, cases, pool=pool, **opts),
+                "auto": lambda: run_batch(fmu, cases, n_jobs=2, **opts)}, REPS)
+            t_one = best["one"]
+            fits.append((n, t_one, best["cold"], best["warm"]))
             rows.append((f"light: static, {n} cases: 1 process", t_one, f"{1e3 * t_one / n:.1f} ms a run"))
-            rows.append((f"light: {n} cases: 2 fresh workers", t_cold, f"{t_one / t_cold:.2f}x"))
-            rows.append((f"light: {n} cases: 2 warm workers", t_warm, f"{t_one / t_warm:.2f}x"))
-            rows.append((f"light: {n} cases: run_batch(n_jobs=2) auto", t_auto, f"{t_one / t_auto:.2f}x"))
-    note = lambda c: f"from about {c[0]} cases ({c[1]:.2f} s of serial work)" if c else "not within 512 cases"
-    rows.append(("crossover, fresh workers", float("nan"), "fan-out pays " + note(crossing_cold)))
-    rows.append(("crossover, warm workers", float("nan"), "fan-out pays " + note(crossing_warm)))
+            rows.append((f"light: {n} cases: 2 fresh workers", best["cold"], f"{t_one / best['cold']:.2f}x"))
+            rows.append((f"light: {n} cases: 2 warm workers", best["warm"], f"{t_one / best['warm']:.2f}x"))
+            rows.append((f"light: {n} cases: run_batch(n_jobs=2) auto", best["auto"], f"{t_one / best['auto']:.2f}x"))
+    # crossover from the measurements: t_par(n) = overhead + t_one(n) / speedup, with the speedup and the
+    # per-run cost from the largest batch; fan-out pays when t_one(n) > overhead / (1 - 1 / speedup)
+    n_big, one_big, cold_big, warm_big = fits[-1]
+    per_run = one_big / n_big
+    for label, idx in (("fresh workers", 2), ("warm workers", 3)):
+        small = min(f[idx] - f[1] / 2.0 for f in fits)  # overhead: time beyond half the serial work, smallest seen
+        overhead = max(small, 0.0)
+        speedup = one_big / max(fits[-1][idx] - overhead, 1e-9)
+        if speedup <= 1.0:
+            rows.append((f"crossover, {label}", float("nan"),
+                         f"fan-out does not pay at any size now (speedup {speedup:.2f}x at {n_big} cases)"))
+            continue
+        serial = overhead / (1.0 - 1.0 / speedup)
+        rows.append((f"crossover, {label}", serial, f"fan-out pays above about {serial:.2f} s of serial work = "
+                                                   f"{serial / per_run:.0f} runs of {1e3 * per_run:.1f} ms "
+                                                   f"(overhead {overhead:.2f} s, speedup {speedup:.2f}x)"))
     return rows
 
 
