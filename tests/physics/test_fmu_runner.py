@@ -566,3 +566,20 @@ def test_start_values_of_other_types_are_converted_never_rounded():
         coerce_start_value("x.fmu", "b", "Boolean", 0.5)
     with pytest.raises(FmuError, match=r"start value of 's' = 2\.0; expected a string"):
         coerce_start_value("x.fmu", "s", "String", 2.0)
+
+
+def test_use_pool_routes_every_fanned_out_batch_to_the_flow_pool(kinds):
+    from carparam.fmu import FmuPool, use_pool
+
+    f = kinds["misbehaving", "cs2"]
+    cases = [BatchCase()] + [BatchCase({"crash_at": 0.5})]
+    with FmuPool(2) as pool, use_pool(pool):
+        # n_jobs > 1: runs on the pool's workers (a crash is reported, this process survives)
+        with pytest.raises(FmuError, match=r"FMU crashed in case 1 .* SIGSEGV"):
+            run_batch(f, cases, output=["y"], n_jobs=2, chunk_size=1)
+        assert pool.warm  # the crashed worker was replaced
+        ok = run_batch(f, [BatchCase()] * 3, output=["y"], n_jobs=2, chunk_size=1)
+        assert [o["y"][-1] for o in ok] == pytest.approx([1.0] * 3)
+    from carparam.fmu.pool import current_pool
+
+    assert current_pool() is None

@@ -11,14 +11,18 @@ that dies (segfault, abort) is reported the same way and replaced; the pool stay
 
 Use from a flow (one pool per flow run)::
 
-    with FmuPool(2) as pool:
-        run_batch(fmu, cases, output=..., pool=pool)   # every stage that fans out passes the pool
+    with FmuPool(2) as pool, use_pool(pool):
+        ...   # every run_batch(..., n_jobs > 1) of every stage runs on these workers
+
+or pass it explicitly: ``run_batch(fmu, cases, output=..., pool=pool)``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import signal
+import threading
 import time
 from multiprocessing.connection import wait
 from typing import Callable
@@ -27,7 +31,32 @@ import numpy as np
 
 from carparam.errors import FmuError
 
-__all__ = ["FmuPool", "worker_start_estimate_s"]
+__all__ = ["FmuPool", "worker_start_estimate_s", "use_pool", "current_pool"]
+
+_DEFAULT: list = []  # the pools of enclosing use_pool() blocks, innermost last
+_DEFAULT_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def use_pool(pool: "FmuPool"):
+    """Within the block, every ``run_batch(..., n_jobs > 1)`` without ``pool`` or ``dask_address`` uses ``pool``.
+
+    Process-wide (every thread: Prefect runs tasks in threads), so a flow wires its stages to one set
+    of workers with one line.
+    """
+    with _DEFAULT_LOCK:
+        _DEFAULT.append(pool)
+    try:
+        yield pool
+    finally:
+        with _DEFAULT_LOCK:
+            _DEFAULT.remove(pool)
+
+
+def current_pool() -> "FmuPool | None":
+    """The pool of the innermost :func:`use_pool` block, if any."""
+    with _DEFAULT_LOCK:
+        return _DEFAULT[-1] if _DEFAULT else None
 
 #: Modules the fork server imports once, so that every worker forked from it has them.
 PRELOAD = ["carparam.fmu.runner", "fmpy", "fmpy.fmi2", "fmpy.fmi3", "fmpy.sundials", "fmpy.simulation"]

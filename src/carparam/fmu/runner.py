@@ -19,7 +19,7 @@ import shutil
 import tempfile
 import threading
 import zipfile
-from ctypes import byref, c_bool, c_double, c_int, c_uint
+from ctypes import POINTER, byref, c_bool, c_double, c_uint
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -681,8 +681,7 @@ def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs
                              get_z=f.getEventIndicators, get_nominals=f.getNominalsOfContinuousStates,
                              set_time=f.setTime, input=inp, startTime=t0, maxStep=max_step,
                              relativeTolerance=rtol, maxNumSteps=100000)
-        needs_completed = bool(getattr(f, "fmi2CompletedIntegratorStep", None) and
-                               fmu.md.modelExchange.needsCompletedIntegratorStep)
+        needs_completed = bool(fmu.md.modelExchange.needsCompletedIntegratorStep)
         k = 1
         eps = 1e-12 * max(1.0, abs(t1))
         while k < len(rec_idx):
@@ -713,7 +712,7 @@ def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs
         state = ""
         try:
             x = np.zeros(max(fmu.nx, 1))
-            f.getContinuousStates(x.ctypes.data_as(__import__("ctypes").POINTER(c_double)), fmu.nx)
+            f.getContinuousStates(x.ctypes.data_as(POINTER(c_double)), fmu.nx)
             names = [v.name for v in fmu.states] if len(fmu.states) == fmu.nx else [f"x{i}" for i in range(fmu.nx)]
             state = "; states: " + ", ".join(f"{n} = {x[i]:.6g}" for i, n in enumerate(names[:12]))
             if fmu.nx > 12:
@@ -809,7 +808,8 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
         unchanged sweep) loads the finished chunks and runs only the others.
     pool : carparam.fmu.FmuPool, optional
         Started worker processes to run on (one pool per flow run, shared by the stages); overrides
-        ``n_jobs``. The chunks go to at most as many workers as there are chunks.
+        ``n_jobs``. The chunks go to at most as many workers as there are chunks. Default: with
+        ``n_jobs`` > 1, the pool of an enclosing :func:`carparam.fmu.use_pool` block, if any.
     timeout_s : float, optional
         Wall-clock limit of one run [s] in a worker (pool, ``n_jobs`` > 1 or ``isolate``): a run
         past it is killed and reported with its case, start values and the simulated time reached.
@@ -842,6 +842,10 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
 
     path = str(Path(filename).resolve())
     md = read_fmu_description(path)
+    if pool is None and n_jobs > 1 and not dask_address:
+        from carparam.fmu.pool import current_pool
+
+        pool = current_pool()
     output = list(output)
     cases = list(cases)
     n = len(cases)
