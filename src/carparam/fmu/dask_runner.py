@@ -2,6 +2,8 @@
 
 The scheduler and every worker need carparam importable (``pip install -e .`` of this project) and
 must reach the FMU path given (a shared file system, or the same checkout on every machine).
+The per-run timeout of the local worker pool does not apply here: a worker killed by a crashing FMU
+is restarted by its nanny, and a chunk that keeps killing workers comes back as one ``FmuError``.
 """
 
 from __future__ import annotations
@@ -23,6 +25,13 @@ def run_chunks_on_dask(address, fn, path, cases, chunks, output, options, *, tim
         futures = [client.submit(fn, path, [cases[i] for i in rng], output, options, pure=False)
                    for rng in chunks]
         for rng, fut in zip(chunks, futures):
-            yield rng, fut.result()
+            try:
+                res = fut.result()
+            except FmuError:
+                raise
+            except Exception as exc:  # e.g. distributed's KilledWorker: the FMU crashed its worker repeatedly
+                raise FmuError(f"{path}: chunk of cases {rng.start}..{rng.stop - 1} failed on the Dask cluster at "
+                               f"{address}: {type(exc).__name__}: {exc}") from None
+            yield rng, res
     finally:
         client.close()
