@@ -157,27 +157,21 @@ def bench_crossover(tmp: Path) -> list[tuple[str, float, str]]:
                 "warm": lambda: run_batch(fmu, cases, pool=pool, **opts),
                 "auto": lambda: run_batch(fmu, cases, n_jobs=2, **opts)}, REPS)
             t_one = best["one"]
-            fits.append((n, t_one, best["cold"], best["warm"]))
+            fits.append((n, t_one, best["cold"], best["warm"], best["auto"]))
             rows.append((f"light: static, {n} cases: 1 process", t_one, f"{1e3 * t_one / n:.1f} ms a run"))
             rows.append((f"light: {n} cases: 2 fresh workers", best["cold"], f"{t_one / best['cold']:.2f}x"))
             rows.append((f"light: {n} cases: 2 warm workers", best["warm"], f"{t_one / best['warm']:.2f}x"))
             rows.append((f"light: {n} cases: run_batch(n_jobs=2) auto", best["auto"], f"{t_one / best['auto']:.2f}x"))
-    # crossover from the measurements: t_par(n) = overhead + t_one(n) / speedup, with the speedup and the
-    # per-run cost from the largest batch; fan-out pays when t_one(n) > overhead / (1 - 1 / speedup)
-    n_big, one_big, cold_big, warm_big = fits[-1]
-    per_run = one_big / n_big
-    for label, idx in (("fresh workers", 2), ("warm workers", 3)):
-        small = min(f[idx] - f[1] / 2.0 for f in fits)  # overhead: time beyond half the serial work, smallest seen
-        overhead = max(small, 0.0)
-        speedup = one_big / max(fits[-1][idx] - overhead, 1e-9)
-        if speedup <= 1.0:
-            rows.append((f"crossover, {label}", float("nan"),
-                         f"fan-out does not pay at any size now (speedup {speedup:.2f}x at {n_big} cases)"))
-            continue
-        serial = overhead / (1.0 - 1.0 / speedup)
-        rows.append((f"crossover, {label}", serial, f"fan-out pays above about {serial:.2f} s of serial work = "
-                                                   f"{serial / per_run:.0f} runs of {1e3 * per_run:.1f} ms "
-                                                   f"(overhead {overhead:.2f} s, speedup {speedup:.2f}x)"))
+    # crossover: the smallest measured size from which fan-out wins at every larger measured size
+    for label, idx in (("fresh workers", 2), ("warm workers", 3), ("run_batch(n_jobs=2) auto", 4)):
+        wins = [f[1] > f[idx] for f in fits]
+        first = next((i for i in range(len(fits)) if all(wins[i:])), None)
+        if first is None:
+            rows.append((f"crossover, {label}", float("nan"), "fan-out wins at no measured size"))
+        else:
+            n_c, one_c = fits[first][0], fits[first][1]
+            rows.append((f"crossover, {label}", one_c, f"fan-out wins from {n_c} cases on "
+                                                       f"({one_c:.2f} s of serial work)"))
     return rows
 
 

@@ -38,7 +38,10 @@ _LOCK = threading.Lock()
 #: Binary folder of this platform, per FMI major version.
 _PLATFORM_DIRS = {"2": "linux64", "3": "x86_64-linux"}
 #: Defaults of the runner (one place): model-exchange relative tolerance (FMPy's), per-run timeout.
-DEFAULTS = {"relative_tolerance": 1e-5, "timeout_floor_s": 60.0, "timeout_per_simulated_s": 100.0}
+DEFAULTS = {"relative_tolerance": 1e-5, "timeout_floor_s": 60.0, "timeout_per_simulated_s": 100.0,
+            # auto_workers fans out only above this estimated serial time [s]: below it, fan-out of the
+            # reference car's light runs lost on the shared 2-core machine (bench/bench_fmu_kinds.py)
+            "fanout_min_serial_s": 1.0}
 
 #: Progress of the run in progress in this process, when it runs in a pool worker: a shared
 #: ``[simulated time [s], case index, wall-clock start of the case [s]]`` the parent reads.
@@ -821,7 +824,7 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
     auto_workers : bool
         With ``n_jobs`` > 1 and no pool: time the first case here and start workers only when the
         batch's estimated serial time exceeds what starting them costs
-        (:func:`carparam.fmu.pool.worker_start_estimate_s`).
+        (:func:`carparam.fmu.pool.worker_start_estimate_s`) and ``DEFAULTS["fanout_min_serial_s"]``.
     **options
         Passed to :func:`simulate_fmu` (``start_time``, ``stop_time``, ``step_size``, ``output_interval``,
         ``interface``, ``relative_tolerance``, ``max_step``).
@@ -927,7 +930,7 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
 
         start_s = worker_start_estimate_s()
         w = workers
-        while w > 1 and not (serial / w + start_s < serial):
+        while w > 1 and not (serial / w + start_s < serial and serial > DEFAULTS["fanout_min_serial_s"]):
             w -= 1
         if w == 1:
             tail = _run_chunk(path, [cases[i] for i in first[1:]], output, options) if len(first) > 1 else []
