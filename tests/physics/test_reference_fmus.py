@@ -108,3 +108,25 @@ def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
         c = curve(kind_path(fmu, kind))
         np.testing.assert_allclose(c.wheel_speed, ref.wheel_speed, rtol=0, atol=1e-12 * np.max(ref.wheel_speed))
         np.testing.assert_allclose(c.wheel_torque, ref.wheel_torque, rtol=0, atol=1e-12 * np.max(ref.wheel_torque))
+
+
+def test_car_toml_switches_an_experiment_to_another_kind_by_file_name(repo_root, tmp_path):
+    import shutil
+
+    from carparam.car import load_car
+    from carparam.fmu import fmu_kind, simulate_fmu
+    from refcar.build import build_car_fmus
+
+    car = tmp_path / "f3-ref"
+    shutil.copytree(repo_root / "data" / "cars" / "f3-ref", car, ignore=shutil.ignore_patterns("fmus", "*.fmu"))
+    toml = car / "car.toml"
+    text = toml.read_text()
+    assert 'fmu = "fmus/static.fmu"' in text
+    toml.write_text(text.replace('fmu = "fmus/static.fmu"', 'fmu = "fmus/static_me3.fmu"'))
+    built = build_car_fmus(car, only=["static"], kinds=())
+    assert built["static"] == car / "fmus" / "static_me3.fmu"
+    assert load_car(car).experiments["static"]["fmu"] == built["static"]
+    assert fmu_kind(built["static"]) == "me3"
+    assert not (car / "fmus" / "static.fmu").exists()  # kinds=(): only the named one
+    r = simulate_fmu(built["static"], output=["total_mass"])
+    assert r["total_mass"][-1] > 500.0  # the car's own mass, baked in from its XML
