@@ -437,7 +437,7 @@ def test_model_exchange_inputs_and_batch(kinds):
 
 def test_model_exchange_solver_failure_names_time_and_state(kinds):
     # der(x) = a x^3 from x = 1 blows up at t = 1 / (2 a) = 0.5 s
-    with pytest.raises(FmuError, match=r"model-exchange solver failed at t = 0\.4\d* s: CVode error.*states: x = "):
+    with pytest.raises(FmuError, match=r"model-exchange solver failed at t = 0\.49\d* s: CVode error.*states: x = "):
         simulate_fmu(kinds["misbehaving", "me2"], start_values={"blowup_rate": 1.0}, output=["xo"])
 
 

@@ -19,7 +19,7 @@ import shutil
 import tempfile
 import threading
 import zipfile
-from ctypes import POINTER, byref, c_bool, c_double, c_uint
+from ctypes import POINTER, byref, c_bool, c_double, c_int, c_uint
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
@@ -638,6 +638,22 @@ class _Inputs:
         return float("inf")
 
 
+def _cvode_time(solver, default: float) -> float:
+    """CVode's own current time [s] (where it failed), else ``default``."""
+    try:
+        from ctypes import c_void_p
+
+        from fmpy.sundials.libraries import sundials_cvode
+
+        fn = sundials_cvode.CVodeGetCurrentTime
+        fn.argtypes = [c_void_p, POINTER(c_double)]
+        fn.restype = c_int
+        tcur = c_double()
+        return float(tcur.value) if fn(solver.cvode_mem, byref(tcur)) == 0 else default
+    except Exception:  # pragma: no cover - older FMPy / SUNDIALS
+        return default
+
+
 def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs, out_vrs, rtol, max_step):
     from fmpy.sundials import CVodeSolver
 
@@ -722,8 +738,10 @@ def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs
                 state += f" (+{fmu.nx - 12} more)"
         except Exception:
             pass
-        what = "model-exchange solver failed" if isinstance(exc, RuntimeError) and "CVode" in str(exc) \
-            else "simulation failed"
+        solver_failed = isinstance(exc, RuntimeError) and "CVode" in str(exc)
+        what = "model-exchange solver failed" if solver_failed else "simulation failed"
+        if solver_failed and solver is not None:
+            t = _cvode_time(solver, t)
         err = _fail(fmu, t, exc, what)
         raise FmuError(str(err) + state) from None
     finally:
