@@ -583,3 +583,10 @@ def test_use_pool_routes_every_fanned_out_batch_to_the_flow_pool(kinds):
     from carparam.fmu.pool import current_pool
 
     assert current_pool() is None
+
+
+def test_every_test_fmu_of_every_kind_validates(kinds):
+    from fmpy.validation import validate_fmu
+
+    for (model, kind), path in kinds.items():
+        assert validate_fmu(str(path)) == [], (model, kind)
