@@ -23,9 +23,12 @@ os.environ.setdefault("PREFECT_UI_ENABLED", "true")
 
 from prefect import flow, get_run_logger  # noqa: E402
 
-from carparam.car import file_record, load_car  # noqa: E402
+from prefect.utilities.annotations import quote  # noqa: E402
+
+from carparam.aero import stage as aero  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
-from tasks.aero import aero_sensitivity, aero_training_data  # noqa: E402
+from carparam.inputs import CarInputs  # noqa: E402
+from tasks.stage_task import run_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
 DEFAULT_NODES = (25, 50, 75, 100, 150)
@@ -58,18 +61,20 @@ def aero_sensitivity_flow(car: str = DEFAULT_CAR, out: str = "out", nodes: list[
         ``car``, ``out_dir``, ``table`` and ``figure`` (paths) and ``rows`` (the table).
     """
     logger = get_run_logger()
-    cfg = load_car(car)
-    exp = cfg.experiment("aero_map")
-    out_dir = str((Path(out) / cfg.id).resolve())
-    opts = dict(result_storage=Path(out_dir) / ".cache")
-    data = aero_training_data.with_options(**opts)(
-        cfg.id, file_record(exp["fmu"]), file_record(exp["mapping"]), file_record(cfg.vehicle_xml),
-        file_record(cfg.vehicle_mapping), cfg.stage_options("aero_training_data"), out_dir, n_jobs, dask_address)
-    training = cfg.stage_options("aero_sensitivity") or cfg.stage_options("aero_training")
+    inputs = CarInputs.from_folder(car)
+    inputs.experiment("aero_map")
+    out_dir = str((Path(out) / inputs.id).resolve())
+    common = dict(car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)
+    storage = Path(out_dir) / ".cache"
+    data = run_stage.with_options(name=aero.TRAINING_DATA.name, result_storage=storage)(
+        stage=quote(aero.TRAINING_DATA), upstream={}, **common)
+    training = inputs.stage_options("aero_sensitivity") or inputs.stage_options("aero_training")
+    training = {k: v for k, v in training.items() if k != "hidden_layers"}
     training.update(training_overrides or {})
-    study = aero_sensitivity.with_options(**opts)(
-        cfg.id, data["artefacts"]["table"], [int(n) for n in (nodes or DEFAULT_NODES)], training, out_dir)
-    rows = study["metrics"]["rows"]
+    training["nodes"] = [int(n) for n in (nodes or DEFAULT_NODES)]
+    study = run_stage.with_options(name=aero.SENSITIVITY.name, result_storage=storage)(
+        stage=quote(aero.SENSITIVITY), upstream={"aero_training_data": data}, options=training, **common)
+    rows = study["result"]["metrics"]["rows"]
     lines = [f"{'nodes':>6} {'time [s]':>9} {'accuracy [%]':>13} {'p99 [%]':>8}  stop"]
     lines += [f"{r['nodes']:>6d} {r['training_time_s']:>9.1f} {r['validation_accuracy_pct']:>13.3f} "
               f"{r['validation_p99_pct']:>8.3f}  {r['stop_reason']}" for r in rows]
@@ -77,7 +82,7 @@ def aero_sensitivity_flow(car: str = DEFAULT_CAR, out: str = "out", nodes: list[
     table = str(Path(out_dir) / study["artefacts"]["table"]["path"])
     figure = str(Path(out_dir) / study["artefacts"]["figure:sensitivity"]["path"])
     logger.info("sensitivity table: %s", table)
-    return {"car": cfg.id, "out_dir": out_dir, "table": table, "figure": figure, "rows": rows}
+    return {"car": inputs.id, "out_dir": out_dir, "table": table, "figure": figure, "rows": rows}
 
 
 def main(argv=None) -> int:

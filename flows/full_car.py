@@ -1,10 +1,13 @@
 """The full-car flow: every stage of carparam for one car, cached on content.
 
-    python -m flows.full_car [--car data/cars/f3-ref] [--out out]
+    python -m flows.full_car [--car data/cars/f3-ref] [--out out] [--sequential]
 
-Writes ``<out>/<car id>/parameters.xlsx`` and ``parameters.json`` (atomically) and the stage
-artefacts under ``<out>/<car id>/artefacts``. Stages whose inputs (file contents, options, the
-carparam source they use) did not change are taken from the cache.
+``STAGES`` below is the registry: the ordered list of stages (each names the stages it reads in
+its ``upstream``). A stage whose experiment the car lacks is skipped with the reason logged; the
+others run through the one generic task (``tasks.stage_task.run_stage``), independent stages
+concurrently. Writes ``<out>/<car id>/parameters.xlsx`` and ``parameters.json`` (atomically), the
+report and the stage artefacts under ``<out>/<car id>/artefacts``. Stages whose inputs (file
+contents, options, the carparam modules they import) did not change are taken from the cache.
 """
 
 from __future__ import annotations
@@ -20,62 +23,85 @@ os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_UI_ENABLED", "true")
 
 from prefect import flow, get_run_logger  # noqa: E402
+from prefect.utilities.annotations import quote  # noqa: E402
 
+from carparam import acceleration, braking, engine, static, suspension_stage  # noqa: E402
+from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
-from carparam.car import file_record, load_car  # noqa: E402
-from carparam.errors import CarparamError  # noqa: E402
-from carparam.suspension import sweep_start_values  # noqa: E402
-from tasks.aero import aero_training, aero_training_data, aero_validation  # noqa: E402
-from tasks.publish import traction_curve, write_outputs_task  # noqa: E402
-from tasks.suspension import suspension_stage  # noqa: E402
-from tasks.stages import acceleration_stage, braking_stage, engine_stage, static_stage, tyre_stage  # noqa: E402
+from carparam.errors import CarparamError, InputFileError  # noqa: E402
+from carparam.inputs import CarInputs  # noqa: E402
+from carparam.results import StageResult  # noqa: E402
+from carparam.traction import traction_curve  # noqa: E402
+from carparam.tyre import stage as tyre  # noqa: E402
+from tasks.publish import write_outputs_task  # noqa: E402
+from tasks.stage_task import run_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
 
+#: The registry: every stage of the full-car flow, in order (upstream stages first).
+STAGES = [
+    static.STAGE,
+    braking.STAGE,
+    tyre.STAGE,
+    engine.STAGE,
+    acceleration.STAGE,
+    suspension_stage.STAGE,
+    aero.TRAINING_DATA,
+    aero.TRAINING,
+    aero.VALIDATION,
+]
 
-def _car_inputs(car_dir: str) -> dict:
-    """File records of everything the car is made of (read once, before any stage)."""
-    car = load_car(car_dir)
-    vehicle = car.read_vehicle()
-    static = car.experiment("static")
-    records = {}
-    if "acceleration" in car.experiments:
-        records["acceleration_fmu"] = file_record(car.experiments["acceleration"]["fmu"])
-        records["acceleration_mapping"] = file_record(car.experiments["acceleration"]["mapping"])
-    susp_sv = {}
-    for axle in ("front", "rear"):
-        exp = car.experiments.get(f"suspension_{axle}")
-        if exp is None:
+
+def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = None) -> tuple[list, dict]:
+    """Which stages run for this car: ``(to run, {skipped stage: reason})``.
+
+    Parameters
+    ----------
+    car : CarInputs
+        The car.
+    stages : list of Stage
+        The registry.
+    requested : list of str, optional
+        Run only these stages (and their upstream stages); a requested stage the car cannot run
+        is an error instead of a skip.
+
+    Raises
+    ------
+    InputFileError
+        An unknown stage name, or a requested stage whose experiment the car lacks.
+    """
+    by_name = {s.name: s for s in stages}
+    wanted = set(by_name)
+    if requested is not None:
+        unknown = sorted(set(requested) - set(by_name))
+        if unknown:
+            raise InputFileError(f"unknown stage(s) {', '.join(unknown)}; expected some of {', '.join(by_name)}")
+        wanted, todo = set(), list(requested)
+        while todo:
+            name = todo.pop()
+            if name not in wanted:
+                wanted.add(name)
+                todo += list(by_name[name].upstream)
+    run, skipped = [], {}
+    for s in stages:
+        if s.name not in wanted:
             continue
-        records[f"suspension_{axle}_mapping"] = file_record(exp["mapping"])
-        if "csv" in exp:
-            records[f"suspension_{axle}_csv"] = file_record(exp["csv"])
+        reason = s.skip_reason(car)
+        if reason is None:
+            up = [u for u in s.upstream if u in skipped]
+            reason = f"its upstream stage {', '.join(up)} is skipped" if up else None
+        if reason is not None:
+            if requested is not None and s.name in requested:
+                raise InputFileError(f"stage {s.name} requested but {reason}", car.car_toml)
+            skipped[s.name] = reason
         else:
-            records[f"suspension_{axle}_fmu"] = file_record(exp["fmu"])
-            susp_sv[axle] = sweep_start_values(exp["mapping"], vehicle=vehicle,
-                                               options=car.stage_options("suspension"))
-    if "aero_map" in car.experiments:
-        aero = car.experiments["aero_map"]
-        records["aero_fmu"] = file_record(aero["fmu"])
-        records["aero_mapping"] = file_record(aero["mapping"])
-        if "logged_lap" in aero:
-            records["aero_logged_lap"] = file_record(aero["logged_lap"])
-    return {
-        "suspension_start_values": susp_sv,
-        "car": car,
-        "method": vehicle.get("powertrain.method") or "engine",
-        **records,
-        "vehicle_xml": file_record(car.vehicle_xml),
-        "vehicle_mapping": file_record(car.vehicle_mapping),
-        "tyre_front": file_record(vehicle.resolve_path(vehicle["front.tyre_file"])),
-        "tyre_rear": file_record(vehicle.resolve_path(vehicle["rear.tyre_file"])),
-        "static_fmu": file_record(static["fmu"]),
-        "static_mapping": file_record(static["mapping"]),
-    }
+            run.append(s)
+    return run, skipped
 
 
 @flow(name="full-car", log_prints=True)
-def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_address: str | None = None) -> dict:
+def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_address: str | None = None,
+             stages: list[str] | None = None, concurrent: bool = True) -> dict:
     """Derive every parameter of the simple lap-time model for one car.
 
     Parameters
@@ -88,47 +114,53 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
         Local worker processes for FMU sweeps.
     dask_address : str, optional
         ``tcp://host:port`` of a Dask scheduler for the sweeps.
+    stages : list of str, optional
+        Run only these stages (and what they need); default all of ``STAGES``.
+    concurrent : bool
+        Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
     logger = get_run_logger()
-    inp = _car_inputs(car)
-    cfg = inp["car"]
-    out_dir = str((Path(out) / cfg.id).resolve())
-    cache = Path(out_dir) / ".cache"
-    opts = dict(result_storage=cache)
-    xml, vmap, ovr = inp["vehicle_xml"], inp["vehicle_mapping"], cfg.vehicle_overrides
-    static = static_stage.with_options(**opts)(
-        cfg.id, inp["static_fmu"], inp["static_mapping"], xml, vmap, ovr, inp["tyre_front"], inp["tyre_rear"],
-        cfg.stage_options("static"), out_dir)
-    braking = braking_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("braking"), out_dir)
-    tyre = tyre_stage.with_options(**opts)(
-        cfg.id, inp["tyre_front"], inp["tyre_rear"], static["artefacts"]["parameters"], cfg.stage_options("tyre"),
-        out_dir)
-    engine = engine_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("engine"), out_dir)
-    stages = [static, braking, tyre, engine]
-    if "acceleration_fmu" in inp:
-        stages.append(acceleration_stage.with_options(**opts)(
-            cfg.id, inp["acceleration_fmu"], inp["acceleration_mapping"], xml, vmap, ovr, inp["tyre_front"],
-            inp["tyre_rear"], engine["artefacts"]["parameters"], cfg.stage_options("acceleration"), out_dir))
-    if "suspension_front_mapping" in inp and "suspension_rear_mapping" in inp:
-        stages.append(suspension_stage.with_options(**opts)(
-            cfg.id, inp.get("suspension_front_fmu"), inp["suspension_front_mapping"],
-            inp.get("suspension_rear_fmu"), inp["suspension_rear_mapping"], cfg.stage_options("suspension"),
-            out_dir, n_jobs=n_jobs, dask_address=dask_address, front_csv=inp.get("suspension_front_csv"),
-            rear_csv=inp.get("suspension_rear_csv"), start_values=inp["suspension_start_values"]))
-    if "aero_fmu" in inp:
-        aero_data = aero_training_data.with_options(**opts)(
-            cfg.id, inp["aero_fmu"], inp["aero_mapping"], xml, vmap, cfg.stage_options("aero_training_data"),
-            out_dir, n_jobs, dask_address)
-        aero_net = aero_training.with_options(**opts)(
-            cfg.id, aero_data["artefacts"]["table"], cfg.stage_options("aero_training"), out_dir)
-        stages.append(aero_validation.with_options(**opts)(
-            cfg.id, aero_net["artefacts"]["network"], xml, vmap, inp.get("aero_logged_lap"),
-            cfg.stage_options("aero_validation"), out_dir))
-    inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict) and "sha256" in v}
-    curves = {"traction": traction_curve(stages, inp["method"])}
-    paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves)
+    inputs = CarInputs.from_folder(car)
+    out_dir = str((Path(out) / inputs.id).resolve())
+    to_run, skipped = plan_stages(inputs, STAGES, stages)
+    for name, reason in skipped.items():
+        logger.warning("stage %s skipped: %s", name, reason)
+    futures, results = {}, {}
+    for s in to_run:
+        task = run_stage.with_options(name=s.name, result_storage=Path(out_dir) / ".cache")
+        args = dict(stage=quote(s), car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)
+        if concurrent:
+            futures[s.name] = task.submit(upstream={u: futures[u] for u in s.upstream}, **args)
+        else:
+            results[s.name] = task(upstream={u: results[u] for u in s.upstream}, **args)
+    for name, fut in futures.items():
+        try:
+            results[name] = fut.result()
+        except Exception as exc:
+            after = [s.name for s in to_run if name in _all_upstream(s, to_run)]
+            if after:
+                logger.error("stage %s failed; not run because of it: %s", name, ", ".join(after))
+            raise exc
+    ordered = [results[s.name] for s in to_run]
+    by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
+    curves = {}
+    if "engine" in by_stage:
+        method = inputs.vehicle.get("powertrain.method") or "engine"
+        curves["traction"] = traction_curve(method, by_stage["engine"], by_stage.get("acceleration"))
+    paths = write_outputs_task(inputs.id, out_dir, inputs.hashes(), ordered, code_version(), curves)
     logger.info("parameters written: %s", paths["xlsx"])
-    return {"car": cfg.id, "out_dir": out_dir, **paths}
+    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
+
+
+def _all_upstream(stage, stages) -> set:
+    by = {s.name: s for s in stages}
+    out, todo = set(), list(stage.upstream)
+    while todo:
+        n = todo.pop()
+        if n not in out:
+            out.add(n)
+            todo += list(by[n].upstream) if n in by else []
+    return out
 
 
 def main(argv=None) -> int:
@@ -137,9 +169,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="out", help="output root (default: %(default)s)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for FMU sweeps (default: %(default)s)")
     ap.add_argument("--dask-address", default=None, help="tcp://host:port of a Dask scheduler for the sweeps")
+    ap.add_argument("--stage", action="append", default=None, dest="stages",
+                    help="run only this stage (and what it needs); repeatable")
+    ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
     args = ap.parse_args(argv)
     try:
-        result = full_car(car=args.car, out=args.out, n_jobs=args.jobs, dask_address=args.dask_address)
+        result = full_car(car=args.car, out=args.out, n_jobs=args.jobs, dask_address=args.dask_address,
+                          stages=args.stages, concurrent=not args.sequential)
     except CarparamError as exc:
         print(f"\ncarparam: error: {exc}", file=sys.stderr)
         return 1

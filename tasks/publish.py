@@ -1,4 +1,4 @@
-"""The last task of the flow: the workbook, the JSON and the run's summary artifact."""
+"""The last task of the flow: the workbook, the JSON, the report and the run's summary artifact."""
 
 from __future__ import annotations
 
@@ -6,38 +6,14 @@ from prefect import task
 
 from tasks.common import publish_link, publish_markdown
 
-__all__ = ["write_outputs_task", "traction_curve"]
+__all__ = ["write_outputs_task"]
 
 
-def traction_curve(stages: list[dict], method: str) -> dict:
-    """The workbook's traction sheet: wheel torque vs wheel speed from the chosen method.
-
-    ``method`` (the XML's ``powertrain.method``) is ``engine`` (the engine-map envelope) or
-    ``experiment`` (the cleaned acceleration run, completed below its start speed by the envelope).
-    """
-    from carparam.errors import StageError
-
-    by = {s["stage"]: s["parameters"] for s in stages}
-    if method not in ("engine", "experiment"):
-        raise StageError(f"powertrain.method = {method!r}; expected 'engine' or 'experiment'")
-    env_w, env_t = by["engine"]["wheel_speed"]["value"], by["engine"]["wheel_torque"]["value"]
-    if method == "engine":
-        return {"method": ["engine"] + [None] * (len(env_w) - 1), "wheel_speed [rad/s]": env_w,
-                "wheel_torque [N.m]": env_t}
-    if "acceleration" not in by:
-        raise StageError("powertrain.method = 'experiment' but the car has no [experiments.acceleration]")
-    exp_w, exp_t = by["acceleration"]["wheel_speed"]["value"], by["acceleration"]["wheel_torque"]["value"]
-    low = [(w, t) for w, t in zip(env_w, env_t) if w < exp_w[0]]
-    w = [p[0] for p in low] + list(exp_w)
-    t = [p[1] for p in low] + list(exp_t)
-    return {"method": ["experiment"] + [None] * (len(w) - 1), "wheel_speed [rad/s]": w, "wheel_torque [N.m]": t}
-
-
-def _summary_markdown(car: str, stages: list[dict]) -> str:
+def _summary_markdown(car: str, stages: dict) -> str:
     lines = [f"# {car}: parameters", ""]
-    for s in stages:
-        lines += [f"## {s['stage']}", "", "| parameter | value | unit |", "|---|---|---|"]
-        for name, p in s["parameters"].items():
+    for stage, params in stages.items():
+        lines += [f"## {stage}", "", "| parameter | value | unit |", "|---|---|---|"]
+        for name, p in params.items():
             v = p["value"]
             v = f"[{len(v)} values]" if isinstance(v, list) else (f"{v:.6g}" if isinstance(v, float) else v)
             lines.append(f"| {name} | {v} | {p.get('unit', '')} |")
@@ -46,13 +22,28 @@ def _summary_markdown(car: str, stages: list[dict]) -> str:
 
 
 @task(name="write-outputs")
-def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict], code_version: str,
+def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict], code_version: str,
                        curves: dict | None = None) -> dict:
     """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
 
-    Also the HTML report (``report.html``: every figure and parameter table), the archived copy of
-    the run (``history/``, for ``carparam diff``) and the summary artifact with what changed since
-    the previous run of this car (old value, new value, which input changed).
+    Parameters
+    ----------
+    car : str
+        Car id.
+    out_dir : str
+        The car's output folder.
+    inputs : dict
+        ``{input name: sha256}`` of the car (:meth:`carparam.inputs.CarInputs.hashes`).
+    results : list of dict
+        The ``run_stage`` results, in flow order; each is published under its ``publish_as``.
+    code_version : str
+        Hash of all carparam sources.
+    curves : dict, optional
+        Extra curve sheets (the traction curve).
+
+    Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
+    ``carparam diff``) and the summary artifact with what changed since the previous run of this
+    car (old value, new value, which input changed).
     """
     import json
     from pathlib import Path
@@ -63,16 +54,15 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict],
     from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
 
+    stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
-    xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version,
-                             stages={s["stage"]: s["parameters"] for s in stages}, curves=curves,
-                             extra={"artefacts": {s["stage"]: s["artefacts"] for s in stages}})
+    xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version, stages=stages,
+                             curves=curves, extra={"artefacts": {r["publish_as"]: r["artefacts"] for r in results}})
     doc = json.loads(Path(js).read_text())
-    aero = next((s for s in stages if s["stage"] == "aero"), None)
-    if aero is not None:  # the network also at a fixed name beside the workbook, ready to load
+    if "aero" in stages:  # the network also at a fixed name beside the workbook, ready to load
         from carparam.atomic import atomic_write_bytes
 
-        network = Path(out_dir) / aero["parameters"]["network"]["value"]
+        network = Path(out_dir) / stages["aero"]["network"]["value"]
         atomic_write_bytes(Path(out_dir) / "aero_nn.json", network.read_bytes())
     run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",

@@ -24,7 +24,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pydantic import Field
+
 from carparam.errors import InputFileError, StageError
+from carparam.results import Curve, ParameterValue, StageResult, Table
+from carparam.stage import Stage, StageInputs, StageOptions
 
 __all__ = [
     "DEFAULTS",
@@ -433,14 +437,10 @@ def plot_experiment_curve(log: AccelerationLog, result: ExperimentCurve, path, *
     -------
     pathlib.Path
     """
-    from pathlib import Path
+    from carparam.figures import new_figure, save_figure
 
-    import matplotlib
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps"):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig = new_figure(figsize=(8, 5))
+    ax = fig.subplots()
     for k, (a, b) in enumerate(result.shift_wheel_speed_ranges):
         if np.isfinite(a):
             ax.axvspan(a, max(b, a + 1e-3), color="0.85", label="shift window" if k == 0 else None)
@@ -455,8 +455,94 @@ def plot_experiment_curve(log: AccelerationLog, result: ExperimentCurve, path, *
                           f"{result.points_removed_total} samples removed")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DEFAULTS["plot_dpi"], bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=DEFAULTS["plot_dpi"])
+
+
+# ----------------------------------------------------------------------------- stage
+
+class AccelerationOptions(StageOptions):
+    """``[options.acceleration]``: the run's start speed (an FMU input) and the clean-up filter."""
+
+    start_speed_m_s: float | None = Field(None, gt=0.0, description="vehicle speed at the start of the run [m/s] "
+                                          "(the mapping's source option:start_speed_m_s)")
+    clutch_threshold: float = Field(DEFAULTS["clutch_threshold"], gt=0.0, le=1.0)
+    margin_before_s: float = Field(DEFAULTS["margin_before_s"], ge=0.0)
+    margin_after_s: float = Field(DEFAULTS["margin_after_s"], ge=0.0)
+    start_transient_s: float = Field(DEFAULTS["start_transient_s"], ge=0.0)
+    speed_step_rad_s: float = Field(DEFAULTS["speed_step_rad_s"], gt=0.0)
+    n_points: int | None = Field(None, ge=2)
+
+    def filter_options(self) -> dict:
+        """Keywords of :func:`extract_wheel_torque_curve`."""
+        return {k: v for k, v in self.model_dump().items() if k != "start_speed_m_s" and v is not None}
+
+    def run_options(self) -> dict:
+        """Options the experiment mapping may read (``source = "option:<key>"``)."""
+        return {} if self.start_speed_m_s is None else {"start_speed_m_s": self.start_speed_m_s}
+
+
+class AccelerationStage(Stage):
+    """Straight-line acceleration FMU run, shift spikes removed by the clutch signal, cross-checked
+    with the engine-map envelope of the same vehicle."""
+
+    name = "acceleration"
+    description = "acceleration FMU -> cleaned wheel-torque curve, checked against the engine envelope"
+    files = ("acceleration_fmu", "acceleration_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
+    experiments = ("acceleration",)
+    Options = AccelerationOptions
+
+    def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:
+        import pandas as pd
+
+        from carparam.engine import envelope_from_vehicle
+        from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+        from carparam.sources import make_resolver
+        from carparam.tyre.tir import read_tir
+
+        car = inputs.car
+        fmu = inputs.file("acceleration_fmu")
+        envelope = envelope_from_vehicle(car.vehicle)
+        tyres = {"front": read_tir(car.tyre_front.path), "rear": read_tir(car.tyre_rear.path)}
+        mapping = read_experiment_mapping(inputs.file("acceleration_mapping"))
+        signals = [s for s in ("wheel_speed", "wheel_torque", "clutch", "gear") if s in mapping.signals or s != "gear"]
+        outputs = mapping.output_variables(signals)
+        check_variables(fmu, outputs + list(mapping.parameters), mapping_file=mapping.path)
+        resolve = make_resolver(car.vehicle, tyres, options.run_options(), mapping.path)
+        sim = simulate_fmu(fmu, start_values=mapping.start_values(resolve), output=outputs,
+                           start_time=mapping.start_time, stop_time=mapping.stop_time, step_size=mapping.step_size)
+        sig = mapping.to_semantic(sim, signals)
+        log = acceleration_log_from_signals(sig, {s: s for s in ["time", *signals]})
+        curve = extract_wheel_torque_curve(log, **options.filter_options())
+        cmp = compare_to_envelope(curve, envelope)
+        src = f"acceleration experiment ({fmu.name}), shift windows removed by the clutch signal"
+        cmp_src = "comparison with the engine-map envelope of the same vehicle"
+        P = ParameterValue
+        return StageResult("acceleration", parameters={
+            "points_removed": P([int(n) for n in curve.points_removed_per_shift], "1",
+                                "samples removed per shift window", src),
+            "points_removed_total": P(int(curve.points_removed_total), "1",
+                                      "samples removed in all (shifts and start transient)", src),
+            "envelope_max_abs_relative_difference": P(
+                cmp.max_abs_relative_difference, "1",
+                "largest |experiment - envelope| / envelope outside the shift windows", cmp_src),
+            "envelope_mean_relative_difference": P(
+                cmp.mean_relative_difference, "1",
+                "signed mean (experiment - envelope) / envelope (> 0: above, e.g. a hybrid motor)", cmp_src),
+        }, curves={
+            "wheel_torque": Curve("wheel_speed", curve.wheel_speed.tolist(), "rad/s", curve.wheel_torque.tolist(),
+                                  "N.m", "driven-axle wheel torque, cleaned", src,
+                                  x_description="wheel speed grid of the cleaned experiment curve"),
+        }, tables={"log": Table(pd.DataFrame(sig), description="the run's semantic signals (SI)")},
+            metrics={"max_abs_relative_difference": cmp.max_abs_relative_difference,
+                     "mean_relative_difference": cmp.mean_relative_difference, "n_compared": cmp.n_points},
+            detail=(log, curve, envelope))
+
+    def figures(self, result: StageResult, folder) -> list:
+        from pathlib import Path
+
+        log, curve, envelope = result.detail
+        return [plot_experiment_curve(log, curve, Path(folder) / "experiment_curve.png", envelope=envelope,
+                                      title="acceleration experiment, raw vs cleaned")]
+
+
+STAGE = AccelerationStage()

@@ -19,7 +19,7 @@ from pathlib import Path
 from carparam.atomic import atomic_write_bytes
 from carparam.errors import StageError
 
-__all__ = ["ArtefactStore", "code_version"]
+__all__ = ["ArtefactStore", "code_version", "artefact_path"]
 
 _NAME = re.compile(r"^[a-z0-9][a-z0-9_\-]*$")
 _SRC = Path(__file__).resolve().parent
@@ -34,6 +34,15 @@ def code_version(modules: list[str] | None = None) -> str:
         h.update(f.relative_to(_SRC).as_posix().encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
+
+
+def artefact_path(stage: str, what: str, ext: str, data: bytes) -> str:
+    """Where :meth:`ArtefactStore.write_bytes` stores ``data``, relative to the output folder.
+
+    Known before writing, so a stage can publish the path of a file it returns (e.g. the aero
+    network's ``artefacts/aero_training/aero_nn__<hash12>.json``).
+    """
+    return f"artefacts/{stage}/{what}__{hashlib.sha256(data).hexdigest()[:12]}.{ext}"
 
 
 class ArtefactStore:
@@ -68,12 +77,6 @@ class ArtefactStore:
         frame.to_csv(buf, index=False, float_format="%.17g")
         return self.write_bytes(stage, what, "csv", buf.getvalue().encode(), **kw)
 
-    def write_figure(self, stage: str, what: str, fig, **kw) -> dict:
-        """Store a matplotlib figure as PNG (deterministic metadata)."""
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110, metadata={"Software": None}, bbox_inches="tight")
-        return self.write_bytes(stage, what, "png", buf.getvalue(), **kw)
-
     def path(self, record: dict) -> Path:
         return self.out_dir / record["path"]
 
@@ -86,6 +89,11 @@ class ArtefactStore:
         if not self.verify(record):
             raise StageError(f"artefact {record['path']} is missing or changed since it was written")
         return json.loads(self.path(record).read_text())
+
+
+def json_default(obj):
+    """``json.dumps`` default: numpy arrays and scalars, paths."""
+    return _json_default(obj)
 
 
 def _json_default(obj):

@@ -16,10 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pydantic import Field
+
 from carparam.errors import InputFileError
 from carparam.results import ParameterValue, StageResult
+from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.units import to_si
 
-__all__ = ["BrakeAxle", "compute_braking_parameters"]
+__all__ = ["BrakeAxle", "compute_braking_parameters", "BrakingOptions", "BrakingStage", "STAGE"]
 
 
 @dataclass(frozen=True)
@@ -68,3 +72,30 @@ def compute_braking_parameters(front: BrakeAxle, rear: BrakeAxle, *, max_pressur
         "brake_bias_front": P(brake_bias_front, "1", "brake bias used (front share)", "run option"),
         "max_brake_pressure": P(max_pressure_pa, "Pa", "maximum line pressure used", "run option"),
     })
+
+
+class BrakingOptions(StageOptions):
+    """``[options.braking]``: driver inputs of the DiL simulator (not in the vehicle XML)."""
+
+    max_pressure_bar: float = Field(gt=0.0, description="maximum brake line pressure [bar], e.g. 120")
+    brake_bias_front: float = Field(gt=0.0, lt=1.0, description="front share of the brake balance, e.g. 0.6")
+
+
+class BrakingStage(Stage):
+    """Maximum brake torque per axle from the XML's brake system and the run's pressure and bias."""
+
+    name = "braking"
+    description = "vehicle XML brakes + pressure and bias -> maximum brake torque per axle"
+    files = ("vehicle_xml", "vehicle_mapping")
+    Options = BrakingOptions
+
+    def run(self, inputs: StageInputs, options: BrakingOptions) -> StageResult:
+        v = inputs.car.vehicle
+        axles = {a: BrakeAxle(v[f"{a}.brake_piston_area"], v[f"{a}.brake_effective_radius"],
+                              v[f"{a}.brake_pad_friction"]) for a in ("front", "rear")}
+        return compute_braking_parameters(axles["front"], axles["rear"],
+                                          max_pressure_pa=to_si(options.max_pressure_bar, "bar"),
+                                          brake_bias_front=options.brake_bias_front)
+
+
+STAGE = BrakingStage()

@@ -37,6 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from carparam.errors import InputFileError, VehicleParameterError
+from carparam.results import Curve, ParameterValue, StageResult
+from carparam.stage import Stage, StageInputs
+from carparam.units import from_si, to_si
 
 __all__ = [
     "DEFAULTS",
@@ -47,7 +50,7 @@ __all__ = [
     "plot_wheel_torque_per_gear",
 ]
 
-RPM_TO_RAD_S = np.pi / 30.0
+RPM_TO_RAD_S = to_si(1.0, "rpm")  # the one rpm factor: carparam.units.UNITS
 
 #: Defaults of the engine analysis (one place).
 DEFAULTS: dict = {
@@ -367,14 +370,10 @@ def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str 
     pathlib.Path
         The file written.
     """
-    from pathlib import Path
+    from carparam.figures import new_figure, save_figure
 
-    import matplotlib
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps"):
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig = new_figure(figsize=(8, 5))
+    ax = fig.subplots()
     for k in range(result.n_gears):
         ax.plot(result.gear_wheel_speed[k], result.gear_wheel_torque[k], lw=1.0, alpha=0.7,
                 label=f"gear {k + 1}")
@@ -392,8 +391,57 @@ def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str 
     ax.set_title(title or "Wheel torque per gear and envelope")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DEFAULTS["plot_dpi"], bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=DEFAULTS["plot_dpi"])
+
+
+# ----------------------------------------------------------------------------- stage
+
+def envelope_from_vehicle(vehicle) -> WheelTorqueEnvelope:
+    """The wheel-torque envelope of a vehicle's engine map, gears, final drive and efficiency.
+
+    Parameters
+    ----------
+    vehicle : carparam.vehicle.VehicleParameters
+        ``engine.speed`` [rad/s], ``engine.throttle``, ``engine.torque`` [N m], ``drivetrain.*``.
+    """
+    curve = full_throttle_curve(from_si(vehicle["engine.speed"], "rpm"), vehicle["engine.throttle"],
+                                vehicle["engine.torque"])
+    return wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, vehicle["drivetrain.gear_ratios"],
+                                 vehicle["drivetrain.final_drive"], vehicle["drivetrain.primary_ratio"],
+                                 vehicle["drivetrain.efficiency"])
+
+
+class EngineStage(Stage):
+    """Full-throttle wheel-torque envelope with exact shift points, from the XML's engine map."""
+
+    name = "engine"
+    description = "vehicle XML engine map, gears, final drive -> wheel-torque envelope, ideal shifts"
+    files = ("vehicle_xml", "vehicle_mapping")
+
+    def run(self, inputs: StageInputs, options) -> StageResult:
+        env = envelope_from_vehicle(inputs.car.vehicle)
+        src = "engine map x gear x final drive x primary x efficiency; exact crossings"
+        w = env.wheel_speed.tolist()
+
+        def curve(y, unit, text):
+            return Curve("wheel_speed", w, "rad/s", y, unit, text, src,
+                         x_description="wheel speed of the traction envelope")
+
+        return StageResult("engine", parameters={
+            "shift_engine_speed": ParameterValue(env.shift_engine_speed.tolist(), "rpm",
+                                                 "engine speed at each ideal upshift", src),
+            "shift_wheel_speed": ParameterValue(env.shift_wheel_speed.tolist(), "rad/s",
+                                                "wheel speed at each ideal upshift", src),
+        }, curves={
+            "wheel_torque": curve(env.wheel_torque.tolist(), "N.m", "maximum driven-axle wheel torque (ideal shifts)"),
+            "gear": curve(env.gear.astype(float).tolist(), "1", "gear in use at each envelope point"),
+        }, metrics={"n_shifts": int(env.shift_engine_speed.size)}, detail=env)
+
+    def figures(self, result: StageResult, folder) -> list:
+        from pathlib import Path
+
+        return [plot_wheel_torque_per_gear(result.detail, Path(folder) / "wheel_torque_per_gear.png",
+                                           title="wheel torque per gear")]
+
+
+STAGE = EngineStage()

@@ -8,14 +8,17 @@ quantities the FMU does not output directly (wheelbase, tracks, CoG behind the f
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from pydantic import Field
 
 from carparam.errors import StageError
-from carparam.results import ParameterValue, StageResult
+from carparam.results import ParameterValue, StageResult, Table
+from carparam.stage import Stage, StageInputs, StageOptions
 
-__all__ = ["STATIC_SIGNALS", "DEFAULTS", "compute_static_parameters"]
+__all__ = ["STATIC_SIGNALS", "DEFAULTS", "compute_static_parameters", "plot_settling", "StaticStage", "STAGE"]
 
 CORNERS = ("fl", "fr", "rl", "rr")
 
@@ -116,7 +119,7 @@ def compute_static_parameters(signals: dict[str, float], *, settle_tolerance_m_p
     g = DEFAULTS["gravity_m_per_s2"]
     metrics = {"load_balance_error": total_load / (s["total_mass"] * g) - 1.0,
                "settle_residual": s["settle_residual"]}
-    return StageResult("static", params, metrics)
+    return StageResult("static", params, metrics=metrics)
 
 
 def plot_settling(signals: dict, path) -> Path:
@@ -129,13 +132,11 @@ def plot_settling(signals: dict, path) -> Path:
     path : path
         PNG to write.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from carparam.figures import new_figure, save_figure
 
     t = signals["time"]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig = new_figure(figsize=(8, 6))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.plot(t, 1e3 * signals["ride_height_front"], label="front")
     a1.plot(t, 1e3 * signals["ride_height_rear"], label="rear")
     a1.set_ylabel("ride height [mm]")
@@ -148,7 +149,53 @@ def plot_settling(signals: dict, path) -> Path:
     a2.legend(ncol=4)
     a2.grid(True, alpha=0.3)
     fig.suptitle("static experiment: settling under gravity")
-    path = Path(path)
-    fig.savefig(path, dpi=110, bbox_inches="tight", metadata={"Software": None})
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
+
+
+# ----------------------------------------------------------------------------- stage
+
+class StaticOptions(StageOptions):
+    """``[options.static]``."""
+
+    #: largest DOF speed accepted as settled [m/s or rad/s]
+    settle_tolerance_m_per_s: float = Field(DEFAULTS["settle_tolerance_m_per_s"], gt=0.0)
+
+
+class StaticStage(Stage):
+    """Mass, inertia and geometry from the static-equilibrium FMU."""
+
+    name = "static"
+    description = "static-equilibrium FMU -> masses, inertias, geometry, wheel loads"
+    files = ("static_fmu", "static_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
+    experiments = ("static",)
+    Options = StaticOptions
+
+    def run(self, inputs: StageInputs, options: StaticOptions) -> StageResult:
+        """Simulate the static experiment and derive the parameters from its last sample."""
+        import pandas as pd
+
+        from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+        from carparam.sources import make_resolver
+        from carparam.tyre.tir import read_tir
+
+        car = inputs.car
+        fmu = inputs.file("static_fmu")
+        tyres = {"front": read_tir(car.tyre_front.path), "rear": read_tir(car.tyre_rear.path)}
+        mapping = read_experiment_mapping(inputs.file("static_mapping"))
+        outputs = mapping.output_variables(STATIC_SIGNALS)
+        check_variables(fmu, outputs + list(mapping.parameters), mapping_file=mapping.path)
+        resolve = make_resolver(car.vehicle, tyres, options.model_dump(), mapping.path)
+        sim = simulate_fmu(fmu, start_values=mapping.start_values(resolve), output=outputs,
+                           start_time=mapping.start_time, stop_time=mapping.stop_time, step_size=mapping.step_size)
+        signals = mapping.to_semantic(sim, STATIC_SIGNALS)
+        final = {k: float(v[-1]) for k, v in signals.items()}
+        result = compute_static_parameters(final, settle_tolerance_m_per_s=options.settle_tolerance_m_per_s,
+                                           source=f"static experiment ({fmu.name})")
+        return replace(result, tables={"settling": Table(pd.DataFrame(signals), description="signals vs time")},
+                       detail=signals)
+
+    def figures(self, result: StageResult, folder: Path) -> list:
+        return [plot_settling(result.detail, Path(folder) / "settling.png")]
+
+
+STAGE = StaticStage()

@@ -120,7 +120,7 @@ class PolynomialFit:
     Attributes
     ----------
     name : str
-        Parameter name, e.g. ``front_heave_spring``.
+        Parameter name, e.g. ``heave_spring_front``.
     variables : tuple of str
         Input variables (``z``, ``z_avg``, ``dz``, ``steer``).
     basis : list of str
@@ -819,7 +819,7 @@ class SuspensionStageResult:
     Attributes
     ----------
     parameters : dict
-        One entry per element and axle (``front_corner_damper`` ... ``rear_arb``), each
+        One entry per element and axle (``corner_damper_front`` ... ``arb_rear``), each
         ``{"value": [coefficients], "unit", "basis", "r2", "rms", "max_residual", "range", ...}``.
     fits : dict of str -> PolynomialFit
         The same fits as objects (``evaluate``).
@@ -886,7 +886,7 @@ def fit_axle(table, axle: str, *, steer: bool, options: dict | None = None) -> d
     for elem, (col, unit) in ELEMENTS.items():
         if col not in table.columns:
             continue
-        name = f"{axle}_{elem}"
+        name = f"{elem}_{axle}"
         y = mr(col)
         if elem in ("corner_damper", "torsion_bar"):
             m = corner
@@ -926,8 +926,8 @@ def compute_suspension_parameters(front_table, rear_table, *, options: dict | No
     Returns
     -------
     SuspensionStageResult
-        ``parameters`` with ``front_corner_damper``, ``front_torsion_bar``, ``front_heave_spring``,
-        ``front_heave_damper``, ``front_arb`` and the same for ``rear_``.
+        ``parameters`` with ``corner_damper_front``, ``torsion_bar_front``, ``heave_spring_front``,
+        ``heave_damper_front``, ``arb_front`` and the same for ``_rear``.
 
     Raises
     ------
@@ -959,24 +959,22 @@ def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLi
     list of pathlib.Path
         The files written (``<parameter>.png``).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from carparam.figures import new_figure, save_figure
 
     opts = {**DEFAULTS, **(options or {})}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, fit in result.fits.items():
-        axle = name.split("_", 1)[0]
+        elem, axle = name.rsplit("_", 1)
         df = result.tables[axle]
-        col = ELEMENTS[name.split("_", 1)[1]][0]
+        col = ELEMENTS[elem][0]
         zl, zr = df["z_left"].to_numpy(float), df["z_right"].to_numpy(float)
         data = {"z": zl, "z_avg": 0.5 * (zl + zr), "dz": zl - zr,
                 "steer": df["steer"].to_numpy(float) if "steer" in df else np.zeros(len(df))}
         y = df[col].to_numpy(float)
-        fig, ax = plt.subplots(figsize=(6, 4.5))
+        fig = new_figure(figsize=(6, 4.5))
+        ax = fig.subplots()
         v = fit.variables
         if len(v) == 1:
             lo, hi = fit.range[v[0]]
@@ -1013,7 +1011,5 @@ def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLi
                      + f"{name}: R2 {fit.r2:.5f}, RMS {fit.rms:.2g} {fit.unit}", fontsize=9)
         fig.tight_layout()
         p = out / f"{name}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, p, dpi=90))
     return paths

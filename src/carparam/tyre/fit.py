@@ -38,14 +38,13 @@ from __future__ import annotations
 
 import functools
 import math
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.tyre.mf52 import mf52_forces
-from carparam.tyre.tir import TyreProperties, effective_rolling_radius_m, loaded_radius_m
+from carparam.tyre.tir import TyreProperties
 
 __all__ = [
     "DEFAULTS",
@@ -54,7 +53,6 @@ __all__ = [
     "SimpleMFFitResult",
     "TyreCurveFit",
     "LoadSensitivityResult",
-    "TyreStageResult",
     "simple_magic_formula",
     "initial_guess",
     "fit_simple_magic_formula",
@@ -64,7 +62,6 @@ __all__ = [
     "inclination_per_side",
     "fit_axle_curve",
     "fit_load_sensitivity",
-    "compute_tyre_parameters",
 ]
 
 #: Every default of this module, in one place.
@@ -326,34 +323,6 @@ class LoadSensitivityResult:
     dd_dfz_per_n: float
     all_success: bool
     fits: tuple = field(repr=False)
-
-
-@dataclass(frozen=True, eq=False)
-class TyreStageResult:
-    """Outputs of :func:`compute_tyre_parameters`.
-
-    Attributes
-    ----------
-    parameters : collections.OrderedDict
-        name -> (value, unit, description), e.g. ``front_fx_B``; see :func:`compute_tyre_parameters`.
-    fits : dict
-        ``(position, channel)`` -> :class:`TyreCurveFit` at the wheel load (for plots).
-    load_sensitivity : dict
-        ``(position, channel)`` -> :class:`LoadSensitivityResult`.
-    options : TyreFitOptions
-        Options used.
-    """
-
-    parameters: "OrderedDict[str, tuple[float, str, str]]"
-    fits: dict
-    load_sensitivity: dict
-    options: TyreFitOptions
-
-    @property
-    def all_success(self) -> bool:
-        """Every fit (nominal and load sweep) converged."""
-        return all(f.fit.success for f in self.fits.values()) and all(
-            s.all_success for s in self.load_sensitivity.values())
 
 
 # ------------------------------------------------------------------------------ fitting
@@ -714,104 +683,3 @@ def fit_load_sensitivity(tyre: TyreProperties, channel: str, fz_ref_n: float, ca
         b=tuple(f.fit.B for f in fits), c=tuple(f.fit.C for f in fits), d=tuple(float(v) for v in d),
         e=tuple(f.fit.E for f in fits), d0=float(d0), d1=float(d1), dd_dfz_per_n=float(d1 / fz_ref_n),
         all_success=all(f.fit.success for f in fits), fits=tuple(fits))
-
-
-# ------------------------------------------------------------------------------ stage
-
-_FACTOR_TEXT = {
-    "B": ("stiffness factor B of the simple Magic Formula", {"fx": "1", "fy": "1/rad"}),
-    "C": ("shape factor C of the simple Magic Formula", {"fx": "1", "fy": "1"}),
-    "D": ("peak factor D = peak force / Fz (ISO-W sign)", {"fx": "1", "fy": "1"}),
-    "E": ("curvature factor E of the simple Magic Formula", {"fx": "1", "fy": "1"}),
-}
-_CHANNEL_TEXT = {"fx": "longitudinal (Fx over kappa)", "fy": "lateral (Fy over alpha)"}
-
-
-def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, wheel_load_front_n: float,
-                            wheel_load_rear_n: float, camber_front_rad: float, camber_rear_rad: float,
-                            options: TyreFitOptions | None = None) -> TyreStageResult:
-    """Tyre stage: simple Magic Formula parameters of front and rear axle.
-
-    For each axle and channel: sweep MF5.2 at the static wheel load and camber (left and
-    right tyre, right/left mirrored), fit the odd part of the axle curve, and fit D at
-    ``options.load_factors`` times the wheel load for the load sensitivity.
-
-    Parameters
-    ----------
-    front, rear : TyreProperties
-        Front and rear tyre files.
-    wheel_load_front_n, wheel_load_rear_n : float
-        Static vertical load per tyre [N] (from the static stage).
-    camber_front_rad, camber_rear_rad : float
-        Static camber [rad], negative: top of the wheel towards the car centre.
-    options : TyreFitOptions, optional
-        Sweep and solver options; default :data:`DEFAULTS`.
-
-    Returns
-    -------
-    TyreStageResult
-        ``parameters`` (ordered name -> (value, unit, description)) holds, for ``pos`` in
-        front/rear and ``ch`` in fx/fy: ``{pos}_{ch}_B``, ``_C``, ``_D``, ``_E``,
-        ``{pos}_{ch}_rms_error_pct``, ``{pos}_{ch}_max_error_pct``, ``{pos}_{ch}_offset_n``,
-        ``{pos}_{ch}_even_part_max_n``, ``{pos}_{ch}_D0``, ``{pos}_{ch}_D1``,
-        ``{pos}_{ch}_dD_dFz``; and ``{pos}_wheel_load_n``, ``{pos}_camber_rad``,
-        ``{pos}_unloaded_radius_m``, ``{pos}_loaded_radius_m``, ``{pos}_rolling_radius_m``.
-
-    Raises
-    ------
-    StageError
-        A wheel load <= 0 or a fit that did not converge.
-    """
-    opt = options or TyreFitOptions()
-    params: OrderedDict[str, tuple[float, str, str]] = OrderedDict()
-    fits: dict = {}
-    sens: dict = {}
-    axles = (("front", front, wheel_load_front_n, camber_front_rad),
-             ("rear", rear, wheel_load_rear_n, camber_rear_rad))
-    for pos, tyre, fz, camber in axles:
-        if not (fz is not None and np.isfinite(fz) and fz > 0):
-            raise StageError(f"tyre stage: {pos} wheel load = {fz} N; expected > 0 (from the static stage)")
-        if not np.isfinite(camber):
-            raise StageError(f"tyre stage: {pos} camber = {camber} rad; expected a finite angle")
-        for ch in ("fx", "fy"):
-            try:
-                cf = fit_axle_curve(tyre, ch, fz, camber, position=pos, options=opt, raise_on_failure=True)
-                ls = fit_load_sensitivity(tyre, ch, fz, camber, position=pos, options=opt, nominal=cf)
-            except FitDidNotConverge as exc:
-                raise StageError(f"tyre stage: {exc}") from exc
-            fits[(pos, ch)] = cf
-            sens[(pos, ch)] = ls
-    for pos, tyre, fz, camber in axles:
-        for ch in ("fx", "fy"):
-            cf, ls = fits[(pos, ch)], sens[(pos, ch)]
-            where = f"{pos} {_CHANNEL_TEXT[ch]}, {tyre.name}, Fz = {fz:.0f} N"
-            for k in "BCDE":
-                text, unit = _FACTOR_TEXT[k]
-                params[f"{pos}_{ch}_{k}"] = (getattr(cf.fit, k), unit[ch], f"{text}; {where}")
-        for ch in ("fx", "fy"):
-            cf = fits[(pos, ch)]
-            params[f"{pos}_{ch}_rms_error_pct"] = (
-                cf.fit.rms_error_pct_of_peak, "%", f"RMS fit error against the odd MF5.2 curve, % of peak; {pos} {ch}")
-            params[f"{pos}_{ch}_max_error_pct"] = (
-                cf.fit.max_error_pct_of_peak, "%", f"largest fit error against the odd MF5.2 curve, % of peak; {pos} {ch}")
-            params[f"{pos}_{ch}_offset_n"] = (
-                cf.sweep.offset_left_n, "N",
-                f"MF5.2 force of the left tyre at zero slip (shifts, camber thrust), dropped by the fit; {pos} {ch}")
-            params[f"{pos}_{ch}_even_part_max_n"] = (
-                cf.sweep.even_part_max_n, "N", f"largest even part of the axle curve, dropped by the fit; {pos} {ch}")
-        for ch in ("fx", "fy"):
-            ls = sens[(pos, ch)]
-            loads = ", ".join(f"{f:g}" for f in opt.load_factors)
-            params[f"{pos}_{ch}_D0"] = (ls.d0, "1", f"D at the wheel load from the line D = D0 + D1 (Fz - Fz_ref)/Fz_ref; fits at ({loads}) x Fz; {pos} {ch}")
-            params[f"{pos}_{ch}_D1"] = (ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}")
-            params[f"{pos}_{ch}_dD_dFz"] = (ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}")
-        params[f"{pos}_wheel_load_n"] = (float(fz), "N", f"static vertical load per {pos} tyre used for the fits")
-        params[f"{pos}_camber_rad"] = (float(camber), "rad", f"static {pos} camber (negative: top towards the car centre)")
-        if "UNLOADED_RADIUS" in tyre.params and "VERTICAL_STIFFNESS" in tyre.params:
-            params[f"{pos}_unloaded_radius_m"] = (tyre.unloaded_radius_m, "m", f"free {pos} tyre radius UNLOADED_RADIUS")
-            params[f"{pos}_loaded_radius_m"] = (
-                float(loaded_radius_m(tyre, fz)), "m", f"{pos} loaded radius R0 - Fz/Cz at the wheel load")
-            params[f"{pos}_rolling_radius_m"] = (
-                float(effective_rolling_radius_m(tyre, fz)), "m",
-                f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load")
-    return TyreStageResult(parameters=params, fits=fits, load_sensitivity=sens, options=opt)

@@ -78,8 +78,8 @@ def plot_tyre_fits(result, out_dir) -> list[Path]:
 
     Parameters
     ----------
-    result : TyreStageResult
-        Result of :func:`carparam.tyre.compute_tyre_parameters`.
+    result : carparam.tyre.stage.TyreFitDetail
+        The ``detail`` of :func:`carparam.tyre.stage.compute_tyre_parameters`.
     out_dir : str or os.PathLike
         Folder for the figures (created if absent).
 

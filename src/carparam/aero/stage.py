@@ -1,0 +1,354 @@
+"""The aero stages: training data, training, validation (and the sensitivity study of its own flow).
+
+Each is cached on its own inputs only, so that changing only the training options retrains
+without regenerating the data, and changing only the validation options revalidates without
+retraining::
+
+    aero_training_data(map FMU, its mapping, vehicle XML + mapping (map domain), options)
+        -> training table (CSV)
+    aero_training(training table, options)           -> aero_nn.json, training curve (CSV, PNG)
+    aero_validation(aero_nn.json, vehicle XML + mapping (the map), logged lap, options)
+        -> published as "aero": network path + error metrics, lap traces and off-grid figures
+    aero_sensitivity(training table, nodes, options) -> one network per node count (table, figure)
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from pydantic import Field, create_model, model_validator
+
+from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, LAP_OUTPUT_NAMES, OUTPUT_UNITS
+from carparam.artefacts import artefact_path
+from carparam.errors import StageError
+from carparam.results import OutputFile, ParameterValue, StageResult, Table
+from carparam.stage import Stage, StageInputs, StageOptions
+
+__all__ = ["AeroTrainingDataOptions", "AeroTrainingOptions", "AeroValidationOptions", "AeroSensitivityOptions",
+           "AeroTrainingDataStage", "AeroTrainingStage", "AeroValidationStage", "AeroSensitivityStage",
+           "TRAINING_DATA", "TRAINING", "VALIDATION", "SENSITIVITY", "validation_parameters"]
+
+
+def _read_aero_map(car):
+    """The car's aero map: the vehicle mapping's ``[groups] aero`` element of the vehicle XML."""
+    from carparam.aero.maps import parse_aero_element
+
+    return parse_aero_element(car.vehicle.group("aero"), path=car.vehicle_xml.path)
+
+
+# ----------------------------------------------------------------------------- training data
+
+_RANGE = tuple[float, float, float] | None
+_RANGE_KEYS = {n: [n, f"{n}_{'mm' if INPUT_UNITS[n] == 'm' else 'deg'}"] for n in INPUT_NAMES}
+
+
+class _TrainingDataBase(StageOptions):
+    chunk_size: int = Field(DEFAULTS["chunk_size"], ge=1, description="points per FMU run")
+
+    @model_validator(mode="after")
+    def _check_ranges(self):
+        try:
+            self.ranges()
+        except StageError as exc:
+            raise ValueError(str(exc)) from None
+        return self
+
+    def ranges(self) -> dict:
+        """``name -> (start, stop, step)`` [SI] (:func:`carparam.aero.ranges_from_options`)."""
+        from carparam.aero.training_data import ranges_from_options
+
+        return ranges_from_options({k: list(v) for k, v in self.model_dump().items()
+                                    if k != "chunk_size" and v is not None})
+
+
+#: ``[options.aero_training_data]``: ``<input> = [start, stop, step]`` in SI, or with the unit
+#: suffix ``_mm`` (lengths) / ``_deg`` (angles); inputs not given keep ``DEFAULTS["training_ranges"]``.
+AeroTrainingDataOptions = create_model(
+    "AeroTrainingDataOptions", __base__=_TrainingDataBase,
+    **{k: (_RANGE, None) for keys in _RANGE_KEYS.values() for k in keys})
+
+
+class AeroTrainingDataStage(Stage):
+    """Training table: every combination of the configured ranges, evaluated through the map FMU."""
+
+    name = "aero_training_data"
+    description = "aero-map FMU over the 5-D grid -> training table"
+    files = ("aero_map_fmu", "aero_map_mapping", "vehicle_xml", "vehicle_mapping")
+    experiments = ("aero_map",)
+    Options = AeroTrainingDataOptions
+
+    def run(self, inputs: StageInputs, options) -> StageResult:
+        import time
+
+        from carparam.aero.training_data import build_input_table, generate_training_data
+        from carparam.fmu import read_experiment_mapping
+
+        settings = inputs.settings
+        ranges = options.ranges()
+        aero_map = _read_aero_map(inputs.car)
+        fmu = inputs.file("aero_map_fmu")
+        mapping = read_experiment_mapping(inputs.file("aero_map_mapping"))
+        n_points = len(build_input_table(ranges))
+        t0 = time.perf_counter()
+        with settings.progress(n_points, "points") as progress:
+            table = generate_training_data(fmu, mapping, ranges, n_jobs=settings.n_jobs, chunk_size=options.chunk_size,
+                                           dask_address=settings.dask_address, progress=progress,
+                                           domain=aero_map.axes, chunk_cache=settings.chunk_cache)
+        elapsed = time.perf_counter() - t0
+        units = {**{n: INPUT_UNITS[n] for n in INPUT_NAMES}, **{n: OUTPUT_UNITS[n] for n in OUTPUT_UNITS}}
+        ranges_si = {n: list(r) for n, r in ranges.items()}
+        src = f"aero-map FMU ({fmu.name}), all combinations of the configured ranges"
+        return StageResult(self.name, {
+            "training_points": ParameterValue(int(len(table)), "1", "points of the training table (one per input "
+                                              "combination)", src),
+            "fmu_runs": ParameterValue(int(-(-len(table) // options.chunk_size)), "1",
+                                       f"FMU runs (chunks of up to {options.chunk_size} points as a time series)", src),
+        }, tables={"table": Table(table, units=units, meta={"ranges_si": ranges_si})},
+            metrics={"n_points": int(len(table)), "chunk_size": options.chunk_size,
+                     "generation_time_s": round(elapsed, 3), "ranges_si": ranges_si,
+                     "output_min": {n: float(table[n].min()) for n in OUTPUT_UNITS},
+                     "output_max": {n: float(table[n].max()) for n in OUTPUT_UNITS}})
+
+
+# ----------------------------------------------------------------------------- training
+
+def _training_fields() -> dict:
+    from carparam.aero.training import TrainingOptions
+
+    out = {}
+    for name, f in TrainingOptions.__dataclass_fields__.items():
+        default = f.default
+        annotation = {"hidden_layers": tuple[int, ...], "input_names": tuple[str, ...],
+                      "output_names": tuple[str, ...]}.get(name, type(default))
+        if name in ("max_iterations", "check_every", "patience", "lbfgs_history", "adam_batch_size", "n_threads"):
+            out[name] = (annotation, Field(default, ge=1))
+        elif name in ("time_limit_s", "adam_learning_rate", "min_improvement"):
+            out[name] = (annotation, Field(default, gt=0.0) if name != "min_improvement" else Field(default, ge=0.0))
+        else:
+            out[name] = (annotation, default)
+    return out
+
+
+class _TrainingBase(StageOptions):
+    @model_validator(mode="after")
+    def _check_training(self):
+        try:
+            self.training_options()
+        except StageError as exc:
+            raise ValueError(str(exc)) from None
+        return self
+
+    def training_options(self):
+        """As :class:`carparam.aero.TrainingOptions`."""
+        from carparam.aero.training import TrainingOptions
+
+        return TrainingOptions(**{k: v for k, v in self.model_dump().items() if k in TrainingOptions.__dataclass_fields__})
+
+
+#: ``[options.aero_training]``: the fields of :class:`carparam.aero.TrainingOptions`.
+AeroTrainingOptions = create_model("AeroTrainingOptions", __base__=_TrainingBase, **_training_fields())
+
+
+class AeroTrainingStage(Stage):
+    """Train the aero network on the training table; export ``aero_nn.json``."""
+
+    name = "aero_training"
+    description = "training table -> 2 x 100 tanh network (aero_nn.json)"
+    upstream = ("aero_training_data",)
+    experiments = ("aero_map",)
+    Options = AeroTrainingOptions
+
+    def run(self, inputs: StageInputs, options) -> StageResult:
+        from carparam.aero.training import train_network, write_training_outputs
+
+        table = inputs.upstream["aero_training_data"].read_table("table")
+        opt = options.training_options()
+        result = train_network(table, opt)
+        with tempfile.TemporaryDirectory() as tmp:
+            written = write_training_outputs(result, tmp)
+            network = Path(written["aero_nn.json"]).read_bytes()
+            curve = Path(written["training_curve.csv"]).read_bytes()
+        src = (f"torch training ({'-'.join(str(n) for n in result.network.layer_sizes)} {opt.activation}, "
+               f"{opt.optimizer})")
+        P = ParameterValue
+        return StageResult(self.name, {
+            "network": P(artefact_path(self.name, "aero_nn", "json", network), "",
+                         "aero_nn.json (carparam-aero-nn v1), relative to the output folder", src),
+            "training_time": P(round(result.training_time_s, 3), "s",
+                               f"wall time of the training (stopped by: {result.stop_reason})", src),
+            "epochs": P(int(result.iterations[-1]), "1", "epochs (Adam) or iterations (L-BFGS) run", src),
+            "validation_accuracy": P(result.validation_accuracy_pct, "%",
+                                     "100 - mean abs error on the held-out split, % of range, averaged over outputs",
+                                     src),
+        }, files={"aero_nn": OutputFile("json", network, meta={"format": "carparam-aero-nn v1"}),
+                  "training_curve": OutputFile("csv", curve, units={"train_loss": "1", "validation_loss": "1"})},
+            metrics={"training_time_s": result.training_time_s, "stop_reason": result.stop_reason,
+                     "iterations": int(result.iterations[-1]), "best_iteration": result.best_iteration,
+                     "n_train": result.n_train, "n_validation": result.n_validation,
+                     "layer_sizes": list(result.network.layer_sizes),
+                     "validation_rms_pct": result.validation_rms_pct,
+                     "validation_mean_abs_pct": result.validation_mean_abs_pct,
+                     "validation_accuracy_pct": result.validation_accuracy_pct},
+            detail=result)
+
+    def figures(self, result: StageResult, folder) -> list:
+        from carparam.aero.plots import plot_training_curve
+
+        return [plot_training_curve(result.detail, Path(folder))]
+
+
+# ----------------------------------------------------------------------------- validation
+
+_STATS = (("mean_pct", "mean"), ("p99_pct", "p99"), ("max_pct", "max"))
+_COMPARISONS = {"network_vs_interpolation": "|network - multilinear interpolation|",
+                "network_vs_logged": "|network - logged|",
+                "interpolation_vs_logged": "|multilinear interpolation - logged|"}
+
+
+def validation_parameters(metrics: dict, network_path: str, layer_sizes, src_offgrid: str, src_lap: str) -> dict:
+    """The published parameters of the validation: network path, layer sizes, error statistics.
+
+    Parameters
+    ----------
+    metrics : dict
+        :attr:`carparam.aero.ValidationResult.metrics`.
+    network_path : str
+        Path of ``aero_nn.json`` relative to the output folder.
+    layer_sizes : sequence of int
+        Nodes per layer, inputs first.
+    src_offgrid, src_lap : str
+        Provenance notes.
+
+    Returns
+    -------
+    dict of str -> ParameterValue
+        ``network``, ``network_layer_sizes``, ``offgrid_<coef>_<stat>_error`` and
+        ``lap_<coef>_<comparison>_<stat>_error`` [%] (stat: mean, p99, max).
+    """
+    P = ParameterValue
+    params = {
+        "network": P(network_path, "", "aero_nn.json (carparam-aero-nn v1), path relative to the output folder",
+                     "aero_training stage"),
+        "network_layer_sizes": P([int(n) for n in layer_sizes], "1", "nodes per layer, inputs first",
+                                 "aero_training stage"),
+    }
+    n = metrics["n_offgrid_points"]
+    for coef, stats in metrics["offgrid"].items():
+        for key, label in _STATS:
+            params[f"offgrid_{coef}_{label}_error"] = P(
+                stats[key], "%", f"{label} |network - multilinear interpolation| of {coef} at {n} random off-grid "
+                "points, % of its range over the training data", src_offgrid)
+    for comp, what in _COMPARISONS.items():
+        for coef, stats in metrics.get("lap", {}).get(comp, {}).items():
+            for key, label in _STATS:
+                params[f"lap_{coef}_{comp}_{label}_error"] = P(
+                    stats[key], "%", f"{label} {what} of {coef} over the logged lap, % of its range", src_lap)
+    return params
+
+
+class AeroValidationOptions(StageOptions):
+    """``[options.aero_validation]``: fields of :class:`carparam.aero.ValidationOptions`."""
+
+    n_offgrid_points: int = Field(DEFAULTS["n_offgrid_points"], ge=1)
+    seed: int = DEFAULTS["validation_seed"]
+    lap_outputs: tuple[str, ...] = LAP_OUTPUT_NAMES
+
+
+class AeroValidationStage(Stage):
+    """Validate the network against the map (off the grid) and a logged lap; published as ``aero``."""
+
+    name = "aero_validation"
+    description = "network vs multilinear interpolation of the map and vs the logged lap"
+    publish_as = "aero"
+    files = ("vehicle_xml", "vehicle_mapping", "aero_map_logged_lap?")
+    upstream = ("aero_training",)
+    experiments = ("aero_map",)
+    Options = AeroValidationOptions
+
+    def run(self, inputs: StageInputs, options: AeroValidationOptions) -> StageResult:
+        import pandas as pd
+
+        from carparam.aero.network import AeroNetwork
+        from carparam.aero.validation import ValidationOptions, read_logged_lap, validate_network
+
+        training = inputs.upstream["aero_training"]
+        net = AeroNetwork.load(training.path("aero_nn"))
+        aero_map = _read_aero_map(inputs.car)
+        lap_rec = inputs.car.experiment("aero_map").logged_lap
+        lap = read_logged_lap(lap_rec.path) if lap_rec is not None else None
+        result = validate_network(net, aero_map.axes, aero_map.tables, lap, ValidationOptions(**options.model_dump()))
+        offgrid = pd.DataFrame(result.offgrid_points, columns=list(INPUT_NAMES))
+        for j, c in enumerate(result.output_names):
+            offgrid[f"{c}_interpolation"] = result.offgrid_interpolation[:, j]
+            offgrid[f"{c}_network"] = result.offgrid_network[:, j]
+        tables = {"offgrid": Table(offgrid, description="random off-grid points: interpolation and network")}
+        if result.lap is not None:
+            tables["lap_traces"] = Table(result.lap, description="logged lap: logged, interpolation, network")
+        import json
+
+        files = {"metrics": OutputFile("json", json.dumps(result.metrics, indent=2, sort_keys=True,
+                                                          default=float).encode(), units={"*_pct": "%"})}
+        src_offgrid = f"validation vs multilinear interpolation of the map ({inputs.car.vehicle_xml.path.name} <aero>)"
+        src_lap = "validation on the logged lap" + (f" ({lap_rec.path.name})" if lap_rec is not None else "")
+        params = validation_parameters(result.metrics, training.result.value("network"), net.layer_sizes,
+                                       src_offgrid, src_lap)
+        return StageResult(self.name, params, tables=tables, files=files, metrics=result.metrics, detail=result)
+
+    def figures(self, result: StageResult, folder) -> list:
+        from carparam.aero.plots import plot_lap_comparison, plot_offgrid_errors
+
+        return [plot_offgrid_errors(result.detail, Path(folder)), *plot_lap_comparison(result.detail, Path(folder))]
+
+
+# ----------------------------------------------------------------------------- sensitivity study
+
+#: ``[options.aero_sensitivity]``: the training options plus ``nodes`` (one network per entry).
+AeroSensitivityOptions = create_model(
+    "AeroSensitivityOptions", __base__=_TrainingBase,
+    **{k: v for k, v in _training_fields().items() if k != "hidden_layers"},
+    nodes=(tuple[int, ...], Field(DEFAULTS["sensitivity_nodes"], min_length=1)))
+
+
+class AeroSensitivityStage(Stage):
+    """One network per node count (two hidden layers each): accuracy and training time."""
+
+    name = "aero_sensitivity"
+    description = "one training per node count -> accuracy vs training time"
+    upstream = ("aero_training_data",)
+    experiments = ("aero_map",)
+    Options = AeroSensitivityOptions
+
+    def run(self, inputs: StageInputs, options) -> StageResult:
+        from carparam.aero.sensitivity import run_sensitivity_study
+
+        if any(n < 1 for n in options.nodes):
+            raise StageError(f"aero_sensitivity nodes {list(options.nodes)}; expected positive integers")
+        table = inputs.upstream["aero_training_data"].read_table("table")
+        with inputs.settings.progress(len(options.nodes), "networks") as progress:
+            study = run_sensitivity_study(table, list(options.nodes), options.training_options(), progress=progress)
+        t = study.table
+        src = "one training per node count, same data, split and seed"
+        P = ParameterValue
+        return StageResult(self.name, {
+            "nodes": P(t["nodes"].astype(int).tolist(), "1", "nodes per hidden layer (two layers)", src),
+            "training_time": P(t["training_time_s"].astype(float).tolist(), "s", "wall time of each training", src),
+            "validation_accuracy": P(t["validation_accuracy_pct"].astype(float).tolist(), "%",
+                                     "100 - mean abs validation error, % of range", src),
+            "validation_p99_error": P(t["validation_p99_pct"].astype(float).tolist(), "%",
+                                      "largest p99 abs validation error over outputs", src),
+        }, tables={"table": Table(t, units={"training_time_s": "s", "validation_accuracy_pct": "%",
+                                            "validation_rms_pct": "%", "validation_p99_pct": "%"})},
+            metrics={"rows": t.to_dict(orient="records")}, detail=study)
+
+    def figures(self, result: StageResult, folder) -> list:
+        from carparam.aero.plots import plot_sensitivity
+
+        out = plot_sensitivity(result.detail, Path(folder))
+        return out if isinstance(out, list) else [out]
+
+
+TRAINING_DATA = AeroTrainingDataStage()
+TRAINING = AeroTrainingStage()
+VALIDATION = AeroValidationStage()
+SENSITIVITY = AeroSensitivityStage()

@@ -1,0 +1,190 @@
+"""Typed car inputs: every file a car is made of, read once per run.
+
+:class:`CarInputs` is built once from a car folder (on top of :func:`carparam.car.load_car`) and
+handed to every stage. It holds a :class:`FileRecord` (path + content sha256) per file, one
+:class:`ExperimentInputs` per ``[experiments.<name>]`` of ``car.toml``, the parsed vehicle
+parameters and each stage's raw ``[options.<stage>]`` table. :meth:`CarInputs.hashes` gives the
+``{name: sha256}`` of every file (the workbook's Provenance sheet); a stage's cache key uses only
+the records it declares (:attr:`carparam.stage.Stage.files`).
+
+Record names (also the Provenance names): ``vehicle_xml``, ``vehicle_mapping``, ``tyre_front``,
+``tyre_rear`` and ``<experiment>_<kind>`` with kind ``fmu``, ``mapping``, ``csv`` or
+``logged_lap`` (e.g. ``static_fmu``, ``aero_map_logged_lap``).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from carparam.car import load_car, sha256_file
+from carparam.errors import InputFileError
+
+__all__ = ["FileRecord", "ExperimentInputs", "CarInputs", "EXPERIMENT_FILE_KINDS"]
+
+#: the files an experiment may name in car.toml
+EXPERIMENT_FILE_KINDS = ("fmu", "mapping", "csv", "logged_lap")
+
+
+@dataclass(frozen=True)
+class FileRecord:
+    """One input file: absolute path and content sha256 (the cache sees only the sha256).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Absolute path.
+    sha256 : str
+        Hex sha256 of the content.
+    """
+
+    path: Path
+    sha256: str
+
+    @classmethod
+    def of(cls, path: str | os.PathLike) -> "FileRecord":
+        """Hash the file at ``path``.
+
+        Raises
+        ------
+        InputFileError
+            The file does not exist.
+        """
+        p = Path(path).resolve()
+        if not p.is_file():
+            raise InputFileError("file not found", p)
+        return cls(p, sha256_file(p))
+
+    def to_json(self) -> dict:
+        return {"path": str(self.path), "sha256": self.sha256}
+
+
+@dataclass(frozen=True)
+class ExperimentInputs:
+    """The files of one ``[experiments.<name>]`` entry (absent kinds are None).
+
+    Parameters
+    ----------
+    name : str
+        Experiment name (``static``, ``suspension_front``, ``aero_map`` ...).
+    fmu, mapping, csv, logged_lap : FileRecord or None
+        The experiment FMU, its mapping, a CSV of the user's own batch results (instead of the FMU)
+        and a logged lap (aero validation).
+    """
+
+    name: str
+    fmu: FileRecord | None = None
+    mapping: FileRecord | None = None
+    csv: FileRecord | None = None
+    logged_lap: FileRecord | None = None
+
+    def records(self) -> dict:
+        """``{"<name>_<kind>": FileRecord}`` of the files present."""
+        return {f"{self.name}_{k}": getattr(self, k) for k in EXPERIMENT_FILE_KINDS if getattr(self, k) is not None}
+
+
+@dataclass(frozen=True)
+class CarInputs:
+    """Everything a car is made of, read once per run.
+
+    Parameters
+    ----------
+    id, name : str
+        Car id (output folder, artifact keys) and display name.
+    folder : pathlib.Path
+        The car folder.
+    car_toml : pathlib.Path
+        Its ``car.toml`` (named in option errors).
+    vehicle_xml, vehicle_mapping : FileRecord
+        The vehicle parameters file and its mapping.
+    tyre_front, tyre_rear : FileRecord
+        The ``.tir`` files the vehicle names (``front.tyre_file``, ``rear.tyre_file``).
+    experiments : dict of str -> ExperimentInputs
+        One per ``[experiments.<name>]``.
+    options : dict
+        Stage name -> raw ``[options.<stage>]`` table (validated by each stage's ``Options``).
+    vehicle : carparam.vehicle.VehicleParameters
+        The parsed vehicle (XML through its mapping, with the car's ``[vehicle_overrides]``).
+    vehicle_overrides : dict
+        Canonical parameter -> SI value, from ``car.toml``.
+    """
+
+    id: str
+    name: str
+    folder: Path
+    car_toml: Path
+    vehicle_xml: FileRecord
+    vehicle_mapping: FileRecord
+    tyre_front: FileRecord
+    tyre_rear: FileRecord
+    experiments: dict
+    options: dict
+    vehicle: object = field(repr=False)
+    vehicle_overrides: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_folder(cls, folder: str | os.PathLike) -> "CarInputs":
+        """Read ``<folder>/car.toml``, the vehicle XML and hash every file the car names.
+
+        Raises
+        ------
+        InputFileError
+            From :func:`carparam.car.load_car`, the vehicle reader, or a file that does not exist.
+        """
+        car = load_car(folder)
+        vehicle = car.read_vehicle()
+        experiments = {}
+        for name, entry in car.experiments.items():
+            experiments[name] = ExperimentInputs(name, **{k: FileRecord.of(entry[k]) for k in EXPERIMENT_FILE_KINDS
+                                                          if k in entry})
+        return cls(id=car.id, name=car.name, folder=car.folder, car_toml=car.folder / "car.toml",
+                   vehicle_xml=FileRecord.of(car.vehicle_xml), vehicle_mapping=FileRecord.of(car.vehicle_mapping),
+                   tyre_front=FileRecord.of(vehicle.resolve_path(vehicle["front.tyre_file"])),
+                   tyre_rear=FileRecord.of(vehicle.resolve_path(vehicle["rear.tyre_file"])),
+                   experiments=experiments, options={k: dict(v) for k, v in car.options.items()},
+                   vehicle=vehicle, vehicle_overrides=dict(car.vehicle_overrides))
+
+    def records(self) -> dict:
+        """``{name: FileRecord}`` of every file (see the module docstring for the names)."""
+        out = {}
+        for exp in self.experiments.values():
+            out.update(exp.records())
+        out.update(vehicle_xml=self.vehicle_xml, vehicle_mapping=self.vehicle_mapping, tyre_front=self.tyre_front,
+                   tyre_rear=self.tyre_rear)
+        return out
+
+    def hashes(self) -> dict:
+        """``{name: sha256}`` of every file of the car."""
+        return {k: r.sha256 for k, r in self.records().items()}
+
+    def record(self, name: str) -> FileRecord:
+        """The record called ``name``.
+
+        Raises
+        ------
+        InputFileError
+            The car has no such file (names ``car.toml`` and what it has).
+        """
+        recs = self.records()
+        if name not in recs:
+            raise InputFileError(f"no input {name!r}; the car has {', '.join(recs)}", self.car_toml)
+        return recs[name]
+
+    def experiment(self, name: str) -> ExperimentInputs:
+        """The experiment called ``name``.
+
+        Raises
+        ------
+        InputFileError
+            ``[experiments.<name>]`` missing in car.toml.
+        """
+        try:
+            return self.experiments[name]
+        except KeyError:
+            raise InputFileError(f"[experiments.{name}] missing; expected an FMU (or CSV) and a mapping",
+                                 self.car_toml) from None
+
+    def stage_options(self, stage: str) -> dict:
+        """The raw ``[options.<stage>]`` table (empty when absent)."""
+        return dict(self.options.get(stage, {}))

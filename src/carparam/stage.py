@@ -1,0 +1,395 @@
+"""The stage contract: what every stage of carparam is, takes and returns (pure, no Prefect).
+
+A stage is a small object (a subclass of :class:`Stage`) with
+
+* ``name`` (also its ``[options.<name>]`` table in car.toml and its artefact folder),
+* ``files``: the :class:`~carparam.inputs.CarInputs` records it reads (``"vehicle_xml"``,
+  ``"static_fmu"``, ...; a trailing ``?`` marks an optional one),
+* ``experiments``: the ``[experiments.<name>]`` it needs (a car without one skips the stage, with
+  the reason logged),
+* ``upstream``: the stages whose :class:`~carparam.results.StageResult` it reads,
+* ``Options``: a :class:`StageOptions` model built from its car.toml table
+  (:meth:`StageOptions.from_table`: unknown key, wrong type, out-of-range value ->
+  :class:`~carparam.errors.InputFileError` naming car.toml, the table, the key, the value and what
+  was expected),
+* ``run(inputs, options) -> StageResult`` and ``figures(result, folder) -> [PNG paths]``.
+
+The generic Prefect task (``tasks.stage_task.run_stage``) runs any stage: it builds the cache key
+from :func:`stage_fingerprint` (input file sha256s, the options table, the values of
+:meth:`Stage.key_values`, the upstream results' sha256 and the hash of the carparam modules the
+stage's module imports, :func:`module_closure`), stores tables, files, figures and the result
+JSON as artefacts with sidecars, and publishes the UI artifacts. Adding a stage is one module
+here, one line in ``flows/full_car.py`` and one test (``docs/architecture.md``).
+
+Cache keys from the import closure
+----------------------------------
+The code part of a stage's key is the sha256 of the source bytes of every carparam module the
+stage's module imports, directly or through other carparam modules, at module level or inside
+functions (found with :mod:`ast`, never by importing), plus the ``__init__.py`` of every package
+on the way. Comment-only and docstring edits of a module in the closure DO count (the bytes are
+hashed: simple, and never stale); edits of modules outside the closure never rerun the stage.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, ClassVar
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from carparam.errors import InputFileError, StageError
+from carparam.inputs import CarInputs
+from carparam.results import StageResult
+
+__all__ = ["StageOptions", "NoOptions", "Stage", "StageInputs", "RunSettings", "UpstreamResult",
+           "module_closure", "closure_hash", "stage_fingerprint", "fingerprint_key"]
+
+_SRC = Path(__file__).resolve().parent  # src/carparam
+
+
+# ----------------------------------------------------------------------------- options
+
+def _describe_expected(err: dict) -> str:
+    ctx = err.get("ctx") or {}
+    if err["type"] == "extra_forbidden":
+        return "unknown option"
+    if "expected" in ctx:
+        return f"expected {ctx['expected']}"
+    return err["msg"][0].lower() + err["msg"][1:] if err.get("msg") else err["type"]
+
+
+class StageOptions(BaseModel):
+    """Base of every stage's options: frozen, unknown keys refused.
+
+    Subclasses declare fields with types, defaults and bounds (``Field(gt=0)``); cross-field checks
+    go in a ``model_validator(mode="after")`` raising ``ValueError``. Build from car.toml with
+    :meth:`from_table`. ``model_json_schema()`` gives the schema of the UI's run form.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @classmethod
+    def from_table(cls, table: dict | None, *, stage: str, path=None) -> "StageOptions":
+        """Validate ``[options.<stage>]``.
+
+        Parameters
+        ----------
+        table : dict or None
+            The raw table from car.toml.
+        stage : str
+            Stage name (for the message).
+        path : path, optional
+            The car.toml, named in the message.
+
+        Raises
+        ------
+        InputFileError
+            One message listing every problem: ``[options.<stage>] <key> = <value>: <what was
+            expected>``.
+        """
+        table = dict(table or {})
+        try:
+            return cls.model_validate(table)
+        except ValidationError as exc:
+            problems = []
+            for err in exc.errors():
+                loc = ".".join(str(p) for p in err["loc"])
+                if err["type"] == "extra_forbidden":
+                    known = ", ".join(cls.model_fields)
+                    problems.append(f"[options.{stage}] {loc} = {err['input']!r}: unknown option; expected one of "
+                                    f"{known or '(none: this stage takes no options)'}")
+                elif err["type"] == "missing":
+                    problems.append(f"[options.{stage}] {loc} missing; expected a value "
+                                    f"({cls.model_fields[loc].description or 'required'})"
+                                    if loc in cls.model_fields else f"[options.{stage}] {loc} missing")
+                elif loc:
+                    problems.append(f"[options.{stage}] {loc} = {err['input']!r}: {_describe_expected(err)}")
+                else:  # a cross-field check (or a nested reader's own message)
+                    msg = err["msg"].removeprefix("Value error, ")
+                    problems.append(msg if msg.startswith(f"[options.{stage}]") else f"[options.{stage}]: {msg}")
+            raise InputFileError("; ".join(problems), path) from None
+
+
+class NoOptions(StageOptions):
+    """A stage without options: any key in its table is an error."""
+
+
+# ----------------------------------------------------------------------------- inputs of a run
+
+@contextmanager
+def _no_progress(total: int, what: str = "runs"):
+    yield lambda done, total_: None
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Where and how fast a stage runs; never part of a cache key.
+
+    Parameters
+    ----------
+    n_jobs : int
+        Local worker processes of FMU sweeps.
+    dask_address : str or None
+        Dask scheduler of FMU sweeps.
+    work_dir : pathlib.Path or None
+        The car's output folder (finished sweep chunks are kept in ``<work_dir>/.chunks``).
+    progress : callable
+        ``progress(total, what)`` -> context manager yielding ``update(done, total)``.
+    """
+
+    n_jobs: int = 1
+    dask_address: str | None = None
+    work_dir: Path | None = None
+    progress: Callable = _no_progress
+
+    @property
+    def chunk_cache(self) -> str | None:
+        return None if self.work_dir is None else str(Path(self.work_dir) / ".chunks")
+
+
+@dataclass(frozen=True)
+class UpstreamResult:
+    """The result of an upstream stage, with its artefacts (verified on read).
+
+    Parameters
+    ----------
+    result : StageResult
+        The upstream result (rebuilt from its JSON: no tables or files in memory).
+    artefacts : dict
+        ``what -> {"path", "sha256"}`` (paths relative to ``out_dir``).
+    out_dir : pathlib.Path
+        The car's output folder.
+    """
+
+    result: StageResult
+    artefacts: dict
+    out_dir: Path
+
+    def path(self, what: str) -> Path:
+        """The verified path of artefact ``what``.
+
+        Raises
+        ------
+        StageError
+            No such artefact, or it is missing or changed since it was written.
+        """
+        rec = self.artefacts.get(what)
+        if rec is None:
+            raise StageError(f"stage {self.result.stage} has no artefact {what!r}; it has {', '.join(self.artefacts)}")
+        p = Path(self.out_dir) / rec["path"]
+        if not (p.is_file() and hashlib.sha256(p.read_bytes()).hexdigest() == rec["sha256"]):
+            raise StageError(f"{self.result.stage} artefact {rec['path']} is missing or changed since it was written; "
+                             "delete the output folder's .cache to regenerate it")
+        return p
+
+    def read_table(self, what: str):
+        """Artefact ``what`` (a CSV table) as a pandas DataFrame."""
+        import pandas as pd
+
+        return pd.read_csv(self.path(what))
+
+
+@dataclass(frozen=True)
+class StageInputs:
+    """What :meth:`Stage.run` gets besides its options.
+
+    Parameters
+    ----------
+    car : CarInputs
+        The car (files, parsed vehicle, options tables).
+    upstream : dict of str -> UpstreamResult
+        The results of :attr:`Stage.upstream`.
+    settings : RunSettings
+        Fan-out and progress (not part of the result).
+    """
+
+    car: CarInputs
+    upstream: dict = field(default_factory=dict)
+    settings: RunSettings = RunSettings()
+
+    def file(self, name: str) -> Path:
+        """Path of the car's input record ``name`` (``vehicle_xml``, ``static_fmu`` ...)."""
+        return self.car.record(name).path
+
+
+# ----------------------------------------------------------------------------- the stage
+
+class Stage:
+    """Base class of every stage (see the module docstring)."""
+
+    #: stage name (car.toml options table, artefact folder, Prefect task-run name)
+    name: ClassVar[str] = ""
+    #: one line for people (the flow's log, the docs)
+    description: ClassVar[str] = ""
+    #: CarInputs record names read (trailing ``?``: optional)
+    files: ClassVar[tuple] = ()
+    #: experiments the car must have (else the stage is skipped)
+    experiments: ClassVar[tuple] = ()
+    #: upstream stages whose results are read
+    upstream: ClassVar[tuple] = ()
+    #: canonical vehicle parameters whose VALUES the stage reads (keyed by value, not by file)
+    vehicle_values: ClassVar[tuple] = ()
+    #: name of the stage in parameters.json / the workbook (default: ``name``)
+    publish_as: ClassVar[str | None] = None
+    #: the options model
+    Options: ClassVar[type[StageOptions]] = NoOptions
+
+    @property
+    def published_name(self) -> str:
+        return self.publish_as or self.name
+
+    def options(self, car: CarInputs) -> StageOptions:
+        """The stage's validated ``[options.<name>]`` (see :meth:`StageOptions.from_table`)."""
+        return self.Options.from_table(car.stage_options(self.name), stage=self.name, path=car.car_toml)
+
+    def skip_reason(self, car: CarInputs) -> str | None:
+        """Why the stage cannot run for this car (a missing experiment), or None."""
+        missing = [e for e in self.experiments if e not in car.experiments]
+        if missing:
+            return (f"the car has no {', '.join(f'[experiments.{e}]' for e in missing)} in {car.car_toml.name}; "
+                    f"the {self.name} stage needs it")
+        return None
+
+    def input_records(self, car: CarInputs) -> dict:
+        """``{name: FileRecord}`` of the files this stage reads."""
+        have = car.records()
+        out = {}
+        for name in self.files:
+            optional = name.endswith("?")
+            name = name.rstrip("?")
+            if name in have:
+                out[name] = have[name]
+            elif not optional:
+                raise InputFileError(f"the {self.name} stage needs input {name}; the car has {', '.join(have)}",
+                                     car.car_toml)
+        return out
+
+    def key_values(self, car: CarInputs) -> dict:
+        """JSON-able values besides files and options that change the result (part of the key).
+
+        Default: the declared :attr:`vehicle_values` and, for a stage reading the vehicle XML, the
+        car's ``[vehicle_overrides]``.
+        """
+        out = {name: car.vehicle[name] for name in self.vehicle_values}
+        if "vehicle_xml" in [f.rstrip("?") for f in self.files]:
+            out["vehicle_overrides"] = dict(car.vehicle_overrides)
+        return out
+
+    def code_version(self) -> str:
+        """Hash (16 hex) of the carparam modules this stage's module imports (:func:`module_closure`)."""
+        return closure_hash(type(self).__module__)
+
+    def run(self, inputs: StageInputs, options: StageOptions) -> StageResult:  # pragma: no cover - abstract
+        raise NotImplementedError(f"stage {self.name} has no run()")
+
+    def figures(self, result: StageResult, folder: Path) -> list:
+        """Write the stage's PNG figures into ``folder``; return their paths (default: none)."""
+        return []
+
+    def __repr__(self) -> str:
+        return f"<stage {self.name}>"
+
+
+# ----------------------------------------------------------------------------- import closure
+
+def _module_file(module: str, root: Path) -> Path | None:
+    parts = module.split(".")
+    if parts[0] != "carparam":
+        return None
+    base = root.joinpath(*parts[1:])
+    if (base / "__init__.py").is_file():
+        return base / "__init__.py"
+    if base.with_suffix(".py").is_file():
+        return base.with_suffix(".py")
+    return None
+
+
+def module_closure(module: str, *, root: str | Path | None = None) -> list[Path]:
+    """The carparam source files that ``module`` imports, transitively (sorted).
+
+    Follows ``import carparam.x``, ``from carparam.x import y`` (``y`` a module or not) and
+    relative imports anywhere in a module (also inside functions), through :mod:`ast`; adds the
+    ``__init__.py`` of every package passed.
+
+    Parameters
+    ----------
+    module : str
+        Dotted name, e.g. ``"carparam.static"``.
+    root : path, optional
+        The ``carparam`` package folder (default: this installation's).
+    """
+    root = _SRC if root is None else Path(root)
+    todo, seen, files = [module], set(), set()
+    while todo:
+        mod = todo.pop()
+        if mod in seen:
+            continue
+        seen.add(mod)
+        path = _module_file(mod, root)
+        if path is None:
+            continue
+        files.add(path)
+        parts = mod.split(".")
+        todo += [".".join(parts[:i]) for i in range(1, len(parts))]
+        package = mod if path.name == "__init__.py" else ".".join(parts[:-1])
+        for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                todo += [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base_parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(base_parts + ([node.module] if node.module else []))
+                else:
+                    base = node.module or ""
+                todo.append(base)
+                todo += [f"{base}.{a.name}" for a in node.names]
+    return sorted(files)
+
+
+def closure_hash(module: str, *, root: str | Path | None = None) -> str:
+    """sha256 (16 hex) of the files of :func:`module_closure` (relative path + bytes of each)."""
+    root_path = _SRC if root is None else Path(root)
+    h = hashlib.sha256()
+    for f in module_closure(module, root=root_path):
+        h.update(f.relative_to(root_path).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------- cache key
+
+def stage_fingerprint(stage: Stage, car: CarInputs, upstream: dict | None = None, *,
+                      options: dict | None = None) -> dict:
+    """Everything that decides a stage's result, as JSON-able data (paths left out).
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    car : CarInputs
+        The car.
+    upstream : dict, optional
+        Upstream stage -> sha256 of its result artefact.
+    options : dict, optional
+        The options table (default: the car's ``[options.<stage>]``).
+
+    Returns
+    -------
+    dict
+        ``stage``, ``code`` (import-closure hash), ``files`` (name -> sha256), ``options``,
+        ``values`` (:meth:`Stage.key_values`) and ``upstream``.
+    """
+    return {"stage": stage.name, "code": stage.code_version(),
+            "files": {k: r.sha256 for k, r in stage.input_records(car).items()},
+            "options": car.stage_options(stage.name) if options is None else dict(options),
+            "values": stage.key_values(car), "upstream": dict(sorted((upstream or {}).items()))}
+
+
+def fingerprint_key(fingerprint: dict) -> str:
+    """sha256 hex of a :func:`stage_fingerprint` (the cache key)."""
+    return hashlib.sha256(json.dumps(fingerprint, sort_keys=True, default=str).encode()).hexdigest()

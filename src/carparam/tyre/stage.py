@@ -1,0 +1,215 @@
+"""The tyre stage: simple Magic Formula parameters per axle at the static wheel load and camber.
+
+Inputs: the two ``.tir`` files, the static stage's ``wheel_load_front/rear`` and the vehicle's
+``front/rear.static_camber`` (a vehicle input, read from the XML). For each axle and channel
+(Fx over kappa, Fy over alpha) MF5.2 is swept at the wheel load and camber (left and right tyre,
+mirrored), the odd part of the axle curve is fitted (:func:`carparam.tyre.fit.fit_axle_curve`) and
+D is fitted at ``load_factors`` x the wheel load for the load sensitivity. Published names
+(``docs/nomenclature.md``): ``<channel>_<what>_<axle>``, e.g. ``fx_B_front``, ``fy_D0_rear``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field, StrictBool, model_validator
+
+from carparam.errors import FitDidNotConverge, StageError
+from carparam.results import ParameterValue, StageResult
+from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.tyre.fit import DEFAULTS, TyreFitOptions, fit_axle_curve, fit_load_sensitivity
+from carparam.tyre.tir import TyreProperties, effective_rolling_radius_m, loaded_radius_m
+
+__all__ = ["TyreFitDetail", "compute_tyre_parameters", "TyreOptions", "TyreStage", "STAGE"]
+
+
+@dataclass(frozen=True, eq=False)
+class TyreFitDetail:
+    """The fit objects behind a tyre stage result (for figures and tests).
+
+    Attributes
+    ----------
+    fits : dict
+        ``(axle, channel)`` -> :class:`~carparam.tyre.fit.TyreCurveFit` at the wheel load.
+    load_sensitivity : dict
+        ``(axle, channel)`` -> :class:`~carparam.tyre.fit.LoadSensitivityResult`.
+    options : TyreFitOptions
+        Options used.
+    """
+
+    fits: dict
+    load_sensitivity: dict
+    options: TyreFitOptions
+
+    @property
+    def all_success(self) -> bool:
+        """Every fit (nominal and load sweep) converged."""
+        return all(f.fit.success for f in self.fits.values()) and all(
+            s.all_success for s in self.load_sensitivity.values())
+
+
+_FACTOR_TEXT = {
+    "B": ("stiffness factor B of the simple Magic Formula", {"fx": "1", "fy": "1/rad"}),
+    "C": ("shape factor C of the simple Magic Formula", {"fx": "1", "fy": "1"}),
+    "D": ("peak factor D = peak force / Fz (ISO-W sign)", {"fx": "1", "fy": "1"}),
+    "E": ("curvature factor E of the simple Magic Formula", {"fx": "1", "fy": "1"}),
+}
+_CHANNEL_TEXT = {"fx": "longitudinal (Fx over kappa)", "fy": "lateral (Fy over alpha)"}
+
+
+def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, wheel_load_front_n: float,
+                            wheel_load_rear_n: float, camber_front_rad: float, camber_rear_rad: float,
+                            options: TyreFitOptions | None = None,
+                            source: str = "MF5.2 sweep + CasADi/IPOPT fit") -> StageResult:
+    """Simple Magic Formula parameters of front and rear axle.
+
+    Parameters
+    ----------
+    front, rear : TyreProperties
+        Front and rear tyre files.
+    wheel_load_front_n, wheel_load_rear_n : float
+        Static vertical load per tyre [N] (from the static stage).
+    camber_front_rad, camber_rear_rad : float
+        Static camber [rad], negative: top of the wheel towards the car centre.
+    options : TyreFitOptions, optional
+        Sweep and solver options; default :data:`carparam.tyre.fit.DEFAULTS`.
+    source : str
+        Provenance note of every parameter.
+
+    Returns
+    -------
+    StageResult
+        ``tyre``: for ``axle`` in front/rear and ``ch`` in fx/fy: ``{ch}_B_{axle}``, ``_C``, ``_D``,
+        ``_E``; ``{ch}_rms_error_{axle}``, ``{ch}_max_error_{axle}`` [%], ``{ch}_offset_{axle}``,
+        ``{ch}_even_part_max_{axle}`` [N], ``{ch}_D0_{axle}``, ``{ch}_D1_{axle}``,
+        ``{ch}_dD_dFz_{axle}`` [1/N]; and ``wheel_load_{axle}`` [N], ``camber_{axle}`` [rad],
+        ``unloaded_radius_{axle}``, ``loaded_radius_{axle}``, ``rolling_radius_{axle}`` [m],
+        ``vertical_stiffness_{axle}`` [N/m]. ``detail`` is a :class:`TyreFitDetail`.
+
+    Raises
+    ------
+    StageError
+        A wheel load <= 0, a non-finite camber or a fit that did not converge.
+    """
+    opt = options or TyreFitOptions()
+    P = ParameterValue
+    params: dict = {}
+    fits: dict = {}
+    sens: dict = {}
+    axles = (("front", front, wheel_load_front_n, camber_front_rad),
+             ("rear", rear, wheel_load_rear_n, camber_rear_rad))
+    for pos, tyre, fz, camber in axles:
+        if not (fz is not None and np.isfinite(fz) and fz > 0):
+            raise StageError(f"tyre stage: {pos} wheel load = {fz} N; expected > 0 (from the static stage)")
+        if not np.isfinite(camber):
+            raise StageError(f"tyre stage: {pos} camber = {camber} rad; expected a finite angle")
+        for ch in ("fx", "fy"):
+            try:
+                cf = fit_axle_curve(tyre, ch, fz, camber, position=pos, options=opt, raise_on_failure=True)
+                ls = fit_load_sensitivity(tyre, ch, fz, camber, position=pos, options=opt, nominal=cf)
+            except FitDidNotConverge as exc:
+                raise StageError(f"tyre stage: {exc}") from exc
+            fits[(pos, ch)] = cf
+            sens[(pos, ch)] = ls
+    for pos, tyre, fz, camber in axles:
+        for ch in ("fx", "fy"):
+            cf = fits[(pos, ch)]
+            where = f"{pos} {_CHANNEL_TEXT[ch]}, {tyre.name}, Fz = {fz:.0f} N"
+            for k in "BCDE":
+                text, unit = _FACTOR_TEXT[k]
+                params[f"{ch}_{k}_{pos}"] = P(getattr(cf.fit, k), unit[ch], f"{text}; {where}", source)
+        for ch in ("fx", "fy"):
+            cf = fits[(pos, ch)]
+            params[f"{ch}_rms_error_{pos}"] = P(
+                cf.fit.rms_error_pct_of_peak, "%", f"RMS fit error against the odd MF5.2 curve, % of peak; {pos} {ch}",
+                source)
+            params[f"{ch}_max_error_{pos}"] = P(
+                cf.fit.max_error_pct_of_peak, "%",
+                f"largest fit error against the odd MF5.2 curve, % of peak; {pos} {ch}", source)
+            params[f"{ch}_offset_{pos}"] = P(
+                cf.sweep.offset_left_n, "N",
+                f"MF5.2 force of the left tyre at zero slip (shifts, camber thrust), dropped by the fit; {pos} {ch}",
+                source)
+            params[f"{ch}_even_part_max_{pos}"] = P(
+                cf.sweep.even_part_max_n, "N", f"largest even part of the axle curve, dropped by the fit; {pos} {ch}",
+                source)
+        for ch in ("fx", "fy"):
+            ls = sens[(pos, ch)]
+            loads = ", ".join(f"{f:g}" for f in opt.load_factors)
+            params[f"{ch}_D0_{pos}"] = P(ls.d0, "1", "D at the wheel load from the line D = D0 + D1 (Fz - Fz_ref)/Fz_ref; "
+                                         f"fits at ({loads}) x Fz; {pos} {ch}", source)
+            params[f"{ch}_D1_{pos}"] = P(ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}",
+                                         source)
+            params[f"{ch}_dD_dFz_{pos}"] = P(ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}", source)
+        params[f"wheel_load_{pos}"] = P(float(fz), "N", f"static vertical load per {pos} tyre used for the fits",
+                                        "static stage")
+        params[f"camber_{pos}"] = P(float(camber), "rad", f"static {pos} camber (negative: top towards the car centre)",
+                                    "vehicle XML")
+        if "UNLOADED_RADIUS" in tyre.params and "VERTICAL_STIFFNESS" in tyre.params:
+            tir = f"{tyre.name}"
+            params[f"unloaded_radius_{pos}"] = P(tyre.unloaded_radius_m, "m",
+                                                 f"free {pos} tyre radius ([DIMENSION] UNLOADED_RADIUS)", tir)
+            params[f"vertical_stiffness_{pos}"] = P(tyre.vertical_stiffness_n_per_m, "N/m",
+                                                    f"{pos} tyre vertical stiffness ([VERTICAL] VERTICAL_STIFFNESS)",
+                                                    tir)
+            params[f"loaded_radius_{pos}"] = P(float(loaded_radius_m(tyre, fz)), "m",
+                                               f"{pos} loaded radius R0 - Fz/Cz at the wheel load", tir)
+            params[f"rolling_radius_{pos}"] = P(float(effective_rolling_radius_m(tyre, fz)), "m",
+                                                f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load",
+                                                tir)
+    detail = TyreFitDetail(fits=fits, load_sensitivity=sens, options=opt)
+    return StageResult("tyre", params, metrics={"all_success": detail.all_success}, detail=detail)
+
+
+class TyreOptions(StageOptions):
+    """``[options.tyre]``: fields of :class:`carparam.tyre.fit.TyreFitOptions` (SI)."""
+
+    kappa_range: tuple[float, float] = DEFAULTS["kappa_range"]
+    alpha_range_rad: tuple[float, float] = DEFAULTS["alpha_range_rad"]
+    n_points: int = Field(DEFAULTS["n_points"], ge=5)
+    load_factors: tuple[float, ...] = DEFAULTS["load_factors"]
+    check_limits: StrictBool = DEFAULTS["check_limits"]
+    vx_mps: float | None = Field(DEFAULTS["vx_mps"], gt=0.0)
+    max_iter: int = Field(DEFAULTS["max_iter"], ge=1)
+    tol: float = Field(DEFAULTS["tol"], gt=0.0)
+
+    @model_validator(mode="after")
+    def _check(self):
+        self.fit_options()  # the dataclass's own checks (ranges ordered, load factors)
+        return self
+
+    def fit_options(self) -> TyreFitOptions:
+        """As :class:`TyreFitOptions`."""
+        return TyreFitOptions(**self.model_dump())
+
+
+class TyreStage(Stage):
+    """Fit the simple Magic Formula per axle at the static wheel loads and the vehicle's camber."""
+
+    name = "tyre"
+    description = ".tir (MF5.2) at the static wheel loads and camber -> simple Magic Formula B, C, D, E"
+    files = ("tyre_front", "tyre_rear")
+    upstream = ("static",)
+    vehicle_values = ("front.static_camber", "rear.static_camber")
+    Options = TyreOptions
+
+    def run(self, inputs: StageInputs, options: TyreOptions) -> StageResult:
+        from carparam.tyre.tir import read_tir
+
+        static = inputs.upstream["static"].result
+        car = inputs.car
+        return compute_tyre_parameters(
+            read_tir(car.tyre_front.path), read_tir(car.tyre_rear.path),
+            wheel_load_front_n=static.value("wheel_load_front"), wheel_load_rear_n=static.value("wheel_load_rear"),
+            camber_front_rad=car.vehicle["front.static_camber"], camber_rear_rad=car.vehicle["rear.static_camber"],
+            options=options.fit_options())
+
+    def figures(self, result: StageResult, folder) -> list:
+        from carparam.tyre.plot import plot_tyre_fits
+
+        return plot_tyre_fits(result.detail, Path(folder))
+
+
+STAGE = TyreStage()

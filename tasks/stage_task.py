@@ -1,0 +1,166 @@
+"""The one Prefect task that runs any stage (:class:`carparam.stage.Stage`).
+
+``run_stage`` (named after the stage with ``.with_options(name=stage.name)``):
+
+1. validates the stage's ``[options.<stage>]`` (:meth:`Stage.options`),
+2. runs it on the car's inputs and the upstream results (:meth:`Stage.run`),
+3. stores every table (CSV), file and figure (PNG) of the result and the result itself
+   (``parameters`` JSON) as artefacts, each with a sidecar listing the input sha256s, the code
+   version and units,
+4. publishes the parameter table, figure and table links and the sweep progress in the UI,
+
+and returns a small JSON-able dict ``{"stage", "publish_as", "result", "artefacts", "inputs"}``
+(persisted as the task's cached result). The cache key is the sha256 of
+:func:`carparam.stage.stage_fingerprint`: the stage's input files' content (not their paths), its
+options table, its key values, the upstream results' sha256 and the hash of the carparam modules
+its module imports. Worker count and Dask address are not part of it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+import threading
+from functools import partial
+from pathlib import Path
+
+from prefect import task
+from prefect.utilities.annotations import quote
+
+from carparam.artefacts import ArtefactStore, json_default
+from carparam.errors import StageError
+from carparam.results import StageResult
+from carparam.stage import RunSettings, Stage, StageInputs, UpstreamResult, fingerprint_key, stage_fingerprint
+from tasks.common import publish_link, publish_table
+from tasks.progress import task_progress
+
+__all__ = ["run_stage", "stage_cache_key", "upstream_shas", "sidecar_inputs", "FIGURE_LOCK"]
+
+#: matplotlib's pyplot is not thread-safe: figures of concurrent stages are drawn one at a time
+FIGURE_LOCK = threading.Lock()
+
+
+def _unquote(x):
+    return x.unwrap() if isinstance(x, quote) else x
+
+
+def upstream_shas(stage: Stage, upstream: dict) -> dict:
+    """``{upstream stage: sha256 of its result artefact}`` (what a downstream key sees of it)."""
+    out = {}
+    for name in stage.upstream:
+        up = (upstream or {}).get(name)
+        if up is not None:
+            out[name] = up["artefacts"]["parameters"]["sha256"]
+    return out
+
+
+def stage_cache_key(context, parameters: dict) -> str:
+    """Prefect ``cache_key_fn``: sha256 of the stage's fingerprint (see the module docstring)."""
+    stage, car = _unquote(parameters["stage"]), _unquote(parameters["car"])
+    upstream = _unquote(parameters.get("upstream")) or {}
+    fp = stage_fingerprint(stage, car, upstream_shas(stage, upstream), options=parameters.get("options"))
+    return fingerprint_key(fp)
+
+
+def sidecar_inputs(stage: Stage, car, upstream: dict, options_table: dict) -> dict:
+    """What an artefact's sidecar lists as its inputs: name -> sha256.
+
+    The stage's own files under their run names (``vehicle_xml``, ``aero_map_fmu``), its options
+    (``options.<stage>``), its key values (``values.<stage>``), each upstream result
+    (``stage:<name>``) and, transitively, every input of the upstream stages: so ``carparam diff``
+    names the input file behind a change several stages downstream.
+    """
+    out = {}
+    for name in stage.upstream:
+        up = upstream.get(name)
+        if up is not None:
+            out.update(up.get("inputs", {}))
+            out[f"stage:{name}"] = up["artefacts"]["parameters"]["sha256"]
+    out.update({k: r.sha256 for k, r in stage.input_records(car).items()})
+    out[f"options.{stage.name}"] = hashlib.sha256(json.dumps(options_table, sort_keys=True, default=str)
+                                                  .encode()).hexdigest()
+    values = stage.key_values(car)
+    if values:
+        out[f"values.{stage.name}"] = hashlib.sha256(json.dumps(values, sort_keys=True, default=str)
+                                                     .encode()).hexdigest()
+    return out
+
+
+def _jsonable(obj):
+    return json.loads(json.dumps(obj, default=json_default))
+
+
+@task(cache_key_fn=stage_cache_key, persist_result=True, result_serializer="json")
+def run_stage(stage: Stage, car, upstream: dict | None, out_dir: str, n_jobs: int = 1,
+              dask_address: str | None = None, options: dict | None = None) -> dict:
+    """Run one stage, store its artefacts, publish it in the UI.
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage.
+    car : carparam.inputs.CarInputs
+        The car (pass it as ``quote(car)``: Prefect then does not walk it).
+    upstream : dict or None
+        Upstream stage name -> that stage's ``run_stage`` result.
+    out_dir : str
+        The car's output folder.
+    n_jobs, dask_address
+        Fan-out of FMU sweeps (not part of the cache key).
+    options : dict, optional
+        Options table replacing the car's ``[options.<stage>]`` (e.g. a flow parameter).
+
+    Returns
+    -------
+    dict
+        ``stage``, ``publish_as``, ``result`` (:meth:`StageResult.to_json`), ``artefacts``
+        (``what -> {"path", "sha256"}``: ``parameters`` (the result JSON), each table and file,
+        ``figure:<name>``) and ``inputs`` (the sidecar inputs, transitive).
+
+    Raises
+    ------
+    StageError
+        An upstream stage's result is missing (it failed or did not run), naming both stages.
+    """
+    stage, car = _unquote(stage), _unquote(car)
+    upstream = dict(_unquote(upstream) or {})
+    missing = [n for n in stage.upstream if upstream.get(n) is None]
+    if missing:
+        raise StageError(f"stage {stage.name} cannot run: its upstream stage {', '.join(missing)} failed or did not "
+                         "run (see that stage's error above)")
+    table = car.stage_options(stage.name) if options is None else dict(options)
+    opts = stage.Options.from_table(table, stage=stage.name, path=car.car_toml)
+    store = ArtefactStore(out_dir)
+    inputs = StageInputs(car, {n: UpstreamResult(StageResult.from_json(upstream[n]["result"]), upstream[n]["artefacts"],
+                                                 Path(out_dir)) for n in stage.upstream},
+                         RunSettings(n_jobs=n_jobs, dask_address=dask_address, work_dir=Path(out_dir),
+                                     progress=partial(_progress, car.id, stage.name)))
+    result = stage.run(inputs, opts)
+    code = stage.code_version()
+    side = sidecar_inputs(stage, car, upstream, table)
+    kw = dict(inputs=side, code=code)
+    name = stage.name
+    artefacts = {}
+    for what, t in result.tables.items():
+        artefacts[what] = store.write_table(name, what, t.frame, units=t.units, meta=t.meta or None, **kw)
+    for what, f in result.files.items():
+        artefacts[what] = store.write_bytes(name, what, f.ext, f.data, units=f.units, meta=f.meta or None, **kw)
+    doc = _jsonable({**result.to_json(), "code_version": code})
+    # the stage's code version is part of the content, so a code edit reruns the dependants too
+    artefacts["parameters"] = store.write_json(name, "parameters", doc, **kw)
+    with FIGURE_LOCK, tempfile.TemporaryDirectory() as tmp:
+        for png in stage.figures(result, Path(tmp)) or []:
+            what = Path(png).stem.lower().replace(" ", "-")
+            artefacts[f"figure:{what}"] = store.write_bytes(name, what, "png", Path(png).read_bytes(), **kw)
+    publish_table(car.id, stage.published_name, doc["parameters"])
+    for what, rec in artefacts.items():
+        if what.startswith("figure:"):
+            publish_link(car.id, stage.published_name, what.split(":", 1)[1], store.path(rec), stage.description)
+        elif what in result.tables:
+            publish_link(car.id, stage.published_name, what, store.path(rec), result.tables[what].description)
+    return {"stage": name, "publish_as": stage.published_name, "result": doc, "artefacts": artefacts, "inputs": side}
+
+
+def _progress(car_id: str, stage: str, total: int, what: str = "runs"):
+    return task_progress(car_id, stage, total, what=what)
