@@ -124,8 +124,16 @@ class CarInputs:
     vehicle_overrides: dict = field(default_factory=dict)
 
     @classmethod
-    def from_folder(cls, folder: str | os.PathLike) -> "CarInputs":
+    def from_folder(cls, folder: str | os.PathLike, *, experiments=None) -> "CarInputs":
         """Read ``<folder>/car.toml``, the vehicle XML and hash every file the car names.
+
+        Parameters
+        ----------
+        folder : path
+            The car folder.
+        experiments : iterable of str, optional
+            Keep only these ``[experiments.<name>]`` (default: all); e.g. a test that built only
+            some FMUs.
 
         Raises
         ------
@@ -134,8 +142,11 @@ class CarInputs:
         """
         car = load_car(folder)
         vehicle = car.read_vehicle()
+        keep = None if experiments is None else set(experiments)
         experiments = {}
         for name, entry in car.experiments.items():
+            if keep is not None and name not in keep:
+                continue
             experiments[name] = ExperimentInputs(name, **{k: FileRecord.of(entry[k]) for k in EXPERIMENT_FILE_KINDS
                                                           if k in entry})
         return cls(id=car.id, name=car.name, folder=car.folder, car_toml=car.folder / "car.toml",

@@ -21,12 +21,12 @@ STAGES = {
     "static": StageResult("static", {
         "total_mass": ParameterValue(673.0, "kg", "total vehicle mass", "static experiment"),
         "cog_x": ParameterValue(np.float64(1.6364338781575036), "m", "CoG behind the front axle", "static experiment"),
-    }).to_json(),
+    }).parameter_table(),
     "braking": StageResult("braking", {
         "max_brake_torque_front": ParameterValue(3034.4544, "N.m", "front axle", "2 BB p A R mu"),
         "gear_ratios": ParameterValue([2.92, 2.17, 1.76], "1", "gears"),
         "method": ParameterValue("engine", "1", "traction curve"),
-    }).to_json(),
+    }).parameter_table(),
 }
 INPUTS = {"vehicle_xml": "a" * 64, "static_fmu": "b" * 64}
 
@@ -69,7 +69,7 @@ def test_json_shape(tmp_path):
     assert {"car", "inputs", "stages"} <= set(doc)
     assert doc["car"] == "f3-ref" and doc["inputs"] == INPUTS and doc["code_version"] == "0123456789abcdef"
     assert set(doc["stages"]) == {"static", "braking"}
-    assert doc["stages"]["static"]["total_mass"] == {"value": 673.0, "unit": "kg", "description": "total vehicle mass",
+    assert doc["stages"]["static"]["total_mass"] == {"kind": "scalar", "value": 673.0, "unit": "kg", "description": "total vehicle mass",
                                                      "source": "static experiment"}
     assert doc["stages"]["braking"]["gear_ratios"]["value"] == [2.92, 2.17, 1.76]
     assert doc["stages"]["static"]["cog_x"]["value"] == 1.6364338781575036  # exact in JSON

@@ -64,19 +64,19 @@ def csv_result():
 
 def test_stage_from_csv_recovers_known_polynomials(csv_result):
     p = csv_result.parameters
-    assert set(p) == {f"{a}_{e}" for a in ("front", "rear")
+    assert set(p) == {f"{e}_{a}" for a in ("front", "rear")
                       for e in ("corner_damper", "torsion_bar", "heave_spring", "heave_damper", "arb")}
-    assert_allclose(p["front_corner_damper"]["value"], CORNER_DAMPER, rtol=1e-7, atol=1e-9)
-    assert p["front_corner_damper"]["basis"] == ["1", "z", "z^2", "z^3"]
-    assert_allclose(p["front_torsion_bar"]["value"], TORSION, rtol=1e-6)     # mm/deg -> m/rad
-    assert p["front_torsion_bar"]["unit"] == "m/rad"
-    assert_allclose(p["front_heave_spring"]["value"], HEAVE_SPRING, rtol=1e-6, atol=1e-9)   # deg -> rad
-    assert_allclose(p["front_arb"]["value"], ARB_FRONT, rtol=1e-6, atol=1e-9)
-    assert p["front_arb"]["basis"][:4] == ["1", "dz", "z_avg", "steer"]
-    assert_allclose(p["rear_heave_damper"]["value"], HEAVE_DAMPER_REAR, rtol=1e-7)
-    assert_allclose(p["rear_arb"]["value"], ARB_REAR, rtol=1e-6, atol=1e-9)
-    assert p["front_heave_spring"]["range"]["steer"] == pytest.approx([-math.radians(10), math.radians(10)])
-    assert p["rear_corner_damper"]["range"]["z"] == pytest.approx([-0.03, 0.03])
+    assert_allclose(p["corner_damper_front"]["value"], CORNER_DAMPER, rtol=1e-7, atol=1e-9)
+    assert p["corner_damper_front"]["basis"] == ["1", "z", "z^2", "z^3"]
+    assert_allclose(p["torsion_bar_front"]["value"], TORSION, rtol=1e-6)     # mm/deg -> m/rad
+    assert p["torsion_bar_front"]["unit"] == "m/rad"
+    assert_allclose(p["heave_spring_front"]["value"], HEAVE_SPRING, rtol=1e-6, atol=1e-9)   # deg -> rad
+    assert_allclose(p["arb_front"]["value"], ARB_FRONT, rtol=1e-6, atol=1e-9)
+    assert p["arb_front"]["basis"][:4] == ["1", "dz", "z_avg", "steer"]
+    assert_allclose(p["heave_damper_rear"]["value"], HEAVE_DAMPER_REAR, rtol=1e-7)
+    assert_allclose(p["arb_rear"]["value"], ARB_REAR, rtol=1e-6, atol=1e-9)
+    assert p["heave_spring_front"]["range"]["steer"] == pytest.approx([-math.radians(10), math.radians(10)])
+    assert p["corner_damper_rear"]["range"]["z"] == pytest.approx([-0.03, 0.03])
     for v in p.values():
         assert v["r2"] == pytest.approx(1.0, abs=1e-9) and v["rms"] < 1e-9
 
@@ -88,7 +88,7 @@ def test_stage_from_fmu_style_table_with_column_mapping():
     cols = {"z_left": "wtL", "z_right": "wtR", "mr_corner_damper": "mrD"}
     front = read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml")
     res = compute_suspension_parameters(front, renamed, options={"columns": {"rear": cols}, "steer_unit": "rad"})
-    assert_allclose(res.parameters["rear_corner_damper"]["value"], CORNER_DAMPER, rtol=1e-7)
+    assert_allclose(res.parameters["corner_damper_rear"]["value"], CORNER_DAMPER, rtol=1e-7)
 
 
 def test_plots_written(csv_result, tmp_path):
@@ -125,7 +125,7 @@ def test_csv_wrong_unit(tmp_path):
 def test_too_few_rows():
     df = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
     few = df[(df["z_right"] == 0.0) & (df["z_left"] < -0.015)]       # 3 corner rows: -30, -25, -20 mm
-    with pytest.raises(StageError, match=r"rear_corner_damper: 3 rows; expected at least 4 .*opposite-wheel"):
+    with pytest.raises(StageError, match=r"corner_damper_rear: 3 rows; expected at least 4 .*opposite-wheel"):
         compute_suspension_parameters(read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml"), few)
 
 
@@ -134,5 +134,5 @@ def test_too_few_distinct_steer_values():
     two = front[front["steer"].abs() > math.radians(6)]                # steer only +-10 deg
     two = pd.concat([two, front[front["steer"] == 0.0]])               # and 0: 3 values for a cubic
     rear = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
-    with pytest.raises(StageError, match=r"front_heave_spring: the rows do not determine"):
+    with pytest.raises(StageError, match=r"heave_spring_front: the rows do not determine"):
         compute_suspension_parameters(two, rear)

@@ -16,7 +16,6 @@ import pytest
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.tyre import (
     TyreFitOptions,
-    compute_tyre_parameters,
     fit_axle_curve,
     fit_load_sensitivity,
     fit_simple_magic_formula,
@@ -29,6 +28,7 @@ from carparam.tyre import (
     sweep_longitudinal,
 )
 from carparam.tyre.plot import plot_tyre_fits
+from carparam.tyre.stage import compute_tyre_parameters
 
 REPO = Path(__file__).resolve().parents[2]
 REFERENCE = REPO / "data" / "cars" / "f3-ref" / "tyres"
@@ -164,31 +164,36 @@ def test_load_sensitivity_recovers_mf52_mu(front):
 # ---------------------------------------------------------------------------- stage
 
 def test_stage_fits_reference_tyres(stage):
-    assert stage.all_success
+    assert stage.detail.all_success and stage.metrics["all_success"]
     for pos in ("front", "rear"):
         for ch in ("fx", "fy"):
-            fit = stage.fits[(pos, ch)].fit
+            fit = stage.detail.fits[(pos, ch)].fit
             assert fit.rms_error_pct_of_peak < 1.0, (pos, ch)
             assert fit.C > 0 and fit.E <= 1
             # F3 slick: |D| about 1.6-1.8 at these loads, |D| falling with load
             assert 1.6 < abs(fit.D) < 1.85
-            assert stage.load_sensitivity[(pos, ch)].d1 * np.sign(fit.D) < 0
-    assert stage.parameters["front_fy_D"][0] < 0        # ISO-W sign kept
-    assert stage.parameters["front_fx_D"][0] > 0
+            assert stage.detail.load_sensitivity[(pos, ch)].d1 * np.sign(fit.D) < 0
+    assert stage.parameters["fy_D_front"].value < 0        # ISO-W sign kept
+    assert stage.parameters["fx_D_front"].value > 0
 
 
 def test_stage_parameter_names_and_order(stage):
     names = list(stage.parameters)
-    expected = [f"{pos}_{ch}_{k}" for pos in ("front", "rear") for ch in ("fx", "fy") for k in "BCDE"]
-    assert [n for n in names if n[-2:] in ("_B", "_C", "_D", "_E")] == expected
+    expected = [f"{ch}_{k}_{pos}" for pos in ("front", "rear") for ch in ("fx", "fy") for k in "BCDE"]
+    assert [n for n in names if n.split("_")[1] in tuple("BCDE") and n.count("_") == 2] == expected
     for pos in ("front", "rear"):
         for ch in ("fx", "fy"):
-            for suffix in ("rms_error_pct", "max_error_pct", "offset_n", "even_part_max_n", "D0", "D1", "dD_dFz"):
-                assert f"{pos}_{ch}_{suffix}" in stage.parameters
-    value, unit, text = stage.parameters["front_fy_B"]
-    assert unit == "1/rad" and "front" in text and isinstance(value, float)
-    assert stage.parameters["front_wheel_load_n"] == (1500.0, "N", stage.parameters["front_wheel_load_n"][2])
-    assert 0.27 < stage.parameters["rear_rolling_radius_m"][0] < 0.2875
+            for what in ("rms_error", "max_error", "offset", "even_part_max", "D0", "D1", "dD_dFz"):
+                assert f"{ch}_{what}_{pos}" in stage.parameters
+    p = stage.parameters["fy_B_front"]
+    assert p.unit == "1/rad" and "front" in p.description and isinstance(p.value, float)
+    assert (stage.parameters["wheel_load_front"].value, stage.parameters["wheel_load_front"].unit) == (1500.0, "N")
+    assert 0.27 < stage.parameters["rolling_radius_rear"].value < 0.2875
+    # the .tir's own values as written in rear.tir: VERTICAL_STIFFNESS = 280000, UNLOADED_RADIUS = 0.2875
+    assert (stage.parameters["vertical_stiffness_rear"].value, stage.parameters["vertical_stiffness_rear"].unit) == (
+        280000.0, "N/m")
+    assert (stage.parameters["unloaded_radius_rear"].value, stage.parameters["unloaded_radius_rear"].unit) == (
+        0.2875, "m")
 
 
 def test_stage_bad_wheel_load(front, rear):
@@ -219,7 +224,7 @@ def test_axle_fit_error_against_full_curve(front):
 
 
 def test_plots_written(stage, tmp_path):
-    paths = plot_tyre_fits(stage, tmp_path / "fig")
+    paths = plot_tyre_fits(stage.detail, tmp_path / "fig")
     assert [p.name for p in paths] == ["tyre_front_fx.png", "tyre_front_fy.png", "tyre_rear_fx.png",
                                        "tyre_rear_fy.png"]
     for p in paths:

@@ -15,11 +15,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tasks.common import stage_cache_key
-
 from carparam.aero import INPUT_NAMES, OUTPUT_NAMES, AeroNetwork, interpolate_map, read_aero_map
-from carparam.car import file_record, load_car
+from carparam.aero import stage as aero
 from carparam.errors import InputFileError, StageError
+from carparam.inputs import CarInputs, FileRecord
+from carparam.stage import stage_fingerprint
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -37,7 +37,7 @@ OFFGRID_P99_BOUND_PCT = 8.0
 @pytest.fixture(scope="module")
 def ta():
     pytest.importorskip("torch")
-    import tasks.aero as module
+    import tasks.stage_task as module
 
     return module
 
@@ -69,15 +69,12 @@ def car(tmp_path_factory):
     shutil.copytree(REPO / "data/cars/f3-ref", folder, ignore=shutil.ignore_patterns("fmus"))
     built = build_car_fmus(folder, only=["aero_map"])
     assert built["aero_map"].is_file()
-    return load_car(folder)
+    return CarInputs.from_folder(folder, experiments=["aero_map"])
 
 
-@pytest.fixture(scope="module")
-def records(car):
-    exp = car.experiments["aero_map"]
-    return {"fmu": file_record(exp["fmu"]), "fmu_mapping": file_record(exp["mapping"]),
-            "vehicle_xml": file_record(car.vehicle_xml), "vehicle_mapping": file_record(car.vehicle_mapping),
-            "logged_lap": file_record(car.folder / exp["logged_lap"])}
+def _run(ta, stage, car, out_dir, upstream=None, options=None):
+    return ta.run_stage.fn(stage=stage, car=car, upstream=upstream or {}, out_dir=str(out_dir), n_jobs=1,
+                           options=options)
 
 
 @pytest.fixture(scope="module")
@@ -86,22 +83,22 @@ def out_dir(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def data(ta, car, records, out_dir):
-    r = records
-    return ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
-                                    dict(SMALL_RANGES), out_dir, 1, None)
+def data(ta, car, out_dir):
+    return _run(ta, aero.TRAINING_DATA, car, out_dir, options=dict(SMALL_RANGES))
 
 
 @pytest.fixture(scope="module")
 def training(ta, car, data, out_dir):
-    return ta.aero_training.fn(car.id, data["artefacts"]["table"], dict(FAST_TRAINING), out_dir)
+    return _run(ta, aero.TRAINING, car, out_dir, {"aero_training_data": data}, dict(FAST_TRAINING))
 
 
 @pytest.fixture(scope="module")
-def validation(ta, car, records, training, out_dir):
-    r = records
-    return ta.aero_validation.fn(car.id, training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
-                                 r["logged_lap"], {"n_offgrid_points": 500}, out_dir)
+def validation(ta, car, training, out_dir):
+    return _run(ta, aero.VALIDATION, car, out_dir, {"aero_training": training}, {"n_offgrid_points": 500})
+
+
+def _p(result):
+    return result["result"]["parameters"]
 
 
 # ------------------------------------------------------------------------------------ data
@@ -109,56 +106,46 @@ def validation(ta, car, records, training, out_dir):
 def test_training_table_is_the_grid_through_the_fmu(data, car, out_dir, progress_calls):
     table = pd.read_csv(Path(out_dir) / data["artefacts"]["table"]["path"])
     assert list(table.columns) == [*INPUT_NAMES, *OUTPUT_NAMES]
-    assert len(table) == N_SMALL == data["parameters"]["training_points"]["value"]
-    assert data["parameters"]["fmu_runs"]["value"] == -(-N_SMALL // 1500)
+    assert len(table) == N_SMALL == _p(data)["training_points"]["value"]
+    assert _p(data)["fmu_runs"]["value"] == -(-N_SMALL // 1500)
     # every combination once, in SI: 12..48 mm step 6, -6..6 deg step 3
     assert np.allclose(np.unique(table["front_ride_height"]), np.arange(12, 49, 6) * 1e-3)
     assert np.allclose(np.unique(table["yaw_angle"]), np.deg2rad(np.arange(-6, 7, 3)))
     assert not table[list(INPUT_NAMES)].duplicated().any()
     # the FMU's outputs equal multilinear interpolation of the XML map (scipy, independent of the C code)
-    m = read_aero_map(car.vehicle_xml)
+    m = read_aero_map(car.vehicle_xml.path)
     ref = interpolate_map(m.axes, m.tables, table[list(INPUT_NAMES)].to_numpy())
     np.testing.assert_allclose(table[list(OUTPUT_NAMES)].to_numpy(), ref, rtol=1e-10, atol=1e-12)
     assert ("aero_training_data", N_SMALL, N_SMALL) in progress_calls
     assert any(Path(out_dir, ".chunks").iterdir())  # finished FMU runs kept for a crash rerun
 
 
-def test_data_cache_key_ignores_fan_out_and_sees_ranges(ta, records):
-    ctx = SimpleNamespace(task=SimpleNamespace(name="aero_training_data"))
-    base = {"car_id": "f3-ref", **{k: v for k, v in records.items() if k != "logged_lap"},
-            "options": dict(SMALL_RANGES), "out_dir": "/x", "n_jobs": 1, "dask_address": None}
-    key = stage_cache_key(ctx, base)
-    assert stage_cache_key(ctx, {**base, "n_jobs": 8, "dask_address": "tcp://h:8786"}) == key
-    assert stage_cache_key(ctx, {**base, "options": {**SMALL_RANGES, "chunk_size": 999}}) != key
-    moved = {**base, "fmu": {"path": "/elsewhere/aero_map.fmu", "sha256": records["fmu"]["sha256"]}}
-    assert stage_cache_key(ctx, moved) == key  # content, not path
-    # the training options are no argument of the data stage at all
-    import inspect
-
-    assert "hidden_layers" not in inspect.signature(ta.aero_training_data.fn).parameters
-    assert set(inspect.signature(ta.aero_training.fn).parameters) == {"car_id", "training_data", "options",
-                                                                      "out_dir"}
+def test_data_cache_key_sees_ranges_and_content_not_training_options(car):
+    key = stage_fingerprint(aero.TRAINING_DATA, car, options=dict(SMALL_RANGES))
+    assert stage_fingerprint(aero.TRAINING_DATA, car, options={**SMALL_RANGES, "chunk_size": 999}) != key
+    # the training options and the logged lap are no input of the data stage at all
+    assert "aero_map_logged_lap" not in key["files"] and "aero_map_fmu" in key["files"]
+    assert stage_fingerprint(aero.TRAINING_DATA, car, options=dict(SMALL_RANGES))["options"] == SMALL_RANGES
+    assert set(key) == {"stage", "code", "files", "options", "values", "upstream"}
 
 
-def test_training_range_outside_map_raises(ta, car, records, tmp_path):
-    r = records
+def test_training_range_outside_map_raises(ta, car, tmp_path):
     bad = {**SMALL_RANGES, "front_ride_height_mm": [12.0, 60.0, 6.0]}  # the map ends at 48 mm
     with pytest.raises(StageError, match=r"front_ride_height = \[0.012, 0.06\] m leaves the aero map axis"):
-        ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
-                                 bad, str(tmp_path), 1, None)
-    with pytest.raises(StageError, match=r"unit 'kg'; expected a unit of 'm'"):
-        ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
-                                 {"front_ride_height_kg": [1, 2, 1]}, str(tmp_path), 1, None)
-    with pytest.raises(StageError, match=r"\['n_points'\] unknown"):
-        ta.aero_training_data.fn(car.id, r["fmu"], r["fmu_mapping"], r["vehicle_xml"], r["vehicle_mapping"],
-                                 {"n_points": 3}, str(tmp_path), 1, None)
+        _run(ta, aero.TRAINING_DATA, car, tmp_path, options=bad)
+    with pytest.raises(InputFileError, match=r"car\.toml: \[options.aero_training_data\] front_ride_height_kg = "
+                                             r"\[1, 2, 1\]: unknown option"):
+        _run(ta, aero.TRAINING_DATA, car, tmp_path, options={"front_ride_height_kg": [1, 2, 1]})
+    with pytest.raises(InputFileError, match=r"training range of front_ride_height given twice"):
+        _run(ta, aero.TRAINING_DATA, car, tmp_path,
+             options={"front_ride_height_mm": [12, 48, 6], "front_ride_height": [0.012, 0.048, 0.006]})
 
 
 # ------------------------------------------------------------------------------- training
 
 def test_training_exports_network(training, data, out_dir):
-    rec = training["artefacts"]["network"]
-    assert training["parameters"]["network"]["value"] == rec["path"]
+    rec = training["artefacts"]["aero_nn"]
+    assert _p(training)["network"]["value"] == rec["path"]
     assert rec["path"].startswith("artefacts/aero_training/aero_nn__") and rec["path"].endswith(".json")
     net = AeroNetwork.load(Path(out_dir) / rec["path"])
     assert net.layer_sizes == (5, 24, 24, 6)
@@ -172,20 +159,23 @@ def test_training_exports_network(training, data, out_dir):
     assert list(curve.columns) == ["iteration", "train_loss", "validation_loss"]
     assert curve["validation_loss"].iloc[-1] < curve["validation_loss"].iloc[0] / 10
     assert (Path(out_dir) / training["artefacts"]["figure:training_curve"]["path"]).is_file()
-    assert training["metrics"]["iterations"] <= FAST_TRAINING["max_iterations"]
+    assert training["result"]["metrics"]["iterations"] <= FAST_TRAINING["max_iterations"]
 
 
-def test_training_rejects_unknown_option(ta, data, out_dir):
-    with pytest.raises(StageError, match=r"aero training options \['epochs'\] unknown"):
-        ta.aero_training.fn("f3-ref", data["artefacts"]["table"], {"epochs": 5}, out_dir)
+def test_training_rejects_bad_options(ta, car, data, out_dir):
+    up = {"aero_training_data": data}
+    with pytest.raises(InputFileError, match=r"\[options.aero_training\] epochs = 5: unknown option"):
+        _run(ta, aero.TRAINING, car, out_dir, up, {"epochs": 5})
+    with pytest.raises(InputFileError, match=r"\[options.aero_training\]: bad training options: optimizer = 'sgd'"):
+        _run(ta, aero.TRAINING, car, out_dir, up, {"optimizer": "sgd"})
 
 
 # ----------------------------------------------------------------------------- validation
 
 def test_validation_parameters_and_artefacts(validation, training, out_dir):
-    assert validation["stage"] == "aero"
-    p = validation["parameters"]
-    assert p["network"]["value"] == training["artefacts"]["network"]["path"]
+    assert validation["publish_as"] == "aero"
+    p = _p(validation)
+    assert p["network"]["value"] == training["artefacts"]["aero_nn"]["path"]
     net = AeroNetwork.load(Path(out_dir) / p["network"]["value"])
     assert net.layer_sizes == tuple(p["network_layer_sizes"]["value"])
     for c in OUTPUT_NAMES:
@@ -199,40 +189,48 @@ def test_validation_parameters_and_artefacts(validation, training, out_dir):
             assert p[f"lap_{c}_{comp}_p99_error"]["unit"] == "%"
         # the log is the map plus noise: interpolation is nearer the log than zero error, never exact
         assert p[f"lap_{c}_interpolation_vs_logged_mean_error"]["value"] > 0.1
-    assert validation["metrics"]["n_offgrid_points"] == 500
-    assert validation["metrics"]["lap_points_outside_training_domain"] >= 0
+    metrics = validation["result"]["metrics"]
+    assert metrics["n_offgrid_points"] == 500
+    assert metrics["lap_points_outside_training_domain"] >= 0
     lap = pd.read_csv(Path(out_dir) / validation["artefacts"]["lap_traces"]["path"])
     assert {"time", "Cx_logged", "Cx_interpolation", "Cx_network", "Czr_network"} <= set(lap.columns)
-    assert len(lap) == validation["metrics"]["n_lap_points"] > 1000
+    assert len(lap) == metrics["n_lap_points"] > 1000
     for what in ("figure:lap_cx", "figure:lap_czf", "figure:lap_czr", "figure:offgrid_errors"):
         assert (Path(out_dir) / validation["artefacts"][what]["path"]).is_file(), what
     offgrid = pd.read_csv(Path(out_dir) / validation["artefacts"]["offgrid"]["path"])
     assert len(offgrid) == 500 and "Czf_network" in offgrid
 
 
-def test_validation_without_lap_and_with_bad_lap(ta, records, training, out_dir, tmp_path):
-    r = records
-    res = ta.aero_validation.fn("f3-ref", training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
-                                None, {"n_offgrid_points": 100}, out_dir)
-    assert "lap" not in res["metrics"] and not any(k.startswith("lap_") for k in res["parameters"])
-    lap = pd.read_csv(r["logged_lap"]["path"], comment="#").drop(columns=["Czr"])
+def test_validation_without_lap_and_with_bad_lap(ta, car, training, out_dir, tmp_path):
+    import dataclasses
+
+    up = {"aero_training": training}
+    exp = car.experiments["aero_map"]
+    no_lap = dataclasses.replace(car, experiments={"aero_map": dataclasses.replace(exp, logged_lap=None)})
+    res = _run(ta, aero.VALIDATION, no_lap, out_dir, up, {"n_offgrid_points": 100})
+    assert "lap" not in res["result"]["metrics"] and not any(k.startswith("lap_") for k in _p(res))
+    lap = pd.read_csv(exp.logged_lap.path, comment="#").drop(columns=["Czr"])
     bad = tmp_path / "lap.csv"
     lap.to_csv(bad, index=False)
+    bad_lap = dataclasses.replace(car, experiments={"aero_map": dataclasses.replace(exp, logged_lap=FileRecord.of(bad))})
     with pytest.raises(InputFileError, match=r"logged lap lacks column\(s\) \['Czr'\]"):
-        ta.aero_validation.fn("f3-ref", training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
-                              file_record(bad), {}, out_dir)
-    with pytest.raises(StageError, match=r"\['points'\] unknown"):
-        ta.aero_validation.fn("f3-ref", training["artefacts"]["network"], r["vehicle_xml"], r["vehicle_mapping"],
-                              None, {"points": 3}, out_dir)
+        _run(ta, aero.VALIDATION, bad_lap, out_dir, up, {})
+    with pytest.raises(InputFileError, match=r"\[options.aero_validation\] points = 3: unknown option"):
+        _run(ta, aero.VALIDATION, car, out_dir, up, {"points": 3})
+
+
+def test_validation_needs_its_upstream(ta, car, out_dir):
+    with pytest.raises(StageError, match=r"stage aero_validation cannot run: its upstream stage aero_training failed"):
+        _run(ta, aero.VALIDATION, car, out_dir, {})
 
 
 # ---------------------------------------------------------------------------- sensitivity
 
-def test_sensitivity_task(ta, data, out_dir, progress_calls):
-    res = ta.aero_sensitivity.fn("f3-ref", data["artefacts"]["table"], [8, 16],
-                                 {"max_iterations": 5, "time_limit_s": 10.0}, out_dir)
+def test_sensitivity_task(ta, car, data, out_dir, progress_calls):
+    res = _run(ta, aero.SENSITIVITY, car, out_dir, {"aero_training_data": data},
+               {"nodes": [8, 16], "max_iterations": 5, "time_limit_s": 10.0})
     t = pd.read_csv(Path(out_dir) / res["artefacts"]["table"]["path"])
-    assert t["nodes"].tolist() == [8, 16] == res["parameters"]["nodes"]["value"]
+    assert t["nodes"].tolist() == [8, 16] == _p(res)["nodes"]["value"]
     assert (t["training_time_s"] > 0).all() and (t["validation_accuracy_pct"] < 100).all()
     assert (Path(out_dir) / res["artefacts"]["figure:sensitivity"]["path"]).is_file()
     assert ("aero_sensitivity", 2, 2) in progress_calls

@@ -20,19 +20,22 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from tasks.common import stage_cache_key
 from numpy.testing import assert_allclose
 
-import tasks.suspension as ts
+import tasks.stage_task as ts
 from carparam.artefacts import ArtefactStore
-from carparam.car import file_record, load_car
 from carparam.errors import InputFileError, StageError
+from carparam.inputs import CarInputs
+from carparam.stage import stage_fingerprint
 from carparam.suspension import SweepSpec, run_sweep, sweep_cases
+from carparam.suspension_stage import STAGE as SUSPENSION
+from tests.tasks.cars import write_car
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"
 RES = REPO / "tests" / "resources" / "suspension"
 ELEMENTS = ("corner_damper", "torsion_bar", "heave_spring", "heave_damper", "arb")
+RATES = ("spring_rate", "heave_spring_rate", "arb_rate", "damper_rate", "heave_damper_rate")
 N_TERMS = {"front": {"corner_damper": 4, "torsion_bar": 4, "heave_spring": 10, "heave_damper": 10, "arb": 10},
            "rear": {"corner_damper": 4, "torsion_bar": 4, "heave_spring": 4, "heave_damper": 4, "arb": 6}}
 
@@ -50,6 +53,10 @@ def _no_prefect(calls: list):
         yield
 
 
+def _run(car, out, **kw):
+    return ts.run_stage.fn(stage=SUSPENSION, car=car, upstream={}, out_dir=str(out), **kw)
+
+
 @pytest.fixture(scope="module")
 def car(tmp_path_factory):
     pytest.importorskip("refcar.fmubuild")
@@ -60,42 +67,58 @@ def car(tmp_path_factory):
     (folder / "fmus").mkdir()
     built = build_car_fmus(folder, only=["suspension_front", "suspension_rear"])
     assert set(built) == {"suspension_front", "suspension_rear"}
-    return load_car(folder)
+    return CarInputs.from_folder(folder, experiments=["suspension_front", "suspension_rear"])
 
 
 @pytest.fixture(scope="module")
 def run(car, tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
-    f, r = car.experiments["suspension_front"], car.experiments["suspension_rear"]
     calls = []
     with _no_prefect(calls):
-        result = ts.suspension_stage.fn(car.id, file_record(f["fmu"]), file_record(f["mapping"]),
-                                        file_record(r["fmu"]), file_record(r["mapping"]),
-                                        car.stage_options("suspension"), str(out), n_jobs=1)
-    return SimpleNamespace(result=result, out=out, calls=calls, store=ArtefactStore(out))
+        result = _run(car, out, n_jobs=1)
+    return SimpleNamespace(result=result, out=out, calls=calls, store=ArtefactStore(out),
+                           params=result["result"]["parameters"])
+
+
+def _fits(params):
+    return {k: v for k, v in params.items() if v["kind"] == "fit"}
 
 
 def test_parameters_one_entry_per_element_and_axle(run):
-    p = run.result["parameters"]
+    p = _fits(run.params)
     assert run.result["stage"] == "suspension"
-    assert set(p) == {f"{a}_{e}" for a in ("front", "rear") for e in ELEMENTS}
+    assert set(p) == {f"{e}_{a}" for a in ("front", "rear") for e in ELEMENTS}
     for name, entry in p.items():
-        axle, elem = name.split("_", 1)
+        elem, axle = name.rsplit("_", 1)
+        assert entry["fit"] == "polynomial"
         assert len(entry["value"]) == len(entry["basis"]) == N_TERMS[axle][elem], name
         assert entry["unit"] == ("m/rad" if elem in ("torsion_bar", "arb") else "1"), name
         assert entry["r2"] > 0.99 and entry["source"] and entry["description"], name
-    assert p["front_corner_damper"]["basis"] == ["1", "z", "z^2", "z^3"]
-    assert p["front_heave_spring"]["variables"] == {"z_avg": "m", "steer": "m"}     # rack travel
+    assert p["corner_damper_front"]["basis"] == ["1", "z", "z^2", "z^3"]
+    assert p["heave_spring_front"]["variables"] == {"z_avg": "m", "steer": "m"}     # rack travel
     # the fitted range is the sweep range of [options.suspension] (-30 .. 30 mm, rack -44 .. 44 mm)
-    assert p["rear_corner_damper"]["range"]["z"] == pytest.approx([-0.030, 0.030], abs=1e-12)
-    assert p["front_arb"]["range"]["steer"] == pytest.approx([-0.044, 0.044], abs=1e-12)
-    assert "steer" not in p["rear_arb"]["range"]
+    assert p["corner_damper_rear"]["range"]["z"] == pytest.approx([-0.030, 0.030], abs=1e-12)
+    assert p["arb_front"]["range"]["steer"] == pytest.approx([-0.044, 0.044], abs=1e-12)
+    assert "steer" not in p["arb_rear"]["range"]
+
+
+def test_element_rates_are_the_xml_values_in_si(run):
+    """vehicle.xml: front corner spring 130 N/mm, ARB 40 N.m/deg, corner damper 5 N.s/mm (mapping units)."""
+    import math
+
+    p = run.params
+    assert {f"{r}_{a}" for r in RATES for a in ("front", "rear")} <= set(p)
+    assert (p["spring_rate_front"]["value"], p["spring_rate_front"]["unit"]) == (130.0e3, "N/m")
+    assert p["arb_rate_front"]["unit"] == "N.m/rad"
+    assert p["arb_rate_front"]["value"] == pytest.approx(40.0 * 180.0 / math.pi, rel=1e-12)
+    assert (p["damper_rate_front"]["value"], p["damper_rate_front"]["unit"]) == (5000.0, "N.s/m")
+    assert "corner_damper_front" in p["damper_rate_front"]["description"]      # which MR it pairs with
 
 
 def test_sweep_tables_are_artefacts_with_the_expected_columns(run):
     a = run.result["artefacts"]
     assert {"sweep_front", "sweep_rear", "parameters"} <= set(a)
-    assert sorted(k for k in a if k.startswith("figure:")) == sorted(f"figure:{n}" for n in run.result["parameters"])
+    assert sorted(k for k in a if k.startswith("figure:")) == sorted(f"figure:{n}" for n in _fits(run.params))
     for axle, runs in (("front", 55), ("rear", 11)):              # 5 racks x (5 + 1 + 5) runs; 1 x 11
         rec = a[f"sweep_{axle}"]
         assert run.store.verify(rec) and rec["path"].endswith(".csv")
@@ -107,17 +130,17 @@ def test_sweep_tables_are_artefacts_with_the_expected_columns(run):
         assert ("steer" in t.columns) == (axle == "front")
         assert t["case"].nunique() == runs and len(t) == runs * 61     # every ramp point once, no repeats
         assert set(t["experiment"]) == {"one_wheel", "parallel", "opposite"}
-        assert run.result["metrics"][f"{axle}_runs"] == runs
+        assert run.result["result"]["metrics"][f"{axle}_runs"] == runs
     assert run.calls[-1] == (66, 66) and all(b >= a for (a, _), (b, _) in zip(run.calls, run.calls[1:]))
     store_json = run.store.read_json(a["parameters"])
-    assert store_json["parameters"] == run.result["parameters"]
+    assert store_json["parameters"] == run.params
 
 
 @pytest.fixture(scope="module")
 def reference_front(car):
     from refcar.kinematics import AxleModel, read_kinematics_xml
 
-    return AxleModel(read_kinematics_xml(car.vehicle_xml)["front"])
+    return AxleModel(read_kinematics_xml(car.vehicle_xml.path)["front"])
 
 
 def test_corner_damper_matches_python_reference_kinematics(run, reference_front):
@@ -131,7 +154,7 @@ def test_corner_damper_matches_python_reference_kinematics(run, reference_front)
     rows = t[(t["z_right"].abs() <= 5e-4) & (t["steer"].abs() <= 1e-6)].sort_values("z_left")
     ref = reference_front.solve_path(rows["z_left"].to_numpy(), rows["z_right"].to_numpy(), np.zeros(len(rows)))
     expected = np.polyfit(rows["z_left"].to_numpy(), ref["mr_damper_left"], 3)[::-1]
-    fit = run.result["parameters"]["front_corner_damper"]
+    fit = run.params["corner_damper_front"]
     assert fit["n_rows"] == len(rows)
     assert fit["value"][0] == pytest.approx(expected[0], abs=1e-6)             # MR at z = 0
     assert_allclose(fit["value"], expected, rtol=1e-6, atol=1e-9)
@@ -143,7 +166,7 @@ def test_options_hold_the_xml_sweep_ranges(car):
     from refcar.kinematics import read_kinematics_xml
     from refcar.suspension import sweep_spec
 
-    axles = read_kinematics_xml(car.vehicle_xml)
+    axles = read_kinematics_xml(car.vehicle_xml.path)
     opts = car.stage_options("suspension")
     for axle in ("front", "rear"):
         got, want = SweepSpec.from_options(opts[axle]), sweep_spec(axles[axle])
@@ -153,20 +176,25 @@ def test_options_hold_the_xml_sweep_ranges(car):
             assert getattr(got, f) == getattr(want, f), (axle, f)
 
 
+def _csv_car(folder, options=None):
+    return write_car(folder, {
+        "suspension_front": {"csv": RES / "front_sweep.csv", "mapping": RES / "mapping.toml"},
+        "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"}},
+        {"suspension": options} if options else None, car_id="csv-car")
+
+
 def test_csv_route(tmp_path):
     calls = []
+    car = CarInputs.from_folder(_csv_car(tmp_path / "car"))
     with _no_prefect(calls):
-        res = ts.suspension_stage.fn("csv-car", None, file_record(RES / "mapping.toml"), None,
-                                     file_record(RES / "mapping_rear.toml"), {}, str(tmp_path),
-                                     front_csv=file_record(RES / "front_sweep.csv"),
-                                     rear_csv=file_record(RES / "rear_sweep.csv"))
-    p = res["parameters"]
+        res = _run(car, tmp_path / "out")
+    p = res["result"]["parameters"]
     # the polynomials the resource CSVs were written from (tests/physics/test_suspension_fit.py)
-    assert_allclose(p["front_corner_damper"]["value"], [1.0, -2.0, 30.0, 150.0], rtol=1e-7, atol=1e-9)
-    assert_allclose(p["rear_arb"]["value"], [0.089, -0.001, -0.48, 0.5, 0.2, 3.0], rtol=1e-6, atol=1e-9)
-    assert p["front_heave_spring"]["variables"]["steer"] == "rad"                # a steering angle in deg
-    assert res["metrics"]["front_source"] == res["metrics"]["rear_source"] == "csv"
-    t = pd.read_csv(ArtefactStore(tmp_path).path(res["artefacts"]["sweep_front"]))
+    assert_allclose(p["corner_damper_front"]["value"], [1.0, -2.0, 30.0, 150.0], rtol=1e-7, atol=1e-9)
+    assert_allclose(p["arb_rear"]["value"], [0.089, -0.001, -0.48, 0.5, 0.2, 3.0], rtol=1e-6, atol=1e-9)
+    assert p["heave_spring_front"]["variables"]["steer"] == "rad"                # a steering angle in deg
+    assert res["result"]["metrics"]["front_source"] == res["result"]["metrics"]["rear_source"] == "csv"
+    t = pd.read_csv(ArtefactStore(tmp_path / "out").path(res["artefacts"]["sweep_front"]))
     assert {"z_left", "z_right", "steer", "mr_arb"} <= set(t.columns)
     assert t["z_left"].abs().max() == pytest.approx(0.03)                        # mm -> m
 
@@ -204,30 +232,34 @@ def test_sweep_spec_bad_options(opts, match):
         SweepSpec.from_options(opts, where="[options.suspension] front")
 
 
-def test_cache_key_ignores_fan_out_but_not_options():
-    ctx = SimpleNamespace(task=SimpleNamespace(name="suspension"))
-    base = {"car_id": "c", "front_fmu": {"path": "/a", "sha256": "1"}, "options": {"front": {"ramp_points": 61}},
-            "n_jobs": 1, "dask_address": None}
-    k = stage_cache_key(ctx, base)
-    assert k == stage_cache_key(ctx, {**base, "n_jobs": 8, "dask_address": "tcp://h:1"})
-    assert k == stage_cache_key(ctx, {**base, "front_fmu": {"path": "/moved", "sha256": "1"}})
-    assert k != stage_cache_key(ctx, {**base, "options": {"front": {"ramp_points": 31}}})
-    assert k != stage_cache_key(ctx, {**base, "front_fmu": {"path": "/a", "sha256": "2"}})
+def test_cache_key_sees_content_and_options_not_paths(tmp_path):
+    base = CarInputs.from_folder(_csv_car(tmp_path / "a"))
+    key = stage_fingerprint(SUSPENSION, base)
+    # the same files from another folder: same key (content, not path)
+    assert stage_fingerprint(SUSPENSION, CarInputs.from_folder(_csv_car(tmp_path / "b"))) == key
+    # an option changes it
+    assert stage_fingerprint(SUSPENSION, CarInputs.from_folder(_csv_car(tmp_path / "c", {"corner_degree": 2}))) != key
+    # a CSV's content changes it
+    csv = tmp_path / "front.csv"
+    csv.write_text((RES / "front_sweep.csv").read_text() + "\n")
+    moved = write_car(tmp_path / "d", {
+        "suspension_front": {"csv": csv, "mapping": RES / "mapping.toml"},
+        "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"}})
+    assert stage_fingerprint(SUSPENSION, CarInputs.from_folder(moved))["files"] != key["files"]
 
 
 def test_stage_bad_input(tmp_path):
-    m = file_record(RES / "mapping.toml")
+    fake = tmp_path / "x.fmu"
+    fake.write_bytes(b"not an fmu")
+    car = CarInputs.from_folder(write_car(tmp_path / "car", {
+        "suspension_front": {"fmu": fake, "mapping": RES / "mapping.toml"},
+        "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"}}))
     with _no_prefect([]):
-        with pytest.raises(StageError, match=r"suspension front: neither a sweep FMU nor a CSV"):
-            ts.suspension_stage.fn("c", None, m, None, m, {}, str(tmp_path))
-        fake = tmp_path / "x.fmu"
-        fake.write_bytes(b"not an fmu")
         with pytest.raises(InputFileError, match=r"\[options.suspension\] front missing"):
-            ts.suspension_stage.fn("c", file_record(fake), m, None, m, {}, str(tmp_path))
-        with pytest.raises(InputFileError, match=r"\[options.suspension\] rear_degree: unknown option"):
-            ts.suspension_stage.fn("c", None, m, None, m, {"rear_degree": 2}, str(tmp_path),
-                                   front_csv=file_record(RES / "front_sweep.csv"),
-                                   rear_csv=file_record(RES / "rear_sweep.csv"))
+            _run(car, tmp_path / "out")
+        bad = CarInputs.from_folder(_csv_car(tmp_path / "car2", {"rear_degree": 2}))
+        with pytest.raises(InputFileError, match=r"car\.toml: \[options.suspension\] rear_degree = 2: unknown option"):
+            _run(bad, tmp_path / "out")
 
 
 def test_run_sweep_needs_inputs_section(tmp_path):
