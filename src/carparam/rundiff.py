@@ -196,9 +196,12 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
 
     With ``out_dir`` (the car's output folder) the answer is exact: each stage's ``parameters`` artefact
     has a sidecar listing the sha256 of every input the stage read (its files and upstream artefacts),
-    and the code version of its carparam sources. A stage-local name is reported under the run's input
-    name when the sha matches one (``fmu`` -> ``static_fmu``); upstream artefacts keep theirs
-    (``static_parameters``); a changed source is ``carparam code``. Without ``out_dir`` (or without
+    and the code version of its carparam sources. The stage task lists, besides its own files, its options
+    (``options.<stage>``), its key values (``values.<stage>``), each upstream result (``stage:<name>``) and,
+    transitively, the inputs of its upstream stages, so a change several stages downstream is attributed to
+    the input file (or option table) behind it; ``stage:`` entries are reported only when nothing else
+    changed. A stage-local name is reported under the run's input name when the sha matches one; a changed
+    source is ``carparam code``. Without ``out_dir`` (or without
     sidecars) every stage gets the list of changed run inputs. ``previous_out_dir`` is the previous
     run's folder when it is not ``out_dir`` (comparing runs of two output roots).
 
@@ -237,6 +240,8 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
                     names.append(name)
         if ca != cb:
             names.append("carparam code")
+        if any(not n.startswith("stage:") for n in names):  # name the input files, not the stages between
+            names = [n for n in names if not n.startswith("stage:")]
         result[stage] = names
     return result
 

@@ -73,7 +73,7 @@ CASES = {
     "failed simulation": (_nan_in_simulation, r"tyre vertical stiffness 0 N/m; expected > 0"),
     "gear ratios not decreasing": (_gears_not_decreasing, r"gear.*decreasing"),
     "tyre fit does not converge": (_tyre_fit_cannot_converge, r"tyre stage: .*(did not converge|Maximum_Iterations)"),
-    "unknown tyre option": (_unknown_tyre_option, r"\[options\.tyre\] unknown option\(s\) n_point"),
+    "unknown tyre option": (_unknown_tyre_option, r"car\.toml: \[options\.tyre\] n_point = 61: unknown option"),
 }
 
 

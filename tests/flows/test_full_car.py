@@ -97,6 +97,19 @@ def test_cold_run_writes_workbook_and_json(first_run):
     assert AeroNetwork.load(out / "f3-ref" / "aero_nn.json").evaluate([0.03, 0.05, 0.0, 0.0, 0.0]).shape[-1] == 6
     prov = {r[0]: r[1] for r in wb["Provenance"].iter_rows(values_only=True)}
     assert prov["input:vehicle_xml"] == _sha(car / "vehicle.xml")
+    # one result shape and one key convention for every stage of the registry
+    from carparam.nomenclature import check_keys
+
+    assert set(doc["stages"]) == {"static", "braking", "tyre", "engine", "acceleration", "suspension",
+                                  "aero_training_data", "aero_training", "aero"}
+    assert check_keys(doc["stages"]) == []
+    assert all("kind" in e and "unit" in e for t in doc["stages"].values() for e in t.values())
+    assert doc["stages"]["tyre"]["wheel_load_front"]["value"] == doc["stages"]["static"]["wheel_load_front"]["value"]
+    assert "static_camber_front" not in doc["stages"]["static"]          # camber is a vehicle input of tyre
+    assert doc["stages"]["suspension"]["corner_damper_front"]["kind"] == "fit"
+    for stage, recs in doc["artefacts"].items():                            # every stage's result artefact
+        side = json.loads((out / "f3-ref" / (recs["parameters"]["path"] + ".json")).read_text())
+        assert side["inputs"], stage
 
 
 def test_rerun_and_touch_rerun_nothing(first_run):
@@ -165,3 +178,51 @@ def test_bad_input_fails_with_clear_message_and_keeps_workbook(first_run):
     assert "chassis.mass = -497 kg" in proc.stderr and "vehicle.xml" in proc.stderr
     assert "expected 1 .. 5000 kg" in proc.stderr
     assert _sha(xlsx) == before
+
+
+def _history(out: Path) -> list[Path]:
+    return sorted((out / "f3-ref" / "history").glob("*.json"), key=lambda p: p.stat().st_mtime_ns)
+
+
+def test_carparam_diff_names_the_input_behind_an_aero_change(first_run):
+    """A logged-lap edit (read by aero_validation) and a training option (read two stages upstream of
+    the published ``aero`` sheet): ``carparam diff`` names each as the input that changed."""
+    from flows.diff import main as diff_main
+
+    car, out, _ = first_run
+    lap = car / "logged_lap.csv"
+    lines = lap.read_text().splitlines()
+    head = [i for i, ln in enumerate(lines) if ln.startswith("time,")][0]
+    cols = lines[head].split(",")
+    k = cols.index("Cx")
+    for i in range(head + 1, len(lines)):
+        row = lines[i].split(",")
+        row[k] = repr(float(row[k]) * 1.05)
+        lines[i] = ",".join(row)
+    lap.write_text("\n".join(lines) + "\n")
+    states = _task_states(_run(car, out))
+    assert (states["aero_validation"], states["aero_training"], states["aero_training_data"]) == (
+        "Completed", "Cached", "Cached")
+    runs = _history(out)
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert diff_main([str(runs[-2]), str(runs[-1])]) == 0
+    text = buf.getvalue()
+    aero_lines = [ln for ln in text.splitlines() if ln.startswith("aero.lap_Cx_")]
+    assert aero_lines and all("input: aero_map_logged_lap" in ln for ln in aero_lines), text
+    assert not [ln for ln in text.splitlines() if ln.startswith(("static.", "tyre.", "aero.offgrid_"))], text
+
+    toml = car / "car.toml"
+    toml.write_text(toml.read_text().replace("seed = 0", "seed = 1", 1))
+    states = _task_states(_run(car, out))
+    assert (states["aero_training"], states["aero_validation"], states["aero_training_data"]) == (
+        "Completed", "Completed", "Cached")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert diff_main([str(_history(out)[-2]), str(_history(out)[-1])]) == 0
+    text = buf.getvalue()
+    offgrid = [ln for ln in text.splitlines() if ln.startswith("aero.offgrid_")]
+    assert offgrid and all("input: options.aero_training" in ln for ln in offgrid), text

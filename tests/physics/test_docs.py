@@ -18,3 +18,17 @@ def test_reference_mapping_maps_every_parameter_that_the_reference_xml_has():
 
     mapping = tomllib.loads((REPO / "data/cars/f3-ref/mappings/vehicle.toml").read_text())["parameters"]
     assert set(mapping) == set(PARAMETERS)
+
+
+def test_nomenclature_keys_follow_the_convention():
+    import re
+
+    from carparam.nomenclature import key_problems
+
+    text = (REPO / "docs" / "nomenclature.md").read_text()
+    section = "\n".join(ln for ln in text.split("## Parameter keys", 1)[1].splitlines() if ln.startswith("| "))
+    keys = {k.replace("<axle>", "front").replace("<coef>", "Cx").replace("<comparison>", "network_vs_logged")
+            .replace("<mean/p99/max>", "p99") for k in re.findall(r"`([A-Za-z0-9_<>/]+)`", section)}
+    keys = {k for k in keys if "_" in k and "<" not in k and not k.startswith(("max_pressure", "settle_"))}
+    assert len(keys) > 60
+    assert [p for k in sorted(keys) for p in key_problems(k)] == []
