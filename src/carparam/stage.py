@@ -35,6 +35,7 @@ from __future__ import annotations
 import ast
 import hashlib
 import json
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -309,6 +310,33 @@ def _module_file(module: str, root: Path) -> Path | None:
     return None
 
 
+_PARSE_LOCK = threading.Lock()  # ast.parse is not thread-safe in CPython 3.11 (concurrent stages)
+_IMPORTS: dict = {}             # (path, sha256 of the source) -> imported module names
+
+
+def _imported_names(path: Path, package: str) -> list[str]:
+    """Dotted names a module imports (candidates: ``from a import b`` gives ``a`` and ``a.b``)."""
+    source = path.read_bytes()
+    key = (str(path), hashlib.sha256(source).hexdigest())
+    with _PARSE_LOCK:
+        if key in _IMPORTS:
+            return _IMPORTS[key]
+        names = []
+        for node in ast.walk(ast.parse(source, filename=str(path))):
+            if isinstance(node, ast.Import):
+                names += [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base_parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(base_parts + ([node.module] if node.module else []))
+                else:
+                    base = node.module or ""
+                names.append(base)
+                names += [f"{base}.{a.name}" for a in node.names]
+        _IMPORTS[key] = names
+        return names
+
+
 def module_closure(module: str, *, root: str | Path | None = None) -> list[Path]:
     """The carparam source files that ``module`` imports, transitively (sorted).
 
@@ -337,17 +365,7 @@ def module_closure(module: str, *, root: str | Path | None = None) -> list[Path]
         parts = mod.split(".")
         todo += [".".join(parts[:i]) for i in range(1, len(parts))]
         package = mod if path.name == "__init__.py" else ".".join(parts[:-1])
-        for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
-            if isinstance(node, ast.Import):
-                todo += [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base_parts = package.split(".")[: len(package.split(".")) - node.level + 1]
-                    base = ".".join(base_parts + ([node.module] if node.module else []))
-                else:
-                    base = node.module or ""
-                todo.append(base)
-                todo += [f"{base}.{a.name}" for a in node.names]
+        todo += _imported_names(path, package)
     return sorted(files)
 
 

@@ -835,14 +835,10 @@ class SuspensionStageResult:
 def _as_table(table, name: str, opts: dict):
     import pandas as pd
 
-    if isinstance(table, (str, os.PathLike)):
-        if opts.get("csv_mapping") is None:
-            raise StageError(f"{name} table is a CSV path ({table}); expected options['csv_mapping']")
-        mp = _per_axle(opts["csv_mapping"], name)
-        return read_suspension_csv(table, mp, required=("z_left", "z_right") + (("steer",) if name == "front" else ()))
     if isinstance(table, pd.DataFrame):
         return select_columns(table, _per_axle(opts.get("columns") or {}, name), source=f"{name} table")
-    raise StageError(f"{name} table: {type(table).__name__}; expected a pandas DataFrame or a CSV path")
+    raise StageError(f"{name} table: {type(table).__name__}; expected a pandas DataFrame (a CSV is read with "
+                     "read_suspension_csv first)")
 
 
 def _per_axle(value, axle: str):
@@ -916,12 +912,11 @@ def compute_suspension_parameters(front_table, rear_table, *, options: dict | No
 
     Parameters
     ----------
-    front_table, rear_table : pandas.DataFrame or path
-        Sweep tables (FMU route; columns mapped by ``options["columns"]``, default
-        :data:`FMU_COLUMNS`) or CSV files (``options["csv_mapping"]``: a mapping dict / TOML path, or
-        ``{"front": ..., "rear": ...}``).
+    front_table, rear_table : pandas.DataFrame
+        Sweep tables: the FMU route's (columns mapped by ``options["columns"]``, default
+        :data:`FMU_COLUMNS`) or a user's CSV read by :func:`read_suspension_csv` (semantic columns).
     options : dict, optional
-        Overrides of :data:`DEFAULTS`, plus ``columns``, ``csv_mapping``, ``steer_unit``.
+        Overrides of :data:`DEFAULTS`, plus ``columns``, ``steer_unit``.
 
     Returns
     -------
@@ -935,7 +930,7 @@ def compute_suspension_parameters(front_table, rear_table, *, options: dict | No
         Missing columns, wrong units, too few rows.
     """
     opts = dict(options or {})
-    unknown = set(opts) - set(DEFAULTS) - {"columns", "csv_mapping", "steer_unit"}
+    unknown = set(opts) - set(DEFAULTS) - {"columns", "steer_unit"}
     if unknown:
         raise TypeError(f"unknown suspension option(s) {sorted(unknown)}")
     fit_opts = {k: v for k, v in opts.items() if k in DEFAULTS}

@@ -57,9 +57,8 @@ def test_fit_statistics_on_known_noise():
 
 @pytest.fixture(scope="module")
 def csv_result():
-    return compute_suspension_parameters(
-        RES / "front_sweep.csv", RES / "rear_sweep.csv",
-        options={"csv_mapping": {"front": RES / "mapping.toml", "rear": RES / "mapping_rear.toml"}})
+    return compute_suspension_parameters(read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml"),
+                                         read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml"))
 
 
 def test_stage_from_csv_recovers_known_polynomials(csv_result):

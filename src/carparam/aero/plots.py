@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from carparam.figures import save_figure
+
 
 def _plt():
     import matplotlib
@@ -29,8 +31,7 @@ def plot_training_curve(result, folder, *, name: str = "training_curve.png") -> 
     ax.legend()
     fig.tight_layout()
     path = folder / name
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -57,8 +58,7 @@ def plot_lap_comparison(validation, folder, *, prefix: str = "lap_") -> list[Pat
         ax.legend(loc="best", fontsize=8)
         fig.tight_layout()
         path = folder / f"{prefix}{c}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path, dpi=110)
         paths.append(path)
     return paths
 
@@ -82,8 +82,7 @@ def plot_offgrid_errors(validation, folder, *, name: str = "offgrid_errors.png")
     ax.legend()
     fig.tight_layout()
     path = folder / name
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -104,6 +103,5 @@ def plot_sensitivity(study, folder, *, name: str = "sensitivity.png") -> Path:
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     path = folder / name
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path

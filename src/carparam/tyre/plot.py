@@ -67,10 +67,9 @@ def plot_curve_fit(curve_fit, path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    return path
+    from carparam.figures import save_figure
+
+    return save_figure(fig, path, dpi=100)
 
 
 def plot_tyre_fits(result, out_dir) -> list[Path]:
