@@ -35,7 +35,7 @@ from carparam.stage import RunSettings, Stage, StageInputs, UpstreamResult, fing
 from tasks.common import publish_link, publish_table
 from tasks.progress import task_progress
 
-__all__ = ["run_stage", "stage_cache_key", "upstream_shas", "sidecar_inputs", "FIGURE_LOCK"]
+__all__ = ["run_stage", "stage_cache_key", "upstream_shas", "content_key", "sidecar_inputs", "FIGURE_LOCK"]
 
 #: matplotlib's pyplot is not thread-safe: figures of concurrent stages are drawn one at a time
 FIGURE_LOCK = threading.Lock()
@@ -46,13 +46,23 @@ def _unquote(x):
 
 
 def upstream_shas(stage: Stage, upstream: dict) -> dict:
-    """``{upstream stage: sha256 of its result artefact}`` (what a downstream key sees of it)."""
+    """``{upstream stage: its content key}`` (what a downstream cache key sees of it; see :func:`content_key`)."""
     out = {}
     for name in stage.upstream:
         up = (upstream or {}).get(name)
         if up is not None:
-            out[name] = up["artefacts"]["parameters"]["sha256"]
+            out[name] = up["key"]
     return out
+
+
+def content_key(doc: dict, artefacts: dict) -> str:
+    """sha256 of what downstream stages may read of a result: its published table, its code version
+    and the content of its tables and files. Not its ``metrics`` (run times and other numbers about
+    the run), so an upstream rerun that gives the same outputs reruns nothing downstream."""
+    data = {"parameters": doc["parameters"], "code_version": doc["code_version"],
+            "artefacts": {k: r["sha256"] for k, r in sorted(artefacts.items())
+                          if k != "parameters" and not k.startswith("figure:")}}
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def stage_cache_key(context, parameters: dict) -> str:
@@ -76,7 +86,7 @@ def sidecar_inputs(stage: Stage, car, upstream: dict, options_table: dict) -> di
         up = upstream.get(name)
         if up is not None:
             out.update(up.get("inputs", {}))
-            out[f"stage:{name}"] = up["artefacts"]["parameters"]["sha256"]
+            out[f"stage:{name}"] = up["key"]
     out.update({k: r.sha256 for k, r in stage.input_records(car).items()})
     out[f"options.{stage.name}"] = hashlib.sha256(json.dumps(options_table, sort_keys=True, default=str)
                                                   .encode()).hexdigest()
@@ -116,7 +126,8 @@ def run_stage(stage: Stage, car, upstream: dict | None, out_dir: str, n_jobs: in
     dict
         ``stage``, ``publish_as``, ``result`` (:meth:`StageResult.to_json`), ``artefacts``
         (``what -> {"path", "sha256"}``: ``parameters`` (the result JSON), each table and file,
-        ``figure:<name>``) and ``inputs`` (the sidecar inputs, transitive).
+        ``figure:<name>``), ``inputs`` (the sidecar inputs, transitive) and ``key`` (the
+        :func:`content_key` downstream cache keys see).
 
     Raises
     ------
@@ -159,7 +170,8 @@ def run_stage(stage: Stage, car, upstream: dict | None, out_dir: str, n_jobs: in
             publish_link(car.id, stage.published_name, what.split(":", 1)[1], store.path(rec), stage.description)
         elif what in result.tables:
             publish_link(car.id, stage.published_name, what, store.path(rec), result.tables[what].description)
-    return {"stage": name, "publish_as": stage.published_name, "result": doc, "artefacts": artefacts, "inputs": side}
+    return {"stage": name, "publish_as": stage.published_name, "result": doc, "artefacts": artefacts, "inputs": side,
+            "key": content_key(doc, artefacts)}
 
 
 def _progress(car_id: str, stage: str, total: int, what: str = "runs"):

@@ -392,7 +392,7 @@ def stage_fingerprint(stage: Stage, car: CarInputs, upstream: dict | None = None
     car : CarInputs
         The car.
     upstream : dict, optional
-        Upstream stage -> sha256 of its result artefact.
+        Upstream stage -> its content key (published table, code version, table and file contents).
     options : dict, optional
         The options table (default: the car's ``[options.<stage>]``).
 
