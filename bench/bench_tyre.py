@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from carparam.tyre import (
-    compute_tyre_parameters,
     fit_axle_curve,
     fit_simple_magic_formula,
     mf52_evaluate,
@@ -21,6 +20,7 @@ from carparam.tyre import (
     read_tir,
     simple_magic_formula,
 )
+from carparam.tyre.stage import compute_tyre_parameters
 
 REPO = Path(__file__).resolve().parents[1]
 N_POINTS = 1_000_000
