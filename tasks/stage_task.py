@@ -157,13 +157,14 @@ def run_stage(stage: Stage, car, upstream: dict | None, out_dir: str, n_jobs: in
         artefacts[what] = store.write_table(name, what, t.frame, units=t.units, meta=t.meta or None, **kw)
     for what, f in result.files.items():
         artefacts[what] = store.write_bytes(name, what, f.ext, f.data, units=f.units, meta=f.meta or None, **kw)
-    doc = _jsonable({**result.to_json(), "code_version": code})
-    # the stage's code version is part of the content, so a code edit reruns the dependants too
-    artefacts["parameters"] = store.write_json(name, "parameters", doc, **kw)
     with FIGURE_LOCK, tempfile.TemporaryDirectory() as tmp:
         for png in stage.figures(result, Path(tmp)) or []:
             what = Path(png).stem.lower().replace(" ", "-")
             artefacts[f"figure:{what}"] = store.write_bytes(name, what, "png", Path(png).read_bytes(), **kw)
+    doc = _jsonable({**result.to_json(), "code_version": code})
+    # the stage's code version is part of the content, so a code edit reruns the dependants too;
+    # written last: its presence means the stage's artefacts are complete
+    artefacts["parameters"] = store.write_json(name, "parameters", doc, **kw)
     publish_table(car.id, stage.published_name, doc["parameters"])
     for what, rec in artefacts.items():
         if what.startswith("figure:"):

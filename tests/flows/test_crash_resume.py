@@ -48,10 +48,18 @@ def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, car_copy, tmp_path
                             env=dict(os.environ))
     try:
         deadline = time.monotonic() + 240
-        while not (chunks.is_dir() and any(chunks.glob("*.npz"))):
+        # independent stages run concurrently: kill once a sweep chunk is done AND the stages that do
+        # not wait for the sweep have stored their results (their result artefact is the last write)
+        finished = ("static", "braking", "tyre", "engine", "acceleration")
+
+        def stages_done():
+            return all(any((out / "f3-ref" / "artefacts" / s).glob("parameters__*.json")) for s in finished)
+
+        while not (chunks.is_dir() and any(chunks.glob("*.npz")) and stages_done()):
             assert proc.poll() is None, "the run ended before its sweep could be interrupted"
             assert time.monotonic() < deadline, "no sweep chunk appeared in 240 s"
             time.sleep(0.05)
+        time.sleep(1.0)  # the task's cached result is persisted just after its artefacts
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     finally:

@@ -175,14 +175,13 @@ class AeroTrainingStage(Stage):
         return StageResult(self.name, {
             "network": P(artefact_path(self.name, "aero_nn", "json", network), "",
                          "aero_nn.json (carparam-aero-nn v1), relative to the output folder", src),
-            "training_time": P(round(result.training_time_s, 3), "s",
-                               f"wall time of the training (stopped by: {result.stop_reason})", src),
             "epochs": P(int(result.iterations[-1]), "1", "epochs (Adam) or iterations (L-BFGS) run", src),
             "validation_accuracy": P(result.validation_accuracy_pct, "%",
                                      "100 - mean abs error on the held-out split, % of range, averaged over outputs",
                                      src),
         }, files={"aero_nn": OutputFile("json", network, meta={"format": "carparam-aero-nn v1"}),
                   "training_curve": OutputFile("csv", curve, units={"train_loss": "1", "validation_loss": "1"})},
+            # the wall time is a number about the run (a metric), not a parameter: it differs run to run
             metrics={"training_time_s": result.training_time_s, "stop_reason": result.stop_reason,
                      "iterations": int(result.iterations[-1]), "best_iteration": result.best_iteration,
                      "n_train": result.n_train, "n_validation": result.n_validation,
