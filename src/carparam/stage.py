@@ -253,7 +253,7 @@ class Stage:
         missing = [e for e in self.experiments if e not in car.experiments]
         if missing:
             return (f"the car has no {', '.join(f'[experiments.{e}]' for e in missing)} in {car.car_toml.name}; "
-                    f"the {self.name} stage needs it")
+                    f"the {self.name} stage needs {'it' if len(missing) == 1 else 'them'}")
         return None
 
     def input_records(self, car: CarInputs) -> dict:

@@ -53,13 +53,17 @@ def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, car_copy, tmp_path
         finished = ("static", "braking", "tyre", "engine", "acceleration")
 
         def stages_done():
-            return all(any((out / "f3-ref" / "artefacts" / s).glob("parameters__*.json")) for s in finished)
+            art = out / "f3-ref" / "artefacts"
+            done = [d for d in art.iterdir() if any(d.glob("parameters__*.json"))] if art.is_dir() else []
+            cached = list((out / "f3-ref" / ".cache").glob("*")) if (out / "f3-ref" / ".cache").is_dir() else []
+            # every stage with a result artefact also has its cached result persisted
+            return all((art / s).is_dir() and any((art / s).glob("parameters__*.json")) for s in finished) \
+                and len(cached) >= len(done)
 
         while not (chunks.is_dir() and any(chunks.glob("*.npz")) and stages_done()):
             assert proc.poll() is None, "the run ended before its sweep could be interrupted"
             assert time.monotonic() < deadline, "no sweep chunk appeared in 240 s"
             time.sleep(0.05)
-        time.sleep(1.0)  # the task's cached result is persisted just after its artefacts
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     finally:
