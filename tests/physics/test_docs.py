@@ -116,7 +116,7 @@ def test_csv_route_car_toml_of_the_doc_loads_and_fits_without_an_fmu(tmp_path):
     from numpy.testing import assert_allclose
 
     from carparam.car import load_car
-    from carparam.suspension import DEFAULTS, compute_suspension_parameters
+    from carparam.suspension import DEFAULTS, compute_suspension_parameters, read_suspension_csv
 
     text = (REPO / "docs" / "suspension-csv.md").read_text()
     block = re.search(r"<!-- csv-route-car-toml -->\n```toml\n(.*?)```", text, re.S).group(1)
@@ -134,7 +134,21 @@ def test_csv_route_car_toml_of_the_doc_loads_and_fits_without_an_fmu(tmp_path):
     assert all("fmu" not in e and e["csv"].is_file() for e in exps.values())
     opts = car.stage_options("suspension")
     assert opts == DEFAULTS  # the doc lists every fit option with its default
-    result = compute_suspension_parameters(exps["front"]["csv"], exps["rear"]["csv"], options={
-        **opts, "csv_mapping": {a: exps[a]["mapping"] for a in ("front", "rear")}})
+    tables = {a: read_suspension_csv(exps[a]["csv"], exps[a]["mapping"]) for a in ("front", "rear")}
+    result = compute_suspension_parameters(tables["front"], tables["rear"], options=opts)
     # tests/physics/test_suspension_fit.py: the corner damper polynomial the CSVs were made from
-    assert_allclose(result.parameters["front_corner_damper"]["value"], [1.0, -2.0, 30.0, 150.0], rtol=1e-7, atol=1e-9)
+    assert_allclose(result.parameters["corner_damper_front"]["value"], [1.0, -2.0, 30.0, 150.0], rtol=1e-7, atol=1e-9)
+
+
+def test_nomenclature_keys_follow_the_convention():
+    import re
+
+    from carparam.nomenclature import key_problems
+
+    text = (REPO / "docs" / "nomenclature.md").read_text()
+    section = "\n".join(ln for ln in text.split("## Parameter keys", 1)[1].splitlines() if ln.startswith("| "))
+    keys = {k.replace("<axle>", "front").replace("<coef>", "Cx").replace("<comparison>", "network_vs_logged")
+            .replace("<mean/p99/max>", "p99") for k in re.findall(r"`([A-Za-z0-9_<>/]+)`", section)}
+    keys = {k for k in keys if "_" in k and "<" not in k and not k.startswith(("max_pressure", "settle_"))}
+    assert len(keys) >= 50            # the table was parsed (60 distinct keys today)
+    assert [p for k in sorted(keys) for p in key_problems(k)] == []

@@ -365,7 +365,8 @@ def test_operating_range_load_above_fzmax_refused_or_warned():
 
 def test_tyre_stage_refuses_fzmax_below_the_loads_it_fits(tmp_path):
     """FZMAX below 1.4 x the static load: the stage stops before any (clipped) fit."""
-    from carparam.tyre.fit import TyreFitOptions, compute_tyre_parameters
+    from carparam.tyre.fit import TyreFitOptions
+    from carparam.tyre.stage import compute_tyre_parameters
 
     text = (REFERENCE / "front.tir").read_text().replace("FZMAX                    = 6000", "FZMAX = 1500")
     path = tmp_path / "front.tir"
@@ -381,7 +382,8 @@ def test_tyre_stage_refuses_fzmax_below_the_loads_it_fits(tmp_path):
 
 def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     """out_of_range = "warn": the fits run, and the clipped load is listed, not hidden."""
-    from carparam.tyre.fit import TyreFitOptions, compute_tyre_parameters
+    from carparam.tyre.fit import TyreFitOptions
+    from carparam.tyre.stage import compute_tyre_parameters
 
     text = (REFERENCE / "front.tir").read_text().replace("FZMAX                    = 6000", "FZMAX = 1500")
     path = tmp_path / "front.tir"
@@ -389,12 +391,13 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     result = compute_tyre_parameters(read_tir(path), read_tir(REFERENCE / "rear.tir"), wheel_load_front_n=1200.0,
                                      wheel_load_rear_n=1800.0, camber_front_rad=-0.05, camber_rear_rad=-0.03,
                                      options=TyreFitOptions(out_of_range="warn"))
-    assert len(result.warnings) == 1
-    assert "wheel load 1680 N" in result.warnings[0] and "[150, 1500] N" in result.warnings[0]
-    assert result.parameters["front_fx_D"][0] > 0
+    assert len(result.notes) == 1
+    assert "wheel load 1680 N" in result.notes[0] and "[150, 1500] N" in result.notes[0]
+    assert result.value("fx_D_front") > 0
     # and in the tyre sheet: a count with the messages in the description
-    value, unit, text = result.parameters["front_tir_range_warnings"]
-    assert value == 1.0 and "wheel load 1680 N" in text
-    assert result.parameters["rear_tir_range_warnings"][0] == 0.0
-    assert result.parameters["front_tir_defaulted_coefficients"] == (
+    p = result.parameters["tir_range_warnings_front"]
+    assert p.value == 1.0 and "wheel load 1680 N" in p.description
+    assert result.value("tir_range_warnings_rear") == 0.0
+    d = result.parameters["tir_defaulted_coefficients_front"]
+    assert (d.value, d.unit, d.description) == (
         0.0, "1", "required coefficients absent from front.tir and taken from MFeval defaults (allow_defaults): none")
