@@ -24,6 +24,7 @@ from prefect import flow, get_run_logger  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.car import file_record, load_car  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
+from carparam.rundiff import vehicle_snapshot  # noqa: E402
 from carparam.suspension import sweep_start_values  # noqa: E402
 from tasks.aero import aero_training, aero_training_data, aero_validation  # noqa: E402
 from tasks.publish import traction_curve, write_outputs_task  # noqa: E402
@@ -65,6 +66,7 @@ def _car_inputs(car_dir: str) -> dict:
         "car": car,
         "method": vehicle.get("powertrain.method") or "engine",
         **records,
+        "vehicle_inputs": vehicle_snapshot(vehicle, car.vehicle_overrides),
         "vehicle_xml": file_record(car.vehicle_xml),
         "vehicle_mapping": file_record(car.vehicle_mapping),
         "tyre_front": file_record(vehicle.resolve_path(vehicle["front.tyre_file"])),
@@ -126,7 +128,9 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
             cfg.stage_options("aero_validation"), out_dir))
     inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict) and "sha256" in v}
     curves = {"traction": traction_curve(stages, inp["method"])}
-    paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves)
+    extra = {"aero_training": aero_net["artefacts"]} if "aero_fmu" in inp else None
+    paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves,
+                               vehicle_inputs=inp["vehicle_inputs"], extra_artefacts=extra)
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": cfg.id, "out_dir": out_dir, **paths}
 

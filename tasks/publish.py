@@ -47,12 +47,16 @@ def _summary_markdown(car: str, stages: list[dict]) -> str:
 
 @task(name="write-outputs")
 def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict], code_version: str,
-                       curves: dict | None = None) -> dict:
+                       curves: dict | None = None, vehicle_inputs: dict | None = None,
+                       extra_artefacts: dict | None = None) -> dict:
     """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
 
     Also the HTML report (``report.html``: every figure and parameter table), the archived copy of
     the run (``history/``, for ``carparam diff``) and the summary artifact with what changed since
     the previous run of this car (old value, new value, which input changed).
+    ``vehicle_inputs`` (:func:`carparam.rundiff.vehicle_snapshot`) is stored with the run so the next
+    run's summary names the changed XML field; ``extra_artefacts`` ({stage: artefacts}) are stages
+    without parameters whose figures belong in the report (the aero training curve).
     """
     import json
     from pathlib import Path
@@ -63,10 +67,15 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict],
     from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
 
+    from datetime import datetime, timezone
+
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
+    run = {"name": flow_run.name, "id": str(flow_run.id) if flow_run.id else None,
+           "time": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    artefacts = {**(extra_artefacts or {}), **{s["stage"]: s["artefacts"] for s in stages}}
     xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version,
                              stages={s["stage"]: s["parameters"] for s in stages}, curves=curves,
-                             extra={"artefacts": {s["stage"]: s["artefacts"] for s in stages}})
+                             extra={"artefacts": artefacts, "vehicle_inputs": vehicle_inputs or {}, "run": run})
     doc = json.loads(Path(js).read_text())
     aero = next((s for s in stages if s["stage"] == "aero"), None)
     if aero is not None:  # the network also at a fixed name beside the workbook, ready to load

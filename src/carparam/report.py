@@ -15,10 +15,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from carparam.atomic import atomic_write_text
-from carparam.rundiff import (archive_run, attribute_changes, changes_markdown, diff_inputs, diff_parameters,
-                              format_value)
+from carparam.rundiff import DEFAULTS as DIFF_DEFAULTS
+from carparam.rundiff import (archive_run, attribute_changes, changes_markdown, diff_fields, diff_inputs,
+                              diff_parameters, format_value, run_label)
 
-__all__ = ["DEFAULTS", "figure_records", "build_report_html", "write_report", "RunReport", "finish_run"]
+__all__ = ["DEFAULTS", "figure_records", "basis_term_unit", "build_report_html", "write_report", "RunReport",
+           "finish_run"]
 
 #: report settings (one place)
 DEFAULTS = {
@@ -57,6 +59,53 @@ def figure_records(doc: dict) -> dict:
     return out
 
 
+def _unit_power(unit: str, power: int) -> str:
+    if unit in ("", "1") or power == 0:
+        return ""
+    u = unit if all(ch.isalnum() for ch in unit) else f"({unit})"
+    return u if power == 1 else f"{u}^{power}"
+
+
+def basis_term_unit(term: str, unit: str, variables: dict) -> str:
+    """Unit of the coefficient of one basis term of a fit: ``unit / (term's unit)``.
+
+    Parameters
+    ----------
+    term : str
+        A monomial as written in a fit's ``basis``: ``"1"``, ``"z"``, ``"z^2"``, ``"dz*z_avg"``.
+    unit : str
+        Unit of the fitted quantity (e.g. ``"m/rad"``; ``"1"`` dimensionless).
+    variables : dict
+        Variable name -> unit (``{"z": "m"}``).
+
+    Returns
+    -------
+    str
+        e.g. ``basis_term_unit("z^2", "m/rad", {"z": "m"}) == "m/rad/m^2"``; ``unit`` itself for
+        ``"1"``; ``"1/m^2"`` for ``"dz*z_avg"`` of a dimensionless quantity with both in m.
+
+    Raises
+    ------
+    ValueError
+        A variable of the term has no unit in ``variables``.
+    """
+    powers: dict[str, int] = {}
+    if term.strip() != "1":
+        for factor in term.split("*"):
+            name, _, exp = factor.strip().partition("^")
+            if name not in variables:
+                raise ValueError(f"basis term {term!r}: variable {name!r} has no unit in {sorted(variables)}")
+            powers[name] = powers.get(name, 0) + (int(exp) if exp else 1)
+    by_unit: dict[str, int] = {}
+    for n, k in powers.items():
+        by_unit[variables[n]] = by_unit.get(variables[n], 0) + k
+    den = [d for d in (_unit_power(u, k) for u, k in by_unit.items()) if d]
+    base = unit if unit not in ("",) else "1"
+    if not den:
+        return base
+    return base + "".join(f"/{d}" for d in den) if base != "1" else "1/" + "/".join(den)
+
+
 def _value_cell(value, digits: int, max_points: int) -> str:
     if isinstance(value, (list, tuple)):
         summary = _e(format_value(value, "", digits))
@@ -71,11 +120,37 @@ def _value_cell(value, digits: int, max_points: int) -> str:
 def _param_table(params: dict, changed: set, digits: int, max_points: int) -> str:
     rows = ["<table><tr><th>parameter</th><th>value</th><th>unit</th><th>source</th><th>description</th></tr>"]
     for name, p in params.items():
-        cell = _value_cell(p.get("value"), digits, max_points)
         cls = ' class="changed"' if name in changed else ""
+        value, basis = p.get("value"), p.get("basis")
+        if isinstance(value, list) and isinstance(basis, list) and len(basis) == len(value):
+            rows.append(_fit_rows(name, p, cls, digits))
+            continue
+        cell = _value_cell(value, digits, max_points)
         rows.append(f"<tr{cls}><td><code>{_e(name)}</code></td>{cell}<td>{_e(p.get('unit', ''))}</td>"
                     f"<td>{_e(p.get('source', ''))}</td><td>{_e(p.get('description', ''))}</td></tr>")
     rows.append("</table>")
+    return "\n".join(rows)
+
+
+def _fit_rows(name: str, p: dict, cls: str, digits: int) -> str:
+    """A fit: a head row, then one row per coefficient with its basis term and that term's unit."""
+    unit, variables = p.get("unit", ""), p.get("variables") or {}
+    quality = ", ".join(f"{k} {format_value(p[k], '', digits)}" for k in ("r2", "rms", "max_residual") if k in p)
+    rng = p.get("range")
+    extra = "; ".join(x for x in (quality, f"range {_e(rng)}" if rng else "",
+                                  "variables " + ", ".join(f"{k} [{v}]" for k, v in variables.items())
+                                  if variables else "") if x)
+    rows = [f"<tr{cls}><td><code>{_e(name)}</code></td><td>{len(p['value'])} coefficients</td>"
+            f"<td>{_e(unit)}</td><td>{_e(p.get('source', ''))}</td>"
+            f"<td>{_e(p.get('description', ''))}{('<br>' + extra) if extra else ''}</td></tr>"]
+    for k, (coef, term) in enumerate(zip(p["value"], p["basis"])):
+        try:
+            term_unit = basis_term_unit(str(term), unit, variables)
+        except ValueError:
+            term_unit = "?"  # shown, not guessed: the fit did not record the variable's unit
+        rows.append(f"<tr{cls}><td><code>{_e(name)}[{k}]</code></td>"
+                    f"<td class=\"num\">{_e(format_value(coef, '', digits))}</td><td>{_e(term_unit)}</td>"
+                    f"<td></td><td>coefficient of <code>{_e(term)}</code></td></tr>")
     return "\n".join(rows)
 
 
@@ -90,10 +165,17 @@ def _figure(out_dir: Path | None, what: str, rec: dict, embed: bool) -> str:
             f"<figcaption>{_e(what)} (<code>{_e(rel)}</code>)</figcaption></figure>")
 
 
-def _changes_section(previous: dict, doc: dict, out_dir: Path | None, digits: int) -> str:
+def _relative(r: float | None, digits: int) -> str:
+    return "-" if r is None else f"{r * 100:+.{max(digits - 3, 2)}g} %"
+
+
+def _changes_section(previous: dict, doc: dict, out_dir: Path | None, digits: int, rel_tol: float) -> str:
     inputs = diff_inputs(previous, doc)
-    changes = attribute_changes(previous, doc, out_dir=out_dir)
-    parts = ["<h2 id=\"changes\">Changes since the previous run</h2>"]
+    changes = attribute_changes(previous, doc, out_dir=out_dir, rel_tol=rel_tol)
+    fields = diff_fields(previous, doc, rel_tol=rel_tol)
+    parts = ["<h2 id=\"changes\">Changes since the previous run</h2>",
+             f"<p>Previous run: <b>{_e(run_label(previous))}</b>; this run: <b>{_e(run_label(doc))}</b>; "
+             f"changes at or below {rel_tol:g} (relative) are not listed.</p>"]
     if inputs:
         parts.append("<table><tr><th>input</th><th>previous sha256</th><th>new sha256</th></tr>")
         parts += [f"<tr><td>{_e(i.name)}</td><td><code>{_e((i.old_sha256 or '-')[:12])}</code></td>"
@@ -101,15 +183,25 @@ def _changes_section(previous: dict, doc: dict, out_dir: Path | None, digits: in
         parts.append("</table>")
     else:
         parts.append("<p>No input file changed.</p>")
+    if fields:
+        parts.append("<table><tr><th>vehicle field</th><th>XML path</th><th>old</th><th>new</th><th>unit</th>"
+                     "<th>relative change</th></tr>")
+        parts += [f"<tr><td><code>{_e(f.key)}</code></td><td><code>{_e(f.path)}</code></td>"
+                  f"<td>{_e(format_value(f.old, '', digits))}</td><td>{_e(format_value(f.new, '', digits))}</td>"
+                  f"<td>{_e(f.unit)}</td><td class=\"num\">{_e(_relative(f.relative_change, digits))}</td></tr>"
+                  for f in fields]
+        parts.append("</table>")
     if not changes:
         parts.append("<p>No parameter changed.</p>")
         return "\n".join(parts)
-    parts.append("<table><tr><th>parameter</th><th>old</th><th>new</th><th>input that changed</th></tr>")
+    parts.append("<table><tr><th>parameter</th><th>old</th><th>new</th><th>relative change</th>"
+                 "<th>input that changed</th></tr>")
     for c in changes:
         kind = "" if c.kind == "changed" else f" ({c.kind})"
         parts.append(f"<tr><td><code>{_e(c.stage)}.{_e(c.name)}</code>{kind}"
                      f"</td><td>{_e(format_value(c.old, c.old_unit or c.unit, digits))}</td>"
                      f"<td>{_e(format_value(c.new, c.unit, digits))}</td>"
+                     f"<td class=\"num\">{_e(_relative(c.relative_change, digits))}</td>"
                      f"<td>{_e(', '.join(c.causes) or '-')}</td></tr>")
     parts.append("</table>")
     return "\n".join(parts)
@@ -117,7 +209,7 @@ def _changes_section(previous: dict, doc: dict, out_dir: Path | None, digits: in
 
 def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, previous: dict | None = None,
                       run_info: dict | None = None, embed_figures: bool = DEFAULTS["embed_figures"],
-                      digits: int = DEFAULTS["digits"]) -> str:
+                      digits: int = DEFAULTS["digits"], rel_tol: float = DIFF_DEFAULTS["rel_tol"]) -> str:
     """The report of one run as an HTML string.
 
     Parameters
@@ -134,6 +226,8 @@ def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, pr
         Extra provenance rows (e.g. ``{"flow run": name, "started": iso time}``).
     embed_figures : bool
         Embed PNGs as data URIs (self-contained file).
+    rel_tol : float
+        Significance threshold of the changes section [-].
 
     Returns
     -------
@@ -142,11 +236,13 @@ def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, pr
     """
     out_dir = None if out_dir is None else Path(out_dir)
     car = doc.get("car", "?")
-    stages = doc.get("stages", {})
+    # stages with parameters, then stages that only left artefacts (e.g. aero_training: its training curve)
+    stages = dict(doc.get("stages", {}))
+    stages.update({s: {} for s in (doc.get("artefacts") or {}) if s not in stages})
     figs = figure_records(doc)
     changed = {}
     if previous is not None:
-        for c in diff_parameters(previous, doc):
+        for c in diff_parameters(previous, doc, rel_tol=rel_tol):
             changed.setdefault(c.stage, set()).add(c.name)
     max_points = DEFAULTS["max_curve_points_shown"]
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
@@ -156,10 +252,11 @@ def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, pr
              + ('<a href="#changes">changes</a>' if previous is not None else "")
              + '<a href="#provenance">provenance</a></nav>']
     if previous is not None:
-        parts.append(_changes_section(previous, doc, out_dir, digits))
+        parts.append(_changes_section(previous, doc, out_dir, digits, rel_tol))
     for stage, params in stages.items():
         parts.append(f'<h2 id="stage-{_e(stage)}">{_e(stage)}</h2>')
-        parts.append(_param_table(params, changed.get(stage, set()), digits, max_points))
+        if params:
+            parts.append(_param_table(params, changed.get(stage, set()), digits, max_points))
         if stage in figs:
             parts.append('<div class="figs">' + "".join(_figure(out_dir, w, r, embed_figures) for w, r in figs[stage])
                          + "</div>")
@@ -169,7 +266,7 @@ def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, pr
             parts.append("<p>Artefacts: " + ", ".join(f'<a href="{_e(r["path"])}">{_e(w)}</a>' for w, r in others)
                          + "</p>")
     parts.append('<h2 id="provenance">Provenance</h2><table><tr><th>item</th><th>value</th></tr>')
-    rows = [("car", car), ("code version (carparam sources)", doc.get("code_version", ""))]
+    rows = [("car", car), ("run", run_label(doc)), ("code version (carparam sources)", doc.get("code_version", ""))]
     rows += [(k, v) for k, v in (run_info or {}).items()]
     rows += [(f"input: {k}", v) for k, v in (doc.get("inputs") or {}).items()]
     parts += [f"<tr><td>{_e(k)}</td><td><code>{_e(v)}</code></td></tr>" for k, v in rows]

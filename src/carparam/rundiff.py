@@ -3,7 +3,13 @@
 A run is its ``parameters.json`` document (see :mod:`carparam.workbook`)::
 
     {"car", "code_version", "inputs": {name: sha256}, "stages": {stage: {name: {"value", "unit", ...}}},
-     "artefacts": {stage: {what: {"path", "sha256"}}}}
+     "artefacts": {stage: {what: {"path", "sha256"}}},
+     "vehicle_inputs": {mapping key: {"path", "value", "unit"}},   # optional, see vehicle_snapshot
+     "run": {"name", "id", "time"}}                                # optional, the run that wrote it
+
+:func:`vehicle_snapshot` records the mapped vehicle fields a run read (mapping key, XML path, SI value and
+unit), so that :func:`diff_fields` can name the field that changed (``front.brake_pad_friction 0.45 ->
+0.5``) rather than only the file and its sha256.
 
 :func:`diff_parameters` compares two such documents (pure); :func:`stage_input_changes` says, per stage,
 which of the stage's own inputs changed (read from the artefact sidecars, which list the input sha256s a
@@ -21,13 +27,17 @@ from pathlib import Path
 
 from carparam.errors import InputFileError
 
-__all__ = ["DEFAULTS", "ParameterChange", "InputChange", "load_run", "diff_parameters", "diff_inputs",
+__all__ = ["DEFAULTS", "ParameterChange", "InputChange", "FieldChange", "vehicle_snapshot", "diff_fields",
+           "run_label", "list_runs", "load_run", "diff_parameters", "diff_inputs",
            "stage_input_changes", "attribute_changes", "format_value", "format_diff", "changes_markdown",
            "read_previous_run", "archive_run"]
 
 #: comparison tolerances and display settings (one place)
 DEFAULTS = {
-    "rel_tol": 1e-12,       # relative tolerance below which two floats count as equal [-]
+    # significance threshold: relative changes at or below it count as equal [-]. 1e-6 (0.0001 %)
+    # hides the noise of re-derived numbers (solver tolerances: IPOPT fits ~1e-8 relative, FMU settling)
+    # and is far below any edit a person makes to an input (the XML holds 3-4 significant digits)
+    "rel_tol": 1e-6,
     "abs_tol": 0.0,         # absolute tolerance (in the parameter's unit)
     "digits": 6,            # significant digits shown
     "history_dir": "history",  # archived parameters.json of past runs, inside out/<car>
@@ -83,6 +93,113 @@ class InputChange:
     name: str
     old_sha256: str | None
     new_sha256: str | None
+
+
+@dataclass(frozen=True)
+class FieldChange:
+    """One mapped vehicle input field whose value differs between two runs.
+
+    Attributes
+    ----------
+    key : str
+        The carparam mapping key, e.g. ``front.brake_pad_friction``.
+    path : str
+        Where it sits: the XML path of the mapping (``axle[@name='front']/brake_pad@friction``),
+        ``car.toml [vehicle_overrides]`` or ``default``.
+    old, new
+        SI values (``None`` when absent in that run); lists for list/table fields.
+    unit : str
+        SI unit of the values.
+    """
+
+    key: str
+    path: str
+    old: object
+    new: object
+    unit: str = ""
+
+    @property
+    def relative_change(self) -> float | None:
+        """(new - old) / |old| for scalar numbers, else None [-]."""
+        if _is_number(self.old) and _is_number(self.new) and self.old != 0:
+            return (self.new - self.old) / abs(self.old)
+        return None
+
+    def to_json(self) -> dict:
+        return {"key": self.key, "path": self.path, "old": self.old, "new": self.new, "unit": self.unit,
+                "relative_change": self.relative_change}
+
+
+def vehicle_snapshot(vehicle, overrides: dict | None = None) -> dict:
+    """The mapped vehicle fields a run read: ``{key: {"path", "value", "unit"}}`` (SI, JSON-able).
+
+    Parameters
+    ----------
+    vehicle : carparam.vehicle.VehicleParameters
+        As returned by :func:`carparam.vehicle.read_vehicle` (overrides applied).
+    overrides : dict, optional
+        The overrides given to ``read_vehicle`` (``car.toml [vehicle_overrides]``): their keys are
+        recorded with that path rather than the XML's.
+
+    Returns
+    -------
+    dict
+        One entry per value the run used, with ``path`` the mapping's XML path, ``"car.toml
+        [vehicle_overrides]"`` for an override, or ``"default"`` for an unmapped optional parameter;
+        ``unit`` is the canonical SI unit (``"1"`` dimensionless, ``""`` for text).
+    """
+    from carparam.vehicle import PARAMETERS
+
+    entries = vehicle.mapping.entries
+    out = {}
+    for key, value in vehicle.values.items():
+        p = PARAMETERS.get(key)
+        if hasattr(value, "tolist"):
+            value = value.tolist()
+        if key in (overrides or {}):
+            path = "car.toml [vehicle_overrides]"
+        elif key in entries:
+            path = entries[key].path
+        else:
+            path = "default"
+        unit = "" if p is None or p.kind == "text" else p.unit
+        out[key] = {"path": path, "value": value, "unit": unit}
+    return out
+
+
+def diff_fields(previous: dict, current: dict, *, rel_tol: float = DEFAULTS["rel_tol"],
+                abs_tol: float = DEFAULTS["abs_tol"]) -> list[FieldChange]:
+    """Mapped vehicle fields (``vehicle_inputs`` of each document) whose value differs, in key order.
+
+    Documents without ``vehicle_inputs`` (runs written before it existed) give no field changes; the
+    input-file sha256 changes still tell which file changed.
+    """
+    fa, fb = previous.get("vehicle_inputs") or {}, current.get("vehicle_inputs") or {}
+    if not fa or not fb:
+        return []
+    out = []
+    for key in sorted(set(fa) | set(fb)):
+        a, b = fa.get(key), fb.get(key)
+        va, vb = (None if a is None else a.get("value")), (None if b is None else b.get("value"))
+        if a is not None and b is not None and _equal(va, vb, rel_tol, abs_tol) and a.get("path") == b.get("path"):
+            continue
+        ref = b if b is not None else a
+        out.append(FieldChange(key, ref.get("path", ""), va, vb, ref.get("unit", "")))
+    return out
+
+
+def run_label(doc: dict | None) -> str:
+    """``"<run name> (<time>)"`` of the run that wrote ``doc`` (``"unnamed run"`` when unrecorded)."""
+    run = (doc or {}).get("run") or {}
+    name = run.get("name") or "unnamed run"
+    return f"{name} ({run['time']})" if run.get("time") else name
+
+
+def list_runs(out_dir: str | os.PathLike) -> list[Path]:
+    """The archived runs of a car output folder (``history/*.json``), oldest first (by file time)."""
+    hist = Path(out_dir) / DEFAULTS["history_dir"]
+    files = [f for f in hist.glob("*.json") if f.is_file()]
+    return sorted(files, key=lambda f: (f.stat().st_mtime_ns, f.name))
 
 
 def _is_number(v) -> bool:
@@ -291,13 +408,32 @@ def attribute_changes(previous: dict, current: dict, *, out_dir: str | os.PathLi
                                             previous_out_dir=previous_out_dir), fallback)
 
 
+def format_field(f: FieldChange, digits: int = DEFAULTS["digits"]) -> str:
+    """``key (path): old -> new unit (relative change)`` of one changed vehicle field."""
+    r = f.relative_change
+    rel = "" if r is None else f" ({r * 100:+.{max(digits - 3, 2)}g} %)"
+    return f"{f.key} ({f.path}): {format_value(f.old, f.unit, digits)} -> {format_value(f.new, f.unit, digits)}{rel}"
+
+
 def format_diff(changes: list[ParameterChange], inputs: list[InputChange] | None = None, *,
+                fields: list[FieldChange] | None = None, runs: tuple[str, str] | None = None,
                 digits: int = DEFAULTS["digits"]) -> str:
-    """Plain text for a terminal: changed inputs, then ``stage.name: old -> new unit (delta)`` per line."""
+    """Plain text for a terminal.
+
+    ``runs`` = (old run label, new run label) heads the text; then the changed input files, the changed
+    vehicle fields (``field key (XML path): old -> new unit``), then ``stage.name: old -> new unit
+    (delta; input)`` per changed parameter.
+    """
     lines = []
+    if runs:
+        lines += [f"old: {runs[0]}", f"new: {runs[1]}", ""]
     for i in inputs or []:
         lines.append(f"input {i.name}: {(i.old_sha256 or '-')[:12]} -> {(i.new_sha256 or '-')[:12]}")
     if inputs:
+        lines.append("")
+    for f in fields or []:
+        lines.append("field " + format_field(f, digits))
+    if fields:
         lines.append("")
     if not changes:
         lines.append("no parameter changed")
@@ -311,7 +447,7 @@ def format_diff(changes: list[ParameterChange], inputs: list[InputChange] | None
 
 
 def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.PathLike | None = None,
-                     digits: int = DEFAULTS["digits"]) -> str:
+                     digits: int = DEFAULTS["digits"], rel_tol: float = DEFAULTS["rel_tol"]) -> str:
     """Markdown "what changed since the previous run of this car".
 
     Parameters
@@ -324,19 +460,24 @@ def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.
     out_dir : path, optional
         The car's output folder: attributes each change to the stage inputs that changed (see
         :func:`stage_input_changes`).
+    rel_tol : float
+        Significance threshold: relative changes at or below it are not listed [-].
 
     Returns
     -------
     str
-        A ``## Changes since the previous run`` section: a table parameter | old | new | change | input
-        that changed, preceded by the changed input files (old and new sha256, 12 digits).
+        A ``## Changes since the previous run`` section naming the previous run (name and time), the
+        changed input files (old and new sha256, 12 digits), the changed vehicle fields (mapping key,
+        XML path, old, new, unit, relative change), then a table parameter | old | new | relative
+        change | input that changed.
     """
     head = "## Changes since the previous run"
     if previous is None:
         return f"{head}\n\nFirst run of this car in this output folder: nothing to compare with.\n"
     inputs = diff_inputs(previous, current)
-    changes = attribute_changes(previous, current, out_dir=out_dir)
-    lines = [head, ""]
+    changes = attribute_changes(previous, current, out_dir=out_dir, rel_tol=rel_tol)
+    fields = diff_fields(previous, current, rel_tol=rel_tol)
+    lines = [head, "", f"Previous run: **{run_label(previous)}**; significance threshold {rel_tol:g} (relative).", ""]
     if inputs:
         lines += ["| input | previous sha256 | new sha256 |", "|---|---|---|"]
         lines += [f"| {i.name} | `{(i.old_sha256 or '-')[:12]}` | `{(i.new_sha256 or '-')[:12]}` |"
@@ -344,12 +485,20 @@ def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.
         lines.append("")
     else:
         lines += ["No input file changed.", ""]
+    if fields:
+        lines += ["| vehicle field | XML path | old | new | unit | relative change |", "|---|---|---|---|---|---|"]
+        for f in fields:
+            r = f.relative_change
+            lines.append(f"| {f.key} | `{f.path}` | {format_value(f.old, '', digits)} | "
+                         f"{format_value(f.new, '', digits)} | {f.unit} | "
+                         f"{'-' if r is None else f'{r * 100:+.{max(digits - 3, 2)}g} %'} |")
+        lines.append("")
     if previous.get("code_version") != current.get("code_version"):
         lines += [f"carparam code: `{previous.get('code_version')}` -> `{current.get('code_version')}`", ""]
     if not changes:
         lines.append("No parameter changed.")
         return "\n".join(lines) + "\n"
-    lines += ["| parameter | old | new | change | input that changed |", "|---|---|---|---|---|"]
+    lines += ["| parameter | old | new | relative change | input that changed |", "|---|---|---|---|---|"]
     for c in changes:
         kind = "" if c.kind == "changed" else f" ({c.kind})"
         lines.append(f"| {c.stage}.{c.name}{kind} | {format_value(c.old, c.old_unit or c.unit, digits)} | "

@@ -184,15 +184,16 @@ def test_diff_cli_prints_old_new_and_cause(tmp_path, capsys):
     b = _with_artefacts(_doc(0.50, "xml-b"), out, xml="xml-b")
     archive_run(out, a, "run-one")
     (out / "parameters.json").write_text(json.dumps(b))
-    assert main(["run-one", str(out), "--out", str(tmp_path / "out")]) == 0
+    assert main(["run-one", str(out), "--out", str(tmp_path / "out")]) == 1  # differ: 1, like diff
     text = capsys.readouterr().out
     old, new = (2 * 0.6 * 120e5 * 4072e-6 * 0.115 * f for f in (0.45, 0.50))
     assert f"braking.max_brake_torque_front: {old:.6g} N.m -> {new:.6g} N.m  (+11.1 %; input: vehicle_xml)" in text
     assert f"input vehicle_xml: {SHA['xml-a'][:12]} -> {SHA['xml-b'][:12]}" in text
     assert main([str(out), str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["parameters"] == []
-    assert main([str(tmp_path / "missing"), str(out)]) == 2
-    assert "run not found" in capsys.readouterr().err
+    assert main([str(tmp_path / "missing"), str(out), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "not found" in err and "archived runs under" in err and "f3-ref/run-one" in err
 
 
 # -------------------------------------------------------------------------------------------- report
@@ -239,7 +240,7 @@ def test_finish_run_writes_report_archive_and_markdown(tmp_path, capsys):
     assert second.report_path.read_text().count('class="changed"') == 1
     assert "| braking.max_brake_torque_front |" in second.changes_markdown
     assert json.loads(second.archive_path.read_text()) == b
-    assert main(["brave-otter", "calm-lynx", "--out", str(tmp_path), "--json"]) == 0
+    assert main(["brave-otter", "calm-lynx", "--out", str(tmp_path), "--json"]) == 1
     (change,) = json.loads(capsys.readouterr().out)["parameters"]
     assert (change["name"], change["causes"]) == ("max_brake_torque_front", ["vehicle_xml"])
 
