@@ -24,7 +24,9 @@ from prefect import flow, get_run_logger  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.car import file_record, load_car  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
+from carparam.cluster import check_dask_scheduler  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
+from flows.parameters import CarFolder, DaskAddress, Jobs, OutputRoot, resolve_project_path  # noqa: E402
 from carparam.suspension import sweep_start_values  # noqa: E402
 from tasks.aero import aero_training, aero_training_data, aero_validation  # noqa: E402
 from tasks.publish import traction_curve, write_outputs_task  # noqa: E402
@@ -76,21 +78,26 @@ def _car_inputs(car_dir: str) -> dict:
     }
 
 
-@flow(name="full-car", log_prints=True)
-def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_address: str | None = None) -> dict:
+@flow(name="full-car", log_prints=True,
+      description="Derive every parameter of the simple lap-time model for one car (workbook, JSON, report).")
+def full_car(car: CarFolder = DEFAULT_CAR, out: OutputRoot = "out", n_jobs: Jobs = 2,
+             dask_address: DaskAddress = None) -> dict:
     """Derive every parameter of the simple lap-time model for one car.
 
     Parameters
     ----------
     car : str
-        Car folder (with ``car.toml``).
+        Car folder (with ``car.toml``); relative to the project root unless absolute.
     out : str
-        Output root; results go to ``<out>/<car id>``.
+        Output root; results go to ``<out>/<car id>``; relative to the project root unless absolute.
     n_jobs : int
         Local worker processes for FMU sweeps.
     dask_address : str, optional
-        ``tcp://host:port`` of a Dask scheduler for the sweeps.
+        ``tcp://host:port`` of a Dask scheduler for the sweeps; parsed and reached before any stage.
     """
+    car, out = resolve_project_path(car), resolve_project_path(out)
+    if dask_address:
+        check_dask_scheduler(dask_address)
     logger = get_run_logger()
     inp = _car_inputs(car)
     cfg = inp["car"]
@@ -143,7 +150,11 @@ def main(argv=None) -> int:
     ap.add_argument("--dask-address", default=None, help="tcp://host:port of a Dask scheduler for the sweeps")
     args = ap.parse_args(argv)
     try:
-        result = full_car(car=args.car, out=args.out, n_jobs=args.jobs, dask_address=args.dask_address)
+        if args.dask_address:  # before the flow starts: one message, no flow-run traceback
+            check_dask_scheduler(args.dask_address)
+        # command-line paths are relative to the shell's folder
+        result = full_car(car=str(Path(args.car).resolve()), out=str(Path(args.out).resolve()), n_jobs=args.jobs,
+                          dask_address=args.dask_address)
     except CarparamError as exc:
         print(f"\ncarparam: error: {exc}", file=sys.stderr)
         return 1

@@ -1,0 +1,43 @@
+"""The flow parameters as the Prefect UI's run form shows them: type, default, description.
+
+Prefect builds a deployment's parameter schema from the flow's signature; a description comes from
+``Annotated[..., Field(description=...)]`` (Prefect parses Google-style docstrings only, this project
+writes numpydoc). One place for the words, so the flow, ``deployments/prefect.yaml`` and the docs agree.
+
+Relative paths given to a run (``car``, ``out``) are resolved against the project root (the folder of
+this repository), whatever folder the worker or serving process was started in: see
+:func:`resolve_project_path`. The command line (``python -m flows.full_car``) resolves its own relative
+arguments against the shell's folder first, as every command does.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field
+
+__all__ = ["PROJECT_ROOT", "DEFAULTS", "CarFolder", "OutputRoot", "Jobs", "DaskAddress", "resolve_project_path"]
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+#: defaults of the flow parameters (one place)
+DEFAULTS = {"car": "data/cars/f3-ref", "out": "out", "n_jobs": 2, "dask_address": None}
+
+CarFolder = Annotated[str, Field(
+    description="Car folder, the one with car.toml (e.g. data/cars/f3-ref). A relative path is relative to "
+                "the project root.")]
+OutputRoot = Annotated[str, Field(
+    description="Output root: results go to <out>/<car id>/ (parameters.xlsx, parameters.json, report.html). "
+                "A relative path is relative to the project root.")]
+Jobs = Annotated[int, Field(
+    ge=1, description="Local worker processes for the FMU sweeps (suspension, aero) when no Dask address is given.")]
+DaskAddress = Annotated[str | None, Field(
+    description="tcp://HOST:PORT of a standing Dask scheduler for the FMU sweeps; empty = local processes. "
+                "Checked before the first stage runs.")]
+
+
+def resolve_project_path(path: str) -> str:
+    """``path`` made absolute: a relative one against :data:`PROJECT_ROOT` (not the process's folder)."""
+    p = Path(path).expanduser()
+    return str(p if p.is_absolute() else (PROJECT_ROOT / p).resolve())
