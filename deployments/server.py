@@ -1,7 +1,16 @@
-"""Start (if none answers) or stop a local Prefect server on 127.0.0.1 (SQLite under PREFECT_HOME).
+"""Start (if none answers) or stop this project's Prefect server on 127.0.0.1 (SQLite under PREFECT_HOME).
 
     python -m deployments.server ensure [--port 4200]
     python -m deployments.server stop   [--port 4200]
+    python -m deployments.server status [--port 4200]
+
+Server identity: a server started here gets a marker, the Prefect variable ``carparam-server`` whose value
+names this project's PREFECT_HOME (where its database lives). ``ensure`` accepts a healthy server on the
+port only when it carries this project's marker; a server without it (a colleague's, another project's)
+is refused with exit status 3 and a message saying what to do, so runs are never sent to someone else's
+server. :func:`configure_plain_run` is what the plain flow command (``python -m flows.full_car`` without
+``PREFECT_API_URL``) uses: this project's server when it is up, otherwise a temporary server with its own
+temporary database (never the SQLite file a persistent server is using).
 """
 
 from __future__ import annotations
@@ -18,9 +27,102 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
+#: server settings (one place)
+DEFAULTS = {
+    "port": 4200,
+    "marker_variable": "carparam-server",   # Prefect variable holding the project marker
+    "http_timeout_s": 2.0,
+}
+
+#: exit status of ``ensure`` when a server that is not this project's holds the port
+EXIT_FOREIGN = 3
+
 
 def _home() -> Path:
-    return Path(os.environ.get("PREFECT_HOME", REPO / ".prefect"))
+    return Path(os.environ.get("PREFECT_HOME", REPO / ".prefect")).resolve()
+
+
+def project_marker() -> str:
+    """This project's marker: ``carparam:<resolved PREFECT_HOME>`` (the home holds the server's database)."""
+    return f"carparam:{_home()}"
+
+
+def _request(url: str, *, method: str = "GET", body: dict | None = None, timeout: float = DEFAULTS["http_timeout_s"]):
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(url, data=data, method=method, headers={"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=timeout) as r:
+        return json.loads(r.read() or b"null")
+
+
+def read_marker(port: int, host: str = "127.0.0.1") -> str | None:
+    """The ``carparam-server`` marker of the server on host:port, or None when it has none (or no API)."""
+    try:
+        var = _request(f"http://{host}:{port}/api/variables/name/{DEFAULTS['marker_variable']}")
+    except (OSError, ValueError):
+        return None
+    return var.get("value") if isinstance(var, dict) else None
+
+
+def write_marker(port: int, host: str = "127.0.0.1") -> None:
+    """Mark the server on host:port as this project's (creates the ``carparam-server`` variable)."""
+    if read_marker(port, host) is not None:
+        return
+    _request(f"http://{host}:{port}/api/variables/", method="POST",
+             body={"name": DEFAULTS["marker_variable"], "value": project_marker(), "tags": ["carparam"]})
+
+
+def _started_here(port: int) -> bool:
+    """True when this PREFECT_HOME's pid file names a live process (a server started by an older carparam)."""
+    try:
+        os.kill(int((_home() / f"server-{port}.pid").read_text()), 0)
+        return True
+    except (OSError, ValueError):
+        return False
+
+
+def is_ours(port: int, host: str = "127.0.0.1") -> bool:
+    """True when a healthy server on host:port carries this project's marker."""
+    return healthy(port, host) and read_marker(port, host) == project_marker()
+
+
+def foreign_message(port: int, host: str = "127.0.0.1") -> str:
+    marker = read_marker(port, host)
+    whose = "no carparam marker" if marker is None else f"the marker {marker!r}"
+    return (f"a Prefect server on {host}:{port} is not this project's ({whose}; this project's is "
+            f"{project_marker()!r}). Runs are not sent there. Use another port (make server PREFECT_PORT=4300, "
+            f"or --port), or ask its owner to stop it; to use that server on purpose, set PREFECT_API_URL="
+            f"http://{host}:{port}/api yourself.")
+
+
+def configure_plain_run(port: int | None = None, environ=os.environ) -> str:
+    """Choose the server of a plain flow command (call before prefect is imported).
+
+    * ``PREFECT_API_URL`` set: left alone (``"given"``);
+    * this project's server up on ``port`` (default ``$PREFECT_PORT`` or 4200): ``PREFECT_API_URL``
+      points at it (``"project"``);
+    * otherwise: no API URL, so Prefect starts a temporary server, here with its own temporary SQLite
+      database (``PREFECT_SERVER_DATABASE_CONNECTION_URL``), never the file a persistent server of this
+      PREFECT_HOME may be using (``"temporary"``).
+
+    Returns
+    -------
+    str
+        ``"given"``, ``"project"`` or ``"temporary"``.
+    """
+    if environ.get("PREFECT_API_URL"):
+        return "given"
+    port = int(port or environ.get("PREFECT_PORT") or DEFAULTS["port"])
+    if is_ours(port):
+        environ["PREFECT_API_URL"] = f"http://127.0.0.1:{port}/api"
+        return "project"
+    import atexit
+    import shutil
+    import tempfile
+
+    tmp = tempfile.mkdtemp(prefix="carparam-prefect-db-")
+    atexit.register(shutil.rmtree, tmp, True)
+    environ["PREFECT_SERVER_DATABASE_CONNECTION_URL"] = f"sqlite+aiosqlite:///{Path(tmp) / 'prefect.db'}"
+    return "temporary"
 
 
 def healthy(port: int, host: str = "127.0.0.1", timeout: float = 2.0) -> bool:
@@ -48,6 +150,7 @@ def start(port: int, host: str = "127.0.0.1", wait_s: float = 90.0, log: Path | 
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline:
         if healthy(port, host):
+            write_marker(port, host)
             return proc
         if proc.poll() is not None:
             raise RuntimeError(f"prefect server exited with {proc.returncode}; see {log}")
@@ -72,15 +175,21 @@ def stop(port: int) -> bool:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("action", choices=["ensure", "stop", "status"])
-    ap.add_argument("--port", type=int, default=4200)
+    ap.add_argument("--port", type=int, default=DEFAULTS["port"])
     args = ap.parse_args(argv)
     if args.action == "status":
-        print("up" if healthy(args.port) else "down")
+        print(("up (this project's)" if is_ours(args.port) else "up (NOT this project's)")
+              if healthy(args.port) else "down")
         return 0
     if args.action == "stop":
         print("stopped" if stop(args.port) else "no server started by carparam on that port")
         return 0
     if healthy(args.port):
+        if read_marker(args.port) is None and _started_here(args.port):
+            write_marker(args.port)  # started from this home before markers existed
+        if read_marker(args.port) != project_marker():
+            print(f"carparam server: error: {foreign_message(args.port)}", file=sys.stderr)
+            return EXIT_FOREIGN
         print(f"Prefect server already up: http://127.0.0.1:{args.port}")
         return 0
     try:

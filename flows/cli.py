@@ -52,6 +52,9 @@ def main(argv=None) -> int:
         return 0 if argv else 2
     cmd, rest = argv[0], argv[1:]
     if cmd == "run":
+        from deployments.server import configure_plain_run
+
+        configure_plain_run()  # before prefect is imported
         from flows.full_car import main as run
     elif cmd == "diff":
         from flows.diff import main as run

@@ -18,6 +18,10 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_UI_ENABLED", "true")
+if __name__ == "__main__":  # plain flow command: this project's running server, else a temporary one with its own DB
+    from deployments.server import configure_plain_run
+
+    configure_plain_run()
 
 from prefect import flow, get_run_logger  # noqa: E402
 
