@@ -42,13 +42,17 @@ run: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m flows.full_car --car $(CAR) --out $(OUT)
 	@echo "Prefect UI: http://127.0.0.1:$(PREFECT_PORT)"
 
-# serves full-car (on demand), nightly (cron) and on-change (watcher event) from one process; Ctrl-C stops it
+# serves full-car (on demand), nightly (cron, one schedule per car of deployments/serve.toml: default every
+# car under data/cars/) and on-change (watcher event) from one process, and the output root over HTTP on
+# 127.0.0.1:$(FILES_PORT) (UI links point there; docs/operations.md); Ctrl-C stops it
+FILES_PORT ?= 4280
 serve: fmus server
-	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.serve --car $(CAR) --out $(OUT)
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.serve --out $(OUT) --files-port $(FILES_PORT)
 
-# emits carparam.car.changed when the content of a file of $(CAR) changes (run beside `make serve`)
+# emits carparam.car.changed when the content of any file a run of a car of deployments/serve.toml hashes
+# changes, wherever it lives (run beside `make serve`)
 watch: fmus server
-	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch $(CAR)
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch
 
 test: fmus
 	$(PY) -m pytest -q -rs

@@ -3,6 +3,9 @@
     python -m deployments.serve [--car data/cars/f3-ref ...] [--out out] [--cron "0 2 * * *"] [--timezone UTC]
     make serve
 
+Without ``--car`` the cars (and ``out``, ``cron``, ``timezone``) come from the serve configuration
+``deployments/serve.toml`` (default: every car under ``data/cars/``), one nightly schedule per car.
+
 Three deployments of the ``full-car`` flow:
 
 * ``full-car/full-car``: on demand (UI "Run" button or ``prefect deployment run full-car/full-car
@@ -43,6 +46,8 @@ DEFAULTS = {
 
 TAGS = ["carparam"]
 
+from deployments.files import DEFAULTS as FILES  # noqa: E402
+
 
 def build_deployments(*, cars: list[str], out: str, cron: str = DEFAULTS["cron"],
                       timezone: str = DEFAULTS["timezone"], n_jobs: int = 2, trigger: bool = True) -> list:
@@ -78,19 +83,35 @@ def build_deployments(*, cars: list[str], out: str, cron: str = DEFAULTS["cron"]
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m deployments.serve", description=__doc__.splitlines()[0])
     ap.add_argument("--car", action="append", default=None,
-                    help="car folder (repeatable; the first is the default of full-car; default: %s)"
-                    % DEFAULTS["car"])
-    ap.add_argument("--out", default=DEFAULTS["out"], help="output root (default: %(default)s)")
-    ap.add_argument("--cron", default=DEFAULTS["cron"], help="nightly schedule (default: %(default)r)")
-    ap.add_argument("--timezone", default=DEFAULTS["timezone"], help="schedule time zone (default: %(default)s)")
+                    help="car folder (repeatable; the first is the default of full-car; default: the cars of "
+                         "deployments/serve.toml)")
+    ap.add_argument("--config", default=None, help="serve configuration (default: deployments/serve.toml)")
+    ap.add_argument("--out", default=None, help="output root (default: the configuration's, out)")
+    ap.add_argument("--cron", default=None, help="nightly schedule (default: the configuration's, '0 2 * * *')")
+    ap.add_argument("--timezone", default=None, help="schedule time zone (default: the configuration's, UTC)")
     ap.add_argument("--jobs", type=int, default=2, help="n_jobs default of the runs (default: %(default)s)")
     ap.add_argument("--limit", type=int, default=DEFAULTS["limit"],
                     help="flow runs at a time (default: %(default)s)")
     ap.add_argument("--poll", type=float, default=DEFAULTS["poll_s"],
                     help="seconds between queries for scheduled runs (default: %(default)s)")
     ap.add_argument("--no-trigger", action="store_true", help="do not serve the on-change deployment")
+    ap.add_argument("--files-host", default=FILES["host"],
+                    help="address of the output file server, which UI links point at (default: %(default)s)")
+    ap.add_argument("--files-port", type=int, default=FILES["port"],
+                    help="port of the output file server; 0 = none, links are file:// (default: %(default)s)")
     args = ap.parse_args(argv)
-    cars = args.car or [DEFAULTS["car"]]
+    from carparam.errors import CarparamError
+    from deployments.config import read_serve_config
+
+    try:
+        cfg = read_serve_config(args.config)
+    except CarparamError as exc:
+        print(f"carparam serve: error: {exc}", file=sys.stderr)
+        return 2
+    cars = args.car or [str(c) for c in cfg["cars"]]
+    args.out = args.out or str(cfg["out"])
+    args.cron = args.cron or cfg["cron"]
+    args.timezone = args.timezone or cfg["timezone"]
     missing = [c for c in cars if not (Path(c) / "car.toml").is_file()]
     if missing:
         print(f"carparam serve: error: no car.toml in {', '.join(missing)}; expected car folders", file=sys.stderr)
@@ -98,11 +119,27 @@ def main(argv=None) -> int:
     if not os.environ.get("PREFECT_API_URL"):
         print("carparam serve: error: PREFECT_API_URL is not set (start a server: make server)", file=sys.stderr)
         return 2
+    files = None
+    if args.files_port:
+        from deployments.files import FileServer
+
+        try:
+            files = FileServer(args.out, args.files_host, args.files_port).start()
+        except OSError as exc:
+            print(f"carparam serve: error: output file server cannot bind {args.files_host}:{args.files_port}: "
+                  f"{exc} (another --files-port, or 0 for none)", file=sys.stderr)
+            return 2
+        os.environ.update(files.environment())  # inherited by the flow-run processes: links use this address
+        print(f"output files served at {files.base_url} (root {files.root})", flush=True)
     from prefect import serve
 
     deps = build_deployments(cars=cars, out=args.out, cron=args.cron, timezone=args.timezone, n_jobs=args.jobs,
                              trigger=not args.no_trigger)
-    serve(*deps, limit=args.limit, query_seconds=args.poll)
+    try:
+        serve(*deps, limit=args.limit, query_seconds=args.poll)
+    finally:
+        if files is not None:
+            files.stop()
     return 0
 
 

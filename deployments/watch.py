@@ -1,11 +1,16 @@
 """Watch car folders; emit a Prefect event when the CONTENT of one of a car's files changes.
 
-    python -m deployments.watch DIR... [--state FILE] [--poll SECONDS] [--once]
+    python -m deployments.watch [DIR...] [--state FILE] [--poll SECONDS] [--once]
     carparam watch DIR...
 
-DIR is a car folder (with ``car.toml``) or a folder of car folders (e.g. ``data/cars``). Watched are the
-files a car is made of: ``*.xml``, ``*.tir``, ``*.fmu``, ``*.toml`` under the car folder (hidden files and
-``*.partial`` temporaries of atomic writes ignored). The sha256 of each is kept in a state file; an event
+DIR is a car folder (with ``car.toml``) or a folder of car folders (e.g. ``data/cars``); without DIR the
+cars of the serve configuration (``deployments/serve.toml``, default: every car under ``data/cars/``).
+Watched are the files a car's run hashes, wherever they live (:func:`carparam.inputs.car_input_files`:
+``car.toml``, the XML and its mapping, the ``.tir`` files the XML names, every experiment's FMU, mapping,
+CSV and logged lap, also outside the car folder, e.g. the hybrid car's ``../f3-ref/vehicle.xml``), plus
+``*.xml``, ``*.tir``, ``*.fmu``, ``*.toml``, ``*.csv`` under the car folder (hidden files and ``*.partial``
+temporaries of atomic writes ignored). A path outside the car folder is named relative to it
+(``../f3-ref/vehicle.xml``). The sha256 of each is kept in a state file; an event
 
     carparam.car.changed   resource {"prefect.resource.id": "carparam.car.<id>", "carparam.car-dir": ...,
                                      "carparam.car-id": <id>}
@@ -37,6 +42,7 @@ from pathlib import Path
 from carparam.atomic import atomic_write_text
 from carparam.car import sha256_file as _sha256
 from carparam.errors import CarparamError, InputFileError
+from carparam.inputs import car_input_files
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -47,7 +53,7 @@ EVENT = "carparam.car.changed"
 
 #: watcher settings (one place)
 DEFAULTS = {
-    "suffixes": (".xml", ".tir", ".fmu", ".toml"),
+    "suffixes": (".xml", ".tir", ".fmu", ".toml", ".csv"),
     "debounce_ms": 400,     # watchfiles: group the events of one save
     "rust_timeout_ms": 500,  # watchfiles: how often the stop flag is checked
     "poll_s": 1.0,          # polling interval with --poll
@@ -106,17 +112,30 @@ def _watched(path: Path, suffixes=DEFAULTS["suffixes"]) -> bool:
     return path.suffix.lower() in suffixes and not any(part.startswith(".") for part in path.parts)
 
 
+def watched_files(car_dir: Path, suffixes=DEFAULTS["suffixes"]) -> list[Path]:
+    """Absolute paths of the files watched for one car: its run's inputs + car-like files in its folder."""
+    car_dir = Path(car_dir).resolve()
+    files = set(car_input_files(car_dir).values())
+    files |= {f for f in car_dir.rglob("*") if f.is_file() and _watched(f.relative_to(car_dir), suffixes)}
+    return sorted(files)
+
+
+def _name(car_dir: Path, f: Path) -> str:
+    return Path(os.path.relpath(f, car_dir)).as_posix()
+
+
 def scan_car(car_dir: Path, suffixes=DEFAULTS["suffixes"]) -> dict:
-    """{path relative to the car folder: sha256} of the car's watched files."""
-    car_dir = Path(car_dir)
+    """{path relative to the car folder (``../`` outside it): sha256} of the car's watched files.
+
+    A listed input that does not exist is left out (it shows as removed, or added when it appears).
+    """
+    car_dir = Path(car_dir).resolve()
     out = {}
-    for f in sorted(car_dir.rglob("*")):
-        rel = f.relative_to(car_dir)
-        if f.is_file() and _watched(rel, suffixes):
-            try:
-                out[rel.as_posix()] = _sha256(f)
-            except FileNotFoundError:  # removed between listing and reading
-                pass
+    for f in watched_files(car_dir, suffixes):
+        try:
+            out[_name(car_dir, f)] = _sha256(f)
+        except (FileNotFoundError, IsADirectoryError):  # absent, or removed between listing and reading
+            pass
     return out
 
 
@@ -162,15 +181,35 @@ class CarWatcher:
                 self.emit(change)
                 changes.append(change)
         self._save()
+        self._refresh_files()  # an edit of car.toml or the XML may name other files
         return changes
 
-    def car_of(self, path: str | os.PathLike) -> Path | None:
-        """The watched car folder a file path belongs to (None when none or not a watched kind)."""
+    def _refresh_files(self) -> None:
+        self.files = {car: set(watched_files(car)) for car in self.cars}
+
+    def cars_of(self, path: str | os.PathLike) -> list[Path]:
+        """The watched cars a file path belongs to (a shared file belongs to several; [] when none)."""
         p = Path(path).resolve()
-        for car in self.cars:
-            if p.is_relative_to(car) and _watched(p.relative_to(car)):
-                return car
-        return None
+        if not hasattr(self, "files"):
+            self._refresh_files()
+        return [car for car in self.cars
+                if p in self.files[car] or (p.is_relative_to(car) and _watched(p.relative_to(car)))]
+
+    def car_of(self, path: str | os.PathLike) -> Path | None:
+        """The first watched car a file path belongs to (None when none)."""
+        cars = self.cars_of(path)
+        return cars[0] if cars else None
+
+    def watch_roots(self) -> list[Path]:
+        """Folders to watch: every car folder and the folder of each input outside them (deduplicated)."""
+        if not hasattr(self, "files"):
+            self._refresh_files()
+        roots = set(self.cars)
+        for car, files in self.files.items():
+            for f in files:
+                if not any(f.is_relative_to(r) for r in self.cars) and f.parent.is_dir():
+                    roots.add(f.parent)
+        return sorted(r for r in roots if not any(r != o and r.is_relative_to(o) for o in roots))
 
     def run(self, stop: threading.Event, *, poll_s: float | None = None, on_ready=None) -> None:
         """Check once, then on every file-system change (watchfiles) or every ``poll_s`` seconds, until ``stop``."""
@@ -183,12 +222,16 @@ class CarWatcher:
             return
         import watchfiles
 
-        for batch in watchfiles.watch(*self.cars, stop_event=stop, debounce=DEFAULTS["debounce_ms"],
-                                      rust_timeout=DEFAULTS["rust_timeout_ms"], raise_interrupt=False,
-                                      watch_filter=lambda _c, p: self.car_of(p) is not None):
-            cars = sorted({c for _kind, p in batch if (c := self.car_of(p)) is not None})
-            if cars:
-                self.check(cars)
+        while not stop.is_set():
+            roots = self.watch_roots()
+            for batch in watchfiles.watch(*roots, stop_event=stop, debounce=DEFAULTS["debounce_ms"],
+                                          rust_timeout=DEFAULTS["rust_timeout_ms"], raise_interrupt=False,
+                                          watch_filter=lambda _c, p: bool(self.cars_of(p))):
+                cars = sorted({c for _kind, p in batch for c in self.cars_of(p)})
+                if cars:
+                    self.check(cars)
+                if self.watch_roots() != roots:  # the set of folders changed: watch the new set
+                    break
 
 
 def prefect_emitter(change: CarChange) -> None:
@@ -215,7 +258,8 @@ def default_state_path() -> Path:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m deployments.watch", description=__doc__.splitlines()[0])
-    ap.add_argument("dirs", nargs="+", metavar="DIR", help="car folder, or folder of car folders")
+    ap.add_argument("dirs", nargs="*", metavar="DIR",
+                    help="car folder, or folder of car folders (default: the cars of deployments/serve.toml)")
     ap.add_argument("--state", default=None, help="sha256 state file (default: $PREFECT_HOME/%s)"
                     % DEFAULTS["state_name"])
     ap.add_argument("--poll", type=float, default=None, metavar="SECONDS",
@@ -223,7 +267,12 @@ def main(argv=None) -> int:
     ap.add_argument("--once", action="store_true", help="check once (emit for changes since the last check), exit")
     args = ap.parse_args(argv)
     try:
-        cars = find_cars(args.dirs)
+        if args.dirs:
+            cars = find_cars(args.dirs)
+        else:
+            from deployments.config import read_serve_config
+
+            cars = read_serve_config()["cars"]
     except CarparamError as exc:
         print(f"carparam watch: error: {exc}", file=sys.stderr)
         return 2

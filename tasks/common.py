@@ -143,7 +143,9 @@ def publish_link(car: str, stage: str, what: str, path: Path, description: str =
         return
     from prefect.artifacts import create_link_artifact
 
-    create_link_artifact(key=_artifact_key(car, stage, what), link=Path(path).resolve().as_uri(),
+    from carparam.links import link_url
+
+    create_link_artifact(key=_artifact_key(car, stage, what), link=link_url(path),
                          link_text=Path(path).name, description=description)
 
 

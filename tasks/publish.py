@@ -63,6 +63,7 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict],
 
     from prefect.runtime import flow_run
 
+    from carparam.links import link_url
     from carparam.report import finish_run
     from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
@@ -87,7 +88,7 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, stages: list[dict],
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
                                "scheduled start": str(flow_run.scheduled_start_time)})
     publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + run.changes_markdown
-                     + f"\n[HTML report]({run.report_path.resolve().as_uri()})\n", "key parameters of this run")
+                     + f"\n[HTML report]({link_url(run.report_path)})\n", "key parameters of this run")
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")
     return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path)}

@@ -26,6 +26,14 @@ EDIT = ('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
 FINAL = {"COMPLETED", "FAILED", "CRASHED", "CANCELLED"}
 
 
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -107,7 +115,8 @@ def served(prefect_server, reference_car_built, tmp_path_factory):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     with open(log, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "deployments.serve", "--car", str(reference_car_built),
-                                 "--out", str(out), "--poll", "1", "--jobs", "1"], stdout=f, stderr=subprocess.STDOUT,
+                                 "--out", str(out), "--poll", "1", "--jobs", "1",
+                                 "--files-port", str(_free_port())], stdout=f, stderr=subprocess.STDOUT,
                                 start_new_session=True, env=env)
     try:
         names = ("full-car/full-car", "full-car/nightly", "full-car/on-change")

@@ -170,3 +170,90 @@ def test_watcher_process_emits_one_prefect_event_per_content_change(prefect_serv
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(10)
     assert proc.returncode == 0, log.read_text()  # SIGTERM: clean exit
+
+
+# ------------------------------------------------------------- every hashed input, wherever it lives
+
+
+@pytest.fixture
+def two_cars(repo_root, tmp_path):
+    """Copies of both reference cars (without FMUs): the hybrid reads ../f3-ref/vehicle.xml and more."""
+    import shutil
+
+    root = tmp_path / "cars"
+    for name in ("f3-ref", "f3-ref-hybrid"):
+        shutil.copytree(repo_root / "data" / "cars" / name, root / name, ignore=shutil.ignore_patterns("fmus"))
+    return root / "f3-ref", root / "f3-ref-hybrid"
+
+
+def test_every_file_a_run_hashes_is_watched(two_cars):
+    from carparam.inputs import car_input_files
+
+    ref, hybrid = two_cars
+    files = car_input_files(hybrid)
+    assert files["vehicle_xml"] == (ref / "vehicle.xml").resolve()
+    assert files["static_fmu"] == (ref / "fmus" / "static.fmu").resolve()
+    assert files["tyre_front"] == (ref / "tyres" / "front.tir").resolve()
+    assert car_input_files(ref)["aero_map_logged_lap"] == (ref / "logged_lap.csv").resolve()
+    assert {"../f3-ref/vehicle.xml", "../f3-ref/tyres/rear.tir", "car.toml"} <= set(scan_car(hybrid))
+    assert "logged_lap.csv" in scan_car(ref)
+
+
+def test_edits_of_a_logged_lap_and_of_a_shared_xml_emit_for_the_right_cars(two_cars, tmp_path):
+    ref, hybrid = two_cars
+    w, seen = _watcher([ref, hybrid], tmp_path)
+    w.check()
+    lap = ref / "logged_lap.csv"
+    lap.write_text(lap.read_text() + "\n")
+    (c,) = w.check()
+    assert (c.car_id, [x["path"] for x in c.changed]) == ("f3-ref", ["logged_lap.csv"])  # the hybrid has no lap
+    xml = ref / "vehicle.xml"
+    xml.write_text(xml.read_text().replace(*EDIT, 1))
+    got = {ch.car_id: [x["path"] for x in ch.changed] for ch in w.check()}
+    assert got == {"f3-ref": ["vehicle.xml"], "f3-ref-hybrid": ["../f3-ref/vehicle.xml"]}
+    assert w.cars_of(xml) == [ref.resolve(), hybrid.resolve()]
+
+
+def test_notifications_reach_a_file_outside_the_car_folder(two_cars, tmp_path):
+    import shutil
+
+    ref, hybrid = two_cars
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    shutil.copy(ref / "vehicle.xml", outside / "vehicle.xml")
+    toml = hybrid / "car.toml"
+    toml.write_text(toml.read_text().replace('vehicle_xml = "../f3-ref/vehicle.xml"',
+                                             f'vehicle_xml = "{outside / "vehicle.xml"}"'))
+    w, seen = _watcher([hybrid], tmp_path)
+    assert outside.resolve() in w.watch_roots()
+    stop, ready = threading.Event(), threading.Event()
+    t = threading.Thread(target=w.run, args=(stop,), kwargs={"on_ready": ready.set}, daemon=True)
+    t.start()
+    try:
+        assert ready.wait(20)
+        time.sleep(0.5)
+        xml = outside / "vehicle.xml"
+        xml.write_text(xml.read_text().replace(*EDIT, 1))
+        deadline = time.monotonic() + 20
+        while not seen and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert seen and [c["path"] for c in seen[0].changed] == ["../../elsewhere/vehicle.xml"]
+    finally:
+        stop.set()
+        t.join(10)
+    assert not t.is_alive()
+
+
+def test_serve_configuration_lists_every_car_by_default(repo_root, tmp_path):
+    from deployments.config import read_serve_config
+
+    cfg = read_serve_config()
+    assert cfg["cars"] == sorted(p.parent.resolve() for p in (repo_root / "data" / "cars").glob("*/car.toml"))
+    assert [c.name for c in cfg["cars"]] == ["f3-ref", "f3-ref-hybrid"]
+    bad = tmp_path / "serve.toml"
+    bad.write_text('cars = ["data/cars/no-such-car"]\n')
+    with pytest.raises(InputFileError, match="cars entry 'data/cars/no-such-car' matches no folder with car.toml"):
+        read_serve_config(bad)
+    bad.write_text('cars = ["data/cars/*"]\nnightly = true\n')
+    with pytest.raises(InputFileError, match="unknown key"):
+        read_serve_config(bad)
