@@ -1,11 +1,14 @@
-# carparam deployments for a Prefect work pool (run as services: see docs/operations.md).
+# carparam deployments for a Prefect work pool: the recommended way for a team (docs/operations.md).
 #
-#   prefect work-pool create carparam --type process          # once
-#   prefect deploy --prefect-file deployments/prefect.yaml --all   # from the repository root
-#   prefect worker start --pool carparam                      # the service that runs them
+#   prefect work-pool create carparam --type process                 # once
+#   prefect --no-prompt deploy --prefect-file deployments/prefect.yaml --all   # from the repository root
+#   prefect worker start --pool carparam --limit 1                   # service: runs them
+#   python -m deployments.watch                                      # service: emits the on-change events
 #
 # Without pull steps, `prefect deploy` records the folder it is run from (the repository root) as the
-# runs' working folder, so the relative paths below are relative to the repository.
+# runs' working folder; the flow resolves relative `car` / `out` against the project root in any case.
+# Schedules live on the server: a nightly run that falls due while no worker is up stays Scheduled
+# (shown Late) and runs when a worker polls again.
 # For one process without a work pool, `make serve` (python -m deployments.serve) serves the same three
 # deployments.
 
@@ -35,11 +38,19 @@ deployments:
     tags: [carparam]
     parameters: *default_parameters
     work_pool: *work_pool
-    schedules:
+    schedules:  # one per car of deployments/serve.toml
       - slug: nightly-f3-ref
         cron: "0 2 * * *"
         timezone: UTC
         active: true
+        parameters:
+          car: data/cars/f3-ref
+      - slug: nightly-f3-ref-hybrid
+        cron: "0 2 * * *"
+        timezone: UTC
+        active: true
+        parameters:
+          car: data/cars/f3-ref-hybrid
 
   - name: on-change
     description: Started by the watcher's carparam.car.changed event, with the changed car as `car`.

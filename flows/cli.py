@@ -5,6 +5,8 @@
     carparam watch  DIR... [--state FILE] [--poll S] [--once]                         (= python -m deployments.watch)
     carparam serve  [--car DIR ...] [--out out] [--cron "0 2 * * *"]                  (= python -m deployments.serve)
     carparam report [OUT_CAR_DIR]       rewrite out/<car>/report.html from its parameters.json
+    carparam gc     [OUT_CAR_DIR ...] [--keep N] [--car DIR ...] [--wait S] [--dry-run]
+                                        prune history, unused artefacts and cache entries
 
 Prefect is imported only by the subcommands that need it (``diff`` and ``report`` work offline).
 """
@@ -45,6 +47,65 @@ def _report(argv) -> int:
     return 0
 
 
+def _gc(argv) -> int:
+    """``carparam gc``: prune car output folders (see :mod:`carparam.retention`)."""
+    import argparse
+    from pathlib import Path
+
+    from carparam.errors import CarparamError, InputFileError
+    from carparam.retention import DEFAULTS, RunInProgress, collect_garbage
+    from carparam.tomlfile import read_toml
+
+    ap = argparse.ArgumentParser(prog="carparam gc", description="Prune history, unused artefacts and cache "
+                                 "entries of car output folders (never what the latest outputs reference).")
+    ap.add_argument("folders", nargs="*", metavar="OUT_CAR_DIR",
+                    help="car output folders (default: every out/<car> with a parameters.json)")
+    ap.add_argument("--out", default="out", help="output root (default: %(default)s)")
+    ap.add_argument("--car", action="append", default=[], metavar="DIR",
+                    help="car folder: prune <out>/<car id> with its car.toml [retention] keep_runs")
+    ap.add_argument("--keep", type=int, default=None,
+                    help=f"archived runs kept per car (default: car.toml [retention] keep_runs, else "
+                         f"{DEFAULTS['keep']})")
+    ap.add_argument("--wait", type=float, default=0.0, metavar="S",
+                    help="wait up to S seconds for a run in progress (default: refuse at once)")
+    ap.add_argument("--dry-run", action="store_true", help="list what would go, remove nothing")
+    args = ap.parse_args(argv)
+    if args.keep is not None and args.keep < 0:
+        print(f"carparam gc: error: --keep {args.keep}; expected an integer >= 0", file=sys.stderr)
+        return 2
+    try:
+        targets = [(Path(f), args.keep) for f in args.folders]
+        for car in args.car:
+            from carparam.car import load_car
+
+            cfg = load_car(car)
+            ret = read_toml(cfg.folder / "car.toml", "car.toml").get("retention", {})
+            unknown = sorted(set(ret) - {"keep_runs"})
+            keep = ret.get("keep_runs", DEFAULTS["keep"])
+            if unknown or not isinstance(keep, int) or isinstance(keep, bool) or keep < 0:
+                raise InputFileError(f"[retention] {ret!r}; expected only keep_runs = an integer >= 0",
+                                     cfg.folder / "car.toml")
+            targets.append((Path(args.out) / cfg.id, args.keep if args.keep is not None else keep))
+        if not targets:
+            targets = [(p.parent, args.keep) for p in sorted(Path(args.out).glob("*/parameters.json"))]
+        status = 0
+        for folder, keep in targets:
+            try:
+                plan = collect_garbage(folder, DEFAULTS["keep"] if keep is None else keep, wait_s=args.wait,
+                                       dry_run=args.dry_run)
+            except RunInProgress as exc:
+                print(f"carparam gc: refused: {exc}", file=sys.stderr)
+                status = 3
+                continue
+            verb = "would remove" if args.dry_run else "removed"
+            print(f"{folder}: {verb} {len(plan.history)} archived run(s), {len(plan.artefacts)} artefact file(s), "
+                  f"{len(plan.cache)} cache entr(y/ies); kept {len(plan.kept_runs)} run(s)")
+        return status
+    except CarparamError as exc:
+        print(f"carparam gc: error: {exc}", file=sys.stderr)
+        return 2
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -64,6 +125,8 @@ def main(argv=None) -> int:
         from deployments.serve import main as run
     elif cmd == "report":
         run = _report
+    elif cmd == "gc":
+        run = _gc
     else:
         print(f"carparam: unknown command {cmd!r}\nusage:\n{_USAGE}", file=sys.stderr)
         return 2

@@ -29,6 +29,7 @@ from carparam.artefacts import code_version  # noqa: E402
 from carparam.car import file_record, load_car  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
+from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
 from flows.parameters import CarFolder, DaskAddress, Jobs, OutputRoot, resolve_project_path  # noqa: E402
 from carparam.suspension import sweep_start_values  # noqa: E402
@@ -106,44 +107,46 @@ def full_car(car: CarFolder = DEFAULT_CAR, out: OutputRoot = "out", n_jobs: Jobs
     inp = _car_inputs(car)
     cfg = inp["car"]
     out_dir = str((Path(out) / cfg.id).resolve())
-    cache = Path(out_dir) / ".cache"
-    opts = dict(result_storage=cache)
-    xml, vmap, ovr = inp["vehicle_xml"], inp["vehicle_mapping"], cfg.vehicle_overrides
-    static = static_stage.with_options(**opts)(
-        cfg.id, inp["static_fmu"], inp["static_mapping"], xml, vmap, ovr, inp["tyre_front"], inp["tyre_rear"],
-        cfg.stage_options("static"), out_dir)
-    braking = braking_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("braking"), out_dir)
-    tyre = tyre_stage.with_options(**opts)(
-        cfg.id, inp["tyre_front"], inp["tyre_rear"], static["artefacts"]["parameters"], cfg.stage_options("tyre"),
-        out_dir)
-    engine = engine_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("engine"), out_dir)
-    stages = [static, braking, tyre, engine]
-    if "acceleration_fmu" in inp:
-        stages.append(acceleration_stage.with_options(**opts)(
-            cfg.id, inp["acceleration_fmu"], inp["acceleration_mapping"], xml, vmap, ovr, inp["tyre_front"],
-            inp["tyre_rear"], engine["artefacts"]["parameters"], cfg.stage_options("acceleration"), out_dir))
-    if "suspension_front_mapping" in inp and "suspension_rear_mapping" in inp:
-        stages.append(suspension_stage.with_options(**opts)(
-            cfg.id, inp.get("suspension_front_fmu"), inp["suspension_front_mapping"],
-            inp.get("suspension_rear_fmu"), inp["suspension_rear_mapping"], cfg.stage_options("suspension"),
-            out_dir, n_jobs=n_jobs, dask_address=dask_address, front_csv=inp.get("suspension_front_csv"),
-            rear_csv=inp.get("suspension_rear_csv"), start_values=inp["suspension_start_values"]))
-    if "aero_fmu" in inp:
-        aero_data = aero_training_data.with_options(**opts)(
-            cfg.id, inp["aero_fmu"], inp["aero_mapping"], xml, vmap, cfg.stage_options("aero_training_data"),
-            out_dir, n_jobs, dask_address)
-        aero_net = aero_training.with_options(**opts)(
-            cfg.id, aero_data["artefacts"]["table"], cfg.stage_options("aero_training"), out_dir)
-        stages.append(aero_validation.with_options(**opts)(
-            cfg.id, aero_net["artefacts"]["network"], xml, vmap, inp.get("aero_logged_lap"),
-            cfg.stage_options("aero_validation"), out_dir))
-    inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict) and "sha256" in v}
-    curves = {"traction": traction_curve(stages, inp["method"])}
-    extra = {"aero_training": aero_net["artefacts"]} if "aero_fmu" in inp else None
-    paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves,
-                               vehicle_inputs=inp["vehicle_inputs"], extra_artefacts=extra)
-    logger.info("parameters written: %s", paths["xlsx"])
-    return {"car": cfg.id, "out_dir": out_dir, **paths}
+    with run_lock(out_dir, what=f"run of {cfg.id}"):  # carparam gc refuses or waits meanwhile
+        cache = Path(out_dir) / ".cache"
+        opts = dict(result_storage=cache)
+        xml, vmap, ovr = inp["vehicle_xml"], inp["vehicle_mapping"], cfg.vehicle_overrides
+        static = static_stage.with_options(**opts)(
+            cfg.id, inp["static_fmu"], inp["static_mapping"], xml, vmap, ovr, inp["tyre_front"], inp["tyre_rear"],
+            cfg.stage_options("static"), out_dir)
+        braking = braking_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("braking"), out_dir)
+        tyre = tyre_stage.with_options(**opts)(
+            cfg.id, inp["tyre_front"], inp["tyre_rear"], static["artefacts"]["parameters"], cfg.stage_options("tyre"),
+            out_dir)
+        engine = engine_stage.with_options(**opts)(cfg.id, xml, vmap, ovr, cfg.stage_options("engine"), out_dir)
+        stages = [static, braking, tyre, engine]
+        if "acceleration_fmu" in inp:
+            stages.append(acceleration_stage.with_options(**opts)(
+                cfg.id, inp["acceleration_fmu"], inp["acceleration_mapping"], xml, vmap, ovr, inp["tyre_front"],
+                inp["tyre_rear"], engine["artefacts"]["parameters"], cfg.stage_options("acceleration"), out_dir))
+        if "suspension_front_mapping" in inp and "suspension_rear_mapping" in inp:
+            stages.append(suspension_stage.with_options(**opts)(
+                cfg.id, inp.get("suspension_front_fmu"), inp["suspension_front_mapping"],
+                inp.get("suspension_rear_fmu"), inp["suspension_rear_mapping"], cfg.stage_options("suspension"),
+                out_dir, n_jobs=n_jobs, dask_address=dask_address, front_csv=inp.get("suspension_front_csv"),
+                rear_csv=inp.get("suspension_rear_csv"), start_values=inp["suspension_start_values"]))
+        if "aero_fmu" in inp:
+            aero_data = aero_training_data.with_options(**opts)(
+                cfg.id, inp["aero_fmu"], inp["aero_mapping"], xml, vmap, cfg.stage_options("aero_training_data"),
+                out_dir, n_jobs, dask_address)
+            aero_net = aero_training.with_options(**opts)(
+                cfg.id, aero_data["artefacts"]["table"], cfg.stage_options("aero_training"), out_dir)
+            stages.append(aero_validation.with_options(**opts)(
+                cfg.id, aero_net["artefacts"]["network"], xml, vmap, inp.get("aero_logged_lap"),
+                cfg.stage_options("aero_validation"), out_dir))
+        inputs = {k: v["sha256"] for k, v in inp.items() if isinstance(v, dict) and "sha256" in v}
+        curves = {"traction": traction_curve(stages, inp["method"])}
+        extra = ({"aero_training_data": aero_data["artefacts"], "aero_training": aero_net["artefacts"]}
+                 if "aero_fmu" in inp else None)
+        paths = write_outputs_task(cfg.id, out_dir, inputs, stages, code_version(), curves,
+                                   vehicle_inputs=inp["vehicle_inputs"], extra_artefacts=extra)
+        logger.info("parameters written: %s", paths["xlsx"])
+        return {"car": cfg.id, "out_dir": out_dir, **paths}
 
 
 def main(argv=None) -> int:
