@@ -1,11 +1,13 @@
 """Benchmark of the operations layer: edit-to-finished latency of the XML trigger, warm rerun vs cold run.
 
-    python bench/bench_operations.py [--edits 3] [--poll 1]
+    python bench/bench_operations.py [--edits 3] [--poll 1] [--mode worker|serve]
 
-Starts a private Prefect server (temporary PREFECT_HOME, free port; the deployments served here must
-not replace those of a user's ``make serve``). Serves the deployments (``python -m deployments.serve``)
-with a temporary output root, runs ``full-car`` cold and warm on a temporary copy of the reference car
-(through the deployment, as a user would: ``prefect deployment run``), then starts the watcher and
+Starts a private Prefect server (temporary PREFECT_HOME, free port; the deployments made here must
+not replace those of a user). ``--mode worker`` (default, the team setup): a process work pool,
+``deployments/prefect.yaml`` deployed to it and a worker polling every ``--poll`` s; ``--mode serve``:
+one ``python -m deployments.serve`` process. Runs ``full-car`` cold and twice warm on a temporary copy of
+the reference car through the API call the UI's Run button makes, timing Run -> first task started and
+Run -> finished, then starts the watcher and
 edits the XML's brake pad friction ``--edits`` times, timing each edit until its triggered flow run is
 finished (server timestamps).
 Prints a small table. The served runner polls every ``--poll`` seconds (its default is 5 s, which adds
@@ -67,18 +69,70 @@ def _cli_run(car: Path) -> str:
 
 
 def _stop(proc):
+    """SIGTERM, a second SIGTERM after 15 s (a Prefect worker needs two), SIGKILL after 15 s more."""
     if proc and proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
+        for _ in range(2):
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(15)
+                return
+            except subprocess.TimeoutExpired:
+                pass
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+
+
+def _first_task_start(run_id, timeout_s=120):
+    """Start time of the first task run of a flow run (polled until the server has one)."""
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    flt = FlowRunFilter(id=FlowRunFilterId(any_=[run_id]))
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        starts = [t.start_time for t in _api(lambda c: c.read_task_runs(flow_run_filter=flt)) if t.start_time]
+        if starts:
+            return min(starts)
+        time.sleep(0.25)
+    raise TimeoutError(f"no task run of {run_id} started in {timeout_s} s")
+
+
+def _start_worker(tmp: Path, car: Path, out: Path, poll: float):
+    """Work pool + deployments/prefect.yaml deployed + a worker (the team setup); returns the worker."""
+    from prefect.client.schemas.actions import DeploymentUpdate, WorkPoolCreate
+
+    prefect = str(Path(sys.executable).with_name("prefect"))
+    env = dict(os.environ, PREFECT_WORKER_QUERY_SECONDS=str(poll),
+               PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
+    _api(lambda c: c.create_work_pool(WorkPoolCreate(name="carparam", type="process")))
+    subprocess.run([prefect, "--no-prompt", "deploy", "--prefect-file", "deployments/prefect.yaml", "--all"],
+                   cwd=REPO, env=env, check=True, capture_output=True, timeout=300)
+    for name in ("full-car/full-car", "full-car/nightly", "full-car/on-change"):
+        d = _api(lambda c, n=name: c.read_deployment_by_name(n))
+        params = {**d.parameters, "car": str(car), "out": str(out)}
+        _api(lambda c, d=d, p=params: c.update_deployment(d.id, DeploymentUpdate(parameters=p)))
+    log = open(tmp / "worker.log", "w")
+    proc = subprocess.Popen([prefect, "worker", "start", "--pool", "carparam", "--limit", "1"], cwd=REPO, env=env,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    while "started!" not in (tmp / "worker.log").read_text():
+        if proc.poll() is not None:
+            raise RuntimeError((tmp / "worker.log").read_text())
+        time.sleep(0.2)
+    return proc
+
+
+def _api_run() -> str:
+    """What the UI's Run button does: create a flow run of full-car/full-car through the API."""
+    dep = _api(lambda c: c.read_deployment_by_name("full-car/full-car"))
+    return _api(lambda c: c.create_flow_run_from_deployment(dep.id)).id
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--edits", type=int, default=3)
-    ap.add_argument("--poll", type=float, default=1.0, help="runner poll interval [s]")
+    ap.add_argument("--poll", type=float, default=1.0, help="runner / worker poll interval [s]")
+    ap.add_argument("--mode", choices=["serve", "worker"], default="worker",
+                    help="worker: process work pool + prefect.yaml + worker (the team setup); serve: one "
+                         "deployments.serve process (default: %(default)s)")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="carparam-bench-ops-"))
     server = serve = watch = None
@@ -98,22 +152,30 @@ def main(argv=None) -> int:
         car = tmp / "cars" / "f3-ref"
         shutil.copytree(ref, car)
         out = tmp / "out"
-        slog = open(tmp / "serve.log", "w")
-        serve = subprocess.Popen([sys.executable, "-m", "deployments.serve", "--car", str(car), "--out", str(out),
-                                  "--poll", str(args.poll)], cwd=REPO, stdout=slog, stderr=subprocess.STDOUT,
-                                 start_new_session=True)
-        while "being served" not in (tmp / "serve.log").read_text():
-            if serve.poll() is not None:
-                raise RuntimeError((tmp / "serve.log").read_text())
-            time.sleep(0.2)
+        if args.mode == "worker":
+            serve = _start_worker(tmp, car, out, args.poll)
+        else:
+            slog = open(tmp / "serve.log", "w")
+            serve = subprocess.Popen([sys.executable, "-m", "deployments.serve", "--car", str(car), "--out",
+                                      str(out), "--poll", str(args.poll), "--files-port", str(_free_port())],
+                                     cwd=REPO, stdout=slog, stderr=subprocess.STDOUT, start_new_session=True)
+            while "being served" not in (tmp / "serve.log").read_text():
+                if serve.poll() is not None:
+                    raise RuntimeError((tmp / "serve.log").read_text())
+                time.sleep(0.2)
 
-        rows = []
-        for label in ("cold run (empty cache)", "warm rerun (nothing changed)"):
-            t0 = time.monotonic()
-            fr = _wait(_cli_run(car))
+        from datetime import datetime, timezone
+
+        rows, to_task = [], []
+        for label in ("cold run (empty cache)", "warm rerun (nothing changed)", "warm rerun (nothing changed)"):
+            t0, t_click = time.monotonic(), datetime.now(timezone.utc)
+            run_id = _api_run()
+            first = _first_task_start(run_id)
+            fr = _wait(run_id)
             wall = time.monotonic() - t0
             assert fr.state.type.value == "COMPLETED", fr.state.message
             rows.append((label, (fr.end_time - fr.start_time).total_seconds(), wall))
+            to_task.append((first - t_click).total_seconds())
         cold, warm = rows[0][1], rows[1][1]
 
         wlog = open(tmp / "watch.log", "w")
@@ -155,10 +217,10 @@ def main(argv=None) -> int:
             lat.append((fr.end_time - t_edit).total_seconds())
             lat_run.append((fr.end_time - fr.start_time).total_seconds())
 
-        print(f"\nbench_operations (runner poll {args.poll:g} s; server timestamps)\n")
-        print(f"{'case':<40} {'flow run [s]':>12} {'CLI->done [s]':>14}")
-        for label, d, wall in rows:
-            print(f"{label:<40} {d:>12.2f} {wall:>14.2f}")
+        print(f"\nbench_operations ({args.mode}, poll {args.poll:g} s; server timestamps)\n")
+        print(f"{'case':<40} {'flow run [s]':>12} {'Run->done [s]':>14} {'Run->1st task [s]':>18}")
+        for (label, d, wall), tt in zip(rows, to_task):
+            print(f"{label:<40} {d:>12.2f} {wall:>14.2f} {tt:>18.2f}")
         print(f"{'warm / cold (flow run)':<40} {warm / cold:>12.3f}")
         print(f"\n{'XML edit -> triggered run finished':<40} {'median':>8} {'min':>8} {'max':>8}  (n={len(lat)})")
         print(f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} "

@@ -24,6 +24,7 @@ pytestmark = pytest.mark.slow
 WAIT_S = 120
 EDIT = ('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
 FINAL = {"COMPLETED", "FAILED", "CRASHED", "CANCELLED"}
+_SERVED: dict = {}  # what the module's serve process was started with
 
 
 def _free_port() -> int:
@@ -112,11 +113,12 @@ def served(prefect_server, reference_car_built, tmp_path_factory):
     """The deployments served by one process; yields (output root, serve log)."""
     root = tmp_path_factory.mktemp("served")
     out, log = root / "out", root / "serve.log"
+    files_port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     with open(log, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "deployments.serve", "--car", str(reference_car_built),
                                  "--out", str(out), "--poll", "1", "--jobs", "1",
-                                 "--files-port", str(_free_port())], stdout=f, stderr=subprocess.STDOUT,
+                                 "--files-port", str(files_port)], stdout=f, stderr=subprocess.STDOUT,
                                 start_new_session=True, env=env)
     try:
         names = ("full-car/full-car", "full-car/nightly", "full-car/on-change")
@@ -126,6 +128,7 @@ def served(prefect_server, reference_car_built, tmp_path_factory):
             assert time.monotonic() < deadline, log.read_text()
             time.sleep(0.5)
         deps = {n: _api(lambda c, n=n: c.read_deployment_by_name(n)) for n in names}
+        _SERVED["files_port"] = files_port
         yield out, log, deps
     finally:
         _stop(proc)
@@ -147,6 +150,9 @@ def test_deployments_are_served_with_schedule_and_trigger(served):
     assert automations[0].actions[0].parameters == {"car": "{{ event.resource['carparam.car-dir'] }}"}
     assert automations[0].actions[0].deployment_id == on_change.id
     assert deps["full-car/full-car"].parameters["out"] == str(out)
+    props = deps["full-car/full-car"].parameter_openapi_schema["properties"]
+    assert set(props) == {"car", "out", "n_jobs", "dask_address"}
+    assert all(len(p.get("description") or "") > 20 for p in props.values()), props
 
 
 def test_cli_run_writes_the_workbook(served, car_copy):
@@ -163,6 +169,15 @@ def test_cli_run_writes_the_workbook(served, car_copy):
     assert rows["max_brake_torque_front"][1] == pytest.approx(2 * 0.6 * 120e5 * 4072e-6 * 0.115 * 0.45, rel=1e-12)
     prov = {r[0]: r[1] for r in wb["Provenance"].iter_rows(values_only=True)}
     assert prov["input:vehicle_xml"] == _sha(car_copy / "vehicle.xml")
+    # the UI's link to the report points at the output file server (127.0.0.1), which serves it
+    import urllib.request
+
+    art = _api(lambda c: c.read_latest_artifacts())
+    data = next(a.data for a in art if a.key == "f3-ref-outputs-report")
+    link = f"http://127.0.0.1:{_SERVED['files_port']}/f3-ref/report.html"
+    assert f"({link})" in data or data == link, data
+    with urllib.request.urlopen(link, timeout=10) as r:
+        assert r.status == 200 and b"<h1>f3-ref: parameters" in r.read()
 
 
 def test_missing_car_folder_fails_fast_with_the_message(served, tmp_path):

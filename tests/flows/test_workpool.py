@@ -135,7 +135,9 @@ def pool(prefect_server, reference_car_built, tmp_path_factory):
     root = tmp_path_factory.mktemp("workpool")
     out, log = root / "out", root / "worker.log"
     car = _reduced_car(reference_car_built, root / "f3-ref")
-    _prefect("work-pool", "create", POOL, "--type", "process")
+    from prefect.client.schemas.actions import WorkPoolCreate
+
+    _api(lambda c: c.create_work_pool(WorkPoolCreate(name=POOL, type="process")))  # = prefect work-pool create
     _prefect("deploy", "--prefect-file", "deployments/prefect.yaml", "--all", timeout=180)
     deps = {n: _api(lambda c, n=n: c.read_deployment_by_name(n)) for n in NAMES}
     try:
@@ -221,13 +223,18 @@ def test_a_run_that_falls_due_while_no_worker_is_up_runs_when_it_returns(pool):
     ended = stop_process(pool["worker"])
     assert ended in ("first", "second"), ended  # stopped by its signals, not killed
     dep = pool["deps"]["full-car/nightly"]
+    from prefect.client.schemas.actions import DeploymentUpdate
+
     before = {r.id for r in _runs_of(dep.id)}
-    due = dt.datetime.now(dt.timezone.utc) + dt.timedelta(seconds=3)
+    due = dt.datetime.now(dt.timezone.utc) + dt.timedelta(seconds=12)
     (sched,) = _api(lambda c: c.create_deployment_schedules(
         dep.id, [(IntervalSchedule(interval=dt.timedelta(seconds=60), anchor_date=due), True)]))
+    # the server's recent-deployments scheduler (every 5 s) looks at deployments updated lately: touch it
+    current = _api(lambda c: c.read_deployment(dep.id)).parameters
+    _api(lambda c: c.update_deployment(dep.id, DeploymentUpdate(parameters=current)))
     try:
         # the server's scheduler creates the run; it falls due while no worker is up, and waits
-        deadline, new = time.monotonic() + 60, []
+        deadline, new = time.monotonic() + 45, []
         while time.monotonic() < deadline:
             new = [r for r in _runs_of(dep.id) if r.id not in before and r.expected_start_time <= due + dt.timedelta(seconds=1)]
             if new and dt.datetime.now(dt.timezone.utc) > due + dt.timedelta(seconds=3):
