@@ -212,21 +212,35 @@ class CarWatcher:
         return sorted(r for r in roots if not any(r != o and r.is_relative_to(o) for o in roots))
 
     def run(self, stop: threading.Event, *, poll_s: float | None = None, on_ready=None) -> None:
-        """Check once, then on every file-system change (watchfiles) or every ``poll_s`` seconds, until ``stop``."""
+        """Check once, then on every file-system change (watchfiles) or every ``poll_s`` seconds, until ``stop``.
+
+        ``on_ready`` is called once changes are being watched: with notifications, after the watch is
+        registered and a catch-up check has covered the moments before (an edit made right after
+        start is never lost).
+        """
         self.check()
-        if on_ready:
-            on_ready()
         if poll_s:
+            if on_ready:
+                on_ready()
             while not stop.wait(poll_s):
                 self.check()
             return
         import watchfiles
 
+        ready = False
         while not stop.is_set():
             roots = self.watch_roots()
+            first = True
             for batch in watchfiles.watch(*roots, stop_event=stop, debounce=DEFAULTS["debounce_ms"],
                                           rust_timeout=DEFAULTS["rust_timeout_ms"], raise_interrupt=False,
-                                          watch_filter=lambda _c, p: bool(self.cars_of(p))):
+                                          yield_on_timeout=True, watch_filter=lambda _c, p: bool(self.cars_of(p))):
+                if first:  # notifications are live from here: catch up on what changed while registering
+                    first = False
+                    self.check()
+                    if not ready and on_ready:
+                        on_ready()
+                    ready = True
+                    continue
                 cars = sorted({c for _kind, p in batch for c in self.cars_of(p)})
                 if cars:
                     self.check(cars)
