@@ -10,7 +10,7 @@ port only when it carries this project's marker; a server without it (a colleagu
 is refused with exit status 3 and a message saying what to do, so runs are never sent to someone else's
 server. :func:`configure_plain_run` is what the plain flow command (``python -m flows.full_car`` without
 ``PREFECT_API_URL``) uses: this project's server when it is up, otherwise a temporary server with its own
-temporary database (never the SQLite file a persistent server is using).
+database (``$PREFECT_HOME/plain-runs.db``, never the SQLite file a persistent server is using).
 """
 
 from __future__ import annotations
@@ -32,6 +32,10 @@ DEFAULTS = {
     "port": 4200,
     "marker_variable": "carparam-server",   # Prefect variable holding the project marker
     "http_timeout_s": 2.0,
+    # a temporary server creates its database first (migrations): Prefect's 20 s default is too short on a
+    # loaded 2-core machine (measured: timed out at load 6)
+    "temporary_startup_timeout_s": 180,
+    "plain_run_db": "plain-runs.db",  # database of the plain flow command's temporary servers, in PREFECT_HOME
 }
 
 #: exit status of ``ensure`` when a server that is not this project's holds the port
@@ -100,9 +104,10 @@ def configure_plain_run(port: int | None = None, environ=os.environ) -> str:
     * ``PREFECT_API_URL`` set: left alone (``"given"``);
     * this project's server up on ``port`` (default ``$PREFECT_PORT`` or 4200): ``PREFECT_API_URL``
       points at it (``"project"``);
-    * otherwise: no API URL, so Prefect starts a temporary server, here with its own temporary SQLite
-      database (``PREFECT_SERVER_DATABASE_CONNECTION_URL``), never the file a persistent server of this
-      PREFECT_HOME may be using (``"temporary"``).
+    * otherwise: no API URL, so Prefect starts a temporary server, here with its own SQLite database
+      ``$PREFECT_HOME/plain-runs.db`` (``PREFECT_SERVER_DATABASE_CONNECTION_URL``), never the file a
+      persistent server of this PREFECT_HOME uses (``prefect.db``, or the one its settings name);
+      kept between commands, so only the first one pays for creating it (``"temporary"``).
 
     Returns
     -------
@@ -115,13 +120,10 @@ def configure_plain_run(port: int | None = None, environ=os.environ) -> str:
     if is_ours(port):
         environ["PREFECT_API_URL"] = f"http://127.0.0.1:{port}/api"
         return "project"
-    import atexit
-    import shutil
-    import tempfile
-
-    tmp = tempfile.mkdtemp(prefix="carparam-prefect-db-")
-    atexit.register(shutil.rmtree, tmp, True)
-    environ["PREFECT_SERVER_DATABASE_CONNECTION_URL"] = f"sqlite+aiosqlite:///{Path(tmp) / 'prefect.db'}"
+    home = Path(environ.get("PREFECT_HOME") or _home()).resolve()
+    home.mkdir(parents=True, exist_ok=True)
+    environ["PREFECT_SERVER_DATABASE_CONNECTION_URL"] = f"sqlite+aiosqlite:///{home / DEFAULTS['plain_run_db']}"
+    environ.setdefault("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", str(DEFAULTS["temporary_startup_timeout_s"]))
     return "temporary"
 
 

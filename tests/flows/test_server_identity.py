@@ -86,5 +86,5 @@ def test_plain_run_without_project_server_gets_its_own_database(foreign_server):
         assert "PREFECT_API_URL" not in env
         url = env["PREFECT_SERVER_DATABASE_CONNECTION_URL"]
         db = Path(url.removeprefix("sqlite+aiosqlite:///"))
-        assert db.name == "prefect.db" and db.parent.is_dir()
-        assert not db.is_relative_to(Path(os.environ["PREFECT_HOME"]).resolve())
+        # its own file, not the persistent server's prefect.db of this PREFECT_HOME
+        assert db == Path(os.environ["PREFECT_HOME"]).resolve() / "plain-runs.db" and db.parent.is_dir()
