@@ -13,6 +13,7 @@ contents, options, the carparam modules they import) did not change are taken fr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -21,6 +22,10 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_UI_ENABLED", "true")
+if __name__ == "__main__":  # plain flow command: this project's running server, else a temporary one with its own DB
+    from deployments.server import configure_plain_run
+
+    configure_plain_run()
 
 from prefect import flow, get_run_logger  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
@@ -28,11 +33,17 @@ from prefect.utilities.annotations import quote  # noqa: E402
 from carparam import acceleration, braking, engine, static, suspension_stage  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
+from carparam.cluster import check_dask_scheduler  # noqa: E402
 from carparam.errors import CarparamError, InputFileError  # noqa: E402
+from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
+from carparam.retention import run_lock  # noqa: E402
+from carparam.rundiff import vehicle_snapshot  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
 from carparam.tyre import stage as tyre  # noqa: E402
+from flows.parameters import (CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames,  # noqa: E402
+                              resolve_project_path)
 from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
@@ -99,32 +110,61 @@ def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = Non
     return run, skipped
 
 
-@flow(name="full-car", log_prints=True)
-def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_address: str | None = None,
-             stages: list[str] | None = None, concurrent: bool = True) -> dict:
+@flow(name="full-car", log_prints=True,
+      description="Derive every parameter of the simple lap-time model for one car (workbook, JSON, report).")
+def full_car(car: CarFolder = DEFAULT_CAR, out: OutputRoot = "out", n_jobs: Jobs = 2, dask_address: DaskAddress = None,
+             stages: StageNames = None, concurrent: Concurrent = True) -> dict:
     """Derive every parameter of the simple lap-time model for one car.
 
     Parameters
     ----------
     car : str
-        Car folder (with ``car.toml``).
+        Car folder (with ``car.toml``); relative to the project root unless absolute.
     out : str
-        Output root; results go to ``<out>/<car id>``.
+        Output root; results go to ``<out>/<car id>``; relative to the project root unless absolute.
     n_jobs : int
         Local worker processes for FMU sweeps.
     dask_address : str, optional
-        ``tcp://host:port`` of a Dask scheduler for the sweeps.
+        ``tcp://host:port`` of a Dask scheduler for the sweeps; parsed and reached before any stage.
     stages : list of str, optional
         Run only these stages (and what they need); default all of ``STAGES``.
     concurrent : bool
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
+    car, out = resolve_project_path(car), resolve_project_path(out)
+    if dask_address:
+        check_dask_scheduler(dask_address)  # malformed or unreachable: one message, before any stage
     logger = get_run_logger()
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
     to_run, skipped = plan_stages(inputs, STAGES, stages)
     for name, reason in skipped.items():
         logger.warning("stage %s skipped: %s", name, reason)
+    with run_lock(out_dir, what=f"run of {inputs.id}"), _workers(n_jobs, dask_address):  # gc waits meanwhile
+        ordered = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
+        by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
+        curves = {}
+        if "engine" in by_stage:
+            method = inputs.vehicle.get("powertrain.method") or "engine"
+            curves["traction"] = traction_curve(method, by_stage["engine"], by_stage.get("acceleration"))
+        paths = write_outputs_task(inputs.id, out_dir, inputs.hashes(), ordered, code_version(), curves,
+                                   vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides))
+    logger.info("parameters written: %s", paths["xlsx"])
+    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
+
+
+@contextlib.contextmanager
+def _workers(n_jobs: int, dask_address: str | None):
+    """One pool of FMU worker processes for the whole run, shared by every stage that fans out."""
+    if n_jobs <= 1 or dask_address:
+        yield None
+        return
+    with FmuPool(n_jobs) as pool, use_pool(pool):
+        yield pool
+
+
+def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> list[dict]:
+    """Run the planned stages through the generic task; their results in registry order."""
     futures, results = {}, {}
     for s in to_run:
         task = run_stage.with_options(name=s.name, result_storage=Path(out_dir) / ".cache")
@@ -141,15 +181,7 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
             if after:
                 logger.error("stage %s failed; not run because of it: %s", name, ", ".join(after))
             raise exc
-    ordered = [results[s.name] for s in to_run]
-    by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
-    curves = {}
-    if "engine" in by_stage:
-        method = inputs.vehicle.get("powertrain.method") or "engine"
-        curves["traction"] = traction_curve(method, by_stage["engine"], by_stage.get("acceleration"))
-    paths = write_outputs_task(inputs.id, out_dir, inputs.hashes(), ordered, code_version(), curves)
-    logger.info("parameters written: %s", paths["xlsx"])
-    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
+    return [results[s.name] for s in to_run]
 
 
 def _all_upstream(stage, stages) -> set:
@@ -174,8 +206,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
     args = ap.parse_args(argv)
     try:
-        result = full_car(car=args.car, out=args.out, n_jobs=args.jobs, dask_address=args.dask_address,
-                          stages=args.stages, concurrent=not args.sequential)
+        if args.dask_address:  # before the flow starts: one message, no flow-run traceback
+            check_dask_scheduler(args.dask_address)
+        # command-line paths are relative to the shell's folder
+        result = full_car(car=str(Path(args.car).resolve()), out=str(Path(args.out).resolve()), n_jobs=args.jobs,
+                          dask_address=args.dask_address, stages=args.stages, concurrent=not args.sequential)
     except CarparamError as exc:
         print(f"\ncarparam: error: {exc}", file=sys.stderr)
         return 1

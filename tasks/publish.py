@@ -23,7 +23,7 @@ def _summary_markdown(car: str, stages: dict) -> str:
 
 @task(name="write-outputs")
 def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict], code_version: str,
-                       curves: dict | None = None) -> dict:
+                       curves: dict | None = None, vehicle_inputs: dict | None = None) -> dict:
     """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
 
     Parameters
@@ -40,6 +40,9 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
         Hash of all carparam sources.
     curves : dict, optional
         Extra curve sheets (the traction curve).
+    vehicle_inputs : dict, optional
+        :func:`carparam.rundiff.vehicle_snapshot` of the car's vehicle fields, stored with the run so
+        that the next run's summary names the changed XML field.
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -48,16 +51,23 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     import json
     from pathlib import Path
 
+    from datetime import datetime, timezone
+
     from prefect.runtime import flow_run
 
+    from carparam.links import link_url
     from carparam.report import finish_run
     from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
 
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
+    run = {"name": flow_run.name, "id": str(flow_run.id) if flow_run.id else None,
+           "time": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    artefacts = {r["publish_as"]: r["artefacts"] for r in results}
     xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version, stages=stages,
-                             curves=curves, extra={"artefacts": {r["publish_as"]: r["artefacts"] for r in results}})
+                             curves=curves, extra={"artefacts": artefacts, "vehicle_inputs": vehicle_inputs or {},
+                                                   "run": run})
     doc = json.loads(Path(js).read_text())
     if "aero" in stages:  # the network also at a fixed name beside the workbook, ready to load
         from carparam.atomic import atomic_write_bytes
@@ -68,7 +78,7 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
                                "scheduled start": str(flow_run.scheduled_start_time)})
     publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + run.changes_markdown
-                     + f"\n[HTML report]({run.report_path.resolve().as_uri()})\n", "key parameters of this run")
+                     + f"\n[HTML report]({link_url(run.report_path)})\n", "key parameters of this run")
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")
     return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path)}

@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from carparam.car import load_car, sha256_file
-from carparam.errors import InputFileError
+from carparam.errors import CarparamError, InputFileError
 
-__all__ = ["FileRecord", "ExperimentInputs", "CarInputs", "EXPERIMENT_FILE_KINDS"]
+__all__ = ["FileRecord", "ExperimentInputs", "CarInputs", "EXPERIMENT_FILE_KINDS", "EXPERIMENT_FILE_KEYS",
+           "car_input_files"]
 
 #: the files an experiment may name in car.toml
 EXPERIMENT_FILE_KINDS = ("fmu", "mapping", "csv", "logged_lap")
@@ -199,3 +200,51 @@ class CarInputs:
     def stage_options(self, stage: str) -> dict:
         """The raw ``[options.<stage>]`` table (empty when absent)."""
         return dict(self.options.get(stage, {}))
+
+
+#: keys of an ``[experiments.<name>]`` table that name an input file (the watcher's view)
+EXPERIMENT_FILE_KEYS = EXPERIMENT_FILE_KINDS
+
+
+def car_input_files(car_dir: str | os.PathLike) -> dict[str, Path]:
+    """Every file a car's run reads (and hashes), wherever it lives: ``{name: absolute path}``.
+
+    A car's files need not sit in its folder: ``car.toml`` may point at ``../f3-ref/vehicle.xml``, the
+    XML names its ``.tir`` files relative to itself, experiments name FMUs, mappings, CSV batch
+    results and a logged lap. The watcher watches exactly these, so an edit of any file whose content
+    enters a run is seen, and nothing else. Unlike :meth:`CarInputs.from_folder` this never fails and
+    hashes nothing: files are listed whether or not they exist (a file that appears later is then
+    noticed); when ``car.toml`` cannot be read only ``car_toml`` is listed, when the XML cannot be read
+    everything but the tyre files (the run reports those errors).
+
+    Parameters
+    ----------
+    car_dir : path
+        The car folder (with ``car.toml``).
+
+    Returns
+    -------
+    dict
+        ``car_toml``, ``vehicle_xml``, ``vehicle_mapping``, ``tyre_front`` / ``tyre_rear``, and
+        ``<experiment>_<key>`` for every file an experiment names (``fmu``, ``mapping``, ``csv``,
+        ``logged_lap``).
+    """
+    folder = Path(car_dir).resolve()
+    files = {"car_toml": folder / "car.toml"}
+    try:
+        car = load_car(folder)
+    except (CarparamError, OSError):
+        return files
+    files["vehicle_xml"] = car.vehicle_xml
+    files["vehicle_mapping"] = car.vehicle_mapping
+    for name, exp in sorted(car.experiments.items()):
+        for key in EXPERIMENT_FILE_KEYS:
+            if isinstance(exp.get(key), Path):
+                files[f"{name}_{key}"] = exp[key]
+    try:
+        vehicle = car.read_vehicle()
+        for axle in ("front", "rear"):
+            files[f"tyre_{axle}"] = vehicle.resolve_path(vehicle[f"{axle}.tyre_file"])
+    except (CarparamError, OSError):
+        pass
+    return {k: Path(v).resolve() for k, v in files.items()}
