@@ -14,6 +14,7 @@ stages before the first sweep:
 from __future__ import annotations
 
 import socket
+import threading
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
@@ -111,10 +112,22 @@ def check_dask_scheduler(address: str, *, timeout_s: float = DEFAULTS["timeout_s
         from distributed import Client
     except ImportError:  # pragma: no cover - distributed is a dependency
         raise DaskSchedulerUnreachable("dask_address given but the 'distributed' package is not installed") from None
-    try:
-        client = Client(str(parsed), timeout=f"{timeout_s}s", set_as_default=False)
-    except (OSError, TimeoutError) as exc:
+    # the handshake in a daemon thread with a hard deadline: a silent service on the port can keep
+    # Client() waiting well past its own timeout
+    box: dict = {}
+
+    def connect():
+        try:
+            box["client"] = Client(str(parsed), timeout=f"{timeout_s}s", set_as_default=False)
+        except Exception as exc:  # noqa: BLE001 - reported below with its class name
+            box["error"] = exc
+
+    worker = threading.Thread(target=connect, daemon=True, name="carparam-dask-check")
+    worker.start()
+    worker.join(2.0 * timeout_s + 1.0)
+    if "client" not in box:
+        why = box["error"].__class__.__name__ if "error" in box else "no answer"
         raise DaskSchedulerUnreachable(f"{parsed} accepts connections but no Dask scheduler answered within "
-                                       f"{timeout_s:g} s ({exc.__class__.__name__}); {hint}") from None
-    client.close()
+                                       f"{timeout_s:g} s ({why}); {hint}")
+    box["client"].close()
     return parsed
