@@ -118,7 +118,7 @@ for _name in ("static", "braking", "tyre", "engine", "acceleration", "suspension
     register_option_table(_name)
 
 #: Tables and keys of car.toml (``experiments``/``options`` are checked against the registries).
-TOP_TABLES = ("car", "experiments", "options", "vehicle_overrides")
+TOP_TABLES = ("car", "experiments", "options", "vehicle_overrides", "retention")
 CAR_KEYS = ("id", "name", "vehicle_xml", "vehicle_mapping", "allowed_roots")
 
 
@@ -284,6 +284,13 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
         if not isinstance(table, dict):
             raise InputFileError(f"[options.{name}] = {table!r}; expected a table", path)
     overrides = _table(doc, "vehicle_overrides", path)
+    retention = _table(doc, "retention", path)  # read by carparam gc (carparam.retention)
+    for key, value in retention.items():
+        if key != "keep_runs":
+            raise InputFileError(f"[retention] {key}: unknown key{closest(key, ('keep_runs',))}; expected keep_runs",
+                                 path)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise InputFileError(f"[retention] keep_runs = {value!r}; expected an integer >= 0", path)
     return CarConfig(folder, car["id"], car.get("name", car["id"]),
                      inside(car["vehicle_xml"], "[car] vehicle_xml"),
                      inside(car["vehicle_mapping"], "[car] vehicle_mapping"), experiments, options,

@@ -125,4 +125,4 @@ def test_gc_command_with_car_toml_retention(tmp_path, capsys):
     (car / "car.toml").write_text('[car]\nid = "c"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n'
                                   '[retention]\nkeep_runs = "all"\n')
     assert main(["gc", "--car", str(car), "--out", str(tmp_path / "out")]) == 2
-    assert "[retention] {'keep_runs': 'all'}; expected only keep_runs = an integer >= 0" in capsys.readouterr().err
+    assert "[retention] keep_runs = 'all'; expected an integer >= 0" in capsys.readouterr().err
