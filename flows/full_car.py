@@ -25,7 +25,8 @@ os.environ.setdefault("PREFECT_UI_ENABLED", "true")
 from prefect import flow, get_run_logger  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam import acceleration, braking, engine, static, suspension_stage  # noqa: E402
+from carparam import acceleration, braking, engine, static  # noqa: E402
+from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.errors import CarparamError, InputFileError  # noqa: E402

@@ -22,7 +22,7 @@ SRC = Path(carparam.__file__).resolve().parent
 
 #: the stage modules of the full-car flow (the registry itself lives in flows/full_car.py)
 STAGE_MODULES = ("carparam.static", "carparam.braking", "carparam.tyre.stage", "carparam.engine",
-                 "carparam.acceleration", "carparam.suspension_stage", "carparam.aero.stage")
+                 "carparam.acceleration", "carparam.suspension.stage", "carparam.aero.stage")
 AERO = {"carparam.aero.stage"}
 
 

@@ -28,7 +28,7 @@ from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
 from carparam.stage import stage_fingerprint
 from carparam.suspension import SweepSpec, run_sweep, sweep_cases
-from carparam.suspension_stage import STAGE as SUSPENSION
+from carparam.suspension.stage import STAGE as SUSPENSION
 from tests.tasks.cars import write_car
 
 REPO = Path(__file__).resolve().parents[2]
