@@ -135,3 +135,28 @@ def test_too_few_distinct_steer_values():
     rear = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
     with pytest.raises(StageError, match=r"heave_spring_front: the rows do not determine"):
         compute_suspension_parameters(two, rear)
+
+
+def test_element_recipes_cover_every_mr_column_once():
+    from carparam.suspension import ELEMENTS, SEMANTIC_COLUMNS
+
+    mr_columns = sorted(c for c in SEMANTIC_COLUMNS if c.startswith("mr_"))
+    assert sorted(e.mr_column for e in ELEMENTS) == mr_columns
+    assert len({e.name for e in ELEMENTS}) == len(ELEMENTS)
+
+
+def test_recipe_rows_and_variables_at_an_unsteered_axle():
+    # rear ARB only: full quadratic in (dz, z_avg) over rows with |dz| >= arb_min_dz_m (1 mm)
+    from carparam.suspension import fit_axle
+
+    z = np.linspace(-0.03, 0.03, 13)  # 5 mm steps
+    zl, zr = (a.ravel() for a in np.meshgrid(z, z))
+    dz, za = zl - zr, 0.5 * (zl + zr)
+    coef = [0.09, -0.002, -0.5, 0.4, 0.2, 3.0]  # 1, dz, z_avg, dz^2, dz*z_avg, z_avg^2
+    mr = coef[0] + coef[1] * dz + coef[2] * za + coef[3] * dz ** 2 + coef[4] * dz * za + coef[5] * za ** 2
+    fits = fit_axle(pd.DataFrame({"z_left": zl, "z_right": zr, "mr_arb": mr}), "rear", steer=False)
+    assert list(fits) == ["arb_rear"]
+    fit = fits["arb_rear"]
+    assert fit.variables == ("dz", "z_avg")
+    assert fit.n_rows == 13 * 13 - 13  # every row off the diagonal zl == zr
+    assert_allclose(fit.coefficients, coef, rtol=1e-9, atol=1e-12)
