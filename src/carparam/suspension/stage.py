@@ -39,7 +39,9 @@ from pydantic import Field, model_validator
 from carparam.errors import InputFileError, StageError
 from carparam.results import Fit, ParameterValue, StageResult, Table
 from carparam.stage import Stage, StageInputs, StageOptions
-from carparam.suspension import DEFAULTS, SEMANTIC_COLUMNS, SweepSpec
+from carparam.suspension.elements import DEFAULTS
+from carparam.suspension.sweeps import SweepSpec
+from carparam.suspension.tables import SEMANTIC_COLUMNS
 
 __all__ = ["SuspensionOptions", "SuspensionStage", "STAGE", "ELEMENT_RATES"]
 
@@ -133,14 +135,12 @@ class SuspensionStage(Stage):
 
     def key_values(self, car) -> dict:
         """The rates by value, plus the FMU start values the sweep mappings resolve."""
-        from carparam.suspension import sweep_start_values
-
         out = super().key_values(car)
         out["start_values"] = {a: self._start_values(car, a) for a in AXLES}
         return out
 
     def _start_values(self, car, axle):
-        from carparam.suspension import sweep_start_values
+        from carparam.suspension.sweeps import sweep_start_values
 
         exp = car.experiments.get(f"suspension_{axle}")
         if exp is None or exp.fmu is None or exp.csv is not None:
@@ -149,7 +149,9 @@ class SuspensionStage(Stage):
 
     def run(self, inputs: StageInputs, options: SuspensionOptions) -> StageResult:
         from carparam.fmu import read_experiment_mapping
-        from carparam.suspension import compute_suspension_parameters, read_suspension_csv, run_sweep, sweep_cases
+        from carparam.suspension.elements import compute_suspension_parameters
+        from carparam.suspension.sweeps import run_sweep, sweep_cases
+        from carparam.suspension.tables import read_suspension_csv
 
         car, settings = inputs.car, inputs.settings
         plans, total = {}, 0
@@ -224,7 +226,7 @@ class SuspensionStage(Stage):
                            detail=(result, {k: v for k, v in fit_options.items() if k != "steer_unit"}))
 
     def figures(self, result: StageResult, folder) -> list:
-        from carparam.suspension import plot_suspension_fits
+        from carparam.suspension.plots import plot_suspension_fits
 
         fits, fit_options = result.detail
         return plot_suspension_fits(fits, Path(folder), options=fit_options)
