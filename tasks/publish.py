@@ -54,6 +54,14 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
 
+    from carparam.errors import StageError
+    from tasks.stage_task import integrity_events, verify_stage_record
+
+    for r in results:  # nothing is published from a result whose artefacts changed since they were written
+        problems = verify_stage_record(out_dir, r)
+        if problems:
+            raise StageError(f"stage {r['stage']}: not published, its stored result changed: " + "; ".join(problems))
+    refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
     xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version, stages=stages,
@@ -67,8 +75,9 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
                                "scheduled start": str(flow_run.scheduled_start_time)})
-    publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + run.changes_markdown
+    integrity = ("## integrity\n\n" + "\n".join(f"- {m}" for m in refused) + "\n\n") if refused else ""
+    publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + integrity + run.changes_markdown
                      + f"\n[HTML report]({run.report_path.resolve().as_uri()})\n", "key parameters of this run")
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")
-    return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path)}
+    return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path), "integrity": refused}

@@ -35,10 +35,15 @@ from carparam.stage import RunSettings, Stage, StageInputs, UpstreamResult, fing
 from tasks.common import publish_link, publish_table
 from tasks.progress import task_progress
 
-__all__ = ["run_stage", "stage_cache_key", "upstream_shas", "content_key", "sidecar_inputs", "FIGURE_LOCK"]
+__all__ = ["run_stage", "stage_cache_key", "upstream_shas", "content_key", "sidecar_inputs", "FIGURE_LOCK",
+           "verify_stage_record", "check_cached_result", "integrity_events"]
 
 #: matplotlib's pyplot is not thread-safe: figures of concurrent stages are drawn one at a time
 FIGURE_LOCK = threading.Lock()
+
+#: out_dir -> [message] of the cached results refused by :func:`check_cached_result` in this process
+_INTEGRITY: dict[str, list[str]] = {}
+_INTEGRITY_LOCK = threading.Lock()
 
 
 def _unquote(x):
@@ -66,11 +71,92 @@ def content_key(doc: dict, artefacts: dict) -> str:
 
 
 def stage_cache_key(context, parameters: dict) -> str:
-    """Prefect ``cache_key_fn``: sha256 of the stage's fingerprint (see the module docstring)."""
+    """Prefect ``cache_key_fn``: sha256 of the stage's fingerprint (see the module docstring).
+
+    Before Prefect looks the key up, the cached result under it (``<out_dir>/.cache/<key>``) is
+    checked (:func:`check_cached_result`); one that fails is removed, so the stage recomputes.
+    """
     stage, car = _unquote(parameters["stage"]), _unquote(parameters["car"])
     upstream = _unquote(parameters.get("upstream")) or {}
     fp = stage_fingerprint(stage, car, upstream_shas(stage, upstream), options=parameters.get("options"))
-    return fingerprint_key(fp)
+    key = fingerprint_key(fp)
+    out_dir = parameters.get("out_dir")
+    if out_dir:
+        check_cached_result(stage.name, out_dir, key)
+    return key
+
+
+def verify_stage_record(out_dir: str | Path, record: dict) -> list[str]:
+    """What no longer matches in a ``run_stage`` result: ``[]`` when it is intact.
+
+    Checks that every artefact it lists exists with its recorded sha256, that the inline result
+    serialises to the recorded sha256 of the ``parameters`` artefact (a value edited in the cached
+    result is caught) and that its content key is the one recomputed from them.
+    """
+    store = ArtefactStore(out_dir)
+    problems = []
+    artefacts = record.get("artefacts") or {}
+    for what, rec in sorted(artefacts.items()):
+        if not store.verify(rec):
+            p = store.path(rec)
+            problems.append(f"artefact {rec['path']} is missing" if not p.is_file() else
+                            f"artefact {rec['path']}: sha256 {hashlib.sha256(p.read_bytes()).hexdigest()[:12]}, "
+                            f"recorded {rec['sha256'][:12]}")
+    doc = record.get("result")
+    if "parameters" not in artefacts or doc is None:
+        problems.append("the result or its parameters artefact record is missing")
+    else:
+        sha = hashlib.sha256(json.dumps(doc, indent=2, sort_keys=True, default=json_default).encode()).hexdigest()
+        if sha != artefacts["parameters"]["sha256"]:
+            problems.append(f"the cached result's content (sha256 {sha[:12]}) differs from its parameters artefact "
+                            f"(recorded {artefacts['parameters']['sha256'][:12]})")
+        elif record.get("key") != content_key(doc, artefacts):
+            problems.append("the cached result's content key differs from the one recomputed from it")
+    return problems
+
+
+def check_cached_result(stage: str, out_dir: str | Path, key: str) -> bool:
+    """Verify the cached result ``<out_dir>/.cache/<key>``; remove it when it fails.
+
+    Returns True when there is no cached result or it is intact. A refused one is logged (warning,
+    with what differs) and recorded for the run summary (:func:`integrity_events`).
+    """
+    from prefect._internal.result_records import ResultRecord
+
+    path = Path(out_dir) / ".cache" / key
+    if not path.is_file():
+        return True
+    try:
+        value = ResultRecord.deserialize(path.read_bytes()).result
+        problems = verify_stage_record(out_dir, value) if isinstance(value, dict) else ["not a stage result"]
+    except Exception as exc:  # unreadable or not a result record: the same verdict, recompute
+        problems = [f"unreadable ({type(exc).__name__}: {exc})"]
+    if not problems:
+        return True
+    message = (f"stage {stage}: cached result {path.name[:12]} refused, recomputing: " + "; ".join(problems))
+    path.unlink(missing_ok=True)
+    _log_warning(message)
+    with _INTEGRITY_LOCK:
+        _INTEGRITY.setdefault(str(Path(out_dir)), []).append(message)
+    return False
+
+
+def integrity_events(out_dir: str | Path, *, clear: bool = True) -> list[str]:
+    """The refused cached results of ``out_dir`` recorded in this process (cleared when read)."""
+    with _INTEGRITY_LOCK:
+        key = str(Path(out_dir))
+        return list(_INTEGRITY.pop(key, []) if clear else _INTEGRITY.get(key, []))
+
+
+def _log_warning(message: str) -> None:
+    try:
+        from prefect import get_run_logger
+
+        get_run_logger().warning(message)
+    except Exception:  # outside a run context
+        import logging
+
+        logging.getLogger("carparam").warning(message)
 
 
 def sidecar_inputs(stage: Stage, car, upstream: dict, options_table: dict) -> dict:
