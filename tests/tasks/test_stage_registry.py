@@ -102,3 +102,18 @@ def test_cache_key_content_not_paths_and_not_fan_out(tmp_path):
 
     assert key(a) == key(b) == key(a, n_jobs=8, dask_address="tcp://h:1", out_dir="/elsewhere")
     assert key(c) != key(a)
+
+
+@pytest.mark.parametrize("stage_name, table, message", [
+    ("tyre", {"n_points": "61"}, r"\[options\.tyre\] n_points = '61': input should be a valid integer"),
+    ("braking", {"max_pressure_bar": 120.0, "brake_bias_front": "sixty"},
+     r"\[options\.braking\] brake_bias_front = 'sixty': input should be a valid number"),
+])
+def test_quoted_number_option_is_one_message(stage_name, table, message):
+    """Issue 14: a string where a number is expected is one message naming table, key and value."""
+    from carparam.errors import InputFileError
+    from flows.full_car import STAGES
+
+    stage = next(s for s in STAGES if s.name == stage_name)
+    with pytest.raises(InputFileError, match=message):
+        stage.Options.from_table(table, stage=stage_name, path="car.toml")

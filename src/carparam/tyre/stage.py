@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, StrictBool, model_validator
+from pydantic import Field, StrictBool, StrictFloat, StrictInt, model_validator
 
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.results import ParameterValue, StageResult
@@ -185,12 +185,13 @@ class TyreOptions(StageOptions):
 
     kappa_range: tuple[float, float] = DEFAULTS["kappa_range"]
     alpha_range_rad: tuple[float, float] = DEFAULTS["alpha_range_rad"]
-    n_points: int = Field(DEFAULTS["n_points"], ge=5)
+    # strict: a quoted number in car.toml (n_points = "61") is refused, not silently converted
+    n_points: StrictInt = Field(DEFAULTS["n_points"], ge=5)
     load_factors: tuple[float, ...] = DEFAULTS["load_factors"]
     check_limits: StrictBool = DEFAULTS["check_limits"]
-    vx_mps: float | None = Field(DEFAULTS["vx_mps"], gt=0.0)
-    max_iter: int = Field(DEFAULTS["max_iter"], ge=1)
-    tol: float = Field(DEFAULTS["tol"], gt=0.0)
+    vx_mps: StrictFloat | None = Field(DEFAULTS["vx_mps"], gt=0.0)
+    max_iter: StrictInt = Field(DEFAULTS["max_iter"], ge=1)
+    tol: StrictFloat = Field(DEFAULTS["tol"], gt=0.0)
     out_of_range: Literal["error", "warn"] = DEFAULTS["out_of_range"]
 
     @model_validator(mode="after")
