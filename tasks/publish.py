@@ -60,14 +60,22 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
 
+    from carparam.errors import StageError
+    from tasks.stage_task import integrity_events, verify_stage_record
+
+    for r in results:  # nothing is published from a result whose artefacts changed since they were written
+        problems = verify_stage_record(out_dir, r)
+        if problems:
+            raise StageError(f"stage {r['stage']}: not published, its stored result changed: " + "; ".join(problems))
+    refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
-    run = {"name": flow_run.name, "id": str(flow_run.id) if flow_run.id else None,
+    run_meta = {"name": flow_run.name, "id": str(flow_run.id) if flow_run.id else None,
            "time": datetime.now(timezone.utc).isoformat(timespec="seconds")}
     artefacts = {r["publish_as"]: r["artefacts"] for r in results}
     xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version, stages=stages,
                              curves=curves, extra={"artefacts": artefacts, "vehicle_inputs": vehicle_inputs or {},
-                                                   "run": run})
+                                                   "run": run_meta})
     doc = json.loads(Path(js).read_text())
     if "aero" in stages:  # the network also at a fixed name beside the workbook, ready to load
         from carparam.atomic import atomic_write_bytes
@@ -77,8 +85,9 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
                                "scheduled start": str(flow_run.scheduled_start_time)})
-    publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + run.changes_markdown
+    integrity = ("## integrity\n\n" + "\n".join(f"- {m}" for m in refused) + "\n\n") if refused else ""
+    publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + integrity + run.changes_markdown
                      + f"\n[HTML report]({link_url(run.report_path)})\n", "key parameters of this run")
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")
-    return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path)}
+    return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path), "integrity": refused}
