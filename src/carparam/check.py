@@ -1,0 +1,142 @@
+"""``carparam check``: validate a car folder without running anything heavy.
+
+Reads ``car.toml``, the vehicle XML through its mapping, every experiment mapping (checked
+against its FMU's model description: no simulation), the ``.tir`` files, the CSVs and every
+stage's ``[options.<stage>]`` table, and collects **every** problem instead of stopping at the
+first. Each problem is the message of the reader's own error (file, line where known, field,
+value seen, expectation, closest names). It also says which stages will run and which are
+skipped and why (with the planner the flow uses, passed in: carparam does not import the flow).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+
+from carparam.errors import CarparamError, InputFileError, VehicleParameterError
+
+__all__ = ["CarCheck", "check_car"]
+
+
+@dataclass(frozen=True)
+class CarCheck:
+    """The outcome of :func:`check_car`.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The car folder checked.
+    problems : list of str
+        Every problem found, each a full message naming the file.
+    run : list of str
+        Stages that will run (empty when car.toml itself could not be read).
+    skipped : dict of str -> str
+        Stage name -> why it is skipped (e.g. the car.toml experiment that would enable it).
+    notes : list of str
+        What could not be checked and why (e.g. the ``.tir`` files, when the XML naming them
+        has problems).
+    """
+
+    folder: Path
+    problems: list = field(default_factory=list)
+    run: list = field(default_factory=list)
+    skipped: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def summary(self) -> str:
+        """The text ``carparam check`` prints."""
+        lines = [f"car {self.folder}:"]
+        if self.problems:
+            lines.append(f"{len(self.problems)} problem(s):")
+            lines += [f"  - {p}".replace("\n", "\n    ") for p in self.problems]
+        else:
+            lines.append("no problems found")
+        lines += [f"note: {n}" for n in self.notes]
+        if self.run or self.skipped:
+            lines.append("stages that will run: " + (", ".join(self.run) or "none"))
+            lines += [f"stage {n} skipped: {r}" for n, r in self.skipped.items()]
+        return "\n".join(lines)
+
+
+def _messages(exc: CarparamError) -> list[str]:
+    if isinstance(exc, VehicleParameterError) and len(exc.problems) > 1:
+        where = f"{exc.path}: " if exc.path else ""
+        return [where + p for p in exc.problems]
+    return [str(exc)]
+
+
+def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
+    """Check a car folder and report every problem at once.
+
+    Parameters
+    ----------
+    folder : path
+        The car folder (with ``car.toml``).
+    stages : sequence of carparam.stage.Stage
+        The flow's registry; their options tables are validated.
+    plan : callable, optional
+        ``plan(car, stages) -> (to_run, {skipped: reason})`` (``flows.full_car.plan_stages``);
+        ``car`` offers ``experiments`` and ``car_toml``. Without it no stage plan is given.
+
+    Returns
+    -------
+    CarCheck
+    """
+    from carparam.car import load_car
+    from carparam.aero.validation import read_logged_lap
+    from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.fmu.runner import check_variables
+    from carparam.suspension import read_suspension_csv
+    from carparam.tyre.tir import read_tir
+
+    folder = Path(folder)
+    problems: list[str] = []
+    notes: list[str] = []
+
+    def attempt(fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except CarparamError as exc:
+            problems.extend(_messages(exc))
+        return None
+
+    car = attempt(load_car, folder)
+    if car is None:
+        return CarCheck(folder, problems)
+    car_toml = car.folder / "car.toml"
+    vehicle = attempt(car.read_vehicle)
+    if vehicle is not None:
+        for axle in ("front", "rear"):
+            path = attempt(vehicle.resolve_path, vehicle[f"{axle}.tyre_file"], f"{axle}.tyre_file")
+            if path is not None:
+                attempt(read_tir, path)
+    else:
+        notes.append("the .tir files were not checked: the vehicle XML that names them has problems")
+    for name, entry in car.experiments.items():
+        if "csv" in entry:  # the CSV route: the mapping names CSV columns (docs/suspension-csv.md)
+            required = ("z_left", "z_right") + (("steer",) if name == "suspension_front" else ())
+            attempt(read_suspension_csv, entry["csv"], entry["mapping"], required=required)
+            continue
+        mapping = attempt(read_experiment_mapping, entry["mapping"])
+        if not Path(entry["fmu"]).is_file():
+            problems.append(str(InputFileError(f"[experiments.{name}] fmu = {entry['fmu']}: file does not exist; "
+                                               "expected an FMU", car_toml)))
+        elif mapping is not None:
+            names = [s.variable for s in mapping.signals.values()] + list(mapping.parameters)
+            attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"]))
+        if "logged_lap" in entry:
+            attempt(read_logged_lap, entry["logged_lap"])
+    for s in stages:
+        attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
+    run, skipped = [], {}
+    if plan is not None:
+        planned = attempt(plan, SimpleNamespace(experiments=car.experiments, car_toml=car_toml), list(stages))
+        if planned is not None:
+            run, skipped = [s.name for s in planned[0]], dict(planned[1])
+    return CarCheck(folder, problems, run, skipped, notes)
