@@ -5,6 +5,7 @@
     carparam watch  DIR... [--state FILE] [--poll S] [--once]                         (= python -m deployments.watch)
     carparam serve  [--car DIR ...] [--out out] [--cron "0 2 * * *"]                  (= python -m deployments.serve)
     carparam report [OUT_CAR_DIR]       rewrite out/<car>/report.html from its parameters.json
+    carparam check  [DIR]               validate a car folder (every problem at once, the stages that run); exit 0/1
     carparam new-car DIR --xml X [--fmu EXPERIMENT=F ...] [--tir front=T --tir rear=T] [--csv ...] [--force]
                                         scaffold a car folder: car.toml and mapping skeletons to confirm
 
@@ -93,6 +94,23 @@ def _new_car(argv) -> int:
     return 0
 
 
+def _check(argv) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="carparam check",
+                                 description="Validate a car folder without running anything heavy: car.toml, the "
+                                             "XML through its mapping, every experiment mapping against its FMU's "
+                                             "model description, the .tir files, CSVs and options.")
+    ap.add_argument("folder", nargs="?", default="data/cars/f3-ref", help="car folder (default: %(default)s)")
+    args = ap.parse_args(argv)
+    from carparam.check import check_car
+    from flows.full_car import STAGES, plan_stages
+
+    result = check_car(args.folder, STAGES, plan_stages)
+    print(result.summary(), file=sys.stdout if result.ok else sys.stderr)
+    return 0 if result.ok else 1
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
@@ -109,6 +127,8 @@ def main(argv=None) -> int:
         from deployments.serve import main as run
     elif cmd == "report":
         run = _report
+    elif cmd == "check":
+        run = _check
     elif cmd == "new-car":
         run = _new_car
     else:

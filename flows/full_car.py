@@ -28,6 +28,7 @@ from prefect.utilities.annotations import quote  # noqa: E402
 from carparam import acceleration, braking, engine, static, suspension_stage  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
+from carparam.check import check_car  # noqa: E402
 from carparam.errors import CarparamError, InputFileError  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
@@ -120,6 +121,9 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
     logger = get_run_logger()
+    check = check_car(car, STAGES, plan_stages)  # every problem of the car at once, before any stage
+    if not check.ok:
+        raise InputFileError(check.summary())
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
     to_run, skipped = plan_stages(inputs, STAGES, stages)

@@ -79,7 +79,7 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     folder : path
         The car folder (with ``car.toml``).
     stages : sequence of carparam.stage.Stage
-        The flow's registry; their options tables are validated.
+        The flow's registry; the options tables of those that will run are validated.
     plan : callable, optional
         ``plan(car, stages) -> (to_run, {skipped: reason})`` (``flows.full_car.plan_stages``);
         ``car`` offers ``experiments`` and ``car_toml``. Without it no stage plan is given.
@@ -132,11 +132,12 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
             attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"]))
         if "logged_lap" in entry:
             attempt(read_logged_lap, entry["logged_lap"])
-    for s in stages:
-        attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
     run, skipped = [], {}
     if plan is not None:
         planned = attempt(plan, SimpleNamespace(experiments=car.experiments, car_toml=car_toml), list(stages))
         if planned is not None:
             run, skipped = [s.name for s in planned[0]], dict(planned[1])
+    for s in stages:  # the options of a stage that is skipped are not read by the run
+        if s.name not in skipped:
+            attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
     return CarCheck(folder, problems, run, skipped, notes)

@@ -87,3 +87,15 @@ def test_vehicle_problem_and_the_tyres_it_hides(car_copy, registry):
     assert re.search(r"vehicle\.xml:11 <mass>: chassis\.mass = -497 kg", result.problems[0])
     assert result.notes == ["the .tir files were not checked: the vehicle XML that names them has problems"]
     assert "2 problem(s):" in result.summary()
+
+
+def test_cli_exit_status(car_copy, capsys):
+    pytest.importorskip("prefect")
+    from flows.cli import main
+
+    assert main(["check", str(car_copy)]) == 0
+    assert "no problems found" in capsys.readouterr().out
+    _edit(car_copy / "car.toml", "n_points = 61", "n_point = 61")
+    assert main(["check", str(car_copy)]) == 1
+    err = capsys.readouterr().err
+    assert "1 problem(s):" in err and "[options.tyre] n_point = 61: unknown option" in err
