@@ -34,7 +34,7 @@ OWN_XML = REPO / "tests" / "resources" / "owncar" / "racecar.xml"
 
 pytestmark = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is None, reason="needs gcc (refcar.build)")
 
-#: step 2 of the README: the user's vehicle mapping for racecar.xml, written from docs/vehicle-xml.md
+#: step 3 of the README: the user's vehicle mapping for racecar.xml, written from docs/vehicle-xml.md
 OWN_VEHICLE_MAPPING = """
 [parameters]
 "chassis.mass" = { path = "Body/Weight" }
@@ -133,16 +133,19 @@ def own(tmp_path_factory, static_fmu):
     # step 1: carparam new-car
     assert main(["new-car", str(car), "--xml", str(OWN_XML), "--fmu", f"static={static_fmu}",
                  "--tir", f"front={REF / 'tyres' / 'front.tir'}", "--tir", f"rear={REF / 'tyres' / 'rear.tir'}"]) == 0
-    # step 2: the vehicle mapping for this layout (units come from the XML's unit attributes)
+    # step 2: carparam check lists what is left (the skeletons' suggestions are not yet confirmed)
+    assert main(["check", str(car)]) == 1
+    # step 3: the vehicle mapping for this layout (units come from the XML's unit attributes)
     (car / "mappings" / "vehicle.toml").write_text(OWN_VEHICLE_MAPPING)
-    # step 3: the static mapping's suggestions checked and accepted, the three it could not find added;
+    # step 4: the static mapping's suggestions checked and accepted, the three it could not find added;
     # car.toml: the suggested braking options accepted
     _confirm(car / "mappings" / "static.toml",
              'ballast_x = { source = "vehicle:ballast.cog_x" }\nballast_y = { source = "vehicle:ballast.cog_y" }\n'
              'ballast_z = { source = "vehicle:ballast.cog_z" }\n')
     _confirm(car / "car.toml")
     assert [unconfirmed_lines(p) for p in (car / "car.toml", car / "mappings" / "static.toml")] == [[], []]
-    # step 4: run
+    # step 5: carparam check is clean, then run
+    assert main(["check", str(car)]) == 0
     return _stages(car, car / "fmus" / "static.fmu")
 
 
