@@ -151,7 +151,8 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
     if "engine" in by_stage:
         method = inputs.vehicle.get("powertrain.method") or "engine"
         curves["traction"] = traction_curve(method, by_stage["engine"], by_stage.get("acceleration"))
-    paths = write_outputs_task(inputs.id, out_dir, inputs.hashes(), ordered, code_version(), curves)
+    paths = write_outputs_task(inputs.id, out_dir, inputs.hashes(), ordered, code_version(), curves,
+                               skipped=skipped)
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
 

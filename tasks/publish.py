@@ -9,8 +9,10 @@ from tasks.common import publish_link, publish_markdown
 __all__ = ["write_outputs_task"]
 
 
-def _summary_markdown(car: str, stages: dict) -> str:
+def _summary_markdown(car: str, stages: dict, skipped: dict | None = None) -> str:
     lines = [f"# {car}: parameters", ""]
+    lines += [f"- stage **{name}** skipped: {reason}" for name, reason in (skipped or {}).items()]
+    lines += [""] if skipped else []
     for stage, params in stages.items():
         lines += [f"## {stage}", "", "| parameter | value | unit |", "|---|---|---|"]
         for name, p in params.items():
@@ -23,7 +25,7 @@ def _summary_markdown(car: str, stages: dict) -> str:
 
 @task(name="write-outputs")
 def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict], code_version: str,
-                       curves: dict | None = None) -> dict:
+                       curves: dict | None = None, skipped: dict | None = None) -> dict:
     """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
 
     Parameters
@@ -40,6 +42,9 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
         Hash of all carparam sources.
     curves : dict, optional
         Extra curve sheets (the traction curve).
+    skipped : dict, optional
+        Stage -> why it did not run (``flows.full_car.plan_stages``): in parameters.json
+        (``skipped``), the Provenance sheet, the report and the summary.
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -57,7 +62,8 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
     xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version, stages=stages,
-                             curves=curves, extra={"artefacts": {r["publish_as"]: r["artefacts"] for r in results}})
+                             curves=curves, extra={"artefacts": {r["publish_as"]: r["artefacts"] for r in results},
+                                    "skipped": dict(skipped or {})})
     doc = json.loads(Path(js).read_text())
     if "aero" in stages:  # the network also at a fixed name beside the workbook, ready to load
         from carparam.atomic import atomic_write_bytes
@@ -67,7 +73,7 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
                      run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
                                "scheduled start": str(flow_run.scheduled_start_time)})
-    publish_markdown(car, "summary", _summary_markdown(car, stages) + "\n" + run.changes_markdown
+    publish_markdown(car, "summary", _summary_markdown(car, stages, skipped) + "\n" + run.changes_markdown
                      + f"\n[HTML report]({run.report_path.resolve().as_uri()})\n", "key parameters of this run")
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")

@@ -172,6 +172,7 @@ def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, pr
     rows = [("car", car), ("code version (carparam sources)", doc.get("code_version", ""))]
     rows += [(k, v) for k, v in (run_info or {}).items()]
     rows += [(f"input: {k}", v) for k, v in (doc.get("inputs") or {}).items()]
+    rows += [(f"skipped stage: {k}", v) for k, v in (doc.get("skipped") or {}).items()]
     parts += [f"<tr><td>{_e(k)}</td><td><code>{_e(v)}</code></td></tr>" for k, v in rows]
     parts.append('</table><p>Workbook: <a href="parameters.xlsx">parameters.xlsx</a>, '
                  'JSON: <a href="parameters.json">parameters.json</a></p></body></html>')

@@ -76,6 +76,9 @@ def write_outputs(out_dir: str | os.PathLike, *, car: str, inputs: dict, stages:
     curves : dict, optional
         Sheet name -> {column name: list of values} (e.g. the traction curve), one sheet each.
         Long list values of the stages get their own ``<stage> curves`` sheets (see ``_rows``).
+    extra : dict, optional
+        Further top-level entries of ``parameters.json``; ``skipped`` (stage -> reason) also gives
+        one ``skipped:<stage>`` row of the Provenance sheet each.
     """
     from openpyxl import Workbook
     from openpyxl.styles import Font
@@ -117,6 +120,8 @@ def write_outputs(out_dir: str | os.PathLike, *, car: str, inputs: dict, stages:
     ws.append(("code_version", code_version))
     for name, sha in inputs.items():
         ws.append((f"input:{name}", sha))
+    for name, reason in (doc.get("skipped") or {}).items():  # stages the car lacks an experiment for
+        ws.append((f"skipped:{name}", reason))
     ws.column_dimensions["A"].width = 40
     ws.column_dimensions["B"].width = 70
     xlsx = out_dir / "parameters.xlsx"

@@ -199,3 +199,24 @@ def test_curves_get_their_own_sheet_and_fits_one_row_per_coefficient(tmp_path):
     assert [susp[f"front_corner_damper[{k}]"][0] for k in range(3)] == [1.0, -2.0, 3.0]
     assert susp["front_corner_damper[2]"][1] == "coefficient of z^2"
     assert susp["front_corner_damper.r2"][0] == 0.999
+
+
+def test_skipped_stages_in_json_provenance_and_report(tmp_path):
+    from carparam.report import build_report_html
+
+    reason = "the car has no [experiments.aero_map] in car.toml; the aero_training_data stage needs it"
+    xlsx, js = _write(tmp_path / "out" / "f3-ref", extra={"skipped": {"aero_training_data": reason}})
+    doc = json.loads(js.read_text())
+    assert doc["skipped"] == {"aero_training_data": reason}
+    assert read_workbook(xlsx)["Provenance"]["skipped:aero_training_data"] == reason
+    html = build_report_html(doc)
+    assert "skipped stage: aero_training_data" in html and "[experiments.aero_map]" in html
+
+
+def test_skipped_stages_in_the_run_summary():
+    pytest.importorskip("prefect")
+    from tasks.publish import _summary_markdown
+
+    text = _summary_markdown("f3-ref", STAGES, {"acceleration": "the car has no [experiments.acceleration]"})
+    assert "- stage **acceleration** skipped: the car has no [experiments.acceleration]" in text.splitlines()
+    assert "skipped" not in _summary_markdown("f3-ref", STAGES)
