@@ -121,9 +121,7 @@ def full_car(car: str = DEFAULT_CAR, out: str = "out", n_jobs: int = 2, dask_add
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
     logger = get_run_logger()
-    check = check_car(car, STAGES, plan_stages)  # every problem of the car at once, before any stage
-    if not check.ok:
-        raise InputFileError(check.summary())
+    check_car(car, STAGES, plan_stages).raise_if_problems()  # every problem of the car at once, before any stage
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
     to_run, skipped = plan_stages(inputs, STAGES, stages)

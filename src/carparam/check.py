@@ -49,6 +49,20 @@ class CarCheck:
     def ok(self) -> bool:
         return not self.problems
 
+    def raise_if_problems(self) -> None:
+        """Raise one :class:`InputFileError` holding every problem (one problem: its message as is).
+
+        Raises
+        ------
+        InputFileError
+            :attr:`problems` is not empty.
+        """
+        if len(self.problems) == 1:
+            raise InputFileError(self.problems[0])
+        if self.problems:
+            raise InputFileError(f"{len(self.problems)} problems in car {self.folder}:\n  - "
+                                 + "\n  - ".join(p.replace("\n", "\n    ") for p in self.problems))
+
     def summary(self) -> str:
         """The text ``carparam check`` prints."""
         lines = [f"car {self.folder}:"]

@@ -7,6 +7,7 @@ import re
 import pytest
 
 from carparam.check import check_car
+from carparam.errors import InputFileError
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +77,8 @@ def test_unreadable_car_toml_is_one_problem(tmp_path, registry):
     result = check_car(tmp_path / "nope", stages, plan)
     assert len(result.problems) == 1 and "does not exist" in result.problems[0]
     assert result.run == [] and result.skipped == {}
+    with pytest.raises(InputFileError, match=r"^\S*nope: car folder does not exist"):
+        result.raise_if_problems()
 
 
 def test_vehicle_problem_and_the_tyres_it_hides(car_copy, registry):
@@ -87,6 +90,8 @@ def test_vehicle_problem_and_the_tyres_it_hides(car_copy, registry):
     assert re.search(r"vehicle\.xml:11 <mass>: chassis\.mass = -497 kg", result.problems[0])
     assert result.notes == ["the .tir files were not checked: the vehicle XML that names them has problems"]
     assert "2 problem(s):" in result.summary()
+    with pytest.raises(InputFileError, match=r"^2 problems in car .*:\n  - .*vehicle\.xml:11 <mass>.*\n  - .*'cog_zz'"):
+        result.raise_if_problems()
 
 
 def test_cli_exit_status(car_copy, capsys):
