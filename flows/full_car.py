@@ -35,6 +35,7 @@ from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
+from carparam.check import check_car  # noqa: E402
 from carparam.errors import CarparamError, InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
@@ -136,6 +137,7 @@ def full_car(car: CarFolder = DEFAULT_CAR, out: OutputRoot = "out", n_jobs: Jobs
     if dask_address:
         check_dask_scheduler(dask_address)  # malformed or unreachable: one message, before any stage
     logger = get_run_logger()
+    check_car(car, STAGES, plan_stages).raise_if_problems()  # every problem of the car at once, before any stage
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
     to_run, skipped = plan_stages(inputs, STAGES, stages)
@@ -149,7 +151,8 @@ def full_car(car: CarFolder = DEFAULT_CAR, out: OutputRoot = "out", n_jobs: Jobs
             method = inputs.vehicle.get("powertrain.method") or "engine"
             curves["traction"] = traction_curve(method, by_stage["engine"], by_stage.get("acceleration"))
         paths = write_outputs_task(inputs.id, out_dir, inputs.hashes(), ordered, code_version(), curves,
-                                   vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides))
+                                   vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides),
+                                   skipped=skipped)
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
 
