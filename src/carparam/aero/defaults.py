@@ -27,37 +27,48 @@ OUTPUT_UNITS: dict[str, str] = {
 LAP_OUTPUT_NAMES: tuple[str, ...] = ("Cx", "Czf", "Czr")
 
 DEFAULTS: dict = {
-    # Training-data ranges of the reference car: (start, stop, step) per input, SI units.
-    # Kept above the front stall (map: stall below ~10 mm front ride height).
-    # 10 x 11 x 7 x 5 x 5 = 19,250 points.
-    "training_ranges": {
-        "front_ride_height": (12.0 * _MM, 48.0 * _MM, 4.0 * _MM),
-        "rear_ride_height": (20.0 * _MM, 90.0 * _MM, 7.0 * _MM),
-        "yaw_angle": (-6.0 * _DEG, 6.0 * _DEG, 2.0 * _DEG),
-        "roll_angle": (-3.0 * _DEG, 3.0 * _DEG, 1.5 * _DEG),
-        "steer_angle": (-10.0 * _DEG, 10.0 * _DEG, 5.0 * _DEG),
+    # Training box of the reference car: (min, max) per input, SI units. Kept above the front
+    # stall (map: stall below ~10 mm front ride height); the whole map otherwise.
+    "training_box": {
+        "front_ride_height": (12.0 * _MM, 48.0 * _MM),
+        "rear_ride_height": (20.0 * _MM, 90.0 * _MM),
+        "yaw_angle": (-6.0 * _DEG, 6.0 * _DEG),
+        "roll_angle": (-3.0 * _DEG, 3.0 * _DEG),
+        "steer_angle": (-10.0 * _DEG, 10.0 * _DEG),
     },
+    # Training points: every map node inside the box plus space-filling interior points.
+    "map_nodes": True,
+    "n_interior_points": 16384,    # 2**14 (Sobol points come in balanced powers of two)
+    "interior_sampling": "sobol",  # "sobol" (scrambled, seeded) or "lhs" (Latin hypercube)
+    "training_data_seed": 0,
     # Training-data generation: points per FMU run (one run = one chunk as a time series).
     "chunk_size": 2000,
     "n_jobs": 1,
     # Network and training.
     "hidden_layers": (100, 100),
     "activation": "tanh",
-    "optimizer": "adam",           # "adam" (mini-batches) or "lbfgs" (full batch)
-    "max_iterations": 400,         # Adam epochs (or L-BFGS iterations)
-    "check_every": 25,             # iterations between validation checks (L-BFGS only)
-    "patience": 30,                # checks without improvement before early stop
-    "min_improvement": 1.0e-4,     # relative improvement of the validation loss that counts
+    "optimizer": "adam+lbfgs",     # "adam+lbfgs" (Adam, then an L-BFGS polish), "adam" or "lbfgs"
+    "max_iterations": 100,         # Adam epochs (one-cycle learning-rate schedule over them)
+    "lbfgs_iterations": 400,       # L-BFGS iterations of the polish (or of optimizer="lbfgs")
+    "check_every": 25,             # L-BFGS iterations between validation checks
+    "patience": 30,                # Adam epochs without improvement before the Adam phase stops
+    "lbfgs_patience": 4,           # L-BFGS checks without improvement before the polish stops
+    "min_improvement": 1.0e-3,     # relative decrease of the validation loss that counts
     "lbfgs_history": 50,
-    "adam_learning_rate": 3.0e-3,
+    "adam_learning_rate": 3.0e-3,  # peak of the one-cycle schedule
     "adam_batch_size": 256,
-    "validation_fraction": 0.15,
+    "validation_fraction": 0.1,    # of the off-node points, held out for early stopping
+    "first_layer_init": "map_nodes",  # "map_nodes": first-layer neurons on the map's node planes; "random"
+    "knot_steepness": (1.5, 4.0, 10.0),  # slopes of those neurons, x 1 / (node spacing)
+    "knot_share": 0.6,             # at most this share of the first layer starts on node planes
     "seed": 0,
     "n_threads": 1,
-    "time_limit_s": 60.0,          # wall-clock cap of one training run
+    "dtype": "float32",
+    "time_limit_s": 300.0,         # wall-clock safety cap of one training run (not reproducible when hit)
     # Validation.
-    "n_offgrid_points": 2000,
+    "n_offgrid_points": 20000,
     "validation_seed": 12345,
-    # Sensitivity study: nodes per hidden layer (two layers each).
-    "sensitivity_nodes": (25, 50, 75, 100, 150),
+    # Sensitivity study: nodes per hidden layer (two layers each) and interior training points.
+    "sensitivity_nodes": (25, 50, 100, 200),
+    "sensitivity_sizes": (2048, 4096, 8192, 16384),
 }

@@ -20,11 +20,15 @@ def plot_training_curve(result, folder, *, name: str = "training_curve.png") -> 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     ax.semilogy(result.iterations, result.train_losses, label="training")
     ax.semilogy(result.iterations, result.validation_losses, label="validation")
-    ax.axvline(result.best_iteration, color="0.5", ls=":", label=f"kept (iteration {result.best_iteration})")
-    ax.set_xlabel("iteration" if result.options.optimizer == "lbfgs" else "epoch")
-    ax.set_ylabel("MSE of standardised outputs [1]")
-    ax.set_title(f"Aero network {'-'.join(str(n) for n in result.network.layer_sizes)}: {result.stop_reason}, "
-                 f"{result.training_time_s:.1f} s")
+    ax.axvline(result.best_iteration, color="0.5", ls=":", label=f"kept (step {result.best_iteration})")
+    phases = list(getattr(result, "phases", []) or [])
+    if "adam" in phases and "lbfgs" in phases:
+        switch = result.iterations[phases.index("lbfgs") - 1]
+        ax.axvline(switch, color="0.3", ls="--", lw=0.8, label="Adam -> L-BFGS")
+    ax.set_xlabel("step (Adam epochs, then L-BFGS iterations)")
+    ax.set_ylabel("MSE of outputs scaled to [-1, 1] [1]")
+    ax.set_title(f"Aero network {'-'.join(str(n) for n in result.network.layer_sizes)}: "
+                 f"{result.training_time_s:.1f} s", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -88,20 +92,44 @@ def plot_offgrid_errors(validation, folder, *, name: str = "offgrid_errors.png")
 
 
 def plot_sensitivity(study, folder, *, name: str = "sensitivity.png") -> Path:
-    """Validation accuracy and training time against nodes per layer (like the seed's figure)."""
+    """Error and training time against neurons per layer and against training-set size.
+
+    One panel per sweep of the study (``neurons``, ``training_size``), as the thesis's figure 30:
+    the error on the left axis (off-grid p99 and max over the training box when the study had the
+    map, else the held-out p99 and max; the largest over the coefficients, % of range), the
+    training time on the right axis [s]. Returns the PNG path.
+    """
     plt = _plt()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     t = study.table
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.plot(t["nodes"], t["validation_accuracy_pct"], "o-", color="C0")
-    ax.set_xlabel("nodes per hidden layer (2 layers)")
-    ax.set_ylabel("validation accuracy [%]", color="C0")
-    ax2 = ax.twinx()
-    ax2.plot(t["nodes"], t["training_time_s"], "s--", color="C1")
-    ax2.set_ylabel("training time [s]", color="C1")
-    ax.set_title("Aero network sensitivity: size vs accuracy vs training time")
-    ax.grid(True, alpha=0.3)
+    if "study" not in t.columns:
+        t = t.assign(study="neurons")
+    offgrid = "offgrid_p99_pct" in t.columns
+    p99, mx = ("offgrid_p99_pct", "offgrid_max_pct") if offgrid else ("validation_p99_pct", "validation_max_pct")
+    what = "off-grid, training box" if offgrid else "held-out points"
+    sweeps = [(s, x, lab) for s, x, lab in (("neurons", "nodes", "neurons per hidden layer (2 layers)"),
+                                             ("training_size", "n_interior_points",
+                                              "interior training points (+ map nodes)"))
+              if (t["study"] == s).any()]
+    fig, axes = plt.subplots(1, len(sweeps), figsize=(6.0 * len(sweeps), 4.2), squeeze=False)
+    for ax, (s, x, label) in zip(axes[0], sweeps):
+        r = t[t["study"] == s].sort_values(x)
+        ax.plot(r[x], r[p99], "o-", color="C0", label="p99 error")
+        ax.plot(r[x], r[mx], "^--", color="C0", alpha=0.6, label="max error")
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(list(r[x]), [str(int(v)) for v in r[x]])
+        ax.set_xlabel(label)
+        ax.set_ylabel(f"|network - interpolation| [% of range] ({what})", color="C0")
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+        ax2 = ax.twinx()
+        ax2.plot(r[x], r["training_time_s"], "s:", color="C1", label="training time")
+        ax2.set_ylabel("training time [s]", color="C1")
+        ax2.set_ylim(bottom=0)
+        lines = ax.get_lines() + ax2.get_lines()
+        ax.legend(lines, [ln.get_label() for ln in lines], loc="upper center", fontsize=8)
+        ax.set_title(f"Aero network: {label.split(' (')[0]}")
     fig.tight_layout()
     path = folder / name
     fig.savefig(path, dpi=110)

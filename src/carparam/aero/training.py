@@ -3,17 +3,35 @@
 torch is imported inside :func:`train_network` only: ``import carparam.aero`` stays light and
 :class:`~carparam.aero.network.AeroNetwork` evaluates without torch.
 
-Method (default): Adam on mini-batches of 256 (learning rate 3e-3, halved when the validation
-loss stalls for ``patience // 3`` epochs) in float64, inputs scaled to [-1, 1] and outputs
-standardised (zero mean, unit variance), mean squared error over all outputs. After every epoch
-(L-BFGS: every ``check_every`` iterations) the held-out validation loss is computed; the best
-weights are kept and training stops after ``patience`` checks without a relative improvement of
-``min_improvement`` (early stopping), at ``max_iterations`` or at ``time_limit_s``.
+Method (default, ``optimizer="adam+lbfgs"``):
 
-Measured on the reference car's 19,250 points, 5-100-100-6 tanh, one thread of a shared 2-core
-machine: Adam stopped early after about 20 s at a validation RMS of about 0.1 % of each output's
-range; full-batch L-BFGS (strong-Wolfe, ``optimizer="lbfgs"``) needed about 40 s (float32) to
-60 s (float64) for the same error. Both are available.
+1. Inputs scaled to [-1, 1] over the training domain, outputs to [-1, 1] over their range (so
+   the loss weighs every coefficient by its range, the scale of the reported % errors); mean
+   squared error over all outputs.
+2. First layer on the map's node planes (``first_layer_init="map_nodes"``): the multilinear map
+   has its kinks on the planes through its nodes, so some first-layer neurons start as steep
+   tanh steps across those planes (weight ``k / h`` on one input, ``h`` the node spacing there,
+   ``k`` in ``knot_steepness``, centred on the node), at most ``knot_share`` of the layer; the
+   other neurons and layers keep torch's default (seeded) initialisation. The node planes are
+   read from the table's map nodes (``map_node`` column).
+3. Adam on mini-batches (``adam_batch_size``) for ``max_iterations`` epochs, one-cycle learning
+   rate peaking at ``adam_learning_rate``; the held-out loss after every epoch, the best weights
+   kept, the phase ends early after ``patience`` epochs without a relative improvement of
+   ``min_improvement``.
+4. L-BFGS polish (full batch, strong-Wolfe line search) from the best Adam weights, up to
+   ``lbfgs_iterations``; the held-out loss every ``check_every`` iterations, the best weights
+   kept; it stops after ``lbfgs_patience`` checks without a relative improvement of
+   ``min_improvement``, or when L-BFGS meets its own tolerances.
+
+**Stopping rule**, in words: the network returned is the one with the lowest held-out loss seen;
+each phase ends at its iteration budget or when the held-out loss stalls (above). The held-out
+set is ``validation_fraction`` of the points that are not map nodes (map nodes are always
+trained on), random and seeded. ``time_limit_s`` is a safety cap only: a run it stops is not
+reproducible, and says so in ``stop_reason``.
+
+Deterministic: seeded split and initialisation, ``torch.use_deterministic_algorithms(True)``,
+``n_threads`` intra-op threads (1 by default), no wall-clock figure in the exported file: the same
+table and options give the same ``aero_nn.json`` bytes on the same machine and torch build.
 """
 
 from __future__ import annotations
@@ -29,6 +47,10 @@ from carparam.errors import StageError
 from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS
 from carparam.aero.network import AeroNetwork
 
+#: Column of the training table marking map nodes (see :mod:`carparam.aero.training_data`).
+MAP_NODE_COLUMN = "map_node"
+_OPTIMIZERS = ("adam+lbfgs", "adam", "lbfgs")
+
 
 @dataclass(frozen=True)
 class TrainingOptions:
@@ -40,32 +62,43 @@ class TrainingOptions:
         Nodes of each hidden layer.
     activation : str
         Hidden-layer activation (``"tanh"``).
-    optimizer : {"lbfgs", "adam"}
-        Full-batch L-BFGS or mini-batch Adam.
+    optimizer : {"adam+lbfgs", "adam", "lbfgs"}
+        Adam then an L-BFGS polish, Adam alone, or full-batch L-BFGS alone.
     max_iterations : int
-        L-BFGS iterations, or Adam epochs.
+        Adam epochs (``adam+lbfgs``, ``adam``).
+    lbfgs_iterations : int
+        L-BFGS iterations (``adam+lbfgs``, ``lbfgs``).
     check_every : int
-        L-BFGS iterations between validation checks (Adam: every epoch).
+        L-BFGS iterations between held-out checks.
     patience : int
-        Checks without improvement before stopping early.
+        Adam epochs without improvement before the Adam phase stops.
+    lbfgs_patience : int
+        L-BFGS checks without improvement before the polish stops.
     min_improvement : float
-        Relative decrease of the validation loss that counts as an improvement.
+        Relative decrease of the held-out loss that counts as an improvement [1].
     lbfgs_history : int
         L-BFGS history size.
     adam_learning_rate : float
-        Adam step size.
+        Peak Adam step size of the one-cycle schedule.
     adam_batch_size : int
         Adam mini-batch size.
     validation_fraction : float
-        Share of the table held out for validation (random, seeded).
+        Share of the off-node points held out for early stopping (random, seeded).
+    first_layer_init : {"map_nodes", "random"}
+        First-layer neurons on the map's node planes (needs map nodes in the table), or torch's
+        default initialisation only.
+    knot_steepness : tuple of float
+        Slopes of the node-plane neurons, in units of 1 / (node spacing).
+    knot_share : float
+        Largest share of the first layer started on node planes.
     seed : int
         Seed of the split and of the weight initialisation.
     n_threads : int
         torch intra-op threads (1 = reproducible and polite on shared cores).
     time_limit_s : float
-        Wall-clock cap [s].
-    dtype : {"float64", "float32"}
-        Training precision.
+        Wall-clock safety cap [s] (a run it stops is not reproducible).
+    dtype : {"float32", "float64"}
+        Training precision (the exported weights are float64 either way).
     input_names, output_names : tuple of str
         Columns of the table used as inputs and outputs.
     """
@@ -74,17 +107,22 @@ class TrainingOptions:
     activation: str = DEFAULTS["activation"]
     optimizer: str = DEFAULTS["optimizer"]
     max_iterations: int = DEFAULTS["max_iterations"]
+    lbfgs_iterations: int = DEFAULTS["lbfgs_iterations"]
     check_every: int = DEFAULTS["check_every"]
     patience: int = DEFAULTS["patience"]
+    lbfgs_patience: int = DEFAULTS["lbfgs_patience"]
     min_improvement: float = DEFAULTS["min_improvement"]
     lbfgs_history: int = DEFAULTS["lbfgs_history"]
     adam_learning_rate: float = DEFAULTS["adam_learning_rate"]
     adam_batch_size: int = DEFAULTS["adam_batch_size"]
     validation_fraction: float = DEFAULTS["validation_fraction"]
+    first_layer_init: str = DEFAULTS["first_layer_init"]
+    knot_steepness: tuple = DEFAULTS["knot_steepness"]
+    knot_share: float = DEFAULTS["knot_share"]
     seed: int = DEFAULTS["seed"]
     n_threads: int = DEFAULTS["n_threads"]
     time_limit_s: float = DEFAULTS["time_limit_s"]
-    dtype: str = "float64"
+    dtype: str = DEFAULTS["dtype"]
     input_names: tuple = INPUT_NAMES
     output_names: tuple = OUTPUT_NAMES
 
@@ -92,16 +130,30 @@ class TrainingOptions:
         problems = []
         if not self.hidden_layers or any(int(n) < 1 for n in self.hidden_layers):
             problems.append(f"hidden_layers = {self.hidden_layers}; expected one or more positive sizes")
-        if self.optimizer not in ("lbfgs", "adam"):
-            problems.append(f"optimizer = {self.optimizer!r}; expected 'lbfgs' or 'adam'")
+        if self.optimizer not in _OPTIMIZERS:
+            problems.append(f"optimizer = {self.optimizer!r}; expected one of {list(_OPTIMIZERS)}")
         if self.activation not in ("tanh", "relu"):
             problems.append(f"activation = {self.activation!r}; expected 'tanh' or 'relu'")
         if not 0.0 < self.validation_fraction < 0.9:
             problems.append(f"validation_fraction = {self.validation_fraction}; expected in (0, 0.9)")
         if self.dtype not in ("float64", "float32"):
             problems.append(f"dtype = {self.dtype!r}; expected 'float64' or 'float32'")
-        if self.max_iterations < 1 or self.check_every < 1 or self.patience < 1:
-            problems.append("max_iterations, check_every and patience must be >= 1")
+        if self.first_layer_init not in ("map_nodes", "random"):
+            problems.append(f"first_layer_init = {self.first_layer_init!r}; expected 'map_nodes' or 'random'")
+        if not self.knot_steepness or any(not float(k) > 0 for k in self.knot_steepness):
+            problems.append(f"knot_steepness = {self.knot_steepness}; expected one or more positive numbers")
+        if not 0.0 <= self.knot_share <= 1.0:
+            problems.append(f"knot_share = {self.knot_share}; expected in [0, 1]")
+        for name in ("max_iterations", "lbfgs_iterations"):
+            if int(getattr(self, name)) < 0:
+                problems.append(f"{name} = {getattr(self, name)}; expected >= 0")
+        if self.check_every < 1 or self.patience < 1 or self.lbfgs_patience < 1:
+            problems.append(f"check_every = {self.check_every}, patience = {self.patience}, lbfgs_patience = "
+                            f"{self.lbfgs_patience}; expected each >= 1")
+        if self.optimizer in ("adam+lbfgs", "adam") and int(self.max_iterations) < 1 and self.optimizer == "adam":
+            problems.append("max_iterations = 0 with optimizer 'adam'; expected >= 1 epoch")
+        if self.optimizer == "lbfgs" and int(self.lbfgs_iterations) < 1:
+            problems.append("lbfgs_iterations = 0 with optimizer 'lbfgs'; expected >= 1")
         if problems:
             raise StageError("bad training options: " + "; ".join(problems))
 
@@ -113,25 +165,31 @@ class TrainingResult:
     Attributes
     ----------
     network : AeroNetwork
-        The best network (lowest validation loss).
+        The best network (lowest held-out loss).
     iterations : list of int
-        Iteration (L-BFGS) or epoch (Adam) of each recorded loss.
+        Optimiser steps at each recorded loss: Adam epochs, then Adam epochs + L-BFGS iterations.
+    phases : list of str
+        Phase of each record (``"init"``, ``"adam"``, ``"lbfgs"``).
     train_losses, validation_losses : list of float
-        Mean squared error in normalised output units at each check [1].
+        Mean squared error of the outputs scaled to [-1, 1], at each record [1].
     best_iteration : int
-        Iteration of the kept weights.
+        Step of the kept weights.
     stop_reason : str
-        ``"early stopping"``, ``"max_iterations"``, ``"time limit"`` or ``"converged"``.
+        Why each phase stopped, e.g. ``"adam: max_iterations; lbfgs: early stopping"``.
     training_time_s : float
         Wall time of the optimisation [s].
     n_train, n_validation : int
         Points in each split.
     validation_rms : dict
-        RMS error per output on the validation split [SI units].
+        RMS error per output on the held-out split [SI units].
     validation_rms_pct : dict
         The same as % of each output's range over the table [%].
     validation_mean_abs_pct : dict
-        Mean absolute error per output on the validation split, % of range [%].
+        Mean absolute error per output on the held-out split, % of range [%].
+    validation_p99_pct, validation_max_pct : dict
+        p99 and max absolute error per output on the held-out split, % of range [%].
+    n_knot_neurons : int
+        First-layer neurons started on the map's node planes.
     options : TrainingOptions
     files : dict
         Files written (``aero_nn.json``, ``training_curve.png``, ``training_curve.csv``) when an
@@ -151,29 +209,98 @@ class TrainingResult:
     validation_rms_pct: dict
     validation_mean_abs_pct: dict
     options: TrainingOptions
+    phases: list = field(default_factory=list)
+    validation_p99_pct: dict = field(default_factory=dict)
+    validation_max_pct: dict = field(default_factory=dict)
+    n_knot_neurons: int = 0
     files: dict = field(default_factory=dict)
 
     @property
     def validation_accuracy_pct(self) -> float:
-        """100 % minus the mean (over outputs) of the mean absolute validation error in % of range."""
+        """100 % minus the mean (over outputs) of the mean absolute held-out error in % of range."""
         return 100.0 - float(np.mean(list(self.validation_mean_abs_pct.values())))
 
 
-def _split(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def split_points(n: int, fraction: float, seed: int, candidates=None) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded train / held-out split of ``n`` rows; only ``candidates`` (indices) may be held out.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Sorted training and held-out row indices.
+    """
     rng = np.random.default_rng(seed)
-    perm = rng.permutation(n)
-    n_val = max(1, int(round(fraction * n)))
-    return np.sort(perm[n_val:]), np.sort(perm[:n_val])
+    cand = np.arange(n) if candidates is None else np.asarray(candidates, dtype=int)
+    if len(cand) < 2:
+        raise StageError(f"{len(cand)} points can be held out for validation; expected at least 2 points "
+                         "that are not map nodes")
+    perm = rng.permutation(cand)
+    n_val = max(1, int(round(fraction * len(cand))))
+    val = np.sort(perm[:n_val])
+    train = np.setdiff1d(np.arange(n), val)
+    return train, val
+
+
+def _split(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    return split_points(n, fraction, seed)
+
+
+def knot_planes(x_nodes: np.ndarray, x_min: np.ndarray, x_max: np.ndarray) -> list[tuple[int, float, float]]:
+    """The map's interior node planes seen in the training table.
+
+    Parameters
+    ----------
+    x_nodes : ndarray, shape (n, n_inputs)
+        Map-node rows of the table [SI].
+    x_min, x_max : ndarray
+        Training domain [SI].
+
+    Returns
+    -------
+    list of (input index, node value, spacing)
+        One entry per interior node value of each input (strictly inside the domain) with the
+        smaller spacing to its neighbours [SI].
+    """
+    planes = []
+    for j in range(x_nodes.shape[1]):
+        v = np.unique(x_nodes[:, j])
+        for k in range(1, len(v) - 1):
+            if x_min[j] < v[k] < x_max[j]:
+                planes.append((j, float(v[k]), float(min(v[k] - v[k - 1], v[k + 1] - v[k]))))
+    return planes
+
+
+def _knot_layer(planes, x_off, x_sc, width: int, steepness, share: float):
+    """First-layer rows (weights, biases) of the node-plane neurons, in normalised inputs."""
+    n_max = int(math.floor(share * width))
+    rows = []
+    # round-robin over the inputs, so a narrow layer still covers every input's planes
+    by_input: dict = {}
+    for j, c, h in planes:
+        by_input.setdefault(j, []).append((c, h))
+    order = []
+    depth = max((len(v) for v in by_input.values()), default=0)
+    for k in range(depth):
+        for j in sorted(by_input):
+            if k < len(by_input[j]):
+                order.append((j, *by_input[j][k]))
+    for s in steepness:
+        for j, c, h in order:
+            cn, hn = (c - x_off[j]) / x_sc[j], h / x_sc[j]
+            w = float(s) / hn
+            rows.append((j, w, -w * cn))
+    return rows[:n_max]
 
 
 def train_network(table, options: TrainingOptions | None = None, *, out_dir=None) -> TrainingResult:
-    """Train the aero network on a training-data table.
+    """Train the aero network on a training-data table (method: module docstring).
 
     Parameters
     ----------
     table : pandas.DataFrame
-        One row per point: input columns (``options.input_names``, SI) and output columns
-        (``options.output_names``, SI), e.g. from :func:`generate_training_data`.
+        One row per point: input columns (``options.input_names``, SI), output columns
+        (``options.output_names``, SI) and, for ``first_layer_init="map_nodes"``, the
+        ``map_node`` column (1 = a node of the map), e.g. from :func:`generate_training_data`.
     options : TrainingOptions, optional
         Network and optimiser options (default: ``TrainingOptions()``).
     out_dir : path, optional
@@ -187,7 +314,8 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     Raises
     ------
     StageError
-        Missing columns, too few rows, NaN values or a training that diverged (NaN loss).
+        Missing columns, too few rows, NaN values, ``first_layer_init="map_nodes"`` without map
+        nodes in the table, or a training that diverged (NaN loss).
     """
     import torch  # lazily: the rest of carparam.aero works without torch
 
@@ -201,14 +329,22 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         raise StageError(f"training table has {len(x)} rows; expected at least 10")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise StageError("training table holds NaN/Inf values; expected finite inputs and outputs")
+    is_node = (table[MAP_NODE_COLUMN].to_numpy(dtype=float) == 1.0) if MAP_NODE_COLUMN in table.columns \
+        else np.zeros(len(x), dtype=bool)
+    if opt.first_layer_init == "map_nodes" and not is_node.any():
+        raise StageError(f"first_layer_init = 'map_nodes' but the training table has no map nodes (column "
+                         f"{MAP_NODE_COLUMN!r} = 1); expected a table from generate_training_data with "
+                         "map_nodes = true, or first_layer_init = 'random'")
 
     x_min, x_max = x.min(axis=0), x.max(axis=0)
     x_off = 0.5 * (x_min + x_max)
     x_sc = np.where(x_max > x_min, 0.5 * (x_max - x_min), 1.0)
-    y_off = y.mean(axis=0)
-    y_sc = np.where(y.std(axis=0) > 0, y.std(axis=0), 1.0)
-    y_range = np.where(y.max(axis=0) > y.min(axis=0), y.max(axis=0) - y.min(axis=0), 1.0)
-    i_train, i_val = _split(len(x), opt.validation_fraction, opt.seed)
+    y_min, y_max = y.min(axis=0), y.max(axis=0)
+    y_off = 0.5 * (y_min + y_max)
+    y_sc = np.where(y_max > y_min, 0.5 * (y_max - y_min), 1.0)
+    y_range = 2.0 * y_sc
+    i_train, i_val = split_points(len(x), opt.validation_fraction, opt.seed, np.flatnonzero(~is_node))
+    planes = knot_planes(x[is_node], x_min, x_max) if opt.first_layer_init == "map_nodes" else []
 
     prev_threads = torch.get_num_threads()
     prev_det = torch.are_deterministic_algorithms_enabled()
@@ -227,43 +363,47 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
             prev = int(n)
         layers.append(torch.nn.Linear(prev, y.shape[1]))
         model = torch.nn.Sequential(*layers).to(dtype)
+        knots = _knot_layer(planes, x_off, x_sc, int(opt.hidden_layers[0]), opt.knot_steepness, opt.knot_share)
+        with torch.no_grad():
+            for r, (j, w, b) in enumerate(knots):
+                model[0].weight[r].zero_()
+                model[0].weight[r, j] = w
+                model[0].bias[r] = b
         mse = torch.nn.MSELoss()
 
-        def val_loss():
+        def losses():
             with torch.no_grad():
-                return float(mse(model(xva), yva))
+                return float(mse(model(xtr), ytr)), float(mse(model(xva), yva))
 
-        def train_loss():
-            with torch.no_grad():
-                return float(mse(model(xtr), ytr))
-
-        iters, tr_l, va_l = [0], [train_loss()], [val_loss()]
-        best = (va_l[0], 0, [p.detach().clone() for p in model.parameters()])
-        stale, stop = 0, "max_iterations"
+        tr0, va0 = losses()
+        iters, phases, tr_l, va_l = [0], ["init"], [tr0], [va0]
+        best = [va0, 0, [p.detach().clone() for p in model.parameters()]]
         t0 = time.perf_counter()
-        it = 0
-        if opt.optimizer == "lbfgs":
-            optim = torch.optim.LBFGS(model.parameters(), lr=1.0, max_iter=opt.check_every,
-                                      history_size=opt.lbfgs_history, line_search_fn="strong_wolfe",
-                                      tolerance_grad=1e-12, tolerance_change=1e-15)
+        reasons = []
 
-            def closure():
-                optim.zero_grad()
-                loss = mse(model(xtr), ytr)
-                loss.backward()
-                return loss
-        else:
+        def record(step, phase):
+            tr, va = losses()
+            iters.append(step)
+            phases.append(phase)
+            tr_l.append(tr)
+            va_l.append(va)
+            if not math.isfinite(va):
+                raise StageError(f"aero network training diverged: held-out loss = {va} at {phase} step {step}; "
+                                 "expected a finite loss (try another seed or a lower adam_learning_rate)")
+            improved = va < best[0] * (1.0 - opt.min_improvement)
+            if va < best[0]:
+                best[:] = [va, step, [p.detach().clone() for p in model.parameters()]]
+            return improved
+
+        step = 0
+        if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0:
             optim = torch.optim.Adam(model.parameters(), lr=opt.adam_learning_rate)
-            sched = torch.optim.lr_scheduler.ReduceLROnPlateau(optim, factor=0.5,
-                                                               patience=max(1, opt.patience // 3))
+            n_batches = math.ceil(len(xtr) / opt.adam_batch_size)
+            sched = torch.optim.lr_scheduler.OneCycleLR(optim, max_lr=opt.adam_learning_rate,
+                                                        total_steps=int(opt.max_iterations) * n_batches)
             gen = torch.Generator().manual_seed(opt.seed)
-        while it < opt.max_iterations:
-            if opt.optimizer == "lbfgs":
-                optim.step(closure)
-                n_done = optim.state[optim._params[0]].get("n_iter", it + opt.check_every)
-                step_iters = max(1, n_done - it)
-                it = n_done
-            else:
+            stale, reason = 0, "max_iterations"
+            for epoch in range(int(opt.max_iterations)):
                 perm = torch.randperm(len(xtr), generator=gen)
                 for k in range(0, len(xtr), opt.adam_batch_size):
                     idx = perm[k:k + opt.adam_batch_size]
@@ -271,30 +411,52 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                     loss = mse(model(xtr[idx]), ytr[idx])
                     loss.backward()
                     optim.step()
-                it += 1
-                step_iters = 1
-            iters.append(it)
-            tr_l.append(train_loss())
-            va_l.append(val_loss())
-            if opt.optimizer == "adam":
-                sched.step(va_l[-1])
-            if not math.isfinite(va_l[-1]):
-                raise StageError(f"aero network training diverged: validation loss = {va_l[-1]} at "
-                                 f"iteration {it}; try another seed or optimizer")
-            if va_l[-1] < best[0] * (1.0 - opt.min_improvement):
-                best = (va_l[-1], it, [p.detach().clone() for p in model.parameters()])
-                stale = 0
-            else:
-                stale += 1
-            if stale >= opt.patience:
-                stop = "early stopping"
-                break
-            if time.perf_counter() - t0 > opt.time_limit_s:
-                stop = "time limit"
-                break
-            if opt.optimizer == "lbfgs" and step_iters < opt.check_every and stale > 0:
-                stop = "converged"  # L-BFGS stopped on its tolerances
-                break
+                    sched.step()
+                step += 1
+                stale = 0 if record(step, "adam") else stale + 1
+                if stale >= opt.patience:
+                    reason = "early stopping"
+                    break
+                if time.perf_counter() - t0 > opt.time_limit_s:
+                    reason = "time limit (not reproducible)"
+                    break
+            reasons.append(f"adam: {reason} after {epoch + 1} epochs")
+        run_lbfgs = (opt.optimizer in ("adam+lbfgs", "lbfgs") and opt.lbfgs_iterations > 0
+                     and not any("time limit" in r for r in reasons))
+        if run_lbfgs:
+            with torch.no_grad():  # polish from the best Adam weights
+                for p, b in zip(model.parameters(), best[2]):
+                    p.copy_(b)
+            lbfgs = torch.optim.LBFGS(model.parameters(), lr=1.0, max_iter=opt.check_every,
+                                      max_eval=3 * opt.check_every, history_size=opt.lbfgs_history,
+                                      line_search_fn="strong_wolfe",
+                                      tolerance_grad=1e-12, tolerance_change=1e-15)
+
+            def closure():
+                lbfgs.zero_grad()
+                loss = mse(model(xtr), ytr)
+                loss.backward()
+                return loss
+
+            done, stale, reason = 0, 0, "lbfgs_iterations"
+            while done < opt.lbfgs_iterations:
+                lbfgs.param_groups[0]["max_iter"] = min(opt.check_every, int(opt.lbfgs_iterations) - done)
+                before = lbfgs.state[lbfgs._params[0]].get("n_iter", 0)
+                lbfgs.step(closure)
+                n_now = lbfgs.state[lbfgs._params[0]].get("n_iter", before)
+                ran = n_now - before
+                done += max(ran, 1)
+                stale = 0 if record(step + done, "lbfgs") else stale + 1
+                if ran == 0:
+                    reason = "converged (L-BFGS tolerances)"
+                    break
+                if stale >= opt.lbfgs_patience:
+                    reason = "early stopping"
+                    break
+                if time.perf_counter() - t0 > opt.time_limit_s:
+                    reason = "time limit (not reproducible)"
+                    break
+            reasons.append(f"lbfgs: {reason} after {done} iterations")
         elapsed = time.perf_counter() - t0
         with torch.no_grad():
             for p, b in zip(model.parameters(), best[2]):
@@ -306,13 +468,15 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         torch.set_num_threads(prev_threads)
         torch.use_deterministic_algorithms(prev_det)
 
+    stop = "; ".join(reasons)
     # no wall-clock figures in the exported file: the same data and options give the same bytes
     # (training_time_s stays on the result object)
     meta = {
-        "n_points": int(len(x)), "n_train": int(len(i_train)), "n_validation": int(len(i_val)),
+        "n_points": int(len(x)), "n_map_nodes": int(is_node.sum()), "n_train": int(len(i_train)),
+        "n_validation": int(len(i_val)), "n_knot_neurons": len(knots),
         "best_iteration": int(best[1]), "stop_reason": stop,
         "final_validation_loss": best[0], "options": _jsonable(asdict(opt)),
-        "loss": "mean squared error of standardised outputs",
+        "loss": "mean squared error of the outputs scaled to [-1, 1] over their range",
         "torch_version": torch.__version__,
     }
     network = AeroNetwork(
@@ -321,19 +485,22 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         output_units=tuple(OUTPUT_UNITS.get(n, "1") for n in opt.output_names),
         input_offset=x_off, input_scale=x_sc, output_offset=y_off, output_scale=y_sc,
         weights=weights, biases=biases, activation=opt.activation,
-        input_min=x_min, input_max=x_max, output_min=y.min(axis=0), output_max=y.max(axis=0),
+        input_min=x_min, input_max=x_max, output_min=y_min, output_max=y_max,
         metadata=meta)
     err = network.evaluate(x[i_val]) - y[i_val]
+    abs_pct = 100.0 * np.abs(err) / y_range
     rms = np.sqrt(np.mean(err**2, axis=0))
-    mae = np.mean(np.abs(err), axis=0)
+    names = list(opt.output_names)
     result = TrainingResult(
-        network=network, iterations=iters, train_losses=tr_l, validation_losses=va_l,
+        network=network, iterations=iters, phases=phases, train_losses=tr_l, validation_losses=va_l,
         best_iteration=int(best[1]), stop_reason=stop, training_time_s=elapsed,
         n_train=int(len(i_train)), n_validation=int(len(i_val)),
-        validation_rms=dict(zip(opt.output_names, rms.tolist())),
-        validation_rms_pct=dict(zip(opt.output_names, (100 * rms / y_range).tolist())),
-        validation_mean_abs_pct=dict(zip(opt.output_names, (100 * mae / y_range).tolist())),
-        options=opt)
+        validation_rms=dict(zip(names, rms.tolist())),
+        validation_rms_pct=dict(zip(names, (100 * rms / y_range).tolist())),
+        validation_mean_abs_pct=dict(zip(names, abs_pct.mean(axis=0).tolist())),
+        validation_p99_pct=dict(zip(names, np.percentile(abs_pct, 99, axis=0).tolist())),
+        validation_max_pct=dict(zip(names, abs_pct.max(axis=0).tolist())),
+        n_knot_neurons=len(knots), options=opt)
     if out_dir is not None:
         result.files.update(write_training_outputs(result, out_dir))
     return result

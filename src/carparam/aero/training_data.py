@@ -1,4 +1,14 @@
-"""Training data of the aero network: the input table of all combinations, run through the map FMU.
+"""Training data of the aero network: map nodes and space-filling points, run through the map FMU.
+
+The training points (:func:`build_training_points`) lie in a box (``(min, max)`` per input):
+
+- every node of the map inside the box (the multilinear map's kinks sit on its nodes, so a
+  network trained off the nodes smooths the peaks and troughs away),
+- optionally a regular grid (``(min, max, step)`` per input, the earlier layout),
+- ``n_interior_points`` space-filling points inside the box: a scrambled Sobol sequence (or a
+  Latin hypercube), seeded, so the same options give the same points. Sobol points are kept in
+  sequence order, so the first ``2**k`` of them are themselves a balanced Sobol set (used by the
+  sensitivity study to vary the training-set size).
 
 Each chunk of points is ONE FMU run: the points become an input time series, one point per
 communication step (times 0, 1, 2, ... s, step 1 s), and the outputs recorded after step k are the
@@ -9,7 +19,7 @@ host or FMU that applies inputs with another timing is caught instead of silentl
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -82,13 +92,13 @@ def axis_values(name: str, start: float, stop: float, step: float) -> np.ndarray
     return values
 
 
-def build_input_table(ranges: dict | None = None, names=INPUT_NAMES):
-    """All combinations of the configured input values (row-major: the last input varies fastest).
+def build_input_table(ranges: dict, names=INPUT_NAMES):
+    """All combinations of regular ranges (row-major: the last input varies fastest).
 
     Parameters
     ----------
-    ranges : dict, optional
-        ``name -> (start, stop, step)`` per input [SI]; default ``DEFAULTS["training_ranges"]``.
+    ranges : dict
+        ``name -> (start, stop, step)`` per input [SI].
     names : sequence of str
         Inputs, in order.
 
@@ -96,13 +106,20 @@ def build_input_table(ranges: dict | None = None, names=INPUT_NAMES):
     -------
     pandas.DataFrame
         One column per input [SI].
+
+    Raises
+    ------
+    StageError
+        A missing input, a range without a step or a bad step (see :func:`axis_values`).
     """
     import pandas as pd
 
-    ranges = DEFAULTS["training_ranges"] if ranges is None else ranges
     missing = [n for n in names if n not in ranges]
     if missing:
         raise StageError(f"training ranges lack {missing}; expected (start, stop, step) for each of {list(names)}")
+    no_step = [n for n in names if len(ranges[n]) != 3]
+    if no_step:
+        raise StageError(f"training ranges {no_step} have no step; expected (start, stop, step) for a regular grid")
     axes = [axis_values(n, *map(float, ranges[n])) for n in names]
     grid = np.array(list(itertools.product(*axes))) if axes else np.empty((0, 0))
     return pd.DataFrame(grid, columns=list(names))
@@ -114,7 +131,7 @@ def check_ranges_inside(ranges: dict, domain: dict) -> None:
     Parameters
     ----------
     ranges : dict
-        ``name -> (start, stop, step)`` [SI].
+        ``name -> (start, stop[, step])`` [SI].
     domain : dict
         ``name -> (min, max)`` or ``name -> axis array`` [SI] (e.g. ``AeroMap.axes``).
     """
@@ -133,11 +150,12 @@ def check_ranges_inside(ranges: dict, domain: dict) -> None:
 
 
 def ranges_from_options(options: dict | None) -> dict:
-    """Training ranges from stage options (e.g. ``[options.aero_training_data]`` of car.toml).
+    """Training box (and optional grid steps) from stage options (``[options.aero_training_data]``).
 
-    Each input may be given as ``<input>_<unit> = [start, stop, step]`` (``front_ride_height_mm``,
-    ``yaw_angle_deg``) or, in SI, ``<input> = [start, stop, step]``; inputs not given keep
-    ``DEFAULTS["training_ranges"]``.
+    Each input may be given as ``<input>_<unit> = [min, max]`` or ``[min, max, step]``
+    (``front_ride_height_mm``, ``yaw_angle_deg``) or, in SI, ``<input> = [...]``; inputs not given
+    keep ``DEFAULTS["training_box"]``. A step adds a regular grid over that input (all inputs
+    need one then, see :func:`build_training_points`).
 
     Parameters
     ----------
@@ -147,17 +165,17 @@ def ranges_from_options(options: dict | None) -> dict:
     Returns
     -------
     dict
-        ``name -> (start, stop, step)`` [SI] for every input of ``INPUT_NAMES``.
+        ``name -> (min, max)`` or ``(min, max, step)`` [SI] for every input of ``INPUT_NAMES``.
 
     Raises
     ------
     StageError
-        A value that is not three numbers, an unknown unit, a unit of the wrong dimension, or an
-        input given twice.
+        A value that is not two or three numbers, min > max, an unknown unit, a unit of the
+        wrong dimension, or an input given twice.
     """
     from carparam.units import UnitError, si_unit, to_si
 
-    ranges = dict(DEFAULTS["training_ranges"])
+    ranges = dict(DEFAULTS["training_box"])
     seen: dict = {}
     for key, value in (options or {}).items():
         name = next((n for n in INPUT_NAMES if key == n or key.startswith(n + "_")), None)
@@ -174,13 +192,226 @@ def ranges_from_options(options: dict | None) -> dict:
         if name in seen:
             raise StageError(f"training range of {name} given twice ({seen[name]} and {key}); expected one key")
         try:
-            start, stop, step = (float(v) for v in value)
+            numbers = tuple(float(v) for v in value)
         except (TypeError, ValueError):
-            raise StageError(f"training range option {key} = {value!r}; expected [start, stop, step] "
-                             f"in {unit}") from None
+            numbers = ()
+        if len(numbers) not in (2, 3) or not all(np.isfinite(numbers)) or numbers[0] > numbers[1]:
+            raise StageError(f"training range option {key} = {value!r}; expected [min, max] or "
+                             f"[min, max, step] in {unit} with min <= max") from None
         seen[name] = key
-        ranges[name] = tuple(float(to_si(v, unit)) for v in (start, stop, step))
+        ranges[name] = tuple(float(to_si(v, unit)) for v in numbers)
     return ranges
+
+
+@dataclass(frozen=True)
+class TrainingDataOptions:
+    """Options of the training data (``[options.aero_training_data]``; defaults from ``DEFAULTS``).
+
+    Parameters
+    ----------
+    ranges : dict
+        Training box, ``name -> (min, max)`` per input [SI]; ``(min, max, step)`` for every input
+        adds a regular grid (see :func:`ranges_from_options` for the car.toml keys).
+    map_nodes : bool
+        Include every node of the map inside the box (needs the map's axes).
+    n_interior_points : int
+        Space-filling points inside the box (0 = none).
+    interior_sampling : {"sobol", "lhs"}
+        Scrambled Sobol sequence (kept in sequence order) or Latin hypercube.
+    seed : int
+        Seed of the interior points.
+    chunk_size : int
+        Points per FMU run.
+    """
+
+    ranges: dict = field(default_factory=lambda: dict(DEFAULTS["training_box"]))
+    map_nodes: bool = DEFAULTS["map_nodes"]
+    n_interior_points: int = DEFAULTS["n_interior_points"]
+    interior_sampling: str = DEFAULTS["interior_sampling"]
+    seed: int = DEFAULTS["training_data_seed"]
+    chunk_size: int = DEFAULTS["chunk_size"]
+
+    def __post_init__(self):
+        problems = []
+        missing = [n for n in INPUT_NAMES if n not in self.ranges]
+        if missing:
+            problems.append(f"ranges lack {missing}; expected (min, max) for each of {list(INPUT_NAMES)}")
+        for n, r in self.ranges.items():
+            if len(r) not in (2, 3) or not np.all(np.isfinite(r)) or r[0] > r[1]:
+                problems.append(f"range {n} = {tuple(r)}; expected (min, max) or (min, max, step) with min <= max")
+        if self.interior_sampling not in ("sobol", "lhs"):
+            problems.append(f"interior_sampling = {self.interior_sampling!r}; expected 'sobol' or 'lhs'")
+        if not isinstance(self.n_interior_points, (int, np.integer)) or self.n_interior_points < 0:
+            problems.append(f"n_interior_points = {self.n_interior_points!r}; expected an integer >= 0")
+        if not isinstance(self.map_nodes, bool):
+            problems.append(f"map_nodes = {self.map_nodes!r}; expected true or false")
+        if int(self.chunk_size) < 1:
+            problems.append(f"chunk_size = {self.chunk_size!r}; expected >= 1")
+        if problems:
+            raise StageError("bad training-data options: " + "; ".join(problems))
+
+    @property
+    def box(self) -> dict:
+        """``name -> (min, max)`` of the training box [SI]."""
+        return {n: (float(self.ranges[n][0]), float(self.ranges[n][1])) for n in INPUT_NAMES}
+
+    @property
+    def grid_steps(self) -> bool:
+        """True when every range carries a step (a regular grid is added)."""
+        return all(len(self.ranges[n]) == 3 for n in INPUT_NAMES)
+
+    @classmethod
+    def from_options(cls, options: dict | None, *, where: str = "[options.aero_training_data]"):
+        """Options from a car.toml table: range keys (:func:`ranges_from_options`) and the fields.
+
+        Raises
+        ------
+        StageError
+            An unknown key (naming ``where``) or a bad value.
+        """
+        options = dict(options or {})
+        range_keys = {k for k in options if any(k == n or k.startswith(n + "_") for n in INPUT_NAMES)}
+        known = {f.name for f in fields(cls)} - {"ranges"}
+        unknown = sorted(set(options) - range_keys - known)
+        if unknown:
+            raise StageError(f"{where} {unknown} unknown; expected <input>_<unit> = [min, max] (or "
+                             f"[min, max, step]) for inputs {list(INPUT_NAMES)} and some of {sorted(known)}")
+        ranges = ranges_from_options({k: options[k] for k in range_keys})
+        return cls(ranges=ranges, **{k: v for k, v in options.items() if k in known})
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (ranges as lists) [SI]."""
+        return {"ranges": {n: list(map(float, r)) for n, r in self.ranges.items()}, "map_nodes": self.map_nodes,
+                "n_interior_points": int(self.n_interior_points), "interior_sampling": self.interior_sampling,
+                "seed": int(self.seed), "chunk_size": int(self.chunk_size)}
+
+
+#: Column of the training table marking map nodes (1) and other points (0).
+MAP_NODE_COLUMN = "map_node"
+
+
+def map_nodes_inside(axes: dict, box: dict) -> np.ndarray:
+    """Every node of the map inside a box (row-major, the last input fastest).
+
+    Parameters
+    ----------
+    axes : dict
+        Map axes [SI] (``AeroMap.axes``), in the order of ``INPUT_NAMES``.
+    box : dict
+        ``name -> (min, max)`` [SI].
+
+    Returns
+    -------
+    ndarray, shape (n, 5)
+        Node coordinates [SI].
+    """
+    inside = []
+    for n in INPUT_NAMES:
+        a = np.asarray(axes[n], dtype=float)
+        lo, hi = box[n][0], box[n][1]
+        tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+        inside.append(a[(a >= lo - tol) & (a <= hi + tol)])
+    if any(v.size == 0 for v in inside):
+        return np.empty((0, len(INPUT_NAMES)))
+    return np.array(list(itertools.product(*inside)), dtype=float)
+
+
+def interior_points(box: dict, n: int, *, sampling: str = "sobol", seed: int = 0) -> np.ndarray:
+    """Space-filling points inside a box, seeded (the same arguments give the same points).
+
+    Parameters
+    ----------
+    box : dict
+        ``name -> (min, max)`` [SI].
+    n : int
+        Number of points.
+    sampling : {"sobol", "lhs"}
+        Scrambled Sobol sequence in sequence order (its first ``2**k`` points form a balanced
+        set) or a Latin hypercube.
+    seed : int
+        Seed of the scrambling / permutation.
+
+    Returns
+    -------
+    ndarray, shape (n, 5)
+        Points [SI].
+
+    References
+    ----------
+    Sobol', I. M. (1967). USSR Comput. Math. Math. Phys. 7(4), 86-112. doi:10.1016/0041-5553(67)90144-9
+    """
+    import warnings
+
+    from scipy.stats import qmc
+
+    lo = np.array([box[k][0] for k in INPUT_NAMES], dtype=float)
+    hi = np.array([box[k][1] for k in INPUT_NAMES], dtype=float)
+    if n == 0:
+        return np.empty((0, len(INPUT_NAMES)))
+    if sampling == "sobol":
+        with warnings.catch_warnings():  # balance is only exact for powers of two; any n is allowed
+            warnings.simplefilter("ignore", UserWarning)
+            u = qmc.Sobol(len(lo), scramble=True, rng=np.random.default_rng(seed)).random(n)
+    elif sampling == "lhs":
+        u = qmc.LatinHypercube(len(lo), rng=np.random.default_rng(seed)).random(n)
+    else:
+        raise StageError(f"interior_sampling = {sampling!r}; expected 'sobol' or 'lhs'")
+    return lo + (hi - lo) * u
+
+
+def build_training_points(options: TrainingDataOptions | None = None, map_axes: dict | None = None):
+    """The training points: map nodes in the box, the optional grid, then the interior points.
+
+    Parameters
+    ----------
+    options : TrainingDataOptions, optional
+        Box, sizes and seed (default ``TrainingDataOptions()``).
+    map_axes : dict, optional
+        The map's axes [SI] (``AeroMap.axes``); needed when ``options.map_nodes``. The box is
+        checked against them.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``INPUT_NAMES`` [SI] and ``map_node`` (1 for a map node, else 0 [1]); map nodes
+        first, then grid points that are not map nodes, then the interior points in sequence order.
+
+    Raises
+    ------
+    StageError
+        ``map_nodes`` without the map's axes, a box outside the map, an empty set of points.
+    """
+    import pandas as pd
+
+    opt = options or TrainingDataOptions()
+    box = opt.box
+    if map_axes is not None:
+        check_ranges_inside(box, map_axes)
+    parts, node_flag = [], []
+    if opt.map_nodes:
+        if map_axes is None:
+            raise StageError("training-data option map_nodes = true needs the map's axes (domain); expected "
+                             "the aero map, or map_nodes = false")
+        nodes = map_nodes_inside(map_axes, box)
+        parts.append(nodes)
+        node_flag.append(np.ones(len(nodes)))
+    if opt.grid_steps:
+        grid = build_input_table(opt.ranges).to_numpy()
+        if opt.map_nodes and len(parts[0]):
+            key = {tuple(np.round(p, 12)) for p in parts[0]}
+            grid = grid[[tuple(np.round(p, 12)) not in key for p in grid]]
+        parts.append(grid)
+        node_flag.append(np.zeros(len(grid)))
+    inner = interior_points(box, int(opt.n_interior_points), sampling=opt.interior_sampling, seed=int(opt.seed))
+    parts.append(inner)
+    node_flag.append(np.zeros(len(inner)))
+    pts = np.vstack(parts)
+    if len(pts) == 0:
+        raise StageError(f"training-data options give no points (map_nodes = {opt.map_nodes}, n_interior_points = "
+                         f"{opt.n_interior_points}, no grid steps); expected at least one source of points")
+    table = pd.DataFrame(pts, columns=list(INPUT_NAMES))
+    table[MAP_NODE_COLUMN] = np.concatenate(node_flag)
+    return table
 
 
 def _series(points: np.ndarray, in_vars, in_units) -> np.ndarray:
@@ -270,10 +501,11 @@ def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: 
     return out
 
 
-def generate_training_data(fmu_path, mapping, ranges: dict | None = None, *, n_jobs: int = DEFAULTS["n_jobs"],
-                           chunk_size: int = DEFAULTS["chunk_size"], dask_address: str | None = None,
-                           progress=None, domain: dict | None = None, outputs=OUTPUT_NAMES, chunk_cache=None):
-    """Training table: every combination of the ranges, evaluated through the map FMU.
+def generate_training_data(fmu_path, mapping, options: TrainingDataOptions | dict | None = None, *,
+                           n_jobs: int = DEFAULTS["n_jobs"], chunk_size: int | None = None,
+                           dask_address: str | None = None, progress=None, domain: dict | None = None,
+                           outputs=OUTPUT_NAMES, chunk_cache=None):
+    """Training table: the training points (:func:`build_training_points`) through the map FMU.
 
     Parameters
     ----------
@@ -282,21 +514,23 @@ def generate_training_data(fmu_path, mapping, ranges: dict | None = None, *, n_j
     mapping : ExperimentMapping or dict
         Semantic name -> FMU variable for ``INPUT_NAMES``, the outputs and optionally
         ``out_of_range`` (checked: flagged points raise).
-    ranges : dict, optional
-        ``name -> (start, stop, step)`` [SI]; default ``DEFAULTS["training_ranges"]``. Need not
-        coincide with the map's grid.
+    options : TrainingDataOptions or dict, optional
+        Box, map nodes, interior points (default ``TrainingDataOptions()``). A plain dict of
+        ``name -> (start, stop, step)`` [SI] is a regular grid alone (no map nodes, no interior
+        points).
     n_jobs : int
         Local processes.
-    chunk_size : int
-        Points per FMU run.
+    chunk_size : int, optional
+        Points per FMU run (default ``options.chunk_size``).
     dask_address : str, optional
         Dask scheduler to fan chunks out to.
     progress : callable, optional
         ``progress(done_points, total_points)``.
     domain : dict, optional
-        The map's axes (``AeroMap.axes``) or ``name -> (min, max)`` [SI]: ranges are checked
-        against it before anything runs. Without it, the corners of the ranges are run first and
-        checked with the FMU's ``out_of_range`` flag (when mapped).
+        The map's axes (``AeroMap.axes``) [SI]: the box is checked against them before anything
+        runs, and the map nodes come from them (needed when ``options.map_nodes``). Without it,
+        the corners of the box are run first and checked with the FMU's ``out_of_range`` flag
+        (when mapped).
     outputs : sequence of str
         Outputs to record.
     chunk_cache : path, optional
@@ -305,27 +539,41 @@ def generate_training_data(fmu_path, mapping, ranges: dict | None = None, *, n_j
     Returns
     -------
     pandas.DataFrame
-        Columns ``INPUT_NAMES`` then ``outputs`` [SI]; one row per combination.
+        Columns ``INPUT_NAMES``, ``map_node`` [1], then ``outputs`` [SI]; one row per point.
 
     Raises
     ------
     StageError
-        Bad ranges, ranges outside the map, mapping keys missing.
+        Bad options, a box outside the map, ``map_nodes`` without the map's axes, mapping keys
+        missing.
     FmuError
         FMU problems (missing variables with the closest names, failed runs).
     """
-    ranges = DEFAULTS["training_ranges"] if ranges is None else ranges
-    table = build_input_table(ranges)
+    if options is None:
+        opt = TrainingDataOptions()
+    elif isinstance(options, TrainingDataOptions):
+        opt = options
+    else:
+        opt = TrainingDataOptions(ranges=dict(options), map_nodes=False, n_interior_points=0)
+        if not opt.grid_steps:
+            raise StageError(f"training ranges {dict(options)} without steps; expected (start, stop, step) per "
+                             "input for a grid, or TrainingDataOptions for map nodes and interior points")
+    chunk_size = opt.chunk_size if chunk_size is None else chunk_size
     if domain is not None:
-        check_ranges_inside(ranges, domain)
+        check_ranges_inside(opt.box, domain)
+    axes = domain
+    if opt.map_nodes and axes is None:
+        raise StageError("training-data option map_nodes = true needs the map's axes as domain "
+                         "(AeroMap.axes); expected them, or map_nodes = false")
+    table = build_training_points(opt, axes)
     sig = _resolve_mapping(mapping)
-    if OUT_OF_RANGE in sig:  # cheap pre-check: the 32 corners of the ranges in one run
-        corners = np.array(list(itertools.product(*[(float(ranges[n][0]), float(ranges[n][1]))
-                                                    for n in INPUT_NAMES])))
+    if OUT_OF_RANGE in sig:  # cheap pre-check: the 32 corners of the box in one run
+        box = opt.box
+        corners = np.array(list(itertools.product(*[box[n] for n in INPUT_NAMES])))
         evaluate_map_fmu(fmu_path, mapping, corners, n_jobs=1, chunk_size=len(corners), outputs=outputs[:1])
-    values = evaluate_map_fmu(fmu_path, mapping, table.to_numpy(), n_jobs=n_jobs, chunk_size=chunk_size,
-                              dask_address=dask_address, progress=progress, outputs=outputs,
-                              chunk_cache=chunk_cache)
+    values = evaluate_map_fmu(fmu_path, mapping, table[list(INPUT_NAMES)].to_numpy(), n_jobs=n_jobs,
+                              chunk_size=chunk_size, dask_address=dask_address, progress=progress,
+                              outputs=outputs, chunk_cache=chunk_cache)
     for j, n in enumerate(outputs):
         table[n] = values[:, j]
     return table

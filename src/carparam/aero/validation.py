@@ -2,8 +2,9 @@
 
 Errors are absolute errors as % of each coefficient's range, the range being the span of that
 coefficient over the training data (``AeroNetwork.output_min/max``); reported as mean, p99 and
-max. Off-grid points are uniform random points inside the training domain (seeded), almost
-surely off every grid.
+max. Off-grid points are uniform random points (seeded), almost surely off every grid, in two
+boxes: the training box (the network's training domain) and the logged lap's bounding box (the
+box of inputs the car actually covers), each against multilinear interpolation of the map.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ class ValidationOptions:
     Parameters
     ----------
     n_offgrid_points : int
-        Random points inside the training domain.
+        Random points inside each box (training box, lap box).
     seed : int
         Seed of the random points.
     lap_outputs : tuple of str
@@ -44,10 +45,13 @@ class ValidationResult:
     Attributes
     ----------
     metrics : dict
-        ``{"offgrid": {coef: {"mean_pct", "p99_pct", "max_pct"}}, "lap": {comparison: {coef: {...}}},
-        "ranges": {coef: range [SI]}, "n_offgrid_points", "n_lap_points",
-        "lap_points_outside_training_domain"}``; comparisons are ``network_vs_interpolation``,
-        ``network_vs_logged`` and ``interpolation_vs_logged``.
+        ``{"offgrid": {coef: {"mean_pct", "p99_pct", "max_pct"}}`` (training box),
+        ``"offgrid_lap_box": {coef: {...}}`` (the lap's bounding box, with a lap),
+        ``"training_box": {input: [min, max]}``, ``"lap_box": {input: [min, max]}`` [SI],
+        ``"lap": {comparison: {coef: {...}}}``, ``"ranges": {coef: range [SI]}``,
+        ``"n_offgrid_points"``, ``"n_lap_points"``, ``"lap_points_outside_training_domain"}``;
+        comparisons are ``network_vs_interpolation``, ``network_vs_logged`` and
+        ``interpolation_vs_logged``.
     offgrid_points : ndarray, shape (n, 5)
         The random points [SI].
     offgrid_interpolation, offgrid_network : ndarray, shape (n, n_outputs)
@@ -150,6 +154,7 @@ def validate_network(network: AeroNetwork, map_axes: dict, map_tables: dict, log
     value_range = np.asarray(network.output_max, float) - np.asarray(network.output_min, float)
     value_range = np.where(value_range > 0, value_range, 1.0)
     metrics = {"offgrid": _per_coef(error_stats(net, ref, value_range), names),
+               "training_box": {n: [float(a), float(b)] for n, a, b in zip(INPUT_NAMES, lo, hi)},
                "ranges": dict(zip(names, value_range.tolist())),
                "n_offgrid_points": int(opt.n_offgrid_points)}
     lap = None
@@ -169,6 +174,15 @@ def validate_network(network: AeroNetwork, map_axes: dict, map_tables: dict, log
             "interpolation_vs_logged": _per_coef(error_stats(li, logged, r), opt.lap_outputs),
         }
         metrics["n_lap_points"] = int(len(lap_pts))
+        lap_lo, lap_hi = lap_pts.min(axis=0), lap_pts.max(axis=0)
+        metrics["lap_box"] = {n: [float(a), float(b)] for n, a, b in zip(INPUT_NAMES, lap_lo, lap_hi)}
+        # off-grid points in the lap's bounding box (inside the map: the lap's points are)
+        box_pts = lap_lo + (lap_hi - lap_lo) * np.random.default_rng(opt.seed + 1).random(
+            (opt.n_offgrid_points, len(lap_lo)))
+        metrics["offgrid_lap_box"] = _per_coef(
+            error_stats(network.evaluate(box_pts), interpolate_map(map_axes, map_tables, box_pts, names=names),
+                        value_range), names)
+        metrics["lap_box_inside_training_box"] = bool(np.all(lap_lo >= lo - 1e-12) and np.all(lap_hi <= hi + 1e-12))
         metrics["lap_points_outside_training_domain"] = int(np.sum(~network.inside_domain(lap_pts)))
         cols = {"time": logged_lap_df["time"].to_numpy(dtype=float)}
         for j, c in enumerate(opt.lap_outputs):
