@@ -1,11 +1,14 @@
-"""The aero sensitivity flow: nodes per hidden layer vs validation accuracy vs training time.
+"""The aero sensitivity flow (thesis figure 30): error and training time vs network and data size.
 
-    python -m flows.aero_sensitivity [--car data/cars/f3-ref] [--out out] [--nodes 25 50 75 100 150]
+    python -m flows.aero_sensitivity [--car data/cars/f3-ref] [--out out] [--nodes 25 50 100 200]
+                                     [--sizes 2048 4096 8192 16384]
 
 Reuses the full-car flow's training-data stage (same cache: an unchanged map FMU, mapping, map and
-ranges take the table from ``<out>/<car id>/.cache``), then trains one network per node count
-(two hidden layers each) with the car's ``[options.aero_sensitivity]`` (or, without it,
-``[options.aero_training]``). Writes the table (CSV) and the plot (PNG) under
+options take the table from ``<out>/<car id>/.cache``), then trains one network per node count
+(two hidden layers each, whole table) and one default-size network per training-set size (the
+map nodes plus the first ``size`` Sobol points), with the car's ``[options.aero_sensitivity]``
+(or, without it, ``[options.aero_training]``). Each network's off-grid error against the map
+over the training box is measured. Writes the table (CSV) and the plot (PNG) under
 ``<out>/<car id>/artefacts/aero_sensitivity``.
 """
 
@@ -28,14 +31,15 @@ from carparam.errors import CarparamError  # noqa: E402
 from tasks.aero import aero_sensitivity, aero_training_data  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
-DEFAULT_NODES = (25, 50, 75, 100, 150)
+DEFAULT_NODES = (25, 50, 100, 200)
+DEFAULT_SIZES = (2048, 4096, 8192, 16384)
 
 
 @flow(name="aero-sensitivity", log_prints=True)
 def aero_sensitivity_flow(car: str = DEFAULT_CAR, out: str = "out", nodes: list[int] | None = None,
                           n_jobs: int = 2, dask_address: str | None = None,
-                          training_overrides: dict | None = None) -> dict:
-    """Train one aero network per node count on the car's training data.
+                          training_overrides: dict | None = None, sizes: list[int] | None = None) -> dict:
+    """Train one aero network per node count and per training-set size on the car's data.
 
     Parameters
     ----------
@@ -44,13 +48,16 @@ def aero_sensitivity_flow(car: str = DEFAULT_CAR, out: str = "out", nodes: list[
     out : str
         Output root; results go to ``<out>/<car id>``.
     nodes : list of int, optional
-        Nodes per hidden layer, one network each (default 25, 50, 75, 100, 150).
+        Nodes per hidden layer, one network each (default 25, 50, 100, 200).
     n_jobs : int
         Local worker processes for the FMU runs of the training data.
     dask_address : str, optional
         ``tcp://host:port`` of a Dask scheduler for those runs.
     training_overrides : dict, optional
-        Training options replacing the car's (e.g. ``{"max_iterations": 400}``).
+        Training options replacing the car's (e.g. ``{"lbfgs_iterations": 800}``).
+    sizes : list of int, optional
+        Interior training points, one default-size network each (default 2048, 4096, 8192,
+        16384; an empty list skips this sweep).
 
     Returns
     -------
@@ -67,12 +74,16 @@ def aero_sensitivity_flow(car: str = DEFAULT_CAR, out: str = "out", nodes: list[
         file_record(cfg.vehicle_mapping), cfg.stage_options("aero_training_data"), out_dir, n_jobs, dask_address)
     training = cfg.stage_options("aero_sensitivity") or cfg.stage_options("aero_training")
     training.update(training_overrides or {})
+    sizes = list(DEFAULT_SIZES) if sizes is None else sizes
     study = aero_sensitivity.with_options(**opts)(
-        cfg.id, data["artefacts"]["table"], [int(n) for n in (nodes or DEFAULT_NODES)], training, out_dir)
+        cfg.id, data["artefacts"]["table"], [int(n) for n in (nodes or DEFAULT_NODES)], training, out_dir,
+        [int(n) for n in sizes], file_record(cfg.vehicle_xml), file_record(cfg.vehicle_mapping))
     rows = study["metrics"]["rows"]
-    lines = [f"{'nodes':>6} {'time [s]':>9} {'accuracy [%]':>13} {'p99 [%]':>8}  stop"]
-    lines += [f"{r['nodes']:>6d} {r['training_time_s']:>9.1f} {r['validation_accuracy_pct']:>13.3f} "
-              f"{r['validation_p99_pct']:>8.3f}  {r['stop_reason']}" for r in rows]
+    lines = [f"{'study':>13} {'nodes':>6} {'interior':>8} {'params':>7} {'time [s]':>9} {'p99 [%]':>8} "
+             f"{'max [%]':>8}  (off-grid, training box, largest over coefficients)  stop"]
+    lines += [f"{r['study']:>13} {r['nodes']:>6d} {r['n_interior_points']:>8d} {r['n_parameters']:>7d} "
+              f"{r['training_time_s']:>9.1f} {r['offgrid_p99_pct']:>8.3f} {r['offgrid_max_pct']:>8.3f}  "
+              f"{r['stop_reason']}" for r in rows]
     print("\n".join(lines))
     table = str(Path(out_dir) / study["artefacts"]["table"]["path"])
     figure = str(Path(out_dir) / study["artefacts"]["figure:sensitivity"]["path"])
@@ -86,19 +97,26 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="out", help="output root (default: %(default)s)")
     ap.add_argument("--nodes", type=int, nargs="+", default=list(DEFAULT_NODES),
                     help="nodes per hidden layer, one network each (default: %(default)s)")
+    ap.add_argument("--sizes", type=int, nargs="*", default=list(DEFAULT_SIZES),
+                    help="interior training points, one default network each; none to skip (default: %(default)s)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for the FMU runs (default: %(default)s)")
     ap.add_argument("--dask-address", default=None, help="tcp://host:port of a Dask scheduler for the FMU runs")
-    ap.add_argument("--max-iterations", type=int, default=None, help="epochs per training (default: car.toml)")
+    ap.add_argument("--max-iterations", type=int, default=None, help="Adam epochs per training (default: car.toml)")
+    ap.add_argument("--lbfgs-iterations", type=int, default=None,
+                    help="L-BFGS iterations per training (default: car.toml)")
     ap.add_argument("--time-limit-s", type=float, default=None, help="time cap per training [s] (default: car.toml)")
     args = ap.parse_args(argv)
-    overrides = {k: v for k, v in (("max_iterations", args.max_iterations), ("time_limit_s", args.time_limit_s))
+    overrides = {k: v for k, v in (("max_iterations", args.max_iterations),
+                                   ("lbfgs_iterations", args.lbfgs_iterations), ("time_limit_s", args.time_limit_s))
                  if v is not None}
-    if any(n < 1 for n in args.nodes):
-        print(f"carparam: error: --nodes {args.nodes}; expected positive integers", file=sys.stderr)
+    if any(n < 1 for n in args.nodes) or any(n < 1 for n in args.sizes):
+        print(f"carparam: error: --nodes {args.nodes} --sizes {args.sizes}; expected positive integers",
+              file=sys.stderr)
         return 2
     try:
         result = aero_sensitivity_flow(car=args.car, out=args.out, nodes=args.nodes, n_jobs=args.jobs,
-                                       dask_address=args.dask_address, training_overrides=overrides)
+                                       dask_address=args.dask_address, training_overrides=overrides,
+                                       sizes=args.sizes)
     except CarparamError as exc:
         print(f"\ncarparam: error: {exc}", file=sys.stderr)
         return 1

@@ -92,9 +92,10 @@ def aero_training_data(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
         File records of the vehicle XML and its mapping: the map's axes (``[groups] aero``) are the
         domain the ranges are checked against before any FMU run.
     options : dict
-        ``[options.aero_training_data]``: ranges as ``<input>_<unit> = [start, stop, step]`` (see
-        :func:`carparam.aero.ranges_from_options`; inputs not given keep the defaults) and
-        ``chunk_size`` (points per FMU run).
+        ``[options.aero_training_data]``: the box as ``<input>_<unit> = [min, max]`` (see
+        :func:`carparam.aero.ranges_from_options`; inputs not given keep the defaults) and the
+        fields of :class:`carparam.aero.TrainingDataOptions` (``map_nodes``,
+        ``n_interior_points``, ``interior_sampling``, ``seed``, ``chunk_size``).
     out_dir : str
         Output folder of the car's run; finished FMU runs are kept in ``<out_dir>/.chunks``.
     n_jobs : int
@@ -107,44 +108,50 @@ def aero_training_data(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
     dict
         Stage result; ``artefacts["table"]`` is the table (CSV, inputs then outputs, SI).
     """
-    from carparam.aero import (DEFAULTS, INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS, build_input_table,
-                               generate_training_data, ranges_from_options)
+    from carparam.aero import (INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS, TrainingDataOptions, build_training_points,
+                               generate_training_data)
+    from carparam.aero.training_data import MAP_NODE_COLUMN
     from carparam.artefacts import ArtefactStore
-    from carparam.errors import StageError
     from carparam.fmu import read_experiment_mapping
 
     stage = "aero_training_data"
     code = stage_code_version(stage)
     inputs = input_hashes(fmu=fmu, fmu_mapping=fmu_mapping, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
-    options = dict(options or {})
-    chunk_size = int(options.pop("chunk_size", DEFAULTS["chunk_size"]))
-    ranges = ranges_from_options(options)
-    leftover = sorted(k for k in options if not any(k == n or k.startswith(n + "_") for n in INPUT_NAMES))
-    if leftover:
-        raise StageError(f"[options.{stage}] {leftover} unknown; expected chunk_size and "
-                         f"<input>_<unit> = [start, stop, step] for inputs {list(INPUT_NAMES)}")
+    opt = TrainingDataOptions.from_options(options, where=f"[options.{stage}]")
     aero_map = _read_aero_map(vehicle_xml, vehicle_mapping)
     mapping = read_experiment_mapping(fmu_mapping["path"])
-    n_points = len(build_input_table(ranges))
+    n_points = len(build_training_points(opt, aero_map.axes))
     t0 = time.perf_counter()
     with task_progress(car_id, stage, n_points, what="points") as progress:
-        table = generate_training_data(fmu["path"], mapping, ranges, n_jobs=n_jobs, chunk_size=chunk_size,
-                                       dask_address=dask_address, progress=progress, domain=aero_map.axes,
+        table = generate_training_data(fmu["path"], mapping, opt, n_jobs=n_jobs, dask_address=dask_address,
+                                       progress=progress, domain=aero_map.axes,
                                        chunk_cache=str(Path(out_dir) / ".chunks"))
     elapsed = time.perf_counter() - t0
-    units = {**{n: INPUT_UNITS[n] for n in INPUT_NAMES}, **{n: OUTPUT_UNITS[n] for n in OUTPUT_UNITS}}
+    units = {**{n: INPUT_UNITS[n] for n in INPUT_NAMES}, MAP_NODE_COLUMN: "1",
+             **{n: OUTPUT_UNITS[n] for n in OUTPUT_UNITS}}
     store = ArtefactStore(out_dir)
     artefacts = {"table": store.write_table(stage, "table", table, inputs=inputs, units=units, code=code,
-                                            meta={"ranges_si": {n: list(r) for n, r in ranges.items()}})}
-    src = f"aero-map FMU ({Path(fmu['path']).name}), all combinations of the configured ranges"
+                                            meta={"options_si": opt.to_dict()})}
+    n_nodes = int((table[MAP_NODE_COLUMN] == 1.0).sum())
+    src = f"aero-map FMU ({Path(fmu['path']).name}): map nodes in the box + {opt.interior_sampling} points"
     params = {
         "training_points": {"value": int(len(table)), "unit": "1", "source": src,
-                            "description": "points of the training table (one per input combination)"},
-        "fmu_runs": {"value": int(-(-len(table) // max(1, chunk_size))), "unit": "1", "source": src,
-                     "description": f"FMU runs (chunks of up to {chunk_size} points as a time series)"},
+                            "description": "points of the training table"},
+        "training_map_nodes": {"value": n_nodes, "unit": "1", "source": src,
+                               "description": "of them: nodes of the aero map inside the training box"},
+        "training_interior_points": {"value": int(len(table)) - n_nodes, "unit": "1", "source": src,
+                                     "description": f"of them: other points ({opt.interior_sampling}, seed "
+                                                    f"{opt.seed}{', plus a regular grid' if opt.grid_steps else ''})"},
+        "fmu_runs": {"value": int(-(-len(table) // max(1, opt.chunk_size))), "unit": "1", "source": src,
+                     "description": f"FMU runs (chunks of up to {opt.chunk_size} points as a time series)"},
     }
-    metrics = {"n_points": int(len(table)), "chunk_size": chunk_size, "generation_time_s": round(elapsed, 3),
-               "ranges_si": {n: list(r) for n, r in ranges.items()},
+    for n, (lo, hi) in opt.box.items():
+        for end, v in (("min", lo), ("max", hi)):
+            params[f"training_box_{n}_{end}"] = {"value": float(v), "unit": INPUT_UNITS[n], "source": "car.toml",
+                                                 "description": f"training box: {end} {n}"}
+    metrics = {"n_points": int(len(table)), "n_map_nodes": n_nodes, "chunk_size": int(opt.chunk_size),
+               "generation_time_s": round(elapsed, 3), "options_si": opt.to_dict(),
+               "training_box": {n: list(b) for n, b in opt.box.items()},
                "output_min": {n: float(table[n].min()) for n in OUTPUT_UNITS},
                "output_max": {n: float(table[n].max()) for n in OUTPUT_UNITS}}
     publish_table(car_id, stage, params)
@@ -165,7 +172,7 @@ def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str)
         Artefact record of the training table (``aero_training_data``'s ``artefacts["table"]``).
     options : dict
         ``[options.aero_training]``: fields of :class:`carparam.aero.TrainingOptions`
-        (``hidden_layers``, ``max_iterations`` (epochs), ``time_limit_s`` ...).
+        (``hidden_layers``, ``max_iterations`` (Adam epochs), ``lbfgs_iterations``, ...).
     out_dir : str
         Output folder of the car's run.
 
@@ -205,7 +212,7 @@ def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str)
         "training_time": {"value": round(result.training_time_s, 3), "unit": "s", "source": src,
                           "description": f"wall time of the training (stopped by: {result.stop_reason})"},
         "epochs": {"value": int(result.iterations[-1]), "unit": "1", "source": src,
-                   "description": "epochs (Adam) or iterations (L-BFGS) run"},
+                   "description": "optimiser steps run: Adam epochs plus L-BFGS iterations"},
         "validation_accuracy": {"value": result.validation_accuracy_pct, "unit": "%", "source": src,
                                 "description": "100 - mean abs error on the held-out split, % of range, "
                                                "averaged over outputs"},
@@ -216,7 +223,9 @@ def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str)
                "layer_sizes": list(result.network.layer_sizes),
                "validation_rms_pct": result.validation_rms_pct,
                "validation_mean_abs_pct": result.validation_mean_abs_pct,
-               "validation_accuracy_pct": result.validation_accuracy_pct}
+               "validation_accuracy_pct": result.validation_accuracy_pct,
+               "validation_p99_pct": result.validation_p99_pct, "validation_max_pct": result.validation_max_pct,
+               "n_knot_neurons": result.n_knot_neurons}
     publish_table(car_id, stage, params)
     publish_figures(car_id, stage, store, artefacts, "aero network training curve")
     return {"stage": stage, "parameters": params, "metrics": metrics, "artefacts": artefacts}
@@ -225,6 +234,8 @@ def aero_training(car_id: str, training_data: dict, options: dict, out_dir: str)
 # ----------------------------------------------------------------------------- validation
 
 _STATS = (("mean_pct", "mean"), ("p99_pct", "p99"), ("max_pct", "max"))
+_INPUT_UNITS = {"front_ride_height": "m", "rear_ride_height": "m", "yaw_angle": "rad", "roll_angle": "rad",
+                "steer_angle": "rad"}
 _COMPARISONS = {"network_vs_interpolation": "|network - multilinear interpolation|",
                 "network_vs_logged": "|network - logged|",
                 "interpolation_vs_logged": "|multilinear interpolation - logged|"}
@@ -238,12 +249,20 @@ def _validation_parameters(metrics: dict, network_record: dict, network, src_off
                                 "source": "aero_training stage", "description": "nodes per layer, inputs first"},
     }
     n = metrics["n_offgrid_points"]
-    for coef, stats in metrics["offgrid"].items():
-        for key, label in _STATS:
-            params[f"offgrid_{coef}_{label}_error"] = {
-                "value": stats[key], "unit": "%", "source": src_offgrid,
-                "description": f"{label} |network - multilinear interpolation| of {coef} at {n} random off-grid "
-                               "points, % of its range over the training data"}
+    boxes = (("offgrid", "training box"), ("offgrid_lap_box", "logged lap's bounding box"))
+    for key_box, where in boxes:
+        for coef, stats in metrics.get(key_box, {}).items():
+            for key, label in _STATS:
+                params[f"{key_box}_{coef}_{label}_error"] = {
+                    "value": stats[key], "unit": "%", "source": src_offgrid,
+                    "description": f"{label} |network - multilinear interpolation| of {coef} at {n} random off-grid "
+                                   f"points in the {where}, % of its range over the training data"}
+    for key_box, where in (("training_box", "training box"), ("lap_box", "logged lap's bounding box")):
+        for name, (lo, hi) in metrics.get(key_box, {}).items():
+            for end, v in (("min", lo), ("max", hi)):
+                params[f"{key_box}_{name}_{end}"] = {
+                    "value": float(v), "unit": _INPUT_UNITS[name], "source": src_lap if key_box == "lap_box"
+                    else "aero_training stage", "description": f"{where}: {end} {name}"}
     for comp, what in _COMPARISONS.items():
         for coef, stats in metrics.get("lap", {}).get(comp, {}).items():
             for key, label in _STATS:
@@ -337,8 +356,10 @@ def aero_validation(car_id: str, network: dict, vehicle_xml: dict, vehicle_mappi
 # ----------------------------------------------------------------------------- sensitivity study
 
 @task(name="aero_sensitivity", **STAGE_TASK_OPTIONS)
-def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dict, out_dir: str) -> dict:
-    """One network per node count (two hidden layers each): accuracy and training time.
+def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dict, out_dir: str,
+                     sizes: list | None = None, vehicle_xml: dict | None = None,
+                     vehicle_mapping: dict | None = None) -> dict:
+    """Network size and training-set size vs error and training time (thesis figure 30).
 
     Parameters
     ----------
@@ -347,18 +368,23 @@ def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dic
     training_data : dict
         Artefact record of the training table.
     nodes : list of int
-        Nodes of each hidden layer, one network per entry.
+        Nodes of each hidden layer, one network per entry (two hidden layers each).
     options : dict
         Training options (fields of :class:`carparam.aero.TrainingOptions`; ``hidden_layers``
-        is set per network).
+        is set per network of the neuron sweep).
     out_dir : str
         Output folder of the car's run.
+    sizes : list of int, optional
+        Interior training points of the training-size sweep (none when omitted).
+    vehicle_xml, vehicle_mapping : dict, optional
+        File records of the vehicle XML and its mapping: with them, each network's off-grid error
+        against the map is measured.
 
     Returns
     -------
     dict
-        ``artefacts["table"]`` (CSV: nodes, training_time_s, validation_accuracy_pct, ...) and
-        ``artefacts["figure:sensitivity"]`` (PNG).
+        ``artefacts["table"]`` (CSV: study, nodes, n_interior_points, training_time_s,
+        offgrid_p99_pct, ...) and ``artefacts["figure:sensitivity"]`` (PNG).
     """
     import matplotlib
 
@@ -368,32 +394,40 @@ def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dic
 
     stage = "aero_sensitivity"
     code = stage_code_version(stage)
-    inputs = input_hashes(training_data=training_data)
+    inputs = input_hashes(training_data=training_data, vehicle_xml=vehicle_xml, vehicle_mapping=vehicle_mapping)
     store = ArtefactStore(out_dir)
     table = _read_artefact_table(store, training_data, "training table")
     opt = _training_options({k: v for k, v in (options or {}).items() if k != "hidden_layers"})
     nodes = [int(n) for n in nodes]
-    with task_progress(car_id, stage, len(nodes), what="networks") as progress:
-        study = run_sensitivity_study(table, nodes, opt, progress=progress)
+    sizes = [int(n) for n in (sizes or [])]
+    aero_map = _read_aero_map(vehicle_xml, vehicle_mapping) if vehicle_xml and vehicle_mapping else None
+    with task_progress(car_id, stage, len(nodes) + len(sizes), what="networks") as progress:
+        study = run_sensitivity_study(table, nodes, opt, sizes=sizes, progress=progress,
+                                      map_axes=None if aero_map is None else aero_map.axes,
+                                      map_tables=None if aero_map is None else aero_map.tables)
     t = study.table
-    artefacts = {"table": store.write_table(stage, "table", t, inputs=inputs, code=code,
-                                            units={"training_time_s": "s", "validation_accuracy_pct": "%",
-                                                   "validation_rms_pct": "%", "validation_p99_pct": "%"})}
+    units = {c: "%" for c in t.columns if c.endswith("_pct")} | {"training_time_s": "s"}
+    artefacts = {"table": store.write_table(stage, "table", t, inputs=inputs, code=code, units=units)}
     with tempfile.TemporaryDirectory() as tmp:
         plot_sensitivity(study, tmp)
         artefacts.update(store_figures(store, stage, Path(tmp), inputs, code))
-    src = "one training per node count, same data, split and seed"
-    params = {
-        "nodes": {"value": t["nodes"].astype(int).tolist(), "unit": "1", "source": src,
-                  "description": "nodes per hidden layer (two layers)"},
-        "training_time": {"value": t["training_time_s"].astype(float).tolist(), "unit": "s", "source": src,
-                          "description": "wall time of each training"},
-        "validation_accuracy": {"value": t["validation_accuracy_pct"].astype(float).tolist(), "unit": "%",
-                                "source": src, "description": "100 - mean abs validation error, % of range"},
-        "validation_p99_error": {"value": t["validation_p99_pct"].astype(float).tolist(), "unit": "%",
-                                 "source": src, "description": "largest p99 abs validation error over outputs"},
-    }
+    src = "one training per row, same data, split rule and seed"
+    err = "offgrid_p99_pct" if "offgrid_p99_pct" in t.columns else "validation_p99_pct"
+    params = {}
+    for sweep, col, what in (("neurons", "nodes", "nodes per hidden layer (two layers)"),
+                             ("training_size", "n_interior_points", "interior training points")):
+        r = t[t["study"] == sweep]
+        if r.empty:
+            continue
+        params[f"{sweep}_{col}"] = {"value": r[col].astype(int).tolist(), "unit": "1", "source": src,
+                                    "description": what}
+        params[f"{sweep}_training_time"] = {"value": r["training_time_s"].astype(float).tolist(), "unit": "s",
+                                            "source": src, "description": "wall time of each training"}
+        params[f"{sweep}_p99_error"] = {"value": r[err].astype(float).tolist(), "unit": "%", "source": src,
+                                        "description": "largest p99 abs error over the coefficients "
+                                                       f"({'off-grid, training box' if err.startswith('off') else 'held-out'}),"
+                                                       " % of range"}
     metrics = {"rows": t.to_dict(orient="records")}
     publish_table(car_id, stage, params)
-    publish_figures(car_id, stage, store, artefacts, "nodes vs validation accuracy vs training time")
+    publish_figures(car_id, stage, store, artefacts, "network size and training-set size vs error and time")
     return {"stage": stage, "parameters": params, "metrics": metrics, "artefacts": artefacts}

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carparam.aero import (INPUT_NAMES, OUTPUT_NAMES, REFERENCE_MAPPING, AeroMap, build_input_table,
-                           generate_training_data, interpolate_map, read_logged_lap, validate_map)
+from carparam.aero import (INPUT_NAMES, OUTPUT_NAMES, REFERENCE_MAPPING, AeroMap, TrainingDataOptions,
+                           build_input_table, build_training_points, generate_training_data, interior_points,
+                           interpolate_map, read_logged_lap, validate_map)
 from carparam.aero.maps import parse_aero_element
 from carparam.errors import FmuError, InputFileError, StageError
 from refcar.aeromap import aero_element_text, fmu_build_inputs, make_reference_map, write_aero_element
@@ -141,16 +142,79 @@ def test_training_table_equals_interpolation(ref_map, map_fmu):
     done = []
     tab = generate_training_data(map_fmu, REFERENCE_MAPPING, ranges, n_jobs=1, chunk_size=777,
                                  domain=ref_map.axes, progress=lambda d, n: done.append((d, n)))
-    assert len(tab) == 9 * 9 * 5 * 5 * 5 and list(tab.columns) == [*INPUT_NAMES, *OUTPUT_NAMES]
+    assert len(tab) == 9 * 9 * 5 * 5 * 5 and list(tab.columns) == [*INPUT_NAMES, "map_node", *OUTPUT_NAMES]
     ref = interpolate_map(ref_map.axes, ref_map.tables, tab[list(INPUT_NAMES)].to_numpy())
     np.testing.assert_allclose(tab[list(OUTPUT_NAMES)].to_numpy(), ref, rtol=0, atol=1e-9)
     assert done[-1] == (len(tab), len(tab))
 
 
-def test_default_training_table_size():
-    tab = build_input_table()
-    assert len(tab) == 10 * 11 * 7 * 5 * 5
-    assert tab["front_ride_height"].min() == pytest.approx(0.012) and tab["steer_angle"].max() == pytest.approx(10 * DEG)
+def test_training_table_of_map_nodes_and_sobol_points(ref_map, map_fmu):
+    """Nodes + interior points through the FMU: the FMU's values are the map's own at the nodes."""
+    opt = TrainingDataOptions(n_interior_points=512, chunk_size=3000)
+    tab = generate_training_data(map_fmu, REFERENCE_MAPPING, opt, domain=ref_map.axes)
+    nodes = tab[tab["map_node"] == 1]
+    assert len(nodes) == 7 * 8 * 5 * 5 * 5 and len(tab) == 7000 + 512
+    # at a node the multilinear map is its table value (no interpolation involved)
+    i = (2, 4, 2, 2, 2)  # FRH 18 mm (the downforce peak), RRH 60 mm, zero angles
+    at = nodes[np.isclose(nodes["front_ride_height"], 0.018) & np.isclose(nodes["rear_ride_height"], 0.060)
+               & (nodes["yaw_angle"] == 0) & (nodes["roll_angle"] == 0) & (nodes["steer_angle"] == 0)]
+    assert len(at) == 1
+    for n in OUTPUT_NAMES:
+        assert at[n].iloc[0] == pytest.approx(ref_map.tables[n][i], abs=1e-9)
+    ref = interpolate_map(ref_map.axes, ref_map.tables, tab[list(INPUT_NAMES)].to_numpy())
+    np.testing.assert_allclose(tab[list(OUTPUT_NAMES)].to_numpy(), ref, rtol=0, atol=1e-9)
+
+
+def test_default_training_points_hold_every_map_node_in_the_box(ref_map):
+    pts = build_training_points(None, ref_map.axes)
+    nodes = pts[pts["map_node"] == 1]
+    assert len(nodes) == 7 * 8 * 5 * 5 * 5 and len(pts) == 7000 + 16384
+    # the nodes the earlier 4 mm / 7 mm / 2 deg grid skipped are there: 18, 30, 42 mm; 30..80 mm; +-3 deg
+    frh = np.unique(np.round(nodes["front_ride_height"] * 1e3, 9))
+    np.testing.assert_array_equal(frh, [12, 18, 24, 30, 36, 42, 48])
+    np.testing.assert_array_equal(np.unique(np.round(nodes["rear_ride_height"] * 1e3, 9)), np.arange(20, 91, 10))
+    np.testing.assert_allclose(np.unique(nodes["yaw_angle"]) / DEG, [-6, -3, 0, 3, 6], atol=1e-12)
+    inner = pts[pts["map_node"] == 0][list(INPUT_NAMES)].to_numpy()
+    box = TrainingDataOptions().box
+    lo, hi = np.array([box[n][0] for n in INPUT_NAMES]), np.array([box[n][1] for n in INPUT_NAMES])
+    assert np.all(inner >= lo) and np.all(inner <= hi)
+    # space-filling: every one of the 2**14 / 2**4 = 1024 equal slabs along each input holds 16 points
+    # (a scrambled Sobol set of 2**m points is a (0, m, 1)-net in each single coordinate)
+    u = (inner - lo) / (hi - lo)
+    for j in range(5):
+        counts = np.bincount(np.floor(u[:, j] * 1024).astype(int), minlength=1024)
+        assert counts.min() == counts.max() == 16
+    # seeded: the same options give the same points, another seed other points
+    np.testing.assert_array_equal(build_training_points(None, ref_map.axes).to_numpy(), pts.to_numpy())
+    other = build_training_points(TrainingDataOptions(seed=1), ref_map.axes)
+    assert not np.allclose(other[list(INPUT_NAMES)].to_numpy()[7000:], inner)
+
+
+def test_latin_hypercube_interior_points():
+    box = TrainingDataOptions().box
+    p = interior_points(box, 200, sampling="lhs", seed=3)
+    for j, n in enumerate(INPUT_NAMES):   # one point in each of the 200 strata of every input
+        u = (p[:, j] - box[n][0]) / (box[n][1] - box[n][0])
+        np.testing.assert_array_equal(np.sort(np.floor(u * 200).astype(int)), np.arange(200))
+
+
+def test_training_data_options_from_car_toml_keys():
+    opt = TrainingDataOptions.from_options({"front_ride_height_mm": [14.0, 40.0], "yaw_angle_deg": [-4, 4],
+                                            "n_interior_points": 1024, "interior_sampling": "lhs", "seed": 7})
+    assert opt.box["front_ride_height"] == pytest.approx((0.014, 0.040))
+    assert opt.box["yaw_angle"] == pytest.approx((-4 * DEG, 4 * DEG))
+    assert opt.box["steer_angle"] == pytest.approx((-10 * DEG, 10 * DEG))   # the default box
+    assert (opt.n_interior_points, opt.interior_sampling, opt.seed, opt.grid_steps) == (1024, "lhs", 7, False)
+    with pytest.raises(StageError, match=r"\[options.aero_training_data\] \['n_points'\] unknown"):
+        TrainingDataOptions.from_options({"n_points": 5})
+    with pytest.raises(StageError, match=r"rear_ride_height_mm = \[90.0, 20.0\]; expected \[min, max\]"):
+        TrainingDataOptions.from_options({"rear_ride_height_mm": [90.0, 20.0]})
+    with pytest.raises(StageError, match="unit 'kg'"):
+        TrainingDataOptions.from_options({"yaw_angle_kg": [-1, 1]})
+    with pytest.raises(StageError, match="interior_sampling = 'random'"):
+        TrainingDataOptions(interior_sampling="random")
+    with pytest.raises(StageError, match="map_nodes = true needs the map's axes"):
+        build_training_points(TrainingDataOptions())
 
 
 def test_training_range_outside_map_raises(ref_map, map_fmu):
@@ -161,6 +225,9 @@ def test_training_range_outside_map_raises(ref_map, map_fmu):
     # without the domain, the FMU's out_of_range flag on the corners catches it
     with pytest.raises(StageError, match="flags .* out of range"):
         generate_training_data(map_fmu, REFERENCE_MAPPING, bad)
+    box = dict(TrainingDataOptions().ranges, front_ride_height=(0.004, 0.048))   # map starts at 6 mm
+    with pytest.raises(StageError, match="front_ride_height = \\[0.004, 0.048\\] m leaves the aero map axis"):
+        generate_training_data(map_fmu, REFERENCE_MAPPING, TrainingDataOptions(ranges=box), domain=ref_map.axes)
 
 
 def test_bad_ranges_and_mapping(map_fmu):

@@ -10,13 +10,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from carparam.aero import (INPUT_NAMES, OUTPUT_NAMES, AeroNetwork, TrainingOptions, build_input_table,
-                           interpolate_map, plot_lap_comparison, plot_sensitivity, run_sensitivity_study,
-                           train_network, validate_network)
+from carparam.aero import (INPUT_NAMES, OUTPUT_NAMES, AeroNetwork, TrainingDataOptions, TrainingOptions,
+                           build_training_points, interpolate_map, plot_lap_comparison, plot_sensitivity,
+                           plot_training_curve, run_sensitivity_study, train_network, validate_network)
+from carparam.aero.training import _knot_layer, knot_planes
 from carparam.errors import InputFileError, StageError
 from refcar.aeromap import make_logged_lap, make_reference_map
 
 torch = pytest.importorskip("torch")
+DEG = np.pi / 180
 
 
 def _smooth_table(n=1500, seed=0):
@@ -28,7 +30,15 @@ def _smooth_table(n=1500, seed=0):
     return df
 
 
-FAST = dict(hidden_layers=(16, 16), output_names=("a", "b"), max_iterations=60, patience=60)
+FAST = dict(hidden_layers=(16, 16), output_names=("a", "b"), max_iterations=60, patience=60, lbfgs_iterations=50,
+            first_layer_init="random")
+
+
+def _map_table(m, opt: TrainingDataOptions):
+    """Training table of the map's own values (the FMU equals this to 1e-9: test_aero.py)."""
+    tab = build_training_points(opt, m.axes)
+    tab[list(OUTPUT_NAMES)] = interpolate_map(m.axes, m.tables, tab[list(INPUT_NAMES)].to_numpy())
+    return tab
 
 
 @pytest.fixture(scope="module")
@@ -70,12 +80,47 @@ def test_training_is_deterministic(small_result):
     assert small_result.validation_losses == again.validation_losses
 
 
-def test_small_training_converges_on_smooth_function():
-    res = train_network(_smooth_table(3000), TrainingOptions(hidden_layers=(32, 32), output_names=("a", "b"),
-                                                             max_iterations=300))
-    assert res.validation_losses[-1] < 0.02 * res.validation_losses[0]
-    assert max(res.validation_rms_pct.values()) < 1.0    # RMS below 1 % of each output's range
-    assert res.n_validation == 450 and res.n_train == 2550
+def test_same_inputs_give_the_same_aero_nn_json_bytes(tmp_path):
+    """The whole default method (map nodes, node-plane init, Adam, L-BFGS), twice: identical files."""
+    m = make_reference_map()
+    box = dict(TrainingDataOptions().ranges, yaw_angle=(0.0, 6 * DEG), roll_angle=(0.0, 0.0), steer_angle=(0.0, 0.0))
+    tab = _map_table(m, TrainingDataOptions(ranges=box, n_interior_points=256))
+    opt = TrainingOptions(hidden_layers=(20, 20), max_iterations=5, lbfgs_iterations=30)
+    a = train_network(tab, opt, out_dir=tmp_path / "a")
+    b = train_network(tab.copy(), opt, out_dir=tmp_path / "b")
+    assert a.n_knot_neurons == 12   # 5 + 6 + 1 interior node planes, 3 slopes, capped at 60 % of 20
+    assert "lbfgs" in a.phases and "adam" in a.phases
+    assert (tmp_path / "a" / "aero_nn.json").read_bytes() == (tmp_path / "b" / "aero_nn.json").read_bytes()
+    assert (tmp_path / "a" / "training_curve.png").exists()
+
+
+def test_node_plane_neurons_sit_on_the_nodes():
+    """Hand case: nodes at 0, 1, 3 on input 0 (domain [0, 3]): one interior plane at 1 (spacing 1)."""
+    x_nodes = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.0, 5.0], [1.0, 5.0], [3.0, 5.0]])
+    planes = knot_planes(x_nodes, np.array([0.0, 0.0]), np.array([3.0, 5.0]))
+    assert planes == [(0, 1.0, 1.0)]
+    off, sc = np.array([1.5, 2.5]), np.array([1.5, 2.5])   # inputs scaled to [-1, 1]
+    rows = _knot_layer(planes, off, sc, width=10, steepness=(2.0, 5.0), share=0.6)
+    assert len(rows) == 2
+    for (j, w, b), k in zip(rows, (2.0, 5.0)):
+        assert j == 0
+        assert w == pytest.approx(k / (1.0 / 1.5))          # slope k / spacing, in scaled units
+        assert -b / w == pytest.approx((1.0 - 1.5) / 1.5)   # tanh centred on the node
+    assert len(_knot_layer(planes * 10, off, sc, width=10, steepness=(2.0,), share=0.6)) == 6   # capped
+
+
+def test_lbfgs_polish_lowers_the_held_out_loss():
+    tab = _smooth_table(2000)
+    adam = train_network(tab, TrainingOptions(**dict(FAST, lbfgs_iterations=0)))
+    both = train_network(tab, TrainingOptions(**dict(FAST, lbfgs_iterations=200)))
+    assert adam.phases[-1] == "adam" and both.phases[-1] == "lbfgs"
+    assert min(both.validation_losses) < 0.5 * min(adam.validation_losses)
+    assert both.best_iteration > 60    # the kept weights come from the polish
+
+
+def test_map_node_init_needs_map_nodes():
+    with pytest.raises(StageError, match="first_layer_init = 'map_nodes' but the training table has no map nodes"):
+        train_network(_smooth_table(100), TrainingOptions(**dict(FAST, first_layer_init="map_nodes")))
 
 
 def test_load_evaluates_without_torch(small_result, tmp_path):
@@ -109,29 +154,45 @@ def test_network_file_shape_mismatch_raises(small_result, tmp_path):
 def test_bad_training_inputs():
     with pytest.raises(StageError, match="optimizer = 'sgd'"):
         TrainingOptions(optimizer="sgd")
+    with pytest.raises(StageError, match="knot_steepness"):
+        TrainingOptions(knot_steepness=(0.0,))
     with pytest.raises(StageError, match=r"lacks columns \['Cx'"):
         train_network(_smooth_table(50), TrainingOptions(max_iterations=1))
 
 
+#: Targets of issue 13 on the reference car, % of each coefficient's range: off-grid p99 and max.
+P99_BOUND_PCT, MAX_BOUND_PCT = 0.5, 1.0
+
+
 def test_reference_car_offgrid_and_lap_accuracy(tmp_path):
-    """Small, fast training (2 x 50, <= 25 s) on the reference map: off-grid p99 below 2.5 % of range."""
+    """The flow's default data and training (about 30 s on one core): off-grid p99 < 0.5 %, max < 1 %.
+
+    Over 20,000 random points in the training box and 20,000 in the logged lap's bounding box,
+    against multilinear interpolation of the map (what the map FMU computes).
+    """
     m = make_reference_map()
-    tab = build_input_table()
-    tab[list(OUTPUT_NAMES)] = interpolate_map(m.axes, m.tables, tab.to_numpy())
-    res = train_network(tab, TrainingOptions(hidden_layers=(50, 50), max_iterations=60, time_limit_s=25.0))
+    tab = _map_table(m, TrainingDataOptions())
+    res = train_network(tab, TrainingOptions())
     lap = make_logged_lap(m)
     val = validate_network(res.network, m.axes, m.tables, lap)
-    for c in OUTPUT_NAMES:
-        assert val.metrics["offgrid"][c]["p99_pct"] < 2.5, (c, val.metrics["offgrid"][c])
+    for box in ("offgrid", "offgrid_lap_box"):
+        for c in OUTPUT_NAMES:
+            s = val.metrics[box][c]
+            assert s["p99_pct"] < P99_BOUND_PCT and s["max_pct"] < MAX_BOUND_PCT, (box, c, s)
+    # the lap's box is the bounding box of its inputs, inside the training box
+    for j, n in enumerate(INPUT_NAMES):
+        assert val.metrics["lap_box"][n] == [lap[n].min(), lap[n].max()]
+    assert val.metrics["lap_box_inside_training_box"] is True
     for c in ("Cx", "Czf", "Czr"):
-        assert val.metrics["lap"]["network_vs_interpolation"][c]["max_pct"] < 2.5
+        assert val.metrics["lap"]["network_vs_interpolation"][c]["max_pct"] < MAX_BOUND_PCT
         # both models sit inside the logged noise: their error to the log is the noise, not the model
         n_vs_log = val.metrics["lap"]["network_vs_logged"][c]["mean_pct"]
         i_vs_log = val.metrics["lap"]["interpolation_vs_logged"][c]["mean_pct"]
-        assert n_vs_log == pytest.approx(i_vs_log, rel=0.25)
+        assert n_vs_log == pytest.approx(i_vs_log, rel=0.05)
     assert val.metrics["lap_points_outside_training_domain"] == 0
     paths = plot_lap_comparison(val, tmp_path)
     assert [p.name for p in paths] == ["lap_Cx.png", "lap_Czf.png", "lap_Czr.png"]
+    assert plot_training_curve(res, tmp_path).exists()
 
 
 def test_validation_rejects_domain_outside_map(small_result):
@@ -145,10 +206,33 @@ def test_validation_rejects_domain_outside_map(small_result):
 
 
 def test_sensitivity_study_table_and_plot(tmp_path):
-    study = run_sensitivity_study(_smooth_table(800), nodes=(4, 24),
-                                  options=TrainingOptions(output_names=("a", "b"), max_iterations=80, patience=80))
+    tab = _smooth_table(1200)
+    tab["map_node"] = 0.0
+    study = run_sensitivity_study(tab, nodes=(4, 24), sizes=(300, 1000),
+                                  options=TrainingOptions(**dict(FAST, max_iterations=80, patience=80)))
     t = study.table
-    assert list(t["nodes"]) == [4, 24]
+    assert list(t["study"]) == ["neurons", "neurons", "training_size", "training_size"]
+    assert list(t["nodes"]) == [4, 24, 16, 16] and list(t["n_interior_points"]) == [1200, 1200, 300, 1000]
+    assert list(t["n_parameters"]) == [6 * 4 + 5 * 4 + 5 * 2, 6 * 24 + 25 * 24 + 25 * 2, 6 * 16 + 17 * 16 + 17 * 2,
+                                       6 * 16 + 17 * 16 + 17 * 2]
     assert set(t.columns) >= {"training_time_s", "validation_accuracy_pct", "validation_p99_pct"}
     assert t["validation_rms_pct"].iloc[1] < t["validation_rms_pct"].iloc[0]   # more nodes fit better
     assert plot_sensitivity(study, tmp_path).exists()
+    with pytest.raises(StageError, match=r"sizes \[5000\] exceed the table's 1200 interior points"):
+        run_sensitivity_study(tab, nodes=(), sizes=(5000,), options=TrainingOptions(**FAST))
+
+
+def test_sensitivity_study_measures_offgrid_error_against_the_map():
+    m = make_reference_map()
+    box = dict(TrainingDataOptions().ranges, roll_angle=(0.0, 0.0), steer_angle=(0.0, 0.0))
+    tab = _map_table(m, TrainingDataOptions(ranges=box, n_interior_points=512))
+    study = run_sensitivity_study(tab, nodes=(8,), sizes=(128,), map_axes=m.axes, map_tables=m.tables,
+                                  n_offgrid_points=500,
+                                  options=TrainingOptions(hidden_layers=(8, 8), max_iterations=3, lbfgs_iterations=5))
+    t = study.table
+    assert list(t["n_points"]) == [7 * 8 * 5 + 512, 7 * 8 * 5 + 128]
+    # the study's number is validate_network's: the largest p99 over the coefficients
+    val = validate_network(study.results[0].network, m.axes, m.tables, None,
+                           __import__("carparam.aero", fromlist=["ValidationOptions"]).ValidationOptions(
+                               n_offgrid_points=500))
+    assert t["offgrid_p99_pct"].iloc[0] == pytest.approx(max(v["p99_pct"] for v in val.metrics["offgrid"].values()))
