@@ -412,21 +412,30 @@ def aero_sensitivity(car_id: str, training_data: dict, nodes: list, options: dic
         plot_sensitivity(study, tmp)
         artefacts.update(store_figures(store, stage, Path(tmp), inputs, code))
     src = "one training per row, same data, split rule and seed"
-    err = "offgrid_p99_pct" if "offgrid_p99_pct" in t.columns else "validation_p99_pct"
+    offgrid = "offgrid_p99_pct" in t.columns
+    err_what = "off-grid over the training box" if offgrid else "held-out points"
     params = {}
-    for sweep, col, what in (("neurons", "nodes", "nodes per hidden layer (two layers)"),
-                             ("training_size", "n_interior_points", "interior training points")):
+    for sweep, prefix, col, what in (("neurons", "", "nodes", "nodes per hidden layer (two layers)"),
+                                     ("training_size", "training_size_", "n_interior_points",
+                                      "interior training points (plus the map nodes)")):
         r = t[t["study"] == sweep]
         if r.empty:
             continue
-        params[f"{sweep}_{col}"] = {"value": r[col].astype(int).tolist(), "unit": "1", "source": src,
+        params[f"{prefix}{col}"] = {"value": r[col].astype(int).tolist(), "unit": "1", "source": src,
                                     "description": what}
-        params[f"{sweep}_training_time"] = {"value": r["training_time_s"].astype(float).tolist(), "unit": "s",
+        params[f"{prefix}training_time"] = {"value": r["training_time_s"].astype(float).tolist(), "unit": "s",
                                             "source": src, "description": "wall time of each training"}
-        params[f"{sweep}_p99_error"] = {"value": r[err].astype(float).tolist(), "unit": "%", "source": src,
-                                        "description": "largest p99 abs error over the coefficients "
-                                                       f"({'off-grid, training box' if err.startswith('off') else 'held-out'}),"
-                                                       " % of range"}
+        params[f"{prefix}validation_accuracy"] = {
+            "value": r["validation_accuracy_pct"].astype(float).tolist(), "unit": "%", "source": src,
+            "description": "100 - mean abs held-out error, % of range"}
+        params[f"{prefix}validation_p99_error"] = {
+            "value": r["validation_p99_pct"].astype(float).tolist(), "unit": "%", "source": src,
+            "description": "largest p99 abs held-out error over the coefficients, % of range"}
+        if offgrid:
+            for key, label in (("offgrid_p99_pct", "p99"), ("offgrid_max_pct", "max")):
+                params[f"{prefix}offgrid_{label}_error"] = {
+                    "value": r[key].astype(float).tolist(), "unit": "%", "source": src,
+                    "description": f"largest {label} abs error over the coefficients ({err_what}), % of range"}
     metrics = {"rows": t.to_dict(orient="records")}
     publish_table(car_id, stage, params)
     publish_figures(car_id, stage, store, artefacts, "network size and training-set size vs error and time")

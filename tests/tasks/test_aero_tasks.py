@@ -26,10 +26,11 @@ REPO = Path(__file__).resolve().parents[2]
 #: A small training grid: 7 x 8 x 5 x 5 x 5 = 7,000 points (ranges in mm / deg as in car.toml).
 SMALL_RANGES = {"front_ride_height_mm": [12.0, 48.0, 6.0], "rear_ride_height_mm": [20.0, 90.0, 10.0],
                 "yaw_angle_deg": [-6.0, 6.0, 3.0], "roll_angle_deg": [-3.0, 3.0, 1.5],
-                "steer_angle_deg": [-10.0, 10.0, 5.0], "chunk_size": 1500}
-N_SMALL = 7 * 8 * 5 * 5 * 5
+                "steer_angle_deg": [-10.0, 10.0, 5.0], "n_interior_points": 0, "chunk_size": 1500}
+N_SMALL = 7 * 8 * 5 * 5 * 5  # this grid is the map's nodes inside the box: no extra points
 #: Fast training for tests (a couple of seconds).
-FAST_TRAINING = {"hidden_layers": [24, 24], "max_iterations": 40, "time_limit_s": 20.0, "seed": 0}
+FAST_TRAINING = {"hidden_layers": [24, 24], "max_iterations": 40, "lbfgs_iterations": 20, "time_limit_s": 20.0,
+                 "seed": 0}
 #: Off-grid p99 error bound of the fast network [% of range] (measured: 1.5-4 %).
 OFFGRID_P99_BOUND_PCT = 8.0
 
@@ -108,8 +109,9 @@ def validation(ta, car, records, training, out_dir):
 
 def test_training_table_is_the_grid_through_the_fmu(data, car, out_dir, progress_calls):
     table = pd.read_csv(Path(out_dir) / data["artefacts"]["table"]["path"])
-    assert list(table.columns) == [*INPUT_NAMES, *OUTPUT_NAMES]
+    assert list(table.columns) == [*INPUT_NAMES, "map_node", *OUTPUT_NAMES]
     assert len(table) == N_SMALL == data["parameters"]["training_points"]["value"]
+    assert (table["map_node"] == 1).all() and data["parameters"]["training_map_nodes"]["value"] == N_SMALL
     assert data["parameters"]["fmu_runs"]["value"] == -(-N_SMALL // 1500)
     # every combination once, in SI: 12..48 mm step 6, -6..6 deg step 3
     assert np.allclose(np.unique(table["front_ride_height"]), np.arange(12, 49, 6) * 1e-3)
@@ -172,7 +174,7 @@ def test_training_exports_network(training, data, out_dir):
     assert list(curve.columns) == ["iteration", "train_loss", "validation_loss"]
     assert curve["validation_loss"].iloc[-1] < curve["validation_loss"].iloc[0] / 10
     assert (Path(out_dir) / training["artefacts"]["figure:training_curve"]["path"]).is_file()
-    assert training["metrics"]["iterations"] <= FAST_TRAINING["max_iterations"]
+    assert training["metrics"]["iterations"] <= FAST_TRAINING["max_iterations"] + FAST_TRAINING["lbfgs_iterations"]
 
 
 def test_training_rejects_unknown_option(ta, data, out_dir):
@@ -200,6 +202,11 @@ def test_validation_parameters_and_artefacts(validation, training, out_dir):
         # the log is the map plus noise: interpolation is nearer the log than zero error, never exact
         assert p[f"lap_{c}_interpolation_vs_logged_mean_error"]["value"] > 0.1
     assert validation["metrics"]["n_offgrid_points"] == 500
+    for c in OUTPUT_NAMES:   # the same errors over the logged lap's bounding box
+        assert 0 < p[f"offgrid_lap_box_{c}_p99_error"]["value"] <= p[f"offgrid_lap_box_{c}_max_error"]["value"]
+    lap_csv = pd.read_csv(REPO / "data/cars/f3-ref/logged_lap.csv", comment="#")
+    assert p["lap_box_front_ride_height_min"]["value"] == lap_csv["front_ride_height"].min()
+    assert p["training_box_rear_ride_height_max"]["value"] == pytest.approx(0.090)
     assert validation["metrics"]["lap_points_outside_training_domain"] >= 0
     lap = pd.read_csv(Path(out_dir) / validation["artefacts"]["lap_traces"]["path"])
     assert {"time", "Cx_logged", "Cx_interpolation", "Cx_network", "Czr_network"} <= set(lap.columns)
@@ -230,7 +237,7 @@ def test_validation_without_lap_and_with_bad_lap(ta, records, training, out_dir,
 
 def test_sensitivity_task(ta, data, out_dir, progress_calls):
     res = ta.aero_sensitivity.fn("f3-ref", data["artefacts"]["table"], [8, 16],
-                                 {"max_iterations": 5, "time_limit_s": 10.0}, out_dir)
+                                 {"max_iterations": 5, "lbfgs_iterations": 5, "time_limit_s": 10.0}, out_dir)
     t = pd.read_csv(Path(out_dir) / res["artefacts"]["table"]["path"])
     assert t["nodes"].tolist() == [8, 16] == res["parameters"]["nodes"]["value"]
     assert (t["training_time_s"] > 0).all() and (t["validation_accuracy_pct"] < 100).all()

@@ -26,7 +26,8 @@ Method (default, ``optimizer="adam+lbfgs"``):
 **Stopping rule**, in words: the network returned is the one with the lowest held-out loss seen;
 each phase ends at its iteration budget or when the held-out loss stalls (above). The held-out
 set is ``validation_fraction`` of the points that are not map nodes (map nodes are always
-trained on), random and seeded. ``time_limit_s`` is a safety cap only: a run it stops is not
+trained on; a table of map nodes alone holds out nodes, and its metadata says so), random and
+seeded. ``time_limit_s`` is a safety cap only: a run it stops is not
 reproducible, and says so in ``stop_reason``.
 
 Deterministic: seeded split and initialisation, ``torch.use_deterministic_algorithms(True)``,
@@ -343,7 +344,11 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     y_off = 0.5 * (y_min + y_max)
     y_sc = np.where(y_max > y_min, 0.5 * (y_max - y_min), 1.0)
     y_range = 2.0 * y_sc
-    i_train, i_val = split_points(len(x), opt.validation_fraction, opt.seed, np.flatnonzero(~is_node))
+    # held out: off-node points (map nodes are always trained on); a table of map nodes alone
+    # holds out nodes (recorded in the metadata)
+    held_out_from = "off-node points" if (~is_node).sum() >= 2 else "all points (the table has only map nodes)"
+    i_train, i_val = split_points(len(x), opt.validation_fraction, opt.seed,
+                                  np.flatnonzero(~is_node) if (~is_node).sum() >= 2 else None)
     planes = knot_planes(x[is_node], x_min, x_max) if opt.first_layer_init == "map_nodes" else []
 
     prev_threads = torch.get_num_threads()
@@ -473,7 +478,7 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     # (training_time_s stays on the result object)
     meta = {
         "n_points": int(len(x)), "n_map_nodes": int(is_node.sum()), "n_train": int(len(i_train)),
-        "n_validation": int(len(i_val)), "n_knot_neurons": len(knots),
+        "n_validation": int(len(i_val)), "validation_points": held_out_from, "n_knot_neurons": len(knots),
         "best_iteration": int(best[1]), "stop_reason": stop,
         "final_validation_loss": best[0], "options": _jsonable(asdict(opt)),
         "loss": "mean squared error of the outputs scaled to [-1, 1] over their range",
