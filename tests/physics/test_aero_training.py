@@ -73,6 +73,30 @@ def test_numpy_json_equals_torch(small_result, tmp_path):
     assert [i["unit"] for i in doc["inputs"]] == ["m", "m", "rad", "rad", "rad"]
 
 
+def test_evaluation_equals_the_file_format_formula(small_result):
+    """Batches in blocks (sizes around the block length) and one point equal the documented formula."""
+    from carparam.aero.network import BATCH_BLOCK
+
+    net = small_result.network
+    doc = net.to_dict()
+    x = np.random.default_rng(5).uniform(-1, 1, (2 * BATCH_BLOCK + 3, 5))
+
+    def formula(xs):   # aero_nn.json module docstring, written out without the folded layers
+        h = (xs - [i["offset"] for i in doc["inputs"]]) / np.array([i["scale"] for i in doc["inputs"]])
+        for layer in doc["layers"][:-1]:
+            h = np.tanh(h @ np.array(layer["weights"]).T + layer["biases"])
+        yn = h @ np.array(doc["layers"][-1]["weights"]).T + doc["layers"][-1]["biases"]
+        return np.array([o["offset"] for o in doc["outputs"]]) + np.array([o["scale"] for o in doc["outputs"]]) * yn
+
+    for n in (1, BATCH_BLOCK - 1, BATCH_BLOCK, BATCH_BLOCK + 1, len(x)):
+        np.testing.assert_allclose(net.evaluate(x[:n]), formula(x[:n]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(net.evaluate(x[3]), formula(x[3:4])[0], rtol=0, atol=1e-12)
+    w, b = np.array([[0.5, 0, 0, 0, 2.0], [0, 1.0, 0, 0, 0]]), np.array([0.1, -0.2])
+    linear = AeroNetwork.from_dict(dict(doc, layers=[{"weights": w.tolist(), "biases": b.tolist()}]))  # no hidden layer
+    want = linear.output_offset + linear.output_scale * (((x[:4] - linear.input_offset) / linear.input_scale) @ w.T + b)
+    np.testing.assert_allclose(linear.evaluate(x[:4]), want, rtol=0, atol=1e-12)
+
+
 def test_training_is_deterministic(small_result):
     again = train_network(_smooth_table(), TrainingOptions(**FAST))
     for w1, w2 in zip(small_result.network.weights, again.network.weights):

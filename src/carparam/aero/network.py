@@ -29,6 +29,8 @@ from carparam.errors import InputFileError
 
 FORMAT = "carparam-aero-nn"
 VERSION = 1
+#: Rows per block of a batch evaluation (measured fastest on a shared 2-core machine: 256).
+BATCH_BLOCK = 256
 _ACTIVATIONS = {"tanh": np.tanh, "relu": lambda v: np.maximum(v, 0.0), "identity": lambda v: v}
 
 
@@ -76,8 +78,21 @@ class AeroNetwork:
 
     def __post_init__(self):
         _check_shapes(self)
-        # pre-transposed copies for batch evaluation
-        object.__setattr__(self, "_wt", tuple(np.ascontiguousarray(w.T) for w in self.weights))
+        # Evaluation form: the input normalisation folded into the first layer and the output
+        # de-normalisation into the last (the same function, fewer passes over the data);
+        # transposed (n_in, n_out) copies for row-major batches.
+        w = [np.asarray(v, dtype=float) for v in self.weights]
+        b = [np.asarray(v, dtype=float) for v in self.biases]
+        inv = 1.0 / np.asarray(self.input_scale, dtype=float)
+        w_first = w[0] * inv[None, :]
+        b_first = b[0] - w_first @ np.asarray(self.input_offset, dtype=float)
+        osc = np.asarray(self.output_scale, dtype=float)
+        w[0], b[0] = w_first, b_first
+        # (with no hidden layer the last layer is the first one: both foldings apply to it)
+        w[-1], b[-1] = w[-1] * osc[:, None], np.asarray(self.output_offset, dtype=float) + osc * b[-1]
+        object.__setattr__(self, "_w", tuple(w))
+        object.__setattr__(self, "_b", tuple(b))
+        object.__setattr__(self, "_wt", tuple(np.ascontiguousarray(v.T) for v in w))
         object.__setattr__(self, "_act", _ACTIVATIONS[self.activation])
 
     @property
@@ -101,14 +116,34 @@ class AeroNetwork:
         x = np.asarray(x, dtype=float)
         act = self._act
         if x.ndim == 1:
-            h = (x - self.input_offset) / self.input_scale
-            for w, b in zip(self.weights[:-1], self.biases[:-1]):
+            h = x
+            for w, b in zip(self._w[:-1], self._b[:-1]):
                 h = act(w @ h + b)
-            return self.output_offset + self.output_scale * (self.weights[-1] @ h + self.biases[-1])
-        h = (x - self.input_offset) / self.input_scale
-        for wt, b in zip(self._wt[:-1], self.biases[:-1]):
-            h = act(h @ wt + b)
-        return self.output_offset + self.output_scale * (h @ self._wt[-1] + self.biases[-1])
+            return self._w[-1] @ h + self._b[-1]
+        return self._evaluate_batch(x)
+
+    def _evaluate_batch(self, x: np.ndarray) -> np.ndarray:
+        """Rows in blocks of :data:`BATCH_BLOCK`, in place: each block's layers stay in cache."""
+        n = len(x)
+        wt, b = self._wt, self._b
+        out = np.empty((n, wt[-1].shape[1]))
+        bufs = [np.empty((min(n, BATCH_BLOCK), w.shape[1])) for w in wt[:-1]]
+        tanh = self.activation == "tanh"
+        for s in range(0, n, BATCH_BLOCK):
+            e = min(n, s + BATCH_BLOCK)
+            h = x[s:e]
+            for w, bias, buf in zip(wt[:-1], b[:-1], bufs):
+                buf = buf[:e - s]
+                np.matmul(h, w, out=buf)
+                buf += bias
+                if tanh:
+                    np.tanh(buf, out=buf)
+                else:
+                    buf[...] = self._act(buf)
+                h = buf
+            np.matmul(h, wt[-1], out=out[s:e])
+            out[s:e] += b[-1]
+        return out
 
     def inside_domain(self, x) -> np.ndarray:
         """True where a point lies inside the training domain (bool per point)."""
