@@ -29,8 +29,10 @@ from carparam.errors import InputFileError
 
 FORMAT = "carparam-aero-nn"
 VERSION = 1
-#: Rows per block of a batch evaluation (measured fastest on a shared 2-core machine: 256).
-BATCH_BLOCK = 256
+#: Rows per block of a batch evaluation. Small enough that each block's matrix products stay in
+#: cache and run on one BLAS thread (OpenBLAS threads larger products; on a shared 2-core machine
+#: those threads cost more than they give): 64 measured fastest there, 256 was 5-8x slower.
+BATCH_BLOCK = 64
 _ACTIVATIONS = {"tanh": np.tanh, "relu": lambda v: np.maximum(v, 0.0), "identity": lambda v: v}
 
 

@@ -151,8 +151,10 @@ class TrainingOptions:
         if self.check_every < 1 or self.patience < 1 or self.lbfgs_patience < 1:
             problems.append(f"check_every = {self.check_every}, patience = {self.patience}, lbfgs_patience = "
                             f"{self.lbfgs_patience}; expected each >= 1")
-        if self.optimizer in ("adam+lbfgs", "adam") and int(self.max_iterations) < 1 and self.optimizer == "adam":
+        if self.optimizer == "adam" and int(self.max_iterations) < 1:
             problems.append("max_iterations = 0 with optimizer 'adam'; expected >= 1 epoch")
+        if self.optimizer == "adam+lbfgs" and int(self.max_iterations) < 1 and int(self.lbfgs_iterations) < 1:
+            problems.append("max_iterations = lbfgs_iterations = 0 with optimizer 'adam+lbfgs'; expected a step")
         if self.optimizer == "lbfgs" and int(self.lbfgs_iterations) < 1:
             problems.append("lbfgs_iterations = 0 with optimizer 'lbfgs'; expected >= 1")
         if problems:
@@ -240,10 +242,6 @@ def split_points(n: int, fraction: float, seed: int, candidates=None) -> tuple[n
     val = np.sort(perm[:n_val])
     train = np.setdiff1d(np.arange(n), val)
     return train, val
-
-
-def _split(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    return split_points(n, fraction, seed)
 
 
 def knot_planes(x_nodes: np.ndarray, x_min: np.ndarray, x_max: np.ndarray) -> list[tuple[int, float, float]]:
