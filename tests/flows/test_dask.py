@@ -89,20 +89,20 @@ def test_suspension_sweep_on_dask_equals_local(dask_cluster, reference_car_built
 def test_aero_training_data_on_dask_equals_local(dask_cluster, reference_car_built):
     import pandas as pd
 
-    from carparam.aero import generate_training_data
-    from carparam.aero.training_data import ranges_from_options
+    from carparam.aero import TrainingDataOptions, generate_training_data, read_aero_map
     from carparam.car import load_car
     from carparam.fmu import read_experiment_mapping
 
     car = load_car(reference_car_built)
     exp = car.experiment("aero_map")
     mapping = read_experiment_mapping(exp["mapping"])
-    opts = {k: v for k, v in car.stage_options("aero_training_data").items() if k != "chunk_size"}
-    ranges = ranges_from_options(opts)
-    local = generate_training_data(exp["fmu"], mapping, ranges, n_jobs=1, chunk_size=3000)
-    remote = generate_training_data(exp["fmu"], mapping, ranges, dask_address=dask_cluster, chunk_size=3000)
+    opt = TrainingDataOptions.from_options(car.stage_options("aero_training_data"))
+    axes = read_aero_map(car.vehicle_xml).axes
+    local = generate_training_data(exp["fmu"], mapping, opt, n_jobs=1, chunk_size=3000, domain=axes)
+    remote = generate_training_data(exp["fmu"], mapping, opt, dask_address=dask_cluster, chunk_size=3000,
+                                    domain=axes)
     pd.testing.assert_frame_equal(local, remote, check_exact=True)
-    assert len(local) == 19250
+    assert len(local) == 7000 + 16384   # map nodes in the box + Sobol points
 
 
 def test_full_car_flow_with_dask_address_gives_the_local_parameters(dask_cluster, prefect_server, car_copy,

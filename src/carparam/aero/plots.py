@@ -120,7 +120,7 @@ def plot_sensitivity(study, folder, *, name: str = "sensitivity.png") -> Path:
         ax.set_xscale("log", base=2)
         ax.set_xticks(list(r[x]), [str(int(v)) for v in r[x]])
         ax.set_xlabel(label)
-        ax.set_ylabel(f"|network - interpolation| [% of range] ({what})", color="C0")
+        ax.set_ylabel("error [% of range]", color="C0")
         ax.set_ylim(bottom=0)
         ax.grid(True, alpha=0.3)
         ax2 = ax.twinx()
@@ -129,7 +129,7 @@ def plot_sensitivity(study, folder, *, name: str = "sensitivity.png") -> Path:
         ax2.set_ylim(bottom=0)
         lines = ax.get_lines() + ax2.get_lines()
         ax.legend(lines, [ln.get_label() for ln in lines], loc="upper center", fontsize=8)
-        ax.set_title(f"Aero network: {label.split(' (')[0]}")
+        ax.set_title(f"{label.split(' (')[0]}: error ({what}) and training time", fontsize=10)
     fig.tight_layout()
     path = folder / name
     fig.savefig(path, dpi=110)
