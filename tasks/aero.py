@@ -10,8 +10,9 @@ revalidates without retraining::
     aero_validation(aero_nn.json, vehicle XML + mapping (the map), logged lap, options)
         -> stage "aero": network path + error metrics, lap traces and off-grid figures
 
-``aero_sensitivity(training table, nodes, options)`` (flow ``flows.aero_sensitivity``) trains one
-network per node count. Every task returns ``{"stage", "parameters", "metrics", "artefacts"}``.
+``aero_sensitivity(training table, nodes, options, sizes, vehicle XML + mapping)`` (flow
+``flows.aero_sensitivity``) trains one network per node count and one per training-set size, and
+measures each one's off-grid error against the map. Every task returns ``{"stage", "parameters", "metrics", "artefacts"}``.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ STAGE_MODULES["aero_training"] = _COMMON + ["aero/training.py", "aero/network.py
 STAGE_MODULES["aero_validation"] = _COMMON + ["aero/validation.py", "aero/network.py", "aero/maps.py",
                                               "aero/plots.py", "vehicle.py", "xmlsafe.py", "units.py"]
 STAGE_MODULES["aero_sensitivity"] = _COMMON + ["aero/sensitivity.py", "aero/training.py", "aero/network.py",
-                                               "aero/plots.py"]
+                                               "aero/plots.py", "aero/validation.py", "aero/maps.py", "vehicle.py",
+                                               "xmlsafe.py", "units.py"]
 
 
 def _read_aero_map(vehicle_xml: dict, vehicle_mapping: dict):
@@ -248,6 +250,16 @@ def _validation_parameters(metrics: dict, network_record: dict, network, src_off
         "network_layer_sizes": {"value": [int(n) for n in network.layer_sizes], "unit": "1",
                                 "source": "aero_training stage", "description": "nodes per layer, inputs first"},
     }
+    meta = network.metadata or {}
+    for key, unit, what in (("n_points", "1", "training points (map nodes + interior points)"),
+                            ("n_map_nodes", "1", "of them: nodes of the aero map inside the training box"),
+                            ("n_validation", "1", "of them: held out for early stopping"),
+                            ("best_iteration", "1", "optimiser step of the kept weights (Adam epochs + L-BFGS "
+                                                    "iterations)"),
+                            ("stop_reason", "", "why each training phase stopped")):
+        if key in meta:
+            params[f"training_{key}"] = {"value": meta[key], "unit": unit, "source": "aero_nn.json training metadata",
+                                         "description": what}
     n = metrics["n_offgrid_points"]
     boxes = (("offgrid", "training box"), ("offgrid_lap_box", "logged lap's bounding box"))
     for key_box, where in boxes:
