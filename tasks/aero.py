@@ -97,7 +97,7 @@ def aero_training_data(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
         ``[options.aero_training_data]``: the box as ``<input>_<unit> = [min, max]`` (see
         :func:`carparam.aero.ranges_from_options`; inputs not given keep the defaults) and the
         fields of :class:`carparam.aero.TrainingDataOptions` (``map_nodes``,
-        ``n_interior_points``, ``interior_sampling``, ``seed``, ``chunk_size``).
+        ``n_interior_points``, ``interior_sampling``, ``sampling_seed``, ``chunk_size``).
     out_dir : str
         Output folder of the car's run; finished FMU runs are kept in ``<out_dir>/.chunks``.
     n_jobs : int
@@ -143,7 +143,7 @@ def aero_training_data(car_id: str, fmu: dict, fmu_mapping: dict, vehicle_xml: d
                                "description": "of them: nodes of the aero map inside the training box"},
         "training_interior_points": {"value": int(len(table)) - n_nodes, "unit": "1", "source": src,
                                      "description": f"of them: other points ({opt.interior_sampling}, seed "
-                                                    f"{opt.seed}{', plus a regular grid' if opt.grid_steps else ''})"},
+                                                    f"{opt.sampling_seed}{', plus a regular grid' if opt.grid_steps else ''})"},
         "fmu_runs": {"value": int(-(-len(table) // max(1, opt.chunk_size))), "unit": "1", "source": src,
                      "description": f"FMU runs (chunks of up to {opt.chunk_size} points as a time series)"},
     }

@@ -186,7 +186,7 @@ def test_default_training_points_hold_every_map_node_in_the_box(ref_map):
         assert counts.min() == counts.max() == 16
     # seeded: the same options give the same points, another seed other points
     np.testing.assert_array_equal(build_training_points(None, ref_map.axes).to_numpy(), pts.to_numpy())
-    other = build_training_points(TrainingDataOptions(seed=1), ref_map.axes)
+    other = build_training_points(TrainingDataOptions(sampling_seed=1), ref_map.axes)
     assert not np.allclose(other[list(INPUT_NAMES)].to_numpy()[7000:], inner)
 
 
@@ -200,11 +200,11 @@ def test_latin_hypercube_interior_points():
 
 def test_training_data_options_from_car_toml_keys():
     opt = TrainingDataOptions.from_options({"front_ride_height_mm": [14.0, 40.0], "yaw_angle_deg": [-4, 4],
-                                            "n_interior_points": 1024, "interior_sampling": "lhs", "seed": 7})
+                                            "n_interior_points": 1024, "interior_sampling": "lhs", "sampling_seed": 7})
     assert opt.box["front_ride_height"] == pytest.approx((0.014, 0.040))
     assert opt.box["yaw_angle"] == pytest.approx((-4 * DEG, 4 * DEG))
     assert opt.box["steer_angle"] == pytest.approx((-10 * DEG, 10 * DEG))   # the default box
-    assert (opt.n_interior_points, opt.interior_sampling, opt.seed, opt.grid_steps) == (1024, "lhs", 7, False)
+    assert (opt.n_interior_points, opt.interior_sampling, opt.sampling_seed, opt.grid_steps) == (1024, "lhs", 7, False)
     with pytest.raises(StageError, match=r"\[options.aero_training_data\] \['n_points'\] unknown"):
         TrainingDataOptions.from_options({"n_points": 5})
     with pytest.raises(StageError, match=r"rear_ride_height_mm = \[90.0, 20.0\]; expected \[min, max\]"):

@@ -40,7 +40,7 @@ DEFAULTS: dict = {
     "map_nodes": True,
     "n_interior_points": 16384,    # 2**14 (Sobol points come in balanced powers of two)
     "interior_sampling": "sobol",  # "sobol" (scrambled, seeded) or "lhs" (Latin hypercube)
-    "training_data_seed": 0,
+    "sampling_seed": 0,          # seed of the interior points
     # Training-data generation: points per FMU run (one run = one chunk as a time series).
     "chunk_size": 2000,
     "n_jobs": 1,

@@ -6,7 +6,7 @@ The training points (:func:`build_training_points`) lie in a box (``(min, max)``
   network trained off the nodes smooths the peaks and troughs away),
 - optionally a regular grid (``(min, max, step)`` per input, the earlier layout),
 - ``n_interior_points`` space-filling points inside the box: a scrambled Sobol sequence (or a
-  Latin hypercube), seeded, so the same options give the same points. Sobol points are kept in
+  Latin hypercube), seeded (``sampling_seed``), so the same options give the same points. Sobol points are kept in
   sequence order, so the first ``2**k`` of them are themselves a balanced Sobol set (used by the
   sensitivity study to vary the training-set size).
 
@@ -218,7 +218,7 @@ class TrainingDataOptions:
         Space-filling points inside the box (0 = none).
     interior_sampling : {"sobol", "lhs"}
         Scrambled Sobol sequence (kept in sequence order) or Latin hypercube.
-    seed : int
+    sampling_seed : int
         Seed of the interior points.
     chunk_size : int
         Points per FMU run.
@@ -228,7 +228,7 @@ class TrainingDataOptions:
     map_nodes: bool = DEFAULTS["map_nodes"]
     n_interior_points: int = DEFAULTS["n_interior_points"]
     interior_sampling: str = DEFAULTS["interior_sampling"]
-    seed: int = DEFAULTS["training_data_seed"]
+    sampling_seed: int = DEFAULTS["sampling_seed"]
     chunk_size: int = DEFAULTS["chunk_size"]
 
     def __post_init__(self):
@@ -283,7 +283,7 @@ class TrainingDataOptions:
         """JSON-ready form (ranges as lists) [SI]."""
         return {"ranges": {n: list(map(float, r)) for n, r in self.ranges.items()}, "map_nodes": self.map_nodes,
                 "n_interior_points": int(self.n_interior_points), "interior_sampling": self.interior_sampling,
-                "seed": int(self.seed), "chunk_size": int(self.chunk_size)}
+                "sampling_seed": int(self.sampling_seed), "chunk_size": int(self.chunk_size)}
 
 
 #: Column of the training table marking map nodes (1) and other points (0).
@@ -402,7 +402,7 @@ def build_training_points(options: TrainingDataOptions | None = None, map_axes: 
             grid = grid[[tuple(np.round(p, 12)) not in key for p in grid]]
         parts.append(grid)
         node_flag.append(np.zeros(len(grid)))
-    inner = interior_points(box, int(opt.n_interior_points), sampling=opt.interior_sampling, seed=int(opt.seed))
+    inner = interior_points(box, int(opt.n_interior_points), sampling=opt.interior_sampling, seed=int(opt.sampling_seed))
     parts.append(inner)
     node_flag.append(np.zeros(len(inner)))
     pts = np.vstack(parts)
