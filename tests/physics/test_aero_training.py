@@ -142,6 +142,26 @@ def test_lbfgs_polish_lowers_the_held_out_loss():
     assert both.best_iteration > 60    # the kept weights come from the polish
 
 
+def test_early_stopping_rule_keeps_the_best_held_out_weights():
+    """A stall (no 50 % relative improvement in 2 checks) ends each phase; the best weights are kept."""
+    res = train_network(_smooth_table(800), TrainingOptions(**dict(FAST, max_iterations=200, patience=2,
+                                                                   lbfgs_iterations=500, lbfgs_patience=2,
+                                                                   min_improvement=0.5)))
+    assert "adam: early stopping" in res.stop_reason and "lbfgs: early stopping" in res.stop_reason
+    assert res.iterations[-1] < 200 + 500
+    k = int(np.argmin(res.validation_losses))
+    assert res.best_iteration == res.iterations[k]
+    # the returned network is the kept one: its held-out MSE (outputs scaled to [-1, 1]) is the minimum
+    tab = _smooth_table(800)
+    from carparam.aero.training import split_points
+
+    _, i_val = split_points(len(tab), res.options.validation_fraction, res.options.seed)
+    y = tab[["a", "b"]].to_numpy()[i_val]
+    half = (res.network.output_max - res.network.output_min) / 2
+    mse = np.mean(((res.network.evaluate(tab[list(INPUT_NAMES)].to_numpy()[i_val]) - y) / half) ** 2)
+    assert mse == pytest.approx(res.validation_losses[k], rel=1e-4)
+
+
 def test_map_node_init_needs_map_nodes():
     with pytest.raises(StageError, match="first_layer_init = 'map_nodes' but the training table has no map nodes"):
         train_network(_smooth_table(100), TrainingOptions(**dict(FAST, first_layer_init="map_nodes")))
