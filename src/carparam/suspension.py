@@ -120,7 +120,7 @@ class PolynomialFit:
     Attributes
     ----------
     name : str
-        Parameter name, e.g. ``front_heave_spring``.
+        Parameter name, e.g. ``heave_spring_front``.
     variables : tuple of str
         Input variables (``z``, ``z_avg``, ``dz``, ``steer``).
     basis : list of str
@@ -274,14 +274,31 @@ def select_columns(table, columns: dict | None = None, *, source: str = "table")
 
 def parse_csv_mapping(doc: dict, path=None) -> dict:
     """Validate a CSV mapping ``{semantic: {"column": str, "unit": str}}`` (or a TOML ``[columns]`` doc)."""
+    import difflib
+
+    def near(word, choices):
+        m = difflib.get_close_matches(str(word), sorted(choices), n=3, cutoff=0.6)
+        return f"; closest: {', '.join(m)}" if m else ""
+
+    if "columns" in doc:
+        extra = [k for k in doc if k != "columns"]
+        if extra:
+            raise InputFileError(f"unknown table or key {extra[0]!r} beside [columns]; a CSV mapping holds only "
+                                 "[columns]", path)
     cols = doc.get("columns", doc)
     out = {}
     for sem, spec in cols.items():
         if sem not in SEMANTIC_COLUMNS:
-            raise InputFileError(f"[columns] {sem}: unknown semantic name; expected one of "
+            raise InputFileError(f"[columns] {sem}: unknown semantic name{near(sem, SEMANTIC_COLUMNS)}; expected one of "
                                  f"{sorted(SEMANTIC_COLUMNS)}", path)
         if isinstance(spec, str):
             spec = {"column": spec}
+        if not isinstance(spec, dict):
+            raise InputFileError(f"[columns] {sem} = {spec!r}; expected {{ column = \"...\", unit = \"...\" }}", path)
+        bad = [k for k in spec if k not in ("column", "unit")]
+        if bad:
+            raise InputFileError(f"[columns] {sem}: unknown key {bad[0]!r}{near(bad[0], ('column', 'unit'))}; "
+                                 "expected column and unit", path)
         kind = SEMANTIC_COLUMNS[sem][0]
         unit = str(spec.get("unit", "1" if kind == "ratio" else ""))
         if unit not in _UNITS[kind]:
@@ -329,7 +346,9 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     Raises
     ------
     InputFileError
-        Missing column, unit mismatch, non-numeric value (names the file, column, unit seen and expected).
+        Missing column, unit mismatch, non-numeric value, duplicated header, no data rows, a row
+        of another width (decimal commas) (names the file, line, column, value seen and expected;
+        :mod:`carparam.csvfile`).
     """
     import pandas as pd
 
@@ -341,13 +360,15 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     for sem in required:
         if sem not in mapping:
             raise InputFileError(f"mapping has no {sem!r}; expected a column for it", p)
-    try:
-        raw = pd.read_csv(p)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputFileError(f"cannot read CSV: {exc}", p) from None
+    from carparam.csvfile import numeric_column, read_csv_table
+
+    raw = read_csv_table(p, what="suspension CSV")
     headers = {}
     for h in raw.columns:
         base, unit = _split_header(str(h))
+        if base in headers:
+            raise InputFileError(f"suspension CSV: headers {headers[base][0]!r} and {h!r} name the same column "
+                                 f"{base!r}; expected unique column names", p, 1)
         headers[base] = (h, unit)
     out, steer_unit = {}, None
     for sem, spec in mapping.items():
@@ -362,11 +383,7 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
         if unit_seen is not None and unit_seen != spec["unit"]:
             raise InputFileError(f"column {base!r} (for {sem}): unit {unit_seen!r} seen; expected "
                                  f"{spec['unit']!r} (the mapping's unit)", p, 1)
-        values = pd.to_numeric(raw[h], errors="coerce").to_numpy(dtype=float)
-        if np.isnan(values).any():
-            row = int(np.argmax(np.isnan(values)))
-            raise InputFileError(f"column {base!r} (for {sem}): value {raw[h].iloc[row]!r} at data row {row + 1}; "
-                                 "expected a number", p, row + 2)
+        values = numeric_column(raw, h, what="suspension CSV", label=base, context=f" (for {sem})")
         kind = SEMANTIC_COLUMNS[sem][0]
         out[sem] = values * _UNITS[kind][spec["unit"]]
         if sem == "steer":
@@ -819,7 +836,7 @@ class SuspensionStageResult:
     Attributes
     ----------
     parameters : dict
-        One entry per element and axle (``front_corner_damper`` ... ``rear_arb``), each
+        One entry per element and axle (``corner_damper_front`` ... ``arb_rear``), each
         ``{"value": [coefficients], "unit", "basis", "r2", "rms", "max_residual", "range", ...}``.
     fits : dict of str -> PolynomialFit
         The same fits as objects (``evaluate``).
@@ -835,14 +852,10 @@ class SuspensionStageResult:
 def _as_table(table, name: str, opts: dict):
     import pandas as pd
 
-    if isinstance(table, (str, os.PathLike)):
-        if opts.get("csv_mapping") is None:
-            raise StageError(f"{name} table is a CSV path ({table}); expected options['csv_mapping']")
-        mp = _per_axle(opts["csv_mapping"], name)
-        return read_suspension_csv(table, mp, required=("z_left", "z_right") + (("steer",) if name == "front" else ()))
     if isinstance(table, pd.DataFrame):
         return select_columns(table, _per_axle(opts.get("columns") or {}, name), source=f"{name} table")
-    raise StageError(f"{name} table: {type(table).__name__}; expected a pandas DataFrame or a CSV path")
+    raise StageError(f"{name} table: {type(table).__name__}; expected a pandas DataFrame (a CSV is read with "
+                     "read_suspension_csv first)")
 
 
 def _per_axle(value, axle: str):
@@ -886,7 +899,7 @@ def fit_axle(table, axle: str, *, steer: bool, options: dict | None = None) -> d
     for elem, (col, unit) in ELEMENTS.items():
         if col not in table.columns:
             continue
-        name = f"{axle}_{elem}"
+        name = f"{elem}_{axle}"
         y = mr(col)
         if elem in ("corner_damper", "torsion_bar"):
             m = corner
@@ -916,18 +929,17 @@ def compute_suspension_parameters(front_table, rear_table, *, options: dict | No
 
     Parameters
     ----------
-    front_table, rear_table : pandas.DataFrame or path
-        Sweep tables (FMU route; columns mapped by ``options["columns"]``, default
-        :data:`FMU_COLUMNS`) or CSV files (``options["csv_mapping"]``: a mapping dict / TOML path, or
-        ``{"front": ..., "rear": ...}``).
+    front_table, rear_table : pandas.DataFrame
+        Sweep tables: the FMU route's (columns mapped by ``options["columns"]``, default
+        :data:`FMU_COLUMNS`) or a user's CSV read by :func:`read_suspension_csv` (semantic columns).
     options : dict, optional
-        Overrides of :data:`DEFAULTS`, plus ``columns``, ``csv_mapping``, ``steer_unit``.
+        Overrides of :data:`DEFAULTS`, plus ``columns``, ``steer_unit``.
 
     Returns
     -------
     SuspensionStageResult
-        ``parameters`` with ``front_corner_damper``, ``front_torsion_bar``, ``front_heave_spring``,
-        ``front_heave_damper``, ``front_arb`` and the same for ``rear_``.
+        ``parameters`` with ``corner_damper_front``, ``torsion_bar_front``, ``heave_spring_front``,
+        ``heave_damper_front``, ``arb_front`` and the same for ``_rear``.
 
     Raises
     ------
@@ -935,7 +947,7 @@ def compute_suspension_parameters(front_table, rear_table, *, options: dict | No
         Missing columns, wrong units, too few rows.
     """
     opts = dict(options or {})
-    unknown = set(opts) - set(DEFAULTS) - {"columns", "csv_mapping", "steer_unit"}
+    unknown = set(opts) - set(DEFAULTS) - {"columns", "steer_unit"}
     if unknown:
         raise TypeError(f"unknown suspension option(s) {sorted(unknown)}")
     fit_opts = {k: v for k, v in opts.items() if k in DEFAULTS}
@@ -959,24 +971,22 @@ def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLi
     list of pathlib.Path
         The files written (``<parameter>.png``).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from carparam.figures import new_figure, save_figure
 
     opts = {**DEFAULTS, **(options or {})}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, fit in result.fits.items():
-        axle = name.split("_", 1)[0]
+        elem, axle = name.rsplit("_", 1)
         df = result.tables[axle]
-        col = ELEMENTS[name.split("_", 1)[1]][0]
+        col = ELEMENTS[elem][0]
         zl, zr = df["z_left"].to_numpy(float), df["z_right"].to_numpy(float)
         data = {"z": zl, "z_avg": 0.5 * (zl + zr), "dz": zl - zr,
                 "steer": df["steer"].to_numpy(float) if "steer" in df else np.zeros(len(df))}
         y = df[col].to_numpy(float)
-        fig, ax = plt.subplots(figsize=(6, 4.5))
+        fig = new_figure(figsize=(6, 4.5))
+        ax = fig.subplots()
         v = fit.variables
         if len(v) == 1:
             lo, hi = fit.range[v[0]]
@@ -1013,7 +1023,5 @@ def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLi
                      + f"{name}: R2 {fit.r2:.5f}, RMS {fit.rms:.2g} {fit.unit}", fontsize=9)
         fig.tight_layout()
         p = out / f"{name}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, p, dpi=90))
     return paths
