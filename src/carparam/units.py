@@ -32,6 +32,7 @@ UNITS: dict[str, tuple[float, str, str]] = {
     "kg.m2": (1.0, "inertia", "kg.m2"), "kg.mm2": (1e-6, "inertia", "kg.m2"),
     "rad/s": (1.0, "angular speed", "rad/s"), "rpm": (2.0 * math.pi / 60.0, "angular speed", "rad/s"),
     "deg/s": (math.pi / 180.0, "angular speed", "rad/s"),
+    "rad/s2": (1.0, "angular acceleration", "rad/s2"),
     "m/s": (1.0, "speed", "m/s"), "km/h": (1.0 / 3.6, "speed", "m/s"),
     "m/s2": (1.0, "acceleration", "m/s2"),
     "Pa": (1.0, "pressure", "Pa"), "kPa": (1e3, "pressure", "Pa"), "bar": (1e5, "pressure", "Pa"),

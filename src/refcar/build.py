@@ -33,7 +33,7 @@ def register(name: str, model: str, hook=None) -> None:
 
 
 def _load_optional_hooks():
-    for mod in ("refcar.experiments", "refcar.suspension", "refcar.aeromap"):
+    for mod in ("refcar.experiments", "refcar.suspension", "refcar.aeromap", "refcar.vehicle"):
         try:
             m = __import__(mod, fromlist=["register_experiments"])
         except ImportError:
