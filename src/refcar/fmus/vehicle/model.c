@@ -250,7 +250,9 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
         pb = t >= R(brake_start_time) ? fmax(R(brake_pressure), 0.0) : 0.0;
         e->cmd = thr_in;
     }
-    double sw = 0.0, swmax = R(steering_wheel_angle_max);
+    /* the controllers and the input stay inside the tabulated rack range */
+    double rack_max = fmin(-KIN_RACK[0], KIN_RACK[KIN_NR - 1]);
+    double sw = 0.0, swmax = fmin(R(steering_wheel_angle_max), rack_max / fmax(fabs(R(rack_ratio)), 1e-9));
     double tr = fmax(0.0, t - R(steer_ramp_start));
     e->ay_t = 0.0;
     int smode = (int)(R(steer_mode) + 0.5);
@@ -264,9 +266,6 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
     sw = clamp(sw, -swmax, swmax);
     e->sw = sw;
     double rack = R(rack_ratio) * sw;
-    if (rack < KIN_RACK[0] - 1e-9 || rack > KIN_RACK[KIN_NR - 1] + 1e-9) {
-        e->kin_fail = 1; e->kin_axle = 0; e->kin_what = 1; e->kin_value = rack;
-    }
 
     /* ---- body and suspension */
     double z = y[S_Z], zd = y[S_ZD], phi = y[S_PHI], phid = y[S_PHID], th = y[S_TH], thd = y[S_THD];
@@ -380,7 +379,7 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
     for (int i = 0; i < 4; i++) {
         int a = i < 2 ? 0 : 1;
         double vpx = vx - r * c->yw[i];
-        double scrub = dyc[i] * dd[i];
+        double scrub = R(kinematic_jacking) > 0.5 ? dyc[i] * dd[i] : 0.0;
         double vpy = vy + r * c->xw[i] + scrub;
         double cs = cos(e->steer[i]), sn = sin(e->steer[i]);
         double vxw = vpx * cs + vpy * sn, vyw = -vpx * sn + vpy * cs;
@@ -414,7 +413,7 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
     }
     /* jacking of the lateral force through the contact's lateral motion with travel */
     double X[4];
-    for (int i = 0; i < 4; i++) X[i] = e->fyb[i] * dyc[i];
+    for (int i = 0; i < 4; i++) X[i] = R(kinematic_jacking) > 0.5 ? e->fyb[i] * dyc[i] : 0.0;
 
     /* ---- wheel spin and driveline */
     for (int i = 0; i < 2; i++) dy[S_W + i] = -load[i] / c->iw[0];
@@ -546,7 +545,8 @@ static void write_outputs(ModelInstance *m, const Car *c, const double *y, const
     R(throttle_applied) = e->thr; R(brake_pressure_applied) = e->pb; R(steering_wheel_angle_applied) = e->sw;
     R(drive_torque) = e->td; R(engine_torque) = e->te;
     R(speed_command) = e->cmd; R(speed_command_saturated) = (R(speed_control) > 0.5 && fabs(e->cmd) >= 1.0) ? 1.0 : 0.0;
-    R(steer_saturated) = fabs(e->sw) >= R(steering_wheel_angle_max) ? 1.0 : 0.0;
+    R(steer_saturated) = fabs(e->sw) >= fmin(R(steering_wheel_angle_max),
+        fmin(-KIN_RACK[0], KIN_RACK[KIN_NR - 1]) / fmax(fabs(R(rack_ratio)), 1e-9)) - 1e-12 ? 1.0 : 0.0;
     R(ay_target) = e->ay_t; R(traction_control) = clamp(y[S_TC], 0.0, 1.0);
     R(max_travel_front) = R(st_max_travel_front); R(max_travel_rear) = R(st_max_travel_rear);
     R(energy_kinetic) = e->ekin; R(energy_potential) = e->epot - R(st_energy0);

@@ -1,0 +1,572 @@
+"""Reference manoeuvres: the truth curves the simplified double-track model must reproduce.
+
+Each manoeuvre is a set of start values of a full-vehicle FMU (the reference car's
+``refcar/fmus/vehicle``, or a user's own vehicle model with the same semantic inputs, mapped in
+the experiment's mapping file ``[inputs]``/``[signals]``), run through :mod:`carparam.fmu` and
+post-processed here (docs/vehicle-model.md):
+
+acceleration
+    Standstill launch with the clutch (launch control, traction control on the driven wheels),
+    full speed demand, upshifts, until the acceleration falls below
+    ``top_speed_tolerance_m_per_s2`` (top speed).
+braking
+    Straight line from ``min(braking_start_speed, top speed)`` with the driveline open, one constant
+    line pressure with the car's brake bias. The pressure is the highest that locks no wheel
+    (``|slip ratio| <= lock_slip_ratio`` on every wheel down to the end speed): a fan-out over
+    ``braking_pressure_steps`` pressures, then bisection between the last clean and the first
+    locking pressure.
+cornering
+    Steady-state cornering by a slow steering-wheel ramp at constant speed (PI speed control with
+    an ideal torque at the differential, so that the engine's power does not limit the speed that
+    can be held; the driven tyres still carry the drive force). Steer at constant speed rather than
+    speed on a constant radius: the only closed loop is the speed, so the lateral response near
+    the limit is the car's own and not a path controller's. A point counts as steady when the yaw
+    acceleration and the speed error are below their options. The limit is the largest steady
+    lateral acceleration, and it must be a maximum (ay falling again, or the car leaving steady
+    state after it), not the end of the run.
+
+Errors: a manoeuvre that does not reach its limit within its stop time, or a controller that
+cannot hold its target before the limit, raises :class:`~carparam.errors.StageError` naming the
+manoeuvre, the speed and what was reached; nothing is published for it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from carparam.errors import InputFileError, StageError
+from carparam.fmu.mapping import ExperimentMapping
+from carparam.results import ParameterValue, StageResult
+from carparam.units import from_si
+
+__all__ = ["ManoeuvreOptions", "AccelerationRun", "BrakingRun", "CorneringPoint", "ReferenceManoeuvres",
+           "acceleration_case", "braking_case", "cornering_case", "steer_ramp_rate", "analyse_acceleration",
+           "analyse_braking_run", "analyse_cornering", "compute_reference_manoeuvres",
+           "plot_acceleration", "plot_braking", "plot_cornering", "SIGNALS", "CURVE_AY_STEP_M_S2"]
+
+G = 9.80665
+#: Smallest mean deceleration a braking run is given time for [g]; the pressure sweep starts at the
+#: pressure fraction BRAKING_PRESSURE_FIRST of the maximum, which reaches it on the reference car.
+BRAKING_DECELERATION_MIN_G = 0.5
+BRAKING_PRESSURE_FIRST = 0.2
+#: Start of the steering-wheel ramp of the cornering runs [s] (the car settles before it).
+RAMP_START_S = 2.0
+#: Bin width of the published steer / body-slip vs lateral-acceleration curves [m/s2].
+CURVE_AY_STEP_M_S2 = 0.25
+#: Output resolution of the published time curves [s].
+CURVE_TIME_STEP_S = 0.05
+#: Semantic signals every manoeuvre records.
+SIGNALS = ("vx", "speed", "ax", "ay", "yaw_rate", "yaw_acceleration", "body_slip", "distance", "steer_fl",
+           "steer_fr", "steering_wheel_angle", "kappa_fl", "kappa_fr", "kappa_rl", "kappa_rr",
+           "speed_command_saturated", "steer_saturated", "gear", "brake_pressure")
+#: Semantic inputs (mapping ``[inputs]``) the manoeuvres set.
+INPUTS = ("initial_speed", "driveline_mode", "speed_control", "speed_target", "steer_mode", "steer_ramp_start",
+          "steer_ramp_rate", "throttle", "brake_pressure", "brake_bias_front", "steering_wheel_angle", "rack_ratio")
+_DRIVELINE = {"open": 0.0, "engine": 1.0, "ideal": 2.0}
+
+
+@dataclass(frozen=True)
+class ManoeuvreOptions:
+    """Settings of the reference manoeuvres (car.toml ``[options.reference_manoeuvres]``), SI.
+
+    Attributes
+    ----------
+    rack_ratio_m_per_rad : float
+        Rack travel per steering-wheel angle [m/rad].
+    acceleration_stop_time_s : float
+        Stop time of the standing-start run [s].
+    top_speed_tolerance_m_per_s2 : float
+        Top speed is reached when the acceleration falls below this [m/s2].
+    braking_start_speed_kmh, braking_end_speed_kmh : float
+        Braking from (at most; the top speed if lower) and to these speeds [km/h].
+    braking_pressure_max_bar : float
+        Highest line pressure tried [bar].
+    braking_pressure_steps : int
+        Pressures tried between ``BRAKING_PRESSURE_FIRST`` and 100 % of the maximum.
+    lock_slip_ratio : float
+        A wheel locks when its |slip ratio| exceeds this [1].
+    cornering_speeds_kmh : tuple of float
+        Speeds of the steady-state cornering runs [km/h].
+    cornering_steer_rate_rad_per_s : float
+        Steering-wheel ramp rate [rad/s].
+    cornering_stop_time_s : float
+        Stop time of each cornering run [s].
+    steady_body_slip_rate_max_rad_per_s : float
+        Largest body-slip rate ``|ay - vx r| / vx`` (= |dvy/dt| / vx) of a steady point [rad/s].
+    steady_speed_error_max_m_per_s : float
+        Largest |speed - target| of a steady point [m/s].
+    n_jobs : int
+        Worker processes of the fan-outs.
+    """
+
+    rack_ratio_m_per_rad: float
+    acceleration_stop_time_s: float
+    top_speed_tolerance_m_per_s2: float
+    braking_start_speed_kmh: float
+    braking_end_speed_kmh: float
+    braking_pressure_max_bar: float
+    braking_pressure_steps: int
+    lock_slip_ratio: float
+    cornering_speeds_kmh: tuple
+    cornering_steer_rate_rad_per_s: float
+    cornering_stop_time_s: float
+    steady_body_slip_rate_max_rad_per_s: float
+    steady_speed_error_max_m_per_s: float
+    n_jobs: int = 1
+
+    @classmethod
+    def from_dict(cls, options: dict, path=None) -> "ManoeuvreOptions":
+        """Options from a car.toml table; every problem (unknown, missing, bad value) raised at once.
+
+        Raises
+        ------
+        InputFileError
+            Naming the file, the key, the value and what was expected.
+        """
+        names = {f.name: f for f in fields(cls)}
+        problems = [f"[options.reference_manoeuvres] unknown key {k!r}; expected one of {sorted(names)}"
+                    for k in options if k not in names
+                    and k not in ("kinematics_travel_range_mm", "kinematics_travel_step_mm", "kinematics_rack_step_mm")]
+        values = {}
+        for name, f in names.items():
+            if name not in options:
+                if name == "n_jobs":
+                    continue
+                problems.append(f"[options.reference_manoeuvres] {name} missing; expected a value")
+                continue
+            v = options[name]
+            if name == "cornering_speeds_kmh":
+                ok = isinstance(v, list) and len(v) > 0 and all(isinstance(x, (int, float)) and x > 0 for x in v)
+                if not ok:
+                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected a list of speeds > 0")
+                    continue
+                values[name] = tuple(float(x) for x in v)
+            elif name in ("braking_pressure_steps", "n_jobs"):
+                if not isinstance(v, int) or v < 1 or (name == "braking_pressure_steps" and v < 2):
+                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected an integer >= "
+                                    f"{2 if name == 'braking_pressure_steps' else 1}")
+                    continue
+                values[name] = v
+            else:
+                if not isinstance(v, (int, float)) or not v > 0:
+                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected a number > 0")
+                    continue
+                values[name] = float(v)
+        if not problems and values["braking_end_speed_kmh"] >= values["braking_start_speed_kmh"]:
+            problems.append(f"[options.reference_manoeuvres] braking_end_speed_kmh = {values['braking_end_speed_kmh']} "
+                            f"km/h; expected below braking_start_speed_kmh = {values['braking_start_speed_kmh']} km/h")
+        if problems:
+            raise InputFileError(problems[0] if len(problems) == 1 else
+                                 f"{len(problems)} problems:\n  - " + "\n  - ".join(problems), path)
+        return cls(**values)
+
+
+# ------------------------------------------------------------------------------------- cases
+def _start(mapping: ExperimentMapping, **semantic) -> dict:
+    """FMU start values from semantic inputs (SI) through the mapping's ``[inputs]``."""
+    table = mapping.extra.get("inputs", {})
+    out = {}
+    for name, value in semantic.items():
+        entry = table.get(name)
+        if not isinstance(entry, dict) or "variable" not in entry:
+            raise InputFileError(f"[inputs] {name} missing; the reference manoeuvres set it "
+                                 f"(expected {{ variable = \"...\", unit = \"...\" }})", mapping.path)
+        out[entry["variable"]] = float(from_si(float(value), entry.get("unit", "1")))
+    return out
+
+
+def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):
+    """Standing start at full speed demand (launch and traction control, engine driveline)."""
+    from carparam.fmu import BatchCase
+
+    sv = _start(mapping, initial_speed=0.0, driveline_mode=_DRIVELINE["engine"], speed_control=1.0,
+                speed_target=200.0, steer_mode=0.0, steering_wheel_angle=0.0,
+                rack_ratio=options.rack_ratio_m_per_rad)
+    return BatchCase(start_values=sv, stop_time=options.acceleration_stop_time_s)
+
+
+def braking_case(mapping: ExperimentMapping, options: ManoeuvreOptions, start_speed_m_s: float,
+                 pressure_pa: float, brake_bias_front: float):
+    """Straight-line braking at one constant line pressure from ``start_speed_m_s`` (driveline open)."""
+    from carparam.fmu import BatchCase
+
+    end = options.braking_end_speed_kmh / 3.6
+    stop = (start_speed_m_s - end) / (BRAKING_DECELERATION_MIN_G * G) + 1.0
+    sv = _start(mapping, initial_speed=start_speed_m_s, driveline_mode=_DRIVELINE["open"], speed_control=0.0,
+                throttle=0.0, brake_pressure=pressure_pa, brake_bias_front=brake_bias_front, steer_mode=0.0,
+                steering_wheel_angle=0.0, rack_ratio=options.rack_ratio_m_per_rad)
+    return BatchCase(start_values=sv, stop_time=stop)
+
+
+def steer_ramp_rate(options: ManoeuvreOptions, speed_m_s: float) -> float:
+    """Steering-wheel ramp rate of the cornering run at ``speed_m_s`` [rad/s]."""
+    return options.cornering_steer_rate_rad_per_s
+
+
+def cornering_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_m_s: float):
+    """Steering-wheel ramp at constant speed (ideal driveline torque, PI speed control)."""
+    from carparam.fmu import BatchCase
+
+    sv = _start(mapping, initial_speed=speed_m_s, driveline_mode=_DRIVELINE["ideal"], speed_control=1.0,
+                speed_target=speed_m_s, steer_mode=1.0, steer_ramp_start=RAMP_START_S,
+                steer_ramp_rate=steer_ramp_rate(options, speed_m_s), rack_ratio=options.rack_ratio_m_per_rad)
+    return BatchCase(start_values=sv, stop_time=options.cornering_stop_time_s)
+
+
+# ------------------------------------------------------------------------------ results
+@dataclass(frozen=True)
+class AccelerationRun:
+    """Standing start to top speed: time [s], speed [m/s], distance [m]; top speed [m/s]."""
+
+    time_s: np.ndarray
+    speed_m_s: np.ndarray
+    distance_m: np.ndarray
+    top_speed_m_s: float
+    time_to_100kmh_s: float
+
+
+@dataclass(frozen=True)
+class BrakingRun:
+    """Braking from the start to the end speed at ``pressure_pa``; distance 0 at brake onset."""
+
+    time_s: np.ndarray
+    speed_m_s: np.ndarray
+    distance_m: np.ndarray
+    pressure_pa: float
+    start_speed_m_s: float
+    end_speed_m_s: float
+    locked: bool
+    largest_slip: float
+
+
+@dataclass(frozen=True)
+class CorneringPoint:
+    """Steady-state cornering at one speed.
+
+    Attributes
+    ----------
+    speed_m_s : float
+        Target speed [m/s].
+    ay_max_m_s2 : float
+        Largest steady lateral acceleration [m/s2].
+    ay_m_s2, steer_rad, steering_wheel_rad, body_slip_rad : numpy.ndarray
+        Steady curve binned on ay (``CURVE_AY_STEP_M_S2``): lateral acceleration [m/s2], mean front
+        road-wheel steer [rad], steering-wheel angle [rad], body slip at the CoG [rad].
+    understeer_gradient_rad_per_m_s2 : float
+        ``d(steer)/d(ay) - L / v^2`` over the linear range (ay up to half the limit) [rad/(m/s2)].
+    limit : str
+        How the limit showed: ``"maximum"`` (ay fell again) or ``"unsteady"`` (the car left steady
+        state after the maximum).
+    """
+
+    speed_m_s: float
+    ay_max_m_s2: float
+    ay_m_s2: np.ndarray
+    steer_rad: np.ndarray
+    steering_wheel_rad: np.ndarray
+    body_slip_rad: np.ndarray
+    understeer_gradient_rad_per_m_s2: float
+    limit: str
+
+
+@dataclass(frozen=True)
+class ReferenceManoeuvres:
+    """Everything the reference-manoeuvres stage computed (before publication)."""
+
+    acceleration: AccelerationRun
+    braking: BrakingRun
+    braking_pressures_tried_pa: tuple
+    cornering: tuple
+    wall_time_s: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------ analysis
+def _resample(t, *ys, step=CURVE_TIME_STEP_S):
+    grid = np.arange(t[0], t[-1] + 0.5 * step, step)
+    grid = grid[grid <= t[-1]]
+    if grid[-1] < t[-1]:
+        grid = np.append(grid, t[-1])
+    return (grid,) + tuple(np.interp(grid, t, y) for y in ys)
+
+
+def analyse_acceleration(sig: dict, options: ManoeuvreOptions) -> AccelerationRun:
+    """Trim a standing-start run at top speed.
+
+    Raises
+    ------
+    StageError
+        Top speed not reached within the stop time (names the speed and acceleration reached).
+    """
+    t, v, x, a = sig["time"], sig["speed"], sig["distance"], sig["ax"]
+    # acceleration averaged over 0.5 s so that shift gaps do not read as top speed
+    n = max(1, int(round(0.5 / max(np.median(np.diff(t)), 1e-9))))
+    a_avg = np.convolve(a, np.ones(n) / n, mode="same")
+    after = np.nonzero((a_avg < options.top_speed_tolerance_m_per_s2) & (t > 2.0) & (t < t[-1] - 0.5 * n * (t[1] - t[0])))[0]
+    if after.size == 0:
+        raise StageError(
+            f"acceleration: top speed not reached within the stop time {options.acceleration_stop_time_s:g} s "
+            f"(speed {v[-1]:.2f} m/s = {v[-1] * 3.6:.1f} km/h, acceleration {a_avg[-n]:.3f} m/s2 at the end); "
+            f"expected the acceleration to fall below {options.top_speed_tolerance_m_per_s2:g} m/s2 "
+            "(raise acceleration_stop_time_s)")
+    k = after[0]
+    tt, vv, xx = _resample(t[:k + 1], v[:k + 1], x[:k + 1])
+    t100 = float(np.interp(100 / 3.6, v[:k + 1], t[:k + 1])) if v[k] > 100 / 3.6 else float("nan")
+    return AccelerationRun(tt - tt[0], vv, xx - xx[0], float(v[k]), t100)
+
+
+def analyse_braking_run(sig: dict, options: ManoeuvreOptions, pressure_pa: float) -> BrakingRun:
+    """Cut a braking run at the end speed and check for locked wheels.
+
+    Raises
+    ------
+    StageError
+        The end speed was not reached within the stop time.
+    """
+    t, v, x = sig["time"], sig["speed"], sig["distance"]
+    end = options.braking_end_speed_kmh / 3.6
+    below = np.nonzero(v <= end)[0]
+    if below.size == 0:
+        raise StageError(f"braking at {pressure_pa / 1e5:.1f} bar: end speed {end:.2f} m/s not reached within "
+                         f"{t[-1]:.2f} s (speed {v[-1]:.2f} m/s at the end); expected a stop time long enough")
+    k = below[0]
+    slip = max(float(np.max(np.abs(sig[f"kappa_{w}"][:k + 1]))) for w in ("fl", "fr", "rl", "rr"))
+    tt, vv, xx = _resample(t[:k + 1], v[:k + 1], x[:k + 1])
+    return BrakingRun(tt - tt[0], vv, xx - xx[0], float(pressure_pa), float(v[0]), float(v[k]),
+                      slip > options.lock_slip_ratio, slip)
+
+
+def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wheelbase_m: float) -> CorneringPoint:
+    """Steady points, limit and understeer gradient of one steer-ramp run.
+
+    Raises
+    ------
+    StageError
+        The limit was not reached within the stop time, the speed controller could not hold the
+        target before the limit, or the steering reached its stop before the limit.
+    """
+    kmh = speed_m_s * 3.6
+    t = sig["time"]
+    ramp = t >= RAMP_START_S
+    mismatch = np.abs(sig["ay"] - sig["vx"] * sig["yaw_rate"]) / np.maximum(np.abs(sig["vx"]), 1.0)
+    steady = ((mismatch <= options.steady_body_slip_rate_max_rad_per_s)
+              & (np.abs(sig["speed"] - speed_m_s) <= options.steady_speed_error_max_m_per_s))
+    idx = np.nonzero(ramp)[0]
+    first_bad = idx[~steady[idx]]
+    end = first_bad[0] if first_bad.size else idx[-1] + 1
+    seg = np.arange(idx[0], end)
+    if seg.size < 10:
+        raise StageError(f"cornering at {kmh:.0f} km/h: not steady at the start of the steer ramp "
+                         f"(speed {sig['speed'][idx[0]]:.2f} m/s, body-slip rate {mismatch[idx[0]]:.3g} rad/s); expected a settled car")
+    ay = np.abs(sig["ay"][seg])
+    k = int(np.argmax(ay))
+    ay_max = float(ay[k])
+    if first_bad.size:
+        j = first_bad[0]
+        if abs(sig["speed"][j] - speed_m_s) > options.steady_speed_error_max_m_per_s and k >= seg.size - 5:
+            raise StageError(
+                f"cornering at {kmh:.0f} km/h: the speed controller could not hold {speed_m_s:.2f} m/s "
+                f"(speed {sig['speed'][j]:.2f} m/s, command saturated: {bool(sig['speed_command_saturated'][j])}) "
+                f"at ay = {abs(sig['ay'][j]):.2f} m/s2 before the lateral limit; expected the speed held "
+                f"within {options.steady_speed_error_max_m_per_s:g} m/s")
+        if k >= seg.size - 5 and not (ay_max - ay[-1] > 0.002 * ay_max):
+            raise StageError(
+                f"cornering at {kmh:.0f} km/h: the car left steady state (body-slip rate {mismatch[j]:.3g} rad/s, "
+                f"speed {sig['speed'][j]:.2f} m/s) at ay = {abs(sig['ay'][j]):.2f} m/s2 while the lateral "
+                "acceleration was still rising; expected a maximum first (a slower steer ramp: "
+                "cornering_steer_rate_rad_per_s)")
+        limit = "unsteady"
+    else:
+        if not (k < seg.size - 5 and ay_max - ay[-1] > 0.002 * ay_max):
+            sw = float(np.abs(sig["steering_wheel_angle"][seg[-1]]))
+            what = ("the steering reached its stop" if sig["steer_saturated"][seg[-1]] > 0.5
+                    else f"the stop time {t[-1]:.1f} s came")
+            raise StageError(
+                f"cornering at {kmh:.0f} km/h: lateral acceleration still rising when {what} (reached "
+                f"{ay_max:.2f} m/s2 at steering-wheel angle {sw:.3f} rad); expected a maximum "
+                "(raise cornering_stop_time_s or cornering_steer_rate_rad_per_s)")
+        limit = "maximum"
+    upto = seg[: k + 1]
+    ay_c = np.abs(sig["ay"][upto])
+    steer = 0.5 * (sig["steer_fl"][upto] + sig["steer_fr"][upto]) * np.sign(sig["ay"][upto])
+    sw = sig["steering_wheel_angle"][upto] * np.sign(sig["ay"][upto])
+    beta = sig["body_slip"][upto] * np.sign(sig["ay"][upto])
+    bins = np.arange(0.0, ay_max + CURVE_AY_STEP_M_S2, CURVE_AY_STEP_M_S2)
+    which = np.digitize(ay_c, bins)
+    cols = [[], [], [], []]
+    for b in np.unique(which):
+        sel = which == b
+        for col, arr in zip(cols, (ay_c, steer, sw, beta)):
+            col.append(float(np.mean(arr[sel])))
+    lin = (ay_c > 0.05 * ay_max) & (ay_c < 0.5 * ay_max)
+    if np.count_nonzero(lin) < 5:
+        raise StageError(f"cornering at {kmh:.0f} km/h: fewer than 5 steady points below half the limit; "
+                         "expected a slower steer ramp (cornering_steer_rate_rad_per_s)")
+    slope = float(np.polyfit(ay_c[lin], steer[lin], 1)[0])
+    return CorneringPoint(float(speed_m_s), ay_max, *(np.array(c) for c in cols),
+                          slope - wheelbase_m / speed_m_s ** 2, limit)
+
+
+# ------------------------------------------------------------------------------ stage
+def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: ManoeuvreOptions, *,
+                                 brake_bias_front: float, wheelbase_m: float, chunk_cache=None,
+                                 progress=None) -> tuple[StageResult, ReferenceManoeuvres]:
+    """Run the reference manoeuvres on a vehicle FMU and publish the truth curves.
+
+    Parameters
+    ----------
+    fmu_path : path
+        The vehicle-dynamics FMU.
+    mapping : ExperimentMapping
+        Its mapping (``[signals]`` :data:`SIGNALS`, ``[inputs]`` :data:`INPUTS`).
+    options : ManoeuvreOptions
+        Manoeuvre settings.
+    brake_bias_front : float
+        The car's brake bias (front share, 0..1), as the braking stage uses it [1].
+    wheelbase_m : float
+        Wheelbase for the Ackermann part of the understeer gradient [m].
+    chunk_cache : path, optional
+        Passed to :func:`carparam.fmu.run_batch` (finished runs survive a crash).
+    progress : callable, optional
+        ``progress(done, total)`` of the fan-outs.
+
+    Returns
+    -------
+    StageResult, ReferenceManoeuvres
+        The published parameters (keys in docs/vehicle-model.md) and the full result for plots.
+
+    Raises
+    ------
+    StageError
+        A manoeuvre did not reach its limit or a controller could not hold its target.
+    """
+    import time as _time
+
+    from carparam.fmu import run_batch
+
+    if not 0.0 < brake_bias_front < 1.0:
+        raise InputFileError(f"brake_bias_front = {brake_bias_front!r}; expected 0 < BB < 1 (front share)")
+    out = mapping.output_variables(SIGNALS)
+    step = mapping.step_size or 0.01
+    kw = dict(output=out, n_jobs=options.n_jobs, step_size=step, chunk_size=1, chunk_cache=chunk_cache,
+              progress=progress)
+    wall = {}
+    t0 = _time.perf_counter()
+    speeds = [s / 3.6 for s in options.cornering_speeds_kmh]
+    cases = [acceleration_case(mapping, options)] + [cornering_case(mapping, options, s) for s in speeds]
+    results = run_batch(fmu_path, cases, **kw)
+    wall["acceleration_and_cornering_s"] = _time.perf_counter() - t0
+    sem = [mapping.to_semantic(r, SIGNALS) for r in results]
+    acc = analyse_acceleration(sem[0], options)
+    corners = tuple(analyse_cornering(s, options, v, wheelbase_m) for s, v in zip(sem[1:], speeds))
+
+    t0 = _time.perf_counter()
+    v0 = min(options.braking_start_speed_kmh / 3.6, acc.top_speed_m_s)
+    pmax = options.braking_pressure_max_bar * 1e5
+    pressures = list(np.linspace(BRAKING_PRESSURE_FIRST * pmax, pmax, options.braking_pressure_steps))
+    runs = run_batch(fmu_path, [braking_case(mapping, options, v0, p, brake_bias_front) for p in pressures], **kw)
+    brakes = [analyse_braking_run(mapping.to_semantic(r, SIGNALS), options, p) for r, p in zip(runs, pressures)]
+    tried = list(pressures)
+    if brakes[0].locked:
+        raise StageError(f"braking: a wheel locks already at the lowest pressure tried, {pressures[0] / 1e5:.1f} bar "
+                         f"(largest |slip ratio| {brakes[0].largest_slip:.3f} > lock_slip_ratio "
+                         f"{options.lock_slip_ratio:g}); expected a clean stop at {BRAKING_PRESSURE_FIRST:.0%} of braking_pressure_max_bar")
+    clean = max(i for i, b in enumerate(brakes) if not b.locked and all(not x.locked for x in brakes[:i + 1]))
+    best = brakes[clean]
+    if clean + 1 < len(brakes):
+        lo, hi = pressures[clean], pressures[clean + 1]
+        for _ in range(4):
+            mid = 0.5 * (lo + hi)
+            r = run_batch(fmu_path, [braking_case(mapping, options, v0, mid, brake_bias_front)],
+                          **{**kw, "n_jobs": 1})[0]
+            b = analyse_braking_run(mapping.to_semantic(r, SIGNALS), options, mid)
+            tried.append(mid)
+            if b.locked:
+                hi = mid
+            else:
+                lo, best = mid, b
+    wall["braking_s"] = _time.perf_counter() - t0
+    full = ReferenceManoeuvres(acc, best, tuple(tried), corners, wall)
+    return _publish(full, options), full
+
+
+def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:
+    P = ParameterValue
+    a, b = res.acceleration, res.braking
+    src = "vehicle FMU"
+    params = {
+        "acceleration_time": P(a.time_s.tolist(), "s", "standing start to top speed: time", src),
+        "acceleration_speed": P(a.speed_m_s.tolist(), "m/s", "standing start to top speed: speed", src),
+        "acceleration_distance": P(a.distance_m.tolist(), "m", "standing start to top speed: distance", src),
+        "braking_time": P(b.time_s.tolist(), "s", "braking: time from brake onset", src),
+        "braking_speed": P(b.speed_m_s.tolist(), "m/s", "braking: speed", src),
+        "braking_distance": P(b.distance_m.tolist(), "m", "braking: distance from brake onset", src),
+        "braking_start_speed": P(b.start_speed_m_s, "m/s", "braking: start speed", src),
+        "braking_end_speed": P(b.end_speed_m_s, "m/s", "braking: end speed", src),
+        "braking_pressure": P(b.pressure_pa, "Pa", "braking: highest line pressure that locks no wheel", src,
+                              {"largest_slip_ratio": b.largest_slip, "lock_slip_ratio": options.lock_slip_ratio}),
+        "cornering_speed": P([c.speed_m_s for c in res.cornering], "m/s", "steady cornering: speed", src),
+        "cornering_ay_max": P([c.ay_max_m_s2 for c in res.cornering], "m/s2",
+                              "steady cornering: largest steady lateral acceleration", src,
+                              {"limit": [c.limit for c in res.cornering]}),
+        "cornering_understeer_gradient": P([c.understeer_gradient_rad_per_m_s2 for c in res.cornering], "rad/(m/s2)",
+                                           "steady cornering: d(steer)/d(ay) - L/v^2 over ay <= ay_max/2", src),
+    }
+    for c in res.cornering:
+        k = f"{c.speed_m_s * 3.6:03.0f}kmh"
+        params[f"cornering_curve_ay_{k}"] = P(c.ay_m_s2.tolist(), "m/s2", f"steady curve at {k}: lateral acceleration", src)
+        params[f"cornering_curve_steer_{k}"] = P(c.steer_rad.tolist(), "rad",
+                                                 f"steady curve at {k}: mean front road-wheel steer", src)
+        params[f"cornering_curve_steering_wheel_{k}"] = P(c.steering_wheel_rad.tolist(), "rad",
+                                                          f"steady curve at {k}: steering-wheel angle", src)
+        params[f"cornering_curve_body_slip_{k}"] = P(c.body_slip_rad.tolist(), "rad",
+                                                     f"steady curve at {k}: body slip at the CoG", src)
+    metrics = {"top_speed_m_s": a.top_speed_m_s, "time_to_100kmh_s": a.time_to_100kmh_s,
+               "braking_pressures_tried_pa": list(res.braking_pressures_tried_pa), **res.wall_time_s}
+    return StageResult("reference_manoeuvres", params, metrics)
+
+
+# ------------------------------------------------------------------------------ plots
+def _fig(n=1):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt.subplots(1, n, figsize=(5.0 * n, 3.8), constrained_layout=True)
+
+
+def plot_acceleration(res: ReferenceManoeuvres):
+    """Speed and distance vs time of the standing start (matplotlib Figure)."""
+    fig, (ax1, ax2) = _fig(2)
+    a = res.acceleration
+    ax1.plot(a.time_s, a.speed_m_s * 3.6)
+    ax1.set(xlabel="time [s]", ylabel="speed [km/h]", title=f"standing start, top speed {a.top_speed_m_s * 3.6:.1f} km/h")
+    ax2.plot(a.time_s, a.distance_m)
+    ax2.set(xlabel="time [s]", ylabel="distance [m]")
+    return fig
+
+
+def plot_braking(res: ReferenceManoeuvres):
+    """Speed and distance vs time of the braking run (matplotlib Figure)."""
+    fig, (ax1, ax2) = _fig(2)
+    b = res.braking
+    ax1.plot(b.time_s, b.speed_m_s * 3.6)
+    ax1.set(xlabel="time [s]", ylabel="speed [km/h]", title=f"braking at {b.pressure_pa / 1e5:.1f} bar")
+    ax2.plot(b.distance_m, b.speed_m_s * 3.6)
+    ax2.set(xlabel="distance from brake onset [m]", ylabel="speed [km/h]")
+    return fig
+
+
+def plot_cornering(res: ReferenceManoeuvres):
+    """Limit lateral acceleration vs speed; steer and body slip vs ay per speed (Figure)."""
+    fig, (ax1, ax2, ax3) = _fig(3)
+    cs = res.cornering
+    ax1.plot([c.speed_m_s * 3.6 for c in cs], [c.ay_max_m_s2 / G for c in cs], "o-")
+    ax1.set(xlabel="speed [km/h]", ylabel="max steady ay [g]", title="steady-state cornering limit")
+    for c in cs:
+        ax2.plot(c.ay_m_s2 / G, np.degrees(c.steer_rad), label=f"{c.speed_m_s * 3.6:.0f}")
+        ax3.plot(c.ay_m_s2 / G, np.degrees(c.body_slip_rad))
+    ax2.set(xlabel="ay [g]", ylabel="mean front steer [deg]")
+    ax2.legend(title="km/h", fontsize=6)
+    ax3.set(xlabel="ay [g]", ylabel="body slip [deg]")
+    return fig
