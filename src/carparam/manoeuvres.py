@@ -58,7 +58,7 @@ CURVE_AY_STEP_M_S2 = 0.25
 #: Output resolution of the published time curves [s].
 CURVE_TIME_STEP_S = 0.05
 #: Semantic signals every manoeuvre records.
-SIGNALS = ("vx", "speed", "ax", "ay", "yaw_rate", "yaw_acceleration", "body_slip", "distance", "steer_fl",
+SIGNALS = ("vx", "vy", "speed", "ax", "ay", "yaw_rate", "yaw_acceleration", "body_slip", "distance", "steer_fl",
            "steer_fr", "steering_wheel_angle", "kappa_fl", "kappa_fr", "kappa_rl", "kappa_rr",
            "speed_command_saturated", "steer_saturated", "gear", "brake_pressure")
 #: Semantic inputs (mapping ``[inputs]``) the manoeuvres set.
@@ -250,7 +250,8 @@ class CorneringPoint:
     speed_m_s : float
         Target speed [m/s].
     ay_max_m_s2 : float
-        Largest steady lateral acceleration [m/s2].
+        Largest steady lateral acceleration [m/s2], normal to the path: ``(ay vx - ax vy) / v``
+        (body-y ay is about this times cos(body slip)).
     ay_m_s2, steer_rad, steering_wheel_rad, body_slip_rad : numpy.ndarray
         Steady curve binned on ay (``CURVE_AY_STEP_M_S2``): lateral acceleration [m/s2], mean front
         road-wheel steer [rad], steering-wheel angle [rad], body slip at the CoG [rad].
@@ -359,7 +360,9 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
     if seg.size < 10:
         raise StageError(f"cornering at {kmh:.0f} km/h: not steady at the start of the steer ramp "
                          f"(speed {sig['speed'][idx[0]]:.2f} m/s, body-slip rate {mismatch[idx[0]]:.3g} rad/s); expected a settled car")
-    ay = np.abs(sig["ay"][seg])
+    # lateral acceleration normal to the path (the tyres' resultant has a body-x part with body slip)
+    a_n = (sig["ay"] * sig["vx"] - sig["ax"] * sig["vy"]) / np.maximum(sig["speed"], 1e-6)
+    ay = np.abs(a_n[seg])
     k = int(np.argmax(ay))
     ay_max = float(ay[k])
     if first_bad.size:
@@ -388,10 +391,11 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
                 "(raise cornering_stop_time_s or cornering_steer_rate_rad_per_s)")
         limit = "maximum"
     upto = seg[: k + 1]
-    ay_c = np.abs(sig["ay"][upto])
-    steer = 0.5 * (sig["steer_fl"][upto] + sig["steer_fr"][upto]) * np.sign(sig["ay"][upto])
-    sw = sig["steering_wheel_angle"][upto] * np.sign(sig["ay"][upto])
-    beta = sig["body_slip"][upto] * np.sign(sig["ay"][upto])
+    ay_c = np.abs(a_n[upto])
+    side = np.sign(a_n[upto])
+    steer = 0.5 * (sig["steer_fl"][upto] + sig["steer_fr"][upto]) * side
+    sw = sig["steering_wheel_angle"][upto] * side
+    beta = sig["body_slip"][upto] * side
     bins = np.arange(0.0, ay_max + CURVE_AY_STEP_M_S2, CURVE_AY_STEP_M_S2)
     which = np.digitize(ay_c, bins)
     cols = [[], [], [], []]

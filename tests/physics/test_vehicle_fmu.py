@@ -1,0 +1,167 @@
+"""The reference car's vehicle-dynamics FMU against physical identities and the other experiments.
+
+Every expected number comes from somewhere the FMU does not compute it: Newton's laws evaluated
+here from the per-wheel outputs, the Ackermann angle from the wheelbase and the measured radius,
+the MF5.2 peak friction of carparam's own (numpy) tyre model, the separate acceleration and static
+experiment FMUs, and an energy balance of independently integrated power terms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from carparam.fmu import simulate_fmu
+
+WHEELS = ("fl", "fr", "rl", "rr")
+G = 9.80665
+
+
+@pytest.fixture(scope="module")
+def car(reference_car_built):
+    from carparam.car import load_car
+    from carparam.tyre import read_tir
+
+    c = load_car(reference_car_built)
+    v = c.read_vehicle()
+    tyres = {a: read_tir(v.resolve_path(v[f"{a}.tyre_file"])) for a in ("front", "rear")}
+    return {"car": c, "vehicle": v, "tyres": tyres, "fmu": str(c.experiments["vehicle"]["fmu"])}
+
+
+def _final(fmu, start_values, stop_time, output):
+    r = simulate_fmu(fmu, start_values=start_values, stop_time=stop_time, output=sorted(set(output)), step_size=0.01)
+    return {k: float(r[k][-1]) for k in r.dtype.names}, r
+
+
+PER_WHEEL = [f"{q}_{w}" for q in ("fx", "fy", "steer", "fz", "inclination", "travel", "alpha") for w in WHEELS]
+
+
+def _body_forces(s):
+    fxb = np.array([s[f"fx_{w}"] * math.cos(s[f"steer_{w}"]) - s[f"fy_{w}"] * math.sin(s[f"steer_{w}"]) for w in WHEELS])
+    fyb = np.array([s[f"fx_{w}"] * math.sin(s[f"steer_{w}"]) + s[f"fy_{w}"] * math.cos(s[f"steer_{w}"]) for w in WHEELS])
+    return fxb, fyb
+
+
+def test_steady_cornering_forces_balance_and_yaw_moment_vanishes(car):
+    """Constant steer at 30 m/s: sum Fy = m vx r and the yaw moment about the CoG is zero (< 1e-3)."""
+    v = car["vehicle"]
+    s, _ = _final(car["fmu"], {"initial_speed": 30.0, "driveline_mode": 2, "speed_control": 1, "speed_target": 30.0,
+                               "steer_mode": 0, "steering_wheel_angle": 0.6}, 8.0,
+                  PER_WHEEL + ["vx", "vy", "yaw_rate", "total_mass", "wheel_x_front", "wheel_x_rear", "aero_side_front",
+                               "aero_side_rear", "aero_drag"])
+    fxb, fyb = _body_forces(s)
+    m_ay = s["total_mass"] * s["vx"] * s["yaw_rate"]
+    assert m_ay > 0.9 * s["total_mass"] * G  # a real cornering case (about 1.5 g)
+    sum_fy = fyb.sum() + s["aero_side_front"] + s["aero_side_rear"]
+    assert abs(sum_fy - m_ay) / m_ay < 1e-3
+    x = np.array([s["wheel_x_front"]] * 2 + [s["wheel_x_rear"]] * 2)
+    y = np.array([1, -1, 1, -1]) * np.array([abs(v["front.wheel_centre_y"])] * 2 + [abs(v["rear.wheel_centre_y"])] * 2)
+    yaw = (x * fyb - y * fxb).sum() + s["wheel_x_front"] * s["aero_side_front"] + s["wheel_x_rear"] * s["aero_side_rear"]
+    scale = abs(s["wheel_x_front"] * fyb[:2].sum())
+    assert abs(yaw) / scale < 1e-3
+    # and the longitudinal balance at constant speed: M (dvx/dt - r vy) = 0 = sum Fx - drag
+    expected_fx = s["aero_drag"] - s["total_mass"] * s["yaw_rate"] * s["vy"]
+    assert abs(fxb.sum() - expected_fx) / expected_fx < 1e-2
+
+
+def test_low_speed_steer_is_the_ackermann_angle(car):
+    """At 2 m/s the mean front road-wheel steer equals atan(L / R) of the measured radius within 1 %."""
+    s, _ = _final(car["fmu"], {"initial_speed": 2.0, "driveline_mode": 2, "speed_control": 1, "speed_target": 2.0,
+                               "steer_mode": 0, "steering_wheel_angle": 2.0, "aero_enabled": 0}, 20.0,
+                  PER_WHEEL + ["vx", "vy", "yaw_rate", "wheel_x_front", "wheel_x_rear"])
+    L = s["wheel_x_front"] - s["wheel_x_rear"]
+    radius_cog = math.hypot(s["vx"], s["vy"]) / s["yaw_rate"]
+    radius_rear_axle = math.sqrt(radius_cog ** 2 - s["wheel_x_rear"] ** 2)
+    ackermann = math.atan(L / radius_rear_axle)
+    steer = 0.5 * (s["steer_fl"] + s["steer_fr"])
+    assert 0.1 < steer < 0.3
+    assert abs(steer - ackermann) / ackermann < 0.01
+
+
+def _axle_mu(tyre, fz, gamma, steer=(0.0, 0.0), alpha_offset=0.0):
+    """Peak body-lateral force / Fz of an axle for a left turn.
+
+    The left tyre as is, the right one mirrored (``Fy_R(a) = -Fy(-a)``); both at one slip angle
+    (the right one ``alpha_offset`` more), each force in its wheel plane steered by ``steer``. The
+    axle's peak is below the sum of the two tyres' peaks: camber shifts them to different slip angles.
+    """
+    from carparam.tyre import mf52_forces
+
+    alpha = np.linspace(-0.4, 0.4, 16001)
+    fy_left = mf52_forces(tyre, fz[0], 0.0, alpha, gamma[0])[1]
+    fy_right = -mf52_forces(tyre, fz[1], 0.0, -(alpha + alpha_offset), gamma[1])[1]
+    axle = fy_left * math.cos(steer[0]) + fy_right * math.cos(steer[1])
+    return axle.max() / (fz[0] + fz[1])
+
+
+def test_lateral_limit_without_aero_and_load_transfer_is_tyre_mu_g(car):
+    """Aero, load transfer and jacking off: the largest centripetal acceleration is g mu_front.
+
+    The CoG is moved forward (front axle 1.2 m ahead) so that the front axle limits. The acceleration
+    is the one normal to the path, (ay vx - ax vy) / v: with body slip beta the tyres' resultant has a
+    body-x part, and body-y ay alone is about a_n cos(beta).
+    """
+    sv = {"front_axle_x": 1.2, "rear_axle_x": -1.68, "initial_speed": 40.0, "driveline_mode": 2, "speed_control": 1, "speed_target": 40.0, "steer_mode": 1,
+          "steer_ramp_start": 1.0, "steer_ramp_rate": 0.05, "aero_enabled": 0, "cog_height": 0.0,
+          "unsprung_cog_height_front": 0.0, "unsprung_cog_height_rear": 0.0, "kinematic_jacking": 0}
+    _, r = _final(car["fmu"], sv, 30.0, PER_WHEEL + ["ax", "ay", "speed", "vx", "vy", "yaw_rate"])
+    a_n = (r["ay"] * r["vx"] - r["ax"] * r["vy"]) / r["speed"]   # acceleration normal to the path
+    # steady part of the ramp: body-slip rate |ay - vx r| / vx below 0.05 rad/s (then the car spins)
+    unsteady = np.nonzero(np.abs(r["ay"] - r["vx"] * r["yaw_rate"]) / r["vx"] > 0.05)[0]
+    if unsteady.size:
+        a_n = a_n[:unsteady[0]]
+    k0 = 5  # static state before the ramp
+    fz = {w: r[f"fz_{w}"][k0] for w in WHEELS}
+    gam = {w: r[f"inclination_{w}"][k0] for w in WHEELS}
+    mu_f = _axle_mu(car["tyres"]["front"], (fz["fl"], fz["fr"]), (gam["fl"], gam["fr"]))
+    mu_r = _axle_mu(car["tyres"]["rear"], (fz["rl"], fz["rr"]), (gam["rl"], gam["rr"]))
+    # no load transfer: the wheel loads stay at their static values through the ramp
+    k = int(np.argmax(a_n))
+    for w in WHEELS:
+        assert abs(r[f"fz_{w}"][k] - fz[w]) / fz[w] < 2e-3
+    assert mu_f < mu_r - 0.01
+    # at the limit the front tyres' peak side force acts in their steered wheel planes
+    mu_f_body = _axle_mu(car["tyres"]["front"], (fz["fl"], fz["fr"]), (gam["fl"], gam["fr"]),
+                         (r["steer_fl"][k], r["steer_fr"][k]), r["alpha_fr"][k] - r["alpha_fl"][k])
+    assert mu_f_body > 0.99 * mu_f
+    expected = G * mu_f_body
+    assert abs(a_n[k] - expected) / expected < 0.005
+
+
+def test_braking_energy_balance(car):
+    """Kinetic + potential energy lost = brake + aero + rolling + tyre slip + damping work, within 1 %."""
+    out = ["energy_kinetic", "energy_potential", "work_brakes", "work_aero", "work_rolling", "work_tyre_slip",
+           "work_damping", "work_drive", "speed"]
+    _, r = _final(car["fmu"], {"initial_speed": 69.4, "driveline_mode": 0, "speed_control": 0, "brake_pressure": 4e6,
+                               "brake_bias_front": 0.6}, 3.5, out)
+    e0 = r["energy_kinetic"][0] + r["energy_potential"][0]
+    e1 = r["energy_kinetic"][-1] + r["energy_potential"][-1]
+    assert r["speed"][-1] < 25.0
+    work = sum(r[k][-1] for k in ("work_brakes", "work_aero", "work_rolling", "work_tyre_slip", "work_damping"))
+    work -= r["work_drive"][-1]
+    assert r["work_brakes"][-1] > 0.6 * (e0 - e1)
+    assert abs((e0 - e1) - work) / (e0 - e1) < 0.01
+
+
+def test_at_rest_matches_the_static_experiment(car):
+    """Standing still, the vehicle FMU's wheel loads and ride heights are the static FMU's."""
+    from carparam.fmu.mapping import read_experiment_mapping
+
+    c = car["car"]
+    s, _ = _final(car["fmu"], {"initial_speed": 0.0, "driveline_mode": 0}, 0.5,
+                  ["ride_height_front", "ride_height_rear", "fz_fl", "fz_rl"])
+    mp = read_experiment_mapping(c.experiments["static"]["mapping"])
+    from carparam.sources import make_resolver
+
+    resolve = make_resolver(car["vehicle"], car["tyres"], c.stage_options("static"), mp.path)
+    st = simulate_fmu(c.experiments["static"]["fmu"], start_values=mp.start_values(resolve),
+                      stop_time=mp.stop_time, step_size=mp.step_size,
+                      output=[mp.variable(k) for k in ("ride_height_front", "ride_height_rear", "wheel_load_fl",
+                                                       "wheel_load_rl")])
+    sem = mp.to_semantic(st, ("ride_height_front", "ride_height_rear", "wheel_load_fl", "wheel_load_rl"))
+    assert abs(s["ride_height_front"] - sem["ride_height_front"][-1]) < 1e-3
+    assert abs(s["ride_height_rear"] - sem["ride_height_rear"][-1]) < 1e-3
+    assert abs(s["fz_fl"] - sem["wheel_load_fl"][-1]) / sem["wheel_load_fl"][-1] < 0.01
+    assert abs(s["fz_rl"] - sem["wheel_load_rl"][-1]) / sem["wheel_load_rl"][-1] < 0.01
