@@ -357,6 +357,13 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
     first_bad = idx[~steady[idx]]
     end = first_bad[0] if first_bad.size else idx[-1] + 1
     seg = np.arange(idx[0], end)
+    if first_bad.size and seg.size < 10 and abs(sig["speed"][first_bad[0]] - speed_m_s) > options.steady_speed_error_max_m_per_s:
+        j = first_bad[0]
+        raise StageError(
+            f"cornering at {kmh:.0f} km/h: the speed controller could not hold {speed_m_s:.2f} m/s "
+            f"(speed {sig['speed'][j]:.2f} m/s at t = {t[j]:.2f} s, command saturated: "
+            f"{bool(sig['speed_command_saturated'][j] > 0.5)}) before the lateral limit; expected the speed held "
+            f"within {options.steady_speed_error_max_m_per_s:g} m/s")
     if seg.size < 10:
         raise StageError(f"cornering at {kmh:.0f} km/h: not steady at the start of the steer ramp "
                          f"(speed {sig['speed'][idx[0]]:.2f} m/s, body-slip rate {mismatch[idx[0]]:.3g} rad/s); expected a settled car")
@@ -370,8 +377,9 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
         if abs(sig["speed"][j] - speed_m_s) > options.steady_speed_error_max_m_per_s and k >= seg.size - 5:
             raise StageError(
                 f"cornering at {kmh:.0f} km/h: the speed controller could not hold {speed_m_s:.2f} m/s "
-                f"(speed {sig['speed'][j]:.2f} m/s, command saturated: {bool(sig['speed_command_saturated'][j])}) "
-                f"at ay = {abs(sig['ay'][j]):.2f} m/s2 before the lateral limit; expected the speed held "
+                f"(speed {sig['speed'][j]:.2f} m/s at t = {t[j]:.2f} s, command saturated: "
+                f"{bool(sig['speed_command_saturated'][j] > 0.5)}) at ay = {abs(a_n[j]):.2f} m/s2 before the "
+                "lateral limit; expected the speed held "
                 f"within {options.steady_speed_error_max_m_per_s:g} m/s")
         if k >= seg.size - 5 and not (ay_max - ay[-1] > 0.002 * ay_max):
             raise StageError(

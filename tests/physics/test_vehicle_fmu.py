@@ -165,3 +165,29 @@ def test_at_rest_matches_the_static_experiment(car):
     assert abs(s["ride_height_rear"] - sem["ride_height_rear"][-1]) < 1e-3
     assert abs(s["fz_fl"] - sem["wheel_load_fl"][-1]) / sem["wheel_load_fl"][-1] < 0.01
     assert abs(s["fz_rl"] - sem["wheel_load_rl"][-1]) / sem["wheel_load_rl"][-1] < 0.01
+
+
+def test_acceleration_above_traction_limit_matches_the_acceleration_experiment(car):
+    """Standing start (aero off) vs the acceleration FMU from 35 m/s: time 40 -> 65 m/s within 1 %.
+
+    The acceleration FMU lumps one radius for slip and lever and adds 0.1 kg m2 of driveshafts to
+    the rear axle; it gets the vehicle's static loaded rear radius (the drive force's lever) and the
+    XML's two rear wheels' inertia, and no aero, like the vehicle run.
+    """
+    v, t = car["vehicle"], car["tyres"]["rear"]
+    s0, rv = _final(car["fmu"], {"initial_speed": 0.0, "driveline_mode": 1, "speed_control": 1, "speed_target": 200.0,
+                                 "aero_enabled": 0}, 14.0, ["speed", "fz_rl"])
+    loaded_radius = t.unloaded_radius_m - rv["fz_rl"][0] / t.vertical_stiffness_n_per_m
+    ra = simulate_fmu(car["car"].experiments["acceleration"]["fmu"], stop_time=12.0, step_size=0.001,
+                      start_values={"vehicle_speed_start": 35.0, "cda": 0.0, "cla_front": 0.0, "cla_rear": 0.0,
+                                    "rear_axle_inertia": 2.0 * v["rear.wheel_spin_inertia"],
+                                    "rear_rolling_radius": loaded_radius},
+                      output=["vehicle_speed"])
+
+    def span(time, speed):
+        return np.interp(65.0, speed, time) - np.interp(40.0, speed, time)
+
+    t_vehicle = span(rv["time"], rv["speed"])
+    t_experiment = span(ra["time"], ra["vehicle_speed"])
+    assert 3.0 < t_experiment < 5.0
+    assert abs(t_vehicle - t_experiment) / t_experiment < 0.01

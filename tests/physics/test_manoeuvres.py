@@ -1,0 +1,134 @@
+"""Reference manoeuvres (carparam.manoeuvres) on the reference car's vehicle FMU: results and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from carparam.errors import FmuError, InputFileError, StageError
+from carparam.fmu import simulate_fmu
+from carparam.manoeuvres import (SIGNALS, ManoeuvreOptions, analyse_acceleration, analyse_cornering,
+                                 acceleration_case, compute_reference_manoeuvres, cornering_case, plot_acceleration,
+                                 plot_braking, plot_cornering)
+
+
+@pytest.fixture(scope="module")
+def setup(reference_car_built):
+    from carparam.car import load_car
+    from carparam.fmu.mapping import read_experiment_mapping
+
+    car = load_car(reference_car_built)
+    exp = car.experiments["vehicle"]
+    mapping = read_experiment_mapping(exp["mapping"])
+    options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"))
+    return car, str(exp["fmu"]), mapping, options
+
+
+def _run(fmu, mapping, case, **overrides):
+    sv = {**case.start_values, **overrides}
+    r = simulate_fmu(fmu, start_values=sv, stop_time=case.stop_time, step_size=0.01,
+                     output=mapping.output_variables(SIGNALS))
+    return mapping.to_semantic(r, SIGNALS)
+
+
+def test_options_of_the_reference_car_and_every_problem_at_once(setup):
+    car, _, _, options = setup
+    assert options.cornering_speeds_kmh == tuple(float(v) for v in range(60, 261, 20))
+    bad = dict(car.stage_options("reference_manoeuvres"))
+    bad["lock_slip"] = 0.1
+    bad["cornering_speeds_kmh"] = [60, -5]
+    del bad["braking_end_speed_kmh"]
+    with pytest.raises(InputFileError) as info:
+        ManoeuvreOptions.from_dict(bad, "car.toml")
+    text = str(info.value)
+    assert text.startswith("car.toml: 3 problems")
+    assert "unknown key 'lock_slip'" in text
+    assert "cornering_speeds_kmh = [60, -5]; expected a list of speeds > 0" in text
+    assert "braking_end_speed_kmh missing" in text
+
+
+def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
+    car, fmu, mapping, options = setup
+    opts = dataclasses.replace(options, cornering_speeds_kmh=(100.0, 200.0), braking_pressure_steps=4, n_jobs=2)
+    bias = car.stage_options("braking")["brake_bias_front"]
+    result, full = compute_reference_manoeuvres(fmu, mapping, opts, brake_bias_front=bias, wheelbase_m=2.88)
+    p = result.parameters
+    for key in ("acceleration_time", "acceleration_speed", "acceleration_distance", "braking_time", "braking_speed",
+                "braking_distance", "braking_start_speed", "braking_end_speed", "braking_pressure", "cornering_speed",
+                "cornering_ay_max", "cornering_understeer_gradient", "cornering_curve_ay_100kmh",
+                "cornering_curve_steer_200kmh", "cornering_curve_body_slip_200kmh"):
+        assert key in p, key
+    # distance is the integral of speed (trapezoid on the published 0.05 s grid)
+    t, v, x = (np.asarray(p[k].value) for k in ("acceleration_time", "acceleration_speed", "acceleration_distance"))
+    assert t[0] == 0.0 and v[0] < 0.1 and x[0] == 0.0
+    assert abs(np.trapezoid(v, t) - x[-1]) / x[-1] < 2e-3
+    tb, vb, xb = (np.asarray(p[k].value) for k in ("braking_time", "braking_speed", "braking_distance"))
+    assert abs(np.trapezoid(vb, tb) - xb[-1]) / xb[-1] < 2e-3
+    # braking from 250 km/h (top speed is higher) to 50 km/h; the pressure locks no wheel
+    assert p["braking_start_speed"].value == pytest.approx(250 / 3.6)
+    assert p["braking_end_speed"].value <= 50 / 3.6
+    assert full.braking.largest_slip <= opts.lock_slip_ratio
+    assert 0.0 < p["braking_pressure"].value <= opts.braking_pressure_max_bar * 1e5
+    # one constant pressure, limited by locking at the low-downforce end: a mean deceleration above
+    # 1 g and below what the tyres' peak friction with full downforce could give
+    decel = (vb[0] - vb[-1]) / tb[-1] / 9.80665
+    assert 1.0 < decel < 3.5
+    # more downforce at 200 km/h: a higher limit than at 100 km/h; the limit is a real maximum
+    ay = p["cornering_ay_max"].value
+    assert ay[1] > ay[0] > 1.3 * 9.80665
+    assert p["cornering_ay_max"].extra["limit"] == ["maximum", "maximum"]
+    for k in ("100kmh", "200kmh"):
+        assert np.all(np.diff(p[f"cornering_curve_ay_{k}"].value) > 0)
+    for fig in (plot_acceleration(full), plot_braking(full), plot_cornering(full)):
+        fig.savefig(tmp_path / "f.png")
+        assert (tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_cornering_that_never_reaches_its_limit(setup):
+    _, fmu, mapping, options = setup
+    case = cornering_case(mapping, options, 100 / 3.6)
+    sig = _run(fmu, mapping, dataclasses.replace(case, stop_time=8.0))
+    with pytest.raises(StageError, match=r"cornering at 100 km/h: lateral acceleration still rising when the stop "
+                                         r"time 8.0 s came \(reached \d+\.\d\d m/s2 at steering-wheel angle"):
+        analyse_cornering(sig, options, 100 / 3.6, 2.88)
+
+
+def test_speed_controller_that_cannot_hold_its_target(setup):
+    _, fmu, mapping, options = setup
+    case = cornering_case(mapping, options, 150 / 3.6)
+    open_driveline = mapping.extra["inputs"]["driveline_mode"]["variable"]
+    sig = _run(fmu, mapping, dataclasses.replace(case, stop_time=10.0), **{open_driveline: 0.0})
+    with pytest.raises(StageError, match=r"cornering at 150 km/h: the speed controller could not hold 41.67 m/s"):
+        analyse_cornering(sig, options, 150 / 3.6, 2.88)
+
+
+def test_acceleration_that_never_reaches_top_speed(setup):
+    _, fmu, mapping, options = setup
+    sig = _run(fmu, mapping, dataclasses.replace(acceleration_case(mapping, options), stop_time=6.0))
+    with pytest.raises(StageError, match=r"acceleration: top speed not reached within the stop time"):
+        analyse_acceleration(sig, dataclasses.replace(options, acceleration_stop_time_s=6.0))
+
+
+def test_kinematics_table_that_does_not_cover_the_travel(setup, tmp_path):
+    """A vehicle FMU built with +-4 mm tables stops at the first wheel travel outside them (here while
+    it settles under the downforce of 200 km/h, before t = 0)."""
+    from carparam.aero.maps import parse_aero_element
+    from carparam.tyre import read_tir
+    from refcar.fmubuild import build_fmu
+    from refcar.kinematics import read_kinematics_xml
+    from refcar.vehicle import MODEL_DIR, vehicle_build_inputs
+
+    car, _, mapping, options = setup
+    v = car.read_vehicle()
+    tyres = {a: read_tir(v.resolve_path(v[f"{a}.tyre_file"])) for a in ("front", "rear")}
+    start, sources = vehicle_build_inputs(v, tyres, read_kinematics_xml(car.vehicle_xml),
+                                          parse_aero_element(v.group("aero"), path=str(car.vehicle_xml)),
+                                          table_options={"travel_range_m": (-0.004, 0.004), "travel_step_m": 0.002})
+    small = build_fmu(MODEL_DIR, tmp_path / "vehicle_small.fmu", start, sources)
+    case = cornering_case(mapping, options, 200 / 3.6)
+    with pytest.raises(FmuError, match=r"(front|rear) axle wheel travel -?\d+\.\d\d mm at t = -?\d+\.\d+ s is outside "
+                                       r"the kinematics table \[-4\.0, 4\.0\] mm"):
+        simulate_fmu(small, start_values=case.start_values, stop_time=case.stop_time, step_size=0.01,
+                     output=mapping.output_variables(SIGNALS))
