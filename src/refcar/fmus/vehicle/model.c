@@ -402,7 +402,7 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
         double pline = 2.0 * (a == 0 ? bias : 1.0 - bias) * pb;
         double tbmax = pline * (a == 0 ? R(brake_piston_area_front) * R(brake_radius_front) * R(brake_pad_friction_front)
                                        : R(brake_piston_area_rear) * R(brake_radius_rear) * R(brake_pad_friction_rear));
-        double tb = tbmax * tanh(w / 0.5);
+        double tb = tbmax * tanh(w / 2.0);   /* smoothed through standstill (below about 0.6 m/s) */
         e->tb[i] = tb;
         double qsy = TYRE[a][T_QSY1] + TYRE[a][T_QSY3] * fabs(vxw / TYRE[a][T_LONGVL])
                      + TYRE[a][T_QSY4] * pow(vxw / TYRE[a][T_LONGVL], 4.0);
