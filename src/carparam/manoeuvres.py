@@ -44,9 +44,12 @@ from carparam.units import from_si
 __all__ = ["ManoeuvreOptions", "AccelerationRun", "BrakingRun", "CorneringPoint", "ReferenceManoeuvres",
            "acceleration_case", "braking_case", "cornering_case", "steer_ramp_rate", "analyse_acceleration",
            "analyse_braking_run", "analyse_cornering", "compute_reference_manoeuvres",
-           "plot_acceleration", "plot_braking", "plot_cornering", "SIGNALS", "CURVE_AY_STEP_M_S2"]
+           "plot_acceleration", "plot_braking", "plot_cornering", "plot_gg", "gg_case", "analyse_gg_run", "GGPoint",
+           "SIGNALS", "CURVE_AY_STEP_M_S2"]
 
 G = 9.80665
+#: Band around the lateral target that counts as held in a g-g run, as a fraction of the limit [1].
+GG_AY_TOLERANCE = 0.03
 #: Smallest mean deceleration a braking run is given time for [g]; the pressure sweep starts at the
 #: pressure fraction BRAKING_PRESSURE_FIRST of the maximum, which reaches it on the reference car.
 BRAKING_DECELERATION_MIN_G = 0.5
@@ -62,8 +65,8 @@ SIGNALS = ("vx", "vy", "speed", "ax", "ay", "yaw_rate", "yaw_acceleration", "bod
            "steer_fr", "steering_wheel_angle", "kappa_fl", "kappa_fr", "kappa_rl", "kappa_rr",
            "speed_command_saturated", "steer_saturated", "gear", "brake_pressure")
 #: Semantic inputs (mapping ``[inputs]``) the manoeuvres set.
-INPUTS = ("initial_speed", "driveline_mode", "speed_control", "speed_target", "steer_mode", "steer_ramp_start",
-          "steer_ramp_rate", "throttle", "brake_pressure", "brake_bias_front", "steering_wheel_angle", "rack_ratio")
+INPUTS = ("initial_speed", "driveline_mode", "speed_control", "speed_target", "speed_control_until", "steer_mode",
+          "steer_ramp_start", "steer_ramp_rate", "ay_ramp_rate", "ay_target_max", "throttle", "brake_pressure", "brake_bias_front", "steering_wheel_angle", "rack_ratio")
 _DRIVELINE = {"open": 0.0, "engine": 1.0, "ideal": 2.0}
 
 
@@ -99,6 +102,13 @@ class ManoeuvreOptions:
         Largest |speed - target| of a steady point [m/s].
     n_jobs : int
         Worker processes of the fan-outs.
+    gg_speeds_kmh : tuple of float
+        Speeds of the g-g sweep [km/h] (empty: no sweep); inside the cornering speeds.
+    gg_lateral_fractions : tuple of float
+        Lateral-acceleration targets of the g-g sweep, as fractions of the cornering limit [1].
+    gg_ramp_time_s : float
+        Brake-pressure ramp time (0 -> ``braking_pressure_max_bar``) of a g-g run [s]; driving runs
+        go to full throttle at once (traction control limits the slip).
     """
 
     rack_ratio_m_per_rad: float
@@ -115,6 +125,9 @@ class ManoeuvreOptions:
     steady_body_slip_rate_max_rad_per_s: float
     steady_speed_error_max_m_per_s: float
     n_jobs: int = 1
+    gg_speeds_kmh: tuple = ()
+    gg_lateral_fractions: tuple = ()
+    gg_ramp_time_s: float = 0.0
 
     @classmethod
     def from_dict(cls, options: dict, path=None) -> "ManoeuvreOptions":
@@ -132,12 +145,20 @@ class ManoeuvreOptions:
         values = {}
         for name, f in names.items():
             if name not in options:
-                if name == "n_jobs":
+                if name in ("n_jobs", "gg_speeds_kmh", "gg_lateral_fractions", "gg_ramp_time_s"):
                     continue
                 problems.append(f"[options.reference_manoeuvres] {name} missing; expected a value")
                 continue
             v = options[name]
-            if name == "cornering_speeds_kmh":
+            if name in ("gg_speeds_kmh", "gg_lateral_fractions"):
+                ok = isinstance(v, list) and all(isinstance(x, (int, float)) and x >= 0 for x in v) and (
+                    name == "gg_speeds_kmh" or all(x < 1 for x in v))
+                if not ok:
+                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected a list of numbers "
+                                    + (">= 0" if name == "gg_speeds_kmh" else "in [0, 1)"))
+                    continue
+                values[name] = tuple(float(x) for x in v)
+            elif name == "cornering_speeds_kmh":
                 ok = isinstance(v, list) and len(v) > 0 and all(isinstance(x, (int, float)) and x > 0 for x in v)
                 if not ok:
                     problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected a list of speeds > 0")
@@ -157,6 +178,15 @@ class ManoeuvreOptions:
         if not problems and values["braking_end_speed_kmh"] >= values["braking_start_speed_kmh"]:
             problems.append(f"[options.reference_manoeuvres] braking_end_speed_kmh = {values['braking_end_speed_kmh']} "
                             f"km/h; expected below braking_start_speed_kmh = {values['braking_start_speed_kmh']} km/h")
+        if not problems and values.get("gg_speeds_kmh"):
+            for key in ("gg_lateral_fractions", "gg_ramp_time_s"):
+                if not values.get(key):
+                    problems.append(f"[options.reference_manoeuvres] {key} missing; the g-g sweep (gg_speeds_kmh) needs it")
+            lo, hi = min(values["cornering_speeds_kmh"]), max(values["cornering_speeds_kmh"])
+            for sp in values["gg_speeds_kmh"]:
+                if not lo <= sp <= hi:
+                    problems.append(f"[options.reference_manoeuvres] gg_speeds_kmh {sp:g} km/h; expected inside the "
+                                    f"cornering speeds [{lo:g}, {hi:g}] km/h (the g-g targets come from their limits)")
         if problems:
             raise InputFileError(problems[0] if len(problems) == 1 else
                                  f"{len(problems)} problems:\n  - " + "\n  - ".join(problems), path)
@@ -213,6 +243,95 @@ def cornering_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_
                 speed_target=speed_m_s, steer_mode=1.0, steer_ramp_start=RAMP_START_S,
                 steer_ramp_rate=steer_ramp_rate(options, speed_m_s), rack_ratio=options.rack_ratio_m_per_rad)
     return BatchCase(start_values=sv, stop_time=options.cornering_stop_time_s)
+
+
+#: Start of the lateral-acceleration ramp, its duration and the start of the longitudinal ramp of a
+#: g-g run [s]: the car settles, reaches its lateral target, holds it, then brakes or drives.
+GG_AY_RAMP = (1.0, 3.0, 8.0)
+
+
+def gg_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_m_s: float, ay_target_m_s2: float,
+            direction: str, brake_bias_front: float):
+    """One g-g run: hold ``ay_target`` at ``speed`` (PI ay control), then ramp brake or throttle.
+
+    Braking runs use the ideal driveline at zero command (no engine braking), driving runs the engine
+    (its power limit belongs to the traction side of the g-g diagram).
+    """
+    from carparam.fmu import BatchCase
+
+    t0, ramp, t1 = GG_AY_RAMP
+    tr = options.gg_ramp_time_s
+    names = mapping.extra.get("inputs", {})
+    for n in ("throttle", "brake_pressure"):
+        if n not in names:
+            raise InputFileError(f"[inputs] {n} missing; the g-g sweep drives it as a time series", mapping.path)
+    inputs = np.zeros(4, dtype=[("time", float), (names["throttle"]["variable"], float),
+                                (names["brake_pressure"]["variable"], float)])
+    inputs["time"] = [0.0, t1, t1 + tr, t1 + tr + 10.0]
+    if direction == "brake":
+        col, top, unit = names["brake_pressure"]["variable"], options.braking_pressure_max_bar * 1e5, \
+            names["brake_pressure"].get("unit", "1")
+    elif direction == "drive":
+        col, top, unit = names["throttle"]["variable"], 1.0, names["throttle"].get("unit", "1")
+    else:
+        raise ValueError(f"direction {direction!r}; expected 'brake' or 'drive'")
+    if direction == "drive":  # full throttle at once: traction control takes care of the grip
+        inputs["time"] = [0.0, t1, t1 + 0.05, t1 + tr + 10.0]
+    inputs[col] = [0.0, 0.0, from_si(top, unit), from_si(top, unit)]
+    sv = _start(mapping, initial_speed=speed_m_s, driveline_mode=_DRIVELINE["ideal" if direction == "brake" else "engine"],
+                speed_control=1.0, speed_target=speed_m_s, speed_control_until=t1, steer_mode=2.0,
+                steer_ramp_start=t0, ay_ramp_rate=ay_target_m_s2 / ramp, ay_target_max=ay_target_m_s2,
+                brake_bias_front=brake_bias_front, rack_ratio=options.rack_ratio_m_per_rad)
+    return BatchCase(start_values=sv, inputs=inputs, stop_time=t1 + tr + 0.5)
+
+
+@dataclass(frozen=True)
+class GGPoint:
+    """One g-g point: the largest longitudinal acceleration while the lateral target is held.
+
+    Attributes
+    ----------
+    target_speed_m_s, speed_m_s : float
+        Speed of the run and at the point [m/s].
+    ax_m_s2, ay_m_s2 : float
+        Tangential (negative: braking) and path-normal acceleration at the point [m/s2].
+    """
+
+    target_speed_m_s: float
+    speed_m_s: float
+    ax_m_s2: float
+    ay_m_s2: float
+
+
+def analyse_gg_run(sig: dict, options: ManoeuvreOptions, speed_m_s: float, ay_target_m_s2: float,
+                   direction: str, ay_tolerance_m_s2: float) -> GGPoint:
+    """The g-g point of one run: the most negative (brake) or most positive (drive) tangential
+    acceleration after the longitudinal ramp starts while
+    ``|a_n - target| <= ay_tolerance`` and no wheel exceeds ``lock_slip_ratio``.
+
+    Raises
+    ------
+    StageError
+        The lateral target was not held when the longitudinal ramp started.
+    """
+    t = sig["time"]
+    v = np.maximum(sig["speed"], 1e-6)
+    a_n = (sig["ay"] * sig["vx"] - sig["ax"] * sig["vy"]) / v
+    a_t = (sig["ax"] * sig["vx"] + sig["ay"] * sig["vy"]) / v
+    slip = np.max(np.abs(np.stack([sig[f"kappa_{w}"] for w in ("fl", "fr", "rl", "rr")])), axis=0)
+    after = t >= GG_AY_RAMP[2]
+    held = np.abs(a_n - ay_target_m_s2) <= ay_tolerance_m_s2
+    k0 = int(np.argmax(after))
+    if not held[k0]:
+        raise StageError(f"g-g at {speed_m_s * 3.6:.0f} km/h: the lateral-acceleration controller did not hold "
+                         f"{ay_target_m_s2:.2f} m/s2 (reached {a_n[k0]:.2f} m/s2 at t = {t[k0]:.2f} s); expected it "
+                         f"within {ay_tolerance_m_s2:.2f} m/s2 before the {direction} ramp")
+    ok = after & held & (slip <= options.lock_slip_ratio)
+    bad = np.nonzero(after & ~ok)[0]
+    last = bad[0] if bad.size else t.size
+    seg = np.arange(k0, last)
+    k = seg[np.argmin(a_t[seg])] if direction == "brake" else seg[np.argmax(a_t[seg])]
+    return GGPoint(float(speed_m_s), float(v[k]), float(a_t[k]), float(a_n[k]))
 
 
 # ------------------------------------------------------------------------------ results
@@ -281,6 +400,7 @@ class ReferenceManoeuvres:
     braking_pressures_tried_pa: tuple
     cornering: tuple
     wall_time_s: dict = field(default_factory=dict)
+    gg: tuple = ()
 
 
 # ------------------------------------------------------------------------------ analysis
@@ -499,7 +619,22 @@ def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: 
             else:
                 lo, best = mid, b
     wall["braking_s"] = _time.perf_counter() - t0
-    full = ReferenceManoeuvres(acc, best, tuple(tried), corners, wall)
+    gg = ()
+    if options.gg_speeds_kmh:
+        t0 = _time.perf_counter()
+        limits = np.array([c.ay_max_m_s2 for c in corners])
+        specs, gg_cases = [], []
+        for sp in options.gg_speeds_kmh:
+            v = sp / 3.6
+            lim = float(np.interp(v, speeds, limits))
+            for f in options.gg_lateral_fractions:
+                for direction in ("brake", "drive"):
+                    specs.append((v, f * lim, direction, GG_AY_TOLERANCE * lim))
+                    gg_cases.append(gg_case(mapping, options, v, f * lim, direction, brake_bias_front))
+        runs = run_batch(fmu_path, gg_cases, **kw)
+        gg = tuple(analyse_gg_run(mapping.to_semantic(r, SIGNALS), options, *spec) for r, spec in zip(runs, specs))
+        wall["gg_s"] = _time.perf_counter() - t0
+    full = ReferenceManoeuvres(acc, best, tuple(tried), corners, wall, gg)
     return _publish(full, options), full
 
 
@@ -534,6 +669,12 @@ def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult
                                                           f"steady curve at {k}: steering-wheel angle", src)
         params[f"cornering_curve_body_slip_{k}"] = P(c.body_slip_rad.tolist(), "rad",
                                                      f"steady curve at {k}: body slip at the CoG", src)
+    if res.gg:
+        params["gg_target_speed"] = P([g.target_speed_m_s for g in res.gg], "m/s", "g-g sweep: speed of the run", src)
+        params["gg_speed"] = P([g.speed_m_s for g in res.gg], "m/s", "g-g sweep: speed at the point", src)
+        params["gg_ax"] = P([g.ax_m_s2 for g in res.gg], "m/s2",
+                            "g-g sweep: tangential acceleration (negative: braking) at the point", src)
+        params["gg_ay"] = P([g.ay_m_s2 for g in res.gg], "m/s2", "g-g sweep: path-normal acceleration at the point", src)
     metrics = {"top_speed_m_s": a.top_speed_m_s, "time_to_100kmh_s": a.time_to_100kmh_s,
                "braking_pressures_tried_pa": list(res.braking_pressures_tried_pa), **res.wall_time_s}
     return StageResult("reference_manoeuvres", params, metrics)
@@ -581,4 +722,15 @@ def plot_cornering(res: ReferenceManoeuvres):
     ax2.set(xlabel="ay [g]", ylabel="mean front steer [deg]")
     ax2.legend(title="km/h", fontsize=6)
     ax3.set(xlabel="ay [g]", ylabel="body slip [deg]")
+    return fig
+
+
+def plot_gg(res: ReferenceManoeuvres):
+    """g-g points per speed (matplotlib Figure)."""
+    fig, ax = _fig(1)
+    for sp in sorted({g.target_speed_m_s for g in res.gg}):
+        pts = sorted((g for g in res.gg if g.target_speed_m_s == sp), key=lambda g: (g.ax_m_s2 > 0, g.ay_m_s2))
+        ax.plot([g.ay_m_s2 / G for g in pts], [g.ax_m_s2 / G for g in pts], "o-", label=f"{sp * 3.6:.0f} km/h")
+    ax.set(xlabel="lateral (path-normal) [g]", ylabel="longitudinal [g]", title="g-g")
+    ax.legend(fontsize=7)
     return fig

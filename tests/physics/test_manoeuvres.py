@@ -11,7 +11,7 @@ from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu import simulate_fmu
 from carparam.manoeuvres import (SIGNALS, ManoeuvreOptions, analyse_acceleration, analyse_cornering,
                                  acceleration_case, compute_reference_manoeuvres, cornering_case, plot_acceleration,
-                                 plot_braking, plot_cornering)
+                                 plot_braking, plot_cornering, plot_gg)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +51,8 @@ def test_options_of_the_reference_car_and_every_problem_at_once(setup):
 
 def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
     car, fmu, mapping, options = setup
-    opts = dataclasses.replace(options, cornering_speeds_kmh=(100.0, 200.0), braking_pressure_steps=4, n_jobs=2)
+    opts = dataclasses.replace(options, cornering_speeds_kmh=(100.0, 200.0), braking_pressure_steps=4, n_jobs=2,
+                               gg_speeds_kmh=(150.0,), gg_lateral_fractions=(0.0, 0.5, 0.85))
     bias = car.stage_options("braking")["brake_bias_front"]
     result, full = compute_reference_manoeuvres(fmu, mapping, opts, brake_bias_front=bias, wheelbase_m=2.88)
     p = result.parameters
@@ -81,7 +82,14 @@ def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
     assert p["cornering_ay_max"].extra["limit"] == ["maximum", "maximum"]
     for k in ("100kmh", "200kmh"):
         assert np.all(np.diff(p[f"cornering_curve_ay_{k}"].value) > 0)
-    for fig in (plot_acceleration(full), plot_braking(full), plot_cornering(full)):
+    # g-g at 150 km/h: braking and driving points, less of each the more lateral acceleration is held
+    ax, ayg = np.asarray(p["gg_ax"].value), np.asarray(p["gg_ay"].value)
+    brake, drive = ax[0::2], ax[1::2]
+    assert np.all(brake < 0) and np.all(drive > 0)
+    assert np.all(np.diff(-brake) < 0) and np.all(np.diff(drive) < 0)
+    lim = np.interp(150 / 3.6, p["cornering_speed"].value, ay)
+    assert np.allclose(ayg[4:], 0.85 * lim, rtol=0.04) and np.allclose(ayg[:2], 0.0, atol=0.3)
+    for fig in (plot_acceleration(full), plot_braking(full), plot_cornering(full), plot_gg(full)):
         fig.savefig(tmp_path / "f.png")
         assert (tmp_path / "f.png").stat().st_size > 1000
 

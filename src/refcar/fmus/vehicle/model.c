@@ -237,7 +237,7 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
 
     /* ---- driver: speed controller, steering */
     double cmd = 0.0, thr_in = 0.0, pb = 0.0;
-    if (R(speed_control) > 0.5) {
+    if (R(speed_control) > 0.5 && t < R(speed_control_until)) {
         cmd = R(speed_kp) * (R(speed_target) - vx) + R(speed_ki) * y[S_IV];
         e->cmd = cmd;
         thr_in = clamp(cmd, 0.0, 1.0);
@@ -258,9 +258,18 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
     int smode = (int)(R(steer_mode) + 0.5);
     if (smode == 1) sw = R(steer_ramp_rate) * tr;
     else if (smode == 2) {
-        e->ay_t = R(ay_ramp_rate) * tr;
-        double err = e->ay_t - md->ay_prev;
-        sw = R(ay_kp) * err + R(ay_ki) * y[S_IAY];
+        /* PI on ay with the kinematic steer as feed-forward, scaled by k = L / (v^2 g_sw)
+           [steering-wheel rad per m/s2], g_sw = road-wheel steer per steering-wheel angle at design */
+        e->ay_t = fmin(R(ay_ramp_rate) * tr, R(ay_target_max));
+        double du = 1e-3;
+        double g_sw = R(rack_ratio) * (lookup2(KIN_STEER[0], KIN_D, KIN_ND, KIN_RACK, KIN_NR, 0.0, du)
+                                       - lookup2(KIN_STEER[0], KIN_D, KIN_ND, KIN_RACK, KIN_NR, 0.0, -du)) / (2 * du);
+        double wb = c->xs[0] - c->xs[2];
+        double k = wb / (fmax(speed * speed, 1.0) * fmax(fabs(g_sw), 1e-6));
+        /* tracks the path-normal acceleration (ay vx - ax vy) / v of the previous sub-step */
+        double a_n = (md->ay_prev * vx - md->ax_prev * vy) / fmax(speed, 1e-3);
+        double err = e->ay_t - a_n;
+        sw = k * (e->ay_t + R(ay_kp) * err + R(ay_ki) * y[S_IAY]);
         dy[S_IAY] = (fabs(sw) >= swmax && sw * err > 0) ? 0.0 : err;
     } else sw = R(steering_wheel_angle);
     sw = clamp(sw, -swmax, swmax);
