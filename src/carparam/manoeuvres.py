@@ -45,7 +45,7 @@ __all__ = ["ManoeuvreOptions", "AccelerationRun", "BrakingRun", "CorneringPoint"
            "acceleration_case", "braking_case", "cornering_case", "steer_ramp_rate", "analyse_acceleration",
            "analyse_braking_run", "analyse_cornering", "compute_reference_manoeuvres",
            "plot_acceleration", "plot_braking", "plot_cornering", "plot_gg", "gg_case", "analyse_gg_run", "GGPoint",
-           "SIGNALS", "CURVE_AY_STEP_M_S2"]
+           "ManoeuvreInputs", "manoeuvre_inputs", "SIGNALS", "CURVE_AY_STEP_M_S2"]
 
 G = 9.80665
 #: Band around the lateral target that counts as held in a g-g run, as a fraction of the limit [1].
@@ -636,6 +636,48 @@ def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: 
         wall["gg_s"] = _time.perf_counter() - t0
     full = ReferenceManoeuvres(acc, best, tuple(tried), corners, wall, gg)
     return _publish(full, options), full
+
+
+@dataclass(frozen=True)
+class ManoeuvreInputs:
+    """What :func:`compute_reference_manoeuvres` needs from a car folder (see :func:`manoeuvre_inputs`)."""
+
+    fmu_path: str
+    mapping: ExperimentMapping
+    options: ManoeuvreOptions
+    brake_bias_front: float
+    wheelbase_m: float
+
+
+def manoeuvre_inputs(car) -> ManoeuvreInputs:
+    """The vehicle experiment, its mapping, the options and the car figures the stage uses.
+
+    Parameters
+    ----------
+    car : carparam.car.CarConfig
+        The car (``[experiments.vehicle]``, ``[options.reference_manoeuvres]``,
+        ``[options.braking] brake_bias_front`` and the XML's axle positions).
+
+    Raises
+    ------
+    InputFileError
+        No ``[experiments.vehicle]``, a bad option, or no brake bias.
+    """
+    from carparam.fmu.mapping import read_experiment_mapping
+
+    path = getattr(car, "folder", None)
+    exp = car.experiments.get("vehicle")
+    if not exp or "fmu" not in exp or "mapping" not in exp:
+        raise InputFileError("[experiments.vehicle] missing or without fmu/mapping; the reference manoeuvres need "
+                             "a vehicle-dynamics FMU (docs/vehicle-model.md)", path)
+    options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), path)
+    bias = car.stage_options("braking").get("brake_bias_front")
+    if not isinstance(bias, (int, float)):
+        raise InputFileError(f"[options.braking] brake_bias_front = {bias!r}; expected the front share 0 < BB < 1 "
+                             "(the reference braking run uses the car's bias)", path)
+    v = car.read_vehicle()
+    return ManoeuvreInputs(str(exp["fmu"]), read_experiment_mapping(exp["mapping"]), options, float(bias),
+                           float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]))
 
 
 def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:

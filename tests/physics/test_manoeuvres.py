@@ -49,6 +49,15 @@ def test_options_of_the_reference_car_and_every_problem_at_once(setup):
     assert "braking_end_speed_kmh missing" in text
 
 
+def test_inputs_from_the_car_folder(setup):
+    from carparam.manoeuvres import manoeuvre_inputs
+
+    car, fmu, _, options = setup
+    inp = manoeuvre_inputs(car)
+    assert inp.fmu_path == fmu and inp.options == options
+    assert inp.brake_bias_front == 0.6 and inp.wheelbase_m == pytest.approx(2.88)
+
+
 def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
     car, fmu, mapping, options = setup
     opts = dataclasses.replace(options, cornering_speeds_kmh=(100.0, 200.0), braking_pressure_steps=4, n_jobs=2,
