@@ -30,11 +30,13 @@ __all__ = [
     "reference_build_inputs",
     "reference_engine_map",
     "engine_map_header",
+    "common_sources",
     "fmu_build_inputs",
     "build_reference_fmu",
 ]
 
 MODEL_DIR = Path(__file__).resolve().parent / "fmus" / "acceleration"
+COMMON_DIR = Path(__file__).resolve().parent / "fmus" / "common"
 MAX_GEARS = 8          # size of the gear arrays in the FMU (unused gears are ignored)
 TABLE_HEADER = "acceleration_tables.h"
 
@@ -153,6 +155,11 @@ def engine_map_header(engine_speed_rpm, throttle, torque_map_nm) -> str:
         "#endif\n")
 
 
+def common_sources() -> dict:
+    """``{file name: C text}`` of the headers shared by the reference models (``fmus/common``)."""
+    return {p.name: p.read_text() for p in sorted(COMMON_DIR.glob("*.h"))}
+
+
 def fmu_build_inputs(engine_speed_rpm, throttle, torque_map_nm, gear_ratios, final_drive, *,
                      primary_ratio: float = 1.0, driveline_efficiency: float = 0.92,
                      tyre_params: dict | None = None, upshift_engine_speed_rpm=None,
@@ -219,7 +226,7 @@ def fmu_build_inputs(engine_speed_rpm, throttle, torque_map_nm, gear_ratios, fin
             start[f"tyre_{key.upper()}"] = float(value)
     for key, value in vehicle.items():
         start[key] = value if isinstance(value, (list, tuple, np.ndarray)) else float(value)
-    sources = {TABLE_HEADER: engine_map_header(engine_speed_rpm, throttle, torque_map_nm)}
+    sources = {TABLE_HEADER: engine_map_header(engine_speed_rpm, throttle, torque_map_nm), **common_sources()}
     return start, sources
 
 

@@ -213,7 +213,7 @@ def vehicle_build_inputs(vehicle, tyres: dict, axles: dict, aero_map, *, table_o
     start_values, generated_sources : dict
     """
     from carparam.engine import full_throttle_curve, wheel_torque_envelope
-    from refcar.acceleration import engine_map_header
+    from refcar.acceleration import common_sources, engine_map_header
     from refcar.aeromap import fmu_build_inputs as aero_inputs
 
     v = vehicle
@@ -277,6 +277,7 @@ def vehicle_build_inputs(vehicle, tyres: dict, axles: dict, aero_map, *, table_o
         "acceleration_tables.h": engine_map_header(speed_rpm, throttle, torque),
         "aero_table.h": AERO_HEADER.read_text(),
         **aero_sources,
+        **common_sources(),
     }
     return start, sources
 

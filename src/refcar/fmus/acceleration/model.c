@@ -22,6 +22,7 @@
  */
 #include "refcar_model.h"
 #include "acceleration_tables.h"
+#include "refcar_common.h"      /* bracket, engine map, clamp, sgn1 (shared with the vehicle model) */
 
 #define R(name) (m->r[VR_##name])
 #define RPM_TO_RAD_S (3.14159265358979323846 / 30.0)
@@ -32,36 +33,6 @@ typedef struct {
     double T_e, T_m, T_cl, T_wheel, Fx, Fz_r, F_drag, F_roll, kappa, throttle, c;
     double dv, dww, dwe, dx, denergy;
 } Eval;
-
-static double sgn1(double x) { return x < 0.0 ? -1.0 : 1.0; } /* sgn(0) := 1 */
-
-static double clamp(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
-
-static int bracket(const double *xs, int n, double x, double *frac) {
-    if (x <= xs[0]) { *frac = 0.0; return 0; }
-    if (x >= xs[n - 1]) { *frac = 1.0; return n - 2; }
-    int lo = 0, hi = n - 1;
-    while (hi - lo > 1) {
-        int mid = (lo + hi) / 2;
-        if (xs[mid] <= x) lo = mid; else hi = mid;
-    }
-    *frac = (x - xs[lo]) / (xs[lo + 1] - xs[lo]);
-    return lo;
-}
-
-/* bilinear engine map, clamped at its edges [N m] */
-static double engine_torque(double rpm, double throttle) {
-    double fs, ft;
-    int i = bracket(ENGINE_MAP_SPEED_RPM, ENGINE_MAP_N_SPEED, rpm, &fs);
-    if (ENGINE_MAP_N_THROTTLE == 1) {
-        return (1 - fs) * ENGINE_MAP_TORQUE_NM[i] + fs * ENGINE_MAP_TORQUE_NM[i + 1];
-    }
-    int j = bracket(ENGINE_MAP_THROTTLE, ENGINE_MAP_N_THROTTLE, throttle, &ft);
-    const int nt = ENGINE_MAP_N_THROTTLE;
-    double t00 = ENGINE_MAP_TORQUE_NM[i * nt + j], t01 = ENGINE_MAP_TORQUE_NM[i * nt + j + 1];
-    double t10 = ENGINE_MAP_TORQUE_NM[(i + 1) * nt + j], t11 = ENGINE_MAP_TORQUE_NM[(i + 1) * nt + j + 1];
-    return (1 - fs) * ((1 - ft) * t00 + ft * t01) + fs * ((1 - ft) * t10 + ft * t11);
-}
 
 /* MF5.2 pure longitudinal force of one tyre [N] (ISO-W, kappa > 0 driving, zero camber) */
 static double mf52_fx0(const ModelInstance *m, double kappa, double fz) {
