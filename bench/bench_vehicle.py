@@ -24,9 +24,9 @@ def main():
     from refcar.build import build_car_fmus
 
     car_dir = REPO / "data" / "cars" / "f3-ref"
-    build_car_fmus(car_dir, only=["vehicle"])
+    build_car_fmus(car_dir, only=["vehicle_dynamics"])
     car = load_car(car_dir)
-    exp = car.experiments["vehicle"]
+    exp = car.experiments["vehicle_dynamics"]
     fmu = str(exp["fmu"])
     mapping = read_experiment_mapping(exp["mapping"])
     options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"))

@@ -655,20 +655,20 @@ def manoeuvre_inputs(car) -> ManoeuvreInputs:
     Parameters
     ----------
     car : carparam.car.CarConfig
-        The car (``[experiments.vehicle]``, ``[options.reference_manoeuvres]``,
+        The car (``[experiments.vehicle_dynamics]``, ``[options.reference_manoeuvres]``,
         ``[options.braking] brake_bias_front`` and the XML's axle positions).
 
     Raises
     ------
     InputFileError
-        No ``[experiments.vehicle]``, a bad option, or no brake bias.
+        No ``[experiments.vehicle_dynamics]``, a bad option, or no brake bias.
     """
     from carparam.fmu.mapping import read_experiment_mapping
 
     path = getattr(car, "folder", None)
-    exp = car.experiments.get("vehicle")
+    exp = car.experiments.get("vehicle_dynamics")
     if not exp or "fmu" not in exp or "mapping" not in exp:
-        raise InputFileError("[experiments.vehicle] missing or without fmu/mapping; the reference manoeuvres need "
+        raise InputFileError("[experiments.vehicle_dynamics] missing or without fmu/mapping; the reference manoeuvres need "
                              "a vehicle-dynamics FMU (docs/vehicle-model.md)", path)
     options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), path)
     bias = car.stage_options("braking").get("brake_bias_front")

@@ -307,5 +307,5 @@ def vehicle_hook(car, vehicle, tyres) -> tuple[dict, dict]:
 
 
 def register_experiments(register) -> None:
-    """Hook for ``refcar.build``: experiment ``vehicle`` -> model ``vehicle``."""
-    register("vehicle", "vehicle", vehicle_hook)
+    """Hook for ``refcar.build``: experiment ``vehicle_dynamics`` -> model ``vehicle``."""
+    register("vehicle_dynamics", "vehicle", vehicle_hook)

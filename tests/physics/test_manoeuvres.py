@@ -20,7 +20,7 @@ def setup(reference_car_built):
     from carparam.fmu.mapping import read_experiment_mapping
 
     car = load_car(reference_car_built)
-    exp = car.experiments["vehicle"]
+    exp = car.experiments["vehicle_dynamics"]
     mapping = read_experiment_mapping(exp["mapping"])
     options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"))
     return car, str(exp["fmu"]), mapping, options

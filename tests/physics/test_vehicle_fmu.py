@@ -27,7 +27,7 @@ def car(reference_car_built):
     c = load_car(reference_car_built)
     v = c.read_vehicle()
     tyres = {a: read_tir(v.resolve_path(v[f"{a}.tyre_file"])) for a in ("front", "rear")}
-    return {"car": c, "vehicle": v, "tyres": tyres, "fmu": str(c.experiments["vehicle"]["fmu"])}
+    return {"car": c, "vehicle": v, "tyres": tyres, "fmu": str(c.experiments["vehicle_dynamics"]["fmu"])}
 
 
 def _final(fmu, start_values, stop_time, output):
