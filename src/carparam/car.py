@@ -111,10 +111,10 @@ for _spec in (ExperimentSpec("static"), ExperimentSpec("acceleration"),
               ExperimentSpec("suspension_front", one_of=("fmu", "csv")),
               ExperimentSpec("suspension_rear", one_of=("fmu", "csv")),
               ExperimentSpec("aero_map", optional=("logged_lap",)),
-              ExperimentSpec("vehicle")):
+              ExperimentSpec("vehicle"), ExperimentSpec("vehicle_dynamics")):
     register_experiment(_spec)
 for _name in ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training_data",
-              "aero_training", "aero_validation", "aero_sensitivity", "vehicle"):
+              "aero_training", "aero_validation", "aero_sensitivity", "vehicle", "reference_manoeuvres"):
     register_option_table(_name)
 
 #: Tables and keys of car.toml (``experiments``/``options`` are checked against the registries).

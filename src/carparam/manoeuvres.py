@@ -32,20 +32,23 @@ manoeuvre, the speed and what was reached; nothing is published for it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from carparam.errors import InputFileError, StageError
 from carparam.fmu.mapping import ExperimentMapping
-from carparam.results import ParameterValue, StageResult
+from carparam.results import Curve, ParameterValue, StageResult, Table
+from carparam.stage import Stage, StageInputs, StageOptions
 from carparam.units import from_si
 
 __all__ = ["ManoeuvreOptions", "AccelerationRun", "BrakingRun", "CorneringPoint", "ReferenceManoeuvres",
            "acceleration_case", "braking_case", "cornering_case", "steer_ramp_rate", "analyse_acceleration",
            "analyse_braking_run", "analyse_cornering", "compute_reference_manoeuvres",
            "plot_acceleration", "plot_braking", "plot_cornering", "plot_gg", "gg_case", "analyse_gg_run", "GGPoint",
-           "ManoeuvreInputs", "manoeuvre_inputs", "SIGNALS", "CURVE_AY_STEP_M_S2"]
+           "ManoeuvreInputs", "manoeuvre_inputs", "ReferenceManoeuvresStage", "STAGE", "SIGNALS",
+           "CURVE_AY_STEP_M_S2"]
 
 G = 9.80665
 #: Band around the lateral target that counts as held in a g-g run, as a fraction of the limit [1].
@@ -70,127 +73,56 @@ INPUTS = ("initial_speed", "driveline_mode", "speed_control", "speed_target", "s
 _DRIVELINE = {"open": 0.0, "engine": 1.0, "ideal": 2.0}
 
 
-@dataclass(frozen=True)
-class ManoeuvreOptions:
+class ManoeuvreOptions(StageOptions):
     """Settings of the reference manoeuvres (car.toml ``[options.reference_manoeuvres]``), SI.
 
-    Attributes
-    ----------
-    rack_ratio_m_per_rad : float
-        Rack travel per steering-wheel angle [m/rad].
-    acceleration_stop_time_s : float
-        Stop time of the standing-start run [s].
-    top_speed_tolerance_m_per_s2 : float
-        Top speed is reached when the acceleration falls below this [m/s2].
-    braking_start_speed_kmh, braking_end_speed_kmh : float
-        Braking from (at most; the top speed if lower) and to these speeds [km/h].
-    braking_pressure_max_bar : float
-        Highest line pressure tried [bar].
-    braking_pressure_steps : int
-        Pressures tried between ``BRAKING_PRESSURE_FIRST`` and 100 % of the maximum.
-    lock_slip_ratio : float
-        A wheel locks when its |slip ratio| exceeds this [1].
-    cornering_speeds_kmh : tuple of float
-        Speeds of the steady-state cornering runs [km/h].
-    cornering_steer_rate_rad_per_s : float
-        Steering-wheel ramp rate [rad/s].
-    cornering_stop_time_s : float
-        Stop time of each cornering run [s].
-    steady_body_slip_rate_max_rad_per_s : float
-        Largest body-slip rate ``|ay - vx r| / vx`` (= |dvy/dt| / vx) of a steady point [rad/s].
-    steady_speed_error_max_m_per_s : float
-        Largest |speed - target| of a steady point [m/s].
-    n_jobs : int
-        Worker processes of the fan-outs.
-    gg_speeds_kmh : tuple of float
-        Speeds of the g-g sweep [km/h] (empty: no sweep); inside the cornering speeds.
-    gg_lateral_fractions : tuple of float
-        Lateral-acceleration targets of the g-g sweep, as fractions of the cornering limit [1].
-    gg_ramp_time_s : float
-        Brake-pressure ramp time (0 -> ``braking_pressure_max_bar``) of a g-g run [s]; driving runs
-        go to full throttle at once (traction control limits the slip).
+    Fields are described in ``docs/vehicle-model.md``; ``kinematics_*`` are read when the reference
+    vehicle FMU is built (``refcar.vehicle``), not by the manoeuvres.
     """
 
-    rack_ratio_m_per_rad: float
-    acceleration_stop_time_s: float
-    top_speed_tolerance_m_per_s2: float
-    braking_start_speed_kmh: float
-    braking_end_speed_kmh: float
-    braking_pressure_max_bar: float
-    braking_pressure_steps: int
-    lock_slip_ratio: float
-    cornering_speeds_kmh: tuple
-    cornering_steer_rate_rad_per_s: float
-    cornering_stop_time_s: float
-    steady_body_slip_rate_max_rad_per_s: float
-    steady_speed_error_max_m_per_s: float
-    n_jobs: int = 1
-    gg_speeds_kmh: tuple = ()
-    gg_lateral_fractions: tuple = ()
-    gg_ramp_time_s: float = 0.0
+    rack_ratio_m_per_rad: float = Field(gt=0, description="rack travel per steering-wheel angle [m/rad]")
+    acceleration_stop_time_s: float = Field(gt=0, description="stop time of the standing-start run [s]")
+    top_speed_tolerance_m_per_s2: float = Field(gt=0, description="top speed when the acceleration falls below this [m/s2]")
+    braking_start_speed_kmh: float = Field(gt=0, description="braking from this speed (or the top speed if lower) [km/h]")
+    braking_end_speed_kmh: float = Field(gt=0, description="braking down to this speed [km/h]")
+    braking_pressure_max_bar: float = Field(gt=0, description="highest line pressure tried [bar]")
+    braking_pressure_steps: int = Field(ge=2, description="pressures tried from BRAKING_PRESSURE_FIRST to 100 % of the maximum")
+    lock_slip_ratio: float = Field(gt=0, description="a wheel locks when its |slip ratio| exceeds this [1]")
+    cornering_speeds_kmh: tuple[float, ...] = Field(min_length=1, description="steady-cornering speeds [km/h]")
+    cornering_steer_rate_rad_per_s: float = Field(gt=0, description="steering-wheel ramp rate [rad/s]")
+    cornering_stop_time_s: float = Field(gt=0, description="stop time of each cornering run [s]")
+    steady_body_slip_rate_max_rad_per_s: float = Field(gt=0, description="largest |ay - vx r| / vx of a steady point [rad/s]")
+    steady_speed_error_max_m_per_s: float = Field(gt=0, description="largest |v - target| of a steady point [m/s]")
+    gg_speeds_kmh: tuple[float, ...] = Field((), description="speeds of the g-g sweep [km/h] (empty: none)")
+    gg_lateral_fractions: tuple[float, ...] = Field((), description="lateral targets of the g-g sweep, fractions of the limit [1]")
+    gg_ramp_time_s: float = Field(1.0, gt=0, description="brake-pressure ramp time of a g-g run [s]")
+    kinematics_travel_range_mm: tuple[float, float] | None = Field(None, description="wheel-travel range of the FMU's kinematics tables [mm] (build)")
+    kinematics_travel_step_mm: float | None = Field(None, gt=0, description="wheel-travel step of the kinematics tables [mm] (build)")
+    kinematics_rack_step_mm: float | None = Field(None, gt=0, description="rack-travel step of the kinematics tables [mm] (build)")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        stage = "[options.reference_manoeuvres]"
+        if self.braking_end_speed_kmh >= self.braking_start_speed_kmh:
+            raise ValueError(f"{stage} braking_end_speed_kmh = {self.braking_end_speed_kmh:g} km/h; expected below "
+                             f"braking_start_speed_kmh = {self.braking_start_speed_kmh:g} km/h")
+        if any(v <= 0 for v in self.cornering_speeds_kmh):
+            raise ValueError(f"{stage} cornering_speeds_kmh = {list(self.cornering_speeds_kmh)}; expected speeds > 0")
+        if any(not 0 <= f < 1 for f in self.gg_lateral_fractions):
+            raise ValueError(f"{stage} gg_lateral_fractions = {list(self.gg_lateral_fractions)}; expected fractions in [0, 1)")
+        if self.gg_speeds_kmh and not self.gg_lateral_fractions:
+            raise ValueError(f"{stage} gg_lateral_fractions missing; the g-g sweep (gg_speeds_kmh) needs it")
+        lo, hi = min(self.cornering_speeds_kmh), max(self.cornering_speeds_kmh)
+        for sp in self.gg_speeds_kmh:
+            if not lo <= sp <= hi:
+                raise ValueError(f"{stage} gg_speeds_kmh {sp:g} km/h; expected inside the cornering speeds "
+                                 f"[{lo:g}, {hi:g}] km/h (the g-g targets come from their limits)")
+        return self
 
     @classmethod
     def from_dict(cls, options: dict, path=None) -> "ManoeuvreOptions":
-        """Options from a car.toml table; every problem (unknown, missing, bad value) raised at once.
-
-        Raises
-        ------
-        InputFileError
-            Naming the file, the key, the value and what was expected.
-        """
-        names = {f.name: f for f in fields(cls)}
-        problems = [f"[options.reference_manoeuvres] unknown key {k!r}; expected one of {sorted(names)}"
-                    for k in options if k not in names
-                    and k not in ("kinematics_travel_range_mm", "kinematics_travel_step_mm", "kinematics_rack_step_mm")]
-        values = {}
-        for name, f in names.items():
-            if name not in options:
-                if name in ("n_jobs", "gg_speeds_kmh", "gg_lateral_fractions", "gg_ramp_time_s"):
-                    continue
-                problems.append(f"[options.reference_manoeuvres] {name} missing; expected a value")
-                continue
-            v = options[name]
-            if name in ("gg_speeds_kmh", "gg_lateral_fractions"):
-                ok = isinstance(v, list) and all(isinstance(x, (int, float)) and x >= 0 for x in v) and (
-                    name == "gg_speeds_kmh" or all(x < 1 for x in v))
-                if not ok:
-                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected a list of numbers "
-                                    + (">= 0" if name == "gg_speeds_kmh" else "in [0, 1)"))
-                    continue
-                values[name] = tuple(float(x) for x in v)
-            elif name == "cornering_speeds_kmh":
-                ok = isinstance(v, list) and len(v) > 0 and all(isinstance(x, (int, float)) and x > 0 for x in v)
-                if not ok:
-                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected a list of speeds > 0")
-                    continue
-                values[name] = tuple(float(x) for x in v)
-            elif name in ("braking_pressure_steps", "n_jobs"):
-                if not isinstance(v, int) or v < 1 or (name == "braking_pressure_steps" and v < 2):
-                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected an integer >= "
-                                    f"{2 if name == 'braking_pressure_steps' else 1}")
-                    continue
-                values[name] = v
-            else:
-                if not isinstance(v, (int, float)) or not v > 0:
-                    problems.append(f"[options.reference_manoeuvres] {name} = {v!r}; expected a number > 0")
-                    continue
-                values[name] = float(v)
-        if not problems and values["braking_end_speed_kmh"] >= values["braking_start_speed_kmh"]:
-            problems.append(f"[options.reference_manoeuvres] braking_end_speed_kmh = {values['braking_end_speed_kmh']} "
-                            f"km/h; expected below braking_start_speed_kmh = {values['braking_start_speed_kmh']} km/h")
-        if not problems and values.get("gg_speeds_kmh"):
-            for key in ("gg_lateral_fractions", "gg_ramp_time_s"):
-                if not values.get(key):
-                    problems.append(f"[options.reference_manoeuvres] {key} missing; the g-g sweep (gg_speeds_kmh) needs it")
-            lo, hi = min(values["cornering_speeds_kmh"]), max(values["cornering_speeds_kmh"])
-            for sp in values["gg_speeds_kmh"]:
-                if not lo <= sp <= hi:
-                    problems.append(f"[options.reference_manoeuvres] gg_speeds_kmh {sp:g} km/h; expected inside the "
-                                    f"cornering speeds [{lo:g}, {hi:g}] km/h (the g-g targets come from their limits)")
-        if problems:
-            raise InputFileError(problems[0] if len(problems) == 1 else
-                                 f"{len(problems)} problems:\n  - " + "\n  - ".join(problems), path)
-        return cls(**values)
+        """:meth:`from_table` for ``[options.reference_manoeuvres]``."""
+        return cls.from_table(options, stage="reference_manoeuvres", path=path)
 
 
 # ------------------------------------------------------------------------------------- cases
@@ -542,7 +474,7 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
 
 # ------------------------------------------------------------------------------ stage
 def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: ManoeuvreOptions, *,
-                                 brake_bias_front: float, wheelbase_m: float, chunk_cache=None,
+                                 brake_bias_front: float, wheelbase_m: float, n_jobs: int = 1, chunk_cache=None,
                                  progress=None) -> tuple[StageResult, ReferenceManoeuvres]:
     """Run the reference manoeuvres on a vehicle FMU and publish the truth curves.
 
@@ -558,6 +490,8 @@ def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: 
         The car's brake bias (front share, 0..1), as the braking stage uses it [1].
     wheelbase_m : float
         Wheelbase for the Ackermann part of the understeer gradient [m].
+    n_jobs : int
+        Worker processes of the fan-outs.
     chunk_cache : path, optional
         Passed to :func:`carparam.fmu.run_batch` (finished runs survive a crash).
     progress : callable, optional
@@ -581,7 +515,7 @@ def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: 
         raise InputFileError(f"brake_bias_front = {brake_bias_front!r}; expected 0 < BB < 1 (front share)")
     out = mapping.output_variables(SIGNALS)
     step = mapping.step_size or 0.01
-    kw = dict(output=out, n_jobs=options.n_jobs, step_size=step, chunk_size=1, chunk_cache=chunk_cache,
+    kw = dict(output=out, n_jobs=n_jobs, step_size=step, chunk_size=1, chunk_cache=chunk_cache,
               progress=progress)
     wall = {}
     t0 = _time.perf_counter()
@@ -681,45 +615,54 @@ def manoeuvre_inputs(car) -> ManoeuvreInputs:
 
 
 def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:
+    import pandas as pd
+
     P = ParameterValue
     a, b = res.acceleration, res.braking
-    src = "vehicle FMU"
+    src = "vehicle-dynamics FMU"
+
+    def C(x_name, x, x_unit, y, unit, what, x_what):
+        return Curve(x_name, [float(v) for v in x], x_unit, [float(v) for v in y], unit, what, src, x_what)
+
     params = {
-        "acceleration_time": P(a.time_s.tolist(), "s", "standing start to top speed: time", src),
-        "acceleration_speed": P(a.speed_m_s.tolist(), "m/s", "standing start to top speed: speed", src),
-        "acceleration_distance": P(a.distance_m.tolist(), "m", "standing start to top speed: distance", src),
-        "braking_time": P(b.time_s.tolist(), "s", "braking: time from brake onset", src),
-        "braking_speed": P(b.speed_m_s.tolist(), "m/s", "braking: speed", src),
-        "braking_distance": P(b.distance_m.tolist(), "m", "braking: distance from brake onset", src),
         "braking_start_speed": P(b.start_speed_m_s, "m/s", "braking: start speed", src),
         "braking_end_speed": P(b.end_speed_m_s, "m/s", "braking: end speed", src),
         "braking_pressure": P(b.pressure_pa, "Pa", "braking: highest line pressure that locks no wheel", src,
                               {"largest_slip_ratio": b.largest_slip, "lock_slip_ratio": options.lock_slip_ratio}),
-        "cornering_speed": P([c.speed_m_s for c in res.cornering], "m/s", "steady cornering: speed", src),
-        "cornering_ay_max": P([c.ay_max_m_s2 for c in res.cornering], "m/s2",
-                              "steady cornering: largest steady lateral acceleration", src,
-                              {"limit": [c.limit for c in res.cornering]}),
-        "cornering_understeer_gradient": P([c.understeer_gradient_rad_per_m_s2 for c in res.cornering], "rad/(m/s2)",
-                                           "steady cornering: d(steer)/d(ay) - L/v^2 over ay <= ay_max/2", src),
+        "top_speed": P(a.top_speed_m_s, "m/s", "standing start: top speed", src),
+        "cornering_limit": P([c.limit for c in res.cornering], "",
+                             "steady cornering: how the limit showed per speed (maximum or unsteady)", src),
     }
-    for c in res.cornering:
-        k = f"{c.speed_m_s * 3.6:03.0f}kmh"
-        params[f"cornering_curve_ay_{k}"] = P(c.ay_m_s2.tolist(), "m/s2", f"steady curve at {k}: lateral acceleration", src)
-        params[f"cornering_curve_steer_{k}"] = P(c.steer_rad.tolist(), "rad",
-                                                 f"steady curve at {k}: mean front road-wheel steer", src)
-        params[f"cornering_curve_steering_wheel_{k}"] = P(c.steering_wheel_rad.tolist(), "rad",
-                                                          f"steady curve at {k}: steering-wheel angle", src)
-        params[f"cornering_curve_body_slip_{k}"] = P(c.body_slip_rad.tolist(), "rad",
-                                                     f"steady curve at {k}: body slip at the CoG", src)
     if res.gg:
         params["gg_target_speed"] = P([g.target_speed_m_s for g in res.gg], "m/s", "g-g sweep: speed of the run", src)
         params["gg_speed"] = P([g.speed_m_s for g in res.gg], "m/s", "g-g sweep: speed at the point", src)
         params["gg_ax"] = P([g.ax_m_s2 for g in res.gg], "m/s2",
                             "g-g sweep: tangential acceleration (negative: braking) at the point", src)
         params["gg_ay"] = P([g.ay_m_s2 for g in res.gg], "m/s2", "g-g sweep: path-normal acceleration at the point", src)
-    metrics = {"top_speed_m_s": a.top_speed_m_s, "time_to_100kmh_s": a.time_to_100kmh_s,
+    ta, tb = "standing start: time", "braking: time from brake onset"
+    speeds = [c.speed_m_s for c in res.cornering]
+    curves = {
+        "acceleration_speed": C("acceleration_time", a.time_s, "s", a.speed_m_s, "m/s", "standing start: speed", ta),
+        "acceleration_distance": C("acceleration_time", a.time_s, "s", a.distance_m, "m", "standing start: distance", ta),
+        "braking_speed": C("braking_time", b.time_s, "s", b.speed_m_s, "m/s", "braking: speed", tb),
+        "braking_distance": C("braking_time", b.time_s, "s", b.distance_m, "m", "braking: distance from brake onset", tb),
+        "cornering_ay_max": C("cornering_speed", speeds, "m/s", [c.ay_max_m_s2 for c in res.cornering], "m/s2",
+                              "steady cornering: largest steady path-normal acceleration", "steady cornering: speed"),
+        "cornering_understeer_gradient": C("cornering_speed", speeds, "m/s",
+                                           [c.understeer_gradient_rad_per_m_s2 for c in res.cornering], "rad/(m/s2)",
+                                           "steady cornering: d(steer)/d(ay) - L/v^2 over ay <= ay_max/2",
+                                           "steady cornering: speed"),
+    }
+    rows = [(c.speed_m_s, ay, st, sw, be) for c in res.cornering
+            for ay, st, sw, be in zip(c.ay_m_s2, c.steer_rad, c.steering_wheel_rad, c.body_slip_rad)]
+    frame = pd.DataFrame(rows, columns=["speed", "ay", "steer", "steering_wheel_angle", "body_slip"])
+    tables = {"cornering_curves": Table(frame, {"speed": "m/s", "ay": "m/s2", "steer": "rad",
+                                                "steering_wheel_angle": "rad", "body_slip": "rad"},
+                                        "steady cornering per speed: mean front road-wheel steer, steering-wheel "
+                                        f"angle and body slip vs path-normal acceleration (bins of {CURVE_AY_STEP_M_S2} m/s2)")}
+    metrics = {"time_to_100kmh_s": a.time_to_100kmh_s,
                "braking_pressures_tried_pa": list(res.braking_pressures_tried_pa), **res.wall_time_s}
-    return StageResult("reference_manoeuvres", params, metrics)
+    return StageResult("reference_manoeuvres", params, curves, tables=tables, metrics=metrics, detail=res)
 
 
 # ------------------------------------------------------------------------------ plots
@@ -776,3 +719,46 @@ def plot_gg(res: ReferenceManoeuvres):
     ax.set(xlabel="lateral (path-normal) [g]", ylabel="longitudinal [g]", title="g-g")
     ax.legend(fontsize=7)
     return fig
+
+
+# ------------------------------------------------------------------------------ the stage
+class ReferenceManoeuvresStage(Stage):
+    """The reference car driven through the reference manoeuvres (the truth of the consistency check)."""
+
+    name = "reference_manoeuvres"
+    description = "vehicle-dynamics FMU -> standing start, braking, steady cornering, g-g (truth curves)"
+    files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "vehicle_xml", "vehicle_mapping")
+    experiments = ("vehicle_dynamics",)
+    upstream = ("braking",)
+    Options = ManoeuvreOptions
+
+    def run(self, inputs: StageInputs, options: ManoeuvreOptions) -> StageResult:
+        from carparam.fmu.mapping import read_experiment_mapping
+
+        v = inputs.car.vehicle
+        bias = float(inputs.upstream["braking"].result.value("brake_bias_front"))
+        mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
+        s = inputs.settings
+        with s.progress(1 + len(options.cornering_speeds_kmh), "manoeuvre runs") as update:
+            result, _ = compute_reference_manoeuvres(
+                inputs.file("vehicle_dynamics_fmu"), mapping, options, brake_bias_front=bias,
+                wheelbase_m=float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]), n_jobs=s.n_jobs,
+                chunk_cache=s.chunk_cache, progress=update)
+        return result
+
+    def figures(self, result: StageResult, folder) -> list:
+        full = result.detail
+        if full is None:
+            return []
+        figs = {"acceleration": plot_acceleration(full), "braking": plot_braking(full),
+                "cornering": plot_cornering(full)}
+        if full.gg:
+            figs["gg"] = plot_gg(full)
+        from pathlib import Path
+
+        from carparam.figures import save_figure
+
+        return [save_figure(f, Path(folder) / f"{name}.png") for name, f in figs.items()]
+
+
+STAGE = ReferenceManoeuvresStage()

@@ -38,15 +38,13 @@ def test_options_of_the_reference_car_and_every_problem_at_once(setup):
     assert options.cornering_speeds_kmh == tuple(float(v) for v in range(60, 261, 20))
     bad = dict(car.stage_options("reference_manoeuvres"))
     bad["lock_slip"] = 0.1
-    bad["cornering_speeds_kmh"] = [60, -5]
     del bad["braking_end_speed_kmh"]
     with pytest.raises(InputFileError) as info:
         ManoeuvreOptions.from_dict(bad, "car.toml")
     text = str(info.value)
-    assert text.startswith("car.toml: 3 problems")
-    assert "unknown key 'lock_slip'" in text
-    assert "cornering_speeds_kmh = [60, -5]; expected a list of speeds > 0" in text
-    assert "braking_end_speed_kmh missing" in text
+    assert text.startswith("car.toml: [options.reference_manoeuvres] ")
+    assert "lock_slip = 0.1: unknown option" in text
+    assert "braking_end_speed_kmh missing; expected a value (braking down to this speed [km/h])" in text
 
 
 def test_inputs_from_the_car_folder(setup):
@@ -60,43 +58,48 @@ def test_inputs_from_the_car_folder(setup):
 
 def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
     car, fmu, mapping, options = setup
-    opts = dataclasses.replace(options, cornering_speeds_kmh=(100.0, 200.0), braking_pressure_steps=4, n_jobs=2,
-                               gg_speeds_kmh=(150.0,), gg_lateral_fractions=(0.0, 0.5, 0.85))
+    opts = options.model_copy(update=dict(cornering_speeds_kmh=(100.0, 200.0), braking_pressure_steps=4,
+                                          gg_speeds_kmh=(150.0,), gg_lateral_fractions=(0.0, 0.5, 0.85)))
     bias = car.stage_options("braking")["brake_bias_front"]
-    result, full = compute_reference_manoeuvres(fmu, mapping, opts, brake_bias_front=bias, wheelbase_m=2.88)
-    p = result.parameters
+    result, full = compute_reference_manoeuvres(fmu, mapping, opts, brake_bias_front=bias, wheelbase_m=2.88, n_jobs=2)
+    from carparam.nomenclature import key_problems
+
+    table = result.parameter_table()
     for key in ("acceleration_time", "acceleration_speed", "acceleration_distance", "braking_time", "braking_speed",
                 "braking_distance", "braking_start_speed", "braking_end_speed", "braking_pressure", "cornering_speed",
-                "cornering_ay_max", "cornering_understeer_gradient", "cornering_curve_ay_100kmh",
-                "cornering_curve_steer_200kmh", "cornering_curve_body_slip_200kmh"):
-        assert key in p, key
+                "cornering_ay_max", "cornering_understeer_gradient", "gg_ax", "gg_ay", "gg_speed"):
+        assert key in table, key
+        assert key_problems(key) == []
+    val = result.value
     # distance is the integral of speed (trapezoid on the published 0.05 s grid)
-    t, v, x = (np.asarray(p[k].value) for k in ("acceleration_time", "acceleration_speed", "acceleration_distance"))
+    t, v, x = (np.asarray(val(k)) for k in ("acceleration_time", "acceleration_speed", "acceleration_distance"))
     assert t[0] == 0.0 and v[0] < 0.1 and x[0] == 0.0
     assert abs(np.trapezoid(v, t) - x[-1]) / x[-1] < 2e-3
-    tb, vb, xb = (np.asarray(p[k].value) for k in ("braking_time", "braking_speed", "braking_distance"))
+    tb, vb, xb = (np.asarray(val(k)) for k in ("braking_time", "braking_speed", "braking_distance"))
     assert abs(np.trapezoid(vb, tb) - xb[-1]) / xb[-1] < 2e-3
     # braking from 250 km/h (top speed is higher) to 50 km/h; the pressure locks no wheel
-    assert p["braking_start_speed"].value == pytest.approx(250 / 3.6)
-    assert p["braking_end_speed"].value <= 50 / 3.6
+    assert val("braking_start_speed") == pytest.approx(250 / 3.6)
+    assert val("braking_end_speed") <= 50 / 3.6
     assert full.braking.largest_slip <= opts.lock_slip_ratio
-    assert 0.0 < p["braking_pressure"].value <= opts.braking_pressure_max_bar * 1e5
+    assert 0.0 < val("braking_pressure") <= opts.braking_pressure_max_bar * 1e5
     # one constant pressure, limited by locking at the low-downforce end: a mean deceleration above
     # 1 g and below what the tyres' peak friction with full downforce could give
     decel = (vb[0] - vb[-1]) / tb[-1] / 9.80665
     assert 1.0 < decel < 3.5
     # more downforce at 200 km/h: a higher limit than at 100 km/h; the limit is a real maximum
-    ay = p["cornering_ay_max"].value
+    ay = val("cornering_ay_max")
     assert ay[1] > ay[0] > 1.3 * 9.80665
-    assert p["cornering_ay_max"].extra["limit"] == ["maximum", "maximum"]
-    for k in ("100kmh", "200kmh"):
-        assert np.all(np.diff(p[f"cornering_curve_ay_{k}"].value) > 0)
+    assert val("cornering_limit") == ["maximum", "maximum"]
+    curves = result.tables["cornering_curves"].frame
+    assert sorted(set(curves["speed"])) == pytest.approx([100 / 3.6, 200 / 3.6])
+    for _, one in curves.groupby("speed"):
+        assert np.all(np.diff(one["ay"]) > 0)
     # g-g at 150 km/h: braking and driving points, less of each the more lateral acceleration is held
-    ax, ayg = np.asarray(p["gg_ax"].value), np.asarray(p["gg_ay"].value)
+    ax, ayg = np.asarray(val("gg_ax")), np.asarray(val("gg_ay"))
     brake, drive = ax[0::2], ax[1::2]
     assert np.all(brake < 0) and np.all(drive > 0)
     assert np.all(np.diff(-brake) < 0) and np.all(np.diff(drive) < 0)
-    lim = np.interp(150 / 3.6, p["cornering_speed"].value, ay)
+    lim = np.interp(150 / 3.6, val("cornering_speed"), ay)
     assert np.allclose(ayg[4:], 0.85 * lim, rtol=0.04) and np.allclose(ayg[:2], 0.0, atol=0.3)
     for fig in (plot_acceleration(full), plot_braking(full), plot_cornering(full), plot_gg(full)):
         fig.savefig(tmp_path / "f.png")
@@ -125,7 +128,7 @@ def test_acceleration_that_never_reaches_top_speed(setup):
     _, fmu, mapping, options = setup
     sig = _run(fmu, mapping, dataclasses.replace(acceleration_case(mapping, options), stop_time=6.0))
     with pytest.raises(StageError, match=r"acceleration: top speed not reached within the stop time"):
-        analyse_acceleration(sig, dataclasses.replace(options, acceleration_stop_time_s=6.0))
+        analyse_acceleration(sig, options.model_copy(update={"acceleration_stop_time_s": 6.0}))
 
 
 def test_kinematics_table_that_does_not_cover_the_travel(setup, tmp_path):
