@@ -52,7 +52,8 @@ def _edit(path: Path, old: str, new: str) -> Path:
 def test_reference_cars_load():
     ref = load_car(CAR)
     assert ref.id == "f3-ref" and ref.allowed_roots == (CAR.resolve(),)
-    assert set(ref.experiments) == {"static", "acceleration", "aero_map", "suspension_front", "suspension_rear"}
+    assert set(ref.experiments) == {"static", "acceleration", "aero_map", "suspension_front", "suspension_rear",
+                                   "vehicle_dynamics"}
     hyb = load_car(HYBRID)
     assert hyb.allowed_roots == (HYBRID.resolve(), CAR.resolve())
     assert hyb.vehicle_xml == XML.resolve()
