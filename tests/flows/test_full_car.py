@@ -17,7 +17,7 @@ import pytest
 pytestmark = pytest.mark.slow
 
 STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training_data",
-          "aero_training", "aero_validation")
+          "aero_training", "aero_validation", "reference_manoeuvres")
 
 
 def _run(car: Path, out: Path):
@@ -101,7 +101,7 @@ def test_cold_run_writes_workbook_and_json(first_run):
     from carparam.nomenclature import check_keys
 
     assert set(doc["stages"]) == {"static", "braking", "tyre", "engine", "acceleration", "suspension",
-                                  "aero_training_data", "aero_training", "aero"}
+                                  "aero_training_data", "aero_training", "aero", "reference_manoeuvres"}
     assert check_keys(doc["stages"]) == []
     assert all("kind" in e and "unit" in e for t in doc["stages"].values() for e in t.values())
     assert doc["stages"]["tyre"]["wheel_load_front"]["value"] == doc["stages"]["static"]["wheel_load_front"]["value"]
