@@ -1,0 +1,120 @@
+"""Every workbook parameter the simplified model reads, in one table.
+
+Each row: the stage of ``parameters.json``, the key, the accepted unit(s), the car.toml experiment
+(or input) that produces it and the names it had before the key unification ("axle last, units
+never in keys"). :func:`carparam.model.parameters.parse_model_parameters` reads exactly these rows;
+a missing row raises one :class:`~carparam.errors.StageError` that lists every missing key with the
+experiment that produces it, a wrong unit the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["ModelKey", "MODEL_KEYS", "model_key"]
+
+
+@dataclass(frozen=True)
+class ModelKey:
+    """One workbook parameter the model reads.
+
+    Parameters
+    ----------
+    stage, key : str
+        Where it sits: ``parameters.json`` ``stages[stage][key]``.
+    units : tuple of str
+        Accepted units (the first is the SI unit the model uses). A unit outside this tuple is an
+        error, never a conversion.
+    experiment : str
+        What produces it (the car.toml experiment or input), for the error message.
+    aliases : tuple of str
+        Older names of the same key (accepted where the new one is absent).
+    required : bool
+        False where the model can do without it (its absence is recorded in the model's
+        assumptions).
+    kind : str
+        ``"number"``, ``"curve"`` (a list of numbers), ``"polynomial"`` (coefficients with a basis)
+        or ``"text"``.
+    """
+
+    stage: str
+    key: str
+    units: tuple
+    experiment: str
+    aliases: tuple = ()
+    required: bool = True
+    kind: str = "number"
+
+
+_STATIC = "[experiments.static] (static.fmu)"
+_TYRE = "tyre stage (.tir files of the vehicle XML at the static wheel loads)"
+_BRAKE = "braking stage (vehicle XML brakes + [options.braking])"
+_ENGINE = "engine stage (vehicle XML engine map and gears)"
+_SUSP = "[experiments.suspension_{axle}] (suspension sweep)"
+_SUSP_XML = "suspension stage (vehicle XML {axle} springs and anti-roll bar)"
+_TRACTION = "traction curve of the workbook (engine stage or [experiments.acceleration], by powertrain.method)"
+
+
+def _static() -> list[ModelKey]:
+    rows = [("total_mass", ("kg",)), ("yaw_inertia", ("kg.m2",)), ("wheelbase", ("m",)), ("cog_x", ("m",)),
+            ("cog_height", ("m",))]
+    for axle in ("front", "rear"):
+        rows += [(f"track_{axle}", ("m",)), (f"wheel_load_{axle}", ("N",)), (f"ride_height_{axle}", ("m",)),
+                 (f"rolling_radius_{axle}", ("m",)), (f"loaded_radius_{axle}", ("m",))]
+    return [ModelKey("static", k, u, _STATIC) for k, u in rows]
+
+
+def _tyre() -> list[ModelKey]:
+    out = []
+    for axle in ("front", "rear"):
+        for ch in ("fx", "fy"):
+            b_unit = ("1/rad",) if ch == "fy" else ("1",)
+            for coef, units in (("B", b_unit), ("C", ("1",)), ("E", ("1",)), ("D0", ("1",)), ("D1", ("1",))):
+                out.append(ModelKey("tyre", f"{ch}_{coef}_{axle}", units, _TYRE, aliases=(f"{axle}_{ch}_{coef}",)))
+        out.append(ModelKey("tyre", f"wheel_load_{axle}", ("N",), _TYRE, aliases=(f"{axle}_wheel_load_n",)))
+        out.append(ModelKey("tyre", f"vertical_stiffness_{axle}", ("N/m",), _TYRE, required=False))
+        out.append(ModelKey("tyre", f"unloaded_radius_{axle}", ("m",), _TYRE, aliases=(f"{axle}_unloaded_radius_m",)))
+        out.append(ModelKey("tyre", f"loaded_radius_{axle}", ("m",), _TYRE, aliases=(f"{axle}_loaded_radius_m",)))
+    return out
+
+
+def _braking() -> list[ModelKey]:
+    return [ModelKey("braking", "max_brake_torque_front", ("N.m",), _BRAKE),
+            ModelKey("braking", "max_brake_torque_rear", ("N.m",), _BRAKE),
+            ModelKey("braking", "max_brake_pressure", ("Pa",), _BRAKE)]
+
+
+def _powertrain() -> list[ModelKey]:
+    return [ModelKey("traction", "wheel_speed", ("rad/s",), _TRACTION, kind="curve"),
+            ModelKey("traction", "wheel_torque", ("N.m",), _TRACTION, kind="curve"),
+            ModelKey("engine", "shift_wheel_speed", ("rad/s",), _ENGINE, kind="curve"),
+            ModelKey("acceleration", "shift_time", ("s",), "[experiments.acceleration] (shift time of the run)",
+                     required=False)]
+
+
+def _suspension() -> list[ModelKey]:
+    out = []
+    for axle in ("front", "rear"):
+        exp = _SUSP.format(axle=axle)
+        for el, unit in (("corner_damper", "1"), ("torsion_bar", "m/rad"), ("heave_spring", "1"), ("arb", "m/rad")):
+            out.append(ModelKey("suspension", f"{el}_{axle}", (unit,), exp, aliases=(f"{axle}_{el}",),
+                                kind="polynomial"))
+        xml = _SUSP_XML.format(axle=axle)
+        out += [ModelKey("suspension", f"spring_rate_{axle}", ("N/m", "N.m/rad"), xml),
+                ModelKey("suspension", f"heave_spring_rate_{axle}", ("N/m",), xml),
+                ModelKey("suspension", f"arb_rate_{axle}", ("N.m/rad",), xml)]
+    return out
+
+
+#: every workbook parameter :mod:`carparam.model` reads
+MODEL_KEYS: tuple[ModelKey, ...] = tuple(
+    _static() + _tyre() + _braking() + _powertrain() + _suspension()
+    + [ModelKey("aero", "network", ("",), "[experiments.aero_map] (aero_training stage: aero_nn.json)", kind="text")])
+
+
+def model_key(stage: str, key: str) -> ModelKey:
+    """The table row of ``stage``/``key`` (KeyError when the model does not read it)."""
+    for row in MODEL_KEYS:
+        if row.stage == stage and row.key == key:
+            return row
+    raise KeyError(f"{stage}.{key}")

@@ -1,0 +1,475 @@
+"""The simplified model's parameter set, read from ``parameters.json`` (+ ``aero_nn.json``) only.
+
+:func:`read_model_parameters` opens an output folder (or its ``parameters.json``);
+:func:`parse_model_parameters` does the work on the document (a dict), so tests build parameter sets
+synthetically. Every key comes from :data:`carparam.model.keys.MODEL_KEYS`; every problem (missing key,
+wrong unit, bad value) is collected and raised once.
+
+The traction curve: the stage ``traction`` of ``parameters.json`` (``wheel_speed`` [rad/s],
+``wheel_torque`` [N.m], the curve ``powertrain.method`` picked); where the flow wrote it only to the
+workbook's ``traction`` sheet, that sheet of ``parameters.xlsx`` beside the JSON is read.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from carparam.aero.network import AeroNetwork
+from carparam.errors import InputFileError, StageError
+from carparam.model.keys import MODEL_KEYS, ModelKey
+from carparam.model.polynomial import MotionRatioPolynomial
+
+__all__ = ["AxleTyre", "AxleSuspension", "ModelParameters", "parse_model_parameters", "read_model_parameters",
+           "AERO_INPUTS"]
+
+#: the aero network's inputs, in this order, as the model feeds them [m, m, rad, rad, rad]
+AERO_INPUTS = ("front_ride_height", "rear_ride_height", "yaw_angle", "roll_angle", "steer_angle")
+_AERO_OUTPUTS = ("Cx", "Czf", "Czr")
+
+
+@dataclass(frozen=True)
+class AxleTyre:
+    """Simple Magic Formula of one axle's tyres, with the D load sensitivity.
+
+    ``F = D(Fz) Fz sin(C atan(B s - E (B s - atan(B s))))`` with ``D(Fz) = D0 + D1 (Fz - Fz_ref) / Fz_ref``;
+    ``s`` is the longitudinal slip [-] (Fx) or the slip angle [rad] (Fy). Peak factors are kept as
+    magnitudes (the ISO-W sign of the published Fy D is dropped: the model works with force sizes).
+
+    Parameters
+    ----------
+    fx_B, fx_C, fx_E, fx_D0, fx_D1 : float
+        Longitudinal coefficients [B: 1, others 1].
+    fy_B, fy_C, fy_E, fy_D0, fy_D1 : float
+        Lateral coefficients [B: 1/rad, others 1].
+    reference_load_n : float
+        Fz_ref of the D line (the fit's wheel load) [N].
+    vertical_stiffness_n_per_m : float
+        Tyre vertical rate [N/m].
+    """
+
+    fx_B: float
+    fx_C: float
+    fx_E: float
+    fx_D0: float
+    fx_D1: float
+    fy_B: float
+    fy_C: float
+    fy_E: float
+    fy_D0: float
+    fy_D1: float
+    reference_load_n: float
+    vertical_stiffness_n_per_m: float
+
+    def mu_x(self, fz_n):
+        """Longitudinal peak friction |D| at wheel load ``fz_n`` [N] -> [-]."""
+        return np.abs(self.fx_D0 + self.fx_D1 * (np.asarray(fz_n) - self.reference_load_n) / self.reference_load_n)
+
+    def mu_y(self, fz_n):
+        """Lateral peak friction |D| at wheel load ``fz_n`` [N] -> [-]."""
+        return np.abs(self.fy_D0 + self.fy_D1 * (np.asarray(fz_n) - self.reference_load_n) / self.reference_load_n)
+
+    def lateral_shape(self, alpha_rad):
+        """sin(C atan(B a - E (B a - atan(B a)))): Fy / (D Fz) at slip angle ``alpha_rad`` [rad] -> [-]."""
+        x = self.fy_B * np.asarray(alpha_rad, dtype=float)
+        return np.sin(self.fy_C * np.arctan(x - self.fy_E * (x - np.arctan(x))))
+
+    def peak_slip_angle(self) -> float:
+        """Slip angle of the lateral peak [rad] (numerically, on a fine grid)."""
+        a = np.linspace(0.0, 1.0, 20001)
+        return float(a[np.argmax(self.lateral_shape(a))])
+
+
+@dataclass(frozen=True)
+class AxleSuspension:
+    """Springs of one axle with their motion-ratio polynomials.
+
+    Parameters
+    ----------
+    spring_rate : float
+        Corner spring rate [N/m] (acting through ``corner_mr``, dz_w/ds) or, for a torsion bar,
+        [N.m/rad] (acting through ``corner_mr`` = the torsion-bar MR dz_w/dtheta [m/rad]).
+    heave_spring_rate : float
+        Heave spring rate [N/m] (MR 2 dz_avg/ds).
+    arb_rate : float
+        Anti-roll bar torsional rate [N.m/rad] (MR t dtheta_car/dtheta_arb [m/rad]).
+    corner_mr, heave_mr, arb_mr : MotionRatioPolynomial
+        Motion ratios as published by the suspension stage.
+    track_m : float
+        Track of the axle [m].
+    """
+
+    spring_rate: float
+    heave_spring_rate: float
+    arb_rate: float
+    corner_mr: MotionRatioPolynomial
+    heave_mr: MotionRatioPolynomial
+    arb_mr: MotionRatioPolynomial
+    track_m: float
+
+    def wheel_rates(self, z_avg_m=0.0, dz_m=0.0):
+        """Corner, heave (per wheel, per metre of parallel travel) and ARB roll rates.
+
+        Parameters
+        ----------
+        z_avg_m : array_like
+            Mean wheel travel of the axle (bump +) [m].
+        dz_m : array_like
+            Left minus right wheel travel [m].
+
+        Returns
+        -------
+        corner_n_per_m, heave_n_per_m, roll_n_m_per_rad : ndarray
+            Corner wheel rate k/MR^2 [N/m]; heave contribution per wheel in parallel travel
+            2 k_h / MR_h^2 [N/m]; roll stiffness of springs + ARB, k_w t^2/2 + k_arb (t/MR_arb)^2
+            [N.m/rad].
+        """
+        z = np.asarray(z_avg_m, dtype=float)
+        mr_c = self.corner_mr.evaluate(**{self.corner_mr.variables[0]: z})
+        kw = self.spring_rate / mr_c ** 2
+        mr_h = self.heave_mr.evaluate(**{self.heave_mr.variables[0]: z})
+        kh = 2.0 * self.heave_spring_rate / mr_h ** 2
+        arb_in = {"dz": dz_m, "z_avg": z}
+        mr_a = self.arb_mr.evaluate(**{k: v for k, v in arb_in.items() if k in self.arb_mr.variables})
+        t = self.track_m
+        k_roll = kw * t ** 2 / 2.0 + self.arb_rate * (t / mr_a) ** 2
+        return kw, kh, k_roll
+
+
+@dataclass(frozen=True)
+class ModelParameters:
+    """Everything the simplified double-track model uses, in SI.
+
+    Parameters
+    ----------
+    mass_kg, yaw_inertia_kgm2 : float
+        Total mass [kg] and yaw inertia [kg.m2].
+    wheelbase_m, cog_x_m, cog_height_m : float
+        Wheelbase, CoG behind the front axle, CoG height [m].
+    track_front_m, track_rear_m : float
+        Tracks [m].
+    wheel_load_front_n, wheel_load_rear_n : float
+        Static load per tyre [N].
+    ride_height_front_m, ride_height_rear_m : float
+        Static ride heights [m].
+    rolling_radius_front_m, rolling_radius_rear_m, loaded_radius_front_m, loaded_radius_rear_m : float
+        Effective rolling radius (wheel speed = v / R_e) and loaded radius (torque = F R_l) [m].
+    tyre_front, tyre_rear : AxleTyre
+    max_brake_torque_front_nm, max_brake_torque_rear_nm : float
+        Brake torque per axle at ``max_brake_pressure_pa`` [N.m].
+    max_brake_pressure_pa : float
+        [Pa].
+    traction_wheel_speed_rad_s, traction_wheel_torque_nm : ndarray
+        Driven-axle wheel torque over wheel speed [rad/s], [N.m].
+    shift_wheel_speed_rad_s : ndarray
+        Wheel speeds of the upshifts [rad/s] (gear numbering).
+    shift_time_s : float or None
+        Traction interruption per upshift [s]; None where the workbook does not carry it.
+    suspension_front, suspension_rear : AxleSuspension
+    aero : AeroNetwork
+    assumptions : tuple of str
+        What the model assumed because the workbook does not say.
+    source : str
+        The file read.
+    """
+
+    mass_kg: float
+    yaw_inertia_kgm2: float
+    wheelbase_m: float
+    cog_x_m: float
+    cog_height_m: float
+    track_front_m: float
+    track_rear_m: float
+    wheel_load_front_n: float
+    wheel_load_rear_n: float
+    ride_height_front_m: float
+    ride_height_rear_m: float
+    rolling_radius_front_m: float
+    rolling_radius_rear_m: float
+    loaded_radius_front_m: float
+    loaded_radius_rear_m: float
+    tyre_front: AxleTyre
+    tyre_rear: AxleTyre
+    max_brake_torque_front_nm: float
+    max_brake_torque_rear_nm: float
+    max_brake_pressure_pa: float
+    traction_wheel_speed_rad_s: np.ndarray
+    traction_wheel_torque_nm: np.ndarray
+    shift_wheel_speed_rad_s: np.ndarray
+    shift_time_s: float | None
+    suspension_front: AxleSuspension
+    suspension_rear: AxleSuspension
+    aero: AeroNetwork
+    assumptions: tuple = ()
+    source: str = ""
+    extra: dict = field(default_factory=dict, compare=False)
+
+
+def _lookup(stages: dict, row: ModelKey):
+    params = stages.get(row.stage, {})
+    for name in (row.key,) + row.aliases:
+        if name in params:
+            return name, params[name]
+    return None, None
+
+
+def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, traction: dict | None = None,
+                           where: str = "parameters.json") -> ModelParameters:
+    """Build :class:`ModelParameters` from a ``parameters.json`` document.
+
+    Parameters
+    ----------
+    doc : dict
+        ``{"stages": {stage: {key: {"value", "unit", ...}}}, ...}``.
+    network : AeroNetwork, optional
+        The aero network (``aero_nn.json``); required.
+    traction : dict, optional
+        ``{"wheel_speed": {"value", "unit"}, "wheel_torque": {...}}`` where ``doc`` has no
+        ``traction`` stage (read from the workbook's sheet by :func:`read_model_parameters`).
+    where : str
+        Name of the document for messages.
+
+    Raises
+    ------
+    StageError
+        Missing parameters (each with its stage, key and the experiment that produces it), wrong
+        units, non-finite or non-positive values, an aero network whose inputs or ride-height range
+        do not match the workbook.
+    """
+    stages = dict(doc.get("stages", {}))
+    if "traction" not in stages and traction is not None:
+        stages["traction"] = traction
+    problems: list[str] = []
+    vals: dict = {}
+    entries: dict = {}
+    assumptions: list[str] = []
+    for row in MODEL_KEYS:
+        name, entry = _lookup(stages, row)
+        if entry is None:
+            if row.required:
+                problems.append(f"stages.{row.stage}.{row.key} missing (produced by {row.experiment})")
+            continue
+        if not isinstance(entry, dict) or "value" not in entry:
+            problems.append(f"stages.{row.stage}.{name} = {entry!r}; expected {{'value': .., 'unit': ..}}")
+            continue
+        unit = entry.get("unit", "")
+        if unit not in row.units:
+            problems.append(f"stages.{row.stage}.{name} has unit {unit!r}; expected "
+                            + " or ".join(repr(u) for u in row.units))
+            continue
+        value = entry["value"]
+        if row.kind == "number":
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                problems.append(f"stages.{row.stage}.{name} = {value!r} {unit}; expected a finite number")
+                continue
+        elif row.kind in ("curve", "polynomial"):
+            if (not isinstance(value, list) or not value
+                    or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in value)):
+                problems.append(f"stages.{row.stage}.{name} = {str(value)[:60]}; expected a list of finite numbers")
+                continue
+        vals[(row.stage, row.key)] = value
+        entries[(row.stage, row.key)] = (name, entry, unit)
+    if problems:
+        raise StageError(f"{where}: the simplified model cannot be filled: "
+                         + ("; ".join(problems) if len(problems) < 3 else
+                            f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)))
+
+    def v(stage, key):
+        return float(vals[(stage, key)])
+
+    def positive(stage, key):
+        x = v(stage, key)
+        if not x > 0:
+            problems.append(f"stages.{stage}.{entries[(stage, key)][0]} = {x!r}; expected > 0")
+        return x
+
+    for key in ("total_mass", "yaw_inertia", "wheelbase", "cog_height", "track_front", "track_rear",
+                "wheel_load_front", "wheel_load_rear", "ride_height_front", "ride_height_rear",
+                "rolling_radius_front", "rolling_radius_rear", "loaded_radius_front", "loaded_radius_rear"):
+        positive("static", key)
+    L, a = v("static", "wheelbase"), v("static", "cog_x")
+    if not 0.0 < a < L:
+        problems.append(f"stages.static.cog_x = {a!r} m; expected between 0 and the wheelbase {L!r} m")
+
+    def tyre(axle):
+        c = {f"{ch}_{k}": v("tyre", f"{ch}_{k}_{axle}") for ch in ("fx", "fy") for k in ("B", "C", "E", "D0", "D1")}
+        fz_ref = positive("tyre", f"wheel_load_{axle}")
+        if ("tyre", f"vertical_stiffness_{axle}") in vals:
+            kt = positive("tyre", f"vertical_stiffness_{axle}")
+        else:
+            r0, rl = v("tyre", f"unloaded_radius_{axle}"), v("tyre", f"loaded_radius_{axle}")
+            if not r0 > rl:
+                problems.append(f"stages.tyre unloaded radius {r0!r} m <= loaded radius {rl!r} m ({axle}); "
+                                "expected a deflected tyre")
+                kt = float("nan")
+            else:
+                kt = fz_ref / (r0 - rl)
+                assumptions.append(f"{axle} tyre vertical stiffness {kt:.0f} N/m = wheel load / (unloaded - loaded "
+                                   "radius): the workbook has no vertical_stiffness_" + axle)
+        for ch in ("fx", "fy"):
+            for k in ("B", "C"):
+                if not c[f"{ch}_{k}"] > 0:
+                    problems.append(f"stages.tyre.{ch}_{k}_{axle} = {c[f'{ch}_{k}']!r}; expected > 0")
+            if c[f"{ch}_D0"] == 0:
+                problems.append(f"stages.tyre.{ch}_D0_{axle} = 0; expected a non-zero peak factor")
+        return AxleTyre(**{k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()},
+                        reference_load_n=fz_ref, vertical_stiffness_n_per_m=kt)
+
+    def signed_d1(axle, ch):
+        # D1 keeps its meaning relative to |D0|: the published D0/D1 share the ISO-W sign
+        d0, d1 = v("tyre", f"{ch}_D0_{axle}"), v("tyre", f"{ch}_D1_{axle}")
+        return d1 if d0 > 0 else -d1
+
+    tf, tr = tyre("front"), tyre("rear")
+    import dataclasses
+    tf = dataclasses.replace(tf, fx_D1=signed_d1("front", "fx"), fy_D1=signed_d1("front", "fy"))
+    tr = dataclasses.replace(tr, fx_D1=signed_d1("rear", "fx"), fy_D1=signed_d1("rear", "fy"))
+
+    def polynomial(key):
+        name, entry, _ = entries[("suspension", key)]
+        try:
+            return MotionRatioPolynomial.from_parameter(f"stages.suspension.{name}", entry)
+        except StageError as exc:
+            problems.append(str(exc))
+            return None
+
+    def suspension(axle):
+        unit = entries[("suspension", f"spring_rate_{axle}")][2]
+        corner = polynomial(f"torsion_bar_{axle}" if unit == "N.m/rad" else f"corner_damper_{axle}")
+        return AxleSuspension(positive("suspension", f"spring_rate_{axle}"),
+                              positive("suspension", f"heave_spring_rate_{axle}"),
+                              positive("suspension", f"arb_rate_{axle}"), corner, polynomial(f"heave_spring_{axle}"),
+                              polynomial(f"arb_{axle}"), v("static", f"track_{axle}"))
+
+    sf, sr = suspension("front"), suspension("rear")
+    w = np.asarray(vals[("traction", "wheel_speed")], float)
+    t = np.asarray(vals[("traction", "wheel_torque")], float)
+    if len(w) != len(t) or len(w) < 2 or np.any(np.diff(w) <= 0):
+        problems.append(f"traction curve: {len(w)} wheel speeds, {len(t)} torques; expected equal lengths >= 2 "
+                        "with strictly increasing wheel speed")
+    if np.any(t < 0):
+        problems.append("traction curve: negative wheel torque; expected >= 0")
+    shift = v("acceleration", "shift_time") if ("acceleration", "shift_time") in vals else None
+    if shift is not None and shift < 0:
+        problems.append(f"stages.acceleration.shift_time = {shift!r} s; expected >= 0")
+    if shift is None:
+        assumptions.append("no shift time in the workbook: upshifts without traction interruption")
+    for k in ("max_brake_torque_front", "max_brake_torque_rear", "max_brake_pressure"):
+        positive("braking", k)
+
+    if network is None:
+        problems.append("aero network (aero_nn.json) not given; expected the aero stage's network "
+                        "(produced by [experiments.aero_map])")
+    else:
+        _check_network(network, v("static", "ride_height_front"), v("static", "ride_height_rear"), problems)
+    if problems:
+        raise StageError(f"{where}: the simplified model cannot be filled: "
+                         + ("; ".join(problems) if len(problems) < 3 else
+                            f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)))
+    assumptions += [
+        "roll centres at ground level (the workbook has no roll-centre heights): all lateral load transfer is "
+        "elastic, split by the axles' roll stiffness (springs + ARB through their MRs, tyres in series)",
+        "no anti-dive / anti-squat geometry (not in the workbook): pitch follows the springs",
+        "driven axle: rear (the traction curve is the driven-axle wheel torque)",
+        "open differential and one pressure per axle: equal drive / brake force on both wheels of an axle",
+        "rotating inertia not in the workbook: effective mass = total mass",
+    ]
+    return ModelParameters(
+        mass_kg=v("static", "total_mass"), yaw_inertia_kgm2=v("static", "yaw_inertia"), wheelbase_m=L, cog_x_m=a,
+        cog_height_m=v("static", "cog_height"), track_front_m=v("static", "track_front"),
+        track_rear_m=v("static", "track_rear"), wheel_load_front_n=v("static", "wheel_load_front"),
+        wheel_load_rear_n=v("static", "wheel_load_rear"), ride_height_front_m=v("static", "ride_height_front"),
+        ride_height_rear_m=v("static", "ride_height_rear"),
+        rolling_radius_front_m=v("static", "rolling_radius_front"),
+        rolling_radius_rear_m=v("static", "rolling_radius_rear"),
+        loaded_radius_front_m=v("static", "loaded_radius_front"),
+        loaded_radius_rear_m=v("static", "loaded_radius_rear"),
+        tyre_front=tf, tyre_rear=tr,
+        max_brake_torque_front_nm=v("braking", "max_brake_torque_front"),
+        max_brake_torque_rear_nm=v("braking", "max_brake_torque_rear"),
+        max_brake_pressure_pa=v("braking", "max_brake_pressure"),
+        traction_wheel_speed_rad_s=w, traction_wheel_torque_nm=t,
+        shift_wheel_speed_rad_s=np.asarray(vals[("engine", "shift_wheel_speed")], float), shift_time_s=shift,
+        suspension_front=sf, suspension_rear=sr, aero=network, assumptions=tuple(assumptions), source=where)
+
+
+def _check_network(net: AeroNetwork, rh_front: float, rh_rear: float, problems: list) -> None:
+    where = net.path or "aero_nn.json"
+    if tuple(net.input_names) != AERO_INPUTS:
+        problems.append(f"{where}: inputs {list(net.input_names)}; expected {list(AERO_INPUTS)}")
+        return
+    if tuple(net.input_units) != ("m", "m", "rad", "rad", "rad"):
+        problems.append(f"{where}: input units {list(net.input_units)}; expected ['m', 'm', 'rad', 'rad', 'rad']")
+    missing = [o for o in _AERO_OUTPUTS if o not in net.output_names]
+    if missing:
+        problems.append(f"{where}: outputs {list(net.output_names)} lack {missing}")
+    if net.input_min is None or net.input_max is None:
+        problems.append(f"{where}: no training domain (input min/max); expected one to check the ride heights")
+        return
+    for i, (label, rh) in enumerate((("front", rh_front), ("rear", rh_rear))):
+        lo, hi = net.input_min[i], net.input_max[i]
+        if not lo <= rh <= hi:
+            problems.append(f"{where}: {label}_ride_height range [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm does not contain "
+                            f"the workbook's static ride_height_{label} = {rh * 1e3:.1f} mm; expected a network "
+                            "trained around the car's ride heights")
+
+
+def _traction_from_workbook(xlsx: Path) -> dict | None:
+    if not xlsx.is_file():
+        return None
+    from openpyxl import load_workbook
+
+    wb = load_workbook(xlsx, read_only=True)
+    if "traction" not in wb.sheetnames:
+        return None
+    rows = list(wb["traction"].iter_rows(values_only=True))
+    head = list(rows[0])
+    try:
+        iw, it = head.index("wheel_speed [rad/s]"), head.index("wheel_torque [N.m]")
+    except ValueError:
+        raise InputFileError(f"traction sheet columns {head}; expected 'wheel_speed [rad/s]' and "
+                             "'wheel_torque [N.m]'", xlsx) from None
+    w = [r[iw] for r in rows[1:] if r[iw] is not None]
+    t = [r[it] for r in rows[1:] if r[it] is not None]
+    return {"wheel_speed": {"value": [float(x) for x in w], "unit": "rad/s"},
+            "wheel_torque": {"value": [float(x) for x in t], "unit": "N.m"}}
+
+
+def read_model_parameters(path: str | os.PathLike) -> ModelParameters:
+    """Read the model's parameters from an output folder (or its ``parameters.json``).
+
+    Parameters
+    ----------
+    path : path
+        ``out/<car>`` or ``out/<car>/parameters.json``. The aero network is the file the aero stage's
+        ``network`` names (relative to the folder), else ``aero_nn.json`` beside the JSON.
+
+    Raises
+    ------
+    InputFileError
+        The JSON is missing or malformed.
+    StageError
+        See :func:`parse_model_parameters`.
+    """
+    p = Path(path)
+    js = p / "parameters.json" if p.is_dir() else p
+    if not js.is_file():
+        raise InputFileError("parameters.json not found; expected the output folder of a full-car run", js)
+    try:
+        doc = json.loads(js.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputFileError(f"not JSON: {exc}", js, exc.lineno) from None
+    folder = js.parent
+    net_entry = doc.get("stages", {}).get("aero", {}).get("network")
+    candidates = []
+    if isinstance(net_entry, dict) and isinstance(net_entry.get("value"), str):
+        candidates.append(folder / net_entry["value"])
+    candidates.append(folder / "aero_nn.json")
+    net = next((AeroNetwork.load(c) for c in candidates if c.is_file()), None)
+    traction = None if "traction" in doc.get("stages", {}) else _traction_from_workbook(folder / "parameters.xlsx")
+    return parse_model_parameters(doc, network=net, traction=traction, where=str(js))

@@ -1,0 +1,356 @@
+"""The four solvers of the simplified model: acceleration, braking, maximum ay, g-g-v envelope.
+
+Method: every limit is the largest acceleration magnitude ``rho`` along a direction ``theta`` of the
+(ax, ay) plane, ``(ax, ay) = rho (cos theta, sin theta)``, for which the quasi-steady state of
+:class:`~carparam.model.vehicle.DoubleTrackModel` has every tyre, the traction curve and the brakes
+within their limits (usage <= 1). It is found by a vectorised bisection on ``rho`` over all speeds and
+directions at once (each step one batched state solve, the aero network evaluated in one call), not
+by an NLP per point: the limit is a scalar root of a monotone usage in ``rho``, so bisection is
+robust (no starting point, no failed solves) and its error is known (``rho_max / 2**n``). With
+steer and body slip solved inside the state, force and yaw-moment balance hold at every point.
+
+* straight-line acceleration: ``dv/dt = ax_max(v)`` (theta = 0: traction-, power- and grip-limited),
+  integrated from a start speed with RK4; an upshift interrupts traction for the workbook's shift time;
+* straight-line braking at a line pressure: ``dv/ds = -|ax_min(v)| / v`` (theta = pi), integrated in
+  speed (exact trapezoid in 1/a);
+* maximum lateral acceleration at a speed: theta = pi/2 (ax = 0: drive force holds the speed);
+* the g-g-v envelope: a grid of speeds x directions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from carparam.errors import StageError
+from carparam.model.vehicle import DoubleTrackModel, VehicleState
+
+__all__ = ["limit_acceleration", "top_speed", "AccelerationRun", "BrakingRun", "LateralLimit", "GGVEnvelope",
+           "solve_acceleration", "solve_braking", "solve_max_lateral", "build_envelope", "DEFAULTS"]
+
+#: solver defaults (one place)
+DEFAULTS = {
+    "rho_max_m_s2": 80.0,       # upper bracket of the bisection [m/s2]
+    "bisection_steps": 36,      # error rho_max / 2**36 ~ 1e-9 m/s2
+    "speed_max_m_s": 150.0,     # upper bracket of the top-speed search [m/s]
+    "acceleration_dt_s": 0.005,  # RK4 step of the acceleration run [s]
+    "braking_speed_step_m_s": 0.1,
+}
+
+
+def limit_acceleration(model: DoubleTrackModel, v_m_s, theta_rad, *, traction_limit: bool = True,
+                       rho_max: float | None = None, steps: int | None = None) -> tuple[np.ndarray, VehicleState]:
+    """Largest acceleration magnitude along direction ``theta_rad`` at speed ``v_m_s`` (broadcast).
+
+    Parameters
+    ----------
+    model : DoubleTrackModel
+    v_m_s : array_like
+        Speed [m/s].
+    theta_rad : array_like
+        Direction in the (ax, ay) plane: 0 forward (acceleration), pi/2 lateral, pi braking [rad].
+    traction_limit : bool
+        The traction curve limits the drive force (False: the speed is held whatever the power; the
+        driven tyres still carry the drive force). In braking directions it never limits (above the
+        top speed the car coasts).
+
+    Returns
+    -------
+    rho : ndarray
+        Limit magnitude [m/s2]; 0 where even (0, 0) is infeasible (above top speed).
+    state : VehicleState
+        The state at the limit.
+    """
+    rho_max = DEFAULTS["rho_max_m_s2"] if rho_max is None else rho_max
+    steps = DEFAULTS["bisection_steps"] if steps is None else steps
+    v, th = np.broadcast_arrays(np.asarray(v_m_s, float), np.asarray(theta_rad, float))
+    c, s = np.cos(th), np.sin(th)
+    lo = np.zeros(v.shape)
+    hi = np.full(v.shape, rho_max)
+    # in braking directions the traction curve does not limit (above the top speed the car coasts)
+    no_power = (c < -1e-9) | (not traction_limit)
+
+    def feasible(st):
+        return np.where(no_power, st.grip_usage, st.usage) <= 1.0
+
+    ok0 = feasible(model.state(v, 0.0 * v, 0.0 * v))
+    if np.any(feasible(model.state(v, hi * c, hi * s))):
+        raise StageError(f"an acceleration of {rho_max} m/s2 is feasible; expected the bisection bracket to hold "
+                         "the limit (raise DEFAULTS['rho_max_m_s2'])")
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        feas = feasible(model.state(v, mid * c, mid * s))
+        lo = np.where(feas, mid, lo)
+        hi = np.where(feas, hi, mid)
+    rho = np.where(ok0, lo, 0.0)
+    return rho, model.state(v, rho * c, rho * s)
+
+
+def top_speed(model: DoubleTrackModel) -> float:
+    """Largest speed at which the car holds its speed on a straight (ax = 0 feasible) [m/s]."""
+    lo, hi = 0.0, DEFAULTS["speed_max_m_s"]
+    if model.state(hi, 0.0, 0.0).usage <= 1.0:
+        raise StageError(f"the car holds {hi} m/s on a straight; expected a top speed below it")
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if model.state(mid, 0.0, 0.0).usage <= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@dataclass(frozen=True)
+class AccelerationRun:
+    """Straight-line acceleration (arrays over time; SI).
+
+    Attributes
+    ----------
+    time_s, speed_m_s, distance_m, ax_m_s2 : ndarray
+    gear : ndarray
+        Gear in use [-].
+    top_speed_m_s : float
+    """
+
+    time_s: np.ndarray
+    speed_m_s: np.ndarray
+    distance_m: np.ndarray
+    ax_m_s2: np.ndarray
+    gear: np.ndarray
+    top_speed_m_s: float
+
+    def time_to_speed(self, v_m_s: float) -> float:
+        """Time at which the run first reaches ``v_m_s`` [s] (linear between samples)."""
+        i = np.nonzero(self.speed_m_s >= v_m_s)[0]
+        if len(i) == 0:
+            raise StageError(f"the acceleration run reaches {self.speed_m_s.max() * 3.6:.1f} km/h; expected "
+                             f"{v_m_s * 3.6:.1f} km/h")
+        k = i[0]
+        if k == 0:
+            return float(self.time_s[0])
+        v0, v1 = self.speed_m_s[k - 1], self.speed_m_s[k]
+        return float(self.time_s[k - 1] + (v_m_s - v0) / (v1 - v0) * (self.time_s[k] - self.time_s[k - 1]))
+
+
+def solve_acceleration(model: DoubleTrackModel, *, start_speed_m_s: float = 0.0, end_speed_m_s: float | None = None,
+                       max_time_s: float = 120.0, dt_s: float | None = None, n_grid: int = 600) -> AccelerationRun:
+    """Full-throttle straight-line acceleration from ``start_speed_m_s``.
+
+    ``ax_max(v)`` (theta = 0) is tabulated on ``n_grid`` speeds up to the top speed and integrated with
+    RK4 (linear interpolation between the grid speeds). At each upshift wheel speed of the workbook
+    the drive force is 0 for the shift time (if the workbook has one): the car coasts under drag and
+    rolling resistance.
+
+    Parameters
+    ----------
+    start_speed_m_s : float
+        [m/s].
+    end_speed_m_s : float, optional
+        Stop at this speed [m/s]; default 99.9 % of the top speed.
+    max_time_s : float
+        Stop after this time [s].
+    """
+    dt = DEFAULTS["acceleration_dt_s"] if dt_s is None else dt_s
+    vtop = top_speed(model)
+    end = 0.999 * vtop if end_speed_m_s is None else end_speed_m_s
+    if end > vtop:
+        raise StageError(f"end speed {end * 3.6:.1f} km/h above the top speed {vtop * 3.6:.1f} km/h")
+    grid = np.linspace(0.0, vtop, n_grid)
+    ax_grid, _ = limit_acceleration(model, grid, 0.0)
+    # coasting deceleration (traction interrupted): drag + rolling at the static-attitude state
+    coast_state = model.state(grid, 0.0, 0.0)
+    o = model.options
+    coast = -(coast_state.drag_n + o.rolling_resistance * coast_state.fz.sum(axis=0)) / model.params.mass_kg
+
+    def acc(v):
+        return float(np.interp(v, grid, ax_grid))
+
+    shift_v = model.params.shift_wheel_speed_rad_s * model.params.rolling_radius_rear_m
+    shift_t = model.params.shift_time_s or 0.0
+    t, v, s = 0.0, float(start_speed_m_s), 0.0
+    ts, vs, ss, axs = [t], [v], [s], [acc(v)]
+    next_shift = int(np.searchsorted(shift_v, v, side="right"))
+    coast_until = -1.0
+    while v < end and t < max_time_s:
+        if t < coast_until:
+            a = float(np.interp(v, grid, coast))
+            v, s = v + a * dt, s + v * dt + 0.5 * a * dt * dt
+        else:
+            k1 = acc(v)
+            k2 = acc(v + 0.5 * dt * k1)
+            k3 = acc(v + 0.5 * dt * k2)
+            k4 = acc(v + dt * k3)
+            a = (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
+            s += v * dt + dt * dt * (k1 + k2 + k3) / 6.0
+            v += a * dt
+            if shift_t > 0 and next_shift < len(shift_v) and v >= shift_v[next_shift]:
+                coast_until = t + dt + shift_t
+                next_shift += 1
+        t += dt
+        ts.append(t)
+        vs.append(v)
+        ss.append(s)
+        axs.append(a)
+    vs_a = np.array(vs)
+    return AccelerationRun(np.array(ts), vs_a, np.array(ss), np.array(axs), model.gear(vs_a), vtop)
+
+
+@dataclass(frozen=True)
+class BrakingRun:
+    """Straight-line braking (arrays from brake onset; SI).
+
+    Attributes
+    ----------
+    time_s, speed_m_s, distance_m, ax_m_s2 : ndarray
+        Distance 0 at brake onset; speed falling.
+    pressure_pa : float
+        Line pressure [Pa].
+    """
+
+    time_s: np.ndarray
+    speed_m_s: np.ndarray
+    distance_m: np.ndarray
+    ax_m_s2: np.ndarray
+    pressure_pa: float
+
+    def distance_between(self, v_from_m_s: float, v_to_m_s: float) -> float:
+        """Distance from speed ``v_from`` down to ``v_to`` [m]."""
+        vmax, vmin = self.speed_m_s[0], self.speed_m_s[-1]
+        if not (vmax + 1e-9 >= v_from_m_s > v_to_m_s >= vmin - 1e-9):
+            raise StageError(f"braking run covers {vmin * 3.6:.1f}..{vmax * 3.6:.1f} km/h; expected "
+                             f"{v_to_m_s * 3.6:.1f}..{v_from_m_s * 3.6:.1f} km/h inside it")
+        d = np.interp([v_from_m_s, v_to_m_s], self.speed_m_s[::-1], self.distance_m[::-1])
+        return float(d[1] - d[0])
+
+
+def solve_braking(model: DoubleTrackModel, start_speed_m_s: float, end_speed_m_s: float, *,
+                  pressure_pa: float | None = None, speed_step_m_s: float | None = None) -> BrakingRun:
+    """Straight-line braking from ``start_speed_m_s`` to ``end_speed_m_s`` at a line pressure.
+
+    The deceleration at each speed is the limit along theta = pi with the brake torques of the
+    workbook scaled to ``pressure_pa`` (default: the workbook's maximum pressure), so it is the
+    smaller of brakes and grip per axle, plus drag and rolling resistance. ``t = int dv / a``,
+    ``s = int v dv / a`` (trapezoid on a speed grid).
+    """
+    if not start_speed_m_s > end_speed_m_s >= 0:
+        raise StageError(f"braking from {start_speed_m_s} to {end_speed_m_s} m/s; expected start > end >= 0")
+    m = model if pressure_pa is None else model.with_brake_pressure(pressure_pa)
+    step = DEFAULTS["braking_speed_step_m_s"] if speed_step_m_s is None else speed_step_m_s
+    n = max(3, int(np.ceil((start_speed_m_s - end_speed_m_s) / step)) + 1)
+    v = np.linspace(start_speed_m_s, end_speed_m_s, n)
+    rho, _ = limit_acceleration(m, v, np.pi)
+    if np.any(rho <= 0):
+        raise StageError("braking: no deceleration at some speed; expected brakes and grip > 0")
+    dv = -np.diff(v)
+    inv = 1.0 / rho
+    t = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * dv)])
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] * inv[1:] + v[:-1] * inv[:-1]) * dv)])
+    return BrakingRun(t, v, s, -rho, m.brake_pressure_pa)
+
+
+@dataclass(frozen=True)
+class LateralLimit:
+    """Steady-state maximum lateral acceleration over speed (SI).
+
+    Attributes
+    ----------
+    speed_m_s, ay_max_m_s2 : ndarray
+    steer_rad, beta_rad, roll_rad, ride_height_front_m, ride_height_rear_m : ndarray
+        Attitude at the limit.
+    fz_n : ndarray, shape (4, n)
+        Wheel loads FO, FI, RO, RI at the limit [N].
+    aero_outside : ndarray of bool
+        The network was asked outside its domain at the limit.
+    """
+
+    speed_m_s: np.ndarray
+    ay_max_m_s2: np.ndarray
+    steer_rad: np.ndarray
+    beta_rad: np.ndarray
+    roll_rad: np.ndarray
+    ride_height_front_m: np.ndarray
+    ride_height_rear_m: np.ndarray
+    fz_n: np.ndarray
+    aero_outside: np.ndarray
+
+
+def solve_max_lateral(model: DoubleTrackModel, speed_m_s, *, traction_limit: bool = True) -> LateralLimit:
+    """Steady-state maximum lateral acceleration at each speed (ax = 0, force and yaw balance).
+
+    ``traction_limit=False`` holds the speed whatever the traction curve (as a speed-controlled
+    reference manoeuvre does, also above the top speed); the rear tyres still carry the drive force.
+    """
+    v = np.atleast_1d(np.asarray(speed_m_s, dtype=float))
+    rho, st = limit_acceleration(model, v, np.pi / 2, traction_limit=traction_limit)
+    return LateralLimit(v, rho, st.delta_rad, st.beta_rad, st.roll_rad, st.ride_height_front, st.ride_height_rear,
+                        st.fz, st.aero_outside)
+
+
+@dataclass(frozen=True)
+class GGVEnvelope:
+    """The g-g-v envelope: limit accelerations on a grid of speeds x directions (SI).
+
+    Attributes
+    ----------
+    speed_m_s : ndarray, shape (n_v,)
+    direction_rad : ndarray, shape (n_d,)
+        Directions in [0, 2 pi): 0 forward, pi/2 lateral, pi braking.
+    ax_m_s2, ay_m_s2 : ndarray, shape (n_v, n_d)
+        Limit point per speed and direction.
+    top_speed_m_s : float
+    aero_outside_fraction : float
+        Share of limit points at which the network was asked outside its domain.
+    """
+
+    speed_m_s: np.ndarray
+    direction_rad: np.ndarray
+    ax_m_s2: np.ndarray
+    ay_m_s2: np.ndarray
+    top_speed_m_s: float
+    aero_outside_fraction: float = 0.0
+
+    def boundary(self, ay_m_s2_side: int = 1):
+        """For each speed, the upper (drive) and lower (brake) ax boundary over |ay|.
+
+        Returns ``(ay_upper, ax_upper, ay_lower, ax_lower)`` lists, one array per speed, with ay
+        increasing (directions 0..pi/2 and pi..pi/2 of the ay >= 0 half).
+        """
+        out = ([], [], [], [])
+        d = self.direction_rad
+        up = (d >= 0) & (d <= np.pi / 2 + 1e-12)
+        lo = (d >= np.pi / 2 - 1e-12) & (d <= np.pi + 1e-12)
+        for i in range(len(self.speed_m_s)):
+            ay_u, ax_u = self.ay_m_s2[i, up], self.ax_m_s2[i, up]
+            o = np.argsort(ay_u)
+            ay_l, ax_l = self.ay_m_s2[i, lo], self.ax_m_s2[i, lo]
+            ol = np.argsort(ay_l)
+            out[0].append(ay_u[o])
+            out[1].append(ax_u[o])
+            out[2].append(ay_l[ol])
+            out[3].append(ax_l[ol])
+        return out
+
+    def ay_max(self, v_m_s):
+        """Pure lateral limit (ax = 0 direction) interpolated in speed [m/s2]."""
+        k = int(np.argmin(np.abs(self.direction_rad - np.pi / 2)))
+        return np.interp(v_m_s, self.speed_m_s, self.ay_m_s2[:, k])
+
+
+def build_envelope(model: DoubleTrackModel, *, n_speeds: int = 20, n_directions: int = 36,
+                   min_speed_m_s: float = 5.0, speeds_m_s=None) -> GGVEnvelope:
+    """The g-g-v envelope on ``n_speeds`` speeds (``min_speed_m_s`` .. top speed) x ``n_directions``.
+
+    Directions are ``2 pi k / n_directions`` (``n_directions`` divisible by 4, so that 0, pi/2 and pi
+    are on the grid).
+    """
+    if n_directions % 4:
+        raise ValueError(f"n_directions = {n_directions}; expected a multiple of 4 (0, pi/2, pi on the grid)")
+    vtop = top_speed(model)
+    v = np.linspace(min_speed_m_s, vtop, n_speeds) if speeds_m_s is None else np.asarray(speeds_m_s, float)
+    th = 2 * np.pi * np.arange(n_directions) / n_directions
+    V, TH = np.meshgrid(v, th, indexing="ij")
+    rho, st = limit_acceleration(model, V, TH)
+    ax, ay = rho * np.cos(TH), rho * np.sin(TH)
+    ax[np.abs(ax) < 1e-12] = 0.0
+    return GGVEnvelope(v, th, ax, ay, vtop, float(np.mean(st.aero_outside)))

@@ -1,0 +1,329 @@
+"""The quasi-steady double-track model: loads, ride heights, aero and tyre usage at (v, ax, ay).
+
+Frame and signs: ``ax`` forward, ``ay`` lateral (the model is mirror-symmetric, so only |ay| matters;
+the aero inputs yaw, roll and steer enter the network as magnitudes because Cx, Czf and Czr are even in
+each of them; Cy and Cmx, odd, are not used: a simplification). All quantities SI.
+
+For a requested acceleration (ax, ay) at speed v, :meth:`DoubleTrackModel.state` solves by fixed-point
+iteration (``ModelOptions.iterations``):
+
+1. aero: ``F = q C`` with ``q = rho v^2 / 2`` and C from the network at the current ride heights, body
+   slip (yaw), roll and mean steer angle;
+2. axle loads: static + aero downforce -/+ longitudinal transfer ``m ax h / L``;
+3. ride heights: the axle's load change over its heave rate (corner springs through the corner MR,
+   heave spring through the heave MR, at the current travel) in series with the two tyres;
+4. lateral transfer per axle ``K_axle / (K_f + K_r) * m ay h / t_axle`` from each axle's roll stiffness
+   (corner springs ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres
+   ``k_t t^2 / 2``), roll centres at ground level; roll angle ``m ay h / (K_f + K_r)``;
+5. forces: yaw and lateral balance ``Fyf cos(delta) = m ay b / L``, ``Fyr = m ay a / L``;
+   longitudinal ``Fx_tyres = m ax + drag + rolling resistance + Fyf sin(delta)``: drive on the rear
+   axle, braking split by the brake-torque share (an axle whose brakes ask for more than its grip is
+   held at its peak, as with ideal ABS);
+6. slip angles from the inverted lateral Magic Formula at each axle's usage; ``delta = L ay / v^2 +
+   alpha_f - alpha_r``, ``beta = alpha_r - b ay / v^2`` (small angles).
+
+The tyre usage law (combined slip): friction ellipse per wheel, ``(Fx / (mu_x Fz))^2 + (Fy / (mu_y
+Fz))^2 <= 1`` with ``mu = |D(Fz)|`` of the simple Magic Formula. Within an axle, Fy splits in
+proportion to each wheel's peak ``mu_y Fz`` (both wheels at one slip angle, one shape); Fx splits
+equally (open differential, one brake pressure per axle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from carparam.model.parameters import ModelParameters
+
+__all__ = ["ModelOptions", "DoubleTrackModel", "VehicleState", "G"]
+
+G = 9.80665  #: standard gravity [m/s2]
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """Switches and ambient values of the simplified model (defaults: the full model).
+
+    Parameters
+    ----------
+    air_density_kg_m3 : float
+        Air density [kg/m3]; not a car parameter, so not in the workbook.
+    rolling_resistance : float
+        Rolling-resistance coefficient, force / Fz [-]; the workbook does not carry one.
+    aero : bool
+        Aero forces on (False: no drag, no downforce).
+    aero_attitude : bool
+        Feed yaw (body slip), roll and steer to the network (False: zeros).
+    ride_height : bool
+        Vertical equilibrium under load (False: static ride heights).
+    load_transfer : bool
+        Longitudinal and lateral load transfer on.
+    combined_slip : bool
+        Friction ellipse (False: Fx and Fy limited independently).
+    steer_projection : bool
+        Front tyre forces act in the steered wheel's frame: ``Fyf cos(delta)`` balances, ``Fyf sin(delta)``
+        resists motion (False: delta taken as 0 in the force balance).
+    yaw_balance : bool
+        Per-axle lateral forces from the yaw balance (False: a point mass, one lateral capacity).
+    iterations : int
+        Fixed-point iterations of the state solve.
+    """
+
+    air_density_kg_m3: float = 1.2
+    rolling_resistance: float = 0.012
+    aero: bool = True
+    aero_attitude: bool = True
+    ride_height: bool = True
+    load_transfer: bool = True
+    combined_slip: bool = True
+    steer_projection: bool = True
+    yaw_balance: bool = True
+    iterations: int = 5
+
+    @classmethod
+    def point_mass(cls, **kw) -> "ModelOptions":
+        """A point-mass model of the same car: no load transfer, no yaw balance, static ride heights."""
+        base = dict(aero_attitude=False, ride_height=False, load_transfer=False, steer_projection=False,
+                    yaw_balance=False)
+        base.update(kw)
+        return cls(**base)
+
+
+@dataclass
+class VehicleState:
+    """Result of :meth:`DoubleTrackModel.state` (arrays of the broadcast shape; SI).
+
+    Attributes
+    ----------
+    usage : ndarray
+        Largest of tyre, traction and brake usage [-]; <= 1 is feasible.
+    grip_usage : ndarray
+        Tyre and brake usage alone (wheel lift: inf) [-].
+    power_usage : ndarray
+        Drive force over the traction curve's force [-].
+    fz : ndarray, shape (4, ...)
+        Wheel loads front-outer, front-inner, rear-outer, rear-inner [N].
+    ride_height_front, ride_height_rear, roll_rad, beta_rad, delta_rad : ndarray
+        Ride heights [m], roll, body slip and mean steer angle [rad].
+    drag_n, downforce_front_n, downforce_rear_n : ndarray
+        Aero forces [N].
+    fx_front_n, fx_rear_n, fy_front_n, fy_rear_n : ndarray
+        Axle tyre forces [N].
+    aero_outside : ndarray of bool
+        The network was asked outside its training domain (inputs held at its edge).
+    """
+
+    usage: np.ndarray
+    grip_usage: np.ndarray
+    power_usage: np.ndarray
+    fz: np.ndarray
+    ride_height_front: np.ndarray
+    ride_height_rear: np.ndarray
+    roll_rad: np.ndarray
+    beta_rad: np.ndarray
+    delta_rad: np.ndarray
+    drag_n: np.ndarray
+    downforce_front_n: np.ndarray
+    downforce_rear_n: np.ndarray
+    fx_front_n: np.ndarray
+    fx_rear_n: np.ndarray
+    fy_front_n: np.ndarray
+    fy_rear_n: np.ndarray
+    aero_outside: np.ndarray
+
+
+class DoubleTrackModel:
+    """The simplified double-track lap-time model, filled from :class:`ModelParameters`.
+
+    Parameters
+    ----------
+    params : ModelParameters
+    options : ModelOptions, optional
+    """
+
+    def __init__(self, params: ModelParameters, options: ModelOptions | None = None, *,
+                 brake_pressure_pa: float | None = None):
+        self.params = params
+        self.options = options or ModelOptions()
+        pmax = params.max_brake_pressure_pa
+        self.brake_pressure_pa = pmax if brake_pressure_pa is None else float(brake_pressure_pa)
+        if not 0.0 < self.brake_pressure_pa:
+            raise ValueError(f"brake_pressure_pa = {brake_pressure_pa!r}; expected > 0")
+        p = params
+        self.b_m = p.wheelbase_m - p.cog_x_m  # CoG to rear axle
+        # inverse lateral shape per axle: usage (0..1) -> slip angle (0..peak)
+        self._inv = []
+        for tyre in (p.tyre_front, p.tyre_rear):
+            peak = tyre.peak_slip_angle()
+            a = np.linspace(0.0, peak, 400)
+            u = tyre.lateral_shape(a) / tyre.lateral_shape(peak)
+            self._inv.append((u, a))
+        net = p.aero
+        self._net_lo, self._net_hi = net.input_min, net.input_max
+        self._iout = [list(net.output_names).index(n) for n in ("Cx", "Czf", "Czr")]
+        # brake force share by torque (at one pressure), per axle
+        ff = p.max_brake_torque_front_nm / p.loaded_radius_front_m
+        fr = p.max_brake_torque_rear_nm / p.loaded_radius_rear_m
+        self.brake_share_front = ff / (ff + fr)
+        # brake torque is linear in line pressure (thesis sec. 4.2)
+        scale = self.brake_pressure_pa / pmax
+        self._brake_force_max = (ff * scale, fr * scale)
+
+    def with_options(self, **kw) -> "DoubleTrackModel":
+        """The same car with some options changed."""
+        return DoubleTrackModel(self.params, replace(self.options, **kw), brake_pressure_pa=self.brake_pressure_pa)
+
+    def with_brake_pressure(self, pressure_pa: float) -> "DoubleTrackModel":
+        """The same car braking at line pressure ``pressure_pa`` [Pa] (torque proportional to pressure)."""
+        return DoubleTrackModel(self.params, self.options, brake_pressure_pa=pressure_pa)
+
+    # --- building blocks -------------------------------------------------------------------------
+    def traction_force(self, v_m_s):
+        """Largest driven-axle tyre force from the traction curve at speed ``v_m_s`` [N].
+
+        Below the curve's first wheel speed its first torque is held (launch with a slipping
+        clutch); above its last wheel speed the force is 0 (rev limit).
+        """
+        p = self.params
+        w = np.asarray(v_m_s, dtype=float) / p.rolling_radius_rear_m
+        t = np.interp(w, p.traction_wheel_speed_rad_s, p.traction_wheel_torque_nm)
+        t = np.where(w > p.traction_wheel_speed_rad_s[-1] * (1 + 1e-9), 0.0, t)
+        return t / p.loaded_radius_rear_m
+
+    def gear(self, v_m_s):
+        """Gear number at speed ``v_m_s`` (1 + upshifts below the wheel speed) [-]."""
+        w = np.asarray(v_m_s, dtype=float) / self.params.rolling_radius_rear_m
+        return 1 + np.searchsorted(self.params.shift_wheel_speed_rad_s, w, side="right")
+
+    def aero_coefficients(self, rh_front, rh_rear, yaw=0.0, roll=0.0, steer=0.0):
+        """Cx, Czf, Czr [m2] from the network; inputs outside its domain are held at its edge.
+
+        Returns
+        -------
+        cx, czf, czr : ndarray
+        outside : ndarray of bool
+        """
+        shape = np.broadcast(rh_front, rh_rear, yaw, roll, steer).shape
+        x = np.stack([np.broadcast_to(np.asarray(c, float), shape).ravel()
+                      for c in (rh_front, rh_rear, yaw, roll, steer)], axis=-1)
+        outside = np.any((x < self._net_lo - 1e-12) | (x > self._net_hi + 1e-12), axis=1)
+        x = np.clip(x, self._net_lo, self._net_hi)
+        y = self.params.aero.evaluate(x)
+        cx, czf, czr = (y[:, i].reshape(shape) for i in self._iout)
+        return cx, czf, czr, outside.reshape(shape)
+
+    def _slip_angle(self, axle: int, usage):
+        u, a = self._inv[axle]
+        return np.interp(np.clip(usage, 0.0, 1.0), u, a)
+
+    # --- the state ------------------------------------------------------------------------------
+    def state(self, v_m_s, ax_m_s2, ay_m_s2) -> VehicleState:
+        """Loads, attitude and tyre usage for a requested (ax, ay) at speed v (arrays broadcast).
+
+        Parameters
+        ----------
+        v_m_s : array_like
+            Speed [m/s] (>= 0).
+        ax_m_s2, ay_m_s2 : array_like
+            Longitudinal (forward +) and lateral acceleration [m/s2].
+        """
+        p, o = self.params, self.options
+        v, ax, ay = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v_m_s, ax_m_s2, ay_m_s2)))
+        ay = np.abs(ay)
+        m, h, L, a, b = p.mass_kg, p.cog_height_m, p.wheelbase_m, p.cog_x_m, self.b_m
+        tf, tr = p.track_front_m, p.track_rear_m
+        Wf, Wr = 2.0 * p.wheel_load_front_n, 2.0 * p.wheel_load_rear_n  # static axle loads
+        q = 0.5 * o.air_density_kg_m3 * v ** 2
+        zero = np.zeros_like(v)
+        rhf, rhr = zero + p.ride_height_front_m, zero + p.ride_height_rear_m
+        roll, beta, delta = zero, zero, zero
+        zf, zr = zero, zero
+        ktf, ktr = p.tyre_front.vertical_stiffness_n_per_m, p.tyre_rear.vertical_stiffness_n_per_m
+        v2 = np.maximum(v ** 2, 1e-6)
+        for _ in range(max(1, o.iterations)):
+            if o.aero:
+                att = (beta, roll, delta) if o.aero_attitude else (0.0, 0.0, 0.0)
+                cx, czf, czr, outside = self.aero_coefficients(rhf, rhr, *(np.abs(x) for x in att))
+                drag, dff, dfr = q * cx, q * czf, q * czr
+            else:
+                drag = dff = dfr = zero
+                outside = np.zeros(v.shape, dtype=bool)
+            dlong = m * ax * h / L if o.load_transfer else zero
+            Ff, Fr = Wf + dff - dlong, Wr + dfr + dlong
+            kwf, khf, krf = p.suspension_front.wheel_rates(zf)
+            kwr, khr, krr = p.suspension_rear.wheel_rates(zr)
+            if o.ride_height:
+                kf_heave, kr_heave = 2.0 * (kwf + khf), 2.0 * (kwr + khr)
+                zf = (Ff - Wf) / kf_heave
+                zr = (Fr - Wr) / kr_heave
+                rhf = p.ride_height_front_m - zf - (Ff - Wf) / (2.0 * ktf)
+                rhr = p.ride_height_rear_m - zr - (Fr - Wr) / (2.0 * ktr)
+            # roll: each axle's springs + ARB in series with its tyres
+            kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf ** 2 / 2.0))
+            kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr ** 2 / 2.0))
+            mroll = m * ay * h
+            roll = mroll / (kf + kr)
+            if o.load_transfer:
+                dlat_f, dlat_r = kf / (kf + kr) * mroll / tf, kr / (kf + kr) * mroll / tr
+            else:
+                dlat_f = dlat_r = zero
+            fz = np.stack([Ff / 2 + dlat_f, Ff / 2 - dlat_f, Fr / 2 + dlat_r, Fr / 2 - dlat_r])
+            fzc = np.maximum(fz, 1e-3)
+            mux = np.stack([p.tyre_front.mu_x(fzc[0]), p.tyre_front.mu_x(fzc[1]),
+                            p.tyre_rear.mu_x(fzc[2]), p.tyre_rear.mu_x(fzc[3])])
+            muy = np.stack([p.tyre_front.mu_y(fzc[0]), p.tyre_front.mu_y(fzc[1]),
+                            p.tyre_rear.mu_y(fzc[2]), p.tyre_rear.mu_y(fzc[3])])
+            capy = muy * fzc
+            cos_d = np.cos(delta) if o.steer_projection else 1.0
+            if o.yaw_balance:
+                fyf = m * ay * b / L / cos_d
+                fyr = m * ay * a / L
+                uyf = fyf / (capy[0] + capy[1])
+                uyr = fyr / (capy[2] + capy[3])
+            else:
+                fyf = m * ay * b / L
+                fyr = m * ay * a / L
+                uyf = uyr = m * ay / capy.sum(axis=0)
+            uy = np.stack([uyf, uyf, uyr, uyr])
+            # longitudinal force the tyres must deliver
+            fx_need = m * ax + drag + o.rolling_resistance * (Ff + Fr)
+            if o.steer_projection:
+                fx_need = fx_need + fyf * np.sin(delta)
+            # per-wheel longitudinal capacity left by the lateral usage
+            capx = mux * fzc * (np.sqrt(np.clip(1.0 - uy ** 2, 0.0, None)) if o.combined_slip else 1.0)
+            cap_axle_f = 2.0 * np.minimum(capx[0], capx[1])
+            cap_axle_r = 2.0 * np.minimum(capx[2], capx[3])
+            drive = fx_need >= 0
+            trac = self.traction_force(v)
+            bf_max, br_max = self._brake_force_max
+            # drive: rear axle, against its grip and against the traction curve
+            fd = np.where(drive, fx_need, 0.0)
+            u_grip_drive = fd / np.maximum(cap_axle_r, 1e-9)
+            u_power = fd / np.maximum(trac, 1e-9)
+            # braking: each axle up to min(brakes, grip)
+            cf, cr = np.minimum(cap_axle_f, bf_max), np.minimum(cap_axle_r, br_max)
+            fb = np.where(drive, 0.0, -fx_need)
+            u_brake = fb / np.maximum(cf + cr, 1e-9)
+            fxf_b = np.minimum(self.brake_share_front * fb, cf)
+            fxr_b = np.minimum(fb - fxf_b, cr)
+            fxf_b = fb - fxr_b
+            fx_front = np.where(drive, 0.0, -fxf_b)
+            fx_rear = np.where(drive, fx_need, -fxr_b)
+            alpha_f = self._slip_angle(0, uyf)
+            alpha_r = self._slip_angle(1, uyr)
+            delta = L * ay / v2 + alpha_f - alpha_r
+            delta = np.clip(delta, -0.6, 0.6)
+            beta = alpha_r - b * ay / v2
+            beta = np.clip(beta, -0.6, 0.6)
+            if not o.ride_height:
+                zf, zr = zero, zero
+        u_lat = np.max(uy, axis=0)
+        # with the ellipse the lateral usage alone must stay <= 1; longitudinal usage against what is left
+        lift = np.min(fz, axis=0) <= 0.0
+        grip_usage = np.where(lift, np.inf, np.maximum(u_lat, np.maximum(u_grip_drive, u_brake)))
+        usage = np.maximum(grip_usage, u_power)
+        return VehicleState(usage=usage, grip_usage=grip_usage, power_usage=u_power, fz=fz, ride_height_front=rhf, ride_height_rear=rhr, roll_rad=roll,
+                            beta_rad=beta, delta_rad=delta, drag_n=drag, downforce_front_n=dff,
+                            downforce_rear_n=dfr, fx_front_n=fx_front, fx_rear_n=fx_rear, fy_front_n=fyf,
+                            fy_rear_n=fyr, aero_outside=outside)
