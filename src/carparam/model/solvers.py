@@ -88,10 +88,17 @@ def limit_acceleration(model: DoubleTrackModel, v_m_s, theta_rad, *, traction_li
 
 
 def top_speed(model: DoubleTrackModel) -> float:
-    """Largest speed at which the car holds its speed on a straight (ax = 0 feasible) [m/s]."""
-    lo, hi = 0.0, DEFAULTS["speed_max_m_s"]
+    """Largest speed the car reaches on a straight [m/s].
+
+    Where drag and rolling resistance equal the traction curve's force (ax = 0 just feasible), or the
+    speed at the curve's last wheel speed (rev limit), whichever is lower.
+    """
+    p = model.params
+    lo, hi = 0.0, min(DEFAULTS["speed_max_m_s"], p.traction_wheel_speed_rad_s[-1] * p.rolling_radius_rear_m)
     if model.state(hi, 0.0, 0.0).usage <= 1.0:
-        raise StageError(f"the car holds {hi} m/s on a straight; expected a top speed below it")
+        return float(hi)
+    if model.state(1e-3, 0.0, 0.0).usage > 1.0:
+        raise StageError("the car cannot move off: traction force below the resistance at standstill")
     for _ in range(50):
         mid = 0.5 * (lo + hi)
         if model.state(mid, 0.0, 0.0).usage <= 1.0:

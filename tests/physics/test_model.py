@@ -1,0 +1,222 @@
+"""The simplified double-track model against hand calculations on a synthetic car."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from carparam.errors import StageError
+from carparam.model import (MODEL_KEYS, DoubleTrackModel, ModelOptions, build_envelope, limit_acceleration,
+                            solve_acceleration, solve_braking, solve_max_lateral)
+from synthetic_car import (BRAKE_T, H, K_ARB, K_HEAVE, K_SPRING, K_TYRE, MASS, MR_ARB, MU, R_ROLL, T_F, T_R, TORQUE,
+                           W_F, W_R, A, G, L, synthetic_doc, synthetic_network, synthetic_parameters)
+
+NO_AERO = dict(aero=False, rolling_resistance=0.0, steer_projection=False)
+
+
+def model(doc=None, network=None, **opts):
+    return DoubleTrackModel(synthetic_parameters(doc, network=network), ModelOptions(**opts))
+
+
+# --- lateral limit --------------------------------------------------------------------------------
+def test_no_aero_no_load_transfer_ay_max_is_mu_g():
+    m = model(synthetic_doc(d1=0.2), load_transfer=False, **NO_AERO)
+    lat = solve_max_lateral(m, [10.0, 30.0, 60.0])
+    assert_allclose(lat.ay_max_m_s2, MU * G, rtol=1e-7)
+
+
+def test_load_transfer_alone_leaves_mu_g_for_a_load_insensitive_tyre():
+    m = model(synthetic_doc(d1=0.0), **NO_AERO)
+    lat = solve_max_lateral(m, [20.0, 50.0])
+    assert_allclose(lat.ay_max_m_s2, MU * G, rtol=1e-7)
+    # ... while the loads do move: outer minus inner front = 2 lambda_f m ay h / t_f
+    assert np.all(lat.fz_n[0] - lat.fz_n[1] > 500.0)
+
+
+def _roll_stiffness(axle, t):
+    k_susp = K_SPRING[axle] * t ** 2 / 2 + K_ARB[axle] * (t / MR_ARB[axle]) ** 2
+    k_tyre = K_TYRE * t ** 2 / 2
+    return 1.0 / (1.0 / k_susp + 1.0 / k_tyre)
+
+
+def test_load_sensitivity_with_lateral_transfer_matches_the_quadratic():
+    d1 = 0.25
+    m = model(synthetic_doc(d1=d1), **NO_AERO)
+    kf, kr = _roll_stiffness("front", T_F), _roll_stiffness("rear", T_R)
+    roots = []
+    for lam, t, w, arm in ((kf / (kf + kr), T_F, W_F, L - A), (kr / (kf + kr), T_R, W_R, A)):
+        # m ay arm / L = 2 mu W - 2 d1 dW^2 / W, dW = lam m ay h / t
+        c2 = 2 * d1 * (lam * MASS * H / t) ** 2 / w
+        c1 = MASS * arm / L
+        c0 = 2 * MU * w
+        roots.append((-c1 + math.sqrt(c1 ** 2 + 4 * c2 * c0)) / (2 * c2))
+    lat = solve_max_lateral(m, [25.0])
+    assert lat.ay_max_m_s2[0] < MU * G
+    assert_allclose(lat.ay_max_m_s2[0], min(roots), rtol=1e-7)
+
+
+def test_point_mass_without_aero_is_mu_g():
+    m = DoubleTrackModel(synthetic_parameters(synthetic_doc(d1=0.2)),
+                         ModelOptions.point_mass(aero=False, rolling_resistance=0.0))
+    assert_allclose(solve_max_lateral(m, [15.0]).ay_max_m_s2, MU * G, rtol=1e-7)
+
+
+def test_downforce_raises_ay_max_and_steer_drag_lowers_it():
+    base = solve_max_lateral(model(**NO_AERO), [60.0]).ay_max_m_s2[0]
+    aero = solve_max_lateral(model(rolling_resistance=0.0), [60.0]).ay_max_m_s2[0]
+    # downforce q (Czf + Czr) adds at most mu q Cz / m
+    q = 0.5 * 1.2 * 60.0 ** 2
+    assert base < aero < MU * (MASS * G + q * 2.8) / MASS
+    assert aero > base + 0.5 * MU * q * 2.8 / MASS
+
+
+# --- vertical equilibrium -------------------------------------------------------------------------
+def test_ride_heights_from_downforce_through_heave_corner_and_tyre_rates():
+    m = model(rolling_resistance=0.0)
+    st = m.state(50.0, 0.0, 0.0)
+    q = 0.5 * 1.2 * 50.0 ** 2
+    for axle, cz, rh0, got in (("front", 1.2, 0.03, st.ride_height_front), ("rear", 1.6, 0.05, st.ride_height_rear)):
+        k_axle = 2 * (K_SPRING[axle] + 2 * K_HEAVE[axle])  # corner springs + heave spring, MR 1
+        drop = q * cz / k_axle + q * cz / (2 * K_TYRE)
+        assert_allclose(got, rh0 - drop, rtol=1e-9)
+    assert_allclose(st.fz.sum(), MASS * G + q * 2.8, rtol=1e-12)
+    assert_allclose(st.drag_n, q * 1.0)
+
+
+def test_torsion_bar_spring_uses_the_torsion_bar_motion_ratio():
+    doc = synthetic_doc()
+    doc["stages"]["suspension"]["spring_rate_front"] = {"value": 810.0, "unit": "N.m/rad"}
+    p = synthetic_parameters(doc)
+    kw, _, _ = p.suspension_front.wheel_rates(0.0)
+    assert_allclose(kw, 810.0 / 0.09 ** 2)
+
+
+# --- straight line ------------------------------------------------------------------------------
+def test_acceleration_power_limited_is_constant_force_over_mass():
+    m = model(synthetic_doc(mu=3.0), **NO_AERO)
+    run = solve_acceleration(m, end_speed_m_s=60.0)
+    ax = TORQUE / R_ROLL / MASS
+    assert_allclose(run.time_to_speed(100 / 3.6), 100 / 3.6 / ax, rtol=1e-6)
+    assert_allclose(run.top_speed_m_s, 300.0 * R_ROLL, rtol=1e-6)  # end of the traction curve
+
+
+def test_acceleration_grip_limited_with_load_transfer():
+    m = model(synthetic_doc(mu=1.5), **NO_AERO)
+    # m ax = mu (2 W_r + m ax h / L)
+    ax = MU * 2 * W_R / (MASS - MU * MASS * H / L)
+    assert ax * MASS < TORQUE / R_ROLL
+    rho, _ = limit_acceleration(m, [10.0, 40.0], 0.0)
+    assert_allclose(rho, ax, rtol=1e-7)
+    run = solve_acceleration(m, end_speed_m_s=50.0)
+    assert_allclose(run.time_to_speed(40.0), 40.0 / ax, rtol=1e-6)
+
+
+def test_acceleration_with_drag_matches_the_tanh_solution():
+    net = synthetic_network(cx=1.0, czf=0.0, czr=0.0)
+    m = model(synthetic_doc(mu=4.0), network=net, rolling_resistance=0.0)
+    F, k = TORQUE / R_ROLL, 0.5 * 1.2 * 1.0
+    for v in (20.0, 50.0, 70.0):
+        t = MASS / math.sqrt(F * k) * math.atanh(v * math.sqrt(k / F))
+        assert_allclose(solve_acceleration(m, end_speed_m_s=75.0).time_to_speed(v), t, rtol=2e-4)
+
+
+def test_shift_time_interrupts_traction():
+    doc = synthetic_doc(mu=3.0)
+    doc["stages"]["acceleration"] = {"shift_time": {"value": 0.1, "unit": "s"}}
+    fast = solve_acceleration(model(synthetic_doc(mu=3.0), **NO_AERO), end_speed_m_s=80.0)
+    slow = solve_acceleration(model(doc, **NO_AERO), end_speed_m_s=80.0)
+    # two upshifts below 80 m/s (100 and 200 rad/s x 0.3 m), no drag: each costs exactly its time
+    assert_allclose(slow.time_to_speed(75.0) - fast.time_to_speed(75.0), 0.2, atol=0.011)
+
+
+def test_braking_brake_limited_and_abs_limited():
+    m = model(synthetic_doc(mu=3.0), **NO_AERO)
+    half = solve_braking(m, 50.0, 10.0, pressure_pa=6e6)
+    a = (BRAKE_T["front"] + BRAKE_T["rear"]) / R_ROLL / 2 / MASS
+    assert_allclose(half.ax_m_s2, -a, rtol=1e-7)
+    assert_allclose(half.distance_between(50.0, 10.0), (50 ** 2 - 10 ** 2) / (2 * a), rtol=1e-6)
+    full = solve_braking(m, 50.0, 10.0)
+    # rear exceeds its grip and is held at its peak: m a = T_f / r + mu (2 W_r - m a h / L)
+    a_full = (BRAKE_T["front"] / R_ROLL + 3.0 * 2 * W_R) / (MASS + 3.0 * MASS * H / L)
+    assert_allclose(full.ax_m_s2, -a_full, rtol=1e-7)
+
+
+# --- envelope -----------------------------------------------------------------------------------
+def test_envelope_is_symmetric_and_meets_the_other_solvers():
+    m = model()
+    env = build_envelope(m, n_speeds=5, n_directions=36)
+    n = len(env.direction_rad)
+    mirror = (n - np.arange(n)) % n
+    assert_allclose(env.ay_m_s2, -env.ay_m_s2[:, mirror], atol=1e-9)
+    assert_allclose(env.ax_m_s2, env.ax_m_s2[:, mirror], atol=1e-9)
+    lat = solve_max_lateral(m, env.speed_m_s)
+    assert_allclose(env.ay_max(env.speed_m_s), lat.ay_max_m_s2, rtol=1e-9)
+    rho, _ = limit_acceleration(m, env.speed_m_s, 0.0)
+    assert_allclose(env.ax_m_s2[:, 0], rho, rtol=1e-9)
+    # combined demands sit inside the pure ones
+    k45 = n // 8
+    assert np.all(env.ay_m_s2[:, k45] < env.ay_m_s2[:, n // 4] + 1e-9)
+
+
+# --- bad input ----------------------------------------------------------------------------------
+def test_missing_parameter_names_stage_key_and_experiment():
+    doc = synthetic_doc()
+    del doc["stages"]["suspension"]["spring_rate_front"]
+    with pytest.raises(StageError, match=r"stages\.suspension\.spring_rate_front missing \(produced by suspension "
+                                         r"stage \(vehicle XML front springs"):
+        synthetic_parameters(doc)
+
+
+def test_missing_stage_lists_every_key():
+    doc = synthetic_doc()
+    del doc["stages"]["braking"]
+    with pytest.raises(StageError, match=r"(?s)3 problems:.*max_brake_torque_front missing \(produced by braking stage"):
+        synthetic_parameters(doc)
+
+
+def test_wrong_unit_is_an_error():
+    doc = synthetic_doc()
+    doc["stages"]["static"]["cog_height"] = {"value": 300.0, "unit": "mm"}
+    with pytest.raises(StageError, match=r"stages\.static\.cog_height has unit 'mm'; expected 'm'"):
+        synthetic_parameters(doc)
+
+
+def test_network_ride_height_range_must_hold_the_workbook_ride_heights():
+    import dataclasses
+    base = synthetic_network()
+    lo = base.input_min.copy()
+    lo[0] = 0.04  # front domain starts above the static 30 mm
+    bad = dataclasses.replace(base, input_min=lo)
+    with pytest.raises(StageError, match=r"front_ride_height range \[40\.0, 80\.0\] mm does not contain the "
+                                         r"workbook's static ride_height_front = 30\.0 mm"):
+        synthetic_parameters(network=bad)
+
+
+def test_network_with_other_inputs_is_an_error():
+    import dataclasses
+    bad = dataclasses.replace(synthetic_network(), input_names=("a", "b", "c", "d", "e"))
+    with pytest.raises(StageError, match=r"inputs \['a', 'b', 'c', 'd', 'e'\]; expected \['front_ride_height'"):
+        synthetic_parameters(network=bad)
+
+
+def test_old_tyre_key_names_are_accepted():
+    doc = synthetic_doc(d1=0.1)
+    old = copy.deepcopy(doc)
+    tyre = old["stages"]["tyre"]
+    for key in list(tyre):
+        parts = key.split("_")
+        if parts[0] in ("fx", "fy"):
+            tyre[f"{parts[2]}_{parts[0]}_{parts[1]}"] = tyre.pop(key)
+    tyre["front_wheel_load_n"] = tyre.pop("wheel_load_front")
+    a, b = synthetic_parameters(old), synthetic_parameters(doc)
+    assert (a.tyre_front, a.tyre_rear) == (b.tyre_front, b.tyre_rear)
+    assert a.tyre_front.fy_D1 == -0.1 and a.tyre_front.fx_D1 == -0.1  # |D| = |D0| - 0.1 (Fz - Fz_ref) / Fz_ref
+
+
+def test_every_key_names_an_experiment_and_si_unit():
+    for row in MODEL_KEYS:
+        assert row.experiment and row.units
