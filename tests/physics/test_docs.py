@@ -18,3 +18,11 @@ def test_reference_mapping_maps_every_parameter_that_the_reference_xml_has():
 
     mapping = tomllib.loads((REPO / "data/cars/f3-ref/mappings/vehicle.toml").read_text())["parameters"]
     assert set(mapping) == set(PARAMETERS)
+
+
+def test_laptime_doc_lists_every_model_key():
+    from carparam.model.keys import MODEL_KEYS
+
+    text = (REPO / "docs" / "laptime.md").read_text()
+    missing = [f"{r.stage}.{r.key}" for r in MODEL_KEYS if f"| `{r.stage}` | `{r.key}` |" not in text]
+    assert missing == []
