@@ -133,6 +133,22 @@ def test_shift_time_interrupts_traction():
     assert_allclose(slow.time_to_speed(75.0) - fast.time_to_speed(75.0), 0.2, atol=0.011)
 
 
+def test_rotating_inertia_adds_its_equivalent_mass():
+    doc = synthetic_doc(mu=3.0)
+    doc["stages"]["static"].update({f"wheel_spin_inertia_{a}": {"value": 0.9, "unit": "kg.m2"} for a in ("front", "rear")})
+    doc["stages"]["engine"].update({"engine_inertia": {"value": 0.05, "unit": "kg.m2"},
+                                    "gear_ratios": {"value": [3.0, 2.0, 1.5], "unit": "1"},
+                                    "final_drive": {"value": 3.0, "unit": "1"},
+                                    "primary_ratio": {"value": 1.0, "unit": "1"}})
+    m = model(doc, **NO_AERO)
+    wheels = 4 * 0.9 / R_ROLL ** 2
+    engine_1st = 0.05 * 9.0 ** 2 / R_ROLL ** 2    # first gear below 100 rad/s x 0.3 m = 30 m/s
+    run = solve_acceleration(m, end_speed_m_s=29.0)
+    assert_allclose(run.time_to_speed(25.0), 25.0 * (MASS + wheels + engine_1st) / (TORQUE / R_ROLL), rtol=1e-6)
+    half = solve_braking(m, 50.0, 10.0, pressure_pa=6e6)  # braking: the wheels only
+    assert_allclose(half.ax_m_s2, -(BRAKE_T["front"] + BRAKE_T["rear"]) / R_ROLL / 2 / (MASS + wheels), rtol=1e-7)
+
+
 def test_braking_brake_limited_and_abs_limited():
     m = model(synthetic_doc(mu=3.0), **NO_AERO)
     half = solve_braking(m, 50.0, 10.0, pressure_pa=6e6)

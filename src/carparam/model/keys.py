@@ -61,7 +61,11 @@ def _static() -> list[ModelKey]:
     for axle in ("front", "rear"):
         rows += [(f"track_{axle}", ("m",)), (f"wheel_load_{axle}", ("N",)), (f"ride_height_{axle}", ("m",)),
                  (f"rolling_radius_{axle}", ("m",)), (f"loaded_radius_{axle}", ("m",))]
-    return [ModelKey("static", k, u, _STATIC) for k, u in rows]
+    out = [ModelKey("static", k, u, _STATIC) for k, u in rows]
+    out += [ModelKey("static", f"wheel_spin_inertia_{axle}", ("kg.m2",),
+                     f"static stage (vehicle XML {axle}.wheel_spin_inertia, per wheel)", required=False)
+            for axle in ("front", "rear")]
+    return out
 
 
 def _tyre() -> list[ModelKey]:
@@ -88,6 +92,11 @@ def _powertrain() -> list[ModelKey]:
     return [ModelKey("traction", "wheel_speed", ("rad/s",), _TRACTION, kind="curve"),
             ModelKey("traction", "wheel_torque", ("N.m",), _TRACTION, kind="curve"),
             ModelKey("engine", "shift_wheel_speed", ("rad/s",), _ENGINE, kind="curve"),
+            ModelKey("engine", "engine_inertia", ("kg.m2",), _ENGINE + ": engine.inertia", required=False),
+            ModelKey("engine", "gear_ratios", ("1",), _ENGINE + ": drivetrain.gear_ratios", required=False,
+                     kind="curve"),
+            ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
+            ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
             ModelKey("acceleration", "shift_time", ("s",), "[experiments.acceleration] (shift time of the run)",
                      required=False)]
 

@@ -170,6 +170,12 @@ class ModelParameters:
         Wheel speeds of the upshifts [rad/s] (gear numbering).
     shift_time_s : float or None
         Traction interruption per upshift [s]; None where the workbook does not carry it.
+    wheel_spin_inertia_front_kgm2, wheel_spin_inertia_rear_kgm2 : float
+        Spin inertia per wheel [kg.m2] (0 where the workbook does not carry it).
+    engine_inertia_kgm2 : float
+        Engine-side rotating inertia [kg.m2] (0 where absent).
+    overall_ratios : tuple of float
+        Engine-to-wheel ratio per gear, primary x gear x final drive [-] (empty where absent).
     suspension_front, suspension_rear : AxleSuspension
     aero : AeroNetwork
     assumptions : tuple of str
@@ -205,6 +211,10 @@ class ModelParameters:
     suspension_front: AxleSuspension
     suspension_rear: AxleSuspension
     aero: AeroNetwork
+    wheel_spin_inertia_front_kgm2: float = 0.0
+    wheel_spin_inertia_rear_kgm2: float = 0.0
+    engine_inertia_kgm2: float = 0.0
+    overall_ratios: tuple = ()
     assumptions: tuple = ()
     source: str = ""
     extra: dict = field(default_factory=dict, compare=False)
@@ -377,8 +387,22 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         "no anti-dive / anti-squat geometry (not in the workbook): pitch follows the springs",
         "driven axle: rear (the traction curve is the driven-axle wheel torque)",
         "open differential and one pressure per axle: equal drive / brake force on both wheels of an axle",
-        "rotating inertia not in the workbook: effective mass = total mass",
     ]
+    wheel_i = [v("static", f"wheel_spin_inertia_{a}") if ("static", f"wheel_spin_inertia_{a}") in vals else None
+               for a in ("front", "rear")]
+    if None in wheel_i:
+        assumptions.append("no wheel spin inertia in the workbook: wheels without rotating inertia")
+    drive_keys = [("engine", k) for k in ("engine_inertia", "gear_ratios", "final_drive", "primary_ratio")]
+    if all(k in vals for k in drive_keys):
+        ratios = tuple(float(g) * v("engine", "final_drive") * v("engine", "primary_ratio")
+                       for g in vals[("engine", "gear_ratios")])
+        if len(ratios) != len(vals[("engine", "shift_wheel_speed")]) + 1:
+            raise StageError(f"{where}: {len(ratios)} gear ratios for {len(vals[('engine', 'shift_wheel_speed')])} "
+                             "upshifts; expected one more gear than upshifts")
+        engine_i = v("engine", "engine_inertia")
+    else:
+        ratios, engine_i = (), 0.0
+        assumptions.append("no engine inertia and gear ratios in the workbook: engine without rotating inertia")
     return ModelParameters(
         mass_kg=v("static", "total_mass"), yaw_inertia_kgm2=v("static", "yaw_inertia"), wheelbase_m=L, cog_x_m=a,
         cog_height_m=v("static", "cog_height"), track_front_m=v("static", "track_front"),
@@ -395,7 +419,9 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         max_brake_pressure_pa=v("braking", "max_brake_pressure"),
         traction_wheel_speed_rad_s=w, traction_wheel_torque_nm=t,
         shift_wheel_speed_rad_s=np.asarray(vals[("engine", "shift_wheel_speed")], float), shift_time_s=shift,
-        suspension_front=sf, suspension_rear=sr, aero=network, assumptions=tuple(assumptions), source=where)
+        suspension_front=sf, suspension_rear=sr, aero=network,
+        wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0, wheel_spin_inertia_rear_kgm2=wheel_i[1] or 0.0,
+        engine_inertia_kgm2=engine_i, overall_ratios=ratios, assumptions=tuple(assumptions), source=where)
 
 
 def _check_network(net: AeroNetwork, rh_front: float, rh_rear: float, problems: list) -> None:

@@ -168,7 +168,8 @@ def solve_acceleration(model: DoubleTrackModel, *, start_speed_m_s: float = 0.0,
     # coasting deceleration (traction interrupted): drag + rolling at the static-attitude state
     coast_state = model.state(grid, 0.0, 0.0)
     o = model.options
-    coast = -(coast_state.drag_n + o.rolling_resistance * coast_state.fz.sum(axis=0)) / model.params.mass_kg
+    coast = -(coast_state.drag_n + o.rolling_resistance * coast_state.fz.sum(axis=0)) / (
+        model.params.mass_kg + model.rotating_mass(grid, False))
 
     def acc(v):
         return float(np.interp(v, grid, ax_grid))

@@ -16,7 +16,8 @@ iteration (``ModelOptions.iterations``):
    (corner springs ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres
    ``k_t t^2 / 2``), roll centres at ground level; roll angle ``m ay h / (K_f + K_r)``;
 5. forces: yaw and lateral balance ``Fyf cos(delta) = m ay b / L``, ``Fyr = m ay a / L``;
-   longitudinal ``Fx_tyres = m ax + drag + rolling resistance + Fyf sin(delta)``: drive on the rear
+   longitudinal ``Fx_tyres = (m + m_rot) ax + drag + rolling resistance + Fyf sin(delta)`` (``m_rot`` the
+   rotating parts' equivalent mass where the workbook carries their inertias): drive on the rear
    axle, braking split by the brake-torque share (an axle whose brakes ask for more than its grip is
    held at its peak, as with ideal ABS);
 6. slip angles from the inverted lateral Magic Formula at each axle's usage; ``delta = L ay / v^2 +
@@ -196,6 +197,20 @@ class DoubleTrackModel:
         w = np.asarray(v_m_s, dtype=float) / self.params.rolling_radius_rear_m
         return 1 + np.searchsorted(self.params.shift_wheel_speed_rad_s, w, side="right")
 
+    def rotating_mass(self, v_m_s, driving):
+        """Equivalent mass of the rotating parts [kg] (wheels; the engine too while ``driving``).
+
+        ``2 I_wf / R_f^2 + 2 I_wr / R_r^2 + I_e N_g^2 / R_r^2`` with R the rolling radius and N_g the
+        engine-to-wheel ratio of the gear in use; 0 for parts the workbook does not carry.
+        """
+        p = self.params
+        m = (2.0 * p.wheel_spin_inertia_front_kgm2 / p.rolling_radius_front_m ** 2
+             + 2.0 * p.wheel_spin_inertia_rear_kgm2 / p.rolling_radius_rear_m ** 2)
+        if p.overall_ratios and p.engine_inertia_kgm2 > 0:
+            n = np.asarray(p.overall_ratios)[np.clip(self.gear(v_m_s) - 1, 0, len(p.overall_ratios) - 1)]
+            m = m + np.where(driving, p.engine_inertia_kgm2 * n ** 2 / p.rolling_radius_rear_m ** 2, 0.0)
+        return m
+
     def aero_coefficients(self, rh_front, rh_rear, yaw=0.0, roll=0.0, steer=0.0):
         """Cx, Czf, Czr [m2] from the network; inputs outside its domain are held at its edge.
 
@@ -241,6 +256,7 @@ class DoubleTrackModel:
         zf, zr = zero, zero
         ktf, ktr = p.tyre_front.vertical_stiffness_n_per_m, p.tyre_rear.vertical_stiffness_n_per_m
         v2 = np.maximum(v ** 2, 1e-6)
+        m_rot = self.rotating_mass(v, ax > 0)
         for _ in range(max(1, o.iterations)):
             if o.aero:
                 att = (beta, roll, delta) if o.aero_attitude else (0.0, 0.0, 0.0)
@@ -287,7 +303,7 @@ class DoubleTrackModel:
                 uyf = uyr = m * ay / capy.sum(axis=0)
             uy = np.stack([uyf, uyf, uyr, uyr])
             # longitudinal force the tyres must deliver
-            fx_need = m * ax + drag + o.rolling_resistance * (Ff + Fr)
+            fx_need = (m + m_rot) * ax + drag + o.rolling_resistance * (Ff + Fr)
             if o.steer_projection:
                 fx_need = fx_need + fyf * np.sin(delta)
             # per-wheel longitudinal capacity left by the lateral usage
