@@ -59,3 +59,13 @@ deployments:
           - carparam.car.changed
         parameters:
           car: "{{ event.resource['carparam.car-dir'] }}"
+
+  - name: laptime
+    description: Lap time of a car's workbook on a track file (set `car` to its output or car folder, `track` to a CSV).
+    entrypoint: flows/laptime.py:laptime
+    tags: [carparam]
+    parameters:
+      car: out/f3-ref
+      track: data/tracks/carparam_park.csv
+      out: out
+    work_pool: *work_pool
