@@ -34,18 +34,25 @@ def circle_csv(radius, n=400, centre=(0.0, 0.0)):
 
 
 # --- closed-form laps -------------------------------------------------------------------------------
+def test_spline_curvature_of_a_sampled_circle_is_one_over_r():
+    track = parse_track(circle_csv(120.0), smoothing_m=0.0)
+    assert_allclose(track.kappa_1pm, 1 / 120.0, rtol=5e-4)
+    assert_allclose(track.length_m, 2 * math.pi * 120.0, rtol=1e-4)
+
+
 def test_constant_radius_circle_runs_at_the_fixed_point(car, envelope):
     radius = 120.0
-    track = parse_track(circle_csv(radius), smoothing_m=0.0)
-    assert_allclose(track.kappa_1pm, 1 / radius, rtol=5e-4)
+    length = 2 * math.pi * radius
+    text = "s_m,kappa_1pm\n" + "\n".join(f"{x:.9f},{1 / radius:.12f}" for x in np.linspace(0, length, 9))
+    track = parse_track(text, name="circle")
     lap = simulate_lap(envelope, track)
     # v = sqrt(R ay_max(v)), solved on the model itself (not the envelope table)
     v_star = brentq(lambda v: v - math.sqrt(radius * solve_max_lateral(car, [v]).ay_max_m_s2[0]), 5.0, 80.0,
                     xtol=1e-10)
     assert_allclose(lap.speed_m_s, v_star, rtol=2e-3)
-    assert_allclose(lap.lap_time_s, 2 * math.pi * radius / v_star, rtol=2e-3)
+    assert_allclose(lap.lap_time_s, length / v_star, rtol=2e-3)
     assert_allclose(sum(lap.sector_times_s), lap.lap_time_s, rtol=1e-12)
-    assert_allclose(lap.ax_m_s2, 0.0, atol=0.05)  # the spline of a 400-gon ripples by 1e-4 in curvature
+    assert_allclose(lap.ax_m_s2, 0.0, atol=1e-9)
 
 
 def test_straight_from_standstill_equals_the_acceleration_solve(car, envelope):

@@ -12,6 +12,7 @@ workbook's ``traction`` sheet, that sheet of ``parameters.xlsx`` beside the JSON
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -141,7 +142,7 @@ class AxleSuspension:
         return kw, kh, k_roll
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ModelParameters:
     """Everything the simplified double-track model uses, in SI.
 
@@ -336,7 +337,6 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         return d1 if d0 > 0 else -d1
 
     tf, tr = tyre("front"), tyre("rear")
-    import dataclasses
     tf = dataclasses.replace(tf, fx_D1=signed_d1("front", "fx"), fy_D1=signed_d1("front", "fy"))
     tr = dataclasses.replace(tr, fx_D1=signed_d1("rear", "fx"), fy_D1=signed_d1("rear", "fy"))
 

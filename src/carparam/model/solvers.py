@@ -318,25 +318,31 @@ class GGVEnvelope:
     top_speed_m_s: float
     aero_outside_fraction: float = 0.0
 
-    def boundary(self, ay_m_s2_side: int = 1):
-        """For each speed, the upper (drive) and lower (brake) ax boundary over |ay|.
+    def boundary(self):
+        """For each speed, the drive (upper) and brake (lower) ax boundary over ay >= 0.
 
-        Returns ``(ay_upper, ax_upper, ay_lower, ax_lower)`` lists, one array per speed, with ay
-        increasing (directions 0..pi/2 and pi..pi/2 of the ay >= 0 half).
+        The upper branch runs from theta = 0 to the largest ay among 0 <= theta <= pi/2, the lower one
+        from theta = pi back to the largest ay among pi/2 <= theta <= pi (the outer branch: the most
+        braking at each ay; the envelope may bulge beyond the pure-lateral ay while braking). Points
+        that do not increase ay are dropped, so each branch is a function of ay.
+
+        Returns
+        -------
+        ay_upper, ax_upper, ay_lower, ax_lower : list of ndarray
+            One array per speed, ay increasing [m/s2].
         """
         out = ([], [], [], [])
         d = self.direction_rad
-        up = (d >= 0) & (d <= np.pi / 2 + 1e-12)
-        lo = (d >= np.pi / 2 - 1e-12) & (d <= np.pi + 1e-12)
+        up = np.nonzero((d >= 0) & (d <= np.pi / 2 + 1e-12))[0]
+        lo = np.nonzero((d >= np.pi / 2 - 1e-12) & (d <= np.pi + 1e-12))[0][::-1]  # from pi towards pi/2
         for i in range(len(self.speed_m_s)):
-            ay_u, ax_u = self.ay_m_s2[i, up], self.ax_m_s2[i, up]
-            o = np.argsort(ay_u)
-            ay_l, ax_l = self.ay_m_s2[i, lo], self.ax_m_s2[i, lo]
-            ol = np.argsort(ay_l)
-            out[0].append(ay_u[o])
-            out[1].append(ax_u[o])
-            out[2].append(ay_l[ol])
-            out[3].append(ax_l[ol])
+            for idx, (k_ay, k_ax) in ((up, (0, 1)), (lo, (2, 3))):
+                ay, ax = self.ay_m_s2[i, idx], self.ax_m_s2[i, idx]
+                stop = int(np.argmax(ay)) + 1
+                ay, ax = ay[:stop], ax[:stop]
+                keep = np.concatenate([[True], ay[1:] > np.maximum.accumulate(ay)[:-1]])
+                out[k_ay].append(ay[keep])
+                out[k_ax].append(ax[keep])
         return out
 
     def ay_max(self, v_m_s):

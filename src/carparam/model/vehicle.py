@@ -82,6 +82,14 @@ class ModelOptions:
     yaw_balance: bool = True
     iterations: int = 5
 
+    def __post_init__(self):
+        if not self.air_density_kg_m3 > 0:
+            raise ValueError(f"air_density_kg_m3 = {self.air_density_kg_m3!r}; expected > 0 [kg/m3]")
+        if not 0 <= self.rolling_resistance < 0.2:
+            raise ValueError(f"rolling_resistance = {self.rolling_resistance!r}; expected 0 <= c < 0.2 [-]")
+        if not (isinstance(self.iterations, int) and self.iterations >= 1):
+            raise ValueError(f"iterations = {self.iterations!r}; expected an integer >= 1")
+
     @classmethod
     def point_mass(cls, **kw) -> "ModelOptions":
         """A point-mass model of the same car: no load transfer, no yaw balance, static ride heights."""
