@@ -135,7 +135,8 @@ def test_shift_time_interrupts_traction():
 
 def test_rotating_inertia_adds_its_equivalent_mass():
     doc = synthetic_doc(mu=3.0)
-    doc["stages"]["static"].update({f"wheel_spin_inertia_{a}": {"value": 0.9, "unit": "kg.m2"} for a in ("front", "rear")})
+    doc["stages"]["static"].update({f"wheel_spin_inertia_{a}": {"value": 0.9, "unit": "kg.m2"}
+                                    for a in ("front", "rear")})
     doc["stages"]["engine"].update({"engine_inertia": {"value": 0.05, "unit": "kg.m2"},
                                     "gear_ratios": {"value": [3.0, 2.0, 1.5], "unit": "1"},
                                     "final_drive": {"value": 3.0, "unit": "1"},
@@ -190,7 +191,8 @@ def test_missing_parameter_names_stage_key_and_experiment():
 def test_missing_stage_lists_every_key():
     doc = synthetic_doc()
     del doc["stages"]["braking"]
-    with pytest.raises(StageError, match=r"(?s)3 problems:.*max_brake_torque_front missing \(produced by braking stage"):
+    with pytest.raises(StageError,
+                       match=r"(?s)3 problems:.*max_brake_torque_front missing \(produced by braking stage"):
         synthetic_parameters(doc)
 
 

@@ -347,7 +347,8 @@ class DoubleTrackModel:
         lift = np.min(fz, axis=0) <= 0.0
         grip_usage = np.where(lift, np.inf, np.maximum(u_lat, np.maximum(u_grip_drive, u_brake)))
         usage = np.maximum(grip_usage, u_power)
-        return VehicleState(usage=usage, grip_usage=grip_usage, power_usage=u_power, fz=fz, ride_height_front=rhf, ride_height_rear=rhr, roll_rad=roll,
+        return VehicleState(usage=usage, grip_usage=grip_usage, power_usage=u_power, fz=fz, ride_height_front=rhf,
+                            ride_height_rear=rhr, roll_rad=roll,
                             beta_rad=beta, delta_rad=delta, drag_n=drag, downforce_front_n=dff,
                             downforce_rear_n=dfr, fx_front_n=fx_front, fx_rear_n=fx_rear, fy_front_n=fyf,
                             fy_rear_n=fyr, aero_outside=outside)
