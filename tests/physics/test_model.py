@@ -59,6 +59,25 @@ def test_load_sensitivity_with_lateral_transfer_matches_the_quadratic():
     assert_allclose(lat.ay_max_m_s2[0], min(roots), rtol=1e-7)
 
 
+def test_roll_centres_split_geometric_and_elastic_transfer():
+    doc = synthetic_doc()
+    doc["stages"]["suspension"].update({"roll_centre_height_front": {"value": 0.03, "unit": "m"},
+                                        "roll_centre_height_rear": {"value": 0.06, "unit": "m"}})
+    m = model(doc, **NO_AERO)
+    ay = 10.0
+    st = m.state(30.0, 0.0, ay)
+    kf, kr = _roll_stiffness("front", T_F), _roll_stiffness("rear", T_R)
+    h_axis = 0.03 + (0.06 - 0.03) * A / L
+    elastic = MASS * ay * (H - h_axis)
+    dw_f = kf / (kf + kr) * elastic / T_F + MASS * ay * (L - A) / L * 0.03 / T_F
+    dw_r = kr / (kf + kr) * elastic / T_R + MASS * ay * A / L * 0.06 / T_R
+    assert_allclose((st.fz[0] - st.fz[1]) / 2, dw_f, rtol=1e-12)
+    assert_allclose((st.fz[2] - st.fz[3]) / 2, dw_r, rtol=1e-12)
+    assert_allclose(st.roll_rad, elastic / (kf + kr), rtol=1e-12)
+    # the total is m ay h whatever the roll centres
+    assert_allclose(dw_f * T_F + dw_r * T_R, MASS * ay * H, rtol=1e-12)
+
+
 def test_point_mass_without_aero_is_mu_g():
     m = DoubleTrackModel(synthetic_parameters(synthetic_doc(d1=0.2)),
                          ModelOptions.point_mass(aero=False, rolling_resistance=0.0))

@@ -171,6 +171,8 @@ class ModelParameters:
         Wheel speeds of the upshifts [rad/s] (gear numbering).
     shift_time_s : float or None
         Traction interruption per upshift [s]; None where the workbook does not carry it.
+    roll_centre_height_front_m, roll_centre_height_rear_m : float
+        Roll-centre heights [m] (0, ground level, where the workbook does not carry them).
     wheel_spin_inertia_front_kgm2, wheel_spin_inertia_rear_kgm2 : float
         Spin inertia per wheel [kg.m2] (0 where the workbook does not carry it).
     engine_inertia_kgm2 : float
@@ -212,6 +214,8 @@ class ModelParameters:
     suspension_front: AxleSuspension
     suspension_rear: AxleSuspension
     aero: AeroNetwork
+    roll_centre_height_front_m: float = 0.0
+    roll_centre_height_rear_m: float = 0.0
     wheel_spin_inertia_front_kgm2: float = 0.0
     wheel_spin_inertia_rear_kgm2: float = 0.0
     engine_inertia_kgm2: float = 0.0
@@ -381,9 +385,14 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         raise StageError(f"{where}: the simplified model cannot be filled: "
                          + ("; ".join(problems) if len(problems) < 3 else
                             f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)))
+    rc = [v("suspension", f"roll_centre_height_{a}") if ("suspension", f"roll_centre_height_{a}") in vals else None
+          for a in ("front", "rear")]
+    if None in rc:
+        rc = [0.0, 0.0]
+        assumptions.append("roll centres at ground level (the workbook has no roll-centre heights): all lateral "
+                           "load transfer is elastic, split by the axles' roll stiffness (springs + ARB through "
+                           "their MRs, tyres in series)")
     assumptions += [
-        "roll centres at ground level (the workbook has no roll-centre heights): all lateral load transfer is "
-        "elastic, split by the axles' roll stiffness (springs + ARB through their MRs, tyres in series)",
         "no anti-dive / anti-squat geometry (not in the workbook): pitch follows the springs",
         "driven axle: rear (the traction curve is the driven-axle wheel torque)",
         "open differential and one pressure per axle: equal drive / brake force on both wheels of an axle",
@@ -420,6 +429,7 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         traction_wheel_speed_rad_s=w, traction_wheel_torque_nm=t,
         shift_wheel_speed_rad_s=np.asarray(vals[("engine", "shift_wheel_speed")], float), shift_time_s=shift,
         suspension_front=sf, suspension_rear=sr, aero=network,
+        roll_centre_height_front_m=rc[0], roll_centre_height_rear_m=rc[1],
         wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0, wheel_spin_inertia_rear_kgm2=wheel_i[1] or 0.0,
         engine_inertia_kgm2=engine_i, overall_ratios=ratios, assumptions=tuple(assumptions), source=where)
 

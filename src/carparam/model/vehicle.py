@@ -12,9 +12,11 @@ iteration (``ModelOptions.iterations``):
 2. axle loads: static + aero downforce -/+ longitudinal transfer ``m ax h / L``;
 3. ride heights: the axle's load change over its heave rate (corner springs through the corner MR,
    heave spring through the heave MR, at the current travel) in series with the two tyres;
-4. lateral transfer per axle ``K_axle / (K_f + K_r) * m ay h / t_axle`` from each axle's roll stiffness
-   (corner springs ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres
-   ``k_t t^2 / 2``), roll centres at ground level; roll angle ``m ay h / (K_f + K_r)``;
+4. lateral transfer per axle: geometric ``m_axle ay h_rc / t`` through its roll centre plus elastic
+   ``K_axle / (K_f + K_r) * m ay (h - h_axis) / t_axle`` from each axle's roll stiffness (corner springs
+   ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres ``k_t t^2 / 2``), ``h_axis``
+   the roll axis height at the CoG (roll centres at ground level where the workbook has none); roll
+   angle ``m ay (h - h_axis) / (K_f + K_r)``;
 5. forces: yaw and lateral balance ``Fyf cos(delta) = m ay b / L``, ``Fyr = m ay a / L``;
    longitudinal ``Fx_tyres = (m + m_rot) ax + drag + rolling resistance + Fyf sin(delta)`` (``m_rot`` the
    rotating parts' equivalent mass where the workbook carries their inertias): drive on the rear
@@ -286,10 +288,13 @@ class DoubleTrackModel:
             # roll: each axle's springs + ARB in series with its tyres
             kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf ** 2 / 2.0))
             kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr ** 2 / 2.0))
-            mroll = m * ay * h
+            # roll axis through the roll centres; geometric transfer through them, elastic about the axis
+            hrf, hrr = p.roll_centre_height_front_m, p.roll_centre_height_rear_m
+            mroll = m * ay * (h - (hrf + (hrr - hrf) * a / L))
             roll = mroll / (kf + kr)
             if o.load_transfer:
-                dlat_f, dlat_r = kf / (kf + kr) * mroll / tf, kr / (kf + kr) * mroll / tr
+                dlat_f = kf / (kf + kr) * mroll / tf + m * ay * b / L * hrf / tf
+                dlat_r = kr / (kf + kr) * mroll / tr + m * ay * a / L * hrr / tr
             else:
                 dlat_f = dlat_r = zero
             fz = np.stack([Ff / 2 + dlat_f, Ff / 2 - dlat_f, Fr / 2 + dlat_r, Fr / 2 - dlat_r])
