@@ -86,7 +86,7 @@ def _read_reference(reference: dict) -> dict:
 
 
 def _time_to_speed(t, v, target, label):
-    i = np.nonzero(v >= target)[0]
+    i = np.nonzero(v >= target * (1 - 1e-12))[0]
     if len(i) == 0:
         raise StageError(f"reference acceleration reaches {v.max() * 3.6:.1f} km/h; expected {target * 3.6:.0f} km/h "
                          f"for {label}")
@@ -97,7 +97,8 @@ def _time_to_speed(t, v, target, label):
 
 
 def _distance_between(v, s, v_from, v_to, label):
-    if not (v.max() >= v_from and v.min() <= v_to):
+    tol = 1e-9 * v_from
+    if not (v.max() >= v_from - tol and v.min() <= v_to + tol):
         raise StageError(f"reference braking covers {v.min() * 3.6:.1f}..{v.max() * 3.6:.1f} km/h; expected "
                          f"{v_to * 3.6:.0f}..{v_from * 3.6:.0f} km/h for {label}")
     order = np.argsort(v)
