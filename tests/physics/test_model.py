@@ -106,6 +106,15 @@ def test_ride_heights_from_downforce_through_heave_corner_and_tyre_rates():
     assert_allclose(st.drag_n, q * 1.0)
 
 
+def test_spring_uses_the_motion_ratio_the_workbook_pairs_it_with():
+    doc = synthetic_doc()
+    doc["stages"]["suspension"]["spring_motion_ratio_front"] = {"value": 0.8, "unit": "1"}
+    p = synthetic_parameters(doc)
+    assert_allclose(p.suspension_front.wheel_rates(0.01)[0], K_SPRING["front"] / 0.8 ** 2)
+    assert_allclose(p.suspension_rear.wheel_rates(0.01)[0], K_SPRING["rear"])  # corner-damper MR 1
+    assert any("rear corner spring through the corner-damper MR" in a for a in p.assumptions)
+
+
 def test_torsion_bar_spring_uses_the_torsion_bar_motion_ratio():
     doc = synthetic_doc()
     doc["stages"]["suspension"]["spring_rate_front"] = {"value": 810.0, "unit": "N.m/rad"}

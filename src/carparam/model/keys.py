@@ -111,6 +111,8 @@ def _suspension() -> list[ModelKey]:
         xml = _SUSP_XML.format(axle=axle)
         out.append(ModelKey("suspension", f"roll_centre_height_{axle}", ("m",),
                             exp + ": kinematic roll-centre height at static ride height", required=False))
+        out.append(ModelKey("suspension", f"spring_motion_ratio_{axle}", ("1",),
+                            xml + ": corner spring MR dz_w/ds, the spring rate's pairing", required=False))
         out += [ModelKey("suspension", f"spring_rate_{axle}", ("N/m", "N.m/rad"), xml),
                 ModelKey("suspension", f"heave_spring_rate_{axle}", ("N/m",), xml),
                 ModelKey("suspension", f"arb_rate_{axle}", ("N.m/rad",), xml)]

@@ -354,7 +354,16 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
 
     def suspension(axle):
         unit = entries[("suspension", f"spring_rate_{axle}")][2]
-        corner = polynomial(f"torsion_bar_{axle}" if unit == "N.m/rad" else f"corner_damper_{axle}")
+        if unit == "N/m" and ("suspension", f"spring_motion_ratio_{axle}") in vals:
+            # the workbook pairs the spring rate with the XML's nominal MR: use it as it says
+            mr = positive("suspension", f"spring_motion_ratio_{axle}")
+            corner = MotionRatioPolynomial(f"stages.suspension.spring_motion_ratio_{axle}", (mr,), ("1",), ("z",),
+                                           {}, "1")
+        else:
+            corner = polynomial(f"torsion_bar_{axle}" if unit == "N.m/rad" else f"corner_damper_{axle}")
+            if unit == "N/m":
+                assumptions.append(f"{axle} corner spring through the corner-damper MR polynomial (the workbook "
+                                   f"has no spring_motion_ratio_{axle})")
         return AxleSuspension(positive("suspension", f"spring_rate_{axle}"),
                               positive("suspension", f"heave_spring_rate_{axle}"),
                               positive("suspension", f"arb_rate_{axle}"), corner, polynomial(f"heave_spring_{axle}"),
