@@ -266,3 +266,31 @@ def test_old_tyre_key_names_are_accepted():
 def test_every_key_names_an_experiment_and_si_unit():
     for row in MODEL_KEYS:
         assert row.experiment and row.units
+
+
+def test_read_from_an_output_folder_takes_the_traction_sheet_and_network_file(tmp_path):
+    import json
+
+    from openpyxl import Workbook
+
+    from carparam.model import read_model_parameters
+
+    doc = synthetic_doc()
+    traction = doc["stages"].pop("traction")
+    doc["stages"]["aero"]["network"]["value"] = "artefacts/aero_training/aero_nn__abc.json"
+    (tmp_path / "parameters.json").write_text(json.dumps(doc))
+    (tmp_path / "artefacts" / "aero_training").mkdir(parents=True)
+    synthetic_network(cx=0.9).save(tmp_path / "artefacts" / "aero_training" / "aero_nn__abc.json")
+    wb = Workbook()
+    ws = wb.active
+    ws.title = "traction"
+    ws.append(["method", "wheel_speed [rad/s]", "wheel_torque [N.m]"])
+    for k, (w, t) in enumerate(zip(traction["wheel_speed"]["value"], traction["wheel_torque"]["value"])):
+        ws.append(["engine" if k == 0 else None, w, t * 0.5])
+    wb.save(tmp_path / "parameters.xlsx")
+    p = read_model_parameters(tmp_path)
+    assert_allclose(p.traction_wheel_torque_nm, TORQUE * 0.5)
+    assert_allclose(p.aero.evaluate([0.03, 0.05, 0, 0, 0])[0], 0.9)
+    with pytest.raises(StageError, match=r"stages\.traction\.wheel_speed missing"):
+        (tmp_path / "parameters.xlsx").unlink()
+        read_model_parameters(tmp_path)
