@@ -34,6 +34,10 @@ def main(argv=None) -> int:
     ap.add_argument("--workbook", default=str(REPO / "out" / "f3-ref"), help="full-car output folder")
     ap.add_argument("--track", default=str(REPO / "data" / "tracks" / "carparam_park.csv"))
     args = ap.parse_args(argv)
+    if not (Path(args.workbook) / "parameters.json").is_file():
+        print(f"bench_laptime: skipped: no workbook at {args.workbook} (run `python -m flows.full_car` first, "
+              "or pass --workbook)")
+        return 0
     try:
         params = read_model_parameters(args.workbook)
     except CarparamError as exc:
