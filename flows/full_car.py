@@ -25,7 +25,7 @@ os.environ.setdefault("PREFECT_UI_ENABLED", "true")
 from prefect import flow, get_run_logger  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam import acceleration, braking, engine, static, suspension_stage  # noqa: E402
+from carparam import acceleration, braking, consistency_stage, engine, static, suspension_stage  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.errors import CarparamError, InputFileError  # noqa: E402
@@ -49,6 +49,7 @@ STAGES = [
     aero.TRAINING_DATA,
     aero.TRAINING,
     aero.VALIDATION,
+    consistency_stage.STAGE,
 ]
 
 

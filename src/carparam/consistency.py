@@ -14,7 +14,7 @@ metric, the reference value, the model value and the relative error ``(model - r
   |relative error| of each group, against the targets :data:`TARGETS` (1 %, 2 %, 2 %).
 
 :func:`plot_consistency` draws the overlays (speed vs time, distance vs speed under braking, ay_max
-vs speed) from the curves kept in the result's ``metrics["curves"]``.
+vs speed) from the curves kept in the result's ``detail["curves"]`` (in memory, not persisted).
 """
 
 from __future__ import annotations
@@ -122,8 +122,8 @@ def compare_with_reference(model: DoubleTrackModel, reference: dict, *, targets:
     -------
     StageResult
         Stage ``consistency``: per metric ``<metric>_reference``, ``<metric>_model``,
-        ``<metric>_rel_error``; ``max_rel_error_<group>``. ``metrics`` holds ``targets``,
-        ``target_met`` (group -> bool) and ``curves`` (both models' curves for the overlays).
+        ``<metric>_rel_error``; ``max_rel_error_<group>``. ``metrics`` holds ``targets`` and
+        ``target_met`` (group -> bool); ``detail["curves"]`` both models' curves for the overlays.
 
     Raises
     ------
@@ -188,8 +188,8 @@ def compare_with_reference(model: DoubleTrackModel, reference: dict, *, targets:
         "cornering": {"speed": v_c.tolist(), "reference_ay_max": ref["cornering_ay_max"].tolist(),
                       "model_ay_max": lat.ay_max_m_s2.tolist()},
     }
-    return StageResult("consistency", params, metrics={"targets": targets, "target_met": met, "curves": curves},
-                       notes=notes)
+    return StageResult("consistency", params, metrics={"targets": targets, "target_met": met}, notes=notes,
+                       detail={"curves": curves})
 
 
 def plot_consistency(result: StageResult, out_dir: str | os.PathLike) -> dict:
@@ -200,14 +200,9 @@ def plot_consistency(result: StageResult, out_dir: str | os.PathLike) -> dict:
     dict
         Figure name -> path.
     """
-    import matplotlib
+    from carparam.figures import new_figure, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from carparam.atomic import atomic_path
-
-    c = result.metrics["curves"]
+    c = result.detail["curves"]
     out = {}
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     specs = (
@@ -219,7 +214,8 @@ def plot_consistency(result: StageResult, out_dir: str | os.PathLike) -> dict:
          lambda d, w: (np.asarray(d["speed"]) * 3.6, np.asarray(d[f"{w}_ay_max"]))),
     )
     for name, key, xl, yl, xy in specs:
-        fig, ax = plt.subplots(figsize=(7, 4.5))
+        fig = new_figure(figsize=(7, 4.5))
+        ax = fig.subplots()
         for who, style in (("reference", "-"), ("model", "--")):
             x, y = xy(c[key], who)
             ax.plot(x, y, style, marker="o" if key == "cornering" else None,
@@ -230,9 +226,5 @@ def plot_consistency(result: StageResult, out_dir: str | os.PathLike) -> dict:
         ax.legend()
         ax.set_title(f"consistency: {key}")
         fig.tight_layout()
-        path = Path(out_dir) / f"{name}.png"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png", dpi=110)
-        plt.close(fig)
-        out[name] = str(path)
+        out[name] = str(save_figure(fig, Path(out_dir) / f"{name}.png"))
     return out

@@ -17,7 +17,8 @@ from tests.tasks.cars import REFERENCE, write_car
 WRONG_TYPE = {"static": ("settle_tolerance_m_per_s", "small"), "braking": ("max_pressure_bar", [120]),
               "tyre": ("n_points", "many"), "acceleration": ("clutch_threshold", "high"),
               "suspension": ("corner_degree", "three"), "aero_training_data": ("chunk_size", 1.5),
-              "aero_training": ("hidden_layers", "wide"), "aero_validation": ("n_offgrid_points", [1])}
+              "aero_training": ("hidden_layers", "wide"), "aero_validation": ("n_offgrid_points", [1]),
+              "consistency": ("air_density_kg_m3", "dense")}
 OUT_OF_RANGE = {"static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
                 "braking": ("brake_bias_front", 1.5, "less than 1"),
                 "tyre": ("n_points", 3, "greater than or equal to 5"),
@@ -25,7 +26,8 @@ OUT_OF_RANGE = {"static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
                 "suspension": ("heave_degree", 0, "greater than or equal to 1"),
                 "aero_training_data": ("chunk_size", 0, "greater than or equal to 1"),
                 "aero_training": ("max_iterations", 0, "greater than or equal to 1"),
-                "aero_validation": ("n_offgrid_points", 0, "greater than or equal to 1")}
+                "aero_validation": ("n_offgrid_points", 0, "greater than or equal to 1"),
+                "consistency": ("air_density_kg_m3", 0.0, "greater than 0")}
 #: stages without options: every key is refused
 NO_OPTIONS = {"engine"}
 #: options a stage needs besides the one under test

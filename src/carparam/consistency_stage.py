@@ -1,0 +1,103 @@
+"""The consistency stage: the simplified model, filled from this run's workbook, against the reference manoeuvres.
+
+    consistency(static, braking, tyre, engine, acceleration, suspension, aero_training, aero_validation,
+                reference_manoeuvres) -> per metric reference / model / relative error, overlay figures
+
+The model (:mod:`carparam.model`) reads exactly the parameters :data:`carparam.model.keys.MODEL_KEYS`
+lists, from the upstream stages' published tables (the same entries ``parameters.json`` holds), the
+aero network file of the ``aero_training`` stage and the traction curve ``powertrain.method`` picks
+(:func:`carparam.traction.traction_curve`). The comparison is
+:func:`carparam.consistency.compare_with_reference` (``docs/consistency.md``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+
+from carparam.stage import Stage, StageInputs, StageOptions
+
+__all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "REFERENCE_STAGE", "model_from_upstream"]
+
+#: the stage that publishes the reference manoeuvres (issue 11)
+REFERENCE_STAGE = "reference_manoeuvres"
+#: the stages whose published tables fill the model
+MODEL_STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training",
+                "aero_validation")
+
+
+class ConsistencyOptions(StageOptions):
+    """``[options.consistency]``: the ambient values the simplified model needs besides the workbook.
+
+    The targets are fixed (:data:`carparam.consistency.TARGETS`: 1 %, 2 %, 2 %), not options.
+    """
+
+    air_density_kg_m3: float = Field(1.2, gt=0.0, description="air density [kg/m3]")
+    rolling_resistance: float = Field(0.012, ge=0.0, lt=0.2, description="rolling resistance force / Fz [-]")
+
+
+def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None = None):
+    """The simplified model filled from the upstream stages' published results.
+
+    Parameters
+    ----------
+    inputs : StageInputs
+        Upstream results of :data:`MODEL_STAGES` (``acceleration`` optional), the car (its
+        ``powertrain.method``).
+    options : ConsistencyOptions, optional
+
+    Returns
+    -------
+    carparam.model.DoubleTrackModel
+    """
+    from carparam.aero.network import AeroNetwork
+    from carparam.model import DoubleTrackModel, ModelOptions, parse_model_parameters
+    from carparam.traction import traction_curve
+
+    stages = {}
+    for name in MODEL_STAGES:
+        up = inputs.upstream.get(name)
+        if up is None:
+            continue
+        published = "aero" if name == "aero_validation" else name
+        stages[published] = up.result.parameter_table()
+    network = AeroNetwork.load(inputs.upstream["aero_training"].path("aero_nn"))
+    method = inputs.car.vehicle.get("powertrain.method") or "engine"
+    acc = inputs.upstream.get("acceleration")
+    sheet = traction_curve(method, inputs.upstream["engine"].result, acc.result if acc else None)
+    traction = {"wheel_speed": {"value": sheet["wheel_speed [rad/s]"], "unit": "rad/s"},
+                "wheel_torque": {"value": sheet["wheel_torque [N.m]"], "unit": "N.m"}}
+    params = parse_model_parameters({"stages": stages}, network=network, traction=traction,
+                                    where="this run's workbook")
+    opt = options or ConsistencyOptions()
+    return DoubleTrackModel(params, ModelOptions(air_density_kg_m3=opt.air_density_kg_m3,
+                                                 rolling_resistance=opt.rolling_resistance))
+
+
+class ConsistencyStage(Stage):
+    """Simplified model vs full vehicle on the reference manoeuvres."""
+
+    name = "consistency"
+    description = "workbook -> simplified double-track model vs the reference manoeuvres"
+    experiments = ("vehicle",)
+    upstream = MODEL_STAGES + (REFERENCE_STAGE,)
+    Options = ConsistencyOptions
+
+    def key_values(self, car) -> dict:
+        """The traction curve's method (``powertrain.method``, optional in the XML) is part of the key."""
+        return {"powertrain.method": car.vehicle.get("powertrain.method") or "engine"}
+
+    def run(self, inputs: StageInputs, options: ConsistencyOptions):
+        from carparam.consistency import compare_with_reference
+
+        reference = inputs.upstream[REFERENCE_STAGE].result.parameter_table()
+        return compare_with_reference(model_from_upstream(inputs, options), reference)
+
+    def figures(self, result, folder) -> list:
+        from carparam.consistency import plot_consistency
+
+        return [Path(p) for p in plot_consistency(result, Path(folder)).values()]
+
+
+STAGE = ConsistencyStage()

@@ -1,0 +1,66 @@
+"""The consistency stage through the contract: the model filled from upstream results, skipped without a vehicle."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+from numpy.testing import assert_allclose
+
+from carparam.consistency_stage import REFERENCE_STAGE, STAGE, model_from_upstream
+from carparam.inputs import CarInputs
+from carparam.results import ParameterValue, StageResult
+from carparam.stage import StageInputs, UpstreamResult
+from synthetic_car import synthetic_doc, synthetic_network, synthetic_parameters
+from test_consistency import own_reference
+
+REPO = Path(__file__).resolve().parents[2]
+PUBLISHED = {"aero_validation": "aero"}
+
+
+def _result(stage: str, table: dict) -> StageResult:
+    return StageResult(stage, {k: ParameterValue(e["value"], e["unit"],
+                                                 extra={x: y for x, y in e.items() if x not in ("value", "unit")})
+                               for k, e in table.items()})
+
+
+def _upstream(tmp_path: Path) -> dict:
+    doc = synthetic_doc()["stages"]
+    traction = doc.pop("traction")
+    doc["engine"].update(traction)  # the engine envelope is the traction curve ("engine" method)
+    net = tmp_path / "aero_nn.json"
+    synthetic_network().save(net)
+    sha = hashlib.sha256(net.read_bytes()).hexdigest()
+    up = {"aero_training": UpstreamResult(StageResult("aero_training"), {"aero_nn": {"path": "aero_nn.json",
+                                                                                     "sha256": sha}}, tmp_path)}
+    for stage in ("static", "braking", "tyre", "engine", "suspension", "aero_validation"):
+        up[stage] = UpstreamResult(_result(stage, doc[PUBLISHED.get(stage, stage)]), {}, tmp_path)
+    return up
+
+
+def test_model_from_upstream_is_the_model_of_the_published_tables(tmp_path):
+    car = CarInputs.from_folder(REPO / "data" / "cars" / "f3-ref", experiments=[])
+    model = model_from_upstream(StageInputs(car, _upstream(tmp_path)))
+    direct = synthetic_parameters()
+    assert model.params.tyre_front == direct.tyre_front and model.params.mass_kg == direct.mass_kg
+    assert_allclose(model.params.traction_wheel_torque_nm, direct.traction_wheel_torque_nm)
+
+
+def test_stage_against_its_own_model_has_no_error(tmp_path):
+    from carparam.model import DoubleTrackModel, ModelOptions
+
+    car = CarInputs.from_folder(REPO / "data" / "cars" / "f3-ref", experiments=[])
+    up = _upstream(tmp_path)
+    reference = own_reference(DoubleTrackModel(synthetic_parameters(), ModelOptions()))
+    up[REFERENCE_STAGE] = UpstreamResult(_result(REFERENCE_STAGE, reference), {}, tmp_path)
+    res = STAGE.run(StageInputs(car, up), STAGE.Options())
+    errs = [p.value for k, p in res.parameters.items() if k.endswith("_rel_error")]
+    assert len(errs) == 15 and np.allclose(errs, 0.0, atol=1e-12)
+    figs = STAGE.figures(res, tmp_path / "figs")
+    assert len(figs) == 3 and all(Path(f).stat().st_size > 1000 for f in figs)
+
+
+def test_a_car_without_a_vehicle_model_skips_the_stage():
+    car = CarInputs.from_folder(REPO / "data" / "cars" / "f3-ref", experiments=[])
+    assert "vehicle" in STAGE.skip_reason(car)
