@@ -30,7 +30,7 @@ if __name__ == "__main__":  # plain flow command: this project's running server,
 from prefect import flow, get_run_logger  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam import acceleration, braking, engine, manoeuvres, static  # noqa: E402
+from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, static  # noqa: E402
 from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
@@ -63,6 +63,7 @@ STAGES = [
     aero.TRAINING,
     aero.VALIDATION,
     manoeuvres.STAGE,
+    consistency_stage.STAGE,
 ]
 
 

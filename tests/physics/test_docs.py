@@ -152,3 +152,11 @@ def test_nomenclature_keys_follow_the_convention():
     keys = {k for k in keys if "_" in k and "<" not in k and not k.startswith(("max_pressure", "settle_"))}
     assert len(keys) >= 50            # the table was parsed (60 distinct keys today)
     assert [p for k in sorted(keys) for p in key_problems(k)] == []
+
+
+def test_laptime_doc_lists_every_model_key():
+    from carparam.model.keys import MODEL_KEYS
+
+    text = (REPO / "docs" / "laptime.md").read_text()
+    missing = [f"{r.stage}.{r.key}" for r in MODEL_KEYS if f"| `{r.stage}` | `{r.key}` |" not in text]
+    assert missing == []

@@ -18,7 +18,8 @@ WRONG_TYPE = {"static": ("settle_tolerance_m_per_s", "small"), "braking": ("max_
               "tyre": ("n_points", "many"), "acceleration": ("clutch_threshold", "high"),
               "suspension": ("corner_degree", "three"), "aero_training_data": ("chunk_size", 1.5),
               "aero_training": ("hidden_layers", "wide"), "aero_validation": ("n_offgrid_points", [1]),
-              "reference_manoeuvres": ("braking_pressure_steps", "many")}
+              "reference_manoeuvres": ("braking_pressure_steps", "many"),
+              "consistency": ("air_density_kg_m3", "dense")}
 OUT_OF_RANGE = {"static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
                 "braking": ("brake_bias_front", 1.5, "less than 1"),
                 "tyre": ("n_points", 3, "greater than or equal to 5"),
@@ -27,7 +28,8 @@ OUT_OF_RANGE = {"static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
                 "aero_training_data": ("chunk_size", 0, "greater than or equal to 1"),
                 "aero_training": ("max_iterations", 0, "greater than or equal to 1"),
                 "aero_validation": ("n_offgrid_points", 0, "greater than or equal to 1"),
-                "reference_manoeuvres": ("lock_slip_ratio", 0.0, "greater than 0")}
+                "reference_manoeuvres": ("lock_slip_ratio", 0.0, "greater than 0"),
+                "consistency": ("air_density_kg_m3", 0.0, "greater than 0")}
 #: stages without options: every key is refused
 NO_OPTIONS = {"engine"}
 #: options a stage needs besides the one under test
