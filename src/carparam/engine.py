@@ -427,12 +427,28 @@ class EngineStage(Stage):
             return Curve("wheel_speed", w, "rad/s", y, unit, text, src,
                          x_description="wheel speed of the traction envelope")
 
-        return StageResult("engine", parameters={
+        v = inputs.car.vehicle
+        xml = "vehicle XML"
+        params = {
             "shift_engine_speed": ParameterValue(env.shift_engine_speed.tolist(), "rpm",
                                                  "engine speed at each ideal upshift", src),
             "shift_wheel_speed": ParameterValue(env.shift_wheel_speed.tolist(), "rad/s",
                                                 "wheel speed at each ideal upshift", src),
-        }, curves={
+            # the drivetrain as the lap-time model needs it (rotating inertia, shift losses)
+            "gear_ratios": ParameterValue([float(g) for g in v["drivetrain.gear_ratios"]], "1",
+                                          "gearbox ratio of each gear (engine over gearbox output speed)", xml),
+            "final_drive": ParameterValue(float(v["drivetrain.final_drive"]), "1", "final drive ratio", xml),
+            "primary_ratio": ParameterValue(float(v["drivetrain.primary_ratio"]), "1", "primary reduction ratio", xml),
+            "drivetrain_efficiency": ParameterValue(float(v["drivetrain.efficiency"]), "1",
+                                                    "drivetrain efficiency (acts on torque)", xml),
+        }
+        for key, name, unit, text in (("engine.inertia", "engine_inertia", "kg.m2",
+                                       "engine rotating inertia at the crankshaft"),
+                                      ("drivetrain.shift_time", "shift_time", "s", "time of one upshift (no drive)")):
+            value = v.get(key)
+            if value is not None:  # optional in the XML: published when given
+                params[name] = ParameterValue(float(value), unit, text, xml)
+        return StageResult("engine", parameters=params, curves={
             "wheel_torque": curve(env.wheel_torque.tolist(), "N.m", "maximum driven-axle wheel torque (ideal shifts)"),
             "gear": curve(env.gear.astype(float).tolist(), "1", "gear in use at each envelope point"),
         }, metrics={"n_shifts": int(env.shift_engine_speed.size)}, detail=env)

@@ -191,7 +191,13 @@ class StaticStage(Stage):
         final = {k: float(v[-1]) for k, v in signals.items()}
         result = compute_static_parameters(final, settle_tolerance_m_per_s=options.settle_tolerance_m_per_s,
                                            source=f"static experiment ({fmu.name})")
-        return replace(result, tables={"settling": Table(pd.DataFrame(signals), description="signals vs time")},
+        params = dict(result.parameters)
+        for axle in ("front", "rear"):  # per wheel, the lap-time model's rotating inertia
+            params[f"wheel_spin_inertia_{axle}"] = ParameterValue(
+                float(car.vehicle[f"{axle}.wheel_spin_inertia"]), "kg.m2",
+                f"spin inertia of one {axle} wheel (tyre, rim, disc, hub) about its axle", "vehicle XML")
+        return replace(result, parameters=params,
+                       tables={"settling": Table(pd.DataFrame(signals), description="signals vs time")},
                        detail=signals)
 
     def figures(self, result: StageResult, folder: Path) -> list:

@@ -134,7 +134,7 @@ def test_braking_energy_balance(car):
     """Kinetic + potential energy lost = brake + aero + rolling + tyre slip + damping work, within 1 %."""
     out = ["energy_kinetic", "energy_potential", "work_brakes", "work_aero", "work_rolling", "work_tyre_slip",
            "work_damping", "work_drive", "speed"]
-    _, r = _final(car["fmu"], {"initial_speed": 69.4, "driveline_mode": 0, "speed_control": 0, "brake_pressure": 4e6,
+    _, r = _final(car["fmu"], {"initial_speed": 69.4, "driveline_mode": 0, "speed_control": 0, "brake_pressure": 8e6,
                                "brake_bias_front": 0.6}, 3.5, out)
     e0 = r["energy_kinetic"][0] + r["energy_potential"][0]
     e1 = r["energy_kinetic"][-1] + r["energy_potential"][-1]
@@ -191,3 +191,21 @@ def test_acceleration_above_traction_limit_matches_the_acceleration_experiment(c
     t_experiment = span(ra["time"], ra["vehicle_speed"])
     assert 3.0 < t_experiment < 5.0
     assert abs(t_vehicle - t_experiment) / t_experiment < 0.01
+
+
+def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):
+    """At one line pressure and bias, the FMU's wheel brake torques are the braking stage's axle torques
+    (2 BB p A R mu, thesis sec. 4.2) split over the two wheels: the two sides share one convention."""
+    from carparam.braking import BrakeAxle, compute_braking_parameters
+
+    v = car["vehicle"]
+    p, bb = 3.0e6, 0.6
+    s, _ = _final(car["fmu"], {"initial_speed": 60.0, "driveline_mode": 0, "speed_control": 0, "brake_pressure": p,
+                               "brake_bias_front": bb}, 0.3, [f"brake_torque_{w}" for w in WHEELS] + ["speed"])
+    axles = {a: BrakeAxle(v[f"{a}.brake_piston_area"], v[f"{a}.brake_effective_radius"], v[f"{a}.brake_pad_friction"])
+             for a in ("front", "rear")}
+    stage = compute_braking_parameters(axles["front"], axles["rear"], max_pressure_pa=p, brake_bias_front=bb)
+    assert s["speed"] > 40.0  # wheels still turning: the full torque acts
+    for axle, (left, right) in (("front", ("fl", "fr")), ("rear", ("rl", "rr"))):
+        expected = stage.parameters[f"max_brake_torque_{axle}"].value
+        assert abs(s[f"brake_torque_{left}"] + s[f"brake_torque_{right}"] - expected) / expected < 1e-9

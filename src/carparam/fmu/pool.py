@@ -147,6 +147,9 @@ class FmuPool:
         self._workers: list[_Worker] = []
         self._next_id = 0
         self.started_at: float | None = None
+        # one batch at a time: stages running concurrently (Prefect's thread pool) share the workers,
+        # and a worker's pipe carries one chunk at a time
+        self._lock = threading.RLock()
         if start:
             self.start()
 
@@ -173,6 +176,10 @@ class FmuPool:
 
     def close(self) -> None:
         """Stop every worker."""
+        with self._lock:
+            self._close()
+
+    def _close(self) -> None:
         for w in self._workers:
             try:
                 w.conn.send(None)
@@ -196,8 +203,14 @@ class FmuPool:
         """Run the chunks on the workers; ``store(range, results)`` is called for each finished chunk.
 
         On a failed, hung or crashed case, the chunks already running finish (and are stored), no new
-        chunk starts, and one :class:`FmuError` names the FMU, the case and what happened.
+        chunk starts, and one :class:`FmuError` names the FMU, the case and what happened. Batches of
+        several threads take turns (the pool runs one batch at a time).
         """
+        with self._lock:
+            self._run_chunks(path, cases, chunks, output, options, store=store, timeout_s=timeout_s,
+                             n_workers=n_workers)
+
+    def _run_chunks(self, path, cases, chunks, output, options, *, store, timeout_s, n_workers) -> None:
         self.start()
         for i, w in enumerate(self._workers):  # replace workers that died since the last batch
             if not w.alive():

@@ -97,8 +97,7 @@ def _powertrain() -> list[ModelKey]:
                      kind="curve"),
             ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
             ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
-            ModelKey("acceleration", "shift_time", ("s",), "[experiments.acceleration] (shift time of the run)",
-                     required=False)]
+            ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False)]
 
 
 def _suspension() -> list[ModelKey]:

@@ -384,8 +384,10 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
         e->fxb[i] = fxb; e->fyb[i] = fyb;
         fxb_sum += fxb; fyb_sum += fyb;
         mz_sum += c->xw[i] * fyb - c->yw[i] * fxb;
-        /* brakes: line pressure split by the balance bar, mu p A R per wheel */
-        double pline = 2.0 * (a == 0 ? bias : 1.0 - bias) * pb;
+        /* brakes: the balance bar gives the front circuit BB p and the rear (1 - BB) p, with p the
+         * pressure the whole pedal force would make on one master cylinder (the braking stage's
+         * definition, thesis sec. 4.2: M_axle = 2 BB p A R mu); mu p_circuit A R per wheel */
+        double pline = (a == 0 ? bias : 1.0 - bias) * pb;
         double tbmax = pline * (a == 0 ? R(brake_piston_area_front) * R(brake_radius_front) * R(brake_pad_friction_front)
                                        : R(brake_piston_area_rear) * R(brake_radius_rear) * R(brake_pad_friction_rear));
         double tb = tbmax * tanh(w / 2.0);   /* smoothed through standstill (below about 0.6 m/s) */
