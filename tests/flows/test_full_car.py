@@ -101,7 +101,7 @@ def test_cold_run_writes_workbook_and_json(first_run):
     from carparam.nomenclature import check_keys
 
     assert set(doc["stages"]) == {"static", "braking", "tyre", "engine", "acceleration", "suspension",
-                                  "aero_training_data", "aero_training", "aero", "reference_manoeuvres"}
+                                  "aero_training_data", "aero_training", "aero", "reference_manoeuvres", "consistency"}
     assert check_keys(doc["stages"]) == []
     assert all("kind" in e and "unit" in e for t in doc["stages"].values() for e in t.values())
     assert doc["stages"]["tyre"]["wheel_load_front"]["value"] == doc["stages"]["static"]["wheel_load_front"]["value"]
@@ -209,7 +209,7 @@ def test_carparam_diff_names_the_input_behind_an_aero_change(first_run):
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert diff_main([str(runs[-2]), str(runs[-1])]) == 0
+        assert diff_main([str(runs[-2]), str(runs[-1])]) == 1  # exit 1: the runs differ (like diff)
     text = buf.getvalue()
     aero_lines = [ln for ln in text.splitlines() if ln.startswith("aero.lap_Cx_")]
     assert aero_lines and all("input: aero_map_logged_lap" in ln for ln in aero_lines), text
@@ -222,7 +222,7 @@ def test_carparam_diff_names_the_input_behind_an_aero_change(first_run):
         "Completed", "Completed", "Cached")
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert diff_main([str(_history(out)[-2]), str(_history(out)[-1])]) == 0
+        assert diff_main([str(_history(out)[-2]), str(_history(out)[-1])]) == 1
     text = buf.getvalue()
     offgrid = [ln for ln in text.splitlines() if ln.startswith("aero.offgrid_")]
     assert offgrid and all("input: options.aero_training" in ln for ln in offgrid), text

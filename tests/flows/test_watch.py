@@ -205,8 +205,9 @@ def test_edits_of_a_logged_lap_and_of_a_shared_xml_emit_for_the_right_cars(two_c
     w.check()
     lap = ref / "logged_lap.csv"
     lap.write_text(lap.read_text() + "\n")
-    (c,) = w.check()
-    assert (c.car_id, [x["path"] for x in c.changed]) == ("f3-ref", ["logged_lap.csv"])  # the hybrid has no lap
+    got = {ch.car_id: [x["path"] for x in ch.changed] for ch in w.check()}
+    # the hybrid validates its aero against f3-ref's logged lap: one event per car that reads the file
+    assert got == {"f3-ref": ["logged_lap.csv"], "f3-ref-hybrid": ["../f3-ref/logged_lap.csv"]}
     xml = ref / "vehicle.xml"
     xml.write_text(xml.read_text().replace(*EDIT, 1))
     got = {ch.car_id: [x["path"] for x in ch.changed] for ch in w.check()}
@@ -222,8 +223,9 @@ def test_notifications_reach_a_file_outside_the_car_folder(two_cars, tmp_path):
     outside.mkdir()
     shutil.copy(ref / "vehicle.xml", outside / "vehicle.xml")
     toml = hybrid / "car.toml"
-    toml.write_text(toml.read_text().replace('vehicle_xml = "../f3-ref/vehicle.xml"',
-                                             f'vehicle_xml = "{outside / "vehicle.xml"}"'))
+    text = toml.read_text().replace('vehicle_xml = "../f3-ref/vehicle.xml"', f'vehicle_xml = "{outside / "vehicle.xml"}"')
+    # a file outside the car folder must lie in a declared allowed root
+    toml.write_text(text.replace('allowed_roots = ["../f3-ref"]', f'allowed_roots = ["../f3-ref", "{outside}"]'))
     w, seen = _watcher([hybrid], tmp_path)
     assert outside.resolve() in w.watch_roots()
     stop, ready = threading.Event(), threading.Event()

@@ -66,9 +66,12 @@ def test_missing_experiment_is_a_skip_with_its_reason(car_copy, registry):
     toml.write_text(text[:start] + text[end + 1:])
     result = check_car(car_copy, stages, plan)
     assert result.ok, result.problems
-    assert set(result.skipped) == {"aero_training_data", "aero_training", "aero_validation"}
-    for name, reason in result.skipped.items():
-        assert f"the car has no [experiments.aero_map] in car.toml; the {name} stage needs it" == reason
+    aero = {"aero_training_data", "aero_training", "aero_validation"}
+    # the consistency stage reads the aero network: skipped with its upstream
+    assert set(result.skipped) == aero | {"consistency"}
+    for name in aero:
+        assert f"the car has no [experiments.aero_map] in car.toml; the {name} stage needs it" == result.skipped[name]
+    assert "aero_training" in result.skipped["consistency"] and "skipped" in result.skipped["consistency"]
     assert "stage aero_training skipped: the car has no [experiments.aero_map]" in result.summary()
 
 

@@ -154,7 +154,7 @@ def test_acceleration_with_drag_matches_the_tanh_solution():
 
 def test_shift_time_interrupts_traction():
     doc = synthetic_doc(mu=3.0)
-    doc["stages"]["acceleration"] = {"shift_time": {"value": 0.1, "unit": "s"}}
+    doc["stages"]["engine"]["shift_time"] = {"value": 0.1, "unit": "s"}
     fast = solve_acceleration(model(synthetic_doc(mu=3.0), **NO_AERO), end_speed_m_s=80.0)
     slow = solve_acceleration(model(doc, **NO_AERO), end_speed_m_s=80.0)
     # two upshifts below 80 m/s (100 and 200 rad/s x 0.3 m), no drag: each costs exactly its time

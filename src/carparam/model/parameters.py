@@ -377,9 +377,9 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
                         "with strictly increasing wheel speed")
     if np.any(t < 0):
         problems.append("traction curve: negative wheel torque; expected >= 0")
-    shift = v("acceleration", "shift_time") if ("acceleration", "shift_time") in vals else None
+    shift = v("engine", "shift_time") if ("engine", "shift_time") in vals else None
     if shift is not None and shift < 0:
-        problems.append(f"stages.acceleration.shift_time = {shift!r} s; expected >= 0")
+        problems.append(f"stages.engine.shift_time = {shift!r} s; expected >= 0")
     if shift is None:
         assumptions.append("no shift time in the workbook: upshifts without traction interruption")
     for k in ("max_brake_torque_front", "max_brake_torque_rear", "max_brake_pressure"):
