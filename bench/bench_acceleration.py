@@ -35,8 +35,14 @@ def main():
     rows.append(("engine envelope, 2000 points x 8 gears", f"{dt * 1e3:.2f} ms"))
 
     curve = full_throttle_curve(*reference_engine_map())
-    env = wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, REFERENCE["gear_ratios"],
-                                REFERENCE["final_drive"], 1.0, REFERENCE["driveline_efficiency"])
+    env = wheel_torque_envelope(
+        curve.engine_speed_rpm,
+        curve.engine_torque_nm,
+        REFERENCE["gear_ratios"],
+        REFERENCE["final_drive"],
+        1.0,
+        REFERENCE["driveline_efficiency"],
+    )
     try:
         from carparam.fmu import simulate_fmu
     except ImportError:
@@ -47,8 +53,14 @@ def main():
         fmu = build_reference_fmu(Path(tmp) / "acc.fmu", upshift_engine_speed_rpm=env.shift_engine_speed)
         rows.append(("FMU build (gcc)", f"{time.perf_counter() - t0:.2f} s"))
         stop = 20.0
-        sim = lambda: simulate_fmu(str(fmu), start_values={"vehicle_speed_start": 35.0}, stop_time=stop,  # noqa: E731
-                                   step_size=1e-3, output_interval=1e-3, output=out)
+        sim = lambda: simulate_fmu(
+            str(fmu),
+            start_values={"vehicle_speed_start": 35.0},
+            stop_time=stop,  # noqa: E731
+            step_size=1e-3,
+            output_interval=1e-3,
+            output=out,
+        )
         sim()  # warm (extraction, instance)
         dt_sim, r = best_of(sim, repeat=3)
     rows.append((f"FMU run, {stop:.0f} s simulated, 1 ms steps, 0.1 ms RK4", f"{dt_sim:.3f} s"))

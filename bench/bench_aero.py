@@ -20,20 +20,32 @@ from pathlib import Path
 
 import numpy as np
 
-from carparam.aero import (REFERENCE_MAPPING, TrainingDataOptions, TrainingOptions,
-                           ValidationOptions, generate_training_data, make_interpolator, train_network,
-                           validate_network)
+from carparam.aero import (
+    REFERENCE_MAPPING,
+    TrainingDataOptions,
+    TrainingOptions,
+    ValidationOptions,
+    generate_training_data,
+    make_interpolator,
+    train_network,
+    validate_network,
+)
 from refcar.aeromap import fmu_build_inputs, make_reference_map
 from refcar.fmubuild import build_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 _MM, _DEG = 1e-3, np.pi / 180
 #: The earlier training grid (main before issue 13): 10 x 11 x 7 x 5 x 5 = 19,250 points.
-EARLIER_GRID = {"front_ride_height": (12 * _MM, 48 * _MM, 4 * _MM), "rear_ride_height": (20 * _MM, 90 * _MM, 7 * _MM),
-                "yaw_angle": (-6 * _DEG, 6 * _DEG, 2 * _DEG), "roll_angle": (-3 * _DEG, 3 * _DEG, 1.5 * _DEG),
-                "steer_angle": (-10 * _DEG, 10 * _DEG, 5 * _DEG)}
-EARLIER_TRAINING = TrainingOptions(optimizer="adam", max_iterations=100, lbfgs_iterations=0, dtype="float64",
-                                   first_layer_init="random")
+EARLIER_GRID = {
+    "front_ride_height": (12 * _MM, 48 * _MM, 4 * _MM),
+    "rear_ride_height": (20 * _MM, 90 * _MM, 7 * _MM),
+    "yaw_angle": (-6 * _DEG, 6 * _DEG, 2 * _DEG),
+    "roll_angle": (-3 * _DEG, 3 * _DEG, 1.5 * _DEG),
+    "steer_angle": (-10 * _DEG, 10 * _DEG, 5 * _DEG),
+}
+EARLIER_TRAINING = TrainingOptions(
+    optimizer="adam", max_iterations=100, lbfgs_iterations=0, dtype="float64", first_layer_init="random"
+)
 
 
 def per_call_us(fn, arg, repeat: int) -> float:
@@ -57,6 +69,7 @@ def _formula(net):
         for w, b in zip(wt[:-1], net.biases[:-1]):
             h = np.tanh(h @ w + b)
         return net.output_offset + net.output_scale * (h @ wt[-1] + net.biases[-1])
+
     return f
 
 
@@ -80,12 +93,16 @@ def main() -> None:
         for n_jobs in (1, 2):
             generate_training_data(fmu, REFERENCE_MAPPING, domain=m.axes, n_jobs=n_jobs)  # warm-up
             t0 = time.perf_counter()
-            table = generate_training_data(fmu, REFERENCE_MAPPING, TrainingDataOptions(), domain=m.axes,
-                                           n_jobs=n_jobs)
+            table = generate_training_data(fmu, REFERENCE_MAPPING, TrainingDataOptions(), domain=m.axes, n_jobs=n_jobs)
             gen_s[n_jobs] = time.perf_counter() - t0
             runs = -(-len(table) // 2000)
-            rows.append((f"training data ({len(table)} points), {n_jobs} process(es)", f"{gen_s[n_jobs]:.2f} s",
-                         f"{len(table) / gen_s[n_jobs]:.0f} points/s ({runs} FMU runs of <= 2000 steps)"))
+            rows.append(
+                (
+                    f"training data ({len(table)} points), {n_jobs} process(es)",
+                    f"{gen_s[n_jobs]:.2f} s",
+                    f"{len(table) / gen_s[n_jobs]:.0f} points/s ({runs} FMU runs of <= 2000 steps)",
+                )
+            )
         rows.append(("  ratio 2 / 1 processes", f"{gen_s[1] / gen_s[2]:.2f}x", ""))
         earlier_table = generate_training_data(fmu, REFERENCE_MAPPING, EARLIER_GRID, domain=m.axes)
     val_opt = ValidationOptions(n_offgrid_points=20000)
@@ -98,13 +115,25 @@ def main() -> None:
         before = train_network(earlier_table, EARLIER_TRAINING)
         after = train_network(table, TrainingOptions())
         net = after.network
-        for label, res in (("earlier: 19,250-point grid, Adam 100 epochs, float64", before),
-                           ("now: nodes + Sobol, Adam 100 + L-BFGS 400, float32", after)):
+        for label, res in (
+            ("earlier: 19,250-point grid, Adam 100 epochs, float64", before),
+            ("now: nodes + Sobol, Adam 100 + L-BFGS 400, float32", after),
+        ):
             val = validate_network(res.network, m.axes, m.tables, lap, val_opt)
-            rows.append((f"training {label}", f"{res.training_time_s:.1f} s",
-                         f"training box {_worst(val, 'offgrid')}; lap box {_worst(val, 'offgrid_lap_box')}"))
-        rows.append(("  training time ratio now / earlier", f"{after.training_time_s / before.training_time_s:.2f}x",
-                     f"{after.stop_reason}"))
+            rows.append(
+                (
+                    f"training {label}",
+                    f"{res.training_time_s:.1f} s",
+                    f"training box {_worst(val, 'offgrid')}; lap box {_worst(val, 'offgrid_lap_box')}",
+                )
+            )
+        rows.append(
+            (
+                "  training time ratio now / earlier",
+                f"{after.training_time_s / before.training_time_s:.2f}x",
+                f"{after.stop_reason}",
+            )
+        )
     rgi = make_interpolator(m.axes, m.tables)
     formula = _formula(net)
     rng = np.random.default_rng(0)
@@ -118,14 +147,30 @@ def main() -> None:
     t_forb = per_call_us(formula, xb, 10)
     t_rgib = per_call_us(rgi, xb, 10)
     rows.append(("single point: network (numpy)", f"{t_net1:.1f} us", ""))
-    rows.append(("single point: RegularGridInterpolator", f"{t_rgi1:.1f} us",
-                 f"ratio RGI / network {t_rgi1 / t_net1:.1f}x (target >= 20x)"))
-    rows.append(("batch 10,000: network (numpy, blocks of 64)", f"{t_netb / 1e3:.2f} ms",
-                 f"{t_netb / 1e4:.2f} us/point"))
-    rows.append(("batch 10,000: file-format formula, unblocked", f"{t_forb / 1e3:.2f} ms",
-                 f"{t_forb / 1e4:.2f} us/point, ratio formula / network {t_forb / t_netb:.2f}x"))
-    rows.append(("batch 10,000: RegularGridInterpolator", f"{t_rgib / 1e3:.2f} ms",
-                 f"{t_rgib / 1e4:.2f} us/point, ratio RGI / network {t_rgib / t_netb:.2f}x (target >= 1x)"))
+    rows.append(
+        (
+            "single point: RegularGridInterpolator",
+            f"{t_rgi1:.1f} us",
+            f"ratio RGI / network {t_rgi1 / t_net1:.1f}x (target >= 20x)",
+        )
+    )
+    rows.append(
+        ("batch 10,000: network (numpy, blocks of 64)", f"{t_netb / 1e3:.2f} ms", f"{t_netb / 1e4:.2f} us/point")
+    )
+    rows.append(
+        (
+            "batch 10,000: file-format formula, unblocked",
+            f"{t_forb / 1e3:.2f} ms",
+            f"{t_forb / 1e4:.2f} us/point, ratio formula / network {t_forb / t_netb:.2f}x",
+        )
+    )
+    rows.append(
+        (
+            "batch 10,000: RegularGridInterpolator",
+            f"{t_rgib / 1e3:.2f} ms",
+            f"{t_rgib / 1e4:.2f} us/point, ratio RGI / network {t_rgib / t_netb:.2f}x (target >= 1x)",
+        )
+    )
     w = max(len(r[0]) for r in rows)
     print(f"{'what':<{w}}  {'time':>10}  notes")
     for r in rows:

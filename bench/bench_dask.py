@@ -44,8 +44,9 @@ def main() -> int:
     car = load_car(car_dir)
     exp = car.experiment("suspension_front")
     mapping = read_experiment_mapping(exp["mapping"])
-    opts = dict(car.stage_options("suspension")["front"], steer_steps=args.steer_steps,
-                opposite_steps=args.opposite_steps)
+    opts = dict(
+        car.stage_options("suspension")["front"], steer_steps=args.steer_steps, opposite_steps=args.opposite_steps
+    )
     cases = sweep_cases(SweepSpec.from_options(opts, where="bench"))
     n = len(cases)
 
@@ -72,8 +73,11 @@ def main() -> int:
         run_sweep(exp["fmu"], cases[:8], mapping, n_jobs=2)
         run_sweep(exp["fmu"], cases[:8], mapping, dask_address=address, chunk_size=2)
         rows = []
-        for label, kwargs in (("1 process", dict(n_jobs=1)), ("process pool, 2", dict(n_jobs=2)),
-                              ("dask, 2 workers", dict(dask_address=address))):
+        for label, kwargs in (
+            ("1 process", dict(n_jobs=1)),
+            ("process pool, 2", dict(n_jobs=2)),
+            ("dask, 2 workers", dict(dask_address=address)),
+        ):
             t0 = time.perf_counter()
             run_sweep(exp["fmu"], cases, mapping, **kwargs)
             rows.append((label, time.perf_counter() - t0))

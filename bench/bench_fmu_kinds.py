@@ -68,18 +68,39 @@ def bench_kinds(tmp: Path, n: int) -> list[tuple[str, float, str]]:
         run_batch(fmu, cases[:2], output=OUTPUTS, step_size=STEP_S, output_interval=STEP_S)  # open once
 
         def plain():
-            return [fmpy.simulate_fmu(str(fmu), start_values={"m_driver": m}, output=OUTPUTS, stop_time=3.0,
-                                      step_size=STEP_S, output_interval=STEP_S, record_events=False)
-                    for m in masses]
+            return [
+                fmpy.simulate_fmu(
+                    str(fmu),
+                    start_values={"m_driver": m},
+                    output=OUTPUTS,
+                    stop_time=3.0,
+                    step_size=STEP_S,
+                    output_interval=STEP_S,
+                    record_events=False,
+                )
+                for m in masses
+            ]
 
-        best, res = _side_by_side({"plain": plain, "one": lambda: run_batch(
-            fmu, cases, output=OUTPUTS, stop_time=3.0, step_size=STEP_S, output_interval=STEP_S)}, REPS)
+        best, res = _side_by_side(
+            {
+                "plain": plain,
+                "one": lambda: run_batch(
+                    fmu, cases, output=OUTPUTS, stop_time=3.0, step_size=STEP_S, output_interval=STEP_S
+                ),
+            },
+            REPS,
+        )
         t_plain, t_one, ref, one = best["plain"], best["one"], res["plain"], res["one"]
         diff = max(float(np.max(np.abs(a[k] - b[k]))) for a, b in zip(ref, one) for k in OUTPUTS)
         goal = "goal 4x" if kind.startswith("cs") else "goal 2x"
         rows.append((f"[{kind}] fmpy.simulate_fmu loop, {n} cases", t_plain, "baseline"))
-        rows.append((f"[{kind}] run_batch n_jobs=1", t_one, f"{t_plain / t_one:.1f}x faster than the fmpy loop "
-                                                             f"({goal}); max |diff| {diff:.2g}"))
+        rows.append(
+            (
+                f"[{kind}] run_batch n_jobs=1",
+                t_one,
+                f"{t_plain / t_one:.1f}x faster than the fmpy loop ({goal}); max |diff| {diff:.2g}",
+            )
+        )
     return rows
 
 
@@ -102,18 +123,27 @@ def bench_heavy(n: int, use_dask: bool) -> list[tuple[str, float, str]]:
 
     with FmuPool(2) as pool:
         run_batch(fmu, cases[:2], pool=pool, chunk_size=1, **opts)  # workers started, FMU opened
-        best, res = _side_by_side({"one": lambda: run_batch(fmu, cases, n_jobs=1, **opts), "cold": cold,
-                                   "warm": lambda: run_batch(fmu, cases, pool=pool, **opts),
-                                   "auto": lambda: run_batch(fmu, cases, n_jobs=2, **opts)}, REPS)
+        best, res = _side_by_side(
+            {
+                "one": lambda: run_batch(fmu, cases, n_jobs=1, **opts),
+                "cold": cold,
+                "warm": lambda: run_batch(fmu, cases, pool=pool, **opts),
+                "auto": lambda: run_batch(fmu, cases, n_jobs=2, **opts),
+            },
+            REPS,
+        )
     t_one, t_cold, t_warm, t_auto = best["one"], best["cold"], best["warm"], best["auto"]
     one, two, two_b = res["one"], res["cold"], res["warm"]
     per_run_ms = 1e3 * t_one / n
-    same = all(a.tobytes() == b.tobytes() for a, b in zip(one, two)) and \
-        all(a.tobytes() == b.tobytes() for a, b in zip(one, two_b))
-    rows = [(f"heavy: acceleration 3 s, {n} cases, 1 process", t_one, f"{per_run_ms:.0f} ms a run"),
-            ("heavy: 2 workers, including worker start", t_cold, f"{t_one / t_cold:.2f}x vs 1 process (goal 1.8x)"),
-            ("heavy: 2 warm workers (pool reused)", t_warm, f"{t_one / t_warm:.2f}x vs 1 process; bitwise equal {same}"),
-            ("heavy: run_batch(n_jobs=2) auto", t_auto, f"{t_one / t_auto:.2f}x vs 1 process")]
+    same = all(a.tobytes() == b.tobytes() for a, b in zip(one, two)) and all(
+        a.tobytes() == b.tobytes() for a, b in zip(one, two_b)
+    )
+    rows = [
+        (f"heavy: acceleration 3 s, {n} cases, 1 process", t_one, f"{per_run_ms:.0f} ms a run"),
+        ("heavy: 2 workers, including worker start", t_cold, f"{t_one / t_cold:.2f}x vs 1 process (goal 1.8x)"),
+        ("heavy: 2 warm workers (pool reused)", t_warm, f"{t_one / t_warm:.2f}x vs 1 process; bitwise equal {same}"),
+        ("heavy: run_batch(n_jobs=2) auto", t_auto, f"{t_one / t_auto:.2f}x vs 1 process"),
+    ]
     if use_dask:
         from distributed import Client, LocalCluster
 
@@ -125,17 +155,31 @@ def bench_heavy(n: int, use_dask: bool) -> list[tuple[str, float, str]]:
             with Client(cl) as client:
                 client.wait_for_workers(2)
             run_batch(fmu, cases[:4], dask_address=cl.scheduler_address, chunk_size=1, **opts)
-            best, res = _side_by_side({
-                "one": lambda: run_batch(fmu, cases, n_jobs=1, **opts), "cold": lambda: dask_cold()[0],
-                "warm": lambda: run_batch(fmu, cases, dask_address=cl.scheduler_address, chunk_size=max(1, n // 8),
-                                          **opts)}, REPS)
+            best, res = _side_by_side(
+                {
+                    "one": lambda: run_batch(fmu, cases, n_jobs=1, **opts),
+                    "cold": lambda: dask_cold()[0],
+                    "warm": lambda: run_batch(
+                        fmu, cases, dask_address=cl.scheduler_address, chunk_size=max(1, n // 8), **opts
+                    ),
+                },
+                REPS,
+            )
         t_one, t_dcold, t_dwarm, dres = best["one"], best["cold"], best["warm"], res["warm"]
         dsame = all(a.tobytes() == b.tobytes() for a, b in zip(one, dres))
-        rows += [("heavy: 1 process (again, beside Dask)", t_one, ""),
-                 ("heavy: Dask LocalCluster 2 workers, including its start", t_dcold,
-                  f"{t_one / t_dcold:.2f}x vs 1 process"),
-                 ("heavy: Dask LocalCluster 2 workers, warm", t_dwarm,
-                  f"{t_one / t_dwarm:.2f}x vs 1 process (goal 1.8x); bitwise equal {dsame}")]
+        rows += [
+            ("heavy: 1 process (again, beside Dask)", t_one, ""),
+            (
+                "heavy: Dask LocalCluster 2 workers, including its start",
+                t_dcold,
+                f"{t_one / t_dcold:.2f}x vs 1 process",
+            ),
+            (
+                "heavy: Dask LocalCluster 2 workers, warm",
+                t_dwarm,
+                f"{t_one / t_dwarm:.2f}x vs 1 process (goal 1.8x); bitwise equal {dsame}",
+            ),
+        ]
     return rows
 
 
@@ -151,11 +195,15 @@ def bench_crossover(tmp: Path) -> list[tuple[str, float, str]]:
         run_batch(fmu, [BatchCase()] * 2, pool=pool, chunk_size=1, **opts)
         for n in (8, 32, 128, 512):
             cases = [BatchCase(start_values={"m_driver": m}) for m in np.linspace(60.0, 100.0, n)]
-            best, _ = _side_by_side({
-                "one": lambda: run_batch(fmu, cases, n_jobs=1, **opts),
-                "cold": lambda: run_batch(fmu, cases, n_jobs=2, auto_workers=False, **opts),
-                "warm": lambda: run_batch(fmu, cases, pool=pool, **opts),
-                "auto": lambda: run_batch(fmu, cases, n_jobs=2, **opts)}, REPS)
+            best, _ = _side_by_side(
+                {
+                    "one": lambda: run_batch(fmu, cases, n_jobs=1, **opts),
+                    "cold": lambda: run_batch(fmu, cases, n_jobs=2, auto_workers=False, **opts),
+                    "warm": lambda: run_batch(fmu, cases, pool=pool, **opts),
+                    "auto": lambda: run_batch(fmu, cases, n_jobs=2, **opts),
+                },
+                REPS,
+            )
             t_one = best["one"]
             fits.append((n, t_one, best["cold"], best["warm"], best["auto"]))
             rows.append((f"light: static, {n} cases: 1 process", t_one, f"{1e3 * t_one / n:.1f} ms a run"))
@@ -170,8 +218,9 @@ def bench_crossover(tmp: Path) -> list[tuple[str, float, str]]:
             rows.append((f"crossover, {label}", float("nan"), "fan-out wins at no measured size"))
         else:
             n_c, one_c = fits[first][0], fits[first][1]
-            rows.append((f"crossover, {label}", one_c, f"fan-out wins from {n_c} cases on "
-                                                       f"({one_c:.2f} s of serial work)"))
+            rows.append(
+                (f"crossover, {label}", one_c, f"fan-out wins from {n_c} cases on ({one_c:.2f} s of serial work)")
+            )
     return rows
 
 
@@ -190,8 +239,13 @@ def bench_ceiling() -> list[tuple[str, float, str]]:
     with mp.get_context("fork").Pool(2) as p:
         p.map(_spin, [10, 10])
         t_two, _ = _timed(lambda: p.map(_spin, [3_000_000] * 2))
-    return [("ceiling: pure CPU work, 2 processes vs 1", t_two,
-             f"{t_one / t_two:.2f}x (the most any fan-out can reach on this machine now)")]
+    return [
+        (
+            "ceiling: pure CPU work, 2 processes vs 1",
+            t_two,
+            f"{t_one / t_two:.2f}x (the most any fan-out can reach on this machine now)",
+        )
+    ]
 
 
 def main(argv=None) -> int:

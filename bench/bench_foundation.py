@@ -48,8 +48,17 @@ def bench_runner(fmu: Path, n: int) -> list[tuple[str, float, str]]:
     opts = dict(output=OUTPUTS, stop_time=STOP_TIME_S, step_size=STEP_S)
 
     def plain():
-        return [fmpy.simulate_fmu(str(fmu), start_values={"m_driver": m}, output=OUTPUTS, stop_time=STOP_TIME_S,
-                                  step_size=STEP_S, output_interval=STEP_S) for m in masses]
+        return [
+            fmpy.simulate_fmu(
+                str(fmu),
+                start_values={"m_driver": m},
+                output=OUTPUTS,
+                stop_time=STOP_TIME_S,
+                step_size=STEP_S,
+                output_interval=STEP_S,
+            )
+            for m in masses
+        ]
 
     t_plain, ref = _timed(plain)
     t_one, one = _timed(lambda: run_batch(fmu, cases, n_jobs=1, **opts))
@@ -66,19 +75,28 @@ def bench_runner(fmu: Path, n: int) -> list[tuple[str, float, str]]:
     t_auto, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=2, **opts))
     t_one_b, _ = _timed(lambda: run_batch(fmu, cases, n_jobs=1, **opts))
 
-    diff = max(float(np.max(np.abs(np.array([a[-1][k] for k in OUTPUTS]) - np.array([b[-1][k] for k in OUTPUTS]))))
-               for a, b in zip(ref, one))
+    diff = max(
+        float(np.max(np.abs(np.array([a[-1][k] for k in OUTPUTS]) - np.array([b[-1][k] for k in OUTPUTS]))))
+        for a, b in zip(ref, one)
+    )
     same_len = all(len(a) == len(b) for a, b in zip(ref, one))
-    bitwise = all(a.tobytes() == b.tobytes() for a, b in zip(one, two)) and \
-        all(a.tobytes() == b.tobytes() for a, b in zip(one, two_b))
+    bitwise = all(a.tobytes() == b.tobytes() for a, b in zip(one, two)) and all(
+        a.tobytes() == b.tobytes() for a, b in zip(one, two_b)
+    )
     rows = [
         (f"fmpy.simulate_fmu loop, {n} cases", t_plain, "baseline"),
-        ("run_batch n_jobs=1", t_one, f"{t_plain / t_one:.1f}x faster than fmpy loop; max |final diff| {diff:.2g}, "
-                                      f"same samples {same_len}"),
+        (
+            "run_batch n_jobs=1",
+            t_one,
+            f"{t_plain / t_one:.1f}x faster than fmpy loop; max |final diff| {diff:.2g}, same samples {same_len}",
+        ),
         ("run_batch n_jobs=1 (again)", t_one_b, ""),
         ("run_batch n_jobs=2 (workers start)", t_two_cold, f"{t_one / t_two_cold:.2f}x vs n_jobs=1"),
-        ("run_batch n_jobs=2 (warm workers)", t_two_warm, f"{t_one_b / t_two_warm:.2f}x vs n_jobs=1; bitwise equal "
-                                                          f"{bitwise}"),
+        (
+            "run_batch n_jobs=2 (warm workers)",
+            t_two_warm,
+            f"{t_one_b / t_two_warm:.2f}x vs n_jobs=1; bitwise equal {bitwise}",
+        ),
         ("run_batch n_jobs=2 (auto: chooses workers)", t_auto, f"{t_one_b / t_auto:.2f}x vs n_jobs=1"),
     ]
     return rows
@@ -91,8 +109,15 @@ def bench_flow() -> list[tuple[str, float, str]]:
         env["PREFECT_HOME"] = str(Path(out) / ".prefect")  # a fresh Prefect home: nothing cached before
         times = []
         for label in ("cold", "warm"):
-            t, proc = _timed(lambda: subprocess.run([sys.executable, "-m", "flows.full_car", "--out", out], cwd=REPO,
-                                                    env=env, capture_output=True, text=True))
+            t, proc = _timed(
+                lambda: subprocess.run(
+                    [sys.executable, "-m", "flows.full_car", "--out", out],
+                    cwd=REPO,
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                )
+            )
             if proc.returncode != 0:
                 rows.append((f"full_car flow ({label})", t, "FAILED: " + proc.stderr.strip().splitlines()[-1]))
                 return rows
@@ -111,13 +136,17 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="carparam-bench-") as tmp:
         t_build, fmu = _timed(lambda: build_fmu(STATIC_MODEL, Path(tmp) / "static.fmu"))
         t_skip, _ = _timed(lambda: build_fmu(STATIC_MODEL, Path(tmp) / "static.fmu"))
-        rows = [("build static FMU (gcc)", t_build, ""), ("build again (stamp matches: skipped)", t_skip,
-                                                          f"{t_build / t_skip:.0f}x faster")]
+        rows = [
+            ("build static FMU (gcc)", t_build, ""),
+            ("build again (stamp matches: skipped)", t_skip, f"{t_build / t_skip:.0f}x faster"),
+        ]
         rows += bench_runner(fmu, args.cases)
     if os.environ.get("CARPARAM_BENCH_FLOW") == "1":
         rows += bench_flow()
-    print(f"carparam foundation benchmark: static FMU, {args.cases} cases, {STOP_TIME_S} s at {STEP_S} s steps, "
-          f"{os.cpu_count()} CPUs")
+    print(
+        f"carparam foundation benchmark: static FMU, {args.cases} cases, {STOP_TIME_S} s at {STEP_S} s steps, "
+        f"{os.cpu_count()} CPUs"
+    )
     w = max(len(r[0]) for r in rows)
     print(f"{'what':<{w}}  {'wall [s]':>9}  note")
     for name, t, note in rows:

@@ -31,8 +31,13 @@ sys.path[:0] = [str(REPO / "src"), str(REPO)]
 
 def _flow(car: str, out: str, env: dict) -> float:
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "flows.full_car", "--car", car, "--out", out], cwd=REPO, env=env,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "flows.full_car", "--car", car, "--out", out],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     dt = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"flow failed:\n{proc.stderr[-2000:]}")
@@ -60,9 +65,12 @@ def main(argv=None) -> int:
     ap.add_argument("--car", default="data/cars/f3-ref")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="carparam-bench-integrity-") as out:
-        env = dict(os.environ, PREFECT_HOME=str(Path(out) / ".prefect"),
-                   PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS="120",  # a busy shared machine
-                   PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
+        env = dict(
+            os.environ,
+            PREFECT_HOME=str(Path(out) / ".prefect"),
+            PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS="120",  # a busy shared machine
+            PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]),
+        )
         cold = _flow(args.car, out, env)
         print(f"cold run: {cold:.1f} s", flush=True)
         car_out = next(p for p in Path(out).iterdir() if (p / ".cache").is_dir())
@@ -73,9 +81,11 @@ def main(argv=None) -> int:
             checks.append(dt)
             print(f"warm rerun {warm[-1]:6.2f} s   checks of {n} cached results {dt * 1e3:7.1f} ms", flush=True)
     w, c = statistics.median(warm), statistics.median(checks)
-    print(f"\nmedian warm rerun {w:.2f} s (with the checks), checks {c * 1e3:.1f} ms: "
-          f"with / without = {w / (w - c):.4f} ({os.cpu_count()} CPUs seen; the rerun's wall time includes the "
-          "temporary Prefect server start)")
+    print(
+        f"\nmedian warm rerun {w:.2f} s (with the checks), checks {c * 1e3:.1f} ms: "
+        f"with / without = {w / (w - c):.4f} ({os.cpu_count()} CPUs seen; the rerun's wall time includes the "
+        "temporary Prefect server start)"
+    )
     return 0
 
 

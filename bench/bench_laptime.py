@@ -35,8 +35,10 @@ def main(argv=None) -> int:
     ap.add_argument("--track", default=str(REPO / "data" / "tracks" / "carparam_park.csv"))
     args = ap.parse_args(argv)
     if not (Path(args.workbook) / "parameters.json").is_file():
-        print(f"bench_laptime: skipped: no workbook at {args.workbook} (run `python -m flows.full_car` first, "
-              "or pass --workbook)")
+        print(
+            f"bench_laptime: skipped: no workbook at {args.workbook} (run `python -m flows.full_car` first, "
+            "or pass --workbook)"
+        )
         return 0
     try:
         params = read_model_parameters(args.workbook)
@@ -60,8 +62,10 @@ def main(argv=None) -> int:
     print(f"{'step':42s} {'time [s]':>10s}  {'/ lap':>8s}  note")
     for name, t, note in rows:
         print(f"{name:42s} {t:10.4f}  {t / t_lap:8.1f}  {note}")
-    print(f"\nlap-time difference, double track - point mass: {lap.lap_time_s - lap_pm.lap_time_s:+.3f} s "
-          f"({(lap.lap_time_s / lap_pm.lap_time_s - 1) * 100:+.2f} %)")
+    print(
+        f"\nlap-time difference, double track - point mass: {lap.lap_time_s - lap_pm.lap_time_s:+.3f} s "
+        f"({(lap.lap_time_s / lap_pm.lap_time_s - 1) * 100:+.2f} %)"
+    )
     print(f"goal: one lap under 1 s once the envelope exists: {'met' if t_lap < 1.0 else 'MISSED'} ({t_lap:.3f} s)")
     return 0
 

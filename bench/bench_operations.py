@@ -27,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from datetime import UTC
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -63,8 +64,13 @@ def _wait(run_id, timeout_s=300):
 
 
 def _cli_run(car: Path) -> str:
-    out = subprocess.run([str(Path(sys.executable).with_name("prefect")), "deployment", "run", "full-car/full-car",
-                          "-p", f"car={car}"], capture_output=True, text=True, timeout=120, check=True).stdout
+    out = subprocess.run(
+        [str(Path(sys.executable).with_name("prefect")), "deployment", "run", "full-car/full-car", "-p", f"car={car}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout
     return re.search(r"UUID:\s*([0-9a-f-]{36})", out).group(1)
 
 
@@ -101,18 +107,31 @@ def _start_worker(tmp: Path, car: Path, out: Path, poll: float):
     from prefect.client.schemas.actions import DeploymentUpdate, WorkPoolCreate
 
     prefect = str(Path(sys.executable).with_name("prefect"))
-    env = dict(os.environ, PREFECT_WORKER_QUERY_SECONDS=str(poll),
-               PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
+    env = dict(
+        os.environ, PREFECT_WORKER_QUERY_SECONDS=str(poll), PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)])
+    )
     _api(lambda c: c.create_work_pool(WorkPoolCreate(name="carparam", type="process")))
-    subprocess.run([prefect, "--no-prompt", "deploy", "--prefect-file", "deployments/prefect.yaml", "--all"],
-                   cwd=REPO, env=env, check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [prefect, "--no-prompt", "deploy", "--prefect-file", "deployments/prefect.yaml", "--all"],
+        cwd=REPO,
+        env=env,
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     for name in ("full-car/full-car", "full-car/nightly", "full-car/on-change"):
         d = _api(lambda c, n=name: c.read_deployment_by_name(n))
         params = {**d.parameters, "car": str(car), "out": str(out)}
         _api(lambda c, d=d, p=params: c.update_deployment(d.id, DeploymentUpdate(parameters=p)))
     log = open(tmp / "worker.log", "w")
-    proc = subprocess.Popen([prefect, "worker", "start", "--pool", "carparam", "--limit", "1"], cwd=REPO, env=env,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = subprocess.Popen(
+        [prefect, "worker", "start", "--pool", "carparam", "--limit", "1"],
+        cwd=REPO,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     while "started!" not in (tmp / "worker.log").read_text():
         if proc.poll() is not None:
             raise RuntimeError((tmp / "worker.log").read_text())
@@ -130,9 +149,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--edits", type=int, default=3)
     ap.add_argument("--poll", type=float, default=1.0, help="runner / worker poll interval [s]")
-    ap.add_argument("--mode", choices=["serve", "worker"], default="worker",
-                    help="worker: process work pool + prefect.yaml + worker (the team setup); serve: one "
-                         "deployments.serve process (default: %(default)s)")
+    ap.add_argument(
+        "--mode",
+        choices=["serve", "worker"],
+        default="worker",
+        help="worker: process work pool + prefect.yaml + worker (the team setup); serve: one "
+        "deployments.serve process (default: %(default)s)",
+    )
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="carparam-bench-ops-"))
     server = serve = watch = None
@@ -156,19 +179,35 @@ def main(argv=None) -> int:
             serve = _start_worker(tmp, car, out, args.poll)
         else:
             slog = open(tmp / "serve.log", "w")
-            serve = subprocess.Popen([sys.executable, "-m", "deployments.serve", "--car", str(car), "--out",
-                                      str(out), "--poll", str(args.poll), "--files-port", str(_free_port())],
-                                     cwd=REPO, stdout=slog, stderr=subprocess.STDOUT, start_new_session=True)
+            serve = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "deployments.serve",
+                    "--car",
+                    str(car),
+                    "--out",
+                    str(out),
+                    "--poll",
+                    str(args.poll),
+                    "--files-port",
+                    str(_free_port()),
+                ],
+                cwd=REPO,
+                stdout=slog,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
             while "being served" not in (tmp / "serve.log").read_text():
                 if serve.poll() is not None:
                     raise RuntimeError((tmp / "serve.log").read_text())
                 time.sleep(0.2)
 
-        from datetime import datetime, timezone
+        from datetime import datetime
 
         rows, to_task = [], []
         for label in ("cold run (empty cache)", "warm rerun (nothing changed)", "warm rerun (nothing changed)"):
-            t0, t_click = time.monotonic(), datetime.now(timezone.utc)
+            t0, t_click = time.monotonic(), datetime.now(UTC)
             run_id = _api_run()
             first = _first_task_start(run_id)
             fr = _wait(run_id)
@@ -179,9 +218,13 @@ def main(argv=None) -> int:
         cold, warm = rows[0][1], rows[1][1]
 
         wlog = open(tmp / "watch.log", "w")
-        watch = subprocess.Popen([sys.executable, "-m", "deployments.watch", str(car), "--state",
-                                  str(tmp / "watch.json")], cwd=REPO, stdout=wlog, stderr=subprocess.STDOUT,
-                                 start_new_session=True)
+        watch = subprocess.Popen(
+            [sys.executable, "-m", "deployments.watch", str(car), "--state", str(tmp / "watch.json")],
+            cwd=REPO,
+            stdout=wlog,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         while "watching" not in (tmp / "watch.log").read_text():
             time.sleep(0.2)
         from prefect.client.schemas.filters import DeploymentFilter, DeploymentFilterId
@@ -196,16 +239,17 @@ def main(argv=None) -> int:
         for i in range(args.edits):
             new = f"{0.46 + 0.01 * i:.2f}"
             text = xml.read_text()
-            from datetime import datetime, timezone
+            from datetime import datetime
 
-            t_edit = datetime.now(timezone.utc)
+            t_edit = datetime.now(UTC)
             xml.write_text(text.replace(f'<brake_pad friction="{friction}"/>', f'<brake_pad friction="{new}"/>', 1))
             friction = new
             deadline = time.monotonic() + 180
             run = None
             while run is None and time.monotonic() < deadline:
-                runs = _api(lambda c: c.read_flow_runs(deployment_filter=flt,
-                                                       sort=FlowRunSort.EXPECTED_START_TIME_DESC))
+                runs = _api(
+                    lambda c: c.read_flow_runs(deployment_filter=flt, sort=FlowRunSort.EXPECTED_START_TIME_DESC)
+                )
                 fresh = [r for r in runs if r.id not in seen]
                 run = fresh[0] if fresh else None
                 time.sleep(0.25)
@@ -223,10 +267,13 @@ def main(argv=None) -> int:
             print(f"{label:<40} {d:>12.2f} {wall:>14.2f} {tt:>18.2f}")
         print(f"{'warm / cold (flow run)':<40} {warm / cold:>12.3f}")
         print(f"\n{'XML edit -> triggered run finished':<40} {'median':>8} {'min':>8} {'max':>8}  (n={len(lat)})")
-        print(f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} "
-              f"{max(lat):>8.2f}")
-        print(f"{'  of which the flow run itself [s]':<40} {statistics.median(lat_run):>8.2f} {min(lat_run):>8.2f} "
-              f"{max(lat_run):>8.2f}")
+        print(
+            f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} {max(lat):>8.2f}"
+        )
+        print(
+            f"{'  of which the flow run itself [s]':<40} {statistics.median(lat_run):>8.2f} {min(lat_run):>8.2f} "
+            f"{max(lat_run):>8.2f}"
+        )
         return 0
     finally:
         _stop(watch)

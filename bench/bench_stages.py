@@ -24,10 +24,14 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _run(car: str, sequential: bool) -> float:
     with tempfile.TemporaryDirectory(prefix="carparam-bench-stages-") as out:
-        env = dict(os.environ, PREFECT_HOME=str(Path(out) / ".prefect"),
-                   PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
-        cmd = [sys.executable, "-m", "flows.full_car", "--car", car, "--out", out] + (["--sequential"] if sequential
-                                                                                      else [])
+        env = dict(
+            os.environ,
+            PREFECT_HOME=str(Path(out) / ".prefect"),
+            PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]),
+        )
+        cmd = [sys.executable, "-m", "flows.full_car", "--car", car, "--out", out] + (
+            ["--sequential"] if sequential else []
+        )
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
         dt = time.perf_counter() - t0
@@ -43,13 +47,15 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     times = {"sequential": [], "concurrent": []}
     for i in range(args.repeats):
-        for mode in (("sequential", "concurrent") if i % 2 == 0 else ("concurrent", "sequential")):
+        for mode in ("sequential", "concurrent") if i % 2 == 0 else ("concurrent", "sequential"):
             t = _run(args.car, mode == "sequential")
             times[mode].append(t)
             print(f"{mode:>10}: {t:6.1f} s", flush=True)
     seq, con = statistics.median(times["sequential"]), statistics.median(times["concurrent"])
-    print(f"\nmedian sequential {seq:.1f} s, concurrent {con:.1f} s: concurrent is {seq / con:.2f}x "
-          f"({os.cpu_count()} CPUs seen; wall time includes the temporary Prefect server start)")
+    print(
+        f"\nmedian sequential {seq:.1f} s, concurrent {con:.1f} s: concurrent is {seq / con:.2f}x "
+        f"({os.cpu_count()} CPUs seen; wall time includes the temporary Prefect server start)"
+    )
     return 0
 
 

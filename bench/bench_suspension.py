@@ -26,9 +26,9 @@ def main() -> None:
         t_build = time.perf_counter() - t0
         cases = sweep_cases(AXLES["front"])
         rows = []
-        run_sweep(fmus["front"], cases[:2])          # warm the extraction cache
+        run_sweep(fmus["front"], cases[:2])  # warm the extraction cache
         for n_jobs in (1, 2):
-            run_sweep(fmus["front"], cases, n_jobs=n_jobs)   # warm-up: worker processes start here
+            run_sweep(fmus["front"], cases, n_jobs=n_jobs)  # warm-up: worker processes start here
             t = time.perf_counter()
             run_sweep(fmus["front"], cases, n_jobs=n_jobs)
             dt = time.perf_counter() - t
@@ -53,9 +53,13 @@ def main() -> None:
     print(f"ratio 2 processes / 1 process: {rows[1][3] / rows[0][3]:.2f}")
     print(f"Python reference kinematics: {py_rate:.1f} runs/s ({rows[0][3] / py_rate:.0f}x slower than the FMU)")
     print(f"{'stage step':<34} {'wall [s]':>9}")
-    for name, v in (("build 2 FMUs (gcc)", t_build), ("sweeps front+rear (2 processes)", t_sweeps),
-                    ("fits (10 elements)", t_fit), ("plots (10 PNGs)", t_plot),
-                    ("whole stage (sweeps+fits+plots)", t_sweeps + t_fit + t_plot)):
+    for name, v in (
+        ("build 2 FMUs (gcc)", t_build),
+        ("sweeps front+rear (2 processes)", t_sweeps),
+        ("fits (10 elements)", t_fit),
+        ("plots (10 PNGs)", t_plot),
+        ("whole stage (sweeps+fits+plots)", t_sweeps + t_fit + t_plot),
+    ):
         print(f"{name:<34} {v:>9.3f}")
 
 

@@ -46,8 +46,7 @@ def main():
     rows = []
     for label, fn in (
         ("mf52_forces combined, raw", lambda: mf52_forces(tyre, fz, kappa, alpha, gamma)),
-        ("mf52_forces combined, check_limits", lambda: mf52_forces(tyre, fz, kappa, alpha, gamma,
-                                                                    check_limits=True)),
+        ("mf52_forces combined, check_limits", lambda: mf52_forces(tyre, fz, kappa, alpha, gamma, check_limits=True)),
         ("mf52_evaluate (all intermediates)", lambda: mf52_evaluate(tyre, fz, kappa, alpha, gamma)),
     ):
         t = best_of(fn)
@@ -59,14 +58,23 @@ def main():
     n_fit = 20
     t = best_of(lambda: [fit_simple_magic_formula(x, y, 2000.0) for _ in range(n_fit)]) / n_fit
     rows.append(("fit_simple_magic_formula (61 pts, 4 starts)", f"{t * 1e3:8.2f} ms per fit", ""))
-    t = best_of(lambda: [fit_simple_magic_formula(x, y, 2000.0, initial=(12.5, 1.5, 1.7, 0.2))
-                         for _ in range(n_fit)]) / n_fit
+    t = (
+        best_of(lambda: [fit_simple_magic_formula(x, y, 2000.0, initial=(12.5, 1.5, 1.7, 0.2)) for _ in range(n_fit)])
+        / n_fit
+    )
     rows.append(("fit_simple_magic_formula (1 start)", f"{t * 1e3:8.2f} ms per fit", ""))
     t = best_of(lambda: fit_axle_curve(tyre, "fy", 1500.0, math.radians(-3.0)))
     rows.append(("fit_axle_curve (sweep + fit)", f"{t * 1e3:8.2f} ms", ""))
-    t = best_of(lambda: compute_tyre_parameters(tyre, rear, wheel_load_front_n=1500.0, wheel_load_rear_n=1900.0,
-                                                camber_front_rad=math.radians(-3.0),
-                                                camber_rear_rad=math.radians(-1.5)))
+    t = best_of(
+        lambda: compute_tyre_parameters(
+            tyre,
+            rear,
+            wheel_load_front_n=1500.0,
+            wheel_load_rear_n=1900.0,
+            camber_front_rad=math.radians(-3.0),
+            camber_rear_rad=math.radians(-1.5),
+        )
+    )
     rows.append(("compute_tyre_parameters (4 cases x 5 loads)", f"{t * 1e3:8.1f} ms", ""))
 
     width = max(len(r[0]) for r in rows)

@@ -19,8 +19,7 @@ def main():
     from carparam.car import load_car
     from carparam.fmu import run_batch, simulate_fmu
     from carparam.fmu.mapping import read_experiment_mapping
-    from carparam.manoeuvres import (SIGNALS, ManoeuvreOptions, acceleration_case, braking_case,
-                                     cornering_case)
+    from carparam.manoeuvres import SIGNALS, ManoeuvreOptions, acceleration_case, braking_case, cornering_case
     from refcar.build import build_car_fmus
 
     car_dir = REPO / "data" / "cars" / "f3-ref"
@@ -40,13 +39,20 @@ def main():
         "braking 250 -> 50 km/h, 40 bar": braking_case(mapping, options, 250 / 3.6, 40e5, bias),
         "cornering 160 km/h (steer ramp)": cornering_case(mapping, options, 160 / 3.6),
     }
-    simulate_fmu(fmu, start_values=cases["braking 250 -> 50 km/h, 40 bar"].start_values, stop_time=0.1,
-                 step_size=step, output=out)  # warm: extraction and instance
+    simulate_fmu(
+        fmu,
+        start_values=cases["braking 250 -> 50 km/h, 40 bar"].start_values,
+        stop_time=0.1,
+        step_size=step,
+        output=out,
+    )  # warm: extraction and instance
     for name, case in cases.items():
         t0 = time.perf_counter()
         simulate_fmu(fmu, start_values=case.start_values, stop_time=case.stop_time, step_size=step, output=out)
         wall = time.perf_counter() - t0
-        rows.append((f"{name}: {case.stop_time:.1f} s simulated", f"{wall:.2f} s wall, {case.stop_time / wall:.1f} x real time"))
+        rows.append(
+            (f"{name}: {case.stop_time:.1f} s simulated", f"{wall:.2f} s wall, {case.stop_time / wall:.1f} x real time")
+        )
 
     speeds = [s / 3.6 for s in options.cornering_speeds_kmh]
     corner = [cornering_case(mapping, options, v) for v in speeds]

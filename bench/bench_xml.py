@@ -91,8 +91,10 @@ def main() -> int:
             t0 = time.perf_counter()
             _quadratic_reference(data)
             t_quad = time.perf_counter() - t0
-            print(f"{len(data) / 1e6:6.1f}MB {t_et:11.3f}s {t_safe:9.3f}s {t_safe / t_et:6.1f}x {'':>9} "
-                  f"{t_quad:9.2f}s  (previous reader: {t_quad / t_safe:.0f}x xmlsafe)")
+            print(
+                f"{len(data) / 1e6:6.1f}MB {t_et:11.3f}s {t_safe:9.3f}s {t_safe / t_et:6.1f}x {'':>9} "
+                f"{t_quad:9.2f}s  (previous reader: {t_quad / t_safe:.0f}x xmlsafe)"
+            )
         for size in args.sizes:
             path = _grown(size, Path(tmp))
             data = path.read_bytes()

@@ -53,8 +53,10 @@ def read_serve_config(path: str | os.PathLike | None = None) -> dict:
         if not hits and Path(entry).is_absolute():
             hits = [Path(entry).resolve()] if (Path(entry) / "car.toml").is_file() else []
         if not hits:
-            raise InputFileError(f"cars entry {entry!r} matches no folder with car.toml (relative to the project "
-                                 f"root {PROJECT_ROOT})", path)
+            raise InputFileError(
+                f"cars entry {entry!r} matches no folder with car.toml (relative to the project root {PROJECT_ROOT})",
+                path,
+            )
         cars += [c for c in hits if c not in cars]
     out = Path(cfg["out"])
     return {**cfg, "cars": cars, "out": out if out.is_absolute() else PROJECT_ROOT / out}

@@ -52,7 +52,7 @@ class FileServer:
         """The variables runs need for their links to point here."""
         return {ENV_BASE_URL: self.base_url, ENV_ROOT: str(self.root)}
 
-    def start(self) -> "FileServer":
+    def start(self) -> FileServer:
         self._thread.start()
         return self
 

@@ -39,8 +39,8 @@ DEFAULTS = {
     "out": "out",
     "cron": "0 2 * * *",
     "timezone": "UTC",
-    "limit": 1,          # runs at a time (runs of one car share an output folder)
-    "poll_s": 5.0,       # how often the runner asks the server for scheduled runs
+    "limit": 1,  # runs at a time (runs of one car share an output folder)
+    "poll_s": 5.0,  # how often the runner asks the server for scheduled runs
     "event": "carparam.car.changed",
 }
 
@@ -49,8 +49,15 @@ TAGS = ["carparam"]
 from deployments.files import DEFAULTS as FILES  # noqa: E402
 
 
-def build_deployments(*, cars: list[str], out: str, cron: str = DEFAULTS["cron"],
-                      timezone: str = DEFAULTS["timezone"], n_jobs: int = 2, trigger: bool = True) -> list:
+def build_deployments(
+    *,
+    cars: list[str],
+    out: str,
+    cron: str = DEFAULTS["cron"],
+    timezone: str = DEFAULTS["timezone"],
+    n_jobs: int = 2,
+    trigger: bool = True,
+) -> list:
     """The RunnerDeployments served: ``full-car``, ``nightly`` (one cron schedule per car), ``on-change``."""
     from prefect.events import DeploymentEventTrigger
     from prefect.schedules import Schedule
@@ -61,44 +68,77 @@ def build_deployments(*, cars: list[str], out: str, cron: str = DEFAULTS["cron"]
     out = str(Path(out).resolve())
     base = {"car": cars[0], "out": out, "n_jobs": n_jobs}
     deps = [
-        full_car.to_deployment(name="full-car", parameters=base, tags=TAGS,
-                               description="Derive the parameters of one car on demand (set `car` to its folder)."),
         full_car.to_deployment(
-            name="nightly", parameters=base, tags=TAGS, paused=False,
-            schedules=[Schedule(cron=cron, timezone=timezone, parameters={"car": c}, slug=f"nightly-{Path(c).name}")
-                       for c in cars],
-            description=f"Scheduled rerun ({cron}, {timezone}) of every served car; cached stages cost nothing."),
+            name="full-car",
+            parameters=base,
+            tags=TAGS,
+            description="Derive the parameters of one car on demand (set `car` to its folder).",
+        ),
+        full_car.to_deployment(
+            name="nightly",
+            parameters=base,
+            tags=TAGS,
+            paused=False,
+            schedules=[
+                Schedule(cron=cron, timezone=timezone, parameters={"car": c}, slug=f"nightly-{Path(c).name}")
+                for c in cars
+            ],
+            description=f"Scheduled rerun ({cron}, {timezone}) of every served car; cached stages cost nothing.",
+        ),
     ]
     if trigger:
-        deps.append(full_car.to_deployment(
-            name="on-change", parameters=base, tags=TAGS,
-            triggers=[DeploymentEventTrigger(
-                name="carparam car content changed", expect={DEFAULTS["event"]},
-                match={"prefect.resource.id": "carparam.car.*"},
-                parameters={"car": "{{ event.resource['carparam.car-dir'] }}"})],
-            description="Started by the watcher's carparam.car.changed event, with the changed car as `car`."))
+        deps.append(
+            full_car.to_deployment(
+                name="on-change",
+                parameters=base,
+                tags=TAGS,
+                triggers=[
+                    DeploymentEventTrigger(
+                        name="carparam car content changed",
+                        expect={DEFAULTS["event"]},
+                        match={"prefect.resource.id": "carparam.car.*"},
+                        parameters={"car": "{{ event.resource['carparam.car-dir'] }}"},
+                    )
+                ],
+                description="Started by the watcher's carparam.car.changed event, with the changed car as `car`.",
+            )
+        )
     return deps
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m deployments.serve", description=__doc__.splitlines()[0])
-    ap.add_argument("--car", action="append", default=None,
-                    help="car folder (repeatable; the first is the default of full-car; default: the cars of "
-                         "deployments/serve.toml)")
+    ap.add_argument(
+        "--car",
+        action="append",
+        default=None,
+        help="car folder (repeatable; the first is the default of full-car; default: the cars of "
+        "deployments/serve.toml)",
+    )
     ap.add_argument("--config", default=None, help="serve configuration (default: deployments/serve.toml)")
     ap.add_argument("--out", default=None, help="output root (default: the configuration's, out)")
     ap.add_argument("--cron", default=None, help="nightly schedule (default: the configuration's, '0 2 * * *')")
     ap.add_argument("--timezone", default=None, help="schedule time zone (default: the configuration's, UTC)")
     ap.add_argument("--jobs", type=int, default=2, help="n_jobs default of the runs (default: %(default)s)")
-    ap.add_argument("--limit", type=int, default=DEFAULTS["limit"],
-                    help="flow runs at a time (default: %(default)s)")
-    ap.add_argument("--poll", type=float, default=DEFAULTS["poll_s"],
-                    help="seconds between queries for scheduled runs (default: %(default)s)")
+    ap.add_argument("--limit", type=int, default=DEFAULTS["limit"], help="flow runs at a time (default: %(default)s)")
+    ap.add_argument(
+        "--poll",
+        type=float,
+        default=DEFAULTS["poll_s"],
+        help="seconds between queries for scheduled runs (default: %(default)s)",
+    )
     ap.add_argument("--no-trigger", action="store_true", help="do not serve the on-change deployment")
-    ap.add_argument("--files-host", default=FILES["host"],
-                    help="address of the output file server, which UI links point at (default: %(default)s)")
-    ap.add_argument("--files-port", type=int, default=FILES["port"],
-                    help="port of the output file server; 0 = none, links are file:// (default: %(default)s)")
+    ap.add_argument(
+        "--files-host",
+        default=FILES["host"],
+        help="address of the output file server, which UI links point at (default: %(default)s)",
+    )
+    ap.add_argument(
+        "--files-port",
+        type=int,
+        default=FILES["port"],
+        help="port of the output file server; 0 = none, links are file:// (default: %(default)s)",
+    )
     args = ap.parse_args(argv)
     from carparam.errors import CarparamError
     from deployments.config import read_serve_config
@@ -126,15 +166,19 @@ def main(argv=None) -> int:
         try:
             files = FileServer(args.out, args.files_host, args.files_port).start()
         except OSError as exc:
-            print(f"carparam serve: error: output file server cannot bind {args.files_host}:{args.files_port}: "
-                  f"{exc} (another --files-port, or 0 for none)", file=sys.stderr)
+            print(
+                f"carparam serve: error: output file server cannot bind {args.files_host}:{args.files_port}: "
+                f"{exc} (another --files-port, or 0 for none)",
+                file=sys.stderr,
+            )
             return 2
         os.environ.update(files.environment())  # inherited by the flow-run processes: links use this address
         print(f"output files served at {files.base_url} (root {files.root})", flush=True)
     from prefect import serve
 
-    deps = build_deployments(cars=cars, out=args.out, cron=args.cron, timezone=args.timezone, n_jobs=args.jobs,
-                             trigger=not args.no_trigger)
+    deps = build_deployments(
+        cars=cars, out=args.out, cron=args.cron, timezone=args.timezone, n_jobs=args.jobs, trigger=not args.no_trigger
+    )
     try:
         serve(*deps, limit=args.limit, query_seconds=args.poll)
     finally:

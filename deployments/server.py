@@ -30,7 +30,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: server settings (one place)
 DEFAULTS = {
     "port": 4200,
-    "marker_variable": "carparam-server",   # Prefect variable holding the project marker
+    "marker_variable": "carparam-server",  # Prefect variable holding the project marker
     "http_timeout_s": 2.0,
     # a temporary server creates its database first (migrations): Prefect's 20 s default is too short on a
     # loaded 2-core machine (measured: timed out at load 6)
@@ -71,8 +71,11 @@ def write_marker(port: int, host: str = "127.0.0.1") -> None:
     """Mark the server on host:port as this project's (creates the ``carparam-server`` variable)."""
     if read_marker(port, host) is not None:
         return
-    _request(f"http://{host}:{port}/api/variables/", method="POST",
-             body={"name": DEFAULTS["marker_variable"], "value": project_marker(), "tags": ["carparam"]})
+    _request(
+        f"http://{host}:{port}/api/variables/",
+        method="POST",
+        body={"name": DEFAULTS["marker_variable"], "value": project_marker(), "tags": ["carparam"]},
+    )
 
 
 def _started_here(port: int) -> bool:
@@ -92,10 +95,12 @@ def is_ours(port: int, host: str = "127.0.0.1") -> bool:
 def foreign_message(port: int, host: str = "127.0.0.1") -> str:
     marker = read_marker(port, host)
     whose = "no carparam marker" if marker is None else f"the marker {marker!r}"
-    return (f"a Prefect server on {host}:{port} is not this project's ({whose}; this project's is "
-            f"{project_marker()!r}). Runs are not sent there. Use another port (make server PREFECT_PORT=4300, "
-            f"or --port), or ask its owner to stop it; to use that server on purpose, set PREFECT_API_URL="
-            f"http://{host}:{port}/api yourself.")
+    return (
+        f"a Prefect server on {host}:{port} is not this project's ({whose}; this project's is "
+        f"{project_marker()!r}). Runs are not sent there. Use another port (make server PREFECT_PORT=4300, "
+        f"or --port), or ask its owner to stop it; to use that server on purpose, set PREFECT_API_URL="
+        f"http://{host}:{port}/api yourself."
+    )
 
 
 def configure_plain_run(port: int | None = None, environ=os.environ) -> str:
@@ -146,8 +151,9 @@ def start(port: int, host: str = "127.0.0.1", wait_s: float = 90.0, log: Path | 
     prefect = Path(sys.executable).with_name("prefect")
     cmd = [str(prefect) if prefect.exists() else "prefect", "server", "start", "--host", host, "--port", str(port)]
     with open(log, "ab") as out:
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True
+        )
     (home / f"server-{port}.pid").write_text(str(proc.pid))
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline:
@@ -180,8 +186,11 @@ def main(argv=None) -> int:
     ap.add_argument("--port", type=int, default=DEFAULTS["port"])
     args = ap.parse_args(argv)
     if args.action == "status":
-        print(("up (this project's)" if is_ours(args.port) else "up (NOT this project's)")
-              if healthy(args.port) else "down")
+        print(
+            ("up (this project's)" if is_ours(args.port) else "up (NOT this project's)")
+            if healthy(args.port)
+            else "down"
+        )
         return 0
     if args.action == "stop":
         print("stopped" if stop(args.port) else "no server started by carparam on that port")

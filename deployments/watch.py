@@ -46,17 +46,16 @@ from carparam.inputs import car_input_files
 
 REPO = Path(__file__).resolve().parents[1]
 
-__all__ = ["DEFAULTS", "EVENT", "CarChange", "find_cars", "car_id", "scan_car", "CarWatcher", "prefect_emitter",
-           "main"]
+__all__ = ["DEFAULTS", "EVENT", "CarChange", "find_cars", "car_id", "scan_car", "CarWatcher", "prefect_emitter", "main"]
 
 EVENT = "carparam.car.changed"
 
 #: watcher settings (one place)
 DEFAULTS = {
     "suffixes": (".xml", ".tir", ".fmu", ".toml", ".csv"),
-    "debounce_ms": 400,     # watchfiles: group the events of one save
+    "debounce_ms": 400,  # watchfiles: group the events of one save
     "rust_timeout_ms": 500,  # watchfiles: how often the stop flag is checked
-    "poll_s": 1.0,          # polling interval with --poll
+    "poll_s": 1.0,  # polling interval with --poll
     "state_name": "carparam-watch.json",
 }
 
@@ -70,8 +69,12 @@ class CarChange:
     changed: tuple  # of {"path": relative to the car folder, "old_sha256", "new_sha256"} (None = absent)
 
     def resource(self) -> dict:
-        return {"prefect.resource.id": f"carparam.car.{self.car_id}", "prefect.resource.name": self.car_id,
-                "carparam.car-dir": str(self.car_dir), "carparam.car-id": self.car_id}
+        return {
+            "prefect.resource.id": f"carparam.car.{self.car_id}",
+            "prefect.resource.name": self.car_id,
+            "carparam.car-dir": str(self.car_dir),
+            "carparam.car-id": self.car_id,
+        }
 
     def payload(self) -> dict:
         return {"changed": [dict(c) for c in self.changed]}
@@ -89,12 +92,14 @@ def find_cars(dirs: list[str | os.PathLike]) -> list[Path]:
     for d in dirs:
         p = Path(d).resolve()
         if not p.is_dir():
-            raise InputFileError("folder to watch does not exist; expected a car folder (with car.toml) "
-                                 "or a folder of car folders", p)
+            raise InputFileError(
+                "folder to watch does not exist; expected a car folder (with car.toml) or a folder of car folders", p
+            )
         found = [p] if (p / "car.toml").is_file() else sorted(c.parent for c in p.glob("*/car.toml"))
         if not found:
-            raise InputFileError("no car.toml in this folder nor in its subfolders; expected a car folder "
-                                 "or a folder of car folders", p)
+            raise InputFileError(
+                "no car.toml in this folder nor in its subfolders; expected a car folder or a folder of car folders", p
+            )
         cars += [c for c in found if c not in cars]
     return cars
 
@@ -167,15 +172,18 @@ class CarWatcher:
     def check(self, cars: list[Path] | None = None) -> list[CarChange]:
         """Rescan ``cars`` (default all); emit and return one :class:`CarChange` per car whose content changed."""
         changes = []
-        for car in (self.cars if cars is None else cars):
+        for car in self.cars if cars is None else cars:
             key = str(car)
             new = scan_car(car)
             old = self.state.get(key)
             self.state[key] = new
             if old is None:  # first sight: baseline only
                 continue
-            diff = tuple({"path": p, "old_sha256": old.get(p), "new_sha256": new.get(p)}
-                         for p in sorted(set(old) | set(new)) if old.get(p) != new.get(p))
+            diff = tuple(
+                {"path": p, "old_sha256": old.get(p), "new_sha256": new.get(p)}
+                for p in sorted(set(old) | set(new))
+                if old.get(p) != new.get(p)
+            )
             if diff:
                 change = CarChange(car_id(car), car, diff)
                 self.emit(change)
@@ -192,8 +200,9 @@ class CarWatcher:
         p = Path(path).resolve()
         if not hasattr(self, "files"):
             self._refresh_files()
-        return [car for car in self.cars
-                if p in self.files[car] or (p.is_relative_to(car) and _watched(p.relative_to(car)))]
+        return [
+            car for car in self.cars if p in self.files[car] or (p.is_relative_to(car) and _watched(p.relative_to(car)))
+        ]
 
     def car_of(self, path: str | os.PathLike) -> Path | None:
         """The first watched car a file path belongs to (None when none)."""
@@ -205,7 +214,7 @@ class CarWatcher:
         if not hasattr(self, "files"):
             self._refresh_files()
         roots = set(self.cars)
-        for car, files in self.files.items():
+        for files in self.files.values():
             for f in files:
                 if not any(f.is_relative_to(r) for r in self.cars) and f.parent.is_dir():
                     roots.add(f.parent)
@@ -231,9 +240,15 @@ class CarWatcher:
         while not stop.is_set():
             roots = self.watch_roots()
             first = True
-            for batch in watchfiles.watch(*roots, stop_event=stop, debounce=DEFAULTS["debounce_ms"],
-                                          rust_timeout=DEFAULTS["rust_timeout_ms"], raise_interrupt=False,
-                                          yield_on_timeout=True, watch_filter=lambda _c, p: bool(self.cars_of(p))):
+            for batch in watchfiles.watch(
+                *roots,
+                stop_event=stop,
+                debounce=DEFAULTS["debounce_ms"],
+                rust_timeout=DEFAULTS["rust_timeout_ms"],
+                raise_interrupt=False,
+                yield_on_timeout=True,
+                watch_filter=lambda _c, p: bool(self.cars_of(p)),
+            ):
                 if first:  # notifications are live from here: catch up on what changed while registering
                     first = False
                     self.check()
@@ -272,12 +287,22 @@ def default_state_path() -> Path:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m deployments.watch", description=__doc__.splitlines()[0])
-    ap.add_argument("dirs", nargs="*", metavar="DIR",
-                    help="car folder, or folder of car folders (default: the cars of deployments/serve.toml)")
-    ap.add_argument("--state", default=None, help="sha256 state file (default: $PREFECT_HOME/%s)"
-                    % DEFAULTS["state_name"])
-    ap.add_argument("--poll", type=float, default=None, metavar="SECONDS",
-                    help="poll every SECONDS instead of file-system notifications")
+    ap.add_argument(
+        "dirs",
+        nargs="*",
+        metavar="DIR",
+        help="car folder, or folder of car folders (default: the cars of deployments/serve.toml)",
+    )
+    ap.add_argument(
+        "--state", default=None, help=f"sha256 state file (default: $PREFECT_HOME/{DEFAULTS['state_name']})"
+    )
+    ap.add_argument(
+        "--poll",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="poll every SECONDS instead of file-system notifications",
+    )
     ap.add_argument("--once", action="store_true", help="check once (emit for changes since the last check), exit")
     args = ap.parse_args(argv)
     try:
@@ -305,8 +330,13 @@ def main(argv=None) -> int:
 
         signal.signal(signal.SIGTERM, _stop)
         signal.signal(signal.SIGINT, _stop)
-        watcher.run(stop, poll_s=args.poll, on_ready=lambda: print(
-            f"watching {len(cars)} car(s): " + ", ".join(f"{car_id(c)} ({c})" for c in cars), flush=True))
+        watcher.run(
+            stop,
+            poll_s=args.poll,
+            on_ready=lambda: print(
+                f"watching {len(cars)} car(s): " + ", ".join(f"{car_id(c)} ({c})" for c in cars), flush=True
+            ),
+        )
         return 0
     finally:
         _flush_events()

@@ -30,8 +30,9 @@ def _report(argv) -> int:
     from carparam.report import write_report
     from carparam.rundiff import load_run
 
-    ap = argparse.ArgumentParser(prog="carparam report",
-                                 description="Write out/<car>/report.html from the folder's parameters.json.")
+    ap = argparse.ArgumentParser(
+        prog="carparam report", description="Write out/<car>/report.html from the folder's parameters.json."
+    )
     ap.add_argument("folder", nargs="?", default="out/f3-ref", help="car output folder (default: %(default)s)")
     ap.add_argument("--previous", default=None, help="a previous run's parameters.json to show the changes from")
     args = ap.parse_args(argv)
@@ -66,24 +67,40 @@ def _new_car(argv) -> int:
     from carparam.errors import CarparamError
     from carparam.scaffold import CONFIRM, scaffold_car
 
-    ap = argparse.ArgumentParser(prog="carparam new-car",
-                                 description="Scaffold a car folder from your XML, FMUs and .tir files: copies "
-                                             "them in and writes car.toml and mapping skeletons whose suggestions "
-                                             f"('{CONFIRM.strip()}' lines) you check and uncomment.")
+    ap = argparse.ArgumentParser(
+        prog="carparam new-car",
+        description="Scaffold a car folder from your XML, FMUs and .tir files: copies "
+        "them in and writes car.toml and mapping skeletons whose suggestions "
+        f"('{CONFIRM.strip()}' lines) you check and uncomment.",
+    )
     ap.add_argument("folder", help="the car folder to create")
     ap.add_argument("--xml", required=True, help="your vehicle parameters XML")
-    ap.add_argument("--fmu", action="append", metavar="EXPERIMENT=PATH",
-                    help="an experiment FMU: static, acceleration, suspension_front, suspension_rear, aero_map")
+    ap.add_argument(
+        "--fmu",
+        action="append",
+        metavar="EXPERIMENT=PATH",
+        help="an experiment FMU: static, acceleration, suspension_front, suspension_rear, aero_map",
+    )
     ap.add_argument("--tir", action="append", metavar="AXLE=PATH", help="a tyre file: front=... and rear=...")
-    ap.add_argument("--csv", action="append", metavar="EXPERIMENT=PATH",
-                    help="suspension sweep results instead of an FMU: suspension_front=..., suspension_rear=...")
+    ap.add_argument(
+        "--csv",
+        action="append",
+        metavar="EXPERIMENT=PATH",
+        help="suspension sweep results instead of an FMU: suspension_front=..., suspension_rear=...",
+    )
     ap.add_argument("--id", default=None, help="[car] id (default: the folder's name)")
     ap.add_argument("--force", action="store_true", help="write into an existing folder")
     args = ap.parse_args(argv)
     try:
-        result = scaffold_car(args.folder, xml=args.xml, fmus=_pairs(args.fmu, "--fmu"),
-                              tyres=_pairs(args.tir, "--tir"), csvs=_pairs(args.csv, "--csv"), car_id=args.id,
-                              force=args.force)
+        result = scaffold_car(
+            args.folder,
+            xml=args.xml,
+            fmus=_pairs(args.fmu, "--fmu"),
+            tyres=_pairs(args.tir, "--tir"),
+            csvs=_pairs(args.csv, "--csv"),
+            car_id=args.id,
+            force=args.force,
+        )
     except CarparamError as exc:
         print(f"carparam new-car: error: {exc}", file=sys.stderr)
         return 2
@@ -91,8 +108,10 @@ def _new_car(argv) -> int:
         print(f"wrote {f}")
     for note in result.notes:
         print(f"note: {note}")
-    print(f"{result.to_confirm} suggestions to check in {result.folder}: lines starting with '{CONFIRM.strip()}' "
-          "(delete the prefix to accept one); then run: carparam run --car " + str(result.folder))
+    print(
+        f"{result.to_confirm} suggestions to check in {result.folder}: lines starting with '{CONFIRM.strip()}' "
+        "(delete the prefix to accept one); then run: carparam run --car " + str(result.folder)
+    )
     return 0
 
 
@@ -105,18 +124,38 @@ def _gc(argv) -> int:
     from carparam.retention import DEFAULTS, RunInProgress, collect_garbage
     from carparam.tomlfile import read_toml
 
-    ap = argparse.ArgumentParser(prog="carparam gc", description="Prune history, unused artefacts and cache "
-                                 "entries of car output folders (never what the latest outputs reference).")
-    ap.add_argument("folders", nargs="*", metavar="OUT_CAR_DIR",
-                    help="car output folders (default: every out/<car> with a parameters.json)")
+    ap = argparse.ArgumentParser(
+        prog="carparam gc",
+        description="Prune history, unused artefacts and cache "
+        "entries of car output folders (never what the latest outputs reference).",
+    )
+    ap.add_argument(
+        "folders",
+        nargs="*",
+        metavar="OUT_CAR_DIR",
+        help="car output folders (default: every out/<car> with a parameters.json)",
+    )
     ap.add_argument("--out", default="out", help="output root (default: %(default)s)")
-    ap.add_argument("--car", action="append", default=[], metavar="DIR",
-                    help="car folder: prune <out>/<car id> with its car.toml [retention] keep_runs")
-    ap.add_argument("--keep", type=int, default=None,
-                    help=f"archived runs kept per car (default: car.toml [retention] keep_runs, else "
-                         f"{DEFAULTS['keep']})")
-    ap.add_argument("--wait", type=float, default=0.0, metavar="S",
-                    help="wait up to S seconds for a run in progress (default: refuse at once)")
+    ap.add_argument(
+        "--car",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="car folder: prune <out>/<car id> with its car.toml [retention] keep_runs",
+    )
+    ap.add_argument(
+        "--keep",
+        type=int,
+        default=None,
+        help=f"archived runs kept per car (default: car.toml [retention] keep_runs, else {DEFAULTS['keep']})",
+    )
+    ap.add_argument(
+        "--wait",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wait up to S seconds for a run in progress (default: refuse at once)",
+    )
     ap.add_argument("--dry-run", action="store_true", help="list what would go, remove nothing")
     args = ap.parse_args(argv)
     if args.keep is not None and args.keep < 0:
@@ -132,23 +171,27 @@ def _gc(argv) -> int:
             unknown = sorted(set(ret) - {"keep_runs"})
             keep = ret.get("keep_runs", DEFAULTS["keep"])
             if unknown or not isinstance(keep, int) or isinstance(keep, bool) or keep < 0:
-                raise InputFileError(f"[retention] {ret!r}; expected only keep_runs = an integer >= 0",
-                                     cfg.folder / "car.toml")
+                raise InputFileError(
+                    f"[retention] {ret!r}; expected only keep_runs = an integer >= 0", cfg.folder / "car.toml"
+                )
             targets.append((Path(args.out) / cfg.id, args.keep if args.keep is not None else keep))
         if not targets:
             targets = [(p.parent, args.keep) for p in sorted(Path(args.out).glob("*/parameters.json"))]
         status = 0
         for folder, keep in targets:
             try:
-                plan = collect_garbage(folder, DEFAULTS["keep"] if keep is None else keep, wait_s=args.wait,
-                                       dry_run=args.dry_run)
+                plan = collect_garbage(
+                    folder, DEFAULTS["keep"] if keep is None else keep, wait_s=args.wait, dry_run=args.dry_run
+                )
             except RunInProgress as exc:
                 print(f"carparam gc: refused: {exc}", file=sys.stderr)
                 status = 3
                 continue
             verb = "would remove" if args.dry_run else "removed"
-            print(f"{folder}: {verb} {len(plan.history)} archived run(s), {len(plan.artefacts)} artefact file(s), "
-                  f"{len(plan.cache)} cache entr(y/ies); kept {len(plan.kept_runs)} run(s)")
+            print(
+                f"{folder}: {verb} {len(plan.history)} archived run(s), {len(plan.artefacts)} artefact file(s), "
+                f"{len(plan.cache)} cache entr(y/ies); kept {len(plan.kept_runs)} run(s)"
+            )
         return status
     except CarparamError as exc:
         print(f"carparam gc: error: {exc}", file=sys.stderr)
@@ -158,10 +201,12 @@ def _gc(argv) -> int:
 def _check(argv) -> int:
     import argparse
 
-    ap = argparse.ArgumentParser(prog="carparam check",
-                                 description="Validate a car folder without running anything heavy: car.toml, the "
-                                             "XML through its mapping, every experiment mapping against its FMU's "
-                                             "model description, the .tir files, CSVs and options.")
+    ap = argparse.ArgumentParser(
+        prog="carparam check",
+        description="Validate a car folder without running anything heavy: car.toml, the "
+        "XML through its mapping, every experiment mapping against its FMU's "
+        "model description, the .tir files, CSVs and options.",
+    )
     ap.add_argument("folder", nargs="?", default="data/cars/f3-ref", help="car folder (default: %(default)s)")
     args = ap.parse_args(argv)
     from carparam.check import check_car

@@ -22,8 +22,16 @@ import sys
 from pathlib import Path
 
 from carparam.errors import CarparamError, InputFileError
-from carparam.rundiff import (DEFAULTS, attribute_changes, diff_fields, diff_inputs, format_diff, list_runs,
-                              load_run, run_label)
+from carparam.rundiff import (
+    DEFAULTS,
+    attribute_changes,
+    diff_fields,
+    diff_inputs,
+    format_diff,
+    list_runs,
+    load_run,
+    run_label,
+)
 
 __all__ = ["resolve_run", "diff_runs", "RunDiff", "main"]
 
@@ -51,8 +59,11 @@ def resolve_run(run: str, out_root: str | Path = "out") -> tuple[dict, Path]:
             raise InputFileError(f"run name {run!r} is ambiguous: {', '.join(h.stem for h in hits)}", out_root)
         else:
             names = ", ".join(f"{h.parent.parent.name}/{h.stem}" for h in archived) or "none"
-            raise InputFileError(f"run {run!r} not found: not a parameters.json, an out/<car> folder nor an "
-                                 f"archived run name; archived runs under {out_root}: {names}", p)
+            raise InputFileError(
+                f"run {run!r} not found: not a parameters.json, an out/<car> folder nor an "
+                f"archived run name; archived runs under {out_root}: {names}",
+                p,
+            )
     doc = load_run(p)
     f = p if p.is_file() else None
     if f is None:
@@ -67,8 +78,8 @@ class RunDiff:
     def __init__(self, a: dict, b: dict, parameters: list, inputs: list, fields: list):
         self.a, self.b = a, b
         self.parameters = parameters  #: list of ParameterChange (causes filled)
-        self.inputs = inputs          #: list of InputChange
-        self.fields = fields          #: list of FieldChange
+        self.inputs = inputs  #: list of InputChange
+        self.fields = fields  #: list of FieldChange
 
     @property
     def differs(self) -> bool:
@@ -76,17 +87,21 @@ class RunDiff:
         return bool(self.parameters or self.fields)
 
     def to_json(self) -> dict:
-        return {"old_run": self.a.get("run"), "new_run": self.b.get("run"),
-                "inputs": [i.__dict__ for i in self.inputs], "fields": [f.to_json() for f in self.fields],
-                "parameters": [c.to_json() for c in self.parameters]}
+        return {
+            "old_run": self.a.get("run"),
+            "new_run": self.b.get("run"),
+            "inputs": [i.__dict__ for i in self.inputs],
+            "fields": [f.to_json() for f in self.fields],
+            "parameters": [c.to_json() for c in self.parameters],
+        }
 
     def text(self) -> str:
-        return format_diff(self.parameters, self.inputs, fields=self.fields,
-                           runs=(run_label(self.a), run_label(self.b)))
+        return format_diff(
+            self.parameters, self.inputs, fields=self.fields, runs=(run_label(self.a), run_label(self.b))
+        )
 
 
-def diff_runs(run_a: str, run_b: str, *, out_root: str | Path = "out", rel_tol: float = DEFAULTS["rel_tol"]
-              ) -> RunDiff:
+def diff_runs(run_a: str, run_b: str, *, out_root: str | Path = "out", rel_tol: float = DEFAULTS["rel_tol"]) -> RunDiff:
     """The differences from run A (old) to run B (new); ``rel_tol`` is the significance threshold [-]."""
     a, dir_a = resolve_run(run_a, out_root)
     b, dir_b = resolve_run(run_b, out_root)
@@ -111,9 +126,14 @@ def main(argv=None) -> int:
     ap.add_argument("run_a", metavar="RUN_A", help="old run: parameters.json, out/<car> folder or archived run name")
     ap.add_argument("run_b", metavar="RUN_B", help="new run (same forms)")
     ap.add_argument("--out", default="out", help="output root where archived run names are looked up")
-    ap.add_argument("--threshold", "--rel-tol", dest="threshold", type=float, default=DEFAULTS["rel_tol"],
-                    help="significance threshold: relative changes at or below it are not listed "
-                         "(default: %(default)g)")
+    ap.add_argument(
+        "--threshold",
+        "--rel-tol",
+        dest="threshold",
+        type=float,
+        default=DEFAULTS["rel_tol"],
+        help="significance threshold: relative changes at or below it are not listed (default: %(default)g)",
+    )
     ap.add_argument("--json", action="store_true", help="print the changes as JSON")
     args = ap.parse_args(argv)
     if not args.threshold >= 0:

@@ -31,21 +31,20 @@ from prefect import flow, get_run_logger  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
 from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, static  # noqa: E402
-from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
-from carparam.cluster import check_dask_scheduler  # noqa: E402
 from carparam.check import check_car  # noqa: E402
+from carparam.cluster import check_dask_scheduler  # noqa: E402
 from carparam.errors import CarparamError, InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
 from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
+from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
 from carparam.tyre import stage as tyre  # noqa: E402
-from flows.parameters import (CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames,  # noqa: E402
-                              resolve_project_path)
+from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
 from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
@@ -114,10 +113,19 @@ def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = Non
     return run, skipped
 
 
-@flow(name="full-car", log_prints=True,
-      description="Derive every parameter of the simple lap-time model for one car (workbook, JSON, report).")
-def full_car(car: CarFolder = DEFAULT_CAR, out: OutputRoot = "out", n_jobs: Jobs = 2, dask_address: DaskAddress = None,
-             stages: StageNames = None, concurrent: Concurrent = True) -> dict:
+@flow(
+    name="full-car",
+    log_prints=True,
+    description="Derive every parameter of the simple lap-time model for one car (workbook, JSON, report).",
+)
+def full_car(
+    car: CarFolder = DEFAULT_CAR,
+    out: OutputRoot = "out",
+    n_jobs: Jobs = 2,
+    dask_address: DaskAddress = None,
+    stages: StageNames = None,
+    concurrent: Concurrent = True,
+) -> dict:
     """Derive every parameter of the simple lap-time model for one car.
 
     Parameters
@@ -152,9 +160,16 @@ def full_car(car: CarFolder = DEFAULT_CAR, out: OutputRoot = "out", n_jobs: Jobs
         if "engine" in by_stage:
             method = inputs.vehicle.get("powertrain.method") or "engine"
             curves["traction"] = traction_curve(method, by_stage["engine"], by_stage.get("acceleration"))
-        paths = write_outputs_task(inputs.id, out_dir, inputs.hashes(), ordered, code_version(), curves,
-                                   vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides),
-                                   skipped=skipped)
+        paths = write_outputs_task(
+            inputs.id,
+            out_dir,
+            inputs.hashes(),
+            ordered,
+            code_version(),
+            curves,
+            vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides),
+            skipped=skipped,
+        )
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
 
@@ -207,16 +222,27 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="out", help="output root (default: %(default)s)")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes for FMU sweeps (default: %(default)s)")
     ap.add_argument("--dask-address", default=None, help="tcp://host:port of a Dask scheduler for the sweeps")
-    ap.add_argument("--stage", action="append", default=None, dest="stages",
-                    help="run only this stage (and what it needs); repeatable")
+    ap.add_argument(
+        "--stage",
+        action="append",
+        default=None,
+        dest="stages",
+        help="run only this stage (and what it needs); repeatable",
+    )
     ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
     args = ap.parse_args(argv)
     try:
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback
             check_dask_scheduler(args.dask_address)
         # command-line paths are relative to the shell's folder
-        result = full_car(car=str(Path(args.car).resolve()), out=str(Path(args.out).resolve()), n_jobs=args.jobs,
-                          dask_address=args.dask_address, stages=args.stages, concurrent=not args.sequential)
+        result = full_car(
+            car=str(Path(args.car).resolve()),
+            out=str(Path(args.out).resolve()),
+            n_jobs=args.jobs,
+            dask_address=args.dask_address,
+            stages=args.stages,
+            concurrent=not args.sequential,
+        )
     except CarparamError as exc:
         print(f"\ncarparam: error: {exc}", file=sys.stderr)
         return 1

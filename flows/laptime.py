@@ -37,8 +37,9 @@ def resolve_output_folder(car: str, out: str = "out") -> Path:
 
         folder = Path(out) / load_car(p).id
         if not (folder / "parameters.json").is_file():
-            raise InputFileError("no parameters.json; run `python -m flows.full_car --car "
-                                 f"{car} --out {out}` first", folder)
+            raise InputFileError(
+                f"no parameters.json; run `python -m flows.full_car --car {car} --out {out}` first", folder
+            )
         return folder.resolve()
     raise InputFileError("neither a car output folder (parameters.json) nor a car folder (car.toml)", p)
 
@@ -69,22 +70,36 @@ def _lap(envelope, track, model, sectors_m):
     from carparam.laptime.qss import simulate_lap
 
     p = model.params
-    return simulate_lap(envelope, track, sectors_m=sectors_m,
-                        shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m)
+    return simulate_lap(
+        envelope, track, sectors_m=sectors_m, shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m
+    )
 
 
 @task(name="laptime-outputs")
 def _write(lap, track, envelope, model, folder: str) -> dict:
     from carparam.laptime.outputs import write_lap_outputs
 
-    return write_lap_outputs(lap, track, envelope, folder, assumptions=model.params.assumptions,
-                             extra={"options": {k: getattr(model.options, k)
-                                                for k in model.options.__dataclass_fields__}})
+    return write_lap_outputs(
+        lap,
+        track,
+        envelope,
+        folder,
+        assumptions=model.params.assumptions,
+        extra={"options": {k: getattr(model.options, k) for k in model.options.__dataclass_fields__}},
+    )
 
 
 @flow(name="laptime", log_prints=True)
-def laptime(car: str, track: str, out: str = "out", smoothing_m: float = 0.5, spacing_m: float = 1.0,
-            sectors_m: list[float] | None = None, n_speeds: int = 20, n_directions: int = 36) -> dict:
+def laptime(
+    car: str,
+    track: str,
+    out: str = "out",
+    smoothing_m: float = 0.5,
+    spacing_m: float = 1.0,
+    sectors_m: list[float] | None = None,
+    n_speeds: int = 20,
+    n_directions: int = 36,
+) -> dict:
     """Lap time of one car on one track from the car's workbook.
 
     Parameters
@@ -111,8 +126,9 @@ def laptime(car: str, track: str, out: str = "out", smoothing_m: float = 0.5, sp
     trk = _track(track, smoothing_m, spacing_m)
     lap = _lap(env, trk, model, sectors_m)
     paths = _write(lap, trk, env, model, folder)
-    logger.info("lap %.3f s on %s (sectors %s s)", lap.lap_time_s, trk.name,
-                ", ".join(f"{t:.3f}" for t in lap.sector_times_s))
+    logger.info(
+        "lap %.3f s on %s (sectors %s s)", lap.lap_time_s, trk.name, ", ".join(f"{t:.3f}" for t in lap.sector_times_s)
+    )
     return {"lap_time_s": lap.lap_time_s, "sector_times_s": list(lap.sector_times_s), **paths}
 
 
@@ -127,13 +143,22 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     sectors = None if args.sectors is None else [float(x) for x in args.sectors.split(",")]
     try:
-        result = laptime(car=args.car, track=args.track, out=args.out, smoothing_m=args.smoothing,
-                         spacing_m=args.spacing, sectors_m=sectors)
+        result = laptime(
+            car=args.car,
+            track=args.track,
+            out=args.out,
+            smoothing_m=args.smoothing,
+            spacing_m=args.spacing,
+            sectors_m=sectors,
+        )
     except (CarparamError, ValueError) as exc:
         print(f"\ncarparam: error: {exc}", file=sys.stderr)
         return 1
-    print(f"\nlap time {result['lap_time_s']:.3f} s (sectors "
-          + ", ".join(f"{t:.3f}" for t in result["sector_times_s"]) + f" s)\n  {result['summary']}")
+    print(
+        f"\nlap time {result['lap_time_s']:.3f} s (sectors "
+        + ", ".join(f"{t:.3f}" for t in result["sector_times_s"])
+        + f" s)\n  {result['summary']}"
+    )
     return 0
 
 

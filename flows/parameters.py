@@ -17,25 +17,50 @@ from typing import Annotated
 
 from pydantic import Field
 
-__all__ = ["PROJECT_ROOT", "DEFAULTS", "CarFolder", "OutputRoot", "Jobs", "DaskAddress", "StageNames", "Concurrent",
-           "resolve_project_path"]
+__all__ = [
+    "PROJECT_ROOT",
+    "DEFAULTS",
+    "CarFolder",
+    "OutputRoot",
+    "Jobs",
+    "DaskAddress",
+    "StageNames",
+    "Concurrent",
+    "resolve_project_path",
+]
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 #: defaults of the flow parameters (one place)
 DEFAULTS = {"car": "data/cars/f3-ref", "out": "out", "n_jobs": 2, "dask_address": None}
 
-CarFolder = Annotated[str, Field(
-    description="Car folder, the one with car.toml (e.g. data/cars/f3-ref). A relative path is relative to "
-                "the project root.")]
-OutputRoot = Annotated[str, Field(
-    description="Output root: results go to <out>/<car id>/ (parameters.xlsx, parameters.json, report.html). "
-                "A relative path is relative to the project root.")]
-Jobs = Annotated[int, Field(
-    ge=1, description="Local worker processes for the FMU sweeps (suspension, aero) when no Dask address is given.")]
-DaskAddress = Annotated[str | None, Field(
-    description="tcp://HOST:PORT of a standing Dask scheduler for the FMU sweeps; empty = local processes. "
-                "Checked before the first stage runs.")]
+CarFolder = Annotated[
+    str,
+    Field(
+        description="Car folder, the one with car.toml (e.g. data/cars/f3-ref). A relative path is relative to "
+        "the project root."
+    ),
+]
+OutputRoot = Annotated[
+    str,
+    Field(
+        description="Output root: results go to <out>/<car id>/ (parameters.xlsx, parameters.json, report.html). "
+        "A relative path is relative to the project root."
+    ),
+]
+Jobs = Annotated[
+    int,
+    Field(
+        ge=1, description="Local worker processes for the FMU sweeps (suspension, aero) when no Dask address is given."
+    ),
+]
+DaskAddress = Annotated[
+    str | None,
+    Field(
+        description="tcp://HOST:PORT of a standing Dask scheduler for the FMU sweeps; empty = local processes. "
+        "Checked before the first stage runs."
+    ),
+]
 
 
 def resolve_project_path(path: str) -> str:
@@ -43,8 +68,14 @@ def resolve_project_path(path: str) -> str:
     p = Path(path).expanduser()
     return str(p if p.is_absolute() else (PROJECT_ROOT / p).resolve())
 
-StageNames = Annotated[list[str] | None, Field(
-    description="Run only these stages (and the stages they need), e.g. [\"tyre\"]; empty = every stage the car "
-                "has the experiments for.")]
-Concurrent = Annotated[bool, Field(
-    description="Run independent stages at the same time (Prefect's thread pool); off = one after another.")]
+
+StageNames = Annotated[
+    list[str] | None,
+    Field(
+        description='Run only these stages (and the stages they need), e.g. ["tyre"]; empty = every stage the car '
+        "has the experiments for."
+    ),
+]
+Concurrent = Annotated[
+    bool, Field(description="Run independent stages at the same time (Prefect's thread pool); off = one after another.")
+]

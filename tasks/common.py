@@ -38,8 +38,9 @@ def publish_table(car: str, stage: str, params: dict) -> None:
         elif isinstance(v, float):
             v = float(f"{v:.6g}")
         rows.append({"parameter": name, "value": v, "unit": p.get("unit", "")})
-    create_table_artifact(key=artifact_key(car, stage, "parameters"), table=rows,
-                          description=f"{car}: {stage} stage parameters")
+    create_table_artifact(
+        key=artifact_key(car, stage, "parameters"), table=rows, description=f"{car}: {stage} stage parameters"
+    )
 
 
 def publish_markdown(car: str, what: str, markdown: str, description: str = "") -> None:
@@ -58,5 +59,6 @@ def publish_link(car: str, stage: str, what: str, path: Path, description: str =
 
     from carparam.links import link_url
 
-    create_link_artifact(key=artifact_key(car, stage, what), link=link_url(path),
-                         link_text=Path(path).name, description=description)
+    create_link_artifact(
+        key=artifact_key(car, stage, what), link=link_url(path), link_text=Path(path).name, description=description
+    )

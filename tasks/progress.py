@@ -18,8 +18,9 @@ def task_progress(car: str, stage: str, total: int, *, what: str = "runs", min_i
     """
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=f"{car} {stage}", unit=what, file=sys.stderr, leave=False,
-               disable=None)  # disabled when stderr is not a terminal
+    bar = tqdm(
+        total=total, desc=f"{car} {stage}", unit=what, file=sys.stderr, leave=False, disable=None
+    )  # disabled when stderr is not a terminal
     artifact_id = None
     last = 0.0
     update_progress_artifact = None
@@ -29,8 +30,11 @@ def task_progress(car: str, stage: str, total: int, *, what: str = "runs", min_i
 
         if TaskRunContext.get() is None and FlowRunContext.get() is None:
             raise LookupError("not inside a Prefect run")  # a plain call: no temporary server
-        artifact_id = create_progress_artifact(progress=0.0, key=f"{car}-{stage}-progress".lower().replace("_", "-"),
-                                               description=f"{stage}: {total} {what}")
+        artifact_id = create_progress_artifact(
+            progress=0.0,
+            key=f"{car}-{stage}-progress".lower().replace("_", "-"),
+            description=f"{stage}: {total} {what}",
+        )
     except Exception:  # outside a Prefect run (plain function call): terminal bar only
         artifact_id = None
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import UTC
+
 from prefect import task
 
 from tasks.common import publish_link, publish_markdown
@@ -24,9 +26,16 @@ def _summary_markdown(car: str, stages: dict, skipped: dict | None = None) -> st
 
 
 @task(name="write-outputs")
-def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict], code_version: str,
-                       curves: dict | None = None, vehicle_inputs: dict | None = None,
-                       skipped: dict | None = None) -> dict:
+def write_outputs_task(
+    car: str,
+    out_dir: str,
+    inputs: dict,
+    results: list[dict],
+    code_version: str,
+    curves: dict | None = None,
+    vehicle_inputs: dict | None = None,
+    skipped: dict | None = None,
+) -> dict:
     """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
 
     Parameters
@@ -55,18 +64,16 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     car (old value, new value, which input changed).
     """
     import json
+    from datetime import datetime
     from pathlib import Path
-
-    from datetime import datetime, timezone
 
     from prefect.runtime import flow_run
 
+    from carparam.errors import StageError
     from carparam.links import link_url
     from carparam.report import finish_run
     from carparam.rundiff import read_previous_run
     from carparam.workbook import write_outputs
-
-    from carparam.errors import StageError
     from tasks.stage_task import integrity_events, verify_stage_record
 
     for r in results:  # nothing is published from a result whose artefacts changed since they were written
@@ -76,24 +83,53 @@ def write_outputs_task(car: str, out_dir: str, inputs: dict, results: list[dict]
     refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
-    run_meta = {"name": flow_run.name, "id": str(flow_run.id) if flow_run.id else None,
-                "time": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    run_meta = {
+        "name": flow_run.name,
+        "id": str(flow_run.id) if flow_run.id else None,
+        "time": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
     artefacts = {r["publish_as"]: r["artefacts"] for r in results}
-    xlsx, js = write_outputs(out_dir, car=car, inputs=inputs, code_version=code_version, stages=stages,
-                             curves=curves, extra={"artefacts": artefacts, "vehicle_inputs": vehicle_inputs or {},
-                                                   "run": run_meta, "skipped": dict(skipped or {})})
+    xlsx, js = write_outputs(
+        out_dir,
+        car=car,
+        inputs=inputs,
+        code_version=code_version,
+        stages=stages,
+        curves=curves,
+        extra={
+            "artefacts": artefacts,
+            "vehicle_inputs": vehicle_inputs or {},
+            "run": run_meta,
+            "skipped": dict(skipped or {}),
+        },
+    )
     doc = json.loads(Path(js).read_text())
     if "aero" in stages:  # the network also at a fixed name beside the workbook, ready to load
         from carparam.atomic import atomic_write_bytes
 
         network = Path(out_dir) / stages["aero"]["network"]["value"]
         atomic_write_bytes(Path(out_dir) / "aero_nn.json", network.read_bytes())
-    run = finish_run(out_dir, doc, previous=previous, run_name=flow_run.name,
-                     run_info={"flow run": f"{flow_run.name} ({flow_run.id})",
-                               "scheduled start": str(flow_run.scheduled_start_time)})
+    run = finish_run(
+        out_dir,
+        doc,
+        previous=previous,
+        run_name=flow_run.name,
+        run_info={
+            "flow run": f"{flow_run.name} ({flow_run.id})",
+            "scheduled start": str(flow_run.scheduled_start_time),
+        },
+    )
     integrity = ("## integrity\n\n" + "\n".join(f"- {m}" for m in refused) + "\n\n") if refused else ""
-    publish_markdown(car, "summary", _summary_markdown(car, stages, skipped) + "\n" + integrity + run.changes_markdown
-                     + f"\n[HTML report]({link_url(run.report_path)})\n", "key parameters of this run")
+    publish_markdown(
+        car,
+        "summary",
+        _summary_markdown(car, stages, skipped)
+        + "\n"
+        + integrity
+        + run.changes_markdown
+        + f"\n[HTML report]({link_url(run.report_path)})\n",
+        "key parameters of this run",
+    )
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")
     return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path), "integrity": refused}

@@ -35,8 +35,17 @@ from carparam.stage import RunSettings, Stage, StageInputs, UpstreamResult, fing
 from tasks.common import publish_link, publish_table
 from tasks.progress import task_progress
 
-__all__ = ["run_stage", "stage_cache_key", "upstream_shas", "content_key", "sidecar_inputs", "FIGURE_LOCK",
-           "verify_stage_record", "check_cached_result", "integrity_events"]
+__all__ = [
+    "run_stage",
+    "stage_cache_key",
+    "upstream_shas",
+    "content_key",
+    "sidecar_inputs",
+    "FIGURE_LOCK",
+    "verify_stage_record",
+    "check_cached_result",
+    "integrity_events",
+]
 
 #: matplotlib's pyplot is not thread-safe: figures of concurrent stages are drawn one at a time
 FIGURE_LOCK = threading.Lock()
@@ -64,9 +73,13 @@ def content_key(doc: dict, artefacts: dict) -> str:
     """sha256 of what downstream stages may read of a result: its published table, its code version
     and the content of its tables and files. Not its ``metrics`` (run times and other numbers about
     the run), so an upstream rerun that gives the same outputs reruns nothing downstream."""
-    data = {"parameters": doc["parameters"], "code_version": doc["code_version"],
-            "artefacts": {k: r["sha256"] for k, r in sorted(artefacts.items())
-                          if k != "parameters" and not k.startswith("figure:")}}
+    data = {
+        "parameters": doc["parameters"],
+        "code_version": doc["code_version"],
+        "artefacts": {
+            k: r["sha256"] for k, r in sorted(artefacts.items()) if k != "parameters" and not k.startswith("figure:")
+        },
+    }
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
@@ -96,20 +109,25 @@ def verify_stage_record(out_dir: str | Path, record: dict) -> list[str]:
     store = ArtefactStore(out_dir)
     problems = []
     artefacts = record.get("artefacts") or {}
-    for what, rec in sorted(artefacts.items()):
+    for _what, rec in sorted(artefacts.items()):
         if not store.verify(rec):
             p = store.path(rec)
-            problems.append(f"artefact {rec['path']} is missing" if not p.is_file() else
-                            f"artefact {rec['path']}: sha256 {hashlib.sha256(p.read_bytes()).hexdigest()[:12]}, "
-                            f"recorded {rec['sha256'][:12]}")
+            problems.append(
+                f"artefact {rec['path']} is missing"
+                if not p.is_file()
+                else f"artefact {rec['path']}: sha256 {hashlib.sha256(p.read_bytes()).hexdigest()[:12]}, "
+                f"recorded {rec['sha256'][:12]}"
+            )
     doc = record.get("result")
     if "parameters" not in artefacts or doc is None:
         problems.append("the result or its parameters artefact record is missing")
     else:
         sha = hashlib.sha256(json.dumps(doc, indent=2, sort_keys=True, default=json_default).encode()).hexdigest()
         if sha != artefacts["parameters"]["sha256"]:
-            problems.append(f"the cached result's content (sha256 {sha[:12]}) differs from its parameters artefact "
-                            f"(recorded {artefacts['parameters']['sha256'][:12]})")
+            problems.append(
+                f"the cached result's content (sha256 {sha[:12]}) differs from its parameters artefact "
+                f"(recorded {artefacts['parameters']['sha256'][:12]})"
+            )
         elif record.get("key") != content_key(doc, artefacts):
             problems.append("the cached result's content key differs from the one recomputed from it")
     return problems
@@ -133,7 +151,7 @@ def check_cached_result(stage: str, out_dir: str | Path, key: str) -> bool:
         problems = [f"unreadable ({type(exc).__name__}: {exc})"]
     if not problems:
         return True
-    message = (f"stage {stage}: cached result {path.name[:12]} refused, recomputing: " + "; ".join(problems))
+    message = f"stage {stage}: cached result {path.name[:12]} refused, recomputing: " + "; ".join(problems)
     path.unlink(missing_ok=True)
     _log_warning(message)
     with _INTEGRITY_LOCK:
@@ -174,12 +192,14 @@ def sidecar_inputs(stage: Stage, car, upstream: dict, options_table: dict) -> di
             out.update(up.get("inputs", {}))
             out[f"stage:{name}"] = up["key"]
     out.update({k: r.sha256 for k, r in stage.input_records(car).items()})
-    out[f"options.{stage.name}"] = hashlib.sha256(json.dumps(options_table, sort_keys=True, default=str)
-                                                  .encode()).hexdigest()
+    out[f"options.{stage.name}"] = hashlib.sha256(
+        json.dumps(options_table, sort_keys=True, default=str).encode()
+    ).hexdigest()
     values = stage.key_values(car)
     if values:
-        out[f"values.{stage.name}"] = hashlib.sha256(json.dumps(values, sort_keys=True, default=str)
-                                                     .encode()).hexdigest()
+        out[f"values.{stage.name}"] = hashlib.sha256(
+            json.dumps(values, sort_keys=True, default=str).encode()
+        ).hexdigest()
     return out
 
 
@@ -188,8 +208,15 @@ def _jsonable(obj):
 
 
 @task(cache_key_fn=stage_cache_key, persist_result=True, result_serializer="json")
-def run_stage(stage: Stage, car, upstream: dict | None, out_dir: str, n_jobs: int = 1,
-              dask_address: str | None = None, options: dict | None = None) -> dict:
+def run_stage(
+    stage: Stage,
+    car,
+    upstream: dict | None,
+    out_dir: str,
+    n_jobs: int = 1,
+    dask_address: str | None = None,
+    options: dict | None = None,
+) -> dict:
     """Run one stage, store its artefacts, publish it in the UI.
 
     Parameters
@@ -224,15 +251,26 @@ def run_stage(stage: Stage, car, upstream: dict | None, out_dir: str, n_jobs: in
     upstream = dict(_unquote(upstream) or {})
     missing = [n for n in stage.upstream if upstream.get(n) is None]
     if missing:
-        raise StageError(f"stage {stage.name} cannot run: its upstream stage {', '.join(missing)} failed or did not "
-                         "run (see that stage's error above)")
+        raise StageError(
+            f"stage {stage.name} cannot run: its upstream stage {', '.join(missing)} failed or did not "
+            "run (see that stage's error above)"
+        )
     table = car.stage_options(stage.name) if options is None else dict(options)
     opts = stage.Options.from_table(table, stage=stage.name, path=car.car_toml)
     store = ArtefactStore(out_dir)
-    inputs = StageInputs(car, {n: UpstreamResult(StageResult.from_json(upstream[n]["result"]), upstream[n]["artefacts"],
-                                                 Path(out_dir)) for n in stage.upstream},
-                         RunSettings(n_jobs=n_jobs, dask_address=dask_address, work_dir=Path(out_dir),
-                                     progress=partial(_progress, car.id, stage.name)))
+    inputs = StageInputs(
+        car,
+        {
+            n: UpstreamResult(StageResult.from_json(upstream[n]["result"]), upstream[n]["artefacts"], Path(out_dir))
+            for n in stage.upstream
+        },
+        RunSettings(
+            n_jobs=n_jobs,
+            dask_address=dask_address,
+            work_dir=Path(out_dir),
+            progress=partial(_progress, car.id, stage.name),
+        ),
+    )
     result = stage.run(inputs, opts)
     code = stage.code_version()
     side = sidecar_inputs(stage, car, upstream, table)
@@ -257,8 +295,14 @@ def run_stage(stage: Stage, car, upstream: dict | None, out_dir: str, n_jobs: in
             publish_link(car.id, stage.published_name, what.split(":", 1)[1], store.path(rec), stage.description)
         elif what in result.tables:
             publish_link(car.id, stage.published_name, what, store.path(rec), result.tables[what].description)
-    return {"stage": name, "publish_as": stage.published_name, "result": doc, "artefacts": artefacts, "inputs": side,
-            "key": content_key(doc, artefacts)}
+    return {
+        "stage": name,
+        "publish_as": stage.published_name,
+        "result": doc,
+        "artefacts": artefacts,
+        "inputs": side,
+        "key": content_key(doc, artefacts),
+    }
 
 
 def _progress(car_id: str, stage: str, total: int, what: str = "runs"):

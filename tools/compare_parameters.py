@@ -29,9 +29,13 @@ def _renames() -> dict:
             out[("tyre", f"{a}_{ch}_max_error_pct")] = f"{ch}_max_error_{a}"
             out[("tyre", f"{a}_{ch}_offset_n")] = f"{ch}_offset_{a}"
             out[("tyre", f"{a}_{ch}_even_part_max_n")] = f"{ch}_even_part_max_{a}"
-        for old, new in (("wheel_load_n", "wheel_load"), ("camber_rad", "camber"),
-                         ("unloaded_radius_m", "unloaded_radius"), ("loaded_radius_m", "loaded_radius"),
-                         ("rolling_radius_m", "rolling_radius")):
+        for old, new in (
+            ("wheel_load_n", "wheel_load"),
+            ("camber_rad", "camber"),
+            ("unloaded_radius_m", "unloaded_radius"),
+            ("loaded_radius_m", "loaded_radius"),
+            ("rolling_radius_m", "rolling_radius"),
+        ):
             out[("tyre", f"{a}_{old}")] = f"{new}_{a}"
         for e in ELEMENTS:
             out[("suspension", f"{a}_{e}")] = f"{e}_{a}"
@@ -40,8 +44,10 @@ def _renames() -> dict:
 
 RENAMES = _renames()
 #: old keys removed on purpose: (stage, key) -> where the value is now
-DROPPED = {("static", "static_camber_front"): "tyre.camber_front (a vehicle input of the tyre stage)",
-           ("static", "static_camber_rear"): "tyre.camber_rear (a vehicle input of the tyre stage)"}
+DROPPED = {
+    ("static", "static_camber_front"): "tyre.camber_front (a vehicle input of the tyre stage)",
+    ("static", "static_camber_rear"): "tyre.camber_rear (a vehicle input of the tyre stage)",
+}
 
 
 def _same(a, b, rel_tol: float) -> bool:
@@ -57,8 +63,12 @@ def main(argv=None) -> int:
     ap.add_argument("old")
     ap.add_argument("new")
     ap.add_argument("--rel-tol", type=float, default=1e-12)
-    ap.add_argument("--ignore-stage", action="append", default=[],
-                    help="stage whose values are not compared (e.g. a run-to-run varying one)")
+    ap.add_argument(
+        "--ignore-stage",
+        action="append",
+        default=[],
+        help="stage whose values are not compared (e.g. a run-to-run varying one)",
+    )
     args = ap.parse_args(argv)
     old = json.load(open(args.old))["stages"]
     new = json.load(open(args.new))["stages"]
@@ -79,8 +89,10 @@ def main(argv=None) -> int:
             if stage in args.ignore_stage:
                 continue
             if not _same(entry["value"], got["value"], args.rel_tol) or entry.get("unit") != got.get("unit"):
-                bad.append(f"differs  {stage}.{key}: {entry['value']!r} {entry.get('unit')} -> "
-                           f"{got['value']!r} {got.get('unit')}")
+                bad.append(
+                    f"differs  {stage}.{key}: {entry['value']!r} {entry.get('unit')} -> "
+                    f"{got['value']!r} {got.get('unit')}"
+                )
     old_keys = {(s, RENAMES.get((s, k), k)) for s, p in old.items() for k in p}
     added = [f"{s}.{k}" for s, p in new.items() for k in p if (s, k) not in old_keys]
     print(f"renamed ({len(renamed)}):")

@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from pydantic import Field
 
 from carparam.errors import InputFileError, StageError
@@ -44,11 +43,11 @@ __all__ = [
 
 #: Filter options of the post-processing (one place). Times [s], speeds [rad/s].
 DEFAULTS: dict = {
-    "clutch_threshold": 0.99,    # clutch engagement below this marks a shift [1]
-    "margin_before_s": 0.02,     # window widened before the clutch starts to open [s]
-    "margin_after_s": 0.15,      # ... and after it is closed again (slip, tyre transient) [s]
-    "start_transient_s": 0.5,    # dropped at the start of the run (tyre slip build-up) [s]
-    "speed_step_rad_s": 1.0,     # output grid step in wheel speed [rad/s]
+    "clutch_threshold": 0.99,  # clutch engagement below this marks a shift [1]
+    "margin_before_s": 0.02,  # window widened before the clutch starts to open [s]
+    "margin_after_s": 0.15,  # ... and after it is closed again (slip, tyre transient) [s]
+    "start_transient_s": 0.5,  # dropped at the start of the run (tyre slip build-up) [s]
+    "speed_step_rad_s": 1.0,  # output grid step in wheel speed [rad/s]
     "plot_dpi": 120,
 }
 
@@ -94,18 +93,22 @@ class AccelerationLog:
         for name in ("wheel_speed_rad_s", "wheel_torque_nm", "clutch", "gear"):
             value = getattr(self, name)
             if value is not None and np.asarray(value).size != n:
-                raise InputFileError(f"acceleration log: {name} has {np.asarray(value).size} samples; "
-                                     f"expected {n} (as time)")
+                raise InputFileError(
+                    f"acceleration log: {name} has {np.asarray(value).size} samples; expected {n} (as time)"
+                )
         t = np.asarray(self.time_s, dtype=float)
         if n < 2 or np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
-            raise InputFileError(f"acceleration log: time has {n} samples, not all finite and strictly "
-                                 "increasing; expected a strictly increasing time vector of >= 2 samples")
+            raise InputFileError(
+                f"acceleration log: time has {n} samples, not all finite and strictly "
+                "increasing; expected a strictly increasing time vector of >= 2 samples"
+            )
         for name in ("wheel_speed_rad_s", "wheel_torque_nm", "clutch"):
             value = np.asarray(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(value)):
                 k = int(np.flatnonzero(~np.isfinite(value))[0])
-                raise InputFileError(f"acceleration log: {name}[{k}] = {value[k]} at t = {t[k]:g} s; "
-                                     "expected a finite number")
+                raise InputFileError(
+                    f"acceleration log: {name}[{k}] = {value[k]} at t = {t[k]:g} s; expected a finite number"
+                )
 
 
 @dataclass(frozen=True)
@@ -225,19 +228,24 @@ def acceleration_log_from_signals(signals, mapping: dict | None = None) -> Accel
             if key == "gear":
                 values[key] = None
                 continue
-            raise InputFileError(f"mapping key '{key}' missing; expected the log column of the {key} signal"
-                                 + (" (the shift detection needs the clutch engagement)" if key == "clutch" else ""))
+            raise InputFileError(
+                f"mapping key '{key}' missing; expected the log column of the {key} signal"
+                + (" (the shift detection needs the clutch engagement)" if key == "clutch" else "")
+            )
         present, get, cols = _column(signals, full[key])
         if not present:
             if key == "gear" and (mapping is None or "gear" not in mapping):
                 values[key] = None
                 continue
-            raise InputFileError(f"mapping key '{key}' -> column '{full[key]}' not in the log (columns: "
-                                 f"{', '.join(map(str, cols[:20]))}); expected the {key} signal"
-                                 + (" (the shift detection needs the clutch engagement)" if key == "clutch" else ""))
+            raise InputFileError(
+                f"mapping key '{key}' -> column '{full[key]}' not in the log (columns: "
+                f"{', '.join(map(str, cols[:20]))}); expected the {key} signal"
+                + (" (the shift detection needs the clutch engagement)" if key == "clutch" else "")
+            )
         values[key] = np.asarray(get(), dtype=float)
-    return AccelerationLog(values["time"], values["wheel_speed"], values["wheel_torque"], values["clutch"],
-                           values["gear"])
+    return AccelerationLog(
+        values["time"], values["wheel_speed"], values["wheel_torque"], values["clutch"], values["gear"]
+    )
 
 
 def _runs(mask: np.ndarray) -> np.ndarray:
@@ -246,10 +254,16 @@ def _runs(mask: np.ndarray) -> np.ndarray:
     return np.column_stack((np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
-def extract_wheel_torque_curve(log: AccelerationLog, *, clutch_threshold: float | None = None,
-                               margin_before_s: float | None = None, margin_after_s: float | None = None,
-                               start_transient_s: float | None = None, speed_step_rad_s: float | None = None,
-                               n_points: int | None = None) -> ExperimentCurve:
+def extract_wheel_torque_curve(
+    log: AccelerationLog,
+    *,
+    clutch_threshold: float | None = None,
+    margin_before_s: float | None = None,
+    margin_after_s: float | None = None,
+    start_transient_s: float | None = None,
+    speed_step_rad_s: float | None = None,
+    n_points: int | None = None,
+) -> ExperimentCurve:
     """Clean wheel-torque curve over wheel speed from an acceleration run.
 
     Parameters
@@ -291,8 +305,9 @@ def extract_wheel_torque_curve(log: AccelerationLog, *, clutch_threshold: float 
         if not opt[key] >= 0:
             raise InputFileError(f"acceleration filter option {key} = {opt[key]} s; expected >= 0")
     if opt["n_points"] is None and not opt["speed_step_rad_s"] > 0:
-        raise InputFileError(f"acceleration filter option speed_step_rad_s = {opt['speed_step_rad_s']} rad/s; "
-                             "expected > 0")
+        raise InputFileError(
+            f"acceleration filter option speed_step_rad_s = {opt['speed_step_rad_s']} rad/s; expected > 0"
+        )
     if opt["n_points"] is not None and opt["n_points"] < 2:
         raise InputFileError(f"acceleration filter option n_points = {opt['n_points']}; expected >= 2")
 
@@ -307,7 +322,8 @@ def extract_wheel_torque_curve(log: AccelerationLog, *, clutch_threshold: float 
         raise StageError(
             f"acceleration log: clutch never below {opt['clutch_threshold']:g} (min {c.min():.4g} over "
             f"t = {t[0]:g}..{t[-1]:g} s): the run reaches no shift; expected at least one upshift "
-            "(run longer, start slower or lower the upshift engine speed)")
+            "(run longer, start slower or lower the upshift engine speed)"
+        )
     runs = _runs(low)
     win = np.column_stack((t[runs[:, 0]] - opt["margin_before_s"], t[runs[:, 1] - 1] + opt["margin_after_s"]))
     merged = [win[0].copy()]
@@ -328,8 +344,10 @@ def extract_wheel_torque_curve(log: AccelerationLog, *, clutch_threshold: float 
     start = (t < t[0] + opt["start_transient_s"] - _TIME_TOL_S) & ~in_win
     kept = ~in_win & ~start
     if kept.sum() < 2:
-        raise StageError(f"acceleration log: {int(kept.sum())} sample(s) left after removing "
-                         f"{len(windows)} shift window(s) and the start transient; expected a longer run")
+        raise StageError(
+            f"acceleration log: {int(kept.sum())} sample(s) left after removing "
+            f"{len(windows)} shift window(s) and the start transient; expected a longer run"
+        )
 
     # segments of kept samples; each made a function of wheel speed (running maximum)
     segs = []
@@ -344,8 +362,10 @@ def extract_wheel_torque_curve(log: AccelerationLog, *, clutch_threshold: float 
             g = float(vals[np.argmax(counts)])
         segs.append((ws[new_max], ts[new_max], g))
     if not segs:
-        raise StageError("acceleration log: no segment with increasing wheel speed left after filtering; "
-                         "expected the wheel speed to rise between shifts")
+        raise StageError(
+            "acceleration log: no segment with increasing wheel speed left after filtering; "
+            "expected the wheel speed to rise between shifts"
+        )
     lo = min(s[0][0] for s in segs)
     hi = max(s[0][-1] for s in segs)
     if opt["n_points"] is not None:
@@ -368,12 +388,28 @@ def extract_wheel_torque_curve(log: AccelerationLog, *, clutch_threshold: float 
     torque = best.copy()
     if filled.any():
         torque[filled] = np.interp(grid[filled], grid[~filled], best[~filled])
-    return ExperimentCurve(grid, torque, filled, best_gear.astype(int), windows, ranges, per_shift,
-                           int(start.sum()), int((~kept).sum()), kept, opt)
+    return ExperimentCurve(
+        grid,
+        torque,
+        filled,
+        best_gear.astype(int),
+        windows,
+        ranges,
+        per_shift,
+        int(start.sum()),
+        int((~kept).sum()),
+        kept,
+        opt,
+    )
 
 
-def compare_to_envelope(experiment: ExperimentCurve, envelope, *, same_gear_only: bool = False,
-                        speed_range: tuple[float, float] | None = None) -> EnvelopeComparison:
+def compare_to_envelope(
+    experiment: ExperimentCurve,
+    envelope,
+    *,
+    same_gear_only: bool = False,
+    speed_range: tuple[float, float] | None = None,
+) -> EnvelopeComparison:
     """Relative difference of an experiment curve to the engine-analysis envelope.
 
     Only grid points backed by kept samples (not ``filled``, i.e. outside the shift windows) and
@@ -406,18 +442,29 @@ def compare_to_envelope(experiment: ExperimentCurve, envelope, *, same_gear_only
     if same_gear_only:
         sel &= experiment.gear == envelope.gear_at(w)
     if not np.any(sel):
-        raise StageError("envelope comparison: no experiment point inside the envelope's speed range "
-                         f"{envelope.wheel_speed[0]:.4g}..{envelope.wheel_speed[-1]:.4g} rad/s outside the "
-                         "shift windows; expected overlapping speed ranges")
+        raise StageError(
+            "envelope comparison: no experiment point inside the envelope's speed range "
+            f"{envelope.wheel_speed[0]:.4g}..{envelope.wheel_speed[-1]:.4g} rad/s outside the "
+            "shift windows; expected overlapping speed ranges"
+        )
     ref = envelope.torque_at(w[sel])
     diff = experiment.wheel_torque[sel] - ref
     rel = diff / ref
-    return EnvelopeComparison(w[sel], rel, diff, float(np.max(np.abs(rel))), float(np.mean(np.abs(rel))),
-                              float(np.mean(rel)), float(np.mean(diff)), int(sel.sum()))
+    return EnvelopeComparison(
+        w[sel],
+        rel,
+        diff,
+        float(np.max(np.abs(rel))),
+        float(np.mean(np.abs(rel))),
+        float(np.mean(rel)),
+        float(np.mean(diff)),
+        int(sel.sum()),
+    )
 
 
-def plot_experiment_curve(log: AccelerationLog, result: ExperimentCurve, path, *, envelope=None,
-                          title: str | None = None):
+def plot_experiment_curve(
+    log: AccelerationLog, result: ExperimentCurve, path, *, envelope=None, title: str | None = None
+):
     """Plot the raw and cleaned experiment curve, shift windows shaded.
 
     Parameters
@@ -447,12 +494,19 @@ def plot_experiment_curve(log: AccelerationLog, result: ExperimentCurve, path, *
     ax.plot(log.wheel_speed_rad_s, log.wheel_torque_nm, color="tab:red", lw=0.6, alpha=0.7, label="raw")
     ax.plot(result.wheel_speed, result.wheel_torque, color="k", lw=1.8, label="cleaned")
     if envelope is not None:
-        ax.plot(envelope.wheel_speed, envelope.wheel_torque, "--", color="tab:blue", lw=1.2,
-                label="engine-analysis envelope")
+        ax.plot(
+            envelope.wheel_speed,
+            envelope.wheel_torque,
+            "--",
+            color="tab:blue",
+            lw=1.2,
+            label="engine-analysis envelope",
+        )
     ax.set_xlabel("wheel speed [rad/s]")
     ax.set_ylabel("wheel torque [N m]")
-    ax.set_title(title or f"Acceleration experiment: {result.n_shifts} shifts, "
-                          f"{result.points_removed_total} samples removed")
+    ax.set_title(
+        title or f"Acceleration experiment: {result.n_shifts} shifts, {result.points_removed_total} samples removed"
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     return save_figure(fig, path, dpi=DEFAULTS["plot_dpi"])
@@ -460,11 +514,15 @@ def plot_experiment_curve(log: AccelerationLog, result: ExperimentCurve, path, *
 
 # ----------------------------------------------------------------------------- stage
 
+
 class AccelerationOptions(StageOptions):
     """``[options.acceleration]``: the run's start speed (an FMU input) and the clean-up filter."""
 
-    start_speed_m_s: float | None = Field(None, gt=0.0, description="vehicle speed at the start of the run [m/s] "
-                                          "(the mapping's source option:start_speed_m_s)")
+    start_speed_m_s: float | None = Field(
+        None,
+        gt=0.0,
+        description="vehicle speed at the start of the run [m/s] (the mapping's source option:start_speed_m_s)",
+    )
     clutch_threshold: float = Field(DEFAULTS["clutch_threshold"], gt=0.0, le=1.0)
     margin_before_s: float = Field(DEFAULTS["margin_before_s"], ge=0.0)
     margin_after_s: float = Field(DEFAULTS["margin_after_s"], ge=0.0)
@@ -508,8 +566,14 @@ class AccelerationStage(Stage):
         outputs = mapping.output_variables(signals)
         check_variables(fmu, outputs + list(mapping.parameters), mapping_file=mapping.path)
         resolve = make_resolver(car.vehicle, tyres, options.run_options(), mapping.path)
-        sim = simulate_fmu(fmu, start_values=mapping.start_values(resolve), output=outputs,
-                           start_time=mapping.start_time, stop_time=mapping.stop_time, step_size=mapping.step_size)
+        sim = simulate_fmu(
+            fmu,
+            start_values=mapping.start_values(resolve),
+            output=outputs,
+            start_time=mapping.start_time,
+            stop_time=mapping.stop_time,
+            step_size=mapping.step_size,
+        )
         sig = mapping.to_semantic(sim, signals)
         log = acceleration_log_from_signals(sig, {s: s for s in ["time", *signals]})
         curve = extract_wheel_torque_curve(log, **options.filter_options())
@@ -517,32 +581,62 @@ class AccelerationStage(Stage):
         src = f"acceleration experiment ({fmu.name}), shift windows removed by the clutch signal"
         cmp_src = "comparison with the engine-map envelope of the same vehicle"
         P = ParameterValue
-        return StageResult("acceleration", parameters={
-            "points_removed": P([int(n) for n in curve.points_removed_per_shift], "1",
-                                "samples removed per shift window", src),
-            "points_removed_total": P(int(curve.points_removed_total), "1",
-                                      "samples removed in all (shifts and start transient)", src),
-            "envelope_max_abs_relative_difference": P(
-                cmp.max_abs_relative_difference, "1",
-                "largest |experiment - envelope| / envelope outside the shift windows", cmp_src),
-            "envelope_mean_relative_difference": P(
-                cmp.mean_relative_difference, "1",
-                "signed mean (experiment - envelope) / envelope (> 0: above, e.g. a hybrid motor)", cmp_src),
-        }, curves={
-            "wheel_torque": Curve("wheel_speed", curve.wheel_speed.tolist(), "rad/s", curve.wheel_torque.tolist(),
-                                  "N.m", "driven-axle wheel torque, cleaned", src,
-                                  x_description="wheel speed grid of the cleaned experiment curve"),
-        }, tables={"log": Table(pd.DataFrame(sig), description="the run's semantic signals (SI)")},
-            metrics={"max_abs_relative_difference": cmp.max_abs_relative_difference,
-                     "mean_relative_difference": cmp.mean_relative_difference, "n_compared": cmp.n_points},
-            detail=(log, curve, envelope))
+        return StageResult(
+            "acceleration",
+            parameters={
+                "points_removed": P(
+                    [int(n) for n in curve.points_removed_per_shift], "1", "samples removed per shift window", src
+                ),
+                "points_removed_total": P(
+                    int(curve.points_removed_total), "1", "samples removed in all (shifts and start transient)", src
+                ),
+                "envelope_max_abs_relative_difference": P(
+                    cmp.max_abs_relative_difference,
+                    "1",
+                    "largest |experiment - envelope| / envelope outside the shift windows",
+                    cmp_src,
+                ),
+                "envelope_mean_relative_difference": P(
+                    cmp.mean_relative_difference,
+                    "1",
+                    "signed mean (experiment - envelope) / envelope (> 0: above, e.g. a hybrid motor)",
+                    cmp_src,
+                ),
+            },
+            curves={
+                "wheel_torque": Curve(
+                    "wheel_speed",
+                    curve.wheel_speed.tolist(),
+                    "rad/s",
+                    curve.wheel_torque.tolist(),
+                    "N.m",
+                    "driven-axle wheel torque, cleaned",
+                    src,
+                    x_description="wheel speed grid of the cleaned experiment curve",
+                ),
+            },
+            tables={"log": Table(pd.DataFrame(sig), description="the run's semantic signals (SI)")},
+            metrics={
+                "max_abs_relative_difference": cmp.max_abs_relative_difference,
+                "mean_relative_difference": cmp.mean_relative_difference,
+                "n_compared": cmp.n_points,
+            },
+            detail=(log, curve, envelope),
+        )
 
     def figures(self, result: StageResult, folder) -> list:
         from pathlib import Path
 
         log, curve, envelope = result.detail
-        return [plot_experiment_curve(log, curve, Path(folder) / "experiment_curve.png", envelope=envelope,
-                                      title="acceleration experiment, raw vs cleaned")]
+        return [
+            plot_experiment_curve(
+                log,
+                curve,
+                Path(folder) / "experiment_curve.png",
+                envelope=envelope,
+                title="acceleration experiment, raw vs cleaned",
+            )
+        ]
 
 
 STAGE = AccelerationStage()

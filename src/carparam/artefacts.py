@@ -28,8 +28,11 @@ _SRC = Path(__file__).resolve().parent
 def code_version(modules: list[str] | None = None) -> str:
     """sha256 (16 hex) of carparam's source files (all, or the given module paths relative to carparam)."""
     h = hashlib.sha256()
-    files = sorted(_SRC.rglob("*.py")) if modules is None else sorted(
-        f for m in modules for f in ((_SRC / m).rglob("*.py") if (_SRC / m).is_dir() else [_SRC / m]))
+    files = (
+        sorted(_SRC.rglob("*.py"))
+        if modules is None
+        else sorted(f for m in modules for f in ((_SRC / m).rglob("*.py") if (_SRC / m).is_dir() else [_SRC / m]))
+    )
     for f in files:
         h.update(f.relative_to(_SRC).as_posix().encode())
         h.update(f.read_bytes())
@@ -52,8 +55,18 @@ class ArtefactStore:
         self.out_dir = Path(out_dir)
         self.root = self.out_dir / "artefacts"
 
-    def write_bytes(self, stage: str, what: str, ext: str, data: bytes, *, inputs: dict | None = None,
-                    units: dict | None = None, code: str | None = None, meta: dict | None = None) -> dict:
+    def write_bytes(
+        self,
+        stage: str,
+        what: str,
+        ext: str,
+        data: bytes,
+        *,
+        inputs: dict | None = None,
+        units: dict | None = None,
+        code: str | None = None,
+        meta: dict | None = None,
+    ) -> dict:
         """Store ``data``; return its record ``{"path": relative path, "sha256": ...}``."""
         if not _NAME.match(stage) or not _NAME.match(what):
             raise StageError(f"artefact names must be lowercase letters, digits, '_' or '-': {stage!r}/{what!r}")
@@ -62,8 +75,15 @@ class ArtefactStore:
         sidecar = path.with_name(path.name + ".json")
         if not (path.exists() and hashlib.sha256(path.read_bytes()).hexdigest() == sha):
             atomic_write_bytes(path, data)
-        manifest = {"stage": stage, "what": what, "sha256": sha, "inputs": inputs or {},
-                    "code_version": code or code_version(), "units": units or {}, **(meta or {})}
+        manifest = {
+            "stage": stage,
+            "what": what,
+            "sha256": sha,
+            "inputs": inputs or {},
+            "code_version": code or code_version(),
+            "units": units or {},
+            **(meta or {}),
+        }
         atomic_write_bytes(sidecar, json.dumps(manifest, indent=2, sort_keys=True).encode())
         return {"path": path.relative_to(self.out_dir).as_posix(), "sha256": sha}
 

@@ -40,8 +40,9 @@ def _positive(name, value, upper=None):
         raise InputFileError(f"braking option {name} = {value!r}; expected > 0" + (f" and <= {upper}" if upper else ""))
 
 
-def compute_braking_parameters(front: BrakeAxle, rear: BrakeAxle, *, max_pressure_pa: float,
-                               brake_bias_front: float) -> StageResult:
+def compute_braking_parameters(
+    front: BrakeAxle, rear: BrakeAxle, *, max_pressure_pa: float, brake_bias_front: float
+) -> StageResult:
     """Maximum brake torque front, rear and total [N m].
 
     Parameters
@@ -55,23 +56,34 @@ def compute_braking_parameters(front: BrakeAxle, rear: BrakeAxle, *, max_pressur
     """
     _positive("max_pressure_pa", max_pressure_pa)
     if not (0.0 < brake_bias_front < 1.0):
-        raise InputFileError(f"braking option brake_bias_front = {brake_bias_front!r}; expected 0 < BB < 1 "
-                             "(front share, e.g. 0.6)")
+        raise InputFileError(
+            f"braking option brake_bias_front = {brake_bias_front!r}; expected 0 < BB < 1 (front share, e.g. 0.6)"
+        )
     for axle, b in (("front", front), ("rear", rear)):
         _positive(f"{axle} piston_area_m2", b.piston_area_m2)
         _positive(f"{axle} effective_radius_m", b.effective_radius_m)
         _positive(f"{axle} pad_friction", b.pad_friction, 2.0)
     mf = 2.0 * brake_bias_front * max_pressure_pa * front.piston_area_m2 * front.effective_radius_m * front.pad_friction
-    mr = 2.0 * (1.0 - brake_bias_front) * max_pressure_pa * rear.piston_area_m2 * rear.effective_radius_m * rear.pad_friction
+    mr = (
+        2.0
+        * (1.0 - brake_bias_front)
+        * max_pressure_pa
+        * rear.piston_area_m2
+        * rear.effective_radius_m
+        * rear.pad_friction
+    )
     src = "2 BB p A R mu (thesis sec. 4.2)"
     P = ParameterValue
-    return StageResult("braking", {
-        "max_brake_torque_front": P(mf, "N.m", "maximum brake torque, front axle (both wheels)", src),
-        "max_brake_torque_rear": P(mr, "N.m", "maximum brake torque, rear axle (both wheels)", src),
-        "max_brake_torque": P(mf + mr, "N.m", "maximum brake torque, whole car", src),
-        "brake_bias_front": P(brake_bias_front, "1", "brake bias used (front share)", "run option"),
-        "max_brake_pressure": P(max_pressure_pa, "Pa", "maximum line pressure used", "run option"),
-    })
+    return StageResult(
+        "braking",
+        {
+            "max_brake_torque_front": P(mf, "N.m", "maximum brake torque, front axle (both wheels)", src),
+            "max_brake_torque_rear": P(mr, "N.m", "maximum brake torque, rear axle (both wheels)", src),
+            "max_brake_torque": P(mf + mr, "N.m", "maximum brake torque, whole car", src),
+            "brake_bias_front": P(brake_bias_front, "1", "brake bias used (front share)", "run option"),
+            "max_brake_pressure": P(max_pressure_pa, "Pa", "maximum line pressure used", "run option"),
+        },
+    )
 
 
 class BrakingOptions(StageOptions):
@@ -91,11 +103,16 @@ class BrakingStage(Stage):
 
     def run(self, inputs: StageInputs, options: BrakingOptions) -> StageResult:
         v = inputs.car.vehicle
-        axles = {a: BrakeAxle(v[f"{a}.brake_piston_area"], v[f"{a}.brake_effective_radius"],
-                              v[f"{a}.brake_pad_friction"]) for a in ("front", "rear")}
-        return compute_braking_parameters(axles["front"], axles["rear"],
-                                          max_pressure_pa=to_si(options.max_pressure_bar, "bar"),
-                                          brake_bias_front=options.brake_bias_front)
+        axles = {
+            a: BrakeAxle(v[f"{a}.brake_piston_area"], v[f"{a}.brake_effective_radius"], v[f"{a}.brake_pad_friction"])
+            for a in ("front", "rear")
+        }
+        return compute_braking_parameters(
+            axles["front"],
+            axles["rear"],
+            max_pressure_pa=to_si(options.max_pressure_bar, "bar"),
+            brake_bias_front=options.brake_bias_front,
+        )
 
 
 STAGE = BrakingStage()

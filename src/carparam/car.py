@@ -27,9 +27,20 @@ from pathlib import Path
 from carparam.errors import InputFileError
 from carparam.tomlfile import read_toml
 
-__all__ = ["CarConfig", "ExperimentSpec", "EXPERIMENTS", "OPTION_TABLES", "CAR_ID_PATTERN", "load_car",
-           "register_experiment", "register_option_table", "resolve_inside", "closest", "file_record",
-           "sha256_file"]
+__all__ = [
+    "CarConfig",
+    "ExperimentSpec",
+    "EXPERIMENTS",
+    "OPTION_TABLES",
+    "CAR_ID_PATTERN",
+    "load_car",
+    "register_experiment",
+    "register_option_table",
+    "resolve_inside",
+    "closest",
+    "file_record",
+    "sha256_file",
+]
 
 #: What a car id must look like (it names the output folder ``<out>/<id>``).
 CAR_ID_PATTERN = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
@@ -107,14 +118,30 @@ def register_option_table(name: str) -> str:
     return name
 
 
-for _spec in (ExperimentSpec("static"), ExperimentSpec("acceleration"),
-              ExperimentSpec("suspension_front", one_of=("fmu", "csv")),
-              ExperimentSpec("suspension_rear", one_of=("fmu", "csv")),
-              ExperimentSpec("aero_map", optional=("logged_lap",)),
-              ExperimentSpec("vehicle"), ExperimentSpec("vehicle_dynamics")):
+for _spec in (
+    ExperimentSpec("static"),
+    ExperimentSpec("acceleration"),
+    ExperimentSpec("suspension_front", one_of=("fmu", "csv")),
+    ExperimentSpec("suspension_rear", one_of=("fmu", "csv")),
+    ExperimentSpec("aero_map", optional=("logged_lap",)),
+    ExperimentSpec("vehicle"),
+    ExperimentSpec("vehicle_dynamics"),
+):
     register_experiment(_spec)
-for _name in ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training_data",
-              "aero_training", "aero_validation", "aero_sensitivity", "vehicle", "reference_manoeuvres"):
+for _name in (
+    "static",
+    "braking",
+    "tyre",
+    "engine",
+    "acceleration",
+    "suspension",
+    "aero_training_data",
+    "aero_training",
+    "aero_validation",
+    "aero_sensitivity",
+    "vehicle",
+    "reference_manoeuvres",
+):
     register_option_table(_name)
 
 #: Tables and keys of car.toml (``experiments``/``options`` are checked against the registries).
@@ -149,15 +176,20 @@ def resolve_inside(relative, base: Path, roots, *, what: str, file) -> Path:
         raise InputFileError(f"{what} = {relative!r}; expected a non-empty path string", file)
     try:
         path = (base / relative).resolve(strict=False)
-    except (RuntimeError, OSError) as exc:   # symlink loop (RuntimeError before Python 3.13)
-        raise InputFileError(f"{what} = {str(relative)!r} cannot be resolved ({type(exc).__name__}: a symlink "
-                             "loop?); expected a path to a file", file) from None
+    except (RuntimeError, OSError) as exc:  # symlink loop (RuntimeError before Python 3.13)
+        raise InputFileError(
+            f"{what} = {str(relative)!r} cannot be resolved ({type(exc).__name__}: a symlink "
+            "loop?); expected a path to a file",
+            file,
+        ) from None
     roots = [Path(r) for r in roots]
     if not any(path == r or path.is_relative_to(r) for r in roots):
         raise InputFileError(
             f"{what} = {str(relative)!r} resolves to {path}, outside the car folder and its allowed roots "
             f"({', '.join(str(r) for r in roots)}); expected a path inside them (declare another folder in "
-            "[car] allowed_roots of car.toml)", file)
+            "[car] allowed_roots of car.toml)",
+            file,
+        )
     return path
 
 
@@ -175,23 +207,28 @@ class CarConfig:
     vehicle_xml: Path
     vehicle_mapping: Path
     experiments: dict = field(default_factory=dict)  # name -> {"fmu": Path, "mapping": Path}
-    options: dict = field(default_factory=dict)      # stage -> dict
+    options: dict = field(default_factory=dict)  # stage -> dict
     vehicle_overrides: dict = field(default_factory=dict)  # canonical parameter -> SI value
-    allowed_roots: tuple = ()                        # resolved folders, car folder first
+    allowed_roots: tuple = ()  # resolved folders, car folder first
 
     def read_vehicle(self):
         """The car's vehicle parameters (XML through its mapping, with this car's overrides)."""
         from carparam.vehicle import read_vehicle
 
-        return read_vehicle(self.vehicle_xml, self.vehicle_mapping, self.vehicle_overrides,
-                            allowed_roots=self.allowed_roots or (self.folder,))
+        return read_vehicle(
+            self.vehicle_xml,
+            self.vehicle_mapping,
+            self.vehicle_overrides,
+            allowed_roots=self.allowed_roots or (self.folder,),
+        )
 
     def experiment(self, name: str) -> dict:
         try:
             return self.experiments[name]
         except KeyError:
-            raise InputFileError(f"[experiments.{name}] missing; the {name} stage needs an FMU and a mapping",
-                                 self.folder / "car.toml") from None
+            raise InputFileError(
+                f"[experiments.{name}] missing; the {name} stage needs an FMU and a mapping", self.folder / "car.toml"
+            ) from None
 
     def stage_options(self, stage: str) -> dict:
         return dict(self.options.get(stage, {}))
@@ -221,32 +258,39 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
     doc = read_toml(path, "car.toml (in the car folder)")
     for key in doc:
         if key not in TOP_TABLES:
-            raise InputFileError(f"unknown table [{key}]{closest(key, TOP_TABLES)}; expected some of "
-                                 f"{', '.join(TOP_TABLES)}", path)
+            raise InputFileError(
+                f"unknown table [{key}]{closest(key, TOP_TABLES)}; expected some of {', '.join(TOP_TABLES)}", path
+            )
     car = _table(doc, "car", path)
     for key in car:
         if key not in CAR_KEYS:
-            raise InputFileError(f"[car] unknown key {key!r}{closest(key, CAR_KEYS)}; expected some of "
-                                 f"{', '.join(CAR_KEYS)}", path)
+            raise InputFileError(
+                f"[car] unknown key {key!r}{closest(key, CAR_KEYS)}; expected some of {', '.join(CAR_KEYS)}", path
+            )
     for key in ("id", "vehicle_xml", "vehicle_mapping"):
         if not isinstance(car.get(key), str):
             raise InputFileError(f"[car] {key} missing; expected a string", path)
     if "name" in car and not isinstance(car["name"], str):
         raise InputFileError(f"[car] name = {car['name']!r}; expected a string", path)
     if not CAR_ID_PATTERN.match(car["id"]):
-        raise InputFileError(f"[car] id = {car['id']!r}; expected lower-case letters, digits, '_' and '-', "
-                             f"starting with a letter or digit ({CAR_ID_PATTERN.pattern}): it names the "
-                             "output folder", path)
+        raise InputFileError(
+            f"[car] id = {car['id']!r}; expected lower-case letters, digits, '_' and '-', "
+            f"starting with a letter or digit ({CAR_ID_PATTERN.pattern}): it names the "
+            "output folder",
+            path,
+        )
     extra = car.get("allowed_roots", [])
     if not isinstance(extra, list) or not all(isinstance(r, str) and r.strip() for r in extra):
-        raise InputFileError(f"[car] allowed_roots = {extra!r}; expected a list of folder paths (relative to "
-                             "the car folder)", path)
+        raise InputFileError(
+            f"[car] allowed_roots = {extra!r}; expected a list of folder paths (relative to the car folder)", path
+        )
     roots = [folder]
     for r in extra:
         root = (folder / r).resolve()
         if not root.is_dir():
-            raise InputFileError(f"[car] allowed_roots entry {r!r} resolves to {root}, not a folder; expected "
-                                 "an existing folder", path)
+            raise InputFileError(
+                f"[car] allowed_roots entry {r!r} resolves to {root}, not a folder; expected an existing folder", path
+            )
         roots.append(root)
 
     def inside(rel, what):
@@ -256,42 +300,61 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
     for name, entry in _table(doc, "experiments", path).items():
         spec = EXPERIMENTS.get(name)
         if spec is None:
-            raise InputFileError(f"[experiments.{name}]: no stage runs an experiment named {name!r}"
-                                 f"{closest(name, EXPERIMENTS)}; expected one of {', '.join(sorted(EXPERIMENTS))}",
-                                 path)
+            raise InputFileError(
+                f"[experiments.{name}]: no stage runs an experiment named {name!r}"
+                f"{closest(name, EXPERIMENTS)}; expected one of {', '.join(sorted(EXPERIMENTS))}",
+                path,
+            )
         if not isinstance(entry, dict):
             raise InputFileError(f"[experiments.{name}] = {entry!r}; expected a table", path)
         for key in entry:
             if key not in spec.keys:
-                raise InputFileError(f"[experiments.{name}] unknown key {key!r}{closest(key, spec.keys)}; "
-                                     f"expected some of {', '.join(spec.keys)}", path)
+                raise InputFileError(
+                    f"[experiments.{name}] unknown key {key!r}{closest(key, spec.keys)}; "
+                    f"expected some of {', '.join(spec.keys)}",
+                    path,
+                )
         given = [k for k in spec.one_of if k in entry]
         missing = [k for k in spec.required if k not in entry]
         if missing or (spec.one_of and len(given) != 1):
             need = " and ".join(f'{k} = "..."' for k in spec.required)
             alt = " or ".join(f'{k} = "..."' for k in spec.one_of)
-            raise InputFileError(f"[experiments.{name}] needs {need}" + (
-                f" and exactly one of {alt}" if len(spec.one_of) > 1 else f" and {alt}" if spec.one_of else "")
-                + (" (results of your own batch runs)" if "csv" in spec.one_of else ""), path)
-        experiments[name] = {k: inside(v, f"[experiments.{name}] {k}") if k in spec.paths else v
-                             for k, v in entry.items()}
+            raise InputFileError(
+                f"[experiments.{name}] needs {need}"
+                + (f" and exactly one of {alt}" if len(spec.one_of) > 1 else f" and {alt}" if spec.one_of else "")
+                + (" (results of your own batch runs)" if "csv" in spec.one_of else ""),
+                path,
+            )
+        experiments[name] = {
+            k: inside(v, f"[experiments.{name}] {k}") if k in spec.paths else v for k, v in entry.items()
+        }
     options = _table(doc, "options", path)
     for name, table in options.items():
         if name not in OPTION_TABLES:
-            raise InputFileError(f"[options.{name}]: no stage reads options named {name!r}"
-                                 f"{closest(name, OPTION_TABLES)}; expected one of {', '.join(sorted(OPTION_TABLES))}",
-                                 path)
+            raise InputFileError(
+                f"[options.{name}]: no stage reads options named {name!r}"
+                f"{closest(name, OPTION_TABLES)}; expected one of {', '.join(sorted(OPTION_TABLES))}",
+                path,
+            )
         if not isinstance(table, dict):
             raise InputFileError(f"[options.{name}] = {table!r}; expected a table", path)
     overrides = _table(doc, "vehicle_overrides", path)
     retention = _table(doc, "retention", path)  # read by carparam gc (carparam.retention)
     for key, value in retention.items():
         if key != "keep_runs":
-            raise InputFileError(f"[retention] {key}: unknown key{closest(key, ('keep_runs',))}; expected keep_runs",
-                                 path)
+            raise InputFileError(
+                f"[retention] {key}: unknown key{closest(key, ('keep_runs',))}; expected keep_runs", path
+            )
         if not isinstance(value, int) or isinstance(value, bool) or value < 0:
             raise InputFileError(f"[retention] keep_runs = {value!r}; expected an integer >= 0", path)
-    return CarConfig(folder, car["id"], car.get("name", car["id"]),
-                     inside(car["vehicle_xml"], "[car] vehicle_xml"),
-                     inside(car["vehicle_mapping"], "[car] vehicle_mapping"), experiments, options,
-                     dict(overrides), tuple(roots))
+    return CarConfig(
+        folder,
+        car["id"],
+        car.get("name", car["id"]),
+        inside(car["vehicle_xml"], "[car] vehicle_xml"),
+        inside(car["vehicle_mapping"], "[car] vehicle_mapping"),
+        experiments,
+        options,
+        dict(overrides),
+        tuple(roots),
+    )

@@ -60,8 +60,10 @@ class CarCheck:
         if len(self.problems) == 1:
             raise InputFileError(self.problems[0])
         if self.problems:
-            raise InputFileError(f"{len(self.problems)} problems in car {self.folder}:\n  - "
-                                 + "\n  - ".join(p.replace("\n", "\n    ") for p in self.problems))
+            raise InputFileError(
+                f"{len(self.problems)} problems in car {self.folder}:\n  - "
+                + "\n  - ".join(p.replace("\n", "\n    ") for p in self.problems)
+            )
 
     def summary(self) -> str:
         """The text ``carparam check`` prints."""
@@ -102,8 +104,8 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     -------
     CarCheck
     """
-    from carparam.car import load_car
     from carparam.aero.validation import read_logged_lap
+    from carparam.car import load_car
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.fmu.runner import check_variables
     from carparam.suspension import read_suspension_csv
@@ -139,8 +141,13 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
             continue
         mapping = attempt(read_experiment_mapping, entry["mapping"])
         if not Path(entry["fmu"]).is_file():
-            problems.append(str(InputFileError(f"[experiments.{name}] fmu = {entry['fmu']}: file does not exist; "
-                                               "expected an FMU", car_toml)))
+            problems.append(
+                str(
+                    InputFileError(
+                        f"[experiments.{name}] fmu = {entry['fmu']}: file does not exist; expected an FMU", car_toml
+                    )
+                )
+            )
         elif mapping is not None:
             names = [s.variable for s in mapping.signals.values()] + list(mapping.parameters)
             attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"]))

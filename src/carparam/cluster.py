@@ -20,8 +20,14 @@ from urllib.parse import urlsplit
 
 from carparam.errors import CarparamError
 
-__all__ = ["DEFAULTS", "DaskAddress", "DaskAddressError", "DaskSchedulerUnreachable", "parse_dask_address",
-           "check_dask_scheduler"]
+__all__ = [
+    "DEFAULTS",
+    "DaskAddress",
+    "DaskAddressError",
+    "DaskSchedulerUnreachable",
+    "parse_dask_address",
+    "check_dask_scheduler",
+]
 
 #: cluster check settings (one place)
 DEFAULTS = {
@@ -43,8 +49,8 @@ class DaskAddress:
     """A parsed scheduler address."""
 
     scheme: str  #: ``tcp`` or ``tls``
-    host: str    #: host name or IP address
-    port: int    #: TCP port
+    host: str  #: host name or IP address
+    port: int  #: TCP port
 
     def __str__(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
@@ -67,8 +73,10 @@ def parse_dask_address(address: str) -> DaskAddress:
         raise DaskAddressError(f"dask_address = {address!r} has no scheme; {expected}")
     parts = urlsplit(text)
     if parts.scheme not in DEFAULTS["schemes"]:
-        raise DaskAddressError(f"dask_address = {address!r}: scheme {parts.scheme!r} is not one of "
-                               f"{', '.join(DEFAULTS['schemes'])}; {expected}")
+        raise DaskAddressError(
+            f"dask_address = {address!r}: scheme {parts.scheme!r} is not one of "
+            f"{', '.join(DEFAULTS['schemes'])}; {expected}"
+        )
     if parts.path not in ("", "/") or parts.query or parts.fragment:
         raise DaskAddressError(f"dask_address = {address!r} has a path or query; {expected}")
     try:
@@ -106,8 +114,9 @@ def check_dask_scheduler(address: str, *, timeout_s: float = DEFAULTS["timeout_s
         with socket.create_connection((parsed.host, parsed.port), timeout=timeout_s):
             pass
     except OSError as exc:
-        raise DaskSchedulerUnreachable(f"Dask scheduler at {parsed} not reachable within {timeout_s:g} s "
-                                       f"({exc.__class__.__name__}: {exc}); {hint}") from None
+        raise DaskSchedulerUnreachable(
+            f"Dask scheduler at {parsed} not reachable within {timeout_s:g} s ({exc.__class__.__name__}: {exc}); {hint}"
+        ) from None
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - distributed is a dependency
@@ -127,7 +136,8 @@ def check_dask_scheduler(address: str, *, timeout_s: float = DEFAULTS["timeout_s
     worker.join(2.0 * timeout_s + 1.0)
     if "client" not in box:
         why = box["error"].__class__.__name__ if "error" in box else "no answer"
-        raise DaskSchedulerUnreachable(f"{parsed} accepts connections but no Dask scheduler answered within "
-                                       f"{timeout_s:g} s ({why}); {hint}")
+        raise DaskSchedulerUnreachable(
+            f"{parsed} accepts connections but no Dask scheduler answered within {timeout_s:g} s ({why}); {hint}"
+        )
     box["client"].close()
     return parsed

@@ -61,8 +61,11 @@ def _fsync_dir(path: Path) -> None:
 def _new_run_id() -> str:
     """``<UTC time to the ns>-<random>``: names sort in creation order."""
     ns = time.time_ns()
-    return (time.strftime("%Y%m%dT%H%M%S", time.gmtime(ns // 1_000_000_000)) + f".{ns % 1_000_000_000:09d}-"
-            + uuid.uuid4().hex[:8])
+    return (
+        time.strftime("%Y%m%dT%H%M%S", time.gmtime(ns // 1_000_000_000))
+        + f".{ns % 1_000_000_000:09d}-"
+        + uuid.uuid4().hex[:8]
+    )
 
 
 def clean_stale(out_dir: str | os.PathLike) -> list[Path]:
@@ -154,7 +157,7 @@ class OutputCommit:
         self.folder = self.out_dir / RUNS / f"{self.run_id}.partial"
         self.committed: Path | None = None
 
-    def __enter__(self) -> "OutputCommit":
+    def __enter__(self) -> OutputCommit:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         clean_stale(self.out_dir)
         self.folder.mkdir(parents=True)
@@ -199,13 +202,15 @@ class OutputCommit:
         """Make each stable name a symlink ``current/<name>``; keep an older layout's files visible."""
         out = self.out_dir
         wanted = {name: f"{CURRENT}/{name}" for name in self.names}
-        if all((out / n).is_symlink() and os.readlink(out / n) == t for n, t in wanted.items()) \
-                and (out / CURRENT).is_symlink():
+        if (
+            all((out / n).is_symlink() and os.readlink(out / n) == t for n, t in wanted.items())
+            and (out / CURRENT).is_symlink()
+        ):
             return
         if not (out / CURRENT).is_symlink():
             # first commit here: the previous set (regular files of the older layout, if any) gets a run
             # folder of its own and becomes current, so swapping names to links changes nothing visible
-            legacy_id = "legacy-" + uuid.uuid4().hex[:8]   # sorts as the oldest run
+            legacy_id = "legacy-" + uuid.uuid4().hex[:8]  # sorts as the oldest run
             staging = out / RUNS / f"{legacy_id}.partial"
             staging.mkdir(parents=True)
             for name in self.names:
@@ -228,9 +233,11 @@ class OutputCommit:
     def _prune(self) -> None:
         runs = self.out_dir / RUNS
         current = current_run(self.out_dir)
-        done = sorted((p for p in runs.iterdir() if p.is_dir() and _RUN_ID.match(p.name)),
-                      key=lambda p: (not p.name.startswith("legacy-"), p.name))
-        for p in done[:-self.keep]:
+        done = sorted(
+            (p for p in runs.iterdir() if p.is_dir() and _RUN_ID.match(p.name)),
+            key=lambda p: (not p.name.startswith("legacy-"), p.name),
+        )
+        for p in done[: -self.keep]:
             if current is not None and p.resolve() == current:
                 continue
             shutil.rmtree(p, ignore_errors=True)

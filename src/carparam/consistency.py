@@ -33,12 +33,17 @@ __all__ = ["REFERENCE_KEYS", "TARGETS", "compare_with_reference", "plot_consiste
 
 #: reference-manoeuvre parameters the comparison reads: key -> (unit, list or scalar)
 REFERENCE_KEYS = {
-    "acceleration_time": ("s", "list"), "acceleration_speed": ("m/s", "list"),
+    "acceleration_time": ("s", "list"),
+    "acceleration_speed": ("m/s", "list"),
     "acceleration_distance": ("m", "list"),
-    "braking_time": ("s", "list"), "braking_speed": ("m/s", "list"), "braking_distance": ("m", "list"),
-    "braking_start_speed": ("m/s", "scalar"), "braking_end_speed": ("m/s", "scalar"),
+    "braking_time": ("s", "list"),
+    "braking_speed": ("m/s", "list"),
+    "braking_distance": ("m", "list"),
+    "braking_start_speed": ("m/s", "scalar"),
+    "braking_end_speed": ("m/s", "scalar"),
     "braking_pressure": ("Pa", "scalar"),
-    "cornering_speed": ("m/s", "list"), "cornering_ay_max": ("m/s2", "list"),
+    "cornering_speed": ("m/s", "list"),
+    "cornering_ay_max": ("m/s2", "list"),
 }
 
 #: largest |relative error| per group
@@ -75,8 +80,11 @@ def _read_reference(reference: dict) -> dict:
                 problems.append(f"{key} = {v!r}; expected a finite number")
                 continue
             out[key] = float(v)
-    for group in (("acceleration_time", "acceleration_speed", "acceleration_distance"),
-                  ("braking_time", "braking_speed", "braking_distance"), ("cornering_speed", "cornering_ay_max")):
+    for group in (
+        ("acceleration_time", "acceleration_speed", "acceleration_distance"),
+        ("braking_time", "braking_speed", "braking_distance"),
+        ("cornering_speed", "cornering_ay_max"),
+    ):
         lens = {k: len(out[k]) for k in group if k in out}
         if len(set(lens.values())) > 1:
             problems.append(f"lengths {lens}; expected equal lengths")
@@ -88,8 +96,9 @@ def _read_reference(reference: dict) -> dict:
 def _time_to_speed(t, v, target, label):
     i = np.nonzero(v >= target * (1 - 1e-12))[0]
     if len(i) == 0:
-        raise StageError(f"reference acceleration reaches {v.max() * 3.6:.1f} km/h; expected {target * 3.6:.0f} km/h "
-                         f"for {label}")
+        raise StageError(
+            f"reference acceleration reaches {v.max() * 3.6:.1f} km/h; expected {target * 3.6:.0f} km/h for {label}"
+        )
     k = int(i[0])
     if k == 0:
         return float(t[0])
@@ -99,8 +108,10 @@ def _time_to_speed(t, v, target, label):
 def _distance_between(v, s, v_from, v_to, label):
     tol = 1e-9 * v_from
     if not (v.max() >= v_from - tol and v.min() <= v_to + tol):
-        raise StageError(f"reference braking covers {v.min() * 3.6:.1f}..{v.max() * 3.6:.1f} km/h; expected "
-                         f"{v_to * 3.6:.0f}..{v_from * 3.6:.0f} km/h for {label}")
+        raise StageError(
+            f"reference braking covers {v.min() * 3.6:.1f}..{v.max() * 3.6:.1f} km/h; expected "
+            f"{v_to * 3.6:.0f}..{v_from * 3.6:.0f} km/h for {label}"
+        )
     order = np.argsort(v)
     d = np.interp([v_from, v_to], v[order], s[order])
     return float(d[1] - d[0])
@@ -137,8 +148,7 @@ def compare_with_reference(model: DoubleTrackModel, reference: dict, *, targets:
     # acceleration from the reference's first sample
     t_ref, v_ref = ref["acceleration_time"], ref["acceleration_speed"]
     top = float(v_ref.max())
-    acc = solve_acceleration(model, start_speed_m_s=float(v_ref[0]),
-                             end_speed_m_s=min(top, 0.999 * top_speed(model)))
+    acc = solve_acceleration(model, start_speed_m_s=float(v_ref[0]), end_speed_m_s=min(top, 0.999 * top_speed(model)))
     for kmh in ACCEL_SPEEDS_KMH:
         name = f"accel_time_0_{kmh}_kmh"
         r = _time_to_speed(t_ref, v_ref, kmh / 3.6, name) - float(t_ref[0])
@@ -149,8 +159,9 @@ def compare_with_reference(model: DoubleTrackModel, reference: dict, *, targets:
     v0, v1 = ref["braking_start_speed"], ref["braking_end_speed"]
     brk = solve_braking(model, v0, v1, pressure_pa=ref["braking_pressure"])
     name = f"braking_distance_{BRAKING_KMH[0]}_{BRAKING_KMH[1]}_kmh"
-    r = _distance_between(ref["braking_speed"], ref["braking_distance"], BRAKING_KMH[0] / 3.6, BRAKING_KMH[1] / 3.6,
-                          name)
+    r = _distance_between(
+        ref["braking_speed"], ref["braking_distance"], BRAKING_KMH[0] / 3.6, BRAKING_KMH[1] / 3.6, name
+    )
     m = brk.distance_between(BRAKING_KMH[0] / 3.6, BRAKING_KMH[1] / 3.6)
     rows.append((name, "braking", "m", r, m))
 
@@ -170,26 +181,44 @@ def compare_with_reference(model: DoubleTrackModel, reference: dict, *, targets:
         worst[group] = max(worst[group], abs(err))
         params[f"{name}_reference"] = P(r, unit, f"{name}: full vehicle (reference manoeuvre)", "reference manoeuvre")
         params[f"{name}_model"] = P(m if math.isfinite(m) else None, unit, f"{name}: simplified model", _SOURCE)
-        params[f"{name}_rel_error"] = P(err if math.isfinite(err) else None, "1",
-                                        f"{name}: (model - reference) / reference", _SOURCE)
+        params[f"{name}_rel_error"] = P(
+            err if math.isfinite(err) else None, "1", f"{name}: (model - reference) / reference", _SOURCE
+        )
     for group, w in worst.items():
-        params[f"max_rel_error_{group}"] = P(w if math.isfinite(w) else None, "1",
-                                             f"largest |relative error| of the {group} metrics (target "
-                                             f"{targets[group] * 100:.0f} %)", _SOURCE)
+        params[f"max_rel_error_{group}"] = P(
+            w if math.isfinite(w) else None,
+            "1",
+            f"largest |relative error| of the {group} metrics (target {targets[group] * 100:.0f} %)",
+            _SOURCE,
+        )
     met = {g: bool(worst[g] <= targets[g]) for g in targets}
-    notes = tuple(f"{g}: largest relative error {worst[g] * 100:.2f} % misses the {targets[g] * 100:.0f} % target"
-                  for g in targets if not met[g]) + tuple(model.params.assumptions)
+    notes = tuple(
+        f"{g}: largest relative error {worst[g] * 100:.2f} % misses the {targets[g] * 100:.0f} % target"
+        for g in targets
+        if not met[g]
+    ) + tuple(model.params.assumptions)
     curves = {
-        "acceleration": {"reference_time": t_ref.tolist(), "reference_speed": v_ref.tolist(),
-                         "model_time": acc.time_s.tolist(), "model_speed": acc.speed_m_s.tolist()},
-        "braking": {"reference_speed": ref["braking_speed"].tolist(),
-                    "reference_distance": ref["braking_distance"].tolist(),
-                    "model_speed": brk.speed_m_s.tolist(), "model_distance": brk.distance_m.tolist()},
-        "cornering": {"speed": v_c.tolist(), "reference_ay_max": ref["cornering_ay_max"].tolist(),
-                      "model_ay_max": lat.ay_max_m_s2.tolist()},
+        "acceleration": {
+            "reference_time": t_ref.tolist(),
+            "reference_speed": v_ref.tolist(),
+            "model_time": acc.time_s.tolist(),
+            "model_speed": acc.speed_m_s.tolist(),
+        },
+        "braking": {
+            "reference_speed": ref["braking_speed"].tolist(),
+            "reference_distance": ref["braking_distance"].tolist(),
+            "model_speed": brk.speed_m_s.tolist(),
+            "model_distance": brk.distance_m.tolist(),
+        },
+        "cornering": {
+            "speed": v_c.tolist(),
+            "reference_ay_max": ref["cornering_ay_max"].tolist(),
+            "model_ay_max": lat.ay_max_m_s2.tolist(),
+        },
     }
-    return StageResult("consistency", params, metrics={"targets": targets, "target_met": met}, notes=notes,
-                       detail={"curves": curves})
+    return StageResult(
+        "consistency", params, metrics={"targets": targets, "target_met": met}, notes=notes, detail={"curves": curves}
+    )
 
 
 def plot_consistency(result: StageResult, out_dir: str | os.PathLike) -> dict:
@@ -206,20 +235,40 @@ def plot_consistency(result: StageResult, out_dir: str | os.PathLike) -> dict:
     out = {}
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     specs = (
-        ("acceleration_speed_time", "acceleration", "time [s]", "speed [km/h]",
-         lambda d, w: (np.asarray(d[f"{w}_time"]), np.asarray(d[f"{w}_speed"]) * 3.6)),
-        ("braking_distance_speed", "braking", "speed [km/h]", "distance from brake onset [m]",
-         lambda d, w: (np.asarray(d[f"{w}_speed"]) * 3.6, np.asarray(d[f"{w}_distance"]))),
-        ("ay_max_speed", "cornering", "speed [km/h]", "maximum lateral acceleration [m/s2]",
-         lambda d, w: (np.asarray(d["speed"]) * 3.6, np.asarray(d[f"{w}_ay_max"]))),
+        (
+            "acceleration_speed_time",
+            "acceleration",
+            "time [s]",
+            "speed [km/h]",
+            lambda d, w: (np.asarray(d[f"{w}_time"]), np.asarray(d[f"{w}_speed"]) * 3.6),
+        ),
+        (
+            "braking_distance_speed",
+            "braking",
+            "speed [km/h]",
+            "distance from brake onset [m]",
+            lambda d, w: (np.asarray(d[f"{w}_speed"]) * 3.6, np.asarray(d[f"{w}_distance"])),
+        ),
+        (
+            "ay_max_speed",
+            "cornering",
+            "speed [km/h]",
+            "maximum lateral acceleration [m/s2]",
+            lambda d, w: (np.asarray(d["speed"]) * 3.6, np.asarray(d[f"{w}_ay_max"])),
+        ),
     )
     for name, key, xl, yl, xy in specs:
         fig = new_figure(figsize=(7, 4.5))
         ax = fig.subplots()
         for who, style in (("reference", "-"), ("model", "--")):
             x, y = xy(c[key], who)
-            ax.plot(x, y, style, marker="o" if key == "cornering" else None,
-                    label="full vehicle (reference)" if who == "reference" else "simplified model")
+            ax.plot(
+                x,
+                y,
+                style,
+                marker="o" if key == "cornering" else None,
+                label="full vehicle (reference)" if who == "reference" else "simplified model",
+            )
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
         ax.grid(True, lw=0.3)

@@ -23,8 +23,7 @@ __all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "REFERENCE_STAGE",
 #: the stage that publishes the reference manoeuvres (issue 11)
 REFERENCE_STAGE = "reference_manoeuvres"
 #: the stages whose published tables fill the model
-MODEL_STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training",
-                "aero_validation")
+MODEL_STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training", "aero_validation")
 
 
 class ConsistencyOptions(StageOptions):
@@ -66,13 +65,15 @@ def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None 
     method = inputs.car.vehicle.get("powertrain.method") or "engine"
     acc = inputs.upstream.get("acceleration")
     sheet = traction_curve(method, inputs.upstream["engine"].result, acc.result if acc else None)
-    traction = {"wheel_speed": {"value": sheet["wheel_speed [rad/s]"], "unit": "rad/s"},
-                "wheel_torque": {"value": sheet["wheel_torque [N.m]"], "unit": "N.m"}}
-    params = parse_model_parameters({"stages": stages}, network=network, traction=traction,
-                                    where="this run's workbook")
+    traction = {
+        "wheel_speed": {"value": sheet["wheel_speed [rad/s]"], "unit": "rad/s"},
+        "wheel_torque": {"value": sheet["wheel_torque [N.m]"], "unit": "N.m"},
+    }
+    params = parse_model_parameters({"stages": stages}, network=network, traction=traction, where="this run's workbook")
     opt = options or ConsistencyOptions()
-    return DoubleTrackModel(params, ModelOptions(air_density_kg_m3=opt.air_density_kg_m3,
-                                                 rolling_resistance=opt.rolling_resistance))
+    return DoubleTrackModel(
+        params, ModelOptions(air_density_kg_m3=opt.air_density_kg_m3, rolling_resistance=opt.rolling_resistance)
+    )
 
 
 class ConsistencyStage(Stage):

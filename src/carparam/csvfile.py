@@ -82,22 +82,36 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
             seen: dict[str, int] = {}
             for k, name in enumerate(fields):
                 if name in seen:
-                    raise InputFileError(f"{what}: header {name!r} appears twice (columns {seen[name] + 1} and "
-                                         f"{k + 1}); expected unique column names", p, lineno)
+                    raise InputFileError(
+                        f"{what}: header {name!r} appears twice (columns {seen[name] + 1} and "
+                        f"{k + 1}); expected unique column names",
+                        p,
+                        lineno,
+                    )
                 seen[name] = k
             if len(fields) == 1 and ";" in fields[0]:
-                raise InputFileError(f"{what}: the header is one ';'-separated field; expected ',' between "
-                                     "fields and '.' as decimal point", p, lineno)
+                raise InputFileError(
+                    f"{what}: the header is one ';'-separated field; expected ',' between "
+                    "fields and '.' as decimal point",
+                    p,
+                    lineno,
+                )
             if any(not name for name in fields):
-                raise InputFileError(f"{what}: empty header name in column {fields.index('') + 1}; expected a "
-                                     "name for every column", p, lineno)
+                raise InputFileError(
+                    f"{what}: empty header name in column {fields.index('') + 1}; expected a name for every column",
+                    p,
+                    lineno,
+                )
             continue
         if len(fields) != len(header):
             hint = ""
             if _DECIMAL_COMMA.search(stripped) or ";" in stripped:
                 hint = " (decimal commas or ';' separators? expected '.' as decimal point and ',' between fields)"
-            raise InputFileError(f"{what}: row has {len(fields)} fields, the header (line {header_line}) has "
-                                 f"{len(header)}{hint}", p, lineno)
+            raise InputFileError(
+                f"{what}: row has {len(fields)} fields, the header (line {header_line}) has {len(header)}{hint}",
+                p,
+                lineno,
+            )
         rows.append(fields)
         lines.append(lineno)
     if header is None:
@@ -111,8 +125,7 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
     return df
 
 
-def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = None,
-                   context: str = "") -> np.ndarray:
+def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = None, context: str = "") -> np.ndarray:
     """Column ``column`` of a :func:`read_csv_table` table as floats, or an error naming the line.
 
     Parameters
@@ -141,8 +154,12 @@ def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = No
         k = int(np.flatnonzero(bad)[0])
         seen = str(df[column].iloc[k])
         hint = "; a decimal comma? expected '.' as decimal point" if _DECIMAL_COMMA.search(seen) else ""
-        raise InputFileError(f"{what}: column {label or column!r}{context} value {seen[:40]!r} is not a finite number{hint}; "
-                             "expected a number", df.attrs.get("source"), df.attrs["lines"][k])
+        raise InputFileError(
+            f"{what}: column {label or column!r}{context} value {seen[:40]!r} is not a finite number{hint}; "
+            "expected a number",
+            df.attrs.get("source"),
+            df.attrs["lines"][k],
+        )
     return values
 
 
@@ -159,6 +176,10 @@ def check_increasing(df, values: np.ndarray, *, column: str = "time", what: str 
     if bad.size:
         k = int(bad[0]) + 1
         kind = "repeats" if step[k - 1] == 0.0 else "goes back from"
-        raise InputFileError(f"{what}: {column} = {values[k]:g} {kind} {values[k - 1]:g} (line "
-                             f"{df.attrs['lines'][k - 1]}); expected strictly increasing {column} (rows sorted, "
-                             "none repeated)", df.attrs.get("source"), df.attrs["lines"][k])
+        raise InputFileError(
+            f"{what}: {column} = {values[k]:g} {kind} {values[k - 1]:g} (line "
+            f"{df.attrs['lines'][k - 1]}); expected strictly increasing {column} (rows sorted, "
+            "none repeated)",
+            df.attrs.get("source"),
+            df.attrs["lines"][k],
+        )

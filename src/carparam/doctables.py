@@ -52,8 +52,10 @@ def _generate(what: str) -> str:
         return units_table()
     if parts[0] == "signals" and len(parts) == 2 and parts[1] in EXPERIMENT_SIGNALS:
         return signal_table(parts[1])
-    raise ValueError(f"unknown generated block {what!r}; expected 'units' or 'signals <experiment>' with "
-                     f"experiment one of {list(EXPERIMENT_SIGNALS)}")
+    raise ValueError(
+        f"unknown generated block {what!r}; expected 'units' or 'signals <experiment>' with "
+        f"experiment one of {list(EXPERIMENT_SIGNALS)}"
+    )
 
 
 def render(text: str) -> str:
@@ -63,7 +65,7 @@ def render(text: str) -> str:
 
 def main(argv=None) -> int:
     """Rewrite the generated blocks of the given markdown files in place."""
-    for name in (sys.argv[1:] if argv is None else argv):
+    for name in sys.argv[1:] if argv is None else argv:
         path = Path(name)
         text = path.read_text()
         new = render(text)

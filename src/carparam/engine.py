@@ -54,8 +54,8 @@ RPM_TO_RAD_S = to_si(1.0, "rpm")  # the one rpm factor: carparam.units.UNITS
 
 #: Defaults of the engine analysis (one place).
 DEFAULTS: dict = {
-    "full_throttle": 1.0,          # throttle position taken as "full" [1]
-    "throttle_tolerance": 1e-9,    # a map column within this of full throttle is taken as is [1]
+    "full_throttle": 1.0,  # throttle position taken as "full" [1]
+    "throttle_tolerance": 1e-9,  # a map column within this of full throttle is taken as is [1]
     "plot_dpi": 120,
 }
 
@@ -164,7 +164,8 @@ def _check_strictly_increasing(name: str, arr: np.ndarray, unit: str) -> None:
         k = int(bad[0])
         raise InputFileError(
             f"{name} not strictly increasing: {name}[{k}] = {arr[k]:g} {unit}, "
-            f"{name}[{k + 1}] = {arr[k + 1]:g} {unit}; expected strictly increasing values")
+            f"{name}[{k + 1}] = {arr[k + 1]:g} {unit}; expected strictly increasing values"
+        )
 
 
 def full_throttle_curve(speed_rpm, throttle, torque_map, *, full_throttle: float | None = None) -> EngineCurve:
@@ -203,16 +204,21 @@ def full_throttle_curve(speed_rpm, throttle, torque_map, *, full_throttle: float
         _check_strictly_increasing("engine map throttle", thr, "")
     tmap = np.asarray(torque_map, dtype=float)
     if tmap.shape != (speed.size, thr.size):
-        raise InputFileError(f"engine map torque: shape {tmap.shape}; expected ({speed.size}, {thr.size}) "
-                             "(speed x throttle)")
+        raise InputFileError(
+            f"engine map torque: shape {tmap.shape}; expected ({speed.size}, {thr.size}) (speed x throttle)"
+        )
     if not np.all(np.isfinite(tmap)):
         i, j = (int(x[0]) for x in np.nonzero(~np.isfinite(tmap)))
-        raise InputFileError(f"engine map torque[{i}, {j}] = {tmap[i, j]} N m (speed {speed[i]:g} rpm, "
-                             f"throttle {thr[j]:g}); expected a finite number")
+        raise InputFileError(
+            f"engine map torque[{i}, {j}] = {tmap[i, j]} N m (speed {speed[i]:g} rpm, "
+            f"throttle {thr[j]:g}); expected a finite number"
+        )
     tol = DEFAULTS["throttle_tolerance"]
     if full < thr[0] - tol or full > thr[-1] + tol:
-        raise InputFileError(f"engine map throttle range [{thr[0]:g}, {thr[-1]:g}] does not contain full "
-                             f"throttle {full:g}; expected it to")
+        raise InputFileError(
+            f"engine map throttle range [{thr[0]:g}, {thr[-1]:g}] does not contain full "
+            f"throttle {full:g}; expected it to"
+        )
     j = int(np.argmin(np.abs(thr - full)))
     if abs(thr[j] - full) <= tol:
         torque = tmap[:, j].copy()
@@ -244,8 +250,9 @@ def _first_crossing(wa, ta, wb, tb):
     return x0 + (x1 - x0) * d0 / (d0 - d1), "cross"
 
 
-def wheel_torque_envelope(engine_speed_rpm, engine_torque_nm, gear_ratios, final_drive, primary_ratio=1.0,
-                          efficiency=1.0) -> WheelTorqueEnvelope:
+def wheel_torque_envelope(
+    engine_speed_rpm, engine_torque_nm, gear_ratios, final_drive, primary_ratio=1.0, efficiency=1.0
+) -> WheelTorqueEnvelope:
     """Wheel-torque envelope over all gears with shifts at the exact curve crossings.
 
     Parameters
@@ -283,8 +290,9 @@ def wheel_torque_envelope(engine_speed_rpm, engine_torque_nm, gear_ratios, final
         raise InputFileError(f"engine map torque: {torque.size} points; expected {speed.size} (one per speed)")
     if not np.all(np.isfinite(torque)):
         k = int(np.flatnonzero(~np.isfinite(torque))[0])
-        raise InputFileError(f"engine map torque[{k}] = {torque[k]} N m (speed {speed[k]:g} rpm); "
-                             "expected a finite number")
+        raise InputFileError(
+            f"engine map torque[{k}] = {torque[k]} N m (speed {speed[k]:g} rpm); expected a finite number"
+        )
     ratios = np.atleast_1d(np.asarray(gear_ratios, dtype=float))
     if ratios.ndim != 1 or ratios.size < 2:
         raise VehicleParameterError(f"gear ratios: {ratios.size} gear(s) given; expected at least 2")
@@ -296,7 +304,8 @@ def wheel_torque_envelope(engine_speed_rpm, engine_torque_nm, gear_ratios, final
         k = int(bad[0])
         raise VehicleParameterError(
             f"gear ratios not strictly decreasing: gear {k + 1} = {ratios[k]:g}, gear {k + 2} = "
-            f"{ratios[k + 1]:g}; expected each gear's ratio below the previous one")
+            f"{ratios[k + 1]:g}; expected each gear's ratio below the previous one"
+        )
     for name, value in (("final drive", final_drive), ("primary ratio", primary_ratio)):
         v = float(value)
         if not np.isfinite(v) or v <= 0:
@@ -307,8 +316,8 @@ def wheel_torque_envelope(engine_speed_rpm, engine_torque_nm, gear_ratios, final
 
     overall = ratios * float(final_drive) * float(primary_ratio)
     omega_e = speed * RPM_TO_RAD_S
-    gw = omega_e[None, :] / overall[:, None]          # (n_gears, n)
-    gt = torque[None, :] * overall[:, None] * eta     # (n_gears, n)
+    gw = omega_e[None, :] / overall[:, None]  # (n_gears, n)
+    gt = torque[None, :] * overall[:, None] * eta  # (n_gears, n)
     n_gears = ratios.size
 
     shift_w = np.empty(n_gears - 1)
@@ -320,7 +329,8 @@ def wheel_torque_envelope(engine_speed_rpm, engine_torque_nm, gear_ratios, final
                 f"gears {i + 1} and {i + 2} do not overlap in wheel speed (gear {i + 1} ends at "
                 f"{gw[i, -1]:.4g} rad/s, gear {i + 2} starts at {gw[i + 1, 0]:.4g} rad/s): ratio step "
                 f"{ratios[i] / ratios[i + 1]:.4g}; expected below the engine speed span "
-                f"{speed[-1] / speed[0]:.4g}")
+                f"{speed[-1] / speed[0]:.4g}"
+            )
         w, kind = _first_crossing(gw[i], gt[i], gw[i + 1], gt[i + 1])
         shift_w[i] = w
         crossed[i] = kind == "cross"
@@ -330,7 +340,8 @@ def wheel_torque_envelope(engine_speed_rpm, engine_torque_nm, gear_ratios, final
         raise VehicleParameterError(
             f"gear {k + 2} is never the best gear: shift {k + 1}->{k + 2} at {shift_w[k]:.4g} rad/s is not "
             f"below shift {k + 2}->{k + 3} at {shift_w[k + 1]:.4g} rad/s; expected increasing shift speeds "
-            "(check the gear ratios)")
+            "(check the gear ratios)"
+        )
     shift_e = shift_w * overall[:-1] / RPM_TO_RAD_S
 
     # assemble the envelope: gear k from its start (previous shift) to its end (next shift)
@@ -349,8 +360,9 @@ def wheel_torque_envelope(engine_speed_rpm, engine_torque_nm, gear_ratios, final
     wheel_speed = np.concatenate(ws)
     wheel_torque = np.concatenate(ts)
     gear = np.concatenate(gs)
-    return WheelTorqueEnvelope(wheel_speed, wheel_torque, gear, shift_w, shift_e, crossed, gw, gt,
-                               ratios.copy(), overall)
+    return WheelTorqueEnvelope(
+        wheel_speed, wheel_torque, gear, shift_w, shift_e, crossed, gw, gt, ratios.copy(), overall
+    )
 
 
 def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str | None = None):
@@ -375,17 +387,21 @@ def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str 
     fig = new_figure(figsize=(8, 5))
     ax = fig.subplots()
     for k in range(result.n_gears):
-        ax.plot(result.gear_wheel_speed[k], result.gear_wheel_torque[k], lw=1.0, alpha=0.7,
-                label=f"gear {k + 1}")
+        ax.plot(result.gear_wheel_speed[k], result.gear_wheel_torque[k], lw=1.0, alpha=0.7, label=f"gear {k + 1}")
     ax.plot(result.wheel_speed, result.wheel_torque, color="k", lw=2.2, label="envelope")
     st = result.torque_at(result.shift_wheel_speed)
-    before = np.array([np.interp(w, result.gear_wheel_speed[k], result.gear_wheel_torque[k])
-                       for k, w in enumerate(result.shift_wheel_speed)])
+    before = np.array(
+        [
+            np.interp(w, result.gear_wheel_speed[k], result.gear_wheel_torque[k])
+            for k, w in enumerate(result.shift_wheel_speed)
+        ]
+    )
     ax.plot(result.shift_wheel_speed, before, "o", mfc="none", mec="r", ms=8, label="upshift")
     ax.plot(result.shift_wheel_speed, st, "r.", ms=5)
     for k, (w, n) in enumerate(zip(result.shift_wheel_speed, result.shift_engine_speed)):
-        ax.annotate(f"{k + 1}-{k + 2}\n{n:.0f} rpm", (w, before[k]), textcoords="offset points",
-                    xytext=(4, 6), fontsize=7)
+        ax.annotate(
+            f"{k + 1}-{k + 2}\n{n:.0f} rpm", (w, before[k]), textcoords="offset points", xytext=(4, 6), fontsize=7
+        )
     ax.set_xlabel("wheel speed [rad/s]")
     ax.set_ylabel("wheel torque [N m]")
     ax.set_title(title or "Wheel torque per gear and envelope")
@@ -396,6 +412,7 @@ def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str 
 
 # ----------------------------------------------------------------------------- stage
 
+
 def envelope_from_vehicle(vehicle) -> WheelTorqueEnvelope:
     """The wheel-torque envelope of a vehicle's engine map, gears, final drive and efficiency.
 
@@ -404,11 +421,17 @@ def envelope_from_vehicle(vehicle) -> WheelTorqueEnvelope:
     vehicle : carparam.vehicle.VehicleParameters
         ``engine.speed`` [rad/s], ``engine.throttle``, ``engine.torque`` [N m], ``drivetrain.*``.
     """
-    curve = full_throttle_curve(from_si(vehicle["engine.speed"], "rpm"), vehicle["engine.throttle"],
-                                vehicle["engine.torque"])
-    return wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, vehicle["drivetrain.gear_ratios"],
-                                 vehicle["drivetrain.final_drive"], vehicle["drivetrain.primary_ratio"],
-                                 vehicle["drivetrain.efficiency"])
+    curve = full_throttle_curve(
+        from_si(vehicle["engine.speed"], "rpm"), vehicle["engine.throttle"], vehicle["engine.torque"]
+    )
+    return wheel_torque_envelope(
+        curve.engine_speed_rpm,
+        curve.engine_torque_nm,
+        vehicle["drivetrain.gear_ratios"],
+        vehicle["drivetrain.final_drive"],
+        vehicle["drivetrain.primary_ratio"],
+        vehicle["drivetrain.efficiency"],
+    )
 
 
 class EngineStage(Stage):
@@ -424,40 +447,60 @@ class EngineStage(Stage):
         w = env.wheel_speed.tolist()
 
         def curve(y, unit, text):
-            return Curve("wheel_speed", w, "rad/s", y, unit, text, src,
-                         x_description="wheel speed of the traction envelope")
+            return Curve(
+                "wheel_speed", w, "rad/s", y, unit, text, src, x_description="wheel speed of the traction envelope"
+            )
 
         v = inputs.car.vehicle
         xml = "vehicle XML"
         params = {
-            "shift_engine_speed": ParameterValue(env.shift_engine_speed.tolist(), "rpm",
-                                                 "engine speed at each ideal upshift", src),
-            "shift_wheel_speed": ParameterValue(env.shift_wheel_speed.tolist(), "rad/s",
-                                                "wheel speed at each ideal upshift", src),
+            "shift_engine_speed": ParameterValue(
+                env.shift_engine_speed.tolist(), "rpm", "engine speed at each ideal upshift", src
+            ),
+            "shift_wheel_speed": ParameterValue(
+                env.shift_wheel_speed.tolist(), "rad/s", "wheel speed at each ideal upshift", src
+            ),
             # the drivetrain as the lap-time model needs it (rotating inertia, shift losses)
-            "gear_ratios": ParameterValue([float(g) for g in v["drivetrain.gear_ratios"]], "1",
-                                          "gearbox ratio of each gear (engine over gearbox output speed)", xml),
+            "gear_ratios": ParameterValue(
+                [float(g) for g in v["drivetrain.gear_ratios"]],
+                "1",
+                "gearbox ratio of each gear (engine over gearbox output speed)",
+                xml,
+            ),
             "final_drive": ParameterValue(float(v["drivetrain.final_drive"]), "1", "final drive ratio", xml),
             "primary_ratio": ParameterValue(float(v["drivetrain.primary_ratio"]), "1", "primary reduction ratio", xml),
-            "drivetrain_efficiency": ParameterValue(float(v["drivetrain.efficiency"]), "1",
-                                                    "drivetrain efficiency (acts on torque)", xml),
+            "drivetrain_efficiency": ParameterValue(
+                float(v["drivetrain.efficiency"]), "1", "drivetrain efficiency (acts on torque)", xml
+            ),
         }
-        for key, name, unit, text in (("engine.inertia", "engine_inertia", "kg.m2",
-                                       "engine rotating inertia at the crankshaft"),
-                                      ("drivetrain.shift_time", "shift_time", "s", "time of one upshift (no drive)")):
+        for key, name, unit, text in (
+            ("engine.inertia", "engine_inertia", "kg.m2", "engine rotating inertia at the crankshaft"),
+            ("drivetrain.shift_time", "shift_time", "s", "time of one upshift (no drive)"),
+        ):
             value = v.get(key)
             if value is not None:  # optional in the XML: published when given
                 params[name] = ParameterValue(float(value), unit, text, xml)
-        return StageResult("engine", parameters=params, curves={
-            "wheel_torque": curve(env.wheel_torque.tolist(), "N.m", "maximum driven-axle wheel torque (ideal shifts)"),
-            "gear": curve(env.gear.astype(float).tolist(), "1", "gear in use at each envelope point"),
-        }, metrics={"n_shifts": int(env.shift_engine_speed.size)}, detail=env)
+        return StageResult(
+            "engine",
+            parameters=params,
+            curves={
+                "wheel_torque": curve(
+                    env.wheel_torque.tolist(), "N.m", "maximum driven-axle wheel torque (ideal shifts)"
+                ),
+                "gear": curve(env.gear.astype(float).tolist(), "1", "gear in use at each envelope point"),
+            },
+            metrics={"n_shifts": int(env.shift_engine_speed.size)},
+            detail=env,
+        )
 
     def figures(self, result: StageResult, folder) -> list:
         from pathlib import Path
 
-        return [plot_wheel_torque_per_gear(result.detail, Path(folder) / "wheel_torque_per_gear.png",
-                                           title="wheel torque per gear")]
+        return [
+            plot_wheel_torque_per_gear(
+                result.detail, Path(folder) / "wheel_torque_per_gear.png", title="wheel torque per gear"
+            )
+        ]
 
 
 STAGE = EngineStage()

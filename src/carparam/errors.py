@@ -46,8 +46,11 @@ class VehicleParameterError(InputFileError):
         if isinstance(problems, str):
             problems = [problems]
         self.problems = list(problems)
-        text = self.problems[0] if len(self.problems) == 1 else (
-            f"{len(self.problems)} problems:\n  - " + "\n  - ".join(self.problems))
+        text = (
+            self.problems[0]
+            if len(self.problems) == 1
+            else (f"{len(self.problems)} problems:\n  - " + "\n  - ".join(self.problems))
+        )
         super().__init__(text, path)
 
 

@@ -21,8 +21,14 @@ from pathlib import Path
 from carparam.car import load_car, sha256_file
 from carparam.errors import CarparamError, InputFileError
 
-__all__ = ["FileRecord", "ExperimentInputs", "CarInputs", "EXPERIMENT_FILE_KINDS", "EXPERIMENT_FILE_KEYS",
-           "car_input_files"]
+__all__ = [
+    "FileRecord",
+    "ExperimentInputs",
+    "CarInputs",
+    "EXPERIMENT_FILE_KINDS",
+    "EXPERIMENT_FILE_KEYS",
+    "car_input_files",
+]
 
 #: the files an experiment may name in car.toml
 EXPERIMENT_FILE_KINDS = ("fmu", "mapping", "csv", "logged_lap")
@@ -44,7 +50,7 @@ class FileRecord:
     sha256: str
 
     @classmethod
-    def of(cls, path: str | os.PathLike) -> "FileRecord":
+    def of(cls, path: str | os.PathLike) -> FileRecord:
         """Hash the file at ``path``.
 
         Raises
@@ -125,7 +131,7 @@ class CarInputs:
     vehicle_overrides: dict = field(default_factory=dict)
 
     @classmethod
-    def from_folder(cls, folder: str | os.PathLike, *, experiments=None) -> "CarInputs":
+    def from_folder(cls, folder: str | os.PathLike, *, experiments=None) -> CarInputs:
         """Read ``<folder>/car.toml``, the vehicle XML and hash every file the car names.
 
         Parameters
@@ -148,22 +154,35 @@ class CarInputs:
         for name, entry in car.experiments.items():
             if keep is not None and name not in keep:
                 continue
-            experiments[name] = ExperimentInputs(name, **{k: FileRecord.of(entry[k]) for k in EXPERIMENT_FILE_KINDS
-                                                          if k in entry})
-        return cls(id=car.id, name=car.name, folder=car.folder, car_toml=car.folder / "car.toml",
-                   vehicle_xml=FileRecord.of(car.vehicle_xml), vehicle_mapping=FileRecord.of(car.vehicle_mapping),
-                   tyre_front=FileRecord.of(vehicle.resolve_path(vehicle["front.tyre_file"])),
-                   tyre_rear=FileRecord.of(vehicle.resolve_path(vehicle["rear.tyre_file"])),
-                   experiments=experiments, options={k: dict(v) for k, v in car.options.items()},
-                   vehicle=vehicle, vehicle_overrides=dict(car.vehicle_overrides))
+            experiments[name] = ExperimentInputs(
+                name, **{k: FileRecord.of(entry[k]) for k in EXPERIMENT_FILE_KINDS if k in entry}
+            )
+        return cls(
+            id=car.id,
+            name=car.name,
+            folder=car.folder,
+            car_toml=car.folder / "car.toml",
+            vehicle_xml=FileRecord.of(car.vehicle_xml),
+            vehicle_mapping=FileRecord.of(car.vehicle_mapping),
+            tyre_front=FileRecord.of(vehicle.resolve_path(vehicle["front.tyre_file"])),
+            tyre_rear=FileRecord.of(vehicle.resolve_path(vehicle["rear.tyre_file"])),
+            experiments=experiments,
+            options={k: dict(v) for k, v in car.options.items()},
+            vehicle=vehicle,
+            vehicle_overrides=dict(car.vehicle_overrides),
+        )
 
     def records(self) -> dict:
         """``{name: FileRecord}`` of every file (see the module docstring for the names)."""
         out = {}
         for exp in self.experiments.values():
             out.update(exp.records())
-        out.update(vehicle_xml=self.vehicle_xml, vehicle_mapping=self.vehicle_mapping, tyre_front=self.tyre_front,
-                   tyre_rear=self.tyre_rear)
+        out.update(
+            vehicle_xml=self.vehicle_xml,
+            vehicle_mapping=self.vehicle_mapping,
+            tyre_front=self.tyre_front,
+            tyre_rear=self.tyre_rear,
+        )
         return out
 
     def hashes(self) -> dict:
@@ -194,8 +213,9 @@ class CarInputs:
         try:
             return self.experiments[name]
         except KeyError:
-            raise InputFileError(f"[experiments.{name}] missing; expected an FMU (or CSV) and a mapping",
-                                 self.car_toml) from None
+            raise InputFileError(
+                f"[experiments.{name}] missing; expected an FMU (or CSV) and a mapping", self.car_toml
+            ) from None
 
     def stage_options(self, stage: str) -> dict:
         """The raw ``[options.<stage>]`` table (empty when absent)."""

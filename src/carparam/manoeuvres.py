@@ -43,12 +43,34 @@ from carparam.results import Curve, ParameterValue, StageResult, Table
 from carparam.stage import Stage, StageInputs, StageOptions
 from carparam.units import from_si
 
-__all__ = ["ManoeuvreOptions", "AccelerationRun", "BrakingRun", "CorneringPoint", "ReferenceManoeuvres",
-           "acceleration_case", "braking_case", "cornering_case", "steer_ramp_rate", "analyse_acceleration",
-           "analyse_braking_run", "analyse_cornering", "compute_reference_manoeuvres",
-           "plot_acceleration", "plot_braking", "plot_cornering", "plot_gg", "gg_case", "analyse_gg_run", "GGPoint",
-           "ManoeuvreInputs", "manoeuvre_inputs", "ReferenceManoeuvresStage", "STAGE", "SIGNALS",
-           "CURVE_AY_STEP_M_S2"]
+__all__ = [
+    "ManoeuvreOptions",
+    "AccelerationRun",
+    "BrakingRun",
+    "CorneringPoint",
+    "ReferenceManoeuvres",
+    "acceleration_case",
+    "braking_case",
+    "cornering_case",
+    "steer_ramp_rate",
+    "analyse_acceleration",
+    "analyse_braking_run",
+    "analyse_cornering",
+    "compute_reference_manoeuvres",
+    "plot_acceleration",
+    "plot_braking",
+    "plot_cornering",
+    "plot_gg",
+    "gg_case",
+    "analyse_gg_run",
+    "GGPoint",
+    "ManoeuvreInputs",
+    "manoeuvre_inputs",
+    "ReferenceManoeuvresStage",
+    "STAGE",
+    "SIGNALS",
+    "CURVE_AY_STEP_M_S2",
+]
 
 G = 9.80665
 #: Band around the lateral target that counts as held in a g-g run, as a fraction of the limit [1].
@@ -64,12 +86,46 @@ CURVE_AY_STEP_M_S2 = 0.25
 #: Output resolution of the published time curves [s].
 CURVE_TIME_STEP_S = 0.05
 #: Semantic signals every manoeuvre records.
-SIGNALS = ("vx", "vy", "speed", "ax", "ay", "yaw_rate", "yaw_acceleration", "body_slip", "distance", "steer_fl",
-           "steer_fr", "steering_wheel_angle", "kappa_fl", "kappa_fr", "kappa_rl", "kappa_rr",
-           "speed_command_saturated", "steer_saturated", "gear", "brake_pressure")
+SIGNALS = (
+    "vx",
+    "vy",
+    "speed",
+    "ax",
+    "ay",
+    "yaw_rate",
+    "yaw_acceleration",
+    "body_slip",
+    "distance",
+    "steer_fl",
+    "steer_fr",
+    "steering_wheel_angle",
+    "kappa_fl",
+    "kappa_fr",
+    "kappa_rl",
+    "kappa_rr",
+    "speed_command_saturated",
+    "steer_saturated",
+    "gear",
+    "brake_pressure",
+)
 #: Semantic inputs (mapping ``[inputs]``) the manoeuvres set.
-INPUTS = ("initial_speed", "driveline_mode", "speed_control", "speed_target", "speed_control_until", "steer_mode",
-          "steer_ramp_start", "steer_ramp_rate", "ay_ramp_rate", "ay_target_max", "throttle", "brake_pressure", "brake_bias_front", "steering_wheel_angle", "rack_ratio")
+INPUTS = (
+    "initial_speed",
+    "driveline_mode",
+    "speed_control",
+    "speed_target",
+    "speed_control_until",
+    "steer_mode",
+    "steer_ramp_start",
+    "steer_ramp_rate",
+    "ay_ramp_rate",
+    "ay_target_max",
+    "throttle",
+    "brake_pressure",
+    "brake_bias_front",
+    "steering_wheel_angle",
+    "rack_ratio",
+)
 _DRIVELINE = {"open": 0.0, "engine": 1.0, "ideal": 2.0}
 
 
@@ -82,45 +138,67 @@ class ManoeuvreOptions(StageOptions):
 
     rack_ratio_m_per_rad: float = Field(gt=0, description="rack travel per steering-wheel angle [m/rad]")
     acceleration_stop_time_s: float = Field(gt=0, description="stop time of the standing-start run [s]")
-    top_speed_tolerance_m_per_s2: float = Field(gt=0, description="top speed when the acceleration falls below this [m/s2]")
-    braking_start_speed_kmh: float = Field(gt=0, description="braking from this speed (or the top speed if lower) [km/h]")
+    top_speed_tolerance_m_per_s2: float = Field(
+        gt=0, description="top speed when the acceleration falls below this [m/s2]"
+    )
+    braking_start_speed_kmh: float = Field(
+        gt=0, description="braking from this speed (or the top speed if lower) [km/h]"
+    )
     braking_end_speed_kmh: float = Field(gt=0, description="braking down to this speed [km/h]")
     braking_pressure_max_bar: float = Field(gt=0, description="highest line pressure tried [bar]")
-    braking_pressure_steps: int = Field(ge=2, description="pressures tried from BRAKING_PRESSURE_FIRST to 100 % of the maximum")
+    braking_pressure_steps: int = Field(
+        ge=2, description="pressures tried from BRAKING_PRESSURE_FIRST to 100 % of the maximum"
+    )
     lock_slip_ratio: float = Field(gt=0, description="a wheel locks when its |slip ratio| exceeds this [1]")
     cornering_speeds_kmh: tuple[float, ...] = Field(min_length=1, description="steady-cornering speeds [km/h]")
     cornering_steer_rate_rad_per_s: float = Field(gt=0, description="steering-wheel ramp rate [rad/s]")
     cornering_stop_time_s: float = Field(gt=0, description="stop time of each cornering run [s]")
-    steady_body_slip_rate_max_rad_per_s: float = Field(gt=0, description="largest |ay - vx r| / vx of a steady point [rad/s]")
+    steady_body_slip_rate_max_rad_per_s: float = Field(
+        gt=0, description="largest |ay - vx r| / vx of a steady point [rad/s]"
+    )
     steady_speed_error_max_m_per_s: float = Field(gt=0, description="largest |v - target| of a steady point [m/s]")
     gg_speeds_kmh: tuple[float, ...] = Field((), description="speeds of the g-g sweep [km/h] (empty: none)")
-    gg_lateral_fractions: tuple[float, ...] = Field((), description="lateral targets of the g-g sweep, fractions of the limit [1]")
+    gg_lateral_fractions: tuple[float, ...] = Field(
+        (), description="lateral targets of the g-g sweep, fractions of the limit [1]"
+    )
     gg_ramp_time_s: float = Field(1.0, gt=0, description="brake-pressure ramp time of a g-g run [s]")
-    kinematics_travel_range_mm: tuple[float, float] | None = Field(None, description="wheel-travel range of the FMU's kinematics tables [mm] (build)")
-    kinematics_travel_step_mm: float | None = Field(None, gt=0, description="wheel-travel step of the kinematics tables [mm] (build)")
-    kinematics_rack_step_mm: float | None = Field(None, gt=0, description="rack-travel step of the kinematics tables [mm] (build)")
+    kinematics_travel_range_mm: tuple[float, float] | None = Field(
+        None, description="wheel-travel range of the FMU's kinematics tables [mm] (build)"
+    )
+    kinematics_travel_step_mm: float | None = Field(
+        None, gt=0, description="wheel-travel step of the kinematics tables [mm] (build)"
+    )
+    kinematics_rack_step_mm: float | None = Field(
+        None, gt=0, description="rack-travel step of the kinematics tables [mm] (build)"
+    )
 
     @model_validator(mode="after")
     def _consistent(self):
         stage = "[options.reference_manoeuvres]"
         if self.braking_end_speed_kmh >= self.braking_start_speed_kmh:
-            raise ValueError(f"{stage} braking_end_speed_kmh = {self.braking_end_speed_kmh:g} km/h; expected below "
-                             f"braking_start_speed_kmh = {self.braking_start_speed_kmh:g} km/h")
+            raise ValueError(
+                f"{stage} braking_end_speed_kmh = {self.braking_end_speed_kmh:g} km/h; expected below "
+                f"braking_start_speed_kmh = {self.braking_start_speed_kmh:g} km/h"
+            )
         if any(v <= 0 for v in self.cornering_speeds_kmh):
             raise ValueError(f"{stage} cornering_speeds_kmh = {list(self.cornering_speeds_kmh)}; expected speeds > 0")
         if any(not 0 <= f < 1 for f in self.gg_lateral_fractions):
-            raise ValueError(f"{stage} gg_lateral_fractions = {list(self.gg_lateral_fractions)}; expected fractions in [0, 1)")
+            raise ValueError(
+                f"{stage} gg_lateral_fractions = {list(self.gg_lateral_fractions)}; expected fractions in [0, 1)"
+            )
         if self.gg_speeds_kmh and not self.gg_lateral_fractions:
             raise ValueError(f"{stage} gg_lateral_fractions missing; the g-g sweep (gg_speeds_kmh) needs it")
         lo, hi = min(self.cornering_speeds_kmh), max(self.cornering_speeds_kmh)
         for sp in self.gg_speeds_kmh:
             if not lo <= sp <= hi:
-                raise ValueError(f"{stage} gg_speeds_kmh {sp:g} km/h; expected inside the cornering speeds "
-                                 f"[{lo:g}, {hi:g}] km/h (the g-g targets come from their limits)")
+                raise ValueError(
+                    f"{stage} gg_speeds_kmh {sp:g} km/h; expected inside the cornering speeds "
+                    f"[{lo:g}, {hi:g}] km/h (the g-g targets come from their limits)"
+                )
         return self
 
     @classmethod
-    def from_dict(cls, options: dict, path=None) -> "ManoeuvreOptions":
+    def from_dict(cls, options: dict, path=None) -> ManoeuvreOptions:
         """:meth:`from_table` for ``[options.reference_manoeuvres]``."""
         return cls.from_table(options, stage="reference_manoeuvres", path=path)
 
@@ -133,8 +211,11 @@ def _start(mapping: ExperimentMapping, **semantic) -> dict:
     for name, value in semantic.items():
         entry = table.get(name)
         if not isinstance(entry, dict) or "variable" not in entry:
-            raise InputFileError(f"[inputs] {name} missing; the reference manoeuvres set it "
-                                 f"(expected {{ variable = \"...\", unit = \"...\" }})", mapping.path)
+            raise InputFileError(
+                f"[inputs] {name} missing; the reference manoeuvres set it "
+                f'(expected {{ variable = "...", unit = "..." }})',
+                mapping.path,
+            )
         out[entry["variable"]] = float(from_si(float(value), entry.get("unit", "1")))
     return out
 
@@ -143,22 +224,43 @@ def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):
     """Standing start at full speed demand (launch and traction control, engine driveline)."""
     from carparam.fmu import BatchCase
 
-    sv = _start(mapping, initial_speed=0.0, driveline_mode=_DRIVELINE["engine"], speed_control=1.0,
-                speed_target=200.0, steer_mode=0.0, steering_wheel_angle=0.0,
-                rack_ratio=options.rack_ratio_m_per_rad)
+    sv = _start(
+        mapping,
+        initial_speed=0.0,
+        driveline_mode=_DRIVELINE["engine"],
+        speed_control=1.0,
+        speed_target=200.0,
+        steer_mode=0.0,
+        steering_wheel_angle=0.0,
+        rack_ratio=options.rack_ratio_m_per_rad,
+    )
     return BatchCase(start_values=sv, stop_time=options.acceleration_stop_time_s)
 
 
-def braking_case(mapping: ExperimentMapping, options: ManoeuvreOptions, start_speed_m_s: float,
-                 pressure_pa: float, brake_bias_front: float):
+def braking_case(
+    mapping: ExperimentMapping,
+    options: ManoeuvreOptions,
+    start_speed_m_s: float,
+    pressure_pa: float,
+    brake_bias_front: float,
+):
     """Straight-line braking at one constant line pressure from ``start_speed_m_s`` (driveline open)."""
     from carparam.fmu import BatchCase
 
     end = options.braking_end_speed_kmh / 3.6
     stop = (start_speed_m_s - end) / (BRAKING_DECELERATION_MIN_G * G) + 1.0
-    sv = _start(mapping, initial_speed=start_speed_m_s, driveline_mode=_DRIVELINE["open"], speed_control=0.0,
-                throttle=0.0, brake_pressure=pressure_pa, brake_bias_front=brake_bias_front, steer_mode=0.0,
-                steering_wheel_angle=0.0, rack_ratio=options.rack_ratio_m_per_rad)
+    sv = _start(
+        mapping,
+        initial_speed=start_speed_m_s,
+        driveline_mode=_DRIVELINE["open"],
+        speed_control=0.0,
+        throttle=0.0,
+        brake_pressure=pressure_pa,
+        brake_bias_front=brake_bias_front,
+        steer_mode=0.0,
+        steering_wheel_angle=0.0,
+        rack_ratio=options.rack_ratio_m_per_rad,
+    )
     return BatchCase(start_values=sv, stop_time=stop)
 
 
@@ -171,9 +273,17 @@ def cornering_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_
     """Steering-wheel ramp at constant speed (ideal driveline torque, PI speed control)."""
     from carparam.fmu import BatchCase
 
-    sv = _start(mapping, initial_speed=speed_m_s, driveline_mode=_DRIVELINE["ideal"], speed_control=1.0,
-                speed_target=speed_m_s, steer_mode=1.0, steer_ramp_start=RAMP_START_S,
-                steer_ramp_rate=steer_ramp_rate(options, speed_m_s), rack_ratio=options.rack_ratio_m_per_rad)
+    sv = _start(
+        mapping,
+        initial_speed=speed_m_s,
+        driveline_mode=_DRIVELINE["ideal"],
+        speed_control=1.0,
+        speed_target=speed_m_s,
+        steer_mode=1.0,
+        steer_ramp_start=RAMP_START_S,
+        steer_ramp_rate=steer_ramp_rate(options, speed_m_s),
+        rack_ratio=options.rack_ratio_m_per_rad,
+    )
     return BatchCase(start_values=sv, stop_time=options.cornering_stop_time_s)
 
 
@@ -182,8 +292,14 @@ def cornering_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_
 GG_AY_RAMP = (1.0, 3.0, 8.0)
 
 
-def gg_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_m_s: float, ay_target_m_s2: float,
-            direction: str, brake_bias_front: float):
+def gg_case(
+    mapping: ExperimentMapping,
+    options: ManoeuvreOptions,
+    speed_m_s: float,
+    ay_target_m_s2: float,
+    direction: str,
+    brake_bias_front: float,
+):
     """One g-g run: hold ``ay_target`` at ``speed`` (PI ay control), then ramp brake or throttle.
 
     Braking runs use the ideal driveline at zero command (no engine braking), driving runs the engine
@@ -197,12 +313,16 @@ def gg_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_m_s: fl
     for n in ("throttle", "brake_pressure"):
         if n not in names:
             raise InputFileError(f"[inputs] {n} missing; the g-g sweep drives it as a time series", mapping.path)
-    inputs = np.zeros(4, dtype=[("time", float), (names["throttle"]["variable"], float),
-                                (names["brake_pressure"]["variable"], float)])
+    inputs = np.zeros(
+        4, dtype=[("time", float), (names["throttle"]["variable"], float), (names["brake_pressure"]["variable"], float)]
+    )
     inputs["time"] = [0.0, t1, t1 + tr, t1 + tr + 10.0]
     if direction == "brake":
-        col, top, unit = names["brake_pressure"]["variable"], options.braking_pressure_max_bar * 1e5, \
-            names["brake_pressure"].get("unit", "1")
+        col, top, unit = (
+            names["brake_pressure"]["variable"],
+            options.braking_pressure_max_bar * 1e5,
+            names["brake_pressure"].get("unit", "1"),
+        )
     elif direction == "drive":
         col, top, unit = names["throttle"]["variable"], 1.0, names["throttle"].get("unit", "1")
     else:
@@ -210,10 +330,20 @@ def gg_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_m_s: fl
     if direction == "drive":  # full throttle at once: traction control takes care of the grip
         inputs["time"] = [0.0, t1, t1 + 0.05, t1 + tr + 10.0]
     inputs[col] = [0.0, 0.0, from_si(top, unit), from_si(top, unit)]
-    sv = _start(mapping, initial_speed=speed_m_s, driveline_mode=_DRIVELINE["ideal" if direction == "brake" else "engine"],
-                speed_control=1.0, speed_target=speed_m_s, speed_control_until=t1, steer_mode=2.0,
-                steer_ramp_start=t0, ay_ramp_rate=ay_target_m_s2 / ramp, ay_target_max=ay_target_m_s2,
-                brake_bias_front=brake_bias_front, rack_ratio=options.rack_ratio_m_per_rad)
+    sv = _start(
+        mapping,
+        initial_speed=speed_m_s,
+        driveline_mode=_DRIVELINE["ideal" if direction == "brake" else "engine"],
+        speed_control=1.0,
+        speed_target=speed_m_s,
+        speed_control_until=t1,
+        steer_mode=2.0,
+        steer_ramp_start=t0,
+        ay_ramp_rate=ay_target_m_s2 / ramp,
+        ay_target_max=ay_target_m_s2,
+        brake_bias_front=brake_bias_front,
+        rack_ratio=options.rack_ratio_m_per_rad,
+    )
     return BatchCase(start_values=sv, inputs=inputs, stop_time=t1 + tr + 0.5)
 
 
@@ -235,8 +365,14 @@ class GGPoint:
     ay_m_s2: float
 
 
-def analyse_gg_run(sig: dict, options: ManoeuvreOptions, speed_m_s: float, ay_target_m_s2: float,
-                   direction: str, ay_tolerance_m_s2: float) -> GGPoint:
+def analyse_gg_run(
+    sig: dict,
+    options: ManoeuvreOptions,
+    speed_m_s: float,
+    ay_target_m_s2: float,
+    direction: str,
+    ay_tolerance_m_s2: float,
+) -> GGPoint:
     """The g-g point of one run: the most negative (brake) or most positive (drive) tangential
     acceleration after the longitudinal ramp starts while
     ``|a_n - target| <= ay_tolerance`` and no wheel exceeds ``lock_slip_ratio``.
@@ -255,9 +391,11 @@ def analyse_gg_run(sig: dict, options: ManoeuvreOptions, speed_m_s: float, ay_ta
     held = np.abs(a_n - ay_target_m_s2) <= ay_tolerance_m_s2
     k0 = int(np.argmax(after))
     if not held[k0]:
-        raise StageError(f"g-g at {speed_m_s * 3.6:.0f} km/h: the lateral-acceleration controller did not hold "
-                         f"{ay_target_m_s2:.2f} m/s2 (reached {a_n[k0]:.2f} m/s2 at t = {t[k0]:.2f} s); expected it "
-                         f"within {ay_tolerance_m_s2:.2f} m/s2 before the {direction} ramp")
+        raise StageError(
+            f"g-g at {speed_m_s * 3.6:.0f} km/h: the lateral-acceleration controller did not hold "
+            f"{ay_target_m_s2:.2f} m/s2 (reached {a_n[k0]:.2f} m/s2 at t = {t[k0]:.2f} s); expected it "
+            f"within {ay_tolerance_m_s2:.2f} m/s2 before the {direction} ramp"
+        )
     ok = after & held & (slip <= options.lock_slip_ratio)
     bad = np.nonzero(after & ~ok)[0]
     last = bad[0] if bad.size else t.size
@@ -356,16 +494,19 @@ def analyse_acceleration(sig: dict, options: ManoeuvreOptions) -> AccelerationRu
     # acceleration averaged over 0.5 s so that shift gaps do not read as top speed
     n = max(1, int(round(0.5 / max(np.median(np.diff(t)), 1e-9))))
     a_avg = np.convolve(a, np.ones(n) / n, mode="same")
-    after = np.nonzero((a_avg < options.top_speed_tolerance_m_per_s2) & (t > 2.0) & (t < t[-1] - 0.5 * n * (t[1] - t[0])))[0]
+    after = np.nonzero(
+        (a_avg < options.top_speed_tolerance_m_per_s2) & (t > 2.0) & (t < t[-1] - 0.5 * n * (t[1] - t[0]))
+    )[0]
     if after.size == 0:
         raise StageError(
             f"acceleration: top speed not reached within the stop time {options.acceleration_stop_time_s:g} s "
             f"(speed {v[-1]:.2f} m/s = {v[-1] * 3.6:.1f} km/h, acceleration {a_avg[-n]:.3f} m/s2 at the end); "
             f"expected the acceleration to fall below {options.top_speed_tolerance_m_per_s2:g} m/s2 "
-            "(raise acceleration_stop_time_s)")
+            "(raise acceleration_stop_time_s)"
+        )
     k = after[0]
-    tt, vv, xx = _resample(t[:k + 1], v[:k + 1], x[:k + 1])
-    t100 = float(np.interp(100 / 3.6, v[:k + 1], t[:k + 1])) if v[k] > 100 / 3.6 else float("nan")
+    tt, vv, xx = _resample(t[: k + 1], v[: k + 1], x[: k + 1])
+    t100 = float(np.interp(100 / 3.6, v[: k + 1], t[: k + 1])) if v[k] > 100 / 3.6 else float("nan")
     return AccelerationRun(tt - tt[0], vv, xx - xx[0], float(v[k]), t100)
 
 
@@ -381,13 +522,16 @@ def analyse_braking_run(sig: dict, options: ManoeuvreOptions, pressure_pa: float
     end = options.braking_end_speed_kmh / 3.6
     below = np.nonzero(v <= end)[0]
     if below.size == 0:
-        raise StageError(f"braking at {pressure_pa / 1e5:.1f} bar: end speed {end:.2f} m/s not reached within "
-                         f"{t[-1]:.2f} s (speed {v[-1]:.2f} m/s at the end); expected a stop time long enough")
+        raise StageError(
+            f"braking at {pressure_pa / 1e5:.1f} bar: end speed {end:.2f} m/s not reached within "
+            f"{t[-1]:.2f} s (speed {v[-1]:.2f} m/s at the end); expected a stop time long enough"
+        )
     k = below[0]
-    slip = max(float(np.max(np.abs(sig[f"kappa_{w}"][:k + 1]))) for w in ("fl", "fr", "rl", "rr"))
-    tt, vv, xx = _resample(t[:k + 1], v[:k + 1], x[:k + 1])
-    return BrakingRun(tt - tt[0], vv, xx - xx[0], float(pressure_pa), float(v[0]), float(v[k]),
-                      slip > options.lock_slip_ratio, slip)
+    slip = max(float(np.max(np.abs(sig[f"kappa_{w}"][: k + 1]))) for w in ("fl", "fr", "rl", "rr"))
+    tt, vv, xx = _resample(t[: k + 1], v[: k + 1], x[: k + 1])
+    return BrakingRun(
+        tt - tt[0], vv, xx - xx[0], float(pressure_pa), float(v[0]), float(v[k]), slip > options.lock_slip_ratio, slip
+    )
 
 
 def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wheelbase_m: float) -> CorneringPoint:
@@ -403,22 +547,30 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
     t = sig["time"]
     ramp = t >= RAMP_START_S
     mismatch = np.abs(sig["ay"] - sig["vx"] * sig["yaw_rate"]) / np.maximum(np.abs(sig["vx"]), 1.0)
-    steady = ((mismatch <= options.steady_body_slip_rate_max_rad_per_s)
-              & (np.abs(sig["speed"] - speed_m_s) <= options.steady_speed_error_max_m_per_s))
+    steady = (mismatch <= options.steady_body_slip_rate_max_rad_per_s) & (
+        np.abs(sig["speed"] - speed_m_s) <= options.steady_speed_error_max_m_per_s
+    )
     idx = np.nonzero(ramp)[0]
     first_bad = idx[~steady[idx]]
     end = first_bad[0] if first_bad.size else idx[-1] + 1
     seg = np.arange(idx[0], end)
-    if first_bad.size and seg.size < 10 and abs(sig["speed"][first_bad[0]] - speed_m_s) > options.steady_speed_error_max_m_per_s:
+    if (
+        first_bad.size
+        and seg.size < 10
+        and abs(sig["speed"][first_bad[0]] - speed_m_s) > options.steady_speed_error_max_m_per_s
+    ):
         j = first_bad[0]
         raise StageError(
             f"cornering at {kmh:.0f} km/h: the speed controller could not hold {speed_m_s:.2f} m/s "
             f"(speed {sig['speed'][j]:.2f} m/s at t = {t[j]:.2f} s, command saturated: "
             f"{bool(sig['speed_command_saturated'][j] > 0.5)}) before the lateral limit; expected the speed held "
-            f"within {options.steady_speed_error_max_m_per_s:g} m/s")
+            f"within {options.steady_speed_error_max_m_per_s:g} m/s"
+        )
     if seg.size < 10:
-        raise StageError(f"cornering at {kmh:.0f} km/h: not steady at the start of the steer ramp "
-                         f"(speed {sig['speed'][idx[0]]:.2f} m/s, body-slip rate {mismatch[idx[0]]:.3g} rad/s); expected a settled car")
+        raise StageError(
+            f"cornering at {kmh:.0f} km/h: not steady at the start of the steer ramp "
+            f"(speed {sig['speed'][idx[0]]:.2f} m/s, body-slip rate {mismatch[idx[0]]:.3g} rad/s); expected a settled car"
+        )
     # lateral acceleration normal to the path (the tyres' resultant has a body-x part with body slip)
     a_n = (sig["ay"] * sig["vx"] - sig["ax"] * sig["vy"]) / np.maximum(sig["speed"], 1e-6)
     ay = np.abs(a_n[seg])
@@ -432,23 +584,29 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
                 f"(speed {sig['speed'][j]:.2f} m/s at t = {t[j]:.2f} s, command saturated: "
                 f"{bool(sig['speed_command_saturated'][j] > 0.5)}) at ay = {abs(a_n[j]):.2f} m/s2 before the "
                 "lateral limit; expected the speed held "
-                f"within {options.steady_speed_error_max_m_per_s:g} m/s")
+                f"within {options.steady_speed_error_max_m_per_s:g} m/s"
+            )
         if k >= seg.size - 5 and not (ay_max - ay[-1] > 0.002 * ay_max):
             raise StageError(
                 f"cornering at {kmh:.0f} km/h: the car left steady state (body-slip rate {mismatch[j]:.3g} rad/s, "
                 f"speed {sig['speed'][j]:.2f} m/s) at ay = {abs(sig['ay'][j]):.2f} m/s2 while the lateral "
                 "acceleration was still rising; expected a maximum first (a slower steer ramp: "
-                "cornering_steer_rate_rad_per_s)")
+                "cornering_steer_rate_rad_per_s)"
+            )
         limit = "unsteady"
     else:
         if not (k < seg.size - 5 and ay_max - ay[-1] > 0.002 * ay_max):
             sw = float(np.abs(sig["steering_wheel_angle"][seg[-1]]))
-            what = ("the steering reached its stop" if sig["steer_saturated"][seg[-1]] > 0.5
-                    else f"the stop time {t[-1]:.1f} s came")
+            what = (
+                "the steering reached its stop"
+                if sig["steer_saturated"][seg[-1]] > 0.5
+                else f"the stop time {t[-1]:.1f} s came"
+            )
             raise StageError(
                 f"cornering at {kmh:.0f} km/h: lateral acceleration still rising when {what} (reached "
                 f"{ay_max:.2f} m/s2 at steering-wheel angle {sw:.3f} rad); expected a maximum "
-                "(raise cornering_stop_time_s or cornering_steer_rate_rad_per_s)")
+                "(raise cornering_stop_time_s or cornering_steer_rate_rad_per_s)"
+            )
         limit = "maximum"
     upto = seg[: k + 1]
     ay_c = np.abs(a_n[upto])
@@ -465,17 +623,28 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
             col.append(float(np.mean(arr[sel])))
     lin = (ay_c > 0.05 * ay_max) & (ay_c < 0.5 * ay_max)
     if np.count_nonzero(lin) < 5:
-        raise StageError(f"cornering at {kmh:.0f} km/h: fewer than 5 steady points below half the limit; "
-                         "expected a slower steer ramp (cornering_steer_rate_rad_per_s)")
+        raise StageError(
+            f"cornering at {kmh:.0f} km/h: fewer than 5 steady points below half the limit; "
+            "expected a slower steer ramp (cornering_steer_rate_rad_per_s)"
+        )
     slope = float(np.polyfit(ay_c[lin], steer[lin], 1)[0])
-    return CorneringPoint(float(speed_m_s), ay_max, *(np.array(c) for c in cols),
-                          slope - wheelbase_m / speed_m_s ** 2, limit)
+    return CorneringPoint(
+        float(speed_m_s), ay_max, *(np.array(c) for c in cols), slope - wheelbase_m / speed_m_s**2, limit
+    )
 
 
 # ------------------------------------------------------------------------------ stage
-def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: ManoeuvreOptions, *,
-                                 brake_bias_front: float, wheelbase_m: float, n_jobs: int = 1, chunk_cache=None,
-                                 progress=None) -> tuple[StageResult, ReferenceManoeuvres]:
+def compute_reference_manoeuvres(
+    fmu_path,
+    mapping: ExperimentMapping,
+    options: ManoeuvreOptions,
+    *,
+    brake_bias_front: float,
+    wheelbase_m: float,
+    n_jobs: int = 1,
+    chunk_cache=None,
+    progress=None,
+) -> tuple[StageResult, ReferenceManoeuvres]:
     """Run the reference manoeuvres on a vehicle FMU and publish the truth curves.
 
     Parameters
@@ -515,8 +684,7 @@ def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: 
         raise InputFileError(f"brake_bias_front = {brake_bias_front!r}; expected 0 < BB < 1 (front share)")
     out = mapping.output_variables(SIGNALS)
     step = mapping.step_size or 0.01
-    kw = dict(output=out, n_jobs=n_jobs, step_size=step, chunk_size=1, chunk_cache=chunk_cache,
-              progress=progress)
+    kw = dict(output=out, n_jobs=n_jobs, step_size=step, chunk_size=1, chunk_cache=chunk_cache, progress=progress)
     wall = {}
     t0 = _time.perf_counter()
     speeds = [s / 3.6 for s in options.cornering_speeds_kmh]
@@ -535,17 +703,20 @@ def compute_reference_manoeuvres(fmu_path, mapping: ExperimentMapping, options: 
     brakes = [analyse_braking_run(mapping.to_semantic(r, SIGNALS), options, p) for r, p in zip(runs, pressures)]
     tried = list(pressures)
     if brakes[0].locked:
-        raise StageError(f"braking: a wheel locks already at the lowest pressure tried, {pressures[0] / 1e5:.1f} bar "
-                         f"(largest |slip ratio| {brakes[0].largest_slip:.3f} > lock_slip_ratio "
-                         f"{options.lock_slip_ratio:g}); expected a clean stop at {BRAKING_PRESSURE_FIRST:.0%} of braking_pressure_max_bar")
-    clean = max(i for i, b in enumerate(brakes) if not b.locked and all(not x.locked for x in brakes[:i + 1]))
+        raise StageError(
+            f"braking: a wheel locks already at the lowest pressure tried, {pressures[0] / 1e5:.1f} bar "
+            f"(largest |slip ratio| {brakes[0].largest_slip:.3f} > lock_slip_ratio "
+            f"{options.lock_slip_ratio:g}); expected a clean stop at {BRAKING_PRESSURE_FIRST:.0%} of braking_pressure_max_bar"
+        )
+    clean = max(i for i, b in enumerate(brakes) if not b.locked and all(not x.locked for x in brakes[: i + 1]))
     best = brakes[clean]
     if clean + 1 < len(brakes):
         lo, hi = pressures[clean], pressures[clean + 1]
         for _ in range(4):
             mid = 0.5 * (lo + hi)
-            r = run_batch(fmu_path, [braking_case(mapping, options, v0, mid, brake_bias_front)],
-                          **{**kw, "n_jobs": 1})[0]
+            r = run_batch(fmu_path, [braking_case(mapping, options, v0, mid, brake_bias_front)], **{**kw, "n_jobs": 1})[
+                0
+            ]
             b = analyse_braking_run(mapping.to_semantic(r, SIGNALS), options, mid)
             tried.append(mid)
             if b.locked:
@@ -602,16 +773,27 @@ def manoeuvre_inputs(car) -> ManoeuvreInputs:
     path = getattr(car, "folder", None)
     exp = car.experiments.get("vehicle_dynamics")
     if not exp or "fmu" not in exp or "mapping" not in exp:
-        raise InputFileError("[experiments.vehicle_dynamics] missing or without fmu/mapping; the reference manoeuvres need "
-                             "a vehicle-dynamics FMU (docs/vehicle-model.md)", path)
+        raise InputFileError(
+            "[experiments.vehicle_dynamics] missing or without fmu/mapping; the reference manoeuvres need "
+            "a vehicle-dynamics FMU (docs/vehicle-model.md)",
+            path,
+        )
     options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), path)
     bias = car.stage_options("braking").get("brake_bias_front")
     if not isinstance(bias, (int, float)):
-        raise InputFileError(f"[options.braking] brake_bias_front = {bias!r}; expected the front share 0 < BB < 1 "
-                             "(the reference braking run uses the car's bias)", path)
+        raise InputFileError(
+            f"[options.braking] brake_bias_front = {bias!r}; expected the front share 0 < BB < 1 "
+            "(the reference braking run uses the car's bias)",
+            path,
+        )
     v = car.read_vehicle()
-    return ManoeuvreInputs(str(exp["fmu"]), read_experiment_mapping(exp["mapping"]), options, float(bias),
-                           float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]))
+    return ManoeuvreInputs(
+        str(exp["fmu"]),
+        read_experiment_mapping(exp["mapping"]),
+        options,
+        float(bias),
+        float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]),
+    )
 
 
 def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:
@@ -627,49 +809,92 @@ def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult
     params = {
         "braking_start_speed": P(b.start_speed_m_s, "m/s", "braking: start speed", src),
         "braking_end_speed": P(b.end_speed_m_s, "m/s", "braking: end speed", src),
-        "braking_pressure": P(b.pressure_pa, "Pa", "braking: highest line pressure that locks no wheel", src,
-                              {"largest_slip_ratio": b.largest_slip, "lock_slip_ratio": options.lock_slip_ratio}),
+        "braking_pressure": P(
+            b.pressure_pa,
+            "Pa",
+            "braking: highest line pressure that locks no wheel",
+            src,
+            {"largest_slip_ratio": b.largest_slip, "lock_slip_ratio": options.lock_slip_ratio},
+        ),
         "top_speed": P(a.top_speed_m_s, "m/s", "standing start: top speed", src),
-        "cornering_limit": P([c.limit for c in res.cornering], "",
-                             "steady cornering: how the limit showed per speed (maximum or unsteady)", src),
+        "cornering_limit": P(
+            [c.limit for c in res.cornering],
+            "",
+            "steady cornering: how the limit showed per speed (maximum or unsteady)",
+            src,
+        ),
     }
     if res.gg:
         params["gg_target_speed"] = P([g.target_speed_m_s for g in res.gg], "m/s", "g-g sweep: speed of the run", src)
         params["gg_speed"] = P([g.speed_m_s for g in res.gg], "m/s", "g-g sweep: speed at the point", src)
-        params["gg_ax"] = P([g.ax_m_s2 for g in res.gg], "m/s2",
-                            "g-g sweep: tangential acceleration (negative: braking) at the point", src)
-        params["gg_ay"] = P([g.ay_m_s2 for g in res.gg], "m/s2", "g-g sweep: path-normal acceleration at the point", src)
+        params["gg_ax"] = P(
+            [g.ax_m_s2 for g in res.gg],
+            "m/s2",
+            "g-g sweep: tangential acceleration (negative: braking) at the point",
+            src,
+        )
+        params["gg_ay"] = P(
+            [g.ay_m_s2 for g in res.gg], "m/s2", "g-g sweep: path-normal acceleration at the point", src
+        )
     ta, tb = "standing start: time", "braking: time from brake onset"
     speeds = [c.speed_m_s for c in res.cornering]
     curves = {
         "acceleration_speed": C("acceleration_time", a.time_s, "s", a.speed_m_s, "m/s", "standing start: speed", ta),
-        "acceleration_distance": C("acceleration_time", a.time_s, "s", a.distance_m, "m", "standing start: distance", ta),
+        "acceleration_distance": C(
+            "acceleration_time", a.time_s, "s", a.distance_m, "m", "standing start: distance", ta
+        ),
         "braking_speed": C("braking_time", b.time_s, "s", b.speed_m_s, "m/s", "braking: speed", tb),
-        "braking_distance": C("braking_time", b.time_s, "s", b.distance_m, "m", "braking: distance from brake onset", tb),
-        "cornering_ay_max": C("cornering_speed", speeds, "m/s", [c.ay_max_m_s2 for c in res.cornering], "m/s2",
-                              "steady cornering: largest steady path-normal acceleration", "steady cornering: speed"),
-        "cornering_understeer_gradient": C("cornering_speed", speeds, "m/s",
-                                           [c.understeer_gradient_rad_per_m_s2 for c in res.cornering], "rad/(m/s2)",
-                                           "steady cornering: d(steer)/d(ay) - L/v^2 over ay <= ay_max/2",
-                                           "steady cornering: speed"),
+        "braking_distance": C(
+            "braking_time", b.time_s, "s", b.distance_m, "m", "braking: distance from brake onset", tb
+        ),
+        "cornering_ay_max": C(
+            "cornering_speed",
+            speeds,
+            "m/s",
+            [c.ay_max_m_s2 for c in res.cornering],
+            "m/s2",
+            "steady cornering: largest steady path-normal acceleration",
+            "steady cornering: speed",
+        ),
+        "cornering_understeer_gradient": C(
+            "cornering_speed",
+            speeds,
+            "m/s",
+            [c.understeer_gradient_rad_per_m_s2 for c in res.cornering],
+            "rad/(m/s2)",
+            "steady cornering: d(steer)/d(ay) - L/v^2 over ay <= ay_max/2",
+            "steady cornering: speed",
+        ),
     }
-    rows = [(c.speed_m_s, ay, st, sw, be) for c in res.cornering
-            for ay, st, sw, be in zip(c.ay_m_s2, c.steer_rad, c.steering_wheel_rad, c.body_slip_rad)]
+    rows = [
+        (c.speed_m_s, ay, st, sw, be)
+        for c in res.cornering
+        for ay, st, sw, be in zip(c.ay_m_s2, c.steer_rad, c.steering_wheel_rad, c.body_slip_rad)
+    ]
     frame = pd.DataFrame(rows, columns=["speed", "ay", "steer", "steering_wheel_angle", "body_slip"])
-    tables = {"cornering_curves": Table(frame, {"speed": "m/s", "ay": "m/s2", "steer": "rad",
-                                                "steering_wheel_angle": "rad", "body_slip": "rad"},
-                                        "steady cornering per speed: mean front road-wheel steer, steering-wheel "
-                                        f"angle and body slip vs path-normal acceleration (bins of {CURVE_AY_STEP_M_S2} m/s2)")}
-    metrics = {"time_to_100kmh_s": a.time_to_100kmh_s,
-               "braking_pressures_tried_pa": list(res.braking_pressures_tried_pa), **res.wall_time_s}
+    tables = {
+        "cornering_curves": Table(
+            frame,
+            {"speed": "m/s", "ay": "m/s2", "steer": "rad", "steering_wheel_angle": "rad", "body_slip": "rad"},
+            "steady cornering per speed: mean front road-wheel steer, steering-wheel "
+            f"angle and body slip vs path-normal acceleration (bins of {CURVE_AY_STEP_M_S2} m/s2)",
+        )
+    }
+    metrics = {
+        "time_to_100kmh_s": a.time_to_100kmh_s,
+        "braking_pressures_tried_pa": list(res.braking_pressures_tried_pa),
+        **res.wall_time_s,
+    }
     return StageResult("reference_manoeuvres", params, curves, tables=tables, metrics=metrics, detail=res)
 
 
 # ------------------------------------------------------------------------------ plots
 def _fig(n=1):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt.subplots(1, n, figsize=(5.0 * n, 3.8), constrained_layout=True)
 
 
@@ -678,7 +903,9 @@ def plot_acceleration(res: ReferenceManoeuvres):
     fig, (ax1, ax2) = _fig(2)
     a = res.acceleration
     ax1.plot(a.time_s, a.speed_m_s * 3.6)
-    ax1.set(xlabel="time [s]", ylabel="speed [km/h]", title=f"standing start, top speed {a.top_speed_m_s * 3.6:.1f} km/h")
+    ax1.set(
+        xlabel="time [s]", ylabel="speed [km/h]", title=f"standing start, top speed {a.top_speed_m_s * 3.6:.1f} km/h"
+    )
     ax2.plot(a.time_s, a.distance_m)
     ax2.set(xlabel="time [s]", ylabel="distance [m]")
     return fig
@@ -741,17 +968,26 @@ class ReferenceManoeuvresStage(Stage):
         s = inputs.settings
         with s.progress(1 + len(options.cornering_speeds_kmh), "manoeuvre runs") as update:
             result, _ = compute_reference_manoeuvres(
-                inputs.file("vehicle_dynamics_fmu"), mapping, options, brake_bias_front=bias,
-                wheelbase_m=float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]), n_jobs=s.n_jobs,
-                chunk_cache=s.chunk_cache, progress=update)
+                inputs.file("vehicle_dynamics_fmu"),
+                mapping,
+                options,
+                brake_bias_front=bias,
+                wheelbase_m=float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]),
+                n_jobs=s.n_jobs,
+                chunk_cache=s.chunk_cache,
+                progress=update,
+            )
         return result
 
     def figures(self, result: StageResult, folder) -> list:
         full = result.detail
         if full is None:
             return []
-        figs = {"acceleration": plot_acceleration(full), "braking": plot_braking(full),
-                "cornering": plot_cornering(full)}
+        figs = {
+            "acceleration": plot_acceleration(full),
+            "braking": plot_braking(full),
+            "cornering": plot_cornering(full),
+        }
         if full.gg:
             figs["gg"] = plot_gg(full)
         from pathlib import Path

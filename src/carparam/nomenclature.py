@@ -15,8 +15,30 @@ __all__ = ["POSITIONS", "UNIT_TOKENS", "key_problems", "check_keys"]
 #: axle and corner tokens: only ever the last token of a key
 POSITIONS = ("front", "rear", "fl", "fr", "rl", "rr")
 #: tokens that are units (``_n``, ``_m``, ``_pct`` ...): never part of a key (not ``bar``: ``torsion_bar``)
-UNIT_TOKENS = ("n", "m", "mm", "cm", "km", "rad", "deg", "pct", "kg", "g", "nm", "pa", "kpa", "s", "ms",
-               "rpm", "mps", "kph", "w", "kw", "j", "hz")
+UNIT_TOKENS = (
+    "n",
+    "m",
+    "mm",
+    "cm",
+    "km",
+    "rad",
+    "deg",
+    "pct",
+    "kg",
+    "g",
+    "nm",
+    "pa",
+    "kpa",
+    "s",
+    "ms",
+    "rpm",
+    "mps",
+    "kph",
+    "w",
+    "kw",
+    "j",
+    "hz",
+)
 _KEY = re.compile(r"^[A-Za-z][A-Za-z0-9]*(_[A-Za-z0-9]+)*$")
 
 
@@ -32,8 +54,10 @@ def key_problems(name: str) -> list[str]:
         problems.append(f"{name!r}: unit {units[-1]!r} in the key; expected the unit in the entry's 'unit' field")
     early = [t for t in tokens[:-1] if t in POSITIONS]
     if early:
-        problems.append(f"{name!r}: axle/corner {early[0]!r} not last; expected e.g. "
-                        f"{'_'.join([t for t in tokens if t != early[0]] + [early[0]])!r}")
+        problems.append(
+            f"{name!r}: axle/corner {early[0]!r} not last; expected e.g. "
+            f"{'_'.join([t for t in tokens if t != early[0]] + [early[0]])!r}"
+        )
     return problems
 
 

@@ -16,16 +16,31 @@ from pathlib import Path
 
 from carparam.atomic import atomic_write_text
 from carparam.rundiff import DEFAULTS as DIFF_DEFAULTS
-from carparam.rundiff import (archive_run, attribute_changes, changes_markdown, diff_fields, diff_inputs,
-                              diff_parameters, format_value, run_label)
+from carparam.rundiff import (
+    archive_run,
+    attribute_changes,
+    changes_markdown,
+    diff_fields,
+    diff_inputs,
+    diff_parameters,
+    format_value,
+    run_label,
+)
 
-__all__ = ["DEFAULTS", "figure_records", "basis_term_unit", "build_report_html", "write_report", "RunReport",
-           "finish_run"]
+__all__ = [
+    "DEFAULTS",
+    "figure_records",
+    "basis_term_unit",
+    "build_report_html",
+    "write_report",
+    "RunReport",
+    "finish_run",
+]
 
 #: report settings (one place)
 DEFAULTS = {
     "filename": "report.html",
-    "digits": 6,           # significant digits of values in the tables
+    "digits": 6,  # significant digits of values in the tables
     "embed_figures": True,  # PNGs as data URIs (self-contained) in addition to the relative link
     "max_curve_points_shown": 400,  # longer curves are summarised only
 }
@@ -52,8 +67,11 @@ def figure_records(doc: dict) -> dict:
     """stage -> list of (what, record) of the PNG artefacts of each stage (from ``doc["artefacts"]``)."""
     out = {}
     for stage, recs in (doc.get("artefacts") or {}).items():
-        figs = [(what.removeprefix("figure:"), r) for what, r in (recs or {}).items()
-                if isinstance(r, dict) and str(r.get("path", "")).lower().endswith(".png")]
+        figs = [
+            (what.removeprefix("figure:"), r)
+            for what, r in (recs or {}).items()
+            if isinstance(r, dict) and str(r.get("path", "")).lower().endswith(".png")
+        ]
         if figs:
             out[stage] = figs
     return out
@@ -126,8 +144,10 @@ def _param_table(params: dict, changed: set, digits: int, max_points: int) -> st
             rows.append(_fit_rows(name, p, cls, digits))
             continue
         cell = _value_cell(value, digits, max_points)
-        rows.append(f"<tr{cls}><td><code>{_e(name)}</code></td>{cell}<td>{_e(p.get('unit', ''))}</td>"
-                    f"<td>{_e(p.get('source', ''))}</td><td>{_e(p.get('description', ''))}</td></tr>")
+        rows.append(
+            f"<tr{cls}><td><code>{_e(name)}</code></td>{cell}<td>{_e(p.get('unit', ''))}</td>"
+            f"<td>{_e(p.get('source', ''))}</td><td>{_e(p.get('description', ''))}</td></tr>"
+        )
     rows.append("</table>")
     return "\n".join(rows)
 
@@ -137,20 +157,30 @@ def _fit_rows(name: str, p: dict, cls: str, digits: int) -> str:
     unit, variables = p.get("unit", ""), p.get("variables") or {}
     quality = ", ".join(f"{k} {format_value(p[k], '', digits)}" for k in ("r2", "rms", "max_residual") if k in p)
     rng = p.get("range")
-    extra = "; ".join(x for x in (quality, f"range {_e(rng)}" if rng else "",
-                                  "variables " + ", ".join(f"{k} [{v}]" for k, v in variables.items())
-                                  if variables else "") if x)
-    rows = [f"<tr{cls}><td><code>{_e(name)}</code></td><td>{len(p['value'])} coefficients</td>"
-            f"<td>{_e(unit)}</td><td>{_e(p.get('source', ''))}</td>"
-            f"<td>{_e(p.get('description', ''))}{('<br>' + extra) if extra else ''}</td></tr>"]
+    extra = "; ".join(
+        x
+        for x in (
+            quality,
+            f"range {_e(rng)}" if rng else "",
+            "variables " + ", ".join(f"{k} [{v}]" for k, v in variables.items()) if variables else "",
+        )
+        if x
+    )
+    rows = [
+        f"<tr{cls}><td><code>{_e(name)}</code></td><td>{len(p['value'])} coefficients</td>"
+        f"<td>{_e(unit)}</td><td>{_e(p.get('source', ''))}</td>"
+        f"<td>{_e(p.get('description', ''))}{('<br>' + extra) if extra else ''}</td></tr>"
+    ]
     for k, (coef, term) in enumerate(zip(p["value"], p["basis"])):
         try:
             term_unit = basis_term_unit(str(term), unit, variables)
         except ValueError:
             term_unit = "?"  # shown, not guessed: the fit did not record the variable's unit
-        rows.append(f"<tr{cls}><td><code>{_e(name)}[{k}]</code></td>"
-                    f"<td class=\"num\">{_e(format_value(coef, '', digits))}</td><td>{_e(term_unit)}</td>"
-                    f"<td></td><td>coefficient of <code>{_e(term)}</code></td></tr>")
+        rows.append(
+            f"<tr{cls}><td><code>{_e(name)}[{k}]</code></td>"
+            f'<td class="num">{_e(format_value(coef, "", digits))}</td><td>{_e(term_unit)}</td>'
+            f"<td></td><td>coefficient of <code>{_e(term)}</code></td></tr>"
+        )
     return "\n".join(rows)
 
 
@@ -161,8 +191,10 @@ def _figure(out_dir: Path | None, what: str, rec: dict, embed: bool) -> str:
         f = out_dir / rel
         if f.is_file():
             src = "data:image/png;base64," + base64.b64encode(f.read_bytes()).decode("ascii")
-    return (f'<figure><a href="{_e(rel)}"><img src="{src}" alt="{_e(what)}"></a>'
-            f"<figcaption>{_e(what)} (<code>{_e(rel)}</code>)</figcaption></figure>")
+    return (
+        f'<figure><a href="{_e(rel)}"><img src="{src}" alt="{_e(what)}"></a>'
+        f"<figcaption>{_e(what)} (<code>{_e(rel)}</code>)</figcaption></figure>"
+    )
 
 
 def _relative(r: float | None, digits: int) -> str:
@@ -173,43 +205,62 @@ def _changes_section(previous: dict, doc: dict, out_dir: Path | None, digits: in
     inputs = diff_inputs(previous, doc)
     changes = attribute_changes(previous, doc, out_dir=out_dir, rel_tol=rel_tol)
     fields = diff_fields(previous, doc, rel_tol=rel_tol)
-    parts = ["<h2 id=\"changes\">Changes since the previous run</h2>",
-             f"<p>Previous run: <b>{_e(run_label(previous))}</b>; this run: <b>{_e(run_label(doc))}</b>; "
-             f"changes at or below {rel_tol:g} (relative) are not listed.</p>"]
+    parts = [
+        '<h2 id="changes">Changes since the previous run</h2>',
+        f"<p>Previous run: <b>{_e(run_label(previous))}</b>; this run: <b>{_e(run_label(doc))}</b>; "
+        f"changes at or below {rel_tol:g} (relative) are not listed.</p>",
+    ]
     if inputs:
         parts.append("<table><tr><th>input</th><th>previous sha256</th><th>new sha256</th></tr>")
-        parts += [f"<tr><td>{_e(i.name)}</td><td><code>{_e((i.old_sha256 or '-')[:12])}</code></td>"
-                  f"<td><code>{_e((i.new_sha256 or '-')[:12])}</code></td></tr>" for i in inputs]
+        parts += [
+            f"<tr><td>{_e(i.name)}</td><td><code>{_e((i.old_sha256 or '-')[:12])}</code></td>"
+            f"<td><code>{_e((i.new_sha256 or '-')[:12])}</code></td></tr>"
+            for i in inputs
+        ]
         parts.append("</table>")
     else:
         parts.append("<p>No input file changed.</p>")
     if fields:
-        parts.append("<table><tr><th>vehicle field</th><th>XML path</th><th>old</th><th>new</th><th>unit</th>"
-                     "<th>relative change</th></tr>")
-        parts += [f"<tr><td><code>{_e(f.key)}</code></td><td><code>{_e(f.path)}</code></td>"
-                  f"<td>{_e(format_value(f.old, '', digits))}</td><td>{_e(format_value(f.new, '', digits))}</td>"
-                  f"<td>{_e(f.unit)}</td><td class=\"num\">{_e(_relative(f.relative_change, digits))}</td></tr>"
-                  for f in fields]
+        parts.append(
+            "<table><tr><th>vehicle field</th><th>XML path</th><th>old</th><th>new</th><th>unit</th>"
+            "<th>relative change</th></tr>"
+        )
+        parts += [
+            f"<tr><td><code>{_e(f.key)}</code></td><td><code>{_e(f.path)}</code></td>"
+            f"<td>{_e(format_value(f.old, '', digits))}</td><td>{_e(format_value(f.new, '', digits))}</td>"
+            f'<td>{_e(f.unit)}</td><td class="num">{_e(_relative(f.relative_change, digits))}</td></tr>'
+            for f in fields
+        ]
         parts.append("</table>")
     if not changes:
         parts.append("<p>No parameter changed.</p>")
         return "\n".join(parts)
-    parts.append("<table><tr><th>parameter</th><th>old</th><th>new</th><th>relative change</th>"
-                 "<th>input that changed</th></tr>")
+    parts.append(
+        "<table><tr><th>parameter</th><th>old</th><th>new</th><th>relative change</th><th>input that changed</th></tr>"
+    )
     for c in changes:
         kind = "" if c.kind == "changed" else f" ({c.kind})"
-        parts.append(f"<tr><td><code>{_e(c.stage)}.{_e(c.name)}</code>{kind}"
-                     f"</td><td>{_e(format_value(c.old, c.old_unit or c.unit, digits))}</td>"
-                     f"<td>{_e(format_value(c.new, c.unit, digits))}</td>"
-                     f"<td class=\"num\">{_e(_relative(c.relative_change, digits))}</td>"
-                     f"<td>{_e(', '.join(c.causes) or '-')}</td></tr>")
+        parts.append(
+            f"<tr><td><code>{_e(c.stage)}.{_e(c.name)}</code>{kind}"
+            f"</td><td>{_e(format_value(c.old, c.old_unit or c.unit, digits))}</td>"
+            f"<td>{_e(format_value(c.new, c.unit, digits))}</td>"
+            f'<td class="num">{_e(_relative(c.relative_change, digits))}</td>'
+            f"<td>{_e(', '.join(c.causes) or '-')}</td></tr>"
+        )
     parts.append("</table>")
     return "\n".join(parts)
 
 
-def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, previous: dict | None = None,
-                      run_info: dict | None = None, embed_figures: bool = DEFAULTS["embed_figures"],
-                      digits: int = DEFAULTS["digits"], rel_tol: float = DIFF_DEFAULTS["rel_tol"]) -> str:
+def build_report_html(
+    doc: dict,
+    *,
+    out_dir: str | os.PathLike | None = None,
+    previous: dict | None = None,
+    run_info: dict | None = None,
+    embed_figures: bool = DEFAULTS["embed_figures"],
+    digits: int = DEFAULTS["digits"],
+    rel_tol: float = DIFF_DEFAULTS["rel_tol"],
+) -> str:
     """The report of one run as an HTML string.
 
     Parameters
@@ -245,12 +296,16 @@ def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, pr
         for c in diff_parameters(previous, doc, rel_tol=rel_tol):
             changed.setdefault(c.stage, set()).add(c.name)
     max_points = DEFAULTS["max_curve_points_shown"]
-    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-             f"<title>{_e(car)}: carparam report</title><style>{_CSS}</style></head><body>",
-             f"<h1>{_e(car)}: parameters of the lap-time model</h1>",
-             "<nav>" + "".join(f'<a href="#stage-{_e(s)}">{_e(s)}</a>' for s in stages)
-             + ('<a href="#changes">changes</a>' if previous is not None else "")
-             + '<a href="#provenance">provenance</a></nav>']
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        f"<title>{_e(car)}: carparam report</title><style>{_CSS}</style></head><body>",
+        f"<h1>{_e(car)}: parameters of the lap-time model</h1>",
+        "<nav>"
+        + "".join(f'<a href="#stage-{_e(s)}">{_e(s)}</a>' for s in stages)
+        + ('<a href="#changes">changes</a>' if previous is not None else "")
+        + '<a href="#provenance">provenance</a></nav>',
+    ]
     if previous is not None:
         parts.append(_changes_section(previous, doc, out_dir, digits, rel_tol))
     for stage, params in stages.items():
@@ -258,26 +313,34 @@ def build_report_html(doc: dict, *, out_dir: str | os.PathLike | None = None, pr
         if params:
             parts.append(_param_table(params, changed.get(stage, set()), digits, max_points))
         if stage in figs:
-            parts.append('<div class="figs">' + "".join(_figure(out_dir, w, r, embed_figures) for w, r in figs[stage])
-                         + "</div>")
-        others = [(w, r) for w, r in ((doc.get("artefacts") or {}).get(stage) or {}).items()
-                  if isinstance(r, dict) and "path" in r and not str(r["path"]).lower().endswith(".png")]
+            parts.append(
+                '<div class="figs">' + "".join(_figure(out_dir, w, r, embed_figures) for w, r in figs[stage]) + "</div>"
+            )
+        others = [
+            (w, r)
+            for w, r in ((doc.get("artefacts") or {}).get(stage) or {}).items()
+            if isinstance(r, dict) and "path" in r and not str(r["path"]).lower().endswith(".png")
+        ]
         if others:
-            parts.append("<p>Artefacts: " + ", ".join(f'<a href="{_e(r["path"])}">{_e(w)}</a>' for w, r in others)
-                         + "</p>")
+            parts.append(
+                "<p>Artefacts: " + ", ".join(f'<a href="{_e(r["path"])}">{_e(w)}</a>' for w, r in others) + "</p>"
+            )
     parts.append('<h2 id="provenance">Provenance</h2><table><tr><th>item</th><th>value</th></tr>')
     rows = [("car", car), ("run", run_label(doc)), ("code version (carparam sources)", doc.get("code_version", ""))]
     rows += [(k, v) for k, v in (run_info or {}).items()]
     rows += [(f"input: {k}", v) for k, v in (doc.get("inputs") or {}).items()]
     rows += [(f"skipped stage: {k}", v) for k, v in (doc.get("skipped") or {}).items()]
     parts += [f"<tr><td>{_e(k)}</td><td><code>{_e(v)}</code></td></tr>" for k, v in rows]
-    parts.append('</table><p>Workbook: <a href="parameters.xlsx">parameters.xlsx</a>, '
-                 'JSON: <a href="parameters.json">parameters.json</a></p></body></html>')
+    parts.append(
+        '</table><p>Workbook: <a href="parameters.xlsx">parameters.xlsx</a>, '
+        'JSON: <a href="parameters.json">parameters.json</a></p></body></html>'
+    )
     return "\n".join(parts) + "\n"
 
 
-def write_report(out_dir: str | os.PathLike, doc: dict, *, previous: dict | None = None,
-                 run_info: dict | None = None) -> Path:
+def write_report(
+    out_dir: str | os.PathLike, doc: dict, *, previous: dict | None = None, run_info: dict | None = None
+) -> Path:
     """Write ``<out_dir>/report.html`` atomically; return its path."""
     out_dir = Path(out_dir)
     text = build_report_html(doc, out_dir=out_dir, previous=previous, run_info=run_info)
@@ -288,13 +351,19 @@ def write_report(out_dir: str | os.PathLike, doc: dict, *, previous: dict | None
 class RunReport:
     """What :func:`finish_run` wrote and computed for one run."""
 
-    report_path: Path      #: ``out/<car>/report.html``
+    report_path: Path  #: ``out/<car>/report.html``
     changes_markdown: str  #: the "Changes since the previous run" markdown section
     archive_path: Path | None  #: ``out/<car>/history/<run name>.json`` (None without a run name)
 
 
-def finish_run(out_dir: str | os.PathLike, doc: dict, *, previous: dict | None, run_name: str | None = None,
-               run_info: dict | None = None) -> RunReport:
+def finish_run(
+    out_dir: str | os.PathLike,
+    doc: dict,
+    *,
+    previous: dict | None,
+    run_name: str | None = None,
+    run_info: dict | None = None,
+) -> RunReport:
     """After the outputs are written: the report, the changes markdown and the archived copy of the run.
 
     Parameters

@@ -139,8 +139,14 @@ class Fit:
             raise ValueError(f"fit: {len(self.coefficients)} coefficients but {len(self.basis)} basis terms")
 
     def to_json(self) -> dict:
-        out = {"kind": "fit", "fit": self.kind, "value": [float(c) for c in self.coefficients], "unit": self.unit,
-               "basis": list(self.basis), "variables": dict(self.variables)}
+        out = {
+            "kind": "fit",
+            "fit": self.kind,
+            "value": [float(c) for c in self.coefficients],
+            "unit": self.unit,
+            "basis": list(self.basis),
+            "variables": dict(self.variables),
+        }
         out.update(self.statistics)
         out["range"] = {k: [float(a), float(b)] for k, (a, b) in self.validity.items()}
         if self.description:
@@ -244,15 +250,25 @@ class StageResult:
         for name, c in self.curves.items():
             if c.x_name in out:
                 if out[c.x_name].get("kind") != "curve_axis" or out[c.x_name]["value"] != list(c.x):
-                    raise ValueError(f"stage {self.stage}: curve {name}: x axis {c.x_name} differs from the "
-                                     "entry of that name")
+                    raise ValueError(
+                        f"stage {self.stage}: curve {name}: x axis {c.x_name} differs from the entry of that name"
+                    )
             else:
-                out[c.x_name] = {"kind": "curve_axis", "value": list(c.x), "unit": c.x_unit,
-                                 **({"description": c.x_description} if c.x_description else {}),
-                                 **({"source": c.source} if c.source else {})}
-            out[name] = {"kind": "curve", "value": list(c.y), "unit": c.unit, "x": c.x_name,
-                         **({"description": c.description} if c.description else {}),
-                         **({"source": c.source} if c.source else {})}
+                out[c.x_name] = {
+                    "kind": "curve_axis",
+                    "value": list(c.x),
+                    "unit": c.x_unit,
+                    **({"description": c.x_description} if c.x_description else {}),
+                    **({"source": c.source} if c.source else {}),
+                }
+            out[name] = {
+                "kind": "curve",
+                "value": list(c.y),
+                "unit": c.unit,
+                "x": c.x_name,
+                **({"description": c.description} if c.description else {}),
+                **({"source": c.source} if c.source else {}),
+            }
         for name, f in self.fits.items():
             out[name] = f.to_json()
         return out
@@ -260,12 +276,17 @@ class StageResult:
     def to_json(self) -> dict:
         """The whole result as JSON: ``stage``, ``parameters`` (the published table), ``metrics``,
         ``notes``, and the names of ``tables`` and ``files`` (their content is in the artefacts)."""
-        return {"stage": self.stage, "parameters": self.parameter_table(), "metrics": self.metrics,
-                "notes": list(self.notes), "tables": {k: dict(t.units) for k, t in self.tables.items()},
-                "files": sorted(self.files)}
+        return {
+            "stage": self.stage,
+            "parameters": self.parameter_table(),
+            "metrics": self.metrics,
+            "notes": list(self.notes),
+            "tables": {k: dict(t.units) for k, t in self.tables.items()},
+            "files": sorted(self.files),
+        }
 
     @classmethod
-    def from_json(cls, doc: dict) -> "StageResult":
+    def from_json(cls, doc: dict) -> StageResult:
         """Rebuild a result from :meth:`to_json` (tables and files are not restored, only named)."""
         params, curves, fits = {}, {}, {}
         table = doc.get("parameters", {})
@@ -278,15 +299,34 @@ class StageResult:
                 params[name] = ParameterValue(e["value"], e.get("unit", ""), extra=extra, **text)
             elif kind == "curve":
                 ax = axes[e["x"]]
-                curves[name] = Curve(e["x"], list(ax["value"]), ax.get("unit", ""), list(e["value"]),
-                                     e.get("unit", ""), x_description=ax.get("description", ""), **text)
+                curves[name] = Curve(
+                    e["x"],
+                    list(ax["value"]),
+                    ax.get("unit", ""),
+                    list(e["value"]),
+                    e.get("unit", ""),
+                    x_description=ax.get("description", ""),
+                    **text,
+                )
             elif kind == "fit":
-                stats = {k: v for k, v in e.items() if k not in ("kind", "fit", "value", "unit", "basis", "variables",
-                                                                 "range", "description", "source")}
-                fits[name] = Fit(e["fit"], list(e["value"]), list(e["basis"]), dict(e.get("variables", {})),
-                                 dict(e.get("range", {})), e.get("unit", ""), statistics=stats, **text)
-        return cls(doc["stage"], params, curves, fits, metrics=dict(doc.get("metrics", {})),
-                   notes=tuple(doc.get("notes", ())))
+                stats = {
+                    k: v
+                    for k, v in e.items()
+                    if k not in ("kind", "fit", "value", "unit", "basis", "variables", "range", "description", "source")
+                }
+                fits[name] = Fit(
+                    e["fit"],
+                    list(e["value"]),
+                    list(e["basis"]),
+                    dict(e.get("variables", {})),
+                    dict(e.get("range", {})),
+                    e.get("unit", ""),
+                    statistics=stats,
+                    **text,
+                )
+        return cls(
+            doc["stage"], params, curves, fits, metrics=dict(doc.get("metrics", {})), notes=tuple(doc.get("notes", ()))
+        )
 
     def value(self, name: str):
         """The value of a parameter, a curve's y or a fit's coefficients, by name.
@@ -299,10 +339,15 @@ class StageResult:
         for group in (self.parameters, self.curves, self.fits):
             if name in group:
                 item = group[name]
-                return item.value if isinstance(item, ParameterValue) else (
-                    item.y if isinstance(item, Curve) else item.coefficients)
+                return (
+                    item.value
+                    if isinstance(item, ParameterValue)
+                    else (item.y if isinstance(item, Curve) else item.coefficients)
+                )
         for c in self.curves.values():
             if c.x_name == name:
                 return c.x
-        raise KeyError(f"stage {self.stage} publishes no {name!r}; it has "
-                       f"{', '.join(list(self.parameters) + list(self.curves) + list(self.fits))}")
+        raise KeyError(
+            f"stage {self.stage} publishes no {name!r}; it has "
+            f"{', '.join(list(self.parameters) + list(self.curves) + list(self.fits))}"
+        )

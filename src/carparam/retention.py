@@ -32,9 +32,9 @@ __all__ = ["DEFAULTS", "RunInProgress", "GcPlan", "run_lock", "plan_gc", "collec
 
 #: retention settings (one place)
 DEFAULTS = {
-    "keep": 20,                 # archived runs kept by default [-]
-    "lock_name": ".run.lock",   # in out/<car>/
-    "lock_poll_s": 0.2,         # how often a waiting collector retries the lock [s]
+    "keep": 20,  # archived runs kept by default [-]
+    "lock_name": ".run.lock",  # in out/<car>/
+    "lock_poll_s": 0.2,  # how often a waiting collector retries the lock [s]
 }
 
 
@@ -80,8 +80,10 @@ def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: s
                     raise
                 if time.monotonic() >= deadline:
                     holder = path.read_text().strip() or "unknown"
-                    raise RunInProgress(f"{path.parent}: a {holder} holds this output folder; waited "
-                                        f"{wait_s:g} s. Try again when it has finished (or wait longer)") from None
+                    raise RunInProgress(
+                        f"{path.parent}: a {holder} holds this output folder; waited "
+                        f"{wait_s:g} s. Try again when it has finished (or wait longer)"
+                    ) from None
                 time.sleep(DEFAULTS["lock_poll_s"])
         os.ftruncate(fd, 0)
         os.write(fd, f"{what} (pid {os.getpid()}, since {time.strftime('%Y-%m-%dT%H:%M:%S%z')})".encode())
@@ -128,11 +130,11 @@ class GcPlan:
     """What :func:`collect_garbage` removes (absolute paths) and what it keeps."""
 
     out_dir: Path
-    history: list = field(default_factory=list)    #: archived runs to remove
+    history: list = field(default_factory=list)  #: archived runs to remove
     artefacts: list = field(default_factory=list)  #: artefact files (and sidecars) to remove
-    cache: list = field(default_factory=list)      #: cache entries to remove
+    cache: list = field(default_factory=list)  #: cache entries to remove
     kept_runs: list = field(default_factory=list)  #: archived runs kept
-    referenced: frozenset = frozenset()            #: artefact paths (relative) that stay
+    referenced: frozenset = frozenset()  #: artefact paths (relative) that stay
 
     @property
     def files(self) -> list:
@@ -160,10 +162,13 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     out_dir = Path(out_dir).resolve()
     latest = _read_json(out_dir / "parameters.json")
     if not isinstance(latest, dict):
-        raise InputFileError("no readable parameters.json: cannot tell which artefacts are in use; expected a "
-                             "car output folder of a finished run", out_dir)
+        raise InputFileError(
+            "no readable parameters.json: cannot tell which artefacts are in use; expected a "
+            "car output folder of a finished run",
+            out_dir,
+        )
     runs = list_runs(out_dir)
-    kept = runs[len(runs) - keep:] if keep else []
+    kept = runs[len(runs) - keep :] if keep else []
     removed_runs = [r for r in runs if r not in kept]
     referenced = _artefact_paths(latest, set())
     for r in kept:
@@ -186,8 +191,9 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     return GcPlan(out_dir, removed_runs, artefacts, cache, kept, frozenset(referenced))
 
 
-def collect_garbage(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"], *, wait_s: float = 0.0,
-                    dry_run: bool = False) -> GcPlan:
+def collect_garbage(
+    out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"], *, wait_s: float = 0.0, dry_run: bool = False
+) -> GcPlan:
     """Prune one car output folder under its lock; return the plan carried out.
 
     Parameters

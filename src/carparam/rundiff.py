@@ -27,10 +27,26 @@ from pathlib import Path
 
 from carparam.errors import InputFileError
 
-__all__ = ["DEFAULTS", "ParameterChange", "InputChange", "FieldChange", "vehicle_snapshot", "diff_fields",
-           "run_label", "list_runs", "load_run", "diff_parameters", "diff_inputs",
-           "stage_input_changes", "attribute_changes", "format_value", "format_diff", "changes_markdown",
-           "read_previous_run", "archive_run"]
+__all__ = [
+    "DEFAULTS",
+    "ParameterChange",
+    "InputChange",
+    "FieldChange",
+    "vehicle_snapshot",
+    "diff_fields",
+    "run_label",
+    "list_runs",
+    "load_run",
+    "diff_parameters",
+    "diff_inputs",
+    "stage_input_changes",
+    "attribute_changes",
+    "format_value",
+    "format_diff",
+    "changes_markdown",
+    "read_previous_run",
+    "archive_run",
+]
 
 #: comparison tolerances and display settings (one place)
 DEFAULTS = {
@@ -38,8 +54,8 @@ DEFAULTS = {
     # hides the noise of re-derived numbers (solver tolerances: IPOPT fits ~1e-8 relative, FMU settling)
     # and is far below any edit a person makes to an input (the XML holds 3-4 significant digits)
     "rel_tol": 1e-6,
-    "abs_tol": 0.0,         # absolute tolerance (in the parameter's unit)
-    "digits": 6,            # significant digits shown
+    "abs_tol": 0.0,  # absolute tolerance (in the parameter's unit)
+    "digits": 6,  # significant digits shown
     "history_dir": "history",  # archived parameters.json of past runs, inside out/<car>
 }
 
@@ -82,8 +98,16 @@ class ParameterChange:
         return None
 
     def to_json(self) -> dict:
-        return {"stage": self.stage, "name": self.name, "kind": self.kind, "old": self.old, "new": self.new,
-                "unit": self.unit, "old_unit": self.old_unit, "causes": list(self.causes)}
+        return {
+            "stage": self.stage,
+            "name": self.name,
+            "kind": self.kind,
+            "old": self.old,
+            "new": self.new,
+            "unit": self.unit,
+            "old_unit": self.old_unit,
+            "causes": list(self.causes),
+        }
 
 
 @dataclass(frozen=True)
@@ -126,8 +150,14 @@ class FieldChange:
         return None
 
     def to_json(self) -> dict:
-        return {"key": self.key, "path": self.path, "old": self.old, "new": self.new, "unit": self.unit,
-                "relative_change": self.relative_change}
+        return {
+            "key": self.key,
+            "path": self.path,
+            "old": self.old,
+            "new": self.new,
+            "unit": self.unit,
+            "relative_change": self.relative_change,
+        }
 
 
 def vehicle_snapshot(vehicle, overrides: dict | None = None) -> dict:
@@ -167,8 +197,9 @@ def vehicle_snapshot(vehicle, overrides: dict | None = None) -> dict:
     return out
 
 
-def diff_fields(previous: dict, current: dict, *, rel_tol: float = DEFAULTS["rel_tol"],
-                abs_tol: float = DEFAULTS["abs_tol"]) -> list[FieldChange]:
+def diff_fields(
+    previous: dict, current: dict, *, rel_tol: float = DEFAULTS["rel_tol"], abs_tol: float = DEFAULTS["abs_tol"]
+) -> list[FieldChange]:
     """Mapped vehicle fields (``vehicle_inputs`` of each document) whose value differs, in key order.
 
     Documents without ``vehicle_inputs`` (runs written before it existed) give no field changes; the
@@ -237,8 +268,11 @@ def load_run(run: str | os.PathLike) -> dict:
         else:
             found = sorted(p.glob("*/parameters.json"))
             if len(found) != 1:
-                what = "no car folder with parameters.json" if not found else \
-                    f"{len(found)} car folders ({', '.join(f.parent.name for f in found)}); name one"
+                what = (
+                    "no car folder with parameters.json"
+                    if not found
+                    else f"{len(found)} car folders ({', '.join(f.parent.name for f in found)}); name one"
+                )
                 raise InputFileError(f"{what}; expected a parameters.json or an out/<car> folder", p)
             p = found[0]
     elif not p.is_file():
@@ -253,8 +287,9 @@ def load_run(run: str | os.PathLike) -> dict:
     return doc
 
 
-def diff_parameters(a: dict, b: dict, *, rel_tol: float = DEFAULTS["rel_tol"],
-                    abs_tol: float = DEFAULTS["abs_tol"]) -> list[ParameterChange]:
+def diff_parameters(
+    a: dict, b: dict, *, rel_tol: float = DEFAULTS["rel_tol"], abs_tol: float = DEFAULTS["abs_tol"]
+) -> list[ParameterChange]:
     """Parameters that differ between run ``a`` (old) and run ``b`` (new).
 
     Parameters
@@ -280,20 +315,37 @@ def diff_parameters(a: dict, b: dict, *, rel_tol: float = DEFAULTS["rel_tol"],
             if old is None:
                 out.append(ParameterChange(stage, name, "added", None, new.get("value"), new.get("unit", "")))
             elif new is None:
-                out.append(ParameterChange(stage, name, "removed", old.get("value"), None, old.get("unit", ""),
-                                           old.get("unit", "")))
-            elif not (_equal(old.get("value"), new.get("value"), rel_tol, abs_tol)
-                      and old.get("unit", "") == new.get("unit", "")):
-                out.append(ParameterChange(stage, name, "changed", old.get("value"), new.get("value"),
-                                           new.get("unit", ""), old.get("unit", "")))
+                out.append(
+                    ParameterChange(
+                        stage, name, "removed", old.get("value"), None, old.get("unit", ""), old.get("unit", "")
+                    )
+                )
+            elif not (
+                _equal(old.get("value"), new.get("value"), rel_tol, abs_tol)
+                and old.get("unit", "") == new.get("unit", "")
+            ):
+                out.append(
+                    ParameterChange(
+                        stage,
+                        name,
+                        "changed",
+                        old.get("value"),
+                        new.get("value"),
+                        new.get("unit", ""),
+                        old.get("unit", ""),
+                    )
+                )
     return out
 
 
 def diff_inputs(a: dict, b: dict) -> list[InputChange]:
     """Inputs (``inputs`` {name: sha256} of each document) whose content differs, in the new run's order."""
     ia, ib = a.get("inputs", {}) or {}, b.get("inputs", {}) or {}
-    return [InputChange(n, ia.get(n), ib.get(n)) for n in list(ib) + [n for n in ia if n not in ib]
-            if ia.get(n) != ib.get(n)]
+    return [
+        InputChange(n, ia.get(n), ib.get(n))
+        for n in list(ib) + [n for n in ia if n not in ib]
+        if ia.get(n) != ib.get(n)
+    ]
 
 
 def _sidecar_inputs(out_dir: Path, record: dict | None) -> tuple[dict, str | None] | None:
@@ -307,8 +359,13 @@ def _sidecar_inputs(out_dir: Path, record: dict | None) -> tuple[dict, str | Non
     return dict(meta.get("inputs", {})), meta.get("code_version")
 
 
-def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None,
-                        previous_out_dir: str | os.PathLike | None = None) -> dict:
+def stage_input_changes(
+    previous: dict,
+    current: dict,
+    *,
+    out_dir: str | os.PathLike | None = None,
+    previous_out_dir: str | os.PathLike | None = None,
+) -> dict:
     """Per stage, the names of the inputs that changed between two runs.
 
     With ``out_dir`` (the car's output folder) the answer is exact: each stage's ``parameters`` artefact
@@ -330,8 +387,9 @@ def stage_input_changes(previous: dict, current: dict, *, out_dir: str | os.Path
     changed_run = [c.name for c in diff_inputs(previous, current)]
     if previous.get("code_version") != current.get("code_version"):
         changed_run.append("carparam code")
-    stages = list(current.get("stages", {})) + [s for s in previous.get("stages", {})
-                                                if s not in current.get("stages", {})]
+    stages = list(current.get("stages", {})) + [
+        s for s in previous.get("stages", {}) if s not in current.get("stages", {})
+    ]
     if out_dir is None:
         return {s: list(changed_run) for s in stages}
     out_dir = Path(out_dir)
@@ -400,17 +458,24 @@ def _with_causes(changes: list[ParameterChange], causes: dict, fallback: list[st
     return [replace(c, causes=tuple(causes.get(c.stage) or fallback)) for c in changes]
 
 
-def attribute_changes(previous: dict, current: dict, *, out_dir: str | os.PathLike | None = None,
-                      previous_out_dir: str | os.PathLike | None = None, rel_tol: float = DEFAULTS["rel_tol"],
-                      abs_tol: float = DEFAULTS["abs_tol"]
-                      ) -> list[ParameterChange]:
+def attribute_changes(
+    previous: dict,
+    current: dict,
+    *,
+    out_dir: str | os.PathLike | None = None,
+    previous_out_dir: str | os.PathLike | None = None,
+    rel_tol: float = DEFAULTS["rel_tol"],
+    abs_tol: float = DEFAULTS["abs_tol"],
+) -> list[ParameterChange]:
     """:func:`diff_parameters` with each change's ``causes`` filled from :func:`stage_input_changes`."""
     fallback = [c.name for c in diff_inputs(previous, current)]
     if previous.get("code_version") != current.get("code_version"):
         fallback.append("carparam code")
-    return _with_causes(diff_parameters(previous, current, rel_tol=rel_tol, abs_tol=abs_tol),
-                        stage_input_changes(previous, current, out_dir=out_dir,
-                                            previous_out_dir=previous_out_dir), fallback)
+    return _with_causes(
+        diff_parameters(previous, current, rel_tol=rel_tol, abs_tol=abs_tol),
+        stage_input_changes(previous, current, out_dir=out_dir, previous_out_dir=previous_out_dir),
+        fallback,
+    )
 
 
 def format_field(f: FieldChange, digits: int = DEFAULTS["digits"]) -> str:
@@ -420,9 +485,14 @@ def format_field(f: FieldChange, digits: int = DEFAULTS["digits"]) -> str:
     return f"{f.key} ({f.path}): {format_value(f.old, f.unit, digits)} -> {format_value(f.new, f.unit, digits)}{rel}"
 
 
-def format_diff(changes: list[ParameterChange], inputs: list[InputChange] | None = None, *,
-                fields: list[FieldChange] | None = None, runs: tuple[str, str] | None = None,
-                digits: int = DEFAULTS["digits"]) -> str:
+def format_diff(
+    changes: list[ParameterChange],
+    inputs: list[InputChange] | None = None,
+    *,
+    fields: list[FieldChange] | None = None,
+    runs: tuple[str, str] | None = None,
+    digits: int = DEFAULTS["digits"],
+) -> str:
     """Plain text for a terminal.
 
     ``runs`` = (old run label, new run label) heads the text; then the changed input files, the changed
@@ -445,14 +515,27 @@ def format_diff(changes: list[ParameterChange], inputs: list[InputChange] | None
     for c in changes:
         old = format_value(c.old, c.old_unit or c.unit, digits)
         new = format_value(c.new, c.unit, digits)
-        extra = [x for x in (_delta(c, digits), f"{c.kind}" if c.kind != "changed" else "",
-                             ("input: " + ", ".join(c.causes)) if c.causes else "") if x]
+        extra = [
+            x
+            for x in (
+                _delta(c, digits),
+                f"{c.kind}" if c.kind != "changed" else "",
+                ("input: " + ", ".join(c.causes)) if c.causes else "",
+            )
+            if x
+        ]
         lines.append(f"{c.stage}.{c.name}: {old} -> {new}" + (f"  ({'; '.join(extra)})" if extra else ""))
     return "\n".join(lines)
 
 
-def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.PathLike | None = None,
-                     digits: int = DEFAULTS["digits"], rel_tol: float = DEFAULTS["rel_tol"]) -> str:
+def changes_markdown(
+    previous: dict | None,
+    current: dict,
+    *,
+    out_dir: str | os.PathLike | None = None,
+    digits: int = DEFAULTS["digits"],
+    rel_tol: float = DEFAULTS["rel_tol"],
+) -> str:
     """Markdown "what changed since the previous run of this car".
 
     Parameters
@@ -485,8 +568,7 @@ def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.
     lines = [head, "", f"Previous run: **{run_label(previous)}**; significance threshold {rel_tol:g} (relative).", ""]
     if inputs:
         lines += ["| input | previous sha256 | new sha256 |", "|---|---|---|"]
-        lines += [f"| {i.name} | `{(i.old_sha256 or '-')[:12]}` | `{(i.new_sha256 or '-')[:12]}` |"
-                  for i in inputs]
+        lines += [f"| {i.name} | `{(i.old_sha256 or '-')[:12]}` | `{(i.new_sha256 or '-')[:12]}` |" for i in inputs]
         lines.append("")
     else:
         lines += ["No input file changed.", ""]
@@ -494,9 +576,11 @@ def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.
         lines += ["| vehicle field | XML path | old | new | unit | relative change |", "|---|---|---|---|---|---|"]
         for f in fields:
             r = f.relative_change
-            lines.append(f"| {f.key} | `{f.path}` | {format_value(f.old, '', digits)} | "
-                         f"{format_value(f.new, '', digits)} | {f.unit} | "
-                         f"{'-' if r is None else f'{r * 100:+.{max(digits - 3, 2)}g} %'} |")
+            lines.append(
+                f"| {f.key} | `{f.path}` | {format_value(f.old, '', digits)} | "
+                f"{format_value(f.new, '', digits)} | {f.unit} | "
+                f"{'-' if r is None else f'{r * 100:+.{max(digits - 3, 2)}g} %'} |"
+            )
         lines.append("")
     if previous.get("code_version") != current.get("code_version"):
         lines += [f"carparam code: `{previous.get('code_version')}` -> `{current.get('code_version')}`", ""]
@@ -506,9 +590,11 @@ def changes_markdown(previous: dict | None, current: dict, *, out_dir: str | os.
     lines += ["| parameter | old | new | relative change | input that changed |", "|---|---|---|---|---|"]
     for c in changes:
         kind = "" if c.kind == "changed" else f" ({c.kind})"
-        lines.append(f"| {c.stage}.{c.name}{kind} | {format_value(c.old, c.old_unit or c.unit, digits)} | "
-                     f"{format_value(c.new, c.unit, digits)} | {_delta(c, digits)} | "
-                     f"{', '.join(c.causes) or '-'} |")
+        lines.append(
+            f"| {c.stage}.{c.name}{kind} | {format_value(c.old, c.old_unit or c.unit, digits)} | "
+            f"{format_value(c.new, c.unit, digits)} | {_delta(c, digits)} | "
+            f"{', '.join(c.causes) or '-'} |"
+        )
     return "\n".join(lines) + "\n"
 
 

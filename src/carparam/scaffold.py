@@ -32,25 +32,104 @@ from carparam.errors import InputFileError
 from carparam.signals import EXPERIMENT_SIGNALS, Signal
 from carparam.units import UNITS, UnitError, dimension, to_si
 
-__all__ = ["CONFIRM", "XmlValue", "FmuVariable", "Candidate", "ScaffoldResult", "xml_values", "fmu_variables",
-           "suggest_xml_paths", "suggest_fmu_variables", "scaffold_car", "unconfirmed_lines"]
+__all__ = [
+    "CONFIRM",
+    "XmlValue",
+    "FmuVariable",
+    "Candidate",
+    "ScaffoldResult",
+    "xml_values",
+    "fmu_variables",
+    "suggest_xml_paths",
+    "suggest_fmu_variables",
+    "scaffold_car",
+    "unconfirmed_lines",
+]
 
 #: prefix of every suggestion line the user has to check (delete it to accept the suggestion)
 CONFIRM = "# confirm: "
 
-_STOP = {"a", "an", "the", "of", "at", "to", "in", "on", "and", "or", "per", "by", "for", "from", "with", "incl",
-         "about", "its", "is", "own", "be", "as", "any", "one", "all", "this", "that", "value", "values"}
+_STOP = {
+    "a",
+    "an",
+    "the",
+    "of",
+    "at",
+    "to",
+    "in",
+    "on",
+    "and",
+    "or",
+    "per",
+    "by",
+    "for",
+    "from",
+    "with",
+    "incl",
+    "about",
+    "its",
+    "is",
+    "own",
+    "be",
+    "as",
+    "any",
+    "one",
+    "all",
+    "this",
+    "that",
+    "value",
+    "values",
+}
 _SYNONYMS = {
-    "f": "front", "r": "rear right", "l": "left", "lh": "left", "rh": "right", "frt": "front", "rr": "rr",
-    "cg": "cog", "com": "cog", "centre": "centre",
-    "center": "centre", "weight": "mass", "m": "mass", "stiffness": "rate", "k": "rate", "damping": "damper",
-    "c": "damper", "antiroll": "arb", "sway": "arb", "stabilizer": "arb", "stabiliser": "arb",
+    "f": "front",
+    "r": "rear right",
+    "l": "left",
+    "lh": "left",
+    "frt": "front",
+    "rr": "rr",
+    "cg": "cog",
+    "com": "cog",
+    "centre": "centre",
+    "center": "centre",
+    "weight": "mass",
+    "m": "mass",
+    "stiffness": "rate",
+    "k": "rate",
+    "damping": "damper",
+    "c": "damper",
+    "antiroll": "arb",
+    "sway": "arb",
+    "stabilizer": "arb",
+    "stabiliser": "arb",
     "mr": "motion ratio",
-    "wc": "wheel centre", "ixx": "ixx roll inertia", "iyy": "iyy pitch inertia", "izz": "izz yaw inertia",
-    "pos": "position", "vel": "speed", "velocity": "speed", "omega": "speed", "trq": "torque", "tq": "torque",
-    "rpm": "speed", "fz": "load", "re": "rolling radius", "rh": "ride height", "ratios": "ratio", "gears": "gear",
-    "tyre": "tyre", "tire": "tyre", "tires": "tyre", "tyres": "tyre", "wheels": "wheel", "pads": "pad",
-    "rack": "steer", "steering": "steer", "body": "chassis", "pilot": "driver", "third": "heave", "pedal": "throttle",
+    "wc": "wheel centre",
+    "ixx": "ixx roll inertia",
+    "iyy": "iyy pitch inertia",
+    "izz": "izz yaw inertia",
+    "pos": "position",
+    "vel": "speed",
+    "velocity": "speed",
+    "omega": "speed",
+    "trq": "torque",
+    "tq": "torque",
+    "rpm": "speed",
+    "fz": "load",
+    "re": "rolling radius",
+    "rh": "ride height",
+    "ratios": "ratio",
+    "gears": "gear",
+    "tyre": "tyre",
+    "tire": "tyre",
+    "tires": "tyre",
+    "tyres": "tyre",
+    "wheels": "wheel",
+    "pads": "pad",
+    "rack": "steer",
+    "steering": "steer",
+    "body": "chassis",
+    "pilot": "driver",
+    "third": "heave",
+    "pedal": "throttle",
     "gearbox": "gear",
 }
 
@@ -215,8 +294,7 @@ def _plausible(p, v: XmlValue) -> tuple[bool, str]:
     if v.numbers is None or not v.numbers:
         return False, ""
     n = len(v.numbers)
-    if p.kind == "scalar" and n != 1 or p.kind == "list" and (n < 2 or v.rows != 1) or \
-            p.kind == "table" and v.rows < 2:
+    if p.kind == "scalar" and n != 1 or p.kind == "list" and (n < 2 or v.rows != 1) or p.kind == "table" and v.rows < 2:
         return False, ""
     if v.unit is not None:
         if _unit_dimension(v.unit) != _unit_dimension(p.unit):
@@ -275,8 +353,10 @@ def suggest_xml_paths(xml_path: str | os.PathLike, *, n: int = 3) -> dict[str, l
                 if v.unit:
                     note = f"line {v.line}: {shown!r} {v.unit}"
                 elif only_unit:
-                    note = (f"line {v.line}: {shown!r}, no unit in the XML; {only_unit!r} is the only unit that "
-                            "puts it in range")
+                    note = (
+                        f"line {v.line}: {shown!r}, no unit in the XML; {only_unit!r} is the only unit that "
+                        "puts it in range"
+                    )
                 else:
                     note = f"line {v.line}: {shown!r}, no unit in the XML"
                 scored.append(Candidate(v.path, v.unit or only_unit or None, s, note))
@@ -328,8 +408,9 @@ def _fmu_unit(unit: str | None, si: str) -> tuple[str, str]:
     return unit, ""
 
 
-def suggest_fmu_variables(signals: tuple[Signal, ...], variables: list[FmuVariable], *,
-                          n: int = 3) -> dict[tuple[str, str], list[Candidate]]:
+def suggest_fmu_variables(
+    signals: tuple[Signal, ...], variables: list[FmuVariable], *, n: int = 3
+) -> dict[tuple[str, str], list[Candidate]]:
     """For each signal, the FMU variables that look most like it (best first).
 
     Parameters
@@ -364,8 +445,9 @@ def suggest_fmu_variables(signals: tuple[Signal, ...], variables: list[FmuVariab
             if s.fmu_causality == "output" and v.causality == "output":
                 score += 0.3  # what the stage reads is best an FMU output
             if score > 0.35:
-                scored.append(Candidate(v.name, v.unit, score, f"{v.causality} [{v.unit or 'no unit'}] "
-                                                               f"{v.description[:50]!r}"))
+                scored.append(
+                    Candidate(v.name, v.unit, score, f"{v.causality} [{v.unit or 'no unit'}] {v.description[:50]!r}")
+                )
         scored.sort(key=lambda c: -c.score)
         out[(s.section, s.name)] = scored
     # a recorded steer must be the quantity the sweep drives: rack travel (length) or angle
@@ -468,37 +550,53 @@ def _key(s: str) -> str:
 def _vehicle_mapping_text(suggestions: dict[str, list[Candidate]], xml_name: str) -> str:
     from carparam.vehicle import PARAMETERS
 
-    out = [f"# Where each carparam parameter sits in {xml_name} (written by carparam new-car).",
-           "# Every line starting with \"# confirm: \" is a suggestion: check the path and the unit against your XML,",
-           "# then delete that prefix. unit = \"?\": your XML states no unit there; write the one it uses.",
-           "# Parameters, meaning and SI units: docs/vehicle-xml.md. Paths: ElementTree paths, @attr for attributes.",
-           "", "[parameters]"]
+    out = [
+        f"# Where each carparam parameter sits in {xml_name} (written by carparam new-car).",
+        '# Every line starting with "# confirm: " is a suggestion: check the path and the unit against your XML,',
+        '# then delete that prefix. unit = "?": your XML states no unit there; write the one it uses.',
+        "# Parameters, meaning and SI units: docs/vehicle-xml.md. Paths: ElementTree paths, @attr for attributes.",
+        "",
+        "[parameters]",
+    ]
     for name, p in PARAMETERS.items():
         cands = suggestions.get(name, [])
         need = "required" if p.required else "optional" + (f", default {p.default:g}" if p.default is not None else "")
         out.append(f"# {name}: {p.description} ({need})")
         if not cands:
-            unit = "" if p.kind == "text" else f", unit = \"{p.unit}\""
-            out.append(f"# not found in your XML: {_key(name)} = {{ path = \"?\"{unit} }}")
+            unit = "" if p.kind == "text" else f', unit = "{p.unit}"'
+            out.append(f'# not found in your XML: {_key(name)} = {{ path = "?"{unit} }}')
             continue
         best = cands[0]
         unit = "" if p.kind == "text" else f", unit = {_toml_str(best.unit or '?')}"
         also = "; also: " + ", ".join(c.name for c in cands[1:]) if len(cands) > 1 else ""
         out.append(f"{CONFIRM}{_key(name)} = {{ path = {_toml_str(best.name)}{unit} }}   # {best.note}{also}")
-    out += ["", "[groups]", "# whole XML elements read by a module's own reader, e.g. aero = \"aero\" "
-            "(the reference car's aero map), kinematics = \"kinematics\"", ""]
+    out += [
+        "",
+        "[groups]",
+        '# whole XML elements read by a module\'s own reader, e.g. aero = "aero" '
+        '(the reference car\'s aero map), kinematics = "kinematics"',
+        "",
+    ]
     return "\n".join(out)
 
 
-def _experiment_mapping_text(experiment: str, fmu_name: str, md_variables: list[FmuVariable], default_exp: dict,
-                             vehicle_lists: dict[str, int], tyres: dict) -> str:
+def _experiment_mapping_text(
+    experiment: str,
+    fmu_name: str,
+    md_variables: list[FmuVariable],
+    default_exp: dict,
+    vehicle_lists: dict[str, int],
+    tyres: dict,
+) -> str:
     signals = EXPERIMENT_SIGNALS[experiment]
     sugg = suggest_fmu_variables(signals, md_variables)
-    out = [f"# {experiment} experiment: carparam's signals <- the variables of {fmu_name} (written by carparam "
-           "new-car).",
-           "# Every line starting with \"# confirm: \" is a suggestion: check variable and unit against your FMU, then",
-           "# delete that prefix. unit = \"?\": write the FMU's unit. Signals, meaning, SI units: docs/fmu-mapping.md.",
-           "", "[experiment]"]
+    out = [
+        f"# {experiment} experiment: carparam's signals <- the variables of {fmu_name} (written by carparam new-car).",
+        '# Every line starting with "# confirm: " is a suggestion: check variable and unit against your FMU, then',
+        '# delete that prefix. unit = "?": write the FMU\'s unit. Signals, meaning, SI units: docs/fmu-mapping.md.',
+        "",
+        "[experiment]",
+    ]
     for key, val in default_exp.items():
         out.append(f"# {key} = {val:g}   # the FMU's default experiment (set here to override it)")
     for section in ("inputs", "signals"):
@@ -513,20 +611,27 @@ def _experiment_mapping_text(experiment: str, fmu_name: str, md_variables: list[
             out.append(f"# {s.name} [{s.unit}], {need}: {s.description}")
             cands = sugg[(section, s.name)]
             if not cands:
-                out.append(f"# no FMU variable looks like it: {s.name} = {{ variable = \"?\", unit = "
-                           f"\"{s.unit.split(' or ')[0]}\" }}")
+                out.append(
+                    f'# no FMU variable looks like it: {s.name} = {{ variable = "?", unit = '
+                    f'"{s.unit.split(" or ")[0]}" }}'
+                )
                 continue
             best = cands[0]
             unit, why = _fmu_unit(best.unit, s.unit)
             also = "; also: " + ", ".join(c.name for c in cands[1:]) if len(cands) > 1 else ""
-            out.append(f"{CONFIRM}{s.name} = {{ variable = {_toml_str(best.name)}, unit = {_toml_str(unit)} }}"
-                       f"   # {best.note}{'; ' + why if why else ''}{also}")
+            out.append(
+                f"{CONFIRM}{s.name} = {{ variable = {_toml_str(best.name)}, unit = {_toml_str(unit)} }}"
+                f"   # {best.note}{'; ' + why if why else ''}{also}"
+            )
     params = _parameter_sources(md_variables, vehicle_lists, tyres)
     suggested = {k.split("[")[0] for k, _, _ in params}
     rest = [k for k, _, _ in _fmu_parameters(md_variables) if k.split("[")[0] not in suggested]
-    out += ["", "# FMU start values set from your XML (SI) or .tir files, converted to the FMU's unit (`unit`).",
-            "# Leave this section empty when your FMU reads its parameters itself (docs/fmu-mapping.md).",
-            "[parameters]"]
+    out += [
+        "",
+        "# FMU start values set from your XML (SI) or .tir files, converted to the FMU's unit (`unit`).",
+        "# Leave this section empty when your FMU reads its parameters itself (docs/fmu-mapping.md).",
+        "[parameters]",
+    ]
     for key, src, note in params:
         out.append(f"{CONFIRM}{_key(key)} = {{ source = {_toml_str(src)} }}   # {note}")
     if rest:
@@ -548,31 +653,47 @@ def _csv_mapping_text(experiment: str, csv_path) -> str:
     for raw in header:
         name, unit = raw.strip(), None
         if name.endswith("]") and "[" in name:
-            name, unit = name[:name.rindex("[")].strip(), name[name.rindex("[") + 1:-1].strip()
+            name, unit = name[: name.rindex("[")].strip(), name[name.rindex("[") + 1 : -1].strip()
         columns.append(FmuVariable(name, "output", unit, ""))
     front = experiment.endswith("front")
-    out = [f"# {experiment}, CSV route: carparam's columns <- the columns of {Path(csv_path).name} (written by "
-           "carparam new-car).",
-           "# Every line starting with \"# confirm: \" is a suggestion: check column and unit, then delete that",
-           "# prefix.",
-           "# unit = \"?\": the header states none; write the one of your file. Schema: docs/suspension-csv.md.",
-           "", "[columns]"]
+    out = [
+        f"# {experiment}, CSV route: carparam's columns <- the columns of {Path(csv_path).name} (written by "
+        "carparam new-car).",
+        '# Every line starting with "# confirm: " is a suggestion: check column and unit, then delete that',
+        "# prefix.",
+        '# unit = "?": the header states none; write the one of your file. Schema: docs/suspension-csv.md.',
+        "",
+        "[columns]",
+    ]
     for sig in SUSPENSION:
         kind = SEMANTIC_COLUMNS[sig.name][0]
         accepted = list(_UNITS[kind])
-        need = "required" if sig.name in ("z_left", "z_right") or (front and sig.name == "steer") else \
-            "optional (absent: that fit is skipped)" if sig.name.startswith("mr_") else "optional"
+        need = (
+            "required"
+            if sig.name in ("z_left", "z_right") or (front and sig.name == "steer")
+            else "optional (absent: that fit is skipped)"
+            if sig.name.startswith("mr_")
+            else "optional"
+        )
         out.append(f"# {sig.name} [{sig.unit}], {need}: {sig.description}; units: {', '.join(accepted)}")
-        scored = sorted(((_score(sig.name, sig.description, c.name, ""), c) for c in columns
-                         if c.unit is None or c.unit in accepted), key=lambda t: -t[0])
+        scored = sorted(
+            (
+                (_score(sig.name, sig.description, c.name, ""), c)
+                for c in columns
+                if c.unit is None or c.unit in accepted
+            ),
+            key=lambda t: -t[0],
+        )
         scored = [t for t in scored if t[0] > 0.35][:3]
         if not scored:
-            out.append(f"# no column looks like it: {sig.name} = {{ column = \"?\", unit = \"{accepted[0]}\" }}")
+            out.append(f'# no column looks like it: {sig.name} = {{ column = "?", unit = "{accepted[0]}" }}')
             continue
         best = scored[0][1]
         also = "; also: " + ", ".join(c.name for _, c in scored[1:]) if len(scored) > 1 else ""
-        out.append(f"{CONFIRM}{sig.name} = {{ column = {_toml_str(best.name)}, unit = {_toml_str(best.unit or '?')} }}"
-                   f"   # header {best.name!r}" + (f" [{best.unit}]" if best.unit else " (no unit)") + also)
+        out.append(
+            f"{CONFIRM}{sig.name} = {{ column = {_toml_str(best.name)}, unit = {_toml_str(best.unit or '?')} }}"
+            f"   # header {best.name!r}" + (f" [{best.unit}]" if best.unit else " (no unit)") + also
+        )
     out.append("")
     return "\n".join(out)
 
@@ -589,19 +710,29 @@ class ScaffoldResult:
 
 _EXPERIMENT_OPTIONS = {
     "static": ["[options.static]", "settle_tolerance_m_per_s = 1e-3   # largest DOF speed accepted as settled"],
-    "acceleration": ["[options.acceleration]",
-                     "# filter options (carparam.acceleration): clutch_threshold, margin_before_s, margin_after_s,",
-                     "# start_transient_s, speed_step_rad_s, n_points; other keys are stage options that",
-                     "# mappings may use as sources (option:<key>), e.g. start_speed_m_s = 35.0"],
-    "aero_map": ["[options.aero_training_data]",
-                 "# training grid [start, stop, step] per input (docs/aero.md), e.g. front_ride_height_mm = "
-                 "[12.0, 48.0, 4.0]"],
+    "acceleration": [
+        "[options.acceleration]",
+        "# filter options (carparam.acceleration): clutch_threshold, margin_before_s, margin_after_s,",
+        "# start_transient_s, speed_step_rad_s, n_points; other keys are stage options that",
+        "# mappings may use as sources (option:<key>), e.g. start_speed_m_s = 35.0",
+    ],
+    "aero_map": [
+        "[options.aero_training_data]",
+        "# training grid [start, stop, step] per input (docs/aero.md), e.g. front_ride_height_mm = [12.0, 48.0, 4.0]",
+    ],
 }
 
 
-def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dict | None = None,
-                 tyres: dict | None = None, csvs: dict | None = None, car_id: str | None = None,
-                 force: bool = False) -> ScaffoldResult:
+def scaffold_car(
+    folder: str | os.PathLike,
+    *,
+    xml: str | os.PathLike,
+    fmus: dict | None = None,
+    tyres: dict | None = None,
+    csvs: dict | None = None,
+    car_id: str | None = None,
+    force: bool = False,
+) -> ScaffoldResult:
     """Create a car folder from a user's files: copies of them, car.toml and mapping skeletons.
 
     Parameters
@@ -642,12 +773,15 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
     fmus = dict(fmus or {})
     tyres = dict(tyres or {})
     if folder.exists() and not force:
-        raise InputFileError("car folder exists already; expected a new folder (or --force to write into it)",
-                             folder)
+        raise InputFileError("car folder exists already; expected a new folder (or --force to write into it)", folder)
     xml = Path(xml)
     csvs = dict(csvs or {})
-    for what, p in [("vehicle XML", xml), *[(f"FMU {k}", v) for k, v in fmus.items()],
-                    *[(f"tyre {k}", v) for k, v in tyres.items()], *[(f"CSV {k}", v) for k, v in csvs.items()]]:
+    for what, p in [
+        ("vehicle XML", xml),
+        *[(f"FMU {k}", v) for k, v in fmus.items()],
+        *[(f"tyre {k}", v) for k, v in tyres.items()],
+        *[(f"CSV {k}", v) for k, v in csvs.items()],
+    ]:
         if not Path(p).is_file():
             raise InputFileError(f"{what}: file not found", p)
     bad = sorted(set(fmus) - set(EXPERIMENT_SIGNALS))
@@ -681,8 +815,10 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
             dest = folder / rel
         else:
             dest = folder / "tyres" / Path(p).name
-            notes.append(f"{axle} tyre copied to {dest.relative_to(folder)}; the XML's {axle}.tyre_file must name "
-                         "it (relative to the XML)")
+            notes.append(
+                f"{axle} tyre copied to {dest.relative_to(folder)}; the XML's {axle}.tyre_file must name "
+                "it (relative to the XML)"
+            )
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(p, dest)
         files.append(dest)
@@ -693,11 +829,17 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
             if v is not None and v.numbers:
                 vehicle_lists[name] = len(v.numbers)
     car_id = car_id or folder.resolve().name
-    toml = [f"# The car {car_id!r}: which files make it, and the run options of each stage (written by carparam",
-            "# new-car; paths relative to this folder). Lines starting with \"# confirm: \" are values to check and",
-            "# uncomment. Schema: README (\"Point it at your own car\") and docs/.", "",
-            "[car]", f"id = {_toml_str(car_id)}", f"name = {_toml_str(car_id)}",
-            f"vehicle_xml = {_toml_str(xml.name)}", 'vehicle_mapping = "mappings/vehicle.toml"']
+    toml = [
+        f"# The car {car_id!r}: which files make it, and the run options of each stage (written by carparam",
+        '# new-car; paths relative to this folder). Lines starting with "# confirm: " are values to check and',
+        '# uncomment. Schema: README ("Point it at your own car") and docs/.',
+        "",
+        "[car]",
+        f"id = {_toml_str(car_id)}",
+        f"name = {_toml_str(car_id)}",
+        f"vehicle_xml = {_toml_str(xml.name)}",
+        'vehicle_mapping = "mappings/vehicle.toml"',
+    ]
     for name, p in fmus.items():
         dest = folder / "fmus" / f"{name}.fmu"
         dest.parent.mkdir(exist_ok=True)
@@ -705,12 +847,15 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
         files.append(dest)
         md = read_fmu_description(p)
         de = md.defaultExperiment
-        default_exp = {k: float(getattr(de, a)) for k, a in (("start_time", "startTime"), ("stop_time", "stopTime"),
-                                                              ("step_size", "stepSize"))
-                       if de is not None and getattr(de, a, None) not in (None, "")}
+        default_exp = {
+            k: float(getattr(de, a))
+            for k, a in (("start_time", "startTime"), ("stop_time", "stopTime"), ("step_size", "stepSize"))
+            if de is not None and getattr(de, a, None) not in (None, "")
+        }
         mpath = folder / "mappings" / f"{name}.toml"
-        atomic_write_text(mpath, _experiment_mapping_text(name, Path(p).name, variables[name], default_exp,
-                                                          vehicle_lists, tir_keys))
+        atomic_write_text(
+            mpath, _experiment_mapping_text(name, Path(p).name, variables[name], default_exp, vehicle_lists, tir_keys)
+        )
         files.append(mpath)
         toml += ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
         if name in _EXPERIMENT_OPTIONS:
@@ -724,19 +869,28 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
         files += [dest, mpath]
         toml += ["", f"[experiments.{name}]", f'csv = "sweeps/{dest.name}"', f'mapping = "mappings/{name}.toml"']
     if "static" not in fmus:
-        toml += ["", "# [experiments.static] is required: fmu = \"fmus/static.fmu\", "
-                 "mapping = \"mappings/static.toml\""]
+        toml += ["", '# [experiments.static] is required: fmu = "fmus/static.fmu", mapping = "mappings/static.toml"']
         notes.append("no static FMU given: the flow needs [experiments.static]")
-    toml += ["", "[options.braking]", "# driver inputs, not in the vehicle XML (required by the braking stage):",
-             f"{CONFIRM}max_pressure_bar = 120.0    # brake line pressure at full pedal [bar]",
-             f"{CONFIRM}brake_bias_front = 0.60     # front share of the brake pressure [-]",
-             "", "[options.tyre]", "# fields of carparam.tyre.fit.TyreFitOptions (SI), e.g. kappa_range = [-0.3, 0.3]"]
+    toml += [
+        "",
+        "[options.braking]",
+        "# driver inputs, not in the vehicle XML (required by the braking stage):",
+        f"{CONFIRM}max_pressure_bar = 120.0    # brake line pressure at full pedal [bar]",
+        f"{CONFIRM}brake_bias_front = 0.60     # front share of the brake pressure [-]",
+        "",
+        "[options.tyre]",
+        "# fields of carparam.tyre.fit.TyreFitOptions (SI), e.g. kappa_range = [-0.3, 0.3]",
+    ]
     if {"suspension_front", "suspension_rear"} & set(fmus):
-        toml += ["", "[options.suspension]", "# sweep ranges per axle (docs/suspension.md):",
-                 f"{CONFIRM}front = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, rack_travel_min_mm = "
-                 "-44.0, rack_travel_max_mm = 44.0, steer_steps = 5, opposite_steps = 5, ramp_points = 61 }",
-                 f"{CONFIRM}rear = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, opposite_steps = 5, "
-                 "ramp_points = 61 }"]
+        toml += [
+            "",
+            "[options.suspension]",
+            "# sweep ranges per axle (docs/suspension.md):",
+            f"{CONFIRM}front = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, rack_travel_min_mm = "
+            "-44.0, rack_travel_max_mm = 44.0, steer_steps = 5, opposite_steps = 5, ramp_points = 61 }",
+            f"{CONFIRM}rear = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, opposite_steps = 5, "
+            "ramp_points = 61 }",
+        ]
     toml.append("")
     car_toml = folder / "car.toml"
     atomic_write_text(car_toml, "\n".join(toml))
@@ -748,15 +902,21 @@ def scaffold_car(folder: str | os.PathLike, *, xml: str | os.PathLike, fmus: dic
 
     lost = [n for n, c in suggestions.items() if not c and PARAMETERS[n].required]
     if lost:
-        notes.append(f"required vehicle parameters not found in {xml.name} (write their paths in "
-                     f"mappings/vehicle.toml): {', '.join(lost)}")
+        notes.append(
+            f"required vehicle parameters not found in {xml.name} (write their paths in "
+            f"mappings/vehicle.toml): {', '.join(lost)}"
+        )
     for name in fmus:
         text = (folder / "mappings" / f"{name}.toml").read_text()
-        lost = [s.name for s in EXPERIMENT_SIGNALS[name] if s.required and
-                f"# no FMU variable looks like it: {s.name} = " in text]
+        lost = [
+            s.name
+            for s in EXPERIMENT_SIGNALS[name]
+            if s.required and f"# no FMU variable looks like it: {s.name} = " in text
+        ]
         if lost:
-            notes.append(f"required {name} signals with no FMU variable like them (mappings/{name}.toml): "
-                         f"{', '.join(lost)}")
+            notes.append(
+                f"required {name} signals with no FMU variable like them (mappings/{name}.toml): {', '.join(lost)}"
+            )
     return ScaffoldResult(folder, files, to_confirm, notes)
 
 
@@ -765,5 +925,5 @@ def unconfirmed_lines(path: str | os.PathLike) -> list[tuple[int, str]]:
     out = []
     for i, line in enumerate(Path(path).read_text().splitlines(), start=1):
         if line.startswith(CONFIRM):
-            out.append((i, line[len(CONFIRM):]))
+            out.append((i, line[len(CONFIRM) :]))
     return out

@@ -16,8 +16,16 @@ from carparam.aero.defaults import INPUT_UNITS as AERO_INPUT_UNITS
 from carparam.aero.defaults import OUTPUT_NAMES as AERO_OUTPUT_NAMES
 from carparam.aero.defaults import OUTPUT_UNITS as AERO_OUTPUT_UNITS
 
-__all__ = ["Signal", "EXPERIMENT_SIGNALS", "STATIC", "ACCELERATION", "SUSPENSION_INPUTS", "SUSPENSION",
-           "AERO_MAP", "signal_names"]
+__all__ = [
+    "Signal",
+    "EXPERIMENT_SIGNALS",
+    "STATIC",
+    "ACCELERATION",
+    "SUSPENSION_INPUTS",
+    "SUSPENSION",
+    "AERO_MAP",
+    "signal_names",
+]
 
 _CORNERS = {"fl": "front left", "fr": "front right", "rl": "rear left", "rr": "rear right"}
 _AXES = {"x": "x (rearward)", "y": "y (to the right)", "z": "z (up; = loaded radius)"}
@@ -68,66 +76,143 @@ STATIC: tuple[Signal, ...] = (
     Signal("cog_z", "m", "vehicle CoG height above ground"),
     Signal("ride_height_front", "m", "front ride height at the reference point"),
     Signal("ride_height_rear", "m", "rear ride height at the reference point"),
-    Signal("settle_residual", "m/s",
-           "largest speed of any degree of freedom at the end of the run (rotational DOFs in rad/s); the "
-           "stage refuses a run above [options.static] settle_tolerance_m_per_s as not settled"),
-    *[Signal(f"wheel_centre_{c}_{a}", "m", f"{_CORNERS[c]} wheel-centre {_AXES[a]} at equilibrium")
-      for c in _CORNERS for a in "xyz"],
+    Signal(
+        "settle_residual",
+        "m/s",
+        "largest speed of any degree of freedom at the end of the run (rotational DOFs in rad/s); the "
+        "stage refuses a run above [options.static] settle_tolerance_m_per_s as not settled",
+    ),
+    *[
+        Signal(f"wheel_centre_{c}_{a}", "m", f"{_CORNERS[c]} wheel-centre {_AXES[a]} at equilibrium")
+        for c in _CORNERS
+        for a in "xyz"
+    ],
     *[Signal(f"wheel_load_{c}", "N", f"{_CORNERS[c]} tyre vertical load at equilibrium") for c in _CORNERS],
-    *[Signal(f"rolling_radius_{c}", "m", f"{_CORNERS[c]} effective rolling radius at the static load")
-      for c in _CORNERS],
+    *[
+        Signal(f"rolling_radius_{c}", "m", f"{_CORNERS[c]} effective rolling radius at the static load")
+        for c in _CORNERS
+    ],
 )
 
 ACCELERATION: tuple[Signal, ...] = (
     Signal("wheel_speed", "rad/s", "driven-axle wheel rotational speed"),
     Signal("wheel_torque", "N.m", "powertrain torque at the driven axle (both wheels together)"),
-    Signal("clutch", "1", "clutch engagement 0 (open) .. 1 (closed); the shift detection removes the windows "
-           "where it is below 1"),
+    Signal(
+        "clutch",
+        "1",
+        "clutch engagement 0 (open) .. 1 (closed); the shift detection removes the windows where it is below 1",
+    ),
     Signal("gear", "1", "engaged gear (1-based); shown in the figures", required=False),
     Signal("vehicle_speed", "m/s", "vehicle speed; not read by the stage (may stay in the mapping)", required=False),
     Signal("engine_speed", "rad/s", "engine speed; not read by the stage (may stay in the mapping)", required=False),
 )
 
 SUSPENSION_INPUTS: tuple[Signal, ...] = (
-    Signal("z_left", "m", "left wheel-centre travel the sweep drives, positive in bump", section="inputs",
-           fmu_causality="input"),
-    Signal("z_right", "m", "right wheel-centre travel the sweep drives, positive in bump", section="inputs",
-           fmu_causality="input"),
-    Signal("steer", "m or rad", "rack travel (a length unit) or steering angle (an angle unit) the sweep drives",
-           required=False, section="inputs", note="a steered axle", fmu_causality="input"),
+    Signal(
+        "z_left",
+        "m",
+        "left wheel-centre travel the sweep drives, positive in bump",
+        section="inputs",
+        fmu_causality="input",
+    ),
+    Signal(
+        "z_right",
+        "m",
+        "right wheel-centre travel the sweep drives, positive in bump",
+        section="inputs",
+        fmu_causality="input",
+    ),
+    Signal(
+        "steer",
+        "m or rad",
+        "rack travel (a length unit) or steering angle (an angle unit) the sweep drives",
+        required=False,
+        section="inputs",
+        note="a steered axle",
+        fmu_causality="input",
+    ),
 )
 
 SUSPENSION: tuple[Signal, ...] = (
     Signal("z_left", "m", "left wheel-centre travel of the solved pose, positive in bump (may name the input)"),
     Signal("z_right", "m", "right wheel-centre travel of the solved pose"),
-    Signal("steer", "m or rad", "rack travel or steering angle of the solved pose; when absent, the held input "
-           "value is used", required=False, note="a steered axle"),
-    Signal("mr_corner_damper", "1", "left corner damper motion ratio dz_w/ds", required=False,
-           note="its fit (absent: fit skipped)"),
-    Signal("mr_torsion_bar", "m/rad", "left torsion bar motion ratio dz_w/dtheta_rocker", required=False,
-           note="its fit (absent: fit skipped)"),
-    Signal("mr_heave_spring", "1", "heave spring motion ratio 2 dz_avg/ds", required=False,
-           note="its fit (absent: fit skipped)"),
-    Signal("mr_heave_damper", "1", "heave damper motion ratio 2 dz_avg/ds", required=False,
-           note="its fit (absent: fit skipped)"),
-    Signal("mr_arb", "m/rad", "anti-roll bar motion ratio t dtheta_car/dtheta_arb", required=False,
-           note="its fit (absent: fit skipped)"),
+    Signal(
+        "steer",
+        "m or rad",
+        "rack travel or steering angle of the solved pose; when absent, the held input value is used",
+        required=False,
+        note="a steered axle",
+    ),
+    Signal(
+        "mr_corner_damper",
+        "1",
+        "left corner damper motion ratio dz_w/ds",
+        required=False,
+        note="its fit (absent: fit skipped)",
+    ),
+    Signal(
+        "mr_torsion_bar",
+        "m/rad",
+        "left torsion bar motion ratio dz_w/dtheta_rocker",
+        required=False,
+        note="its fit (absent: fit skipped)",
+    ),
+    Signal(
+        "mr_heave_spring",
+        "1",
+        "heave spring motion ratio 2 dz_avg/ds",
+        required=False,
+        note="its fit (absent: fit skipped)",
+    ),
+    Signal(
+        "mr_heave_damper",
+        "1",
+        "heave damper motion ratio 2 dz_avg/ds",
+        required=False,
+        note="its fit (absent: fit skipped)",
+    ),
+    Signal(
+        "mr_arb",
+        "m/rad",
+        "anti-roll bar motion ratio t dtheta_car/dtheta_arb",
+        required=False,
+        note="its fit (absent: fit skipped)",
+    ),
 )
 
 _AERO_INPUT_TEXT = {
-    "front_ride_height": "front ride height", "rear_ride_height": "rear ride height", "yaw_angle": "yaw angle",
-    "roll_angle": "roll angle", "steer_angle": "road-wheel steer angle"}
+    "front_ride_height": "front ride height",
+    "rear_ride_height": "rear ride height",
+    "yaw_angle": "yaw angle",
+    "roll_angle": "roll angle",
+    "steer_angle": "road-wheel steer angle",
+}
 _AERO_OUTPUT_TEXT = {
-    "Cx": "drag coefficient times reference area (force = q Cx)", "Czf": "front downforce coefficient x area",
-    "Czr": "rear downforce coefficient x area", "Cyf": "front side-force coefficient x area",
-    "Cyr": "rear side-force coefficient x area", "Cmx": "rolling moment over dynamic pressure (moment = q Cmx)"}
+    "Cx": "drag coefficient times reference area (force = q Cx)",
+    "Czf": "front downforce coefficient x area",
+    "Czr": "rear downforce coefficient x area",
+    "Cyf": "front side-force coefficient x area",
+    "Cyr": "rear side-force coefficient x area",
+    "Cmx": "rolling moment over dynamic pressure (moment = q Cmx)",
+}
 
 AERO_MAP: tuple[Signal, ...] = (
-    *[Signal(n, AERO_INPUT_UNITS[n], f"{_AERO_INPUT_TEXT[n]}, set by the stage (one grid point per step)",
-             fmu_causality="input") for n in AERO_INPUT_NAMES],
+    *[
+        Signal(
+            n,
+            AERO_INPUT_UNITS[n],
+            f"{_AERO_INPUT_TEXT[n]}, set by the stage (one grid point per step)",
+            fmu_causality="input",
+        )
+        for n in AERO_INPUT_NAMES
+    ],
     *[Signal(n, AERO_OUTPUT_UNITS[n], _AERO_OUTPUT_TEXT[n]) for n in AERO_OUTPUT_NAMES],
-    Signal("out_of_range", "1", "1 when the FMU clamped an input to its map's bounds (such points are refused)",
-           required=False),
+    Signal(
+        "out_of_range",
+        "1",
+        "1 when the FMU clamped an input to its map's bounds (such points are refused)",
+        required=False,
+    ),
 )
 
 #: experiment name in car.toml -> its signals (``[inputs]`` entries first for the suspension sweeps)
@@ -157,5 +242,6 @@ def signal_names(experiment: str, *, section: str = "signals", required_only: bo
     KeyError
         ``experiment`` is not one of :data:`EXPERIMENT_SIGNALS`.
     """
-    return tuple(s.name for s in EXPERIMENT_SIGNALS[experiment]
-                 if s.section == section and (s.required or not required_only))
+    return tuple(
+        s.name for s in EXPERIMENT_SIGNALS[experiment] if s.section == section and (s.required or not required_only)
+    )

@@ -35,8 +35,9 @@ def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None 
             value = tyre.params[key]
         elif kind == "option":
             if key not in options:
-                raise InputFileError(f"source option:{key}: no such stage option (have: {', '.join(options)})",
-                                     mapping_path)
+                raise InputFileError(
+                    f"source option:{key}: no such stage option (have: {', '.join(options)})", mapping_path
+                )
             value = options[key]
         else:  # pragma: no cover - the mapping reader checks kinds
             raise InputFileError(f"unknown source kind {kind!r}", mapping_path)
@@ -47,8 +48,9 @@ def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None 
         if arr.ndim == 0:
             return float(arr)
         if arr.ndim > 1:
-            raise InputFileError(f"source {kind}:{key} is a {arr.ndim}-D table; expected a number or a list",
-                                 mapping_path)
+            raise InputFileError(
+                f"source {kind}:{key} is a {arr.ndim}-D table; expected a number or a list", mapping_path
+            )
         return arr
 
     return resolve

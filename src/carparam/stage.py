@@ -36,10 +36,11 @@ import ast
 import hashlib
 import json
 import threading
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, ClassVar
+from typing import ClassVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
@@ -47,13 +48,24 @@ from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
 from carparam.results import StageResult
 
-__all__ = ["StageOptions", "NoOptions", "Stage", "StageInputs", "RunSettings", "UpstreamResult",
-           "module_closure", "closure_hash", "stage_fingerprint", "fingerprint_key"]
+__all__ = [
+    "StageOptions",
+    "NoOptions",
+    "Stage",
+    "StageInputs",
+    "RunSettings",
+    "UpstreamResult",
+    "module_closure",
+    "closure_hash",
+    "stage_fingerprint",
+    "fingerprint_key",
+]
 
 _SRC = Path(__file__).resolve().parent  # src/carparam
 
 
 # ----------------------------------------------------------------------------- options
+
 
 def _describe_expected(err: dict) -> str:
     ctx = err.get("ctx") or {}
@@ -75,7 +87,7 @@ class StageOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     @classmethod
-    def from_table(cls, table: dict | None, *, stage: str, path=None) -> "StageOptions":
+    def from_table(cls, table: dict | None, *, stage: str, path=None) -> StageOptions:
         """Validate ``[options.<stage>]``.
 
         Parameters
@@ -102,12 +114,17 @@ class StageOptions(BaseModel):
                 loc = ".".join(str(p) for p in err["loc"])
                 if err["type"] == "extra_forbidden":
                     known = ", ".join(cls.model_fields)
-                    problems.append(f"[options.{stage}] {loc} = {err['input']!r}: unknown option; expected one of "
-                                    f"{known or '(none: this stage takes no options)'}")
+                    problems.append(
+                        f"[options.{stage}] {loc} = {err['input']!r}: unknown option; expected one of "
+                        f"{known or '(none: this stage takes no options)'}"
+                    )
                 elif err["type"] == "missing":
-                    problems.append(f"[options.{stage}] {loc} missing; expected a value "
-                                    f"({cls.model_fields[loc].description or 'required'})"
-                                    if loc in cls.model_fields else f"[options.{stage}] {loc} missing")
+                    problems.append(
+                        f"[options.{stage}] {loc} missing; expected a value "
+                        f"({cls.model_fields[loc].description or 'required'})"
+                        if loc in cls.model_fields
+                        else f"[options.{stage}] {loc} missing"
+                    )
                 elif loc:
                     problems.append(f"[options.{stage}] {loc} = {err['input']!r}: {_describe_expected(err)}")
                 else:  # a cross-field check (or a nested reader's own message)
@@ -121,6 +138,7 @@ class NoOptions(StageOptions):
 
 
 # ----------------------------------------------------------------------------- inputs of a run
+
 
 @contextmanager
 def _no_progress(total: int, what: str = "runs"):
@@ -184,8 +202,10 @@ class UpstreamResult:
             raise StageError(f"stage {self.result.stage} has no artefact {what!r}; it has {', '.join(self.artefacts)}")
         p = Path(self.out_dir) / rec["path"]
         if not (p.is_file() and hashlib.sha256(p.read_bytes()).hexdigest() == rec["sha256"]):
-            raise StageError(f"{self.result.stage} artefact {rec['path']} is missing or changed since it was written; "
-                             "delete the output folder's .cache to regenerate it")
+            raise StageError(
+                f"{self.result.stage} artefact {rec['path']} is missing or changed since it was written; "
+                "delete the output folder's .cache to regenerate it"
+            )
         return p
 
     def read_table(self, what: str):
@@ -220,6 +240,7 @@ class StageInputs:
 
 # ----------------------------------------------------------------------------- the stage
 
+
 class Stage:
     """Base class of every stage (see the module docstring)."""
 
@@ -252,8 +273,10 @@ class Stage:
         """Why the stage cannot run for this car (a missing experiment), or None."""
         missing = [e for e in self.experiments if e not in car.experiments]
         if missing:
-            return (f"the car has no {', '.join(f'[experiments.{e}]' for e in missing)} in {car.car_toml.name}; "
-                    f"the {self.name} stage needs {'it' if len(missing) == 1 else 'them'}")
+            return (
+                f"the car has no {', '.join(f'[experiments.{e}]' for e in missing)} in {car.car_toml.name}; "
+                f"the {self.name} stage needs {'it' if len(missing) == 1 else 'them'}"
+            )
         return None
 
     def input_records(self, car: CarInputs) -> dict:
@@ -266,8 +289,9 @@ class Stage:
             if name in have:
                 out[name] = have[name]
             elif not optional:
-                raise InputFileError(f"the {self.name} stage needs input {name}; the car has {', '.join(have)}",
-                                     car.car_toml)
+                raise InputFileError(
+                    f"the {self.name} stage needs input {name}; the car has {', '.join(have)}", car.car_toml
+                )
         return out
 
     def key_values(self, car: CarInputs) -> dict:
@@ -298,6 +322,7 @@ class Stage:
 
 # ----------------------------------------------------------------------------- import closure
 
+
 def _module_file(module: str, root: Path) -> Path | None:
     parts = module.split(".")
     if parts[0] != "carparam":
@@ -311,7 +336,7 @@ def _module_file(module: str, root: Path) -> Path | None:
 
 
 _PARSE_LOCK = threading.Lock()  # ast.parse is not thread-safe in CPython 3.11 (concurrent stages)
-_IMPORTS: dict = {}             # (path, sha256 of the source) -> imported module names
+_IMPORTS: dict = {}  # (path, sha256 of the source) -> imported module names
 
 
 def _imported_names(path: Path, package: str) -> list[str]:
@@ -381,8 +406,10 @@ def closure_hash(module: str, *, root: str | Path | None = None) -> str:
 
 # ----------------------------------------------------------------------------- cache key
 
-def stage_fingerprint(stage: Stage, car: CarInputs, upstream: dict | None = None, *,
-                      options: dict | None = None) -> dict:
+
+def stage_fingerprint(
+    stage: Stage, car: CarInputs, upstream: dict | None = None, *, options: dict | None = None
+) -> dict:
     """Everything that decides a stage's result, as JSON-able data (paths left out).
 
     Parameters
@@ -402,10 +429,14 @@ def stage_fingerprint(stage: Stage, car: CarInputs, upstream: dict | None = None
         ``stage``, ``code`` (import-closure hash), ``files`` (name -> sha256), ``options``,
         ``values`` (:meth:`Stage.key_values`) and ``upstream``.
     """
-    return {"stage": stage.name, "code": stage.code_version(),
-            "files": {k: r.sha256 for k, r in stage.input_records(car).items()},
-            "options": car.stage_options(stage.name) if options is None else dict(options),
-            "values": stage.key_values(car), "upstream": dict(sorted((upstream or {}).items()))}
+    return {
+        "stage": stage.name,
+        "code": stage.code_version(),
+        "files": {k: r.sha256 for k, r in stage.input_records(car).items()},
+        "options": car.stage_options(stage.name) if options is None else dict(options),
+        "values": stage.key_values(car),
+        "upstream": dict(sorted((upstream or {}).items())),
+    }
 
 
 def fingerprint_key(fingerprint: dict) -> str:

@@ -24,11 +24,22 @@ CORNERS = ("fl", "fr", "rl", "rr")
 
 #: semantic signals the static stage reads from the experiment (names of the mapping's [signals])
 STATIC_SIGNALS = (
-    "total_mass", "sprung_mass", "unsprung_mass_front", "unsprung_mass_rear",
-    "roll_inertia", "pitch_inertia", "yaw_inertia", "cog_x", "cog_y", "cog_z",
-    "ride_height_front", "ride_height_rear", "settle_residual",
+    "total_mass",
+    "sprung_mass",
+    "unsprung_mass_front",
+    "unsprung_mass_rear",
+    "roll_inertia",
+    "pitch_inertia",
+    "yaw_inertia",
+    "cog_x",
+    "cog_y",
+    "cog_z",
+    "ride_height_front",
+    "ride_height_rear",
+    "settle_residual",
     *[f"wheel_centre_{c}_{a}" for c in CORNERS for a in "xyz"],
-    *[f"wheel_load_{c}" for c in CORNERS], *[f"rolling_radius_{c}" for c in CORNERS],
+    *[f"wheel_load_{c}" for c in CORNERS],
+    *[f"rolling_radius_{c}" for c in CORNERS],
 )
 
 DEFAULTS = {
@@ -37,8 +48,9 @@ DEFAULTS = {
 }
 
 
-def compute_static_parameters(signals: dict[str, float], *, settle_tolerance_m_per_s: float | None = None,
-                              source: str = "static experiment") -> StageResult:
+def compute_static_parameters(
+    signals: dict[str, float], *, settle_tolerance_m_per_s: float | None = None, source: str = "static experiment"
+) -> StageResult:
     """Derive the static parameters from the settled state of the static experiment.
 
     Parameters
@@ -72,19 +84,25 @@ def compute_static_parameters(signals: dict[str, float], *, settle_tolerance_m_p
         raise StageError(f"static experiment: non-finite values for {', '.join(bad)}")
     tol = DEFAULTS["settle_tolerance_m_per_s"] if settle_tolerance_m_per_s is None else settle_tolerance_m_per_s
     if s["settle_residual"] > tol:
-        raise StageError(f"static experiment did not settle: largest DOF speed {s['settle_residual']:.3g} at the "
-                         f"end; expected <= {tol:g} (lengthen stop_time in the static mapping)")
+        raise StageError(
+            f"static experiment did not settle: largest DOF speed {s['settle_residual']:.3g} at the "
+            f"end; expected <= {tol:g} (lengthen stop_time in the static mapping)"
+        )
     unsprung = 2.0 * (s["unsprung_mass_front"] + s["unsprung_mass_rear"])
     if abs(s["sprung_mass"] + unsprung - s["total_mass"]) > 1e-6 * s["total_mass"]:
-        raise StageError(f"static experiment: sprung {s['sprung_mass']:g} kg + unsprung {unsprung:g} kg "
-                         f"!= total {s['total_mass']:g} kg")
+        raise StageError(
+            f"static experiment: sprung {s['sprung_mass']:g} kg + unsprung {unsprung:g} kg "
+            f"!= total {s['total_mass']:g} kg"
+        )
     w = {c: np.array([s[f"wheel_centre_{c}_{a}"] for a in "xyz"]) for c in CORNERS}
     front_x = 0.5 * (w["fl"][0] + w["fr"][0])
     rear_x = 0.5 * (w["rl"][0] + w["rr"][0])
     wheelbase = rear_x - front_x
     if wheelbase <= 0:
-        raise StageError(f"static experiment: wheelbase {wheelbase:g} m from wheel centres; expected > 0 "
-                         "(is x rearward in the mapping?)")
+        raise StageError(
+            f"static experiment: wheelbase {wheelbase:g} m from wheel centres; expected > 0 "
+            "(is x rearward in the mapping?)"
+        )
     loads = {c: s[f"wheel_load_{c}"] for c in CORNERS}
     total_load = sum(loads.values())
     src = source
@@ -105,20 +123,30 @@ def compute_static_parameters(signals: dict[str, float], *, settle_tolerance_m_p
         "cog_height": P(s["cog_z"], "m", "vehicle CoG height above ground", src),
         "ride_height_front": P(s["ride_height_front"], "m", "front ride height at the reference point", src),
         "ride_height_rear": P(s["ride_height_rear"], "m", "rear ride height at the reference point", src),
-        "rolling_radius_front": P(0.5 * (s["rolling_radius_fl"] + s["rolling_radius_fr"]), "m",
-                                  "front effective rolling radius at static load", src),
-        "rolling_radius_rear": P(0.5 * (s["rolling_radius_rl"] + s["rolling_radius_rr"]), "m",
-                                 "rear effective rolling radius at static load", src),
-        "loaded_radius_front": P(0.5 * (w["fl"][2] + w["fr"][2]), "m", "front loaded radius (wheel-centre height)", src),
+        "rolling_radius_front": P(
+            0.5 * (s["rolling_radius_fl"] + s["rolling_radius_fr"]),
+            "m",
+            "front effective rolling radius at static load",
+            src,
+        ),
+        "rolling_radius_rear": P(
+            0.5 * (s["rolling_radius_rl"] + s["rolling_radius_rr"]),
+            "m",
+            "rear effective rolling radius at static load",
+            src,
+        ),
+        "loaded_radius_front": P(
+            0.5 * (w["fl"][2] + w["fr"][2]), "m", "front loaded radius (wheel-centre height)", src
+        ),
         "loaded_radius_rear": P(0.5 * (w["rl"][2] + w["rr"][2]), "m", "rear loaded radius (wheel-centre height)", src),
         "wheel_load_front": P(0.5 * (loads["fl"] + loads["fr"]), "N", "static vertical load per front tyre", src),
         "wheel_load_rear": P(0.5 * (loads["rl"] + loads["rr"]), "N", "static vertical load per rear tyre", src),
-        "weight_distribution_front": P((loads["fl"] + loads["fr"]) / total_load, "1",
-                                       "front share of the static tyre loads", src),
+        "weight_distribution_front": P(
+            (loads["fl"] + loads["fr"]) / total_load, "1", "front share of the static tyre loads", src
+        ),
     }
     g = DEFAULTS["gravity_m_per_s2"]
-    metrics = {"load_balance_error": total_load / (s["total_mass"] * g) - 1.0,
-               "settle_residual": s["settle_residual"]}
+    metrics = {"load_balance_error": total_load / (s["total_mass"] * g) - 1.0, "settle_residual": s["settle_residual"]}
     return StageResult("static", params, metrics=metrics)
 
 
@@ -154,6 +182,7 @@ def plot_settling(signals: dict, path) -> Path:
 
 # ----------------------------------------------------------------------------- stage
 
+
 class StaticOptions(StageOptions):
     """``[options.static]``."""
 
@@ -185,20 +214,33 @@ class StaticStage(Stage):
         outputs = mapping.output_variables(STATIC_SIGNALS)
         check_variables(fmu, outputs + list(mapping.parameters), mapping_file=mapping.path)
         resolve = make_resolver(car.vehicle, tyres, options.model_dump(), mapping.path)
-        sim = simulate_fmu(fmu, start_values=mapping.start_values(resolve), output=outputs,
-                           start_time=mapping.start_time, stop_time=mapping.stop_time, step_size=mapping.step_size)
+        sim = simulate_fmu(
+            fmu,
+            start_values=mapping.start_values(resolve),
+            output=outputs,
+            start_time=mapping.start_time,
+            stop_time=mapping.stop_time,
+            step_size=mapping.step_size,
+        )
         signals = mapping.to_semantic(sim, STATIC_SIGNALS)
         final = {k: float(v[-1]) for k, v in signals.items()}
-        result = compute_static_parameters(final, settle_tolerance_m_per_s=options.settle_tolerance_m_per_s,
-                                           source=f"static experiment ({fmu.name})")
+        result = compute_static_parameters(
+            final, settle_tolerance_m_per_s=options.settle_tolerance_m_per_s, source=f"static experiment ({fmu.name})"
+        )
         params = dict(result.parameters)
         for axle in ("front", "rear"):  # per wheel, the lap-time model's rotating inertia
             params[f"wheel_spin_inertia_{axle}"] = ParameterValue(
-                float(car.vehicle[f"{axle}.wheel_spin_inertia"]), "kg.m2",
-                f"spin inertia of one {axle} wheel (tyre, rim, disc, hub) about its axle", "vehicle XML")
-        return replace(result, parameters=params,
-                       tables={"settling": Table(pd.DataFrame(signals), description="signals vs time")},
-                       detail=signals)
+                float(car.vehicle[f"{axle}.wheel_spin_inertia"]),
+                "kg.m2",
+                f"spin inertia of one {axle} wheel (tyre, rim, disc, hub) about its axle",
+                "vehicle XML",
+            )
+        return replace(
+            result,
+            parameters=params,
+            tables={"settling": Table(pd.DataFrame(signals), description="signals vs time")},
+            detail=signals,
+        )
 
     def figures(self, result: StageResult, folder: Path) -> list:
         return [plot_settling(result.detail, Path(folder) / "settling.png")]

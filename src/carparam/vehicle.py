@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from carparam.errors import VehicleParameterError
+from carparam.tomlfile import read_toml
 from carparam.units import UnitError, dimension, to_si
 from carparam.xmlsafe import XmlDocument, parse_xml
-from carparam.tomlfile import read_toml
 
 __all__ = ["Parameter", "PARAMETERS", "VehicleParameters", "read_vehicle", "read_vehicle_mapping"]
 
@@ -69,78 +69,251 @@ class Parameter:
 def _axle_params(axle: str) -> list[Parameter]:
     a = axle
     return [
-        Parameter(f"{a}.wheel_centre_x", "m", low=-1.0, high=6.0,
-                  description=f"{a} wheel centre x at design position (rearward from front axle) [m]"),
-        Parameter(f"{a}.wheel_centre_y", "m", low=0.3, high=1.5,
-                  description=f"{a} right wheel centre y = half track at design position [m]"),
+        Parameter(
+            f"{a}.wheel_centre_x",
+            "m",
+            low=-1.0,
+            high=6.0,
+            description=f"{a} wheel centre x at design position (rearward from front axle) [m]",
+        ),
+        Parameter(
+            f"{a}.wheel_centre_y",
+            "m",
+            low=0.3,
+            high=1.5,
+            description=f"{a} right wheel centre y = half track at design position [m]",
+        ),
         Parameter(f"{a}.unsprung_mass", "kg", low=1.0, high=200.0, description=f"{a} unsprung mass per corner [kg]"),
-        Parameter(f"{a}.wheel_spin_inertia", "kg.m2", low=0.0, high=20.0, required=False, default=0.0,
-                  description=f"{a} wheel+tyre spin inertia per corner [kg m^2]"),
-        Parameter(f"{a}.spring_rate", "N/m", low=0.0, high=1e7, description=f"{a} corner spring rate at the element [N/m]"),
-        Parameter(f"{a}.spring_motion_ratio", "1", low=0.1, high=5.0,
-                  description=f"{a} corner spring motion ratio dz_wheel/ds_spring (nominal) [-]"),
-        Parameter(f"{a}.heave_spring_rate", "N/m", low=0.0, high=1e7, required=False, default=0.0,
-                  description=f"{a} heave spring rate [N/m]"),
-        Parameter(f"{a}.heave_motion_ratio", "1", low=0.1, high=5.0, required=False, default=1.0,
-                  description=f"{a} heave motion ratio 2 dz_avg/ds_heave (nominal) [-]"),
-        Parameter(f"{a}.arb_rate", "N.m/rad", low=0.0, high=1e7, required=False, default=0.0,
-                  description=f"{a} anti-roll bar torsional rate [N m/rad]"),
-        Parameter(f"{a}.arb_motion_ratio", "m", low=0.01, high=10.0, required=False, default=1.0,
-                  description=f"{a} ARB motion ratio t dtheta_car/dtheta_arb (nominal) [m]"),
+        Parameter(
+            f"{a}.wheel_spin_inertia",
+            "kg.m2",
+            low=0.0,
+            high=20.0,
+            required=False,
+            default=0.0,
+            description=f"{a} wheel+tyre spin inertia per corner [kg m^2]",
+        ),
+        Parameter(
+            f"{a}.spring_rate", "N/m", low=0.0, high=1e7, description=f"{a} corner spring rate at the element [N/m]"
+        ),
+        Parameter(
+            f"{a}.spring_motion_ratio",
+            "1",
+            low=0.1,
+            high=5.0,
+            description=f"{a} corner spring motion ratio dz_wheel/ds_spring (nominal) [-]",
+        ),
+        Parameter(
+            f"{a}.heave_spring_rate",
+            "N/m",
+            low=0.0,
+            high=1e7,
+            required=False,
+            default=0.0,
+            description=f"{a} heave spring rate [N/m]",
+        ),
+        Parameter(
+            f"{a}.heave_motion_ratio",
+            "1",
+            low=0.1,
+            high=5.0,
+            required=False,
+            default=1.0,
+            description=f"{a} heave motion ratio 2 dz_avg/ds_heave (nominal) [-]",
+        ),
+        Parameter(
+            f"{a}.arb_rate",
+            "N.m/rad",
+            low=0.0,
+            high=1e7,
+            required=False,
+            default=0.0,
+            description=f"{a} anti-roll bar torsional rate [N m/rad]",
+        ),
+        Parameter(
+            f"{a}.arb_motion_ratio",
+            "m",
+            low=0.01,
+            high=10.0,
+            required=False,
+            default=1.0,
+            description=f"{a} ARB motion ratio t dtheta_car/dtheta_arb (nominal) [m]",
+        ),
         Parameter(f"{a}.damper_rate", "N.s/m", low=0.0, high=1e6, description=f"{a} corner damper rate [N s/m]"),
-        Parameter(f"{a}.heave_damper_rate", "N.s/m", low=0.0, high=1e6, required=False, default=0.0,
-                  description=f"{a} heave damper rate [N s/m]"),
-        Parameter(f"{a}.static_camber", "rad", low=-0.2, high=0.2, required=False, default=0.0,
-                  description=f"{a} static camber (negative = top inward) [rad]"),
-        Parameter(f"{a}.tyre_file", "1", kind="text", description=f"{a} tyre property file (.tir), relative to the XML"),
-        Parameter(f"{a}.brake_piston_area", "m2", low=1e-5, high=0.1,
-                  description=f"{a} total piston area of one caliper (all pistons, both sides) [m^2]"),
-        Parameter(f"{a}.brake_effective_radius", "m", low=0.02, high=0.5, description=f"{a} brake effective radius [m]"),
+        Parameter(
+            f"{a}.heave_damper_rate",
+            "N.s/m",
+            low=0.0,
+            high=1e6,
+            required=False,
+            default=0.0,
+            description=f"{a} heave damper rate [N s/m]",
+        ),
+        Parameter(
+            f"{a}.static_camber",
+            "rad",
+            low=-0.2,
+            high=0.2,
+            required=False,
+            default=0.0,
+            description=f"{a} static camber (negative = top inward) [rad]",
+        ),
+        Parameter(
+            f"{a}.tyre_file", "1", kind="text", description=f"{a} tyre property file (.tir), relative to the XML"
+        ),
+        Parameter(
+            f"{a}.brake_piston_area",
+            "m2",
+            low=1e-5,
+            high=0.1,
+            description=f"{a} total piston area of one caliper (all pistons, both sides) [m^2]",
+        ),
+        Parameter(
+            f"{a}.brake_effective_radius", "m", low=0.02, high=0.5, description=f"{a} brake effective radius [m]"
+        ),
         Parameter(f"{a}.brake_pad_friction", "1", low=0.05, high=1.5, description=f"{a} pad friction coefficient [-]"),
     ]
 
 
-PARAMETERS: dict[str, Parameter] = {p.name: p for p in [
-    Parameter("chassis.mass", "kg", low=1.0, high=5000.0, description="chassis (sprung, without driver and ballast) mass [kg]"),
-    Parameter("chassis.cog_x", "m", low=-2.0, high=8.0, description="chassis CoG x at design position [m]"),
-    Parameter("chassis.cog_y", "m", low=-1.0, high=1.0, description="chassis CoG y [m]"),
-    Parameter("chassis.cog_z", "m", low=0.0, high=2.0, description="chassis CoG z at design position [m]"),
-    Parameter("chassis.ixx", "kg.m2", low=0.0, high=1e5, description="chassis roll inertia about its CoG [kg m^2]"),
-    Parameter("chassis.iyy", "kg.m2", low=0.0, high=1e5, description="chassis pitch inertia about its CoG [kg m^2]"),
-    Parameter("chassis.izz", "kg.m2", low=0.0, high=1e5, description="chassis yaw inertia about its CoG [kg m^2]"),
-    Parameter("driver.mass", "kg", low=0.0, high=200.0, description="driver mass incl. equipment [kg]"),
-    Parameter("driver.cog_x", "m", low=-2.0, high=8.0, description="driver CoG x [m]"),
-    Parameter("driver.cog_y", "m", low=-1.0, high=1.0, required=False, default=0.0, description="driver CoG y [m]"),
-    Parameter("driver.cog_z", "m", low=0.0, high=2.0, description="driver CoG z at design position [m]"),
-    Parameter("ballast.mass", "kg", low=0.0, high=500.0, required=False, default=0.0, description="ballast mass [kg]"),
-    Parameter("ballast.cog_x", "m", low=-2.0, high=8.0, required=False, default=0.0, description="ballast CoG x [m]"),
-    Parameter("ballast.cog_y", "m", low=-1.0, high=1.0, required=False, default=0.0, description="ballast CoG y [m]"),
-    Parameter("ballast.cog_z", "m", low=0.0, high=2.0, required=False, default=0.0, description="ballast CoG z [m]"),
-    Parameter("chassis.ride_height_front_x", "m", low=-2.0, high=8.0, description="front ride-height reference point x [m]"),
-    Parameter("chassis.ride_height_front_z", "m", low=-0.1, high=0.5, description="front ride-height reference point z at design [m]"),
-    Parameter("chassis.ride_height_rear_x", "m", low=-2.0, high=8.0, description="rear ride-height reference point x [m]"),
-    Parameter("chassis.ride_height_rear_z", "m", low=-0.1, high=0.5, description="rear ride-height reference point z at design [m]"),
-    *_axle_params("front"), *_axle_params("rear"),
-    Parameter("engine.speed", "rad/s", kind="list", low=0.0, high=3000.0, description="engine map speed axis [rad/s]"),
-    Parameter("engine.throttle", "1", kind="list", low=0.0, high=1.0, description="engine map throttle axis [-]"),
-    Parameter("engine.torque", "N.m", kind="table", low=-2000.0, high=5000.0,
-              description="engine torque map, rows = speed, columns = throttle [N m]"),
-    Parameter("engine.inertia", "kg.m2", low=0.0, high=10.0, required=False, default=0.0,
-              description="engine rotating inertia [kg m^2]"),
-    Parameter("drivetrain.gear_ratios", "1", kind="list", low=0.1, high=20.0, description="gear ratios, 1st first [-]"),
-    Parameter("drivetrain.final_drive", "1", low=0.1, high=20.0, description="final drive ratio [-]"),
-    Parameter("drivetrain.primary_ratio", "1", low=0.1, high=20.0, required=False, default=1.0, description="primary ratio [-]"),
-    Parameter("drivetrain.efficiency", "1", low=0.1, high=1.0, required=False, default=1.0,
-              description="driveline efficiency on torque [-]"),
-    Parameter("drivetrain.shift_time", "s", low=0.0, high=2.0, required=False, default=0.06,
-              description="torque interruption per upshift [s]"),
-    Parameter("hybrid.motor_max_torque", "N.m", low=0.0, high=5000.0, required=False, default=0.0,
-              description="electric motor max torque at the driven wheels [N m]"),
-    Parameter("hybrid.motor_max_power", "W", low=0.0, high=1e6, required=False, default=0.0,
-              description="electric motor deployment power limit [W]"),
-    Parameter("powertrain.method", "1", kind="text", required=False,
-              description="traction curve used by the workbook: 'engine' (engine map) or 'experiment'"),
-]}
+PARAMETERS: dict[str, Parameter] = {
+    p.name: p
+    for p in [
+        Parameter(
+            "chassis.mass",
+            "kg",
+            low=1.0,
+            high=5000.0,
+            description="chassis (sprung, without driver and ballast) mass [kg]",
+        ),
+        Parameter("chassis.cog_x", "m", low=-2.0, high=8.0, description="chassis CoG x at design position [m]"),
+        Parameter("chassis.cog_y", "m", low=-1.0, high=1.0, description="chassis CoG y [m]"),
+        Parameter("chassis.cog_z", "m", low=0.0, high=2.0, description="chassis CoG z at design position [m]"),
+        Parameter("chassis.ixx", "kg.m2", low=0.0, high=1e5, description="chassis roll inertia about its CoG [kg m^2]"),
+        Parameter(
+            "chassis.iyy", "kg.m2", low=0.0, high=1e5, description="chassis pitch inertia about its CoG [kg m^2]"
+        ),
+        Parameter("chassis.izz", "kg.m2", low=0.0, high=1e5, description="chassis yaw inertia about its CoG [kg m^2]"),
+        Parameter("driver.mass", "kg", low=0.0, high=200.0, description="driver mass incl. equipment [kg]"),
+        Parameter("driver.cog_x", "m", low=-2.0, high=8.0, description="driver CoG x [m]"),
+        Parameter("driver.cog_y", "m", low=-1.0, high=1.0, required=False, default=0.0, description="driver CoG y [m]"),
+        Parameter("driver.cog_z", "m", low=0.0, high=2.0, description="driver CoG z at design position [m]"),
+        Parameter(
+            "ballast.mass", "kg", low=0.0, high=500.0, required=False, default=0.0, description="ballast mass [kg]"
+        ),
+        Parameter(
+            "ballast.cog_x", "m", low=-2.0, high=8.0, required=False, default=0.0, description="ballast CoG x [m]"
+        ),
+        Parameter(
+            "ballast.cog_y", "m", low=-1.0, high=1.0, required=False, default=0.0, description="ballast CoG y [m]"
+        ),
+        Parameter(
+            "ballast.cog_z", "m", low=0.0, high=2.0, required=False, default=0.0, description="ballast CoG z [m]"
+        ),
+        Parameter(
+            "chassis.ride_height_front_x",
+            "m",
+            low=-2.0,
+            high=8.0,
+            description="front ride-height reference point x [m]",
+        ),
+        Parameter(
+            "chassis.ride_height_front_z",
+            "m",
+            low=-0.1,
+            high=0.5,
+            description="front ride-height reference point z at design [m]",
+        ),
+        Parameter(
+            "chassis.ride_height_rear_x", "m", low=-2.0, high=8.0, description="rear ride-height reference point x [m]"
+        ),
+        Parameter(
+            "chassis.ride_height_rear_z",
+            "m",
+            low=-0.1,
+            high=0.5,
+            description="rear ride-height reference point z at design [m]",
+        ),
+        *_axle_params("front"),
+        *_axle_params("rear"),
+        Parameter(
+            "engine.speed", "rad/s", kind="list", low=0.0, high=3000.0, description="engine map speed axis [rad/s]"
+        ),
+        Parameter("engine.throttle", "1", kind="list", low=0.0, high=1.0, description="engine map throttle axis [-]"),
+        Parameter(
+            "engine.torque",
+            "N.m",
+            kind="table",
+            low=-2000.0,
+            high=5000.0,
+            description="engine torque map, rows = speed, columns = throttle [N m]",
+        ),
+        Parameter(
+            "engine.inertia",
+            "kg.m2",
+            low=0.0,
+            high=10.0,
+            required=False,
+            default=0.0,
+            description="engine rotating inertia [kg m^2]",
+        ),
+        Parameter(
+            "drivetrain.gear_ratios", "1", kind="list", low=0.1, high=20.0, description="gear ratios, 1st first [-]"
+        ),
+        Parameter("drivetrain.final_drive", "1", low=0.1, high=20.0, description="final drive ratio [-]"),
+        Parameter(
+            "drivetrain.primary_ratio",
+            "1",
+            low=0.1,
+            high=20.0,
+            required=False,
+            default=1.0,
+            description="primary ratio [-]",
+        ),
+        Parameter(
+            "drivetrain.efficiency",
+            "1",
+            low=0.1,
+            high=1.0,
+            required=False,
+            default=1.0,
+            description="driveline efficiency on torque [-]",
+        ),
+        Parameter(
+            "drivetrain.shift_time",
+            "s",
+            low=0.0,
+            high=2.0,
+            required=False,
+            default=0.06,
+            description="torque interruption per upshift [s]",
+        ),
+        Parameter(
+            "hybrid.motor_max_torque",
+            "N.m",
+            low=0.0,
+            high=5000.0,
+            required=False,
+            default=0.0,
+            description="electric motor max torque at the driven wheels [N m]",
+        ),
+        Parameter(
+            "hybrid.motor_max_power",
+            "W",
+            low=0.0,
+            high=1e6,
+            required=False,
+            default=0.0,
+            description="electric motor deployment power limit [W]",
+        ),
+        Parameter(
+            "powertrain.method",
+            "1",
+            kind="text",
+            required=False,
+            description="traction curve used by the workbook: 'engine' (engine map) or 'experiment'",
+        ),
+    ]
+}
 
 
 @dataclass(frozen=True)
@@ -178,22 +351,28 @@ def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
     problems = []
     for key in doc:
         if key not in MAPPING_TABLES:
-            problems.append(f"unknown table or key {key!r}{_closest(key, MAPPING_TABLES)}; expected some of "
-                            f"{', '.join(MAPPING_TABLES)}")
+            problems.append(
+                f"unknown table or key {key!r}{_closest(key, MAPPING_TABLES)}; expected some of "
+                f"{', '.join(MAPPING_TABLES)}"
+            )
     for name, entry in doc.get("parameters", {}).items():
         if name not in PARAMETERS:
-            problems.append(f"[parameters] {name!r} is not a carparam parameter{_closest(name, PARAMETERS)} "
-                            "(known: see docs/vehicle-xml.md)")
+            problems.append(
+                f"[parameters] {name!r} is not a carparam parameter{_closest(name, PARAMETERS)} "
+                "(known: see docs/vehicle-xml.md)"
+            )
             continue
         if isinstance(entry, str):
             entry = {"path": entry}
         if not isinstance(entry, dict) or not isinstance(entry.get("path"), str):
-            problems.append(f"[parameters] {name} = {entry!r}; expected {{ path = \"...\", unit = \"...\" }}")
+            problems.append(f'[parameters] {name} = {entry!r}; expected {{ path = "...", unit = "..." }}')
             continue
         bad = [k for k in entry if k not in MAPPING_ENTRY_KEYS]
         if bad:
-            problems.append(f"[parameters] {name}: unknown key {bad[0]!r}{_closest(bad[0], MAPPING_ENTRY_KEYS)}; "
-                            f"expected some of {', '.join(MAPPING_ENTRY_KEYS)}")
+            problems.append(
+                f"[parameters] {name}: unknown key {bad[0]!r}{_closest(bad[0], MAPPING_ENTRY_KEYS)}; "
+                f"expected some of {', '.join(MAPPING_ENTRY_KEYS)}"
+            )
             continue
         if entry.get("unit") is not None and not isinstance(entry["unit"], str):
             problems.append(f"[parameters] {name}: unit = {entry['unit']!r}; expected a unit string")
@@ -211,7 +390,7 @@ def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
             problems.append(f"[parameters] {name!r} not mapped; it is required ({p.description})")
     groups = doc.get("groups", {})
     if not isinstance(groups, dict) or not all(isinstance(v, str) for v in groups.values()):
-        problems.append(f"[groups] = {groups!r}; expected name = \"element path\" entries")
+        problems.append(f'[groups] = {groups!r}; expected name = "element path" entries')
         groups = {}
     ignore = doc.get("ignore", [])
     if not isinstance(ignore, list) or not all(isinstance(v, str) and v.strip() for v in ignore):
@@ -240,7 +419,9 @@ class VehicleParameters:
         try:
             return self.values[name]
         except KeyError:
-            raise VehicleParameterError(f"parameter {name!r} is not available (not mapped, no default)", self.path) from None
+            raise VehicleParameterError(
+                f"parameter {name!r} is not available (not mapped, no default)", self.path
+            ) from None
 
     def get(self, name: str, default=None):
         return self.values.get(name, default)
@@ -279,7 +460,7 @@ def _split_attr(path: str) -> tuple[str, str]:
     cut = path.rfind("@")
     if cut < 0 or cut < path.rfind("]"):
         return path, ""
-    return path[:cut], path[cut + 1:]
+    return path[:cut], path[cut + 1 :]
 
 
 def _numbers(text: str) -> list[float]:
@@ -322,8 +503,9 @@ def _covered_elements(doc: XmlDocument, mapping: VehicleMapping) -> tuple[set[in
     return covered, parent
 
 
-def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
-                 overrides: dict | None = None, *, allowed_roots=None) -> VehicleParameters:
+def read_vehicle(
+    xml_path: str | os.PathLike, mapping_path: str | os.PathLike, overrides: dict | None = None, *, allowed_roots=None
+) -> VehicleParameters:
     """Read a vehicle parameters XML through its mapping into SI values.
 
     Parameters
@@ -377,14 +559,17 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
             continue
         if len(found) > 1:
             lines = ", ".join(str(doc.line_of(e)) for e in found)
-            problems.append(f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: {name} (path '{elpath}') is given "
-                            f"{len(found)} times, at lines {lines}; expected one element")
+            problems.append(
+                f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: {name} (path '{elpath}') is given "
+                f"{len(found)} times, at lines {lines}; expected one element"
+            )
             continue
         el = found[0] if found else None
         if el is None:
             if p.required:
-                problems.append(f"{fname}: required parameter {name} missing: no element '{elpath}' "
-                                f"(expected {p.description})")
+                problems.append(
+                    f"{fname}: required parameter {name} missing: no element '{elpath}' (expected {p.description})"
+                )
             else:
                 use_default(name, p)
             continue
@@ -398,9 +583,14 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
                 use_default(name, p)
             continue
         if not raw.strip():
-            problems.append(f"{where}: {name} is present but empty; expected {p.description}"
-                            + ("" if p.required else " (or leave the element out for the default "
-                                                     f"{p.default if p.default is not None else 'none'})"))
+            problems.append(
+                f"{where}: {name} is present but empty; expected {p.description}"
+                + (
+                    ""
+                    if p.required
+                    else f" (or leave the element out for the default {p.default if p.default is not None else 'none'})"
+                )
+            )
             continue
         if p.kind == "text":
             values[name] = raw.strip()
@@ -408,8 +598,10 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
         unit = (el.get(f"{attr}_unit") if attr else None) or el.get("unit") or entry.unit or p.unit
         try:
             if dimension(unit) != dimension(p.unit):
-                problems.append(f"{where}: {name} given in {unit!r}, a {dimension(unit)}; expected a "
-                                f"{dimension(p.unit)} (e.g. {p.unit!r})")
+                problems.append(
+                    f"{where}: {name} given in {unit!r}, a {dimension(unit)}; expected a "
+                    f"{dimension(p.unit)} (e.g. {p.unit!r})"
+                )
                 continue
         except UnitError as exc:
             problems.append(f"{where}: {name}: {exc}")
@@ -432,16 +624,20 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
                 arr = to_si(np.array(table), unit)
                 value = arr
         except ValueError as exc:
-            problems.append(f"{where}: {name} = {raw.strip()[:60]!r} is not numeric ({exc}); expected "
-                            f"{'a number' if p.kind == 'scalar' else 'whitespace-separated numbers'} in {unit}")
+            problems.append(
+                f"{where}: {name} = {raw.strip()[:60]!r} is not numeric ({exc}); expected "
+                f"{'a number' if p.kind == 'scalar' else 'whitespace-separated numbers'} in {unit}"
+            )
             continue
         if not np.all(np.isfinite(arr)):
             problems.append(f"{where}: {name} contains NaN or infinity; expected finite values")
             continue
         if np.any(arr < p.low) or np.any(arr > p.high):
             bad = arr[(arr < p.low) | (arr > p.high)].ravel()[0]
-            problems.append(f"{where}: {name} = {bad:g} {p.unit} (SI) out of physical range; expected "
-                            f"{p.low:g} .. {p.high:g} {p.unit}")
+            problems.append(
+                f"{where}: {name} = {bad:g} {p.unit} (SI) out of physical range; expected "
+                f"{p.low:g} .. {p.high:g} {p.unit}"
+            )
             continue
         values[name] = value
     for gname, gpath in mapping.groups.items():
@@ -451,16 +647,20 @@ def read_vehicle(xml_path: str | os.PathLike, mapping_path: str | os.PathLike,
             problems.append(f"[groups] {gname} = {gpath!r} is not a valid path: {exc}")
             continue
         if len(found) > 1:
-            problems.append(f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: group {gname} (path '{gpath}') is "
-                            f"given {len(found)} times, at lines {', '.join(str(doc.line_of(e)) for e in found)}; "
-                            "expected one element")
+            problems.append(
+                f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: group {gname} (path '{gpath}') is "
+                f"given {len(found)} times, at lines {', '.join(str(doc.line_of(e)) for e in found)}; "
+                "expected one element"
+            )
     covered, _parent = _covered_elements(doc, mapping)
     known_tags = sorted({e.tag for e in doc.root.iter() if id(e) in covered})
     for el in doc.root.iter():
         if id(el) not in covered:
-            problems.append(f"{fname}:{doc.line_of(el)} <{el.tag}>: element not known to the mapping "
-                            f"{Path(mapping.path).name} (no parameter, group or ignore entry covers it)"
-                            f"{_closest(el.tag, known_tags)}; expected a mapped element (or list it in ignore)")
+            problems.append(
+                f"{fname}:{doc.line_of(el)} <{el.tag}>: element not known to the mapping "
+                f"{Path(mapping.path).name} (no parameter, group or ignore entry covers it)"
+                f"{_closest(el.tag, known_tags)}; expected a mapped element (or list it in ignore)"
+            )
     for name, value in (overrides or {}).items():
         p = PARAMETERS.get(name)
         if p is None:

@@ -57,8 +57,16 @@ def _cell(value):
     return value
 
 
-def write_outputs(out_dir: str | os.PathLike, *, car: str, inputs: dict, stages: dict, code_version: str,
-                  curves: dict | None = None, extra: dict | None = None) -> tuple[Path, Path]:
+def write_outputs(
+    out_dir: str | os.PathLike,
+    *,
+    car: str,
+    inputs: dict,
+    stages: dict,
+    code_version: str,
+    curves: dict | None = None,
+    extra: dict | None = None,
+) -> tuple[Path, Path]:
     """Write ``parameters.json`` and ``parameters.xlsx`` into ``out_dir``.
 
     Parameters

@@ -26,7 +26,7 @@ __all__ = ["parse_xml", "parse_xml_bytes", "XmlDocument", "clear_xml_cache"]
 
 #: Documents kept by :func:`parse_xml` (most recently used last).
 _CACHE_SIZE = 8
-_cache: "OrderedDict[tuple[str, str], XmlDocument]" = OrderedDict()
+_cache: OrderedDict[tuple[str, str], XmlDocument] = OrderedDict()
 _cache_lock = threading.Lock()
 
 
@@ -96,7 +96,7 @@ def parse_xml(path: str | os.PathLike) -> XmlDocument:
 def parse_xml_bytes(data: bytes, path: str = "<bytes>", *, sha256: str = "") -> XmlDocument:
     """Parse XML content safely (no memo); ``path`` is used in messages. See :func:`parse_xml`."""
     stack: list[ET.Element] = []
-    texts: list[list[str]] = []        # text pieces of the element on top of the stack (before children)
+    texts: list[list[str]] = []  # text pieces of the element on top of the stack (before children)
     tails: list[list[str] | None] = []  # tail pieces of the last closed child of each open element
     lines: dict[int, int] = {}
     root: list[ET.Element] = []
@@ -161,11 +161,15 @@ def parse_xml_bytes(data: bytes, path: str = "<bytes>", *, sha256: str = "") -> 
     try:
         parser.Parse(data, True)
     except _Refused as exc:
-        raise InputFileError("DTD or entity declaration found; parameters files may not declare entities "
-                             "(refused for safety)", path, exc.line) from None
+        raise InputFileError(
+            "DTD or entity declaration found; parameters files may not declare entities (refused for safety)",
+            path,
+            exc.line,
+        ) from None
     except expat.ExpatError as exc:
-        raise InputFileError(f"malformed XML: {expat.ErrorString(exc.code)} at column {exc.offset + 1}",
-                             path, exc.lineno) from None
+        raise InputFileError(
+            f"malformed XML: {expat.ErrorString(exc.code)} at column {exc.offset + 1}", path, exc.lineno
+        ) from None
     if not root:
         raise InputFileError("no root element", path)
     return XmlDocument(root[0], str(path), lines, sha256)

@@ -37,33 +37,33 @@ __all__ = [
 
 MODEL_DIR = Path(__file__).resolve().parent / "fmus" / "acceleration"
 COMMON_DIR = Path(__file__).resolve().parent / "fmus" / "common"
-MAX_GEARS = 8          # size of the gear arrays in the FMU (unused gears are ignored)
+MAX_GEARS = 8  # size of the gear arrays in the FMU (unused gears are ignored)
 TABLE_HEADER = "acceleration_tables.h"
 
 #: Reference-car powertrain and vehicle figures (SI; engine speeds in rpm as stated).
 REFERENCE: dict = {
     "gear_ratios": [2.92, 2.17, 1.76, 1.49, 1.30, 1.16],
-    "final_drive": 3.08,            # top speed ~ 260 km/h at 8500 rpm in 6th (0.29 m) [1]
+    "final_drive": 3.08,  # top speed ~ 260 km/h at 8500 rpm in 6th (0.29 m) [1]
     "primary_ratio": 1.0,
     "driveline_efficiency": 0.92,
-    "mass_kg": 673.0,               # with driver
+    "mass_kg": 673.0,  # with driver
     "wheelbase_m": 2.88,
-    "cog_to_front_axle_m": 1.21,    # 58 % static load on the rear axle
+    "cog_to_front_axle_m": 1.21,  # 58 % static load on the rear axle
     "cog_height_m": 0.28,
     "rear_rolling_radius_m": 0.29,
     "front_rolling_radius_m": 0.28,
-    "engine_inertia_kgm2": 0.04,    # crank, flywheel-less clutch, gearbox input
+    "engine_inertia_kgm2": 0.04,  # crank, flywheel-less clutch, gearbox input
     "rear_axle_inertia_kgm2": 1.6,  # two rear wheels + tyres + driveshafts + diff
     "front_axle_inertia_kgm2": 1.0,  # two front wheels + tyres
     "cda_m2": 1.1,
     "cla_front_m2": 1.3,
-    "cla_rear_m2": 1.7,             # ClA = 3.0 m2, 43 % front
+    "cla_rear_m2": 1.7,  # ClA = 3.0 m2, 43 % front
     "air_density_kg_m3": 1.2,
     "rolling_resistance": 0.012,
-    "clutch_capacity_nm": 700.0,    # torque capacity of the closed clutch (1.6 x peak torque)
+    "clutch_capacity_nm": 700.0,  # torque capacity of the closed clutch (1.6 x peak torque)
     "shift_open_time_s": 0.02,
     "shift_gap_time_s": 0.02,
-    "shift_close_time_s": 0.04,     # 80 ms from shift request to clutch closed (plus slip)
+    "shift_close_time_s": 0.04,  # 80 ms from shift request to clutch closed (plus slip)
     "upshift_engine_speed_rpm": 8300.0,
     "rev_limit_rpm": 8500.0,
     "idle_rpm": 1000.0,
@@ -79,15 +79,55 @@ REFERENCE: dict = {
 #: Rear tyre MF5.2 longitudinal coefficients of the reference car (a plausible slick, chosen; the
 #: car's rear .tir supersedes these when the lead wires it).
 REFERENCE_REAR_TYRE: dict = {
-    "FNOMIN": 3500.0, "LFZO": 1.0, "PCX1": 1.55, "PDX1": 1.65, "PDX2": -0.10,
-    "PEX1": 0.30, "PEX2": -0.10, "PEX3": 0.0, "PEX4": 0.10, "PKX1": 24.0, "PKX2": 0.0, "PKX3": -0.20,
-    "PHX1": 0.0, "PHX2": 0.0, "PVX1": 0.0, "PVX2": 0.0,
-    "LCX": 1.0, "LMUX": 1.0, "LEX": 1.0, "LKX": 1.0, "LHX": 1.0, "LVX": 1.0,
+    "FNOMIN": 3500.0,
+    "LFZO": 1.0,
+    "PCX1": 1.55,
+    "PDX1": 1.65,
+    "PDX2": -0.10,
+    "PEX1": 0.30,
+    "PEX2": -0.10,
+    "PEX3": 0.0,
+    "PEX4": 0.10,
+    "PKX1": 24.0,
+    "PKX2": 0.0,
+    "PKX3": -0.20,
+    "PHX1": 0.0,
+    "PHX2": 0.0,
+    "PVX1": 0.0,
+    "PVX2": 0.0,
+    "LCX": 1.0,
+    "LMUX": 1.0,
+    "LEX": 1.0,
+    "LKX": 1.0,
+    "LHX": 1.0,
+    "LVX": 1.0,
 }
 
 #: .tir keys the FMU reads (pure longitudinal MF5.2 at zero camber); other keys are ignored.
-TYRE_KEYS = ("FNOMIN", "LFZO", "PCX1", "PDX1", "PDX2", "PEX1", "PEX2", "PEX3", "PEX4", "PKX1", "PKX2", "PKX3",
-             "PHX1", "PHX2", "PVX1", "PVX2", "LCX", "LMUX", "LEX", "LKX", "LHX", "LVX")
+TYRE_KEYS = (
+    "FNOMIN",
+    "LFZO",
+    "PCX1",
+    "PDX1",
+    "PDX2",
+    "PEX1",
+    "PEX2",
+    "PEX3",
+    "PEX4",
+    "PKX1",
+    "PKX2",
+    "PKX3",
+    "PHX1",
+    "PHX2",
+    "PVX1",
+    "PVX2",
+    "LCX",
+    "LMUX",
+    "LEX",
+    "LKX",
+    "LHX",
+    "LVX",
+)
 
 #: Semantic signal -> FMU output variable (for the post-processing mapping).
 SIGNAL_MAPPING: dict = {
@@ -152,7 +192,8 @@ def engine_map_header(engine_speed_rpm, throttle, torque_map_nm) -> str:
         f"static const double ENGINE_MAP_THROTTLE[{th.size}] = {{{fmt(th)}}};\n"
         f"/* row-major: [speed][throttle] */\n"
         f"static const double ENGINE_MAP_TORQUE_NM[{t.size}] = {{{fmt(t)}}};\n"
-        "#endif\n")
+        "#endif\n"
+    )
 
 
 def common_sources() -> dict:
@@ -160,10 +201,20 @@ def common_sources() -> dict:
     return {p.name: p.read_text() for p in sorted(COMMON_DIR.glob("*.h"))}
 
 
-def fmu_build_inputs(engine_speed_rpm, throttle, torque_map_nm, gear_ratios, final_drive, *,
-                     primary_ratio: float = 1.0, driveline_efficiency: float = 0.92,
-                     tyre_params: dict | None = None, upshift_engine_speed_rpm=None,
-                     hybrid_enabled: bool = False, **vehicle) -> tuple[dict, dict]:
+def fmu_build_inputs(
+    engine_speed_rpm,
+    throttle,
+    torque_map_nm,
+    gear_ratios,
+    final_drive,
+    *,
+    primary_ratio: float = 1.0,
+    driveline_efficiency: float = 0.92,
+    tyre_params: dict | None = None,
+    upshift_engine_speed_rpm=None,
+    hybrid_enabled: bool = False,
+    **vehicle,
+) -> tuple[dict, dict]:
     """Start values and generated sources for building the acceleration FMU.
 
     Parameters
@@ -235,32 +286,56 @@ def reference_build_inputs(*, hybrid_enabled: bool = False, upshift_engine_speed
     r = REFERENCE
     speed, throttle, torque = reference_engine_map()
     vehicle = {
-        "mass": r["mass_kg"], "wheelbase": r["wheelbase_m"], "cog_to_front_axle": r["cog_to_front_axle_m"],
-        "cog_height": r["cog_height_m"], "rear_rolling_radius": r["rear_rolling_radius_m"],
-        "front_rolling_radius": r["front_rolling_radius_m"], "engine_inertia": r["engine_inertia_kgm2"],
-        "rear_axle_inertia": r["rear_axle_inertia_kgm2"], "front_axle_inertia": r["front_axle_inertia_kgm2"],
-        "cda": r["cda_m2"], "cla_front": r["cla_front_m2"], "cla_rear": r["cla_rear_m2"],
-        "air_density": r["air_density_kg_m3"], "rolling_resistance": r["rolling_resistance"],
-        "clutch_capacity": r["clutch_capacity_nm"], "shift_open_time": r["shift_open_time_s"],
-        "shift_gap_time": r["shift_gap_time_s"], "shift_close_time": r["shift_close_time_s"],
-        "rev_limit_rpm": r["rev_limit_rpm"], "vehicle_speed_start": r["vehicle_speed_start_m_s"],
-        "motor_power_max": r["motor_power_max_w"], "motor_torque_max_wheel": r["motor_torque_max_wheel_nm"],
-        "motor_speed_min": r["motor_speed_min_m_s"], "motor_speed_max": r["motor_speed_max_m_s"],
+        "mass": r["mass_kg"],
+        "wheelbase": r["wheelbase_m"],
+        "cog_to_front_axle": r["cog_to_front_axle_m"],
+        "cog_height": r["cog_height_m"],
+        "rear_rolling_radius": r["rear_rolling_radius_m"],
+        "front_rolling_radius": r["front_rolling_radius_m"],
+        "engine_inertia": r["engine_inertia_kgm2"],
+        "rear_axle_inertia": r["rear_axle_inertia_kgm2"],
+        "front_axle_inertia": r["front_axle_inertia_kgm2"],
+        "cda": r["cda_m2"],
+        "cla_front": r["cla_front_m2"],
+        "cla_rear": r["cla_rear_m2"],
+        "air_density": r["air_density_kg_m3"],
+        "rolling_resistance": r["rolling_resistance"],
+        "clutch_capacity": r["clutch_capacity_nm"],
+        "shift_open_time": r["shift_open_time_s"],
+        "shift_gap_time": r["shift_gap_time_s"],
+        "shift_close_time": r["shift_close_time_s"],
+        "rev_limit_rpm": r["rev_limit_rpm"],
+        "vehicle_speed_start": r["vehicle_speed_start_m_s"],
+        "motor_power_max": r["motor_power_max_w"],
+        "motor_torque_max_wheel": r["motor_torque_max_wheel_nm"],
+        "motor_speed_min": r["motor_speed_min_m_s"],
+        "motor_speed_max": r["motor_speed_max_m_s"],
         "motor_energy_max": r["motor_energy_max_j"],
     }
     vehicle.update(overrides)
     up = r["upshift_engine_speed_rpm"] if upshift_engine_speed_rpm is None else upshift_engine_speed_rpm
-    return fmu_build_inputs(speed, throttle, torque, r["gear_ratios"], r["final_drive"],
-                            primary_ratio=r["primary_ratio"], driveline_efficiency=r["driveline_efficiency"],
-                            tyre_params=REFERENCE_REAR_TYRE, upshift_engine_speed_rpm=up,
-                            hybrid_enabled=hybrid_enabled, **vehicle)
+    return fmu_build_inputs(
+        speed,
+        throttle,
+        torque,
+        r["gear_ratios"],
+        r["final_drive"],
+        primary_ratio=r["primary_ratio"],
+        driveline_efficiency=r["driveline_efficiency"],
+        tyre_params=REFERENCE_REAR_TYRE,
+        upshift_engine_speed_rpm=up,
+        hybrid_enabled=hybrid_enabled,
+        **vehicle,
+    )
 
 
-def build_reference_fmu(out_fmu, *, hybrid_enabled: bool = False, upshift_engine_speed_rpm=None,
-                        force: bool = False, **overrides) -> Path:
+def build_reference_fmu(
+    out_fmu, *, hybrid_enabled: bool = False, upshift_engine_speed_rpm=None, force: bool = False, **overrides
+) -> Path:
     """Build the reference car's acceleration FMU (combustion or hybrid) at ``out_fmu``."""
     from refcar.fmubuild import build_fmu
 
-    start, sources = reference_build_inputs(hybrid_enabled=hybrid_enabled,
-                                            upshift_engine_speed_rpm=upshift_engine_speed_rpm, **overrides)
+    start, sources = reference_build_inputs(
+        hybrid_enabled=hybrid_enabled, upshift_engine_speed_rpm=upshift_engine_speed_rpm, **overrides
+    )
     return build_fmu(MODEL_DIR, out_fmu, start_values=start, generated_sources=sources, force=force)

@@ -47,8 +47,13 @@ def _load_optional_hooks():
 EXTRA_KINDS = ("cs2", "me2", "cs3", "me3")
 
 
-def build_car_fmus(car_dir: str | Path, *, force: bool = False, only: list[str] | None = None,
-                   kinds: tuple[str, ...] | None = EXTRA_KINDS) -> dict[str, Path]:
+def build_car_fmus(
+    car_dir: str | Path,
+    *,
+    force: bool = False,
+    only: list[str] | None = None,
+    kinds: tuple[str, ...] | None = EXTRA_KINDS,
+) -> dict[str, Path]:
     """Build every registered experiment FMU named in the car's ``car.toml``; return name -> path.
 
     The FMU's kind comes from its file name (``static_me3.fmu``: FMI 3.0 model exchange; no suffix:

@@ -22,9 +22,11 @@ RPM = 60.0 / (2.0 * math.pi)
 
 def _mass_properties(v) -> tuple[float, float, float]:
     """Total mass [kg], CoG x behind the front axle [m] and CoG height at design [m], by hand."""
-    parts = [(v["chassis.mass"], v["chassis.cog_x"], v["chassis.cog_z"]),
-             (v["driver.mass"], v["driver.cog_x"], v["driver.cog_z"]),
-             (v["ballast.mass"], v["ballast.cog_x"], v["ballast.cog_z"])]
+    parts = [
+        (v["chassis.mass"], v["chassis.cog_x"], v["chassis.cog_z"]),
+        (v["driver.mass"], v["driver.cog_x"], v["driver.cog_z"]),
+        (v["ballast.mass"], v["ballast.cog_x"], v["ballast.cog_z"]),
+    ]
     for axle in ("front", "rear"):
         parts += [(v[f"{axle}.unsprung_mass"], v[f"{axle}.wheel_centre_x"], 0.29)] * 2
     m = sum(p[0] for p in parts)
@@ -41,8 +43,14 @@ def acceleration_hook(car, vehicle, tyres):
     torque = np.asarray(v["engine.torque"])
     curve = full_throttle_curve(speed_rpm, throttle, torque)
     gears = np.asarray(v["drivetrain.gear_ratios"])
-    env = wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, gears, v["drivetrain.final_drive"],
-                                v["drivetrain.primary_ratio"], v["drivetrain.efficiency"])
+    env = wheel_torque_envelope(
+        curve.engine_speed_rpm,
+        curve.engine_torque_nm,
+        gears,
+        v["drivetrain.final_drive"],
+        v["drivetrain.primary_ratio"],
+        v["drivetrain.efficiency"],
+    )
     mass, cog_x, cog_z = _mass_properties(v)
     wheelbase = v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]
     rear_load = mass * 9.80665 * cog_x / wheelbase / 2.0
@@ -50,17 +58,29 @@ def acceleration_hook(car, vehicle, tyres):
     hybrid = v["hybrid.motor_max_torque"] > 0 and v["hybrid.motor_max_power"] > 0
     shift = float(v["drivetrain.shift_time"])
     start, sources = acc.fmu_build_inputs(
-        speed_rpm, throttle, torque, gears, v["drivetrain.final_drive"],
-        primary_ratio=v["drivetrain.primary_ratio"], driveline_efficiency=v["drivetrain.efficiency"],
-        tyre_params=tyres["rear"].params, upshift_engine_speed_rpm=env.shift_engine_speed, hybrid_enabled=hybrid,
-        mass=mass, wheelbase=wheelbase, cog_to_front_axle=cog_x, cog_height=cog_z,
+        speed_rpm,
+        throttle,
+        torque,
+        gears,
+        v["drivetrain.final_drive"],
+        primary_ratio=v["drivetrain.primary_ratio"],
+        driveline_efficiency=v["drivetrain.efficiency"],
+        tyre_params=tyres["rear"].params,
+        upshift_engine_speed_rpm=env.shift_engine_speed,
+        hybrid_enabled=hybrid,
+        mass=mass,
+        wheelbase=wheelbase,
+        cog_to_front_axle=cog_x,
+        cog_height=cog_z,
         rear_rolling_radius=float(effective_rolling_radius_m(tyres["rear"], rear_load)),
         front_rolling_radius=float(effective_rolling_radius_m(tyres["front"], front_load)),
         engine_inertia=max(v["engine.inertia"], 1e-3),
         rear_axle_inertia=2.0 * v["rear.wheel_spin_inertia"] + 0.1,
         front_axle_inertia=2.0 * v["front.wheel_spin_inertia"],
         rev_limit_rpm=float(speed_rpm[-1]),
-        shift_open_time=shift / 3.0, shift_gap_time=shift / 3.0, shift_close_time=shift / 3.0 * 2.0,
+        shift_open_time=shift / 3.0,
+        shift_gap_time=shift / 3.0,
+        shift_close_time=shift / 3.0 * 2.0,
         motor_torque_max_wheel=v["hybrid.motor_max_torque"] if hybrid else 0.0,
         motor_power_max=v["hybrid.motor_max_power"] if hybrid else 0.0,
     )

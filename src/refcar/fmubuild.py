@@ -30,8 +30,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import escape
 
-__all__ = ["ModelVariable", "ModelSpec", "read_model_spec", "build_fmu", "BuildError", "KINDS", "kind_of_path",
-           "kind_path"]
+__all__ = [
+    "ModelVariable",
+    "ModelSpec",
+    "read_model_spec",
+    "build_fmu",
+    "BuildError",
+    "KINDS",
+    "kind_of_path",
+    "kind_path",
+]
 
 WRAPPER_DIR = Path(__file__).resolve().parent / "fmi2"
 WRAPPER3_DIR = Path(__file__).resolve().parent / "fmi3"
@@ -41,8 +49,12 @@ BUILDER_VERSION = "2"
 #: FMU kinds: name -> (FMI major version, co-simulation interface, model-exchange interface).
 #: ``cs2`` is the default; ``csme2`` / ``csme3`` carry both interfaces.
 KINDS: dict[str, tuple[int, bool, bool]] = {
-    "cs2": (2, True, False), "me2": (2, False, True), "cs3": (3, True, False), "me3": (3, False, True),
-    "csme2": (2, True, True), "csme3": (3, True, True),
+    "cs2": (2, True, False),
+    "me2": (2, False, True),
+    "cs3": (3, True, False),
+    "me3": (3, False, True),
+    "csme2": (2, True, True),
+    "csme3": (3, True, True),
 }
 
 
@@ -63,19 +75,36 @@ def kind_path(path: str | os.PathLike, kind: str) -> Path:
         stem = stem.rsplit("_", 1)[0]
     return path.with_name(stem + ("" if kind == "cs2" else f"_{kind}") + path.suffix)
 
+
 _CAUSALITIES = {"parameter", "input", "output", "local"}
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 # SI base-unit exponents of the units the reference models use (for UnitDefinitions).
 _BASE_UNITS: dict[str, dict[str, int]] = {
-    "m": {"m": 1}, "kg": {"kg": 1}, "s": {"s": 1}, "rad": {"rad": 1}, "1": {},
-    "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1}, "kg.m2": {"kg": 1, "m": 2},
-    "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2}, "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2}, "Pa": {"kg": 1, "m": -1, "s": -2}, "m2": {"m": 2},
-    "W": {"kg": 1, "m": 2, "s": -3}, "J": {"kg": 1, "m": 2, "s": -2}, "kg/m3": {"kg": 1, "m": -3},
-    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-    "1/m": {"m": -1}, "m/rad": {"m": 1, "rad": -1}, "rpm": {"rad": 1, "s": -1},
+    "m": {"m": 1},
+    "kg": {"kg": 1},
+    "s": {"s": 1},
+    "rad": {"rad": 1},
+    "1": {},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "m2": {"m": 2},
+    "W": {"kg": 1, "m": 2, "s": -3},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "kg/m3": {"kg": 1, "m": -3},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "1/m": {"m": -1},
+    "m/rad": {"m": 1, "rad": -1},
+    "rpm": {"rad": 1, "s": -1},
 }
 _RPM_FACTOR = 2.0 * 3.141592653589793 / 60.0
 
@@ -189,14 +218,27 @@ def read_model_spec(folder: str | os.PathLike) -> ModelSpec:
         if dims:
             arrays[name] = (len(variables), tuple(dims))
         for n, s in zip(names, starts):
-            variables.append(ModelVariable(n, causality, variability, s, str(entry.get("unit", "1")),
-                                           str(entry.get("description", "")), name))
+            variables.append(
+                ModelVariable(
+                    n, causality, variability, s, str(entry.get("unit", "1")), str(entry.get("description", "")), name
+                )
+            )
     if not variables:
         raise BuildError(f"{path}: declares no variable")
     states, nominals = _read_states(path, model, doc, variables, arrays)
-    return ModelSpec(folder, model["name"], model["identifier"], str(model.get("description", "")),
-                     float(model.get("start_time", 0.0)), float(model.get("stop_time", 1.0)),
-                     float(model.get("step_size", 1e-3)), tuple(variables), arrays, states, nominals)
+    return ModelSpec(
+        folder,
+        model["name"],
+        model["identifier"],
+        str(model.get("description", "")),
+        float(model.get("start_time", 0.0)),
+        float(model.get("stop_time", 1.0)),
+        float(model.get("step_size", 1e-3)),
+        tuple(variables),
+        arrays,
+        states,
+        nominals,
+    )
 
 
 def _read_states(path: Path, model: dict, doc: dict, variables: list[ModelVariable], arrays: dict):
@@ -222,8 +264,10 @@ def _read_states(path: Path, model: dict, doc: dict, variables: list[ModelVariab
         for i in idx:
             v = variables[i]
             if v.causality != "local" or v.variability != "continuous":
-                raise BuildError(f"{path} [model] states: {v.name!r} is {v.causality}/{v.variability}; "
-                                 "expected a local continuous variable")
+                raise BuildError(
+                    f"{path} [model] states: {v.name!r} is {v.causality}/{v.variability}; "
+                    "expected a local continuous variable"
+                )
             if i in states:
                 raise BuildError(f"{path} [model] states: {v.name!r} listed twice")
             nominal = nominal_of.get(v.base, 1.0)
@@ -277,16 +321,26 @@ def _c_double(x: float) -> str:
 def _vars_header(spec: ModelSpec, starts: list[float | None], guid: str, kind: str = "cs2") -> str:
     n = len(spec.variables)
     _, has_cs, has_me = KINDS[kind]
-    lines = ["/* generated by refcar.fmubuild: do not edit */", "#ifndef MODEL_VARS_H", "#define MODEL_VARS_H",
-             f'#define MODEL_IDENTIFIER "{spec.identifier}"', f'#define MODEL_GUID "{guid}"',
-             f"#define NUM_REALS {n}", f"#define NUM_STATES {len(spec.states)}",
-             f"#define FMU_HAS_CS {int(has_cs)}", f"#define FMU_HAS_ME {int(has_me)}",
-             f"#define MODEL_SAMPLE_PERIOD {spec.step_size!r}"]
+    lines = [
+        "/* generated by refcar.fmubuild: do not edit */",
+        "#ifndef MODEL_VARS_H",
+        "#define MODEL_VARS_H",
+        f'#define MODEL_IDENTIFIER "{spec.identifier}"',
+        f'#define MODEL_GUID "{guid}"',
+        f"#define NUM_REALS {n}",
+        f"#define NUM_STATES {len(spec.states)}",
+        f"#define FMU_HAS_CS {int(has_cs)}",
+        f"#define FMU_HAS_ME {int(has_me)}",
+        f"#define MODEL_SAMPLE_PERIOD {spec.step_size!r}",
+    ]
     if spec.states:
         unused0 = "__attribute__((unused))"
         lines.append(f"static const int STATE_VR[NUM_STATES] {unused0} = {{" + ", ".join(map(str, spec.states)) + "};")
-        lines.append(f"static const double STATE_NOMINAL[NUM_STATES] {unused0} = {{"
-                     + ", ".join(repr(x) for x in spec.state_nominals) + "};")
+        lines.append(
+            f"static const double STATE_NOMINAL[NUM_STATES] {unused0} = {{"
+            + ", ".join(repr(x) for x in spec.state_nominals)
+            + "};"
+        )
     else:
         lines.append("static const int STATE_VR[1] __attribute__((unused)) = {0};")
         lines.append("static const double STATE_NOMINAL[1] __attribute__((unused)) = {1.0};")
@@ -302,15 +356,26 @@ def _vars_header(spec: ModelSpec, starts: list[float | None], guid: str, kind: s
         else:
             lines.append(f"#define VR_{v.name} {i}")
     unused = "__attribute__((unused))"
-    lines.append(f"static const double VAR_START[NUM_REALS] {unused} = {{"
-                 + ", ".join(_c_double(s if s is not None else 0.0) for s in starts) + "};")
-    lines.append(f"static const char *const VAR_NAMES[NUM_REALS] {unused} = {{"
-                 + ", ".join(f'"{v.name}"' for v in spec.variables) + "};")
-    for flag, pred in (("OUTPUT", lambda v: v.causality == "output"),
-                       ("INPUT", lambda v: v.causality == "input"),
-                       ("TUNABLE", lambda v: v.variability == "tunable")):
-        lines.append(f"static const int VAR_IS_{flag}[NUM_REALS] {unused} = {{"
-                     + ", ".join("1" if pred(v) else "0" for v in spec.variables) + "};")
+    lines.append(
+        f"static const double VAR_START[NUM_REALS] {unused} = {{"
+        + ", ".join(_c_double(s if s is not None else 0.0) for s in starts)
+        + "};"
+    )
+    lines.append(
+        f"static const char *const VAR_NAMES[NUM_REALS] {unused} = {{"
+        + ", ".join(f'"{v.name}"' for v in spec.variables)
+        + "};"
+    )
+    for flag, pred in (
+        ("OUTPUT", lambda v: v.causality == "output"),
+        ("INPUT", lambda v: v.causality == "input"),
+        ("TUNABLE", lambda v: v.variability == "tunable"),
+    ):
+        lines.append(
+            f"static const int VAR_IS_{flag}[NUM_REALS] {unused} = {{"
+            + ", ".join("1" if pred(v) else "0" for v in spec.variables)
+            + "};"
+        )
     lines.append("#endif")
     return "\n".join(lines) + "\n"
 
@@ -326,8 +391,11 @@ def _units_xml(spec: ModelSpec, extra: tuple[str, ...] = ()) -> list[str]:
             attrs = " ".join(f'{k}="{e}"' for k, e in base.items())
             if u == "rpm":
                 attrs += f' factor="{_RPM_FACTOR!r}"'
-            out.append(f'    <Unit name="{escape(u)}"><BaseUnit {attrs}/></Unit>' if attrs
-                       else f'    <Unit name="{escape(u)}"><BaseUnit/></Unit>')
+            out.append(
+                f'    <Unit name="{escape(u)}"><BaseUnit {attrs}/></Unit>'
+                if attrs
+                else f'    <Unit name="{escape(u)}"><BaseUnit/></Unit>'
+            )
     out.append("  </UnitDefinitions>")
     return out
 
@@ -336,28 +404,45 @@ def _attr(text: str) -> str:
     return escape(text, {chr(34): "&quot;"})
 
 
-def _model_description(spec: ModelSpec, starts: list[float | None], guid: str, sources: list[str],
-                       kind: str = "cs2") -> str:
+def _model_description(
+    spec: ModelSpec, starts: list[float | None], guid: str, sources: list[str], kind: str = "cs2"
+) -> str:
     version, has_cs, has_me = KINDS[kind]
     if version == 3:
         return _model_description3(spec, starts, guid, kind)
     n = len(spec.variables)
-    files = ["    <SourceFiles>"] + [f'      <File name="{s}"/>' for s in sources if s.endswith(".c")] + \
-        ["    </SourceFiles>"]
+    files = (
+        ["    <SourceFiles>"]
+        + [f'      <File name="{s}"/>' for s in sources if s.endswith(".c")]
+        + ["    </SourceFiles>"]
+    )
     caps = 'canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true"'
-    out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f'<fmiModelDescription fmiVersion="2.0" modelName="{escape(spec.name)}" guid="{guid}"'
-           f' description="{_attr(spec.description)}" generationTool="refcar.fmubuild {BUILDER_VERSION}"'
-           ' variableNamingConvention="structured" numberOfEventIndicators="0">']
+    out = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<fmiModelDescription fmiVersion="2.0" modelName="{escape(spec.name)}" guid="{guid}"'
+        f' description="{_attr(spec.description)}" generationTool="refcar.fmubuild {BUILDER_VERSION}"'
+        ' variableNamingConvention="structured" numberOfEventIndicators="0">',
+    ]
     if has_me:
-        out += [f'  <ModelExchange modelIdentifier="{spec.identifier}" completedIntegratorStepNotNeeded="true"'
-                f' {caps}>'] + files + ["  </ModelExchange>"]
+        out += (
+            [f'  <ModelExchange modelIdentifier="{spec.identifier}" completedIntegratorStepNotNeeded="true" {caps}>']
+            + files
+            + ["  </ModelExchange>"]
+        )
     if has_cs:
-        out += [f'  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"'
-                f' {caps}>'] + files + ["  </CoSimulation>"]
+        out += (
+            [
+                f'  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"'
+                f" {caps}>"
+            ]
+            + files
+            + ["  </CoSimulation>"]
+        )
     out += _units_xml(spec)
-    out.append(f'  <DefaultExperiment startTime="{spec.start_time!r}" stopTime="{spec.stop_time!r}"'
-               f' stepSize="{spec.step_size!r}"/>')
+    out.append(
+        f'  <DefaultExperiment startTime="{spec.start_time!r}" stopTime="{spec.stop_time!r}"'
+        f' stepSize="{spec.step_size!r}"/>'
+    )
     out.append("  <ModelVariables>")
     outputs = []
     for i, (v, s) in enumerate(zip(spec.variables, starts)):
@@ -380,9 +465,11 @@ def _model_description(spec: ModelSpec, starts: list[float | None], guid: str, s
         for k, i in enumerate(spec.states):
             v = spec.variables[i]
             derivatives.append(n + k + 1)
-            out.append(f'    <ScalarVariable name="der({escape(v.name)})" valueReference="{n + k}" causality="local"'
-                       f' variability="continuous" initial="calculated"'
-                       f' description="time derivative of {escape(v.name)}"><Real derivative="{i + 1}"/></ScalarVariable>')
+            out.append(
+                f'    <ScalarVariable name="der({escape(v.name)})" valueReference="{n + k}" causality="local"'
+                f' variability="continuous" initial="calculated"'
+                f' description="time derivative of {escape(v.name)}"><Real derivative="{i + 1}"/></ScalarVariable>'
+            )
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
     if outputs:
@@ -407,24 +494,36 @@ def _model_description3(spec: ModelSpec, starts: list[float | None], token: str,
     _, has_cs, has_me = KINDS[kind]
     n = len(spec.variables)
     caps = 'canGetAndSetFMUState="true" canSerializeFMUState="true"'
-    out = ['<?xml version="1.0" encoding="UTF-8"?>',
-           f'<fmiModelDescription fmiVersion="3.0" modelName="{escape(spec.name)}" instantiationToken="{token}"'
-           f' description="{_attr(spec.description)}" generationTool="refcar.fmubuild {BUILDER_VERSION}"'
-           ' variableNamingConvention="structured">']
+    out = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<fmiModelDescription fmiVersion="3.0" modelName="{escape(spec.name)}" instantiationToken="{token}"'
+        f' description="{_attr(spec.description)}" generationTool="refcar.fmubuild {BUILDER_VERSION}"'
+        ' variableNamingConvention="structured">',
+    ]
     if has_me:
-        out.append(f'  <ModelExchange modelIdentifier="{spec.identifier}" needsCompletedIntegratorStep="false" {caps}/>')
+        out.append(
+            f'  <ModelExchange modelIdentifier="{spec.identifier}" needsCompletedIntegratorStep="false" {caps}/>'
+        )
     if has_cs:
-        out.append(f'  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"'
-                   f' {caps}/>')
+        out.append(
+            f'  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"'
+            f" {caps}/>"
+        )
     out += _units_xml(spec, ("s",))
-    out.append(f'  <DefaultExperiment startTime="{spec.start_time!r}" stopTime="{spec.stop_time!r}"'
-               f' stepSize="{spec.step_size!r}"/>')
+    out.append(
+        f'  <DefaultExperiment startTime="{spec.start_time!r}" stopTime="{spec.stop_time!r}"'
+        f' stepSize="{spec.step_size!r}"/>'
+    )
     out.append("  <ModelVariables>")
-    out.append('    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"'
-               ' description="simulation time" unit="s"/>')
+    out.append(
+        '    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"'
+        ' description="simulation time" unit="s"/>'
+    )
     outputs = []
     for i, (v, s) in enumerate(zip(spec.variables, starts)):
-        attrs = f'name="{escape(v.name)}" valueReference="{i + 1}" causality="{v.causality}" variability="{v.variability}"'
+        attrs = (
+            f'name="{escape(v.name)}" valueReference="{i + 1}" causality="{v.causality}" variability="{v.variability}"'
+        )
         if v.causality == "output":
             attrs += ' initial="calculated"'
             outputs.append(i + 1)
@@ -445,9 +544,11 @@ def _model_description3(spec: ModelSpec, starts: list[float | None], token: str,
             v = spec.variables[i]
             vr = n + 1 + k
             derivatives.append(vr)
-            out.append(f'    <Float64 name="der({escape(v.name)})" valueReference="{vr}" causality="local"'
-                       f' variability="continuous" initial="calculated" derivative="{i + 1}"'
-                       f' description="time derivative of {escape(v.name)}"/>')
+            out.append(
+                f'    <Float64 name="der({escape(v.name)})" valueReference="{vr}" causality="local"'
+                f' variability="continuous" initial="calculated" derivative="{i + 1}"'
+                f' description="time derivative of {escape(v.name)}"/>'
+            )
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
     out += [f'    <Output valueReference="{k}"/>' for k in outputs]
@@ -460,12 +561,14 @@ def _model_description3(spec: ModelSpec, starts: list[float | None], token: str,
 
 def _build_description(identifier: str, sources: list[str]) -> str:
     files = "\n".join(f'      <SourceFile name="{s}"/>' for s in sources if s.endswith(".c"))
-    return ('<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
-            f'  <BuildConfiguration modelIdentifier="{identifier}">\n'
-            '    <SourceFileSet language="C99">\n'
-            f"{files}\n"
-            '      <PreprocessorDefinition name="_GNU_SOURCE"/>\n'
-            "    </SourceFileSet>\n    <Library name=\"m\"/>\n  </BuildConfiguration>\n</fmiBuildDescription>\n")
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
+        f'  <BuildConfiguration modelIdentifier="{identifier}">\n'
+        '    <SourceFileSet language="C99">\n'
+        f"{files}\n"
+        '      <PreprocessorDefinition name="_GNU_SOURCE"/>\n'
+        '    </SourceFileSet>\n    <Library name="m"/>\n  </BuildConfiguration>\n</fmiBuildDescription>\n'
+    )
 
 
 def _wrapper_files(kind: str) -> list[Path]:
@@ -477,8 +580,9 @@ def _wrapper_files(kind: str) -> list[Path]:
         if has_me:
             names.append("fmi2_me.c")
         return common + [WRAPPER_DIR / n for n in names]
-    return common + [WRAPPER3_DIR / n for n in ("fmi3_wrapper.c", "fmi3Functions.h", "fmi3FunctionTypes.h",
-                                                "fmi3PlatformTypes.h")]
+    return common + [
+        WRAPPER3_DIR / n for n in ("fmi3_wrapper.c", "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+    ]
 
 
 def _fingerprint(spec: ModelSpec, starts, generated_sources: dict[str, str], kind: str = "cs2") -> str:
@@ -507,9 +611,16 @@ def _existing_stamp(fmu: Path) -> str | None:
         return None
 
 
-def build_fmu(model_dir: str | os.PathLike, out_fmu: str | os.PathLike, start_values: dict | None = None,
-              generated_sources: dict[str, str] | None = None, *, force: bool = False,
-              cc: str | None = None, kind: str | None = None) -> Path:
+def build_fmu(
+    model_dir: str | os.PathLike,
+    out_fmu: str | os.PathLike,
+    start_values: dict | None = None,
+    generated_sources: dict[str, str] | None = None,
+    *,
+    force: bool = False,
+    cc: str | None = None,
+    kind: str | None = None,
+) -> Path:
     """Build (or reuse) the FMU of one reference-car model.
 
     Parameters
@@ -575,8 +686,22 @@ def build_fmu(model_dir: str | os.PathLike, out_fmu: str | os.PathLike, start_va
         bindir = tmp / "fmu" / "binaries" / ("linux64" if KINDS[kind][0] == 2 else "x86_64-linux")
         bindir.mkdir(parents=True)
         compiler = cc or os.environ.get("CC", "gcc")
-        cmd = [compiler, "-shared", "-fPIC", "-O2", "-std=gnu99", "-fvisibility=default", "-I", str(src),
-               "-o", str(bindir / f"{spec.identifier}.so")] + [str(src / s) for s in sources if s.endswith(".c")] + ["-lm"]
+        cmd = (
+            [
+                compiler,
+                "-shared",
+                "-fPIC",
+                "-O2",
+                "-std=gnu99",
+                "-fvisibility=default",
+                "-I",
+                str(src),
+                "-o",
+                str(bindir / f"{spec.identifier}.so"),
+            ]
+            + [str(src / s) for s in sources if s.endswith(".c")]
+            + ["-lm"]
+        )
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True)
         except FileNotFoundError:
@@ -602,4 +727,5 @@ def build_fmu(model_dir: str | os.PathLike, out_fmu: str | os.PathLike, start_va
 
 def _uuid_from(hexdigest: str):
     import uuid
+
     return uuid.UUID(hexdigest[:32])

@@ -40,7 +40,7 @@ FRONT_LEFT = CornerHardpoints(
     rocker_axis=(-0.7071, 0.0, 0.7071),
     arb_axis=(0, 1, 0),
     rack_axis=(0, 1, 0),
-    pushrod_on='upright',
+    pushrod_on="upright",
 )
 REAR_LEFT = CornerHardpoints(
     lower_front_pivot=(2.63, -0.18, 0.12),
@@ -66,14 +66,28 @@ REAR_LEFT = CornerHardpoints(
     rocker_axis=(-0.8575, 0.0, 0.5145),
     arb_axis=(0, 1, 0),
     rack_axis=(0, 0, 0),
-    pushrod_on='lower_wishbone',
+    pushrod_on="lower_wishbone",
 )
 
 AXLES = {
-    "front": AxleKinematics("front", FRONT_LEFT, SweepRange(
-        wheel_travel_min_m=-0.030, wheel_travel_max_m=0.030, rack_travel_min_m=-0.044,
-        rack_travel_max_m=0.044, steer_steps=5, opposite_steps=5, ramp_points=61)),
-    "rear": AxleKinematics("rear", REAR_LEFT, SweepRange(
-        wheel_travel_min_m=-0.030, wheel_travel_max_m=0.030, steer_steps=1, opposite_steps=5,
-        ramp_points=61)),
+    "front": AxleKinematics(
+        "front",
+        FRONT_LEFT,
+        SweepRange(
+            wheel_travel_min_m=-0.030,
+            wheel_travel_max_m=0.030,
+            rack_travel_min_m=-0.044,
+            rack_travel_max_m=0.044,
+            steer_steps=5,
+            opposite_steps=5,
+            ramp_points=61,
+        ),
+    ),
+    "rear": AxleKinematics(
+        "rear",
+        REAR_LEFT,
+        SweepRange(
+            wheel_travel_min_m=-0.030, wheel_travel_max_m=0.030, steer_steps=1, opposite_steps=5, ramp_points=61
+        ),
+    ),
 }

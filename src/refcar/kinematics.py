@@ -36,20 +36,36 @@ import numpy as np
 from carparam.errors import StageError, VehicleParameterError
 
 __all__ = [
-    "CornerHardpoints", "SweepRange", "AxleKinematics", "AxleModel", "AxlePose",
-    "KinematicsError", "AssemblyError", "ToggleError", "BranchFlipError",
-    "DEFAULTS", "POINT_NAMES", "AXIS_NAMES", "PARAM_LAYOUT", "N_PARAM", "N_Q", "OUTPUT_NAMES",
-    "corner_parameter_vector", "mirror_parameter_vector", "build_axle_function",
-    "read_kinematics_xml", "parse_kinematics_xml",
+    "CornerHardpoints",
+    "SweepRange",
+    "AxleKinematics",
+    "AxleModel",
+    "AxlePose",
+    "KinematicsError",
+    "AssemblyError",
+    "ToggleError",
+    "BranchFlipError",
+    "DEFAULTS",
+    "POINT_NAMES",
+    "AXIS_NAMES",
+    "PARAM_LAYOUT",
+    "N_PARAM",
+    "N_Q",
+    "OUTPUT_NAMES",
+    "corner_parameter_vector",
+    "mirror_parameter_vector",
+    "build_axle_function",
+    "read_kinematics_xml",
+    "parse_kinematics_xml",
 ]
 
 #: Solver and checking defaults of the kinematic closure (one place).
 DEFAULTS = {
-    "newton_tol_m": 1e-12,        # residual norm for convergence [m]
+    "newton_tol_m": 1e-12,  # residual norm for convergence [m]
     "newton_max_iter": 30,
-    "max_step_m": 0.002,          # continuation step in wheel travel [m]
-    "max_step_rack_m": 0.004,     # continuation step in rack travel [m]
-    "cond_max": 1e3,              # Jacobian condition number above which the linkage is near toggle
+    "max_step_m": 0.002,  # continuation step in wheel travel [m]
+    "max_step_rack_m": 0.004,  # continuation step in rack travel [m]
+    "cond_max": 1e3,  # Jacobian condition number above which the linkage is near toggle
     "max_bisections": 8,
 }
 
@@ -58,11 +74,26 @@ Q_NAMES = ("a_lower_rad", "a_upper_rad", "phi_upright_rad", "a_rocker_rad", "b_a
 
 #: Hardpoints of a corner (left side, car frame) in parameter-vector order.
 POINT_NAMES = (
-    "lower_front_pivot", "lower_rear_pivot", "upper_front_pivot", "upper_rear_pivot",
-    "lower_ball_joint", "upper_ball_joint", "tie_rod_outer", "tie_rod_inner",
-    "wheel_centre", "spin_axis_inner", "pushrod_outer", "pushrod_inner",
-    "rocker_pivot", "damper_rocker", "damper_chassis", "heave_spring_rocker",
-    "heave_damper_rocker", "drop_link_rocker", "arb_arm_end", "arb_pivot",
+    "lower_front_pivot",
+    "lower_rear_pivot",
+    "upper_front_pivot",
+    "upper_rear_pivot",
+    "lower_ball_joint",
+    "upper_ball_joint",
+    "tie_rod_outer",
+    "tie_rod_inner",
+    "wheel_centre",
+    "spin_axis_inner",
+    "pushrod_outer",
+    "pushrod_inner",
+    "rocker_pivot",
+    "damper_rocker",
+    "damper_chassis",
+    "heave_spring_rocker",
+    "heave_damper_rocker",
+    "drop_link_rocker",
+    "arb_arm_end",
+    "arb_pivot",
 )
 #: Direction vectors (normalised on use).
 AXIS_NAMES = ("rocker_axis", "arb_axis")
@@ -73,7 +104,7 @@ def _layout():
     for n in POINT_NAMES + AXIS_NAMES:
         lay[n] = slice(k, k + 3)
         k += 3
-    lay["rack_axis"] = slice(k, k + 3)   # physical rack direction: NOT mirrored for the right side
+    lay["rack_axis"] = slice(k, k + 3)  # physical rack direction: NOT mirrored for the right side
     k += 3
     for n in ("pushrod_on_upright", "pushrod_length", "tie_rod_length", "drop_link_length"):
         lay[n] = k
@@ -85,12 +116,22 @@ PARAM_LAYOUT, N_PARAM = _layout()
 
 #: Axle outputs of :func:`build_axle_function` (``y``), in order.
 OUTPUT_NAMES = (
-    "z_wheel_left", "z_wheel_right", "y_wheel_left", "y_wheel_right",
-    "damper_compression_left", "damper_compression_right",
-    "rocker_angle_left", "rocker_angle_right",
-    "heave_spring_compression", "heave_damper_compression",
-    "arb_twist", "roll_angle", "steer_angle_left", "steer_angle_right",
-    "camber_left", "camber_right",
+    "z_wheel_left",
+    "z_wheel_right",
+    "y_wheel_left",
+    "y_wheel_right",
+    "damper_compression_left",
+    "damper_compression_right",
+    "rocker_angle_left",
+    "rocker_angle_right",
+    "heave_spring_compression",
+    "heave_damper_compression",
+    "arb_twist",
+    "roll_angle",
+    "steer_angle_left",
+    "steer_angle_right",
+    "camber_left",
+    "camber_right",
 )
 
 
@@ -209,11 +250,12 @@ class SweepRange:
     def __post_init__(self):
         if not self.wheel_travel_min_m < 0.0 < self.wheel_travel_max_m:
             raise VehicleParameterError(
-                f"sweep wheel travel [{self.wheel_travel_min_m}, {self.wheel_travel_max_m}] m; "
-                "expected min < 0 < max")
+                f"sweep wheel travel [{self.wheel_travel_min_m}, {self.wheel_travel_max_m}] m; expected min < 0 < max"
+            )
         if self.rack_travel_min_m > self.rack_travel_max_m:
             raise VehicleParameterError(
-                f"sweep rack travel [{self.rack_travel_min_m}, {self.rack_travel_max_m}] m; expected min <= max")
+                f"sweep rack travel [{self.rack_travel_min_m}, {self.rack_travel_max_m}] m; expected min <= max"
+            )
         for name in ("steer_steps", "opposite_steps", "ramp_points"):
             if getattr(self, name) < 1:
                 raise VehicleParameterError(f"sweep {name} = {getattr(self, name)}; expected >= 1")
@@ -310,8 +352,10 @@ def _corner(q, p, z, u):
     def rocker(name):
         return R + _rot(P[name] - R, k_r, a_r)
 
-    pri, dr, hsr, hdr, dlr = (rocker(n) for n in ("pushrod_inner", "damper_rocker", "heave_spring_rocker",
-                                                  "heave_damper_rocker", "drop_link_rocker"))
+    pri, dr, hsr, hdr, dlr = (
+        rocker(n)
+        for n in ("pushrod_inner", "damper_rocker", "heave_spring_rocker", "heave_damper_rocker", "drop_link_rocker")
+    )
     k_a = _unit(P["arb_axis"])
     ae = P["arb_pivot"] + _rot(P["arb_arm_end"] - P["arb_pivot"], k_a, b)
     tri = P["tie_rod_inner"] + u * P["rack_axis"]
@@ -320,8 +364,13 @@ def _corner(q, p, z, u):
         d = a - bb
         return (ca.dot(d, d) - L * L) / (2 * L)
 
-    r = ca.vertcat(closure(ubj, lbj, L_kp), closure(tro, tri, L_tr), closure(pro, pri, L_pr),
-                   closure(ae, dlr, L_dl), wc[2] - (P["wheel_centre"][2] + z))
+    r = ca.vertcat(
+        closure(ubj, lbj, L_kp),
+        closure(tro, tri, L_tr),
+        closure(pro, pri, L_pr),
+        closure(ae, dlr, L_dl),
+        wc[2] - (P["wheel_centre"][2] + z),
+    )
     L_d0 = ca.norm_2(P["damper_rocker"] - P["damper_chassis"])
     comp_d = L_d0 - ca.norm_2(dr - P["damper_chassis"])
     ax = wc - wsa
@@ -334,9 +383,20 @@ def _corner(q, p, z, u):
     blk = J[ca.Slice(0, 2), :3]
     blk = ca.vertcat(blk, J[4, :3])
     chir = ca.vertcat(ca.det(blk), J[2, 3], J[3, 4])
-    return dict(r=r, J=J, wc=wc, comp_d=comp_d, a_r=a_r, b=b, hsr=hsr, hdr=hdr, steer=steer,
-                camber=camber, chir=chir, pts=dict(lbj=lbj, ubj=ubj, tro=tro, tri=tri, wc=wc, pro=pro,
-                                                     pri=pri, dr=dr, hsr=hsr, hdr=hdr, dlr=dlr, ae=ae))
+    return dict(
+        r=r,
+        J=J,
+        wc=wc,
+        comp_d=comp_d,
+        a_r=a_r,
+        b=b,
+        hsr=hsr,
+        hdr=hdr,
+        steer=steer,
+        camber=camber,
+        chir=chir,
+        pts=dict(lbj=lbj, ubj=ubj, tro=tro, tri=tri, wc=wc, pro=pro, pri=pri, dr=dr, hsr=hsr, hdr=hdr, dlr=dlr, ae=ae),
+    )
 
 
 @lru_cache(maxsize=1)
@@ -357,18 +417,40 @@ def build_axle_function() -> ca.Function:
     y = ca.vertcat(
         cl["wc"][2] - pL[PARAM_LAYOUT["wheel_centre"].start + 2],
         cr["wc"][2] - pR[PARAM_LAYOUT["wheel_centre"].start + 2],
-        cl["wc"][1], cr["wc"][1],
-        cl["comp_d"], cr["comp_d"], cl["a_r"], -cr["a_r"],
-        hs0 - ca.norm_2(cl["hsr"] - cr["hsr"]), hd0 - ca.norm_2(cl["hdr"] - cr["hdr"]),
+        cl["wc"][1],
+        cr["wc"][1],
+        cl["comp_d"],
+        cr["comp_d"],
+        cl["a_r"],
+        -cr["a_r"],
+        hs0 - ca.norm_2(cl["hsr"] - cr["hsr"]),
+        hd0 - ca.norm_2(cl["hdr"] - cr["hdr"]),
         cl["b"] + cr["b"],
         (cl["wc"][2] - cr["wc"][2]) / (cl["wc"][1] - cr["wc"][1]),
-        cl["steer"], cr["steer"], cl["camber"], cr["camber"])
-    out = [cl["r"], cr["r"], cl["J"], cr["J"], ca.jacobian(cl["r"], zL), ca.jacobian(cr["r"], zR),
-           ca.jacobian(cl["r"], u), ca.jacobian(cr["r"], u), y, ca.jacobian(y, qL), ca.jacobian(y, qR),
-           cl["chir"], cr["chir"]]
+        cl["steer"],
+        cr["steer"],
+        cl["camber"],
+        cr["camber"],
+    )
+    out = [
+        cl["r"],
+        cr["r"],
+        cl["J"],
+        cr["J"],
+        ca.jacobian(cl["r"], zL),
+        ca.jacobian(cr["r"], zR),
+        ca.jacobian(cl["r"], u),
+        ca.jacobian(cr["r"], u),
+        y,
+        ca.jacobian(y, qL),
+        ca.jacobian(y, qR),
+        cl["chir"],
+        cr["chir"],
+    ]
     names_out = ["rL", "rR", "JL", "JR", "rzL", "rzR", "ruL", "ruR", "y", "YL", "YR", "chirL", "chirR"]
-    return ca.Function("susp_axle", [qL, qR, pL, pR, zL, zR, u], out,
-                       ["qL", "qR", "pL", "pR", "zL", "zR", "u"], names_out)
+    return ca.Function(
+        "susp_axle", [qL, qR, pL, pR, zL, zR, u], out, ["qL", "qR", "pL", "pR", "zL", "zR", "u"], names_out
+    )
 
 
 @lru_cache(maxsize=1)
@@ -483,15 +565,21 @@ class AxleModel:
             res = self._eval(qL, qR, 0.0, 0.0, 0.0)
         rL = res["rL"].ravel()
         k = int(np.argmax(np.abs(rL)))
-        lengths = {1: ("tie_rod_length", "tie_rod_length_m"), 2: ("pushrod_length", "pushrod_length_m"),
-                   3: ("drop_link_length", "drop_link_length_m")}
+        lengths = {
+            1: ("tie_rod_length", "tie_rod_length_m"),
+            2: ("pushrod_length", "pushrod_length_m"),
+            3: ("drop_link_length", "drop_link_length_m"),
+        }
         detail = ""
         if k in lengths:
             detail = f" ({lengths[k][1]} = {self.pL[PARAM_LAYOUT[lengths[k][0]]]:.4f} m)"
         raise AssemblyError(
             f"{self.axle.name} axle, left corner: cannot assemble at design position: {self.LOOPS[k]} loop "
             f"does not close (residual {rL[k]:.4g} m){detail}; expected a link length the hardpoints can reach",
-            axle=self.axle.name, corner="left", loop=self.LOOPS[k].split(" ")[0])
+            axle=self.axle.name,
+            corner="left",
+            loop=self.LOOPS[k].split(" ")[0],
+        )
 
     def _step(self, qL, qR, zL, zR, u):
         """Newton at fixed inputs from (qL, qR); returns (qL, qR, res) or None if not converged."""
@@ -516,21 +604,30 @@ class AxleModel:
     def _check(self, res, zL, zR, u):
         travel = {"z_left_m": float(zL), "z_right_m": float(zR), "rack_m": float(u)}
         where = f"z_left = {zL * 1e3:.2f} mm, z_right = {zR * 1e3:.2f} mm, rack = {u * 1e3:.2f} mm"
-        for side, J, chir, chir0 in (("left", res["JL"], res["chirL"], self.chir0L),
-                                     ("right", res["JR"], res["chirR"], self.chir0R)):
+        for side, J, chir, chir0 in (
+            ("left", res["JL"], res["chirL"], self.chir0L),
+            ("right", res["JR"], res["chirR"], self.chir0R),
+        ):
             cond = np.linalg.cond(J, 1)
             if not np.isfinite(cond) or cond > self.opts["cond_max"]:
                 raise ToggleError(
                     f"{self.axle.name} axle, {side} corner: linkage near toggle at {where} (Jacobian condition "
                     f"number {cond:.3g} > cond_max {self.opts['cond_max']:.3g}); expected a sweep range "
-                    "clear of dead centre", axle=self.axle.name, corner=side, travel=travel)
+                    "clear of dead centre",
+                    axle=self.axle.name,
+                    corner=side,
+                    travel=travel,
+                )
             flips = np.sign(np.asarray(chir).ravel()) != chir0
             if flips.any():
                 loop = self.CHIRALITY[int(np.argmax(flips))]
                 raise BranchFlipError(
                     f"{self.axle.name} axle, {side} corner: assembly branch flipped ({loop} chirality changed "
                     f"sign) at {where}; expected the design branch throughout the sweep",
-                    axle=self.axle.name, corner=side, travel=travel)
+                    axle=self.axle.name,
+                    corner=side,
+                    travel=travel,
+                )
 
     def solve_path(self, z_left_m, z_right_m, rack_m) -> dict:
         """Solve along a path of inputs with continuation from the design position.
@@ -561,18 +658,32 @@ class AxleModel:
             cur = target
             rows.append(self._outputs(res, *target))
         return {k: np.array([r[k] for r in rows]) for k in rows[0]} | {
-            "z_left_input": zl, "z_right_input": zr, "rack_travel": uu}
+            "z_left_input": zl,
+            "z_right_input": zr,
+            "rack_travel": uu,
+        }
 
     def solve(self, z_left_m: float, z_right_m: float, rack_m: float = 0.0) -> AxlePose:
         """Solve one pose (continuation from design); see :meth:`solve_path`."""
-        qL, qR, res = self._continue(self.q0L.copy(), self.q0R.copy(), np.zeros(3),
-                                     np.array([z_left_m, z_right_m, rack_m], float))
+        qL, qR, res = self._continue(
+            self.q0L.copy(), self.q0R.copy(), np.zeros(3), np.array([z_left_m, z_right_m, rack_m], float)
+        )
         return AxlePose(qL, qR, self._outputs(res, z_left_m, z_right_m, rack_m))
 
     def _continue(self, qL, qR, start, target):
         span = np.abs(target - start)
-        n = int(max(1, np.ceil(max(span[0] / self.opts["max_step_m"], span[1] / self.opts["max_step_m"],
-                                   span[2] / self.opts["max_step_rack_m"]))))
+        n = int(
+            max(
+                1,
+                np.ceil(
+                    max(
+                        span[0] / self.opts["max_step_m"],
+                        span[1] / self.opts["max_step_m"],
+                        span[2] / self.opts["max_step_rack_m"],
+                    )
+                ),
+            )
+        )
         res = None
         prev = start
         for k in range(1, n + 1):
@@ -592,7 +703,9 @@ class AxleModel:
                 raise ToggleError(
                     f"{self.axle.name} axle: Newton did not converge at z_left = {zl * 1e3:.2f} mm, "
                     f"z_right = {zr * 1e3:.2f} mm, rack = {u * 1e3:.2f} mm (linkage at or past toggle?)",
-                    axle=self.axle.name, travel={"z_left_m": zl, "z_right_m": zr, "rack_m": u})
+                    axle=self.axle.name,
+                    travel={"z_left_m": zl, "z_right_m": zr, "rack_m": u},
+                )
             mid = 0.5 * (a + b)
             qL, qR, _ = self._substep(qL, qR, a, mid, depth + 1)
             return self._substep(qL, qR, mid, b, depth + 1)
@@ -678,7 +791,8 @@ def parse_kinematics_xml(text: str, path=None) -> dict[str, AxleKinematics]:
                     rack_travel_max_m=float(sw.get("rack_travel_max", "0")) * f,
                     steer_steps=int(sw.get("steer_steps", "1")),
                     opposite_steps=int(sw.get("opposite_steps", "5")),
-                    ramp_points=int(sw.get("ramp_points", "61")))
+                    ramp_points=int(sw.get("ramp_points", "61")),
+                )
             except (ValueError, VehicleParameterError) as exc:
                 problems.append(f"<axle name={name!r}> <sweep>: {exc}")
                 continue
@@ -720,7 +834,8 @@ def to_xml(axles: dict[str, AxleKinematics], indent: str = "  ") -> str:
             f'{indent * 3}<sweep wheel_travel_min="{sw.wheel_travel_min_m * 1e3:g}" '
             f'wheel_travel_max="{sw.wheel_travel_max_m * 1e3:g}" rack_travel_min="{sw.rack_travel_min_m * 1e3:g}" '
             f'rack_travel_max="{sw.rack_travel_max_m * 1e3:g}" steer_steps="{sw.steer_steps}" '
-            f'opposite_steps="{sw.opposite_steps}" ramp_points="{sw.ramp_points}"/>')
+            f'opposite_steps="{sw.opposite_steps}" ramp_points="{sw.ramp_points}"/>'
+        )
         lines.append(f"{indent * 2}</axle>")
     lines.append(f"{indent}</kinematics>")
     return "\n".join(lines)

@@ -27,23 +27,98 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MODEL_DIR", "TYRE_KEYS", "TABLE_DEFAULTS", "kinematics_tables", "tables_header",
-           "vehicle_build_inputs", "vehicle_hook", "register_experiments"]
+__all__ = [
+    "MODEL_DIR",
+    "TYRE_KEYS",
+    "TABLE_DEFAULTS",
+    "kinematics_tables",
+    "tables_header",
+    "vehicle_build_inputs",
+    "vehicle_hook",
+    "register_experiments",
+]
 
 MODEL_DIR = Path(__file__).resolve().parent / "fmus" / "vehicle"
 AERO_HEADER = Path(__file__).resolve().parent / "fmus" / "aero_map" / "aero_table.h"
 
 #: .tir coefficients the FMU's MF5.2 reads (pure and combined slip, camber, rolling resistance).
 TYRE_KEYS = (
-    "FNOMIN", "LFZO", "LGAX", "LGAY",
-    "PCX1", "PDX1", "PDX2", "PDX3", "PEX1", "PEX2", "PEX3", "PEX4", "PKX1", "PKX2", "PKX3",
-    "PHX1", "PHX2", "PVX1", "PVX2", "LCX", "LMUX", "LEX", "LKX", "LHX", "LVX",
-    "PCY1", "PDY1", "PDY2", "PDY3", "PEY1", "PEY2", "PEY3", "PEY4", "PKY1", "PKY2", "PKY3",
-    "PHY1", "PHY2", "PHY3", "PVY1", "PVY2", "PVY3", "PVY4", "LCY", "LMUY", "LEY", "LKY", "LHY", "LVY",
-    "RBX1", "RBX2", "RCX1", "REX1", "REX2", "RHX1", "LXAL",
-    "RBY1", "RBY2", "RBY3", "RCY1", "REY1", "REY2", "RHY1", "RHY2",
-    "RVY1", "RVY2", "RVY3", "RVY4", "RVY5", "RVY6", "LYKA", "LVYKA",
-    "QSY1", "QSY3", "QSY4", "LONGVL",
+    "FNOMIN",
+    "LFZO",
+    "LGAX",
+    "LGAY",
+    "PCX1",
+    "PDX1",
+    "PDX2",
+    "PDX3",
+    "PEX1",
+    "PEX2",
+    "PEX3",
+    "PEX4",
+    "PKX1",
+    "PKX2",
+    "PKX3",
+    "PHX1",
+    "PHX2",
+    "PVX1",
+    "PVX2",
+    "LCX",
+    "LMUX",
+    "LEX",
+    "LKX",
+    "LHX",
+    "LVX",
+    "PCY1",
+    "PDY1",
+    "PDY2",
+    "PDY3",
+    "PEY1",
+    "PEY2",
+    "PEY3",
+    "PEY4",
+    "PKY1",
+    "PKY2",
+    "PKY3",
+    "PHY1",
+    "PHY2",
+    "PHY3",
+    "PVY1",
+    "PVY2",
+    "PVY3",
+    "PVY4",
+    "LCY",
+    "LMUY",
+    "LEY",
+    "LKY",
+    "LHY",
+    "LVY",
+    "RBX1",
+    "RBX2",
+    "RCX1",
+    "REX1",
+    "REX2",
+    "RHX1",
+    "LXAL",
+    "RBY1",
+    "RBY2",
+    "RBY3",
+    "RCY1",
+    "REY1",
+    "REY2",
+    "RHY1",
+    "RHY2",
+    "RVY1",
+    "RVY2",
+    "RVY3",
+    "RVY4",
+    "RVY5",
+    "RVY6",
+    "LYKA",
+    "LVYKA",
+    "QSY1",
+    "QSY3",
+    "QSY4",
+    "LONGVL",
 )
 _EXTRA = ("R0", "CZ", "HAS_REFF", "BREFF", "DREFF", "FREFF")
 
@@ -60,11 +135,15 @@ def _grid(lo: float, hi: float, step: float) -> np.ndarray:
     return np.linspace(lo, hi, n)
 
 
-def kinematics_tables(axles: dict, *, travel_range_m: tuple[float, float] | None = None,
-                      rack_range_m: tuple[float, float] | None = None,
-                      travel_step_m: float = TABLE_DEFAULTS["travel_step_m"],
-                      rack_step_m: float = TABLE_DEFAULTS["rack_step_m"],
-                      tyre_radius_m: tuple[float, float] = (0.29, 0.29)) -> dict:
+def kinematics_tables(
+    axles: dict,
+    *,
+    travel_range_m: tuple[float, float] | None = None,
+    rack_range_m: tuple[float, float] | None = None,
+    travel_step_m: float = TABLE_DEFAULTS["travel_step_m"],
+    rack_step_m: float = TABLE_DEFAULTS["rack_step_m"],
+    tyre_radius_m: tuple[float, float] = (0.29, 0.29),
+) -> dict:
     """Tabulate the reference kinematics for the vehicle FMU.
 
     Parameters
@@ -90,8 +169,10 @@ def kinematics_tables(axles: dict, *, travel_range_m: tuple[float, float] | None
 
     f, r = axles["front"], axles["rear"]
     if travel_range_m is None:
-        travel_range_m = (max(f.sweep.wheel_travel_min_m, r.sweep.wheel_travel_min_m),
-                          min(f.sweep.wheel_travel_max_m, r.sweep.wheel_travel_max_m))
+        travel_range_m = (
+            max(f.sweep.wheel_travel_min_m, r.sweep.wheel_travel_min_m),
+            min(f.sweep.wheel_travel_max_m, r.sweep.wheel_travel_max_m),
+        )
     if rack_range_m is None:
         rack_range_m = (f.sweep.rack_travel_min_m, f.sweep.rack_travel_max_m)
     d = _grid(*travel_range_m, travel_step_m)
@@ -130,7 +211,7 @@ def kinematics_tables(axles: dict, *, travel_range_m: tuple[float, float] | None
 def _c_array(name: str, values) -> str:
     v = np.asarray(values, dtype=float).ravel()
     items = [repr(float(x)) for x in v]
-    body = ",\n  ".join(", ".join(items[k:k + 8]) for k in range(0, len(items), 8))
+    body = ",\n  ".join(", ".join(items[k : k + 8]) for k in range(0, len(items), 8))
     return f"static const double {name}[{v.size}] = {{\n  {body}}};"
 
 
@@ -151,16 +232,27 @@ def tables_header(tyres: dict, tables: dict) -> str:
         p = t.params
         values = [float(t.require(k)) for k in TYRE_KEYS]
         has_reff = all(k in p and k not in t.defaulted for k in ("BREFF", "DREFF", "FREFF"))
-        values += [t.unloaded_radius_m, t.vertical_stiffness_n_per_m, 1.0 if has_reff else 0.0,
-                   float(p.get("BREFF", 0.0)), float(p.get("DREFF", 0.0)), float(p.get("FREFF", 0.0))]
+        values += [
+            t.unloaded_radius_m,
+            t.vertical_stiffness_n_per_m,
+            1.0 if has_reff else 0.0,
+            float(p.get("BREFF", 0.0)),
+            float(p.get("DREFF", 0.0)),
+            float(p.get("FREFF", 0.0)),
+        ]
         rows.append("  {" + ", ".join(repr(x) for x in values) + "}")
     d, rack = tables["d"], tables["rack"]
-    out = ["/* generated by refcar.vehicle.tables_header: tyres and kinematics of the vehicle FMU, do not edit */",
-           "#ifndef VEHICLE_TABLES_H", "#define VEHICLE_TABLES_H",
-           "enum { " + ", ".join(f"T_{k}" for k in keys) + ", T_COUNT };",
-           f"static const double TYRE[2][T_COUNT] = {{\n" + ",\n".join(rows) + "};",
-           f"#define KIN_ND {d.size}", f"#define KIN_NR {rack.size}",
-           _c_array("KIN_D", d), _c_array("KIN_RACK", rack)]
+    out = [
+        "/* generated by refcar.vehicle.tables_header: tyres and kinematics of the vehicle FMU, do not edit */",
+        "#ifndef VEHICLE_TABLES_H",
+        "#define VEHICLE_TABLES_H",
+        "enum { " + ", ".join(f"T_{k}" for k in keys) + ", T_COUNT };",
+        "static const double TYRE[2][T_COUNT] = {\n" + ",\n".join(rows) + "};",
+        f"#define KIN_ND {d.size}",
+        f"#define KIN_NR {rack.size}",
+        _c_array("KIN_D", d),
+        _c_array("KIN_RACK", rack),
+    ]
     for q in _CORNER_QUANTITIES:
         arrs = tables["corner"][q]
         for k in range(4):
@@ -177,9 +269,11 @@ def tables_header(tyres: dict, tables: dict) -> str:
 
 def _mass_properties(v) -> dict:
     """Sprung mass, CoG (XML axes) and inertias about the sprung CoG, as the static FMU forms them."""
-    parts = [(v["chassis.mass"], v["chassis.cog_x"], v["chassis.cog_y"], v["chassis.cog_z"]),
-             (v["driver.mass"], v["driver.cog_x"], v["driver.cog_y"], v["driver.cog_z"]),
-             (v["ballast.mass"], v["ballast.cog_x"], v["ballast.cog_y"], v["ballast.cog_z"])]
+    parts = [
+        (v["chassis.mass"], v["chassis.cog_x"], v["chassis.cog_y"], v["chassis.cog_z"]),
+        (v["driver.mass"], v["driver.cog_x"], v["driver.cog_y"], v["driver.cog_z"]),
+        (v["ballast.mass"], v["ballast.cog_x"], v["ballast.cog_y"], v["ballast.cog_z"]),
+    ]
     ms = sum(p[0] for p in parts)
     xs, ys, zs = (sum(p[0] * p[k] for p in parts) / ms for k in (1, 2, 3))
     ixx, iyy, izz = v["chassis.ixx"], v["chassis.iyy"], v["chassis.izz"]
@@ -191,8 +285,9 @@ def _mass_properties(v) -> dict:
     return {"mass": ms, "x": xs, "y": ys, "z": zs, "ixx": ixx, "iyy": iyy, "izz": izz}
 
 
-def vehicle_build_inputs(vehicle, tyres: dict, axles: dict, aero_map, *, table_options: dict | None = None
-                         ) -> tuple[dict, dict]:
+def vehicle_build_inputs(
+    vehicle, tyres: dict, axles: dict, aero_map, *, table_options: dict | None = None
+) -> tuple[dict, dict]:
     """Start values and generated sources of the vehicle FMU.
 
     Parameters
@@ -227,47 +322,70 @@ def vehicle_build_inputs(vehicle, tyres: dict, axles: dict, aero_map, *, table_o
     if not 1 <= len(gears) <= 8:
         raise ValueError(f"gear ratios: {len(gears)} gears; expected 1..8")
     curve = full_throttle_curve(speed_rpm, throttle, torque)
-    env = wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, np.asarray(gears),
-                                v["drivetrain.final_drive"], v["drivetrain.primary_ratio"], v["drivetrain.efficiency"])
+    env = wheel_torque_envelope(
+        curve.engine_speed_rpm,
+        curve.engine_torque_nm,
+        np.asarray(gears),
+        v["drivetrain.final_drive"],
+        v["drivetrain.primary_ratio"],
+        v["drivetrain.efficiency"],
+    )
     up = list(np.atleast_1d(np.asarray(env.shift_engine_speed, dtype=float)))
     up = up + [up[-1] if up else float(speed_rpm[-1])] * (8 - len(up))
     shift = float(v["drivetrain.shift_time"])
     hs_ride_f_x = mp["x"] - v["chassis.ride_height_front_x"]
     hs_ride_r_x = mp["x"] - v["chassis.ride_height_rear_x"]
     start = {
-        "sprung_mass": mp["mass"], "sprung_ixx": mp["ixx"], "sprung_iyy": mp["iyy"], "sprung_izz": mp["izz"],
+        "sprung_mass": mp["mass"],
+        "sprung_ixx": mp["ixx"],
+        "sprung_iyy": mp["iyy"],
+        "sprung_izz": mp["izz"],
         "cog_height": mp["z"],
-        "unsprung_mass_front": v["front.unsprung_mass"], "unsprung_mass_rear": v["rear.unsprung_mass"],
+        "unsprung_mass_front": v["front.unsprung_mass"],
+        "unsprung_mass_rear": v["rear.unsprung_mass"],
         # design position as the static experiment's: tyres just touching (wheel centre at R0)
         "unsprung_cog_height_front": tyres["front"].unloaded_radius_m,
         "unsprung_cog_height_rear": tyres["rear"].unloaded_radius_m,
         "wheel_centre_height_front": tyres["front"].unloaded_radius_m,
         "wheel_centre_height_rear": tyres["rear"].unloaded_radius_m,
-        "front_axle_x": mp["x"] - xf, "rear_axle_x": mp["x"] - xr,
-        "half_track_front": abs(v["front.wheel_centre_y"]), "half_track_rear": abs(v["rear.wheel_centre_y"]),
-        "ride_height_front_x": hs_ride_f_x, "ride_height_rear_x": hs_ride_r_x,
+        "front_axle_x": mp["x"] - xf,
+        "rear_axle_x": mp["x"] - xr,
+        "half_track_front": abs(v["front.wheel_centre_y"]),
+        "half_track_rear": abs(v["rear.wheel_centre_y"]),
+        "ride_height_front_x": hs_ride_f_x,
+        "ride_height_rear_x": hs_ride_r_x,
         "ride_height_front_design": v["chassis.ride_height_front_z"],
         "ride_height_rear_design": v["chassis.ride_height_rear_z"],
-        "n_gears": float(len(gears)), "gear_ratio": gears + [gears[-1]] * (8 - len(gears)),
-        "upshift_rpm": up[:8], "rev_limit_rpm": float(speed_rpm[-1]),
-        "final_drive": v["drivetrain.final_drive"], "primary_ratio": v["drivetrain.primary_ratio"],
-        "driveline_efficiency": v["drivetrain.efficiency"], "engine_inertia": max(v["engine.inertia"], 1e-3),
-        "shift_open_time": shift / 3.0, "shift_gap_time": shift / 3.0, "shift_close_time": shift / 3.0 * 2.0,
+        "n_gears": float(len(gears)),
+        "gear_ratio": gears + [gears[-1]] * (8 - len(gears)),
+        "upshift_rpm": up[:8],
+        "rev_limit_rpm": float(speed_rpm[-1]),
+        "final_drive": v["drivetrain.final_drive"],
+        "primary_ratio": v["drivetrain.primary_ratio"],
+        "driveline_efficiency": v["drivetrain.efficiency"],
+        "engine_inertia": max(v["engine.inertia"], 1e-3),
+        "shift_open_time": shift / 3.0,
+        "shift_gap_time": shift / 3.0,
+        "shift_close_time": shift / 3.0 * 2.0,
     }
     for axle in ("front", "rear"):
         t = tyres[axle]
-        start.update({
-            f"spring_rate_{axle}": v[f"{axle}.spring_rate"], f"damper_rate_{axle}": v[f"{axle}.damper_rate"],
-            f"heave_spring_rate_{axle}": v[f"{axle}.heave_spring_rate"],
-            f"heave_damper_rate_{axle}": v[f"{axle}.heave_damper_rate"], f"arb_rate_{axle}": v[f"{axle}.arb_rate"],
-            f"tyre_stiffness_{axle}": t.vertical_stiffness_n_per_m,
-            f"tyre_damping_{axle}": float(t.require("VERTICAL_DAMPING")),
-            f"wheel_spin_inertia_{axle}": v[f"{axle}.wheel_spin_inertia"],
-            f"brake_piston_area_{axle}": v[f"{axle}.brake_piston_area"],
-            f"brake_radius_{axle}": v[f"{axle}.brake_effective_radius"],
-            f"brake_pad_friction_{axle}": v[f"{axle}.brake_pad_friction"],
-            f"static_camber_{axle}": v[f"{axle}.static_camber"],
-        })
+        start.update(
+            {
+                f"spring_rate_{axle}": v[f"{axle}.spring_rate"],
+                f"damper_rate_{axle}": v[f"{axle}.damper_rate"],
+                f"heave_spring_rate_{axle}": v[f"{axle}.heave_spring_rate"],
+                f"heave_damper_rate_{axle}": v[f"{axle}.heave_damper_rate"],
+                f"arb_rate_{axle}": v[f"{axle}.arb_rate"],
+                f"tyre_stiffness_{axle}": t.vertical_stiffness_n_per_m,
+                f"tyre_damping_{axle}": float(t.require("VERTICAL_DAMPING")),
+                f"wheel_spin_inertia_{axle}": v[f"{axle}.wheel_spin_inertia"],
+                f"brake_piston_area_{axle}": v[f"{axle}.brake_piston_area"],
+                f"brake_radius_{axle}": v[f"{axle}.brake_effective_radius"],
+                f"brake_pad_friction_{axle}": v[f"{axle}.brake_pad_friction"],
+                f"static_camber_{axle}": v[f"{axle}.static_camber"],
+            }
+        )
     opts = dict(table_options or {})
     opts.setdefault("tyre_radius_m", (tyres["front"].unloaded_radius_m, tyres["rear"].unloaded_radius_m))
     tables = kinematics_tables(axles, **opts)

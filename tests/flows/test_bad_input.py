@@ -23,6 +23,7 @@ def _xml_edit(old: str, new: str):
         text = xml.read_text()
         assert old in text, old
         xml.write_text(text.replace(old, new, 1))
+
     return edit
 
 
@@ -52,8 +53,10 @@ def _nan_in_simulation(car: Path):
 
 
 def _gears_not_decreasing(car: Path):
-    _xml_edit("<gear_ratios>2.92 2.17 1.76 1.49 1.30 1.16</gear_ratios>",
-              "<gear_ratios>2.92 2.17 2.30 1.49 1.30 1.16</gear_ratios>")(car)
+    _xml_edit(
+        "<gear_ratios>2.92 2.17 1.76 1.49 1.30 1.16</gear_ratios>",
+        "<gear_ratios>2.92 2.17 2.30 1.49 1.30 1.16</gear_ratios>",
+    )(car)
 
 
 def _tyre_fit_cannot_converge(car: Path):
@@ -70,17 +73,25 @@ def _unknown_tyre_option(car: Path):
 
 CASES = {
     "malformed XML": (_xml_edit("<driver>", "<driver"), r"vehicle\.xml:\d+: malformed XML"),
-    "missing parameter": (_xml_edit('<final_drive>3.10</final_drive>', ''),
-                          r"required parameter drivetrain\.final_drive missing"),
-    "wrong unit": (_xml_edit('<mass unit="kg">80.0</mass>', '<mass unit="mm">80.0</mass>'),
-                   r"driver\.mass given in 'mm', a length; expected a mass"),
-    "negative mass": (_xml_edit('<mass unit="kg">10.0</mass>', '<mass unit="kg">-10.0</mass>'),
-                      r"ballast\.mass = -10 kg \(SI\) out of physical range; expected 0 \.\. 500 kg"),
+    "missing parameter": (
+        _xml_edit("<final_drive>3.10</final_drive>", ""),
+        r"required parameter drivetrain\.final_drive missing",
+    ),
+    "wrong unit": (
+        _xml_edit('<mass unit="kg">80.0</mass>', '<mass unit="mm">80.0</mass>'),
+        r"driver\.mass given in 'mm', a length; expected a mass",
+    ),
+    "negative mass": (
+        _xml_edit('<mass unit="kg">10.0</mass>', '<mass unit="kg">-10.0</mass>'),
+        r"ballast\.mass = -10 kg \(SI\) out of physical range; expected 0 \.\. 500 kg",
+    ),
     "not an FMU": (_not_an_fmu, r"static\.fmu: not an FMU \(not a zip archive\)"),
     "FMU missing a mapped variable": (_fmu_missing_variable, r"'wc_fl_zz' \(closest: wc_fl_z"),
     "failed simulation": (_nan_in_simulation, r"tyre vertical stiffness 0 N/m; expected > 0"),
-    "zero tyre stiffness in the .tir": (_zero_tyre_stiffness,
-                                        r"front\.tir \[VERTICAL\] VERTICAL_STIFFNESS = 0 N/m; expected > 0 N/m"),
+    "zero tyre stiffness in the .tir": (
+        _zero_tyre_stiffness,
+        r"front\.tir \[VERTICAL\] VERTICAL_STIFFNESS = 0 N/m; expected > 0 N/m",
+    ),
     "gear ratios not decreasing": (_gears_not_decreasing, r"gear.*decreasing"),
     "tyre fit does not converge": (_tyre_fit_cannot_converge, r"tyre stage: .*(did not converge|Maximum_Iterations)"),
     "unknown tyre option": (_unknown_tyre_option, r"car\.toml: \[options\.tyre\] n_point = 61: unknown option"),

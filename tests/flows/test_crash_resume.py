@@ -23,15 +23,19 @@ def _heavy_suspension_sweep(car: Path) -> None:
     text = toml.read_text()
     front = [line for line in text.splitlines() if line.startswith("front = { wheel_travel_min_mm")]
     assert len(front) == 1 and "steer_steps = 5, opposite_steps = 5" in front[0]
-    text = text.replace(front[0], front[0].replace("steer_steps = 5, opposite_steps = 5",
-                                                   "steer_steps = 41, opposite_steps = 41"))
+    text = text.replace(
+        front[0], front[0].replace("steer_steps = 5, opposite_steps = 5", "steer_steps = 41, opposite_steps = 41")
+    )
     toml.write_text(text.replace("max_iterations = 100", "max_iterations = 3"))
 
 
 def _artefacts_intact(out: Path) -> None:
     """Every artefact's content matches the hash in its name (nothing half-written)."""
-    files = [p for p in (out / "artefacts").rglob("*") if p.is_file() and not p.name.endswith(".json.json")
-             and "__" in p.name and not p.name.startswith(".")]
+    files = [
+        p
+        for p in (out / "artefacts").rglob("*")
+        if p.is_file() and not p.name.endswith(".json.json") and "__" in p.name and not p.name.startswith(".")
+    ]
     for p in files:
         if p.suffix == ".json" and p.name.count(".json") == 1 and p.with_suffix("").suffix:
             continue  # a sidecar (<name>.<ext>.json)
@@ -44,8 +48,9 @@ def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, car_copy, tmp_path
     out = tmp_path / "out"
     chunks = out / "f3-ref" / ".chunks"
     cmd = [sys.executable, "-m", "flows.full_car", "--car", str(car_copy), "--out", str(out), "--jobs", "1"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-                            env=dict(os.environ))
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=dict(os.environ)
+    )
     try:
         deadline = time.monotonic() + 240
         # independent stages run concurrently: kill once a sweep chunk is done AND the stages that do
@@ -57,8 +62,9 @@ def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, car_copy, tmp_path
             done = [d for d in art.iterdir() if any(d.glob("parameters__*.json"))] if art.is_dir() else []
             cached = list((out / "f3-ref" / ".cache").glob("*")) if (out / "f3-ref" / ".cache").is_dir() else []
             # every stage with a result artefact also has its cached result persisted
-            return all((art / s).is_dir() and any((art / s).glob("parameters__*.json")) for s in finished) \
-                and len(cached) >= len(done)
+            return all((art / s).is_dir() and any((art / s).glob("parameters__*.json")) for s in finished) and len(
+                cached
+            ) >= len(done)
 
         while not (chunks.is_dir() and any(chunks.glob("*.npz")) and stages_done()):
             assert proc.poll() is None, "the run ended before its sweep could be interrupted"

@@ -45,12 +45,32 @@ def dask_cluster(tmp_path_factory):
     procs = []
     common = dict(start_new_session=True, stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        procs.append(subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                       "--no-dashboard"], stdout=open(logs / "scheduler.log", "wb"), **common))
+        procs.append(
+            subprocess.Popen(
+                [DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                stdout=open(logs / "scheduler.log", "wb"),
+                **common,
+            )
+        )
         for k in range(2):
-            procs.append(subprocess.Popen([DASK, "worker", address, "--nworkers", "1", "--nthreads", "1",
-                                           "--no-dashboard", "--memory-limit", "3GB"],
-                                          stdout=open(logs / f"worker{k}.log", "wb"), **common))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        DASK,
+                        "worker",
+                        address,
+                        "--nworkers",
+                        "1",
+                        "--nthreads",
+                        "1",
+                        "--no-dashboard",
+                        "--memory-limit",
+                        "3GB",
+                    ],
+                    stdout=open(logs / f"worker{k}.log", "wb"),
+                    **common,
+                )
+            )
         deadline = time.monotonic() + 90
         while True:
             try:
@@ -71,9 +91,9 @@ def dask_cluster(tmp_path_factory):
 def test_suspension_sweep_on_dask_equals_local(dask_cluster, reference_car_built):
     import pandas as pd
 
+    from carparam.car import load_car
     from carparam.fmu import read_experiment_mapping
     from carparam.suspension import SweepSpec, run_sweep, sweep_cases
-    from carparam.car import load_car
 
     car = load_car(reference_car_built)
     exp = car.experiment("suspension_front")
@@ -99,14 +119,12 @@ def test_aero_training_data_on_dask_equals_local(dask_cluster, reference_car_bui
     opt = TrainingDataOptions.from_options(car.stage_options("aero_training_data"))
     axes = read_aero_map(car.vehicle_xml).axes
     local = generate_training_data(exp["fmu"], mapping, opt, n_jobs=1, chunk_size=3000, domain=axes)
-    remote = generate_training_data(exp["fmu"], mapping, opt, dask_address=dask_cluster, chunk_size=3000,
-                                    domain=axes)
+    remote = generate_training_data(exp["fmu"], mapping, opt, dask_address=dask_cluster, chunk_size=3000, domain=axes)
     pd.testing.assert_frame_equal(local, remote, check_exact=True)
-    assert len(local) == 7000 + 16384   # map nodes in the box + Sobol points
+    assert len(local) == 7000 + 16384  # map nodes in the box + Sobol points
 
 
-def test_full_car_flow_with_dask_address_gives_the_local_parameters(dask_cluster, prefect_server, car_copy,
-                                                                   tmp_path):
+def test_full_car_flow_with_dask_address_gives_the_local_parameters(dask_cluster, prefect_server, car_copy, tmp_path):
     from flows.full_car import full_car
 
     toml = car_copy / "car.toml"
@@ -131,6 +149,5 @@ def test_unreachable_dask_address_fails_fast_with_a_clear_message(reference_car_
     fmu = reference_car_built / "fmus" / "static.fmu"
     t0 = time.monotonic()
     with pytest.raises(FmuError, match=rf"Dask scheduler at tcp://127\.0\.0\.1:{port} did not answer within 3 s"):
-        run_batch(fmu, [BatchCase()], output=["total_mass"], dask_address=f"tcp://127.0.0.1:{port}",
-                  dask_timeout_s=3.0)
+        run_batch(fmu, [BatchCase()], output=["total_mass"], dask_address=f"tcp://127.0.0.1:{port}", dask_timeout_s=3.0)
     assert time.monotonic() - t0 < 30

@@ -116,10 +116,27 @@ def served(prefect_server, reference_car_built, tmp_path_factory):
     files_port = _free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     with open(log, "w") as f:
-        proc = subprocess.Popen([sys.executable, "-m", "deployments.serve", "--car", str(reference_car_built),
-                                 "--out", str(out), "--poll", "1", "--jobs", "1",
-                                 "--files-port", str(files_port)], stdout=f, stderr=subprocess.STDOUT,
-                                start_new_session=True, env=env)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "deployments.serve",
+                "--car",
+                str(reference_car_built),
+                "--out",
+                str(out),
+                "--poll",
+                "1",
+                "--jobs",
+                "1",
+                "--files-port",
+                str(files_port),
+            ],
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env=env,
+        )
     try:
         names = ("full-car/full-car", "full-car/nightly", "full-car/on-change")
         deadline = time.monotonic() + WAIT_S
@@ -196,9 +213,13 @@ def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy
     before = json.loads((out / "f3-ref" / "parameters.json").read_text())
     wlog = tmp_path / "watch.log"
     with open(wlog, "w") as f:
-        watcher = subprocess.Popen([sys.executable, "-m", "deployments.watch", str(car_copy),
-                                    "--state", str(tmp_path / "watch-state.json")], stdout=f,
-                                   stderr=subprocess.STDOUT, start_new_session=True, env=dict(os.environ))
+        watcher = subprocess.Popen(
+            [sys.executable, "-m", "deployments.watch", str(car_copy), "--state", str(tmp_path / "watch-state.json")],
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env=dict(os.environ),
+        )
     try:
         deadline = time.monotonic() + WAIT_S
         while "watching 1 car(s)" not in wlog.read_text():
@@ -225,7 +246,9 @@ def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy
     # static and braking read the XML: both rerun; static's output is unchanged, so tyre is cached
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Completed", "Cached")
     after = json.loads((out / "f3-ref" / "parameters.json").read_text())
-    ratio = after["stages"]["braking"]["max_brake_torque_front"]["value"] / \
-        before["stages"]["braking"]["max_brake_torque_front"]["value"]
+    ratio = (
+        after["stages"]["braking"]["max_brake_torque_front"]["value"]
+        / before["stages"]["braking"]["max_brake_torque_front"]["value"]
+    )
     assert ratio == pytest.approx(0.50 / 0.45, rel=1e-12)
     assert after["inputs"]["vehicle_xml"] == _sha(car_copy / "vehicle.xml")

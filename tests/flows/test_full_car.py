@@ -16,8 +16,18 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training_data",
-          "aero_training", "aero_validation", "reference_manoeuvres")
+STAGES = (
+    "static",
+    "braking",
+    "tyre",
+    "engine",
+    "acceleration",
+    "suspension",
+    "aero_training_data",
+    "aero_training",
+    "aero_validation",
+    "reference_manoeuvres",
+)
 
 
 def _run(car: Path, out: Path):
@@ -43,7 +53,8 @@ def _task_states(state, expected=STAGES + ("write-outputs",), timeout_s: float =
     async def read():
         async with get_client() as client:
             runs = await client.read_task_runs(
-                flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id])))
+                flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id]))
+            )
             return {r.name.rsplit("-", 1)[0]: (r.state.name if r.state else None) for r in runs}
 
     deadline = time.monotonic() + timeout_s
@@ -82,8 +93,11 @@ def test_cold_run_writes_workbook_and_json(first_run):
     assert {s: states[s] for s in STAGES} == {s: "Completed" for s in STAGES}
     doc = json.loads((out / "f3-ref" / "parameters.json").read_text())
     assert doc["car"] == "f3-ref"
-    assert doc["stages"]["static"]["total_mass"] == {**doc["stages"]["static"]["total_mass"], "value": 673.0,
-                                                     "unit": "kg"}
+    assert doc["stages"]["static"]["total_mass"] == {
+        **doc["stages"]["static"]["total_mass"],
+        "value": 673.0,
+        "unit": "kg",
+    }
     assert abs(doc["stages"]["static"]["wheelbase"]["value"] - 2.88) < 1e-3
     wb = load_workbook(out / "f3-ref" / "parameters.xlsx", read_only=True)
     assert {"static", "braking", "tyre", "Provenance"} <= set(wb.sheetnames)
@@ -100,14 +114,24 @@ def test_cold_run_writes_workbook_and_json(first_run):
     # one result shape and one key convention for every stage of the registry
     from carparam.nomenclature import check_keys
 
-    assert set(doc["stages"]) == {"static", "braking", "tyre", "engine", "acceleration", "suspension",
-                                  "aero_training_data", "aero_training", "aero", "reference_manoeuvres"}
+    assert set(doc["stages"]) == {
+        "static",
+        "braking",
+        "tyre",
+        "engine",
+        "acceleration",
+        "suspension",
+        "aero_training_data",
+        "aero_training",
+        "aero",
+        "reference_manoeuvres",
+    }
     assert check_keys(doc["stages"]) == []
     assert all("kind" in e and "unit" in e for t in doc["stages"].values() for e in t.values())
     assert doc["stages"]["tyre"]["wheel_load_front"]["value"] == doc["stages"]["static"]["wheel_load_front"]["value"]
-    assert "static_camber_front" not in doc["stages"]["static"]          # camber is a vehicle input of tyre
+    assert "static_camber_front" not in doc["stages"]["static"]  # camber is a vehicle input of tyre
     assert doc["stages"]["suspension"]["corner_damper_front"]["kind"] == "fit"
-    for stage, recs in doc["artefacts"].items():                            # every stage's result artefact
+    for stage, recs in doc["artefacts"].items():  # every stage's result artefact
         side = json.loads((out / "f3-ref" / (recs["parameters"]["path"] + ".json")).read_text())
         assert side["inputs"], stage
 
@@ -134,11 +158,16 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     # aero training reads only the training table (unchanged), so it is cached too
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Completed", "Cached")
     assert (states["engine"], states["aero_training_data"], states["aero_training"]) == (
-        "Completed", "Completed", "Cached")
+        "Completed",
+        "Completed",
+        "Cached",
+    )
     assert states["suspension"] == "Cached"  # reads only its FMUs, mappings and options
     after = json.loads((out / "f3-ref" / "parameters.json").read_text())
-    ratio = after["stages"]["braking"]["max_brake_torque_front"]["value"] / \
-        before["stages"]["braking"]["max_brake_torque_front"]["value"]
+    ratio = (
+        after["stages"]["braking"]["max_brake_torque_front"]["value"]
+        / before["stages"]["braking"]["max_brake_torque_front"]["value"]
+    )
     assert ratio == pytest.approx(0.50 / 0.45, rel=1e-12)
     assert after["stages"]["static"] == before["stages"]["static"]
     # a .tir edit reruns the stages that read it (static reads R0/Cz, tyre fits), not braking
@@ -149,7 +178,11 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     states = _task_states(_run(car, out))
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Cached", "Completed")
     assert (states["acceleration"], states["engine"], states["suspension"], states["aero_training"]) == (
-        "Completed", "Cached", "Cached", "Cached")
+        "Completed",
+        "Cached",
+        "Cached",
+        "Cached",
+    )
     assert (states["engine"], states["suspension"], states["aero_training"]) == ("Cached", "Cached", "Cached")
 
 
@@ -171,9 +204,14 @@ def test_bad_input_fails_with_clear_message_and_keeps_workbook(first_run):
     xlsx = out / "f3-ref" / "parameters.xlsx"
     before = _sha(xlsx)
     xml = car / "vehicle.xml"
-    xml.write_text(xml.read_text().replace("<mass unit=\"kg\">497.0</mass>", "<mass unit=\"kg\">-497.0</mass>"))
-    proc = subprocess.run([sys.executable, "-m", "flows.full_car", "--car", str(car), "--out", str(out)],
-                          capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    xml.write_text(xml.read_text().replace('<mass unit="kg">497.0</mass>', '<mass unit="kg">-497.0</mass>'))
+    proc = subprocess.run(
+        [sys.executable, "-m", "flows.full_car", "--car", str(car), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ),
+    )
     assert proc.returncode == 1
     assert "chassis.mass = -497 kg" in proc.stderr and "vehicle.xml" in proc.stderr
     assert "expected 1 .. 5000 kg" in proc.stderr
@@ -202,7 +240,10 @@ def test_carparam_diff_names_the_input_behind_an_aero_change(first_run):
     lap.write_text("\n".join(lines) + "\n")
     states = _task_states(_run(car, out))
     assert (states["aero_validation"], states["aero_training"], states["aero_training_data"]) == (
-        "Completed", "Cached", "Cached")
+        "Completed",
+        "Cached",
+        "Cached",
+    )
     runs = _history(out)
     import contextlib
     import io
@@ -219,7 +260,10 @@ def test_carparam_diff_names_the_input_behind_an_aero_change(first_run):
     toml.write_text(toml.read_text().replace("seed = 0", "seed = 1", 1))
     states = _task_states(_run(car, out))
     assert (states["aero_training"], states["aero_validation"], states["aero_training_data"]) == (
-        "Completed", "Completed", "Cached")
+        "Completed",
+        "Completed",
+        "Cached",
+    )
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         assert diff_main([str(_history(out)[-2]), str(_history(out)[-1])]) == 0

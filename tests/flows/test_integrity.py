@@ -17,8 +17,17 @@ from tests.flows.test_full_car import _run, _short_training, _task_states
 
 pytestmark = pytest.mark.slow
 
-STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training_data",
-          "aero_training", "aero_validation")
+STAGES = (
+    "static",
+    "braking",
+    "tyre",
+    "engine",
+    "acceleration",
+    "suspension",
+    "aero_training_data",
+    "aero_training",
+    "aero_validation",
+)
 
 
 def _cached(out_dir: Path, stage: str) -> tuple[Path, dict]:
@@ -57,9 +66,9 @@ def test_edited_cache_and_artefact_are_recomputed_not_published(prefect_server, 
     result = state.result()
     states = _task_states(state)
     assert states["braking"] == "Completed" and states["aero_training"] == "Completed", states
-    assert {s: states[s] for s in ("static", "tyre", "engine", "acceleration", "suspension",
-                                   "aero_training_data")} == dict.fromkeys(
-        ("static", "tyre", "engine", "acceleration", "suspension", "aero_training_data"), "Cached")
+    assert {
+        s: states[s] for s in ("static", "tyre", "engine", "acceleration", "suspension", "aero_training_data")
+    } == dict.fromkeys(("static", "tyre", "engine", "acceleration", "suspension", "aero_training_data"), "Cached")
     refused = "\n".join(result["integrity"])
     assert "stage braking: cached result" in refused and "differs from its parameters artefact" in refused
     assert "stage aero_training: cached result" in refused and "aero_nn__" in refused

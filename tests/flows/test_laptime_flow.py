@@ -27,8 +27,9 @@ def _workbook(folder: Path) -> Path:
 
 def _run(*args):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
-    return subprocess.run([sys.executable, "-m", "flows.laptime", *args], capture_output=True, text=True,
-                          timeout=600, env=env, cwd=REPO)
+    return subprocess.run(
+        [sys.executable, "-m", "flows.laptime", *args], capture_output=True, text=True, timeout=600, env=env, cwd=REPO
+    )
 
 
 def test_laptime_command_line_writes_lap_beside_the_workbook(prefect_server, tmp_path):

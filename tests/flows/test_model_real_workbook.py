@@ -33,4 +33,3 @@ def test_reference_workbook_fills_the_model_and_laps(prefect_server, car_copy, t
     assert 1.0 * 9.81 < lat.ay_max_m_s2[0] < lat.ay_max_m_s2[1] < 40.0
     lap = simulate_lap(build_envelope(model), read_track(repo_root / "data/tracks/carparam_park.csv"))
     assert 60.0 < lap.lap_time_s < 150.0 and np.all(lap.speed_m_s > 0)
-

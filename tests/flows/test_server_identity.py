@@ -57,8 +57,13 @@ def _free_port() -> int:
 
 
 def test_ensure_refuses_a_foreign_server(foreign_server, repo_root):
-    proc = subprocess.run([sys.executable, "-m", "deployments.server", "ensure", "--port", str(foreign_server)],
-                          capture_output=True, text=True, timeout=60, cwd=repo_root)
+    proc = subprocess.run(
+        [sys.executable, "-m", "deployments.server", "ensure", "--port", str(foreign_server)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=repo_root,
+    )
     assert proc.returncode == server.EXIT_FOREIGN, proc.stdout + proc.stderr
     assert f"a Prefect server on 127.0.0.1:{foreign_server} is not this project's (no carparam marker" in proc.stderr
     assert "Use another port" in proc.stderr and "Traceback" not in proc.stderr
@@ -69,8 +74,13 @@ def test_ensure_refuses_a_foreign_server(foreign_server, repo_root):
 def test_ensure_accepts_this_projects_marked_server(prefect_server, repo_root):
     port = int(prefect_server.rsplit(":", 1)[1].split("/")[0])
     assert server.read_marker(port) == server.project_marker()
-    proc = subprocess.run([sys.executable, "-m", "deployments.server", "ensure", "--port", str(port)],
-                          capture_output=True, text=True, timeout=60, cwd=repo_root)
+    proc = subprocess.run(
+        [sys.executable, "-m", "deployments.server", "ensure", "--port", str(port)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=repo_root,
+    )
     assert proc.returncode == 0 and "already up" in proc.stdout, proc.stderr
     env = {"PREFECT_PORT": str(port)}
     assert server.configure_plain_run(environ=env) == "project"

@@ -43,7 +43,7 @@ def _tyre_outside(car: Path):
 def _truncated_tyre(car: Path):
     tir = car / "tyres" / "front.tir"
     text = tir.read_text()
-    tir.write_text(text[:text.index("\nPEY1 ") + 1])
+    tir.write_text(text[: text.index("\nPEY1 ") + 1])
 
 
 def _misspelt_xml_element(car: Path):
@@ -51,13 +51,22 @@ def _misspelt_xml_element(car: Path):
 
 
 CASES = {
-    "experiment typo": (_typo_experiment, r"no stage runs an experiment named 'suspension_raer'; closest: suspension_rear"),
+    "experiment typo": (
+        _typo_experiment,
+        r"no stage runs an experiment named 'suspension_raer'; closest: suspension_rear",
+    ),
     "car id escaping --out": (_escaping_id, r"\[car\] id = '\.\./\.\./x'; expected lower-case letters"),
     "tyre path outside the car": (_tyre_outside, r"resolves to /etc/passwd, outside the car folder"),
-    "truncated .tir": (_truncated_tyre, r"front\.tir \(FITTYP 6, MF5\.2\) lacks \d+ required key\(s\): "
-                                        r"\[LATERAL_COEFFICIENTS\] PEY1, "),
-    "misspelt XML element": (_misspelt_xml_element, r"<heave_sprng>: element not known to the mapping .*"
-                                                    r"closest: heave_spring"),
+    "truncated .tir": (
+        _truncated_tyre,
+        r"front\.tir \(FITTYP 6, MF5\.2\) lacks \d+ required key\(s\): "
+        r"\[LATERAL_COEFFICIENTS\] PEY1, ",
+    ),
+    "misspelt XML element": (
+        _misspelt_xml_element,
+        r"<heave_sprng>: element not known to the mapping .*"
+        r"closest: heave_spring",
+    ),
 }
 
 
@@ -65,8 +74,11 @@ def _snapshot(root: Path) -> dict[str, str]:
     """Every path under ``root`` with its sha256, except the stage cache and artefacts of the car's output
     folder (a stage that ran beside the failing one may cache its own result; that is not an output)."""
     skip = ("nest/out/f3-ref/.cache", "nest/out/f3-ref/artefacts")
-    return {rel: (hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir")
-            for p in sorted(root.rglob("*")) if not (rel := str(p.relative_to(root))).startswith(skip)}
+    return {
+        rel: (hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir")
+        for p in sorted(root.rglob("*"))
+        if not (rel := str(p.relative_to(root))).startswith(skip)
+    }
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -82,12 +94,18 @@ def test_strict_input_stops_the_flow_and_keeps_the_outputs(prefect_server, car_c
         (previous / name).write_bytes(f"previous {name}\n".encode() * 100)
     before = _snapshot(tmp_path)
     env = dict(os.environ, PYTHONPATH=f"{REPO / 'src'}{os.pathsep}{REPO}")
-    res = subprocess.run([sys.executable, "-m", "flows.full_car", "--car", str(car_copy), "--out", str(out)],
-                         cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    res = subprocess.run(
+        [sys.executable, "-m", "flows.full_car", "--car", str(car_copy), "--out", str(out)],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     text = res.stdout + res.stderr
     assert res.returncode == 1, text[-3000:]
     line = next((ln for ln in res.stderr.splitlines() if ln.startswith("carparam: error: ")), None)
     assert line is not None, text[-3000:]
     assert re.search(message, line), line
-    assert "root:x:" not in text and "/bin/bash" not in text       # nothing of a foreign file echoed
-    assert _snapshot(tmp_path) == before                          # previous outputs byte-identical, nothing new
+    assert "root:x:" not in text and "/bin/bash" not in text  # nothing of a foreign file echoed
+    assert _snapshot(tmp_path) == before  # previous outputs byte-identical, nothing new

@@ -70,8 +70,12 @@ def test_event_only_when_content_changes(tmp_path):
     (change,) = w.check()
     assert seen == [change]
     assert change.changed == ({"path": "vehicle.xml", "old_sha256": old, "new_sha256": _sha(xml)},)
-    assert change.resource() == {"prefect.resource.id": "carparam.car.car-a", "prefect.resource.name": "car-a",
-                                 "carparam.car-dir": str(car.resolve()), "carparam.car-id": "car-a"}
+    assert change.resource() == {
+        "prefect.resource.id": "carparam.car.car-a",
+        "prefect.resource.name": "car-a",
+        "carparam.car-dir": str(car.resolve()),
+        "carparam.car-id": "car-a",
+    }
     assert w.check() == []  # reported once
 
 
@@ -83,7 +87,9 @@ def test_added_removed_files_and_changes_while_down(tmp_path):
     w, seen = _watcher([car], tmp_path)  # a new watcher reads the state file
     w.check()
     assert [(c["path"], c["old_sha256"] is None, c["new_sha256"] is None) for c in seen[0].changed] == [
-        ("tyres/front.tir", False, True), ("tyres/rear.tir", True, False)]
+        ("tyres/front.tir", False, True),
+        ("tyres/rear.tir", True, False),
+    ]
 
 
 def test_run_loop_with_file_notifications_stops_on_event(tmp_path):
@@ -107,8 +113,12 @@ def test_run_loop_with_file_notifications_stops_on_event(tmp_path):
 
 
 def test_cli_missing_folder_fails_with_clear_message(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "deployments.watch", str(tmp_path / "no-such-car")],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "deployments.watch", str(tmp_path / "no-such-car")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     assert f"carparam watch: error: {tmp_path / 'no-such-car'}: folder to watch does not exist" in proc.stderr
     assert "Traceback" not in proc.stderr
@@ -135,9 +145,13 @@ def _events_for(car: Path) -> list:
 def test_watcher_process_emits_one_prefect_event_per_content_change(prefect_server, car_copy, tmp_path):
     log = tmp_path / "watch.log"
     with open(log, "w") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "deployments.watch", str(car_copy),
-                                 "--state", str(tmp_path / "state.json")], stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True, env=dict(os.environ))
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "deployments.watch", str(car_copy), "--state", str(tmp_path / "state.json")],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env=dict(os.environ),
+        )
     try:
         deadline = time.monotonic() + 60
         while "watching 1 car(s)" not in log.read_text():
@@ -222,8 +236,9 @@ def test_notifications_reach_a_file_outside_the_car_folder(two_cars, tmp_path):
     outside.mkdir()
     shutil.copy(ref / "vehicle.xml", outside / "vehicle.xml")
     toml = hybrid / "car.toml"
-    toml.write_text(toml.read_text().replace('vehicle_xml = "../f3-ref/vehicle.xml"',
-                                             f'vehicle_xml = "{outside / "vehicle.xml"}"'))
+    toml.write_text(
+        toml.read_text().replace('vehicle_xml = "../f3-ref/vehicle.xml"', f'vehicle_xml = "{outside / "vehicle.xml"}"')
+    )
     w, seen = _watcher([hybrid], tmp_path)
     assert outside.resolve() in w.watch_roots()
     stop, ready = threading.Event(), threading.Event()

@@ -53,14 +53,19 @@ def _api(fn):
 
 
 def _env() -> dict:
-    return dict(os.environ, PYTHONUNBUFFERED="1", PREFECT_WORKER_QUERY_SECONDS="1",
-                PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
+    return dict(
+        os.environ,
+        PYTHONUNBUFFERED="1",
+        PREFECT_WORKER_QUERY_SECONDS="1",
+        PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]),
+    )
 
 
 def _prefect(*args, timeout=120) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("prefect")
-    proc = subprocess.run([str(exe), "--no-prompt", *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=REPO, env=_env())
+    proc = subprocess.run(
+        [str(exe), "--no-prompt", *args], capture_output=True, text=True, timeout=timeout, cwd=REPO, env=_env()
+    )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return proc
 
@@ -90,8 +95,14 @@ def stop_process(proc: subprocess.Popen, *, grace_s: float = 15.0) -> str:
 def _start_worker(log: Path) -> subprocess.Popen:
     exe = Path(sys.executable).with_name("prefect")
     f = open(log, "a")
-    proc = subprocess.Popen([str(exe), "worker", "start", "--pool", POOL, "--limit", "1"], cwd=REPO, env=_env(),
-                            stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = subprocess.Popen(
+        [str(exe), "worker", "start", "--pool", POOL, "--limit", "1"],
+        cwd=REPO,
+        env=_env(),
+        stdout=f,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     f.close()
     deadline = time.monotonic() + WAIT_S
     while "started!" not in log.read_text():
@@ -171,7 +182,9 @@ def test_every_parameter_is_described_in_the_deployment_schema(pool):
     assert dep.work_pool_name == POOL
     nightly = pool["deps"]["full-car/nightly"]
     assert sorted((s.schedule.cron, (s.parameters or {}).get("car")) for s in nightly.schedules) == [
-        ("0 2 * * *", "data/cars/f3-ref"), ("0 2 * * *", "data/cars/f3-ref-hybrid")]
+        ("0 2 * * *", "data/cars/f3-ref"),
+        ("0 2 * * *", "data/cars/f3-ref-hybrid"),
+    ]
 
 
 def test_api_run_under_the_worker_and_a_missing_car(pool, tmp_path):
@@ -192,9 +205,14 @@ def test_file_edit_seen_by_the_watcher_runs_under_the_worker(pool, tmp_path):
     car, log = pool["car"], tmp_path / "watch.log"
     on_change = pool["deps"]["full-car/on-change"]
     with open(log, "w") as f:
-        watcher = subprocess.Popen([sys.executable, "-m", "deployments.watch", str(car), "--state",
-                                    str(tmp_path / "state.json")], stdout=f, stderr=subprocess.STDOUT,
-                                   start_new_session=True, env=_env(), cwd=REPO)
+        watcher = subprocess.Popen(
+            [sys.executable, "-m", "deployments.watch", str(car), "--state", str(tmp_path / "state.json")],
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            env=_env(),
+            cwd=REPO,
+        )
     try:
         deadline = time.monotonic() + WAIT_S
         while "watching 1 car(s)" not in log.read_text():
@@ -226,9 +244,12 @@ def test_a_run_that_falls_due_while_no_worker_is_up_runs_when_it_returns(pool):
     from prefect.client.schemas.actions import DeploymentUpdate
 
     before = {r.id for r in _runs_of(dep.id)}
-    due = dt.datetime.now(dt.timezone.utc) + dt.timedelta(seconds=12)
-    (sched,) = _api(lambda c: c.create_deployment_schedules(
-        dep.id, [(IntervalSchedule(interval=dt.timedelta(seconds=60), anchor_date=due), True)]))
+    due = dt.datetime.now(dt.UTC) + dt.timedelta(seconds=12)
+    (sched,) = _api(
+        lambda c: c.create_deployment_schedules(
+            dep.id, [(IntervalSchedule(interval=dt.timedelta(seconds=60), anchor_date=due), True)]
+        )
+    )
     # the server's recent-deployments scheduler (every 5 s) looks at deployments updated lately: touch it
     current = _api(lambda c: c.read_deployment(dep.id)).parameters
     _api(lambda c: c.update_deployment(dep.id, DeploymentUpdate(parameters=current)))
@@ -236,8 +257,12 @@ def test_a_run_that_falls_due_while_no_worker_is_up_runs_when_it_returns(pool):
         # the server's scheduler creates the run; it falls due while no worker is up, and waits
         deadline, new = time.monotonic() + 45, []
         while time.monotonic() < deadline:
-            new = [r for r in _runs_of(dep.id) if r.id not in before and r.expected_start_time <= due + dt.timedelta(seconds=1)]
-            if new and dt.datetime.now(dt.timezone.utc) > due + dt.timedelta(seconds=3):
+            new = [
+                r
+                for r in _runs_of(dep.id)
+                if r.id not in before and r.expected_start_time <= due + dt.timedelta(seconds=1)
+            ]
+            if new and dt.datetime.now(dt.UTC) > due + dt.timedelta(seconds=3):
                 break
             time.sleep(1)
         assert new, "the scheduler created no run for the interval schedule"

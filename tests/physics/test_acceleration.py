@@ -10,13 +10,19 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from carparam.acceleration import (DEFAULTS, AccelerationLog, acceleration_log_from_signals,
-                                   compare_to_envelope, extract_wheel_torque_curve, plot_experiment_curve)
+from carparam.acceleration import (
+    DEFAULTS,
+    AccelerationLog,
+    acceleration_log_from_signals,
+    compare_to_envelope,
+    extract_wheel_torque_curve,
+    plot_experiment_curve,
+)
 from carparam.errors import InputFileError, StageError
 
 
 def true_torque(w):
-    return 3000.0 - 8.0 * w + 0.01 * w ** 2
+    return 3000.0 - 8.0 * w + 0.01 * w**2
 
 
 def synthetic_log(shift_times=(3.0, 6.0), dip_s=0.08, dt=1e-3, t_end=9.0):
@@ -29,11 +35,11 @@ def synthetic_log(shift_times=(3.0, 6.0), dip_s=0.08, dt=1e-3, t_end=9.0):
     for k, ts in enumerate(shift_times):
         dip = (t >= ts) & (t < ts + dip_s)
         clutch[dip] = 0.0
-        tq[dip] = 0.0                                    # torque interruption
+        tq[dip] = 0.0  # torque interruption
         spike = (t >= ts + dip_s) & (t < ts + dip_s + 0.03)
-        tq[spike] = 2.0 * true_torque(w[spike])         # re-engagement spike (inside the margin)
+        tq[spike] = 2.0 * true_torque(w[spike])  # re-engagement spike (inside the margin)
         gear[t >= ts + dip_s / 2] = k + 2
-    tq[t < 0.2] *= 0.5                                   # start transient
+    tq[t < 0.2] *= 0.5  # start transient
     return t, w, tq, clutch, gear
 
 
@@ -65,8 +71,9 @@ def test_upper_envelope_where_segments_overlap_in_speed():
     w = np.where(t < 2.0, 100.0 + 10.0 * t, 118.0 + 10.0 * (t - 2.0))  # 120 -> 118 rad/s step back
     tq = np.where(t < 2.0, 1000.0, 900.0)
     clutch = np.where((t >= 2.0) & (t < 2.05), 0.0, 1.0)
-    res = extract_wheel_torque_curve(AccelerationLog(t, w, tq, clutch), margin_before_s=0.0,
-                                     margin_after_s=0.0, start_transient_s=0.0, n_points=301)
+    res = extract_wheel_torque_curve(
+        AccelerationLog(t, w, tq, clutch), margin_before_s=0.0, margin_after_s=0.0, start_transient_s=0.0, n_points=301
+    )
     assert res.wheel_speed.size == 301
     over = (res.wheel_speed > 118.6) & (res.wheel_speed < 119.9)
     assert_allclose(res.wheel_torque[over], 1000.0)  # the higher curve wins
@@ -76,8 +83,9 @@ def test_upper_envelope_where_segments_overlap_in_speed():
 def test_mapping_and_errors():
     t, w, tq, clutch, gear = synthetic_log()
     signals = {"t": t, "omega": w, "tau": tq, "cl": clutch}
-    log = acceleration_log_from_signals(signals, {"time": "t", "wheel_speed": "omega", "wheel_torque": "tau",
-                                                  "clutch": "cl"})
+    log = acceleration_log_from_signals(
+        signals, {"time": "t", "wheel_speed": "omega", "wheel_torque": "tau", "clutch": "cl"}
+    )
     assert log.gear is None
     with pytest.raises(InputFileError, match="mapping key 'clutch' missing"):
         acceleration_log_from_signals(signals, {"time": "t", "wheel_speed": "omega", "wheel_torque": "tau"})
@@ -109,9 +117,14 @@ def reference_envelope():
     from refcar.acceleration import REFERENCE, reference_engine_map
 
     curve = full_throttle_curve(*reference_engine_map())
-    return wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, REFERENCE["gear_ratios"],
-                                 REFERENCE["final_drive"], REFERENCE["primary_ratio"],
-                                 REFERENCE["driveline_efficiency"])
+    return wheel_torque_envelope(
+        curve.engine_speed_rpm,
+        curve.engine_torque_nm,
+        REFERENCE["gear_ratios"],
+        REFERENCE["final_drive"],
+        REFERENCE["primary_ratio"],
+        REFERENCE["driveline_efficiency"],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +134,10 @@ def reference_fmus(tmp_path_factory, reference_envelope):
 
     folder = tmp_path_factory.mktemp("acceleration_fmu")
     up = reference_envelope.shift_engine_speed  # shift at the ideal points (see docs/acceleration.md)
-    return {hyb: build_reference_fmu(folder / f"acceleration_{hyb}.fmu", hybrid_enabled=hyb,
-                                     upshift_engine_speed_rpm=up) for hyb in (False, True)}
+    return {
+        hyb: build_reference_fmu(folder / f"acceleration_{hyb}.fmu", hybrid_enabled=hyb, upshift_engine_speed_rpm=up)
+        for hyb in (False, True)
+    }
 
 
 def run(path, v0):
@@ -133,8 +148,14 @@ def run(path, v0):
     from refcar.acceleration import SIGNAL_MAPPING
 
     out = [v for k, v in SIGNAL_MAPPING.items() if k != "time"] + ["slip_ratio"]
-    return simulate_fmu(str(path), start_values={"vehicle_speed_start": v0}, stop_time=20.0,
-                        step_size=1e-3, output_interval=1e-3, output=out)
+    return simulate_fmu(
+        str(path),
+        start_values={"vehicle_speed_start": v0},
+        stop_time=20.0,
+        step_size=1e-3,
+        output_interval=1e-3,
+        output=out,
+    )
 
 
 @needs_gcc

@@ -10,9 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carparam.aero import (INPUT_NAMES, OUTPUT_NAMES, REFERENCE_MAPPING, AeroMap, TrainingDataOptions,
-                           build_input_table, build_training_points, generate_training_data, interior_points,
-                           interpolate_map, read_logged_lap, validate_map)
+from carparam.aero import (
+    INPUT_NAMES,
+    OUTPUT_NAMES,
+    REFERENCE_MAPPING,
+    AeroMap,
+    TrainingDataOptions,
+    build_input_table,
+    build_training_points,
+    generate_training_data,
+    interior_points,
+    interpolate_map,
+    read_logged_lap,
+    validate_map,
+)
 from carparam.aero.maps import parse_aero_element
 from carparam.errors import FmuError, InputFileError, StageError
 from refcar.aeromap import aero_element_text, fmu_build_inputs, make_reference_map, write_aero_element
@@ -30,8 +41,9 @@ def ref_map() -> AeroMap:
 def map_fmu(ref_map, tmp_path_factory):
     fmubuild = pytest.importorskip("refcar.fmubuild")
     sv, gen = fmu_build_inputs(ref_map.axes, ref_map.tables)
-    return fmubuild.build_fmu(ROOT / "src/refcar/fmus/aero_map", tmp_path_factory.mktemp("aero") / "aero_map.fmu",
-                              sv, gen)
+    return fmubuild.build_fmu(
+        ROOT / "src/refcar/fmus/aero_map", tmp_path_factory.mktemp("aero") / "aero_map.fmu", sv, gen
+    )
 
 
 def _random_points(m: AeroMap, n: int, seed: int) -> np.ndarray:
@@ -41,6 +53,7 @@ def _random_points(m: AeroMap, n: int, seed: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ synthetic map shape
+
 
 def test_reference_map_magnitudes_at_peak(ref_map):
     t = ref_map.tables
@@ -57,7 +70,7 @@ def test_reference_map_magnitudes_at_peak(ref_map):
 def test_reference_map_stall_and_balance(ref_map):
     t = ref_map.tables
     czf = t["Czf"][:, 4, 2, 2, 2]
-    assert czf[0] < 0.8 * czf[2]                      # front stall at 6 mm
+    assert czf[0] < 0.8 * czf[2]  # front stall at 6 mm
     bal = t["Czf"][:, :, 2, 2, 2] / (t["Czf"] + t["Czr"])[:, :, 2, 2, 2]
     assert bal[1:, :].max() - bal[1:, :].min() > 0.1  # balance moves across the map
 
@@ -79,6 +92,7 @@ def test_reference_map_symmetry(ref_map):
 
 def test_xml_round_trip(ref_map, tmp_path):
     import defusedxml.ElementTree as ET
+
     from carparam.aero import read_aero_map
 
     text = aero_element_text(ref_map)
@@ -99,20 +113,28 @@ def test_xml_round_trip(ref_map, tmp_path):
 
 # ------------------------------------------------------------------ the map FMU
 
+
 def test_fmu_matches_regular_grid_interpolator(ref_map, map_fmu):
     from fmpy.validation import validate_fmu
+
     from carparam.fmu import simulate_fmu
 
     assert validate_fmu(str(map_fmu)) == []
     pts = _random_points(ref_map, 400, seed=1)
-    pts[0] = [a[0] for a in ref_map.axes.values()]     # a corner
-    pts[1] = [a[3] for a in ref_map.axes.values()]     # a node
+    pts[0] = [a[0] for a in ref_map.axes.values()]  # a corner
+    pts[1] = [a[3] for a in ref_map.axes.values()]  # a node
     inp = np.zeros(len(pts), dtype=[("time", float)] + [(n, float) for n in INPUT_NAMES])
     inp["time"] = np.arange(len(pts))
     for j, n in enumerate(INPUT_NAMES):
         inp[n] = pts[:, j]
-    r = simulate_fmu(map_fmu, inputs=inp, output=list(OUTPUT_NAMES) + ["out_of_range"], start_time=0.0,
-                     stop_time=float(len(pts)), step_size=1.0)
+    r = simulate_fmu(
+        map_fmu,
+        inputs=inp,
+        output=list(OUTPUT_NAMES) + ["out_of_range"],
+        start_time=0.0,
+        stop_time=float(len(pts)),
+        step_size=1.0,
+    )
     got = np.column_stack([r[n][1:] for n in OUTPUT_NAMES])
     np.testing.assert_allclose(got, interpolate_map(ref_map.axes, ref_map.tables, pts), rtol=0, atol=1e-9)
     assert np.all(r["out_of_range"] == 0)
@@ -122,26 +144,40 @@ def test_fmu_flags_and_clamps_out_of_range(ref_map, map_fmu):
     from carparam.fmu import simulate_fmu
 
     inside = {n: float(a[2]) for n, a in ref_map.axes.items()}
-    outside = dict(inside, front_ride_height=0.001)    # below the 6 mm axis start
+    outside = dict(inside, front_ride_height=0.001)  # below the 6 mm axis start
     r = simulate_fmu(map_fmu, start_values=outside, output=["Czf", "out_of_range"], stop_time=1.0, step_size=1.0)
     assert r["out_of_range"][-1] == 1.0
-    clamped = interpolate_map(ref_map.axes, ref_map.tables, [dict(inside, front_ride_height=0.006)[n]
-                                                             for n in INPUT_NAMES], names=("Czf",))
+    clamped = interpolate_map(
+        ref_map.axes, ref_map.tables, [dict(inside, front_ride_height=0.006)[n] for n in INPUT_NAMES], names=("Czf",)
+    )
     assert r["Czf"][-1] == pytest.approx(clamped[0], abs=1e-12)
     with pytest.raises(FmuError, match="front_ride_height"):
-        simulate_fmu(map_fmu, start_values=dict(outside, fail_out_of_range=1.0), output=["Czf"],
-                     stop_time=1.0, step_size=1.0)
+        simulate_fmu(
+            map_fmu, start_values=dict(outside, fail_out_of_range=1.0), output=["Czf"], stop_time=1.0, step_size=1.0
+        )
 
 
 # ------------------------------------------------------------------ training data
 
+
 def test_training_table_equals_interpolation(ref_map, map_fmu):
-    ranges = {"front_ride_height": (0.013, 0.045, 0.004), "rear_ride_height": (0.025, 0.085, 0.0075),
-              "yaw_angle": (-5 * DEG, 5 * DEG, 2.5 * DEG), "roll_angle": (-2 * DEG, 2 * DEG, 1 * DEG),
-              "steer_angle": (-8 * DEG, 8 * DEG, 4 * DEG)}
+    ranges = {
+        "front_ride_height": (0.013, 0.045, 0.004),
+        "rear_ride_height": (0.025, 0.085, 0.0075),
+        "yaw_angle": (-5 * DEG, 5 * DEG, 2.5 * DEG),
+        "roll_angle": (-2 * DEG, 2 * DEG, 1 * DEG),
+        "steer_angle": (-8 * DEG, 8 * DEG, 4 * DEG),
+    }
     done = []
-    tab = generate_training_data(map_fmu, REFERENCE_MAPPING, ranges, n_jobs=1, chunk_size=777,
-                                 domain=ref_map.axes, progress=lambda d, n: done.append((d, n)))
+    tab = generate_training_data(
+        map_fmu,
+        REFERENCE_MAPPING,
+        ranges,
+        n_jobs=1,
+        chunk_size=777,
+        domain=ref_map.axes,
+        progress=lambda d, n: done.append((d, n)),
+    )
     assert len(tab) == 9 * 9 * 5 * 5 * 5 and list(tab.columns) == [*INPUT_NAMES, "map_node", *OUTPUT_NAMES]
     ref = interpolate_map(ref_map.axes, ref_map.tables, tab[list(INPUT_NAMES)].to_numpy())
     np.testing.assert_allclose(tab[list(OUTPUT_NAMES)].to_numpy(), ref, rtol=0, atol=1e-9)
@@ -156,8 +192,13 @@ def test_training_table_of_map_nodes_and_sobol_points(ref_map, map_fmu):
     assert len(nodes) == 7 * 8 * 5 * 5 * 5 and len(tab) == 7000 + 512
     # at a node the multilinear map is its table value (no interpolation involved)
     i = (2, 4, 2, 2, 2)  # FRH 18 mm (the downforce peak), RRH 60 mm, zero angles
-    at = nodes[np.isclose(nodes["front_ride_height"], 0.018) & np.isclose(nodes["rear_ride_height"], 0.060)
-               & (nodes["yaw_angle"] == 0) & (nodes["roll_angle"] == 0) & (nodes["steer_angle"] == 0)]
+    at = nodes[
+        np.isclose(nodes["front_ride_height"], 0.018)
+        & np.isclose(nodes["rear_ride_height"], 0.060)
+        & (nodes["yaw_angle"] == 0)
+        & (nodes["roll_angle"] == 0)
+        & (nodes["steer_angle"] == 0)
+    ]
     assert len(at) == 1
     for n in OUTPUT_NAMES:
         assert at[n].iloc[0] == pytest.approx(ref_map.tables[n][i], abs=1e-9)
@@ -193,17 +234,24 @@ def test_default_training_points_hold_every_map_node_in_the_box(ref_map):
 def test_latin_hypercube_interior_points():
     box = TrainingDataOptions().box
     p = interior_points(box, 200, sampling="lhs", seed=3)
-    for j, n in enumerate(INPUT_NAMES):   # one point in each of the 200 strata of every input
+    for j, n in enumerate(INPUT_NAMES):  # one point in each of the 200 strata of every input
         u = (p[:, j] - box[n][0]) / (box[n][1] - box[n][0])
         np.testing.assert_array_equal(np.sort(np.floor(u * 200).astype(int)), np.arange(200))
 
 
 def test_training_data_options_from_car_toml_keys():
-    opt = TrainingDataOptions.from_options({"front_ride_height_mm": [14.0, 40.0], "yaw_angle_deg": [-4, 4],
-                                            "n_interior_points": 1024, "interior_sampling": "lhs", "sampling_seed": 7})
+    opt = TrainingDataOptions.from_options(
+        {
+            "front_ride_height_mm": [14.0, 40.0],
+            "yaw_angle_deg": [-4, 4],
+            "n_interior_points": 1024,
+            "interior_sampling": "lhs",
+            "sampling_seed": 7,
+        }
+    )
     assert opt.box["front_ride_height"] == pytest.approx((0.014, 0.040))
     assert opt.box["yaw_angle"] == pytest.approx((-4 * DEG, 4 * DEG))
-    assert opt.box["steer_angle"] == pytest.approx((-10 * DEG, 10 * DEG))   # the default box
+    assert opt.box["steer_angle"] == pytest.approx((-10 * DEG, 10 * DEG))  # the default box
     assert (opt.n_interior_points, opt.interior_sampling, opt.sampling_seed, opt.grid_steps) == (1024, "lhs", 7, False)
     with pytest.raises(StageError, match=r"\[options.aero_training_data\] \['n_points'\] unknown"):
         TrainingDataOptions.from_options({"n_points": 5})
@@ -225,7 +273,7 @@ def test_training_range_outside_map_raises(ref_map, map_fmu):
     # without the domain, the FMU's out_of_range flag on the corners catches it
     with pytest.raises(StageError, match="flags .* out of range"):
         generate_training_data(map_fmu, REFERENCE_MAPPING, bad)
-    box = dict(TrainingDataOptions().ranges, front_ride_height=(0.004, 0.048))   # map starts at 6 mm
+    box = dict(TrainingDataOptions().ranges, front_ride_height=(0.004, 0.048))  # map starts at 6 mm
     with pytest.raises(StageError, match="front_ride_height = \\[0.004, 0.048\\] m leaves the aero map axis"):
         generate_training_data(map_fmu, REFERENCE_MAPPING, TrainingDataOptions(ranges=box), domain=ref_map.axes)
 
@@ -237,11 +285,16 @@ def test_bad_ranges_and_mapping(map_fmu):
         build_input_table({"front_ride_height": (0.01, 0.02, 0.01)})
     mapping = dict(REFERENCE_MAPPING, Cx="drag_coefficient")
     with pytest.raises(FmuError, match="drag_coefficient"):
-        generate_training_data(map_fmu, mapping, {n: (0.0, 0.0, 1.0) for n in INPUT_NAMES}
-                               | {"front_ride_height": (0.02, 0.02, 1.0), "rear_ride_height": (0.06, 0.06, 1.0)})
+        generate_training_data(
+            map_fmu,
+            mapping,
+            {n: (0.0, 0.0, 1.0) for n in INPUT_NAMES}
+            | {"front_ride_height": (0.02, 0.02, 1.0), "rear_ride_height": (0.06, 0.06, 1.0)},
+        )
 
 
 # ------------------------------------------------------------------ bad maps and laps
+
 
 def test_map_with_nan_or_non_monotone_axis_raises(ref_map):
     tables = dict(ref_map.tables)

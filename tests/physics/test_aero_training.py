@@ -10,9 +10,21 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from carparam.aero import (INPUT_NAMES, OUTPUT_NAMES, AeroNetwork, TrainingDataOptions, TrainingOptions,
-                           build_training_points, interpolate_map, plot_lap_comparison, plot_sensitivity,
-                           plot_training_curve, run_sensitivity_study, train_network, validate_network)
+from carparam.aero import (
+    INPUT_NAMES,
+    OUTPUT_NAMES,
+    AeroNetwork,
+    TrainingDataOptions,
+    TrainingOptions,
+    build_training_points,
+    interpolate_map,
+    plot_lap_comparison,
+    plot_sensitivity,
+    plot_training_curve,
+    run_sensitivity_study,
+    train_network,
+    validate_network,
+)
 from carparam.aero.training import _knot_layer, knot_planes
 from carparam.errors import InputFileError, StageError
 from refcar.aeromap import make_logged_lap, make_reference_map
@@ -30,8 +42,14 @@ def _smooth_table(n=1500, seed=0):
     return df
 
 
-FAST = dict(hidden_layers=(16, 16), output_names=("a", "b"), max_iterations=60, patience=60, lbfgs_iterations=50,
-            first_layer_init="random")
+FAST = dict(
+    hidden_layers=(16, 16),
+    output_names=("a", "b"),
+    max_iterations=60,
+    patience=60,
+    lbfgs_iterations=50,
+    first_layer_init="random",
+)
 
 
 def _map_table(m, opt: TrainingDataOptions):
@@ -67,7 +85,7 @@ def test_numpy_json_equals_torch(small_result, tmp_path):
         yn = _torch_model(net)(torch.as_tensor((x - net.input_offset) / net.input_scale)).numpy()
     y_torch = net.output_offset + net.output_scale * yn
     np.testing.assert_allclose(net.evaluate(x), y_torch, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(net.evaluate(x[7]), y_torch[7], rtol=0, atol=1e-6)   # single point
+    np.testing.assert_allclose(net.evaluate(x[7]), y_torch[7], rtol=0, atol=1e-6)  # single point
     doc = json.loads(open(path).read())
     assert doc["activation"] == "tanh" and doc["layer_sizes"] == [5, 16, 16, 2]
     assert [i["unit"] for i in doc["inputs"]] == ["m", "m", "rad", "rad", "rad"]
@@ -81,7 +99,7 @@ def test_evaluation_equals_the_file_format_formula(small_result):
     doc = net.to_dict()
     x = np.random.default_rng(5).uniform(-1, 1, (2 * BATCH_BLOCK + 3, 5))
 
-    def formula(xs):   # aero_nn.json module docstring, written out without the folded layers
+    def formula(xs):  # aero_nn.json module docstring, written out without the folded layers
         h = (xs - [i["offset"] for i in doc["inputs"]]) / np.array([i["scale"] for i in doc["inputs"]])
         for layer in doc["layers"][:-1]:
             h = np.tanh(h @ np.array(layer["weights"]).T + layer["biases"])
@@ -112,7 +130,7 @@ def test_same_inputs_give_the_same_aero_nn_json_bytes(tmp_path):
     opt = TrainingOptions(hidden_layers=(20, 20), max_iterations=5, lbfgs_iterations=30)
     a = train_network(tab, opt, out_dir=tmp_path / "a")
     b = train_network(tab.copy(), opt, out_dir=tmp_path / "b")
-    assert a.n_knot_neurons == 12   # 5 + 6 + 1 interior node planes, 3 slopes, capped at 60 % of 20
+    assert a.n_knot_neurons == b.n_knot_neurons == 12  # 5 + 6 + 1 interior node planes, 3 slopes, capped at 60 % of 20
     assert "lbfgs" in a.phases and "adam" in a.phases
     assert (tmp_path / "a" / "aero_nn.json").read_bytes() == (tmp_path / "b" / "aero_nn.json").read_bytes()
     assert (tmp_path / "a" / "training_curve.png").exists()
@@ -123,14 +141,14 @@ def test_node_plane_neurons_sit_on_the_nodes():
     x_nodes = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.0, 5.0], [1.0, 5.0], [3.0, 5.0]])
     planes = knot_planes(x_nodes, np.array([0.0, 0.0]), np.array([3.0, 5.0]))
     assert planes == [(0, 1.0, 1.0)]
-    off, sc = np.array([1.5, 2.5]), np.array([1.5, 2.5])   # inputs scaled to [-1, 1]
+    off, sc = np.array([1.5, 2.5]), np.array([1.5, 2.5])  # inputs scaled to [-1, 1]
     rows = _knot_layer(planes, off, sc, width=10, steepness=(2.0, 5.0), share=0.6)
     assert len(rows) == 2
     for (j, w, b), k in zip(rows, (2.0, 5.0)):
         assert j == 0
-        assert w == pytest.approx(k / (1.0 / 1.5))          # slope k / spacing, in scaled units
-        assert -b / w == pytest.approx((1.0 - 1.5) / 1.5)   # tanh centred on the node
-    assert len(_knot_layer(planes * 10, off, sc, width=10, steepness=(2.0,), share=0.6)) == 6   # capped
+        assert w == pytest.approx(k / (1.0 / 1.5))  # slope k / spacing, in scaled units
+        assert -b / w == pytest.approx((1.0 - 1.5) / 1.5)  # tanh centred on the node
+    assert len(_knot_layer(planes * 10, off, sc, width=10, steepness=(2.0,), share=0.6)) == 6  # capped
 
 
 def test_lbfgs_polish_lowers_the_held_out_loss():
@@ -139,14 +157,17 @@ def test_lbfgs_polish_lowers_the_held_out_loss():
     both = train_network(tab, TrainingOptions(**dict(FAST, lbfgs_iterations=200)))
     assert adam.phases[-1] == "adam" and both.phases[-1] == "lbfgs"
     assert min(both.validation_losses) < 0.5 * min(adam.validation_losses)
-    assert both.best_iteration > 60    # the kept weights come from the polish
+    assert both.best_iteration > 60  # the kept weights come from the polish
 
 
 def test_early_stopping_rule_keeps_the_best_held_out_weights():
     """A stall (no 50 % relative improvement in 2 checks) ends each phase; the best weights are kept."""
-    res = train_network(_smooth_table(800), TrainingOptions(**dict(FAST, max_iterations=200, patience=2,
-                                                                   lbfgs_iterations=500, lbfgs_patience=2,
-                                                                   min_improvement=0.5)))
+    res = train_network(
+        _smooth_table(800),
+        TrainingOptions(
+            **dict(FAST, max_iterations=200, patience=2, lbfgs_iterations=500, lbfgs_patience=2, min_improvement=0.5)
+        ),
+    )
     assert "adam: early stopping" in res.stop_reason and "lbfgs: early stopping" in res.stop_reason
     assert res.iterations[-1] < 200 + 500
     k = int(np.argmin(res.validation_losses))
@@ -170,9 +191,11 @@ def test_map_node_init_needs_map_nodes():
 def test_load_evaluates_without_torch(small_result, tmp_path):
     path = small_result.network.save(tmp_path / "nn.json")
     x = [0.1, -0.2, 0.3, 0.0, 0.5]
-    code = ("import sys, json; from carparam.aero import AeroNetwork; "
-            f"print(json.dumps(AeroNetwork.load({str(path)!r}).evaluate({x}).tolist())); "
-            "print('torch' in sys.modules)")
+    code = (
+        "import sys, json; from carparam.aero import AeroNetwork; "
+        f"print(json.dumps(AeroNetwork.load({str(path)!r}).evaluate({x}).tolist())); "
+        "print('torch' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
     np.testing.assert_allclose(json.loads(out[0]), small_result.network.evaluate(x), atol=1e-12)
     assert out[1] == "False"
@@ -224,7 +247,7 @@ def test_reference_car_offgrid_and_lap_accuracy(tmp_path):
             s = val.metrics[box][c]
             assert s["p99_pct"] < P99_BOUND_PCT and s["max_pct"] < MAX_BOUND_PCT, (box, c, s)
     # the lap's box is the bounding box of its inputs, inside the training box
-    for j, n in enumerate(INPUT_NAMES):
+    for n in INPUT_NAMES:
         assert val.metrics["lap_box"][n] == [lap[n].min(), lap[n].max()]
     assert val.metrics["lap_box_inside_training_box"] is True
     for c in ("Cx", "Czf", "Czr"):
@@ -243,24 +266,33 @@ def test_validation_rejects_domain_outside_map(small_result):
     m = make_reference_map()
     with pytest.raises(StageError, match="outputs \\['a', 'b'\\] are not tables"):
         validate_network(small_result.network, m.axes, m.tables)
-    net = AeroNetwork.from_dict(dict(small_result.network.to_dict(), outputs=[
-        dict(o, name=n) for o, n in zip(small_result.network.to_dict()["outputs"], ("Cx", "Czf"))]))
+    net = AeroNetwork.from_dict(
+        dict(
+            small_result.network.to_dict(),
+            outputs=[dict(o, name=n) for o, n in zip(small_result.network.to_dict()["outputs"], ("Cx", "Czf"))],
+        )
+    )
     with pytest.raises(StageError, match="training domain leaves the map.*front_ride_height"):
-        validate_network(net, m.axes, m.tables)   # domain [-1, 1] m is far outside the map
+        validate_network(net, m.axes, m.tables)  # domain [-1, 1] m is far outside the map
 
 
 def test_sensitivity_study_table_and_plot(tmp_path):
     tab = _smooth_table(1200)
     tab["map_node"] = 0.0
-    study = run_sensitivity_study(tab, nodes=(4, 24), sizes=(300, 1000),
-                                  options=TrainingOptions(**dict(FAST, max_iterations=80, patience=80)))
+    study = run_sensitivity_study(
+        tab, nodes=(4, 24), sizes=(300, 1000), options=TrainingOptions(**dict(FAST, max_iterations=80, patience=80))
+    )
     t = study.table
     assert list(t["study"]) == ["neurons", "neurons", "training_size", "training_size"]
     assert list(t["nodes"]) == [4, 24, 16, 16] and list(t["n_interior_points"]) == [1200, 1200, 300, 1000]
-    assert list(t["n_parameters"]) == [6 * 4 + 5 * 4 + 5 * 2, 6 * 24 + 25 * 24 + 25 * 2, 6 * 16 + 17 * 16 + 17 * 2,
-                                       6 * 16 + 17 * 16 + 17 * 2]
+    assert list(t["n_parameters"]) == [
+        6 * 4 + 5 * 4 + 5 * 2,
+        6 * 24 + 25 * 24 + 25 * 2,
+        6 * 16 + 17 * 16 + 17 * 2,
+        6 * 16 + 17 * 16 + 17 * 2,
+    ]
     assert set(t.columns) >= {"training_time_s", "validation_accuracy_pct", "validation_p99_pct"}
-    assert t["validation_rms_pct"].iloc[1] < t["validation_rms_pct"].iloc[0]   # more nodes fit better
+    assert t["validation_rms_pct"].iloc[1] < t["validation_rms_pct"].iloc[0]  # more nodes fit better
     assert plot_sensitivity(study, tmp_path).exists()
     with pytest.raises(StageError, match=r"sizes \[5000\] exceed the table's 1200 interior points"):
         run_sensitivity_study(tab, nodes=(), sizes=(5000,), options=TrainingOptions(**FAST))
@@ -270,13 +302,23 @@ def test_sensitivity_study_measures_offgrid_error_against_the_map():
     m = make_reference_map()
     box = dict(TrainingDataOptions().ranges, roll_angle=(0.0, 0.0), steer_angle=(0.0, 0.0))
     tab = _map_table(m, TrainingDataOptions(ranges=box, n_interior_points=512))
-    study = run_sensitivity_study(tab, nodes=(8,), sizes=(128,), map_axes=m.axes, map_tables=m.tables,
-                                  n_offgrid_points=500,
-                                  options=TrainingOptions(hidden_layers=(8, 8), max_iterations=3, lbfgs_iterations=5))
+    study = run_sensitivity_study(
+        tab,
+        nodes=(8,),
+        sizes=(128,),
+        map_axes=m.axes,
+        map_tables=m.tables,
+        n_offgrid_points=500,
+        options=TrainingOptions(hidden_layers=(8, 8), max_iterations=3, lbfgs_iterations=5),
+    )
     t = study.table
     assert list(t["n_points"]) == [7 * 8 * 5 + 512, 7 * 8 * 5 + 128]
     # the study's number is validate_network's: the largest p99 over the coefficients
-    val = validate_network(study.results[0].network, m.axes, m.tables, None,
-                           __import__("carparam.aero", fromlist=["ValidationOptions"]).ValidationOptions(
-                               n_offgrid_points=500))
+    val = validate_network(
+        study.results[0].network,
+        m.axes,
+        m.tables,
+        None,
+        __import__("carparam.aero", fromlist=["ValidationOptions"]).ValidationOptions(n_offgrid_points=500),
+    )
     assert t["offgrid_p99_pct"].iloc[0] == pytest.approx(max(v["p99_pct"] for v in val.metrics["offgrid"].values()))

@@ -63,7 +63,7 @@ def test_missing_experiment_is_a_skip_with_its_reason(car_copy, registry):
     text = toml.read_text()
     start = text.index("[experiments.aero_map]")
     end = text.index("\n[", start + 1)
-    toml.write_text(text[:start] + text[end + 1:])
+    toml.write_text(text[:start] + text[end + 1 :])
     result = check_car(car_copy, stages, plan)
     assert result.ok, result.problems
     assert set(result.skipped) == {"aero_training_data", "aero_training", "aero_validation"}

@@ -10,8 +10,13 @@ import time
 
 import pytest
 
-from carparam.cluster import (DaskAddress, DaskAddressError, DaskSchedulerUnreachable, check_dask_scheduler,
-                              parse_dask_address)
+from carparam.cluster import (
+    DaskAddress,
+    DaskAddressError,
+    DaskSchedulerUnreachable,
+    check_dask_scheduler,
+    parse_dask_address,
+)
 from carparam.errors import CarparamError
 
 
@@ -27,16 +32,19 @@ def test_parse_well_formed_addresses():
     assert str(parse_dask_address("tcp://[::1]:8786")) == "tcp://[::1]:8786"
 
 
-@pytest.mark.parametrize("address, match", [
-    ("", "is empty"),
-    ("localhost:8786", "has no scheme"),
-    ("http://host:8786", "scheme 'http' is not one of tcp, tls"),
-    ("tcp://host", "has no port"),
-    ("tcp://host:port", "port is not a number in 1..65535"),
-    ("tcp://host:99999", "port is not a number in 1..65535"),
-    ("tcp://:8786", "has no host"),
-    ("tcp://host:8786/x", "has a path or query"),
-])
+@pytest.mark.parametrize(
+    "address, match",
+    [
+        ("", "is empty"),
+        ("localhost:8786", "has no scheme"),
+        ("http://host:8786", "scheme 'http' is not one of tcp, tls"),
+        ("tcp://host", "has no port"),
+        ("tcp://host:port", "port is not a number in 1..65535"),
+        ("tcp://host:99999", "port is not a number in 1..65535"),
+        ("tcp://:8786", "has no host"),
+        ("tcp://host:8786/x", "has a path or query"),
+    ],
+)
 def test_malformed_addresses_one_message(address, match):
     with pytest.raises(DaskAddressError, match=match) as exc:
         parse_dask_address(address)
@@ -46,8 +54,11 @@ def test_malformed_addresses_one_message(address, match):
 def test_nothing_listening_is_unreachable_quickly():
     port = _free_port()
     t0 = time.monotonic()
-    with pytest.raises(DaskSchedulerUnreachable, match=rf"Dask scheduler at tcp://127\.0\.0\.1:{port} not "
-                                                         r"reachable within 2 s \(ConnectionRefusedError"):
+    with pytest.raises(
+        DaskSchedulerUnreachable,
+        match=rf"Dask scheduler at tcp://127\.0\.0\.1:{port} not "
+        r"reachable within 2 s \(ConnectionRefusedError",
+    ):
         check_dask_scheduler(f"tcp://127.0.0.1:{port}", timeout_s=2.0)
     assert time.monotonic() - t0 < 5
 
@@ -86,20 +97,40 @@ def test_a_port_that_is_not_a_dask_scheduler_is_refused():
 def test_a_real_scheduler_passes():
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", dashboard_address=":0") as cluster:
-        assert check_dask_scheduler(cluster.scheduler_address, timeout_s=10.0).port == \
-            int(cluster.scheduler_address.rsplit(":", 1)[1])
+    with LocalCluster(
+        n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", dashboard_address=":0"
+    ) as cluster:
+        assert check_dask_scheduler(cluster.scheduler_address, timeout_s=10.0).port == int(
+            cluster.scheduler_address.rsplit(":", 1)[1]
+        )
 
 
-@pytest.mark.parametrize("address, message", [
-    ("localhost:8786", "carparam: error: dask_address = 'localhost:8786' has no scheme"),
-    (f"tcp://127.0.0.1:{_free_port()}", "not reachable within 5 s"),
-])
+@pytest.mark.parametrize(
+    "address, message",
+    [
+        ("localhost:8786", "carparam: error: dask_address = 'localhost:8786' has no scheme"),
+        (f"tcp://127.0.0.1:{_free_port()}", "not reachable within 5 s"),
+    ],
+)
 def test_flow_command_stops_before_any_stage(address, message, repo_root, tmp_path):
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "flows.full_car", "--car", str(repo_root / "data/cars/f3-ref"),
-                           "--out", str(out), "--dask-address", address], capture_output=True, text=True,
-                          timeout=120, cwd=repo_root)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "flows.full_car",
+            "--car",
+            str(repo_root / "data/cars/f3-ref"),
+            "--out",
+            str(out),
+            "--dask-address",
+            address,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=repo_root,
+    )
     assert proc.returncode == 1
     assert message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert not out.exists()  # no stage ran

@@ -35,8 +35,9 @@ _WRITER = textwrap.dedent("""
 
 def _write(out: Path, tag: str, kill_at: str = "") -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
-    return subprocess.run([sys.executable, "-c", _WRITER, str(out), tag, kill_at], capture_output=True, text=True,
-                          env=env, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-c", _WRITER, str(out), tag, kill_at], capture_output=True, text=True, env=env, timeout=60
+    )
 
 
 def _visible(out: Path) -> dict[str, str]:
@@ -88,7 +89,7 @@ def test_sigkill_at_every_step_leaves_the_old_or_the_new_set(tmp_path, layout):
         res = _write(out, tag, kill_at=step)
         assert res.returncode == -signal.SIGKILL, (step, res.returncode, res.stderr)
         tags = _tags(out)
-        assert len(tags) == 1, (step, tags)                   # never a mix of two runs
+        assert len(tags) == 1, (step, tags)  # never a mix of two runs
         now = tags.pop()
         assert now in (prev, tag), (step, now)
         # visible only once `current` was swapped
@@ -100,7 +101,7 @@ def test_sigkill_at_every_step_leaves_the_old_or_the_new_set(tmp_path, layout):
     leftovers = [p for p in out.rglob("*") if p.name.endswith(".partial") or p.name.endswith(".link-tmp")]
     assert leftovers == []
     runs = sorted(p.name for p in (out / "runs").iterdir())
-    assert len(runs) == 3                                      # keep = 3
+    assert len(runs) == 3  # keep = 3
     assert current_run(out).name in runs
 
 
@@ -112,8 +113,12 @@ def test_random_time_kills_never_show_a_mix(tmp_path):
     assert _write(out, "r0").returncode == 0
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
     for k, delay in enumerate([0.02, 0.05, 0.08, 0.11, 0.14, 0.2]):
-        proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(out), f"r{k + 1}", ""], env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _WRITER, str(out), f"r{k + 1}", ""],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
@@ -136,7 +141,7 @@ def test_a_name_the_new_set_lacks_is_not_visible(tmp_path):
     commit_outputs(out, {n: f"A {n}" for n in OUTPUT_NAMES})
     commit_outputs(out, {"parameters.json": "B json", "parameters.xlsx": "B xlsx", "report.html": "B html"})
     assert (out / "parameters.json").read_text() == "B json"
-    assert not (out / "aero_nn.json").exists()              # the old network is not shown beside the new set
+    assert not (out / "aero_nn.json").exists()  # the old network is not shown beside the new set
 
 
 def test_unknown_names_and_stale_partials(tmp_path):
@@ -146,6 +151,8 @@ def test_unknown_names_and_stale_partials(tmp_path):
     (out / ".parameters.json.abc.partial").write_text("half")
     (out / "runs" / "20260101T000000.000000000-deadbeef.partial").mkdir(parents=True)
     removed = clean_stale(out)
-    assert sorted(p.name for p in removed) == [".parameters.json.abc.partial",
-                                               "20260101T000000.000000000-deadbeef.partial"]
+    assert sorted(p.name for p in removed) == [
+        ".parameters.json.abc.partial",
+        "20260101T000000.000000000-deadbeef.partial",
+    ]
     assert not any(p.name.endswith(".partial") for p in out.rglob("*"))

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from synthetic_car import synthetic_parameters
 
 from carparam.consistency import REFERENCE_KEYS, compare_with_reference, plot_consistency
 from carparam.errors import StageError
 from carparam.model import DoubleTrackModel, ModelOptions, solve_acceleration, solve_braking, solve_max_lateral
-from synthetic_car import synthetic_parameters
 
 SPEEDS = np.arange(60, 261, 20) / 3.6
 
@@ -29,9 +29,11 @@ def own_reference(car, *, time_scale=1.0, distance_scale=1.0, ay_scale=1.0):
         "acceleration_time": P((acc.time_s * time_scale).tolist(), "s"),
         "acceleration_speed": P(acc.speed_m_s.tolist(), "m/s"),
         "acceleration_distance": P(acc.distance_m.tolist(), "m"),
-        "braking_time": P(brk.time_s.tolist(), "s"), "braking_speed": P(brk.speed_m_s.tolist(), "m/s"),
+        "braking_time": P(brk.time_s.tolist(), "s"),
+        "braking_speed": P(brk.speed_m_s.tolist(), "m/s"),
         "braking_distance": P((brk.distance_m * distance_scale).tolist(), "m"),
-        "braking_start_speed": P(260 / 3.6, "m/s"), "braking_end_speed": P(40 / 3.6, "m/s"),
+        "braking_start_speed": P(260 / 3.6, "m/s"),
+        "braking_end_speed": P(40 / 3.6, "m/s"),
         "braking_pressure": P(9e6, "Pa"),
         "cornering_speed": P(SPEEDS.tolist(), "m/s"),
         "cornering_ay_max": P((lat.ay_max_m_s2 * ay_scale).tolist(), "m/s2"),
@@ -58,8 +60,9 @@ def test_known_shifts_give_the_known_errors(car):
     p = res.parameters
     for kmh in (100, 200, 250):
         assert_allclose(p[f"accel_time_0_{kmh}_kmh_rel_error"].value, 1 / 1.05 - 1, rtol=1e-9)
-        assert_allclose(p[f"accel_time_0_{kmh}_kmh_reference"].value,
-                        1.05 * p[f"accel_time_0_{kmh}_kmh_model"].value, rtol=1e-9)
+        assert_allclose(
+            p[f"accel_time_0_{kmh}_kmh_reference"].value, 1.05 * p[f"accel_time_0_{kmh}_kmh_model"].value, rtol=1e-9
+        )
     assert_allclose(p["braking_distance_250_50_kmh_rel_error"].value, 1 / 0.9 - 1, rtol=1e-9)
     assert_allclose(p["ay_max_140_kmh_rel_error"].value, 1 / 1.02 - 1, rtol=1e-9)
     assert_allclose(p["max_rel_error_cornering"].value, 1 - 1 / 1.02, rtol=1e-9)
@@ -76,6 +79,16 @@ def test_missing_or_wrong_unit_reference_is_an_error(car):
 
 
 def test_reference_keys_are_the_manoeuvre_contract():
-    assert set(REFERENCE_KEYS) == {"acceleration_time", "acceleration_speed", "acceleration_distance",
-                                   "braking_time", "braking_speed", "braking_distance", "braking_start_speed",
-                                   "braking_end_speed", "braking_pressure", "cornering_speed", "cornering_ay_max"}
+    assert set(REFERENCE_KEYS) == {
+        "acceleration_time",
+        "acceleration_speed",
+        "acceleration_distance",
+        "braking_time",
+        "braking_speed",
+        "braking_distance",
+        "braking_start_speed",
+        "braking_end_speed",
+        "braking_pressure",
+        "cornering_speed",
+        "cornering_ay_max",
+    }

@@ -7,22 +7,26 @@ from pathlib import Path
 
 import numpy as np
 from numpy.testing import assert_allclose
+from synthetic_car import synthetic_doc, synthetic_network, synthetic_parameters
+from test_consistency import own_reference
 
 from carparam.consistency_stage import REFERENCE_STAGE, STAGE, model_from_upstream
 from carparam.inputs import CarInputs
 from carparam.results import ParameterValue, StageResult
 from carparam.stage import StageInputs, UpstreamResult
-from synthetic_car import synthetic_doc, synthetic_network, synthetic_parameters
-from test_consistency import own_reference
 
 REPO = Path(__file__).resolve().parents[2]
 PUBLISHED = {"aero_validation": "aero"}
 
 
 def _result(stage: str, table: dict) -> StageResult:
-    return StageResult(stage, {k: ParameterValue(e["value"], e["unit"],
-                                                 extra={x: y for x, y in e.items() if x not in ("value", "unit")})
-                               for k, e in table.items()})
+    return StageResult(
+        stage,
+        {
+            k: ParameterValue(e["value"], e["unit"], extra={x: y for x, y in e.items() if x not in ("value", "unit")})
+            for k, e in table.items()
+        },
+    )
 
 
 def _upstream(tmp_path: Path) -> dict:
@@ -32,8 +36,11 @@ def _upstream(tmp_path: Path) -> dict:
     net = tmp_path / "aero_nn.json"
     synthetic_network().save(net)
     sha = hashlib.sha256(net.read_bytes()).hexdigest()
-    up = {"aero_training": UpstreamResult(StageResult("aero_training"), {"aero_nn": {"path": "aero_nn.json",
-                                                                                     "sha256": sha}}, tmp_path)}
+    up = {
+        "aero_training": UpstreamResult(
+            StageResult("aero_training"), {"aero_nn": {"path": "aero_nn.json", "sha256": sha}}, tmp_path
+        )
+    }
     for stage in ("static", "braking", "tyre", "engine", "suspension", "aero_validation"):
         up[stage] = UpstreamResult(_result(stage, doc[PUBLISHED.get(stage, stage)]), {}, tmp_path)
     return up

@@ -77,13 +77,12 @@ def test_worked_mapping_of_the_fmu_mapping_doc_fits_the_fmu_and_the_xml(tmp_path
 
     if shutil.which(os.environ.get("CC", "gcc")) is None:
         pytest.skip("needs gcc (refcar.build)")
-    from refcar.build import build_car_fmus
-
     from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
     from carparam.scaffold import fmu_variables
     from carparam.sources import make_resolver
     from carparam.tyre import read_tir
     from carparam.vehicle import read_vehicle
+    from refcar.build import build_car_fmus
 
     text = (REPO / "docs" / "fmu-mapping.md").read_text()
     block = re.search(r"<!-- worked-example -->\n```toml\n(.*?)```", text, re.S).group(1)
@@ -123,12 +122,16 @@ def test_csv_route_car_toml_of_the_doc_loads_and_fits_without_an_fmu(tmp_path):
     res = REPO / "tests" / "resources" / "suspension"
     (tmp_path / "sweeps").mkdir()
     (tmp_path / "mappings").mkdir()
-    for src, dst in (("front_sweep.csv", "sweeps/front.csv"), ("rear_sweep.csv", "sweeps/rear.csv"),
-                     ("mapping.toml", "mappings/suspension_front.toml"),
-                     ("mapping_rear.toml", "mappings/suspension_rear.toml")):
+    for src, dst in (
+        ("front_sweep.csv", "sweeps/front.csv"),
+        ("rear_sweep.csv", "sweeps/rear.csv"),
+        ("mapping.toml", "mappings/suspension_front.toml"),
+        ("mapping_rear.toml", "mappings/suspension_rear.toml"),
+    ):
         shutil.copyfile(res / src, tmp_path / dst)
-    (tmp_path / "car.toml").write_text('[car]\nid = "csv-car"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n\n'
-                                       + block)
+    (tmp_path / "car.toml").write_text(
+        '[car]\nid = "csv-car"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n\n' + block
+    )
     car = load_car(tmp_path)
     exps = {a: car.experiment(f"suspension_{a}") for a in ("front", "rear")}
     assert all("fmu" not in e and e["csv"].is_file() for e in exps.values())
@@ -147,10 +150,15 @@ def test_nomenclature_keys_follow_the_convention():
 
     text = (REPO / "docs" / "nomenclature.md").read_text()
     section = "\n".join(ln for ln in text.split("## Parameter keys", 1)[1].splitlines() if ln.startswith("| "))
-    keys = {k.replace("<axle>", "front").replace("<coef>", "Cx").replace("<comparison>", "network_vs_logged")
-            .replace("<mean/p99/max>", "p99") for k in re.findall(r"`([A-Za-z0-9_<>/]+)`", section)}
+    keys = {
+        k.replace("<axle>", "front")
+        .replace("<coef>", "Cx")
+        .replace("<comparison>", "network_vs_logged")
+        .replace("<mean/p99/max>", "p99")
+        for k in re.findall(r"`([A-Za-z0-9_<>/]+)`", section)
+    }
     keys = {k for k in keys if "_" in k and "<" not in k and not k.startswith(("max_pressure", "settle_"))}
-    assert len(keys) >= 50            # the table was parsed (60 distinct keys today)
+    assert len(keys) >= 50  # the table was parsed (60 distinct keys today)
     assert [p for k in sorted(keys) for p in key_problems(k)] == []
 
 

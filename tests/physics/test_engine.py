@@ -83,9 +83,11 @@ def test_envelope_continuous_at_each_shift_and_equals_max_over_gears():
     assert np.all(np.diff(res.wheel_speed) >= 0)
     # independent check (OpenVEHICLE's way): the envelope is the max over gears on a fine grid
     grid = np.linspace(res.wheel_speed[0], res.wheel_speed[-1], 5001)
-    per_gear = np.where((grid >= res.gear_wheel_speed[:, :1]) & (grid <= res.gear_wheel_speed[:, -1:]),
-                        np.array([np.interp(grid, w, q) for w, q in
-                                  zip(res.gear_wheel_speed, res.gear_wheel_torque)]), -np.inf)
+    per_gear = np.where(
+        (grid >= res.gear_wheel_speed[:, :1]) & (grid <= res.gear_wheel_speed[:, -1:]),
+        np.array([np.interp(grid, w, q) for w, q in zip(res.gear_wheel_speed, res.gear_wheel_torque)]),
+        -np.inf,
+    )
     assert_allclose(res.torque_at(grid), per_gear.max(axis=0), rtol=1e-9)
     # wheel torque and speed per gear follow the formulas
     assert_allclose(res.gear_wheel_torque[2], t * 1.76 * 3.08 * 0.92)
@@ -111,11 +113,14 @@ def test_full_throttle_curve_takes_column_or_interpolates():
     assert_allclose(c2.engine_torque_nm, tmap[:, 1] + (tmap[:, 2] - tmap[:, 1]) * (0.5 / 0.7))
 
 
-@pytest.mark.parametrize("speed, tmap, match", [
-    ([1000.0, 1000.0, 3000.0], None, "engine map speed not strictly increasing.*speed\\[0\\] = 1000 rpm"),
-    ([1000.0, 3000.0, 2000.0], None, "not strictly increasing"),
-    ([1000.0, 2000.0, 3000.0], [[0, 100], [0, np.nan], [0, 200]], r"torque\[1, 1\] = nan N m.*2000 rpm"),
-])
+@pytest.mark.parametrize(
+    "speed, tmap, match",
+    [
+        ([1000.0, 1000.0, 3000.0], None, "engine map speed not strictly increasing.*speed\\[0\\] = 1000 rpm"),
+        ([1000.0, 3000.0, 2000.0], None, "not strictly increasing"),
+        ([1000.0, 2000.0, 3000.0], [[0, 100], [0, np.nan], [0, 200]], r"torque\[1, 1\] = nan N m.*2000 rpm"),
+    ],
+)
 def test_bad_engine_map(speed, tmap, match):
     tmap = np.array([[0, 100], [0, 150], [0, 200]], dtype=float) if tmap is None else np.array(tmap, dtype=float)
     with pytest.raises(InputFileError, match=match):
@@ -127,21 +132,27 @@ def test_full_throttle_outside_throttle_range():
         full_throttle_curve([1000.0, 2000.0], [0.0, 0.8], np.ones((2, 2)))
 
 
-@pytest.mark.parametrize("kwargs, err, match", [
-    (dict(engine_speed_rpm=[1000, 900, 3000]), InputFileError, "engine map speed not strictly increasing"),
-    (dict(engine_torque_nm=[100, np.nan, 120]), InputFileError, r"torque\[1\] = nan N m"),
-    (dict(gear_ratios=[3.0]), VehicleParameterError, "1 gear\\(s\\) given; expected at least 2"),
-    (dict(gear_ratios=[3.0, 2.0, 2.0]), VehicleParameterError,
-     "not strictly decreasing: gear 2 = 2, gear 3 = 2"),
-    (dict(gear_ratios=[2.0, 3.0]), VehicleParameterError, "not strictly decreasing"),
-    (dict(final_drive=0.0), VehicleParameterError, "final drive = 0; expected a finite number > 0"),
-    (dict(final_drive=-3.0), VehicleParameterError, "final drive = -3"),
-    (dict(efficiency=1.2), VehicleParameterError, "efficiency = 1.2"),
-    (dict(gear_ratios=[9.0, 1.0]), VehicleParameterError, "do not overlap"),
-])
+@pytest.mark.parametrize(
+    "kwargs, err, match",
+    [
+        (dict(engine_speed_rpm=[1000, 900, 3000]), InputFileError, "engine map speed not strictly increasing"),
+        (dict(engine_torque_nm=[100, np.nan, 120]), InputFileError, r"torque\[1\] = nan N m"),
+        (dict(gear_ratios=[3.0]), VehicleParameterError, "1 gear\\(s\\) given; expected at least 2"),
+        (dict(gear_ratios=[3.0, 2.0, 2.0]), VehicleParameterError, "not strictly decreasing: gear 2 = 2, gear 3 = 2"),
+        (dict(gear_ratios=[2.0, 3.0]), VehicleParameterError, "not strictly decreasing"),
+        (dict(final_drive=0.0), VehicleParameterError, "final drive = 0; expected a finite number > 0"),
+        (dict(final_drive=-3.0), VehicleParameterError, "final drive = -3"),
+        (dict(efficiency=1.2), VehicleParameterError, "efficiency = 1.2"),
+        (dict(gear_ratios=[9.0, 1.0]), VehicleParameterError, "do not overlap"),
+    ],
+)
 def test_bad_envelope_inputs(kwargs, err, match):
-    args = dict(engine_speed_rpm=[1000.0, 2000.0, 3000.0], engine_torque_nm=[100.0, 120.0, 110.0],
-                gear_ratios=[3.0, 2.0], final_drive=3.0)
+    args = dict(
+        engine_speed_rpm=[1000.0, 2000.0, 3000.0],
+        engine_torque_nm=[100.0, 120.0, 110.0],
+        gear_ratios=[3.0, 2.0],
+        final_drive=3.0,
+    )
     args.update(kwargs)
     with pytest.raises(err, match=match):
         wheel_torque_envelope(**args)

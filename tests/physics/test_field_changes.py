@@ -15,8 +15,7 @@ import sys
 import pytest
 
 from carparam.report import basis_term_unit, build_report_html
-from carparam.rundiff import (changes_markdown, diff_fields, diff_parameters, format_diff, run_label,
-                              vehicle_snapshot)
+from carparam.rundiff import changes_markdown, diff_fields, diff_parameters, format_diff, run_label, vehicle_snapshot
 from carparam.vehicle import read_vehicle
 
 EDIT = ('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
@@ -62,11 +61,19 @@ def test_one_xml_edit_gives_exactly_that_field(car):
 
 
 def _doc(torque, friction, name, time):
-    return {"car": "c", "code_version": "x", "inputs": {"vehicle_xml": f"sha-{friction}"},
-            "run": {"name": name, "time": time},
-            "vehicle_inputs": {"front.brake_pad_friction": {"path": FRICTION_PATH, "value": friction, "unit": "1"}},
-            "stages": {"braking": {"max_brake_torque_front": {"value": torque, "unit": "N.m"},
-                                   "noise": {"value": 1.0, "unit": "1"}}}}
+    return {
+        "car": "c",
+        "code_version": "x",
+        "inputs": {"vehicle_xml": f"sha-{friction}"},
+        "run": {"name": name, "time": time},
+        "vehicle_inputs": {"front.brake_pad_friction": {"path": FRICTION_PATH, "value": friction, "unit": "1"}},
+        "stages": {
+            "braking": {
+                "max_brake_torque_front": {"value": torque, "unit": "N.m"},
+                "noise": {"value": 1.0, "unit": "1"},
+            }
+        },
+    }
 
 
 def test_summary_names_previous_run_field_relative_change_and_hides_float_noise():
@@ -95,12 +102,24 @@ def test_basis_term_units_by_hand():
 
 
 def test_report_shows_fit_coefficients_with_basis_terms_and_units():
-    fit = {"value": [0.95, -1.8, 3.1], "unit": "m/rad", "basis": ["1", "z", "z^2"], "variables": {"z": "m"},
-           "r2": 0.99, "source": "sweep", "description": "torsion bar motion ratio"}
-    html = build_report_html({"car": "c", "stages": {"suspension": {"front_torsion_bar": fit}},
-                              "artefacts": {"aero_training": {"figure:training_curve": {"path": "t.png"}}}})
-    assert "<code>front_torsion_bar[1]</code></td><td class=\"num\">-1.8</td><td>m/rad/m</td>" in html
-    assert "<code>front_torsion_bar[2]</code></td><td class=\"num\">3.1</td><td>m/rad/m^2</td>" in html
+    fit = {
+        "value": [0.95, -1.8, 3.1],
+        "unit": "m/rad",
+        "basis": ["1", "z", "z^2"],
+        "variables": {"z": "m"},
+        "r2": 0.99,
+        "source": "sweep",
+        "description": "torsion bar motion ratio",
+    }
+    html = build_report_html(
+        {
+            "car": "c",
+            "stages": {"suspension": {"front_torsion_bar": fit}},
+            "artefacts": {"aero_training": {"figure:training_curve": {"path": "t.png"}}},
+        }
+    )
+    assert '<code>front_torsion_bar[1]</code></td><td class="num">-1.8</td><td>m/rad/m</td>' in html
+    assert '<code>front_torsion_bar[2]</code></td><td class="num">3.1</td><td>m/rad/m^2</td>' in html
     assert "coefficient of <code>z^2</code>" in html
     # a stage with artefacts only (the aero training curve) gets its section and figure
     assert 'id="stage-aero_training"' in html and 'src="t.png"' in html
@@ -136,8 +155,10 @@ def test_diff_command_exit_status_and_field_lines(tmp_path, capsys):
 def test_diff_into_a_closed_pipe_exits_quietly(tmp_path, repo_root):
     _write_runs(tmp_path)
     # many lines, reader closes after the first: no BrokenPipeError traceback, status still 1
-    cmd = (f"{sys.executable} -m flows.diff brave-otter calm-lynx --out {tmp_path / 'out'} --json | head -n 1; "
-           "exit ${PIPESTATUS[0]}")
+    cmd = (
+        f"{sys.executable} -m flows.diff brave-otter calm-lynx --out {tmp_path / 'out'} --json | head -n 1; "
+        "exit ${PIPESTATUS[0]}"
+    )
     proc = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, timeout=60, cwd=repo_root)
     assert proc.stdout == "{\n"
     assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr

@@ -80,8 +80,15 @@ def test_input_time_series_matches_independent_integrations(fmus):
     assert_allclose(r["vel"], ref[:, 1], rtol=0, atol=1e-9)
     # 2) an adaptive integration of the continuous input: agrees to O(step) (step 1 ms; holding u over a
     #    step lags it by half a step, about 0.4 % of the amplitude here; a whole-step lag would double it)
-    sol = solve_ivp(lambda tt, y: [y[1], (np.interp(tt, tin, uin) - C * y[1] - K * y[0]) / M],
-                    (0.0, 2.0), [0.0, 0.0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.01)
+    sol = solve_ivp(
+        lambda tt, y: [y[1], (np.interp(tt, tin, uin) - C * y[1] - K * y[0]) / M],
+        (0.0, 2.0),
+        [0.0, 0.0],
+        t_eval=t,
+        rtol=1e-10,
+        atol=1e-12,
+        max_step=0.01,
+    )
     amplitude = np.max(np.abs(sol.y[0]))
     assert amplitude > 0.01  # the input really moved the mass (6 N / 300 N/m = 20 mm)
     assert np.max(np.abs(r["pos"] - sol.y[0])) < 5e-3 * amplitude
@@ -109,8 +116,9 @@ def test_concurrent_threads_get_their_own_results(fmus):
     from concurrent.futures import ThreadPoolExecutor
 
     ks = [100.0 + 10.0 * i for i in range(24)]
-    serial = [simulate_fmu(fmus["oscillator"], start_values={"k": k}, output=["pos"], stop_time=1.0)["pos"][-1]
-              for k in ks]
+    serial = [
+        simulate_fmu(fmus["oscillator"], start_values={"k": k}, output=["pos"], stop_time=1.0)["pos"][-1] for k in ks
+    ]
     barrier = threading.Barrier(4)
 
     def run(k):
@@ -135,16 +143,18 @@ def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatc
     import carparam.fmu.runner as runner
 
     cases = [BatchCase(start_values={"k": 100.0 + 50.0 * i}) for i in range(6)]
-    first = run_batch(fmus["oscillator"], cases, output=["pos"], chunk_size=2, stop_time=0.5,
-                      chunk_cache=tmp_path / "chunks")
+    first = run_batch(
+        fmus["oscillator"], cases, output=["pos"], chunk_size=2, stop_time=0.5, chunk_cache=tmp_path / "chunks"
+    )
     assert len(list((tmp_path / "chunks").glob("*.npz"))) == 3
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("a cached chunk was simulated again")
 
     monkeypatch.setattr(runner, "_run_chunk", must_not_run)
-    again = run_batch(fmus["oscillator"], cases, output=["pos"], chunk_size=2, stop_time=0.5,
-                      chunk_cache=tmp_path / "chunks")
+    again = run_batch(
+        fmus["oscillator"], cases, output=["pos"], chunk_size=2, stop_time=0.5, chunk_cache=tmp_path / "chunks"
+    )
     assert all(a.tobytes() == b.tobytes() for a, b in zip(first, again))
     monkeypatch.undo()
     # a changed case re-runs its chunk only
@@ -152,8 +162,9 @@ def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatc
     real = runner._run_chunk
     monkeypatch.setattr(runner, "_run_chunk", lambda *a, **k: calls.append(len(a[1])) or real(*a, **k))
     changed = cases[:5] + [BatchCase(start_values={"k": 999.0})]
-    out = run_batch(fmus["oscillator"], changed, output=["pos"], chunk_size=2, stop_time=0.5,
-                    chunk_cache=tmp_path / "chunks")
+    out = run_batch(
+        fmus["oscillator"], changed, output=["pos"], chunk_size=2, stop_time=0.5, chunk_cache=tmp_path / "chunks"
+    )
     assert calls == [2]
     assert out[5]["pos"][-1] == pytest.approx(_free_response(0.5, X0, 0.0, M, 999.0, C), abs=1e-10)
     assert out[0].tobytes() == first[0].tobytes()
@@ -163,16 +174,23 @@ def test_run_batch_parallel_equals_serial_bitwise(fmus):
     cases = [BatchCase(start_values={"k": 100.0 + 20.0 * i, "x0": 0.001 * i}) for i in range(12)]
     cases.append(BatchCase(start_values={"k": 250.0}, stop_time=0.3))
     seen = []
-    serial = run_batch(fmus["oscillator"], cases, output=["pos", "vel"], n_jobs=1, stop_time=1.0,
-                       progress=lambda done, total: seen.append((done, total)))
+    serial = run_batch(
+        fmus["oscillator"],
+        cases,
+        output=["pos", "vel"],
+        n_jobs=1,
+        stop_time=1.0,
+        progress=lambda done, total: seen.append((done, total)),
+    )
     parallel = run_batch(fmus["oscillator"], cases, output=["pos", "vel"], n_jobs=2, chunk_size=3, stop_time=1.0)
     assert len(serial) == len(parallel) == len(cases)
     for a, b in zip(serial, parallel):
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
     # case order kept, each case its own parameters: compare with the closed form
     for i in (0, 5, 11):
-        assert_allclose(serial[i]["pos"], _free_response(serial[i]["time"], 0.001 * i, 0.0, M, 100.0 + 20.0 * i, C),
-                        atol=1e-10)
+        assert_allclose(
+            serial[i]["pos"], _free_response(serial[i]["time"], 0.001 * i, 0.0, M, 100.0 + 20.0 * i, C), atol=1e-10
+        )
     assert serial[-1]["time"][-1] == pytest.approx(0.3)  # per-case stop time wins over the batch option
     assert seen[-1] == (len(cases), len(cases)) and [d for d, _ in seen] == sorted(d for d, _ in seen)
     assert run_batch(fmus["oscillator"], [], output=["pos"]) == []
@@ -234,8 +252,9 @@ def test_nan_output_names_the_variable_and_time(fmus):
     # a non-output recorded variable turning NaN is caught by the runner's own check
     with pytest.raises(FmuError, match=r"output 'z' is nan at t = 0\.3 s"):
         simulate_fmu(fmus["nan_model"], start_values={"t_nan": 10.0, "t_nan_local": 0.3}, output=["y", "z"])
-    r = simulate_fmu(fmus["nan_model"], start_values={"t_nan": 10.0, "t_nan_local": 0.3}, output=["z"],
-                     check_finite=False)
+    r = simulate_fmu(
+        fmus["nan_model"], start_values={"t_nan": 10.0, "t_nan_local": 0.3}, output=["z"], check_finite=False
+    )
     assert np.isnan(r["z"][-1]) and r["z"][0] == 1.0
     # and after the failures the same FMU runs cleanly
     ok = simulate_fmu(fmus["nan_model"], start_values={"t_nan": 10.0})
@@ -273,6 +292,7 @@ def test_rebuilt_fmu_at_same_path_is_reopened(tmp_path):
 
 # --- experiment mappings ---------------------------------------------------------------------------
 
+
 def test_read_static_mapping():
     m = read_experiment_mapping(STATIC_MAPPING)
     assert m.stop_time == 3.0 and m.step_size == 0.005
@@ -292,14 +312,23 @@ def _mapping(tmp_path, text) -> Path:
     return p
 
 
-@pytest.mark.parametrize("text, match", [
-    ('[parameters]\nk = { source = "xml:chassis.mass" }\n', r"\[parameters\] k: source kind 'xml'"),
-    ('[parameters]\nk = { source = "chassis.mass" }\n', r"\[parameters\] k = .*expected \{ source = \"kind:key\" \}"),
-    ('[signals]\nposition = { unit = "mm" }\n', r"\[signals\] position = .*expected \{ variable ="),
-    ('[signals]\nposition = { variable = "pos", unit = "furlong" }\n', r"\[signals\] position: unknown unit 'furlong'"),
-    ('[parameters]\nk = { source = "option:k", unit = "parsec" }\n', r"\[parameters\] k: unknown unit 'parsec'"),
-    ('[signals\n', r"not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ('[parameters]\nk = { source = "xml:chassis.mass" }\n', r"\[parameters\] k: source kind 'xml'"),
+        (
+            '[parameters]\nk = { source = "chassis.mass" }\n',
+            r"\[parameters\] k = .*expected \{ source = \"kind:key\" \}",
+        ),
+        ('[signals]\nposition = { unit = "mm" }\n', r"\[signals\] position = .*expected \{ variable ="),
+        (
+            '[signals]\nposition = { variable = "pos", unit = "furlong" }\n',
+            r"\[signals\] position: unknown unit 'furlong'",
+        ),
+        ('[parameters]\nk = { source = "option:k", unit = "parsec" }\n', r"\[parameters\] k: unknown unit 'parsec'"),
+        ("[signals\n", r"not valid TOML"),
+    ],
+)
 def test_bad_mapping_raises_input_file_error(tmp_path, text, match):
     with pytest.raises(InputFileError, match=match) as info:
         read_experiment_mapping(_mapping(tmp_path, text))
@@ -324,7 +353,10 @@ def test_to_semantic_missing_signal_is_input_file_error(tmp_path):
 
 
 def test_to_semantic_and_start_values_convert_units(fmus, tmp_path):
-    m = read_experiment_mapping(_mapping(tmp_path, """
+    m = read_experiment_mapping(
+        _mapping(
+            tmp_path,
+            """
 [signals]
 position = { variable = "pos_mm", unit = "mm" }
 position_m = { variable = "pos", unit = "m" }
@@ -335,7 +367,9 @@ k = { source = "option:spring_rate", unit = "N/mm" }
 x0 = { source = "option:x0" }
 c = 1.5
 m = { source = "value:2.0" }
-"""))
+""",
+        )
+    )
     sv = m.start_values(lambda kind, key: {"spring_rate": 300000.0, "x0": 0.004}[key])
     assert sv == {"k": 300.0, "x0": 0.004, "c": 1.5, "m": 2.0}  # 300000 N/m -> 300 N/mm
     r = simulate_fmu(fmus["oscillator"], start_values={"x0": 0.004}, output=m.output_variables())
@@ -388,8 +422,13 @@ def test_every_kind_matches_fmpy_on_the_same_fmu(kinds, kind):
 
 def test_model_exchange_agrees_with_closed_form_and_co_simulation(kinds):
     for kind in ("me2", "me3"):
-        r = simulate_fmu(kinds["oscillator", kind], start_values={"v0": 0.2}, output=["pos"], relative_tolerance=1e-9,
-                         output_interval=0.01)
+        r = simulate_fmu(
+            kinds["oscillator", kind],
+            start_values={"v0": 0.2},
+            output=["pos"],
+            relative_tolerance=1e-9,
+            output_interval=0.01,
+        )
         # CVode at rtol 1e-9 (absolute 1e-9 x nominal 1): within 1e-7 of the exact free response
         assert_allclose(r["pos"], _free_response(r["time"], X0, 0.2, M, K, C), rtol=0, atol=1e-7)
         cs = simulate_fmu(kinds["oscillator", "cs2"], start_values={"v0": 0.2}, output=["pos"], output_interval=0.01)
@@ -422,15 +461,23 @@ def test_model_exchange_inputs_and_batch(kinds):
     cases = [BatchCase(start_values={"k": 200.0 + 50.0 * i}, inputs=inputs) for i in range(3)]
     for kind in ("me2", "me3"):
         out = run_batch(kinds["oscillator", kind], cases, output=["pos"], output_interval=0.01)
-        one = simulate_fmu(kinds["oscillator", kind], start_values={"k": 300.0}, inputs=inputs, output=["pos"],
-                           output_interval=0.01)
+        one = simulate_fmu(
+            kinds["oscillator", kind], start_values={"k": 300.0}, inputs=inputs, output=["pos"], output_interval=0.01
+        )
         assert out[2].tobytes() == one.tobytes()
         # an adaptive integration of the continuous input: the ME run holds u between output points (10 ms)
         from scipy.integrate import solve_ivp
 
         t = one["time"]
-        sol = solve_ivp(lambda tt, y: [y[1], (np.interp(tt, tin, inputs["u"]) - C * y[1] - 300.0 * y[0]) / M],
-                        (0.0, 2.0), [X0, 0.0], t_eval=t, rtol=1e-10, atol=1e-12, max_step=0.01)
+        sol = solve_ivp(
+            lambda tt, y: [y[1], (np.interp(tt, tin, inputs["u"]) - C * y[1] - 300.0 * y[0]) / M],
+            (0.0, 2.0),
+            [X0, 0.0],
+            t_eval=t,
+            rtol=1e-10,
+            atol=1e-12,
+            max_step=0.01,
+        )
         amplitude = np.max(np.abs(sol.y[0]))
         assert np.max(np.abs(one["pos"] - sol.y[0])) < 2e-2 * amplitude
 
@@ -454,23 +501,35 @@ def _fmu_with(tmp_path, src: Path, name: str, edit) -> Path:
 
 
 def test_fmi_1_is_refused_naming_the_version(kinds, tmp_path):
-    f = _fmu_with(tmp_path, kinds["oscillator", "cs2"], "fmi1.fmu", lambda n, d: (n, d.replace(
-        b'fmiVersion="2.0"', b'fmiVersion="1.0"') if n == "modelDescription.xml" else d))
+    f = _fmu_with(
+        tmp_path,
+        kinds["oscillator", "cs2"],
+        "fmi1.fmu",
+        lambda n, d: (n, d.replace(b'fmiVersion="2.0"', b'fmiVersion="1.0"') if n == "modelDescription.xml" else d),
+    )
     with pytest.raises(FmuError, match=r"fmi1\.fmu: FMI version 1\.0; expected 2\.0 or 3\.0"):
         simulate_fmu(f)
 
 
 def test_no_binary_for_this_platform_lists_those_present(kinds, tmp_path):
-    f = _fmu_with(tmp_path, kinds["oscillator", "cs2"], "win.fmu",
-                  lambda n, d: (n.replace("binaries/linux64/oscillator.so", "binaries/win64/oscillator.dll"), d))
-    with pytest.raises(FmuError, match=r"no binary for this platform \(binaries/linux64/oscillator\.so\); "
-                                       r"the FMU has binaries for: win64 \(it carries C sources"):
+    f = _fmu_with(
+        tmp_path,
+        kinds["oscillator", "cs2"],
+        "win.fmu",
+        lambda n, d: (n.replace("binaries/linux64/oscillator.so", "binaries/win64/oscillator.dll"), d),
+    )
+    with pytest.raises(
+        FmuError,
+        match=r"no binary for this platform \(binaries/linux64/oscillator\.so\); "
+        r"the FMU has binaries for: win64 \(it carries C sources",
+    ):
         simulate_fmu(f)
 
 
 def test_malformed_model_description(kinds, tmp_path):
-    f = _fmu_with(tmp_path, kinds["oscillator", "cs3"], "bad.fmu", lambda n, d: (n, d[:200] if n ==
-                                                                                   "modelDescription.xml" else d))
+    f = _fmu_with(
+        tmp_path, kinds["oscillator", "cs3"], "bad.fmu", lambda n, d: (n, d[:200] if n == "modelDescription.xml" else d)
+    )
     with pytest.raises(FmuError, match=r"bad\.fmu: unreadable modelDescription\.xml"):
         simulate_fmu(f)
 
@@ -502,17 +561,18 @@ def test_hang_is_killed_and_reported_and_the_pool_goes_on(kinds, tmp_path):
     cases[3] = BatchCase({"hang_at": 0.5})
     with FmuPool(2) as pool:
         t0 = time.perf_counter()
-        with pytest.raises(FmuError, match=r"misbehaving\.fmu: FMU hung in case 3 \(start values: hang_at = 0\.5\) "
-                                           r"at simulated t = 0\.5 s: no result within the 1\.5 s timeout"):
-            run_batch(f, cases, output=["y"], pool=pool, timeout_s=1.5, chunk_size=1,
-                      chunk_cache=tmp_path / "chunks")
+        with pytest.raises(
+            FmuError,
+            match=r"misbehaving\.fmu: FMU hung in case 3 \(start values: hang_at = 0\.5\) "
+            r"at simulated t = 0\.5 s: no result within the 1\.5 s timeout",
+        ):
+            run_batch(f, cases, output=["y"], pool=pool, timeout_s=1.5, chunk_size=1, chunk_cache=tmp_path / "chunks")
         assert time.perf_counter() - t0 < 20
         finished = len(list((tmp_path / "chunks").glob("*.npz")))
         assert finished >= 3  # the cases before the hang are kept
         # a rerun with the case fixed resumes: only the other chunks run
         fixed = cases[:3] + [BatchCase({"hang_at": 5.0})] + cases[4:]
-        out = run_batch(f, fixed, output=["y"], pool=pool, timeout_s=1.5, chunk_size=1,
-                        chunk_cache=tmp_path / "chunks")
+        out = run_batch(f, fixed, output=["y"], pool=pool, timeout_s=1.5, chunk_size=1, chunk_cache=tmp_path / "chunks")
         assert [o["y"][-1] for o in out] == pytest.approx([1.0] * 8)
 
 
@@ -523,8 +583,11 @@ def test_crash_in_a_worker_names_fmu_and_case(kinds, param, signal_name):
     f = kinds["misbehaving", "cs2"]
     cases = [BatchCase()] * 2 + [BatchCase({param: 0.25})] + [BatchCase()]
     with FmuPool(2) as pool:
-        with pytest.raises(FmuError, match=rf"misbehaving\.fmu: FMU crashed in case 2 \(start values: {param} = "
-                                           rf"0\.25\) at simulated t = 0\.25 s: worker died with signal {signal_name}"):
+        with pytest.raises(
+            FmuError,
+            match=rf"misbehaving\.fmu: FMU crashed in case 2 \(start values: {param} = "
+            rf"0\.25\) at simulated t = 0\.25 s: worker died with signal {signal_name}",
+        ):
             run_batch(f, cases, output=["y"], pool=pool, chunk_size=1)
         out = run_batch(f, [BatchCase()] * 4, output=["y"], pool=pool, chunk_size=1)  # the pool is usable again
         assert len(out) == 4 and out[3]["y"][-1] == pytest.approx(1.0)

@@ -42,6 +42,7 @@ def _start(fmu: Path, name: str) -> float:
 
 # --- validity and contents --------------------------------------------------------------------
 
+
 def test_static_fmu_passes_fmpy_validation(static_fmu):
     from fmpy.validation import validate_fmu
 
@@ -74,6 +75,7 @@ def test_model_description_matches_variables_toml(static_fmu):
 
 
 # --- skip when up to date, rebuild on change ---------------------------------------------------
+
 
 def test_second_build_is_skipped_and_changed_start_rebuilds(tmp_path):
     out = tmp_path / "s.fmu"
@@ -113,8 +115,10 @@ def test_force_rebuilds(tmp_path):
 # --- malformed variables.toml --------------------------------------------------------------------
 
 _GOOD_HEAD = '[model]\nname = "T"\nidentifier = "t_model"\n\n'
-_MODEL_C = ('#include "refcar_model.h"\nint model_setup(ModelInstance *m) { (void)m; return 0; }\n'
-            "int model_step(ModelInstance *m, double t, double h) { (void)m; (void)t; (void)h; return 0; }\n")
+_MODEL_C = (
+    '#include "refcar_model.h"\nint model_setup(ModelInstance *m) { (void)m; return 0; }\n'
+    "int model_step(ModelInstance *m, double t, double h) { (void)m; (void)t; (void)h; return 0; }\n"
+)
 
 
 def _model(tmp_path: Path, variables: str) -> Path:
@@ -125,17 +129,25 @@ def _model(tmp_path: Path, variables: str) -> Path:
     return folder
 
 
-@pytest.mark.parametrize("variables, match", [
-    ('[[variable]]\nname = "a"\ncausality = "paramter"\nstart = 1.0\n', r"\(a\): causality = 'paramter'"),
-    ('[[variable]]\nname = "y_out"\ncausality = "output"\nstart = 1.0\n', r"\(y_out\): an output takes no start"),
-    ('[[variable]]\nname = "a"\ncausality = "parameter"\nstart = 1.0\n'
-     '[[variable]]\nname = "a"\ncausality = "local"\n', r"name 'a' declared twice"),
-    ('[[variable]]\nname = "k_in"\ncausality = "input"\n', r"\(k_in\): a input needs a start value"),
-    ('[[variable]]\nname = "2bad"\ncausality = "local"\n', r"name = '2bad'; expected a C identifier"),
-    ('[[variable]]\nname = "arr"\ncausality = "local"\ndims = [2]\nstart = [1.0, 2.0, 3.0]\n',
-     r"\(arr\): 3 start values for 2 elements"),
-    ('[[variable]]\nname = "arr"\ncausality = "local"\ndims = [0]\n', r"\(arr\): dims = \[0\]"),
-])
+@pytest.mark.parametrize(
+    "variables, match",
+    [
+        ('[[variable]]\nname = "a"\ncausality = "paramter"\nstart = 1.0\n', r"\(a\): causality = 'paramter'"),
+        ('[[variable]]\nname = "y_out"\ncausality = "output"\nstart = 1.0\n', r"\(y_out\): an output takes no start"),
+        (
+            '[[variable]]\nname = "a"\ncausality = "parameter"\nstart = 1.0\n'
+            '[[variable]]\nname = "a"\ncausality = "local"\n',
+            r"name 'a' declared twice",
+        ),
+        ('[[variable]]\nname = "k_in"\ncausality = "input"\n', r"\(k_in\): a input needs a start value"),
+        ('[[variable]]\nname = "2bad"\ncausality = "local"\n', r"name = '2bad'; expected a C identifier"),
+        (
+            '[[variable]]\nname = "arr"\ncausality = "local"\ndims = [2]\nstart = [1.0, 2.0, 3.0]\n',
+            r"\(arr\): 3 start values for 2 elements",
+        ),
+        ('[[variable]]\nname = "arr"\ncausality = "local"\ndims = [0]\n', r"\(arr\): dims = \[0\]"),
+    ],
+)
 def test_bad_variables_toml_raises_build_error_naming_the_variable(tmp_path, variables, match):
     folder = _model(tmp_path, variables)
     with pytest.raises(BuildError, match=match):
@@ -157,15 +169,33 @@ def test_bad_start_value_override_and_compiler_error(tmp_path):
 
 # --- array variables -------------------------------------------------------------------------------
 
+
 def test_array_variables_expand_to_structured_names_and_contiguous_refs(array_fmu):
     md = _variables(array_fmu)
     names = list(md)
-    assert names == ["gain", "p[1,1]", "p[1,2]", "p[1,3]", "p[2,1]", "p[2,2]", "p[2,3]",
-                     "col_sum[1]", "col_sum[2]", "col_sum[3]", "weighted"]
+    assert names == [
+        "gain",
+        "p[1,1]",
+        "p[1,2]",
+        "p[1,3]",
+        "p[2,1]",
+        "p[2,2]",
+        "p[2,3]",
+        "col_sum[1]",
+        "col_sum[2]",
+        "col_sum[3]",
+        "weighted",
+    ]
     vrs = [int(md[n].get("valueReference")) for n in names]
     assert vrs == list(range(len(names)))
-    assert [float(md[f"p[{i},{j}]"].find("Real").get("start")) for i in (1, 2) for j in (1, 2, 3)] == \
-        [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    assert [float(md[f"p[{i},{j}]"].find("Real").get("start")) for i in (1, 2) for j in (1, 2, 3)] == [
+        1.0,
+        2.0,
+        3.0,
+        4.0,
+        5.0,
+        6.0,
+    ]
     with zipfile.ZipFile(array_fmu) as z:
         header = z.read("sources/model_vars.h").decode()
     assert "#define VR_p 1" in header and "#define DIM_p_0 2" in header and "#define DIM_p_1 3" in header
@@ -193,14 +223,19 @@ def test_array_model_reads_its_block_row_major(array_fmu, tmp_path):
 
 # --- FMU state -------------------------------------------------------------------------------------
 
+
 def _slave(fmu: Path, unzip: Path):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(fmu))
     extract(str(fmu), str(unzip))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip), modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="state-test")
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=str(unzip),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="state-test",
+    )
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     return slave, vrs
 

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy.optimize import brentq
+from synthetic_car import synthetic_parameters
 
 from carparam.errors import InputFileError
 from carparam.laptime.layout import CARPARAM_PARK, centre_line_csv, layout_segments
 from carparam.laptime.qss import simulate_lap, straight_line_speeds
 from carparam.laptime.track import parse_track, read_track, write_curvature_csv
 from carparam.model import DoubleTrackModel, ModelOptions, build_envelope, solve_acceleration, solve_max_lateral
-from synthetic_car import synthetic_parameters
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +47,7 @@ def test_constant_radius_circle_runs_at_the_fixed_point(car, envelope):
     track = parse_track(text, name="circle")
     lap = simulate_lap(envelope, track)
     # v = sqrt(R ay_max(v)), solved on the model itself (not the envelope table)
-    v_star = brentq(lambda v: v - math.sqrt(radius * solve_max_lateral(car, [v]).ay_max_m_s2[0]), 5.0, 80.0,
-                    xtol=1e-10)
+    v_star = brentq(lambda v: v - math.sqrt(radius * solve_max_lateral(car, [v]).ay_max_m_s2[0]), 5.0, 80.0, xtol=1e-10)
     assert_allclose(lap.speed_m_s, v_star, rtol=2e-3)
     assert_allclose(lap.lap_time_s, length / v_star, rtol=2e-3)
     assert_allclose(sum(lap.sector_times_s), lap.lap_time_s, rtol=1e-12)
@@ -93,7 +92,7 @@ def test_shipped_circuit_is_the_documented_layout(repo_root):
 
 
 def test_smoothing_is_an_option_that_changes_the_curvature():
-    text = (centre_line_csv(CARPARAM_PARK))
+    text = centre_line_csv(CARPARAM_PARK)
     sharp = parse_track(text, smoothing_m=0.0)
     smooth = parse_track(text, smoothing_m=2.0)
     assert smooth.smoothing_m == 2.0
@@ -146,6 +145,9 @@ def test_corner_tighter_than_the_car_can_turn(envelope):
     s = np.linspace(0, 2 * np.pi, n + 1)
     text = "s_m,kappa_1pm\n" + "\n".join(f"{x:.6f},1.0" for x in s)
     track = parse_track(text, name="tiny", spacing_m=0.1)
-    with pytest.raises(InputFileError, match=r"tiny: corner at s = 0\.0 m of radius 1\.00 m is tighter than the car "
-                                             r"can turn at any speed: at the envelope's lowest speed 5\.0 m/s"):
+    with pytest.raises(
+        InputFileError,
+        match=r"tiny: corner at s = 0\.0 m of radius 1\.00 m is tighter than the car "
+        r"can turn at any speed: at the envelope's lowest speed 5\.0 m/s",
+    ):
         simulate_lap(envelope, track)

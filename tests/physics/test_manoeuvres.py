@@ -9,9 +9,19 @@ import pytest
 
 from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu import simulate_fmu
-from carparam.manoeuvres import (SIGNALS, ManoeuvreOptions, analyse_acceleration, analyse_cornering,
-                                 acceleration_case, compute_reference_manoeuvres, cornering_case, plot_acceleration,
-                                 plot_braking, plot_cornering, plot_gg)
+from carparam.manoeuvres import (
+    SIGNALS,
+    ManoeuvreOptions,
+    acceleration_case,
+    analyse_acceleration,
+    analyse_cornering,
+    compute_reference_manoeuvres,
+    cornering_case,
+    plot_acceleration,
+    plot_braking,
+    plot_cornering,
+    plot_gg,
+)
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +38,9 @@ def setup(reference_car_built):
 
 def _run(fmu, mapping, case, **overrides):
     sv = {**case.start_values, **overrides}
-    r = simulate_fmu(fmu, start_values=sv, stop_time=case.stop_time, step_size=0.01,
-                     output=mapping.output_variables(SIGNALS))
+    r = simulate_fmu(
+        fmu, start_values=sv, stop_time=case.stop_time, step_size=0.01, output=mapping.output_variables(SIGNALS)
+    )
     return mapping.to_semantic(r, SIGNALS)
 
 
@@ -58,16 +69,36 @@ def test_inputs_from_the_car_folder(setup):
 
 def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
     car, fmu, mapping, options = setup
-    opts = options.model_copy(update=dict(cornering_speeds_kmh=(100.0, 200.0), braking_pressure_steps=4,
-                                          gg_speeds_kmh=(150.0,), gg_lateral_fractions=(0.0, 0.5, 0.85)))
+    opts = options.model_copy(
+        update=dict(
+            cornering_speeds_kmh=(100.0, 200.0),
+            braking_pressure_steps=4,
+            gg_speeds_kmh=(150.0,),
+            gg_lateral_fractions=(0.0, 0.5, 0.85),
+        )
+    )
     bias = car.stage_options("braking")["brake_bias_front"]
     result, full = compute_reference_manoeuvres(fmu, mapping, opts, brake_bias_front=bias, wheelbase_m=2.88, n_jobs=2)
     from carparam.nomenclature import key_problems
 
     table = result.parameter_table()
-    for key in ("acceleration_time", "acceleration_speed", "acceleration_distance", "braking_time", "braking_speed",
-                "braking_distance", "braking_start_speed", "braking_end_speed", "braking_pressure", "cornering_speed",
-                "cornering_ay_max", "cornering_understeer_gradient", "gg_ax", "gg_ay", "gg_speed"):
+    for key in (
+        "acceleration_time",
+        "acceleration_speed",
+        "acceleration_distance",
+        "braking_time",
+        "braking_speed",
+        "braking_distance",
+        "braking_start_speed",
+        "braking_end_speed",
+        "braking_pressure",
+        "cornering_speed",
+        "cornering_ay_max",
+        "cornering_understeer_gradient",
+        "gg_ax",
+        "gg_ay",
+        "gg_speed",
+    ):
         assert key in table, key
         assert key_problems(key) == []
     val = result.value
@@ -110,8 +141,11 @@ def test_cornering_that_never_reaches_its_limit(setup):
     _, fmu, mapping, options = setup
     case = cornering_case(mapping, options, 100 / 3.6)
     sig = _run(fmu, mapping, dataclasses.replace(case, stop_time=8.0))
-    with pytest.raises(StageError, match=r"cornering at 100 km/h: lateral acceleration still rising when the stop "
-                                         r"time 8.0 s came \(reached \d+\.\d\d m/s2 at steering-wheel angle"):
+    with pytest.raises(
+        StageError,
+        match=r"cornering at 100 km/h: lateral acceleration still rising when the stop "
+        r"time 8.0 s came \(reached \d+\.\d\d m/s2 at steering-wheel angle",
+    ):
         analyse_cornering(sig, options, 100 / 3.6, 2.88)
 
 
@@ -143,12 +177,24 @@ def test_kinematics_table_that_does_not_cover_the_travel(setup, tmp_path):
     car, _, mapping, options = setup
     v = car.read_vehicle()
     tyres = {a: read_tir(v.resolve_path(v[f"{a}.tyre_file"])) for a in ("front", "rear")}
-    start, sources = vehicle_build_inputs(v, tyres, read_kinematics_xml(car.vehicle_xml),
-                                          parse_aero_element(v.group("aero"), path=str(car.vehicle_xml)),
-                                          table_options={"travel_range_m": (-0.004, 0.004), "travel_step_m": 0.002})
+    start, sources = vehicle_build_inputs(
+        v,
+        tyres,
+        read_kinematics_xml(car.vehicle_xml),
+        parse_aero_element(v.group("aero"), path=str(car.vehicle_xml)),
+        table_options={"travel_range_m": (-0.004, 0.004), "travel_step_m": 0.002},
+    )
     small = build_fmu(MODEL_DIR, tmp_path / "vehicle_small.fmu", start, sources)
     case = cornering_case(mapping, options, 200 / 3.6)
-    with pytest.raises(FmuError, match=r"(front|rear) axle wheel travel -?\d+\.\d\d mm at t = -?\d+\.\d+ s is outside "
-                                       r"the kinematics table \[-4\.0, 4\.0\] mm"):
-        simulate_fmu(small, start_values=case.start_values, stop_time=case.stop_time, step_size=0.01,
-                     output=mapping.output_variables(SIGNALS))
+    with pytest.raises(
+        FmuError,
+        match=r"(front|rear) axle wheel travel -?\d+\.\d\d mm at t = -?\d+\.\d+ s is outside "
+        r"the kinematics table \[-4\.0, 4\.0\] mm",
+    ):
+        simulate_fmu(
+            small,
+            start_values=case.start_values,
+            stop_time=case.stop_time,
+            step_size=0.01,
+            output=mapping.output_variables(SIGNALS),
+        )

@@ -32,12 +32,15 @@ def _mapping(tmp_path, text, name="acc.toml"):
 
 
 def test_list_element_sources_take_the_element_counting_from_one(tmp_path, vehicle):
-    m = _mapping(tmp_path, """
+    m = _mapping(
+        tmp_path,
+        """
 [parameters]
 first = { source = "vehicle:drivetrain.gear_ratios[1]" }
 top = { source = "vehicle:drivetrain.gear_ratios[6]" }
 fd = { source = "vehicle:drivetrain.final_drive" }
-""")
+""",
+    )
     sv = m.start_values(make_resolver(vehicle, mapping_path=m.path))
     assert sv == {"first": 2.92, "top": 1.16, "fd": 3.10}
     assert m.parameters["top"].source == "vehicle:drivetrain.gear_ratios[6]"
@@ -65,19 +68,24 @@ def test_list_start_values_reach_the_real_acceleration_fmu(tmp_path):
     shutil.copytree(CAR, folder, ignore=shutil.ignore_patterns("fmus", "*.fmu"))
     fmu = build_car_fmus(folder, only=["acceleration"])["acceleration"]
     gears = [3.1, 2.3, 1.8, 1.5, 1.31, 1.17]
-    vehicle = read_vehicle(folder / "vehicle.xml", folder / "mappings" / "vehicle.toml",
-                           {"drivetrain.gear_ratios": gears})
-    m = _mapping(tmp_path, """
+    vehicle = read_vehicle(
+        folder / "vehicle.xml", folder / "mappings" / "vehicle.toml", {"drivetrain.gear_ratios": gears}
+    )
+    m = _mapping(
+        tmp_path,
+        """
 [parameters]
 "gear_ratio[1..6]" = { source = "vehicle:drivetrain.gear_ratios" }
 fourth_again = { source = "vehicle:drivetrain.gear_ratios[4]" }
-""")
+""",
+    )
     sv = m.start_values(make_resolver(vehicle, mapping_path=m.path))
     fourth = sv.pop("fourth_again")
     names = list(sv)
     check_variables(fmu, names, mapping_file=m.path)  # every expanded name exists in the FMU
-    r = simulate_fmu(fmu, start_values={**sv, "vehicle_speed_start": 35.0}, output=names, stop_time=0.01,
-                     step_size=0.001)
+    r = simulate_fmu(
+        fmu, start_values={**sv, "vehicle_speed_start": 35.0}, output=names, stop_time=0.01, step_size=0.001
+    )
     assert [float(r[n][-1]) for n in names] == gears
     assert fourth == 1.5
 
@@ -94,16 +102,22 @@ def test_an_index_out_of_range_names_the_mapping_the_entry_the_index_and_the_len
 
 def test_a_range_longer_than_the_list_is_refused_not_partly_filled(tmp_path, vehicle):
     m = _mapping(tmp_path, '[parameters]\n"gear_ratio[1..8]" = { source = "vehicle:drivetrain.gear_ratios" }\n')
-    with pytest.raises(InputFileError, match=r"acc\.toml: \[parameters\] gear_ratio\[1\.\.8\] = "
-                                             r"vehicle:drivetrain\.gear_ratios: the list has 6 elements; "
-                                             r"the FMU range takes 8"):
+    with pytest.raises(
+        InputFileError,
+        match=r"acc\.toml: \[parameters\] gear_ratio\[1\.\.8\] = "
+        r"vehicle:drivetrain\.gear_ratios: the list has 6 elements; "
+        r"the FMU range takes 8",
+    ):
         m.start_values(make_resolver(vehicle))
 
 
 def test_a_list_where_one_number_is_expected_says_how_to_map_it(tmp_path, vehicle):
     m = _mapping(tmp_path, '[parameters]\ngear_ratio = { source = "vehicle:drivetrain.gear_ratios" }\n')
-    with pytest.raises(InputFileError, match=r"is a list of 6 values; expected one number: map one element "
-                                             r"\(vehicle:drivetrain\.gear_ratios\[1\]\) or .*\"gear_ratio\[1\.\.6\]\""):
+    with pytest.raises(
+        InputFileError,
+        match=r"is a list of 6 values; expected one number: map one element "
+        r"\(vehicle:drivetrain\.gear_ratios\[1\]\) or .*\"gear_ratio\[1\.\.6\]\"",
+    ):
         m.start_values(make_resolver(vehicle))
 
 
@@ -113,16 +127,21 @@ def test_an_index_on_a_number_is_refused(tmp_path, vehicle):
         m.start_values(make_resolver(vehicle))
 
 
-@pytest.mark.parametrize("entry, match", [
-    ('g = { source = "vehicle:drivetrain.gear_ratios[0]" }', r"index \[0\]; expected a whole number >= 1"),
-    ('g = { source = "vehicle:drivetrain.gear_ratios[x]" }', r"index \[x\]; expected a whole number >= 1"),
-    ('"g[3..1]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range 3\.\.1; expected first <= last"),
-    ('"g[1..n]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range \[1\.\.n\]; expected \[first\.\.last\]"),
-    ('"g[1..2]" = { source = "vehicle:drivetrain.gear_ratios[1]" }', r"a range key takes a whole list"),
-    ('"g[1..2]" = 1.5', r"a range key takes a whole list"),
-    ('"g[1..2]" = { source = "vehicle:drivetrain.gear_ratios" }\n"g[2]" = { source = "value:1" }',
-     r"g\[2\] set twice"),
-])
+@pytest.mark.parametrize(
+    "entry, match",
+    [
+        ('g = { source = "vehicle:drivetrain.gear_ratios[0]" }', r"index \[0\]; expected a whole number >= 1"),
+        ('g = { source = "vehicle:drivetrain.gear_ratios[x]" }', r"index \[x\]; expected a whole number >= 1"),
+        ('"g[3..1]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range 3\.\.1; expected first <= last"),
+        ('"g[1..n]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range \[1\.\.n\]; expected \[first\.\.last\]"),
+        ('"g[1..2]" = { source = "vehicle:drivetrain.gear_ratios[1]" }', r"a range key takes a whole list"),
+        ('"g[1..2]" = 1.5', r"a range key takes a whole list"),
+        (
+            '"g[1..2]" = { source = "vehicle:drivetrain.gear_ratios" }\n"g[2]" = { source = "value:1" }',
+            r"g\[2\] set twice",
+        ),
+    ],
+)
 def test_malformed_index_and_range_entries_are_refused_when_read(tmp_path, entry, match):
     with pytest.raises(InputFileError, match=match):
         _mapping(tmp_path, f"[parameters]\n{entry}\n")

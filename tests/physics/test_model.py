@@ -8,12 +8,41 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from synthetic_car import (
+    BRAKE_T,
+    K_ARB,
+    K_HEAVE,
+    K_SPRING,
+    K_TYRE,
+    MASS,
+    MR_ARB,
+    MU,
+    R_ROLL,
+    T_F,
+    T_R,
+    TORQUE,
+    W_F,
+    W_R,
+    A,
+    G,
+    H,
+    L,
+    synthetic_doc,
+    synthetic_network,
+    synthetic_parameters,
+)
 
 from carparam.errors import StageError
-from carparam.model import (MODEL_KEYS, DoubleTrackModel, ModelOptions, build_envelope, limit_acceleration,
-                            solve_acceleration, solve_braking, solve_max_lateral)
-from synthetic_car import (BRAKE_T, H, K_ARB, K_HEAVE, K_SPRING, K_TYRE, MASS, MR_ARB, MU, R_ROLL, T_F, T_R, TORQUE,
-                           W_F, W_R, A, G, L, synthetic_doc, synthetic_network, synthetic_parameters)
+from carparam.model import (
+    MODEL_KEYS,
+    DoubleTrackModel,
+    ModelOptions,
+    build_envelope,
+    limit_acceleration,
+    solve_acceleration,
+    solve_braking,
+    solve_max_lateral,
+)
 
 NO_AERO = dict(aero=False, rolling_resistance=0.0, steer_projection=False)
 
@@ -38,8 +67,8 @@ def test_load_transfer_alone_leaves_mu_g_for_a_load_insensitive_tyre():
 
 
 def _roll_stiffness(axle, t):
-    k_susp = K_SPRING[axle] * t ** 2 / 2 + K_ARB[axle] * (t / MR_ARB[axle]) ** 2
-    k_tyre = K_TYRE * t ** 2 / 2
+    k_susp = K_SPRING[axle] * t**2 / 2 + K_ARB[axle] * (t / MR_ARB[axle]) ** 2
+    k_tyre = K_TYRE * t**2 / 2
     return 1.0 / (1.0 / k_susp + 1.0 / k_tyre)
 
 
@@ -53,7 +82,7 @@ def test_load_sensitivity_with_lateral_transfer_matches_the_quadratic():
         c2 = 2 * d1 * (lam * MASS * H / t) ** 2 / w
         c1 = MASS * arm / L
         c0 = 2 * MU * w
-        roots.append((-c1 + math.sqrt(c1 ** 2 + 4 * c2 * c0)) / (2 * c2))
+        roots.append((-c1 + math.sqrt(c1**2 + 4 * c2 * c0)) / (2 * c2))
     lat = solve_max_lateral(m, [25.0])
     assert lat.ay_max_m_s2[0] < MU * G
     assert_allclose(lat.ay_max_m_s2[0], min(roots), rtol=1e-7)
@@ -61,8 +90,12 @@ def test_load_sensitivity_with_lateral_transfer_matches_the_quadratic():
 
 def test_roll_centres_split_geometric_and_elastic_transfer():
     doc = synthetic_doc()
-    doc["stages"]["suspension"].update({"roll_centre_height_front": {"value": 0.03, "unit": "m"},
-                                        "roll_centre_height_rear": {"value": 0.06, "unit": "m"}})
+    doc["stages"]["suspension"].update(
+        {
+            "roll_centre_height_front": {"value": 0.03, "unit": "m"},
+            "roll_centre_height_rear": {"value": 0.06, "unit": "m"},
+        }
+    )
     m = model(doc, **NO_AERO)
     ay = 10.0
     st = m.state(30.0, 0.0, ay)
@@ -79,8 +112,9 @@ def test_roll_centres_split_geometric_and_elastic_transfer():
 
 
 def test_point_mass_without_aero_is_mu_g():
-    m = DoubleTrackModel(synthetic_parameters(synthetic_doc(d1=0.2)),
-                         ModelOptions.point_mass(aero=False, rolling_resistance=0.0))
+    m = DoubleTrackModel(
+        synthetic_parameters(synthetic_doc(d1=0.2)), ModelOptions.point_mass(aero=False, rolling_resistance=0.0)
+    )
     assert_allclose(solve_max_lateral(m, [15.0]).ay_max_m_s2, MU * G, rtol=1e-7)
 
 
@@ -88,7 +122,7 @@ def test_downforce_raises_ay_max_and_steer_drag_lowers_it():
     base = solve_max_lateral(model(**NO_AERO), [60.0]).ay_max_m_s2[0]
     aero = solve_max_lateral(model(rolling_resistance=0.0), [60.0]).ay_max_m_s2[0]
     # downforce q (Czf + Czr) adds at most mu q Cz / m
-    q = 0.5 * 1.2 * 60.0 ** 2
+    q = 0.5 * 1.2 * 60.0**2
     assert base < aero < MU * (MASS * G + q * 2.8) / MASS
     assert aero > base + 0.5 * MU * q * 2.8 / MASS
 
@@ -97,7 +131,7 @@ def test_downforce_raises_ay_max_and_steer_drag_lowers_it():
 def test_ride_heights_from_downforce_through_heave_corner_and_tyre_rates():
     m = model(rolling_resistance=0.0)
     st = m.state(50.0, 0.0, 0.0)
-    q = 0.5 * 1.2 * 50.0 ** 2
+    q = 0.5 * 1.2 * 50.0**2
     for axle, cz, rh0, got in (("front", 1.2, 0.03, st.ride_height_front), ("rear", 1.6, 0.05, st.ride_height_rear)):
         k_axle = 2 * (K_SPRING[axle] + 2 * K_HEAVE[axle])  # corner springs + heave spring, MR 1
         drop = q * cz / k_axle + q * cz / (2 * K_TYRE)
@@ -110,7 +144,7 @@ def test_spring_uses_the_motion_ratio_the_workbook_pairs_it_with():
     doc = synthetic_doc()
     doc["stages"]["suspension"]["spring_motion_ratio_front"] = {"value": 0.8, "unit": "1"}
     p = synthetic_parameters(doc)
-    assert_allclose(p.suspension_front.wheel_rates(0.01)[0], K_SPRING["front"] / 0.8 ** 2)
+    assert_allclose(p.suspension_front.wheel_rates(0.01)[0], K_SPRING["front"] / 0.8**2)
     assert_allclose(p.suspension_rear.wheel_rates(0.01)[0], K_SPRING["rear"])  # corner-damper MR 1
     assert any("rear corner spring through the corner-damper MR" in a for a in p.assumptions)
 
@@ -120,7 +154,7 @@ def test_torsion_bar_spring_uses_the_torsion_bar_motion_ratio():
     doc["stages"]["suspension"]["spring_rate_front"] = {"value": 810.0, "unit": "N.m/rad"}
     p = synthetic_parameters(doc)
     kw, _, _ = p.suspension_front.wheel_rates(0.0)
-    assert_allclose(kw, 810.0 / 0.09 ** 2)
+    assert_allclose(kw, 810.0 / 0.09**2)
 
 
 # --- straight line ------------------------------------------------------------------------------
@@ -163,15 +197,20 @@ def test_shift_time_interrupts_traction():
 
 def test_rotating_inertia_adds_its_equivalent_mass():
     doc = synthetic_doc(mu=3.0)
-    doc["stages"]["static"].update({f"wheel_spin_inertia_{a}": {"value": 0.9, "unit": "kg.m2"}
-                                    for a in ("front", "rear")})
-    doc["stages"]["engine"].update({"engine_inertia": {"value": 0.05, "unit": "kg.m2"},
-                                    "gear_ratios": {"value": [3.0, 2.0, 1.5], "unit": "1"},
-                                    "final_drive": {"value": 3.0, "unit": "1"},
-                                    "primary_ratio": {"value": 1.0, "unit": "1"}})
+    doc["stages"]["static"].update(
+        {f"wheel_spin_inertia_{a}": {"value": 0.9, "unit": "kg.m2"} for a in ("front", "rear")}
+    )
+    doc["stages"]["engine"].update(
+        {
+            "engine_inertia": {"value": 0.05, "unit": "kg.m2"},
+            "gear_ratios": {"value": [3.0, 2.0, 1.5], "unit": "1"},
+            "final_drive": {"value": 3.0, "unit": "1"},
+            "primary_ratio": {"value": 1.0, "unit": "1"},
+        }
+    )
     m = model(doc, **NO_AERO)
-    wheels = 4 * 0.9 / R_ROLL ** 2
-    engine_1st = 0.05 * 9.0 ** 2 / R_ROLL ** 2    # first gear below 100 rad/s x 0.3 m = 30 m/s
+    wheels = 4 * 0.9 / R_ROLL**2
+    engine_1st = 0.05 * 9.0**2 / R_ROLL**2  # first gear below 100 rad/s x 0.3 m = 30 m/s
     run = solve_acceleration(m, end_speed_m_s=29.0)
     assert_allclose(run.time_to_speed(25.0), 25.0 * (MASS + wheels + engine_1st) / (TORQUE / R_ROLL), rtol=1e-6)
     half = solve_braking(m, 50.0, 10.0, pressure_pa=6e6)  # braking: the wheels only
@@ -183,7 +222,7 @@ def test_braking_brake_limited_and_abs_limited():
     half = solve_braking(m, 50.0, 10.0, pressure_pa=6e6)
     a = (BRAKE_T["front"] + BRAKE_T["rear"]) / R_ROLL / 2 / MASS
     assert_allclose(half.ax_m_s2, -a, rtol=1e-7)
-    assert_allclose(half.distance_between(50.0, 10.0), (50 ** 2 - 10 ** 2) / (2 * a), rtol=1e-6)
+    assert_allclose(half.distance_between(50.0, 10.0), (50**2 - 10**2) / (2 * a), rtol=1e-6)
     full = solve_braking(m, 50.0, 10.0)
     # rear exceeds its grip and is held at its peak: m a = T_f / r + mu (2 W_r - m a h / L)
     a_full = (BRAKE_T["front"] / R_ROLL + 3.0 * 2 * W_R) / (MASS + 3.0 * MASS * H / L)
@@ -211,16 +250,20 @@ def test_envelope_is_symmetric_and_meets_the_other_solvers():
 def test_missing_parameter_names_stage_key_and_experiment():
     doc = synthetic_doc()
     del doc["stages"]["suspension"]["spring_rate_front"]
-    with pytest.raises(StageError, match=r"stages\.suspension\.spring_rate_front missing \(produced by suspension "
-                                         r"stage \(vehicle XML front springs"):
+    with pytest.raises(
+        StageError,
+        match=r"stages\.suspension\.spring_rate_front missing \(produced by suspension "
+        r"stage \(vehicle XML front springs",
+    ):
         synthetic_parameters(doc)
 
 
 def test_missing_stage_lists_every_key():
     doc = synthetic_doc()
     del doc["stages"]["braking"]
-    with pytest.raises(StageError,
-                       match=r"(?s)3 problems:.*max_brake_torque_front missing \(produced by braking stage"):
+    with pytest.raises(
+        StageError, match=r"(?s)3 problems:.*max_brake_torque_front missing \(produced by braking stage"
+    ):
         synthetic_parameters(doc)
 
 
@@ -233,17 +276,22 @@ def test_wrong_unit_is_an_error():
 
 def test_network_ride_height_range_must_hold_the_workbook_ride_heights():
     import dataclasses
+
     base = synthetic_network()
     lo = base.input_min.copy()
     lo[0] = 0.04  # front domain starts above the static 30 mm
     bad = dataclasses.replace(base, input_min=lo)
-    with pytest.raises(StageError, match=r"front_ride_height range \[40\.0, 80\.0\] mm does not contain the "
-                                         r"workbook's static ride_height_front = 30\.0 mm"):
+    with pytest.raises(
+        StageError,
+        match=r"front_ride_height range \[40\.0, 80\.0\] mm does not contain the "
+        r"workbook's static ride_height_front = 30\.0 mm",
+    ):
         synthetic_parameters(network=bad)
 
 
 def test_network_with_other_inputs_is_an_error():
     import dataclasses
+
     bad = dataclasses.replace(synthetic_network(), input_names=("a", "b", "c", "d", "e"))
     with pytest.raises(StageError, match=r"inputs \['a', 'b', 'c', 'd', 'e'\]; expected \['front_ride_height'"):
         synthetic_parameters(network=bad)

@@ -18,15 +18,23 @@ from carparam.results import ParameterValue, StageResult
 from carparam.workbook import read_workbook, write_outputs
 
 STAGES = {
-    "static": StageResult("static", {
-        "total_mass": ParameterValue(673.0, "kg", "total vehicle mass", "static experiment"),
-        "cog_x": ParameterValue(np.float64(1.6364338781575036), "m", "CoG behind the front axle", "static experiment"),
-    }).parameter_table(),
-    "braking": StageResult("braking", {
-        "max_brake_torque_front": ParameterValue(3034.4544, "N.m", "front axle", "2 BB p A R mu"),
-        "gear_ratios": ParameterValue([2.92, 2.17, 1.76], "1", "gears"),
-        "method": ParameterValue("engine", "1", "traction curve"),
-    }).parameter_table(),
+    "static": StageResult(
+        "static",
+        {
+            "total_mass": ParameterValue(673.0, "kg", "total vehicle mass", "static experiment"),
+            "cog_x": ParameterValue(
+                np.float64(1.6364338781575036), "m", "CoG behind the front axle", "static experiment"
+            ),
+        },
+    ).parameter_table(),
+    "braking": StageResult(
+        "braking",
+        {
+            "max_brake_torque_front": ParameterValue(3034.4544, "N.m", "front axle", "2 BB p A R mu"),
+            "gear_ratios": ParameterValue([2.92, 2.17, 1.76], "1", "gears"),
+            "method": ParameterValue("engine", "1", "traction curve"),
+        },
+    ).parameter_table(),
 }
 INPUTS = {"vehicle_xml": "a" * 64, "static_fmu": "b" * 64}
 
@@ -40,7 +48,9 @@ def _write(out, **kw):
 def test_workbook_round_trip(tmp_path):
     from openpyxl import load_workbook
 
-    xlsx, js = _write(tmp_path / "out" / "f3-ref", curves={"traction": {"speed": [0.0, 10.0, 20.0], "force": [5e3, 4e3]}})
+    xlsx, js = _write(
+        tmp_path / "out" / "f3-ref", curves={"traction": {"speed": [0.0, 10.0, 20.0], "force": [5e3, 4e3]}}
+    )
     assert xlsx.name == "parameters.xlsx" and js.name == "parameters.json"
     wb = read_workbook(xlsx)
     assert list(wb) == ["static", "braking", "traction", "Provenance"]
@@ -69,8 +79,13 @@ def test_json_shape(tmp_path):
     assert {"car", "inputs", "stages"} <= set(doc)
     assert doc["car"] == "f3-ref" and doc["inputs"] == INPUTS and doc["code_version"] == "0123456789abcdef"
     assert set(doc["stages"]) == {"static", "braking"}
-    assert doc["stages"]["static"]["total_mass"] == {"kind": "scalar", "value": 673.0, "unit": "kg", "description": "total vehicle mass",
-                                                     "source": "static experiment"}
+    assert doc["stages"]["static"]["total_mass"] == {
+        "kind": "scalar",
+        "value": 673.0,
+        "unit": "kg",
+        "description": "total vehicle mass",
+        "source": "static experiment",
+    }
     assert doc["stages"]["braking"]["gear_ratios"]["value"] == [2.92, 2.17, 1.76]
     assert doc["stages"]["static"]["cog_x"]["value"] == 1.6364338781575036  # exact in JSON
     assert doc["metrics"]["static"]["load_balance_error"] == -1e-5
@@ -125,11 +140,13 @@ def test_atomic_write_keeps_normal_file_permissions(tmp_path):
 
 # --- artefact store ---------------------------------------------------------------------------------
 
+
 def test_artefact_path_pattern_and_sidecar(tmp_path):
     store = ArtefactStore(tmp_path)
     data = b"time,fz\n0,1\n"
-    rec = store.write_bytes("static", "settling", "csv", data, inputs={"fmu": "c" * 64}, units={"fz": "N"},
-                            code="feedfacecafebeef")
+    rec = store.write_bytes(
+        "static", "settling", "csv", data, inputs={"fmu": "c" * 64}, units={"fz": "N"}, code="feedfacecafebeef"
+    )
     sha = hashlib.sha256(data).hexdigest()
     assert rec == {"path": f"artefacts/static/settling__{sha[:12]}.csv", "sha256": sha}
     assert (tmp_path / rec["path"]).read_bytes() == data
@@ -182,11 +199,21 @@ def test_curves_get_their_own_sheet_and_fits_one_row_per_coefficient(tmp_path):
     from openpyxl import load_workbook
 
     speed = [float(i) for i in range(20)]
-    stages = {"engine": {"wheel_speed": {"value": speed, "unit": "rad/s"},
-                         "shift_engine_speed": {"value": [8000.0, 7900.0], "unit": "rpm"}},
-              "suspension": {"front_corner_damper": {"value": [1.0, -2.0, 3.0], "unit": "1",
-                                                     "basis": ["1", "z", "z^2"], "r2": 0.999,
-                                                     "range": {"z": [-0.03, 0.03]}}}}
+    stages = {
+        "engine": {
+            "wheel_speed": {"value": speed, "unit": "rad/s"},
+            "shift_engine_speed": {"value": [8000.0, 7900.0], "unit": "rpm"},
+        },
+        "suspension": {
+            "front_corner_damper": {
+                "value": [1.0, -2.0, 3.0],
+                "unit": "1",
+                "basis": ["1", "z", "z^2"],
+                "r2": 0.999,
+                "range": {"z": [-0.03, 0.03]},
+            }
+        },
+    }
     xlsx, _ = write_outputs(tmp_path, car="c", inputs={}, stages=stages, code_version="v")
     wb = load_workbook(xlsx, read_only=True)
     assert "engine curves" in wb.sheetnames

@@ -66,19 +66,32 @@ OWN_VEHICLE_MAPPING = """
 "engine.inertia" = { path = "PowerUnit/RotatingInertia" }
 """
 _CORNER = {
-    "wheel_centre_x": "WheelCentre@X", "wheel_centre_y": "WheelCentre@HalfTrack", "unsprung_mass": "UnsprungWeight",
-    "wheel_spin_inertia": "WheelInertia", "spring_rate": "Spring@Stiffness",
+    "wheel_centre_x": "WheelCentre@X",
+    "wheel_centre_y": "WheelCentre@HalfTrack",
+    "unsprung_mass": "UnsprungWeight",
+    "wheel_spin_inertia": "WheelInertia",
+    "spring_rate": "Spring@Stiffness",
     "spring_motion_ratio": "Spring@MotionRatio",
-    "heave_spring_rate": "ThirdSpring@Stiffness", "heave_motion_ratio": "ThirdSpring@MotionRatio",
-    "arb_rate": "Stabiliser@Stiffness", "arb_motion_ratio": "Stabiliser@Ratio", "damper_rate": "Damper@Coefficient",
-    "heave_damper_rate": "ThirdDamper@Coefficient", "static_camber": "Camber", "tyre_file": "Tyre@File",
-    "brake_piston_area": "Caliper@PistonArea", "brake_effective_radius": "Disc@EffectiveRadius",
-    "brake_pad_friction": "Pad@Mu"}
+    "heave_spring_rate": "ThirdSpring@Stiffness",
+    "heave_motion_ratio": "ThirdSpring@MotionRatio",
+    "arb_rate": "Stabiliser@Stiffness",
+    "arb_motion_ratio": "Stabiliser@Ratio",
+    "damper_rate": "Damper@Coefficient",
+    "heave_damper_rate": "ThirdDamper@Coefficient",
+    "static_camber": "Camber",
+    "tyre_file": "Tyre@File",
+    "brake_piston_area": "Caliper@PistonArea",
+    "brake_effective_radius": "Disc@EffectiveRadius",
+    "brake_pad_friction": "Pad@Mu",
+}
 _UNITLESS = {"spring_motion_ratio", "heave_motion_ratio", "brake_pad_friction"}
 OWN_VEHICLE_MAPPING += "".join(
-    f"\"{axle}.{name}\" = {{ path = \"Suspension/Corner[@side='{axle[0].upper()}']/{where}\""
-    + (', unit = "1"' if name in _UNITLESS else "") + " }\n"
-    for axle in ("front", "rear") for name, where in _CORNER.items())
+    f'"{axle}.{name}" = {{ path = "Suspension/Corner[@side=\'{axle[0].upper()}\']/{where}"'
+    + (', unit = "1"' if name in _UNITLESS else "")
+    + " }\n"
+    for axle in ("front", "rear")
+    for name, where in _CORNER.items()
+)
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +105,9 @@ def static_fmu(tmp_path_factory):
 
 
 def _confirm(path: Path, extra: str = "") -> None:
-    text = "\n".join(line[len(CONFIRM):] if line.startswith(CONFIRM) else line
-                     for line in path.read_text().splitlines())
+    text = "\n".join(
+        line[len(CONFIRM) :] if line.startswith(CONFIRM) else line for line in path.read_text().splitlines()
+    )
     path.write_text(text.replace("[parameters]\n", "[parameters]\n" + extra, 1) if extra else text)
 
 
@@ -106,21 +120,41 @@ def _stages(car_dir: Path, fmu: Path) -> dict:
     outputs = mapping.output_variables(STATIC_SIGNALS)
     check_variables(fmu, outputs + list(mapping.parameters), mapping_file=mapping.path)
     resolve = make_resolver(vehicle, tyres, car.stage_options("static"), mapping.path)
-    run = simulate_fmu(fmu, start_values=mapping.start_values(resolve), output=outputs, start_time=mapping.start_time,
-                       stop_time=mapping.stop_time, step_size=mapping.step_size)
+    run = simulate_fmu(
+        fmu,
+        start_values=mapping.start_values(resolve),
+        output=outputs,
+        start_time=mapping.start_time,
+        stop_time=mapping.stop_time,
+        step_size=mapping.step_size,
+    )
     final = {k: float(v[-1]) for k, v in mapping.to_semantic(run, STATIC_SIGNALS).items()}
     static = compute_static_parameters(final, **car.stage_options("static"))
     opts = car.stage_options("braking")
-    axles = {a: BrakeAxle(vehicle[f"{a}.brake_piston_area"], vehicle[f"{a}.brake_effective_radius"],
-                          vehicle[f"{a}.brake_pad_friction"]) for a in ("front", "rear")}
-    braking = compute_braking_parameters(axles["front"], axles["rear"],
-                                         max_pressure_pa=to_si(opts["max_pressure_bar"], "bar"),
-                                         brake_bias_front=opts["brake_bias_front"])
+    axles = {
+        a: BrakeAxle(
+            vehicle[f"{a}.brake_piston_area"],
+            vehicle[f"{a}.brake_effective_radius"],
+            vehicle[f"{a}.brake_pad_friction"],
+        )
+        for a in ("front", "rear")
+    }
+    braking = compute_braking_parameters(
+        axles["front"],
+        axles["rear"],
+        max_pressure_pa=to_si(opts["max_pressure_bar"], "bar"),
+        brake_bias_front=opts["brake_bias_front"],
+    )
     rpm = 60.0 / (2.0 * math.pi)
     curve = full_throttle_curve(vehicle["engine.speed"] * rpm, vehicle["engine.throttle"], vehicle["engine.torque"])
-    env = wheel_torque_envelope(curve.engine_speed_rpm, curve.engine_torque_nm, vehicle["drivetrain.gear_ratios"],
-                                vehicle["drivetrain.final_drive"], vehicle["drivetrain.primary_ratio"],
-                                vehicle["drivetrain.efficiency"])
+    env = wheel_torque_envelope(
+        curve.engine_speed_rpm,
+        curve.engine_torque_nm,
+        vehicle["drivetrain.gear_ratios"],
+        vehicle["drivetrain.final_drive"],
+        vehicle["drivetrain.primary_ratio"],
+        vehicle["drivetrain.efficiency"],
+    )
     return {"vehicle": vehicle, "static": static, "braking": braking, "engine": env}
 
 
@@ -131,17 +165,34 @@ def own(tmp_path_factory, static_fmu):
     root = tmp_path_factory.mktemp("own")
     car = root / "oc-1"
     # step 1: carparam new-car
-    assert main(["new-car", str(car), "--xml", str(OWN_XML), "--fmu", f"static={static_fmu}",
-                 "--tir", f"front={REF / 'tyres' / 'front.tir'}", "--tir", f"rear={REF / 'tyres' / 'rear.tir'}"]) == 0
+    assert (
+        main(
+            [
+                "new-car",
+                str(car),
+                "--xml",
+                str(OWN_XML),
+                "--fmu",
+                f"static={static_fmu}",
+                "--tir",
+                f"front={REF / 'tyres' / 'front.tir'}",
+                "--tir",
+                f"rear={REF / 'tyres' / 'rear.tir'}",
+            ]
+        )
+        == 0
+    )
     # step 2: carparam check lists what is left (the skeletons' suggestions are not yet confirmed)
     assert main(["check", str(car)]) == 1
     # step 3: the vehicle mapping for this layout (units come from the XML's unit attributes)
     (car / "mappings" / "vehicle.toml").write_text(OWN_VEHICLE_MAPPING)
     # step 4: the static mapping's suggestions checked and accepted, the three it could not find added;
     # car.toml: the suggested braking options accepted
-    _confirm(car / "mappings" / "static.toml",
-             'ballast_x = { source = "vehicle:ballast.cog_x" }\nballast_y = { source = "vehicle:ballast.cog_y" }\n'
-             'ballast_z = { source = "vehicle:ballast.cog_z" }\n')
+    _confirm(
+        car / "mappings" / "static.toml",
+        'ballast_x = { source = "vehicle:ballast.cog_x" }\nballast_y = { source = "vehicle:ballast.cog_y" }\n'
+        'ballast_z = { source = "vehicle:ballast.cog_z" }\n',
+    )
     _confirm(car / "car.toml")
     assert [unconfirmed_lines(p) for p in (car / "car.toml", car / "mappings" / "static.toml")] == [[], []]
     # step 5: carparam check is clean, then run

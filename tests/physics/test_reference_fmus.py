@@ -15,8 +15,9 @@ def test_every_reference_fmu_validates_clean(repo_root, car):
     from refcar.fmubuild import kind_path
 
     built = build_car_fmus(repo_root / "data" / "cars" / car)
-    expected = {"static", "acceleration"} | ({"suspension_front", "suspension_rear", "aero_map"}
-                                            if car == "f3-ref" else set())
+    expected = {"static", "acceleration"} | (
+        {"suspension_front", "suspension_rear", "aero_map"} if car == "f3-ref" else set()
+    )
     assert expected <= set(built)
     for name, path in built.items():
         for kind in EXTRA_KINDS:
@@ -25,10 +26,13 @@ def test_every_reference_fmu_validates_clean(repo_root, car):
             assert validate_fmu(str(variant)) == [], (name, kind)
 
 
-@pytest.mark.parametrize("experiment, outputs", [
-    ("aero_map", ["Cx", "Czf", "Czr"]),
-    ("suspension_front", ["mr_damper_left", "camber_left"]),
-])
+@pytest.mark.parametrize(
+    "experiment, outputs",
+    [
+        ("aero_map", ["Cx", "Czf", "Czr"]),
+        ("suspension_front", ["mr_damper_left", "camber_left"]),
+    ],
+)
 def test_sampled_model_exchange_equals_co_simulation(repo_root, experiment, outputs):
     """A model without continuous states runs in ME as a sampled model: the same numbers as CS."""
     from carparam.car import load_car
@@ -72,8 +76,14 @@ def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
     fmu, m, sv = _stage_inputs(repo_root, "static")
 
     def stage(path):
-        r = simulate_fmu(path, start_values=sv, output=m.output_variables(STATIC_SIGNALS), start_time=m.start_time,
-                         stop_time=m.stop_time, step_size=m.step_size)
+        r = simulate_fmu(
+            path,
+            start_values=sv,
+            output=m.output_variables(STATIC_SIGNALS),
+            start_time=m.start_time,
+            stop_time=m.stop_time,
+            step_size=m.step_size,
+        )
         final = {k: float(v[-1]) for k, v in m.to_semantic(r, STATIC_SIGNALS).items() if k != "time"}
         return {k: p.value for k, p in compute_static_parameters(final).parameters.items()}
 
@@ -97,8 +107,14 @@ def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
     signals = [s for s in ("wheel_speed", "wheel_torque", "clutch", "gear") if s in m.signals or s != "gear"]
 
     def curve(path):
-        r = simulate_fmu(path, start_values=sv, output=m.output_variables(signals), start_time=m.start_time,
-                         stop_time=m.stop_time, step_size=m.step_size)
+        r = simulate_fmu(
+            path,
+            start_values=sv,
+            output=m.output_variables(signals),
+            start_time=m.start_time,
+            stop_time=m.stop_time,
+            step_size=m.step_size,
+        )
         log = acceleration_log_from_signals(m.to_semantic(r, signals), {s: s for s in ["time", *signals]})
         return extract_wheel_torque_curve(log)
 

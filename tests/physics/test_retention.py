@@ -12,27 +12,34 @@ import time
 import pytest
 
 from carparam.artefacts import ArtefactStore
-from carparam.retention import RunInProgress, collect_garbage, plan_gc, run_lock
+from carparam.retention import RunInProgress, collect_garbage, plan_gc
 
 
 def _folder(tmp_path):
     """out/<car> with 3 archived runs (old1, old2, latest), each referencing its own table version."""
     out = tmp_path / "out" / "c"
     store = ArtefactStore(out)
-    recs = {n: store.write_json("static", "parameters", {"version": n}, inputs={"x": n}, code="c")
-            for n in ("old1", "old2", "new")}
+    recs = {
+        n: store.write_json("static", "parameters", {"version": n}, inputs={"x": n}, code="c")
+        for n in ("old1", "old2", "new")
+    }
     stray = store.write_json("static", "table", {"unused": True}, inputs={}, code="c")
     (out / "history").mkdir()
     for i, n in enumerate(("old1", "old2", "new")):
         f = out / "history" / f"run-{n}.json"
         f.write_text(json.dumps({"stages": {}, "artefacts": {"static": {"parameters": recs[n]}}}))
         os.utime(f, (1_000_000 + i, 1_000_000 + i))
-    (out / "parameters.json").write_text(json.dumps({"stages": {}, "artefacts": {"static": {"parameters": recs["new"]}}}))
+    (out / "parameters.json").write_text(
+        json.dumps({"stages": {}, "artefacts": {"static": {"parameters": recs["new"]}}})
+    )
     cache = out / ".cache"
     cache.mkdir()
     for n in ("old1", "new"):  # Prefect's result records: the result is a JSON string inside JSON
-        (cache / f"key-{n}").write_text(json.dumps({"metadata": {}, "result": json.dumps(
-            {"stage": "static", "artefacts": {"parameters": recs[n]}})}))
+        (cache / f"key-{n}").write_text(
+            json.dumps(
+                {"metadata": {}, "result": json.dumps({"stage": "static", "artefacts": {"parameters": recs[n]}})}
+            )
+        )
     (cache / "key-plain").write_text(json.dumps({"metadata": {}, "result": "42"}))
     return out, recs, stray
 
@@ -58,7 +65,11 @@ def test_keeping_more_runs_keeps_their_artefacts_and_dry_run_removes_nothing(tmp
     plan = collect_garbage(out, keep=2, dry_run=True)
     assert sorted(p.name for p in plan.history) == ["run-old1.json"]
     assert {p.relative_to(out).as_posix() for p in plan.artefacts} == {
-        recs["old1"]["path"], recs["old1"]["path"] + ".json", stray["path"], stray["path"] + ".json"}
+        recs["old1"]["path"],
+        recs["old1"]["path"] + ".json",
+        stray["path"],
+        stray["path"] + ".json",
+    }
     assert [p.name for p in plan.cache] == ["key-old1"]
     assert all(p.exists() for p in plan.files)
     with pytest.raises(ValueError, match="keep = -1; expected an integer >= 0"):
@@ -83,8 +94,9 @@ with run_lock(sys.argv[1], what="run of c"):
 
 def _hold(out, seconds):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    proc = subprocess.Popen([sys.executable, "-c", _HOLDER, str(out), str(seconds)], stdout=subprocess.PIPE,
-                            text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(out), str(seconds)], stdout=subprocess.PIPE, text=True, env=env
+    )
     assert proc.stdout.readline().strip() == "held"
     return proc
 
@@ -118,11 +130,13 @@ def test_gc_command_with_car_toml_retention(tmp_path, capsys):
     out, _, _ = _folder(tmp_path)
     car = tmp_path / "car"
     car.mkdir()
-    (car / "car.toml").write_text('[car]\nid = "c"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n'
-                                  '[retention]\nkeep_runs = 2\n')
+    (car / "car.toml").write_text(
+        '[car]\nid = "c"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n[retention]\nkeep_runs = 2\n'
+    )
     assert main(["gc", "--car", str(car), "--out", str(tmp_path / "out")]) == 0
     assert "removed 1 archived run(s)" in capsys.readouterr().out
-    (car / "car.toml").write_text('[car]\nid = "c"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n'
-                                  '[retention]\nkeep_runs = "all"\n')
+    (car / "car.toml").write_text(
+        '[car]\nid = "c"\nvehicle_xml = "v.xml"\nvehicle_mapping = "m.toml"\n[retention]\nkeep_runs = "all"\n'
+    )
     assert main(["gc", "--car", str(car), "--out", str(tmp_path / "out")]) == 2
     assert "[retention] keep_runs = 'all'; expected an integer >= 0" in capsys.readouterr().err

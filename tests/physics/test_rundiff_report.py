@@ -16,14 +16,25 @@ import pytest
 from carparam.artefacts import ArtefactStore
 from carparam.errors import InputFileError
 from carparam.report import build_report_html, figure_records, finish_run, write_report
-from carparam.rundiff import (archive_run, attribute_changes, changes_markdown, diff_inputs, diff_parameters,
-                              format_diff, format_value, load_run, read_previous_run, stage_input_changes)
+from carparam.rundiff import (
+    archive_run,
+    attribute_changes,
+    changes_markdown,
+    diff_inputs,
+    diff_parameters,
+    format_diff,
+    format_value,
+    load_run,
+    read_previous_run,
+    stage_input_changes,
+)
 
 SHA = {k: hashlib.sha256(k.encode()).hexdigest() for k in ("xml-a", "xml-b", "tir-f", "tir-r", "fmu", "map")}
 
 # a 1x1 PNG (valid file signature + IHDR/IDAT/IEND)
-PNG = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9aw"
-                       "AAAABJRU5ErkJggg==")
+PNG = base64.b64decode(
+    "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg=="
+)
 
 
 def _p(value, unit="", description="", source="test"):
@@ -33,13 +44,20 @@ def _p(value, unit="", description="", source="test"):
 def _doc(friction=0.45, xml="xml-a", curve=(1.0, 2.0, 3.0), mass=673.0):
     torque = 2 * 0.6 * 120e5 * 4072e-6 * 0.115 * friction
     return {
-        "car": "f3-ref", "code_version": "c0de",
-        "inputs": {"vehicle_xml": SHA[xml], "tyre_front": SHA["tir-f"], "tyre_rear": SHA["tir-r"],
-                   "static_fmu": SHA["fmu"]},
+        "car": "f3-ref",
+        "code_version": "c0de",
+        "inputs": {
+            "vehicle_xml": SHA[xml],
+            "tyre_front": SHA["tir-f"],
+            "tyre_rear": SHA["tir-r"],
+            "static_fmu": SHA["fmu"],
+        },
         "stages": {
             "static": {"total_mass": _p(mass, "kg", "total mass"), "wheelbase": _p(2.88, "m")},
-            "braking": {"max_brake_torque_front": _p(torque, "N.m", "front <max> torque & more"),
-                        "brake_bias_front": _p(0.6, "1")},
+            "braking": {
+                "max_brake_torque_front": _p(torque, "N.m", "front <max> torque & more"),
+                "brake_bias_front": _p(0.6, "1"),
+            },
             "tyre": {"front_fy_D": _p(1.6, "1"), "curve": _p(list(curve), "N")},
         },
     }
@@ -48,16 +66,34 @@ def _doc(friction=0.45, xml="xml-a", curve=(1.0, 2.0, 3.0), mass=673.0):
 def _with_artefacts(doc, out, *, xml, static_inputs_fmu=SHA["fmu"]):
     """Write each stage's parameters artefact like the tasks do (sidecar = the inputs the stage read)."""
     store = ArtefactStore(out)
-    static_rec = store.write_json("static", "parameters", doc["stages"]["static"],
-                                  inputs={"fmu": static_inputs_fmu, "vehicle_xml": SHA[xml]}, code="s1")
+    static_rec = store.write_json(
+        "static",
+        "parameters",
+        doc["stages"]["static"],
+        inputs={"fmu": static_inputs_fmu, "vehicle_xml": SHA[xml]},
+        code="s1",
+    )
     doc["artefacts"] = {
         "static": {"parameters": static_rec},
-        "braking": {"parameters": store.write_json("braking", "parameters", doc["stages"]["braking"],
-                                                   inputs={"vehicle_xml": SHA[xml]}, code="b1")},
-        "tyre": {"parameters": store.write_json("tyre", "parameters", doc["stages"]["tyre"],
-                                                inputs={"tyre_front": SHA["tir-f"], "tyre_rear": SHA["tir-r"],
-                                                        "static_parameters": static_rec["sha256"]}, code="t1"),
-                 "figure:tyre_front_fy": store.write_bytes("tyre", "tyre_front_fy", "png", PNG)},
+        "braking": {
+            "parameters": store.write_json(
+                "braking", "parameters", doc["stages"]["braking"], inputs={"vehicle_xml": SHA[xml]}, code="b1"
+            )
+        },
+        "tyre": {
+            "parameters": store.write_json(
+                "tyre",
+                "parameters",
+                doc["stages"]["tyre"],
+                inputs={
+                    "tyre_front": SHA["tir-f"],
+                    "tyre_rear": SHA["tir-r"],
+                    "static_parameters": static_rec["sha256"],
+                },
+                code="t1",
+            ),
+            "figure:tyre_front_fy": store.write_bytes("tyre", "tyre_front_fy", "png", PNG),
+        },
     }
     return doc
 
@@ -84,10 +120,17 @@ def test_diff_added_removed_unit_change_curves_and_tolerance():
     b["stages"]["braking"]["brake_bias_front"]["unit"] = "-"  # unit alone
     b["stages"]["tyre"]["front_fy_D"]["value"] = 1.6 * (1 + 1e-15)  # below rel_tol: equal
     got = {(c.stage, c.name): c for c in diff_parameters(a, b)}
-    assert set(got) == {("static", "wheelbase"), ("static", "track"), ("braking", "brake_bias_front"),
-                        ("tyre", "curve")}
-    assert (got["static", "wheelbase"].kind, got["static", "wheelbase"].old, got["static", "wheelbase"].new) == \
-        ("removed", 2.88, None)
+    assert set(got) == {
+        ("static", "wheelbase"),
+        ("static", "track"),
+        ("braking", "brake_bias_front"),
+        ("tyre", "curve"),
+    }
+    assert (got["static", "wheelbase"].kind, got["static", "wheelbase"].old, got["static", "wheelbase"].new) == (
+        "removed",
+        2.88,
+        None,
+    )
     assert (got["static", "track"].kind, got["static", "track"].new) == ("added", 1.5)
     assert (got["braking", "brake_bias_front"].old_unit, got["braking", "brake_bias_front"].unit) == ("1", "-")
     assert got["tyre", "curve"].relative_change is None
@@ -103,7 +146,9 @@ def test_diff_inputs_lists_changed_shas():
     b["inputs"]["new_file"] = SHA["map"]
     got = diff_inputs(a, b)
     assert [(i.name, i.old_sha256, i.new_sha256) for i in got] == [
-        ("vehicle_xml", SHA["xml-a"], SHA["xml-b"]), ("new_file", None, SHA["map"])]
+        ("vehicle_xml", SHA["xml-a"], SHA["xml-b"]),
+        ("new_file", None, SHA["map"]),
+    ]
 
 
 def test_stage_input_changes_reads_the_stage_sidecars(tmp_path):
@@ -114,8 +159,7 @@ def test_stage_input_changes_reads_the_stage_sidecars(tmp_path):
     # whose (shared) sidecar now lists the new XML: no change seen for static, nor for tyre (same upstream)
     assert got == {"static": [], "braking": ["vehicle_xml"], "tyre": []}
     # without the sidecars every stage gets the run's changed inputs
-    assert stage_input_changes(a, b) == {"static": ["vehicle_xml"], "braking": ["vehicle_xml"],
-                                         "tyre": ["vehicle_xml"]}
+    assert stage_input_changes(a, b) == {"static": ["vehicle_xml"], "braking": ["vehicle_xml"], "tyre": ["vehicle_xml"]}
 
 
 def test_upstream_artefact_and_local_names_are_attributed(tmp_path):

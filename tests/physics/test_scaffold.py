@@ -33,8 +33,9 @@ def ref_fmus(tmp_path_factory):
 
 def confirm_all(path: Path) -> dict:
     """Accept every suggestion of a scaffolded file (what a user does after checking them) and parse it."""
-    text = "\n".join(line[len(CONFIRM):] if line.startswith(CONFIRM) else line
-                     for line in path.read_text().splitlines())
+    text = "\n".join(
+        line[len(CONFIRM) :] if line.startswith(CONFIRM) else line for line in path.read_text().splitlines()
+    )
     path.write_text(text)
     return tomllib.loads(text)
 
@@ -74,12 +75,15 @@ def test_the_cli_refuses_an_existing_folder_with_exit_2(tmp_path, capsys):
     assert "suggestions to check" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("kwargs, error, match", [
-    ({"xml": "missing.xml"}, InputFileError, r"missing\.xml: vehicle XML: file not found"),
-    ({"xml": OWN_XML, "fmus": {"braking": OWN_XML}}, InputFileError, r"unknown experiment\(s\) \['braking'\]"),
-    ({"xml": OWN_XML, "tyres": {"middle": TYRES["front"]}}, InputFileError, r"unknown tyre axle\(s\) \['middle'\]"),
-    ({"xml": OWN_XML, "fmus": {"static": OWN_XML}}, FmuError, r"not an FMU \(not a zip archive\)"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        ({"xml": "missing.xml"}, InputFileError, r"missing\.xml: vehicle XML: file not found"),
+        ({"xml": OWN_XML, "fmus": {"braking": OWN_XML}}, InputFileError, r"unknown experiment\(s\) \['braking'\]"),
+        ({"xml": OWN_XML, "tyres": {"middle": TYRES["front"]}}, InputFileError, r"unknown tyre axle\(s\) \['middle'\]"),
+        ({"xml": OWN_XML, "fmus": {"static": OWN_XML}}, FmuError, r"not an FMU \(not a zip archive\)"),
+    ],
+)
 def test_bad_arguments_are_refused_before_anything_is_written(tmp_path, kwargs, error, match):
     with pytest.raises(error, match=match):
         scaffold_car(tmp_path / "car", **kwargs)
@@ -106,7 +110,8 @@ def test_a_unit_the_xml_does_not_state_stays_unknown_until_the_user_writes_it(tm
     # 1.0 could be a length in m or mm: no guess; a gear ratio of 2.92 can only be unit "1"
     assert '"Transmission/Gears", unit = "1"' in lines['"drivetrain.gear_ratios"']
     assert lines['"front.tyre_file"'].startswith(
-        '"front.tyre_file" = { path = "Suspension/Corner[@side=\'F\']/Tyre@File" }')
+        '"front.tyre_file" = { path = "Suspension/Corner[@side=\'F\']/Tyre@File" }'
+    )
     mapping = tmp_path / "m.toml"
     mapping.write_text('[parameters]\n"chassis.cog_x" = { path = "Body/CentreOfGravity@X", unit = "?" }\n')
     with pytest.raises(VehicleParameterError, match=r"chassis\.cog_x: unit '\?'"):
@@ -139,7 +144,10 @@ def test_suggestions_for_the_reference_car_equal_its_hand_written_mappings(tmp_p
     got = _entries(confirm_all(maps / "static.toml"), "parameters", "source")
     want = _entries(ref("static"), "parameters", "source")
     assert {k: got.get(k) for k in want if got.get(k) != want[k]} == {  # found no word for "CoG" in these
-        "ballast_x": None, "ballast_y": None, "ballast_z": None}
+        "ballast_x": None,
+        "ballast_y": None,
+        "ballast_z": None,
+    }
 
 
 @needs_gcc
@@ -162,8 +170,11 @@ def test_csv_route_mappings_equal_the_hand_written_column_mappings(tmp_path):
     from carparam.car import load_car
 
     res = REPO / "tests" / "resources" / "suspension"
-    scaffold_car(tmp_path / "car", xml=OWN_XML, csvs={"suspension_front": res / "front_sweep.csv",
-                                                      "suspension_rear": res / "rear_sweep.csv"})
+    scaffold_car(
+        tmp_path / "car",
+        xml=OWN_XML,
+        csvs={"suspension_front": res / "front_sweep.csv", "suspension_rear": res / "rear_sweep.csv"},
+    )
     for axle, hand in (("front", "mapping.toml"), ("rear", "mapping_rear.toml")):
         got = confirm_all(tmp_path / "car" / "mappings" / f"suspension_{axle}.toml")["columns"]
         assert got == tomllib.loads((res / hand).read_text())["columns"], axle

@@ -21,8 +21,15 @@ CAR = REPO / "data" / "cars" / "f3-ref"
 SRC = Path(carparam.__file__).resolve().parent
 
 #: the stage modules of the full-car flow (the registry itself lives in flows/full_car.py)
-STAGE_MODULES = ("carparam.static", "carparam.braking", "carparam.tyre.stage", "carparam.engine",
-                 "carparam.acceleration", "carparam.suspension.stage", "carparam.aero.stage")
+STAGE_MODULES = (
+    "carparam.static",
+    "carparam.braking",
+    "carparam.tyre.stage",
+    "carparam.engine",
+    "carparam.acceleration",
+    "carparam.suspension.stage",
+    "carparam.aero.stage",
+)
 AERO = {"carparam.aero.stage"}
 
 
@@ -33,14 +40,25 @@ def car():
 
 # ----------------------------------------------------------------------------- result shape
 
+
 def test_result_round_trips_through_json_with_curves_sharing_an_axis():
-    r = StageResult("s", {"a": ParameterValue(1.5, "m", "a length", "hand")},
-                    curves={"torque": Curve("speed", [0.0, 1.0], "rad/s", [10.0, 20.0], "N.m"),
-                            "gear": Curve("speed", [0.0, 1.0], "rad/s", [1.0, 2.0], "1")},
-                    fits={"mr": Fit("polynomial", [1.0, 2.0], ["1", "z"], {"z": "m"}, {"z": [-0.03, 0.03]}, "1",
-                                    statistics={"r2": 0.99})}, metrics={"n": 3}, notes=("a note",))
+    r = StageResult(
+        "s",
+        {"a": ParameterValue(1.5, "m", "a length", "hand")},
+        curves={
+            "torque": Curve("speed", [0.0, 1.0], "rad/s", [10.0, 20.0], "N.m"),
+            "gear": Curve("speed", [0.0, 1.0], "rad/s", [1.0, 2.0], "1"),
+        },
+        fits={
+            "mr": Fit(
+                "polynomial", [1.0, 2.0], ["1", "z"], {"z": "m"}, {"z": [-0.03, 0.03]}, "1", statistics={"r2": 0.99}
+            )
+        },
+        metrics={"n": 3},
+        notes=("a note",),
+    )
     table = r.parameter_table()
-    assert list(table) == ["a", "speed", "torque", "gear", "mr"]      # one x entry for both curves
+    assert list(table) == ["a", "speed", "torque", "gear", "mr"]  # one x entry for both curves
     assert table["torque"] == {"kind": "curve", "value": [10.0, 20.0], "unit": "N.m", "x": "speed"}
     assert table["mr"]["basis"] == ["1", "z"] and table["mr"]["range"] == {"z": [-0.03, 0.03]}
     back = StageResult.from_json(r.to_json())
@@ -56,11 +74,17 @@ def test_result_refuses_a_name_twice_and_mismatched_curves():
     with pytest.raises(ValueError, match="2 x values but 1 y values"):
         Curve("x", [0.0, 1.0], "m", [1.0], "N")
     with pytest.raises(ValueError, match="x axis speed differs"):
-        StageResult("s", curves={"a": Curve("speed", [0.0, 1.0], "m", [1.0, 2.0], "N"),
-                                 "b": Curve("speed", [0.0, 2.0], "m", [1.0, 2.0], "N")}).parameter_table()
+        StageResult(
+            "s",
+            curves={
+                "a": Curve("speed", [0.0, 1.0], "m", [1.0, 2.0], "N"),
+                "b": Curve("speed", [0.0, 2.0], "m", [1.0, 2.0], "N"),
+            },
+        ).parameter_table()
 
 
 # ----------------------------------------------------------------------------- options
+
 
 def test_options_error_names_car_toml_table_key_value_and_expectation(car):
     from carparam.braking import STAGE as BRAKING
@@ -72,12 +96,18 @@ def test_options_error_names_car_toml_table_key_value_and_expectation(car):
     text = str(exc.value)
     assert text.startswith(where + ": ")
     assert "[options.tyre] n_point = 61: unknown option; expected one of kappa_range" in text
-    assert "[options.tyre] n_points = 'many': " in text          # both problems in one message
-    with pytest.raises(InputFileError, match=r"\[options.braking\] brake_bias_front = 1.2: "
-                                             r"input should be less than 1"):
+    assert "[options.tyre] n_points = 'many': " in text  # both problems in one message
+    with pytest.raises(
+        InputFileError,
+        match=r"\[options.braking\] brake_bias_front = 1.2: "
+        r"input should be less than 1",
+    ):
         BRAKING.Options.from_table({"max_pressure_bar": 120.0, "brake_bias_front": 1.2}, stage="braking")
-    with pytest.raises(InputFileError, match=r"\[options.braking\] max_pressure_bar missing; expected a value "
-                                             r"\(maximum brake line pressure \[bar\]"):
+    with pytest.raises(
+        InputFileError,
+        match=r"\[options.braking\] max_pressure_bar missing; expected a value "
+        r"\(maximum brake line pressure \[bar\]",
+    ):
         BRAKING.Options.from_table({"brake_bias_front": 0.6}, stage="braking")
     with pytest.raises(InputFileError, match=r"\[options.tyre\]: TyreFitOptions.kappa_range = \(0.3, -0.3\)"):
         TYRE.Options.from_table({"kappa_range": [0.3, -0.3]}, stage="tyre")
@@ -85,10 +115,11 @@ def test_options_error_names_car_toml_table_key_value_and_expectation(car):
     opts = TYRE.Options.from_table({}, stage="tyre")
     with pytest.raises(Exception, match="frozen"):
         opts.n_points = 3
-    assert TYRE.Options.model_json_schema()["properties"]["n_points"]["minimum"] == 5   # the UI's run form
+    assert TYRE.Options.model_json_schema()["properties"]["n_points"]["minimum"] == 5  # the UI's run form
 
 
 # ----------------------------------------------------------------------------- import closure
+
 
 def test_closure_follows_lazy_and_relative_imports_and_packages():
     files = {p.relative_to(SRC).as_posix() for p in module_closure("carparam.tyre.stage")}
@@ -132,7 +163,7 @@ def test_comment_in_an_unrelated_module_changes_nothing_but_counts_inside_the_cl
         f = src_copy / name
         f.write_text(f.read_text() + "\n# a comment\n")
     assert _hashes(src_copy) == before
-    f = src_copy / "static.py"                 # documented: comment-only edits in the closure count
+    f = src_copy / "static.py"  # documented: comment-only edits in the closure count
     f.write_text(f.read_text() + "\n# a comment\n")
     after = _hashes(src_copy)
     assert {m for m in STAGE_MODULES if after[m] != before[m]} == {"carparam.static"}
@@ -140,20 +171,35 @@ def test_comment_in_an_unrelated_module_changes_nothing_but_counts_inside_the_cl
 
 # ----------------------------------------------------------------------------- key convention
 
-@pytest.mark.parametrize("name,problem", [
-    ("front_fx_B", "axle/corner 'front' not last; expected e.g. 'fx_B_front'"),
-    ("wheel_load_front_n", "unit 'n' in the key"),
-    ("front_rolling_radius_m", "unit 'm' in the key"),
-    ("fy_rms_error_pct_rear", "unit 'pct' in the key"),
-    ("fl_wheel_load", "axle/corner 'fl' not last"),
-    ("load-front", "expected letters and digits"),
-])
+
+@pytest.mark.parametrize(
+    "name,problem",
+    [
+        ("front_fx_B", "axle/corner 'front' not last; expected e.g. 'fx_B_front'"),
+        ("wheel_load_front_n", "unit 'n' in the key"),
+        ("front_rolling_radius_m", "unit 'm' in the key"),
+        ("fy_rms_error_pct_rear", "unit 'pct' in the key"),
+        ("fl_wheel_load", "axle/corner 'fl' not last"),
+        ("load-front", "expected letters and digits"),
+    ],
+)
 def test_key_convention_flags(name, problem):
     assert any(problem in p for p in key_problems(name)), key_problems(name)
 
 
-@pytest.mark.parametrize("name", ["wheel_load_front", "fx_B_front", "fx_dD_dFz_rear", "torsion_bar_rear",
-                                  "offgrid_Cx_p99_error", "spring_rate_front", "max_brake_torque", "cog_height"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "wheel_load_front",
+        "fx_B_front",
+        "fx_dD_dFz_rear",
+        "torsion_bar_rear",
+        "offgrid_Cx_p99_error",
+        "spring_rate_front",
+        "max_brake_torque",
+        "cog_height",
+    ],
+)
 def test_key_convention_accepts(name):
     assert key_problems(name) == []
 
@@ -166,8 +212,9 @@ def test_stages_without_fmus_publish_conventional_keys_with_units(car):
 
     braking = BRAKING.run(StageInputs(car), BRAKING.options(car))
     engine = ENGINE.run(StageInputs(car), ENGINE.options(car))
-    static = StageResult("static", {"wheel_load_front": ParameterValue(1424.9, "N"),
-                                    "wheel_load_rear": ParameterValue(1875.0, "N")})
+    static = StageResult(
+        "static", {"wheel_load_front": ParameterValue(1424.9, "N"), "wheel_load_rear": ParameterValue(1875.0, "N")}
+    )
     tyre = TYRE.run(StageInputs(car, {"static": UpstreamResult(static, {}, Path("."))}), TYRE.options(car))
     tables = {r.stage: r.parameter_table() for r in (braking, engine, tyre)}
     assert check_keys(tables) == []
@@ -177,4 +224,5 @@ def test_stages_without_fmus_publish_conventional_keys_with_units(car):
     assert tyre.parameters["camber_rear"].value == pytest.approx(math.radians(-1.5), rel=1e-15)
     # 2 BB p A R mu by hand: 2 * 0.6 * 120e5 Pa * 4072e-6 m2 * 0.115 m * 0.45
     assert braking.parameters["max_brake_torque_front"].value == pytest.approx(
-        2 * 0.6 * 120e5 * 4072e-6 * 0.115 * 0.45, rel=1e-12)
+        2 * 0.6 * 120e5 * 4072e-6 * 0.115 * 0.45, rel=1e-12
+    )

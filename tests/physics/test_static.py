@@ -36,14 +36,25 @@ def car(tmp_path_factory):
     tyres = {a: read_tir(vehicle.resolve_path(vehicle[f"{a}.tyre_file"])) for a in ("front", "rear")}
     mapping = read_experiment_mapping(folder / "mappings" / "static.toml")
     resolve = make_resolver(vehicle, tyres, {}, mapping.path)
-    return {"fmu": built["static"], "vehicle": vehicle, "tyres": tyres, "mapping": mapping,
-            "start_values": mapping.start_values(resolve)}
+    return {
+        "fmu": built["static"],
+        "vehicle": vehicle,
+        "tyres": tyres,
+        "mapping": mapping,
+        "start_values": mapping.start_values(resolve),
+    }
 
 
 def _run(car, **kw):
     m = car["mapping"]
-    r = simulate_fmu(car["fmu"], start_values=car["start_values"], output=m.output_variables(STATIC_SIGNALS),
-                     start_time=m.start_time, stop_time=kw.pop("stop_time", m.stop_time), step_size=m.step_size)
+    r = simulate_fmu(
+        car["fmu"],
+        start_values=car["start_values"],
+        output=m.output_variables(STATIC_SIGNALS),
+        start_time=m.start_time,
+        stop_time=kw.pop("stop_time", m.stop_time),
+        step_size=m.step_size,
+    )
     signals = m.to_semantic(r, STATIC_SIGNALS)
     return {k: float(v[-1]) for k, v in signals.items() if k != "time"}
 
@@ -60,22 +71,29 @@ def result(final):
 
 def _masses(v):
     """(mass, x, y, z) of every lumped mass of the car at design, from the XML values."""
-    xf, yf, xr, yr = (v["front.wheel_centre_x"], v["front.wheel_centre_y"], v["rear.wheel_centre_x"],
-                      v["rear.wheel_centre_y"])
+    xf, yf, xr, yr = (
+        v["front.wheel_centre_x"],
+        v["front.wheel_centre_y"],
+        v["rear.wheel_centre_x"],
+        v["rear.wheel_centre_y"],
+    )
     return [
         (v["chassis.mass"], v["chassis.cog_x"], v["chassis.cog_y"], v["chassis.cog_z"]),
         (v["driver.mass"], v["driver.cog_x"], v["driver.cog_y"], v["driver.cog_z"]),
         (v["ballast.mass"], v["ballast.cog_x"], v["ballast.cog_y"], v["ballast.cog_z"]),
-        (v["front.unsprung_mass"], xf, -yf, None), (v["front.unsprung_mass"], xf, yf, None),
-        (v["rear.unsprung_mass"], xr, -yr, None), (v["rear.unsprung_mass"], xr, yr, None),
+        (v["front.unsprung_mass"], xf, -yf, None),
+        (v["front.unsprung_mass"], xf, yf, None),
+        (v["rear.unsprung_mass"], xr, -yr, None),
+        (v["rear.unsprung_mass"], xr, yr, None),
     ]
 
 
 def test_build_baked_in_the_xml_values(car):
     from fmpy import read_model_description
 
-    starts = {v.name: float(v.start) for v in read_model_description(str(car["fmu"])).modelVariables
-              if v.start is not None}
+    starts = {
+        v.name: float(v.start) for v in read_model_description(str(car["fmu"])).modelVariables if v.start is not None
+    }
     v = car["vehicle"]
     assert starts["m_chassis"] == v["chassis.mass"]
     assert starts["chassis_cog_x"] == pytest.approx(v["chassis.cog_x"], abs=0)
@@ -87,8 +105,13 @@ def test_build_baked_in_the_xml_values(car):
 def test_masses(car, result):
     v = car["vehicle"]
     p = result.parameters
-    total = (v["chassis.mass"] + v["driver.mass"] + v["ballast.mass"] + 2.0 * v["front.unsprung_mass"]
-             + 2.0 * v["rear.unsprung_mass"])
+    total = (
+        v["chassis.mass"]
+        + v["driver.mass"]
+        + v["ballast.mass"]
+        + 2.0 * v["front.unsprung_mass"]
+        + 2.0 * v["rear.unsprung_mass"]
+    )
     assert p["total_mass"].value == pytest.approx(total, rel=1e-12)
     assert p["sprung_mass"].value == pytest.approx(v["chassis.mass"] + v["driver.mass"] + v["ballast.mass"], rel=1e-12)
     assert p["unsprung_mass_front"].value == v["front.unsprung_mass"]
@@ -179,6 +202,7 @@ def test_settled_and_symmetric(final, result):
 
 # --- errors ---------------------------------------------------------------------------------------
 
+
 def test_not_settled_raises_stage_error(car):
     short = _run(car, stop_time=0.05)
     with pytest.raises(StageError, match=r"did not settle: largest DOF speed .* expected <= 0\.001"):
@@ -196,7 +220,10 @@ def test_missing_or_bad_signals_raise_stage_error(final):
         compute_static_parameters({**final, "yaw_inertia": np.nan})
     with pytest.raises(StageError, match=r"sprung .* kg \+ unsprung .* kg != total"):
         compute_static_parameters({**final, "total_mass": final["total_mass"] + 1.0})
-    swapped = {**final, "wheel_centre_rl_x": final["wheel_centre_fl_x"] - 1.0,
-               "wheel_centre_rr_x": final["wheel_centre_fr_x"] - 1.0}
+    swapped = {
+        **final,
+        "wheel_centre_rl_x": final["wheel_centre_fl_x"] - 1.0,
+        "wheel_centre_rr_x": final["wheel_centre_fr_x"] - 1.0,
+    }
     with pytest.raises(StageError, match=r"wheelbase -?[0-9.]+ m from wheel centres; expected > 0"):
         compute_static_parameters(swapped)

@@ -6,13 +6,11 @@ one :class:`InputFileError` naming the file, the field or line, the value seen a
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from carparam.car import EXPERIMENTS, ExperimentSpec, load_car, register_experiment
@@ -49,37 +47,70 @@ def _edit(path: Path, old: str, new: str) -> Path:
 
 # --------------------------------------------------------------------------- car.toml structure
 
+
 def test_reference_cars_load():
     ref = load_car(CAR)
     assert ref.id == "f3-ref" and ref.allowed_roots == (CAR.resolve(),)
-    assert set(ref.experiments) == {"static", "acceleration", "aero_map", "suspension_front", "suspension_rear",
-                                   "vehicle_dynamics"}
+    assert set(ref.experiments) == {
+        "static",
+        "acceleration",
+        "aero_map",
+        "suspension_front",
+        "suspension_rear",
+        "vehicle_dynamics",
+    }
     hyb = load_car(HYBRID)
     assert hyb.allowed_roots == (HYBRID.resolve(), CAR.resolve())
     assert hyb.vehicle_xml == XML.resolve()
 
 
-@pytest.mark.parametrize("old, new, pattern", [
-    ("[experiments.suspension_rear]", "[experiments.suspension_raer]",
-     r"\[experiments\.suspension_raer\]: no stage runs an experiment named 'suspension_raer'; "
-     r"closest: suspension_rear, suspension_front; expected one of acceleration, aero_map, static, "),
-    ("[options.tyre]", "[options.tyres]", r"\[options\.tyres\]: no stage reads options named 'tyres'; closest: tyre"),
-    ("[options.braking]", "[vehicle_override]\n\"chassis.mass\" = 500.0\n\n[options.braking]",
-     r"unknown table \[vehicle_override\]; closest: vehicle_overrides"),
-    ('name = "Reference', 'nmae = "Reference', r"\[car\] unknown key 'nmae'; closest: name"),
-    ('mapping = "mappings/static.toml"', 'maping = "mappings/static.toml"',
-     r"\[experiments\.static\] unknown key 'maping'; closest: mapping"),
-    ('fmu = "fmus/static.fmu"          #', 'fmu = "fmus/static.fmu"\ncsv = "x.csv" #',
-     r"\[experiments\.static\] unknown key 'csv'"),
-    ('id = "f3-ref"', 'id = "../../x"', r"\[car\] id = '\.\./\.\./x'; expected lower-case letters"),
-    ('id = "f3-ref"', 'id = "F3 Ref"', r"\[car\] id = 'F3 Ref'; expected"),
-    ('id = "f3-ref"', 'id = 3', r"\[car\] id missing; expected a string"),
-    ('fmu = "fmus/static.fmu"', 'fmu = "' + "../" * 24 + 'etc/passwd"',
-     r"\[experiments\.static\] fmu = '(\.\./)+etc/passwd' resolves to /etc/passwd, outside the car "
-     r"folder and its allowed roots"),
-    ('vehicle_xml = "vehicle.xml"', 'vehicle_xml = "/etc/hostname"', r"\[car\] vehicle_xml = '/etc/hostname' "
-                                                                     r"resolves to /etc/hostname, outside"),
-])
+@pytest.mark.parametrize(
+    "old, new, pattern",
+    [
+        (
+            "[experiments.suspension_rear]",
+            "[experiments.suspension_raer]",
+            r"\[experiments\.suspension_raer\]: no stage runs an experiment named 'suspension_raer'; "
+            r"closest: suspension_rear, suspension_front; expected one of acceleration, aero_map, static, ",
+        ),
+        (
+            "[options.tyre]",
+            "[options.tyres]",
+            r"\[options\.tyres\]: no stage reads options named 'tyres'; closest: tyre",
+        ),
+        (
+            "[options.braking]",
+            '[vehicle_override]\n"chassis.mass" = 500.0\n\n[options.braking]',
+            r"unknown table \[vehicle_override\]; closest: vehicle_overrides",
+        ),
+        ('name = "Reference', 'nmae = "Reference', r"\[car\] unknown key 'nmae'; closest: name"),
+        (
+            'mapping = "mappings/static.toml"',
+            'maping = "mappings/static.toml"',
+            r"\[experiments\.static\] unknown key 'maping'; closest: mapping",
+        ),
+        (
+            'fmu = "fmus/static.fmu"          #',
+            'fmu = "fmus/static.fmu"\ncsv = "x.csv" #',
+            r"\[experiments\.static\] unknown key 'csv'",
+        ),
+        ('id = "f3-ref"', 'id = "../../x"', r"\[car\] id = '\.\./\.\./x'; expected lower-case letters"),
+        ('id = "f3-ref"', 'id = "F3 Ref"', r"\[car\] id = 'F3 Ref'; expected"),
+        ('id = "f3-ref"', "id = 3", r"\[car\] id missing; expected a string"),
+        (
+            'fmu = "fmus/static.fmu"',
+            'fmu = "' + "../" * 24 + 'etc/passwd"',
+            r"\[experiments\.static\] fmu = '(\.\./)+etc/passwd' resolves to /etc/passwd, outside the car "
+            r"folder and its allowed roots",
+        ),
+        (
+            'vehicle_xml = "vehicle.xml"',
+            'vehicle_xml = "/etc/hostname"',
+            r"\[car\] vehicle_xml = '/etc/hostname' "
+            r"resolves to /etc/hostname, outside",
+        ),
+    ],
+)
 def test_car_toml_defects(tmp_path, old, new, pattern):
     car = _car_copy(tmp_path)
     _edit(car / "car.toml", old, new)
@@ -96,8 +127,11 @@ def test_hybrid_needs_its_allowed_root(tmp_path):
     (hyb / "car.toml").write_text(text)
     assert load_car(hyb).vehicle_xml == (tmp_path / "f3-ref" / "vehicle.xml").resolve()
     (hyb / "car.toml").write_text(re.sub(r"allowed_roots = .*\n", "", text))
-    with pytest.raises(InputFileError, match=r"\] (fmu|mapping|vehicle_xml) = '\.\./f3-ref/.*' resolves to .*"
-                                             r"outside the car folder and its allowed roots"):
+    with pytest.raises(
+        InputFileError,
+        match=r"\] (fmu|mapping|vehicle_xml) = '\.\./f3-ref/.*' resolves to .*"
+        r"outside the car folder and its allowed roots",
+    ):
         load_car(hyb)
     (hyb / "car.toml").write_text(text.replace('allowed_roots = ["../f3-ref"]', 'allowed_roots = ["../nowhere"]'))
     with pytest.raises(InputFileError, match=r"allowed_roots entry '\.\./nowhere' resolves to .*, not a folder"):
@@ -139,6 +173,7 @@ def test_experiment_list_is_extensible(tmp_path):
 
 # --------------------------------------------------------------------------- paths named in the XML
 
+
 def test_tyre_path_outside_the_car_is_refused_without_echo(tmp_path):
     car = _car_copy(tmp_path)
     _edit(car / "vehicle.xml", 'file="tyres/front.tir"', 'file="../../../../../../../../etc/passwd"')
@@ -162,14 +197,23 @@ def test_a_text_file_of_another_kind_is_not_echoed(tmp_path):
 
 # --------------------------------------------------------------------------- mapping files
 
-@pytest.mark.parametrize("text, pattern", [
-    ('[signal]\nposition = "pos"\n', r"unknown table \[signal\]; closest: signals"),
-    ('[signals]\nposition = { varible = "pos" }\n', r"\[signals\] position: unknown key 'varible'; closest: variable"),
-    ('[experiment]\nstop_tme = 2.0\n', r"\[experiment\] unknown key 'stop_tme'; closest: stop_time"),
-    ('[experiment]\nstop_time = "2"\n', r"\[experiment\] stop_time = '2'; expected a number"),
-    ('[parameters]\nm = { source = "vehicle:chassis.mass", units = "kg" }\n',
-     r"\[parameters\] m: unknown key 'units'; closest: unit"),
-])
+
+@pytest.mark.parametrize(
+    "text, pattern",
+    [
+        ('[signal]\nposition = "pos"\n', r"unknown table \[signal\]; closest: signals"),
+        (
+            '[signals]\nposition = { varible = "pos" }\n',
+            r"\[signals\] position: unknown key 'varible'; closest: variable",
+        ),
+        ("[experiment]\nstop_tme = 2.0\n", r"\[experiment\] unknown key 'stop_tme'; closest: stop_time"),
+        ('[experiment]\nstop_time = "2"\n', r"\[experiment\] stop_time = '2'; expected a number"),
+        (
+            '[parameters]\nm = { source = "vehicle:chassis.mass", units = "kg" }\n',
+            r"\[parameters\] m: unknown key 'units'; closest: unit",
+        ),
+    ],
+)
 def test_experiment_mapping_unknown_keys(tmp_path, text, pattern):
     path = tmp_path / "map.toml"
     path.write_text(text)
@@ -185,10 +229,15 @@ def test_reference_mappings_pass():
 
 def test_vehicle_mapping_unknown_keys(tmp_path):
     path = tmp_path / "vehicle.toml"
-    path.write_text("[group]\naero = 'aero'\n" + MAPPING.read_text().replace(
-        '"chassis.mass" = { path = "chassis/mass", unit = "kg" }',
-        '"chassis.mass" = { path = "chassis/mass", units = "kg" }').replace(
-        '"chassis.cog_x"', '"chassis.cogx"'))
+    path.write_text(
+        "[group]\naero = 'aero'\n"
+        + MAPPING.read_text()
+        .replace(
+            '"chassis.mass" = { path = "chassis/mass", unit = "kg" }',
+            '"chassis.mass" = { path = "chassis/mass", units = "kg" }',
+        )
+        .replace('"chassis.cog_x"', '"chassis.cogx"')
+    )
     with pytest.raises(VehicleParameterError) as info:
         read_vehicle_mapping(path)
     probs = info.value.problems
@@ -198,6 +247,7 @@ def test_vehicle_mapping_unknown_keys(tmp_path):
 
 
 # --------------------------------------------------------------------------- vehicle XML
+
 
 def _xml_copy(tmp_path: Path, old: str, new: str) -> Path:
     path = tmp_path / "vehicle.xml"
@@ -218,35 +268,52 @@ def test_reference_xml_has_no_defaults():
 def test_blank_optional_element_is_an_error(tmp_path):
     path = _xml_copy(tmp_path, '<ballast>\n    <mass unit="kg">10.0</mass>', '<ballast>\n    <mass unit="kg"> </mass>')
     line = _line(path, '<mass unit="kg"> </mass>')
-    with pytest.raises(VehicleParameterError, match=rf"vehicle\.xml:{line} <mass>: ballast\.mass is present but "
-                                                    r"empty; expected ballast mass \[kg\] \(or leave the element "
-                                                    r"out for the default 0\.0\)") as info:
+    with pytest.raises(
+        VehicleParameterError,
+        match=rf"vehicle\.xml:{line} <mass>: ballast\.mass is present but "
+        r"empty; expected ballast mass \[kg\] \(or leave the element "
+        r"out for the default 0\.0\)",
+    ) as info:
         read_vehicle(path, MAPPING)
     assert len(info.value.problems) == 1
 
 
 def test_blank_optional_attribute_is_an_error(tmp_path):
-    path = _xml_copy(tmp_path, '<heave_spring rate_unit="N/mm" rate="200" motion_ratio="1.0"/>',
-                     '<heave_spring rate_unit="N/mm" rate="200" motion_ratio=""/>')
-    with pytest.raises(VehicleParameterError, match=r"<heave_spring> @motion_ratio: front\.heave_motion_ratio is "
-                                                    r"present but empty"):
+    path = _xml_copy(
+        tmp_path,
+        '<heave_spring rate_unit="N/mm" rate="200" motion_ratio="1.0"/>',
+        '<heave_spring rate_unit="N/mm" rate="200" motion_ratio=""/>',
+    )
+    with pytest.raises(
+        VehicleParameterError,
+        match=r"<heave_spring> @motion_ratio: front\.heave_motion_ratio is "
+        r"present but empty",
+    ):
         read_vehicle(path, MAPPING)
 
 
 def test_misspelt_element_is_an_error_with_the_closest_name(tmp_path):
     path = _xml_copy(tmp_path, '<heave_spring rate_unit="N/mm" rate="200"', '<heave_sprng rate_unit="N/mm" rate="200"')
     line = _line(path, "<heave_sprng")
-    with pytest.raises(VehicleParameterError, match=rf"vehicle\.xml:{line} <heave_sprng>: element not known to the "
-                                                    r"mapping vehicle\.toml .*; closest: heave_spring"):
+    with pytest.raises(
+        VehicleParameterError,
+        match=rf"vehicle\.xml:{line} <heave_sprng>: element not known to the "
+        r"mapping vehicle\.toml .*; closest: heave_spring",
+    ):
         read_vehicle(path, MAPPING)
 
 
 def test_duplicated_parameter_element_is_an_error(tmp_path):
-    path = _xml_copy(tmp_path, '<mass unit="kg">497.0</mass>', '<mass unit="kg">497.0</mass>\n    <mass unit="kg">450.0</mass>')
+    path = _xml_copy(
+        tmp_path, '<mass unit="kg">497.0</mass>', '<mass unit="kg">497.0</mass>\n    <mass unit="kg">450.0</mass>'
+    )
     first, second = _line(path, ">497.0<"), _line(path, ">450.0<")
-    with pytest.raises(VehicleParameterError, match=rf"vehicle\.xml:{second} <mass>: chassis\.mass \(path "
-                                                    rf"'chassis/mass'\) is given 2 times, at lines {first}, {second}; "
-                                                    r"expected one element"):
+    with pytest.raises(
+        VehicleParameterError,
+        match=rf"vehicle\.xml:{second} <mass>: chassis\.mass \(path "
+        rf"'chassis/mass'\) is given 2 times, at lines {first}, {second}; "
+        r"expected one element",
+    ):
         read_vehicle(path, MAPPING)
 
 
@@ -255,7 +322,7 @@ def test_absent_optional_parameter_takes_its_default_and_is_listed(tmp_path):
     v = read_vehicle(path, MAPPING)
     assert v["front.heave_damper_rate"] == PARAMETERS["front.heave_damper_rate"].default == 0.0
     assert v.defaulted == ("front.heave_damper_rate",)
-    assert v["rear.heave_damper_rate"] == pytest.approx(2500.0)     # 2.5 N s/mm
+    assert v["rear.heave_damper_rate"] == pytest.approx(2500.0)  # 2.5 N s/mm
 
 
 def test_xml_is_parsed_once_per_content(tmp_path):
@@ -284,6 +351,7 @@ def test_linear_reader_keeps_text_tails_and_lines():
 
 # --------------------------------------------------------------------------- CSV tables
 
+
 def test_suspension_csv_duplicated_header(tmp_path):
     from carparam.suspension import read_suspension_csv
 
@@ -291,8 +359,11 @@ def test_suspension_csv_duplicated_header(tmp_path):
     text[0] = text[0].replace("MR_heaveSpring [-]", "MR_damper_L [-]")
     path = tmp_path / "rear.csv"
     path.write_text("\n".join(text) + "\n")
-    with pytest.raises(InputFileError, match=r"rear\.csv:1: suspension CSV: header 'MR_damper_L \[-\]' appears "
-                                             r"twice \(columns 3 and 5\)"):
+    with pytest.raises(
+        InputFileError,
+        match=r"rear\.csv:1: suspension CSV: header 'MR_damper_L \[-\]' appears "
+        r"twice \(columns 3 and 5\)",
+    ):
         read_suspension_csv(path, SUSP / "mapping_rear.toml")
 
 
@@ -302,13 +373,19 @@ def test_suspension_csv_decimal_commas_and_empty(tmp_path):
     lines = (SUSP / "rear_sweep.csv").read_text().splitlines()
     path = tmp_path / "rear.csv"
     path.write_text("\n".join([lines[0], lines[1], '-25,-30,"1,05140625",1.5,1.0,0.9,1.8'] + lines[3:]) + "\n")
-    with pytest.raises(InputFileError, match=r"rear\.csv:3: suspension CSV: column 'MR_damper_L' \(for "
-                                             r"mr_corner_damper\) value '1,05140625' is not a finite number; a "
-                                             r"decimal comma\?"):
+    with pytest.raises(
+        InputFileError,
+        match=r"rear\.csv:3: suspension CSV: column 'MR_damper_L' \(for "
+        r"mr_corner_damper\) value '1,05140625' is not a finite number; a "
+        r"decimal comma\?",
+    ):
         read_suspension_csv(path, SUSP / "mapping_rear.toml")
     path.write_text("\n".join([lines[0], lines[1], "-25,-30,1,05,1.5,1.0,0.9,1.8"]) + "\n")
-    with pytest.raises(InputFileError, match=r"rear\.csv:3: suspension CSV: row has 8 fields, the header \(line 1\) "
-                                             r"has 7 \(decimal commas"):
+    with pytest.raises(
+        InputFileError,
+        match=r"rear\.csv:3: suspension CSV: row has 8 fields, the header \(line 1\) "
+        r"has 7 \(decimal commas",
+    ):
         read_suspension_csv(path, SUSP / "mapping_rear.toml")
     path.write_text(lines[0] + "\n")
     with pytest.raises(InputFileError, match=r"rear\.csv:1: suspension CSV: 0 data rows"):
@@ -350,7 +427,7 @@ def test_logged_lap_time_not_increasing(tmp_path, defect):
 
     lines = _lap_lines()
     h = _header_index(lines)
-    k = h + 11                                   # the 10th data row (file line k + 1)
+    k = h + 11  # the 10th data row (file line k + 1)
     if defect == "shuffled":
         lines[k], lines[k + 1] = lines[k + 1], lines[k]
         pattern = rf"lap\.csv:{k + 2}: logged lap CSV: time = [0-9.e+-]+ goes back from"
@@ -369,17 +446,20 @@ def test_logged_lap_zero_rows_and_decimal_commas(tmp_path):
     lines = _lap_lines()
     h = _header_index(lines)
     path = tmp_path / "lap.csv"
-    path.write_text("\n".join(lines[:h + 1]) + "\n")
+    path.write_text("\n".join(lines[: h + 1]) + "\n")
     with pytest.raises(InputFileError, match=rf"lap\.csv:{h + 1}: logged lap CSV: 0 data rows"):
         read_logged_lap(path)
     semi = [line.replace(",", ";").replace(".", ",") if i >= h else line for i, line in enumerate(lines)]
     path.write_text("\n".join(semi) + "\n")
     with pytest.raises(InputFileError, match=rf"lap\.csv:{h + 1}: logged lap CSV: the header is one ';'-separated"):
         read_logged_lap(path)
-    commas = lines[:h + 1] + [lines[h + 1].replace(".", ",", 1)] + lines[h + 2:]
+    commas = lines[: h + 1] + [lines[h + 1].replace(".", ",", 1)] + lines[h + 2 :]
     path.write_text("\n".join(commas) + "\n")
-    with pytest.raises(InputFileError, match=rf"lap\.csv:{h + 2}: logged lap CSV: row has 10 fields, the header "
-                                             rf"\(line {h + 1}\) has 9 \(decimal commas"):
+    with pytest.raises(
+        InputFileError,
+        match=rf"lap\.csv:{h + 2}: logged lap CSV: row has 10 fields, the header "
+        rf"\(line {h + 1}\) has 9 \(decimal commas",
+    ):
         read_logged_lap(path)
 
 
@@ -391,7 +471,7 @@ def test_binary_csv_not_echoed(tmp_path):
     with pytest.raises(InputFileError, match="is not a text file") as info:
         read_logged_lap(path)
     assert "SECRET" not in str(info.value)
-    path.write_text(SECRET + "\ndaemon:x:1:1::/usr/sbin:/usr/sbin/nologin\n")      # text, but not a logged lap
+    path.write_text(SECRET + "\ndaemon:x:1:1::/usr/sbin:/usr/sbin/nologin\n")  # text, but not a logged lap
     with pytest.raises(InputFileError, match=r"lap\.csv:1: logged lap CSV: none of the expected columns") as info:
         read_logged_lap(path)
     assert "SECRET" not in str(info.value) and "nologin" not in str(info.value)
@@ -404,8 +484,11 @@ def test_csv_mapping_unknown_keys(tmp_path):
     path = tmp_path / "map.toml"
     assert 'column = "MR_damper_L"' in text
     path.write_text(text.replace('column = "MR_damper_L"', 'column = "MR_damper_L", units = "1"', 1))
-    with pytest.raises(InputFileError, match=r"map\.toml: \[columns\] mr_corner_damper: unknown key 'units'; "
-                                             r"closest: unit"):
+    with pytest.raises(
+        InputFileError,
+        match=r"map\.toml: \[columns\] mr_corner_damper: unknown key 'units'; "
+        r"closest: unit",
+    ):
         read_csv_mapping(path)
     path.write_text(text + "\n[sweep]\nn = 1\n")
     with pytest.raises(InputFileError, match=r"unknown table or key 'sweep' beside \[columns\]"):
@@ -426,6 +509,9 @@ def test_binary_or_folder_toml_is_one_message(tmp_path):
 
 def test_duplicated_group_element_is_an_error(tmp_path):
     path = _xml_copy(tmp_path, "  <kinematics>", "  <kinematics/>\n  <kinematics>")
-    with pytest.raises(VehicleParameterError, match=r"<kinematics>: group kinematics \(path 'kinematics'\) is given "
-                                                    r"2 times"):
+    with pytest.raises(
+        VehicleParameterError,
+        match=r"<kinematics>: group kinematics \(path 'kinematics'\) is given "
+        r"2 times",
+    ):
         read_vehicle(path, MAPPING)

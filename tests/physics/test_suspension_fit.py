@@ -14,8 +14,13 @@ import pytest
 from numpy.testing import assert_allclose
 
 from carparam.errors import InputFileError, StageError
-from carparam.suspension import (compute_suspension_parameters, fit_polynomial, plot_suspension_fits,
-                                 polynomial_basis, read_suspension_csv)
+from carparam.suspension import (
+    compute_suspension_parameters,
+    fit_polynomial,
+    plot_suspension_fits,
+    polynomial_basis,
+    read_suspension_csv,
+)
 
 RES = Path(__file__).resolve().parents[1] / "resources" / "suspension"
 
@@ -29,10 +34,21 @@ ARB_REAR = [0.089, -0.001, -0.48, 0.5, 0.2, 3.0]
 
 
 def test_basis_order_is_the_thesis_order():
-    names = fit_polynomial("t", {"z_avg": np.linspace(-1, 1, 30), "steer": np.tile([-1, -.3, .3, 1], 8)[:30]},
-                           np.ones(30), 3).basis
-    assert names == ["1", "z_avg", "steer", "z_avg^2", "z_avg*steer", "steer^2", "z_avg^3", "z_avg^2*steer",
-                     "z_avg*steer^2", "steer^3"]
+    names = fit_polynomial(
+        "t", {"z_avg": np.linspace(-1, 1, 30), "steer": np.tile([-1, -0.3, 0.3, 1], 8)[:30]}, np.ones(30), 3
+    ).basis
+    assert names == [
+        "1",
+        "z_avg",
+        "steer",
+        "z_avg^2",
+        "z_avg*steer",
+        "steer^2",
+        "z_avg^3",
+        "z_avg^2*steer",
+        "z_avg*steer^2",
+        "steer^3",
+    ]
     assert len(polynomial_basis(("dz", "z_avg", "steer"), 2)) == 10
 
 
@@ -51,25 +67,30 @@ def test_fit_statistics_on_known_noise():
     z = np.linspace(-0.03, 0.03, 2001)
     noise = rng.choice([-1e-3, 1e-3], size=z.size)
     fit = fit_polynomial("c", {"z": z}, np.polyval(CORNER_DAMPER[::-1], z) + noise, 3)
-    assert fit.rms == pytest.approx(1e-3, rel=0.01)         # +-1e-3 noise: RMS 1e-3
-    assert fit.max_residual == pytest.approx(1e-3, rel=0.15)   # noise plus the fit's own error
+    assert fit.rms == pytest.approx(1e-3, rel=0.01)  # +-1e-3 noise: RMS 1e-3
+    assert fit.max_residual == pytest.approx(1e-3, rel=0.15)  # noise plus the fit's own error
 
 
 @pytest.fixture(scope="module")
 def csv_result():
-    return compute_suspension_parameters(read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml"),
-                                         read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml"))
+    return compute_suspension_parameters(
+        read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml"),
+        read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml"),
+    )
 
 
 def test_stage_from_csv_recovers_known_polynomials(csv_result):
     p = csv_result.parameters
-    assert set(p) == {f"{e}_{a}" for a in ("front", "rear")
-                      for e in ("corner_damper", "torsion_bar", "heave_spring", "heave_damper", "arb")}
+    assert set(p) == {
+        f"{e}_{a}"
+        for a in ("front", "rear")
+        for e in ("corner_damper", "torsion_bar", "heave_spring", "heave_damper", "arb")
+    }
     assert_allclose(p["corner_damper_front"]["value"], CORNER_DAMPER, rtol=1e-7, atol=1e-9)
     assert p["corner_damper_front"]["basis"] == ["1", "z", "z^2", "z^3"]
-    assert_allclose(p["torsion_bar_front"]["value"], TORSION, rtol=1e-6)     # mm/deg -> m/rad
+    assert_allclose(p["torsion_bar_front"]["value"], TORSION, rtol=1e-6)  # mm/deg -> m/rad
     assert p["torsion_bar_front"]["unit"] == "m/rad"
-    assert_allclose(p["heave_spring_front"]["value"], HEAVE_SPRING, rtol=1e-6, atol=1e-9)   # deg -> rad
+    assert_allclose(p["heave_spring_front"]["value"], HEAVE_SPRING, rtol=1e-6, atol=1e-9)  # deg -> rad
     assert_allclose(p["arb_front"]["value"], ARB_FRONT, rtol=1e-6, atol=1e-9)
     assert p["arb_front"]["basis"][:4] == ["1", "dz", "z_avg", "steer"]
     assert_allclose(p["heave_damper_rear"]["value"], HEAVE_DAMPER_REAR, rtol=1e-7)
@@ -113,8 +134,11 @@ def test_csv_missing_column(tmp_path):
 def test_csv_wrong_unit(tmp_path):
     m = _mapping()
     m["z_left"] = {"column": "wheelTravel_L", "unit": "m"}
-    with pytest.raises(InputFileError, match=r"front_sweep\.csv:1: column 'wheelTravel_L' \(for z_left\): "
-                                             r"unit 'mm' seen; expected 'm'"):
+    with pytest.raises(
+        InputFileError,
+        match=r"front_sweep\.csv:1: column 'wheelTravel_L' \(for z_left\): "
+        r"unit 'mm' seen; expected 'm'",
+    ):
         read_suspension_csv(RES / "front_sweep.csv", m)
     m["z_left"] = {"column": "wheelTravel_L", "unit": "deg"}
     with pytest.raises(InputFileError, match=r"z_left: unit 'deg'; expected one of \['m', 'mm'\]"):
@@ -123,15 +147,15 @@ def test_csv_wrong_unit(tmp_path):
 
 def test_too_few_rows():
     df = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
-    few = df[(df["z_right"] == 0.0) & (df["z_left"] < -0.015)]       # 3 corner rows: -30, -25, -20 mm
+    few = df[(df["z_right"] == 0.0) & (df["z_left"] < -0.015)]  # 3 corner rows: -30, -25, -20 mm
     with pytest.raises(StageError, match=r"corner_damper_rear: 3 rows; expected at least 4 .*opposite-wheel"):
         compute_suspension_parameters(read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml"), few)
 
 
 def test_too_few_distinct_steer_values():
     front = read_suspension_csv(RES / "front_sweep.csv", RES / "mapping.toml")
-    two = front[front["steer"].abs() > math.radians(6)]                # steer only +-10 deg
-    two = pd.concat([two, front[front["steer"] == 0.0]])               # and 0: 3 values for a cubic
+    two = front[front["steer"].abs() > math.radians(6)]  # steer only +-10 deg
+    two = pd.concat([two, front[front["steer"] == 0.0]])  # and 0: 3 values for a cubic
     rear = read_suspension_csv(RES / "rear_sweep.csv", RES / "mapping_rear.toml")
     with pytest.raises(StageError, match=r"heave_spring_front: the rows do not determine"):
         compute_suspension_parameters(two, rear)
@@ -153,7 +177,7 @@ def test_recipe_rows_and_variables_at_an_unsteered_axle():
     zl, zr = (a.ravel() for a in np.meshgrid(z, z))
     dz, za = zl - zr, 0.5 * (zl + zr)
     coef = [0.09, -0.002, -0.5, 0.4, 0.2, 3.0]  # 1, dz, z_avg, dz^2, dz*z_avg, z_avg^2
-    mr = coef[0] + coef[1] * dz + coef[2] * za + coef[3] * dz ** 2 + coef[4] * dz * za + coef[5] * za ** 2
+    mr = coef[0] + coef[1] * dz + coef[2] * za + coef[3] * dz**2 + coef[4] * dz * za + coef[5] * za**2
     fits = fit_axle(pd.DataFrame({"z_left": zl, "z_right": zr, "mr_arb": mr}), "rear", steer=False)
     assert list(fits) == ["arb_rear"]
     fit = fits["arb_rear"]

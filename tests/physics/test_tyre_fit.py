@@ -46,26 +46,37 @@ def rear():
 
 @pytest.fixture(scope="module")
 def stage(front, rear):
-    return compute_tyre_parameters(front, rear, wheel_load_front_n=1500.0, wheel_load_rear_n=1900.0,
-                                   camber_front_rad=math.radians(-3.0), camber_rear_rad=math.radians(-1.5))
+    return compute_tyre_parameters(
+        front,
+        rear,
+        wheel_load_front_n=1500.0,
+        wheel_load_rear_n=1900.0,
+        camber_front_rad=math.radians(-3.0),
+        camber_rear_rad=math.radians(-1.5),
+    )
 
 
 # ---------------------------------------------------------------------------- formula and fit
+
 
 def test_simple_formula_closed_form():
     # B x = 1, E = 0: F = Fz D sin(C atan 1) = Fz D sin(C pi/4); C = 2 -> Fz D
     assert simple_magic_formula(0.1, 1000.0, 10.0, 2.0, 1.5, 0.0) == pytest.approx(1500.0)
     # E = 1: argument atan(atan(Bx)); Bx = tan(1) -> atan(1) -> sin(C) with C = 1
     assert simple_magic_formula(math.tan(1.0) / 10.0, 1.0, 10.0, 1.0, 1.0, 1.0) == pytest.approx(
-        math.sin(math.atan(1.0)))
+        math.sin(math.atan(1.0))
+    )
 
 
-@pytest.mark.parametrize("b, c, d, e, xmax", [
-    (12.0, 1.6, 1.7, 0.3, 0.3),          # Fx-like
-    (15.0, 1.4, -1.75, -0.5, 0.26),      # Fy-like, ISO sign
-    (8.0, 1.9, 1.2, 0.95, 0.5),          # E close to its bound (flat top)
-    (10.0, 1.65, 1.0, 0.97, 0.4),        # flatter still
-])
+@pytest.mark.parametrize(
+    "b, c, d, e, xmax",
+    [
+        (12.0, 1.6, 1.7, 0.3, 0.3),  # Fx-like
+        (15.0, 1.4, -1.75, -0.5, 0.26),  # Fy-like, ISO sign
+        (8.0, 1.9, 1.2, 0.95, 0.5),  # E close to its bound (flat top)
+        (10.0, 1.65, 1.0, 0.97, 0.4),  # flatter still
+    ],
+)
 def test_fit_recovers_known_factors(b, c, d, e, xmax):
     x = np.linspace(-xmax, xmax, 61)
     fz = 2000.0
@@ -95,8 +106,7 @@ def test_fit_not_converged():
     with pytest.raises(FitDidNotConverge, match="did not converge: IPOPT 'Maximum_Iterations_Exceeded'"):
         fit_simple_magic_formula_or_raise(x, y, 2000.0, initial=(3.0, 1.1, 1.0, -2.0), max_iter=1)
     with pytest.raises(FitDidNotConverge, match="Maximum_Iterations_Exceeded"):
-        fit_simple_magic_formula(x, y, 2000.0, initial=(3.0, 1.1, 1.0, -2.0), max_iter=1,
-                                 raise_on_failure=True)
+        fit_simple_magic_formula(x, y, 2000.0, initial=(3.0, 1.1, 1.0, -2.0), max_iter=1, raise_on_failure=True)
 
 
 def test_fit_bad_data():
@@ -107,6 +117,7 @@ def test_fit_bad_data():
 
 
 # ---------------------------------------------------------------------------- sweeps
+
 
 def test_inclination_per_side():
     assert inclination_per_side(-0.05) == (0.05, -0.05)
@@ -128,8 +139,7 @@ def test_lateral_sweep_mirrors_right_tyre(front):
 
 
 def test_longitudinal_sweep_reports_dropped_even_part(front):
-    sw = sweep_longitudinal(front, 1500.0, math.radians(-2.0), kappa_range=(-0.3, 0.3), n_points=31,
-                            check_limits=False)
+    sw = sweep_longitudinal(front, 1500.0, math.radians(-2.0), kappa_range=(-0.3, 0.3), n_points=31, check_limits=False)
     fx0, _ = mf52_forces(front, 1500.0, 0.0, 0.0, math.radians(2.0))
     assert sw.offset_axle_n == pytest.approx(float(fx0)) and abs(sw.offset_axle_n) > 1.0
     np.testing.assert_allclose(sw.force_odd_n + sw.force_even_n, sw.force_axle_n, rtol=1e-13)
@@ -139,11 +149,26 @@ def test_longitudinal_sweep_reports_dropped_even_part(front):
 
 # ---------------------------------------------------------------------------- load sensitivity
 
+
 def test_load_sensitivity_recovers_mf52_mu(front):
     """Shift-free, symmetric MF5.2 at gamma = 0 is exactly the simple formula: D = mu(Fz)."""
     p = dict(front.params)
-    for k in ("PHX1", "PHX2", "PVX1", "PVX2", "PHY1", "PHY2", "PHY3", "PVY1", "PVY2", "PVY3", "PVY4",
-              "PEX4", "PEY3", "PEY4"):
+    for k in (
+        "PHX1",
+        "PHX2",
+        "PVX1",
+        "PVX2",
+        "PHY1",
+        "PHY2",
+        "PHY3",
+        "PVY1",
+        "PVY2",
+        "PVY3",
+        "PVY4",
+        "PEX4",
+        "PEY3",
+        "PEY4",
+    ):
         p[k] = 0.0
     tyre = dataclasses.replace(front, params=p)
     opt = TyreFitOptions(check_limits=False)
@@ -163,6 +188,7 @@ def test_load_sensitivity_recovers_mf52_mu(front):
 
 # ---------------------------------------------------------------------------- stage
 
+
 def test_stage_fits_reference_tyres(stage):
     assert stage.detail.all_success and stage.metrics["all_success"]
     for pos in ("front", "rear"):
@@ -173,7 +199,7 @@ def test_stage_fits_reference_tyres(stage):
             # F3 slick: |D| about 1.6-1.8 at these loads, |D| falling with load
             assert 1.6 < abs(fit.D) < 1.85
             assert stage.detail.load_sensitivity[(pos, ch)].d1 * np.sign(fit.D) < 0
-    assert stage.parameters["fy_D_front"].value < 0        # ISO-W sign kept
+    assert stage.parameters["fy_D_front"].value < 0  # ISO-W sign kept
     assert stage.parameters["fx_D_front"].value > 0
 
 
@@ -191,22 +217,33 @@ def test_stage_parameter_names_and_order(stage):
     assert 0.27 < stage.parameters["rolling_radius_rear"].value < 0.2875
     # the .tir's own values as written in rear.tir: VERTICAL_STIFFNESS = 280000, UNLOADED_RADIUS = 0.2875
     assert (stage.parameters["vertical_stiffness_rear"].value, stage.parameters["vertical_stiffness_rear"].unit) == (
-        280000.0, "N/m")
+        280000.0,
+        "N/m",
+    )
     assert (stage.parameters["unloaded_radius_rear"].value, stage.parameters["unloaded_radius_rear"].unit) == (
-        0.2875, "m")
+        0.2875,
+        "m",
+    )
 
 
 def test_stage_bad_wheel_load(front, rear):
     with pytest.raises(StageError, match=r"rear wheel load = 0.0 N; expected > 0"):
-        compute_tyre_parameters(front, rear, wheel_load_front_n=1500.0, wheel_load_rear_n=0.0,
-                                camber_front_rad=0.0, camber_rear_rad=0.0)
+        compute_tyre_parameters(
+            front, rear, wheel_load_front_n=1500.0, wheel_load_rear_n=0.0, camber_front_rad=0.0, camber_rear_rad=0.0
+        )
 
 
 def test_stage_non_convergence_raises(front, rear):
     with pytest.raises(StageError, match="did not converge"):
-        compute_tyre_parameters(front, rear, wheel_load_front_n=1500.0, wheel_load_rear_n=1900.0,
-                                camber_front_rad=0.0, camber_rear_rad=0.0,
-                                options=TyreFitOptions(max_iter=1))
+        compute_tyre_parameters(
+            front,
+            rear,
+            wheel_load_front_n=1500.0,
+            wheel_load_rear_n=1900.0,
+            camber_front_rad=0.0,
+            camber_rear_rad=0.0,
+            options=TyreFitOptions(max_iter=1),
+        )
 
 
 def test_options_validation():
@@ -225,7 +262,6 @@ def test_axle_fit_error_against_full_curve(front):
 
 def test_plots_written(stage, tmp_path):
     paths = plot_tyre_fits(stage.detail, tmp_path / "fig")
-    assert [p.name for p in paths] == ["tyre_front_fx.png", "tyre_front_fy.png", "tyre_rear_fx.png",
-                                       "tyre_rear_fy.png"]
+    assert [p.name for p in paths] == ["tyre_front_fx.png", "tyre_front_fy.png", "tyre_rear_fx.png", "tyre_rear_fy.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000

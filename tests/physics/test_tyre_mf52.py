@@ -22,8 +22,13 @@ from carparam.tyre import (
 REPO = Path(__file__).resolve().parents[2]
 SAMPLES = REPO / ".." / "shared" / "tyre-samples"
 REFERENCE = REPO / "data" / "cars" / "f3-ref" / "tyres"
-MF52_FILES = ["MagicFormula52_Parameters.tir", "HMMWV_Pac02Tire.tir", "UAZBUS_Pac02Tire.tir",
-              "mf_185_80R14.tir", "pacejka_tir52.tir"]
+MF52_FILES = [
+    "MagicFormula52_Parameters.tir",
+    "HMMWV_Pac02Tire.tir",
+    "UAZBUS_Pac02Tire.tir",
+    "mf_185_80R14.tir",
+    "pacejka_tir52.tir",
+]
 
 SHIFT_KEYS = ("PHX1", "PHX2", "PVX1", "PVX2", "PHY1", "PHY2", "PHY3", "PVY1", "PVY2", "PVY3", "PVY4")
 ASYMMETRY_KEYS = ("PEX4", "PEY3", "PEY4")  # drive/brake and left/right curvature asymmetry
@@ -51,6 +56,7 @@ ALL_FILES = MF52_FILES + ["front.tir", "rear.tir"]
 
 # ---------------------------------------------------------------------------- identities
 
+
 @pytest.mark.parametrize("name", ALL_FILES)
 def test_peak_of_fx0_is_mux_fz(name):
     tyre = without_shifts(load(name))
@@ -58,8 +64,8 @@ def test_peak_of_fx0_is_mux_fz(name):
     fz = p["FNOMIN"]
     fz0p = p["LFZO"] * p["FNOMIN"]
     dfz = (fz - fz0p) / fz0p
-    mux = (p["PDX1"] + p["PDX2"] * dfz) * p["LMUX"]          # gamma = 0
-    ex = (p["PEX1"] + p["PEX2"] * dfz + p["PEX3"] * dfz ** 2) * p["LEX"]
+    mux = (p["PDX1"] + p["PDX2"] * dfz) * p["LMUX"]  # gamma = 0
+    ex = (p["PEX1"] + p["PEX2"] * dfz + p["PEX3"] * dfz**2) * p["LEX"]
     if p["PCX1"] * p["LCX"] <= 1.0 or ex >= 1.0:
         pytest.skip(f"{name}: C <= 1 or E >= 1, the sine never reaches its peak")
     kappa = np.linspace(0.0, 1.0, 200001)
@@ -125,6 +131,7 @@ def test_broadcasting_matches_pointwise():
 
 # ---------------------------------------------------------------------------- hand calculation
 
+
 def test_hand_computed_point_mf52_sample():
     """One combined-slip point of MagicFormula52_Parameters.tir, computed by hand."""
     tyre = load("MagicFormula52_Parameters.tir")
@@ -136,9 +143,9 @@ def test_hand_computed_point_mf52_sample():
     shx = 8.731e-5 + (-0.0011733) * dfz
     kx = kappa + shx
     cx = 1.3605
-    mux = (0.885 + (-0.05653) * dfz) * (1.0 - (-8.768) * gamma ** 2)
+    mux = (0.885 + (-0.05653) * dfz) * (1.0 - (-8.768) * gamma**2)
     dx = mux * fz
-    ex = (-0.13155 + (-0.475) * dfz + (-1.3126) * dfz ** 2) * (1.0 - (-1.685) * 1.0)  # sgn(kx) = +1
+    ex = (-0.13155 + (-0.475) * dfz + (-1.3126) * dfz**2) * (1.0 - (-1.685) * 1.0)  # sgn(kx) = +1
     kxk = fz * (16.675 + (-0.04552) * dfz) * math.exp(0.4205 * dfz)
     bx = kxk / (cx * dx + 1e-6)
     svx = fz * (0.01913 + 0.02654 * dfz)
@@ -147,7 +154,7 @@ def test_hand_computed_point_mf52_sample():
     shy = 0.004476 + 0.0025996 * dfz + 0.006973 * gamma
     ay = alpha + shy
     cy = 1.889
-    muy = (0.8271 + (-0.2306) * dfz) * (1.0 - (-7.088) * gamma ** 2)
+    muy = (0.8271 + (-0.2306) * dfz) * (1.0 - (-7.088) * gamma**2)
     dy = muy * fz
     ey = (0.4585 + (-0.21823) * dfz) * (1.0 - (-0.3872 + 3.96 * gamma) * 1.0)  # sgn(ay) = +1
     kya = -29.1 * fz0 * math.sin(2.0 * math.atan(fz / (7.576 * fz0))) * (1.0 - 0.944 * abs(gamma))
@@ -159,8 +166,10 @@ def test_hand_computed_point_mf52_sample():
     cxa = 1.0061
     exa = -1.9815 + (-4.552) * dfz
     shxa = 0.010039
+
     def w(b, c, e, x):
         return math.cos(c * math.atan(b * x - e * (b * x - math.atan(b * x))))
+
     gxa = w(bxa, cxa, exa, alpha + shxa) / w(bxa, cxa, exa, shxa)
     # ---- combined: Gyk and SVyk
     byk = 5.042 * math.cos(math.atan(4.858 * (alpha - 0.06116)))
@@ -191,7 +200,7 @@ def test_hand_computed_lfzo_scaling():
     tyre = load("HMMWV_Pac02Tire.tir")
     p = tyre.params
     fz = 20000.0
-    fz0p = 0.580904846 * 35000.0          # Fz0' = LFZO * FNOMIN
+    fz0p = 0.580904846 * 35000.0  # Fz0' = LFZO * FNOMIN
     kya_hand = p["PKY1"] * fz0p * math.sin(2.0 * math.atan(fz / (p["PKY2"] * fz0p)))
     h = 1e-7
     t0 = without_shifts(tyre)
@@ -203,6 +212,7 @@ def test_hand_computed_lfzo_scaling():
 
 
 # ---------------------------------------------------------------------------- limits mode
+
 
 def test_limits_saturate_fz_and_slips():
     tyre = load("pacejka_tir52.tir")  # ALPMAX 0.2, KPUMAX 0.5, FZMAX 10000, CAMMAX 0.1
@@ -225,7 +235,7 @@ def test_limits_clip_e_factors():
     dfz = (fz - p["LFZO"] * p["FNOMIN"]) / (p["LFZO"] * p["FNOMIN"])
     exa = p["REX1"] + p["REX2"] * dfz
     assert exa > 1.0
-    clipped = with_params(tyre, REX1=1.0, REX2=0.0)     # Exa = 1 exactly
+    clipped = with_params(tyre, REX1=1.0, REX2=0.0)  # Exa = 1 exactly
     g_lim = mf52_gxa(tyre, fz, 0.05, 0.1, check_limits=True)
     g_raw = mf52_gxa(tyre, fz, 0.05, 0.1, check_limits=False)
     assert float(g_lim) == pytest.approx(float(mf52_gxa(clipped, fz, 0.05, 0.1)), rel=1e-14)
@@ -239,13 +249,16 @@ def test_low_speed_reductions():
     fx, fy = mf52_forces(tyre, fz, 0.1, 0.1, 0.05, vx=0.0, check_limits=True)
     assert float(fx) == 0.0 and float(fy) == 0.0
     # above VXLOW the speed changes nothing
-    np.testing.assert_array_equal(mf52_forces(tyre, fz, 0.1, 0.1, 0.05, vx=20.0, check_limits=True),
-                                  mf52_forces(tyre, fz, 0.1, 0.1, 0.05, check_limits=True))
+    np.testing.assert_array_equal(
+        mf52_forces(tyre, fz, 0.1, 0.1, 0.05, vx=20.0, check_limits=True),
+        mf52_forces(tyre, fz, 0.1, 0.1, 0.05, check_limits=True),
+    )
     # half VXLOW: kappa halves (alpha = 0; shifts scaled by the cosine ramp = 0.5)
     p = tyre.params
     t0 = with_params(tyre, PHX1=0.0, PHX2=0.0, PVX1=0.0, PVX2=0.0)
     assert float(mf52_fx0(t0, fz, 0.1, vx=0.5, check_limits=True)) == pytest.approx(
-        float(mf52_fx0(t0, fz, 0.05)), rel=1e-12)
+        float(mf52_fx0(t0, fz, 0.05)), rel=1e-12
+    )
     assert p["VXLOW"] == 1.0
     with pytest.raises(ValueError, match="vx < 0"):
         mf52_forces(tyre, fz, 0.1, 0.0, 0.0, vx=-1.0, check_limits=True)

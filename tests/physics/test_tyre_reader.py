@@ -45,6 +45,7 @@ UNLOADED_RADIUS = 0.3
 
 # ---------------------------------------------------------------------------- shared samples
 
+
 @pytest.mark.shared
 @pytest.mark.parametrize("name", sorted(MF52_SAMPLES))
 def test_reads_every_mf52_sample(name):
@@ -102,13 +103,14 @@ def test_reference_tyres_read():
 
 # ---------------------------------------------------------------------------- syntax
 
+
 def test_comments_crlf_tabs_quotes_and_no_header():
     text = (
         "$ a comment line = with an equals sign\r\n"
         "! another comment\r\n"
         "[MODEL]\r\n"
         "PROPERTY_FILE_FORMAT\t=\t'PAC2002'   $ format = Adams\r\n"
-        "TYRESIDE = \"right\"\r\n"
+        'TYRESIDE = "right"\r\n'
         "[VERTICAL]\r\n"
         "FNOMIN\t= 4000.0  $Nominal wheel load, FZ0 = FNOMIN\r\n"
         "vertical_stiffness = 2.5D+05\r\n"
@@ -164,8 +166,8 @@ PHY1 = 0.003
     assert p["UNLOADED_RADIUS"] == pytest.approx(0.29)
     assert p["WIDTH"] == pytest.approx(0.25)
     assert p["FNOMIN"] == pytest.approx(2000.0)
-    assert p["VERTICAL_STIFFNESS"] == pytest.approx(250000.0)       # 0.25 kN/mm = 250 kN/m
-    assert p["LONGVL"] == pytest.approx(16.7)                       # mm/ms = m/s
+    assert p["VERTICAL_STIFFNESS"] == pytest.approx(250000.0)  # 0.25 kN/mm = 250 kN/m
+    assert p["LONGVL"] == pytest.approx(16.7)  # mm/ms = m/s
     assert p["ALPMAX"] == pytest.approx(15 * math.pi / 180)
     assert p["INFLPRES"] == pytest.approx(160e3) and p["IP"] == pytest.approx(160e3)
     assert p["MASS"] == pytest.approx(9.3)
@@ -185,11 +187,15 @@ def test_defaults_for_missing_keys_are_recorded():
 
 # ---------------------------------------------------------------------------- bad input
 
+
 def test_non_numeric_value_names_file_line_key(tmp_path):
     path = tmp_path / "bad.tir"
     path.write_text(MINIMAL + "[LONGITUDINAL_COEFFICIENTS]\nPCX1 = 1.6\nPKX1 = abc $ typo\n")
-    with pytest.raises(InputFileError, match=r"bad\.tir:10: bad\.tir \[LONGITUDINAL_COEFFICIENTS\] "
-                                             r"PKX1 = 'abc'; expected a number") as info:
+    with pytest.raises(
+        InputFileError,
+        match=r"bad\.tir:10: bad\.tir \[LONGITUDINAL_COEFFICIENTS\] "
+        r"PKX1 = 'abc'; expected a number",
+    ) as info:
         read_tir(path)
     assert info.value.line == 10
 
@@ -206,8 +212,10 @@ def test_fnomin_missing():
         parse_tir(MINIMAL.replace("FNOMIN = 4000\n", ""), source="t.tir")
 
 
-@pytest.mark.parametrize("fittyp, pattern", [
-    ("61", r"FITTYP = 61 is MF6\.1"), ("62", r"FITTYP = 62 is MF6\.2"), ("5", r"FITTYP = 5 is not supported")])
+@pytest.mark.parametrize(
+    "fittyp, pattern",
+    [("61", r"FITTYP = 61 is MF6\.1"), ("62", r"FITTYP = 62 is MF6\.2"), ("5", r"FITTYP = 5 is not supported")],
+)
 def test_other_fittyp_refused(fittyp, pattern):
     with pytest.raises(InputFileError, match=pattern):
         parse_tir(MINIMAL.replace("FITTYP = 6", f"FITTYP = {fittyp}"), source="t.tir", allow_defaults=True)
@@ -225,20 +233,24 @@ def test_missing_file():
 
 def test_missing_stiffness_is_refused_even_with_defaults():
     # the stages use VERTICAL_STIFFNESS; it has no default, so allow_defaults cannot fill it
-    with pytest.raises(InputFileError, match=r"lacks 1 required key\(s\): \[VERTICAL\] VERTICAL_STIFFNESS;.*"
-                                             r"have no default"):
+    with pytest.raises(
+        InputFileError,
+        match=r"lacks 1 required key\(s\): \[VERTICAL\] VERTICAL_STIFFNESS;.*"
+        r"have no default",
+    ):
         parse_tir(MINIMAL.replace("VERTICAL_STIFFNESS = 200000\n", ""), source="t.tir", allow_defaults=True)
 
 
 # ---------------------------------------------------------------------------- radii
+
 
 def test_effective_rolling_radius_hand_computed():
     text = MINIMAL + "BREFF = 8.0\nDREFF = 0.3\nFREFF = 0.05\n"
     text = text.replace("[DIMENSION]\nUNLOADED_RADIUS = 0.3\n", "") + "[DIMENSION]\nUNLOADED_RADIUS = 0.3\n"
     tyre = parse_tir(text, source="t.tir", allow_defaults=True)
     # Re = R0 - Fz0/Cz (DREFF atan(BREFF Fz/Fz0) + FREFF Fz/Fz0), Fz = 2000 N, Fz0 = 4000 N
-    ratio = 2000.0 / 4000.0                      # 0.5
-    bracket = 0.3 * math.atan(8.0 * ratio) + 0.05 * ratio   # 0.3 atan(4) + 0.025
+    ratio = 2000.0 / 4000.0  # 0.5
+    bracket = 0.3 * math.atan(8.0 * ratio) + 0.05 * ratio  # 0.3 atan(4) + 0.025
     expected = 0.3 - (4000.0 / 200000.0) * bracket
     assert effective_rolling_radius_m(tyre, 2000.0) == pytest.approx(expected, rel=1e-12)
     assert loaded_radius_m(tyre, 2000.0) == pytest.approx(0.3 - 0.01)
@@ -252,6 +264,7 @@ def test_effective_rolling_radius_fallback_without_breff():
 
 
 # ---------------------------------------------------------------------------- completeness (issue 14)
+
 
 def _truncated_front(tmp_path, marker="PEY1"):
     """The reference front.tir cut in the middle of [LATERAL_COEFFICIENTS], just before ``marker``."""
@@ -281,15 +294,15 @@ def test_truncated_file_with_defaults_lists_them(tmp_path):
     tyre = read_tir(path, allow_defaults=True)
     assert "PEY1" in tyre.defaulted and "RVY4" in tyre.defaulted
     assert tyre.params["RVY4"] == MF52_DEFAULTS["RVY4"] == 20.0
-    assert "PDY1" not in tyre.defaulted          # read from the file
+    assert "PDY1" not in tyre.defaulted  # read from the file
     assert tyre.defaulted_required[:4] == ("PEY1", "PEY2", "PEY3", "PEY4")
-    assert not [k for k in tyre.defaulted_required if k.startswith("L")]    # scaling factors are not "required"
+    assert not [k for k in tyre.defaulted_required if k.startswith("L")]  # scaling factors are not "required"
     full = read_tir(REFERENCE / "front.tir")
     assert tyre.params["PDY1"] == full.params["PDY1"] == 1.75
 
 
 def test_only_named_defaults_are_allowed(tmp_path):
-    path = _truncated_front(tmp_path, marker="RVY6")     # only RVY6 (the file's last lateral key) cut off
+    path = _truncated_front(tmp_path, marker="RVY6")  # only RVY6 (the file's last lateral key) cut off
     text = path.read_text()
     assert "RVY5" in text and "\nRVY6" not in text
     with pytest.raises(InputFileError, match=r"lacks 1 required key\(s\): \[LATERAL_COEFFICIENTS\] RVY6;"):
@@ -298,19 +311,27 @@ def test_only_named_defaults_are_allowed(tmp_path):
     assert tyre.params["RVY6"] == 10.0 and "RVY6" in tyre.defaulted
 
 
-@pytest.mark.parametrize("edit, pattern", [
-    (("LONGVL                   = 16.7", "LONGVL = -16.7"), r"\[MODEL\] LONGVL = -16\.7 m/s; expected > 0"),
-    (("UNLOADED_RADIUS", "UNLOADED_RADIUS = 0 $"), r"\[DIMENSION\] UNLOADED_RADIUS = 0 m; expected > 0 m"),
-    (("VERTICAL_STIFFNESS       = 240000", "VERTICAL_STIFFNESS = -1"),
-     r"\[VERTICAL\] VERTICAL_STIFFNESS = -1 N/m; expected > 0"),
-    (("FZMAX                    = 6000", "FZMAX = 100"), r"\[VERTICAL_FORCE_RANGE\] FZMAX = 100 N; expected > FZMIN = 150 N"),
-    (("ALPMAX                   = 0.40", "ALPMAX = -0.5"), r"ALPMAX = -0\.5 rad; expected > ALPMIN = -0\.4 rad"),
-])
+@pytest.mark.parametrize(
+    "edit, pattern",
+    [
+        (("LONGVL                   = 16.7", "LONGVL = -16.7"), r"\[MODEL\] LONGVL = -16\.7 m/s; expected > 0"),
+        (("UNLOADED_RADIUS", "UNLOADED_RADIUS = 0 $"), r"\[DIMENSION\] UNLOADED_RADIUS = 0 m; expected > 0 m"),
+        (
+            ("VERTICAL_STIFFNESS       = 240000", "VERTICAL_STIFFNESS = -1"),
+            r"\[VERTICAL\] VERTICAL_STIFFNESS = -1 N/m; expected > 0",
+        ),
+        (
+            ("FZMAX                    = 6000", "FZMAX = 100"),
+            r"\[VERTICAL_FORCE_RANGE\] FZMAX = 100 N; expected > FZMIN = 150 N",
+        ),
+        (("ALPMAX                   = 0.40", "ALPMAX = -0.5"), r"ALPMAX = -0\.5 rad; expected > ALPMIN = -0\.4 rad"),
+    ],
+)
 def test_sign_and_range_checks(tmp_path, edit, pattern):
     text = (REFERENCE / "front.tir").read_text()
     old, new = edit
     assert old in text
-    line = text[:text.index(old)].count("\n") + 1
+    line = text[: text.index(old)].count("\n") + 1
     path = tmp_path / "front.tir"
     path.write_text(text.replace(old, new, 1))
     with pytest.raises(InputFileError, match=pattern) as info:
@@ -321,7 +342,8 @@ def test_sign_and_range_checks(tmp_path, edit, pattern):
 def test_several_range_problems_reported_at_once(tmp_path):
     text = (REFERENCE / "front.tir").read_text()
     text = text.replace("LONGVL                   = 16.7", "LONGVL = -1").replace(
-        "FZMAX                    = 6000", "FZMAX = 10")
+        "FZMAX                    = 6000", "FZMAX = 10"
+    )
     path = tmp_path / "front.tir"
     path.write_text(text)
     with pytest.raises(InputFileError, match=r"LONGVL = -1 m/s; expected > 0.*; .*FZMAX = 10 N; expected > FZMIN"):
@@ -339,23 +361,41 @@ def test_binary_file_refused_without_echo(tmp_path):
 
 # ---------------------------------------------------------------------------- operating range
 
+
 def test_operating_range_inside_passes():
     from carparam.tyre.tir import check_operating_range
 
-    tyre = read_tir(REFERENCE / "front.tir")   # FZMIN/FZMAX 150/6000 N, KPU +-1, ALP +-0.4, CAM +-0.105
-    assert check_operating_range(tyre, loads_n=[150.0, 6000.0], kappa_range=(-1.0, 1.0),
-                                 alpha_range_rad=(-0.4, 0.4), inclination_rad=[-0.105, 0.105]) == ()
+    tyre = read_tir(REFERENCE / "front.tir")  # FZMIN/FZMAX 150/6000 N, KPU +-1, ALP +-0.4, CAM +-0.105
+    assert (
+        check_operating_range(
+            tyre,
+            loads_n=[150.0, 6000.0],
+            kappa_range=(-1.0, 1.0),
+            alpha_range_rad=(-0.4, 0.4),
+            inclination_rad=[-0.105, 0.105],
+        )
+        == ()
+    )
 
 
 def test_operating_range_load_above_fzmax_refused_or_warned():
     from carparam.tyre.tir import check_operating_range
 
     tyre = read_tir(REFERENCE / "front.tir")
-    with pytest.raises(InputFileError, match=r"wheel load 6500 N used by the stage lies outside "
-                                             r"\[FZMIN, FZMAX\] = \[150, 6000\] N"):
+    with pytest.raises(
+        InputFileError,
+        match=r"wheel load 6500 N used by the stage lies outside "
+        r"\[FZMIN, FZMAX\] = \[150, 6000\] N",
+    ):
         check_operating_range(tyre, loads_n=[1000.0, 6500.0])
-    msgs = check_operating_range(tyre, loads_n=[100.0], kappa_range=(-0.3, 1.2), alpha_range_rad=(-0.5, 0.2),
-                                 inclination_rad=[0.2, -0.2], policy="warn")
+    msgs = check_operating_range(
+        tyre,
+        loads_n=[100.0],
+        kappa_range=(-0.3, 1.2),
+        alpha_range_rad=(-0.5, 0.2),
+        inclination_rad=[0.2, -0.2],
+        policy="warn",
+    )
     assert len(msgs) == 4
     assert "wheel load 100 N" in msgs[0] and "longitudinal slip 1.2" in msgs[1]
     assert "slip angle -0.5 rad" in msgs[2] and "inclination angle -0.2 rad" in msgs[3]
@@ -374,8 +414,15 @@ def test_tyre_stage_refuses_fzmax_below_the_loads_it_fits(tmp_path):
     front = read_tir(path)
     rear = read_tir(REFERENCE / "rear.tir")
     with pytest.raises(InputFileError, match=r"front\.tir: wheel load 1680 N .* \[150, 1500\] N"):
-        compute_tyre_parameters(front, rear, wheel_load_front_n=1200.0, wheel_load_rear_n=1800.0,
-                                camber_front_rad=-0.05, camber_rear_rad=-0.03, options=TyreFitOptions())
+        compute_tyre_parameters(
+            front,
+            rear,
+            wheel_load_front_n=1200.0,
+            wheel_load_rear_n=1800.0,
+            camber_front_rad=-0.05,
+            camber_rear_rad=-0.03,
+            options=TyreFitOptions(),
+        )
     with pytest.raises(ValueError, match="out_of_range = 'ignore'"):
         TyreFitOptions(out_of_range="ignore")
 
@@ -388,9 +435,15 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     text = (REFERENCE / "front.tir").read_text().replace("FZMAX                    = 6000", "FZMAX = 1500")
     path = tmp_path / "front.tir"
     path.write_text(text)
-    result = compute_tyre_parameters(read_tir(path), read_tir(REFERENCE / "rear.tir"), wheel_load_front_n=1200.0,
-                                     wheel_load_rear_n=1800.0, camber_front_rad=-0.05, camber_rear_rad=-0.03,
-                                     options=TyreFitOptions(out_of_range="warn"))
+    result = compute_tyre_parameters(
+        read_tir(path),
+        read_tir(REFERENCE / "rear.tir"),
+        wheel_load_front_n=1200.0,
+        wheel_load_rear_n=1800.0,
+        camber_front_rad=-0.05,
+        camber_rear_rad=-0.03,
+        options=TyreFitOptions(out_of_range="warn"),
+    )
     assert len(result.notes) == 1
     assert "wheel load 1680 N" in result.notes[0] and "[150, 1500] N" in result.notes[0]
     assert result.value("fx_D_front") > 0
@@ -400,4 +453,7 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     assert result.value("tir_range_warnings_rear") == 0.0
     d = result.parameters["tir_defaulted_coefficients_front"]
     assert (d.value, d.unit, d.description) == (
-        0.0, "1", "required coefficients absent from front.tir and taken from MFeval defaults (allow_defaults): none")
+        0.0,
+        "1",
+        "required coefficients absent from front.tir and taken from MFeval defaults (allow_defaults): none",
+    )

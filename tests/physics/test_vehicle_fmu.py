@@ -39,18 +39,42 @@ PER_WHEEL = [f"{q}_{w}" for q in ("fx", "fy", "steer", "fz", "inclination", "tra
 
 
 def _body_forces(s):
-    fxb = np.array([s[f"fx_{w}"] * math.cos(s[f"steer_{w}"]) - s[f"fy_{w}"] * math.sin(s[f"steer_{w}"]) for w in WHEELS])
-    fyb = np.array([s[f"fx_{w}"] * math.sin(s[f"steer_{w}"]) + s[f"fy_{w}"] * math.cos(s[f"steer_{w}"]) for w in WHEELS])
+    fxb = np.array(
+        [s[f"fx_{w}"] * math.cos(s[f"steer_{w}"]) - s[f"fy_{w}"] * math.sin(s[f"steer_{w}"]) for w in WHEELS]
+    )
+    fyb = np.array(
+        [s[f"fx_{w}"] * math.sin(s[f"steer_{w}"]) + s[f"fy_{w}"] * math.cos(s[f"steer_{w}"]) for w in WHEELS]
+    )
     return fxb, fyb
 
 
 def test_steady_cornering_forces_balance_and_yaw_moment_vanishes(car):
     """Constant steer at 30 m/s: sum Fy = m vx r and the yaw moment about the CoG is zero (< 1e-3)."""
     v = car["vehicle"]
-    s, _ = _final(car["fmu"], {"initial_speed": 30.0, "driveline_mode": 2, "speed_control": 1, "speed_target": 30.0,
-                               "steer_mode": 0, "steering_wheel_angle": 0.6}, 8.0,
-                  PER_WHEEL + ["vx", "vy", "yaw_rate", "total_mass", "wheel_x_front", "wheel_x_rear", "aero_side_front",
-                               "aero_side_rear", "aero_drag"])
+    s, _ = _final(
+        car["fmu"],
+        {
+            "initial_speed": 30.0,
+            "driveline_mode": 2,
+            "speed_control": 1,
+            "speed_target": 30.0,
+            "steer_mode": 0,
+            "steering_wheel_angle": 0.6,
+        },
+        8.0,
+        PER_WHEEL
+        + [
+            "vx",
+            "vy",
+            "yaw_rate",
+            "total_mass",
+            "wheel_x_front",
+            "wheel_x_rear",
+            "aero_side_front",
+            "aero_side_rear",
+            "aero_drag",
+        ],
+    )
     fxb, fyb = _body_forces(s)
     m_ay = s["total_mass"] * s["vx"] * s["yaw_rate"]
     assert m_ay > 0.9 * s["total_mass"] * G  # a real cornering case (about 1.5 g)
@@ -58,7 +82,9 @@ def test_steady_cornering_forces_balance_and_yaw_moment_vanishes(car):
     assert abs(sum_fy - m_ay) / m_ay < 1e-3
     x = np.array([s["wheel_x_front"]] * 2 + [s["wheel_x_rear"]] * 2)
     y = np.array([1, -1, 1, -1]) * np.array([abs(v["front.wheel_centre_y"])] * 2 + [abs(v["rear.wheel_centre_y"])] * 2)
-    yaw = (x * fyb - y * fxb).sum() + s["wheel_x_front"] * s["aero_side_front"] + s["wheel_x_rear"] * s["aero_side_rear"]
+    yaw = (
+        (x * fyb - y * fxb).sum() + s["wheel_x_front"] * s["aero_side_front"] + s["wheel_x_rear"] * s["aero_side_rear"]
+    )
     scale = abs(s["wheel_x_front"] * fyb[:2].sum())
     assert abs(yaw) / scale < 1e-3
     # and the longitudinal balance at constant speed: M (dvx/dt - r vy) = 0 = sum Fx - drag
@@ -68,12 +94,23 @@ def test_steady_cornering_forces_balance_and_yaw_moment_vanishes(car):
 
 def test_low_speed_steer_is_the_ackermann_angle(car):
     """At 2 m/s the mean front road-wheel steer equals atan(L / R) of the measured radius within 1 %."""
-    s, _ = _final(car["fmu"], {"initial_speed": 2.0, "driveline_mode": 2, "speed_control": 1, "speed_target": 2.0,
-                               "steer_mode": 0, "steering_wheel_angle": 2.0, "aero_enabled": 0}, 20.0,
-                  PER_WHEEL + ["vx", "vy", "yaw_rate", "wheel_x_front", "wheel_x_rear"])
+    s, _ = _final(
+        car["fmu"],
+        {
+            "initial_speed": 2.0,
+            "driveline_mode": 2,
+            "speed_control": 1,
+            "speed_target": 2.0,
+            "steer_mode": 0,
+            "steering_wheel_angle": 2.0,
+            "aero_enabled": 0,
+        },
+        20.0,
+        PER_WHEEL + ["vx", "vy", "yaw_rate", "wheel_x_front", "wheel_x_rear"],
+    )
     L = s["wheel_x_front"] - s["wheel_x_rear"]
     radius_cog = math.hypot(s["vx"], s["vy"]) / s["yaw_rate"]
-    radius_rear_axle = math.sqrt(radius_cog ** 2 - s["wheel_x_rear"] ** 2)
+    radius_rear_axle = math.sqrt(radius_cog**2 - s["wheel_x_rear"] ** 2)
     ackermann = math.atan(L / radius_rear_axle)
     steer = 0.5 * (s["steer_fl"] + s["steer_fr"])
     assert 0.1 < steer < 0.3
@@ -103,15 +140,28 @@ def test_lateral_limit_without_aero_and_load_transfer_is_tyre_mu_g(car):
     is the one normal to the path, (ay vx - ax vy) / v: with body slip beta the tyres' resultant has a
     body-x part, and body-y ay alone is about a_n cos(beta).
     """
-    sv = {"front_axle_x": 1.2, "rear_axle_x": -1.68, "initial_speed": 40.0, "driveline_mode": 2, "speed_control": 1, "speed_target": 40.0, "steer_mode": 1,
-          "steer_ramp_start": 1.0, "steer_ramp_rate": 0.05, "aero_enabled": 0, "cog_height": 0.0,
-          "unsprung_cog_height_front": 0.0, "unsprung_cog_height_rear": 0.0, "kinematic_jacking": 0}
+    sv = {
+        "front_axle_x": 1.2,
+        "rear_axle_x": -1.68,
+        "initial_speed": 40.0,
+        "driveline_mode": 2,
+        "speed_control": 1,
+        "speed_target": 40.0,
+        "steer_mode": 1,
+        "steer_ramp_start": 1.0,
+        "steer_ramp_rate": 0.05,
+        "aero_enabled": 0,
+        "cog_height": 0.0,
+        "unsprung_cog_height_front": 0.0,
+        "unsprung_cog_height_rear": 0.0,
+        "kinematic_jacking": 0,
+    }
     _, r = _final(car["fmu"], sv, 30.0, PER_WHEEL + ["ax", "ay", "speed", "vx", "vy", "yaw_rate"])
-    a_n = (r["ay"] * r["vx"] - r["ax"] * r["vy"]) / r["speed"]   # acceleration normal to the path
+    a_n = (r["ay"] * r["vx"] - r["ax"] * r["vy"]) / r["speed"]  # acceleration normal to the path
     # steady part of the ramp: body-slip rate |ay - vx r| / vx below 0.05 rad/s (then the car spins)
     unsteady = np.nonzero(np.abs(r["ay"] - r["vx"] * r["yaw_rate"]) / r["vx"] > 0.05)[0]
     if unsteady.size:
-        a_n = a_n[:unsteady[0]]
+        a_n = a_n[: unsteady[0]]
     k0 = 5  # static state before the ramp
     fz = {w: r[f"fz_{w}"][k0] for w in WHEELS}
     gam = {w: r[f"inclination_{w}"][k0] for w in WHEELS}
@@ -123,8 +173,13 @@ def test_lateral_limit_without_aero_and_load_transfer_is_tyre_mu_g(car):
         assert abs(r[f"fz_{w}"][k] - fz[w]) / fz[w] < 2e-3
     assert mu_f < mu_r - 0.01
     # at the limit the front tyres' peak side force acts in their steered wheel planes
-    mu_f_body = _axle_mu(car["tyres"]["front"], (fz["fl"], fz["fr"]), (gam["fl"], gam["fr"]),
-                         (r["steer_fl"][k], r["steer_fr"][k]), r["alpha_fr"][k] - r["alpha_fl"][k])
+    mu_f_body = _axle_mu(
+        car["tyres"]["front"],
+        (fz["fl"], fz["fr"]),
+        (gam["fl"], gam["fr"]),
+        (r["steer_fl"][k], r["steer_fr"][k]),
+        r["alpha_fr"][k] - r["alpha_fl"][k],
+    )
     assert mu_f_body > 0.99 * mu_f
     expected = G * mu_f_body
     assert abs(a_n[k] - expected) / expected < 0.005
@@ -132,10 +187,29 @@ def test_lateral_limit_without_aero_and_load_transfer_is_tyre_mu_g(car):
 
 def test_braking_energy_balance(car):
     """Kinetic + potential energy lost = brake + aero + rolling + tyre slip + damping work, within 1 %."""
-    out = ["energy_kinetic", "energy_potential", "work_brakes", "work_aero", "work_rolling", "work_tyre_slip",
-           "work_damping", "work_drive", "speed"]
-    _, r = _final(car["fmu"], {"initial_speed": 69.4, "driveline_mode": 0, "speed_control": 0, "brake_pressure": 8e6,
-                               "brake_bias_front": 0.6}, 3.5, out)
+    out = [
+        "energy_kinetic",
+        "energy_potential",
+        "work_brakes",
+        "work_aero",
+        "work_rolling",
+        "work_tyre_slip",
+        "work_damping",
+        "work_drive",
+        "speed",
+    ]
+    _, r = _final(
+        car["fmu"],
+        {
+            "initial_speed": 69.4,
+            "driveline_mode": 0,
+            "speed_control": 0,
+            "brake_pressure": 8e6,
+            "brake_bias_front": 0.6,
+        },
+        3.5,
+        out,
+    )
     e0 = r["energy_kinetic"][0] + r["energy_potential"][0]
     e1 = r["energy_kinetic"][-1] + r["energy_potential"][-1]
     assert r["speed"][-1] < 25.0
@@ -150,16 +224,23 @@ def test_at_rest_matches_the_static_experiment(car):
     from carparam.fmu.mapping import read_experiment_mapping
 
     c = car["car"]
-    s, _ = _final(car["fmu"], {"initial_speed": 0.0, "driveline_mode": 0}, 0.5,
-                  ["ride_height_front", "ride_height_rear", "fz_fl", "fz_rl"])
+    s, _ = _final(
+        car["fmu"],
+        {"initial_speed": 0.0, "driveline_mode": 0},
+        0.5,
+        ["ride_height_front", "ride_height_rear", "fz_fl", "fz_rl"],
+    )
     mp = read_experiment_mapping(c.experiments["static"]["mapping"])
     from carparam.sources import make_resolver
 
     resolve = make_resolver(car["vehicle"], car["tyres"], c.stage_options("static"), mp.path)
-    st = simulate_fmu(c.experiments["static"]["fmu"], start_values=mp.start_values(resolve),
-                      stop_time=mp.stop_time, step_size=mp.step_size,
-                      output=[mp.variable(k) for k in ("ride_height_front", "ride_height_rear", "wheel_load_fl",
-                                                       "wheel_load_rl")])
+    st = simulate_fmu(
+        c.experiments["static"]["fmu"],
+        start_values=mp.start_values(resolve),
+        stop_time=mp.stop_time,
+        step_size=mp.step_size,
+        output=[mp.variable(k) for k in ("ride_height_front", "ride_height_rear", "wheel_load_fl", "wheel_load_rl")],
+    )
     sem = mp.to_semantic(st, ("ride_height_front", "ride_height_rear", "wheel_load_fl", "wheel_load_rl"))
     assert abs(s["ride_height_front"] - sem["ride_height_front"][-1]) < 1e-3
     assert abs(s["ride_height_rear"] - sem["ride_height_rear"][-1]) < 1e-3
@@ -175,14 +256,27 @@ def test_acceleration_above_traction_limit_matches_the_acceleration_experiment(c
     XML's two rear wheels' inertia, and no aero, like the vehicle run.
     """
     v, t = car["vehicle"], car["tyres"]["rear"]
-    s0, rv = _final(car["fmu"], {"initial_speed": 0.0, "driveline_mode": 1, "speed_control": 1, "speed_target": 200.0,
-                                 "aero_enabled": 0}, 14.0, ["speed", "fz_rl"])
+    s0, rv = _final(
+        car["fmu"],
+        {"initial_speed": 0.0, "driveline_mode": 1, "speed_control": 1, "speed_target": 200.0, "aero_enabled": 0},
+        14.0,
+        ["speed", "fz_rl"],
+    )
     loaded_radius = t.unloaded_radius_m - rv["fz_rl"][0] / t.vertical_stiffness_n_per_m
-    ra = simulate_fmu(car["car"].experiments["acceleration"]["fmu"], stop_time=12.0, step_size=0.001,
-                      start_values={"vehicle_speed_start": 35.0, "cda": 0.0, "cla_front": 0.0, "cla_rear": 0.0,
-                                    "rear_axle_inertia": 2.0 * v["rear.wheel_spin_inertia"],
-                                    "rear_rolling_radius": loaded_radius},
-                      output=["vehicle_speed"])
+    ra = simulate_fmu(
+        car["car"].experiments["acceleration"]["fmu"],
+        stop_time=12.0,
+        step_size=0.001,
+        start_values={
+            "vehicle_speed_start": 35.0,
+            "cda": 0.0,
+            "cla_front": 0.0,
+            "cla_rear": 0.0,
+            "rear_axle_inertia": 2.0 * v["rear.wheel_spin_inertia"],
+            "rear_rolling_radius": loaded_radius,
+        },
+        output=["vehicle_speed"],
+    )
 
     def span(time, speed):
         return np.interp(65.0, speed, time) - np.interp(40.0, speed, time)
@@ -200,10 +294,16 @@ def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):
 
     v = car["vehicle"]
     p, bb = 3.0e6, 0.6
-    s, _ = _final(car["fmu"], {"initial_speed": 60.0, "driveline_mode": 0, "speed_control": 0, "brake_pressure": p,
-                               "brake_bias_front": bb}, 0.3, [f"brake_torque_{w}" for w in WHEELS] + ["speed"])
-    axles = {a: BrakeAxle(v[f"{a}.brake_piston_area"], v[f"{a}.brake_effective_radius"], v[f"{a}.brake_pad_friction"])
-             for a in ("front", "rear")}
+    s, _ = _final(
+        car["fmu"],
+        {"initial_speed": 60.0, "driveline_mode": 0, "speed_control": 0, "brake_pressure": p, "brake_bias_front": bb},
+        0.3,
+        [f"brake_torque_{w}" for w in WHEELS] + ["speed"],
+    )
+    axles = {
+        a: BrakeAxle(v[f"{a}.brake_piston_area"], v[f"{a}.brake_effective_radius"], v[f"{a}.brake_pad_friction"])
+        for a in ("front", "rear")
+    }
     stage = compute_braking_parameters(axles["front"], axles["rear"], max_pressure_pa=p, brake_bias_front=bb)
     assert s["speed"] > 40.0  # wheels still turning: the full torque acts
     for axle, (left, right) in (("front", ("fl", "fr")), ("rear", ("rl", "rr"))):

@@ -47,12 +47,13 @@ def _line_of(path: Path, pattern: str) -> int:
 
 # --- the reference XML in SI -----------------------------------------------------------------------
 
+
 def test_reference_values_in_si(ref):
     assert ref["chassis.mass"] == 497.0
-    assert ref["chassis.cog_x"] == pytest.approx(1.720, abs=1e-15)          # 1720 mm
-    assert ref["front.spring_rate"] == pytest.approx(130000.0, rel=1e-15)   # 130 N/mm
-    assert ref["rear.spring_rate"] == pytest.approx(110000.0, rel=1e-15)    # 110 N/mm
-    assert ref["front.damper_rate"] == pytest.approx(5000.0, rel=1e-15)     # 5 N.s/mm
+    assert ref["chassis.cog_x"] == pytest.approx(1.720, abs=1e-15)  # 1720 mm
+    assert ref["front.spring_rate"] == pytest.approx(130000.0, rel=1e-15)  # 130 N/mm
+    assert ref["rear.spring_rate"] == pytest.approx(110000.0, rel=1e-15)  # 110 N/mm
+    assert ref["front.damper_rate"] == pytest.approx(5000.0, rel=1e-15)  # 5 N.s/mm
     assert ref["front.static_camber"] == pytest.approx(-3.0 * math.pi / 180.0, rel=1e-15)
     assert ref["rear.static_camber"] == pytest.approx(-1.5 * math.pi / 180.0, rel=1e-15)
     assert ref["front.arb_rate"] == pytest.approx(40.0 * 180.0 / math.pi, rel=1e-15)  # 40 N.m/deg
@@ -95,14 +96,17 @@ def test_defaults_and_groups(ref, tmp_path):
 
 # --- malformed and unsafe XML ----------------------------------------------------------------------
 
+
 def test_malformed_xml_reports_line(tmp_path):
     bad = tmp_path / "bad.xml"
-    bad.write_text('<?xml version="1.0"?>\n<vehicle>\n  <chassis>\n    <mass unit="kg">497</mass>\n'
-                   '    <cog x="1" y="0" </cog>\n  </chassis>\n</vehicle>\n')
+    bad.write_text(
+        '<?xml version="1.0"?>\n<vehicle>\n  <chassis>\n    <mass unit="kg">497</mass>\n'
+        '    <cog x="1" y="0" </cog>\n  </chassis>\n</vehicle>\n'
+    )
     with pytest.raises(InputFileError, match=r"bad\.xml:5: malformed XML") as info:
         parse_xml(bad)
     assert info.value.line == 5
-    bad.write_text('<vehicle>\n  <chassis>\n    <mass>1</masss>\n  </chassis>\n</vehicle>\n')
+    bad.write_text("<vehicle>\n  <chassis>\n    <mass>1</masss>\n  </chassis>\n</vehicle>\n")
     with pytest.raises(InputFileError, match=r"bad\.xml:3: malformed XML: mismatched tag") as info:
         read_vehicle(bad, MAPPING)
     assert info.value.line == 3
@@ -126,11 +130,15 @@ BILLION_LAUGHS = """<?xml version="1.0"?>
 """
 
 
-@pytest.mark.parametrize("text", [
-    BILLION_LAUGHS,
-    '<?xml version="1.0"?>\n<!DOCTYPE v [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>\n<vehicle>&xxe;</vehicle>\n',
-    '<?xml version="1.0"?>\n<!DOCTYPE vehicle SYSTEM "http://example.invalid/vehicle.dtd">\n<vehicle/>\n',
-], ids=["billion-laughs", "xxe", "external-dtd"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        BILLION_LAUGHS,
+        '<?xml version="1.0"?>\n<!DOCTYPE v [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>\n<vehicle>&xxe;</vehicle>\n',
+        '<?xml version="1.0"?>\n<!DOCTYPE vehicle SYSTEM "http://example.invalid/vehicle.dtd">\n<vehicle/>\n',
+    ],
+    ids=["billion-laughs", "xxe", "external-dtd"],
+)
 def test_dtd_and_entities_are_refused(tmp_path, text):
     path = tmp_path / "evil.xml"
     path.write_text(text)
@@ -143,10 +151,14 @@ def test_dtd_and_entities_are_refused(tmp_path, text):
 
 # --- bad values: every problem named, all at once ----------------------------------------------------
 
+
 def test_required_parameter_missing_is_named(tmp_path):
     path = _copy_with(tmp_path, (r"(<driver>\s*)<mass unit=\"kg\">[^<]*</mass>", r"\1"))
-    with pytest.raises(VehicleParameterError, match=r"required parameter driver\.mass missing: no element "
-                                                    r"'driver/mass'") as info:
+    with pytest.raises(
+        VehicleParameterError,
+        match=r"required parameter driver\.mass missing: no element "
+        r"'driver/mass'",
+    ) as info:
         read_vehicle(path, MAPPING)
     assert len(info.value.problems) == 1
     path = _copy_with(tmp_path, (r"(<driver>.*?<cog unit=\"mm\") x=\"[^\"]*\"", r"\1"))
@@ -161,8 +173,9 @@ def test_wrong_unit_names_field_unit_and_dimension(tmp_path):
         read_vehicle(path, MAPPING)
     probs = info.value.problems
     assert len(probs) == 3  # x, y and z of the chassis CoG
-    assert probs[0] == (f"vehicle.xml:{line} <cog> @x: chassis.cog_x given in 'kg', a mass; expected a length "
-                        "(e.g. 'm')")
+    assert probs[0] == (
+        f"vehicle.xml:{line} <cog> @x: chassis.cog_x given in 'kg', a mass; expected a length (e.g. 'm')"
+    )
     assert any("chassis.cog_z given in 'kg'" in p for p in probs)
     path = _copy_with(tmp_path, (r"<mass unit=\"kg\">497", '<mass unit="furlong">497'))
     with pytest.raises(VehicleParameterError, match=r"chassis\.mass: unknown unit 'furlong'"):
@@ -172,9 +185,11 @@ def test_wrong_unit_names_field_unit_and_dimension(tmp_path):
 def test_out_of_range_and_not_numeric(tmp_path):
     path = _copy_with(tmp_path, (r"(<chassis>\s*<mass unit=\"kg\">)[^<]*(</mass>)", r"\g<1>-5.0\2"))
     line = _line_of(path, r"<mass unit=\"kg\">-5.0")
-    with pytest.raises(VehicleParameterError,
-                       match=rf"vehicle\.xml:{line} <mass>: chassis\.mass = -5 kg \(SI\) out of physical range; "
-                             r"expected 1 \.\. 5000 kg"):
+    with pytest.raises(
+        VehicleParameterError,
+        match=rf"vehicle\.xml:{line} <mass>: chassis\.mass = -5 kg \(SI\) out of physical range; "
+        r"expected 1 \.\. 5000 kg",
+    ):
         read_vehicle(path, MAPPING)
     path = _copy_with(tmp_path, (r"(<driver>\s*<mass unit=\"kg\">)[^<]*(</mass>)", r"\g<1>eighty\2"))
     with pytest.raises(VehicleParameterError, match=r"driver\.mass = 'eighty' is not numeric"):
@@ -183,8 +198,9 @@ def test_out_of_range_and_not_numeric(tmp_path):
     with pytest.raises(VehicleParameterError, match=r"driver\.mass contains NaN"):
         read_vehicle(path, MAPPING)
     # a value in range only after conversion: 130 N/mm is fine, 130 N/m would be too (>= 0); 2e4 N/mm is not
-    path = _copy_with(tmp_path, (r"<corner_spring rate_unit=\"N/mm\" rate=\"[^\"]*\"",
-                                 '<corner_spring rate_unit="N/mm" rate="20000"'))
+    path = _copy_with(
+        tmp_path, (r"<corner_spring rate_unit=\"N/mm\" rate=\"[^\"]*\"", '<corner_spring rate_unit="N/mm" rate="20000"')
+    )
     with pytest.raises(VehicleParameterError, match=r"front\.spring_rate = 2e\+07 N/m \(SI\) out of physical range"):
         read_vehicle(path, MAPPING)
 
@@ -212,8 +228,10 @@ def test_bad_vehicle_mapping(tmp_path):
     assert line in text
     m.write_text(text.replace(line, ""))
     bad = tmp_path / "map2.toml"
-    bad.write_text('[parameters]\n"chassis.masss" = { path = "chassis/mass" }\n'
-                   '"chassis.cog_x" = { path = "chassis/cog@x", unit = "kg" }\n')
+    bad.write_text(
+        '[parameters]\n"chassis.masss" = { path = "chassis/mass" }\n'
+        '"chassis.cog_x" = { path = "chassis/cog@x", unit = "kg" }\n'
+    )
     with pytest.raises(VehicleParameterError) as info:
         read_vehicle_mapping(bad)
     probs = info.value.problems
@@ -227,8 +245,21 @@ def test_bad_vehicle_mapping(tmp_path):
 # --- another layout, another mapping, same values ---------------------------------------------------
 
 # unit written for each SI unit in the alternative file (deliberately not the reference's units)
-_ALT_UNITS = {"m": "cm", "kg": "g", "kg.m2": "kg.mm2", "N/m": "kN/m", "N.s/m": "N.s/m", "N.m/rad": "N.m/rad",
-              "rad": "rad", "m2": "cm2", "rad/s": "rad/s", "N.m": "kN.m", "W": "kW", "s": "ms", "1": "1"}
+_ALT_UNITS = {
+    "m": "cm",
+    "kg": "g",
+    "kg.m2": "kg.mm2",
+    "N/m": "kN/m",
+    "N.s/m": "N.s/m",
+    "N.m/rad": "N.m/rad",
+    "rad": "rad",
+    "m2": "cm2",
+    "rad/s": "rad/s",
+    "N.m": "kN.m",
+    "W": "kW",
+    "s": "ms",
+    "1": "1",
+}
 
 
 def _fmt(x: float) -> str:
@@ -238,7 +269,7 @@ def _fmt(x: float) -> str:
 def _write_alternative(ref, tmp_path: Path) -> tuple[Path, Path]:
     """A flat ``<param name=...>`` layout: units in the XML for every second entry, else in the mapping."""
     (tmp_path / "tyres").mkdir()
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<setup>", "  <meta team=\"test\"/>", "  <parameters>"]
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<setup>", '  <meta team="test"/>', "  <parameters>"]
     mapping = ['ignore = ["meta"]             # carparam reads nothing from <meta>', "[parameters]"]
     for k, name in enumerate(n for n in ref.mapping.entries):
         p = PARAMETERS[name]
@@ -287,7 +318,10 @@ def test_other_layout_through_other_mapping_gives_same_values(ref, tmp_path):
     assert '<param name="front__spring_rate"' in xml.read_text()
     # without the ignore entry the <meta> element is unknown to the mapping: refused, naming its line
     mp.write_text(mp.read_text().replace('ignore = ["meta"]', ""))
-    with pytest.raises(VehicleParameterError, match=r"setup\.xml:3 <meta>: element not known to the mapping "
-                                                    r"setup_mapping\.toml") as info:
+    with pytest.raises(
+        VehicleParameterError,
+        match=r"setup\.xml:3 <meta>: element not known to the mapping "
+        r"setup_mapping\.toml",
+    ) as info:
         read_vehicle(xml, mp)
     assert len(info.value.problems) == 1

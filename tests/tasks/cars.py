@@ -23,18 +23,34 @@ def _toml_value(v) -> str:
     raise TypeError(type(v))
 
 
-def write_car(folder: Path, experiments: dict, options: dict | None = None, *, car_id: str = "test-car",
-              vehicle_xml: Path = REFERENCE / "vehicle.xml",
-              vehicle_mapping: Path = REFERENCE / "mappings" / "vehicle.toml") -> Path:
+def write_car(
+    folder: Path,
+    experiments: dict,
+    options: dict | None = None,
+    *,
+    car_id: str = "test-car",
+    vehicle_xml: Path = REFERENCE / "vehicle.xml",
+    vehicle_mapping: Path = REFERENCE / "mappings" / "vehicle.toml",
+) -> Path:
     """A car folder whose car.toml names the given experiments (absolute paths) and options tables."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     # the files named by absolute path live outside the car folder: declare their folders as allowed roots
-    named = [Path(vehicle_xml), Path(vehicle_mapping)] + [Path(v) for e in experiments.values() for v in e.values()
-                                                          if isinstance(v, (str, Path)) and Path(v).is_absolute()]
+    named = [Path(vehicle_xml), Path(vehicle_mapping)] + [
+        Path(v)
+        for e in experiments.values()
+        for v in e.values()
+        if isinstance(v, (str, Path)) and Path(v).is_absolute()
+    ]
     roots = sorted({str(REPO)} | {str(p.parent) for p in named if not p.resolve().is_relative_to(REPO)})
-    lines = ["[car]", f"id = {_toml_value(car_id)}", f"vehicle_xml = {_toml_value(vehicle_xml)}",
-             f"vehicle_mapping = {_toml_value(vehicle_mapping)}", f"allowed_roots = {_toml_value(roots)}", ""]
+    lines = [
+        "[car]",
+        f"id = {_toml_value(car_id)}",
+        f"vehicle_xml = {_toml_value(vehicle_xml)}",
+        f"vehicle_mapping = {_toml_value(vehicle_mapping)}",
+        f"allowed_roots = {_toml_value(roots)}",
+        "",
+    ]
     for name, entry in experiments.items():
         lines += [f"[experiments.{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in entry.items()] + [""]
     for stage, table in (options or {}).items():

@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import shutil
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -24,13 +23,24 @@ from carparam.stage import stage_fingerprint
 REPO = Path(__file__).resolve().parents[2]
 
 #: A small training grid: 7 x 8 x 5 x 5 x 5 = 7,000 points (ranges in mm / deg as in car.toml).
-SMALL_RANGES = {"front_ride_height_mm": [12.0, 48.0, 6.0], "rear_ride_height_mm": [20.0, 90.0, 10.0],
-                "yaw_angle_deg": [-6.0, 6.0, 3.0], "roll_angle_deg": [-3.0, 3.0, 1.5],
-                "steer_angle_deg": [-10.0, 10.0, 5.0], "n_interior_points": 0, "chunk_size": 1500}
+SMALL_RANGES = {
+    "front_ride_height_mm": [12.0, 48.0, 6.0],
+    "rear_ride_height_mm": [20.0, 90.0, 10.0],
+    "yaw_angle_deg": [-6.0, 6.0, 3.0],
+    "roll_angle_deg": [-3.0, 3.0, 1.5],
+    "steer_angle_deg": [-10.0, 10.0, 5.0],
+    "n_interior_points": 0,
+    "chunk_size": 1500,
+}
 N_SMALL = 7 * 8 * 5 * 5 * 5  # this grid is the map's nodes inside the box: no extra points
 #: Fast training for tests (a couple of seconds).
-FAST_TRAINING = {"hidden_layers": [24, 24], "max_iterations": 40, "lbfgs_iterations": 20, "time_limit_s": 20.0,
-                 "seed": 0}
+FAST_TRAINING = {
+    "hidden_layers": [24, 24],
+    "max_iterations": 40,
+    "lbfgs_iterations": 20,
+    "time_limit_s": 20.0,
+    "seed": 0,
+}
 #: Off-grid p99 error bound of the fast network [% of range] (measured: 1.5-4 %).
 OFFGRID_P99_BOUND_PCT = 8.0
 
@@ -51,6 +61,7 @@ def progress_calls():
 @pytest.fixture(scope="module", autouse=True)
 def no_prefect_artifacts(ta, progress_calls):
     """publish_* and the progress artifact need a Prefect run: no-ops (progress calls recorded)."""
+
     @contextlib.contextmanager
     def recorder(car, stage, total, **kw):
         yield lambda done, total_: progress_calls.append((stage, done, total_))
@@ -74,8 +85,9 @@ def car(tmp_path_factory):
 
 
 def _run(ta, stage, car, out_dir, upstream=None, options=None):
-    return ta.run_stage.fn(stage=stage, car=car, upstream=upstream or {}, out_dir=str(out_dir), n_jobs=1,
-                           options=options)
+    return ta.run_stage.fn(
+        stage=stage, car=car, upstream=upstream or {}, out_dir=str(out_dir), n_jobs=1, options=options
+    )
 
 
 @pytest.fixture(scope="module")
@@ -103,6 +115,7 @@ def _p(result):
 
 
 # ------------------------------------------------------------------------------------ data
+
 
 def test_training_table_is_the_grid_through_the_fmu(data, car, out_dir, progress_calls):
     table = pd.read_csv(Path(out_dir) / data["artefacts"]["table"]["path"])
@@ -136,15 +149,24 @@ def test_training_range_outside_map_raises(ta, car, tmp_path):
     bad = {**SMALL_RANGES, "front_ride_height_mm": [12.0, 60.0, 6.0]}  # the map ends at 48 mm
     with pytest.raises(StageError, match=r"front_ride_height = \[0.012, 0.06\] m leaves the aero map axis"):
         _run(ta, aero.TRAINING_DATA, car, tmp_path, options=bad)
-    with pytest.raises(InputFileError, match=r"car\.toml: \[options.aero_training_data\] front_ride_height_kg = "
-                                             r"\[1, 2, 1\]: unknown option"):
+    with pytest.raises(
+        InputFileError,
+        match=r"car\.toml: \[options.aero_training_data\] front_ride_height_kg = "
+        r"\[1, 2, 1\]: unknown option",
+    ):
         _run(ta, aero.TRAINING_DATA, car, tmp_path, options={"front_ride_height_kg": [1, 2, 1]})
     with pytest.raises(InputFileError, match=r"training range of front_ride_height given twice"):
-        _run(ta, aero.TRAINING_DATA, car, tmp_path,
-             options={"front_ride_height_mm": [12, 48, 6], "front_ride_height": [0.012, 0.048, 0.006]})
+        _run(
+            ta,
+            aero.TRAINING_DATA,
+            car,
+            tmp_path,
+            options={"front_ride_height_mm": [12, 48, 6], "front_ride_height": [0.012, 0.048, 0.006]},
+        )
 
 
 # ------------------------------------------------------------------------------- training
+
 
 def test_training_exports_network(training, data, out_dir):
     rec = training["artefacts"]["aero_nn"]
@@ -162,8 +184,9 @@ def test_training_exports_network(training, data, out_dir):
     assert list(curve.columns) == ["iteration", "train_loss", "validation_loss"]
     assert curve["validation_loss"].iloc[-1] < curve["validation_loss"].iloc[0] / 10
     assert (Path(out_dir) / training["artefacts"]["figure:training_curve"]["path"]).is_file()
-    assert training["result"]["metrics"]["iterations"] <= (FAST_TRAINING["max_iterations"]
-                                                          + FAST_TRAINING["lbfgs_iterations"])
+    assert training["result"]["metrics"]["iterations"] <= (
+        FAST_TRAINING["max_iterations"] + FAST_TRAINING["lbfgs_iterations"]
+    )
 
 
 def test_training_rejects_bad_options(ta, car, data, out_dir):
@@ -176,6 +199,7 @@ def test_training_rejects_bad_options(ta, car, data, out_dir):
 
 # ----------------------------------------------------------------------------- validation
 
+
 def test_validation_parameters_and_artefacts(validation, training, out_dir):
     assert validation["publish_as"] == "aero"
     p = _p(validation)
@@ -185,8 +209,12 @@ def test_validation_parameters_and_artefacts(validation, training, out_dir):
     for c in OUTPUT_NAMES:
         for s in ("mean", "p99", "max"):
             assert p[f"offgrid_{c}_{s}_error"]["unit"] == "%"
-        assert 0 < p[f"offgrid_{c}_mean_error"]["value"] <= p[f"offgrid_{c}_p99_error"]["value"] \
+        assert (
+            0
+            < p[f"offgrid_{c}_mean_error"]["value"]
+            <= p[f"offgrid_{c}_p99_error"]["value"]
             <= p[f"offgrid_{c}_max_error"]["value"]
+        )
         assert p[f"offgrid_{c}_p99_error"]["value"] < OFFGRID_P99_BOUND_PCT, c
     for c in ("Cx", "Czf", "Czr"):
         for comp in ("network_vs_interpolation", "network_vs_logged", "interpolation_vs_logged"):
@@ -195,7 +223,7 @@ def test_validation_parameters_and_artefacts(validation, training, out_dir):
         assert p[f"lap_{c}_interpolation_vs_logged_mean_error"]["value"] > 0.1
     metrics = validation["result"]["metrics"]
     assert metrics["n_offgrid_points"] == 500
-    for c in OUTPUT_NAMES:   # the same errors over the logged lap's bounding box
+    for c in OUTPUT_NAMES:  # the same errors over the logged lap's bounding box
         assert 0 < p[f"offgrid_lap_box_{c}_p99_error"]["value"] <= p[f"offgrid_lap_box_{c}_max_error"]["value"]
     lap_csv = pd.read_csv(REPO / "data/cars/f3-ref/logged_lap.csv", comment="#")
     assert p["lap_box_ride_height_min_front"]["value"] == lap_csv["front_ride_height"].min()
@@ -223,7 +251,9 @@ def test_validation_without_lap_and_with_bad_lap(ta, car, training, out_dir, tmp
     lap = pd.read_csv(exp.logged_lap.path, comment="#").drop(columns=["Czr"])
     bad = tmp_path / "lap.csv"
     lap.to_csv(bad, index=False)
-    bad_lap = dataclasses.replace(car, experiments={"aero_map": dataclasses.replace(exp, logged_lap=FileRecord.of(bad))})
+    bad_lap = dataclasses.replace(
+        car, experiments={"aero_map": dataclasses.replace(exp, logged_lap=FileRecord.of(bad))}
+    )
     with pytest.raises(InputFileError, match=r"logged lap lacks column\(s\) \['Czr'\]"):
         _run(ta, aero.VALIDATION, bad_lap, out_dir, up, {})
     with pytest.raises(InputFileError, match=r"\[options.aero_validation\] points = 3: unknown option"):
@@ -237,9 +267,16 @@ def test_validation_needs_its_upstream(ta, car, out_dir):
 
 # ---------------------------------------------------------------------------- sensitivity
 
+
 def test_sensitivity_task(ta, car, data, out_dir, progress_calls):
-    res = _run(ta, aero.SENSITIVITY, car, out_dir, {"aero_training_data": data},
-               {"nodes": [8, 16], "sizes": [], "max_iterations": 5, "lbfgs_iterations": 5, "time_limit_s": 10.0})
+    res = _run(
+        ta,
+        aero.SENSITIVITY,
+        car,
+        out_dir,
+        {"aero_training_data": data},
+        {"nodes": [8, 16], "sizes": [], "max_iterations": 5, "lbfgs_iterations": 5, "time_limit_s": 10.0},
+    )
     t = pd.read_csv(Path(out_dir) / res["artefacts"]["table"]["path"])
     assert t["nodes"].tolist() == [8, 16] == _p(res)["nodes"]["value"]
     assert (t["training_time_s"] > 0).all() and (t["validation_accuracy_pct"] < 100).all()

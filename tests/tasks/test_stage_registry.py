@@ -14,27 +14,37 @@ from tasks.stage_task import run_stage, stage_cache_key
 from tests.tasks.cars import REFERENCE, write_car
 
 #: per stage: a key with a value of the wrong type, and a key with an out-of-range value (+ expected text)
-WRONG_TYPE = {"static": ("settle_tolerance_m_per_s", "small"), "braking": ("max_pressure_bar", [120]),
-              "tyre": ("n_points", "many"), "acceleration": ("clutch_threshold", "high"),
-              "suspension": ("corner_degree", "three"), "aero_training_data": ("chunk_size", 1.5),
-              "aero_training": ("hidden_layers", "wide"), "aero_validation": ("n_offgrid_points", [1]),
-              "reference_manoeuvres": ("braking_pressure_steps", "many"),
-              "consistency": ("air_density_kg_m3", "dense")}
-OUT_OF_RANGE = {"static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
-                "braking": ("brake_bias_front", 1.5, "less than 1"),
-                "tyre": ("n_points", 3, "greater than or equal to 5"),
-                "acceleration": ("start_speed_m_s", 0.0, "greater than 0"),
-                "suspension": ("heave_degree", 0, "greater than or equal to 1"),
-                "aero_training_data": ("chunk_size", 0, "greater than or equal to 1"),
-                "aero_training": ("max_iterations", 0, "greater than or equal to 1"),
-                "aero_validation": ("n_offgrid_points", 0, "greater than or equal to 1"),
-                "reference_manoeuvres": ("lock_slip_ratio", 0.0, "greater than 0"),
-                "consistency": ("air_density_kg_m3", 0.0, "greater than 0")}
+WRONG_TYPE = {
+    "static": ("settle_tolerance_m_per_s", "small"),
+    "braking": ("max_pressure_bar", [120]),
+    "tyre": ("n_points", "many"),
+    "acceleration": ("clutch_threshold", "high"),
+    "suspension": ("corner_degree", "three"),
+    "aero_training_data": ("chunk_size", 1.5),
+    "aero_training": ("hidden_layers", "wide"),
+    "aero_validation": ("n_offgrid_points", [1]),
+    "reference_manoeuvres": ("braking_pressure_steps", "many"),
+    "consistency": ("air_density_kg_m3", "dense"),
+}
+OUT_OF_RANGE = {
+    "static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
+    "braking": ("brake_bias_front", 1.5, "less than 1"),
+    "tyre": ("n_points", 3, "greater than or equal to 5"),
+    "acceleration": ("start_speed_m_s", 0.0, "greater than 0"),
+    "suspension": ("heave_degree", 0, "greater than or equal to 1"),
+    "aero_training_data": ("chunk_size", 0, "greater than or equal to 1"),
+    "aero_training": ("max_iterations", 0, "greater than or equal to 1"),
+    "aero_validation": ("n_offgrid_points", 0, "greater than or equal to 1"),
+    "reference_manoeuvres": ("lock_slip_ratio", 0.0, "greater than 0"),
+    "consistency": ("air_density_kg_m3", 0.0, "greater than 0"),
+}
 #: stages without options: every key is refused
 NO_OPTIONS = {"engine"}
 #: options a stage needs besides the one under test
-BASE = {"braking": {"max_pressure_bar": 120.0, "brake_bias_front": 0.6},
-        "reference_manoeuvres": CarInputs.from_folder(REFERENCE, experiments=[]).options["reference_manoeuvres"]}
+BASE = {
+    "braking": {"max_pressure_bar": 120.0, "brake_bias_front": 0.6},
+    "reference_manoeuvres": CarInputs.from_folder(REFERENCE, experiments=[]).options["reference_manoeuvres"],
+}
 
 
 def test_every_registry_stage_has_bad_option_examples():
@@ -45,8 +55,9 @@ def test_every_registry_stage_has_bad_option_examples():
 @pytest.mark.parametrize("stage", STAGES, ids=lambda s: s.name)
 def test_unknown_option_key(stage):
     with pytest.raises(InputFileError, match=rf"car\.toml: \[options\.{stage.name}\] no_such_key = 1: unknown option"):
-        stage.Options.from_table({**BASE.get(stage.name, {}), "no_such_key": 1}, stage=stage.name,
-                                 path=Path("car.toml"))
+        stage.Options.from_table(
+            {**BASE.get(stage.name, {}), "no_such_key": 1}, stage=stage.name, path=Path("car.toml")
+        )
 
 
 @pytest.mark.parametrize("stage", [s for s in STAGES if s.name not in NO_OPTIONS], ids=lambda s: s.name)
@@ -60,8 +71,11 @@ def test_wrong_option_type(stage):
 @pytest.mark.parametrize("stage", [s for s in STAGES if s.name not in NO_OPTIONS], ids=lambda s: s.name)
 def test_out_of_range_option(stage):
     key, value, expected = OUT_OF_RANGE[stage.name]
-    with pytest.raises(InputFileError, match=rf"car\.toml: \[options\.{stage.name}\] {key} = {value!r}: "
-                                             rf"input should be {expected}"):
+    with pytest.raises(
+        InputFileError,
+        match=rf"car\.toml: \[options\.{stage.name}\] {key} = {value!r}: "
+        rf"input should be {expected}",
+    ):
         stage.Options.from_table({**BASE.get(stage.name, {}), key: value}, stage=stage.name, path=Path("car.toml"))
 
 
@@ -78,8 +92,11 @@ def test_missing_experiment_skips_or_refuses_a_requested_stage(tmp_path):
     assert "no [experiments.static] in car.toml" in skipped["static"]
     assert skipped["tyre"] == "its upstream stage static is skipped"
     assert "[experiments.aero_map]" in skipped["aero_validation"]
-    with pytest.raises(InputFileError, match=r"car\.toml: stage acceleration requested but the car has no "
-                                             r"\[experiments\.acceleration\]"):
+    with pytest.raises(
+        InputFileError,
+        match=r"car\.toml: stage acceleration requested but the car has no "
+        r"\[experiments\.acceleration\]",
+    ):
         plan_stages(car, requested=["acceleration"])
     with pytest.raises(InputFileError, match=r"unknown stage\(s\) brakes"):
         plan_stages(car, requested=["brakes"])
@@ -109,11 +126,17 @@ def test_cache_key_content_not_paths_and_not_fan_out(tmp_path):
     assert key(c) != key(a)
 
 
-@pytest.mark.parametrize("stage_name, table, message", [
-    ("tyre", {"n_points": "61"}, r"\[options\.tyre\] n_points = '61': input should be a valid integer"),
-    ("braking", {"max_pressure_bar": 120.0, "brake_bias_front": "sixty"},
-     r"\[options\.braking\] brake_bias_front = 'sixty': input should be a valid number"),
-])
+@pytest.mark.parametrize(
+    "stage_name, table, message",
+    [
+        ("tyre", {"n_points": "61"}, r"\[options\.tyre\] n_points = '61': input should be a valid integer"),
+        (
+            "braking",
+            {"max_pressure_bar": 120.0, "brake_bias_front": "sixty"},
+            r"\[options\.braking\] brake_bias_front = 'sixty': input should be a valid number",
+        ),
+    ],
+)
 def test_quoted_number_option_is_one_message(stage_name, table, message):
     """Issue 14: a string where a number is expected is one message naming table, key and value."""
     from carparam.errors import InputFileError

@@ -19,12 +19,11 @@ matplotlib.use("Agg")
 import numpy as np
 import pandas as pd
 import pytest
-
 from numpy.testing import assert_allclose
 
 import tasks.stage_task as ts
 from carparam.artefacts import ArtefactStore
-from carparam.errors import InputFileError, StageError
+from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
 from carparam.stage import stage_fingerprint
 from carparam.suspension import SweepSpec, run_sweep, sweep_cases
@@ -36,8 +35,10 @@ CAR = REPO / "data" / "cars" / "f3-ref"
 RES = REPO / "tests" / "resources" / "suspension"
 ELEMENTS = ("corner_damper", "torsion_bar", "heave_spring", "heave_damper", "arb")
 RATES = ("spring_rate", "heave_spring_rate", "arb_rate", "damper_rate", "heave_damper_rate")
-N_TERMS = {"front": {"corner_damper": 4, "torsion_bar": 4, "heave_spring": 10, "heave_damper": 10, "arb": 10},
-           "rear": {"corner_damper": 4, "torsion_bar": 4, "heave_spring": 4, "heave_damper": 4, "arb": 6}}
+N_TERMS = {
+    "front": {"corner_damper": 4, "torsion_bar": 4, "heave_spring": 10, "heave_damper": 10, "arb": 10},
+    "rear": {"corner_damper": 4, "torsion_bar": 4, "heave_spring": 4, "heave_damper": 4, "arb": 6},
+}
 
 
 @contextlib.contextmanager
@@ -76,8 +77,9 @@ def run(car, tmp_path_factory):
     calls = []
     with _no_prefect(calls):
         result = _run(car, out, n_jobs=1)
-    return SimpleNamespace(result=result, out=out, calls=calls, store=ArtefactStore(out),
-                           params=result["result"]["parameters"])
+    return SimpleNamespace(
+        result=result, out=out, calls=calls, store=ArtefactStore(out), params=result["result"]["parameters"]
+    )
 
 
 def _fits(params):
@@ -95,7 +97,7 @@ def test_parameters_one_entry_per_element_and_axle(run):
         assert entry["unit"] == ("m/rad" if elem in ("torsion_bar", "arb") else "1"), name
         assert entry["r2"] > 0.99 and entry["source"] and entry["description"], name
     assert p["corner_damper_front"]["basis"] == ["1", "z", "z^2", "z^3"]
-    assert p["heave_spring_front"]["variables"] == {"z_avg": "m", "steer": "m"}     # rack travel
+    assert p["heave_spring_front"]["variables"] == {"z_avg": "m", "steer": "m"}  # rack travel
     # the fitted range is the sweep range of [options.suspension] (-30 .. 30 mm, rack -44 .. 44 mm)
     assert p["corner_damper_rear"]["range"]["z"] == pytest.approx([-0.030, 0.030], abs=1e-12)
     assert p["arb_front"]["range"]["steer"] == pytest.approx([-0.044, 0.044], abs=1e-12)
@@ -112,23 +114,38 @@ def test_element_rates_are_the_xml_values_in_si(run):
     assert p["arb_rate_front"]["unit"] == "N.m/rad"
     assert p["arb_rate_front"]["value"] == pytest.approx(40.0 * 180.0 / math.pi, rel=1e-12)
     assert (p["damper_rate_front"]["value"], p["damper_rate_front"]["unit"]) == (5000.0, "N.s/m")
-    assert "corner_damper_front" in p["damper_rate_front"]["description"]      # which MR it pairs with
+    assert "corner_damper_front" in p["damper_rate_front"]["description"]  # which MR it pairs with
 
 
 def test_sweep_tables_are_artefacts_with_the_expected_columns(run):
     a = run.result["artefacts"]
     assert {"sweep_front", "sweep_rear", "parameters"} <= set(a)
     assert sorted(k for k in a if k.startswith("figure:")) == sorted(f"figure:{n}" for n in _fits(run.params))
-    for axle, runs in (("front", 55), ("rear", 11)):              # 5 racks x (5 + 1 + 5) runs; 1 x 11
+    for axle, runs in (("front", 55), ("rear", 11)):  # 5 racks x (5 + 1 + 5) runs; 1 x 11
         rec = a[f"sweep_{axle}"]
         assert run.store.verify(rec) and rec["path"].endswith(".csv")
         t = pd.read_csv(run.store.path(rec))
-        expected = {"case", "experiment", "steer_held", "held_m", "z_left", "z_right", "mr_corner_damper",
-                    "mr_torsion_bar", "mr_heave_spring", "mr_heave_damper", "mr_arb", "corner_damper_compression",
-                    "torsion_bar_twist", "heave_spring_compression", "heave_damper_compression", "arb_twist"}
+        expected = {
+            "case",
+            "experiment",
+            "steer_held",
+            "held_m",
+            "z_left",
+            "z_right",
+            "mr_corner_damper",
+            "mr_torsion_bar",
+            "mr_heave_spring",
+            "mr_heave_damper",
+            "mr_arb",
+            "corner_damper_compression",
+            "torsion_bar_twist",
+            "heave_spring_compression",
+            "heave_damper_compression",
+            "arb_twist",
+        }
         assert expected <= set(t.columns), axle
         assert ("steer" in t.columns) == (axle == "front")
-        assert t["case"].nunique() == runs and len(t) == runs * 61     # every ramp point once, no repeats
+        assert t["case"].nunique() == runs and len(t) == runs * 61  # every ramp point once, no repeats
         assert set(t["experiment"]) == {"one_wheel", "parallel", "opposite"}
         assert run.result["result"]["metrics"][f"{axle}_runs"] == runs
     assert run.calls[-1] == (66, 66) and all(b >= a for (a, _), (b, _) in zip(run.calls, run.calls[1:]))
@@ -156,7 +173,7 @@ def test_corner_damper_matches_python_reference_kinematics(run, reference_front)
     expected = np.polyfit(rows["z_left"].to_numpy(), ref["mr_damper_left"], 3)[::-1]
     fit = run.params["corner_damper_front"]
     assert fit["n_rows"] == len(rows)
-    assert fit["value"][0] == pytest.approx(expected[0], abs=1e-6)             # MR at z = 0
+    assert fit["value"][0] == pytest.approx(expected[0], abs=1e-6)  # MR at z = 0
     assert_allclose(fit["value"], expected, rtol=1e-6, atol=1e-9)
     # and the cubic stays within its reported residual of the exact design MR
     assert abs(fit["value"][0] - ref0) <= fit["max_residual"]
@@ -177,10 +194,15 @@ def test_options_hold_the_xml_sweep_ranges(car):
 
 
 def _csv_car(folder, options=None):
-    return write_car(folder, {
-        "suspension_front": {"csv": RES / "front_sweep.csv", "mapping": RES / "mapping.toml"},
-        "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"}},
-        {"suspension": options} if options else None, car_id="csv-car")
+    return write_car(
+        folder,
+        {
+            "suspension_front": {"csv": RES / "front_sweep.csv", "mapping": RES / "mapping.toml"},
+            "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"},
+        },
+        {"suspension": options} if options else None,
+        car_id="csv-car",
+    )
 
 
 def test_csv_route(tmp_path):
@@ -192,41 +214,62 @@ def test_csv_route(tmp_path):
     # the polynomials the resource CSVs were written from (tests/physics/test_suspension_fit.py)
     assert_allclose(p["corner_damper_front"]["value"], [1.0, -2.0, 30.0, 150.0], rtol=1e-7, atol=1e-9)
     assert_allclose(p["arb_rear"]["value"], [0.089, -0.001, -0.48, 0.5, 0.2, 3.0], rtol=1e-6, atol=1e-9)
-    assert p["heave_spring_front"]["variables"]["steer"] == "rad"                # a steering angle in deg
+    assert p["heave_spring_front"]["variables"]["steer"] == "rad"  # a steering angle in deg
     assert res["result"]["metrics"]["front_source"] == res["result"]["metrics"]["rear_source"] == "csv"
     t = pd.read_csv(ArtefactStore(tmp_path / "out").path(res["artefacts"]["sweep_front"]))
     assert {"z_left", "z_right", "steer", "mr_arb"} <= set(t.columns)
-    assert t["z_left"].abs().max() == pytest.approx(0.03)                        # mm -> m
+    assert t["z_left"].abs().max() == pytest.approx(0.03)  # mm -> m
 
 
 # --- options, cache key, bad input (no FMU runs) -------------------------------------------
 def test_sweep_spec_from_options_and_case_count():
-    spec = SweepSpec.from_options({"wheel_travel_min_mm": -25, "wheel_travel_max_mm": 35,
-                                   "steer_angle_min_deg": -10, "steer_angle_max_deg": 10, "steer_steps": 3,
-                                   "opposite_steps": 2, "ramp_points": 11})
+    spec = SweepSpec.from_options(
+        {
+            "wheel_travel_min_mm": -25,
+            "wheel_travel_max_mm": 35,
+            "steer_angle_min_deg": -10,
+            "steer_angle_max_deg": 10,
+            "steer_steps": 3,
+            "opposite_steps": 2,
+            "ramp_points": 11,
+        }
+    )
     assert spec.wheel_travel_min_m == pytest.approx(-0.025) and spec.steer_unit == "rad"
     assert_allclose(spec.steer_values(), np.radians([-10, 0, 10]))
     cases = sweep_cases(spec)
     assert len(cases) == 3 * (2 + 1 + 2)
-    for c in cases:                      # every ramp stays inside the range and is smooth at its ends
+    for c in cases:  # every ramp stays inside the range and is smooth at its ends
         assert c.z_left_m.min() >= -0.025 - 1e-15 and c.z_left_m.max() <= 0.035 + 1e-15
         assert c.z_right_m.min() >= -0.025 - 1e-15 and c.z_right_m.max() <= 0.035 + 1e-15
     opp = [c for c in cases if c.experiment == "opposite"]
-    for c in opp:                        # opposite travel: the average travel stays at the held value
+    for c in opp:  # opposite travel: the average travel stays at the held value
         assert_allclose(0.5 * (c.z_left_m + c.z_right_m), c.held_m, atol=1e-15)
     assert_allclose(sorted({c.held_m for c in opp}), [-0.0125, 0.0175])
     assert len(sweep_cases(spec, experiments=["parallel"])) == 3
 
 
-@pytest.mark.parametrize("opts,match", [
-    ({"wheel_travel_min_mm": -30}, r"wheel_travel_max_mm missing"),
-    ({"wheel_travel_min_mm": 5, "wheel_travel_max_mm": 30}, r"expected min < 0 < max"),
-    ({"wheel_travel_min_mm": -30, "wheel_travel_max_mm": 30, "wheel_travel_min_deg": 1}, r"unit suffix 'deg'"),
-    ({"wheel_travel_min_mm": -30, "wheel_travel_max_mm": 30, "bump_mm": 1}, r"bump_mm: unknown key"),
-    ({"wheel_travel_min_mm": -30, "wheel_travel_max_mm": 30, "rack_travel_max_mm": 40,
-      "steer_angle_min_deg": -20}, r"both rack_travel_\* and steer_angle_\*"),
-    ({"wheel_travel_min_mm": -30, "wheel_travel_max_mm": 30, "experiments": ["bounce"]}, r"experiments \['bounce'\]"),
-])
+@pytest.mark.parametrize(
+    "opts,match",
+    [
+        ({"wheel_travel_min_mm": -30}, r"wheel_travel_max_mm missing"),
+        ({"wheel_travel_min_mm": 5, "wheel_travel_max_mm": 30}, r"expected min < 0 < max"),
+        ({"wheel_travel_min_mm": -30, "wheel_travel_max_mm": 30, "wheel_travel_min_deg": 1}, r"unit suffix 'deg'"),
+        ({"wheel_travel_min_mm": -30, "wheel_travel_max_mm": 30, "bump_mm": 1}, r"bump_mm: unknown key"),
+        (
+            {
+                "wheel_travel_min_mm": -30,
+                "wheel_travel_max_mm": 30,
+                "rack_travel_max_mm": 40,
+                "steer_angle_min_deg": -20,
+            },
+            r"both rack_travel_\* and steer_angle_\*",
+        ),
+        (
+            {"wheel_travel_min_mm": -30, "wheel_travel_max_mm": 30, "experiments": ["bounce"]},
+            r"experiments \['bounce'\]",
+        ),
+    ],
+)
 def test_sweep_spec_bad_options(opts, match):
     with pytest.raises(InputFileError, match=r"\[options.suspension\] front.*" + match):
         SweepSpec.from_options(opts, where="[options.suspension] front")
@@ -242,18 +285,28 @@ def test_cache_key_sees_content_and_options_not_paths(tmp_path):
     # a CSV's content changes it
     csv = tmp_path / "front.csv"
     csv.write_text((RES / "front_sweep.csv").read_text() + "\n")
-    moved = write_car(tmp_path / "d", {
-        "suspension_front": {"csv": csv, "mapping": RES / "mapping.toml"},
-        "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"}})
+    moved = write_car(
+        tmp_path / "d",
+        {
+            "suspension_front": {"csv": csv, "mapping": RES / "mapping.toml"},
+            "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"},
+        },
+    )
     assert stage_fingerprint(SUSPENSION, CarInputs.from_folder(moved))["files"] != key["files"]
 
 
 def test_stage_bad_input(tmp_path):
     fake = tmp_path / "x.fmu"
     fake.write_bytes(b"not an fmu")
-    car = CarInputs.from_folder(write_car(tmp_path / "car", {
-        "suspension_front": {"fmu": fake, "mapping": RES / "mapping.toml"},
-        "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"}}))
+    car = CarInputs.from_folder(
+        write_car(
+            tmp_path / "car",
+            {
+                "suspension_front": {"fmu": fake, "mapping": RES / "mapping.toml"},
+                "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"},
+            },
+        )
+    )
     with _no_prefect([]):
         with pytest.raises(InputFileError, match=r"\[options.suspension\] front missing"):
             _run(car, tmp_path / "out")

@@ -22,12 +22,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from carparam.errors import InputFileError
 from carparam.aero.defaults import INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS
+from carparam.errors import InputFileError
 
 #: Factor from a unit in the XML to SI.
 UNIT_TO_SI: dict[str, float] = {
-    "m": 1.0, "mm": 1.0e-3, "rad": 1.0, "deg": math.pi / 180.0, "m2": 1.0, "m3": 1.0, "1": 1.0}
+    "m": 1.0,
+    "mm": 1.0e-3,
+    "rad": 1.0,
+    "deg": math.pi / 180.0,
+    "m2": 1.0,
+    "m3": 1.0,
+    "1": 1.0,
+}
 _SI_OF = {"m": "m", "mm": "m", "rad": "rad", "deg": "rad", "m2": "m2", "m3": "m3", "1": "1"}
 
 
@@ -99,24 +106,33 @@ def validate_map(axes: dict, tables: dict, *, path=None) -> None:
             problems.append(f"aero axis {name} value #{bad} = {a[bad]}; expected a finite number")
         elif np.any(np.diff(a) <= 0):
             bad = int(np.flatnonzero(np.diff(a) <= 0)[0])
-            problems.append(f"aero axis {name} is not strictly increasing: value #{bad + 1} = {a[bad + 1]:g} "
-                            f"after {a[bad]:g}; expected strictly increasing values")
+            problems.append(
+                f"aero axis {name} is not strictly increasing: value #{bad + 1} = {a[bad + 1]:g} "
+                f"after {a[bad]:g}; expected strictly increasing values"
+            )
     missing = [n for n in OUTPUT_NAMES if n not in tables]
     if missing:
         problems.append(f"aero tables {missing} missing; expected {list(OUTPUT_NAMES)}")
     for name, t in tables.items():
         t = np.asarray(t, dtype=float)
         if t.shape != tuple(shape):
-            problems.append(f"aero table {name} has shape {t.shape} ({t.size} values); "
-                            f"expected {tuple(shape)} ({int(np.prod(shape))} values)")
+            problems.append(
+                f"aero table {name} has shape {t.shape} ({t.size} values); "
+                f"expected {tuple(shape)} ({int(np.prod(shape))} values)"
+            )
             continue
         if not np.all(np.isfinite(t)):
             idx = np.unravel_index(int(np.flatnonzero(~np.isfinite(t))[0]), t.shape)
-            problems.append(f"aero table {name} value at grid index {tuple(int(i) for i in idx)} = "
-                            f"{t[idx]}; expected a finite number")
+            problems.append(
+                f"aero table {name} value at grid index {tuple(int(i) for i in idx)} = "
+                f"{t[idx]}; expected a finite number"
+            )
     if problems:
-        msg = problems[0] if len(problems) == 1 else (
-            f"{len(problems)} problems in the aero map:\n  - " + "\n  - ".join(problems))
+        msg = (
+            problems[0]
+            if len(problems) == 1
+            else (f"{len(problems)} problems in the aero map:\n  - " + "\n  - ".join(problems))
+        )
         raise InputFileError(msg, path)
 
 
@@ -139,41 +155,49 @@ def parse_aero_element(element, *, path=None) -> AeroMap:
     InputFileError
         Unknown unit, a value that is not a number, and everything :func:`validate_map` checks.
     """
+
     def line_of(el):
         return getattr(el, "sourceline", None)
 
     def values(el, kind, name, expected_si):
         unit = el.get("unit", "")
         if unit not in UNIT_TO_SI or _SI_OF[unit] != expected_si:
-            raise InputFileError(f"<aero> {kind} {name} unit = {unit!r}; expected a unit of {expected_si!r} "
-                                 f"({', '.join(u for u in UNIT_TO_SI if _SI_OF[u] == expected_si)})",
-                                 path, line_of(el))
+            raise InputFileError(
+                f"<aero> {kind} {name} unit = {unit!r}; expected a unit of {expected_si!r} "
+                f"({', '.join(u for u in UNIT_TO_SI if _SI_OF[u] == expected_si)})",
+                path,
+                line_of(el),
+            )
         try:
             v = np.array((el.text or "").split(), dtype=float)
         except ValueError as exc:
-            raise InputFileError(f"<aero> {kind} {name}: {exc}; expected numbers separated by blanks",
-                                 path, line_of(el)) from None
+            raise InputFileError(
+                f"<aero> {kind} {name}: {exc}; expected numbers separated by blanks", path, line_of(el)
+            ) from None
         return v * UNIT_TO_SI[unit]
 
     axes, flat = {}, {}
     for el in element.findall("axis"):
         name = el.get("name", "")
         if name not in INPUT_UNITS:
-            raise InputFileError(f"<aero> axis name = {name!r}; expected one of {list(INPUT_NAMES)}",
-                                 path, line_of(el))
+            raise InputFileError(f"<aero> axis name = {name!r}; expected one of {list(INPUT_NAMES)}", path, line_of(el))
         axes[name] = values(el, "axis", name, INPUT_UNITS[name])
     for el in element.findall("table"):
         name = el.get("name", "")
         if name not in OUTPUT_UNITS:
-            raise InputFileError(f"<aero> table name = {name!r}; expected one of {list(OUTPUT_NAMES)}",
-                                 path, line_of(el))
+            raise InputFileError(
+                f"<aero> table name = {name!r}; expected one of {list(OUTPUT_NAMES)}", path, line_of(el)
+            )
         flat[name] = values(el, "table", name, OUTPUT_UNITS[name])
     shape = tuple(a.size for a in axes.values())
     tables = {}
     for name, v in flat.items():
         if v.size != int(np.prod(shape)):
-            raise InputFileError(f"<aero> table {name} has {v.size} values; expected {int(np.prod(shape))} "
-                                 f"(= {' x '.join(str(s) for s in shape)}, row-major)", path)
+            raise InputFileError(
+                f"<aero> table {name} has {v.size} values; expected {int(np.prod(shape))} "
+                f"(= {' x '.join(str(s) for s in shape)}, row-major)",
+                path,
+            )
         tables[name] = v.reshape(shape)
     return AeroMap(axes=axes, tables=tables, source=element.get("source", ""), path=path)
 
@@ -233,8 +257,9 @@ def make_interpolator(axes: dict, tables: dict, names=OUTPUT_NAMES):
 
     validate_map(axes, tables)
     grid = tuple(np.asarray(axes[n], dtype=float) for n in INPUT_NAMES)
-    return RegularGridInterpolator(grid, stack_tables(tables, names), method="linear",
-                                   bounds_error=True, fill_value=None)
+    return RegularGridInterpolator(
+        grid, stack_tables(tables, names), method="linear", bounds_error=True, fill_value=None
+    )
 
 
 def interpolate_map(axes: dict, tables: dict, points, names=OUTPUT_NAMES) -> np.ndarray:
@@ -281,4 +306,5 @@ def check_inside(axes: dict, points: np.ndarray, *, what: str = "point") -> None
             raise InputFileError(
                 f"{what} #{k} {name} = {col[k]:.6g} {INPUT_UNITS[name]} is outside the aero map axis "
                 f"[{lo:.6g}, {hi:.6g}] {INPUT_UNITS[name]} ({bad.size} such {what}s); "
-                f"expected values inside the map (no extrapolation)")
+                f"expected values inside the map (no extrapolation)"
+            )

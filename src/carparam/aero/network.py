@@ -135,7 +135,7 @@ class AeroNetwork:
             e = min(n, s + BATCH_BLOCK)
             h = x[s:e]
             for w, bias, buf in zip(wt[:-1], b[:-1], bufs):
-                buf = buf[:e - s]
+                buf = buf[: e - s]
                 np.matmul(h, w, out=buf)
                 buf += bias
                 if tanh:
@@ -154,17 +154,36 @@ class AeroNetwork:
 
     def to_dict(self) -> dict:
         """The JSON document of this network (see module docstring)."""
+
         def io(names, units, off, sc, lo, hi):
-            return [{"name": n, "unit": u, "offset": float(o), "scale": float(s),
-                     "min": None if lo is None else float(lo[i]), "max": None if hi is None else float(hi[i])}
-                    for i, (n, u, o, s) in enumerate(zip(names, units, off, sc))]
+            return [
+                {
+                    "name": n,
+                    "unit": u,
+                    "offset": float(o),
+                    "scale": float(s),
+                    "min": None if lo is None else float(lo[i]),
+                    "max": None if hi is None else float(hi[i]),
+                }
+                for i, (n, u, o, s) in enumerate(zip(names, units, off, sc))
+            ]
+
         return {
-            "format": FORMAT, "version": VERSION, "activation": self.activation,
+            "format": FORMAT,
+            "version": VERSION,
+            "activation": self.activation,
             "layer_sizes": list(self.layer_sizes),
-            "inputs": io(self.input_names, self.input_units, self.input_offset, self.input_scale,
-                         self.input_min, self.input_max),
-            "outputs": io(self.output_names, self.output_units, self.output_offset, self.output_scale,
-                          self.output_min, self.output_max),
+            "inputs": io(
+                self.input_names, self.input_units, self.input_offset, self.input_scale, self.input_min, self.input_max
+            ),
+            "outputs": io(
+                self.output_names,
+                self.output_units,
+                self.output_offset,
+                self.output_scale,
+                self.output_min,
+                self.output_max,
+            ),
             "layers": [{"weights": w.tolist(), "biases": b.tolist()} for w, b in zip(self.weights, self.biases)],
             "training": self.metadata,
         }
@@ -176,7 +195,7 @@ class AeroNetwork:
         return str(path)
 
     @classmethod
-    def from_dict(cls, doc: dict, *, path=None) -> "AeroNetwork":
+    def from_dict(cls, doc: dict, *, path=None) -> AeroNetwork:
         """Build a network from its JSON document; a malformed document raises InputFileError."""
         try:
             if doc.get("format") != FORMAT:
@@ -190,26 +209,37 @@ class AeroNetwork:
                 return None if any(v is None for v in vals) else np.array(vals, dtype=float)
 
             return cls(
-                input_names=tuple(i["name"] for i in ins), input_units=tuple(i["unit"] for i in ins),
-                output_names=tuple(o["name"] for o in outs), output_units=tuple(o["unit"] for o in outs),
-                input_offset=arr(ins, "offset"), input_scale=arr(ins, "scale"),
-                output_offset=arr(outs, "offset"), output_scale=arr(outs, "scale"),
+                input_names=tuple(i["name"] for i in ins),
+                input_units=tuple(i["unit"] for i in ins),
+                output_names=tuple(o["name"] for o in outs),
+                output_units=tuple(o["unit"] for o in outs),
+                input_offset=arr(ins, "offset"),
+                input_scale=arr(ins, "scale"),
+                output_offset=arr(outs, "offset"),
+                output_scale=arr(outs, "scale"),
                 weights=tuple(np.array(l["weights"], dtype=float) for l in layers),
                 biases=tuple(np.array(l["biases"], dtype=float) for l in layers),
                 activation=doc.get("activation", "tanh"),
-                input_min=arr(ins, "min"), input_max=arr(ins, "max"),
-                output_min=arr(outs, "min"), output_max=arr(outs, "max"),
-                metadata=doc.get("training", {}), path=None if path is None else str(path))
+                input_min=arr(ins, "min"),
+                input_max=arr(ins, "max"),
+                output_min=arr(outs, "min"),
+                output_max=arr(outs, "max"),
+                metadata=doc.get("training", {}),
+                path=None if path is None else str(path),
+            )
         except InputFileError as exc:
             if exc.path is None and path is not None:
                 raise InputFileError(exc.detail, path) from None
             raise
         except (KeyError, TypeError, ValueError) as exc:
-            raise InputFileError(f"malformed aero network document ({type(exc).__name__}: {exc}); "
-                                 f"expected the {FORMAT} v{VERSION} layout", path) from None
+            raise InputFileError(
+                f"malformed aero network document ({type(exc).__name__}: {exc}); "
+                f"expected the {FORMAT} v{VERSION} layout",
+                path,
+            ) from None
 
     @classmethod
-    def load(cls, path) -> "AeroNetwork":
+    def load(cls, path) -> AeroNetwork:
         """Read ``aero_nn.json``.
 
         Raises
@@ -232,25 +262,37 @@ def _check_shapes(net: AeroNetwork) -> None:
         raise InputFileError(f"activation = {net.activation!r}; expected one of {sorted(_ACTIVATIONS)}", where)
     n_in, n_out = len(net.input_names), len(net.output_names)
     if len(net.weights) == 0 or len(net.weights) != len(net.biases):
-        raise InputFileError(f"{len(net.weights)} weight matrices and {len(net.biases)} bias vectors; "
-                             "expected the same number >= 1", where)
+        raise InputFileError(
+            f"{len(net.weights)} weight matrices and {len(net.biases)} bias vectors; expected the same number >= 1",
+            where,
+        )
     prev = n_in
     for k, (w, b) in enumerate(zip(net.weights, net.biases)):
         if w.ndim != 2 or w.shape[1] != prev:
-            raise InputFileError(f"layer {k} weights have shape {w.shape}; expected (n, {prev}) "
-                                 f"({'inputs' if k == 0 else f'outputs of layer {k - 1}'} = {prev})", where)
+            raise InputFileError(
+                f"layer {k} weights have shape {w.shape}; expected (n, {prev}) "
+                f"({'inputs' if k == 0 else f'outputs of layer {k - 1}'} = {prev})",
+                where,
+            )
         if b.shape != (w.shape[0],):
             raise InputFileError(f"layer {k} biases have shape {b.shape}; expected ({w.shape[0]},)", where)
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
             raise InputFileError(f"layer {k} holds NaN/Inf weights or biases; expected finite numbers", where)
         prev = w.shape[0]
     if prev != n_out:
-        raise InputFileError(f"last layer has {prev} outputs; expected {n_out} (outputs {list(net.output_names)})",
-                             where)
-    for label, v, n in (("input offset", net.input_offset, n_in), ("input scale", net.input_scale, n_in),
-                        ("output offset", net.output_offset, n_out), ("output scale", net.output_scale, n_out),
-                        ("input min", net.input_min, n_in), ("input max", net.input_max, n_in),
-                        ("output min", net.output_min, n_out), ("output max", net.output_max, n_out)):
+        raise InputFileError(
+            f"last layer has {prev} outputs; expected {n_out} (outputs {list(net.output_names)})", where
+        )
+    for label, v, n in (
+        ("input offset", net.input_offset, n_in),
+        ("input scale", net.input_scale, n_in),
+        ("output offset", net.output_offset, n_out),
+        ("output scale", net.output_scale, n_out),
+        ("input min", net.input_min, n_in),
+        ("input max", net.input_max, n_in),
+        ("output min", net.output_min, n_out),
+        ("output max", net.output_max, n_out),
+    ):
         if v is None:
             if "offset" in label or "scale" in label:
                 raise InputFileError(f"{label} missing; expected {n} values", where)

@@ -9,8 +9,10 @@ from carparam.figures import save_figure
 
 def _plt():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -29,8 +31,10 @@ def plot_training_curve(result, folder, *, name: str = "training_curve.png") -> 
         ax.axvline(switch, color="0.3", ls="--", lw=0.8, label="Adam -> L-BFGS")
     ax.set_xlabel("step (Adam epochs, then L-BFGS iterations)")
     ax.set_ylabel("MSE of outputs scaled to [-1, 1] [1]")
-    ax.set_title(f"Aero network {'-'.join(str(n) for n in result.network.layer_sizes)}: "
-                 f"{result.training_time_s:.1f} s", fontsize=10)
+    ax.set_title(
+        f"Aero network {'-'.join(str(n) for n in result.network.layer_sizes)}: {result.training_time_s:.1f} s",
+        fontsize=10,
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -48,7 +52,7 @@ def plot_lap_comparison(validation, folder, *, prefix: str = "lap_") -> list[Pat
     folder.mkdir(parents=True, exist_ok=True)
     lap = validation.lap
     paths = []
-    coefs = [c[:-len("_logged")] for c in lap.columns if c.endswith("_logged")]
+    coefs = [c[: -len("_logged")] for c in lap.columns if c.endswith("_logged")]
     for c in coefs:
         fig, ax = plt.subplots(figsize=(9.0, 3.6))
         ax.plot(lap["time"], lap[f"{c}_logged"], color="0.6", lw=0.8, label="logged")
@@ -70,6 +74,7 @@ def plot_lap_comparison(validation, folder, *, prefix: str = "lap_") -> list[Pat
 def plot_offgrid_errors(validation, folder, *, name: str = "offgrid_errors.png") -> Path:
     """Bar chart of mean / p99 / max off-grid error per coefficient [% of range]."""
     import numpy as np
+
     plt = _plt()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -107,10 +112,14 @@ def plot_sensitivity(study, folder, *, name: str = "sensitivity.png") -> Path:
     offgrid = "offgrid_p99_pct" in t.columns
     p99, mx = ("offgrid_p99_pct", "offgrid_max_pct") if offgrid else ("validation_p99_pct", "validation_max_pct")
     what = "off-grid, training box" if offgrid else "held-out points"
-    sweeps = [(s, x, lab) for s, x, lab in (("neurons", "nodes", "neurons per hidden layer (2 layers)"),
-                                             ("training_size", "n_interior_points",
-                                              "interior training points (+ map nodes)"))
-              if (t["study"] == s).any()]
+    sweeps = [
+        (s, x, lab)
+        for s, x, lab in (
+            ("neurons", "nodes", "neurons per hidden layer (2 layers)"),
+            ("training_size", "n_interior_points", "interior training points (+ map nodes)"),
+        )
+        if (t["study"] == s).any()
+    ]
     fig, axes = plt.subplots(1, len(sweeps), figsize=(6.0 * len(sweeps), 4.2), squeeze=False)
     for ax, (s, x, label) in zip(axes[0], sweeps):
         r = t[t["study"] == s].sort_values(x)

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from carparam.errors import StageError
 from carparam.aero.defaults import DEFAULTS
 from carparam.aero.training import MAP_NODE_COLUMN, TrainingOptions, train_network
+from carparam.errors import StageError
 
 
 @dataclass(frozen=True)
@@ -52,10 +52,18 @@ def _n_parameters(layer_sizes) -> int:
     return int(sum((a + 1) * b for a, b in zip(layer_sizes[:-1], layer_sizes[1:])))
 
 
-def run_sensitivity_study(table, nodes=DEFAULTS["sensitivity_nodes"], options: TrainingOptions | None = None,
-                          *, sizes=None, map_axes: dict | None = None, map_tables: dict | None = None,
-                          n_hidden_layers: int = 2, n_offgrid_points: int = DEFAULTS["n_offgrid_points"],
-                          progress=None) -> SensitivityResult:
+def run_sensitivity_study(
+    table,
+    nodes=DEFAULTS["sensitivity_nodes"],
+    options: TrainingOptions | None = None,
+    *,
+    sizes=None,
+    map_axes: dict | None = None,
+    map_tables: dict | None = None,
+    n_hidden_layers: int = 2,
+    n_offgrid_points: int = DEFAULTS["n_offgrid_points"],
+    progress=None,
+) -> SensitivityResult:
     """Train one network per size and per training-set size; tabulate error and training time.
 
     Parameters
@@ -98,13 +106,17 @@ def run_sensitivity_study(table, nodes=DEFAULTS["sensitivity_nodes"], options: T
     runs = [("neurons", dataclasses.replace(base, hidden_layers=(n,) * n_hidden_layers), table) for n in nodes]
     if sizes:
         if MAP_NODE_COLUMN not in table.columns:
-            raise StageError(f"training-set sizes need the table's {MAP_NODE_COLUMN!r} column; expected a table "
-                             "from generate_training_data")
+            raise StageError(
+                f"training-set sizes need the table's {MAP_NODE_COLUMN!r} column; expected a table "
+                "from generate_training_data"
+            )
         interior = np.flatnonzero(table[MAP_NODE_COLUMN].to_numpy() != 1.0)
         too_big = [s for s in sizes if s > len(interior)]
         if too_big:
-            raise StageError(f"training-set sizes {too_big} exceed the table's {len(interior)} interior points; "
-                             f"expected sizes <= {len(interior)} (or more n_interior_points)")
+            raise StageError(
+                f"training-set sizes {too_big} exceed the table's {len(interior)} interior points; "
+                f"expected sizes <= {len(interior)} (or more n_interior_points)"
+            )
         keep_always = np.flatnonzero(table[MAP_NODE_COLUMN].to_numpy() == 1.0)
         for s in sizes:
             rows = np.sort(np.concatenate([keep_always, interior[:s]]))
@@ -114,15 +126,22 @@ def run_sensitivity_study(table, nodes=DEFAULTS["sensitivity_nodes"], options: T
         res = train_network(tab, opt)
         net = res.network
         n_interior = int((tab[MAP_NODE_COLUMN] != 1.0).sum()) if MAP_NODE_COLUMN in tab.columns else len(tab)
-        row = {"study": study, "nodes": int(opt.hidden_layers[0]), "n_interior_points": n_interior,
-               "n_points": int(len(tab)), "n_parameters": _n_parameters(net.layer_sizes),
-               "training_time_s": res.training_time_s,
-               "validation_accuracy_pct": res.validation_accuracy_pct,
-               "validation_rms_pct": float(np.mean(list(res.validation_rms_pct.values()))),
-               "validation_p99_pct": float(max(res.validation_p99_pct.values())),
-               "validation_max_pct": float(max(res.validation_max_pct.values()))}
+        row = {
+            "study": study,
+            "nodes": int(opt.hidden_layers[0]),
+            "n_interior_points": n_interior,
+            "n_points": int(len(tab)),
+            "n_parameters": _n_parameters(net.layer_sizes),
+            "training_time_s": res.training_time_s,
+            "validation_accuracy_pct": res.validation_accuracy_pct,
+            "validation_rms_pct": float(np.mean(list(res.validation_rms_pct.values()))),
+            "validation_p99_pct": float(max(res.validation_p99_pct.values())),
+            "validation_max_pct": float(max(res.validation_max_pct.values())),
+        }
         if map_axes is not None and map_tables is not None:
-            val = validate_network(net, map_axes, map_tables, None, ValidationOptions(n_offgrid_points=n_offgrid_points))
+            val = validate_network(
+                net, map_axes, map_tables, None, ValidationOptions(n_offgrid_points=n_offgrid_points)
+            )
             off = val.metrics["offgrid"]
             for key in ("mean_pct", "p99_pct", "max_pct"):
                 row[f"offgrid_{key}"] = float(max(v[key] for v in off.values()))

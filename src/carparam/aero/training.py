@@ -44,9 +44,9 @@ from pathlib import Path
 
 import numpy as np
 
-from carparam.errors import StageError
 from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS
 from carparam.aero.network import AeroNetwork
+from carparam.errors import StageError
 
 #: Column of the training table marking map nodes (see :mod:`carparam.aero.training_data`).
 MAP_NODE_COLUMN = "map_node"
@@ -149,8 +149,10 @@ class TrainingOptions:
             if int(getattr(self, name)) < 0:
                 problems.append(f"{name} = {getattr(self, name)}; expected >= 0")
         if self.check_every < 1 or self.patience < 1 or self.lbfgs_patience < 1:
-            problems.append(f"check_every = {self.check_every}, patience = {self.patience}, lbfgs_patience = "
-                            f"{self.lbfgs_patience}; expected each >= 1")
+            problems.append(
+                f"check_every = {self.check_every}, patience = {self.patience}, lbfgs_patience = "
+                f"{self.lbfgs_patience}; expected each >= 1"
+            )
         if self.optimizer == "adam" and int(self.max_iterations) < 1:
             problems.append("max_iterations = 0 with optimizer 'adam'; expected >= 1 epoch")
         if self.optimizer == "adam+lbfgs" and int(self.max_iterations) < 1 and int(self.lbfgs_iterations) < 1:
@@ -235,8 +237,9 @@ def split_points(n: int, fraction: float, seed: int, candidates=None) -> tuple[n
     rng = np.random.default_rng(seed)
     cand = np.arange(n) if candidates is None else np.asarray(candidates, dtype=int)
     if len(cand) < 2:
-        raise StageError(f"{len(cand)} points can be held out for validation; expected at least 2 points "
-                         "that are not map nodes")
+        raise StageError(
+            f"{len(cand)} points can be held out for validation; expected at least 2 points that are not map nodes"
+        )
     perm = rng.permutation(cand)
     n_val = max(1, int(round(fraction * len(cand))))
     val = np.sort(perm[:n_val])
@@ -328,12 +331,17 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         raise StageError(f"training table has {len(x)} rows; expected at least 10")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise StageError("training table holds NaN/Inf values; expected finite inputs and outputs")
-    is_node = (table[MAP_NODE_COLUMN].to_numpy(dtype=float) == 1.0) if MAP_NODE_COLUMN in table.columns \
+    is_node = (
+        (table[MAP_NODE_COLUMN].to_numpy(dtype=float) == 1.0)
+        if MAP_NODE_COLUMN in table.columns
         else np.zeros(len(x), dtype=bool)
+    )
     if opt.first_layer_init == "map_nodes" and not is_node.any():
-        raise StageError(f"first_layer_init = 'map_nodes' but the training table has no map nodes (column "
-                         f"{MAP_NODE_COLUMN!r} = 1); expected a table from generate_training_data with "
-                         "map_nodes = true, or first_layer_init = 'random'")
+        raise StageError(
+            f"first_layer_init = 'map_nodes' but the training table has no map nodes (column "
+            f"{MAP_NODE_COLUMN!r} = 1); expected a table from generate_training_data with "
+            "map_nodes = true, or first_layer_init = 'random'"
+        )
 
     x_min, x_max = x.min(axis=0), x.max(axis=0)
     x_off = 0.5 * (x_min + x_max)
@@ -345,8 +353,9 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     # held out: off-node points (map nodes are always trained on); a table of map nodes alone
     # holds out nodes (recorded in the metadata)
     held_out_from = "off-node points" if (~is_node).sum() >= 2 else "all points (the table has only map nodes)"
-    i_train, i_val = split_points(len(x), opt.validation_fraction, opt.seed,
-                                  np.flatnonzero(~is_node) if (~is_node).sum() >= 2 else None)
+    i_train, i_val = split_points(
+        len(x), opt.validation_fraction, opt.seed, np.flatnonzero(~is_node) if (~is_node).sum() >= 2 else None
+    )
     planes = knot_planes(x[is_node], x_min, x_max) if opt.first_layer_init == "map_nodes" else []
 
     prev_threads = torch.get_num_threads()
@@ -391,8 +400,10 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
             tr_l.append(tr)
             va_l.append(va)
             if not math.isfinite(va):
-                raise StageError(f"aero network training diverged: held-out loss = {va} at {phase} step {step}; "
-                                 "expected a finite loss (try another seed or a lower adam_learning_rate)")
+                raise StageError(
+                    f"aero network training diverged: held-out loss = {va} at {phase} step {step}; "
+                    "expected a finite loss (try another seed or a lower adam_learning_rate)"
+                )
             improved = va < best[0] * (1.0 - opt.min_improvement)
             if va < best[0]:
                 best[:] = [va, step, [p.detach().clone() for p in model.parameters()]]
@@ -402,14 +413,15 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0:
             optim = torch.optim.Adam(model.parameters(), lr=opt.adam_learning_rate)
             n_batches = math.ceil(len(xtr) / opt.adam_batch_size)
-            sched = torch.optim.lr_scheduler.OneCycleLR(optim, max_lr=opt.adam_learning_rate,
-                                                        total_steps=int(opt.max_iterations) * n_batches)
+            sched = torch.optim.lr_scheduler.OneCycleLR(
+                optim, max_lr=opt.adam_learning_rate, total_steps=int(opt.max_iterations) * n_batches
+            )
             gen = torch.Generator().manual_seed(opt.seed)
             stale, reason = 0, "max_iterations"
-            for epoch in range(int(opt.max_iterations)):
+            for epoch in range(int(opt.max_iterations)):  # noqa: B007 - the count is reported after the loop
                 perm = torch.randperm(len(xtr), generator=gen)
                 for k in range(0, len(xtr), opt.adam_batch_size):
-                    idx = perm[k:k + opt.adam_batch_size]
+                    idx = perm[k : k + opt.adam_batch_size]
                     optim.zero_grad()
                     loss = mse(model(xtr[idx]), ytr[idx])
                     loss.backward()
@@ -424,16 +436,25 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                     reason = "time limit (not reproducible)"
                     break
             reasons.append(f"adam: {reason} after {epoch + 1} epochs")
-        run_lbfgs = (opt.optimizer in ("adam+lbfgs", "lbfgs") and opt.lbfgs_iterations > 0
-                     and not any("time limit" in r for r in reasons))
+        run_lbfgs = (
+            opt.optimizer in ("adam+lbfgs", "lbfgs")
+            and opt.lbfgs_iterations > 0
+            and not any("time limit" in r for r in reasons)
+        )
         if run_lbfgs:
             with torch.no_grad():  # polish from the best Adam weights
                 for p, b in zip(model.parameters(), best[2]):
                     p.copy_(b)
-            lbfgs = torch.optim.LBFGS(model.parameters(), lr=1.0, max_iter=opt.check_every,
-                                      max_eval=3 * opt.check_every, history_size=opt.lbfgs_history,
-                                      line_search_fn="strong_wolfe",
-                                      tolerance_grad=1e-12, tolerance_change=1e-15)
+            lbfgs = torch.optim.LBFGS(
+                model.parameters(),
+                lr=1.0,
+                max_iter=opt.check_every,
+                max_eval=3 * opt.check_every,
+                history_size=opt.lbfgs_history,
+                line_search_fn="strong_wolfe",
+                tolerance_grad=1e-12,
+                tolerance_change=1e-15,
+            )
 
             def closure():
                 lbfgs.zero_grad()
@@ -475,35 +496,60 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     # no wall-clock figures in the exported file: the same data and options give the same bytes
     # (training_time_s stays on the result object)
     meta = {
-        "n_points": int(len(x)), "n_map_nodes": int(is_node.sum()), "n_train": int(len(i_train)),
-        "n_validation": int(len(i_val)), "validation_points": held_out_from, "n_knot_neurons": len(knots),
-        "best_iteration": int(best[1]), "stop_reason": stop,
-        "final_validation_loss": best[0], "options": _jsonable(asdict(opt)),
+        "n_points": int(len(x)),
+        "n_map_nodes": int(is_node.sum()),
+        "n_train": int(len(i_train)),
+        "n_validation": int(len(i_val)),
+        "validation_points": held_out_from,
+        "n_knot_neurons": len(knots),
+        "best_iteration": int(best[1]),
+        "stop_reason": stop,
+        "final_validation_loss": best[0],
+        "options": _jsonable(asdict(opt)),
         "loss": "mean squared error of the outputs scaled to [-1, 1] over their range",
         "torch_version": torch.__version__,
     }
     network = AeroNetwork(
-        input_names=tuple(opt.input_names), input_units=tuple(INPUT_UNITS.get(n, "1") for n in opt.input_names),
+        input_names=tuple(opt.input_names),
+        input_units=tuple(INPUT_UNITS.get(n, "1") for n in opt.input_names),
         output_names=tuple(opt.output_names),
         output_units=tuple(OUTPUT_UNITS.get(n, "1") for n in opt.output_names),
-        input_offset=x_off, input_scale=x_sc, output_offset=y_off, output_scale=y_sc,
-        weights=weights, biases=biases, activation=opt.activation,
-        input_min=x_min, input_max=x_max, output_min=y_min, output_max=y_max,
-        metadata=meta)
+        input_offset=x_off,
+        input_scale=x_sc,
+        output_offset=y_off,
+        output_scale=y_sc,
+        weights=weights,
+        biases=biases,
+        activation=opt.activation,
+        input_min=x_min,
+        input_max=x_max,
+        output_min=y_min,
+        output_max=y_max,
+        metadata=meta,
+    )
     err = network.evaluate(x[i_val]) - y[i_val]
     abs_pct = 100.0 * np.abs(err) / y_range
     rms = np.sqrt(np.mean(err**2, axis=0))
     names = list(opt.output_names)
     result = TrainingResult(
-        network=network, iterations=iters, phases=phases, train_losses=tr_l, validation_losses=va_l,
-        best_iteration=int(best[1]), stop_reason=stop, training_time_s=elapsed,
-        n_train=int(len(i_train)), n_validation=int(len(i_val)),
+        network=network,
+        iterations=iters,
+        phases=phases,
+        train_losses=tr_l,
+        validation_losses=va_l,
+        best_iteration=int(best[1]),
+        stop_reason=stop,
+        training_time_s=elapsed,
+        n_train=int(len(i_train)),
+        n_validation=int(len(i_val)),
         validation_rms=dict(zip(names, rms.tolist())),
         validation_rms_pct=dict(zip(names, (100 * rms / y_range).tolist())),
         validation_mean_abs_pct=dict(zip(names, abs_pct.mean(axis=0).tolist())),
         validation_p99_pct=dict(zip(names, np.percentile(abs_pct, 99, axis=0).tolist())),
         validation_max_pct=dict(zip(names, abs_pct.max(axis=0).tolist())),
-        n_knot_neurons=len(knots), options=opt)
+        n_knot_neurons=len(knots),
+        options=opt,
+    )
     if out_dir is not None:
         result.files.update(write_training_outputs(result, out_dir))
     return result
@@ -517,7 +563,8 @@ def write_training_outputs(result: TrainingResult, out_dir) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     files = {"aero_nn.json": result.network.save(out / "aero_nn.json")}
     lines = ["iteration,train_loss,validation_loss"] + [
-        f"{i},{a:.9g},{b:.9g}" for i, a, b in zip(result.iterations, result.train_losses, result.validation_losses)]
+        f"{i},{a:.9g},{b:.9g}" for i, a, b in zip(result.iterations, result.train_losses, result.validation_losses)
+    ]
     (out / "training_curve.csv").write_text("\n".join(lines) + "\n")
     files["training_curve.csv"] = str(out / "training_curve.csv")
     files["training_curve.png"] = str(plot_training_curve(result, out))

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from carparam.errors import FmuError, StageError
 from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES
+from carparam.errors import FmuError, StageError
 
 #: Semantic name of the optional out-of-range flag output of the map FMU.
 OUT_OF_RANGE = "out_of_range"
@@ -62,6 +62,7 @@ def _to_fmu(values, unit):
     if unit is None:
         return values
     from carparam.units import from_si
+
     return from_si(values, unit)
 
 
@@ -69,6 +70,7 @@ def _from_fmu(values, unit):
     if unit is None:
         return values
     from carparam.units import to_si
+
     return to_si(values, unit)
 
 
@@ -81,12 +83,16 @@ def axis_values(name: str, start: float, stop: float, step: float) -> np.ndarray
         ``step <= 0``, ``stop < start`` or a span that is not a whole number of steps.
     """
     if not (np.isfinite(start) and np.isfinite(stop) and np.isfinite(step)) or step <= 0 or stop < start:
-        raise StageError(f"training range {name} = ({start:g}, {stop:g}, step {step:g}) {INPUT_UNITS.get(name, '')}; "
-                         "expected finite start <= stop and step > 0")
+        raise StageError(
+            f"training range {name} = ({start:g}, {stop:g}, step {step:g}) {INPUT_UNITS.get(name, '')}; "
+            "expected finite start <= stop and step > 0"
+        )
     n = (stop - start) / step
     if abs(n - round(n)) > 1e-6:
-        raise StageError(f"training range {name}: span {stop - start:g} is {n:.4g} steps of {step:g}; "
-                         "expected a whole number of steps")
+        raise StageError(
+            f"training range {name}: span {stop - start:g} is {n:.4g} steps of {step:g}; "
+            "expected a whole number of steps"
+        )
     values = start + step * np.arange(int(round(n)) + 1)
     values[-1] = stop  # exactly: no rounding past the end of a map axis
     return values
@@ -143,8 +149,10 @@ def check_ranges_inside(ranges: dict, domain: dict) -> None:
         lo, hi = float(d[0]), float(d[-1])
         tol = 1e-12 * max(1.0, abs(lo), abs(hi))
         if r[0] < lo - tol or r[1] > hi + tol:
-            problems.append(f"training range {n} = [{r[0]:.6g}, {r[1]:.6g}] {INPUT_UNITS.get(n, '')} "
-                            f"leaves the aero map axis [{lo:.6g}, {hi:.6g}]")
+            problems.append(
+                f"training range {n} = [{r[0]:.6g}, {r[1]:.6g}] {INPUT_UNITS.get(n, '')} "
+                f"leaves the aero map axis [{lo:.6g}, {hi:.6g}]"
+            )
     if problems:
         raise StageError("; ".join(problems) + "; expected training ranges inside the map (no extrapolation)")
 
@@ -181,14 +189,16 @@ def ranges_from_options(options: dict | None) -> dict:
         name = next((n for n in INPUT_NAMES if key == n or key.startswith(n + "_")), None)
         if name is None:
             continue
-        unit = key[len(name) + 1:] or INPUT_UNITS[name]
+        unit = key[len(name) + 1 :] or INPUT_UNITS[name]
         try:
             ok_unit = si_unit(unit) == INPUT_UNITS[name]
         except UnitError:
             ok_unit = False
         if not ok_unit:
-            raise StageError(f"training range option {key}: unit {unit!r}; expected a unit of "
-                             f"{INPUT_UNITS[name]!r} (e.g. {name}_{'mm' if INPUT_UNITS[name] == 'm' else 'deg'})")
+            raise StageError(
+                f"training range option {key}: unit {unit!r}; expected a unit of "
+                f"{INPUT_UNITS[name]!r} (e.g. {name}_{'mm' if INPUT_UNITS[name] == 'm' else 'deg'})"
+            )
         if name in seen:
             raise StageError(f"training range of {name} given twice ({seen[name]} and {key}); expected one key")
         try:
@@ -196,8 +206,10 @@ def ranges_from_options(options: dict | None) -> dict:
         except (TypeError, ValueError):
             numbers = ()
         if len(numbers) not in (2, 3) or not all(np.isfinite(numbers)) or numbers[0] > numbers[1]:
-            raise StageError(f"training range option {key} = {value!r}; expected [min, max] or "
-                             f"[min, max, step] in {unit} with min <= max") from None
+            raise StageError(
+                f"training range option {key} = {value!r}; expected [min, max] or "
+                f"[min, max, step] in {unit} with min <= max"
+            ) from None
         seen[name] = key
         ranges[name] = tuple(float(to_si(v, unit)) for v in numbers)
     return ranges
@@ -274,16 +286,23 @@ class TrainingDataOptions:
         known = {f.name for f in fields(cls)} - {"ranges"}
         unknown = sorted(set(options) - range_keys - known)
         if unknown:
-            raise StageError(f"{where} {unknown} unknown; expected <input>_<unit> = [min, max] (or "
-                             f"[min, max, step]) for inputs {list(INPUT_NAMES)} and some of {sorted(known)}")
+            raise StageError(
+                f"{where} {unknown} unknown; expected <input>_<unit> = [min, max] (or "
+                f"[min, max, step]) for inputs {list(INPUT_NAMES)} and some of {sorted(known)}"
+            )
         ranges = ranges_from_options({k: options[k] for k in range_keys})
         return cls(ranges=ranges, **{k: v for k, v in options.items() if k in known})
 
     def to_dict(self) -> dict:
         """JSON-ready form (ranges as lists) [SI]."""
-        return {"ranges": {n: list(map(float, r)) for n, r in self.ranges.items()}, "map_nodes": self.map_nodes,
-                "n_interior_points": int(self.n_interior_points), "interior_sampling": self.interior_sampling,
-                "sampling_seed": int(self.sampling_seed), "chunk_size": int(self.chunk_size)}
+        return {
+            "ranges": {n: list(map(float, r)) for n, r in self.ranges.items()},
+            "map_nodes": self.map_nodes,
+            "n_interior_points": int(self.n_interior_points),
+            "interior_sampling": self.interior_sampling,
+            "sampling_seed": int(self.sampling_seed),
+            "chunk_size": int(self.chunk_size),
+        }
 
 
 #: Column of the training table marking map nodes (1) and other points (0).
@@ -390,8 +409,10 @@ def build_training_points(options: TrainingDataOptions | None = None, map_axes: 
     parts, node_flag = [], []
     if opt.map_nodes:
         if map_axes is None:
-            raise StageError("training-data option map_nodes = true needs the map's axes (domain); expected "
-                             "the aero map, or map_nodes = false")
+            raise StageError(
+                "training-data option map_nodes = true needs the map's axes (domain); expected "
+                "the aero map, or map_nodes = false"
+            )
         nodes = map_nodes_inside(map_axes, box)
         parts.append(nodes)
         node_flag.append(np.ones(len(nodes)))
@@ -402,13 +423,17 @@ def build_training_points(options: TrainingDataOptions | None = None, map_axes: 
             grid = grid[[tuple(np.round(p, 12)) not in key for p in grid]]
         parts.append(grid)
         node_flag.append(np.zeros(len(grid)))
-    inner = interior_points(box, int(opt.n_interior_points), sampling=opt.interior_sampling, seed=int(opt.sampling_seed))
+    inner = interior_points(
+        box, int(opt.n_interior_points), sampling=opt.interior_sampling, seed=int(opt.sampling_seed)
+    )
     parts.append(inner)
     node_flag.append(np.zeros(len(inner)))
     pts = np.vstack(parts)
     if len(pts) == 0:
-        raise StageError(f"training-data options give no points (map_nodes = {opt.map_nodes}, n_interior_points = "
-                         f"{opt.n_interior_points}, no grid steps); expected at least one source of points")
+        raise StageError(
+            f"training-data options give no points (map_nodes = {opt.map_nodes}, n_interior_points = "
+            f"{opt.n_interior_points}, no grid steps); expected at least one source of points"
+        )
     table = pd.DataFrame(pts, columns=list(INPUT_NAMES))
     table[MAP_NODE_COLUMN] = np.concatenate(node_flag)
     return table
@@ -422,9 +447,18 @@ def _series(points: np.ndarray, in_vars, in_units) -> np.ndarray:
     return arr
 
 
-def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: int = DEFAULTS["chunk_size"],
-                     dask_address: str | None = None, progress=None, outputs=OUTPUT_NAMES,
-                     chunk_cache=None) -> np.ndarray:
+def evaluate_map_fmu(
+    fmu_path,
+    mapping,
+    points,
+    *,
+    n_jobs: int = 1,
+    chunk_size: int = DEFAULTS["chunk_size"],
+    dask_address: str | None = None,
+    progress=None,
+    outputs=OUTPUT_NAMES,
+    chunk_cache=None,
+) -> np.ndarray:
     """Evaluate the map FMU at many points, chunk by chunk (one FMU run per chunk).
 
     Parameters
@@ -460,8 +494,10 @@ def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: 
     sig = _resolve_mapping(mapping)
     missing = [n for n in (*INPUT_NAMES, *outputs) if n not in sig]
     if missing:
-        raise StageError(f"aero mapping lacks {missing}; expected entries for the inputs {list(INPUT_NAMES)} "
-                         f"and outputs {list(outputs)} (have {sorted(sig)})")
+        raise StageError(
+            f"aero mapping lacks {missing}; expected entries for the inputs {list(INPUT_NAMES)} "
+            f"and outputs {list(outputs)} (have {sorted(sig)})"
+        )
     points = np.atleast_2d(np.asarray(points, dtype=float))
     in_vars = [sig[n].variable for n in INPUT_NAMES]
     in_units = [sig[n].unit for n in INPUT_NAMES]
@@ -470,41 +506,70 @@ def evaluate_map_fmu(fmu_path, mapping, points, *, n_jobs: int = 1, chunk_size: 
     record = out_vars + ([flag_var] if flag_var else []) + in_vars
     chunk_size = max(1, int(chunk_size))
     starts = list(range(0, len(points), chunk_size))
-    cases = [BatchCase(inputs=_series(points[s:s + chunk_size], in_vars, in_units),
-                       stop_time=float(len(points[s:s + chunk_size]))) for s in starts]
-    sizes = [len(points[s:s + chunk_size]) for s in starts]
+    cases = [
+        BatchCase(
+            inputs=_series(points[s : s + chunk_size], in_vars, in_units),
+            stop_time=float(len(points[s : s + chunk_size])),
+        )
+        for s in starts
+    ]
+    sizes = [len(points[s : s + chunk_size]) for s in starts]
     cum = np.cumsum([0] + sizes)
     cb = None if progress is None else (lambda done, total: progress(int(cum[done]), len(points)))
     extra = {} if chunk_cache is None else {"chunk_cache": str(chunk_cache)}
-    results = run_batch(fmu_path, cases, output=record, n_jobs=n_jobs, chunk_size=1,
-                        dask_address=dask_address, progress=cb, start_time=0.0, step_size=1.0, **extra)
+    results = run_batch(
+        fmu_path,
+        cases,
+        output=record,
+        n_jobs=n_jobs,
+        chunk_size=1,
+        dask_address=dask_address,
+        progress=cb,
+        start_time=0.0,
+        step_size=1.0,
+        **extra,
+    )
     out = np.empty((len(points), len(outputs)))
     for s, n, res in zip(starts, sizes, results):
-        rows = res[1:n + 1]
+        rows = res[1 : n + 1]
         if len(rows) != n:
             raise FmuError(f"{fmu_path}: a chunk of {n} points returned {len(res)} rows; expected {n + 1}")
         got_in = np.column_stack([_from_fmu(np.asarray(rows[v], float), u) for v, u in zip(in_vars, in_units)])
-        want = points[s:s + n]
+        want = points[s : s + n]
         if not np.allclose(got_in, want, rtol=1e-9, atol=1e-12):
             k = int(np.argmax(np.any(~np.isclose(got_in, want, rtol=1e-9, atol=1e-12), axis=1)))
-            raise FmuError(f"{fmu_path}: recorded inputs after step {k + 1} are {got_in[k].tolist()}; expected "
-                           f"point {s + k} = {want[k].tolist()} (input timing of the host/FMU differs)")
+            raise FmuError(
+                f"{fmu_path}: recorded inputs after step {k + 1} are {got_in[k].tolist()}; expected "
+                f"point {s + k} = {want[k].tolist()} (input timing of the host/FMU differs)"
+            )
         if flag_var is not None:
             flagged = np.flatnonzero(np.asarray(rows[flag_var]) != 0)
             if flagged.size:
                 k = int(flagged[0])
-                raise StageError(f"{fmu_path}: the map FMU flags {flagged.size} points out of range, first point "
-                                 f"{s + k} = " + ", ".join(f"{nm} {v:.6g}" for nm, v in zip(INPUT_NAMES, want[k]))
-                                 + "; expected training ranges inside the map's axes (no extrapolation)")
+                raise StageError(
+                    f"{fmu_path}: the map FMU flags {flagged.size} points out of range, first point "
+                    f"{s + k} = "
+                    + ", ".join(f"{nm} {v:.6g}" for nm, v in zip(INPUT_NAMES, want[k]))
+                    + "; expected training ranges inside the map's axes (no extrapolation)"
+                )
         for j, (v, nm) in enumerate(zip(out_vars, outputs)):
-            out[s:s + n, j] = _from_fmu(np.asarray(rows[v], float), sig[nm].unit)
+            out[s : s + n, j] = _from_fmu(np.asarray(rows[v], float), sig[nm].unit)
     return out
 
 
-def generate_training_data(fmu_path, mapping, options: TrainingDataOptions | dict | None = None, *,
-                           n_jobs: int = DEFAULTS["n_jobs"], chunk_size: int | None = None,
-                           dask_address: str | None = None, progress=None, domain: dict | None = None,
-                           outputs=OUTPUT_NAMES, chunk_cache=None):
+def generate_training_data(
+    fmu_path,
+    mapping,
+    options: TrainingDataOptions | dict | None = None,
+    *,
+    n_jobs: int = DEFAULTS["n_jobs"],
+    chunk_size: int | None = None,
+    dask_address: str | None = None,
+    progress=None,
+    domain: dict | None = None,
+    outputs=OUTPUT_NAMES,
+    chunk_cache=None,
+):
     """Training table: the training points (:func:`build_training_points`) through the map FMU.
 
     Parameters
@@ -556,24 +621,36 @@ def generate_training_data(fmu_path, mapping, options: TrainingDataOptions | dic
     else:
         opt = TrainingDataOptions(ranges=dict(options), map_nodes=False, n_interior_points=0)
         if not opt.grid_steps:
-            raise StageError(f"training ranges {dict(options)} without steps; expected (start, stop, step) per "
-                             "input for a grid, or TrainingDataOptions for map nodes and interior points")
+            raise StageError(
+                f"training ranges {dict(options)} without steps; expected (start, stop, step) per "
+                "input for a grid, or TrainingDataOptions for map nodes and interior points"
+            )
     chunk_size = opt.chunk_size if chunk_size is None else chunk_size
     if domain is not None:
         check_ranges_inside(opt.box, domain)
     axes = domain
     if opt.map_nodes and axes is None:
-        raise StageError("training-data option map_nodes = true needs the map's axes as domain "
-                         "(AeroMap.axes); expected them, or map_nodes = false")
+        raise StageError(
+            "training-data option map_nodes = true needs the map's axes as domain "
+            "(AeroMap.axes); expected them, or map_nodes = false"
+        )
     table = build_training_points(opt, axes)
     sig = _resolve_mapping(mapping)
     if OUT_OF_RANGE in sig:  # cheap pre-check: the 32 corners of the box in one run
         box = opt.box
         corners = np.array(list(itertools.product(*[box[n] for n in INPUT_NAMES])))
         evaluate_map_fmu(fmu_path, mapping, corners, n_jobs=1, chunk_size=len(corners), outputs=outputs[:1])
-    values = evaluate_map_fmu(fmu_path, mapping, table[list(INPUT_NAMES)].to_numpy(), n_jobs=n_jobs,
-                              chunk_size=chunk_size, dask_address=dask_address, progress=progress,
-                              outputs=outputs, chunk_cache=chunk_cache)
+    values = evaluate_map_fmu(
+        fmu_path,
+        mapping,
+        table[list(INPUT_NAMES)].to_numpy(),
+        n_jobs=n_jobs,
+        chunk_size=chunk_size,
+        dask_address=dask_address,
+        progress=progress,
+        outputs=outputs,
+        chunk_cache=chunk_cache,
+    )
     for j, n in enumerate(outputs):
         table[n] = values[:, j]
     return table

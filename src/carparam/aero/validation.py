@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from carparam.errors import InputFileError, StageError
 from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, LAP_OUTPUT_NAMES
 from carparam.aero.maps import check_inside, interpolate_map, validate_map
 from carparam.aero.network import AeroNetwork
+from carparam.errors import InputFileError, StageError
 
 
 @dataclass(frozen=True)
@@ -88,11 +88,15 @@ def read_logged_lap(path):
     missing = [c for c in need if c not in table.columns]
     if len(missing) == len(need):
         # none of the expected columns: maybe not a logged lap at all; echo none of its content
-        raise InputFileError(f"{what}: none of the expected columns {need} in the header; expected a logged lap",
-                             path, table.attrs["header_line"])
+        raise InputFileError(
+            f"{what}: none of the expected columns {need} in the header; expected a logged lap",
+            path,
+            table.attrs["header_line"],
+        )
     if missing:
-        raise InputFileError(f"logged lap lacks column(s) {missing}; expected {need} (have {list(table.columns)})",
-                             path)
+        raise InputFileError(
+            f"logged lap lacks column(s) {missing}; expected {need} (have {list(table.columns)})", path
+        )
     df = table.copy()
     for c in table.columns:
         if c in need:
@@ -125,8 +129,9 @@ def _per_coef(stats: dict, names) -> dict:
     return {n: {k: float(v[j]) for k, v in stats.items()} for j, n in enumerate(names)}
 
 
-def validate_network(network: AeroNetwork, map_axes: dict, map_tables: dict, logged_lap_df=None,
-                     options: ValidationOptions | None = None) -> ValidationResult:
+def validate_network(
+    network: AeroNetwork, map_axes: dict, map_tables: dict, logged_lap_df=None, options: ValidationOptions | None = None
+) -> ValidationResult:
     """Compare the network with multilinear interpolation off the grid and on a logged lap.
 
     Parameters
@@ -169,10 +174,12 @@ def validate_network(network: AeroNetwork, map_axes: dict, map_tables: dict, log
     net = network.evaluate(pts)
     value_range = np.asarray(network.output_max, float) - np.asarray(network.output_min, float)
     value_range = np.where(value_range > 0, value_range, 1.0)
-    metrics = {"offgrid": _per_coef(error_stats(net, ref, value_range), names),
-               "training_box": {n: [float(a), float(b)] for n, a, b in zip(INPUT_NAMES, lo, hi)},
-               "ranges": dict(zip(names, value_range.tolist())),
-               "n_offgrid_points": int(opt.n_offgrid_points)}
+    metrics = {
+        "offgrid": _per_coef(error_stats(net, ref, value_range), names),
+        "training_box": {n: [float(a), float(b)] for n, a, b in zip(INPUT_NAMES, lo, hi)},
+        "ranges": dict(zip(names, value_range.tolist())),
+        "n_offgrid_points": int(opt.n_offgrid_points),
+    }
     lap = None
     if logged_lap_df is not None:
         import pandas as pd
@@ -194,10 +201,14 @@ def validate_network(network: AeroNetwork, map_axes: dict, map_tables: dict, log
         metrics["lap_box"] = {n: [float(a), float(b)] for n, a, b in zip(INPUT_NAMES, lap_lo, lap_hi)}
         # off-grid points in the lap's bounding box (inside the map: the lap's points are)
         box_pts = lap_lo + (lap_hi - lap_lo) * np.random.default_rng(opt.seed + 1).random(
-            (opt.n_offgrid_points, len(lap_lo)))
+            (opt.n_offgrid_points, len(lap_lo))
+        )
         metrics["offgrid_lap_box"] = _per_coef(
-            error_stats(network.evaluate(box_pts), interpolate_map(map_axes, map_tables, box_pts, names=names),
-                        value_range), names)
+            error_stats(
+                network.evaluate(box_pts), interpolate_map(map_axes, map_tables, box_pts, names=names), value_range
+            ),
+            names,
+        )
         metrics["lap_box_inside_training_box"] = bool(np.all(lap_lo >= lo - 1e-12) and np.all(lap_hi <= hi + 1e-12))
         metrics["lap_points_outside_training_domain"] = int(np.sum(~network.inside_domain(lap_pts)))
         cols = {"time": logged_lap_df["time"].to_numpy(dtype=float)}
@@ -206,5 +217,6 @@ def validate_network(network: AeroNetwork, map_axes: dict, map_tables: dict, log
             cols[f"{c}_interpolation"] = li[:, j]
             cols[f"{c}_network"] = ln[:, j]
         lap = pd.DataFrame(cols)
-    return ValidationResult(metrics=metrics, offgrid_points=pts, offgrid_interpolation=ref,
-                            offgrid_network=net, lap=lap, output_names=names)
+    return ValidationResult(
+        metrics=metrics, offgrid_points=pts, offgrid_interpolation=ref, offgrid_network=net, lap=lap, output_names=names
+    )

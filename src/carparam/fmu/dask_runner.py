@@ -22,16 +22,17 @@ def run_chunks_on_dask(address, fn, path, cases, chunks, output, options, *, tim
     except (OSError, TimeoutError) as exc:
         raise FmuError(f"Dask scheduler at {address} did not answer within {timeout_s:g} s: {exc}") from None
     try:
-        futures = [client.submit(fn, path, [cases[i] for i in rng], output, options, pure=False)
-                   for rng in chunks]
+        futures = [client.submit(fn, path, [cases[i] for i in rng], output, options, pure=False) for rng in chunks]
         for rng, fut in zip(chunks, futures):
             try:
                 res = fut.result()
             except FmuError:
                 raise
             except Exception as exc:  # e.g. distributed's KilledWorker: the FMU crashed its worker repeatedly
-                raise FmuError(f"{path}: chunk of cases {rng.start}..{rng.stop - 1} failed on the Dask cluster at "
-                               f"{address}: {type(exc).__name__}: {exc}") from None
+                raise FmuError(
+                    f"{path}: chunk of cases {rng.start}..{rng.stop - 1} failed on the Dask cluster at "
+                    f"{address}: {type(exc).__name__}: {exc}"
+                ) from None
             yield rng, res
     finally:
         client.close()

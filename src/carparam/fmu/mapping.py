@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from carparam.errors import InputFileError
-from carparam.units import UnitError, from_si, to_si
 from carparam.tomlfile import read_toml
+from carparam.units import UnitError, from_si, to_si
 
 __all__ = ["SignalMap", "ParameterSource", "ExperimentMapping", "read_experiment_mapping", "MAPPING_SCHEMA"]
 
@@ -63,16 +63,19 @@ def _check_schema(doc: dict, path) -> None:
 
     for table, value in doc.items():
         if table not in MAPPING_SCHEMA:
-            raise InputFileError(f"unknown table [{table}]{near(table, MAPPING_SCHEMA)}; expected some of "
-                                 f"{', '.join(MAPPING_SCHEMA)}", path)
+            raise InputFileError(
+                f"unknown table [{table}]{near(table, MAPPING_SCHEMA)}; expected some of {', '.join(MAPPING_SCHEMA)}",
+                path,
+            )
         if not isinstance(value, dict):
             raise InputFileError(f"{table} = {value!r}; expected a table [{table}]", path)
         keys = MAPPING_SCHEMA[table]
         if table == "experiment":
             for key, v in value.items():
                 if key not in keys:
-                    raise InputFileError(f"[experiment] unknown key {key!r}{near(key, keys)}; expected some of "
-                                         f"{', '.join(keys)}", path)
+                    raise InputFileError(
+                        f"[experiment] unknown key {key!r}{near(key, keys)}; expected some of {', '.join(keys)}", path
+                    )
                 if isinstance(v, bool) or not isinstance(v, (int, float)):
                     raise InputFileError(f"[experiment] {key} = {v!r}; expected a number [s]", path)
             continue
@@ -80,8 +83,11 @@ def _check_schema(doc: dict, path) -> None:
             if isinstance(entry, dict):
                 for key in entry:
                     if key not in keys:
-                        raise InputFileError(f"[{table}] {name}: unknown key {key!r}{near(key, keys)}; expected "
-                                             f"some of {', '.join(keys)}", path)
+                        raise InputFileError(
+                            f"[{table}] {name}: unknown key {key!r}{near(key, keys)}; expected "
+                            f"some of {', '.join(keys)}",
+                            path,
+                        )
 
 
 @dataclass(frozen=True)
@@ -130,26 +136,38 @@ class ParameterSource:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
-            raise InputFileError(f"[parameters] {entry} = {self.source}: value {value!r} is not a number",
-                                 mapping_path) from None
+            raise InputFileError(
+                f"[parameters] {entry} = {self.source}: value {value!r} is not a number", mapping_path
+            ) from None
         if self.index is None:
             if arr.size != 1:
                 raise InputFileError(
                     f"[parameters] {entry} = {self.source} is a list of {arr.size} values; expected one number: "
                     f"map one element ({self.kind}:{self.key}[1]) or the whole list onto an FMU array "
-                    f"(\"{self.variable}[1..{arr.size}]\")", mapping_path)
+                    f'("{self.variable}[1..{arr.size}]")',
+                    mapping_path,
+                )
             return float(arr.reshape(-1)[0])
         if arr.ndim != 1:
             what = "a single number" if arr.ndim == 0 else f"a {arr.ndim}-D table"
-            raise InputFileError(f"[parameters] {entry} = {self.source}: {self.kind}:{self.key} is {what}; "
-                                 "expected a list (an index or a range needs one)", mapping_path)
+            raise InputFileError(
+                f"[parameters] {entry} = {self.source}: {self.kind}:{self.key} is {what}; "
+                "expected a list (an index or a range needs one)",
+                mapping_path,
+            )
         n = arr.size
         if self.array is not None and n != self.array_length:
-            raise InputFileError(f"[parameters] {entry} = {self.source}: the list has {n} elements; the FMU range "
-                                 f"takes {self.array_length}; expected equal lengths", mapping_path)
+            raise InputFileError(
+                f"[parameters] {entry} = {self.source}: the list has {n} elements; the FMU range "
+                f"takes {self.array_length}; expected equal lengths",
+                mapping_path,
+            )
         if not 1 <= self.index <= n:
-            raise InputFileError(f"[parameters] {entry} = {self.source}: index {self.index} out of range; "
-                                 f"the list {self.key} has {n} elements (indices 1..{n})", mapping_path)
+            raise InputFileError(
+                f"[parameters] {entry} = {self.source}: index {self.index} out of range; "
+                f"the list {self.key} has {n} elements (indices 1..{n})",
+                mapping_path,
+            )
         return float(arr[self.index - 1])
 
 
@@ -170,9 +188,11 @@ class ExperimentMapping:
         try:
             return self.signals[signal].variable
         except KeyError:
-            raise InputFileError(f"mapping key '{signal}' missing in [signals]; "
-                                 f"the stage needs it (have: {', '.join(sorted(self.signals)) or 'none'})",
-                                 self.path) from None
+            raise InputFileError(
+                f"mapping key '{signal}' missing in [signals]; "
+                f"the stage needs it (have: {', '.join(sorted(self.signals)) or 'none'})",
+                self.path,
+            ) from None
 
     def output_variables(self, signals=None) -> list[str]:
         """FMU variable names to record for these semantic signals (default: all)."""
@@ -182,7 +202,7 @@ class ExperimentMapping:
     def to_semantic(self, result: np.ndarray, signals=None) -> dict[str, np.ndarray]:
         """Turn an FMU result (structured array) into ``{semantic name: SI array}``."""
         out = {"time": np.asarray(result["time"], dtype=float)}
-        for s in (self.signals if signals is None else signals):
+        for s in self.signals if signals is None else signals:
             m = self.signals.get(s)
             if m is None:
                 self.variable(s)  # raises InputFileError naming the mapping key
@@ -217,26 +237,38 @@ def _parameter_entries(var: str, kind: str, key: str, unit: str | None, path) ->
     m = _INDEX.match(key)
     if m and kind != "value":
         if not m["index"].isdigit() or int(m["index"]) < 1:
-            raise InputFileError(f"[parameters] {var}: source {kind}:{key}: index [{m['index']}]; expected a whole "
-                                 "number >= 1 (the first element is [1])", path)
+            raise InputFileError(
+                f"[parameters] {var}: source {kind}:{key}: index [{m['index']}]; expected a whole "
+                "number >= 1 (the first element is [1])",
+                path,
+            )
         key, index = m["base"], int(m["index"])
     vm = _INDEX.match(var)
     rm = _RANGE.match(vm["index"]) if vm else None
     if vm is None or rm is None:
         if vm is not None and ".." in vm["index"]:
-            raise InputFileError(f"[parameters] {var}: range [{vm['index']}]; expected [first..last] with whole "
-                                 "numbers, e.g. \"gear_ratio[1..6]\"", path)
+            raise InputFileError(
+                f"[parameters] {var}: range [{vm['index']}]; expected [first..last] with whole "
+                'numbers, e.g. "gear_ratio[1..6]"',
+                path,
+            )
         return {var: ParameterSource(var, kind, key, unit, index)}
     first, last = int(rm["first"]), int(rm["last"])
     if last < first:
         raise InputFileError(f"[parameters] {var}: range {first}..{last}; expected first <= last", path)
     if kind == "value" or index is not None:
-        raise InputFileError(f"[parameters] {var} = {kind}:{key}" + ("" if index is None else f"[{index}]") +
-                             "; a range key takes a whole list, expected a source without an index "
-                             "(e.g. vehicle:drivetrain.gear_ratios)", path)
+        raise InputFileError(
+            f"[parameters] {var} = {kind}:{key}"
+            + ("" if index is None else f"[{index}]")
+            + "; a range key takes a whole list, expected a source without an index "
+            "(e.g. vehicle:drivetrain.gear_ratios)",
+            path,
+        )
     n = last - first + 1
-    return {f"{vm['base']}[{i}]": ParameterSource(f"{vm['base']}[{i}]", kind, key, unit, i - first + 1, var, n)
-            for i in range(first, last + 1)}
+    return {
+        f"{vm['base']}[{i}]": ParameterSource(f"{vm['base']}[{i}]", kind, key, unit, i - first + 1, var, n)
+        for i in range(first, last + 1)
+    }
 
 
 def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
@@ -256,7 +288,7 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
         if isinstance(entry, str):
             entry = {"variable": entry}
         if not isinstance(entry, dict) or not isinstance(entry.get("variable"), str):
-            raise InputFileError(f"[signals] {name} = {entry!r}; expected {{ variable = \"...\", unit = \"...\" }}", path)
+            raise InputFileError(f'[signals] {name} = {entry!r}; expected {{ variable = "...", unit = "..." }}', path)
         unit = str(entry.get("unit", "1"))
         try:
             to_si(1.0, unit)
@@ -267,18 +299,26 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
     for var, entry in doc.get("parameters", {}).items():
         if isinstance(entry, (int, float)):
             if ".." in var:
-                raise InputFileError(f"[parameters] {var} = {entry!r}; a range key takes a whole list, expected "
-                                     "{ source = \"kind:key\" } naming one (e.g. vehicle:drivetrain.gear_ratios)", path)
+                raise InputFileError(
+                    f"[parameters] {var} = {entry!r}; a range key takes a whole list, expected "
+                    '{ source = "kind:key" } naming one (e.g. vehicle:drivetrain.gear_ratios)',
+                    path,
+                )
             parameters[var] = ParameterSource(var, "value", repr(float(entry)))
             continue
         source = entry.get("source") if isinstance(entry, dict) else None
         if not isinstance(source, str) or ":" not in source:
-            raise InputFileError(f"[parameters] {var} = {entry!r}; expected {{ source = \"kind:key\" }} with kind "
-                                 "vehicle, tir.front, tir.rear, option or value", path)
+            raise InputFileError(
+                f'[parameters] {var} = {entry!r}; expected {{ source = "kind:key" }} with kind '
+                "vehicle, tir.front, tir.rear, option or value",
+                path,
+            )
         kind, key = source.split(":", 1)
         if kind not in ("vehicle", "tir.front", "tir.rear", "option", "value"):
-            raise InputFileError(f"[parameters] {var}: source kind {kind!r}; expected vehicle, tir.front, "
-                                 "tir.rear, option or value", path)
+            raise InputFileError(
+                f"[parameters] {var}: source kind {kind!r}; expected vehicle, tir.front, tir.rear, option or value",
+                path,
+            )
         unit = entry.get("unit")
         if unit is not None:
             try:
@@ -288,10 +328,18 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
         entries = _parameter_entries(var, kind, key, unit, path)
         twice = sorted(set(entries) & set(parameters))
         if twice:
-            raise InputFileError(f"[parameters] {var}: FMU variable(s) {', '.join(twice)} set twice; expected each "
-                                 "FMU variable once", path)
+            raise InputFileError(
+                f"[parameters] {var}: FMU variable(s) {', '.join(twice)} set twice; expected each FMU variable once",
+                path,
+            )
         parameters.update(entries)
     exp = doc.get("experiment", {})
-    return ExperimentMapping(str(path), signals, parameters, exp.get("stop_time"), exp.get("step_size"),
-                             exp.get("start_time"), {k: v for k, v in doc.items()
-                                                     if k not in ("signals", "parameters", "experiment")})
+    return ExperimentMapping(
+        str(path),
+        signals,
+        parameters,
+        exp.get("stop_time"),
+        exp.get("step_size"),
+        exp.get("start_time"),
+        {k: v for k, v in doc.items() if k not in ("signals", "parameters", "experiment")},
+    )

@@ -24,8 +24,8 @@ import multiprocessing as mp
 import signal
 import threading
 import time
+from collections.abc import Callable
 from multiprocessing.connection import wait
-from typing import Callable
 
 import numpy as np
 
@@ -38,7 +38,7 @@ _DEFAULT_LOCK = threading.Lock()
 
 
 @contextlib.contextmanager
-def use_pool(pool: "FmuPool"):
+def use_pool(pool: FmuPool):
     """Within the block, every ``run_batch(..., n_jobs > 1)`` without ``pool`` or ``dask_address`` uses ``pool``.
 
     Process-wide (every thread: Prefect runs tasks in threads), so a flow wires its stages to one set
@@ -53,10 +53,11 @@ def use_pool(pool: "FmuPool"):
             _DEFAULT.remove(pool)
 
 
-def current_pool() -> "FmuPool | None":
+def current_pool() -> FmuPool | None:
     """The pool of the innermost :func:`use_pool` block, if any."""
     with _DEFAULT_LOCK:
         return _DEFAULT[-1] if _DEFAULT else None
+
 
 #: Modules the fork server imports once, so that every worker forked from it has them.
 PRELOAD = ["carparam.fmu.runner", "fmpy", "fmpy.fmi2", "fmpy.fmi3", "fmpy.sundials", "fmpy.simulation"]
@@ -97,8 +98,7 @@ def _worker_main(conn, progress_raw):
             res = runner._run_chunk(path, cases, output, options, first_index=first_index)
             conn.send(("ok", task_id, res))
         except Exception as exc:  # noqa: BLE001 - sent back to the parent as text
-            conn.send(("err", task_id, f"{type(exc).__name__}: {exc}" if not isinstance(exc, FmuError)
-                       else str(exc)))
+            conn.send(("err", task_id, f"{type(exc).__name__}: {exc}" if not isinstance(exc, FmuError) else str(exc)))
 
 
 class _Worker:
@@ -153,7 +153,7 @@ class FmuPool:
         if start:
             self.start()
 
-    def start(self) -> "FmuPool":
+    def start(self) -> FmuPool:
         """Start the missing workers (all of them the first time)."""
         global _SERVER_STARTED
         while len(self._workers) < self.n_workers:
@@ -168,7 +168,7 @@ class FmuPool:
         """Whether every worker is already started."""
         return len(self._workers) == self.n_workers and all(w.alive() for w in self._workers)
 
-    def __enter__(self) -> "FmuPool":
+    def __enter__(self) -> FmuPool:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -197,9 +197,18 @@ class FmuPool:
         except Exception:
             pass
 
-    def run_chunks(self, path: str, cases: list, chunks: list[range], output: list[str], options: dict, *,
-                   store: Callable[[range, list], None], timeout_s: Callable[[object], float],
-                   n_workers: int | None = None) -> None:
+    def run_chunks(
+        self,
+        path: str,
+        cases: list,
+        chunks: list[range],
+        output: list[str],
+        options: dict,
+        *,
+        store: Callable[[range, list], None],
+        timeout_s: Callable[[object], float],
+        n_workers: int | None = None,
+    ) -> None:
         """Run the chunks on the workers; ``store(range, results)`` is called for each finished chunk.
 
         On a failed, hung or crashed case, the chunks already running finish (and are stored), no new
@@ -207,8 +216,9 @@ class FmuPool:
         several threads take turns (the pool runs one batch at a time).
         """
         with self._lock:
-            self._run_chunks(path, cases, chunks, output, options, store=store, timeout_s=timeout_s,
-                             n_workers=n_workers)
+            self._run_chunks(
+                path, cases, chunks, output, options, store=store, timeout_s=timeout_s, n_workers=n_workers
+            )
 
     def _run_chunks(self, path, cases, chunks, output, options, *, store, timeout_s, n_workers) -> None:
         self.start()
@@ -266,8 +276,9 @@ class FmuPool:
                 case = int(w.progress[1])
                 if case >= 0 and time.time() - w.progress[2] > timeout_s(cases[case]):
                     limit = timeout_s(cases[case])
-                    error = error or self._describe(path, w, cases, "hung",
-                                                    f"no result within the {limit:g} s timeout; worker killed")
+                    error = error or self._describe(
+                        path, w, cases, "hung", f"no result within the {limit:g} s timeout; worker killed"
+                    )
                     self._replace(w, workers)
                     busy.pop(id(w))
         if error is not None:
@@ -298,5 +309,4 @@ class FmuPool:
         sv = cases[case].start_values or {}
         shown = ", ".join(f"{k} = {v!r}" for k, v in list(sv.items())[:10]) + (" ..." if len(sv) > 10 else "")
         reached = "before the first step" if np.isnan(t) else f"at simulated t = {t:g} s"
-        return (f"{path}: FMU {what} in case {case} (start values: {shown or 'the FMU defaults'}) {reached}: "
-                f"{detail}")
+        return f"{path}: FMU {what} in case {case} (start values: {shown or 'the FMU defaults'}) {reached}: {detail}"

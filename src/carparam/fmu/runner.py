@@ -19,29 +19,41 @@ import shutil
 import tempfile
 import threading
 import zipfile
+from collections.abc import Callable, Iterable, Sequence
 from ctypes import POINTER, byref, c_bool, c_double, c_int, c_uint
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
 from carparam.car import sha256_file as _sha256_file
 from carparam.errors import FmuError
 
-__all__ = ["BatchCase", "simulate_fmu", "run_batch", "check_variables", "model_variables",
-           "read_fmu_description", "fmu_kind", "default_timeout_s"]
+__all__ = [
+    "BatchCase",
+    "simulate_fmu",
+    "run_batch",
+    "check_variables",
+    "model_variables",
+    "read_fmu_description",
+    "fmu_kind",
+    "default_timeout_s",
+]
 
-_CACHE: dict[tuple, "_OpenFmu"] = {}
+_CACHE: dict[tuple, _OpenFmu] = {}
 _LOCK = threading.Lock()
 
 #: Binary folder of this platform, per FMI major version.
 _PLATFORM_DIRS = {"2": "linux64", "3": "x86_64-linux"}
 #: Defaults of the runner (one place): model-exchange relative tolerance (FMPy's), per-run timeout.
-DEFAULTS = {"relative_tolerance": 1e-5, "timeout_floor_s": 60.0, "timeout_per_simulated_s": 100.0,
-            # auto_workers fans out only above this estimated serial time [s]: below it, fan-out of the
-            # reference car's light runs lost on the shared 2-core machine (bench/bench_fmu_kinds.py)
-            "fanout_min_serial_s": 1.0}
+DEFAULTS = {
+    "relative_tolerance": 1e-5,
+    "timeout_floor_s": 60.0,
+    "timeout_per_simulated_s": 100.0,
+    # auto_workers fans out only above this estimated serial time [s]: below it, fan-out of the
+    # reference car's light runs lost on the shared 2-core machine (bench/bench_fmu_kinds.py)
+    "fanout_min_serial_s": 1.0,
+}
 
 #: Progress of the run in progress in this process, when it runs in a pool worker: a shared
 #: ``[simulated time [s], case index, wall-clock start of the case [s]]`` the parent reads.
@@ -76,8 +88,9 @@ def _check_archive(path: Path, z: zipfile.ZipFile) -> None:
     for name in z.namelist():
         parts = name.replace("\\", "/").split("/")
         if name.startswith(("/", "\\")) or ".." in parts or (len(name) > 1 and name[1] == ":"):
-            raise FmuError(f"{path}: archive entry {name!r} escapes the extraction folder; refused "
-                           "(expected paths inside the FMU)")
+            raise FmuError(
+                f"{path}: archive entry {name!r} escapes the extraction folder; refused (expected paths inside the FMU)"
+            )
 
 
 def read_fmu_description(path: str | os.PathLike):
@@ -143,8 +156,9 @@ def _pick_interface(path: Path, md, interface: str) -> str:
     if not has[interface]:
         name = {"cs": "CoSimulation", "me": "ModelExchange"}[interface]
         other = [k for k, v in has.items() if v]
-        raise FmuError(f"{path}: interface = {interface!r} asked but the FMU has no {name} interface "
-                       f"(it has: {', '.join(other)})")
+        raise FmuError(
+            f"{path}: interface = {interface!r} asked but the FMU has no {name} interface (it has: {', '.join(other)})"
+        )
     return interface
 
 
@@ -153,8 +167,9 @@ def model_variables(path: str | os.PathLike) -> dict:
     return {v.name: v for v in read_fmu_description(path).modelVariables}
 
 
-def check_variables(path: str | os.PathLike, names: Iterable[str], *, what: str = "mapped variable",
-                    mapping_file: str | None = None) -> None:
+def check_variables(
+    path: str | os.PathLike, names: Iterable[str], *, what: str = "mapped variable", mapping_file: str | None = None
+) -> None:
     """Check that every name exists in the FMU, else raise one :class:`FmuError` listing them all.
 
     Each missing name is given with the closest existing names, so a typo or a renamed Dymola
@@ -183,12 +198,18 @@ def _extract(path: Path, md, interface: str) -> str:
         names = z.namelist()
         binary = f"binaries/{platform_dir}/{ident}.so"
         if binary not in names:
-            have = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
-                           and n.split("/")[1]})
-            src = " (it carries C sources: build a binary with `fmpy compile`)" if any(
-                n.startswith("sources/") and n.endswith(".c") for n in names) else ""
-            raise FmuError(f"{path}: no binary for this platform ({binary}); the FMU has binaries for: "
-                           f"{', '.join(have) if have else 'none'}{src}")
+            have = sorted(
+                {n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2 and n.split("/")[1]}
+            )
+            src = (
+                " (it carries C sources: build a binary with `fmpy compile`)"
+                if any(n.startswith("sources/") and n.endswith(".c") for n in names)
+                else ""
+            )
+            raise FmuError(
+                f"{path}: no binary for this platform ({binary}); the FMU has binaries for: "
+                f"{', '.join(have) if have else 'none'}{src}"
+            )
         folder = tempfile.mkdtemp(prefix="carparam-fmu-")
         root = os.path.realpath(folder)
         for info in z.infolist():
@@ -220,8 +241,9 @@ class _OpenFmu:
         self.fresh = True
         if self.interface == "me":
             # the state variables, in the order of the derivatives (FMI 2.0 ModelStructure / FMI 3.0)
-            derivs = [u.variable for u in self.md.derivatives] or \
-                [v for v in self.md.modelVariables if getattr(v, "derivative", None) is not None]
+            derivs = [u.variable for u in self.md.derivatives] or [
+                v for v in self.md.modelVariables if getattr(v, "derivative", None) is not None
+            ]
             self.states = [d.derivative for d in derivs if getattr(d, "derivative", None) is not None]
             self.nx = int(self.md.numberOfContinuousStates)
             self.nz = int(self.md.numberOfEventIndicators or 0)
@@ -234,10 +256,17 @@ class _OpenFmu:
             return message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
 
         if self.version == 2:
-            from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-            from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-            from ctypes import CDLL
             import ctypes.util
+            from ctypes import CDLL
+
+            from fmpy.fmi2 import (
+                FMU2Model,
+                FMU2Slave,
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
 
             def _log(component, instance, status, category, message):
                 if status >= 2:  # discard, error, fatal
@@ -250,13 +279,15 @@ class _OpenFmu:
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
             try:
                 from fmpy.logging import addLoggerProxy
+
                 addLoggerProxy(byref(callbacks))
             except Exception:  # pragma: no cover - proxy only formats varargs
                 pass
             self._keep = (callbacks, _log, libc)
             cls = FMU2Slave if self.interface == "cs" else FMU2Model
-            self.fmu = cls(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=unit.modelIdentifier,
-                           instanceName="carparam")
+            self.fmu = cls(
+                guid=md.guid, unzipDirectory=self.dir, modelIdentifier=unit.modelIdentifier, instanceName="carparam"
+            )
             try:
                 self.fmu.instantiate(callbacks=callbacks)
             except Exception as exc:
@@ -274,8 +305,9 @@ class _OpenFmu:
 
             self._keep = (_log3,)
             cls = FMU3Slave if self.interface == "cs" else FMU3Model
-            self.fmu = cls(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=unit.modelIdentifier,
-                           instanceName="carparam")
+            self.fmu = cls(
+                guid=md.guid, unzipDirectory=self.dir, modelIdentifier=unit.modelIdentifier, instanceName="carparam"
+            )
             try:
                 self.fmu.instantiate(logMessage=_log3)
             except Exception as exc:
@@ -299,6 +331,7 @@ class _OpenFmu:
             if status > 1:
                 raise FmuError(f"get{'Real' if version == 2 else 'Float64'} returned status {status}")
             return view
+
         return get
 
     def row_getter(self, vrs: list[int], n_rows: int):
@@ -311,13 +344,16 @@ class _OpenFmu:
         first = c_double.from_buffer(buf)  # byref(first, offset): a double* into the buffer
 
         if version == 2:
+
             def get_row(k):
                 if fn(comp, vr_arr, n, byref(first, k * row_bytes)) > 1:
                     raise FmuError("getReal failed")
         else:
+
             def get_row(k):
                 if fn(comp, vr_arr, n, byref(first, k * row_bytes), n) > 1:
                     raise FmuError("getFloat64 failed")
+
         return data, get_row
 
     def setter(self, vrs: list[int]):
@@ -332,6 +368,7 @@ class _OpenFmu:
             status = fn(comp, vr_arr, n, buf) if version == 2 else fn(comp, vr_arr, n, buf, n)
             if status > 1:
                 raise FmuError(f"set{'Real' if version == 2 else 'Float64'} returned status {status}")
+
         return set_
 
     def set_start_values(self, start_values: dict) -> None:
@@ -436,12 +473,21 @@ def _vr(fmu: _OpenFmu, names: Sequence[str], what: str) -> list[int]:
     return [fmu.vars[n].valueReference for n in names]
 
 
-def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = None,
-                 inputs: np.ndarray | None = None, output: Sequence[str] | None = None,
-                 start_time: float | None = None, stop_time: float | None = None,
-                 step_size: float | None = None, output_interval: float | None = None,
-                 check_finite: bool = True, interface: str = "auto", relative_tolerance: float | None = None,
-                 max_step: float | None = None) -> np.ndarray:
+def simulate_fmu(
+    filename: str | os.PathLike,
+    *,
+    start_values: dict | None = None,
+    inputs: np.ndarray | None = None,
+    output: Sequence[str] | None = None,
+    start_time: float | None = None,
+    stop_time: float | None = None,
+    step_size: float | None = None,
+    output_interval: float | None = None,
+    check_finite: bool = True,
+    interface: str = "auto",
+    relative_tolerance: float | None = None,
+    max_step: float | None = None,
+) -> np.ndarray:
     """Simulate an FMU: FMI 2.0 or 3.0, co-simulation or model exchange.
 
     Shaped like ``fmpy.simulate_fmu``, but reuses one extracted FMU and one instance per process.
@@ -512,16 +558,33 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
             raise FmuError(f"{path}: '{n}' is given as an input but its causality is {fmu.vars[n].causality}")
     for n in output:
         if fmu.vars[n].type not in ("Real", "Float64"):
-            raise FmuError(f"{path}: output '{n}' is of type {fmu.vars[n].type}; recorded outputs must be "
-                           "Real (FMI 2.0) or Float64 (FMI 3.0)")
+            raise FmuError(
+                f"{path}: output '{n}' is of type {fmu.vars[n].type}; recorded outputs must be "
+                "Real (FMI 2.0) or Float64 (FMI 3.0)"
+            )
     if fmu.interface == "cs":
-        times, rec_idx, data, t = _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names,
-                                          in_vrs, out_vrs)
+        times, rec_idx, data, t = _run_cs(
+            fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs
+        )
     else:
-        tol = relative_tolerance if relative_tolerance is not None else (
-            float(de.tolerance) if de is not None and de.tolerance else DEFAULTS["relative_tolerance"])
-        times, rec_idx, data, t = _run_me(fmu, t0, t1, output_interval or step_size, start_values, inputs, in_names,
-                                          in_vrs, out_vrs, tol, max_step if max_step else (t1 - t0) / 50.0)
+        tol = (
+            relative_tolerance
+            if relative_tolerance is not None
+            else (float(de.tolerance) if de is not None and de.tolerance else DEFAULTS["relative_tolerance"])
+        )
+        times, rec_idx, data, t = _run_me(
+            fmu,
+            t0,
+            t1,
+            output_interval or step_size,
+            start_values,
+            inputs,
+            in_names,
+            in_vrs,
+            out_vrs,
+            tol,
+            max_step if max_step else (t1 - t0) / 50.0,
+        )
     result = np.empty(len(rec_idx), dtype=[("time", float)] + [(n, float) for n in output])
     result["time"] = times[rec_idx]
     for j, n in enumerate(output):
@@ -530,8 +593,10 @@ def simulate_fmu(filename: str | os.PathLike, *, start_values: dict | None = Non
         bad = [n for n in output if not np.all(np.isfinite(result[n]))]
         if bad:
             first = int(np.argmax(~np.isfinite(result[bad[0]])))
-            raise FmuError(f"{path}: output '{bad[0]}' is {result[bad[0]][first]} at t = {result['time'][first]:g} s"
-                           + (f" (also non-finite: {', '.join(bad[1:])})" if len(bad) > 1 else ""))
+            raise FmuError(
+                f"{path}: output '{bad[0]}' is {result[bad[0]][first]} at t = {result['time'][first]:g} s"
+                + (f" (also non-finite: {', '.join(bad[1:])})" if len(bad) > 1 else "")
+            )
     return result
 
 
@@ -695,11 +760,21 @@ def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs
         f.enterContinuousTimeMode()
         get = fmu.getter(out_vrs)
         data[0] = get()
-        solver = CVodeSolver(nx=fmu.nx, nz=fmu.nz, get_x=f.getContinuousStates, set_x=f.setContinuousStates,
-                             get_dx=f.getDerivatives if v2 else f.getContinuousStateDerivatives,
-                             get_z=f.getEventIndicators, get_nominals=f.getNominalsOfContinuousStates,
-                             set_time=f.setTime, input=inp, startTime=t0, maxStep=max_step,
-                             relativeTolerance=rtol, maxNumSteps=100000)
+        solver = CVodeSolver(
+            nx=fmu.nx,
+            nz=fmu.nz,
+            get_x=f.getContinuousStates,
+            set_x=f.setContinuousStates,
+            get_dx=f.getDerivatives if v2 else f.getContinuousStateDerivatives,
+            get_z=f.getEventIndicators,
+            get_nominals=f.getNominalsOfContinuousStates,
+            set_time=f.setTime,
+            input=inp,
+            startTime=t0,
+            maxStep=max_step,
+            relativeTolerance=rtol,
+            maxNumSteps=100000,
+        )
         needs_completed = bool(fmu.md.modelExchange.needsCompletedIntegratorStep)
         k = 1
         eps = 1e-12 * max(1.0, abs(t1))
@@ -749,17 +824,25 @@ def _run_me(fmu, t0, t1, output_interval, start_values, inputs, in_names, in_vrs
     return times, rec_idx, data, t
 
 
-def _run_chunk(path: str, cases: list[BatchCase], output: list[str], options: dict, *,
-               first_index: int = 0) -> list[np.ndarray]:
+def _run_chunk(
+    path: str, cases: list[BatchCase], output: list[str], options: dict, *, first_index: int = 0
+) -> list[np.ndarray]:
     import time as _time
 
     out = []
     for j, c in enumerate(cases):
         if _PROGRESS is not None:
             _PROGRESS[:] = (np.nan, first_index + j, _time.time())
-        out.append(simulate_fmu(path, start_values=c.start_values, inputs=c.inputs, output=output,
-                                stop_time=c.stop_time if c.stop_time is not None else options.get("stop_time"),
-                                **{k: v for k, v in options.items() if k != "stop_time"}))
+        out.append(
+            simulate_fmu(
+                path,
+                start_values=c.start_values,
+                inputs=c.inputs,
+                output=output,
+                stop_time=c.stop_time if c.stop_time is not None else options.get("stop_time"),
+                **{k: v for k, v in options.items() if k != "stop_time"},
+            )
+        )
     return out
 
 
@@ -797,11 +880,23 @@ def _save_chunk(path: Path, results: list[np.ndarray]) -> None:
             np.savez(f, **{f"r{i}": r for i, r in enumerate(results)})
 
 
-def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output: Sequence[str],
-              n_jobs: int = 1, chunk_size: int | None = None, dask_address: str | None = None,
-              progress: Callable[[int, int], None] | None = None, dask_timeout_s: float = 10.0,
-              chunk_cache: str | os.PathLike | None = None, pool=None, timeout_s: float | None = None,
-              isolate: bool = False, auto_workers: bool = True, **options) -> list[np.ndarray]:
+def run_batch(
+    filename: str | os.PathLike,
+    cases: Sequence[BatchCase],
+    *,
+    output: Sequence[str],
+    n_jobs: int = 1,
+    chunk_size: int | None = None,
+    dask_address: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    dask_timeout_s: float = 10.0,
+    chunk_cache: str | os.PathLike | None = None,
+    pool=None,
+    timeout_s: float | None = None,
+    isolate: bool = False,
+    auto_workers: bool = True,
+    **options,
+) -> list[np.ndarray]:
     """Run many cases of one FMU, fanned out in chunks over worker processes or a Dask cluster.
 
     Parameters
@@ -913,8 +1008,11 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
                 chunks.append(rng)
 
     de = md.defaultExperiment
-    t_start = float(options.get("start_time") if options.get("start_time") is not None else
-                    (de.startTime if de and de.startTime else 0.0))
+    t_start = float(
+        options.get("start_time")
+        if options.get("start_time") is not None
+        else (de.startTime if de and de.startTime else 0.0)
+    )
 
     def _timeout(case: BatchCase) -> float:
         if timeout_s is not None:
@@ -926,15 +1024,25 @@ def run_batch(filename: str | os.PathLike, cases: Sequence[BatchCase], *, output
 
     if dask_address:
         from carparam.fmu.dask_runner import run_chunks_on_dask
-        for rng, res in run_chunks_on_dask(dask_address, _run_chunk, path, cases, chunks, output, options,
-                                           timeout_s=dask_timeout_s):
+
+        for rng, res in run_chunks_on_dask(
+            dask_address, _run_chunk, path, cases, chunks, output, options, timeout_s=dask_timeout_s
+        ):
             _store(rng, res)
         return results  # type: ignore[return-value]
     if not chunks:
         return results  # type: ignore[return-value]
     if pool is not None:
-        pool.run_chunks(path, cases, chunks, output, options, store=_store, timeout_s=_timeout,
-                        n_workers=min(pool.n_workers, len(chunks)))
+        pool.run_chunks(
+            path,
+            cases,
+            chunks,
+            output,
+            options,
+            store=_store,
+            timeout_s=_timeout,
+            n_workers=min(pool.n_workers, len(chunks)),
+        )
         return results  # type: ignore[return-value]
     if workers > 1 and len(chunks) > 1 and auto_workers and not isolate:
         # time the first case here; fan out only when the rest of the batch pays for starting workers

@@ -19,23 +19,23 @@ __all__ = ["CARPARAM_PARK", "layout_centre_line", "layout_segments"]
 #: "carparam park": the project's own circuit (about 5 km, anticlockwise). Start/finish on the
 #: main straight; the two "closing" straights get their lengths from the closure.
 CARPARAM_PARK = (
-    ("straight", "closing"),          # main straight (east)
-    ("arc", 60.0, 90.0),              # T1: 90 deg left
+    ("straight", "closing"),  # main straight (east)
+    ("arc", 60.0, 90.0),  # T1: 90 deg left
     ("straight", 250.0),
-    ("arc", 120.0, 45.0),             # T2-T3: fast S-bend
+    ("arc", 120.0, 45.0),  # T2-T3: fast S-bend
     ("arc", 120.0, -45.0),
-    ("straight", "closing"),          # back straight (north)
-    ("arc", 30.0, 120.0),             # T4: tight left hairpin
+    ("straight", "closing"),  # back straight (north)
+    ("arc", 30.0, 120.0),  # T4: tight left hairpin
     ("straight", 700.0),
-    ("arc", 80.0, -60.0),             # T5: medium right
-    ("arc", 250.0, 60.0),             # T6: fast left sweeper
+    ("arc", 80.0, -60.0),  # T5: medium right
+    ("arc", 250.0, 60.0),  # T6: fast left sweeper
     ("straight", 500.0),
-    ("arc", 40.0, 30.0),              # T7-T8: chicane
+    ("arc", 40.0, 30.0),  # T7-T8: chicane
     ("arc", 40.0, -30.0),
     ("straight", 200.0),
-    ("arc", 45.0, 90.0),              # T9: 90 deg left
+    ("arc", 45.0, 90.0),  # T9: 90 deg left
     ("straight", 600.0),
-    ("arc", 150.0, 60.0),             # T10: long final corner onto the main straight
+    ("arc", 150.0, 60.0),  # T10: long final corner onto the main straight
 )
 
 
@@ -47,13 +47,13 @@ def _walk(segments, lengths, step):
             length = lengths[k] if seg[1] == "closing" else seg[1]
             k += seg[1] == "closing"
             n = max(1, int(math.ceil(length / step)))
-            for i in range(1, n + 1):
+            for _i in range(1, n + 1):
                 x.append(x[-1] + length / n * math.cos(h))
                 y.append(y[-1] + length / n * math.sin(h))
         else:
             r, ang = seg[1], math.radians(seg[2])
             n = max(1, int(math.ceil(r * abs(ang) / step)))
-            for i in range(1, n + 1):
+            for _i in range(1, n + 1):
                 dh = ang / n
                 chord = 2 * r * math.sin(abs(dh) / 2)
                 x.append(x[-1] + chord * math.cos(h + dh / 2))

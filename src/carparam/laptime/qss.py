@@ -34,12 +34,12 @@ class LapTables:
 
     speed_m_s: np.ndarray
     ay_max_m_s2: np.ndarray
-    ax_drive_m_s2: np.ndarray   # (n_v, n_f)
-    ax_brake_m_s2: np.ndarray   # (n_v, n_f), positive deceleration
+    ax_drive_m_s2: np.ndarray  # (n_v, n_f)
+    ax_brake_m_s2: np.ndarray  # (n_v, n_f), positive deceleration
     top_speed_m_s: float
 
     @classmethod
-    def from_envelope(cls, env: GGVEnvelope) -> "LapTables":
+    def from_envelope(cls, env: GGVEnvelope) -> LapTables:
         ay_u, ax_u, ay_l, ax_l = env.boundary()
         aymax = env.ay_max(env.speed_m_s)
         f = np.linspace(0.0, 1.0, _N_FRACTION)
@@ -66,9 +66,12 @@ def speed_limit(tables: LapTables, kappa_1pm, s_m=None, *, where: str = "track")
     if np.any(g[:, 0] < 0):
         i = int(np.argmax(g[:, 0] < 0))
         s = "" if s_m is None else f" at s = {s_m[i]:.1f} m"
-        raise InputFileError(f"corner{s} of radius {1 / k[i, 0]:.2f} m is tighter than the car can turn at any "
-                             f"speed: at the envelope's lowest speed {v[0]:.1f} m/s it needs a radius >= "
-                             f"{v[0] ** 2 / a[0]:.2f} m (ay_max {a[0]:.1f} m/s2)", where)
+        raise InputFileError(
+            f"corner{s} of radius {1 / k[i, 0]:.2f} m is tighter than the car can turn at any "
+            f"speed: at the envelope's lowest speed {v[0]:.1f} m/s it needs a radius >= "
+            f"{v[0] ** 2 / a[0]:.2f} m (ay_max {a[0]:.1f} m/s2)",
+            where,
+        )
     neg = g < 0
     first = np.where(neg.any(axis=1), np.argmax(neg, axis=1), len(v))
     out = np.full(len(k), tables.top_speed_m_s)
@@ -79,7 +82,7 @@ def speed_limit(tables: LapTables, kappa_1pm, s_m=None, *, where: str = "track")
     # a0 + (a1 - a0)(x - v0)/(v1 - v0) = kk x^2: kk x^2 - s x - (a0 - s v0) = 0, s = slope
     slope = (a1 - a0) / (v1 - v0)
     c = a0 - slope * v0
-    out[idx] = (slope + np.sqrt(slope ** 2 + 4 * kk * c)) / (2 * kk)
+    out[idx] = (slope + np.sqrt(slope**2 + 4 * kk * c)) / (2 * kk)
     return np.minimum(out, tables.top_speed_m_s)
 
 
@@ -127,7 +130,7 @@ def _bilinear(table, vgrid, v, f, dv, nv):
         j = int(y)
         ty = y - j
     r0, r1 = table[i], table[i + 1]
-    return ((1 - tx) * ((1 - ty) * r0[j] + ty * r0[j + 1]) + tx * ((1 - ty) * r1[j] + ty * r1[j + 1]))
+    return (1 - tx) * ((1 - ty) * r0[j] + ty * r0[j + 1]) + tx * ((1 - ty) * r1[j] + ty * r1[j + 1])
 
 
 def _fraction_fn(tables: LapTables):
@@ -178,8 +181,9 @@ def _backward(tables, ay_frac, k, lim, ds, v_end):
     return out
 
 
-def straight_line_speeds(envelope: GGVEnvelope, length_m: float, *, spacing_m: float = 1.0,
-                         start_speed_m_s: float = 0.0):
+def straight_line_speeds(
+    envelope: GGVEnvelope, length_m: float, *, spacing_m: float = 1.0, start_speed_m_s: float = 0.0
+):
     """The lap's forward pass on a straight from ``start_speed_m_s``: distances [m] and speeds [m/s]."""
     tables = LapTables.from_envelope(envelope)
     n = int(round(length_m / spacing_m))
@@ -230,10 +234,10 @@ def simulate_lap(envelope: GGVEnvelope, track: Track, *, sectors_m=None, shift_s
     inv = np.empty(n, dtype=int)
     inv[order] = np.arange(n)
     v_pts = v[:-1][inv]
-    dt_pts = dt[inv]                       # time from point i to i+1
+    dt_pts = dt[inv]  # time from point i to i+1
     v_next = np.roll(v_pts, -1)
-    ax = (v_next ** 2 - v_pts ** 2) / (2.0 * ds)
-    ay = v_pts ** 2 * kappa
+    ax = (v_next**2 - v_pts**2) / (2.0 * ds)
+    ay = v_pts**2 * kappa
     t = np.concatenate([[0.0], np.cumsum(dt_pts)[:-1]])
     lap = float(np.sum(dt_pts))
     if sectors_m is None:
@@ -241,11 +245,17 @@ def simulate_lap(envelope: GGVEnvelope, track: Track, *, sectors_m=None, shift_s
     else:
         bounds = tuple(float(b) for b in sectors_m)
         if any(not 0 < b < track.length_m for b in bounds) or list(bounds) != sorted(bounds):
-            raise StageError(f"sector boundaries {bounds} m; expected increasing distances inside the lap "
-                             f"(0, {track.length_m:.1f}) m")
+            raise StageError(
+                f"sector boundaries {bounds} m; expected increasing distances inside the lap "
+                f"(0, {track.length_m:.1f}) m"
+            )
     t_at = np.interp(bounds, np.append(track.s_m, track.length_m), np.append(t, lap))
     edges = np.concatenate([[0.0], t_at, [lap]])
-    gear = (np.zeros(n, dtype=int) if shift_speed_m_s is None
-            else 1 + np.searchsorted(np.asarray(shift_speed_m_s, float), v_pts, side="right"))
-    return LapResult(track.name, track.s_m.copy(), v_pts, ax, ay, t, vlim, gear, lap, bounds,
-                     tuple(float(x) for x in np.diff(edges)))
+    gear = (
+        np.zeros(n, dtype=int)
+        if shift_speed_m_s is None
+        else 1 + np.searchsorted(np.asarray(shift_speed_m_s, float), v_pts, side="right")
+    )
+    return LapResult(
+        track.name, track.s_m.copy(), v_pts, ax, ay, t, vlim, gear, lap, bounds, tuple(float(x) for x in np.diff(edges))
+    )

@@ -29,12 +29,12 @@ from carparam.errors import InputFileError
 __all__ = ["Track", "read_track", "parse_track", "track_from_centre_line", "TRACK_DEFAULTS"]
 
 TRACK_DEFAULTS = {
-    "spacing_m": 1.0,            # output grid [m]
-    "smoothing_m": 0.5,          # RMS deviation the spline may keep from the centre-line points [m]
-    "closure_gap_factor": 3.0,   # a closing gap above this x median spacing: an open line
+    "spacing_m": 1.0,  # output grid [m]
+    "smoothing_m": 0.5,  # RMS deviation the spline may keep from the centre-line points [m]
+    "closure_gap_factor": 3.0,  # a closing gap above this x median spacing: an open line
     "heading_tolerance_rad": 0.05,  # distance/curvature files: |total heading - 2 pi|
-    "position_tolerance_m": 5.0,    # distance/curvature files: integrated closing gap
-    "duplicate_m": 1e-3,         # consecutive points closer than this: duplicates
+    "position_tolerance_m": 5.0,  # distance/curvature files: integrated closing gap
+    "duplicate_m": 1e-3,  # consecutive points closer than this: duplicates
 }
 
 CENTRE_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
@@ -98,8 +98,9 @@ def _read_columns(text: str, where) -> tuple[list[str], np.ndarray]:
             continue
         parts = [p.strip() for p in ln.split(",")]
         if len(parts) != len(header):
-            raise InputFileError(f"row {k + 1} has {len(parts)} fields; expected {len(header)} ({','.join(header)})",
-                                 where)
+            raise InputFileError(
+                f"row {k + 1} has {len(parts)} fields; expected {len(header)} ({','.join(header)})", where
+            )
         try:
             rows.append([float(p) for p in parts])
         except ValueError:
@@ -135,12 +136,16 @@ def _segments_intersect(x, y, where, closed=True):
         if cross.any():
             a, b = np.argwhere(cross)[0]
             a += i0
-            raise InputFileError(f"the line crosses itself: segment at s = {s_along[a]:.1f} m crosses the one at "
-                                 f"s = {s_along[b]:.1f} m; expected a simple closed circuit", where)
+            raise InputFileError(
+                f"the line crosses itself: segment at s = {s_along[a]:.1f} m crosses the one at "
+                f"s = {s_along[b]:.1f} m; expected a simple closed circuit",
+                where,
+            )
 
 
-def track_from_centre_line(x, y, *, name: str = "track", smoothing_m: float | None = None,
-                           spacing_m: float | None = None, where=None) -> Track:
+def track_from_centre_line(
+    x, y, *, name: str = "track", smoothing_m: float | None = None, spacing_m: float | None = None, where=None
+) -> Track:
     """Build a :class:`Track` from centre-line points (closed, first point not repeated) [m].
 
     Raises
@@ -160,8 +165,7 @@ def track_from_centre_line(x, y, *, name: str = "track", smoothing_m: float | No
         raise InputFileError(f"smoothing_m = {smoothing_m}, spacing_m = {spacing_m}; expected >= 0 and > 0", where)
     bad = ~(np.isfinite(x) & np.isfinite(y))
     if bad.any():
-        raise InputFileError(f"NaN or non-finite coordinate at row {int(np.argmax(bad)) + 1}; expected numbers",
-                             where)
+        raise InputFileError(f"NaN or non-finite coordinate at row {int(np.argmax(bad)) + 1}; expected numbers", where)
     if len(x) >= 2 and np.hypot(x[-1] - x[0], y[-1] - y[0]) < d["duplicate_m"]:
         x, y = x[:-1], y[:-1]  # closure point repeated
     if len(x) < 4:
@@ -171,18 +175,23 @@ def track_from_centre_line(x, y, *, name: str = "track", smoothing_m: float | No
     dup = np.nonzero(seg < d["duplicate_m"])[0]
     if len(dup):
         k = int(dup[0])
-        raise InputFileError(f"duplicate points: rows {k + 1} and {k + 2} at ({x[k]:.3f}, {y[k]:.3f}) m "
-                             f"(s = {s_pts[k]:.1f} m); expected distinct consecutive points", where)
+        raise InputFileError(
+            f"duplicate points: rows {k + 1} and {k + 2} at ({x[k]:.3f}, {y[k]:.3f}) m "
+            f"(s = {s_pts[k]:.1f} m); expected distinct consecutive points",
+            where,
+        )
     gap = float(np.hypot(x[0] - x[-1], y[0] - y[-1]))
     med = float(np.median(seg))
     if gap > d["closure_gap_factor"] * med:
-        raise InputFileError(f"open line: the gap from the last point back to the first is {gap:.1f} m against a "
-                             f"median spacing of {med:.1f} m; expected a closed circuit (first point not repeated)",
-                             where)
+        raise InputFileError(
+            f"open line: the gap from the last point back to the first is {gap:.1f} m against a "
+            f"median spacing of {med:.1f} m; expected a closed circuit (first point not repeated)",
+            where,
+        )
     _segments_intersect(x, y, where)
     xc, yc = np.append(x, x[0]), np.append(y, y[0])
     u = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xc), np.diff(yc)))])
-    tck, _ = splprep([xc, yc], u=u, per=1, k=3, s=len(x) * smoothing_m ** 2, quiet=2)
+    tck, _ = splprep([xc, yc], u=u, per=1, k=3, s=len(x) * smoothing_m**2, quiet=2)
     # arc length of the spline, then a uniform grid in arc length
     ud = np.linspace(0.0, u[-1], max(20 * len(x), 20000) + 1)
     dx, dy = splev(ud, tck, der=1)
@@ -195,7 +204,7 @@ def track_from_centre_line(x, y, *, name: str = "track", smoothing_m: float | No
     px, py = splev(us, tck)
     d1x, d1y = splev(us, tck, der=1)
     d2x, d2y = splev(us, tck, der=2)
-    kappa = (d1x * d2y - d1y * d2x) / (d1x ** 2 + d1y ** 2) ** 1.5
+    kappa = (d1x * d2y - d1y * d2x) / (d1x**2 + d1y**2) ** 1.5
     return Track(name, s, kappa, np.asarray(px), np.asarray(py), length, smoothing_m)
 
 
@@ -211,8 +220,11 @@ def _track_from_curvature(s, kappa, *, name, spacing_m, where) -> Track:
     ds = np.diff(s)
     if np.any(ds <= 0):
         k = int(np.argmax(ds <= 0))
-        raise InputFileError(f"s_m not strictly increasing at rows {k + 1}-{k + 2} ({s[k]} m, {s[k + 1]} m): duplicate "
-                             "or reversed points; expected increasing distance", where)
+        raise InputFileError(
+            f"s_m not strictly increasing at rows {k + 1}-{k + 2} ({s[k]} m, {s[k + 1]} m): duplicate "
+            "or reversed points; expected increasing distance",
+            where,
+        )
     length = float(s[-1])
     heading = np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * ds)])
     x = np.concatenate([[0.0], np.cumsum(np.cos(0.5 * (heading[1:] + heading[:-1])) * ds)])
@@ -220,17 +232,21 @@ def _track_from_curvature(s, kappa, *, name, spacing_m, where) -> Track:
     turn = heading[-1]
     gap = float(np.hypot(x[-1], y[-1]))
     if abs(abs(turn) - 2 * np.pi) > d["heading_tolerance_rad"] or gap > d["position_tolerance_m"]:
-        raise InputFileError(f"open line: the curvature turns the heading by {np.degrees(turn):.1f} deg and ends "
-                             f"{gap:.1f} m from the start; expected a closed circuit (+-360 deg, back at the start "
-                             f"within {d['position_tolerance_m']} m)", where)
+        raise InputFileError(
+            f"open line: the curvature turns the heading by {np.degrees(turn):.1f} deg and ends "
+            f"{gap:.1f} m from the start; expected a closed circuit (+-360 deg, back at the start "
+            f"within {d['position_tolerance_m']} m)",
+            where,
+        )
     _segments_intersect(x[:-1], y[:-1], where)
     n = max(4, int(round(length / spacing_m)))
     sg = np.arange(n) * (length / n)
     return Track(name, sg, np.interp(sg, s, kappa), np.interp(sg, s, x), np.interp(sg, s, y), length, None)
 
 
-def parse_track(text: str, *, name: str = "track", smoothing_m: float | None = None,
-                spacing_m: float | None = None, where=None) -> Track:
+def parse_track(
+    text: str, *, name: str = "track", smoothing_m: float | None = None, spacing_m: float | None = None, where=None
+) -> Track:
     """Parse a track CSV (either format, see the module docstring).
 
     Raises
@@ -245,13 +261,23 @@ def parse_track(text: str, *, name: str = "track", smoothing_m: float | None = N
         missing = [c for c in CENTRE_COLUMNS if c not in header]
         if missing:
             raise InputFileError(f"columns {header} lack {missing}; expected {','.join(CENTRE_COLUMNS)}", where)
-        return track_from_centre_line(data[:, header.index("x_m")], data[:, header.index("y_m")], name=name,
-                                      smoothing_m=smoothing_m, spacing_m=spacing, where=where)
+        return track_from_centre_line(
+            data[:, header.index("x_m")],
+            data[:, header.index("y_m")],
+            name=name,
+            smoothing_m=smoothing_m,
+            spacing_m=spacing,
+            where=where,
+        )
     if set(CURVATURE_COLUMNS) <= set(header):
-        return _track_from_curvature(data[:, header.index("s_m")], data[:, header.index("kappa_1pm")], name=name,
-                                     spacing_m=spacing, where=where)
-    raise InputFileError(f"columns {header}; expected {','.join(CENTRE_COLUMNS)} (centre line) or "
-                         f"{','.join(CURVATURE_COLUMNS)} (distance/curvature)", where)
+        return _track_from_curvature(
+            data[:, header.index("s_m")], data[:, header.index("kappa_1pm")], name=name, spacing_m=spacing, where=where
+        )
+    raise InputFileError(
+        f"columns {header}; expected {','.join(CENTRE_COLUMNS)} (centre line) or "
+        f"{','.join(CURVATURE_COLUMNS)} (distance/curvature)",
+        where,
+    )
 
 
 def read_track(path: str | os.PathLike, *, smoothing_m: float | None = None, spacing_m: float | None = None) -> Track:

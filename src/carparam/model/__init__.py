@@ -7,14 +7,47 @@ usage); solvers :func:`solve_acceleration`, :func:`solve_braking`, :func:`solve_
 """
 
 from carparam.model.keys import MODEL_KEYS, ModelKey
-from carparam.model.parameters import (AxleSuspension, AxleTyre, ModelParameters, parse_model_parameters,
-                                       read_model_parameters)
-from carparam.model.solvers import (AccelerationRun, BrakingRun, GGVEnvelope, LateralLimit, build_envelope,
-                                    limit_acceleration, solve_acceleration, solve_braking, solve_max_lateral,
-                                    top_speed)
-from carparam.model.vehicle import G, DoubleTrackModel, ModelOptions, VehicleState
+from carparam.model.parameters import (
+    AxleSuspension,
+    AxleTyre,
+    ModelParameters,
+    parse_model_parameters,
+    read_model_parameters,
+)
+from carparam.model.solvers import (
+    AccelerationRun,
+    BrakingRun,
+    GGVEnvelope,
+    LateralLimit,
+    build_envelope,
+    limit_acceleration,
+    solve_acceleration,
+    solve_braking,
+    solve_max_lateral,
+    top_speed,
+)
+from carparam.model.vehicle import DoubleTrackModel, G, ModelOptions, VehicleState
 
-__all__ = ["MODEL_KEYS", "ModelKey", "AxleSuspension", "AxleTyre", "ModelParameters", "parse_model_parameters",
-           "read_model_parameters", "AccelerationRun", "BrakingRun", "GGVEnvelope", "LateralLimit",
-           "build_envelope", "limit_acceleration", "solve_acceleration", "solve_braking", "solve_max_lateral",
-           "top_speed", "G", "DoubleTrackModel", "ModelOptions", "VehicleState"]
+__all__ = [
+    "MODEL_KEYS",
+    "ModelKey",
+    "AxleSuspension",
+    "AxleTyre",
+    "ModelParameters",
+    "parse_model_parameters",
+    "read_model_parameters",
+    "AccelerationRun",
+    "BrakingRun",
+    "GGVEnvelope",
+    "LateralLimit",
+    "build_envelope",
+    "limit_acceleration",
+    "solve_acceleration",
+    "solve_braking",
+    "solve_max_lateral",
+    "top_speed",
+    "G",
+    "DoubleTrackModel",
+    "ModelOptions",
+    "VehicleState",
+]

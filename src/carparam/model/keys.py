@@ -56,15 +56,32 @@ _TRACTION = "traction curve of the workbook (engine stage or [experiments.accele
 
 
 def _static() -> list[ModelKey]:
-    rows = [("total_mass", ("kg",)), ("yaw_inertia", ("kg.m2",)), ("wheelbase", ("m",)), ("cog_x", ("m",)),
-            ("cog_height", ("m",))]
+    rows = [
+        ("total_mass", ("kg",)),
+        ("yaw_inertia", ("kg.m2",)),
+        ("wheelbase", ("m",)),
+        ("cog_x", ("m",)),
+        ("cog_height", ("m",)),
+    ]
     for axle in ("front", "rear"):
-        rows += [(f"track_{axle}", ("m",)), (f"wheel_load_{axle}", ("N",)), (f"ride_height_{axle}", ("m",)),
-                 (f"rolling_radius_{axle}", ("m",)), (f"loaded_radius_{axle}", ("m",))]
+        rows += [
+            (f"track_{axle}", ("m",)),
+            (f"wheel_load_{axle}", ("N",)),
+            (f"ride_height_{axle}", ("m",)),
+            (f"rolling_radius_{axle}", ("m",)),
+            (f"loaded_radius_{axle}", ("m",)),
+        ]
     out = [ModelKey("static", k, u, _STATIC) for k, u in rows]
-    out += [ModelKey("static", f"wheel_spin_inertia_{axle}", ("kg.m2",),
-                     f"static stage (vehicle XML {axle}.wheel_spin_inertia, per wheel)", required=False)
-            for axle in ("front", "rear")]
+    out += [
+        ModelKey(
+            "static",
+            f"wheel_spin_inertia_{axle}",
+            ("kg.m2",),
+            f"static stage (vehicle XML {axle}.wheel_spin_inertia, per wheel)",
+            required=False,
+        )
+        for axle in ("front", "rear")
+    ]
     return out
 
 
@@ -83,21 +100,24 @@ def _tyre() -> list[ModelKey]:
 
 
 def _braking() -> list[ModelKey]:
-    return [ModelKey("braking", "max_brake_torque_front", ("N.m",), _BRAKE),
-            ModelKey("braking", "max_brake_torque_rear", ("N.m",), _BRAKE),
-            ModelKey("braking", "max_brake_pressure", ("Pa",), _BRAKE)]
+    return [
+        ModelKey("braking", "max_brake_torque_front", ("N.m",), _BRAKE),
+        ModelKey("braking", "max_brake_torque_rear", ("N.m",), _BRAKE),
+        ModelKey("braking", "max_brake_pressure", ("Pa",), _BRAKE),
+    ]
 
 
 def _powertrain() -> list[ModelKey]:
-    return [ModelKey("traction", "wheel_speed", ("rad/s",), _TRACTION, kind="curve"),
-            ModelKey("traction", "wheel_torque", ("N.m",), _TRACTION, kind="curve"),
-            ModelKey("engine", "shift_wheel_speed", ("rad/s",), _ENGINE, kind="curve"),
-            ModelKey("engine", "engine_inertia", ("kg.m2",), _ENGINE + ": engine.inertia", required=False),
-            ModelKey("engine", "gear_ratios", ("1",), _ENGINE + ": drivetrain.gear_ratios", required=False,
-                     kind="curve"),
-            ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
-            ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
-            ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False)]
+    return [
+        ModelKey("traction", "wheel_speed", ("rad/s",), _TRACTION, kind="curve"),
+        ModelKey("traction", "wheel_torque", ("N.m",), _TRACTION, kind="curve"),
+        ModelKey("engine", "shift_wheel_speed", ("rad/s",), _ENGINE, kind="curve"),
+        ModelKey("engine", "engine_inertia", ("kg.m2",), _ENGINE + ": engine.inertia", required=False),
+        ModelKey("engine", "gear_ratios", ("1",), _ENGINE + ": drivetrain.gear_ratios", required=False, kind="curve"),
+        ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
+        ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
+        ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False),
+    ]
 
 
 def _suspension() -> list[ModelKey]:
@@ -105,23 +125,45 @@ def _suspension() -> list[ModelKey]:
     for axle in ("front", "rear"):
         exp = _SUSP.format(axle=axle)
         for el, unit in (("corner_damper", "1"), ("torsion_bar", "m/rad"), ("heave_spring", "1"), ("arb", "m/rad")):
-            out.append(ModelKey("suspension", f"{el}_{axle}", (unit,), exp, aliases=(f"{axle}_{el}",),
-                                kind="polynomial"))
+            out.append(
+                ModelKey("suspension", f"{el}_{axle}", (unit,), exp, aliases=(f"{axle}_{el}",), kind="polynomial")
+            )
         xml = _SUSP_XML.format(axle=axle)
-        out.append(ModelKey("suspension", f"roll_centre_height_{axle}", ("m",),
-                            exp + ": kinematic roll-centre height at static ride height", required=False))
-        out.append(ModelKey("suspension", f"spring_motion_ratio_{axle}", ("1",),
-                            xml + ": corner spring MR dz_w/ds, the spring rate's pairing", required=False))
-        out += [ModelKey("suspension", f"spring_rate_{axle}", ("N/m", "N.m/rad"), xml),
-                ModelKey("suspension", f"heave_spring_rate_{axle}", ("N/m",), xml),
-                ModelKey("suspension", f"arb_rate_{axle}", ("N.m/rad",), xml)]
+        out.append(
+            ModelKey(
+                "suspension",
+                f"roll_centre_height_{axle}",
+                ("m",),
+                exp + ": kinematic roll-centre height at static ride height",
+                required=False,
+            )
+        )
+        out.append(
+            ModelKey(
+                "suspension",
+                f"spring_motion_ratio_{axle}",
+                ("1",),
+                xml + ": corner spring MR dz_w/ds, the spring rate's pairing",
+                required=False,
+            )
+        )
+        out += [
+            ModelKey("suspension", f"spring_rate_{axle}", ("N/m", "N.m/rad"), xml),
+            ModelKey("suspension", f"heave_spring_rate_{axle}", ("N/m",), xml),
+            ModelKey("suspension", f"arb_rate_{axle}", ("N.m/rad",), xml),
+        ]
     return out
 
 
 #: every workbook parameter :mod:`carparam.model` reads
 MODEL_KEYS: tuple[ModelKey, ...] = tuple(
-    _static() + _tyre() + _braking() + _powertrain() + _suspension()
-    + [ModelKey("aero", "network", ("",), "[experiments.aero_map] (aero_training stage: aero_nn.json)", kind="text")])
+    _static()
+    + _tyre()
+    + _braking()
+    + _powertrain()
+    + _suspension()
+    + [ModelKey("aero", "network", ("",), "[experiments.aero_map] (aero_training stage: aero_nn.json)", kind="text")]
+)
 
 
 def model_key(stage: str, key: str) -> ModelKey:

@@ -26,8 +26,14 @@ from carparam.errors import InputFileError, StageError
 from carparam.model.keys import MODEL_KEYS, ModelKey
 from carparam.model.polynomial import MotionRatioPolynomial
 
-__all__ = ["AxleTyre", "AxleSuspension", "ModelParameters", "parse_model_parameters", "read_model_parameters",
-           "AERO_INPUTS"]
+__all__ = [
+    "AxleTyre",
+    "AxleSuspension",
+    "ModelParameters",
+    "parse_model_parameters",
+    "read_model_parameters",
+    "AERO_INPUTS",
+]
 
 #: the aero network's inputs, in this order, as the model feeds them [m, m, rad, rad, rad]
 AERO_INPUTS = ("front_ride_height", "rear_ride_height", "yaw_angle", "roll_angle", "steer_angle")
@@ -132,13 +138,13 @@ class AxleSuspension:
         """
         z = np.asarray(z_avg_m, dtype=float)
         mr_c = self.corner_mr.evaluate(**{self.corner_mr.variables[0]: z})
-        kw = self.spring_rate / mr_c ** 2
+        kw = self.spring_rate / mr_c**2
         mr_h = self.heave_mr.evaluate(**{self.heave_mr.variables[0]: z})
-        kh = 2.0 * self.heave_spring_rate / mr_h ** 2
+        kh = 2.0 * self.heave_spring_rate / mr_h**2
         arb_in = {"dz": dz_m, "z_avg": z}
         mr_a = self.arb_mr.evaluate(**{k: v for k, v in arb_in.items() if k in self.arb_mr.variables})
         t = self.track_m
-        k_roll = kw * t ** 2 / 2.0 + self.arb_rate * (t / mr_a) ** 2
+        k_roll = kw * t**2 / 2.0 + self.arb_rate * (t / mr_a) ** 2
         return kw, kh, k_roll
 
 
@@ -233,8 +239,9 @@ def _lookup(stages: dict, row: ModelKey):
     return None, None
 
 
-def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, traction: dict | None = None,
-                           where: str = "parameters.json") -> ModelParameters:
+def parse_model_parameters(
+    doc: dict, *, network: AeroNetwork | None = None, traction: dict | None = None, where: str = "parameters.json"
+) -> ModelParameters:
     """Build :class:`ModelParameters` from a ``parameters.json`` document.
 
     Parameters
@@ -274,8 +281,9 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
             continue
         unit = entry.get("unit", "")
         if unit not in row.units:
-            problems.append(f"stages.{row.stage}.{name} has unit {unit!r}; expected "
-                            + " or ".join(repr(u) for u in row.units))
+            problems.append(
+                f"stages.{row.stage}.{name} has unit {unit!r}; expected " + " or ".join(repr(u) for u in row.units)
+            )
             continue
         value = entry["value"]
         if row.kind == "number":
@@ -283,16 +291,24 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
                 problems.append(f"stages.{row.stage}.{name} = {value!r} {unit}; expected a finite number")
                 continue
         elif row.kind in ("curve", "polynomial"):
-            if (not isinstance(value, list) or not value
-                    or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in value)):
+            if (
+                not isinstance(value, list)
+                or not value
+                or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in value)
+            ):
                 problems.append(f"stages.{row.stage}.{name} = {str(value)[:60]}; expected a list of finite numbers")
                 continue
         vals[(row.stage, row.key)] = value
         entries[(row.stage, row.key)] = (name, entry, unit)
     if problems:
-        raise StageError(f"{where}: the simplified model cannot be filled: "
-                         + ("; ".join(problems) if len(problems) < 3 else
-                            f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)))
+        raise StageError(
+            f"{where}: the simplified model cannot be filled: "
+            + (
+                "; ".join(problems)
+                if len(problems) < 3
+                else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
+            )
+        )
 
     def v(stage, key):
         return float(vals[(stage, key)])
@@ -303,9 +319,22 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
             problems.append(f"stages.{stage}.{entries[(stage, key)][0]} = {x!r}; expected > 0")
         return x
 
-    for key in ("total_mass", "yaw_inertia", "wheelbase", "cog_height", "track_front", "track_rear",
-                "wheel_load_front", "wheel_load_rear", "ride_height_front", "ride_height_rear",
-                "rolling_radius_front", "rolling_radius_rear", "loaded_radius_front", "loaded_radius_rear"):
+    for key in (
+        "total_mass",
+        "yaw_inertia",
+        "wheelbase",
+        "cog_height",
+        "track_front",
+        "track_rear",
+        "wheel_load_front",
+        "wheel_load_rear",
+        "ride_height_front",
+        "ride_height_rear",
+        "rolling_radius_front",
+        "rolling_radius_rear",
+        "loaded_radius_front",
+        "loaded_radius_rear",
+    ):
         positive("static", key)
     L, a = v("static", "wheelbase"), v("static", "cog_x")
     if not 0.0 < a < L:
@@ -319,21 +348,28 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         else:
             r0, rl = v("tyre", f"unloaded_radius_{axle}"), v("tyre", f"loaded_radius_{axle}")
             if not r0 > rl:
-                problems.append(f"stages.tyre unloaded radius {r0!r} m <= loaded radius {rl!r} m ({axle}); "
-                                "expected a deflected tyre")
+                problems.append(
+                    f"stages.tyre unloaded radius {r0!r} m <= loaded radius {rl!r} m ({axle}); "
+                    "expected a deflected tyre"
+                )
                 kt = float("nan")
             else:
                 kt = fz_ref / (r0 - rl)
-                assumptions.append(f"{axle} tyre vertical stiffness {kt:.0f} N/m = wheel load / (unloaded - loaded "
-                                   "radius): the workbook has no vertical_stiffness_" + axle)
+                assumptions.append(
+                    f"{axle} tyre vertical stiffness {kt:.0f} N/m = wheel load / (unloaded - loaded "
+                    "radius): the workbook has no vertical_stiffness_" + axle
+                )
         for ch in ("fx", "fy"):
             for k in ("B", "C"):
                 if not c[f"{ch}_{k}"] > 0:
                     problems.append(f"stages.tyre.{ch}_{k}_{axle} = {c[f'{ch}_{k}']!r}; expected > 0")
             if c[f"{ch}_D0"] == 0:
                 problems.append(f"stages.tyre.{ch}_D0_{axle} = 0; expected a non-zero peak factor")
-        return AxleTyre(**{k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()},
-                        reference_load_n=fz_ref, vertical_stiffness_n_per_m=kt)
+        return AxleTyre(
+            **{k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()},
+            reference_load_n=fz_ref,
+            vertical_stiffness_n_per_m=kt,
+        )
 
     def signed_d1(axle, ch):
         # D1 keeps its meaning relative to |D0|: the published D0/D1 share the ISO-W sign
@@ -357,24 +393,34 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         if unit == "N/m" and ("suspension", f"spring_motion_ratio_{axle}") in vals:
             # the workbook pairs the spring rate with the XML's nominal MR: use it as it says
             mr = positive("suspension", f"spring_motion_ratio_{axle}")
-            corner = MotionRatioPolynomial(f"stages.suspension.spring_motion_ratio_{axle}", (mr,), ("1",), ("z",),
-                                           {}, "1")
+            corner = MotionRatioPolynomial(
+                f"stages.suspension.spring_motion_ratio_{axle}", (mr,), ("1",), ("z",), {}, "1"
+            )
         else:
             corner = polynomial(f"torsion_bar_{axle}" if unit == "N.m/rad" else f"corner_damper_{axle}")
             if unit == "N/m":
-                assumptions.append(f"{axle} corner spring through the corner-damper MR polynomial (the workbook "
-                                   f"has no spring_motion_ratio_{axle})")
-        return AxleSuspension(positive("suspension", f"spring_rate_{axle}"),
-                              positive("suspension", f"heave_spring_rate_{axle}"),
-                              positive("suspension", f"arb_rate_{axle}"), corner, polynomial(f"heave_spring_{axle}"),
-                              polynomial(f"arb_{axle}"), v("static", f"track_{axle}"))
+                assumptions.append(
+                    f"{axle} corner spring through the corner-damper MR polynomial (the workbook "
+                    f"has no spring_motion_ratio_{axle})"
+                )
+        return AxleSuspension(
+            positive("suspension", f"spring_rate_{axle}"),
+            positive("suspension", f"heave_spring_rate_{axle}"),
+            positive("suspension", f"arb_rate_{axle}"),
+            corner,
+            polynomial(f"heave_spring_{axle}"),
+            polynomial(f"arb_{axle}"),
+            v("static", f"track_{axle}"),
+        )
 
     sf, sr = suspension("front"), suspension("rear")
     w = np.asarray(vals[("traction", "wheel_speed")], float)
     t = np.asarray(vals[("traction", "wheel_torque")], float)
     if len(w) != len(t) or len(w) < 2 or np.any(np.diff(w) <= 0):
-        problems.append(f"traction curve: {len(w)} wheel speeds, {len(t)} torques; expected equal lengths >= 2 "
-                        "with strictly increasing wheel speed")
+        problems.append(
+            f"traction curve: {len(w)} wheel speeds, {len(t)} torques; expected equal lengths >= 2 "
+            "with strictly increasing wheel speed"
+        )
     if np.any(t < 0):
         problems.append("traction curve: negative wheel torque; expected >= 0")
     shift = v("acceleration", "shift_time") if ("acceleration", "shift_time") in vals else None
@@ -386,61 +432,95 @@ def parse_model_parameters(doc: dict, *, network: AeroNetwork | None = None, tra
         positive("braking", k)
 
     if network is None:
-        problems.append("aero network (aero_nn.json) not given; expected the aero stage's network "
-                        "(produced by [experiments.aero_map])")
+        problems.append(
+            "aero network (aero_nn.json) not given; expected the aero stage's network "
+            "(produced by [experiments.aero_map])"
+        )
     else:
         _check_network(network, v("static", "ride_height_front"), v("static", "ride_height_rear"), problems)
     if problems:
-        raise StageError(f"{where}: the simplified model cannot be filled: "
-                         + ("; ".join(problems) if len(problems) < 3 else
-                            f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)))
-    rc = [v("suspension", f"roll_centre_height_{a}") if ("suspension", f"roll_centre_height_{a}") in vals else None
-          for a in ("front", "rear")]
+        raise StageError(
+            f"{where}: the simplified model cannot be filled: "
+            + (
+                "; ".join(problems)
+                if len(problems) < 3
+                else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
+            )
+        )
+    rc = [
+        v("suspension", f"roll_centre_height_{a}") if ("suspension", f"roll_centre_height_{a}") in vals else None
+        for a in ("front", "rear")
+    ]
     if None in rc:
         rc = [0.0, 0.0]
-        assumptions.append("roll centres at ground level (the workbook has no roll-centre heights): all lateral "
-                           "load transfer is elastic, split by the axles' roll stiffness (springs + ARB through "
-                           "their MRs, tyres in series)")
+        assumptions.append(
+            "roll centres at ground level (the workbook has no roll-centre heights): all lateral "
+            "load transfer is elastic, split by the axles' roll stiffness (springs + ARB through "
+            "their MRs, tyres in series)"
+        )
     assumptions += [
         "no anti-dive / anti-squat geometry (not in the workbook): pitch follows the springs",
         "driven axle: rear (the traction curve is the driven-axle wheel torque)",
         "open differential and one pressure per axle: equal drive / brake force on both wheels of an axle",
     ]
-    wheel_i = [v("static", f"wheel_spin_inertia_{a}") if ("static", f"wheel_spin_inertia_{a}") in vals else None
-               for a in ("front", "rear")]
+    wheel_i = [
+        v("static", f"wheel_spin_inertia_{a}") if ("static", f"wheel_spin_inertia_{a}") in vals else None
+        for a in ("front", "rear")
+    ]
     if None in wheel_i:
         assumptions.append("no wheel spin inertia in the workbook: wheels without rotating inertia")
     drive_keys = [("engine", k) for k in ("engine_inertia", "gear_ratios", "final_drive", "primary_ratio")]
     if all(k in vals for k in drive_keys):
-        ratios = tuple(float(g) * v("engine", "final_drive") * v("engine", "primary_ratio")
-                       for g in vals[("engine", "gear_ratios")])
+        ratios = tuple(
+            float(g) * v("engine", "final_drive") * v("engine", "primary_ratio")
+            for g in vals[("engine", "gear_ratios")]
+        )
         if len(ratios) != len(vals[("engine", "shift_wheel_speed")]) + 1:
-            raise StageError(f"{where}: {len(ratios)} gear ratios for {len(vals[('engine', 'shift_wheel_speed')])} "
-                             "upshifts; expected one more gear than upshifts")
+            raise StageError(
+                f"{where}: {len(ratios)} gear ratios for {len(vals[('engine', 'shift_wheel_speed')])} "
+                "upshifts; expected one more gear than upshifts"
+            )
         engine_i = v("engine", "engine_inertia")
     else:
         ratios, engine_i = (), 0.0
         assumptions.append("no engine inertia and gear ratios in the workbook: engine without rotating inertia")
     return ModelParameters(
-        mass_kg=v("static", "total_mass"), yaw_inertia_kgm2=v("static", "yaw_inertia"), wheelbase_m=L, cog_x_m=a,
-        cog_height_m=v("static", "cog_height"), track_front_m=v("static", "track_front"),
-        track_rear_m=v("static", "track_rear"), wheel_load_front_n=v("static", "wheel_load_front"),
-        wheel_load_rear_n=v("static", "wheel_load_rear"), ride_height_front_m=v("static", "ride_height_front"),
+        mass_kg=v("static", "total_mass"),
+        yaw_inertia_kgm2=v("static", "yaw_inertia"),
+        wheelbase_m=L,
+        cog_x_m=a,
+        cog_height_m=v("static", "cog_height"),
+        track_front_m=v("static", "track_front"),
+        track_rear_m=v("static", "track_rear"),
+        wheel_load_front_n=v("static", "wheel_load_front"),
+        wheel_load_rear_n=v("static", "wheel_load_rear"),
+        ride_height_front_m=v("static", "ride_height_front"),
         ride_height_rear_m=v("static", "ride_height_rear"),
         rolling_radius_front_m=v("static", "rolling_radius_front"),
         rolling_radius_rear_m=v("static", "rolling_radius_rear"),
         loaded_radius_front_m=v("static", "loaded_radius_front"),
         loaded_radius_rear_m=v("static", "loaded_radius_rear"),
-        tyre_front=tf, tyre_rear=tr,
+        tyre_front=tf,
+        tyre_rear=tr,
         max_brake_torque_front_nm=v("braking", "max_brake_torque_front"),
         max_brake_torque_rear_nm=v("braking", "max_brake_torque_rear"),
         max_brake_pressure_pa=v("braking", "max_brake_pressure"),
-        traction_wheel_speed_rad_s=w, traction_wheel_torque_nm=t,
-        shift_wheel_speed_rad_s=np.asarray(vals[("engine", "shift_wheel_speed")], float), shift_time_s=shift,
-        suspension_front=sf, suspension_rear=sr, aero=network,
-        roll_centre_height_front_m=rc[0], roll_centre_height_rear_m=rc[1],
-        wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0, wheel_spin_inertia_rear_kgm2=wheel_i[1] or 0.0,
-        engine_inertia_kgm2=engine_i, overall_ratios=ratios, assumptions=tuple(assumptions), source=where)
+        traction_wheel_speed_rad_s=w,
+        traction_wheel_torque_nm=t,
+        shift_wheel_speed_rad_s=np.asarray(vals[("engine", "shift_wheel_speed")], float),
+        shift_time_s=shift,
+        suspension_front=sf,
+        suspension_rear=sr,
+        aero=network,
+        roll_centre_height_front_m=rc[0],
+        roll_centre_height_rear_m=rc[1],
+        wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0,
+        wheel_spin_inertia_rear_kgm2=wheel_i[1] or 0.0,
+        engine_inertia_kgm2=engine_i,
+        overall_ratios=ratios,
+        assumptions=tuple(assumptions),
+        source=where,
+    )
 
 
 def _check_network(net: AeroNetwork, rh_front: float, rh_rear: float, problems: list) -> None:
@@ -459,9 +539,11 @@ def _check_network(net: AeroNetwork, rh_front: float, rh_rear: float, problems: 
     for i, (label, rh) in enumerate((("front", rh_front), ("rear", rh_rear))):
         lo, hi = net.input_min[i], net.input_max[i]
         if not lo <= rh <= hi:
-            problems.append(f"{where}: {label}_ride_height range [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm does not contain "
-                            f"the workbook's static ride_height_{label} = {rh * 1e3:.1f} mm; expected a network "
-                            "trained around the car's ride heights")
+            problems.append(
+                f"{where}: {label}_ride_height range [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mm does not contain "
+                f"the workbook's static ride_height_{label} = {rh * 1e3:.1f} mm; expected a network "
+                "trained around the car's ride heights"
+            )
 
 
 def _traction_from_workbook(xlsx: Path) -> dict | None:
@@ -477,12 +559,15 @@ def _traction_from_workbook(xlsx: Path) -> dict | None:
     try:
         iw, it = head.index("wheel_speed [rad/s]"), head.index("wheel_torque [N.m]")
     except ValueError:
-        raise InputFileError(f"traction sheet columns {head}; expected 'wheel_speed [rad/s]' and "
-                             "'wheel_torque [N.m]'", xlsx) from None
+        raise InputFileError(
+            f"traction sheet columns {head}; expected 'wheel_speed [rad/s]' and 'wheel_torque [N.m]'", xlsx
+        ) from None
     w = [r[iw] for r in rows[1:] if r[iw] is not None]
     t = [r[it] for r in rows[1:] if r[it] is not None]
-    return {"wheel_speed": {"value": [float(x) for x in w], "unit": "rad/s"},
-            "wheel_torque": {"value": [float(x) for x in t], "unit": "N.m"}}
+    return {
+        "wheel_speed": {"value": [float(x) for x in w], "unit": "rad/s"},
+        "wheel_torque": {"value": [float(x) for x in t], "unit": "N.m"},
+    }
 
 
 def read_model_parameters(path: str | os.PathLike) -> ModelParameters:

@@ -51,8 +51,10 @@ class MotionRatioPolynomial:
 
     def __post_init__(self):
         if len(self.coefficients) != len(self.basis) or not self.basis:
-            raise StageError(f"{self.name}: {len(self.coefficients)} coefficients for {len(self.basis)} basis terms; "
-                             "expected one coefficient per term")
+            raise StageError(
+                f"{self.name}: {len(self.coefficients)} coefficients for {len(self.basis)} basis terms; "
+                "expected one coefficient per term"
+            )
         terms = tuple(_parse_term(t) for t in self.basis)
         for t in terms:
             for var, _ in t:
@@ -61,16 +63,24 @@ class MotionRatioPolynomial:
         object.__setattr__(self, "_terms", terms)
 
     @classmethod
-    def from_parameter(cls, name: str, entry: dict) -> "MotionRatioPolynomial":
+    def from_parameter(cls, name: str, entry: dict) -> MotionRatioPolynomial:
         """Build from a ``parameters.json`` entry (value, unit, basis, variables, range)."""
         for field in ("value", "basis", "variables"):
             if field not in entry:
-                raise StageError(f"{name}: field {field!r} missing; expected a polynomial with value, basis, "
-                                 "variables and range (suspension stage)")
+                raise StageError(
+                    f"{name}: field {field!r} missing; expected a polynomial with value, basis, "
+                    "variables and range (suspension stage)"
+                )
         variables = entry["variables"]
         rng = entry.get("range", {})
-        return cls(name, tuple(float(c) for c in entry["value"]), tuple(entry["basis"]), tuple(variables),
-                   {k: (float(a), float(b)) for k, (a, b) in rng.items()}, entry.get("unit", ""))
+        return cls(
+            name,
+            tuple(float(c) for c in entry["value"]),
+            tuple(entry["basis"]),
+            tuple(variables),
+            {k: (float(a), float(b)) for k, (a, b) in rng.items()},
+            entry.get("unit", ""),
+        )
 
     def evaluate(self, **inputs) -> np.ndarray:
         """The MR at the inputs (arrays broadcast; a variable left out is 0, e.g. steer) [unit].

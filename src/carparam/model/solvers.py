@@ -26,21 +26,39 @@ import numpy as np
 from carparam.errors import StageError
 from carparam.model.vehicle import DoubleTrackModel, VehicleState
 
-__all__ = ["limit_acceleration", "top_speed", "AccelerationRun", "BrakingRun", "LateralLimit", "GGVEnvelope",
-           "solve_acceleration", "solve_braking", "solve_max_lateral", "build_envelope", "DEFAULTS"]
+__all__ = [
+    "limit_acceleration",
+    "top_speed",
+    "AccelerationRun",
+    "BrakingRun",
+    "LateralLimit",
+    "GGVEnvelope",
+    "solve_acceleration",
+    "solve_braking",
+    "solve_max_lateral",
+    "build_envelope",
+    "DEFAULTS",
+]
 
 #: solver defaults (one place)
 DEFAULTS = {
-    "rho_max_m_s2": 80.0,       # upper bracket of the bisection [m/s2]
-    "bisection_steps": 36,      # error rho_max / 2**36 ~ 1e-9 m/s2
-    "speed_max_m_s": 150.0,     # upper bracket of the top-speed search [m/s]
+    "rho_max_m_s2": 80.0,  # upper bracket of the bisection [m/s2]
+    "bisection_steps": 36,  # error rho_max / 2**36 ~ 1e-9 m/s2
+    "speed_max_m_s": 150.0,  # upper bracket of the top-speed search [m/s]
     "acceleration_dt_s": 0.005,  # RK4 step of the acceleration run [s]
     "braking_speed_step_m_s": 0.1,
 }
 
 
-def limit_acceleration(model: DoubleTrackModel, v_m_s, theta_rad, *, traction_limit: bool = True,
-                       rho_max: float | None = None, steps: int | None = None) -> tuple[np.ndarray, VehicleState]:
+def limit_acceleration(
+    model: DoubleTrackModel,
+    v_m_s,
+    theta_rad,
+    *,
+    traction_limit: bool = True,
+    rho_max: float | None = None,
+    steps: int | None = None,
+) -> tuple[np.ndarray, VehicleState]:
     """Largest acceleration magnitude along direction ``theta_rad`` at speed ``v_m_s`` (broadcast).
 
     Parameters
@@ -76,8 +94,10 @@ def limit_acceleration(model: DoubleTrackModel, v_m_s, theta_rad, *, traction_li
 
     ok0 = feasible(model.state(v, 0.0 * v, 0.0 * v))
     if np.any(feasible(model.state(v, hi * c, hi * s))):
-        raise StageError(f"an acceleration of {rho_max} m/s2 is feasible; expected the bisection bracket to hold "
-                         "the limit (raise DEFAULTS['rho_max_m_s2'])")
+        raise StageError(
+            f"an acceleration of {rho_max} m/s2 is feasible; expected the bisection bracket to hold "
+            "the limit (raise DEFAULTS['rho_max_m_s2'])"
+        )
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
         feas = feasible(model.state(v, mid * c, mid * s))
@@ -131,8 +151,9 @@ class AccelerationRun:
         """Time at which the run first reaches ``v_m_s`` [s] (linear between samples)."""
         i = np.nonzero(self.speed_m_s >= v_m_s)[0]
         if len(i) == 0:
-            raise StageError(f"the acceleration run reaches {self.speed_m_s.max() * 3.6:.1f} km/h; expected "
-                             f"{v_m_s * 3.6:.1f} km/h")
+            raise StageError(
+                f"the acceleration run reaches {self.speed_m_s.max() * 3.6:.1f} km/h; expected {v_m_s * 3.6:.1f} km/h"
+            )
         k = i[0]
         if k == 0:
             return float(self.time_s[0])
@@ -140,8 +161,15 @@ class AccelerationRun:
         return float(self.time_s[k - 1] + (v_m_s - v0) / (v1 - v0) * (self.time_s[k] - self.time_s[k - 1]))
 
 
-def solve_acceleration(model: DoubleTrackModel, *, start_speed_m_s: float = 0.0, end_speed_m_s: float | None = None,
-                       max_time_s: float = 120.0, dt_s: float | None = None, n_grid: int = 600) -> AccelerationRun:
+def solve_acceleration(
+    model: DoubleTrackModel,
+    *,
+    start_speed_m_s: float = 0.0,
+    end_speed_m_s: float | None = None,
+    max_time_s: float = 120.0,
+    dt_s: float | None = None,
+    n_grid: int = 600,
+) -> AccelerationRun:
     """Full-throttle straight-line acceleration from ``start_speed_m_s``.
 
     ``ax_max(v)`` (theta = 0) is tabulated on ``n_grid`` speeds up to the top speed and integrated with
@@ -169,7 +197,8 @@ def solve_acceleration(model: DoubleTrackModel, *, start_speed_m_s: float = 0.0,
     coast_state = model.state(grid, 0.0, 0.0)
     o = model.options
     coast = -(coast_state.drag_n + o.rolling_resistance * coast_state.fz.sum(axis=0)) / (
-        model.params.mass_kg + model.rotating_mass(grid, False))
+        model.params.mass_kg + model.rotating_mass(grid, False)
+    )
 
     def acc(v):
         return float(np.interp(v, grid, ax_grid))
@@ -226,14 +255,22 @@ class BrakingRun:
         """Distance from speed ``v_from`` down to ``v_to`` [m]."""
         vmax, vmin = self.speed_m_s[0], self.speed_m_s[-1]
         if not (vmax + 1e-9 >= v_from_m_s > v_to_m_s >= vmin - 1e-9):
-            raise StageError(f"braking run covers {vmin * 3.6:.1f}..{vmax * 3.6:.1f} km/h; expected "
-                             f"{v_to_m_s * 3.6:.1f}..{v_from_m_s * 3.6:.1f} km/h inside it")
+            raise StageError(
+                f"braking run covers {vmin * 3.6:.1f}..{vmax * 3.6:.1f} km/h; expected "
+                f"{v_to_m_s * 3.6:.1f}..{v_from_m_s * 3.6:.1f} km/h inside it"
+            )
         d = np.interp([v_from_m_s, v_to_m_s], self.speed_m_s[::-1], self.distance_m[::-1])
         return float(d[1] - d[0])
 
 
-def solve_braking(model: DoubleTrackModel, start_speed_m_s: float, end_speed_m_s: float, *,
-                  pressure_pa: float | None = None, speed_step_m_s: float | None = None) -> BrakingRun:
+def solve_braking(
+    model: DoubleTrackModel,
+    start_speed_m_s: float,
+    end_speed_m_s: float,
+    *,
+    pressure_pa: float | None = None,
+    speed_step_m_s: float | None = None,
+) -> BrakingRun:
     """Straight-line braking from ``start_speed_m_s`` to ``end_speed_m_s`` at a line pressure.
 
     The deceleration at each speed is the limit along theta = pi with the brake torques of the
@@ -291,8 +328,17 @@ def solve_max_lateral(model: DoubleTrackModel, speed_m_s, *, traction_limit: boo
     """
     v = np.atleast_1d(np.asarray(speed_m_s, dtype=float))
     rho, st = limit_acceleration(model, v, np.pi / 2, traction_limit=traction_limit)
-    return LateralLimit(v, rho, st.delta_rad, st.beta_rad, st.roll_rad, st.ride_height_front, st.ride_height_rear,
-                        st.fz, st.aero_outside)
+    return LateralLimit(
+        v,
+        rho,
+        st.delta_rad,
+        st.beta_rad,
+        st.roll_rad,
+        st.ride_height_front,
+        st.ride_height_rear,
+        st.fz,
+        st.aero_outside,
+    )
 
 
 @dataclass(frozen=True)
@@ -351,8 +397,9 @@ class GGVEnvelope:
         return np.interp(v_m_s, self.speed_m_s, self.ay_m_s2[:, k])
 
 
-def build_envelope(model: DoubleTrackModel, *, n_speeds: int = 20, n_directions: int = 36,
-                   min_speed_m_s: float = 5.0, speeds_m_s=None) -> GGVEnvelope:
+def build_envelope(
+    model: DoubleTrackModel, *, n_speeds: int = 20, n_directions: int = 36, min_speed_m_s: float = 5.0, speeds_m_s=None
+) -> GGVEnvelope:
     """The g-g-v envelope on ``n_speeds`` speeds (``min_speed_m_s`` .. top speed) x ``n_directions``.
 
     Directions are ``2 pi k / n_directions`` (``n_directions`` divisible by 4, so that 0, pi/2 and pi

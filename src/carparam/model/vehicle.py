@@ -93,10 +93,11 @@ class ModelOptions:
             raise ValueError(f"iterations = {self.iterations!r}; expected an integer >= 1")
 
     @classmethod
-    def point_mass(cls, **kw) -> "ModelOptions":
+    def point_mass(cls, **kw) -> ModelOptions:
         """A point-mass model of the same car: no load transfer, no yaw balance, static ride heights."""
-        base = dict(aero_attitude=False, ride_height=False, load_transfer=False, steer_projection=False,
-                    yaw_balance=False)
+        base = dict(
+            aero_attitude=False, ride_height=False, load_transfer=False, steer_projection=False, yaw_balance=False
+        )
         base.update(kw)
         return cls(**base)
 
@@ -153,8 +154,9 @@ class DoubleTrackModel:
     options : ModelOptions, optional
     """
 
-    def __init__(self, params: ModelParameters, options: ModelOptions | None = None, *,
-                 brake_pressure_pa: float | None = None):
+    def __init__(
+        self, params: ModelParameters, options: ModelOptions | None = None, *, brake_pressure_pa: float | None = None
+    ):
         self.params = params
         self.options = options or ModelOptions()
         pmax = params.max_brake_pressure_pa
@@ -181,11 +183,11 @@ class DoubleTrackModel:
         scale = self.brake_pressure_pa / pmax
         self._brake_force_max = (ff * scale, fr * scale)
 
-    def with_options(self, **kw) -> "DoubleTrackModel":
+    def with_options(self, **kw) -> DoubleTrackModel:
         """The same car with some options changed."""
         return DoubleTrackModel(self.params, replace(self.options, **kw), brake_pressure_pa=self.brake_pressure_pa)
 
-    def with_brake_pressure(self, pressure_pa: float) -> "DoubleTrackModel":
+    def with_brake_pressure(self, pressure_pa: float) -> DoubleTrackModel:
         """The same car braking at line pressure ``pressure_pa`` [Pa] (torque proportional to pressure)."""
         return DoubleTrackModel(self.params, self.options, brake_pressure_pa=pressure_pa)
 
@@ -214,11 +216,13 @@ class DoubleTrackModel:
         engine-to-wheel ratio of the gear in use; 0 for parts the workbook does not carry.
         """
         p = self.params
-        m = (2.0 * p.wheel_spin_inertia_front_kgm2 / p.rolling_radius_front_m ** 2
-             + 2.0 * p.wheel_spin_inertia_rear_kgm2 / p.rolling_radius_rear_m ** 2)
+        m = (
+            2.0 * p.wheel_spin_inertia_front_kgm2 / p.rolling_radius_front_m**2
+            + 2.0 * p.wheel_spin_inertia_rear_kgm2 / p.rolling_radius_rear_m**2
+        )
         if p.overall_ratios and p.engine_inertia_kgm2 > 0:
             n = np.asarray(p.overall_ratios)[np.clip(self.gear(v_m_s) - 1, 0, len(p.overall_ratios) - 1)]
-            m = m + np.where(driving, p.engine_inertia_kgm2 * n ** 2 / p.rolling_radius_rear_m ** 2, 0.0)
+            m = m + np.where(driving, p.engine_inertia_kgm2 * n**2 / p.rolling_radius_rear_m**2, 0.0)
         return m
 
     def aero_coefficients(self, rh_front, rh_rear, yaw=0.0, roll=0.0, steer=0.0):
@@ -230,8 +234,10 @@ class DoubleTrackModel:
         outside : ndarray of bool
         """
         shape = np.broadcast(rh_front, rh_rear, yaw, roll, steer).shape
-        x = np.stack([np.broadcast_to(np.asarray(c, float), shape).ravel()
-                      for c in (rh_front, rh_rear, yaw, roll, steer)], axis=-1)
+        x = np.stack(
+            [np.broadcast_to(np.asarray(c, float), shape).ravel() for c in (rh_front, rh_rear, yaw, roll, steer)],
+            axis=-1,
+        )
         outside = np.any((x < self._net_lo - 1e-12) | (x > self._net_hi + 1e-12), axis=1)
         x = np.clip(x, self._net_lo, self._net_hi)
         y = self.params.aero.evaluate(x)
@@ -259,13 +265,13 @@ class DoubleTrackModel:
         m, h, L, a, b = p.mass_kg, p.cog_height_m, p.wheelbase_m, p.cog_x_m, self.b_m
         tf, tr = p.track_front_m, p.track_rear_m
         Wf, Wr = 2.0 * p.wheel_load_front_n, 2.0 * p.wheel_load_rear_n  # static axle loads
-        q = 0.5 * o.air_density_kg_m3 * v ** 2
+        q = 0.5 * o.air_density_kg_m3 * v**2
         zero = np.zeros_like(v)
         rhf, rhr = zero + p.ride_height_front_m, zero + p.ride_height_rear_m
         roll, beta, delta = zero, zero, zero
         zf, zr = zero, zero
         ktf, ktr = p.tyre_front.vertical_stiffness_n_per_m, p.tyre_rear.vertical_stiffness_n_per_m
-        v2 = np.maximum(v ** 2, 1e-6)
+        v2 = np.maximum(v**2, 1e-6)
         m_rot = self.rotating_mass(v, ax > 0)
         for _ in range(max(1, o.iterations)):
             if o.aero:
@@ -286,8 +292,8 @@ class DoubleTrackModel:
                 rhf = p.ride_height_front_m - zf - (Ff - Wf) / (2.0 * ktf)
                 rhr = p.ride_height_rear_m - zr - (Fr - Wr) / (2.0 * ktr)
             # roll: each axle's springs + ARB in series with its tyres
-            kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf ** 2 / 2.0))
-            kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr ** 2 / 2.0))
+            kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf**2 / 2.0))
+            kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr**2 / 2.0))
             # roll axis through the roll centres; geometric transfer through them, elastic about the axis
             hrf, hrr = p.roll_centre_height_front_m, p.roll_centre_height_rear_m
             mroll = m * ay * (h - (hrf + (hrr - hrf) * a / L))
@@ -299,10 +305,22 @@ class DoubleTrackModel:
                 dlat_f = dlat_r = zero
             fz = np.stack([Ff / 2 + dlat_f, Ff / 2 - dlat_f, Fr / 2 + dlat_r, Fr / 2 - dlat_r])
             fzc = np.maximum(fz, 1e-3)
-            mux = np.stack([p.tyre_front.mu_x(fzc[0]), p.tyre_front.mu_x(fzc[1]),
-                            p.tyre_rear.mu_x(fzc[2]), p.tyre_rear.mu_x(fzc[3])])
-            muy = np.stack([p.tyre_front.mu_y(fzc[0]), p.tyre_front.mu_y(fzc[1]),
-                            p.tyre_rear.mu_y(fzc[2]), p.tyre_rear.mu_y(fzc[3])])
+            mux = np.stack(
+                [
+                    p.tyre_front.mu_x(fzc[0]),
+                    p.tyre_front.mu_x(fzc[1]),
+                    p.tyre_rear.mu_x(fzc[2]),
+                    p.tyre_rear.mu_x(fzc[3]),
+                ]
+            )
+            muy = np.stack(
+                [
+                    p.tyre_front.mu_y(fzc[0]),
+                    p.tyre_front.mu_y(fzc[1]),
+                    p.tyre_rear.mu_y(fzc[2]),
+                    p.tyre_rear.mu_y(fzc[3]),
+                ]
+            )
             capy = muy * fzc
             cos_d = np.cos(delta) if o.steer_projection else 1.0
             if o.yaw_balance:
@@ -320,7 +338,7 @@ class DoubleTrackModel:
             if o.steer_projection:
                 fx_need = fx_need + fyf * np.sin(delta)
             # per-wheel longitudinal capacity left by the lateral usage
-            capx = mux * fzc * (np.sqrt(np.clip(1.0 - uy ** 2, 0.0, None)) if o.combined_slip else 1.0)
+            capx = mux * fzc * (np.sqrt(np.clip(1.0 - uy**2, 0.0, None)) if o.combined_slip else 1.0)
             cap_axle_f = 2.0 * np.minimum(capx[0], capx[1])
             cap_axle_r = 2.0 * np.minimum(capx[2], capx[3])
             drive = fx_need >= 0
@@ -352,8 +370,22 @@ class DoubleTrackModel:
         lift = np.min(fz, axis=0) <= 0.0
         grip_usage = np.where(lift, np.inf, np.maximum(u_lat, np.maximum(u_grip_drive, u_brake)))
         usage = np.maximum(grip_usage, u_power)
-        return VehicleState(usage=usage, grip_usage=grip_usage, power_usage=u_power, fz=fz, ride_height_front=rhf,
-                            ride_height_rear=rhr, roll_rad=roll,
-                            beta_rad=beta, delta_rad=delta, drag_n=drag, downforce_front_n=dff,
-                            downforce_rear_n=dfr, fx_front_n=fx_front, fx_rear_n=fx_rear, fy_front_n=fyf,
-                            fy_rear_n=fyr, aero_outside=outside)
+        return VehicleState(
+            usage=usage,
+            grip_usage=grip_usage,
+            power_usage=u_power,
+            fz=fz,
+            ride_height_front=rhf,
+            ride_height_rear=rhr,
+            roll_rad=roll,
+            beta_rad=beta,
+            delta_rad=delta,
+            drag_n=drag,
+            downforce_front_n=dff,
+            downforce_rear_n=dfr,
+            fx_front_n=fx_front,
+            fx_rear_n=fx_rear,
+            fy_front_n=fyf,
+            fy_rear_n=fyr,
+            aero_outside=outside,
+        )

@@ -24,20 +24,66 @@ Modules: :mod:`~carparam.suspension.fits` (polynomial basis and least-squares fi
 re-exported here: ``from carparam.suspension.stage import STAGE``).
 """
 
-from carparam.suspension.elements import (DEFAULTS, ELEMENT_BY_NAME, ELEMENTS, ElementSpec, SuspensionStageResult,
-                                          compute_suspension_parameters, fit_axle)
+from carparam.suspension.elements import (
+    DEFAULTS,
+    ELEMENT_BY_NAME,
+    ELEMENTS,
+    ElementSpec,
+    SuspensionStageResult,
+    compute_suspension_parameters,
+    fit_axle,
+)
 from carparam.suspension.fits import PolynomialFit, fit_polynomial, polynomial_basis
 from carparam.suspension.plots import plot_suspension_fits
-from carparam.suspension.sweeps import (EXPERIMENTS, SWEEP_DEFAULTS, SWEEP_INPUTS, SweepCase, SweepSpec, run_sweep,
-                                        sweep_cases, sweep_inputs, sweep_start_values, sweep_table)
-from carparam.suspension.tables import (_UNITS, FMU_COLUMNS, SEMANTIC_COLUMNS, parse_csv_mapping, read_csv_mapping,
-                                        read_suspension_csv, select_columns)
+from carparam.suspension.sweeps import (
+    EXPERIMENTS,
+    SWEEP_DEFAULTS,
+    SWEEP_INPUTS,
+    SweepCase,
+    SweepSpec,
+    run_sweep,
+    sweep_cases,
+    sweep_inputs,
+    sweep_start_values,
+    sweep_table,
+)
+from carparam.suspension.tables import (
+    _UNITS,
+    FMU_COLUMNS,
+    SEMANTIC_COLUMNS,
+    parse_csv_mapping,
+    read_csv_mapping,
+    read_suspension_csv,
+    select_columns,
+)
 
 __all__ = [
-    "DEFAULTS", "SEMANTIC_COLUMNS", "FMU_COLUMNS", "PolynomialFit", "SuspensionStageResult", "ElementSpec",
-    "ELEMENTS", "ELEMENT_BY_NAME",
-    "polynomial_basis", "fit_polynomial", "select_columns", "read_suspension_csv", "parse_csv_mapping",
-    "read_csv_mapping", "fit_axle", "compute_suspension_parameters", "plot_suspension_fits",
-    "SWEEP_DEFAULTS", "EXPERIMENTS", "SWEEP_INPUTS", "SweepSpec", "SweepCase", "sweep_cases", "sweep_inputs",
-    "sweep_start_values", "sweep_table", "run_sweep", "_UNITS",
+    "DEFAULTS",
+    "SEMANTIC_COLUMNS",
+    "FMU_COLUMNS",
+    "PolynomialFit",
+    "SuspensionStageResult",
+    "ElementSpec",
+    "ELEMENTS",
+    "ELEMENT_BY_NAME",
+    "polynomial_basis",
+    "fit_polynomial",
+    "select_columns",
+    "read_suspension_csv",
+    "parse_csv_mapping",
+    "read_csv_mapping",
+    "fit_axle",
+    "compute_suspension_parameters",
+    "plot_suspension_fits",
+    "SWEEP_DEFAULTS",
+    "EXPERIMENTS",
+    "SWEEP_INPUTS",
+    "SweepSpec",
+    "SweepCase",
+    "sweep_cases",
+    "sweep_inputs",
+    "sweep_start_values",
+    "sweep_table",
+    "run_sweep",
+    "_UNITS",
 ]

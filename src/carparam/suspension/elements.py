@@ -16,19 +16,27 @@ from carparam.errors import StageError
 from carparam.suspension.fits import fit_polynomial
 from carparam.suspension.tables import SEMANTIC_COLUMNS, select_columns
 
-__all__ = ["DEFAULTS", "ElementSpec", "ELEMENTS", "ELEMENT_BY_NAME", "ROWS", "SuspensionStageResult", "fit_axle",
-           "compute_suspension_parameters"]
+__all__ = [
+    "DEFAULTS",
+    "ElementSpec",
+    "ELEMENTS",
+    "ELEMENT_BY_NAME",
+    "ROWS",
+    "SuspensionStageResult",
+    "fit_axle",
+    "compute_suspension_parameters",
+]
 
 #: Options of the suspension fits (one place).
 DEFAULTS = {
-    "opposite_wheel_m": 0.0,       # opposite-wheel travel of the corner rows [m]
-    "position_tol_m": 5e-4,        # tolerance selecting the corner rows' opposite travel [m]
-    "parallel_tol_m": 5e-4,        # |z_left - z_right| below which a row is parallel travel [m]
-    "steer_zero_tol": 1e-6,        # |steer| below which a row is at zero steer [m or rad]
+    "opposite_wheel_m": 0.0,  # opposite-wheel travel of the corner rows [m]
+    "position_tol_m": 5e-4,  # tolerance selecting the corner rows' opposite travel [m]
+    "parallel_tol_m": 5e-4,  # |z_left - z_right| below which a row is parallel travel [m]
+    "steer_zero_tol": 1e-6,  # |steer| below which a row is at zero steer [m or rad]
     "corner_degree": 3,
     "heave_degree": 3,
     "arb_degree": 2,
-    "arb_min_dz_m": 1e-3,          # rows with |dz| below this are left out of the ARB fit [m]
+    "arb_min_dz_m": 1e-3,  # rows with |dz| below this are left out of the ARB fit [m]
 }
 
 
@@ -86,8 +94,10 @@ def _travel_difference_rows(zl, zr, st, opts):
 
 #: Row selections: name -> (mask(z_left, z_right, steer, options), description(options) for messages).
 ROWS = {
-    "corner": (_corner_rows, lambda o: f"rows at opposite-wheel travel {o['opposite_wheel_m'] * 1e3:g} mm "
-                                       "and zero steer"),
+    "corner": (
+        _corner_rows,
+        lambda o: f"rows at opposite-wheel travel {o['opposite_wheel_m'] * 1e3:g} mm and zero steer",
+    ),
     "parallel": (_parallel_rows, lambda o: "rows at parallel travel"),
     "travel_difference": (_travel_difference_rows, lambda o: "rows with a travel difference"),
 }
@@ -118,8 +128,10 @@ def _as_table(table, name: str, opts: dict):
 
     if isinstance(table, pd.DataFrame):
         return select_columns(table, _per_axle(opts.get("columns") or {}, name), source=f"{name} table")
-    raise StageError(f"{name} table: {type(table).__name__}; expected a pandas DataFrame (a CSV is read with "
-                     "read_suspension_csv first)")
+    raise StageError(
+        f"{name} table: {type(table).__name__}; expected a pandas DataFrame (a CSV is read with "
+        "read_suspension_csv first)"
+    )
 
 
 def _per_axle(value, axle: str):
@@ -160,8 +172,9 @@ def fit_axle(table, axle: str, *, steer: bool, options: dict | None = None) -> d
         m = select(zl, zr, st, opts)
         data = {v: variables[v][m] for v in spec.variables if steer or v != "steer"}
         try:
-            fits[name] = fit_polynomial(name, data, y[m], opts[spec.degree], unit=spec.unit,
-                                        variable_units={v: units[v] for v in data})
+            fits[name] = fit_polynomial(
+                name, data, y[m], opts[spec.degree], unit=spec.unit, variable_units={v: units[v] for v in data}
+            )
         except StageError as exc:
             raise StageError(f"{exc} ({what(opts)}: {int(m.sum())} of {len(m)})") from None
     return fits

@@ -85,14 +85,22 @@ class PolynomialFit:
 
     def as_parameter(self) -> dict:
         """The published entry: value, unit, basis, r2, rms, max_residual, range."""
-        return {"value": [float(c) for c in self.coefficients], "unit": self.unit, "basis": list(self.basis),
-                "variables": {v: self.variable_units.get(v, "") for v in self.variables},
-                "r2": float(self.r2), "rms": float(self.rms), "max_residual": float(self.max_residual),
-                "range": {k: [float(a), float(b)] for k, (a, b) in self.range.items()}, "n_rows": self.n_rows}
+        return {
+            "value": [float(c) for c in self.coefficients],
+            "unit": self.unit,
+            "basis": list(self.basis),
+            "variables": {v: self.variable_units.get(v, "") for v in self.variables},
+            "r2": float(self.r2),
+            "rms": float(self.rms),
+            "max_residual": float(self.max_residual),
+            "range": {k: [float(a), float(b)] for k, (a, b) in self.range.items()},
+            "n_rows": self.n_rows,
+        }
 
 
-def fit_polynomial(name: str, data: dict, response: np.ndarray, degree: int, *, unit: str = "1",
-                   variable_units: dict | None = None) -> PolynomialFit:
+def fit_polynomial(
+    name: str, data: dict, response: np.ndarray, degree: int, *, unit: str = "1", variable_units: dict | None = None
+) -> PolynomialFit:
     """Least-squares fit of a full polynomial of total degree ``degree`` in ``data``'s variables.
 
     Parameters
@@ -118,8 +126,10 @@ def fit_polynomial(name: str, data: dict, response: np.ndarray, degree: int, *, 
     monos = polynomial_basis(variables, degree)
     n = len(y)
     if n < len(monos):
-        raise StageError(f"{name}: {n} rows; expected at least {len(monos)} for a degree-{degree} polynomial in "
-                         f"({', '.join(variables)})")
+        raise StageError(
+            f"{name}: {n} rows; expected at least {len(monos)} for a degree-{degree} polynomial in "
+            f"({', '.join(variables)})"
+        )
     bad = ~np.isfinite(y)
     for v in variables:
         bad |= ~np.isfinite(X[v])
@@ -130,15 +140,26 @@ def fit_polynomial(name: str, data: dict, response: np.ndarray, degree: int, *, 
     coef_s, _, rank, _ = np.linalg.lstsq(A, y, rcond=None)
     if rank < len(monos):
         distinct = {v: len(np.unique(np.round(X[v], 9))) for v in variables}
-        raise StageError(f"{name}: the rows do not determine a degree-{degree} polynomial (rank {rank} of "
-                         f"{len(monos)}; distinct values {distinct}); expected at least {degree + 1} distinct "
-                         "values of each variable")
+        raise StageError(
+            f"{name}: the rows do not determine a degree-{degree} polynomial (rank {rank} of "
+            f"{len(monos)}; distinct values {distinct}); expected at least {degree + 1} distinct "
+            "values of each variable"
+        )
     coef = np.array([c / np.prod([scale[v] for v in m]) if m else c for c, m in zip(coef_s, monos)])
     res = y - A @ coef_s
     ss_tot = float(np.sum((y - y.mean()) ** 2))
-    r2 = 1.0 - float(np.sum(res ** 2)) / ss_tot if ss_tot > 0 else 1.0
-    return PolynomialFit(name=name, variables=variables, basis=[_term_name(m) for m in monos], coefficients=coef,
-                         unit=unit, r2=r2, rms=float(np.sqrt(np.mean(res ** 2))),
-                         max_residual=float(np.max(np.abs(res))),
-                         range={v: (float(X[v].min()), float(X[v].max())) for v in variables}, n_rows=n,
-                         variable_units=dict(variable_units or {}), monomials=tuple(monos))
+    r2 = 1.0 - float(np.sum(res**2)) / ss_tot if ss_tot > 0 else 1.0
+    return PolynomialFit(
+        name=name,
+        variables=variables,
+        basis=[_term_name(m) for m in monos],
+        coefficients=coef,
+        unit=unit,
+        r2=r2,
+        rms=float(np.sqrt(np.mean(res**2))),
+        max_residual=float(np.max(np.abs(res))),
+        range={v: (float(X[v].min()), float(X[v].max())) for v in variables},
+        n_rows=n,
+        variable_units=dict(variable_units or {}),
+        monomials=tuple(monos),
+    )

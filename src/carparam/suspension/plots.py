@@ -13,8 +13,9 @@ __all__ = ["plot_suspension_fits"]
 
 
 # --------------------------------------------------------------------------- plots
-def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLike, *,
-                         options: dict | None = None) -> list[Path]:
+def plot_suspension_fits(
+    result: SuspensionStageResult, out_dir: str | os.PathLike, *, options: dict | None = None
+) -> list[Path]:
     """One PNG per fitted element: MR data and fit (curves), or contour plots of surfaces.
 
     Returns
@@ -33,8 +34,12 @@ def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLi
         df = result.tables[axle]
         col = ELEMENT_BY_NAME[elem].mr_column
         zl, zr = df["z_left"].to_numpy(float), df["z_right"].to_numpy(float)
-        data = {"z": zl, "z_avg": 0.5 * (zl + zr), "dz": zl - zr,
-                "steer": df["steer"].to_numpy(float) if "steer" in df else np.zeros(len(df))}
+        data = {
+            "z": zl,
+            "z_avg": 0.5 * (zl + zr),
+            "dz": zl - zr,
+            "steer": df["steer"].to_numpy(float) if "steer" in df else np.zeros(len(df)),
+        }
         y = df[col].to_numpy(float)
         fig = new_figure(figsize=(6, 4.5))
         ax = fig.subplots()
@@ -61,17 +66,27 @@ def plot_suspension_fits(result: SuspensionStageResult, out_dir: str | os.PathLi
             kw = {a: A, b: B}
             for other in v[1:-1]:
                 kw[other] = np.zeros_like(A)
-            cs = ax.contourf(A * 1e3, B * (1e3 if fit.variable_units.get(b) == "m" else 1.0), fit.evaluate(**kw),
-                             levels=20)
+            cs = ax.contourf(
+                A * 1e3, B * (1e3 if fit.variable_units.get(b) == "m" else 1.0), fit.evaluate(**kw), levels=20
+            )
             fig.colorbar(cs, ax=ax, label=f"MR fit [{fit.unit}]")
-            ax.scatter(data[a] * 1e3, data[b] * (1e3 if fit.variable_units.get(b) == "m" else 1.0), s=2, c="k",
-                       alpha=0.3, label="data points")
+            ax.scatter(
+                data[a] * 1e3,
+                data[b] * (1e3 if fit.variable_units.get(b) == "m" else 1.0),
+                s=2,
+                c="k",
+                alpha=0.3,
+                label="data points",
+            )
             ax.set_xlabel(f"{a} [mm]")
             ax.set_ylabel(f"{b} [{'mm' if fit.variable_units.get(b) == 'm' else fit.variable_units.get(b)}]")
             if len(v) == 3:
                 ax.set_title(f"{name} ({', '.join(v[1:-1])} = 0)", fontsize=9)
-        ax.set_title((ax.get_title() + "\n" if ax.get_title() else "")
-                     + f"{name}: R2 {fit.r2:.5f}, RMS {fit.rms:.2g} {fit.unit}", fontsize=9)
+        ax.set_title(
+            (ax.get_title() + "\n" if ax.get_title() else "")
+            + f"{name}: R2 {fit.r2:.5f}, RMS {fit.rms:.2g} {fit.unit}",
+            fontsize=9,
+        )
         fig.tight_layout()
         p = out / f"{name}.png"
         paths.append(save_figure(fig, p, dpi=90))

@@ -61,8 +61,13 @@ NOMINAL_RATIOS = {
     "heave_motion_ratio": ("heave_motion_ratio", "1", "heave motion ratio 2 dz_avg/ds_heave (nominal)"),
     "arb_motion_ratio": ("arb_motion_ratio", "m", "ARB motion ratio t dtheta_car/dtheta_arb (nominal)"),
 }
-_ELEMENT_TEXT = {"corner_damper": "corner damper", "torsion_bar": "torsion bar", "heave_spring": "heave spring",
-                 "heave_damper": "heave damper", "arb": "anti-roll bar"}
+_ELEMENT_TEXT = {
+    "corner_damper": "corner damper",
+    "torsion_bar": "torsion bar",
+    "heave_spring": "heave spring",
+    "heave_damper": "heave damper",
+    "arb": "anti-roll bar",
+}
 
 
 class SuspensionOptions(StageOptions):
@@ -93,10 +98,13 @@ class SuspensionOptions(StageOptions):
         """The axle's :class:`SweepSpec` (shared ``ramp_time_s`` / ``experiments`` below the axle's own)."""
         table = getattr(self, axle)
         if table is None:
-            raise InputFileError(f"[options.suspension] {axle} missing; expected the {axle} sweep ranges "
-                                 "({ wheel_travel_min_mm = ..., wheel_travel_max_mm = ..., ... }) for the sweep FMU")
-        shared = {k: v for k, v in (("ramp_time_s", self.ramp_time_s), ("experiments", self.experiments))
-                  if v is not None}
+            raise InputFileError(
+                f"[options.suspension] {axle} missing; expected the {axle} sweep ranges "
+                "({ wheel_travel_min_mm = ..., wheel_travel_max_mm = ..., ... }) for the sweep FMU"
+            )
+        shared = {
+            k: v for k, v in (("ramp_time_s", self.ramp_time_s), ("experiments", self.experiments)) if v is not None
+        }
         return SweepSpec.from_options({**shared, **table}, where=f"[options.suspension] {axle}")
 
     def fit_options(self) -> dict:
@@ -164,16 +172,21 @@ class SuspensionStage(Stage):
                 plans[axle] = ("fmu", exp, cases)
                 total += len(cases)
             else:  # pragma: no cover - load_car requires fmu or csv
-                raise StageError(f"suspension {axle}: neither a sweep FMU nor a CSV; expected "
-                                 f"[experiments.suspension_{axle}] fmu = \"...\" or csv = \"...\" in car.toml")
+                raise StageError(
+                    f"suspension {axle}: neither a sweep FMU nor a CSV; expected "
+                    f'[experiments.suspension_{axle}] fmu = "..." or csv = "..." in car.toml'
+                )
         frames, tables, metrics, mappings = {}, {}, {}, {}
         t0 = time.perf_counter()
         with settings.progress(max(total, 1), "runs") as progress:
             done = 0
             for axle, (route, exp, cases) in plans.items():
                 if route == "csv":
-                    frame = read_suspension_csv(exp.csv.path, exp.mapping.path,
-                                                required=("z_left", "z_right") + (("steer",) if axle == "front" else ()))
+                    frame = read_suspension_csv(
+                        exp.csv.path,
+                        exp.mapping.path,
+                        required=("z_left", "z_right") + (("steer",) if axle == "front" else ()),
+                    )
                     mappings[axle] = None
                     metrics[f"{axle}_source"] = "csv"
                 else:
@@ -183,16 +196,24 @@ class SuspensionStage(Stage):
                     def _progress(n_done, _n, offset=done):
                         progress(offset + n_done, total)
 
-                    frame = run_sweep(exp.fmu.path, cases, mapping, start_values=self._start_values(car, axle),
-                                      n_jobs=settings.n_jobs, dask_address=settings.dask_address,
-                                      chunk_cache=settings.chunk_cache, progress=_progress)
+                    frame = run_sweep(
+                        exp.fmu.path,
+                        cases,
+                        mapping,
+                        start_values=self._start_values(car, axle),
+                        n_jobs=settings.n_jobs,
+                        dask_address=settings.dask_address,
+                        chunk_cache=settings.chunk_cache,
+                        progress=_progress,
+                    )
                     done += len(cases)
                     metrics[f"{axle}_source"] = "fmu"
                     metrics[f"{axle}_runs"] = len(cases)
                 metrics[f"{axle}_rows"] = int(len(frame))
                 frames[axle] = frame
-                tables[f"sweep_{axle}"] = Table(frame, units=_column_units(frame, mappings[axle]),
-                                                description=f"{axle} axle sweep table (SI)")
+                tables[f"sweep_{axle}"] = Table(
+                    frame, units=_column_units(frame, mappings[axle]), description=f"{axle} axle sweep table (SI)"
+                )
         metrics["sweep_wall_s"] = round(time.perf_counter() - t0, 3)
 
         fit_options = options.fit_options()
@@ -204,26 +225,47 @@ class SuspensionStage(Stage):
         for name, fit in result.fits.items():
             elem, axle = name.rsplit("_", 1)
             route, exp, _ = plans[axle]
-            src = (f"suspension sweep FMU ({exp.fmu.path.name})" if route == "fmu"
-                   else f"suspension sweep CSV ({exp.csv.path.name})")
+            src = (
+                f"suspension sweep FMU ({exp.fmu.path.name})"
+                if route == "fmu"
+                else f"suspension sweep CSV ({exp.csv.path.name})"
+            )
             p = fit.as_parameter()
-            fits[name] = Fit("polynomial", p["value"], p["basis"], p["variables"], p["range"], p["unit"],
-                             f"{axle} {_ELEMENT_TEXT[elem]} motion ratio: polynomial in ({', '.join(fit.variables)}), "
-                             "coefficients in basis order", f"{src}, least-squares polynomial",
-                             statistics={k: p[k] for k in ("r2", "rms", "max_residual", "n_rows")})
+            fits[name] = Fit(
+                "polynomial",
+                p["value"],
+                p["basis"],
+                p["variables"],
+                p["range"],
+                p["unit"],
+                f"{axle} {_ELEMENT_TEXT[elem]} motion ratio: polynomial in ({', '.join(fit.variables)}), "
+                "coefficients in basis order",
+                f"{src}, least-squares polynomial",
+                statistics={k: p[k] for k in ("r2", "rms", "max_residual", "n_rows")},
+            )
         metrics["min_r2"] = min((f.statistics["r2"] for f in fits.values()), default=float("nan"))
         params = {}
         v = car.vehicle
         for axle in AXLES:
             for name, (key, unit, element, pairs) in ELEMENT_RATES.items():
                 params[f"{name}_{axle}"] = ParameterValue(
-                    float(v[f"{axle}.{key}"]), unit,
-                    f"{axle} {element} rate; pairs with {pairs.format(axle=axle)}", f"vehicle XML ({axle}.{key})")
+                    float(v[f"{axle}.{key}"]),
+                    unit,
+                    f"{axle} {element} rate; pairs with {pairs.format(axle=axle)}",
+                    f"vehicle XML ({axle}.{key})",
+                )
             for name, (key, unit, text) in NOMINAL_RATIOS.items():
-                params[f"{name}_{axle}"] = ParameterValue(float(v[f"{axle}.{key}"]), unit, f"{axle} {text}",
-                                                          f"vehicle XML ({axle}.{key})")
-        return StageResult(self.name, params, fits=fits, tables=tables, metrics=metrics,
-                           detail=(result, {k: v for k, v in fit_options.items() if k != "steer_unit"}))
+                params[f"{name}_{axle}"] = ParameterValue(
+                    float(v[f"{axle}.{key}"]), unit, f"{axle} {text}", f"vehicle XML ({axle}.{key})"
+                )
+        return StageResult(
+            self.name,
+            params,
+            fits=fits,
+            tables=tables,
+            metrics=metrics,
+            detail=(result, {k: v for k, v in fit_options.items() if k != "steer_unit"}),
+        )
 
     def figures(self, result: StageResult, folder) -> list:
         from carparam.suspension.plots import plot_suspension_fits

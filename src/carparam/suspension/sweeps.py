@@ -9,19 +9,29 @@ import numpy as np
 
 from carparam.errors import InputFileError, StageError
 
-__all__ = ["SWEEP_DEFAULTS", "EXPERIMENTS", "SWEEP_INPUTS", "SweepSpec", "SweepCase", "sweep_cases",
-           "sweep_inputs", "sweep_start_values", "sweep_table", "run_sweep"]
+__all__ = [
+    "SWEEP_DEFAULTS",
+    "EXPERIMENTS",
+    "SWEEP_INPUTS",
+    "SweepSpec",
+    "SweepCase",
+    "sweep_cases",
+    "sweep_inputs",
+    "sweep_start_values",
+    "sweep_table",
+    "run_sweep",
+]
 
 
 #: Defaults of the sweep experiments (one place); ``SweepSpec`` fields without a value here are required.
 SWEEP_DEFAULTS = {
-    "steer_min": 0.0,            # smallest held steer [m of rack travel or rad of steering angle]
-    "steer_max": 0.0,            # largest held steer [m or rad]
-    "steer_steps": 1,            # discrete steer values (1: the mid value only)
-    "opposite_steps": 5,         # discrete opposite-wheel positions / average travels
-    "ramp_points": 61,           # samples of one ramp
-    "ramp_time_s": 1.0,          # duration of one ramp [s]
-    "steer_unit": "m",           # "m": rack travel, "rad": steering angle
+    "steer_min": 0.0,  # smallest held steer [m of rack travel or rad of steering angle]
+    "steer_max": 0.0,  # largest held steer [m or rad]
+    "steer_steps": 1,  # discrete steer values (1: the mid value only)
+    "opposite_steps": 5,  # discrete opposite-wheel positions / average travels
+    "ramp_points": 61,  # samples of one ramp
+    "ramp_time_s": 1.0,  # duration of one ramp [s]
+    "steer_unit": "m",  # "m": rack travel, "rad": steering angle
 }
 
 #: The sweep experiments (thesis 6.2), in case order within one steer value.
@@ -32,12 +42,20 @@ SWEEP_INPUTS = {"z_left": ("length",), "z_right": ("length",), "steer": ("length
 
 # [options.suspension] <axle> keys: base name -> (SweepSpec field, dimension)
 _SPEC_QUANTITIES = {
-    "wheel_travel_min": ("wheel_travel_min_m", "length"), "wheel_travel_max": ("wheel_travel_max_m", "length"),
-    "rack_travel_min": ("steer_min", "length"), "rack_travel_max": ("steer_max", "length"),
-    "steer_angle_min": ("steer_min", "angle"), "steer_angle_max": ("steer_max", "angle"),
+    "wheel_travel_min": ("wheel_travel_min_m", "length"),
+    "wheel_travel_max": ("wheel_travel_max_m", "length"),
+    "rack_travel_min": ("steer_min", "length"),
+    "rack_travel_max": ("steer_max", "length"),
+    "steer_angle_min": ("steer_min", "angle"),
+    "steer_angle_max": ("steer_max", "angle"),
 }
-_SPEC_PLAIN = {"steer_steps": int, "opposite_steps": int, "ramp_points": int, "ramp_time_s": float,
-               "experiments": tuple}
+_SPEC_PLAIN = {
+    "steer_steps": int,
+    "opposite_steps": int,
+    "ramp_points": int,
+    "ramp_time_s": float,
+    "experiments": tuple,
+}
 
 
 @dataclass(frozen=True)
@@ -84,11 +102,14 @@ class SweepSpec:
     def __post_init__(self):
         object.__setattr__(self, "experiments", tuple(self.experiments))
         if not self.wheel_travel_min_m < 0.0 < self.wheel_travel_max_m:
-            raise InputFileError(f"sweep wheel travel [{self.wheel_travel_min_m * 1e3:g}, "
-                                 f"{self.wheel_travel_max_m * 1e3:g}] mm; expected min < 0 < max")
+            raise InputFileError(
+                f"sweep wheel travel [{self.wheel_travel_min_m * 1e3:g}, "
+                f"{self.wheel_travel_max_m * 1e3:g}] mm; expected min < 0 < max"
+            )
         if self.steer_min > self.steer_max:
-            raise InputFileError(f"sweep steer range [{self.steer_min:g}, {self.steer_max:g}] {self.steer_unit}; "
-                                 "expected min <= max")
+            raise InputFileError(
+                f"sweep steer range [{self.steer_min:g}, {self.steer_max:g}] {self.steer_unit}; expected min <= max"
+            )
         for name in ("steer_steps", "opposite_steps"):
             if int(getattr(self, name)) < 1:
                 raise InputFileError(f"sweep {name} = {getattr(self, name)}; expected >= 1")
@@ -100,11 +121,12 @@ class SweepSpec:
             raise InputFileError(f"sweep steer_unit = {self.steer_unit!r}; expected 'm' (rack travel) or 'rad'")
         bad = [e for e in self.experiments if e not in EXPERIMENTS]
         if bad or not self.experiments:
-            raise InputFileError(f"sweep experiments {list(self.experiments)}; expected a non-empty subset of "
-                                 f"{list(EXPERIMENTS)}")
+            raise InputFileError(
+                f"sweep experiments {list(self.experiments)}; expected a non-empty subset of {list(EXPERIMENTS)}"
+            )
 
     @classmethod
-    def from_options(cls, options: dict, *, where: str = "[options.suspension]") -> "SweepSpec":
+    def from_options(cls, options: dict, *, where: str = "[options.suspension]") -> SweepSpec:
         """A spec from ``car.toml`` options (one axle's table).
 
         Keys: ``wheel_travel_min_mm`` / ``wheel_travel_max_mm`` (or ``_m``; required), either
@@ -139,8 +161,10 @@ class SweepSpec:
             except UnitError:
                 ok = False
             if not ok:
-                raise InputFileError(f"{where} {key}: unit suffix {unit!r}; expected a {dim} unit "
-                                     f"({'mm, m' if dim == 'length' else 'deg, rad'})")
+                raise InputFileError(
+                    f"{where} {key}: unit suffix {unit!r}; expected a {dim} unit "
+                    f"({'mm, m' if dim == 'length' else 'deg, rad'})"
+                )
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise InputFileError(f"{where} {key} = {value!r}; expected a number")
             if fld.startswith("steer"):
@@ -150,8 +174,10 @@ class SweepSpec:
             raise InputFileError(f"{where}: both rack_travel_* and steer_angle_* given; expected one of them")
         missing = [f for f in ("wheel_travel_min_m", "wheel_travel_max_m") if f not in values]
         if missing:
-            raise InputFileError(f"{where}: {', '.join(m[:-2] + '_mm' for m in missing)} missing; expected the "
-                                 "full rebound and full bump wheel travel")
+            raise InputFileError(
+                f"{where}: {', '.join(m[:-2] + '_mm' for m in missing)} missing; expected the "
+                "full rebound and full bump wheel travel"
+            )
         if kinds:
             values["steer_unit"] = "m" if kinds == {"length"} else "rad"
         try:
@@ -276,31 +302,39 @@ def sweep_inputs(mapping) -> dict:
 
     raw = mapping.extra.get("inputs")
     if not isinstance(raw, dict):
-        raise InputFileError("[inputs] missing; expected z_left, z_right (and steer at a steered axle) = "
-                             "{ variable = \"<FMU input>\", unit = \"m\" }", mapping.path)
+        raise InputFileError(
+            "[inputs] missing; expected z_left, z_right (and steer at a steered axle) = "
+            '{ variable = "<FMU input>", unit = "m" }',
+            mapping.path,
+        )
     out = {}
     for sem, entry in raw.items():
         if sem not in SWEEP_INPUTS:
-            raise InputFileError(f"[inputs] {sem}: unknown semantic name; expected some of {list(SWEEP_INPUTS)}",
-                                 mapping.path)
+            raise InputFileError(
+                f"[inputs] {sem}: unknown semantic name; expected some of {list(SWEEP_INPUTS)}", mapping.path
+            )
         if isinstance(entry, str):
             entry = {"variable": entry}
         if not isinstance(entry, dict) or not isinstance(entry.get("variable"), str):
-            raise InputFileError(f"[inputs] {sem} = {entry!r}; expected {{ variable = \"...\", unit = \"...\" }}",
-                                 mapping.path)
+            raise InputFileError(
+                f'[inputs] {sem} = {entry!r}; expected {{ variable = "...", unit = "..." }}', mapping.path
+            )
         unit = str(entry.get("unit", "m"))
         try:
             dim = dimension(unit)
         except UnitError as exc:
             raise InputFileError(f"[inputs] {sem}: {exc}", mapping.path) from None
         if dim not in SWEEP_INPUTS[sem]:
-            raise InputFileError(f"[inputs] {sem}: unit {unit!r} ({dim}); expected a {' or '.join(SWEEP_INPUTS[sem])}"
-                                 " unit", mapping.path)
+            raise InputFileError(
+                f"[inputs] {sem}: unit {unit!r} ({dim}); expected a {' or '.join(SWEEP_INPUTS[sem])} unit", mapping.path
+            )
         out[sem] = SignalMap(sem, entry["variable"], unit)
     for sem in ("z_left", "z_right"):
         if sem not in out:
-            raise InputFileError(f"[inputs] {sem} missing; expected the FMU input of the "
-                                 f"{sem.split('_')[1]} wheel-centre travel", mapping.path)
+            raise InputFileError(
+                f"[inputs] {sem} missing; expected the FMU input of the {sem.split('_')[1]} wheel-centre travel",
+                mapping.path,
+            )
     return out
 
 
@@ -357,10 +391,19 @@ def sweep_table(cases: list[SweepCase], data: list[dict], *, key_columns=("z_lef
     return pd.concat(frames, ignore_index=True)
 
 
-def run_sweep(fmu_path: str | os.PathLike, cases: list[SweepCase], mapping, *, start_values: dict | None = None,
-              n_jobs: int = 1, chunk_size: int | None = None, dask_address: str | None = None,
-              chunk_cache: str | os.PathLike | None = None, progress=None,
-              key_columns=("z_left", "z_right", "steer")):
+def run_sweep(
+    fmu_path: str | os.PathLike,
+    cases: list[SweepCase],
+    mapping,
+    *,
+    start_values: dict | None = None,
+    n_jobs: int = 1,
+    chunk_size: int | None = None,
+    dask_address: str | None = None,
+    chunk_cache: str | os.PathLike | None = None,
+    progress=None,
+    key_columns=("z_left", "z_right", "steer"),
+):
     """Run a sweep set on a sweep FMU with :func:`carparam.fmu.run_batch`; one tidy table (SI).
 
     Parameters
@@ -405,15 +448,21 @@ def run_sweep(fmu_path: str | os.PathLike, cases: list[SweepCase], mapping, *, s
     inputs = sweep_inputs(mapping)
     for sem in key_columns:
         if sem != "steer" and sem not in mapping.signals:
-            raise InputFileError(f"[signals] {sem} missing; expected the FMU variable of the solved {sem} "
-                                 "(the input variable itself if the FMU has no such output)", mapping.path)
+            raise InputFileError(
+                f"[signals] {sem} missing; expected the FMU variable of the solved {sem} "
+                "(the input variable itself if the FMU has no such output)",
+                mapping.path,
+            )
     cases = list(cases)
     if not cases:
         raise StageError("run_sweep: no cases; expected the list of sweep_cases(spec)")
     if "steer" not in inputs and any(c.steer != 0.0 for c in cases):
-        raise InputFileError("[inputs] steer missing but the sweep holds steer values "
-                             f"{sorted({c.steer for c in cases})}; expected the FMU input of the rack travel or "
-                             "steering angle", mapping.path)
+        raise InputFileError(
+            "[inputs] steer missing but the sweep holds steer values "
+            f"{sorted({c.steer for c in cases})}; expected the FMU input of the rack travel or "
+            "steering angle",
+            mapping.path,
+        )
     if start_values is None:
         start_values = sweep_start_values(mapping)
     names = list(inputs)
@@ -424,19 +473,28 @@ def run_sweep(fmu_path: str | os.PathLike, cases: list[SweepCase], mapping, *, s
         dt = float(c.time_s[1] - c.time_s[0])
         inp = np.empty(len(c.time_s) + 1, dtype=dtype)
         inp["time"][:-1] = c.time_s
-        inp["time"][-1] = c.time_s[-1] + dt           # one held sample: the last ramp point is recorded
+        inp["time"][-1] = c.time_s[-1] + dt  # one held sample: the last ramp point is recorded
         for n in names:
             v = np.asarray(from_si(np.asarray(series[n], float), inputs[n].unit), float)
             inp[inputs[n].variable][:-1] = v
             inp[inputs[n].variable][-1] = v[-1]
         batch.append(BatchCase(start_values=dict(start_values) or None, inputs=inp, stop_time=float(inp["time"][-1])))
     step = mapping.step_size or float(cases[0].time_s[1] - cases[0].time_s[0])
-    res = run_batch(fmu_path, batch, output=mapping.output_variables(), n_jobs=n_jobs, chunk_size=chunk_size,
-                    dask_address=dask_address, chunk_cache=chunk_cache, progress=progress, step_size=step)
+    res = run_batch(
+        fmu_path,
+        batch,
+        output=mapping.output_variables(),
+        n_jobs=n_jobs,
+        chunk_size=chunk_size,
+        dask_address=dask_address,
+        chunk_cache=chunk_cache,
+        progress=progress,
+        step_size=step,
+    )
     data = []
     for c, r in zip(cases, res):
         sig = mapping.to_semantic(r)
-        sig.pop("time")          # the runner's communication time (may lead the pose by a step): not kept
+        sig.pop("time")  # the runner's communication time (may lead the pose by a step): not kept
         if "steer" in inputs and "steer" not in sig:
             sig["steer"] = np.full(len(r), c.steer)
         data.append(sig)

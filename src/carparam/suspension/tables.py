@@ -9,8 +9,14 @@ from pathlib import Path
 
 from carparam.errors import InputFileError, StageError
 
-__all__ = ["SEMANTIC_COLUMNS", "FMU_COLUMNS", "select_columns", "parse_csv_mapping", "read_csv_mapping",
-           "read_suspension_csv"]
+__all__ = [
+    "SEMANTIC_COLUMNS",
+    "FMU_COLUMNS",
+    "select_columns",
+    "parse_csv_mapping",
+    "read_csv_mapping",
+    "read_suspension_csv",
+]
 
 #: Semantic columns of a sweep table: name -> (kind, SI unit, description).
 SEMANTIC_COLUMNS = {
@@ -26,9 +32,14 @@ SEMANTIC_COLUMNS = {
 
 #: Default mapping of semantic names to the reference sweep FMU's variables.
 FMU_COLUMNS = {
-    "z_left": "z_wheel_left", "z_right": "z_wheel_right", "steer": "rack_travel_used",
-    "mr_corner_damper": "mr_damper_left", "mr_torsion_bar": "mr_torsion_left",
-    "mr_heave_spring": "mr_heave_spring", "mr_heave_damper": "mr_heave_damper", "mr_arb": "mr_arb",
+    "z_left": "z_wheel_left",
+    "z_right": "z_wheel_right",
+    "steer": "rack_travel_used",
+    "mr_corner_damper": "mr_damper_left",
+    "mr_torsion_bar": "mr_torsion_left",
+    "mr_heave_spring": "mr_heave_spring",
+    "mr_heave_damper": "mr_heave_damper",
+    "mr_arb": "mr_arb",
 }
 
 # unit -> (factor to SI, kind); the CSV route accepts these
@@ -36,8 +47,7 @@ _UNITS = {
     "length": {"m": 1.0, "mm": 1e-3},
     "steer": {"m": 1.0, "mm": 1e-3, "rad": 1.0, "deg": math.pi / 180.0},
     "ratio": {"1": 1.0, "-": 1.0, "m/m": 1.0, "mm/mm": 1.0},
-    "ratio_per_angle": {"m/rad": 1.0, "mm/rad": 1e-3, "mm/deg": 180.0 / math.pi * 1e-3,
-                        "m/deg": 180.0 / math.pi},
+    "ratio_per_angle": {"m/rad": 1.0, "mm/rad": 1e-3, "mm/deg": 180.0 / math.pi * 1e-3, "m/deg": 180.0 / math.pi},
 }
 _STEER_SI = {"m": "m", "mm": "m", "rad": "rad", "deg": "rad"}
 
@@ -67,8 +77,9 @@ def select_columns(table, columns: dict | None = None, *, source: str = "table")
     columns = dict(columns or {})
     unknown = set(columns) - set(SEMANTIC_COLUMNS)
     if unknown:
-        raise StageError(f"{source}: unknown semantic name(s) {sorted(unknown)}; expected some of "
-                         f"{sorted(SEMANTIC_COLUMNS)}")
+        raise StageError(
+            f"{source}: unknown semantic name(s) {sorted(unknown)}; expected some of {sorted(SEMANTIC_COLUMNS)}"
+        )
     out = {}
     for sem in SEMANTIC_COLUMNS:
         col = columns.get(sem)
@@ -98,22 +109,28 @@ def parse_csv_mapping(doc: dict, path=None) -> dict:
     if "columns" in doc:
         extra = [k for k in doc if k != "columns"]
         if extra:
-            raise InputFileError(f"unknown table or key {extra[0]!r} beside [columns]; a CSV mapping holds only "
-                                 "[columns]", path)
+            raise InputFileError(
+                f"unknown table or key {extra[0]!r} beside [columns]; a CSV mapping holds only [columns]", path
+            )
     cols = doc.get("columns", doc)
     out = {}
     for sem, spec in cols.items():
         if sem not in SEMANTIC_COLUMNS:
-            raise InputFileError(f"[columns] {sem}: unknown semantic name{near(sem, SEMANTIC_COLUMNS)}; expected one of "
-                                 f"{sorted(SEMANTIC_COLUMNS)}", path)
+            raise InputFileError(
+                f"[columns] {sem}: unknown semantic name{near(sem, SEMANTIC_COLUMNS)}; expected one of "
+                f"{sorted(SEMANTIC_COLUMNS)}",
+                path,
+            )
         if isinstance(spec, str):
             spec = {"column": spec}
         if not isinstance(spec, dict):
-            raise InputFileError(f"[columns] {sem} = {spec!r}; expected {{ column = \"...\", unit = \"...\" }}", path)
+            raise InputFileError(f'[columns] {sem} = {spec!r}; expected {{ column = "...", unit = "..." }}', path)
         bad = [k for k in spec if k not in ("column", "unit")]
         if bad:
-            raise InputFileError(f"[columns] {sem}: unknown key {bad[0]!r}{near(bad[0], ('column', 'unit'))}; "
-                                 "expected column and unit", path)
+            raise InputFileError(
+                f"[columns] {sem}: unknown key {bad[0]!r}{near(bad[0], ('column', 'unit'))}; expected column and unit",
+                path,
+            )
         kind = SEMANTIC_COLUMNS[sem][0]
         unit = str(spec.get("unit", "1" if kind == "ratio" else ""))
         if unit not in _UNITS[kind]:
@@ -138,12 +155,11 @@ def _split_header(name: str) -> tuple[str, str | None]:
     name = name.strip()
     if name.endswith("]") and "[" in name:
         i = name.rindex("[")
-        return name[:i].strip(), name[i + 1:-1].strip()
+        return name[:i].strip(), name[i + 1 : -1].strip()
     return name, None
 
 
-def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLike, *,
-                        required=("z_left", "z_right")):
+def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLike, *, required=("z_left", "z_right")):
     """Read one sweep-result CSV into a semantic table in SI units.
 
     Header names may carry their unit in brackets (``z_L [mm]``); it must then match the mapping's
@@ -182,8 +198,12 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     for h in raw.columns:
         base, unit = _split_header(str(h))
         if base in headers:
-            raise InputFileError(f"suspension CSV: headers {headers[base][0]!r} and {h!r} name the same column "
-                                 f"{base!r}; expected unique column names", p, 1)
+            raise InputFileError(
+                f"suspension CSV: headers {headers[base][0]!r} and {h!r} name the same column "
+                f"{base!r}; expected unique column names",
+                p,
+                1,
+            )
         headers[base] = (h, unit)
     out, steer_unit = {}, None
     for sem, spec in mapping.items():
@@ -196,8 +216,11 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
         h, unit_seen = headers[base]
         unit_seen = unit_seen if unit_seen is not None else unit_in_name
         if unit_seen is not None and unit_seen != spec["unit"]:
-            raise InputFileError(f"column {base!r} (for {sem}): unit {unit_seen!r} seen; expected "
-                                 f"{spec['unit']!r} (the mapping's unit)", p, 1)
+            raise InputFileError(
+                f"column {base!r} (for {sem}): unit {unit_seen!r} seen; expected {spec['unit']!r} (the mapping's unit)",
+                p,
+                1,
+            )
         values = numeric_column(raw, h, what="suspension CSV", label=base, context=f" (for {sem})")
         kind = SEMANTIC_COLUMNS[sem][0]
         out[sem] = values * _UNITS[kind][spec["unit"]]

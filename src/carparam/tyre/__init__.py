@@ -3,25 +3,6 @@
 Pure physics, no orchestration. See ``docs/tyre.md``.
 """
 
-from carparam.tyre.tir import (
-    TyreProperties,
-    effective_rolling_radius_m,
-    loaded_radius_m,
-    parse_tir,
-    read_tir,
-)
-from carparam.tyre.mf52 import (
-    Mf52Evaluation,
-    mf52_evaluate,
-    mf52_forces,
-    mf52_friction,
-    mf52_fx0,
-    mf52_fy0,
-    mf52_gxa,
-    mf52_gyk,
-    mf52_slip_stiffness,
-    mf52_svyk,
-)
 from carparam.tyre.fit import (
     DEFAULTS,
     LoadSensitivityResult,
@@ -38,13 +19,54 @@ from carparam.tyre.fit import (
     sweep_lateral,
     sweep_longitudinal,
 )
+from carparam.tyre.mf52 import (
+    Mf52Evaluation,
+    mf52_evaluate,
+    mf52_forces,
+    mf52_friction,
+    mf52_fx0,
+    mf52_fy0,
+    mf52_gxa,
+    mf52_gyk,
+    mf52_slip_stiffness,
+    mf52_svyk,
+)
+from carparam.tyre.tir import (
+    TyreProperties,
+    effective_rolling_radius_m,
+    loaded_radius_m,
+    parse_tir,
+    read_tir,
+)
 
 __all__ = [
-    "TyreProperties", "read_tir", "parse_tir", "effective_rolling_radius_m", "loaded_radius_m",
-    "Mf52Evaluation", "mf52_evaluate", "mf52_forces", "mf52_friction", "mf52_fx0", "mf52_fy0",
-    "mf52_gxa", "mf52_gyk", "mf52_slip_stiffness", "mf52_svyk",
-    "DEFAULTS", "TyreFitOptions", "TyreSweep", "SimpleMFFitResult", "TyreCurveFit",
-    "LoadSensitivityResult", "simple_magic_formula", "fit_simple_magic_formula",
-    "fit_simple_magic_formula_or_raise", "sweep_longitudinal", "sweep_lateral", "inclination_per_side",
-    "fit_axle_curve", "fit_load_sensitivity",
+    "TyreProperties",
+    "read_tir",
+    "parse_tir",
+    "effective_rolling_radius_m",
+    "loaded_radius_m",
+    "Mf52Evaluation",
+    "mf52_evaluate",
+    "mf52_forces",
+    "mf52_friction",
+    "mf52_fx0",
+    "mf52_fy0",
+    "mf52_gxa",
+    "mf52_gyk",
+    "mf52_slip_stiffness",
+    "mf52_svyk",
+    "DEFAULTS",
+    "TyreFitOptions",
+    "TyreSweep",
+    "SimpleMFFitResult",
+    "TyreCurveFit",
+    "LoadSensitivityResult",
+    "simple_magic_formula",
+    "fit_simple_magic_formula",
+    "fit_simple_magic_formula_or_raise",
+    "sweep_longitudinal",
+    "sweep_lateral",
+    "inclination_per_side",
+    "fit_axle_curve",
+    "fit_load_sensitivity",
 ]

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from carparam.errors import FitDidNotConverge, StageError
+from carparam.errors import FitDidNotConverge
 from carparam.tyre.mf52 import mf52_forces
 from carparam.tyre.tir import RANGE_POLICIES, TyreProperties
 
@@ -66,19 +66,19 @@ __all__ = [
 
 #: Every default of this module, in one place.
 DEFAULTS: dict = {
-    "kappa_range": (-0.30, 0.30),          # longitudinal slip sweep [-]
-    "alpha_range_rad": (-0.26, 0.26),      # slip angle sweep [rad] (about +-15 deg)
-    "n_points": 61,                        # points of each sweep
+    "kappa_range": (-0.30, 0.30),  # longitudinal slip sweep [-]
+    "alpha_range_rad": (-0.26, 0.26),  # slip angle sweep [rad] (about +-15 deg)
+    "n_points": 61,  # points of each sweep
     "load_factors": (0.6, 0.8, 1.0, 1.2, 1.4),  # loads of the load-sensitivity fits, x Fz
-    "check_limits": True,                  # MF5.2 as MF-Tyre with limit checks
-    "vx_mps": None,                        # wheel speed for MF5.2 low-speed terms (None: off)
-    "max_iter": 500,                       # IPOPT iterations
-    "out_of_range": "error",               # loads/slips/camber outside the .tir ranges: "error" or "warn"
-    "tol": 1e-12,                          # IPOPT tolerance (scaled cost)
-    "extra_start_c": (1.2, 1.5, 1.9),      # further starts of the fit (shape factor C)
-    "mu_init": 1e-6,                       # IPOPT initial barrier parameter (small: the cost is
-                                           # scaled to O(1e-6..1); the default 0.1 drags E off its bound)
-    "bounds": {                            # (lower, upper) of the fit variables
+    "check_limits": True,  # MF5.2 as MF-Tyre with limit checks
+    "vx_mps": None,  # wheel speed for MF5.2 low-speed terms (None: off)
+    "max_iter": 500,  # IPOPT iterations
+    "out_of_range": "error",  # loads/slips/camber outside the .tir ranges: "error" or "warn"
+    "tol": 1e-12,  # IPOPT tolerance (scaled cost)
+    "extra_start_c": (1.2, 1.5, 1.9),  # further starts of the fit (shape factor C)
+    "mu_init": 1e-6,  # IPOPT initial barrier parameter (small: the cost is
+    # scaled to O(1e-6..1); the default 0.1 drags E off its bound)
+    "bounds": {  # (lower, upper) of the fit variables
         "B": (1e-6, 1e4),
         "C": (1e-6, 10.0),
         "D_abs": (0.0, 20.0),
@@ -128,8 +128,9 @@ class TyreFitOptions:
 
     def __post_init__(self):
         if self.out_of_range not in RANGE_POLICIES:
-            raise ValueError(f"TyreFitOptions.out_of_range = {self.out_of_range!r}; expected one of "
-                             f"{', '.join(RANGE_POLICIES)}")
+            raise ValueError(
+                f"TyreFitOptions.out_of_range = {self.out_of_range!r}; expected one of {', '.join(RANGE_POLICIES)}"
+            )
         for name in ("kappa_range", "alpha_range_rad"):
             lo, hi = getattr(self, name)
             if not hi > lo:
@@ -137,11 +138,11 @@ class TyreFitOptions:
         if self.n_points < 5:
             raise ValueError(f"TyreFitOptions.n_points = {self.n_points}; expected >= 5")
         if len(self.load_factors) < 2 or min(self.load_factors) <= 0:
-            raise ValueError(f"TyreFitOptions.load_factors = {self.load_factors}; "
-                             "expected at least two factors > 0")
+            raise ValueError(f"TyreFitOptions.load_factors = {self.load_factors}; expected at least two factors > 0")
 
 
 # ------------------------------------------------------------------------------ formula
+
 
 def simple_magic_formula(x, fz_n, b, c, d, e):
     """Simple Magic Formula ``Fz*D*sin(C*atan(B*x - E*(B*x - atan(B*x))))`` [N].
@@ -160,6 +161,7 @@ def simple_magic_formula(x, fz_n, b, c, d, e):
 
 
 # ------------------------------------------------------------------------------ results
+
 
 @dataclass(frozen=True, eq=False)
 class SimpleMFFitResult:
@@ -337,6 +339,7 @@ class LoadSensitivityResult:
 
 # ------------------------------------------------------------------------------ fitting
 
+
 def _curve_features(slip, force_n):
     """(slope at zero [N/unit], peak force [N], peak position, end/peak ratio, peak inside)."""
     x = np.asarray(slip, dtype=float)
@@ -396,7 +399,7 @@ def _solver(n: int, max_iter: int, tol: float):
 
     w = ca.MX.sym("w", 4)
     par = ca.MX.sym("p", 2 * n + 2)
-    x, y, fz, scale = par[:n], par[n:2 * n], par[2 * n], par[2 * n + 1]
+    x, y, fz, scale = par[:n], par[n : 2 * n], par[2 * n], par[2 * n + 1]
     b, c, d, e = w[0], w[1], w[2], w[3]
     bx = b * x
     model = fz * d * ca.sin(c * ca.atan(bx - e * (bx - ca.atan(bx))))
@@ -412,9 +415,16 @@ def _solver(n: int, max_iter: int, tol: float):
     return ca.nlpsol("simple_mf_fit", "ipopt", {"x": w, "p": par, "f": cost}, opts)
 
 
-def fit_simple_magic_formula(slip, force_n, fz_n, *, initial=None,
-                             max_iter: int = DEFAULTS["max_iter"], tol: float = DEFAULTS["tol"],
-                             raise_on_failure: bool = False) -> SimpleMFFitResult:
+def fit_simple_magic_formula(
+    slip,
+    force_n,
+    fz_n,
+    *,
+    initial=None,
+    max_iter: int = DEFAULTS["max_iter"],
+    tol: float = DEFAULTS["tol"],
+    raise_on_failure: bool = False,
+) -> SimpleMFFitResult:
     """Fit B, C, D, E of the simple Magic Formula to a curve with IPOPT.
 
     Parameters
@@ -471,7 +481,7 @@ def fit_simple_magic_formula(slip, force_n, fz_n, *, initial=None,
     lbx = [bnd["B"][0], bnd["C"][0], d_lb, bnd["E"][0]]
     ubx = [bnd["B"][1], bnd["C"][1], d_ub, bnd["E"][1]]
     solver = _solver(x.size, int(max_iter), float(tol))
-    par = np.concatenate([x, y, [float(fz_n), x.size * peak ** 2]])
+    par = np.concatenate([x, y, [float(fz_n), x.size * peak**2]])
     best = None
     for w0 in starts:
         w0c = [float(np.clip(v, lo, hi)) for v, lo, hi in zip(w0, lbx, ubx)]
@@ -484,23 +494,33 @@ def fit_simple_magic_formula(slip, force_n, fz_n, *, initial=None,
     b, c, d, e = (float(v) for v in np.asarray(sol["x"]).ravel())
     fitted = simple_magic_formula(x, fz_n, b, c, d, e)
     err = fitted - y
-    rms = float(np.sqrt(np.mean(err ** 2)))
+    rms = float(np.sqrt(np.mean(err**2)))
     mx = float(np.max(np.abs(err)))
     result = SimpleMFFitResult(
-        B=b, C=c, D=d, E=e,
+        B=b,
+        C=c,
+        D=d,
+        E=e,
         success=bool(stats.get("success", False)),
-        cost=float(np.sum(err ** 2)),
+        cost=float(np.sum(err**2)),
         iterations=int(stats.get("iter_count", -1)),
-        rms_error_n=rms, max_error_n=mx,
-        rms_error_pct_of_peak=100.0 * rms / peak, max_error_pct_of_peak=100.0 * mx / peak,
+        rms_error_n=rms,
+        max_error_n=mx,
+        rms_error_pct_of_peak=100.0 * rms / peak,
+        max_error_pct_of_peak=100.0 * mx / peak,
         solver_message=str(stats.get("return_status", "unknown")),
-        slip=x, force_n=y, fitted_force_n=fitted, fz_n=float(fz_n), initial=tuple(w0c),
+        slip=x,
+        force_n=y,
+        fitted_force_n=fitted,
+        fz_n=float(fz_n),
+        initial=tuple(w0c),
     )
     if raise_on_failure and not result.success:
         raise FitDidNotConverge(
             f"simple Magic Formula fit at Fz = {fz_n:g} N did not converge: IPOPT "
             f"'{result.solver_message}' after {result.iterations} iterations "
-            f"(RMS error {result.rms_error_pct_of_peak:.3g} % of peak)")
+            f"(RMS error {result.rms_error_pct_of_peak:.3g} % of peak)"
+        )
     return result
 
 
@@ -511,6 +531,7 @@ def fit_simple_magic_formula_or_raise(slip, force_n, fz_n, **kwargs) -> SimpleMF
 
 
 # ------------------------------------------------------------------------------ sweeps
+
 
 def inclination_per_side(camber_rad: float) -> tuple[float, float]:
     """ISO inclination (left, right) for a static camber on both sides of an axle [rad].
@@ -550,20 +571,35 @@ def _sweep(tyre, channel, fz_n, camber_rad, slip_range, n_points, check_limits, 
     f_right = _tyre_force(tyre, channel, fz_n, both, g_right, "RIGHT", check_limits, vx)
     f_axle = 0.5 * (f_left + f_right)
     n = x.size
-    pos, neg = f_axle[:n], f_axle[n:2 * n]
+    pos, neg = f_axle[:n], f_axle[n : 2 * n]
     return TyreSweep(
-        channel=channel, slip=x, fz_n=float(fz_n), camber_rad=float(camber_rad),
-        inclination_left_rad=g_left, inclination_right_rad=g_right,
-        force_left_n=f_left[:n], force_right_n=f_right[:n], force_axle_n=pos,
-        force_odd_n=0.5 * (pos - neg), force_even_n=0.5 * (pos + neg),
-        offset_left_n=float(f_left[-1]), offset_right_n=float(f_right[-1]),
+        channel=channel,
+        slip=x,
+        fz_n=float(fz_n),
+        camber_rad=float(camber_rad),
+        inclination_left_rad=g_left,
+        inclination_right_rad=g_right,
+        force_left_n=f_left[:n],
+        force_right_n=f_right[:n],
+        force_axle_n=pos,
+        force_odd_n=0.5 * (pos - neg),
+        force_even_n=0.5 * (pos + neg),
+        offset_left_n=float(f_left[-1]),
+        offset_right_n=float(f_right[-1]),
         offset_axle_n=float(f_axle[-1]),
     )
 
 
-def sweep_longitudinal(tyre: TyreProperties, fz_n: float, camber_rad: float = 0.0, *,
-                       kappa_range=DEFAULTS["kappa_range"], n_points: int = DEFAULTS["n_points"],
-                       check_limits: bool = DEFAULTS["check_limits"], vx_mps=DEFAULTS["vx_mps"]) -> TyreSweep:
+def sweep_longitudinal(
+    tyre: TyreProperties,
+    fz_n: float,
+    camber_rad: float = 0.0,
+    *,
+    kappa_range=DEFAULTS["kappa_range"],
+    n_points: int = DEFAULTS["n_points"],
+    check_limits: bool = DEFAULTS["check_limits"],
+    vx_mps=DEFAULTS["vx_mps"],
+) -> TyreSweep:
     """Sweep kappa at alpha = 0 on both tyres of an axle.
 
     Parameters
@@ -591,9 +627,16 @@ def sweep_longitudinal(tyre: TyreProperties, fz_n: float, camber_rad: float = 0.
     return _sweep(tyre, "fx", fz_n, camber_rad, kappa_range, n_points, check_limits, vx_mps)
 
 
-def sweep_lateral(tyre: TyreProperties, fz_n: float, camber_rad: float = 0.0, *,
-                  alpha_range_rad=DEFAULTS["alpha_range_rad"], n_points: int = DEFAULTS["n_points"],
-                  check_limits: bool = DEFAULTS["check_limits"], vx_mps=DEFAULTS["vx_mps"]) -> TyreSweep:
+def sweep_lateral(
+    tyre: TyreProperties,
+    fz_n: float,
+    camber_rad: float = 0.0,
+    *,
+    alpha_range_rad=DEFAULTS["alpha_range_rad"],
+    n_points: int = DEFAULTS["n_points"],
+    check_limits: bool = DEFAULTS["check_limits"],
+    vx_mps=DEFAULTS["vx_mps"],
+) -> TyreSweep:
     """Sweep alpha at kappa = 0 on both tyres of an axle.
 
     Parameters are those of :func:`sweep_longitudinal`, with ``alpha_range_rad`` the
@@ -602,9 +645,16 @@ def sweep_lateral(tyre: TyreProperties, fz_n: float, camber_rad: float = 0.0, *,
     return _sweep(tyre, "fy", fz_n, camber_rad, alpha_range_rad, n_points, check_limits, vx_mps)
 
 
-def fit_axle_curve(tyre: TyreProperties, channel: str, fz_n: float, camber_rad: float = 0.0, *,
-                   position: str = "axle", options: TyreFitOptions | None = None,
-                   raise_on_failure: bool = False) -> TyreCurveFit:
+def fit_axle_curve(
+    tyre: TyreProperties,
+    channel: str,
+    fz_n: float,
+    camber_rad: float = 0.0,
+    *,
+    position: str = "axle",
+    options: TyreFitOptions | None = None,
+    raise_on_failure: bool = False,
+) -> TyreCurveFit:
     """Sweep one channel (``"fx"`` or ``"fy"``) of an axle and fit its odd part.
 
     Parameters
@@ -631,26 +681,47 @@ def fit_axle_curve(tyre: TyreProperties, channel: str, fz_n: float, camber_rad: 
     """
     opt = options or TyreFitOptions()
     if channel == "fx":
-        sweep = sweep_longitudinal(tyre, fz_n, camber_rad, kappa_range=opt.kappa_range,
-                                   n_points=opt.n_points, check_limits=opt.check_limits, vx_mps=opt.vx_mps)
+        sweep = sweep_longitudinal(
+            tyre,
+            fz_n,
+            camber_rad,
+            kappa_range=opt.kappa_range,
+            n_points=opt.n_points,
+            check_limits=opt.check_limits,
+            vx_mps=opt.vx_mps,
+        )
     elif channel == "fy":
-        sweep = sweep_lateral(tyre, fz_n, camber_rad, alpha_range_rad=opt.alpha_range_rad,
-                              n_points=opt.n_points, check_limits=opt.check_limits, vx_mps=opt.vx_mps)
+        sweep = sweep_lateral(
+            tyre,
+            fz_n,
+            camber_rad,
+            alpha_range_rad=opt.alpha_range_rad,
+            n_points=opt.n_points,
+            check_limits=opt.check_limits,
+            vx_mps=opt.vx_mps,
+        )
     else:
         raise ValueError(f"channel = {channel!r}; expected 'fx' or 'fy'")
     try:
-        fit = fit_simple_magic_formula(sweep.slip, sweep.force_odd_n, fz_n, max_iter=opt.max_iter,
-                                       tol=opt.tol, raise_on_failure=raise_on_failure)
+        fit = fit_simple_magic_formula(
+            sweep.slip, sweep.force_odd_n, fz_n, max_iter=opt.max_iter, tol=opt.tol, raise_on_failure=raise_on_failure
+        )
     except FitDidNotConverge as exc:
         raise FitDidNotConverge(f"{tyre.name} {position} {channel}: {exc}") from None
     full_rms = float(np.sqrt(np.mean((fit.fitted_force_n - sweep.force_axle_n) ** 2)))
-    return TyreCurveFit(position=position, channel=channel, sweep=sweep, fit=fit,
-                        rms_error_vs_axle_curve_n=full_rms)
+    return TyreCurveFit(position=position, channel=channel, sweep=sweep, fit=fit, rms_error_vs_axle_curve_n=full_rms)
 
 
-def fit_load_sensitivity(tyre: TyreProperties, channel: str, fz_ref_n: float, camber_rad: float = 0.0, *,
-                         position: str = "axle", options: TyreFitOptions | None = None,
-                         nominal: TyreCurveFit | None = None) -> LoadSensitivityResult:
+def fit_load_sensitivity(
+    tyre: TyreProperties,
+    channel: str,
+    fz_ref_n: float,
+    camber_rad: float = 0.0,
+    *,
+    position: str = "axle",
+    options: TyreFitOptions | None = None,
+    nominal: TyreCurveFit | None = None,
+) -> LoadSensitivityResult:
     """Fit at ``load_factors * fz_ref_n`` and a line through D against load.
 
     ``D = D0 + D1 * (Fz - Fz_ref) / Fz_ref`` by least squares; ``dD/dFz = D1 / Fz_ref``.
@@ -683,13 +754,21 @@ def fit_load_sensitivity(tyre: TyreProperties, channel: str, fz_ref_n: float, ca
         if nominal is not None and factor == 1.0:
             fits.append(nominal)
         else:
-            fits.append(fit_axle_curve(tyre, channel, factor * fz_ref_n, camber_rad,
-                                       position=position, options=opt))
+            fits.append(fit_axle_curve(tyre, channel, factor * fz_ref_n, camber_rad, position=position, options=opt))
     fz = np.array([f.sweep.fz_n for f in fits])
     d = np.array([f.fit.D for f in fits])
     d1, d0 = np.polyfit((fz - fz_ref_n) / fz_ref_n, d, 1)
     return LoadSensitivityResult(
-        channel=channel, fz_ref_n=float(fz_ref_n), fz_n=tuple(float(v) for v in fz),
-        b=tuple(f.fit.B for f in fits), c=tuple(f.fit.C for f in fits), d=tuple(float(v) for v in d),
-        e=tuple(f.fit.E for f in fits), d0=float(d0), d1=float(d1), dd_dfz_per_n=float(d1 / fz_ref_n),
-        all_success=all(f.fit.success for f in fits), fits=tuple(fits))
+        channel=channel,
+        fz_ref_n=float(fz_ref_n),
+        fz_n=tuple(float(v) for v in fz),
+        b=tuple(f.fit.B for f in fits),
+        c=tuple(f.fit.C for f in fits),
+        d=tuple(float(v) for v in d),
+        e=tuple(f.fit.E for f in fits),
+        d0=float(d0),
+        d1=float(d1),
+        dd_dfz_per_n=float(d1 / fz_ref_n),
+        all_success=all(f.fit.success for f in fits),
+        fits=tuple(fits),
+    )

@@ -93,8 +93,11 @@ class _Inputs:
 def _prepare(tyre: TyreProperties, fz, kappa, alpha, gamma, vx, check_limits) -> _Inputs:
     p = tyre.params
     fz, kappa, alpha, gamma = np.broadcast_arrays(
-        np.asarray(fz, dtype=float), np.asarray(kappa, dtype=float),
-        np.asarray(alpha, dtype=float), np.asarray(gamma, dtype=float))
+        np.asarray(fz, dtype=float),
+        np.asarray(kappa, dtype=float),
+        np.asarray(alpha, dtype=float),
+        np.asarray(gamma, dtype=float),
+    )
     smooth: np.ndarray | float = 1.0
     if check_limits:
         if vx is not None:
@@ -119,15 +122,16 @@ def _prepare(tyre: TyreProperties, fz, kappa, alpha, gamma, vx, check_limits) ->
 
 # ------------------------------------------------------------------------------ pure slip
 
+
 def _fx0(p, inp: _Inputs):
     fz, dfz = inp.fz, inp.dfz
     gx = inp.gamma * p["LGAX"]
     shx = (p["PHX1"] + p["PHX2"] * dfz) * p["LHX"] * inp.smooth
     kx = inp.kappa + shx
     cx = p["PCX1"] * p["LCX"]
-    mux = (p["PDX1"] + p["PDX2"] * dfz) * (1.0 - p["PDX3"] * gx ** 2) * p["LMUX"]
+    mux = (p["PDX1"] + p["PDX2"] * dfz) * (1.0 - p["PDX3"] * gx**2) * p["LMUX"]
     dx = mux * fz
-    ex = (p["PEX1"] + p["PEX2"] * dfz + p["PEX3"] * dfz ** 2) * (1.0 - p["PEX4"] * _sgn(kx)) * p["LEX"]
+    ex = (p["PEX1"] + p["PEX2"] * dfz + p["PEX3"] * dfz**2) * (1.0 - p["PEX4"] * _sgn(kx)) * p["LEX"]
     if inp.clip_e:
         ex = np.minimum(ex, 1.0)
     kxk = fz * (p["PKX1"] + p["PKX2"] * dfz) * np.exp(p["PKX3"] * dfz) * p["LKX"]
@@ -142,20 +146,21 @@ def _fy0(p, inp: _Inputs):
     shy = ((p["PHY1"] + p["PHY2"] * dfz) * p["LHY"] + p["PHY3"] * gy) * inp.smooth
     ay = inp.alpha + shy
     cy = p["PCY1"] * p["LCY"]
-    muy = (p["PDY1"] + p["PDY2"] * dfz) * (1.0 - p["PDY3"] * gy ** 2) * p["LMUY"]
+    muy = (p["PDY1"] + p["PDY2"] * dfz) * (1.0 - p["PDY3"] * gy**2) * p["LMUY"]
     dy = muy * fz
     ey = (p["PEY1"] + p["PEY2"] * dfz) * (1.0 - (p["PEY3"] + p["PEY4"] * gy) * _sgn(ay)) * p["LEY"]
     if inp.clip_e:
         ey = np.minimum(ey, 1.0)
-    kya = (p["PKY1"] * fz0p * np.sin(2.0 * np.arctan(fz / (p["PKY2"] * fz0p)))
-           * (1.0 - p["PKY3"] * np.abs(gy)) * p["LKY"])
+    kya = (
+        p["PKY1"] * fz0p * np.sin(2.0 * np.arctan(fz / (p["PKY2"] * fz0p))) * (1.0 - p["PKY3"] * np.abs(gy)) * p["LKY"]
+    )
     by = kya / (cy * dy + EPSILON * _sgn(dy))
-    svy = fz * ((p["PVY1"] + p["PVY2"] * dfz) * p["LVY"] + (p["PVY3"] + p["PVY4"] * dfz) * gy) \
-        * p["LMUY"] * inp.smooth
+    svy = fz * ((p["PVY1"] + p["PVY2"] * dfz) * p["LVY"] + (p["PVY3"] + p["PVY4"] * dfz) * gy) * p["LMUY"] * inp.smooth
     return _mf(by, cy, dy, ey, ay) + svy, muy, kya
 
 
 # ------------------------------------------------------------------------------ combined slip
+
 
 def _gxa(p, inp: _Inputs):
     bxa = p["RBX1"] * np.cos(np.arctan(p["RBX2"] * inp.kappa)) * p["LXAL"]
@@ -178,8 +183,12 @@ def _gyk(p, inp: _Inputs):
 
 
 def _svyk(p, inp: _Inputs, muy):
-    dvyk = (muy * inp.fz * (p["RVY1"] + p["RVY2"] * inp.dfz + p["RVY3"] * inp.gamma)
-            * np.cos(np.arctan(p["RVY4"] * inp.alpha)))
+    dvyk = (
+        muy
+        * inp.fz
+        * (p["RVY1"] + p["RVY2"] * inp.dfz + p["RVY3"] * inp.gamma)
+        * np.cos(np.arctan(p["RVY4"] * inp.alpha))
+    )
     return dvyk * np.sin(p["RVY5"] * np.arctan(p["RVY6"] * inp.kappa)) * p["LVYKA"] * inp.smooth
 
 
@@ -239,8 +248,7 @@ class Mf52Evaluation:
     kya: np.ndarray
 
 
-def mf52_evaluate(tyre: TyreProperties, fz, kappa, alpha, gamma, vx=None,
-                  check_limits: bool = False) -> Mf52Evaluation:
+def mf52_evaluate(tyre: TyreProperties, fz, kappa, alpha, gamma, vx=None, check_limits: bool = False) -> Mf52Evaluation:
     """Evaluate MF5.2 and return every intermediate.
 
     Parameters
@@ -258,12 +266,24 @@ def mf52_evaluate(tyre: TyreProperties, fz, kappa, alpha, gamma, vx=None,
     gxa = _gxa(p, inp)
     gyk = _gyk(p, inp)
     svyk = _svyk(p, inp, muy)
-    return Mf52Evaluation(fx=gxa * fx0, fy=gyk * fy0 + svyk, fx0=fx0, fy0=fy0, gxa=gxa, gyk=gyk,
-                          svyk=svyk, mux=mux, muy=muy, kxk=kxk, kya=kya)
+    return Mf52Evaluation(
+        fx=gxa * fx0,
+        fy=gyk * fy0 + svyk,
+        fx0=fx0,
+        fy0=fy0,
+        gxa=gxa,
+        gyk=gyk,
+        svyk=svyk,
+        mux=mux,
+        muy=muy,
+        kxk=kxk,
+        kya=kya,
+    )
 
 
-def mf52_forces(tyre: TyreProperties, fz, kappa, alpha, gamma, vx=None,
-                check_limits: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def mf52_forces(
+    tyre: TyreProperties, fz, kappa, alpha, gamma, vx=None, check_limits: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Combined-slip MF5.2 forces ``(fx, fy)`` [N].
 
     ``Fx = Gxa * Fx0``, ``Fy = Gyk * Fy0 + SVyk``.
@@ -285,15 +305,13 @@ def mf52_forces(tyre: TyreProperties, fz, kappa, alpha, gamma, vx=None,
     return fx, fy
 
 
-def mf52_fx0(tyre: TyreProperties, fz, kappa, gamma=0.0, *, vx=None,
-             check_limits: bool = False) -> np.ndarray:
+def mf52_fx0(tyre: TyreProperties, fz, kappa, gamma=0.0, *, vx=None, check_limits: bool = False) -> np.ndarray:
     """Pure longitudinal force Fx0(kappa) [N] (eqs 4.E9-4.E18)."""
     inp = _prepare(tyre, fz, kappa, 0.0, gamma, vx, check_limits)
     return _fx0(tyre.params, inp)[0]
 
 
-def mf52_fy0(tyre: TyreProperties, fz, alpha, gamma=0.0, *, vx=None,
-             check_limits: bool = False) -> np.ndarray:
+def mf52_fy0(tyre: TyreProperties, fz, alpha, gamma=0.0, *, vx=None, check_limits: bool = False) -> np.ndarray:
     """Pure lateral force Fy0(alpha) [N] (eqs 4.E19-4.E29, MF5.2 camber terms)."""
     inp = _prepare(tyre, fz, 0.0, alpha, gamma, vx, check_limits)
     return _fy0(tyre.params, inp)[0]
@@ -311,8 +329,7 @@ def mf52_gyk(tyre: TyreProperties, fz, kappa, alpha, *, check_limits: bool = Fal
     return _gyk(tyre.params, inp)
 
 
-def mf52_svyk(tyre: TyreProperties, fz, kappa, alpha, gamma=0.0, *,
-              check_limits: bool = False) -> np.ndarray:
+def mf52_svyk(tyre: TyreProperties, fz, kappa, alpha, gamma=0.0, *, check_limits: bool = False) -> np.ndarray:
     """Kappa-induced side force SVyk [N] (eqs 4.E66-4.E67)."""
     inp = _prepare(tyre, fz, kappa, alpha, gamma, None, check_limits)
     _, muy, _ = _fy0(tyre.params, inp)

@@ -50,20 +50,38 @@ def plot_curve_fit(curve_fit, path) -> Path:
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(xs, sweep.force_axle_n, color="0.6", lw=2.5, label="MF5.2 axle curve (mean left/right)")
-    ax.plot(xs, sweep.force_left_n, "--", color="C2", lw=1.0,
-            label=f"MF5.2 left tyre (inclination {np.degrees(sweep.inclination_left_rad):.2f} deg)")
+    ax.plot(
+        xs,
+        sweep.force_left_n,
+        "--",
+        color="C2",
+        lw=1.0,
+        label=f"MF5.2 left tyre (inclination {np.degrees(sweep.inclination_left_rad):.2f} deg)",
+    )
     ax.plot(xs, sweep.force_odd_n, "o", ms=3.5, color="C0", label="MF5.2 odd part (fitted data)")
-    ax.plot(xs_fine, fit.evaluate(x_fine), "-", color="C3", lw=1.4,
-            label=f"simple MF: B={fit.B:.3g} C={fit.C:.3g} D={fit.D:.3g} E={fit.E:.3g}")
+    ax.plot(
+        xs_fine,
+        fit.evaluate(x_fine),
+        "-",
+        color="C3",
+        lw=1.4,
+        label=f"simple MF: B={fit.B:.3g} C={fit.C:.3g} D={fit.D:.3g} E={fit.E:.3g}",
+    )
     ax.axhline(0.0, color="k", lw=0.5)
     ax.axvline(0.0, color="k", lw=0.5)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(f"{_TITLES[sweep.channel]} {curve_fit.position}: Fz = {sweep.fz_n:.0f} N, "
-                 f"camber = {np.degrees(sweep.camber_rad):.2f} deg")
-    ax.text(0.02, 0.03, f"RMS error {fit.rms_error_pct_of_peak:.3g} % of peak, "
-            f"dropped even part <= {sweep.even_part_max_n:.3g} N",
-            transform=ax.transAxes, fontsize=8)
+    ax.set_title(
+        f"{_TITLES[sweep.channel]} {curve_fit.position}: Fz = {sweep.fz_n:.0f} N, "
+        f"camber = {np.degrees(sweep.camber_rad):.2f} deg"
+    )
+    ax.text(
+        0.02,
+        0.03,
+        f"RMS error {fit.rms_error_pct_of_peak:.3g} % of peak, dropped even part <= {sweep.even_part_max_n:.3g} N",
+        transform=ax.transAxes,
+        fontsize=8,
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()

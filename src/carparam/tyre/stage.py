@@ -48,7 +48,8 @@ class TyreFitDetail:
     def all_success(self) -> bool:
         """Every fit (nominal and load sweep) converged."""
         return all(f.fit.success for f in self.fits.values()) and all(
-            s.all_success for s in self.load_sensitivity.values())
+            s.all_success for s in self.load_sensitivity.values()
+        )
 
 
 _FACTOR_TEXT = {
@@ -60,10 +61,17 @@ _FACTOR_TEXT = {
 _CHANNEL_TEXT = {"fx": "longitudinal (Fx over kappa)", "fy": "lateral (Fy over alpha)"}
 
 
-def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, wheel_load_front_n: float,
-                            wheel_load_rear_n: float, camber_front_rad: float, camber_rear_rad: float,
-                            options: TyreFitOptions | None = None,
-                            source: str = "MF5.2 sweep + CasADi/IPOPT fit") -> StageResult:
+def compute_tyre_parameters(
+    front: TyreProperties,
+    rear: TyreProperties,
+    *,
+    wheel_load_front_n: float,
+    wheel_load_rear_n: float,
+    camber_front_rad: float,
+    camber_rear_rad: float,
+    options: TyreFitOptions | None = None,
+    source: str = "MF5.2 sweep + CasADi/IPOPT fit",
+) -> StageResult:
     """Simple Magic Formula parameters of front and rear axle.
 
     Parameters
@@ -100,8 +108,7 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
     fits: dict = {}
     sens: dict = {}
     axle_warnings: dict[str, tuple[str, ...]] = {}
-    axles = (("front", front, wheel_load_front_n, camber_front_rad),
-             ("rear", rear, wheel_load_rear_n, camber_rear_rad))
+    axles = (("front", front, wheel_load_front_n, camber_front_rad), ("rear", rear, wheel_load_rear_n, camber_rear_rad))
     for pos, tyre, fz, camber in axles:
         if not (fz is not None and np.isfinite(fz) and fz > 0):
             raise StageError(f"tyre stage: {pos} wheel load = {fz} N; expected > 0 (from the static stage)")
@@ -110,8 +117,13 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
         # loads (x load_factors), slips and camber against the .tir validity ranges: refused, or
         # listed with out_of_range = "warn"; never clipped silently
         axle_warnings[pos] = check_operating_range(
-            tyre, loads_n=[fz, *(f * fz for f in opt.load_factors)], kappa_range=opt.kappa_range,
-            alpha_range_rad=opt.alpha_range_rad, inclination_rad=[camber, -camber], policy=opt.out_of_range)
+            tyre,
+            loads_n=[fz, *(f * fz for f in opt.load_factors)],
+            kappa_range=opt.kappa_range,
+            alpha_range_rad=opt.alpha_range_rad,
+            inclination_rad=[camber, -camber],
+            policy=opt.out_of_range,
+        )
     for pos, tyre, fz, camber in axles:
         for ch in ("fx", "fy"):
             try:
@@ -131,50 +143,85 @@ def compute_tyre_parameters(front: TyreProperties, rear: TyreProperties, *, whee
         for ch in ("fx", "fy"):
             cf = fits[(pos, ch)]
             params[f"{ch}_rms_error_{pos}"] = P(
-                cf.fit.rms_error_pct_of_peak, "%", f"RMS fit error against the odd MF5.2 curve, % of peak; {pos} {ch}",
-                source)
+                cf.fit.rms_error_pct_of_peak,
+                "%",
+                f"RMS fit error against the odd MF5.2 curve, % of peak; {pos} {ch}",
+                source,
+            )
             params[f"{ch}_max_error_{pos}"] = P(
-                cf.fit.max_error_pct_of_peak, "%",
-                f"largest fit error against the odd MF5.2 curve, % of peak; {pos} {ch}", source)
+                cf.fit.max_error_pct_of_peak,
+                "%",
+                f"largest fit error against the odd MF5.2 curve, % of peak; {pos} {ch}",
+                source,
+            )
             params[f"{ch}_offset_{pos}"] = P(
-                cf.sweep.offset_left_n, "N",
+                cf.sweep.offset_left_n,
+                "N",
                 f"MF5.2 force of the left tyre at zero slip (shifts, camber thrust), dropped by the fit; {pos} {ch}",
-                source)
+                source,
+            )
             params[f"{ch}_even_part_max_{pos}"] = P(
-                cf.sweep.even_part_max_n, "N", f"largest even part of the axle curve, dropped by the fit; {pos} {ch}",
-                source)
+                cf.sweep.even_part_max_n,
+                "N",
+                f"largest even part of the axle curve, dropped by the fit; {pos} {ch}",
+                source,
+            )
         for ch in ("fx", "fy"):
             ls = sens[(pos, ch)]
             loads = ", ".join(f"{f:g}" for f in opt.load_factors)
-            params[f"{ch}_D0_{pos}"] = P(ls.d0, "1", "D at the wheel load from the line D = D0 + D1 (Fz - Fz_ref)/Fz_ref; "
-                                         f"fits at ({loads}) x Fz; {pos} {ch}", source)
-            params[f"{ch}_D1_{pos}"] = P(ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}",
-                                         source)
+            params[f"{ch}_D0_{pos}"] = P(
+                ls.d0,
+                "1",
+                "D at the wheel load from the line D = D0 + D1 (Fz - Fz_ref)/Fz_ref; "
+                f"fits at ({loads}) x Fz; {pos} {ch}",
+                source,
+            )
+            params[f"{ch}_D1_{pos}"] = P(
+                ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}", source
+            )
             params[f"{ch}_dD_dFz_{pos}"] = P(ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}", source)
         keys = tyre.defaulted_required
         params[f"tir_defaulted_coefficients_{pos}"] = P(
-            float(len(keys)), "1", f"required coefficients absent from {tyre.name} and taken from MFeval defaults "
-            f"(allow_defaults): {', '.join(keys) if keys else 'none'}", tyre.name)
+            float(len(keys)),
+            "1",
+            f"required coefficients absent from {tyre.name} and taken from MFeval defaults "
+            f"(allow_defaults): {', '.join(keys) if keys else 'none'}",
+            tyre.name,
+        )
         mine = axle_warnings[pos]
         params[f"tir_range_warnings_{pos}"] = P(
-            float(len(mine)), "1", "loads/slips/camber outside the .tir validity ranges (out_of_range = warn): "
-            + ("; ".join(mine) if mine else "none"), tyre.name)
-        params[f"wheel_load_{pos}"] = P(float(fz), "N", f"static vertical load per {pos} tyre used for the fits",
-                                        "static stage")
-        params[f"camber_{pos}"] = P(float(camber), "rad", f"static {pos} camber (negative: top towards the car centre)",
-                                    "vehicle XML")
+            float(len(mine)),
+            "1",
+            "loads/slips/camber outside the .tir validity ranges (out_of_range = warn): "
+            + ("; ".join(mine) if mine else "none"),
+            tyre.name,
+        )
+        params[f"wheel_load_{pos}"] = P(
+            float(fz), "N", f"static vertical load per {pos} tyre used for the fits", "static stage"
+        )
+        params[f"camber_{pos}"] = P(
+            float(camber), "rad", f"static {pos} camber (negative: top towards the car centre)", "vehicle XML"
+        )
         if "UNLOADED_RADIUS" in tyre.params and "VERTICAL_STIFFNESS" in tyre.params:
             tir = f"{tyre.name}"
-            params[f"unloaded_radius_{pos}"] = P(tyre.unloaded_radius_m, "m",
-                                                 f"free {pos} tyre radius ([DIMENSION] UNLOADED_RADIUS)", tir)
-            params[f"vertical_stiffness_{pos}"] = P(tyre.vertical_stiffness_n_per_m, "N/m",
-                                                    f"{pos} tyre vertical stiffness ([VERTICAL] VERTICAL_STIFFNESS)",
-                                                    tir)
-            params[f"loaded_radius_{pos}"] = P(float(loaded_radius_m(tyre, fz)), "m",
-                                               f"{pos} loaded radius R0 - Fz/Cz at the wheel load", tir)
-            params[f"rolling_radius_{pos}"] = P(float(effective_rolling_radius_m(tyre, fz)), "m",
-                                                f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load",
-                                                tir)
+            params[f"unloaded_radius_{pos}"] = P(
+                tyre.unloaded_radius_m, "m", f"free {pos} tyre radius ([DIMENSION] UNLOADED_RADIUS)", tir
+            )
+            params[f"vertical_stiffness_{pos}"] = P(
+                tyre.vertical_stiffness_n_per_m,
+                "N/m",
+                f"{pos} tyre vertical stiffness ([VERTICAL] VERTICAL_STIFFNESS)",
+                tir,
+            )
+            params[f"loaded_radius_{pos}"] = P(
+                float(loaded_radius_m(tyre, fz)), "m", f"{pos} loaded radius R0 - Fz/Cz at the wheel load", tir
+            )
+            params[f"rolling_radius_{pos}"] = P(
+                float(effective_rolling_radius_m(tyre, fz)),
+                "m",
+                f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load",
+                tir,
+            )
     detail = TyreFitDetail(fits=fits, load_sensitivity=sens, options=opt)
     warnings = tuple(w for pos in ("front", "rear") for w in axle_warnings[pos])
     return StageResult("tyre", params, metrics={"all_success": detail.all_success}, notes=warnings, detail=detail)
@@ -220,10 +267,14 @@ class TyreStage(Stage):
         static = inputs.upstream["static"].result
         car = inputs.car
         return compute_tyre_parameters(
-            read_tir(car.tyre_front.path), read_tir(car.tyre_rear.path),
-            wheel_load_front_n=static.value("wheel_load_front"), wheel_load_rear_n=static.value("wheel_load_rear"),
-            camber_front_rad=car.vehicle["front.static_camber"], camber_rear_rad=car.vehicle["rear.static_camber"],
-            options=options.fit_options())
+            read_tir(car.tyre_front.path),
+            read_tir(car.tyre_rear.path),
+            wheel_load_front_n=static.value("wheel_load_front"),
+            wheel_load_rear_n=static.value("wheel_load_rear"),
+            camber_front_rad=car.vehicle["front.static_camber"],
+            camber_rear_rad=car.vehicle["rear.static_camber"],
+            options=options.fit_options(),
+        )
 
     def figures(self, result: StageResult, folder) -> list:
         from carparam.tyre.plot import plot_tyre_fits

@@ -90,41 +90,90 @@ MF52_FITTYPS = (6, 21)
 #: Conversion factors to SI, per [UNITS] dimension, keyed by lower-case unit name.
 UNIT_FACTORS: dict[str, dict[str, float]] = {
     "LENGTH": {
-        "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0, "m": 1.0,
-        "millimeter": 1e-3, "millimeters": 1e-3, "millimetre": 1e-3, "millimetres": 1e-3, "mm": 1e-3,
-        "centimeter": 1e-2, "centimeters": 1e-2, "centimetre": 1e-2, "cm": 1e-2,
-        "kilometer": 1e3, "kilometre": 1e3, "km": 1e3,
-        "inch": 0.0254, "inches": 0.0254, "in": 0.0254,
-        "foot": 0.3048, "feet": 0.3048, "ft": 0.3048,
+        "meter": 1.0,
+        "meters": 1.0,
+        "metre": 1.0,
+        "metres": 1.0,
+        "m": 1.0,
+        "millimeter": 1e-3,
+        "millimeters": 1e-3,
+        "millimetre": 1e-3,
+        "millimetres": 1e-3,
+        "mm": 1e-3,
+        "centimeter": 1e-2,
+        "centimeters": 1e-2,
+        "centimetre": 1e-2,
+        "cm": 1e-2,
+        "kilometer": 1e3,
+        "kilometre": 1e3,
+        "km": 1e3,
+        "inch": 0.0254,
+        "inches": 0.0254,
+        "in": 0.0254,
+        "foot": 0.3048,
+        "feet": 0.3048,
+        "ft": 0.3048,
     },
     "FORCE": {
-        "newton": 1.0, "newtons": 1.0, "n": 1.0,
-        "kilonewton": 1e3, "kilonewtons": 1e3, "kn": 1e3,
-        "pound_force": 4.4482216152605, "lbf": 4.4482216152605,
-        "kilogram_force": 9.80665, "kgf": 9.80665,
+        "newton": 1.0,
+        "newtons": 1.0,
+        "n": 1.0,
+        "kilonewton": 1e3,
+        "kilonewtons": 1e3,
+        "kn": 1e3,
+        "pound_force": 4.4482216152605,
+        "lbf": 4.4482216152605,
+        "kilogram_force": 9.80665,
+        "kgf": 9.80665,
     },
     "ANGLE": {
-        "radian": 1.0, "radians": 1.0, "rad": 1.0,
-        "degree": math.pi / 180.0, "degrees": math.pi / 180.0, "deg": math.pi / 180.0,
+        "radian": 1.0,
+        "radians": 1.0,
+        "rad": 1.0,
+        "degree": math.pi / 180.0,
+        "degrees": math.pi / 180.0,
+        "deg": math.pi / 180.0,
     },
     "MASS": {
-        "kg": 1.0, "kilogram": 1.0, "kilograms": 1.0,
-        "gram": 1e-3, "grams": 1e-3, "g": 1e-3,
-        "tonne": 1e3, "tonnes": 1e3, "t": 1e3,
-        "pound_mass": 0.45359237, "lbm": 0.45359237,
+        "kg": 1.0,
+        "kilogram": 1.0,
+        "kilograms": 1.0,
+        "gram": 1e-3,
+        "grams": 1e-3,
+        "g": 1e-3,
+        "tonne": 1e3,
+        "tonnes": 1e3,
+        "t": 1e3,
+        "pound_mass": 0.45359237,
+        "lbm": 0.45359237,
     },
     "TIME": {
-        "second": 1.0, "seconds": 1.0, "sec": 1.0, "s": 1.0,
-        "millisecond": 1e-3, "milliseconds": 1e-3, "ms": 1e-3,
-        "minute": 60.0, "minutes": 60.0, "min": 60.0,
-        "hour": 3600.0, "hours": 3600.0, "h": 3600.0,
+        "second": 1.0,
+        "seconds": 1.0,
+        "sec": 1.0,
+        "s": 1.0,
+        "millisecond": 1e-3,
+        "milliseconds": 1e-3,
+        "ms": 1e-3,
+        "minute": 60.0,
+        "minutes": 60.0,
+        "min": 60.0,
+        "hour": 3600.0,
+        "hours": 3600.0,
+        "h": 3600.0,
     },
     "PRESSURE": {
-        "pascal": 1.0, "pascals": 1.0, "pa": 1.0,
-        "kilopascal": 1e3, "kpa": 1e3,
-        "megapascal": 1e6, "mpa": 1e6,
-        "bar": 1e5, "mbar": 1e2,
-        "psi": 6894.757293168, "pound_per_square_inch": 6894.757293168,
+        "pascal": 1.0,
+        "pascals": 1.0,
+        "pa": 1.0,
+        "kilopascal": 1e3,
+        "kpa": 1e3,
+        "megapascal": 1e6,
+        "mpa": 1e6,
+        "bar": 1e5,
+        "mbar": 1e2,
+        "psi": 6894.757293168,
+        "pound_per_square_inch": 6894.757293168,
     },
 }
 
@@ -132,17 +181,34 @@ UNIT_FACTORS: dict[str, dict[str, float]] = {
 #: Keys not listed here are dimensionless (see module docstring).
 UNIT_DIMENSIONS: dict[str, dict[str, int]] = {
     # lengths
-    **{k: {"LENGTH": 1} for k in (
-        "UNLOADED_RADIUS", "WIDTH", "RIM_RADIUS", "RIM_WIDTH", "BOTTOMING_RADIUS",
-        "ROAD_INCREMENT", "BOTTOM_OFFST", "ELLIPS_MAX_STEP")},
+    **{
+        k: {"LENGTH": 1}
+        for k in (
+            "UNLOADED_RADIUS",
+            "WIDTH",
+            "RIM_RADIUS",
+            "RIM_WIDTH",
+            "BOTTOMING_RADIUS",
+            "ROAD_INCREMENT",
+            "BOTTOM_OFFST",
+            "ELLIPS_MAX_STEP",
+        )
+    },
     # speeds
     **{k: {"LENGTH": 1, "TIME": -1} for k in ("LONGVL", "VXLOW")},
     # forces
     **{k: {"FORCE": 1} for k in ("FNOMIN", "FZMIN", "FZMAX")},
     # stiffnesses and damping
-    **{k: {"FORCE": 1, "LENGTH": -1} for k in (
-        "VERTICAL_STIFFNESS", "LONGITUDINAL_STIFFNESS", "LATERAL_STIFFNESS", "BOTTOM_STIFF",
-        "DYNAMIC_STIFFNESS")},
+    **{
+        k: {"FORCE": 1, "LENGTH": -1}
+        for k in (
+            "VERTICAL_STIFFNESS",
+            "LONGITUDINAL_STIFFNESS",
+            "LATERAL_STIFFNESS",
+            "BOTTOM_STIFF",
+            "DYNAMIC_STIFFNESS",
+        )
+    },
     **{k: {"FORCE": 1, "TIME": 1, "LENGTH": -1} for k in ("VERTICAL_DAMPING", "DYNAMIC_DAMPING")},
     "YAW_STIFFNESS": {"FORCE": 1, "LENGTH": 1, "ANGLE": -1},
     # angles
@@ -159,55 +225,192 @@ UNIT_DIMENSIONS: dict[str, dict[str, int]] = {
 #: here also default to 1 (see :data:`SCALING_KEYS`).
 MF52_DEFAULTS: dict[str, float] = {
     # [MODEL]
-    "LONGVL": 16.7, "VXLOW": 1.0,
+    "LONGVL": 16.7,
+    "VXLOW": 1.0,
     # [OPERATING_CONDITIONS]
-    "INFLPRES": 220000.0, "NOMPRES": 220000.0,
+    "INFLPRES": 220000.0,
+    "NOMPRES": 220000.0,
     # ranges
-    "FZMIN": 100.0, "FZMAX": 10000.0,
-    "KPUMIN": -1.5, "KPUMAX": 1.5,
-    "ALPMIN": -1.5, "ALPMAX": 1.5,
-    "CAMMIN": -0.175, "CAMMAX": 0.175,
+    "FZMIN": 100.0,
+    "FZMAX": 10000.0,
+    "KPUMIN": -1.5,
+    "KPUMAX": 1.5,
+    "ALPMIN": -1.5,
+    "ALPMAX": 1.5,
+    "CAMMIN": -0.175,
+    "CAMMAX": 0.175,
     # longitudinal
-    "PCX1": 1.65, "PDX1": 1.3, "PDX2": -0.15, "PDX3": 0.0,
-    "PEX1": 0.0, "PEX2": 0.0, "PEX3": 0.0, "PEX4": 0.0,
-    "PKX1": 20.0, "PKX2": 0.0, "PKX3": 0.0,
-    "PHX1": 0.0, "PHX2": 0.0, "PVX1": 0.0, "PVX2": 0.0,
-    "RBX1": 20.0, "RBX2": 15.0, "RCX1": 1.0, "REX1": 0.0, "REX2": 0.0, "RHX1": 0.0,
+    "PCX1": 1.65,
+    "PDX1": 1.3,
+    "PDX2": -0.15,
+    "PDX3": 0.0,
+    "PEX1": 0.0,
+    "PEX2": 0.0,
+    "PEX3": 0.0,
+    "PEX4": 0.0,
+    "PKX1": 20.0,
+    "PKX2": 0.0,
+    "PKX3": 0.0,
+    "PHX1": 0.0,
+    "PHX2": 0.0,
+    "PVX1": 0.0,
+    "PVX2": 0.0,
+    "RBX1": 20.0,
+    "RBX2": 15.0,
+    "RCX1": 1.0,
+    "REX1": 0.0,
+    "REX2": 0.0,
+    "RHX1": 0.0,
     # lateral
-    "PCY1": 1.3, "PDY1": 1.1, "PDY2": -0.15, "PDY3": 0.0,
-    "PEY1": 0.0, "PEY2": 0.0, "PEY3": 0.0, "PEY4": 0.0,
-    "PKY1": -20.0, "PKY2": 1.0, "PKY3": 0.0,
-    "PHY1": 0.0, "PHY2": 0.0, "PHY3": 0.0,
-    "PVY1": 0.0, "PVY2": 0.0, "PVY3": 0.0, "PVY4": 0.0,
-    "RBY1": 10.0, "RBY2": 10.0, "RBY3": 0.0, "RCY1": 1.0, "REY1": 0.0, "REY2": 0.0,
-    "RHY1": 0.0, "RHY2": 0.0,
-    "RVY1": 0.0, "RVY2": 0.0, "RVY3": 0.0, "RVY4": 20.0, "RVY5": 2.0, "RVY6": 10.0,
+    "PCY1": 1.3,
+    "PDY1": 1.1,
+    "PDY2": -0.15,
+    "PDY3": 0.0,
+    "PEY1": 0.0,
+    "PEY2": 0.0,
+    "PEY3": 0.0,
+    "PEY4": 0.0,
+    "PKY1": -20.0,
+    "PKY2": 1.0,
+    "PKY3": 0.0,
+    "PHY1": 0.0,
+    "PHY2": 0.0,
+    "PHY3": 0.0,
+    "PVY1": 0.0,
+    "PVY2": 0.0,
+    "PVY3": 0.0,
+    "PVY4": 0.0,
+    "RBY1": 10.0,
+    "RBY2": 10.0,
+    "RBY3": 0.0,
+    "RCY1": 1.0,
+    "REY1": 0.0,
+    "REY2": 0.0,
+    "RHY1": 0.0,
+    "RHY2": 0.0,
+    "RVY1": 0.0,
+    "RVY2": 0.0,
+    "RVY3": 0.0,
+    "RVY4": 20.0,
+    "RVY5": 2.0,
+    "RVY6": 10.0,
 }
 
 #: Scaling factors; every one defaults to 1 when absent.
 SCALING_KEYS: tuple[str, ...] = (
-    "LFZO", "LCX", "LMUX", "LEX", "LKX", "LHX", "LVX", "LGAX",
-    "LCY", "LMUY", "LEY", "LKY", "LHY", "LVY", "LGAY",
-    "LTR", "LRES", "LGAZ", "LXAL", "LYKA", "LVYKA", "LS", "LSGKP", "LSGAL", "LGYR",
-    "LMX", "LVMX", "LMY", "LKYC", "LKZC", "LCZ", "LIP", "LMP", "LKG",
+    "LFZO",
+    "LCX",
+    "LMUX",
+    "LEX",
+    "LKX",
+    "LHX",
+    "LVX",
+    "LGAX",
+    "LCY",
+    "LMUY",
+    "LEY",
+    "LKY",
+    "LHY",
+    "LVY",
+    "LGAY",
+    "LTR",
+    "LRES",
+    "LGAZ",
+    "LXAL",
+    "LYKA",
+    "LVYKA",
+    "LS",
+    "LSGKP",
+    "LSGAL",
+    "LGYR",
+    "LMX",
+    "LVMX",
+    "LMY",
+    "LKYC",
+    "LKZC",
+    "LCZ",
+    "LIP",
+    "LMP",
+    "LKG",
 )
 
 #: Section of each key a FITTYP 6 / 21 (MF5.2) file must hold, in the order messages list them.
 MF52_REQUIRED: dict[str, str] = {
-    "LONGVL": "MODEL", "VXLOW": "MODEL",
+    "LONGVL": "MODEL",
+    "VXLOW": "MODEL",
     "UNLOADED_RADIUS": "DIMENSION",
     "VERTICAL_STIFFNESS": "VERTICAL",
-    "KPUMIN": "LONG_SLIP_RANGE", "KPUMAX": "LONG_SLIP_RANGE",
-    "ALPMIN": "SLIP_ANGLE_RANGE", "ALPMAX": "SLIP_ANGLE_RANGE",
-    "CAMMIN": "INCLINATION_ANGLE_RANGE", "CAMMAX": "INCLINATION_ANGLE_RANGE",
-    "FZMIN": "VERTICAL_FORCE_RANGE", "FZMAX": "VERTICAL_FORCE_RANGE",
-    **{k: "LONGITUDINAL_COEFFICIENTS" for k in (
-        "PCX1", "PDX1", "PDX2", "PDX3", "PEX1", "PEX2", "PEX3", "PEX4", "PKX1", "PKX2", "PKX3",
-        "PHX1", "PHX2", "PVX1", "PVX2", "RBX1", "RBX2", "RCX1", "REX1", "REX2", "RHX1")},
-    **{k: "LATERAL_COEFFICIENTS" for k in (
-        "PCY1", "PDY1", "PDY2", "PDY3", "PEY1", "PEY2", "PEY3", "PEY4", "PKY1", "PKY2", "PKY3",
-        "PHY1", "PHY2", "PHY3", "PVY1", "PVY2", "PVY3", "PVY4", "RBY1", "RBY2", "RBY3", "RCY1",
-        "REY1", "REY2", "RHY1", "RHY2", "RVY1", "RVY2", "RVY3", "RVY4", "RVY5", "RVY6")},
+    "KPUMIN": "LONG_SLIP_RANGE",
+    "KPUMAX": "LONG_SLIP_RANGE",
+    "ALPMIN": "SLIP_ANGLE_RANGE",
+    "ALPMAX": "SLIP_ANGLE_RANGE",
+    "CAMMIN": "INCLINATION_ANGLE_RANGE",
+    "CAMMAX": "INCLINATION_ANGLE_RANGE",
+    "FZMIN": "VERTICAL_FORCE_RANGE",
+    "FZMAX": "VERTICAL_FORCE_RANGE",
+    **{
+        k: "LONGITUDINAL_COEFFICIENTS"
+        for k in (
+            "PCX1",
+            "PDX1",
+            "PDX2",
+            "PDX3",
+            "PEX1",
+            "PEX2",
+            "PEX3",
+            "PEX4",
+            "PKX1",
+            "PKX2",
+            "PKX3",
+            "PHX1",
+            "PHX2",
+            "PVX1",
+            "PVX2",
+            "RBX1",
+            "RBX2",
+            "RCX1",
+            "REX1",
+            "REX2",
+            "RHX1",
+        )
+    },
+    **{
+        k: "LATERAL_COEFFICIENTS"
+        for k in (
+            "PCY1",
+            "PDY1",
+            "PDY2",
+            "PDY3",
+            "PEY1",
+            "PEY2",
+            "PEY3",
+            "PEY4",
+            "PKY1",
+            "PKY2",
+            "PKY3",
+            "PHY1",
+            "PHY2",
+            "PHY3",
+            "PVY1",
+            "PVY2",
+            "PVY3",
+            "PVY4",
+            "RBY1",
+            "RBY2",
+            "RBY3",
+            "RCY1",
+            "REY1",
+            "REY2",
+            "RHY1",
+            "RHY2",
+            "RVY1",
+            "RVY2",
+            "RVY3",
+            "RVY4",
+            "RVY5",
+            "RVY6",
+        )
+    },
 }
 
 #: Keys that are optional by definition and take a documented default when absent [SI]
@@ -269,8 +472,7 @@ class TyreProperties:
         try:
             return self.params[key]
         except KeyError:
-            raise InputFileError(f"{key} is missing; expected a numeric value in the .tir file",
-                                 self.source) from None
+            raise InputFileError(f"{key} is missing; expected a numeric value in the .tir file", self.source) from None
 
     @property
     def defaulted_required(self) -> tuple[str, ...]:
@@ -383,8 +585,9 @@ def read_tir(path, *, allow_defaults: bool | Collection[str] = False) -> TyrePro
         raise InputFileError(f"cannot read tyre property file: {exc.strerror}", path) from None
     if b"\x00" in raw[:65536]:
         # never echo any of it: a binary file (or something else entirely) named as a tyre file
-        raise InputFileError("is not a .tir text file (binary content); expected a TYDEX/ADAMS tyre "
-                             "property file", path)
+        raise InputFileError(
+            "is not a .tir text file (binary content); expected a TYDEX/ADAMS tyre property file", path
+        )
     text = raw.decode("utf-8", errors="replace")
     return parse_tir(text, source=str(path), allow_defaults=allow_defaults)
 
@@ -418,8 +621,7 @@ def _to_float(text: str) -> float:
     return value
 
 
-def parse_tir(text: str, source: str = "<string>", *,
-              allow_defaults: bool | Collection[str] = False) -> TyreProperties:
+def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Collection[str] = False) -> TyreProperties:
     """Parse the text of a .tir file (see :func:`read_tir`).
 
     Parameters
@@ -473,18 +675,24 @@ def parse_tir(text: str, source: str = "<string>", *,
                     raise InputFileError(
                         f"{name} does not look like a .tir file (line {lineno} comes before any [SECTION] or "
                         "KEY = value line and is neither); expected a TYDEX/ADAMS tyre property file",
-                        source, lineno) from None
+                        source,
+                        lineno,
+                    ) from None
                 raise InputFileError(
-                    f"{name} [{section}] row {body!r} is neither 'KEY = value' nor a row of numbers",
-                    source, lineno) from None
+                    f"{name} [{section}] row {body!r} is neither 'KEY = value' nor a row of numbers", source, lineno
+                ) from None
             tables.setdefault(section, []).append(row)
             continue
         key, value = (s.strip() for s in body.split("=", 1))
         key = key.upper()
         if not _KEY_RE.match(key) and not section and not raw_values and not strings:
-            raise InputFileError(f"{name} does not look like a .tir file (line {lineno} comes before any "
-                                 "[SECTION] and is not a .tir KEY = value line); expected a TYDEX/ADAMS tyre "
-                                 "property file", source, lineno)
+            raise InputFileError(
+                f"{name} does not look like a .tir file (line {lineno} comes before any "
+                "[SECTION] and is not a .tir KEY = value line); expected a TYDEX/ADAMS tyre "
+                "property file",
+                source,
+                lineno,
+            )
         if not _KEY_RE.match(key):
             raise InputFileError(f"{name} [{section}] key {key!r} is not a valid .tir key", source, lineno)
         sections.setdefault(section, []).append(key)
@@ -496,22 +704,27 @@ def parse_tir(text: str, source: str = "<string>", *,
                 strings[key] = sval
             continue
         if value[:1] in "'\"":
-            raise InputFileError(f"{name} [{section}] {key} = {value}: unterminated quoted string",
-                                 source, lineno)
+            raise InputFileError(f"{name} [{section}] {key} = {value}: unterminated quoted string", source, lineno)
         try:
             num = _to_float(value)
         except ValueError:
             if not section and not raw_values and not strings:
-                raise InputFileError(f"{name} does not look like a .tir file (line {lineno}, before any "
-                                     "[SECTION], holds a non-numeric KEY = value); expected a TYDEX/ADAMS tyre "
-                                     "property file", source, lineno) from None
-            raise InputFileError(
-                f"{name} [{section}] {key} = {value!r}; expected a number", source, lineno) from None
+                raise InputFileError(
+                    f"{name} does not look like a .tir file (line {lineno}, before any "
+                    "[SECTION], holds a non-numeric KEY = value); expected a TYDEX/ADAMS tyre "
+                    "property file",
+                    source,
+                    lineno,
+                ) from None
+            raise InputFileError(f"{name} [{section}] {key} = {value!r}; expected a number", source, lineno) from None
         if key in raw_values and raw_values[key][0] != num:
             prev = raw_values[key]
             raise InputFileError(
                 f"{name} [{section}] {key} = {num:g} repeats [{prev[1]}] {key} = {prev[0]:g} "
-                f"(line {prev[2]}) with another value; expected one value", source, lineno)
+                f"(line {prev[2]}) with another value; expected one value",
+                source,
+                lineno,
+            )
         raw_values[key] = (num, section, lineno)
 
     # ---- model version -------------------------------------------------------------------
@@ -522,17 +735,22 @@ def parse_tir(text: str, source: str = "<string>", *,
         if fittyp in (61, 62):
             raise InputFileError(
                 f"{name} [MODEL] FITTYP = {fittyp} is MF6.{fittyp - 60}; expected 6 or 21 (MF5.2): "
-                "this reader and model implement MF5.2 only", source, fitline)
+                "this reader and model implement MF5.2 only",
+                source,
+                fitline,
+            )
         if fittyp not in MF52_FITTYPS or fitval != fittyp:
             raise InputFileError(
-                f"{name} [MODEL] FITTYP = {fitval:g} is not supported; expected 6 or 21 (MF5.2)",
-                source, fitline)
+                f"{name} [MODEL] FITTYP = {fitval:g} is not supported; expected 6 or 21 (MF5.2)", source, fitline
+            )
         model_kind = "MF5.2"
     else:
         if any(f in fmt.replace(" ", "") for f in _REFUSED_FORMATS):
             raise InputFileError(
                 f"{name} [MODEL] PROPERTY_FILE_FORMAT = '{fmt}' without FITTYP is an MF6.x file; "
-                "expected MF5.2 / PAC2002", source)
+                "expected MF5.2 / PAC2002",
+                source,
+            )
         fittyp = 6
         model_kind = "PAC2002"
 
@@ -546,8 +764,9 @@ def parse_tir(text: str, source: str = "<string>", *,
         key = unit.replace(" ", "_")
         if key not in table:
             raise InputFileError(
-                f"{name} [UNITS] {dim} = '{unit}' is not a known unit; expected one of "
-                f"{', '.join(sorted(set(table)))}", source)
+                f"{name} [UNITS] {dim} = '{unit}' is not a known unit; expected one of {', '.join(sorted(set(table)))}",
+                source,
+            )
         factors[dim] = table[key]
 
     params: dict[str, float] = {}
@@ -568,8 +787,7 @@ def parse_tir(text: str, source: str = "<string>", *,
             params[adams] = params[tno]
 
     if "FNOMIN" not in params:
-        raise InputFileError(f"{name} [VERTICAL] FNOMIN is missing; expected the nominal wheel load > 0 N",
-                             source)
+        raise InputFileError(f"{name} [VERTICAL] FNOMIN is missing; expected the nominal wheel load > 0 N", source)
 
     # ---- completeness ---------------------------------------------------------------------------
     defaulted: list[str] = []
@@ -586,12 +804,17 @@ def parse_tir(text: str, source: str = "<string>", *,
         for k in refused:
             by_section.setdefault(MF52_REQUIRED[k], []).append(k)
         listing = "; ".join(f"[{sec}] {', '.join(keys)}" for sec, keys in by_section.items())
-        hint = ("" if all(k in MF52_DEFAULTS for k in refused) else
-                " (UNLOADED_RADIUS and VERTICAL_STIFFNESS have no default)")
+        hint = (
+            ""
+            if all(k in MF52_DEFAULTS for k in refused)
+            else " (UNLOADED_RADIUS and VERTICAL_STIFFNESS have no default)"
+        )
         raise InputFileError(
             f"{name} (FITTYP {fittyp}, {model_kind}) lacks {len(refused)} required key(s): {listing}; "
             f"expected every coefficient MF5.2 needs. To fill them from MFeval defaults instead, "
-            f"allow named defaults (allow_defaults){hint}", source)
+            f"allow named defaults (allow_defaults){hint}",
+            source,
+        )
     for key in missing:
         params[key] = MF52_DEFAULTS[key]
         defaulted.append(key)
@@ -607,29 +830,40 @@ def parse_tir(text: str, source: str = "<string>", *,
         if key in params and not ok(params[key]):
             sec, line = where(key)
             shown = f"{params[key]:g}{' ' + unit if unit else ''}"
-            problems.append((f"{sec}{key} = {shown}{' (default)' if key in defaulted else ''}; "
-                             f"expected {expected}", line))
+            problems.append(
+                (f"{sec}{key} = {shown}{' (default)' if key in defaulted else ''}; expected {expected}", line)
+            )
 
     need("FNOMIN", lambda v: v > 0.0, "> 0", "N")
     need("LFZO", lambda v: v > 0.0, "> 0")
     need("UNLOADED_RADIUS", lambda v: v > 0.0, "> 0 m", "m")
     need("WIDTH", lambda v: v > 0.0, "> 0 m", "m")
-    need("RIM_RADIUS", lambda v: 0.0 < v < params.get("UNLOADED_RADIUS", math.inf) or params.get(
-        "UNLOADED_RADIUS", 1.0) <= 0.0,
-         "> 0 m and below UNLOADED_RADIUS", "m")
+    need(
+        "RIM_RADIUS",
+        lambda v: 0.0 < v < params.get("UNLOADED_RADIUS", math.inf) or params.get("UNLOADED_RADIUS", 1.0) <= 0.0,
+        "> 0 m and below UNLOADED_RADIUS",
+        "m",
+    )
     need("VERTICAL_STIFFNESS", lambda v: v > 0.0, "> 0 N/m", "N/m")
     need("VERTICAL_DAMPING", lambda v: v >= 0.0, ">= 0 N s/m", "N s/m")
     need("LONGVL", lambda v: v > 0.0, "> 0 m/s (the measurement speed)", "m/s")
     need("VXLOW", lambda v: v > 0.0, "> 0 m/s", "m/s")
     need("FZMIN", lambda v: v >= 0.0, ">= 0 N", "N")
-    for lo, hi, unit in (("FZMIN", "FZMAX", "N"), ("KPUMIN", "KPUMAX", ""), ("ALPMIN", "ALPMAX", "rad"),
-                         ("CAMMIN", "CAMMAX", "rad")):
+    for lo, hi, unit in (
+        ("FZMIN", "FZMAX", "N"),
+        ("KPUMIN", "KPUMAX", ""),
+        ("ALPMIN", "ALPMAX", "rad"),
+        ("CAMMIN", "CAMMAX", "rad"),
+    ):
         need(hi, lambda v, lo=lo: v > params[lo], f"> {lo} = {params[lo]:g}{' ' + unit if unit else ''}", unit)
     for key in ("INFLPRES", "NOMPRES"):
         need(key, lambda v: v > 0.0, "> 0 Pa", "Pa")
     if problems:
-        text_ = problems[0][0] if len(problems) == 1 else "; ".join(
-            msg + (f" (line {line})" if line else "") for msg, line in problems)
+        text_ = (
+            problems[0][0]
+            if len(problems) == 1
+            else "; ".join(msg + (f" (line {line})" if line else "") for msg, line in problems)
+        )
         raise InputFileError(f"{name} {text_}", source, problems[0][1])
 
     # ---- optional keys with a documented default ----------------------------------------------
@@ -670,8 +904,15 @@ def parse_tir(text: str, source: str = "<string>", *,
 RANGE_POLICIES = ("error", "warn")
 
 
-def check_operating_range(tyre: TyreProperties, *, loads_n, kappa_range=None, alpha_range_rad=None,
-                          inclination_rad=None, policy: str = "error") -> tuple[str, ...]:
+def check_operating_range(
+    tyre: TyreProperties,
+    *,
+    loads_n,
+    kappa_range=None,
+    alpha_range_rad=None,
+    inclination_rad=None,
+    policy: str = "error",
+) -> tuple[str, ...]:
     """Check the loads, slips and inclinations a stage evaluates against the file's ranges.
 
     MF-Tyre saturates its inputs at FZMAX, KPUMIN/KPUMAX, ALPMIN/ALPMAX and CAMMIN/CAMMAX; a
@@ -717,10 +958,12 @@ def check_operating_range(tyre: TyreProperties, *, loads_n, kappa_range=None, al
         low, high = float(arr.min()), float(arr.max())
         if low < lo or high > hi:
             bad = low if low < lo else high
-            out.append(f"{tyre.name}: {what} {bad:g} {unit} used by the stage lies outside "
-                       f"[{lo_key}, {hi_key}] = [{lo:g}, {hi:g}] {unit}"
-                       f"{' (defaulted)' if lo_key in tyre.defaulted or hi_key in tyre.defaulted else ''}; "
-                       f"MF5.2 would be clipped or extrapolated there")
+            out.append(
+                f"{tyre.name}: {what} {bad:g} {unit} used by the stage lies outside "
+                f"[{lo_key}, {hi_key}] = [{lo:g}, {hi:g}] {unit}"
+                f"{' (defaulted)' if lo_key in tyre.defaulted or hi_key in tyre.defaulted else ''}; "
+                f"MF5.2 would be clipped or extrapolated there"
+            )
 
     check("wheel load", loads_n, "FZMIN", "FZMAX", "N")
     if kappa_range is not None:
@@ -730,6 +973,9 @@ def check_operating_range(tyre: TyreProperties, *, loads_n, kappa_range=None, al
     if inclination_rad is not None:
         check("inclination angle", inclination_rad, "CAMMIN", "CAMMAX", "rad")
     if out and policy == "error":
-        raise InputFileError("; ".join(out) + ". Widen the stage's range, fix the file, or set the "
-                             "tyre stage's out_of_range = \"warn\" to accept it", tyre.source)
+        raise InputFileError(
+            "; ".join(out) + ". Widen the stage's range, fix the file, or set the "
+            'tyre stage\'s out_of_range = "warn" to accept it',
+            tyre.source,
+        )
     return tuple(out)
