@@ -13,7 +13,7 @@ export PREFECT_HOME := $(CURDIR)/.prefect
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PYTHONUNBUFFERED := 1
 
-.PHONY: all setup fmus run server stop-server test bench serve watch clean
+.PHONY: all setup fmus run server stop-server test lint bench serve watch clean
 
 all: run
 
@@ -54,7 +54,12 @@ serve: fmus server
 watch: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch
 
-test: fmus
+# ruff (lint + format check), configured in pyproject.toml; run by `make test` and so by CI
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
+test: lint fmus
 	$(PY) -m pytest -q -rs
 
 bench: fmus server
