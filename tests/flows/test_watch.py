@@ -237,7 +237,9 @@ def test_notifications_reach_a_file_outside_the_car_folder(two_cars, tmp_path):
     outside.mkdir()
     shutil.copy(ref / "vehicle.xml", outside / "vehicle.xml")
     toml = hybrid / "car.toml"
-    text = toml.read_text().replace('vehicle_xml = "../f3-ref/vehicle.xml"', f'vehicle_xml = "{outside / "vehicle.xml"}"')
+    text = toml.read_text().replace(
+        'vehicle_xml = "../f3-ref/vehicle.xml"', f'vehicle_xml = "{outside / "vehicle.xml"}"'
+    )
     # a file outside the car folder must lie in a declared allowed root
     toml.write_text(text.replace('allowed_roots = ["../f3-ref"]', f'allowed_roots = ["../f3-ref", "{outside}"]'))
     w, seen = _watcher([hybrid], tmp_path)
