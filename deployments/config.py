@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 from carparam.errors import InputFileError
 from carparam.tomlfile import read_toml
@@ -25,7 +26,7 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 CONFIG_PATH = PROJECT_ROOT / "deployments" / "serve.toml"
 
 #: defaults of the serve configuration (one place)
-DEFAULTS = {"cars": ["data/cars/*"], "out": "out", "cron": "0 2 * * *", "timezone": "UTC"}
+DEFAULTS: dict[str, Any] = {"cars": ["data/cars/*"], "out": "out", "cron": "0 2 * * *", "timezone": "UTC"}
 
 
 def read_serve_config(path: str | os.PathLike | None = None) -> dict:

@@ -18,13 +18,14 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import Any
 
 from carparam.links import ENV_BASE_URL, ENV_ROOT
 
 __all__ = ["DEFAULTS", "FileServer", "main"]
 
 #: file server settings (one place)
-DEFAULTS = {"host": "127.0.0.1", "port": 4280}
+DEFAULTS: dict[str, Any] = {"host": "127.0.0.1", "port": 4280}
 
 
 class _Handler(http.server.SimpleHTTPRequestHandler):

@@ -26,6 +26,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
@@ -34,7 +35,7 @@ os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 __all__ = ["DEFAULTS", "build_deployments", "main"]
 
 #: serving settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "car": "data/cars/f3-ref",
     "out": "out",
     "cron": "0 2 * * *",

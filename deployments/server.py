@@ -24,11 +24,12 @@ import sys
 import time
 import urllib.request
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 
 #: server settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "port": 4200,
     "marker_variable": "carparam-server",  # Prefect variable holding the project marker
     "http_timeout_s": 2.0,

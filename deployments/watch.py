@@ -38,6 +38,7 @@ import time
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from carparam.atomic import atomic_write_text
 from carparam.car import sha256_file as _sha256
@@ -51,7 +52,7 @@ __all__ = ["DEFAULTS", "EVENT", "CarChange", "find_cars", "car_id", "scan_car", 
 EVENT = "carparam.car.changed"
 
 #: watcher settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "suffixes": (".xml", ".tir", ".fmu", ".toml", ".csv"),
     "debounce_ms": 400,  # watchfiles: group the events of one save
     "rust_timeout_ms": 500,  # watchfiles: how often the stop flag is checked

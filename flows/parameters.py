@@ -13,7 +13,7 @@ arguments against the shell's folder first, as every command does.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import Field
 
@@ -32,7 +32,7 @@ __all__ = [
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 #: defaults of the flow parameters (one place)
-DEFAULTS = {"car": "data/cars/f3-ref", "out": "out", "n_jobs": 2, "dask_address": None}
+DEFAULTS: dict[str, Any] = {"car": "data/cars/f3-ref", "out": "out", "n_jobs": 2, "dask_address": None}
 
 CarFolder = Annotated[
     str,

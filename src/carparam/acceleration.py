@@ -539,7 +539,7 @@ class AccelerationOptions(StageOptions):
         return {} if self.start_speed_m_s is None else {"start_speed_m_s": self.start_speed_m_s}
 
 
-class AccelerationStage(Stage):
+class AccelerationStage(Stage[AccelerationOptions]):
     """Straight-line acceleration FMU run, shift spikes removed by the clutch signal, cross-checked
     with the engine-map envelope of the same vehicle."""
 

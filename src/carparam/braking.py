@@ -93,7 +93,7 @@ class BrakingOptions(StageOptions):
     brake_bias_front: float = Field(gt=0.0, lt=1.0, description="front share of the brake balance, e.g. 0.6")
 
 
-class BrakingStage(Stage):
+class BrakingStage(Stage[BrakingOptions]):
     """Maximum brake torque per axle from the XML's brake system and the run's pressure and bias."""
 
     name = "braking"

@@ -16,6 +16,7 @@ from __future__ import annotations
 import socket
 import threading
 from dataclasses import dataclass
+from typing import Any
 from urllib.parse import urlsplit
 
 from carparam.errors import CarparamError
@@ -30,7 +31,7 @@ __all__ = [
 ]
 
 #: cluster check settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "schemes": ("tcp", "tls"),
     "timeout_s": 5.0,  # TCP connect and Dask handshake, each [s]
 }

@@ -76,7 +76,7 @@ def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None 
     )
 
 
-class ConsistencyStage(Stage):
+class ConsistencyStage(Stage[ConsistencyOptions]):
     """Simplified model vs full vehicle on the reference manoeuvres."""
 
     name = "consistency"

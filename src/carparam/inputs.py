@@ -17,9 +17,13 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from carparam.car import load_car, sha256_file
 from carparam.errors import CarparamError, InputFileError
+
+if TYPE_CHECKING:  # the vehicle reader is imported where the XML is read
+    from carparam.vehicle import VehicleParameters
 
 __all__ = [
     "FileRecord",
@@ -127,7 +131,7 @@ class CarInputs:
     tyre_rear: FileRecord
     experiments: dict
     options: dict
-    vehicle: object = field(repr=False)
+    vehicle: VehicleParameters = field(repr=False)
     vehicle_overrides: dict = field(default_factory=dict)
 
     @classmethod

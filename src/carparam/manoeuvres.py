@@ -949,7 +949,7 @@ def plot_gg(res: ReferenceManoeuvres):
 
 
 # ------------------------------------------------------------------------------ the stage
-class ReferenceManoeuvresStage(Stage):
+class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
     """The reference car driven through the reference manoeuvres (the truth of the consistency check)."""
 
     name = "reference_manoeuvres"

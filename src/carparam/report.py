@@ -13,6 +13,7 @@ import html
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from carparam.atomic import atomic_write_text
 from carparam.rundiff import DEFAULTS as DIFF_DEFAULTS
@@ -38,7 +39,7 @@ __all__ = [
 ]
 
 #: report settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "filename": "report.html",
     "digits": 6,  # significant digits of values in the tables
     "embed_figures": True,  # PNGs as data URIs (self-contained) in addition to the relative link

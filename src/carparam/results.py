@@ -23,6 +23,7 @@ Names follow ``docs/nomenclature.md``: axle or corner last, units never in a nam
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 __all__ = ["ParameterValue", "Curve", "Fit", "Table", "OutputFile", "StageResult"]
 
@@ -234,7 +235,7 @@ class StageResult:
     files: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
     notes: tuple = ()
-    detail: object = field(default=None, repr=False, compare=False)
+    detail: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         names = list(self.parameters) + list(self.curves) + list(self.fits)

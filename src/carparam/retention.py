@@ -25,13 +25,14 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from carparam.errors import CarparamError
 
 __all__ = ["DEFAULTS", "RunInProgress", "GcPlan", "run_lock", "plan_gc", "collect_garbage"]
 
 #: retention settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "keep": 20,  # archived runs kept by default [-]
     "lock_name": ".run.lock",  # in out/<car>/
     "lock_poll_s": 0.2,  # how often a waiting collector retries the lock [s]

@@ -24,6 +24,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from carparam.errors import InputFileError
 
@@ -49,7 +50,7 @@ __all__ = [
 ]
 
 #: comparison tolerances and display settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     # significance threshold: relative changes at or below it count as equal [-]. 1e-6 (0.0001 %)
     # hides the noise of re-derived numbers (solver tolerances: IPOPT fits ~1e-8 relative, FMU settling)
     # and is far below any edit a person makes to an input (the XML holds 3-4 significant digits)

@@ -40,7 +40,7 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, Generic, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
@@ -241,8 +241,12 @@ class StageInputs:
 # ----------------------------------------------------------------------------- the stage
 
 
-class Stage:
-    """Base class of every stage (see the module docstring)."""
+#: the options model a stage's :meth:`Stage.run` takes
+OptionsT = TypeVar("OptionsT", bound=StageOptions)
+
+
+class Stage(Generic[OptionsT]):
+    """Base class of every stage (see the module docstring); ``Stage[MyOptions]`` types ``run``."""
 
     #: stage name (car.toml options table, artefact folder, Prefect task-run name)
     name: ClassVar[str] = ""
@@ -309,7 +313,7 @@ class Stage:
         """Hash (16 hex) of the carparam modules this stage's module imports (:func:`module_closure`)."""
         return closure_hash(type(self).__module__)
 
-    def run(self, inputs: StageInputs, options: StageOptions) -> StageResult:  # pragma: no cover - abstract
+    def run(self, inputs: StageInputs, options: OptionsT) -> StageResult:  # pragma: no cover - abstract
         raise NotImplementedError(f"stage {self.name} has no run()")
 
     def figures(self, result: StageResult, folder: Path) -> list:

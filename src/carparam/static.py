@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pydantic import Field
@@ -42,7 +43,7 @@ STATIC_SIGNALS = (
     *[f"rolling_radius_{c}" for c in CORNERS],
 )
 
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "settle_tolerance_m_per_s": 1e-3,  # largest DOF speed accepted as settled [m/s or rad/s]
     "gravity_m_per_s2": 9.80665,
 }
@@ -190,7 +191,7 @@ class StaticOptions(StageOptions):
     settle_tolerance_m_per_s: float = Field(DEFAULTS["settle_tolerance_m_per_s"], gt=0.0)
 
 
-class StaticStage(Stage):
+class StaticStage(Stage[StaticOptions]):
     """Mass, inertia and geometry from the static-equilibrium FMU."""
 
     name = "static"

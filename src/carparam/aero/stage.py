@@ -447,7 +447,7 @@ class AeroValidationOptions(StageOptions):
     lap_outputs: tuple[str, ...] = LAP_OUTPUT_NAMES
 
 
-class AeroValidationStage(Stage):
+class AeroValidationStage(Stage[AeroValidationOptions]):
     """Validate the network against the map (off the grid) and a logged lap; published as ``aero``."""
 
     name = "aero_validation"

@@ -23,6 +23,7 @@ from collections.abc import Callable, Iterable, Sequence
 from ctypes import POINTER, byref, c_bool, c_double, c_int, c_uint
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +47,7 @@ _LOCK = threading.Lock()
 #: Binary folder of this platform, per FMI major version.
 _PLATFORM_DIRS = {"2": "linux64", "3": "x86_64-linux"}
 #: Defaults of the runner (one place): model-exchange relative tolerance (FMPy's), per-run timeout.
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "relative_tolerance": 1e-5,
     "timeout_floor_s": 60.0,
     "timeout_per_simulated_s": 100.0,

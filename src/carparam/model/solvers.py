@@ -20,6 +20,7 @@ steer and body slip solved inside the state, force and yaw-moment balance hold a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +42,7 @@ __all__ = [
 ]
 
 #: solver defaults (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "rho_max_m_s2": 80.0,  # upper bracket of the bisection [m/s2]
     "bisection_steps": 36,  # error rho_max / 2**36 ~ 1e-9 m/s2
     "speed_max_m_s": 150.0,  # upper bracket of the top-speed search [m/s]

@@ -131,7 +131,7 @@ def _column_units(table, mapping) -> dict:
     return units
 
 
-class SuspensionStage(Stage):
+class SuspensionStage(Stage[SuspensionOptions]):
     """Sweep both axles (or read their CSVs), fit every element's MR polynomial, publish the rates."""
 
     name = "suspension"

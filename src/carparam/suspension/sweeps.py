@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -24,7 +25,7 @@ __all__ = [
 
 
 #: Defaults of the sweep experiments (one place); ``SweepSpec`` fields without a value here are required.
-SWEEP_DEFAULTS = {
+SWEEP_DEFAULTS: dict[str, Any] = {
     "steer_min": 0.0,  # smallest held steer [m of rack travel or rad of steering angle]
     "steer_max": 0.0,  # largest held steer [m or rad]
     "steer_steps": 1,  # discrete steer values (1: the mid value only)

@@ -251,7 +251,7 @@ class TyreOptions(StageOptions):
         return TyreFitOptions(**self.model_dump())
 
 
-class TyreStage(Stage):
+class TyreStage(Stage[TyreOptions]):
     """Fit the simple Magic Formula per axle at the static wheel loads and the vehicle's camber."""
 
     name = "tyre"
