@@ -18,7 +18,7 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from carparam.links import ENV_BASE_URL, ENV_ROOT
 
@@ -46,7 +46,7 @@ class FileServer:
 
     @property
     def base_url(self) -> str:
-        host, port = self.httpd.server_address[:2]
+        host, port = cast("tuple[str, int]", self.httpd.server_address[:2])  # an AF_INET server
         return f"http://{host}:{port}/"
 
     def environment(self) -> dict:

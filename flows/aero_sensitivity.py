@@ -18,6 +18,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
@@ -76,7 +77,7 @@ def aero_sensitivity_flow(
     inputs = CarInputs.from_folder(car)
     inputs.experiment("aero_map")
     out_dir = str((Path(out) / inputs.id).resolve())
-    common = dict(car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)
+    common: dict[str, Any] = dict(car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)
     storage = Path(out_dir) / ".cache"
     data = run_stage.with_options(name=aero.TRAINING_DATA.name, result_storage=storage)(
         stage=quote(aero.TRAINING_DATA), upstream={}, **common

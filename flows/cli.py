@@ -17,6 +17,7 @@ Prefect is imported only by the subcommands that need it (``diff`` and ``report`
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 
 __all__ = ["main"]
 
@@ -223,6 +224,7 @@ def main(argv=None) -> int:
         print("usage:\n" + _USAGE)
         return 0 if argv else 2
     cmd, rest = argv[0], argv[1:]
+    run: Callable[[list[str]], int]
     if cmd == "run":
         from deployments.server import configure_plain_run
 

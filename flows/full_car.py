@@ -28,6 +28,7 @@ if __name__ == "__main__":  # plain flow command: this project's running server,
     configure_plain_run()
 
 from prefect import flow, get_run_logger  # noqa: E402
+from prefect.futures import PrefectFuture  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
 from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, static  # noqa: E402
@@ -186,7 +187,8 @@ def _workers(n_jobs: int, dask_address: str | None):
 
 def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> list[dict]:
     """Run the planned stages through the generic task; their results in registry order."""
-    futures, results = {}, {}
+    futures: dict[str, PrefectFuture[dict]] = {}
+    results: dict[str, dict] = {}
     for s in to_run:
         task = run_stage.with_options(name=s.name, result_storage=Path(out_dir) / ".cache")
         args = dict(stage=quote(s), car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)

@@ -15,6 +15,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
@@ -23,6 +24,11 @@ os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 from prefect import flow, get_run_logger, task  # noqa: E402
 
 from carparam.errors import CarparamError, InputFileError  # noqa: E402
+
+if TYPE_CHECKING:  # imported inside the tasks (a light CLI import)
+    from carparam.laptime.qss import LapResult
+    from carparam.laptime.track import Track
+    from carparam.model import DoubleTrackModel, GGVEnvelope
 
 __all__ = ["laptime", "resolve_output_folder", "main"]
 
@@ -45,28 +51,28 @@ def resolve_output_folder(car: str, out: str = "out") -> Path:
 
 
 @task(name="laptime-model")
-def _model(folder: str):
+def _model(folder: str) -> DoubleTrackModel:
     from carparam.model import DoubleTrackModel, read_model_parameters
 
     return DoubleTrackModel(read_model_parameters(folder))
 
 
 @task(name="laptime-envelope")
-def _envelope(model, n_speeds: int, n_directions: int):
+def _envelope(model, n_speeds: int, n_directions: int) -> GGVEnvelope:
     from carparam.model import build_envelope
 
     return build_envelope(model, n_speeds=n_speeds, n_directions=n_directions)
 
 
 @task(name="laptime-track")
-def _track(path: str, smoothing_m: float, spacing_m: float):
+def _track(path: str, smoothing_m: float, spacing_m: float) -> Track:
     from carparam.laptime.track import read_track
 
     return read_track(path, smoothing_m=smoothing_m, spacing_m=spacing_m)
 
 
 @task(name="laptime-lap")
-def _lap(envelope, track, model, sectors_m):
+def _lap(envelope, track, model, sectors_m) -> LapResult:
     from carparam.laptime.qss import simulate_lap
 
     p = model.params

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
+from typing import Any
 
 __all__ = ["task_progress"]
 
@@ -23,7 +25,7 @@ def task_progress(car: str, stage: str, total: int, *, what: str = "runs", min_i
     )  # disabled when stderr is not a terminal
     artifact_id = None
     last = 0.0
-    update_progress_artifact = None
+    update_progress_artifact: Callable[..., Any] | None = None
     try:
         from prefect.artifacts import create_progress_artifact, update_progress_artifact
         from prefect.context import FlowRunContext, TaskRunContext
@@ -43,7 +45,11 @@ def task_progress(car: str, stage: str, total: int, *, what: str = "runs", min_i
         bar.n = done
         bar.refresh()
         now = time.monotonic()
-        if artifact_id is not None and (now - last >= min_interval_s or done >= total_):
+        if (
+            artifact_id is not None
+            and update_progress_artifact is not None
+            and (now - last >= min_interval_s or done >= total_)
+        ):
             last = now
             try:
                 update_progress_artifact(artifact_id=artifact_id, progress=100.0 * done / max(total_, 1))

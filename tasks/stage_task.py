@@ -24,6 +24,7 @@ import tempfile
 import threading
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 from prefect import task
 from prefect.utilities.annotations import quote
@@ -145,7 +146,7 @@ def check_cached_result(stage: str, out_dir: str | Path, key: str) -> bool:
     if not path.is_file():
         return True
     try:
-        value = ResultRecord.deserialize(path.read_bytes()).result
+        value: Any = ResultRecord.deserialize(path.read_bytes()).result
         problems = verify_stage_record(out_dir, value) if isinstance(value, dict) else ["not a stage result"]
     except Exception as exc:  # unreadable or not a result record: the same verdict, recompute
         problems = [f"unreadable ({type(exc).__name__}: {exc})"]
@@ -274,7 +275,7 @@ def run_stage(
     result = stage.run(inputs, opts)
     code = stage.code_version()
     side = sidecar_inputs(stage, car, upstream, table)
-    kw = dict(inputs=side, code=code)
+    kw: dict[str, Any] = dict(inputs=side, code=code)
     name = stage.name
     artefacts = {}
     for what, t in result.tables.items():

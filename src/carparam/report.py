@@ -292,7 +292,7 @@ def build_report_html(
     stages = dict(doc.get("stages", {}))
     stages.update({s: {} for s in (doc.get("artefacts") or {}) if s not in stages})
     figs = figure_records(doc)
-    changed = {}
+    changed: dict[str, set[str]] = {}
     if previous is not None:
         for c in diff_parameters(previous, doc, rel_tol=rel_tol):
             changed.setdefault(c.stage, set()).add(c.name)

@@ -79,6 +79,7 @@ def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: s
             except OSError as exc:
                 if exc.errno not in (errno.EAGAIN, errno.EACCES):
                     raise
+                assert deadline is not None  # a blocking flock (no deadline) never reports EAGAIN
                 if time.monotonic() >= deadline:
                     holder = path.read_text().strip() or "unknown"
                     raise RunInProgress(

@@ -24,7 +24,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from carparam.errors import InputFileError
 
@@ -216,6 +216,7 @@ def diff_fields(
         if a is not None and b is not None and _equal(va, vb, rel_tol, abs_tol) and a.get("path") == b.get("path"):
             continue
         ref = b if b is not None else a
+        assert ref is not None  # the key came from fa or fb
         out.append(FieldChange(key, ref.get("path", ""), va, vb, ref.get("unit", "")))
     return out
 
@@ -234,7 +235,7 @@ def list_runs(out_dir: str | os.PathLike) -> list[Path]:
     return sorted(files, key=lambda f: (f.stat().st_mtime_ns, f.name))
 
 
-def _is_number(v) -> bool:
+def _is_number(v: object) -> TypeGuard[int | float]:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
@@ -395,7 +396,7 @@ def stage_input_changes(
         return {s: list(changed_run) for s in stages}
     out_dir = Path(out_dir)
     prev_dir = out_dir if previous_out_dir is None else Path(previous_out_dir)
-    by_sha = {}
+    by_sha: dict[str | None, str] = {}  # looked up with None for a file one run lacks
     for doc in (previous, current):
         for n, sha in (doc.get("inputs") or {}).items():
             by_sha.setdefault(sha, n)

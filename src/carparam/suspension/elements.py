@@ -9,6 +9,7 @@ front, in (dz, z_avg) at the rear.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ __all__ = [
 ]
 
 #: Options of the suspension fits (one place).
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "opposite_wheel_m": 0.0,  # opposite-wheel travel of the corner rows [m]
     "position_tol_m": 5e-4,  # tolerance selecting the corner rows' opposite travel [m]
     "parallel_tol_m": 5e-4,  # |z_left - z_right| below which a row is parallel travel [m]

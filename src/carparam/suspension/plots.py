@@ -60,8 +60,9 @@ def plot_suspension_fits(
             ax.legend()
         else:
             a, b = v[0], v[-1]
-            ga = np.linspace(*fit.range[a], 60)
-            gb = np.linspace(*fit.range[b], 60)
+            (a_lo, a_hi), (b_lo, b_hi) = fit.range[a], fit.range[b]
+            ga = np.linspace(a_lo, a_hi, 60)
+            gb = np.linspace(b_lo, b_hi, 60)
             A, B = np.meshgrid(ga, gb)
             kw = {a: A, b: B}
             for other in v[1:-1]:

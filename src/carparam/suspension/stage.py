@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -42,6 +42,13 @@ from carparam.stage import Stage, StageInputs, StageOptions
 from carparam.suspension.elements import DEFAULTS
 from carparam.suspension.sweeps import SweepSpec
 from carparam.suspension.tables import SEMANTIC_COLUMNS
+
+if TYPE_CHECKING:  # modules run() imports anyway
+    import pandas as pd
+
+    from carparam.fmu.mapping import ExperimentMapping
+    from carparam.inputs import ExperimentInputs
+    from carparam.suspension.sweeps import SweepCase
 
 __all__ = ["SuspensionOptions", "SuspensionStage", "STAGE", "ELEMENT_RATES"]
 
@@ -162,26 +169,33 @@ class SuspensionStage(Stage[SuspensionOptions]):
         from carparam.suspension.tables import read_suspension_csv
 
         car, settings = inputs.car, inputs.settings
-        plans, total = {}, 0
+        plans: dict[str, tuple[str, ExperimentInputs, list[SweepCase] | None]] = {}
+        total = 0
         for axle in AXLES:
             exp = car.experiment(f"suspension_{axle}")
             if exp.csv is not None:
                 plans[axle] = ("csv", exp, None)
             elif exp.fmu is not None:
-                cases = sweep_cases(options.sweep_spec(axle))
-                plans[axle] = ("fmu", exp, cases)
-                total += len(cases)
+                axle_cases = sweep_cases(options.sweep_spec(axle))
+                plans[axle] = ("fmu", exp, axle_cases)
+                total += len(axle_cases)
             else:  # pragma: no cover - load_car requires fmu or csv
                 raise StageError(
                     f"suspension {axle}: neither a sweep FMU nor a CSV; expected "
                     f'[experiments.suspension_{axle}] fmu = "..." or csv = "..." in car.toml'
                 )
-        frames, tables, metrics, mappings = {}, {}, {}, {}
+        frames: dict[str, pd.DataFrame] = {}
+        tables: dict[str, Table] = {}
+        metrics: dict[str, Any] = {}
+        mappings: dict[str, ExperimentMapping | None] = {}
         t0 = time.perf_counter()
         with settings.progress(max(total, 1), "runs") as progress:
             done = 0
             for axle, (route, exp, cases) in plans.items():
+                # the plan and load_car made these present (every experiment has a mapping)
+                assert exp.mapping is not None
                 if route == "csv":
+                    assert exp.csv is not None
                     frame = read_suspension_csv(
                         exp.csv.path,
                         exp.mapping.path,
@@ -190,6 +204,7 @@ class SuspensionStage(Stage[SuspensionOptions]):
                     mappings[axle] = None
                     metrics[f"{axle}_source"] = "csv"
                 else:
+                    assert exp.fmu is not None and cases is not None
                     mapping = read_experiment_mapping(exp.mapping.path)
                     mappings[axle] = mapping
 
@@ -221,14 +236,16 @@ class SuspensionStage(Stage[SuspensionOptions]):
         if steer_unit and "steer_unit" not in fit_options:
             fit_options["steer_unit"] = steer_unit
         result = compute_suspension_parameters(frames["front"], frames["rear"], options=fit_options)
-        fits = {}
+        fits: dict[str, Fit] = {}
         for name, fit in result.fits.items():
             elem, axle = name.rsplit("_", 1)
             route, exp, _ = plans[axle]
+            record = exp.fmu if route == "fmu" else exp.csv
+            assert record is not None  # the plan's route names the record it read
             src = (
-                f"suspension sweep FMU ({exp.fmu.path.name})"
+                f"suspension sweep FMU ({record.path.name})"
                 if route == "fmu"
-                else f"suspension sweep CSV ({exp.csv.path.name})"
+                else f"suspension sweep CSV ({record.path.name})"
             )
             p = fit.as_parameter()
             fits[name] = Fit(
@@ -244,7 +261,7 @@ class SuspensionStage(Stage[SuspensionOptions]):
                 statistics={k: p[k] for k in ("r2", "rms", "max_residual", "n_rows")},
             )
         metrics["min_r2"] = min((f.statistics["r2"] for f in fits.values()), default=float("nan"))
-        params = {}
+        params: dict[str, ParameterValue] = {}
         v = car.vehicle
         for axle in AXLES:
             for name, (key, unit, element, pairs) in ELEMENT_RATES.items():

@@ -143,7 +143,8 @@ class SweepSpec:
         """
         from carparam.units import UnitError, dimension, to_si
 
-        values, kinds = {}, set()
+        values: dict[str, Any] = {}
+        kinds = set()
         for key, value in dict(options).items():
             if key in _SPEC_PLAIN:
                 conv = _SPEC_PLAIN[key]

@@ -194,7 +194,7 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     from carparam.csvfile import numeric_column, read_csv_table
 
     raw = read_csv_table(p, what="suspension CSV")
-    headers = {}
+    headers: dict[str, tuple[str, str | None]] = {}
     for h in raw.columns:
         base, unit = _split_header(str(h))
         if base in headers:
