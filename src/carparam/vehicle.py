@@ -576,7 +576,7 @@ def read_vehicle(
         line = doc.line_of(el)
         where = f"{fname}:{line} <{el.tag}>" + (f" @{attr}" if attr else "")
         raw = el.get(attr) if attr else (el.text or "")
-        if attr and raw is None:
+        if raw is None:  # only an attribute can be absent (an element's text is "" at least)
             if p.required:
                 problems.append(f"{where}: {name} has no value; expected {p.description}")
             else:
@@ -662,18 +662,20 @@ def read_vehicle(
                 f"{_closest(el.tag, known_tags)}; expected a mapped element (or list it in ignore)"
             )
     for name, value in (overrides or {}).items():
-        p = PARAMETERS.get(name)
-        if p is None:
+        param = PARAMETERS.get(name)
+        if param is None:
             problems.append(f"override {name!r} is not a carparam parameter{_closest(name, PARAMETERS)}")
             continue
-        if p.kind == "text":
+        if param.kind == "text":
             values[name] = str(value)
             continue
         arr = np.atleast_1d(np.asarray(value, dtype=float))
-        if not np.all(np.isfinite(arr)) or np.any(arr < p.low) or np.any(arr > p.high):
-            problems.append(f"override {name} = {value!r} {p.unit}; expected {p.low:g} .. {p.high:g} {p.unit}")
+        if not np.all(np.isfinite(arr)) or np.any(arr < param.low) or np.any(arr > param.high):
+            problems.append(
+                f"override {name} = {value!r} {param.unit}; expected {param.low:g} .. {param.high:g} {param.unit}"
+            )
             continue
-        values[name] = float(arr[0]) if p.kind == "scalar" else arr
+        values[name] = float(arr[0]) if param.kind == "scalar" else arr
         if name in defaulted:
             defaulted.remove(name)
     if problems:

@@ -206,6 +206,7 @@ class ExperimentMapping:
             m = self.signals.get(s)
             if m is None:
                 self.variable(s)  # raises InputFileError naming the mapping key
+            assert m is not None
             out[s] = to_si(np.asarray(result[m.variable], dtype=float), m.unit)
         return out
 

@@ -26,6 +26,7 @@ import threading
 import time
 from collections.abc import Callable
 from multiprocessing.connection import wait
+from typing import Any
 
 import numpy as np
 
@@ -206,7 +207,7 @@ class FmuPool:
         options: dict,
         *,
         store: Callable[[range, list], None],
-        timeout_s: Callable[[object], float],
+        timeout_s: Callable[[Any], float],
         n_workers: int | None = None,
     ) -> None:
         """Run the chunks on the workers; ``store(range, results)`` is called for each finished chunk.

@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterable, Sequence
 from ctypes import POINTER, byref, c_bool, c_double, c_int, c_uint
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -374,7 +374,8 @@ class _OpenFmu:
 
     def set_start_values(self, start_values: dict) -> None:
         """Set start values of any type (Real/Float64 fast; Integer, Boolean, String, other FMI 3.0 types)."""
-        reals, others = {}, {}
+        reals: dict[str, Any] = {}
+        others: dict[str, Any] = {}
         for name, value in start_values.items():
             t = self.vars[name].type
             (reals if t in ("Real", "Float64") else others)[name] = value
@@ -878,7 +879,8 @@ def _save_chunk(path: Path, results: list[np.ndarray]) -> None:
 
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
-            np.savez(f, **{f"r{i}": r for i, r in enumerate(results)})
+            arrays: dict[str, Any] = {f"r{i}": r for i, r in enumerate(results)}
+            np.savez(f, **arrays)
 
 
 def run_batch(
@@ -973,7 +975,10 @@ def run_batch(
     for c in cases:
         names.update((c.start_values or {}).keys())
         if c.inputs is not None:
-            names.update(x for x in c.inputs.dtype.names if x != "time")
+            fields = c.inputs.dtype.names
+            if fields is None:  # the error simulate_fmu gives, before any worker starts
+                raise FmuError(f"{path}: inputs must be a structured array with a 'time' field")
+            names.update(x for x in fields if x != "time")
     check_variables(path, sorted(names))
     workers = pool.n_workers if pool is not None else max(1, n_jobs)
     if chunk_size is None:
@@ -1009,11 +1014,8 @@ def run_batch(
                 chunks.append(rng)
 
     de = md.defaultExperiment
-    t_start = float(
-        options.get("start_time")
-        if options.get("start_time") is not None
-        else (de.startTime if de and de.startTime else 0.0)
-    )
+    start_time = options.get("start_time")
+    t_start = float(start_time if start_time is not None else (de.startTime if de and de.startTime else 0.0))
 
     def _timeout(case: BatchCase) -> float:
         if timeout_s is not None:
@@ -1083,5 +1085,5 @@ def run_batch(
             tmp_pool.run_chunks(path, cases, chunks, output, options, store=_store, timeout_s=_timeout)
     finally:
         if first_key is not None and all(results[i] is not None for i in all_chunks[0]):
-            _save_chunk(first_key, [results[i] for i in all_chunks[0]])
+            _save_chunk(first_key, cast("list[np.ndarray]", [results[i] for i in all_chunks[0]]))  # all set
     return results  # type: ignore[return-value]

@@ -39,6 +39,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -490,6 +491,7 @@ def fit_simple_magic_formula(
         run = (not bool(stats.get("success", False)), float(sol["f"]), w0c, sol, stats)
         if best is None or run[:2] < best[:2]:
             best = run
+    assert best is not None  # starts is never empty
     _, _, w0c, sol, stats = best
     b, c, d, e = (float(v) for v in np.asarray(sol["x"]).ravel())
     fitted = simple_magic_formula(x, fz_n, b, c, d, e)
@@ -513,7 +515,7 @@ def fit_simple_magic_formula(
         force_n=y,
         fitted_force_n=fitted,
         fz_n=float(fz_n),
-        initial=tuple(w0c),
+        initial=cast("tuple[float, float, float, float]", tuple(w0c)),  # b, c, d, e
     )
     if raise_on_failure and not result.success:
         raise FitDidNotConverge(

@@ -349,5 +349,6 @@ def mf52_friction(tyre: TyreProperties, fz, gamma=0.0) -> tuple[np.ndarray, np.n
 
 
 for _f in (mf52_evaluate, mf52_forces):
-    _f.__doc__ = _f.__doc__.format(params=_PARAMS_DOC)
+    if _f.__doc__ is not None:  # None under python -OO
+        _f.__doc__ = _f.__doc__.format(params=_PARAMS_DOC)
 del _f

@@ -770,14 +770,14 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
         factors[dim] = table[key]
 
     params: dict[str, float] = {}
-    for key, (value, _sec, _line) in raw_values.items():
+    for key, (written, _sec, _line) in raw_values.items():
         dims = UNIT_DIMENSIONS.get(key)
         if dims:
             scale = 1.0
             for dim, exp in dims.items():
                 scale *= factors[dim] ** exp
-            value = value * scale
-        params[key] = value
+            written = written * scale
+        params[key] = written
 
     # ---- pressures: Adams IP / IP_NOM <-> TNO INFLPRES / NOMPRES ------------------------------
     for adams, tno in (("IP", "INFLPRES"), ("IP_NOM", "NOMPRES")):
@@ -871,9 +871,9 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
         if key not in params:
             params[key] = 1.0
             defaulted.append(key)
-    for key, value in OPTIONAL_DEFAULTS.items():
+    for key, default in OPTIONAL_DEFAULTS.items():
         if key not in params:
-            params[key] = value
+            params[key] = default
             defaulted.append(key)
     for key in ("IP", "IP_NOM"):
         if key not in params:
