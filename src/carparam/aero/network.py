@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -77,6 +78,11 @@ class AeroNetwork:
     output_max: np.ndarray | None = None
     metadata: dict = field(default_factory=dict, compare=False)
     path: str | None = field(default=None, compare=False)
+    # evaluation form, derived in __post_init__ (not arguments, not compared)
+    _w: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
+    _b: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
+    _wt: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
+    _act: Callable[[np.ndarray], np.ndarray] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         _check_shapes(self)
@@ -150,6 +156,11 @@ class AeroNetwork:
     def inside_domain(self, x) -> np.ndarray:
         """True where a point lies inside the training domain (bool per point)."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
+        if self.input_min is None or self.input_max is None:
+            raise InputFileError(
+                "aero network has no training domain (input min/max); expected one to tell inside from outside",
+                self.path,
+            )
         return np.all((x >= self.input_min - 1e-12) & (x <= self.input_max + 1e-12), axis=1)
 
     def to_dict(self) -> dict:

@@ -18,6 +18,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -447,6 +448,7 @@ def parse_model_parameters(
                 else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
             )
         )
+    assert network is not None  # a missing network is one of the problems raised above
     rc = [
         v("suspension", f"roll_centre_height_{a}") if ("suspension", f"roll_centre_height_{a}") in vals else None
         for a in ("front", "rear")
@@ -512,8 +514,8 @@ def parse_model_parameters(
         suspension_front=sf,
         suspension_rear=sr,
         aero=network,
-        roll_centre_height_front_m=rc[0],
-        roll_centre_height_rear_m=rc[1],
+        roll_centre_height_front_m=cast(float, rc[0]),  # no None left: replaced above
+        roll_centre_height_rear_m=cast(float, rc[1]),
         wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0,
         wheel_spin_inertia_rear_kgm2=wheel_i[1] or 0.0,
         engine_inertia_kgm2=engine_i,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,6 +48,8 @@ class MotionRatioPolynomial:
     variables: tuple
     value_range: dict
     unit: str
+    # the parsed basis, derived in __post_init__ (not an argument, not compared)
+    _terms: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if len(self.coefficients) != len(self.basis) or not self.basis:
