@@ -21,6 +21,7 @@ interruption, slipping re-engagement) and a transient at the start. The post-pro
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from pydantic import Field
@@ -222,12 +223,11 @@ def acceleration_log_from_signals(signals, mapping: dict | None = None) -> Accel
     full = dict(DEFAULT_MAPPING)
     if mapping is not None:
         full = {k: v for k, v in full.items() if k not in _REQUIRED or k in mapping} | dict(mapping)
-    values = {}
+    values: dict[str, np.ndarray] = {}  # no gear column: no "gear" key
     for key in _REQUIRED + ("gear",):
         if key not in full or full[key] is None:
             if key == "gear":
-                values[key] = None
-                continue
+                continue  # no gear signal: AccelerationLog.gear is None
             raise InputFileError(
                 f"mapping key '{key}' missing; expected the log column of the {key} signal"
                 + (" (the shift detection needs the clutch engagement)" if key == "clutch" else "")
@@ -235,8 +235,7 @@ def acceleration_log_from_signals(signals, mapping: dict | None = None) -> Accel
         present, get, cols = _column(signals, full[key])
         if not present:
             if key == "gear" and (mapping is None or "gear" not in mapping):
-                values[key] = None
-                continue
+                continue  # no gear signal: AccelerationLog.gear is None
             raise InputFileError(
                 f"mapping key '{key}' -> column '{full[key]}' not in the log (columns: "
                 f"{', '.join(map(str, cols[:20]))}); expected the {key} signal"
@@ -244,7 +243,7 @@ def acceleration_log_from_signals(signals, mapping: dict | None = None) -> Accel
             )
         values[key] = np.asarray(get(), dtype=float)
     return AccelerationLog(
-        values["time"], values["wheel_speed"], values["wheel_torque"], values["clutch"], values["gear"]
+        values["time"], values["wheel_speed"], values["wheel_torque"], values["clutch"], values.get("gear")
     )
 
 
@@ -293,7 +292,7 @@ def extract_wheel_torque_curve(
     InputFileError
         A filter option out of range.
     """
-    opt = {
+    opt: dict[str, Any] = {
         "clutch_threshold": DEFAULTS["clutch_threshold"] if clutch_threshold is None else float(clutch_threshold),
         "margin_before_s": DEFAULTS["margin_before_s"] if margin_before_s is None else float(margin_before_s),
         "margin_after_s": DEFAULTS["margin_after_s"] if margin_after_s is None else float(margin_after_s),

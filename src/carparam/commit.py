@@ -35,6 +35,7 @@ import shutil
 import time
 import uuid
 from pathlib import Path
+from typing import Literal
 
 __all__ = ["OUTPUT_NAMES", "OutputCommit", "commit_outputs", "clean_stale", "current_run", "read_output_set"]
 
@@ -163,7 +164,7 @@ class OutputCommit:
         self.folder.mkdir(parents=True)
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> Literal[False]:
         if exc_type is None:
             try:
                 self.commit()
@@ -270,4 +271,5 @@ def commit_outputs(out_dir: str | os.PathLike, files: dict, *, names=OUTPUT_NAME
             else:
                 shutil.copyfile(content, dst)
             _checkpoint(f"wrote:{name}")
+    assert staged.committed is not None  # a clean exit committed the folder
     return staged.committed

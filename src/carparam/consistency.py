@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,7 @@ _SOURCE = "simplified double-track model (carparam.model) vs reference manoeuvre
 
 def _read_reference(reference: dict) -> dict:
     problems = []
-    out = {}
+    out: dict[str, Any] = {}  # a float or an array, by REFERENCE_KEYS kind
     for key, (unit, kind) in REFERENCE_KEYS.items():
         entry = reference.get(key)
         if entry is None:

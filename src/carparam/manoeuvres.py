@@ -616,7 +616,7 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
     beta = sig["body_slip"][upto] * side
     bins = np.arange(0.0, ay_max + CURVE_AY_STEP_M_S2, CURVE_AY_STEP_M_S2)
     which = np.digitize(ay_c, bins)
-    cols = [[], [], [], []]
+    cols: list[list[float]] = [[], [], [], []]
     for b in np.unique(which):
         sel = which == b
         for col, arr in zip(cols, (ay_c, steer, sw, beta)):
@@ -628,8 +628,9 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
             "expected a slower steer ramp (cornering_steer_rate_rad_per_s)"
         )
     slope = float(np.polyfit(ay_c[lin], steer[lin], 1)[0])
+    ay_bins, steer_bins, sw_bins, beta_bins = (np.array(c) for c in cols)
     return CorneringPoint(
-        float(speed_m_s), ay_max, *(np.array(c) for c in cols), slope - wheelbase_m / speed_m_s**2, limit
+        float(speed_m_s), ay_max, ay_bins, steer_bins, sw_bins, beta_bins, slope - wheelbase_m / speed_m_s**2, limit
     )
 
 
@@ -724,7 +725,7 @@ def compute_reference_manoeuvres(
             else:
                 lo, best = mid, b
     wall["braking_s"] = _time.perf_counter() - t0
-    gg = ()
+    gg: tuple[GGPoint, ...] = ()
     if options.gg_speeds_kmh:
         t0 = _time.perf_counter()
         limits = np.array([c.ay_max_m_s2 for c in corners])

@@ -402,7 +402,7 @@ def _fmu_unit(unit: str | None, si: str) -> tuple[str, str]:
         return "?", "the FMU states no unit"
     if _unit_dimension(unit) is None:
         return "?", f"FMU unit {unit!r} is not one carparam knows (docs/fmu-mapping.md lists them)"
-    dims = {_unit_dimension(u) for u in si.split(" or ")}
+    dims = {str(_unit_dimension(u)) for u in si.split(" or ")}  # carparam's own SI units: all known
     if _unit_dimension(unit) not in dims:
         return "?", f"FMU unit {unit!r} is a {_unit_dimension(unit)}; expected a {' or '.join(sorted(dims))}"
     return unit, ""
@@ -463,7 +463,8 @@ _ARRAY = re.compile(r"^(?P<base>.+)\[(?P<i>\d+)\]$")
 
 def _fmu_parameters(variables: list[FmuVariable]) -> list[tuple[str, FmuVariable, int]]:
     """FMU parameters as (mapping key, first variable, array length); arrays ``a[1]..a[n]`` as one."""
-    out, arrays = [], {}
+    out: list[tuple[str, FmuVariable, int]] = []
+    arrays: dict[str, list[tuple[int, FmuVariable]]] = {}
     for v in variables:
         if v.causality != "parameter":
             continue
@@ -529,7 +530,7 @@ def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) ->
                 key = f"{base}[{first}..{first + n_list - 1}]"
         lines.append((key, best, f"FMU parameter [{v.unit or 'no unit'}] {v.description[:50]!r}{note}", best_score))
     # one vehicle value for several FMU parameters is a guess for all but the closest one
-    keep = {}
+    keep: dict[str, tuple] = {}
     for key, src, note, score in lines:
         if src not in keep or score > keep[src][3]:
             keep[src] = (key, src, note, score)

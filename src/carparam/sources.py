@@ -20,7 +20,7 @@ def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None 
     tyres = tyres or {}
     options = options or {}
 
-    def resolve(kind: str, key: str) -> float:
+    def resolve(kind: str, key: str) -> float | np.ndarray:
         if kind == "vehicle":
             if vehicle is None:
                 raise InputFileError(f"source vehicle:{key} needs the vehicle XML", mapping_path)

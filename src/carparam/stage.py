@@ -40,9 +40,10 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar, Generic, TypeVar
+from typing import ClassVar, Generic, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic_core import ErrorDetails
 
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
@@ -67,7 +68,7 @@ _SRC = Path(__file__).resolve().parent  # src/carparam
 # ----------------------------------------------------------------------------- options
 
 
-def _describe_expected(err: dict) -> str:
+def _describe_expected(err: ErrorDetails) -> str:
     ctx = err.get("ctx") or {}
     if err["type"] == "extra_forbidden":
         return "unknown option"
@@ -87,7 +88,7 @@ class StageOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     @classmethod
-    def from_table(cls, table: dict | None, *, stage: str, path=None) -> StageOptions:
+    def from_table(cls, table: dict | None, *, stage: str, path=None) -> Self:
         """Validate ``[options.<stage>]``.
 
         Parameters

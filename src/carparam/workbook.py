@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 from carparam.atomic import atomic_path
 
@@ -149,7 +150,7 @@ def read_workbook(path: str | os.PathLike) -> dict:
     from openpyxl import load_workbook
 
     wb = load_workbook(path, read_only=True)
-    out = {}
+    out: dict[str, Any] = {}
     for ws in wb.worksheets:
         rows = list(ws.iter_rows(values_only=True))
         if ws.title == "Provenance":

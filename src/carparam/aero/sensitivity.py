@@ -17,12 +17,16 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from carparam.aero.defaults import DEFAULTS
 from carparam.aero.training import MAP_NODE_COLUMN, TrainingOptions, train_network
 from carparam.errors import StageError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -44,7 +48,7 @@ class SensitivityResult:
         The trainings, in row order.
     """
 
-    table: object
+    table: pd.DataFrame
     results: list
 
 
@@ -119,8 +123,8 @@ def run_sensitivity_study(
             )
         keep_always = np.flatnonzero(table[MAP_NODE_COLUMN].to_numpy() == 1.0)
         for s in sizes:
-            rows = np.sort(np.concatenate([keep_always, interior[:s]]))
-            runs.append(("training_size", base, table.iloc[rows].reset_index(drop=True)))
+            selected = np.sort(np.concatenate([keep_always, interior[:s]]))
+            runs.append(("training_size", base, table.iloc[selected].reset_index(drop=True)))
     rows, results = [], []
     for study, opt, tab in runs:
         res = train_network(tab, opt)

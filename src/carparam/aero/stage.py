@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import tempfile
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, cast
 
 from pydantic import Field, create_model, model_validator
 
@@ -123,7 +123,7 @@ class _TrainingDataBase(StageOptions):
 AeroTrainingDataOptions = create_model(
     "AeroTrainingDataOptions",
     __base__=_TrainingDataBase,
-    **{k: (_RANGE, None) for keys in _RANGE_KEYS.values() for k in keys},
+    **cast("dict[str, Any]", {k: (_RANGE, None) for keys in _RANGE_KEYS.values() for k in keys}),
 )
 
 
@@ -401,7 +401,7 @@ def validation_parameters(
         ("best_iteration", "1", "optimiser step of the kept weights (Adam epochs + L-BFGS iterations)"),
         ("stop_reason", "", "why each training phase stopped"),
     ):
-        if key in (training or {}):
+        if training is not None and key in training:
             name = {
                 "n_points": "training_points",
                 "n_map_nodes": "training_map_nodes",

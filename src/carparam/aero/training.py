@@ -41,6 +41,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -376,11 +377,12 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         layers.append(torch.nn.Linear(prev, y.shape[1]))
         model = torch.nn.Sequential(*layers).to(dtype)
         knots = _knot_layer(planes, x_off, x_sc, int(opt.hidden_layers[0]), opt.knot_steepness, opt.knot_share)
+        first = cast("torch.nn.Linear", model[0])  # the first layer built above
         with torch.no_grad():
             for r, (j, w, b) in enumerate(knots):
-                model[0].weight[r].zero_()
-                model[0].weight[r, j] = w
-                model[0].bias[r] = b
+                first.weight[r].zero_()
+                first.weight[r, j] = w
+                first.bias[r] = b
         mse = torch.nn.MSELoss()
 
         def losses():

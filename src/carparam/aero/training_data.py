@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -516,7 +517,7 @@ def evaluate_map_fmu(
     sizes = [len(points[s : s + chunk_size]) for s in starts]
     cum = np.cumsum([0] + sizes)
     cb = None if progress is None else (lambda done, total: progress(int(cum[done]), len(points)))
-    extra = {} if chunk_cache is None else {"chunk_cache": str(chunk_cache)}
+    extra: dict[str, Any] = {} if chunk_cache is None else {"chunk_cache": str(chunk_cache)}
     results = run_batch(
         fmu_path,
         cases,

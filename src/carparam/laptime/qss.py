@@ -240,6 +240,7 @@ def simulate_lap(envelope: GGVEnvelope, track: Track, *, sectors_m=None, shift_s
     ay = v_pts**2 * kappa
     t = np.concatenate([[0.0], np.cumsum(dt_pts)[:-1]])
     lap = float(np.sum(dt_pts))
+    bounds: tuple[float, ...]
     if sectors_m is None:
         bounds = (track.length_m / 3, 2 * track.length_m / 3)
     else:

@@ -67,10 +67,10 @@ class MotionRatioPolynomial:
     @classmethod
     def from_parameter(cls, name: str, entry: dict) -> MotionRatioPolynomial:
         """Build from a ``parameters.json`` entry (value, unit, basis, variables, range)."""
-        for field in ("value", "basis", "variables"):
-            if field not in entry:
+        for key in ("value", "basis", "variables"):
+            if key not in entry:
                 raise StageError(
-                    f"{name}: field {field!r} missing; expected a polynomial with value, basis, "
+                    f"{name}: field {key!r} missing; expected a polynomial with value, basis, "
                     "variables and range (suspension stage)"
                 )
         variables = entry["variables"]
