@@ -18,13 +18,14 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import Any, cast
 
 from carparam.links import ENV_BASE_URL, ENV_ROOT
 
 __all__ = ["DEFAULTS", "FileServer", "main"]
 
 #: file server settings (one place)
-DEFAULTS = {"host": "127.0.0.1", "port": 4280}
+DEFAULTS: dict[str, Any] = {"host": "127.0.0.1", "port": 4280}
 
 
 class _Handler(http.server.SimpleHTTPRequestHandler):
@@ -45,7 +46,7 @@ class FileServer:
 
     @property
     def base_url(self) -> str:
-        host, port = self.httpd.server_address[:2]
+        host, port = cast("tuple[str, int]", self.httpd.server_address[:2])  # an AF_INET server
         return f"http://{host}:{port}/"
 
     def environment(self) -> dict:

@@ -13,6 +13,7 @@ import html
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from carparam.atomic import atomic_write_text
 from carparam.rundiff import DEFAULTS as DIFF_DEFAULTS
@@ -38,7 +39,7 @@ __all__ = [
 ]
 
 #: report settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "filename": "report.html",
     "digits": 6,  # significant digits of values in the tables
     "embed_figures": True,  # PNGs as data URIs (self-contained) in addition to the relative link
@@ -291,7 +292,7 @@ def build_report_html(
     stages = dict(doc.get("stages", {}))
     stages.update({s: {} for s in (doc.get("artefacts") or {}) if s not in stages})
     figs = figure_records(doc)
-    changed = {}
+    changed: dict[str, set[str]] = {}
     if previous is not None:
         for c in diff_parameters(previous, doc, rel_tol=rel_tol):
             changed.setdefault(c.stage, set()).add(c.name)

@@ -25,13 +25,14 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from carparam.errors import CarparamError
 
 __all__ = ["DEFAULTS", "RunInProgress", "GcPlan", "run_lock", "plan_gc", "collect_garbage"]
 
 #: retention settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "keep": 20,  # archived runs kept by default [-]
     "lock_name": ".run.lock",  # in out/<car>/
     "lock_poll_s": 0.2,  # how often a waiting collector retries the lock [s]
@@ -78,6 +79,7 @@ def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: s
             except OSError as exc:
                 if exc.errno not in (errno.EAGAIN, errno.EACCES):
                     raise
+                assert deadline is not None  # a blocking flock (no deadline) never reports EAGAIN
                 if time.monotonic() >= deadline:
                     holder = path.read_text().strip() or "unknown"
                     raise RunInProgress(

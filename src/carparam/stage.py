@@ -40,9 +40,10 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, Generic, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic_core import ErrorDetails
 
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
@@ -67,7 +68,7 @@ _SRC = Path(__file__).resolve().parent  # src/carparam
 # ----------------------------------------------------------------------------- options
 
 
-def _describe_expected(err: dict) -> str:
+def _describe_expected(err: ErrorDetails) -> str:
     ctx = err.get("ctx") or {}
     if err["type"] == "extra_forbidden":
         return "unknown option"
@@ -87,7 +88,7 @@ class StageOptions(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     @classmethod
-    def from_table(cls, table: dict | None, *, stage: str, path=None) -> StageOptions:
+    def from_table(cls, table: dict | None, *, stage: str, path=None) -> Self:
         """Validate ``[options.<stage>]``.
 
         Parameters
@@ -241,8 +242,12 @@ class StageInputs:
 # ----------------------------------------------------------------------------- the stage
 
 
-class Stage:
-    """Base class of every stage (see the module docstring)."""
+#: the options model a stage's :meth:`Stage.run` takes
+OptionsT = TypeVar("OptionsT", bound=StageOptions)
+
+
+class Stage(Generic[OptionsT]):
+    """Base class of every stage (see the module docstring); ``Stage[MyOptions]`` types ``run``."""
 
     #: stage name (car.toml options table, artefact folder, Prefect task-run name)
     name: ClassVar[str] = ""
@@ -309,7 +314,7 @@ class Stage:
         """Hash (16 hex) of the carparam modules this stage's module imports (:func:`module_closure`)."""
         return closure_hash(type(self).__module__)
 
-    def run(self, inputs: StageInputs, options: StageOptions) -> StageResult:  # pragma: no cover - abstract
+    def run(self, inputs: StageInputs, options: OptionsT) -> StageResult:  # pragma: no cover - abstract
         raise NotImplementedError(f"stage {self.name} has no run()")
 
     def figures(self, result: StageResult, folder: Path) -> list:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,6 +48,8 @@ class MotionRatioPolynomial:
     variables: tuple
     value_range: dict
     unit: str
+    # the parsed basis, derived in __post_init__ (not an argument, not compared)
+    _terms: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if len(self.coefficients) != len(self.basis) or not self.basis:
@@ -65,10 +67,10 @@ class MotionRatioPolynomial:
     @classmethod
     def from_parameter(cls, name: str, entry: dict) -> MotionRatioPolynomial:
         """Build from a ``parameters.json`` entry (value, unit, basis, variables, range)."""
-        for field in ("value", "basis", "variables"):
-            if field not in entry:
+        for key in ("value", "basis", "variables"):
+            if key not in entry:
                 raise StageError(
-                    f"{name}: field {field!r} missing; expected a polynomial with value, basis, "
+                    f"{name}: field {key!r} missing; expected a polynomial with value, basis, "
                     "variables and range (suspension stage)"
                 )
         variables = entry["variables"]
