@@ -54,10 +54,11 @@ serve: fmus server
 watch: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch
 
-# ruff (lint + format check), configured in pyproject.toml; run by `make test` and so by CI
+# ruff (lint + format check) and mypy, configured in pyproject.toml; run by `make test` and so by CI
 lint: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
+	$(PY) -m mypy
 
 test: lint fmus
 	$(PY) -m pytest -q -rs
