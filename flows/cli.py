@@ -121,9 +121,8 @@ def _gc(argv) -> int:
     import argparse
     from pathlib import Path
 
-    from carparam.errors import CarparamError, InputFileError
+    from carparam.errors import CarparamError
     from carparam.retention import DEFAULTS, RunInProgress, collect_garbage
-    from carparam.tomlfile import read_toml
 
     ap = argparse.ArgumentParser(
         prog="carparam gc",
@@ -168,13 +167,7 @@ def _gc(argv) -> int:
             from carparam.car import load_car
 
             cfg = load_car(car)
-            ret = read_toml(cfg.folder / "car.toml", "car.toml").get("retention", {})
-            unknown = sorted(set(ret) - {"keep_runs"})
-            keep = ret.get("keep_runs", DEFAULTS["keep"])
-            if unknown or not isinstance(keep, int) or isinstance(keep, bool) or keep < 0:
-                raise InputFileError(
-                    f"[retention] {ret!r}; expected only keep_runs = an integer >= 0", cfg.folder / "car.toml"
-                )
+            keep = DEFAULTS["keep"] if cfg.keep_runs is None else cfg.keep_runs  # checked by load_car
             targets.append((Path(args.out) / cfg.id, args.keep if args.keep is not None else keep))
         if not targets:
             targets = [(p.parent, args.keep) for p in sorted(Path(args.out).glob("*/parameters.json"))]

@@ -210,6 +210,7 @@ class CarConfig:
     options: dict = field(default_factory=dict)  # stage -> dict
     vehicle_overrides: dict = field(default_factory=dict)  # canonical parameter -> SI value
     allowed_roots: tuple = ()  # resolved folders, car folder first
+    keep_runs: int | None = None  # [retention] keep_runs: archived runs `carparam gc` keeps
 
     def read_vehicle(self):
         """The car's vehicle parameters (XML through its mapping, with this car's overrides)."""
@@ -357,4 +358,5 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
         options,
         dict(overrides),
         tuple(roots),
+        keep_runs=retention.get("keep_runs"),
     )
