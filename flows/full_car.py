@@ -42,6 +42,7 @@ from carparam.inputs import CarInputs  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
 from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
+from carparam.stage import order_stages, result_source_problems  # noqa: E402
 from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
 from carparam.tyre import stage as tyre  # noqa: E402
@@ -80,12 +81,29 @@ def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = Non
         Run only these stages (and their upstream stages); a requested stage the car cannot run
         is an error instead of a skip.
 
+    Returns
+    -------
+    tuple
+        The stages to run, each after the stages it reads (its :attr:`~carparam.stage.Stage.upstream`
+        and the stages its experiment mappings take results from, :meth:`Stage.upstream_for`), and
+        the skipped ones with their reasons.
+
     Raises
     ------
     InputFileError
-        An unknown stage name, or a requested stage whose experiment the car lacks.
+        An unknown stage name, a requested stage whose experiment the car lacks, or problems of
+        the stage-result sources of the car's mappings (:func:`carparam.stage.result_source_problems`:
+        an unknown stage or key, a cycle), all of them in one error (``problems``).
     """
     by_name = {s.name: s for s in stages}
+    problems = result_source_problems(stages, car)
+    if problems:
+        err = InputFileError(
+            problems[0] if len(problems) == 1 else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
+        )
+        err.problems = problems  # type: ignore[attr-defined]  # carparam check lists them one by one
+        raise err
+    deps = {s.name: s.upstream_for(car) if s.skip_reason(car) is None else tuple(s.upstream) for s in stages}
     wanted = set(by_name)
     if requested is not None:
         unknown = sorted(set(requested) - set(by_name))
@@ -96,14 +114,14 @@ def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = Non
             name = todo.pop()
             if name not in wanted:
                 wanted.add(name)
-                todo += list(by_name[name].upstream)
+                todo += list(deps[name])
     run, skipped = [], {}
     for s in stages:
         if s.name not in wanted:
             continue
         reason = s.skip_reason(car)
         if reason is None:
-            up = [u for u in s.upstream if u in skipped]
+            up = [u for u in deps[s.name] if u in skipped]
             reason = f"its upstream stage {', '.join(up)} is skipped" if up else None
         if reason is not None:
             if requested is not None and s.name in requested:
@@ -111,7 +129,7 @@ def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = Non
             skipped[s.name] = reason
         else:
             run.append(s)
-    return run, skipped
+    return order_stages(run, deps), skipped
 
 
 @flow(
@@ -189,32 +207,32 @@ def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logge
     """Run the planned stages through the generic task; their results in registry order."""
     futures: dict[str, PrefectFuture[dict]] = {}
     results: dict[str, dict] = {}
+    deps = {s.name: s.upstream_for(inputs) for s in to_run}  # declared + mapping-source upstreams
     for s in to_run:
         task = run_stage.with_options(name=s.name, result_storage=Path(out_dir) / ".cache")
         args = dict(stage=quote(s), car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)
         if concurrent:
-            futures[s.name] = task.submit(upstream={u: futures[u] for u in s.upstream}, **args)
+            futures[s.name] = task.submit(upstream={u: futures[u] for u in deps[s.name]}, **args)
         else:
-            results[s.name] = task(upstream={u: results[u] for u in s.upstream}, **args)
+            results[s.name] = task(upstream={u: results[u] for u in deps[s.name]}, **args)
     for name, fut in futures.items():
         try:
             results[name] = fut.result()
         except Exception as exc:
-            after = [s.name for s in to_run if name in _all_upstream(s, to_run)]
+            after = [s.name for s in to_run if name in _all_upstream(s.name, deps)]
             if after:
                 logger.error("stage %s failed; not run because of it: %s", name, ", ".join(after))
             raise exc
     return [results[s.name] for s in to_run]
 
 
-def _all_upstream(stage, stages) -> set:
-    by = {s.name: s for s in stages}
-    out, todo = set(), list(stage.upstream)
+def _all_upstream(name: str, deps: dict) -> set:
+    out, todo = set(), list(deps.get(name, ()))
     while todo:
         n = todo.pop()
         if n not in out:
             out.add(n)
-            todo += list(by[n].upstream) if n in by else []
+            todo += list(deps.get(n, ()))
     return out
 
 

@@ -11,10 +11,12 @@ from tasks.common import publish_link, publish_markdown
 __all__ = ["write_outputs_task"]
 
 
-def _summary_markdown(car: str, stages: dict, skipped: dict | None = None) -> str:
+def _summary_markdown(car: str, stages: dict, skipped: dict | None = None, warnings: dict | None = None) -> str:
     lines = [f"# {car}: parameters", ""]
     lines += [f"- stage **{name}** skipped: {reason}" for name, reason in (skipped or {}).items()]
     lines += [""] if skipped else []
+    lines += [f"- warning, stage **{name}**: {w}" for name, ws in (warnings or {}).items() for w in ws]
+    lines += [""] if warnings else []
     for stage, params in stages.items():
         lines += [f"## {stage}", "", "| parameter | value | unit |", "|---|---|---|"]
         for name, p in params.items():
@@ -57,7 +59,8 @@ def write_outputs_task(
         that the next run's summary names the changed XML field.
     skipped : dict, optional
         Stage -> why it did not run (``flows.full_car.plan_stages``): in parameters.json
-        (``skipped``), the Provenance sheet, the report and the summary.
+        (``skipped``), the Provenance sheet, the report and the summary. The stages' warnings
+        (``StageResult.warnings``) go to the same four places (``warnings``: stage -> list).
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -82,6 +85,8 @@ def write_outputs_task(
             raise StageError(f"stage {r['stage']}: not published, its stored result changed: " + "; ".join(problems))
     refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
+    # what the stages warn about (an FMU's built-in value the workbook also publishes, ...)
+    warnings = {r["publish_as"]: list(r["result"]["warnings"]) for r in results if r["result"].get("warnings")}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
     run_meta = {
         "name": flow_run.name,
@@ -101,6 +106,7 @@ def write_outputs_task(
             "vehicle_inputs": vehicle_inputs or {},
             "run": run_meta,
             "skipped": dict(skipped or {}),
+            "warnings": warnings,
         },
     )
     doc = json.loads(Path(js).read_text())
@@ -123,7 +129,7 @@ def write_outputs_task(
     publish_markdown(
         car,
         "summary",
-        _summary_markdown(car, stages, skipped)
+        _summary_markdown(car, stages, skipped, warnings)
         + "\n"
         + integrity
         + run.changes_markdown

@@ -12,8 +12,14 @@
 and returns a small JSON-able dict ``{"stage", "publish_as", "result", "artefacts", "inputs"}``
 (persisted as the task's cached result). The cache key is the sha256 of
 :func:`carparam.stage.stage_fingerprint`: the stage's input files' content (not their paths), its
-options table, its key values, the upstream results' sha256 and the hash of the carparam modules
-its module imports. Worker count and Dask address are not part of it.
+options table, its key values, the upstream results' sha256, the values its experiment
+mappings read from other stages' results (``result_values``: ``static:total_mass`` ->
+its published value and unit) and the hash of the carparam modules its module imports. Worker
+count and Dask address are not part of it.
+
+A stage named only by a mapping source (``source = "static:total_mass"``) is an upstream of the
+run (:meth:`carparam.stage.Stage.upstream_for`: it runs first, its result is handed over) but its
+content key is not part of the consumer's cache key; only the values read are.
 """
 
 from __future__ import annotations
@@ -32,7 +38,15 @@ from prefect.utilities.annotations import quote
 from carparam.artefacts import ArtefactStore, json_default
 from carparam.errors import StageError
 from carparam.results import StageResult
-from carparam.stage import RunSettings, Stage, StageInputs, UpstreamResult, fingerprint_key, stage_fingerprint
+from carparam.stage import (
+    RunSettings,
+    Stage,
+    StageInputs,
+    UpstreamResult,
+    fingerprint_key,
+    result_values,
+    stage_fingerprint,
+)
 from tasks.common import publish_link, publish_table
 from tasks.progress import task_progress
 
@@ -40,6 +54,7 @@ __all__ = [
     "run_stage",
     "stage_cache_key",
     "upstream_shas",
+    "stage_result_values",
     "content_key",
     "sidecar_inputs",
     "FIGURE_LOCK",
@@ -70,6 +85,15 @@ def upstream_shas(stage: Stage, upstream: dict) -> dict:
     return out
 
 
+def stage_result_values(stage: Stage, car, upstream: dict) -> dict:
+    """The values ``stage``'s experiment mappings read from the upstream results (part of its key).
+
+    ``{"static:total_mass": {"value": 673.0, "unit": "kg"}, ...}`` (:func:`carparam.stage.result_values`);
+    empty for a stage whose mappings name no stage result.
+    """
+    return result_values(stage.result_sources(car), upstream or {})
+
+
 def content_key(doc: dict, artefacts: dict) -> str:
     """sha256 of what downstream stages may read of a result: its published table, its code version
     and the content of its tables and files. Not its ``metrics`` (run times and other numbers about
@@ -92,7 +116,13 @@ def stage_cache_key(context, parameters: dict) -> str:
     """
     stage, car = _unquote(parameters["stage"]), _unquote(parameters["car"])
     upstream = _unquote(parameters.get("upstream")) or {}
-    fp = stage_fingerprint(stage, car, upstream_shas(stage, upstream), options=parameters.get("options"))
+    fp = stage_fingerprint(
+        stage,
+        car,
+        upstream_shas(stage, upstream),
+        options=parameters.get("options"),
+        results=stage_result_values(stage, car, upstream),
+    )
     key = fingerprint_key(fp)
     out_dir = parameters.get("out_dir")
     if out_dir:
@@ -183,15 +213,22 @@ def sidecar_inputs(stage: Stage, car, upstream: dict, options_table: dict) -> di
 
     The stage's own files under their run names (``vehicle_xml``, ``aero_map_fmu``), its options
     (``options.<stage>``), its key values (``values.<stage>``), each upstream result
-    (``stage:<name>``) and, transitively, every input of the upstream stages: so ``carparam diff``
-    names the input file behind a change several stages downstream.
+    (``stage:<name>``), the values read from other stages' results (``results.<stage>``) and,
+    transitively, every input of the upstream stages: so ``carparam diff`` names the input file
+    behind a change several stages downstream.
     """
     out = {}
-    for name in stage.upstream:
+    for name in stage.upstream_for(car):
         up = upstream.get(name)
         if up is not None:
             out.update(up.get("inputs", {}))
-            out[f"stage:{name}"] = up["key"]
+            if name in stage.upstream:
+                out[f"stage:{name}"] = up["key"]
+    results = stage_result_values(stage, car, upstream)
+    if results:
+        out[f"results.{stage.name}"] = hashlib.sha256(
+            json.dumps(results, sort_keys=True, default=str).encode()
+        ).hexdigest()
     out.update({k: r.sha256 for k, r in stage.input_records(car).items()})
     out[f"options.{stage.name}"] = hashlib.sha256(
         json.dumps(options_table, sort_keys=True, default=str).encode()
@@ -250,7 +287,8 @@ def run_stage(
     """
     stage, car = _unquote(stage), _unquote(car)
     upstream = dict(_unquote(upstream) or {})
-    missing = [n for n in stage.upstream if upstream.get(n) is None]
+    needed = stage.upstream_for(car)  # declared and mapping-source upstreams
+    missing = [n for n in needed if upstream.get(n) is None]
     if missing:
         raise StageError(
             f"stage {stage.name} cannot run: its upstream stage {', '.join(missing)} failed or did not "
@@ -263,7 +301,7 @@ def run_stage(
         car,
         {
             n: UpstreamResult(StageResult.from_json(upstream[n]["result"]), upstream[n]["artefacts"], Path(out_dir))
-            for n in stage.upstream
+            for n in needed
         },
         RunSettings(
             n_jobs=n_jobs,
@@ -273,6 +311,8 @@ def run_stage(
         ),
     )
     result = stage.run(inputs, opts)
+    for message in result.warnings:  # e.g. an FMU value carparam did not set that the workbook publishes
+        _log_warning(f"stage {stage.name}: {message}")
     code = stage.code_version()
     side = sidecar_inputs(stage, car, upstream, table)
     kw: dict[str, Any] = dict(inputs=side, code=code)

@@ -546,34 +546,22 @@ class AccelerationStage(Stage[AccelerationOptions]):
     description = "acceleration FMU -> cleaned wheel-torque curve, checked against the engine envelope"
     files = ("acceleration_fmu", "acceleration_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("acceleration",)
+    reads_stage_results = True
     Options = AccelerationOptions
 
     def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:
         import pandas as pd
 
         from carparam.engine import envelope_from_vehicle
-        from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
-        from carparam.sources import make_resolver
-        from carparam.tyre.tir import read_tir
+        from carparam.fmu import read_experiment_mapping
+        from carparam.fmu_experiment import run_fmu_experiment
 
         car = inputs.car
-        fmu = inputs.file("acceleration_fmu")
         envelope = envelope_from_vehicle(car.vehicle)
-        tyres = {"front": read_tir(car.tyre_front.path), "rear": read_tir(car.tyre_rear.path)}
         mapping = read_experiment_mapping(inputs.file("acceleration_mapping"))
         signals = [s for s in ("wheel_speed", "wheel_torque", "clutch", "gear") if s in mapping.signals or s != "gear"]
-        outputs = mapping.output_variables(signals)
-        check_variables(fmu, outputs + list(mapping.parameters), mapping_file=mapping.path)
-        resolve = make_resolver(car.vehicle, tyres, options.run_options(), mapping.path)
-        sim = simulate_fmu(
-            fmu,
-            start_values=mapping.start_values(resolve),
-            output=outputs,
-            start_time=mapping.start_time,
-            stop_time=mapping.stop_time,
-            step_size=mapping.step_size,
-        )
-        sig = mapping.to_semantic(sim, signals)
+        run = run_fmu_experiment(inputs, "acceleration", signals, options.run_options())
+        fmu, sig = run.fmu, run.signals
         log = acceleration_log_from_signals(sig, {s: s for s in ["time", *signals]})
         curve = extract_wheel_torque_curve(log, **options.filter_options())
         cmp = compare_to_envelope(curve, envelope)
@@ -620,6 +608,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 "mean_relative_difference": cmp.mean_relative_difference,
                 "n_compared": cmp.n_points,
             },
+            warnings=tuple(run.warnings),
             detail=(log, curve, envelope),
         )
 

@@ -84,6 +84,9 @@ def _messages(exc: CarparamError) -> list[str]:
     if isinstance(exc, VehicleParameterError) and len(exc.problems) > 1:
         where = f"{exc.path}: " if exc.path else ""
         return [where + p for p in exc.problems]
+    problems = getattr(exc, "problems", None)  # e.g. the planner's stage-result source problems
+    if isinstance(problems, list) and len(problems) > 1:
+        return [str(p) for p in problems]
     return [str(exc)]
 
 
@@ -149,7 +152,7 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
                 )
             )
         elif mapping is not None:
-            names = [s.variable for s in mapping.signals.values()] + list(mapping.parameters)
+            names = [s.variable for s in mapping.signals.values()] + mapping.fmu_variables
             attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"]))
         if "logged_lap" in entry:
             attempt(read_logged_lap, entry["logged_lap"])
@@ -161,4 +164,5 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     for s in stages:  # the options of a stage that is skipped are not read by the run
         if s.name not in skipped:
             attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
+    problems = list(dict.fromkeys(problems))  # a mapping read by the check and the planner: once
     return CarCheck(folder, problems, run, skipped, notes)

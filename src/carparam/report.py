@@ -331,6 +331,7 @@ def build_report_html(
     rows += [(k, v) for k, v in (run_info or {}).items()]
     rows += [(f"input: {k}", v) for k, v in (doc.get("inputs") or {}).items()]
     rows += [(f"skipped stage: {k}", v) for k, v in (doc.get("skipped") or {}).items()]
+    rows += [(f"warning: {k}", w) for k, ws in (doc.get("warnings") or {}).items() for w in ws]
     parts += [f"<tr><td>{_e(k)}</td><td><code>{_e(v)}</code></td></tr>" for k, v in rows]
     parts.append(
         '</table><p>Workbook: <a href="parameters.xlsx">parameters.xlsx</a>, '

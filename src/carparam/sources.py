@@ -6,19 +6,80 @@ import numpy as np
 
 from carparam.errors import InputFileError
 
-__all__ = ["make_resolver"]
+__all__ = ["make_resolver", "published_value"]
 
 
-def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None = None, mapping_path=None):
-    """Return ``resolve(kind, key)`` over a vehicle, its tyres and stage options.
+def published_value(stage: str, result, key: str, mapping_path=None):
+    """Parameter ``key`` of a stage result, in SI: a float or a 1-D float array.
+
+    Parameters
+    ----------
+    stage : str
+        The stage's name (for the message).
+    result : carparam.results.StageResult
+        Its result (its published table, :meth:`~carparam.results.StageResult.parameter_table`).
+    key : str
+        The published parameter.
+    mapping_path : path, optional
+        The mapping naming it (for the message).
+
+    Raises
+    ------
+    InputFileError
+        No such published parameter (the message lists the stage's published keys), or a value
+        that is not a number or list of numbers, or a unit :mod:`carparam.units` does not know.
+    """
+    from carparam.units import UnitError, to_si
+
+    table = result.parameter_table()  # what the workbook shows: scalars, curves, curve axes, fits
+    if key not in table:
+        from carparam.car import closest
+
+        raise InputFileError(
+            f"source {stage}:{key}: the {stage} stage publishes no {key!r}{closest(key, table)}; "
+            f"it publishes {', '.join(table) or 'nothing'}",
+            mapping_path,
+        )
+    value, unit = table[key].get("value"), table[key].get("unit", "1")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.ndim > 1:
+        raise InputFileError(
+            f"source {stage}:{key} = {value!r}; expected a number or a list of numbers", mapping_path
+        ) from None
+    try:
+        return to_si(arr, unit) if arr.ndim else float(to_si(float(arr), unit))
+    except UnitError as exc:
+        raise InputFileError(f"source {stage}:{key}: published unit {unit!r}: {exc}", mapping_path) from None
+
+
+def make_resolver(
+    vehicle=None,
+    tyres: dict | None = None,
+    options: dict | None = None,
+    mapping_path=None,
+    stages: dict | None = None,
+):
+    """Return ``resolve(kind, key)`` over a vehicle, its tyres, stage options and stage results.
 
     ``kind`` is ``vehicle`` (a canonical vehicle parameter), ``tir.front``/``tir.rear`` (a .tir key,
-    in SI) or ``option`` (a stage option). ``resolve`` returns a float [SI], or for a list
-    (``vehicle:drivetrain.gear_ratios``, a list option) a 1-D float array [SI] that a mapping entry
-    indexes (``[1]``) or spreads over an FMU array (:meth:`carparam.fmu.mapping.ParameterSource.pick`).
+    in SI), ``option`` (a stage option) or the name of a stage in ``stages`` (one of its published
+    parameters, converted from its published unit to SI: ``static:total_mass``). ``resolve``
+    returns a float [SI], or for a list (``vehicle:drivetrain.gear_ratios``, a list option, a
+    published list) a 1-D float array [SI] that a mapping entry indexes (``[1]``) or spreads over
+    an FMU array (:meth:`carparam.fmu.mapping.ParameterSource.pick`).
+
+    Parameters
+    ----------
+    stages : dict, optional
+        Stage name -> its :class:`~carparam.results.StageResult` (or anything with a ``result``
+        attribute holding one, e.g. :class:`carparam.stage.UpstreamResult`).
     """
     tyres = tyres or {}
     options = options or {}
+    stages = stages or {}
 
     def resolve(kind: str, key: str) -> float | np.ndarray:
         if kind == "vehicle":
@@ -39,8 +100,18 @@ def make_resolver(vehicle=None, tyres: dict | None = None, options: dict | None 
                     f"source option:{key}: no such stage option (have: {', '.join(options)})", mapping_path
                 )
             value = options[key]
-        else:  # pragma: no cover - the mapping reader checks kinds
-            raise InputFileError(f"unknown source kind {kind!r}", mapping_path)
+        elif kind == "value":  # pragma: no cover - start_values reads value: entries itself
+            value = float(key)
+        else:  # a stage result
+            if kind not in stages:
+                raise InputFileError(
+                    f"source {kind}:{key}: the result of stage {kind} is not available here; a stage-result "
+                    f"source is resolved in the full-car flow, where stage {kind} runs first"
+                    + (f" (available: {', '.join(stages)})" if stages else ""),
+                    mapping_path,
+                )
+            up = stages[kind]
+            return published_value(kind, getattr(up, "result", up), key, mapping_path)
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):

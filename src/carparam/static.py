@@ -43,6 +43,34 @@ STATIC_SIGNALS = (
     *[f"rolling_radius_{c}" for c in CORNERS],
 )
 
+#: the parameters the static stage publishes (what ``source = "static:<key>"`` may name)
+STATIC_PUBLISHES = (
+    "total_mass",
+    "sprung_mass",
+    "unsprung_mass_front",
+    "unsprung_mass_rear",
+    "roll_inertia",
+    "pitch_inertia",
+    "yaw_inertia",
+    "wheelbase",
+    "track_front",
+    "track_rear",
+    "cog_x",
+    "cog_y",
+    "cog_height",
+    "ride_height_front",
+    "ride_height_rear",
+    "rolling_radius_front",
+    "rolling_radius_rear",
+    "loaded_radius_front",
+    "loaded_radius_rear",
+    "wheel_load_front",
+    "wheel_load_rear",
+    "weight_distribution_front",
+    "wheel_spin_inertia_front",
+    "wheel_spin_inertia_rear",
+)
+
 DEFAULTS: dict[str, Any] = {
     "settle_tolerance_m_per_s": 1e-3,  # largest DOF speed accepted as settled [m/s or rad/s]
     "gravity_m_per_s2": 9.80665,
@@ -198,32 +226,19 @@ class StaticStage(Stage[StaticOptions]):
     description = "static-equilibrium FMU -> masses, inertias, geometry, wheel loads"
     files = ("static_fmu", "static_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("static",)
+    publishes = STATIC_PUBLISHES
+    reads_stage_results = True
     Options = StaticOptions
 
     def run(self, inputs: StageInputs, options: StaticOptions) -> StageResult:
         """Simulate the static experiment and derive the parameters from its last sample."""
         import pandas as pd
 
-        from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
-        from carparam.sources import make_resolver
-        from carparam.tyre.tir import read_tir
+        from carparam.fmu_experiment import run_fmu_experiment
 
         car = inputs.car
-        fmu = inputs.file("static_fmu")
-        tyres = {"front": read_tir(car.tyre_front.path), "rear": read_tir(car.tyre_rear.path)}
-        mapping = read_experiment_mapping(inputs.file("static_mapping"))
-        outputs = mapping.output_variables(STATIC_SIGNALS)
-        check_variables(fmu, outputs + list(mapping.parameters), mapping_file=mapping.path)
-        resolve = make_resolver(car.vehicle, tyres, options.model_dump(), mapping.path)
-        sim = simulate_fmu(
-            fmu,
-            start_values=mapping.start_values(resolve),
-            output=outputs,
-            start_time=mapping.start_time,
-            stop_time=mapping.stop_time,
-            step_size=mapping.step_size,
-        )
-        signals = mapping.to_semantic(sim, STATIC_SIGNALS)
+        run = run_fmu_experiment(inputs, "static", STATIC_SIGNALS, options.model_dump())
+        fmu, signals = run.fmu, run.signals
         final = {k: float(v[-1]) for k, v in signals.items()}
         result = compute_static_parameters(
             final, settle_tolerance_m_per_s=options.settle_tolerance_m_per_s, source=f"static experiment ({fmu.name})"
@@ -236,10 +251,15 @@ class StaticStage(Stage[StaticOptions]):
                 f"spin inertia of one {axle} wheel (tyre, rim, disc, hub) about its axle",
                 "vehicle XML",
             )
+        if set(params) != set(self.publishes):  # the declared list that other mappings are checked against
+            raise StageError(
+                f"static stage: published {sorted(set(params) ^ set(self.publishes))} differ from StaticStage.publishes"
+            )
         return replace(
             result,
             parameters=params,
             tables={"settling": Table(pd.DataFrame(signals), description="signals vs time")},
+            warnings=tuple(run.warnings),
             detail=signals,
         )
 

@@ -87,7 +87,8 @@ def write_outputs(
         Long list values of the stages get their own ``<stage> curves`` sheets (see ``_rows``).
     extra : dict, optional
         Further top-level entries of ``parameters.json``; ``skipped`` (stage -> reason) also gives
-        one ``skipped:<stage>`` row of the Provenance sheet each.
+        one ``skipped:<stage>`` row of the Provenance sheet each, ``warnings`` (stage -> list of
+        str) one ``warning:<stage>`` row per warning.
     """
     from openpyxl import Workbook
     from openpyxl.styles import Font
@@ -131,6 +132,9 @@ def write_outputs(
         ws.append((f"input:{name}", sha))
     for name, reason in (doc.get("skipped") or {}).items():  # stages the car lacks an experiment for
         ws.append((f"skipped:{name}", reason))
+    for name, messages in (doc.get("warnings") or {}).items():  # e.g. FMU values carparam did not set
+        for message in messages:
+            ws.append((f"warning:{name}", message))
     ws.column_dimensions["A"].width = 40
     ws.column_dimensions["B"].width = 70
     xlsx = out_dir / "parameters.xlsx"

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from carparam.car import load_car
@@ -71,7 +72,9 @@ def build_car_fmus(
         model, hook = EXPERIMENTS[name]
         mapping = read_experiment_mapping(exp["mapping"])
         resolve = make_resolver(vehicle, tyres, car.stage_options(name), mapping.path)
-        start_values = {k: v for k, v in mapping.start_values(resolve).items()}
+        # stage-result sources (static:total_mass) are set when the stage runs; the build bakes in the hook's value
+        build_time = replace(mapping, parameters={k: p for k, p in mapping.parameters.items() if not p.is_stage_result})
+        start_values = {k: v for k, v in build_time.start_values(resolve).items()}
         generated = {}
         if hook is not None:
             extra_start, generated = hook(car, vehicle, tyres)

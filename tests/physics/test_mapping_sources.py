@@ -95,7 +95,7 @@ def test_an_index_out_of_range_names_the_mapping_the_entry_the_index_and_the_len
     with pytest.raises(InputFileError) as exc:
         m.start_values(make_resolver(vehicle, mapping_path=m.path))
     msg = str(exc.value)
-    assert msg.startswith(str(tmp_path / "acc.toml") + ": ")
+    assert msg.startswith(str(tmp_path / "acc.toml") + ":2: ")  # the file and the entry's line
     assert "[parameters] seventh = vehicle:drivetrain.gear_ratios[7]: index 7 out of range" in msg
     assert "has 6 elements (indices 1..6)" in msg
 
@@ -104,7 +104,7 @@ def test_a_range_longer_than_the_list_is_refused_not_partly_filled(tmp_path, veh
     m = _mapping(tmp_path, '[parameters]\n"gear_ratio[1..8]" = { source = "vehicle:drivetrain.gear_ratios" }\n')
     with pytest.raises(
         InputFileError,
-        match=r"acc\.toml: \[parameters\] gear_ratio\[1\.\.8\] = "
+        match=r"acc\.toml:2: \[parameters\] gear_ratio\[1\.\.8\] = "
         r"vehicle:drivetrain\.gear_ratios: the list has 6 elements; "
         r"the FMU range takes 8",
     ):
@@ -133,7 +133,10 @@ def test_an_index_on_a_number_is_refused(tmp_path, vehicle):
         ('g = { source = "vehicle:drivetrain.gear_ratios[0]" }', r"index \[0\]; expected a whole number >= 1"),
         ('g = { source = "vehicle:drivetrain.gear_ratios[x]" }', r"index \[x\]; expected a whole number >= 1"),
         ('"g[3..1]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range 3\.\.1; expected first <= last"),
-        ('"g[1..n]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range \[1\.\.n\]; expected \[first\.\.last\]"),
+        ('"g[1..k]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range \[1\.\.k\]; expected \[first\.\.last\]"),
+        ('"g[0..]" = { source = "vehicle:drivetrain.gear_ratios" }', r"range starts at 0; expected a first index >= 1"),
+        ('"g[1..]" = { source = "vehicle:drivetrain.gear_ratios[2]" }', r"a range key takes a whole list"),
+        ('m = { source = "Static:total_mass" }', r"source kind 'Static'; expected vehicle, .* or a stage name"),
         ('"g[1..2]" = { source = "vehicle:drivetrain.gear_ratios[1]" }', r"a range key takes a whole list"),
         ('"g[1..2]" = 1.5', r"a range key takes a whole list"),
         (
@@ -152,3 +155,36 @@ def test_a_list_option_can_be_indexed_too(tmp_path):
     sv = m.start_values(make_resolver(options={"speeds_m_s": [10.0, 20.0]}))
     assert sv["v2"] == pytest.approx(72.0, rel=1e-15)  # 20 m/s = 72 km/h
     assert np.asarray(make_resolver(options={"x": [1, 2]})("option", "x")).tolist() == [1.0, 2.0]
+
+
+def test_an_open_range_takes_its_length_from_the_list(tmp_path, vehicle):
+    """``gear_ratio[1..]`` and ``gear_ratio[1..n]``: as many FMU variables as the list has (6 here)."""
+    for key in ("gear_ratio[1..]", "gear_ratio[1..n]"):
+        m = _mapping(tmp_path, f'[parameters]\n"{key}" = {{ source = "vehicle:drivetrain.gear_ratios" }}\n')
+        assert m.fmu_variables == ["gear_ratio[1]"]  # known before resolving: the first one
+        sv = m.start_values(make_resolver(vehicle))
+        assert sv == {f"gear_ratio[{i}]": g for i, g in enumerate(XML_GEARS, start=1)}
+    m = _mapping(tmp_path, '[parameters]\n"up[3..]" = { source = "option:rpm", unit = "rpm" }\n')
+    sv = m.start_values(make_resolver(options={"rpm": [100.0, 200.0]}))  # rad/s -> rpm: x 60 / 2 pi
+    assert sv == pytest.approx({"up[3]": 100.0 * 60 / (2 * np.pi), "up[4]": 200.0 * 60 / (2 * np.pi)}, rel=1e-14)
+
+
+def test_an_open_range_of_a_number_is_refused(tmp_path, vehicle):
+    m = _mapping(tmp_path, '\n[parameters]\n"fd[1..]" = { source = "vehicle:drivetrain.final_drive" }\n')
+    with pytest.raises(InputFileError, match=r"acc\.toml:3: .*is a single number; expected a list"):
+        m.start_values(make_resolver(vehicle))
+
+
+def test_an_open_range_longer_than_the_fmu_array_is_refused_by_the_fmu_check(tmp_path):
+    """The reference acceleration FMU's gear_ratio has 8 elements: a list of 9 names gear_ratio[9]."""
+    from carparam.errors import FmuError
+    from carparam.fmu import check_variables
+
+    fmu = CAR / "fmus" / "acceleration.fmu"
+    if not fmu.is_file():
+        pytest.skip("reference FMUs not built (python -m refcar.build)")
+    m = _mapping(tmp_path, '[parameters]\n"gear_ratio[1..]" = { source = "option:g" }\n')
+    sv = m.start_values(make_resolver(options={"g": [3.0, 2.5, 2.1, 1.8, 1.6, 1.4, 1.3, 1.2, 1.1]}))
+    check_variables(fmu, m.fmu_variables)
+    with pytest.raises(FmuError, match=r"1 mapped variable\(s\).*'gear_ratio\[9\]'"):
+        check_variables(fmu, list(sv))
