@@ -166,12 +166,16 @@ def full_car(
     if dask_address:
         check_dask_scheduler(dask_address)  # malformed or unreachable: one message, before any stage
     logger = get_run_logger()
-    check_car(car, STAGES, plan_stages).raise_if_problems()  # every problem of the car at once, before any stage
+    checked = check_car(car, STAGES, plan_stages)
+    checked.raise_if_problems()  # every problem of the car at once, before any stage
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
     to_run, skipped = plan_stages(inputs, STAGES, stages)
     for name, reason in skipped.items():
         logger.warning("stage %s skipped: %s", name, reason)
+    warnings = {e: w for e, w in checked.warnings.items() if any(e in s.experiments for s in to_run)}
+    for message in (w for ws in warnings.values() for w in ws):  # e.g. an FMU value the workbook also publishes
+        logger.warning(message)
     with run_lock(out_dir, what=f"run of {inputs.id}"), _workers(n_jobs, dask_address):  # gc waits meanwhile
         ordered = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
         by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
@@ -188,6 +192,7 @@ def full_car(
             curves,
             vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides),
             skipped=skipped,
+            warnings=warnings,
         )
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}

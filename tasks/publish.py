@@ -37,6 +37,7 @@ def write_outputs_task(
     curves: dict | None = None,
     vehicle_inputs: dict | None = None,
     skipped: dict | None = None,
+    warnings: dict | None = None,
 ) -> dict:
     """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
 
@@ -59,8 +60,10 @@ def write_outputs_task(
         that the next run's summary names the changed XML field.
     skipped : dict, optional
         Stage -> why it did not run (``flows.full_car.plan_stages``): in parameters.json
-        (``skipped``), the Provenance sheet, the report and the summary. The stages' warnings
-        (``StageResult.warnings``) go to the same four places (``warnings``: stage -> list).
+        (``skipped``), the Provenance sheet, the report and the summary.
+    warnings : dict, optional
+        Experiment -> warnings of ``carparam check`` (an FMU's built-in start value that the workbook
+        also publishes, :mod:`carparam.builtin_values`): the same four places (``warnings``).
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -85,8 +88,7 @@ def write_outputs_task(
             raise StageError(f"stage {r['stage']}: not published, its stored result changed: " + "; ".join(problems))
     refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
-    # what the stages warn about (an FMU's built-in value the workbook also publishes, ...)
-    warnings = {r["publish_as"]: list(r["result"]["warnings"]) for r in results if r["result"].get("warnings")}
+    warnings = {k: list(v) for k, v in (warnings or {}).items() if v}
     previous = read_previous_run(out_dir)  # before write_outputs replaces it
     run_meta = {
         "name": flow_run.name,

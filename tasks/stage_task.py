@@ -311,8 +311,6 @@ def run_stage(
         ),
     )
     result = stage.run(inputs, opts)
-    for message in result.warnings:  # e.g. an FMU value carparam did not set that the workbook publishes
-        _log_warning(f"stage {stage.name}: {message}")
     code = stage.code_version()
     side = sidecar_inputs(stage, car, upstream, table)
     kw: dict[str, Any] = dict(inputs=side, code=code)

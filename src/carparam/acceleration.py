@@ -608,7 +608,6 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 "mean_relative_difference": cmp.mean_relative_difference,
                 "n_compared": cmp.n_points,
             },
-            warnings=tuple(run.warnings),
             detail=(log, curve, envelope),
         )
 

@@ -37,6 +37,10 @@ class CarCheck:
     notes : list of str
         What could not be checked and why (e.g. the ``.tir`` files, when the XML naming them
         has problems).
+    warnings : dict of str -> list of str
+        Experiment -> what the user should look at but that does not stop a run: the FMU's own
+        built-in start values that the mapping does not set and the workbook also publishes
+        (:func:`carparam.builtin_values.builtin_published_values`).
     """
 
     folder: Path
@@ -44,6 +48,7 @@ class CarCheck:
     run: list = field(default_factory=list)
     skipped: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    warnings: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -74,6 +79,7 @@ class CarCheck:
         else:
             lines.append("no problems found")
         lines += [f"note: {n}" for n in self.notes]
+        lines += [f"warning: {w}" for ws in self.warnings.values() for w in ws]
         if self.run or self.skipped:
             lines.append("stages that will run: " + (", ".join(self.run) or "none"))
             lines += [f"stage {n} skipped: {r}" for n, r in self.skipped.items()]
@@ -108,6 +114,7 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     CarCheck
     """
     from carparam.aero.validation import read_logged_lap
+    from carparam.builtin_values import builtin_published_values
     from carparam.car import load_car
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.fmu.runner import check_variables
@@ -117,6 +124,7 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     folder = Path(folder)
     problems: list[str] = []
     notes: list[str] = []
+    warnings: dict[str, list[str]] = {}
 
     def attempt(fn, *args, **kwargs):
         try:
@@ -125,6 +133,9 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
             problems.extend(_messages(exc))
         return None
 
+    # the experiments run by stages that may set start values from stage results (the others, e.g.
+    # the vehicle-dynamics truth model, keep their own numbers on purpose)
+    mappable = {e for s in stages if getattr(s, "reads_stage_results", False) for e in s.experiments}
     car = attempt(load_car, folder)
     if car is None:
         return CarCheck(folder, problems)
@@ -153,7 +164,11 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
             )
         elif mapping is not None:
             names = [s.variable for s in mapping.signals.values()] + mapping.fmu_variables
-            attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"]))
+            checked = attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"])) is None
+            if checked and name in mappable:  # experiments whose mappings can take the workbook's numbers
+                found = attempt(builtin_published_values, entry["fmu"], mapping, experiment=name)
+                if found:
+                    warnings[name] = found
         if "logged_lap" in entry:
             attempt(read_logged_lap, entry["logged_lap"])
     run, skipped = [], {}
@@ -165,4 +180,4 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
         if s.name not in skipped:
             attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
     problems = list(dict.fromkeys(problems))  # a mapping read by the check and the planner: once
-    return CarCheck(folder, problems, run, skipped, notes)
+    return CarCheck(folder, problems, run, skipped, notes, warnings)

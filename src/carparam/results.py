@@ -223,9 +223,6 @@ class StageResult:
         JSON-able numbers about the run (not parameters of the model).
     notes : tuple of str
         Sentences for people (e.g. what was dropped and why).
-    warnings : tuple of str
-        Sentences a user should act on (e.g. an FMU value carparam did not set that the workbook
-        also publishes); logged, and listed in the run summary, the Provenance sheet and the report.
     detail : object
         In-memory objects the stage's ``figures`` draw from; never persisted or compared.
     """
@@ -238,7 +235,6 @@ class StageResult:
     files: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
     notes: tuple = ()
-    warnings: tuple = ()
     detail: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -288,7 +284,6 @@ class StageResult:
             "notes": list(self.notes),
             "tables": {k: dict(t.units) for k, t in self.tables.items()},
             "files": sorted(self.files),
-            **({"warnings": list(self.warnings)} if self.warnings else {}),
         }
 
     @classmethod
@@ -331,13 +326,7 @@ class StageResult:
                     **text,
                 )
         return cls(
-            doc["stage"],
-            params,
-            curves,
-            fits,
-            metrics=dict(doc.get("metrics", {})),
-            notes=tuple(doc.get("notes", ())),
-            warnings=tuple(doc.get("warnings", ())),
+            doc["stage"], params, curves, fits, metrics=dict(doc.get("metrics", {})), notes=tuple(doc.get("notes", ()))
         )
 
     def value(self, name: str):

@@ -331,7 +331,9 @@ class Stage(Generic[OptionsT]):
             for p in read_experiment_mapping(path).stage_sources():
                 entry = p.array or p.variable
                 index = None if p.array is not None else p.index
-                out.setdefault((entry, p.kind, p.key), ResultSource(self.name, p.kind, p.key, index, str(path), entry, p.line))
+                out.setdefault(
+                    (entry, p.kind, p.key), ResultSource(self.name, p.kind, p.key, index, str(path), entry, p.line)
+                )
         return list(out.values())
 
     def upstream_for(self, car) -> tuple:

@@ -259,7 +259,6 @@ class StaticStage(Stage[StaticOptions]):
             result,
             parameters=params,
             tables={"settling": Table(pd.DataFrame(signals), description="signals vs time")},
-            warnings=tuple(run.warnings),
             detail=signals,
         )
 

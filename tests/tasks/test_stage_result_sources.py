@@ -41,7 +41,10 @@ def test_a_stage_result_is_read_in_its_published_unit_and_converted(tmp_path):
         'up2_si = { source = "engine:shift_engine_speed[2]" }\n'
         '"up[1..]" = { source = "engine:shift_engine_speed", unit = "rpm" }\n',
     )
-    assert [(p.kind, p.key) for p in m.stage_sources()][:2] == [("static", "total_mass"), ("engine", "shift_engine_speed")]
+    assert [(p.kind, p.key) for p in m.stage_sources()][:2] == [
+        ("static", "total_mass"),
+        ("engine", "shift_engine_speed"),
+    ]
     sv = m.start_values(make_resolver(stages={"static": STATIC, "engine": ENGINE}))
     assert sv["mass"] == pytest.approx(673e3, rel=1e-15)  # kg -> g
     assert sv["up2"] == pytest.approx(7800.0, rel=1e-14)  # rpm -> rad/s -> rpm
@@ -86,7 +89,11 @@ def _car(tmp_path, acc_extra: str = "", static_extra: str = "", name="car"):
     for e in exps.values():
         if not Path(e["fmu"]).is_file():
             pytest.skip("reference FMUs not built (python -m refcar.build)")
-    return write_car(tmp_path / name, exps, {"acceleration": {"start_speed_m_s": 35.0}})
+    options = {
+        "acceleration": {"start_speed_m_s": 35.0},
+        "braking": {"max_pressure_bar": 120.0, "brake_bias_front": 0.6},
+    }
+    return write_car(tmp_path / name, exps, options)
 
 
 def test_the_named_stage_becomes_an_upstream_and_runs_first(tmp_path):
@@ -149,8 +156,11 @@ def test_a_stage_that_does_not_read_stage_results_refuses_them(tmp_path):
     if not all(Path(e["fmu"]).is_file() for e in exps.values()):
         pytest.skip("reference FMUs not built (python -m refcar.build)")
     car = CarInputs.from_folder(write_car(tmp_path / "car", exps))
-    with pytest.raises(InputFileError, match=r"sf\.toml:\d+: \[parameters\] m = static:total_mass: the suspension "
-                       r"stage does not read stage results in its mappings"):
+    with pytest.raises(
+        InputFileError,
+        match=r"sf\.toml:\d+: \[parameters\] m = static:total_mass: the suspension "
+        r"stage does not read stage results in its mappings",
+    ):
         plan_stages(car)
 
 
@@ -224,3 +234,46 @@ def test_static_publishes_exactly_its_declared_list(tmp_path):
     result = st.run(StageInputs(car), st.options(car))
     assert set(result.parameters) == set(st.publishes)
     assert result.parameters["total_mass"].value == pytest.approx(673.0, rel=1e-9)  # sum of the XML masses
+
+
+# ----------------------------------------------------------------------------- built-in FMU values
+
+
+@pytest.mark.parametrize(
+    "name, unit, expected",
+    [
+        ("mass", "kg", "static.total_mass"),
+        ("vehicleMass", "g", "static.total_mass"),
+        ("rear_rolling_radius", "m", "static.rolling_radius_rear"),
+        ("gear_ratio", "1", "engine.gear_ratios"),
+        ("cla_front", "m2", "aero.network"),
+        ("drag_area", None, "aero.network"),
+        ("mass", "m", None),  # another dimension: not the workbook's mass
+        ("gravity", "m/s2", None),
+        ("clutch_capacity", "N.m", None),
+    ],
+)
+def test_workbook_match(name, unit, expected):
+    from carparam.builtin_values import workbook_match
+
+    assert workbook_match(name, unit) == expected
+
+
+def test_builtin_values_the_workbook_publishes_are_warnings_of_check(tmp_path):
+    """The reference acceleration FMU keeps its own aero areas (the workbook's aero is a map); a mapping
+    without ``mass`` leaves the FMU's built-in 673 kg, which the workbook publishes as static.total_mass."""
+    folder = _car(tmp_path)
+    check = check_car(folder, STAGES, plan_stages)
+    assert check.ok, check.problems
+    words = [w.split(": ", 1)[1].split(" keeps")[0] for w in check.warnings["acceleration"]]
+    assert words == ["cda", "cla_front", "cla_rear"]
+    assert "static" not in check.warnings  # every parameter of the static FMU is set
+    mapping = tmp_path / "car-mappings" / "acceleration.toml"
+    text = mapping.read_text()
+    mapping.write_text(text.replace('mass = { source = "static:total_mass" }\n', ""))
+    check = check_car(folder, STAGES, plan_stages)
+    mass = [w for w in check.warnings["acceleration"] if ": mass keeps" in w]
+    assert len(mass) == 1
+    assert "built-in start value 673.0 kg, not set by carparam; the workbook publishes static.total_mass" in mass[0]
+    assert 'mass = { source = "static:total_mass" }' in mass[0]
+    assert "warning: " + mass[0] in check.summary()

@@ -360,9 +360,7 @@ def _parameter_entries(
         return {var: ParameterSource(var, kind, key, unit, index, line=line)}
     first = int(rm["first"])
     if first < 1:
-        raise InputFileError(
-            f"[parameters] {var}: range starts at {first}; expected a first index >= 1", path, line
-        )
+        raise InputFileError(f"[parameters] {var}: range starts at {first}; expected a first index >= 1", path, line)
     last = None if rm["last"] in (None, "n") else int(rm["last"])
     if last is not None and last < first:
         raise InputFileError(f"[parameters] {var}: range {first}..{last}; expected first <= last", path, line)
