@@ -315,7 +315,9 @@ def _mapping(tmp_path, text) -> Path:
 @pytest.mark.parametrize(
     "text, match",
     [
-        ('[parameters]\nk = { source = "xml:chassis.mass" }\n', r"\[parameters\] k: source kind 'xml'"),
+        # "xml:..." reads as a stage name: refused when the run is planned (no stage 'xml'); a kind that
+        # can be neither a source kind nor a stage name is refused when read
+        ('[parameters]\nk = { source = "tir.middle:FNOMIN" }\n', r"\[parameters\] k: source kind 'tir.middle'"),
         (
             '[parameters]\nk = { source = "chassis.mass" }\n',
             r"\[parameters\] k = .*expected \{ source = \"kind:key\" \}",
