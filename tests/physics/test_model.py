@@ -44,7 +44,7 @@ from carparam.model import (
     solve_max_lateral,
 )
 
-NO_AERO = dict(aero=False, rolling_resistance=0.0, steer_projection=False)
+NO_AERO = dict(aero=False, rolling_resistance=0.0, steer_projection=False, body_slip_frame=False)
 
 
 def model(doc=None, network=None, **opts):
@@ -127,14 +127,61 @@ def test_downforce_raises_ay_max_and_steer_drag_lowers_it():
     assert aero > base + 0.5 * MU * q * 2.8 / MASS
 
 
+# --- load transfer and yaw balance of the steady turn (issue 12) ------------------------------------
+def test_drag_pitch_moves_drag_times_cog_height_over_wheelbase_to_the_rear():
+    on = model(rolling_resistance=0.0, ride_height=False).state(50.0, 0.0, 0.0)
+    off = model(rolling_resistance=0.0, ride_height=False, drag_pitch=False).state(50.0, 0.0, 0.0)
+    q = 0.5 * 1.2 * 50.0**2
+    d_pitch = q * 1.0 * H / L  # Cx 1.0 m2 acting at the CoG height
+    assert_allclose(off.fz[0] + off.fz[1], 2 * W_F + q * 1.2, rtol=1e-12)
+    assert_allclose(on.fz[0] + on.fz[1], 2 * W_F + q * 1.2 - d_pitch, rtol=1e-12)
+    assert_allclose(on.fz[2] + on.fz[3], 2 * W_R + q * 1.6 + d_pitch, rtol=1e-12)
+
+
+def test_body_slip_gives_the_turn_a_body_x_part_that_loads_the_rear_and_the_drive():
+    opts = dict(aero=False, rolling_resistance=0.0, steer_projection=False, iterations=40)
+    v, ay = 40.0, 12.0
+    on = model(**opts).state(v, 0.0, ay)
+    off = model(body_slip_frame=False, **opts).state(v, 0.0, ay)
+    beta = float(on.beta_rad)
+    assert beta > 0.005  # the rear slides out at speed: nose into the turn
+    ax_body = ay * math.sin(beta)
+    assert_allclose(on.fz[2] + on.fz[3] - (off.fz[2] + off.fz[3]), MASS * ax_body * H / L, rtol=1e-6)
+    assert_allclose(on.fx_rear_n, MASS * ax_body, rtol=1e-6)  # the tyres push the car: induced drag
+    assert_allclose(off.fx_rear_n, 0.0, atol=1e-9)
+
+
+def test_track_yaw_moment_of_the_steered_wheels_is_in_the_yaw_balance():
+    p = synthetic_parameters(synthetic_doc(d1=0.2))
+    m = DoubleTrackModel(p, ModelOptions(aero=False, rolling_resistance=0.0, iterations=40))
+    v, ay = 12.0, 9.0  # a tight turn: large steer
+    st = m.state(v, 0.0, ay)
+    delta = float(st.delta_rad)
+    assert delta > 0.1
+    cap = [p.tyre_front.mu_y(st.fz[k]) * st.fz[k] for k in (0, 1)]
+    fy_o, fy_i = (st.fy_front_n * c / (cap[0] + cap[1]) for c in cap)  # split by peak capacity
+    # yaw about the CoG and lateral force balance, by hand from the state's forces
+    yaw = A * st.fy_front_n * math.cos(delta) - (L - A) * st.fy_rear_n - T_F / 2 * (fy_o - fy_i) * math.sin(delta)
+    assert_allclose(yaw, 0.0, atol=1e-9 * MASS * ay * L)
+    assert_allclose(st.fy_front_n * math.cos(delta) + st.fy_rear_n, MASS * ay, rtol=1e-12)
+    # the moment resists the turn: more front force than the single-track balance asks for
+    single = m.with_options(track_yaw=False).state(v, 0.0, ay)
+    assert st.fy_front_n > single.fy_front_n * 1.005
+
+
 # --- vertical equilibrium -------------------------------------------------------------------------
 def test_ride_heights_from_downforce_through_heave_corner_and_tyre_rates():
     m = model(rolling_resistance=0.0)
     st = m.state(50.0, 0.0, 0.0)
     q = 0.5 * 1.2 * 50.0**2
-    for axle, cz, rh0, got in (("front", 1.2, 0.03, st.ride_height_front), ("rear", 1.6, 0.05, st.ride_height_rear)):
+    # the drag (Cx 1.0 at the CoG height H) moves D H / L from the front to the rear axle
+    d_pitch = q * 1.0 * H / L
+    for axle, dfz, rh0, got in (
+        ("front", q * 1.2 - d_pitch, 0.03, st.ride_height_front),
+        ("rear", q * 1.6 + d_pitch, 0.05, st.ride_height_rear),
+    ):
         k_axle = 2 * (K_SPRING[axle] + 2 * K_HEAVE[axle])  # corner springs + heave spring, MR 1
-        drop = q * cz / k_axle + q * cz / (2 * K_TYRE)
+        drop = dfz / k_axle + dfz / (2 * K_TYRE)
         assert_allclose(got, rh0 - drop, rtol=1e-9)
     assert_allclose(st.fz.sum(), MASS * G + q * 2.8, rtol=1e-12)
     assert_allclose(st.drag_n, q * 1.0)

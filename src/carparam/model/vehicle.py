@@ -9,7 +9,9 @@ iteration (``ModelOptions.iterations``):
 
 1. aero: ``F = q C`` with ``q = rho v^2 / 2`` and C from the network at the current ride heights, body
    slip (yaw), roll and mean steer angle;
-2. axle loads: static + aero downforce -/+ longitudinal transfer ``m ax h / L``;
+2. axle loads: static + aero downforce -/+ longitudinal transfer ``(m ax_b + drag) h / L``: the body-x
+   acceleration ``ax_b = ax cos(beta) + ay sin(beta)`` (with body slip the turn has a body-x part) and
+   the drag's pitch moment, the drag acting at the CoG height;
 3. ride heights: the axle's load change over its heave rate (corner springs through the corner MR,
    heave spring through the heave MR, at the current travel) in series with the two tyres;
 4. lateral transfer per axle: geometric ``m_axle ay h_rc / t`` through its roll centre plus elastic
@@ -17,8 +19,9 @@ iteration (``ModelOptions.iterations``):
    ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres ``k_t t^2 / 2``), ``h_axis``
    the roll axis height at the CoG (roll centres at ground level where the workbook has none); roll
    angle ``m ay (h - h_axis) / (K_f + K_r)``;
-5. forces: yaw and lateral balance ``Fyf cos(delta) = m ay b / L``, ``Fyr = m ay a / L``;
-   longitudinal ``Fx_tyres = (m + m_rot) ax + drag + rolling resistance + Fyf sin(delta)`` (``m_rot`` the
+5. forces: yaw and lateral balance ``a Fyf cos(delta) - b Fyr - t_f / 2 (Fy_o - Fy_i) sin(delta) = 0``
+   (the steered front wheels' unequal forces projected on the car's x axis), ``Fyf cos(delta) + Fyr =
+   m ay``; longitudinal ``Fx_tyres = m ax_b + m_rot ax + drag + rolling resistance + Fyf sin(delta)`` (``m_rot`` the
    rotating parts' equivalent mass where the workbook carries their inertias): drive on the rear
    axle, braking split by the brake-torque share (an axle whose brakes ask for more than its grip is
    held at its peak, as with ideal ABS);
@@ -69,6 +72,18 @@ class ModelOptions:
         resists motion (False: delta taken as 0 in the force balance).
     yaw_balance : bool
         Per-axle lateral forces from the yaw balance (False: a point mass, one lateral capacity).
+    drag_pitch : bool
+        The drag's pitch moment transfers load to the rear: ``drag h / L`` with the drag acting at the
+        CoG height (False: downforce alone changes the axle loads at constant speed).
+    body_slip_frame : bool
+        Loads and drive force in the body frame: with body slip ``beta`` (nose into the turn) the
+        path-normal acceleration has a body-x part ``ay sin(beta)``, so the tyres must push the car
+        forward (induced drag of the rear slip angle) and the load moves to the rear axle
+        (False: body and path frames taken as one).
+    track_yaw : bool
+        The steered front wheels' unequal lateral forces, projected on the car's x axis at half the
+        front track, give a yaw moment ``t_f / 2 (Fy_o - Fy_i) sin(delta)`` against the turn that the
+        yaw balance includes (False: the single-track balance ``Fyf cos(delta) L = m ay b``).
     iterations : int
         Fixed-point iterations of the state solve.
     """
@@ -82,6 +97,9 @@ class ModelOptions:
     combined_slip: bool = True
     steer_projection: bool = True
     yaw_balance: bool = True
+    drag_pitch: bool = True
+    body_slip_frame: bool = True
+    track_yaw: bool = True
     iterations: int = 5
 
     def __post_init__(self):
@@ -96,7 +114,14 @@ class ModelOptions:
     def point_mass(cls, **kw) -> ModelOptions:
         """A point-mass model of the same car: no load transfer, no yaw balance, static ride heights."""
         base = dict(
-            aero_attitude=False, ride_height=False, load_transfer=False, steer_projection=False, yaw_balance=False
+            aero_attitude=False,
+            ride_height=False,
+            load_transfer=False,
+            steer_projection=False,
+            yaw_balance=False,
+            drag_pitch=False,
+            body_slip_frame=False,
+            track_yaw=False,
         )
         base.update(kw)
         return cls(**base)
@@ -281,7 +306,9 @@ class DoubleTrackModel:
             else:
                 drag = dff = dfr = zero
                 outside = np.zeros(v.shape, dtype=bool)
-            dlong = m * ax * h / L if o.load_transfer else zero
+            # body-x acceleration (path tangential ax, path-normal ay, body slip beta: nose inward +)
+            ax_body = ax * np.cos(beta) + ay * np.sin(beta) if o.body_slip_frame else ax
+            dlong = (m * ax_body + (drag if o.drag_pitch else 0.0)) * h / L if o.load_transfer else zero
             Ff, Fr = Wf + dff - dlong, Wr + dfr + dlong
             kwf, khf, krf = p.suspension_front.wheel_rates(zf)
             kwr, khr, krr = p.suspension_rear.wheel_rates(zr)
@@ -324,8 +351,11 @@ class DoubleTrackModel:
             capy = muy * fzc
             cos_d = np.cos(delta) if o.steer_projection else 1.0
             if o.yaw_balance:
-                fyf = m * ay * b / L / cos_d
-                fyr = m * ay * a / L
+                # yaw about the CoG: a Fyf cos(d) - b Fyr - t_f/2 (Fy_o - Fy_i) sin(d) = 0, with the
+                # front force split outer/inner by the wheels' peak capacities (share s)
+                s_f = (capy[0] - capy[1]) / (capy[0] + capy[1]) if o.track_yaw and o.steer_projection else 0.0
+                fyf = m * ay * b / (L * cos_d - 0.5 * tf * s_f * np.sin(delta))
+                fyr = m * ay - fyf * cos_d
                 uyf = fyf / (capy[0] + capy[1])
                 uyr = fyr / (capy[2] + capy[3])
             else:
@@ -334,7 +364,7 @@ class DoubleTrackModel:
                 uyf = uyr = m * ay / capy.sum(axis=0)
             uy = np.stack([uyf, uyf, uyr, uyr])
             # longitudinal force the tyres must deliver
-            fx_need = (m + m_rot) * ax + drag + o.rolling_resistance * (Ff + Fr)
+            fx_need = m * ax_body + m_rot * ax + drag + o.rolling_resistance * (Ff + Fr)
             if o.steer_projection:
                 fx_need = fx_need + fyf * np.sin(delta)
             # per-wheel longitudinal capacity left by the lateral usage

@@ -70,7 +70,7 @@ static double mfw(double b, double c, double e, double x) {
     return cos(c * atan(bx - e * (bx - atan(bx))));
 }
 /* ISO-W forces of a left-side tyre (coefficients as in the .tir; E factors clipped to <= 1) */
-static void mf52(const double *p, double fz, double kappa, double alpha, double gamma, double *fx, double *fy) {
+static void mf52(const double *p, double fz, double kappa, double alpha, double gamma, int combined, double *fx, double *fy) {
     if (fz <= 0.0) { *fx = 0.0; *fy = 0.0; return; }
     double fz0 = p[T_LFZO] * p[T_FNOMIN], dfz = (fz - fz0) / fz0;
     double gx = gamma * p[T_LGAX], gy = gamma * p[T_LGAY];
@@ -96,6 +96,7 @@ static void mf52(const double *p, double fz, double kappa, double alpha, double 
     double by = kya / (cy * dy + 1e-6 * sgn1(dy));
     double svy = fz * ((p[T_PVY1] + p[T_PVY2] * dfz) * p[T_LVY] + (p[T_PVY3] + p[T_PVY4] * dfz) * gy) * p[T_LMUY];
     double fy0 = mf(by, cy, dy, ey, ay) + svy;
+    if (!combined) { *fx = fx0; *fy = fy0; return; }   /* pure slip (consistency switch) */
     /* combined */
     double bxa = p[T_RBX1] * cos(atan(p[T_RBX2] * kappa)) * p[T_LXAL], cxa = p[T_RCX1];
     double exa = p[T_REX1] + p[T_REX2] * dfz; if (exa > 1.0) exa = 1.0;
@@ -265,8 +266,8 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
         }
         s_c[i] = lookup2(KIN_S[i], KIN_D, KIN_ND, KIN_RACK, KIN_NR, d[i], rack);
         dsdd[i] = lookup2(KIN_DSDD[i], KIN_D, KIN_ND, KIN_RACK, KIN_NR, d[i], rack);
-        cam[i] = lookup2(KIN_CAMBER[i], KIN_D, KIN_ND, KIN_RACK, KIN_NR, d[i], rack);
-        e->steer[i] = lookup2(KIN_STEER[i], KIN_D, KIN_ND, KIN_RACK, KIN_NR, d[i], rack);
+        cam[i] = R(camber_kinematics) > 0.5 ? lookup2(KIN_CAMBER[i], KIN_D, KIN_ND, KIN_RACK, KIN_NR, d[i], rack) : 0.0;
+        e->steer[i] = lookup2(KIN_STEER[i], KIN_D, KIN_ND, KIN_RACK, KIN_NR, R(steer_kinematics) > 0.5 ? d[i] : 0.0, rack);
         /* lateral contact motion per unit travel, ISO y (outward table: + left, - right) */
         dyc[i] = (i % 2 == 0 ? 1.0 : -1.0) * lookup2(KIN_DYCDD[i], KIN_D, KIN_ND, KIN_RACK, KIN_NR, d[i], rack);
         e->travel[i] = d[i];
@@ -327,7 +328,9 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
     double q = 0.5 * R(air_density) * speed * speed;
     e->drag = e->dff = e->dfr = e->syf = e->syr = e->mxa = 0.0; e->aero_oor = 0.0;
     if (R(aero_enabled) > 0.5) {
-        double in[AERO_NUM_AXES] = {rhf, rhr, beta, -phi, steer_mean}, co[AERO_NUM_OUTPUTS];
+        int att = R(aero_attitude) > 0.5;
+        double in[AERO_NUM_AXES] = {rhf, rhr, att ? beta : 0.0, att ? -phi : 0.0, att ? steer_mean : 0.0};
+        double co[AERO_NUM_OUTPUTS];
         int oor = 0;
         aero_coefficients(in, co, &oor);
         e->aero_oor = oor;
@@ -374,11 +377,12 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
         double kappa = (w * re[i] - vxw) / vref;
         double alpha = atan2(vyw, vref);
         /* camber to the ground (negative: top inward); the body roll tilts the wheels */
-        double camber = c->cam0[a] + cam[i] + (i % 2 == 0 ? -phi : phi);
+        double camber = c->cam0[a] + cam[i] + (R(camber_kinematics) > 0.5 ? (i % 2 == 0 ? -phi : phi) : 0.0);
         double gamma = -camber;
         double fx, fy;
-        if (i % 2 == 0) mf52(TYRE[a], e->fz[i], kappa, alpha, gamma, &fx, &fy);
-        else { mf52(TYRE[a], e->fz[i], kappa, -alpha, gamma, &fx, &fy); fy = -fy; }
+        int comb = R(tyre_combined_slip) > 0.5;
+        if (i % 2 == 0) mf52(TYRE[a], e->fz[i], kappa, alpha, gamma, comb, &fx, &fy);
+        else { mf52(TYRE[a], e->fz[i], kappa, -alpha, gamma, comb, &fx, &fy); fy = -fy; }
         e->fx[i] = fx; e->fy[i] = fy; e->kappa[i] = kappa; e->alpha[i] = alpha; e->gamma[i] = gamma;
         double fxb = fx * cs - fy * sn, fyb = fx * sn + fy * cs;
         e->fxb[i] = fxb; e->fyb[i] = fyb;
