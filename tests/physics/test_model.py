@@ -169,6 +169,26 @@ def test_track_yaw_moment_of_the_steered_wheels_is_in_the_yaw_balance():
     assert st.fy_front_n > single.fy_front_n * 1.005
 
 
+def test_lateral_b_load_sensitivity_scales_the_slip_angle_of_a_usage():
+    doc = synthetic_doc()
+    for axle in ("front", "rear"):
+        doc["stages"]["tyre"][f"fy_B1_{axle}"] = {"value": -5.0, "unit": "1/rad"}
+    p = synthetic_parameters(doc)
+    m = DoubleTrackModel(p)
+    assert not any("fy_B1" in a for a in p.assumptions)
+    fz = 2.0 * W_F  # dfz = 1: B = 15 - 5 = 10 1/rad
+    alpha = float(m._slip_angle(0, 0.8, fz))
+
+    def shape(b, a):  # the synthetic tyre: C 1.5, E 0
+        return math.sin(1.5 * math.atan(b * a))
+
+    # usage = shape / peak of the shape, peak at B a = tan(pi / 3) for C 1.5, E 0
+    assert shape(10.0, alpha) / shape(10.0, math.tan(math.pi / 3) / 10.0) == pytest.approx(0.8, rel=1e-4)
+    # no B1: the static load's shape
+    assert float(m._slip_angle(0, 0.8)) == pytest.approx(alpha * 10.0 / 15.0, rel=1e-12)
+    assert any("fy_B1_front" in a for a in synthetic_parameters().assumptions)
+
+
 # --- vertical equilibrium -------------------------------------------------------------------------
 def test_ride_heights_from_downforce_through_heave_corner_and_tyre_rates():
     m = model(rolling_resistance=0.0)

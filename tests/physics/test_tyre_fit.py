@@ -265,3 +265,31 @@ def test_plots_written(stage, tmp_path):
     assert [p.name for p in paths] == ["tyre_front_fx.png", "tyre_front_fy.png", "tyre_rear_fx.png", "tyre_rear_fy.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+
+
+def test_b_load_sensitivity_puts_the_peak_where_mf52_has_it(front):
+    """fy_B1: with the reference fit's C and E, B(Fz) = B + B1 dfz peaks at MF5.2's own peak slip."""
+    from carparam.tyre.fit import peak_abscissa
+    from carparam.tyre.mf52 import mf52_forces
+
+    fz_ref, camber = 1425.0, -0.05236
+    ls = fit_load_sensitivity(front, "fy", fz_ref, camber)
+    ref = ls.fits[2].fit  # the factor-1.0 fit
+    assert ls.b1 < 0  # the peak slip grows with load
+    alpha = np.radians(np.linspace(0.0, 20.0, 40001))
+    # within 2 % over the fitted loads (a line through B x_ref / x_peak, which is not exactly linear)
+    for factor in (0.6, 1.4):
+        fz = factor * fz_ref
+        # MF5.2's peak slip angle of the axle curve (left tyre at -camber, right mirrored), by sweep
+        fy = mf52_forces(front, fz, 0.0, alpha, -camber)[1] - mf52_forces(front, fz, 0.0, -alpha, -camber)[1]
+        peak_mf52 = alpha[np.argmax(np.abs(fy))]
+        b = ref.B + ls.b1 * (factor - 1.0)
+        assert peak_abscissa(ref.C, ref.E) / b == pytest.approx(peak_mf52, rel=0.02)
+    # a fixed B misses it by more than 5 % at 1.4 x Fz
+    assert peak_abscissa(ref.C, ref.E) / ref.B < 0.95 * peak_mf52
+    # extrapolated to 2 x Fz (the loaded front wheel at speed) the line is off by 6 %, a fixed B by 21 %
+    fz = 2.0 * fz_ref
+    fy = mf52_forces(front, fz, 0.0, alpha, -camber)[1] - mf52_forces(front, fz, 0.0, -alpha, -camber)[1]
+    peak_mf52 = alpha[np.argmax(np.abs(fy))]
+    line = peak_abscissa(ref.C, ref.E) / (ref.B + ls.b1)
+    assert abs(line / peak_mf52 - 1) < 0.07 < 0.2 < abs(peak_abscissa(ref.C, ref.E) / ref.B / peak_mf52 - 1)

@@ -59,6 +59,10 @@ class AxleTyre:
         Fz_ref of the D line (the fit's wheel load) [N].
     vertical_stiffness_n_per_m : float
         Tyre vertical rate [N/m].
+    fy_B1 : float
+        Load sensitivity of the lateral B [1/rad]: ``B(Fz) = fy_B + fy_B1 (Fz - Fz_ref) / Fz_ref``
+        with C and E held, so the slip angle at a given usage scales with ``fy_B / B(Fz)`` (0: B
+        independent of load).
     """
 
     fx_B: float
@@ -73,6 +77,15 @@ class AxleTyre:
     fy_D1: float
     reference_load_n: float
     vertical_stiffness_n_per_m: float
+    fy_B1: float = 0.0
+
+    #: smallest B(Fz) / B: the B line is not extrapolated below this (loads far above the fit's)
+    B_FLOOR = 0.25
+
+    def lateral_b(self, fz_n):
+        """Lateral stiffness factor B(Fz) [1/rad], held at ``B_FLOOR * fy_B`` or above."""
+        b = self.fy_B + self.fy_B1 * (np.asarray(fz_n, dtype=float) - self.reference_load_n) / self.reference_load_n
+        return np.maximum(b, self.B_FLOOR * self.fy_B)
 
     def mu_x(self, fz_n):
         """Longitudinal peak friction |D| at wheel load ``fz_n`` [N] -> [-]."""
@@ -366,10 +379,17 @@ def parse_model_parameters(
                     problems.append(f"stages.tyre.{ch}_{k}_{axle} = {c[f'{ch}_{k}']!r}; expected > 0")
             if c[f"{ch}_D0"] == 0:
                 problems.append(f"stages.tyre.{ch}_D0_{axle} = 0; expected a non-zero peak factor")
+        b1 = v("tyre", f"fy_B1_{axle}") if ("tyre", f"fy_B1_{axle}") in vals else 0.0
+        if ("tyre", f"fy_B1_{axle}") not in vals:
+            assumptions.append(
+                f"{axle} lateral B independent of load (the workbook has no fy_B1_{axle}): the slip angle "
+                "at the peak stays the static load's"
+            )
         return AxleTyre(
             **{k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()},
             reference_load_n=fz_ref,
             vertical_stiffness_n_per_m=kt,
+            fy_B1=b1,
         )
 
     def signed_d1(axle, ch):

@@ -25,7 +25,8 @@ iteration (``ModelOptions.iterations``):
    rotating parts' equivalent mass where the workbook carries their inertias): drive on the rear
    axle, braking split by the brake-torque share (an axle whose brakes ask for more than its grip is
    held at its peak, as with ideal ABS);
-6. slip angles from the inverted lateral Magic Formula at each axle's usage; ``delta = L ay / v^2 +
+6. slip angles from the inverted lateral Magic Formula at each axle's usage, its B at the axle's
+   capacity-weighted wheel load (``fy_B1``: the peak slip grows with load); ``delta = L ay / v^2 +
    alpha_f - alpha_r``, ``beta = alpha_r - b ay / v^2`` (small angles).
 
 The tyre usage law (combined slip): friction ellipse per wheel, ``(Fx / (mu_x Fz))^2 + (Fy / (mu_y
@@ -269,9 +270,14 @@ class DoubleTrackModel:
         cx, czf, czr = (y[:, i].reshape(shape) for i in self._iout)
         return cx, czf, czr, outside.reshape(shape)
 
-    def _slip_angle(self, axle: int, usage):
+    def _slip_angle(self, axle: int, usage, fz_n=None):
+        """Slip angle at lateral ``usage`` [rad]; with ``fz_n`` the shape's B at that wheel load."""
         u, a = self._inv[axle]
-        return np.interp(np.clip(usage, 0.0, 1.0), u, a)
+        alpha = np.interp(np.clip(usage, 0.0, 1.0), u, a)
+        if fz_n is None:
+            return alpha
+        tyre = (self.params.tyre_front, self.params.tyre_rear)[axle]
+        return alpha * tyre.fy_B / tyre.lateral_b(fz_n)
 
     # --- the state ------------------------------------------------------------------------------
     def state(self, v_m_s, ax_m_s2, ay_m_s2) -> VehicleState:
@@ -387,8 +393,11 @@ class DoubleTrackModel:
             fxf_b = fb - fxr_b
             fx_front = np.where(drive, 0.0, -fxf_b)
             fx_rear = np.where(drive, fx_need, -fxr_b)
-            alpha_f = self._slip_angle(0, uyf)
-            alpha_r = self._slip_angle(1, uyr)
+            # the axle's shape at its capacity-weighted wheel load (the loaded wheel sets the peak)
+            fz_eff_f = (capy[0] * fzc[0] + capy[1] * fzc[1]) / (capy[0] + capy[1])
+            fz_eff_r = (capy[2] * fzc[2] + capy[3] * fzc[3]) / (capy[2] + capy[3])
+            alpha_f = self._slip_angle(0, uyf, fz_eff_f)
+            alpha_r = self._slip_angle(1, uyr, fz_eff_r)
             delta = L * ay / v2 + alpha_f - alpha_r
             delta = np.clip(delta, -0.6, 0.6)
             beta = alpha_r - b * ay / v2

@@ -318,6 +318,12 @@ class LoadSensitivityResult:
         Slope of D against ``(Fz - Fz_ref) / Fz_ref`` [-].
     dd_dfz_per_n : float
         dD/dFz = d1 / fz_ref_n [1/N].
+    b1 : float
+        Slope of the peak-equivalent stiffness factor against ``(Fz - Fz_ref) / Fz_ref`` [as B]: the
+        line ``B(Fz) = B_ref + b1 (Fz - Fz_ref) / Fz_ref`` through ``B_ref x_ref / x_peak(Fz)``, with
+        ``x_peak`` the peak slip of each load's fit and ``B_ref``, ``x_ref`` those of the fit at
+        ``fz_ref_n``: with the reference fit's C and E, ``B(Fz)`` puts the peak where MF5.2 has it
+        at that load (the slip at the peak grows with load; a fixed B keeps it at the static load's).
     all_success : bool
         Every fit converged.
     fits : tuple of TyreCurveFit
@@ -336,6 +342,13 @@ class LoadSensitivityResult:
     dd_dfz_per_n: float
     all_success: bool
     fits: tuple = field(repr=False)
+    b1: float = 0.0
+
+
+def peak_abscissa(c: float, e: float) -> float:
+    """``B s`` at the peak of ``sin(C atan(B s - E (B s - atan(B s))))`` [-] (C > 1; numerically)."""
+    x = np.linspace(0.0, 60.0, 600001)
+    return float(x[np.argmax(np.sin(c * np.arctan(x - e * (x - np.arctan(x)))))])
 
 
 # ------------------------------------------------------------------------------ fitting
@@ -759,7 +772,13 @@ def fit_load_sensitivity(
             fits.append(fit_axle_curve(tyre, channel, factor * fz_ref_n, camber_rad, position=position, options=opt))
     fz = np.array([f.sweep.fz_n for f in fits])
     d = np.array([f.fit.D for f in fits])
-    d1, d0 = np.polyfit((fz - fz_ref_n) / fz_ref_n, d, 1)
+    dfz = (fz - fz_ref_n) / fz_ref_n
+    d1, d0 = np.polyfit(dfz, d, 1)
+    # peak-equivalent B: the reference fit's C and E with the peak at each load's peak slip
+    ref = fits[int(np.argmin(np.abs(dfz)))].fit
+    x_ref = peak_abscissa(ref.C, ref.E)
+    s_peak = np.array([peak_abscissa(f.fit.C, f.fit.E) / f.fit.B for f in fits])
+    b1 = float(np.polyfit(dfz, x_ref / s_peak, 1)[0])
     return LoadSensitivityResult(
         channel=channel,
         fz_ref_n=float(fz_ref_n),
@@ -773,4 +792,5 @@ def fit_load_sensitivity(
         dd_dfz_per_n=float(d1 / fz_ref_n),
         all_success=all(f.fit.success for f in fits),
         fits=tuple(fits),
+        b1=b1,
     )

@@ -93,7 +93,7 @@ def compute_tyre_parameters(
         ``tyre``: for ``axle`` in front/rear and ``ch`` in fx/fy: ``{ch}_B_{axle}``, ``_C``, ``_D``,
         ``_E``; ``{ch}_rms_error_{axle}``, ``{ch}_max_error_{axle}`` [%], ``{ch}_offset_{axle}``,
         ``{ch}_even_part_max_{axle}`` [N], ``{ch}_D0_{axle}``, ``{ch}_D1_{axle}``,
-        ``{ch}_dD_dFz_{axle}`` [1/N]; and ``wheel_load_{axle}`` [N], ``camber_{axle}`` [rad],
+        ``{ch}_dD_dFz_{axle}`` [1/N], ``{ch}_B1_{axle}`` [as B]; and ``wheel_load_{axle}`` [N], ``camber_{axle}`` [rad],
         ``unloaded_radius_{axle}``, ``loaded_radius_{axle}``, ``rolling_radius_{axle}`` [m],
         ``vertical_stiffness_{axle}`` [N/m]. ``detail`` is a :class:`TyreFitDetail`.
 
@@ -180,6 +180,13 @@ def compute_tyre_parameters(
                 ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}", source
             )
             params[f"{ch}_dD_dFz_{pos}"] = P(ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}", source)
+            params[f"{ch}_B1_{pos}"] = P(
+                ls.b1,
+                _FACTOR_TEXT["B"][1][ch],
+                "load sensitivity B1 of B(Fz) = B + B1 (Fz - Fz_ref)/Fz_ref, with this axle's C and E the "
+                f"peak at the peak slip of MF5.2 at each load; fits at ({loads}) x Fz; {pos} {ch}",
+                source,
+            )
         keys = tyre.defaulted_required
         params[f"tir_defaulted_coefficients_{pos}"] = P(
             float(len(keys)),
