@@ -309,3 +309,31 @@ def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):
     for axle, (left, right) in (("front", ("fl", "fr")), ("rear", ("rl", "rr"))):
         expected = stage.parameters[f"max_brake_torque_{axle}"].value
         assert abs(s[f"brake_torque_{left}"] + s[f"brake_torque_{right}"] - expected) / expected < 1e-9
+
+
+def test_consistency_switches_hold_camber_and_steer_at_their_static_values(car):
+    """camber_kinematics = 0: every tyre at the XML's static camber whatever the roll and travel;
+    steer_kinematics = 0: the rear wheels (no rack) keep zero steer however they travel."""
+    v = car["vehicle"]
+    sv = {
+        "initial_speed": 30.0,
+        "driveline_mode": 2,
+        "speed_control": 1,
+        "speed_target": 30.0,
+        "steer_mode": 1,
+        "steer_ramp_start": 0.5,
+        "steer_ramp_rate": 0.1,
+        "camber_kinematics": 0,
+        "steer_kinematics": 0,
+    }
+    _, r = _final(car["fmu"], sv, 4.0, PER_WHEEL + ["roll_angle"])
+    assert np.max(np.abs(r["roll_angle"])) > 0.002 and np.max(np.abs(r["travel_rr"])) > 1e-3  # it did roll
+    for w in WHEELS:
+        static = v["front.static_camber" if w[0] == "f" else "rear.static_camber"]
+        np.testing.assert_allclose(r[f"inclination_{w}"], -static, atol=1e-12)
+    for w in ("rl", "rr"):
+        np.testing.assert_allclose(r[f"steer_{w}"], r[f"steer_{w}"][0], atol=1e-12)
+    # with the kinematics on, the same run moves the camber
+    sv.update(camber_kinematics=1, steer_kinematics=1)
+    _, r1 = _final(car["fmu"], sv, 4.0, PER_WHEEL + ["roll_angle"])
+    assert np.ptp(r1["inclination_fr"]) > 1e-3
