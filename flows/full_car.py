@@ -5,8 +5,10 @@
 ``STAGES`` below is the registry: the ordered list of stages (each names the stages it reads in
 its ``upstream``). A stage whose experiment the car lacks is skipped with the reason logged; the
 others run through the one generic task (``tasks.stage_task.run_stage``), independent stages
-concurrently. Writes ``<out>/<car id>/parameters.xlsx`` and ``parameters.json`` (atomically), the
-report and the stage artefacts under ``<out>/<car id>/artefacts``. Stages whose inputs (file
+concurrently. Writes ``<out>/<car id>/parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and
+``report.html`` as one committed set (a run folder ``runs/<id>`` made ``current`` by one rename, the
+stable names symlinks through it: :mod:`carparam.commit`) and the stage artefacts under
+``<out>/<car id>/artefacts``. Stages whose inputs (file
 contents, options, the carparam modules they import) did not change are taken from the cache.
 """
 

@@ -36,7 +36,10 @@ def write_outputs_task(
     vehicle_inputs: dict | None = None,
     skipped: dict | None = None,
 ) -> dict:
-    """Write ``parameters.xlsx`` and ``parameters.json`` atomically (only when every stage succeeded).
+    """Publish ``parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and the report as one set.
+
+    Only when every stage succeeded. The set is committed at once (:func:`carparam.commit.publish_run`):
+    a kill at any instant leaves the previous set or the new one visible, each complete.
 
     Parameters
     ----------
@@ -63,17 +66,15 @@ def write_outputs_task(
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
     car (old value, new value, which input changed).
     """
-    import json
     from datetime import datetime
     from pathlib import Path
 
     from prefect.runtime import flow_run
 
+    from carparam.commit import publish_run
     from carparam.errors import StageError
     from carparam.links import link_url
-    from carparam.report import finish_run
     from carparam.rundiff import read_previous_run
-    from carparam.workbook import write_outputs
     from tasks.stage_task import integrity_events, verify_stage_record
 
     for r in results:  # nothing is published from a result whose artefacts changed since they were written
@@ -82,14 +83,17 @@ def write_outputs_task(
             raise StageError(f"stage {r['stage']}: not published, its stored result changed: " + "; ".join(problems))
     refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
-    previous = read_previous_run(out_dir)  # before write_outputs replaces it
+    previous = read_previous_run(out_dir)  # before the commit replaces it
     run_meta = {
         "name": flow_run.name,
         "id": str(flow_run.id) if flow_run.id else None,
         "time": datetime.now(UTC).isoformat(timespec="seconds"),
     }
     artefacts = {r["publish_as"]: r["artefacts"] for r in results}
-    xlsx, js = write_outputs(
+    # the network also at a fixed name beside the workbook, ready to load
+    network = Path(out_dir) / stages["aero"]["network"]["value"] if "aero" in stages else None
+    # workbook, JSON, aero_nn.json and report: one committed set (carparam.commit), visible together
+    run = publish_run(
         out_dir,
         car=car,
         inputs=inputs,
@@ -102,16 +106,7 @@ def write_outputs_task(
             "run": run_meta,
             "skipped": dict(skipped or {}),
         },
-    )
-    doc = json.loads(Path(js).read_text())
-    if "aero" in stages:  # the network also at a fixed name beside the workbook, ready to load
-        from carparam.atomic import atomic_write_bytes
-
-        network = Path(out_dir) / stages["aero"]["network"]["value"]
-        atomic_write_bytes(Path(out_dir) / "aero_nn.json", network.read_bytes())
-    run = finish_run(
-        out_dir,
-        doc,
+        network=network,
         previous=previous,
         run_name=flow_run.name,
         run_info={
@@ -119,6 +114,7 @@ def write_outputs_task(
             "scheduled start": str(flow_run.scheduled_start_time),
         },
     )
+    xlsx, report_path = run["xlsx"], run["report"]
     integrity = ("## integrity\n\n" + "\n".join(f"- {m}" for m in refused) + "\n\n") if refused else ""
     publish_markdown(
         car,
@@ -126,10 +122,16 @@ def write_outputs_task(
         _summary_markdown(car, stages, skipped)
         + "\n"
         + integrity
-        + run.changes_markdown
-        + f"\n[HTML report]({link_url(run.report_path)})\n",
+        + run["changes_markdown"]
+        + f"\n[HTML report]({link_url(report_path)})\n",
         "key parameters of this run",
     )
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
-    publish_link(car, "outputs", "report", run.report_path, "HTML report: figures and parameter tables")
-    return {"xlsx": str(xlsx), "json": str(js), "report": str(run.report_path), "integrity": refused}
+    publish_link(car, "outputs", "report", report_path, "HTML report: figures and parameter tables")
+    return {
+        "xlsx": str(xlsx),
+        "json": str(run["json"]),
+        "report": str(report_path),
+        "run_folder": str(run["run_folder"]),
+        "integrity": refused,
+    }

@@ -37,7 +37,15 @@ import uuid
 from pathlib import Path
 from typing import Literal
 
-__all__ = ["OUTPUT_NAMES", "OutputCommit", "commit_outputs", "clean_stale", "current_run", "read_output_set"]
+__all__ = [
+    "OUTPUT_NAMES",
+    "OutputCommit",
+    "commit_outputs",
+    "clean_stale",
+    "current_run",
+    "publish_run",
+    "read_output_set",
+]
 
 #: The files of one run that must be visible together.
 OUTPUT_NAMES: tuple[str, ...] = ("parameters.xlsx", "parameters.json", "aero_nn.json", "report.html")
@@ -273,3 +281,81 @@ def commit_outputs(out_dir: str | os.PathLike, files: dict, *, names=OUTPUT_NAME
             _checkpoint(f"wrote:{name}")
     assert staged.committed is not None  # a clean exit committed the folder
     return staged.committed
+
+
+def publish_run(
+    out_dir: str | os.PathLike,
+    *,
+    car: str,
+    inputs: dict,
+    code_version: str,
+    stages: dict,
+    curves: dict | None = None,
+    extra: dict | None = None,
+    network: str | os.PathLike | None = None,
+    previous: dict | None = None,
+    run_name: str | None = None,
+    run_info: dict | None = None,
+    keep: int = 3,
+) -> dict:
+    """Write a run's workbook, JSON, aero network and report as ONE committed set (the flow's publisher).
+
+    The files go into a fresh run folder (:class:`OutputCommit`), which then becomes ``current`` in one
+    rename; afterwards the run's document is archived under ``history/`` for ``carparam diff``.
+
+    Parameters
+    ----------
+    out_dir : path
+        ``out/<car>``.
+    car, inputs, code_version, stages, curves, extra
+        See :func:`carparam.workbook.write_outputs`.
+    network : path, optional
+        The aero network file to publish as ``aero_nn.json`` (the aero stage's artefact).
+    previous : dict, optional
+        The previous run's document (:func:`carparam.rundiff.read_previous_run`, read before this call).
+    run_name, run_info
+        See :func:`carparam.report.finish_run`.
+    keep : int
+        Committed run folders kept.
+
+    Returns
+    -------
+    dict
+        ``xlsx``, ``json``, ``report`` (the stable names under ``out_dir``), ``run_folder``, ``doc``
+        (the document written), ``changes_markdown``, ``archive`` (or None).
+    """
+    import json
+
+    from carparam.report import DEFAULTS as REPORT_DEFAULTS
+    from carparam.report import build_report_html
+    from carparam.rundiff import archive_run, changes_markdown
+    from carparam.workbook import write_outputs
+
+    out = Path(out_dir)
+    report_name = REPORT_DEFAULTS["filename"]
+    with OutputCommit(out, keep=keep) as staged:
+        _, js = write_outputs(
+            staged.folder, car=car, inputs=inputs, code_version=code_version, stages=stages, curves=curves, extra=extra
+        )
+        _checkpoint("wrote:parameters")
+        doc = json.loads(js.read_text())
+        if network is not None:
+            shutil.copyfile(network, staged.folder / "aero_nn.json")
+            _checkpoint("wrote:aero_nn.json")
+        # figures and links of the report are relative to out/<car>, where its stable name lies
+        html = build_report_html(doc, out_dir=out, previous=previous, run_info=run_info)
+        (staged.folder / report_name).write_text(html, encoding="utf-8")
+        _checkpoint(f"wrote:{report_name}")
+    assert staged.committed is not None
+    md = changes_markdown(previous, doc, out_dir=out)
+    archived = archive_run(out, doc, run_name) if run_name else None
+    _checkpoint("archived")
+    return {
+        "xlsx": out / "parameters.xlsx",
+        "json": out / "parameters.json",
+        "report": out / report_name,
+        "run_folder": staged.committed,
+        "doc": doc,
+        "changes_markdown": md,
+        "archive": archived,
+    }

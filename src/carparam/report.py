@@ -342,10 +342,14 @@ def build_report_html(
 def write_report(
     out_dir: str | os.PathLike, doc: dict, *, previous: dict | None = None, run_info: dict | None = None
 ) -> Path:
-    """Write ``<out_dir>/report.html`` atomically; return its path."""
+    """Write ``<out_dir>/report.html`` atomically (through its link into the current run folder); return its path."""
     out_dir = Path(out_dir)
     text = build_report_html(doc, out_dir=out_dir, previous=previous, run_info=run_info)
-    return atomic_write_text(out_dir / DEFAULTS["filename"], text)
+    path = out_dir / DEFAULTS["filename"]
+    if path.is_symlink():  # the committed layout (carparam.commit): rewrite the current run's file, keep the link
+        atomic_write_text(path.resolve(), text)
+        return path
+    return atomic_write_text(path, text)
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,9 @@ An output folder ``out/<car>/`` grows with every edit: ``history/`` keeps every 
 :func:`plan_gc` decides what can go; :func:`collect_garbage` removes it:
 
 * ``history/``: the newest ``keep`` archived runs stay (by file time), older ones go;
-* ``artefacts/``: a file stays when the latest outputs (``parameters.json``) or a kept archived run
-  reference it (the record's path), or when it is the JSON sidecar of such a file; others go;
+* ``artefacts/``: a file stays when the latest outputs (``parameters.json``), a committed run folder
+  (``runs/<id>/``, :mod:`carparam.commit`) or a kept archived run reference it (the record's path),
+  or when it is the JSON sidecar of such a file; others go;
 * ``.cache/``: an entry (a stage result) stays when every artefact it references stays, so a cache hit
   never hands out a record of a deleted file; others go. Entries that reference no artefact stay.
 
@@ -174,6 +175,8 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     removed_runs = [r for r in runs if r not in kept]
     referenced = _artefact_paths(latest, set())
     for r in kept:
+        referenced |= _artefact_paths(_read_json(r), set())
+    for r in sorted((out_dir / "runs").glob("*/parameters.json")):  # committed run folders (carparam.commit)
         referenced |= _artefact_paths(_read_json(r), set())
     artefacts = []
     root = out_dir / "artefacts"

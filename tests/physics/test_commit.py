@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -63,8 +64,6 @@ def _legacy(out: Path, tag: str) -> None:
 def _steps(out: Path, tag: str) -> list[str]:
     probe = out.parent / f"probe-{tag}"
     if out.exists():
-        import shutil
-
         shutil.copytree(out, probe, symlinks=True)
     res = _write(probe, tag)
     assert res.returncode == 0, res.stderr
@@ -156,3 +155,110 @@ def test_unknown_names_and_stale_partials(tmp_path):
         "20260101T000000.000000000-deadbeef.partial",
     ]
     assert not any(p.name.endswith(".partial") for p in out.rglob("*"))
+
+
+# -- the flow's publisher (carparam.commit.publish_run): real workbook, JSON, network and report --
+
+_PUBLISHER = textwrap.dedent("""
+    import os, shutil, signal, sys
+    from pathlib import Path
+    import carparam.commit as c
+    from tests.physics.synthetic_car import synthetic_doc, synthetic_network
+
+    out, tag, kill_at, expected = Path(sys.argv[1]), sys.argv[2], sys.argv[3], Path(sys.argv[4])
+    seen = []
+
+    def checkpoint(step):
+        seen.append(step)
+        if step == "staged":  # the complete new set, as written, before anything of it is visible
+            staged = next(p for p in (out / "runs").iterdir() if p.name.endswith(".partial"))
+            shutil.copytree(staged, expected)
+        if step == kill_at:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    c._checkpoint = checkpoint
+    doc = synthetic_doc(mu=1.0 + int(tag) / 100)  # each run its own numbers
+    out.parent.mkdir(parents=True, exist_ok=True)
+    net = out.parent / f"net-{tag}.json"
+    synthetic_network(cx=1.0 + int(tag) / 100).save(net)
+    c.publish_run(
+        out, car="synth", inputs={"vehicle_xml": tag * 64}, code_version="c0de", stages=doc["stages"],
+        network=net, previous=None, run_name=f"run-{tag}",
+    )
+    print(" ".join(seen))
+""")
+
+
+def _publish(out: Path, tag: int, kill_at: str, expected: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=f"{REPO / 'src'}{os.pathsep}{REPO}")
+    return subprocess.run(
+        [sys.executable, "-c", _PUBLISHER, str(out), str(tag), kill_at, str(expected)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+
+
+def _visible_bytes(out: Path) -> dict[str, bytes]:
+    return {name: (out / name).read_bytes() for name in OUTPUT_NAMES if (out / name).is_file()}
+
+
+@pytest.mark.parametrize("layout", ["legacy", "committed"])
+def test_publisher_killed_at_each_step_shows_the_complete_old_or_new_set(tmp_path, layout):
+    """SIGKILL of the real publisher at every step: the stable names show the previous set or the new
+    one, each complete and byte-identical to what its writer produced; the next run removes the
+    ``.partial`` leftovers."""
+    from carparam.report import write_report
+    from carparam.workbook import write_outputs
+    from tests.physics.synthetic_car import synthetic_doc, synthetic_network
+
+    out = tmp_path / "out" / "synth"
+    if layout == "legacy":  # what the publisher before carparam.commit left: regular files, one by one
+        doc = synthetic_doc()
+        write_outputs(out, car="synth", inputs={}, code_version="old", stages=doc["stages"])
+        synthetic_network().save(out / "aero_nn.json")
+        write_report(out, doc)
+        (out / ".parameters.json.x1y2.partial").write_text("half of a killed atomic write")
+        old = _visible_bytes(out)
+    else:
+        res = _publish(out, 1, "", tmp_path / "exp-1")
+        assert res.returncode == 0, res.stderr
+        old = {n: (tmp_path / "exp-1" / n).read_bytes() for n in OUTPUT_NAMES}
+    assert set(old) == set(OUTPUT_NAMES)
+    probe_out = tmp_path / "probe" / "synth"
+    shutil.copytree(out, probe_out, symlinks=True)
+    probe = _publish(probe_out, 2, "", tmp_path / "exp-probe")
+    assert probe.returncode == 0, probe.stderr
+    steps = probe.stdout.split()
+    for s in ("wrote:parameters", "wrote:aero_nn.json", "wrote:report.html", "staged", "renamed", "swapped"):
+        assert s in steps, (s, steps)
+    if layout == "legacy":
+        assert {"legacy-staged", "legacy-current", *(f"link:{n}" for n in OUTPUT_NAMES)} <= set(steps)
+    prev = old
+    for k, step in enumerate(steps):
+        tag = 10 + k
+        expected = tmp_path / f"exp-{tag}"
+        res = _publish(out, tag, step, expected)
+        assert res.returncode == -signal.SIGKILL, (step, res.returncode, res.stderr)
+        seen = _visible_bytes(out)
+        new = {n: (expected / n).read_bytes() for n in OUTPUT_NAMES} if expected.is_dir() else None
+        assert seen == prev or seen == new, f"killed at {step}: neither the complete previous nor the new set"
+        assert (seen == new) == (steps.index(step) >= steps.index("swapped")), step
+        prev = seen
+    res = _publish(out, 98, "wrote:report.html", tmp_path / "exp-98")  # leaves a staged run folder
+    assert res.returncode == -signal.SIGKILL and _visible_bytes(out) == prev
+    assert [p.name[-8:] for p in (out / "runs").iterdir() if p.name.endswith(".partial")] == [".partial"]
+    res = _publish(out, 99, "", tmp_path / "exp-99")
+    assert res.returncode == 0, res.stderr
+    assert _visible_bytes(out) == {n: (tmp_path / "exp-99" / n).read_bytes() for n in OUTPUT_NAMES}
+    assert [p for p in out.rglob("*") if p.name.endswith((".partial", ".link-tmp"))] == []
+    assert all((out / n).is_symlink() for n in OUTPUT_NAMES)
+    # readers of the stable names: carparam diff, the model loader (laptime flow), gc
+    from carparam.model.parameters import read_model_parameters
+    from carparam.retention import plan_gc
+    from carparam.rundiff import load_run
+
+    assert load_run(out)["inputs"] == {"vehicle_xml": "99" * 64}
+    assert read_model_parameters(out).mass_kg == pytest.approx(600.0)
+    assert plan_gc(out).out_dir == out.resolve()  # reads the latest parameters.json through its link
