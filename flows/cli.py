@@ -1,5 +1,6 @@
 """The ``carparam`` command.
 
+    carparam [--debug] COMMAND ...      --debug: tracebacks on the terminal (else in .prefect/logs/carparam.log)
     carparam run    [--car DIR] [--out out] [--jobs N] [--dask-address tcp://...]   (= python -m flows.full_car)
     carparam diff   RUN_A RUN_B [--json]                                              (= python -m flows.diff)
     carparam watch  DIR... [--state FILE] [--poll S] [--once]                         (= python -m deployments.watch)
@@ -213,12 +214,23 @@ def _check(argv) -> int:
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = bool(argv) and argv[0] == "--debug"  # `carparam --debug CMD ...`: tracebacks on the terminal
+    if debug:
+        argv = argv[1:]
     if not argv or argv[0] in ("-h", "--help", "help"):
         print("usage:\n" + _USAGE)
         return 0 if argv else 2
     cmd, rest = argv[0], argv[1:]
     run: Callable[[list[str]], int]
     if cmd == "run":
+        import os
+
+        from flows.terminal import SUPERVISED_ENV, run_command_supervised
+
+        if debug and "--debug" not in rest:
+            rest = [*rest, "--debug"]
+        if not os.environ.get(SUPERVISED_ENV):  # a watched child: its server, workers, temp files go with it
+            return run_command_supervised("flows.full_car", rest)
         from deployments.server import configure_plain_run
 
         configure_plain_run()  # before prefect is imported
@@ -240,7 +252,12 @@ def main(argv=None) -> int:
     else:
         print(f"carparam: unknown command {cmd!r}\nusage:\n{_USAGE}", file=sys.stderr)
         return 2
-    return run(rest)
+    try:
+        return run(rest)
+    except Exception as exc:  # an error no subcommand turned into its message: still one line
+        from flows.terminal import report_error
+
+        return report_error(exc, debug=debug)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,11 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+if __name__ == "__main__" and not os.environ.get("CARPARAM_SUPERVISED"):
+    # the command runs in a watched child: whatever kills it, its server, workers and temp files go too
+    from flows.terminal import run_command_supervised
+
+    sys.exit(run_command_supervised("flows.full_car", sys.argv[1:]))
 os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_UI_ENABLED", "true")
@@ -37,8 +42,9 @@ from carparam import acceleration, braking, consistency_stage, engine, manoeuvre
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.check import check_car  # noqa: E402
+from carparam.commit import check_writable  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
-from carparam.errors import CarparamError, InputFileError  # noqa: E402
+from carparam.errors import InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
@@ -48,6 +54,7 @@ from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
 from carparam.tyre import stage as tyre  # noqa: E402
 from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
+from flows.terminal import report_error, setup_terminal_logging  # noqa: E402
 from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
@@ -147,12 +154,14 @@ def full_car(
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
     car, out = resolve_project_path(car), resolve_project_path(out)
+    check_writable(out)  # a read-only --out: one message now, not after the whole computation
     if dask_address:
         check_dask_scheduler(dask_address)  # malformed or unreachable: one message, before any stage
     logger = get_run_logger()
     check_car(car, STAGES, plan_stages).raise_if_problems()  # every problem of the car at once, before any stage
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
+    check_writable(out_dir)
     to_run, skipped = plan_stages(inputs, STAGES, stages)
     for name, reason in skipped.items():
         logger.warning("stage %s skipped: %s", name, reason)
@@ -234,8 +243,11 @@ def main(argv=None) -> int:
         help="run only this stage (and what it needs); repeatable",
     )
     ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
+    ap.add_argument("--debug", action="store_true", help="tracebacks and Prefect's own log lines on the terminal")
     args = ap.parse_args(argv)
+    setup_terminal_logging(args.debug)  # progress on stdout; errors: one line on stderr, tracebacks in the log
     try:
+        check_writable(Path(args.out).resolve())  # before the flow (and a temporary server) starts
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback
             check_dask_scheduler(args.dask_address)
         # command-line paths are relative to the shell's folder
@@ -247,9 +259,11 @@ def main(argv=None) -> int:
             stages=args.stages,
             concurrent=not args.sequential,
         )
-    except CarparamError as exc:
-        print(f"\ncarparam: error: {exc}", file=sys.stderr)
-        return 1
+    except KeyboardInterrupt:
+        print("carparam: error: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # any error: one line (a CarparamError names file, field, value, expectation)
+        return report_error(exc, debug=args.debug)
     print(f"\nparameters: {result['xlsx']}\n            {result['json']}")
     return 0
 

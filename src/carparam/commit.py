@@ -41,6 +41,7 @@ __all__ = [
     "OUTPUT_NAMES",
     "OutputCommit",
     "commit_outputs",
+    "check_writable",
     "clean_stale",
     "current_run",
     "publish_run",
@@ -359,3 +360,42 @@ def publish_run(
         "changes_markdown": md,
         "archive": archived,
     }
+
+
+def check_writable(folder: str | os.PathLike) -> Path:
+    """Refuse an output folder that cannot be written, before any work is done.
+
+    An existing folder must take a new file (tried: a read-only mount or a full disk shows here, where
+    permission bits alone would not); a missing one needs its nearest existing parent to be a
+    writable folder (nothing is created).
+
+    Raises
+    ------
+    InputFileError
+        Not a folder, or not writable; the message names the folder and why.
+    """
+    import tempfile
+
+    from carparam.errors import InputFileError
+
+    p = Path(folder).absolute()
+    probe = p
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise InputFileError(f"output folder: {probe} is not a folder; expected a folder to write the results to", p)
+    if probe == p:
+        try:
+            with tempfile.NamedTemporaryFile(dir=p, prefix=".carparam-write-test-", delete=True):
+                pass
+        except OSError as exc:
+            raise InputFileError(
+                f"output folder not writable ({exc.strerror or exc}); expected a folder you can write to", p
+            ) from None
+    elif not os.access(probe, os.W_OK | os.X_OK):
+        raise InputFileError(
+            f"output folder cannot be created: {probe} is not writable; expected a folder you can write to", p
+        )
+    return p

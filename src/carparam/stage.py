@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, Generic, Self, TypeVar
 
-from pydantic import BaseModel, ConfigDict, ValidationError
-from pydantic_core import ErrorDetails
+from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
+from pydantic_core import ErrorDetails, PydanticCustomError
 
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
@@ -77,15 +77,49 @@ def _describe_expected(err: ErrorDetails) -> str:
     return err["msg"][0].lower() + err["msg"][1:] if err.get("msg") else err["type"]
 
 
+def _leaf_types(annotation) -> set:
+    """The plain types an annotation admits (``tuple[float, ...] | None`` -> {float, NoneType})."""
+    import typing
+
+    args = typing.get_args(annotation)
+    if not args:
+        return {annotation}
+    out: set = set()
+    for a in args:
+        if a is not Ellipsis:
+            out |= _leaf_types(a)
+    return out
+
+
 class StageOptions(BaseModel):
     """Base of every stage's options: frozen, unknown keys refused.
 
     Subclasses declare fields with types, defaults and bounds (``Field(gt=0)``); cross-field checks
     go in a ``model_validator(mode="after")`` raising ``ValueError``. Build from car.toml with
-    :meth:`from_table`. ``model_json_schema()`` gives the schema of the UI's run form.
+    :meth:`from_table`. ``model_json_schema()`` gives the schema of the UI's run form. Scalars are
+    declared strict (``StrictInt``, ...); the items of a list option are checked here: a quoted number
+    or a boolean where the field wants numbers (``load_factors = [1.0, "1.2"]``) is refused, never
+    converted.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _strict_items(cls, value, info: ValidationInfo):
+        if not isinstance(value, (list, tuple)) or info.field_name is None:
+            return value
+        leaves = _leaf_types(cls.model_fields[info.field_name].annotation)
+        if not leaves & {int, float}:
+            return value
+        for i, item in enumerate(value, 1):
+            if (isinstance(item, str) and str not in leaves) or (isinstance(item, bool) and bool not in leaves):
+                raise PydanticCustomError(
+                    "strict_item",
+                    "item {i} = {item} is a {kind}; expected a number (write it without quotes)",
+                    {"i": i, "item": repr(item), "kind": type(item).__name__},
+                )
+        return value
 
     @classmethod
     def from_table(cls, table: dict | None, *, stage: str, path=None) -> Self:

@@ -515,3 +515,51 @@ def test_duplicated_group_element_is_an_error(tmp_path):
         r"2 times",
     ):
         read_vehicle(path, MAPPING)
+
+
+# --------------------------------------------------------------------------- list-valued stage options
+
+
+@pytest.mark.parametrize(
+    "options, stage, table, pattern",
+    [
+        (
+            "carparam.tyre.stage:TyreOptions",
+            "tyre",
+            {"load_factors": [0.8, "1.2"]},
+            r"\[options\.tyre\] load_factors = \[0\.8, '1\.2'\]: item 2 = '1\.2' is a str; expected a number "
+            r"\(write it without quotes\)",
+        ),
+        ("carparam.tyre.stage:TyreOptions", "tyre", {"kappa_range": ["-0.2", 0.2]}, r"kappa_range .* item 1 = '-0\.2'"),
+        ("carparam.tyre.stage:TyreOptions", "tyre", {"load_factors": [1.0, True]}, r"item 2 = True is a bool"),
+        ("carparam.tyre.stage:TyreOptions", "tyre", {"n_points": "61"}, r"n_points = '61': input should be"),
+    ],
+)
+def test_quoted_number_in_a_list_option_is_refused(options, stage, table, pattern):
+    import importlib
+
+    module, name = options.split(":")
+    cls = getattr(importlib.import_module(module), name)
+    with pytest.raises(InputFileError, match=pattern):
+        cls.from_table(table, stage=stage, path="car.toml")
+    # the same numbers unquoted pass, and are the numbers given
+    fixed = {k: [float(x) for x in v] if isinstance(v, list) and not any(x is True for x in v) else None for k, v in table.items()}
+    fixed = {k: v for k, v in fixed.items() if v is not None}
+    if fixed:
+        got = cls.from_table(fixed, stage=stage)
+        for k, v in fixed.items():
+            assert getattr(got, k) == tuple(v)
+
+
+def test_quoted_number_in_a_car_toml_list_option_stops_load(tmp_path):
+    """At car level: [options.reference_manoeuvres] cornering_speeds_kmh with one quoted speed."""
+    from carparam.check import check_car
+    from flows.full_car import STAGES, plan_stages
+
+    car = _car_copy(tmp_path)
+    text = (car / "car.toml").read_text()
+    m = re.search(r"cornering_speeds_kmh = \[([0-9.]+)", text)
+    assert m, "the reference car sets cornering_speeds_kmh"
+    _edit(car / "car.toml", m.group(0), f'cornering_speeds_kmh = ["{m.group(1)}"')
+    problems = " ".join(check_car(car, STAGES, plan_stages).problems)
+    assert re.search(rf"\[options\.reference_manoeuvres\] cornering_speeds_kmh = \['{m.group(1)}'.*item 1 = '{m.group(1)}' is a str", problems), problems

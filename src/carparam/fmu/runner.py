@@ -12,6 +12,7 @@ FMU path and open it themselves.
 
 from __future__ import annotations
 
+import atexit
 import difflib
 import hashlib
 import os
@@ -189,6 +190,20 @@ def check_variables(
     raise FmuError(f"{path}: {len(missing)} {what}(s){src} not in the FMU: " + "; ".join(lines))
 
 
+#: folders extracted by this process; whatever is left of them is removed at exit (an FMU kept open
+#: for reuse is never closed explicitly). A process killed outright skips this: the flow command's
+#: supervisor (flows/terminal.py) removes the run's whole temporary folder then.
+_EXTRACTED: dict[str, int] = {}  # folder -> pid of the process that extracted it (a forked child keeps its hands off)
+
+
+@atexit.register
+def _remove_extracted() -> None:
+    for folder, pid in list(_EXTRACTED.items()):
+        if pid == os.getpid():
+            shutil.rmtree(folder, ignore_errors=True)
+            _EXTRACTED.pop(folder, None)
+
+
 def _extract(path: Path, md, interface: str) -> str:
     """Extract the FMU into a fresh folder, after checking every entry and this platform's binary."""
     version = "2" if md.fmiVersion == "2.0" else "3"
@@ -212,6 +227,7 @@ def _extract(path: Path, md, interface: str) -> str:
                 f"{', '.join(have) if have else 'none'}{src}"
             )
         folder = tempfile.mkdtemp(prefix="carparam-fmu-")
+        _EXTRACTED[folder] = os.getpid()
         root = os.path.realpath(folder)
         for info in z.infolist():
             target = os.path.realpath(os.path.join(root, info.filename))
