@@ -181,6 +181,7 @@ def full_car(
             curves,
             vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides),
             skipped=skipped,
+            defaulted={name: inputs.vehicle[name] for name in inputs.vehicle.defaulted},
         )
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}

@@ -11,10 +11,22 @@ from tasks.common import publish_link, publish_markdown
 __all__ = ["write_outputs_task"]
 
 
-def _summary_markdown(car: str, stages: dict, skipped: dict | None = None) -> str:
+def _defaults_markdown(stages: dict, defaulted: dict | None) -> list[str]:
+    """The "defaults used" section: optional XML parameters absent (documented default), .tir keys defaulted."""
+    lines = [
+        f"- vehicle XML: `{name}` absent, documented default {value!r} used" for name, value in (defaulted or {}).items()
+    ]
+    for name, p in (stages.get("tyre") or {}).items():
+        if name.startswith("tir_defaulted_coefficients_") and p.get("value"):
+            lines.append(f"- tyre {name.rsplit('_', 1)[1]}: {p.get('description', '')}")
+    return ["## defaults used", "", *lines, ""] if lines else []
+
+
+def _summary_markdown(car: str, stages: dict, skipped: dict | None = None, defaulted: dict | None = None) -> str:
     lines = [f"# {car}: parameters", ""]
     lines += [f"- stage **{name}** skipped: {reason}" for name, reason in (skipped or {}).items()]
     lines += [""] if skipped else []
+    lines += _defaults_markdown(stages, defaulted)
     for stage, params in stages.items():
         lines += [f"## {stage}", "", "| parameter | value | unit |", "|---|---|---|"]
         for name, p in params.items():
@@ -35,6 +47,7 @@ def write_outputs_task(
     curves: dict | None = None,
     vehicle_inputs: dict | None = None,
     skipped: dict | None = None,
+    defaulted: dict | None = None,
 ) -> dict:
     """Publish ``parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and the report as one set.
 
@@ -61,6 +74,10 @@ def write_outputs_task(
     skipped : dict, optional
         Stage -> why it did not run (``flows.full_car.plan_stages``): in parameters.json
         (``skipped``), the Provenance sheet, the report and the summary.
+    defaulted : dict, optional
+        Optional vehicle parameters absent from the XML -> the documented default used
+        (``VehicleParameters.defaulted``): in parameters.json (``defaulted``), the Provenance sheet
+        and the summary (with the tyre coefficients the .tir lacked, ``allow_tir_defaults``).
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -105,6 +122,7 @@ def write_outputs_task(
             "vehicle_inputs": vehicle_inputs or {},
             "run": run_meta,
             "skipped": dict(skipped or {}),
+            "defaulted": dict(defaulted or {}),
         },
         network=network,
         previous=previous,
@@ -119,7 +137,7 @@ def write_outputs_task(
     publish_markdown(
         car,
         "summary",
-        _summary_markdown(car, stages, skipped)
+        _summary_markdown(car, stages, skipped, defaulted)
         + "\n"
         + integrity
         + run["changes_markdown"]

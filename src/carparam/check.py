@@ -128,10 +128,12 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     car_toml = car.folder / "car.toml"
     vehicle = attempt(car.read_vehicle)
     if vehicle is not None:
+        allow = (car.options.get("tyre") or {}).get("allow_tir_defaults", False)  # validated with the options
+        allow = allow if isinstance(allow, bool) or all(isinstance(k, str) for k in allow or ()) else False
         for axle in ("front", "rear"):
             path = attempt(vehicle.resolve_path, vehicle[f"{axle}.tyre_file"], f"{axle}.tyre_file")
             if path is not None:
-                attempt(read_tir, path)
+                attempt(read_tir, path, allow_defaults=allow)
     else:
         notes.append("the .tir files were not checked: the vehicle XML that names them has problems")
     for name, entry in car.experiments.items():

@@ -87,7 +87,8 @@ def write_outputs(
         Long list values of the stages get their own ``<stage> curves`` sheets (see ``_rows``).
     extra : dict, optional
         Further top-level entries of ``parameters.json``; ``skipped`` (stage -> reason) also gives
-        one ``skipped:<stage>`` row of the Provenance sheet each.
+        one ``skipped:<stage>`` row of the Provenance sheet each, ``defaulted`` (vehicle parameter ->
+        documented default used) one ``defaulted:<parameter>`` row each.
     """
     from openpyxl import Workbook
     from openpyxl.styles import Font
@@ -131,6 +132,8 @@ def write_outputs(
         ws.append((f"input:{name}", sha))
     for name, reason in (doc.get("skipped") or {}).items():  # stages the car lacks an experiment for
         ws.append((f"skipped:{name}", reason))
+    for name, value in (doc.get("defaulted") or {}).items():  # optional XML parameters absent
+        ws.append((f"defaulted:{name}", f"{value!r} (documented default: absent from the vehicle XML)"))
     ws.column_dimensions["A"].width = 40
     ws.column_dimensions["B"].width = 70
     xlsx = out_dir / "parameters.xlsx"

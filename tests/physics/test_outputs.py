@@ -247,3 +247,22 @@ def test_skipped_stages_in_the_run_summary():
     text = _summary_markdown("f3-ref", STAGES, {"acceleration": "the car has no [experiments.acceleration]"})
     assert "- stage **acceleration** skipped: the car has no [experiments.acceleration]" in text.splitlines()
     assert "skipped" not in _summary_markdown("f3-ref", STAGES)
+
+
+def test_defaulted_vehicle_parameters_are_listed_in_the_workbook(tmp_path):
+    """Optional XML parameters absent (VehicleParameters.defaulted): one Provenance row each, and in the JSON."""
+    from carparam.vehicle import PARAMETERS, read_vehicle
+
+    car = Path(__file__).resolve().parents[2] / "data" / "cars" / "f3-ref"
+    text = (car / "vehicle.xml").read_text()
+    line = '    <heave_damper unit="N.s/mm" rate="3.0"/>\n'
+    assert line in text
+    (tmp_path / "vehicle.xml").write_text(text.replace(line, ""))
+    v = read_vehicle(tmp_path / "vehicle.xml", car / "mappings" / "vehicle.toml")
+    assert v.defaulted == ("front.heave_damper_rate",)
+    defaulted = {name: v[name] for name in v.defaulted}
+    xlsx, js = _write(tmp_path / "out", extra={"defaulted": defaulted})
+    prov = read_workbook(xlsx)["Provenance"]
+    assert prov["defaulted:front.heave_damper_rate"] == "0.0 (documented default: absent from the vehicle XML)"
+    assert PARAMETERS["front.heave_damper_rate"].default == 0.0
+    assert json.loads(js.read_text())["defaulted"] == {"front.heave_damper_rate": 0.0}

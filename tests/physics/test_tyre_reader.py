@@ -286,7 +286,7 @@ def test_truncated_file_refused_naming_section_and_keys(tmp_path):
     # written before the cut: not listed
     for kept in ("PCY1", "PDY1", "PDY3", "PCX1", "FZMAX"):
         assert f" {kept}," not in msg and f" {kept};" not in msg
-    assert "allow_defaults" in msg
+    assert "[options.tyre] allow_tir_defaults" in msg  # the car.toml option that lets defaults in
 
 
 def test_truncated_file_with_defaults_lists_them(tmp_path):
@@ -455,5 +455,88 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     assert (d.value, d.unit, d.description) == (
         0.0,
         "1",
-        "required coefficients absent from front.tir and taken from MFeval defaults (allow_defaults): none",
+        "required coefficients absent from front.tir and taken from MFeval defaults ([options.tyre] allow_tir_defaults): "
+            "none",
     )
+
+
+# ------------------------------------------------ [options.tyre] allow_tir_defaults (issue 14 item 1)
+
+
+def test_allow_tir_defaults_option_validates_the_names():
+    from carparam.tyre.stage import TyreOptions
+
+    assert TyreOptions.from_table({}, stage="tyre").allow_tir_defaults is False
+    assert TyreOptions.from_table({"allow_tir_defaults": ["rvy6"]}, stage="tyre").allow_tir_defaults == ("rvy6",)
+    assert "allow_tir_defaults" not in vars(TyreOptions.from_table({}, stage="tyre").fit_options())
+    with pytest.raises(InputFileError, match=r"allow_tir_defaults: 'RVY66' \(closest: RVY6.*not a coefficient"):
+        TyreOptions.from_table({"allow_tir_defaults": ["RVY66"]}, stage="tyre", path="car.toml")
+    with pytest.raises(InputFileError, match=r"\[options\.tyre\] allow_tir_defaults = 'yes'"):
+        TyreOptions.from_table({"allow_tir_defaults": "yes"}, stage="tyre", path="car.toml")
+
+
+def test_allow_tir_defaults_lets_named_defaults_through_and_lists_them(tmp_path):
+    """A front .tir lacking PKY1: refused by default; with the option the stage runs, and the tyre sheet
+    of the workbook and the run summary list PKY1 with the MFeval default used."""
+    from carparam.tyre.stage import TyreOptions, compute_tyre_parameters
+    from carparam.workbook import read_workbook, write_outputs
+    from tasks.publish import _summary_markdown
+
+    text = (REFERENCE / "front.tir").read_text()
+    line = next(ln for ln in text.splitlines(keepends=True) if ln.startswith("PKY1 "))
+    path = tmp_path / "front.tir"
+    path.write_text(text.replace(line, ""))
+    with pytest.raises(InputFileError, match=r"lacks 1 required key\(s\): \[LATERAL_COEFFICIENTS\] PKY1;"):
+        read_tir(path, allow_defaults=TyreOptions().allow_tir_defaults)
+    opts = TyreOptions.from_table({"allow_tir_defaults": ["PKY1"]}, stage="tyre")
+    front = read_tir(path, allow_defaults=opts.allow_tir_defaults)
+    full = read_tir(REFERENCE / "front.tir")
+    default = MF52_DEFAULTS["PKY1"]
+    assert front.params["PKY1"] == default and full.params["PKY1"] == -50.0 != default  # the default is used
+    assert front.defaulted_required == ("PKY1",)
+    listed = f"PKY1 = {default:g}"
+    result = compute_tyre_parameters(
+        front,
+        read_tir(REFERENCE / "rear.tir", allow_defaults=opts.allow_tir_defaults),
+        wheel_load_front_n=1200.0,
+        wheel_load_rear_n=1800.0,
+        camber_front_rad=-0.05,
+        camber_rear_rad=-0.03,
+        options=opts.fit_options(),
+    )
+    table = result.parameter_table()
+    assert table["tir_defaulted_coefficients_front"]["value"] == 1.0
+    assert table["tir_defaulted_coefficients_front"]["description"].endswith(f"allow_tir_defaults): {listed}")
+    assert table["tir_defaulted_coefficients_rear"]["value"] == 0.0
+    xlsx, _ = write_outputs(tmp_path / "out", car="c", inputs={}, stages={"tyre": table}, code_version="x")
+    assert read_workbook(xlsx)["tyre"]["tir_defaulted_coefficients_front"] == (1.0, "1")
+    from openpyxl import load_workbook
+
+    rows = {r[0]: r for r in load_workbook(xlsx)["tyre"].iter_rows(values_only=True)}
+    assert any(listed in str(c) for c in rows["tir_defaulted_coefficients_front"])  # the keys, in the sheet
+    summary = _summary_markdown("c", {"tyre": table}, defaulted={"front.heave_damper_rate": 0.0})
+    defaults = summary.split("## defaults used", 1)[1].split("##", 1)[0]
+    assert "tyre front: " in defaults and listed in defaults and "tyre rear" not in defaults
+    assert "`front.heave_damper_rate` absent, documented default 0.0 used" in defaults
+
+
+def test_check_car_honours_allow_tir_defaults(tmp_path):
+    import shutil
+
+    from carparam.check import check_car
+    from flows.full_car import STAGES, plan_stages
+
+    car = tmp_path / "f3-ref"
+    shutil.copytree(REFERENCE.parent, car, ignore=shutil.ignore_patterns("fmus"))
+    text = (car / "tyres" / "front.tir").read_text()
+    (car / "tyres" / "front.tir").write_text(text[: text.index("\nRVY6 ") + 1])
+
+    def tyre_problems():
+        return [p for p in check_car(car, STAGES, plan_stages).problems if "front.tir" in p]
+
+    assert len(tyre_problems()) == 1 and "RVY6" in tyre_problems()[0]
+    toml = car / "car.toml"
+    body = toml.read_text()
+    assert "[options.tyre]" in body
+    toml.write_text(body.replace("[options.tyre]", '[options.tyre]\nallow_tir_defaults = ["RVY6"]', 1))
+    assert tyre_problems() == []

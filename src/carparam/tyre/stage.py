@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, StrictBool, StrictFloat, StrictInt, model_validator
+from pydantic import Field, StrictBool, StrictFloat, StrictInt, StrictStr, field_validator, model_validator
+from pydantic_core import PydanticCustomError
 
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.results import ParameterValue, StageResult
@@ -185,7 +186,8 @@ def compute_tyre_parameters(
             float(len(keys)),
             "1",
             f"required coefficients absent from {tyre.name} and taken from MFeval defaults "
-            f"(allow_defaults): {', '.join(keys) if keys else 'none'}",
+            f"([options.tyre] allow_tir_defaults): "
+            + (", ".join(f"{k} = {tyre.params[k]:g}" for k in keys) if keys else "none"),
             tyre.name,
         )
         mine = axle_warnings[pos]
@@ -240,15 +242,43 @@ class TyreOptions(StageOptions):
     max_iter: StrictInt = Field(DEFAULTS["max_iter"], ge=1)
     tol: StrictFloat = Field(DEFAULTS["tol"], gt=0.0)
     out_of_range: Literal["error", "warn"] = DEFAULTS["out_of_range"]
+    # a .tir lacking coefficients its FITTYP needs is refused unless this lets their defaults in:
+    # true (every key of MF52_DEFAULTS) or the key names; the keys defaulted are listed in the
+    # workbook's tyre sheet (tir_defaulted_coefficients_<axle>) and the run summary
+    allow_tir_defaults: StrictBool | tuple[StrictStr, ...] = Field(
+        False, description="MF5.2 coefficients a .tir may lack, filled from MFeval defaults (true: any)"
+    )
+
+    @field_validator("allow_tir_defaults", mode="before")
+    @classmethod
+    def _allow_shape(cls, value):
+        if isinstance(value, bool) or (isinstance(value, (list, tuple)) and all(isinstance(k, str) for k in value)):
+            return value
+        raise PydanticCustomError("allow_shape", "expected true, false or a list of coefficient names (strings)")
 
     @model_validator(mode="after")
     def _check(self):
         self.fit_options()  # the dataclass's own checks (ranges ordered, load factors)
+        if not isinstance(self.allow_tir_defaults, bool):
+            import difflib
+
+            from carparam.tyre.tir import MF52_DEFAULTS
+
+            bad = []
+            for k in self.allow_tir_defaults:
+                if k.upper() not in MF52_DEFAULTS:
+                    close = difflib.get_close_matches(k.upper(), list(MF52_DEFAULTS), n=3)
+                    bad.append(f"{k!r}" + (f" (closest: {', '.join(close)})" if close else ""))
+            if bad:
+                raise ValueError(
+                    f"[options.tyre] allow_tir_defaults: {', '.join(bad)} not a coefficient with a default; "
+                    "expected names of MF52_DEFAULTS (carparam.tyre.tir) or true"
+                )
         return self
 
     def fit_options(self) -> TyreFitOptions:
         """As :class:`TyreFitOptions`."""
-        return TyreFitOptions(**self.model_dump())
+        return TyreFitOptions(**self.model_dump(exclude={"allow_tir_defaults"}))
 
 
 class TyreStage(Stage[TyreOptions]):
@@ -266,9 +296,10 @@ class TyreStage(Stage[TyreOptions]):
 
         static = inputs.upstream["static"].result
         car = inputs.car
+        allow = options.allow_tir_defaults
         return compute_tyre_parameters(
-            read_tir(car.tyre_front.path),
-            read_tir(car.tyre_rear.path),
+            read_tir(car.tyre_front.path, allow_defaults=allow),
+            read_tir(car.tyre_rear.path, allow_defaults=allow),
             wheel_load_front_n=static.value("wheel_load_front"),
             wheel_load_rear_n=static.value("wheel_load_rear"),
             camber_front_rad=car.vehicle["front.static_camber"],

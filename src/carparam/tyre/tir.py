@@ -812,7 +812,7 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
         raise InputFileError(
             f"{name} (FITTYP {fittyp}, {model_kind}) lacks {len(refused)} required key(s): {listing}; "
             f"expected every coefficient MF5.2 needs. To fill them from MFeval defaults instead, "
-            f"allow named defaults (allow_defaults){hint}",
+            f"allow named defaults (car.toml [options.tyre] allow_tir_defaults = [names] or true){hint}",
             source,
         )
     for key in missing:
