@@ -42,8 +42,8 @@ from carparam import acceleration, braking, consistency_stage, engine, manoeuvre
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.check import check_car  # noqa: E402
-from carparam.commit import check_writable  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
+from carparam.commit import check_writable  # noqa: E402
 from carparam.errors import InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402

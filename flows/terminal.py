@@ -27,6 +27,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 __all__ = ["SUPERVISED_ENV", "log_path", "report_error", "run_supervised", "setup_terminal_logging"]
 
@@ -34,7 +35,7 @@ __all__ = ["SUPERVISED_ENV", "log_path", "report_error", "run_supervised", "setu
 SUPERVISED_ENV = "CARPARAM_SUPERVISED"
 
 #: settings (one place)
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "log_name": "carparam.log",  # in $PREFECT_HOME/logs
     "log_max_bytes": 5_000_000,
     "log_backups": 3,
@@ -187,9 +188,10 @@ def setup_terminal_logging(debug: bool = False) -> Path | None:
     root = logging.getLogger()
     path: Path | None = log_path()
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        log = log_path()
+        log.parent.mkdir(parents=True, exist_ok=True)
         fh = logging.handlers.RotatingFileHandler(
-            path, maxBytes=DEFAULTS["log_max_bytes"], backupCount=DEFAULTS["log_backups"], encoding="utf-8"
+            log, maxBytes=DEFAULTS["log_max_bytes"], backupCount=DEFAULTS["log_backups"], encoding="utf-8"
         )
         fh.setLevel(logging.INFO)
         fh.setFormatter(logging.Formatter("%(asctime)s %(process)d %(levelname)-7s %(name)s - %(message)s"))

@@ -14,7 +14,8 @@ __all__ = ["write_outputs_task"]
 def _defaults_markdown(stages: dict, defaulted: dict | None) -> list[str]:
     """The "defaults used" section: optional XML parameters absent (documented default), .tir keys defaulted."""
     lines = [
-        f"- vehicle XML: `{name}` absent, documented default {value!r} used" for name, value in (defaulted or {}).items()
+        f"- vehicle XML: `{name}` absent, documented default {value!r} used"
+        for name, value in (defaulted or {}).items()
     ]
     for name, p in (stages.get("tyre") or {}).items():
         if name.startswith("tir_defaulted_coefficients_") and p.get("value"):

@@ -109,6 +109,13 @@ def test_cold_run_writes_workbook_and_json(first_run):
     from carparam.aero import AeroNetwork
 
     assert AeroNetwork.load(out / "f3-ref" / "aero_nn.json").evaluate([0.03, 0.05, 0.0, 0.0, 0.0]).shape[-1] == 6
+    # one committed set (carparam.commit): each stable name links through `current` into the run folder
+    from carparam.commit import OUTPUT_NAMES, current_run
+
+    run_folder = current_run(out / "f3-ref")
+    assert run_folder is not None and run_folder.parent.name == "runs"
+    for name in OUTPUT_NAMES:
+        assert (out / "f3-ref" / name).is_symlink() and (out / "f3-ref" / name).resolve() == run_folder / name
     prov = {r[0]: r[1] for r in wb["Provenance"].iter_rows(values_only=True)}
     assert prov["input:vehicle_xml"] == _sha(car / "vehicle.xml")
     # one result shape and one key convention for every stage of the registry
@@ -214,6 +221,7 @@ def test_bad_input_fails_with_clear_message_and_keeps_workbook(first_run):
         env=dict(os.environ),
     )
     assert proc.returncode == 1
+    assert len(proc.stderr.splitlines()) == 1, proc.stderr  # one carparam: error: line, no traceback
     assert "chassis.mass = -497 kg" in proc.stderr and "vehicle.xml" in proc.stderr
     assert "expected 1 .. 5000 kg" in proc.stderr
     assert _sha(xlsx) == before

@@ -31,6 +31,16 @@ def plain_home(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("plain-prefect-home")
 
 
+@pytest.fixture
+def tmp(tmp_path) -> Path:
+    """The command's TMPDIR: short (worker processes put AF_UNIX sockets there, 107 bytes at most), own."""
+    import tempfile
+
+    d = Path(tempfile.mkdtemp(prefix="cpt-"))
+    yield d
+    shutil.rmtree(d, ignore_errors=True)
+
+
 def _env(home: Path, tmp: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=f"{REPO / 'src'}{os.pathsep}{REPO}", PREFECT_HOME=str(home), TMPDIR=str(tmp))
     env.pop("PREFECT_API_URL", None)  # no server given: the command starts a temporary one
@@ -95,10 +105,8 @@ COMMAND = [sys.executable, "-c", "import sys; from carparam.command import main;
 
 
 @pytest.mark.parametrize("cmd", [FLOW, COMMAND], ids=["flows.full_car", "carparam run"])
-def test_bad_value_is_one_line_and_the_temporary_server_stops(car_copy, tmp_path, plain_home, cmd):
+def test_bad_value_is_one_line_and_the_temporary_server_stops(car_copy, tmp_path, tmp, plain_home, cmd):
     _bad_number(car_copy)
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
     res = _run([*cmd, "--car", str(car_copy), "--out", str(tmp_path / "out")], plain_home, tmp)
     _assert_one_error_line(res, "car.toml", "[options.braking] brake_bias_front = 'sixty'", "valid number")
     assert "Starting temporary server" in res.stdout  # the flow did start (and its server): progress on stdout
@@ -112,20 +120,16 @@ def test_bad_value_is_one_line_and_the_temporary_server_stops(car_copy, tmp_path
     assert "brake_bias_front = 'sixty'" in log.read_text() and "Traceback" in log.read_text()
 
 
-def test_missing_fmu_is_one_line(car_copy, tmp_path, plain_home):
+def test_missing_fmu_is_one_line(car_copy, tmp_path, tmp, plain_home):
     (car_copy / "fmus" / "static.fmu").unlink()
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
     res = _run([*FLOW, "--car", str(car_copy), "--out", str(tmp_path / "out")], plain_home, tmp)
     _assert_one_error_line(res, "static.fmu")
     assert _own_processes(plain_home) == [] and _leftovers(tmp) == []
 
 
-def test_read_only_out_is_refused_before_anything_runs(car_copy, tmp_path, plain_home):
+def test_read_only_out_is_refused_before_anything_runs(car_copy, tmp_path, tmp, plain_home):
     out = tmp_path / "ro-out"
     out.mkdir()
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
     args = [*FLOW, "--car", str(car_copy), "--out", str(out)]
     if os.geteuid() == 0:  # root writes through permission bits: a read-only bind mount in a namespace
         if shutil.which("unshare") is None:
@@ -138,7 +142,9 @@ def test_read_only_out_is_refused_before_anything_runs(car_copy, tmp_path, plain
     res = _run(args, plain_home, tmp)
     elapsed = time.monotonic() - t0
     out.chmod(0o755)
-    _assert_one_error_line(res, str(out), "output folder not writable", "Read-only file system" if os.geteuid() == 0 else "")
+    _assert_one_error_line(
+        res, str(out), "output folder not writable", "Read-only file system" if os.geteuid() == 0 else ""
+    )
     assert "Starting temporary server" not in res.stdout  # refused before the flow (and its server) started
     assert elapsed < 60, elapsed  # measured ~5 s (imports) on the loaded 2-core machine; the run takes minutes
     assert list(out.iterdir()) == []
@@ -156,11 +162,9 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
-def test_a_run_dying_of_sigabrt_leaves_no_server_workers_or_temp_folders(car_copy, tmp_path, plain_home):
+def test_a_run_dying_of_sigabrt_leaves_no_server_workers_or_temp_folders(car_copy, tmp_path, tmp, plain_home):
     """The flow process dies as an FMU calling abort() kills it (SIGABRT, no Python cleanup): one line,
     and its temporary server, FMU workers and extracted FMUs are gone."""
-    tmp = tmp_path / "tmp"
-    tmp.mkdir()
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [*FLOW, "--car", str(car_copy), "--out", str(out), "--jobs", "2"],

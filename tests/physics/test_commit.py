@@ -262,3 +262,18 @@ def test_publisher_killed_at_each_step_shows_the_complete_old_or_new_set(tmp_pat
     assert load_run(out)["inputs"] == {"vehicle_xml": "99" * 64}
     assert read_model_parameters(out).mass_kg == pytest.approx(600.0)
     assert plan_gc(out).out_dir == out.resolve()  # reads the latest parameters.json through its link
+
+
+def test_carparam_report_rewrites_through_the_link(tmp_path):
+    """``carparam report`` on the committed layout rewrites the current run's report; the link stays."""
+    from carparam.report import write_report
+    from tests.physics.synthetic_car import synthetic_doc
+
+    out = tmp_path / "synth"
+    assert _publish(out, 1, "", tmp_path / "exp-1").returncode == 0
+    before = (out / "report.html").read_bytes()
+    doc = synthetic_doc(mu=1.7)
+    path = write_report(out, doc, run_info={"rewritten": "by carparam report"})
+    assert path == out / "report.html" and path.is_symlink()
+    assert (current_run(out) / "report.html").read_bytes() == path.read_bytes() != before
+    assert b"by carparam report" in path.read_bytes()

@@ -543,7 +543,10 @@ def test_quoted_number_in_a_list_option_is_refused(options, stage, table, patter
     with pytest.raises(InputFileError, match=pattern):
         cls.from_table(table, stage=stage, path="car.toml")
     # the same numbers unquoted pass, and are the numbers given
-    fixed = {k: [float(x) for x in v] if isinstance(v, list) and not any(x is True for x in v) else None for k, v in table.items()}
+    fixed = {
+        k: [float(x) for x in v] if isinstance(v, list) and not any(x is True for x in v) else None
+        for k, v in table.items()
+    }
     fixed = {k: v for k, v in fixed.items() if v is not None}
     if fixed:
         got = cls.from_table(fixed, stage=stage)
@@ -562,4 +565,7 @@ def test_quoted_number_in_a_car_toml_list_option_stops_load(tmp_path):
     assert m, "the reference car sets cornering_speeds_kmh"
     _edit(car / "car.toml", m.group(0), f'cornering_speeds_kmh = ["{m.group(1)}"')
     problems = " ".join(check_car(car, STAGES, plan_stages).problems)
-    assert re.search(rf"\[options\.reference_manoeuvres\] cornering_speeds_kmh = \['{m.group(1)}'.*item 1 = '{m.group(1)}' is a str", problems), problems
+    assert re.search(
+        rf"\[options\.reference_manoeuvres\] cornering_speeds_kmh = \['{m.group(1)}'.*item 1 = '{m.group(1)}' is a str",
+        problems,
+    ), problems

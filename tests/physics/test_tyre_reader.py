@@ -456,7 +456,7 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
         0.0,
         "1",
         "required coefficients absent from front.tir and taken from MFeval defaults ([options.tyre] allow_tir_defaults): "
-            "none",
+        "none",
     )
 
 
