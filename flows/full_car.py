@@ -5,8 +5,10 @@
 ``STAGES`` below is the registry: the ordered list of stages (each names the stages it reads in
 its ``upstream``). A stage whose experiment the car lacks is skipped with the reason logged; the
 others run through the one generic task (``tasks.stage_task.run_stage``), independent stages
-concurrently. Writes ``<out>/<car id>/parameters.xlsx`` and ``parameters.json`` (atomically), the
-report and the stage artefacts under ``<out>/<car id>/artefacts``. Stages whose inputs (file
+concurrently. Writes ``<out>/<car id>/parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and
+``report.html`` as one committed set (a run folder ``runs/<id>`` made ``current`` by one rename, the
+stable names symlinks through it: :mod:`carparam.commit`) and the stage artefacts under
+``<out>/<car id>/artefacts``. Stages whose inputs (file
 contents, options, the carparam modules they import) did not change are taken from the cache.
 """
 
@@ -19,6 +21,11 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+if __name__ == "__main__" and not os.environ.get("CARPARAM_SUPERVISED"):
+    # the command runs in a watched child: whatever kills it, its server, workers and temp files go too
+    from flows.terminal import run_command_supervised
+
+    sys.exit(run_command_supervised("flows.full_car", sys.argv[1:]))
 os.environ.setdefault("PREFECT_HOME", str(REPO / ".prefect"))
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
 os.environ.setdefault("PREFECT_UI_ENABLED", "true")
@@ -36,7 +43,8 @@ from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.check import check_car  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
-from carparam.errors import CarparamError, InputFileError  # noqa: E402
+from carparam.commit import check_writable  # noqa: E402
+from carparam.errors import InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
@@ -47,6 +55,7 @@ from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
 from carparam.tyre import stage as tyre  # noqa: E402
 from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
+from flows.terminal import report_error, setup_terminal_logging  # noqa: E402
 from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
@@ -163,6 +172,7 @@ def full_car(
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
     car, out = resolve_project_path(car), resolve_project_path(out)
+    check_writable(out)  # a read-only --out: one message now, not after the whole computation
     if dask_address:
         check_dask_scheduler(dask_address)  # malformed or unreachable: one message, before any stage
     logger = get_run_logger()
@@ -170,6 +180,7 @@ def full_car(
     checked.raise_if_problems()  # every problem of the car at once, before any stage
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
+    check_writable(out_dir)
     to_run, skipped = plan_stages(inputs, STAGES, stages)
     for name, reason in skipped.items():
         logger.warning("stage %s skipped: %s", name, reason)
@@ -193,6 +204,7 @@ def full_car(
             vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides),
             skipped=skipped,
             warnings=warnings,
+            defaulted={name: inputs.vehicle[name] for name in inputs.vehicle.defaulted},
         )
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
@@ -255,8 +267,11 @@ def main(argv=None) -> int:
         help="run only this stage (and what it needs); repeatable",
     )
     ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
+    ap.add_argument("--debug", action="store_true", help="tracebacks and Prefect's own log lines on the terminal")
     args = ap.parse_args(argv)
+    setup_terminal_logging(args.debug)  # progress on stdout; errors: one line on stderr, tracebacks in the log
     try:
+        check_writable(Path(args.out).resolve())  # before the flow (and a temporary server) starts
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback
             check_dask_scheduler(args.dask_address)
         # command-line paths are relative to the shell's folder
@@ -268,9 +283,11 @@ def main(argv=None) -> int:
             stages=args.stages,
             concurrent=not args.sequential,
         )
-    except CarparamError as exc:
-        print(f"\ncarparam: error: {exc}", file=sys.stderr)
-        return 1
+    except KeyboardInterrupt:
+        print("carparam: error: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # any error: one line (a CarparamError names file, field, value, expectation)
+        return report_error(exc, debug=args.debug)
     print(f"\nparameters: {result['xlsx']}\n            {result['json']}")
     return 0
 

@@ -88,7 +88,8 @@ def write_outputs(
     extra : dict, optional
         Further top-level entries of ``parameters.json``; ``skipped`` (stage -> reason) also gives
         one ``skipped:<stage>`` row of the Provenance sheet each, ``warnings`` (stage -> list of
-        str) one ``warning:<stage>`` row per warning.
+        str) one ``warning:<stage>`` row per warning, ``defaulted`` (vehicle parameter ->
+        documented default used) one ``defaulted:<parameter>`` row each.
     """
     from openpyxl import Workbook
     from openpyxl.styles import Font
@@ -135,6 +136,8 @@ def write_outputs(
     for name, messages in (doc.get("warnings") or {}).items():  # e.g. FMU values carparam did not set
         for message in messages:
             ws.append((f"warning:{name}", message))
+    for name, value in (doc.get("defaulted") or {}).items():  # optional XML parameters absent
+        ws.append((f"defaulted:{name}", f"{value!r} (documented default: absent from the vehicle XML)"))
     ws.column_dimensions["A"].width = 40
     ws.column_dimensions["B"].width = 70
     xlsx = out_dir / "parameters.xlsx"
