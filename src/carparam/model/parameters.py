@@ -92,6 +92,16 @@ class AxleTyre:
         a = np.linspace(0.0, 1.0, 20001)
         return float(a[np.argmax(self.lateral_shape(a))])
 
+    def longitudinal_shape(self, kappa):
+        """sin(C atan(B k - E (B k - atan(B k)))): Fx / (D Fz) at slip ratio ``kappa`` [-] -> [-]."""
+        x = self.fx_B * np.asarray(kappa, dtype=float)
+        return np.sin(self.fx_C * np.arctan(x - self.fx_E * (x - np.arctan(x))))
+
+    def peak_slip_ratio(self) -> float:
+        """Slip ratio of the longitudinal peak [-] (numerically, on a fine grid)."""
+        k = np.linspace(0.0, 1.0, 20001)
+        return float(k[np.argmax(self.longitudinal_shape(k))])
+
 
 @dataclass(frozen=True)
 class AxleSuspension:

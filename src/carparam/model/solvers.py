@@ -193,7 +193,9 @@ def solve_acceleration(
     if end > vtop:
         raise StageError(f"end speed {end * 3.6:.1f} km/h above the top speed {vtop * 3.6:.1f} km/h")
     grid = np.linspace(0.0, vtop, n_grid)
-    ax_grid, _ = limit_acceleration(model, grid, 0.0)
+    ax_grid, limit_state = limit_acceleration(model, grid, 0.0)
+    # the driven wheels' rim speed: the upshifts come at their wheel speed, slip included
+    rim_grid = grid * (1.0 + limit_state.drive_slip_ratio)
     # coasting deceleration (traction interrupted): drag + rolling at the static-attitude state
     coast_state = model.state(grid, 0.0, 0.0)
     o = model.options
@@ -208,7 +210,7 @@ def solve_acceleration(
     shift_t = model.params.shift_time_s or 0.0
     t, v, s = 0.0, float(start_speed_m_s), 0.0
     ts, vs, ss, axs = [t], [v], [s], [acc(v)]
-    next_shift = int(np.searchsorted(shift_v, v, side="right"))
+    next_shift = int(np.searchsorted(shift_v, float(np.interp(v, grid, rim_grid)), side="right"))
     coast_until = -1.0
     while v < end and t < max_time_s:
         if t < coast_until:
@@ -222,7 +224,7 @@ def solve_acceleration(
             a = (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
             s += v * dt + dt * dt * (k1 + k2 + k3) / 6.0
             v += a * dt
-            if shift_t > 0 and next_shift < len(shift_v) and v >= shift_v[next_shift]:
+            if shift_t > 0 and next_shift < len(shift_v) and np.interp(v, grid, rim_grid) >= shift_v[next_shift]:
                 coast_until = t + dt + shift_t
                 next_shift += 1
         t += dt

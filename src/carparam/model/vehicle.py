@@ -69,6 +69,18 @@ class ModelOptions:
         resists motion (False: delta taken as 0 in the force balance).
     yaw_balance : bool
         Per-axle lateral forces from the yaw balance (False: a point mass, one lateral capacity).
+    wheel_slip : bool
+        The driven wheels turn faster than the road by their slip ratio, so the traction curve is read
+        at the wheel speed ``v (1 + kappa) / R_e`` (``kappa`` from the inverted longitudinal Magic
+        Formula at each driven wheel's usage; False: at ``v / R_e``).
+    loaded_radius : bool
+        The driven wheels' torque lever (loaded radius) shrinks with the axle's load above the static
+        one, ``R_l = R_l,static - (Fz - Fz,static) / k_t`` with the tyre's vertical rate (False: the
+        static loaded radius at every load).
+    drive_slip_limit : float or None
+        Largest driven-wheel slip ratio a traction control allows [-]: the driven tyres then deliver at
+        most ``Fx(kappa_limit) / Fx(kappa_peak)`` of their peak (None or a value at or above the
+        tyre's peak slip: the peak).
     iterations : int
         Fixed-point iterations of the state solve.
     """
@@ -82,6 +94,9 @@ class ModelOptions:
     combined_slip: bool = True
     steer_projection: bool = True
     yaw_balance: bool = True
+    wheel_slip: bool = True
+    loaded_radius: bool = True
+    drive_slip_limit: float | None = None
     iterations: int = 5
 
     def __post_init__(self):
@@ -89,6 +104,8 @@ class ModelOptions:
             raise ValueError(f"air_density_kg_m3 = {self.air_density_kg_m3!r}; expected > 0 [kg/m3]")
         if not 0 <= self.rolling_resistance < 0.2:
             raise ValueError(f"rolling_resistance = {self.rolling_resistance!r}; expected 0 <= c < 0.2 [-]")
+        if self.drive_slip_limit is not None and not 0.0 < self.drive_slip_limit < 1.0:
+            raise ValueError(f"drive_slip_limit = {self.drive_slip_limit!r}; expected 0 < kappa < 1 [-] or None")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
             raise ValueError(f"iterations = {self.iterations!r}; expected an integer >= 1")
 
@@ -124,6 +141,8 @@ class VehicleState:
         Axle tyre forces [N].
     aero_outside : ndarray of bool
         The network was asked outside its training domain (inputs held at its edge).
+    drive_slip_ratio : ndarray
+        Mean slip ratio of the driven wheels [-] (0 while braking or with ``wheel_slip`` off).
     """
 
     usage: np.ndarray
@@ -143,6 +162,7 @@ class VehicleState:
     fy_front_n: np.ndarray
     fy_rear_n: np.ndarray
     aero_outside: np.ndarray
+    drive_slip_ratio: np.ndarray
 
 
 class DoubleTrackModel:
@@ -172,6 +192,15 @@ class DoubleTrackModel:
             a = np.linspace(0.0, peak, 400)
             u = tyre.lateral_shape(a) / tyre.lateral_shape(peak)
             self._inv.append((u, a))
+        # driven (rear) tyre, longitudinal: usage (0..1) -> slip ratio (0..peak); traction-control cap
+        rear = p.tyre_rear
+        k_peak = rear.peak_slip_ratio()
+        k = np.linspace(0.0, k_peak, 400)
+        self._inv_x = (rear.longitudinal_shape(k) / rear.longitudinal_shape(k_peak), k)
+        lim = self.options.drive_slip_limit
+        self.drive_grip_fraction = (
+            1.0 if lim is None or lim >= k_peak else float(rear.longitudinal_shape(lim) / rear.longitudinal_shape(k_peak))
+        )
         net = p.aero
         self._net_lo, self._net_hi = net.input_min, net.input_max
         self._iout = [list(net.output_names).index(n) for n in ("Cx", "Czf", "Czr")]
@@ -192,34 +221,47 @@ class DoubleTrackModel:
         return DoubleTrackModel(self.params, self.options, brake_pressure_pa=pressure_pa)
 
     # --- building blocks -------------------------------------------------------------------------
-    def traction_force(self, v_m_s):
+    def traction_force(self, v_m_s, slip_ratio=0.0, loaded_radius_m=None):
         """Largest driven-axle tyre force from the traction curve at speed ``v_m_s`` [N].
 
-        Below the curve's first wheel speed its first torque is held (launch with a slipping
-        clutch); above its last wheel speed the force is 0 (rev limit).
+        The curve is read at the wheel speed ``v (1 + slip_ratio) / R_e`` [rad/s] (``slip_ratio`` [-]
+        of the driven wheels, broadcast) and its torque acts through ``loaded_radius_m`` [m] (default:
+        the static loaded radius). Below the curve's first wheel speed its first torque is held
+        (launch with a slipping clutch); above its last wheel speed the force is 0 (rev limit).
         """
         p = self.params
-        w = np.asarray(v_m_s, dtype=float) / p.rolling_radius_rear_m
+        w = np.asarray(v_m_s, dtype=float) * (1.0 + np.asarray(slip_ratio, dtype=float)) / p.rolling_radius_rear_m
         t = np.interp(w, p.traction_wheel_speed_rad_s, p.traction_wheel_torque_nm)
         t = np.where(w > p.traction_wheel_speed_rad_s[-1] * (1 + 1e-9), 0.0, t)
-        return t / p.loaded_radius_rear_m
+        return t / (p.loaded_radius_rear_m if loaded_radius_m is None else loaded_radius_m)
+
+    def driven_loaded_radius(self, rear_axle_load_n):
+        """Loaded radius of the driven (rear) wheels at axle load ``rear_axle_load_n`` [N] -> [m].
+
+        ``R_l,static - (Fz - Fz,static) / k_t`` per wheel (the static stage's radius at its wheel load,
+        the tyre's vertical rate), with ``Fz`` half the axle load.
+        """
+        p = self.params
+        dz = (0.5 * np.asarray(rear_axle_load_n, dtype=float) - p.wheel_load_rear_n) / p.tyre_rear.vertical_stiffness_n_per_m
+        return np.maximum(p.loaded_radius_rear_m - dz, 0.5 * p.loaded_radius_rear_m)
 
     def gear(self, v_m_s):
         """Gear number at speed ``v_m_s`` (1 + upshifts below the wheel speed) [-]."""
         w = np.asarray(v_m_s, dtype=float) / self.params.rolling_radius_rear_m
         return 1 + np.searchsorted(self.params.shift_wheel_speed_rad_s, w, side="right")
 
-    def rotating_mass(self, v_m_s, driving):
+    def rotating_mass(self, v_m_s, driving, *, driven=True):
         """Equivalent mass of the rotating parts [kg] (wheels; the engine too while ``driving``).
 
         ``2 I_wf / R_f^2 + 2 I_wr / R_r^2 + I_e N_g^2 / R_r^2`` with R the rolling radius and N_g the
         engine-to-wheel ratio of the gear in use; 0 for parts the workbook does not carry.
+        ``driven=False``: the undriven (front) wheels alone, ``2 I_wf / R_f^2``.
         """
         p = self.params
-        m = (
-            2.0 * p.wheel_spin_inertia_front_kgm2 / p.rolling_radius_front_m**2
-            + 2.0 * p.wheel_spin_inertia_rear_kgm2 / p.rolling_radius_rear_m**2
-        )
+        m = 2.0 * p.wheel_spin_inertia_front_kgm2 / p.rolling_radius_front_m**2
+        if not driven:
+            return m + 0.0 * np.asarray(v_m_s, dtype=float)
+        m = m + 2.0 * p.wheel_spin_inertia_rear_kgm2 / p.rolling_radius_rear_m**2
         if p.overall_ratios and p.engine_inertia_kgm2 > 0:
             n = np.asarray(p.overall_ratios)[np.clip(self.gear(v_m_s) - 1, 0, len(p.overall_ratios) - 1)]
             m = m + np.where(driving, p.engine_inertia_kgm2 * n**2 / p.rolling_radius_rear_m**2, 0.0)
@@ -248,6 +290,11 @@ class DoubleTrackModel:
         u, a = self._inv[axle]
         return np.interp(np.clip(usage, 0.0, 1.0), u, a)
 
+    def drive_slip_ratio(self, usage):
+        """Slip ratio [-] of a driven wheel whose longitudinal force is ``usage`` x its peak (0..1)."""
+        u, k = self._inv_x
+        return np.interp(np.clip(usage, 0.0, 1.0), u, k)
+
     # --- the state ------------------------------------------------------------------------------
     def state(self, v_m_s, ax_m_s2, ay_m_s2) -> VehicleState:
         """Loads, attitude and tyre usage for a requested (ax, ay) at speed v (arrays broadcast).
@@ -273,6 +320,7 @@ class DoubleTrackModel:
         ktf, ktr = p.tyre_front.vertical_stiffness_n_per_m, p.tyre_rear.vertical_stiffness_n_per_m
         v2 = np.maximum(v**2, 1e-6)
         m_rot = self.rotating_mass(v, ax > 0)
+        m_rot_free = self.rotating_mass(v, False, driven=False)  # the undriven (front) wheels
         for _ in range(max(1, o.iterations)):
             if o.aero:
                 att = (beta, roll, delta) if o.aero_attitude else (0.0, 0.0, 0.0)
@@ -342,11 +390,20 @@ class DoubleTrackModel:
             cap_axle_f = 2.0 * np.minimum(capx[0], capx[1])
             cap_axle_r = 2.0 * np.minimum(capx[2], capx[3])
             drive = fx_need >= 0
-            trac = self.traction_force(v)
             bf_max, br_max = self._brake_force_max
-            # drive: rear axle, against its grip and against the traction curve
+            # drive: rear axle, against its grip (a traction control's slip cap) and the traction curve
             fd = np.where(drive, fx_need, 0.0)
-            u_grip_drive = fd / np.maximum(cap_axle_r, 1e-9)
+            # the driven tyres' force: the driveline's torque, less what spins up the driven wheels and
+            # the engine (their inertia torque comes from the engine, not through the road) and less
+            # the driven wheels' rolling-resistance moment
+            fd_tyre = np.where(drive, fx_need - (m_rot - m_rot_free) * ax - o.rolling_resistance * Fr, 0.0)
+            u_grip_drive = fd_tyre / np.maximum(cap_axle_r * self.drive_grip_fraction, 1e-9)
+            if o.wheel_slip:
+                # open differential: each wheel half the force; the carrier turns at the wheels' mean
+                kap = 0.5 * sum(self.drive_slip_ratio(0.5 * fd_tyre / np.maximum(capx[i], 1e-9)) for i in (2, 3))
+            else:
+                kap = zero
+            trac = self.traction_force(v, kap, self.driven_loaded_radius(Fr) if o.loaded_radius else None)
             u_power = fd / np.maximum(trac, 1e-9)
             # braking: each axle up to min(brakes, grip)
             cf, cr = np.minimum(cap_axle_f, bf_max), np.minimum(cap_axle_r, br_max)
@@ -356,7 +413,7 @@ class DoubleTrackModel:
             fxr_b = np.minimum(fb - fxf_b, cr)
             fxf_b = fb - fxr_b
             fx_front = np.where(drive, 0.0, -fxf_b)
-            fx_rear = np.where(drive, fx_need, -fxr_b)
+            fx_rear = np.where(drive, fd_tyre, -fxr_b)
             alpha_f = self._slip_angle(0, uyf)
             alpha_r = self._slip_angle(1, uyr)
             delta = L * ay / v2 + alpha_f - alpha_r
@@ -388,4 +445,5 @@ class DoubleTrackModel:
             fy_front_n=fyf,
             fy_rear_n=fyr,
             aero_outside=outside,
+            drive_slip_ratio=np.broadcast_to(kap, v.shape),
         )
