@@ -16,6 +16,12 @@ interruption, slipping re-engagement) and a transient at the start. The post-pro
 
 :func:`compare_to_envelope` checks the result against the engine-analysis envelope
 (:func:`carparam.engine.wheel_torque_envelope`).
+
+:func:`shift_loss_times` measures what each upshift costs as a time of full traction loss: in each
+shift window, ``t_loss = integral (1 - T(t) / T_clean(omega(t))) dt`` with ``T_clean`` the cleaned
+curve at the logged wheel speed. The interruption, the slipping re-engagement and its overshoot (the
+engine's speed drop released through the clutch) all enter, so a quasi-steady model that cuts the
+drive for ``t_loss`` at each upshift loses the same speed as the run does.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ __all__ = [
     "extract_wheel_torque_curve",
     "compare_to_envelope",
     "plot_experiment_curve",
+    "shift_loss_times",
 ]
 
 #: Filter options of the post-processing (one place). Times [s], speeds [rad/s].
@@ -402,6 +409,35 @@ def extract_wheel_torque_curve(
     )
 
 
+def shift_loss_times(log: AccelerationLog, curve: ExperimentCurve) -> np.ndarray:
+    """Equivalent time of full traction loss of each shift window [s].
+
+    ``integral over the window of (1 - T(t) / T_clean(omega(t))) dt`` (trapezoid over the log samples),
+    ``T`` the logged wheel torque, ``T_clean`` the cleaned curve interpolated at the logged wheel
+    speed. Windows as :func:`extract_wheel_torque_curve` found them (margins included, so the
+    re-engagement's overshoot is counted against the interruption).
+
+    Raises
+    ------
+    StageError
+        The cleaned curve is not positive at a window's wheel speeds (no torque to lose).
+    """
+    t = np.asarray(log.time_s, dtype=float)
+    w = np.asarray(log.wheel_speed_rad_s, dtype=float)
+    T = np.asarray(log.wheel_torque_nm, dtype=float)
+    out = []
+    for k, (a, b) in enumerate(curve.shift_windows):
+        sel = (t >= a - _TIME_TOL_S) & (t <= b + _TIME_TOL_S)
+        clean = np.interp(w[sel], curve.wheel_speed, curve.wheel_torque)
+        if sel.sum() < 2 or np.any(clean <= 0):
+            raise StageError(
+                f"shift window {k + 1} (t = {a:g}..{b:g} s): cleaned wheel torque {clean.min() if clean.size else 0:g} "
+                "N m or fewer than 2 samples; expected a positive torque curve across the window"
+            )
+        out.append(float(np.trapezoid(1.0 - T[sel] / clean, t[sel])))
+    return np.asarray(out)
+
+
 def compare_to_envelope(
     experiment: ExperimentCurve,
     envelope,
@@ -577,6 +613,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
         log = acceleration_log_from_signals(sig, {s: s for s in ["time", *signals]})
         curve = extract_wheel_torque_curve(log, **options.filter_options())
         cmp = compare_to_envelope(curve, envelope)
+        losses = shift_loss_times(log, curve)
         src = f"acceleration experiment ({fmu.name}), shift windows removed by the clutch signal"
         cmp_src = "comparison with the engine-map envelope of the same vehicle"
         P = ParameterValue
@@ -588,6 +625,19 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 ),
                 "points_removed_total": P(
                     int(curve.points_removed_total), "1", "samples removed in all (shifts and start transient)", src
+                ),
+                "shift_loss_times": P(
+                    [float(x) for x in losses],
+                    "s",
+                    "per upshift: time of full traction loss that costs the same speed, "
+                    "integral of (1 - T / T_clean) over the shift window",
+                    src,
+                ),
+                "shift_loss_time": P(
+                    float(np.mean(losses)),
+                    "s",
+                    "mean of shift_loss_times: traction cut per upshift for a quasi-steady model",
+                    src,
                 ),
                 "envelope_max_abs_relative_difference": P(
                     cmp.max_abs_relative_difference,

@@ -5,7 +5,9 @@ reference manoeuvre (issue 11's StageResult parameters, :data:`REFERENCE_KEYS`) 
 metric, the reference value, the model value and the relative error ``(model - reference) / reference``:
 
 * ``accel_time_0_100_kmh``, ``accel_time_0_200_kmh``, ``accel_time_0_250_kmh`` [s]: from standstill
-  (the reference run's first sample) to the speed, full throttle;
+  (the reference run's first sample) to the speed, full throttle; where the reference publishes its
+  traction control's slip cap (``acceleration_tc_slip_target``), the model's driven tyres are held
+  to it too (``ModelOptions.drive_slip_limit``);
 * ``braking_distance_250_50_kmh`` [m]: from 250 to 50 km/h at the reference's line pressure, the
   model braking from the reference's start speed;
 * ``ay_max_<v>_kmh`` [m/s2] for every reference cornering speed: steady state, the speed held
@@ -46,6 +48,9 @@ REFERENCE_KEYS = {
     "cornering_speed": ("m/s", "list"),
     "cornering_ay_max": ("m/s2", "list"),
 }
+
+#: optional reference keys: the manoeuvre conditions the model then runs under
+OPTIONAL_REFERENCE_KEYS = {"acceleration_tc_slip_target": ("1", "scalar")}
 
 #: largest |relative error| per group
 TARGETS = {"acceleration": 0.01, "braking": 0.02, "cornering": 0.02}
@@ -89,6 +94,17 @@ def _read_reference(reference: dict) -> dict:
         lens = {k: len(out[k]) for k in group if k in out}
         if len(set(lens.values())) > 1:
             problems.append(f"lengths {lens}; expected equal lengths")
+    for key, (unit, _) in OPTIONAL_REFERENCE_KEYS.items():
+        entry = reference.get(key)
+        if entry is None:
+            continue
+        v = entry.get("value") if isinstance(entry, dict) else None
+        if not isinstance(entry, dict) or entry.get("unit") != unit:
+            problems.append(f"{key} = {entry!r}; expected {{'value', 'unit': {unit!r}}}")
+        elif not isinstance(v, (int, float)) or not 0.0 < v < 1.0:
+            problems.append(f"{key} = {v!r}; expected a slip ratio 0 < kappa < 1")
+        else:
+            out[key] = float(v)
     if problems:
         raise StageError("reference manoeuvres: " + "; ".join(problems))
     return out
@@ -146,10 +162,15 @@ def compare_with_reference(model: DoubleTrackModel, reference: dict, *, targets:
     ref = _read_reference(reference)
     rows: list[tuple[str, str, str, float, float]] = []  # metric, group, unit, reference, model
 
-    # acceleration from the reference's first sample
+    # acceleration from the reference's first sample, under its traction control's slip cap if published
     t_ref, v_ref = ref["acceleration_time"], ref["acceleration_speed"]
     top = float(v_ref.max())
-    acc = solve_acceleration(model, start_speed_m_s=float(v_ref[0]), end_speed_m_s=min(top, 0.999 * top_speed(model)))
+    acc_model = model
+    if "acceleration_tc_slip_target" in ref:
+        acc_model = model.with_options(drive_slip_limit=ref["acceleration_tc_slip_target"])
+    acc = solve_acceleration(
+        acc_model, start_speed_m_s=float(v_ref[0]), end_speed_m_s=min(top, 0.999 * top_speed(acc_model))
+    )
     for kmh in ACCEL_SPEEDS_KMH:
         name = f"accel_time_0_{kmh}_kmh"
         r = _time_to_speed(t_ref, v_ref, kmh / 3.6, name) - float(t_ref[0])

@@ -125,6 +125,7 @@ INPUTS = (
     "brake_bias_front",
     "steering_wheel_angle",
     "rack_ratio",
+    "tc_slip_target",
 )
 _DRIVELINE = {"open": 0.0, "engine": 1.0, "ideal": 2.0}
 
@@ -162,6 +163,13 @@ class ManoeuvreOptions(StageOptions):
         (), description="lateral targets of the g-g sweep, fractions of the limit [1]"
     )
     gg_ramp_time_s: float = Field(1.0, gt=0, description="brake-pressure ramp time of a g-g run [s]")
+    traction_control_slip_target: float = Field(
+        0.08,
+        gt=0,
+        lt=1,
+        description="traction control of the engine-driveline runs (standing start, g-g drive): largest "
+        "driven-wheel slip ratio [1]",
+    )
     kinematics_travel_range_mm: tuple[float, float] | None = Field(
         None, description="wheel-travel range of the FMU's kinematics tables [mm] (build)"
     )
@@ -233,6 +241,7 @@ def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):
         steer_mode=0.0,
         steering_wheel_angle=0.0,
         rack_ratio=options.rack_ratio_m_per_rad,
+        tc_slip_target=options.traction_control_slip_target,
     )
     return BatchCase(start_values=sv, stop_time=options.acceleration_stop_time_s)
 
@@ -343,6 +352,7 @@ def gg_case(
         ay_target_max=ay_target_m_s2,
         brake_bias_front=brake_bias_front,
         rack_ratio=options.rack_ratio_m_per_rad,
+        tc_slip_target=options.traction_control_slip_target,
     )
     return BatchCase(start_values=sv, inputs=inputs, stop_time=t1 + tr + 0.5)
 
@@ -818,6 +828,12 @@ def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult
             {"largest_slip_ratio": b.largest_slip, "lock_slip_ratio": options.lock_slip_ratio},
         ),
         "top_speed": P(a.top_speed_m_s, "m/s", "standing start: top speed", src),
+        "acceleration_tc_slip_target": P(
+            options.traction_control_slip_target,
+            "1",
+            "standing start: the traction control's largest driven-wheel slip ratio",
+            src,
+        ),
         "cornering_limit": P(
             [c.limit for c in res.cornering],
             "",

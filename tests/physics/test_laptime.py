@@ -58,7 +58,8 @@ def test_straight_from_standstill_equals_the_acceleration_solve(car, envelope):
     s, v = straight_line_speeds(envelope, 800.0, spacing_m=0.5)
     run = solve_acceleration(car, end_speed_m_s=0.99 * envelope.top_speed_m_s)
     v_ref = np.interp(s, run.distance_m, run.speed_m_s)
-    keep = s > 20.0  # below the envelope's lowest speed (5 m/s) its first row is held
+    # below the envelope's lowest speed (5 m/s) its first row is held; the run stops at 99 % of the top speed
+    keep = (s > 20.0) & (s < run.distance_m[-1])
     assert_allclose(v[keep], v_ref[keep], rtol=5e-3)
 
 

@@ -45,6 +45,8 @@ from carparam.model import (
 )
 
 NO_AERO = dict(aero=False, rolling_resistance=0.0, steer_projection=False)
+#: wheels without slip and without tyre deflection under load (the hand formulas' rigid wheel)
+RIGID = dict(wheel_slip=False, loaded_radius=False)
 
 
 def model(doc=None, network=None, **opts):
@@ -159,7 +161,7 @@ def test_torsion_bar_spring_uses_the_torsion_bar_motion_ratio():
 
 # --- straight line ------------------------------------------------------------------------------
 def test_acceleration_power_limited_is_constant_force_over_mass():
-    m = model(synthetic_doc(mu=3.0), **NO_AERO)
+    m = model(synthetic_doc(mu=3.0), **NO_AERO, **RIGID)
     run = solve_acceleration(m, end_speed_m_s=60.0)
     ax = TORQUE / R_ROLL / MASS
     assert_allclose(run.time_to_speed(100 / 3.6), 100 / 3.6 / ax, rtol=1e-6)
@@ -179,7 +181,7 @@ def test_acceleration_grip_limited_with_load_transfer():
 
 def test_acceleration_with_drag_matches_the_tanh_solution():
     net = synthetic_network(cx=1.0, czf=0.0, czr=0.0)
-    m = model(synthetic_doc(mu=4.0), network=net, rolling_resistance=0.0)
+    m = model(synthetic_doc(mu=4.0), network=net, rolling_resistance=0.0, **RIGID)
     F, k = TORQUE / R_ROLL, 0.5 * 1.2 * 1.0
     for v in (20.0, 50.0, 70.0):
         t = MASS / math.sqrt(F * k) * math.atanh(v * math.sqrt(k / F))
@@ -208,7 +210,7 @@ def test_rotating_inertia_adds_its_equivalent_mass():
             "primary_ratio": {"value": 1.0, "unit": "1"},
         }
     )
-    m = model(doc, **NO_AERO)
+    m = model(doc, **NO_AERO, **RIGID)
     wheels = 4 * 0.9 / R_ROLL**2
     engine_1st = 0.05 * 9.0**2 / R_ROLL**2  # first gear below 100 rad/s x 0.3 m = 30 m/s
     run = solve_acceleration(m, end_speed_m_s=29.0)

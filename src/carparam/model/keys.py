@@ -117,6 +117,13 @@ def _powertrain() -> list[ModelKey]:
         ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
         ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
         ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False),
+        ModelKey(
+            "acceleration",
+            "shift_loss_time",
+            ("s",),
+            "[experiments.acceleration] (acceleration stage: equivalent traction loss per upshift)",
+            required=False,
+        ),
     ]
 
 

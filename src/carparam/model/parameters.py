@@ -187,7 +187,8 @@ class ModelParameters:
     shift_wheel_speed_rad_s : ndarray
         Wheel speeds of the upshifts [rad/s] (gear numbering).
     shift_time_s : float or None
-        Traction interruption per upshift [s]; None where the workbook does not carry it.
+        Traction cut per upshift [s]: the acceleration stage's shift_loss_time, else the engine stage's
+        shift_time; None where the workbook carries neither.
     roll_centre_height_front_m, roll_centre_height_rear_m : float
         Roll-centre heights [m] (0, ground level, where the workbook does not carry them).
     wheel_spin_inertia_front_kgm2, wheel_spin_inertia_rear_kgm2 : float
@@ -434,11 +435,26 @@ def parse_model_parameters(
         )
     if np.any(t < 0):
         problems.append("traction curve: negative wheel torque; expected >= 0")
-    shift = v("engine", "shift_time") if ("engine", "shift_time") in vals else None
-    if shift is not None and shift < 0:
-        problems.append(f"stages.engine.shift_time = {shift!r} s; expected >= 0")
-    if shift is None:
-        assumptions.append("no shift time in the workbook: upshifts without traction interruption")
+    # traction cut per upshift: the acceleration experiment's equivalent loss where the workbook has it
+    # (the interruption as the run measured it), else the XML's shift time as a full cut
+    if ("acceleration", "shift_loss_time") in vals:
+        shift = v("acceleration", "shift_loss_time")
+        if shift < 0:
+            problems.append(
+                f"stages.acceleration.shift_loss_time = {shift!r} s; expected >= 0 (the model cuts the drive "
+                "for this time at each upshift)"
+            )
+    else:
+        shift = v("engine", "shift_time") if ("engine", "shift_time") in vals else None
+        if shift is not None and shift < 0:
+            problems.append(f"stages.engine.shift_time = {shift!r} s; expected >= 0")
+        if shift is None:
+            assumptions.append("no shift time in the workbook: upshifts without traction interruption")
+        else:
+            assumptions.append(
+                "no acceleration-experiment shift loss in the workbook: each upshift cuts the drive for the "
+                "XML's whole shift time"
+            )
     for k in ("max_brake_torque_front", "max_brake_torque_rear", "max_brake_pressure"):
         positive("braking", k)
 

@@ -34,7 +34,7 @@
 /* state layout */
 enum { S_X, S_Y, S_PSI, S_VX, S_VY, S_R, S_Z, S_ZD, S_PHI, S_PHID, S_TH, S_THD,
        S_ZU, S_ZUD = S_ZU + 4, S_W = S_ZUD + 4, S_WE = S_W + 4, S_DIST, S_IV, S_IAY, S_TC,
-       S_EB, S_EA, S_ER, S_ET, S_ED, S_EDR, S_END };
+       S_EB, S_EA, S_ER, S_ET, S_ED, S_EDR, S_EM, S_END };
 
 typedef struct {
     double M, ms, mu[4], xs[4], xw[4], yw[4], xg, izz, hs, hu[2], zu0[4], r0[4];
@@ -44,7 +44,7 @@ typedef struct {
 typedef struct {
     double fz[4], fx[4], fy[4], fxb[4], fyb[4], kappa[4], alpha[4], gamma[4], steer[4], travel[4], tb[4];
     double ax, ay, rdot, drag, dff, dfr, syf, syr, mxa, aero_oor;
-    double thr, pb, sw, td, te, tcl, c, cmd, ay_t, we;
+    double thr, pb, sw, td, te, tcl, tm, c, cmd, ay_t, we;
     double ekin, epot;
     double dy[NS];
     int kin_fail; double kin_value; int kin_axle; int kin_what;
@@ -403,6 +403,19 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
     double X[4];
     for (int i = 0; i < 4; i++) X[i] = R(kinematic_jacking) > 0.5 ? e->fyb[i] * dyc[i] : 0.0;
 
+    /* ---- hybrid motor on the driven axle (the acceleration experiment's motor): at the
+     * differential, T_m = min(T_max, P_max / w_diff) inside the speed window and the energy budget,
+     * times the driver's demand and the traction-control factor; it keeps driving through a shift */
+    double tm = 0.0;
+    if (mode == 1 && R(hybrid_enabled) > 0.5 && speed >= R(motor_speed_min) && speed <= R(motor_speed_max)
+        && y[S_EM] < R(motor_energy_max)) {
+        tm = R(motor_torque_max_wheel);
+        if (wd > 1e-6 && R(motor_power_max) / wd < tm) tm = R(motor_power_max) / wd;
+        tm *= thr_in * u_tc;
+        if (tm < 0.0) tm = 0.0;
+    }
+    e->tm = tm;
+
     /* ---- wheel spin and driveline */
     for (int i = 0; i < 2; i++) dy[S_W + i] = -load[i] / c->iw[0];
     int locked_diff = R(differential_locked) > 0.5;
@@ -410,14 +423,14 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
     if (mode == 1) {
         if (md->locked) {
             double J = eta * N * N * Ie;
-            double dwd = (eta * N * e->te - load[2] - load[3]) / (2.0 * Iw + J);
-            e->td = eta * N * e->te - J * dwd;
+            double dwd = (eta * N * e->te + tm - load[2] - load[3]) / (2.0 * Iw + J);
+            e->td = eta * N * e->te + tm - J * dwd;
             e->tcl = e->te - Ie * N * dwd;
             dy[S_WE] = N * dwd;
         } else {
             e->tcl = e->c * R(clutch_capacity) * md->slip_sign;
             if (e->c <= 0.0) e->tcl = 0.0;
-            e->td = eta * N * e->tcl;
+            e->td = eta * N * e->tcl + tm;
             dy[S_WE] = (e->te - e->tcl) / Ie;
             if (y[S_WE] <= R(idle_rpm) * RPM && dy[S_WE] < 0.0) dy[S_WE] = 0.0;
         }
@@ -433,7 +446,6 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
         dy[S_W + 3] = (tdrive[3] - load[3]) / Iw;
     }
     double pdrive = tdrive[2] * y[S_W + 2] + tdrive[3] * y[S_W + 3];
-    (void)wd;
 
     /* ---- planar */
     double fax = -e->drag, fay = e->syf + e->syr;
@@ -480,6 +492,7 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
                    + e->dff * (zd - R(front_axle_x) * thd) + e->dfr * (zd - R(rear_axle_x) * thd) - e->mxa * phid
                    + c->hs * e->drag * thd;
     dy[S_EB] = pbrake; dy[S_EA] = paero; dy[S_ER] = proll; dy[S_ET] = ptyre; dy[S_ED] = pdamp; dy[S_EDR] = pdrive;
+    dy[S_EM] = tm * wd;
     if (md->settling) for (int k = S_EB; k < S_END; k++) dy[k] = 0.0;
     double ek = 0.5 * c->M * (vx * vx + vy * vy) + 0.5 * c->izz * r * r + 0.5 * c->ms * zd * zd
                 + 0.5 * R(sprung_ixx) * phid * phid + 0.5 * R(sprung_iyy) * thd * thd + 0.5 * Ie * y[S_WE] * y[S_WE];
@@ -531,7 +544,7 @@ static void write_outputs(ModelInstance *m, const Car *c, const double *y, const
     R(aero_out_of_range) = e->aero_oor;
     R(engine_speed) = y[S_WE] / RPM; R(gear) = md->gear; R(clutch_engagement) = R(driveline_mode) > 0.5 ? (md->locked ? 1.0 : e->c) : 0.0;
     R(throttle_applied) = e->thr; R(brake_pressure_applied) = e->pb; R(steering_wheel_angle_applied) = e->sw;
-    R(drive_torque) = e->td; R(engine_torque) = e->te;
+    R(drive_torque) = e->td; R(engine_torque) = e->te; R(motor_torque) = e->tm; R(motor_energy_used) = y[S_EM];
     R(speed_command) = e->cmd; R(speed_command_saturated) = (R(speed_control) > 0.5 && fabs(e->cmd) >= 1.0) ? 1.0 : 0.0;
     R(steer_saturated) = fabs(e->sw) >= fmin(R(steering_wheel_angle_max),
         fmin(-KIN_RACK[0], KIN_RACK[KIN_NR - 1]) / fmax(fabs(R(rack_ratio)), 1e-9)) - 1e-12 ? 1.0 : 0.0;
@@ -594,6 +607,9 @@ static void try_lock(ModelInstance *m, const Car *c, double *y, Modes *md, doubl
     double w = (Iw * wd + eta * N * Ie * y[S_WE]) / (Iw + eta * N * N * Ie);
     y[S_W + 2] += w - wd; y[S_W + 3] += w - wd;
     y[S_WE] = N * w;
+    /* launch over: the traction-control factor has acted on the clutch so far and acts on the
+     * throttle from now on; bumpless, it restarts at the throttle the launch control applied */
+    if (md->launch && R(launch_tc_bumpless) > 0.5 && e.cmd > 1e-9) y[S_TC] = clamp(e.thr / clamp(e.cmd, 1e-9, 1.0), 0.0, 1.0);
     md->launch = 0;
 }
 
