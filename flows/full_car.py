@@ -160,7 +160,13 @@ def full_car(
         curves = {}
         if "engine" in by_stage:
             method = inputs.vehicle.get("powertrain.method") or "engine"
-            curves["traction"] = traction_curve(method, by_stage["engine"], by_stage.get("acceleration"))
+            curves["traction"] = traction_curve(
+                method,
+                by_stage["engine"],
+                by_stage.get("acceleration"),
+                motor_max_torque_nm=float(inputs.vehicle.get("hybrid.motor_max_torque") or 0.0),
+                motor_max_power_w=float(inputs.vehicle.get("hybrid.motor_max_power") or 0.0),
+            )
         paths = write_outputs_task(
             inputs.id,
             out_dir,

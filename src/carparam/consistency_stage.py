@@ -64,7 +64,13 @@ def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None 
     network = AeroNetwork.load(inputs.upstream["aero_training"].path("aero_nn"))
     method = inputs.car.vehicle.get("powertrain.method") or "engine"
     acc = inputs.upstream.get("acceleration")
-    sheet = traction_curve(method, inputs.upstream["engine"].result, acc.result if acc else None)
+    sheet = traction_curve(
+        method,
+        inputs.upstream["engine"].result,
+        acc.result if acc else None,
+        motor_max_torque_nm=float(inputs.car.vehicle.get("hybrid.motor_max_torque") or 0.0),
+        motor_max_power_w=float(inputs.car.vehicle.get("hybrid.motor_max_power") or 0.0),
+    )
     traction = {
         "wheel_speed": {"value": sheet["wheel_speed [rad/s]"], "unit": "rad/s"},
         "wheel_torque": {"value": sheet["wheel_torque [N.m]"], "unit": "N.m"},
@@ -86,8 +92,13 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
     Options = ConsistencyOptions
 
     def key_values(self, car) -> dict:
-        """The traction curve's method (``powertrain.method``, optional in the XML) is part of the key."""
-        return {"powertrain.method": car.vehicle.get("powertrain.method") or "engine"}
+        """The traction curve's method (``powertrain.method``, optional in the XML) and a hybrid's motor
+        limits (they complete the experiment's curve) are part of the key."""
+        return {
+            "powertrain.method": car.vehicle.get("powertrain.method") or "engine",
+            "hybrid.motor_max_torque": car.vehicle.get("hybrid.motor_max_torque") or 0.0,
+            "hybrid.motor_max_power": car.vehicle.get("hybrid.motor_max_power") or 0.0,
+        }
 
     def run(self, inputs: StageInputs, options: ConsistencyOptions):
         from carparam.consistency import compare_with_reference

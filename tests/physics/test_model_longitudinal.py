@@ -9,7 +9,18 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy.optimize import brentq
-from synthetic_car import K_TYRE, MASS, R_ROLL, TORQUE, W_R, H, L, synthetic_doc, synthetic_network, synthetic_parameters
+from synthetic_car import (
+    K_TYRE,
+    MASS,
+    R_ROLL,
+    TORQUE,
+    W_R,
+    H,
+    L,
+    synthetic_doc,
+    synthetic_network,
+    synthetic_parameters,
+)
 
 from carparam.acceleration import AccelerationLog, extract_wheel_torque_curve, shift_loss_times
 from carparam.errors import StageError
@@ -34,7 +45,7 @@ def test_drive_slip_ratio_inverts_the_magic_formula_up_to_its_peak():
     k_peak = math.tan(math.pi / (2 * C_X)) / B_X  # C atan(B k) = pi/2
     assert_allclose(m.params.tyre_rear.peak_slip_ratio(), k_peak, atol=1e-4)
     for u in (0.1, 0.5, 0.9, 0.999):
-        k = brentq(lambda x: shape(x) - u, 0.0, k_peak)
+        k = brentq(lambda x, u=u: shape(x) - u, 0.0, k_peak)
         assert_allclose(m.drive_slip_ratio(u), k, rtol=2e-3)
     assert_allclose(m.drive_slip_ratio(1.0), k_peak, rtol=1e-3)
 
@@ -158,3 +169,23 @@ def test_the_measured_shift_loss_replaces_the_xml_shift_time():
     with pytest.raises(StageError, match=r"stages\.acceleration\.shift_loss_time = -0\.01 s; expected >= 0"):
         parse_model_parameters(_doc_with_shift(shift_time=0.06, shift_loss_time=-0.01), network=net)
 
+
+def test_experiment_traction_curve_is_completed_with_the_hybrid_motor_below_its_first_speed():
+    from carparam.results import Curve, StageResult
+    from carparam.traction import traction_curve
+
+    def curve_result(stage, w, t):
+        return StageResult(stage, curves={"wheel_torque": Curve("wheel_speed", w, "rad/s", t, "N.m", "t", "s")})
+
+    engine = curve_result("engine", [50.0, 100.0, 150.0, 200.0], [2000.0, 1500.0, 1000.0, 800.0])
+    experiment = curve_result("acceleration", [160.0, 200.0], [1700.0, 1400.0])
+    plain = traction_curve("experiment", engine, experiment)
+    assert plain["wheel_speed [rad/s]"] == [50.0, 100.0, 150.0, 160.0, 200.0]
+    assert plain["wheel_torque [N.m]"] == [2000.0, 1500.0, 1000.0, 1700.0, 1400.0]
+    hybrid = traction_curve("experiment", engine, experiment, motor_max_torque_nm=800.0, motor_max_power_w=60e3)
+    # below 160 rad/s: envelope + min(800, 60 kW / w) = +800 (50 rad/s), +600 (100), +400 (150)
+    assert hybrid["wheel_torque [N.m]"] == [2800.0, 2100.0, 1400.0, 1700.0, 1400.0]
+    # the engine method is the engine map's envelope alone (thesis method 1)
+    assert traction_curve("engine", engine, None, motor_max_torque_nm=800.0, motor_max_power_w=60e3)[
+        "wheel_torque [N.m]"
+    ] == [2000.0, 1500.0, 1000.0, 800.0]

@@ -309,3 +309,58 @@ def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):
     for axle, (left, right) in (("front", ("fl", "fr")), ("rear", ("rl", "rr"))):
         expected = stage.parameters[f"max_brake_torque_{axle}"].value
         assert abs(s[f"brake_torque_{left}"] + s[f"brake_torque_{right}"] - expected) / expected < 1e-9
+
+
+def test_hybrid_motor_adds_min_of_torque_and_power_limit_at_the_differential(car):
+    """Motor on (start values as the hybrid car's build sets them): drive torque minus the engine's
+    share is min(T_max, P_max / w_diff), the power limit checked at two speeds; off by default."""
+    v = car["vehicle"]
+    eta, n6 = v["drivetrain.efficiency"], None
+    out = ["motor_torque", "drive_torque", "engine_torque", "omega_rl", "omega_rr", "gear", "clutch_engagement"]
+    for speed, t_max, p_max in ((30.0, 800.0, 120e3), (60.0, 800.0, 120e3), (60.0, 300.0, 120e3)):
+        s, _ = _final(
+            car["fmu"],
+            {
+                "initial_speed": speed,
+                "driveline_mode": 1,
+                "speed_control": 0,
+                "throttle": 1.0,
+                "steer_mode": 0,
+                "hybrid_enabled": 1,
+                "motor_torque_max_wheel": t_max,
+                "motor_power_max": p_max,
+                "tc_slip_target": 0.3,  # the traction control stays out of the way
+            },
+            0.2,
+            out,
+        )
+        w = 0.5 * (s["omega_rl"] + s["omega_rr"])
+        expected = min(t_max, p_max / w)
+        assert s["motor_torque"] == pytest.approx(expected, rel=1e-9)
+        if s["clutch_engagement"] >= 1.0:  # locked: the drive torque is engine + motor (less inertia)
+            n6 = v["drivetrain.gear_ratios"][int(s["gear"]) - 1] * v["drivetrain.final_drive"]
+            assert s["drive_torque"] > eta * n6 * s["engine_torque"] * 0.9 + 0.9 * expected
+    s, _ = _final(
+        car["fmu"],
+        {"initial_speed": 30.0, "driveline_mode": 1, "speed_control": 0, "throttle": 1.0, "steer_mode": 0},
+        0.2,
+        out,
+    )
+    assert s["motor_torque"] == 0.0
+
+
+def test_launch_hands_over_to_traction_control_without_a_torque_dip(car):
+    """At the launch clutch's lock-up the engine torque carries on (bumpless); with the old handover
+    (launch_tc_bumpless = 0) the traction-control factor drops the engine torque by about half."""
+    base = {"initial_speed": 0.0, "driveline_mode": 1, "speed_control": 1, "speed_target": 200.0, "steer_mode": 0}
+    out = ["engine_torque", "clutch_engagement"]
+    drops = {}
+    for bumpless in (1.0, 0.0):
+        r = simulate_fmu(
+            car["fmu"], start_values={**base, "launch_tc_bumpless": bumpless}, stop_time=2.5, output=out, step_size=0.01
+        )
+        lock = int(np.nonzero(r["clutch_engagement"] >= 1.0)[0][0])
+        before = r["engine_torque"][lock - 1]
+        drops[bumpless] = (before - r["engine_torque"][lock : lock + 20].min()) / before
+    assert drops[1.0] < 0.05
+    assert drops[0.0] > 0.3

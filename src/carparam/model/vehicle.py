@@ -199,7 +199,9 @@ class DoubleTrackModel:
         self._inv_x = (rear.longitudinal_shape(k) / rear.longitudinal_shape(k_peak), k)
         lim = self.options.drive_slip_limit
         self.drive_grip_fraction = (
-            1.0 if lim is None or lim >= k_peak else float(rear.longitudinal_shape(lim) / rear.longitudinal_shape(k_peak))
+            1.0
+            if lim is None or lim >= k_peak
+            else float(rear.longitudinal_shape(lim) / rear.longitudinal_shape(k_peak))
         )
         net = p.aero
         self._net_lo, self._net_hi = net.input_min, net.input_max
@@ -242,7 +244,9 @@ class DoubleTrackModel:
         the tyre's vertical rate), with ``Fz`` half the axle load.
         """
         p = self.params
-        dz = (0.5 * np.asarray(rear_axle_load_n, dtype=float) - p.wheel_load_rear_n) / p.tyre_rear.vertical_stiffness_n_per_m
+        dz = (
+            0.5 * np.asarray(rear_axle_load_n, dtype=float) - p.wheel_load_rear_n
+        ) / p.tyre_rear.vertical_stiffness_n_per_m
         return np.maximum(p.loaded_radius_rear_m - dz, 0.5 * p.loaded_radius_rear_m)
 
     def gear(self, v_m_s):
