@@ -11,9 +11,12 @@
 
 and returns a small JSON-able dict ``{"stage", "publish_as", "result", "artefacts", "inputs"}``
 (persisted as the task's cached result). The cache key is the sha256 of
-:func:`carparam.stage.stage_fingerprint`: the stage's input files' content (not their paths), its
-options table, its key values, the upstream results' sha256 and the hash of the carparam modules
-its module imports. Worker count and Dask address are not part of it.
+:func:`carparam.stage.stage_fingerprint`: the stage's input files' content (not their paths), the
+SI values of the vehicle parameters it reads (not the XML's sha256: an XML edit reruns only the
+stages that read the edited field), its options table, its key values, the upstream results'
+sha256 and the hash of the carparam modules its module imports. Worker count and Dask address are
+not part of it. The stage runs on :func:`carparam.stage.stage_car`: a vehicle that refuses a read
+its key does not cover.
 """
 
 from __future__ import annotations
@@ -32,7 +35,16 @@ from prefect.utilities.annotations import quote
 from carparam.artefacts import ArtefactStore, json_default
 from carparam.errors import StageError
 from carparam.results import StageResult
-from carparam.stage import RunSettings, Stage, StageInputs, UpstreamResult, fingerprint_key, stage_fingerprint
+from carparam.stage import (
+    RunSettings,
+    Stage,
+    StageInputs,
+    UpstreamResult,
+    fingerprint_key,
+    stage_car,
+    stage_fingerprint,
+    vehicle_key_values,
+)
 from tasks.common import publish_link, publish_table
 from tasks.progress import task_progress
 
@@ -182,7 +194,8 @@ def sidecar_inputs(stage: Stage, car, upstream: dict, options_table: dict) -> di
     """What an artefact's sidecar lists as its inputs: name -> sha256.
 
     The stage's own files under their run names (``vehicle_xml``, ``aero_map_fmu``), its options
-    (``options.<stage>``), its key values (``values.<stage>``), each upstream result
+    (``options.<stage>``), the vehicle values it reads (``vehicle.<stage>``), its key values
+    (``values.<stage>``), each upstream result
     (``stage:<name>``) and, transitively, every input of the upstream stages: so ``carparam diff``
     names the input file behind a change several stages downstream.
     """
@@ -196,6 +209,11 @@ def sidecar_inputs(stage: Stage, car, upstream: dict, options_table: dict) -> di
     out[f"options.{stage.name}"] = hashlib.sha256(
         json.dumps(options_table, sort_keys=True, default=str).encode()
     ).hexdigest()
+    vehicle = vehicle_key_values(stage, car)
+    if vehicle:
+        out[f"vehicle.{stage.name}"] = hashlib.sha256(
+            json.dumps(vehicle, sort_keys=True, default=str).encode()
+        ).hexdigest()
     values = stage.key_values(car)
     if values:
         out[f"values.{stage.name}"] = hashlib.sha256(
@@ -260,7 +278,7 @@ def run_stage(
     opts = stage.Options.from_table(table, stage=stage.name, path=car.car_toml)
     store = ArtefactStore(out_dir)
     inputs = StageInputs(
-        car,
+        stage_car(stage, car),  # a vehicle that refuses any read the cache key does not cover
         {
             n: UpstreamResult(StageResult.from_json(upstream[n]["result"]), upstream[n]["artefacts"], Path(out_dir))
             for n in stage.upstream

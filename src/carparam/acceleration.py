@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from carparam.engine import ENVELOPE_PARAMETERS
 from carparam.errors import InputFileError, StageError
 from carparam.results import Curve, ParameterValue, StageResult, Table
 from carparam.stage import Stage, StageInputs, StageOptions
@@ -546,6 +547,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
     description = "acceleration FMU -> cleaned wheel-torque curve, checked against the engine envelope"
     files = ("acceleration_fmu", "acceleration_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("acceleration",)
+    vehicle_values = ENVELOPE_PARAMETERS  # the engine envelope it is compared with
     Options = AccelerationOptions
 
     def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:

@@ -99,6 +99,11 @@ class BrakingStage(Stage[BrakingOptions]):
     name = "braking"
     description = "vehicle XML brakes + pressure and bias -> maximum brake torque per axle"
     files = ("vehicle_xml", "vehicle_mapping")
+    vehicle_values = tuple(
+        f"{a}.{k}"
+        for a in ("front", "rear")
+        for k in ("brake_piston_area", "brake_effective_radius", "brake_pad_friction")
+    )
     Options = BrakingOptions
 
     def run(self, inputs: StageInputs, options: BrakingOptions) -> StageResult:

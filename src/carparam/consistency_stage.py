@@ -83,11 +83,8 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
     description = "workbook -> simplified double-track model vs the reference manoeuvres"
     experiments = ("vehicle_dynamics",)
     upstream = MODEL_STAGES + (REFERENCE_STAGE,)
+    vehicle_values = ("powertrain.method",)  # the traction curve's method (optional in the XML)
     Options = ConsistencyOptions
-
-    def key_values(self, car) -> dict:
-        """The traction curve's method (``powertrain.method``, optional in the XML) is part of the key."""
-        return {"powertrain.method": car.vehicle.get("powertrain.method") or "engine"}
 
     def run(self, inputs: StageInputs, options: ConsistencyOptions):
         from carparam.consistency import compare_with_reference

@@ -413,6 +413,18 @@ def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str 
 # ----------------------------------------------------------------------------- stage
 
 
+#: the vehicle parameters :func:`envelope_from_vehicle` reads
+ENVELOPE_PARAMETERS = (
+    "engine.speed",
+    "engine.throttle",
+    "engine.torque",
+    "drivetrain.gear_ratios",
+    "drivetrain.final_drive",
+    "drivetrain.primary_ratio",
+    "drivetrain.efficiency",
+)
+
+
 def envelope_from_vehicle(vehicle) -> WheelTorqueEnvelope:
     """The wheel-torque envelope of a vehicle's engine map, gears, final drive and efficiency.
 
@@ -440,6 +452,7 @@ class EngineStage(Stage):
     name = "engine"
     description = "vehicle XML engine map, gears, final drive -> wheel-torque envelope, ideal shifts"
     files = ("vehicle_xml", "vehicle_mapping")
+    vehicle_values = (*ENVELOPE_PARAMETERS, "engine.inertia", "drivetrain.shift_time")
 
     def run(self, inputs: StageInputs, options) -> StageResult:
         env = envelope_from_vehicle(inputs.car.vehicle)

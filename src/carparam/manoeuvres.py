@@ -958,6 +958,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
     files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "vehicle_xml", "vehicle_mapping")
     experiments = ("vehicle_dynamics",)
     upstream = ("braking",)
+    vehicle_values = ("front.wheel_centre_x", "rear.wheel_centre_x")  # the wheelbase
     Options = ManoeuvreOptions
 
     def run(self, inputs: StageInputs, options: ManoeuvreOptions) -> StageResult:

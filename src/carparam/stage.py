@@ -15,11 +15,27 @@ A stage is a small object (a subclass of :class:`Stage`) with
 * ``run(inputs, options) -> StageResult`` and ``figures(result, folder) -> [PNG paths]``.
 
 The generic Prefect task (``tasks.stage_task.run_stage``) runs any stage: it builds the cache key
-from :func:`stage_fingerprint` (input file sha256s, the options table, the values of
-:meth:`Stage.key_values`, the upstream results' sha256 and the hash of the carparam modules the
-stage's module imports, :func:`module_closure`), stores tables, files, figures and the result
-JSON as artefacts with sidecars, and publishes the UI artifacts. Adding a stage is one module
-here, one line in ``flows/full_car.py`` and one test (``docs/architecture.md``).
+from :func:`stage_fingerprint` (input file sha256s, the options table, the vehicle values the stage
+reads (:func:`vehicle_reads`), the values of :meth:`Stage.key_values`, the upstream results' sha256
+and the hash of the carparam modules the stage's module imports, :func:`module_closure`), runs the
+stage on a view of the vehicle that refuses any other read (:func:`stage_car`), stores tables,
+files, figures and the result JSON as artefacts with sidecars, and publishes the UI artifacts.
+Adding a stage is one module here, one line in ``flows/full_car.py`` and one test
+(``docs/architecture.md``).
+
+Vehicle values in the key
+-------------------------
+The vehicle XML and its mapping are not keyed by their sha256: a stage's key holds the SI values
+(after the mapping, its units and the car's ``[vehicle_overrides]``) of exactly the canonical
+parameters it reads, :func:`vehicle_reads`: those it declares in :attr:`Stage.vehicle_values`, the
+``vehicle:`` sources of the ``[parameters]`` (FMU start values) of every experiment mapping it
+reads, and the canonical XML of the ``[groups]`` elements it declares in :attr:`Stage.vehicle_groups`.
+So an edit of ``front.brake_pad_friction`` reruns ``braking`` (and what reads its result), an
+edit of a field no stage reads reruns nothing, and a value-identical edit (whitespace, a comment,
+``0.50`` for ``0.5``, ``500 mm`` for ``0.5 m``) reruns nothing. The stage runs on a
+:class:`~carparam.vehicle.VehicleView` holding only those values: reading any other one is a
+:class:`~carparam.errors.StageError` naming it, never a result published under a key that does not
+cover what it was computed from.
 
 Cache keys from the import closure
 ----------------------------------
@@ -60,7 +76,14 @@ __all__ = [
     "closure_hash",
     "stage_fingerprint",
     "fingerprint_key",
+    "vehicle_reads",
+    "vehicle_key_values",
+    "stage_car",
+    "VEHICLE_RECORDS",
 ]
+
+#: input records keyed by the vehicle values a stage reads (:func:`vehicle_key_values`), not by sha256
+VEHICLE_RECORDS = ("vehicle_xml", "vehicle_mapping")
 
 _SRC = Path(__file__).resolve().parent  # src/carparam
 
@@ -259,8 +282,10 @@ class Stage(Generic[OptionsT]):
     experiments: ClassVar[tuple] = ()
     #: upstream stages whose results are read
     upstream: ClassVar[tuple] = ()
-    #: canonical vehicle parameters whose VALUES the stage reads (keyed by value, not by file)
+    #: canonical vehicle parameters the stage's own code reads (keyed by value; see :func:`vehicle_reads`)
     vehicle_values: ClassVar[tuple] = ()
+    #: ``[groups]`` of the vehicle mapping the stage reads (keyed by their canonical XML)
+    vehicle_groups: ClassVar[tuple] = ()
     #: name of the stage in parameters.json / the workbook (default: ``name``)
     publish_as: ClassVar[str | None] = None
     #: the options model
@@ -300,15 +325,11 @@ class Stage(Generic[OptionsT]):
         return out
 
     def key_values(self, car: CarInputs) -> dict:
-        """JSON-able values besides files and options that change the result (part of the key).
+        """JSON-able values besides files, options and vehicle values that change the result (part of the key).
 
-        Default: the declared :attr:`vehicle_values` and, for a stage reading the vehicle XML, the
-        car's ``[vehicle_overrides]``.
+        Default: none. The vehicle values the stage reads are keyed apart (:func:`vehicle_key_values`).
         """
-        out = {name: car.vehicle[name] for name in self.vehicle_values}
-        if "vehicle_xml" in [f.rstrip("?") for f in self.files]:
-            out["vehicle_overrides"] = dict(car.vehicle_overrides)
-        return out
+        return {}
 
     def code_version(self) -> str:
         """Hash (16 hex) of the carparam modules this stage's module imports (:func:`module_closure`)."""
@@ -409,6 +430,79 @@ def closure_hash(module: str, *, root: str | Path | None = None) -> str:
     return h.hexdigest()[:16]
 
 
+# ----------------------------------------------------------------------------- vehicle values
+
+
+def _mapping_vehicle_sources(path: Path) -> set[str]:
+    """Canonical parameters named by ``vehicle:`` sources in an experiment mapping's ``[parameters]``."""
+    from carparam.tomlfile import read_toml
+
+    if "parameters" not in read_toml(path):  # CSV column mappings, mappings without start values
+        return set()
+    from carparam.fmu.mapping import read_experiment_mapping
+
+    return {p.key for p in read_experiment_mapping(path).parameters.values() if p.kind == "vehicle"}
+
+
+def vehicle_reads(stage: Stage, car: CarInputs) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The vehicle parameters and groups ``stage`` reads: ``(parameters, groups)``, each sorted.
+
+    Parameters: the stage's :attr:`Stage.vehicle_values` plus every ``vehicle:`` source of the
+    ``[parameters]`` table (FMU start values) of each experiment mapping among its input files.
+    Groups: its :attr:`Stage.vehicle_groups`. A stage that reads neither reads nothing of the
+    vehicle XML, whatever its ``files`` say.
+    """
+    names = set(stage.vehicle_values)
+    for rec_name, rec in stage.input_records(car).items():
+        if rec_name.endswith("_mapping") and rec_name not in VEHICLE_RECORDS:
+            names |= _mapping_vehicle_sources(rec.path)
+    return tuple(sorted(names)), tuple(sorted(stage.vehicle_groups))
+
+
+def _key_value(value):
+    """A vehicle value as exact JSON data (arrays as nested lists of floats, absent as None)."""
+    if value is None or isinstance(value, str):
+        return value
+    import numpy as np
+
+    arr = np.asarray(value, dtype=float)
+    return float(arr) if arr.ndim == 0 else arr.tolist()
+
+
+def vehicle_key_values(stage: Stage, car: CarInputs) -> dict:
+    """The vehicle part of ``stage``'s cache key: the values it reads (:func:`vehicle_reads`).
+
+    Returns
+    -------
+    dict
+        ``{"parameters": {name: SI value (None: absent)}, "groups": {name: canonical XML (None:
+        absent)}}``; empty when the stage reads nothing of the vehicle.
+    """
+    from carparam.vehicle import group_text
+
+    names, groups = vehicle_reads(stage, car)
+    if not (names or groups):
+        return {}
+    return {
+        "parameters": {n: _key_value(car.vehicle.get(n)) for n in names},
+        "groups": {g: group_text(car.vehicle, g) for g in groups},
+    }
+
+
+def stage_car(stage: Stage, car: CarInputs) -> CarInputs:
+    """``car`` with a vehicle that lets ``stage`` read only what its key covers (:func:`vehicle_reads`)."""
+    from dataclasses import replace
+
+    names, groups = vehicle_reads(stage, car)
+    view = car.vehicle.view(
+        names,
+        groups,
+        reader=f"stage {stage.name}",
+        declare=f"{type(stage).__name__}.vehicle_values / vehicle_groups",
+    )
+    return replace(car, vehicle=view)
+
+
 # ----------------------------------------------------------------------------- cache key
 
 
@@ -431,13 +525,15 @@ def stage_fingerprint(
     Returns
     -------
     dict
-        ``stage``, ``code`` (import-closure hash), ``files`` (name -> sha256), ``options``,
-        ``values`` (:meth:`Stage.key_values`) and ``upstream``.
+        ``stage``, ``code`` (import-closure hash), ``files`` (name -> sha256, the vehicle XML and
+        its mapping left out), ``vehicle`` (:func:`vehicle_key_values`: the values read from them),
+        ``options``, ``values`` (:meth:`Stage.key_values`) and ``upstream``.
     """
     return {
         "stage": stage.name,
         "code": stage.code_version(),
-        "files": {k: r.sha256 for k, r in stage.input_records(car).items()},
+        "files": {k: r.sha256 for k, r in stage.input_records(car).items() if k not in VEHICLE_RECORDS},
+        "vehicle": vehicle_key_values(stage, car),
         "options": car.stage_options(stage.name) if options is None else dict(options),
         "values": stage.key_values(car),
         "upstream": dict(sorted((upstream or {}).items())),

@@ -198,6 +198,8 @@ class StaticStage(Stage[StaticOptions]):
     description = "static-equilibrium FMU -> masses, inertias, geometry, wheel loads"
     files = ("static_fmu", "static_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("static",)
+    #: besides the ``vehicle:`` start values of the static mapping (keyed through it)
+    vehicle_values = ("front.wheel_spin_inertia", "rear.wheel_spin_inertia")
     Options = StaticOptions
 
     def run(self, inputs: StageInputs, options: StaticOptions) -> StageResult:

@@ -32,6 +32,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,7 +43,15 @@ from carparam.tomlfile import read_toml
 from carparam.units import UnitError, dimension, to_si
 from carparam.xmlsafe import XmlDocument, parse_xml
 
-__all__ = ["Parameter", "PARAMETERS", "VehicleParameters", "read_vehicle", "read_vehicle_mapping"]
+__all__ = [
+    "Parameter",
+    "PARAMETERS",
+    "VehicleParameters",
+    "VehicleView",
+    "read_vehicle",
+    "read_vehicle_mapping",
+    "group_text",
+]
 
 INF = math.inf
 
@@ -453,6 +462,112 @@ class VehicleParameters:
             return resolve_inside(relative, Path(self.path).parent, roots, what=what, file=self.path)
         except InputFileError as exc:
             raise VehicleParameterError(exc.detail, self.path) from None
+
+    def view(self, names, groups=(), *, reader: str, declare: str = "") -> VehicleView:
+        """The same vehicle with only ``names`` and ``groups`` readable (see :class:`VehicleView`).
+
+        Parameters
+        ----------
+        names, groups : iterable of str
+            Canonical parameters and ``[groups]`` names that may be read.
+        reader : str
+            Who reads (``"stage braking"``), named in the error of an undeclared read.
+        declare : str
+            Where to declare a further read (the error says so).
+        """
+        names, groups = frozenset(names), frozenset(groups)
+        return VehicleView(
+            self.path,
+            self.sha256,
+            {k: v for k, v in self.values.items() if k in names},
+            self.document,
+            self.mapping,
+            tuple(d for d in self.defaulted if d in names),
+            self.allowed_roots,
+            readable=names,
+            readable_groups=groups,
+            reader=reader,
+            declare=declare,
+        )
+
+
+@dataclass(frozen=True)
+class VehicleView(VehicleParameters):
+    """A vehicle of which only some parameters and groups may be read (what a cache key covers).
+
+    A stage's cache key holds the values of the parameters and groups it reads, not the whole XML
+    (:func:`carparam.stage.vehicle_reads`); the stage runs on this view of the vehicle, so reading
+    anything else (``view[name]``, ``view.get(name)``, ``view.group(name)``) raises
+    :class:`~carparam.errors.StageError` instead of computing a result its key does not cover
+    (which would be published stale after an edit of that field).
+    """
+
+    readable: frozenset = frozenset()
+    readable_groups: frozenset = frozenset()
+    reader: str = ""
+    declare: str = ""
+
+    def _refuse(self, what: str, name: str):
+        from carparam.errors import StageError
+
+        return StageError(
+            f"{self.reader} reads vehicle {what} {name!r}, which is not among the values its cache key "
+            f"covers; declare it{' in ' + self.declare if self.declare else ''} "
+            "(or map it in an experiment mapping the stage reads)"
+        )
+
+    def __getitem__(self, name: str):
+        if name not in self.readable:
+            raise self._refuse("parameter", name)
+        return super().__getitem__(name)
+
+    def get(self, name: str, default=None):
+        if name not in self.readable:
+            raise self._refuse("parameter", name)
+        return super().get(name, default)
+
+    def group(self, name: str):
+        if name not in self.readable_groups:
+            raise self._refuse("group", name)
+        return super().group(name)
+
+
+def group_text(vehicle: VehicleParameters, name: str) -> str | None:
+    """Group ``name`` as canonical XML (the part of a cache key it is); None when unmapped or absent.
+
+    C14N 2.0 without comments, each element's text with its runs of whitespace made one space and
+    stripped: comments, indentation, line breaks and attribute order do not change it; any value
+    does (``0.93`` and ``0.930`` count as different). Group readers split text on whitespace
+    (``carparam.aero.maps``), so this never hides an edit they would see.
+    """
+    import xml.etree.ElementTree as ET
+
+    path = vehicle.mapping.groups.get(name)
+    if path is None:
+        return None
+    el = vehicle.document.root.find(path)
+    if el is None:
+        return None
+    key = (vehicle.document.sha256, path)
+    with _GROUP_LOCK:
+        if key[0] and key in _GROUP_TEXT:
+            return _GROUP_TEXT[key]
+    copy = ET.fromstring(ET.tostring(el, encoding="unicode"))  # the shared document stays untouched
+    copy.tail = None
+    for e in copy.iter():
+        e.text = " ".join(e.text.split()) if e.text else None
+        e.tail = None
+    text = ET.canonicalize(ET.tostring(copy, encoding="unicode"), with_comments=False)
+    with _GROUP_LOCK:
+        if key[0]:
+            _GROUP_TEXT[key] = text
+        while len(_GROUP_TEXT) > 16:
+            _GROUP_TEXT.pop(next(iter(_GROUP_TEXT)))
+    return text
+
+
+_GROUP_TEXT: dict = {}  # (document sha256, group path) -> group_text (documents are memoised on content)
+_GROUP_LOCK = threading.Lock()
 
 
 def _split_attr(path: str) -> tuple[str, str]:

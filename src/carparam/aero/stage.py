@@ -134,6 +134,7 @@ class AeroTrainingDataStage(Stage):
     description = "aero-map FMU at the map's nodes and Sobol points -> training table"
     files = ("aero_map_fmu", "aero_map_mapping", "vehicle_xml", "vehicle_mapping")
     experiments = ("aero_map",)
+    vehicle_groups = ("aero",)  # the aero map
     Options = AeroTrainingDataOptions
 
     def run(self, inputs: StageInputs, options) -> StageResult:
@@ -456,6 +457,7 @@ class AeroValidationStage(Stage[AeroValidationOptions]):
     files = ("vehicle_xml", "vehicle_mapping", "aero_map_logged_lap?")
     upstream = ("aero_training",)
     experiments = ("aero_map",)
+    vehicle_groups = ("aero",)  # the aero map
     Options = AeroValidationOptions
 
     def run(self, inputs: StageInputs, options: AeroValidationOptions) -> StageResult:
@@ -526,6 +528,7 @@ class AeroSensitivityStage(Stage):
     files = ("vehicle_xml", "vehicle_mapping")
     upstream = ("aero_training_data",)
     experiments = ("aero_map",)
+    vehicle_groups = ("aero",)  # the aero map
     Options = AeroSensitivityOptions
 
     def run(self, inputs: StageInputs, options) -> StageResult:

@@ -148,12 +148,6 @@ class SuspensionStage(Stage[SuspensionOptions]):
     vehicle_values = tuple(f"{a}.{p[0]}" for a in AXLES for p in [*ELEMENT_RATES.values(), *NOMINAL_RATIOS.values()])
     Options = SuspensionOptions
 
-    def key_values(self, car) -> dict:
-        """The rates by value, plus the FMU start values the sweep mappings resolve."""
-        out = super().key_values(car)
-        out["start_values"] = {a: self._start_values(car, a) for a in AXLES}
-        return out
-
     def _start_values(self, car, axle):
         from carparam.suspension.sweeps import sweep_start_values
 
