@@ -155,15 +155,14 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     assert text.count('<brake_pad friction="0.45"/>') == 2
     xml.write_text(text.replace('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>', 1))
     states = _task_states(_run(car, out))
-    # every stage that reads the XML reruns; static's output is unchanged, so tyre is cached; the
-    # aero training reads only the training table (unchanged), so it is cached too
-    assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Completed", "Cached")
-    assert (states["engine"], states["aero_training_data"], states["aero_training"]) == (
-        "Completed",
-        "Completed",
-        "Cached",
-    )
-    assert states["suspension"] == "Cached"  # reads only its FMUs, mappings and options
+    # keys hold the vehicle values a stage reads, not the XML's sha256: only braking reads the pad
+    # friction; the reference manoeuvres read braking's result (and the consistency check both)
+    assert {s: states[s] for s in STAGES + ("consistency",)} == {
+        **{s: "Cached" for s in STAGES},
+        "braking": "Completed",
+        "reference_manoeuvres": "Completed",
+        "consistency": "Completed",
+    }
     after = json.loads((out / "f3-ref" / "parameters.json").read_text())
     ratio = (
         after["stages"]["braking"]["max_brake_torque_front"]["value"]
@@ -171,6 +170,29 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     )
     assert ratio == pytest.approx(0.50 / 0.45, rel=1e-12)
     assert after["stages"]["static"] == before["stages"]["static"]
+    # a field read only as an FMU start value through an experiment mapping (static.toml: chassis_ixx)
+    # reruns that stage; its roll inertia output moves by the edit exactly (sprung roll inertia about
+    # the sprung CoG: the chassis term enters once)
+    xml.write_text(xml.read_text().replace('ixx="45.0"', 'ixx="47.5"', 1))
+    states = _task_states(_run(car, out))
+    assert (states["static"], states["braking"], states["engine"], states["acceleration"]) == (
+        "Completed",
+        "Cached",
+        "Cached",
+        "Cached",
+    )
+    again = json.loads((out / "f3-ref" / "parameters.json").read_text())
+    assert again["stages"]["static"]["roll_inertia"]["value"] - after["stages"]["static"]["roll_inertia"][
+        "value"
+    ] == pytest.approx(2.5, abs=1e-6)
+    # a value-identical edit (comment, whitespace, trailing zero) and a field no stage reads rerun nothing
+    text = xml.read_text().replace("<vehicle", "<!-- edited by a test -->\n<vehicle", 1)
+    text = text.replace('ixx="47.5"', 'ixx="47.50"').replace(
+        '<motor_max_power unit="kW">0</motor_max_power>', '<motor_max_power unit="kW">20</motor_max_power>'
+    )
+    xml.write_text(text)
+    states = _task_states(_run(car, out))
+    assert {s: states[s] for s in STAGES + ("consistency",)} == {s: "Cached" for s in STAGES + ("consistency",)}
     # a .tir edit reruns the stages that read it (static reads R0/Cz, tyre fits), not braking
     tir = car / "tyres" / "rear.tir"
     t = tir.read_text()

@@ -142,7 +142,9 @@ def test_data_cache_key_sees_ranges_and_content_not_training_options(car):
     # the training options and the logged lap are no input of the data stage at all
     assert "aero_map_logged_lap" not in key["files"] and "aero_map_fmu" in key["files"]
     assert stage_fingerprint(aero.TRAINING_DATA, car, options=dict(SMALL_RANGES))["options"] == SMALL_RANGES
-    assert set(key) == {"stage", "code", "files", "options", "values", "upstream"}
+    assert set(key) == {"stage", "code", "files", "vehicle", "options", "values", "upstream"}
+    # the vehicle XML enters through the aero group it reads, not through its sha256
+    assert "vehicle_xml" not in key["files"] and set(key["vehicle"]["groups"]) == {"aero"}
 
 
 def test_training_range_outside_map_raises(ta, car, tmp_path):
