@@ -1,6 +1,6 @@
 """Benchmark of the operations layer: edit-to-finished latency of the XML trigger, warm rerun vs cold run.
 
-    python bench/bench_operations.py [--edits 3] [--poll 1] [--mode worker|serve]
+    python bench/bench_operations.py [--edits 3] [--poll 1] [--mode worker|serve] [--baseline REF]
 
 Starts a private Prefect server (temporary PREFECT_HOME, free port; the deployments made here must
 not replace those of a user). ``--mode worker`` (default, the team setup): a process work pool,
@@ -9,14 +9,21 @@ one ``python -m deployments.serve`` process. Runs ``full-car`` cold and twice wa
 the reference car through the API call the UI's Run button makes, timing Run -> first task started and
 Run -> finished, then starts the watcher and
 edits the XML's brake pad friction ``--edits`` times, timing each edit until its triggered flow run is
-finished (server timestamps).
+finished (server timestamps), and lists which stages each triggered run recomputed.
 Prints a small table. The served runner polls every ``--poll`` seconds (its default is 5 s, which adds
 up to that to the CLI-run and trigger latencies).
+
+``--baseline REF`` measures the same, one after the other in this one invocation, on the git revision
+REF (exported with ``git archive`` to a temporary folder, the built FMUs copied in) and on this
+checkout, and prints both side by side (before / after a change), with the load average of the
+machine during each. It also times the start of the Python process a flow run gets (``import prefect``
+and ``import flows.full_car`` in a fresh interpreter): a worker and ``make serve`` both start one per run.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import shutil
@@ -31,7 +38,9 @@ from datetime import UTC
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+if "--repo" in sys.argv:  # measuring another checkout (--baseline): its code, this script
+    REPO = Path(sys.argv[sys.argv.index("--repo") + 1]).resolve()
+sys.path[:0] = [str(REPO / "src"), str(REPO)]
 
 FINAL = {"COMPLETED", "FAILED", "CRASHED", "CANCELLED"}
 
@@ -107,9 +116,7 @@ def _start_worker(tmp: Path, car: Path, out: Path, poll: float):
     from prefect.client.schemas.actions import DeploymentUpdate, WorkPoolCreate
 
     prefect = str(Path(sys.executable).with_name("prefect"))
-    env = dict(
-        os.environ, PREFECT_WORKER_QUERY_SECONDS=str(poll), PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)])
-    )
+    env = dict(_env(), PREFECT_WORKER_QUERY_SECONDS=str(poll))
     _api(lambda c: c.create_work_pool(WorkPoolCreate(name="carparam", type="process")))
     subprocess.run(
         [prefect, "--no-prompt", "deploy", "--prefect-file", "deployments/prefect.yaml", "--all"],
@@ -139,26 +146,48 @@ def _start_worker(tmp: Path, car: Path, out: Path, poll: float):
     return proc
 
 
+def _env() -> dict:
+    """Environment of the processes started here: the measured checkout's code first on the path."""
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
+
+
+def _process_start_s(code: str, n: int = 3) -> float:
+    """Median wall time of a fresh interpreter running ``code`` (what a flow run's process pays first)."""
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], cwd=REPO, env=_env(), check=True, timeout=120)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _task_states(run_id) -> dict[str, str]:
+    """Stage -> final state name ("Completed": recomputed, "Cached") of one flow run's task runs."""
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    flt = FlowRunFilter(id=FlowRunFilterId(any_=[run_id]))
+    deadline = time.monotonic() + 30
+    while True:
+        runs = _api(lambda c: c.read_task_runs(flow_run_filter=flt))
+        states = {r.name.rsplit("-", 1)[0]: (r.state.name if r.state else None) for r in runs}
+        if "write-outputs" in states and all(v in ("Completed", "Cached", "Failed") for v in states.values()):
+            return states
+        if time.monotonic() > deadline:
+            return states
+        time.sleep(0.25)
+
+
 def _api_run() -> str:
     """What the UI's Run button does: create a flow run of full-car/full-car through the API."""
     dep = _api(lambda c: c.read_deployment_by_name("full-car/full-car"))
     return _api(lambda c: c.create_flow_run_from_deployment(dep.id)).id
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--edits", type=int, default=3)
-    ap.add_argument("--poll", type=float, default=1.0, help="runner / worker poll interval [s]")
-    ap.add_argument(
-        "--mode",
-        choices=["serve", "worker"],
-        default="worker",
-        help="worker: process work pool + prefect.yaml + worker (the team setup); serve: one "
-        "deployments.serve process (default: %(default)s)",
-    )
-    args = ap.parse_args(argv)
+def measure(args) -> dict:
+    """One measurement of the checkout at REPO: cold and warm runs, then ``args.edits`` XML edits."""
     tmp = Path(tempfile.mkdtemp(prefix="carparam-bench-ops-"))
     server = serve = watch = None
+    result: dict = {"repo": str(REPO), "mode": args.mode, "poll_s": args.poll, "load_start": os.getloadavg()}
     try:
         from deployments.server import start
 
@@ -194,6 +223,7 @@ def main(argv=None) -> int:
                     str(_free_port()),
                 ],
                 cwd=REPO,
+                env=_env(),
                 stdout=slog,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,
@@ -205,7 +235,7 @@ def main(argv=None) -> int:
 
         from datetime import datetime
 
-        rows, to_task = [], []
+        rows = []
         for label in ("cold run (empty cache)", "warm rerun (nothing changed)", "warm rerun (nothing changed)"):
             t0, t_click = time.monotonic(), datetime.now(UTC)
             run_id = _api_run()
@@ -213,14 +243,14 @@ def main(argv=None) -> int:
             fr = _wait(run_id)
             wall = time.monotonic() - t0
             assert fr.state.type.value == "COMPLETED", fr.state.message
-            rows.append((label, (fr.end_time - fr.start_time).total_seconds(), wall))
-            to_task.append((first - t_click).total_seconds())
-        cold, warm = rows[0][1], rows[1][1]
+            rows.append((label, (fr.end_time - fr.start_time).total_seconds(), wall, (first - t_click).total_seconds()))
+        result["runs"] = rows
 
         wlog = open(tmp / "watch.log", "w")
         watch = subprocess.Popen(
             [sys.executable, "-m", "deployments.watch", str(car), "--state", str(tmp / "watch.json")],
             cwd=REPO,
+            env=_env(),
             stdout=wlog,
             stderr=subprocess.STDOUT,
             start_new_session=True,
@@ -233,14 +263,12 @@ def main(argv=None) -> int:
         dep = _api(lambda c: c.read_deployment_by_name("full-car/on-change"))
         flt = DeploymentFilter(id=DeploymentFilterId(any_=[dep.id]))
         seen = {r.id for r in _api(lambda c: c.read_flow_runs(deployment_filter=flt))}
-        lat, lat_run = [], []
+        lat, lat_run, recomputed = [], [], []
         xml = car / "vehicle.xml"
         friction = "0.45"
         for i in range(args.edits):
             new = f"{0.46 + 0.01 * i:.2f}"
             text = xml.read_text()
-            from datetime import datetime
-
             t_edit = datetime.now(UTC)
             xml.write_text(text.replace(f'<brake_pad friction="{friction}"/>', f'<brake_pad friction="{new}"/>', 1))
             friction = new
@@ -260,27 +288,113 @@ def main(argv=None) -> int:
             assert fr.state.type.value == "COMPLETED", fr.state.message
             lat.append((fr.end_time - t_edit).total_seconds())
             lat_run.append((fr.end_time - fr.start_time).total_seconds())
-
-        print(f"\nbench_operations ({args.mode}, poll {args.poll:g} s; server timestamps)\n")
-        print(f"{'case':<40} {'flow run [s]':>12} {'Run->done [s]':>14} {'Run->1st task [s]':>18}")
-        for (label, d, wall), tt in zip(rows, to_task):
-            print(f"{label:<40} {d:>12.2f} {wall:>14.2f} {tt:>18.2f}")
-        print(f"{'warm / cold (flow run)':<40} {warm / cold:>12.3f}")
-        print(f"\n{'XML edit -> triggered run finished':<40} {'median':>8} {'min':>8} {'max':>8}  (n={len(lat)})")
-        print(
-            f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} {max(lat):>8.2f}"
-        )
-        print(
-            f"{'  of which the flow run itself [s]':<40} {statistics.median(lat_run):>8.2f} {min(lat_run):>8.2f} "
-            f"{max(lat_run):>8.2f}"
-        )
-        return 0
+            states = _task_states(run.id)
+            recomputed.append(sorted(k for k, v in states.items() if v == "Completed" and k != "write-outputs"))
+        result.update(latency=lat, latency_flow_run=lat_run, recomputed=recomputed)
+        result["process_start_s"] = {
+            "import prefect": _process_start_s("import prefect"),
+            "import flows.full_car": _process_start_s("import flows.full_car"),
+        }
+        result["load_end"] = os.getloadavg()
+        return result
     finally:
         _stop(watch)
         _stop(serve)
         if server is not None:
             _stop(server)
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _print_one(r: dict) -> None:
+    print(f"{'case':<40} {'flow run [s]':>12} {'Run->done [s]':>14} {'Run->1st task [s]':>18}")
+    for label, d, wall, tt in r["runs"]:
+        print(f"{label:<40} {d:>12.2f} {wall:>14.2f} {tt:>18.2f}")
+    print(f"{'warm / cold (flow run)':<40} {r['runs'][1][1] / r['runs'][0][1]:>12.3f}")
+    lat, lat_run = r["latency"], r["latency_flow_run"]
+    print(f"\n{'XML edit -> triggered run finished':<40} {'median':>8} {'min':>8} {'max':>8}  (n={len(lat)})")
+    print(f"{'  edit-to-finished latency [s]':<40} {statistics.median(lat):>8.2f} {min(lat):>8.2f} {max(lat):>8.2f}")
+    print(
+        f"{'  of which the flow run itself [s]':<40} {statistics.median(lat_run):>8.2f} {min(lat_run):>8.2f} "
+        f"{max(lat_run):>8.2f}"
+    )
+    print(f"  stages recomputed per edit: {r['recomputed'][0]}")
+    for what, t in r["process_start_s"].items():
+        print(f"  fresh interpreter + {what}: {t:.2f} s (median of 3)")
+
+
+def _print_side_by_side(before: dict, after: dict, ref: str) -> None:
+    def med(x):
+        return statistics.median(x)
+
+    rows = [(label, b[1], a[1], b[2], a[2], b[3], a[3]) for (label, *b), (_, *a) in zip(before["runs"], after["runs"])]
+    print(f"{'case':<36} {'flow run [s]':>21} {'Run->done [s]':>21} {'Run->1st task [s]':>21}")
+    print(f"{'':<36} {'before':>10} {'after':>10} {'before':>10} {'after':>10} {'before':>10} {'after':>10}")
+    for label, *v in rows:
+        print(f"{label:<36} " + " ".join(f"{x:>10.2f}" for x in v))
+    print(
+        f"{'XML edit -> run finished, median':<36} {med(before['latency_flow_run']):>10.2f} "
+        f"{med(after['latency_flow_run']):>10.2f} {med(before['latency']):>10.2f} {med(after['latency']):>10.2f}"
+    )
+    for name, r in (("before", before), ("after", after)):
+        print(
+            f"  {name}: edit-to-finished min {min(r['latency']):.2f} max {max(r['latency']):.2f} s (n={len(r['latency'])}); "
+            f"recomputed {r['recomputed'][0]}; load average {r['load_start'][0]:.1f} -> {r['load_end'][0]:.1f}"
+        )
+    for what in after["process_start_s"]:
+        print(
+            f"  fresh interpreter + {what}: before {before['process_start_s'][what]:.2f} s, "
+            f"after {after['process_start_s'][what]:.2f} s"
+        )
+    print(f"  before = {ref}, after = this checkout")
+
+
+def _export(ref: str, dest: Path) -> Path:
+    """The tree of git revision ``ref`` in ``dest``, with this checkout's built FMUs copied in."""
+    dest.mkdir(parents=True)
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", ref], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    for fmus in (REPO / "data" / "cars").glob("*/fmus"):
+        target = dest / fmus.relative_to(REPO)
+        if target.parent.is_dir():
+            shutil.copytree(fmus, target, dirs_exist_ok=True)
+    return dest
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--edits", type=int, default=3)
+    ap.add_argument("--poll", type=float, default=1.0, help="runner / worker poll interval [s]")
+    ap.add_argument(
+        "--mode",
+        choices=["serve", "worker"],
+        default="worker",
+        help="worker: process work pool + prefect.yaml + worker (the team setup); serve: one "
+        "deployments.serve process (default: %(default)s)",
+    )
+    ap.add_argument("--baseline", help="also measure this git revision first and print both side by side")
+    ap.add_argument("--repo", help=argparse.SUPPRESS)  # the checkout measured (set by --baseline)
+    ap.add_argument("--json", help=argparse.SUPPRESS)  # write the result here (set by --baseline)
+    args = ap.parse_args(argv)
+    if args.baseline:
+        with tempfile.TemporaryDirectory(prefix="carparam-bench-base-") as tmp:
+            base = _export(args.baseline, Path(tmp) / "repo")
+            res = Path(tmp) / "before.json"
+            subprocess.run(
+                [sys.executable, __file__, "--repo", str(base), "--json", str(res), "--mode", args.mode]
+                + ["--poll", str(args.poll), "--edits", str(args.edits)],
+                check=True,
+            )
+            before = json.loads(res.read_text())
+        after = measure(args)
+        print(f"\nbench_operations ({args.mode}, poll {args.poll:g} s; server timestamps; 2-core shared machine)\n")
+        _print_side_by_side(before, after, args.baseline)
+        return 0
+    result = measure(args)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result))
+    print(f"\nbench_operations ({args.mode}, poll {args.poll:g} s; server timestamps)\n")
+    _print_one(result)
+    return 0
 
 
 if __name__ == "__main__":

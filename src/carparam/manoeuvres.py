@@ -957,15 +957,31 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
     description = "vehicle-dynamics FMU -> standing start, braking, steady cornering, g-g (truth curves)"
     files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "vehicle_xml", "vehicle_mapping")
     experiments = ("vehicle_dynamics",)
-    upstream = ("braking",)
     vehicle_values = ("front.wheel_centre_x", "rear.wheel_centre_x")  # the wheelbase
     Options = ManoeuvreOptions
+
+    @staticmethod
+    def brake_bias(car) -> float:
+        """The car's brake bias, ``[options.braking] brake_bias_front`` (checked as the braking stage checks it).
+
+        Read from the options, not from the braking stage's result: the manoeuvres need only the
+        bias, so an edit of the brake hardware in the XML (which changes braking's torques) does
+        not rerun the full-vehicle FMU runs.
+        """
+        from carparam.braking import BrakingOptions
+
+        table = car.stage_options("braking")
+        return float(BrakingOptions.from_table(table, stage="braking", path=car.car_toml).brake_bias_front)
+
+    def key_values(self, car) -> dict:
+        """The brake bias (from ``[options.braking]``, not this stage's own table)."""
+        return {"brake_bias_front": self.brake_bias(car)}
 
     def run(self, inputs: StageInputs, options: ManoeuvreOptions) -> StageResult:
         from carparam.fmu.mapping import read_experiment_mapping
 
         v = inputs.car.vehicle
-        bias = float(inputs.upstream["braking"].result.value("brake_bias_front"))
+        bias = self.brake_bias(inputs.car)
         mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
         s = inputs.settings
         with s.progress(1 + len(options.cornering_speeds_kmh), "manoeuvre runs") as update:

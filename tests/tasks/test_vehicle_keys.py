@@ -140,3 +140,20 @@ def test_a_read_the_key_does_not_cover_is_refused(car_copy):
     full = braking.run(StageInputs(car), braking.options(car))
     viewed = braking.run(StageInputs(stage_car(braking, car)), braking.options(car))
     assert viewed.parameter_table() == full.parameter_table()
+
+
+def test_reference_manoeuvres_key_the_brake_bias_not_the_braking_result(car_copy):
+    """The manoeuvres read only the bias of [options.braking]: a bias edit reruns them, a pressure edit does not."""
+    toml = car_copy / "car.toml"
+    manoeuvres = next(s for s in STAGES if s.name == "reference_manoeuvres")
+    assert "braking" not in manoeuvres.upstream
+    assert manoeuvres.brake_bias(CarInputs.from_folder(car_copy)) == 0.60
+    before = _keys(car_copy)
+    _edit(toml, "brake_bias_front = 0.60", "brake_bias_front = 0.58")
+    assert _changed(before, _keys(car_copy)) == {"braking", "reference_manoeuvres"}
+    before = _keys(car_copy)
+    _edit(toml, "max_pressure_bar = 120.0", "max_pressure_bar = 110.0")
+    assert _changed(before, _keys(car_copy)) == {"braking"}
+    _edit(toml, "brake_bias_front = 0.58", "brake_bias_front = 1.2")
+    with pytest.raises(Exception, match=r"\[options\.braking\] brake_bias_front = 1\.2: .*less than 1"):
+        manoeuvres.brake_bias(CarInputs.from_folder(car_copy))
