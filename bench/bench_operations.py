@@ -326,7 +326,7 @@ def _print_side_by_side(before: dict, after: dict, ref: str) -> None:
     def med(x):
         return statistics.median(x)
 
-    rows = [(label, b[1], a[1], b[2], a[2], b[3], a[3]) for (label, *b), (_, *a) in zip(before["runs"], after["runs"])]
+    rows = [(label, b[0], a[0], b[1], a[1], b[2], a[2]) for (label, *b), (_, *a) in zip(before["runs"], after["runs"])]
     print(f"{'case':<36} {'flow run [s]':>21} {'Run->done [s]':>21} {'Run->1st task [s]':>21}")
     print(f"{'':<36} {'before':>10} {'after':>10} {'before':>10} {'after':>10} {'before':>10} {'after':>10}")
     for label, *v in rows:
@@ -386,6 +386,8 @@ def main(argv=None) -> int:
             )
             before = json.loads(res.read_text())
         after = measure(args)
+        print("\nafter (this checkout):\n")
+        _print_one(after)
         print(f"\nbench_operations ({args.mode}, poll {args.poll:g} s; server timestamps; 2-core shared machine)\n")
         _print_side_by_side(before, after, args.baseline)
         return 0
