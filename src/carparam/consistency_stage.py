@@ -89,16 +89,10 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
     description = "workbook -> simplified double-track model vs the reference manoeuvres"
     experiments = ("vehicle_dynamics",)
     upstream = MODEL_STAGES + (REFERENCE_STAGE,)
+    #: the traction curve's method and a hybrid's motor limits (they complete the experiment's curve
+    #: below its first speed); all optional in the XML
+    vehicle_values = ("powertrain.method", "hybrid.motor_max_torque", "hybrid.motor_max_power")
     Options = ConsistencyOptions
-
-    def key_values(self, car) -> dict:
-        """The traction curve's method (``powertrain.method``, optional in the XML) and a hybrid's motor
-        limits (they complete the experiment's curve) are part of the key."""
-        return {
-            "powertrain.method": car.vehicle.get("powertrain.method") or "engine",
-            "hybrid.motor_max_torque": car.vehicle.get("hybrid.motor_max_torque") or 0.0,
-            "hybrid.motor_max_power": car.vehicle.get("hybrid.motor_max_power") or 0.0,
-        }
 
     def run(self, inputs: StageInputs, options: ConsistencyOptions):
         from carparam.consistency import compare_with_reference

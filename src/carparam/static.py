@@ -228,6 +228,8 @@ class StaticStage(Stage[StaticOptions]):
     experiments = ("static",)
     publishes = STATIC_PUBLISHES
     reads_stage_results = True
+    #: besides the ``vehicle:`` start values of the static mapping (keyed through it)
+    vehicle_values = ("front.wheel_spin_inertia", "rear.wheel_spin_inertia")
     Options = StaticOptions
 
     def run(self, inputs: StageInputs, options: StaticOptions) -> StageResult:
