@@ -302,7 +302,8 @@ def test_stage_bad_input(tmp_path):
         write_car(
             tmp_path / "car",
             {
-                "suspension_front": {"fmu": fake, "mapping": RES / "mapping.toml"},
+                # an FMU with its (FMU) mapping but no [options.suspension] front table
+                "suspension_front": {"fmu": fake, "mapping": CAR / "mappings" / "suspension_front.toml"},
                 "suspension_rear": {"csv": RES / "rear_sweep.csv", "mapping": RES / "mapping_rear.toml"},
             },
         )

@@ -57,10 +57,24 @@ def test_brake_pad_friction_reruns_braking_only(car_copy):
 
 
 def test_field_no_stage_reads_reruns_nothing(car_copy):
-    # the motor figures are read only when the reference car's FMUs are built (refcar.build): the
-    # rebuilt FMU's new sha256 then reruns its stages; the XML edit alone changes no stage's inputs
+    # an element the vehicle mapping declares as read by nothing (``ignore``): its edit changes no key
+    _edit(car_copy / "mappings" / "vehicle.toml", "[parameters]", 'ignore = ["notes"]\n\n[parameters]')
+    xml = car_copy / "vehicle.xml"
+    text = xml.read_text()
+    root_end = text.index(">", text.index("<vehicle")) + 1
+    xml.write_text(text[:root_end] + "\n  <notes>setup of the first test day</notes>" + text[root_end:])
+    before = _keys(car_copy)
+    _edit(xml, "setup of the first test day", "setup after the second test day")
+    assert _changed(before, _keys(car_copy)) == set()
+
+
+def test_motor_limits_rerun_only_the_consistency_stage(car_copy):
+    # the motor figures complete the traction curve of the consistency stage's model below the
+    # acceleration experiment's first speed; the FMUs built from them are rebuilt by refcar.build (a
+    # new sha256 then reruns their stages), so the XML edit alone reruns the consistency stage only
     car = CarInputs.from_folder(car_copy)
-    assert not any("hybrid.motor_max_power" in vehicle_reads(s, car)[0] for s in ALL_STAGES)
+    readers = {s.name for s in ALL_STAGES if "hybrid.motor_max_power" in vehicle_reads(s, car)[0]}
+    assert readers == {"consistency"}
     before = _keys(car_copy)
     _edit(
         car_copy / "vehicle.xml",
@@ -68,7 +82,7 @@ def test_field_no_stage_reads_reruns_nothing(car_copy):
         '<motor_max_power unit="kW">50</motor_max_power>',
     )
     assert CarInputs.from_folder(car_copy).vehicle["hybrid.motor_max_power"] == 50e3
-    assert _changed(before, _keys(car_copy)) == set()
+    assert _changed(before, _keys(car_copy)) == {"consistency"}
 
 
 def test_value_identical_edits_rerun_nothing(car_copy):
