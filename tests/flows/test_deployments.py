@@ -21,7 +21,8 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-WAIT_S = 120
+# a cold run of the reference car on two busy cores (a run-harness bound, not a speed target: make bench)
+WAIT_S = 400
 EDIT = ('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
 FINAL = {"COMPLETED", "FAILED", "CRASHED", "CANCELLED"}
 _SERVED: dict = {}  # what the module's serve process was started with

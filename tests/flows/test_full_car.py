@@ -192,11 +192,10 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     assert again["stages"]["static"]["roll_inertia"]["value"] - after["stages"]["static"]["roll_inertia"][
         "value"
     ] == pytest.approx(2.5, abs=1e-6)
-    # a value-identical edit (comment, whitespace, trailing zero) and a field no stage reads rerun nothing
+    # a value-identical edit (comment, trailing zero) reruns nothing (a field no stage reads: the keys'
+    # unit test, tests/tasks/test_vehicle_keys.py)
     text = xml.read_text().replace("<vehicle", "<!-- edited by a test -->\n<vehicle", 1)
-    text = text.replace('ixx="47.5"', 'ixx="47.50"').replace(
-        '<motor_max_power unit="kW">0</motor_max_power>', '<motor_max_power unit="kW">20</motor_max_power>'
-    )
+    text = text.replace('ixx="47.5"', 'ixx="47.50"')
     xml.write_text(text)
     states = _task_states(_run(car, out))
     assert {s: states[s] for s in STAGES + ("consistency",)} == {s: "Cached" for s in STAGES + ("consistency",)}

@@ -32,7 +32,8 @@ import pytest
 pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parents[2]
-WAIT_S = 150
+# a cold run of the reference car on two busy cores (a run-harness bound, not a speed target: make bench)
+WAIT_S = 400
 FINAL = {"COMPLETED", "FAILED", "CRASHED", "CANCELLED"}
 EDIT = ('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
 NAMES = ("full-car/full-car", "full-car/nightly", "full-car/on-change")
