@@ -244,8 +244,8 @@ def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy
     assert fr.state.type.value == "COMPLETED", fr.state.message
     assert fr.parameters["car"] == str(car_copy.resolve())
     states = _task_states(fr.id)
-    # static and braking read the XML: both rerun; static's output is unchanged, so tyre is cached
-    assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Completed", "Cached")
+    # only braking reads the brake pads' friction (stages are keyed on the vehicle values they read)
+    assert (states["static"], states["braking"], states["tyre"]) == ("Cached", "Completed", "Cached")
     after = json.loads((out / "f3-ref" / "parameters.json").read_text())
     ratio = (
         after["stages"]["braking"]["max_brake_torque_front"]["value"]
