@@ -192,10 +192,14 @@ def test_cli_run_writes_the_workbook(served, car_copy):
 
     art = _api(lambda c: c.read_latest_artifacts())
     data = next(a.data for a in art if a.key == "f3-ref-outputs-report")
-    link = f"http://127.0.0.1:{_SERVED['files_port']}/f3-ref/report.html"
-    assert f"({link})" in data or data == link, data
-    with urllib.request.urlopen(link, timeout=10) as r:
-        assert r.status == 200 and b"<h1>f3-ref: parameters" in r.read()
+    # this run's report: in its committed run folder (runs/<id>/, carparam.commit), which the stable
+    # name out/f3-ref/report.html points at while it is the latest
+    m = re.search(rf"http://127\.0\.0\.1:{_SERVED['files_port']}/f3-ref/runs/([^/)]+)/report\.html", data)
+    assert m, data
+    assert (out / "f3-ref" / "current").resolve().name == m.group(1)
+    for link in (m.group(0), f"http://127.0.0.1:{_SERVED['files_port']}/f3-ref/report.html"):
+        with urllib.request.urlopen(link, timeout=10) as r:
+            assert r.status == 200 and b"<h1>f3-ref: parameters" in r.read()
 
 
 def test_missing_car_folder_fails_fast_with_the_message(served, tmp_path):
