@@ -64,8 +64,38 @@ def _stage_inputs(repo_root, experiment, options=None):
     vehicle = car.read_vehicle()
     tyres = {a: read_tir(vehicle.resolve_path(vehicle[f"{a}.tyre_file"])) for a in ("front", "rear")}
     mapping = read_experiment_mapping(car.experiments[experiment]["mapping"])
-    resolve = make_resolver(vehicle, tyres, options or {}, mapping.path)
+    stages = _upstream_results(repo_root, vehicle) if experiment == "acceleration" else {}
+    resolve = make_resolver(vehicle, tyres, options or {}, mapping.path, stages=stages)
     return car.experiments[experiment]["fmu"], mapping, mapping.start_values(resolve)
+
+
+def _upstream_results(repo_root, vehicle):
+    """The static and engine results the acceleration mapping reads (``static:total_mass``, ...):
+    the static FMU's settled state through the static stage's formulas, the engine envelope's shifts."""
+    from carparam.engine import envelope_from_vehicle
+    from carparam.fmu import simulate_fmu
+    from carparam.results import ParameterValue, StageResult
+    from carparam.static import STATIC_SIGNALS, compute_static_parameters
+
+    fmu, m, sv = _stage_inputs(repo_root, "static")
+    r = simulate_fmu(
+        fmu,
+        start_values=sv,
+        output=m.output_variables(STATIC_SIGNALS),
+        start_time=m.start_time,
+        stop_time=m.stop_time,
+        step_size=m.step_size,
+    )
+    final = {k: float(v[-1]) for k, v in m.to_semantic(r, STATIC_SIGNALS).items() if k != "time"}
+    engine = StageResult(
+        "engine",
+        {
+            "engine_inertia": ParameterValue(float(vehicle["engine.inertia"]), "kg.m2"),
+            "gear_ratios": ParameterValue([float(g) for g in vehicle["drivetrain.gear_ratios"]], "1"),
+            "shift_engine_speed": ParameterValue(envelope_from_vehicle(vehicle).shift_engine_speed.tolist(), "rpm"),
+        },
+    )
+    return {"static": compute_static_parameters(final), "engine": engine}
 
 
 def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
