@@ -73,20 +73,9 @@ def _upstream_results(repo_root, vehicle):
     """The static and engine results the acceleration mapping reads (``static:total_mass``, ...):
     the static FMU's settled state through the static stage's formulas, the engine envelope's shifts."""
     from carparam.engine import envelope_from_vehicle
-    from carparam.fmu import simulate_fmu
     from carparam.results import ParameterValue, StageResult
-    from carparam.static import STATIC_SIGNALS, compute_static_parameters
 
     fmu, m, sv = _stage_inputs(repo_root, "static")
-    r = simulate_fmu(
-        fmu,
-        start_values=sv,
-        output=m.output_variables(STATIC_SIGNALS),
-        start_time=m.start_time,
-        stop_time=m.stop_time,
-        step_size=m.step_size,
-    )
-    final = {k: float(v[-1]) for k, v in m.to_semantic(r, STATIC_SIGNALS).items() if k != "time"}
     engine = StageResult(
         "engine",
         {
@@ -95,27 +84,33 @@ def _upstream_results(repo_root, vehicle):
             "shift_engine_speed": ParameterValue(envelope_from_vehicle(vehicle).shift_engine_speed.tolist(), "rpm"),
         },
     )
-    return {"static": compute_static_parameters(final), "engine": engine}
+    return {"static": _static_result(fmu, m, sv), "engine": engine}
+
+
+def _static_result(path, m, sv):
+    """The static stage's formulas on the settled state of the static FMU at ``path``."""
+    from carparam.fmu import simulate_fmu
+    from carparam.static import STATIC_SIGNALS, compute_static_parameters
+
+    r = simulate_fmu(
+        path,
+        start_values=sv,
+        output=m.output_variables(STATIC_SIGNALS),
+        start_time=m.start_time,
+        stop_time=m.stop_time,
+        step_size=m.step_size,
+    )
+    final = {k: float(v[-1]) for k, v in m.to_semantic(r, STATIC_SIGNALS).items() if k != "time"}
+    return compute_static_parameters(final)
 
 
 def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
-    from carparam.fmu import simulate_fmu
-    from carparam.static import STATIC_SIGNALS, compute_static_parameters
     from refcar.fmubuild import kind_path
 
     fmu, m, sv = _stage_inputs(repo_root, "static")
 
     def stage(path):
-        r = simulate_fmu(
-            path,
-            start_values=sv,
-            output=m.output_variables(STATIC_SIGNALS),
-            start_time=m.start_time,
-            stop_time=m.stop_time,
-            step_size=m.step_size,
-        )
-        final = {k: float(v[-1]) for k, v in m.to_semantic(r, STATIC_SIGNALS).items() if k != "time"}
-        return {k: p.value for k, p in compute_static_parameters(final).parameters.items()}
+        return {k: p.value for k, p in _static_result(path, m, sv).parameters.items()}
 
     ref = stage(fmu)
     for kind in ("cs3", "me2", "me3"):
