@@ -22,6 +22,19 @@ shift window, ``t_loss = integral (1 - T(t) / T_clean(omega(t))) dt`` with ``T_c
 curve at the logged wheel speed. The interruption, the slipping re-engagement and its overshoot (the
 engine's speed drop released through the clutch) all enter, so a quasi-steady model that cuts the
 drive for ``t_loss`` at each upshift loses the same speed as the run does.
+
+**Standing start** (``[options.acceleration] standing_start = true``): the stage runs the experiment
+a second time from standstill (the mapping's ``option:standing_start`` source, 1 for this run, 0
+for the main one) with the car's own launch procedure, and :func:`find_launch_end` finds where the
+launch is over (published as ``launch_time``, ``launch_speed``, ``launch_distance``). The launch is
+the part of a standing start a quasi-steady model cannot describe: the clutch-limited force while
+the launch clutch ramps in, the driven-wheel slip's overshoot when the tyres' grip is reached, the
+traction control's recovery. It is over when the driven wheels are held at the traction control's
+slip target (``launch_slip_target``): the first sample after the slip's peak from which the slip
+stays within ``launch_slip_band`` of the target for ``launch_hold_s`` (the car is then
+traction-limited in steady state, what the quasi-steady model under the same slip cap describes,
+whether or not the clutch still slips), or, if the slip does not settle while the clutch slips, the
+first sample after the clutch locks at which the slip is at or below the target (plus the band).
 """
 
 from __future__ import annotations
@@ -30,7 +43,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, StrictBool, model_validator
 
 from carparam.engine import ENVELOPE_PARAMETERS
 from carparam.errors import InputFileError, StageError
@@ -46,6 +59,9 @@ __all__ = [
     "acceleration_log_from_signals",
     "extract_wheel_torque_curve",
     "compare_to_envelope",
+    "LaunchEnd",
+    "find_launch_end",
+    "plot_standing_start",
     "plot_experiment_curve",
     "shift_loss_times",
 ]
@@ -57,6 +73,8 @@ DEFAULTS: dict = {
     "margin_after_s": 0.15,  # ... and after it is closed again (slip, tyre transient) [s]
     "start_transient_s": 0.5,  # dropped at the start of the run (tyre slip build-up) [s]
     "speed_step_rad_s": 1.0,  # output grid step in wheel speed [rad/s]
+    "launch_slip_band": 0.005,  # |slip - slip target| within which the launch's slip counts as settled [1]
+    "launch_hold_s": 0.1,  # ... and for this long [s]
     "plot_dpi": 120,
 }
 
@@ -439,6 +457,161 @@ def shift_loss_times(log: AccelerationLog, curve: ExperimentCurve) -> np.ndarray
     return np.asarray(out)
 
 
+@dataclass(frozen=True)
+class LaunchEnd:
+    """End of the launch phase of a standing start (:func:`find_launch_end`).
+
+    Attributes
+    ----------
+    time_s : float
+        Time at which the launch is over, from the start of the run [s].
+    speed_m_s : float
+        Vehicle speed then [m/s].
+    distance_m : float
+        Distance travelled by then [m].
+    index : int
+        Log sample of the launch end.
+    reason : str
+        ``"slip settled"`` (the slip held at the target while the clutch still slipped) or
+        ``"clutch locked"`` (the first sample after the lock-up with the slip at or below the target).
+    """
+
+    time_s: float
+    speed_m_s: float
+    distance_m: float
+    index: int
+    reason: str
+
+
+def find_launch_end(
+    time_s,
+    speed_m_s,
+    distance_m,
+    slip_ratio,
+    clutch_locked,
+    *,
+    slip_target: float,
+    slip_band: float | None = None,
+    hold_s: float | None = None,
+) -> LaunchEnd:
+    """Where the launch of a standing start is over.
+
+    The launch is over at the earlier of: (a) the first sample after the slip's peak before the
+    clutch locks from which ``|slip - slip_target| <= slip_band`` holds for ``hold_s`` (the driven
+    wheels held at the traction control's target: traction-limited steady state); (b) the first
+    sample from the clutch's lock-up on with ``slip <= slip_target + slip_band``.
+
+    Parameters
+    ----------
+    time_s, speed_m_s, distance_m : array_like
+        Time [s] (strictly increasing, from the start), vehicle speed [m/s] (0 at the first sample)
+        and distance [m] of the run.
+    slip_ratio : array_like
+        Longitudinal slip ratio of the driven tyres [1].
+    clutch_locked : array_like
+        1 where the clutch sticks, 0 where it slips [1].
+    slip_target : float
+        The traction control's slip target [1].
+    slip_band : float, optional
+        Half-width of the settled band around the target [1] (default ``DEFAULTS["launch_slip_band"]``).
+    hold_s : float, optional
+        How long the slip stays in the band [s] (default ``DEFAULTS["launch_hold_s"]``).
+
+    Returns
+    -------
+    LaunchEnd
+
+    Raises
+    ------
+    InputFileError
+        A target, band or hold time out of range.
+    StageError
+        The run is not a standing start (speed or clutch at the first sample), or the launch never
+        ends (the slip neither settles nor comes back under the target after a lock-up).
+    """
+    band = DEFAULTS["launch_slip_band"] if slip_band is None else float(slip_band)
+    hold = DEFAULTS["launch_hold_s"] if hold_s is None else float(hold_s)
+    if not 0.0 < slip_target < 1.0:
+        raise InputFileError(f"launch_slip_target = {slip_target!r}; expected a slip ratio 0 < kappa < 1")
+    if not band >= 0.0:
+        raise InputFileError(f"launch_slip_band = {band!r}; expected >= 0")
+    if not hold >= 0.0:
+        raise InputFileError(f"launch_hold_s = {hold!r} s; expected >= 0")
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_m_s, dtype=float)
+    x = np.asarray(distance_m, dtype=float)
+    k = np.asarray(slip_ratio, dtype=float)
+    locked = np.asarray(clutch_locked, dtype=float) > 0.5
+    n = t.size
+    if any(a.size != n for a in (v, x, k, locked)) or n < 2 or np.any(np.diff(t) <= 0):
+        raise StageError(
+            f"standing-start log: {n} time samples (strictly increasing expected), speed {v.size}, distance "
+            f"{x.size}, slip {k.size}, clutch_locked {locked.size}; expected equal lengths >= 2"
+        )
+    if abs(v[0]) > 1e-6 or locked[0]:
+        raise StageError(
+            f"standing-start log: speed {v[0]:g} m/s and clutch_locked {int(locked[0])} at t = {t[0]:g} s; "
+            "expected a start from standstill with the clutch slipping (the FMU's standing_start = 1)"
+        )
+    i_lock = int(np.argmax(locked)) if locked.any() else n
+    candidates = []
+    if i_lock > 0:
+        i_peak = int(np.argmax(k[:i_lock]))
+        in_band = np.abs(k - slip_target) <= band
+        in_band[:i_peak] = False
+        for a, b in _runs(in_band):
+            if a >= i_lock:
+                break
+            if t[b - 1] >= t[a] + hold - _TIME_TOL_S:
+                candidates.append((int(a), "slip settled"))
+                break
+    if i_lock < n:
+        after = np.flatnonzero(k[i_lock:] <= slip_target + band)
+        if after.size:
+            candidates.append((i_lock + int(after[0]), "clutch locked"))
+    if not candidates:
+        raise StageError(
+            f"standing-start log: the launch does not end within t = {t[0]:g}..{t[-1]:g} s (slip peak "
+            f"{k.max():.3g}, last slip {k[-1]:.3g}, clutch "
+            + (f"locked at t = {t[i_lock]:g} s" if i_lock < n else "never locked")
+            + f"); expected the slip to settle within {band:g} of the slip target {slip_target:g} for "
+            f"{hold:g} s, or to come back under it after the clutch locks (run longer or check the target)"
+        )
+    i, reason = min(candidates)
+    return LaunchEnd(float(t[i] - t[0]), float(v[i]), float(x[i] - x[0]), i, reason)
+
+
+def plot_standing_start(time_s, speed_m_s, launch: LaunchEnd, path, *, title: str | None = None):
+    """Speed over time of the standing-start run, the launch end marked.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from carparam.figures import new_figure, save_figure
+
+    fig = new_figure(figsize=(8, 5))
+    ax = fig.subplots()
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_m_s, dtype=float)
+    ax.plot(t, v * 3.6, color="k", lw=1.4, label="standing start")
+    ax.axvline(launch.time_s + t[0], color="tab:red", lw=1.0, ls="--")
+    ax.plot(
+        [launch.time_s + t[0]],
+        [launch.speed_m_s * 3.6],
+        "o",
+        color="tab:red",
+        label=f"launch end ({launch.reason}): {launch.time_s:.3f} s, {launch.speed_m_s * 3.6:.1f} km/h, "
+        f"{launch.distance_m:.2f} m",
+    )
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("vehicle speed [km/h]")
+    ax.set_title(title or "Acceleration experiment: standing start")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return save_figure(fig, path, dpi=DEFAULTS["plot_dpi"])
+
+
 def compare_to_envelope(
     experiment: ExperimentCurve,
     envelope,
@@ -551,8 +724,13 @@ def plot_experiment_curve(
 # ----------------------------------------------------------------------------- stage
 
 
+#: signals of the standing-start run (besides time)
+STANDING_START_SIGNALS = ("vehicle_speed", "distance", "slip_ratio", "clutch_locked")
+
+
 class AccelerationOptions(StageOptions):
-    """``[options.acceleration]``: the run's start speed (an FMU input) and the clean-up filter."""
+    """``[options.acceleration]``: the run's start speed (an FMU input), the clean-up filter and the
+    standing-start run (``standing_start``, ``launch_slip_target``, ``launch_slip_band``, ``launch_hold_s``)."""
 
     start_speed_m_s: float | None = Field(
         None,
@@ -565,14 +743,45 @@ class AccelerationOptions(StageOptions):
     start_transient_s: float = Field(DEFAULTS["start_transient_s"], ge=0.0)
     speed_step_rad_s: float = Field(DEFAULTS["speed_step_rad_s"], gt=0.0)
     n_points: int | None = Field(None, ge=2)
+    standing_start: StrictBool = Field(
+        False,
+        description="run the experiment a second time from standstill (the mapping's option:standing_start "
+        "source is 1 there) and publish the end of its launch (launch_time, launch_speed, launch_distance)",
+    )
+    launch_slip_target: float | None = Field(
+        None,
+        gt=0.0,
+        lt=1.0,
+        description="the car's traction-control slip target [1] (required with standing_start; the "
+        "mapping may pass it to the FMU as option:launch_slip_target)",
+    )
+    launch_slip_band: float = Field(DEFAULTS["launch_slip_band"], ge=0.0)
+    launch_hold_s: float = Field(DEFAULTS["launch_hold_s"], ge=0.0)
+
+    @model_validator(mode="after")
+    def _launch_target_given(self):
+        if self.standing_start and self.launch_slip_target is None:
+            raise ValueError(
+                "standing_start = true needs launch_slip_target (the car's traction-control slip target, "
+                "e.g. 0.08): the launch is over when the driven wheels are held at it"
+            )
+        return self
+
+    _RUN_KEYS = ("start_speed_m_s", "standing_start", "launch_slip_target", "launch_slip_band", "launch_hold_s")
 
     def filter_options(self) -> dict:
         """Keywords of :func:`extract_wheel_torque_curve`."""
-        return {k: v for k, v in self.model_dump().items() if k != "start_speed_m_s" and v is not None}
+        return {k: v for k, v in self.model_dump().items() if k not in self._RUN_KEYS and v is not None}
 
-    def run_options(self) -> dict:
-        """Options the experiment mapping may read (``source = "option:<key>"``)."""
-        return {} if self.start_speed_m_s is None else {"start_speed_m_s": self.start_speed_m_s}
+    def run_options(self, *, standing_start: bool = False) -> dict:
+        """Options the experiment mapping may read (``source = "option:<key>"``) in the main run
+        (``standing_start`` 0) or the standing-start run (1)."""
+        out: dict = {"standing_start": 1.0 if standing_start else 0.0}
+        if self.start_speed_m_s is not None:
+            out["start_speed_m_s"] = self.start_speed_m_s
+        if self.launch_slip_target is not None:
+            out["launch_slip_target"] = self.launch_slip_target
+        return out
 
 
 class AccelerationStage(Stage[AccelerationOptions]):
@@ -607,9 +816,28 @@ class AccelerationStage(Stage[AccelerationOptions]):
         src = f"acceleration experiment ({fmu.name}), shift windows removed by the clutch signal"
         cmp_src = "comparison with the engine-map envelope of the same vehicle"
         P = ParameterValue
+        launch_params: dict[str, ParameterValue] = {}
+        standing: tuple[dict, LaunchEnd] | None = None  # the standing-start run's signals and launch end
+        if options.standing_start:
+            standing_signals, launch = self._standing_start(inputs, options, mapping)
+            lsrc = (
+                f"acceleration experiment ({fmu.name}) from standstill (standing_start = 1): launch over when the "
+                f"driven-wheel slip is held at the slip target {options.launch_slip_target:g} "
+                f"(+-{options.launch_slip_band:g} for {options.launch_hold_s:g} s) or back under it after the "
+                f"clutch locks ({launch.reason})"
+            )
+            launch_params = {
+                "launch_time": P(launch.time_s, "s", "standing start: time at which the launch is over", lsrc),
+                "launch_speed": P(launch.speed_m_s, "m/s", "standing start: vehicle speed at the launch end", lsrc),
+                "launch_distance": P(
+                    launch.distance_m, "m", "standing start: distance travelled by the launch end", lsrc
+                ),
+            }
+            standing = (standing_signals, launch)
         return StageResult(
             "acceleration",
-            parameters={
+            parameters=launch_params
+            | {
                 "points_removed": P(
                     [int(n) for n in curve.points_removed_per_shift], "1", "samples removed per shift window", src
                 ),
@@ -660,14 +888,41 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 "mean_relative_difference": cmp.mean_relative_difference,
                 "n_compared": cmp.n_points,
             },
-            detail=(log, curve, envelope),
+            detail=(log, curve, envelope, standing),
         )
+
+    @staticmethod
+    def _standing_start(inputs: StageInputs, options: AccelerationOptions, mapping) -> tuple[dict, LaunchEnd]:
+        """The second run, from standstill, and the end of its launch."""
+        from carparam.fmu_experiment import run_fmu_experiment
+
+        if not any(p.kind == "option" and p.key == "standing_start" for p in mapping.parameters.values()):
+            raise StageError(
+                f"{mapping.path}: [options.acceleration] standing_start = true, but no [parameters] entry has "
+                'source "option:standing_start"; expected the FMU parameter that selects the standing start, '
+                'e.g. standing_start = { source = "option:standing_start" } (0: rolling run, 1: from standstill)'
+            )
+        run = run_fmu_experiment(
+            inputs, "acceleration", STANDING_START_SIGNALS, options.run_options(standing_start=True)
+        )
+        sig = run.signals
+        launch = find_launch_end(
+            sig["time"],
+            sig["vehicle_speed"],
+            sig["distance"],
+            sig["slip_ratio"],
+            sig["clutch_locked"],
+            slip_target=float(options.launch_slip_target),  # type: ignore[arg-type]  # validated: set
+            slip_band=options.launch_slip_band,
+            hold_s=options.launch_hold_s,
+        )
+        return sig, launch
 
     def figures(self, result: StageResult, folder) -> list:
         from pathlib import Path
 
-        log, curve, envelope = result.detail
-        return [
+        log, curve, envelope, standing = result.detail
+        out = [
             plot_experiment_curve(
                 log,
                 curve,
@@ -676,6 +931,12 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 title="acceleration experiment, raw vs cleaned",
             )
         ]
+        if standing is not None:
+            sig, launch = standing
+            out.append(
+                plot_standing_start(sig["time"], sig["vehicle_speed"], launch, Path(folder) / "standing_start.png")
+            )
+        return out
 
 
 STAGE = AccelerationStage()

@@ -103,8 +103,35 @@ ACCELERATION: tuple[Signal, ...] = (
         "clutch engagement 0 (open) .. 1 (closed); the shift detection removes the windows where it is below 1",
     ),
     Signal("gear", "1", "engaged gear (1-based); shown in the figures", required=False),
-    Signal("vehicle_speed", "m/s", "vehicle speed; not read by the stage (may stay in the mapping)", required=False),
+    Signal(
+        "vehicle_speed",
+        "m/s",
+        "vehicle speed; the standing-start run's launch end and figure",
+        required=False,
+        note="standing_start",
+    ),
     Signal("engine_speed", "rad/s", "engine speed; not read by the stage (may stay in the mapping)", required=False),
+    Signal(
+        "slip_ratio",
+        "1",
+        "longitudinal slip ratio of the driven tyres; the standing-start run's launch end",
+        required=False,
+        note="standing_start",
+    ),
+    Signal(
+        "clutch_locked",
+        "1",
+        "1 when the clutch sticks, 0 when it slips; the standing-start run's launch end",
+        required=False,
+        note="standing_start",
+    ),
+    Signal(
+        "distance",
+        "m",
+        "distance travelled; the standing-start run's launch distance",
+        required=False,
+        note="standing_start",
+    ),
 )
 
 SUSPENSION_INPUTS: tuple[Signal, ...] = (

@@ -22,6 +22,12 @@ from refcar.fmubuild import BuildError, build_fmu, kind_path
 
 FMUS_DIR = Path(__file__).resolve().parent / "fmus"
 
+#: Options a stage sets per run rather than from car.toml (the acceleration stage runs its experiment
+#: rolling, ``standing_start = 0``, and with ``[options.acceleration] standing_start = true`` once more
+#: from standstill, 1): the build bakes in the first run's value, so that the FMU run as it is
+#: (its defaults) is the rolling run.
+PER_RUN_OPTIONS: dict[str, dict[str, float]] = {"acceleration": {"standing_start": 0.0}}
+
 # experiment name in car.toml -> model folder, and a hook giving (start values, generated sources)
 EXPERIMENTS: dict[str, tuple[str, object]] = {
     "static": ("static", None),
@@ -71,7 +77,8 @@ def build_car_fmus(
             continue
         model, hook = EXPERIMENTS[name]
         mapping = read_experiment_mapping(exp["mapping"])
-        resolve = make_resolver(vehicle, tyres, car.stage_options(name), mapping.path)
+        options = car.stage_options(name) | PER_RUN_OPTIONS.get(name, {})
+        resolve = make_resolver(vehicle, tyres, options, mapping.path)
         # stage-result sources (static:total_mass) are set when the stage runs; the build bakes in the hook's value
         build_time = replace(mapping, parameters={k: p for k, p in mapping.parameters.items() if not p.is_stage_result})
         start_values = {k: v for k, v in build_time.start_values(resolve).items()}

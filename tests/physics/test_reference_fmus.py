@@ -124,11 +124,11 @@ def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
 
 
 def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
-    from carparam.acceleration import acceleration_log_from_signals, extract_wheel_torque_curve
+    from carparam.acceleration import AccelerationOptions, acceleration_log_from_signals, extract_wheel_torque_curve
     from carparam.fmu import simulate_fmu
     from refcar.fmubuild import kind_path
 
-    fmu, m, sv = _stage_inputs(repo_root, "acceleration", {"start_speed_m_s": 35.0})
+    fmu, m, sv = _stage_inputs(repo_root, "acceleration", AccelerationOptions(start_speed_m_s=35.0).run_options())
     signals = [s for s in ("wheel_speed", "wheel_torque", "clutch", "gear") if s in m.signals or s != "gear"]
 
     def curve(path):

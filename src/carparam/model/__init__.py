@@ -10,6 +10,7 @@ from carparam.model.keys import MODEL_KEYS, ModelKey
 from carparam.model.parameters import (
     AxleSuspension,
     AxleTyre,
+    LaunchPhase,
     ModelParameters,
     parse_model_parameters,
     read_model_parameters,
@@ -33,6 +34,7 @@ __all__ = [
     "ModelKey",
     "AxleSuspension",
     "AxleTyre",
+    "LaunchPhase",
     "ModelParameters",
     "parse_model_parameters",
     "read_model_parameters",

@@ -125,6 +125,20 @@ def _powertrain() -> list[ModelKey]:
             "[experiments.acceleration] (acceleration stage: equivalent traction loss per upshift)",
             required=False,
         ),
+    ] + [
+        ModelKey(
+            "acceleration",
+            key,
+            (unit,),
+            "[experiments.acceleration] with [options.acceleration] standing_start (acceleration stage: "
+            f"{what} at the end of the measured launch)",
+            required=False,
+        )
+        for key, unit, what in (
+            ("launch_time", "s", "time"),
+            ("launch_speed", "m/s", "speed"),
+            ("launch_distance", "m", "distance"),
+        )
     ]
 
 

@@ -202,6 +202,10 @@ class ModelParameters:
     shift_time_s : float or None
         Traction cut per upshift [s]: the acceleration stage's shift_loss_time, else the engine stage's
         shift_time; None where the workbook carries neither.
+    launch : LaunchPhase or None
+        End of the standing start's launch measured by the acceleration experiment (the
+        acceleration stage's launch_time, launch_speed, launch_distance); None where the workbook
+        has none (the model's standing start is then quasi-steady from 0).
     roll_centre_height_front_m, roll_centre_height_rear_m : float
         Roll-centre heights [m] (0, ground level, where the workbook does not carry them).
     wheel_spin_inertia_front_kgm2, wheel_spin_inertia_rear_kgm2 : float
@@ -245,6 +249,7 @@ class ModelParameters:
     suspension_front: AxleSuspension
     suspension_rear: AxleSuspension
     aero: AeroNetwork
+    launch: LaunchPhase | None = None
     roll_centre_height_front_m: float = 0.0
     roll_centre_height_rear_m: float = 0.0
     wheel_spin_inertia_front_kgm2: float = 0.0
@@ -254,6 +259,63 @@ class ModelParameters:
     assumptions: tuple = ()
     source: str = ""
     extra: dict = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
+class LaunchPhase:
+    """End of a standing start's launch, as the acceleration experiment measured it.
+
+    A standing start of the model begins here instead of at standstill: the measured launch
+    (clutch ramp, slip overshoot, traction-control recovery) replaces the quasi-steady model below
+    ``speed_m_s``.
+
+    Attributes
+    ----------
+    time_s : float
+        Time from standstill to the launch end [s].
+    speed_m_s : float
+        Vehicle speed at the launch end [m/s].
+    distance_m : float
+        Distance travelled by then [m].
+    """
+
+    time_s: float
+    speed_m_s: float
+    distance_m: float
+
+
+_LAUNCH_KEYS = ("launch_time", "launch_speed", "launch_distance")
+
+
+def _launch_phase(vals: dict, first_shift_m_s: float | None, problems: list) -> LaunchPhase | None:
+    """The acceleration stage's launch end (all three keys or none), checked."""
+    have = [k for k in _LAUNCH_KEYS if ("acceleration", k) in vals]
+    if not have:
+        return None
+    if len(have) < len(_LAUNCH_KEYS):
+        missing = [k for k in _LAUNCH_KEYS if k not in have]
+        problems.append(
+            f"stages.acceleration has {', '.join(have)} but not {', '.join(missing)}; expected all three "
+            "launch keys of the standing-start run (or none)"
+        )
+        return None
+    t, v, s = (float(vals[("acceleration", k)]) for k in _LAUNCH_KEYS)
+    ok = True
+    for key, x, unit in (("launch_time", t, "s"), ("launch_distance", s, "m")):
+        if not x >= 0:
+            problems.append(f"stages.acceleration.{key} = {x!r} {unit}; expected >= 0")
+            ok = False
+    if not v >= 0:
+        problems.append(f"stages.acceleration.launch_speed = {v!r} m/s; expected >= 0")
+        ok = False
+    elif first_shift_m_s is not None and not v < first_shift_m_s:
+        problems.append(
+            f"stages.acceleration.launch_speed = {v!r} m/s; expected below the first upshift's speed "
+            f"{first_shift_m_s:.4g} m/s (engine.shift_wheel_speed[0] x rolling_radius_rear): the launch is "
+            "in first gear"
+        )
+        ok = False
+    return LaunchPhase(t, v, s) if ok else None
 
 
 def _lookup(stages: dict, row: ModelKey):
@@ -477,6 +539,8 @@ def parse_model_parameters(
             )
     for k in ("max_brake_torque_front", "max_brake_torque_rear", "max_brake_pressure"):
         positive("braking", k)
+    shifts = vals[("engine", "shift_wheel_speed")]
+    launch = _launch_phase(vals, float(shifts[0]) * v("static", "rolling_radius_rear") if shifts else None, problems)
 
     if network is None:
         problems.append(
@@ -505,6 +569,11 @@ def parse_model_parameters(
             "roll centres at ground level (the workbook has no roll-centre heights): all lateral "
             "load transfer is elastic, split by the axles' roll stiffness (springs + ARB through "
             "their MRs, tyres in series)"
+        )
+    if launch is None:
+        assumptions.append(
+            "no launch in the workbook (acceleration stage without standing_start): a standing start is "
+            "quasi-steady from standstill (no clutch ramp, slip overshoot or traction-control recovery)"
         )
     assumptions += [
         "no anti-dive / anti-squat geometry (not in the workbook): pitch follows the springs",
@@ -560,6 +629,7 @@ def parse_model_parameters(
         suspension_front=sf,
         suspension_rear=sr,
         aero=network,
+        launch=launch,
         roll_centre_height_front_m=cast(float, rc[0]),  # no None left: replaced above
         roll_centre_height_rear_m=cast(float, rc[1]),
         wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0,

@@ -11,6 +11,8 @@ steer and body slip solved inside the state, force and yaw-moment balance hold a
 
 * straight-line acceleration: ``dv/dt = ax_max(v)`` (theta = 0: traction-, power- and grip-limited),
   integrated from a start speed with RK4; an upshift interrupts traction for the workbook's shift time;
+  from standstill with a measured launch in the workbook (``ModelParameters.launch``) the integration
+  starts at the launch end (the measured launch replaces the quasi-steady model below its speed);
 * straight-line braking at a line pressure: ``dv/ds = -|ax_min(v)| / v`` (theta = pi), integrated in
   speed (exact trapezoid in 1/a);
 * maximum lateral acceleration at a speed: theta = pi/2 (ax = 0: drive force holds the speed);
@@ -178,6 +180,14 @@ def solve_acceleration(
     the drive force is 0 for the shift time (if the workbook has one): the car coasts under drag and
     rolling resistance.
 
+    From standstill (``start_speed_m_s = 0``) with a launch in the workbook
+    (``model.params.launch``: the acceleration stage's ``launch_time``, ``launch_speed``,
+    ``launch_distance``, measured on the car's standing start), the integration starts at
+    (launch_time, launch_speed, launch_distance) instead of (0, 0, 0): the measured launch replaces
+    the quasi-steady model below launch_speed, so ``t(v) = t_L + t_qs(v_L -> v)``. The run's first
+    sample is still standstill at t = 0 (then the launch end: linear between the two, the launch's
+    mean acceleration).
+
     Parameters
     ----------
     start_speed_m_s : float
@@ -210,6 +220,12 @@ def solve_acceleration(
     shift_t = model.params.shift_time_s or 0.0
     t, v, s = 0.0, float(start_speed_m_s), 0.0
     ts, vs, ss, axs = [t], [v], [s], [acc(v)]
+    launch = model.params.launch
+    if start_speed_m_s == 0.0 and launch is not None and launch.time_s > 0:
+        # the measured launch: standstill at 0, then its end, where the quasi-steady run takes over
+        t, v, s = launch.time_s, launch.speed_m_s, launch.distance_m
+        axs[0] = v / t
+        ts, vs, ss, axs = ts + [t], vs + [v], ss + [s], axs + [acc(v)]
     next_shift = int(np.searchsorted(shift_v, float(np.interp(v, grid, rim_grid)), side="right"))
     coast_until = -1.0
     while v < end and t < max_time_s:

@@ -19,6 +19,18 @@
  * with the clutch open, clutch re-engages (ramp, full throttle) and slips until synchronised.
  * Motor (hybrid_enabled = 1): T_m = min(T_max_wheel, P_max / ww) while v is inside the speed window
  * and the used energy is below motor_energy_max.
+ *
+ * Standing start (standing_start = 1; 0, the default, is the rolling start above, unchanged): the
+ * launch control of the full-vehicle model (../vehicle/model.c, same law and defaults). From
+ * standstill in gear 1 with the clutch open and the engine at launch_rpm; while the launch lasts the
+ * throttle holds the engine at launch_rpm, thr = clamp(0.5 + (launch_rpm - rpm) / 500, 0, 1), and
+ * the clutch command ramps c = clamp(t / launch_clutch_time, 0, 1) u_tc. The traction control is
+ * an integrator on the driven-wheel slip, du_tc/dt = tc_gain (tc_slip_target - kappa), anti-windup
+ * at 0 and 1; it scales the clutch during the launch and the throttle (and the motor) after it. The
+ * launch ends when the clutch locks (locked torque within the full capacity); with
+ * launch_tc_bumpless = 1 the factor restarts at the throttle the launch control applied. No upshift
+ * during the launch; the engine does not fall below idle_rpm while the clutch slips; at standstill
+ * the resistances do not push the car backwards. vehicle_speed_start is not used.
  */
 #include "refcar_model.h"
 #include "acceleration_tables.h"
@@ -29,9 +41,11 @@
 #define EPS_MF 1e-6
 #define MAX_GEARS 8
 
+#define NY 6             /* continuous states: v, ww, we, x, energy, traction-control factor */
+
 typedef struct {
-    double T_e, T_m, T_cl, T_wheel, Fx, Fz_r, F_drag, F_roll, kappa, throttle, c;
-    double dv, dww, dwe, dx, denergy;
+    double T_e, T_m, T_cl, T_wheel, Fx, Fz_r, F_drag, F_roll, kappa, throttle, c, u_tc;
+    double dv, dww, dwe, dx, denergy, dtc;
 } Eval;
 
 /* MF5.2 pure longitudinal force of one tyre [N] (ISO-W, kappa > 0 driving, zero camber) */
@@ -67,27 +81,34 @@ static double clutch_command(const ModelInstance *m, int phase, double tp) {
     }
 }
 
-/* right-hand side for the continuous states y = {v, ww, we, x, energy} in the current modes */
+/* right-hand side for the continuous states y = {v, ww, we, x, energy, u_tc} in the current modes;
+   launch: the standing start's launch control is active (tp is then the time since the start) */
 static void evaluate(const ModelInstance *m, const double *y, int gear, int phase, double tp, int locked,
-                     double slip_sign, double accel_prev, Eval *e) {
+                     int launch, double slip_sign, double accel_prev, Eval *e) {
     double v = y[0], ww = y[1], we = y[2], energy = y[4];
     double N = overall_ratio(m, gear), eta = R(driveline_efficiency);
     double Iw = R(rear_axle_inertia), Ie = R(engine_inertia);
     double rho = R(air_density), Rr = R(rear_rolling_radius), g = R(gravity), M = R(mass);
     double rpm = we / RPM_TO_RAD_S;
+    int standing = R(standing_start) > 0.5;
+    double u_tc = standing ? clamp(y[5], 0.0, 1.0) : 1.0; /* rolling start: no traction control */
+    e->u_tc = u_tc;
 
-    double thr = (phase == 1 || phase == 2) ? R(shift_throttle) : R(throttle_demand);
+    double thr;
+    if (launch) thr = clamp(0.5 + (R(launch_rpm) - rpm) / 500.0, 0.0, 1.0);
+    else thr = ((phase == 1 || phase == 2) ? R(shift_throttle) : R(throttle_demand)) * u_tc;
     double lim = R(rev_limit_rpm);
     thr *= clamp((lim + 100.0 - rpm) / 100.0, 0.0, 1.0); /* rev limiter: ramp to 0 over 100 rpm above it */
     e->throttle = thr;
     e->T_e = engine_torque(rpm, thr);
-    e->c = clutch_command(m, phase, tp);
+    e->c = launch ? clamp(tp / R(launch_clutch_time), 0.0, 1.0) * u_tc : clutch_command(m, phase, tp);
 
     double T_m = 0.0;
     if (R(hybrid_enabled) > 0.5 && v >= R(motor_speed_min) && v <= R(motor_speed_max)
         && energy < R(motor_energy_max)) {
         T_m = R(motor_torque_max_wheel);
         if (ww > 1e-6 && R(motor_power_max) / ww < T_m) T_m = R(motor_power_max) / ww;
+        if (standing) T_m *= R(throttle_demand) * u_tc; /* as the vehicle model: demand x TC factor */
         if (T_m < 0.0) T_m = 0.0;
     }
     e->T_m = T_m;
@@ -110,13 +131,19 @@ static void evaluate(const ModelInstance *m, const double *y, int gear, int phas
         e->T_cl = e->c * R(clutch_capacity) * slip_sign;
         if (e->c <= 0.0) e->T_cl = 0.0;
         e->dwe = (e->T_e - e->T_cl) / Ie;
+        if (standing && we <= R(idle_rpm) * RPM_TO_RAD_S && e->dwe < 0.0) e->dwe = 0.0; /* idle held */
         e->dww = (eta * N * e->T_cl + T_m - Rr * e->Fx) / Iw;
     }
     e->T_wheel = eta * N * e->T_cl + T_m;
     double Rf = R(front_rolling_radius);
     e->dv = (e->Fx - e->F_drag - e->F_roll) / (M + R(front_axle_inertia) / (Rf * Rf));
+    if (standing && v <= 0.0 && e->dv < 0.0) e->dv = 0.0; /* standstill: resistances hold, not reverse */
     e->dx = v;
     e->denergy = T_m * ww;
+    /* traction control: integrator on the driven-wheel slip, anti-windup at 0 and 1 */
+    double dtc = standing ? R(tc_gain) * (R(tc_slip_target) - e->kappa) : 0.0;
+    if ((u_tc >= 1.0 && dtc > 0.0) || (u_tc <= 0.0 && dtc < 0.0)) dtc = 0.0;
+    e->dtc = dtc;
 }
 
 static void write_outputs(ModelInstance *m, const Eval *e) {
@@ -141,10 +168,12 @@ static void write_outputs(ModelInstance *m, const Eval *e) {
     R(distance) = R(st_x);
     R(motor_energy_used) = R(st_energy);
     R(shift_phase) = R(st_phase);
+    R(traction_control) = e->u_tc;
+    R(launch_active) = R(st_launch);
 }
 
 static void load_state(const ModelInstance *m, double *y) {
-    y[0] = R(st_v); y[1] = R(st_ww); y[2] = R(st_we); y[3] = R(st_x); y[4] = R(st_energy);
+    y[0] = R(st_v); y[1] = R(st_ww); y[2] = R(st_we); y[3] = R(st_x); y[4] = R(st_energy); y[5] = R(st_tc);
 }
 
 /* direction of the clutch friction torque while slipping: sign of the slip speed, or at zero slip
@@ -154,18 +183,18 @@ static double slip_direction(const ModelInstance *m) {
     double slip = R(st_we) - N * R(st_ww);
     if (slip > 1e-12) return 1.0;
     if (slip < -1e-12) return -1.0;
-    double y[5];
+    double y[NY];
     Eval e;
     load_state(m, y);
-    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), 1, 1.0, R(st_accel), &e);
+    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), 1, R(st_launch) > 0.5, 1.0, R(st_accel), &e);
     return e.T_cl >= 0.0 ? 1.0 : -1.0;
 }
 
 static void current(const ModelInstance *m, Eval *e) {
-    double y[5];
+    double y[NY];
     int locked = R(st_locked) > 0.5;
     load_state(m, y);
-    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), locked,
+    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), locked, R(st_launch) > 0.5,
              locked ? 1.0 : slip_direction(m), R(st_accel), e);
 }
 
@@ -193,25 +222,38 @@ int model_setup(ModelInstance *m) {
     CHECK(R(shift_open_time) > 0 && R(shift_close_time) > 0 && R(shift_gap_time) >= 0,
           "shift times open/gap/close = %g/%g/%g s; expected > 0, >= 0, > 0",
           R(shift_open_time), R(shift_gap_time), R(shift_close_time));
-    CHECK(R(vehicle_speed_start) > 0, "vehicle_speed_start = %g m/s; expected > 0", R(vehicle_speed_start));
+    int standing = R(standing_start) > 0.5;
+    CHECK(R(standing_start) == 0.0 || R(standing_start) == 1.0, "standing_start = %g; expected 0 or 1",
+          R(standing_start));
+    CHECK(standing || R(vehicle_speed_start) > 0, "vehicle_speed_start = %g m/s; expected > 0",
+          R(vehicle_speed_start));
+    if (standing) {
+        CHECK(R(launch_clutch_time) > 0, "launch_clutch_time = %g s; expected > 0", R(launch_clutch_time));
+        CHECK(R(launch_rpm) > R(idle_rpm) && R(idle_rpm) > 0, "launch_rpm = %g rpm, idle_rpm = %g rpm; expected "
+              "0 < idle_rpm < launch_rpm", R(launch_rpm), R(idle_rpm));
+        CHECK(R(tc_gain) >= 0 && R(tc_slip_target) > 0, "tc_gain = %g 1/s, tc_slip_target = %g; expected >= 0, > 0",
+              R(tc_gain), R(tc_slip_target));
+    }
     CHECK(R(slip_speed_min) > 0, "slip_speed_min = %g m/s; expected > 0", R(slip_speed_min));
     CHECK(R(max_substep) > 0, "max_substep = %g s; expected > 0", R(max_substep));
     CHECK(R(tyre_FNOMIN) > 0 && R(tyre_LFZO) > 0, "tyre FNOMIN*LFZO = %g N; expected > 0",
           R(tyre_FNOMIN) * R(tyre_LFZO));
 
-    double v0 = R(vehicle_speed_start);
+    double v0 = standing ? 0.0 : R(vehicle_speed_start);
     double ww0 = v0 / R(rear_rolling_radius);
     int gear = 1;
     while (gear < ng && overall_ratio(m, gear) * ww0 >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) gear++;
     R(st_v) = v0;
     R(st_ww) = ww0;
-    R(st_we) = overall_ratio(m, gear) * ww0;
+    R(st_we) = standing ? R(launch_rpm) * RPM_TO_RAD_S : overall_ratio(m, gear) * ww0;
     R(st_x) = 0.0;
     R(st_energy) = 0.0;
+    R(st_tc) = 1.0;
     R(st_gear) = gear;
     R(st_phase) = 0;
     R(st_phase_time) = 0.0;
-    R(st_locked) = 1.0;
+    R(st_locked) = standing ? 0.0 : 1.0;
+    R(st_launch) = standing ? 1.0 : 0.0;
     R(st_accel) = 0.0;
     Eval e;
     current(m, &e);
@@ -223,7 +265,7 @@ int model_setup(ModelInstance *m) {
 static void update_modes(ModelInstance *m) {
     int gear = (int)R(st_gear), phase = (int)R(st_phase), ng = (int)R(n_gears);
     double tp = R(st_phase_time);
-    if (phase == 0 && gear < ng && R(st_we) >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) {
+    if (phase == 0 && R(st_launch) < 0.5 && gear < ng && R(st_we) >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) {
         phase = 1; tp = 0.0;
     } else if (phase == 1 && tp >= R(shift_open_time)) {
         phase = 2; tp = 0.0; gear += 1;
@@ -250,12 +292,18 @@ static void try_lock(ModelInstance *m, double slip_sign) {
     R(st_locked) = 1.0;
     Eval e;
     current(m, &e);
-    if (fabs(e.T_cl) > e.c * R(clutch_capacity)) { R(st_locked) = 0.0; return; }
+    int launch = R(st_launch) > 0.5;
+    if (fabs(e.T_cl) > (launch ? 1.0 : e.c) * R(clutch_capacity)) { R(st_locked) = 0.0; return; }
     /* stick: put both sides on the common speed (momentum-weighted) */
     double Ie = R(engine_inertia), Iw = R(rear_axle_inertia), eta = R(driveline_efficiency);
     double ww = (Iw * R(st_ww) + eta * N * Ie * R(st_we)) / (Iw + eta * N * N * Ie);
     R(st_ww) = ww;
     R(st_we) = N * ww;
+    /* launch over: the traction-control factor has scaled the clutch so far and scales the throttle
+     * from now on; bumpless, it restarts at the throttle the launch control applied */
+    double cmd = R(throttle_demand);
+    if (launch && R(launch_tc_bumpless) > 0.5 && cmd > 1e-9) R(st_tc) = clamp(e.throttle / clamp(cmd, 1e-9, 1.0), 0.0, 1.0);
+    R(st_launch) = 0.0;
 }
 
 int model_step(ModelInstance *m, double t, double h) {
@@ -267,31 +315,32 @@ int model_step(ModelInstance *m, double t, double h) {
     for (int s = 0; s < n; s++) {
         update_modes(m);
         int gear = (int)R(st_gear), phase = (int)R(st_phase), locked = R(st_locked) > 0.5;
+        int launch = R(st_launch) > 0.5;
         double tp = R(st_phase_time), ap = R(st_accel);
         double N = overall_ratio(m, gear);
-        double y[5], yt[5], k1[5], k2[5], k3[5], k4[5];
+        double y[NY], yt[NY], k1[NY], k2[NY], k3[NY], k4[NY];
         Eval e;
         load_state(m, y);
         double sgn = locked ? 1.0 : slip_direction(m);
-#define DERIV(k, yy, tt) do { evaluate(m, yy, gear, phase, tt, locked, sgn, ap, &e); \
-        k[0] = e.dv; k[1] = e.dww; k[2] = e.dwe; k[3] = e.dx; k[4] = e.denergy; } while (0)
+#define DERIV(k, yy, tt) do { evaluate(m, yy, gear, phase, tt, locked, launch, sgn, ap, &e); \
+        k[0] = e.dv; k[1] = e.dww; k[2] = e.dwe; k[3] = e.dx; k[4] = e.denergy; k[5] = e.dtc; } while (0)
         DERIV(k1, y, tp);
-        for (int i = 0; i < 5; i++) yt[i] = y[i] + 0.5 * dt * k1[i];
+        for (int i = 0; i < NY; i++) yt[i] = y[i] + 0.5 * dt * k1[i];
         DERIV(k2, yt, tp + 0.5 * dt);
-        for (int i = 0; i < 5; i++) yt[i] = y[i] + 0.5 * dt * k2[i];
+        for (int i = 0; i < NY; i++) yt[i] = y[i] + 0.5 * dt * k2[i];
         DERIV(k3, yt, tp + 0.5 * dt);
-        for (int i = 0; i < 5; i++) yt[i] = y[i] + dt * k3[i];
+        for (int i = 0; i < NY; i++) yt[i] = y[i] + dt * k3[i];
         DERIV(k4, yt, tp + dt);
 #undef DERIV
-        for (int i = 0; i < 5; i++) y[i] += dt / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+        for (int i = 0; i < NY; i++) y[i] += dt / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
         if (locked) y[2] = N * y[1];
-        for (int i = 0; i < 5; i++) {
+        for (int i = 0; i < NY; i++) {
             if (!isfinite(y[i])) {
                 model_log(m, "state %d became %g at t = %g s (gear %d, phase %d)", i, y[i], t + s * dt, gear, phase);
                 return 1;
             }
         }
-        R(st_v) = y[0]; R(st_ww) = y[1]; R(st_we) = y[2]; R(st_x) = y[3]; R(st_energy) = y[4];
+        R(st_v) = y[0]; R(st_ww) = y[1]; R(st_we) = y[2]; R(st_x) = y[3]; R(st_energy) = y[4]; R(st_tc) = y[5];
         R(st_phase_time) = tp + dt;
         R(st_accel) = k1[0] / 6.0 + k2[0] / 3.0 + k3[0] / 3.0 + k4[0] / 6.0;
         if (!locked) try_lock(m, sgn);

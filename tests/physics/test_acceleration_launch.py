@@ -1,0 +1,185 @@
+"""Standing start: the launch end of the acceleration experiment (carparam.acceleration), the model's
+standing start from it (carparam.model) and the reference FMU's launch control."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from synthetic_car import R_ROLL, synthetic_doc, synthetic_network, synthetic_parameters
+
+from carparam.acceleration import AccelerationOptions, find_launch_end, plot_standing_start
+from carparam.errors import InputFileError, StageError
+from carparam.model import DoubleTrackModel, LaunchPhase, ModelOptions, parse_model_parameters, solve_acceleration
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C compiler")
+
+DT = 1e-3
+TARGET = 0.08
+
+
+def synthetic_launch(t_lock=2.0, settle=True):
+    """A standing start with a known answer: slip ramps to 0.5 at 0.26 s, then (settle) decays as
+    0.08 + 0.42 exp(-(t - 0.26) / 0.05) while the clutch slips; the clutch locks at t_lock, after which
+    the slip is 0.07. Speed v = 10 t [m/s], distance 5 t^2 [m]."""
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    k = np.where(t < 0.26, 0.5 * t / 0.26, TARGET + 0.42 * np.exp(-(t - 0.26) / 0.05))
+    if not settle:  # the slip stays 0.02 above the target until the lock-up
+        k = np.where(t < 0.26, k, TARGET + 0.02 + 0.4 * np.exp(-(t - 0.26) / 0.05))
+    locked = (t >= t_lock).astype(float)
+    k = np.where(locked > 0, 0.07, k)
+    return t, 10.0 * t, 5.0 * t**2, k, locked
+
+
+def test_launch_ends_when_the_slip_has_settled_at_the_target():
+    t, v, x, k, locked = synthetic_launch()
+    end = find_launch_end(t, v, x, k, locked, slip_target=TARGET, slip_band=0.005, hold_s=0.1)
+    # 0.42 exp(-(t - 0.26) / 0.05) = 0.005  ->  t = 0.26 + 0.05 ln(84), the next sample on the 1 ms grid
+    t_exact = 0.26 + 0.05 * math.log(84.0)
+    assert end.reason == "slip settled"
+    assert t_exact <= end.time_s < t_exact + DT
+    assert_allclose(end.speed_m_s, 10.0 * end.time_s, rtol=1e-12)
+    assert_allclose(end.distance_m, 5.0 * end.time_s**2, rtol=1e-12)
+
+
+def test_launch_ends_at_lock_up_when_the_slip_does_not_settle_before():
+    t, v, x, k, locked = synthetic_launch(t_lock=1.5, settle=False)
+    end = find_launch_end(t, v, x, k, locked, slip_target=TARGET, slip_band=0.005, hold_s=0.1)
+    assert end.reason == "clutch locked"
+    assert_allclose(end.time_s, 1.5, atol=DT / 2)
+    assert_allclose((end.speed_m_s, end.distance_m), (15.0, 11.25), rtol=1e-9)
+    # a hold longer than the settled stretch before the lock-up: the lock-up decides
+    t, v, x, k, locked = synthetic_launch(t_lock=0.55)
+    assert find_launch_end(t, v, x, k, locked, slip_target=TARGET, hold_s=0.1).reason == "clutch locked"
+
+
+def test_launch_end_errors():
+    t, v, x, k, locked = synthetic_launch()
+    with pytest.raises(StageError, match="expected a start from standstill"):
+        find_launch_end(t, v + 1.0, x, k, locked, slip_target=TARGET)
+    with pytest.raises(StageError, match="the launch does not end"):
+        find_launch_end(t, v, x, np.full(t.size, 0.3), np.zeros(t.size), slip_target=TARGET)
+    with pytest.raises(InputFileError, match=r"launch_slip_target = 1\.2; expected a slip ratio"):
+        find_launch_end(t, v, x, k, locked, slip_target=1.2)
+    with pytest.raises(ValueError, match="standing_start = true needs launch_slip_target"):
+        AccelerationOptions(standing_start=True)
+    opts = AccelerationOptions(standing_start=True, launch_slip_target=0.08, start_speed_m_s=35.0)
+    assert opts.run_options(standing_start=True)["standing_start"] == 1.0
+    assert opts.run_options()["standing_start"] == 0.0
+    assert "standing_start" not in opts.filter_options()
+
+
+def test_standing_start_figure(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    t, v, x, k, locked = synthetic_launch()
+    end = find_launch_end(t, v, x, k, locked, slip_target=TARGET)
+    assert plot_standing_start(t, v, end, tmp_path / "s.png").stat().st_size > 1000
+
+
+# ----------------------------------------------------------------------------- the model
+
+
+def _model(launch=None):
+    p = synthetic_parameters()
+    if launch is not None:
+        p = dataclasses.replace(p, launch=launch)
+    return DoubleTrackModel(p, ModelOptions())
+
+
+def test_model_standing_start_begins_at_the_measured_launch_end():
+    """t(v) = t_L + t_quasi-steady(v_L -> v): the run with a launch equals a run without it started at
+    v_L, shifted by t_L (and its distance by s_L)."""
+    launch = LaunchPhase(time_s=0.5, speed_m_s=6.0, distance_m=1.4)
+    with_launch = solve_acceleration(_model(launch), start_speed_m_s=0.0)
+    from_vl = solve_acceleration(_model(), start_speed_m_s=6.0)
+    assert with_launch.time_s[0] == 0.0 and with_launch.speed_m_s[0] == 0.0
+    assert_allclose(with_launch.time_s[1:], 0.5 + from_vl.time_s, rtol=0, atol=1e-9)
+    assert_allclose(with_launch.speed_m_s[1:], from_vl.speed_m_s, rtol=0, atol=0)
+    assert_allclose(with_launch.distance_m[1:], 1.4 + from_vl.distance_m, rtol=0, atol=1e-9)
+    for v in (20.0, 40.0, 60.0):
+        assert_allclose(with_launch.time_to_speed(v), 0.5 + from_vl.time_to_speed(v), atol=1e-9)
+    # below v_L the launch's chord: mean acceleration v_L / t_L
+    assert_allclose(with_launch.time_to_speed(3.0), 0.25, atol=1e-12)
+    # a rolling start ignores the launch
+    rolling = solve_acceleration(_model(launch), start_speed_m_s=6.0)
+    assert_allclose(rolling.time_s, from_vl.time_s, atol=0)
+
+
+def _doc_with_launch(**keys):
+    doc = synthetic_doc()
+    units = {"launch_time": "s", "launch_speed": "m/s", "launch_distance": "m"}
+    doc["stages"]["acceleration"] = {k: {"value": v, "unit": units[k]} for k, v in keys.items()}
+    return doc
+
+
+def test_workbook_launch_keys_are_read_and_checked():
+    net = synthetic_network()
+    p = parse_model_parameters(_doc_with_launch(launch_time=0.5, launch_speed=6.0, launch_distance=1.4), network=net)
+    assert p.launch == LaunchPhase(0.5, 6.0, 1.4)
+    none = parse_model_parameters(synthetic_doc(), network=net)
+    assert none.launch is None
+    assert any("no launch in the workbook" in a for a in none.assumptions)
+    with pytest.raises(StageError, match=r"stages\.acceleration\.launch_time = -0\.1 s; expected >= 0"):
+        parse_model_parameters(_doc_with_launch(launch_time=-0.1, launch_speed=6.0, launch_distance=1.4), network=net)
+    # the synthetic car's first upshift: 100 rad/s x R_e
+    first = 100.0 * R_ROLL
+    with pytest.raises(StageError, match=r"stages\.acceleration\.launch_speed = 40\.0 m/s; expected below the first"):
+        parse_model_parameters(_doc_with_launch(launch_time=2.0, launch_speed=40.0, launch_distance=40.0), network=net)
+    assert 40.0 > first
+    with pytest.raises(StageError, match=r"has launch_time, launch_speed but not launch_distance"):
+        parse_model_parameters(_doc_with_launch(launch_time=0.5, launch_speed=6.0), network=net)
+
+
+# ----------------------------------------------------------------------------- the reference FMU
+
+
+@pytest.fixture(scope="module")
+def acceleration_fmu(tmp_path_factory):
+    pytest.importorskip("refcar.fmubuild")
+    from refcar.acceleration import build_reference_fmu
+
+    return build_reference_fmu(tmp_path_factory.mktemp("launch_fmu") / "acceleration.fmu")
+
+
+def _run(path, **start):
+    from carparam.fmu import simulate_fmu
+
+    out = ["vehicle_speed", "slip_ratio", "clutch_locked", "launch_active", "traction_control", "gear", "distance"]
+    return simulate_fmu(str(path), start_values=start, stop_time=8.0, step_size=1e-3, output=out)
+
+
+def _time_between(r, v1, v2):
+    """Time from the first crossing of v1 to the first crossing of v2 [s] (1 ms samples)."""
+    t, v = r["time"], r["vehicle_speed"]
+    assert v.max() > v2
+    return float(t[np.argmax(v >= v2)] - t[np.argmax(v >= v1)])
+
+
+@needs_gcc
+def test_fmu_standing_start_with_an_instant_clutch_and_no_traction_control_approaches_the_rolling_run(
+    acceleration_fmu,
+):
+    # grip not limiting (LMUX 3): without traction control the tyres do not spin up (with the
+    # reference grip both runs spin their wheels, the standing start upshifting on the spinning wheels)
+    grip = {"tyre_LMUX": 3.0}
+    rolling = _run(acceleration_fmu, vehicle_speed_start=20.0, **grip)
+    ideal = _run(acceleration_fmu, standing_start=1.0, launch_clutch_time=1e-4, tc_gain=0.0, **grip)
+    assert ideal["vehicle_speed"][0] == 0.0 and ideal["launch_active"][0] == 1.0
+    assert np.all(ideal["traction_control"] == 1.0)  # gain 0: the factor never leaves 1
+    i_lock = int(np.argmax(ideal["clutch_locked"] > 0.5))
+    assert ideal["vehicle_speed"][i_lock] < 20.0 and ideal["launch_active"][i_lock] == 0.0
+    # past the launch both are the same car: the same time from 25 to 55 m/s (four upshifts)
+    a, b = _time_between(rolling, 25.0, 55.0), _time_between(ideal, 25.0, 55.0)
+    assert_allclose(b, a, rtol=2e-3)
+    # the default launch (0.6 s clutch ramp, traction control at slip 0.08) holds the slip at the target
+    launch = _run(acceleration_fmu, standing_start=1.0)
+    slipping = (launch["time"] > 0.7) & (launch["launch_active"] > 0.5)
+    assert slipping.sum() > 100
+    assert_allclose(launch["slip_ratio"][slipping], 0.08, atol=0.005)
+    assert np.all(np.diff(launch["gear"][launch["launch_active"] > 0.5]) == 0)  # no upshift in the launch
