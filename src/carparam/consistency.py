@@ -7,7 +7,9 @@ metric, the reference value, the model value and the relative error ``(model - r
 * ``accel_time_0_100_kmh``, ``accel_time_0_200_kmh``, ``accel_time_0_250_kmh`` [s]: from standstill
   (the reference run's first sample) to the speed, full throttle; where the reference publishes its
   traction control's slip cap (``acceleration_tc_slip_target``), the model's driven tyres are held
-  to it too (``ModelOptions.drive_slip_limit``);
+  to it too (``ModelOptions.drive_slip_limit``); where the workbook has the acceleration
+  experiment's measured launch (``acceleration.launch_time`` / ``launch_speed`` /
+  ``launch_distance``), the model's standing start begins at its end (``solve_acceleration``);
 * ``braking_distance_250_50_kmh`` [m]: from 250 to 50 km/h at the reference's line pressure, the
   model braking from the reference's start speed;
 * ``ay_max_<v>_kmh`` [m/s2] for every reference cornering speed: steady state, the speed held
