@@ -69,6 +69,8 @@ STATIC_PUBLISHES = (
     "weight_distribution_front",
     "wheel_spin_inertia_front",
     "wheel_spin_inertia_rear",
+    "ride_height_x_front",
+    "ride_height_x_rear",
 )
 
 DEFAULTS: dict[str, Any] = {
@@ -229,7 +231,12 @@ class StaticStage(Stage[StaticOptions]):
     publishes = STATIC_PUBLISHES
     reads_stage_results = True
     #: besides the ``vehicle:`` start values of the static mapping (keyed through it)
-    vehicle_values = ("front.wheel_spin_inertia", "rear.wheel_spin_inertia")
+    vehicle_values = (
+        "front.wheel_spin_inertia",
+        "rear.wheel_spin_inertia",
+        "chassis.ride_height_front_x",
+        "chassis.ride_height_rear_x",
+    )
     Options = StaticOptions
 
     def run(self, inputs: StageInputs, options: StaticOptions) -> StageResult:
@@ -252,6 +259,16 @@ class StaticStage(Stage[StaticOptions]):
                 "kg.m2",
                 f"spin inertia of one {axle} wheel (tyre, rim, disc, hub) about its axle",
                 "vehicle XML",
+            )
+        # where the ride heights are measured (the aero map's inputs), from the front axle: the
+        # lap-time model moves them with the body's heave and pitch between the axles
+        front_x = 0.5 * (final["wheel_centre_fl_x"] + final["wheel_centre_fr_x"])
+        for axle in ("front", "rear"):
+            params[f"ride_height_x_{axle}"] = ParameterValue(
+                float(car.vehicle[f"chassis.ride_height_{axle}_x"]) - front_x,
+                "m",
+                f"{axle} ride-height reference point behind the front axle",
+                "vehicle XML, static experiment (front wheel-centre x)",
             )
         if set(params) != set(self.publishes):  # the declared list that other mappings are checked against
             raise StageError(

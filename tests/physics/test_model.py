@@ -209,6 +209,38 @@ def test_ride_heights_from_downforce_through_heave_corner_and_tyre_rates():
     assert_allclose(st.drag_n, q * 1.0)
 
 
+def test_ride_heights_are_read_at_their_reference_points_between_the_axles():
+    # reference points 0.3 m behind the front axle and 0.3 m ahead of the rear one (L = 3 m): the
+    # rigid body's drop there is 0.9 / 0.1 of the drops at the two axles (hand formula as above)
+    doc = synthetic_doc()
+    for axle, x in (("front", 0.3), ("rear", 2.7)):
+        doc["stages"]["static"][f"ride_height_x_{axle}"] = {"value": x, "unit": "m"}
+    st = model(doc, rolling_resistance=0.0, ride_height_points=True).state(50.0, 0.0, 0.0)
+    q = 0.5 * 1.2 * 50.0**2
+    d_pitch = q * 1.0 * H / L
+    drop = {}
+    for axle, dfz in (("front", q * 1.2 - d_pitch), ("rear", q * 1.6 + d_pitch)):
+        drop[axle] = dfz / (2 * (K_SPRING[axle] + 2 * K_HEAVE[axle])) + dfz / (2 * K_TYRE)
+    assert_allclose(st.ride_height_front, 0.03 - (0.9 * drop["front"] + 0.1 * drop["rear"]), rtol=1e-9)
+    assert_allclose(st.ride_height_rear, 0.05 - (0.1 * drop["front"] + 0.9 * drop["rear"]), rtol=1e-9)
+    # the option off (the default): the ride heights move with the axles, points or not
+    off = model(doc, rolling_resistance=0.0).state(50.0, 0.0, 0.0)
+    assert_allclose(off.ride_height_front, 0.03 - drop["front"], rtol=1e-9)
+    assert_allclose(off.ride_height_rear, 0.05 - drop["rear"], rtol=1e-9)
+    # a workbook without the points says so, and cannot run the option
+    assert any("ride-height reference points" in a for a in synthetic_parameters().assumptions)
+    with pytest.raises(ValueError, match=r"ride_height_points needs stages\.static\.ride_height_x_front"):
+        model(ride_height_points=True)
+
+
+def test_ride_height_reference_point_far_outside_the_wheelbase_is_refused():
+    doc = synthetic_doc()
+    for axle, x in (("front", 0.3), ("rear", 7.0)):
+        doc["stages"]["static"][f"ride_height_x_{axle}"] = {"value": x, "unit": "m"}
+    with pytest.raises(StageError, match=r"stages\.static\.ride_height_x_rear = 7\.0 m; expected a reference point"):
+        synthetic_parameters(doc)
+
+
 def test_spring_uses_the_motion_ratio_the_workbook_pairs_it_with():
     doc = synthetic_doc()
     doc["stages"]["suspension"]["spring_motion_ratio_front"] = {"value": 0.8, "unit": "1"}

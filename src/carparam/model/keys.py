@@ -82,6 +82,16 @@ def _static() -> list[ModelKey]:
         )
         for axle in ("front", "rear")
     ]
+    out += [
+        ModelKey(
+            "static",
+            f"ride_height_x_{axle}",
+            ("m",),
+            f"static stage (vehicle XML chassis.ride_height_{axle}_x, behind the front axle)",
+            required=False,
+        )
+        for axle in ("front", "rear")
+    ]
     return out
 
 

@@ -210,6 +210,10 @@ class ModelParameters:
         Roll-centre heights [m] (0, ground level, where the workbook does not carry them).
     wheel_spin_inertia_front_kgm2, wheel_spin_inertia_rear_kgm2 : float
         Spin inertia per wheel [kg.m2] (0 where the workbook does not carry it).
+    ride_height_x_front_m, ride_height_x_rear_m : float or None
+        Where the ride heights are measured (the aero network's inputs): the reference points'
+        distance behind the front axle [m]; None where the workbook does not carry them
+        (``ModelOptions.ride_height_points`` then cannot be used).
     engine_inertia_kgm2 : float
         Engine-side rotating inertia [kg.m2] (0 where absent).
     overall_ratios : tuple of float
@@ -254,6 +258,8 @@ class ModelParameters:
     roll_centre_height_rear_m: float = 0.0
     wheel_spin_inertia_front_kgm2: float = 0.0
     wheel_spin_inertia_rear_kgm2: float = 0.0
+    ride_height_x_front_m: float | None = None
+    ride_height_x_rear_m: float | None = None
     engine_inertia_kgm2: float = 0.0
     overall_ratios: tuple = ()
     assumptions: tuple = ()
@@ -586,6 +592,22 @@ def parse_model_parameters(
     ]
     if None in wheel_i:
         assumptions.append("no wheel spin inertia in the workbook: wheels without rotating inertia")
+    rh_x = [
+        v("static", f"ride_height_x_{a}") if ("static", f"ride_height_x_{a}") in vals else None
+        for a in ("front", "rear")
+    ]
+    for axle, x in zip(("front", "rear"), rh_x):
+        if x is not None and not -L <= x <= 2.0 * L:
+            raise StageError(
+                f"{where}: stages.static.ride_height_x_{axle} = {x!r} m; expected a reference point within "
+                f"one wheelbase ({L!r} m) of the axles, measured rearward from the front axle"
+            )
+    if None in rh_x:
+        rh_x = [None, None]
+        assumptions.append(
+            "no ride-height reference points in the workbook: each ride height moves with the axle below it "
+            "(ModelOptions.ride_height_points unavailable)"
+        )
     drive_keys = [("engine", k) for k in ("engine_inertia", "gear_ratios", "final_drive", "primary_ratio")]
     if all(k in vals for k in drive_keys):
         ratios = tuple(
@@ -634,6 +656,8 @@ def parse_model_parameters(
         roll_centre_height_rear_m=cast(float, rc[1]),
         wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0,
         wheel_spin_inertia_rear_kgm2=wheel_i[1] or 0.0,
+        ride_height_x_front_m=rh_x[0],
+        ride_height_x_rear_m=rh_x[1],
         engine_inertia_kgm2=engine_i,
         overall_ratios=ratios,
         assumptions=tuple(assumptions),

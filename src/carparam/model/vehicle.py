@@ -13,7 +13,10 @@ iteration (``ModelOptions.iterations``):
    acceleration ``ax_b = ax cos(beta) + ay sin(beta)`` (with body slip the turn has a body-x part) and
    the drag's pitch moment, the drag acting at the CoG height;
 3. ride heights: the axle's load change over its heave rate (corner springs through the corner MR,
-   heave spring through the heave MR, at the current travel) in series with the two tyres;
+   heave spring through the heave MR, at the current travel) in series with the two tyres gives the
+   body's drop at each axle; with ``ride_height_points`` the ride heights are read at their
+   reference points (the workbook's ``ride_height_x_front/rear`` behind the front axle), linear
+   between the axles (a rigid body), else each moves with the axle below it;
 4. lateral transfer per axle: geometric ``m_axle ay h_rc / t`` through its roll centre plus elastic
    ``K_axle / (K_f + K_r) * m ay (h - h_axis) / t_axle`` from each axle's roll stiffness (corner springs
    ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres ``k_t t^2 / 2``), ``h_axis``
@@ -93,6 +96,14 @@ class ModelOptions:
         The driven wheels' torque lever (loaded radius) shrinks with the axle's load above the static
         one, ``R_l = R_l,static - (Fz - Fz,static) / k_t`` with the tyre's vertical rate (False: the
         static loaded radius at every load).
+    ride_height_points : bool
+        Read the ride heights at the workbook's reference points (``static.ride_height_x_front/rear``,
+        the aero map's inputs), linear between the body's drops at the two axles (False: each ride
+        height moves with the axle below it). Off by default: on f3-ref it puts the straight-line
+        ride heights, drag and downforce on the reference's (0.15 mm, 1 N, 3 N at 240 km/h) and
+        0-250 km/h from -1.47 % to -0.94 %, but ay_max at 240 km/h from +0.52 % to +1.54 %: the
+        model's smaller body slip at the cornering limit, which the front downforce error had
+        hidden, then shows (docs/consistency.md, "What is left at 0-250 km/h").
     drive_slip_limit : float or None
         Largest driven-wheel slip ratio a traction control allows [-]: the driven tyres then deliver at
         most ``Fx(kappa_limit) / Fx(kappa_peak)`` of their peak (None or a value at or above the
@@ -115,6 +126,7 @@ class ModelOptions:
     track_yaw: bool = True
     wheel_slip: bool = True
     loaded_radius: bool = True
+    ride_height_points: bool = False
     drive_slip_limit: float | None = None
     iterations: int = 5
 
@@ -229,6 +241,17 @@ class DoubleTrackModel:
             if lim is None or lim >= k_peak
             else float(rear.longitudinal_shape(lim) / rear.longitudinal_shape(k_peak))
         )
+        # ride-height reference points as fractions of the wheelbase behind the front axle
+        xf, xr = p.ride_height_x_front_m, p.ride_height_x_rear_m
+        self._rh_xi = (0.0, 1.0)
+        if self.options.ride_height_points:
+            if xf is None or xr is None:
+                raise ValueError(
+                    f"{p.source or 'the workbook'}: ModelOptions.ride_height_points needs stages.static."
+                    "ride_height_x_front and ride_height_x_rear (the static stage publishes them); "
+                    "the workbook has not both"
+                )
+            self._rh_xi = (xf / p.wheelbase_m, xr / p.wheelbase_m)
         net = p.aero
         self._net_lo, self._net_hi = net.input_min, net.input_max
         self._iout = [list(net.output_names).index(n) for n in ("Cx", "Czf", "Czr")]
@@ -374,8 +397,11 @@ class DoubleTrackModel:
                 kf_heave, kr_heave = 2.0 * (kwf + khf), 2.0 * (kwr + khr)
                 zf = (Ff - Wf) / kf_heave
                 zr = (Fr - Wr) / kr_heave
-                rhf = p.ride_height_front_m - zf - (Ff - Wf) / (2.0 * ktf)
-                rhr = p.ride_height_rear_m - zr - (Fr - Wr) / (2.0 * ktr)
+                # the body's drop at each axle (springs and tyres), then at the reference points
+                sf = zf + (Ff - Wf) / (2.0 * ktf)
+                sr = zr + (Fr - Wr) / (2.0 * ktr)
+                rhf = p.ride_height_front_m - sf - (sr - sf) * self._rh_xi[0]
+                rhr = p.ride_height_rear_m - sf - (sr - sf) * self._rh_xi[1]
             # roll: each axle's springs + ARB in series with its tyres
             kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf**2 / 2.0))
             kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr**2 / 2.0))
