@@ -223,12 +223,18 @@ def test_ride_heights_are_read_at_their_reference_points_between_the_axles():
         drop[axle] = dfz / (2 * (K_SPRING[axle] + 2 * K_HEAVE[axle])) + dfz / (2 * K_TYRE)
     assert_allclose(st.ride_height_front, 0.03 - (0.9 * drop["front"] + 0.1 * drop["rear"]), rtol=1e-9)
     assert_allclose(st.ride_height_rear, 0.05 - (0.1 * drop["front"] + 0.9 * drop["rear"]), rtol=1e-9)
-    # the option off (the default): the ride heights move with the axles, points or not
-    off = model(doc, rolling_resistance=0.0).state(50.0, 0.0, 0.0)
+    # the default reads them where the workbook has them
+    auto = model(doc, rolling_resistance=0.0).state(50.0, 0.0, 0.0)
+    assert_allclose(auto.ride_height_front, st.ride_height_front, rtol=1e-12)
+    # the option off: the ride heights move with the axles, points or not
+    off = model(doc, rolling_resistance=0.0, ride_height_points=False).state(50.0, 0.0, 0.0)
     assert_allclose(off.ride_height_front, 0.03 - drop["front"], rtol=1e-9)
     assert_allclose(off.ride_height_rear, 0.05 - drop["rear"], rtol=1e-9)
-    # a workbook without the points says so, and cannot run the option
+    # a workbook without the points says so (the default then reads at the axles), and cannot run
+    # the option switched on
     assert any("ride-height reference points" in a for a in synthetic_parameters().assumptions)
+    plain = model(rolling_resistance=0.0).state(50.0, 0.0, 0.0)
+    assert_allclose(plain.ride_height_front, 0.03 - drop["front"], rtol=1e-9)
     with pytest.raises(ValueError, match=r"ride_height_points needs stages\.static\.ride_height_x_front"):
         model(ride_height_points=True)
 

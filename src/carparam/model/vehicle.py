@@ -96,14 +96,16 @@ class ModelOptions:
         The driven wheels' torque lever (loaded radius) shrinks with the axle's load above the static
         one, ``R_l = R_l,static - (Fz - Fz,static) / k_t`` with the tyre's vertical rate (False: the
         static loaded radius at every load).
-    ride_height_points : bool
+    ride_height_points : bool or None
         Read the ride heights at the workbook's reference points (``static.ride_height_x_front/rear``,
         the aero map's inputs), linear between the body's drops at the two axles (False: each ride
-        height moves with the axle below it). Off by default: on f3-ref it puts the straight-line
-        ride heights, drag and downforce on the reference's (0.15 mm, 1 N, 3 N at 240 km/h) and
-        0-250 km/h from -1.47 % to -0.94 %, but ay_max at 240 km/h from +0.52 % to +1.54 %: the
-        model's smaller body slip at the cornering limit, which the front downforce error had
-        hidden, then shows (docs/consistency.md, "What is left at 0-250 km/h").
+        height moves with the axle below it). None (default): at the points where the workbook has
+        them, else at the axles (listed in ``ModelParameters.assumptions``); True: the points, an
+        error without them. On f3-ref the points put the straight-line ride heights, drag and
+        downforce on the reference's (0.15 mm, 1 N, 3 N at 240 km/h) and 0-250 km/h from -1.47 % to
+        -0.94 %; ay_max at 240 km/h goes from +0.52 % to +1.54 %: the model's smaller body slip at the
+        cornering limit, which the front downforce error had hidden, then shows
+        (docs/consistency.md, "What is left at 0-250 km/h").
     drive_slip_limit : float or None
         Largest driven-wheel slip ratio a traction control allows [-]: the driven tyres then deliver at
         most ``Fx(kappa_limit) / Fx(kappa_peak)`` of their peak (None or a value at or above the
@@ -126,7 +128,7 @@ class ModelOptions:
     track_yaw: bool = True
     wheel_slip: bool = True
     loaded_radius: bool = True
-    ride_height_points: bool = False
+    ride_height_points: bool | None = None
     drive_slip_limit: float | None = None
     iterations: int = 5
 
@@ -244,7 +246,10 @@ class DoubleTrackModel:
         # ride-height reference points as fractions of the wheelbase behind the front axle
         xf, xr = p.ride_height_x_front_m, p.ride_height_x_rear_m
         self._rh_xi = (0.0, 1.0)
-        if self.options.ride_height_points:
+        use_points = self.options.ride_height_points
+        if use_points is None:  # default: the points where the workbook has them
+            use_points = xf is not None and xr is not None
+        if use_points:
             if xf is None or xr is None:
                 raise ValueError(
                     f"{p.source or 'the workbook'}: ModelOptions.ride_height_points needs stages.static."
