@@ -263,7 +263,7 @@ def measure(args) -> dict:
         dep = _api(lambda c: c.read_deployment_by_name("full-car/on-change"))
         flt = DeploymentFilter(id=DeploymentFilterId(any_=[dep.id]))
         seen = {r.id for r in _api(lambda c: c.read_flow_runs(deployment_filter=flt))}
-        lat, lat_run, recomputed = [], [], []
+        lat, lat_run, recomputed, lat_created, lat_started = [], [], [], [], []
         xml = car / "vehicle.xml"
         friction = "0.45"
         for i in range(args.edits):
@@ -287,10 +287,18 @@ def measure(args) -> dict:
             fr = _wait(run.id)
             assert fr.state.type.value == "COMPLETED", fr.state.message
             lat.append((fr.end_time - t_edit).total_seconds())
+            lat_created.append((fr.created - t_edit).total_seconds())  # watcher + event + automation
+            lat_started.append((fr.start_time - fr.created).total_seconds())  # worker poll + process start
             lat_run.append((fr.end_time - fr.start_time).total_seconds())
             states = _task_states(run.id)
             recomputed.append(sorted(k for k, v in states.items() if v == "Completed" and k != "write-outputs"))
-        result.update(latency=lat, latency_flow_run=lat_run, recomputed=recomputed)
+        result.update(
+            latency=lat,
+            latency_flow_run=lat_run,
+            latency_created=lat_created,
+            latency_started=lat_started,
+            recomputed=recomputed,
+        )
         result["process_start_s"] = {
             "import prefect": _process_start_s("import prefect"),
             "import flows.full_car": _process_start_s("import flows.full_car"),
@@ -317,6 +325,12 @@ def _print_one(r: dict) -> None:
         f"{'  of which the flow run itself [s]':<40} {statistics.median(lat_run):>8.2f} {min(lat_run):>8.2f} "
         f"{max(lat_run):>8.2f}"
     )
+    for label, key in (
+        ("  edit -> run created (watcher, event) [s]", "latency_created"),
+        ("  created -> flow running (worker) [s]", "latency_started"),
+    ):
+        x = r[key]
+        print(f"{label:<40} {statistics.median(x):>8.2f} {min(x):>8.2f} {max(x):>8.2f}")
     print(f"  stages recomputed per edit: {r['recomputed'][0]}")
     for what, t in r["process_start_s"].items():
         print(f"  fresh interpreter + {what}: {t:.2f} s (median of 3)")
@@ -335,6 +349,11 @@ def _print_side_by_side(before: dict, after: dict, ref: str) -> None:
         f"{'XML edit -> run finished, median':<36} {med(before['latency_flow_run']):>10.2f} "
         f"{med(after['latency_flow_run']):>10.2f} {med(before['latency']):>10.2f} {med(after['latency']):>10.2f}"
     )
+    for label, key in (
+        ("  of which edit -> run created", "latency_created"),
+        ("  created -> running", "latency_started"),
+    ):
+        print(f"{label:<36} {'':>21} {med(before[key]):>10.2f} {med(after[key]):>10.2f}")
     for name, r in (("before", before), ("after", after)):
         print(
             f"  {name}: edit-to-finished min {min(r['latency']):.2f} max {max(r['latency']):.2f} s (n={len(r['latency'])}); "

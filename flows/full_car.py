@@ -218,12 +218,20 @@ def full_car(
 
 @contextlib.contextmanager
 def _workers(n_jobs: int, dask_address: str | None):
-    """One pool of FMU worker processes for the whole run, shared by every stage that fans out."""
+    """One pool of FMU worker processes for the whole run, shared by every stage that fans out.
+
+    Started on first use: a run whose FMU stages all come from the cache (an XML edit that touches
+    braking only) never pays for the workers' start.
+    """
     if n_jobs <= 1 or dask_address:
         yield None
         return
-    with FmuPool(n_jobs) as pool, use_pool(pool):
-        yield pool
+    pool = FmuPool(n_jobs, start=False)
+    try:
+        with use_pool(pool):
+            yield pool
+    finally:
+        pool.close()
 
 
 def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> list[dict]:

@@ -43,6 +43,7 @@ from carparam.model import (
     solve_braking,
     solve_max_lateral,
 )
+from carparam.model.solvers import bracketed_root
 
 NO_AERO = dict(aero=False, rolling_resistance=0.0, steer_projection=False, body_slip_frame=False)
 #: wheels without slip and without tyre deflection under load (the hand formulas' rigid wheel)
@@ -411,3 +412,47 @@ def test_read_from_an_output_folder_takes_the_traction_sheet_and_network_file(tm
     with pytest.raises(StageError, match=r"stages\.traction\.wheel_speed missing"):
         (tmp_path / "parameters.xlsx").unlink()
         read_model_parameters(tmp_path)
+
+
+# --- the limit search ---------------------------------------------------------------------------
+def test_bracketed_root_finds_a_known_root_superlinearly_within_the_bracket_tolerance():
+    roots = np.array([2.0 ** (1 / 3), 3.0 ** (1 / 3), 0.5])
+    calls = []
+
+    def f(idx, x):  # the points' own constants, whatever subset is still active
+        calls.append(len(idx))
+        return x**3 - np.array([2.0, 3.0, 0.125])[idx]
+
+    lo, hi = np.zeros(3), np.full(3, 80.0)
+    tol = 80.0 / 2**36
+    lo, hi = bracketed_root(f, lo, hi, f(np.arange(3), lo), f(np.arange(3), hi), tol)
+    assert np.all(lo <= roots) and np.all(roots <= hi) and np.all(hi - lo <= tol)
+    # bisection needs 36 evaluations for this bracket; the cubic is smooth: far fewer (2 were the ends)
+    assert len(calls) - 2 <= 20
+
+
+def test_bracketed_root_on_a_step_is_never_slower_than_bisection_plus_one():
+    # usage jumping at the limit (a lifted wheel: infinite beyond it)
+    def f(idx, x):
+        return np.where(x <= 1.234567, -0.5, np.inf)
+
+    calls = []
+
+    def g(idx, x):
+        calls.append(1)
+        return f(idx, x)
+
+    tol = 80.0 / 2**36
+    lo, hi = bracketed_root(g, np.zeros(1), np.full(1, 80.0), np.array([-0.5]), np.array([np.inf]), tol)
+    assert lo[0] <= 1.234567 < hi[0] and hi[0] - lo[0] <= tol
+    assert len(calls) <= 36 + 1
+
+
+def test_limit_of_a_point_does_not_depend_on_its_batch():
+    m = model()
+    v = np.array([15.0, 35.0, 60.0])
+    th = np.array([0.3, np.pi / 2, 2.8])
+    rho, _ = limit_acceleration(m, v, th)
+    for k in range(3):
+        one, _ = limit_acceleration(m, v[k : k + 1], th[k : k + 1])
+        assert one[0] == rho[k]

@@ -3,11 +3,14 @@
 Method: every limit is the largest acceleration magnitude ``rho`` along a direction ``theta`` of the
 (ax, ay) plane, ``(ax, ay) = rho (cos theta, sin theta)``, for which the quasi-steady state of
 :class:`~carparam.model.vehicle.DoubleTrackModel` has every tyre, the traction curve and the brakes
-within their limits (usage <= 1). It is found by a vectorised bisection on ``rho`` over all speeds and
-directions at once (each step one batched state solve, the aero network evaluated in one call), not
-by an NLP per point: the limit is a scalar root of a monotone usage in ``rho``, so bisection is
-robust (no starting point, no failed solves) and its error is known (``rho_max / 2**n``). With
-steer and body slip solved inside the state, force and yaw-moment balance hold at every point.
+within their limits (usage <= 1). It is found by a vectorised bracketing root search on ``rho`` over
+all speeds and directions at once (each step one batched state solve of the points not yet converged,
+the aero network evaluated in one call), not by an NLP per point: the limit is a scalar root of a
+monotone usage in ``rho``, so a bracketing method is robust (no starting point, no failed solves) and
+its error is known: the ITP method (interpolation, truncation, projection), never more than one step
+beyond bisection's count for the same bracket ``rho_max / 2**n`` and superlinear where the usage is
+smooth (about 12 state solves per point instead of 36). With steer and body slip solved inside the
+state, force and yaw-moment balance hold at every point.
 
 * straight-line acceleration: ``dv/dt = ax_max(v)`` (theta = 0: traction-, power- and grip-limited),
   integrated from a start speed with RK4; an upshift interrupts traction for the workbook's shift time;
@@ -29,6 +32,7 @@ from carparam.model.vehicle import DoubleTrackModel, VehicleState
 
 __all__ = [
     "limit_acceleration",
+    "bracketed_root",
     "top_speed",
     "AccelerationRun",
     "BrakingRun",
@@ -44,11 +48,63 @@ __all__ = [
 #: solver defaults (one place)
 DEFAULTS: dict[str, Any] = {
     "rho_max_m_s2": 80.0,  # upper bracket of the bisection [m/s2]
-    "bisection_steps": 36,  # error rho_max / 2**36 ~ 1e-9 m/s2
+    "bisection_steps": 36,  # bracket (error) rho_max / 2**36 ~ 1e-9 m/s2 of the limit search
     "speed_max_m_s": 150.0,  # upper bracket of the top-speed search [m/s]
     "acceleration_dt_s": 0.005,  # RK4 step of the acceleration run [s]
     "braking_speed_step_m_s": 0.1,
 }
+
+
+def bracketed_root(excess, lo, hi, f_lo, f_hi, tol: float):
+    """Vectorised ITP root search (interpolate, truncate, project; Oliveira & Takahashi 2020).
+
+    Regula falsi nudged towards the midpoint by ``delta = k1 w**2`` (so that both ends of the
+    bracket converge) and kept within a shrinking ball around it, so that it never needs more than
+    one step beyond bisection's count for the same final bracket, and converges superlinearly where
+    ``excess`` is smooth. An infinite excess (e.g. a lifted wheel) makes that point's step a
+    bisection.
+
+    Parameters
+    ----------
+    excess : callable
+        ``excess(idx, x)`` -> the function at ``x`` for the points ``idx`` (an index array); <= 0 is
+        the feasible (lower) side, increasing in ``x``.
+    lo, hi, f_lo, f_hi : ndarray
+        Bracket per point with ``f_lo <= 0 < f_hi`` (modified in place).
+    tol : float
+        Final bracket width.
+
+    Returns
+    -------
+    lo, hi : ndarray
+        The final bracket: ``lo`` feasible, ``hi - lo <= tol`` (``lo == hi`` where the root itself
+        was hit).
+    """
+    k1, eps = 0.2 / float(np.max(hi - lo, initial=tol)), 0.5 * tol
+    n_max = int(np.ceil(np.log2(max(float(np.max(hi - lo, initial=tol)) / tol, 1.0)))) + 1
+    active = np.nonzero(hi - lo > tol)[0]
+    for j in range(n_max + 1):
+        if active.size == 0:
+            break
+        a_lo, a_hi, fl, fh = lo[active], hi[active], f_lo[active], f_hi[active]
+        w = a_hi - a_lo
+        mid = 0.5 * (a_lo + a_hi)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            x_f = (a_hi * fl - a_lo * fh) / (fl - fh)
+        x_f = np.where(np.isfinite(x_f), x_f, mid)
+        sigma = np.sign(mid - x_f)
+        delta = np.maximum(k1 * w**2, 0.05 * tol)  # (floored: a step of rounding size would stall)
+        x_t = np.where(delta <= np.abs(mid - x_f), x_f + sigma * delta, mid)
+        r = np.maximum(eps * 2.0 ** (n_max - j) - 0.5 * w, 0.0)
+        x = np.where(np.abs(x_t - mid) <= r, x_t, mid - sigma * r)
+        fx = excess(active, x)
+        feas = fx <= 0.0
+        lo[active], f_lo[active] = np.where(feas, x, a_lo), np.where(feas, fx, fl)
+        hi[active], f_hi[active] = np.where(feas, a_hi, x), np.where(feas, fh, fx)
+        exact = fx == 0.0  # the root itself (feasible): nothing left to narrow
+        hi[active[exact]] = x[exact]
+        active = active[(hi[active] - lo[active]) > tol]
+    return lo, hi
 
 
 def limit_acceleration(
@@ -62,6 +118,12 @@ def limit_acceleration(
 ) -> tuple[np.ndarray, VehicleState]:
     """Largest acceleration magnitude along direction ``theta_rad`` at speed ``v_m_s`` (broadcast).
 
+    The root of ``usage(rho) = 1`` (usage monotone in ``rho``) is bracketed in ``[0, rho_max]`` and
+    narrowed by :func:`bracketed_root` until the bracket is narrower than ``rho_max / 2**steps``, the
+    error bound of ``steps`` plain bisections, in about a third of their state solves. Every point
+    iterates on its own (converged points drop out), so a point's result does not depend on the batch
+    it is solved in.
+
     Parameters
     ----------
     model : DoubleTrackModel
@@ -73,39 +135,47 @@ def limit_acceleration(
         The traction curve limits the drive force (False: the speed is held whatever the power; the
         driven tyres still carry the drive force). In braking directions it never limits (above the
         top speed the car coasts).
+    rho_max : float, optional
+        Upper end of the bracket [m/s2] (default ``DEFAULTS["rho_max_m_s2"]``).
+    steps : int, optional
+        The tolerance is ``rho_max / 2**steps`` [m/s2] (default ``DEFAULTS["bisection_steps"]``).
 
     Returns
     -------
     rho : ndarray
-        Limit magnitude [m/s2]; 0 where even (0, 0) is infeasible (above top speed).
+        Limit magnitude [m/s2]; 0 where even (0, 0) is infeasible (above top speed). Feasible: the
+        lower end of the final bracket.
     state : VehicleState
         The state at the limit.
     """
     rho_max = DEFAULTS["rho_max_m_s2"] if rho_max is None else rho_max
     steps = DEFAULTS["bisection_steps"] if steps is None else steps
+    tol = rho_max / 2.0**steps
     v, th = np.broadcast_arrays(np.asarray(v_m_s, float), np.asarray(theta_rad, float))
+    shape = v.shape
+    v, th = v.ravel(), th.ravel()
     c, s = np.cos(th), np.sin(th)
-    lo = np.zeros(v.shape)
-    hi = np.full(v.shape, rho_max)
     # in braking directions the traction curve does not limit (above the top speed the car coasts)
     no_power = (c < -1e-9) | (not traction_limit)
 
-    def feasible(st):
-        return np.where(no_power, st.grip_usage, st.usage) <= 1.0
+    def excess(idx, rho):
+        """usage - 1 of the points ``idx`` at magnitude ``rho`` (<= 0 feasible)."""
+        st = model.state(v[idx], rho * c[idx], rho * s[idx])
+        return np.where(no_power[idx], st.grip_usage, st.usage) - 1.0
 
-    ok0 = feasible(model.state(v, 0.0 * v, 0.0 * v))
-    if np.any(feasible(model.state(v, hi * c, hi * s))):
+    every = np.arange(v.size)
+    f_lo = excess(every, np.zeros(v.size))
+    ok0 = f_lo <= 0.0
+    f_hi = excess(every, np.full(v.size, rho_max))
+    if np.any(f_hi <= 0.0):
         raise StageError(
-            f"an acceleration of {rho_max} m/s2 is feasible; expected the bisection bracket to hold "
+            f"an acceleration of {rho_max} m/s2 is feasible; expected the bracket to hold "
             "the limit (raise DEFAULTS['rho_max_m_s2'])"
         )
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        feas = feasible(model.state(v, mid * c, mid * s))
-        lo = np.where(feas, mid, lo)
-        hi = np.where(feas, hi, mid)
+    f_lo = np.where(ok0, f_lo, -1.0)  # infeasible at rest: the result is 0 whatever the bracket
+    lo, _ = bracketed_root(excess, np.zeros(v.size), np.full(v.size, rho_max), f_lo, f_hi, tol)
     rho = np.where(ok0, lo, 0.0)
-    return rho, model.state(v, rho * c, rho * s)
+    return rho.reshape(shape), model.state(v.reshape(shape), (rho * c).reshape(shape), (rho * s).reshape(shape))
 
 
 def top_speed(model: DoubleTrackModel) -> float:
@@ -115,18 +185,18 @@ def top_speed(model: DoubleTrackModel) -> float:
     speed at the curve's last wheel speed (rev limit), whichever is lower.
     """
     p = model.params
-    lo, hi = 0.0, min(DEFAULTS["speed_max_m_s"], p.traction_wheel_speed_rad_s[-1] * p.rolling_radius_rear_m)
+    hi = min(DEFAULTS["speed_max_m_s"], p.traction_wheel_speed_rad_s[-1] * p.rolling_radius_rear_m)
     if model.state(hi, 0.0, 0.0).usage <= 1.0:
         return float(hi)
     if model.state(1e-3, 0.0, 0.0).usage > 1.0:
         raise StageError("the car cannot move off: traction force below the resistance at standstill")
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        if model.state(mid, 0.0, 0.0).usage <= 1.0:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+
+    def excess(_idx, speed):
+        return model.state(speed, 0.0 * speed, 0.0 * speed).usage - 1.0
+
+    lo_a, hi_a = np.array([1e-3]), np.array([hi])  # feasible at 1e-3 m/s (checked above)
+    root, _ = bracketed_root(excess, lo_a, hi_a, excess(None, lo_a), excess(None, hi_a), hi / 2.0**50)
+    return float(root[0])
 
 
 @dataclass(frozen=True)
