@@ -172,6 +172,37 @@ def test_track_yaw_moment_of_the_steered_wheels_is_in_the_yaw_balance():
     assert st.fy_front_n > single.fy_front_n * 1.005
 
 
+def test_a_driving_rear_axle_needs_the_slip_angle_of_the_lateral_curve_the_ellipse_leaves():
+    from scipy.optimize import brentq
+
+    p = synthetic_parameters()
+    opts = dict(aero=False, rolling_resistance=0.0, steer_projection=False, iterations=60)
+    v, ax, ay = 40.0, 4.0, 9.0  # accelerating out of a turn: the rear tyres drive and corner
+    on = DoubleTrackModel(p, ModelOptions(**opts)).state(v, ax, ay)
+    off = DoubleTrackModel(p, ModelOptions(combined_slip_angle=False, **opts)).state(v, ax, ay)
+    t = p.tyre_rear
+
+    def shape(a):  # the rear tyre's simple Magic Formula shape (B at the static load: no fy_B1)
+        x = t.fy_B * a
+        return math.sin(t.fy_C * math.atan(x - t.fy_E * (x - math.atan(x))))
+
+    peak = brentq(lambda a: math.cos(t.fy_C * math.atan(t.fy_B * a)), 1e-6, 1.0)  # E = 0: dF/da = 0
+
+    def rear_slip_angle(st, combined):
+        fz = (float(st.fz[2]), float(st.fz[3]))
+        uy = float(st.fy_rear_n) / sum(t.mu_y(f) * f for f in fz)
+        ux = float(st.fx_rear_n) / sum(t.mu_x(f) * f for f in fz) if combined else 0.0
+        target = uy / math.sqrt(1.0 - ux**2) * shape(peak)
+        return brentq(lambda a: shape(a) - target, 0.0, peak)
+
+    assert float(on.fx_rear_n) > 0.3 * MASS * ax  # the drive force is a real share of the ellipse
+    b = L - A
+    for st, combined in ((on, True), (off, False)):
+        alpha_r = float(st.beta_rad) + b * ay / v**2  # beta = alpha_r - b ay / v^2
+        assert alpha_r == pytest.approx(rear_slip_angle(st, combined), rel=2e-4)
+    assert float(on.beta_rad) > float(off.beta_rad) + 1e-3  # the driving tyre slides more
+
+
 def test_lateral_b_load_sensitivity_scales_the_slip_angle_of_a_usage():
     doc = synthetic_doc()
     for axle in ("front", "rear"):

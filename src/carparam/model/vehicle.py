@@ -29,7 +29,9 @@ iteration (``ModelOptions.iterations``):
    axle, braking split by the brake-torque share (an axle whose brakes ask for more than its grip is
    held at its peak, as with ideal ABS);
 6. slip angles from the inverted lateral Magic Formula at each axle's usage, its B at the axle's
-   capacity-weighted wheel load (``fy_B1``: the peak slip grows with load); ``delta = L ay / v^2 +
+   capacity-weighted wheel load (``fy_B1``: the peak slip grows with load), the usage taken against
+   the lateral capacity the axle's longitudinal force leaves on the ellipse (a driving or braking
+   tyre needs more slip angle for the same side force); ``delta = L ay / v^2 +
    alpha_f - alpha_r``, ``beta = alpha_r - b ay / v^2`` (small angles).
 
 The tyre usage law (combined slip): friction ellipse per wheel, ``(Fx / (mu_x Fz))^2 + (Fy / (mu_y
@@ -71,6 +73,11 @@ class ModelOptions:
         Longitudinal and lateral load transfer on.
     combined_slip : bool
         Friction ellipse (False: Fx and Fy limited independently).
+    combined_slip_angle : bool
+        The slip angle follows the same ellipse (with ``combined_slip``): an axle carrying a
+        longitudinal force ``Fx`` reaches its lateral force at the pure curve's slip angle for
+        ``Fy / sqrt(1 - (Fx / Fx_max)^2)``, the whole lateral curve scaled by what the ellipse leaves
+        (False: the slip angle of the pure curve at ``Fy``, as if the tyre were not driving or braking).
     steer_projection : bool
         Front tyre forces act in the steered wheel's frame: ``Fyf cos(delta)`` balances, ``Fyf sin(delta)``
         resists motion (False: delta taken as 0 in the force balance).
@@ -121,6 +128,7 @@ class ModelOptions:
     ride_height: bool = True
     load_transfer: bool = True
     combined_slip: bool = True
+    combined_slip_angle: bool = True
     steer_projection: bool = True
     yaw_balance: bool = True
     drag_pitch: bool = True
@@ -488,8 +496,16 @@ class DoubleTrackModel:
             # the axle's shape at its capacity-weighted wheel load (the loaded wheel sets the peak)
             fz_eff_f = (capy[0] * fzc[0] + capy[1] * fzc[1]) / (capy[0] + capy[1])
             fz_eff_r = (capy[2] * fzc[2] + capy[3] * fzc[3]) / (capy[2] + capy[3])
-            alpha_f = self._slip_angle(0, uyf, fz_eff_f)
-            alpha_r = self._slip_angle(1, uyr, fz_eff_r)
+            if o.combined_slip and o.combined_slip_angle:
+                # the lateral curve scaled by what the axle's longitudinal force leaves of the ellipse
+                uxf = np.abs(fx_front) / np.maximum(mux[0] * fzc[0] + mux[1] * fzc[1], 1e-9)
+                uxr = np.abs(fx_rear) / np.maximum(mux[2] * fzc[2] + mux[3] * fzc[3], 1e-9)
+                scale_f = np.sqrt(np.clip(1.0 - uxf**2, 1e-6, None))
+                scale_r = np.sqrt(np.clip(1.0 - uxr**2, 1e-6, None))
+            else:
+                scale_f = scale_r = 1.0
+            alpha_f = self._slip_angle(0, uyf / scale_f, fz_eff_f)
+            alpha_r = self._slip_angle(1, uyr / scale_r, fz_eff_r)
             delta = L * ay / v2 + alpha_f - alpha_r
             delta = np.clip(delta, -0.6, 0.6)
             beta = alpha_r - b * ay / v2
