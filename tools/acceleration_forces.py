@@ -66,7 +66,9 @@ def main(argv=None) -> int:
     ap.add_argument("--workbook", required=True, help="the flow's output folder of the car")
     ap.add_argument("--kmh", type=float, nargs="+", default=[210.0, 230.0, 240.0, 245.0, 248.0])
     ap.add_argument("--tc-slip", type=float, default=0.08, help="the reference's traction-control slip target")
-    ap.add_argument("--rolling-resistance", type=float, default=0.012, help="the model's force / Fz [-]")
+    ap.add_argument(
+        "--rolling-resistance", type=float, default=None, help="the model's flat force / Fz [-] (default: the .tir law)"
+    )
     ap.add_argument("--ride-height-points", action="store_true", help="ModelOptions.ride_height_points on")
     ap.add_argument("--qsy1", type=float, default=0.012, help="the .tir's QSY1 [-]")
     ap.add_argument("--r0", type=float, default=0.2875, help="the .tir's UNLOADED_RADIUS [m]")
@@ -75,7 +77,9 @@ def main(argv=None) -> int:
     mdl = DoubleTrackModel(
         p,
         ModelOptions(
-            drive_slip_limit=a.tc_slip, rolling_resistance=a.rolling_resistance, ride_height_points=a.ride_height_points
+            drive_slip_limit=a.tc_slip,
+            rolling_resistance=a.rolling_resistance,
+            ride_height_points=True if a.ride_height_points else None,
         ),
     )
     r = reference_run(a.car)
@@ -102,7 +106,7 @@ def main(argv=None) -> int:
             )
             for fz in fzs
         )
-        rr_mod = a.rolling_resistance * float(st.fz[:, 0].sum())
+        rr_mod = float(sum(mdl.rolling_resistance_n(np.atleast_1d(s["speed"]), st.fz[:, :1]))[0])
         w_ref = 0.5 * (s["omega_rl"] + s["omega_rr"])
         w_mod = s["speed"] * (1.0 + float(st.drive_slip_ratio[0])) / p.rolling_radius_rear_m
         t_ref, t_mod = (

@@ -33,7 +33,13 @@ class ConsistencyOptions(StageOptions):
     """
 
     air_density_kg_m3: float = Field(1.2, gt=0.0, description="air density [kg/m3]")
-    rolling_resistance: float = Field(0.012, ge=0.0, lt=0.2, description="rolling resistance force / Fz [-]")
+    rolling_resistance: float | None = Field(
+        None,
+        ge=0.0,
+        lt=0.2,
+        description="flat rolling resistance force / Fz [-]; default: each tyre's .tir law from the workbook "
+        "(QSY1/QSY3/QSY4 over the loaded radius), 0.012 where the workbook has none",
+    )
 
 
 def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None = None):

@@ -223,6 +223,41 @@ def test_lateral_b_load_sensitivity_scales_the_slip_angle_of_a_usage():
     assert any("fy_B1_front" in a for a in synthetic_parameters().assumptions)
 
 
+def test_rolling_resistance_is_the_tir_moment_over_the_loaded_radius():
+    doc = synthetic_doc()
+    q1, q3, vref = 0.011, 0.002, 16.7
+    for axle in ("front", "rear"):
+        doc["stages"]["tyre"].update(
+            {
+                f"rolling_resistance_qsy1_{axle}": {"value": q1, "unit": "1"},
+                f"rolling_resistance_qsy3_{axle}": {"value": q3, "unit": "1"},
+                f"rolling_resistance_qsy4_{axle}": {"value": 0.0, "unit": "1"},
+                f"longitudinal_reference_speed_{axle}": {"value": vref, "unit": "m/s"},
+            }
+        )
+    p = synthetic_parameters(doc)
+    assert not any("rolling resistance a flat" in a for a in p.assumptions)
+    v = 30.0
+    m = DoubleTrackModel(p, ModelOptions(aero=False, steer_projection=False))
+    st = m.state(v, 0.0, 0.0)
+    r0 = doc["stages"]["tyre"]["unloaded_radius_front"]["value"]
+
+    def wheel(fz):  # My = R0 Fz (QSY1 + QSY3 v / LONGVL) at the contact, over R_l = R0 - Fz / Cz
+        return r0 * fz * (q1 + q3 * v / vref) / (r0 - fz / K_TYRE)
+
+    # constant speed, straight: the rear tyres push against the front wheels' rolling resistance
+    # (the driven wheels' own moment comes through the driveline)
+    assert_allclose(st.fx_rear_n, 2 * wheel(W_F), rtol=1e-12)
+    # a flat coefficient overrides it; a workbook without the law says what it assumes
+    flat = DoubleTrackModel(p, ModelOptions(aero=False, steer_projection=False, rolling_resistance=0.02))
+    assert_allclose(flat.state(v, 0.0, 0.0).fx_rear_n, 0.02 * 2 * W_F, rtol=1e-12)
+    assert any("rolling resistance a flat" in a for a in synthetic_parameters().assumptions)
+    # half of the law is refused, naming what is missing
+    del doc["stages"]["tyre"]["longitudinal_reference_speed_rear"]
+    with pytest.raises(StageError, match=r"but not longitudinal_reference_speed_rear; expected all four"):
+        synthetic_parameters(doc)
+
+
 # --- vertical equilibrium -------------------------------------------------------------------------
 def test_ride_heights_from_downforce_through_heave_corner_and_tyre_rates():
     m = model(rolling_resistance=0.0)

@@ -226,6 +226,29 @@ def test_stage_parameter_names_and_order(stage):
     )
 
 
+def test_stage_publishes_the_tir_rolling_resistance_moment(stage, front, rear, tmp_path):
+    # as written in the reference .tir files: QSY1 = 0.012, QSY3 = QSY4 = 0, LONGVL = 16.7 m/s
+    for pos in ("front", "rear"):
+        got = {k: stage.parameters[f"rolling_resistance_{k}_{pos}"] for k in ("qsy1", "qsy3", "qsy4")}
+        assert [(g.value, g.unit) for g in got.values()] == [(0.012, "1"), (0.0, "1"), (0.0, "1")]
+        vref = stage.parameters[f"longitudinal_reference_speed_{pos}"]
+        assert (vref.value, vref.unit) == (16.7, "m/s")
+    # a .tir without QSY4: nothing published for that axle, and the stage says why
+    text = (REFERENCE / "rear.tir").read_text()
+    cut = tmp_path / "rear_no_qsy4.tir"
+    cut.write_text("\n".join(line for line in text.splitlines() if not line.startswith("QSY4")) + "\n")
+    res = compute_tyre_parameters(
+        front,
+        read_tir(cut),
+        wheel_load_front_n=1500.0,
+        wheel_load_rear_n=1900.0,
+        camber_front_rad=math.radians(-3.0),
+        camber_rear_rad=math.radians(-1.5),
+    )
+    assert "rolling_resistance_qsy1_rear" not in res.parameters and "rolling_resistance_qsy1_front" in res.parameters
+    assert any("QSY4 missing" in n for n in res.notes)
+
+
 def test_stage_bad_wheel_load(front, rear):
     with pytest.raises(StageError, match=r"rear wheel load = 0.0 N; expected > 0"):
         compute_tyre_parameters(

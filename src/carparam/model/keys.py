@@ -107,6 +107,19 @@ def _tyre() -> list[ModelKey]:
         out.append(ModelKey("tyre", f"vertical_stiffness_{axle}", ("N/m",), _TYRE, required=False))
         out.append(ModelKey("tyre", f"unloaded_radius_{axle}", ("m",), _TYRE, aliases=(f"{axle}_unloaded_radius_m",)))
         out.append(ModelKey("tyre", f"loaded_radius_{axle}", ("m",), _TYRE, aliases=(f"{axle}_loaded_radius_m",)))
+        for coef in ("qsy1", "qsy3", "qsy4"):
+            out.append(
+                ModelKey(
+                    "tyre",
+                    f"rolling_resistance_{coef}_{axle}",
+                    ("1",),
+                    _TYRE + ": .tir rolling resistance",
+                    required=False,
+                )
+            )
+        out.append(
+            ModelKey("tyre", f"longitudinal_reference_speed_{axle}", ("m/s",), _TYRE + ": .tir LONGVL", required=False)
+        )
     return out
 
 

@@ -34,9 +34,13 @@ __all__ = [
     "parse_model_parameters",
     "read_model_parameters",
     "AERO_INPUTS",
+    "DEFAULT_ROLLING_RESISTANCE",
 ]
 
 #: the aero network's inputs, in this order, as the model feeds them [m, m, rad, rad, rad]
+#: flat rolling-resistance coefficient (force / Fz) where the workbook has no .tir law
+DEFAULT_ROLLING_RESISTANCE = 0.012
+
 AERO_INPUTS = ("front_ride_height", "rear_ride_height", "yaw_angle", "roll_angle", "steer_angle")
 _AERO_OUTPUTS = ("Cx", "Czf", "Czr")
 
@@ -59,6 +63,12 @@ class AxleTyre:
         Fz_ref of the D line (the fit's wheel load) [N].
     vertical_stiffness_n_per_m : float
         Tyre vertical rate [N/m].
+    unloaded_radius_m : float
+        Free tyre radius R0 [m] (NaN where unknown).
+    rolling_moment : tuple of float or None
+        ``(QSY1, QSY3, QSY4, LONGVL [m/s])`` of the .tir's rolling-resistance moment
+        ``My = R0 Fz (QSY1 + QSY3 |Vx / LONGVL| + QSY4 (Vx / LONGVL)^4)``; None where the workbook has
+        none (the model then takes ``ModelOptions.rolling_resistance``).
     fy_B1 : float
         Load sensitivity of the lateral B [1/rad]: ``B(Fz) = fy_B + fy_B1 (Fz - Fz_ref) / Fz_ref``
         with C and E held, so the slip angle at a given usage scales with ``fy_B / B(Fz)`` (0: B
@@ -78,9 +88,24 @@ class AxleTyre:
     reference_load_n: float
     vertical_stiffness_n_per_m: float
     fy_B1: float = 0.0
+    unloaded_radius_m: float = float("nan")
+    rolling_moment: tuple[float, float, float, float] | None = None
 
     #: smallest B(Fz) / B: the B line is not extrapolated below this (loads far above the fit's)
     B_FLOOR = 0.25
+
+    def rolling_resistance_n(self, fz_n, v_m_s):
+        """Rolling-resistance force of one wheel at the contact [N]: ``My / R_l``, the .tir's moment over
+        the loaded radius ``R_l = R0 - Fz / Cz``, floored at R0 / 2 (loads far beyond any tyre's, met only
+        inside the limit search); NaN without ``rolling_moment``."""
+        if self.rolling_moment is None:
+            return np.full(np.broadcast(fz_n, v_m_s).shape, np.nan)
+        q1, q3, q4, vref = self.rolling_moment
+        fz = np.maximum(np.asarray(fz_n, dtype=float), 0.0)
+        vr = np.abs(np.asarray(v_m_s, dtype=float)) / vref
+        r0 = self.unloaded_radius_m
+        rl = np.maximum(r0 - fz / self.vertical_stiffness_n_per_m, 0.5 * r0)
+        return r0 * fz * (q1 + q3 * vr + q4 * vr**4) / rl
 
     def lateral_b(self, fz_n):
         """Lateral stiffness factor B(Fz) [1/rad], held at ``B_FLOOR * fy_B`` or above."""
@@ -464,11 +489,30 @@ def parse_model_parameters(
                 f"{axle} lateral B independent of load (the workbook has no fy_B1_{axle}): the slip angle "
                 "at the peak stays the static load's"
             )
+        roll_keys = [f"rolling_resistance_{q}_{axle}" for q in ("qsy1", "qsy3", "qsy4")]
+        roll_keys.append(f"longitudinal_reference_speed_{axle}")
+        have = [("tyre", k) in vals for k in roll_keys]
+        rolling = None
+        if all(have):
+            rolling = tuple(float(v("tyre", k)) for k in roll_keys)
+            if not (rolling[0] >= 0 and rolling[3] > 0):
+                problems.append(
+                    f"stages.tyre rolling resistance {axle}: QSY1 = {rolling[0]!r}, LONGVL = {rolling[3]!r} m/s; "
+                    "expected QSY1 >= 0 and LONGVL > 0"
+                )
+        elif any(have):
+            problems.append(
+                f"stages.tyre has {', '.join(k for k, h in zip(roll_keys, have) if h)} but not "
+                f"{', '.join(k for k, h in zip(roll_keys, have) if not h)}; expected all four (the tyre stage "
+                "publishes them together from the .tir) or none"
+            )
         return AxleTyre(
             **{k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()},
             reference_load_n=fz_ref,
             vertical_stiffness_n_per_m=kt,
             fy_B1=b1,
+            unloaded_radius_m=float(v("tyre", f"unloaded_radius_{axle}")),
+            rolling_moment=rolling,
         )
 
     def signed_d1(axle, ch):
@@ -477,6 +521,12 @@ def parse_model_parameters(
         return d1 if d0 > 0 else -d1
 
     tf, tr = tyre("front"), tyre("rear")
+    if tf.rolling_moment is None or tr.rolling_moment is None:
+        assumptions.append(
+            "rolling resistance a flat ModelOptions.rolling_resistance x Fz (default "
+            f"{DEFAULT_ROLLING_RESISTANCE}): the workbook has no .tir rolling-resistance coefficients "
+            "(tyre stage rolling_resistance_qsy1/3/4_<axle>, longitudinal_reference_speed_<axle>)"
+        )
     tf = dataclasses.replace(tf, fx_D1=signed_d1("front", "fx"), fy_D1=signed_d1("front", "fy"))
     tr = dataclasses.replace(tr, fx_D1=signed_d1("rear", "fx"), fy_D1=signed_d1("rear", "fy"))
 

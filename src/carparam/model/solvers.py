@@ -278,8 +278,7 @@ def solve_acceleration(
     rim_grid = grid * (1.0 + limit_state.drive_slip_ratio)
     # coasting deceleration (traction interrupted): drag + rolling at the static-attitude state
     coast_state = model.state(grid, 0.0, 0.0)
-    o = model.options
-    coast = -(coast_state.drag_n + o.rolling_resistance * coast_state.fz.sum(axis=0)) / (
+    coast = -(coast_state.drag_n + sum(model.rolling_resistance_n(grid, coast_state.fz))) / (
         model.params.mass_kg + model.rotating_mass(grid, False)
     )
 

@@ -46,7 +46,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from carparam.model.parameters import ModelParameters
+from carparam.model.parameters import DEFAULT_ROLLING_RESISTANCE, ModelParameters
 
 __all__ = ["ModelOptions", "DoubleTrackModel", "VehicleState", "G"]
 
@@ -61,8 +61,13 @@ class ModelOptions:
     ----------
     air_density_kg_m3 : float
         Air density [kg/m3]; not a car parameter, so not in the workbook.
-    rolling_resistance : float
-        Rolling-resistance coefficient, force / Fz [-]; the workbook does not carry one.
+    rolling_resistance : float or None
+        Flat rolling-resistance coefficient, force / Fz [-]. None (default): each wheel's .tir law
+        where the workbook has it (the tyre stage's ``rolling_resistance_qsy1/3/4_<axle>`` and
+        ``longitudinal_reference_speed_<axle>``: ``My / R_l`` with ``My = R0 Fz (QSY1 + QSY3 |v /
+        LONGVL| + QSY4 (v / LONGVL)^4)`` and the loaded radius under the wheel's load, as an MF5.2
+        tyre model applies it), else ``DEFAULT_ROLLING_RESISTANCE`` (0.012, listed in the
+        parameters' assumptions).
     aero : bool
         Aero forces on (False: no drag, no downforce).
     aero_attitude : bool
@@ -122,7 +127,7 @@ class ModelOptions:
     """
 
     air_density_kg_m3: float = 1.2
-    rolling_resistance: float = 0.012
+    rolling_resistance: float | None = None
     aero: bool = True
     aero_attitude: bool = True
     ride_height: bool = True
@@ -143,7 +148,7 @@ class ModelOptions:
     def __post_init__(self):
         if not self.air_density_kg_m3 > 0:
             raise ValueError(f"air_density_kg_m3 = {self.air_density_kg_m3!r}; expected > 0 [kg/m3]")
-        if not 0 <= self.rolling_resistance < 0.2:
+        if self.rolling_resistance is not None and not 0 <= self.rolling_resistance < 0.2:
             raise ValueError(f"rolling_resistance = {self.rolling_resistance!r}; expected 0 <= c < 0.2 [-]")
         if self.drive_slip_limit is not None and not 0.0 < self.drive_slip_limit < 1.0:
             raise ValueError(f"drive_slip_limit = {self.drive_slip_limit!r}; expected 0 < kappa < 1 [-] or None")
@@ -352,6 +357,22 @@ class DoubleTrackModel:
         cx, czf, czr = (y[:, i].reshape(shape) for i in self._iout)
         return cx, czf, czr, outside.reshape(shape)
 
+    def rolling_resistance_n(self, v_m_s, fz_n):
+        """Rolling-resistance force of each axle at the contacts [N]: ``(front, rear)``.
+
+        ``fz_n`` holds the wheel loads FO, FI, RO, RI (shape (4, ...)). A flat
+        ``ModelOptions.rolling_resistance`` x Fz where set or where the workbook has no .tir law,
+        else the sum of each wheel's ``AxleTyre.rolling_resistance_n``.
+        """
+        p, c = self.params, self.options.rolling_resistance
+        fz = np.asarray(fz_n, dtype=float)
+        if c is None and p.tyre_front.rolling_moment is not None and p.tyre_rear.rolling_moment is not None:
+            front = p.tyre_front.rolling_resistance_n(fz[0], v_m_s) + p.tyre_front.rolling_resistance_n(fz[1], v_m_s)
+            rear = p.tyre_rear.rolling_resistance_n(fz[2], v_m_s) + p.tyre_rear.rolling_resistance_n(fz[3], v_m_s)
+            return front, rear
+        k = DEFAULT_ROLLING_RESISTANCE if c is None else c
+        return k * (fz[0] + fz[1]), k * (fz[2] + fz[3])
+
     def _slip_angle(self, axle: int, usage, fz_n=None):
         """Slip angle at lateral ``usage`` [rad]; with ``fz_n`` the shape's B at that wheel load."""
         u, a = self._inv[axle]
@@ -461,7 +482,8 @@ class DoubleTrackModel:
                 uyf = uyr = m * ay / capy.sum(axis=0)
             uy = np.stack([uyf, uyf, uyr, uyr])
             # longitudinal force the tyres must deliver
-            fx_need = m * ax_body + m_rot * ax + drag + o.rolling_resistance * (Ff + Fr)
+            roll_f, roll_r = self.rolling_resistance_n(v, fz)
+            fx_need = m * ax_body + m_rot * ax + drag + roll_f + roll_r
             if o.steer_projection:
                 fx_need = fx_need + fyf * np.sin(delta)
             # per-wheel longitudinal capacity left by the lateral usage
@@ -475,7 +497,7 @@ class DoubleTrackModel:
             # the driven tyres' force: the driveline's torque, less what spins up the driven wheels and
             # the engine (their inertia torque comes from the engine, not through the road) and less
             # the driven wheels' rolling-resistance moment
-            fd_tyre = np.where(drive, fx_need - (m_rot - m_rot_free) * ax - o.rolling_resistance * Fr, 0.0)
+            fd_tyre = np.where(drive, fx_need - (m_rot - m_rot_free) * ax - roll_r, 0.0)
             u_grip_drive = fd_tyre / np.maximum(cap_axle_r * self.drive_grip_fraction, 1e-9)
             if o.wheel_slip:
                 # open differential: each wheel half the force; the carrier turns at the wheels' mean

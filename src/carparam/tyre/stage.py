@@ -109,6 +109,7 @@ def compute_tyre_parameters(
     fits: dict = {}
     sens: dict = {}
     axle_warnings: dict[str, tuple[str, ...]] = {}
+    roll_notes: list[str] = []  # rolling-resistance coefficients the .tir cannot give
     axles = (("front", front, wheel_load_front_n, camber_front_rad), ("rear", rear, wheel_load_rear_n, camber_rear_rad))
     for pos, tyre, fz, camber in axles:
         if not (fz is not None and np.isfinite(fz) and fz > 0):
@@ -231,8 +232,40 @@ def compute_tyre_parameters(
                 f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load",
                 tir,
             )
+        roll_keys = ("QSY1", "QSY3", "QSY4", "LONGVL")
+        if all(k in tyre.params for k in roll_keys):
+            tir = f"{tyre.name}"
+            for k, what in (
+                ("QSY1", "constant part"),
+                ("QSY3", "speed part, x |Vx / LONGVL|"),
+                ("QSY4", "speed part, x (Vx / LONGVL)^4"),
+            ):
+                params[f"rolling_resistance_{k.lower()}_{pos}"] = P(
+                    float(tyre.params[k]),
+                    "1",
+                    f"{pos} rolling-resistance moment My = R0 Fz (QSY1 + QSY3 |Vx/LONGVL| + QSY4 (Vx/LONGVL)^4), "
+                    f"{what} ([ROLLING_COEFFICIENTS] {k})",
+                    tir,
+                )
+            params[f"longitudinal_reference_speed_{pos}"] = P(
+                float(tyre.params["LONGVL"]),
+                "m/s",
+                f"{pos} tyre's reference speed Vx of QSY3/QSY4 ([MODEL] LONGVL)",
+                tir,
+            )
+            if float(tyre.params.get("QSY2", 0.0)) != 0.0:
+                roll_notes.append(
+                    f"{tyre.name}: QSY2 = {tyre.params['QSY2']:g} (rolling resistance with Fx) is not published: "
+                    "the simplified model's rolling resistance has no Fx term"
+                )
+        elif "QSY1" in tyre.params:
+            missing = [k for k in roll_keys if k not in tyre.params]
+            roll_notes.append(
+                f"{tyre.name}: rolling-resistance coefficients not published ({', '.join(missing)} missing); "
+                "the simplified model then takes a flat rolling_resistance"
+            )
     detail = TyreFitDetail(fits=fits, load_sensitivity=sens, options=opt)
-    warnings = tuple(w for pos in ("front", "rear") for w in axle_warnings[pos])
+    warnings = tuple(w for pos in ("front", "rear") for w in axle_warnings[pos]) + tuple(roll_notes)
     return StageResult("tyre", params, metrics={"all_success": detail.all_success}, notes=warnings, detail=detail)
 
 
