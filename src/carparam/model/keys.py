@@ -72,24 +72,13 @@ def _static() -> list[ModelKey]:
             (f"loaded_radius_{axle}", ("m",)),
         ]
     out = [ModelKey("static", k, u, _STATIC) for k, u in rows]
+    optional = (
+        ("wheel_spin_inertia_{}", "kg.m2", "static stage (vehicle XML {}.wheel_spin_inertia, per wheel)"),
+        ("ride_height_x_{}", "m", "static stage (vehicle XML chassis.ride_height_{}_x, behind the front axle)"),
+    )
     out += [
-        ModelKey(
-            "static",
-            f"wheel_spin_inertia_{axle}",
-            ("kg.m2",),
-            f"static stage (vehicle XML {axle}.wheel_spin_inertia, per wheel)",
-            required=False,
-        )
-        for axle in ("front", "rear")
-    ]
-    out += [
-        ModelKey(
-            "static",
-            f"ride_height_x_{axle}",
-            ("m",),
-            f"static stage (vehicle XML chassis.ride_height_{axle}_x, behind the front axle)",
-            required=False,
-        )
+        ModelKey("static", key.format(axle), (unit,), text.format(axle), required=False)
+        for key, unit, text in optional
         for axle in ("front", "rear")
     ]
     return out

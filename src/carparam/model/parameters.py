@@ -318,19 +318,33 @@ class LaunchPhase:
 _LAUNCH_KEYS = ("launch_time", "launch_speed", "launch_distance")
 
 
+def _key_group(vals: dict, stage: str, keys, problems: list, what: str) -> tuple[float, ...] | None:
+    """The values of optional keys a stage publishes together: all of them, or None where the workbook
+    has none; a partial set is a problem naming what is there and what is missing (``what``: the rest
+    of the message, e.g. "expected all three launch keys of the standing-start run (or none)")."""
+    have = [(stage, k) in vals for k in keys]
+    if all(have):
+        return tuple(float(vals[(stage, k)]) for k in keys)
+    if any(have):
+        problems.append(
+            f"stages.{stage} has {', '.join(k for k, h in zip(keys, have) if h)} but not "
+            f"{', '.join(k for k, h in zip(keys, have) if not h)}; {what}"
+        )
+    return None
+
+
 def _launch_phase(vals: dict, first_shift_m_s: float | None, problems: list) -> LaunchPhase | None:
     """The acceleration stage's launch end (all three keys or none), checked."""
-    have = [k for k in _LAUNCH_KEYS if ("acceleration", k) in vals]
-    if not have:
+    group = _key_group(
+        vals,
+        "acceleration",
+        _LAUNCH_KEYS,
+        problems,
+        "expected all three launch keys of the standing-start run (or none)",
+    )
+    if group is None:
         return None
-    if len(have) < len(_LAUNCH_KEYS):
-        missing = [k for k in _LAUNCH_KEYS if k not in have]
-        problems.append(
-            f"stages.acceleration has {', '.join(have)} but not {', '.join(missing)}; expected all three "
-            "launch keys of the standing-start run (or none)"
-        )
-        return None
-    t, v, s = (float(vals[("acceleration", k)]) for k in _LAUNCH_KEYS)
+    t, v, s = group
     ok = True
     for key, x, unit in (("launch_time", t, "s"), ("launch_distance", s, "m")):
         if not x >= 0:
@@ -491,20 +505,17 @@ def parse_model_parameters(
             )
         roll_keys = [f"rolling_resistance_{q}_{axle}" for q in ("qsy1", "qsy3", "qsy4")]
         roll_keys.append(f"longitudinal_reference_speed_{axle}")
-        have = [("tyre", k) in vals for k in roll_keys]
-        rolling = None
-        if all(have):
-            rolling = tuple(float(v("tyre", k)) for k in roll_keys)
-            if not (rolling[0] >= 0 and rolling[3] > 0):
-                problems.append(
-                    f"stages.tyre rolling resistance {axle}: QSY1 = {rolling[0]!r}, LONGVL = {rolling[3]!r} m/s; "
-                    "expected QSY1 >= 0 and LONGVL > 0"
-                )
-        elif any(have):
+        rolling = _key_group(
+            vals,
+            "tyre",
+            roll_keys,
+            problems,
+            "expected all four (the tyre stage publishes them together from the .tir) or none",
+        )
+        if rolling is not None and not (rolling[0] >= 0 and rolling[3] > 0):
             problems.append(
-                f"stages.tyre has {', '.join(k for k, h in zip(roll_keys, have) if h)} but not "
-                f"{', '.join(k for k, h in zip(roll_keys, have) if not h)}; expected all four (the tyre stage "
-                "publishes them together from the .tir) or none"
+                f"stages.tyre rolling resistance {axle}: QSY1 = {rolling[0]!r}, LONGVL = {rolling[3]!r} m/s; "
+                "expected QSY1 >= 0 and LONGVL > 0"
             )
         return AxleTyre(
             **{k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()},
