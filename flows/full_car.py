@@ -2,8 +2,8 @@
 
     python -m flows.full_car [--car data/cars/f3-ref] [--out out] [--sequential]
 
-``STAGES`` below is the registry: the ordered list of stages (each names the stages it reads in
-its ``upstream``). A stage whose experiment the car lacks is skipped with the reason logged; the
+``STAGES`` (:mod:`carparam.registry`) is the ordered list of stages (each names the stages it
+reads in its ``upstream``). A stage whose experiment the car lacks is skipped with the reason logged; the
 others run through the one generic task (``tasks.stage_task.run_stage``), independent stages
 concurrently. Writes ``<out>/<car id>/parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and
 ``report.html`` as one committed set (a run folder ``runs/<id>`` made ``current`` by one rename, the
@@ -38,8 +38,6 @@ from prefect import flow, get_run_logger  # noqa: E402
 from prefect.futures import PrefectFuture  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, static  # noqa: E402
-from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.check import check_car  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
@@ -47,34 +45,18 @@ from carparam.commit import check_writable  # noqa: E402
 from carparam.errors import InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
+from carparam.registry import STAGES  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
 from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
 from carparam.stage import order_stages, result_source_problems  # noqa: E402
-from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
-from carparam.tyre import stage as tyre  # noqa: E402
 from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
 from flows.terminal import report_error, setup_terminal_logging  # noqa: E402
 from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
-
-#: The registry: every stage of the full-car flow, in order (upstream stages first).
-STAGES = [
-    static.STAGE,
-    braking.STAGE,
-    tyre.STAGE,
-    engine.STAGE,
-    acceleration.STAGE,
-    suspension_stage.STAGE,
-    aero.TRAINING_DATA,
-    aero.TRAINING,
-    aero.VALIDATION,
-    manoeuvres.STAGE,
-    consistency_stage.STAGE,
-]
 
 
 def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = None) -> tuple[list, dict]:

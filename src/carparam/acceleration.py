@@ -48,7 +48,7 @@ from pydantic import Field, StrictBool, model_validator
 from carparam.engine import ENVELOPE_PARAMETERS
 from carparam.errors import InputFileError, StageError
 from carparam.results import Curve, ParameterValue, StageResult, Table
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 
 __all__ = [
     "DEFAULTS",
@@ -789,6 +789,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
     with the engine-map envelope of the same vehicle."""
 
     name = "acceleration"
+    option_examples = OptionExamples(("clutch_threshold", "high"), ("start_speed_m_s", 0.0, "greater than 0"))
     description = "acceleration FMU -> cleaned wheel-torque curve, checked against the engine envelope"
     files = ("acceleration_fmu", "acceleration_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("acceleration",)

@@ -20,7 +20,7 @@ from pydantic import Field
 
 from carparam.errors import InputFileError
 from carparam.results import ParameterValue, StageResult
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 from carparam.units import to_si
 
 __all__ = ["BrakeAxle", "compute_braking_parameters", "BrakingOptions", "BrakingStage", "STAGE"]
@@ -97,6 +97,7 @@ class BrakingStage(Stage[BrakingOptions]):
     """Maximum brake torque per axle from the XML's brake system and the run's pressure and bias."""
 
     name = "braking"
+    option_examples = OptionExamples(("max_pressure_bar", [120]), ("brake_bias_front", 1.5, "less than 1"))
     description = "vehicle XML brakes + pressure and bias -> maximum brake torque per axle"
     files = ("vehicle_xml", "vehicle_mapping")
     vehicle_values = tuple(

@@ -9,7 +9,7 @@
         tyres/*.tir
 
 ``car.toml`` is read strictly (``docs/car-toml.md``): an unknown table or key, an experiment no
-stage knows (:data:`EXPERIMENTS`), an option table of no stage (:data:`OPTION_TABLES`), a car id
+stage runs (:func:`known_experiments`), an option table of no stage (:func:`known_option_tables`), a car id
 that is not ``^[a-z0-9][a-z0-9_-]*$`` or an input path that resolves outside the car folder and
 the ``[car] allowed_roots`` it declares is one :class:`~carparam.errors.InputFileError` naming the
 file, the key, the value seen and what was expected (with the closest valid names).
@@ -36,6 +36,8 @@ __all__ = [
     "load_car",
     "register_experiment",
     "register_option_table",
+    "known_experiments",
+    "known_option_tables",
     "resolve_inside",
     "closest",
     "file_record",
@@ -99,50 +101,37 @@ class ExperimentSpec:
         return self.required + self.one_of + self.optional
 
 
-#: Experiments some stage runs: the one list, which a new stage extends with :func:`register_experiment`.
+#: Experiments and options tables known besides those of the registry's stages (an extension's, a
+#: test's): :func:`register_experiment`, :func:`register_option_table`.
 EXPERIMENTS: dict[str, ExperimentSpec] = {}
-
-#: ``[options.<name>]`` tables some stage or flow reads; extended with :func:`register_option_table`.
 OPTION_TABLES: set[str] = set()
 
 
 def register_experiment(spec: ExperimentSpec) -> ExperimentSpec:
-    """Make an experiment name known to :func:`load_car` (call at import of the stage's module)."""
+    """Make an experiment known to :func:`load_car` that no stage of the registry declares."""
     EXPERIMENTS[spec.name] = spec
     return spec
 
 
 def register_option_table(name: str) -> str:
-    """Make ``[options.<name>]`` known to :func:`load_car`."""
+    """Make ``[options.<name>]`` known to :func:`load_car` where no stage of the registry reads it."""
     OPTION_TABLES.add(name)
     return name
 
 
-for _spec in (
-    ExperimentSpec("static"),
-    ExperimentSpec("acceleration"),
-    ExperimentSpec("suspension_front", one_of=("fmu", "csv")),
-    ExperimentSpec("suspension_rear", one_of=("fmu", "csv")),
-    ExperimentSpec("aero_map", optional=("logged_lap",)),
-    ExperimentSpec("vehicle"),
-    ExperimentSpec("vehicle_dynamics"),
-):
-    register_experiment(_spec)
-for _name in (
-    "static",
-    "braking",
-    "tyre",
-    "engine",
-    "acceleration",
-    "suspension",
-    "aero_training_data",
-    "aero_training",
-    "aero_validation",
-    "aero_sensitivity",
-    "vehicle",
-    "reference_manoeuvres",
-):
-    register_option_table(_name)
+def known_experiments() -> dict[str, ExperimentSpec]:
+    """Every experiment car.toml may hold: those the stages declare (:mod:`carparam.registry`), and extensions'."""
+    from carparam.registry import experiment_specs
+
+    return experiment_specs() | EXPERIMENTS
+
+
+def known_option_tables() -> set[str]:
+    """Every ``[options.<name>]`` car.toml may hold: one per stage of the registry, and extensions'."""
+    from carparam.registry import option_tables
+
+    return set(option_tables()) | OPTION_TABLES
+
 
 #: Tables and keys of car.toml (``experiments``/``options`` are checked against the registries).
 TOP_TABLES = ("car", "experiments", "options", "vehicle_overrides", "retention")
@@ -242,6 +231,118 @@ def _table(doc: dict, key: str, path: Path) -> dict:
     return value
 
 
+def _car_table(doc: dict, path: Path) -> dict:
+    """The ``[car]`` table, checked."""
+    car = _table(doc, "car", path)
+    for key in car:
+        if key not in CAR_KEYS:
+            raise InputFileError(
+                f"[car] unknown key {key!r}{closest(key, CAR_KEYS)}; expected some of {', '.join(CAR_KEYS)}", path
+            )
+    for key in ("id", "vehicle_xml", "vehicle_mapping"):
+        if not isinstance(car.get(key), str):
+            raise InputFileError(f"[car] {key} missing; expected a string", path)
+    if "name" in car and not isinstance(car["name"], str):
+        raise InputFileError(f"[car] name = {car['name']!r}; expected a string", path)
+    if not CAR_ID_PATTERN.match(car["id"]):
+        raise InputFileError(
+            f"[car] id = {car['id']!r}; expected lower-case letters, digits, '_' and '-', "
+            f"starting with a letter or digit ({CAR_ID_PATTERN.pattern}): it names the "
+            "output folder",
+            path,
+        )
+    return car
+
+
+def _allowed_roots(car: dict, folder: Path, path: Path) -> list[Path]:
+    """The car folder and the ``[car] allowed_roots`` folders, resolved."""
+    extra = car.get("allowed_roots", [])
+    if not isinstance(extra, list) or not all(isinstance(r, str) and r.strip() for r in extra):
+        raise InputFileError(
+            f"[car] allowed_roots = {extra!r}; expected a list of folder paths (relative to the car folder)", path
+        )
+    roots = [folder]
+    for r in extra:
+        root = (folder / r).resolve()
+        if not root.is_dir():
+            raise InputFileError(
+                f"[car] allowed_roots entry {r!r} resolves to {root}, not a folder; expected an existing folder", path
+            )
+        roots.append(root)
+    return roots
+
+
+def _experiments(doc: dict, path: Path, inside) -> dict:
+    """``[experiments.<name>]`` tables checked against the stages' declarations, paths resolved."""
+    known = known_experiments()
+    experiments = {}
+    for name, entry in _table(doc, "experiments", path).items():
+        spec = known.get(name)
+        if spec is None:
+            raise InputFileError(
+                f"[experiments.{name}]: no stage runs an experiment named {name!r}"
+                f"{closest(name, known)}; expected one of {', '.join(sorted(known))}",
+                path,
+            )
+        if not isinstance(entry, dict):
+            raise InputFileError(f"[experiments.{name}] = {entry!r}; expected a table", path)
+        _check_experiment_keys(name, entry, spec, path)
+        experiments[name] = {
+            k: inside(v, f"[experiments.{name}] {k}") if k in spec.paths else v for k, v in entry.items()
+        }
+    return experiments
+
+
+def _check_experiment_keys(name: str, entry: dict, spec: ExperimentSpec, path: Path) -> None:
+    for key in entry:
+        if key not in spec.keys:
+            raise InputFileError(
+                f"[experiments.{name}] unknown key {key!r}{closest(key, spec.keys)}; "
+                f"expected some of {', '.join(spec.keys)}",
+                path,
+            )
+    given = [k for k in spec.one_of if k in entry]
+    missing = [k for k in spec.required if k not in entry]
+    if missing or (spec.one_of and len(given) != 1):
+        need = " and ".join(f'{k} = "..."' for k in spec.required)
+        alt = " or ".join(f'{k} = "..."' for k in spec.one_of)
+        raise InputFileError(
+            f"[experiments.{name}] needs {need}"
+            + (f" and exactly one of {alt}" if len(spec.one_of) > 1 else f" and {alt}" if spec.one_of else "")
+            + (" (results of your own batch runs)" if "csv" in spec.one_of else ""),
+            path,
+        )
+
+
+def _options(doc: dict, path: Path) -> dict:
+    """The ``[options.<name>]`` tables, each of a stage that reads it (validated by that stage)."""
+    known = known_option_tables()
+    options = _table(doc, "options", path)
+    for name, table in options.items():
+        if name not in known:
+            raise InputFileError(
+                f"[options.{name}]: no stage reads options named {name!r}"
+                f"{closest(name, known)}; expected one of {', '.join(sorted(known))}",
+                path,
+            )
+        if not isinstance(table, dict):
+            raise InputFileError(f"[options.{name}] = {table!r}; expected a table", path)
+    return options
+
+
+def _retention(doc: dict, path: Path) -> dict:
+    """``[retention]`` (read by carparam gc, :mod:`carparam.retention`)."""
+    retention = _table(doc, "retention", path)
+    for key, value in retention.items():
+        if key != "keep_runs":
+            raise InputFileError(
+                f"[retention] {key}: unknown key{closest(key, ('keep_runs',))}; expected keep_runs", path
+            )
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            raise InputFileError(f"[retention] keep_runs = {value!r}; expected an integer >= 0", path)
+    return retention
+
+
 def load_car(folder: str | os.PathLike) -> CarConfig:
     """Read ``<folder>/car.toml`` strictly.
 
@@ -262,92 +363,16 @@ def load_car(folder: str | os.PathLike) -> CarConfig:
             raise InputFileError(
                 f"unknown table [{key}]{closest(key, TOP_TABLES)}; expected some of {', '.join(TOP_TABLES)}", path
             )
-    car = _table(doc, "car", path)
-    for key in car:
-        if key not in CAR_KEYS:
-            raise InputFileError(
-                f"[car] unknown key {key!r}{closest(key, CAR_KEYS)}; expected some of {', '.join(CAR_KEYS)}", path
-            )
-    for key in ("id", "vehicle_xml", "vehicle_mapping"):
-        if not isinstance(car.get(key), str):
-            raise InputFileError(f"[car] {key} missing; expected a string", path)
-    if "name" in car and not isinstance(car["name"], str):
-        raise InputFileError(f"[car] name = {car['name']!r}; expected a string", path)
-    if not CAR_ID_PATTERN.match(car["id"]):
-        raise InputFileError(
-            f"[car] id = {car['id']!r}; expected lower-case letters, digits, '_' and '-', "
-            f"starting with a letter or digit ({CAR_ID_PATTERN.pattern}): it names the "
-            "output folder",
-            path,
-        )
-    extra = car.get("allowed_roots", [])
-    if not isinstance(extra, list) or not all(isinstance(r, str) and r.strip() for r in extra):
-        raise InputFileError(
-            f"[car] allowed_roots = {extra!r}; expected a list of folder paths (relative to the car folder)", path
-        )
-    roots = [folder]
-    for r in extra:
-        root = (folder / r).resolve()
-        if not root.is_dir():
-            raise InputFileError(
-                f"[car] allowed_roots entry {r!r} resolves to {root}, not a folder; expected an existing folder", path
-            )
-        roots.append(root)
+    car = _car_table(doc, path)
+    roots = _allowed_roots(car, folder, path)
 
     def inside(rel, what):
         return resolve_inside(rel, folder, roots, what=what, file=path)
 
-    experiments = {}
-    for name, entry in _table(doc, "experiments", path).items():
-        spec = EXPERIMENTS.get(name)
-        if spec is None:
-            raise InputFileError(
-                f"[experiments.{name}]: no stage runs an experiment named {name!r}"
-                f"{closest(name, EXPERIMENTS)}; expected one of {', '.join(sorted(EXPERIMENTS))}",
-                path,
-            )
-        if not isinstance(entry, dict):
-            raise InputFileError(f"[experiments.{name}] = {entry!r}; expected a table", path)
-        for key in entry:
-            if key not in spec.keys:
-                raise InputFileError(
-                    f"[experiments.{name}] unknown key {key!r}{closest(key, spec.keys)}; "
-                    f"expected some of {', '.join(spec.keys)}",
-                    path,
-                )
-        given = [k for k in spec.one_of if k in entry]
-        missing = [k for k in spec.required if k not in entry]
-        if missing or (spec.one_of and len(given) != 1):
-            need = " and ".join(f'{k} = "..."' for k in spec.required)
-            alt = " or ".join(f'{k} = "..."' for k in spec.one_of)
-            raise InputFileError(
-                f"[experiments.{name}] needs {need}"
-                + (f" and exactly one of {alt}" if len(spec.one_of) > 1 else f" and {alt}" if spec.one_of else "")
-                + (" (results of your own batch runs)" if "csv" in spec.one_of else ""),
-                path,
-            )
-        experiments[name] = {
-            k: inside(v, f"[experiments.{name}] {k}") if k in spec.paths else v for k, v in entry.items()
-        }
-    options = _table(doc, "options", path)
-    for name, table in options.items():
-        if name not in OPTION_TABLES:
-            raise InputFileError(
-                f"[options.{name}]: no stage reads options named {name!r}"
-                f"{closest(name, OPTION_TABLES)}; expected one of {', '.join(sorted(OPTION_TABLES))}",
-                path,
-            )
-        if not isinstance(table, dict):
-            raise InputFileError(f"[options.{name}] = {table!r}; expected a table", path)
+    experiments = _experiments(doc, path, inside)
+    options = _options(doc, path)
     overrides = _table(doc, "vehicle_overrides", path)
-    retention = _table(doc, "retention", path)  # read by carparam gc (carparam.retention)
-    for key, value in retention.items():
-        if key != "keep_runs":
-            raise InputFileError(
-                f"[retention] {key}: unknown key{closest(key, ('keep_runs',))}; expected keep_runs", path
-            )
-        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-            raise InputFileError(f"[retention] keep_runs = {value!r}; expected an integer >= 0", path)
+    retention = _retention(doc, path)
     return CarConfig(
         folder,
         car["id"],

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 
 __all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "REFERENCE_STAGE", "model_from_upstream"]
 
@@ -92,6 +92,7 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
     """Simplified model vs full vehicle on the reference manoeuvres."""
 
     name = "consistency"
+    option_examples = OptionExamples(("air_density_kg_m3", "dense"), ("air_density_kg_m3", 0.0, "greater than 0"))
     description = "workbook -> simplified double-track model vs the reference manoeuvres"
     experiments = ("vehicle_dynamics",)
     upstream = MODEL_STAGES + (REFERENCE_STAGE,)

@@ -1,4 +1,4 @@
-"""Tables of the documentation generated from the code: experiment signals and accepted units.
+"""Tables of the documentation generated from the code: experiment signals, units and the stages.
 
 A document marks each generated block with ``<!-- generated: signals static -->`` (or
 ``<!-- generated: units -->``) and ``<!-- end generated -->``; :func:`render` rewrites what lies
@@ -16,7 +16,7 @@ from carparam.atomic import atomic_write_text
 from carparam.signals import EXPERIMENT_SIGNALS
 from carparam.units import UNITS
 
-__all__ = ["signal_table", "units_table", "render"]
+__all__ = ["signal_table", "units_table", "stage_table", "render"]
 
 _BLOCK = re.compile(r"(<!-- generated: (?P<what>[a-z_ ]+) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 
@@ -46,14 +46,33 @@ def units_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+def stage_table() -> str:
+    """Markdown table of the registry's stages (:mod:`carparam.registry`), in order."""
+    from carparam.registry import FLOW_STAGES, STAGES
+
+    def names(items) -> str:
+        return ", ".join(f"`{x}`" for x in items) or "-"
+
+    rows = ["| stage | what | experiments | upstream | options |", "|---|---|---|---|---|"]
+    for s in [*STAGES, *FLOW_STAGES]:
+        flow = " (own flow)" if s in FLOW_STAGES else ""
+        options = names(s.Options.model_fields)
+        rows.append(
+            f"| `{s.name}`{flow} | {s.description} | {names(s.experiments)} | {names(s.upstream)} | {options} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
 def _generate(what: str) -> str:
     parts = what.split()
     if parts[0] == "units" and len(parts) == 1:
         return units_table()
+    if parts[0] == "stages" and len(parts) == 1:
+        return stage_table()
     if parts[0] == "signals" and len(parts) == 2 and parts[1] in EXPERIMENT_SIGNALS:
         return signal_table(parts[1])
     raise ValueError(
-        f"unknown generated block {what!r}; expected 'units' or 'signals <experiment>' with "
+        f"unknown generated block {what!r}; expected 'units', 'stages' or 'signals <experiment>' with "
         f"experiment one of {list(EXPERIMENT_SIGNALS)}"
     )
 

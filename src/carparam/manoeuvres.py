@@ -40,7 +40,7 @@ from pydantic import Field, model_validator
 from carparam.errors import InputFileError, StageError
 from carparam.fmu.mapping import ExperimentMapping
 from carparam.results import Curve, ParameterValue, StageResult, Table
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 from carparam.units import from_si
 
 __all__ = [
@@ -970,6 +970,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
     """The reference car driven through the reference manoeuvres (the truth of the consistency check)."""
 
     name = "reference_manoeuvres"
+    option_examples = OptionExamples(("braking_pressure_steps", "many"), ("lock_slip_ratio", 0.0, "greater than 0"))
     description = "vehicle-dynamics FMU -> standing start, braking, steady cornering, g-g (truth curves)"
     files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "vehicle_xml", "vehicle_mapping")
     experiments = ("vehicle_dynamics",)

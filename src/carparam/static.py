@@ -17,7 +17,7 @@ from pydantic import Field
 
 from carparam.errors import StageError
 from carparam.results import ParameterValue, StageResult, Table
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 
 __all__ = ["STATIC_SIGNALS", "DEFAULTS", "compute_static_parameters", "plot_settling", "StaticStage", "STAGE"]
 
@@ -225,6 +225,9 @@ class StaticStage(Stage[StaticOptions]):
     """Mass, inertia and geometry from the static-equilibrium FMU."""
 
     name = "static"
+    option_examples = OptionExamples(
+        ("settle_tolerance_m_per_s", "small"), ("settle_tolerance_m_per_s", -1.0, "greater than 0")
+    )
     description = "static-equilibrium FMU -> masses, inertias, geometry, wheel loads"
     files = ("static_fmu", "static_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("static",)

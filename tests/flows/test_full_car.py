@@ -14,20 +14,12 @@ from pathlib import Path
 
 import pytest
 
+from carparam.registry import STAGES as _REGISTRY
+
 pytestmark = pytest.mark.slow
 
-STAGES = (
-    "static",
-    "braking",
-    "tyre",
-    "engine",
-    "acceleration",
-    "suspension",
-    "aero_training_data",
-    "aero_training",
-    "aero_validation",
-    "reference_manoeuvres",
-)
+#: every stage of the registry: the reference car runs them all
+STAGES = tuple(s.name for s in _REGISTRY)
 
 
 def _run(car: Path, out: Path):
@@ -165,8 +157,8 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     # keys hold the vehicle values a stage reads, not the XML's sha256: only braking reads the pad
     # friction, and the consistency check reads braking's result; the reference manoeuvres read only
     # the brake bias option
-    assert {s: states[s] for s in STAGES + ("consistency",)} == {
-        **{s: "Cached" for s in STAGES},
+    assert {s: states[s] for s in STAGES} == {
+        **dict.fromkeys(STAGES, "Cached"),
         "braking": "Completed",
         "consistency": "Completed",
     }
@@ -198,7 +190,7 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     text = text.replace('ixx="47.5"', 'ixx="47.50"')
     xml.write_text(text)
     states = _task_states(_run(car, out))
-    assert {s: states[s] for s in STAGES + ("consistency",)} == {s: "Cached" for s in STAGES + ("consistency",)}
+    assert {s: states[s] for s in STAGES} == {s: "Cached" for s in STAGES}
     # a .tir edit reruns the stages that read it (static reads R0/Cz, tyre fits), not braking
     tir = car / "tyres" / "rear.tir"
     t = tir.read_text()

@@ -1,4 +1,4 @@
-"""Issue 14 item 3: a cached result or stored artefact edited after it was written is never published.
+"""A cached result or stored artefact edited after it was written is never published.
 
 A value edited by hand in ``out/<car>/.cache`` and a weight edited in the aero network artefact are
 caught by their recorded sha256 on the next run: that stage recomputes (the others stay cached), the
@@ -16,18 +16,6 @@ import pytest
 from tests.flows.test_full_car import _run, _short_training, _task_states
 
 pytestmark = pytest.mark.slow
-
-STAGES = (
-    "static",
-    "braking",
-    "tyre",
-    "engine",
-    "acceleration",
-    "suspension",
-    "aero_training_data",
-    "aero_training",
-    "aero_validation",
-)
 
 
 def _cached(out_dir: Path, stage: str) -> tuple[Path, dict]:

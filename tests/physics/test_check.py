@@ -66,7 +66,8 @@ def test_missing_experiment_is_a_skip_with_its_reason(car_copy, registry):
     toml.write_text(text[:start] + text[end + 1 :])
     result = check_car(car_copy, stages, plan)
     assert result.ok, result.problems
-    aero = {"aero_training_data", "aero_training", "aero_validation"}
+    aero = {s.name for s in stages if "aero_map" in s.experiments}
+    assert {"aero_training_data", "aero_training", "aero_validation"} <= aero
     # the consistency stage reads the aero network: skipped with its upstream
     assert set(result.skipped) == aero | {"consistency"}
     for name in aero:

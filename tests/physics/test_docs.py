@@ -37,6 +37,15 @@ def test_fmu_mapping_doc_tables_are_the_generated_ones():
     assert [u for u in UNITS if u and f"`{u}`" not in text] == []
 
 
+def test_architecture_stage_table_is_the_generated_one():
+    from carparam.doctables import render
+    from carparam.registry import all_stages
+
+    text = (REPO / "docs" / "architecture.md").read_text()
+    assert render(text) == text, "run: python -m carparam.doctables docs/architecture.md"
+    assert all(f"| `{s.name}`" in text for s in all_stages())
+
+
 def test_signal_tables_name_what_the_stages_read():
     """carparam.signals agrees with each stage's own list of the signals it reads."""
     from carparam.acceleration import _REQUIRED

@@ -13,24 +13,16 @@ import carparam
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
 from carparam.nomenclature import check_keys, key_problems
+from carparam.registry import all_stages
 from carparam.results import Curve, Fit, ParameterValue, StageResult
-from carparam.stage import StageInputs, closure_hash, module_closure
+from carparam.stage import StageInputs, files_hash, module_closure, stage_closure
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"
 SRC = Path(carparam.__file__).resolve().parent
 
-#: the stage modules of the full-car flow (the registry itself lives in flows/full_car.py)
-STAGE_MODULES = (
-    "carparam.static",
-    "carparam.braking",
-    "carparam.tyre.stage",
-    "carparam.engine",
-    "carparam.acceleration",
-    "carparam.suspension.stage",
-    "carparam.aero.stage",
-)
-AERO = {"carparam.aero.stage"}
+#: every stage, by name
+BY_NAME = {s.name: s for s in all_stages()}
 
 
 @pytest.fixture(scope="module")
@@ -121,13 +113,28 @@ def test_options_error_names_car_toml_table_key_value_and_expectation(car):
 # ----------------------------------------------------------------------------- import closure
 
 
-def test_closure_follows_lazy_and_relative_imports_and_packages():
+def test_closure_follows_lazy_and_relative_imports_but_not_package_reexports():
     files = {p.relative_to(SRC).as_posix() for p in module_closure("carparam.tyre.stage")}
-    assert {"tyre/stage.py", "tyre/__init__.py", "tyre/plot.py", "tyre/fit.py", "tomlfile.py", "__init__.py"} <= files
-    assert not any(f.startswith("aero/") for f in files)
-    assert "rundiff.py" not in files and "workbook.py" not in files
+    assert {"tyre/stage.py", "tyre/plot.py", "tyre/fit.py", "tyre/tir.py"} <= files
+    # tyre/__init__.py re-exports the package: a name taken from it counts as its own submodule
+    assert "tyre/__init__.py" not in files and "__init__.py" not in files
+    assert not any(f.startswith(("aero/", "fmu/")) for f in files)
+    assert "rundiff.py" not in files and "workbook.py" not in files and "registry.py" not in files
     # a lazy import inside a function counts: the acceleration stage computes the engine envelope
     assert "engine.py" in {p.name for p in module_closure("carparam.acceleration")}
+    # the contract is hashed, what it imports to read the car folder is not followed
+    assert {p.name for p in module_closure("carparam.stage")} == {"stage.py"}
+
+
+def test_stage_closure_of_a_module_of_several_stages_is_per_stage():
+    files = {n: {p.relative_to(SRC).as_posix() for p in stage_closure(s)} for n, s in BY_NAME.items()}
+    assert "aero/training.py" in files["aero_training"]
+    assert "aero/training.py" not in files["aero_validation"] | files["aero_training_data"]
+    assert "aero/training_data.py" not in files["aero_training"] | files["aero_validation"]
+    # the training reads only the training table: neither the XML reader nor car.toml's is in its key
+    assert not {"vehicle.py", "car.py", "tomlfile.py"} & files["aero_training"]
+    # braking computes from the XML's brake fields: no FMU runner in its key
+    assert not any(f.startswith("fmu/") for f in files["braking"])
 
 
 @pytest.fixture
@@ -138,35 +145,43 @@ def src_copy(tmp_path):
 
 
 def _hashes(root):
-    return {m: closure_hash(m, root=root) for m in STAGE_MODULES}
+    return {n: files_hash(stage_closure(s, root=root), root) for n, s in BY_NAME.items()}
 
 
-def test_editing_tomlfile_changes_every_stage_key(src_copy):
-    before = _hashes(src_copy)
-    f = src_copy / "tomlfile.py"
-    f.write_text(f.read_text() + "\nTOML_EDITED = True\n")
-    after = _hashes(src_copy)
-    assert all(after[m] != before[m] for m in STAGE_MODULES)
+def _changed_by(root, name: str, text: str) -> set[str]:
+    before = _hashes(root)
+    f = root / name
+    f.write_text(f.read_text() + text)
+    after = _hashes(root)
+    return {n for n in BY_NAME if after[n] != before[n]}
 
 
-def test_editing_aero_plots_changes_only_the_aero_stages(src_copy):
-    before = _hashes(src_copy)
-    f = src_copy / "aero" / "plots.py"
-    f.write_text(f.read_text() + "\nPLOTS_EDITED = True\n")
-    after = _hashes(src_copy)
-    assert {m for m in STAGE_MODULES if after[m] != before[m]} == AERO
+def test_comment_in_aero_training_changes_only_the_training_keys(src_copy):
+    # the sensitivity study (its own flow) trains networks too
+    assert _changed_by(src_copy, "aero/training.py", "\n# a comment\n") == {"aero_training", "aero_sensitivity"}
+
+
+def test_editing_the_vehicle_xml_reader_changes_the_stages_that_read_the_xml(src_copy):
+    readers = {n for n, s in BY_NAME.items() if s.reads_vehicle}
+    assert "aero_training" not in readers and {"braking", "engine", "static", "aero_validation"} <= readers
+    assert _changed_by(src_copy, "vehicle.py", "\nXML_READER_EDITED = True\n") == readers
+
+
+def test_editing_aero_plots_changes_only_the_stages_that_draw_them(src_copy):
+    assert _changed_by(src_copy, "aero/plots.py", "\nPLOTS_EDITED = True\n") == {
+        "aero_training",
+        "aero_validation",
+        "aero_sensitivity",
+    }
 
 
 def test_comment_in_an_unrelated_module_changes_nothing_but_counts_inside_the_closure(src_copy):
     before = _hashes(src_copy)
-    for name in ("rundiff.py", "workbook.py", "report.py"):
+    for name in ("rundiff.py", "workbook.py", "report.py", "registry.py", "tyre/__init__.py", "aero/__init__.py"):
         f = src_copy / name
         f.write_text(f.read_text() + "\n# a comment\n")
     assert _hashes(src_copy) == before
-    f = src_copy / "static.py"  # documented: comment-only edits in the closure count
-    f.write_text(f.read_text() + "\n# a comment\n")
-    after = _hashes(src_copy)
-    assert {m for m in STAGE_MODULES if after[m] != before[m]} == {"carparam.static"}
+    assert _changed_by(src_copy, "static.py", "\n# a comment\n") == {"static"}
 
 
 # ----------------------------------------------------------------------------- key convention

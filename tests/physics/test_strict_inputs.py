@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carparam.car import EXPERIMENTS, ExperimentSpec, load_car, register_experiment
+from carparam.car import EXPERIMENTS, ExperimentSpec, known_experiments, load_car, register_experiment
 from carparam.errors import InputFileError, VehicleParameterError
 from carparam.fmu import read_experiment_mapping
 from carparam.tyre import read_tir
@@ -168,7 +168,25 @@ def test_experiment_list_is_extensible(tmp_path):
         assert load_car(car).experiments["brake_cooling"]["fmu"] == car / "fmus" / "brake.fmu"
     finally:
         del EXPERIMENTS["brake_cooling"]
-    assert {"static", "acceleration", "suspension_front", "suspension_rear", "aero_map", "vehicle"} <= set(EXPERIMENTS)
+    assert "brake_cooling" not in known_experiments()
+
+
+def test_car_toml_knows_every_experiment_and_options_table_of_the_registry(tmp_path):
+    from carparam.registry import all_stages
+
+    car = _car_copy(tmp_path)
+    with open(car / "car.toml", "a") as f:
+        f.write(
+            "".join(
+                f"\n[options.{s.name}]\n"
+                for s in all_stages()
+                if f"[options.{s.name}]" not in (car / "car.toml").read_text()
+            )
+        )
+    loaded = load_car(car)
+    assert {s.name for s in all_stages()} <= set(loaded.options)
+    assert {e for s in all_stages() for e in s.experiments} == set(known_experiments())
+    assert known_experiments()["suspension_front"].one_of == ("fmu", "csv")
 
 
 # --------------------------------------------------------------------------- paths named in the XML

@@ -9,47 +9,20 @@ import pytest
 
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
+from carparam.stage import NoOptions
 from flows.full_car import STAGES, plan_stages
 from tasks.stage_task import run_stage, stage_cache_key
 from tests.tasks.cars import REFERENCE, write_car
 
-#: per stage: a key with a value of the wrong type, and a key with an out-of-range value (+ expected text)
-WRONG_TYPE = {
-    "static": ("settle_tolerance_m_per_s", "small"),
-    "braking": ("max_pressure_bar", [120]),
-    "tyre": ("n_points", "many"),
-    "acceleration": ("clutch_threshold", "high"),
-    "suspension": ("corner_degree", "three"),
-    "aero_training_data": ("chunk_size", 1.5),
-    "aero_training": ("hidden_layers", "wide"),
-    "aero_validation": ("n_offgrid_points", [1]),
-    "reference_manoeuvres": ("braking_pressure_steps", "many"),
-    "consistency": ("air_density_kg_m3", "dense"),
-}
-OUT_OF_RANGE = {
-    "static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
-    "braking": ("brake_bias_front", 1.5, "less than 1"),
-    "tyre": ("n_points", 3, "greater than or equal to 5"),
-    "acceleration": ("start_speed_m_s", 0.0, "greater than 0"),
-    "suspension": ("heave_degree", 0, "greater than or equal to 1"),
-    "aero_training_data": ("chunk_size", 0, "greater than or equal to 1"),
-    "aero_training": ("max_iterations", 0, "greater than or equal to 1"),
-    "aero_validation": ("n_offgrid_points", 0, "greater than or equal to 1"),
-    "reference_manoeuvres": ("lock_slip_ratio", 0.0, "greater than 0"),
-    "consistency": ("air_density_kg_m3", 0.0, "greater than 0"),
-}
-#: stages without options: every key is refused
-NO_OPTIONS = {"engine"}
-#: options a stage needs besides the one under test
-BASE = {
-    "braking": {"max_pressure_bar": 120.0, "brake_bias_front": 0.6},
-    "reference_manoeuvres": CarInputs.from_folder(REFERENCE, experiments=[]).options["reference_manoeuvres"],
-}
+#: the stages with options (each declares two bad tables: ``Stage.option_examples``)
+WITH_OPTIONS = [s for s in STAGES if s.Options is not NoOptions]
+#: a valid table of each stage (the reference car's), to which a test adds one bad entry
+BASE = CarInputs.from_folder(REFERENCE, experiments=[]).options
 
 
-def test_every_registry_stage_has_bad_option_examples():
-    names = {s.name for s in STAGES}
-    assert names == set(WRONG_TYPE) | NO_OPTIONS == set(OUT_OF_RANGE) | NO_OPTIONS
+def test_every_stage_with_options_has_bad_option_examples():
+    assert [s.name for s in WITH_OPTIONS if s.option_examples is None] == []
+    assert [s.name for s in STAGES if s.Options is NoOptions and s.option_examples is not None] == []
 
 
 @pytest.mark.parametrize("stage", STAGES, ids=lambda s: s.name)
@@ -60,17 +33,17 @@ def test_unknown_option_key(stage):
         )
 
 
-@pytest.mark.parametrize("stage", [s for s in STAGES if s.name not in NO_OPTIONS], ids=lambda s: s.name)
+@pytest.mark.parametrize("stage", WITH_OPTIONS, ids=lambda s: s.name)
 def test_wrong_option_type(stage):
-    key, value = WRONG_TYPE[stage.name]
+    key, value = stage.option_examples.wrong_type
     with pytest.raises(InputFileError, match=rf"car\.toml: \[options\.{stage.name}\] {key}(\.\d+)? = ") as exc:
         stage.Options.from_table({**BASE.get(stage.name, {}), key: value}, stage=stage.name, path=Path("car.toml"))
     assert "input should be a valid" in str(exc.value), str(exc.value)
 
 
-@pytest.mark.parametrize("stage", [s for s in STAGES if s.name not in NO_OPTIONS], ids=lambda s: s.name)
+@pytest.mark.parametrize("stage", WITH_OPTIONS, ids=lambda s: s.name)
 def test_out_of_range_option(stage):
-    key, value, expected = OUT_OF_RANGE[stage.name]
+    key, value, expected = stage.option_examples.out_of_range
     with pytest.raises(
         InputFileError,
         match=rf"car\.toml: \[options\.{stage.name}\] {key} = {value!r}: "

@@ -14,13 +14,12 @@ import re
 
 import pytest
 
-from carparam.aero import stage as aero
 from carparam.errors import StageError
 from carparam.inputs import CarInputs
+from carparam.registry import STAGES, all_stages
 from carparam.stage import StageInputs, fingerprint_key, stage_car, stage_fingerprint, vehicle_reads
-from flows.full_car import STAGES
 
-ALL_STAGES = [*STAGES, aero.SENSITIVITY]
+ALL_STAGES = all_stages()
 
 
 def _keys(car_dir) -> dict[str, str]:
@@ -117,7 +116,9 @@ def test_aero_map_edit_reruns_the_stages_that_read_the_group(car_copy):
         '<axis name="yaw_angle" unit="deg">-6 -3 0 3 6',
         '<axis name="yaw_angle" unit="deg">-6 -3 0 3 7',
     )
-    assert _changed(before, _keys(car_copy)) == {"aero_training_data", "aero_validation", "aero_sensitivity"}
+    readers = {s.name for s in ALL_STAGES if "aero" in s.vehicle_groups}
+    assert {"aero_training_data", "aero_validation", "aero_sensitivity"} <= readers
+    assert _changed(before, _keys(car_copy)) == readers
 
 
 def test_override_in_car_toml_reruns_the_stages_reading_it(car_copy):

@@ -25,7 +25,7 @@ from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, LAP_OUTPU
 from carparam.artefacts import artefact_path
 from carparam.errors import StageError
 from carparam.results import OutputFile, ParameterValue, StageResult, Table
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import ExperimentSpec, OptionExamples, Stage, StageInputs, StageOptions
 
 __all__ = [
     "AeroTrainingDataOptions",
@@ -42,6 +42,10 @@ __all__ = [
     "SENSITIVITY",
     "validation_parameters",
 ]
+
+
+#: ``[experiments.aero_map]``: the map FMU, its mapping and optionally the logged lap of the validation
+AERO_MAP = ExperimentSpec("aero_map", optional=("logged_lap",))
 
 
 def _read_aero_map(car):
@@ -131,9 +135,11 @@ class AeroTrainingDataStage(Stage):
     """Training table: every map node inside the box plus space-filling points, through the map FMU."""
 
     name = "aero_training_data"
+    option_examples = OptionExamples(("chunk_size", 1.5), ("chunk_size", 0, "greater than or equal to 1"))
     description = "aero-map FMU at the map's nodes and Sobol points -> training table"
     files = ("aero_map_fmu", "aero_map_mapping", "vehicle_xml", "vehicle_mapping")
     experiments = ("aero_map",)
+    experiment_specs = (AERO_MAP,)
     vehicle_groups = ("aero",)  # the aero map
     Options = AeroTrainingDataOptions
 
@@ -267,9 +273,11 @@ class AeroTrainingStage(Stage):
     """Train the aero network on the training table; export ``aero_nn.json``."""
 
     name = "aero_training"
+    option_examples = OptionExamples(("hidden_layers", "wide"), ("max_iterations", 0, "greater than or equal to 1"))
     description = "training table -> 2 x 100 tanh network (aero_nn.json): Adam, then an L-BFGS polish"
     upstream = ("aero_training_data",)
     experiments = ("aero_map",)
+    experiment_specs = (AERO_MAP,)
     Options = AeroTrainingOptions
 
     def run(self, inputs: StageInputs, options) -> StageResult:
@@ -452,11 +460,13 @@ class AeroValidationStage(Stage[AeroValidationOptions]):
     """Validate the network against the map (off the grid) and a logged lap; published as ``aero``."""
 
     name = "aero_validation"
+    option_examples = OptionExamples(("n_offgrid_points", [1]), ("n_offgrid_points", 0, "greater than or equal to 1"))
     description = "network vs multilinear interpolation of the map and vs the logged lap"
     publish_as = "aero"
     files = ("vehicle_xml", "vehicle_mapping", "aero_map_logged_lap?")
     upstream = ("aero_training",)
     experiments = ("aero_map",)
+    experiment_specs = (AERO_MAP,)
     vehicle_groups = ("aero",)  # the aero map
     Options = AeroValidationOptions
 
@@ -528,6 +538,7 @@ class AeroSensitivityStage(Stage):
     files = ("vehicle_xml", "vehicle_mapping")
     upstream = ("aero_training_data",)
     experiments = ("aero_map",)
+    experiment_specs = (AERO_MAP,)
     vehicle_groups = ("aero",)  # the aero map
     Options = AeroSensitivityOptions
 

@@ -38,7 +38,7 @@ from pydantic import Field, model_validator
 
 from carparam.errors import InputFileError, StageError
 from carparam.results import Fit, ParameterValue, StageResult, Table
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import ExperimentSpec, OptionExamples, Stage, StageInputs, StageOptions
 from carparam.suspension.elements import DEFAULTS
 from carparam.suspension.sweeps import SweepSpec
 from carparam.suspension.tables import SEMANTIC_COLUMNS
@@ -142,9 +142,11 @@ class SuspensionStage(Stage[SuspensionOptions]):
     """Sweep both axles (or read their CSVs), fit every element's MR polynomial, publish the rates."""
 
     name = "suspension"
+    option_examples = OptionExamples(("corner_degree", "three"), ("heave_degree", 0, "greater than or equal to 1"))
     description = "kinematic sweep FMUs (or CSV) -> motion-ratio polynomials; XML element rates"
     files = tuple(f"suspension_{a}_{k}" for a in AXLES for k in ("fmu?", "csv?", "mapping"))
     experiments = ("suspension_front", "suspension_rear")
+    experiment_specs = tuple(ExperimentSpec(e, one_of=("fmu", "csv")) for e in experiments)
     vehicle_values = tuple(f"{a}.{p[0]}" for a in AXLES for p in [*ELEMENT_RATES.values(), *NOMINAL_RATIOS.values()])
     Options = SuspensionOptions
 

@@ -20,7 +20,7 @@ from pydantic_core import PydanticCustomError
 
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.results import ParameterValue, StageResult
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 from carparam.tyre.fit import DEFAULTS, TyreFitOptions, fit_axle_curve, fit_load_sensitivity
 from carparam.tyre.tir import TyreProperties, check_operating_range, effective_rolling_radius_m, loaded_radius_m
 
@@ -325,6 +325,7 @@ class TyreStage(Stage[TyreOptions]):
     """Fit the simple Magic Formula per axle at the static wheel loads and the vehicle's camber."""
 
     name = "tyre"
+    option_examples = OptionExamples(("n_points", "many"), ("n_points", 3, "greater than or equal to 5"))
     description = ".tir (MF5.2) at the static wheel loads and camber -> simple Magic Formula B, C, D, E"
     files = ("tyre_front", "tyre_rear")
     upstream = ("static",)
