@@ -57,6 +57,9 @@ from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
+#: where a run of selected stages (``--stage``) commits its outputs, inside the car's output folder:
+#: the full set beside it stays as it is
+SELECTED_STAGES_DIR = "selected_stages"
 
 
 def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = None) -> tuple[list, dict]:
@@ -149,7 +152,9 @@ def full_car(
     dask_address : str, optional
         ``tcp://host:port`` of a Dask scheduler for the sweeps; parsed and reached before any stage.
     stages : list of str, optional
-        Run only these stages (and what they need); default all of ``STAGES``.
+        Run only these stages (and what they need); default all of ``STAGES``. Their outputs are
+        committed as a set of their own in ``<out>/<car id>/selected_stages`` (workbook, JSON, report,
+        history for ``carparam diff``): the full set of the last full run stays as it is.
     concurrent : bool
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
@@ -193,6 +198,14 @@ def full_car(
             skipped=skipped,
             warnings=warnings,
             defaulted={name: inputs.vehicle[name] for name in inputs.vehicle.defaulted},
+            publish_dir=None if stages is None else str(Path(out_dir) / SELECTED_STAGES_DIR),
+        )
+    if stages is not None:
+        logger.warning(
+            "a run of selected stages (%s): its outputs are under %s; the full set in %s is unchanged",
+            ", ".join(stages),
+            Path(out_dir) / SELECTED_STAGES_DIR,
+            out_dir,
         )
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
@@ -260,7 +273,8 @@ def main(argv=None) -> int:
         action="append",
         default=None,
         dest="stages",
-        help="run only this stage (and what it needs); repeatable",
+        help="run only this stage (and what it needs); repeatable; outputs go to <out>/<car>/selected_stages, "
+        "the full set stays",
     )
     ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
     ap.add_argument("--debug", action="store_true", help="tracebacks and Prefect's own log lines on the terminal")

@@ -58,6 +58,7 @@ def write_outputs_task(
     skipped: dict | None = None,
     warnings: dict | None = None,
     defaulted: dict | None = None,
+    publish_dir: str | None = None,
 ) -> dict:
     """Publish ``parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and the report as one set.
 
@@ -91,6 +92,10 @@ def write_outputs_task(
         Optional vehicle parameters absent from the XML -> the documented default used
         (``VehicleParameters.defaulted``): in parameters.json (``defaulted``), the Provenance sheet
         and the summary (with the tyre coefficients the .tir lacked, ``allow_tir_defaults``).
+    publish_dir : str, optional
+        Where the set is committed (default ``out_dir``; a run of selected stages commits into
+        ``<out_dir>/selected_stages`` beside the full set, which it leaves as it is). Artefact paths
+        stay relative to ``out_dir``.
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -114,7 +119,8 @@ def write_outputs_task(
     refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     warnings = {k: list(v) for k, v in (warnings or {}).items() if v}
-    previous = read_previous_run(out_dir)  # before the commit replaces it
+    target = publish_dir or out_dir
+    previous = read_previous_run(target)  # before the commit replaces it
     run_meta = {
         "name": flow_run.name,
         "id": str(flow_run.id) if flow_run.id else None,
@@ -125,7 +131,7 @@ def write_outputs_task(
     network = Path(out_dir) / stages["aero"]["network"]["value"] if "aero" in stages else None
     # workbook, JSON, aero_nn.json and report: one committed set (carparam.commit), visible together
     run = publish_run(
-        out_dir,
+        target,
         car=car,
         inputs=inputs,
         code_version=code_version,

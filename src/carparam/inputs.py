@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from carparam.car import load_car, sha256_file
-from carparam.errors import CarparamError, InputFileError
+from carparam.errors import CarparamError, InputFileError, StageError
 
 if TYPE_CHECKING:  # the vehicle reader is imported where the XML is read
     from carparam.vehicle import VehicleParameters
@@ -119,6 +119,11 @@ class CarInputs:
         The parsed vehicle (XML through its mapping, with the car's ``[vehicle_overrides]``).
     vehicle_overrides : dict
         Canonical parameter -> SI value, from ``car.toml``.
+    readable : tuple of str or None
+        The records :meth:`record` hands out (a stage's declared ``files``,
+        :func:`carparam.stage.stage_car`); None: every record.
+    reader : str
+        Who reads (``stage braking``), named when :meth:`record` refuses an undeclared record.
     """
 
     id: str
@@ -133,6 +138,8 @@ class CarInputs:
     options: dict
     vehicle: VehicleParameters = field(repr=False)
     vehicle_overrides: dict = field(default_factory=dict)
+    readable: tuple[str, ...] | None = None
+    reader: str = ""
 
     @classmethod
     def from_folder(cls, folder: str | os.PathLike, *, experiments=None) -> CarInputs:
@@ -200,7 +207,14 @@ class CarInputs:
         ------
         InputFileError
             The car has no such file (names ``car.toml`` and what it has).
+        StageError
+            A record the reader did not declare (its content would not be in its cache key).
         """
+        if self.readable is not None and name not in self.readable:
+            raise StageError(
+                f"{self.reader or 'a stage'} reads input {name!r}, which it does not declare; it declares "
+                f"{', '.join(self.readable) or 'none'} (add {name!r} to its files, so that the file is in its cache key)"
+            )
         recs = self.records()
         if name not in recs:
             raise InputFileError(f"no input {name!r}; the car has {', '.join(recs)}", self.car_toml)

@@ -142,34 +142,61 @@ def _leaf_types(annotation) -> set:
     return out
 
 
+_NUMBERS = {int, float}
+
+
+def _strict_problem(value, leaves: set) -> str | None:
+    """What a field admitting ``leaves`` expects where ``value`` would need a conversion, or None.
+
+    ``"number"``, ``"integer"``, ``"boolean (true or false)"``, with ``" (write it without quotes)"`` for a string.
+    """
+    quoted = " (write it without quotes)" if isinstance(value, str) else ""
+    if isinstance(value, (str, bool)) and type(value) not in leaves and leaves & _NUMBERS:
+        return ("number" if float in leaves else "integer") + quoted
+    if isinstance(value, (str, int, float)) and type(value) not in leaves and bool in leaves - _NUMBERS:
+        if not leaves & _NUMBERS:
+            return "boolean (true or false)" + quoted
+    return None
+
+
 class StageOptions(BaseModel):
-    """Base of every stage's options: frozen, unknown keys refused.
+    """Base of every stage's options: frozen, unknown keys refused, no value converted by type.
 
     Subclasses declare fields with types, defaults and bounds (``Field(gt=0)``); cross-field checks
     go in a ``model_validator(mode="after")`` raising ``ValueError``. Build from car.toml with
-    :meth:`from_table`. ``model_json_schema()`` gives the schema of the UI's run form. Scalars are
-    declared strict (``StrictInt``, ...); the items of a list option are checked here: a quoted number
-    or a boolean where the field wants numbers (``load_factors = [1.0, "1.2"]``) is refused, never
-    converted.
+    :meth:`from_table`. ``model_json_schema()`` gives the schema of the UI's run form. Every field is
+    strict without declaring it: a quoted number (``max_pressure_bar = "120"``), a boolean where a
+    number is expected or a number where a boolean is, as a value or as an item of a list option
+    (``load_factors = [1.0, "1.2"]``), is refused, never converted. An integer for a float field
+    stays accepted (TOML writes ``120`` for ``120.0``), and a list for a tuple field.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     @field_validator("*", mode="before")
     @classmethod
-    def _strict_items(cls, value, info: ValidationInfo):
-        if not isinstance(value, (list, tuple)) or info.field_name is None:
+    def _strict_values(cls, value, info: ValidationInfo):
+        if info.field_name is None:
             return value
         leaves = _leaf_types(cls.model_fields[info.field_name].annotation)
-        if not leaves & {int, float}:
+        if isinstance(value, (list, tuple)):
+            for i, item in enumerate(value, 1):
+                expected = None if isinstance(item, (list, tuple, dict)) else _strict_problem(item, leaves)
+                if expected is not None:
+                    raise PydanticCustomError(
+                        "strict_item",
+                        "item {i} = {item} is a {kind}; expected a {want}",
+                        {"i": i, "item": repr(item), "kind": type(item).__name__, "want": expected},
+                    )
             return value
-        for i, item in enumerate(value, 1):
-            if (isinstance(item, str) and str not in leaves) or (isinstance(item, bool) and bool not in leaves):
-                raise PydanticCustomError(
-                    "strict_item",
-                    "item {i} = {item} is a {kind}; expected a number (write it without quotes)",
-                    {"i": i, "item": repr(item), "kind": type(item).__name__},
-                )
+        expected = None if isinstance(value, dict) else _strict_problem(value, leaves)
+        if expected is not None:
+            noun, _, quoted = expected.partition(" (write")
+            raise PydanticCustomError(
+                "strict_value",
+                "input should be a valid {noun}, not a {kind}{quoted}",
+                {"noun": noun, "kind": type(value).__name__, "quoted": f" (write{quoted}" if quoted else ""},
+            )
         return value
 
     @classmethod
@@ -337,7 +364,14 @@ class StageInputs:
     settings: RunSettings = RunSettings()
 
     def file(self, name: str) -> Path:
-        """Path of the car's input record ``name`` (``vehicle_xml``, ``static_fmu`` ...)."""
+        """Path of the car's input record ``name`` (``vehicle_xml``, ``static_fmu`` ...).
+
+        Raises
+        ------
+        StageError
+            Through :func:`stage_car` (as ``run_stage`` builds the inputs): a record the stage does
+            not declare in its ``files``.
+        """
         return self.car.record(name).path
 
 
@@ -917,7 +951,12 @@ def vehicle_key_values(stage: Stage, car: CarInputs) -> dict:
 
 
 def stage_car(stage: Stage, car: CarInputs) -> CarInputs:
-    """``car`` with a vehicle that lets ``stage`` read only what its key covers (:func:`vehicle_reads`)."""
+    """``car`` as ``stage`` may read it: only what its key covers.
+
+    Its vehicle holds only the values and groups of :func:`vehicle_reads`; its :meth:`~carparam.inputs.
+    CarInputs.record` (and so :meth:`StageInputs.file`) hands out only the records of the stage's
+    ``files``; any other read is a :class:`~carparam.errors.StageError` naming the stage.
+    """
     from dataclasses import replace
 
     names, groups = vehicle_reads(stage, car)
@@ -927,7 +966,8 @@ def stage_car(stage: Stage, car: CarInputs) -> CarInputs:
         reader=f"stage {stage.name}",
         declare=f"{type(stage).__name__}.vehicle_values / vehicle_groups",
     )
-    return replace(car, vehicle=view)
+    readable = tuple(f.rstrip("?") for f in stage.files)
+    return replace(car, vehicle=view, readable=readable, reader=f"stage {stage.name}")
 
 
 # ----------------------------------------------------------------------------- cache key

@@ -113,19 +113,7 @@ def test_cold_run_writes_workbook_and_json(first_run):
     # one result shape and one key convention for every stage of the registry
     from carparam.nomenclature import check_keys
 
-    assert set(doc["stages"]) == {
-        "static",
-        "braking",
-        "tyre",
-        "engine",
-        "acceleration",
-        "suspension",
-        "aero_training_data",
-        "aero_training",
-        "aero",
-        "reference_manoeuvres",
-        "consistency",
-    }
+    assert set(doc["stages"]) == {s.published_name for s in _REGISTRY}
     assert check_keys(doc["stages"]) == []
     assert all("kind" in e and "unit" in e for t in doc["stages"].values() for e in t.values())
     assert doc["stages"]["tyre"]["wheel_load_front"]["value"] == doc["stages"]["static"]["wheel_load_front"]["value"]

@@ -27,14 +27,17 @@ def test_acceleration_reruns_when_the_static_result_it_reads_changes(prefect_ser
     out = tmp_path / "out"
     states = _run(car_copy, out)  # acceleration alone pulls in static and engine: its mapping reads them
     assert (states["static"], states["engine"], states["acceleration"]) == ("Completed", "Completed", "Completed")
-    first = json.loads((out / "f3-ref" / "parameters.json").read_text())
+    # a run of selected stages commits its own set beside the full one, which it does not replace
+    assert not (out / "f3-ref" / "parameters.json").exists()
+    first = json.loads((out / "f3-ref" / "selected_stages" / "parameters.json").read_text())
+    assert set(first["stages"]) == {"static", "engine", "acceleration"}
     # the FMU ran with the workbook's numbers and says which built-in values it kept
     warnings = first["warnings"]["acceleration"]
     assert any("cda keeps the FMU's built-in start value" in w and "aero.network" in w for w in warnings), warnings
     assert not any(" mass keeps" in w for w in warnings), warnings  # mass now comes from static:total_mass
     from openpyxl import load_workbook
 
-    rows = list(load_workbook(out / "f3-ref" / "parameters.xlsx")["Provenance"].values)
+    rows = list(load_workbook(out / "f3-ref" / "selected_stages" / "parameters.xlsx")["Provenance"].values)
     assert [r[1] for r in rows if r[0] == "warning:acceleration"] == warnings
 
     mapping = car_copy / "mappings" / "static.toml"
@@ -51,6 +54,6 @@ def test_acceleration_reruns_when_the_static_result_it_reads_changes(prefect_ser
     mapping.write_text(text.replace(line, 'm_ballast = { source = "value:25.0" }'))
     states = _run(car_copy, out)
     assert (states["static"], states["engine"], states["acceleration"]) == ("Completed", "Cached", "Completed")
-    after = json.loads((out / "f3-ref" / "parameters.json").read_text())
+    after = json.loads((out / "f3-ref" / "selected_stages" / "parameters.json").read_text())
     mass = (first["stages"]["static"]["total_mass"]["value"], after["stages"]["static"]["total_mass"]["value"])
     assert mass[1] - mass[0] == pytest.approx(15.0, rel=1e-9)

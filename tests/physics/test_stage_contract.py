@@ -241,3 +241,17 @@ def test_stages_without_fmus_publish_conventional_keys_with_units(car):
     assert braking.parameters["max_brake_torque_front"].value == pytest.approx(
         2 * 0.6 * 120e5 * 4072e-6 * 0.115 * 0.45, rel=1e-12
     )
+
+
+def test_stage_inputs_refuse_a_file_the_stage_does_not_declare():
+    from carparam.errors import StageError
+    from carparam.registry import by_name
+    from carparam.stage import stage_car
+
+    car = CarInputs.from_folder(CAR, experiments=["static"])
+    braking = by_name("braking")
+    inputs = StageInputs(stage_car(braking, car))
+    assert inputs.file("vehicle_xml") == car.vehicle_xml.path
+    with pytest.raises(StageError, match=r"stage braking reads input 'static_fmu', which it does not declare"):
+        inputs.file("static_fmu")
+    assert StageInputs(stage_car(by_name("static"), car)).file("static_fmu") == car.record("static_fmu").path

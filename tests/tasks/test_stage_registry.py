@@ -3,6 +3,7 @@ a failed upstream is named, a car missing an experiment skips (or, when requeste
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -111,10 +112,37 @@ def test_cache_key_content_not_paths_and_not_fan_out(tmp_path):
     ],
 )
 def test_quoted_number_option_is_one_message(stage_name, table, message):
-    """Issue 14: a string where a number is expected is one message naming table, key and value."""
+    """A string where a number is expected is one message naming table, key and value."""
     from carparam.errors import InputFileError
     from flows.full_car import STAGES
 
     stage = next(s for s in STAGES if s.name == stage_name)
     with pytest.raises(InputFileError, match=message):
         stage.Options.from_table(table, stage=stage_name, path="car.toml")
+
+
+def _scalar_fields(stage):
+    """``(field, quoted value)`` of every number or boolean field of a stage's options (no list, no table)."""
+    import typing
+
+    from carparam.stage import _leaf_types
+
+    for name, f in stage.Options.model_fields.items():
+        leaves = _leaf_types(f.annotation)
+        origin = typing.get_origin(f.annotation)
+        if origin in (tuple, list, dict) or str in leaves or not leaves & {int, float, bool}:
+            continue
+        default = f.default if isinstance(f.default, (int, float, bool)) else 1
+        yield name, str(default).lower() if isinstance(default, bool) else str(default)
+
+
+@pytest.mark.parametrize("stage", WITH_OPTIONS, ids=lambda s: s.name)
+def test_every_scalar_option_refuses_a_quoted_value(stage):
+    fields = list(_scalar_fields(stage))
+    assert fields, f"stage {stage.name}: no number or boolean option found"
+    for key, quoted in fields:
+        table = {**BASE.get(stage.name, {}), key: quoted}
+        with pytest.raises(
+            InputFileError, match=rf"\[options\.{stage.name}\] {key} = '{re.escape(quoted)}': .*not a str"
+        ):
+            stage.Options.from_table(table, stage=stage.name, path=Path("car.toml"))
