@@ -14,7 +14,7 @@ from pathlib import Path
 
 from carparam.atomic import atomic_write_text
 from carparam.signals import EXPERIMENT_SIGNALS
-from carparam.units import UNITS
+from carparam.units import UNITS, factor
 
 __all__ = ["signal_table", "units_table", "render"]
 
@@ -31,18 +31,11 @@ def signal_table(experiment: str) -> str:
 
 
 def units_table() -> str:
-    """Markdown table of every unit carparam converts, grouped by dimension, with its SI factor."""
-    dims: dict[str, list[tuple[str, float]]] = {}
-    si: dict[str, str] = {}
-    for unit, (factor, dim, si_unit) in UNITS.items():
-        if unit == "":
-            continue
-        dims.setdefault(dim, []).append((unit, factor))
-        si[dim] = si_unit
-    rows = ["| dimension | SI unit | accepted units (x factor = SI) |", "|---|---|---|"]
-    for dim, units in dims.items():
-        listed = ", ".join(f"`{u}`" + ("" if f == 1.0 else f" (x {f:.10g})") for u, f in units)
-        rows.append(f"| {dim} | `{si[dim]}` | {listed} |")
+    """Markdown table of the common units by dimension, with their SI factors (from pint)."""
+    rows = ["| dimension | SI unit | common units (x factor = SI) |", "|---|---|---|"]
+    for dim, (si, common) in UNITS.items():
+        listed = ", ".join(f"`{u}`" + ("" if factor(u) == 1.0 else f" (x {factor(u):.10g})") for u in common)
+        rows.append(f"| {dim} | `{si}` | {listed} |")
     return "\n".join(rows) + "\n"
 
 

@@ -50,7 +50,7 @@ __all__ = [
     "plot_wheel_torque_per_gear",
 ]
 
-RPM_TO_RAD_S = to_si(1.0, "rpm")  # the one rpm factor: carparam.units.UNITS
+RPM_TO_RAD_S = to_si(1.0, "rpm")  # the one rpm factor: carparam.units (pint)
 
 #: Defaults of the engine analysis (one place).
 DEFAULTS: dict = {

@@ -305,9 +305,10 @@ def _plausible(p, v: XmlValue) -> tuple[bool, str]:
         return True, ""
     # no unit in the XML: some unit of the parameter's dimension must put it in range; when all such
     # units are one and the same (a gear ratio of 2.92 is no percentage), that one is the suggestion
-    units = [u for u, (_, dim, _) in UNITS.items() if u and dim == _unit_dimension(p.unit)]
+    dim = _unit_dimension(p.unit)
+    units = UNITS[dim][1] if dim in UNITS else (p.unit,)
     fits = [u for u in units if all(p.low <= to_si(x, u) <= p.high for x in v.numbers)]
-    if fits and len({UNITS[u][0] for u in fits}) == 1:
+    if fits and len({to_si(1.0, u) for u in fits}) == 1:
         return True, p.unit if p.unit in fits else fits[0]
     return bool(fits), ""
 

@@ -1,91 +1,141 @@
-"""Unit conversion at the edges: XML, .tir, CSV and FMU values to SI and back.
+"""Unit conversion at the edges: XML, .tir, CSV, mapping and FMU values to SI and back.
 
-Only linear units are supported (value_SI = value * factor). Each unit has a dimension, so a value
-given in ``mm`` where a mass is expected is reported instead of silently scaled.
+Every unit carparam converts goes through one registry, pint's (``pint`` with its English
+definitions), with the angle made a dimension of its own (``radian = [angle]``) so that a value in
+``deg`` is never taken for a ratio and ``rpm`` is an angular speed, not a frequency. Any unit pint
+knows is accepted, and products, quotients and powers of them: ``lb``, ``lbf``, ``kgf``, ``in``,
+``ft``, ``psi``, ``bar``, ``mph``, ``km/h``, ``rpm``, ``deg``, ``lbf.ft``, ``lbf/in``,
+``kgf/mm``, ``kg.mm2``, ``N.m/rad``, ``%`` ...
+
+Written forms: ``.``, ``·`` and ``*`` multiply (``N.m``), ``/`` divides, a digit or ``^n`` after a
+unit is its power (``kg.m2``, ``m/s^2``); ``1``, ``-`` and the empty string mean dimensionless;
+``Nm`` means ``N.m``. Only linear units are converted (value_SI = value * factor): an offset unit
+(``degC``) is refused. Each unit has a dimension, so a value given in ``mm`` where a mass is
+expected is reported instead of silently scaled. :data:`UNITS` lists the common units by
+dimension (the documentation's table and the scaffold's guesses); its factors come from pint.
 """
 
 from __future__ import annotations
 
-import math
+import functools
+import re
+import threading
+from pathlib import Path
 
-__all__ = ["UNITS", "to_si", "from_si", "si_unit", "dimension", "UnitError"]
+__all__ = ["UNITS", "UnitError", "dimension", "factor", "from_si", "si_unit", "to_si", "unit_factor_ci"]
 
 
 class UnitError(ValueError):
     """Unknown unit or a unit of the wrong dimension."""
 
 
-# unit -> (factor to SI, dimension label, SI unit)
-UNITS: dict[str, tuple[float, str, str]] = {
-    "1": (1.0, "dimensionless", "1"),
-    "-": (1.0, "dimensionless", "1"),
-    "": (1.0, "dimensionless", "1"),
-    "%": (0.01, "dimensionless", "1"),
-    "m": (1.0, "length", "m"),
-    "mm": (1e-3, "length", "m"),
-    "cm": (1e-2, "length", "m"),
-    "km": (1e3, "length", "m"),
-    "in": (0.0254, "length", "m"),
-    "kg": (1.0, "mass", "kg"),
-    "g": (1e-3, "mass", "kg"),
-    "s": (1.0, "time", "s"),
-    "ms": (1e-3, "time", "s"),
-    "rad": (1.0, "angle", "rad"),
-    "deg": (math.pi / 180.0, "angle", "rad"),
-    "N": (1.0, "force", "N"),
-    "kN": (1e3, "force", "N"),
-    "N.m": (1.0, "torque", "N.m"),
-    "Nm": (1.0, "torque", "N.m"),
-    "kN.m": (1e3, "torque", "N.m"),
-    "N/m": (1.0, "stiffness", "N/m"),
-    "N/mm": (1e3, "stiffness", "N/m"),
-    "kN/m": (1e3, "stiffness", "N/m"),
-    "N.s/m": (1.0, "damping", "N.s/m"),
-    "N.s/mm": (1e3, "damping", "N.s/m"),
-    "N.m/rad": (1.0, "torsional stiffness", "N.m/rad"),
-    "N.m/deg": (180.0 / math.pi, "torsional stiffness", "N.m/rad"),
-    "kg.m2": (1.0, "inertia", "kg.m2"),
-    "kg.mm2": (1e-6, "inertia", "kg.m2"),
-    "rad/s": (1.0, "angular speed", "rad/s"),
-    "rpm": (2.0 * math.pi / 60.0, "angular speed", "rad/s"),
-    "deg/s": (math.pi / 180.0, "angular speed", "rad/s"),
-    "rad/s2": (1.0, "angular acceleration", "rad/s2"),
-    "m/s": (1.0, "speed", "m/s"),
-    "km/h": (1.0 / 3.6, "speed", "m/s"),
-    "m/s2": (1.0, "acceleration", "m/s2"),
-    "Pa": (1.0, "pressure", "Pa"),
-    "kPa": (1e3, "pressure", "Pa"),
-    "bar": (1e5, "pressure", "Pa"),
-    "MPa": (1e6, "pressure", "Pa"),
-    "m3": (1.0, "volume", "m3"),
-    "m2": (1.0, "area", "m2"),
-    "mm2": (1e-6, "area", "m2"),
-    "cm2": (1e-4, "area", "m2"),
-    "W": (1.0, "power", "W"),
-    "kW": (1e3, "power", "W"),
-    "J": (1.0, "energy", "J"),
-    "kJ": (1e3, "energy", "J"),
-    "MJ": (1e6, "energy", "J"),
-    "kg/m3": (1.0, "density", "kg/m3"),
-    "m/rad": (1.0, "length per angle", "m/rad"),
-    "mm/rad": (1e-3, "length per angle", "m/rad"),
-    "m/deg": (180.0 / math.pi, "length per angle", "m/rad"),
-    "mm/deg": (1e-3 * 180.0 / math.pi, "length per angle", "m/rad"),
-    "rad/m": (1.0, "angle per length", "rad/m"),
-    "deg/mm": (math.pi / 180.0 * 1e3, "angle per length", "rad/m"),
+#: dimension label -> (SI unit as carparam writes it, common units of that dimension)
+UNITS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "dimensionless": ("1", ("1", "-", "%")),
+    "length": ("m", ("m", "mm", "cm", "km", "in", "ft")),
+    "mass": ("kg", ("kg", "g", "lb")),
+    "time": ("s", ("s", "ms", "min", "h")),
+    "angle": ("rad", ("rad", "deg")),
+    "force": ("N", ("N", "kN", "lbf", "kgf")),
+    "torque or energy": ("N.m", ("N.m", "Nm", "kN.m", "lbf.ft", "lbf.in", "kgf.m", "J", "kJ", "MJ")),
+    "stiffness": ("N/m", ("N/m", "N/mm", "kN/m", "lbf/in", "kgf/mm")),
+    "damping": ("N.s/m", ("N.s/m", "N.s/mm", "lbf.s/in")),
+    "torsional stiffness": ("N.m/rad", ("N.m/rad", "N.m/deg", "kN.m/rad", "lbf.ft/deg")),
+    "inertia": ("kg.m2", ("kg.m2", "kg.mm2", "kg.cm2", "lb.in2", "lb.ft2")),
+    "angular speed": ("rad/s", ("rad/s", "rpm", "deg/s")),
+    "angular acceleration": ("rad/s2", ("rad/s2", "deg/s2")),
+    "speed": ("m/s", ("m/s", "km/h", "mph")),
+    "acceleration": ("m/s2", ("m/s2", "g_0")),
+    "pressure": ("Pa", ("Pa", "kPa", "MPa", "bar", "mbar", "psi")),
+    "area": ("m2", ("m2", "mm2", "cm2", "in2", "ft2")),
+    "volume": ("m3", ("m3", "cm3", "l")),
+    "power": ("W", ("W", "kW", "hp")),
+    "density": ("kg/m3", ("kg/m3",)),
+    "length per angle": ("m/rad", ("m/rad", "mm/rad", "m/deg", "mm/deg")),
+    "angle per length": ("rad/m", ("rad/m", "deg/mm")),
+    "frequency": ("1/s", ("1/s", "Hz")),
 }
 
+#: written forms pint would read otherwise (``Nm`` is not nano-something)
+_ALIASES = {"Nm": "N*m", "kNm": "kN*m", "-": "dimensionless", "1": "dimensionless", "": "dimensionless"}
+_DOT = re.compile(r"(?<=[A-Za-z0-9%)])\s*[.·*]\s*(?=[A-Za-z(%])")
+_POWER = re.compile(r"(?<=[A-Za-z)])\^?(-?\d+)")
 
+_LOCK = threading.Lock()
+_REGISTRY: list = []
+
+
+def _registry():
+    """pint's registry with its English definitions and ``radian = [angle]`` (built once)."""
+    with _LOCK:
+        if not _REGISTRY:
+            import pint
+
+            folder = Path(pint.__file__).parent
+            text = (folder / "default_en.txt").read_text(encoding="utf-8")
+            constants = (folder / "constants_en.txt").read_text(encoding="utf-8")
+            text = text.replace("radian = [] = rad", "radian = [angle] = rad")
+            text = text.replace("@import constants_en.txt", constants)
+            reg = pint.UnitRegistry(None, system="mks", cache_folder=None, autoconvert_offset_to_baseunit=False)
+            reg.load_definitions(text.splitlines())
+            _REGISTRY.append(reg)
+        return _REGISTRY[0]
+
+
+def _pint_form(unit: str) -> str:
+    key = (unit or "").strip()
+    if key in _ALIASES:
+        return _ALIASES[key]
+    key = key.replace("%", "percent")
+    key = _DOT.sub("*", key)
+    return _POWER.sub(r"**\1", key)
+
+
+@functools.lru_cache(maxsize=1024)
 def _lookup(unit: str) -> tuple[float, str, str]:
-    key = (unit or "1").strip()
-    key = key.replace("·", ".").replace("*", ".").replace("^2", "2")
-    if key not in UNITS:
-        raise UnitError(f"unknown unit {unit!r}; known: {', '.join(sorted(u for u in UNITS if u))}")
-    return UNITS[key]
+    """(factor to SI, dimension label, SI unit) of one written unit."""
+    reg = _registry()
+    try:
+        quantity = reg.Quantity(1.0, _pint_form(unit))
+    except Exception as exc:  # pint raises its own errors and SyntaxError/TokenError on bad text
+        raise UnitError(
+            f"unknown unit {unit!r} ({type(exc).__name__}: {exc}); expected a unit such as "
+            "m, mm, in, kg, lb, N, lbf, N/mm, lbf/in, kg.m2, rpm, deg, bar, psi, km/h, % "
+            "(docs/fmu-mapping.md lists the common ones)"
+        ) from None
+    if not quantity._is_multiplicative:
+        raise UnitError(f"unit {unit!r} has an offset (e.g. degC); expected a linear unit")
+    base = quantity.to_base_units()
+    label, si = _label(quantity.dimensionality)
+    return float(base.magnitude), label, si
+
+
+@functools.lru_cache(maxsize=1)
+def _labels() -> dict:
+    reg = _registry()
+    out = {}
+    for label, (si, _common) in UNITS.items():
+        out[reg.Quantity(1.0, _pint_form(si)).dimensionality] = (label, si)
+    return out
+
+
+def _label(dims) -> tuple[str, str]:
+    known = _labels().get(dims)
+    if known is not None:
+        return known
+    text = str(dims).replace(" ** ", "^").replace(" * ", ".").replace(" / ", "/")
+    si = text.replace("[length]", "m").replace("[mass]", "kg").replace("[time]", "s").replace("[angle]", "rad")
+    si = si.replace("[current]", "A").replace("[temperature]", "K").replace("^", "")
+    return text, si
+
+
+def factor(unit: str) -> float:
+    """The factor from ``unit`` to SI (``0.0254`` for ``'in'``)."""
+    return _lookup(unit)[0]
 
 
 def dimension(unit: str) -> str:
-    """The dimension label of a unit (``'length'`` for ``'mm'``)."""
+    """The dimension label of a unit (``'length'`` for ``'mm'``, ``'stiffness'`` for ``'lbf/in'``)."""
     return _lookup(unit)[1]
 
 
@@ -106,14 +156,43 @@ def to_si(value, unit: str, *, expect: str | None = None):
     expect : str, optional
         An SI unit (or any unit) whose dimension ``unit`` must have; a mismatch raises UnitError.
     """
-    factor, dim, _ = _lookup(unit)
+    scale, dim, _ = _lookup(unit)
     if expect is not None:
         edim = _lookup(expect)[1]
         if edim != dim:
             raise UnitError(f"unit {unit!r} is a {dim}; expected a {edim} (e.g. {expect!r})")
-    return value * factor
+    return value * scale
 
 
 def from_si(value, unit: str):
     """Convert an SI value to ``unit``."""
     return value / _lookup(unit)[0]
+
+
+def unit_factor_ci(unit: str, expect: str) -> float:
+    """Factor to SI of ``unit`` of ``expect``'s dimension, its case as written or, failing that, any case.
+
+    For files that write unit names in any case (a .tir's ``'newton'``, ``'N'``, ``'kn'``): the
+    unit as written is tried first; otherwise every reading of it regardless of case that has the
+    expected dimension, which must all give one factor (``'kn'`` as a force is the kilonewton, not
+    the knot).
+    """
+    try:
+        return to_si(1.0, unit, expect=expect)
+    except UnitError as exact:
+        reg = _registry()
+        want = dimension(expect)
+        factors = set()
+        readings = [unit.strip().lower()] + [
+            f"{prefix}{name}{suffix}"
+            for prefix, name, suffix in reg.parse_unit_name(unit.strip(), case_sensitive=False)
+        ]
+        for written in readings:
+            try:
+                if dimension(written) == want:
+                    factors.add(factor(written))
+            except UnitError:
+                continue
+        if len(factors) == 1:
+            return factors.pop()
+        raise exact from None

@@ -14,9 +14,11 @@ unit it is written there, so a user's own parameters file plugs in without code 
 
     ignore = ["meta"]             # optional: elements carparam reads nothing from (their subtrees)
 
-``path`` is an ElementTree path from the root, with ``@attr`` for an attribute. Units written in the
-XML win over the mapping's ``unit``: for an attribute ``attr`` the element's ``attr_unit`` attribute,
-else its ``unit`` attribute; for element text the ``unit`` attribute.
+``path`` is an ElementTree path from the root, with ``@attr`` for an attribute. The unit of a value
+is the one the XML writes (for an attribute ``attr`` the element's ``attr_unit`` attribute, else its
+``unit`` attribute; for element text the ``unit`` attribute), else the mapping's ``unit``, else the
+parameter's SI unit. An entry with ``unit_override = true`` makes the mapping's ``unit`` win over
+the XML's (for an XML whose unit attributes are wrong, or written in a way no unit library reads). Any unit :mod:`carparam.units` reads is accepted.
 
 The XML is read strictly: an element that no mapped parameter, group or ``ignore`` entry covers
 (e.g. a misspelt ``<heave_sprng>``), a parameter element that appears more than once, and a value
@@ -330,6 +332,7 @@ class MappingEntry:
     name: str
     path: str
     unit: str | None
+    unit_override: bool = False
 
 
 @dataclass(frozen=True)
@@ -344,7 +347,7 @@ class VehicleMapping:
 
 #: Top-level keys of a vehicle mapping file, and the keys of one ``[parameters]`` entry.
 MAPPING_TABLES = ("parameters", "groups", "ignore")
-MAPPING_ENTRY_KEYS = ("path", "unit")
+MAPPING_ENTRY_KEYS = ("path", "unit", "unit_override")
 
 
 def _closest(word, choices) -> str:
@@ -387,13 +390,21 @@ def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
             problems.append(f"[parameters] {name}: unit = {entry['unit']!r}; expected a unit string")
             continue
         unit = entry.get("unit")
+        override = entry.get("unit_override", False)
+        if not isinstance(override, bool) or override and unit is None:
+            problems.append(
+                f"[parameters] {name}: unit_override = {override!r}"
+                + ("" if isinstance(override, bool) else "; expected true or false")
+                + ('; expected a unit = "..." to override the XML\'s with' if unit is None else "")
+            )
+            continue
         if unit is not None:
             try:
                 to_si(1.0, unit, expect=PARAMETERS[name].unit)
             except UnitError as exc:
                 problems.append(f"[parameters] {name}: unit {unit!r}: {exc}")
                 continue
-        entries[name] = MappingEntry(name, entry["path"], unit)
+        entries[name] = MappingEntry(name, entry["path"], unit, override)
     for name, p in PARAMETERS.items():
         if p.required and name not in entries and not any(q.startswith(name) for q in problems):
             problems.append(f"[parameters] {name!r} not mapped; it is required ({p.description})")
@@ -710,7 +721,8 @@ def read_vehicle(
         if p.kind == "text":
             values[name] = raw.strip()
             continue
-        unit = (el.get(f"{attr}_unit") if attr else None) or el.get("unit") or entry.unit or p.unit
+        xml_unit = (el.get(f"{attr}_unit") if attr else None) or el.get("unit")
+        unit: str = (entry.unit or p.unit) if entry.unit_override else (xml_unit or entry.unit or p.unit)
         try:
             if dimension(unit) != dimension(p.unit):
                 problems.append(

@@ -34,7 +34,7 @@ def test_fmu_mapping_doc_tables_are_the_generated_ones():
         assert missing == []
     from carparam.units import UNITS
 
-    assert [u for u in UNITS if u and f"`{u}`" not in text] == []
+    assert [u for _si, common in UNITS.values() for u in common if f"`{u}`" not in text] == []
 
 
 def test_signal_tables_name_what_the_stages_read():

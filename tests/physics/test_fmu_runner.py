@@ -324,10 +324,10 @@ def _mapping(tmp_path, text) -> Path:
         ),
         ('[signals]\nposition = { unit = "mm" }\n', r"\[signals\] position = .*expected \{ variable ="),
         (
-            '[signals]\nposition = { variable = "pos", unit = "furlong" }\n',
-            r"\[signals\] position: unknown unit 'furlong'",
+            '[signals]\nposition = { variable = "pos", unit = "zorkmid" }\n',
+            r"\[signals\] position: unknown unit 'zorkmid'",
         ),
-        ('[parameters]\nk = { source = "option:k", unit = "parsec" }\n', r"\[parameters\] k: unknown unit 'parsec'"),
+        ('[parameters]\nk = { source = "option:k", unit = "zorkpc" }\n', r"\[parameters\] k: unknown unit 'zorkpc'"),
         ("[signals\n", r"not valid TOML"),
     ],
 )

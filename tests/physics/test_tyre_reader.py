@@ -222,8 +222,8 @@ def test_other_fittyp_refused(fittyp, pattern):
 
 
 def test_unknown_unit_refused():
-    with pytest.raises(InputFileError, match=r"\[UNITS\] LENGTH = 'furlong' is not a known unit"):
-        parse_tir("[UNITS]\nLENGTH = 'furlong'\n" + MINIMAL, source="t.tir", allow_defaults=True)
+    with pytest.raises(InputFileError, match=r"\[UNITS\] LENGTH = 'zorkmid' is not a known unit"):
+        parse_tir("[UNITS]\nLENGTH = 'zorkmid'\n" + MINIMAL, source="t.tir", allow_defaults=True)
 
 
 def test_missing_file():

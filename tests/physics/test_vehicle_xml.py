@@ -177,8 +177,8 @@ def test_wrong_unit_names_field_unit_and_dimension(tmp_path):
         f"vehicle.xml:{line} <cog> @x: chassis.cog_x given in 'kg', a mass; expected a length (e.g. 'm')"
     )
     assert any("chassis.cog_z given in 'kg'" in p for p in probs)
-    path = _copy_with(tmp_path, (r"<mass unit=\"kg\">497", '<mass unit="furlong">497'))
-    with pytest.raises(VehicleParameterError, match=r"chassis\.mass: unknown unit 'furlong'"):
+    path = _copy_with(tmp_path, (r"<mass unit=\"kg\">497", '<mass unit="zorkmid">497'))
+    with pytest.raises(VehicleParameterError, match=r"chassis\.mass: unknown unit 'zorkmid'"):
         read_vehicle(path, MAPPING)
 
 

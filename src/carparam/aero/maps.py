@@ -17,25 +17,13 @@ XML layout (see ``docs/aero.md``)::
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from carparam.aero.defaults import INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS
 from carparam.errors import InputFileError
-
-#: Factor from a unit in the XML to SI.
-UNIT_TO_SI: dict[str, float] = {
-    "m": 1.0,
-    "mm": 1.0e-3,
-    "rad": 1.0,
-    "deg": math.pi / 180.0,
-    "m2": 1.0,
-    "m3": 1.0,
-    "1": 1.0,
-}
-_SI_OF = {"m": "m", "mm": "m", "rad": "rad", "deg": "rad", "m2": "m2", "m3": "m3", "1": "1"}
+from carparam.units import UnitError, to_si
 
 
 @dataclass(frozen=True)
@@ -161,20 +149,23 @@ def parse_aero_element(element, *, path=None) -> AeroMap:
 
     def values(el, kind, name, expected_si):
         unit = el.get("unit", "")
-        if unit not in UNIT_TO_SI or _SI_OF[unit] != expected_si:
+        try:
+            if not unit.strip():
+                raise UnitError("no unit attribute")
+            scale = to_si(1.0, unit, expect=expected_si)
+        except UnitError as exc:
             raise InputFileError(
-                f"<aero> {kind} {name} unit = {unit!r}; expected a unit of {expected_si!r} "
-                f"({', '.join(u for u in UNIT_TO_SI if _SI_OF[u] == expected_si)})",
+                f"<aero> {kind} {name} unit = {unit!r}: {exc}; expected a unit of {expected_si!r}",
                 path,
                 line_of(el),
-            )
+            ) from None
         try:
             v = np.array((el.text or "").split(), dtype=float)
         except ValueError as exc:
             raise InputFileError(
                 f"<aero> {kind} {name}: {exc}; expected numbers separated by blanks", path, line_of(el)
             ) from None
-        return v * UNIT_TO_SI[unit]
+        return v * scale
 
     axes, flat = {}, {}
     for el in element.findall("axis"):

@@ -68,6 +68,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from carparam.errors import InputFileError
+from carparam.units import UnitError, unit_factor_ci
 
 __all__ = [
     "TyreProperties",
@@ -87,94 +88,16 @@ __all__ = [
 #: FITTYP values accepted as MF5.2.
 MF52_FITTYPS = (6, 21)
 
-#: Conversion factors to SI, per [UNITS] dimension, keyed by lower-case unit name.
-UNIT_FACTORS: dict[str, dict[str, float]] = {
-    "LENGTH": {
-        "meter": 1.0,
-        "meters": 1.0,
-        "metre": 1.0,
-        "metres": 1.0,
-        "m": 1.0,
-        "millimeter": 1e-3,
-        "millimeters": 1e-3,
-        "millimetre": 1e-3,
-        "millimetres": 1e-3,
-        "mm": 1e-3,
-        "centimeter": 1e-2,
-        "centimeters": 1e-2,
-        "centimetre": 1e-2,
-        "cm": 1e-2,
-        "kilometer": 1e3,
-        "kilometre": 1e3,
-        "km": 1e3,
-        "inch": 0.0254,
-        "inches": 0.0254,
-        "in": 0.0254,
-        "foot": 0.3048,
-        "feet": 0.3048,
-        "ft": 0.3048,
-    },
-    "FORCE": {
-        "newton": 1.0,
-        "newtons": 1.0,
-        "n": 1.0,
-        "kilonewton": 1e3,
-        "kilonewtons": 1e3,
-        "kn": 1e3,
-        "pound_force": 4.4482216152605,
-        "lbf": 4.4482216152605,
-        "kilogram_force": 9.80665,
-        "kgf": 9.80665,
-    },
-    "ANGLE": {
-        "radian": 1.0,
-        "radians": 1.0,
-        "rad": 1.0,
-        "degree": math.pi / 180.0,
-        "degrees": math.pi / 180.0,
-        "deg": math.pi / 180.0,
-    },
-    "MASS": {
-        "kg": 1.0,
-        "kilogram": 1.0,
-        "kilograms": 1.0,
-        "gram": 1e-3,
-        "grams": 1e-3,
-        "g": 1e-3,
-        "tonne": 1e3,
-        "tonnes": 1e3,
-        "t": 1e3,
-        "pound_mass": 0.45359237,
-        "lbm": 0.45359237,
-    },
-    "TIME": {
-        "second": 1.0,
-        "seconds": 1.0,
-        "sec": 1.0,
-        "s": 1.0,
-        "millisecond": 1e-3,
-        "milliseconds": 1e-3,
-        "ms": 1e-3,
-        "minute": 60.0,
-        "minutes": 60.0,
-        "min": 60.0,
-        "hour": 3600.0,
-        "hours": 3600.0,
-        "h": 3600.0,
-    },
-    "PRESSURE": {
-        "pascal": 1.0,
-        "pascals": 1.0,
-        "pa": 1.0,
-        "kilopascal": 1e3,
-        "kpa": 1e3,
-        "megapascal": 1e6,
-        "mpa": 1e6,
-        "bar": 1e5,
-        "mbar": 1e2,
-        "psi": 6894.757293168,
-        "pound_per_square_inch": 6894.757293168,
-    },
+#: The SI unit of each [UNITS] dimension; the unit a file names is read by :mod:`carparam.units`
+#: (any unit of that dimension, its name in any case: ``'meter'``, ``'mm'``, ``'inch'``, ``'N'``,
+#: ``'newton'``, ``'lbf'``, ``'kgf'``, ``'degree'``, ``'gram'``, ``'pound'``, ``'ms'``, ``'kPa'``, ``'psi'`` ...).
+UNIT_FACTORS: dict[str, str] = {
+    "LENGTH": "m",
+    "FORCE": "N",
+    "ANGLE": "rad",
+    "MASS": "kg",
+    "TIME": "s",
+    "PRESSURE": "Pa",
 }
 
 #: Dimension of every key the reader converts, as exponents of the [UNITS] base dimensions.
@@ -649,6 +572,7 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
     sections: dict[str, list[str]] = {}
     tables: dict[str, list[tuple[float, ...]]] = {}
     units: dict[str, str] = {}
+    units_written: dict[str, str] = {}  # as the file writes them: 'N' and 'n', 'MPa' and 'mpa' differ
     section = ""
 
     for lineno, line in enumerate(text.splitlines(), start=1):
@@ -700,6 +624,7 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
             sval = value[1:-1].strip()
             if section == "UNITS":
                 units[key] = sval.lower()
+                units_written[key] = sval
             else:
                 strings[key] = sval
             continue
@@ -756,18 +681,17 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
 
     # ---- units -----------------------------------------------------------------------------
     factors: dict[str, float] = {}
-    for dim, table in UNIT_FACTORS.items():
-        unit = units.get(dim)
+    for dim, si in UNIT_FACTORS.items():
+        unit = units_written.get(dim)
         if unit is None:
             factors[dim] = 1.0
             continue
-        key = unit.replace(" ", "_")
-        if key not in table:
+        try:
+            factors[dim] = unit_factor_ci(unit.replace(" ", "_"), si)
+        except UnitError as exc:
             raise InputFileError(
-                f"{name} [UNITS] {dim} = '{unit}' is not a known unit; expected one of {', '.join(sorted(set(table)))}",
-                source,
-            )
-        factors[dim] = table[key]
+                f"{name} [UNITS] {dim} = '{unit}' is not a known unit of {dim.lower()}: {exc}", source
+            ) from None
 
     params: dict[str, float] = {}
     for key, (written, _sec, _line) in raw_values.items():
