@@ -17,7 +17,7 @@ from types import SimpleNamespace
 
 from carparam.errors import CarparamError, InputFileError, VehicleParameterError
 
-__all__ = ["CarCheck", "check_car"]
+__all__ = ["CarCheck", "check_car", "mapping_signal_problems"]
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,90 @@ def _messages(exc: CarparamError) -> list[str]:
     return [str(exc)]
 
 
+def _signal_dimensions(si: str) -> set[str]:
+    from carparam.units import dimension
+
+    return {dimension(u) for u in si.split(" or ")}
+
+
+def mapping_signal_problems(experiment: str, mapping) -> list[str]:
+    """What an experiment mapping lacks or gets wrong for its stage, before any FMU runs.
+
+    Every required signal and input of :data:`carparam.signals.EXPERIMENT_SIGNALS` that the
+    mapping does not map (all of them in one message, with their meanings), the steer of a
+    steered axle, every mapped signal whose unit is of another dimension than the stage's, and
+    every FMU variable that two signals (or two inputs) read.
+
+    Parameters
+    ----------
+    experiment : str
+        The experiment's name in car.toml (``static``, ``acceleration``, ...).
+    mapping : carparam.fmu.mapping.ExperimentMapping
+        Its parsed mapping.
+
+    Returns
+    -------
+    list of str
+        One full message per problem, each naming the mapping file.
+    """
+    from carparam.signals import EXPERIMENT_SIGNALS
+    from carparam.units import UnitError, dimension
+
+    signals = EXPERIMENT_SIGNALS.get(experiment)
+    if signals is None:
+        return []
+    where = f"{mapping.path}: "
+    inputs = mapping.extra.get("inputs") or {}
+    mapped = {"signals": mapping.signals, "inputs": inputs}
+    problems = []
+    for section in ("inputs", "signals"):
+        needed = [
+            s
+            for s in signals
+            if s.section == section and (s.required or (s.name == "steer" and experiment == "suspension_front"))
+        ]
+        missing = [s for s in needed if s.name not in mapped[section]]
+        if missing:
+            problems.append(
+                where
+                + f"[{section}] lacks {len(missing)} required {section[:-1]}(s) of experiment {experiment}: "
+                + ", ".join(f"{s.name} [{s.unit}]" for s in missing)
+                + "; expected each mapped to an FMU variable (docs/fmu-mapping.md: their meanings)"
+            )
+    for s in signals:
+        entry = mapped[s.section].get(s.name)
+        if entry is None:
+            continue
+        stated = entry.unit_stated if hasattr(entry, "unit_stated") else "unit" in (entry or {})
+        if not stated:
+            continue  # no unit: the stage's SI unit as it is
+        unit = entry.unit if hasattr(entry, "unit") else str(entry["unit"])
+        try:
+            dim = dimension(unit)
+        except UnitError:
+            continue  # the mapping reader reports an unknown unit itself
+        if dim not in _signal_dimensions(s.unit):
+            problems.append(
+                where
+                + f"[{s.section}] {s.name}: unit {unit!r} is a {dim}; expected a "
+                + " or ".join(sorted(_signal_dimensions(s.unit)))
+                + f" (e.g. {s.unit.split(' or ')[0]!r}) for {s.description}"
+            )
+    for section, table in mapped.items():
+        by_variable: dict[str, list[str]] = {}
+        for name, entry in table.items():
+            var = entry.variable if hasattr(entry, "variable") else (entry or {}).get("variable")
+            if isinstance(var, str):
+                by_variable.setdefault(var, []).append(name)
+        for var, names in by_variable.items():
+            if len(names) > 1:
+                problems.append(
+                    where + f"[{section}] {', '.join(names)} all read FMU variable {var!r}; expected one "
+                    "variable per signal (a copied line not yet edited?)"
+                )
+    return problems
+
+
 def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     """Check a car folder and report every problem at once.
 
@@ -142,6 +226,9 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     car_toml = car.folder / "car.toml"
     vehicle = attempt(car.read_vehicle)
     if vehicle is not None:
+        from carparam.engine import envelope_from_vehicle
+
+        attempt(envelope_from_vehicle, vehicle)  # the engine map and gearbox checks of the engine stage
         allow = (car.options.get("tyre") or {}).get("allow_tir_defaults", False)  # validated with the options
         allow = allow if isinstance(allow, bool) or all(isinstance(k, str) for k in allow or ()) else False
         for axle in ("front", "rear"):
@@ -164,8 +251,11 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
                     )
                 )
             )
-        elif mapping is not None:
-            names = [s.variable for s in mapping.signals.values()] + mapping.fmu_variables
+        if mapping is not None:
+            problems.extend(mapping_signal_problems(name, mapping))
+        if mapping is not None and Path(entry["fmu"]).is_file():
+            inputs = [e["variable"] for e in (mapping.extra.get("inputs") or {}).values() if isinstance(e, dict)]
+            names = list(dict.fromkeys([s.variable for s in mapping.signals.values()] + inputs + mapping.fmu_variables))
             checked = attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"])) is None
             if checked and name in mappable:  # experiments whose mappings can take the workbook's numbers
                 found = attempt(builtin_published_values, entry["fmu"], mapping, experiment=name)

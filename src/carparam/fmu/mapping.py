@@ -116,11 +116,16 @@ def _check_schema(doc: dict, path) -> None:
 
 @dataclass(frozen=True)
 class SignalMap:
-    """One semantic signal: FMU variable name and the unit the FMU gives it in."""
+    """One semantic signal: FMU variable name and the unit the FMU gives it in.
+
+    ``unit_stated`` is False where the mapping gives no unit (the value is then taken as the
+    stage's SI unit as it is).
+    """
 
     name: str
     variable: str
     unit: str = "1"
+    unit_stated: bool = True
 
 
 @dataclass(frozen=True)
@@ -282,7 +287,7 @@ class ExperimentMapping:
     def output_variables(self, signals=None) -> list[str]:
         """FMU variable names to record for these semantic signals (default: all)."""
         names = self.signals if signals is None else signals
-        return [self.variable(s) for s in names]
+        return list(dict.fromkeys(self.variable(s) for s in names))  # a variable two signals read: recorded once
 
     def to_semantic(self, result: np.ndarray, signals=None) -> dict[str, np.ndarray]:
         """Turn an FMU result (structured array) into ``{semantic name: SI array}``."""
@@ -422,7 +427,7 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
             to_si(1.0, unit)
         except UnitError as exc:
             raise InputFileError(f"[signals] {name}: {exc}", path) from None
-        signals[name] = SignalMap(name, entry["variable"], unit)
+        signals[name] = SignalMap(name, entry["variable"], unit, "unit" in entry)
     parameters: dict[str, ParameterSource] = {}
     lines = _entry_lines(path, "parameters") if doc.get("parameters") else {}
     for var, entry in doc.get("parameters", {}).items():
