@@ -720,7 +720,8 @@ _EXPERIMENT_OPTIONS = {
     ],
     "aero_map": [
         "[options.aero_training_data]",
-        "# training grid [start, stop, step] per input (docs/aero.md), e.g. front_ride_height_mm = [12.0, 48.0, 4.0]",
+        "# training box [min, max] per input (docs/aero.md), e.g. front_ride_height_mm = [12.0, 48.0]; the points:",
+        "# every map node inside the box (map_nodes = true) plus n_interior_points Sobol points (interior_sampling)",
     ],
 }
 

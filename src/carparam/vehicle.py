@@ -608,9 +608,11 @@ def _covered_elements(doc: XmlDocument, mapping: VehicleMapping) -> tuple[set[in
             key = id(up)
 
     def mark_subtree(el):
+        up = parent.get(id(el))
+        if up is not None:
+            mark_up(up)  # a group or ignored element's ancestors: known, as the element's own subtree
         for sub in el.iter():
             covered.add(id(sub))
-        mark_up(el)
 
     for entry in mapping.entries.values():
         elpath, _attr = _split_attr(entry.path)
@@ -627,6 +629,66 @@ def _covered_elements(doc: XmlDocument, mapping: VehicleMapping) -> tuple[set[in
         except SyntaxError:
             continue
     return covered, parent
+
+
+def _element_path(el, parent: dict) -> str:
+    """The ElementTree path of ``el`` from the root (``Car/Occupants/Driver``), root itself ``.``."""
+    steps = []
+    while id(el) in parent:
+        steps.append(el.tag)
+        el = parent[id(el)]
+    return "/".join(reversed(steps)) or "."
+
+
+def _unknown_subtrees(doc: XmlDocument, mapping: VehicleMapping, covered: set, parent: dict, fname: str) -> list[str]:
+    """One problem per topmost element no mapping entry covers, with its path and element count."""
+    known = sorted({_element_path(e, parent) for e in doc.root.iter() if id(e) in covered and e is not doc.root})
+    known_tags = sorted({e.tag for e in doc.root.iter() if id(e) in covered})
+    out = []
+    for el in doc.root.iter():
+        if id(el) in covered or id(parent.get(id(el))) not in covered:
+            continue  # covered, or inside an unknown subtree already reported at its top
+        path = _element_path(el, parent)
+        n = sum(1 for _ in el.iter())
+        size = "" if n == 1 else f", a subtree of {n} elements, none read"
+        near = difflib.get_close_matches(path, known, n=1, cutoff=0.6)
+        same_tag = [p for p in known if p.rsplit("/", 1)[-1] == el.tag]
+        if near:
+            hint = f"; closest: {near[0].rsplit('/', 1)[-1]} (mapped path {near[0]})"
+        elif same_tag:
+            hint = f"; a <{el.tag}> is mapped at {same_tag[0]}, not here"
+        else:
+            hint = _closest(el.tag, [t for t in known_tags if t != el.tag])
+        out.append(
+            f"{fname}:{doc.line_of(el)} <{el.tag}>: element not known to the mapping "
+            f"{Path(mapping.path).name} (path '{path}'{size}: no parameter, group or ignore entry covers it)"
+            f"{hint}; expected a mapped element "
+            f'(or list it in ignore: ignore = ["{path}"])'
+        )
+    return out
+
+
+def _unmatched_ignores(doc: XmlDocument, mapping: VehicleMapping) -> list[str]:
+    """One problem per ``ignore`` entry that matches no element (a bare nested name matches nothing)."""
+    parent = {id(c): p for p in doc.root.iter() for c in p}
+    paths = sorted({_element_path(e, parent) for e in doc.root.iter() if e is not doc.root})
+    out = []
+    for entry in mapping.ignore:
+        try:
+            if doc.root.findall(entry):
+                continue
+        except SyntaxError as exc:
+            out.append(f"{Path(mapping.path).name}: ignore entry {entry!r} is not a valid element path: {exc}")
+            continue
+        tail = [p for p in paths if p.rsplit("/", 1)[-1] == entry.rsplit("/", 1)[-1]]
+        near = tail or difflib.get_close_matches(entry, paths, n=3, cutoff=0.5)
+        out.append(
+            f"{Path(mapping.path).name}: ignore entry {entry!r} matches no element of the XML (paths start at "
+            f"the root's children)"
+            + (f"; closest: {', '.join(near[:3])}" if near else "")
+            + "; expected an element path"
+        )
+    return out
 
 
 def read_vehicle(
@@ -779,15 +841,9 @@ def read_vehicle(
                 f"given {len(found)} times, at lines {', '.join(str(doc.line_of(e)) for e in found)}; "
                 "expected one element"
             )
-    covered, _parent = _covered_elements(doc, mapping)
-    known_tags = sorted({e.tag for e in doc.root.iter() if id(e) in covered})
-    for el in doc.root.iter():
-        if id(el) not in covered:
-            problems.append(
-                f"{fname}:{doc.line_of(el)} <{el.tag}>: element not known to the mapping "
-                f"{Path(mapping.path).name} (no parameter, group or ignore entry covers it)"
-                f"{_closest(el.tag, known_tags)}; expected a mapped element (or list it in ignore)"
-            )
+    covered, parent = _covered_elements(doc, mapping)
+    problems += _unknown_subtrees(doc, mapping, covered, parent, fname)
+    problems += _unmatched_ignores(doc, mapping)
     for name, value in (overrides or {}).items():
         param = PARAMETERS.get(name)
         if param is None:
