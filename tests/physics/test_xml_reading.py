@@ -71,9 +71,7 @@ def test_ignore_entry_matching_nothing_is_an_error_naming_the_closest_path(tmp_p
     # a bare nested name matches nothing (paths start at the root's children): named, with the path
     assert re.search(r"ignore entry 'occupants' matches no element of the XML .*closest: driver/occupants", text), text
     assert "ignore entry 'telemetri' matches no element" in text
-    xml, mapping = _car(
-        tmp_path, [(r"(<driver>)", r"\1" + nested)], [(r"\A", 'ignore = ["driver/occupants"]\n')]
-    )
+    xml, mapping = _car(tmp_path, [(r"(<driver>)", r"\1" + nested)], [(r"\A", 'ignore = ["driver/occupants"]\n')])
     assert read_vehicle(xml, mapping)["driver.mass"] == 80.0
 
 
