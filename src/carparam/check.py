@@ -123,7 +123,7 @@ def mapping_signal_problems(experiment: str, mapping) -> list[str]:
         One full message per problem, each naming the mapping file.
     """
     from carparam.signals import EXPERIMENT_SIGNALS
-    from carparam.units import UnitError, dimension
+    from carparam.units import UnitError, article, dimension
 
     signals = EXPERIMENT_SIGNALS.get(experiment)
     if signals is None:
@@ -161,8 +161,8 @@ def mapping_signal_problems(experiment: str, mapping) -> list[str]:
         if dim not in _signal_dimensions(s.unit):
             problems.append(
                 where
-                + f"[{s.section}] {s.name}: unit {unit!r} is a {dim}; expected a "
-                + " or ".join(sorted(_signal_dimensions(s.unit)))
+                + f"[{s.section}] {s.name}: unit {unit!r} is {article(dim)}; expected "
+                + " or ".join(article(d) for d in sorted(_signal_dimensions(s.unit)))
                 + f" (e.g. {s.unit.split(' or ')[0]!r}) for {s.description}"
             )
     for section, table in mapped.items():

@@ -642,12 +642,20 @@ def _experiment_mapping_text(
     return "\n".join(out)
 
 
+def _fits(column_unit, kind: str, unit: str) -> bool:
+    try:
+        column_unit(kind, unit)
+    except UnitError:
+        return False
+    return True
+
+
 def _csv_mapping_text(experiment: str, csv_path) -> str:
     """``[columns]`` skeleton of a sweep CSV: each semantic column with the closest header."""
     import csv
 
     from carparam.signals import SUSPENSION
-    from carparam.suspension import _UNITS, SEMANTIC_COLUMNS
+    from carparam.suspension.tables import SEMANTIC_COLUMNS, column_unit
 
     with open(csv_path, newline="", encoding="utf-8") as f:
         header = next(csv.reader(f), [])
@@ -669,7 +677,7 @@ def _csv_mapping_text(experiment: str, csv_path) -> str:
     ]
     for sig in SUSPENSION:
         kind = SEMANTIC_COLUMNS[sig.name][0]
-        accepted = list(_UNITS[kind])
+        accepted = [u for _si, common in UNITS.values() for u in common if _fits(column_unit, kind, u)]
         need = (
             "required"
             if sig.name in ("z_left", "z_right") or (front and sig.name == "steer")
@@ -682,7 +690,7 @@ def _csv_mapping_text(experiment: str, csv_path) -> str:
             (
                 (_score(sig.name, sig.description, c.name, ""), c)
                 for c in columns
-                if c.unit is None or c.unit in accepted
+                if c.unit is None or _fits(column_unit, kind, c.unit)
             ),
             key=lambda t: -t[0],
         )

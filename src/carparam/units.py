@@ -22,7 +22,7 @@ import re
 import threading
 from pathlib import Path
 
-__all__ = ["UNITS", "UnitError", "dimension", "factor", "from_si", "si_unit", "to_si", "unit_factor_ci"]
+__all__ = ["UNITS", "UnitError", "article", "dimension", "factor", "from_si", "si_unit", "to_si", "unit_factor_ci"]
 
 
 class UnitError(ValueError):
@@ -129,6 +129,11 @@ def _label(dims) -> tuple[str, str]:
     return text, si
 
 
+def article(label: str) -> str:
+    """``label`` with its indefinite article (``'an angle'``, ``'a length'``)."""
+    return ("an " if label[:1] in "aeiou" else "a ") + label
+
+
 def factor(unit: str) -> float:
     """The factor from ``unit`` to SI (``0.0254`` for ``'in'``)."""
     return _lookup(unit)[0]
@@ -160,7 +165,7 @@ def to_si(value, unit: str, *, expect: str | None = None):
     if expect is not None:
         edim = _lookup(expect)[1]
         if edim != dim:
-            raise UnitError(f"unit {unit!r} is a {dim}; expected a {edim} (e.g. {expect!r})")
+            raise UnitError(f"unit {unit!r} is {article(dim)}; expected {article(edim)} (e.g. {expect!r})")
     return value * scale
 
 

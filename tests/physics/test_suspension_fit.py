@@ -141,7 +141,7 @@ def test_csv_wrong_unit(tmp_path):
     ):
         read_suspension_csv(RES / "front_sweep.csv", m)
     m["z_left"] = {"column": "wheelTravel_L", "unit": "deg"}
-    with pytest.raises(InputFileError, match=r"z_left: unit 'deg'; expected one of \['m', 'mm'\]"):
+    with pytest.raises(InputFileError, match=r"z_left: unit 'deg' is an angle; expected a length"):
         read_suspension_csv(RES / "front_sweep.csv", m)
 
 

@@ -69,9 +69,9 @@ def test_every_listed_unit_has_its_dimension():
 def test_wrong_dimension_and_unknown_and_offset_units_refused():
     with pytest.raises(UnitError, match=r"unit 'kg' is a mass; expected a length \(e.g. 'm'\)"):
         to_si(1.0, "kg", expect="m")
-    with pytest.raises(UnitError, match=r"unit 'deg' is a angle; expected a dimensionless"):
+    with pytest.raises(UnitError, match=r"unit 'deg' is an angle; expected a dimensionless"):
         to_si(1.0, "deg", expect="1")  # an angle is not a ratio
-    with pytest.raises(UnitError, match="unit 'rpm' is a angular speed; expected a frequency"):
+    with pytest.raises(UnitError, match="unit 'rpm' is an angular speed; expected a frequency"):
         to_si(1.0, "rpm", expect="Hz")
     with pytest.raises(UnitError, match="unknown unit 'zorkmid'"):
         to_si(1.0, "zorkmid")

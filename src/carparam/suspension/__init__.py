@@ -48,8 +48,8 @@ from carparam.suspension.sweeps import (
     sweep_table,
 )
 from carparam.suspension.tables import (
-    _UNITS,
     FMU_COLUMNS,
+    KIND_SI,
     SEMANTIC_COLUMNS,
     parse_csv_mapping,
     read_csv_mapping,
@@ -85,5 +85,5 @@ __all__ = [
     "sweep_start_values",
     "sweep_table",
     "run_sweep",
-    "_UNITS",
+    "KIND_SI",
 ]

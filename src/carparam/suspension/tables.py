@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 import os
 import tomllib
 from pathlib import Path
 
 from carparam.errors import InputFileError, StageError
+from carparam.units import UnitError, to_si
 
 __all__ = [
     "SEMANTIC_COLUMNS",
@@ -42,14 +42,25 @@ FMU_COLUMNS = {
     "mr_arb": "mr_arb",
 }
 
-# unit -> (factor to SI, kind); the CSV route accepts these
-_UNITS = {
-    "length": {"m": 1.0, "mm": 1e-3},
-    "steer": {"m": 1.0, "mm": 1e-3, "rad": 1.0, "deg": math.pi / 180.0},
-    "ratio": {"1": 1.0, "-": 1.0, "m/m": 1.0, "mm/mm": 1.0},
-    "ratio_per_angle": {"m/rad": 1.0, "mm/rad": 1e-3, "mm/deg": 180.0 / math.pi * 1e-3, "m/deg": 180.0 / math.pi},
-}
-_STEER_SI = {"m": "m", "mm": "m", "rad": "rad", "deg": "rad"}
+#: column kind -> the SI unit(s) its unit must have the dimension of (any unit of carparam.units)
+KIND_SI = {"length": "m", "steer": "m or rad", "ratio": "1", "ratio_per_angle": "m/rad"}
+
+
+def column_unit(kind: str, unit: str) -> tuple[float, str]:
+    """(factor to SI, SI unit) of a CSV column's ``unit`` for a column of ``kind``.
+
+    Raises
+    ------
+    UnitError
+        An unknown unit or one of another dimension than the kind's (:data:`KIND_SI`).
+    """
+    errors = []
+    for si in KIND_SI[kind].split(" or "):
+        try:
+            return to_si(1.0, unit, expect=si), si
+        except UnitError as exc:
+            errors.append(str(exc))
+    raise UnitError("; ".join(dict.fromkeys(errors)))
 
 
 # ------------------------------------------------------------------------ table sources
@@ -133,8 +144,10 @@ def parse_csv_mapping(doc: dict, path=None) -> dict:
             )
         kind = SEMANTIC_COLUMNS[sem][0]
         unit = str(spec.get("unit", "1" if kind == "ratio" else ""))
-        if unit not in _UNITS[kind]:
-            raise InputFileError(f"[columns] {sem}: unit {unit!r}; expected one of {sorted(_UNITS[kind])}", path)
+        try:
+            column_unit(kind, unit)
+        except UnitError as exc:
+            raise InputFileError(f"[columns] {sem}: {exc}", path) from None
         if "column" not in spec:
             raise InputFileError(f"[columns] {sem}: no 'column'; expected the CSV header name", path)
         out[sem] = {"column": str(spec["column"]), "unit": unit}
@@ -223,9 +236,10 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
             )
         values = numeric_column(raw, h, what="suspension CSV", label=base, context=f" (for {sem})")
         kind = SEMANTIC_COLUMNS[sem][0]
-        out[sem] = values * _UNITS[kind][spec["unit"]]
+        scale, si = column_unit(kind, spec["unit"])
+        out[sem] = values * scale
         if sem == "steer":
-            steer_unit = _STEER_SI[spec["unit"]]
+            steer_unit = si
     df = pd.DataFrame(out)
     df.attrs["source"] = str(p)
     df.attrs["steer_unit"] = steer_unit
