@@ -81,7 +81,7 @@ def _new_car(argv) -> int:
         "--fmu",
         action="append",
         metavar="EXPERIMENT=PATH",
-        help="an experiment FMU: static, acceleration, suspension_front, suspension_rear, aero_map",
+        help="an experiment FMU: static, acceleration, suspension_front, suspension_rear, aero_map, vehicle_dynamics",
     )
     ap.add_argument("--tir", action="append", metavar="AXLE=PATH", help="a tyre file: front=... and rear=...")
     ap.add_argument(

@@ -377,6 +377,7 @@ class FmuVariable:
     causality: str
     unit: str | None
     description: str
+    start: str | None = None  #: the start value the FMU declares, as written
 
 
 def fmu_variables(fmu_path: str | os.PathLike) -> list[FmuVariable]:
@@ -393,7 +394,12 @@ def fmu_variables(fmu_path: str | os.PathLike) -> list[FmuVariable]:
     out = []
     for v in md.modelVariables:
         unit = getattr(v, "unit", None) or (v.declaredType.unit if getattr(v, "declaredType", None) else None)
-        out.append(FmuVariable(v.name, v.causality or "local", unit, v.description or ""))
+        start = getattr(v, "start", None)
+        out.append(
+            FmuVariable(
+                v.name, v.causality or "local", unit, v.description or "", None if start is None else str(start)
+            )
+        )
     return out
 
 
@@ -435,9 +441,9 @@ def suggest_fmu_variables(
         want = {_unit_dimension(u) for u in s.unit.split(" or ")}
         scored = []
         for v in variables:
-            if s.fmu_causality == "input" and v.causality != "input":
-                continue
-            if v.causality in ("parameter", "independent"):
+            if s.fmu_causality in ("input", "parameter") and v.causality != s.fmu_causality:
+                continue  # a time series goes to an FMU input, a start value to a parameter
+            if s.fmu_causality != "parameter" and v.causality in ("parameter", "independent"):
                 continue
             dim = _unit_dimension(v.unit)
             if v.unit and dim is not None and dim not in want:
@@ -445,6 +451,8 @@ def suggest_fmu_variables(
             score = _score(s.name, s.description, v.name, v.description)
             if s.fmu_causality == "output" and v.causality == "output":
                 score += 0.3  # what the stage reads is best an FMU output
+            elif s.fmu_causality == "output" and v.causality == "input":
+                score -= 0.5  # what the FMU is given is not what it computed (brake_pressure vs ..._applied)
             if score > 0.35:
                 scored.append(
                     Candidate(v.name, v.unit, score, f"{v.causality} [{v.unit or 'no unit'}] {v.description[:50]!r}")
@@ -734,6 +742,48 @@ _EXPERIMENT_OPTIONS = {
 }
 
 
+def _fmu_start_si(variables: list[FmuVariable], signal: Signal) -> tuple[float, str] | None:
+    """(SI value, note) of the start value of the FMU parameter suggested for ``signal``, if any."""
+    cands = suggest_fmu_variables((signal,), variables, n=1)[(signal.section, signal.name)]
+    var = next((v for v in variables if cands and v.name == cands[0].name), None)
+    if var is None or var.start is None:
+        return None
+    try:
+        value = to_si(float(var.start), var.unit or signal.unit, expect=signal.unit)
+    except (ValueError, UnitError):
+        return None
+    return float(value), f"the FMU's own start value of {var.name} ({var.start} {var.unit or signal.unit})"
+
+
+def _manoeuvre_options(variables: list[FmuVariable]) -> list[str]:
+    """``[options.reference_manoeuvres]``: every field of ManoeuvreOptions, required ones to confirm."""
+    from carparam.manoeuvres import ManoeuvreOptions
+    from carparam.signals import VEHICLE_DYNAMICS
+
+    rack = next(s for s in VEHICLE_DYNAMICS if s.name == "rack_ratio")
+    known = {"rack_ratio_m_per_rad": _fmu_start_si(variables, rack)}
+    out = [
+        "[options.reference_manoeuvres]",
+        "# the test procedure of the reference manoeuvres (docs/vehicle-model.md; fields of",
+        "# carparam.manoeuvres.ManoeuvreOptions). Required fields: write a value for each '?' and delete",
+        "# the prefix; the others keep the default shown.",
+    ]
+    for name, field_info in ManoeuvreOptions.model_fields.items():
+        if name.startswith("kinematics_"):
+            continue  # read when the reference car's FMU is built, not by the manoeuvres
+        text = field_info.description or ""
+        if field_info.is_required():
+            guess = known.get(name)
+            value = f"{guess[0]:.6g}" if guess else "?"
+            note = f"; {guess[1]}" if guess else ""
+            out.append(f"{CONFIRM}{name} = {value}   # {text}{note}")
+        else:
+            default = field_info.default
+            shown = "[" + ", ".join(f"{x:g}" for x in default) + "]" if isinstance(default, tuple) else f"{default!r}"
+            out.append(f"# {name} = {shown}   # {text}")
+    return out
+
+
 def scaffold_car(
     folder: str | os.PathLike,
     *,
@@ -871,6 +921,8 @@ def scaffold_car(
         toml += ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
         if name in _EXPERIMENT_OPTIONS:
             toml += [""] + _EXPERIMENT_OPTIONS[name]
+        if name == "vehicle_dynamics":
+            toml += [""] + _manoeuvre_options(variables[name])
     for name, p in csvs.items():
         dest = folder / "sweeps" / f"{name.split('_')[1]}.csv"
         dest.parent.mkdir(exist_ok=True)

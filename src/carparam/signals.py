@@ -24,6 +24,7 @@ __all__ = [
     "SUSPENSION_INPUTS",
     "SUSPENSION",
     "AERO_MAP",
+    "VEHICLE_DYNAMICS",
     "signal_names",
 ]
 
@@ -50,8 +51,8 @@ class Signal:
     note : str
         When the signal is needed, if not always (e.g. "front axle", "for that fit").
     fmu_causality : str
-        What the FMU variable is: ``"output"`` (the stage reads it) or ``"input"`` (the stage
-        sets it as a time series).
+        What the FMU variable is: ``"output"`` (the stage reads it), ``"input"`` (the stage
+        sets it as a time series) or ``"parameter"`` (the stage sets its start value).
     """
 
     name: str
@@ -242,6 +243,75 @@ AERO_MAP: tuple[Signal, ...] = (
     ),
 )
 
+
+def _vd(name, unit, text, required=True, causality="output", section="signals"):
+    return Signal(name, unit, text, required=required, section=section, fmu_causality=causality)
+
+
+#: the full-vehicle FMU of the reference manoeuvres (``[experiments.vehicle_dynamics]``,
+#: :mod:`carparam.manoeuvres`): what every manoeuvre records and the inputs it sets
+VEHICLE_DYNAMICS: tuple[Signal, ...] = (
+    *[
+        _vd(
+            n,
+            u,
+            t,
+            causality=c,
+            section="inputs",
+        )
+        for n, u, t, c in (
+            ("initial_speed", "m/s", "vehicle speed at t = 0 (start value)", "parameter"),
+            (
+                "driveline_mode",
+                "1",
+                "0 open (clutch disengaged), 1 engine/clutch/gearbox, 2 ideal drive torque",
+                "parameter",
+            ),
+            ("speed_control", "1", "0 throttle/brake inputs, 1 PI speed controller on vx", "parameter"),
+            ("speed_target", "m/s", "speed the PI speed controller holds", "parameter"),
+            ("speed_control_until", "s", "the speed controller acts until this time, the inputs after it", "parameter"),
+            (
+                "steer_mode",
+                "1",
+                "0 steering-wheel input, 1 ramp, 2 PI tracking of the lateral acceleration",
+                "parameter",
+            ),
+            ("steer_ramp_start", "s", "start of the steering ramp", "parameter"),
+            ("steer_ramp_rate", "rad/s", "steering-wheel ramp rate", "parameter"),
+            ("ay_ramp_rate", "m/s2", "ramp rate of the lateral-acceleration target", "parameter"),
+            ("ay_target_max", "m/s2", "largest lateral-acceleration target", "parameter"),
+            ("throttle", "1", "throttle pedal 0..1 (time series)", "input"),
+            ("brake_pressure", "Pa", "brake line pressure (time series)", "input"),
+            ("brake_bias_front", "1", "front share of the brake pressure", "parameter"),
+            ("steering_wheel_angle", "rad", "steering-wheel angle (time series)", "input"),
+            ("rack_ratio", "m/rad", "rack travel per steering-wheel angle", "parameter"),
+            ("tc_slip_target", "1", "traction control: largest driven-wheel slip ratio", "parameter"),
+        )
+    ],
+    _vd("vx", "m/s", "longitudinal speed in the body frame"),
+    _vd("vy", "m/s", "lateral speed in the body frame"),
+    _vd("speed", "m/s", "speed over ground"),
+    _vd("ax", "m/s2", "longitudinal acceleration (body frame)"),
+    _vd("ay", "m/s2", "lateral acceleration (body frame)"),
+    _vd("yaw_rate", "rad/s", "yaw rate"),
+    _vd("yaw_acceleration", "rad/s2", "yaw acceleration"),
+    _vd("body_slip", "rad", "body slip angle"),
+    _vd("distance", "m", "distance travelled"),
+    _vd("steer_fl", "rad", "fl road-wheel steer angle"),
+    _vd("steer_fr", "rad", "fr road-wheel steer angle"),
+    _vd("steering_wheel_angle", "rad", "steering-wheel angle applied (after the controller)"),
+    *[_vd(f"kappa_{c}", "1", f"{_CORNERS[c]} longitudinal slip ratio") for c in _CORNERS],
+    _vd("speed_command_saturated", "1", "1 while the speed controller's command is saturated"),
+    _vd("steer_saturated", "1", "1 while the steering is at its stop"),
+    _vd("gear", "1", "engaged gear"),
+    _vd("brake_pressure", "Pa", "brake line pressure applied"),
+    _vd("roll_angle", "rad", "body roll angle", required=False),
+    _vd("pitch_angle", "rad", "body pitch angle", required=False),
+    _vd("engine_speed", "rad/s", "engine speed", required=False),
+    _vd("max_travel_front", "m", "largest front wheel travel reached", required=False),
+    _vd("max_travel_rear", "m", "largest rear wheel travel reached", required=False),
+)
+
 #: experiment name in car.toml -> its signals (``[inputs]`` entries first for the suspension sweeps)
 EXPERIMENT_SIGNALS: dict[str, tuple[Signal, ...]] = {
     "static": STATIC,
@@ -249,6 +319,7 @@ EXPERIMENT_SIGNALS: dict[str, tuple[Signal, ...]] = {
     "suspension_front": SUSPENSION_INPUTS + SUSPENSION,
     "suspension_rear": SUSPENSION_INPUTS + SUSPENSION,
     "aero_map": AERO_MAP,
+    "vehicle_dynamics": VEHICLE_DYNAMICS,
 }
 
 

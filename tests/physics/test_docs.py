@@ -27,7 +27,7 @@ def test_fmu_mapping_doc_tables_are_the_generated_ones():
 
     text = (REPO / "docs" / "fmu-mapping.md").read_text()
     assert render(text) == text, "run: python -m carparam.doctables docs/fmu-mapping.md"
-    for experiment in ("static", "acceleration", "suspension_front", "aero_map"):
+    for experiment in ("static", "acceleration", "suspension_front", "aero_map", "vehicle_dynamics"):
         assert f"<!-- generated: signals {experiment} -->" in text
     for signals in EXPERIMENT_SIGNALS.values():
         missing = [s.name for s in signals if f"| `{s.name}` |" not in text]
@@ -54,6 +54,10 @@ def test_signal_tables_name_what_the_stages_read():
         assert set(signal_names(axle)) == set(SEMANTIC_COLUMNS)
         assert signal_names(axle, section="inputs", required_only=True) == ("z_left", "z_right")
     assert signal_names("aero_map", required_only=True) == (*INPUT_NAMES, *OUTPUT_NAMES)
+    from carparam.manoeuvres import INPUTS, SIGNALS
+
+    assert set(signal_names("vehicle_dynamics", required_only=True)) == set(SIGNALS)
+    assert set(signal_names("vehicle_dynamics", section="inputs", required_only=True)) == set(INPUTS)
 
 
 def test_a_signal_table_unit_is_a_carparam_si_unit():
