@@ -136,6 +136,28 @@ def test_same_inputs_give_the_same_aero_nn_json_bytes(tmp_path):
     assert (tmp_path / "a" / "training_curve.png").exists()
 
 
+def test_training_under_cpu_load_gives_the_same_bytes(tmp_path):
+    """The stopping rule counts iterations: a busy process beside the training changes no byte."""
+    tab = _smooth_table(600)
+    opt = TrainingOptions(**{**FAST, "max_iterations": 20, "lbfgs_iterations": 25})
+    train_network(tab, opt, out_dir=tmp_path / "quiet")
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        loaded = train_network(tab.copy(), opt, out_dir=tmp_path / "loaded")
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    assert "lbfgs" in loaded.phases
+    assert (tmp_path / "quiet" / "aero_nn.json").read_bytes() == (tmp_path / "loaded" / "aero_nn.json").read_bytes()
+
+
+def test_time_limit_is_an_error_naming_the_option():
+    opt = TrainingOptions(**{**FAST, "time_limit_s": 1e-6})
+    with pytest.raises(StageError, match=r"aero_training: .*\[options.aero_training\] time_limit_s = 1e-06 s"):
+        train_network(_smooth_table(300), opt)
+
+
 def test_node_plane_neurons_sit_on_the_nodes():
     """Hand case: nodes at 0, 1, 3 on input 0 (domain [0, 3]): one interior plane at 1 (spacing 1)."""
     x_nodes = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.0, 5.0], [1.0, 5.0], [3.0, 5.0]])

@@ -66,7 +66,7 @@ DEFAULTS: dict = {
     "seed": 0,
     "n_threads": 1,
     "dtype": "float32",
-    "time_limit_s": 300.0,  # wall-clock safety cap of one training run (not reproducible when hit)
+    "time_limit_s": 1800.0,  # wall-clock guard of one training run: passing it is an error, not a stop
     # Validation.
     "n_offgrid_points": 20000,
     "validation_seed": 12345,

@@ -27,8 +27,10 @@ Method (default, ``optimizer="adam+lbfgs"``):
 each phase ends at its iteration budget or when the held-out loss stalls (above). The held-out
 set is ``validation_fraction`` of the points that are not map nodes (map nodes are always
 trained on; a table of map nodes alone holds out nodes, and its metadata says so), random and
-seeded. ``time_limit_s`` is a safety cap only: a run it stops is not
-reproducible, and says so in ``stop_reason``.
+seeded. The rule counts iterations and compares losses only, so the network does not depend on
+how busy the machine is. ``time_limit_s`` is a wall-clock safety limit: a run that passes it
+stops with a :class:`~carparam.errors.StageError` naming the stage and the option, never with a
+network its iteration counts would not have given.
 
 Deterministic: seeded split and initialisation, ``torch.use_deterministic_algorithms(True)``,
 ``n_threads`` intra-op threads (1 by default), no wall-clock figure in the exported file: the same
@@ -98,7 +100,8 @@ class TrainingOptions:
     n_threads : int
         torch intra-op threads (1 = reproducible and polite on shared cores).
     time_limit_s : float
-        Wall-clock safety cap [s] (a run it stops is not reproducible).
+        Wall-clock safety limit [s]: passing it is an error (``StageError``), never a shorter
+        training.
     dtype : {"float32", "float64"}
         Training precision (the exported weights are float64 either way).
     input_names, output_names : tuple of str
@@ -295,6 +298,24 @@ def _knot_layer(planes, x_off, x_sc, width: int, steepness, share: float):
     return rows[:n_max]
 
 
+def _check_time_limit(t0: float, opt: TrainingOptions, where: str) -> None:
+    """Raise when the training has run past ``opt.time_limit_s`` (a guard, never a stopping rule).
+
+    Raises
+    ------
+    StageError
+        Naming the stage, the option, its value and where the training was.
+    """
+    elapsed = time.perf_counter() - t0
+    if elapsed > opt.time_limit_s:
+        raise StageError(
+            f"aero_training: the training ran {elapsed:.0f} s, past [options.aero_training] time_limit_s = "
+            f"{opt.time_limit_s:g} s, at {where}; expected it to finish on its iteration counts "
+            "(raise time_limit_s, or lower max_iterations / lbfgs_iterations); a network stopped by the "
+            "clock would depend on the machine's load, so none is published"
+        )
+
+
 def train_network(table, options: TrainingOptions | None = None, *, out_dir=None) -> TrainingResult:
     """Train the aero network on a training-data table (method: module docstring).
 
@@ -318,7 +339,8 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     ------
     StageError
         Missing columns, too few rows, NaN values, ``first_layer_init="map_nodes"`` without map
-        nodes in the table, or a training that diverged (NaN loss).
+        nodes in the table, a training that diverged (NaN loss), or one that ran past
+        ``time_limit_s`` (a wall-clock guard, never a stopping rule).
     """
     import torch  # lazily: the rest of carparam.aero works without torch
 
@@ -434,15 +456,9 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                 if stale >= opt.patience:
                     reason = "early stopping"
                     break
-                if time.perf_counter() - t0 > opt.time_limit_s:
-                    reason = "time limit (not reproducible)"
-                    break
+                _check_time_limit(t0, opt, f"Adam epoch {epoch + 1} of {opt.max_iterations}")
             reasons.append(f"adam: {reason} after {epoch + 1} epochs")
-        run_lbfgs = (
-            opt.optimizer in ("adam+lbfgs", "lbfgs")
-            and opt.lbfgs_iterations > 0
-            and not any("time limit" in r for r in reasons)
-        )
+        run_lbfgs = opt.optimizer in ("adam+lbfgs", "lbfgs") and opt.lbfgs_iterations > 0
         if run_lbfgs:
             with torch.no_grad():  # polish from the best Adam weights
                 for p, b in zip(model.parameters(), best[2]):
@@ -479,9 +495,7 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                 if stale >= opt.lbfgs_patience:
                     reason = "early stopping"
                     break
-                if time.perf_counter() - t0 > opt.time_limit_s:
-                    reason = "time limit (not reproducible)"
-                    break
+                _check_time_limit(t0, opt, f"L-BFGS iteration {done} of {opt.lbfgs_iterations}")
             reasons.append(f"lbfgs: {reason} after {done} iterations")
         elapsed = time.perf_counter() - t0
         with torch.no_grad():
