@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from carparam.stage import Stage, StageInputs, StageOptions
 
@@ -29,7 +29,9 @@ MODEL_STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspensi
 class ConsistencyOptions(StageOptions):
     """``[options.consistency]``: the ambient values the simplified model needs besides the workbook.
 
-    The targets are fixed (:data:`carparam.consistency.TARGETS`: 1 %, 2 %, 2 %), not options.
+    The targets are fixed (:data:`carparam.consistency.TARGETS`: 1 %, 1 %, 2 %, 2 %), not options.
+    The metric speeds default to the car's own (:func:`carparam.consistency.metric_speeds`); a speed
+    named here that the reference's runs do not reach is an error naming the option.
     """
 
     air_density_kg_m3: float = Field(1.2, gt=0.0, description="air density [kg/m3]")
@@ -40,6 +42,29 @@ class ConsistencyOptions(StageOptions):
         description="flat rolling resistance force / Fz [-]; default: each tyre's .tir law from the workbook "
         "(QSY1/QSY3/QSY4 over the loaded radius), 0.012 where the workbook has none",
     )
+    acceleration_speeds_kmh: tuple[float, ...] | None = Field(
+        None,
+        min_length=1,
+        description="speeds of the acceleration-time metrics [km/h]; default 100, 200 and the highest "
+        "multiple of 10 km/h up to 95 % of the reference's top speed (those the car reaches)",
+    )
+    braking_speeds_kmh: tuple[float, float] | None = Field(
+        None,
+        description="from and to speed of the braking-distance metric [km/h]; default the highest "
+        "acceleration speed to 50 km/h",
+    )
+    trace_speeds_kmh: tuple[float, float] | None = Field(
+        None,
+        description="speed range of the time-to-speed trace metric [km/h]; default 20 km/h to 95 % of the "
+        "reference's top speed",
+    )
+
+    @field_validator("acceleration_speeds_kmh")
+    @classmethod
+    def _positive(cls, v):
+        if v is not None and any(not x > 0 for x in v):
+            raise ValueError(f"{list(v)}; expected speeds > 0 km/h")
+        return v
 
 
 def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None = None):
@@ -104,7 +129,9 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
         from carparam.consistency import compare_with_reference
 
         reference = inputs.upstream[REFERENCE_STAGE].result.parameter_table()
-        return compare_with_reference(model_from_upstream(inputs, options), reference)
+        return compare_with_reference(
+            model_from_upstream(inputs, options), reference, options=options, where=inputs.car.car_toml
+        )
 
     def figures(self, result, folder) -> list:
         from carparam.consistency import plot_consistency

@@ -27,7 +27,10 @@ cornering
 
 Errors: a manoeuvre that does not reach its limit within its stop time, or a controller that
 cannot hold its target before the limit, raises :class:`~carparam.errors.StageError` naming the
-manoeuvre, the speed and what was reached; nothing is published for it.
+manoeuvre, the speed and what was reached; nothing is published for it. A cornering speed without
+a steady limit is the exception: that speed is skipped, published with its reason
+(``cornering_skipped_speed`` / ``cornering_skipped_reason``), and the other speeds stand; only a
+run in which no speed reaches a steady limit is an error.
 """
 
 from __future__ import annotations
@@ -481,6 +484,8 @@ class ReferenceManoeuvres:
     cornering: tuple
     wall_time_s: dict = field(default_factory=dict)
     gg: tuple = ()
+    #: ``(speed [m/s], reason)`` of each cornering speed that reached no steady limit
+    cornering_skipped: tuple = ()
 
 
 # ------------------------------------------------------------------------------ analysis
@@ -704,7 +709,7 @@ def compute_reference_manoeuvres(
     wall["acceleration_and_cornering_s"] = _time.perf_counter() - t0
     sem = [mapping.to_semantic(r, SIGNALS) for r in results]
     acc = analyse_acceleration(sem[0], options)
-    corners = tuple(analyse_cornering(s, options, v, wheelbase_m) for s, v in zip(sem[1:], speeds))
+    corners, skipped = _analyse_cornering_runs(sem[1:], options, speeds, wheelbase_m)
 
     t0 = _time.perf_counter()
     v0 = min(options.braking_start_speed_kmh / 3.6, acc.top_speed_m_s)
@@ -739,10 +744,11 @@ def compute_reference_manoeuvres(
     if options.gg_speeds_kmh:
         t0 = _time.perf_counter()
         limits = np.array([c.ay_max_m_s2 for c in corners])
+        steady_speeds = [c.speed_m_s for c in corners]
         specs, gg_cases = [], []
         for sp in options.gg_speeds_kmh:
             v = sp / 3.6
-            lim = float(np.interp(v, speeds, limits))
+            lim = float(np.interp(v, steady_speeds, limits))
             for f in options.gg_lateral_fractions:
                 for direction in ("brake", "drive"):
                     specs.append((v, f * lim, direction, GG_AY_TOLERANCE * lim))
@@ -750,8 +756,33 @@ def compute_reference_manoeuvres(
         runs = run_batch(fmu_path, gg_cases, **kw)
         gg = tuple(analyse_gg_run(mapping.to_semantic(r, SIGNALS), options, *spec) for r, spec in zip(runs, specs))
         wall["gg_s"] = _time.perf_counter() - t0
-    full = ReferenceManoeuvres(acc, best, tuple(tried), corners, wall, gg)
+    full = ReferenceManoeuvres(acc, best, tuple(tried), corners, wall, gg, skipped)
     return _publish(full, options), full
+
+
+def _analyse_cornering_runs(sigs, options: ManoeuvreOptions, speeds, wheelbase_m: float) -> tuple[tuple, tuple]:
+    """The steady cornering points, and ``(speed [m/s], reason)`` of each run that gave none.
+
+    A run that does not reach a steady limit (the speed not held, the lateral acceleration still
+    rising at the stop time or the steering stop, the car unsteady before a maximum) skips that
+    speed only, with :func:`analyse_cornering`'s message as the reason.
+
+    Raises
+    ------
+    StageError
+        No run reached a steady limit (nothing to compare with); every run's reason.
+    """
+    corners, skipped = [], []
+    for sig, v in zip(sigs, speeds):
+        try:
+            corners.append(analyse_cornering(sig, options, v, wheelbase_m))
+        except StageError as exc:
+            skipped.append((float(v), str(exc)))
+    if not corners:
+        raise StageError(
+            "cornering: no speed reached a steady limit; expected at least one: " + "; ".join(r for _, r in skipped)
+        )
+    return tuple(corners), tuple(skipped)
 
 
 @dataclass(frozen=True)
@@ -841,6 +872,13 @@ def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult
             src,
         ),
     }
+    if res.cornering_skipped:
+        params["cornering_skipped_speed"] = P(
+            [v for v, _ in res.cornering_skipped], "m/s", "steady cornering: speeds that reached no steady limit", src
+        )
+        params["cornering_skipped_reason"] = P(
+            [r for _, r in res.cornering_skipped], "", "steady cornering: why each of those speeds has no limit", src
+        )
     if res.gg:
         params["gg_target_speed"] = P([g.target_speed_m_s for g in res.gg], "m/s", "g-g sweep: speed of the run", src)
         params["gg_speed"] = P([g.speed_m_s for g in res.gg], "m/s", "g-g sweep: speed at the point", src)

@@ -63,7 +63,8 @@ def test_stage_against_its_own_model_has_no_error(tmp_path):
     up[REFERENCE_STAGE] = UpstreamResult(_result(REFERENCE_STAGE, reference), {}, tmp_path)
     res = STAGE.run(StageInputs(car, up), STAGE.Options())
     errs = [p.value for k, p in res.parameters.items() if k.endswith("_rel_error")]
-    assert len(errs) == 15 and np.allclose(errs, 0.0, atol=1e-12)
+    # 100 / 200 / 300 km/h, the trace, braking 300-50 km/h, 11 cornering speeds
+    assert len(errs) == 16 and np.allclose(errs, 0.0, atol=1e-12)
     figs = STAGE.figures(res, tmp_path / "figs")
     assert len(figs) == 3 and all(Path(f).stat().st_size > 1000 for f in figs)
 
@@ -71,3 +72,31 @@ def test_stage_against_its_own_model_has_no_error(tmp_path):
 def test_a_car_without_a_vehicle_model_skips_the_stage():
     car = CarInputs.from_folder(REPO / "data" / "cars" / "f3-ref", experiments=[])
     assert "vehicle" in STAGE.skip_reason(car)
+
+
+def test_the_options_table_loads_from_car_toml(tmp_path):
+    """``[options.consistency]`` as docs/consistency.md documents it: accepted, and its values reach the stage."""
+    import shutil
+
+    from carparam.car import load_car
+
+    car_dir = tmp_path / "car"
+    shutil.copytree(REPO / "data" / "cars" / "f3-ref", car_dir, ignore=shutil.ignore_patterns("fmus"))
+    with open(car_dir / "car.toml", "a") as f:
+        f.write("\n[options.consistency]\nair_density_kg_m3 = 1.18\nacceleration_speeds_kmh = [100, 150]\n")
+    car = load_car(car_dir)
+    opts = STAGE.Options.from_table(car.stage_options("consistency"), stage="consistency", path=car_dir / "car.toml")
+    assert opts.air_density_kg_m3 == 1.18 and opts.acceleration_speeds_kmh == (100.0, 150.0)
+
+
+def test_every_option_table_the_docs_name_loads():
+    """Each ``[options.<name>]`` of docs/ and the README is a table some stage or flow reads."""
+    import re
+
+    import flows.full_car  # noqa: F401  (registers every stage's table)
+    from carparam.car import OPTION_TABLES
+
+    examples = {"tyres", "axle_share"}  # car-toml.md's refused example, architecture.md's new-stage example
+    texts = [p.read_text() for p in (REPO / "docs").glob("*.md")] + [(REPO / "README.md").read_text()]
+    named = {m for t in texts for m in re.findall(r"\[options\.([a-z_]+)\]", t)} - examples
+    assert "consistency" in named and named <= OPTION_TABLES, sorted(named - OPTION_TABLES)

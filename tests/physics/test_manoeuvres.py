@@ -149,6 +149,21 @@ def test_cornering_that_never_reaches_its_limit(setup):
         analyse_cornering(sig, options, 100 / 3.6, 2.88)
 
 
+def test_a_cornering_speed_without_a_steady_limit_is_skipped_with_its_reason(setup):
+    """One run cut before its limit: that speed skipped (the reason said), the other speed stands."""
+    from carparam.manoeuvres import _analyse_cornering_runs
+
+    _, fmu, mapping, options = setup
+    short = _run(fmu, mapping, dataclasses.replace(cornering_case(mapping, options, 100 / 3.6), stop_time=8.0))
+    full = _run(fmu, mapping, cornering_case(mapping, options, 100 / 3.6))
+    corners, skipped = _analyse_cornering_runs([short, full], options, [100 / 3.6, 100 / 3.6], 2.88)
+    assert len(corners) == 1 and corners[0].ay_max_m_s2 > 15.0
+    assert len(skipped) == 1 and skipped[0][0] == 100 / 3.6
+    assert "lateral acceleration still rising when the stop time 8.0 s came" in skipped[0][1]
+    with pytest.raises(StageError, match=r"cornering: no speed reached a steady limit; expected at least one: "):
+        _analyse_cornering_runs([short], options, [100 / 3.6], 2.88)
+
+
 def test_speed_controller_that_cannot_hold_its_target(setup):
     _, fmu, mapping, options = setup
     case = cornering_case(mapping, options, 150 / 3.6)
