@@ -60,6 +60,9 @@ from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
+#: exit status of a run that published every parameter but whose checks (``Stage.check``) failed;
+#: 1 is a run that failed (nothing published)
+EXIT_CHECKS_FAILED = 3
 
 #: The registry: every stage of the full-car flow, in order (upstream stages first).
 STAGES = [
@@ -188,7 +191,7 @@ def full_car(
     for message in (w for ws in warnings.values() for w in ws):  # e.g. an FMU value the workbook also publishes
         logger.warning(message)
     with run_lock(out_dir, what=f"run of {inputs.id}"), _workers(n_jobs, dask_address):  # gc waits meanwhile
-        ordered = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
+        ordered, checks_failed = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
         by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
         curves = {}
         if "engine" in by_stage:
@@ -211,9 +214,12 @@ def full_car(
             skipped=skipped,
             warnings=warnings,
             defaulted={name: inputs.vehicle[name] for name in inputs.vehicle.defaulted},
+            checks_failed=checks_failed,
         )
     logger.info("parameters written: %s", paths["xlsx"])
-    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
+    for name, why in checks_failed.items():
+        logger.error("check %s failed (parameters published): %s", name, why)
+    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, "checks_failed": checks_failed, **paths}
 
 
 @contextlib.contextmanager
@@ -234,27 +240,57 @@ def _workers(n_jobs: int, dask_address: str | None):
         pool.close()
 
 
-def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> list[dict]:
-    """Run the planned stages through the generic task; their results in registry order."""
+def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> tuple[list[dict], dict]:
+    """Run the planned stages through the generic task.
+
+    Returns
+    -------
+    results, checks_failed
+        The results of the stages that ran, in registry order; check stage (``Stage.check``) ->
+        why it failed, did not run (an upstream check failed) or reported ``check_failed``. A
+        failed parameter stage raises (nothing is published).
+    """
     futures: dict[str, PrefectFuture[dict]] = {}
     results: dict[str, dict] = {}
+    failed: dict[str, str] = {}
     deps = {s.name: s.upstream_for(inputs) for s in to_run}  # declared + mapping-source upstreams
     for s in to_run:
         task = run_stage.with_options(name=s.name, result_storage=Path(out_dir) / ".cache")
         args = dict(stage=quote(s), car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)
         if concurrent:
             futures[s.name] = task.submit(upstream={u: futures[u] for u in deps[s.name]}, **args)
-        else:
-            results[s.name] = task(upstream={u: results[u] for u in deps[s.name]}, **args)
+        elif not any(u in failed for u in deps[s.name]):
+            try:
+                results[s.name] = task(upstream={u: results[u] for u in deps[s.name]}, **args)
+            except Exception as exc:
+                _stage_failed(s, exc, failed, to_run, deps, logger)
     for name, fut in futures.items():
         try:
             results[name] = fut.result()
         except Exception as exc:
-            after = [s.name for s in to_run if name in _all_upstream(s.name, deps)]
-            if after:
-                logger.error("stage %s failed; not run because of it: %s", name, ", ".join(after))
-            raise exc
-    return [results[s.name] for s in to_run]
+            _stage_failed(next(s for s in to_run if s.name == name), exc, failed, to_run, deps, logger)
+    for s in to_run:
+        up = [u for u in deps[s.name] if u in failed]
+        if s.name not in results and s.name not in failed and up:
+            failed[s.name] = f"not run: its upstream check {', '.join(up)} failed"
+        elif s.name in results and s.check:
+            reported = (results[s.name]["result"].get("metrics") or {}).get("check_failed")
+            if reported:
+                failed[s.name] = str(reported)
+    return [results[s.name] for s in to_run if s.name in results], failed
+
+
+def _stage_failed(stage, exc: Exception, failed: dict, to_run, deps, logger) -> None:
+    """Record a failed check stage (its message); re-raise a failed parameter stage's error."""
+    after = [s.name for s in to_run if stage.name in _all_upstream(s.name, deps)]
+    if not stage.check or any(not s.check for s in to_run if s.name in after):
+        if after:
+            logger.error("stage %s failed; not run because of it: %s", stage.name, ", ".join(after))
+        raise exc
+    if any(u in failed for u in deps[stage.name]):
+        return  # not run because of an upstream check: said after the loop
+    failed[stage.name] = " ".join(str(exc).split())
+    logger.error("check %s failed; the parameters are published: %s", stage.name, failed[stage.name])
 
 
 def _all_upstream(name: str, deps: dict) -> set:
@@ -303,6 +339,15 @@ def main(argv=None) -> int:
     except Exception as exc:  # any error: one line (a CarparamError names file, field, value, expectation)
         return report_error(exc, debug=args.debug)
     print(f"\nparameters: {result['xlsx']}\n            {result['json']}")
+    for name, why in result["checks_failed"].items():
+        print(f"carparam: check failed: {name}: {why}", file=sys.stderr)
+    if result["checks_failed"]:
+        print(
+            f"carparam: parameters published, {len(result['checks_failed'])} check(s) failed "
+            f"(exit status {EXIT_CHECKS_FAILED})",
+            file=sys.stderr,
+        )
+        return EXIT_CHECKS_FAILED
     return 0
 
 

@@ -29,8 +29,13 @@ def _summary_markdown(
     skipped: dict | None = None,
     warnings: dict | None = None,
     defaulted: dict | None = None,
+    checks_failed: dict | None = None,
 ) -> str:
     lines = [f"# {car}: parameters", ""]
+    if checks_failed:
+        lines += ["## CHECKS FAILED (parameters published)", ""]
+        lines += [f"- check **{name}** failed: {why}" for name, why in checks_failed.items()]
+        lines.append("")
     lines += [f"- stage **{name}** skipped: {reason}" for name, reason in (skipped or {}).items()]
     lines += [""] if skipped else []
     lines += [f"- warning, stage **{name}**: {w}" for name, ws in (warnings or {}).items() for w in ws]
@@ -58,10 +63,11 @@ def write_outputs_task(
     skipped: dict | None = None,
     warnings: dict | None = None,
     defaulted: dict | None = None,
+    checks_failed: dict | None = None,
 ) -> dict:
     """Publish ``parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and the report as one set.
 
-    Only when every stage succeeded. The set is committed at once (:func:`carparam.commit.publish_run`):
+    When every parameter stage succeeded (a failed check does not withhold them). The set is committed at once (:func:`carparam.commit.publish_run`):
     a kill at any instant leaves the previous set or the new one visible, each complete.
 
     Parameters
@@ -91,6 +97,9 @@ def write_outputs_task(
         Optional vehicle parameters absent from the XML -> the documented default used
         (``VehicleParameters.defaulted``): in parameters.json (``defaulted``), the Provenance sheet
         and the summary (with the tyre coefficients the .tir lacked, ``allow_tir_defaults``).
+    checks_failed : dict, optional
+        Check stage -> why it failed or did not run (``flows.full_car``): in parameters.json
+        (``checks_failed``), the Provenance sheet, at the top of the report and of the summary.
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -122,7 +131,9 @@ def write_outputs_task(
     }
     artefacts = {r["publish_as"]: r["artefacts"] for r in results}
     # the network also at a fixed name beside the workbook, ready to load
-    network = Path(out_dir) / stages["aero"]["network"]["value"] if "aero" in stages else None
+    # (the training stage's entry where its validation, a check, failed)
+    net_entry = next((stages[n]["network"] for n in ("aero", "aero_training") if "network" in stages.get(n, {})), None)
+    network = Path(out_dir) / net_entry["value"] if net_entry else None
     # workbook, JSON, aero_nn.json and report: one committed set (carparam.commit), visible together
     run = publish_run(
         out_dir,
@@ -138,6 +149,7 @@ def write_outputs_task(
             "skipped": dict(skipped or {}),
             "warnings": warnings,
             "defaulted": dict(defaulted or {}),
+            "checks_failed": dict(checks_failed or {}),
         },
         network=network,
         previous=previous,
@@ -152,7 +164,7 @@ def write_outputs_task(
     publish_markdown(
         car,
         "summary",
-        _summary_markdown(car, stages, skipped, warnings, defaulted)
+        _summary_markdown(car, stages, skipped, warnings, defaulted, checks_failed)
         + "\n"
         + integrity
         + run["changes_markdown"]
@@ -167,4 +179,5 @@ def write_outputs_task(
         "report": str(report_path),
         "run_folder": str(run["run_folder"]),
         "integrity": refused,
+        "checks_failed": dict(checks_failed or {}),
     }

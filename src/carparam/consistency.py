@@ -448,7 +448,16 @@ def compare_with_reference(
         + tuple(f"{name} skipped: {why}" for name, why in skipped.items())
         + tuple(model.params.assumptions)
     )
-    metrics = {"targets": targets, "target_met": met, "skipped": skipped}
+    metrics: dict[str, Any] = {"targets": targets, "target_met": met, "skipped": skipped}
+    missed = [
+        f"{g} {worst[g] * 100:.2f} % (target {targets[g] * 100:.0f} %)"
+        if math.isfinite(worst[g])
+        else f"{g} (no model value)"
+        for g in targets
+        if not met[g]
+    ]
+    if missed:  # the flow's "published, checks failed" (carparam.stage.Stage.check)
+        metrics["check_failed"] = "targets missed: " + ", ".join(missed)
     return StageResult("consistency", params, metrics=metrics, notes=notes, detail={"curves": curves})
 
 

@@ -117,6 +117,7 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
     """Simplified model vs full vehicle on the reference manoeuvres."""
 
     name = "consistency"
+    check = True
     description = "workbook -> simplified double-track model vs the reference manoeuvres"
     experiments = ("vehicle_dynamics",)
     upstream = MODEL_STAGES + (REFERENCE_STAGE,)

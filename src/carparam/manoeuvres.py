@@ -1008,6 +1008,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
     """The reference car driven through the reference manoeuvres (the truth of the consistency check)."""
 
     name = "reference_manoeuvres"
+    check = True  # the truth of the consistency check, not a workbook parameter
     description = "vehicle-dynamics FMU -> standing start, braking, steady cornering, g-g (truth curves)"
     files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "vehicle_xml", "vehicle_mapping")
     experiments = ("vehicle_dynamics",)

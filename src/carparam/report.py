@@ -302,6 +302,7 @@ def build_report_html(
         '<html lang="en"><head><meta charset="utf-8">',
         f"<title>{_e(car)}: carparam report</title><style>{_CSS}</style></head><body>",
         f"<h1>{_e(car)}: parameters of the lap-time model</h1>",
+        _checks_failed_banner(doc),
         "<nav>"
         + "".join(f'<a href="#stage-{_e(s)}">{_e(s)}</a>' for s in stages)
         + ('<a href="#changes">changes</a>' if previous is not None else "")
@@ -330,6 +331,7 @@ def build_report_html(
     rows = [("car", car), ("run", run_label(doc)), ("code version (carparam sources)", doc.get("code_version", ""))]
     rows += [(k, v) for k, v in (run_info or {}).items()]
     rows += [(f"input: {k}", v) for k, v in (doc.get("inputs") or {}).items()]
+    rows += [(f"check failed: {k}", v) for k, v in (doc.get("checks_failed") or {}).items()]
     rows += [(f"skipped stage: {k}", v) for k, v in (doc.get("skipped") or {}).items()]
     rows += [(f"warning: {k}", w) for k, ws in (doc.get("warnings") or {}).items() for w in ws]
     parts += [f"<tr><td>{_e(k)}</td><td><code>{_e(v)}</code></td></tr>" for k, v in rows]
@@ -338,6 +340,18 @@ def build_report_html(
         'JSON: <a href="parameters.json">parameters.json</a></p></body></html>'
     )
     return "\n".join(parts) + "\n"
+
+
+def _checks_failed_banner(doc: dict) -> str:
+    """The flag at the top of the report: the checks that failed (the parameters are published)."""
+    failed = doc.get("checks_failed") or {}
+    if not failed:
+        return ""
+    items = "".join(f"<li><b>{_e(k)}</b>: {_e(v)}</li>" for k, v in failed.items())
+    return (
+        '<div class="checks-failed" style="border:2px solid #c00;padding:0.5em;margin:1em 0">'
+        f"<b>Checks failed</b> (every parameter stage's result is published below):<ul>{items}</ul></div>"
+    )
 
 
 def write_report(

@@ -347,6 +347,10 @@ class Stage(Generic[OptionsT]):
     vehicle_groups: ClassVar[tuple] = ()
     #: name of the stage in parameters.json / the workbook (default: ``name``)
     publish_as: ClassVar[str | None] = None
+    #: a check of the workbook (validation, consistency), not a source of its parameters: when it
+    #: fails, cannot run, or its result says ``metrics["check_failed"]``, the flow still publishes
+    #: every parameter stage's result and exits "published, checks failed" (docs/architecture.md)
+    check: ClassVar[bool] = False
     #: the options model
     Options: ClassVar[type[StageOptions]] = NoOptions
 

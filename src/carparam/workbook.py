@@ -89,7 +89,8 @@ def write_outputs(
         Further top-level entries of ``parameters.json``; ``skipped`` (stage -> reason) also gives
         one ``skipped:<stage>`` row of the Provenance sheet each, ``warnings`` (stage -> list of
         str) one ``warning:<stage>`` row per warning, ``defaulted`` (vehicle parameter ->
-        documented default used) one ``defaulted:<parameter>`` row each.
+        documented default used) one ``defaulted:<parameter>`` row each, ``checks_failed`` (check
+        stage -> why) one ``check_failed:<stage>`` row each.
     """
     from openpyxl import Workbook
     from openpyxl.styles import Font
@@ -131,6 +132,8 @@ def write_outputs(
     ws.append(("code_version", code_version))
     for name, sha in inputs.items():
         ws.append((f"input:{name}", sha))
+    for name, reason in (doc.get("checks_failed") or {}).items():  # checks that failed: parameters published
+        ws.append((f"check_failed:{name}", reason))
     for name, reason in (doc.get("skipped") or {}).items():  # stages the car lacks an experiment for
         ws.append((f"skipped:{name}", reason))
     for name, messages in (doc.get("warnings") or {}).items():  # e.g. FMU values carparam did not set

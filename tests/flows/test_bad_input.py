@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import zipfile
 from pathlib import Path
 
@@ -132,3 +133,38 @@ def test_bad_input_names_the_problem_and_keeps_the_workbook(good_run, tmp_path, 
         full_car(car=str(broken), out=str(out))
     assert (_sha(xlsx), _sha(js)) == before
     assert zipfile.is_zipfile(xlsx)
+
+
+def test_a_failed_check_publishes_the_workbook_and_exits_3(good_run, tmp_path, capsys):
+    """An [options.consistency] speed the car never reaches: the consistency check fails with one
+    message naming the option; every parameter stage's result is still published, flagged, exit 3."""
+    import shutil
+
+    from flows.full_car import EXIT_CHECKS_FAILED, main
+
+    car, out = good_run
+    edited = tmp_path / "f3-ref"
+    shutil.copytree(car, edited)
+    with open(edited / "car.toml", "a") as f:
+        f.write("\n[options.consistency]\nacceleration_speeds_kmh = [100, 400]\n")
+    js = out / "f3-ref" / "parameters.json"
+    before = _sha(js)
+    assert main(["--car", str(edited), "--out", str(out)]) == EXIT_CHECKS_FAILED == 3
+    err = capsys.readouterr().err
+    assert (
+        "carparam: check failed: consistency: " in err
+        and "[options.consistency] acceleration_speeds_kmh = [100.0, 400.0]: 400 km/h not below the reference's "
+        "top speed"
+        in err
+    )
+    assert "parameters published, 1 check(s) failed (exit status 3)" in err
+    assert _sha(js) != before and zipfile.is_zipfile(out / "f3-ref" / "parameters.xlsx")
+    doc = json.loads(js.read_text())
+    assert (
+        list(doc["checks_failed"]) == ["consistency"]
+        and "acceleration_speeds_kmh" in doc["checks_failed"]["consistency"]
+    )
+    assert {"static", "braking", "tyre", "engine", "aero", "reference_manoeuvres"} <= set(doc["stages"])
+    assert "consistency" not in doc["stages"]
+    report = (out / "f3-ref" / "report.html").read_text()
+    assert report.index("Checks failed") < report.index('id="stage-static"')

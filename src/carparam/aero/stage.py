@@ -454,6 +454,7 @@ class AeroValidationStage(Stage[AeroValidationOptions]):
     name = "aero_validation"
     description = "network vs multilinear interpolation of the map and vs the logged lap"
     publish_as = "aero"
+    check = True
     files = ("vehicle_xml", "vehicle_mapping", "aero_map_logged_lap?")
     upstream = ("aero_training",)
     experiments = ("aero_map",)
