@@ -21,6 +21,11 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+# one BLAS thread per process (set before numpy loads): the model's and the network's matrix
+# products are small, the stages already run side by side and the FMU sweeps in worker processes;
+# OpenBLAS's own threads only spin against them on a busy machine (the consistency stage: 11 s
+# instead of 1.5 s at a load of 8 on 2 cores, bench/bench_consistency.py)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 if __name__ == "__main__" and not os.environ.get("CARPARAM_SUPERVISED"):
     # the command runs in a watched child: whatever kills it, its server, workers and temp files go too
     from flows.terminal import run_command_supervised

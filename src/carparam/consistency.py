@@ -326,8 +326,9 @@ def _acceleration_rows(model, ref, speeds: MetricSpeeds, rows, curves) -> None:
     acc_model = model
     if "acceleration_tc_slip_target" in ref:
         acc_model = model.with_options(drive_slip_limit=ref["acceleration_tc_slip_target"])
+    v_top = top_speed(acc_model)
     acc = solve_acceleration(
-        acc_model, start_speed_m_s=float(v_ref[0]), end_speed_m_s=min(top, 0.999 * top_speed(acc_model))
+        acc_model, start_speed_m_s=float(v_ref[0]), end_speed_m_s=min(top, 0.999 * v_top), top_speed_m_s=v_top
     )
     t_m, v_m = acc.time_s - acc.time_s[0], acc.speed_m_s
     t_r = t_ref - t_ref[0]

@@ -242,6 +242,7 @@ def solve_acceleration(
     max_time_s: float = 120.0,
     dt_s: float | None = None,
     n_grid: int = 600,
+    top_speed_m_s: float | None = None,
 ) -> AccelerationRun:
     """Full-throttle straight-line acceleration from ``start_speed_m_s``.
 
@@ -266,9 +267,11 @@ def solve_acceleration(
         Stop at this speed [m/s]; default 99.9 % of the top speed.
     max_time_s : float
         Stop after this time [s].
+    top_speed_m_s : float, optional
+        The model's :func:`top_speed` where the caller has it already [m/s] (default: computed).
     """
     dt = DEFAULTS["acceleration_dt_s"] if dt_s is None else dt_s
-    vtop = top_speed(model)
+    vtop = top_speed(model) if top_speed_m_s is None else float(top_speed_m_s)
     end = 0.999 * vtop if end_speed_m_s is None else end_speed_m_s
     if end > vtop:
         raise StageError(f"end speed {end * 3.6:.1f} km/h above the top speed {vtop * 3.6:.1f} km/h")
