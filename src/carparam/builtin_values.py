@@ -71,7 +71,7 @@ def workbook_match(name: str, unit: str | None = None) -> str | None:
     return None
 
 
-def builtin_published_values(fmu, mapping, *, experiment: str = "") -> list[str]:
+def builtin_published_values(fmu, mapping, *, experiment: str = "", kept: tuple = ()) -> list[str]:
     """The FMU's parameters that keep their built-in start value although the workbook publishes them.
 
     A parameter (``causality="parameter"``) that the mapping's ``[parameters]`` do not set (no
@@ -86,12 +86,20 @@ def builtin_published_values(fmu, mapping, *, experiment: str = "") -> list[str]
         Its mapping.
     experiment : str
         The experiment's name (for the message).
+    kept : tuple of str
+        FMU parameters whose built-in values the car keeps on purpose (car.toml
+        ``[experiments.<name>] keep_builtin``): not listed.
 
     Returns
     -------
     list of str
         One sentence each: the FMU variable, its built-in start value and unit, the workbook
         parameter and how to set it (a ``[parameters]`` entry of the mapping).
+
+    Raises
+    ------
+    InputFileError
+        A ``kept`` name that is no parameter of the FMU (with the closest names).
     """
     from carparam.fmu.runner import model_variables
 
@@ -103,8 +111,17 @@ def builtin_published_values(fmu, mapping, *, experiment: str = "") -> list[str]
             groups.setdefault(v.name.split("[", 1)[0], []).append(v)
     out = []
     where = f" (mapping {Path(mapping_path).name})" if mapping_path else ""
+    unknown = [k for k in kept if k not in groups]
+    if unknown:
+        from carparam.car import closest
+        from carparam.errors import InputFileError
+
+        raise InputFileError(
+            f"[experiments.{experiment}] keep_builtin names {', '.join(map(repr, unknown))}"
+            f"{closest(unknown[0], groups)}; expected parameters of {Path(fmu).name}"
+        )
     for base, members in groups.items():
-        if base in set_bases:
+        if base in set_bases or base in kept:
             continue
         unit = members[0].unit or (members[0].declaredType.unit if members[0].declaredType is not None else None)
         match = workbook_match(base, unit)

@@ -119,8 +119,8 @@ def register_option_table(name: str) -> str:
 
 
 for _spec in (
-    ExperimentSpec("static"),
-    ExperimentSpec("acceleration"),
+    ExperimentSpec("static", optional=("keep_builtin",)),
+    ExperimentSpec("acceleration", optional=("keep_builtin",)),
     ExperimentSpec("suspension_front", one_of=("fmu", "csv")),
     ExperimentSpec("suspension_rear", one_of=("fmu", "csv")),
     ExperimentSpec("aero_map", optional=("logged_lap",)),

@@ -168,7 +168,18 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
             names = [s.variable for s in mapping.signals.values()] + mapping.fmu_variables
             checked = attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"])) is None
             if checked and name in mappable:  # experiments whose mappings can take the workbook's numbers
-                found = attempt(builtin_published_values, entry["fmu"], mapping, experiment=name)
+                kept = entry.get("keep_builtin", [])
+                if not (isinstance(kept, list) and all(isinstance(k, str) for k in kept)):
+                    problems.extend(
+                        _messages(
+                            InputFileError(
+                                f"[experiments.{name}] keep_builtin = {kept!r}; expected a list of FMU parameter names",
+                                car_toml,
+                            )
+                        )
+                    )
+                    kept = []
+                found = attempt(builtin_published_values, entry["fmu"], mapping, experiment=name, kept=tuple(kept))
                 if found:
                     warnings[name] = found
         if "logged_lap" in entry:

@@ -28,10 +28,10 @@ def test_acceleration_reruns_when_the_static_result_it_reads_changes(prefect_ser
     states = _run(car_copy, out)  # acceleration alone pulls in static and engine: its mapping reads them
     assert (states["static"], states["engine"], states["acceleration"]) == ("Completed", "Completed", "Completed")
     first = json.loads((out / "f3-ref" / "parameters.json").read_text())
-    # the FMU ran with the workbook's numbers and says which built-in values it kept
-    warnings = first["warnings"]["acceleration"]
-    assert any("cda keeps the FMU's built-in start value" in w and "aero.network" in w for w in warnings), warnings
-    assert not any(" mass keeps" in w for w in warnings), warnings  # mass now comes from static:total_mass
+    # the FMU ran with the workbook's numbers; the aero values it keeps are acknowledged in car.toml
+    # (keep_builtin), so nothing is left to warn about
+    warnings = first["warnings"].get("acceleration", [])
+    assert warnings == [], warnings
     from openpyxl import load_workbook
 
     rows = list(load_workbook(out / "f3-ref" / "parameters.xlsx")["Provenance"].values)

@@ -277,3 +277,26 @@ def test_builtin_values_the_workbook_publishes_are_warnings_of_check(tmp_path):
     assert "built-in start value 673.0 kg, not set by carparam; the workbook publishes static.total_mass" in mass[0]
     assert 'mass = { source = "static:total_mass" }' in mass[0]
     assert "warning: " + mass[0] in check.summary()
+
+
+def test_builtin_values_kept_on_purpose_are_acknowledged_in_car_toml(tmp_path):
+    """``keep_builtin`` in car.toml: those FMU values are not warned about; a name the FMU lacks is an error."""
+    folder = _car(tmp_path)
+    toml = folder / "car.toml"
+    text = toml.read_text()
+    assert text.count("[experiments.acceleration]\n") == 1
+    toml.write_text(
+        text.replace(
+            "[experiments.acceleration]\n", '[experiments.acceleration]\nkeep_builtin = ["cda", "cla_front"]\n'
+        )
+    )
+    check = check_car(folder, STAGES, plan_stages)
+    assert check.ok, check.problems
+    assert [w.split(": ", 1)[1].split(" keeps")[0] for w in check.warnings["acceleration"]] == ["cla_rear"]
+    toml.write_text(
+        text.replace("[experiments.acceleration]\n", '[experiments.acceleration]\nkeep_builtin = ["cdaa"]\n')
+    )
+    check = check_car(folder, STAGES, plan_stages)
+    assert any("[experiments.acceleration] keep_builtin names 'cdaa'; closest: cda" in p for p in check.problems), (
+        check.problems
+    )
