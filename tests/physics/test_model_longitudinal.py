@@ -127,6 +127,24 @@ def test_traction_control_caps_the_driven_tyres_at_its_slip():
         ModelOptions(drive_slip_limit=1.5)
 
 
+def test_the_driven_tyres_longitudinal_b_follows_their_load():
+    """fx_B1: B(Fz) = 12 + 3 (Fz - Fz_ref) / Fz_ref; the shape is a function of B kappa, so the slip at a
+    force scales with 12 / B(Fz) and the slip cap leaves sin(C atan(B(Fz) kappa_cap)) of the peak."""
+    doc = synthetic_doc(mu=1.5)
+    doc["stages"]["tyre"]["fx_B1_rear"] = {"value": 3.0, "unit": "1"}
+    m = model(doc, **NO_AERO, drive_slip_limit=0.08)
+    fz_ref = m.params.tyre_rear.reference_load_n
+    for fz in (0.8 * fz_ref, fz_ref, 1.5 * fz_ref):
+        b = B_X + 3.0 * (fz - fz_ref) / fz_ref
+        k = brentq(lambda x: shape(x) - 0.5, 0.0, 0.1) * B_X / b
+        assert_allclose(m.drive_slip_ratio(0.5, fz), k, rtol=2e-3)
+        assert_allclose(m.drive_grip_fraction_at(fz), math.sin(C_X * math.atan(b * 0.08)), rtol=1e-7)
+    static_b = m.with_options(longitudinal_b_load=False)
+    assert_allclose(static_b.drive_grip_fraction_at(1.5 * fz_ref), shape(0.08), rtol=1e-7)
+    assert not any("rear longitudinal B independent" in a for a in m.params.assumptions)
+    assert any("rear longitudinal B independent of load" in a for a in model(**NO_AERO).params.assumptions)
+
+
 def test_shift_loss_time_is_the_integral_of_the_lost_torque_share():
     # flat 1000 N m; at each upshift 20 ms at 0, 40 ms linear ramp back, then a 50 ms triangle 20 % above
     dt = 1e-3

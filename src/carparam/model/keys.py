@@ -92,6 +92,7 @@ def _tyre() -> list[ModelKey]:
             for coef, units in (("B", b_unit), ("C", ("1",)), ("E", ("1",)), ("D0", ("1",)), ("D1", ("1",))):
                 out.append(ModelKey("tyre", f"{ch}_{coef}_{axle}", units, _TYRE, aliases=(f"{axle}_{ch}_{coef}",)))
         out.append(ModelKey("tyre", f"fy_B1_{axle}", ("1/rad",), _TYRE + ": load sensitivity of B", required=False))
+        out.append(ModelKey("tyre", f"fx_B1_{axle}", ("1",), _TYRE + ": load sensitivity of B", required=False))
         out.append(ModelKey("tyre", f"wheel_load_{axle}", ("N",), _TYRE, aliases=(f"{axle}_wheel_load_n",)))
         out.append(ModelKey("tyre", f"vertical_stiffness_{axle}", ("N/m",), _TYRE, required=False))
         out.append(ModelKey("tyre", f"unloaded_radius_{axle}", ("m",), _TYRE, aliases=(f"{axle}_unloaded_radius_m",)))

@@ -73,6 +73,10 @@ class AxleTyre:
         Load sensitivity of the lateral B [1/rad]: ``B(Fz) = fy_B + fy_B1 (Fz - Fz_ref) / Fz_ref``
         with C and E held, so the slip angle at a given usage scales with ``fy_B / B(Fz)`` (0: B
         independent of load).
+    fx_B1 : float
+        Load sensitivity of the longitudinal B [1]: ``B(Fz) = fx_B + fx_B1 (Fz - Fz_ref) / Fz_ref``
+        with C and E held, so the slip ratio at a given usage scales with ``fx_B / B(Fz)`` (0: B
+        independent of load).
     """
 
     fx_B: float
@@ -88,6 +92,7 @@ class AxleTyre:
     reference_load_n: float
     vertical_stiffness_n_per_m: float
     fy_B1: float = 0.0
+    fx_B1: float = 0.0
     unloaded_radius_m: float = float("nan")
     rolling_moment: tuple[float, float, float, float] | None = None
 
@@ -111,6 +116,11 @@ class AxleTyre:
         """Lateral stiffness factor B(Fz) [1/rad], held at ``B_FLOOR * fy_B`` or above."""
         b = self.fy_B + self.fy_B1 * (np.asarray(fz_n, dtype=float) - self.reference_load_n) / self.reference_load_n
         return np.maximum(b, self.B_FLOOR * self.fy_B)
+
+    def longitudinal_b(self, fz_n):
+        """Longitudinal stiffness factor B(Fz) [1], held at ``B_FLOOR * fx_B`` or above."""
+        b = self.fx_B + self.fx_B1 * (np.asarray(fz_n, dtype=float) - self.reference_load_n) / self.reference_load_n
+        return np.maximum(b, self.B_FLOOR * self.fx_B)
 
     def mu_x(self, fz_n):
         """Longitudinal peak friction |D| at wheel load ``fz_n`` [N] -> [-]."""
@@ -503,6 +513,12 @@ def parse_model_parameters(
                 f"{axle} lateral B independent of load (the workbook has no fy_B1_{axle}): the slip angle "
                 "at the peak stays the static load's"
             )
+        bx1 = v("tyre", f"fx_B1_{axle}") if ("tyre", f"fx_B1_{axle}") in vals else 0.0
+        if ("tyre", f"fx_B1_{axle}") not in vals:
+            assumptions.append(
+                f"{axle} longitudinal B independent of load (the workbook has no fx_B1_{axle}): the slip ratio "
+                "at a given force stays the static load's"
+            )
         roll_keys = [f"rolling_resistance_{q}_{axle}" for q in ("qsy1", "qsy3", "qsy4")]
         roll_keys.append(f"longitudinal_reference_speed_{axle}")
         rolling = _key_group(
@@ -522,6 +538,7 @@ def parse_model_parameters(
             reference_load_n=fz_ref,
             vertical_stiffness_n_per_m=kt,
             fy_B1=b1,
+            fx_B1=bx1,
             unloaded_radius_m=float(v("tyre", f"unloaded_radius_{axle}")),
             rolling_moment=rolling,
         )

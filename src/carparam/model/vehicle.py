@@ -83,6 +83,10 @@ class ModelOptions:
         longitudinal force ``Fx`` reaches its lateral force at the pure curve's slip angle for
         ``Fy / sqrt(1 - (Fx / Fx_max)^2)``, the whole lateral curve scaled by what the ellipse leaves
         (False: the slip angle of the pure curve at ``Fy``, as if the tyre were not driving or braking).
+    longitudinal_b_load : bool
+        The driven tyres' longitudinal B follows their load (the workbook's ``fx_B1``): the slip ratio
+        at a given force scales with ``fx_B / B(Fz)``, and so does the force a traction control's
+        slip cap leaves (False: B of the static load at any load).
     steer_projection : bool
         Front tyre forces act in the steered wheel's frame: ``Fyf cos(delta)`` balances, ``Fyf sin(delta)``
         resists motion (False: delta taken as 0 in the force balance).
@@ -134,6 +138,7 @@ class ModelOptions:
     load_transfer: bool = True
     combined_slip: bool = True
     combined_slip_angle: bool = True
+    longitudinal_b_load: bool = True
     steer_projection: bool = True
     yaw_balance: bool = True
     drag_pitch: bool = True
@@ -250,6 +255,7 @@ class DoubleTrackModel:
         k_peak = rear.peak_slip_ratio()
         k = np.linspace(0.0, k_peak, 400)
         self._inv_x = (rear.longitudinal_shape(k) / rear.longitudinal_shape(k_peak), k)
+        self._k_peak_x = k_peak
         lim = self.options.drive_slip_limit
         self.drive_grip_fraction = (
             1.0
@@ -382,10 +388,35 @@ class DoubleTrackModel:
         tyre = (self.params.tyre_front, self.params.tyre_rear)[axle]
         return alpha * tyre.fy_B / tyre.lateral_b(fz_n)
 
-    def drive_slip_ratio(self, usage):
-        """Slip ratio [-] of a driven wheel whose longitudinal force is ``usage`` x its peak (0..1)."""
+    def _drive_b_ratio(self, fz_n):
+        """``B(Fz) / B`` of a driven (rear) tyre at wheel load ``fz_n`` [N] (1: B independent of load)."""
+        rear = self.params.tyre_rear
+        if not self.options.longitudinal_b_load or rear.fx_B1 == 0.0:
+            return np.ones(np.shape(fz_n))
+        return rear.longitudinal_b(fz_n) / rear.fx_B
+
+    def drive_slip_ratio(self, usage, fz_n=None):
+        """Slip ratio [-] of a driven wheel whose longitudinal force is ``usage`` x its peak (0..1).
+
+        At wheel load ``fz_n`` [N] with the load's B (``longitudinal_b_load``): the shape is a
+        function of ``B kappa``, so the static load's slip scales with ``fx_B / B(Fz)``.
+        """
         u, k = self._inv_x
-        return np.interp(np.clip(usage, 0.0, 1.0), u, k)
+        kap = np.interp(np.clip(usage, 0.0, 1.0), u, k)
+        return kap if fz_n is None else kap / self._drive_b_ratio(fz_n)
+
+    def drive_grip_fraction_at(self, fz_n):
+        """Share of a driven wheel's peak force its traction control's slip cap leaves, at load ``fz_n`` [N].
+
+        ``shape(B(Fz) kappa_cap) / shape(peak)`` (1 without a cap or with the cap beyond the peak).
+        """
+        lim = self.options.drive_slip_limit
+        if lim is None:
+            return np.ones(np.shape(fz_n))
+        rear = self.params.tyre_rear
+        k_eq = lim * self._drive_b_ratio(fz_n)  # the cap on the static load's curve
+        frac = rear.longitudinal_shape(np.minimum(k_eq, self._k_peak_x)) / rear.longitudinal_shape(self._k_peak_x)
+        return np.where(k_eq >= self._k_peak_x, 1.0, frac)
 
     # --- the state ------------------------------------------------------------------------------
     def state(self, v_m_s, ax_m_s2, ay_m_s2) -> VehicleState:
@@ -498,10 +529,16 @@ class DoubleTrackModel:
             # the engine (their inertia torque comes from the engine, not through the road) and less
             # the driven wheels' rolling-resistance moment
             fd_tyre = np.where(drive, fx_need - (m_rot - m_rot_free) * ax - roll_r, 0.0)
-            u_grip_drive = fd_tyre / np.maximum(cap_axle_r * self.drive_grip_fraction, 1e-9)
+            # open differential: each driven wheel half the force, against what its slip cap leaves
+            cap_drive = 2.0 * np.minimum(
+                capx[2] * self.drive_grip_fraction_at(fzc[2]), capx[3] * self.drive_grip_fraction_at(fzc[3])
+            )
+            u_grip_drive = fd_tyre / np.maximum(cap_drive, 1e-9)
             if o.wheel_slip:
-                # open differential: each wheel half the force; the carrier turns at the wheels' mean
-                kap = 0.5 * sum(self.drive_slip_ratio(0.5 * fd_tyre / np.maximum(capx[i], 1e-9)) for i in (2, 3))
+                # the carrier turns at the wheels' mean
+                kap = 0.5 * sum(
+                    self.drive_slip_ratio(0.5 * fd_tyre / np.maximum(capx[i], 1e-9), fzc[i]) for i in (2, 3)
+                )
             else:
                 kap = zero
             trac = self.traction_force(v, kap, self.driven_loaded_radius(Fr) if o.loaded_radius else None)
