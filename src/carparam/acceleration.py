@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field, StrictBool, model_validator
 
+from carparam.car import ExperimentSpec
 from carparam.engine import ENVELOPE_PARAMETERS
 from carparam.errors import InputFileError, StageError
 from carparam.results import Curve, ParameterValue, StageResult, Table
@@ -793,6 +794,8 @@ class AccelerationStage(Stage[AccelerationOptions]):
     description = "acceleration FMU -> cleaned wheel-torque curve, checked against the engine envelope"
     files = ("acceleration_fmu", "acceleration_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("acceleration",)
+    # FMU parameters whose built-in start values the car keeps on purpose (no warning)
+    experiment_specs = (ExperimentSpec("acceleration", optional=("keep_builtin",)),)
     reads_stage_results = True
     vehicle_values = ENVELOPE_PARAMETERS  # the engine envelope it is compared with
     Options = AccelerationOptions

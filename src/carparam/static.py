@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from carparam.car import ExperimentSpec
 from carparam.errors import StageError
 from carparam.results import ParameterValue, StageResult, Table
 from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
@@ -231,6 +232,8 @@ class StaticStage(Stage[StaticOptions]):
     description = "static-equilibrium FMU -> masses, inertias, geometry, wheel loads"
     files = ("static_fmu", "static_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("static",)
+    # FMU parameters whose built-in start values the car keeps on purpose (no warning)
+    experiment_specs = (ExperimentSpec("static", optional=("keep_builtin",)),)
     publishes = STATIC_PUBLISHES
     reads_stage_results = True
     #: besides the ``vehicle:`` start values of the static mapping (keyed through it)

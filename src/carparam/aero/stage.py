@@ -463,6 +463,7 @@ class AeroValidationStage(Stage[AeroValidationOptions]):
     option_examples = OptionExamples(("n_offgrid_points", [1]), ("n_offgrid_points", 0, "greater than or equal to 1"))
     description = "network vs multilinear interpolation of the map and vs the logged lap"
     publish_as = "aero"
+    check = True
     files = ("vehicle_xml", "vehicle_mapping", "aero_map_logged_lap?")
     upstream = ("aero_training",)
     experiments = ("aero_map",)
