@@ -3,7 +3,8 @@
 :func:`run_fmu_experiment` reads the experiment's mapping, checks every mapped variable against the
 FMU's model description, resolves the start values (vehicle XML, .tir files, the stage's options
 and the results of upstream stages: ``source = "static:total_mass"``), simulates and returns the
-semantic signals in SI. (The FMU's own built-in start values that carparam does not set but the
+semantic signals in SI. The run goes to a guarded worker process (:func:`carparam.fmu.run_batch`):
+a hang ends after the mapping's timeout, a crash is reported with the case. (The FMU's own built-in start values that carparam does not set but the
 workbook publishes are listed by ``carparam check`` and the flow: :mod:`carparam.builtin_values`.)
 """
 
@@ -56,9 +57,10 @@ def run_fmu_experiment(inputs, experiment: str, signals, options: dict | None = 
     InputFileError
         The mapping, a source or a start value (file, line, entry, value, expectation).
     FmuError
-        A mapped variable the FMU lacks (all of them, with the closest names), or the simulation.
+        A mapped variable the FMU lacks (all of them, with the closest names), or the simulation
+        (failed, hung past its timeout or crashed: the FMU, the start values, the simulated time).
     """
-    from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+    from carparam.fmu import BatchCase, check_variables, read_experiment_mapping, run_batch
     from carparam.sources import make_resolver
     from carparam.tyre.tir import read_tir
 
@@ -71,12 +73,14 @@ def run_fmu_experiment(inputs, experiment: str, signals, options: dict | None = 
     resolve = make_resolver(car.vehicle, tyres, options or {}, mapping.path, stages=inputs.upstream)
     start = mapping.start_values(resolve)
     check_variables(fmu, list(start), mapping_file=mapping.path)  # an open range as long as its list
-    sim = simulate_fmu(
+    # in a guarded worker: a hang is killed after the mapping's timeout, a crash is reported
+    (sim,) = run_batch(
         fmu,
-        start_values=start,
+        [BatchCase(start_values=start)],
         output=outputs,
         start_time=mapping.start_time,
         stop_time=mapping.stop_time,
         step_size=mapping.step_size,
+        **mapping.run_limits(),
     )
     return ExperimentRun(fmu, mapping, start, mapping.to_semantic(sim, list(signals)))

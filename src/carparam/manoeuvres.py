@@ -696,6 +696,7 @@ def compute_reference_manoeuvres(
     out = mapping.output_variables(SIGNALS)
     step = mapping.step_size or 0.01
     kw = dict(output=out, n_jobs=n_jobs, step_size=step, chunk_size=1, chunk_cache=chunk_cache, progress=progress)
+    kw.update(mapping.run_limits())
     wall = {}
     t0 = _time.perf_counter()
     speeds = [s / 3.6 for s in options.cornering_speeds_kmh]

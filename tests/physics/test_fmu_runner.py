@@ -163,7 +163,13 @@ def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatc
     monkeypatch.setattr(runner, "_run_chunk", lambda *a, **k: calls.append(len(a[1])) or real(*a, **k))
     changed = cases[:5] + [BatchCase(start_values={"k": 999.0})]
     out = run_batch(
-        fmus["oscillator"], changed, output=["pos"], chunk_size=2, stop_time=0.5, chunk_cache=tmp_path / "chunks"
+        fmus["oscillator"],
+        changed,
+        output=["pos"],
+        chunk_size=2,
+        stop_time=0.5,
+        chunk_cache=tmp_path / "chunks",
+        isolate=False,  # the counting stand-in runs in this process
     )
     assert calls == [2]
     assert out[5]["pos"][-1] == pytest.approx(_free_response(0.5, X0, 0.0, M, 999.0, C), abs=1e-10)
@@ -604,19 +610,12 @@ def test_pool_results_equal_in_process_bitwise(kinds):
     cases = [BatchCase(start_values={"m_driver": 60.0 + 5.0 * i}) for i in range(8)]
     for kind in ("cs3", "me2"):
         f = kinds["static", kind]
-        serial = run_batch(f, cases, output=["cog_z", "fz_fl"])
+        serial = run_batch(f, cases, output=["cog_z", "fz_fl"], isolate=False)
         with FmuPool(2) as pool:
             par = run_batch(f, cases, output=["cog_z", "fz_fl"], pool=pool, chunk_size=2)
         assert all(a.tobytes() == b.tobytes() for a, b in zip(serial, par))
         # the driver's mass moves the CoG: the cases really differ
         assert serial[0]["fz_fl"][-1] != serial[-1]["fz_fl"][-1]
-
-
-def test_default_timeout_scales_with_the_simulated_span():
-    from carparam.fmu import default_timeout_s
-
-    assert default_timeout_s(0.1) == 60.0
-    assert default_timeout_s(3.0) == 300.0
 
 
 def test_start_values_of_other_types_are_converted_never_rounded():

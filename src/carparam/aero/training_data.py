@@ -518,6 +518,8 @@ def evaluate_map_fmu(
     cum = np.cumsum([0] + sizes)
     cb = None if progress is None else (lambda done, total: progress(int(cum[done]), len(points)))
     extra: dict[str, Any] = {} if chunk_cache is None else {"chunk_cache": str(chunk_cache)}
+    if hasattr(mapping, "run_limits"):
+        extra.update(mapping.run_limits())
     results = run_batch(
         fmu_path,
         cases,

@@ -6,6 +6,8 @@ stage by editing the mapping only::
     [experiment]
     stop_time = 3.0          # optional: override the FMU's default experiment [s]
     step_size = 0.001
+    wall_s_per_simulated_s = 0.5   # optional: the FMU's stated cost, sets its default timeout
+    timeout_s = 120.0        # optional: wall-clock limit of one run [s], instead of the default
 
     [signals]                # what the stage reads: semantic name -> FMU variable (+ its unit)
     total_mass = { variable = "vehicle.m_total", unit = "kg" }
@@ -70,7 +72,7 @@ _STAGE_KIND = re.compile(r"^[a-z][a-z0-9_]*$")
 #: Tables of an experiment mapping file and the keys each entry (or ``[experiment]``) may hold;
 #: anything else is an error naming the closest valid name. ``inputs`` is the sweep mappings' table.
 MAPPING_SCHEMA: dict[str, tuple[str, ...]] = {
-    "experiment": ("start_time", "stop_time", "step_size"),
+    "experiment": ("start_time", "stop_time", "step_size", "timeout_s", "wall_s_per_simulated_s"),
     "signals": ("variable", "unit"),
     "parameters": ("source", "unit"),
     "inputs": ("variable", "unit"),
@@ -102,6 +104,8 @@ def _check_schema(doc: dict, path) -> None:
                     )
                 if isinstance(v, bool) or not isinstance(v, (int, float)):
                     raise InputFileError(f"[experiment] {key} = {v!r}; expected a number [s]", path)
+                if key in ("timeout_s", "wall_s_per_simulated_s") and not v > 0:
+                    raise InputFileError(f"[experiment] {key} = {v!r}; expected a number > 0", path)
             continue
         for name, entry in value.items():
             if isinstance(entry, dict):
@@ -250,6 +254,20 @@ class ExperimentMapping:
     step_size: float | None = None
     start_time: float | None = None
     extra: dict = field(default_factory=dict)
+    timeout_s: float | None = None
+    wall_s_per_simulated_s: float | None = None
+
+    def run_limits(self) -> dict:
+        """The per-run timeout options of :func:`carparam.fmu.run_batch` this mapping states.
+
+        ``timeout_s`` [s] (a fixed limit) or ``wall_s_per_simulated_s`` [s/s] (the FMU's cost, from
+        which the default limit follows), and where a user changes them (named in a hang's message).
+        """
+        return {
+            "timeout_s": self.timeout_s,
+            "wall_s_per_simulated_s": self.wall_s_per_simulated_s,
+            "timeout_option": f"timeout_s (or wall_s_per_simulated_s) in [experiment] of {self.path}",
+        }
 
     def variable(self, signal: str) -> str:
         """FMU variable of a semantic signal, or a clear error naming the mapping key."""
@@ -477,4 +495,6 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
         exp.get("step_size"),
         exp.get("start_time"),
         {k: v for k, v in doc.items() if k not in ("signals", "parameters", "experiment")},
+        exp.get("timeout_s"),
+        exp.get("wall_s_per_simulated_s"),
     )

@@ -19,9 +19,15 @@ or pass it explicitly: ``run_batch(fmu, cases, output=..., pool=pool)``.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import glob
 import multiprocessing as mp
+import os
+import shutil
 import signal
+import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -32,7 +38,7 @@ import numpy as np
 
 from carparam.errors import FmuError
 
-__all__ = ["FmuPool", "worker_start_estimate_s", "use_pool", "current_pool"]
+__all__ = ["FmuPool", "worker_start_estimate_s", "use_pool", "current_pool", "single_worker"]
 
 _DEFAULT: list = []  # the pools of enclosing use_pool() blocks, innermost last
 _DEFAULT_LOCK = threading.Lock()
@@ -58,6 +64,36 @@ def current_pool() -> FmuPool | None:
     """The pool of the innermost :func:`use_pool` block, if any."""
     with _DEFAULT_LOCK:
         return _DEFAULT[-1] if _DEFAULT else None
+
+
+_SPARE: list = []  # started one-worker pools of single_worker(), idle
+
+
+@contextlib.contextmanager
+def single_worker():
+    """A started one-worker pool for runs that would otherwise run unguarded in this process.
+
+    Borrowed for the block and kept afterwards (with the FMUs it has opened) for the next caller;
+    concurrent callers (Prefect's task threads) each get their own. Closed when this process exits.
+    """
+    with _DEFAULT_LOCK:
+        pool = _SPARE.pop() if _SPARE else None
+    if pool is None:
+        pool = FmuPool(1)
+    try:
+        yield pool
+    finally:
+        with _DEFAULT_LOCK:
+            _SPARE.append(pool)
+
+
+@atexit.register
+def _close_spares() -> None:
+    with _DEFAULT_LOCK:
+        spares = list(_SPARE)
+        _SPARE.clear()
+    for pool in spares:
+        pool.close()
 
 
 #: Modules the fork server imports once, so that every worker forked from it has them.
@@ -93,6 +129,7 @@ def _worker_main(conn, progress_raw):
         except (EOFError, OSError):
             return
         if msg is None:
+            runner._remove_extracted()  # a worker ends with os._exit: atexit handlers do not run
             return
         task_id, path, cases, output, options, first_index = msg
         try:
@@ -102,6 +139,26 @@ def _worker_main(conn, progress_raw):
             conn.send(("err", task_id, f"{type(exc).__name__}: {exc}" if not isinstance(exc, FmuError) else str(exc)))
 
 
+@contextlib.contextmanager
+def _main_hidden():
+    """Start a worker without it importing this process's ``__main__`` again.
+
+    The worker needs nothing from it, and the import would cost a flow module's imports (Prefect)
+    in every worker, or fail for a script without a ``__main__`` guard.
+    """
+    main = sys.modules.get("__main__")
+    saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if main is not None and k in main.__dict__}
+    try:
+        if "__spec__" in saved:
+            main.__spec__ = None
+        if "__file__" in saved:
+            del main.__file__
+        yield
+    finally:
+        if main is not None:
+            main.__dict__.update(saved)
+
+
 class _Worker:
     def __init__(self, ctx):
         self.progress_raw = ctx.RawArray("d", 3)
@@ -109,7 +166,8 @@ class _Worker:
         self.progress[:] = (np.nan, -1.0, 0.0)
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(child, self.progress_raw), daemon=True)
-        self.proc.start()
+        with _main_hidden():
+            self.proc.start()
         child.close()
         self.task = None  # (task_id, chunk range, cases)
 
@@ -123,6 +181,11 @@ class _Worker:
             pass
         self.proc.join(5)
         self.conn.close()
+        from carparam.fmu.runner import EXTRACT_PREFIX
+
+        # the FMUs the killed worker had extracted (its folders carry its pid)
+        for folder in glob.glob(os.path.join(tempfile.gettempdir(), f"{EXTRACT_PREFIX}{self.proc.pid}-*")):
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 class FmuPool:
@@ -208,20 +271,30 @@ class FmuPool:
         *,
         store: Callable[[range, list], None],
         timeout_s: Callable[[Any], float],
+        timeout_option: str = "the timeout_s argument of run_batch",
         n_workers: int | None = None,
     ) -> None:
         """Run the chunks on the workers; ``store(range, results)`` is called for each finished chunk.
 
         On a failed, hung or crashed case, the chunks already running finish (and are stored), no new
         chunk starts, and one :class:`FmuError` names the FMU, the case and what happened. Batches of
-        several threads take turns (the pool runs one batch at a time).
+        several threads take turns (the pool runs one batch at a time). A hang's message names
+        ``timeout_option``, where the limit is raised.
         """
         with self._lock:
             self._run_chunks(
-                path, cases, chunks, output, options, store=store, timeout_s=timeout_s, n_workers=n_workers
+                path,
+                cases,
+                chunks,
+                output,
+                options,
+                store=store,
+                timeout_s=timeout_s,
+                timeout_option=timeout_option,
+                n_workers=n_workers,
             )
 
-    def _run_chunks(self, path, cases, chunks, output, options, *, store, timeout_s, n_workers) -> None:
+    def _run_chunks(self, path, cases, chunks, output, options, *, store, timeout_s, timeout_option, n_workers) -> None:
         self.start()
         for i, w in enumerate(self._workers):  # replace workers that died since the last batch
             if not w.alive():
@@ -278,7 +351,11 @@ class FmuPool:
                 if case >= 0 and time.time() - w.progress[2] > timeout_s(cases[case]):
                     limit = timeout_s(cases[case])
                     error = error or self._describe(
-                        path, w, cases, "hung", f"no result within the {limit:g} s timeout; worker killed"
+                        path,
+                        w,
+                        cases,
+                        "hung",
+                        f"no result within the {limit:g} s timeout; worker killed; to allow longer, set {timeout_option}",
                     )
                     self._replace(w, workers)
                     busy.pop(id(w))

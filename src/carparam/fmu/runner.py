@@ -48,13 +48,20 @@ _LOCK = threading.Lock()
 #: Binary folder of this platform, per FMI major version.
 _PLATFORM_DIRS = {"2": "linux64", "3": "x86_64-linux"}
 #: Defaults of the runner (one place): model-exchange relative tolerance (FMPy's), per-run timeout.
+#: The timeout of a run is ``timeout_start_s + timeout_factor x wall_s_per_simulated_s x span``: a
+#: start allowance (worker start, extraction, instantiation, initialisation on a loaded machine)
+#: plus a margin over the FMU's stated cost per simulated second (an experiment mapping may state
+#: its own, ``[experiment] wall_s_per_simulated_s``; without it, real time).
 DEFAULTS: dict[str, Any] = {
     "relative_tolerance": 1e-5,
-    "timeout_floor_s": 60.0,
-    "timeout_per_simulated_s": 100.0,
+    "timeout_start_s": 10.0,
+    "timeout_factor": 10.0,
+    "wall_s_per_simulated_s": 1.0,
     # auto_workers fans out only above this estimated serial time [s]: below it, fan-out of the
     # reference car's light runs lost on the shared 2-core machine (bench/bench_fmu_kinds.py)
     "fanout_min_serial_s": 1.0,
+    # run_batch's isolate=None: single runs in a guarded worker process (False: in this process, unguarded)
+    "isolate": True,
 }
 
 #: Progress of the run in progress in this process, when it runs in a pool worker: a shared
@@ -81,9 +88,15 @@ class BatchCase:
     stop_time: float | None = None
 
 
-def default_timeout_s(simulated_span_s: float) -> float:
-    """Default wall-clock limit of one run [s]: 100 s per simulated second, at least 60 s."""
-    return max(DEFAULTS["timeout_floor_s"], DEFAULTS["timeout_per_simulated_s"] * float(simulated_span_s))
+def default_timeout_s(simulated_span_s: float, wall_s_per_simulated_s: float | None = None) -> float:
+    """Default wall-clock limit of one run [s], from the run's simulated span and the FMU's cost.
+
+    ``DEFAULTS["timeout_start_s"] + DEFAULTS["timeout_factor"] * wall_s_per_simulated_s *
+    simulated_span_s``; ``wall_s_per_simulated_s`` [s/s] ``None`` = ``DEFAULTS["wall_s_per_simulated_s"]``
+    (real time). A 3 s static settle: 10 + 10 x 1 x 3 = 40 s.
+    """
+    cost = DEFAULTS["wall_s_per_simulated_s"] if wall_s_per_simulated_s is None else float(wall_s_per_simulated_s)
+    return DEFAULTS["timeout_start_s"] + DEFAULTS["timeout_factor"] * cost * float(simulated_span_s)
 
 
 def _check_archive(path: Path, z: zipfile.ZipFile) -> None:
@@ -193,6 +206,7 @@ def check_variables(
 #: folders extracted by this process; whatever is left of them is removed at exit (an FMU kept open
 #: for reuse is never closed explicitly). A process killed outright skips this: the flow command's
 #: supervisor (flows/terminal.py) removes the run's whole temporary folder then.
+EXTRACT_PREFIX = "carparam-fmu-"  # + the extracting process's pid: a killed worker's folders are found by it
 _EXTRACTED: dict[str, int] = {}  # folder -> pid of the process that extracted it (a forked child keeps its hands off)
 
 
@@ -226,7 +240,7 @@ def _extract(path: Path, md, interface: str) -> str:
                 f"{path}: no binary for this platform ({binary}); the FMU has binaries for: "
                 f"{', '.join(have) if have else 'none'}{src}"
             )
-        folder = tempfile.mkdtemp(prefix="carparam-fmu-")
+        folder = tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-")
         _EXTRACTED[folder] = os.getpid()
         root = os.path.realpath(folder)
         for info in z.infolist():
@@ -912,7 +926,9 @@ def run_batch(
     chunk_cache: str | os.PathLike | None = None,
     pool=None,
     timeout_s: float | None = None,
-    isolate: bool = False,
+    wall_s_per_simulated_s: float | None = None,
+    timeout_option: str | None = None,
+    isolate: bool | None = None,
     auto_workers: bool = True,
     **options,
 ) -> list[np.ndarray]:
@@ -946,16 +962,21 @@ def run_batch(
         ``n_jobs``. The chunks go to at most as many workers as there are chunks. Default: with
         ``n_jobs`` > 1, the pool of an enclosing :func:`carparam.fmu.use_pool` block, if any.
     timeout_s : float, optional
-        Wall-clock limit of one run [s] in a worker (pool, ``n_jobs`` > 1 or ``isolate``): a run
-        past it is killed and reported with its case, start values and the simulated time reached.
-        ``None`` = :func:`default_timeout_s` of the run's simulated span (100 s per simulated second,
-        at least 60 s). Runs in this process cannot be killed: use ``isolate=True`` to guard them.
-    isolate : bool
-        Run in a worker process even with ``n_jobs=1`` (a hang or crash of the FMU is then reported
-        instead of taking this process down).
+        Wall-clock limit of one run [s]: a run past it is killed and reported with the FMU, its
+        case, start values, the simulated time reached and ``timeout_option``. ``None`` =
+        :func:`default_timeout_s` of the run's simulated span and ``wall_s_per_simulated_s``.
+    wall_s_per_simulated_s : float, optional
+        The FMU's stated cost [s of wall time per simulated s], for the default timeout.
+    timeout_option : str, optional
+        Where a user raises the limit (named in a hang's message), e.g. the mapping's key.
+    isolate : bool, optional
+        Run in worker processes even with ``n_jobs=1`` (``None`` = ``DEFAULTS["isolate"]``, True): a single run goes to a guarded
+        worker kept for the next call (:func:`carparam.fmu.pool.single_worker`), so a hang is
+        killed after ``timeout_s`` and a crash (segfault, abort) is reported instead of taking this
+        process down. ``False`` runs in this process, unguarded.
     auto_workers : bool
-        With ``n_jobs`` > 1 and no pool: time the first case here and start workers only when the
-        batch's estimated serial time exceeds what starting them costs
+        With ``n_jobs`` > 1 and no pool: time the first case alone and start more workers only when
+        the batch's estimated serial time exceeds what starting them costs
         (:func:`carparam.fmu.pool.worker_start_estimate_s`) and ``DEFAULTS["fanout_min_serial_s"]``.
     **options
         Passed to :func:`simulate_fmu` (``start_time``, ``stop_time``, ``step_size``, ``output_interval``,
@@ -973,7 +994,6 @@ def run_batch(
         its start values and the simulated time reached); the chunks finished before are kept in
         ``chunk_cache``.
     """
-    import time as _time
 
     path = str(Path(filename).resolve())
     md = read_fmu_description(path)
@@ -1039,7 +1059,7 @@ def run_batch(
         stop = case.stop_time if case.stop_time is not None else options.get("stop_time")
         if stop is None:
             stop = de.stopTime if de and de.stopTime else t_start + 1.0
-        return default_timeout_s(float(stop) - t_start)
+        return default_timeout_s(float(stop) - t_start, wall_s_per_simulated_s)
 
     if dask_address:
         from carparam.fmu.dask_runner import run_chunks_on_dask
@@ -1051,6 +1071,9 @@ def run_batch(
         return results  # type: ignore[return-value]
     if not chunks:
         return results  # type: ignore[return-value]
+    hint = timeout_option or "the timeout_s argument of run_batch"
+    if isolate is None:
+        isolate = bool(DEFAULTS["isolate"])
     if pool is not None:
         pool.run_chunks(
             path,
@@ -1060,46 +1083,85 @@ def run_batch(
             options,
             store=_store,
             timeout_s=_timeout,
+            timeout_option=hint,
             n_workers=min(pool.n_workers, len(chunks)),
         )
         return results  # type: ignore[return-value]
-    if workers > 1 and len(chunks) > 1 and auto_workers and not isolate:
-        # time the first case here; fan out only when the rest of the batch pays for starting workers
-        first = chunks[0]
-        t0 = _time.perf_counter()
-        head = _run_chunk(path, [cases[first.start]], output, options)
-        per_case = _time.perf_counter() - t0
-        rest = n - done - 1
-        serial = per_case * rest
-        from carparam.fmu.pool import worker_start_estimate_s
-
-        start_s = worker_start_estimate_s()
-        w = workers
-        while w > 1 and not (serial / w + start_s < serial and serial > DEFAULTS["fanout_min_serial_s"]):
-            w -= 1
-        if w == 1:
-            tail = _run_chunk(path, [cases[i] for i in first[1:]], output, options) if len(first) > 1 else []
-            _store(first, head + tail)
-            for rng in chunks[1:]:
-                _store(rng, _run_chunk(path, [cases[i] for i in rng], output, options))
-            return results  # type: ignore[return-value]
-        results[first.start] = head[0]
-        rest_first = range(first.start + 1, first.stop)
-        chunks = ([rest_first] if len(rest_first) else []) + chunks[1:]
-        workers = w
-        first_key = keys.pop(first.start, None)  # the first chunk is split: stored whole once complete
-        done += 1
-    if workers == 1 and not isolate:
-        for rng in chunks:
-            _store(rng, _run_chunk(path, [cases[i] for i in rng], output, options))
-        return results  # type: ignore[return-value]
-    from carparam.fmu.pool import FmuPool
-
-    first_key = locals().get("first_key")
-    try:
-        with FmuPool(min(workers, len(chunks))) as tmp_pool:
-            tmp_pool.run_chunks(path, cases, chunks, output, options, store=_store, timeout_s=_timeout)
-    finally:
-        if first_key is not None and all(results[i] is not None for i in all_chunks[0]):
-            _save_chunk(first_key, cast("list[np.ndarray]", [results[i] for i in all_chunks[0]]))  # all set
+    _run_local(
+        path,
+        cases,
+        chunks,
+        output,
+        options,
+        results=results,
+        keys=keys,
+        store=_store,
+        timeout=_timeout,
+        hint=hint,
+        workers=workers,
+        fan_out_test=workers > 1 and len(chunks) > 1 and auto_workers,
+        isolate=isolate,
+    )
     return results  # type: ignore[return-value]
+
+
+def _fan_out_width(per_case_s: float, rest_cases: int, workers: int) -> int:
+    """How many workers pay for themselves on ``rest_cases`` runs of ``per_case_s`` [s] each (1 = none)."""
+    from carparam.fmu.pool import worker_start_estimate_s
+
+    serial = per_case_s * rest_cases
+    start_s = worker_start_estimate_s()
+    w = workers
+    while w > 1 and not (serial / w + start_s < serial and serial > DEFAULTS["fanout_min_serial_s"]):
+        w -= 1
+    return w
+
+
+def _run_local(
+    path, cases, chunks, output, options, *, results, keys, store, timeout, hint, workers, fan_out_test, isolate
+):
+    """Run the chunks on this machine: one guarded worker (``isolate``) or this process, or fanned out.
+
+    With ``fan_out_test``, the first case runs alone and its time decides whether starting
+    ``workers`` processes pays (:func:`_fan_out_width`); the first chunk is then stored whole once complete.
+    """
+    import contextlib
+    import time as _time
+
+    from carparam.fmu.pool import FmuPool, single_worker
+
+    with contextlib.ExitStack() as stack:
+        if isolate:
+            one = stack.enter_context(single_worker())
+
+            def run_here(rngs, store_fn):
+                one.run_chunks(
+                    path, cases, rngs, output, options, store=store_fn, timeout_s=timeout, timeout_option=hint
+                )
+        else:
+
+            def run_here(rngs, store_fn):
+                for rng in rngs:
+                    store_fn(rng, _run_chunk(path, [cases[i] for i in rng], output, options, first_index=rng.start))
+
+        first, first_key = chunks[0], None
+        try:
+            if fan_out_test:
+                t0 = _time.perf_counter()
+                run_here([range(first.start, first.start + 1)], lambda rng, res: store(rng, res, save=False))
+                workers = _fan_out_width(_time.perf_counter() - t0, sum(len(r) for r in chunks) - 1, workers)
+                first_key = keys.pop(first.start, None)  # the first chunk is split: stored whole once complete
+                rest = range(first.start + 1, first.stop)
+                chunks = ([rest] if len(rest) else []) + list(chunks[1:])
+            if not chunks:
+                return
+            if workers == 1:
+                run_here(chunks, store)
+            else:
+                with FmuPool(min(workers, len(chunks))) as tmp_pool:
+                    tmp_pool.run_chunks(
+                        path, cases, chunks, output, options, store=store, timeout_s=timeout, timeout_option=hint
+                    )
+        finally:
+            if first_key is not None and all(results[i] is not None for i in first):
+                _save_chunk(first_key, cast("list[np.ndarray]", [results[i] for i in first]))

@@ -492,6 +492,7 @@ def run_sweep(
         chunk_cache=chunk_cache,
         progress=progress,
         step_size=step,
+        **mapping.run_limits(),
     )
     data = []
     for c, r in zip(cases, res):
