@@ -81,13 +81,15 @@ def bench_static(reps: int) -> list[tuple[str, float]]:
 
 
 def bench_stale_check(reps: int) -> list[tuple[str, float]]:
+    from carparam.car import load_car
     from carparam.check import check_car
-    from carparam.stale import stale_fmu_problems
+    from carparam.stale import stale_fmu_warnings
 
+    car = load_car(CAR)
     stale, whole = [], []
     for _ in range(reps):
         t0 = time.perf_counter()
-        stale_fmu_problems(CAR)
+        stale_fmu_warnings(car.folder, car.id, car.experiments)
         stale.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         check_car(CAR)
@@ -107,10 +109,6 @@ def main(argv=None) -> int:
     for when in ("first call of a process", "warm"):
         a, b = t[f"static stage, guarded worker, {when}"], t[f"static stage, in process, {when}"]
         print(f"  guarded / in process ({when}): {a / b:.2f}x ({(a - b) * 1000:+.1f} ms)")
-    try:
-        import carparam.stale  # noqa: F401
-    except ImportError:
-        return 0
     rows = bench_stale_check(args.reps)
     for name, s in rows:
         print(f"  {name:<52} {s * 1000:9.1f} ms")

@@ -40,7 +40,8 @@ class CarCheck:
     warnings : dict of str -> list of str
         Experiment -> what the user should look at but that does not stop a run: the FMU's own
         built-in start values that the mapping does not set and the workbook also publishes
-        (:func:`carparam.builtin_values.builtin_published_values`).
+        (:func:`carparam.builtin_values.builtin_published_values`); a reference FMU built from
+        older files than the car's (which to rebuild and how: :func:`carparam.stale.stale_fmu_warnings`).
     """
 
     folder: Path
@@ -173,6 +174,10 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
                     warnings[name] = found
         if "logged_lap" in entry:
             attempt(read_logged_lap, entry["logged_lap"])
+    from carparam.stale import stale_fmu_warnings
+
+    for name, message in (attempt(stale_fmu_warnings, car.folder, car.id, car.experiments) or {}).items():
+        warnings.setdefault(name, []).append(message)  # a reference FMU built from older files
     run, skipped = [], {}
     if plan is not None:
         planned = attempt(plan, SimpleNamespace(experiments=car.experiments, car_toml=car_toml), list(stages))

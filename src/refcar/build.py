@@ -4,6 +4,9 @@
 
 Each FMU is built from ``src/refcar/fmus/<model>/`` with start values taken from the car's vehicle
 XML and .tir files through the experiment's mapping file, into the path that ``car.toml`` names.
+Beside each FMU goes its build record (``<fmu>.build.json``, :mod:`carparam.stale`): the sha256 of
+every car file and ``src/refcar`` source it was built from, written even when the build is skipped,
+so that ``carparam check`` and the flow can say which FMU is stale.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from carparam.car import load_car
 from carparam.errors import CarparamError
 from carparam.fmu.mapping import read_experiment_mapping
 from carparam.sources import make_resolver
+from carparam.stale import write_build_record
 from carparam.tyre import read_tir
 from refcar.fmubuild import BuildError, build_fmu, kind_path
 
@@ -70,7 +74,9 @@ def build_car_fmus(
     _load_optional_hooks()
     car = load_car(car_dir)
     vehicle = car.read_vehicle()
-    tyres = {axle: read_tir(vehicle.resolve_path(vehicle[f"{axle}.tyre_file"])) for axle in ("front", "rear")}
+    tyre_files = [vehicle.resolve_path(vehicle[f"{axle}.tyre_file"]) for axle in ("front", "rear")]
+    tyres = {axle: read_tir(path) for axle, path in zip(("front", "rear"), tyre_files)}
+    sources = _source_files()
     built = {}
     for name, exp in car.experiments.items():
         if name not in EXPERIMENTS or "fmu" not in exp or (only and name not in only):
@@ -87,11 +93,30 @@ def build_car_fmus(
             extra_start, generated = hook(car, vehicle, tyres)
             start_values.update(extra_start)
         built[name] = build_fmu(FMUS_DIR / model, exp["fmu"], start_values, generated, force=force)
+        record = dict(
+            car_id=car.id,
+            car_folder=car.folder,
+            inputs=[car.folder / "car.toml", car.vehicle_xml, car.vehicle_mapping, exp["mapping"], *tyre_files],
+            sources=sources,
+        )
+        write_build_record(built[name], **record)
         for kind in kinds or ():
             extra = kind_path(exp["fmu"], kind)
             if extra != Path(exp["fmu"]):
-                build_fmu(FMUS_DIR / model, extra, start_values, generated, force=force, kind=kind)
+                write_build_record(
+                    build_fmu(FMUS_DIR / model, extra, start_values, generated, force=force, kind=kind), **record
+                )
     return built
+
+
+def _source_files() -> list[Path]:
+    """Every source of ``src/refcar`` a build may read: C, headers, model descriptions, Python hooks."""
+    root = Path(__file__).resolve().parent
+    return sorted(
+        p
+        for p in root.rglob("*")
+        if p.is_file() and p.suffix in (".c", ".h", ".toml", ".py") and "__pycache__" not in p.parts
+    )
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,140 @@
+"""Stale reference FMUs: an FMU built from an older version of the car's files than those on disk.
+
+The reference car's FMUs are built from its vehicle XML, ``.tir`` files, mappings and ``car.toml``
+(start values baked in) and from the C and Python sources of ``src/refcar``. The build
+(``python -m refcar.build``) writes beside each FMU a **build record**, ``<fmu>.build.json``::
+
+    {"fmu_sha256": "<sha256 of the .fmu built>",
+     "builds": {"<car id>": {"inputs":  {"<path relative to the car folder>": "<sha256>", ...},
+                             "sources": {"<path relative to src/refcar>": "<sha256>", ...},
+                             "rebuild": "<the command that rebuilds it, less --car FOLDER>"}}}
+
+one entry per car that built it (cars may share an FMU). :func:`stale_fmu_warnings` compares
+each recorded file's sha256 with the file now, and names the FMU, the files that changed and the
+command. An FMU without a record (a user's own FMU) is not checked. carparam does not import
+refcar: the record is the whole contract (written with :func:`write_build_record`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+from carparam.car import sha256_file
+
+__all__ = ["RECORD_SUFFIX", "record_path", "write_build_record", "stale_fmu_warnings", "refcar_root"]
+
+RECORD_SUFFIX = ".build.json"
+#: changed files named in a warning at most (the rest counted)
+_SHOWN = 4
+
+
+def record_path(fmu: str | os.PathLike) -> Path:
+    """The build record of an FMU: ``<fmu>.build.json`` beside it."""
+    fmu = Path(fmu)
+    return fmu.with_name(fmu.name + RECORD_SUFFIX)
+
+
+def refcar_root() -> Path:
+    """``src/refcar`` of this checkout (beside ``src/carparam``), where the reference FMUs' sources are."""
+    return Path(__file__).resolve().parents[1] / "refcar"
+
+
+def write_build_record(
+    fmu: str | os.PathLike,
+    *,
+    car_id: str,
+    car_folder: str | os.PathLike,
+    inputs: Iterable[str | os.PathLike],
+    sources: Iterable[str | os.PathLike],
+    rebuild: str = ".venv/bin/python -m refcar.build",
+) -> Path:
+    """Record, beside ``fmu``, which files of car ``car_id`` and of ``src/refcar`` it was built from.
+
+    Entries of other cars are kept while the FMU's content is the one they recorded (a rebuild to
+    other bytes drops them). ``rebuild`` is the command, given ``--car <car folder>`` when shown.
+    Written atomically.
+    """
+    from carparam.atomic import atomic_path
+
+    fmu, car_folder, root = Path(fmu), Path(car_folder).resolve(), refcar_root()
+    target = record_path(fmu)
+    sha = sha256_file(fmu)
+    record = _read(target)
+    if record is None or record.get("fmu_sha256") != sha:
+        record = {"fmu_sha256": sha, "builds": {}}
+    record["builds"][car_id] = {
+        "inputs": {
+            os.path.relpath(Path(p).resolve(), car_folder): sha256_file(p) for p in sorted(set(map(str, inputs)))
+        },
+        "sources": {
+            Path(p).resolve().relative_to(root).as_posix(): sha256_file(p) for p in sorted(set(map(str, sources)))
+        },
+        "rebuild": rebuild,
+    }
+    with atomic_path(target) as tmp:
+        Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
+    return target
+
+
+def _read(path: Path) -> dict | None:
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and isinstance(record.get("builds"), dict) else None
+
+
+def stale_fmu_warnings(car_folder: str | os.PathLike, car_id: str, experiments: dict) -> dict[str, str]:
+    """Experiment -> why its reference FMU is stale and how to rebuild it (fresh ones are left out).
+
+    Parameters
+    ----------
+    car_folder : path
+        The car folder (the record's input paths are relative to it).
+    car_id : str
+        The car's id (its entry in the record).
+    experiments : dict
+        ``car.toml`` experiments: name -> ``{"fmu": path, ...}`` (entries without an FMU are skipped).
+    """
+    folder, root = Path(car_folder).resolve(), refcar_root()
+    hashes: dict[Path, str | None] = {}  # one hash per file per call: FMUs share the XML and the sources
+
+    def changed(base: Path, files: dict) -> list[str]:
+        out = []
+        for rel, sha in files.items():
+            p = (base / rel).resolve()
+            if p not in hashes:
+                hashes[p] = sha256_file(p) if p.is_file() else None
+            if hashes[p] != sha:
+                out.append(rel if hashes[p] is not None else f"{rel} (gone)")
+        return out
+
+    found = {}
+    for name, entry in experiments.items():
+        fmu = entry.get("fmu")
+        if fmu is None or not Path(fmu).is_file() or not record_path(fmu).is_file():
+            continue
+        record = _read(record_path(fmu)) or {"builds": {}}
+        build = record["builds"].get(car_id)
+        command = next((b.get("rebuild") for b in record["builds"].values()), ".venv/bin/python -m refcar.build")
+        rebuild = f"{command} --car {car_folder} (or make fmus CAR={car_folder})"
+        if record.get("fmu_sha256") != sha256_file(fmu) or build is None:
+            found[name] = (
+                f"{fmu}: reference FMU not built for car {car_id} as it is now (the FMU was replaced or "
+                f"built for another car); rebuild it: {rebuild}"
+            )
+            continue
+        diff = [f"{Path(car_folder) / r}" for r in changed(folder, build.get("inputs", {}))]
+        if root.is_dir():
+            diff += [f"src/refcar/{r}" for r in changed(root, build.get("sources", {}))]
+        if diff:
+            more = f" and {len(diff) - _SHOWN} more" if len(diff) > _SHOWN else ""
+            found[name] = (
+                f"{fmu}: stale reference FMU: built from another version of {', '.join(diff[:_SHOWN])}{more}; "
+                f"the run would use the old start values or model. Rebuild it: {rebuild}; only the FMUs "
+                "whose start values or sources changed are compiled again"
+            )
+    return found
