@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from tests import processes
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 
@@ -32,6 +34,7 @@ os.environ["PREFECT_HOME"] = _PREFECT_HOME
 os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_API_URL"] = f"http://127.0.0.1:{_PREFECT_PORT}/api"
 os.environ.setdefault("MPLBACKEND", "Agg")
+processes.install()  # SIGTERM / SIGINT stop the servers and clusters the fixtures started
 
 
 @pytest.fixture(scope="session")
@@ -52,7 +55,7 @@ def prefect_server():
     """A real Prefect server (SQLite) on 127.0.0.1 for this test session; yields the API URL."""
     from deployments.server import start
 
-    proc = start(_PREFECT_PORT, wait_s=120.0, log=Path(_PREFECT_HOME) / "server.log")
+    proc = processes.track(start(_PREFECT_PORT, wait_s=120.0, log=Path(_PREFECT_HOME) / "server.log"), "prefect server")
     try:
         yield os.environ["PREFECT_API_URL"]
     finally:
@@ -63,6 +66,7 @@ def prefect_server():
             proc.wait(timeout=20)
         except (ProcessLookupError, Exception):
             pass
+        processes.untrack(proc)
 
 
 @pytest.fixture(scope="session")

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from tests import processes
+
 pytestmark = pytest.mark.slow
 
 DASK = str(Path(sys.executable).with_name("dask"))
@@ -42,7 +44,7 @@ def dask_cluster(tmp_path_factory):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     logs = tmp_path_factory.mktemp("dask")
-    procs = []
+    procs: list = []
     common = dict(start_new_session=True, stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
         procs.append(
@@ -71,6 +73,8 @@ def dask_cluster(tmp_path_factory):
                     **common,
                 )
             )
+        for p, what in zip(procs, ("dask scheduler", "dask worker", "dask worker")):
+            processes.track(p, what)  # stopped on SIGTERM / SIGINT of pytest too
         deadline = time.monotonic() + 90
         while True:
             try:
@@ -86,6 +90,7 @@ def dask_cluster(tmp_path_factory):
     finally:
         for p in reversed(procs):
             _stop(p)
+            processes.untrack(p)
 
 
 def test_suspension_sweep_on_dask_equals_local(dask_cluster, reference_car_built):
