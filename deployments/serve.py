@@ -160,6 +160,9 @@ def main(argv=None) -> int:
     if not os.environ.get("PREFECT_API_URL"):
         print("carparam serve: error: PREFECT_API_URL is not set (start a server: make server)", file=sys.stderr)
         return 2
+    from deployments.server import talking_to
+
+    print(f"carparam serve: {talking_to()}", flush=True)
     files = None
     if args.files_port:
         from deployments.files import FileServer

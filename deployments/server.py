@@ -147,7 +147,7 @@ def start(port: int, host: str = "127.0.0.1", wait_s: float = 90.0, log: Path | 
     home = _home()
     home.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PREFECT_HOME=str(home), PREFECT_SERVER_ANALYTICS_ENABLED="false")
-    env.pop("PREFECT_API_URL", None)
+    env.update(server_environment(port, host))  # the UI reads this server's API, never a default port's
     log = log or home / f"server-{port}.log"
     prefect = Path(sys.executable).with_name("prefect")
     cmd = [str(prefect) if prefect.exists() else "prefect", "server", "start", "--host", host, "--port", str(port)]
@@ -166,6 +166,70 @@ def start(port: int, host: str = "127.0.0.1", wait_s: float = 90.0, log: Path | 
         time.sleep(0.5)
     proc.terminate()
     raise RuntimeError(f"prefect server not healthy on {host}:{port} after {wait_s:g} s; see {log}")
+
+
+def api_url(port: int, host: str = "127.0.0.1") -> str:
+    """The API address of the server on host:port."""
+    return f"http://{host}:{port}/api"
+
+
+def server_environment(port: int, host: str = "127.0.0.1") -> dict[str, str]:
+    """The settings a server started on host:port gets: its own API address, for itself and for its UI.
+
+    Without ``PREFECT_UI_API_URL`` (and the API host / port settings) Prefect's UI takes its API
+    address from ``PREFECT_API_URL`` or the default port 4200: a server started on another port
+    would show, and act on, whatever server answers there.
+    """
+    url = api_url(port, host)
+    return {
+        "PREFECT_API_URL": url,
+        "PREFECT_UI_API_URL": url,
+        "PREFECT_SERVER_API_HOST": host,
+        "PREFECT_SERVER_API_PORT": str(port),
+    }
+
+
+def ui_api_url(port: int, host: str = "127.0.0.1") -> str | None:
+    """The API address the UI of the server on host:port uses (its ``/ui-settings``), or None."""
+    try:
+        settings = _request(f"http://{host}:{port}/ui-settings")
+    except (OSError, ValueError):
+        return None
+    return settings.get("api_url") if isinstance(settings, dict) else None
+
+
+def describe(port: int, host: str = "127.0.0.1") -> str:
+    """Which server this is, for every command's first line: address, whose, and what its UI reads."""
+    if not healthy(port, host):
+        return f"Prefect server {api_url(port, host)} (not answering)"
+    ours = read_marker(port, host) == project_marker()
+    whose = f"this project's, PREFECT_HOME={_home()}" if ours else "NOT this project's"
+    ui = ui_api_url(port, host)
+    ui_text = "" if ui in (None, api_url(port, host)) else f"; WARNING: its UI acts on {ui}, another server"
+    return f"Prefect server {api_url(port, host)} ({whose}; UI http://{host}:{port}){ui_text}"
+
+
+def describe_url(url: str) -> str:
+    """:func:`describe` of the server a ``PREFECT_API_URL`` names (any other address: the address as is)."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    if parts.scheme == "http" and parts.hostname and parts.port and parts.path.rstrip("/") == "/api":
+        return describe(parts.port, parts.hostname)
+    return f"Prefect server {url}"
+
+
+def talking_to(environ=os.environ) -> str:
+    """The line a command prints first: the server it talks to (``PREFECT_API_URL``), or a temporary one."""
+    url = environ.get("PREFECT_API_URL")
+    if url:
+        return f"talking to {describe_url(url)}"
+    db = environ.get("PREFECT_SERVER_DATABASE_CONNECTION_URL", "").removeprefix("sqlite+aiosqlite:///")
+    return (
+        "talking to a temporary Prefect server started for this command"
+        + (f" (database {db})" if db else "")
+        + f"; its UI goes with it: for a standing one, make server and PREFECT_API_URL={api_url(DEFAULTS['port'])}"
+    )
 
 
 def stop(port: int) -> bool:
@@ -188,9 +252,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.action == "status":
         print(
-            ("up (this project's)" if is_ours(args.port) else "up (NOT this project's)")
-            if healthy(args.port)
-            else "down"
+            f"up: {describe(args.port)}" if healthy(args.port) else f"down: no Prefect server on 127.0.0.1:{args.port}"
         )
         return 0
     if args.action == "stop":
@@ -202,14 +264,22 @@ def main(argv=None) -> int:
         if read_marker(args.port) != project_marker():
             print(f"carparam server: error: {foreign_message(args.port)}", file=sys.stderr)
             return EXIT_FOREIGN
-        print(f"Prefect server already up: http://127.0.0.1:{args.port}")
+        print(f"already up: {describe(args.port)}")
+        ui = ui_api_url(args.port)
+        if ui is not None and ui != api_url(args.port):
+            print(
+                f"carparam server: warning: the UI of this server acts on {ui}, not on itself (started "
+                "without PREFECT_UI_API_URL); restart it: make stop-server && make server "
+                f"PREFECT_PORT={args.port}",
+                file=sys.stderr,
+            )
         return 0
     try:
         start(args.port)
     except RuntimeError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"carparam server: error: {exc}", file=sys.stderr)
         return 1
-    print(f"Prefect server started: http://127.0.0.1:{args.port} (stop: make stop-server)")
+    print(f"started: {describe(args.port)} (stop: make stop-server PREFECT_PORT={args.port})")
     return 0
 
 

@@ -318,6 +318,10 @@ def main(argv=None) -> int:
         return 2
     if not os.environ.get("PREFECT_API_URL"):
         print("carparam watch: warning: PREFECT_API_URL is not set; events go to no server", file=sys.stderr)
+    else:
+        from deployments.server import talking_to
+
+        print(f"carparam watch: events: {talking_to()}", flush=True)
     watcher = CarWatcher(cars, args.state or default_state_path(), prefect_emitter)
     try:
         if args.once:

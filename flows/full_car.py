@@ -284,6 +284,9 @@ def main(argv=None) -> int:
     ap.add_argument("--debug", action="store_true", help="tracebacks and Prefect's own log lines on the terminal")
     args = ap.parse_args(argv)
     setup_terminal_logging(args.debug)  # progress on stdout; errors: one line on stderr, tracebacks in the log
+    from deployments.server import talking_to
+
+    print(talking_to(), flush=True)  # which server the run goes to (its UI shows it)
     try:
         check_writable(Path(args.out).resolve())  # before the flow (and a temporary server) starts
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback

@@ -21,14 +21,19 @@ _LOCK = threading.Lock()
 
 def track(proc: subprocess.Popen, what: str) -> subprocess.Popen:
     """Stop ``proc``'s process group (its pid: started with ``start_new_session=True``) on SIGTERM / SIGINT."""
-    with _LOCK:
-        _TRACKED[proc.pid] = what
+    track_group(proc.pid, what)
     return proc
 
 
-def untrack(proc: subprocess.Popen) -> None:
+def track_group(pgid: int, what: str) -> None:
+    """Stop the process group ``pgid`` (e.g. a server another command started) on SIGTERM / SIGINT."""
     with _LOCK:
-        _TRACKED.pop(proc.pid, None)
+        _TRACKED[pgid] = what
+
+
+def untrack(proc: subprocess.Popen | int) -> None:
+    with _LOCK:
+        _TRACKED.pop(proc if isinstance(proc, int) else proc.pid, None)
 
 
 def stop_tracked(grace_s: float = 10.0) -> list[str]:
