@@ -26,6 +26,8 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+from carparam.errors import CarparamError
+
 REPO = Path(__file__).resolve().parents[1]
 
 #: server settings (one place)
@@ -37,6 +39,7 @@ DEFAULTS: dict[str, Any] = {
     # loaded 2-core machine (measured: timed out at load 6)
     "temporary_startup_timeout_s": 180,
     "plain_run_db": "plain-runs.db",  # database of the plain flow command's temporary servers, in PREFECT_HOME
+    "wait_report_s": 15.0,  # a waiting command says so this often [s]
 }
 
 #: exit status of ``ensure`` when a server that is not this project's holds the port
@@ -110,7 +113,8 @@ def configure_plain_run(port: int | None = None, environ=os.environ) -> str:
     * ``PREFECT_API_URL`` set: left alone (``"given"``);
     * this project's server up on ``port`` (default ``$PREFECT_PORT`` or 4200): ``PREFECT_API_URL``
       points at it (``"project"``);
-    * otherwise: no API URL, so Prefect starts a temporary server, here with its own SQLite database
+    * otherwise: no API URL; the command starts a temporary server (:func:`start_temporary`: it says
+      it waits, and waits :func:`startup_timeout_s`), here with its own SQLite database
       ``$PREFECT_HOME/plain-runs.db`` (``PREFECT_SERVER_DATABASE_CONNECTION_URL``), never the file a
       persistent server of this PREFECT_HOME uses (``prefect.db``, or the one its settings name);
       kept between commands, so only the first one pays for creating it (``"temporary"``).
@@ -229,6 +233,122 @@ def talking_to(environ=os.environ) -> str:
         "talking to a temporary Prefect server started for this command"
         + (f" (database {db})" if db else "")
         + f"; its UI goes with it: for a standing one, make server and PREFECT_API_URL={api_url(DEFAULTS['port'])}"
+    )
+
+
+class ServerUnavailable(CarparamError, RuntimeError):
+    """A Prefect server a command needs could not be started or reached (which one, where, what to do)."""
+
+
+def _free_port(host: str = "127.0.0.1") -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind((host, 0))
+        return sock.getsockname()[1]
+
+
+def _load() -> str:
+    try:
+        return f"machine load {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    except OSError:  # pragma: no cover - no load average on this platform
+        return "machine load unknown"
+
+
+def startup_timeout_s(environ=os.environ) -> float:
+    """How long a temporary server may take to answer [s]: ``PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS``."""
+    raw = environ.get("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS") or DEFAULTS["temporary_startup_timeout_s"]
+    try:
+        return float(raw)
+    except ValueError:
+        raise ServerUnavailable(
+            f"PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS = {raw!r}; expected a number of seconds"
+        ) from None
+
+
+def start_temporary(environ=os.environ, *, say=print) -> tuple[subprocess.Popen, str]:
+    """Start a temporary server for one command on a free port; wait for it, saying so; ``(process, API URL)``.
+
+    Its database is the one :func:`configure_plain_run` chose (``PREFECT_SERVER_DATABASE_CONNECTION_URL``).
+    The wait is :func:`startup_timeout_s` (180 s by default: the first start creates the database, tens
+    of seconds on a loaded machine); every ``DEFAULTS["wait_report_s"]`` a line says it still waits.
+
+    Raises
+    ------
+    ServerUnavailable
+        It exited or did not answer in time: the address, its log, the load and what to do.
+    """
+    port, wait_s = _free_port(), startup_timeout_s(environ)
+    home = Path(environ.get("PREFECT_HOME") or _home()).resolve()
+    (home / "logs").mkdir(parents=True, exist_ok=True)
+    log = home / "logs" / "temporary-server.log"
+    env = dict(environ, PREFECT_SERVER_ANALYTICS_ENABLED="false", **server_environment(port))
+    prefect = Path(sys.executable).with_name("prefect")
+    cmd = [
+        str(prefect) if prefect.exists() else "prefect",
+        "server",
+        "start",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+    ]
+    with open(log, "ab") as out:
+        proc = subprocess.Popen(
+            cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True
+        )
+    what = f"the temporary Prefect server on 127.0.0.1:{port}"
+    say(f"starting {what} (waiting up to {wait_s:g} s; {_load()})", flush=True)
+    t0 = time.monotonic()
+    next_report = t0 + DEFAULTS["wait_report_s"]
+    while not healthy(port, timeout=DEFAULTS["http_timeout_s"]):
+        now = time.monotonic()
+        if proc.poll() is not None or now - t0 > wait_s:
+            why = (
+                f"exited with status {proc.returncode}"
+                if proc.poll() is not None
+                else f"did not answer within {wait_s:g} s ({_load()})"
+            )
+            stop_process(proc)
+            raise ServerUnavailable(
+                f"{what} {why}; its log: {log}. Rerun when the machine is less busy, allow longer with "
+                "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS=600, or start a standing server once "
+                f"(make server) and rerun with PREFECT_API_URL={api_url(DEFAULTS['port'])}"
+            )
+        if now >= next_report:
+            say(f"still waiting for {what}: {now - t0:.0f} s of at most {wait_s:g} s ({_load()})", flush=True)
+            next_report = now + DEFAULTS["wait_report_s"]
+        time.sleep(0.5)
+    return proc, api_url(port)
+
+
+def stop_process(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
+    """Stop a server started here (its whole process group): SIGTERM, then SIGKILL after ``grace_s``."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=grace_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def check_reachable(url: str, *, attempts: int = 3) -> None:
+    """Raise :class:`ServerUnavailable` unless the server ``PREFECT_API_URL`` names answers (a busy one: retried)."""
+    for k in range(attempts):
+        try:
+            with urllib.request.urlopen(url.rstrip("/") + "/health", timeout=10.0) as r:
+                if r.status == 200:
+                    return
+        except (OSError, ValueError):
+            pass
+        time.sleep(1.0 + k)
+    raise ServerUnavailable(
+        f"the Prefect server at {url} (PREFECT_API_URL) does not answer ({_load()}); start it "
+        "(make server PREFECT_PORT=<its port>), or unset PREFECT_API_URL to run with a temporary server"
     )
 
 

@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import os
 import sys
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -36,6 +38,7 @@ if __name__ == "__main__":  # plain flow command: this project's running server,
 
 from prefect import flow, get_run_logger  # noqa: E402
 from prefect.futures import PrefectFuture  # noqa: E402
+from prefect.settings import PREFECT_API_URL, PREFECT_UI_API_URL, temporary_settings  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
 from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, static  # noqa: E402
@@ -284,29 +287,69 @@ def main(argv=None) -> int:
     ap.add_argument("--debug", action="store_true", help="tracebacks and Prefect's own log lines on the terminal")
     args = ap.parse_args(argv)
     setup_terminal_logging(args.debug)  # progress on stdout; errors: one line on stderr, tracebacks in the log
-    from deployments.server import talking_to
-
-    print(talking_to(), flush=True)  # which server the run goes to (its UI shows it)
+    server = None
     try:
         check_writable(Path(args.out).resolve())  # before the flow (and a temporary server) starts
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback
             check_dask_scheduler(args.dask_address)
+        server, url = _server()
         # command-line paths are relative to the shell's folder
-        result = full_car(
-            car=str(Path(args.car).resolve()),
-            out=str(Path(args.out).resolve()),
-            n_jobs=args.jobs,
-            dask_address=args.dask_address,
-            stages=args.stages,
-            concurrent=not args.sequential,
-        )
+        with temporary_settings(updates={PREFECT_API_URL: url, PREFECT_UI_API_URL: url}):
+            try:
+                result = full_car(
+                    car=str(Path(args.car).resolve()),
+                    out=str(Path(args.out).resolve()),
+                    n_jobs=args.jobs,
+                    dask_address=args.dask_address,
+                    stages=args.stages,
+                    concurrent=not args.sequential,
+                )
+            finally:
+                _flush_to_server()  # while the server is up: its logs and events are sent before it stops
     except KeyboardInterrupt:
         print("carparam: error: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # any error: one line (a CarparamError names file, field, value, expectation)
         return report_error(exc, debug=args.debug)
+    finally:
+        if server is not None:
+            from deployments.server import stop_process
+
+            stop_process(server)
     print(f"\nparameters: {result['xlsx']}\n            {result['json']}")
     return 0
+
+
+def _flush_to_server() -> None:
+    from prefect.events.worker import EventsWorker
+    from prefect.logging.handlers import APILogWorker
+
+    try:
+        APILogWorker.drain_all(timeout=10.0)
+        EventsWorker.drain_all(timeout=10.0)
+    except Exception:  # noqa: BLE001 - best effort: a log line not sent never fails the run
+        logging.getLogger("carparam").warning("logs or events not sent to the server", exc_info=True)
+
+
+def _server():
+    """The server the run talks to, said on the terminal: ``PREFECT_API_URL``'s (checked to answer),
+    or a temporary one started now (its start waited for, saying so); ``(process or None, API URL)``."""
+    from deployments.server import check_reachable, start_temporary, talking_to
+
+    url = os.environ.get("PREFECT_API_URL")
+    if url:
+        check_reachable(url)
+        print(talking_to(), flush=True)
+        return None, url
+    t0 = time.monotonic()
+    proc, url = start_temporary()
+    db = os.environ.get("PREFECT_SERVER_DATABASE_CONNECTION_URL", "").removeprefix("sqlite+aiosqlite:///")
+    print(
+        f"talking to the temporary Prefect server {url} (up after {time.monotonic() - t0:.0f} s; database {db}; "
+        "its UI lasts as long as the run)",
+        flush=True,
+    )
+    return proc, url
 
 
 if __name__ == "__main__":

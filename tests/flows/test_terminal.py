@@ -109,7 +109,7 @@ def test_bad_value_is_one_line_and_the_temporary_server_stops(car_copy, tmp_path
     _bad_number(car_copy)
     res = _run([*cmd, "--car", str(car_copy), "--out", str(tmp_path / "out")], plain_home, tmp)
     _assert_one_error_line(res, "car.toml", "[options.braking] brake_bias_front = 'sixty'", "valid number")
-    assert "Starting temporary server" in res.stdout  # the flow did start (and its server): progress on stdout
+    assert "starting the temporary Prefect server on 127.0.0.1:" in res.stdout  # the flow did start (and its server)
     assert _own_processes(plain_home) == []
     assert _leftovers(tmp) == []
     # --debug: the traceback on the terminal too
