@@ -184,7 +184,7 @@ def _gc(argv) -> int:
                 continue
             verb = "would remove" if args.dry_run else "removed"
             print(
-                f"{folder}: {verb} {len(plan.history)} archived run(s), {len(plan.artefacts)} artefact file(s), "
+                f"{folder}: {verb} {len(plan.history)} archived run(s), {len(plan.run_folders)} run folder(s), {len(plan.artefacts)} artefact file(s), "
                 f"{len(plan.cache)} cache entr(y/ies); kept {len(plan.kept_runs)} run(s)"
             )
         return status

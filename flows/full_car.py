@@ -144,8 +144,24 @@ def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = Non
     return order_stages(run, deps), skipped
 
 
+def run_name() -> str:
+    """The flow run's name: the car's id and the local start time, e.g. ``f3-ref 2026-12-23 22:15``."""
+    import tomllib
+    from datetime import datetime
+
+    from prefect.runtime import flow_run
+
+    folder = Path(resolve_project_path(str(flow_run.parameters.get("car") or DEFAULT_CAR)))
+    try:
+        car_id = tomllib.loads((folder / "car.toml").read_text())["car"]["id"]
+    except (OSError, KeyError, TypeError, ValueError):  # the run itself reports a bad car.toml
+        car_id = folder.name
+    return f"{car_id} {datetime.now():%Y-%m-%d %H:%M}"
+
+
 @flow(
     name="full-car",
+    flow_run_name=run_name,
     log_prints=True,
     description="Derive every parameter of the simple lap-time model for one car (workbook, JSON, report).",
 )

@@ -3,6 +3,8 @@
 Prefect builds a deployment's parameter schema from the flow's signature; a description comes from
 ``Annotated[..., Field(description=...)]`` (Prefect parses Google-style docstrings only, this project
 writes numpydoc). One place for the words, so the flow, ``deployments/prefect.yaml`` and the docs agree.
+The UI renders a description as Markdown with HTML: no ``<word>`` placeholders (they vanish as tags);
+:func:`check_descriptions` says so for every parameter.
 
 Relative paths given to a run (``car``, ``out``) are resolved against the project root (the folder of
 this repository), whatever folder the worker or serving process was started in: see
@@ -27,6 +29,7 @@ __all__ = [
     "StageNames",
     "Concurrent",
     "resolve_project_path",
+    "check_descriptions",
 ]
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
@@ -44,8 +47,8 @@ CarFolder = Annotated[
 OutputRoot = Annotated[
     str,
     Field(
-        description="Output root: results go to <out>/<car id>/ (parameters.xlsx, parameters.json, report.html). "
-        "A relative path is relative to the project root."
+        description="Output root: results go to OUT/CAR_ID/, OUT this folder and CAR_ID the id in car.toml "
+        "(parameters.xlsx, parameters.json, report.html). A relative path is relative to the project root."
     ),
 ]
 Jobs = Annotated[
@@ -61,6 +64,13 @@ DaskAddress = Annotated[
         "Checked before the first stage runs."
     ),
 ]
+
+
+def check_descriptions(descriptions) -> list[str]:
+    """The descriptions (of a parameter schema) that hold ``<...>``, which the UI would render as an HTML tag."""
+    import re
+
+    return [d for d in descriptions if re.search(r"<[A-Za-z/][^>]*>", d or "")]
 
 
 def resolve_project_path(path: str) -> str:

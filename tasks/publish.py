@@ -29,8 +29,11 @@ def _summary_markdown(
     skipped: dict | None = None,
     warnings: dict | None = None,
     defaulted: dict | None = None,
+    *,
+    head: str = "",
 ) -> str:
-    lines = [f"# {car}: parameters", ""]
+    """The run's summary: ``head`` (the verdict, what changed, the report) first, then the details."""
+    lines = [f"# {car}: parameters", "", head, ""] if head else [f"# {car}: parameters", ""]
     lines += [f"- stage **{name}** skipped: {reason}" for name, reason in (skipped or {}).items()]
     lines += [""] if skipped else []
     lines += [f"- warning, stage **{name}**: {w}" for name, ws in (warnings or {}).items() for w in ws]
@@ -101,7 +104,9 @@ def write_outputs_task(
 
     from prefect.runtime import flow_run
 
+    from carparam import consistency_stage
     from carparam.commit import publish_run
+    from carparam.consistency import verdict_markdown
     from carparam.errors import StageError
     from carparam.links import link_url
     from carparam.rundiff import read_previous_run
@@ -149,14 +154,17 @@ def write_outputs_task(
     )
     xlsx, report_path = run["xlsx"], run["report"]
     integrity = ("## integrity\n\n" + "\n".join(f"- {m}" for m in refused) + "\n\n") if refused else ""
+    # first what a person looks for: is the model still consistent, what changed, where the report is
+    head = (
+        verdict_markdown(stages.get(consistency_stage.STAGE.published_name))
+        + f"\n\n[HTML report]({link_url(report_path)})\n\n"
+        + integrity
+        + run["changes_markdown"]
+    )
     publish_markdown(
         car,
         "summary",
-        _summary_markdown(car, stages, skipped, warnings, defaulted)
-        + "\n"
-        + integrity
-        + run["changes_markdown"]
-        + f"\n[HTML report]({link_url(report_path)})\n",
+        _summary_markdown(car, stages, skipped, warnings, defaulted, head=head),
         "key parameters of this run",
     )
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")

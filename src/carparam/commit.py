@@ -241,16 +241,22 @@ class OutputCommit:
         _fsync_dir(out)
 
     def _prune(self) -> None:
-        runs = self.out_dir / RUNS
-        current = current_run(self.out_dir)
-        done = sorted(
-            (p for p in runs.iterdir() if p.is_dir() and _RUN_ID.match(p.name)),
-            key=lambda p: (not p.name.startswith("legacy-"), p.name),
-        )
-        for p in done[: -self.keep]:
-            if current is not None and p.resolve() == current:
-                continue
+        for p in prunable_run_folders(self.out_dir, self.keep):
             shutil.rmtree(p, ignore_errors=True)
+
+
+def prunable_run_folders(out_dir: str | os.PathLike, keep: int) -> list[Path]:
+    """The committed run folders ``runs/<id>`` beyond the newest ``keep`` (never the current one), oldest first."""
+    runs = Path(out_dir) / RUNS
+    if not runs.is_dir():
+        return []
+    current = current_run(Path(out_dir))
+    done = sorted(
+        (p for p in runs.iterdir() if p.is_dir() and _RUN_ID.match(p.name)),
+        key=lambda p: (not p.name.startswith("legacy-"), p.name),
+    )
+    old = done[: max(0, len(done) - keep)]
+    return [p for p in old if current is None or p.resolve() != current]
 
 
 def commit_outputs(out_dir: str | os.PathLike, files: dict, *, names=OUTPUT_NAMES, keep: int = 3) -> Path:

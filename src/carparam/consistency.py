@@ -34,7 +34,7 @@ from carparam.errors import StageError
 from carparam.model import DoubleTrackModel, solve_acceleration, solve_braking, solve_max_lateral, top_speed
 from carparam.results import ParameterValue, StageResult
 
-__all__ = ["REFERENCE_KEYS", "TARGETS", "compare_with_reference", "plot_consistency"]
+__all__ = ["REFERENCE_KEYS", "TARGETS", "compare_with_reference", "plot_consistency", "verdict_markdown"]
 
 #: reference-manoeuvre parameters the comparison reads: key -> (unit, list or scalar)
 REFERENCE_KEYS = {
@@ -56,6 +56,30 @@ OPTIONAL_REFERENCE_KEYS = {"acceleration_tc_slip_target": ("1", "scalar")}
 
 #: largest |relative error| per group
 TARGETS = {"acceleration": 0.01, "braking": 0.02, "cornering": 0.02}
+
+
+def verdict_markdown(published: dict | None, targets: dict = TARGETS) -> str:
+    """The consistency verdict in one Markdown line, from the stage's published table (``parameters.json``).
+
+    ``**consistency: 1 of 3 targets missed**: acceleration 0.42 % (target 1 %), braking 1.05 % (target
+    2 %), **cornering 3.10 % (target 2 %, missed)**``; without the stage: that it did not run.
+    """
+    if not published:
+        return "**consistency: not checked** (the stage did not run)"
+    parts, missed = [], 0
+    for group, target in targets.items():
+        value = (published.get(f"max_rel_error_{group}") or {}).get("value")
+        if value is None:
+            parts.append(f"**{group}: no model value (missed)**")
+            missed += 1
+        elif value > target:
+            parts.append(f"**{group} {value * 100:.2f} % (target {target * 100:.0f} %, missed)**")
+            missed += 1
+        else:
+            parts.append(f"{group} {value * 100:.2f} % (target {target * 100:.0f} %)")
+    head = f"{missed} of {len(targets)} targets missed" if missed else f"all {len(targets)} targets met"
+    return f"**consistency: {head}**: " + ", ".join(parts)
+
 
 ACCEL_SPEEDS_KMH = (100, 200, 250)
 BRAKING_KMH = (250, 50)

@@ -1,8 +1,9 @@
 """The run's HTML report (``out/<car>/report.html``): every figure, the parameter table of each stage, provenance.
 
-The report is one self-contained file: figures are embedded as PNG data URIs (and linked by their path
-relative to the report, so the full-size file opens from it), other artefacts (CSV, JSON) are linked
-relatively. Nothing here imports Prefect: the flow's publishing task calls :func:`write_report` and links
+The report is one self-contained file: figures are embedded as PNG data URIs (and linked, so the
+full-size file opens from it), other artefacts (CSV, JSON) are linked: by their URL under the output
+file server (or ``file://``, :func:`artefact_href`), so the links hold from ``out/<car>/report.html``
+and from each retained run's own copy alike; the workbook and JSON relatively (beside the report). Nothing here imports Prefect: the flow's publishing task calls :func:`write_report` and links
 the file from a Prefect artifact.
 """
 
@@ -185,15 +186,30 @@ def _fit_rows(name: str, p: dict, cls: str, digits: int) -> str:
     return "\n".join(rows)
 
 
+def artefact_href(out_dir: Path | None, rel: str) -> str:
+    """The link to an artefact (``rel``: relative to ``out/<car>``) that resolves from every copy of the report.
+
+    The report is read as ``out/<car>/report.html`` and as ``out/<car>/runs/<run id>/report.html`` (the
+    run's own, which the summary links): one relative path cannot hold for both, so the link is the
+    artefact's URL (:func:`carparam.links.link_url`: under the output file server, else ``file://``).
+    """
+    if out_dir is None:
+        return rel
+    from carparam.links import link_url
+
+    return link_url(out_dir / rel)
+
+
 def _figure(out_dir: Path | None, what: str, rec: dict, embed: bool) -> str:
     rel = rec["path"]
-    src = _e(rel)
+    href = artefact_href(out_dir, rel)
+    src = _e(href)
     if embed and out_dir is not None:
         f = out_dir / rel
         if f.is_file():
             src = "data:image/png;base64," + base64.b64encode(f.read_bytes()).decode("ascii")
     return (
-        f'<figure><a href="{_e(rel)}"><img src="{src}" alt="{_e(what)}"></a>'
+        f'<figure><a href="{_e(href)}"><img src="{src}" alt="{_e(what)}"></a>'
         f"<figcaption>{_e(what)} (<code>{_e(rel)}</code>)</figcaption></figure>"
     )
 
@@ -324,7 +340,9 @@ def build_report_html(
         ]
         if others:
             parts.append(
-                "<p>Artefacts: " + ", ".join(f'<a href="{_e(r["path"])}">{_e(w)}</a>' for w, r in others) + "</p>"
+                "<p>Artefacts: "
+                + ", ".join(f'<a href="{_e(artefact_href(out_dir, r["path"]))}">{_e(w)}</a>' for w, r in others)
+                + "</p>"
             )
     parts.append('<h2 id="provenance">Provenance</h2><table><tr><th>item</th><th>value</th></tr>')
     rows = [("car", car), ("run", run_label(doc)), ("code version (carparam sources)", doc.get("code_version", ""))]

@@ -5,8 +5,10 @@ An output folder ``out/<car>/`` grows with every edit: ``history/`` keeps every 
 :func:`plan_gc` decides what can go; :func:`collect_garbage` removes it:
 
 * ``history/``: the newest ``keep`` archived runs stay (by file time), older ones go;
-* ``artefacts/``: a file stays when the latest outputs (``parameters.json``), a committed run folder
-  (``runs/<id>/``, :mod:`carparam.commit`) or a kept archived run reference it (the record's path),
+* ``runs/``: the newest ``keep`` committed run folders stay, and the current one always; older go
+  (with their report, workbook and JSON);
+* ``artefacts/``: a file stays when the latest outputs (``parameters.json``), a kept committed run
+  folder (``runs/<id>/``, :mod:`carparam.commit`) or a kept archived run reference it (the record's path),
   or when it is the JSON sidecar of such a file; others go;
 * ``.cache/``: an entry (a stage result) stays when every artefact it references stays, so a cache hit
   never hands out a record of a deleted file; others go. Entries that reference no artefact stay.
@@ -22,6 +24,7 @@ import errno
 import fcntl
 import json
 import os
+import shutil
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -138,13 +141,15 @@ class GcPlan:
     cache: list = field(default_factory=list)  #: cache entries to remove
     kept_runs: list = field(default_factory=list)  #: archived runs kept
     referenced: frozenset = frozenset()  #: artefact paths (relative) that stay
+    run_folders: list = field(default_factory=list)  #: committed run folders ``runs/<id>`` to remove
 
     @property
     def files(self) -> list:
         return [*self.history, *self.artefacts, *self.cache]
 
     def bytes(self) -> int:
-        return sum(f.stat().st_size for f in self.files if f.is_file())
+        folders = [f for d in self.run_folders for f in d.rglob("*")]
+        return sum(f.stat().st_size for f in [*self.files, *folders] if f.is_file() and not f.is_symlink())
 
 
 def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
@@ -176,8 +181,12 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     referenced = _artefact_paths(latest, set())
     for r in kept:
         referenced |= _artefact_paths(_read_json(r), set())
+    from carparam.commit import prunable_run_folders
+
+    run_folders = prunable_run_folders(out_dir, keep)  # the newest `keep` (and the current one) stay
     for r in sorted((out_dir / "runs").glob("*/parameters.json")):  # committed run folders (carparam.commit)
-        referenced |= _artefact_paths(_read_json(r), set())
+        if r.parent not in run_folders:
+            referenced |= _artefact_paths(_read_json(r), set())
     artefacts = []
     root = out_dir / "artefacts"
     for f in sorted(root.rglob("*")) if root.is_dir() else []:
@@ -193,7 +202,7 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     for f in sorted(cdir.iterdir()) if cdir.is_dir() else []:
         if f.is_file() and _artefact_paths(_read_json(f), set()) & gone:
             cache.append(f)
-    return GcPlan(out_dir, removed_runs, artefacts, cache, kept, frozenset(referenced))
+    return GcPlan(out_dir, removed_runs, artefacts, cache, kept, frozenset(referenced), run_folders)
 
 
 def collect_garbage(
@@ -222,6 +231,8 @@ def collect_garbage(
         if not dry_run:
             for f in plan.files:
                 f.unlink(missing_ok=True)
+            for d in plan.run_folders:
+                shutil.rmtree(d, ignore_errors=True)
             for d in sorted((p for p in (Path(out_dir) / "artefacts").glob("*") if p.is_dir()), reverse=True):
                 if not any(d.iterdir()):
                     d.rmdir()

@@ -40,3 +40,80 @@ def test_file_server_binds_loopback_serves_the_root_and_nothing_outside(tmp_path
         assert exc.value.code in (405, 501)
     finally:
         srv.stop()
+
+
+class _Links(__import__("html.parser").parser.HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.found: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        for k, v in attrs:
+            if k in ("href", "src") and v and not v.startswith(("#", "data:")):
+                self.found.append(v)
+
+
+def _crawl(url: str) -> list[str]:
+    """Every link of the HTML page at ``url``, made absolute, that does not answer 200."""
+    from urllib.parse import urljoin
+
+    with urllib.request.urlopen(url, timeout=10) as r:
+        parser = _Links()
+        parser.feed(r.read().decode())
+    assert parser.found, url
+    bad = []
+    for link in parser.found:
+        target = urljoin(url, link)
+        try:
+            with urllib.request.urlopen(target, timeout=10) as r:
+                ok = r.status == 200
+        except urllib.error.HTTPError:
+            ok = False
+        if not ok:
+            bad.append(target)
+    return bad
+
+
+def test_every_link_of_every_retained_runs_report_resolves_on_the_file_server(tmp_path, monkeypatch):
+    """Three committed runs (each with a figure and a table of its own): the summary's report link,
+    and every link of each retained run's report, read as the run's own copy and as the stable name."""
+    import re
+
+    from carparam.artefacts import ArtefactStore
+    from carparam.commit import publish_run
+    from carparam.rundiff import read_previous_run
+
+    root = tmp_path / "out"
+    out = root / "c"
+    srv = FileServer(root, port=0).start()
+    try:
+        for k, v in srv.environment().items():
+            monkeypatch.setenv(k, v)
+        store = ArtefactStore(out)
+        png = (
+            b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00\x00\x01\x00\x00\x00\x01\x08\x06\x00\x00\x00\x1f\x15\xc4\x89"
+            b"\x00\x00\x00\rIDATx\x9cc\xf8\x0f\x00\x00\x01\x01\x00\x05\x18\xd8N\x00\x00\x00\x00IEND\xaeB`\x82"
+        )
+        summaries = []
+        for i in range(3):
+            arte = {
+                "figure:mass": store.write_bytes("static", "mass", "png", png + bytes([i]), inputs={"i": i}),
+                "parameters": store.write_json("static", "parameters", {"i": i}, inputs={"i": i}),
+            }
+            run = publish_run(
+                out,
+                car="c",
+                inputs={"vehicle_xml": f"{i:064d}"},
+                code_version="v",
+                stages={"static": {"total_mass": {"value": 600.0 + i, "unit": "kg"}}},
+                extra={"artefacts": {"static": arte}},
+                previous=read_previous_run(out),
+                run_name=f"c run {i}",
+            )
+            summaries.append(link_url(run["report"]))  # the summary's "[HTML report](...)" link
+        for url in summaries:  # each run's own report (3 retained)
+            assert re.search(r"/c/runs/[^/]+/report\.html$", url), url
+            assert _crawl(url) == [], url
+        assert _crawl(srv.base_url.rstrip("/") + "/c/report.html") == []  # the stable name: the current run
+    finally:
+        srv.stop()

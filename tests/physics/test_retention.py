@@ -140,3 +140,26 @@ def test_gc_command_with_car_toml_retention(tmp_path, capsys):
     )
     assert main(["gc", "--car", str(car), "--out", str(tmp_path / "out")]) == 2
     assert "[retention] keep_runs = 'all'; expected an integer >= 0" in capsys.readouterr().err
+
+
+def test_gc_prunes_committed_run_folders_too(tmp_path):
+    """``runs/<id>/`` beyond the newest ``keep`` go (never the current one), and so do the artefacts
+    only those folders referenced."""
+    from carparam.commit import commit_outputs, current_run
+
+    out = tmp_path / "out" / "c"
+    store = ArtefactStore(out)
+    recs = [store.write_json("static", "parameters", {"v": i}, inputs={"x": i}, code="c") for i in range(3)]
+    for rec in recs:
+        doc = json.dumps({"stages": {}, "artefacts": {"static": {"parameters": rec}}})
+        commit_outputs(out, {"parameters.json": doc}, names=("parameters.json",), keep=3)
+        time.sleep(0.01)
+    folders = sorted(p for p in (out / "runs").iterdir() if p.is_dir())
+    assert len(folders) == 3
+    plan = collect_garbage(out, keep=1)
+    assert sorted(plan.run_folders) == folders[:2]
+    assert sorted(p for p in (out / "runs").iterdir() if p.is_dir()) == [current_run(out)]
+    assert current_run(out) == folders[2].resolve()
+    assert not (out / recs[0]["path"]).exists() and not (out / recs[1]["path"]).exists()
+    assert (out / recs[2]["path"]).is_file()
+    assert json.loads((out / "parameters.json").read_text())["artefacts"]["static"]["parameters"] == recs[2]

@@ -252,12 +252,15 @@ def test_report_has_every_stage_parameter_figure_and_provenance(tmp_path):
         for name in params:
             assert f"<code>{name}</code>" in html
     rec = doc["artefacts"]["tyre"]["figure:tyre_front_fy"]
-    assert f'<a href="{rec["path"]}"><img src="data:image/png;base64,{base64.b64encode(PNG).decode()}"' in html
+    # links by URL (file:// here, no file server): they hold from the run folder's copy too
+    url = (tmp_path / rec["path"]).resolve().as_uri()
+    assert f'<a href="{url}"><img src="data:image/png;base64,{base64.b64encode(PNG).decode()}"' in html
     assert "front &lt;max&gt; torque &amp; more" in html  # escaped
     assert f"<code>{SHA['xml-a']}</code>" in html and "<code>brave-otter</code>" in html
-    assert f'href="{doc["artefacts"]["braking"]["parameters"]["path"]}"' in html  # non-figure artefact linked
+    table = (tmp_path / doc["artefacts"]["braking"]["parameters"]["path"]).resolve().as_uri()
+    assert f'href="{table}"' in html  # non-figure artefact linked
     linked = build_report_html(doc, out_dir=tmp_path, embed_figures=False)
-    assert f'<img src="{rec["path"]}"' in linked and "base64" not in linked
+    assert f'<img src="{url}"' in linked and "base64" not in linked
 
 
 def test_report_marks_changes_and_is_written_atomically(tmp_path):

@@ -1,0 +1,67 @@
+"""What the UI shows: the summary opens with the consistency verdict and what changed, runs are named by
+car, and the Run form's descriptions hold no ``<...>`` that the UI would take for an HTML tag."""
+
+from __future__ import annotations
+
+import pytest
+
+from carparam.consistency import TARGETS, verdict_markdown
+
+
+def _table(**errors) -> dict:
+    return {f"max_rel_error_{g}": {"value": v, "unit": "1"} for g, v in errors.items()}
+
+
+def test_verdict_names_each_target_and_what_missed():
+    assert set(TARGETS) == {"acceleration", "braking", "cornering"}
+    ok = verdict_markdown(_table(acceleration=0.0042, braking=0.0105, cornering=0.019))
+    assert ok == (
+        "**consistency: all 3 targets met**: acceleration 0.42 % (target 1 %), braking 1.05 % (target 2 %), "
+        "cornering 1.90 % (target 2 %)"
+    )
+    missed = verdict_markdown(_table(acceleration=0.0042, braking=0.046, cornering=None))
+    assert missed.startswith("**consistency: 2 of 3 targets missed**: acceleration 0.42 % (target 1 %), ")
+    assert "**braking 4.60 % (target 2 %, missed)**" in missed and "**cornering: no model value (missed)**" in missed
+    assert verdict_markdown(None) == "**consistency: not checked** (the stage did not run)"
+
+
+def test_summary_opens_with_its_head():
+    from tasks.publish import _summary_markdown
+
+    text = _summary_markdown(
+        "f3-ref", {"static": {"total_mass": {"value": 673.0, "unit": "kg"}}}, head="VERDICT\n\n## changes"
+    )
+    assert text.splitlines()[:4] == ["# f3-ref: parameters", "", "VERDICT", ""]
+    assert text.index("## changes") < text.index("## static")
+
+
+def test_run_form_descriptions_render():
+    from prefect.utilities.callables import parameter_schema
+
+    from flows.full_car import full_car
+    from flows.parameters import check_descriptions
+
+    schema = parameter_schema(full_car.fn).model_dump()
+    descriptions = [p.get("description", "") for p in schema["properties"].values()]
+    assert len(descriptions) == 6 and all(descriptions)
+    assert check_descriptions(descriptions) == []
+    assert "OUT/CAR_ID/" in schema["properties"]["out"]["description"]
+    assert check_descriptions(["results go to <out>/<car id>/"]) == ["results go to <out>/<car id>/"]
+
+
+def test_runs_are_named_by_car(monkeypatch):
+    import re
+
+    import prefect.runtime.flow_run as flow_run
+
+    from flows.full_car import run_name
+
+    monkeypatch.setattr(flow_run, "parameters", {"car": "data/cars/f3-ref-hybrid"}, raising=False)
+    assert re.fullmatch(r"f3-ref-hybrid \d{4}-\d\d-\d\d \d\d:\d\d", run_name())
+    monkeypatch.setattr(flow_run, "parameters", {"car": "no/such/car"}, raising=False)
+    assert run_name().startswith("car ")  # the folder's name; the run itself reports the missing car.toml
+
+
+@pytest.mark.parametrize("value", [0.02])
+def test_a_target_met_exactly_is_met(value):
+    assert "all 3 targets met" in verdict_markdown(_table(acceleration=0.01, braking=value, cornering=value))
