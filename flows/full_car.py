@@ -206,7 +206,10 @@ def full_car(
     warnings = {e: w for e, w in checked.warnings.items() if any(e in s.experiments for s in to_run)}
     for message in (w for ws in warnings.values() for w in ws):  # e.g. an FMU value the workbook also publishes
         logger.warning(message)
-    with run_lock(out_dir, what=f"run of {inputs.id}"), _workers(n_jobs, dask_address):  # gc waits meanwhile
+    from prefect.runtime import flow_run
+
+    holder = f"run of {inputs.id} (flow run {flow_run.name}, {flow_run.id})"
+    with run_lock(out_dir, what=holder, on_wait=logger.info), _workers(n_jobs, dask_address):  # gc waits meanwhile
         ordered = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
         by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
         curves = {}

@@ -48,7 +48,7 @@ class RunInProgress(CarparamError, RuntimeError):
 
 
 @contextmanager
-def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: str = "run"):
+def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: str = "run", on_wait=None):
     """Hold the exclusive lock of a car output folder (``fcntl.flock`` on ``out/<car>/.run.lock``).
 
     Parameters
@@ -60,6 +60,9 @@ def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: s
         wait at most that long [s].
     what : str
         Who holds it (``run``, ``gc``): written into the lock file, shown in the refusal message.
+    on_wait : callable, optional
+        Called once, ``on_wait(message)``, when the lock is held by someone else and this call
+        waits: the message names the folder and the holder (e.g. for the run's log).
 
     Raises
     ------
@@ -76,14 +79,21 @@ def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: s
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         deadline = None if wait_s is None else time.monotonic() + wait_s
+        said = on_wait is None
         while True:
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | (0 if deadline is None else fcntl.LOCK_NB))
+                blocking = deadline is None and said
+                fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
                 break
             except OSError as exc:
                 if exc.errno not in (errno.EAGAIN, errno.EACCES):
                     raise
-                assert deadline is not None  # a blocking flock (no deadline) never reports EAGAIN
+                if not said:
+                    holder = path.read_text().strip() or "unknown"
+                    on_wait(f"waiting for {path.parent}: a {holder} holds it; this run starts when it has finished")
+                    said = True
+                if deadline is None:
+                    continue  # now blocking
                 if time.monotonic() >= deadline:
                     holder = path.read_text().strip() or "unknown"
                     raise RunInProgress(

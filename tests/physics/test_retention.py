@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -163,3 +164,27 @@ def test_gc_prunes_committed_run_folders_too(tmp_path):
     assert not (out / recs[0]["path"]).exists() and not (out / recs[1]["path"]).exists()
     assert (out / recs[2]["path"]).is_file()
     assert json.loads((out / "parameters.json").read_text())["artefacts"]["static"]["parameters"] == recs[2]
+
+
+def test_a_run_waiting_for_the_lock_says_so_and_for_whom(tmp_path):
+    from carparam.retention import run_lock
+
+    out, _, _ = _folder(tmp_path)
+    proc = _hold(out, 1.0)  # another process: "run of c" holds the folder for 1 s
+    said = []
+    try:
+        t0 = time.monotonic()
+        with run_lock(out, what="run of c (flow run f3-ref 2026-12-23 22:15)", on_wait=said.append):
+            waited = time.monotonic() - t0
+    finally:
+        proc.wait(20)
+    assert waited > 0.3  # it did wait for the holder
+    assert len(said) == 1
+    assert re.fullmatch(
+        rf"waiting for {re.escape(str(out))}: a run of c \(pid {proc.pid}, since .*\) holds it; this run starts "
+        "when it has finished",
+        said[0],
+    )
+    with run_lock(out, on_wait=said.append):  # free: nothing said
+        pass
+    assert len(said) == 1
