@@ -13,7 +13,7 @@ export PREFECT_HOME := $(CURDIR)/.prefect
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PYTHONUNBUFFERED := 1
 
-.PHONY: all setup fmus run server stop-server test lint bench serve watch clean
+.PHONY: all setup fmus run server stop-server test lint bench serve deploy watch clean
 
 all: run
 
@@ -51,6 +51,11 @@ serve: fmus server
 
 # emits carparam.car.changed when the content of any file a run of a car of deployments/serve.toml hashes
 # changes, wherever it lives (run beside `make serve`)
+# the worker set-up's deployments (refused while make serve's are on the server)
+deploy: fmus server
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.setup_kind worker
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(VENV)/bin/prefect --no-prompt deploy --prefect-file deployments/prefect.yaml --all
+
 watch: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch
 

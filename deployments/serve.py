@@ -161,8 +161,13 @@ def main(argv=None) -> int:
         print("carparam serve: error: PREFECT_API_URL is not set (start a server: make server)", file=sys.stderr)
         return 2
     from deployments.server import talking_to
+    from deployments.setup_kind import EXIT_OTHER, other_setup_message
 
     print(f"carparam serve: {talking_to()}", flush=True)
+    other = other_setup_message("serve")  # never take over the worker set-up's deployments
+    if other:
+        print(f"carparam serve: error: {other}", file=sys.stderr)
+        return EXIT_OTHER
     files = None
     if args.files_port:
         from deployments.files import FileServer
