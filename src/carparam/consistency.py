@@ -53,6 +53,7 @@ __all__ = [
     "metric_speeds",
     "compare_with_reference",
     "plot_consistency",
+    "verdict_markdown",
 ]
 
 #: reference-manoeuvre parameters the comparison reads: key -> (unit, list or scalar)
@@ -91,6 +92,31 @@ METRIC_DEFAULTS: dict[str, Any] = {
     "trace_step_kmh": 0.5,  # speeds the trace metric compares the two time-to-speed traces at
 }
 TRACE_METRIC = "accel_time_trace"
+
+
+def verdict_markdown(published: dict | None, targets: dict = TARGETS) -> str:
+    """The consistency verdict in one Markdown line, from the stage's published table (``parameters.json``).
+
+    ``**consistency: 1 of 3 targets missed**: acceleration 0.42 % (target 1 %), braking 1.05 % (target
+    2 %), **cornering 3.10 % (target 2 %, missed)**``; without the stage: that it did not run.
+    """
+    if not published:
+        return "**consistency: not checked** (the stage did not run)"
+    parts, missed = [], 0
+    for group, target in targets.items():
+        value = (published.get(f"max_rel_error_{group}") or {}).get("value")
+        if value is None:
+            parts.append(f"**{group}: no model value (missed)**")
+            missed += 1
+        elif value > target:
+            parts.append(f"**{group} {value * 100:.2f} % (target {target * 100:.0f} %, missed)**")
+            missed += 1
+        else:
+            parts.append(f"{group} {value * 100:.2f} % (target {target * 100:.0f} %)")
+    head = f"{missed} of {len(targets)} targets missed" if missed else f"all {len(targets)} targets met"
+    return f"**consistency: {head}**: " + ", ".join(parts)
+
+
 _SOURCE = "simplified double-track model (carparam.model) vs reference manoeuvre"
 
 
