@@ -112,14 +112,14 @@ def test_missing_columns():
 
 def test_nan_is_an_error():
     text = circle_csv(50.0, n=50).replace("\n", "\nnan,1.0,5,5\n", 1)
-    with pytest.raises(InputFileError, match=r"NaN or non-finite coordinate at row 1"):
+    with pytest.raises(InputFileError, match=r"^track:2: NaN or non-finite value in x_m = nan; expected numbers"):
         parse_track(text)
 
 
 def test_duplicate_points():
     lines = circle_csv(50.0, n=60).splitlines()
     lines.insert(11, lines[10])
-    with pytest.raises(InputFileError, match=r"duplicate points: rows 10 and 11"):
+    with pytest.raises(InputFileError, match=r"^track:12: duplicate points: lines 11 and 12"):
         parse_track("\n".join(lines))
 
 

@@ -6,7 +6,12 @@
 2. The lap is rotated to start at the slowest limit point (there the speed equals the limit: no
    faster exit or entry is possible), so one forward pass ``v_{i+1}^2 = v_i^2 + 2 ax_max(v_i, ay_i) ds``
    and one backward pass with the braking boundary close the lap without a standing start.
-3. ``v = min(limit, forward, backward)``; time ``sum 2 ds / (v_i + v_{i+1})``.
+3. ``v = min(limit, forward, backward)``; time ``sum 2 ds / (v_i + v_{i+1})``. A standing start
+   runs the forward pass from 0 m/s at the start line instead (the lap ends crossing it).
+4. Road shape: a slope ``theta`` (``Track.elevation_m``) adds ``-g sin(theta)`` to both
+   longitudinal limits (``ax_max - g sin(theta)``, braking ``ax_min + g sin(theta)``); banking
+   ``b`` makes the in-plane lateral demand ``|v^2 kappa cos b - g sin b|`` against the flat-road
+   ``ay_max(v)`` scaled by the normal acceleration ``(g cos b + v^2 kappa sin b) / g``.
 
 ``ax_max(v, ay)`` and ``ax_min(v, ay)`` come from the envelope's boundary on a table of
 (speed, ay / ay_max(v)) with bilinear interpolation.
@@ -22,6 +27,7 @@ import numpy as np
 from carparam.errors import InputFileError, StageError
 from carparam.laptime.track import Track
 from carparam.model.solvers import GGVEnvelope
+from carparam.model.vehicle import G
 
 __all__ = ["LapResult", "simulate_lap", "speed_limit", "LapTables", "straight_line_speeds"]
 
@@ -51,8 +57,33 @@ class LapTables:
         return cls(env.speed_m_s.copy(), aymax, np.maximum(up, 0.0), np.maximum(lo, 0.0), env.top_speed_m_s)
 
 
-def speed_limit(tables: LapTables, kappa_1pm, s_m=None, *, where: str = "track") -> np.ndarray:
+def _positive_root(kk, slope, c):
+    """Positive root of ``kk x^2 - slope x - c = 0`` (kk > 0, c > 0), free of cancellation.
+
+    ``(slope + D) / (2 kk)`` loses every digit where ``slope < 0`` and ``4 kk c << slope^2`` (a near-straight
+    where ay_max falls to 0 at the top of its speed interval); there the same root is ``2 c / (D - slope)``.
+    """
+    d = np.sqrt(slope**2 + 4.0 * kk * c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(slope >= 0, (slope + d) / (2.0 * kk), 2.0 * c / (d - slope))
+
+
+def _too_tight(tables: LapTables, k, s_m, where, i: int):
+    v, a = tables.speed_m_s, tables.ay_max_m_s2
+    s = "" if s_m is None else f" at s = {s_m[i]:.1f} m"
+    return InputFileError(
+        f"corner{s} of radius {1 / k[i]:.2f} m is tighter than the car can turn at "
+        f"any speed: at the envelope's lowest speed {v[0]:.1f} m/s it needs a radius >= "
+        f"{v[0] ** 2 / max(a[0], 1e-9):.2f} m (ay_max {a[0]:.1f} m/s2)",
+        where,
+    )
+
+
+def speed_limit(tables: LapTables, kappa_1pm, s_m=None, *, where: str = "track", banking_rad=None) -> np.ndarray:
     """Largest speed at each point with ay_max(v) >= v^2 |kappa| [m/s] (vectorised).
+
+    With ``banking_rad`` (cross slope, > 0 helps a left turn) the condition is the banked balance of
+    :func:`_banked_limit`.
 
     Raises
     ------
@@ -60,18 +91,13 @@ def speed_limit(tables: LapTables, kappa_1pm, s_m=None, *, where: str = "track")
         A corner tighter than the car can turn at the envelope's lowest speed (message gives the
         distance along the lap and the radius).
     """
+    if banking_rad is not None and np.any(np.asarray(banking_rad) != 0.0):
+        return _banked_limit(tables, kappa_1pm, banking_rad, s_m, where)
     v, a = tables.speed_m_s, tables.ay_max_m_s2
     k = np.abs(np.asarray(kappa_1pm, float))[:, None]
     g = a[None, :] - v[None, :] ** 2 * k
     if np.any(g[:, 0] < 0):
-        i = int(np.argmax(g[:, 0] < 0))
-        s = "" if s_m is None else f" at s = {s_m[i]:.1f} m"
-        raise InputFileError(
-            f"corner{s} of radius {1 / k[i, 0]:.2f} m is tighter than the car can turn at any "
-            f"speed: at the envelope's lowest speed {v[0]:.1f} m/s it needs a radius >= "
-            f"{v[0] ** 2 / a[0]:.2f} m (ay_max {a[0]:.1f} m/s2)",
-            where,
-        )
+        raise _too_tight(tables, k[:, 0], s_m, where, int(np.argmax(g[:, 0] < 0)))
     neg = g < 0
     first = np.where(neg.any(axis=1), np.argmax(neg, axis=1), len(v))
     out = np.full(len(k), tables.top_speed_m_s)
@@ -81,9 +107,39 @@ def speed_limit(tables: LapTables, kappa_1pm, s_m=None, *, where: str = "track")
     kk = k[idx, 0]
     # a0 + (a1 - a0)(x - v0)/(v1 - v0) = kk x^2: kk x^2 - s x - (a0 - s v0) = 0, s = slope
     slope = (a1 - a0) / (v1 - v0)
-    c = a0 - slope * v0
-    out[idx] = (slope + np.sqrt(slope**2 + 4 * kk * c)) / (2 * kk)
+    out[idx] = _positive_root(kk, slope, a0 - slope * v0)
     return np.minimum(out, tables.top_speed_m_s)
+
+
+def _banked_margin(tables: LapTables, v, kappa, banking):
+    """Lateral capacity less demand on a banked road [m/s2] (arrays broadcast).
+
+    In the road plane the tyres must give ``|v^2 kappa cos(b) - g sin(b)|`` (gravity's component
+    down the cross slope takes part of the turn) and press on the road with ``g cos(b) + v^2 kappa
+    sin(b)``; the flat-road limit ay_max(v) is scaled by that normal acceleration over g.
+    """
+    am = np.interp(v, tables.speed_m_s, tables.ay_max_m_s2)
+    kv2 = v * v * kappa
+    return am * (np.cos(banking) + kv2 * np.sin(banking) / G) - np.abs(kv2 * np.cos(banking) - G * np.sin(banking))
+
+
+def _banked_limit(tables: LapTables, kappa_1pm, banking_rad, s_m, where) -> np.ndarray:
+    """:func:`speed_limit` on a banked road: the first sign change of the margin, then bisection [m/s]."""
+    kappa = np.asarray(kappa_1pm, float)[:, None]
+    bank = np.broadcast_to(np.asarray(banking_rad, float), kappa.shape[:1])[:, None]
+    vg = np.linspace(tables.speed_m_s[0], tables.top_speed_m_s, 8 * len(tables.speed_m_s))[None, :]
+    m = _banked_margin(tables, vg, kappa, bank)
+    if np.any(m[:, 0] < 0):
+        raise _too_tight(tables, np.abs(kappa[:, 0]), s_m, where, int(np.argmax(m[:, 0] < 0)))
+    neg = m < 0
+    first = np.where(neg.any(axis=1), np.argmax(neg, axis=1), vg.shape[1] - 1)
+    lo, hi = vg[0, np.maximum(first - 1, 0)], vg[0, first]
+    free = ~neg.any(axis=1)
+    for _ in range(40):  # interval / 2^40
+        mid = 0.5 * (lo + hi)
+        ok = _banked_margin(tables, mid, kappa[:, 0], bank[:, 0]) >= 0
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    return np.where(free, tables.top_speed_m_s, lo)
 
 
 @dataclass(frozen=True)
@@ -133,51 +189,67 @@ def _bilinear(table, vgrid, v, f, dv, nv):
     return (1 - tx) * ((1 - ty) * r0[j] + ty * r0[j + 1]) + tx * ((1 - ty) * r1[j] + ty * r1[j + 1])
 
 
-def _fraction_fn(tables: LapTables):
-    vg = tables.speed_m_s
-    vg0, dv, nv = float(vg[0]), float(vg[1] - vg[0]), len(vg)
-    aym_l = tables.ay_max_m_s2.tolist()
+class _Table:
+    """One envelope's boundary tables as Python lists (the passes run point by point)."""
 
-    def ay_frac(v, kk):
-        """ay / ay_max(v) at speed v on curvature kk (ay_max linear between envelope speeds)."""
-        x = (v - vg0) / dv
+    def __init__(self, tables: LapTables):
+        vg = tables.speed_m_s
+        self.vg = vg
+        self.v0, self.dv, self.nv = float(vg[0]), float(vg[1] - vg[0]), len(vg)
+        self.aym = tables.ay_max_m_s2.tolist()
+        self.up = tables.ax_drive_m_s2.tolist()
+        self.lo = tables.ax_brake_m_s2.tolist()
+
+    def ay_max(self, v):
+        x = (v - self.v0) / self.dv
         if x <= 0:
-            am = aym_l[0]
-        elif x >= nv - 1:
-            am = aym_l[-1]
-        else:
-            i = int(x)
-            am = aym_l[i] + (x - i) * (aym_l[i + 1] - aym_l[i])
-        return min(1.0, v * v * kk / am) if am > 0 else 1.0
-
-    return ay_frac
+            return self.aym[0]
+        if x >= self.nv - 1:
+            return self.aym[-1]
+        i = int(x)
+        return self.aym[i] + (x - i) * (self.aym[i + 1] - self.aym[i])
 
 
-def _forward(tables, ay_frac, k, lim, ds, v0):
-    vg = tables.speed_m_s
-    dv, nv = float(vg[1] - vg[0]), len(vg)
-    up = tables.ax_drive_m_s2.tolist()
-    n = len(k) - 1
+@dataclass(frozen=True)
+class _Road:
+    """Per point of the lap, in lap order: curvature, banking terms, slope term, envelope index."""
+
+    kappa: list  # signed curvature [1/m]
+    cos_b: list  # cos(banking)
+    sin_b: list  # sin(banking)
+    g_slope: list  # g sin(slope) [m/s2]
+    table: list  # index into the tables
+
+
+def _usage(t: _Table, road: _Road, i: int, v: float) -> float:
+    """ay demand over the lateral capacity at point i and speed v (banked balance; 1 at most)."""
+    kv2 = v * v * road.kappa[i]
+    demand = abs(kv2 * road.cos_b[i] - G * road.sin_b[i])
+    cap = t.ay_max(v) * (road.cos_b[i] + kv2 * road.sin_b[i] / G)
+    return min(1.0, demand / cap) if cap > 0 else 1.0
+
+
+def _forward(tabs, road: _Road, lim, ds, v0):
+    n = len(lim) - 1
     out = [0.0] * (n + 1)
     out[0] = v0
     for i in range(n):
         v = out[i]
-        a = _bilinear(up, vg, v, ay_frac(v, k[i]), dv, nv)
-        out[i + 1] = min(math.sqrt(v * v + 2.0 * a * ds), lim[i + 1])
+        t = tabs[road.table[i]]
+        a = _bilinear(t.up, t.vg, v, _usage(t, road, i, v), t.dv, t.nv) - road.g_slope[i]
+        out[i + 1] = min(math.sqrt(max(v * v + 2.0 * a * ds, 0.0)), lim[i + 1])
     return out
 
 
-def _backward(tables, ay_frac, k, lim, ds, v_end):
-    vg = tables.speed_m_s
-    dv, nv = float(vg[1] - vg[0]), len(vg)
-    lo = tables.ax_brake_m_s2.tolist()
-    n = len(k) - 1
+def _backward(tabs, road: _Road, lim, ds, v_end):
+    n = len(lim) - 1
     out = [0.0] * (n + 1)
     out[n] = v_end
     for i in range(n, 0, -1):
         v = out[i]
-        a = _bilinear(lo, vg, v, ay_frac(v, k[i]), dv, nv)
-        out[i - 1] = min(math.sqrt(v * v + 2.0 * a * ds), lim[i - 1])
+        t = tabs[road.table[i]]
+        a = _bilinear(t.lo, t.vg, v, _usage(t, road, i, v), t.dv, t.nv) + road.g_slope[i]
+        out[i - 1] = min(math.sqrt(max(v * v + 2.0 * a * ds, 0.0)), lim[i - 1])
     return out
 
 
@@ -188,68 +260,129 @@ def straight_line_speeds(
     tables = LapTables.from_envelope(envelope)
     n = int(round(length_m / spacing_m))
     ds = length_m / n
-    k = [0.0] * (n + 1)
+    road = _Road([0.0] * (n + 1), [1.0] * (n + 1), [0.0] * (n + 1), [0.0] * (n + 1), [0] * (n + 1))
     lim = [tables.top_speed_m_s] * (n + 1)
-    v = _forward(tables, _fraction_fn(tables), k, lim, ds, start_speed_m_s)
+    v = _forward([_Table(tables)], road, lim, ds, start_speed_m_s)
     return np.arange(n + 1) * ds, np.array(v)
 
 
-def simulate_lap(envelope: GGVEnvelope, track: Track, *, sectors_m=None, shift_speed_m_s=None) -> LapResult:
-    """Quasi-steady flying lap of ``track`` on ``envelope``.
+def _point_tables(envelope, track: Track, sector_envelopes, bounds):
+    """The boundary tables and each point's index into them (one envelope per sector, or one)."""
+    if sector_envelopes is None:
+        return [LapTables.from_envelope(envelope)], np.zeros(len(track.s_m), dtype=int)
+    if len(sector_envelopes) != len(bounds) + 1:
+        raise StageError(f"{len(sector_envelopes)} sector envelopes for {len(bounds) + 1} sectors; expected one each")
+    tables = [LapTables.from_envelope(e) for e in sector_envelopes]
+    return tables, np.searchsorted(np.asarray(bounds, float), track.s_m, side="right")
+
+
+def _sector_bounds(track: Track, sectors_m) -> tuple[float, ...]:
+    if sectors_m is None:
+        return (track.length_m / 3, 2 * track.length_m / 3)
+    bounds = tuple(float(b) for b in sectors_m)
+    if any(not 0 < b < track.length_m for b in bounds) or list(bounds) != sorted(bounds):
+        raise StageError(
+            f"sector boundaries {bounds} m; expected increasing distances inside the lap (0, {track.length_m:.1f}) m"
+        )
+    return bounds
+
+
+def _check_speeds(v, order, track: Track, lim) -> None:
+    """Every speed (lap order) finite and > 0, else an error naming the point by its distance."""
+    bad = ~np.isfinite(v) | (v <= 0.0)
+    if bad.any():
+        i = int(np.argmax(bad))
+        p = int(order[i])
+        slope = float(track.slope_rad[p])
+        raise StageError(
+            f"{track.name}: the lap's speed at s = {track.s_m[p]:.1f} m is {v[i]} m/s (corner speed limit "
+            f"{lim[i]:.2f} m/s, curvature {track.kappa_1pm[p]:.4g} 1/m, slope {np.degrees(slope):.1f} deg): the car "
+            "cannot hold a speed there; expected a positive, finite speed at every point"
+        )
+
+
+def simulate_lap(
+    envelope: GGVEnvelope,
+    track: Track,
+    *,
+    sectors_m=None,
+    shift_speed_m_s=None,
+    standing_start: bool = False,
+    sector_envelopes=None,
+) -> LapResult:
+    """Quasi-steady lap of ``track`` on ``envelope``: a flying lap, or from standstill.
 
     Parameters
     ----------
     envelope : GGVEnvelope
         Built on uniformly spaced speeds (``build_envelope``).
     track : Track
+        Its ``elevation_m`` adds ``-g sin(slope)`` to the longitudinal limits, its ``banking_rad``
+        changes the lateral balance (:func:`_banked_margin`).
     sectors_m : sequence of float, optional
         Sector boundaries (distance from the start line) [m]; default thirds of the lap.
     shift_speed_m_s : array_like, optional
         Upshift speeds [m/s] for the gear trace (``DoubleTrackModel`` shift wheel speeds x rolling
         radius); without them the gear is 0.
+    standing_start : bool
+        Start from 0 m/s at the start line (the lap ends crossing it) instead of a flying lap.
+    sector_envelopes : sequence of GGVEnvelope, optional
+        One envelope per sector (e.g. per-sector grip), used on that sector's points.
+
+    Raises
+    ------
+    InputFileError
+        A corner tighter than the car can turn.
+    StageError
+        A point where the car cannot hold a positive speed (named by its distance).
     """
-    tables = LapTables.from_envelope(envelope)
-    vg = tables.speed_m_s
-    dvs = np.diff(vg)
-    if not np.allclose(dvs, dvs[0], rtol=1e-9):
-        raise StageError("envelope speeds not uniformly spaced; expected build_envelope's grid")
+    bounds = _sector_bounds(track, sectors_m)
+    tables, which = _point_tables(envelope, track, sector_envelopes, bounds)
+    for t in tables:
+        dvs = np.diff(t.speed_m_s)
+        if not np.allclose(dvs, dvs[0], rtol=1e-9):
+            raise StageError("envelope speeds not uniformly spaced; expected build_envelope's grid")
     kappa = track.kappa_1pm
     n = len(kappa)
     ds = track.length_m / n
-    vlim = speed_limit(tables, kappa, track.s_m, where=track.name)
-    start = int(np.argmin(vlim))
-    order = np.r_[start:n, 0:start]
-    k = np.abs(kappa[order]).tolist()
+    bank = np.zeros(n) if track.banking_rad is None else track.banking_rad
+    vlim = np.empty(n)
+    for j, t in enumerate(tables):
+        sel = which == j
+        vlim[sel] = speed_limit(t, kappa[sel], track.s_m[sel], where=track.source or track.name, banking_rad=bank[sel])
+    start = 0 if standing_start else int(np.argmin(vlim))
+    order = np.r_[start:n, 0:start, start]  # the lap in driving order, back to its first point
+    road = _Road(
+        kappa[order].tolist(),
+        np.cos(bank[order]).tolist(),
+        np.sin(bank[order]).tolist(),
+        (G * np.sin(track.slope_rad[order])).tolist(),
+        which[order].tolist(),
+    )
     lim = vlim[order].tolist()
-    lim.append(lim[0])
-    k.append(k[0])
-    ay_frac = _fraction_fn(tables)
-    fwd = _forward(tables, ay_frac, k, lim, ds, lim[0])
-    bwd = _backward(tables, ay_frac, k, lim, ds, lim[-1])
+    tabs = [_Table(t) for t in tables]
+    fwd = _forward(tabs, road, lim, ds, 0.0 if standing_start else lim[0])
+    bwd = _backward(tabs, road, lim, ds, lim[-1])
     v = np.minimum(np.array(fwd), np.array(bwd))
-    if abs(v[0] - v[-1]) > 1e-9 * max(1.0, v[0]):
+    if not standing_start and abs(v[0] - v[-1]) > 1e-9 * max(1.0, v[0]):
         raise StageError(f"lap does not close: start {v[0]:.3f} m/s, end {v[-1]:.3f} m/s")
+    _check_speeds(np.where(np.arange(n + 1) == 0, 1.0, v) if standing_start else v, order, track, lim)
+    return _lap_result(track, v, order[:-1], vlim, ds, bounds, shift_speed_m_s)
+
+
+def _lap_result(track: Track, v, order, vlim, ds, bounds, shift_speed_m_s) -> LapResult:
+    """Times, accelerations and sectors of the speeds ``v`` (lap order, closure last) on the track's points."""
+    n = len(order)
     dt = 2.0 * ds / (v[1:] + v[:-1])
-    # back to the track's own start line
     inv = np.empty(n, dtype=int)
     inv[order] = np.arange(n)
     v_pts = v[:-1][inv]
     dt_pts = dt[inv]  # time from point i to i+1
-    v_next = np.roll(v_pts, -1)
+    v_next = v[1:][inv]
     ax = (v_next**2 - v_pts**2) / (2.0 * ds)
-    ay = v_pts**2 * kappa
+    ay = v_pts**2 * track.kappa_1pm
     t = np.concatenate([[0.0], np.cumsum(dt_pts)[:-1]])
     lap = float(np.sum(dt_pts))
-    bounds: tuple[float, ...]
-    if sectors_m is None:
-        bounds = (track.length_m / 3, 2 * track.length_m / 3)
-    else:
-        bounds = tuple(float(b) for b in sectors_m)
-        if any(not 0 < b < track.length_m for b in bounds) or list(bounds) != sorted(bounds):
-            raise StageError(
-                f"sector boundaries {bounds} m; expected increasing distances inside the lap "
-                f"(0, {track.length_m:.1f}) m"
-            )
     t_at = np.interp(bounds, np.append(track.s_m, track.length_m), np.append(t, lap))
     edges = np.concatenate([[0.0], t_at, [lap]])
     gear = (

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import io
 import os
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,9 @@ TRACK_DEFAULTS = {
 
 CENTRE_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 CURVATURE_COLUMNS = ("s_m", "kappa_1pm")
+#: optional columns of either format: elevation [m] and banking (cross slope; > 0: the road's left edge
+#: lower than its right, which helps a left turn) [rad]
+OPTIONAL_COLUMNS = ("z_m", "banking_rad")
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,12 @@ class Track:
     length_m : float
     smoothing_m : float or None
         Smoothing of the spline (None: curvature given).
+    elevation_m : ndarray, shape (n,), optional
+        Height of each point (``z_m`` column) [m]; None: flat.
+    banking_rad : ndarray, shape (n,), optional
+        Cross slope of the road (``banking_rad`` column; > 0 helps a left turn) [rad]; None: level.
+    source : str, optional
+        The file read (errors name it).
     """
 
     name: str
@@ -66,46 +76,85 @@ class Track:
     y_m: np.ndarray
     length_m: float
     smoothing_m: float | None = None
+    elevation_m: np.ndarray | None = None
+    banking_rad: np.ndarray | None = None
+    source: str | None = None
 
     @property
     def spacing_m(self) -> float:
         return float(self.length_m / len(self.s_m))
 
+    @property
+    def slope_rad(self) -> np.ndarray:
+        """Road slope at each point, ``atan(dz/ds)`` (periodic central difference; > 0 uphill) [rad]."""
+        if self.elevation_m is None:
+            return np.zeros(len(self.s_m))
+        z = self.elevation_m
+        return np.arctan((np.roll(z, -1) - np.roll(z, 1)) / (2.0 * self.spacing_m))
 
-def _read_columns(text: str, where) -> tuple[list[str], np.ndarray]:
-    lines = [ln for ln in text.splitlines() if ln.strip()]
-    header, start = None, 0
-    for i, ln in enumerate(lines):
-        s = ln.strip()
+
+_DECIMAL_COMMA = re.compile(r"\d,\d")
+
+
+def _decimal_comma_hint(line: str) -> str:
+    """A hint for a line written with decimal commas (``;``- or tab-separated), else ''."""
+    if (";" in line or "\t" in line) and _DECIMAL_COMMA.search(line):
+        return (
+            " (it looks like decimal commas: write numbers with a '.' decimal point and separate the "
+            "columns with ',', e.g. 12.5,3.0,5.0,5.0)"
+        )
+    return ""
+
+
+@dataclass(frozen=True)
+class _Columns:
+    """The data of a track CSV: header, one row per point and each row's line in the file (1-based)."""
+
+    header: list[str]
+    data: np.ndarray
+    line: np.ndarray
+
+
+def _read_columns(text: str, where) -> _Columns:
+    """Header and data rows; every line number counts as an editor does (comments, blanks, header)."""
+    header: list[str] | None = None
+    rows: list[list[float]] = []
+    line_no: list[int] = []
+    known = set(CENTRE_COLUMNS + CURVATURE_COLUMNS + OPTIONAL_COLUMNS)
+    for k, raw in enumerate(text.splitlines(), start=1):
+        s = raw.strip()
+        if not s:
+            continue
         if s.startswith("#"):
             cand = [c.strip() for c in s.lstrip("#").split(",")]
-            if set(cand) & set(CENTRE_COLUMNS + CURVATURE_COLUMNS):
+            if header is None and set(cand) & known:
                 header = cand
             continue
         if header is None:
             header = [c.strip() for c in s.split(",")]
-            start = i + 1
-        else:
-            start = i
-        break
-    else:
-        raise InputFileError("no data rows; expected a header and at least 4 points", where)
-    if header is None:
-        raise InputFileError("no header; expected x_m,y_m,w_tr_right_m,w_tr_left_m or s_m,kappa_1pm", where)
-    rows = []
-    for k, ln in enumerate(lines[start:], start=start):
-        if ln.strip().startswith("#"):
+            if not set(header) & known and _decimal_comma_hint(s):
+                raise InputFileError(
+                    f"header {s!r}; expected the columns x_m,y_m,w_tr_right_m,w_tr_left_m (centre line) or "
+                    f"s_m,kappa_1pm (distance/curvature){_decimal_comma_hint(s)}",
+                    where,
+                    line=k,
+                )
             continue
-        parts = [p.strip() for p in ln.split(",")]
+        parts = [p.strip() for p in s.split(",")]
         if len(parts) != len(header):
             raise InputFileError(
-                f"row {k + 1} has {len(parts)} fields; expected {len(header)} ({','.join(header)})", where
+                f"{len(parts)} fields in {s!r}; expected {len(header)} ({','.join(header)}){_decimal_comma_hint(s)}",
+                where,
+                line=k,
             )
         try:
             rows.append([float(p) for p in parts])
         except ValueError:
-            raise InputFileError(f"row {k + 1} = {ln.strip()!r}; expected numbers", where) from None
-    return header, np.array(rows, dtype=float).reshape(-1, len(header))
+            raise InputFileError(f"{s!r}; expected numbers{_decimal_comma_hint(s)}", where, line=k) from None
+        line_no.append(k)
+    if header is None or not rows:
+        raise InputFileError("no data rows; expected a header and at least 4 points", where)
+    return _Columns(header, np.array(rows, dtype=float).reshape(-1, len(header)), np.array(line_no, dtype=int))
 
 
 def _segments_intersect(x, y, where, closed=True):
@@ -208,22 +257,21 @@ def track_from_centre_line(
     return Track(name, s, kappa, np.asarray(px), np.asarray(py), length, smoothing_m)
 
 
-def _track_from_curvature(s, kappa, *, name, spacing_m, where) -> Track:
+def _track_from_curvature(s, kappa, *, name, spacing_m, where, lines=None) -> Track:
     d = TRACK_DEFAULTS
-    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(kappa))):
-        k = int(np.argmax(~(np.isfinite(s) & np.isfinite(kappa))))
-        raise InputFileError(f"NaN or non-finite value at row {k + 1}; expected numbers", where)
+    lines = np.arange(1, len(s) + 1) if lines is None else lines
     if len(s) < 4:
         raise InputFileError(f"{len(s)} rows; expected at least 4", where)
     if s[0] != 0.0:
-        raise InputFileError(f"first s_m = {s[0]}; expected 0", where)
+        raise InputFileError(f"first s_m = {s[0]}; expected 0", where, line=int(lines[0]))
     ds = np.diff(s)
     if np.any(ds <= 0):
         k = int(np.argmax(ds <= 0))
         raise InputFileError(
-            f"s_m not strictly increasing at rows {k + 1}-{k + 2} ({s[k]} m, {s[k + 1]} m): duplicate "
+            f"s_m not strictly increasing at lines {lines[k]}-{lines[k + 1]} ({s[k]} m, {s[k + 1]} m): duplicate "
             "or reversed points; expected increasing distance",
             where,
+            line=int(lines[k + 1]),
         )
     length = float(s[-1])
     heading = np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * ds)])
@@ -244,6 +292,49 @@ def _track_from_curvature(s, kappa, *, name, spacing_m, where) -> Track:
     return Track(name, sg, np.interp(sg, s, kappa), np.interp(sg, s, x), np.interp(sg, s, y), length, None)
 
 
+def _check_rows(cols: _Columns, where, *, centre: bool) -> None:
+    """Non-finite values and repeated consecutive points, each at its line in the file."""
+    bad = ~np.isfinite(cols.data).all(axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        col = cols.header[int(np.argmax(~np.isfinite(cols.data[k])))]
+        raise InputFileError(
+            f"NaN or non-finite value in {col} = {cols.data[k, cols.header.index(col)]}; expected numbers",
+            where,
+            line=int(cols.line[k]),
+        )
+    if not centre:
+        return
+    x, y = cols.data[:, cols.header.index("x_m")], cols.data[:, cols.header.index("y_m")]
+    dup = np.nonzero(np.hypot(np.diff(x), np.diff(y)) < TRACK_DEFAULTS["duplicate_m"])[0]
+    if len(dup):
+        k = int(dup[0])
+        raise InputFileError(
+            f"duplicate points: lines {cols.line[k]} and {cols.line[k + 1]} at ({x[k]:.3f}, {y[k]:.3f}) m; "
+            "expected distinct consecutive points",
+            where,
+            line=int(cols.line[k + 1]),
+        )
+
+
+def _with_profile(track: Track, cols: _Columns, s_rows: np.ndarray, where) -> Track:
+    """The track with the optional ``z_m`` / ``banking_rad`` columns on its grid (rows at ``s_rows`` [m])."""
+    out = {}
+    for col, field in (("z_m", "elevation_m"), ("banking_rad", "banking_rad")):
+        if col not in cols.header:
+            continue
+        vals = cols.data[: len(s_rows), cols.header.index(col)]
+        if col == "banking_rad" and np.any(np.abs(vals) >= np.pi / 4):
+            k = int(np.argmax(np.abs(vals) >= np.pi / 4))
+            raise InputFileError(
+                f"banking_rad = {vals[k]}; expected a cross slope in radians, |banking| < pi/4 (45 deg)",
+                where,
+                line=int(cols.line[k]),
+            )
+        out[field] = np.interp(track.s_m, s_rows, vals, period=track.length_m)
+    return replace(track, **out) if out else track
+
+
 def parse_track(
     text: str, *, name: str = "track", smoothing_m: float | None = None, spacing_m: float | None = None, where=None
 ) -> Track:
@@ -252,27 +343,30 @@ def parse_track(
     Raises
     ------
     InputFileError
-        Missing columns, NaN, duplicate points, an open or self-intersecting line.
+        Missing columns, NaN, duplicate points, an open or self-intersecting line; a row error names
+        its line in the file (1-based, comment and header lines counted).
     """
     where = where or name
-    header, data = _read_columns(text, where)
+    cols = _read_columns(text, where)
+    header, data = cols.header, cols.data
     spacing = TRACK_DEFAULTS["spacing_m"] if spacing_m is None else spacing_m
     if set(CENTRE_COLUMNS[:2]) <= set(header):
         missing = [c for c in CENTRE_COLUMNS if c not in header]
         if missing:
             raise InputFileError(f"columns {header} lack {missing}; expected {','.join(CENTRE_COLUMNS)}", where)
-        return track_from_centre_line(
-            data[:, header.index("x_m")],
-            data[:, header.index("y_m")],
-            name=name,
-            smoothing_m=smoothing_m,
-            spacing_m=spacing,
-            where=where,
-        )
+        _check_rows(cols, where, centre=True)
+        x, y = data[:, header.index("x_m")], data[:, header.index("y_m")]
+        track = track_from_centre_line(x, y, name=name, smoothing_m=smoothing_m, spacing_m=spacing, where=where)
+        chord = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+        closing = float(np.hypot(x[0] - x[-1], y[0] - y[-1]))
+        return _with_profile(track, cols, chord * track.length_m / (chord[-1] + closing), where)
     if set(CURVATURE_COLUMNS) <= set(header):
-        return _track_from_curvature(
-            data[:, header.index("s_m")], data[:, header.index("kappa_1pm")], name=name, spacing_m=spacing, where=where
+        _check_rows(cols, where, centre=False)
+        s = data[:, header.index("s_m")]
+        track = _track_from_curvature(
+            s, data[:, header.index("kappa_1pm")], name=name, spacing_m=spacing, where=where, lines=cols.line
         )
+        return _with_profile(track, cols, s[:-1], where)
     raise InputFileError(
         f"columns {header}; expected {','.join(CENTRE_COLUMNS)} (centre line) or "
         f"{','.join(CURVATURE_COLUMNS)} (distance/curvature)",
@@ -285,7 +379,8 @@ def read_track(path: str | os.PathLike, *, smoothing_m: float | None = None, spa
     p = Path(path)
     if not p.is_file():
         raise InputFileError("track file not found", p)
-    return parse_track(p.read_text(), name=p.stem, smoothing_m=smoothing_m, spacing_m=spacing_m, where=str(p))
+    track = parse_track(p.read_text(), name=p.stem, smoothing_m=smoothing_m, spacing_m=spacing_m, where=str(p))
+    return replace(track, source=str(p))
 
 
 def write_curvature_csv(track: Track) -> str:
