@@ -5,6 +5,8 @@
     carparam diff   RUN_A RUN_B [--json]                                              (= python -m flows.diff)
     carparam watch  DIR... [--state FILE] [--poll S] [--once]                         (= python -m deployments.watch)
     carparam serve  [--car DIR ...] [--out out] [--cron "0 2 * * *"]                  (= python -m deployments.serve)
+    carparam laptime --car DIR --track CSV [--standing-start] [--grip F] [--compare OTHER_OUT] [--prefect]
+                                        lap time of a car's workbook; plain Python, no server (= python -m flows.laptime)
     carparam report [OUT_CAR_DIR]       rewrite out/<car>/report.html from its parameters.json
     carparam check  [DIR]               validate a car folder (every problem at once, the stages that run); exit 0/1
     carparam new-car DIR --xml X [--fmu EXPERIMENT=F ...] [--tir front=T --tir rear=T] [--csv ...] [--force]
@@ -235,6 +237,8 @@ def main(argv=None) -> int:
 
         configure_plain_run()  # before prefect is imported
         from flows.full_car import main as run
+    elif cmd == "laptime":
+        from flows.lap_command import main as run
     elif cmd == "diff":
         from flows.diff import main as run
     elif cmd == "watch":

@@ -1,6 +1,8 @@
-"""Lap outputs beside the workbook: traces (CSV), summary (JSON), speed trace and g-g-v plots (PNG).
+"""Lap outputs beside the workbook: traces (CSV), summary (JSON), speed trace, g-g-v and track maps (PNG).
 
-Everything goes to ``<out>/<car>/laptime/<track>/`` and is written atomically.
+Everything goes to ``<out>/<car>/laptime/<track>/`` and is written atomically. Every number of the
+summary is finite (checked before writing: a non-finite one is an error naming its entry, and the
+JSON is written with ``allow_nan=False``).
 """
 
 from __future__ import annotations
@@ -13,11 +15,51 @@ from pathlib import Path
 import numpy as np
 
 from carparam.atomic import atomic_path, atomic_write_text
+from carparam.errors import StageError
+from carparam.laptime.compare import OtherLap, time_delta
+from carparam.laptime.energy import LapEnergy
 from carparam.laptime.qss import LapResult
 from carparam.laptime.track import Track
 from carparam.model.solvers import GGVEnvelope
 
-__all__ = ["lap_summary", "write_lap_outputs", "plot_speed_trace", "plot_ggv"]
+__all__ = [
+    "lap_summary",
+    "write_lap_outputs",
+    "plot_speed_trace",
+    "plot_ggv",
+    "plot_track_map",
+    "plot_compare",
+    "check_finite",
+]
+
+
+def check_finite(doc, where: str = "summary") -> None:
+    """Raise if any number in ``doc`` (nested dicts/lists) is NaN or infinite, naming its entry."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            check_finite(v, f"{where}.{k}")
+    elif isinstance(doc, (list, tuple)):
+        for i, v in enumerate(doc):
+            check_finite(v, f"{where}[{i}]")
+    elif isinstance(doc, (float, np.floating)) and not np.isfinite(doc):
+        raise StageError(f"{where} = {doc}; expected a finite number (nothing is published with inf or NaN)")
+
+
+def _energy_summary(energy: LapEnergy | None) -> dict:
+    if energy is None:
+        return {}
+    return {
+        "energy": {
+            "traction_work": energy.traction_work_j,
+            "driveline_work": energy.driveline_work_j,
+            "engine_energy": energy.engine_energy_j,
+            "braking_work": energy.braking_work_j,
+            "drivetrain_efficiency": energy.drivetrain_efficiency,
+            "fuel": None,
+            "fuel_note": energy.fuel_note,
+            "units": {k: "J" for k in ("traction_work", "driveline_work", "engine_energy", "braking_work")},
+        }
+    }
 
 
 def lap_summary(lap: LapResult, track: Track, envelope: GGVEnvelope, *, assumptions=(), extra=None) -> dict:
@@ -54,6 +96,22 @@ def lap_summary(lap: LapResult, track: Track, envelope: GGVEnvelope, *, assumpti
     }
 
 
+def _lap_summary_with(lap, track, envelope, *, assumptions, extra, energy, other) -> dict:
+    doc = lap_summary(lap, track, envelope, assumptions=assumptions, extra=extra)
+    doc.update(_energy_summary(energy))
+    if other is not None:
+        delta, _ = time_delta(lap, other, track.length_m)
+        doc["compare"] = {
+            "other": other.label,
+            "other_lap_time": other.lap_time_s,
+            "lap_time_delta": lap.lap_time_s - other.lap_time_s,
+            "largest_gain": float(delta.min()),
+            "largest_loss": float(delta.max()),
+        }
+    check_finite(doc)
+    return doc
+
+
 def _traces_csv(lap: LapResult, track: Track) -> str:
     buf = io.StringIO()
     buf.write("s_m,time_s,speed_m_s,ax_m_s2,ay_m_s2,gear,kappa_1pm,speed_limit_m_s,x_m,y_m\n")
@@ -86,9 +144,14 @@ def _envelope_csv(env: GGVEnvelope) -> str:
     return buf.getvalue()
 
 
+def _layout(fig) -> None:
+    """Fixed margins (a tight layout costs a second draw per figure)."""
+    fig.subplots_adjust(left=0.09, right=0.97, bottom=0.09, top=0.93, hspace=0.1)
+
+
 def _save(fig, path: Path) -> Path:
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=110)
+        fig.savefig(tmp, format="png", dpi=110, pil_kwargs={"compress_level": 1})  # fast to encode
     return path
 
 
@@ -118,7 +181,7 @@ def plot_speed_trace(lap: LapResult, path: str | os.PathLike) -> Path:
     a2.step(lap.s_m, lap.gear, where="post")
     a2.set_ylabel("gear")
     a2.set_xlabel("distance [m]")
-    fig.tight_layout()
+    _layout(fig)
     out = _save(fig, Path(path))
     plt.close(fig)
     return out
@@ -150,21 +213,107 @@ def plot_ggv(env: GGVEnvelope, path: str | os.PathLike, lap: LapResult | None = 
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=7)
     ax.set_title("g-g-v envelope")
-    fig.tight_layout()
+    _layout(fig)
     out = _save(fig, Path(path))
     plt.close(fig)
     return out
 
 
+def plot_track_map(lap: LapResult, track: Track, path: str | os.PathLike, *, by: str = "speed") -> Path:
+    """The track's line coloured by the lap's speed [km/h] (``by="speed"``) or gear (``by="gear"``) (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    x, y = np.append(track.x_m, track.x_m[0]), np.append(track.y_m, track.y_m[0])
+    seg = np.stack([np.column_stack([x[:-1], y[:-1]]), np.column_stack([x[1:], y[1:]])], axis=1)
+    fig, ax = plt.subplots(figsize=(8, 7))
+    if by == "gear":
+        gears = np.unique(lap.gear)
+        cmap = plt.get_cmap("tab10", max(1, len(gears)))
+        lc = LineCollection(list(seg), cmap=cmap, linewidths=3)
+        lc.set_array(lap.gear.astype(float))
+        lc.set_clim(gears.min() - 0.5, gears.max() + 0.5)
+        label = "gear"
+    else:
+        lc = LineCollection(list(seg), cmap="plasma", linewidths=3)
+        lc.set_array(lap.speed_m_s * 3.6)
+        label = "speed [km/h]"
+    ax.add_collection(lc)
+    cb = fig.colorbar(lc, ax=ax, label=label)
+    if by == "gear":
+        cb.set_ticks(np.unique(lap.gear).tolist())
+    ax.plot(x[0], y[0], "ks", ms=6, label="start/finish")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{lap.track}: lap {lap.lap_time_s:.3f} s, coloured by {by}")
+    _layout(fig)
+    out = _save(fig, Path(path))
+    plt.close(fig)
+    return out
+
+
+def plot_compare(lap: LapResult, other: OtherLap, length_m: float, path: str | os.PathLike) -> Path:
+    """Speed of both laps and the time delta (this lap minus the other) over distance (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    delta, v_other = time_delta(lap, other, length_m)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    a1.plot(lap.s_m, lap.speed_m_s * 3.6, label=f"this lap {lap.lap_time_s:.3f} s")
+    a1.plot(lap.s_m, v_other * 3.6, label=f"{other.label} {other.lap_time_s:.3f} s", alpha=0.8)
+    a1.set_ylabel("speed [km/h]")
+    a1.legend(loc="lower right", fontsize=8)
+    a1.set_title(f"{lap.track}: delta {lap.lap_time_s - other.lap_time_s:+.3f} s")
+    a2.plot(lap.s_m, delta, color="k")
+    a2.axhline(0.0, lw=0.6, color="grey")
+    a2.set_ylabel("time delta [s]\n(> 0: this lap behind)")
+    a2.set_xlabel("distance [m]")
+    _layout(fig)
+    out = _save(fig, Path(path))
+    plt.close(fig)
+    return out
+
+
+def _compare_csv(lap: LapResult, other: OtherLap, length_m: float) -> str:
+    delta, v_other = time_delta(lap, other, length_m)
+    buf = io.StringIO()
+    buf.write("s_m,speed_m_s,other_speed_m_s,time_delta_s\n")
+    for row in zip(lap.s_m, lap.speed_m_s, v_other, delta):
+        buf.write("{:.3f},{:.4f},{:.4f},{:.4f}\n".format(*row))
+    return buf.getvalue()
+
+
 def write_lap_outputs(
-    lap: LapResult, track: Track, envelope: GGVEnvelope, out_dir: str | os.PathLike, *, assumptions=(), extra=None
+    lap: LapResult,
+    track: Track,
+    envelope: GGVEnvelope,
+    out_dir: str | os.PathLike,
+    *,
+    assumptions=(),
+    extra=None,
+    energy: LapEnergy | None = None,
+    other: OtherLap | None = None,
 ) -> dict:
-    """Write ``lap.csv``, ``envelope.csv``, ``summary.json``, ``speed_trace.png``, ``ggv.png``.
+    """Write ``lap.csv``, ``envelope.csv``, ``summary.json``, speed trace, g-g-v and track maps (PNG).
+
+    With ``other``: ``compare.csv`` and ``compare.png`` (both laps' speeds, the time delta).
 
     Parameters
     ----------
     out_dir : path
         The car's output folder (beside ``parameters.json``); files go to ``laptime/<track>/``.
+    energy : LapEnergy, optional
+        Energy per lap, in the summary.
+    other : OtherLap, optional
+        A lap to compare with.
 
     Returns
     -------
@@ -173,14 +322,17 @@ def write_lap_outputs(
     """
     folder = Path(out_dir) / "laptime" / track.name
     folder.mkdir(parents=True, exist_ok=True)
+    doc = _lap_summary_with(lap, track, envelope, assumptions=assumptions, extra=extra, energy=energy, other=other)
     paths = {
         "lap": atomic_write_text(folder / "lap.csv", _traces_csv(lap, track)),
         "envelope": atomic_write_text(folder / "envelope.csv", _envelope_csv(envelope)),
-        "summary": atomic_write_text(
-            folder / "summary.json",
-            json.dumps(lap_summary(lap, track, envelope, assumptions=assumptions, extra=extra), indent=2),
-        ),
+        "summary": atomic_write_text(folder / "summary.json", json.dumps(doc, indent=2, allow_nan=False)),
         "speed_trace": plot_speed_trace(lap, folder / "speed_trace.png"),
         "ggv": plot_ggv(envelope, folder / "ggv.png", lap),
+        "track_map_speed": plot_track_map(lap, track, folder / "track_map_speed.png", by="speed"),
+        "track_map_gear": plot_track_map(lap, track, folder / "track_map_gear.png", by="gear"),
     }
+    if other is not None:
+        paths["compare_csv"] = atomic_write_text(folder / "compare.csv", _compare_csv(lap, other, track.length_m))
+        paths["compare"] = plot_compare(lap, other, track.length_m, folder / "compare.png")
     return {k: str(v) for k, v in paths.items()}

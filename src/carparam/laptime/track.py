@@ -96,9 +96,9 @@ class Track:
 _DECIMAL_COMMA = re.compile(r"\d,\d")
 
 
-def _decimal_comma_hint(line: str) -> str:
+def _decimal_comma_hint(line: str, *, header: bool = False) -> str:
     """A hint for a line written with decimal commas (``;``- or tab-separated), else ''."""
-    if (";" in line or "\t" in line) and _DECIMAL_COMMA.search(line):
+    if (";" in line or "\t" in line) and (header or _DECIMAL_COMMA.search(line)):
         return (
             " (it looks like decimal commas: write numbers with a '.' decimal point and separate the "
             "columns with ',', e.g. 12.5,3.0,5.0,5.0)"
@@ -132,10 +132,10 @@ def _read_columns(text: str, where) -> _Columns:
             continue
         if header is None:
             header = [c.strip() for c in s.split(",")]
-            if not set(header) & known and _decimal_comma_hint(s):
+            if not set(header) & known and _decimal_comma_hint(s, header=True):
                 raise InputFileError(
                     f"header {s!r}; expected the columns x_m,y_m,w_tr_right_m,w_tr_left_m (centre line) or "
-                    f"s_m,kappa_1pm (distance/curvature){_decimal_comma_hint(s)}",
+                    f"s_m,kappa_1pm (distance/curvature){_decimal_comma_hint(s, header=True)}",
                     where,
                     line=k,
                 )

@@ -1,0 +1,222 @@
+"""One lap from a car's output folder, as plain Python: track, line, model, envelope (cached), lap, outputs.
+
+:func:`run_laptime` is what ``carparam laptime`` / ``python -m flows.laptime`` run (no Prefect); the
+Prefect flow ``flows/laptime.py:laptime`` calls the same steps as tasks. The order is the user's:
+the track file is read and checked first (its errors come before any model work), then the model,
+the envelope (from the cache of :mod:`carparam.laptime.envelope` when the workbook is unchanged),
+the lap and its outputs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from carparam.errors import InputFileError, StageError
+from carparam.laptime.compare import OtherLap, read_other_lap
+from carparam.laptime.envelope import ENVELOPE_DEFAULTS, CachedEnvelope, cached_envelope
+from carparam.laptime.qss import LapResult, simulate_lap
+from carparam.laptime.track import Track, read_track
+from carparam.model.vehicle import DoubleTrackModel
+
+__all__ = [
+    "LapOptions",
+    "LapRun",
+    "read_lap_track",
+    "line_track",
+    "load_model",
+    "lap_envelopes",
+    "drive_lap",
+    "write_outputs",
+    "run_laptime",
+    "LINES",
+]
+
+#: the lines a lap can run on (:func:`line_track`)
+LINES = ("centre",)
+
+
+@dataclass(frozen=True)
+class LapOptions:
+    """Options of one lap (SI).
+
+    Parameters
+    ----------
+    smoothing_m : float, optional
+        Centre-line smoothing [m] (None: the track reader's default).
+    spacing_m : float
+        Lap grid spacing [m].
+    sectors_m : tuple of float, optional
+        Sector boundaries [m] (None: thirds).
+    n_speeds, n_directions : int
+        Envelope grid.
+    standing_start : bool
+        From 0 m/s at the start line instead of a flying lap.
+    grip_scale : float
+        Tyre friction factor on the whole lap.
+    sector_grip : tuple of float, optional
+        Tyre friction factor per sector (one per sector, times ``grip_scale``).
+    line : str
+        The line the lap runs on (:data:`LINES`).
+    line_margin_m : float, optional
+        Distance a racing line keeps from the track edges [m] (None: the line's default).
+    compare : str, optional
+        Another output folder (or lap folder) whose lap on the same track to overlay.
+    """
+
+    smoothing_m: float | None = None
+    spacing_m: float = 1.0
+    sectors_m: tuple[float, ...] | None = None
+    n_speeds: int = ENVELOPE_DEFAULTS["n_speeds"]
+    n_directions: int = ENVELOPE_DEFAULTS["n_directions"]
+    standing_start: bool = False
+    grip_scale: float = 1.0
+    sector_grip: tuple[float, ...] | None = None
+    line: str = "centre"
+    line_margin_m: float | None = None
+    compare: str | None = None
+
+
+@dataclass(frozen=True)
+class LapRun:
+    """What :func:`run_laptime` did.
+
+    Attributes
+    ----------
+    lap : LapResult
+    track : Track
+        The track the lap ran on (the chosen line).
+    paths : dict
+        Output name -> path.
+    envelope_cache_hits : tuple of bool
+        Per envelope used (one, or one per distinct sector grip): read from the cache.
+    """
+
+    lap: LapResult
+    track: Track
+    paths: dict
+    envelope_cache_hits: tuple[bool, ...] = field(default=())
+
+
+def read_lap_track(path: str | os.PathLike, options: LapOptions) -> Track:
+    """The track file, read and checked (every track error, before any model work)."""
+    n_sectors = 3 if options.sectors_m is None else len(options.sectors_m) + 1
+    if options.sector_grip is not None and len(options.sector_grip) != n_sectors:
+        raise StageError(f"{len(options.sector_grip)} sector grip factors for {n_sectors} sectors; expected one each")
+    return read_track(path, smoothing_m=options.smoothing_m, spacing_m=options.spacing_m)
+
+
+def line_track(track: Track, line: str = "centre", *, margin_m: float | None = None, envelope=None) -> Track:
+    """The track as the lap drives it: the centre line, or a racing line inside the track widths.
+
+    This is where a racing line plugs in: it turns the centre-line ``track`` into the line's
+    ``Track`` (curvature and positions of the line), given ``margin_m`` [m] from the edges and,
+    for a minimum-time line, the car's ``envelope``.
+    """
+    if line == "centre":
+        return track
+    raise StageError(f"line {line!r}; expected one of {', '.join(LINES)}")
+
+
+def load_model(folder: str | os.PathLike) -> DoubleTrackModel:
+    """The simplified model from the workbook in ``folder``."""
+    from carparam.model.parameters import read_model_parameters
+
+    return DoubleTrackModel(read_model_parameters(folder))
+
+
+def lap_envelopes(model: DoubleTrackModel, folder, options: LapOptions) -> list[CachedEnvelope]:
+    """The envelopes the lap needs: one at ``grip_scale``, or one per sector with ``sector_grip``."""
+    scales = (
+        [options.grip_scale] if options.sector_grip is None else [options.grip_scale * g for g in options.sector_grip]
+    )
+    built: dict[float, CachedEnvelope] = {}
+    out = []
+    for g in scales:
+        if g not in built:
+            built[g] = cached_envelope(
+                model, folder, n_speeds=options.n_speeds, n_directions=options.n_directions, grip_scale=g
+            )
+        out.append(built[g])
+    return out
+
+
+def drive_lap(envelopes: list[CachedEnvelope], track: Track, model: DoubleTrackModel, options: LapOptions) -> LapResult:
+    """The QSS lap on ``track`` with the envelopes of :func:`lap_envelopes`."""
+    p = model.params
+    return simulate_lap(
+        envelopes[0].envelope,
+        track,
+        sectors_m=options.sectors_m,
+        shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
+        standing_start=options.standing_start,
+        sector_envelopes=None if options.sector_grip is None else [e.envelope for e in envelopes],
+    )
+
+
+def _file_sha256(path: str | None) -> str | None:
+    return None if path is None else hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def read_compare(options: LapOptions, track: Track) -> OtherLap | None:
+    """The lap of ``options.compare`` on the same track (refused if it is on another), or None."""
+    if options.compare is None:
+        return None
+    return read_other_lap(
+        options.compare, track=track.name, length_m=track.length_m, track_sha256=_file_sha256(track.source)
+    )
+
+
+def write_outputs(lap, track, envelopes, model, folder, options: LapOptions, other: OtherLap | None) -> dict:
+    """The lap's files beside the workbook (``carparam.laptime.outputs``), energy included."""
+    from carparam.laptime.energy import lap_energy, workbook_drivetrain_efficiency
+    from carparam.laptime.outputs import write_lap_outputs
+
+    energy = lap_energy(model, lap, drivetrain_efficiency=workbook_drivetrain_efficiency(folder))
+    extra = {
+        "track_file": track.source,
+        "track_sha256": _file_sha256(track.source),
+        "line": options.line,
+        "standing_start": options.standing_start,
+        "grip_scale": options.grip_scale,
+        "sector_grip": None if options.sector_grip is None else list(options.sector_grip),
+        "elevation": track.elevation_m is not None,
+        "banking": track.banking_rad is not None,
+        "envelope_cache": [str(e.path) for e in envelopes],
+        "options": {k: getattr(model.options, k) for k in model.options.__dataclass_fields__},
+    }
+    return write_lap_outputs(
+        lap,
+        track,
+        envelopes[0].envelope,
+        folder,
+        assumptions=model.params.assumptions,
+        extra=extra,
+        energy=energy,
+        other=other,
+    )
+
+
+def run_laptime(folder: str | os.PathLike, track_path: str | os.PathLike, options: LapOptions = LapOptions()) -> LapRun:
+    """One lap of the car whose workbook is in ``folder`` on the track file ``track_path``.
+
+    Raises
+    ------
+    InputFileError
+        Bad track file (first), missing workbook files, a ``--compare`` folder on another track.
+    StageError
+        Bad options, a point where the car cannot hold a speed.
+    """
+    folder = Path(folder)
+    if not (folder / "parameters.json").is_file():
+        raise InputFileError("no parameters.json; expected a car output folder", folder)
+    centre = read_lap_track(track_path, options)
+    other = read_compare(options, centre)
+    model = load_model(folder)
+    envelopes = lap_envelopes(model, folder, options)
+    track = line_track(centre, options.line, margin_m=options.line_margin_m, envelope=envelopes[0].envelope)
+    lap = drive_lap(envelopes, track, model, options)
+    paths = write_outputs(lap, track, envelopes, model, folder, options, other)
+    return LapRun(lap, track, paths, tuple(e.hit for e in envelopes))

@@ -1,0 +1,106 @@
+"""The plain lap pipeline on a synthetic workbook folder: envelope cache, --compare, outputs."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+from synthetic_car import synthetic_doc, synthetic_network
+
+from carparam.errors import InputFileError
+from carparam.laptime.pipeline import LapOptions, run_laptime
+
+TRACK = "data/tracks/carparam_park.csv"
+FAST = LapOptions(spacing_m=5.0, n_speeds=12, n_directions=24)
+
+
+@pytest.fixture()
+def workbook(tmp_path):
+    folder = tmp_path / "out" / "synthetic"
+    folder.mkdir(parents=True)
+    doc = synthetic_doc()
+    doc["stages"]["engine"]["drivetrain_efficiency"] = {"value": 0.92, "unit": "1"}
+    (folder / "parameters.json").write_text(json.dumps(doc))
+    synthetic_network().save(folder / "aero_nn.json")
+    return folder
+
+
+def _sha(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_second_call_reads_the_envelope_from_the_cache(workbook):
+    first = run_laptime(workbook, TRACK, FAST)
+    cache = sorted((workbook / "laptime" / "envelope-cache").glob("*.npz"))
+    assert first.envelope_cache_hits == (False,) and len(cache) == 1
+    stamp, digest = cache[0].stat().st_mtime_ns, _sha(cache[0])
+    second = run_laptime(workbook, TRACK, FAST)
+    assert second.envelope_cache_hits == (True,)
+    assert sorted((workbook / "laptime" / "envelope-cache").glob("*.npz")) == cache
+    assert cache[0].stat().st_mtime_ns == stamp and _sha(cache[0]) == digest  # not rebuilt, not rewritten
+    assert second.lap.lap_time_s == first.lap.lap_time_s
+    # a changed workbook (content, not path) is a new key: rebuilt
+    doc = json.loads((workbook / "parameters.json").read_text())
+    doc["stages"]["static"]["total_mass"]["value"] = 620.0
+    (workbook / "parameters.json").write_text(json.dumps(doc))
+    third = run_laptime(workbook, TRACK, FAST)
+    assert third.envelope_cache_hits == (False,) and third.lap.lap_time_s > first.lap.lap_time_s
+    assert len(list((workbook / "laptime" / "envelope-cache").glob("*.npz"))) == 2
+
+
+def test_summary_has_energy_maps_and_only_finite_numbers(workbook):
+    run = run_laptime(workbook, TRACK, FAST)
+    text = (workbook / "laptime" / "carparam_park" / "summary.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    summary = json.loads(text)
+    e = summary["energy"]
+    assert e["traction_work"] > 0 and e["engine_energy"] == pytest.approx(e["driveline_work"] / 0.92, rel=1e-12)
+    assert e["fuel"] is None and "no fuel-consumption map" in e["fuel_note"]
+    for name in ("track_map_speed", "track_map_gear", "speed_trace", "ggv"):
+        assert (workbook / "laptime" / "carparam_park" / f"{name}.png").stat().st_size > 1000, name
+    assert run.paths["summary"].endswith("summary.json")
+
+
+def test_compare_overlays_the_same_track_and_gives_the_delta(workbook, tmp_path):
+    run_laptime(workbook, TRACK, FAST)
+    import shutil
+
+    before = tmp_path / "before"
+    shutil.copytree(workbook, before)
+    doc = json.loads((workbook / "parameters.json").read_text())
+    doc["stages"]["static"]["total_mass"]["value"] = 640.0  # the "setup change": heavier
+    (workbook / "parameters.json").write_text(json.dumps(doc))
+    after = run_laptime(workbook, TRACK, LapOptions(**{**FAST.__dict__, "compare": str(before)}))
+    summary = json.loads((workbook / "laptime" / "carparam_park" / "summary.json").read_text())
+    old = json.loads((before / "laptime" / "carparam_park" / "summary.json").read_text())
+    assert summary["compare"]["lap_time_delta"] == pytest.approx(after.lap.lap_time_s - old["lap_time"], abs=1e-12)
+    assert summary["compare"]["lap_time_delta"] > 0  # heavier: slower
+    delta = np.genfromtxt(workbook / "laptime" / "carparam_park" / "compare.csv", delimiter=",", names=True)
+    assert delta["time_delta_s"][0] == 0.0 and delta["time_delta_s"][-1] > 0
+    assert (workbook / "laptime" / "carparam_park" / "compare.png").stat().st_size > 1000
+
+
+def test_compare_with_a_lap_on_another_track_is_refused(workbook, tmp_path):
+    other_track = tmp_path / "other_circuit.csv"
+    th = 2 * np.pi * np.arange(300) / 300
+    rows = [f"{150 * np.cos(t):.4f},{150 * np.sin(t):.4f},6,6" for t in th]
+    other_track.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + "\n".join(rows) + "\n")
+    run_laptime(workbook, other_track, FAST)
+    with pytest.raises(InputFileError, match=r"--compare: its laps are on 'other_circuit', not on 'carparam_park'"):
+        run_laptime(workbook, TRACK, LapOptions(**{**FAST.__dict__, "compare": str(workbook)}))
+    lap_folder = workbook / "laptime" / "other_circuit"
+    with pytest.raises(InputFileError, match=r"--compare: its lap is on track 'other_circuit' \(\d+\.\d m\), this one"):
+        run_laptime(workbook, TRACK, LapOptions(**{**FAST.__dict__, "compare": str(lap_folder)}))
+
+
+def test_track_errors_come_before_any_model_work(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n0,0,5,5\n1;5,0,5,5\n")
+    # the folder has no workbook files beyond parameters.json: a model read would fail differently
+    folder = tmp_path / "car"
+    folder.mkdir()
+    (folder / "parameters.json").write_text("{}")
+    with pytest.raises(InputFileError, match=rf"^{bad}:3: "):
+        run_laptime(folder, bad, FAST)
