@@ -1,14 +1,25 @@
-"""Benchmark of the lap-time model: g-g-v envelope build, one QSS lap, point mass vs double track.
+"""Benchmark of the lap-time model: envelope build, one QSS lap, point mass vs double track; the command.
 
 Run: ``.venv/bin/python bench/bench_laptime.py [--workbook out/f3-ref] [--track data/tracks/carparam_park.csv]``.
 The workbook is a full-car output folder (parameters.json + aero_nn.json). Prints a table; all
 figures come from this one run on this machine, so their ratios are comparable.
+
+Second table: the whole command (``python -m flows.laptime``, a fresh process: Python start, imports,
+track, model, envelope, lap, every output file) on a 7 km circuit (the shipped layout scaled x1.32,
+1 m grid), cold (the envelope cache emptied first) and with the cached envelope, alternating
+``--repeat`` times, on a copy of the workbook folder (the original's cache is not touched).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
+import shutil
+import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,10 +40,62 @@ def best_of(fn, repeat=3):
     return min(times), out
 
 
+def seven_km_csv() -> str:
+    """The shipped layout with every fixed straight and radius x1.32 (about 7.0 km), 5 m points."""
+    from carparam.laptime.layout import CARPARAM_PARK, centre_line_csv
+
+    k = 1.32
+    segs = tuple(
+        (s[0], s[1] if s[1] == "closing" else s[1] * k) if s[0] == "straight" else ("arc", s[1] * k, s[2])
+        for s in CARPARAM_PARK
+    )
+    return centre_line_csv(segs, step_m=5.0)
+
+
+def command_times(workbook: Path, repeat: int) -> list[tuple[str, float, str]]:
+    """Wall time of ``python -m flows.laptime`` cold vs with a cached envelope, alternating (fresh processes)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
+    env.pop("PREFECT_API_URL", None)
+    with tempfile.TemporaryDirectory() as tmp:
+        car = Path(tmp) / "car"
+        car.mkdir()
+        for name in ("parameters.json", "aero_nn.json", "parameters.xlsx"):
+            if (workbook / name).is_file():
+                shutil.copyfile(workbook / name, car / name)
+        track = Path(tmp) / "seven_km.csv"
+        track.write_text(seven_km_csv())
+        cmd = [sys.executable, "-m", "flows.laptime", "--car", str(car), "--track", str(track), "--spacing", "1"]
+        times: dict[str, list[float]] = {"cold": [], "cached": []}
+        cpu: dict[str, list[float]] = {"cold": [], "cached": []}
+        last = ""
+        for _ in range(repeat):
+            for kind in ("cold", "cached"):
+                if kind == "cold":
+                    shutil.rmtree(car / "laptime" / "envelope-cache", ignore_errors=True)
+                r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                t0 = time.perf_counter()
+                proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=900)
+                times[kind].append(time.perf_counter() - t0)
+                r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpu[kind].append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"the command failed: {proc.stderr[-2000:]}")
+                last = proc.stdout.splitlines()[0]
+    return [
+        (
+            f"command, {k} envelope (median of {repeat})",
+            statistics.median(v),
+            f"min {min(v):.2f} s; CPU (user + sys) median {statistics.median(cpu[k]):.2f} s",
+        )
+        for k, v in times.items()
+    ] + [("last output", float("nan"), last)]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workbook", default=str(REPO / "out" / "f3-ref"), help="full-car output folder")
     ap.add_argument("--track", default=str(REPO / "data" / "tracks" / "carparam_park.csv"))
+    ap.add_argument("--repeat", type=int, default=3, help="command runs per kind (default: %(default)s)")
     args = ap.parse_args(argv)
     if not (Path(args.workbook) / "parameters.json").is_file():
         print(
@@ -67,6 +130,15 @@ def main(argv=None) -> int:
         f"({(lap.lap_time_s / lap_pm.lap_time_s - 1) * 100:+.2f} %)"
     )
     print(f"goal: one lap under 1 s once the envelope exists: {'met' if t_lap < 1.0 else 'MISSED'} ({t_lap:.3f} s)")
+    cmd_rows = command_times(Path(args.workbook), args.repeat)
+    print(f"\n{'command (7 km circuit, 1 m grid)':42s} {'time [s]':>10s}  note")
+    for name, t, note in cmd_rows:
+        print(f"{name:42s} {t:10.2f}  {note}" if t == t else f"{name:42s} {'':10s}  {note}")
+    cold, cached = cmd_rows[0][1], cmd_rows[1][1]
+    print(
+        f"cold / cached: {cold / cached:.2f}; goal under 3 s with a cached envelope: "
+        f"{'met' if cached < 3.0 else 'MISSED'} ({cached:.2f} s wall at load average {os.getloadavg()[0]:.1f})"
+    )
     return 0
 
 

@@ -128,7 +128,7 @@ def _traces_csv(lap: LapResult, track: Track) -> str:
         track.y_m,
     ):
         buf.write(
-            "{:.3f},{:.4f},{:.4f},{:.4f},{:.4f},{:d},{:.6e},{:.4f},{:.3f},{:.3f}\n".format(
+            "{:.3f},{:.6f},{:.4f},{:.4f},{:.4f},{:d},{:.6e},{:.4f},{:.3f},{:.3f}\n".format(
                 *row[:5], int(row[5]), *row[6:]
             )
         )
@@ -144,6 +144,26 @@ def _envelope_csv(env: GGVEnvelope) -> str:
     return buf.getvalue()
 
 
+_MAP_SEGMENTS = 1500  # most segments a track map draws
+
+
+def _figure(nrows: int = 1, ncols: int = 1, **kw):
+    """A figure and its axes on the Agg canvas, without pyplot (its import and backend set-up cost)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=kw.pop("figsize", None))
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def _cmap(name: str, n: int | None = None):
+    import matplotlib
+
+    cmap = matplotlib.colormaps[name]
+    return cmap if n is None else cmap.resampled(n)
+
+
 def _layout(fig) -> None:
     """Fixed margins (a tight layout costs a second draw per figure)."""
     fig.subplots_adjust(left=0.09, right=0.97, bottom=0.09, top=0.93, hspace=0.1)
@@ -157,12 +177,8 @@ def _save(fig, path: Path) -> Path:
 
 def plot_speed_trace(lap: LapResult, path: str | os.PathLike) -> Path:
     """Speed and gear over distance, sector boundaries marked (PNG)."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    fig, (a1, a2) = _figure(2, 1, figsize=(10, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     a1.plot(lap.s_m, lap.speed_m_s * 3.6, label="speed")
     a1.plot(
         lap.s_m,
@@ -183,19 +199,14 @@ def plot_speed_trace(lap: LapResult, path: str | os.PathLike) -> Path:
     a2.set_xlabel("distance [m]")
     _layout(fig)
     out = _save(fig, Path(path))
-    plt.close(fig)
     return out
 
 
 def plot_ggv(env: GGVEnvelope, path: str | os.PathLike, lap: LapResult | None = None) -> Path:
     """The g-g diagram at each envelope speed (and the lap's points) (PNG)."""
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 7))
-    cmap = plt.get_cmap("viridis")
+    fig, ax = _figure(figsize=(7, 7))
+    cmap = _cmap("viridis")
     for i, v in enumerate(env.speed_m_s):
         c = cmap(i / max(1, len(env.speed_m_s) - 1))
         ax.plot(
@@ -215,31 +226,28 @@ def plot_ggv(env: GGVEnvelope, path: str | os.PathLike, lap: LapResult | None = 
     ax.set_title("g-g-v envelope")
     _layout(fig)
     out = _save(fig, Path(path))
-    plt.close(fig)
     return out
 
 
 def plot_track_map(lap: LapResult, track: Track, path: str | os.PathLike, *, by: str = "speed") -> Path:
     """The track's line coloured by the lap's speed [km/h] (``by="speed"``) or gear (``by="gear"``) (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
-    x, y = np.append(track.x_m, track.x_m[0]), np.append(track.y_m, track.y_m[0])
+    step = max(1, len(track.s_m) // _MAP_SEGMENTS)  # a map of a few thousand pixels: fewer segments
+    x, y = np.append(track.x_m[::step], track.x_m[0]), np.append(track.y_m[::step], track.y_m[0])
     seg = np.stack([np.column_stack([x[:-1], y[:-1]]), np.column_stack([x[1:], y[1:]])], axis=1)
-    fig, ax = plt.subplots(figsize=(8, 7))
+    speed, gear = lap.speed_m_s[::step], lap.gear[::step]
+    fig, ax = _figure(figsize=(8, 7))
     if by == "gear":
         gears = np.unique(lap.gear)
-        cmap = plt.get_cmap("tab10", max(1, len(gears)))
+        cmap = _cmap("tab10", max(1, len(gears)))
         lc = LineCollection(list(seg), cmap=cmap, linewidths=3)
-        lc.set_array(lap.gear.astype(float))
+        lc.set_array(gear.astype(float))
         lc.set_clim(gears.min() - 0.5, gears.max() + 0.5)
         label = "gear"
     else:
         lc = LineCollection(list(seg), cmap="plasma", linewidths=3)
-        lc.set_array(lap.speed_m_s * 3.6)
+        lc.set_array(speed * 3.6)
         label = "speed [km/h]"
     ax.add_collection(lc)
     cb = fig.colorbar(lc, ax=ax, label=label)
@@ -254,19 +262,14 @@ def plot_track_map(lap: LapResult, track: Track, path: str | os.PathLike, *, by:
     ax.set_title(f"{lap.track}: lap {lap.lap_time_s:.3f} s, coloured by {by}")
     _layout(fig)
     out = _save(fig, Path(path))
-    plt.close(fig)
     return out
 
 
 def plot_compare(lap: LapResult, other: OtherLap, length_m: float, path: str | os.PathLike) -> Path:
     """Speed of both laps and the time delta (this lap minus the other) over distance (PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     delta, v_other = time_delta(lap, other, length_m)
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    fig, (a1, a2) = _figure(2, 1, figsize=(10, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     a1.plot(lap.s_m, lap.speed_m_s * 3.6, label=f"this lap {lap.lap_time_s:.3f} s")
     a1.plot(lap.s_m, v_other * 3.6, label=f"{other.label} {other.lap_time_s:.3f} s", alpha=0.8)
     a1.set_ylabel("speed [km/h]")
@@ -278,7 +281,6 @@ def plot_compare(lap: LapResult, other: OtherLap, length_m: float, path: str | o
     a2.set_xlabel("distance [m]")
     _layout(fig)
     out = _save(fig, Path(path))
-    plt.close(fig)
     return out
 
 
