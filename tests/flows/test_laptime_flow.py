@@ -58,6 +58,18 @@ def test_laptime_missing_parameter_exits_with_one_message(tmp_path):
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("carparam: error: ")
 
 
+def test_bad_track_is_one_line_with_file_and_line_before_any_model_work(tmp_path):
+    bad = tmp_path / "comma.csv"
+    bad.write_text("# exported with a German locale\n# x_m,y_m,w_tr_right_m,w_tr_left_m\n12,5;3,0;5,0;5,0\n")
+    folder = tmp_path / "no-model"
+    folder.mkdir()
+    (folder / "parameters.json").write_text("{}")  # reading a model from it would fail otherwise
+    proc = _run("laptime", "--car", str(folder), "--track", str(bad), module="carparam.command")
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert proc.stderr.startswith(f"carparam: error: {bad}:3: 5 fields in '12,5;3,0;5,0;5,0'")
+    assert "decimal commas" in proc.stderr and proc.stderr.count("\n") == 1
+
+
 def test_plain_command_imports_neither_prefect_nor_torch(tmp_path):
     folder = _workbook(tmp_path / "out" / "synthetic")
     code = (

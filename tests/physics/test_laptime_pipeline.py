@@ -104,3 +104,12 @@ def test_track_errors_come_before_any_model_work(tmp_path):
     (folder / "parameters.json").write_text("{}")
     with pytest.raises(InputFileError, match=rf"^{bad}:3: "):
         run_laptime(folder, bad, FAST)
+
+
+def test_bad_lap_options_are_one_error_listing_each():
+    from carparam.errors import StageError
+
+    with pytest.raises(StageError, match=r"2 sector grip factors for 3 sectors; .*grip factor 0\.0; expected a factor"):
+        LapOptions(grip_scale=0.0, sector_grip=(1.0, 0.9))
+    with pytest.raises(StageError, match=r"line 'racing'; expected one of centre"):
+        LapOptions(line="racing")

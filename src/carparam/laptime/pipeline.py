@@ -10,6 +10,7 @@ the lap and its outputs.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,6 +79,21 @@ class LapOptions:
     line_margin_m: float | None = None
     compare: str | None = None
 
+    def __post_init__(self):
+        problems = []
+        if not self.spacing_m > 0:
+            problems.append(f"spacing {self.spacing_m} m; expected > 0")
+        n_sectors = 3 if self.sectors_m is None else len(self.sectors_m) + 1
+        if self.sector_grip is not None and len(self.sector_grip) != n_sectors:
+            problems.append(f"{len(self.sector_grip)} sector grip factors for {n_sectors} sectors; expected one each")
+        for g in (self.grip_scale, *(self.sector_grip or ())):
+            if not (math.isfinite(g) and 0.0 < g <= 3.0):
+                problems.append(f"grip factor {g}; expected a factor in (0, 3] on the tyres' friction")
+        if self.line not in LINES:
+            problems.append(f"line {self.line!r}; expected one of {', '.join(LINES)}")
+        if problems:
+            raise StageError("lap options: " + "; ".join(problems))
+
 
 @dataclass(frozen=True)
 class LapRun:
@@ -102,9 +118,6 @@ class LapRun:
 
 def read_lap_track(path: str | os.PathLike, options: LapOptions) -> Track:
     """The track file, read and checked (every track error, before any model work)."""
-    n_sectors = 3 if options.sectors_m is None else len(options.sectors_m) + 1
-    if options.sector_grip is not None and len(options.sector_grip) != n_sectors:
-        raise StageError(f"{len(options.sector_grip)} sector grip factors for {n_sectors} sectors; expected one each")
     return read_track(path, smoothing_m=options.smoothing_m, spacing_m=options.spacing_m)
 
 
