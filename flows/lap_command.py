@@ -21,7 +21,12 @@ import sys
 import urllib.request
 from pathlib import Path
 
-from carparam.errors import CarparamError, InputFileError
+# the lap's matrix products are small (thousands x 5 @ 5 x 100): BLAS threads only contend for the cores
+# (measured: the energy step's state solve 1.2 s CPU with OpenBLAS threads, 0.04 s with one); set before
+# numpy is first imported, a value the user set is kept
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from carparam.errors import CarparamError, InputFileError  # noqa: E402
 
 __all__ = ["main", "resolve_output_folder", "PrefectServerUnavailable", "prefect_server_url"]
 

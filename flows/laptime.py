@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 if __name__ == "__main__":  # `python -m flows.laptime`: the plain command; Prefect is not imported
-    from flows.lap_command import main as _main
+    from flows.lap_command import main as _main  # first: it sets the BLAS threads before numpy loads
 
     sys.exit(_main(prog="python -m flows.laptime"))
 
