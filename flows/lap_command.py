@@ -7,9 +7,10 @@
 
 By default the lap runs as plain Python (``carparam.laptime.pipeline.run_laptime``): no Prefect
 import, no server. ``--prefect`` runs the Prefect flow ``flows/laptime.py:laptime`` instead, on a
-running server (``PREFECT_API_URL``, else this project's server on ``$PREFECT_PORT`` or 4200); with
-no server answering it stops with one line saying which address was tried and how to start one: it
-never waits on a server's start-up. Nothing here imports Prefect.
+running server (``PREFECT_API_URL``, else this project's server on ``$PREFECT_PORT`` or 4200, refused
+when the server there is not this project's); with no server answering it stops with one line saying
+which address was tried and how to start one: it never waits on a server's start-up. Nothing here
+imports Prefect.
 """
 
 from __future__ import annotations
@@ -112,6 +113,12 @@ def _require_server(url: str) -> None:
 def _run_prefect(args, options) -> dict:
     url = prefect_server_url()
     _require_server(url)
+    if not os.environ.get("PREFECT_API_URL"):  # the default address: only this project's server
+        from deployments.server import foreign_message, is_ours
+
+        port = int(url.rsplit(":", 1)[1].split("/")[0])
+        if not is_ours(port):
+            raise PrefectServerUnavailable(f"--prefect: {foreign_message(port)}")
     os.environ["PREFECT_API_URL"] = url
     from dataclasses import asdict
 

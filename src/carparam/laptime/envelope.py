@@ -11,7 +11,7 @@ atomically; ``key`` is the sha256 (first 24 hex) of the workbook files the model
 (``parameters.json``, ``aero_nn.json``, ``parameters.xlsx``: their bytes, not their paths), the
 envelope grid, the grip scale, the model options and brake pressure, and carparam's code version.
 A second lap of the same car reads it instead of rebuilding it; any change of those inputs is a new
-key (a new build).
+key (a new build). The newest ``ENVELOPE_DEFAULTS["keep_entries"]`` entries are kept.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ ENVELOPE_DEFAULTS: dict[str, Any] = {
     "n_directions": 36,
     "cache_folder": "laptime/envelope-cache",  # under the car's output folder
     "workbook_files": ("parameters.json", "aero_nn.json", "parameters.xlsx"),
+    "keep_entries": 16,  # newest cache entries kept per car (older ones removed when one is written)
 }
 
 
@@ -158,4 +159,12 @@ def cached_envelope(
             return CachedEnvelope(env, path, True)
     env = build_envelope(grip_scaled_model(model, grip_scale), n_speeds=n_speeds, n_directions=n_directions)
     _save(env, path)
+    _prune(path.parent, keep=ENVELOPE_DEFAULTS["keep_entries"])
     return CachedEnvelope(env, path, False)
+
+
+def _prune(folder: Path, *, keep: int) -> None:
+    """Remove all but the ``keep`` newest entries (by modification time) of the cache folder."""
+    entries = sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime_ns, reverse=True)
+    for old in entries[keep:]:
+        old.unlink(missing_ok=True)
