@@ -272,3 +272,16 @@ def test_corner_too_tight_names_the_file(tmp_path, flat_envelope):
 def test_banking_in_degrees_is_refused():
     with pytest.raises(InputFileError, match=r"^t\.csv:2: banking_rad = 12\.0; expected a cross slope in radians"):
         parse_track(circle_curvature_csv(50.0, banking=12.0), where="t.csv")
+
+
+def test_elevation_of_a_centre_line_file_is_read_along_the_distance():
+    radius, n = 200.0, 360
+    th = 2 * np.pi * np.arange(n) / n
+    rows = [f"{radius * math.cos(t):.6f},{radius * math.sin(t):.6f},5,5,{10 * math.sin(t):.6f}" for t in th]
+    track = parse_track("# x_m,y_m,w_tr_right_m,w_tr_left_m,z_m\n" + "\n".join(rows), name="hill")
+    phase = track.s_m / track.length_m * 2 * np.pi
+    assert_allclose(track.elevation_m, 10 * np.sin(phase), atol=1e-3)
+    # slope: dz/ds = 10 cos(phase) / R; z is linear between the file's points h = 3.5 m apart, so the
+    # slope is the chord's, within z'' h / 2 = 10 / R^2 x 1.75 m = 4.4e-4 of the tangent's
+    assert_allclose(np.tan(track.slope_rad), 10 * np.cos(phase) / radius, atol=4.4e-4)
+    assert track.banking_rad is None

@@ -113,3 +113,16 @@ def test_bad_lap_options_are_one_error_listing_each():
         LapOptions(grip_scale=0.0, sector_grip=(1.0, 0.9))
     with pytest.raises(StageError, match=r"line 'racing'; expected one of centre"):
         LapOptions(line="racing")
+
+
+def test_cache_keeps_its_newest_entries(tmp_path):
+    import os
+
+    from carparam.laptime.envelope import _prune
+
+    for i in range(4):
+        f = tmp_path / f"e{i}.npz"
+        f.write_bytes(b"x")
+        os.utime(f, ns=(10**18 + i, 10**18 + i))
+    _prune(tmp_path, keep=2)
+    assert sorted(p.name for p in tmp_path.glob("*.npz")) == ["e2.npz", "e3.npz"]
