@@ -109,7 +109,7 @@ def laptime(
     other = _compare(options, centre)
     model = _model(folder)
     envs = _envelopes(model, folder, options)
-    trk = _line(centre, line, margin_m=line_margin_m, envelope=envs[0].envelope)
+    trk = _line(centre, line, margin_m=line_margin_m, envelope=envs[0].envelope, params=model.params)
     lap = _lap(envs, trk, model, options)
     paths = _write(lap, trk, envs, model, folder, options, other)
     logger.info(

@@ -121,12 +121,15 @@ def read_lap_track(path: str | os.PathLike, options: LapOptions) -> Track:
     return read_track(path, smoothing_m=options.smoothing_m, spacing_m=options.spacing_m)
 
 
-def line_track(track: Track, line: str = "centre", *, margin_m: float | None = None, envelope=None) -> Track:
+def line_track(
+    track: Track, line: str = "centre", *, margin_m: float | None = None, envelope=None, params=None
+) -> Track:
     """The track as the lap drives it: the centre line, or a racing line inside the track widths.
 
     This is where a racing line plugs in: it turns the centre-line ``track`` into the line's
-    ``Track`` (curvature and positions of the line), given ``margin_m`` [m] from the edges and,
-    for a minimum-time line, the car's ``envelope``.
+    ``Track`` (curvature and positions of the line), ``margin_m`` [m] from the edges (None: a
+    default from the car's ``params``, e.g. its half track plus a safety margin) and, for a
+    minimum-time line, the car's ``envelope``.
     """
     if line == "centre":
         return track
@@ -229,7 +232,9 @@ def run_laptime(folder: str | os.PathLike, track_path: str | os.PathLike, option
     other = read_compare(options, centre)
     model = load_model(folder)
     envelopes = lap_envelopes(model, folder, options)
-    track = line_track(centre, options.line, margin_m=options.line_margin_m, envelope=envelopes[0].envelope)
+    track = line_track(
+        centre, options.line, margin_m=options.line_margin_m, envelope=envelopes[0].envelope, params=model.params
+    )
     lap = drive_lap(envelopes, track, model, options)
     paths = write_outputs(lap, track, envelopes, model, folder, options, other)
     return LapRun(lap, track, paths, tuple(e.hit for e in envelopes))
