@@ -148,7 +148,7 @@ def test_corner_tighter_than_the_car_can_turn(envelope):
     track = parse_track(text, name="tiny", spacing_m=0.1)
     with pytest.raises(
         InputFileError,
-        match=r"tiny: corner at s = 0\.0 m of radius 1\.00 m is tighter than the car "
+        match=r"tiny:2: corner at s = 0\.0 m of radius 1\.00 m is tighter than the car "
         r"can turn at any speed: at the envelope's lowest speed 5\.0 m/s",
     ):
         simulate_lap(envelope, track)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -259,14 +260,23 @@ def test_row_errors_name_the_line_as_an_editor_counts_it():
         parse_track(text, where="t.csv")
 
 
-def test_corner_too_tight_names_the_file(tmp_path, flat_envelope):
+def test_corner_too_tight_names_the_file_line_and_radius_as_read(tmp_path, flat_envelope):
+    # a centre line around a 1 m radius, 0.1 m apart: the car needs about 1.7 m at 5 m/s; the message gives
+    # the curvature estimate's radius and the one the file's points lie on
     f = tmp_path / "tiny.csv"
-    s = np.linspace(0, 2 * np.pi, 61)
-    f.write_text("s_m,kappa_1pm\n" + "\n".join(f"{x:.6f},1.0" for x in s))
+    th = 2 * np.pi * np.arange(63) / 63
+    rows = [f"{math.cos(t):.6f},{math.sin(t):.6f},2,2" for t in th]
+    f.write_text("# a roundabout\n# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + "\n".join(rows) + "\n")
     from carparam.laptime.track import read_track
 
-    with pytest.raises(InputFileError, match=rf"^{f}: corner at s = 0\.0 m of radius 1\.00 m is tighter"):
+    with pytest.raises(InputFileError) as err:
         simulate_lap(flat_envelope, read_track(f, spacing_m=0.1))
+    assert re.match(
+        rf"^{re.escape(str(f))}:(\d+): corner at s = \d+\.\d m of radius \d+\.\d\d m is tighter than the car can turn .*"
+        r"; the file's points there \(line \1\) lie on a circle of radius 1\.00 m$",
+        str(err.value),
+    ), str(err.value)
+    assert 3 <= err.value.line <= 65
 
 
 def test_banking_in_degrees_is_refused():

@@ -29,7 +29,7 @@ from carparam.laptime.track import Track
 from carparam.model.solvers import GGVEnvelope
 from carparam.model.vehicle import G
 
-__all__ = ["LapResult", "simulate_lap", "speed_limit", "LapTables", "straight_line_speeds"]
+__all__ = ["LapResult", "simulate_lap", "speed_limit", "LapTables", "straight_line_speeds", "CornerTooTight"]
 
 _N_FRACTION = 41  # ay / ay_max grid of the boundary tables
 
@@ -68,14 +68,23 @@ def _positive_root(kk, slope, c):
         return np.where(slope >= 0, (slope + d) / (2.0 * kk), 2.0 * c / (d - slope))
 
 
+class CornerTooTight(InputFileError):
+    """A corner tighter than the car can turn at any speed; ``index`` is the point's index."""
+
+    def __init__(self, message: str, path=None, *, index: int):
+        super().__init__(message, path)
+        self.index = index
+
+
 def _too_tight(tables: LapTables, k, s_m, where, i: int):
     v, a = tables.speed_m_s, tables.ay_max_m_s2
     s = "" if s_m is None else f" at s = {s_m[i]:.1f} m"
-    return InputFileError(
+    return CornerTooTight(
         f"corner{s} of radius {1 / k[i]:.2f} m is tighter than the car can turn at "
         f"any speed: at the envelope's lowest speed {v[0]:.1f} m/s it needs a radius >= "
         f"{v[0] ** 2 / max(a[0], 1e-9):.2f} m (ay_max {a[0]:.1f} m/s2)",
         where,
+        index=i,
     )
 
 
@@ -287,6 +296,19 @@ def _sector_bounds(track: Track, sectors_m) -> tuple[float, ...]:
     return bounds
 
 
+def _as_read(exc: CornerTooTight, track: Track, i: int) -> InputFileError:
+    """The error with the file's own points at that distance: their line and the radius they lie on."""
+    if track.point_line is None or track.point_radius_m is None:
+        return exc
+    r = float(track.point_radius_m[i])
+    radius = "a straight" if not np.isfinite(r) else f"a circle of radius {r:.2f} m"
+    return InputFileError(
+        f"{exc.detail}; the file's points there (line {int(track.point_line[i])}) lie on {radius}",
+        exc.path,
+        line=int(track.point_line[i]),
+    )
+
+
 def _check_speeds(v, order, track: Track, lim) -> None:
     """Every speed (lap order) finite and > 0, else an error naming the point by its distance."""
     bad = ~np.isfinite(v) | (v <= 0.0)
@@ -349,7 +371,12 @@ def simulate_lap(
     vlim = np.empty(n)
     for j, t in enumerate(tables):
         sel = which == j
-        vlim[sel] = speed_limit(t, kappa[sel], track.s_m[sel], where=track.source or track.name, banking_rad=bank[sel])
+        try:
+            vlim[sel] = speed_limit(
+                t, kappa[sel], track.s_m[sel], where=track.source or track.name, banking_rad=bank[sel]
+            )
+        except CornerTooTight as exc:
+            raise _as_read(exc, track, int(np.nonzero(sel)[0][exc.index])) from None
     start = 0 if standing_start else int(np.argmin(vlim))
     order = np.r_[start:n, 0:start, start]  # the lap in driving order, back to its first point
     road = _Road(

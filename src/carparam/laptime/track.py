@@ -67,6 +67,11 @@ class Track:
         Cross slope of the road (``banking_rad`` column; > 0 helps a left turn) [rad]; None: level.
     source : str, optional
         The file read (errors name it).
+    point_line : ndarray of int, shape (n,), optional
+        Line in the file of the point nearest each grid point (1-based).
+    point_radius_m : ndarray, shape (n,), optional
+        Radius as read there [m]: of the circle through the file's three points around it
+        (centre-line files) or ``1 / |kappa_1pm|`` of the row (curvature files); inf on a straight.
     """
 
     name: str
@@ -79,6 +84,8 @@ class Track:
     elevation_m: np.ndarray | None = None
     banking_rad: np.ndarray | None = None
     source: str | None = None
+    point_line: np.ndarray | None = None
+    point_radius_m: np.ndarray | None = None
 
     @property
     def spacing_m(self) -> float:
@@ -317,9 +324,23 @@ def _check_rows(cols: _Columns, where, *, centre: bool) -> None:
         )
 
 
-def _with_profile(track: Track, cols: _Columns, s_rows: np.ndarray, where) -> Track:
-    """The track with the optional ``z_m`` / ``banking_rad`` columns on its grid (rows at ``s_rows`` [m])."""
-    out = {}
+def _three_point_radius(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Radius of the circle through each point and its two neighbours on the closed line [m] (inf: straight)."""
+    ax, ay = np.roll(x, 1) - x, np.roll(y, 1) - y
+    bx, by = np.roll(x, -1) - x, np.roll(y, -1) - y
+    cross = np.abs(ax * by - ay * bx)  # twice the triangle's area
+    sides = np.hypot(ax, ay) * np.hypot(bx, by) * np.hypot(bx - ax, by - ay)
+    with np.errstate(divide="ignore"):
+        return np.where(cross > 1e-12 * sides ** (2 / 3), sides / np.maximum(2.0 * cross, 1e-300), np.inf)
+
+
+def _with_profile(track: Track, cols: _Columns, s_rows: np.ndarray, radius_rows: np.ndarray, where) -> Track:
+    """The track with what the file says at each grid point: optional ``z_m`` / ``banking_rad``, the
+    nearest row's line and radius as read (rows at distances ``s_rows`` [m])."""
+    nearest = np.searchsorted(s_rows, track.s_m, side="right") - 1
+    up = np.minimum(nearest + 1, len(s_rows) - 1)
+    nearest = np.where(np.abs(s_rows[up] - track.s_m) < np.abs(track.s_m - s_rows[nearest]), up, nearest)
+    out = {"point_line": cols.line[nearest], "point_radius_m": radius_rows[nearest]}
     for col, field in (("z_m", "elevation_m"), ("banking_rad", "banking_rad")):
         if col not in cols.header:
             continue
@@ -332,7 +353,7 @@ def _with_profile(track: Track, cols: _Columns, s_rows: np.ndarray, where) -> Tr
                 line=int(cols.line[k]),
             )
         out[field] = np.interp(track.s_m, s_rows, vals, period=track.length_m)
-    return replace(track, **out) if out else track
+    return replace(track, **out)
 
 
 def parse_track(
@@ -359,14 +380,17 @@ def parse_track(
         track = track_from_centre_line(x, y, name=name, smoothing_m=smoothing_m, spacing_m=spacing, where=where)
         chord = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
         closing = float(np.hypot(x[0] - x[-1], y[0] - y[-1]))
-        return _with_profile(track, cols, chord * track.length_m / (chord[-1] + closing), where)
+        s_rows = chord * track.length_m / (chord[-1] + closing)
+        return _with_profile(track, cols, s_rows, _three_point_radius(x, y), where)
     if set(CURVATURE_COLUMNS) <= set(header):
         _check_rows(cols, where, centre=False)
         s = data[:, header.index("s_m")]
         track = _track_from_curvature(
             s, data[:, header.index("kappa_1pm")], name=name, spacing_m=spacing, where=where, lines=cols.line
         )
-        return _with_profile(track, cols, s[:-1], where)
+        kappa = np.abs(data[:-1, header.index("kappa_1pm")])
+        with np.errstate(divide="ignore"):
+            return _with_profile(track, cols, s[:-1], np.where(kappa > 0, 1.0 / kappa, np.inf), where)
     raise InputFileError(
         f"columns {header}; expected {','.join(CENTRE_COLUMNS)} (centre line) or "
         f"{','.join(CURVATURE_COLUMNS)} (distance/curvature)",
