@@ -22,6 +22,7 @@ import os
 import re
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -340,7 +341,7 @@ def _with_profile(track: Track, cols: _Columns, s_rows: np.ndarray, radius_rows:
     nearest = np.searchsorted(s_rows, track.s_m, side="right") - 1
     up = np.minimum(nearest + 1, len(s_rows) - 1)
     nearest = np.where(np.abs(s_rows[up] - track.s_m) < np.abs(track.s_m - s_rows[nearest]), up, nearest)
-    out = {"point_line": cols.line[nearest], "point_radius_m": radius_rows[nearest]}
+    out: dict[str, Any] = {"point_line": cols.line[nearest], "point_radius_m": radius_rows[nearest]}
     for col, field in (("z_m", "elevation_m"), ("banking_rad", "banking_rad")):
         if col not in cols.header:
             continue
