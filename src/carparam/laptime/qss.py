@@ -82,7 +82,9 @@ def speed_limit(tables: LapTables, kappa_1pm, s_m=None, *, where: str = "track")
     # a0 + (a1 - a0)(x - v0)/(v1 - v0) = kk x^2: kk x^2 - s x - (a0 - s v0) = 0, s = slope
     slope = (a1 - a0) / (v1 - v0)
     c = a0 - slope * v0
-    out[idx] = (slope + np.sqrt(slope**2 + 4 * kk * c)) / (2 * kk)
+    root = np.sqrt(slope**2 + 4 * kk * c)
+    # the larger root without cancellation: (slope + root) / (2 kk) = 2 c / (root - slope)
+    out[idx] = np.where(slope > 0, (slope + root) / (2 * kk), 2 * c / np.maximum(root - slope, 1e-300))
     return np.minimum(out, tables.top_speed_m_s)
 
 

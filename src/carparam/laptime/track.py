@@ -5,9 +5,9 @@ header):
 
 * centre line ``x_m,y_m,w_tr_right_m,w_tr_left_m`` (the TUMFTM racetrack-database format): points
   along the centre line [m], first point not repeated (a last point equal to the first is accepted
-  as the closure). The curvature comes from a periodic cubic smoothing spline through the points
-  (``scipy.interpolate.splprep``, ``per=1``) with ``s = n * smoothing_m**2``: ``smoothing_m`` is the
-  RMS distance the spline may keep from the points [m] (0: interpolating);
+  as the closure). Heading and curvature come from a fit of the chords' directions with a penalty
+  on the curvature's jumps (:mod:`carparam.laptime.curvature`): ``smoothing_m`` is the survey noise
+  of the points (their standard deviation about the true line) [m];
 * distance/curvature ``s_m,kappa_1pm``: distance from the start [m], strictly increasing from 0,
   curvature [1/m] (left turn +); the last row is the closure (its ``s_m`` the lap length, its
   curvature the first row's). Checked for closure by integrating heading and position.
@@ -25,12 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from carparam.errors import InputFileError
+from carparam.laptime.curvature import centre_line_positions, fit_centre_line
 
 __all__ = ["Track", "read_track", "parse_track", "track_from_centre_line", "TRACK_DEFAULTS"]
 
 TRACK_DEFAULTS = {
     "spacing_m": 1.0,  # output grid [m]
-    "smoothing_m": 0.5,  # RMS deviation the spline may keep from the centre-line points [m]
+    "smoothing_m": 0.05,  # survey noise of the centre-line points (standard deviation) [m]
     "closure_gap_factor": 3.0,  # a closing gap above this x median spacing: an open line
     "heading_tolerance_rad": 0.05,  # distance/curvature files: |total heading - 2 pi|
     "position_tolerance_m": 5.0,  # distance/curvature files: integrated closing gap
@@ -56,7 +57,9 @@ class Track:
         Positions (from the file or integrated) [m].
     length_m : float
     smoothing_m : float or None
-        Smoothing of the spline (None: curvature given).
+        Survey noise the curvature fit assumed [m] (None: curvature given).
+    width_right_m, width_left_m : ndarray, shape (n,), or None
+        Track half-widths right and left of the line [m] (None: the file has none).
     """
 
     name: str
@@ -66,6 +69,8 @@ class Track:
     y_m: np.ndarray
     length_m: float
     smoothing_m: float | None = None
+    width_right_m: np.ndarray | None = None
+    width_left_m: np.ndarray | None = None
 
     @property
     def spacing_m(self) -> float:
@@ -144,9 +149,21 @@ def _segments_intersect(x, y, where, closed=True):
 
 
 def track_from_centre_line(
-    x, y, *, name: str = "track", smoothing_m: float | None = None, spacing_m: float | None = None, where=None
+    x,
+    y,
+    *,
+    name: str = "track",
+    smoothing_m: float | None = None,
+    spacing_m: float | None = None,
+    where=None,
+    width_right_m=None,
+    width_left_m=None,
 ) -> Track:
     """Build a :class:`Track` from centre-line points (closed, first point not repeated) [m].
+
+    Heading and curvature come from :func:`carparam.laptime.curvature.fit_centre_line` with the
+    survey noise ``smoothing_m`` [m]; positions are the fitted line's; the widths [m] (per point,
+    optional) are interpolated along it.
 
     Raises
     ------
@@ -154,8 +171,6 @@ def track_from_centre_line(
         NaN, fewer than 4 points, duplicate consecutive points, an open line (closing gap above
         ``closure_gap_factor`` x the median spacing), a self-intersecting line.
     """
-    from scipy.interpolate import splev, splprep
-
     d = TRACK_DEFAULTS
     smoothing_m = d["smoothing_m"] if smoothing_m is None else float(smoothing_m)
     spacing_m = d["spacing_m"] if spacing_m is None else float(spacing_m)
@@ -168,6 +183,8 @@ def track_from_centre_line(
         raise InputFileError(f"NaN or non-finite coordinate at row {int(np.argmax(bad)) + 1}; expected numbers", where)
     if len(x) >= 2 and np.hypot(x[-1] - x[0], y[-1] - y[0]) < d["duplicate_m"]:
         x, y = x[:-1], y[:-1]  # closure point repeated
+        width_right_m = None if width_right_m is None else width_right_m[:-1]
+        width_left_m = None if width_left_m is None else width_left_m[:-1]
     if len(x) < 4:
         raise InputFileError(f"{len(x)} points; expected at least 4", where)
     seg = np.hypot(np.diff(x), np.diff(y))
@@ -189,23 +206,18 @@ def track_from_centre_line(
             where,
         )
     _segments_intersect(x, y, where)
-    xc, yc = np.append(x, x[0]), np.append(y, y[0])
-    u = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(xc), np.diff(yc)))])
-    tck, _ = splprep([xc, yc], u=u, per=1, k=3, s=len(x) * smoothing_m**2, quiet=2)
-    # arc length of the spline, then a uniform grid in arc length
-    ud = np.linspace(0.0, u[-1], max(20 * len(x), 20000) + 1)
-    dx, dy = splev(ud, tck, der=1)
-    speed = np.hypot(dx, dy)
-    arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(ud))])
-    length = float(arc[-1])
+    fit = fit_centre_line(x, y, noise_m=smoothing_m)
+    length = fit.length_m
     n = max(4, int(round(length / spacing_m)))
     s = np.arange(n) * (length / n)
-    us = np.interp(s, arc, ud)
-    px, py = splev(us, tck)
-    d1x, d1y = splev(us, tck, der=1)
-    d2x, d2y = splev(us, tck, der=2)
-    kappa = (d1x * d2y - d1y * d2x) / (d1x**2 + d1y**2) ** 1.5
-    return Track(name, s, kappa, np.asarray(px), np.asarray(py), length, smoothing_m)
+    kappa = fit.curvature(s)
+    px, py = centre_line_positions(fit, x, y, s)
+    widths = {}
+    if width_right_m is not None and width_left_m is not None:
+        for key, w in (("width_right_m", width_right_m), ("width_left_m", width_left_m)):
+            w = np.asarray(w, float)[: len(fit.point_s_m)]
+            widths[key] = np.interp(s, fit.point_s_m, w, period=length)
+    return Track(name, s, kappa, np.asarray(px), np.asarray(py), length, smoothing_m, **widths)
 
 
 def _track_from_curvature(s, kappa, *, name, spacing_m, where) -> Track:
@@ -268,6 +280,8 @@ def parse_track(
             smoothing_m=smoothing_m,
             spacing_m=spacing,
             where=where,
+            width_right_m=data[:, header.index("w_tr_right_m")],
+            width_left_m=data[:, header.index("w_tr_left_m")],
         )
     if set(CURVATURE_COLUMNS) <= set(header):
         return _track_from_curvature(
