@@ -193,8 +193,11 @@ static double overall_ratio(const ModelInstance *m, int gear) {
     return m->r[VR_gear_ratio + gear - 1] * R(final_drive) * R(primary_ratio);
 }
 
+/* shift phases: 1 open, 2 gap, 3 close of an upshift; 4, 5, 6 the same of a downshift */
+static int shift_step(int phase) { return phase > 3 ? phase - 3 : phase; }
+
 static double shift_clutch(const ModelInstance *m, int phase, double tp) {
-    switch (phase) {
+    switch (shift_step(phase)) {
     case 1: return clamp(1.0 - tp / R(shift_open_time), 0.0, 1.0);
     case 2: return 0.0;
     case 3: return clamp(tp / R(shift_close_time), 0.0, 1.0);
@@ -351,7 +354,7 @@ static void evaluate(const ModelInstance *m, const Car *c, const double *y, cons
         e->thr = thr_in * u_tc;
     } else if (mode == 1) {
         double thr = thr_in;
-        if (md->phase == 1 || md->phase == 2) thr = 0.0;
+        if (shift_step(md->phase) == 1 || shift_step(md->phase) == 2) thr = 0.0;
         if (md->launch) thr = clamp(0.5 + (R(launch_rpm) - rpm) / 500.0, 0.0, 1.0);
         else thr *= u_tc;
         thr *= clamp((R(rev_limit_rpm) + 100.0 - rpm) / 100.0, 0.0, 1.0);
@@ -589,6 +592,23 @@ static void update_modes(ModelInstance *m, const Car *c, double *y, Modes *md) {
         md->phase = 3; md->tp = 0.0;
     } else if (md->phase == 3 && md->tp >= R(shift_close_time)) {
         md->phase = 0; md->tp = 0.0;
+    } else if (md->phase == 0 && !md->launch && md->gear > 1 && R(downshift_enabled) > 0.5) {
+        /* downshift where the lower gear's engine speed falls below its upshift speed less the
+           hysteresis: the upshift speeds are the wheel-torque crossings, so this keeps the gear of
+           the largest wheel torque on the way down too */
+        double wd = 0.5 * (y[S_W + 2] + y[S_W + 3]);
+        double lower = overall_ratio(m, md->gear - 1) * wd;
+        if (lower < m->r[VR_upshift_rpm + md->gear - 2] * RPM * (1.0 - R(downshift_hysteresis))) {
+            md->phase = 4; md->tp = 0.0;
+        }
+    } else if (md->phase == 4 && md->tp >= R(shift_open_time)) {
+        /* gear change with the clutch open; the engine is matched to the new gear (an auto-blip) */
+        md->phase = 5; md->tp = 0.0; md->gear -= 1; md->locked = 0;
+        y[S_WE] = overall_ratio(m, md->gear) * 0.5 * (y[S_W + 2] + y[S_W + 3]);
+    } else if (md->phase == 5 && md->tp >= R(shift_gap_time)) {
+        md->phase = 6; md->tp = 0.0;
+    } else if (md->phase == 6 && md->tp >= R(shift_close_time)) {
+        md->phase = 0; md->tp = 0.0;
     }
     Eval e;
     if (md->locked) {
@@ -598,7 +618,7 @@ static void update_modes(ModelInstance *m, const Car *c, double *y, Modes *md) {
 }
 
 static void try_lock(ModelInstance *m, const Car *c, double *y, Modes *md, double slip_sign) {
-    if ((int)(R(driveline_mode) + 0.5) != 1 || md->locked || md->phase == 2) return;
+    if ((int)(R(driveline_mode) + 0.5) != 1 || md->locked || shift_step(md->phase) == 2) return;
     double N = overall_ratio(m, md->gear);
     double wd = 0.5 * (y[S_W + 2] + y[S_W + 3]);
     double slip = y[S_WE] - N * wd;

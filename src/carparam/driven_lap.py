@@ -1,0 +1,966 @@
+"""The full vehicle on the lap: a driver model drives the vehicle-dynamics FMU along a target lap.
+
+The target is a path with a speed profile vs distance (:class:`DrivenPath`: line ``x, y``, heading,
+curvature, speed and acceleration on a uniform distance grid), usually the simplified model's QSS
+lap (:func:`path_from_lap`). The FMU runs in co-simulation (FMI 2.0, one instance reused, a lean
+``doStep`` loop); its inputs ``throttle``, ``brake_pressure`` and ``steering_wheel_angle`` are set
+every communication step ``dt`` from the driver below (docs/consistency.md, "Driven lap").
+
+Lateral: preview steering on the path. ``s`` is the vehicle's projection on the path, ``e_y`` its
+lateral offset (left +). The look-ahead distance grows with speed, ``L_d = max(L_min, T_p v)``; the
+pure-pursuit curvature to the path point ``P(s + L_d)``, seen from the vehicle's CoG along its
+course (yaw + body slip: the direction it moves in) at ``(x_v, y_v)``, is ``k_pp = 2 y_v / (x_v^2 + y_v^2)``. For a vehicle exactly on the path the
+same construction gives ``k_pp0`` (small errors: ``k_pp - k_pp0 = -2 e_y / L_d^2 - 2 e_psi / L_d``,
+gains that fall with speed). The curvature command adds the path's curvature ahead as feed-forward::
+
+    k_cmd = k(s + v T_ff) + (k_pp - k_pp0)
+    I_k  <- I_k + K_i (k_cmd - a_n / v^2) dt      (held at the steering stop or past the front peak slip)
+    steering-wheel angle = SW(v, v^2 k_cmd) + L I_k / g_sw
+
+``SW(v, a)`` is the vehicle's own steady-state steering-wheel angle at speed ``v`` and path-normal
+acceleration ``a`` (:class:`SteerMap`, from the reference manoeuvres' steady cornering; without
+it ``L k_cmd / g_sw``, Ackermann). ``a_n / v^2`` is the curvature the vehicle's CoG runs on, so
+``I_k`` supplies what the feed-forward misses (transients, the combined slip of a braking or
+driving corner).
+``L`` is the FMU's wheelbase, ``g_sw`` the road-wheel steer per steering-wheel angle, measured on
+the FMU at the start (one probe step from a saved state).
+
+Longitudinal: speed tracking by feed-forward from the target acceleration plus PI on the speed
+error, read at the distance ``s + v T_lon``::
+
+    u = u_ff + K_p (v_t - v) + I_v,   I_v <- I_v + K_i,v (v_t - v) dt  (held while u is saturated)
+    u_ff = 1 (a_t > a_eps: the QSS lap accelerates at its traction limit), a_t / a_brake (a_t < -a_eps), else 0
+    throttle = clip(u, 0, 1),   brake pressure = clip(-u, 0, 1) p_max f_abs
+
+``a_brake`` is the target's largest deceleration, ``p_max`` the car's brake pressure range; a
+wheel slipping beyond ``lock_slip_ratio`` lowers ``f_abs`` (the driver modulates as an ABS does,
+the model's brakes are ideal ABS). Downshifts are the FMU's own (``downshift_enabled``).
+
+Where the full vehicle cannot hold the target (path error above ``path_error_limit_m``, body slip
+above ``body_slip_limit_rad``, or the steer at its stop for ``steer_saturated_time_s``) the driver
+lowers its target over the corner it is in (or the last one it left) by ``speed_step``, rebuilds the
+braking into and the drive out of it on the target's own acceleration limits, and retries from the
+last saved FMU state before the new braking point. The result is the full vehicle's own lap at the
+target or below it. Without lowering (``lower_target = False``) a violation stops the run with the
+distance and the path error; a corner lowered below ``speed_factor_min`` stops it with the
+distance of the corner.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from carparam.errors import FmuError, InputFileError, StageError
+from carparam.fmu.mapping import ExperimentMapping
+from carparam.stage import StageOptions
+from carparam.units import from_si, to_si
+
+__all__ = [
+    "DriverOptions",
+    "DrivenPath",
+    "DrivenLap",
+    "DriverLostPath",
+    "SteerMap",
+    "path_from_lap",
+    "circle_path",
+    "straight_path",
+    "target_profile",
+    "drive_path",
+    "drive_path_isolated",
+    "SIGNALS",
+    "CONTROLS",
+]
+
+#: Semantic signals the driver reads every step (mapping ``[signals]``).
+SIGNALS = (
+    "x_position",
+    "y_position",
+    "yaw_angle",
+    "vx",
+    "vy",
+    "speed",
+    "ax",
+    "ay",
+    "body_slip",
+    "steer_fl",
+    "steer_fr",
+    "steer_saturated",
+    "gear",
+    "kappa_fl",
+    "kappa_fr",
+    "kappa_rl",
+    "kappa_rr",
+    "wheel_x_front",
+    "wheel_x_rear",
+    "alpha_fl",
+    "alpha_fr",
+)
+#: Semantic inputs (mapping ``[inputs]``) the driver sets every step.
+CONTROLS = ("throttle", "brake_pressure", "steering_wheel_angle")
+#: Curvature above which a point belongs to a corner [1/m]; corners closer than CORNER_GAP_M merge.
+CORNER_CURVATURE_1PM = 1.0 / 1000.0
+CORNER_GAP_M = 30.0
+#: Target acceleration below which the speed feed-forward is 0 [m/s2].
+FEED_FORWARD_DEADBAND_M_S2 = 0.3
+_DRIVELINE_ENGINE = 1.0
+
+
+class DriverOptions(StageOptions):
+    """Driver model of the driven lap (car.toml ``[options.reference_lap]``), SI."""
+
+    track: str | None = Field(None, description="track CSV, relative to the car folder (the stage runs when given)")
+    preview_time_s: float = Field(0.8, gt=0, description="look-ahead time T_p of the pure-pursuit point [s]")
+    lookahead_min_m: float = Field(5.0, gt=0, description="shortest look-ahead distance L_min [m]")
+    curvature_preview_time_s: float = Field(0.1, ge=0, description="preview T_ff of the curvature feed-forward [s]")
+    curvature_gain_per_s: float = Field(1.0, ge=0, description="integral gain K_i of the curvature loop [1/s]")
+    speed_preview_time_s: float = Field(0.15, ge=0, description="preview T_lon of the speed target [s]")
+    speed_kp_per_m_s: float = Field(0.5, gt=0, description="speed PI proportional gain [1 per m/s]")
+    speed_ki_per_m: float = Field(0.5, ge=0, description="speed PI integral gain [1 per m]")
+    path_error_limit_m: float = Field(1.0, gt=0, description="largest lateral path error before lowering [m]")
+    body_slip_limit_rad: float = Field(0.15, gt=0, description="largest body slip before lowering [rad]")
+    steer_saturated_time_s: float = Field(0.3, gt=0, description="time at the steering stop before lowering [s]")
+    start_grace_time_s: float = Field(
+        2.0,
+        ge=0,
+        description="the checks start after this time, once the vehicle is within half the path error limit "
+        "(the FMU starts with the steer at 0) [s]",
+    )
+    lower_target: bool = Field(True, description="lower the target where the vehicle cannot hold it (else stop)")
+    speed_step: float = Field(
+        0.0025, gt=0, lt=0.5, description="fraction of the corner's target speed lowered per retry"
+    )
+    speed_factor_min: float = Field(0.5, gt=0, lt=1, description="lowest fraction of the target speed tried")
+    checkpoint_spacing_m: float = Field(25.0, gt=0, description="distance between saved FMU states [m]")
+    lock_slip_ratio: float = Field(0.15, gt=0, description="wheel slip ratio the driver's braking keeps below [1]")
+    brake_pressure_max_bar: float | None = Field(
+        None, gt=0, description="brake line pressure at full pedal [bar]; default [options.braking] max_pressure_bar"
+    )
+    traction_control_slip_target: float = Field(0.08, gt=0, lt=1, description="the car's traction control [1]")
+    laps: int = Field(1, ge=1, description="laps driven (closed paths); the last one is the result")
+    stop_time_factor: float = Field(3.0, gt=1, description="stop after this x the target's time (a stuck run) [1]")
+
+    @classmethod
+    def from_dict(cls, options: dict, path=None) -> DriverOptions:
+        """:meth:`from_table` for ``[options.reference_lap]``."""
+        return cls.from_table(options, stage="reference_lap", path=path)
+
+
+@dataclass(frozen=True)
+class DrivenPath:
+    """A target line and speed profile on a uniform distance grid (SI).
+
+    Attributes
+    ----------
+    name : str
+    s_m, x_m, y_m, heading_rad, kappa_1pm, speed_m_s, ax_m_s2 : ndarray
+        Distance, position, heading (unwrapped), curvature (left +), target speed and acceleration.
+    length_m : float
+        Path length (a closed path's lap length).
+    closed : bool
+    """
+
+    name: str
+    s_m: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    kappa_1pm: np.ndarray
+    speed_m_s: np.ndarray
+    ax_m_s2: np.ndarray
+    length_m: float
+    closed: bool
+
+    @property
+    def spacing_m(self) -> float:
+        return float(self.s_m[1] - self.s_m[0])
+
+    def with_speed(self, speed_m_s: np.ndarray) -> DrivenPath:
+        """The same line with another speed profile (acceleration from it)."""
+        v = np.asarray(speed_m_s, float)
+        nxt = np.roll(v, -1) if self.closed else np.append(v[1:], v[-1])
+        ax = (nxt**2 - v**2) / (2.0 * self.spacing_m)
+        return DrivenPath(
+            self.name, self.s_m, self.x_m, self.y_m, self.heading_rad, self.kappa_1pm, v, ax, self.length_m, self.closed
+        )
+
+
+def _heading(x, y, closed: bool) -> np.ndarray:
+    if closed:
+        dx, dy = np.roll(x, -1) - np.roll(x, 1), np.roll(y, -1) - np.roll(y, 1)
+    else:
+        dx, dy = np.gradient(x), np.gradient(y)
+    return np.unwrap(np.arctan2(dy, dx))
+
+
+def path_from_lap(track, lap) -> DrivenPath:
+    """The QSS lap's line and speed profile (``Track`` + ``LapResult`` of :mod:`carparam.laptime`)."""
+    x, y = np.asarray(track.x_m, float), np.asarray(track.y_m, float)
+    p = DrivenPath(
+        track.name,
+        np.asarray(track.s_m, float),
+        x,
+        y,
+        _heading(x, y, True),
+        np.asarray(track.kappa_1pm, float),
+        np.asarray(lap.speed_m_s, float),
+        np.asarray(lap.ax_m_s2, float),
+        float(track.length_m),
+        True,
+    )
+    return p.with_speed(p.speed_m_s)
+
+
+def circle_path(radius_m: float, speed_m_s: float, *, spacing_m: float = 1.0) -> DrivenPath:
+    """A closed left-hand circle of ``radius_m`` at constant target speed."""
+    n = max(16, int(round(2 * math.pi * radius_m / spacing_m)))
+    length = 2 * math.pi * radius_m
+    s = np.arange(n) * (length / n)
+    th = s / radius_m
+    x, y = radius_m * np.sin(th), radius_m * (1 - np.cos(th))
+    v = np.full(n, float(speed_m_s))
+    return DrivenPath(
+        f"circle R{radius_m:g} m", s, x, y, th.copy(), np.full(n, 1.0 / radius_m), v, np.zeros(n), length, True
+    )
+
+
+def straight_path(length_m: float, speed_m_s, *, spacing_m: float = 1.0) -> DrivenPath:
+    """An open straight (heading 0) with the target speed profile ``speed_m_s`` (scalar or per point)."""
+    n = int(round(length_m / spacing_m)) + 1
+    s = np.linspace(0.0, length_m, n)
+    v = np.broadcast_to(np.asarray(speed_m_s, float), (n,)).copy()
+    z = np.zeros(n)
+    return DrivenPath(
+        f"straight {length_m:g} m", s, s.copy(), z, z.copy(), z.copy(), v, z.copy(), length_m, False
+    ).with_speed(v)
+
+
+@dataclass(frozen=True)
+class SteerMap:
+    """The vehicle's own steady-state steering-wheel angle vs path-normal acceleration, per speed (SI).
+
+    From the reference manoeuvres' steady-cornering curves (``cornering_curves``: speed, ay,
+    steering_wheel_angle): the driver's steer feed-forward. Linear in speed between the blocks,
+    held outside them; beyond a block's largest ay its last angle (the limit) is held.
+    """
+
+    speed_m_s: tuple
+    ay_m_s2: tuple  # one array per speed, increasing
+    steering_wheel_rad: tuple
+
+    @classmethod
+    def from_table(cls, speed, ay, steering_wheel) -> SteerMap:
+        """From the columns of the ``cornering_curves`` table (one block of rows per speed)."""
+        speed, ay, sw = (np.asarray(c, float) for c in (speed, ay, steering_wheel))
+        vs = sorted(set(speed.tolist()))
+        if not vs:
+            raise StageError("cornering_curves is empty; expected one block of rows per cornering speed")
+        rows = [np.argsort(ay[speed == v]) for v in vs]
+        return cls(
+            tuple(vs),
+            tuple(np.r_[0.0, ay[speed == v][r]] for v, r in zip(vs, rows)),
+            tuple(np.r_[0.0, sw[speed == v][r]] for v, r in zip(vs, rows)),
+        )
+
+    def limit_steering_wheel(self, v: float) -> float:
+        """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
+        top = [float(sw[-1]) for sw in self.steering_wheel_rad]
+        return float(np.interp(v, self.speed_m_s, top))
+
+    def steering_wheel(self, v: float, a: float) -> float:
+        """Steering-wheel angle [rad] for path-normal acceleration ``a`` [m/s2] (signed) at speed ``v`` [m/s]."""
+        vs = self.speed_m_s
+        sign, a = (1.0, a) if a >= 0 else (-1.0, -a)
+        if v <= vs[0] or len(vs) == 1:
+            return sign * float(np.interp(a, self.ay_m_s2[0], self.steering_wheel_rad[0]))
+        if v >= vs[-1]:
+            return sign * float(np.interp(a, self.ay_m_s2[-1], self.steering_wheel_rad[-1]))
+        k = next(i for i in range(1, len(vs)) if vs[i] >= v)
+        w = (v - vs[k - 1]) / (vs[k] - vs[k - 1])
+        lo = float(np.interp(a, self.ay_m_s2[k - 1], self.steering_wheel_rad[k - 1]))
+        hi = float(np.interp(a, self.ay_m_s2[k], self.steering_wheel_rad[k]))
+        return sign * (lo + w * (hi - lo))
+
+
+# --------------------------------------------------------------------------- target lowering
+def corners(path: DrivenPath) -> list[tuple[int, int]]:
+    """Index ranges ``[a, b)`` of the corners (|curvature| above CORNER_CURVATURE_1PM, merged over short gaps).
+
+    A closed path whose every point is a corner is one corner ``(0, n)``.
+    """
+    on = np.abs(path.kappa_1pm) > CORNER_CURVATURE_1PM
+    n = len(on)
+    if on.all():
+        return [(0, n)]
+    gap = max(1, int(round(CORNER_GAP_M / path.spacing_m)))
+    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+    segs = [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+    merged: list[list[int]] = []
+    for a, b in segs:
+        if merged and a - merged[-1][1] <= gap:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b])
+    if path.closed and len(merged) > 1 and merged[0][0] == 0 and merged[-1][1] == n:
+        merged[0][0] = merged[-1][0] - n  # a corner across the start line
+        merged.pop()
+    return [(a, b) for a, b in merged]
+
+
+def _limits(path: DrivenPath):
+    """The target's own acceleration and deceleration limits vs speed (bins of 2 m/s) [m/s2]."""
+    v, ax = path.speed_m_s, path.ax_m_s2
+    edges = np.arange(0.0, float(v.max()) + 4.0, 2.0)
+    idx = np.digitize(v, edges) - 1
+    vc, up, lo = [], [], []
+    for k in range(len(edges) - 1):
+        sel = idx == k
+        if sel.any():
+            vc.append(0.5 * (edges[k] + edges[k + 1]))
+            up.append(max(float(ax[sel].max()), 0.5))
+            lo.append(max(float(-ax[sel].min()), 1.0))
+    return np.array(vc), np.array(up), np.array(lo)
+
+
+def target_profile(path: DrivenPath, factors: dict[int, float]) -> DrivenPath:
+    """``path`` with corner ``c``'s target speed times ``factors[c]`` (index into :func:`corners`).
+
+    The braking into and the drive out of a lowered corner follow the target's own acceleration
+    limits vs speed; elsewhere the target is unchanged.
+    """
+    v0 = path.speed_m_s
+    n = len(v0)
+    cap = v0.copy()
+    for c, (a, b) in enumerate(corners(path)):
+        f = factors.get(c, 1.0)
+        if f < 1.0:
+            idx = np.arange(a, b) % n
+            cap[idx] = np.minimum(cap[idx], f * v0[idx])
+    vc, up, lo = _limits(path)
+    ds = path.spacing_m
+    reps = 3 if path.closed else 1
+    c3 = np.tile(cap, reps).tolist()
+    m = len(c3)
+    fwd = c3[:]
+    for i in range(m - 1):
+        acc = float(np.interp(fwd[i], vc, up))
+        fwd[i + 1] = min(c3[i + 1], math.sqrt(fwd[i] ** 2 + 2 * acc * ds))
+    bwd = fwd[:]
+    for i in range(m - 1, 0, -1):
+        dec = float(np.interp(bwd[i], vc, lo))
+        bwd[i - 1] = min(bwd[i - 1], math.sqrt(bwd[i] ** 2 + 2 * dec * ds))
+    v = np.array(bwd[(reps // 2) * n : (reps // 2 + 1) * n]) if path.closed else np.array(bwd)
+    # where nothing was lowered the target stays the model's own (the passes only round it)
+    v = np.where(np.abs(v - v0) < 1e-9 * np.maximum(v0, 1.0), v0, np.minimum(v, v0))
+    return path.with_speed(v)
+
+
+# --------------------------------------------------------------------------- result
+class DriverLostPath(StageError):
+    """The driver lost the path (not lowering, or nothing left to lower): distance and path error."""
+
+
+@dataclass(frozen=True)
+class DrivenLap:
+    """The full vehicle's run along a :class:`DrivenPath` (per communication step; SI).
+
+    Attributes
+    ----------
+    path : DrivenPath
+        The target finally driven (with its lowered corners).
+    time_s, s_m, speed_m_s, ax_m_s2, an_m_s2, path_error_m, throttle, brake_pressure_pa,
+    steering_wheel_angle_rad, body_slip_rad, gear, x_m, y_m : ndarray
+        Per step of the result lap: time from the lap's start, distance along the path, speed,
+        tangential and path-normal acceleration, lateral offset from the path (left +), the
+        driver's inputs, body slip, gear, position in the path's frame.
+    lap_time_s : float
+        Time from ``s = 0`` to ``s = length`` (closed) or to the path's end (open).
+    lowered : tuple of (s_start_m, s_end_m, factor)
+        Corners whose target the driver lowered, with the fraction of the target speed it held.
+    retries : int
+    simulated_time_s : float
+        FMU time simulated in all, retries included.
+    steer_ratio : float
+        Road-wheel steer per steering-wheel angle measured on the FMU [1].
+    """
+
+    path: DrivenPath
+    time_s: np.ndarray
+    s_m: np.ndarray
+    speed_m_s: np.ndarray
+    ax_m_s2: np.ndarray
+    an_m_s2: np.ndarray
+    path_error_m: np.ndarray
+    throttle: np.ndarray
+    brake_pressure_pa: np.ndarray
+    steering_wheel_angle_rad: np.ndarray
+    body_slip_rad: np.ndarray
+    gear: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    lap_time_s: float
+    lowered: tuple
+    retries: int
+    simulated_time_s: float
+    steer_ratio: float
+    metrics: dict = field(default_factory=dict)
+
+    def on_grid(self, s_m) -> dict[str, np.ndarray]:
+        """Time [s], speed [m/s], tangential / path-normal acceleration [m/s2], path error [m] at distances ``s_m``."""
+        s = np.asarray(s_m, float)
+        return {
+            "time": np.interp(s, self.s_m, self.time_s),
+            "speed": np.interp(s, self.s_m, self.speed_m_s),
+            "ax": np.interp(s, self.s_m, self.ax_m_s2),
+            "an": np.interp(s, self.s_m, self.an_m_s2),
+            "path_error": np.interp(s, self.s_m, self.path_error_m),
+        }
+
+
+# --------------------------------------------------------------------------- the FMU session
+class _Session:
+    """One FMI 2.0 co-simulation instance of the vehicle FMU, driven step by step."""
+
+    def __init__(self, fmu_path, mapping: ExperimentMapping, start_values: dict, step_s: float):
+        from carparam.fmu.runner import _open
+
+        self.fmu = _open(Path(fmu_path), "cs")
+        if self.fmu.kind != "cs2" or not self.fmu.md.coSimulation.canGetAndSetFMUstate:
+            raise FmuError(
+                f"{fmu_path}: the driven lap needs FMI 2.0 co-simulation with get/set FMU state; "
+                f"the FMU is {self.fmu.kind}"
+            )
+        self.step_s = step_s
+        self.start_values = dict(start_values)
+        sig = [mapping.signals.get(s) for s in SIGNALS]
+        missing = [s for s, m in zip(SIGNALS, sig) if m is None]
+        if missing:
+            raise InputFileError(
+                f"[signals] {', '.join(missing)} missing; the driven lap reads them every step", mapping.path
+            )
+        self.scale = [float(to_si(1.0, m.unit) - to_si(0.0, m.unit)) for m in sig]  # type: ignore[union-attr]
+        self.offset = [float(to_si(0.0, m.unit)) for m in sig]  # type: ignore[union-attr]
+        self._get = self.fmu.getter([self.fmu.vars[m.variable].valueReference for m in sig])  # type: ignore[union-attr]
+        table = mapping.extra.get("inputs", {})
+        ins = []
+        for name in CONTROLS:
+            entry = table.get(name)
+            if not isinstance(entry, dict) or "variable" not in entry:
+                raise InputFileError(f"[inputs] {name} missing; the driven lap sets it every step", mapping.path)
+            ins.append(entry)
+        self.in_scale = [float(from_si(1.0, e.get("unit", "1")) - from_si(0.0, e.get("unit", "1"))) for e in ins]
+        self._set = self.fmu.setter([self.fmu.vars[e["variable"]].valueReference for e in ins])
+        self.t = 0.0
+
+    def start(self, initial_speed_var: str, initial_speed: float) -> None:
+        """(Re)initialise the FMU at time 0 with the start values and this initial speed."""
+        fmu, f = self.fmu, self.fmu.fmu
+        try:
+            if not fmu.fresh:
+                f.reset()
+            fmu.fresh = False
+            f.setupExperiment(startTime=0.0)
+            fmu.set_start_values({**self.start_values, initial_speed_var: initial_speed})
+            f.enterInitializationMode()
+            f.exitInitializationMode()
+        except Exception as exc:
+            fmu.fresh = True
+            raise FmuError(f"{fmu.path}: initialisation failed: {'; '.join(fmu.messages) or exc}") from None
+        self.t = 0.0
+
+    def read(self) -> list[float]:
+        raw = self._get()
+        return [float(raw[k]) * self.scale[k] + self.offset[k] for k in range(len(SIGNALS))]
+
+    def step(self, controls) -> None:
+        self._set([c * s for c, s in zip(controls, self.in_scale)])
+        status = self.fmu.c_step(self.fmu.fmu.component, self.t, self.step_s, 1)
+        if status > 1:
+            detail = "; ".join(self.fmu.messages) or f"doStep returned status {status}"
+            self.fmu.fresh = True
+            raise FmuError(f"{self.fmu.path}: simulation failed at t = {self.t:g} s: {detail}")
+        self.t += self.step_s
+
+    def save(self):
+        return self.fmu.fmu.getFMUstate(), self.t
+
+    def restore(self, saved) -> None:
+        self.fmu.fmu.setFMUstate(saved[0])
+        self.t = saved[1]
+
+    def free(self, saved) -> None:
+        self.fmu.fmu.freeFMUstate(saved[0])
+
+    def steer_ratio(self) -> float:
+        """Road-wheel steer per steering-wheel angle: one probe step from a saved state, then restored."""
+        saved = self.save()
+        probe = 0.05  # [rad] steering wheel
+        try:
+            self.step((0.0, 0.0, probe))
+            y = self.read()
+        finally:
+            self.restore(saved)
+            self.free(saved)
+        i_fl, i_fr = SIGNALS.index("steer_fl"), SIGNALS.index("steer_fr")
+        ratio = 0.5 * (y[i_fl] + y[i_fr]) / probe
+        if not ratio > 0:
+            raise FmuError(
+                f"{self.fmu.path}: steering-wheel angle {probe} rad gave road-wheel steer {ratio * probe:g} rad"
+            )
+        return ratio
+
+
+# --------------------------------------------------------------------------- the driver
+class _Driver:
+    """Controller state and the control law of the module docstring (plain floats: it runs every step)."""
+
+    def __init__(self, path, options: DriverOptions, wheelbase_m, steer_ratio, p_max_pa, dt, alpha_peak, steer_map):
+        self.o, self.L, self.g_sw, self.p_max, self.dt = options, wheelbase_m, steer_ratio, p_max_pa, dt
+        self.steer_map = steer_map
+        self.beyond_limit = False  # the last steer beyond the steer map's limit steer (the loop holds)
+        self.alpha_peak = math.inf if alpha_peak is None else float(alpha_peak)
+        self.set_path(path)
+        self.state = [0.0, 0.0, 1.0, 0.0, 0]  # I_k, I_v, f_abs, time at the steer stop, path index j
+
+    def set_path(self, path: DrivenPath) -> None:
+        self.n = len(path.s_m)
+        self.ds = path.spacing_m
+        self.closed = path.closed
+        self.X, self.Y = path.x_m.tolist(), path.y_m.tolist()
+        self.H, self.K = path.heading_rad.tolist(), path.kappa_1pm.tolist()
+        self.V, self.A = path.speed_m_s.tolist(), path.ax_m_s2.tolist()
+        self.a_brake = max(1.0, float(-path.ax_m_s2.min()))
+
+    def _at(self, table, s):
+        u = s / self.ds
+        i = math.floor(u)
+        w = u - i
+        n = self.n
+        if self.closed:
+            return table[i % n] * (1 - w) + table[(i + 1) % n] * w
+        if i >= n - 1:
+            return table[n - 1]
+        return table[max(i, 0)] * (1 - w) + table[max(i, 0) + 1] * w
+
+    def project(self, x, y):
+        """Distance along the path (unwrapped), lateral offset (left +) and the path heading there."""
+        j0 = self.state[4]
+        n, X, Y = self.n, self.X, self.Y
+        best, jb = math.inf, j0
+        lo, hi = (j0 - 3, j0 + 25) if self.closed else (max(j0 - 3, 0), min(j0 + 25, n))
+        for j in range(lo, hi):
+            k = j % n
+            d = (x - X[k]) ** 2 + (y - Y[k]) ** 2
+            if d < best:
+                best, jb = d, j
+        self.state[4] = jb
+        k = jb % n
+        h = self.H[k]
+        c, sn = math.cos(h), math.sin(h)
+        dx, dy = x - X[k], y - Y[k]
+        return jb * self.ds + dx * c + dy * sn, -dx * sn + dy * c
+
+    def _pursuit(self, x, y, yaw, s_target):
+        xt, yt = self._at(self.X, s_target), self._at(self.Y, s_target)
+        c, sn = math.cos(yaw), math.sin(yaw)
+        xv, yv = (xt - x) * c + (yt - y) * sn, -(xt - x) * sn + (yt - y) * c
+        return 2.0 * yv / max(xv * xv + yv * yv, 1e-6)
+
+    def control(self, y, s, sat):
+        """(throttle, brake pressure [Pa], steering-wheel angle [rad]) from the signals ``y`` at distance ``s``."""
+        o, st, dt = self.o, self.state, self.dt
+        x, yy, yaw, vx, vy, v, ax, ay = y[0], y[1], y[2], y[3], y[4], max(y[5], 0.5), y[6], y[7]
+        ld = max(o.lookahead_min_m, o.preview_time_s * v)
+        kp = self._pursuit(x, yy, yaw + math.atan2(vy, vx), s + ld)
+        kp0 = self._pursuit(self._at(self.X, s), self._at(self.Y, s), self._at(self.H, s), s + ld)
+        k_cmd = self._at(self.K, s + v * o.curvature_preview_time_s) + kp - kp0
+        k_act = (ay * vx - ax * vy) / v**3
+        dk = k_cmd - k_act
+        past_peak = max(abs(y[19]), abs(y[20])) > self.alpha_peak or self.beyond_limit
+        if not (sat or (past_peak and dk * k_cmd > 0)):
+            st[0] += o.curvature_gain_per_s * dk * dt
+        if self.steer_map is None:
+            swa = self.L * (k_cmd + st[0]) / self.g_sw
+        else:
+            swa = self.steer_map.steering_wheel(v, v * v * k_cmd) + self.L * st[0] / self.g_sw
+            self.beyond_limit = abs(swa) > self.steer_map.limit_steering_wheel(v)
+        sl = s + v * o.speed_preview_time_s
+        vt, at = self._at(self.V, sl), self._at(self.A, sl)
+        if at > FEED_FORWARD_DEADBAND_M_S2:
+            uff = 1.0
+        elif at < -FEED_FORWARD_DEADBAND_M_S2:
+            uff = at / self.a_brake
+        else:
+            uff = 0.0
+        ev = vt - v
+        u = uff + o.speed_kp_per_m_s * ev + st[1]
+        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0)):
+            st[1] += o.speed_ki_per_m * ev * dt
+        slip = max(-y[13], -y[14], -y[15], -y[16])
+        st[2] = max(0.3, st[2] - 4.0 * dt) if slip > o.lock_slip_ratio else min(1.0, st[2] + 2.0 * dt)
+        return min(max(u, 0.0), 1.0), min(max(-u, 0.0), 1.0) * self.p_max * st[2], swa
+
+    def at_stop(self, y) -> bool:
+        """Steering at its stop, or the front tyres beyond their peak slip angle (more steer gives no more grip)."""
+        return y[11] > 0.5 or max(abs(y[19]), abs(y[20])) > self.alpha_peak
+
+    def violation(self, e_y, beta, sat) -> str | None:
+        """Why the vehicle cannot hold the target here, or None."""
+        o, st = self.o, self.state
+        st[3] = st[3] + self.dt if sat else 0.0
+        if abs(e_y) > o.path_error_limit_m:
+            return f"path error {e_y:+.2f} m (limit {o.path_error_limit_m:g} m)"
+        if abs(beta) > o.body_slip_limit_rad:
+            return f"body slip {beta:+.3f} rad (limit {o.body_slip_limit_rad:g} rad)"
+        if st[3] > o.steer_saturated_time_s:
+            return f"steer saturated (at its stop or past the front tyres' peak slip angle) for {st[3]:.2f} s"
+        return None
+
+
+# --------------------------------------------------------------------------- the run
+_REC = ("time", "s", "speed", "ax", "an", "e", "thr", "p", "swa", "beta", "gear", "x", "y")
+
+
+def _to_start_frame(path: DrivenPath) -> DrivenPath:
+    """The path moved so that it starts at the origin heading along +x (where the FMU starts)."""
+    h0 = float(path.heading_rad[0])
+    c, s = math.cos(h0), math.sin(h0)
+    dx, dy = path.x_m - path.x_m[0], path.y_m - path.y_m[0]
+    return DrivenPath(
+        path.name,
+        path.s_m,
+        c * dx + s * dy,
+        -s * dx + c * dy,
+        path.heading_rad - h0,
+        path.kappa_1pm,
+        path.speed_m_s,
+        path.ax_m_s2,
+        path.length_m,
+        path.closed,
+    )
+
+
+def _departure(old, new, corner, n, closed) -> int | None:
+    """Index where the lowered target first departs from the old one before ``corner`` (None: everywhere)."""
+    lower = new < old - 1e-9
+    if lower.all():
+        return None
+    k = corner[0]
+    steps = 0
+    while steps < n and lower[(k - 1) % n if closed else max(k - 1, 0)] and (closed or k > 0):
+        k -= 1
+        steps += 1
+    return k
+
+
+def _corner_for(cs, i, n, closed) -> int | None:
+    """The corner holding point ``i``, else the last one that ended before it."""
+    for c, (a, b) in enumerate(cs):
+        if a <= i < b or (closed and a <= i - n < b) or (closed and a <= i + n < b):
+            return c
+    before = [(((i - b) % n) if closed else i - b, c) for c, (a, b) in enumerate(cs) if closed or b <= i]
+    return min(before)[1] if before else None
+
+
+def _travel_time(path: DrivenPath) -> float:
+    v = np.maximum(path.speed_m_s, 1.0)
+    return float(np.sum(path.spacing_m / v))
+
+
+class _Run:
+    """The loop of :func:`drive_path`: steps, checkpoints, lowering and retries."""
+
+    def __init__(self, session, driver, path, options, init_var) -> None:
+        self.sess, self.drv, self.base, self.o, self.init_var = session, driver, path, options, init_var
+        self.target = path
+        self.cs = corners(path)
+        self.factors: dict[int, float] = {}
+        self.rec: dict[str, list] = {k: [] for k in _REC}
+        self.ckpts: list = []
+        self.next_ck = 0.0
+        self.retries = 0
+        self.simulated = 0.0
+        # the checks start once the vehicle has settled on the line after the start (time)
+        self.armed_at: float | None = None
+        self.final = (0.0, 0.0)  # time and distance where the run ended
+        self.end_s = options.laps * path.length_m if path.closed else path.length_m - path.spacing_m
+        self.t_stop = options.stop_time_factor * _travel_time(path) * (options.laps if path.closed else 1) + 10.0
+
+    def _restart(self) -> None:
+        for ck in self.ckpts:
+            self.sess.free(ck[1])
+        self.ckpts, self.next_ck = [], 0.0
+        self.sess.start(self.init_var, float(self.target.speed_m_s[0]))
+        self.armed_at = None
+        self.drv.state[:] = [0.0, 0.0, 1.0, 0.0, 0]
+        for v in self.rec.values():
+            v.clear()
+
+    def _lower(self, s: float, why: str) -> None:
+        p, n = self.base, len(self.base.s_m)
+        s_lap = s % p.length_m if p.closed else s
+        i = int(s_lap / p.spacing_m)
+        c = _corner_for(self.cs, i, n, p.closed)
+        where = f"{p.name}: at s = {s_lap:.1f} m along the lap (t = {self.sess.t:.2f} s)"
+        if c is None or not self.o.lower_target:
+            raise DriverLostPath(f"{where} the driver lost the path: {why}; stopped there")
+        f = round(self.factors.get(c, 1.0) - self.o.speed_step, 6)
+        a, b = self.cs[c]
+        if f < self.o.speed_factor_min:
+            raise StageError(
+                f"{where} the vehicle cannot follow the track at any speed tried: corner "
+                f"{a * p.spacing_m % p.length_m:.0f}-{b * p.spacing_m % p.length_m:.0f} m lowered to "
+                f"{self.factors.get(c, 1.0):.0%} of the target speed and still {why}; expected it to hold the "
+                f"line at or above speed_factor_min = {self.o.speed_factor_min:g}"
+            )
+        self.factors[c] = f
+        new = target_profile(p, self.factors)
+        dep = _departure(self.target.speed_m_s, new.speed_m_s, (a, b), n, p.closed)
+        self.target = new
+        self.drv.set_path(new)
+        self.retries += 1
+        if dep is None:  # lowered everywhere (a circle): retry from a state a little before here
+            s_dep = s - 2.0 * self.o.checkpoint_spacing_m
+        else:
+            s_dep = s - ((s_lap - dep * p.spacing_m) % p.length_m) if p.closed else dep * p.spacing_m
+        keep = [k for k, ck in enumerate(self.ckpts) if ck[0] <= s_dep]
+        if not keep:
+            self._restart()
+            return
+        k = keep[-1]
+        s_ck, saved, dstate, n_rec = self.ckpts[k]
+        for ck in self.ckpts[k + 1 :]:
+            self.sess.free(ck[1])
+        del self.ckpts[k + 1 :]
+        self.sess.restore(saved)
+        if self.armed_at is not None and self.sess.t < self.armed_at:
+            self.armed_at = None
+        self.drv.state[:] = dstate
+        for v in self.rec.values():
+            del v[n_rec:]
+        self.next_ck = s_ck + self.o.checkpoint_spacing_m
+
+    def run(self) -> None:
+        sess, drv, rec, o = self.sess, self.drv, self.rec, self.o
+        r_t, r_s, r_v, r_ax, r_an, r_e = rec["time"], rec["s"], rec["speed"], rec["ax"], rec["an"], rec["e"]
+        r_thr, r_p, r_sw, r_b, r_g, r_x, r_y = (
+            rec["thr"],
+            rec["p"],
+            rec["swa"],
+            rec["beta"],
+            rec["gear"],
+            rec["x"],
+            rec["y"],
+        )
+        dt = sess.step_s
+        while True:
+            y = sess.read()
+            s, e = drv.project(y[0], y[1])
+            if s >= self.next_ck:
+                self.ckpts.append((s, sess.save(), list(drv.state), len(r_t)))
+                self.next_ck = s + o.checkpoint_spacing_m
+            if s >= self.end_s:
+                self.final = (sess.t, s)
+                break
+            sat = drv.at_stop(y)
+            why = drv.violation(e, y[8], sat)
+            if self.armed_at is None and sess.t >= o.start_grace_time_s and abs(e) < 0.5 * o.path_error_limit_m:
+                self.armed_at = sess.t
+            if why is not None and self.armed_at is not None:
+                self._lower(s, why)
+                continue
+            thr, pb, swa = drv.control(y, s, sat)
+            v = max(y[5], 0.1)
+            r_t.append(sess.t)
+            r_s.append(s)
+            r_v.append(y[5])
+            r_ax.append((y[6] * y[3] + y[7] * y[4]) / v)
+            r_an.append((y[7] * y[3] - y[6] * y[4]) / v)
+            r_e.append(e)
+            r_thr.append(thr)
+            r_p.append(pb)
+            r_sw.append(swa)
+            r_b.append(y[8])
+            r_g.append(y[12])
+            r_x.append(y[0])
+            r_y.append(y[1])
+            sess.step((thr, pb, swa))
+            self.simulated += dt
+            if sess.t > self.t_stop:
+                raise StageError(
+                    f"{self.base.name}: the vehicle did not reach the end of the path within {self.t_stop:.1f} s "
+                    f"(at s = {s:.1f} m, speed {y[5]:.2f} m/s); expected about {_travel_time(self.target):.1f} s a lap"
+                )
+        for ck in self.ckpts:
+            sess.free(ck[1])
+        self.ckpts = []
+
+    def result(self, steer_ratio: float, wall_s: float) -> DrivenLap:
+        p = self.base
+        a = {k: np.asarray(v, float) for k, v in self.rec.items()}
+        s_mono = np.maximum.accumulate(a["s"])
+        s0 = (self.o.laps - 1) * p.length_m if p.closed else 0.0
+        s1 = self.end_s if not p.closed else self.o.laps * p.length_m
+        t0 = float(np.interp(s0, s_mono, a["time"])) if s0 > 0 else float(a["time"][0])
+        t_end, s_end = self.final
+        t1 = float(np.interp(s1, np.append(s_mono, max(s_end, s_mono[-1] + 1e-9)), np.append(a["time"], t_end)))
+        sel = s_mono >= s0
+        lowered = tuple(
+            (float(self.cs[c][0] * p.spacing_m % p.length_m), float(self.cs[c][1] * p.spacing_m % p.length_m), f)
+            for c, f in sorted(self.factors.items())
+        )
+        return DrivenLap(
+            self.target,
+            a["time"][sel] - t0,
+            s_mono[sel] - s0,
+            a["speed"][sel],
+            a["ax"][sel],
+            a["an"][sel],
+            a["e"][sel],
+            a["thr"][sel],
+            a["p"][sel],
+            a["swa"][sel],
+            a["beta"][sel],
+            a["gear"][sel],
+            a["x"][sel],
+            a["y"][sel],
+            t1 - t0,
+            lowered,
+            self.retries,
+            self.simulated,
+            steer_ratio,
+            {"wall_s": wall_s, "real_time_factor": self.simulated / wall_s if wall_s > 0 else float("inf")},
+        )
+
+
+def drive_path(
+    fmu_path,
+    mapping: ExperimentMapping,
+    path: DrivenPath,
+    options: DriverOptions,
+    *,
+    start_values: dict,
+    brake_pressure_max_pa: float,
+    front_slip_peak_rad: float | None = None,
+    steer_map: SteerMap | None = None,
+) -> DrivenLap:
+    """Drive the vehicle FMU along ``path`` closed loop (in this process; :func:`drive_path_isolated` bounds it).
+
+    Parameters
+    ----------
+    fmu_path : path
+        The vehicle-dynamics FMU (FMI 2.0 co-simulation with get/set FMU state).
+    mapping : ExperimentMapping
+        Its mapping: ``[signals]`` :data:`SIGNALS`, ``[inputs]`` :data:`CONTROLS` and ``initial_speed``.
+    path : DrivenPath
+        Line and target speed profile.
+    options : DriverOptions
+    start_values : dict
+        FMU start values by FMU variable (driveline, rack ratio, brake bias, ...), FMU units.
+    brake_pressure_max_pa : float
+        Line pressure at full brake pedal [Pa].
+    front_slip_peak_rad : float, optional
+        Front tyres' peak slip angle [rad]: beyond it the curvature loop stops adding steer and the
+        steer counts as saturated (None: only the steering stop).
+    steer_map : SteerMap, optional
+        The vehicle's steady-state steer vs lateral acceleration: the steer feed-forward (None:
+        Ackermann, ``L k_cmd``, the curvature loop supplies the rest).
+
+    Raises
+    ------
+    DriverLostPath
+        A violation with lowering off, or where there is no corner to lower (distance, path error).
+    StageError
+        A corner lowered below ``speed_factor_min`` (its distance along the lap), or the end of the
+        path not reached within the stop time.
+    FmuError
+        The FMU failed.
+    """
+    import time as _time
+
+    wall0 = _time.perf_counter()
+    entry = mapping.extra.get("inputs", {}).get("initial_speed")
+    if not isinstance(entry, dict) or "variable" not in entry:
+        raise InputFileError(
+            "[inputs] initial_speed missing; the driven lap starts at the target's speed", mapping.path
+        )
+    p0 = _to_start_frame(path)
+    sess = _Session(fmu_path, mapping, start_values, float(mapping.step_size or 0.01))
+    sess.start(entry["variable"], float(p0.speed_m_s[0]))
+    y = sess.read()
+    wheelbase = y[SIGNALS.index("wheel_x_front")] - y[SIGNALS.index("wheel_x_rear")]
+    ratio = sess.steer_ratio()
+    drv = _Driver(
+        p0, options, wheelbase, ratio, float(brake_pressure_max_pa), sess.step_s, front_slip_peak_rad, steer_map
+    )
+    run = _Run(sess, drv, p0, options, entry["variable"])
+    run.run()
+    return run.result(ratio, _time.perf_counter() - wall0)
+
+
+_ERRORS = {c.__name__: c for c in (DriverLostPath, StageError, FmuError, InputFileError)}
+
+
+def _isolated_main(conn, args, kwargs) -> None:
+    try:
+        conn.send(("ok", drive_path(*args, **kwargs)))
+    except Exception as exc:  # noqa: BLE001 - sent back to the parent and raised there
+        conn.send(("err", type(exc).__name__, str(exc)))
+    finally:
+        conn.close()
+
+
+def drive_path_isolated(
+    fmu_path,
+    mapping: ExperimentMapping,
+    path: DrivenPath,
+    options: DriverOptions,
+    *,
+    timeout_s: float | None = None,
+    **kwargs,
+) -> DrivenLap:
+    """:func:`drive_path` in a worker process, killed and reported when it runs past ``timeout_s``.
+
+    ``timeout_s`` defaults to :func:`carparam.fmu.default_timeout_s` of the longest simulated span
+    the run may take (``stop_time_factor`` x the target's time, per lap); a crash of the FMU is
+    reported the same way, and this process stays up.
+
+    Raises
+    ------
+    FmuError
+        The run hung (past the timeout) or its process died; or as :func:`drive_path`.
+    """
+    from carparam.fmu.pool import _context
+    from carparam.fmu.runner import default_timeout_s
+
+    laps = options.laps if path.closed else 1
+    span = options.stop_time_factor * _travel_time(path) * laps + 10.0
+    limit = float(timeout_s) if timeout_s is not None else default_timeout_s(span)
+    ctx = _context()
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_isolated_main, args=(child, (fmu_path, mapping, path, options), kwargs), daemon=True)
+    proc.start()
+    child.close()
+    try:
+        if not parent.poll(limit):
+            raise FmuError(
+                f"{fmu_path}: the driven lap of {path.name} gave no result within the {limit:g} s timeout; "
+                "worker killed"
+            )
+        try:
+            msg = parent.recv()
+        except EOFError:
+            proc.join(5)
+            raise FmuError(f"{fmu_path}: the driven lap of {path.name} died (exit code {proc.exitcode})") from None
+    finally:
+        if proc.is_alive():
+            proc.kill()
+        proc.join(5)
+        parent.close()
+    if msg[0] == "ok":
+        return msg[1]
+    raise _ERRORS.get(msg[1], StageError)(msg[2])

@@ -1,0 +1,160 @@
+"""The driven lap (carparam.driven_lap): the reference vehicle FMU closed loop on known paths, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from carparam.driven_lap import (
+    DriverLostPath,
+    DriverOptions,
+    SteerMap,
+    circle_path,
+    corners,
+    drive_path,
+    drive_path_isolated,
+    straight_path,
+    target_profile,
+)
+from carparam.errors import InputFileError, StageError
+from carparam.fmu import simulate_fmu
+from carparam.manoeuvres import (
+    SIGNALS,
+    ManoeuvreOptions,
+    acceleration_case,
+    analyse_acceleration,
+    analyse_cornering,
+    cornering_case,
+)
+
+CORNER_SPEED = 100.0 / 3.6  # [m/s]
+
+
+@pytest.fixture(scope="module")
+def setup(reference_car_built):
+    from carparam.car import load_car
+    from carparam.fmu.mapping import read_experiment_mapping
+
+    car = load_car(reference_car_built)
+    exp = car.experiments["vehicle_dynamics"]
+    mapping = read_experiment_mapping(exp["mapping"])
+    options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"))
+    sv = {
+        "driveline_mode": 1.0,
+        "speed_control": 0.0,
+        "steer_mode": 0.0,
+        "rack_ratio": options.rack_ratio_m_per_rad,
+        "brake_bias_front": 0.6,
+        "tc_slip_target": options.traction_control_slip_target,
+        "downshift_enabled": 1.0,
+    }
+    return str(exp["fmu"]), mapping, options, sv
+
+
+def _reference(fmu, mapping, case):
+    r = simulate_fmu(
+        fmu,
+        start_values=case.start_values,
+        stop_time=case.stop_time,
+        step_size=0.01,
+        output=mapping.output_variables(SIGNALS),
+    )
+    return mapping.to_semantic(r, SIGNALS)
+
+
+@pytest.fixture(scope="module")
+def cornering(setup):
+    """The reference manoeuvre's steady-cornering limit at 100 km/h and its steer map."""
+    fmu, mapping, options, _ = setup
+    point = analyse_cornering(
+        _reference(fmu, mapping, cornering_case(mapping, options, CORNER_SPEED)), options, CORNER_SPEED, 2.88
+    )
+    steer_map = SteerMap.from_table(np.full(len(point.ay_m_s2), CORNER_SPEED), point.ay_m_s2, point.steering_wheel_rad)
+    return point, steer_map
+
+
+def test_circle_settles_at_the_vehicles_own_steady_cornering_limit(setup, cornering):
+    fmu, mapping, _, sv = setup
+    point, steer_map = cornering
+    radius = CORNER_SPEED**2 / point.ay_max_m_s2  # the limit of this radius is 100 km/h
+    path = circle_path(radius, 1.05 * CORNER_SPEED)  # a target 5 % too fast: the driver must lower it
+    lap = drive_path(
+        fmu, mapping, path, DriverOptions(laps=3), start_values=sv, brake_pressure_max_pa=120e5, steer_map=steer_map
+    )
+    assert lap.retries > 0 and len(lap.lowered) == 1 and lap.lowered[0][2] < 1.0
+    v = float(np.mean(lap.speed_m_s))
+    # the speed it holds on the circle is the speed of its own steady-cornering limit (within 1 % in ay)
+    assert v**2 / radius == pytest.approx(point.ay_max_m_s2, rel=0.01)
+    assert np.max(np.abs(lap.path_error_m)) < 1.0
+    assert lap.metrics["real_time_factor"] > 0
+
+
+def test_straight_equals_the_reference_standing_start(setup):
+    fmu, mapping, options, sv = setup
+    ref = analyse_acceleration(_reference(fmu, mapping, acceleration_case(mapping, options)), options)
+    target = np.full(801, 100.0)
+    target[0] = 0.0  # standstill: launch control, then the target is never reached (full throttle)
+    lap = drive_path(
+        fmu, mapping, straight_path(800.0, target), DriverOptions(), start_values=sv, brake_pressure_max_pa=120e5
+    )
+    s = np.linspace(20.0, 780.0, 39)
+    driven = np.interp(s, lap.s_m, lap.speed_m_s)
+    standing = np.interp(s, ref.distance_m, ref.speed_m_s)
+    np.testing.assert_allclose(driven, standing, rtol=2e-3)
+    t_ref = np.interp(780.0, ref.distance_m, ref.time_s)
+    assert np.interp(780.0, lap.s_m, lap.time_s) == pytest.approx(t_ref, rel=2e-3)
+
+
+def test_lowering_a_corner_brakes_earlier_and_leaves_the_rest(setup):
+    path = circle_path(50.0, 20.0)
+    assert corners(path) == [(0, len(path.s_m))]
+    line = straight_path(600.0, 60.0)
+    kappa = np.where((line.s_m > 300) & (line.s_m < 400), 1 / 80.0, 0.0)
+    v = np.where((line.s_m > 300) & (line.s_m < 400), 25.0, 60.0)
+    bent = type(line)(line.name, line.s_m, line.x_m, line.y_m, line.heading_rad, kappa, v, line.ax_m_s2, 600.0, False)
+    bent = bent.with_speed(np.minimum(v, np.sqrt(25.0**2 + 2 * 10.0 * np.abs(line.s_m - 350.0).clip(50.0) - 1000.0)))
+    (a, b) = corners(bent)[0]
+    low = target_profile(bent, {0: 0.9})
+    np.testing.assert_allclose(low.speed_m_s[a + 5 : b - 5], 0.9 * bent.speed_m_s[a + 5 : b - 5])
+    assert np.all(low.speed_m_s <= bent.speed_m_s + 1e-12)
+    assert low.speed_m_s[0] == bent.speed_m_s[0] and low.speed_m_s[-1] == bent.speed_m_s[-1]
+    first_lower = int(np.argmax(low.speed_m_s < bent.speed_m_s - 1e-9))
+    assert first_lower < a  # the braking into the lowered corner starts before it
+
+
+def test_driver_that_loses_the_path_is_stopped_with_distance_and_error(setup, cornering):
+    fmu, mapping, _, sv = setup
+    point, steer_map = cornering
+    radius = CORNER_SPEED**2 / point.ay_max_m_s2
+    opts = DriverOptions(lower_target=False, laps=2)
+    with pytest.raises(
+        DriverLostPath, match=r"at s = \d+\.\d m along the lap .*the driver lost the path: path error [+-]1\.\d\d m"
+    ):
+        drive_path(
+            fmu,
+            mapping,
+            circle_path(radius, 1.1 * CORNER_SPEED),
+            opts,
+            start_values=sv,
+            brake_pressure_max_pa=120e5,
+            steer_map=steer_map,
+        )
+
+
+def test_track_the_vehicle_cannot_follow_at_any_speed(setup):
+    fmu, mapping, _, sv = setup
+    # tighter than the steering's lock allows at any speed
+    opts = DriverOptions(speed_step=0.1, speed_factor_min=0.5, laps=2)
+    with pytest.raises(
+        StageError, match=r"at s = \d+\.\d m along the lap .*cannot follow the track at any speed tried"
+    ):
+        drive_path_isolated(fmu, mapping, circle_path(4.0, 8.0), opts, start_values=sv, brake_pressure_max_pa=120e5)
+
+
+def test_mapping_without_the_position_signals(setup, tmp_path):
+    fmu, mapping, _, sv = setup
+    from dataclasses import replace
+
+    bad = replace(mapping, signals={k: v for k, v in mapping.signals.items() if k != "yaw_angle"})
+    with pytest.raises(InputFileError, match=r"\[signals\] yaw_angle missing; the driven lap reads them every step"):
+        drive_path(fmu, bad, circle_path(50.0, 10.0), DriverOptions(), start_values=sv, brake_pressure_max_pa=120e5)
