@@ -38,7 +38,7 @@ from prefect import flow, get_run_logger  # noqa: E402
 from prefect.futures import PrefectFuture  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, static  # noqa: E402
+from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, reference_lap, static  # noqa: E402
 from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.check import check_car  # noqa: E402
@@ -73,6 +73,7 @@ STAGES = [
     aero.TRAINING,
     aero.VALIDATION,
     manoeuvres.STAGE,
+    reference_lap.STAGE,
     consistency_stage.STAGE,
 ]
 

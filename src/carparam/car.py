@@ -141,6 +141,7 @@ for _name in (
     "aero_sensitivity",
     "vehicle",
     "reference_manoeuvres",
+    "reference_lap",
 ):
     register_option_table(_name)
 

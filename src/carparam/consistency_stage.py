@@ -100,16 +100,26 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
     vehicle_values = ("powertrain.method", "hybrid.motor_max_torque", "hybrid.motor_max_power")
     Options = ConsistencyOptions
 
+    def upstream_for(self, car) -> tuple:
+        """The declared upstream stages, and the driven lap where the car names a track."""
+        from carparam.lap_consistency import LAP_STAGE, lap_stage_runs
+
+        return super().upstream_for(car) + ((LAP_STAGE,) if lap_stage_runs(car) else ())
+
     def run(self, inputs: StageInputs, options: ConsistencyOptions):
         from carparam.consistency import compare_with_reference
+        from carparam.lap_consistency import add_lap_consistency
 
         reference = inputs.upstream[REFERENCE_STAGE].result.parameter_table()
-        return compare_with_reference(model_from_upstream(inputs, options), reference)
+        return add_lap_consistency(compare_with_reference(model_from_upstream(inputs, options), reference), inputs)
 
     def figures(self, result, folder) -> list:
         from carparam.consistency import plot_consistency
+        from carparam.lap_consistency import plot_lap_consistency
 
-        return [Path(p) for p in plot_consistency(result, Path(folder)).values()]
+        return [Path(p) for p in plot_consistency(result, Path(folder)).values()] + plot_lap_consistency(
+            result, Path(folder)
+        )
 
 
 STAGE = ConsistencyStage()

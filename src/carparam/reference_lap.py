@@ -1,0 +1,254 @@
+"""The reference lap stage: the full vehicle drives the simplified model's lap of a track.
+
+    reference_lap(static, ..., aero_validation, reference_manoeuvres) -> the model's QSS lap (the
+    target) and the full vehicle's driven lap, both on the model's distance grid
+
+Runs when car.toml names a track (``[options.reference_lap] track = "..."``, relative to the car
+folder, inside its allowed roots). The target is the QSS lap (:func:`carparam.laptime.qss.simulate_lap`)
+of the simplified model the consistency stage uses (:func:`carparam.consistency_stage.model_from_upstream`,
+``[options.consistency]``) on the track's centre line; the driver (:mod:`carparam.driven_lap`) takes
+its steer feed-forward from the reference manoeuvres' steady-cornering curves and its brake pressure
+range from ``[options.braking] max_pressure_bar`` (or ``brake_pressure_max_bar``). The comparison
+itself is published by the consistency stage (:mod:`carparam.lap_consistency`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from carparam.driven_lap import DriverOptions
+from carparam.errors import InputFileError
+from carparam.results import ParameterValue, StageResult, Table
+from carparam.stage import Stage, StageInputs
+
+__all__ = ["ReferenceLapStage", "STAGE", "track_path", "LAP_TRACES_UNITS"]
+
+#: Columns of the ``lap_traces`` table (one row per point of the model's lap grid) and their units.
+LAP_TRACES_UNITS = {
+    "distance": "m",
+    "curvature": "1/m",
+    "model_time": "s",
+    "model_speed": "m/s",
+    "model_ax": "m/s2",
+    "model_ay": "m/s2",
+    "target_speed": "m/s",
+    "reference_time": "s",
+    "reference_speed": "m/s",
+    "reference_ax": "m/s2",
+    "reference_an": "m/s2",
+    "path_error": "m",
+}
+_ENVELOPE = {"n_speeds": 20, "n_directions": 36}  # the lap-time flow's grid
+
+
+def track_path(car) -> Path:
+    """The track file of ``[options.reference_lap] track`` (relative to the car folder, inside its allowed roots).
+
+    Raises
+    ------
+    InputFileError
+        No track named, a path outside the allowed roots, or no such file.
+    """
+    from carparam.car import load_car, resolve_inside
+
+    rel = car.stage_options("reference_lap").get("track")
+    if not rel:
+        raise InputFileError("[options.reference_lap] track missing; expected a track CSV path", car.car_toml)
+    roots = load_car(car.folder).allowed_roots
+    p = resolve_inside(rel, Path(car.folder), roots, what="[options.reference_lap] track", file=car.car_toml)
+    if not p.is_file():
+        raise InputFileError(f"[options.reference_lap] track = {rel!r}: no such file {p}", car.car_toml)
+    return p
+
+
+def _options_table(car) -> dict:
+    """``[options.reference_lap]`` of a car (``CarInputs``, ``CarConfig``, or anything with ``car_toml``)."""
+    options = getattr(car, "options", None)
+    if options is None:
+        from carparam.tomlfile import read_toml
+
+        options = read_toml(car.car_toml).get("options", {})
+    table = options.get("reference_lap", {})
+    return table if isinstance(table, dict) else {}
+
+
+def _steer_map(inputs: StageInputs):
+    from carparam.driven_lap import SteerMap
+
+    t = inputs.upstream["reference_manoeuvres"].read_table("cornering_curves")
+    return SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"])
+
+
+def _start_values(inputs: StageInputs, mapping, options: DriverOptions) -> dict:
+    from carparam.manoeuvres import ManoeuvreOptions, ReferenceManoeuvresStage, _start
+
+    car = inputs.car
+    man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car.car_toml)
+    return _start(
+        mapping,
+        driveline_mode=1.0,
+        speed_control=0.0,
+        steer_mode=0.0,
+        throttle=0.0,
+        brake_pressure=0.0,
+        steering_wheel_angle=0.0,
+        rack_ratio=man.rack_ratio_m_per_rad,
+        brake_bias_front=ReferenceManoeuvresStage.brake_bias(car),
+        tc_slip_target=options.traction_control_slip_target,
+        downshift_enabled=1.0,
+    )
+
+
+def _brake_pressure_max_pa(car, options: DriverOptions) -> float:
+    if options.brake_pressure_max_bar is not None:
+        return options.brake_pressure_max_bar * 1e5
+    bar = car.stage_options("braking").get("max_pressure_bar")
+    if not isinstance(bar, (int, float)) or not bar > 0:
+        raise InputFileError(
+            f"[options.braking] max_pressure_bar = {bar!r}; expected the brake line pressure range > 0 bar "
+            "(or [options.reference_lap] brake_pressure_max_bar)",
+            car.car_toml,
+        )
+    return float(bar) * 1e5
+
+
+def _publish(track, lap, driven, options: DriverOptions) -> StageResult:
+    import pandas as pd
+
+    P = ParameterValue
+    src_m, src_r = "simplified model (QSS lap of the workbook)", "vehicle-dynamics FMU driven along the model's lap"
+    g = driven.on_grid(lap.s_m)
+    frame = pd.DataFrame(
+        {
+            "distance": lap.s_m,
+            "curvature": track.kappa_1pm,
+            "model_time": lap.time_s,
+            "model_speed": lap.speed_m_s,
+            "model_ax": lap.ax_m_s2,
+            "model_ay": lap.ay_m_s2,
+            "target_speed": np.interp(lap.s_m, driven.path.s_m, driven.path.speed_m_s),
+            "reference_time": g["time"],
+            "reference_speed": g["speed"],
+            "reference_ax": g["ax"],
+            "reference_an": g["an"],
+            "path_error": g["path_error"],
+        }
+    )
+    t_at = np.interp(lap.sector_boundaries_m, driven.s_m, driven.time_s)
+    edges = np.concatenate([[0.0], t_at, [driven.lap_time_s]])
+    params = {
+        "track_length": P(float(track.length_m), "m", f"track {track.name}: lap length", "track file"),
+        "model_lap_time": P(lap.lap_time_s, "s", "model: QSS flying lap time", src_m),
+        "reference_lap_time": P(driven.lap_time_s, "s", "full vehicle: driven flying lap time", src_r),
+        "sector_boundaries": P(list(lap.sector_boundaries_m), "m", "sector boundaries (distance from the line)", src_m),
+        "model_sector_times": P(list(lap.sector_times_s), "s", "model: sector times", src_m),
+        "reference_sector_times": P([float(x) for x in np.diff(edges)], "s", "full vehicle: sector times", src_r),
+        "lowered_corner_start": P([c[0] for c in driven.lowered], "m", "corners the driver lowered: start", src_r),
+        "lowered_corner_end": P([c[1] for c in driven.lowered], "m", "corners the driver lowered: end", src_r),
+        "lowered_corner_factor": P(
+            [c[2] for c in driven.lowered], "1", "corners the driver lowered: fraction of the target speed held", src_r
+        ),
+        "path_error_max": P(
+            float(np.max(np.abs(driven.path_error_m))), "m", "full vehicle: largest |path error|", src_r
+        ),
+        "path_error_rms": P(
+            float(np.sqrt(np.mean(driven.path_error_m**2))), "m", "full vehicle: RMS path error", src_r
+        ),
+        "driver_retries": P(driven.retries, "1", "segments the driver retried from a saved state", src_r),
+        "steer_ratio": P(driven.steer_ratio, "1", "road-wheel steer per steering-wheel angle (measured)", src_r),
+    }
+    tables = {
+        "lap_traces": Table(
+            frame,
+            dict(LAP_TRACES_UNITS),
+            "per point of the model's lap grid: the model's QSS lap, the driver's final target and the "
+            "full vehicle's driven lap (time, speed, tangential / path-normal acceleration, path error)",
+        )
+    }
+    metrics = {**driven.metrics, "simulated_time_s": driven.simulated_time_s}
+    notes = tuple(
+        f"the driver lowered the target over {a:.0f}-{b:.0f} m to {f:.1%} of the model's speed"
+        for a, b, f in driven.lowered
+    )
+    return StageResult("reference_lap", params, {}, tables=tables, metrics=metrics, notes=notes, detail=(lap, driven))
+
+
+class ReferenceLapStage(Stage[DriverOptions]):
+    """The full vehicle driven along the simplified model's lap of the track car.toml names."""
+
+    name = "reference_lap"
+    description = "vehicle-dynamics FMU + driver model on the simplified model's QSS lap of a track"
+    files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping")
+    experiments = ("vehicle_dynamics",)
+    upstream = (
+        "static",
+        "braking",
+        "tyre",
+        "engine",
+        "acceleration",
+        "suspension",
+        "aero_training",
+        "aero_validation",
+        "reference_manoeuvres",
+    )
+    vehicle_values = ("powertrain.method", "hybrid.motor_max_torque", "hybrid.motor_max_power")
+    Options = DriverOptions
+
+    def skip_reason(self, car) -> str | None:
+        """No vehicle-dynamics experiment, or no track named in ``[options.reference_lap]``."""
+        reason = super().skip_reason(car)
+        if reason is None and not _options_table(car).get("track"):
+            reason = (
+                f"the car names no track ([options.reference_lap] track in {car.car_toml.name}); "
+                "the reference_lap stage drives the full vehicle on one"
+            )
+        return reason
+
+    def key_values(self, car) -> dict:
+        """The track file's content and the option tables of other stages it reads."""
+        from carparam.car import sha256_file
+
+        return {
+            "track_sha256": sha256_file(track_path(car)),
+            "consistency": car.stage_options("consistency"),
+            "reference_manoeuvres": car.stage_options("reference_manoeuvres"),
+            "braking": car.stage_options("braking"),
+        }
+
+    def run(self, inputs: StageInputs, options: DriverOptions) -> StageResult:
+        from carparam.consistency_stage import ConsistencyOptions, model_from_upstream
+        from carparam.driven_lap import drive_path_isolated, path_from_lap
+        from carparam.fmu.mapping import read_experiment_mapping
+        from carparam.laptime.qss import simulate_lap
+        from carparam.laptime.track import read_track
+        from carparam.model import build_envelope
+
+        car = inputs.car
+        copt = ConsistencyOptions.from_table(car.stage_options("consistency"), stage="consistency", path=car.car_toml)
+        model = model_from_upstream(inputs, copt)
+        track = read_track(track_path(car))
+        p = model.params
+        lap = simulate_lap(
+            build_envelope(model, **_ENVELOPE),
+            track,
+            shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
+        )
+        mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
+        driven = drive_path_isolated(
+            inputs.file("vehicle_dynamics_fmu"),
+            mapping,
+            path_from_lap(track, lap),
+            options,
+            start_values=_start_values(inputs, mapping, options),
+            brake_pressure_max_pa=_brake_pressure_max_pa(car, options),
+            steer_map=_steer_map(inputs),
+        )
+        return _publish(track, lap, driven, options)
+
+    def figures(self, result: StageResult, folder) -> list:
+        return []
+
+
+STAGE = ReferenceLapStage()
