@@ -11,7 +11,16 @@ tests' lists. Importing it imports the stage modules only (no Prefect, no torch:
 
 from __future__ import annotations
 
-from carparam import acceleration, aero_balance, braking, consistency_stage, engine, manoeuvres, static
+from carparam import (
+    acceleration,
+    aero_balance,
+    braking,
+    consistency_stage,
+    engine,
+    manoeuvres,
+    reference_lap,
+    static,
+)
 from carparam.aero import stage as aero
 from carparam.car import ExperimentSpec
 from carparam.errors import StageError
@@ -33,6 +42,7 @@ STAGES: list[Stage] = [
     aero.TRAINING,
     aero.VALIDATION,
     manoeuvres.STAGE,
+    reference_lap.STAGE,
     consistency_stage.STAGE,
     aero_balance.STAGE,
 ]
