@@ -21,7 +21,7 @@ import numpy as np
 from carparam.driven_lap import DriverOptions
 from carparam.errors import InputFileError
 from carparam.results import ParameterValue, StageResult, Table
-from carparam.stage import Stage, StageInputs
+from carparam.stage import OptionExamples, Stage, StageInputs
 
 __all__ = ["ReferenceLapStage", "STAGE", "track_path", "LAP_TRACES_UNITS"]
 
@@ -179,6 +179,8 @@ class ReferenceLapStage(Stage[DriverOptions]):
     """The full vehicle driven along the simplified model's lap of the track car.toml names."""
 
     name = "reference_lap"
+    check = True  # the full vehicle's lap: a check of the workbook, not a parameter of it
+    option_examples = OptionExamples(("preview_time_s", "long"), ("speed_factor_min", 1.5, "less than 1"))
     description = "vehicle-dynamics FMU + driver model on the simplified model's QSS lap of a track"
     files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping")
     experiments = ("vehicle_dynamics",)

@@ -68,8 +68,8 @@ def test_missing_experiment_is_a_skip_with_its_reason(car_copy, registry):
     assert result.ok, result.problems
     aero = {s.name for s in stages if "aero_map" in s.experiments}
     assert {"aero_training_data", "aero_training", "aero_validation"} <= aero
-    # the consistency stage reads the aero network: skipped with its upstream
-    assert set(result.skipped) == aero | {"consistency"}
+    # the consistency stage and the driven lap read the aero network: skipped with their upstream
+    assert set(result.skipped) == aero | {"consistency", "reference_lap"}
     for name in aero:
         assert f"the car has no [experiments.aero_map] in car.toml; the {name} stage needs it" == result.skipped[name]
     assert "aero_training" in result.skipped["consistency"] and "skipped" in result.skipped["consistency"]

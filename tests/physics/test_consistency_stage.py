@@ -93,10 +93,11 @@ def test_every_option_table_the_docs_name_loads():
     """Each ``[options.<name>]`` of docs/ and the README is a table some stage or flow reads."""
     import re
 
-    import flows.full_car  # noqa: F401  (registers every stage's table)
-    from carparam.car import OPTION_TABLES
+    from carparam.car import known_option_tables
+
+    tables = known_option_tables()
 
     examples = {"tyres", "axle_share"}  # car-toml.md's refused example, architecture.md's new-stage example
     texts = [p.read_text() for p in (REPO / "docs").glob("*.md")] + [(REPO / "README.md").read_text()]
     named = {m for t in texts for m in re.findall(r"\[options\.([a-z_]+)\]", t)} - examples
-    assert "consistency" in named and named <= OPTION_TABLES, sorted(named - OPTION_TABLES)
+    assert "consistency" in named and named <= tables, sorted(named - tables)
