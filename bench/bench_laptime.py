@@ -7,7 +7,8 @@ figures come from this one run on this machine, so their ratios are comparable.
 Second table: the whole command (``python -m flows.laptime``, a fresh process: Python start, imports,
 track, model, envelope, lap, every output file) on a 7 km circuit (the shipped layout scaled x1.32,
 1 m grid), cold (the envelope cache emptied first) and with the cached envelope, alternating
-``--repeat`` times, on a copy of the workbook folder (the original's cache is not touched).
+``--repeat`` times, on a copy of the workbook folder (the original's cache is not touched); then
+``build_envelope`` in fresh processes with OpenBLAS's default threads and with one, alternating.
 """
 
 from __future__ import annotations
@@ -91,6 +92,36 @@ def command_times(workbook: Path, repeat: int) -> list[tuple[str, float, str]]:
     ] + [("last output", float("nan"), last)]
 
 
+_ENVELOPE_SNIPPET = (
+    "import sys, time; from carparam.laptime.pipeline import load_model; from carparam.model import build_envelope; "
+    "m = load_model(sys.argv[1]); c = time.process_time(); t = time.perf_counter(); build_envelope(m); "
+    "print(time.perf_counter() - t, time.process_time() - c)"
+)
+
+
+def envelope_blas_threads(workbook: Path, repeat: int) -> list[tuple[str, float, str]]:
+    """build_envelope in fresh processes: OpenBLAS's default threads vs one, alternating (wall and CPU)."""
+    rows: dict[str, list[tuple[float, float]]] = {"default": [], "1": []}
+    for _ in range(repeat):
+        for threads in rows:
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO)]))
+            env.pop("OPENBLAS_NUM_THREADS", None)
+            if threads != "default":
+                env["OPENBLAS_NUM_THREADS"] = threads
+            cmd = [sys.executable, "-c", _ENVELOPE_SNIPPET, str(workbook)]
+            out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=900, check=True)
+            wall, cpu = (float(x) for x in out.stdout.split())
+            rows[threads].append((wall, cpu))
+    return [
+        (
+            f"envelope build, BLAS threads {k} (median of {repeat})",
+            statistics.median(w for w, _ in v),
+            f"CPU median {statistics.median(c for _, c in v):.2f} s",
+        )
+        for k, v in rows.items()
+    ]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workbook", default=str(REPO / "out" / "f3-ref"), help="full-car output folder")
@@ -131,9 +162,13 @@ def main(argv=None) -> int:
     )
     print(f"goal: one lap under 1 s once the envelope exists: {'met' if t_lap < 1.0 else 'MISSED'} ({t_lap:.3f} s)")
     cmd_rows = command_times(Path(args.workbook), args.repeat)
-    print(f"\n{'command (7 km circuit, 1 m grid)':42s} {'time [s]':>10s}  note")
+    print(f"\n{'command (7 km circuit, 1 m grid)':52s} {'time [s]':>10s}  note")
     for name, t, note in cmd_rows:
-        print(f"{name:42s} {t:10.2f}  {note}" if t == t else f"{name:42s} {'':10s}  {note}")
+        print(f"{name:52s} {t:10.2f}  {note}" if t == t else f"{name:52s} {'':10s}  {note}")
+    blas = envelope_blas_threads(Path(args.workbook), args.repeat)
+    for name, t, note in blas:
+        print(f"{name:52s} {t:10.2f}  {note}")
+    print(f"BLAS threads default / one (wall): {blas[0][1] / blas[1][1]:.1f}")
     cold, cached = cmd_rows[0][1], cmd_rows[1][1]
     print(
         f"cold / cached: {cold / cached:.2f}; goal under 3 s with a cached envelope: "
