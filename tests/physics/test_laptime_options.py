@@ -295,3 +295,17 @@ def test_elevation_of_a_centre_line_file_is_read_along_the_distance():
     # slope is the chord's, within z'' h / 2 = 10 / R^2 x 1.75 m = 4.4e-4 of the tangent's
     assert_allclose(np.tan(track.slope_rad), 10 * np.cos(phase) / radius, atol=4.4e-4)
     assert track.banking_rad is None
+
+
+def test_a_non_finite_trace_value_is_an_error_naming_the_point(flat_envelope, tmp_path):
+    from dataclasses import replace
+
+    from carparam.laptime.outputs import write_lap_outputs
+
+    track = parse_track(circle_curvature_csv(80.0), name="circle")
+    lap = simulate_lap(flat_envelope, track)
+    ax = lap.ax_m_s2.copy()
+    ax[7] = np.nan
+    with pytest.raises(StageError, match=rf"circle: ax at s = {lap.s_m[7]:.1f} m is nan; expected a finite number"):
+        write_lap_outputs(replace(lap, ax_m_s2=ax), track, flat_envelope, tmp_path)
+    assert not (tmp_path / "laptime" / "circle" / "lap.csv").exists()

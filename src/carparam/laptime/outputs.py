@@ -113,6 +113,19 @@ def _lap_summary_with(lap, track, envelope, *, assumptions, extra, energy, other
 
 
 def _traces_csv(lap: LapResult, track: Track) -> str:
+    cols = {
+        "time": lap.time_s,
+        "speed": lap.speed_m_s,
+        "ax": lap.ax_m_s2,
+        "ay": lap.ay_m_s2,
+        "curvature": track.kappa_1pm,
+        "speed limit": lap.speed_limit_m_s,
+    }
+    for name, values in cols.items():
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise StageError(f"{lap.track}: {name} at s = {lap.s_m[i]:.1f} m is {values[i]}; expected a finite number")
     buf = io.StringIO()
     buf.write("s_m,time_s,speed_m_s,ax_m_s2,ay_m_s2,gear,kappa_1pm,speed_limit_m_s,x_m,y_m\n")
     for row in zip(
