@@ -309,3 +309,13 @@ def test_a_non_finite_trace_value_is_an_error_naming_the_point(flat_envelope, tm
     with pytest.raises(StageError, match=rf"circle: ax at s = {lap.s_m[7]:.1f} m is nan; expected a finite number"):
         write_lap_outputs(replace(lap, ax_m_s2=ax), track, flat_envelope, tmp_path)
     assert not (tmp_path / "laptime" / "circle" / "lap.csv").exists()
+
+
+def test_lap_csv_carries_the_road_shape(flat_envelope, tmp_path):
+    from carparam.laptime.outputs import write_lap_outputs
+
+    track = parse_track(circle_curvature_csv(100.0, banking=0.1), name="banked")
+    write_lap_outputs(simulate_lap(flat_envelope, track), track, flat_envelope, tmp_path)
+    data = np.genfromtxt(tmp_path / "laptime" / "banked" / "lap.csv", delimiter=",", names=True)
+    assert data.dtype.names[-1] == "banking_rad" and "z_m" not in data.dtype.names
+    assert_allclose(data["banking_rad"], 0.1)

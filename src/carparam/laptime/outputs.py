@@ -127,7 +127,14 @@ def _traces_csv(lap: LapResult, track: Track) -> str:
             i = int(np.argmax(bad))
             raise StageError(f"{lap.track}: {name} at s = {lap.s_m[i]:.1f} m is {values[i]}; expected a finite number")
     buf = io.StringIO()
-    buf.write("s_m,time_s,speed_m_s,ax_m_s2,ay_m_s2,gear,kappa_1pm,speed_limit_m_s,x_m,y_m\n")
+    road = {}  # the road's shape, where the track file gives it
+    if track.elevation_m is not None:
+        road["z_m"], road["slope_rad"] = track.elevation_m, track.slope_rad
+    if track.banking_rad is not None:
+        road["banking_rad"] = track.banking_rad
+    extra = "".join("," + k for k in road)
+    buf.write(f"s_m,time_s,speed_m_s,ax_m_s2,ay_m_s2,gear,kappa_1pm,speed_limit_m_s,x_m,y_m{extra}\n")
+    fmt = "{:.3f},{:.6f},{:.4f},{:.4f},{:.4f},{:d},{:.6e},{:.4f},{:.3f},{:.3f}" + ",{:.5f}" * len(road) + "\n"
     for row in zip(
         lap.s_m,
         lap.time_s,
@@ -139,12 +146,9 @@ def _traces_csv(lap: LapResult, track: Track) -> str:
         lap.speed_limit_m_s,
         track.x_m,
         track.y_m,
+        *road.values(),
     ):
-        buf.write(
-            "{:.3f},{:.6f},{:.4f},{:.4f},{:.4f},{:d},{:.6e},{:.4f},{:.3f},{:.3f}\n".format(
-                *row[:5], int(row[5]), *row[6:]
-            )
-        )
+        buf.write(fmt.format(*row[:5], int(row[5]), *row[6:]))
     return buf.getvalue()
 
 
