@@ -12,6 +12,11 @@ header):
   curvature [1/m] (left turn +); the last row is the closure (its ``s_m`` the lap length, its
   curvature the first row's). Checked for closure by integrating heading and position.
 
+Either format may add ``z_m`` (elevation [m]) and ``banking_rad`` (cross slope [rad], > 0 when the
+road's left edge is lower); both are resampled onto the lap grid. Every row error names its line in
+the file as an editor counts it (comments, blank and header lines included), and a file written
+with decimal commas (``12,5;3,0;...``) gets a hint.
+
 :func:`read_track` opens a file; :func:`parse_track` does the work on its text.
 """
 
