@@ -113,8 +113,28 @@ def _lap_summary_with(lap, track, envelope, *, assumptions, extra, energy, other
 
 
 def _traces_csv(lap: LapResult, track: Track) -> str:
+    cols = {
+        "time": lap.time_s,
+        "speed": lap.speed_m_s,
+        "ax": lap.ax_m_s2,
+        "ay": lap.ay_m_s2,
+        "curvature": track.kappa_1pm,
+        "speed limit": lap.speed_limit_m_s,
+    }
+    for name, values in cols.items():
+        bad = ~np.isfinite(values)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise StageError(f"{lap.track}: {name} at s = {lap.s_m[i]:.1f} m is {values[i]}; expected a finite number")
     buf = io.StringIO()
-    buf.write("s_m,time_s,speed_m_s,ax_m_s2,ay_m_s2,gear,kappa_1pm,speed_limit_m_s,x_m,y_m\n")
+    road = {}  # the road's shape, where the track file gives it
+    if track.elevation_m is not None:
+        road["z_m"], road["slope_rad"] = track.elevation_m, track.slope_rad
+    if track.banking_rad is not None:
+        road["banking_rad"] = track.banking_rad
+    extra = "".join("," + k for k in road)
+    buf.write(f"s_m,time_s,speed_m_s,ax_m_s2,ay_m_s2,gear,kappa_1pm,speed_limit_m_s,x_m,y_m{extra}\n")
+    fmt = "{:.3f},{:.6f},{:.4f},{:.4f},{:.4f},{:d},{:.6e},{:.4f},{:.3f},{:.3f}" + ",{:.5f}" * len(road) + "\n"
     for row in zip(
         lap.s_m,
         lap.time_s,
@@ -126,12 +146,9 @@ def _traces_csv(lap: LapResult, track: Track) -> str:
         lap.speed_limit_m_s,
         track.x_m,
         track.y_m,
+        *road.values(),
     ):
-        buf.write(
-            "{:.3f},{:.6f},{:.4f},{:.4f},{:.4f},{:d},{:.6e},{:.4f},{:.3f},{:.3f}\n".format(
-                *row[:5], int(row[5]), *row[6:]
-            )
-        )
+        buf.write(fmt.format(*row[:5], int(row[5]), *row[6:]))
     return buf.getvalue()
 
 
