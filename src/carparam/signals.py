@@ -288,6 +288,14 @@ VEHICLE_DYNAMICS: tuple[Signal, ...] = (
             ("tc_slip_target", "1", "traction control: largest driven-wheel slip ratio", "parameter"),
         )
     ],
+    _vd(
+        "downshift_enabled",
+        "1",
+        "1: the FMU's own downshifts act (the driven lap), 0: none (the manoeuvres)",
+        causality="parameter",
+        section="inputs",
+        required=False,
+    ),
     _vd("vx", "m/s", "longitudinal speed in the body frame"),
     _vd("vy", "m/s", "lateral speed in the body frame"),
     _vd("speed", "m/s", "speed over ground"),
@@ -310,6 +318,14 @@ VEHICLE_DYNAMICS: tuple[Signal, ...] = (
     _vd("engine_speed", "rad/s", "engine speed", required=False),
     _vd("max_travel_front", "m", "largest front wheel travel reached", required=False),
     _vd("max_travel_rear", "m", "largest rear wheel travel reached", required=False),
+    # read by the driven lap (carparam.driven_lap) only
+    _vd("x_position", "m", "position x, earth axes (driven lap)", required=False),
+    _vd("y_position", "m", "position y, earth axes (driven lap)", required=False),
+    _vd("yaw_angle", "rad", "heading, earth axes (driven lap)", required=False),
+    _vd("wheel_x_front", "m", "front axle ahead of the total CoG (driven lap)", required=False),
+    _vd("wheel_x_rear", "m", "rear axle relative to the total CoG (driven lap)", required=False),
+    _vd("alpha_fl", "rad", "fl slip angle, ISO (driven lap)", required=False),
+    _vd("alpha_fr", "rad", "fr slip angle, ISO (driven lap)", required=False),
 )
 
 #: experiment name in car.toml -> its signals (``[inputs]`` entries first for the suspension sweeps)

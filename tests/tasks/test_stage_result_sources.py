@@ -265,9 +265,12 @@ def test_builtin_values_the_workbook_publishes_are_warnings_of_check(tmp_path):
     folder = _car(tmp_path)
     check = check_car(folder, STAGES, plan_stages)
     assert check.ok, check.problems
-    words = [w.split(": ", 1)[1].split(" keeps")[0] for w in check.warnings["acceleration"]]
+    # (the FMUs are the reference car's, built for another car id: a stale-FMU warning beside them)
+    kept = [w for w in check.warnings["acceleration"] if " keeps " in w]
+    words = [w.split(": ", 1)[1].split(" keeps")[0] for w in kept]
     assert words == ["cda", "cla_front", "cla_rear"]
-    assert "static" not in check.warnings  # every parameter of the static FMU is set
+    # every parameter of the static FMU is set
+    assert not [w for w in check.warnings.get("static", []) if " keeps " in w]
     mapping = tmp_path / "car-mappings" / "acceleration.toml"
     text = mapping.read_text()
     mapping.write_text(text.replace('mass = { source = "static:total_mass" }\n', ""))
@@ -292,7 +295,8 @@ def test_builtin_values_kept_on_purpose_are_acknowledged_in_car_toml(tmp_path):
     )
     check = check_car(folder, STAGES, plan_stages)
     assert check.ok, check.problems
-    assert [w.split(": ", 1)[1].split(" keeps")[0] for w in check.warnings["acceleration"]] == ["cla_rear"]
+    kept = [w for w in check.warnings["acceleration"] if " keeps " in w]
+    assert [w.split(": ", 1)[1].split(" keeps")[0] for w in kept] == ["cla_rear"]
     toml.write_text(
         text.replace("[experiments.acceleration]\n", '[experiments.acceleration]\nkeep_builtin = ["cdaa"]\n')
     )

@@ -13,14 +13,14 @@ def _table(**errors) -> dict:
 
 
 def test_verdict_names_each_target_and_what_missed():
-    assert set(TARGETS) == {"acceleration", "braking", "cornering"}
-    ok = verdict_markdown(_table(acceleration=0.0042, braking=0.0105, cornering=0.019))
+    assert set(TARGETS) == {"acceleration", "acceleration_trace", "braking", "cornering"}
+    ok = verdict_markdown(_table(acceleration=0.0042, acceleration_trace=0.005, braking=0.0105, cornering=0.019))
     assert ok == (
-        "**consistency: all 3 targets met**: acceleration 0.42 % (target 1 %), braking 1.05 % (target 2 %), "
-        "cornering 1.90 % (target 2 %)"
+        "**consistency: all 4 targets met**: acceleration 0.42 % (target 1 %), acceleration_trace 0.50 % "
+        "(target 1 %), braking 1.05 % (target 2 %), cornering 1.90 % (target 2 %)"
     )
-    missed = verdict_markdown(_table(acceleration=0.0042, braking=0.046, cornering=None))
-    assert missed.startswith("**consistency: 2 of 3 targets missed**: acceleration 0.42 % (target 1 %), ")
+    missed = verdict_markdown(_table(acceleration=0.0042, acceleration_trace=0.005, braking=0.046, cornering=None))
+    assert missed.startswith("**consistency: 2 of 4 targets missed**: acceleration 0.42 % (target 1 %), ")
     assert "**braking 4.60 % (target 2 %, missed)**" in missed and "**cornering: no model value (missed)**" in missed
     assert verdict_markdown(None) == "**consistency: not checked** (the stage did not run)"
 
@@ -64,4 +64,5 @@ def test_runs_are_named_by_car(monkeypatch):
 
 @pytest.mark.parametrize("value", [0.02])
 def test_a_target_met_exactly_is_met(value):
-    assert "all 3 targets met" in verdict_markdown(_table(acceleration=0.01, braking=value, cornering=value))
+    table = _table(acceleration=0.01, acceleration_trace=0.01, braking=value, cornering=value)
+    assert "all 4 targets met" in verdict_markdown(table)
