@@ -1,4 +1,5 @@
-# carparam: `make run` derives the reference car's parameters; `make test` runs the tests.
+# carparam: `make run` derives the reference car's parameters; `make check` runs lint and the fast
+# tests (minutes), `make test` every test.
 # Both set everything up on a fresh machine (Python 3.11 + gcc): virtualenv, install, FMUs.
 
 PYTHON_BOOT ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
@@ -8,12 +9,13 @@ STAMP       := $(VENV)/.carparam-installed
 CAR         ?= data/cars/f3-ref
 OUT         ?= out
 PREFECT_PORT ?= 4200
+TEST_WORKERS ?= 2
 
 export PREFECT_HOME := $(CURDIR)/.prefect
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PYTHONUNBUFFERED := 1
 
-.PHONY: all setup fmus run server stop-server test lint bench serve watch clean
+.PHONY: all setup fmus run server stop-server check test lint bench serve watch clean
 
 all: run
 
@@ -60,8 +62,13 @@ lint: $(STAMP)
 	$(PY) -m ruff format --check .
 	$(PY) -m mypy
 
+# the loop while editing: lint and the fast tests (no Prefect server, no flow run), on every core
+check: lint fmus
+	CARPARAM_FMUS_BUILT=1 $(PY) -m pytest -q -m "not slow" -n $(TEST_WORKERS) -p no:cacheprovider
+
+# everything, CI's target: the flow tests too, each worker with its own temporary Prefect server
 test: lint fmus
-	$(PY) -m pytest -q -rs
+	CARPARAM_FMUS_BUILT=1 $(PY) -m pytest -q -rs -n $(TEST_WORKERS)
 
 bench: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) bench/run_all.py

@@ -42,14 +42,12 @@ from carparam.artefacts import code_version  # noqa: E402
 from carparam.check import check_car  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
 from carparam.commit import check_writable  # noqa: E402
-from carparam.errors import InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
-from carparam.registry import STAGES  # noqa: E402
+from carparam.registry import STAGES, plan_stages  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
 from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
-from carparam.stage import order_stages, result_source_problems  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
 from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
 from flows.terminal import report_error, setup_terminal_logging  # noqa: E402
@@ -60,70 +58,6 @@ DEFAULT_CAR = "data/cars/f3-ref"
 #: where a run of selected stages (``--stage``) commits its outputs, inside the car's output folder:
 #: the full set beside it stays as it is
 SELECTED_STAGES_DIR = "selected_stages"
-
-
-def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = None) -> tuple[list, dict]:
-    """Which stages run for this car: ``(to run, {skipped stage: reason})``.
-
-    Parameters
-    ----------
-    car : CarInputs
-        The car.
-    stages : list of Stage
-        The registry.
-    requested : list of str, optional
-        Run only these stages (and their upstream stages); a requested stage the car cannot run
-        is an error instead of a skip.
-
-    Returns
-    -------
-    tuple
-        The stages to run, each after the stages it reads (its :attr:`~carparam.stage.Stage.upstream`
-        and the stages its experiment mappings take results from, :meth:`Stage.upstream_for`), and
-        the skipped ones with their reasons.
-
-    Raises
-    ------
-    InputFileError
-        An unknown stage name, a requested stage whose experiment the car lacks, or problems of
-        the stage-result sources of the car's mappings (:func:`carparam.stage.result_source_problems`:
-        an unknown stage or key, a cycle), all of them in one error (``problems``).
-    """
-    by_name = {s.name: s for s in stages}
-    problems = result_source_problems(stages, car)
-    if problems:
-        err = InputFileError(
-            problems[0] if len(problems) == 1 else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
-        )
-        err.problems = problems  # type: ignore[attr-defined]  # carparam check lists them one by one
-        raise err
-    deps = {s.name: s.upstream_for(car) if s.skip_reason(car) is None else tuple(s.upstream) for s in stages}
-    wanted = set(by_name)
-    if requested is not None:
-        unknown = sorted(set(requested) - set(by_name))
-        if unknown:
-            raise InputFileError(f"unknown stage(s) {', '.join(unknown)}; expected some of {', '.join(by_name)}")
-        wanted, todo = set(), list(requested)
-        while todo:
-            name = todo.pop()
-            if name not in wanted:
-                wanted.add(name)
-                todo += list(deps[name])
-    run, skipped = [], {}
-    for s in stages:
-        if s.name not in wanted:
-            continue
-        reason = s.skip_reason(car)
-        if reason is None:
-            up = [u for u in deps[s.name] if u in skipped]
-            reason = f"its upstream stage {', '.join(up)} is skipped" if up else None
-        if reason is not None:
-            if requested is not None and s.name in requested:
-                raise InputFileError(f"stage {s.name} requested but {reason}", car.car_toml)
-            skipped[s.name] = reason
-        else:
-            run.append(s)
-    return order_stages(run, deps), skipped
 
 
 @flow(
@@ -159,7 +93,7 @@ def full_car(
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
     car, out = resolve_project_path(car), resolve_project_path(out)
-    check_writable(out)  # a read-only --out: one message now, not after the whole computation
+    check_writable(out)  # a read-only --out: one message at the start, not after the whole computation
     if dask_address:
         check_dask_scheduler(dask_address)  # malformed or unreachable: one message, before any stage
     logger = get_run_logger()

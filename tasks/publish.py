@@ -11,15 +11,14 @@ from tasks.common import publish_link, publish_markdown
 __all__ = ["write_outputs_task"]
 
 
-def _defaults_markdown(stages: dict, defaulted: dict | None) -> list[str]:
-    """The "defaults used" section: optional XML parameters absent (documented default), .tir keys defaulted."""
+def _defaults_markdown(results: list[dict], defaulted: dict | None) -> list[str]:
+    """The "defaults used" section: optional XML parameters absent (documented default), and what each
+    stage reports in its result's ``defaults_used`` (.tir coefficients defaulted, ...)."""
     lines = [
         f"- vehicle XML: `{name}` absent, documented default {value!r} used"
         for name, value in (defaulted or {}).items()
     ]
-    for name, p in (stages.get("tyre") or {}).items():
-        if name.startswith("tir_defaulted_coefficients_") and p.get("value"):
-            lines.append(f"- tyre {name.rsplit('_', 1)[1]}: {p.get('description', '')}")
+    lines += [f"- {line}" for r in results for line in r["result"].get("defaults_used", ())]
     return ["## defaults used", "", *lines, ""] if lines else []
 
 
@@ -29,13 +28,14 @@ def _summary_markdown(
     skipped: dict | None = None,
     warnings: dict | None = None,
     defaulted: dict | None = None,
+    results: list[dict] | None = None,
 ) -> str:
     lines = [f"# {car}: parameters", ""]
     lines += [f"- stage **{name}** skipped: {reason}" for name, reason in (skipped or {}).items()]
     lines += [""] if skipped else []
     lines += [f"- warning, stage **{name}**: {w}" for name, ws in (warnings or {}).items() for w in ws]
     lines += [""] if warnings else []
-    lines += _defaults_markdown(stages, defaulted)
+    lines += _defaults_markdown(results or [], defaulted)
     for stage, params in stages.items():
         lines += [f"## {stage}", "", "| parameter | value | unit |", "|---|---|---|"]
         for name, p in params.items():
@@ -127,8 +127,9 @@ def write_outputs_task(
         "time": datetime.now(UTC).isoformat(timespec="seconds"),
     }
     artefacts = {r["publish_as"]: r["artefacts"] for r in results}
-    # the network also at a fixed name beside the workbook, ready to load
-    network = Path(out_dir) / stages["aero"]["network"]["value"] if "aero" in stages else None
+    # files a stage exports beside the workbook (the aero network as aero_nn.json, ready to load)
+    exports = {name: Path(out_dir) / path for r in results for name, path in r["result"].get("exports", {}).items()}
+    network = exports.get("aero_nn.json")
     # workbook, JSON, aero_nn.json and report: one committed set (carparam.commit), visible together
     run = publish_run(
         target,
@@ -158,7 +159,7 @@ def write_outputs_task(
     publish_markdown(
         car,
         "summary",
-        _summary_markdown(car, stages, skipped, warnings, defaulted)
+        _summary_markdown(car, stages, skipped, warnings, defaulted, results)
         + "\n"
         + integrity
         + run["changes_markdown"]

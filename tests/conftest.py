@@ -67,11 +67,23 @@ def prefect_server():
 
 @pytest.fixture(scope="session")
 def reference_car_built(repo_root) -> Path:
-    """The reference car folder with its FMUs built (``make test`` builds them; this is a fallback)."""
+    """The reference car folder with its FMUs built.
+
+    ``make check`` and ``make test`` build them first (``make fmus``) and say so
+    (``CARPARAM_FMUS_BUILT=1``): the staleness check (about 10 s) is then not repeated per worker.
+    """
+    import fcntl
+
     from refcar.build import build_car_fmus
 
     car = repo_root / "data" / "cars" / "f3-ref"
-    build_car_fmus(car)
+    if os.environ.get("CARPARAM_FMUS_BUILT") == "1":
+        return car
+    # one build at a time: pytest-xdist workers each run this session fixture
+    (car / "fmus").mkdir(exist_ok=True)
+    with open(car / "fmus" / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        build_car_fmus(car)
     return car
 
 

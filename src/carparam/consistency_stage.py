@@ -20,7 +20,7 @@ from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 
 __all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "REFERENCE_STAGE", "model_from_upstream"]
 
-#: the stage that publishes the reference manoeuvres (issue 11)
+#: the stage that publishes the reference manoeuvres
 REFERENCE_STAGE = "reference_manoeuvres"
 #: the stages whose published tables fill the model
 MODEL_STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training", "aero_validation")
@@ -65,8 +65,7 @@ def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None 
         up = inputs.upstream.get(name)
         if up is None:
             continue
-        published = "aero" if name == "aero_validation" else name
-        stages[published] = up.result.parameter_table()
+        stages[up.published_name] = up.result.parameter_table()
     network = AeroNetwork.load(inputs.upstream["aero_training"].path("aero_nn"))
     method = inputs.car.vehicle.get("powertrain.method") or "engine"
     acc = inputs.upstream.get("acceleration")

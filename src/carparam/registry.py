@@ -14,12 +14,12 @@ from __future__ import annotations
 from carparam import acceleration, aero_balance, braking, consistency_stage, engine, manoeuvres, static
 from carparam.aero import stage as aero
 from carparam.car import ExperimentSpec
-from carparam.errors import StageError
-from carparam.stage import Stage
+from carparam.errors import InputFileError, StageError
+from carparam.stage import Stage, order_stages, result_source_problems
 from carparam.suspension import stage as suspension_stage
 from carparam.tyre import stage as tyre
 
-__all__ = ["STAGES", "FLOW_STAGES", "all_stages", "by_name", "experiment_specs", "option_tables"]
+__all__ = ["STAGES", "FLOW_STAGES", "all_stages", "by_name", "experiment_specs", "option_tables", "plan_stages"]
 
 #: The stages of the full-car flow, in order (upstream stages first).
 STAGES: list[Stage] = [
@@ -78,3 +78,67 @@ def experiment_specs() -> dict[str, ExperimentSpec]:
 def option_tables() -> tuple[str, ...]:
     """The ``[options.<name>]`` tables some stage reads: one per stage."""
     return tuple(s.name for s in all_stages())
+
+
+def plan_stages(car, stages=STAGES, requested: list[str] | None = None) -> tuple[list, dict]:
+    """Which stages run for this car: ``(to run, {skipped stage: reason})``.
+
+    Parameters
+    ----------
+    car : carparam.inputs.CarInputs
+        The car.
+    stages : list of Stage
+        The registry (default :data:`STAGES`).
+    requested : list of str, optional
+        Run only these stages (and their upstream stages); a requested stage the car cannot run
+        is an error instead of a skip.
+
+    Returns
+    -------
+    tuple
+        The stages to run, each after the stages it reads (its :attr:`~carparam.stage.Stage.upstream`
+        and the stages its experiment mappings take results from, :meth:`Stage.upstream_for`), and
+        the skipped ones with their reasons.
+
+    Raises
+    ------
+    InputFileError
+        An unknown stage name, a requested stage whose experiment the car lacks, or problems of
+        the stage-result sources of the car's mappings (:func:`carparam.stage.result_source_problems`:
+        an unknown stage or key, a cycle), all of them in one error (``problems``).
+    """
+    by_name = {s.name: s for s in stages}
+    problems = result_source_problems(stages, car)
+    if problems:
+        err = InputFileError(
+            problems[0] if len(problems) == 1 else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
+        )
+        err.problems = problems  # type: ignore[attr-defined]  # carparam check lists them one by one
+        raise err
+    deps = {s.name: s.upstream_for(car) if s.skip_reason(car) is None else tuple(s.upstream) for s in stages}
+    wanted = set(by_name)
+    if requested is not None:
+        unknown = sorted(set(requested) - set(by_name))
+        if unknown:
+            raise InputFileError(f"unknown stage(s) {', '.join(unknown)}; expected some of {', '.join(by_name)}")
+        wanted, todo = set(), list(requested)
+        while todo:
+            name = todo.pop()
+            if name not in wanted:
+                wanted.add(name)
+                todo += list(deps[name])
+    run, skipped = [], {}
+    for s in stages:
+        if s.name not in wanted:
+            continue
+        reason = s.skip_reason(car)
+        if reason is None:
+            up = [u for u in deps[s.name] if u in skipped]
+            reason = f"its upstream stage {', '.join(up)} is skipped" if up else None
+        if reason is not None:
+            if requested is not None and s.name in requested:
+                raise InputFileError(f"stage {s.name} requested but {reason}", car.car_toml)
+            skipped[s.name] = reason
+        else:
+            run.append(s)
+    return order_stages(run, deps), skipped

@@ -223,6 +223,12 @@ class StageResult:
         JSON-able numbers about the run (not parameters of the model).
     notes : tuple of str
         Sentences for people (e.g. what was dropped and why).
+    defaults_used : tuple of str
+        Sentences naming each default the stage took where an input lacked a value (the run
+        summary's "defaults used", e.g. the .tir coefficients ``allow_tir_defaults`` let in).
+    exports : dict of str -> str
+        Files published beside the workbook: file name (``aero_nn.json``) -> the artefact's path,
+        relative to the car's output folder.
     detail : object
         In-memory objects the stage's ``figures`` draw from; never persisted or compared.
     """
@@ -235,6 +241,8 @@ class StageResult:
     files: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
     notes: tuple = ()
+    defaults_used: tuple = ()
+    exports: dict = field(default_factory=dict)
     detail: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -276,8 +284,9 @@ class StageResult:
 
     def to_json(self) -> dict:
         """The whole result as JSON: ``stage``, ``parameters`` (the published table), ``metrics``,
-        ``notes``, and the names of ``tables`` and ``files`` (their content is in the artefacts)."""
-        return {
+        ``notes``, the names of ``tables`` and ``files`` (their content is in the artefacts), and
+        ``defaults_used`` and ``exports`` where the stage has them."""
+        doc = {
             "stage": self.stage,
             "parameters": self.parameter_table(),
             "metrics": self.metrics,
@@ -285,6 +294,11 @@ class StageResult:
             "tables": {k: dict(t.units) for k, t in self.tables.items()},
             "files": sorted(self.files),
         }
+        if self.defaults_used:
+            doc["defaults_used"] = list(self.defaults_used)
+        if self.exports:
+            doc["exports"] = dict(self.exports)
+        return doc
 
     @classmethod
     def from_json(cls, doc: dict) -> StageResult:
@@ -326,7 +340,14 @@ class StageResult:
                     **text,
                 )
         return cls(
-            doc["stage"], params, curves, fits, metrics=dict(doc.get("metrics", {})), notes=tuple(doc.get("notes", ()))
+            doc["stage"],
+            params,
+            curves,
+            fits,
+            metrics=dict(doc.get("metrics", {})),
+            notes=tuple(doc.get("notes", ())),
+            defaults_used=tuple(doc.get("defaults_used", ())),
+            exports=dict(doc.get("exports", {})),
         )
 
     def value(self, name: str):

@@ -319,6 +319,13 @@ class UpstreamResult:
     artefacts: dict
     out_dir: Path
 
+    @property
+    def published_name(self) -> str:
+        """The upstream stage's name in parameters.json and the workbook (``aero_validation`` -> ``aero``)."""
+        from carparam.registry import by_name
+
+        return by_name(self.result.stage).published_name
+
     def path(self, what: str) -> Path:
         """The verified path of artefact ``what``.
 
@@ -1013,7 +1020,7 @@ def stage_fingerprint(
         "values": stage.key_values(car),
         "upstream": dict(sorted((upstream or {}).items())),
     }
-    if results:  # only then: the keys of stages without stage-result sources are as before
+    if results:  # only for stages whose mappings read stage results: the other keys keep their shape
         fp["result_values"] = dict(sorted(results.items()))
     return fp
 

@@ -29,7 +29,13 @@ from carparam.aero.training import _knot_layer, knot_planes
 from carparam.errors import InputFileError, StageError
 from refcar.aeromap import make_logged_lap, make_reference_map
 
-torch = pytest.importorskip("torch")
+
+@pytest.fixture(scope="module")
+def torch():
+    """torch, imported when a test needs it (not at collection: it takes seconds)."""
+    return pytest.importorskip("torch")
+
+
 DEG = np.pi / 180
 
 
@@ -64,7 +70,7 @@ def small_result():
     return train_network(_smooth_table(), TrainingOptions(**FAST))
 
 
-def _torch_model(net: AeroNetwork):
+def _torch_model(net: AeroNetwork, torch):
     layers = []
     for k, (w, b) in enumerate(zip(net.weights, net.biases)):
         lin = torch.nn.Linear(w.shape[1], w.shape[0]).double()
@@ -77,12 +83,12 @@ def _torch_model(net: AeroNetwork):
     return torch.nn.Sequential(*layers)
 
 
-def test_numpy_json_equals_torch(small_result, tmp_path):
+def test_numpy_json_equals_torch(small_result, tmp_path, torch):
     path = small_result.network.save(tmp_path / "aero_nn.json")
     net = AeroNetwork.load(path)
     x = np.random.default_rng(3).uniform(-1, 1, (200, 5))
     with torch.no_grad():
-        yn = _torch_model(net)(torch.as_tensor((x - net.input_offset) / net.input_scale)).numpy()
+        yn = _torch_model(net, torch)(torch.as_tensor((x - net.input_offset) / net.input_scale)).numpy()
     y_torch = net.output_offset + net.output_scale * yn
     np.testing.assert_allclose(net.evaluate(x), y_torch, rtol=0, atol=1e-6)
     np.testing.assert_allclose(net.evaluate(x[7]), y_torch[7], rtol=0, atol=1e-6)  # single point
@@ -227,10 +233,11 @@ def test_bad_training_inputs():
         train_network(_smooth_table(50), TrainingOptions(max_iterations=1))
 
 
-#: Targets of issue 13 on the reference car, % of each coefficient's range: off-grid p99 and max.
+#: Targets on the reference car, % of each coefficient's range: off-grid p99 and max.
 P99_BOUND_PCT, MAX_BOUND_PCT = 0.5, 1.0
 
 
+@pytest.mark.slow  # a full-size training on the reference car (minutes)
 def test_reference_car_offgrid_and_lap_accuracy(tmp_path):
     """The flow's default data and training (about 30 s on one core): off-grid p99 < 0.5 %, max < 1 %.
 

@@ -63,6 +63,7 @@ def test_nothing_listening_is_unreachable_quickly():
     assert time.monotonic() - t0 < 5
 
 
+@pytest.mark.slow  # starts the flow command or a Dask scheduler (5-10 s)
 def test_a_port_that_is_not_a_dask_scheduler_is_refused():
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
@@ -109,10 +110,14 @@ def test_a_real_scheduler_passes():
     "address, message",
     [
         ("localhost:8786", "carparam: error: dask_address = 'localhost:8786' has no scheme"),
-        (f"tcp://127.0.0.1:{_free_port()}", "not reachable within 5 s"),
+        ("tcp://127.0.0.1:{free_port}", "not reachable within 5 s"),
     ],
+    ids=["no-scheme", "unreachable"],
 )
+@pytest.mark.slow  # starts the flow command or a Dask scheduler (5-10 s)
 def test_flow_command_stops_before_any_stage(address, message, repo_root, tmp_path):
+    # the port is picked when the test runs: test ids stay the same in every pytest-xdist worker
+    address = address.format(free_port=_free_port())
     out = tmp_path / "out"
     proc = subprocess.run(
         [

@@ -204,6 +204,7 @@ def _visible_bytes(out: Path) -> dict[str, bytes]:
     return {name: (out / name).read_bytes() for name in OUTPUT_NAMES if (out / name).is_file()}
 
 
+@pytest.mark.slow  # one killed publisher process per step (15-30 s)
 @pytest.mark.parametrize("layout", ["legacy", "committed"])
 def test_publisher_killed_at_each_step_shows_the_complete_old_or_new_set(tmp_path, layout):
     """SIGKILL of the real publisher at every step: the stable names show the previous set or the new

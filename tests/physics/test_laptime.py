@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from scipy.optimize import brentq
 from synthetic_car import synthetic_parameters
 
 from carparam.errors import InputFileError
@@ -47,6 +46,8 @@ def test_constant_radius_circle_runs_at_the_fixed_point(car, envelope):
     track = parse_track(text, name="circle")
     lap = simulate_lap(envelope, track)
     # v = sqrt(R ay_max(v)), solved on the model itself (not the envelope table)
+    from scipy.optimize import brentq
+
     v_star = brentq(lambda v: v - math.sqrt(radius * solve_max_lateral(car, [v]).ay_max_m_s2[0]), 5.0, 80.0, xtol=1e-10)
     assert_allclose(lap.speed_m_s, v_star, rtol=2e-3)
     assert_allclose(lap.lap_time_s, length / v_star, rtol=2e-3)

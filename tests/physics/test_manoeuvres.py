@@ -67,6 +67,7 @@ def test_inputs_from_the_car_folder(setup):
     assert inp.brake_bias_front == 0.6 and inp.wheelbase_m == pytest.approx(2.88)
 
 
+@pytest.mark.slow  # every manoeuvre on the vehicle FMU (about 30 s)
 def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
     car, fmu, mapping, options = setup
     opts = options.model_copy(

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 
+@pytest.mark.slow  # every FMU of the car, every kind (about 40 s each)
 @pytest.mark.parametrize("car", ["f3-ref", "f3-ref-hybrid"])
 def test_every_reference_fmu_validates_clean(repo_root, car):
     from fmpy.validation import validate_fmu

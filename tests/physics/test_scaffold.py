@@ -127,6 +127,7 @@ def test_tyre_files_land_where_the_xml_names_them(tmp_path):
     assert (tmp_path / "car" / "tyres" / "rear.tir").read_bytes() == TYRES["rear"].read_bytes()
 
 
+@pytest.mark.slow  # builds the reference FMUs of its own (about 20 s)
 @needs_gcc
 def test_suggestions_for_the_reference_car_equal_its_hand_written_mappings(tmp_path, ref_fmus):
     """Known answer: data/cars/f3-ref/mappings were written by hand, before the scaffold existed."""
@@ -150,6 +151,7 @@ def test_suggestions_for_the_reference_car_equal_its_hand_written_mappings(tmp_p
     }
 
 
+@pytest.mark.slow  # builds the reference FMUs of its own (about 20 s, once per module)
 @needs_gcc
 def test_list_parameters_of_an_fmu_are_suggested_as_a_range_of_the_xml_list(tmp_path, ref_fmus):
     scaffold_car(tmp_path / "car", xml=OWN_XML, fmus={"acceleration": ref_fmus["acceleration"]})

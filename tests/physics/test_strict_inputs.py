@@ -1,4 +1,4 @@
-"""Issue 14: strict structure of car.toml, mapping files, vehicle XML and CSV tables; paths that stay home.
+"""Strict structure of car.toml, mapping files, vehicle XML and CSV tables; paths that stay home.
 
 Each bad input is a copy of the reference car (or of one of its files) with one defect, and must give
 one :class:`InputFileError` naming the file, the field or line, the value seen and what was expected.

@@ -263,7 +263,7 @@ def test_effective_rolling_radius_fallback_without_breff():
     assert effective_rolling_radius_m(tyre, 3000.0) == pytest.approx(0.295)
 
 
-# ---------------------------------------------------------------------------- completeness (issue 14)
+# ---------------------------------------------------------------------------- completeness
 
 
 def _truncated_front(tmp_path, marker="PEY1"):
@@ -460,7 +460,7 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     )
 
 
-# ------------------------------------------------ [options.tyre] allow_tir_defaults (issue 14 item 1)
+# ------------------------------------------------ [options.tyre] allow_tir_defaults
 
 
 def test_allow_tir_defaults_option_validates_the_names():
@@ -514,7 +514,10 @@ def test_allow_tir_defaults_lets_named_defaults_through_and_lists_them(tmp_path)
 
     rows = {r[0]: r for r in load_workbook(xlsx)["tyre"].iter_rows(values_only=True)}
     assert any(listed in str(c) for c in rows["tir_defaulted_coefficients_front"])  # the keys, in the sheet
-    summary = _summary_markdown("c", {"tyre": table}, defaulted={"front.heave_damper_rate": 0.0})
+    assert result.defaults_used == (f"tyre front: {table['tir_defaulted_coefficients_front']['description']}",)
+    summary = _summary_markdown(
+        "c", {"tyre": table}, defaulted={"front.heave_damper_rate": 0.0}, results=[{"result": result.to_json()}]
+    )
     defaults = summary.split("## defaults used", 1)[1].split("##", 1)[0]
     assert "tyre front: " in defaults and listed in defaults and "tyre rear" not in defaults
     assert "`front.heave_damper_rate` absent, documented default 0.0 used" in defaults

@@ -10,9 +10,8 @@ import pytest
 
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
+from carparam.registry import STAGES, plan_stages
 from carparam.stage import NoOptions
-from flows.full_car import STAGES, plan_stages
-from tasks.stage_task import run_stage, stage_cache_key
 from tests.tasks.cars import REFERENCE, write_car
 
 #: the stages with options (each declares two bad tables: ``Stage.option_examples``)
@@ -78,6 +77,8 @@ def test_missing_experiment_skips_or_refuses_a_requested_stage(tmp_path):
 
 
 def test_failed_upstream_is_named_with_the_stage(tmp_path):
+    from tasks.stage_task import run_stage
+
     car = CarInputs.from_folder(write_car(tmp_path / "car", {}))
     tyre = next(s for s in STAGES if s.name == "tyre")
     with pytest.raises(StageError, match=r"stage tyre cannot run: its upstream stage static failed or did not run"):
@@ -86,6 +87,8 @@ def test_failed_upstream_is_named_with_the_stage(tmp_path):
 
 def test_cache_key_content_not_paths_and_not_fan_out(tmp_path):
     from types import SimpleNamespace
+
+    from tasks.stage_task import stage_cache_key
 
     braking = next(s for s in STAGES if s.name == "braking")
     a = CarInputs.from_folder(write_car(tmp_path / "a", {}, {"braking": BASE["braking"]}))
@@ -114,7 +117,6 @@ def test_cache_key_content_not_paths_and_not_fan_out(tmp_path):
 def test_quoted_number_option_is_one_message(stage_name, table, message):
     """A string where a number is expected is one message naming table, key and value."""
     from carparam.errors import InputFileError
-    from flows.full_car import STAGES
 
     stage = next(s for s in STAGES if s.name == stage_name)
     with pytest.raises(InputFileError, match=message):

@@ -12,10 +12,9 @@ from carparam.check import check_car
 from carparam.errors import InputFileError
 from carparam.fmu import read_experiment_mapping
 from carparam.inputs import CarInputs
+from carparam.registry import STAGES, plan_stages
 from carparam.results import ParameterValue, StageResult
 from carparam.sources import make_resolver
-from flows.full_car import STAGES, plan_stages
-from tasks.stage_task import stage_cache_key
 from tests.tasks.cars import REFERENCE, write_car
 
 BY_NAME = {s.name: s for s in STAGES}
@@ -172,6 +171,8 @@ def _record(result: StageResult, key: str) -> dict:
 
 
 def test_the_cache_key_holds_the_values_read_not_the_whole_upstream_result(tmp_path):
+    from tasks.stage_task import stage_cache_key
+
     car = CarInputs.from_folder(_car(tmp_path))
     acc = BY_NAME["acceleration"]
     engine = StageResult(

@@ -21,7 +21,6 @@ import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
 
-import tasks.stage_task as ts
 from carparam.artefacts import ArtefactStore
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
@@ -49,12 +48,16 @@ def _no_prefect(calls: list):
     def progress(car, stage, total, **kw):
         yield lambda done, n: calls.append((done, n))
 
+    import tasks.stage_task as ts  # Prefect: imported when a test runs the task, not at collection
+
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ts, "task_progress", progress)
         yield
 
 
 def _run(car, out, **kw):
+    import tasks.stage_task as ts
+
     return ts.run_stage.fn(stage=SUSPENSION, car=car, upstream={}, out_dir=str(out), **kw)
 
 
@@ -86,6 +89,7 @@ def _fits(params):
     return {k: v for k, v in params.items() if v["kind"] == "fit"}
 
 
+@pytest.mark.slow  # the suspension sweeps through the FMUs (about 35 s, once per module)
 def test_parameters_one_entry_per_element_and_axle(run):
     p = _fits(run.params)
     assert run.result["stage"] == "suspension"
@@ -104,6 +108,7 @@ def test_parameters_one_entry_per_element_and_axle(run):
     assert "steer" not in p["arb_rear"]["range"]
 
 
+@pytest.mark.slow  # the suspension sweeps through the FMUs (about 35 s, once per module)
 def test_element_rates_are_the_xml_values_in_si(run):
     """vehicle.xml: front corner spring 130 N/mm, ARB 40 N.m/deg, corner damper 5 N.s/mm (mapping units)."""
     import math
@@ -117,6 +122,7 @@ def test_element_rates_are_the_xml_values_in_si(run):
     assert "corner_damper_front" in p["damper_rate_front"]["description"]  # which MR it pairs with
 
 
+@pytest.mark.slow  # the suspension sweeps through the FMUs (about 35 s, once per module)
 def test_sweep_tables_are_artefacts_with_the_expected_columns(run):
     a = run.result["artefacts"]
     assert {"sweep_front", "sweep_rear", "parameters"} <= set(a)
@@ -160,6 +166,7 @@ def reference_front(car):
     return AxleModel(read_kinematics_xml(car.vehicle_xml.path)["front"])
 
 
+@pytest.mark.slow  # the suspension sweeps through the FMUs (about 35 s, once per module)
 def test_corner_damper_matches_python_reference_kinematics(run, reference_front):
     t = pd.read_csv(run.store.path(run.result["artefacts"]["sweep_front"]))
     design = t[(t["z_left"].abs() < 1e-12) & (t["z_right"].abs() < 1e-12) & (t["steer"].abs() < 1e-12)]

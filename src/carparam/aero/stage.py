@@ -508,7 +508,15 @@ class AeroValidationStage(Stage[AeroValidationOptions]):
             src_lap,
             training=net.metadata,
         )
-        return StageResult(self.name, params, tables=tables, files=files, metrics=result.metrics, detail=result)
+        return StageResult(
+            self.name,
+            params,
+            tables=tables,
+            files=files,
+            metrics=result.metrics,
+            exports={"aero_nn.json": training.result.value("network")},  # the validated network, ready to load
+            detail=result,
+        )
 
     def figures(self, result: StageResult, folder) -> list:
         from carparam.aero.plots import plot_lap_comparison, plot_offgrid_errors

@@ -266,7 +266,19 @@ def compute_tyre_parameters(
             )
     detail = TyreFitDetail(fits=fits, load_sensitivity=sens, options=opt)
     warnings = tuple(w for pos in ("front", "rear") for w in axle_warnings[pos]) + tuple(roll_notes)
-    return StageResult("tyre", params, metrics={"all_success": detail.all_success}, notes=warnings, detail=detail)
+    defaults_used = tuple(
+        f"tyre {pos}: {params[f'tir_defaulted_coefficients_{pos}'].description}"
+        for pos, tyre, _, _ in axles
+        if tyre.defaulted_required
+    )
+    return StageResult(
+        "tyre",
+        params,
+        metrics={"all_success": detail.all_success},
+        notes=warnings,
+        defaults_used=defaults_used,
+        detail=detail,
+    )
 
 
 class TyreOptions(StageOptions):
