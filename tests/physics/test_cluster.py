@@ -141,6 +141,7 @@ def test_flow_command_stops_before_any_stage(address, message, repo_root, tmp_pa
     assert not out.exists()  # no stage ran
 
 
+@pytest.mark.slow  # starts a Prefect flow (about 5 s)
 def test_flow_body_checks_before_reading_the_car(tmp_path):
     from flows.full_car import full_car
 

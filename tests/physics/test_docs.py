@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from carparam.vehicle import PARAMETERS
 
 REPO = Path(__file__).resolve().parents[2]
@@ -75,6 +77,7 @@ def test_a_signal_table_unit_is_a_carparam_si_unit():
                 assert si_unit(unit) == unit, (s.name, unit)
 
 
+@pytest.mark.slow  # builds the static FMU of the worked example (about 8 s)
 def test_worked_mapping_of_the_fmu_mapping_doc_fits_the_fmu_and_the_xml(tmp_path):
     """The doc's worked example: every name is in the acceleration FMU, each unit the one the FMU
     declares, and the values are the reference car's (gear list typed here from its vehicle.xml)."""

@@ -166,6 +166,7 @@ def test_acceleration_that_never_reaches_top_speed(setup):
         analyse_acceleration(sig, options.model_copy(update={"acceleration_stop_time_s": 6.0}))
 
 
+@pytest.mark.slow  # runs the vehicle FMU (about 6 s)
 def test_kinematics_table_that_does_not_cover_the_travel(setup, tmp_path):
     """A vehicle FMU built with +-4 mm tables stops at the first wheel travel outside them (here while
     it settles under the downforce of 200 km/h, before t = 0)."""

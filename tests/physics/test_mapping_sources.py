@@ -59,6 +59,7 @@ def test_a_range_may_start_anywhere_in_the_fmu_array(tmp_path, vehicle):
     assert sv == {f"gear_ratio[{i}]": g for i, g in zip(range(3, 9), XML_GEARS)}
 
 
+@pytest.mark.slow  # builds and runs the acceleration FMU (about 8 s)
 @pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc")) is None, reason="needs gcc (refcar.build)")
 def test_list_start_values_reach_the_real_acceleration_fmu(tmp_path):
     """An edited gear list (a car variant's override) arrives in the FMU's gear_ratio[k] parameters."""

@@ -124,6 +124,7 @@ def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
             assert abs(got[k] - v) <= tol, (kind, k, got[k], v)
 
 
+@pytest.mark.slow  # the acceleration stage on four FMU kinds (about 8 s)
 def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
     from carparam.acceleration import AccelerationOptions, acceleration_log_from_signals, extract_wheel_torque_curve
     from carparam.fmu import simulate_fmu

@@ -137,9 +137,10 @@ def test_stage_closure_of_a_module_of_several_stages_is_per_stage():
     assert not any(f.startswith("fmu/") for f in files["braking"])
 
 
-@pytest.fixture
-def src_copy(tmp_path):
-    root = tmp_path / "carparam"
+@pytest.fixture(scope="module")
+def src_copy(tmp_path_factory):
+    """A copy of the carparam sources, shared by the tests of this module (each restores what it edits)."""
+    root = tmp_path_factory.mktemp("src") / "carparam"
     shutil.copytree(SRC, root, ignore=shutil.ignore_patterns("__pycache__"))
     return root
 
@@ -148,27 +149,33 @@ def _hashes(root):
     return {n: files_hash(stage_closure(s, root=root), root) for n, s in BY_NAME.items()}
 
 
-def _changed_by(root, name: str, text: str) -> set[str]:
+def _changed_by(root, edits: dict[str, str]) -> set[str]:
+    """The stages whose code key changes when each file of ``edits`` gets its text appended."""
     before = _hashes(root)
-    f = root / name
-    f.write_text(f.read_text() + text)
-    after = _hashes(root)
+    originals = {name: (root / name).read_text() for name in edits}
+    try:
+        for name, text in edits.items():
+            (root / name).write_text(originals[name] + text)
+        after = _hashes(root)
+    finally:
+        for name, text in originals.items():
+            (root / name).write_text(text)
     return {n for n in BY_NAME if after[n] != before[n]}
 
 
 def test_comment_in_aero_training_changes_only_the_training_keys(src_copy):
     # the sensitivity study (its own flow) trains networks too
-    assert _changed_by(src_copy, "aero/training.py", "\n# a comment\n") == {"aero_training", "aero_sensitivity"}
+    assert _changed_by(src_copy, {"aero/training.py": "\n# a comment\n"}) == {"aero_training", "aero_sensitivity"}
 
 
 def test_editing_the_vehicle_xml_reader_changes_the_stages_that_read_the_xml(src_copy):
     readers = {n for n, s in BY_NAME.items() if s.reads_vehicle}
     assert "aero_training" not in readers and {"braking", "engine", "static", "aero_validation"} <= readers
-    assert _changed_by(src_copy, "vehicle.py", "\nXML_READER_EDITED = True\n") == readers
+    assert _changed_by(src_copy, {"vehicle.py": "\nXML_READER_EDITED = True\n"}) == readers
 
 
 def test_editing_aero_plots_changes_only_the_stages_that_draw_them(src_copy):
-    assert _changed_by(src_copy, "aero/plots.py", "\nPLOTS_EDITED = True\n") == {
+    assert _changed_by(src_copy, {"aero/plots.py": "\nPLOTS_EDITED = True\n"}) == {
         "aero_training",
         "aero_validation",
         "aero_sensitivity",
@@ -176,12 +183,9 @@ def test_editing_aero_plots_changes_only_the_stages_that_draw_them(src_copy):
 
 
 def test_comment_in_an_unrelated_module_changes_nothing_but_counts_inside_the_closure(src_copy):
-    before = _hashes(src_copy)
-    for name in ("rundiff.py", "workbook.py", "report.py", "registry.py", "tyre/__init__.py", "aero/__init__.py"):
-        f = src_copy / name
-        f.write_text(f.read_text() + "\n# a comment\n")
-    assert _hashes(src_copy) == before
-    assert _changed_by(src_copy, "static.py", "\n# a comment\n") == {"static"}
+    unrelated = ("rundiff.py", "workbook.py", "report.py", "registry.py", "tyre/__init__.py", "aero/__init__.py")
+    assert _changed_by(src_copy, dict.fromkeys(unrelated, "\n# a comment\n")) == set()
+    assert _changed_by(src_copy, {"static.py": "\n# a comment\n"}) == {"static"}
 
 
 # ----------------------------------------------------------------------------- key convention

@@ -212,6 +212,7 @@ def _csv_car(folder, options=None):
     )
 
 
+@pytest.mark.slow  # the suspension stage on CSV sweeps (about 5 s)
 def test_csv_route(tmp_path):
     calls = []
     car = CarInputs.from_folder(_csv_car(tmp_path / "car"))
