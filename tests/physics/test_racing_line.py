@@ -1,0 +1,106 @@
+"""Racing lines: the circle's fixed point on every line, minimum time vs minimum curvature, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.optimize import brentq
+from synthetic_car import T_F, synthetic_parameters
+
+from carparam.errors import InputFileError
+from carparam.laptime.layout import centre_line_csv
+from carparam.laptime.qss import simulate_lap
+from carparam.laptime.racing_line import LINE_METHODS, compute_racing_line, default_line_margin_m
+from carparam.laptime.track import parse_track
+from carparam.model import DoubleTrackModel, ModelOptions, build_envelope, solve_max_lateral
+
+#: a short circuit with a 15 m hairpin, 30 m corners both ways and a 50 m one, 12 m wide
+HAIRPINS = (
+    ("straight", "closing"),
+    ("arc", 30.0, 90.0),
+    ("straight", "closing"),
+    ("arc", 15.0, 180.0),
+    ("straight", 150.0),
+    ("arc", 30.0, -90.0),
+    ("arc", 50.0, 180.0),
+)
+
+
+@pytest.fixture(scope="module")
+def car():
+    return DoubleTrackModel(synthetic_parameters(), ModelOptions())
+
+
+@pytest.fixture(scope="module")
+def envelope(car):
+    return build_envelope(car, n_speeds=20, n_directions=36)
+
+
+def circle_csv(radius, half_width, n=200):
+    th = 2 * np.pi * np.arange(n) / n
+    rows = [f"{radius * math.cos(t):.6f},{radius * math.sin(t):.6f},{half_width},{half_width}" for t in th]
+    return "# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + "\n".join(rows) + "\n"
+
+
+def test_default_margin_is_half_the_car_track_plus_safety():
+    assert_allclose(default_line_margin_m(synthetic_parameters(), safety_m=0.3), T_F / 2 + 0.3)
+
+
+@pytest.mark.parametrize("method", LINE_METHODS)
+def test_circle_runs_at_the_fixed_point_on_every_line(method, car, envelope):
+    radius, half_width, margin = 60.0, 4.0, 1.3
+    track = parse_track(circle_csv(radius, half_width), name="circle", spacing_m=1.0)
+    line = compute_racing_line(track, method, margin_m=margin, envelope=envelope)
+    # anticlockwise: the least curved line runs along the outer (right) edge; the quickest along the
+    # inner one (at the cornering limit the lap time 2 pi R / sqrt(R ay_max) grows with R)
+    room = half_width - margin
+    r_line = {"centre": radius, "min-curvature": radius + room, "min-time": radius - room}[method]
+    assert_allclose(line.track.length_m, 2 * math.pi * r_line, rtol=1e-3)
+    lap = simulate_lap(envelope, line.track)
+    v_star = brentq(lambda v: v - math.sqrt(r_line * solve_max_lateral(car, [v]).ay_max_m_s2[0]), 5.0, 80.0)
+    assert_allclose(lap.speed_m_s, v_star, rtol=3e-3)
+    assert_allclose(line.offset_m, radius - r_line, atol=0.02)
+
+
+def test_min_curvature_and_min_time_beat_the_centre_line(envelope):
+    track = parse_track(centre_line_csv(HAIRPINS, step_m=5.0), name="hairpins")
+    margin = 1.3
+    laps = {}
+    for method in LINE_METHODS:
+        line = compute_racing_line(track, method, margin_m=margin, envelope=envelope)
+        assert np.all(line.offset_m <= 6.0 - margin + 1e-6) and np.all(line.offset_m >= -(6.0 - margin) - 1e-6)
+        laps[method] = simulate_lap(envelope, line.track).lap_time_s
+    assert laps["min-curvature"] < 0.97 * laps["centre"]
+    assert laps["min-time"] <= laps["min-curvature"]
+    mc = compute_racing_line(track, "min-curvature", margin_m=margin)
+    assert np.sum(mc.track.kappa_1pm**2) < 0.8 * np.sum(track.kappa_1pm**2)
+    assert 0 < mc.max_offset_m <= 6.0 - margin + 1e-6
+
+
+def test_margin_wider_than_the_track_somewhere_names_the_distance():
+    lines = centre_line_csv(HAIRPINS, step_m=5.0, half_width_m=6.0).splitlines()
+    row = lines[41].split(",")
+    lines[41] = ",".join(row[:2] + ["1.000", "1.000"])
+    track = parse_track("\n".join(lines) + "\n", name="narrow")
+    with pytest.raises(
+        InputFileError,
+        match=r"narrow: line margin 1\.30 m on each side is wider than the track at s = 192\.1 m \(2\.01 m wide: right 1\.01 m, left 1\.01 m\); expected a margin <= 1\.01 m",
+    ):
+        compute_racing_line(track, "min-curvature", margin_m=1.3)
+    with pytest.raises(
+        InputFileError, match=r"narrow: the track is narrower than the car: 2\.01 m wide at s = 192\.1 m"
+    ):
+        compute_racing_line(track, "min-curvature", margin_m=0.5, car_width_m=3.0)
+
+
+def test_a_track_without_widths_takes_only_the_centre_line():
+    text = "s_m,kappa_1pm\n" + "\n".join(f"{x:.9f},{1 / 50.0:.12f}" for x in np.linspace(0, 2 * math.pi * 50, 9))
+    track = parse_track(text, name="curvature-only")
+    assert compute_racing_line(track, "centre", margin_m=1.0).max_offset_m == 0.0
+    with pytest.raises(InputFileError, match=r"curvature-only: the track has no widths; line 'min-curvature' needs"):
+        compute_racing_line(track, "min-curvature", margin_m=1.0)
+    with pytest.raises(ValueError, match=r"line method 'fastest'; expected one of centre, min-curvature, min-time"):
+        compute_racing_line(track, "fastest", margin_m=1.0)
