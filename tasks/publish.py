@@ -29,8 +29,17 @@ def _summary_markdown(
     skipped: dict | None = None,
     warnings: dict | None = None,
     defaulted: dict | None = None,
+    checks_failed: dict | None = None,
+    *,
+    head: str = "",
 ) -> str:
+    """The run's summary: the failed checks and ``head`` (the verdict, what changed, the report) first, then the details."""
     lines = [f"# {car}: parameters", ""]
+    if checks_failed:
+        lines += ["## CHECKS FAILED (parameters published)", ""]
+        lines += [f"- check **{name}** failed: {why}" for name, why in checks_failed.items()]
+        lines.append("")
+    lines += [head, ""] if head else []
     lines += [f"- stage **{name}** skipped: {reason}" for name, reason in (skipped or {}).items()]
     lines += [""] if skipped else []
     lines += [f"- warning, stage **{name}**: {w}" for name, ws in (warnings or {}).items() for w in ws]
@@ -58,10 +67,12 @@ def write_outputs_task(
     skipped: dict | None = None,
     warnings: dict | None = None,
     defaulted: dict | None = None,
+    publish_dir: str | None = None,
+    checks_failed: dict | None = None,
 ) -> dict:
     """Publish ``parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and the report as one set.
 
-    Only when every stage succeeded. The set is committed at once (:func:`carparam.commit.publish_run`):
+    When every parameter stage succeeded (a failed check does not withhold them). The set is committed at once (:func:`carparam.commit.publish_run`):
     a kill at any instant leaves the previous set or the new one visible, each complete.
 
     Parameters
@@ -91,6 +102,13 @@ def write_outputs_task(
         Optional vehicle parameters absent from the XML -> the documented default used
         (``VehicleParameters.defaulted``): in parameters.json (``defaulted``), the Provenance sheet
         and the summary (with the tyre coefficients the .tir lacked, ``allow_tir_defaults``).
+    publish_dir : str, optional
+        Where the set is committed (default ``out_dir``; a run of selected stages commits into
+        ``<out_dir>/selected_stages`` beside the full set, which it leaves as it is). Artefact paths
+        stay relative to ``out_dir``.
+    checks_failed : dict, optional
+        Check stage -> why it failed or did not run (``flows.full_car``): in parameters.json
+        (``checks_failed``), the Provenance sheet, at the top of the report and of the summary.
 
     Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
     ``carparam diff``) and the summary artifact with what changed since the previous run of this
@@ -101,7 +119,9 @@ def write_outputs_task(
 
     from prefect.runtime import flow_run
 
+    from carparam import consistency_stage
     from carparam.commit import publish_run
+    from carparam.consistency import verdict_markdown
     from carparam.errors import StageError
     from carparam.links import link_url
     from carparam.rundiff import read_previous_run
@@ -114,7 +134,8 @@ def write_outputs_task(
     refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     warnings = {k: list(v) for k, v in (warnings or {}).items() if v}
-    previous = read_previous_run(out_dir)  # before the commit replaces it
+    target = publish_dir or out_dir
+    previous = read_previous_run(target)  # before the commit replaces it
     run_meta = {
         "name": flow_run.name,
         "id": str(flow_run.id) if flow_run.id else None,
@@ -122,10 +143,12 @@ def write_outputs_task(
     }
     artefacts = {r["publish_as"]: r["artefacts"] for r in results}
     # the network also at a fixed name beside the workbook, ready to load
-    network = Path(out_dir) / stages["aero"]["network"]["value"] if "aero" in stages else None
+    # (the training stage's entry where its validation, a check, failed)
+    net_entry = next((stages[n]["network"] for n in ("aero", "aero_training") if "network" in stages.get(n, {})), None)
+    network = Path(out_dir) / net_entry["value"] if net_entry else None
     # workbook, JSON, aero_nn.json and report: one committed set (carparam.commit), visible together
     run = publish_run(
-        out_dir,
+        target,
         car=car,
         inputs=inputs,
         code_version=code_version,
@@ -138,6 +161,7 @@ def write_outputs_task(
             "skipped": dict(skipped or {}),
             "warnings": warnings,
             "defaulted": dict(defaulted or {}),
+            "checks_failed": dict(checks_failed or {}),
         },
         network=network,
         previous=previous,
@@ -149,14 +173,17 @@ def write_outputs_task(
     )
     xlsx, report_path = run["xlsx"], run["report"]
     integrity = ("## integrity\n\n" + "\n".join(f"- {m}" for m in refused) + "\n\n") if refused else ""
+    # first what a person looks for: is the model still consistent, what changed, where the report is
+    head = (
+        verdict_markdown(stages.get(consistency_stage.STAGE.published_name))
+        + f"\n\n[HTML report]({link_url(report_path)})\n\n"
+        + integrity
+        + run["changes_markdown"]
+    )
     publish_markdown(
         car,
         "summary",
-        _summary_markdown(car, stages, skipped, warnings, defaulted)
-        + "\n"
-        + integrity
-        + run["changes_markdown"]
-        + f"\n[HTML report]({link_url(report_path)})\n",
+        _summary_markdown(car, stages, skipped, warnings, defaulted, checks_failed, head=head),
         "key parameters of this run",
     )
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
@@ -167,4 +194,5 @@ def write_outputs_task(
         "report": str(report_path),
         "run_folder": str(run["run_folder"]),
         "integrity": refused,
+        "checks_failed": dict(checks_failed or {}),
     }

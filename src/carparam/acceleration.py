@@ -45,10 +45,11 @@ from typing import Any
 import numpy as np
 from pydantic import Field, StrictBool, model_validator
 
+from carparam.car import ExperimentSpec
 from carparam.engine import ENVELOPE_PARAMETERS
 from carparam.errors import InputFileError, StageError
 from carparam.results import Curve, ParameterValue, StageResult, Table
-from carparam.stage import Stage, StageInputs, StageOptions
+from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 
 __all__ = [
     "DEFAULTS",
@@ -789,9 +790,12 @@ class AccelerationStage(Stage[AccelerationOptions]):
     with the engine-map envelope of the same vehicle."""
 
     name = "acceleration"
+    option_examples = OptionExamples(("clutch_threshold", "high"), ("start_speed_m_s", 0.0, "greater than 0"))
     description = "acceleration FMU -> cleaned wheel-torque curve, checked against the engine envelope"
     files = ("acceleration_fmu", "acceleration_mapping", "vehicle_xml", "vehicle_mapping", "tyre_front", "tyre_rear")
     experiments = ("acceleration",)
+    # FMU parameters whose built-in start values the car keeps on purpose (no warning)
+    experiment_specs = (ExperimentSpec("acceleration", optional=("keep_builtin",)),)
     reads_stage_results = True
     vehicle_values = ENVELOPE_PARAMETERS  # the engine envelope it is compared with
     Options = AccelerationOptions

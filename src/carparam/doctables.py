@@ -1,4 +1,4 @@
-"""Tables of the documentation generated from the code: experiment signals and accepted units.
+"""Tables of the documentation generated from the code: experiment signals, units and the stages.
 
 A document marks each generated block with ``<!-- generated: signals static -->`` (or
 ``<!-- generated: units -->``) and ``<!-- end generated -->``; :func:`render` rewrites what lies
@@ -14,9 +14,9 @@ from pathlib import Path
 
 from carparam.atomic import atomic_write_text
 from carparam.signals import EXPERIMENT_SIGNALS
-from carparam.units import UNITS
+from carparam.units import UNITS, factor
 
-__all__ = ["signal_table", "units_table", "render"]
+__all__ = ["signal_table", "units_table", "stage_table", "render"]
 
 _BLOCK = re.compile(r"(<!-- generated: (?P<what>[a-z_ ]+) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 
@@ -31,18 +31,28 @@ def signal_table(experiment: str) -> str:
 
 
 def units_table() -> str:
-    """Markdown table of every unit carparam converts, grouped by dimension, with its SI factor."""
-    dims: dict[str, list[tuple[str, float]]] = {}
-    si: dict[str, str] = {}
-    for unit, (factor, dim, si_unit) in UNITS.items():
-        if unit == "":
-            continue
-        dims.setdefault(dim, []).append((unit, factor))
-        si[dim] = si_unit
-    rows = ["| dimension | SI unit | accepted units (x factor = SI) |", "|---|---|---|"]
-    for dim, units in dims.items():
-        listed = ", ".join(f"`{u}`" + ("" if f == 1.0 else f" (x {f:.10g})") for u, f in units)
-        rows.append(f"| {dim} | `{si[dim]}` | {listed} |")
+    """Markdown table of the common units by dimension, with their SI factors (from pint)."""
+    rows = ["| dimension | SI unit | common units (x factor = SI) |", "|---|---|---|"]
+    for dim, (si, common) in UNITS.items():
+        listed = ", ".join(f"`{u}`" + ("" if factor(u) == 1.0 else f" (x {factor(u):.10g})") for u in common)
+        rows.append(f"| {dim} | `{si}` | {listed} |")
+    return "\n".join(rows) + "\n"
+
+
+def stage_table() -> str:
+    """Markdown table of the registry's stages (:mod:`carparam.registry`), in order."""
+    from carparam.registry import FLOW_STAGES, STAGES
+
+    def names(items) -> str:
+        return ", ".join(f"`{x}`" for x in items) or "-"
+
+    rows = ["| stage | what | experiments | upstream | options |", "|---|---|---|---|---|"]
+    for s in [*STAGES, *FLOW_STAGES]:
+        flow = " (own flow)" if s in FLOW_STAGES else ""
+        options = names(s.Options.model_fields)
+        rows.append(
+            f"| `{s.name}`{flow} | {s.description} | {names(s.experiments)} | {names(s.upstream)} | {options} |"
+        )
     return "\n".join(rows) + "\n"
 
 
@@ -50,10 +60,12 @@ def _generate(what: str) -> str:
     parts = what.split()
     if parts[0] == "units" and len(parts) == 1:
         return units_table()
+    if parts[0] == "stages" and len(parts) == 1:
+        return stage_table()
     if parts[0] == "signals" and len(parts) == 2 and parts[1] in EXPERIMENT_SIGNALS:
         return signal_table(parts[1])
     raise ValueError(
-        f"unknown generated block {what!r}; expected 'units' or 'signals <experiment>' with "
+        f"unknown generated block {what!r}; expected 'units', 'stages' or 'signals <experiment>' with "
         f"experiment one of {list(EXPERIMENT_SIGNALS)}"
     )
 

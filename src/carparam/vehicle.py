@@ -14,9 +14,11 @@ unit it is written there, so a user's own parameters file plugs in without code 
 
     ignore = ["meta"]             # optional: elements carparam reads nothing from (their subtrees)
 
-``path`` is an ElementTree path from the root, with ``@attr`` for an attribute. Units written in the
-XML win over the mapping's ``unit``: for an attribute ``attr`` the element's ``attr_unit`` attribute,
-else its ``unit`` attribute; for element text the ``unit`` attribute.
+``path`` is an ElementTree path from the root, with ``@attr`` for an attribute. The unit of a value
+is the one the XML writes (for an attribute ``attr`` the element's ``attr_unit`` attribute, else its
+``unit`` attribute; for element text the ``unit`` attribute), else the mapping's ``unit``, else the
+parameter's SI unit. An entry with ``unit_override = true`` makes the mapping's ``unit`` win over
+the XML's (for an XML whose unit attributes are wrong, or written in a way no unit library reads). Any unit :mod:`carparam.units` reads is accepted.
 
 The XML is read strictly: an element that no mapped parameter, group or ``ignore`` entry covers
 (e.g. a misspelt ``<heave_sprng>``), a parameter element that appears more than once, and a value
@@ -330,6 +332,7 @@ class MappingEntry:
     name: str
     path: str
     unit: str | None
+    unit_override: bool = False
 
 
 @dataclass(frozen=True)
@@ -344,7 +347,7 @@ class VehicleMapping:
 
 #: Top-level keys of a vehicle mapping file, and the keys of one ``[parameters]`` entry.
 MAPPING_TABLES = ("parameters", "groups", "ignore")
-MAPPING_ENTRY_KEYS = ("path", "unit")
+MAPPING_ENTRY_KEYS = ("path", "unit", "unit_override")
 
 
 def _closest(word, choices) -> str:
@@ -387,13 +390,21 @@ def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
             problems.append(f"[parameters] {name}: unit = {entry['unit']!r}; expected a unit string")
             continue
         unit = entry.get("unit")
+        override = entry.get("unit_override", False)
+        if not isinstance(override, bool) or override and unit is None:
+            problems.append(
+                f"[parameters] {name}: unit_override = {override!r}"
+                + ("" if isinstance(override, bool) else "; expected true or false")
+                + ('; expected a unit = "..." to override the XML\'s with' if unit is None else "")
+            )
+            continue
         if unit is not None:
             try:
                 to_si(1.0, unit, expect=PARAMETERS[name].unit)
             except UnitError as exc:
                 problems.append(f"[parameters] {name}: unit {unit!r}: {exc}")
                 continue
-        entries[name] = MappingEntry(name, entry["path"], unit)
+        entries[name] = MappingEntry(name, entry["path"], unit, override)
     for name, p in PARAMETERS.items():
         if p.required and name not in entries and not any(q.startswith(name) for q in problems):
             problems.append(f"[parameters] {name!r} not mapped; it is required ({p.description})")
@@ -597,9 +608,11 @@ def _covered_elements(doc: XmlDocument, mapping: VehicleMapping) -> tuple[set[in
             key = id(up)
 
     def mark_subtree(el):
+        up = parent.get(id(el))
+        if up is not None:
+            mark_up(up)  # a group or ignored element's ancestors: known, as the element's own subtree
         for sub in el.iter():
             covered.add(id(sub))
-        mark_up(el)
 
     for entry in mapping.entries.values():
         elpath, _attr = _split_attr(entry.path)
@@ -616,6 +629,66 @@ def _covered_elements(doc: XmlDocument, mapping: VehicleMapping) -> tuple[set[in
         except SyntaxError:
             continue
     return covered, parent
+
+
+def _element_path(el, parent: dict) -> str:
+    """The ElementTree path of ``el`` from the root (``Car/Occupants/Driver``), root itself ``.``."""
+    steps = []
+    while id(el) in parent:
+        steps.append(el.tag)
+        el = parent[id(el)]
+    return "/".join(reversed(steps)) or "."
+
+
+def _unknown_subtrees(doc: XmlDocument, mapping: VehicleMapping, covered: set, parent: dict, fname: str) -> list[str]:
+    """One problem per topmost element no mapping entry covers, with its path and element count."""
+    known = sorted({_element_path(e, parent) for e in doc.root.iter() if id(e) in covered and e is not doc.root})
+    known_tags = sorted({e.tag for e in doc.root.iter() if id(e) in covered})
+    out = []
+    for el in doc.root.iter():
+        if id(el) in covered or id(parent.get(id(el))) not in covered:
+            continue  # covered, or inside an unknown subtree already reported at its top
+        path = _element_path(el, parent)
+        n = sum(1 for _ in el.iter())
+        size = "" if n == 1 else f", a subtree of {n} elements, none read"
+        near = difflib.get_close_matches(path, known, n=1, cutoff=0.6)
+        same_tag = [p for p in known if p.rsplit("/", 1)[-1] == el.tag]
+        if near:
+            hint = f"; closest: {near[0].rsplit('/', 1)[-1]} (mapped path {near[0]})"
+        elif same_tag:
+            hint = f"; a <{el.tag}> is mapped at {same_tag[0]}, not here"
+        else:
+            hint = _closest(el.tag, [t for t in known_tags if t != el.tag])
+        out.append(
+            f"{fname}:{doc.line_of(el)} <{el.tag}>: element not known to the mapping "
+            f"{Path(mapping.path).name} (path '{path}'{size}: no parameter, group or ignore entry covers it)"
+            f"{hint}; expected a mapped element "
+            f'(or list it in ignore: ignore = ["{path}"])'
+        )
+    return out
+
+
+def _unmatched_ignores(doc: XmlDocument, mapping: VehicleMapping) -> list[str]:
+    """One problem per ``ignore`` entry that matches no element (a bare nested name matches nothing)."""
+    parent = {id(c): p for p in doc.root.iter() for c in p}
+    paths = sorted({_element_path(e, parent) for e in doc.root.iter() if e is not doc.root})
+    out = []
+    for entry in mapping.ignore:
+        try:
+            if doc.root.findall(entry):
+                continue
+        except SyntaxError as exc:
+            out.append(f"{Path(mapping.path).name}: ignore entry {entry!r} is not a valid element path: {exc}")
+            continue
+        tail = [p for p in paths if p.rsplit("/", 1)[-1] == entry.rsplit("/", 1)[-1]]
+        near = tail or difflib.get_close_matches(entry, paths, n=3, cutoff=0.5)
+        out.append(
+            f"{Path(mapping.path).name}: ignore entry {entry!r} matches no element of the XML (paths start at "
+            f"the root's children)"
+            + (f"; closest: {', '.join(near[:3])}" if near else "")
+            + "; expected an element path"
+        )
+    return out
 
 
 def read_vehicle(
@@ -710,7 +783,8 @@ def read_vehicle(
         if p.kind == "text":
             values[name] = raw.strip()
             continue
-        unit = (el.get(f"{attr}_unit") if attr else None) or el.get("unit") or entry.unit or p.unit
+        xml_unit = (el.get(f"{attr}_unit") if attr else None) or el.get("unit")
+        unit: str = (entry.unit or p.unit) if entry.unit_override else (xml_unit or entry.unit or p.unit)
         try:
             if dimension(unit) != dimension(p.unit):
                 problems.append(
@@ -767,15 +841,9 @@ def read_vehicle(
                 f"given {len(found)} times, at lines {', '.join(str(doc.line_of(e)) for e in found)}; "
                 "expected one element"
             )
-    covered, _parent = _covered_elements(doc, mapping)
-    known_tags = sorted({e.tag for e in doc.root.iter() if id(e) in covered})
-    for el in doc.root.iter():
-        if id(el) not in covered:
-            problems.append(
-                f"{fname}:{doc.line_of(el)} <{el.tag}>: element not known to the mapping "
-                f"{Path(mapping.path).name} (no parameter, group or ignore entry covers it)"
-                f"{_closest(el.tag, known_tags)}; expected a mapped element (or list it in ignore)"
-            )
+    covered, parent = _covered_elements(doc, mapping)
+    problems += _unknown_subtrees(doc, mapping, covered, parent, fname)
+    problems += _unmatched_ignores(doc, mapping)
     for name, value in (overrides or {}).items():
         param = PARAMETERS.get(name)
         if param is None:
