@@ -3,7 +3,7 @@
     carparam laptime --car <car folder or its out folder> --track <file> [--out out]
                      [--smoothing M] [--spacing 1.0] [--sectors 1200,3400] [--standing-start]
                      [--grip 0.95] [--sector-grip 1,0.9,1] [--compare OTHER_OUT]
-                     [--line centre] [--line-margin M] [--prefect]
+                     [--line centre|min-curvature|min-time] [--line-margin M] [--prefect]
 
 By default the lap runs as plain Python (``carparam.laptime.pipeline.run_laptime``): no Prefect
 import, no server. ``--prefect`` runs the Prefect flow ``flows/laptime.py:laptime`` instead, on a

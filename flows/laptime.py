@@ -109,9 +109,10 @@ def laptime(
     other = _compare(options, centre)
     model = _model(folder)
     envs = _envelopes(model, folder, options)
-    trk = _line(centre, line, margin_m=line_margin_m, envelope=envs[0].envelope, params=model.params)
+    racing = _line(centre, line, margin_m=line_margin_m, envelope=envs[0].envelope, params=model.params)
+    trk = racing.track
     lap = _lap(envs, trk, model, options)
-    paths = _write(lap, trk, envs, model, folder, options, other)
+    paths = _write(lap, trk, envs, model, folder, options, other, racing)
     logger.info(
         "lap %.3f s on %s (sectors %s s)", lap.lap_time_s, trk.name, ", ".join(f"{t:.3f}" for t in lap.sector_times_s)
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,3 +127,18 @@ def test_cache_keeps_its_newest_entries(tmp_path):
         os.utime(f, ns=(10**18 + i, 10**18 + i))
     _prune(tmp_path, keep=2)
     assert sorted(p.name for p in tmp_path.glob("*.npz")) == ["e2.npz", "e3.npz"]
+
+
+def test_a_racing_line_is_published_with_its_offsets(workbook):
+    run = run_laptime(workbook, TRACK, LapOptions(**{**FAST.__dict__, "line": "min-curvature", "line_margin_m": 1.5}))
+    folder = Path(run.paths["summary"]).parent
+    doc = json.loads((folder / "summary.json").read_text())
+    assert doc["line"] == "min-curvature" and doc["line_margin_m"] == 1.5
+    rows = np.loadtxt(folder / "line.csv", delimiter=",", skiprows=2)
+    offset = rows[:, 3]
+    # the offsets stay inside the 6 m half widths less the margin, and the summary gives the largest
+    assert np.all(np.abs(offset) <= 6.0 - 1.5 + 1e-4)
+    assert doc["line_max_offset_m"] == pytest.approx(np.abs(offset).max(), abs=1e-4)
+    assert (folder / "line_map.png").stat().st_size > 0
+    centre = run_laptime(workbook, TRACK, FAST)
+    assert run.lap.lap_time_s < centre.lap.lap_time_s

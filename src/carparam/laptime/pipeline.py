@@ -19,6 +19,7 @@ from carparam.errors import InputFileError, StageError
 from carparam.laptime.compare import OtherLap, read_other_lap
 from carparam.laptime.envelope import ENVELOPE_DEFAULTS, CachedEnvelope, cached_envelope
 from carparam.laptime.qss import LapResult, simulate_lap
+from carparam.laptime.racing_line import LINE_METHODS, RacingLine
 from carparam.laptime.track import Track, read_track
 from carparam.model.vehicle import DoubleTrackModel
 
@@ -36,7 +37,7 @@ __all__ = [
 ]
 
 #: the lines a lap can run on (:func:`line_track`)
-LINES = ("centre",)
+LINES = LINE_METHODS
 
 
 @dataclass(frozen=True)
@@ -123,17 +124,19 @@ def read_lap_track(path: str | os.PathLike, options: LapOptions) -> Track:
 
 def line_track(
     track: Track, line: str = "centre", *, margin_m: float | None = None, envelope=None, params=None
-) -> Track:
-    """The track as the lap drives it: the centre line, or a racing line inside the track widths.
+) -> RacingLine:
+    """The line the lap drives: the centre line, or a racing line inside the track widths.
 
-    This is where a racing line plugs in: it turns the centre-line ``track`` into the line's
-    ``Track`` (curvature and positions of the line), ``margin_m`` [m] from the edges (None: a
-    default from the car's ``params``, e.g. its half track plus a safety margin) and, for a
-    minimum-time line, the car's ``envelope``.
+    ``margin_m`` [m] from the edges (None: half the car's track plus a safety margin from
+    ``params``, :func:`carparam.laptime.racing_line.default_line_margin_m`); ``envelope`` for the
+    minimum-time line. The lap runs on ``.track`` of the result.
     """
-    if line == "centre":
-        return track
-    raise StageError(f"line {line!r}; expected one of {', '.join(LINES)}")
+    from carparam.laptime.racing_line import compute_racing_line, default_line_margin_m
+
+    if margin_m is None:
+        margin_m = 0.0 if params is None else default_line_margin_m(params)
+    car_width = None if params is None else max(params.track_front_m, params.track_rear_m)
+    return compute_racing_line(track, line, margin_m=margin_m, car_width_m=car_width, envelope=envelope)
 
 
 def load_model(folder: str | os.PathLike) -> DoubleTrackModel:
@@ -185,8 +188,10 @@ def read_compare(options: LapOptions, track: Track) -> OtherLap | None:
     )
 
 
-def write_outputs(lap, track, envelopes, model, folder, options: LapOptions, other: OtherLap | None) -> dict:
-    """The lap's files beside the workbook (``carparam.laptime.outputs``), energy included."""
+def write_outputs(
+    lap, track, envelopes, model, folder, options: LapOptions, other: OtherLap | None, racing: RacingLine | None = None
+) -> dict:
+    """The lap's files beside the workbook (``carparam.laptime.outputs``), energy and the line included."""
     from carparam.laptime.energy import lap_energy, workbook_drivetrain_efficiency
     from carparam.laptime.outputs import write_lap_outputs
 
@@ -195,6 +200,7 @@ def write_outputs(lap, track, envelopes, model, folder, options: LapOptions, oth
         "track_file": track.source,
         "track_sha256": _file_sha256(track.source),
         "line": options.line,
+        **({} if racing is None else racing_line_summary(racing)),
         "standing_start": options.standing_start,
         "grip_scale": options.grip_scale,
         "sector_grip": None if options.sector_grip is None else list(options.sector_grip),
@@ -203,7 +209,7 @@ def write_outputs(lap, track, envelopes, model, folder, options: LapOptions, oth
         "envelope_cache": [str(e.path) for e in envelopes],
         "options": {k: getattr(model.options, k) for k in model.options.__dataclass_fields__},
     }
-    return write_lap_outputs(
+    paths = write_lap_outputs(
         lap,
         track,
         envelopes[0].envelope,
@@ -213,6 +219,21 @@ def write_outputs(lap, track, envelopes, model, folder, options: LapOptions, oth
         energy=energy,
         other=other,
     )
+    if racing is not None and racing.method != "centre":
+        from carparam.laptime.line_outputs import write_line_outputs
+
+        paths.update(write_line_outputs(racing, Path(paths["summary"]).parent))
+    return paths
+
+
+def racing_line_summary(racing: RacingLine) -> dict:
+    """The line's entries of ``summary.json``: margin, largest offset, solver statistics."""
+    return {
+        "line_margin_m": racing.margin_m,
+        "line_max_offset_m": racing.max_offset_m,
+        "line_length_m": racing.track.length_m,
+        "line_stats": racing.stats,
+    }
 
 
 def run_laptime(folder: str | os.PathLike, track_path: str | os.PathLike, options: LapOptions = LapOptions()) -> LapRun:
@@ -232,9 +253,10 @@ def run_laptime(folder: str | os.PathLike, track_path: str | os.PathLike, option
     other = read_compare(options, centre)
     model = load_model(folder)
     envelopes = lap_envelopes(model, folder, options)
-    track = line_track(
+    racing = line_track(
         centre, options.line, margin_m=options.line_margin_m, envelope=envelopes[0].envelope, params=model.params
     )
+    track = racing.track
     lap = drive_lap(envelopes, track, model, options)
-    paths = write_outputs(lap, track, envelopes, model, folder, options, other)
+    paths = write_outputs(lap, track, envelopes, model, folder, options, other, racing)
     return LapRun(lap, track, paths, tuple(e.hit for e in envelopes))

@@ -80,6 +80,8 @@ class RacingLine:
         Largest |offset| [m].
     stats : dict
         Solver statistics (iterations, status, objective); no timings.
+    centre : Track or None
+        The centre-line track the offsets are measured from (its ``s_m``, ``x_m``, ``y_m``).
     """
 
     method: str
@@ -90,6 +92,7 @@ class RacingLine:
     margin_m: float
     max_offset_m: float
     stats: dict = field(default_factory=dict)
+    centre: Track | None = None
 
 
 def default_line_margin_m(params, safety_m: float | None = None) -> float:
@@ -287,10 +290,28 @@ def solve_min_curvature(frame: LineFrame, *, iterations: int | None = None, tole
 
 
 def line_track(track: Track, frame: LineFrame, offset, method: str) -> tuple[Track, np.ndarray]:
-    """The line through ``frame`` shifted by ``offset`` as a Track, and its offset at the track's points."""
+    """The line through ``frame`` shifted by ``offset`` as a Track, and its offset at the track's points.
+
+    The line's Track keeps the centre line's name, file and profile (elevation, banking, the file
+    row of each point), carried over from the centre-line distance each line point lies beside.
+    """
+    from dataclasses import replace
+
     x = frame.x_m + offset * frame.normal_x
     y = frame.y_m + offset * frame.normal_y
-    line = track_from_centre_line(x, y, name=f"{track.name} ({method})", smoothing_m=0.0, spacing_m=track.spacing_m)
+    line = track_from_centre_line(x, y, name=track.name, smoothing_m=0.0, spacing_m=track.spacing_m)
+    seg = np.hypot(np.diff(np.append(x, x[0])), np.diff(np.append(y, y[0])))
+    s_nodes = np.concatenate([[0.0], np.cumsum(seg)]) * line.length_m / seg.sum()
+    beside = np.interp(line.s_m, s_nodes, np.append(frame.s_m, frame.length_m))  # centre distance [m]
+    carried = {}
+    for name in ("elevation_m", "banking_rad", "point_radius_m"):
+        values = getattr(track, name)
+        if values is not None:
+            carried[name] = np.interp(beside, track.s_m, values, period=track.length_m)
+    if track.point_line is not None:
+        idx = np.minimum(np.searchsorted(track.s_m, beside), len(track.s_m) - 1)
+        carried["point_line"] = track.point_line[idx]
+    line = replace(line, source=track.source, **carried)
     per_point = np.interp(track.s_m, np.append(frame.s_m, frame.length_m), np.append(offset, offset[0]))
     return line, per_point
 
@@ -350,7 +371,7 @@ def compute_racing_line(
         raise ValueError(f"line method {method!r}; expected one of {', '.join(LINE_METHODS)}")
     if method == "centre":
         zero = np.zeros_like(track.s_m)
-        return RacingLine(method, zero, track.x_m.copy(), track.y_m.copy(), track, float(margin_m), 0.0, {})
+        return RacingLine(method, zero, track.x_m.copy(), track.y_m.copy(), track, float(margin_m), 0.0, {}, track)
     if method == "min-time" and envelope is None:
         raise ValueError("line 'min-time' needs the car's envelope (envelope=build_envelope(model))")
     _check_widths(track, float(margin_m), car_width_m, method)
@@ -361,4 +382,4 @@ def compute_racing_line(
         line, per_point, offset, stats = _min_time_line(track, frame, envelope, offset, line, per_point, stats)
     head = _heading(track)
     lx, ly = track.x_m - per_point * np.sin(head), track.y_m + per_point * np.cos(head)
-    return RacingLine(method, per_point, lx, ly, line, float(margin_m), float(np.max(np.abs(per_point))), stats)
+    return RacingLine(method, per_point, lx, ly, line, float(margin_m), float(np.max(np.abs(per_point))), stats, track)
