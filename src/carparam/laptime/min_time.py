@@ -101,7 +101,7 @@ def solve_min_time(frame, envelope, offset0, *, max_iter: int | None = None):
     aym = ay_max_f.map(n_pts)(v.T).T
     frac = ca.sqrt(ay**2 + d["ay_smoothing_m_s2"] ** 2) / aym
     vf = ca.horzcat(v, ca.fmin(frac, 1.0)).T
-    opti.subject_to(frac <= 1.0)
+    opti.subject_to(ay**2 <= aym**2)  # |ay| <= ay_max(v), also where ay_max falls to 0 at the top speed
     opti.subject_to(ax <= drive_f.map(n_pts)(vf).T)
     opti.subject_to(-ax <= brake_f.map(n_pts)(vf).T)
     opti.subject_to(opti.bounded(ca.DM(frame.lower_m), n, ca.DM(frame.upper_m)))
