@@ -6,16 +6,22 @@ element or attribute that looks most like it, and one experiment mapping per FMU
 signal of :data:`carparam.signals.EXPERIMENT_SIGNALS`, the closest FMU variables and their units
 (and, under ``[parameters]``, vehicle parameters or .tir keys for the FMU's own parameters).
 
-Every suggestion is written as a comment starting with :data:`CONFIRM` (``# confirm: ``): it takes
-effect only once the user has checked it and deleted that prefix, so a wrong guess never turns into
-a silently wrong number. :func:`unconfirmed_lines` lists the suggestions still waiting. Where no
-unit can be read from the file the suggestion says ``unit = "?"``, which the readers refuse until
-it is replaced.
+Every confident suggestion is written as a comment starting with :data:`CONFIRM` (``# confirm: ``)
+with its reason: it takes effect only once the user has checked it and deleted that prefix, so a
+wrong guess never turns into a silently wrong number. A suggestion that is not confident (a close
+second candidate, one value the best match of two parameters or signals, an implausible value or
+place) is left unset (``"?"``) with its candidates and the doubt. :func:`unconfirmed_lines` lists
+the suggestions still waiting. Where no unit can be read from the file the suggestion says
+``unit = "?"``, which the readers refuse until it is replaced.
 
-Matching is by words: names and descriptions are split into lower-case tokens (``wheelFL.r_0[3]``
--> ``wheel fl r 0 3``, a few synonyms such as ``cg`` -> ``cog``), scored by shared tokens and name
-similarity, and filtered by unit dimension (a variable in ``mm`` is never suggested for a mass) and,
-for XML values, by the parameter's physical range and kind (number, list, table, text).
+Matching is by words, then by meaning: names and descriptions are split into lower-case tokens
+(``wheelFL.r_0[3]`` -> ``wheel fl position z``: Modelica's ``r_0[i]`` / ``r_CM[i]`` are a position's
+x, y, z, ``I[i,i]`` an inertia, a capital ``F``/``R`` ending a word a side; a few synonyms such as
+``cg`` -> ``cog``), scored by shared tokens and name similarity, and filtered by unit dimension (a
+variable in ``mm`` is never suggested for a mass), by words that make another quantity (a
+``loaded`` radius, a shift's ``open`` time), by the part of the car (nothing under ``Driver`` is
+an axle's) and, for XML values, by the parameter's physical range and kind (number, list, table,
+text) and place (a driver's or ballast's CoG inside the wheelbase and above the floor).
 """
 
 from __future__ import annotations
@@ -96,7 +102,8 @@ _SYNONYMS = {
     "stiffness": "rate",
     "k": "rate",
     "damping": "damper",
-    "c": "damper",
+    "c": "rate",  # Modelica: spring c, damper d (the unit tells them apart where a file says c for damping)
+    "d": "damper",
     "antiroll": "arb",
     "sway": "arb",
     "stabilizer": "arb",
@@ -131,13 +138,34 @@ _SYNONYMS = {
     "third": "heave",
     "pedal": "throttle",
     "gearbox": "gear",
+    "w": "speed",
+    "tau": "torque",
+    "j": "inertia",
+    "eta": "efficiency",
+    "eff": "effective",
+    "cm": "cog",
+    "transmission": "gear drivetrain",
+    "driveline": "drivetrain",
+    "whole": "total",
 }
+
+
+_SIDE_LETTER = {"F": "front", "R": "rear", "L": "left"}
 
 
 def _tokens(text: str) -> set[str]:
     """Lower-case word tokens of a name or description, camelCase split, synonyms expanded."""
     text = re.sub(r"(?i)cog", " cog ", text or "")
+    # Modelica/Dymola conventions: r_0[1] / r_CM[2] are the x / y of a position, I[1,1] the roll inertia
+    text = re.sub(r"\[\s*([123])\s*,\s*\1\s*\]", lambda m: " i" + "xyz"[int(m[1]) - 1] * 2 + " ", text)
+    text = re.sub(r"(?i)(\br|_0|cm|pos\w*)\s*\[\s*([123])\s*\]", lambda m: f"{m[1]} {'xyz'[int(m[2]) - 1]} ", text)
+    # r_0 / r_CM (a position) and rEff (a radius) are no side
+    text = re.sub(r"(?<![A-Za-z])r(?=_0\b|_0 |_CM|_cm)", "position ", text)
+    text = re.sub(r"(?<![A-Za-z])r(?=[A-Z][a-z]|_eff)", "radius ", text)
+    # a capital F / R / L at the end of a word is a side (suspF, tyreR); a lone lower-case r is a radius
+    text = re.sub(r"([a-z])([FRL])(?![a-zA-Z])", lambda m: f"{m[1]} {_SIDE_LETTER[m[2]]} ", text)
     text = re.sub(r"([a-z])([A-Z])", r"\1 \2", text)
+    text = re.sub(r"([A-Za-z]{2,})(\d)", r"\1 \2", text)  # camber0 (not r0, a symbol)
     out: set[str] = set()
     for t in re.split(r"[^A-Za-z0-9]+", text.lower()):
         if not t or t in _STOP:
@@ -155,6 +183,22 @@ def _tokens(text: str) -> set[str]:
 
 
 _SIDES = {"front": {"front", "fl", "fr"}, "rear": {"rear", "rl", "rr"}}
+#: words that make a quantity another one (a radius "loaded", a time "open"): a candidate with one the
+#: target lacks is a different quantity
+_QUALIFIERS = {
+    "loaded",
+    "unloaded",
+    "open",
+    "opening",
+    "closing",
+    "close",
+    "delay",
+    "ramp",
+    "gap",
+    "locked",
+    "motor",
+    "total",
+}
 
 
 def _side_conflict(a: set[str], b: set[str]) -> bool:
@@ -174,7 +218,8 @@ def _score(target_name: str, target_text: str, name: str, text: str) -> float:
     """Similarity in [0, ~2] of a target (signal, parameter) and a candidate (variable, XML path)."""
     tn, tt = _tokens(target_name), _tokens(target_text)
     cn, ct = _tokens(name), _tokens(text)
-    if _side_conflict(tn | tt, cn | ct):
+    sided = {"front", "rear", "left", "right", "fl", "fr", "rl", "rr"}
+    if _side_conflict(tn if tn & sided else tn | tt, cn | ct):  # "rear ... (rearward from front axle)": rear
         return 0.0
     axes = {"x", "y", "z"}
     if (tn & axes) and (cn & axes) and not (tn & cn & axes):
@@ -183,10 +228,15 @@ def _score(target_name: str, target_text: str, name: str, text: str) -> float:
     te, ce = (tn | tt) & elements, (cn | ct) & elements
     if ce - te and (te or "corner" in tn | tt):
         return 0.0
+    if tn & elements and not ce and (cn | ct) & {"spring", "damper", "corner"}:
+        return 0.0  # an ARB / heave quantity is not the corner spring's or damper's
     shared_names = len(tn & cn) / max(len(tn), 1) ** 0.5 / max(len(cn), 1) ** 0.5  # cosine of the name words
+    named_in_text = len(tn & ct) / max(len(tn), 1)  # a symbolic name (tyreFL.rEff) explained by its description
     shared_all = len((tn | tt) & (cn | ct)) / max(len(tn | tt), 1)
     seq = difflib.SequenceMatcher(None, target_name.lower(), name.lower()).ratio()
-    score = 2.0 * shared_names + 0.5 * shared_all + 0.5 * seq
+    score = 2.0 * shared_names + 0.5 * shared_all + 0.5 * seq + 0.5 * named_in_text
+    if cn & _QUALIFIERS - (tn | tt):
+        score *= 0.5  # a loaded radius is not the rolling radius, a shift's open time not the shift time
     sides = _SIDES["front"] | _SIDES["rear"]
     if not (tn | tt) & sides and cn & sides:
         score *= 0.7  # a whole-car quantity is seldom found under one axle
@@ -279,6 +329,8 @@ class Candidate:
     unit: str | None
     score: float
     note: str = ""
+    confident: bool = True  #: False: listed as a candidate only, the mapping line is left unset
+    reason: str = ""  #: why it is (or is not) confident
 
 
 def _plausible(p, v: XmlValue) -> tuple[bool, str]:
@@ -313,8 +365,109 @@ def _plausible(p, v: XmlValue) -> tuple[bool, str]:
     return bool(fits), ""
 
 
+#: words that place an XML value in one part of the car: a value under another part's words is
+#: never that part's parameter (an element under Driver is not an unsprung mass)
+_CONTEXT = {
+    "driver": {"driver"},
+    "ballast": {"ballast"},
+    "engine": {"engine"},
+    "drivetrain": {"drivetrain", "gear", "final", "primary", "shift", "clutch"},
+    "hybrid": {"hybrid", "motor", "electric", "battery"},
+    "axle": {"axle", "suspension", "susp", "wheel", "corner", "spring", "damper", "arb", "heave", "tyre", "brake"},
+}
+_GROUP_OF = {"front": "axle", "rear": "axle", "powertrain": "drivetrain"}
+#: a confident suggestion leads the next candidate by this much score
+_MARGIN = 0.15
+
+
+def _context_problem(p, path_tokens: set[str]) -> tuple[bool, str]:
+    """(refused, why not confident): the XML path's words against the part of the car ``p`` belongs to."""
+    group = _GROUP_OF.get(p.name.split(".")[0], p.name.split(".")[0])
+    own = _CONTEXT.get(group, set())
+    for other, words in _CONTEXT.items():
+        if other == group or not path_tokens & words or own & path_tokens:
+            continue
+        if group == "chassis" and other == "axle" and not path_tokens & {"driver", "ballast"}:
+            continue  # the chassis's values may sit beside axle words (ride-height points)
+        if {group, other} == {"engine", "drivetrain"} or {group, other} == {"engine", "hybrid"}:
+            continue
+        return True, f"under {other} words ({', '.join(sorted(path_tokens & words))})"
+    if group in ("driver", "ballast") and not own & path_tokens:
+        return False, f"no '{group}' in the path"
+    return False, ""
+
+
+def _plausible_place(p, si: float, anchors: dict) -> str:
+    """Why an SI value cannot be ``p`` given the car's other values (empty when it can)."""
+    front, rear = anchors.get("front.wheel_centre_x"), anchors.get("rear.wheel_centre_x")
+    group, what = p.name.split(".")[0], p.name.split(".")[-1]
+    if group in ("driver", "ballast") and what == "cog_x" and front is not None and rear is not None:
+        if not min(front, rear) <= si <= max(front, rear):
+            return f"x = {si:g} m lies outside the wheelbase [{min(front, rear):g}, {max(front, rear):g}] m"
+    if group in ("driver", "ballast", "chassis") and what == "cog_z" and not 0.0 < si < 1.0:
+        return f"z = {si:g} m is not above the floor and below 1 m"
+    return ""
+
+
+def _xml_candidates(p, values: list[XmlValue], anchors: dict) -> list[Candidate]:
+    """The XML values that can be ``p``, scored, with the context's verdict in ``reason``."""
+    groups = {"chassis", "driver", "ballast"}
+    group = p.name.split(".")[0]
+    scored = []
+    for v in values:
+        ok, only_unit = _plausible(p, v)
+        if not ok or (p.kind == "text" and v.path.endswith(("@name", "@id"))):
+            continue  # an element's label is not its value
+        path_tokens = _tokens(v.path)
+        if group in groups and (path_tokens & groups) - {group}:
+            continue  # the driver's CoG is not under the ballast
+        if not _tokens(p.name.split(".")[-1]) & path_tokens:
+            continue  # not one word of the quantity itself (cog_y: cog, y)
+        refused, doubt = _context_problem(p, path_tokens)
+        if refused:
+            continue
+        s = _score(p.name, p.description, v.path, "")
+        if v.unit is not None and p.unit != "1":
+            s += 0.3  # the XML states a unit of the right dimension
+        if s <= 0.35:
+            continue
+        unit = v.unit or only_unit or None
+        if p.kind == "scalar" and unit and v.numbers and not doubt:
+            doubt = _plausible_place(p, float(to_si(v.numbers[0], unit)), anchors)
+        shown = v.raw if len(v.raw) <= 40 else v.raw[:37] + "..."
+        if v.unit:
+            note = f"line {v.line}: {shown!r} {v.unit}"
+        elif only_unit:
+            note = f"line {v.line}: {shown!r}, no unit in the XML; {only_unit!r} is the only unit that puts it in range"
+        else:
+            note = f"line {v.line}: {shown!r}, no unit in the XML"
+        scored.append(Candidate(v.path, unit, s, note, not doubt, doubt))
+    scored.sort(key=lambda c: -c.score)
+    return scored
+
+
+def _judge(p, cands: list[Candidate]) -> list[Candidate]:
+    """The candidates with the best one's confidence decided: a clear, plausible, unit-known lead."""
+    if not cands:
+        return cands
+    best, rest = cands[0], cands[1:]
+    doubts = [best.reason] if best.reason else []
+    if rest and best.score - rest[0].score < _MARGIN:
+        doubts.append(f"{rest[0].name} scores as high ({rest[0].score:.2f} vs {best.score:.2f})")
+    if p.kind != "text" and best.unit is None and p.unit != "1":
+        doubts.append("no unit in the XML and more than one unit puts it in range")
+    reason = "; ".join(doubts) if doubts else f"clear lead (score {best.score:.2f}), context and value plausible"
+    return [Candidate(best.name, best.unit, best.score, best.note, not doubts, reason), *rest]
+
+
 def suggest_xml_paths(xml_path: str | os.PathLike, *, n: int = 3) -> dict[str, list[Candidate]]:
     """For every carparam vehicle parameter, the XML values that look most like it (best first).
+
+    Ranked by words (names of the parameter and the path), by the path's context (a value under
+    ``Driver`` is never an axle's), by physical plausibility (the unit's dimension and the
+    parameter's range; a driver's or ballast's CoG inside the wheelbase and above the floor) and
+    by uniqueness (an XML value that is the best match of two parameters is confident for
+    neither). The first candidate carries ``confident`` and its ``reason``.
 
     Parameters
     ----------
@@ -332,37 +485,33 @@ def suggest_xml_paths(xml_path: str | os.PathLike, *, n: int = 3) -> dict[str, l
     from carparam.vehicle import PARAMETERS
 
     values = xml_values(xml_path)
-    groups = {"chassis", "driver", "ballast"}
+    anchors: dict = {}
     out = {}
+    for name in ("front.wheel_centre_x", "rear.wheel_centre_x"):  # the wheelbase, for the CoGs
+        best = _judge(PARAMETERS[name], _xml_candidates(PARAMETERS[name], values, {}))
+        v = next((x for x in values if best and best[0].confident and x.path == best[0].name), None)
+        if v is not None and v.numbers and best[0].unit:
+            anchors[name] = float(to_si(v.numbers[0], best[0].unit))
     for p in PARAMETERS.values():
-        scored = []
-        group = p.name.split(".")[0]
-        for v in values:
-            ok, only_unit = _plausible(p, v)
-            if not ok:
-                continue
-            path_tokens = _tokens(v.path)
-            if group in groups and (path_tokens & groups) - {group}:
-                continue  # the driver's CoG is not under the ballast
-            if not _tokens(p.name.split(".")[-1]) & path_tokens:
-                continue  # not one word of the quantity itself (cog_y: cog, y)
-            s = _score(p.name, p.description, v.path, "")
-            if v.unit is not None and p.unit != "1":
-                s += 0.3  # the XML states a unit of the right dimension
-            if s > 0.35:
-                shown = v.raw if len(v.raw) <= 40 else v.raw[:37] + "..."
-                if v.unit:
-                    note = f"line {v.line}: {shown!r} {v.unit}"
-                elif only_unit:
-                    note = (
-                        f"line {v.line}: {shown!r}, no unit in the XML; {only_unit!r} is the only unit that "
-                        "puts it in range"
-                    )
-                else:
-                    note = f"line {v.line}: {shown!r}, no unit in the XML"
-                scored.append(Candidate(v.path, v.unit or only_unit or None, s, note))
-        scored.sort(key=lambda c: -c.score)
-        out[p.name] = scored[:n]
+        out[p.name] = _judge(p, _xml_candidates(p, values, anchors))[:n]
+    claimed: dict[str, list[str]] = {}
+    for name, cands in out.items():
+        if cands:
+            claimed.setdefault(cands[0].name, []).append(name)
+    for path, names in claimed.items():
+        if len(names) < 2:
+            continue
+        for name in names:  # one XML value for two parameters: a guess for both
+            c = out[name][0]
+            why = f"{path} is also the best match of {', '.join(x for x in names if x != name)}"
+            out[name][0] = Candidate(
+                c.name,
+                c.unit,
+                c.score,
+                c.note,
+                False,
+                "; ".join(filter(None, [c.reason if not c.confident else "", why])),
+            )
     return out
 
 
@@ -449,6 +598,9 @@ def suggest_fmu_variables(
             if v.unit and dim is not None and dim not in want:
                 continue
             score = _score(s.name, s.description, v.name, v.description)
+            parts = {"driver", "ballast"} & (_tokens(v.name) | _tokens(v.description))
+            if parts - (_tokens(s.name) | _tokens(s.description)):
+                continue  # the driver's CoG is not the vehicle's
             if s.fmu_causality == "output" and v.causality == "output":
                 score += 0.3  # what the stage reads is best an FMU output
             elif s.fmu_causality == "output" and v.causality == "input":
@@ -464,7 +616,32 @@ def suggest_fmu_variables(
     if driven and ("signals", "steer") in out and _unit_dimension(driven[0].unit):
         dim = _unit_dimension(driven[0].unit)
         out[("signals", "steer")] = [c for c in out[("signals", "steer")] if _unit_dimension(c.unit) in (dim, None)]
-    return {k: v[:n] for k, v in out.items()}
+    return _judge_variables({k: v[:n] for k, v in out.items()})
+
+
+def _judge_variables(out: dict) -> dict:
+    """Each signal's best variable marked confident or not: a clear lead, and no other signal's best."""
+    best_of: dict[tuple[str, str], list[str]] = {}
+    for (section, name), cands in out.items():
+        if cands:
+            best_of.setdefault((section, cands[0].name), []).append(name)
+    judged = {}
+    for (section, name), cands in out.items():
+        if not cands:
+            judged[(section, name)] = cands
+            continue
+        best, doubts = cands[0], []
+        if len(cands) > 1 and best.score - cands[1].score < _MARGIN:
+            doubts.append(f"{cands[1].name} scores as high ({cands[1].score:.2f} vs {best.score:.2f})")
+        others = [x for x in best_of[(section, best.name)] if x != name]
+        if others:
+            doubts.append(f"{best.name} is also the best match of {', '.join(others)}")
+        reason = "; ".join(doubts) or f"clear lead (score {best.score:.2f})"
+        judged[(section, name)] = [
+            Candidate(best.name, best.unit, best.score, best.note, not doubts, reason),
+            *cands[1:],
+        ]
+    return judged
 
 
 _ARRAY = re.compile(r"^(?P<base>.+)\[(?P<i>\d+)\]$")
@@ -508,6 +685,8 @@ def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) ->
                 continue  # the FMU wants the whole car's value (vehicle mass), not a part's (driver mass)
             if "both" in toks and "corner" in ptoks:
                 continue  # both wheels together is not one corner's value
+            if _tokens(v.name) & _QUALIFIERS - ptoks:
+                continue  # the shift's open time is not the whole shift time
             name_tokens = _tokens(p.name) - {"drivetrain"}  # a group FMU names seldom repeat
             coverage = len(name_tokens & toks) / max(len(name_tokens), 1)
             if coverage >= 0.75:  # the FMU's words must cover the parameter's name
@@ -579,7 +758,15 @@ def _vehicle_mapping_text(suggestions: dict[str, list[Candidate]], xml_name: str
         best = cands[0]
         unit = "" if p.kind == "text" else f", unit = {_toml_str(best.unit or '?')}"
         also = "; also: " + ", ".join(c.name for c in cands[1:]) if len(cands) > 1 else ""
-        out.append(f"{CONFIRM}{_key(name)} = {{ path = {_toml_str(best.name)}{unit} }}   # {best.note}{also}")
+        if not best.confident:  # left unset: the user picks among the candidates
+            out.append(f"# low confidence ({best.reason}); candidates:")
+            out += [f"#   {c.name} ({c.note})" for c in cands]
+            out.append(f'# write it yourself: {_key(name)} = {{ path = "?"{unit} }}')
+            continue
+        out.append(
+            f"{CONFIRM}{_key(name)} = {{ path = {_toml_str(best.name)}{unit} }}   # {best.note}; "
+            f"confidence high: {best.reason}{also}"
+        )
     out += [
         "",
         "[groups]",
@@ -629,9 +816,13 @@ def _experiment_mapping_text(
             best = cands[0]
             unit, why = _fmu_unit(best.unit, s.unit)
             also = "; also: " + ", ".join(c.name for c in cands[1:]) if len(cands) > 1 else ""
+            if not best.confident:  # left unset: the user picks among the candidates
+                out.append(f"# low confidence ({best.reason}); candidates: " + ", ".join(c.name for c in cands))
+                out.append(f'# write it yourself: {s.name} = {{ variable = "?", unit = {_toml_str(unit)} }}')
+                continue
             out.append(
                 f"{CONFIRM}{s.name} = {{ variable = {_toml_str(best.name)}, unit = {_toml_str(unit)} }}"
-                f"   # {best.note}{'; ' + why if why else ''}{also}"
+                f"   # {best.note}{'; ' + why if why else ''}; confidence high: {best.reason}{also}"
             )
     params = _parameter_sources(md_variables, vehicle_lists, tyres)
     suggested = {k.split("[")[0] for k, _, _ in params}

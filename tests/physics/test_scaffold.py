@@ -157,10 +157,10 @@ def test_list_parameters_of_an_fmu_are_suggested_as_a_range_of_the_xml_list(tmp_
     # the FMU has gear_ratio[1..8]; the XML lists 6 gears
     assert '"gear_ratio[1..6]" = { source = "vehicle:drivetrain.gear_ratios" }' in "\n".join(lines)
     keys = {t.split(" = ")[0] for t in lines}
-    # 'vehicle mass with driver' is no driver mass; 'both wheels' no corner's spin inertia; of the three
-    # clutch timings only one keeps drivetrain.shift_time as a suggestion
+    # 'vehicle mass with driver' is no driver mass; 'both wheels' no corner's spin inertia; each of the
+    # three clutch timings (open, gap, close) is a part of the shift, none the whole shift_time
     assert not keys & {"mass", "rear_axle_inertia", "front_axle_inertia"}
-    assert len([t for t in lines if "vehicle:drivetrain.shift_time" in t]) == 1
+    assert [t for t in lines if "vehicle:drivetrain.shift_time" in t] == []
     text = (tmp_path / "car" / "mappings" / "acceleration.toml").read_text()
     assert "(their built-in start values stay): n_gears, " in text and ", mass, " in text
 
