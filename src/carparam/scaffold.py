@@ -198,6 +198,7 @@ _QUALIFIERS = {
     "locked",
     "motor",
     "total",
+    "upshift",
 }
 
 
@@ -795,7 +796,12 @@ def _experiment_mapping_text(
         "[experiment]",
     ]
     for key, val in default_exp.items():
-        out.append(f"# {key} = {val:g}   # the FMU's default experiment (set here to override it)")
+        out.append(
+            f"{CONFIRM}{key} = {val:g}   # the FMU's own default experiment; it changes the results "
+            f"({_RUN_SETTING_NOTES.get(key, 'the simulated time')}): check it for this experiment"
+        )
+    if not default_exp:
+        out.append("# the FMU states no default experiment: write stop_time (and step_size) for this experiment")
     for section in ("inputs", "signals"):
         rows = [s for s in signals if s.section == section]
         if not rows:
@@ -824,12 +830,13 @@ def _experiment_mapping_text(
                 f"{CONFIRM}{s.name} = {{ variable = {_toml_str(best.name)}, unit = {_toml_str(unit)} }}"
                 f"   # {best.note}{'; ' + why if why else ''}; confidence high: {best.reason}{also}"
             )
-    params = _parameter_sources(md_variables, vehicle_lists, tyres)
+    params = _stage_and_option_sources(experiment, md_variables, _parameter_sources(md_variables, vehicle_lists, tyres))
     suggested = {k.split("[")[0] for k, _, _ in params}
     rest = [k for k, _, _ in _fmu_parameters(md_variables) if k.split("[")[0] not in suggested]
     out += [
         "",
-        "# FMU start values set from your XML (SI) or .tir files, converted to the FMU's unit (`unit`).",
+        "# FMU start values set from your XML (SI), .tir files, stage results or options, converted to the",
+        "# FMU's unit (`unit`).",
         "# Leave this section empty when your FMU reads its parameters itself (docs/fmu-mapping.md).",
         "[parameters]",
     ]
@@ -919,12 +926,6 @@ class ScaffoldResult:
 
 _EXPERIMENT_OPTIONS = {
     "static": ["[options.static]", "settle_tolerance_m_per_s = 1e-3   # largest DOF speed accepted as settled"],
-    "acceleration": [
-        "[options.acceleration]",
-        "# filter options (carparam.acceleration): clutch_threshold, margin_before_s, margin_after_s,",
-        "# start_transient_s, speed_step_rad_s, n_points; other keys are stage options that",
-        "# mappings may use as sources (option:<key>), e.g. start_speed_m_s = 35.0",
-    ],
     "aero_map": [
         "[options.aero_training_data]",
         "# training box [min, max] per input (docs/aero.md), e.g. front_ride_height_mm = [12.0, 48.0]; the points:",
@@ -944,6 +945,105 @@ def _fmu_start_si(variables: list[FmuVariable], signal: Signal) -> tuple[float, 
     except (ValueError, UnitError):
         return None
     return float(value), f"the FMU's own start value of {var.name} ({var.start} {var.unit or signal.unit})"
+
+
+#: what each [experiment] setting changes, for the note the scaffold writes beside the FMU's default
+_RUN_SETTING_NOTES = {
+    "stop_time": "a run that ends early misses top speed or does not settle",
+    "step_size": "the time resolution of the recorded signals",
+    "start_time": "the simulated time",
+}
+#: the stages whose published results an experiment's FMU parameters may take (the workbook's numbers)
+_STAGE_RESULTS = {"acceleration": ("static", "engine")}
+_WHOLE = {"vehicle", "total", "whole"}
+
+
+def _stage_and_option_sources(experiment: str, variables, sources: list) -> list:
+    """``sources`` with the FMU parameters that a stage result or a stage option should set instead.
+
+    A stage result (:data:`carparam.model.keys.MODEL_KEYS` of the stages in :data:`_STAGE_RESULTS`)
+    makes the FMU run with the numbers the workbook publishes (``static:total_mass``); an option of
+    the experiment's stage that the mapping passes on (``option:start_speed_m_s``) is a run setting.
+    Each note gives the FMU's own start value.
+    """
+    from carparam.model.keys import MODEL_KEYS
+
+    keys = [k for k in MODEL_KEYS if k.stage in _STAGE_RESULTS.get(experiment, ())]
+    options = _option_fields(experiment)
+    out = {key: (key, src, note) for key, src, note in sources}
+    for key, v, length in _fmu_parameters(variables):
+        toks = _tokens(v.name) | _tokens(v.description)
+        dim = _unit_dimension(v.unit)
+        default = f"; the FMU's own start value {v.start} {v.unit or ''}".rstrip() if v.start is not None else ""
+        for k in keys:
+            words = _tokens(k.key) - _WHOLE if toks & _WHOLE else _tokens(k.key)
+            if (length > 1) != (k.kind == "curve") or (dim and v.unit and dim != _unit_dimension(k.units[0])):
+                continue
+            if words <= toks and not _tokens(v.name) & _QUALIFIERS - _tokens(k.key):
+                note = f"a stage result: the FMU runs with the workbook's {k.key}{default}"
+                base = key.split("[")[0]
+                for other in [o for o in out if o.split("[")[0] == base]:
+                    del out[other]  # the stage's list replaces the XML's
+                whole = f"{base}[{key.split('[')[1].split('..')[0]}..]" if length > 1 else key  # as long as the list
+                out[whole] = (whole, f"{k.stage}:{k.key}", note)
+                break
+        for name, _text in options:
+            words = _tokens(name) - {"m", "s", "mass"}  # unit suffixes (_m_s) are no words
+            if words and words <= _tokens(v.name):
+                out[key] = (key, f"option:{name}", f"a run setting ([options.{experiment}] {name}){default}")
+    return list(out.values())
+
+
+def _option_fields(experiment: str) -> list[tuple[str, str]]:
+    """(name, description) of the run options an experiment's mapping may pass to its FMU."""
+    if experiment != "acceleration":
+        return []
+    from carparam.acceleration import AccelerationOptions
+
+    fields = AccelerationOptions.model_fields
+    return [(k, fields[k].description or "") for k in _run_keys() if k in fields]
+
+
+def _run_keys() -> tuple[str, ...]:
+    """AccelerationOptions' run keys (the options a mapping may pass to the FMU)."""
+    from carparam.acceleration import AccelerationOptions
+
+    keys = AccelerationOptions.__private_attributes__["_RUN_KEYS"].default  # a pydantic private attribute
+    return tuple(str(k) for k in keys) if isinstance(keys, tuple) else ()
+
+
+def _acceleration_options(variables: list[FmuVariable]) -> list[str]:
+    """``[options.acceleration]``: every run setting that changes results, with the FMU's own value."""
+    from carparam.acceleration import AccelerationOptions
+
+    fields = AccelerationOptions.model_fields
+    by_option = {
+        src.split(":", 1)[1]: key
+        for key, src, _ in _stage_and_option_sources("acceleration", variables, [])
+        if src.startswith("option:")
+    }
+    starts = {v.name: v for v in variables}
+    out = [
+        "[options.acceleration]",
+        "# the run settings (they change the results); filter options (carparam.acceleration):",
+        "# clutch_threshold, margin_before_s, margin_after_s, start_transient_s, speed_step_rad_s, n_points",
+    ]
+    for name in _run_keys():
+        info = fields[name]
+        var = starts.get(by_option.get(name, ""))
+        own = (
+            f"; the FMU's own start value of {var.name}: {var.start} {var.unit or ''}".rstrip()
+            if var and var.start
+            else ""
+        )
+        text = info.description or "a setting of the launch-end detection (docs/acceleration.md)"
+        value = var.start if var is not None and var.start and name == "start_speed_m_s" else info.default
+        if value is None:  # no default and no FMU value: the user writes it (where it applies)
+            out.append(f"# {name} = ?   # {text}")
+            continue
+        shown = str(value).lower() if isinstance(value, bool) else value
+        out.append(f"{CONFIRM}{name} = {shown}   # {text}{own}")
+    return out
 
 
 def _manoeuvre_options(variables: list[FmuVariable]) -> list[str]:
@@ -1114,6 +1214,8 @@ def scaffold_car(
             toml += [""] + _EXPERIMENT_OPTIONS[name]
         if name == "vehicle_dynamics":
             toml += [""] + _manoeuvre_options(variables[name])
+        if name == "acceleration":
+            toml += [""] + _acceleration_options(variables[name])
     for name, p in csvs.items():
         dest = folder / "sweeps" / f"{name.split('_')[1]}.csv"
         dest.parent.mkdir(exist_ok=True)

@@ -154,15 +154,25 @@ def test_suggestions_for_the_reference_car_equal_its_hand_written_mappings(tmp_p
 def test_list_parameters_of_an_fmu_are_suggested_as_a_range_of_the_xml_list(tmp_path, ref_fmus):
     scaffold_car(tmp_path / "car", xml=OWN_XML, fmus={"acceleration": ref_fmus["acceleration"]})
     lines = [t for _, t in unconfirmed_lines(tmp_path / "car" / "mappings" / "acceleration.toml")]
-    # the FMU has gear_ratio[1..8]; the XML lists 6 gears
-    assert '"gear_ratio[1..6]" = { source = "vehicle:drivetrain.gear_ratios" }' in "\n".join(lines)
+    text = "\n".join(lines)
+    # the FMU has gear_ratio[1..8]: the engine stage's published list, as long as the car's (the
+    # reference car's hand-written mapping does the same); the XML's list would give gear_ratio[1..6]
+    assert '"gear_ratio[1..]" = { source = "engine:gear_ratios" }' in text
     keys = {t.split(" = ")[0] for t in lines}
-    # 'vehicle mass with driver' is no driver mass; 'both wheels' no corner's spin inertia; each of the
-    # three clutch timings (open, gap, close) is a part of the shift, none the whole shift_time
-    assert not keys & {"mass", "rear_axle_inertia", "front_axle_inertia"}
-    assert [t for t in lines if "vehicle:drivetrain.shift_time" in t] == []
-    text = (tmp_path / "car" / "mappings" / "acceleration.toml").read_text()
-    assert "(their built-in start values stay): n_gears, " in text and ", mass, " in text
+    # 'vehicle mass with driver' is the workbook's total mass (never the driver's); 'both wheels' no
+    # corner's spin inertia; each of the three clutch timings (open, gap, close) is a part of the
+    # shift, none the whole shift_time
+    assert 'mass = { source = "static:total_mass" }' in text
+    assert not keys & {"rear_axle_inertia", "front_axle_inertia"}
+    assert [t for t in lines if "drivetrain.shift_time" in t] == []
+    # the run settings the stage passes on, with the FMU's own start values
+    assert 'vehicle_speed_start = { source = "option:start_speed_m_s" }' in text
+    assert "stop_time = 30   # the FMU's own default experiment; it changes the results" in text
+    car = (tmp_path / "car" / "car.toml").read_text()
+    assert "# confirm: start_speed_m_s = 35.0   #" in car and "vehicle_speed_start: 35.0 m/s" in car
+    assert "# confirm: standing_start = false" in car
+    full = (tmp_path / "car" / "mappings" / "acceleration.toml").read_text()
+    assert "(their built-in start values stay): n_gears, " in full
 
 
 def test_csv_route_mappings_equal_the_hand_written_column_mappings(tmp_path):
