@@ -651,7 +651,7 @@ def _unknown_subtrees(doc: XmlDocument, mapping: VehicleMapping, covered: set, p
         path = _element_path(el, parent)
         n = sum(1 for _ in el.iter())
         size = "" if n == 1 else f", a subtree of {n} elements, none read"
-        near = difflib.get_close_matches(path, known, n=1, cutoff=0.6)
+        near = difflib.get_close_matches(path, known, n=1, cutoff=0.8)
         same_tag = [p for p in known if p.rsplit("/", 1)[-1] == el.tag]
         if near:
             hint = f"; closest: {near[0].rsplit('/', 1)[-1]} (mapped path {near[0]})"
