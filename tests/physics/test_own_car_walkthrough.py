@@ -15,7 +15,6 @@ import pytest
 from carparam.check import check_car
 from carparam.scaffold import CONFIRM, scaffold_car
 from carparam.vehicle import read_vehicle
-
 from tests.physics.test_suggestions import OWN, REF
 
 
