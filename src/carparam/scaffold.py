@@ -1256,6 +1256,12 @@ def scaffold_car(
     to_confirm = sum(len(unconfirmed_lines(f)) for f in {car_toml, *(folder / "mappings").glob("*.toml")})
     from carparam.vehicle import PARAMETERS
 
+    doubtful = [n for n, c in suggestions.items() if c and not c[0].confident and PARAMETERS[n].required]
+    if doubtful:
+        notes.append(
+            "required vehicle parameters left unset, their suggestions not confident (candidates and why "
+            f"in mappings/vehicle.toml): {', '.join(doubtful)}"
+        )
     lost = [n for n, c in suggestions.items() if not c and PARAMETERS[n].required]
     if lost:
         notes.append(

@@ -125,3 +125,11 @@ def test_a_cog_outside_the_wheelbase_or_below_the_floor_is_implausible():
     assert "outside the wheelbase [0, 2.88] m" in _plausible_place(PARAMETERS["driver.cog_x"], 3.5, wheelbase)
     assert "not above the floor" in _plausible_place(PARAMETERS["ballast.cog_z"], -0.02, wheelbase)
     assert _plausible_place(PARAMETERS["front.unsprung_mass"], 20.0, wheelbase) == ""
+
+
+def test_the_scaffold_names_the_required_parameters_it_left_unset(tmp_path):
+    from carparam.scaffold import scaffold_car
+
+    result = scaffold_car(tmp_path / "car", xml=OWN / "dymola" / "racecar.xml")
+    (note,) = [n for n in result.notes if "left unset" in n]
+    assert note.endswith("front.wheel_centre_x, rear.wheel_centre_x, rear.wheel_centre_y")
