@@ -288,6 +288,15 @@ VEHICLE_DYNAMICS: tuple[Signal, ...] = (
             ("tc_slip_target", "1", "traction control: largest driven-wheel slip ratio", "parameter"),
         )
     ],
+    Signal(
+        "downshift_enabled",
+        "1",
+        "1: the FMU downshifts on its own (the reference lap)",
+        required=False,
+        section="inputs",
+        note="the reference lap",
+        fmu_causality="parameter",
+    ),
     _vd("vx", "m/s", "longitudinal speed in the body frame"),
     _vd("vy", "m/s", "lateral speed in the body frame"),
     _vd("speed", "m/s", "speed over ground"),
@@ -310,6 +319,18 @@ VEHICLE_DYNAMICS: tuple[Signal, ...] = (
     _vd("engine_speed", "rad/s", "engine speed", required=False),
     _vd("max_travel_front", "m", "largest front wheel travel reached", required=False),
     _vd("max_travel_rear", "m", "largest rear wheel travel reached", required=False),
+    *[
+        Signal(n, u, t, required=False, note="the reference lap")
+        for n, u, t in (
+            ("x_position", "m", "vehicle position x on the ground"),
+            ("y_position", "m", "vehicle position y on the ground"),
+            ("yaw_angle", "rad", "heading (yaw angle)"),
+            ("wheel_x_front", "m", "front axle position along the body x"),
+            ("wheel_x_rear", "m", "rear axle position along the body x"),
+            ("alpha_fl", "rad", "fl tyre slip angle"),
+            ("alpha_fr", "rad", "fr tyre slip angle"),
+        )
+    ],
 )
 
 #: experiment name in car.toml -> its signals (``[inputs]`` entries first for the suspension sweeps)

@@ -23,10 +23,9 @@ def test_vehicle_dynamics_mapping_and_options_are_scaffolded(reference_car_built
     mapping.write_text(text)
     got, want = tomllib.loads(text), tomllib.loads((car / "mappings" / "vehicle_dynamics.toml").read_text())
     # known answer: the reference car's hand-written mapping
-    assert _entries(got, "inputs") == _entries(want, "inputs")
-    assert {k: v for k, v in _entries(got, "signals").items() if k in _entries(want, "signals")} == _entries(
-        want, "signals"
-    )
+    for section in ("inputs", "signals"):
+        have = _entries(got, section)
+        assert {k: have.get(k) for k in _entries(want, section)} == _entries(want, section), section
     assert mapping_signal_problems("vehicle_dynamics", read_experiment_mapping(mapping)) == []
     toml = (tmp_path / "car" / "car.toml").read_text()
     # the rack ratio from the FMU's own start value (0.0111 m/rad); the procedure's required fields to write
