@@ -110,3 +110,23 @@ def test_a_variable_two_signals_read_is_recorded_once(tmp_path):
     result = np.array([(0.0, 2.0)], dtype=[("time", float), ("x", float)])
     out = mapping.to_semantic(result)
     assert out["a"][0] == pytest.approx(0.002) and out["b"][0] == 2.0
+
+
+def test_every_problem_of_a_mapping_file_at_once(tmp_path):
+    from carparam.errors import InputFileError
+    from carparam.fmu.mapping import read_experiment_mapping
+
+    path = tmp_path / "m.toml"
+    path.write_text(
+        "[experiment]\nstop_tme = 3.0\n"
+        '[signals]\na = { variable = "x", unit = "zorkmid" }\nb = { unit = "m" }\n'
+        '[parameters]\nk = { source = "nokind" }\n'
+    )
+    with pytest.raises(InputFileError) as info:
+        read_experiment_mapping(path)
+    problems = info.value.problems
+    assert len(problems) == 4, problems
+    assert [
+        re.search(p, "\n".join(problems)) is not None
+        for p in ("stop_tme", "unknown unit 'zorkmid'", r"\[signals\] b = ", r"\[parameters\] k = ")
+    ] == [True] * 4

@@ -77,41 +77,56 @@ MAPPING_SCHEMA: dict[str, tuple[str, ...]] = {
 }
 
 
-def _check_schema(doc: dict, path) -> None:
-    """Refuse unknown tables, entry keys and ``[experiment]`` keys (a typo would be silently ignored)."""
+def _table(doc: dict, name: str) -> dict:
+    """Table ``name`` of a mapping document, empty when absent or not a table (reported by the schema)."""
+    value = doc.get(name, {})
+    return value if isinstance(value, dict) else {}
+
+
+def _schema_problems(doc: dict, path) -> list[InputFileError]:
+    """Unknown tables, entry keys and ``[experiment]`` keys (a typo would be silently ignored)."""
     import difflib
 
     def near(word, choices):
         m = difflib.get_close_matches(str(word), list(choices), n=3, cutoff=0.6)
         return f"; closest: {', '.join(m)}" if m else ""
 
+    out = []
     for table, value in doc.items():
         if table not in MAPPING_SCHEMA:
-            raise InputFileError(
-                f"unknown table [{table}]{near(table, MAPPING_SCHEMA)}; expected some of {', '.join(MAPPING_SCHEMA)}",
-                path,
+            out.append(
+                InputFileError(
+                    f"unknown table [{table}]{near(table, MAPPING_SCHEMA)}; expected some of {', '.join(MAPPING_SCHEMA)}",
+                    path,
+                )
             )
+            continue
         if not isinstance(value, dict):
-            raise InputFileError(f"{table} = {value!r}; expected a table [{table}]", path)
+            out.append(InputFileError(f"{table} = {value!r}; expected a table [{table}]", path))
+            continue
         keys = MAPPING_SCHEMA[table]
         if table == "experiment":
             for key, v in value.items():
                 if key not in keys:
-                    raise InputFileError(
-                        f"[experiment] unknown key {key!r}{near(key, keys)}; expected some of {', '.join(keys)}", path
-                    )
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    raise InputFileError(f"[experiment] {key} = {v!r}; expected a number [s]", path)
-            continue
-        for name, entry in value.items():
-            if isinstance(entry, dict):
-                for key in entry:
-                    if key not in keys:
-                        raise InputFileError(
-                            f"[{table}] {name}: unknown key {key!r}{near(key, keys)}; expected "
-                            f"some of {', '.join(keys)}",
+                    out.append(
+                        InputFileError(
+                            f"[experiment] unknown key {key!r}{near(key, keys)}; expected some of {', '.join(keys)}",
                             path,
                         )
+                    )
+                elif isinstance(v, bool) or not isinstance(v, (int, float)):
+                    out.append(InputFileError(f"[experiment] {key} = {v!r}; expected a number [s]", path))
+            continue
+        for name, entry in value.items():
+            for key in entry if isinstance(entry, dict) else ():
+                if key not in keys:
+                    out.append(
+                        InputFileError(
+                            f"[{table}] {name}: unknown key {key!r}{near(key, keys)}; expected some of {', '.join(keys)}",
+                            path,
+                        )
+                    )
+    return out
 
 
 @dataclass(frozen=True)
@@ -404,6 +419,66 @@ def _entry_lines(path: Path, table: str) -> dict[str, int]:
     return lines
 
 
+def _signal_entry(name: str, entry, path) -> SignalMap:
+    """One ``[signals]`` entry, checked (InputFileError naming it otherwise)."""
+    if isinstance(entry, str):
+        entry = {"variable": entry}
+    if not isinstance(entry, dict) or not isinstance(entry.get("variable"), str):
+        raise InputFileError(f'[signals] {name} = {entry!r}; expected {{ variable = "...", unit = "..." }}', path)
+    unit = str(entry.get("unit", "1"))
+    try:
+        to_si(1.0, unit)
+    except UnitError as exc:
+        raise InputFileError(f"[signals] {name}: {exc}", path) from None
+    return SignalMap(name, entry["variable"], unit, "unit" in entry)
+
+
+def _parameter_entry(var: str, entry, path, line: int | None) -> dict[str, ParameterSource]:
+    """One ``[parameters]`` entry as the FMU variables it sets, checked."""
+    if isinstance(entry, (int, float)):
+        if ".." in var:
+            raise InputFileError(
+                f"[parameters] {var} = {entry!r}; a range key takes a whole list, expected "
+                '{ source = "kind:key" } naming one (e.g. vehicle:drivetrain.gear_ratios)',
+                path,
+                line,
+            )
+        return {var: ParameterSource(var, "value", repr(float(entry)))}
+    source = entry.get("source") if isinstance(entry, dict) else None
+    if not isinstance(source, str) or ":" not in source:
+        raise InputFileError(
+            f'[parameters] {var} = {entry!r}; expected {{ source = "kind:key" }} with kind '
+            "vehicle, tir.front, tir.rear, option, value or a stage name (static:total_mass)",
+            path,
+            line,
+        )
+    kind, key = source.split(":", 1)
+    if kind not in SOURCE_KINDS and not _STAGE_KIND.match(kind):
+        raise InputFileError(
+            f"[parameters] {var}: source kind {kind!r}; expected vehicle, tir.front, tir.rear, option, "
+            "value or a stage name (e.g. static:total_mass)",
+            path,
+            line,
+        )
+    unit = entry.get("unit")
+    if unit is not None:
+        try:
+            to_si(1.0, unit)
+        except UnitError as exc:
+            raise InputFileError(f"[parameters] {var}: {exc}", path, line) from None
+    return _parameter_entries(var, kind, key, unit, path, line)
+
+
+def _raise_all(problems: list[InputFileError], path) -> None:
+    """Raise the one problem as it is, or all of them as one InputFileError (``problems``: their texts)."""
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        exc = InputFileError(f"{len(problems)} problems:\n  - " + "\n  - ".join(p.detail for p in problems), path)
+        exc.problems = [str(p) for p in problems]  # type: ignore[attr-defined]
+        raise exc
+
+
 def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
     """Read an experiment mapping TOML file.
 
@@ -411,69 +486,40 @@ def read_experiment_mapping(path: str | os.PathLike) -> ExperimentMapping:
     ------
     InputFileError
         Malformed TOML, an entry without ``variable``/``source``, an unknown unit, or an unknown
-        table or key (:data:`MAPPING_SCHEMA`, with the closest valid names).
+        table or key (:data:`MAPPING_SCHEMA`, with the closest valid names); every problem of the
+        file at once (``problems``) where there are several.
     """
     path = Path(path)
     doc = read_toml(path, "mapping file")
-    _check_schema(doc, path)
+    problems = _schema_problems(doc, path)
     signals = {}
-    for name, entry in doc.get("signals", {}).items():
-        if isinstance(entry, str):
-            entry = {"variable": entry}
-        if not isinstance(entry, dict) or not isinstance(entry.get("variable"), str):
-            raise InputFileError(f'[signals] {name} = {entry!r}; expected {{ variable = "...", unit = "..." }}', path)
-        unit = str(entry.get("unit", "1"))
+    for name, entry in _table(doc, "signals").items():
         try:
-            to_si(1.0, unit)
-        except UnitError as exc:
-            raise InputFileError(f"[signals] {name}: {exc}", path) from None
-        signals[name] = SignalMap(name, entry["variable"], unit, "unit" in entry)
+            signals[name] = _signal_entry(name, entry, path)
+        except InputFileError as exc:
+            problems.append(exc)
     parameters: dict[str, ParameterSource] = {}
-    lines = _entry_lines(path, "parameters") if doc.get("parameters") else {}
-    for var, entry in doc.get("parameters", {}).items():
+    lines = _entry_lines(path, "parameters") if _table(doc, "parameters") else {}
+    for var, entry in _table(doc, "parameters").items():
         line = lines.get(var)
-        if isinstance(entry, (int, float)):
-            if ".." in var:
-                raise InputFileError(
-                    f"[parameters] {var} = {entry!r}; a range key takes a whole list, expected "
-                    '{ source = "kind:key" } naming one (e.g. vehicle:drivetrain.gear_ratios)',
+        try:
+            entries = _parameter_entry(var, entry, path, line)
+        except InputFileError as exc:
+            problems.append(exc)
+            continue
+        twice = sorted(set(entries) & set(parameters))
+        if twice:
+            problems.append(
+                InputFileError(
+                    f"[parameters] {var}: FMU variable(s) {', '.join(twice)} set twice; expected each FMU variable once",
                     path,
                     line,
                 )
-            parameters[var] = ParameterSource(var, "value", repr(float(entry)))
+            )
             continue
-        source = entry.get("source") if isinstance(entry, dict) else None
-        if not isinstance(source, str) or ":" not in source:
-            raise InputFileError(
-                f'[parameters] {var} = {entry!r}; expected {{ source = "kind:key" }} with kind '
-                "vehicle, tir.front, tir.rear, option, value or a stage name (static:total_mass)",
-                path,
-                line,
-            )
-        kind, key = source.split(":", 1)
-        if kind not in SOURCE_KINDS and not _STAGE_KIND.match(kind):
-            raise InputFileError(
-                f"[parameters] {var}: source kind {kind!r}; expected vehicle, tir.front, tir.rear, option, "
-                "value or a stage name (e.g. static:total_mass)",
-                path,
-                line,
-            )
-        unit = entry.get("unit")
-        if unit is not None:
-            try:
-                to_si(1.0, unit)
-            except UnitError as exc:
-                raise InputFileError(f"[parameters] {var}: {exc}", path, line) from None
-        entries = _parameter_entries(var, kind, key, unit, path, line)
-        twice = sorted(set(entries) & set(parameters))
-        if twice:
-            raise InputFileError(
-                f"[parameters] {var}: FMU variable(s) {', '.join(twice)} set twice; expected each FMU variable once",
-                path,
-                line,
-            )
         parameters.update(entries)
-    exp = doc.get("experiment", {})
+    _raise_all(problems, path)
+    exp = _table(doc, "experiment")
     return ExperimentMapping(
         str(path),
         signals,
