@@ -1,6 +1,6 @@
 """The README's own-car steps on a car in another XML layout with imperial units, up to a clean check.
 
-``new-car`` from ``tests/resources/own_cars/imperial/racecar.xml`` and the reference car's static and
+``carparam new-car`` (the CLI, as the README writes it) from ``tests/resources/own_cars/imperial/racecar.xml`` and the reference car's static and
 acceleration FMUs and tyres; every suggestion accepted as written (what a hurried user does); then
 ``check`` as many times as it takes. Measured: one check with problems (the hardpoints, which no
 parameter reads: one message per subtree, with the ignore entry to write), one clean check; the
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from carparam.check import check_car
-from carparam.scaffold import CONFIRM, scaffold_car
+from carparam.scaffold import CONFIRM
 from carparam.vehicle import read_vehicle
 from tests.physics.test_suggestions import OWN, REF
 
@@ -26,25 +26,41 @@ def registry():
     return STAGES, plan_stages
 
 
-def test_new_car_to_a_clean_check(reference_car_built, registry, tmp_path):
+def test_new_car_to_a_clean_check(reference_car_built, registry, tmp_path, capsys):
+    from flows.cli import main
+
     ref = reference_car_built
     car = tmp_path / "my-car"
-    scaffold_car(
-        car,
-        xml=OWN / "imperial" / "racecar.xml",
-        fmus={"static": ref / "fmus" / "static.fmu", "acceleration": ref / "fmus" / "acceleration.fmu"},
-        tyres={"front": ref / "tyres" / "front.tir", "rear": ref / "tyres" / "rear.tir"},
+    rc = main(
+        [
+            "new-car",
+            str(car),
+            "--xml",
+            str(OWN / "imperial" / "racecar.xml"),
+            "--fmu",
+            f"static={ref / 'fmus' / 'static.fmu'}",
+            "--fmu",
+            f"acceleration={ref / 'fmus' / 'acceleration.fmu'}",
+            "--tir",
+            f"front={ref / 'tyres' / 'front.tir'}",
+            "--tir",
+            f"rear={ref / 'tyres' / 'rear.tir'}",
+        ]
     )
+    assert rc == 0, capsys.readouterr().err
     for f in [car / "car.toml", *(car / "mappings").glob("*.toml")]:  # accept every suggestion
         f.write_text("\n".join(ln.removeprefix(CONFIRM) for ln in f.read_text().splitlines()) + "\n")
-    first = check_car(car, *registry)
-    assert len(first.problems) == 2, first.summary()
-    assert all("<Hardpoints>" in p and 'ignore = ["Axle/Hardpoints"]' in p for p in first.problems)
+    capsys.readouterr()
+    assert main(["check", str(car)]) == 1
+    err = capsys.readouterr().err
+    assert "2 problem(s):" in err and err.count('ignore = ["Axle/Hardpoints"]') == 2, err
     mapping = car / "mappings" / "vehicle.toml"
     mapping.write_text('ignore = ["Axle/Hardpoints"]\n' + mapping.read_text())
+    assert main(["check", str(car)]) == 0
+    out = capsys.readouterr().out
+    assert "no problems found" in out and "stages that will run: static, braking, tyre, engine, acceleration" in out
     second = check_car(car, *registry)
-    assert second.problems == [], second.summary()
-    assert second.run == ["static", "braking", "tyre", "engine", "acceleration"]
+    assert second.problems == []
     got = read_vehicle(car / "racecar.xml", mapping)
     want = read_vehicle(REF / "vehicle.xml", REF / "mappings" / "vehicle.toml")
     for name, value in want.values.items():
