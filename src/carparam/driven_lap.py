@@ -107,6 +107,8 @@ CORNER_CURVATURE_1PM = 1.0 / 1000.0
 CORNER_GAP_M = 30.0
 #: Target acceleration below which the speed feed-forward is 0 [m/s2].
 FEED_FORWARD_DEADBAND_M_S2 = 0.3
+#: Rate of the driver's brake release / reapply per unit of wheel slip beyond / below lock_slip_ratio [1/s].
+ABS_GAIN = 40.0
 _DRIVELINE_ENGINE = 1.0
 
 
@@ -601,7 +603,7 @@ class _Driver:
         if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0)):
             st[1] += o.speed_ki_per_m * ev * dt
         slip = max(-y[13], -y[14], -y[15], -y[16])
-        st[2] = max(0.3, st[2] - 4.0 * dt) if slip > o.lock_slip_ratio else min(1.0, st[2] + 2.0 * dt)
+        st[2] = min(1.0, max(0.2, st[2] + ABS_GAIN * (o.lock_slip_ratio - slip) * dt))
         return min(max(u, 0.0), 1.0), min(max(-u, 0.0), 1.0) * self.p_max * st[2], swa
 
     def at_stop(self, y) -> bool:

@@ -6,7 +6,8 @@
 Runs when car.toml names a track (``[options.reference_lap] track = "..."``, relative to the car
 folder, inside its allowed roots). The target is the QSS lap (:func:`carparam.laptime.qss.simulate_lap`)
 of the simplified model the consistency stage uses (:func:`carparam.consistency_stage.model_from_upstream`,
-``[options.consistency]``) on the track's centre line; the driver (:mod:`carparam.driven_lap`) takes
+``[options.consistency]``; its driven tyres held to the traction control's slip cap, as for the
+standing start) on the track's centre line; the driver (:mod:`carparam.driven_lap`) takes
 its steer feed-forward from the reference manoeuvres' steady-cornering curves and its brake pressure
 range from ``[options.braking] max_pressure_bar`` (or ``brake_pressure_max_bar``). The comparison
 itself is published by the consistency stage (:mod:`carparam.lap_consistency`).
@@ -227,7 +228,9 @@ class ReferenceLapStage(Stage[DriverOptions]):
 
         car = inputs.car
         copt = ConsistencyOptions.from_table(car.stage_options("consistency"), stage="consistency", path=car.car_toml)
-        model = model_from_upstream(inputs, copt)
+        # the car's traction control holds the driven wheels' slip, as in the consistency stage's
+        # standing start: the model's driven tyres are held to the same cap
+        model = model_from_upstream(inputs, copt).with_options(drive_slip_limit=options.traction_control_slip_target)
         track = read_track(track_path(car))
         p = model.params
         lap = simulate_lap(
