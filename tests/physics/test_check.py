@@ -29,8 +29,9 @@ def test_reference_car_is_clean(reference_car_built, registry):
     result = check_car(reference_car_built, stages, plan)
     assert result.problems == []
     assert result.ok
-    assert set(result.run) == {s.name for s in stages}
-    assert result.skipped == {}
+    # every stage runs but the driven lap, which needs a track the shipped car does not name
+    assert set(result.run) == {s.name for s in stages} - {"reference_lap"}
+    assert list(result.skipped) == ["reference_lap"] and "names no track" in result.skipped["reference_lap"]
 
 
 def test_five_problems_reported_in_one_run(car_copy, registry):
@@ -67,8 +68,8 @@ def test_missing_experiment_is_a_skip_with_its_reason(car_copy, registry):
     result = check_car(car_copy, stages, plan)
     assert result.ok, result.problems
     aero = {"aero_training_data", "aero_training", "aero_validation"}
-    # the consistency stage reads the aero network: skipped with its upstream
-    assert set(result.skipped) == aero | {"consistency"}
+    # the consistency stage reads the aero network: skipped with its upstream (the driven lap: no track)
+    assert set(result.skipped) == aero | {"consistency", "reference_lap"}
     for name in aero:
         assert f"the car has no [experiments.aero_map] in car.toml; the {name} stage needs it" == result.skipped[name]
     assert "aero_training" in result.skipped["consistency"] and "skipped" in result.skipped["consistency"]
