@@ -211,8 +211,9 @@ class ReferenceLapStage(Stage[DriverOptions]):
         """The track file's content and the option tables of other stages it reads."""
         from carparam.car import sha256_file
 
+        named = bool(_options_table(car).get("track"))
         return {
-            "track_sha256": sha256_file(track_path(car)),
+            "track_sha256": sha256_file(track_path(car)) if named else None,
             "consistency": car.stage_options("consistency"),
             "reference_manoeuvres": car.stage_options("reference_manoeuvres"),
             "braking": car.stage_options("braking"),

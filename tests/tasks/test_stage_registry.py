@@ -25,6 +25,7 @@ WRONG_TYPE = {
     "aero_validation": ("n_offgrid_points", [1]),
     "reference_manoeuvres": ("braking_pressure_steps", "many"),
     "consistency": ("air_density_kg_m3", "dense"),
+    "reference_lap": ("preview_time_s", "long"),
 }
 OUT_OF_RANGE = {
     "static": ("settle_tolerance_m_per_s", -1.0, "greater than 0"),
@@ -37,6 +38,7 @@ OUT_OF_RANGE = {
     "aero_validation": ("n_offgrid_points", 0, "greater than or equal to 1"),
     "reference_manoeuvres": ("lock_slip_ratio", 0.0, "greater than 0"),
     "consistency": ("air_density_kg_m3", 0.0, "greater than 0"),
+    "reference_lap": ("speed_factor_min", 1.0, "less than 1"),
 }
 #: stages without options: every key is refused
 NO_OPTIONS = {"engine"}

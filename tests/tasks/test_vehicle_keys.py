@@ -68,13 +68,14 @@ def test_field_no_stage_reads_reruns_nothing(car_copy):
     assert _changed(before, _keys(car_copy)) == set()
 
 
-def test_motor_limits_rerun_only_the_consistency_stage(car_copy):
+def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
     # the motor figures complete the traction curve of the consistency stage's model below the
-    # acceleration experiment's first speed; the FMUs built from them are rebuilt by refcar.build (a
-    # new sha256 then reruns their stages), so the XML edit alone reruns the consistency stage only
+    # acceleration experiment's first speed (the driven lap's target is that model's lap); the FMUs
+    # built from them are rebuilt by refcar.build (a new sha256 then reruns their stages), so the
+    # XML edit alone reruns those two stages only
     car = CarInputs.from_folder(car_copy)
     readers = {s.name for s in ALL_STAGES if "hybrid.motor_max_power" in vehicle_reads(s, car)[0]}
-    assert readers == {"consistency"}
+    assert readers == {"consistency", "reference_lap"}
     before = _keys(car_copy)
     _edit(
         car_copy / "vehicle.xml",
@@ -82,7 +83,7 @@ def test_motor_limits_rerun_only_the_consistency_stage(car_copy):
         '<motor_max_power unit="kW">50</motor_max_power>',
     )
     assert CarInputs.from_folder(car_copy).vehicle["hybrid.motor_max_power"] == 50e3
-    assert _changed(before, _keys(car_copy)) == {"consistency"}
+    assert _changed(before, _keys(car_copy)) == {"consistency", "reference_lap"}
 
 
 def test_value_identical_edits_rerun_nothing(car_copy):
@@ -164,10 +165,11 @@ def test_reference_manoeuvres_key_the_brake_bias_not_the_braking_result(car_copy
     assert manoeuvres.brake_bias(CarInputs.from_folder(car_copy)) == 0.60
     before = _keys(car_copy)
     _edit(toml, "brake_bias_front = 0.60", "brake_bias_front = 0.58")
-    assert _changed(before, _keys(car_copy)) == {"braking", "reference_manoeuvres"}
+    # the driven lap reads the bias and the pressure range of [options.braking] too
+    assert _changed(before, _keys(car_copy)) == {"braking", "reference_manoeuvres", "reference_lap"}
     before = _keys(car_copy)
     _edit(toml, "max_pressure_bar = 120.0", "max_pressure_bar = 110.0")
-    assert _changed(before, _keys(car_copy)) == {"braking"}
+    assert _changed(before, _keys(car_copy)) == {"braking", "reference_lap"}
     _edit(toml, "brake_bias_front = 0.58", "brake_bias_front = 1.2")
     with pytest.raises(Exception, match=r"\[options\.braking\] brake_bias_front = 1\.2: .*less than 1"):
         manoeuvres.brake_bias(CarInputs.from_folder(car_copy))
