@@ -44,7 +44,8 @@ def main(argv=None) -> int:
     car = load_car(args.car)
     exp = car.experiments["vehicle_dynamics"]
     fmu, mapping = str(exp["fmu"]), read_experiment_mapping(exp["mapping"])
-    model = DoubleTrackModel(read_model_parameters(args.workbook))
+    tc = DriverOptions().traction_control_slip_target  # the stage's target: driven tyres at the TC cap
+    model = DoubleTrackModel(read_model_parameters(args.workbook)).with_options(drive_slip_limit=tc)
     track = read_track(REPO / "data" / "tracks" / "carparam_park.csv")
     p = model.params
     lap = simulate_lap(
