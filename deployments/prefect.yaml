@@ -2,7 +2,7 @@
 #
 #   prefect work-pool create carparam --type process                 # once
 #   prefect --no-prompt deploy --prefect-file deployments/prefect.yaml --all   # from the repository root
-#   prefect worker start --pool carparam --limit 1                   # service: runs them
+#   python -m deployments.worker --pool carparam --limit 1           # service: runs them (stops cleanly)
 #   python -m deployments.watch                                      # service: emits the on-change events
 #
 # Without pull steps, `prefect deploy` records the folder it is run from (the repository root) as the

@@ -57,7 +57,7 @@ def other_setup_message(kind: str, deployments: dict = DEPLOYMENTS) -> str | Non
         names = ", ".join(f"{k} (work pool {pool!r})" for k, pool in other.items())
         return (
             f"the worker set-up's deployments are on this server: {names}. make serve would take them over "
-            "(and pause their schedules when it stops). Keep the worker set-up (prefect worker start --pool "
+            "(and pause their schedules when it stops). Keep the worker set-up (python -m deployments.worker --pool "
             "carparam), or switch: stop the worker, delete them ("
             + "; ".join(f"prefect deployment delete {k}" for k in other)
             + "), then make serve (docs/operations.md)"
