@@ -197,6 +197,9 @@ def full_car(
     logger = get_run_logger()
     checked = check_car(car, STAGES, plan_stages)
     checked.raise_if_problems()  # every problem of the car at once, before any stage
+    if _rebuild_stale(car, logger):  # a reference FMU built from older car files: the truth follows the car
+        checked = check_car(car, STAGES, plan_stages)
+        checked.raise_if_problems()
     inputs = CarInputs.from_folder(car)
     out_dir = str((Path(out) / inputs.id).resolve())
     check_writable(out_dir)
@@ -236,6 +239,15 @@ def full_car(
         )
     logger.info("parameters written: %s", paths["xlsx"])
     return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
+
+
+def _rebuild_stale(car: str, logger) -> list[str]:
+    """Rebuild the car's stale reference FMUs (their build records say how); the experiments rebuilt."""
+    from carparam.car import load_car
+    from carparam.stale import rebuild_stale_fmus
+
+    config = load_car(car)
+    return rebuild_stale_fmus(config.folder, config.id, config.experiments, say=logger.warning)
 
 
 @contextlib.contextmanager

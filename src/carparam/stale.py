@@ -7,7 +7,8 @@ The reference car's FMUs are built from its vehicle XML, ``.tir`` files, mapping
     {"fmu_sha256": "<sha256 of the .fmu built>",
      "builds": {"<car id>": {"inputs":  {"<path relative to the car folder>": "<sha256>", ...},
                              "sources": {"<path relative to src/refcar>": "<sha256>", ...},
-                             "rebuild": "<the command that rebuilds it, less --car FOLDER>"}}}
+                             "rebuild": "<the command that rebuilds it, less --car FOLDER>",
+                             "rebuild_module": "<the Python module that does, run with -m>"}}}
 
 one entry per car that built it (cars may share an FMU). :func:`stale_fmu_warnings` compares
 each recorded file's sha256 with the file now, and names the FMU, the files that changed and the
@@ -24,7 +25,14 @@ from pathlib import Path
 
 from carparam.car import sha256_file
 
-__all__ = ["RECORD_SUFFIX", "record_path", "write_build_record", "stale_fmu_warnings", "refcar_root"]
+__all__ = [
+    "RECORD_SUFFIX",
+    "record_path",
+    "write_build_record",
+    "stale_fmu_warnings",
+    "refcar_root",
+    "rebuild_stale_fmus",
+]
 
 RECORD_SUFFIX = ".build.json"
 #: changed files named in a warning at most (the rest counted)
@@ -50,6 +58,7 @@ def write_build_record(
     inputs: Iterable[str | os.PathLike],
     sources: Iterable[str | os.PathLike],
     rebuild: str = ".venv/bin/python -m refcar.build",
+    rebuild_module: str = "refcar.build",
 ) -> Path:
     """Record, beside ``fmu``, which files of car ``car_id`` and of ``src/refcar`` it was built from.
 
@@ -73,6 +82,7 @@ def write_build_record(
             Path(p).resolve().relative_to(root).as_posix(): sha256_file(p) for p in sorted(set(map(str, sources)))
         },
         "rebuild": rebuild,
+        "rebuild_module": rebuild_module,
     }
     with atomic_path(target) as tmp:
         Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
@@ -138,3 +148,55 @@ def stale_fmu_warnings(car_folder: str | os.PathLike, car_id: str, experiments: 
                 "whose start values or sources changed are compiled again"
             )
     return found
+
+
+def rebuild_stale_fmus(car_folder: str | os.PathLike, car_id: str, experiments: dict, *, say=print) -> list[str]:
+    """Rebuild the car's stale reference FMUs with the command their build records name; the experiments rebuilt.
+
+    Runs ``python -m <rebuild_module> --car <car_folder> --only <experiment> ...`` once for the stale
+    experiments (it compiles only the FMUs whose start values or sources changed, and rewrites their
+    records), then checks again.
+
+    Raises
+    ------
+    carparam.errors.StageError
+        The rebuild failed (its output's last lines), or an FMU is still stale after it.
+    """
+    import subprocess
+    import sys
+
+    from carparam.errors import StageError
+
+    stale = stale_fmu_warnings(car_folder, car_id, experiments)
+    if not stale:
+        return []
+    modules = set()
+    for name in stale:
+        record = _read(record_path(experiments[name]["fmu"])) or {"builds": {}}
+        modules |= {b.get("rebuild_module", "refcar.build") for b in record["builds"].values()} or {"refcar.build"}
+    for message in stale.values():
+        say(f"{message}: rebuilding it now")
+    for module in sorted(modules):
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                module,
+                "--car",
+                str(car_folder),
+                *(a for n in sorted(stale) for a in ("--only", n)),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
+        if proc.returncode != 0:
+            tail = " | ".join((proc.stderr or proc.stdout).strip().splitlines()[-5:])
+            raise StageError(
+                f"rebuilding the stale reference FMUs of {car_folder} with python -m {module} failed "
+                f"(exit status {proc.returncode}): {tail}"
+            )
+    left = stale_fmu_warnings(car_folder, car_id, experiments)
+    if left:
+        raise StageError("still stale after the rebuild: " + "; ".join(left.values()))
+    return sorted(stale)

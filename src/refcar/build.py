@@ -1,6 +1,6 @@
 """Build the reference car's FMUs (only those whose sources or XML-derived start values changed).
 
-    python -m refcar.build [--car data/cars/f3-ref] [--force]
+    python -m refcar.build [--car data/cars/f3-ref] [--force] [--only static]
 
 Each FMU is built from ``src/refcar/fmus/<model>/`` with start values taken from the car's vehicle
 XML and .tir files through the experiment's mapping file, into the path that ``car.toml`` names.
@@ -123,10 +123,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--car", action="append", help="car folder (repeatable; default: data/cars/f3-ref)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    ap.add_argument("--only", action="append", default=None, help="only this experiment's FMU (repeatable)")
     args = ap.parse_args(argv)
     for car in args.car or ["data/cars/f3-ref"]:
         try:
-            built = build_car_fmus(car, force=args.force)
+            built = build_car_fmus(car, force=args.force, only=args.only)
         except (CarparamError, BuildError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1

@@ -87,3 +87,29 @@ def test_a_users_own_fmu_has_no_record_and_is_not_checked(tmp_path):
     fmu = tmp_path / "mine.fmu"
     shutil.copy(REFERENCE / "fmus" / "static.fmu", fmu)
     assert stale_fmu_warnings(tmp_path, "mine", {"static": {"fmu": fmu}}) == {}
+
+
+def test_the_flow_rebuilds_a_stale_fmu_so_the_run_uses_the_edited_xml(car):
+    """What the flow does before any stage (flows.full_car._rebuild_stale): an XML edit reaches the FMU."""
+    import fmpy
+
+    from carparam.stale import rebuild_stale_fmus
+
+    def chassis_mass(fmu):
+        md = fmpy.read_model_description(str(fmu))
+        return float(next(v.start for v in md.modelVariables if v.name == "m_chassis"))
+
+    xml = car / "vehicle.xml"
+    original = xml.read_text()
+    assert '<mass unit="kg">497.0</mass>' in original and chassis_mass(car / "fmus" / "static.fmu") == 497.0
+    said = []
+    try:
+        xml.write_text(original.replace('<mass unit="kg">497.0</mass>', '<mass unit="kg">507.0</mass>', 1))
+        assert rebuild_stale_fmus(car, "f3-ref", _experiments(car), say=said.append) == ["static"]
+        assert chassis_mass(car / "fmus" / "static.fmu") == 507.0  # the new XML value is in the FMU
+        assert stale_fmu_warnings(car, "f3-ref", _experiments(car)) == {}
+        assert len(said) == 1 and said[0].endswith(": rebuilding it now") and "stale reference FMU" in said[0]
+        assert rebuild_stale_fmus(car, "f3-ref", _experiments(car), say=said.append) == []  # fresh: nothing run
+    finally:
+        xml.write_text(original)
+        rebuild_stale_fmus(car, "f3-ref", _experiments(car), say=said.append)
