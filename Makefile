@@ -27,7 +27,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 # rebuilds only FMUs whose sources or XML-derived start values changed
-REFERENCE_CARS := data/cars/f3-ref data/cars/f3-ref-hybrid
+REFERENCE_CARS := data/cars/f3-ref data/cars/f3-ref-hybrid data/cars/gt-ref
 
 fmus: $(STAMP)
 	$(PY) -m refcar.build $(foreach c,$(sort $(CAR) $(REFERENCE_CARS)),--car $(c))
