@@ -195,15 +195,20 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     assert (states["engine"], states["suspension"], states["aero_training"]) == ("Cached", "Cached", "Cached")
 
 
-def test_editing_stage_source_reruns_stage_and_dependants(first_run, repo_root):
+def test_editing_stage_source_reruns_stage_and_dependants(first_run, repo_root, tmp_path, monkeypatch):
+    import shutil
+
+    import carparam.stage
+
     car, out, _ = first_run
-    src = repo_root / "src" / "carparam" / "static.py"
-    original = src.read_bytes()
-    try:
-        src.write_bytes(original + b"\n# edited by test_editing_stage_source_reruns_stage_and_dependants\n")
-        states = _task_states(_run(car, out))
-    finally:
-        src.write_bytes(original)
+    # the code keys are read from an edited copy of the sources (carparam.stage._SRC), never from the
+    # checkout: tests in other pytest-xdist workers key the same sources meanwhile
+    copy = tmp_path / "src" / "carparam"
+    shutil.copytree(repo_root / "src" / "carparam", copy, ignore=shutil.ignore_patterns("__pycache__"))
+    src = copy / "static.py"
+    src.write_bytes(src.read_bytes() + b"\n# edited by test_editing_stage_source_reruns_stage_and_dependants\n")
+    monkeypatch.setattr(carparam.stage, "_SRC", copy)
+    states = _task_states(_run(car, out))
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Cached", "Completed")
     assert (states["engine"], states["acceleration"], states["aero_validation"]) == ("Cached", "Cached", "Cached")
 
