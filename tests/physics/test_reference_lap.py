@@ -38,7 +38,7 @@ def test_skipped_without_a_track_and_said_so(car_copy):
 def test_skipped_without_the_vehicle_dynamics_experiment(car_copy, repo_root):
     from flows.full_car import plan_stages
 
-    (car_copy / "tracks").mkdir()
+    (car_copy / "tracks").mkdir(exist_ok=True)
     (car_copy / "tracks" / "park.csv").write_bytes((repo_root / "data" / "tracks" / "carparam_park.csv").read_bytes())
 
     def drop(text):
@@ -55,7 +55,7 @@ def test_skipped_without_the_vehicle_dynamics_experiment(car_copy, repo_root):
 def test_runs_where_the_car_names_a_track(car_copy, repo_root):
     from flows.full_car import plan_stages
 
-    (car_copy / "tracks").mkdir()
+    (car_copy / "tracks").mkdir(exist_ok=True)
     (car_copy / "tracks" / "park.csv").write_bytes((repo_root / "data" / "tracks" / "carparam_park.csv").read_bytes())
     car = _edit(car_copy, lambda t: _with_track(t, "tracks/park.csv"))
     assert STAGE.skip_reason(car) is None
@@ -66,7 +66,7 @@ def test_runs_where_the_car_names_a_track(car_copy, repo_root):
 
 
 def test_track_that_is_not_there(car_copy):
-    (car_copy / "tracks").mkdir()
+    (car_copy / "tracks").mkdir(exist_ok=True)
     car = _edit(car_copy, lambda t: _with_track(t, "tracks/nowhere.csv"))
     with pytest.raises(
         InputFileError, match=r"car\.toml: \[options\.reference_lap\] track = 'tracks/nowhere\.csv': no such file"
