@@ -63,6 +63,10 @@ def test_circle_runs_at_the_fixed_point_on_every_line(method, car, envelope):
     v_star = brentq(lambda v: v - math.sqrt(r_line * solve_max_lateral(car, [v]).ay_max_m_s2[0]), 5.0, 80.0)
     assert_allclose(lap.speed_m_s, v_star, rtol=3e-3)
     assert_allclose(line.offset_m, radius - r_line, atol=0.02)
+    if method == "min-time":
+        # IPOPT converges here, and its own lap time is the QSS lap's on its line
+        assert line.stats["ipopt_status"] == "Solve_Succeeded" and line.stats["kept"] == "min-time"
+        assert_allclose(line.stats["ocp_lap_time_s"], lap.lap_time_s, rtol=1e-3)
 
 
 def test_min_curvature_and_min_time_beat_the_centre_line(envelope):
@@ -74,6 +78,8 @@ def test_min_curvature_and_min_time_beat_the_centre_line(envelope):
         assert np.all(line.offset_m <= 6.0 - margin + 1e-6) and np.all(line.offset_m >= -(6.0 - margin) - 1e-6)
         laps[method] = simulate_lap(envelope, line.track).lap_time_s
     assert laps["min-curvature"] < 0.97 * laps["centre"]
+    # on this layout IPOPT does not converge (docs/laptime.md): the minimum-curvature start is kept
+    # where the QSS lap on the OCP's last iterate is slower
     assert laps["min-time"] <= laps["min-curvature"]
     mc = compute_racing_line(track, "min-curvature", margin_m=margin)
     assert np.sum(mc.track.kappa_1pm**2) < 0.8 * np.sum(track.kappa_1pm**2)
