@@ -56,7 +56,8 @@ LINE_DEFAULTS = {
     "safety_m": 0.5,  # distance kept from the track edge beyond half the car's track [m]
     "step_m": 2.5,  # grid of the line optimisation [m]
     "iterations": 8,  # most re-linearisations of the minimum-curvature QP
-    "tolerance_m": 0.01,  # the QP iteration stops when no offset moves more than this [m]
+    "tolerance_m": 0.01,
+    "min_time_step_m": 5.0,  # grid of the minimum-time collocation [m]  # the QP iteration stops when no offset moves more than this [m]
 }
 
 
@@ -316,13 +317,16 @@ def line_track(track: Track, frame: LineFrame, offset, method: str) -> tuple[Tra
     return line, per_point
 
 
-def _min_time_line(track, frame, envelope, start, start_line, start_per_point, start_stats):
+def _min_time_line(track, margin_m, frame, envelope, start, start_line, start_per_point, start_stats):
     """The minimum-time line, kept only where the QSS lap on it beats its minimum-curvature start."""
     from carparam.laptime.min_time import solve_min_time
     from carparam.laptime.qss import simulate_lap
 
-    offset, stats = solve_min_time(frame, envelope, start)
-    line, per_point = line_track(track, frame, offset, "min-time")
+    step = LINE_DEFAULTS["min_time_step_m"]
+    coarse = line_frame(track, margin_m, step)
+    start_c = np.interp(coarse.s_m, np.append(frame.s_m, frame.length_m), np.append(start, start[0]))
+    offset, stats = solve_min_time(coarse, envelope, np.clip(start_c, coarse.lower_m, coarse.upper_m))
+    line, per_point = line_track(track, coarse, offset, "min-time")
     lap = simulate_lap(envelope, line).lap_time_s
     lap_start = simulate_lap(envelope, start_line).lap_time_s
     stats = {"min_curvature": start_stats, **stats, "qss_lap_time_s": lap, "start_qss_lap_time_s": lap_start}
@@ -379,7 +383,9 @@ def compute_racing_line(
     offset, stats = solve_min_curvature(frame, iterations=iterations)
     line, per_point = line_track(track, frame, offset, method)
     if method == "min-time":
-        line, per_point, offset, stats = _min_time_line(track, frame, envelope, offset, line, per_point, stats)
+        line, per_point, offset, stats = _min_time_line(
+            track, float(margin_m), frame, envelope, offset, line, per_point, stats
+        )
     head = _heading(track)
     lx, ly = track.x_m - per_point * np.sin(head), track.y_m + per_point * np.cos(head)
     return RacingLine(method, per_point, lx, ly, line, float(margin_m), float(np.max(np.abs(per_point))), stats, track)
