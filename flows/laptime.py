@@ -70,7 +70,7 @@ def laptime(
     out : str
         Output root of a car folder's results.
     smoothing_m : float, optional
-        Centre-line smoothing [m] (default: the track reader's).
+        Survey noise of the centre-line points [m] (default: the track reader's).
     spacing_m : float
         Lap grid spacing [m].
     sectors_m : list of float, optional

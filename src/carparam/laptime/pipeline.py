@@ -47,7 +47,7 @@ class LapOptions:
     Parameters
     ----------
     smoothing_m : float, optional
-        Centre-line smoothing [m] (None: the track reader's default).
+        Survey noise of the centre-line points [m] (None: the track reader's default).
     spacing_m : float
         Lap grid spacing [m].
     sectors_m : tuple of float, optional
