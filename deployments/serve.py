@@ -160,6 +160,14 @@ def main(argv=None) -> int:
     if not os.environ.get("PREFECT_API_URL"):
         print("carparam serve: error: PREFECT_API_URL is not set (start a server: make server)", file=sys.stderr)
         return 2
+    from deployments.server import talking_to
+    from deployments.setup_kind import EXIT_OTHER, other_setup_message
+
+    print(f"carparam serve: {talking_to()}", flush=True)
+    other = other_setup_message("serve")  # never take over the worker set-up's deployments
+    if other:
+        print(f"carparam serve: error: {other}", file=sys.stderr)
+        return EXIT_OTHER
     files = None
     if args.files_port:
         from deployments.files import FileServer

@@ -2,8 +2,8 @@
 
     python -m flows.full_car [--car data/cars/f3-ref] [--out out] [--sequential]
 
-``STAGES`` below is the registry: the ordered list of stages (each names the stages it reads in
-its ``upstream``). A stage whose experiment the car lacks is skipped with the reason logged; the
+``STAGES`` (:mod:`carparam.registry`) is the ordered list of stages (each names the stages it
+reads in its ``upstream``). A stage whose experiment the car lacks is skipped with the reason logged; the
 others run through the one generic task (``tasks.stage_task.run_stage``), independent stages
 concurrently. Writes ``<out>/<car id>/parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and
 ``report.html`` as one committed set (a run folder ``runs/<id>`` made ``current`` by one rename, the
@@ -16,11 +16,18 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import os
 import sys
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+# one BLAS thread per process (set before numpy loads): the model's and the network's matrix
+# products are small, the stages already run side by side and the FMU sweeps in worker processes;
+# OpenBLAS's own threads only spin against them on a busy machine (the consistency stage: 11 s
+# instead of 1.5 s at a load of 8 on 2 cores, bench/bench_consistency.py)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 if __name__ == "__main__" and not os.environ.get("CARPARAM_SUPERVISED"):
     # the command runs in a watched child: whatever kills it, its server, workers and temp files go too
     from flows.terminal import run_command_supervised
@@ -36,10 +43,9 @@ if __name__ == "__main__":  # plain flow command: this project's running server,
 
 from prefect import flow, get_run_logger  # noqa: E402
 from prefect.futures import PrefectFuture  # noqa: E402
+from prefect.settings import PREFECT_API_URL, PREFECT_UI_API_URL, temporary_settings  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam import acceleration, braking, consistency_stage, engine, manoeuvres, reference_lap, static  # noqa: E402
-from carparam.aero import stage as aero  # noqa: E402
 from carparam.artefacts import code_version  # noqa: E402
 from carparam.check import check_car  # noqa: E402
 from carparam.cluster import check_dask_scheduler  # noqa: E402
@@ -47,35 +53,25 @@ from carparam.commit import check_writable  # noqa: E402
 from carparam.errors import InputFileError  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
+from carparam.registry import STAGES  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
 from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
 from carparam.stage import order_stages, result_source_problems  # noqa: E402
-from carparam.suspension import stage as suspension_stage  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
-from carparam.tyre import stage as tyre  # noqa: E402
 from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
 from flows.terminal import report_error, setup_terminal_logging  # noqa: E402
 from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"
+#: where a run of selected stages (``--stage``) commits its outputs, inside the car's output folder:
+#: the full set beside it stays as it is
+SELECTED_STAGES_DIR = "selected_stages"
 
-#: The registry: every stage of the full-car flow, in order (upstream stages first).
-STAGES = [
-    static.STAGE,
-    braking.STAGE,
-    tyre.STAGE,
-    engine.STAGE,
-    acceleration.STAGE,
-    suspension_stage.STAGE,
-    aero.TRAINING_DATA,
-    aero.TRAINING,
-    aero.VALIDATION,
-    manoeuvres.STAGE,
-    reference_lap.STAGE,
-    consistency_stage.STAGE,
-]
+#: exit status of a run that published every parameter but whose checks (``Stage.check``) failed;
+#: 1 is a run that failed (nothing published)
+EXIT_CHECKS_FAILED = 3
 
 
 def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = None) -> tuple[list, dict]:
@@ -142,8 +138,24 @@ def plan_stages(car: CarInputs, stages=STAGES, requested: list[str] | None = Non
     return order_stages(run, deps), skipped
 
 
+def run_name() -> str:
+    """The flow run's name: the car's id and the local start time, e.g. ``f3-ref 2026-12-23 22:15``."""
+    import tomllib
+    from datetime import datetime
+
+    from prefect.runtime import flow_run
+
+    folder = Path(resolve_project_path(str(flow_run.parameters.get("car") or DEFAULT_CAR)))
+    try:
+        car_id = tomllib.loads((folder / "car.toml").read_text())["car"]["id"]
+    except (OSError, KeyError, TypeError, ValueError):  # the run itself reports a bad car.toml
+        car_id = folder.name
+    return f"{car_id} {datetime.now():%Y-%m-%d %H:%M}"
+
+
 @flow(
     name="full-car",
+    flow_run_name=run_name,
     log_prints=True,
     description="Derive every parameter of the simple lap-time model for one car (workbook, JSON, report).",
 )
@@ -168,7 +180,9 @@ def full_car(
     dask_address : str, optional
         ``tcp://host:port`` of a Dask scheduler for the sweeps; parsed and reached before any stage.
     stages : list of str, optional
-        Run only these stages (and what they need); default all of ``STAGES``.
+        Run only these stages (and what they need); default all of ``STAGES``. Their outputs are
+        committed as a set of their own in ``<out>/<car id>/selected_stages`` (workbook, JSON, report,
+        history for ``carparam diff``): the full set of the last full run stays as it is.
     concurrent : bool
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
     """
@@ -188,8 +202,11 @@ def full_car(
     warnings = {e: w for e, w in checked.warnings.items() if any(e in s.experiments for s in to_run)}
     for message in (w for ws in warnings.values() for w in ws):  # e.g. an FMU value the workbook also publishes
         logger.warning(message)
-    with run_lock(out_dir, what=f"run of {inputs.id}"), _workers(n_jobs, dask_address):  # gc waits meanwhile
-        ordered = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
+    from prefect.runtime import flow_run
+
+    holder = f"run of {inputs.id} (flow run {flow_run.name}, {flow_run.id})"
+    with run_lock(out_dir, what=holder, on_wait=logger.info), _workers(n_jobs, dask_address):  # gc waits meanwhile
+        ordered, checks_failed = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
         by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
         curves = {}
         if "engine" in by_stage:
@@ -212,9 +229,20 @@ def full_car(
             skipped=skipped,
             warnings=warnings,
             defaulted={name: inputs.vehicle[name] for name in inputs.vehicle.defaulted},
+            checks_failed=checks_failed,
+            publish_dir=None if stages is None else str(Path(out_dir) / SELECTED_STAGES_DIR),
+        )
+    if stages is not None:
+        logger.warning(
+            "a run of selected stages (%s): its outputs are under %s; the full set in %s is unchanged",
+            ", ".join(stages),
+            Path(out_dir) / SELECTED_STAGES_DIR,
+            out_dir,
         )
     logger.info("parameters written: %s", paths["xlsx"])
-    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, **paths}
+    for name, why in checks_failed.items():
+        logger.error("check %s failed (parameters published): %s", name, why)
+    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, "checks_failed": checks_failed, **paths}
 
 
 @contextlib.contextmanager
@@ -235,27 +263,57 @@ def _workers(n_jobs: int, dask_address: str | None):
         pool.close()
 
 
-def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> list[dict]:
-    """Run the planned stages through the generic task; their results in registry order."""
+def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> tuple[list[dict], dict]:
+    """Run the planned stages through the generic task.
+
+    Returns
+    -------
+    results, checks_failed
+        The results of the stages that ran, in registry order; check stage (``Stage.check``) ->
+        why it failed, did not run (an upstream check failed) or reported ``check_failed``. A
+        failed parameter stage raises (nothing is published).
+    """
     futures: dict[str, PrefectFuture[dict]] = {}
     results: dict[str, dict] = {}
+    failed: dict[str, str] = {}
     deps = {s.name: s.upstream_for(inputs) for s in to_run}  # declared + mapping-source upstreams
     for s in to_run:
         task = run_stage.with_options(name=s.name, result_storage=Path(out_dir) / ".cache")
         args = dict(stage=quote(s), car=quote(inputs), out_dir=out_dir, n_jobs=n_jobs, dask_address=dask_address)
         if concurrent:
             futures[s.name] = task.submit(upstream={u: futures[u] for u in deps[s.name]}, **args)
-        else:
-            results[s.name] = task(upstream={u: results[u] for u in deps[s.name]}, **args)
+        elif not any(u in failed for u in deps[s.name]):
+            try:
+                results[s.name] = task(upstream={u: results[u] for u in deps[s.name]}, **args)
+            except Exception as exc:
+                _stage_failed(s, exc, failed, to_run, deps, logger)
     for name, fut in futures.items():
         try:
             results[name] = fut.result()
         except Exception as exc:
-            after = [s.name for s in to_run if name in _all_upstream(s.name, deps)]
-            if after:
-                logger.error("stage %s failed; not run because of it: %s", name, ", ".join(after))
-            raise exc
-    return [results[s.name] for s in to_run]
+            _stage_failed(next(s for s in to_run if s.name == name), exc, failed, to_run, deps, logger)
+    for s in to_run:
+        up = [u for u in deps[s.name] if u in failed]
+        if s.name not in results and s.name not in failed and up:
+            failed[s.name] = f"not run: its upstream check {', '.join(up)} failed"
+        elif s.name in results and s.check:
+            reported = (results[s.name]["result"].get("metrics") or {}).get("check_failed")
+            if reported:
+                failed[s.name] = str(reported)
+    return [results[s.name] for s in to_run if s.name in results], failed
+
+
+def _stage_failed(stage, exc: Exception, failed: dict, to_run, deps, logger) -> None:
+    """Record a failed check stage (its message); re-raise a failed parameter stage's error."""
+    after = [s.name for s in to_run if stage.name in _all_upstream(s.name, deps)]
+    if not stage.check or any(not s.check for s in to_run if s.name in after):
+        if after:
+            logger.error("stage %s failed; not run because of it: %s", stage.name, ", ".join(after))
+        raise exc
+    if any(u in failed for u in deps[stage.name]):
+        return  # not run because of an upstream check: said after the loop
+    failed[stage.name] = " ".join(str(exc).split())
+    logger.error("check %s failed; the parameters are published: %s", stage.name, failed[stage.name])
 
 
 def _all_upstream(name: str, deps: dict) -> set:
@@ -279,32 +337,85 @@ def main(argv=None) -> int:
         action="append",
         default=None,
         dest="stages",
-        help="run only this stage (and what it needs); repeatable",
+        help="run only this stage (and what it needs); repeatable; outputs go to <out>/<car>/selected_stages, "
+        "the full set stays",
     )
     ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
     ap.add_argument("--debug", action="store_true", help="tracebacks and Prefect's own log lines on the terminal")
     args = ap.parse_args(argv)
     setup_terminal_logging(args.debug)  # progress on stdout; errors: one line on stderr, tracebacks in the log
+    server = None
     try:
         check_writable(Path(args.out).resolve())  # before the flow (and a temporary server) starts
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback
             check_dask_scheduler(args.dask_address)
+        server, url = _server()
         # command-line paths are relative to the shell's folder
-        result = full_car(
-            car=str(Path(args.car).resolve()),
-            out=str(Path(args.out).resolve()),
-            n_jobs=args.jobs,
-            dask_address=args.dask_address,
-            stages=args.stages,
-            concurrent=not args.sequential,
-        )
+        with temporary_settings(updates={PREFECT_API_URL: url, PREFECT_UI_API_URL: url}):
+            try:
+                result = full_car(
+                    car=str(Path(args.car).resolve()),
+                    out=str(Path(args.out).resolve()),
+                    n_jobs=args.jobs,
+                    dask_address=args.dask_address,
+                    stages=args.stages,
+                    concurrent=not args.sequential,
+                )
+            finally:
+                _flush_to_server()  # while the server is up: its logs and events are sent before it stops
     except KeyboardInterrupt:
         print("carparam: error: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # any error: one line (a CarparamError names file, field, value, expectation)
         return report_error(exc, debug=args.debug)
+    finally:
+        if server is not None:
+            from deployments.server import stop_process
+
+            stop_process(server)
     print(f"\nparameters: {result['xlsx']}\n            {result['json']}")
+    for name, why in result["checks_failed"].items():
+        print(f"carparam: check failed: {name}: {why}", file=sys.stderr)
+    if result["checks_failed"]:
+        print(
+            f"carparam: parameters published, {len(result['checks_failed'])} check(s) failed "
+            f"(exit status {EXIT_CHECKS_FAILED})",
+            file=sys.stderr,
+        )
+        return EXIT_CHECKS_FAILED
     return 0
+
+
+def _flush_to_server() -> None:
+    from prefect.events.worker import EventsWorker
+    from prefect.logging.handlers import APILogWorker
+
+    try:
+        APILogWorker.drain_all(timeout=10.0)
+        EventsWorker.drain_all(timeout=10.0)
+    except Exception:  # noqa: BLE001 - best effort: a log line not sent never fails the run
+        logging.getLogger("carparam").warning("logs or events not sent to the server", exc_info=True)
+
+
+def _server():
+    """The server the run talks to, said on the terminal: ``PREFECT_API_URL``'s (checked to answer),
+    or a temporary one started now (its start waited for, saying so); ``(process or None, API URL)``."""
+    from deployments.server import check_reachable, start_temporary, talking_to
+
+    url = os.environ.get("PREFECT_API_URL")
+    if url:
+        check_reachable(url)
+        print(talking_to(), flush=True)
+        return None, url
+    t0 = time.monotonic()
+    proc, url = start_temporary()
+    db = os.environ.get("PREFECT_SERVER_DATABASE_CONNECTION_URL", "").removeprefix("sqlite+aiosqlite:///")
+    print(
+        f"talking to the temporary Prefect server {url} (up after {time.monotonic() - t0:.0f} s; database {db}; "
+        "its UI lasts as long as the run)",
+        flush=True,
+    )
+    return proc, url
 
 
 if __name__ == "__main__":

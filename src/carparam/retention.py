@@ -5,8 +5,10 @@ An output folder ``out/<car>/`` grows with every edit: ``history/`` keeps every 
 :func:`plan_gc` decides what can go; :func:`collect_garbage` removes it:
 
 * ``history/``: the newest ``keep`` archived runs stay (by file time), older ones go;
-* ``artefacts/``: a file stays when the latest outputs (``parameters.json``), a committed run folder
-  (``runs/<id>/``, :mod:`carparam.commit`) or a kept archived run reference it (the record's path),
+* ``runs/``: the newest ``keep`` committed run folders stay, and the current one always; older go
+  (with their report, workbook and JSON);
+* ``artefacts/``: a file stays when the latest outputs (``parameters.json``), a kept committed run
+  folder (``runs/<id>/``, :mod:`carparam.commit`) or a kept archived run reference it (the record's path),
   or when it is the JSON sidecar of such a file; others go;
 * ``.cache/``: an entry (a stage result) stays when every artefact it references stays, so a cache hit
   never hands out a record of a deleted file; others go. Entries that reference no artefact stay.
@@ -22,6 +24,7 @@ import errno
 import fcntl
 import json
 import os
+import shutil
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -45,7 +48,7 @@ class RunInProgress(CarparamError, RuntimeError):
 
 
 @contextmanager
-def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: str = "run"):
+def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: str = "run", on_wait=None):
     """Hold the exclusive lock of a car output folder (``fcntl.flock`` on ``out/<car>/.run.lock``).
 
     Parameters
@@ -57,6 +60,9 @@ def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: s
         wait at most that long [s].
     what : str
         Who holds it (``run``, ``gc``): written into the lock file, shown in the refusal message.
+    on_wait : callable, optional
+        Called once, ``on_wait(message)``, when the lock is held by someone else and this call
+        waits: the message names the folder and the holder (e.g. for the run's log).
 
     Raises
     ------
@@ -73,14 +79,21 @@ def run_lock(out_dir: str | os.PathLike, *, wait_s: float | None = None, what: s
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         deadline = None if wait_s is None else time.monotonic() + wait_s
+        said = on_wait is None
         while True:
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | (0 if deadline is None else fcntl.LOCK_NB))
+                blocking = deadline is None and said
+                fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
                 break
             except OSError as exc:
                 if exc.errno not in (errno.EAGAIN, errno.EACCES):
                     raise
-                assert deadline is not None  # a blocking flock (no deadline) never reports EAGAIN
+                if not said:
+                    holder = path.read_text().strip() or "unknown"
+                    on_wait(f"waiting for {path.parent}: a {holder} holds it; this run starts when it has finished")
+                    said = True
+                if deadline is None:
+                    continue  # now blocking
                 if time.monotonic() >= deadline:
                     holder = path.read_text().strip() or "unknown"
                     raise RunInProgress(
@@ -138,13 +151,15 @@ class GcPlan:
     cache: list = field(default_factory=list)  #: cache entries to remove
     kept_runs: list = field(default_factory=list)  #: archived runs kept
     referenced: frozenset = frozenset()  #: artefact paths (relative) that stay
+    run_folders: list = field(default_factory=list)  #: committed run folders ``runs/<id>`` to remove
 
     @property
     def files(self) -> list:
         return [*self.history, *self.artefacts, *self.cache]
 
     def bytes(self) -> int:
-        return sum(f.stat().st_size for f in self.files if f.is_file())
+        folders = [f for d in self.run_folders for f in d.rglob("*")]
+        return sum(f.stat().st_size for f in [*self.files, *folders] if f.is_file() and not f.is_symlink())
 
 
 def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
@@ -176,8 +191,12 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     referenced = _artefact_paths(latest, set())
     for r in kept:
         referenced |= _artefact_paths(_read_json(r), set())
+    from carparam.commit import prunable_run_folders
+
+    run_folders = prunable_run_folders(out_dir, keep)  # the newest `keep` (and the current one) stay
     for r in sorted((out_dir / "runs").glob("*/parameters.json")):  # committed run folders (carparam.commit)
-        referenced |= _artefact_paths(_read_json(r), set())
+        if r.parent not in run_folders:
+            referenced |= _artefact_paths(_read_json(r), set())
     artefacts = []
     root = out_dir / "artefacts"
     for f in sorted(root.rglob("*")) if root.is_dir() else []:
@@ -193,7 +212,7 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     for f in sorted(cdir.iterdir()) if cdir.is_dir() else []:
         if f.is_file() and _artefact_paths(_read_json(f), set()) & gone:
             cache.append(f)
-    return GcPlan(out_dir, removed_runs, artefacts, cache, kept, frozenset(referenced))
+    return GcPlan(out_dir, removed_runs, artefacts, cache, kept, frozenset(referenced), run_folders)
 
 
 def collect_garbage(
@@ -222,6 +241,8 @@ def collect_garbage(
         if not dry_run:
             for f in plan.files:
                 f.unlink(missing_ok=True)
+            for d in plan.run_folders:
+                shutil.rmtree(d, ignore_errors=True)
             for d in sorted((p for p in (Path(out_dir) / "artefacts").glob("*") if p.is_dir()), reverse=True):
                 if not any(d.iterdir()):
                     d.rmdir()
