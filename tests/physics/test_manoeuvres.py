@@ -67,6 +67,7 @@ def test_inputs_from_the_car_folder(setup):
     assert inp.brake_bias_front == 0.6 and inp.wheelbase_m == pytest.approx(2.88)
 
 
+@pytest.mark.slow  # every manoeuvre on the vehicle FMU (about 30 s)
 def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
     car, fmu, mapping, options = setup
     opts = options.model_copy(
@@ -180,6 +181,7 @@ def test_acceleration_that_never_reaches_top_speed(setup):
         analyse_acceleration(sig, options.model_copy(update={"acceleration_stop_time_s": 6.0}))
 
 
+@pytest.mark.slow  # runs the vehicle FMU (about 6 s)
 def test_kinematics_table_that_does_not_cover_the_travel(setup, tmp_path):
     """A vehicle FMU built with +-4 mm tables stops at the first wheel travel outside them (here while
     it settles under the downforce of 200 km/h, before t = 0)."""

@@ -19,24 +19,15 @@ def _edit(car_dir, old, new):
     return CarInputs.from_folder(car_dir)
 
 
-TRACK = 'track = "tracks/carparam_park.csv"'
-
-
-def test_runs_where_the_car_names_a_track(car_copy):
-    from flows.full_car import plan_stages
-
-    car = CarInputs.from_folder(car_copy)
-    assert STAGE.skip_reason(car) is None
-    run, _ = plan_stages(car)
-    names = [s.name for s in run]
-    assert names.index("reference_manoeuvres") < names.index("reference_lap") < names.index("consistency")
-    assert track_path(car) == (car_copy / "tracks" / "carparam_park.csv").resolve()
+#: the line of the reference car's car.toml that names its copy of the shipped circuit (commented out)
+COMMENTED = '# track = "tracks/carparam_park.csv"'
+NAMED = 'track = "tracks/carparam_park.csv"'
 
 
 def test_skipped_without_a_track_and_said_so(car_copy):
     from flows.full_car import plan_stages
 
-    car = _edit(car_copy, TRACK, "")
+    car = CarInputs.from_folder(car_copy)
     reason = STAGE.skip_reason(car)
     assert reason is not None and "names no track ([options.reference_lap] track in car.toml)" in reason
     _, skipped = plan_stages(car)
@@ -44,12 +35,23 @@ def test_skipped_without_a_track_and_said_so(car_copy):
     assert "consistency" not in skipped  # the consistency stage runs without the lap
 
 
+def test_runs_where_the_car_names_a_track(car_copy):
+    from flows.full_car import plan_stages
+
+    car = _edit(car_copy, COMMENTED, NAMED)
+    assert STAGE.skip_reason(car) is None
+    run, _ = plan_stages(car)
+    names = [s.name for s in run]
+    assert names.index("reference_manoeuvres") < names.index("reference_lap") < names.index("consistency")
+    assert track_path(car) == (car_copy / "tracks" / "carparam_park.csv").resolve()
+
+
 def test_skipped_without_the_vehicle_dynamics_experiment(car_copy):
     from flows.full_car import plan_stages
 
+    _edit(car_copy, COMMENTED, NAMED)
     p = car_copy / "car.toml"
-    text = re.sub(r"\[experiments\.vehicle_dynamics\]\n(?:[^\[].*\n|\n)*", "", p.read_text())
-    p.write_text(text)
+    p.write_text(re.sub(r"\[experiments\.vehicle_dynamics\]\n(?:[^\[].*\n|\n)*", "", p.read_text()))
     car = CarInputs.from_folder(car_copy)
     reason = STAGE.skip_reason(car)
     assert reason is not None and "the car has no [experiments.vehicle_dynamics] in car.toml" in reason
@@ -58,7 +60,7 @@ def test_skipped_without_the_vehicle_dynamics_experiment(car_copy):
 
 
 def test_track_that_is_not_there(car_copy):
-    car = _edit(car_copy, TRACK, 'track = "tracks/nowhere.csv"')
+    car = _edit(car_copy, COMMENTED, 'track = "tracks/nowhere.csv"')
     with pytest.raises(
         InputFileError, match=r"car\.toml: \[options\.reference_lap\] track = 'tracks/nowhere\.csv': no such file"
     ):
