@@ -163,11 +163,13 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     xml.write_text(text.replace('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>', 1))
     states = _task_states(_run(car, out))
     # keys hold the vehicle values a stage reads, not the XML's sha256: only braking reads the pad
-    # friction, and the consistency check reads braking's result; the reference manoeuvres read only
-    # the brake bias option
+    # friction, and the consistency check reads braking's result; the vehicle-dynamics FMU bakes the
+    # pad friction in, so the flow rebuilds it (stale, carparam.stale) and the reference manoeuvres
+    # rerun on the edited car
     assert {s: states[s] for s in STAGES + ("consistency",)} == {
         **{s: "Cached" for s in STAGES},
         "braking": "Completed",
+        "reference_manoeuvres": "Completed",
         "consistency": "Completed",
     }
     after = json.loads((out / "f3-ref" / "parameters.json").read_text())
