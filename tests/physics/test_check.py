@@ -29,9 +29,9 @@ def test_reference_car_is_clean(reference_car_built, registry):
     result = check_car(reference_car_built, stages, plan)
     assert result.problems == []
     assert result.ok
-    # every stage runs but the driven lap, which needs a track the shipped car does not name
-    assert set(result.run) == {s.name for s in stages} - {"reference_lap"}
-    assert list(result.skipped) == ["reference_lap"] and "names no track" in result.skipped["reference_lap"]
+    # every stage runs (the driven lap on the car's copy of the shipped circuit)
+    assert set(result.run) == {s.name for s in stages}
+    assert result.skipped == {}
 
 
 def test_five_problems_reported_in_one_run(car_copy, registry):

@@ -19,15 +19,15 @@ def _edit(car_dir, old, new):
     return CarInputs.from_folder(car_dir)
 
 
-#: the line of the reference car's car.toml that names its copy of the shipped circuit (commented out)
-COMMENTED = '# track = "tracks/carparam_park.csv"'
+#: the line of the reference car's car.toml that names its copy of the shipped circuit
 NAMED = 'track = "tracks/carparam_park.csv"'
+COMMENTED = '# track = "tracks/carparam_park.csv"'
 
 
 def test_skipped_without_a_track_and_said_so(car_copy):
     from flows.full_car import plan_stages
 
-    car = CarInputs.from_folder(car_copy)
+    car = _edit(car_copy, NAMED, COMMENTED)
     reason = STAGE.skip_reason(car)
     assert reason is not None and "names no track ([options.reference_lap] track in car.toml)" in reason
     _, skipped = plan_stages(car)
@@ -38,7 +38,7 @@ def test_skipped_without_a_track_and_said_so(car_copy):
 def test_runs_where_the_car_names_a_track(car_copy):
     from flows.full_car import plan_stages
 
-    car = _edit(car_copy, COMMENTED, NAMED)
+    car = CarInputs.from_folder(car_copy)
     assert STAGE.skip_reason(car) is None
     run, _ = plan_stages(car)
     names = [s.name for s in run]
@@ -49,7 +49,6 @@ def test_runs_where_the_car_names_a_track(car_copy):
 def test_skipped_without_the_vehicle_dynamics_experiment(car_copy):
     from flows.full_car import plan_stages
 
-    _edit(car_copy, COMMENTED, NAMED)
     p = car_copy / "car.toml"
     p.write_text(re.sub(r"\[experiments\.vehicle_dynamics\]\n(?:[^\[].*\n|\n)*", "", p.read_text()))
     car = CarInputs.from_folder(car_copy)
@@ -60,7 +59,7 @@ def test_skipped_without_the_vehicle_dynamics_experiment(car_copy):
 
 
 def test_track_that_is_not_there(car_copy):
-    car = _edit(car_copy, COMMENTED, 'track = "tracks/nowhere.csv"')
+    car = _edit(car_copy, NAMED, 'track = "tracks/nowhere.csv"')
     with pytest.raises(
         InputFileError, match=r"car\.toml: \[options\.reference_lap\] track = 'tracks/nowhere\.csv': no such file"
     ):
