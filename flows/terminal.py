@@ -173,6 +173,15 @@ class _TerminalHandler(logging.StreamHandler):
         super().__init__(sys.stdout)
         self.setFormatter(formatter or logging.Formatter("%(asctime)s | %(levelname)-7s | %(message)s", "%H:%M:%S"))
 
+    @property
+    def stream(self):
+        """The process's stdout at the time of writing (a caller may replace it, e.g. pytest's capture)."""
+        return sys.stdout
+
+    @stream.setter
+    def stream(self, value) -> None:  # StreamHandler.__init__ and setStream: stdout is always current
+        pass
+
     def filter(self, record: logging.LogRecord) -> bool:
         if record.levelno >= logging.ERROR or record.exc_info:
             return False
