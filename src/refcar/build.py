@@ -1,18 +1,27 @@
 """Build the reference car's FMUs (only those whose sources or XML-derived start values changed).
 
     python -m refcar.build [--car data/cars/f3-ref] [--force] [--only static]
+    python -m refcar.build --rename tests/resources/own_cars/dymola/fmu_renames.toml --out DIR
+
 
 Each FMU is built from ``src/refcar/fmus/<model>/`` with start values taken from the car's vehicle
 XML and .tir files through the experiment's mapping file, into the path that ``car.toml`` names.
 Beside each FMU goes its build record (``<fmu>.build.json``, :mod:`carparam.stale`): the sha256 of
 every car file and ``src/refcar`` source it was built from, written even when the build is skipped,
 so that ``carparam check`` and the flow can say which FMU is stale.
+
+``--rename FILE --out DIR`` builds the same FMUs with their variables named as a rename table says
+(``[static] total_mass = "vehicle.m_total"``, one table per experiment, the model's own name ->
+the FMU's; ``refcar.fmubuild.rename_variables``) into ``DIR/<experiment>.fmu``: the car's FMUs as
+another tool would export them (a user car's FMUs), physics and start values unchanged, without
+build records or extra kinds.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -64,12 +73,17 @@ def build_car_fmus(
     force: bool = False,
     only: list[str] | None = None,
     kinds: tuple[str, ...] | None = EXTRA_KINDS,
+    renames: dict[str, dict[str, str]] | None = None,
+    out_dir: str | Path | None = None,
 ) -> dict[str, Path]:
     """Build every registered experiment FMU named in the car's ``car.toml``; return name -> path.
 
     The FMU's kind comes from its file name (``static_me3.fmu``: FMI 3.0 model exchange; no suffix:
     FMI 2.0 co-simulation). Beside it, the same experiment is built as every kind in ``kinds``
     (``None`` or ``()``: none), at :func:`refcar.fmubuild.kind_path` of the named path.
+
+    ``out_dir``: build into ``out_dir/<experiment>.fmu`` instead, as the named kind only and without
+    build records, with the variables of each experiment renamed by ``renames[experiment]``.
     """
     _load_optional_hooks()
     car = load_car(car_dir)
@@ -77,6 +91,9 @@ def build_car_fmus(
     tyre_files = [vehicle.resolve_path(vehicle[f"{axle}.tyre_file"]) for axle in ("front", "rear")]
     tyres = {axle: read_tir(path) for axle, path in zip(("front", "rear"), tyre_files)}
     sources = _source_files()
+    unknown = sorted(set(renames or {}) - set(car.experiments))
+    if unknown:
+        raise BuildError(f"renames for {unknown}: not experiments of {car.folder}; expected {sorted(car.experiments)}")
     built = {}
     for name, exp in car.experiments.items():
         if name not in EXPERIMENTS or "fmu" not in exp or (only and name not in only):
@@ -92,6 +109,11 @@ def build_car_fmus(
         if hook is not None:
             extra_start, generated = hook(car, vehicle, tyres)
             start_values.update(extra_start)
+        if out_dir is not None:
+            target = Path(out_dir) / f"{name}.fmu"
+            rename = (renames or {}).get(name)
+            built[name] = build_fmu(FMUS_DIR / model, target, start_values, generated, force=force, renames=rename)
+            continue
         built[name] = build_fmu(FMUS_DIR / model, exp["fmu"], start_values, generated, force=force)
         record = dict(
             car_id=car.id,
@@ -119,15 +141,33 @@ def _source_files() -> list[Path]:
     )
 
 
+def read_renames(path: str | Path) -> dict[str, dict[str, str]]:
+    """A rename table: ``{experiment: {model's own variable name: the FMU's name}}``."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise BuildError(f"{path}: cannot read the rename table: {exc}") from None
+    for exp, table in doc.items():
+        if not isinstance(table, dict) or not all(isinstance(v, str) for v in table.values()):
+            raise BuildError(f'{path} [{exp}]: expected a table of own name = "FMU name" strings')
+    return doc
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--car", action="append", help="car folder (repeatable; default: data/cars/f3-ref)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     ap.add_argument("--only", action="append", default=None, help="only this experiment's FMU (repeatable)")
+    ap.add_argument("--rename", type=Path, help="rename table (TOML, one table per experiment); needs --out")
+    ap.add_argument("--out", type=Path, help="build the FMUs into this folder, renamed by --rename")
     args = ap.parse_args(argv)
+    if (args.rename is None) != (args.out is None):
+        ap.error("--rename and --out go together")
     for car in args.car or ["data/cars/f3-ref"]:
         try:
-            built = build_car_fmus(car, force=args.force, only=args.only)
+            renames = read_renames(args.rename) if args.rename else None
+            built = build_car_fmus(car, force=args.force, only=args.only, renames=renames, out_dir=args.out)
         except (CarparamError, BuildError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1

@@ -26,7 +26,7 @@ import subprocess
 import tempfile
 import tomllib
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from xml.sax.saxutils import escape
 
@@ -39,6 +39,7 @@ __all__ = [
     "KINDS",
     "kind_of_path",
     "kind_path",
+    "rename_variables",
 ]
 
 WRAPPER_DIR = Path(__file__).resolve().parent / "fmi2"
@@ -278,6 +279,39 @@ def _read_states(path: Path, model: dict, doc: dict, variables: list[ModelVariab
     return tuple(states), tuple(nominals)
 
 
+def rename_variables(spec: ModelSpec, renames: dict[str, str] | None) -> ModelSpec:
+    """The model with its variables named as ``renames`` says (own name -> name in the FMU).
+
+    A key is a scalar variable's name (``cog_z``, ``gear_ratio[2]``) or an array's base name
+    (``gear_ratio`` -> ``gearbox.ratio``: every element keeps its index, ``gearbox.ratio[2]``). Only
+    the names in ``modelDescription.xml`` and the C name table change; the C identifiers, value
+    references, start values and physics stay as they are.
+
+    Raises
+    ------
+    BuildError
+        For a key that names no variable, or two variables given the same name.
+    """
+    if not renames:
+        return spec
+    names = {v.name for v in spec.variables}
+    for key in renames:
+        if key not in names and key not in spec.arrays:
+            raise BuildError(f"rename {key!r}: no such variable or array in {spec.folder / 'variables.toml'}")
+    out = []
+    for v in spec.variables:
+        new = renames.get(v.name)
+        if new is None and v.base in spec.arrays and v.base in renames:
+            new = renames[v.base] + v.name[len(v.base) :]
+        out.append(v if new is None else replace(v, name=new))
+    seen: dict[str, str] = {}
+    for old, v in zip(spec.variables, out):
+        if v.name in seen:
+            raise BuildError(f"rename: {seen[v.name]!r} and {old.name!r} would both be named {v.name!r}")
+        seen[v.name] = old.name
+    return replace(spec, variables=tuple(out))
+
+
 def _apply_start_values(spec: ModelSpec, start_values: dict | None) -> list[float | None]:
     starts = [v.start for v in spec.variables]
     names = {v.name: i for i, v in enumerate(spec.variables)}
@@ -354,7 +388,7 @@ def _vars_header(spec: ModelSpec, starts: list[float | None], guid: str, kind: s
                     lines.append(f"#define DIM_{v.base}_{k} {d}")
                 declared.add(v.base)
         else:
-            lines.append(f"#define VR_{v.name} {i}")
+            lines.append(f"#define VR_{v.base} {i}")
     unused = "__attribute__((unused))"
     lines.append(
         f"static const double VAR_START[NUM_REALS] {unused} = {{"
@@ -600,6 +634,7 @@ def _fingerprint(spec: ModelSpec, starts, generated_sources: dict[str, str], kin
         h.update(name.encode())
         h.update(generated_sources[name].encode())
     h.update(json.dumps([None if s is None else float(s) for s in starts]).encode())
+    h.update(json.dumps([v.name for v in spec.variables]).encode())
     return h.hexdigest()
 
 
@@ -620,6 +655,7 @@ def build_fmu(
     force: bool = False,
     cc: str | None = None,
     kind: str | None = None,
+    renames: dict[str, str] | None = None,
 ) -> Path:
     """Build (or reuse) the FMU of one reference-car model.
 
@@ -642,6 +678,9 @@ def build_fmu(
         FMU kind, one of :data:`KINDS` (``cs2``: FMI 2.0 co-simulation, ``me2``, ``cs3``, ``me3``,
         ``csme2``/``csme3``: both interfaces); default: from the file name (:func:`kind_of_path`,
         ``static_me3.fmu`` -> ``me3``), else ``cs2``.
+    renames : dict, optional
+        The names the FMU gives its variables, by the model's own name (:func:`rename_variables`);
+        start values are still given by the model's own names.
 
     Returns
     -------
@@ -661,6 +700,7 @@ def build_fmu(
         raise BuildError(f"FMU kind {kind!r} for {out_fmu}; expected one of {', '.join(KINDS)}")
     spec = read_model_spec(model_dir)
     starts = _apply_start_values(spec, start_values)
+    spec = rename_variables(spec, renames)
     fingerprint = _fingerprint(spec, starts, generated_sources, kind)
     if not force and out_fmu.exists() and _existing_stamp(out_fmu) == fingerprint:
         return out_fmu
