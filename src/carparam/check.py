@@ -181,6 +181,41 @@ def mapping_signal_problems(experiment: str, mapping) -> list[str]:
     return problems
 
 
+def _group_problems(car, stages) -> list[str]:
+    """The ``[groups]`` XML elements the stages that run read (``aero``: the aero map), unmapped or absent.
+
+    Read from the mapping and the XML alone, so that they are listed beside the XML's other problems.
+    """
+    from carparam.vehicle import read_vehicle_mapping
+    from carparam.xmlsafe import parse_xml
+
+    readers: dict[str, list[str]] = {}
+    for s in stages:
+        for group in getattr(s, "vehicle_groups", ()):
+            readers.setdefault(group, []).append(s.name)
+    if not readers:
+        return []
+    try:
+        groups = read_vehicle_mapping(car.vehicle_mapping).groups
+        root = parse_xml(car.vehicle_xml).root
+    except CarparamError:
+        return []  # an unreadable mapping or XML is reported by its own reader
+    out = []
+    for group, names in readers.items():
+        path = groups.get(group)
+        if path is None:
+            seen = f"[groups] has no {group!r}"
+        elif root.find(path) is None:
+            seen = f"[groups] {group} = {path!r}: no such element in {Path(car.vehicle_xml).name}"
+        else:
+            continue
+        out.append(
+            f"{car.vehicle_mapping}: {seen}; stage(s) {', '.join(names)} read it: expected "
+            f"[groups] {group} = the path of the XML element that holds it (docs/vehicle-xml.md)"
+        )
+    return out
+
+
 def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     """Check a car folder and report every problem at once.
 
@@ -287,5 +322,6 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     for s in stages:  # the options of a stage that is skipped are not read by the run
         if s.name not in skipped:
             attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
+    problems.extend(_group_problems(car, [s for s in stages if s.name in run]))
     problems = list(dict.fromkeys(problems))  # a mapping read by the check and the planner: once
     return CarCheck(folder, problems, run, skipped, notes, warnings)

@@ -159,6 +159,8 @@ def _tokens(text: str) -> set[str]:
     # Modelica/Dymola conventions: r_0[1] / r_CM[2] are the x / y of a position, I[1,1] the roll inertia
     text = re.sub(r"\[\s*([123])\s*,\s*\1\s*\]", lambda m: " i" + "xyz"[int(m[1]) - 1] * 2 + " ", text)
     text = re.sub(r"(?i)(\br|_0|cm|pos\w*)\s*\[\s*([123])\s*\]", lambda m: f"{m[1]} {'xyz'[int(m[2]) - 1]} ", text)
+    # Modelica's v_x, a_y, w_z: one quantity along an axis (vx, ay, wz), besides its letter and axis
+    text = re.sub(r"(?<![A-Za-z0-9])([avw])_([xyz])(?![A-Za-z0-9])", r" \1_\2 \1\2 ", text)
     # r_0 / r_CM (a position) and rEff (a radius) are no side
     text = re.sub(r"(?<![A-Za-z])r(?=_0\b|_0 |_CM|_cm)", "position ", text)
     text = re.sub(r"(?<![A-Za-z])r(?=[A-Z][a-z]|_eff)", "radius ", text)
@@ -199,6 +201,9 @@ _QUALIFIERS = {
     "motor",
     "total",
     "upshift",
+    "target",
+    "sprung",
+    "slip",
 }
 
 
@@ -565,6 +570,11 @@ def _fmu_unit(unit: str | None, si: str) -> tuple[str, str]:
     return unit, ""
 
 
+def _body_dimensions() -> set[str | None]:
+    """Dimensions of a body's mass properties (mass, position, inertia), and "none stated"."""
+    return {_unit_dimension("kg"), _unit_dimension("m"), _unit_dimension("kg.m2"), None}
+
+
 def suggest_fmu_variables(
     signals: tuple[Signal, ...], variables: list[FmuVariable], *, n: int = 3
 ) -> dict[tuple[str, str], list[Candidate]]:
@@ -600,8 +610,8 @@ def suggest_fmu_variables(
                 continue
             score = _score(s.name, s.description, v.name, v.description)
             parts = {"driver", "ballast"} & (_tokens(v.name) | _tokens(v.description))
-            if parts - (_tokens(s.name) | _tokens(s.description)):
-                continue  # the driver's CoG is not the vehicle's
+            if parts - (_tokens(s.name) | _tokens(s.description)) and dim in _body_dimensions():
+                continue  # the driver's CoG is not the vehicle's (a driver model's steer or speed target is)
             if s.fmu_causality == "output" and v.causality == "output":
                 score += 0.3  # what the stage reads is best an FMU output
             elif s.fmu_causality == "output" and v.causality == "input":
@@ -690,6 +700,8 @@ def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) ->
                 continue  # the shift's open time is not the whole shift time
             name_tokens = _tokens(p.name) - {"drivetrain"}  # a group FMU names seldom repeat
             coverage = len(name_tokens & toks) / max(len(name_tokens), 1)
+            if not name_tokens & _tokens(v.name):
+                continue  # words only in the description ("track, for the ARB MR") do not make the track an MR
             if coverage >= 0.75:  # the FMU's words must cover the parameter's name
                 scored.append((_score(p.name, p.description, v.name, v.description), p.name))
         scored.sort(reverse=True)
@@ -778,6 +790,24 @@ def _vehicle_mapping_text(suggestions: dict[str, list[Candidate]], xml_name: str
     return "\n".join(out)
 
 
+def _value_disagrees(var: FmuVariable | None, value_si: float | None) -> str:
+    """Why a suggested source's value cannot be the FMU parameter's (``""``: no reason to doubt it).
+
+    An FMU exported for the car carries the car's numbers as its start values: a source whose value
+    (SI) is off the FMU's own non-zero start value by more than 10 % (or of the other sign) is
+    another quantity that shares its words (the sprung mass is neither the ballast's nor the chassis's).
+    """
+    if var is None or var.start is None or value_si is None:
+        return ""
+    try:
+        start = float(to_si(float(var.start), var.unit)) if var.unit else float(var.start)
+    except (ValueError, UnitError):
+        return ""
+    if start == 0.0 or abs(value_si / start - 1.0) <= 0.1:
+        return ""
+    return f"its value {value_si:.6g} (SI) is not the FMU's own start value {start:.6g} (SI) within 10 %"
+
+
 def _experiment_mapping_text(
     experiment: str,
     fmu_name: str,
@@ -785,6 +815,7 @@ def _experiment_mapping_text(
     default_exp: dict,
     vehicle_lists: dict[str, int],
     tyres: dict,
+    known_si: dict[str, float] | None = None,
 ) -> str:
     signals = EXPERIMENT_SIGNALS[experiment]
     sugg = suggest_fmu_variables(signals, md_variables)
@@ -840,7 +871,14 @@ def _experiment_mapping_text(
         "# Leave this section empty when your FMU reads its parameters itself (docs/fmu-mapping.md).",
         "[parameters]",
     ]
+    starts = {k: v for k, v, length in _fmu_parameters(md_variables) if length == 1}
     for key, src, note in params:
+        doubt = _value_disagrees(starts.get(key), (known_si or {}).get(src))
+        if doubt:
+            out.append(
+                f"# low confidence ({doubt}); candidate: {_key(key)} = {{ source = {_toml_str(src)} }}   # {note}"
+            )
+            continue
         out.append(f"{CONFIRM}{_key(key)} = {{ source = {_toml_str(src)} }}   # {note}")
     if rest:
         out.append("# FMU parameters without a suggestion (their built-in start values stay): " + ", ".join(rest))
@@ -1057,7 +1095,7 @@ def _manoeuvre_options(variables: list[FmuVariable]) -> list[str]:
         "[options.reference_manoeuvres]",
         "# the test procedure of the reference manoeuvres (docs/vehicle-model.md; fields of",
         "# carparam.manoeuvres.ManoeuvreOptions). Required fields: write a value for each '?' and delete",
-        "# the prefix; the others keep the default shown.",
+        "# the leading '# '; the others keep the default shown.",
     ]
     for name, field_info in ManoeuvreOptions.model_fields.items():
         if name.startswith("kinematics_"):
@@ -1065,13 +1103,40 @@ def _manoeuvre_options(variables: list[FmuVariable]) -> list[str]:
         text = field_info.description or ""
         if field_info.is_required():
             guess = known.get(name)
-            value = f"{guess[0]:.6g}" if guess else "?"
-            note = f"; {guess[1]}" if guess else ""
-            out.append(f"{CONFIRM}{name} = {value}   # {text}{note}")
+            if guess is None:  # commented out, not to confirm: accepting every suggestion keeps car.toml valid TOML
+                out.append(f"# {name} = ?   # {text} (required: write the value)")
+                continue
+            out.append(f"{CONFIRM}{name} = {guess[0]:.6g}   # {text}; {guess[1]}")
         else:
             default = field_info.default
             shown = "[" + ", ".join(f"{x:g}" for x in default) + "]" if isinstance(default, tuple) else f"{default!r}"
             out.append(f"# {name} = {shown}   # {text}")
+    return out
+
+
+def _known_values_si(suggestions: dict[str, list[Candidate]], values: list[XmlValue], tyres: dict) -> dict[str, float]:
+    """Source (``vehicle:chassis.mass``, ``tir.front:FNOMIN``) -> its scalar SI value, where one is known.
+
+    Vehicle parameters: the value of the confident XML suggestion, in its unit; ``.tir`` keys: the file's.
+    """
+    from carparam.tyre import read_tir
+    from carparam.vehicle import PARAMETERS
+
+    out: dict[str, float] = {}
+    by_path = {v.path: v for v in values}
+    for name, cands in suggestions.items():
+        p = PARAMETERS.get(name)
+        v = by_path.get(cands[0].name) if cands and cands[0].confident else None
+        if p is None or v is None or not v.numbers or len(v.numbers) != 1 or p.kind in ("text", "table", "list"):
+            continue
+        try:
+            out[f"vehicle:{name}"] = float(to_si(v.numbers[0], cands[0].unit or v.unit or p.unit, expect=p.unit))
+        except (ValueError, UnitError):
+            continue
+    for axle, path in tyres.items():
+        for key, value in read_tir(path).params.items():
+            if isinstance(value, (int, float)):
+                out[f"tir.{axle}:{key}"] = float(value)
     return out
 
 
@@ -1180,6 +1245,7 @@ def scaffold_car(
             v = next((x for x in values if x.path == cands[0].name), None)
             if v is not None and v.numbers:
                 vehicle_lists[name] = len(v.numbers)
+    known_si = _known_values_si(suggestions, values, tyres)
     car_id = car_id or folder.resolve().name
     toml = [
         f"# The car {car_id!r}: which files make it, and the run options of each stage (written by carparam",
@@ -1206,7 +1272,10 @@ def scaffold_car(
         }
         mpath = folder / "mappings" / f"{name}.toml"
         atomic_write_text(
-            mpath, _experiment_mapping_text(name, Path(p).name, variables[name], default_exp, vehicle_lists, tir_keys)
+            mpath,
+            _experiment_mapping_text(
+                name, Path(p).name, variables[name], default_exp, vehicle_lists, tir_keys, known_si
+            ),
         )
         files.append(mpath)
         toml += ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
@@ -1270,11 +1339,13 @@ def scaffold_car(
         )
     for name in fmus:
         text = (folder / "mappings" / f"{name}.toml").read_text()
-        lost = [
-            s.name
-            for s in EXPERIMENT_SIGNALS[name]
-            if s.required and f"# no FMU variable looks like it: {s.name} = " in text
-        ]
+        lost = list(
+            dict.fromkeys(  # a signal and an input of one name (brake_pressure) are listed once
+                s.name
+                for s in EXPERIMENT_SIGNALS[name]
+                if s.required and f"# no FMU variable looks like it: {s.name} = " in text
+            )
+        )
         if lost:
             notes.append(
                 f"required {name} signals with no FMU variable like them (mappings/{name}.toml): {', '.join(lost)}"

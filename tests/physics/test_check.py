@@ -109,3 +109,18 @@ def test_cli_exit_status(car_copy, capsys):
     assert main(["check", str(car_copy)]) == 1
     err = capsys.readouterr().err
     assert "1 problem(s):" in err and "[options.tyre] n_point = 61: unknown option" in err
+
+
+def test_a_group_a_stage_reads_unmapped_or_absent_is_a_problem(car_copy, registry):
+    """The aero stages read ``[groups] aero`` (the aero map): the check says so, as the run would fail."""
+    stages, plan = registry
+    mapping = car_copy / "mappings" / "vehicle.toml"
+    _edit(mapping, 'aero = "aero"', 'aero = "aeromap"')
+    problems = check_car(car_copy, stages, plan).problems
+    assert [p for p in problems if "[groups] aero = 'aeromap': no such element in vehicle.xml" in p] == [
+        next(p for p in problems if "aeromap" in p)
+    ]
+    _edit(mapping, 'aero = "aeromap"', "")
+    problems = [p for p in check_car(car_copy, stages, plan).problems if "[groups]" in p]
+    assert len(problems) == 1 and "[groups] has no 'aero'" in problems[0], problems
+    assert "aero_training_data, aero_validation, aero_balance read it" in problems[0]

@@ -30,5 +30,6 @@ def test_vehicle_dynamics_mapping_and_options_are_scaffolded(reference_car_built
     toml = (tmp_path / "car" / "car.toml").read_text()
     # the rack ratio from the FMU's own start value (0.0111 m/rad); the procedure's required fields to write
     assert f"{CONFIRM}rack_ratio_m_per_rad = 0.0111   #" in toml
-    assert f"{CONFIRM}acceleration_stop_time_s = ?" in toml
+    assert "\n# acceleration_stop_time_s = ?   #" in toml  # not a suggestion: accepting all keeps valid TOML
+    tomllib.loads("\n".join(ln.removeprefix(CONFIRM) for ln in toml.splitlines()))
     assert "# traction_control_slip_target = 0.08" in toml
