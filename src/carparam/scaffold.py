@@ -790,6 +790,12 @@ def _vehicle_mapping_text(suggestions: dict[str, list[Candidate]], xml_name: str
     return "\n".join(out)
 
 
+def _exact(x: float) -> str:
+    """``x`` as TOML, short where that is exact (``30``) and to the last digit otherwise (``0.01666666666666667``)."""
+    short = f"{x:g}"
+    return short if float(short) == x else repr(float(x))
+
+
 def _value_disagrees(var: FmuVariable | None, value_si: float | None) -> str:
     """Why a suggested source's value cannot be the FMU parameter's (``""``: no reason to doubt it).
 
@@ -828,7 +834,7 @@ def _experiment_mapping_text(
     ]
     for key, val in default_exp.items():
         out.append(
-            f"{CONFIRM}{key} = {val:g}   # the FMU's own default experiment; it changes the results "
+            f"{CONFIRM}{key} = {_exact(val)}   # the FMU's own default experiment; it changes the results "
             f"({_RUN_SETTING_NOTES.get(key, 'the simulated time')}): check it for this experiment"
         )
     if not default_exp:
@@ -1076,6 +1082,10 @@ def _acceleration_options(variables: list[FmuVariable]) -> list[str]:
         )
         text = info.description or "a setting of the launch-end detection (docs/acceleration.md)"
         value = var.start if var is not None and var.start and name == "start_speed_m_s" else info.default
+        if name == "standing_start" and var is not None:
+            # the FMU starts from standstill when told: the launch it measures is where the simplified
+            # model's standing start begins, and what the consistency check's 0-100 km/h compares
+            value, own = True, f"{own}; true: your FMU has the standing-start switch ({var.name})"
         if value is None:  # no default and no FMU value: the user writes it (where it applies)
             out.append(f"# {name} = ?   # {text}")
             continue

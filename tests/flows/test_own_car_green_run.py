@@ -38,13 +38,25 @@ RENAMES = OWN / "dymola" / "fmu_renames.toml"
 EXPERIMENTS = ("static", "acceleration", "suspension_front", "suspension_rear", "aero_map", "vehicle_dynamics")
 CONFIRM = "# confirm: "
 
-#: published numbers (stage, key) that differ from the reference car's, and why: run settings the
-#: scaffold writes as the FMU's own defaults (``[options.acceleration] standing_start = false``, the
-#: acceleration FMU's ``stop_time = 30``), which the reference car's car.toml sets otherwise
-EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {}
+#: published numbers that differ from the reference car's, (stage, key prefix) -> why: what the user
+#: left as new-car wrote it where the reference car's files say otherwise
+EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
+    ("acceleration", "wheel_"): "the acceleration FMU's own stop_time (30 s, the scaffold's suggestion) runs past "
+    "the reference mapping's 20 s: one more point of the traction curve (247 rad/s)",
+    ("acceleration", "envelope_mean_relative_difference"): "the same longer run (30 s instead of 20 s)",
+    ("aero", "lap_"): "no logged lap: [experiments.aero_map] logged_lap is optional and new-car takes none",
+    (
+        "reference_manoeuvres",
+        "gg_",
+    ): "no g-g sweep: gg_speeds_kmh defaults to none; the reference car sets three speeds",
+}
 
 
-def _cli(args: list[str], out_dir: Path | None = None) -> subprocess.CompletedProcess:
+def _why(stage: str, key: str) -> str | None:
+    return next((why for (s, k), why in EXPECTED_DIFFERENCES.items() if s == stage and key.startswith(k)), None)
+
+
+def _cli(args: list[str]) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=f"{REPO / 'src'}{os.pathsep}{REPO}")
     return subprocess.run(
         [sys.executable, "-m", "flows.cli", *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=1800
@@ -52,7 +64,7 @@ def _cli(args: list[str], out_dir: Path | None = None) -> subprocess.CompletedPr
 
 
 @pytest.fixture(scope="module")
-def reference_run(reference_car_built, tmp_path_factory) -> Path:
+def reference_run(prefect_server, reference_car_built, tmp_path_factory) -> Path:
     """The reference car's run folder (``parameters.json``) and its exit status."""
     given = os.environ.get("CARPARAM_REFERENCE_RUN")
     if given:
@@ -98,6 +110,9 @@ def _answer(car: Path, reference: Path, problems: list[str]) -> None:
             _insert_after(car / "mappings" / f"{exp}.toml", f"[{section}]", entries)
         elif m := re.search(r"\[groups\] has no '(\w+)'", problem):
             _add_group(car, reference, m[1])
+        elif m := re.search(r"\[options\.(\w+)\]: .* needs (\w+) \(", problem):
+            value = ref_options["options"][m[1]][m[2]]
+            _insert_after(car / "car.toml", f"[options.{m[1]}]", [f"{m[2]} = {_toml_value(value)}"])
         elif "[options.reference_manoeuvres]" in problem and " missing; expected a value" in problem:
             names = re.findall(r"\[options\.reference_manoeuvres\] (\w+) missing", problem)
             procedure = ref_options["options"]["reference_manoeuvres"]
@@ -142,7 +157,7 @@ def _differs(a, b) -> bool:
     return a != b
 
 
-def test_own_car_from_new_car_to_a_run(reference_car_built, reference_run, tmp_path):
+def test_own_car_from_new_car_to_a_run(prefect_server, reference_car_built, reference_run, tmp_path):
     from carparam.check import check_car
     from flows.full_car import STAGES, plan_stages
     from refcar.build import build_car_fmus, read_renames
@@ -183,6 +198,10 @@ def test_own_car_from_new_car_to_a_run(reference_car_built, reference_run, tmp_p
         _published(reference_run / "parameters.json"),
     )
     differ = sorted(k for k in theirs.keys() | mine.keys() if _differs(mine.get(k), theirs.get(k)))
-    listing = "\n".join(f"{s}.{k}: {mine.get((s, k))!r} vs reference {theirs.get((s, k))!r}" for s, k in differ)
+    listing = "\n".join(
+        f"{s}.{k}: {str(mine.get((s, k)))[:60]} vs reference {str(theirs.get((s, k)))[:60]} ({_why(s, k)})"
+        for s, k in differ
+    )
     print(listing)
-    assert set(differ) == set(EXPECTED_DIFFERENCES), listing
+    assert [k for k in differ if _why(*k) is None] == [], listing  # every other number within 1e-9
+    assert {r for r in EXPECTED_DIFFERENCES if not any(_why(*k) == EXPECTED_DIFFERENCES[r] for k in differ)} == set()

@@ -172,7 +172,9 @@ def test_list_parameters_of_an_fmu_are_suggested_as_a_range_of_the_xml_list(tmp_
     assert "stop_time = 30   # the FMU's own default experiment; it changes the results" in text
     car = (tmp_path / "car" / "car.toml").read_text()
     assert "# confirm: start_speed_m_s = 35.0   #" in car and "vehicle_speed_start: 35.0 m/s" in car
-    assert "# confirm: standing_start = false" in car
+    # the FMU has the standing-start switch: the launch the consistency check compares is measured,
+    # and the slip target it needs is the user's to write
+    assert "# confirm: standing_start = true   #" in car and "\n# launch_slip_target = ?" in car
     full = (tmp_path / "car" / "mappings" / "acceleration.toml").read_text()
     assert "(their built-in start values stay): n_gears, " in full
 
