@@ -202,7 +202,6 @@ _QUALIFIERS = {
     "total",
     "upshift",
     "target",
-    "sprung",
     "slip",
 }
 
@@ -612,6 +611,8 @@ def suggest_fmu_variables(
             parts = {"driver", "ballast"} & (_tokens(v.name) | _tokens(v.description))
             if parts - (_tokens(s.name) | _tokens(s.description)) and dim in _body_dimensions():
                 continue  # the driver's CoG is not the vehicle's (a driver model's steer or speed target is)
+            if "sprung" in _tokens(v.name) - _tokens(s.name) - _tokens(s.description):
+                score *= 0.5  # the sprung body's CoG is not the car's (in an XML, Sprung/ holds the chassis's)
             if s.fmu_causality == "output" and v.causality == "output":
                 score += 0.3  # what the stage reads is best an FMU output
             elif s.fmu_causality == "output" and v.causality == "input":

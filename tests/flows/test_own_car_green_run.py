@@ -45,6 +45,7 @@ EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
     "the reference mapping's 20 s: one more point of the traction curve (247 rad/s)",
     ("acceleration", "envelope_mean_relative_difference"): "the same longer run (30 s instead of 20 s)",
     ("aero", "lap_"): "no logged lap: [experiments.aero_map] logged_lap is optional and new-car takes none",
+    ("aero", "offgrid_lap_box_"): "no logged lap, so no off-grid check in the lap's box either",
     (
         "reference_manoeuvres",
         "gg_",

@@ -3,7 +3,8 @@
 ``carparam new-car`` (the CLI, as the README writes it) from ``tests/resources/own_cars/imperial/racecar.xml`` and the reference car's static and
 acceleration FMUs and tyres; every suggestion accepted as written (what a hurried user does); then
 ``check`` as many times as it takes. Measured: one check with problems (the hardpoints, which no
-parameter reads: one message per subtree, with the ignore entry to write), one clean check; the
+parameter reads: one message per subtree, with the ignore entry to write; the launch's slip target,
+which the standing start needs), one clean check; the
 vehicle read through the scaffolded mapping equals the reference car's values.
 """
 
@@ -53,9 +54,14 @@ def test_new_car_to_a_clean_check(reference_car_built, registry, tmp_path, capsy
     capsys.readouterr()
     assert main(["check", str(car)]) == 1
     err = capsys.readouterr().err
-    assert "2 problem(s):" in err and err.count('ignore = ["Axle/Hardpoints"]') == 2, err
+    assert "3 problem(s):" in err and err.count('ignore = ["Axle/Hardpoints"]') == 2, err
+    assert "standing_start = true needs launch_slip_target" in err  # the FMU has the standing-start switch
     mapping = car / "mappings" / "vehicle.toml"
     mapping.write_text('ignore = ["Axle/Hardpoints"]\n' + mapping.read_text())
+    toml = car / "car.toml"
+    toml.write_text(
+        toml.read_text().replace("[options.acceleration]\n", "[options.acceleration]\nlaunch_slip_target = 0.08\n")
+    )
     assert main(["check", str(car)]) == 0
     out = capsys.readouterr().out
     assert "no problems found" in out and "stages that will run: static, braking, tyre, engine, acceleration" in out

@@ -44,3 +44,14 @@ def test_a_source_off_the_fmus_own_start_value_is_doubtful():
 def test_words_only_in_an_fmu_parameters_description_do_not_make_a_source():
     track = FmuVariable("track", "parameter", "m", "design track, for the ARB MR [m]", "1.5")
     assert _parameter_sources([track], {}, {}) == []  # not rear.arb_motion_ratio (m/rad is a length)
+
+
+def test_the_sprung_bodys_cog_is_not_the_cars():
+    from carparam.signals import EXPERIMENT_SIGNALS
+
+    variables = [
+        FmuVariable("vehicle.r_CM[3]", "output", "m", "total CoG height above ground [m]"),
+        FmuVariable("sprung_cog_z", "output", "m", "sprung CoG height above ground [m]"),
+    ]
+    signals = tuple(s for s in EXPERIMENT_SIGNALS["static"] if s.name == "cog_z")
+    assert suggest_fmu_variables(signals, variables)[("signals", "cog_z")][0].name == "vehicle.r_CM[3]"
