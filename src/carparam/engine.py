@@ -229,6 +229,11 @@ def full_throttle_curve(speed_rpm, throttle, torque_map, *, full_throttle: float
     return EngineCurve(speed.copy(), torque)
 
 
+#: Relative wheel-speed offset of the first point of a gear whose torque steps at the upshift (no
+#: crossing): 1e-9 keeps the speeds strictly increasing through 15 significant digits (Excel) [1].
+ENVELOPE_STEP_REL = 1e-9
+
+
 def _first_crossing(wa, ta, wb, tb):
     """First root of f_a - f_b (from > 0 to <= 0) on the overlap of two piecewise-linear curves.
 
@@ -344,13 +349,17 @@ def wheel_torque_envelope(
         )
     shift_e = shift_w * overall[:-1] / RPM_TO_RAD_S
 
-    # assemble the envelope: gear k from its start (previous shift) to its end (next shift)
+    # assemble the envelope: gear k from its start (previous shift) to its end (next shift). Where the
+    # curves do not cross (an upshift on the rev limit, or at the start of the overlap), the wheel
+    # torque steps at the shift: gear k+1's first point lies STEP_REL above the shift speed, so the
+    # published curve keeps strictly increasing wheel speeds and interpolates as the step it is.
     ws, ts, gs = [], [], []
     for k in range(n_gears):
         start = gw[k, 0] if k == 0 else shift_w[k - 1]
         end = gw[k, -1] if k == n_gears - 1 else shift_w[k]
         inner = gw[k][(gw[k] > start) & (gw[k] < end)]
-        pts = np.concatenate(([start], inner, [end]))
+        first = start if k == 0 or crossed[k - 1] else start * (1.0 + ENVELOPE_STEP_REL)
+        pts = np.concatenate(([first], inner, [end]))
         tq = np.interp(pts, gw[k], gt[k])
         if k < n_gears - 1 and crossed[k]:
             pts, tq = pts[:-1], tq[:-1]  # the crossing point is emitted by gear k+1

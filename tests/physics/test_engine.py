@@ -55,8 +55,12 @@ def test_curves_that_never_cross_shift_at_last_map_speed():
     w_s = 8000.0 * RPM / (2.5 * 3.0)
     assert_allclose(res.shift_wheel_speed[0], w_s)
     # the envelope holds the shift speed twice: gear 1's end value, then gear 2's value (jump down)
+    # 1e-9 above it, so that the wheel speeds stay strictly increasing (what the model reads)
     k = np.flatnonzero(np.isclose(res.wheel_speed, w_s))
     assert k.size == 2
+    assert res.wheel_speed[k[0]] == w_s
+    assert res.wheel_speed[k[1]] == pytest.approx(w_s * (1.0 + 1e-9), rel=1e-12)
+    assert np.all(np.diff(res.wheel_speed) > 0)
     assert_allclose(res.wheel_torque[k[0]], t[-1] * 2.5 * 3.0 * 0.95)
     n2 = w_s * 1.8 * 3.0 / RPM
     assert_allclose(res.wheel_torque[k[1]], (200.0 + 0.02 * n2) * 1.8 * 3.0 * 0.95)

@@ -38,9 +38,9 @@
     <heave_damper unit="N.s/mm" rate="3.0"/>
     <static_camber unit="deg">-3.0</static_camber>
     <tyre file="tyres/front.tir"/>
-    <brake unit="mm2" piston_area="4800"/>
+    <brake unit="mm2" piston_area="6400"/>
     <brake_disc unit="mm" effective_radius="160"/>
-    <brake_pad friction="0.42"/>
+    <brake_pad friction="0.48"/>
   </axle>
   <axle name="rear">
     <wheel_centre unit="mm" x="2650" y="810"/>
@@ -53,9 +53,9 @@
     <heave_damper unit="N.s/mm" rate="2.5"/>
     <static_camber unit="deg">-2.0</static_camber>
     <tyre file="tyres/rear.tir"/>
-    <brake unit="mm2" piston_area="3000"/>
+    <brake unit="mm2" piston_area="4000"/>
     <brake_disc unit="mm" effective_radius="145"/>
-    <brake_pad friction="0.42"/>
+    <brake_pad friction="0.48"/>
   </axle>
   <engine>
     <!-- full-load and part-load torque; rows = speed (one line per speed), columns = throttle -->
