@@ -37,6 +37,7 @@ BASE = REPO / "data" / "cars" / "f3-ref"
 sys.path.insert(0, str(REPO / "src"))
 
 from carparam.consistency import TARGETS  # noqa: E402
+from carparam.lap_consistency import LAP_TIME_TARGET  # noqa: E402
 
 
 def _sub(text: str, pattern: str, repl, what: str) -> str:
@@ -143,6 +144,8 @@ def make_variant(name: str, root: Path) -> Path:
 
 
 def _group(metric: str) -> str:
+    if metric == "lap_time":
+        return "lap_time"
     if metric == "accel_time_trace":
         return "acceleration_trace"
     if metric.startswith("accel_time"):
@@ -151,7 +154,7 @@ def _group(metric: str) -> str:
 
 
 def consistency_rows(parameters_json: Path) -> list[tuple]:
-    """(metric, reference, model, error, target, met) of one run's consistency stage."""
+    """(metric, reference, model, error, target, met) of one run's consistency stage (scalar metrics)."""
     stages = json.loads(parameters_json.read_text())["stages"]
     cons = stages.get("consistency")
     if not cons:
@@ -163,7 +166,9 @@ def consistency_rows(parameters_json: Path) -> list[tuple]:
         metric = key[: -len("_reference")]
         ref, model = entry.get("value"), cons[f"{metric}_model"].get("value")
         err = cons[f"{metric}_rel_error"].get("value")
-        target = TARGETS[_group(metric)]
+        if isinstance(ref, list):  # per-sector lists: the lap time stands for them
+            continue
+        target = {**TARGETS, "lap_time": LAP_TIME_TARGET}[_group(metric)]
         met = "skipped" if err is None else ("yes" if abs(err) <= target else "NO")
         rows.append((metric, ref, model, err, target, met))
     return rows
