@@ -70,3 +70,21 @@ def test_gt_ref_checks_clean_and_its_fmus_build(gt_built):
     # unloaded radius (the loaded rolling radius is smaller still)
     rear_r0 = 0.355
     assert 7500.0 * 2 * math.pi / 60.0 / 4.06 * rear_r0 * 3.6 < 250.0
+
+
+def test_gt_ref_aero_map_is_the_generators_and_low_downforce():
+    """The shipped <aero> is refcar.aeromap's GT shape as written; at its optimum ClA 1.0 m2, 42 % front."""
+    import numpy as np
+
+    from carparam.aero import read_aero_map
+    from refcar.aeromap import GT_SHAPE, make_reference_map, synthetic_coefficients
+
+    shipped = read_aero_map(GT / "vehicle.xml")
+    generated = make_reference_map(shape=GT_SHAPE)
+    for name, table in generated.tables.items():
+        np.testing.assert_array_equal(shipped.tables[name], table)
+    c = synthetic_coefficients(0.030, 0.065, 0.0, 0.0, 0.0, shape=GT_SHAPE)
+    cz = float(c["Czf"] + c["Czr"])
+    assert cz == pytest.approx(1.0, rel=1e-6)  # the stall term is about e^-17 at 30 mm
+    assert float(c["Czf"]) / cz == pytest.approx(0.42, abs=1e-3)
+    assert float(c["Cx"]) == pytest.approx(0.78 + 0.08 * cz, rel=1e-9)
