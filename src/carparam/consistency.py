@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from carparam.errors import InputFileError, StageError
+from carparam.lap_consistency import LAP_TIME_TARGET
 from carparam.model import DoubleTrackModel, solve_acceleration, solve_braking, solve_max_lateral, top_speed
 from carparam.results import ParameterValue, StageResult
 
@@ -113,7 +114,19 @@ def verdict_markdown(published: dict | None, targets: dict = TARGETS) -> str:
             missed += 1
         else:
             parts.append(f"{group} {value * 100:.2f} % (target {target * 100:.0f} %)")
-    head = f"{missed} of {len(targets)} targets missed" if missed else f"all {len(targets)} targets met"
+    n = len(targets)
+    lap = published.get("lap_time_rel_error")
+    if lap is not None:  # the driven lap (carparam.lap_consistency), where the car names a track
+        n += 1
+        if lap.get("value") is None:
+            parts.append("**lap_time: not compared (missed)**")
+            missed += 1
+        elif abs(lap["value"]) > LAP_TIME_TARGET:
+            parts.append(f"**lap_time {abs(lap['value']) * 100:.2f} % (target {LAP_TIME_TARGET * 100:.0f} %, missed)**")
+            missed += 1
+        else:
+            parts.append(f"lap_time {abs(lap['value']) * 100:.2f} % (target {LAP_TIME_TARGET * 100:.0f} %)")
+    head = f"{missed} of {n} targets missed" if missed else f"all {n} targets met"
     return f"**consistency: {head}**: " + ", ".join(parts)
 
 

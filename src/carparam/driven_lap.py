@@ -366,6 +366,10 @@ class DriverLostPath(StageError):
     """The driver lost the path (not lowering, or nothing left to lower): distance and path error."""
 
 
+class CannotFollowTrack(StageError):
+    """The vehicle cannot hold a corner at any speed the driver tries (distance along the lap, why)."""
+
+
 @dataclass(frozen=True)
 class DrivenLap:
     """The full vehicle's run along a :class:`DrivenPath` (per communication step; SI).
@@ -713,7 +717,7 @@ class _Run:
         f = round(self.factors.get(c, 1.0) - self.o.speed_step, 6)
         a, b = self.cs[c]
         if f < self.o.speed_factor_min:
-            raise StageError(
+            raise CannotFollowTrack(
                 f"{where} the vehicle cannot follow the track at any speed tried: corner "
                 f"{a * p.spacing_m % p.length_m:.0f}-{b * p.spacing_m % p.length_m:.0f} m lowered to "
                 f"{self.factors.get(c, 1.0):.0%} of the target speed and still {why}; expected it to hold the "
@@ -904,7 +908,7 @@ def drive_path(
     return run.result(ratio, _time.perf_counter() - wall0)
 
 
-_ERRORS = {c.__name__: c for c in (DriverLostPath, StageError, FmuError, InputFileError)}
+_ERRORS = {c.__name__: c for c in (DriverLostPath, CannotFollowTrack, StageError, FmuError, InputFileError)}
 
 
 def _isolated_main(conn, args, kwargs) -> None:

@@ -67,6 +67,13 @@ def add_lap_consistency(result: StageResult, inputs) -> StageResult:
         return result
     P = ParameterValue
     lap = {k: e["value"] for k, e in up.result.parameter_table().items()}
+    if lap.get("reference_lap_time") is None:  # the full vehicle did not drive the lap: said, not compared
+        why = up.result.metrics.get("check_failed", "the driven lap has no lap time")
+        params = dict(result.parameters)
+        params["lap_time_rel_error"] = P(None, "1", f"lap time: skipped ({why})", _SOURCE, {"skipped": why})
+        return dataclasses.replace(
+            result, parameters=params, notes=tuple(result.notes) + (f"lap time not compared: {why}",)
+        )
     frame = up.read_table("lap_traces")
     t_ref, t_mod = float(lap["reference_lap_time"]), float(lap["model_lap_time"])
     err = (t_mod - t_ref) / t_ref
@@ -116,6 +123,10 @@ def add_lap_consistency(result: StageResult, inputs) -> StageResult:
         "targets": {**result.metrics.get("targets", {}), "lap_time": LAP_TIME_TARGET},
         "target_met": {**result.metrics.get("target_met", {}), "lap_time": bool(met)},
     }
+    if not met:  # the flow's "published, checks failed", beside the manoeuvres' misses
+        miss = f"lap_time {abs(err) * 100:.2f} % (target {LAP_TIME_TARGET * 100:.0f} %)"
+        prior = metrics.get("check_failed")
+        metrics["check_failed"] = f"{prior}, {miss}" if prior else f"targets missed: {miss}"
     notes = result.notes + (
         () if met else (f"lap_time: relative error {err * 100:.2f} % misses the {LAP_TIME_TARGET:.0%} target",)
     )

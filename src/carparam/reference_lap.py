@@ -115,6 +115,25 @@ def _brake_pressure_max_pa(car, options: DriverOptions) -> float:
     return float(bar) * 1e5
 
 
+def _publish_failure(track, lap, exc: Exception) -> StageResult:
+    """The model's lap and why the full vehicle could not drive it (no reference lap time)."""
+    P = ParameterValue
+    why = " ".join(str(exc).split())
+    src_m = "simplified model (QSS lap of the workbook)"
+    params = {
+        "track_length": P(float(track.length_m), "m", f"track {track.name}: lap length", "track file"),
+        "model_lap_time": P(lap.lap_time_s, "s", "model: QSS flying lap time", src_m),
+        "reference_lap_time": P(None, "s", f"full vehicle: no driven lap ({why})", "vehicle-dynamics FMU"),
+    }
+    return StageResult(
+        "reference_lap",
+        params,
+        {},
+        metrics={"check_failed": f"the full vehicle did not drive the lap: {why}"},
+        notes=(why,),
+    )
+
+
 def _publish(track, lap, driven, options: DriverOptions) -> StageResult:
     import pandas as pd
 
@@ -223,7 +242,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
 
     def run(self, inputs: StageInputs, options: DriverOptions) -> StageResult:
         from carparam.consistency_stage import ConsistencyOptions, model_from_upstream
-        from carparam.driven_lap import drive_path_isolated, path_from_lap
+        from carparam.driven_lap import CannotFollowTrack, DriverLostPath, drive_path_isolated, path_from_lap
         from carparam.fmu.mapping import read_experiment_mapping
         from carparam.laptime.qss import simulate_lap
         from carparam.laptime.track import read_track
@@ -242,15 +261,19 @@ class ReferenceLapStage(Stage[DriverOptions]):
             shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
         )
         mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
-        driven = drive_path_isolated(
-            inputs.file("vehicle_dynamics_fmu"),
-            mapping,
-            path_from_lap(track, lap),
-            options,
-            start_values=_start_values(inputs, mapping, options),
-            brake_pressure_max_pa=_brake_pressure_max_pa(car, options),
-            steer_map=_steer_map(inputs),
-        )
+        try:
+            driven = drive_path_isolated(
+                inputs.file("vehicle_dynamics_fmu"),
+                mapping,
+                path_from_lap(track, lap),
+                options,
+                start_values=_start_values(inputs, mapping, options),
+                brake_pressure_max_pa=_brake_pressure_max_pa(car, options),
+                steer_map=_steer_map(inputs),
+            )
+        except (DriverLostPath, CannotFollowTrack) as exc:
+            # a check reports: the full vehicle's failure to drive the lap is its result
+            return _publish_failure(track, lap, exc)
         return _publish(track, lap, driven, options)
 
     def figures(self, result: StageResult, folder) -> list:

@@ -64,3 +64,29 @@ def test_track_that_is_not_there(car_copy):
         InputFileError, match=r"car\.toml: \[options\.reference_lap\] track = 'tracks/nowhere\.csv': no such file"
     ):
         track_path(car)
+
+
+def test_a_lap_the_full_vehicle_cannot_drive_is_the_checks_result(tmp_path):
+    """The driven lap's failure is published (a check reports), and the consistency stage says the lap
+    was not compared instead of stopping."""
+    from types import SimpleNamespace
+
+    from carparam.driven_lap import CannotFollowTrack
+    from carparam.lap_consistency import LAP_STAGE, add_lap_consistency
+    from carparam.reference_lap import _publish_failure
+    from carparam.results import ParameterValue, StageResult
+    from carparam.stage import UpstreamResult
+
+    why = "park: at s = 2650.0 m along the lap the vehicle cannot follow the track at any speed tried"
+    lap = _publish_failure(
+        SimpleNamespace(name="park", length_m=5301.0), SimpleNamespace(lap_time_s=95.6), CannotFollowTrack(why)
+    )
+    table = lap.parameter_table()
+    assert table["reference_lap_time"]["value"] is None and table["model_lap_time"]["value"] == 95.6
+    assert lap.metrics["check_failed"] == f"the full vehicle did not drive the lap: {why}"
+    manoeuvres = StageResult("consistency", {"max_rel_error_braking": ParameterValue(0.01, "1")})
+    up = UpstreamResult(StageResult.from_json(lap.to_json()), {}, tmp_path)
+    out = add_lap_consistency(manoeuvres, SimpleNamespace(upstream={LAP_STAGE: up}))
+    entry = out.parameter_table()["lap_time_rel_error"]
+    assert entry["value"] is None and "2650.0 m" in entry["description"]
+    assert out.parameter_table()["max_rel_error_braking"]["value"] == 0.01  # the manoeuvres' metrics stay

@@ -66,3 +66,14 @@ def test_runs_are_named_by_car(monkeypatch):
 def test_a_target_met_exactly_is_met(value):
     table = _table(acceleration=0.01, acceleration_trace=0.01, braking=value, cornering=value)
     assert "all 4 targets met" in verdict_markdown(table)
+
+
+def test_verdict_counts_the_driven_lap_where_it_ran():
+    base = dict(acceleration=0.004, acceleration_trace=0.005, braking=0.01, cornering=0.01)
+    met = verdict_markdown(_table(**base) | {"lap_time_rel_error": {"value": -0.0099, "unit": "1"}})
+    assert met.startswith("**consistency: all 5 targets met**") and met.endswith("lap_time 0.99 % (target 1 %)")
+    missed = verdict_markdown(_table(**base) | {"lap_time_rel_error": {"value": -0.028, "unit": "1"}})
+    assert missed.startswith("**consistency: 1 of 5 targets missed**")
+    assert "**lap_time 2.80 % (target 1 %, missed)**" in missed
+    failed = verdict_markdown(_table(**base) | {"lap_time_rel_error": {"value": None, "unit": "1"}})
+    assert "**lap_time: not compared (missed)**" in failed
