@@ -18,6 +18,7 @@ from carparam.tyre import effective_rolling_radius_m
 from refcar import acceleration as acc
 
 RPM = 60.0 / (2.0 * math.pi)
+G = 9.80665  # [m/s2], the full-vehicle model's gravity
 
 
 def _mass_properties(v) -> tuple[float, float, float]:
@@ -75,7 +76,8 @@ def acceleration_hook(car, vehicle, tyres):
         rear_rolling_radius=float(effective_rolling_radius_m(tyres["rear"], rear_load)),
         front_rolling_radius=float(effective_rolling_radius_m(tyres["front"], front_load)),
         engine_inertia=max(v["engine.inertia"], 1e-3),
-        rear_axle_inertia=2.0 * v["rear.wheel_spin_inertia"] + 0.1,
+        # the driven axle as the full-vehicle model's: the two wheels' spin inertia of the XML
+        rear_axle_inertia=2.0 * v["rear.wheel_spin_inertia"],
         front_axle_inertia=2.0 * v["front.wheel_spin_inertia"],
         rev_limit_rpm=float(speed_rpm[-1]),
         shift_open_time=shift / 3.0,
@@ -83,8 +85,33 @@ def acceleration_hook(car, vehicle, tyres):
         shift_close_time=shift / 3.0 * 2.0,
         motor_torque_max_wheel=v["hybrid.motor_max_torque"] if hybrid else 0.0,
         motor_power_max=v["hybrid.motor_max_power"] if hybrid else 0.0,
+        gravity=G,
+        tyre_rolling_law=1.0,
+        **_tyre_rolling_parameters(tyres),
     )
     return start, sources
+
+
+def _tyre_rolling_parameters(tyres) -> dict:
+    """The ``<axle>_tyre_*`` start values of ``tyre_rolling_law = 1`` from the car's .tir files: the
+    full-vehicle model's rolling-resistance moment, loaded radius and effective rolling radius."""
+    out = {}
+    for axle in ("front", "rear"):
+        t = tyres[axle]
+        p = t.params
+        has_reff = all(k in p and k not in t.defaulted for k in ("BREFF", "DREFF", "FREFF"))
+        out.update(
+            {
+                f"{axle}_tyre_unloaded_radius": t.unloaded_radius_m,
+                f"{axle}_tyre_vertical_stiffness": t.vertical_stiffness_n_per_m,
+                f"{axle}_tyre_fnomin": float(t.require("FNOMIN")),
+                f"{axle}_tyre_has_reff": 1.0 if has_reff else 0.0,
+                **{f"{axle}_tyre_{k.lower()}": float(p.get(k, 0.0)) for k in ("BREFF", "DREFF", "FREFF")},
+                **{f"{axle}_tyre_{k.lower()}": float(t.require(k)) for k in ("QSY1", "QSY3", "QSY4")},
+                f"{axle}_tyre_longvl": float(t.require("LONGVL")),
+            }
+        )
+    return out
 
 
 def register_experiments(register) -> None:

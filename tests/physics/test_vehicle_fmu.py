@@ -251,30 +251,20 @@ def test_at_rest_matches_the_static_experiment(car):
 def test_acceleration_above_traction_limit_matches_the_acceleration_experiment(car):
     """Standing start (aero off) vs the acceleration FMU from 35 m/s: time 40 -> 65 m/s within 1 %.
 
-    The acceleration FMU lumps one radius for slip and lever and adds 0.1 kg m2 of driveshafts to
-    the rear axle; it gets the vehicle's static loaded rear radius (the drive force's lever) and the
-    XML's two rear wheels' inertia, and no aero, like the vehicle run.
+    The acceleration FMU as built (the XML's rear wheels' inertia, the tyres' rolling law and loaded
+    radius, ``tyre_rolling_law = 1``), no aero, like the vehicle run.
     """
-    v, t = car["vehicle"], car["tyres"]["rear"]
     s0, rv = _final(
         car["fmu"],
         {"initial_speed": 0.0, "driveline_mode": 1, "speed_control": 1, "speed_target": 200.0, "aero_enabled": 0},
         14.0,
-        ["speed", "fz_rl"],
+        ["speed"],
     )
-    loaded_radius = t.unloaded_radius_m - rv["fz_rl"][0] / t.vertical_stiffness_n_per_m
     ra = simulate_fmu(
         car["car"].experiments["acceleration"]["fmu"],
         stop_time=12.0,
         step_size=0.001,
-        start_values={
-            "vehicle_speed_start": 35.0,
-            "cda": 0.0,
-            "cla_front": 0.0,
-            "cla_rear": 0.0,
-            "rear_axle_inertia": 2.0 * v["rear.wheel_spin_inertia"],
-            "rear_rolling_radius": loaded_radius,
-        },
+        start_values={"vehicle_speed_start": 35.0, "cda": 0.0, "cla_front": 0.0, "cla_rear": 0.0},
         output=["vehicle_speed"],
     )
 
@@ -285,6 +275,56 @@ def test_acceleration_above_traction_limit_matches_the_acceleration_experiment(c
     t_experiment = span(ra["time"], ra["vehicle_speed"])
     assert 3.0 < t_experiment < 5.0
     assert abs(t_vehicle - t_experiment) / t_experiment < 0.01
+
+
+@pytest.mark.parametrize("law, clutch_ramp, traction", [(1.0, 0.002, 0.003), (0.0, 0.015, 0.005)])
+def test_standing_start_matches_the_acceleration_experiment(car, law, clutch_ramp, traction):
+    """From standstill (aero off) the two FMUs of the car drive the same launch: the speed at 0.24 s
+    (clutch ramp, before the slip's overshoot) and the speed gained 0.8 -> 1.5 s (traction control
+    at its slip target) agree within 0.2 % / 0.3 % with the tyres' rolling law of the vehicle model
+    (``tyre_rolling_law = 1``, as built); the flat rolling resistance on the body
+    (``tyre_rolling_law = 0``, the driven axle 0.1 kg m2 heavier) is more than 1.5 % / 0.5 % slower:
+    it charges the driven tyres' rolling resistance to the body where the vehicle model's is a
+    moment on the driven wheel, paid by the engine, and levers the drive force on the rolling radius
+    instead of the loaded one."""
+    rv = simulate_fmu(
+        car["fmu"],
+        start_values={
+            "initial_speed": 0.0,
+            "driveline_mode": 1,
+            "speed_control": 1,
+            "speed_target": 200.0,
+            "steer_mode": 0,
+            "aero_enabled": 0,
+            "max_substep": 1e-4,
+        },
+        stop_time=1.6,
+        output=["speed"],
+        step_size=0.01,
+    )
+    old = {"rear_axle_inertia": 2.0 * car["vehicle"]["rear.wheel_spin_inertia"] + 0.1} if law == 0.0 else {}
+    ra = simulate_fmu(
+        car["car"].experiments["acceleration"]["fmu"],
+        start_values={
+            "standing_start": 1.0,
+            "cda": 0.0,
+            "cla_front": 0.0,
+            "cla_rear": 0.0,
+            "tyre_rolling_law": law,
+            **old,
+        },
+        stop_time=1.6,
+        output=["vehicle_speed"],
+        step_size=0.01,
+    )
+    k, k0, k1 = (int(np.argmin(np.abs(rv["time"] - t))) for t in (0.24, 0.8, 1.5))
+    v_ref, v = rv["speed"], ra["vehicle_speed"]
+    ramp = (v[k] - v_ref[k]) / v_ref[k]
+    gain = ((v[k1] - v[k0]) - (v_ref[k1] - v_ref[k0])) / (v_ref[k1] - v_ref[k0])
+    if law == 1.0:
+        assert abs(ramp) < clutch_ramp and abs(gain) < traction
+    else:
+        assert ramp < -clutch_ramp and gain < -traction
 
 
 def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):

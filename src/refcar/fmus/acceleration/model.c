@@ -12,6 +12,12 @@
  *                   I_e dwe/dt = T_e - T_cl,  I_w dww/dt = eta N T_cl + T_m - R Fx
  *                   (locks when the slip speed changes sign and the locked torque fits)
  *   vehicle       : (m + I_f / R_f^2) dv/dt = Fx - F_drag - F_roll
+ * Rolling resistance (tyre_rolling_law = 0): F_roll = rolling_resistance (m g + downforce) on the
+ * body; tyre_rolling_law = 1, the full-vehicle model's law: each axle's MF-Tyre moment
+ * My = R0 Fz (QSY1 + QSY3 |v / LONGVL| + QSY4 (v / LONGVL)^4) on its wheels (the rear's in the
+ * driven-axle equation, the front's as My_f / R_l,f on the body), the loaded radius
+ * R_l = R0 - Fz / Cz as the lever of Fx (R Fx above) and the effective rolling radius at the wheel
+ * load as the slip radius (R in kappa), the front inertia I_f / (R_e,f R_l,f).
  * Tyre: MF5.2 pure longitudinal Fx0 per driven tyre (see ../shared/reference/MF52_EQUATIONS.md),
  * zero camber, E clipped to <= 1, Fz = half the rear axle load:
  *   Fz_r = m g lf / L + m a h / L + 0.5 rho ClA_r v^2   (a = acceleration of the previous sub-step)
@@ -68,6 +74,30 @@ static double mf52_fx0(const ModelInstance *m, double kappa, double fz) {
     return dx * sin(cx * atan(bk - ex * (bk - atan(bk)))) + svx;
 }
 
+/* tyre rolling law (tyre_rolling_law = 1, as ../vehicle/model.c): effective rolling radius at the
+   wheel load fz [m] (MF-Tyre 5.2, deflection fz / Cz) */
+#define TYRE(axle, name) (axle ? R(rear_tyre_##name) : R(front_tyre_##name))
+static double effective_radius(const ModelInstance *m, int rear, double fz) {
+    double defl = fz > 0.0 ? fz / TYRE(rear, vertical_stiffness) : 0.0;
+    if (TYRE(rear, has_reff) > 0.5) {
+        double rho0 = TYRE(rear, fnomin) / TYRE(rear, vertical_stiffness), rd = defl / rho0;
+        return TYRE(rear, unloaded_radius) - rho0 * (TYRE(rear, dreff) * atan(TYRE(rear, breff) * rd) + TYRE(rear, freff) * rd);
+    }
+    return TYRE(rear, unloaded_radius) - defl / 3.0;
+}
+
+/* loaded radius (wheel-centre height) at the wheel load fz [m]: the lever of the tyre's Fx */
+static double loaded_radius(const ModelInstance *m, int rear, double fz) {
+    return TYRE(rear, unloaded_radius) - (fz > 0.0 ? fz / TYRE(rear, vertical_stiffness) : 0.0);
+}
+
+/* MF-Tyre rolling-resistance moment of one axle (both tyres, axle load fz) at speed v [N m] */
+static double rolling_moment(const ModelInstance *m, int rear, double fz, double v, double w) {
+    double vr = v / TYRE(rear, longvl);
+    double qsy = TYRE(rear, qsy1) + TYRE(rear, qsy3) * fabs(vr) + TYRE(rear, qsy4) * pow(vr, 4.0);
+    return TYRE(rear, unloaded_radius) * fz * qsy * tanh(w / 1.0);
+}
+
 static double overall_ratio(const ModelInstance *m, int gear) {
     return m->r[VR_gear_ratio + gear - 1] * R(final_drive) * R(primary_ratio);
 }
@@ -117,13 +147,28 @@ static void evaluate(const ModelInstance *m, const double *y, int gear, int phas
     e->F_drag = q * R(cda) * (v >= 0 ? 1.0 : -1.0);
     e->Fz_r = M * g * R(cog_to_front_axle) / R(wheelbase) + M * accel_prev * R(cog_height) / R(wheelbase)
               + q * R(cla_rear);
-    e->F_roll = R(rolling_resistance) * (M * g + q * (R(cla_front) + R(cla_rear))) * (v >= 0 ? 1.0 : -1.0);
+    double Rf = R(front_rolling_radius), lever = Rr, My_r = 0.0, m_front = R(front_axle_inertia) / (Rf * Rf);
+    if (R(tyre_rolling_law) > 0.5) {
+        /* as the full-vehicle model: rolling resistance is each tyre's moment on its wheel, the rear's
+           on the driven axle, the front's through the front wheels' loaded radius on the body */
+        double Fz_f = M * g - M * g * R(cog_to_front_axle) / R(wheelbase) - M * accel_prev * R(cog_height) / R(wheelbase)
+                      + q * R(cla_front);
+        if (Fz_f < 0.0) Fz_f = 0.0;
+        double re_f = effective_radius(m, 0, 0.5 * Fz_f), rl_f = loaded_radius(m, 0, 0.5 * Fz_f);
+        Rr = effective_radius(m, 1, 0.5 * e->Fz_r);
+        lever = loaded_radius(m, 1, 0.5 * e->Fz_r);
+        My_r = rolling_moment(m, 1, e->Fz_r, v, ww);
+        e->F_roll = rolling_moment(m, 0, Fz_f, v, v / re_f) / rl_f;
+        m_front = R(front_axle_inertia) / (re_f * rl_f);
+    } else {
+        e->F_roll = R(rolling_resistance) * (M * g + q * (R(cla_front) + R(cla_rear))) * (v >= 0 ? 1.0 : -1.0);
+    }
     double vref = fabs(v) > R(slip_speed_min) ? fabs(v) : R(slip_speed_min);
     e->kappa = (ww * Rr - v) / vref;
     e->Fx = 2.0 * mf52_fx0(m, e->kappa, 0.5 * e->Fz_r);
 
     if (locked) {
-        e->dww = (eta * N * e->T_e + T_m - Rr * e->Fx) / (Iw + eta * N * N * Ie);
+        e->dww = (eta * N * e->T_e + T_m - lever * e->Fx - My_r) / (Iw + eta * N * N * Ie);
         e->dwe = N * e->dww;
         e->T_cl = e->T_e - Ie * e->dwe;
     } else {
@@ -132,11 +177,10 @@ static void evaluate(const ModelInstance *m, const double *y, int gear, int phas
         if (e->c <= 0.0) e->T_cl = 0.0;
         e->dwe = (e->T_e - e->T_cl) / Ie;
         if (standing && we <= R(idle_rpm) * RPM_TO_RAD_S && e->dwe < 0.0) e->dwe = 0.0; /* idle held */
-        e->dww = (eta * N * e->T_cl + T_m - Rr * e->Fx) / Iw;
+        e->dww = (eta * N * e->T_cl + T_m - lever * e->Fx - My_r) / Iw;
     }
     e->T_wheel = eta * N * e->T_cl + T_m;
-    double Rf = R(front_rolling_radius);
-    e->dv = (e->Fx - e->F_drag - e->F_roll) / (M + R(front_axle_inertia) / (Rf * Rf));
+    e->dv = (e->Fx - e->F_drag - e->F_roll) / (M + m_front);
     if (standing && v <= 0.0 && e->dv < 0.0) e->dv = 0.0; /* standstill: resistances hold, not reverse */
     e->dx = v;
     e->denergy = T_m * ww;
@@ -239,8 +283,20 @@ int model_setup(ModelInstance *m) {
     CHECK(R(tyre_FNOMIN) > 0 && R(tyre_LFZO) > 0, "tyre FNOMIN*LFZO = %g N; expected > 0",
           R(tyre_FNOMIN) * R(tyre_LFZO));
 
+    int tyre_law = R(tyre_rolling_law) > 0.5;
+    CHECK(R(tyre_rolling_law) == 0.0 || R(tyre_rolling_law) == 1.0, "tyre_rolling_law = %g; expected 0 or 1",
+          R(tyre_rolling_law));
+    if (tyre_law) {
+        for (int a = 0; a < 2; a++) {
+            CHECK(TYRE(a, unloaded_radius) > 0 && TYRE(a, vertical_stiffness) > 0 && TYRE(a, longvl) > 0
+                  && TYRE(a, fnomin) > 0, "%s_tyre_unloaded_radius/vertical_stiffness/longvl/fnomin = %g m/%g N/m/"
+                  "%g m/s/%g N; expected > 0 with tyre_rolling_law = 1", a ? "rear" : "front",
+                  TYRE(a, unloaded_radius), TYRE(a, vertical_stiffness), TYRE(a, longvl), TYRE(a, fnomin));
+        }
+    }
     double v0 = standing ? 0.0 : R(vehicle_speed_start);
-    double ww0 = v0 / R(rear_rolling_radius);
+    double fz_r0 = R(mass) * R(gravity) * R(cog_to_front_axle) / R(wheelbase) + 0.5 * R(air_density) * v0 * v0 * R(cla_rear);
+    double ww0 = v0 / (tyre_law ? effective_radius(m, 1, 0.5 * fz_r0) : R(rear_rolling_radius));
     int gear = 1;
     while (gear < ng && overall_ratio(m, gear) * ww0 >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) gear++;
     R(st_v) = v0;
