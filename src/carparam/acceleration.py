@@ -62,6 +62,8 @@ __all__ = [
     "compare_to_envelope",
     "LaunchEnd",
     "find_launch_end",
+    "standing_start_shifts",
+    "StandingStartShifts",
     "plot_standing_start",
     "plot_experiment_curve",
     "shift_loss_times",
@@ -727,6 +729,73 @@ def plot_experiment_curve(
 
 #: signals of the standing-start run (besides time)
 STANDING_START_SIGNALS = ("vehicle_speed", "distance", "slip_ratio", "clutch_locked")
+#: ... and those of its upshifts (:func:`standing_start_shifts`; the gear where the mapping has it)
+STANDING_START_SHIFT_SIGNALS = ("wheel_speed", "wheel_torque", "clutch", "gear")
+
+
+@dataclass(frozen=True)
+class StandingStartShifts:
+    """The upshifts of a standing start (:func:`standing_start_shifts`).
+
+    Attributes
+    ----------
+    speed_m_s : numpy.ndarray
+        Vehicle speed at each upshift's request (the last sample with the clutch closed) [m/s].
+    loss_time_s : numpy.ndarray
+        Equivalent time of full traction loss of each upshift, the traction control's recovery after
+        the clutch closes included [s].
+    """
+
+    speed_m_s: np.ndarray
+    loss_time_s: np.ndarray
+
+
+def standing_start_shifts(
+    time_s,
+    speed_m_s,
+    wheel_speed_rad_s,
+    wheel_torque_nm,
+    gear,
+    clutch,
+    curve_wheel_speed,
+    curve_wheel_torque,
+    *,
+    recovered: float = 0.99,
+    hold_s: float = 0.05,
+) -> StandingStartShifts:
+    """Where the car upshifts in its standing start and what each upshift costs.
+
+    An upshift is a sample where ``gear`` increases. It starts at the last sample before it with the
+    clutch closed (``clutch >= 0.999``: the request) and ends at the first sample after it with the
+    clutch closed again from which the wheel torque stays at ``recovered`` of the full-throttle
+    curve at the wheel speed or above for ``hold_s`` (the re-engagement's spike is over and the
+    traction control has let the engine back to full torque), or at the next upshift's start. Its loss is ``integral of (1 - T / T_full(omega)) dt`` over that window
+    (trapezoid), ``T_full`` the curve (``curve_wheel_speed`` [rad/s], ``curve_wheel_torque`` [N m]:
+    the traction curve, full throttle and no traction control) at the logged wheel speed.
+    """
+    t, v, w, T = (np.asarray(x, dtype=float) for x in (time_s, speed_m_s, wheel_speed_rad_s, wheel_torque_nm))
+    g, c = np.asarray(gear, dtype=float), np.asarray(clutch, dtype=float)
+    full = np.interp(w, np.asarray(curve_wheel_speed, float), np.asarray(curve_wheel_torque, float))
+    changes = np.nonzero(np.diff(g) > 0.5)[0] + 1
+    closed = c >= 0.999
+    starts = []
+    for k in changes:
+        before = np.nonzero(closed[:k])[0]
+        starts.append(int(before[-1]) if before.size else int(k))
+    speeds, losses = [], []
+    for n, (k, a) in enumerate(zip(changes, starts)):
+        stop = starts[n + 1] if n + 1 < len(starts) else len(t) - 1
+        ok = closed[k:stop] & (T[k:stop] >= recovered * full[k:stop])
+        b = stop
+        for i in np.nonzero(ok)[0]:
+            held = (t[k:stop] >= t[k + i]) & (t[k:stop] <= t[k + i] + hold_s)
+            if ok[held].all() and t[k + i] + hold_s <= t[stop]:
+                b = int(k + i)
+                break
+        sel = slice(a, b + 1)
+        losses.append(float(np.trapezoid(1.0 - T[sel] / np.maximum(full[sel], 1e-9), t[sel])))
+        speeds.append(float(v[a]))
+    return StandingStartShifts(np.asarray(speeds), np.asarray(losses))
 
 
 class AccelerationOptions(StageOptions):
@@ -797,7 +866,8 @@ class AccelerationStage(Stage[AccelerationOptions]):
     # FMU parameters whose built-in start values the car keeps on purpose (no warning)
     experiment_specs = (ExperimentSpec("acceleration", optional=("keep_builtin",)),)
     reads_stage_results = True
-    vehicle_values = ENVELOPE_PARAMETERS  # the engine envelope it is compared with
+    # the engine envelope it is compared with; a hybrid's motor completes it below the run's first speed
+    vehicle_values = (*ENVELOPE_PARAMETERS, "hybrid.motor_max_torque", "hybrid.motor_max_power")
     Options = AccelerationOptions
 
     def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:
@@ -838,6 +908,8 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 ),
             }
             standing = (standing_signals, launch)
+            if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
+                launch_params |= self._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)
         return StageResult(
             "acceleration",
             parameters=launch_params
@@ -896,6 +968,46 @@ class AccelerationStage(Stage[AccelerationOptions]):
         )
 
     @staticmethod
+    def _standing_start_shifts(sig: dict, curve, envelope, car, lsrc: str) -> dict:
+        """The standing start's upshifts (:func:`standing_start_shifts`) against the traction curve the
+        model reads: the cleaned curve, below its first speed the engine envelope (plus a hybrid's motor,
+        as :func:`carparam.traction.traction_curve`)."""
+        t_m = float(car.vehicle.get("hybrid.motor_max_torque") or 0.0)
+        p_m = float(car.vehicle.get("hybrid.motor_max_power") or 0.0)
+        w_env, t_env = np.asarray(envelope.wheel_speed, float), np.asarray(envelope.wheel_torque, float)
+        low = w_env < curve.wheel_speed[0]
+        motor = np.minimum(t_m, p_m / np.maximum(w_env[low], 1e-9)) if t_m > 0 and p_m > 0 else 0.0
+        cw = np.concatenate([w_env[low], curve.wheel_speed])
+        ct = np.concatenate([t_env[low] + motor, curve.wheel_torque])
+        shifts = standing_start_shifts(
+            sig["time"],
+            sig["vehicle_speed"],
+            sig["wheel_speed"],
+            sig["wheel_torque"],
+            sig["gear"],
+            sig["clutch"],
+            cw,
+            ct,
+        )
+        src = lsrc.split(":")[0] + ": upshifts where the gear signal changes, loss against the traction curve"
+        P = ParameterValue
+        return {
+            "standing_start_shift_speed": P(
+                [float(x) for x in shifts.speed_m_s],
+                "m/s",
+                "standing start: vehicle speed at each upshift's request",
+                src,
+            ),
+            "standing_start_shift_loss_times": P(
+                [float(x) for x in shifts.loss_time_s],
+                "s",
+                "standing start: per upshift, time of full traction loss that costs the same speed, the traction "
+                "control's recovery included: integral of (1 - T / T_full) from the request to full torque",
+                src,
+            ),
+        }
+
+    @staticmethod
     def _standing_start(inputs: StageInputs, options: AccelerationOptions, mapping) -> tuple[dict, LaunchEnd]:
         """The second run, from standstill, and the end of its launch."""
         from carparam.fmu_experiment import run_fmu_experiment
@@ -906,8 +1018,9 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 'source "option:standing_start"; expected the FMU parameter that selects the standing start, '
                 'e.g. standing_start = { source = "option:standing_start" } (0: rolling run, 1: from standstill)'
             )
+        extra = [x for x in STANDING_START_SHIFT_SIGNALS if x in mapping.signals]
         run = run_fmu_experiment(
-            inputs, "acceleration", STANDING_START_SIGNALS, options.run_options(standing_start=True)
+            inputs, "acceleration", [*STANDING_START_SIGNALS, *extra], options.run_options(standing_start=True)
         )
         sig = run.signals
         launch = find_launch_end(

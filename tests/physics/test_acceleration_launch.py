@@ -134,6 +134,12 @@ def test_workbook_launch_keys_are_read_and_checked():
     assert 40.0 > first
     with pytest.raises(StageError, match=r"has launch_time, launch_speed but not launch_distance"):
         parse_model_parameters(_doc_with_launch(launch_time=0.5, launch_speed=6.0), network=net)
+    doc = _doc_with_launch(launch_time=0.5, launch_speed=6.0, launch_distance=1.4)
+    doc["stages"]["acceleration"]["standing_start_shift_speed"] = {"value": [25.0, 33.0], "unit": "m/s"}
+    assert parse_model_parameters(doc, network=net).launch == LaunchPhase(0.5, 6.0, 1.4, (25.0, 33.0))
+    doc["stages"]["acceleration"]["standing_start_shift_speed"]["value"] = [33.0, 25.0]
+    with pytest.raises(StageError, match=r"standing_start_shift_speed = \[33\.0, 25\.0\] m/s; expected increasing"):
+        parse_model_parameters(doc, network=net)
 
 
 # ----------------------------------------------------------------------------- the reference FMU
@@ -183,3 +189,46 @@ def test_fmu_standing_start_with_an_instant_clutch_and_no_traction_control_appro
     assert slipping.sum() > 100
     assert_allclose(launch["slip_ratio"][slipping], 0.08, atol=0.005)
     assert np.all(np.diff(launch["gear"][launch["launch_active"] > 0.5]) == 0)  # no upshift in the launch
+
+
+# ----------------------------------------------------------------------------- the standing start's upshifts
+
+
+def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
+    """One upshift at t = 1.0 s: the clutch opens 1.0 -> 1.1 s (no torque), closes, and the wheel
+    torque is 50 % of the full curve for 0.2 s (the traction control's recovery), then full. The
+    request is the last closed sample (1.0 s, v = 10 m/s); the loss 0.1 + 0.5 x 0.2 = 0.2 s."""
+    from carparam.acceleration import standing_start_shifts
+
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    w = 50.0 + 10.0 * t
+    full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
+    clutch = np.where((t > 1.0 + DT / 2) & (t < 1.1 - DT / 2), 0.0, 1.0)
+    torque = np.where(clutch < 1.0, 0.0, np.where((t >= 1.1 - DT / 2) & (t < 1.3 - DT / 2), 500.0, 1000.0))
+    gear = np.where(t < 1.05, 1.0, 2.0)
+    s = standing_start_shifts(t, 10.0 * t, w, torque, gear, clutch, full_w, full_t)
+    assert_allclose(s.speed_m_s, [10.0], atol=1e-9)
+    assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
+
+
+def test_model_shifts_at_the_standing_starts_measured_speeds():
+    """From standstill with the standing start's upshift speeds the model's traction cut starts at
+    those speeds (the speed stops rising there), not where its rim speed reaches the engine stage's
+    shift wheel speed; a rolling start keeps the engine stage's."""
+
+    def model(launch=None):
+        p = dataclasses.replace(synthetic_parameters(), shift_time_s=0.05, launch=launch)
+        return DoubleTrackModel(p, ModelOptions())
+
+    def cut_start(r):
+        """Speed where the first coast begins (the acceleration turns negative) [m/s]."""
+        k = int(np.nonzero(r.ax_m_s2[2:] < 0)[0][0]) + 2
+        return float(r.speed_m_s[k - 1])
+
+    own = LaunchPhase(time_s=0.5, speed_m_s=6.0, distance_m=1.4, shift_speed_m_s=(24.0,))
+    run = solve_acceleration(model(own), start_speed_m_s=0.0)
+    base = solve_acceleration(model(LaunchPhase(0.5, 6.0, 1.4)), start_speed_m_s=0.0)
+    assert abs(cut_start(run) - 24.0) < 0.05
+    assert cut_start(base) > 25.0  # the first shift wheel speed 100 rad/s x 0.3 m, slip included
+    rolling = solve_acceleration(model(own), start_speed_m_s=6.0)
+    assert_allclose(rolling.time_s, solve_acceleration(model(), start_speed_m_s=6.0).time_s, atol=0)

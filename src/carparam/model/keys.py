@@ -122,37 +122,54 @@ def _braking() -> list[ModelKey]:
 
 
 def _powertrain() -> list[ModelKey]:
-    return [
-        ModelKey("traction", "wheel_speed", ("rad/s",), _TRACTION, kind="curve"),
-        ModelKey("traction", "wheel_torque", ("N.m",), _TRACTION, kind="curve"),
-        ModelKey("engine", "shift_wheel_speed", ("rad/s",), _ENGINE, kind="curve"),
-        ModelKey("engine", "engine_inertia", ("kg.m2",), _ENGINE + ": engine.inertia", required=False),
-        ModelKey("engine", "gear_ratios", ("1",), _ENGINE + ": drivetrain.gear_ratios", required=False, kind="curve"),
-        ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
-        ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
-        ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False),
-        ModelKey(
-            "acceleration",
-            "shift_loss_time",
-            ("s",),
-            "[experiments.acceleration] (acceleration stage: equivalent traction loss per upshift)",
-            required=False,
-        ),
-    ] + [
-        ModelKey(
-            "acceleration",
-            key,
-            (unit,),
-            "[experiments.acceleration] with [options.acceleration] standing_start (acceleration stage: "
-            f"{what} at the end of the measured launch)",
-            required=False,
-        )
-        for key, unit, what in (
-            ("launch_time", "s", "time"),
-            ("launch_speed", "m/s", "speed"),
-            ("launch_distance", "m", "distance"),
-        )
-    ]
+    return (
+        [
+            ModelKey("traction", "wheel_speed", ("rad/s",), _TRACTION, kind="curve"),
+            ModelKey("traction", "wheel_torque", ("N.m",), _TRACTION, kind="curve"),
+            ModelKey("engine", "shift_wheel_speed", ("rad/s",), _ENGINE, kind="curve"),
+            ModelKey("engine", "engine_inertia", ("kg.m2",), _ENGINE + ": engine.inertia", required=False),
+            ModelKey(
+                "engine", "gear_ratios", ("1",), _ENGINE + ": drivetrain.gear_ratios", required=False, kind="curve"
+            ),
+            ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
+            ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
+            ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False),
+            ModelKey(
+                "acceleration",
+                "shift_loss_time",
+                ("s",),
+                "[experiments.acceleration] (acceleration stage: equivalent traction loss per upshift)",
+                required=False,
+            ),
+        ]
+        + [
+            ModelKey(
+                "acceleration",
+                key,
+                (unit,),
+                "[experiments.acceleration] with [options.acceleration] standing_start (acceleration stage: "
+                f"{what} at the end of the measured launch)",
+                required=False,
+            )
+            for key, unit, what in (
+                ("launch_time", "s", "time"),
+                ("launch_speed", "m/s", "speed"),
+                ("launch_distance", "m", "distance"),
+            )
+        ]
+        + [
+            ModelKey(
+                "acceleration",
+                key,
+                (unit,),
+                "[experiments.acceleration] with [options.acceleration] standing_start (acceleration stage: "
+                f"{what} of each upshift of the standing start)",
+                required=False,
+                kind="curve",
+            )
+            for key, unit, what in (("standing_start_shift_speed", "m/s", "vehicle speed at the request"),)
+        ]
+    )
 
 
 def _suspension() -> list[ModelKey]:

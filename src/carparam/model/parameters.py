@@ -318,11 +318,15 @@ class LaunchPhase:
         Vehicle speed at the launch end [m/s].
     distance_m : float
         Distance travelled by then [m].
+    shift_speed_m_s : tuple of float
+        Vehicle speed at each upshift's request in the standing start [m/s] (empty where the workbook
+        has none: the model then shifts where its rim speed reaches the engine stage's wheel speeds).
     """
 
     time_s: float
     speed_m_s: float
     distance_m: float
+    shift_speed_m_s: tuple = ()
 
 
 _LAUNCH_KEYS = ("launch_time", "launch_speed", "launch_distance")
@@ -370,7 +374,18 @@ def _launch_phase(vals: dict, first_shift_m_s: float | None, problems: list) -> 
             "in first gear"
         )
         ok = False
-    return LaunchPhase(t, v, s) if ok else None
+    if not ok:
+        return None
+    if ("acceleration", "standing_start_shift_speed") not in vals:
+        return LaunchPhase(t, v, s)
+    speeds = tuple(float(x) for x in vals[("acceleration", "standing_start_shift_speed")])
+    if np.any(np.diff(speeds) <= 0) or any(not x > 0 for x in speeds):
+        problems.append(
+            f"stages.acceleration.standing_start_shift_speed = {list(speeds)} m/s; expected increasing speeds > 0 "
+            "(the vehicle speed at each upshift of the standing start)"
+        )
+        return None
+    return LaunchPhase(t, v, s, speeds)
 
 
 def _lookup(stages: dict, row: ModelKey):

@@ -251,6 +251,11 @@ def solve_acceleration(
     the drive force is 0 for the shift time (if the workbook has one): the car coasts under drag and
     rolling resistance.
 
+    From standstill with the standing start's upshift speeds in the workbook
+    (``launch.shift_speed_m_s``: the acceleration stage's ``standing_start_shift_speed``) the
+    upshifts come at those vehicle speeds, where the car shifted (its slip and radius), instead of
+    where the model's rim speed reaches the engine stage's shift wheel speeds.
+
     From standstill (``start_speed_m_s = 0``) with a launch in the workbook
     (``model.params.launch``: the acceleration stage's ``launch_time``, ``launch_speed``,
     ``launch_distance``, measured on the car's standing start), the integration starts at
@@ -298,7 +303,15 @@ def solve_acceleration(
         t, v, s = launch.time_s, launch.speed_m_s, launch.distance_m
         axs[0] = v / t
         ts, vs, ss, axs = ts + [t], vs + [v], ss + [s], axs + [acc(v)]
-    next_shift = int(np.searchsorted(shift_v, float(np.interp(v, grid, rim_grid)), side="right"))
+    # the upshifts' vehicle speeds: where the rim speed reaches each shift's wheel speed
+    shift_v = np.interp(shift_v, rim_grid, grid)
+    shift_loss = np.full(len(shift_v), shift_t)
+    if start_speed_m_s == 0.0 and launch is not None and launch.shift_speed_m_s:
+        # the car's own upshifts of its standing start: the vehicle speeds where it shifted, with its
+        # driven wheels' slip and radius (the engine stage's shifts beyond the run's last)
+        n = min(len(launch.shift_speed_m_s), len(shift_v))
+        shift_v = np.concatenate([launch.shift_speed_m_s[:n], shift_v[n:]])
+    next_shift = int(np.searchsorted(shift_v, v, side="right"))
     coast_until = -1.0
     while v < end and t < max_time_s:
         if t < coast_until:
@@ -312,8 +325,8 @@ def solve_acceleration(
             a = (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
             s += v * dt + dt * dt * (k1 + k2 + k3) / 6.0
             v += a * dt
-            if shift_t > 0 and next_shift < len(shift_v) and np.interp(v, grid, rim_grid) >= shift_v[next_shift]:
-                coast_until = t + dt + shift_t
+            if next_shift < len(shift_v) and shift_loss[next_shift] > 0 and v >= shift_v[next_shift]:
+                coast_until = t + dt + shift_loss[next_shift]
                 next_shift += 1
         t += dt
         ts.append(t)
