@@ -63,6 +63,7 @@ __all__ = [
     "LaunchEnd",
     "find_launch_end",
     "standing_start_shifts",
+    "standing_start_slip",
     "StandingStartShifts",
     "plot_standing_start",
     "plot_experiment_curve",
@@ -733,6 +734,28 @@ STANDING_START_SIGNALS = ("vehicle_speed", "distance", "slip_ratio", "clutch_loc
 STANDING_START_SHIFT_SIGNALS = ("wheel_speed", "wheel_torque", "clutch", "gear")
 
 
+def standing_start_slip(time_s, speed_m_s, slip, clutch, clutch_locked, launch_time_s: float, *, step_m_s: float = 0.5):
+    """The driven-wheel slip a standing start's traction control holds, against vehicle speed.
+
+    The samples from the launch end (``launch_time_s``) on, outside the upshifts' interruptions (after
+    the launch clutch's first lock-up, a clutch command below 0.999 is an upshift), binned by vehicle
+    speed every ``step_m_s`` [m/s]; per bin its mean speed and the median slip, held within
+    0.001..0.99. Returns ``(speed [m/s], slip [-])``, the speeds increasing.
+    """
+    t, v, k, c, lk = (np.asarray(x, dtype=float) for x in (time_s, speed_m_s, slip, clutch, clutch_locked))
+    locked = np.nonzero(lk > 0.5)[0]
+    t_lock = t[locked[0]] if locked.size else np.inf
+    sel = (t >= launch_time_s) & ((c >= 0.999) | (t < t_lock))
+    v, k = v[sel], k[sel]
+    bins = np.floor(v / step_m_s)
+    speeds, slips = [], []
+    for b in np.unique(bins):
+        m = bins == b
+        speeds.append(float(v[m].mean()))
+        slips.append(float(np.clip(np.median(k[m]), 1e-3, 0.99)))
+    return np.asarray(speeds), np.asarray(slips)
+
+
 @dataclass(frozen=True)
 class StandingStartShifts:
     """The upshifts of a standing start (:func:`standing_start_shifts`).
@@ -910,6 +933,24 @@ class AccelerationStage(Stage[AccelerationOptions]):
             standing = (standing_signals, launch)
             if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
                 launch_params |= self._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)
+            if "clutch" in standing_signals:
+                sv, sk = standing_start_slip(
+                    standing_signals["time"],
+                    standing_signals["vehicle_speed"],
+                    standing_signals["slip_ratio"],
+                    standing_signals["clutch"],
+                    standing_signals["clutch_locked"],
+                    launch.time_s,
+                )
+                ssrc = lsrc.split(":")[0] + ": from the launch end on, clutch closed, median per 0.5 m/s of speed"
+                launch_params |= {
+                    "standing_start_slip_speed": P(
+                        sv.tolist(), "m/s", "standing start: vehicle speed of each driven-wheel slip bin", ssrc
+                    ),
+                    "standing_start_slip": P(
+                        sk.tolist(), "1", "standing start: driven-wheel slip the traction control holds", ssrc
+                    ),
+                }
         return StageResult(
             "acceleration",
             parameters=launch_params

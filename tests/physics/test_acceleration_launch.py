@@ -232,3 +232,45 @@ def test_model_shifts_at_the_standing_starts_measured_speeds():
     assert cut_start(base) > 25.0  # the first shift wheel speed 100 rad/s x 0.3 m, slip included
     rolling = solve_acceleration(model(own), start_speed_m_s=6.0)
     assert_allclose(rolling.time_s, solve_acceleration(model(), start_speed_m_s=6.0).time_s, atol=0)
+
+
+def test_standing_start_slip_bins_by_speed_and_leaves_out_the_upshifts():
+    """v = 10 t; the slip is 0.08 until the launch clutch locks (1.0 s), 0.06 after it, and 0.5 while an
+    upshift's clutch is open (2.0-2.1 s): from the launch end (0.5 s) the bins of 0.5 m/s hold 0.08
+    below 10 m/s and 0.06 above it, the upshift left out; the launch's own slipping clutch counts."""
+    from carparam.acceleration import standing_start_slip
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    v = 10.0 * t
+    shift = (t > 2.0) & (t < 2.1)
+    clutch = np.where(t < 1.0, 0.5, np.where(shift, 0.2, 1.0))
+    slip = np.where(t < 1.0, 0.08, np.where(shift, 0.5, 0.06))
+    speeds, slips = standing_start_slip(t, v, slip, clutch, (t >= 1.0).astype(float), 0.5)
+    assert speeds[0] >= 5.0 and np.all(np.diff(speeds) > 0)
+    assert_allclose(slips[speeds < 9.9], 0.08, atol=0)
+    assert_allclose(slips[speeds > 10.1], 0.06, atol=0)
+    assert not np.any((speeds > 20.0) & (speeds < 21.0))  # the upshift's interruption
+
+
+def test_model_standing_start_holds_the_measured_slip_profile():
+    """From standstill with the standing start's slip against speed the driven tyres are capped at
+    that slip (here 0.05, below the constant cap 0.08), a rolling start at the constant cap."""
+    from carparam.model import limit_acceleration
+
+    launch = LaunchPhase(0.5, 6.0, 1.4, (), (5.0, 60.0), (0.05, 0.05))
+    m = DoubleTrackModel(
+        dataclasses.replace(synthetic_parameters(), launch=launch), ModelOptions(drive_slip_limit=0.08)
+    )
+    v = np.array([8.0, 12.0])
+    _, capped = limit_acceleration(m.with_options(drive_slip_profile=((5.0, 60.0), (0.05, 0.05))), v, 0.0)
+    _, const = limit_acceleration(m, v, 0.0)
+    assert_allclose(capped.drive_slip_ratio, 0.05, atol=1e-3)
+    assert_allclose(const.drive_slip_ratio, 0.08, atol=1e-3)
+    standing = solve_acceleration(m, start_speed_m_s=0.0)
+    rolling_cap = solve_acceleration(
+        m.with_options(drive_slip_profile=((5.0, 60.0), (0.05, 0.05))), start_speed_m_s=6.0
+    )
+    k = np.searchsorted(standing.speed_m_s, 10.0)
+    assert_allclose(
+        standing.ax_m_s2[k], np.interp(standing.speed_m_s[k], rolling_cap.speed_m_s, rolling_cap.ax_m_s2), rtol=1e-3
+    )

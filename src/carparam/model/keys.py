@@ -167,7 +167,11 @@ def _powertrain() -> list[ModelKey]:
                 required=False,
                 kind="curve",
             )
-            for key, unit, what in (("standing_start_shift_speed", "m/s", "vehicle speed at the request"),)
+            for key, unit, what in (
+                ("standing_start_shift_speed", "m/s", "vehicle speed at the request"),
+                ("standing_start_slip_speed", "m/s", "speed grid of the driven-wheel slip"),
+                ("standing_start_slip", "1", "driven-wheel slip the traction control holds"),
+            )
         ]
     )
 

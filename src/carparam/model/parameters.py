@@ -321,12 +321,18 @@ class LaunchPhase:
     shift_speed_m_s : tuple of float
         Vehicle speed at each upshift's request in the standing start [m/s] (empty where the workbook
         has none: the model then shifts where its rim speed reaches the engine stage's wheel speeds).
+    slip_speed_m_s, slip : tuple of float
+        The standing start's driven-wheel slip against vehicle speed from the launch end on, as its
+        traction control holds it [m/s], [-] (empty where the workbook has none): the standing start's
+        slip cap (``ModelOptions.drive_slip_profile``).
     """
 
     time_s: float
     speed_m_s: float
     distance_m: float
     shift_speed_m_s: tuple = ()
+    slip_speed_m_s: tuple = ()
+    slip: tuple = ()
 
 
 _LAUNCH_KEYS = ("launch_time", "launch_speed", "launch_distance")
@@ -376,16 +382,31 @@ def _launch_phase(vals: dict, first_shift_m_s: float | None, problems: list) -> 
         ok = False
     if not ok:
         return None
-    if ("acceleration", "standing_start_shift_speed") not in vals:
-        return LaunchPhase(t, v, s)
-    speeds = tuple(float(x) for x in vals[("acceleration", "standing_start_shift_speed")])
-    if np.any(np.diff(speeds) <= 0) or any(not x > 0 for x in speeds):
-        problems.append(
-            f"stages.acceleration.standing_start_shift_speed = {list(speeds)} m/s; expected increasing speeds > 0 "
-            "(the vehicle speed at each upshift of the standing start)"
-        )
+    speeds: tuple = ()
+    if ("acceleration", "standing_start_shift_speed") in vals:
+        speeds = tuple(float(x) for x in vals[("acceleration", "standing_start_shift_speed")])
+        if np.any(np.diff(speeds) <= 0) or any(not x > 0 for x in speeds):
+            problems.append(
+                f"stages.acceleration.standing_start_shift_speed = {list(speeds)} m/s; expected increasing speeds > 0 "
+                "(the vehicle speed at each upshift of the standing start)"
+            )
+            return None
+    slip_v: tuple = ()
+    slip: tuple = ()
+    keys = ("standing_start_slip_speed", "standing_start_slip")
+    if all(("acceleration", k) in vals for k in keys):
+        slip_v, slip = (tuple(float(x) for x in vals[("acceleration", k)]) for k in keys)
+        if len(slip_v) != len(slip) or not slip_v or np.any(np.diff(slip_v) <= 0) or any(not 0 < k < 1 for k in slip):
+            problems.append(
+                f"stages.acceleration.standing_start_slip_speed ({len(slip_v)} values), standing_start_slip "
+                f"({len(slip)} values, {min(slip, default=0):g}..{max(slip, default=0):g}); expected equal lengths, "
+                "increasing speeds and slips 0 < kappa < 1"
+            )
+            return None
+    elif any(("acceleration", k) in vals for k in keys):
+        problems.append("stages.acceleration has one of standing_start_slip_speed, standing_start_slip; expected both")
         return None
-    return LaunchPhase(t, v, s, speeds)
+    return LaunchPhase(t, v, s, speeds, slip_v, slip)
 
 
 def _lookup(stages: dict, row: ModelKey):

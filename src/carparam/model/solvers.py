@@ -251,6 +251,10 @@ def solve_acceleration(
     the drive force is 0 for the shift time (if the workbook has one): the car coasts under drag and
     rolling resistance.
 
+    From standstill with the standing start's driven-wheel slip in the workbook (``launch.slip``
+    against ``launch.slip_speed_m_s``: the acceleration stage's ``standing_start_slip``) that slip
+    is the traction control's cap (``ModelOptions.drive_slip_profile``) instead of a constant.
+
     From standstill with the standing start's upshift speeds in the workbook
     (``launch.shift_speed_m_s``: the acceleration stage's ``standing_start_shift_speed``) the
     upshifts come at those vehicle speeds, where the car shifted (its slip and radius), instead of
@@ -281,6 +285,10 @@ def solve_acceleration(
     if end > vtop:
         raise StageError(f"end speed {end * 3.6:.1f} km/h above the top speed {vtop * 3.6:.1f} km/h")
     grid = np.linspace(0.0, vtop, n_grid)
+    launch = model.params.launch
+    if start_speed_m_s == 0.0 and launch is not None and launch.slip:
+        # the standing start's traction control as the car's holds it: its slip against speed as the cap
+        model = model.with_options(drive_slip_profile=(launch.slip_speed_m_s, launch.slip))
     ax_grid, limit_state = limit_acceleration(model, grid, 0.0)
     # the driven wheels' rim speed: the upshifts come at their wheel speed, slip included
     rim_grid = grid * (1.0 + limit_state.drive_slip_ratio)
@@ -297,7 +305,6 @@ def solve_acceleration(
     shift_t = model.params.shift_time_s or 0.0
     t, v, s = 0.0, float(start_speed_m_s), 0.0
     ts, vs, ss, axs = [t], [v], [s], [acc(v)]
-    launch = model.params.launch
     if start_speed_m_s == 0.0 and launch is not None and launch.time_s > 0:
         # the measured launch: standstill at 0, then its end, where the quasi-steady run takes over
         t, v, s = launch.time_s, launch.speed_m_s, launch.distance_m

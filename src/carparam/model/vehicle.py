@@ -126,6 +126,11 @@ class ModelOptions:
         Largest driven-wheel slip ratio a traction control allows [-]: the driven tyres then deliver at
         most ``Fx(kappa_limit) / Fx(kappa_peak)`` of their peak (None or a value at or above the
         tyre's peak slip: the peak).
+    drive_slip_profile : (tuple of float, tuple of float) or None
+        The traction control's slip cap against speed instead of ``drive_slip_limit``: vehicle speeds
+        [m/s] (increasing) and the driven-wheel slip held there [-] (linear between, held beyond the
+        ends). ``solve_acceleration`` sets it from the workbook's standing start
+        (``acceleration.standing_start_slip_speed`` / ``standing_start_slip``) for a standing start.
     iterations : int
         Fixed-point iterations of the state solve.
     """
@@ -148,6 +153,7 @@ class ModelOptions:
     loaded_radius: bool = True
     ride_height_points: bool | None = None
     drive_slip_limit: float | None = None
+    drive_slip_profile: tuple | None = None
     iterations: int = 5
 
     def __post_init__(self):
@@ -157,13 +163,19 @@ class ModelOptions:
             raise ValueError(f"rolling_resistance = {self.rolling_resistance!r}; expected 0 <= c < 0.2 [-]")
         if self.drive_slip_limit is not None and not 0.0 < self.drive_slip_limit < 1.0:
             raise ValueError(f"drive_slip_limit = {self.drive_slip_limit!r}; expected 0 < kappa < 1 [-] or None")
+        if self.drive_slip_profile is not None:
+            speeds, slips = (np.asarray(x, dtype=float) for x in self.drive_slip_profile)
+            if speeds.shape != slips.shape or speeds.size < 1 or np.any(np.diff(speeds) <= 0):
+                raise ValueError("drive_slip_profile: expected equal-length speeds (increasing) and slips")
+            if np.any(~((slips > 0.0) & (slips < 1.0))):
+                raise ValueError(f"drive_slip_profile slips {slips.tolist()}; expected 0 < kappa < 1 [-]")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
             raise ValueError(f"iterations = {self.iterations!r}; expected an integer >= 1")
 
     @classmethod
     def point_mass(cls, **kw) -> ModelOptions:
         """A point-mass model of the same car: no load transfer, no yaw balance, static ride heights."""
-        base = dict(
+        base: dict = dict(
             aero_attitude=False,
             ride_height=False,
             load_transfer=False,
@@ -405,12 +417,16 @@ class DoubleTrackModel:
         kap = np.interp(np.clip(usage, 0.0, 1.0), u, k)
         return kap if fz_n is None else kap / self._drive_b_ratio(fz_n)
 
-    def drive_grip_fraction_at(self, fz_n):
-        """Share of a driven wheel's peak force its traction control's slip cap leaves, at load ``fz_n`` [N].
+    def drive_grip_fraction_at(self, fz_n, v_m_s=None):
+        """Share of a driven wheel's peak force its traction control's slip cap leaves, at load ``fz_n`` [N]
+        (and speed ``v_m_s`` [m/s], for ``drive_slip_profile``).
 
         ``shape(B(Fz) kappa_cap) / shape(peak)`` (1 without a cap or with the cap beyond the peak).
         """
         lim = self.options.drive_slip_limit
+        profile = self.options.drive_slip_profile
+        if profile is not None and v_m_s is not None:
+            lim = np.interp(v_m_s, np.asarray(profile[0], float), np.asarray(profile[1], float))
         if lim is None:
             return np.ones(np.shape(fz_n))
         rear = self.params.tyre_rear
@@ -531,7 +547,7 @@ class DoubleTrackModel:
             fd_tyre = np.where(drive, fx_need - (m_rot - m_rot_free) * ax - roll_r, 0.0)
             # open differential: each driven wheel half the force, against what its slip cap leaves
             cap_drive = 2.0 * np.minimum(
-                capx[2] * self.drive_grip_fraction_at(fzc[2]), capx[3] * self.drive_grip_fraction_at(fzc[3])
+                capx[2] * self.drive_grip_fraction_at(fzc[2], v), capx[3] * self.drive_grip_fraction_at(fzc[3], v)
             )
             u_grip_drive = fd_tyre / np.maximum(cap_drive, 1e-9)
             if o.wheel_slip:
