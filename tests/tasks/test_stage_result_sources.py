@@ -260,10 +260,19 @@ def test_workbook_match(name, unit, expected):
     assert workbook_match(name, unit) == expected
 
 
+def _without_mapped_aero(folder, tmp_path, name="car"):
+    """The car's acceleration mapping without its constant aero (the FMU's built-in values then stay)."""
+    mapping = tmp_path / f"{name}-mappings" / "acceleration.toml"
+    lines = mapping.read_text().splitlines(keepends=True)
+    mapping.write_text("".join(x for x in lines if not x.startswith(("cda =", "cla_front =", "cla_rear ="))))
+    return folder
+
+
 def test_builtin_values_the_workbook_publishes_are_warnings_of_check(tmp_path):
-    """The reference acceleration FMU keeps its own aero areas (the workbook's aero is a map); a mapping
-    without ``mass`` leaves the FMU's built-in 673 kg, which the workbook publishes as static.total_mass."""
-    folder = _car(tmp_path)
+    """An acceleration mapping without the aero areas leaves the FMU's own (the workbook's aero is a
+    map); a mapping without ``mass`` leaves the FMU's built-in 673 kg, which the workbook publishes as
+    static.total_mass."""
+    folder = _without_mapped_aero(_car(tmp_path), tmp_path)
     check = check_car(folder, STAGES, plan_stages)
     assert check.ok, check.problems
     # (the FMUs are the reference car's, built for another car id: a stale-FMU warning beside them)
@@ -285,7 +294,7 @@ def test_builtin_values_the_workbook_publishes_are_warnings_of_check(tmp_path):
 
 def test_builtin_values_kept_on_purpose_are_acknowledged_in_car_toml(tmp_path):
     """``keep_builtin`` in car.toml: those FMU values are not warned about; a name the FMU lacks is an error."""
-    folder = _car(tmp_path)
+    folder = _without_mapped_aero(_car(tmp_path), tmp_path)
     toml = folder / "car.toml"
     text = toml.read_text()
     assert text.count("[experiments.acceleration]\n") == 1
