@@ -31,8 +31,8 @@ def test_acceleration_reruns_when_the_static_result_it_reads_changes(prefect_ser
     assert not (out / "f3-ref" / "parameters.json").exists()
     first = json.loads((out / "f3-ref" / "selected_stages" / "parameters.json").read_text())
     assert set(first["stages"]) == {"static", "engine", "acceleration"}
-    # the FMU ran with the workbook's numbers; the aero values it keeps are acknowledged in car.toml
-    # (keep_builtin), so nothing is left to warn about
+    # the FMU ran with the workbook's numbers and its mapping's aero (the car's map at the static ride
+    # heights), so nothing is left to warn about
     warnings = first["warnings"].get("acceleration", [])
     assert warnings == [], warnings
     from openpyxl import load_workbook
