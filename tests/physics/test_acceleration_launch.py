@@ -134,6 +134,12 @@ def test_workbook_launch_keys_are_read_and_checked():
     assert 40.0 > first
     with pytest.raises(StageError, match=r"has launch_time, launch_speed but not launch_distance"):
         parse_model_parameters(_doc_with_launch(launch_time=0.5, launch_speed=6.0), network=net)
+    doc = _doc_with_launch(launch_time=0.5, launch_speed=6.0, launch_distance=1.4)
+    doc["stages"]["acceleration"]["standing_start_shift_speed"] = {"value": [25.0, 33.0], "unit": "m/s"}
+    assert parse_model_parameters(doc, network=net).launch == LaunchPhase(0.5, 6.0, 1.4, (25.0, 33.0))
+    doc["stages"]["acceleration"]["standing_start_shift_speed"]["value"] = [33.0, 25.0]
+    with pytest.raises(StageError, match=r"standing_start_shift_speed = \[33\.0, 25\.0\] m/s; expected increasing"):
+        parse_model_parameters(doc, network=net)
 
 
 # ----------------------------------------------------------------------------- the reference FMU
@@ -183,3 +189,88 @@ def test_fmu_standing_start_with_an_instant_clutch_and_no_traction_control_appro
     assert slipping.sum() > 100
     assert_allclose(launch["slip_ratio"][slipping], 0.08, atol=0.005)
     assert np.all(np.diff(launch["gear"][launch["launch_active"] > 0.5]) == 0)  # no upshift in the launch
+
+
+# ----------------------------------------------------------------------------- the standing start's upshifts
+
+
+def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
+    """One upshift at t = 1.0 s: the clutch opens 1.0 -> 1.1 s (no torque), closes, and the wheel
+    torque is 50 % of the full curve for 0.2 s (the traction control's recovery), then full. The
+    request is the last closed sample (1.0 s, v = 10 m/s); the loss 0.1 + 0.5 x 0.2 = 0.2 s."""
+    from carparam.acceleration import standing_start_shifts
+
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    w = 50.0 + 10.0 * t
+    full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
+    clutch = np.where((t > 1.0 + DT / 2) & (t < 1.1 - DT / 2), 0.0, 1.0)
+    torque = np.where(clutch < 1.0, 0.0, np.where((t >= 1.1 - DT / 2) & (t < 1.3 - DT / 2), 500.0, 1000.0))
+    gear = np.where(t < 1.05, 1.0, 2.0)
+    s = standing_start_shifts(t, 10.0 * t, w, torque, gear, clutch, full_w, full_t)
+    assert_allclose(s.speed_m_s, [10.0], atol=1e-9)
+    assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
+
+
+def test_model_shifts_at_the_standing_starts_measured_speeds():
+    """From standstill with the standing start's upshift speeds the model's traction cut starts at
+    those speeds (the speed stops rising there), not where its rim speed reaches the engine stage's
+    shift wheel speed; a rolling start keeps the engine stage's."""
+
+    def model(launch=None):
+        p = dataclasses.replace(synthetic_parameters(), shift_time_s=0.05, launch=launch)
+        return DoubleTrackModel(p, ModelOptions())
+
+    def cut_start(r):
+        """Speed where the first coast begins (the acceleration turns negative) [m/s]."""
+        k = int(np.nonzero(r.ax_m_s2[2:] < 0)[0][0]) + 2
+        return float(r.speed_m_s[k - 1])
+
+    own = LaunchPhase(time_s=0.5, speed_m_s=6.0, distance_m=1.4, shift_speed_m_s=(24.0,))
+    run = solve_acceleration(model(own), start_speed_m_s=0.0)
+    base = solve_acceleration(model(LaunchPhase(0.5, 6.0, 1.4)), start_speed_m_s=0.0)
+    assert abs(cut_start(run) - 24.0) < 0.05
+    assert cut_start(base) > 25.0  # the first shift wheel speed 100 rad/s x 0.3 m, slip included
+    rolling = solve_acceleration(model(own), start_speed_m_s=6.0)
+    assert_allclose(rolling.time_s, solve_acceleration(model(), start_speed_m_s=6.0).time_s, atol=0)
+
+
+def test_standing_start_slip_bins_by_speed_and_leaves_out_the_upshifts():
+    """v = 10 t; the slip is 0.08 until the launch clutch locks (1.0 s), 0.06 after it, and 0.5 while an
+    upshift's clutch is open (2.0-2.1 s): from the launch end (0.5 s) the bins of 0.5 m/s hold 0.08
+    below 10 m/s and 0.06 above it, the upshift left out; the launch's own slipping clutch counts."""
+    from carparam.acceleration import standing_start_slip
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    v = 10.0 * t
+    shift = (t > 2.0) & (t < 2.1)
+    clutch = np.where(t < 1.0, 0.5, np.where(shift, 0.2, 1.0))
+    slip = np.where(t < 1.0, 0.08, np.where(shift, 0.5, 0.06))
+    speeds, slips = standing_start_slip(t, v, slip, clutch, (t >= 1.0).astype(float), 0.5)
+    assert speeds[0] >= 5.0 and np.all(np.diff(speeds) > 0)
+    assert_allclose(slips[speeds < 9.9], 0.08, atol=0)
+    assert_allclose(slips[speeds > 10.1], 0.06, atol=0)
+    assert not np.any((speeds > 20.0) & (speeds < 21.0))  # the upshift's interruption
+
+
+def test_model_standing_start_holds_the_measured_slip_profile():
+    """From standstill with the standing start's slip against speed the driven tyres are capped at
+    that slip (here 0.05, below the constant cap 0.08), a rolling start at the constant cap."""
+    from carparam.model import limit_acceleration
+
+    launch = LaunchPhase(0.5, 6.0, 1.4, (), (5.0, 60.0), (0.05, 0.05))
+    m = DoubleTrackModel(
+        dataclasses.replace(synthetic_parameters(), launch=launch), ModelOptions(drive_slip_limit=0.08)
+    )
+    v = np.array([8.0, 12.0])
+    _, capped = limit_acceleration(m.with_options(drive_slip_profile=((5.0, 60.0), (0.05, 0.05))), v, 0.0)
+    _, const = limit_acceleration(m, v, 0.0)
+    assert_allclose(capped.drive_slip_ratio, 0.05, atol=1e-3)
+    assert_allclose(const.drive_slip_ratio, 0.08, atol=1e-3)
+    standing = solve_acceleration(m, start_speed_m_s=0.0)
+    rolling_cap = solve_acceleration(
+        m.with_options(drive_slip_profile=((5.0, 60.0), (0.05, 0.05))), start_speed_m_s=6.0
+    )
+    k = np.searchsorted(standing.speed_m_s, 10.0)
+    assert_allclose(
+        standing.ax_m_s2[k], np.interp(standing.speed_m_s[k], rolling_cap.speed_m_s, rolling_cap.ax_m_s2), rtol=1e-3
+    )

@@ -251,6 +251,15 @@ def solve_acceleration(
     the drive force is 0 for the shift time (if the workbook has one): the car coasts under drag and
     rolling resistance.
 
+    From standstill with the standing start's driven-wheel slip in the workbook (``launch.slip``
+    against ``launch.slip_speed_m_s``: the acceleration stage's ``standing_start_slip``) that slip
+    is the traction control's cap (``ModelOptions.drive_slip_profile``) instead of a constant.
+
+    From standstill with the standing start's upshift speeds in the workbook
+    (``launch.shift_speed_m_s``: the acceleration stage's ``standing_start_shift_speed``) the
+    upshifts come at those vehicle speeds, where the car shifted (its slip and radius), instead of
+    where the model's rim speed reaches the engine stage's shift wheel speeds.
+
     From standstill (``start_speed_m_s = 0``) with a launch in the workbook
     (``model.params.launch``: the acceleration stage's ``launch_time``, ``launch_speed``,
     ``launch_distance``, measured on the car's standing start), the integration starts at
@@ -276,6 +285,10 @@ def solve_acceleration(
     if end > vtop:
         raise StageError(f"end speed {end * 3.6:.1f} km/h above the top speed {vtop * 3.6:.1f} km/h")
     grid = np.linspace(0.0, vtop, n_grid)
+    launch = model.params.launch
+    if start_speed_m_s == 0.0 and launch is not None and launch.slip:
+        # the standing start's traction control as the car's holds it: its slip against speed as the cap
+        model = model.with_options(drive_slip_profile=(launch.slip_speed_m_s, launch.slip))
     ax_grid, limit_state = limit_acceleration(model, grid, 0.0)
     # the driven wheels' rim speed: the upshifts come at their wheel speed, slip included
     rim_grid = grid * (1.0 + limit_state.drive_slip_ratio)
@@ -292,13 +305,20 @@ def solve_acceleration(
     shift_t = model.params.shift_time_s or 0.0
     t, v, s = 0.0, float(start_speed_m_s), 0.0
     ts, vs, ss, axs = [t], [v], [s], [acc(v)]
-    launch = model.params.launch
     if start_speed_m_s == 0.0 and launch is not None and launch.time_s > 0:
         # the measured launch: standstill at 0, then its end, where the quasi-steady run takes over
         t, v, s = launch.time_s, launch.speed_m_s, launch.distance_m
         axs[0] = v / t
         ts, vs, ss, axs = ts + [t], vs + [v], ss + [s], axs + [acc(v)]
-    next_shift = int(np.searchsorted(shift_v, float(np.interp(v, grid, rim_grid)), side="right"))
+    # the upshifts' vehicle speeds: where the rim speed reaches each shift's wheel speed
+    shift_v = np.interp(shift_v, rim_grid, grid)
+    shift_loss = np.full(len(shift_v), shift_t)
+    if start_speed_m_s == 0.0 and launch is not None and launch.shift_speed_m_s:
+        # the car's own upshifts of its standing start: the vehicle speeds where it shifted, with its
+        # driven wheels' slip and radius (the engine stage's shifts beyond the run's last)
+        n = min(len(launch.shift_speed_m_s), len(shift_v))
+        shift_v = np.concatenate([launch.shift_speed_m_s[:n], shift_v[n:]])
+    next_shift = int(np.searchsorted(shift_v, v, side="right"))
     coast_until = -1.0
     while v < end and t < max_time_s:
         if t < coast_until:
@@ -312,8 +332,8 @@ def solve_acceleration(
             a = (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
             s += v * dt + dt * dt * (k1 + k2 + k3) / 6.0
             v += a * dt
-            if shift_t > 0 and next_shift < len(shift_v) and np.interp(v, grid, rim_grid) >= shift_v[next_shift]:
-                coast_until = t + dt + shift_t
+            if next_shift < len(shift_v) and shift_loss[next_shift] > 0 and v >= shift_v[next_shift]:
+                coast_until = t + dt + shift_loss[next_shift]
                 next_shift += 1
         t += dt
         ts.append(t)
