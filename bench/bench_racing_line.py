@@ -14,32 +14,13 @@ import sys
 import time
 from pathlib import Path
 
-from carparam.laptime.layout import CARPARAM_PARK, centre_line_csv
+from carparam.laptime.layout import STRAIGHTS, SWEEPERS, centre_line_csv
 from carparam.laptime.qss import simulate_lap
 from carparam.laptime.racing_line import LINE_METHODS, compute_racing_line, default_line_margin_m
 from carparam.laptime.track import parse_track, read_track
 from carparam.model import DoubleTrackModel, build_envelope, read_model_parameters
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _variant(changes):
-    return tuple(changes.get(i, seg) for i, seg in enumerate(CARPARAM_PARK))
-
-
-STRAIGHTS = _variant(
-    {2: ("straight", 600.0), 6: ("arc", 15.0, 120.0), 7: ("straight", 1100.0), 14: ("arc", 10.0, 90.0)}
-)
-SWEEPERS = _variant(
-    {
-        3: ("arc", 60.0, 45.0),
-        4: ("arc", 60.0, -45.0),
-        9: ("arc", 300.0, 60.0),
-        11: ("arc", 25.0, 40.0),
-        12: ("arc", 25.0, -40.0),
-        16: ("arc", 200.0, 60.0),
-    }
-)
 
 
 def _car(workbook: str | None):
@@ -82,7 +63,10 @@ def main(argv=None) -> int:
             if method == "min-curvature":
                 note = f"GN iterations {st['iterations']}, QP steps {st['qp_steps']}"
             elif method == "min-time":
-                note = f"IPOPT {st['ipopt_status']} after {st['ipopt_iterations']}; kept {st['kept']}"
+                note = (
+                    f"IPOPT stage 1 {st['stage1_ipopt_status']}, stage 2 {st['ipopt_status']} after "
+                    f"{st['ipopt_iterations']}; OCP lap {st['ocp_lap_time_s']:.3f} s; kept {st['kept']}"
+                )
             print(
                 f"{track.name:<14} {track.length_m:>9.1f} {method:<14} {lap:>9.3f} {100 * (lap / base - 1):>8.1f}% "
                 f"{solve:>8.2f} {line.max_offset_m:>9.2f}  {note}",

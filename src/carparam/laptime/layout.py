@@ -14,7 +14,7 @@ import numpy as np
 
 from carparam.errors import StageError
 
-__all__ = ["CARPARAM_PARK", "layout_centre_line", "layout_segments"]
+__all__ = ["CARPARAM_PARK", "STRAIGHTS", "SWEEPERS", "layout_centre_line", "layout_segments"]
 
 #: "carparam park": the project's own circuit (about 5 km, anticlockwise). Start/finish on the
 #: main straight; the two "closing" straights get their lengths from the closure.
@@ -60,6 +60,27 @@ def _walk(segments, lengths, step):
                 y.append(y[-1] + chord * math.sin(h + dh / 2))
                 h += dh
     return np.array(x), np.array(y), h
+
+
+def _variant(changes):
+    return tuple(changes.get(i, seg) for i, seg in enumerate(CARPARAM_PARK))
+
+
+#: carparam park with a 600 m and a 1100 m straight, a 15 m and a 10 m hairpin (racing-line benchmark)
+STRAIGHTS = _variant(
+    {2: ("straight", 600.0), 6: ("arc", 15.0, 120.0), 7: ("straight", 1100.0), 14: ("arc", 10.0, 90.0)}
+)
+#: carparam park with a 60 m S-bend, 300 m and 200 m sweepers and a 25 m +-40 deg chicane
+SWEEPERS = _variant(
+    {
+        3: ("arc", 60.0, 45.0),
+        4: ("arc", 60.0, -45.0),
+        9: ("arc", 300.0, 60.0),
+        11: ("arc", 25.0, 40.0),
+        12: ("arc", 25.0, -40.0),
+        16: ("arc", 200.0, 60.0),
+    }
+)
 
 
 def layout_segments(segments=CARPARAM_PARK) -> list:

@@ -15,10 +15,10 @@ the car's track plus a safety distance, :func:`default_line_margin_m`).
   shipped circuit CasADi's OSQP did not converge in 2e5 iterations and HiGHS took 30 s for the same
   QP, qrqp stopped 5 % above the optimum); ``r'`` is then updated from the new line and the QP solved
   again until the offsets move less than ``tolerance_m`` (their "iterative QP").
-* ``min-time``: :mod:`carparam.laptime.min_time` (optimal control on the g-g-v envelope, started
-  from the minimum-curvature line). Its line is lapped by the QSS solver; where that lap is slower
-  than on the minimum-curvature start (IPOPT stopped early, or the collocation's envelope use
-  differs from the QSS lap's), the start line is returned and ``stats["kept"]`` says so.
+* ``min-time``: :mod:`carparam.laptime.min_time` (optimal control on a smooth g-g-v envelope,
+  started from the minimum-curvature line). Where IPOPT does not converge the minimum-curvature
+  start is returned and ``stats["converged"]`` is False, ``stats["kept"]`` says so; both QSS lap
+  times (on the optimiser's last line and on the start) are in the stats either way.
 
 The line becomes a :class:`~carparam.laptime.track.Track` of its own (its own distance and
 curvature, by the centre-line fit of :mod:`carparam.laptime.curvature` on exact points), which
@@ -56,8 +56,8 @@ LINE_DEFAULTS = {
     "safety_m": 0.5,  # distance kept from the track edge beyond half the car's track [m]
     "step_m": 2.5,  # grid of the line optimisation [m]
     "iterations": 8,  # most re-linearisations of the minimum-curvature QP
-    "tolerance_m": 0.01,
-    "min_time_step_m": 5.0,  # grid of the minimum-time collocation [m]  # the QP iteration stops when no offset moves more than this [m]
+    "tolerance_m": 0.01,  # the QP iteration stops when no offset moves more than this [m]
+    "min_time_step_m": 5.0,  # grid of the minimum-time problem [m]
 }
 
 
@@ -318,7 +318,7 @@ def line_track(track: Track, frame: LineFrame, offset, method: str) -> tuple[Tra
 
 
 def _min_time_line(track, margin_m, frame, envelope, start, start_line, start_per_point, start_stats):
-    """The minimum-time line, kept only where the QSS lap on it beats its minimum-curvature start."""
+    """The minimum-time line; where IPOPT did not converge, the minimum-curvature start, said in the stats."""
     from carparam.laptime.min_time import solve_min_time
     from carparam.laptime.qss import simulate_lap
 
@@ -330,9 +330,10 @@ def _min_time_line(track, margin_m, frame, envelope, start, start_line, start_pe
     lap = simulate_lap(envelope, line).lap_time_s
     lap_start = simulate_lap(envelope, start_line).lap_time_s
     stats = {"min_curvature": start_stats, **stats, "qss_lap_time_s": lap, "start_qss_lap_time_s": lap_start}
-    if lap <= lap_start:
+    if stats["converged"]:
         return line, per_point, offset, {**stats, "kept": "min-time"}
-    return start_line, start_per_point, start, {**stats, "kept": "min-curvature start (QSS lap faster on it)"}
+    note = f"min-curvature start: the minimum-time optimiser did not converge (IPOPT {stats['ipopt_status']})"
+    return start_line, start_per_point, start, {**stats, "kept": note}
 
 
 def compute_racing_line(
