@@ -5,6 +5,8 @@ synthetic car of ``tests/physics/synthetic_car.py`` laps (said in the output). C
 ``carparam_park.csv`` and two layouts made here (``carparam.laptime.layout``), all sampled every 5 m as
 surveyed files are: "straights" (long straights, a 15 m hairpin, a 10 m hairpin) and "sweepers"
 (fast 300 m and 200 m sweepers, a tight 25 m chicane, a 60 m S-bend). All figures from one run.
+For ``min-time`` the line says whether IPOPT converged (both stages of
+:mod:`carparam.laptime.min_time`), the optimiser's own lap time and which line was kept.
 """
 
 from __future__ import annotations

@@ -73,7 +73,12 @@ def parser(prog: str = "carparam laptime") -> argparse.ArgumentParser:
     ap.add_argument("--car", required=True, help="car output folder (parameters.json) or car folder (car.toml)")
     ap.add_argument("--track", required=True, help="track CSV file")
     ap.add_argument("--out", default="out", help="output root for a car folder (default: %(default)s)")
-    ap.add_argument("--smoothing", type=float, default=None, help="survey noise of the centre-line points [m] (default: the reader's, 0.05)")
+    ap.add_argument(
+        "--smoothing",
+        type=float,
+        default=None,
+        help="survey noise of the centre-line points [m] (default: the reader's, 0.05)",
+    )
     ap.add_argument("--spacing", type=float, default=1.0, help="lap grid spacing [m] (default: %(default)s)")
     ap.add_argument("--sectors", default=None, help="sector boundaries [m], comma-separated (default: thirds)")
     ap.add_argument("--standing-start", action="store_true", help="start from standstill at the line")

@@ -1,29 +1,40 @@
 """Minimum-time line: line and speed optimised together on a smooth g-g-v envelope (CasADi / IPOPT).
 
-Curvilinear coordinates along the centre line (distance ``s`` the independent variable, centre-line
-curvature ``kappa_c(s)``): lateral offset ``n`` [m] (left +), heading error ``xi`` [rad] (line
-heading less centre-line heading) and speed ``v`` [m/s] are the states; the longitudinal and lateral
-accelerations ``ax``, ``ay`` [m/s2] (the line's curvature is ``ay / v^2``) the controls. With ``q =
-1 - n kappa_c``:
+Two stages on a uniform grid along the centre line (step ``h``, periodic: the grid wraps, so the lap
+closes in every unknown), unknowns scaled to order one, IPOPT with ``mu_strategy`` adaptive.
 
-    dt/ds = q / (v cos xi),   dn/ds = q tan xi,   dxi/ds = (ay / v^2) q / cos xi - kappa_c,
-    dv/ds = ax dt/ds.
+1. Curvilinear coordinates with the centre-line distance ``s`` as the independent variable
+   (Christ et al.; Perantoni & Limebeer): states lateral offset ``n`` [m] (left +), heading error
+   ``xi`` [rad], speed ``v`` [m/s]; controls ``ax``, ``ay`` [m/s2] (the line's curvature is ``ay /
+   v^2``). With ``q = 1 - n kappa_c``::
 
-Cost: the lap time ``int dt/ds ds`` plus a small penalty on the change of ``ax`` and ``ay`` from node
-to node (control-rate regularisation). Path constraints at every node: the track widths less the
-margin on ``n`` and the car's envelope as two smooth superellipses per speed,
+       dt/ds = q / (v cos xi),  dn/ds = q tan xi,  dxi/ds = (ay / v^2) q / cos xi - kappa_c,
+       dv/ds = ax dt/ds,
+
+   trapezoidal collocation, the centre line's turn between nodes taken from the grid's headings;
+   cost the lap time plus a small penalty on the node-to-node change of ``ax`` and ``ay``. Well
+   conditioned (about 100 iterations from the minimum-curvature line), but on a 5 m grid the
+   offsets it gives do not quite describe the path it integrated where the centre line turns fast
+   (the 40 m chicane of the shipped circuit: the points place a line of up to 0.007 1/m where the
+   collocation's is straight), which the QSS lap on the points pays for.
+2. The line's own geometry, started from stage 1: unknowns the offsets and the speeds at the nodes;
+   the points ``r_i = p_i + n_i N_i``, the curvature at each node from central differences (as the
+   minimum-curvature line), ``ax = (v_{i+1}^2 - v_i^2) / (2 |r_{i+1} - r_i|)`` on each segment as in
+   the QSS lap, ``ay`` there the mean of the nodes' ``v^2 kappa``; cost ``sum 2 |r_{i+1} - r_i| /
+   (v_i + v_{i+1})`` plus a small penalty on the change of ``ax`` and of ``v^2 kappa``.
+
+Envelope, in both: ``|ay| <= ay_max(v)`` and two smooth superellipses per speed,
 
     (ax+ / ax_drive(v))^p_d(v) + |ay / ay_max(v)|^p_d(v) <= 1,
     (ax- / ax_brake(v))^p_b(v) + |ay / ay_max(v)|^p_b(v) <= 1,
 
 ``ax+``, ``ax-`` smooth positive parts of ``ax`` and ``-ax``. ``ay_max(v)``, ``ax_drive(v)`` (pure
-traction, ``ay = 0``), ``ax_brake(v)`` and the exponents come from the QSS lap's envelope tables
-(:class:`carparam.laptime.qss.LapTables`): the exponent at each table speed is the least-squares fit
-of ``ax(f) = ax(0) (1 - f^p)^(1/p)`` to the table's ``ax(v, f)`` over the lateral fraction ``f``;
-each is a cubic B-spline in ``v`` (twice differentiable: the linear tables' kinks in ``f`` and
-``v`` stop IPOPT's line search). Trapezoidal collocation on a uniform grid, periodic (the grid wraps:
-the lap closes in every state and control), unknowns scaled to order one. Started from the
-minimum-curvature line with the QSS speeds and accelerations on it.
+traction), ``ax_brake(v)`` come from the QSS lap's envelope tables
+(:class:`carparam.laptime.qss.LapTables`); the exponent at each table speed is the least-squares fit
+of ``ax(f) = ax(0) (1 - f^p)^(1/p)`` to the table's ``ax(v, f)`` over the lateral fraction ``f``
+(0 at ``f = 1``: braking still possible at ``|ay| = ay_max`` in the table is not used); each is a
+cubic B-spline in ``v`` (twice differentiable: the linear tables' kinks in ``f`` and ``v`` stopped
+IPOPT with restoration failures).
 
 References
 ----------
