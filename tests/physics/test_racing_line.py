@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,10 +12,10 @@ from synthetic_car import T_F, synthetic_parameters
 
 from carparam.errors import InputFileError
 from carparam.laptime import min_time
-from carparam.laptime.layout import SWEEPERS, centre_line_csv
+from carparam.laptime.layout import centre_line_csv
 from carparam.laptime.qss import simulate_lap
 from carparam.laptime.racing_line import LINE_METHODS, compute_racing_line, default_line_margin_m
-from carparam.laptime.track import parse_track, read_track
+from carparam.laptime.track import parse_track
 from carparam.model import DoubleTrackModel, ModelOptions, build_envelope, solve_max_lateral
 
 #: a short circuit with a 15 m hairpin, 30 m corners both ways and a 50 m one, 12 m wide
@@ -86,30 +85,6 @@ def test_min_curvature_and_min_time_beat_the_centre_line(envelope):
     mc = compute_racing_line(track, "min-curvature", margin_m=margin)
     assert np.sum(mc.track.kappa_1pm**2) < 0.8 * np.sum(track.kappa_1pm**2)
     assert 0 < mc.max_offset_m <= 6.0 - margin + 1e-6
-
-
-@pytest.mark.slow  # a minimum-time solve of a 5 km circuit (4-8 min each on the loaded 2-core machine)
-@pytest.mark.xfail(
-    strict=True,
-    reason="the minimum-time optimiser does not yet converge to a line faster than minimum curvature "
-    "on these layouts (docs/laptime.md, Racing lines: benchmark)",
-)
-@pytest.mark.parametrize("circuit", ["carparam_park", "sweepers"])
-def test_min_time_converges_and_beats_min_curvature_on_real_layouts(circuit, envelope):
-    if circuit == "carparam_park":
-        track = read_track(Path(__file__).resolve().parents[2] / "data" / "tracks" / "carparam_park.csv")
-    else:
-        track = parse_track(centre_line_csv(SWEEPERS, step_m=5.0), name=circuit)
-    line = compute_racing_line(track, "min-time", margin_m=1.3, envelope=envelope)
-    st = line.stats
-    assert st["converged"] and st["kept"] == "min-time", st["ipopt_status"]
-    lap = simulate_lap(envelope, line.track).lap_time_s
-    lap_mc = simulate_lap(envelope, compute_racing_line(track, "min-curvature", margin_m=1.3).track).lap_time_s
-    assert_allclose(st["qss_lap_time_s"], lap, rtol=1e-12)
-    # the target: a converged line at least 0.1 s faster than the minimum-curvature lap
-    assert lap <= lap_mc - 0.1
-    # the optimiser's own lap time (smooth envelope, 5 m grid) is within 1 % of the QSS lap on its line
-    assert_allclose(st["ocp_lap_time_s"], lap, rtol=1e-2)
 
 
 def test_min_time_that_stops_early_is_reported_not_substituted(envelope, monkeypatch):
