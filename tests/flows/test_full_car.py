@@ -145,11 +145,13 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     # keys hold the vehicle values a stage reads, not the XML's sha256: only braking reads the pad
     # friction, and the consistency check reads braking's result; the vehicle-dynamics FMU bakes the
     # pad friction in, so the flow rebuilds it (stale, carparam.stale) and the reference manoeuvres
-    # rerun on the edited car
+    # rerun on the edited car, and so the full vehicle's driven lap (its target lap brakes with the
+    # braking stage's torques)
     assert {s: states[s] for s in STAGES} == {
         **dict.fromkeys(STAGES, "Cached"),
         "braking": "Completed",
         "reference_manoeuvres": "Completed",
+        "reference_lap": "Completed",
         "consistency": "Completed",
     }
     after = json.loads((out / "f3-ref" / "parameters.json").read_text())

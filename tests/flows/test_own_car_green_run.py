@@ -44,6 +44,8 @@ EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
     ("acceleration", "wheel_"): "the acceleration FMU's own stop_time (30 s, the scaffold's suggestion) runs past "
     "the reference mapping's 20 s: one more point of the traction curve (247 rad/s)",
     ("acceleration", "envelope_mean_relative_difference"): "the same longer run (30 s instead of 20 s)",
+    ("acceleration", "standing_start_slip"): "the same longer run: the standing start's last speed bin of the "
+    "slip profile holds more samples (69.6085 vs 69.6036 m/s, slip 0.0095833 vs 0.0095836)",
     ("aero", "lap_"): "no logged lap: [experiments.aero_map] logged_lap is optional and new-car takes none",
     ("aero", "offgrid_lap_box_"): "no logged lap, so no off-grid check in the lap's box either",
     (

@@ -19,6 +19,7 @@ def test_every_configured_car_gets_its_nightly_schedule(repo_root):
     assert sorted((s.parameters["car"], s.schedule.cron) for s in nightly) == [
         (str(repo_root / "data" / "cars" / "f3-ref"), "0 2 * * *"),
         (str(repo_root / "data" / "cars" / "f3-ref-hybrid"), "0 2 * * *"),
+        (str(repo_root / "data" / "cars" / "gt-ref"), "0 2 * * *"),
     ]
     props = deps["full-car"]._parameter_openapi_schema.properties
     assert all(p.get("description") for p in props.values())

@@ -267,7 +267,7 @@ def test_serve_configuration_lists_every_car_by_default(repo_root, tmp_path):
 
     cfg = read_serve_config()
     assert cfg["cars"] == sorted(p.parent.resolve() for p in (repo_root / "data" / "cars").glob("*/car.toml"))
-    assert [c.name for c in cfg["cars"]] == ["f3-ref", "f3-ref-hybrid"]
+    assert [c.name for c in cfg["cars"]] == ["f3-ref", "f3-ref-hybrid", "gt-ref"]
     bad = tmp_path / "serve.toml"
     bad.write_text('cars = ["data/cars/no-such-car"]\n')
     with pytest.raises(InputFileError, match="cars entry 'data/cars/no-such-car' matches no folder with car.toml"):

@@ -69,12 +69,13 @@ def test_field_no_stage_reads_reruns_nothing(car_copy):
 
 def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
     # the motor figures complete the traction curve of the consistency stage's model below the
-    # acceleration experiment's first speed (the driven lap's target is that model's lap); the FMUs
-    # built from them are rebuilt by refcar.build (a new sha256 then reruns their stages), so the
-    # XML edit alone reruns those two stages only
+    # acceleration experiment's first speed (the driven lap's target is that model's lap), and the
+    # acceleration stage reads them with the standing start it analyses; the FMUs built from them are
+    # rebuilt by refcar.build (a new sha256 then reruns their stages), so the XML edit alone reruns
+    # those three stages only
     car = CarInputs.from_folder(car_copy)
     readers = {s.name for s in ALL_STAGES if "hybrid.motor_max_power" in vehicle_reads(s, car)[0]}
-    assert readers == {"consistency", "reference_lap"}
+    assert readers == {"acceleration", "consistency", "reference_lap"}
     before = _keys(car_copy)
     _edit(
         car_copy / "vehicle.xml",
@@ -82,7 +83,7 @@ def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
         '<motor_max_power unit="kW">50</motor_max_power>',
     )
     assert CarInputs.from_folder(car_copy).vehicle["hybrid.motor_max_power"] == 50e3
-    assert _changed(before, _keys(car_copy)) == {"consistency", "reference_lap"}
+    assert _changed(before, _keys(car_copy)) == {"acceleration", "consistency", "reference_lap"}
 
 
 def test_value_identical_edits_rerun_nothing(car_copy):
