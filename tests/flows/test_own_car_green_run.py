@@ -47,6 +47,9 @@ EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
     ("acceleration", "standing_start_slip"): "the same longer run: the standing start's last speed bin of the "
     "slip profile holds more samples (69.6085 vs 69.6036 m/s, slip 0.0095833 vs 0.0095836)",
     ("aero", "lap_"): "no logged lap: [experiments.aero_map] logged_lap is optional and new-car takes none",
+    ("reference_lap", ""): "no driven lap: [options.reference_lap] track is optional and new-car names none",
+    ("consistency", "lap_"): "no driven lap to compare (no track named)",
+    ("consistency", "sector_time_"): "no driven lap to compare (no track named)",
     ("aero", "offgrid_lap_box_"): "no logged lap, so no off-grid check in the lap's box either",
     (
         "reference_manoeuvres",
