@@ -41,11 +41,10 @@ CONFIRM = "# confirm: "
 #: published numbers that differ from the reference car's, (stage, key prefix) -> why: what the user
 #: left as new-car wrote it where the reference car's files say otherwise
 EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
-    ("acceleration", "wheel_"): "the acceleration FMU's own stop_time (30 s, the scaffold's suggestion) runs past "
-    "the reference mapping's 20 s: one more point of the traction curve (247 rad/s)",
-    ("acceleration", "envelope_mean_relative_difference"): "the same longer run (30 s instead of 20 s)",
-    ("acceleration", "standing_start_slip"): "the same longer run: the standing start's last speed bin of the "
-    "slip profile holds more samples (69.6085 vs 69.6036 m/s, slip 0.0095833 vs 0.0095836)",
+    ("acceleration", "standing_start_slip"): "the acceleration FMU's own stop_time (30 s, the scaffold's "
+    "suggestion) runs past the reference mapping's 20 s: the traction curve comes out the same, "
+    "but the standing start's last speed bin of the slip profile holds more samples (69.6085 vs "
+    "69.6036 m/s, slip 0.0095833 vs 0.0095836)",
     ("aero", "lap_"): "no logged lap: [experiments.aero_map] logged_lap is optional and new-car takes none",
     ("reference_lap", ""): "no driven lap: [options.reference_lap] track is optional and new-car names none",
     ("consistency", "lap_"): "no driven lap to compare (no track named)",
