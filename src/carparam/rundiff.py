@@ -617,4 +617,11 @@ def archive_run(out_dir: str | os.PathLike, doc: dict, run_name: str) -> Path:
     from carparam.atomic import atomic_write_text
 
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "-" for ch in str(run_name))
-    return atomic_write_text(Path(out_dir) / DEFAULTS["history_dir"] / f"{safe}.json", json.dumps(doc, indent=1))
+    hist = Path(out_dir) / DEFAULTS["history_dir"]
+    # run names need not be unique (``f3-ref 2026-12-24 01:43`` for two runs in one minute): never
+    # overwrite an earlier run's archive
+    path, n = hist / f"{safe}.json", 1
+    while path.exists():
+        n += 1
+        path = hist / f"{safe}-{n}.json"
+    return atomic_write_text(path, json.dumps(doc, indent=1))

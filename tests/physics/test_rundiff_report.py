@@ -305,3 +305,13 @@ def test_carparam_command_dispatch(tmp_path, capsys):
     assert "<code>total_mass</code>" in (out / "report.html").read_text()
     assert main(["diff", str(out), str(out)]) == 0 and "no parameter changed" in capsys.readouterr().out
     assert main(["report", str(tmp_path / "nothing")]) == 2 and "run not found" in capsys.readouterr().err
+
+
+def test_two_runs_of_one_name_keep_two_archives(tmp_path):
+    """Run names are per minute (``f3-ref 2026-12-24 01:43``): a second run of the same name is archived beside the first."""
+    from carparam.rundiff import archive_run
+
+    first = archive_run(tmp_path, {"run": 1}, "f3-ref 2026-12-24 01:43")
+    second = archive_run(tmp_path, {"run": 2}, "f3-ref 2026-12-24 01:43")
+    assert first != second and first.exists() and second.exists()
+    assert json.loads(first.read_text()) == {"run": 1} and json.loads(second.read_text()) == {"run": 2}
