@@ -15,19 +15,10 @@ import pytest
 from scipy.ndimage import maximum_filter1d
 
 from carparam.laptime.curvature import centre_line_positions, fit_centre_line
-from carparam.laptime.layout import CARPARAM_PARK, layout_centre_line, layout_segments
+from carparam.laptime.layout import CARPARAM_PARK, HAIRPINS, layout_centre_line, layout_segments
 from carparam.laptime.track import read_track
 
 #: a 15 m hairpin, 30 m corners both ways and a 50 m one (the issue's case: 5 m spacing)
-HAIRPINS = (
-    ("straight", "closing"),
-    ("arc", 30.0, 90.0),
-    ("straight", "closing"),
-    ("arc", 15.0, 180.0),
-    ("straight", 150.0),
-    ("arc", 30.0, -90.0),
-    ("arc", 50.0, 180.0),
-)
 #: the shipped circuit with a 10 m hairpin, a 200 m sweeper and a 15 m corner (chicane R40 +-30 deg kept)
 SWEEPERS = tuple(
     {6: ("arc", 10.0, 120.0), 9: ("arc", 200.0, 60.0), 14: ("arc", 15.0, 90.0)}.get(i, seg)

@@ -12,22 +12,13 @@ from synthetic_car import T_F, synthetic_parameters
 
 from carparam.errors import InputFileError
 from carparam.laptime import min_time
-from carparam.laptime.layout import centre_line_csv
+from carparam.laptime.layout import HAIRPINS, centre_line_csv
 from carparam.laptime.qss import simulate_lap
 from carparam.laptime.racing_line import LINE_METHODS, compute_racing_line, default_line_margin_m
 from carparam.laptime.track import parse_track
 from carparam.model import DoubleTrackModel, ModelOptions, build_envelope, solve_max_lateral
 
 #: a short circuit with a 15 m hairpin, 30 m corners both ways and a 50 m one, 12 m wide
-HAIRPINS = (
-    ("straight", "closing"),
-    ("arc", 30.0, 90.0),
-    ("straight", "closing"),
-    ("arc", 15.0, 180.0),
-    ("straight", 150.0),
-    ("arc", 30.0, -90.0),
-    ("arc", 50.0, 180.0),
-)
 
 
 @pytest.fixture(scope="module")

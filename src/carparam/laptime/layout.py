@@ -14,7 +14,7 @@ import numpy as np
 
 from carparam.errors import StageError
 
-__all__ = ["CARPARAM_PARK", "STRAIGHTS", "SWEEPERS", "layout_centre_line", "layout_segments"]
+__all__ = ["CARPARAM_PARK", "HAIRPINS", "STRAIGHTS", "SWEEPERS", "layout_centre_line", "layout_segments"]
 
 #: "carparam park": the project's own circuit (about 5 km, anticlockwise). Start/finish on the
 #: main straight; the two "closing" straights get their lengths from the closure.
@@ -67,6 +67,17 @@ def _variant(changes):
 
 
 #: carparam park with a 600 m and a 1100 m straight, a 15 m and a 10 m hairpin (racing-line benchmark)
+#: a loop of known radii for the curvature and racing-line tests: 15 m hairpin, 30 m both ways, 50 m
+HAIRPINS = (
+    ("straight", "closing"),
+    ("arc", 30.0, 90.0),
+    ("straight", "closing"),
+    ("arc", 15.0, 180.0),
+    ("straight", 150.0),
+    ("arc", 30.0, -90.0),
+    ("arc", 50.0, 180.0),
+)
+
 STRAIGHTS = _variant(
     {2: ("straight", 600.0), 6: ("arc", 15.0, 120.0), 7: ("straight", 1100.0), 14: ("arc", 10.0, 90.0)}
 )
