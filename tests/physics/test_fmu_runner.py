@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -654,3 +656,21 @@ def test_every_test_fmu_of_every_kind_validates(kinds):
 
     for (model, kind), path in kinds.items():
         assert validate_fmu(str(path)) == [], (model, kind)
+
+
+def test_a_worker_whose_parent_is_gone_ends_without_a_traceback():
+    """A pool worker finishing a chunk after its parent died (killed, SIGABRT) has nobody to send the
+    result to: it ends quietly instead of printing two BrokenPipeError tracebacks into the run's stderr."""
+    script = (
+        "import multiprocessing as mp\n"
+        "from carparam.fmu import pool\n"
+        "parent, child = mp.Pipe()\n"
+        "parent.send((1, 'no-such.fmu', [], 'out', {}, 0))\n"
+        "parent.close()\n"
+        "pool._worker_main(child, mp.RawArray('d', 3))\n"
+        "print('ended')\n"
+    )
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "ended"
+    assert "Traceback" not in res.stderr, res.stderr[-2000:]

@@ -133,10 +133,14 @@ def _worker_main(conn, progress_raw):
             return
         task_id, path, cases, output, options, first_index = msg
         try:
-            res = runner._run_chunk(path, cases, output, options, first_index=first_index)
-            conn.send(("ok", task_id, res))
+            reply = ("ok", task_id, runner._run_chunk(path, cases, output, options, first_index=first_index))
         except Exception as exc:  # noqa: BLE001 - sent back to the parent as text
-            conn.send(("err", task_id, f"{type(exc).__name__}: {exc}" if not isinstance(exc, FmuError) else str(exc)))
+            reply = ("err", task_id, f"{type(exc).__name__}: {exc}" if not isinstance(exc, FmuError) else str(exc))
+        try:
+            conn.send(reply)
+        except OSError:  # the parent is gone (killed, crashed): nobody waits for the result; end quietly
+            runner._remove_extracted()
+            return
 
 
 @contextlib.contextmanager
