@@ -455,13 +455,47 @@ def envelope_from_vehicle(vehicle) -> WheelTorqueEnvelope:
     )
 
 
+#: a hybrid's driven-axle motor and its deployment rule (vehicle XML / car.toml overrides)
+HYBRID_MOTOR = (
+    "hybrid.motor_max_torque",
+    "hybrid.motor_max_power",
+    "hybrid.motor_energy_max",
+    "hybrid.motor_speed_min",
+    "hybrid.motor_speed_max",
+)
+_MOTOR_KEYS = (
+    ("motor_max_torque", "N.m", "electric motor: largest torque at the driven wheels"),
+    ("motor_max_power", "W", "electric motor: deployment power limit at the driven wheels"),
+    ("motor_energy_max", "J", "electric motor: energy budget per lap, counted at the driven wheels"),
+    ("motor_speed_min", "m/s", "electric motor: lowest vehicle speed it deploys at"),
+    ("motor_speed_max", "m/s", "electric motor: highest vehicle speed it deploys at"),
+)
+
+
+def motor_parameters(vehicle, source: str) -> dict:
+    """The published motor keys of a car with a motor (``hybrid.motor_max_torque`` and ``_power`` > 0); else none.
+
+    The vehicle reader has already refused a motor without its energy budget or speed window
+    (:func:`carparam.vehicle.read_vehicle`).
+    """
+    if not (
+        float(vehicle.get("hybrid.motor_max_torque") or 0.0) > 0
+        and float(vehicle.get("hybrid.motor_max_power") or 0.0) > 0
+    ):
+        return {}
+    return {
+        key: ParameterValue(float(vehicle[name]), unit, text, source)
+        for name, (key, unit, text) in zip(HYBRID_MOTOR, _MOTOR_KEYS)
+    }
+
+
 class EngineStage(Stage):
     """Full-throttle wheel-torque envelope with exact shift points, from the XML's engine map."""
 
     name = "engine"
     description = "vehicle XML engine map, gears, final drive -> wheel-torque envelope, ideal shifts"
     files = ("vehicle_xml", "vehicle_mapping")
-    vehicle_values = (*ENVELOPE_PARAMETERS, "engine.inertia", "drivetrain.shift_time")
+    vehicle_values = (*ENVELOPE_PARAMETERS, "engine.inertia", "drivetrain.shift_time", *HYBRID_MOTOR)
 
     def run(self, inputs: StageInputs, options) -> StageResult:
         env = envelope_from_vehicle(inputs.car.vehicle)
@@ -502,6 +536,7 @@ class EngineStage(Stage):
             value = v.get(key)
             if value is not None:  # optional in the XML: published when given
                 params[name] = ParameterValue(float(value), unit, text, xml)
+        params.update(motor_parameters(v, xml))
         return StageResult(
             "engine",
             parameters=params,

@@ -115,7 +115,21 @@ def _brake_pressure_max_pa(car, options: DriverOptions) -> float:
     return float(bar) * 1e5
 
 
-def _publish_failure(track, lap, exc: Exception) -> StageResult:
+def _deployment_parameters(deployed) -> dict:
+    """The model's motor energy on its lap (none without a motor)."""
+    if deployed is None:
+        return {}
+    P = ParameterValue
+    src = "simplified model (QSS lap of the workbook, the motor's deployment rule and energy budget)"
+    return {
+        "model_motor_energy_used": P(deployed.energy_used_j, "J", "model: motor energy used on the lap", src),
+        "model_motor_energy_spent_at": P(
+            deployed.spent_at_m, "m", "model: distance where the motor's budget runs out (None: it lasts the lap)", src
+        ),
+    }
+
+
+def _publish_failure(track, lap, exc: Exception, deployed=None) -> StageResult:
     """The model's lap and why the full vehicle could not drive it (no reference lap time)."""
     P = ParameterValue
     why = " ".join(str(exc).split())
@@ -124,6 +138,7 @@ def _publish_failure(track, lap, exc: Exception) -> StageResult:
         "track_length": P(float(track.length_m), "m", f"track {track.name}: lap length", "track file"),
         "model_lap_time": P(lap.lap_time_s, "s", "model: QSS flying lap time", src_m),
         "reference_lap_time": P(None, "s", f"full vehicle: no driven lap ({why})", "vehicle-dynamics FMU"),
+        **_deployment_parameters(deployed),
     }
     return StageResult(
         "reference_lap",
@@ -134,7 +149,7 @@ def _publish_failure(track, lap, exc: Exception) -> StageResult:
     )
 
 
-def _publish(track, lap, driven, options: DriverOptions) -> StageResult:
+def _publish(track, lap, driven, options: DriverOptions, deployed=None) -> StageResult:
     import pandas as pd
 
     P = ParameterValue
@@ -178,6 +193,7 @@ def _publish(track, lap, driven, options: DriverOptions) -> StageResult:
         ),
         "driver_retries": P(driven.retries, "1", "segments the driver retried from a saved state", src_r),
         "steer_ratio": P(driven.steer_ratio, "1", "road-wheel steer per steering-wheel angle (measured)", src_r),
+        **_deployment_parameters(deployed),
     }
     tables = {
         "lap_traces": Table(
@@ -244,6 +260,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
         from carparam.consistency_stage import ConsistencyOptions, model_from_upstream
         from carparam.driven_lap import CannotFollowTrack, DriverLostPath, drive_path_isolated, path_from_lap
         from carparam.fmu.mapping import read_experiment_mapping
+        from carparam.laptime.deployment import budgeted_lap
         from carparam.laptime.qss import simulate_lap
         from carparam.laptime.track import read_track
         from carparam.model import build_envelope
@@ -255,11 +272,11 @@ class ReferenceLapStage(Stage[DriverOptions]):
         model = model_from_upstream(inputs, copt).with_options(drive_slip_limit=options.traction_control_slip_target)
         track = read_track(track_path(car))
         p = model.params
-        lap = simulate_lap(
-            build_envelope(model, **_ENVELOPE),
-            track,
-            shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
-        )
+        envelope = build_envelope(model, **_ENVELOPE)
+        shifts = p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m
+        # a hybrid's motor deploys by the car's rule until its energy budget is spent
+        deployed = budgeted_lap(model, envelope, track, **_ENVELOPE, shift_speed_m_s=shifts)
+        lap = simulate_lap(envelope, track, shift_speed_m_s=shifts) if deployed is None else deployed.lap
         mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
         try:
             driven = drive_path_isolated(
@@ -273,8 +290,8 @@ class ReferenceLapStage(Stage[DriverOptions]):
             )
         except (DriverLostPath, CannotFollowTrack) as exc:
             # a check reports: the full vehicle's failure to drive the lap is its result
-            return _publish_failure(track, lap, exc)
-        return _publish(track, lap, driven, options)
+            return _publish_failure(track, lap, exc, deployed)
+        return _publish(track, lap, driven, options, deployed)
 
     def figures(self, result: StageResult, folder) -> list:
         return []

@@ -317,6 +317,30 @@ PARAMETERS: dict[str, Parameter] = {
             description="electric motor deployment power limit [W]",
         ),
         Parameter(
+            "hybrid.motor_energy_max",
+            "J",
+            low=0.0,
+            high=1e9,
+            required=False,
+            description="electric motor energy budget per run / lap, counted at the wheels [J] (required with a motor)",
+        ),
+        Parameter(
+            "hybrid.motor_speed_min",
+            "m/s",
+            low=0.0,
+            high=200.0,
+            required=False,
+            description="lowest vehicle speed the motor deploys at [m/s] (required with a motor)",
+        ),
+        Parameter(
+            "hybrid.motor_speed_max",
+            "m/s",
+            low=0.0,
+            high=200.0,
+            required=False,
+            description="highest vehicle speed the motor deploys at [m/s] (required with a motor)",
+        ),
+        Parameter(
             "powertrain.method",
             "1",
             kind="text",
@@ -691,6 +715,29 @@ def _unmatched_ignores(doc: XmlDocument, mapping: VehicleMapping) -> list[str]:
     return out
 
 
+#: the deployment rule of a driven-axle motor: required where the car has one
+HYBRID_DEPLOYMENT = ("hybrid.motor_energy_max", "hybrid.motor_speed_min", "hybrid.motor_speed_max")
+
+
+def _hybrid_problems(values: dict) -> list[str]:
+    """A motor (``hybrid.motor_max_torque`` and ``motor_max_power`` > 0) needs its energy budget and speed window."""
+    if not (values.get("hybrid.motor_max_torque", 0.0) > 0 and values.get("hybrid.motor_max_power", 0.0) > 0):
+        return []
+    out = [
+        f"{name} missing: the car has a motor (hybrid.motor_max_torque = {values['hybrid.motor_max_torque']:g} N.m, "
+        f"hybrid.motor_max_power = {values['hybrid.motor_max_power']:g} W); expected {PARAMETERS[name].description}"
+        for name in HYBRID_DEPLOYMENT
+        if name not in values
+    ]
+    lo, hi = values.get("hybrid.motor_speed_min"), values.get("hybrid.motor_speed_max")
+    if lo is not None and hi is not None and not lo < hi:
+        out.append(
+            f"hybrid.motor_speed_min = {lo:g} m/s, hybrid.motor_speed_max = {hi:g} m/s; expected min < max "
+            "(the motor's deployment window)"
+        )
+    return out
+
+
 def read_vehicle(
     xml_path: str | os.PathLike, mapping_path: str | os.PathLike, overrides: dict | None = None, *, allowed_roots=None
 ) -> VehicleParameters:
@@ -861,6 +908,7 @@ def read_vehicle(
         values[name] = float(arr[0]) if param.kind == "scalar" else arr
         if name in defaulted:
             defaulted.remove(name)
+    problems += _hybrid_problems(values)
     if problems:
         raise VehicleParameterError(problems, xml_path)
     roots = tuple(Path(r).resolve() for r in allowed_roots) if allowed_roots else ()

@@ -281,6 +281,33 @@ def fmu_build_inputs(
     return start, sources
 
 
+def motor_start_values(vehicle) -> dict:
+    """Start values of the driven-axle motor from a car's vehicle values (``hybrid.*``, SI).
+
+    With a motor (``hybrid.motor_max_torque`` and ``motor_max_power`` > 0) its limits, deployment
+    window and energy budget are the car's; without one the motor is off (window and budget then
+    :data:`REFERENCE`'s, unused).
+    """
+    hybrid = vehicle["hybrid.motor_max_torque"] > 0 and vehicle["hybrid.motor_max_power"] > 0
+    if not hybrid:
+        return {
+            "hybrid_enabled": 0.0,
+            "motor_torque_max_wheel": 0.0,
+            "motor_power_max": 0.0,
+            "motor_speed_min": REFERENCE["motor_speed_min_m_s"],
+            "motor_speed_max": REFERENCE["motor_speed_max_m_s"],
+            "motor_energy_max": REFERENCE["motor_energy_max_j"],
+        }
+    return {
+        "hybrid_enabled": 1.0,
+        "motor_torque_max_wheel": float(vehicle["hybrid.motor_max_torque"]),
+        "motor_power_max": float(vehicle["hybrid.motor_max_power"]),
+        "motor_speed_min": float(vehicle["hybrid.motor_speed_min"]),
+        "motor_speed_max": float(vehicle["hybrid.motor_speed_max"]),
+        "motor_energy_max": float(vehicle["hybrid.motor_energy_max"]),
+    }
+
+
 def reference_build_inputs(*, hybrid_enabled: bool = False, upshift_engine_speed_rpm=None, **overrides):
     """:func:`fmu_build_inputs` for the reference car with the figures of :data:`REFERENCE`."""
     r = REFERENCE

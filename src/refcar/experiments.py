@@ -83,8 +83,8 @@ def acceleration_hook(car, vehicle, tyres):
         shift_open_time=shift / 3.0,
         shift_gap_time=shift / 3.0,
         shift_close_time=shift / 3.0 * 2.0,
-        motor_torque_max_wheel=v["hybrid.motor_max_torque"] if hybrid else 0.0,
-        motor_power_max=v["hybrid.motor_max_power"] if hybrid else 0.0,
+        # the car's motor, deployment window and energy budget (off without a motor)
+        **{k: x for k, x in acc.motor_start_values(v).items() if k != "hybrid_enabled"},
         gravity=G,
         tyre_rolling_law=1.0,
         **_tyre_rolling_parameters(tyres),

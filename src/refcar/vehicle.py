@@ -368,21 +368,11 @@ def vehicle_build_inputs(
         "shift_gap_time": shift / 3.0,
         "shift_close_time": shift / 3.0 * 2.0,
     }
-    # hybrid variant: the acceleration experiment's driven-axle motor (refcar.experiments), with its
-    # deployment window and energy budget (refcar.acceleration.REFERENCE)
-    from refcar.acceleration import REFERENCE as ACC_REFERENCE
+    # hybrid variant: the acceleration experiment's driven-axle motor (refcar.experiments), with the
+    # car's deployment window and energy budget (hybrid.motor_speed_*, motor_energy_max)
+    from refcar.acceleration import motor_start_values
 
-    hybrid = v["hybrid.motor_max_torque"] > 0 and v["hybrid.motor_max_power"] > 0
-    start.update(
-        {
-            "hybrid_enabled": 1.0 if hybrid else 0.0,
-            "motor_torque_max_wheel": float(v["hybrid.motor_max_torque"]) if hybrid else 0.0,
-            "motor_power_max": float(v["hybrid.motor_max_power"]) if hybrid else 0.0,
-            "motor_speed_min": ACC_REFERENCE["motor_speed_min_m_s"],
-            "motor_speed_max": ACC_REFERENCE["motor_speed_max_m_s"],
-            "motor_energy_max": ACC_REFERENCE["motor_energy_max_j"],
-        }
-    )
+    start.update(motor_start_values(v))
     for axle in ("front", "rear"):
         t = tyres[axle]
         start.update(

@@ -68,22 +68,31 @@ def test_field_no_stage_reads_reruns_nothing(car_copy):
 
 
 def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
-    # the motor figures complete the traction curve of the consistency stage's model below the
+    # the engine stage publishes the motor and its deployment rule (the model's lap honours its energy
+    # budget); the motor figures complete the traction curve of the consistency stage's model below the
     # acceleration experiment's first speed (the driven lap's target is that model's lap), and the
     # acceleration stage reads them with the standing start it analyses; the FMUs built from them are
     # rebuilt by refcar.build (a new sha256 then reruns their stages), so the XML edit alone reruns
-    # those three stages only
+    # those four stages only
     car = CarInputs.from_folder(car_copy)
     readers = {s.name for s in ALL_STAGES if "hybrid.motor_max_power" in vehicle_reads(s, car)[0]}
-    assert readers == {"acceleration", "consistency", "reference_lap"}
+    assert readers == {"engine", "acceleration", "consistency", "reference_lap"}
     before = _keys(car_copy)
     _edit(
         car_copy / "vehicle.xml",
         '<motor_max_power unit="kW">0</motor_max_power>',
-        '<motor_max_power unit="kW">50</motor_max_power>',
+        '<motor_max_power unit="kW">50</motor_max_power>\n    <motor_energy_max unit="MJ">2</motor_energy_max>'
+        '\n    <motor_speed_min unit="km/h">0</motor_speed_min>\n    <motor_speed_max unit="km/h">300</motor_speed_max>',
     )
-    assert CarInputs.from_folder(car_copy).vehicle["hybrid.motor_max_power"] == 50e3
-    assert _changed(before, _keys(car_copy)) == {"acceleration", "consistency", "reference_lap"}
+    _edit(
+        car_copy / "vehicle.xml",
+        '<motor_max_torque unit="N.m">0</motor_max_torque>',
+        '<motor_max_torque unit="N.m">400</motor_max_torque>',
+    )
+    v = CarInputs.from_folder(car_copy).vehicle
+    assert v["hybrid.motor_max_power"] == 50e3 and v["hybrid.motor_energy_max"] == 2e6
+    assert v["hybrid.motor_speed_max"] == pytest.approx(300 / 3.6)
+    assert _changed(before, _keys(car_copy)) == {"engine", "acceleration", "consistency", "reference_lap"}
 
 
 def test_value_identical_edits_rerun_nothing(car_copy):

@@ -13,6 +13,10 @@ At each lap point the model's state at the lap's (v, ax, ay) gives the axle tyre
   workbook has none.
 * Braking work ``W_b = -sum (Fx_front + Fx_rear) ds`` over the braking points.
 
+* A hybrid's motor (the workbook's engine-stage ``motor_*`` keys): the energy it used on the lap
+  under its budget, counted at the wheels, and where the budget ran out
+  (:func:`carparam.laptime.deployment.motor_energy_on_lap`).
+
 Fuel per lap needs a fuel-consumption map (fuel flow over engine speed and torque); the workbook's
 stages publish none today, so the summary says so and gives no fuel figure.
 """
@@ -54,6 +58,11 @@ class LapEnergy:
         [-].
     fuel_note : str
         Why no fuel figure is given.
+    motor_energy_j, motor_energy_max_j : float or None
+        A hybrid motor's energy used on the lap and its budget [J]; None without a motor.
+    motor_spent_at_m : float or None
+        Distance from the start line where the motor's budget ran out [m]; None where it lasted
+        (or without a motor).
     """
 
     traction_work_j: float
@@ -62,6 +71,9 @@ class LapEnergy:
     braking_work_j: float
     drivetrain_efficiency: float | None
     fuel_note: str = NO_FUEL_MAP
+    motor_energy_j: float | None = None
+    motor_energy_max_j: float | None = None
+    motor_spent_at_m: float | None = None
 
 
 def workbook_drivetrain_efficiency(folder: str | os.PathLike) -> float | None:
@@ -89,4 +101,18 @@ def lap_energy(model: DoubleTrackModel, lap: LapResult, *, drivetrain_efficiency
     w_t = float(np.sum(fx_rear * ds))
     w_d = float(np.sum(hub * ds))
     eta = drivetrain_efficiency
-    return LapEnergy(w_t, w_d, None if eta is None else w_d / eta, float(np.sum(brake * ds)), eta)
+    if model.params.motor is None:
+        return LapEnergy(w_t, w_d, None if eta is None else w_d / eta, float(np.sum(brake * ds)), eta)
+    from carparam.laptime.deployment import motor_energy_on_lap
+
+    used, spent = motor_energy_on_lap(model, lap)
+    return LapEnergy(
+        w_t,
+        w_d,
+        None if eta is None else w_d / eta,
+        float(np.sum(brake * ds)),
+        eta,
+        motor_energy_j=used,
+        motor_energy_max_j=model.params.motor.energy_max_j,
+        motor_spent_at_m=spent,
+    )

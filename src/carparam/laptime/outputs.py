@@ -58,7 +58,20 @@ def _energy_summary(energy: LapEnergy | None) -> dict:
             "fuel": None,
             "fuel_note": energy.fuel_note,
             "units": {k: "J" for k in ("traction_work", "driveline_work", "engine_energy", "braking_work")},
+            **_motor_summary(energy),
         }
+    }
+
+
+def _motor_summary(energy: LapEnergy) -> dict:
+    """A hybrid motor's energy on the lap (nothing without a motor)."""
+    if energy.motor_energy_max_j is None:
+        return {}
+    return {
+        "motor_energy": energy.motor_energy_j,
+        "motor_energy_max": energy.motor_energy_max_j,
+        "motor_spent_at": energy.motor_spent_at_m,
+        "motor_units": {"motor_energy": "J", "motor_energy_max": "J", "motor_spent_at": "m"},
     }
 
 

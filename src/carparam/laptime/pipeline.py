@@ -163,8 +163,37 @@ def lap_envelopes(model: DoubleTrackModel, folder, options: LapOptions) -> list[
 
 
 def drive_lap(envelopes: list[CachedEnvelope], track: Track, model: DoubleTrackModel, options: LapOptions) -> LapResult:
-    """The QSS lap on ``track`` with the envelopes of :func:`lap_envelopes`."""
+    """The QSS lap on ``track`` with the envelopes of :func:`lap_envelopes`.
+
+    A hybrid's motor (the workbook's ``motor_*`` keys) deploys by its rule until its energy budget is
+    spent (:mod:`carparam.laptime.deployment`; the engine-only envelope is built on the same grid).
+
+    Raises
+    ------
+    StageError
+        Per-sector grip on a car with a motor (the budgeted lap runs on one grip).
+    """
     p = model.params
+    if p.motor is not None:
+        from carparam.laptime.deployment import budgeted_lap
+
+        if options.sector_grip is not None:
+            raise StageError(
+                f"sector_grip {list(options.sector_grip)} on a car with an electric motor: the lap under the "
+                "motor's energy budget runs on one grip; expected no sector_grip (use grip_scale)"
+            )
+        deployed = budgeted_lap(
+            model,
+            envelopes[0].envelope,
+            track,
+            n_speeds=options.n_speeds,
+            n_directions=options.n_directions,
+            sectors_m=options.sectors_m,
+            shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
+            standing_start=options.standing_start,
+        )
+        assert deployed is not None  # the model has a motor
+        return deployed.lap
     return simulate_lap(
         envelopes[0].envelope,
         track,

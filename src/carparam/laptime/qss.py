@@ -29,7 +29,15 @@ from carparam.laptime.track import Track
 from carparam.model.solvers import GGVEnvelope
 from carparam.model.vehicle import G
 
-__all__ = ["LapResult", "simulate_lap", "speed_limit", "LapTables", "straight_line_speeds", "CornerTooTight"]
+__all__ = [
+    "LapResult",
+    "simulate_lap",
+    "simulate_on_tables",
+    "speed_limit",
+    "LapTables",
+    "straight_line_speeds",
+    "CornerTooTight",
+]
 
 _N_FRACTION = 41  # ay / ay_max grid of the boundary tables
 
@@ -360,6 +368,21 @@ def simulate_lap(
     """
     bounds = _sector_bounds(track, sectors_m)
     tables, which = _point_tables(envelope, track, sector_envelopes, bounds)
+    return simulate_on_tables(
+        tables, which, track, sectors_m=bounds, shift_speed_m_s=shift_speed_m_s, standing_start=standing_start
+    )
+
+
+def simulate_on_tables(
+    tables, which, track: Track, *, sectors_m=None, shift_speed_m_s=None, standing_start: bool = False
+) -> LapResult:
+    """:func:`simulate_lap` with one envelope's tables per point: ``tables[which[i]]`` at point ``i``.
+
+    ``tables`` are :class:`LapTables` (uniform speeds), ``which`` an int index per track point; the
+    other arguments as :func:`simulate_lap`'s.
+    """
+    bounds = _sector_bounds(track, sectors_m)
+    which = np.asarray(which, dtype=int)
     for t in tables:
         dvs = np.diff(t.speed_m_s)
         if not np.allclose(dvs, dvs[0], rtol=1e-9):

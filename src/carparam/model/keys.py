@@ -134,6 +134,11 @@ def _powertrain() -> list[ModelKey]:
             ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
             ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
             ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False),
+            ModelKey("engine", "motor_max_torque", ("N.m",), _ENGINE + ": hybrid.motor_max_torque", required=False),
+            ModelKey("engine", "motor_max_power", ("W",), _ENGINE + ": hybrid.motor_max_power", required=False),
+            ModelKey("engine", "motor_energy_max", ("J",), _ENGINE + ": hybrid.motor_energy_max", required=False),
+            ModelKey("engine", "motor_speed_min", ("m/s",), _ENGINE + ": hybrid.motor_speed_min", required=False),
+            ModelKey("engine", "motor_speed_max", ("m/s",), _ENGINE + ": hybrid.motor_speed_max", required=False),
             ModelKey(
                 "acceleration",
                 "shift_loss_time",

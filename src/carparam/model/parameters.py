@@ -31,6 +31,7 @@ __all__ = [
     "AxleTyre",
     "AxleSuspension",
     "ModelParameters",
+    "HybridMotor",
     "parse_model_parameters",
     "read_model_parameters",
     "AERO_INPUTS",
@@ -253,6 +254,9 @@ class ModelParameters:
         Engine-side rotating inertia [kg.m2] (0 where absent).
     overall_ratios : tuple of float
         Engine-to-wheel ratio per gear, primary x gear x final drive [-] (empty where absent).
+    motor : HybridMotor or None
+        A hybrid's driven-axle motor and its energy budget (the traction curve already includes its
+        torque); None without one.
     suspension_front, suspension_rear : AxleSuspension
     aero : AeroNetwork
     assumptions : tuple of str
@@ -297,6 +301,7 @@ class ModelParameters:
     ride_height_x_rear_m: float | None = None
     engine_inertia_kgm2: float = 0.0
     overall_ratios: tuple = ()
+    motor: HybridMotor | None = None
     assumptions: tuple = ()
     source: str = ""
     extra: dict = field(default_factory=dict, compare=False)
@@ -336,6 +341,62 @@ class LaunchPhase:
 
 
 _LAUNCH_KEYS = ("launch_time", "launch_speed", "launch_distance")
+_MOTOR_KEYS = ("motor_max_torque", "motor_max_power", "motor_energy_max", "motor_speed_min", "motor_speed_max")
+
+
+@dataclass(frozen=True)
+class HybridMotor:
+    """A driven-axle electric motor and its deployment rule (the engine stage's ``motor_*`` keys; SI).
+
+    The rule, as the reference vehicle's controller applies it: while the vehicle speed lies inside
+    ``[speed_min_m_s, speed_max_m_s]`` and the energy used since the start line is below
+    ``energy_max_j``, the motor adds ``throttle x min(T_max, P_max / w)`` at the driven wheels
+    (``w`` their speed); once the budget is spent it adds nothing until the next lap.
+
+    Attributes
+    ----------
+    max_torque_nm : float
+        Torque at the driven wheels [N m].
+    max_power_w : float
+        Power limit [W].
+    energy_max_j : float
+        Energy budget per lap, counted at the wheels (``integral T_m w dt``) [J].
+    speed_min_m_s, speed_max_m_s : float
+        Deployment window of vehicle speed [m/s].
+    """
+
+    max_torque_nm: float
+    max_power_w: float
+    energy_max_j: float
+    speed_min_m_s: float
+    speed_max_m_s: float
+
+    def torque_nm(self, wheel_speed_rad_s, vehicle_speed_m_s):
+        """Full-throttle motor torque at the driven wheels [N m] (0 outside the speed window)."""
+        w = np.asarray(wheel_speed_rad_s, dtype=float)
+        v = np.asarray(vehicle_speed_m_s, dtype=float)
+        with np.errstate(divide="ignore"):
+            t = np.minimum(self.max_torque_nm, np.where(w > 0, self.max_power_w / np.maximum(w, 1e-12), np.inf))
+        return np.where((v >= self.speed_min_m_s) & (v <= self.speed_max_m_s), t, 0.0)
+
+
+def _hybrid_motor(vals: dict, problems: list) -> HybridMotor | None:
+    """The engine stage's motor keys (all five or none), checked."""
+    group = _key_group(
+        vals, "engine", _MOTOR_KEYS, problems, "expected all five motor keys (torque, power, energy budget, window)"
+    )
+    if group is None:
+        return None
+    t, p, e, lo, hi = group
+    bad = [f"{k} = {x!r}" for k, x in zip(_MOTOR_KEYS, group) if not (math.isfinite(x) and x >= 0)]
+    if not t > 0 or not p > 0:
+        bad.append(f"motor_max_torque = {t!r} N.m, motor_max_power = {p!r} W (expected both > 0)")
+    if not lo < hi:
+        bad.append(f"motor_speed_min = {lo!r} m/s >= motor_speed_max = {hi!r} m/s (expected min < max)")
+    if bad:
+        problems.append(f"stages.engine: {'; '.join(bad)}; expected a motor with a budget >= 0 J and a window")
+        return None
+    return HybridMotor(t, p, e, lo, hi)
 
 
 def _key_group(vals: dict, stage: str, keys, problems: list, what: str) -> tuple[float, ...] | None:
@@ -661,6 +722,7 @@ def parse_model_parameters(
         positive("braking", k)
     shifts = vals[("engine", "shift_wheel_speed")]
     launch = _launch_phase(vals, float(shifts[0]) * v("static", "rolling_radius_rear") if shifts else None, problems)
+    motor = _hybrid_motor(vals, problems)
 
     if network is None:
         problems.append(
@@ -774,6 +836,7 @@ def parse_model_parameters(
         ride_height_x_rear_m=rh_x[1],
         engine_inertia_kgm2=engine_i,
         overall_ratios=ratios,
+        motor=motor,
         assumptions=tuple(assumptions),
         source=where,
     )
