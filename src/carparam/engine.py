@@ -536,7 +536,7 @@ class EngineStage(Stage):
             value = v.get(key)
             if value is not None:  # optional in the XML: published when given
                 params[name] = ParameterValue(float(value), unit, text, xml)
-        params.update(motor_parameters(v, xml))
+        params.update(motor_parameters(v, "vehicle XML hybrid.* (or car.toml [vehicle_overrides])"))
         return StageResult(
             "engine",
             parameters=params,

@@ -196,3 +196,86 @@ def test_a_negative_budget_or_an_empty_window_is_refused():
 def test_no_motor_needs_no_budget():
     v = read_vehicle(F3 / "vehicle.xml", F3 / "mappings" / "vehicle.toml")
     assert v.get("hybrid.motor_energy_max") is None and v["hybrid.motor_max_power"] == 0.0
+
+
+def _workbook(folder: Path, motor: dict | None) -> Path:
+    import json
+
+    from synthetic_car import synthetic_doc, synthetic_network
+
+    folder.mkdir(parents=True)
+    doc = synthetic_doc()
+    for key, (value, unit) in (motor or {}).items():
+        doc["stages"]["engine"][key] = {"value": value, "unit": unit}
+    (folder / "parameters.json").write_text(json.dumps(doc))
+    synthetic_network().save(folder / "aero_nn.json")
+    return folder
+
+
+def _motor_keys(budget_j: float) -> dict:
+    # the synthetic workbook's flat traction curve holds this motor's share: the budget alone is new
+    return {
+        "motor_max_torque": (400.0, "N.m"),
+        "motor_max_power": (60e3, "W"),
+        "motor_energy_max": (budget_j, "J"),
+        "motor_speed_min": (0.0, "m/s"),
+        "motor_speed_max": (100.0, "m/s"),
+    }
+
+
+def test_the_lap_command_honours_the_workbooks_budget_and_reports_its_energy(tmp_path):
+    import json
+
+    from carparam.laptime.pipeline import LapOptions, run_laptime
+
+    track, fast = (
+        REPO / "data" / "tracks" / "carparam_park.csv",
+        LapOptions(spacing_m=5.0, n_speeds=12, n_directions=24),
+    )
+    plain = run_laptime(_workbook(tmp_path / "plain", None), track, fast)
+    unlimited = run_laptime(_workbook(tmp_path / "unlimited", _motor_keys(1e9)), track, fast)
+    assert unlimited.lap.lap_time_s == plain.lap.lap_time_s
+    folder = _workbook(tmp_path / "budget", _motor_keys(0.4e6))
+    budget = run_laptime(folder, track, fast)
+    assert budget.lap.lap_time_s > plain.lap.lap_time_s
+    e = json.loads((folder / "laptime" / "carparam_park" / "summary.json").read_text())["energy"]
+    assert e["motor_energy_max"] == 0.4e6 and 0.0 < e["motor_spent_at"] < budget.track.length_m
+    assert 0.4e6 <= e["motor_energy"] < 0.4e6 * 1.02  # the last segment before the point may overshoot
+    assert e["motor_units"] == {"motor_energy": "J", "motor_energy_max": "J", "motor_spent_at": "m"}
+
+
+def test_a_partial_motor_in_the_workbook_is_one_error(tmp_path):
+    from carparam.laptime.pipeline import load_model
+
+    keys = _motor_keys(1e6)
+    del keys["motor_energy_max"]
+    with pytest.raises(StageError, match=r"stages.engine has motor_max_torque, .* but not motor_energy_max"):
+        load_model(_workbook(tmp_path / "partial", keys))
+    keys = _motor_keys(-5.0)
+    with pytest.raises(StageError, match=r"motor_energy_max = -5\.0"):
+        load_model(_workbook(tmp_path / "negative", keys))
+
+
+def test_the_engine_stage_publishes_the_hybrids_motor_and_budget():
+    from carparam.engine import motor_parameters
+
+    hybrid = read_vehicle(
+        F3 / "vehicle.xml",
+        F3 / "mappings" / "vehicle.toml",
+        {
+            "hybrid.motor_max_torque": 800.0,
+            "hybrid.motor_max_power": 120e3,
+            "hybrid.motor_energy_max": 4e6,
+            "hybrid.motor_speed_min": 0.0,
+            "hybrid.motor_speed_max": 100.0,
+        },
+    )
+    got = {k: (p.value, p.unit) for k, p in motor_parameters(hybrid, "vehicle XML").items()}
+    assert got == {
+        "motor_max_torque": (800.0, "N.m"),
+        "motor_max_power": (120e3, "W"),
+        "motor_energy_max": (4e6, "J"),
+        "motor_speed_min": (0.0, "m/s"),
+        "motor_speed_max": (100.0, "m/s"),
+    }
+    assert motor_parameters(read_vehicle(F3 / "vehicle.xml", F3 / "mappings" / "vehicle.toml"), "vehicle XML") == {}
