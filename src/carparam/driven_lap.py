@@ -100,6 +100,8 @@ SIGNALS = (
     "alpha_fl",
     "alpha_fr",
 )
+#: Signals recorded where the mapping names them (a hybrid's energy counter).
+OPTIONAL_SIGNALS = ("motor_energy_used",)
 #: Semantic inputs (mapping ``[inputs]``) the driver sets every step.
 CONTROLS = ("throttle", "brake_pressure", "steering_wheel_angle")
 #: Curvature above which a point belongs to a corner [1/m]; corners closer than CORNER_GAP_M merge.
@@ -392,6 +394,10 @@ class DrivenLap:
         FMU time simulated in all, retries included.
     steer_ratio : float
         Road-wheel steer per steering-wheel angle measured on the FMU [1].
+    metrics : dict
+    motor_energy_j : ndarray or None
+        A hybrid motor's energy used since the run's start (its budget's counter), per step [J], where the mapping names
+        ``motor_energy_used`` (:data:`OPTIONAL_SIGNALS`); else None.
     """
 
     path: DrivenPath
@@ -414,6 +420,7 @@ class DrivenLap:
     simulated_time_s: float
     steer_ratio: float
     metrics: dict = field(default_factory=dict)
+    motor_energy_j: np.ndarray | None = None
 
     def on_grid(self, s_m) -> dict[str, np.ndarray]:
         """Time [s], speed [m/s], tangential / path-normal acceleration [m/s2], path error [m] at distances ``s_m``."""
@@ -448,6 +455,9 @@ class _Session:
             raise InputFileError(
                 f"[signals] {', '.join(missing)} missing; the driven lap reads them every step", mapping.path
             )
+        #: the optional signals the mapping names, read after SIGNALS
+        self.optional = tuple(s for s in OPTIONAL_SIGNALS if mapping.signals.get(s) is not None)
+        sig += [mapping.signals[s] for s in self.optional]
         self.scale = [float(to_si(1.0, m.unit) - to_si(0.0, m.unit)) for m in sig]  # type: ignore[union-attr]
         self.offset = [float(to_si(0.0, m.unit)) for m in sig]  # type: ignore[union-attr]
         self._get = self.fmu.getter([self.fmu.vars[m.variable].valueReference for m in sig])  # type: ignore[union-attr]
@@ -480,7 +490,7 @@ class _Session:
 
     def read(self) -> list[float]:
         raw = self._get()
-        return [float(raw[k]) * self.scale[k] + self.offset[k] for k in range(len(SIGNALS))]
+        return [float(raw[k]) * self.scale[k] + self.offset[k] for k in range(len(self.scale))]
 
     def step(self, controls) -> None:
         self._set([c * s for c, s in zip(controls, self.in_scale)])
@@ -628,7 +638,7 @@ class _Driver:
 
 
 # --------------------------------------------------------------------------- the run
-_REC = ("time", "s", "speed", "ax", "an", "e", "thr", "p", "swa", "beta", "gear", "x", "y")
+_REC = ("time", "s", "speed", "ax", "an", "e", "thr", "p", "swa", "beta", "gear", "x", "y", "motor_energy")
 
 
 def _to_start_frame(path: DrivenPath) -> DrivenPath:
@@ -762,6 +772,8 @@ class _Run:
             rec["x"],
             rec["y"],
         )
+        r_me = rec["motor_energy"]
+        i_energy = len(SIGNALS) + sess.optional.index("motor_energy_used") if sess.optional else None
         dt = sess.step_s
         while True:
             y = sess.read()
@@ -794,6 +806,8 @@ class _Run:
             r_g.append(y[12])
             r_x.append(y[0])
             r_y.append(y[1])
+            if i_energy is not None:
+                r_me.append(y[i_energy])
             sess.step((thr, pb, swa))
             self.simulated += dt
             if sess.t > self.t_stop:
@@ -840,6 +854,7 @@ class _Run:
             self.simulated,
             steer_ratio,
             {"wall_s": wall_s, "real_time_factor": self.simulated / wall_s if wall_s > 0 else float("inf")},
+            a["motor_energy"][sel] if len(a["motor_energy"]) else None,
         )
 
 

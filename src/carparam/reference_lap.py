@@ -115,18 +115,32 @@ def _brake_pressure_max_pa(car, options: DriverOptions) -> float:
     return float(bar) * 1e5
 
 
-def _deployment_parameters(deployed) -> dict:
-    """The model's motor energy on its lap (none without a motor)."""
+def _deployment_parameters(deployed, driven=None) -> dict:
+    """The motor energy on the model's lap and, where the mapping names the FMU's counter, on the driven one."""
     if deployed is None:
         return {}
     P = ParameterValue
     src = "simplified model (QSS lap of the workbook, the motor's deployment rule and energy budget)"
-    return {
+    out = {
         "model_motor_energy_used": P(deployed.energy_used_j, "J", "model: motor energy used on the lap", src),
         "model_motor_energy_spent_at": P(
             deployed.spent_at_m, "m", "model: distance where the motor's budget runs out (None: it lasts the lap)", src
         ),
     }
+    energy = None if driven is None else driven.motor_energy_j
+    if energy is not None and len(energy):
+        src_r = "vehicle-dynamics FMU driven along the model's lap ([signals] motor_energy_used)"
+        spent = np.nonzero(energy >= deployed.energy_max_j)[0]
+        out["reference_motor_energy_used"] = P(
+            float(energy[-1]), "J", "full vehicle: motor energy used on the lap", src_r
+        )
+        out["reference_motor_energy_spent_at"] = P(
+            float(driven.s_m[spent[0]]) if spent.size else None,
+            "m",
+            "full vehicle: distance where the motor's budget runs out (None: it lasts the lap)",
+            src_r,
+        )
+    return out
 
 
 def _publish_failure(track, lap, exc: Exception, deployed=None) -> StageResult:
@@ -193,7 +207,7 @@ def _publish(track, lap, driven, options: DriverOptions, deployed=None) -> Stage
         ),
         "driver_retries": P(driven.retries, "1", "segments the driver retried from a saved state", src_r),
         "steer_ratio": P(driven.steer_ratio, "1", "road-wheel steer per steering-wheel angle (measured)", src_r),
-        **_deployment_parameters(deployed),
+        **_deployment_parameters(deployed, driven),
     }
     tables = {
         "lap_traces": Table(

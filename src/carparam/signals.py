@@ -331,6 +331,13 @@ VEHICLE_DYNAMICS: tuple[Signal, ...] = (
             ("alpha_fr", "rad", "fr tyre slip angle"),
         )
     ],
+    Signal(
+        "motor_energy_used",
+        "N.m",
+        "a hybrid motor's energy used since t = 0 (its budget's counter; N m = J)",
+        required=False,
+        note="a hybrid's reference lap",
+    ),
 )
 
 #: experiment name in car.toml -> its signals (``[inputs]`` entries first for the suspension sweeps)
