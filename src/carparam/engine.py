@@ -489,6 +489,31 @@ def motor_parameters(vehicle, source: str) -> dict:
     }
 
 
+def closed_throttle_wheel_torque(vehicle, env: WheelTorqueEnvelope) -> np.ndarray | None:
+    """The engine's drag at closed throttle at the driven wheels, at each envelope point [N m] (< 0: drag).
+
+    ``eta N_g T_e(w N_g, 0)`` with ``N_g`` the overall ratio of the envelope's gear at that point,
+    ``T_e(., 0)`` the XML engine map's throttle-0 column (``engine.throttle`` must start at 0;
+    None otherwise) and ``eta`` the drivetrain efficiency, as the wheel-torque curve carries it.
+    """
+    thr = np.atleast_1d(np.asarray(vehicle["engine.throttle"], dtype=float))
+    if thr[0] != 0.0:
+        return None
+    t0 = np.asarray(vehicle["engine.torque"], dtype=float)[:, 0]
+    ratios = (
+        np.asarray(vehicle["drivetrain.gear_ratios"], dtype=float)
+        * float(vehicle["drivetrain.final_drive"])
+        * float(vehicle["drivetrain.primary_ratio"])
+    )
+    n = ratios[np.asarray(env.gear, dtype=int) - 1]
+    engine_speed = np.asarray(env.wheel_speed, dtype=float) * n  # [rad/s]
+    return (
+        float(vehicle["drivetrain.efficiency"])
+        * n
+        * np.interp(engine_speed, np.asarray(vehicle["engine.speed"], dtype=float), t0)
+    )
+
+
 class EngineStage(Stage):
     """Full-throttle wheel-torque envelope with exact shift points, from the XML's engine map."""
 
@@ -545,10 +570,20 @@ class EngineStage(Stage):
                     env.wheel_torque.tolist(), "N.m", "maximum driven-axle wheel torque (ideal shifts)"
                 ),
                 "gear": curve(env.gear.astype(float).tolist(), "1", "gear in use at each envelope point"),
+                **self._drag_curve(v, env, curve),
             },
             metrics={"n_shifts": int(env.shift_engine_speed.size)},
             detail=env,
         )
+
+    @staticmethod
+    def _drag_curve(vehicle, env, curve) -> dict:
+        """A hybrid's closed-throttle drag curve: it sets the motor's share of a part-load drive."""
+        drag = closed_throttle_wheel_torque(vehicle, env) if motor_parameters(vehicle, "") else None
+        if drag is None:
+            return {}
+        text = "engine drag at closed throttle at the driven wheels (envelope gear; the motor's part-load share)"
+        return {"closed_throttle_wheel_torque": curve(drag.tolist(), "N.m", text)}
 
     def figures(self, result: StageResult, folder) -> list:
         from pathlib import Path

@@ -279,3 +279,38 @@ def test_the_engine_stage_publishes_the_hybrids_motor_and_budget():
         "motor_speed_max": (100.0, "m/s"),
     }
     assert motor_parameters(read_vehicle(F3 / "vehicle.xml", F3 / "mappings" / "vehicle.toml"), "vehicle XML") == {}
+
+
+def test_part_load_throttle_carries_the_engines_closed_throttle_drag(cars):
+    # engine torque linear in throttle from T_0 = -100 N m (drag) to full load; the motor at thr T_m:
+    # a drive of u T_c needs thr = (u T_c - T_0) / (T_c - T_0): u = 0.5 on the flat 1800 N m + motor curve
+    from carparam.laptime.deployment import part_load_throttle
+
+    _, hybrid = cars
+    p = hybrid.params
+    w = np.array([50.0, 200.0, 200.0, 200.0, 200.0])
+    u = np.array([0.5, 0.5, 1.0, 0.0, 0.25])
+    drag = dataclasses.replace(p.motor, drag_wheel_speed_rad_s=(0.0, 1000.0), drag_wheel_torque_nm=(-100.0, -100.0))
+    with_drag = DoubleTrackModel(dataclasses.replace(p, motor=drag), hybrid.options)
+    t_c = np.interp(w, p.traction_wheel_speed_rad_s, p.traction_wheel_torque_nm)
+    np.testing.assert_allclose(t_c, 1800.0 + MOTOR.torque_nm(w, w * p.rolling_radius_rear_m), rtol=1e-4)  # linear
+    expect = np.where(u > 0, (u * t_c + 100.0) / (t_c + 100.0), 0.0)
+    np.testing.assert_allclose(part_load_throttle(with_drag, u, w), expect, rtol=1e-12)
+    assert part_load_throttle(with_drag, u, w)[2] == 1.0 and part_load_throttle(with_drag, u, w)[3] == 0.0
+    np.testing.assert_array_equal(part_load_throttle(hybrid, u, w), u)  # no drag curve: the usage itself
+
+
+def test_the_engine_stage_publishes_the_closed_throttle_drag_of_the_map():
+    # the reference map's throttle-0 column through the envelope's gear: eta N_g T_e(w N_g, 0)
+    from carparam.engine import closed_throttle_wheel_torque, envelope_from_vehicle
+
+    v = read_vehicle(F3 / "vehicle.xml", F3 / "mappings" / "vehicle.toml")
+    env = envelope_from_vehicle(v)
+    drag = closed_throttle_wheel_torque(v, env)
+    assert drag is not None and np.all(drag < 0)
+    i = len(env.wheel_speed) // 2
+    g = int(env.gear[i])
+    n = v["drivetrain.gear_ratios"][g - 1] * v["drivetrain.final_drive"] * v["drivetrain.primary_ratio"]
+    rpm = env.wheel_speed[i] * n * 60.0 / (2.0 * math.pi)
+    t0 = np.interp(rpm, np.asarray(v["engine.speed"]) * 60.0 / (2.0 * math.pi), np.asarray(v["engine.torque"])[:, 0])
+    assert drag[i] == pytest.approx(v["drivetrain.efficiency"] * n * t0, rel=1e-12)

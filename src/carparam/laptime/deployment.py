@@ -12,10 +12,10 @@ On the model's lap:
   with the motor's torque ``min(T_max, P_max / w)`` (inside the window) taken off its traction curve
   (:func:`engine_only_model`).
 * Energy of the segment from point ``i`` to ``i+1`` (:func:`motor_segment_energy_j`):
-  ``dE_i = u_i T_m(w_i) w_i dt_i`` with ``u_i`` the drive force over the traction curve's force at
-  the lap's ``(v, ax, ay)`` (the model's ``power_usage``: 1 at full throttle, below it at part
-  throttle and where the traction control holds the slip), ``w_i = v_i (1 + kappa_i) / R_e`` and
-  ``dt_i`` the segment's time.
+  ``dE_i = thr_i T_m(w_i) w_i dt_i`` with ``thr_i`` the throttle of the drive the lap needs there
+  (:func:`part_load_throttle`: from ``u_i``, the drive force over the traction curve's force at the
+  lap's ``(v, ax, ay)``, the model's ``power_usage``, and the engine's closed-throttle drag),
+  ``w_i = v_i (1 + kappa_i) / R_e`` and ``dt_i`` the segment's time.
 * The lap (:func:`deploy_lap`): the QSS lap with the motor everywhere; where its energy from the
   start line stays within the budget that is the lap. Else the motor is switched off from the first
   point ``k`` where the energy used before it reaches ``E_max`` (``sum_{j<k} dE_j >= E_max``, the
@@ -43,6 +43,7 @@ __all__ = [
     "DeployedLap",
     "engine_only_model",
     "motor_segment_energy_j",
+    "part_load_throttle",
     "motor_energy_on_lap",
     "deploy_lap",
     "budgeted_lap",
@@ -106,7 +107,26 @@ def motor_segment_energy_j(model: DoubleTrackModel, lap: LapResult) -> np.ndarra
     u = np.clip(np.nan_to_num(st.power_usage), 0.0, 1.0)
     w = v * (1.0 + np.asarray(st.drive_slip_ratio, float)) / p.rolling_radius_rear_m
     dt = np.diff(np.append(lap.time_s, lap.lap_time_s))
-    return u * p.motor.torque_nm(w, v) * w * dt
+    return part_load_throttle(model, u, w) * p.motor.torque_nm(w, v) * w * dt
+
+
+def part_load_throttle(model: DoubleTrackModel, usage, wheel_speed_rad_s) -> np.ndarray:
+    """The driver's throttle for a drive of ``usage`` x the traction curve's torque at ``wheel_speed_rad_s`` [-].
+
+    The engine's torque is linear in throttle from its closed-throttle drag ``T_0(w)`` (< 0) to full
+    load, the motor's ``thr T_m(w)``: a drive ``u T_c(w)`` (``T_c`` the traction curve, engine and motor
+    at full load) needs ``thr = (u T_c - T_0) / (T_c - T_0)``; 0 where the car does not drive. Without
+    the drag curve (``T_0 = 0``) that is ``u``.
+    """
+    p = model.params
+    assert p.motor is not None
+    u = np.asarray(usage, dtype=float)
+    w = np.asarray(wheel_speed_rad_s, dtype=float)
+    t_c = np.interp(w, p.traction_wheel_speed_rad_s, p.traction_wheel_torque_nm)
+    t_0 = np.minimum(p.motor.drag_torque_nm(w), 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        thr = np.where(t_c - t_0 > 0, (u * t_c - t_0) / (t_c - t_0), u)
+    return np.where(u > 0, np.clip(thr, 0.0, 1.0), 0.0)
 
 
 def motor_energy_on_lap(model: DoubleTrackModel, lap: LapResult) -> tuple[float, float | None]:

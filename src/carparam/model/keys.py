@@ -140,6 +140,17 @@ def _powertrain() -> list[ModelKey]:
             ModelKey("engine", "motor_speed_min", ("m/s",), _ENGINE + ": hybrid.motor_speed_min", required=False),
             ModelKey("engine", "motor_speed_max", ("m/s",), _ENGINE + ": hybrid.motor_speed_max", required=False),
             ModelKey(
+                "engine", "wheel_speed", ("rad/s",), _ENGINE + ": traction envelope", required=False, kind="curve"
+            ),
+            ModelKey(
+                "engine",
+                "closed_throttle_wheel_torque",
+                ("N.m",),
+                _ENGINE + ": engine map at throttle 0 (a hybrid's)",
+                required=False,
+                kind="curve",
+            ),
+            ModelKey(
                 "acceleration",
                 "shift_loss_time",
                 ("s",),

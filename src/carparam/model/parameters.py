@@ -363,6 +363,10 @@ class HybridMotor:
         Energy budget per lap, counted at the wheels (``integral T_m w dt``) [J].
     speed_min_m_s, speed_max_m_s : float
         Deployment window of vehicle speed [m/s].
+    drag_wheel_speed_rad_s, drag_wheel_torque_nm : tuple of float
+        The engine's closed-throttle drag at the driven wheels over wheel speed [rad/s], [N m] (< 0),
+        the engine stage's ``closed_throttle_wheel_torque``; empty where the workbook has none (a
+        part-load drive then splits in proportion to the full-load torques).
     """
 
     max_torque_nm: float
@@ -370,6 +374,15 @@ class HybridMotor:
     energy_max_j: float
     speed_min_m_s: float
     speed_max_m_s: float
+    drag_wheel_speed_rad_s: tuple = ()
+    drag_wheel_torque_nm: tuple = ()
+
+    def drag_torque_nm(self, wheel_speed_rad_s):
+        """The engine's closed-throttle wheel torque at ``wheel_speed_rad_s`` [N m] (0 without the curve)."""
+        w = np.asarray(wheel_speed_rad_s, dtype=float)
+        if not self.drag_wheel_speed_rad_s:
+            return np.zeros_like(w)
+        return np.interp(w, self.drag_wheel_speed_rad_s, self.drag_wheel_torque_nm)
 
     def torque_nm(self, wheel_speed_rad_s, vehicle_speed_m_s):
         """Full-throttle motor torque at the driven wheels [N m] (0 outside the speed window)."""
@@ -396,7 +409,18 @@ def _hybrid_motor(vals: dict, problems: list) -> HybridMotor | None:
     if bad:
         problems.append(f"stages.engine: {'; '.join(bad)}; expected a motor with a budget >= 0 J and a window")
         return None
-    return HybridMotor(t, p, e, lo, hi)
+    drag: tuple = ((), ())
+    if ("engine", "closed_throttle_wheel_torque") in vals:
+        w = tuple(float(x) for x in vals.get(("engine", "wheel_speed"), ()))
+        d = tuple(float(x) for x in vals[("engine", "closed_throttle_wheel_torque")])
+        if len(w) != len(d) or len(w) < 2 or np.any(np.diff(w) < 0) or not np.all(np.isfinite(d)):
+            problems.append(
+                f"stages.engine: closed_throttle_wheel_torque has {len(d)} values over {len(w)} wheel speeds; "
+                "expected one finite torque per non-decreasing wheel speed"
+            )
+            return None
+        drag = (w, d)
+    return HybridMotor(t, p, e, lo, hi, *drag)
 
 
 def _key_group(vals: dict, stage: str, keys, problems: list, what: str) -> tuple[float, ...] | None:
