@@ -322,7 +322,7 @@ PARAMETERS: dict[str, Parameter] = {
             low=0.0,
             high=1e9,
             required=False,
-            description="electric motor energy budget per run / lap, counted at the wheels [J] (required with a motor)",
+            description="electric motor energy budget per lap, counted at the wheels [J] (required with a motor)",
         ),
         Parameter(
             "hybrid.motor_speed_min",

@@ -169,10 +169,10 @@ REPO = Path(__file__).resolve().parents[2]
 F3 = REPO / "data" / "cars" / "f3-ref"
 
 
-def test_a_motor_without_its_budget_is_one_clear_error():
+def test_a_motor_without_its_budget_is_one_clear_error(tmp_path):
     motor = {"hybrid.motor_max_torque": 800.0, "hybrid.motor_max_power": 120e3}
     with pytest.raises(VehicleParameterError) as exc:
-        read_vehicle(F3 / "vehicle.xml", F3 / "mappings" / "vehicle.toml", motor)
+        read_vehicle(_without_deployment_rule(tmp_path), F3 / "mappings" / "vehicle.toml", motor)
     text = str(exc.value)
     assert "hybrid.motor_energy_max missing: the car has a motor (hybrid.motor_max_torque = 800 N.m" in text
     assert "hybrid.motor_speed_min missing" in text and "hybrid.motor_speed_max missing" in text
@@ -193,8 +193,21 @@ def test_a_negative_budget_or_an_empty_window_is_refused():
     assert "hybrid.motor_speed_min = 50 m/s, hybrid.motor_speed_max = 20 m/s; expected min < max" in text
 
 
-def test_no_motor_needs_no_budget():
+def _without_deployment_rule(tmp_path) -> Path:
+    """f3-ref's vehicle XML without the motor's budget and window elements."""
+    text = (F3 / "vehicle.xml").read_text()
+    for tag in ("motor_energy_max", "motor_speed_min", "motor_speed_max"):
+        start = text.index(f"<{tag} ")
+        text = text[:start] + text[text.index(f"</{tag}>", start) + len(f"</{tag}>") :]
+    (tmp_path / "vehicle.xml").write_text(text)
+    return tmp_path / "vehicle.xml"
+
+
+def test_no_motor_needs_no_budget(tmp_path):
+    # f3-ref writes a rule for the motor it does not have; without the elements it reads as well
     v = read_vehicle(F3 / "vehicle.xml", F3 / "mappings" / "vehicle.toml")
+    assert v["hybrid.motor_energy_max"] == 0.0 and v["hybrid.motor_speed_max"] == pytest.approx(100.0)
+    v = read_vehicle(_without_deployment_rule(tmp_path), F3 / "mappings" / "vehicle.toml")
     assert v.get("hybrid.motor_energy_max") is None and v["hybrid.motor_max_power"] == 0.0
 
 

@@ -257,6 +257,8 @@ _ALT_UNITS = {
     "rad/s": "rad/s",
     "N.m": "kN.m",
     "W": "kW",
+    "J": "kJ",
+    "m/s": "km/h",
     "s": "ms",
     "1": "1",
 }
@@ -271,8 +273,7 @@ def _write_alternative(ref, tmp_path: Path) -> tuple[Path, Path]:
     (tmp_path / "tyres").mkdir()
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<setup>", '  <meta team="test"/>', "  <parameters>"]
     mapping = ['ignore = ["meta"]             # carparam reads nothing from <meta>', "[parameters]"]
-    # the mapping's optional entries whose elements the XML leaves out (a motor's budget) stay out
-    for k, name in enumerate(n for n in ref.mapping.entries if n in ref.values):
+    for k, name in enumerate(n for n in ref.mapping.entries):
         p = PARAMETERS[name]
         value = ref[name]
         key = name.replace(".", "__")

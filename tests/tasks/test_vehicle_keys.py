@@ -81,8 +81,12 @@ def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
     _edit(
         car_copy / "vehicle.xml",
         '<motor_max_power unit="kW">0</motor_max_power>',
-        '<motor_max_power unit="kW">50</motor_max_power>\n    <motor_energy_max unit="MJ">2</motor_energy_max>'
-        '\n    <motor_speed_min unit="km/h">0</motor_speed_min>\n    <motor_speed_max unit="km/h">300</motor_speed_max>',
+        '<motor_max_power unit="kW">50</motor_max_power>',
+    )
+    _edit(
+        car_copy / "vehicle.xml",
+        '<motor_energy_max unit="MJ">0</motor_energy_max>',
+        '<motor_energy_max unit="MJ">2</motor_energy_max>',
     )
     _edit(
         car_copy / "vehicle.xml",
@@ -91,7 +95,7 @@ def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
     )
     v = CarInputs.from_folder(car_copy).vehicle
     assert v["hybrid.motor_max_power"] == 50e3 and v["hybrid.motor_energy_max"] == 2e6
-    assert v["hybrid.motor_speed_max"] == pytest.approx(300 / 3.6)
+    assert v["hybrid.motor_speed_max"] == pytest.approx(100.0)
     assert _changed(before, _keys(car_copy)) == {"engine", "acceleration", "consistency", "reference_lap"}
 
 
