@@ -26,7 +26,7 @@ from carparam.sources import make_resolver
 from carparam.static import STATIC_SIGNALS, compute_static_parameters
 from carparam.tyre import read_tir
 from carparam.units import to_si
-from carparam.vehicle import PARAMETERS
+from carparam.vehicle import HYBRID_DEPLOYMENT, PARAMETERS
 
 REPO = Path(__file__).resolve().parents[2]
 REF = REPO / "data" / "cars" / "f3-ref"
@@ -210,6 +210,8 @@ def test_every_vehicle_parameter_reads_as_the_reference_cars(own, ref):
         a, b = own["vehicle"].get(name), ref["vehicle"].get(name)
         if name == "powertrain.method":  # not in racecar.xml; the reference says "engine", the default
             assert a is None and b == "engine"
+        elif name in HYBRID_DEPLOYMENT:  # racecar.xml has no motor and no rule; the reference writes one (unused)
+            assert a is None and b is not None, name
         elif p.kind == "text":
             assert a == b, name
         else:
