@@ -18,7 +18,8 @@ Matching is by words, then by meaning: names and descriptions are split into low
 (``wheelFL.r_0[3]`` -> ``wheel fl position z``: Modelica's ``r_0[i]`` / ``r_CM[i]`` are a position's
 x, y, z, ``I[i,i]`` an inertia, a capital ``F``/``R`` ending a word a side; a few synonyms such as
 ``cg`` -> ``cog``), scored by shared tokens and name similarity, and filtered by unit dimension (a
-variable in ``mm`` is never suggested for a mass), by words that make another quantity (a
+variable in ``mm`` is never suggested for a mass; torque and energy, one dimension, by their units:
+an ``N.m`` value is no energy budget), by words that make another quantity (a
 ``loaded`` radius, a shift's ``open`` time), by the part of the car (nothing under ``Driver`` is
 an axle's) and, for XML values, by the parameter's physical range and kind (number, list, table,
 text) and place (a driver's or ballast's CoG inside the wheelbase and above the floor).
@@ -248,6 +249,15 @@ def _score(target_name: str, target_text: str, name: str, text: str) -> float:
     return score
 
 
+#: the energy units of carparam's "torque or energy" dimension: an energy is no torque, and back
+_ENERGY_UNITS = frozenset({"J", "kJ", "MJ"})
+
+
+def _same_quantity(unit: str, p_unit: str) -> bool:
+    """Torque and energy share a dimension (N m = J); a value in one is never a parameter in the other."""
+    return (unit in _ENERGY_UNITS) == (p_unit in _ENERGY_UNITS)
+
+
 def _unit_dimension(unit: str | None) -> str | None:
     try:
         return dimension(unit) if unit else None
@@ -354,7 +364,7 @@ def _plausible(p, v: XmlValue) -> tuple[bool, str]:
     if p.kind == "scalar" and n != 1 or p.kind == "list" and (n < 2 or v.rows != 1) or p.kind == "table" and v.rows < 2:
         return False, ""
     if v.unit is not None:
-        if _unit_dimension(v.unit) != _unit_dimension(p.unit):
+        if _unit_dimension(v.unit) != _unit_dimension(p.unit) or not _same_quantity(v.unit, p.unit):
             return False, ""
         si = [to_si(x, v.unit) for x in v.numbers]
         if any(not (p.low <= x <= p.high) for x in si):
@@ -363,7 +373,7 @@ def _plausible(p, v: XmlValue) -> tuple[bool, str]:
     # no unit in the XML: some unit of the parameter's dimension must put it in range; when all such
     # units are one and the same (a gear ratio of 2.92 is no percentage), that one is the suggestion
     dim = _unit_dimension(p.unit)
-    units = UNITS[dim][1] if dim in UNITS else (p.unit,)
+    units = [u for u in (UNITS[dim][1] if dim in UNITS else (p.unit,)) if _same_quantity(u, p.unit)]
     fits = [u for u in units if all(p.low <= to_si(x, u) <= p.high for x in v.numbers)]
     if fits and len({to_si(1.0, u) for u in fits}) == 1:
         return True, p.unit if p.unit in fits else fits[0]

@@ -19,7 +19,7 @@ import pytest
 
 from carparam.scaffold import FmuVariable, suggest_fmu_variables, suggest_xml_paths
 from carparam.signals import EXPERIMENT_SIGNALS
-from carparam.vehicle import PARAMETERS, _split_attr, read_vehicle
+from carparam.vehicle import HYBRID_DEPLOYMENT, PARAMETERS, _split_attr, read_vehicle
 from carparam.xmlsafe import parse_xml
 
 REPO = Path(__file__).resolve().parents[2]
@@ -61,7 +61,9 @@ def ref():
 def test_truth_mapping_reads_the_reference_values(ref, layout):
     v = read_vehicle(OWN / layout / "racecar.xml", OWN / layout / "truth.toml")
     for name, want in ref.values.items():
-        if isinstance(want, str):
+        if name in HYBRID_DEPLOYMENT:  # the layouts have no motor and no rule; the reference writes one (unused)
+            assert name not in v.values, name
+        elif isinstance(want, str):
             assert v[name] == want, name
         else:
             np.testing.assert_allclose(v[name], want, rtol=1e-12, atol=1e-15, err_msg=name)
