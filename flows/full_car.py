@@ -52,12 +52,22 @@ from carparam.cluster import check_dask_scheduler  # noqa: E402
 from carparam.commit import check_writable  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
+from carparam.reference_lap import check_track_file, with_track  # noqa: E402
 from carparam.registry import STAGES, plan_stages  # noqa: E402
 from carparam.results import StageResult  # noqa: E402
 from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
 from carparam.traction import traction_curve  # noqa: E402
-from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
+from flows.parameters import (  # noqa: E402
+    CarFolder,
+    Concurrent,
+    DaskAddress,
+    Jobs,
+    OutputRoot,
+    StageNames,
+    TrackFile,
+    resolve_project_path,
+)
 from flows.terminal import report_error, setup_terminal_logging  # noqa: E402
 from tasks.publish import write_outputs_task  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
@@ -100,6 +110,7 @@ def full_car(
     dask_address: DaskAddress = None,
     stages: StageNames = None,
     concurrent: Concurrent = True,
+    track: TrackFile = None,
 ) -> dict:
     """Derive every parameter of the simple lap-time model for one car.
 
@@ -119,6 +130,10 @@ def full_car(
         history for ``carparam diff``): the full set of the last full run stays as it is.
     concurrent : bool
         Submit independent stages concurrently (Prefect's thread pool) instead of one after another.
+    track : str, optional
+        Track CSV of the driven lap (``reference_lap``) instead of car.toml's
+        ``[options.reference_lap] track``; relative to the project root unless absolute. Read before
+        any stage runs.
     """
     car, out = resolve_project_path(car), resolve_project_path(out)
     check_writable(out)  # a read-only --out: one message at the start, not after the whole computation
@@ -131,6 +146,8 @@ def full_car(
         checked = check_car(car, STAGES, plan_stages)
         checked.raise_if_problems()
     inputs = CarInputs.from_folder(car)
+    if track:
+        inputs = with_track(inputs, resolve_project_path(track))
     out_dir = str((Path(out) / inputs.id).resolve())
     check_writable(out_dir)
     to_run, skipped = plan_stages(inputs, STAGES, stages)
@@ -286,6 +303,12 @@ def main(argv=None) -> int:
         help="run only this stage (and what it needs); repeatable; outputs go to <out>/<car>/selected_stages, "
         "the full set stays",
     )
+    ap.add_argument(
+        "--track",
+        default=None,
+        help="track CSV the full vehicle drives the model's lap on (stage reference_lap), instead of the one "
+        "car.toml names (default: car.toml's; none: no driven lap)",
+    )
     ap.add_argument("--sequential", action="store_true", help="run the stages one after another")
     ap.add_argument("--debug", action="store_true", help="tracebacks and Prefect's own log lines on the terminal")
     args = ap.parse_args(argv)
@@ -295,6 +318,7 @@ def main(argv=None) -> int:
         check_writable(Path(args.out).resolve())  # before the flow (and a temporary server) starts
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback
             check_dask_scheduler(args.dask_address)
+        track = None if args.track is None else str(check_track_file(args.track))  # relative to the shell's folder
         server, url = _server()
         # command-line paths are relative to the shell's folder
         with temporary_settings(updates={PREFECT_API_URL: url, PREFECT_UI_API_URL: url}):
@@ -306,6 +330,7 @@ def main(argv=None) -> int:
                     dask_address=args.dask_address,
                     stages=args.stages,
                     concurrent=not args.sequential,
+                    track=track,
                 )
             finally:
                 _flush_to_server()  # while the server is up: its logs and events are sent before it stops

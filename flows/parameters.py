@@ -28,6 +28,7 @@ __all__ = [
     "DaskAddress",
     "StageNames",
     "Concurrent",
+    "TrackFile",
     "resolve_project_path",
     "check_descriptions",
 ]
@@ -84,6 +85,14 @@ StageNames = Annotated[
     Field(
         description='Run only these stages (and the stages they need), e.g. ["tyre"]; empty = every stage the car '
         "has the experiments for."
+    ),
+]
+TrackFile = Annotated[
+    str | None,
+    Field(
+        description="Track CSV the full vehicle drives the model's lap on (the reference_lap stage), instead of "
+        "the track car.toml names; empty = car.toml's, or no driven lap if it names none. A relative path is "
+        "relative to the project root."
     ),
 ]
 Concurrent = Annotated[

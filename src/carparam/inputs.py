@@ -124,6 +124,9 @@ class CarInputs:
         :func:`carparam.stage.stage_car`); None: every record.
     reader : str
         Who reads (``stage braking``), named when :meth:`record` refuses an undeclared record.
+    given_roots : tuple of pathlib.Path
+        Folders of files the user named for this run on the command line (``--track``): input paths
+        may lie there besides the car's ``[car] allowed_roots``.
     """
 
     id: str
@@ -140,6 +143,7 @@ class CarInputs:
     vehicle_overrides: dict = field(default_factory=dict)
     readable: tuple[str, ...] | None = None
     reader: str = ""
+    given_roots: tuple[Path, ...] = ()
 
     @classmethod
     def from_folder(cls, folder: str | os.PathLike, *, experiments=None) -> CarInputs:

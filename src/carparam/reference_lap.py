@@ -4,7 +4,7 @@
     target) and the full vehicle's driven lap, both on the model's distance grid
 
 Runs when car.toml names a track (``[options.reference_lap] track = "..."``, relative to the car
-folder, inside its allowed roots). The target is the QSS lap (:func:`carparam.laptime.qss.simulate_lap`)
+folder, inside its allowed roots) or the run is given one (``--track FILE``, :func:`with_track`). The target is the QSS lap (:func:`carparam.laptime.qss.simulate_lap`)
 of the simplified model the consistency stage uses (:func:`carparam.consistency_stage.model_from_upstream`,
 ``[options.consistency]``; its driven tyres held to the traction control's slip cap, as for the
 standing start) on the track's centre line; the driver (:mod:`carparam.driven_lap`) takes
@@ -24,7 +24,7 @@ from carparam.errors import InputFileError
 from carparam.results import ParameterValue, StageResult, Table
 from carparam.stage import OptionExamples, Stage, StageInputs
 
-__all__ = ["ReferenceLapStage", "STAGE", "track_path", "LAP_TRACES_UNITS"]
+__all__ = ["ReferenceLapStage", "STAGE", "track_path", "with_track", "check_track_file", "LAP_TRACES_UNITS"]
 
 #: Columns of the ``lap_traces`` table (one row per point of the model's lap grid) and their units.
 LAP_TRACES_UNITS = {
@@ -47,6 +47,9 @@ _ENVELOPE = {"n_speeds": 20, "n_directions": 36}  # the lap-time flow's grid
 def track_path(car) -> Path:
     """The track file of ``[options.reference_lap] track`` (relative to the car folder, inside its allowed roots).
 
+    A track given on the command line (:func:`with_track`) is an absolute path in a folder of the
+    car's ``given_roots``.
+
     Raises
     ------
     InputFileError
@@ -57,11 +60,45 @@ def track_path(car) -> Path:
     rel = car.stage_options("reference_lap").get("track")
     if not rel:
         raise InputFileError("[options.reference_lap] track missing; expected a track CSV path", car.car_toml)
-    roots = load_car(car.folder).allowed_roots
+    roots = (*load_car(car.folder).allowed_roots, *getattr(car, "given_roots", ()))
     p = resolve_inside(rel, Path(car.folder), roots, what="[options.reference_lap] track", file=car.car_toml)
     if not p.is_file():
         raise InputFileError(f"[options.reference_lap] track = {rel!r}: no such file {p}", car.car_toml)
     return p
+
+
+def check_track_file(path) -> Path:
+    """``--track FILE`` read as the stage will read it, before any stage runs (its absolute path).
+
+    Raises
+    ------
+    InputFileError
+        No such file, or the file's first problem (:func:`carparam.laptime.track.read_track`: row,
+        column, value, expectation).
+    """
+    from carparam.laptime.track import read_track
+
+    p = Path(path).expanduser().resolve()
+    if not p.is_file():
+        raise InputFileError(f"--track {str(path)!r}: no such file {p}; expected a track CSV", p)
+    read_track(p)
+    return p
+
+
+def with_track(car, path):
+    """``car`` (:class:`~carparam.inputs.CarInputs`) with its driven lap on the track file ``path``.
+
+    The track replaces any ``[options.reference_lap] track`` of car.toml (the other driver options
+    stay), so the stage runs on a car that names none; its folder is allowed as an input root for
+    this run. The file is read first (:func:`check_track_file`): a bad track stops the run before
+    any stage.
+    """
+    from dataclasses import replace
+
+    p = check_track_file(path)
+    options = dict(car.options)
+    options["reference_lap"] = {**_options_table(car), "track": str(p)}
+    return replace(car, options=options, given_roots=(*car.given_roots, p.parent))
 
 
 def _options_table(car) -> dict:
@@ -224,7 +261,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
         if reason is None and not _options_table(car).get("track"):
             reason = (
                 f"the car names no track ([options.reference_lap] track in {car.car_toml.name}); "
-                "the reference_lap stage drives the full vehicle on one"
+                "the reference_lap stage drives the full vehicle on one (or give one: --track FILE)"
             )
         return reason
 

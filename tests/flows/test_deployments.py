@@ -169,7 +169,7 @@ def test_deployments_are_served_with_schedule_and_trigger(served):
     assert automations[0].actions[0].deployment_id == on_change.id
     assert deps["full-car/full-car"].parameters["out"] == str(out)
     props = deps["full-car/full-car"].parameter_openapi_schema["properties"]
-    assert set(props) == {"car", "out", "n_jobs", "dask_address", "stages", "concurrent"}
+    assert set(props) == {"car", "out", "n_jobs", "dask_address", "stages", "concurrent", "track"}
     assert all(len(p.get("description") or "") > 20 for p in props.values()), props
 
 

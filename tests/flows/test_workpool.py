@@ -175,7 +175,7 @@ def pool(prefect_server, reference_car_built, tmp_path_factory):
 def test_every_parameter_is_described_in_the_deployment_schema(pool):
     dep = _api(lambda c: c.read_deployment(pool["deps"]["full-car/full-car"].id))
     props = dep.parameter_openapi_schema["properties"]
-    assert set(props) == {"car", "out", "n_jobs", "dask_address", "stages", "concurrent"}
+    assert set(props) == {"car", "out", "n_jobs", "dask_address", "stages", "concurrent", "track"}
     for name, p in props.items():
         assert len(p.get("description") or "") > 20, (name, p)
     assert "relative to the project root" in props["car"]["description"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 
@@ -90,3 +91,55 @@ def test_a_lap_the_full_vehicle_cannot_drive_is_the_checks_result(tmp_path):
     entry = out.parameter_table()["lap_time_rel_error"]
     assert entry["value"] is None and "2650.0 m" in entry["description"]
     assert out.parameter_table()["max_rel_error_braking"]["value"] == 0.01  # the manoeuvres' metrics stay
+
+
+def test_a_track_given_for_the_run_turns_the_driven_lap_on(car_copy, tmp_path):
+    """``--track FILE`` (:func:`with_track`): a car naming no track drives one from outside its folder."""
+    import shutil
+
+    from carparam.reference_lap import with_track
+    from flows.full_car import plan_stages
+
+    car = _edit(car_copy, NAMED, COMMENTED)
+    elsewhere = tmp_path / "circuits"
+    elsewhere.mkdir()
+    given = Path(shutil.copy(car_copy / "tracks" / "carparam_park.csv", elsewhere / "my_circuit.csv"))
+    driven = with_track(car, given)
+    assert STAGE.skip_reason(driven) is None
+    assert track_path(driven) == elsewhere / "my_circuit.csv"
+    run, skipped = plan_stages(driven)
+    assert "reference_lap" in [s.name for s in run] and "reference_lap" not in skipped
+    # the track's content is in the stage's key, and the car's other driver options stay
+    import hashlib
+
+    assert STAGE.key_values(driven)["track_sha256"] == hashlib.sha256(given.read_bytes()).hexdigest()
+    assert STAGE.key_values(car)["track_sha256"] is None
+    with_laps = _edit(car_copy, COMMENTED, "laps = 2")
+    assert STAGE.options(with_track(with_laps, given)).laps == 2
+    # the car folder's own roots still bound what car.toml names
+    outside = _edit(car_copy, "laps = 2", f"track = {str(given)!r}")
+    with pytest.raises(InputFileError, match=r"outside the car folder and its allowed roots"):
+        track_path(outside)
+
+
+def test_a_track_given_for_the_run_that_is_not_there_or_not_a_track(car_copy, tmp_path):
+    from carparam.reference_lap import with_track
+
+    car = CarInputs.from_folder(car_copy)
+    with pytest.raises(
+        InputFileError, match=r"nowhere\.csv: --track '.*nowhere\.csv': no such file .*expected a track CSV"
+    ):
+        with_track(car, tmp_path / "nowhere.csv")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x_m,y_m\n0,0\n1,0\n")
+    with pytest.raises(InputFileError, match=r"bad\.csv"):
+        with_track(car, bad)
+
+
+def test_the_command_refuses_a_bad_track_before_the_run_starts(tmp_path, capsys):
+    from flows.full_car import main
+
+    assert main(["--car", "data/cars/f3-ref", "--out", str(tmp_path / "out"), "--track", str(tmp_path / "no.csv")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("carparam: error: ") and "--track" in err[0] and "no such file" in err[0]
+    assert not (tmp_path / "out").exists()
