@@ -107,6 +107,24 @@ def test_track_errors_come_before_any_model_work(tmp_path):
         run_laptime(folder, bad, FAST)
 
 
+def test_a_racing_line_on_a_track_file_without_widths_is_refused_first(tmp_path):
+    """A distance/curvature file has no widths: a line option names the file and the missing columns
+    before the workbook is read (the folder's empty parameters.json would fail otherwise)."""
+    curv = tmp_path / "curvature_only.csv"
+    s = np.linspace(0.0, 2 * np.pi * 80.0, 101)
+    curv.write_text("s_m,kappa_1pm\n" + "\n".join(f"{x:.6f},{1 / 80.0:.9f}" for x in s) + "\n")
+    folder = tmp_path / "car"
+    folder.mkdir()
+    (folder / "parameters.json").write_text("{}")
+    for line in ("min-curvature", "min-time"):
+        with pytest.raises(
+            InputFileError,
+            match=rf"^{curv}: the track has no widths \(no columns w_tr_right_m, w_tr_left_m: a distance/curvature "
+            rf"file\); line '{line}' needs a centre-line file x_m,y_m,w_tr_right_m,w_tr_left_m",
+        ):
+            run_laptime(folder, curv, LapOptions(**{**FAST.__dict__, "line": line}))
+
+
 def test_bad_lap_options_are_one_error_listing_each():
     from carparam.errors import StageError
 

@@ -109,7 +109,10 @@ def test_a_track_without_widths_takes_only_the_centre_line():
     text = "s_m,kappa_1pm\n" + "\n".join(f"{x:.9f},{1 / 50.0:.12f}" for x in np.linspace(0, 2 * math.pi * 50, 9))
     track = parse_track(text, name="curvature-only")
     assert compute_racing_line(track, "centre", margin_m=1.0).max_offset_m == 0.0
-    with pytest.raises(InputFileError, match=r"curvature-only: the track has no widths; line 'min-curvature' needs"):
+    with pytest.raises(
+        InputFileError,
+        match=r"curvature-only: the track has no widths \(no columns w_tr_right_m, w_tr_left_m.*; line 'min-curvature' needs",
+    ):
         compute_racing_line(track, "min-curvature", margin_m=1.0)
     with pytest.raises(ValueError, match=r"line method 'fastest'; expected one of centre, min-curvature, min-time"):
         compute_racing_line(track, "fastest", margin_m=1.0)

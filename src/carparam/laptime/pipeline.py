@@ -118,8 +118,13 @@ class LapRun:
 
 
 def read_lap_track(path: str | os.PathLike, options: LapOptions) -> Track:
-    """The track file, read and checked (every track error, before any model work)."""
-    return read_track(path, smoothing_m=options.smoothing_m, spacing_m=options.spacing_m)
+    """The track file, read and checked (every track error, before any model work; a line option
+    other than ``centre`` needs the track's widths)."""
+    from carparam.laptime.racing_line import require_widths
+
+    track = read_track(path, smoothing_m=options.smoothing_m, spacing_m=options.spacing_m)
+    require_widths(track, options.line)
+    return track
 
 
 def line_track(

@@ -46,6 +46,7 @@ __all__ = [
     "LINE_METHODS",
     "RacingLine",
     "compute_racing_line",
+    "require_widths",
     "default_line_margin_m",
     "line_frame",
 ]
@@ -126,13 +127,24 @@ def _heading(track: Track) -> np.ndarray:
     return np.unwrap(np.arctan2(dy, dx))
 
 
-def _check_widths(track: Track, margin_m: float, car_width_m: float | None, method: str):
-    if track.width_left_m is None or track.width_right_m is None:
+def require_widths(track: Track, method: str) -> None:
+    """Refuse a line ``method`` other than ``centre`` on a track without widths (its file named).
+
+    Raises
+    ------
+    InputFileError
+        The track (a distance/curvature file) has no width columns ``w_tr_right_m``, ``w_tr_left_m``.
+    """
+    if method != "centre" and (track.width_left_m is None or track.width_right_m is None):
         raise InputFileError(
-            f"the track has no widths; line {method!r} needs a centre-line file with w_tr_right_m, "
-            "w_tr_left_m (or line 'centre')",
-            track.name,
+            f"the track has no widths (no columns w_tr_right_m, w_tr_left_m: a distance/curvature file); "
+            f"line {method!r} needs a centre-line file x_m,y_m,w_tr_right_m,w_tr_left_m (or line 'centre')",
+            track.source or track.name,
         )
+
+
+def _check_widths(track: Track, margin_m: float, car_width_m: float | None, method: str):
+    require_widths(track, method)
     width = track.width_left_m + track.width_right_m
     if car_width_m is not None and np.any(width < car_width_m):
         i = int(np.argmin(width))
