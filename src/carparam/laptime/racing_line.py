@@ -145,12 +145,15 @@ def require_widths(track: Track, method: str) -> None:
 
 def _check_widths(track: Track, margin_m: float, car_width_m: float | None, method: str):
     require_widths(track, method)
-    width = track.width_left_m + track.width_right_m
+    left, right = track.width_left_m, track.width_right_m
+    if left is None or right is None:  # the centre line needs none
+        return
+    width = left + right
     if car_width_m is not None and np.any(width < car_width_m):
         i = int(np.argmin(width))
         raise InputFileError(
             f"the track is narrower than the car: {width[i]:.2f} m wide at s = {track.s_m[i]:.1f} m "
-            f"(right {track.width_right_m[i]:.2f} m, left {track.width_left_m[i]:.2f} m); expected at "
+            f"(right {right[i]:.2f} m, left {left[i]:.2f} m); expected at "
             f"least the car's {car_width_m:.2f} m",
             track.name,
         )
@@ -159,7 +162,7 @@ def _check_widths(track: Track, margin_m: float, car_width_m: float | None, meth
         i = int(np.argmin(room))
         raise InputFileError(
             f"line margin {margin_m:.2f} m on each side is wider than the track at s = {track.s_m[i]:.1f} m "
-            f"({width[i]:.2f} m wide: right {track.width_right_m[i]:.2f} m, left {track.width_left_m[i]:.2f} m); "
+            f"({width[i]:.2f} m wide: right {right[i]:.2f} m, left {left[i]:.2f} m); "
             f"expected a margin <= {0.5 * width[i]:.2f} m",
             track.name,
         )
