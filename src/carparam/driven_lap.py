@@ -72,6 +72,7 @@ __all__ = [
     "target_profile",
     "drive_path",
     "drive_path_isolated",
+    "drive_paths",
     "SIGNALS",
     "CONTROLS",
 ]
@@ -105,6 +106,9 @@ CONTROLS = ("throttle", "brake_pressure", "steering_wheel_angle")
 #: Curvature above which a point belongs to a corner [1/m]; corners closer than CORNER_GAP_M merge.
 CORNER_CURVATURE_1PM = 1.0 / 1000.0
 CORNER_GAP_M = 30.0
+#: Speed below which the pursuit starts from the vehicle's present pose [m/s]: there its measured
+#: curvature a_n / v^2 is noise (a launch) and its lateral response lag moves it by centimetres.
+PREDICTION_MIN_SPEED_M_S = 5.0
 #: Target acceleration below which the speed feed-forward is 0 [m/s2].
 FEED_FORWARD_DEADBAND_M_S2 = 0.3
 #: Rate of the driver's brake release / reapply per unit of wheel slip beyond / below lock_slip_ratio [1/s].
@@ -118,6 +122,12 @@ class DriverOptions(StageOptions):
     track: str | None = Field(None, description="track CSV, relative to the car folder (the stage runs when given)")
     preview_time_s: float = Field(0.8, gt=0, description="look-ahead time T_p of the pure-pursuit point [s]")
     lookahead_min_m: float = Field(5.0, gt=0, description="shortest look-ahead distance L_min [m]")
+    prediction_time_s: float = Field(
+        0.1,
+        ge=0,
+        description="the pursuit starts from the pose the vehicle reaches in this time on its present curvature "
+        "(its lateral response lag) [s]",
+    )
     curvature_preview_time_s: float = Field(0.1, ge=0, description="preview T_ff of the curvature feed-forward [s]")
     curvature_gain_per_s: float = Field(1.0, ge=0, description="integral gain K_i of the curvature loop [1/s]")
     speed_preview_time_s: float = Field(0.15, ge=0, description="preview T_lon of the speed target [s]")
@@ -581,10 +591,17 @@ class _Driver:
         o, st, dt = self.o, self.state, self.dt
         x, yy, yaw, vx, vy, v, ax, ay = y[0], y[1], y[2], y[3], y[4], max(y[5], 0.5), y[6], y[7]
         ld = max(o.lookahead_min_m, o.preview_time_s * v)
-        kp = self._pursuit(x, yy, yaw + math.atan2(vy, vx), s + ld)
-        kp0 = self._pursuit(self._at(self.X, s), self._at(self.Y, s), self._at(self.H, s), s + ld)
-        k_cmd = self._at(self.K, s + v * o.curvature_preview_time_s) + kp - kp0
         k_act = (ay * vx - ax * vy) / v**3
+        course = yaw + math.atan2(vy, vx)
+        tp = o.prediction_time_s
+        if tp > 0 and y[5] > PREDICTION_MIN_SPEED_M_S:  # the pose it reaches in tp on its present curvature
+            dpsi = k_act * v * tp
+            x, yy = x + v * tp * math.cos(course + 0.5 * dpsi), yy + v * tp * math.sin(course + 0.5 * dpsi)
+            course += dpsi
+        sp = s + v * tp if y[5] > PREDICTION_MIN_SPEED_M_S else s
+        kp = self._pursuit(x, yy, course, sp + ld)
+        kp0 = self._pursuit(self._at(self.X, sp), self._at(self.Y, sp), self._at(self.H, sp), sp + ld)
+        k_cmd = self._at(self.K, s + v * o.curvature_preview_time_s) + kp - kp0
         dk = k_cmd - k_act
         past_peak = max(abs(y[19]), abs(y[20])) > self.alpha_peak or self.beyond_limit
         if not (sat or (past_peak and dk * k_cmd > 0)):
@@ -920,6 +937,45 @@ def _isolated_main(conn, args, kwargs) -> None:
         conn.close()
 
 
+def _drive_outcome(*args, **kwargs) -> tuple:
+    """:func:`drive_path`'s lap, or its exception's type name and text (a pool worker's call)."""
+    try:
+        return ("ok", drive_path(*args, **kwargs))
+    except Exception as exc:  # noqa: BLE001 - raised again by the caller with its type
+        return ("err", type(exc).__name__, str(exc))
+
+
+def _lap_timeout_s(path: DrivenPath, options: DriverOptions) -> float:
+    """The wall-time bound of one driven lap: the runner's timeout of the longest span it may simulate [s]."""
+    from carparam.fmu.runner import default_timeout_s
+
+    laps = options.laps if path.closed else 1
+    return default_timeout_s(options.stop_time_factor * _travel_time(path) * laps + 10.0)
+
+
+def drive_paths(jobs: list[dict], pool) -> list[DrivenLap]:
+    """Several driven laps (cars, tracks) at once, one per worker of ``pool`` (:class:`carparam.fmu.FmuPool`).
+
+    Each job is the keyword arguments of :func:`drive_path` (``fmu_path``, ``mapping``, ``path``,
+    ``options``, ``start_values``, ``brake_pressure_max_pa``, ...). Each lap is bounded by its own
+    timeout (as :func:`drive_path_isolated`); the laps come back in the order of ``jobs``.
+
+    Raises
+    ------
+    DriverLostPath, CannotFollowTrack, StageError, FmuError, InputFileError
+        The first job that failed, with its own type (its path's name in the message).
+    """
+    calls = [(_drive_outcome, (), dict(job)) for job in jobs]
+    names = [f"{job['fmu_path']}: the driven lap of {job['path'].name}" for job in jobs]
+    outcomes = pool.run_calls(
+        calls, timeout_s=[_lap_timeout_s(job["path"], job["options"]) for job in jobs], names=names
+    )
+    for out in outcomes:
+        if out[0] != "ok":
+            raise _ERRORS.get(out[1], StageError)(out[2])
+    return [out[1] for out in outcomes]
+
+
 def drive_path_isolated(
     fmu_path,
     mapping: ExperimentMapping,
@@ -941,11 +997,8 @@ def drive_path_isolated(
         The run hung (past the timeout) or its process died; or as :func:`drive_path`.
     """
     from carparam.fmu.pool import _context
-    from carparam.fmu.runner import default_timeout_s
 
-    laps = options.laps if path.closed else 1
-    span = options.stop_time_factor * _travel_time(path) * laps + 10.0
-    limit = float(timeout_s) if timeout_s is not None else default_timeout_s(span)
+    limit = float(timeout_s) if timeout_s is not None else _lap_timeout_s(path, options)
     ctx = _context()
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_isolated_main, args=(child, (fmu_path, mapping, path, options), kwargs), daemon=True)

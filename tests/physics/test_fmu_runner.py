@@ -674,3 +674,27 @@ def test_a_worker_whose_parent_is_gone_ends_without_a_traceback():
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "ended"
     assert "Traceback" not in res.stderr, res.stderr[-2000:]
+
+
+def test_pool_runs_whole_calls_in_parallel_and_bounds_each():
+    """FmuPool.run_calls (a driven lap per worker): results in order, the calls overlap in time, a call
+    past its timeout is killed and named, an exception is named, and the pool goes on."""
+    import math
+    import operator
+    import time
+
+    from carparam.errors import FmuError
+    from carparam.fmu import FmuPool
+
+    with FmuPool(2) as pool:
+        assert pool.run_calls(
+            [(math.sqrt, (16.0,), {}), (math.hypot, (3.0, 4.0), {})], timeout_s=[10, 10], names=["a", "b"]
+        ) == [4.0, 5.0]
+        t0 = time.perf_counter()
+        pool.run_calls([(time.sleep, (1.0,), {})] * 2, timeout_s=[10, 10], names=["s1", "s2"])
+        assert time.perf_counter() - t0 < 1.9  # two 1 s calls on two workers: side by side
+        with pytest.raises(FmuError, match=r"^slow: no result within the 0\.5 s timeout; worker killed$"):
+            pool.run_calls([(time.sleep, (30.0,), {})], timeout_s=[0.5], names=["slow"])
+        with pytest.raises(FmuError, match=r"^div: ZeroDivisionError: float division by zero$"):
+            pool.run_calls([(operator.truediv, (1.0, 0.0), {})], timeout_s=[10], names=["div"])
+        assert pool.run_calls([(math.sqrt, (9.0,), {})], timeout_s=[10], names=["after"]) == [3.0]

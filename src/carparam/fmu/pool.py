@@ -119,6 +119,10 @@ def _context():
     return ctx
 
 
+#: first element of a run_calls message (a chunk message starts with its integer task id)
+_CALL = "call"
+
+
 def _worker_main(conn, progress_raw):
     import carparam.fmu.runner as runner
 
@@ -131,6 +135,18 @@ def _worker_main(conn, progress_raw):
         if msg is None:
             runner._remove_extracted()  # a worker ends with os._exit: atexit handlers do not run
             return
+        if msg[0] == _CALL:  # a whole run in one call (run_calls): the function, its arguments
+            _, task_id, fn, args, kwargs = msg
+            try:
+                reply = ("ok", task_id, fn(*args, **kwargs))
+            except Exception as exc:  # noqa: BLE001 - sent back to the parent as text
+                reply = ("err", task_id, f"{type(exc).__name__}: {exc}")
+            try:
+                conn.send(reply)
+            except OSError:
+                runner._remove_extracted()
+                return
+            continue
         task_id, path, cases, output, options, first_index = msg
         try:
             reply = ("ok", task_id, runner._run_chunk(path, cases, output, options, first_index=first_index))
@@ -365,6 +381,72 @@ class FmuPool:
                     busy.pop(id(w))
         if error is not None:
             raise FmuError(error)
+
+    def run_calls(self, calls: list, *, timeout_s: list, names: list) -> list:
+        """Run ``fn(*args, **kwargs)`` for each ``(fn, args, kwargs)`` of ``calls`` on the workers, in parallel.
+
+        For a whole closed-loop run (a driven lap) rather than a batch of cases: ``fn`` is a
+        module-level function (it is pickled), its result is returned in the order of ``calls``.
+        A call that runs longer than its ``timeout_s`` [s] (wall) has its worker killed; a worker
+        that dies is replaced; the calls already running finish, no new one starts, and one
+        :class:`FmuError` names the call (``names``) and what happened. A call that raises makes
+        the same error with the exception's type and text (return the outcome instead where the
+        caller needs the exception's type).
+        """
+        with self._lock:
+            self.start()
+            for i, w in enumerate(self._workers):
+                if not w.alive():
+                    w.kill()
+                    self._workers[i] = _Worker(self._ctx)
+            return self._run_calls(list(calls), list(timeout_s), list(names))
+
+    def _run_calls(self, calls: list, timeout_s: list, names: list) -> list:
+        workers = list(self._workers)
+        results: list = [None] * len(calls)
+        todo = list(range(len(calls)))
+        busy: dict[int, tuple[_Worker, int, float]] = {}  # id(worker) -> worker, call index, start time
+        error: str | None = None
+        while todo or busy:
+            for w in workers:
+                if id(w) not in busy and todo and error is None:
+                    k = todo.pop(0)
+                    fn, args, kwargs = calls[k]
+                    self._next_id += 1
+                    w.conn.send((_CALL, self._next_id, fn, tuple(args), dict(kwargs)))
+                    busy[id(w)] = (w, k, time.time())
+            if not busy:
+                break
+            deadline = min(t0 + timeout_s[k] for _, k, t0 in busy.values())
+            ready = wait(
+                [w.conn for w, _, _ in busy.values()] + [w.proc.sentinel for w, _, _ in busy.values()],
+                max(0.0, min(0.5, deadline - time.time())),
+            )
+            for key, (w, k, t0) in list(busy.items()):
+                if w.conn in ready:
+                    try:
+                        status, _, payload = w.conn.recv()
+                    except (EOFError, OSError):
+                        status, payload = "died", None
+                    if status in ("ok", "err"):
+                        busy.pop(key)
+                        if status == "ok":
+                            results[k] = payload
+                        else:
+                            error = error or f"{names[k]}: {payload}"
+                        continue
+                if w.proc.sentinel in ready or not w.alive():
+                    w.proc.join(1)
+                    error = error or f"{names[k]}: {self._exit_text(w.proc.exitcode)}"
+                elif time.time() - t0 > timeout_s[k]:
+                    error = error or f"{names[k]}: no result within the {timeout_s[k]:g} s timeout; worker killed"
+                else:
+                    continue
+                self._replace(w, workers)
+                busy.pop(key)
+        if error is not None:
+            raise FmuError(error)
+        return results
 
     def _replace(self, w: _Worker, workers: list) -> None:
         w.kill()
