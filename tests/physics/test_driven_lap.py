@@ -158,3 +158,79 @@ def test_mapping_without_the_position_signals(setup, tmp_path):
     bad = replace(mapping, signals={k: v for k, v in mapping.signals.items() if k != "yaw_angle"})
     with pytest.raises(InputFileError, match=r"\[signals\] yaw_angle missing; the driven lap reads them every step"):
         drive_path(fmu, bad, circle_path(50.0, 10.0), DriverOptions(), start_values=sv, brake_pressure_max_pa=120e5)
+
+
+GT_CORNER_SPEED = 180.0 / 3.6  # [m/s] the fastest steady cornering limit gt-ref holds its speed to
+GT_WEAVE_SPEED = 220.0 / 3.6  # [m/s] near its top speed (the steer map holds its 180 km/h block)
+
+
+@pytest.fixture(scope="module")
+def gt_setup(repo_root):
+    """gt-ref's vehicle FMU (built if stale), start values and its steer map at 180 km/h."""
+    import fcntl
+    import os
+
+    from carparam.car import load_car
+    from carparam.fmu.mapping import read_experiment_mapping
+    from refcar.build import build_car_fmus
+
+    folder = repo_root / "data" / "cars" / "gt-ref"
+    if os.environ.get("CARPARAM_FMUS_BUILT") != "1":
+        (folder / "fmus").mkdir(exist_ok=True)
+        with open(folder / "fmus" / ".build.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            build_car_fmus(folder, only=["vehicle_dynamics"])
+    car = load_car(folder)
+    exp = car.experiments["vehicle_dynamics"]
+    mapping = read_experiment_mapping(exp["mapping"])
+    options = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"))
+    sv = {
+        "driveline_mode": 1.0,
+        "speed_control": 0.0,
+        "steer_mode": 0.0,
+        "rack_ratio": options.rack_ratio_m_per_rad,
+        "brake_bias_front": car.stage_options("braking")["brake_bias_front"],
+        "tc_slip_target": options.traction_control_slip_target,
+        "downshift_enabled": 1.0,
+    }
+    fmu = str(exp["fmu"])
+    point = analyse_cornering(
+        _reference(fmu, mapping, cornering_case(mapping, options, GT_CORNER_SPEED)), options, GT_CORNER_SPEED, 2.65
+    )
+    steer_map = SteerMap.from_table(
+        np.full(len(point.ay_m_s2), GT_CORNER_SPEED), point.ay_m_s2, point.steering_wheel_rad
+    )
+    return fmu, mapping, sv, steer_map
+
+
+def _lane_change(length_m: float, speed_m_s: float, offset_m: float, start_m: float, over_m: float):
+    """An open straight with one smooth sideways step of ``offset_m`` from ``start_m`` over ``over_m``."""
+    from carparam.driven_lap import DrivenPath, _heading
+
+    p = straight_path(length_m, speed_m_s)
+    u = np.clip((p.s_m - start_m) / over_m, 0.0, 1.0)
+    y = offset_m * 0.5 * (1.0 - np.cos(2.0 * np.pi * u))
+    h = _heading(p.x_m, y, False)
+    return DrivenPath("lane change", p.s_m, p.x_m, y, h, np.gradient(h, p.s_m), p.speed_m_s, p.ax_m_s2, length_m, False)
+
+
+def test_the_gt_settles_on_the_line_after_a_lane_change_near_its_top_speed(gt_setup):
+    """gt-ref at 220 km/h after a 0.3 m lane change: the pursuit from the pose the vehicle reaches in
+    its response lag (prediction_time_s) settles on the line; from its present pose it weaves."""
+    fmu, mapping, sv, steer_map = gt_setup
+    path = _lane_change(1400.0, GT_WEAVE_SPEED, 0.3, 100.0, 60.0)
+    late = {}
+    for tp in (0.0, DriverOptions().prediction_time_s):
+        lap = drive_path(
+            fmu,
+            mapping,
+            path,
+            DriverOptions(lower_target=False, prediction_time_s=tp),
+            start_values=sv,
+            brake_pressure_max_pa=120e5,
+            steer_map=steer_map,
+        )
+        late[tp] = float(np.max(np.abs(lap.path_error_m[lap.time_s > 12.0])))
+    assert DriverOptions().prediction_time_s == 0.1
+    assert late[0.1] < 0.01  # settled: under 1 cm from 12 s on (measured 0.7 mm; the step ends at 2.6 s)
+    assert late[0.0] > 0.05  # the present pose's pursuit keeps weaving (measured 0.11 m)
