@@ -11,7 +11,12 @@ lateral offset (left +). The look-ahead distance grows with speed, ``L_d = max(L
 pure-pursuit curvature to the path point ``P(s + L_d)``, seen from the vehicle's CoG along its
 course (yaw + body slip: the direction it moves in) at ``(x_v, y_v)``, is ``k_pp = 2 y_v / (x_v^2 + y_v^2)``. For a vehicle exactly on the path the
 same construction gives ``k_pp0`` (small errors: ``k_pp - k_pp0 = -2 e_y / L_d^2 - 2 e_psi / L_d``,
-gains that fall with speed). The curvature command adds the path's curvature ahead as feed-forward::
+gains that fall with speed). The pursuit starts from the pose the vehicle reaches in the prediction
+time ``T_pr`` (its lateral response lag) on its present curvature ``k_v = a_n / v^2``: position
+advanced by ``v T_pr`` along the course turned by ``k_v v T_pr / 2``, course turned by ``k_v v T_pr``,
+against the path at ``s + v T_pr`` (not below PREDICTION_MIN_SPEED_M_S: a launch's ``a_n / v^2`` is
+noise). Without it the steer lags the command and the loop weaves at speed (gt-ref above 200 km/h).
+The curvature command adds the path's curvature ahead as feed-forward::
 
     k_cmd = k(s + v T_ff) + (k_pp - k_pp0)
     I_k  <- I_k + K_i (k_cmd - a_n / v^2) dt      (held at the steering stop or past the front peak slip)
