@@ -43,7 +43,7 @@ def test_run_form_descriptions_render():
 
     schema = parameter_schema(full_car.fn).model_dump()
     descriptions = [p.get("description", "") for p in schema["properties"].values()]
-    assert len(descriptions) == 6 and all(descriptions)
+    assert len(descriptions) == 7 and all(descriptions)
     assert check_descriptions(descriptions) == []
     assert "OUT/CAR_ID/" in schema["properties"]["out"]["description"]
     assert check_descriptions(["results go to <out>/<car id>/"]) == ["results go to <out>/<car id>/"]
