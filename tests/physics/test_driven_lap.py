@@ -234,3 +234,29 @@ def test_the_gt_settles_on_the_line_after_a_lane_change_near_its_top_speed(gt_se
     assert DriverOptions().prediction_time_s == 0.1
     assert late[0.1] < 0.01  # settled: under 1 cm from 12 s on (measured 0.7 mm; the step ends at 2.6 s)
     assert late[0.0] > 0.05  # the present pose's pursuit keeps weaving (measured 0.11 m)
+
+
+def test_laps_fanned_out_on_the_pool_equal_the_laps_driven_here(setup, cornering):
+    """drive_paths: one lap per pool worker, the same laps as drive_path in this process; a lap that
+    loses the path raises its own error type with its distance."""
+    from carparam.driven_lap import drive_paths
+    from carparam.fmu import FmuPool
+
+    fmu, mapping, _, sv = setup
+    point, steer_map = cornering
+    common = dict(fmu_path=fmu, mapping=mapping, start_values=sv, brake_pressure_max_pa=120e5, steer_map=steer_map)
+    jobs = [
+        dict(common, path=straight_path(300.0, 40.0), options=DriverOptions()),
+        dict(common, path=circle_path(60.0, 20.0), options=DriverOptions()),
+    ]
+    with FmuPool(2) as pool:
+        fanned = drive_paths(jobs, pool)
+        here = [drive_path(**job) for job in jobs]
+        for a, b in zip(fanned, here):
+            assert a.lap_time_s == b.lap_time_s and np.array_equal(a.speed_m_s, b.speed_m_s)
+        radius = CORNER_SPEED**2 / point.ay_max_m_s2
+        lost = dict(
+            common, path=circle_path(radius, 1.1 * CORNER_SPEED), options=DriverOptions(lower_target=False, laps=2)
+        )
+        with pytest.raises(DriverLostPath, match=r"at s = \d+\.\d m along the lap .*the driver lost the path"):
+            drive_paths([jobs[0], lost], pool)
