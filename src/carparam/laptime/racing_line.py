@@ -46,6 +46,7 @@ __all__ = [
     "LINE_METHODS",
     "RacingLine",
     "compute_racing_line",
+    "require_widths",
     "default_line_margin_m",
     "line_frame",
 ]
@@ -126,19 +127,33 @@ def _heading(track: Track) -> np.ndarray:
     return np.unwrap(np.arctan2(dy, dx))
 
 
-def _check_widths(track: Track, margin_m: float, car_width_m: float | None, method: str):
-    if track.width_left_m is None or track.width_right_m is None:
+def require_widths(track: Track, method: str) -> None:
+    """Refuse a line ``method`` other than ``centre`` on a track without widths (its file named).
+
+    Raises
+    ------
+    InputFileError
+        The track (a distance/curvature file) has no width columns ``w_tr_right_m``, ``w_tr_left_m``.
+    """
+    if method != "centre" and (track.width_left_m is None or track.width_right_m is None):
         raise InputFileError(
-            f"the track has no widths; line {method!r} needs a centre-line file with w_tr_right_m, "
-            "w_tr_left_m (or line 'centre')",
-            track.name,
+            f"the track has no widths (no columns w_tr_right_m, w_tr_left_m: a distance/curvature file); "
+            f"line {method!r} needs a centre-line file x_m,y_m,w_tr_right_m,w_tr_left_m (or line 'centre')",
+            track.source or track.name,
         )
-    width = track.width_left_m + track.width_right_m
+
+
+def _check_widths(track: Track, margin_m: float, car_width_m: float | None, method: str):
+    require_widths(track, method)
+    left, right = track.width_left_m, track.width_right_m
+    if left is None or right is None:  # the centre line needs none
+        return
+    width = left + right
     if car_width_m is not None and np.any(width < car_width_m):
         i = int(np.argmin(width))
         raise InputFileError(
             f"the track is narrower than the car: {width[i]:.2f} m wide at s = {track.s_m[i]:.1f} m "
-            f"(right {track.width_right_m[i]:.2f} m, left {track.width_left_m[i]:.2f} m); expected at "
+            f"(right {right[i]:.2f} m, left {left[i]:.2f} m); expected at "
             f"least the car's {car_width_m:.2f} m",
             track.name,
         )
@@ -147,7 +162,7 @@ def _check_widths(track: Track, margin_m: float, car_width_m: float | None, meth
         i = int(np.argmin(room))
         raise InputFileError(
             f"line margin {margin_m:.2f} m on each side is wider than the track at s = {track.s_m[i]:.1f} m "
-            f"({width[i]:.2f} m wide: right {track.width_right_m[i]:.2f} m, left {track.width_left_m[i]:.2f} m); "
+            f"({width[i]:.2f} m wide: right {right[i]:.2f} m, left {left[i]:.2f} m); "
             f"expected a margin <= {0.5 * width[i]:.2f} m",
             track.name,
         )
