@@ -53,10 +53,8 @@ from carparam.commit import check_writable  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.registry import STAGES, plan_stages  # noqa: E402
-from carparam.results import StageResult  # noqa: E402
 from carparam.retention import run_lock  # noqa: E402
 from carparam.rundiff import vehicle_snapshot  # noqa: E402
-from carparam.traction import traction_curve  # noqa: E402
 from flows.parameters import CarFolder, Concurrent, DaskAddress, Jobs, OutputRoot, StageNames, resolve_project_path  # noqa: E402
 from flows.terminal import report_error, setup_terminal_logging  # noqa: E402
 from tasks.publish import write_outputs_task  # noqa: E402
@@ -144,24 +142,13 @@ def full_car(
     holder = f"run of {inputs.id} (flow run {flow_run.name}, {flow_run.id})"
     with run_lock(out_dir, what=holder, on_wait=logger.info), _workers(n_jobs, dask_address):  # gc waits meanwhile
         ordered, checks_failed = _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger)
-        by_stage = {r["stage"]: StageResult.from_json(r["result"]) for r in ordered}
-        curves = {}
-        if "engine" in by_stage:
-            method = inputs.vehicle.get("powertrain.method") or "engine"
-            curves["traction"] = traction_curve(
-                method,
-                by_stage["engine"],
-                by_stage.get("acceleration"),
-                motor_max_torque_nm=float(inputs.vehicle.get("hybrid.motor_max_torque") or 0.0),
-                motor_max_power_w=float(inputs.vehicle.get("hybrid.motor_max_power") or 0.0),
-            )
         paths = write_outputs_task(
             inputs.id,
             out_dir,
             inputs.hashes(),
             ordered,
             code_version(),
-            curves,
+            tuple(s.published_name for s in to_run if s.workbook_columns),
             vehicle_inputs=vehicle_snapshot(inputs.vehicle, inputs.vehicle_overrides),
             skipped=skipped,
             warnings=warnings,

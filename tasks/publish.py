@@ -62,7 +62,7 @@ def write_outputs_task(
     inputs: dict,
     results: list[dict],
     code_version: str,
-    curves: dict | None = None,
+    column_stages: tuple = (),
     vehicle_inputs: dict | None = None,
     skipped: dict | None = None,
     warnings: dict | None = None,
@@ -87,8 +87,9 @@ def write_outputs_task(
         The ``run_stage`` results, in flow order; each is published under its ``publish_as``.
     code_version : str
         Hash of all carparam sources.
-    curves : dict, optional
-        Extra curve sheets (the traction curve).
+    column_stages : tuple of str
+        Published stage names whose workbook sheet is one column per entry
+        (:attr:`carparam.stage.Stage.workbook_columns`: the traction curve).
     vehicle_inputs : dict, optional
         :func:`carparam.rundiff.vehicle_snapshot` of the car's vehicle fields, stored with the run so
         that the next run's summary names the changed XML field.
@@ -152,7 +153,7 @@ def write_outputs_task(
         inputs=inputs,
         code_version=code_version,
         stages=stages,
-        curves=curves,
+        column_stages=column_stages,
         extra={
             "artefacts": artefacts,
             "vehicle_inputs": vehicle_inputs or {},

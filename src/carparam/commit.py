@@ -299,6 +299,7 @@ def publish_run(
     stages: dict,
     curves: dict | None = None,
     extra: dict | None = None,
+    column_stages: tuple = (),
     network: str | os.PathLike | None = None,
     previous: dict | None = None,
     run_name: str | None = None,
@@ -314,7 +315,7 @@ def publish_run(
     ----------
     out_dir : path
         ``out/<car>``.
-    car, inputs, code_version, stages, curves, extra
+    car, inputs, code_version, stages, curves, extra, column_stages
         See :func:`carparam.workbook.write_outputs`.
     network : path, optional
         The aero network file to publish as ``aero_nn.json`` (the aero stage's artefact).
@@ -342,7 +343,14 @@ def publish_run(
     report_name = REPORT_DEFAULTS["filename"]
     with OutputCommit(out, keep=keep) as staged:
         _, js = write_outputs(
-            staged.folder, car=car, inputs=inputs, code_version=code_version, stages=stages, curves=curves, extra=extra
+            staged.folder,
+            car=car,
+            inputs=inputs,
+            code_version=code_version,
+            stages=stages,
+            curves=curves,
+            extra=extra,
+            column_stages=column_stages,
         )
         _checkpoint("wrote:parameters")
         doc = json.loads(js.read_text())

@@ -4,9 +4,9 @@
                 reference_manoeuvres) -> per metric reference / model / relative error, overlay figures
 
 The model (:mod:`carparam.model`) reads exactly the parameters :data:`carparam.model.keys.MODEL_KEYS`
-lists, from the upstream stages' published tables (the same entries ``parameters.json`` holds), the
-aero network file of the ``aero_training`` stage and the traction curve ``powertrain.method`` picks
-(:func:`carparam.traction.traction_curve`). The comparison is
+lists, from the upstream stages' published tables (the same entries ``parameters.json`` holds: the
+``traction`` stage's curve among them) and the aero network file of the ``aero_training`` stage. The
+comparison is
 :func:`carparam.consistency.compare_with_reference` (``docs/consistency.md``).
 """
 
@@ -23,7 +23,17 @@ __all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "REFERENCE_STAGE",
 #: the stage that publishes the reference manoeuvres
 REFERENCE_STAGE = "reference_manoeuvres"
 #: the stages whose published tables fill the model
-MODEL_STAGES = ("static", "braking", "tyre", "engine", "acceleration", "suspension", "aero_training", "aero_validation")
+MODEL_STAGES = (
+    "static",
+    "braking",
+    "tyre",
+    "engine",
+    "acceleration",
+    "traction",
+    "suspension",
+    "aero_training",
+    "aero_validation",
+)
 
 
 class ConsistencyOptions(StageOptions):
@@ -73,8 +83,7 @@ def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None 
     Parameters
     ----------
     inputs : StageInputs
-        Upstream results of :data:`MODEL_STAGES` (``acceleration`` optional), the car (its
-        ``powertrain.method``).
+        Upstream results of :data:`MODEL_STAGES` (``acceleration`` optional).
     options : ConsistencyOptions, optional
 
     Returns
@@ -83,7 +92,6 @@ def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None 
     """
     from carparam.aero.network import AeroNetwork
     from carparam.model import DoubleTrackModel, ModelOptions, parse_model_parameters
-    from carparam.traction import traction_curve
 
     stages = {}
     for name in MODEL_STAGES:
@@ -92,20 +100,7 @@ def model_from_upstream(inputs: StageInputs, options: ConsistencyOptions | None 
             continue
         stages[up.published_name] = up.result.parameter_table()
     network = AeroNetwork.load(inputs.upstream["aero_training"].path("aero_nn"))
-    method = inputs.car.vehicle.get("powertrain.method") or "engine"
-    acc = inputs.upstream.get("acceleration")
-    sheet = traction_curve(
-        method,
-        inputs.upstream["engine"].result,
-        acc.result if acc else None,
-        motor_max_torque_nm=float(inputs.car.vehicle.get("hybrid.motor_max_torque") or 0.0),
-        motor_max_power_w=float(inputs.car.vehicle.get("hybrid.motor_max_power") or 0.0),
-    )
-    traction = {
-        "wheel_speed": {"value": sheet["wheel_speed [rad/s]"], "unit": "rad/s"},
-        "wheel_torque": {"value": sheet["wheel_torque [N.m]"], "unit": "N.m"},
-    }
-    params = parse_model_parameters({"stages": stages}, network=network, traction=traction, where="this run's workbook")
+    params = parse_model_parameters({"stages": stages}, network=network, where="this run's workbook")
     opt = options or ConsistencyOptions()
     return DoubleTrackModel(
         params, ModelOptions(air_density_kg_m3=opt.air_density_kg_m3, rolling_resistance=opt.rolling_resistance)
@@ -121,9 +116,6 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
     description = "workbook -> simplified double-track model vs the reference manoeuvres"
     experiments = ("vehicle_dynamics",)
     upstream = MODEL_STAGES + (REFERENCE_STAGE,)
-    #: the traction curve's method and a hybrid's motor limits (they complete the experiment's curve
-    #: below its first speed); all optional in the XML
-    vehicle_values = ("powertrain.method", "hybrid.motor_max_torque", "hybrid.motor_max_power")
     Options = ConsistencyOptions
 
     def upstream_for(self, car) -> tuple:

@@ -25,6 +25,10 @@ class InputFileError(CarparamError, ValueError):
         1-based line number in that file, when known.
     """
 
+    #: each problem of an error that collects several (set by the reader that raises it, and read by
+    #: ``carparam check`` to list them one by one); absent on an error of one problem
+    problems: list[str]
+
     def __init__(self, message: str, path=None, line: int | None = None):
         self.path = None if path is None else str(path)
         self.line = line

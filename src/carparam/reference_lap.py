@@ -210,12 +210,12 @@ class ReferenceLapStage(Stage[DriverOptions]):
         "tyre",
         "engine",
         "acceleration",
+        "traction",
         "suspension",
         "aero_training",
         "aero_validation",
         "reference_manoeuvres",
     )
-    vehicle_values = ("powertrain.method", "hybrid.motor_max_torque", "hybrid.motor_max_power")
     Options = DriverOptions
 
     def skip_reason(self, car) -> str | None:

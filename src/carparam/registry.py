@@ -20,6 +20,7 @@ from carparam import (
     manoeuvres,
     reference_lap,
     static,
+    traction,
 )
 from carparam.aero import stage as aero
 from carparam.car import ExperimentSpec
@@ -37,6 +38,7 @@ STAGES: list[Stage] = [
     tyre.STAGE,
     engine.STAGE,
     acceleration.STAGE,
+    traction.STAGE,
     suspension_stage.STAGE,
     aero.TRAINING_DATA,
     aero.TRAINING,
@@ -123,7 +125,7 @@ def plan_stages(car, stages=STAGES, requested: list[str] | None = None) -> tuple
         err = InputFileError(
             problems[0] if len(problems) == 1 else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
         )
-        err.problems = problems  # type: ignore[attr-defined]  # carparam check lists them one by one
+        err.problems = problems  # carparam check lists them one by one
         raise err
     deps = {s.name: s.upstream_for(car) if s.skip_reason(car) is None else tuple(s.upstream) for s in stages}
     wanted = set(by_name)

@@ -75,7 +75,7 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar, Generic, Self, TypeVar
+from typing import ClassVar, Generic, Self, TypeVar, cast
 
 from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 from pydantic_core import ErrorDetails, PydanticCustomError
@@ -424,14 +424,19 @@ class Stage(Generic[OptionsT]):
     Options: ClassVar[type[StageOptions]] = NoOptions
     #: bad options tables it refuses (``tests/tasks/test_stage_registry.py``); None: no options
     option_examples: ClassVar[OptionExamples | None] = None
+    #: its workbook sheet is one column per published entry (``name [unit]``, a scalar in the first
+    #: row: :func:`carparam.workbook.column_sheet`) instead of parameter rows, for a curve a spreadsheet
+    #: model reads as it is (the traction curve)
+    workbook_columns: ClassVar[bool] = False
 
     @property
     def published_name(self) -> str:
         return self.publish_as or self.name
 
-    def options(self, car: CarInputs) -> StageOptions:
+    def options(self, car: CarInputs) -> OptionsT:
         """The stage's validated ``[options.<name>]`` (see :meth:`StageOptions.from_table`)."""
-        return self.Options.from_table(car.stage_options(self.name), stage=self.name, path=car.car_toml)
+        # Options is the class OptionsT names (a ClassVar cannot be typed by the class's parameter)
+        return cast(OptionsT, self.Options.from_table(car.stage_options(self.name), stage=self.name, path=car.car_toml))
 
     def skip_reason(self, car: CarInputs) -> str | None:
         """Why the stage cannot run for this car (a missing experiment), or None."""

@@ -13,7 +13,7 @@ from typing import Any
 
 from carparam.atomic import atomic_path
 
-__all__ = ["write_outputs", "read_workbook"]
+__all__ = ["column_sheet", "write_outputs", "read_workbook"]
 
 _HEADER = ("parameter", "value", "unit", "source", "description")
 
@@ -52,6 +52,18 @@ def _rows(stage: str, params: dict, curve_sheet: dict) -> list[tuple]:
     return rows
 
 
+def column_sheet(params: dict) -> dict:
+    """A stage's published table as sheet columns: ``name [unit]`` (``name`` without a unit) -> values.
+
+    A list is its column; a scalar fills the first row of its column (the sheet pads with empty cells).
+    """
+    columns = {}
+    for name, p in params.items():
+        unit, v = p.get("unit", ""), p.get("value")
+        columns[f"{name} [{unit}]" if unit else name] = list(v) if isinstance(v, (list, tuple)) else [v]
+    return columns
+
+
 def _cell(value):
     if isinstance(value, (list, tuple)):
         return json.dumps(value)
@@ -67,6 +79,7 @@ def write_outputs(
     code_version: str,
     curves: dict | None = None,
     extra: dict | None = None,
+    column_stages: tuple = (),
 ) -> tuple[Path, Path]:
     """Write ``parameters.json`` and ``parameters.xlsx`` into ``out_dir``.
 
@@ -85,6 +98,9 @@ def write_outputs(
     curves : dict, optional
         Sheet name -> {column name: list of values} (e.g. the traction curve), one sheet each.
         Long list values of the stages get their own ``<stage> curves`` sheets (see ``_rows``).
+    column_stages : tuple of str
+        Stages of ``stages`` whose sheet is one column per entry (:func:`column_sheet`,
+        :attr:`carparam.stage.Stage.workbook_columns`) instead of parameter rows.
     extra : dict, optional
         Further top-level entries of ``parameters.json``; ``skipped`` (stage -> reason) also gives
         one ``skipped:<stage>`` row of the Provenance sheet each, ``warnings`` (stage -> list of
@@ -100,8 +116,10 @@ def write_outputs(
     wb = Workbook()
     wb.remove(wb.active)
     bold = Font(bold=True)
-    curves = dict(curves or {})
+    curves = dict(curves or {}) | {stage: column_sheet(stages[stage]) for stage in column_stages if stage in stages}
     for stage, params in stages.items():
+        if stage in column_stages:
+            continue
         ws = wb.create_sheet(stage[:31])
         ws.append(_HEADER)
         for c in ws[1]:

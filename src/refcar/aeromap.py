@@ -46,7 +46,7 @@ DEG = math.pi / 180.0
 MM = 1.0e-3
 
 #: Grid of the reference car's map, in XML units (mm, deg). 8 x 8 x 5 x 5 x 5 = 8,000 nodes.
-GRID_XML = {
+GRID_XML: dict[str, tuple[str, list[float]]] = {
     "front_ride_height": ("mm", [6, 12, 18, 24, 30, 36, 42, 48]),
     "rear_ride_height": ("mm", [20, 30, 40, 50, 60, 70, 80, 90]),
     "yaw_angle": ("deg", [-6, -3, 0, 3, 6]),
@@ -201,7 +201,8 @@ def make_reference_map(*, digits: int = 5, shape: dict = SHAPE) -> AeroMap:
     """
     axes = grid_si()
     mesh = np.meshgrid(*[axes[n] for n in INPUT_NAMES], indexing="ij")
-    coeffs = synthetic_coefficients(*mesh, shape=shape)
+    frh, rrh, yaw, roll, steer = mesh
+    coeffs = synthetic_coefficients(frh, rrh, yaw, roll, steer, shape=shape)
     tables = {n: _round_sig(coeffs[n], digits) for n in OUTPUT_NAMES}
     for n in ("Cyf", "Cyr", "Cmx"):
         tables[n][np.abs(tables[n]) < 1e-12] = 0.0

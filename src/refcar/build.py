@@ -22,8 +22,11 @@ from __future__ import annotations
 import argparse
 import sys
 import tomllib
+from collections.abc import Callable
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 from carparam.car import load_car
 from carparam.errors import CarparamError
@@ -42,12 +45,15 @@ FMUS_DIR = Path(__file__).resolve().parent / "fmus"
 PER_RUN_OPTIONS: dict[str, dict[str, float]] = {"acceleration": {"standing_start": 0.0}}
 
 # experiment name in car.toml -> model folder, and a hook giving (start values, generated sources)
-EXPERIMENTS: dict[str, tuple[str, object]] = {
+#: ``hook(car, vehicle, tyres) -> (start values, generated sources)``
+BuildHook = Callable[[Any, Any, Any], tuple[dict, dict]]
+
+EXPERIMENTS: dict[str, tuple[str, BuildHook | None]] = {
     "static": ("static", None),
 }
 
 
-def register(name: str, model: str, hook=None) -> None:
+def register(name: str, model: str, hook: BuildHook | None = None) -> None:
     """Register an experiment FMU: ``hook(car, vehicle, tyres) -> (start_values, generated_sources)``."""
     EXPERIMENTS[name] = (model, hook)
 
@@ -105,7 +111,7 @@ def build_car_fmus(
         # stage-result sources (static:total_mass) are set when the stage runs; the build bakes in the hook's value
         build_time = replace(mapping, parameters={k: p for k, p in mapping.parameters.items() if not p.is_stage_result})
         start_values = {k: v for k, v in build_time.start_values(resolve).items()}
-        generated = {}
+        generated: dict[str, str] = {}
         if hook is not None:
             extra_start, generated = hook(car, vehicle, tyres)
             start_values.update(extra_start)
@@ -115,19 +121,18 @@ def build_car_fmus(
             built[name] = build_fmu(FMUS_DIR / model, target, start_values, generated, force=force, renames=rename)
             continue
         built[name] = build_fmu(FMUS_DIR / model, exp["fmu"], start_values, generated, force=force)
-        record = dict(
+        record = partial(
+            write_build_record,
             car_id=car.id,
             car_folder=car.folder,
             inputs=[car.folder / "car.toml", car.vehicle_xml, car.vehicle_mapping, exp["mapping"], *tyre_files],
             sources=sources,
         )
-        write_build_record(built[name], **record)
+        record(built[name])
         for kind in kinds or ():
             extra = kind_path(exp["fmu"], kind)
             if extra != Path(exp["fmu"]):
-                write_build_record(
-                    build_fmu(FMUS_DIR / model, extra, start_values, generated, force=force, kind=kind), **record
-                )
+                record(build_fmu(FMUS_DIR / model, extra, start_values, generated, force=force, kind=kind))
     return built
 
 

@@ -706,8 +706,8 @@ def build_fmu(
         return out_fmu
     guid = "{" + str(_uuid_from(fingerprint)) + "}"
 
-    with tempfile.TemporaryDirectory(prefix="refcar-fmu-") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="refcar-fmu-") as tmp_name:
+        tmp = Path(tmp_name)
         src = tmp / "fmu" / "sources"
         src.mkdir(parents=True)
         for path in sorted(model_dir.iterdir()):

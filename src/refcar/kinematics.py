@@ -49,6 +49,7 @@ __all__ = [
     "POINT_NAMES",
     "AXIS_NAMES",
     "PARAM_LAYOUT",
+    "point_start",
     "N_PARAM",
     "N_Q",
     "OUTPUT_NAMES",
@@ -99,8 +100,9 @@ POINT_NAMES = (
 AXIS_NAMES = ("rocker_axis", "arb_axis")
 
 
-def _layout():
-    lay, k = {}, 0
+def _layout() -> tuple[dict[str, slice | int], int]:
+    lay: dict[str, slice | int] = {}
+    k = 0
     for n in POINT_NAMES + AXIS_NAMES:
         lay[n] = slice(k, k + 3)
         k += 3
@@ -113,6 +115,15 @@ def _layout():
 
 
 PARAM_LAYOUT, N_PARAM = _layout()
+
+
+def point_start(name: str) -> int:
+    """Index of the x component of point or axis ``name`` (three entries x, y, z) in the parameter vector."""
+    entry = PARAM_LAYOUT[name]
+    if not isinstance(entry, slice):
+        raise KeyError(f"{name!r} is a scalar of the parameter vector; expected a point or axis")
+    return entry.start
+
 
 #: Axle outputs of :func:`build_axle_function` (``y``), in order.
 OUTPUT_NAMES = (
@@ -299,7 +310,7 @@ def mirror_parameter_vector(p: np.ndarray) -> np.ndarray:
     """Mirror a corner's parameter vector in the centre plane (y -> -y), rack axis kept."""
     m = np.array(p, float)
     for n in POINT_NAMES + AXIS_NAMES:
-        m[PARAM_LAYOUT[n].start + 1] *= -1.0
+        m[point_start(n) + 1] *= -1.0
     return m
 
 
@@ -415,8 +426,8 @@ def build_axle_function() -> ca.Function:
     hs0 = ca.norm_2(pL[PARAM_LAYOUT["heave_spring_rocker"]] - pR[PARAM_LAYOUT["heave_spring_rocker"]])
     hd0 = ca.norm_2(pL[PARAM_LAYOUT["heave_damper_rocker"]] - pR[PARAM_LAYOUT["heave_damper_rocker"]])
     y = ca.vertcat(
-        cl["wc"][2] - pL[PARAM_LAYOUT["wheel_centre"].start + 2],
-        cr["wc"][2] - pR[PARAM_LAYOUT["wheel_centre"].start + 2],
+        cl["wc"][2] - pL[point_start("wheel_centre") + 2],
+        cr["wc"][2] - pR[point_start("wheel_centre") + 2],
         cl["wc"][1],
         cr["wc"][1],
         cl["comp_d"],

@@ -418,7 +418,7 @@ def vehicle_build_inputs(
 def _table_options(car) -> dict:
     """Kinematics-table options from ``[options.reference_manoeuvres]`` of car.toml (mm -> m)."""
     o = car.stage_options("reference_manoeuvres")
-    out = {}
+    out: dict[str, float | tuple[float, float]] = {}
     if "kinematics_travel_range_mm" in o:
         lo, hi = (float(x) * 1e-3 for x in o["kinematics_travel_range_mm"])
         out["travel_range_m"] = (lo, hi)

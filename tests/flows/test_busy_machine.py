@@ -42,7 +42,9 @@ def test_a_temporary_server_too_slow_to_start_is_one_error_line(tmp_path):
     assert re.match(
         r"starting the temporary Prefect server on 127\.0\.0\.1:(\d+) \(waiting up to 1 s; machine load ", res.stdout
     ), res.stdout
-    port = re.match(r".*127\.0\.0\.1:(\d+)", res.stdout).group(1)
+    started = re.match(r".*127\.0\.0\.1:(\d+)", res.stdout)
+    assert started is not None, res.stdout
+    port = started.group(1)
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
     assert lines[0].startswith(

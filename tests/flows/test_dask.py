@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -45,18 +46,19 @@ def dask_cluster(tmp_path_factory):
     address = f"tcp://127.0.0.1:{port}"
     logs = tmp_path_factory.mktemp("dask")
     procs: list = []
-    common = dict(start_new_session=True, stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    popen = functools.partial(
+        subprocess.Popen, start_new_session=True, stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT
+    )
     try:
         procs.append(
-            subprocess.Popen(
+            popen(
                 [DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
                 stdout=open(logs / "scheduler.log", "wb"),
-                **common,
             )
         )
         for k in range(2):
             procs.append(
-                subprocess.Popen(
+                popen(
                     [
                         DASK,
                         "worker",
@@ -70,7 +72,6 @@ def dask_cluster(tmp_path_factory):
                         "3GB",
                     ],
                     stdout=open(logs / f"worker{k}.log", "wb"),
-                    **common,
                 )
             )
         for p, what in zip(procs, ("dask scheduler", "dask worker", "dask worker")):

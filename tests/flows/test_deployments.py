@@ -79,7 +79,9 @@ def _wait_final(run_id, log: Path, wait_s: float = WAIT_S):
     raise AssertionError(f"flow run {run_id} not finished after {wait_s} s; serve log:\n{log.read_text()[-4000:]}")
 
 
-def _task_states(run_id, expected=("static", "braking", "tyre", "write-outputs"), timeout_s=60.0) -> dict[str, str]:
+def _task_states(
+    run_id, expected=("static", "braking", "tyre", "write-outputs"), timeout_s=60.0
+) -> dict[str, str | None]:
     """Task name -> state name of one flow run; polled (bounded) until the expected ones are final.
 
     Task-run states reach the server as events, a little after the flow run is final.
@@ -237,7 +239,8 @@ def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy
         from prefect.client.schemas.filters import DeploymentFilter, DeploymentFilterId
 
         flt = DeploymentFilter(id=DeploymentFilterId(any_=[deps["full-car/on-change"].id]))
-        runs, deadline = [], time.monotonic() + WAIT_S
+        runs: list = []
+        deadline = time.monotonic() + WAIT_S
         while not runs and time.monotonic() < deadline:
             time.sleep(1)
             runs = _api(lambda c: c.read_flow_runs(deployment_filter=flt))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import urllib.error
 import urllib.request
+from html.parser import HTMLParser
 
 import pytest
 
@@ -42,7 +43,7 @@ def test_file_server_binds_loopback_serves_the_root_and_nothing_outside(tmp_path
         srv.stop()
 
 
-class _Links(__import__("html.parser").parser.HTMLParser):
+class _Links(HTMLParser):
     def __init__(self):
         super().__init__()
         self.found: list[str] = []

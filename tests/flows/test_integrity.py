@@ -22,7 +22,7 @@ def _cached(out_dir: Path, stage: str) -> tuple[Path, dict]:
     from prefect._internal.result_records import ResultRecord
 
     for path in sorted((out_dir / ".cache").iterdir()):
-        value = ResultRecord.deserialize(path.read_bytes()).result
+        value: object = ResultRecord.deserialize(path.read_bytes()).result
         if isinstance(value, dict) and value.get("stage") == stage:
             return path, value
     raise AssertionError(f"no cached result of {stage} under {out_dir / '.cache'}")

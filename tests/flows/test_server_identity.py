@@ -91,7 +91,7 @@ def test_plain_run_without_project_server_gets_its_own_database(foreign_server):
     given = {"PREFECT_API_URL": "http://example.invalid/api"}
     assert server.configure_plain_run(environ=given) == "given" and set(given) == {"PREFECT_API_URL"}
     for port in (foreign_server, _free_port()):  # a foreign server, or none: never used
-        env = {}
+        env: dict[str, str] = {}
         assert server.configure_plain_run(port, environ=env) == "temporary"
         assert "PREFECT_API_URL" not in env
         url = env["PREFECT_SERVER_DATABASE_CONNECTION_URL"]

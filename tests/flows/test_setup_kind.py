@@ -11,6 +11,15 @@ from deployments.setup_kind import other_setup_message
 pytestmark = pytest.mark.slow
 
 
+def _apply(name: str, **apply_args) -> None:
+    """Create deployment ``name`` of the test flow (the sync call of Prefect's sync/async methods)."""
+    from prefect.deployments.runner import RunnerDeployment
+
+    dep = _noop.to_deployment(name=name)
+    assert isinstance(dep, RunnerDeployment)
+    dep.apply(**apply_args)
+
+
 @flow(name="setup-kind-test")
 def _noop() -> None:
     pass
@@ -23,19 +32,21 @@ def test_each_set_up_refuses_the_others_deployments(prefect_server):
     served = {"setup-kind-test": ("served",)}
     pooled = {"setup-kind-test": ("pooled",)}
     assert other_setup_message("serve", served) is None and other_setup_message("worker", pooled) is None  # none yet
-    _noop.to_deployment(name="served").apply()  # as make serve creates them: no work pool
+    _apply("served")  # as make serve creates them: no work pool
     with get_client(sync_client=True) as client:
         client.create_work_pool(WorkPoolCreate(name="setup-kind-pool", type="process"), overwrite=True)
-    _noop.to_deployment(name="pooled").apply(work_pool_name="setup-kind-pool")  # as prefect deploy does
+    _apply("pooled", work_pool_name="setup-kind-pool")  # as prefect deploy does
     both = {"setup-kind-test": ("served", "pooled")}
 
     to_serve = other_setup_message("serve", both)
-    assert to_serve.startswith(
+    assert to_serve is not None and to_serve.startswith(
         "the worker set-up's deployments are on this server: setup-kind-test/pooled (work pool 'setup-kind-pool')."
     )
     assert "prefect deployment delete setup-kind-test/pooled), then make serve" in to_serve
     to_deploy = other_setup_message("worker", both)
-    assert to_deploy.startswith("served deployments (make serve) are on this server: setup-kind-test/served.")
+    assert to_deploy is not None and to_deploy.startswith(
+        "served deployments (make serve) are on this server: setup-kind-test/served."
+    )
     assert "prefect deployment delete setup-kind-test/served), then make deploy" in to_deploy
     # each kind alone is free for itself
     assert other_setup_message("serve", served) is None and other_setup_message("worker", pooled) is None

@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -32,7 +33,7 @@ def plain_home(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
-def tmp(tmp_path) -> Path:
+def tmp(tmp_path) -> Iterator[Path]:
     """The command's TMPDIR: short (worker processes put AF_UNIX sockets there, 107 bytes at most), own."""
     import tempfile
 

@@ -38,7 +38,7 @@ def _mini_car(root: Path, name="car-a", cid="car-a") -> Path:
 
 
 def _watcher(cars, tmp_path):
-    seen = []
+    seen: list = []
     return CarWatcher(cars, tmp_path / "state.json", seen.append), seen
 
 
@@ -165,7 +165,8 @@ def test_watcher_process_emits_one_prefect_event_per_content_change(prefect_serv
         text = xml.read_text()
         assert EDIT[0] in text
         xml.write_text(text.replace(*EDIT, 1))
-        events, deadline = [], time.monotonic() + 60
+        events: list = []
+        deadline = time.monotonic() + 60
         while not events and time.monotonic() < deadline:  # the server persists events within seconds
             time.sleep(1)
             events = _events_for(car_copy)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from uuid import UUID
 
 import pytest
 from prefect import flow
@@ -40,10 +41,14 @@ def _wait_for(predicate, timeout_s: float, what: str):
 def test_sigterm_stops_taking_runs_at_once(prefect_server, tmp_path):
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.actions import WorkPoolCreate
+    from prefect.deployments.runner import RunnerDeployment
 
     with get_client(sync_client=True) as client:
         client.create_work_pool(WorkPoolCreate(name=POOL, type="process"), overwrite=True)
-        dep = _sleepy.to_deployment(name="sleepy", job_variables={"working_dir": str(REPO)}).apply(work_pool_name=POOL)
+        deployment = _sleepy.to_deployment(name="sleepy", job_variables={"working_dir": str(REPO)})
+        assert isinstance(deployment, RunnerDeployment)  # the sync call of a sync/async method
+        dep = deployment.apply(work_pool_name=POOL)
+        assert isinstance(dep, UUID)
         env = dict(os.environ, PREFECT_WORKER_QUERY_SECONDS="1", PREFECT_WORKER_PREFETCH_SECONDS="0")
         log = open(tmp_path / "worker.log", "w")
         proc = processes.track(

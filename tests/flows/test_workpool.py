@@ -221,7 +221,8 @@ def test_file_edit_seen_by_the_watcher_runs_under_the_worker(pool, tmp_path):
             time.sleep(0.2)
         xml = car / "vehicle.xml"
         xml.write_text(xml.read_text().replace(*EDIT, 1))
-        runs, deadline = [], time.monotonic() + WAIT_S
+        runs: list = []
+        deadline = time.monotonic() + WAIT_S
         while not runs and time.monotonic() < deadline:
             time.sleep(1)
             runs = _runs_of(on_change.id)

@@ -88,7 +88,7 @@ def synthetic_doc(*, mu: float = MU, d1: float = 0.0) -> dict:
                 f"arb_rate_{axle}": _p(K_ARB[axle], "N.m/rad"),
             }
         )
-    w = list(np.linspace(5.0, 300.0, 30))
+    wheel_speed = [float(x) for x in np.linspace(5.0, 300.0, 30)]
     return {
         "car": "synthetic",
         "stages": {
@@ -101,7 +101,10 @@ def synthetic_doc(*, mu: float = MU, d1: float = 0.0) -> dict:
                 "max_brake_pressure": _p(12e6, "Pa"),
             },
             "engine": {"shift_wheel_speed": _p([100.0, 200.0], "rad/s")},
-            "traction": {"wheel_speed": _p(w, "rad/s"), "wheel_torque": _p([TORQUE] * len(w), "N.m")},
+            "traction": {
+                "wheel_speed": _p(wheel_speed, "rad/s"),
+                "wheel_torque": _p([TORQUE] * len(wheel_speed), "N.m"),
+            },
             "aero": {"network": _p("aero_nn.json", "")},
         },
     }

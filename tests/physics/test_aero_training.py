@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -48,7 +49,7 @@ def _smooth_table(n=1500, seed=0):
     return df
 
 
-FAST = dict(
+FAST = TrainingOptions(
     hidden_layers=(16, 16),
     output_names=("a", "b"),
     max_iterations=60,
@@ -67,7 +68,7 @@ def _map_table(m, opt: TrainingDataOptions):
 
 @pytest.fixture(scope="module")
 def small_result():
-    return train_network(_smooth_table(), TrainingOptions(**FAST))
+    return train_network(_smooth_table(), FAST)
 
 
 def _torch_model(net: AeroNetwork, torch):
@@ -122,7 +123,7 @@ def test_evaluation_equals_the_file_format_formula(small_result):
 
 
 def test_training_is_deterministic(small_result):
-    again = train_network(_smooth_table(), TrainingOptions(**FAST))
+    again = train_network(_smooth_table(), FAST)
     for w1, w2 in zip(small_result.network.weights, again.network.weights):
         np.testing.assert_array_equal(w1, w2)
     assert small_result.validation_losses == again.validation_losses
@@ -145,7 +146,7 @@ def test_same_inputs_give_the_same_aero_nn_json_bytes(tmp_path):
 def test_training_under_cpu_load_gives_the_same_bytes(tmp_path):
     """The stopping rule counts iterations: a busy process beside the training changes no byte."""
     tab = _smooth_table(600)
-    opt = TrainingOptions(**{**FAST, "max_iterations": 20, "lbfgs_iterations": 25})
+    opt = replace(FAST, max_iterations=20, lbfgs_iterations=25)
     train_network(tab, opt, out_dir=tmp_path / "quiet")
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
     try:
@@ -159,7 +160,7 @@ def test_training_under_cpu_load_gives_the_same_bytes(tmp_path):
 
 
 def test_time_limit_is_an_error_naming_the_option():
-    opt = TrainingOptions(**{**FAST, "time_limit_s": 1e-6})
+    opt = replace(FAST, time_limit_s=1e-6)
     with pytest.raises(StageError, match=r"aero_training: .*\[options.aero_training\] time_limit_s = 1e-06 s"):
         train_network(_smooth_table(300), opt)
 
@@ -181,8 +182,8 @@ def test_node_plane_neurons_sit_on_the_nodes():
 
 def test_lbfgs_polish_lowers_the_held_out_loss():
     tab = _smooth_table(2000)
-    adam = train_network(tab, TrainingOptions(**dict(FAST, lbfgs_iterations=0)))
-    both = train_network(tab, TrainingOptions(**dict(FAST, lbfgs_iterations=200)))
+    adam = train_network(tab, replace(FAST, lbfgs_iterations=0))
+    both = train_network(tab, replace(FAST, lbfgs_iterations=200))
     assert adam.phases[-1] == "adam" and both.phases[-1] == "lbfgs"
     assert min(both.validation_losses) < 0.5 * min(adam.validation_losses)
     assert both.best_iteration > 60  # the kept weights come from the polish
@@ -192,9 +193,7 @@ def test_early_stopping_rule_keeps_the_best_held_out_weights():
     """A stall (no 50 % relative improvement in 2 checks) ends each phase; the best weights are kept."""
     res = train_network(
         _smooth_table(800),
-        TrainingOptions(
-            **dict(FAST, max_iterations=200, patience=2, lbfgs_iterations=500, lbfgs_patience=2, min_improvement=0.5)
-        ),
+        replace(FAST, max_iterations=200, patience=2, lbfgs_iterations=500, lbfgs_patience=2, min_improvement=0.5),
     )
     assert "adam: early stopping" in res.stop_reason and "lbfgs: early stopping" in res.stop_reason
     assert res.iterations[-1] < 200 + 500
@@ -206,6 +205,7 @@ def test_early_stopping_rule_keeps_the_best_held_out_weights():
 
     _, i_val = split_points(len(tab), res.options.validation_fraction, res.options.seed)
     y = tab[["a", "b"]].to_numpy()[i_val]
+    assert res.network.output_max is not None and res.network.output_min is not None
     half = (res.network.output_max - res.network.output_min) / 2
     mse = np.mean(((res.network.evaluate(tab[list(INPUT_NAMES)].to_numpy()[i_val]) - y) / half) ** 2)
     assert mse == pytest.approx(res.validation_losses[k], rel=1e-4)
@@ -213,7 +213,7 @@ def test_early_stopping_rule_keeps_the_best_held_out_weights():
 
 def test_map_node_init_needs_map_nodes():
     with pytest.raises(StageError, match="first_layer_init = 'map_nodes' but the training table has no map nodes"):
-        train_network(_smooth_table(100), TrainingOptions(**dict(FAST, first_layer_init="map_nodes")))
+        train_network(_smooth_table(100), replace(FAST, first_layer_init="map_nodes"))
 
 
 def test_load_evaluates_without_torch(small_result, tmp_path):
@@ -309,7 +309,7 @@ def test_sensitivity_study_table_and_plot(tmp_path):
     tab = _smooth_table(1200)
     tab["map_node"] = 0.0
     study = run_sensitivity_study(
-        tab, nodes=(4, 24), sizes=(300, 1000), options=TrainingOptions(**dict(FAST, max_iterations=80, patience=80))
+        tab, nodes=(4, 24), sizes=(300, 1000), options=replace(FAST, max_iterations=80, patience=80)
     )
     t = study.table
     assert list(t["study"]) == ["neurons", "neurons", "training_size", "training_size"]
@@ -324,7 +324,7 @@ def test_sensitivity_study_table_and_plot(tmp_path):
     assert t["validation_rms_pct"].iloc[1] < t["validation_rms_pct"].iloc[0]  # more nodes fit better
     assert plot_sensitivity(study, tmp_path).exists()
     with pytest.raises(StageError, match=r"sizes \[5000\] exceed the table's 1200 interior points"):
-        run_sensitivity_study(tab, nodes=(), sizes=(5000,), options=TrainingOptions(**FAST))
+        run_sensitivity_study(tab, nodes=(), sizes=(5000,), options=FAST)
 
 
 def test_sensitivity_study_measures_offgrid_error_against_the_map():

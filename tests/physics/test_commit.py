@@ -101,7 +101,8 @@ def test_sigkill_at_every_step_leaves_the_old_or_the_new_set(tmp_path, layout):
     assert leftovers == []
     runs = sorted(p.name for p in (out / "runs").iterdir())
     assert len(runs) == 3  # keep = 3
-    assert current_run(out).name in runs
+    current = current_run(out)
+    assert current is not None and current.name in runs
 
 
 def test_random_time_kills_never_show_a_mix(tmp_path):
@@ -276,5 +277,6 @@ def test_carparam_report_rewrites_through_the_link(tmp_path):
     doc = synthetic_doc(mu=1.7)
     path = write_report(out, doc, run_info={"rewritten": "by carparam report"})
     assert path == out / "report.html" and path.is_symlink()
-    assert (current_run(out) / "report.html").read_bytes() == path.read_bytes() != before
+    current = current_run(out)
+    assert current is not None and (current / "report.html").read_bytes() == path.read_bytes() != before
     assert b"by carparam report" in path.read_bytes()

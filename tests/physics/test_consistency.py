@@ -35,11 +35,16 @@ def own_reference(car, *, time_scale=1.0, distance_scale=1.0, ay_scale=1.0, top_
     acc = solve_acceleration(car, end_speed_m_s=None if top_kmh is None else top_kmh / 3.6 + 1.0)
     if top_kmh is not None:  # the run cut where it reaches top_kmh (interpolated)
         keep, v_top = acc.speed_m_s < top_kmh / 3.6, top_kmh / 3.6
-        cut = {
-            k: np.append(getattr(acc, k)[keep], np.interp(v_top, acc.speed_m_s, getattr(acc, k)))
-            for k in ("time_s", "distance_m")
-        }
-        acc = dataclasses.replace(acc, speed_m_s=np.append(acc.speed_m_s[keep], v_top), **cut)
+
+        def cut(values: np.ndarray) -> np.ndarray:
+            return np.append(values[keep], np.interp(v_top, acc.speed_m_s, values))
+
+        acc = dataclasses.replace(
+            acc,
+            speed_m_s=np.append(acc.speed_m_s[keep], v_top),
+            time_s=cut(acc.time_s),
+            distance_m=cut(acc.distance_m),
+        )
     v_brake = 0.999 * top_speed(car) if top_kmh is None else top_kmh / 3.6
     brk = solve_braking(car, v_brake, 40 / 3.6, pressure_pa=9e6)
     lat = solve_max_lateral(car, SPEEDS, traction_limit=False)

@@ -31,8 +31,6 @@ def _result(stage: str, table: dict) -> StageResult:
 
 def _upstream(tmp_path: Path) -> dict:
     doc = synthetic_doc()["stages"]
-    traction = doc.pop("traction")
-    doc["engine"].update(traction)  # the engine envelope is the traction curve ("engine" method)
     net = tmp_path / "aero_nn.json"
     synthetic_network().save(net)
     sha = hashlib.sha256(net.read_bytes()).hexdigest()
@@ -41,7 +39,7 @@ def _upstream(tmp_path: Path) -> dict:
             StageResult("aero_training"), {"aero_nn": {"path": "aero_nn.json", "sha256": sha}}, tmp_path
         )
     }
-    for stage in ("static", "braking", "tyre", "engine", "suspension", "aero_validation"):
+    for stage in ("static", "braking", "tyre", "engine", "traction", "suspension", "aero_validation"):
         up[stage] = UpstreamResult(_result(stage, doc[PUBLISHED.get(stage, stage)]), {}, tmp_path)
     return up
 
@@ -71,7 +69,8 @@ def test_stage_against_its_own_model_has_no_error(tmp_path):
 
 def test_a_car_without_a_vehicle_model_skips_the_stage():
     car = CarInputs.from_folder(REPO / "data" / "cars" / "f3-ref", experiments=[])
-    assert "vehicle" in STAGE.skip_reason(car)
+    reason = STAGE.skip_reason(car)
+    assert reason is not None and "vehicle" in reason
 
 
 def test_the_options_table_loads_from_car_toml(tmp_path):

@@ -101,7 +101,9 @@ def test_worked_mapping_of_the_fmu_mapping_doc_fits_the_fmu_and_the_xml(tmp_path
     from refcar.build import build_car_fmus
 
     text = (REPO / "docs" / "fmu-mapping.md").read_text()
-    block = re.search(r"<!-- worked-example -->\n```toml\n(.*?)```", text, re.S).group(1)
+    found = re.search(r"<!-- worked-example -->\n```toml\n(.*?)```", text, re.S)
+    assert found is not None, "docs/fmu-mapping.md: no worked example"
+    block = found.group(1)
     (tmp_path / "acceleration.toml").write_text(block)
     mapping = read_experiment_mapping(tmp_path / "acceleration.toml")
     car = tmp_path / "f3-ref"
@@ -134,7 +136,9 @@ def test_csv_route_car_toml_of_the_doc_loads_and_fits_without_an_fmu(tmp_path):
     from carparam.suspension import DEFAULTS, compute_suspension_parameters, read_suspension_csv
 
     text = (REPO / "docs" / "suspension-csv.md").read_text()
-    block = re.search(r"<!-- csv-route-car-toml -->\n```toml\n(.*?)```", text, re.S).group(1)
+    found = re.search(r"<!-- csv-route-car-toml -->\n```toml\n(.*?)```", text, re.S)
+    assert found is not None, "docs/suspension-csv.md: no car.toml example"
+    block = found.group(1)
     res = REPO / "tests" / "resources" / "suspension"
     (tmp_path / "sweeps").mkdir()
     (tmp_path / "mappings").mkdir()

@@ -38,7 +38,7 @@ RUNS = {
 def _names(fmu: Path) -> list[str]:
     with zipfile.ZipFile(fmu) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
-    return [sv.get("name") for sv in root.iter("ScalarVariable")]
+    return [sv.attrib["name"] for sv in root.iter("ScalarVariable")]
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +64,7 @@ def test_renamed_fmu_gives_bit_identical_outputs(reference_car_built, renamed, e
     got = simulate_fmu(
         renamed[experiment], start_values={table.get(k, k): v for k, v in starts.items()}, stop_time=stop
     )
-    outputs = [n for n in ref.dtype.names if n != "time"]
+    outputs = [n for n in ref.dtype.names or () if n != "time"]
     assert len(outputs) > 5 and sum(n in table for n in outputs) >= 9
     np.testing.assert_array_equal(got["time"], ref["time"])
     for name in outputs:

@@ -160,9 +160,14 @@ def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatc
     assert all(a.tobytes() == b.tobytes() for a, b in zip(first, again))
     monkeypatch.undo()
     # a changed case re-runs its chunk only
-    calls = []
+    calls: list[int] = []
     real = runner._run_chunk
-    monkeypatch.setattr(runner, "_run_chunk", lambda *a, **k: calls.append(len(a[1])) or real(*a, **k))
+
+    def counted(*a, **k):
+        calls.append(len(a[1]))
+        return real(*a, **k)
+
+    monkeypatch.setattr(runner, "_run_chunk", counted)
     changed = cases[:5] + [BatchCase(start_values={"k": 999.0})]
     out = run_batch(
         fmus["oscillator"],
@@ -342,7 +347,7 @@ def _mapping(tmp_path, text) -> Path:
 def test_bad_mapping_raises_input_file_error(tmp_path, text, match):
     with pytest.raises(InputFileError, match=match) as info:
         read_experiment_mapping(_mapping(tmp_path, text))
-    assert info.value.path.endswith("m.toml")
+    assert info.value.path is not None and info.value.path.endswith("m.toml")
 
 
 def test_missing_signal_key_names_the_mapping(tmp_path):

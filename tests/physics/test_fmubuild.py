@@ -33,11 +33,18 @@ def array_fmu(tmp_path_factory):
 def _variables(fmu: Path) -> dict[str, ET.Element]:
     with zipfile.ZipFile(fmu) as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
-    return {sv.get("name"): sv for sv in root.iter("ScalarVariable")}
+    return {sv.attrib["name"]: sv for sv in root.iter("ScalarVariable")}
+
+
+def _real(sv: ET.Element) -> ET.Element:
+    """The ``<Real>`` element of a scalar variable."""
+    real = sv.find("Real")
+    assert real is not None, sv.attrib
+    return real
 
 
 def _start(fmu: Path, name: str) -> float:
-    return float(_variables(fmu)[name].find("Real").get("start"))
+    return float(_real(_variables(fmu)[name]).attrib["start"])
 
 
 # --- validity and contents --------------------------------------------------------------------
@@ -57,7 +64,7 @@ def test_fmu_carries_sources_build_description_and_binary(static_fmu):
         assert f"sources/{f}" in names, f
     assert "modelDescription.xml" in names
     assert any(n.startswith("binaries/linux64/") and n.endswith(".so") for n in names)
-    listed = {e.get("name") for e in bd.iter("SourceFile")}
+    listed = {e.attrib["name"] for e in bd.iter("SourceFile")}
     assert {"model.c", "fmi2_cs.c"} <= listed
     assert all(n.endswith(".c") for n in listed)
 
@@ -68,10 +75,10 @@ def test_model_description_matches_variables_toml(static_fmu):
     assert list(md) == [v.name for v in spec.variables]
     for i, v in enumerate(spec.variables):
         el = md[v.name]
-        assert int(el.get("valueReference")) == i
+        assert int(el.attrib["valueReference"]) == i
         assert el.get("causality") == v.causality
-    assert float(md["m_chassis"].find("Real").get("start")) == 497.0
-    assert md["total_mass"].find("Real").get("start") is None  # outputs carry no start
+    assert float(_real(md["m_chassis"]).attrib["start"]) == 497.0
+    assert _real(md["total_mass"]).get("start") is None  # outputs carry no start
 
 
 # --- skip when up to date, rebuild on change ---------------------------------------------------
@@ -186,9 +193,9 @@ def test_array_variables_expand_to_structured_names_and_contiguous_refs(array_fm
         "col_sum[3]",
         "weighted",
     ]
-    vrs = [int(md[n].get("valueReference")) for n in names]
+    vrs = [int(md[n].attrib["valueReference"]) for n in names]
     assert vrs == list(range(len(names)))
-    assert [float(md[f"p[{i},{j}]"].find("Real").get("start")) for i in (1, 2) for j in (1, 2, 3)] == [
+    assert [float(_real(md[f"p[{i},{j}]"]).attrib["start"]) for i in (1, 2) for j in (1, 2, 3)] == [
         1.0,
         2.0,
         3.0,

@@ -227,6 +227,7 @@ def test_energy_of_a_constant_speed_circle_is_the_rolling_resistance_work(flat_c
     # no aero, constant speed: the driveline delivers c_rr m g per metre (flat 0.012 rolling coefficient)
     w_hand = 0.012 * MASS * G * track.length_m
     assert_allclose(e.driveline_work_j, w_hand, rtol=1e-6)
+    assert e.engine_energy_j is not None
     assert_allclose(e.engine_energy_j, w_hand / 0.9, rtol=1e-6)
     assert e.braking_work_j == 0.0
     assert "no fuel-consumption map" in e.fuel_note
@@ -276,7 +277,7 @@ def test_corner_too_tight_names_the_file_line_and_radius_as_read(tmp_path, flat_
         r"; the file's points there \(line \1\) lie on a circle of radius 1\.00 m$",
         str(err.value),
     ), str(err.value)
-    assert 3 <= err.value.line <= 65
+    assert err.value.line is not None and 3 <= err.value.line <= 65
 
 
 def test_banking_in_degrees_is_refused():
@@ -290,6 +291,7 @@ def test_elevation_of_a_centre_line_file_is_read_along_the_distance():
     rows = [f"{radius * math.cos(t):.6f},{radius * math.sin(t):.6f},5,5,{10 * math.sin(t):.6f}" for t in th]
     track = parse_track("# x_m,y_m,w_tr_right_m,w_tr_left_m,z_m\n" + "\n".join(rows), name="hill")
     phase = track.s_m / track.length_m * 2 * np.pi
+    assert track.elevation_m is not None
     assert_allclose(track.elevation_m, 10 * np.sin(phase), atol=1e-3)
     # slope: dz/ds = 10 cos(phase) / R; z is linear between the file's points h = 3.5 m apart, so the
     # slope is the chord's, within z'' h / 2 = 10 / R^2 x 1.75 m = 4.4e-4 of the tangent's
@@ -317,5 +319,6 @@ def test_lap_csv_carries_the_road_shape(flat_envelope, tmp_path):
     track = parse_track(circle_curvature_csv(100.0, banking=0.1), name="banked")
     write_lap_outputs(simulate_lap(flat_envelope, track), track, flat_envelope, tmp_path)
     data = np.genfromtxt(tmp_path / "laptime" / "banked" / "lap.csv", delimiter=",", names=True)
-    assert data.dtype.names[-1] == "banking_rad" and "z_m" not in data.dtype.names
+    names = data.dtype.names or ()
+    assert names[-1] == "banking_rad" and "z_m" not in names
     assert_allclose(data["banking_rad"], 0.1)

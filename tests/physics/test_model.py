@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -176,10 +177,10 @@ def test_a_driving_rear_axle_needs_the_slip_angle_of_the_lateral_curve_the_ellip
     from scipy.optimize import brentq
 
     p = synthetic_parameters()
-    opts = dict(aero=False, rolling_resistance=0.0, steer_projection=False, iterations=60)
+    opts = ModelOptions(aero=False, rolling_resistance=0.0, steer_projection=False, iterations=60)
     v, ax, ay = 40.0, 4.0, 9.0  # accelerating out of a turn: the rear tyres drive and corner
-    on = DoubleTrackModel(p, ModelOptions(**opts)).state(v, ax, ay)
-    off = DoubleTrackModel(p, ModelOptions(combined_slip_angle=False, **opts)).state(v, ax, ay)
+    on = DoubleTrackModel(p, opts).state(v, ax, ay)
+    off = DoubleTrackModel(p, dataclasses.replace(opts, combined_slip_angle=False)).state(v, ax, ay)
     t = p.tyre_rear
 
     def shape(a):  # the rear tyre's simple Magic Formula shape (B at the static load: no fy_B1)

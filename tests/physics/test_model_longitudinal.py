@@ -207,3 +207,50 @@ def test_experiment_traction_curve_is_completed_with_the_hybrid_motor_below_its_
     assert traction_curve("engine", engine, None, motor_max_torque_nm=800.0, motor_max_power_w=60e3)[
         "wheel_torque [N.m]"
     ] == [2000.0, 1500.0, 1000.0, 800.0]
+
+
+def test_traction_stage_publishes_the_curve_its_method_picks(tmp_path):
+    """The stage's table is the curve of ``traction_curve``; the workbook's columns are the sheet it returns."""
+    import shutil
+    from pathlib import Path
+
+    from carparam.inputs import CarInputs
+    from carparam.model.parameters import _traction_from_workbook
+    from carparam.results import Curve, StageResult
+    from carparam.stage import StageInputs, UpstreamResult
+    from carparam.traction import STAGE, traction_curve
+    from carparam.workbook import column_sheet, write_outputs
+
+    def curve_result(stage, w, t):
+        return StageResult(stage, curves={"wheel_torque": Curve("wheel_speed", w, "rad/s", t, "N.m", "t", "s")})
+
+    engine = curve_result("engine", [50.0, 100.0, 150.0, 200.0], [2000.0, 1500.0, 1000.0, 800.0])
+    experiment = curve_result("acceleration", [160.0, 200.0], [1700.0, 1400.0])
+    repo = Path(__file__).resolve().parents[2]
+    car_dir = tmp_path / "car"
+    shutil.copytree(repo / "data" / "cars" / "f3-ref", car_dir)
+    upstream = {
+        "engine": UpstreamResult(engine, {}, tmp_path),
+        "acceleration": UpstreamResult(experiment, {}, tmp_path),
+    }
+    for method, acc in (("engine", None), ("experiment", experiment)):
+        xml = car_dir / "vehicle.xml"
+        xml.write_text(xml.read_text().replace('<powertrain method="engine"/>', f'<powertrain method="{method}"/>'))
+        car = CarInputs.from_folder(car_dir, experiments=["acceleration"])
+        assert car.vehicle["powertrain.method"] == method
+        assert STAGE.upstream_for(car) == ("engine", "acceleration")
+        table = STAGE.run(StageInputs(car, upstream), STAGE.options(car)).parameter_table()
+        sheet = traction_curve(method, engine, acc)
+        assert column_sheet(table) == {k: v if k != "method" else [method] for k, v in sheet.items()}
+        assert table["wheel_speed"]["unit"] == "rad/s" and table["wheel_torque"]["unit"] == "N.m"
+        xml.write_text(xml.read_text().replace(f'<powertrain method="{method}"/>', '<powertrain method="engine"/>'))
+    # a car without the experiment reads the engine stage only
+    assert STAGE.upstream_for(CarInputs.from_folder(car_dir, experiments=[])) == ("engine",)
+    # the workbook's traction sheet: the columns, no parameter rows; read back as the model reads it
+    xlsx, _ = write_outputs(
+        tmp_path / "out", car="c", inputs={}, stages={"traction": table}, code_version="v", column_stages=("traction",)
+    )
+    assert _traction_from_workbook(xlsx) == {
+        "wheel_speed": {"value": [50.0, 100.0, 150.0, 160.0, 200.0], "unit": "rad/s"},
+        "wheel_torque": {"value": [2000.0, 1500.0, 1000.0, 1700.0, 1400.0], "unit": "N.m"},
+    }

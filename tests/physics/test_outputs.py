@@ -40,9 +40,9 @@ INPUTS = {"vehicle_xml": "a" * 64, "static_fmu": "b" * 64}
 
 
 def _write(out, **kw):
-    args = dict(car="f3-ref", inputs=INPUTS, stages=STAGES, code_version="0123456789abcdef")
-    args.update(kw)
-    return write_outputs(out, **args)
+    return write_outputs(
+        out, **({"car": "f3-ref", "inputs": INPUTS, "stages": STAGES, "code_version": "0123456789abcdef"} | kw)
+    )
 
 
 def test_workbook_round_trip(tmp_path):

@@ -98,7 +98,7 @@ def _hold(out, seconds):
     proc = subprocess.Popen(
         [sys.executable, "-c", _HOLDER, str(out), str(seconds)], stdout=subprocess.PIPE, text=True, env=env
     )
-    assert proc.stdout.readline().strip() == "held"
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "held"
     return proc
 
 
@@ -171,7 +171,7 @@ def test_a_run_waiting_for_the_lock_says_so_and_for_whom(tmp_path):
 
     out, _, _ = _folder(tmp_path)
     proc = _hold(out, 1.0)  # another process: "run of c" holds the folder for 1 s
-    said = []
+    said: list[str] = []
     try:
         t0 = time.monotonic()
         with run_lock(out, what="run of c (flow run f3-ref 2026-12-23 22:15)", on_wait=said.append):

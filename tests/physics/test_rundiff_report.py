@@ -214,7 +214,8 @@ def test_load_run_forms_and_errors(tmp_path):
     bad.write_text('{"car": "x"}')
     with pytest.raises(InputFileError, match="no 'stages' object"):
         load_run(bad)
-    assert read_previous_run(car)["car"] == "f3-ref"
+    previous = read_previous_run(car)
+    assert previous is not None and previous["car"] == "f3-ref"
     assert read_previous_run(tmp_path / "first-run") is None
     (car / "parameters.json").write_text("{trunc")
     assert read_previous_run(car) is None
@@ -286,7 +287,7 @@ def test_finish_run_writes_report_archive_and_markdown(tmp_path, capsys):
     second = finish_run(tmp_path / "f3-ref", b, previous=a, run_name="calm-lynx", run_info={"flow run": "calm-lynx"})
     assert second.report_path.read_text().count('class="changed"') == 1
     assert "| braking.max_brake_torque_front |" in second.changes_markdown
-    assert json.loads(second.archive_path.read_text()) == b
+    assert second.archive_path is not None and json.loads(second.archive_path.read_text()) == b
     assert main(["brave-otter", "calm-lynx", "--out", str(tmp_path), "--json"]) == 1
     (change,) = json.loads(capsys.readouterr().out)["parameters"]
     assert (change["name"], change["causes"]) == ("max_brake_torque_front", ["vehicle_xml"])

@@ -52,7 +52,7 @@ def test_xml_values_give_mapping_paths_with_units_and_lines():
     assert (k.raw, k.unit) == ("110", "kN/m")  # <attr>_unit beats nothing else stated
     assert vals["Suspension/Corner[@side='F']/Damper@Coefficient"].unit == "N·s/mm"
     assert vals["PowerUnit/Map/Torque"].rows == 16
-    assert OWN_XML.read_text().splitlines()[w.line - 1].strip().startswith("<Weight")
+    assert w.line is not None and OWN_XML.read_text().splitlines()[w.line - 1].strip().startswith("<Weight")
 
 
 def test_an_existing_folder_is_refused_unless_forced(tmp_path):

@@ -106,7 +106,7 @@ def test_options_error_names_car_toml_table_key_value_and_expectation(car):
     # frozen: an options record cannot be changed after validation
     opts = TYRE.Options.from_table({}, stage="tyre")
     with pytest.raises(Exception, match="frozen"):
-        opts.n_points = 3
+        opts.n_points = 3  # type: ignore[misc]  # the frozen model refusing the write is what is tested
     assert TYRE.Options.model_json_schema()["properties"]["n_points"]["minimum"] == 5  # the UI's run form
 
 
@@ -171,7 +171,11 @@ def test_comment_in_aero_training_changes_only_the_training_keys(src_copy):
 def test_editing_the_vehicle_xml_reader_changes_the_stages_that_read_the_xml(src_copy):
     readers = {n for n, s in BY_NAME.items() if s.reads_vehicle}
     assert "aero_training" not in readers and {"braking", "engine", "static", "aero_validation"} <= readers
-    assert _changed_by(src_copy, {"vehicle.py": "\nXML_READER_EDITED = True\n"}) == readers
+    # the driven lap's FMU code (reference_lap, and consistency through it) imports carparam.car, whose
+    # CarConfig.read_vehicle imports the reader: their keys hold it though they read no vehicle value
+    via_car = {"reference_lap", "consistency"}
+    assert not via_car & readers
+    assert _changed_by(src_copy, {"vehicle.py": "\nXML_READER_EDITED = True\n"}) == readers | via_car
 
 
 def test_editing_aero_plots_changes_only_the_stages_that_draw_them(src_copy):

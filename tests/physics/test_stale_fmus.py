@@ -102,7 +102,7 @@ def test_the_flow_rebuilds_a_stale_fmu_so_the_run_uses_the_edited_xml(car):
     xml = car / "vehicle.xml"
     original = xml.read_text()
     assert '<mass unit="kg">497.0</mass>' in original and chassis_mass(car / "fmus" / "static.fmu") == 497.0
-    said = []
+    said: list[str] = []
     try:
         xml.write_text(original.replace('<mass unit="kg">497.0</mass>', '<mass unit="kg">507.0</mass>', 1))
         assert rebuild_stale_fmus(car, "f3-ref", _experiments(car), say=said.append) == ["static"]

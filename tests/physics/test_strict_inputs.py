@@ -351,8 +351,9 @@ def test_xml_is_parsed_once_per_content(tmp_path):
     assert a is b
     _edit(path, ">497.0<", ">498.0<")
     c = parse_xml(path)
-    assert c is not a and c.root.find("chassis/mass").text == "498.0"
-    assert c.line_of(c.root.find("chassis/mass")) == 11
+    mass = c.root.find("chassis/mass")
+    assert c is not a and mass is not None and mass.text == "498.0"
+    assert c.line_of(mass) == 11
 
 
 def test_linear_reader_keeps_text_tails_and_lines():
@@ -562,10 +563,8 @@ def test_quoted_number_in_a_list_option_is_refused(options, stage, table, patter
         cls.from_table(table, stage=stage, path="car.toml")
     # the same numbers unquoted pass, and are the numbers given
     fixed = {
-        k: [float(x) for x in v] if isinstance(v, list) and not any(x is True for x in v) else None
-        for k, v in table.items()
+        k: [float(x) for x in v] for k, v in table.items() if isinstance(v, list) and not any(x is True for x in v)
     }
-    fixed = {k: v for k, v in fixed.items() if v is not None}
     if fixed:
         got = cls.from_table(fixed, stage=stage)
         for k, v in fixed.items():

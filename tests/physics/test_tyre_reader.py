@@ -87,7 +87,7 @@ def test_mf61_sample_refused():
     with pytest.raises(InputFileError, match=r"FITTYP = 61 is MF6\.1; expected 6 or 21") as info:
         read_tir(sample("MagicFormula61_Parameters.tir"))
     assert info.value.line == 14
-    assert info.value.path.endswith("MagicFormula61_Parameters.tir")
+    assert info.value.path is not None and info.value.path.endswith("MagicFormula61_Parameters.tir")
 
 
 def test_reference_tyres_read():

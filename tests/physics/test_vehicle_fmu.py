@@ -32,7 +32,7 @@ def car(reference_car_built):
 
 def _final(fmu, start_values, stop_time, output):
     r = simulate_fmu(fmu, start_values=start_values, stop_time=stop_time, output=sorted(set(output)), step_size=0.01)
-    return {k: float(r[k][-1]) for k in r.dtype.names}, r
+    return {k: float(r[k][-1]) for k in r.dtype.names or ()}, r
 
 
 PER_WHEEL = [f"{q}_{w}" for q in ("fx", "fy", "steer", "fz", "inclination", "travel", "alpha") for w in WHEELS]

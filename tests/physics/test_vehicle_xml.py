@@ -73,9 +73,13 @@ def test_engine_table_shape_and_rpm_conversion(ref):
     assert speed.shape == (16,) and throttle.shape == (5,)
     # compare with the XML text read independently (rpm -> rad/s)
     text = XML.read_text()
-    rpm = [float(x) for x in re.search(r"<speed unit=\"rpm\">([^<]*)</speed>", text).group(1).split()]
+    speed_text = re.search(r"<speed unit=\"rpm\">([^<]*)</speed>", text)
+    assert speed_text is not None
+    rpm = [float(x) for x in speed_text.group(1).split()]
     assert_allclose(speed, np.array(rpm) * 2.0 * math.pi / 60.0, rtol=1e-15)
-    rows = re.search(r"<torque unit=\"N.m\">([^<]*)</torque>", text).group(1).strip().splitlines()
+    torque_text = re.search(r"<torque unit=\"N.m\">([^<]*)</torque>", text)
+    assert torque_text is not None
+    rows = torque_text.group(1).strip().splitlines()
     assert_allclose(torque[0], [float(x) for x in rows[0].split()], rtol=0)
     assert_allclose(torque[-1], [float(x) for x in rows[-1].split()], rtol=0)
 

@@ -33,11 +33,14 @@ SMALL_RANGES = {
     "chunk_size": 1500,
 }
 N_SMALL = 7 * 8 * 5 * 5 * 5  # this grid is the map's nodes inside the box: no extra points
+#: Adam + L-BFGS iterations of the fast training
+FAST_ADAM_ITERATIONS, FAST_LBFGS_ITERATIONS = 40, 20
+FAST_TRAINING_ITERATIONS = FAST_ADAM_ITERATIONS + FAST_LBFGS_ITERATIONS
 #: Fast training for tests (a couple of seconds).
 FAST_TRAINING = {
     "hidden_layers": [24, 24],
-    "max_iterations": 40,
-    "lbfgs_iterations": 20,
+    "max_iterations": FAST_ADAM_ITERATIONS,
+    "lbfgs_iterations": FAST_LBFGS_ITERATIONS,
     "time_limit_s": 20.0,
     "seed": 0,
 }
@@ -186,9 +189,7 @@ def test_training_exports_network(training, data, out_dir):
     assert list(curve.columns) == ["iteration", "train_loss", "validation_loss"]
     assert curve["validation_loss"].iloc[-1] < curve["validation_loss"].iloc[0] / 10
     assert (Path(out_dir) / training["artefacts"]["figure:training_curve"]["path"]).is_file()
-    assert training["result"]["metrics"]["iterations"] <= (
-        FAST_TRAINING["max_iterations"] + FAST_TRAINING["lbfgs_iterations"]
-    )
+    assert training["result"]["metrics"]["iterations"] <= (FAST_TRAINING_ITERATIONS)
 
 
 def test_training_rejects_bad_options(ta, car, data, out_dir):

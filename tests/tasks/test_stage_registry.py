@@ -61,7 +61,7 @@ def test_reference_car_options_are_valid_for_every_stage():
 def test_missing_experiment_skips_or_refuses_a_requested_stage(tmp_path):
     car = CarInputs.from_folder(write_car(tmp_path / "car", {}, {"braking": BASE["braking"]}))
     to_run, skipped = plan_stages(car)
-    assert [s.name for s in to_run] == ["braking", "engine"]
+    assert [s.name for s in to_run] == ["braking", "engine", "traction"]  # the traction curve: the envelope
     assert "no [experiments.static] in car.toml" in skipped["static"]
     assert skipped["tyre"] == "its upstream stage static is skipped"
     assert "[experiments.aero_map]" in skipped["aero_validation"]

@@ -113,7 +113,7 @@ def test_bad_stage_sources_are_all_reported_at_once_with_file_and_line(tmp_path)
     car = CarInputs.from_folder(folder)
     with pytest.raises(InputFileError) as exc:
         plan_stages(car)
-    problems = exc.value.problems  # type: ignore[attr-defined]
+    problems = exc.value.problems
     assert len(problems) == 4, problems
     acc_map = str(tmp_path / "car-mappings" / "acceleration.toml")
     n_acc = len((REFERENCE / "mappings" / "acceleration.toml").read_text().splitlines())

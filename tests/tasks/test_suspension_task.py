@@ -77,7 +77,7 @@ def car(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(car, tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
-    calls = []
+    calls: list = []
     with _no_prefect(calls):
         result = _run(car, out, n_jobs=1)
     return SimpleNamespace(
@@ -214,7 +214,7 @@ def _csv_car(folder, options=None):
 
 @pytest.mark.slow  # the suspension stage on CSV sweeps (about 5 s)
 def test_csv_route(tmp_path):
-    calls = []
+    calls: list = []
     car = CarInputs.from_folder(_csv_car(tmp_path / "car"))
     with _no_prefect(calls):
         res = _run(car, tmp_path / "out")

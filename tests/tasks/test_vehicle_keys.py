@@ -68,14 +68,14 @@ def test_field_no_stage_reads_reruns_nothing(car_copy):
 
 
 def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
-    # the motor figures complete the traction curve of the consistency stage's model below the
-    # acceleration experiment's first speed (the driven lap's target is that model's lap), and the
+    # the motor figures complete the traction stage's curve below the acceleration experiment's first
+    # speed (the consistency and driven-lap models read that stage's result, not the XML), and the
     # acceleration stage reads them with the standing start it analyses; the FMUs built from them are
     # rebuilt by refcar.build (a new sha256 then reruns their stages), so the XML edit alone reruns
-    # those three stages only
+    # those two stages only
     car = CarInputs.from_folder(car_copy)
     readers = {s.name for s in ALL_STAGES if "hybrid.motor_max_power" in vehicle_reads(s, car)[0]}
-    assert readers == {"acceleration", "consistency", "reference_lap"}
+    assert readers == {"acceleration", "traction"}
     before = _keys(car_copy)
     _edit(
         car_copy / "vehicle.xml",
@@ -83,7 +83,7 @@ def test_motor_limits_rerun_only_the_stages_of_the_models_lap(car_copy):
         '<motor_max_power unit="kW">50</motor_max_power>',
     )
     assert CarInputs.from_folder(car_copy).vehicle["hybrid.motor_max_power"] == 50e3
-    assert _changed(before, _keys(car_copy)) == {"acceleration", "consistency", "reference_lap"}
+    assert _changed(before, _keys(car_copy)) == {"acceleration", "traction"}
 
 
 def test_value_identical_edits_rerun_nothing(car_copy):
@@ -162,8 +162,9 @@ def test_a_read_the_key_does_not_cover_is_refused(car_copy):
 def test_reference_manoeuvres_key_the_brake_bias_not_the_braking_result(car_copy):
     """The manoeuvres read only the bias of [options.braking]: a bias edit reruns them, a pressure edit does not."""
     toml = car_copy / "car.toml"
-    manoeuvres = next(s for s in STAGES if s.name == "reference_manoeuvres")
-    assert "braking" not in manoeuvres.upstream
+    from carparam.manoeuvres import STAGE as manoeuvres
+
+    assert manoeuvres in STAGES and "braking" not in manoeuvres.upstream
     assert manoeuvres.brake_bias(CarInputs.from_folder(car_copy)) == 0.60
     before = _keys(car_copy)
     _edit(toml, "brake_bias_front = 0.60", "brake_bias_front = 0.58")

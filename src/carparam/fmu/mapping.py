@@ -493,7 +493,7 @@ def _raise_all(problems: list[InputFileError], path) -> None:
         raise problems[0]
     if problems:
         exc = InputFileError(f"{len(problems)} problems:\n  - " + "\n  - ".join(p.detail for p in problems), path)
-        exc.problems = [str(p) for p in problems]  # type: ignore[attr-defined]
+        exc.problems = [str(p) for p in problems]
         raise exc
 
 
