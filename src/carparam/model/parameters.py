@@ -12,13 +12,12 @@ workbook's ``traction`` sheet, that sheet of ``parameters.xlsx`` beside the JSON
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -417,6 +416,435 @@ def _lookup(stages: dict, row: ModelKey):
     return None, None
 
 
+def _raise_if_problems(where: str, problems: list[str]) -> None:
+    """One :class:`StageError` listing every problem found so far (none: nothing)."""
+    if problems:
+        raise StageError(
+            f"{where}: the simplified model cannot be filled: "
+            + (
+                "; ".join(problems)
+                if len(problems) < 3
+                else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
+            )
+        )
+
+
+def _entry_problem(row: ModelKey, name: str, entry) -> str | None:
+    """Why a workbook entry cannot fill the model key ``row`` (its shape, unit or value), or None."""
+    if not isinstance(entry, dict) or "value" not in entry:
+        return f"stages.{row.stage}.{name} = {entry!r}; expected {{'value': .., 'unit': ..}}"
+    unit = entry.get("unit", "")
+    if unit not in row.units:
+        return f"stages.{row.stage}.{name} has unit {unit!r}; expected " + " or ".join(repr(u) for u in row.units)
+    value = entry["value"]
+    if row.kind == "number":
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            return f"stages.{row.stage}.{name} = {value!r} {unit}; expected a finite number"
+    elif row.kind in ("curve", "polynomial"):
+        if (
+            not isinstance(value, list)
+            or not value
+            or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in value)
+        ):
+            return f"stages.{row.stage}.{name} = {str(value)[:60]}; expected a list of finite numbers"
+    return None
+
+
+@dataclass
+class _Workbook:
+    """The model keys found in a document, and what filling the model from them found.
+
+    ``vals``: (stage, key) -> value; ``entries``: (stage, key) -> (name used, entry, unit);
+    ``problems`` and ``assumptions``: sentences, in the order they were found.
+    """
+
+    vals: dict = field(default_factory=dict)
+    entries: dict = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+    assumptions: list[str] = field(default_factory=list)
+
+    @classmethod
+    def collect(cls, stages: dict) -> _Workbook:
+        """Every key of :data:`MODEL_KEYS` the stages hold; a missing required or malformed one is a problem."""
+        wb = cls()
+        for row in MODEL_KEYS:
+            name, entry = _lookup(stages, row)
+            if entry is None:
+                if row.required:
+                    wb.problems.append(f"stages.{row.stage}.{row.key} missing (produced by {row.experiment})")
+                continue
+            problem = _entry_problem(row, name, entry)
+            if problem is not None:
+                wb.problems.append(problem)
+                continue
+            wb.vals[(row.stage, row.key)] = entry["value"]
+            wb.entries[(row.stage, row.key)] = (name, entry, entry.get("unit", ""))
+        return wb
+
+    def has(self, stage: str, key: str) -> bool:
+        return (stage, key) in self.vals
+
+    def v(self, stage: str, key: str) -> float:
+        return float(self.vals[(stage, key)])
+
+    def optional(self, stage: str, key: str) -> float | None:
+        return self.v(stage, key) if self.has(stage, key) else None
+
+    def positive(self, stage: str, key: str) -> float:
+        x = self.v(stage, key)
+        if not x > 0:
+            self.problems.append(f"stages.{stage}.{self.entries[(stage, key)][0]} = {x!r}; expected > 0")
+        return x
+
+
+_STATIC_POSITIVE = (
+    "total_mass",
+    "yaw_inertia",
+    "wheelbase",
+    "cog_height",
+    "track_front",
+    "track_rear",
+    "wheel_load_front",
+    "wheel_load_rear",
+    "ride_height_front",
+    "ride_height_rear",
+    "rolling_radius_front",
+    "rolling_radius_rear",
+    "loaded_radius_front",
+    "loaded_radius_rear",
+)
+
+
+def _static_geometry(wb: _Workbook) -> tuple[float, float]:
+    """The static stage's positive values checked; ``(wheelbase, cog_x)`` [m], cog_x within the wheelbase."""
+    for key in _STATIC_POSITIVE:
+        wb.positive("static", key)
+    L, a = wb.v("static", "wheelbase"), wb.v("static", "cog_x")
+    if not 0.0 < a < L:
+        wb.problems.append(f"stages.static.cog_x = {a!r} m; expected between 0 and the wheelbase {L!r} m")
+    return L, a
+
+
+def _tyre_vertical_stiffness(wb: _Workbook, axle: str, fz_ref: float) -> float:
+    """The tyre's vertical stiffness [N/m]: the workbook's, else wheel load over the static deflection."""
+    if wb.has("tyre", f"vertical_stiffness_{axle}"):
+        return wb.positive("tyre", f"vertical_stiffness_{axle}")
+    r0, rl = wb.v("tyre", f"unloaded_radius_{axle}"), wb.v("tyre", f"loaded_radius_{axle}")
+    if not r0 > rl:
+        wb.problems.append(
+            f"stages.tyre unloaded radius {r0!r} m <= loaded radius {rl!r} m ({axle}); expected a deflected tyre"
+        )
+        return float("nan")
+    kt = fz_ref / (r0 - rl)
+    wb.assumptions.append(
+        f"{axle} tyre vertical stiffness {kt:.0f} N/m = wheel load / (unloaded - loaded "
+        "radius): the workbook has no vertical_stiffness_" + axle
+    )
+    return kt
+
+
+def _tyre_rolling_moment(wb: _Workbook, axle: str) -> tuple[float, float, float, float] | None:
+    """The .tir rolling-resistance law of the axle's tyre (QSY1, QSY3, QSY4, LONGVL), or None."""
+    roll_keys = [f"rolling_resistance_{q}_{axle}" for q in ("qsy1", "qsy3", "qsy4")]
+    roll_keys.append(f"longitudinal_reference_speed_{axle}")
+    rolling = _key_group(
+        wb.vals,
+        "tyre",
+        roll_keys,
+        wb.problems,
+        "expected all four (the tyre stage publishes them together from the .tir) or none",
+    )
+    if rolling is None:
+        return None
+    qsy1, qsy3, qsy4, longvl = rolling
+    if not (qsy1 >= 0 and longvl > 0):
+        wb.problems.append(
+            f"stages.tyre rolling resistance {axle}: QSY1 = {qsy1!r}, LONGVL = {longvl!r} m/s; "
+            "expected QSY1 >= 0 and LONGVL > 0"
+        )
+    return qsy1, qsy3, qsy4, longvl
+
+
+def _axle_tyre(wb: _Workbook, axle: str) -> AxleTyre:
+    """The axle's simple Magic Formula tyre, checked (B, C > 0, D0 non-zero), D1 signed as D0."""
+    c = {f"{ch}_{k}": wb.v("tyre", f"{ch}_{k}_{axle}") for ch in ("fx", "fy") for k in ("B", "C", "E", "D0", "D1")}
+    fz_ref = wb.positive("tyre", f"wheel_load_{axle}")
+    kt = _tyre_vertical_stiffness(wb, axle, fz_ref)
+    for ch in ("fx", "fy"):
+        for k in ("B", "C"):
+            if not c[f"{ch}_{k}"] > 0:
+                wb.problems.append(f"stages.tyre.{ch}_{k}_{axle} = {c[f'{ch}_{k}']!r}; expected > 0")
+        if c[f"{ch}_D0"] == 0:
+            wb.problems.append(f"stages.tyre.{ch}_D0_{axle} = 0; expected a non-zero peak factor")
+    b1 = wb.optional("tyre", f"fy_B1_{axle}")
+    if b1 is None:
+        wb.assumptions.append(
+            f"{axle} lateral B independent of load (the workbook has no fy_B1_{axle}): the slip angle "
+            "at the peak stays the static load's"
+        )
+    bx1 = wb.optional("tyre", f"fx_B1_{axle}")
+    if bx1 is None:
+        wb.assumptions.append(
+            f"{axle} longitudinal B independent of load (the workbook has no fx_B1_{axle}): the slip ratio "
+            "at a given force stays the static load's"
+        )
+    rolling = _tyre_rolling_moment(wb, axle)
+    coefficients = {k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()}
+    for ch in ("fx", "fy"):  # D1 keeps its meaning relative to |D0|: the published D0/D1 share the ISO-W sign
+        coefficients[f"{ch}_D1"] = c[f"{ch}_D1"] if c[f"{ch}_D0"] > 0 else -c[f"{ch}_D1"]
+    return AxleTyre(
+        **coefficients,
+        reference_load_n=fz_ref,
+        vertical_stiffness_n_per_m=kt,
+        fy_B1=0.0 if b1 is None else b1,
+        fx_B1=0.0 if bx1 is None else bx1,
+        unloaded_radius_m=wb.v("tyre", f"unloaded_radius_{axle}"),
+        rolling_moment=rolling,
+    )
+
+
+def _polynomial(wb: _Workbook, key: str) -> MotionRatioPolynomial | None:
+    """The suspension stage's motion-ratio polynomial ``key`` (a bad one is a problem: None)."""
+    name, entry, _ = wb.entries[("suspension", key)]
+    try:
+        return MotionRatioPolynomial.from_parameter(f"stages.suspension.{name}", entry)
+    except StageError as exc:
+        wb.problems.append(str(exc))
+        return None
+
+
+def _axle_suspension(wb: _Workbook, axle: str) -> AxleSuspension | None:
+    """The axle's spring, heave and ARB rates with their motion ratios (None: a bad polynomial, a problem)."""
+    unit = wb.entries[("suspension", f"spring_rate_{axle}")][2]
+    if unit == "N/m" and wb.has("suspension", f"spring_motion_ratio_{axle}"):
+        # the workbook pairs the spring rate with the XML's nominal MR: use it as it says
+        mr = wb.positive("suspension", f"spring_motion_ratio_{axle}")
+        corner: MotionRatioPolynomial | None = MotionRatioPolynomial(
+            f"stages.suspension.spring_motion_ratio_{axle}", (mr,), ("1",), ("z",), {}, "1"
+        )
+    else:
+        corner = _polynomial(wb, f"torsion_bar_{axle}" if unit == "N.m/rad" else f"corner_damper_{axle}")
+        if unit == "N/m":
+            wb.assumptions.append(
+                f"{axle} corner spring through the corner-damper MR polynomial (the workbook "
+                f"has no spring_motion_ratio_{axle})"
+            )
+    spring, heave_spring, arb_rate = (
+        wb.positive("suspension", f"{e}_rate_{axle}") for e in ("spring", "heave_spring", "arb")
+    )
+    heave, arb = _polynomial(wb, f"heave_spring_{axle}"), _polynomial(wb, f"arb_{axle}")
+    if corner is None or heave is None or arb is None:
+        return None
+    return AxleSuspension(spring, heave_spring, arb_rate, corner, heave, arb, wb.v("static", f"track_{axle}"))
+
+
+def _traction(wb: _Workbook) -> tuple[np.ndarray, np.ndarray]:
+    """The traction curve ``(wheel speed [rad/s], wheel torque [N m])``, checked."""
+    w = np.asarray(wb.vals[("traction", "wheel_speed")], float)
+    t = np.asarray(wb.vals[("traction", "wheel_torque")], float)
+    if len(w) != len(t) or len(w) < 2 or np.any(np.diff(w) <= 0):
+        wb.problems.append(
+            f"traction curve: {len(w)} wheel speeds, {len(t)} torques; expected equal lengths >= 2 "
+            "with strictly increasing wheel speed"
+        )
+    if np.any(t < 0):
+        wb.problems.append("traction curve: negative wheel torque; expected >= 0")
+    return w, t
+
+
+def _shift_time(wb: _Workbook) -> float | None:
+    """The drive cut per upshift [s]: the acceleration experiment's equivalent loss where the workbook
+    has it (the interruption as the run measured it), else the XML's shift time as a full cut."""
+    if wb.has("acceleration", "shift_loss_time"):
+        shift = wb.v("acceleration", "shift_loss_time")
+        if shift < 0:
+            wb.problems.append(
+                f"stages.acceleration.shift_loss_time = {shift!r} s; expected >= 0 (the model cuts the drive "
+                "for this time at each upshift)"
+            )
+        return shift
+    shift_time = wb.optional("engine", "shift_time")
+    if shift_time is not None and shift_time < 0:
+        wb.problems.append(f"stages.engine.shift_time = {shift_time!r} s; expected >= 0")
+    if shift_time is None:
+        wb.assumptions.append("no shift time in the workbook: upshifts without traction interruption")
+    else:
+        wb.assumptions.append(
+            "no acceleration-experiment shift loss in the workbook: each upshift cuts the drive for the "
+            "XML's whole shift time"
+        )
+    return shift_time
+
+
+def _roll_centres(wb: _Workbook) -> tuple[float, float]:
+    """The roll-centre heights front, rear [m]: the workbook's, else at ground level (said)."""
+    front = wb.optional("suspension", "roll_centre_height_front")
+    rear = wb.optional("suspension", "roll_centre_height_rear")
+    if front is not None and rear is not None:
+        return front, rear
+    wb.assumptions.append(
+        "roll centres at ground level (the workbook has no roll-centre heights): all lateral "
+        "load transfer is elastic, split by the axles' roll stiffness (springs + ARB through "
+        "their MRs, tyres in series)"
+    )
+    return 0.0, 0.0
+
+
+def _wheel_spin_inertias(wb: _Workbook) -> tuple[float, float]:
+    """The wheels' spin inertias front, rear [kg m2]: the workbook's, else none (said)."""
+    front = wb.optional("static", "wheel_spin_inertia_front")
+    rear = wb.optional("static", "wheel_spin_inertia_rear")
+    if front is None or rear is None:
+        wb.assumptions.append("no wheel spin inertia in the workbook: wheels without rotating inertia")
+    return front or 0.0, rear or 0.0
+
+
+def _ride_height_points(wb: _Workbook, wheelbase_m: float, where: str) -> tuple[float | None, float | None]:
+    """The ride heights' reference points front, rear [m rearward of the front axle], or None, None (said).
+
+    Raises
+    ------
+    StageError
+        A point more than one wheelbase from the axles.
+    """
+    points = (wb.optional("static", "ride_height_x_front"), wb.optional("static", "ride_height_x_rear"))
+    for axle, x in zip(("front", "rear"), points):
+        if x is not None and not -wheelbase_m <= x <= 2.0 * wheelbase_m:
+            raise StageError(
+                f"{where}: stages.static.ride_height_x_{axle} = {x!r} m; expected a reference point within "
+                f"one wheelbase ({wheelbase_m!r} m) of the axles, measured rearward from the front axle"
+            )
+    if None in points:
+        wb.assumptions.append(
+            "no ride-height reference points in the workbook: each ride height moves with the axle below it "
+            "(ModelOptions.ride_height_points unavailable)"
+        )
+        return None, None
+    return points
+
+
+def _drivetrain(wb: _Workbook, where: str) -> tuple[tuple[float, ...], float]:
+    """The overall ratio of each gear (gearbox x final drive x primary) and the engine inertia [kg m2].
+
+    Raises
+    ------
+    StageError
+        Not one more gear than upshifts.
+    """
+    if not all(wb.has("engine", k) for k in ("engine_inertia", "gear_ratios", "final_drive", "primary_ratio")):
+        wb.assumptions.append("no engine inertia and gear ratios in the workbook: engine without rotating inertia")
+        return (), 0.0
+    ratios = tuple(
+        float(g) * wb.v("engine", "final_drive") * wb.v("engine", "primary_ratio")
+        for g in wb.vals[("engine", "gear_ratios")]
+    )
+    upshifts = len(wb.vals[("engine", "shift_wheel_speed")])
+    if len(ratios) != upshifts + 1:
+        raise StageError(
+            f"{where}: {len(ratios)} gear ratios for {upshifts} upshifts; expected one more gear than upshifts"
+        )
+    return ratios, wb.v("engine", "engine_inertia")
+
+
+class _Parts(NamedTuple):
+    """The checked parts of the model that every workbook has (wheelbase, CoG x [m], tyres, suspension,
+    traction curve [rad/s], [N m], shift time [s], launch)."""
+
+    wheelbase_m: float
+    cog_x_m: float
+    tyres: tuple[AxleTyre, AxleTyre]
+    suspension: tuple[AxleSuspension | None, AxleSuspension | None]
+    traction: tuple[np.ndarray, np.ndarray]
+    shift_time_s: float | None
+    launch: LaunchPhase | None
+
+
+def _required_parts(wb: _Workbook, network: AeroNetwork | None) -> _Parts:
+    """Static geometry, tyres, suspension, traction, shift, brakes, launch and network, their problems collected."""
+    L, a = _static_geometry(wb)
+    tf, tr = _axle_tyre(wb, "front"), _axle_tyre(wb, "rear")
+    if tf.rolling_moment is None or tr.rolling_moment is None:
+        wb.assumptions.append(
+            "rolling resistance a flat ModelOptions.rolling_resistance x Fz (default "
+            f"{DEFAULT_ROLLING_RESISTANCE}): the workbook has no .tir rolling-resistance coefficients "
+            "(tyre stage rolling_resistance_qsy1/3/4_<axle>, longitudinal_reference_speed_<axle>)"
+        )
+    suspension = (_axle_suspension(wb, "front"), _axle_suspension(wb, "rear"))
+    traction = _traction(wb)
+    shift = _shift_time(wb)
+    for k in ("max_brake_torque_front", "max_brake_torque_rear", "max_brake_pressure"):
+        wb.positive("braking", k)
+    shifts = wb.vals[("engine", "shift_wheel_speed")]
+    first_shift_m_s = float(shifts[0]) * wb.v("static", "rolling_radius_rear") if shifts else None
+    launch = _launch_phase(wb.vals, first_shift_m_s, wb.problems)
+    if network is None:
+        wb.problems.append(
+            "aero network (aero_nn.json) not given; expected the aero stage's network "
+            "(produced by [experiments.aero_map])"
+        )
+    else:
+        _check_network(network, wb.v("static", "ride_height_front"), wb.v("static", "ride_height_rear"), wb.problems)
+    return _Parts(L, a, (tf, tr), suspension, traction, shift, launch)
+
+
+def _assemble(wb: _Workbook, parts: _Parts, network: AeroNetwork, where: str) -> ModelParameters:
+    """The model's parameters: the checked parts and the optional values (each absent one an assumption)."""
+    rc = _roll_centres(wb)
+    if parts.launch is None:
+        wb.assumptions.append(
+            "no launch in the workbook (acceleration stage without standing_start): a standing start is "
+            "quasi-steady from standstill (no clutch ramp, slip overshoot or traction-control recovery)"
+        )
+    wb.assumptions += [
+        "no anti-dive / anti-squat geometry (not in the workbook): pitch follows the springs",
+        "driven axle: rear (the traction curve is the driven-axle wheel torque)",
+        "open differential and one pressure per axle: equal drive / brake force on both wheels of an axle",
+    ]
+    wheel_i = _wheel_spin_inertias(wb)
+    rh_x = _ride_height_points(wb, parts.wheelbase_m, where)
+    ratios, engine_i = _drivetrain(wb, where)
+    return ModelParameters(
+        mass_kg=wb.v("static", "total_mass"),
+        yaw_inertia_kgm2=wb.v("static", "yaw_inertia"),
+        wheelbase_m=parts.wheelbase_m,
+        cog_x_m=parts.cog_x_m,
+        cog_height_m=wb.v("static", "cog_height"),
+        track_front_m=wb.v("static", "track_front"),
+        track_rear_m=wb.v("static", "track_rear"),
+        wheel_load_front_n=wb.v("static", "wheel_load_front"),
+        wheel_load_rear_n=wb.v("static", "wheel_load_rear"),
+        ride_height_front_m=wb.v("static", "ride_height_front"),
+        ride_height_rear_m=wb.v("static", "ride_height_rear"),
+        rolling_radius_front_m=wb.v("static", "rolling_radius_front"),
+        rolling_radius_rear_m=wb.v("static", "rolling_radius_rear"),
+        loaded_radius_front_m=wb.v("static", "loaded_radius_front"),
+        loaded_radius_rear_m=wb.v("static", "loaded_radius_rear"),
+        tyre_front=parts.tyres[0],
+        tyre_rear=parts.tyres[1],
+        max_brake_torque_front_nm=wb.v("braking", "max_brake_torque_front"),
+        max_brake_torque_rear_nm=wb.v("braking", "max_brake_torque_rear"),
+        max_brake_pressure_pa=wb.v("braking", "max_brake_pressure"),
+        traction_wheel_speed_rad_s=parts.traction[0],
+        traction_wheel_torque_nm=parts.traction[1],
+        shift_wheel_speed_rad_s=np.asarray(wb.vals[("engine", "shift_wheel_speed")], float),
+        shift_time_s=parts.shift_time_s,
+        suspension_front=cast(AxleSuspension, parts.suspension[0]),  # no None left: refused above
+        suspension_rear=cast(AxleSuspension, parts.suspension[1]),
+        aero=network,
+        launch=parts.launch,
+        roll_centre_height_front_m=rc[0],
+        roll_centre_height_rear_m=rc[1],
+        wheel_spin_inertia_front_kgm2=wheel_i[0],
+        wheel_spin_inertia_rear_kgm2=wheel_i[1],
+        ride_height_x_front_m=rh_x[0],
+        ride_height_x_rear_m=rh_x[1],
+        engine_inertia_kgm2=engine_i,
+        overall_ratios=ratios,
+        assumptions=tuple(wb.assumptions),
+        source=where,
+    )
+
+
 def parse_model_parameters(
     doc: dict, *, network: AeroNetwork | None = None, traction: dict | None = None, where: str = "parameters.json"
 ) -> ModelParameters:
@@ -444,339 +872,13 @@ def parse_model_parameters(
     stages = dict(doc.get("stages", {}))
     if "traction" not in stages and traction is not None:
         stages["traction"] = traction
-    problems: list[str] = []
-    vals: dict = {}
-    entries: dict = {}
-    assumptions: list[str] = []
-    for row in MODEL_KEYS:
-        name, entry = _lookup(stages, row)
-        if entry is None:
-            if row.required:
-                problems.append(f"stages.{row.stage}.{row.key} missing (produced by {row.experiment})")
-            continue
-        if not isinstance(entry, dict) or "value" not in entry:
-            problems.append(f"stages.{row.stage}.{name} = {entry!r}; expected {{'value': .., 'unit': ..}}")
-            continue
-        unit = entry.get("unit", "")
-        if unit not in row.units:
-            problems.append(
-                f"stages.{row.stage}.{name} has unit {unit!r}; expected " + " or ".join(repr(u) for u in row.units)
-            )
-            continue
-        value = entry["value"]
-        if row.kind == "number":
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                problems.append(f"stages.{row.stage}.{name} = {value!r} {unit}; expected a finite number")
-                continue
-        elif row.kind in ("curve", "polynomial"):
-            if (
-                not isinstance(value, list)
-                or not value
-                or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in value)
-            ):
-                problems.append(f"stages.{row.stage}.{name} = {str(value)[:60]}; expected a list of finite numbers")
-                continue
-        vals[(row.stage, row.key)] = value
-        entries[(row.stage, row.key)] = (name, entry, unit)
-    if problems:
-        raise StageError(
-            f"{where}: the simplified model cannot be filled: "
-            + (
-                "; ".join(problems)
-                if len(problems) < 3
-                else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
-            )
-        )
-
-    def v(stage, key):
-        return float(vals[(stage, key)])
-
-    def positive(stage, key):
-        x = v(stage, key)
-        if not x > 0:
-            problems.append(f"stages.{stage}.{entries[(stage, key)][0]} = {x!r}; expected > 0")
-        return x
-
-    for key in (
-        "total_mass",
-        "yaw_inertia",
-        "wheelbase",
-        "cog_height",
-        "track_front",
-        "track_rear",
-        "wheel_load_front",
-        "wheel_load_rear",
-        "ride_height_front",
-        "ride_height_rear",
-        "rolling_radius_front",
-        "rolling_radius_rear",
-        "loaded_radius_front",
-        "loaded_radius_rear",
-    ):
-        positive("static", key)
-    L, a = v("static", "wheelbase"), v("static", "cog_x")
-    if not 0.0 < a < L:
-        problems.append(f"stages.static.cog_x = {a!r} m; expected between 0 and the wheelbase {L!r} m")
-
-    def tyre(axle):
-        c = {f"{ch}_{k}": v("tyre", f"{ch}_{k}_{axle}") for ch in ("fx", "fy") for k in ("B", "C", "E", "D0", "D1")}
-        fz_ref = positive("tyre", f"wheel_load_{axle}")
-        if ("tyre", f"vertical_stiffness_{axle}") in vals:
-            kt = positive("tyre", f"vertical_stiffness_{axle}")
-        else:
-            r0, rl = v("tyre", f"unloaded_radius_{axle}"), v("tyre", f"loaded_radius_{axle}")
-            if not r0 > rl:
-                problems.append(
-                    f"stages.tyre unloaded radius {r0!r} m <= loaded radius {rl!r} m ({axle}); "
-                    "expected a deflected tyre"
-                )
-                kt = float("nan")
-            else:
-                kt = fz_ref / (r0 - rl)
-                assumptions.append(
-                    f"{axle} tyre vertical stiffness {kt:.0f} N/m = wheel load / (unloaded - loaded "
-                    "radius): the workbook has no vertical_stiffness_" + axle
-                )
-        for ch in ("fx", "fy"):
-            for k in ("B", "C"):
-                if not c[f"{ch}_{k}"] > 0:
-                    problems.append(f"stages.tyre.{ch}_{k}_{axle} = {c[f'{ch}_{k}']!r}; expected > 0")
-            if c[f"{ch}_D0"] == 0:
-                problems.append(f"stages.tyre.{ch}_D0_{axle} = 0; expected a non-zero peak factor")
-        b1 = v("tyre", f"fy_B1_{axle}") if ("tyre", f"fy_B1_{axle}") in vals else 0.0
-        if ("tyre", f"fy_B1_{axle}") not in vals:
-            assumptions.append(
-                f"{axle} lateral B independent of load (the workbook has no fy_B1_{axle}): the slip angle "
-                "at the peak stays the static load's"
-            )
-        bx1 = v("tyre", f"fx_B1_{axle}") if ("tyre", f"fx_B1_{axle}") in vals else 0.0
-        if ("tyre", f"fx_B1_{axle}") not in vals:
-            assumptions.append(
-                f"{axle} longitudinal B independent of load (the workbook has no fx_B1_{axle}): the slip ratio "
-                "at a given force stays the static load's"
-            )
-        roll_keys = [f"rolling_resistance_{q}_{axle}" for q in ("qsy1", "qsy3", "qsy4")]
-        roll_keys.append(f"longitudinal_reference_speed_{axle}")
-        rolling = _key_group(
-            vals,
-            "tyre",
-            roll_keys,
-            problems,
-            "expected all four (the tyre stage publishes them together from the .tir) or none",
-        )
-        if rolling is not None and not (rolling[0] >= 0 and rolling[3] > 0):
-            problems.append(
-                f"stages.tyre rolling resistance {axle}: QSY1 = {rolling[0]!r}, LONGVL = {rolling[3]!r} m/s; "
-                "expected QSY1 >= 0 and LONGVL > 0"
-            )
-        return AxleTyre(
-            **{k: (abs(x) if k.endswith("D0") else x) for k, x in c.items()},
-            reference_load_n=fz_ref,
-            vertical_stiffness_n_per_m=kt,
-            fy_B1=b1,
-            fx_B1=bx1,
-            unloaded_radius_m=float(v("tyre", f"unloaded_radius_{axle}")),
-            rolling_moment=rolling,
-        )
-
-    def signed_d1(axle, ch):
-        # D1 keeps its meaning relative to |D0|: the published D0/D1 share the ISO-W sign
-        d0, d1 = v("tyre", f"{ch}_D0_{axle}"), v("tyre", f"{ch}_D1_{axle}")
-        return d1 if d0 > 0 else -d1
-
-    tf, tr = tyre("front"), tyre("rear")
-    if tf.rolling_moment is None or tr.rolling_moment is None:
-        assumptions.append(
-            "rolling resistance a flat ModelOptions.rolling_resistance x Fz (default "
-            f"{DEFAULT_ROLLING_RESISTANCE}): the workbook has no .tir rolling-resistance coefficients "
-            "(tyre stage rolling_resistance_qsy1/3/4_<axle>, longitudinal_reference_speed_<axle>)"
-        )
-    tf = dataclasses.replace(tf, fx_D1=signed_d1("front", "fx"), fy_D1=signed_d1("front", "fy"))
-    tr = dataclasses.replace(tr, fx_D1=signed_d1("rear", "fx"), fy_D1=signed_d1("rear", "fy"))
-
-    def polynomial(key):
-        name, entry, _ = entries[("suspension", key)]
-        try:
-            return MotionRatioPolynomial.from_parameter(f"stages.suspension.{name}", entry)
-        except StageError as exc:
-            problems.append(str(exc))
-            return None
-
-    def suspension(axle):
-        unit = entries[("suspension", f"spring_rate_{axle}")][2]
-        if unit == "N/m" and ("suspension", f"spring_motion_ratio_{axle}") in vals:
-            # the workbook pairs the spring rate with the XML's nominal MR: use it as it says
-            mr = positive("suspension", f"spring_motion_ratio_{axle}")
-            corner = MotionRatioPolynomial(
-                f"stages.suspension.spring_motion_ratio_{axle}", (mr,), ("1",), ("z",), {}, "1"
-            )
-        else:
-            corner = polynomial(f"torsion_bar_{axle}" if unit == "N.m/rad" else f"corner_damper_{axle}")
-            if unit == "N/m":
-                assumptions.append(
-                    f"{axle} corner spring through the corner-damper MR polynomial (the workbook "
-                    f"has no spring_motion_ratio_{axle})"
-                )
-        return AxleSuspension(
-            positive("suspension", f"spring_rate_{axle}"),
-            positive("suspension", f"heave_spring_rate_{axle}"),
-            positive("suspension", f"arb_rate_{axle}"),
-            corner,
-            polynomial(f"heave_spring_{axle}"),
-            polynomial(f"arb_{axle}"),
-            v("static", f"track_{axle}"),
-        )
-
-    sf, sr = suspension("front"), suspension("rear")
-    w = np.asarray(vals[("traction", "wheel_speed")], float)
-    t = np.asarray(vals[("traction", "wheel_torque")], float)
-    if len(w) != len(t) or len(w) < 2 or np.any(np.diff(w) <= 0):
-        problems.append(
-            f"traction curve: {len(w)} wheel speeds, {len(t)} torques; expected equal lengths >= 2 "
-            "with strictly increasing wheel speed"
-        )
-    if np.any(t < 0):
-        problems.append("traction curve: negative wheel torque; expected >= 0")
-    # traction cut per upshift: the acceleration experiment's equivalent loss where the workbook has it
-    # (the interruption as the run measured it), else the XML's shift time as a full cut
-    if ("acceleration", "shift_loss_time") in vals:
-        shift = v("acceleration", "shift_loss_time")
-        if shift < 0:
-            problems.append(
-                f"stages.acceleration.shift_loss_time = {shift!r} s; expected >= 0 (the model cuts the drive "
-                "for this time at each upshift)"
-            )
-    else:
-        shift = v("engine", "shift_time") if ("engine", "shift_time") in vals else None
-        if shift is not None and shift < 0:
-            problems.append(f"stages.engine.shift_time = {shift!r} s; expected >= 0")
-        if shift is None:
-            assumptions.append("no shift time in the workbook: upshifts without traction interruption")
-        else:
-            assumptions.append(
-                "no acceleration-experiment shift loss in the workbook: each upshift cuts the drive for the "
-                "XML's whole shift time"
-            )
-    for k in ("max_brake_torque_front", "max_brake_torque_rear", "max_brake_pressure"):
-        positive("braking", k)
-    shifts = vals[("engine", "shift_wheel_speed")]
-    launch = _launch_phase(vals, float(shifts[0]) * v("static", "rolling_radius_rear") if shifts else None, problems)
-
-    if network is None:
-        problems.append(
-            "aero network (aero_nn.json) not given; expected the aero stage's network "
-            "(produced by [experiments.aero_map])"
-        )
-    else:
-        _check_network(network, v("static", "ride_height_front"), v("static", "ride_height_rear"), problems)
-    if problems:
-        raise StageError(
-            f"{where}: the simplified model cannot be filled: "
-            + (
-                "; ".join(problems)
-                if len(problems) < 3
-                else f"{len(problems)} problems:\n  - " + "\n  - ".join(problems)
-            )
-        )
-    assert network is not None  # a missing network is one of the problems raised above
-    rc = [
-        v("suspension", f"roll_centre_height_{a}") if ("suspension", f"roll_centre_height_{a}") in vals else None
-        for a in ("front", "rear")
-    ]
-    if None in rc:
-        rc = [0.0, 0.0]
-        assumptions.append(
-            "roll centres at ground level (the workbook has no roll-centre heights): all lateral "
-            "load transfer is elastic, split by the axles' roll stiffness (springs + ARB through "
-            "their MRs, tyres in series)"
-        )
-    if launch is None:
-        assumptions.append(
-            "no launch in the workbook (acceleration stage without standing_start): a standing start is "
-            "quasi-steady from standstill (no clutch ramp, slip overshoot or traction-control recovery)"
-        )
-    assumptions += [
-        "no anti-dive / anti-squat geometry (not in the workbook): pitch follows the springs",
-        "driven axle: rear (the traction curve is the driven-axle wheel torque)",
-        "open differential and one pressure per axle: equal drive / brake force on both wheels of an axle",
-    ]
-    wheel_i = [
-        v("static", f"wheel_spin_inertia_{a}") if ("static", f"wheel_spin_inertia_{a}") in vals else None
-        for a in ("front", "rear")
-    ]
-    if None in wheel_i:
-        assumptions.append("no wheel spin inertia in the workbook: wheels without rotating inertia")
-    rh_x = [
-        v("static", f"ride_height_x_{a}") if ("static", f"ride_height_x_{a}") in vals else None
-        for a in ("front", "rear")
-    ]
-    for axle, x in zip(("front", "rear"), rh_x):
-        if x is not None and not -L <= x <= 2.0 * L:
-            raise StageError(
-                f"{where}: stages.static.ride_height_x_{axle} = {x!r} m; expected a reference point within "
-                f"one wheelbase ({L!r} m) of the axles, measured rearward from the front axle"
-            )
-    if None in rh_x:
-        rh_x = [None, None]
-        assumptions.append(
-            "no ride-height reference points in the workbook: each ride height moves with the axle below it "
-            "(ModelOptions.ride_height_points unavailable)"
-        )
-    drive_keys = [("engine", k) for k in ("engine_inertia", "gear_ratios", "final_drive", "primary_ratio")]
-    if all(k in vals for k in drive_keys):
-        ratios = tuple(
-            float(g) * v("engine", "final_drive") * v("engine", "primary_ratio")
-            for g in vals[("engine", "gear_ratios")]
-        )
-        if len(ratios) != len(vals[("engine", "shift_wheel_speed")]) + 1:
-            raise StageError(
-                f"{where}: {len(ratios)} gear ratios for {len(vals[('engine', 'shift_wheel_speed')])} "
-                "upshifts; expected one more gear than upshifts"
-            )
-        engine_i = v("engine", "engine_inertia")
-    else:
-        ratios, engine_i = (), 0.0
-        assumptions.append("no engine inertia and gear ratios in the workbook: engine without rotating inertia")
-    return ModelParameters(
-        mass_kg=v("static", "total_mass"),
-        yaw_inertia_kgm2=v("static", "yaw_inertia"),
-        wheelbase_m=L,
-        cog_x_m=a,
-        cog_height_m=v("static", "cog_height"),
-        track_front_m=v("static", "track_front"),
-        track_rear_m=v("static", "track_rear"),
-        wheel_load_front_n=v("static", "wheel_load_front"),
-        wheel_load_rear_n=v("static", "wheel_load_rear"),
-        ride_height_front_m=v("static", "ride_height_front"),
-        ride_height_rear_m=v("static", "ride_height_rear"),
-        rolling_radius_front_m=v("static", "rolling_radius_front"),
-        rolling_radius_rear_m=v("static", "rolling_radius_rear"),
-        loaded_radius_front_m=v("static", "loaded_radius_front"),
-        loaded_radius_rear_m=v("static", "loaded_radius_rear"),
-        tyre_front=tf,
-        tyre_rear=tr,
-        max_brake_torque_front_nm=v("braking", "max_brake_torque_front"),
-        max_brake_torque_rear_nm=v("braking", "max_brake_torque_rear"),
-        max_brake_pressure_pa=v("braking", "max_brake_pressure"),
-        traction_wheel_speed_rad_s=w,
-        traction_wheel_torque_nm=t,
-        shift_wheel_speed_rad_s=np.asarray(vals[("engine", "shift_wheel_speed")], float),
-        shift_time_s=shift,
-        suspension_front=sf,
-        suspension_rear=sr,
-        aero=network,
-        launch=launch,
-        roll_centre_height_front_m=cast(float, rc[0]),  # no None left: replaced above
-        roll_centre_height_rear_m=cast(float, rc[1]),
-        wheel_spin_inertia_front_kgm2=wheel_i[0] or 0.0,
-        wheel_spin_inertia_rear_kgm2=wheel_i[1] or 0.0,
-        ride_height_x_front_m=rh_x[0],
-        ride_height_x_rear_m=rh_x[1],
-        engine_inertia_kgm2=engine_i,
-        overall_ratios=ratios,
-        assumptions=tuple(assumptions),
-        source=where,
-    )
+    wb = _Workbook.collect(stages)
+    _raise_if_problems(where, wb.problems)  # the checks below read every required key
+    parts = _required_parts(wb, network)
+    _raise_if_problems(where, wb.problems)
+    # a missing network or a bad polynomial (no suspension) is one of the problems raised above
+    assert network is not None and None not in parts.suspension
+    return _assemble(wb, parts, network, where)
 
 
 def _check_network(net: AeroNetwork, rh_front: float, rh_rear: float, problems: list) -> None:

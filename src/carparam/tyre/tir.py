@@ -544,118 +544,114 @@ def _to_float(text: str) -> float:
     return value
 
 
-def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Collection[str] = False) -> TyreProperties:
-    """Parse the text of a .tir file (see :func:`read_tir`).
+@dataclass
+class _TirScan:
+    """What the lines of a .tir file hold, as written (before units and defaults).
 
-    Parameters
-    ----------
-    text : str
-        File contents (any line ends).
-    source : str, optional
-        Name used in messages and stored in ``TyreProperties.source``.
-    allow_defaults : bool or collection of str, optional
-        See :func:`read_tir`.
-
-    Returns
-    -------
-    TyreProperties
-        Parsed properties in SI units.
-
-    Raises
-    ------
-    InputFileError
-        See :func:`read_tir`.
+    ``raw_values``: key -> (value as written, section, line); ``units``: [UNITS] lower-cased,
+    ``units_written``: as the file writes them ('N' and 'n', 'MPa' and 'mpa' differ).
     """
-    name = os.path.basename(source)
-    raw_values: dict[str, tuple[float, str, int]] = {}  # key -> (value as written, section, line)
-    strings: dict[str, str] = {}
-    sections: dict[str, list[str]] = {}
-    tables: dict[str, list[tuple[float, ...]]] = {}
-    units: dict[str, str] = {}
-    units_written: dict[str, str] = {}  # as the file writes them: 'N' and 'n', 'MPa' and 'mpa' differ
-    section = ""
 
-    for lineno, line in enumerate(text.splitlines(), start=1):
+    name: str
+    source: str
+    raw_values: dict[str, tuple[float, str, int]] = field(default_factory=dict)
+    strings: dict[str, str] = field(default_factory=dict)
+    sections: dict[str, list[str]] = field(default_factory=dict)
+    tables: dict[str, list[tuple[float, ...]]] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    units_written: dict[str, str] = field(default_factory=dict)
+    section: str = ""
+
+    @property
+    def before_any_content(self) -> bool:
+        """No [SECTION] and no KEY = value line yet (a line of another kind of file is not echoed then)."""
+        return not self.section and not self.raw_values and not self.strings
+
+    def not_a_tir(self, lineno: int, why: str) -> InputFileError:
+        return InputFileError(
+            f"{self.name} does not look like a .tir file (line {lineno}{why}); expected a TYDEX/ADAMS tyre "
+            "property file",
+            self.source,
+            lineno,
+        )
+
+    def add_line(self, lineno: int, line: str) -> None:
+        """Take one line: a comment, a [SECTION], a table row or a KEY = value."""
         stripped = line.strip().replace("\t", " ")
         if not stripped or stripped[0] in "$!#":
-            continue
+            return
         m = _SECTION_RE.match(stripped)
         if m:
-            section = m.group(1).upper()
-            sections.setdefault(section, [])
-            continue
+            self.section = m.group(1).upper()
+            self.sections.setdefault(self.section, [])
+            return
         body = _strip_comment(stripped).strip()
         if not body:
-            continue
+            return
         if "=" not in body:
-            # table row (e.g. [SHAPE]); a {header} row names the columns
-            if body.startswith("{"):
-                continue
-            try:
-                row = tuple(_to_float(t) for t in body.split())
-            except ValueError:
-                if not section and not raw_values and not strings:
-                    # nothing .tir-like before it: do not echo the content of a file of another kind
-                    raise InputFileError(
-                        f"{name} does not look like a .tir file (line {lineno} comes before any [SECTION] or "
-                        "KEY = value line and is neither); expected a TYDEX/ADAMS tyre property file",
-                        source,
-                        lineno,
-                    ) from None
-                raise InputFileError(
-                    f"{name} [{section}] row {body!r} is neither 'KEY = value' nor a row of numbers", source, lineno
-                ) from None
-            tables.setdefault(section, []).append(row)
-            continue
+            self._add_row(lineno, body)
+        else:
+            self._add_key(lineno, body)
+
+    def _add_row(self, lineno: int, body: str) -> None:
+        """A table row (e.g. [SHAPE]); a {header} row names the columns."""
+        if body.startswith("{"):
+            return
+        try:
+            row = tuple(_to_float(t) for t in body.split())
+        except ValueError:
+            if self.before_any_content:
+                raise self.not_a_tir(lineno, " comes before any [SECTION] or KEY = value line and is neither") from None
+            raise InputFileError(
+                f"{self.name} [{self.section}] row {body!r} is neither 'KEY = value' nor a row of numbers",
+                self.source,
+                lineno,
+            ) from None
+        self.tables.setdefault(self.section, []).append(row)
+
+    def _add_key(self, lineno: int, body: str) -> None:
+        """A ``KEY = value`` line: a quoted string (a unit in [UNITS]) or a number, each key once."""
+        name, section, source = self.name, self.section, self.source
         key, value = (s.strip() for s in body.split("=", 1))
         key = key.upper()
-        if not _KEY_RE.match(key) and not section and not raw_values and not strings:
-            raise InputFileError(
-                f"{name} does not look like a .tir file (line {lineno} comes before any "
-                "[SECTION] and is not a .tir KEY = value line); expected a TYDEX/ADAMS tyre "
-                "property file",
-                source,
-                lineno,
-            )
         if not _KEY_RE.match(key):
+            if self.before_any_content:
+                raise self.not_a_tir(lineno, " comes before any [SECTION] and is not a .tir KEY = value line")
             raise InputFileError(f"{name} [{section}] key {key!r} is not a valid .tir key", source, lineno)
-        sections.setdefault(section, []).append(key)
+        self.sections.setdefault(section, []).append(key)
         if len(value) >= 2 and value[0] in "'\"" and value[-1] == value[0]:
             sval = value[1:-1].strip()
             if section == "UNITS":
-                units[key] = sval.lower()
-                units_written[key] = sval
+                self.units[key] = sval.lower()
+                self.units_written[key] = sval
             else:
-                strings[key] = sval
-            continue
+                self.strings[key] = sval
+            return
         if value[:1] in "'\"":
             raise InputFileError(f"{name} [{section}] {key} = {value}: unterminated quoted string", source, lineno)
         try:
             num = _to_float(value)
         except ValueError:
-            if not section and not raw_values and not strings:
-                raise InputFileError(
-                    f"{name} does not look like a .tir file (line {lineno}, before any "
-                    "[SECTION], holds a non-numeric KEY = value); expected a TYDEX/ADAMS tyre "
-                    "property file",
-                    source,
-                    lineno,
-                ) from None
+            if self.before_any_content:
+                raise self.not_a_tir(lineno, ", before any [SECTION], holds a non-numeric KEY = value") from None
             raise InputFileError(f"{name} [{section}] {key} = {value!r}; expected a number", source, lineno) from None
-        if key in raw_values and raw_values[key][0] != num:
-            prev = raw_values[key]
+        if key in self.raw_values and self.raw_values[key][0] != num:
+            prev = self.raw_values[key]
             raise InputFileError(
                 f"{name} [{section}] {key} = {num:g} repeats [{prev[1]}] {key} = {prev[0]:g} "
                 f"(line {prev[2]}) with another value; expected one value",
                 source,
                 lineno,
             )
-        raw_values[key] = (num, section, lineno)
+        self.raw_values[key] = (num, section, lineno)
 
-    # ---- model version -------------------------------------------------------------------
-    fmt = strings.get("PROPERTY_FILE_FORMAT", "").upper()
-    if "FITTYP" in raw_values:
-        fitval, _, fitline = raw_values["FITTYP"]
+
+def _model_version(scan: _TirScan) -> tuple[int, str]:
+    """``(FITTYP, "MF5.2" or "PAC2002")``; an MF6.x or unknown FITTYP is refused."""
+    name, source = scan.name, scan.source
+    fmt = scan.strings.get("PROPERTY_FILE_FORMAT", "").upper()
+    if "FITTYP" in scan.raw_values:
+        fitval, _, fitline = scan.raw_values["FITTYP"]
         fittyp = int(fitval)
         if fittyp in (61, 62):
             raise InputFileError(
@@ -668,21 +664,20 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
             raise InputFileError(
                 f"{name} [MODEL] FITTYP = {fitval:g} is not supported; expected 6 or 21 (MF5.2)", source, fitline
             )
-        model_kind = "MF5.2"
-    else:
-        if any(f in fmt.replace(" ", "") for f in _REFUSED_FORMATS):
-            raise InputFileError(
-                f"{name} [MODEL] PROPERTY_FILE_FORMAT = '{fmt}' without FITTYP is an MF6.x file; "
-                "expected MF5.2 / PAC2002",
-                source,
-            )
-        fittyp = 6
-        model_kind = "PAC2002"
+        return fittyp, "MF5.2"
+    if any(f in fmt.replace(" ", "") for f in _REFUSED_FORMATS):
+        raise InputFileError(
+            f"{name} [MODEL] PROPERTY_FILE_FORMAT = '{fmt}' without FITTYP is an MF6.x file; expected MF5.2 / PAC2002",
+            source,
+        )
+    return 6, "PAC2002"
 
-    # ---- units -----------------------------------------------------------------------------
+
+def _si_values(scan: _TirScan) -> dict[str, float]:
+    """Every numeric key in SI (the file's [UNITS] applied), both pressure spellings; FNOMIN required."""
     factors: dict[str, float] = {}
     for dim, si in UNIT_FACTORS.items():
-        unit = units_written.get(dim)
+        unit = scan.units_written.get(dim)
         if unit is None:
             factors[dim] = 1.0
             continue
@@ -690,11 +685,10 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
             factors[dim] = unit_factor_ci(unit.replace(" ", "_"), si)
         except UnitError as exc:
             raise InputFileError(
-                f"{name} [UNITS] {dim} = '{unit}' is not a known unit of {dim.lower()}: {exc}", source
+                f"{scan.name} [UNITS] {dim} = '{unit}' is not a known unit of {dim.lower()}: {exc}", scan.source
             ) from None
-
     params: dict[str, float] = {}
-    for key, (written, _sec, _line) in raw_values.items():
+    for key, (written, _sec, _line) in scan.raw_values.items():
         dims = UNIT_DIMENSIONS.get(key)
         if dims:
             scale = 1.0
@@ -702,19 +696,29 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
                 scale *= factors[dim] ** exp
             written = written * scale
         params[key] = written
-
-    # ---- pressures: Adams IP / IP_NOM <-> TNO INFLPRES / NOMPRES ------------------------------
+    # pressures: Adams IP / IP_NOM <-> TNO INFLPRES / NOMPRES
     for adams, tno in (("IP", "INFLPRES"), ("IP_NOM", "NOMPRES")):
         if adams in params and tno not in params:
             params[tno] = params[adams]
         elif tno in params and adams not in params:
             params[adams] = params[tno]
-
     if "FNOMIN" not in params:
-        raise InputFileError(f"{name} [VERTICAL] FNOMIN is missing; expected the nominal wheel load > 0 N", source)
+        raise InputFileError(
+            f"{scan.name} [VERTICAL] FNOMIN is missing; expected the nominal wheel load > 0 N", scan.source
+        )
+    return params
 
-    # ---- completeness ---------------------------------------------------------------------------
-    defaulted: list[str] = []
+
+def _fill_required(
+    scan: _TirScan, params: dict, fittyp: int, model_kind: str, allow_defaults: bool | Collection[str]
+) -> list[str]:
+    """Fill the missing MF5.2 coefficients ``allow_defaults`` lets default (MFeval's); the keys filled.
+
+    Raises
+    ------
+    InputFileError
+        Required keys missing that may not default, listed by section.
+    """
     missing = [k for k in MF52_REQUIRED if k not in params]
     if allow_defaults is True:
         may_default = set(MF52_DEFAULTS)
@@ -734,25 +738,24 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
             else " (UNLOADED_RADIUS and VERTICAL_STIFFNESS have no default)"
         )
         raise InputFileError(
-            f"{name} (FITTYP {fittyp}, {model_kind}) lacks {len(refused)} required key(s): {listing}; "
+            f"{scan.name} (FITTYP {fittyp}, {model_kind}) lacks {len(refused)} required key(s): {listing}; "
             f"expected every coefficient MF5.2 needs. To fill them from MFeval defaults instead, "
             f"allow named defaults (car.toml [options.tyre] allow_tir_defaults = [names] or true){hint}",
-            source,
+            scan.source,
         )
     for key in missing:
         params[key] = MF52_DEFAULTS[key]
-        defaulted.append(key)
+    return list(missing)
 
-    # ---- signs and ranges ---------------------------------------------------------------------
+
+def _check_ranges(scan: _TirScan, params: dict, defaulted: list[str]) -> None:
+    """Signs and ranges of the physical keys: every problem in one :class:`InputFileError`."""
     problems: list[tuple[str, int | None]] = []
-
-    def where(key):
-        entry = raw_values.get(key)
-        return (f"[{entry[1]}] " if entry and entry[1] else ""), (entry[2] if entry else None)
 
     def need(key, ok, expected, unit=""):
         if key in params and not ok(params[key]):
-            sec, line = where(key)
+            entry = scan.raw_values.get(key)
+            sec, line = (f"[{entry[1]}] " if entry and entry[1] else ""), (entry[2] if entry else None)
             shown = f"{params[key]:g}{' ' + unit if unit else ''}"
             problems.append(
                 (f"{sec}{key} = {shown}{' (default)' if key in defaulted else ''}; expected {expected}", line)
@@ -783,41 +786,79 @@ def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Col
     for key in ("INFLPRES", "NOMPRES"):
         need(key, lambda v: v > 0.0, "> 0 Pa", "Pa")
     if problems:
-        text_ = (
+        text = (
             problems[0][0]
             if len(problems) == 1
             else "; ".join(msg + (f" (line {line})" if line else "") for msg, line in problems)
         )
-        raise InputFileError(f"{name} {text_}", source, problems[0][1])
+        raise InputFileError(f"{scan.name} {text}", scan.source, problems[0][1])
 
-    # ---- optional keys with a documented default ----------------------------------------------
+
+def _fill_optional(params: dict) -> list[str]:
+    """Fill the optional keys with their documented defaults (scaling factors 1); the keys filled."""
+    filled = []
     for key in SCALING_KEYS:
         if key not in params:
             params[key] = 1.0
-            defaulted.append(key)
+            filled.append(key)
     for key, default in OPTIONAL_DEFAULTS.items():
         if key not in params:
             params[key] = default
-            defaulted.append(key)
+            filled.append(key)
     for key in ("IP", "IP_NOM"):
         if key not in params:
             params[key] = params["INFLPRES" if key == "IP" else "NOMPRES"]
-            defaulted.append(key)
+            filled.append(key)
+    return filled
 
-    side = strings.get("TYRESIDE", "LEFT").strip().upper() or "LEFT"
+
+def _tyre_side(scan: _TirScan) -> str:
+    """``TYRESIDE``: LEFT (the default, and SYMMETRIC) or RIGHT."""
+    side = scan.strings.get("TYRESIDE", "LEFT").strip().upper() or "LEFT"
     if side not in ("LEFT", "RIGHT", "SYMMETRIC"):
-        raise InputFileError(f"{name} [MODEL] TYRESIDE = '{side}'; expected 'LEFT' or 'RIGHT'", source)
-    if side == "SYMMETRIC":
-        side = "LEFT"
+        raise InputFileError(f"{scan.name} [MODEL] TYRESIDE = '{side}'; expected 'LEFT' or 'RIGHT'", scan.source)
+    return "LEFT" if side == "SYMMETRIC" else side
 
+
+def parse_tir(text: str, source: str = "<string>", *, allow_defaults: bool | Collection[str] = False) -> TyreProperties:
+    """Parse the text of a .tir file (see :func:`read_tir`).
+
+    Parameters
+    ----------
+    text : str
+        File contents (any line ends).
+    source : str, optional
+        Name used in messages and stored in ``TyreProperties.source``.
+    allow_defaults : bool or collection of str, optional
+        See :func:`read_tir`.
+
+    Returns
+    -------
+    TyreProperties
+        Parsed properties in SI units.
+
+    Raises
+    ------
+    InputFileError
+        See :func:`read_tir`.
+    """
+    scan = _TirScan(os.path.basename(source), source)
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        scan.add_line(lineno, line)
+    fittyp, model_kind = _model_version(scan)
+    params = _si_values(scan)
+    defaulted = _fill_required(scan, params, fittyp, model_kind, allow_defaults)
+    _check_ranges(scan, params, defaulted)
+    defaulted += _fill_optional(params)
+    side = _tyre_side(scan)
     return TyreProperties(
         source=source,
         fittyp=fittyp,
         params=params,
-        strings=strings,
-        sections={k: tuple(v) for k, v in sections.items()},
-        units=units,
-        tables={k: tuple(v) for k, v in tables.items()},
+        strings=scan.strings,
+        sections={k: tuple(v) for k, v in scan.sections.items()},
+        units=scan.units,
+        tables={k: tuple(v) for k, v in scan.tables.items()},
         tyreside=side,
         defaulted=tuple(defaulted),
         model_kind=model_kind,
