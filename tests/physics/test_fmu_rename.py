@@ -47,6 +47,7 @@ def renamed(reference_car_built, tmp_path_factory):
     return build_car_fmus(reference_car_built, only=list(RUNS), renames=read_renames(RENAMES), out_dir=out)
 
 
+@pytest.mark.slow  # builds three renamed FMUs with gcc (the vehicle model's alone: about 40 s on 2 busy cores)
 @pytest.mark.parametrize("experiment", list(RUNS))
 def test_renamed_fmu_gives_bit_identical_outputs(reference_car_built, renamed, experiment):
     from carparam.car import load_car

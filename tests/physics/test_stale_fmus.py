@@ -89,6 +89,7 @@ def test_a_users_own_fmu_has_no_record_and_is_not_checked(tmp_path):
     assert stale_fmu_warnings(tmp_path, "mine", {"static": {"fmu": fmu}}) == {}
 
 
+@pytest.mark.slow  # rebuilds the static FMU and runs the static stage (about 30 s on 2 busy cores)
 def test_the_flow_rebuilds_a_stale_fmu_so_the_run_uses_the_edited_xml(car):
     """What the flow does before any stage (flows.full_car._rebuild_stale): an XML edit reaches the FMU."""
     import fmpy

@@ -186,10 +186,11 @@ def test_corner_damper_matches_python_reference_kinematics(run, reference_front)
     assert abs(fit["value"][0] - ref0) <= fit["max_residual"]
 
 
-def test_options_hold_the_xml_sweep_ranges(car):
+def test_options_hold_the_xml_sweep_ranges():
     from refcar.kinematics import read_kinematics_xml
     from refcar.suspension import sweep_spec
 
+    car = CarInputs.from_folder(CAR, experiments=[])  # car.toml and the XML only: no FMU built
     axles = read_kinematics_xml(car.vehicle_xml.path)
     opts = car.stage_options("suspension")
     for axle in ("front", "rear"):
