@@ -62,6 +62,186 @@ _FACTOR_TEXT = {
 _CHANNEL_TEXT = {"fx": "longitudinal (Fx over kappa)", "fy": "lateral (Fy over alpha)"}
 
 
+def _operating_warnings(axles, opt: TyreFitOptions) -> dict[str, tuple[str, ...]]:
+    """Each axle's inputs checked (load > 0, finite camber) and its .tir range warnings.
+
+    Loads (x load_factors), slips and camber against the .tir validity ranges: refused, or listed
+    with out_of_range = "warn"; never clipped silently.
+    """
+    warnings: dict[str, tuple[str, ...]] = {}
+    for pos, tyre, fz, camber in axles:
+        if not (fz is not None and np.isfinite(fz) and fz > 0):
+            raise StageError(f"tyre stage: {pos} wheel load = {fz} N; expected > 0 (from the static stage)")
+        if not np.isfinite(camber):
+            raise StageError(f"tyre stage: {pos} camber = {camber} rad; expected a finite angle")
+        warnings[pos] = check_operating_range(
+            tyre,
+            loads_n=[fz, *(f * fz for f in opt.load_factors)],
+            kappa_range=opt.kappa_range,
+            alpha_range_rad=opt.alpha_range_rad,
+            inclination_rad=[camber, -camber],
+            policy=opt.out_of_range,
+        )
+    return warnings
+
+
+def _fit_axles(axles, opt: TyreFitOptions) -> tuple[dict, dict]:
+    """The simple Magic Formula fit and the load-sensitivity fit of each (axle, channel)."""
+    fits: dict = {}
+    sens: dict = {}
+    for pos, tyre, fz, camber in axles:
+        for ch in ("fx", "fy"):
+            try:
+                cf = fit_axle_curve(tyre, ch, fz, camber, position=pos, options=opt, raise_on_failure=True)
+                ls = fit_load_sensitivity(tyre, ch, fz, camber, position=pos, options=opt, nominal=cf)
+            except FitDidNotConverge as exc:
+                raise StageError(f"tyre stage: {exc}") from exc
+            fits[(pos, ch)] = cf
+            sens[(pos, ch)] = ls
+    return fits, sens
+
+
+def _fit_parameters(pos: str, tyre: TyreProperties, fz: float, fits: dict, sens: dict, opt, source: str) -> dict:
+    """An axle's B, C, D, E per channel, then the fit errors, then the load sensitivity (in that order)."""
+    P = ParameterValue
+    params: dict = {}
+    for ch in ("fx", "fy"):
+        cf = fits[(pos, ch)]
+        where = f"{pos} {_CHANNEL_TEXT[ch]}, {tyre.name}, Fz = {fz:.0f} N"
+        for k in "BCDE":
+            factor_text, factor_units = _FACTOR_TEXT[k]
+            params[f"{ch}_{k}_{pos}"] = P(getattr(cf.fit, k), factor_units[ch], f"{factor_text}; {where}", source)
+    for ch in ("fx", "fy"):
+        cf = fits[(pos, ch)]
+        for name, value, unit, text in (
+            ("rms_error", cf.fit.rms_error_pct_of_peak, "%", "RMS fit error against the odd MF5.2 curve, % of peak"),
+            (
+                "max_error",
+                cf.fit.max_error_pct_of_peak,
+                "%",
+                "largest fit error against the odd MF5.2 curve, % of peak",
+            ),
+            (
+                "offset",
+                cf.sweep.offset_left_n,
+                "N",
+                "MF5.2 force of the left tyre at zero slip (shifts, camber thrust), dropped by the fit",
+            ),
+            ("even_part_max", cf.sweep.even_part_max_n, "N", "largest even part of the axle curve, dropped by the fit"),
+        ):
+            params[f"{ch}_{name}_{pos}"] = P(value, unit, f"{text}; {pos} {ch}", source)
+    loads = ", ".join(f"{f:g}" for f in opt.load_factors)
+    for ch in ("fx", "fy"):
+        ls = sens[(pos, ch)]
+        params[f"{ch}_D0_{pos}"] = P(
+            ls.d0,
+            "1",
+            f"D at the wheel load from the line D = D0 + D1 (Fz - Fz_ref)/Fz_ref; fits at ({loads}) x Fz; {pos} {ch}",
+            source,
+        )
+        params[f"{ch}_D1_{pos}"] = P(
+            ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}", source
+        )
+        params[f"{ch}_dD_dFz_{pos}"] = P(ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}", source)
+        params[f"{ch}_B1_{pos}"] = P(
+            ls.b1,
+            _FACTOR_TEXT["B"][1][ch],
+            "load sensitivity B1 of B(Fz) = B + B1 (Fz - Fz_ref)/Fz_ref, with this axle's C and E the "
+            f"peak at the peak slip of MF5.2 at each load; fits at ({loads}) x Fz; {pos} {ch}",
+            source,
+        )
+    return params
+
+
+def _tir_parameters(pos: str, tyre: TyreProperties, fz: float, camber: float, warnings: tuple[str, ...]) -> dict:
+    """An axle's .tir bookkeeping (defaulted coefficients, range warnings), load, camber and radii."""
+    P = ParameterValue
+    keys = tyre.defaulted_required
+    params = {
+        f"tir_defaulted_coefficients_{pos}": P(
+            float(len(keys)),
+            "1",
+            f"required coefficients absent from {tyre.name} and taken from MFeval defaults "
+            f"([options.tyre] allow_tir_defaults): "
+            + (", ".join(f"{k} = {tyre.params[k]:g}" for k in keys) if keys else "none"),
+            tyre.name,
+        ),
+        f"tir_range_warnings_{pos}": P(
+            float(len(warnings)),
+            "1",
+            "loads/slips/camber outside the .tir validity ranges (out_of_range = warn): "
+            + ("; ".join(warnings) if warnings else "none"),
+            tyre.name,
+        ),
+        f"wheel_load_{pos}": P(
+            float(fz), "N", f"static vertical load per {pos} tyre used for the fits", "static stage"
+        ),
+        f"camber_{pos}": P(
+            float(camber), "rad", f"static {pos} camber (negative: top towards the car centre)", "vehicle XML"
+        ),
+    }
+    if "UNLOADED_RADIUS" in tyre.params and "VERTICAL_STIFFNESS" in tyre.params:
+        tir = f"{tyre.name}"
+        params[f"unloaded_radius_{pos}"] = P(
+            tyre.unloaded_radius_m, "m", f"free {pos} tyre radius ([DIMENSION] UNLOADED_RADIUS)", tir
+        )
+        params[f"vertical_stiffness_{pos}"] = P(
+            tyre.vertical_stiffness_n_per_m,
+            "N/m",
+            f"{pos} tyre vertical stiffness ([VERTICAL] VERTICAL_STIFFNESS)",
+            tir,
+        )
+        params[f"loaded_radius_{pos}"] = P(
+            float(loaded_radius_m(tyre, fz)), "m", f"{pos} loaded radius R0 - Fz/Cz at the wheel load", tir
+        )
+        params[f"rolling_radius_{pos}"] = P(
+            float(effective_rolling_radius_m(tyre, fz)),
+            "m",
+            f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load",
+            tir,
+        )
+    return params
+
+
+def _rolling_parameters(pos: str, tyre: TyreProperties, notes: list[str]) -> dict:
+    """An axle's .tir rolling-resistance law (QSY1/3/4, LONGVL) where complete; what is not published goes to ``notes``."""
+    P = ParameterValue
+    params: dict = {}
+    roll_keys = ("QSY1", "QSY3", "QSY4", "LONGVL")
+    if all(k in tyre.params for k in roll_keys):
+        tir = f"{tyre.name}"
+        for k, what in (
+            ("QSY1", "constant part"),
+            ("QSY3", "speed part, x |Vx / LONGVL|"),
+            ("QSY4", "speed part, x (Vx / LONGVL)^4"),
+        ):
+            params[f"rolling_resistance_{k.lower()}_{pos}"] = P(
+                float(tyre.params[k]),
+                "1",
+                f"{pos} rolling-resistance moment My = R0 Fz (QSY1 + QSY3 |Vx/LONGVL| + QSY4 (Vx/LONGVL)^4), "
+                f"{what} ([ROLLING_COEFFICIENTS] {k})",
+                tir,
+            )
+        params[f"longitudinal_reference_speed_{pos}"] = P(
+            float(tyre.params["LONGVL"]),
+            "m/s",
+            f"{pos} tyre's reference speed Vx of QSY3/QSY4 ([MODEL] LONGVL)",
+            tir,
+        )
+        if float(tyre.params.get("QSY2", 0.0)) != 0.0:
+            notes.append(
+                f"{tyre.name}: QSY2 = {tyre.params['QSY2']:g} (rolling resistance with Fx) is not published: "
+                "the simplified model's rolling resistance has no Fx term"
+            )
+    elif "QSY1" in tyre.params:
+        missing = [k for k in roll_keys if k not in tyre.params]
+        notes.append(
+            f"{tyre.name}: rolling-resistance coefficients not published ({', '.join(missing)} missing); "
+            "the simplified model then takes a flat rolling_resistance"
+        )
+    return params
+
+
 def compute_tyre_parameters(
     front: TyreProperties,
     rear: TyreProperties,
@@ -104,166 +284,15 @@ def compute_tyre_parameters(
         A wheel load <= 0, a non-finite camber or a fit that did not converge.
     """
     opt = options or TyreFitOptions()
-    P = ParameterValue
-    params: dict = {}
-    fits: dict = {}
-    sens: dict = {}
-    axle_warnings: dict[str, tuple[str, ...]] = {}
-    roll_notes: list[str] = []  # rolling-resistance coefficients the .tir cannot give
     axles = (("front", front, wheel_load_front_n, camber_front_rad), ("rear", rear, wheel_load_rear_n, camber_rear_rad))
+    axle_warnings = _operating_warnings(axles, opt)
+    fits, sens = _fit_axles(axles, opt)
+    params: dict = {}
+    roll_notes: list[str] = []  # rolling-resistance coefficients the .tir cannot give
     for pos, tyre, fz, camber in axles:
-        if not (fz is not None and np.isfinite(fz) and fz > 0):
-            raise StageError(f"tyre stage: {pos} wheel load = {fz} N; expected > 0 (from the static stage)")
-        if not np.isfinite(camber):
-            raise StageError(f"tyre stage: {pos} camber = {camber} rad; expected a finite angle")
-        # loads (x load_factors), slips and camber against the .tir validity ranges: refused, or
-        # listed with out_of_range = "warn"; never clipped silently
-        axle_warnings[pos] = check_operating_range(
-            tyre,
-            loads_n=[fz, *(f * fz for f in opt.load_factors)],
-            kappa_range=opt.kappa_range,
-            alpha_range_rad=opt.alpha_range_rad,
-            inclination_rad=[camber, -camber],
-            policy=opt.out_of_range,
-        )
-    for pos, tyre, fz, camber in axles:
-        for ch in ("fx", "fy"):
-            try:
-                cf = fit_axle_curve(tyre, ch, fz, camber, position=pos, options=opt, raise_on_failure=True)
-                ls = fit_load_sensitivity(tyre, ch, fz, camber, position=pos, options=opt, nominal=cf)
-            except FitDidNotConverge as exc:
-                raise StageError(f"tyre stage: {exc}") from exc
-            fits[(pos, ch)] = cf
-            sens[(pos, ch)] = ls
-    for pos, tyre, fz, camber in axles:
-        for ch in ("fx", "fy"):
-            cf = fits[(pos, ch)]
-            where = f"{pos} {_CHANNEL_TEXT[ch]}, {tyre.name}, Fz = {fz:.0f} N"
-            for k in "BCDE":
-                text, unit = _FACTOR_TEXT[k]
-                params[f"{ch}_{k}_{pos}"] = P(getattr(cf.fit, k), unit[ch], f"{text}; {where}", source)
-        for ch in ("fx", "fy"):
-            cf = fits[(pos, ch)]
-            params[f"{ch}_rms_error_{pos}"] = P(
-                cf.fit.rms_error_pct_of_peak,
-                "%",
-                f"RMS fit error against the odd MF5.2 curve, % of peak; {pos} {ch}",
-                source,
-            )
-            params[f"{ch}_max_error_{pos}"] = P(
-                cf.fit.max_error_pct_of_peak,
-                "%",
-                f"largest fit error against the odd MF5.2 curve, % of peak; {pos} {ch}",
-                source,
-            )
-            params[f"{ch}_offset_{pos}"] = P(
-                cf.sweep.offset_left_n,
-                "N",
-                f"MF5.2 force of the left tyre at zero slip (shifts, camber thrust), dropped by the fit; {pos} {ch}",
-                source,
-            )
-            params[f"{ch}_even_part_max_{pos}"] = P(
-                cf.sweep.even_part_max_n,
-                "N",
-                f"largest even part of the axle curve, dropped by the fit; {pos} {ch}",
-                source,
-            )
-        for ch in ("fx", "fy"):
-            ls = sens[(pos, ch)]
-            loads = ", ".join(f"{f:g}" for f in opt.load_factors)
-            params[f"{ch}_D0_{pos}"] = P(
-                ls.d0,
-                "1",
-                "D at the wheel load from the line D = D0 + D1 (Fz - Fz_ref)/Fz_ref; "
-                f"fits at ({loads}) x Fz; {pos} {ch}",
-                source,
-            )
-            params[f"{ch}_D1_{pos}"] = P(
-                ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}", source
-            )
-            params[f"{ch}_dD_dFz_{pos}"] = P(ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}", source)
-            params[f"{ch}_B1_{pos}"] = P(
-                ls.b1,
-                _FACTOR_TEXT["B"][1][ch],
-                "load sensitivity B1 of B(Fz) = B + B1 (Fz - Fz_ref)/Fz_ref, with this axle's C and E the "
-                f"peak at the peak slip of MF5.2 at each load; fits at ({loads}) x Fz; {pos} {ch}",
-                source,
-            )
-        keys = tyre.defaulted_required
-        params[f"tir_defaulted_coefficients_{pos}"] = P(
-            float(len(keys)),
-            "1",
-            f"required coefficients absent from {tyre.name} and taken from MFeval defaults "
-            f"([options.tyre] allow_tir_defaults): "
-            + (", ".join(f"{k} = {tyre.params[k]:g}" for k in keys) if keys else "none"),
-            tyre.name,
-        )
-        mine = axle_warnings[pos]
-        params[f"tir_range_warnings_{pos}"] = P(
-            float(len(mine)),
-            "1",
-            "loads/slips/camber outside the .tir validity ranges (out_of_range = warn): "
-            + ("; ".join(mine) if mine else "none"),
-            tyre.name,
-        )
-        params[f"wheel_load_{pos}"] = P(
-            float(fz), "N", f"static vertical load per {pos} tyre used for the fits", "static stage"
-        )
-        params[f"camber_{pos}"] = P(
-            float(camber), "rad", f"static {pos} camber (negative: top towards the car centre)", "vehicle XML"
-        )
-        if "UNLOADED_RADIUS" in tyre.params and "VERTICAL_STIFFNESS" in tyre.params:
-            tir = f"{tyre.name}"
-            params[f"unloaded_radius_{pos}"] = P(
-                tyre.unloaded_radius_m, "m", f"free {pos} tyre radius ([DIMENSION] UNLOADED_RADIUS)", tir
-            )
-            params[f"vertical_stiffness_{pos}"] = P(
-                tyre.vertical_stiffness_n_per_m,
-                "N/m",
-                f"{pos} tyre vertical stiffness ([VERTICAL] VERTICAL_STIFFNESS)",
-                tir,
-            )
-            params[f"loaded_radius_{pos}"] = P(
-                float(loaded_radius_m(tyre, fz)), "m", f"{pos} loaded radius R0 - Fz/Cz at the wheel load", tir
-            )
-            params[f"rolling_radius_{pos}"] = P(
-                float(effective_rolling_radius_m(tyre, fz)),
-                "m",
-                f"{pos} effective rolling radius (MF5.2 BREFF/DREFF/FREFF) at the wheel load",
-                tir,
-            )
-        roll_keys = ("QSY1", "QSY3", "QSY4", "LONGVL")
-        if all(k in tyre.params for k in roll_keys):
-            tir = f"{tyre.name}"
-            for k, what in (
-                ("QSY1", "constant part"),
-                ("QSY3", "speed part, x |Vx / LONGVL|"),
-                ("QSY4", "speed part, x (Vx / LONGVL)^4"),
-            ):
-                params[f"rolling_resistance_{k.lower()}_{pos}"] = P(
-                    float(tyre.params[k]),
-                    "1",
-                    f"{pos} rolling-resistance moment My = R0 Fz (QSY1 + QSY3 |Vx/LONGVL| + QSY4 (Vx/LONGVL)^4), "
-                    f"{what} ([ROLLING_COEFFICIENTS] {k})",
-                    tir,
-                )
-            params[f"longitudinal_reference_speed_{pos}"] = P(
-                float(tyre.params["LONGVL"]),
-                "m/s",
-                f"{pos} tyre's reference speed Vx of QSY3/QSY4 ([MODEL] LONGVL)",
-                tir,
-            )
-            if float(tyre.params.get("QSY2", 0.0)) != 0.0:
-                roll_notes.append(
-                    f"{tyre.name}: QSY2 = {tyre.params['QSY2']:g} (rolling resistance with Fx) is not published: "
-                    "the simplified model's rolling resistance has no Fx term"
-                )
-        elif "QSY1" in tyre.params:
-            missing = [k for k in roll_keys if k not in tyre.params]
-            roll_notes.append(
-                f"{tyre.name}: rolling-resistance coefficients not published ({', '.join(missing)} missing); "
-                "the simplified model then takes a flat rolling_resistance"
-            )
+        params |= _fit_parameters(pos, tyre, fz, fits, sens, opt, source)
+        params |= _tir_parameters(pos, tyre, fz, camber, axle_warnings[pos])
+        params |= _rolling_parameters(pos, tyre, roll_notes)
     detail = TyreFitDetail(fits=fits, load_sensitivity=sens, options=opt)
     warnings = tuple(w for pos in ("front", "rear") for w in axle_warnings[pos]) + tuple(roll_notes)
     defaults_used = tuple(
