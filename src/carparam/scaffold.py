@@ -1151,6 +1151,175 @@ def _known_values_si(suggestions: dict[str, list[Candidate]], values: list[XmlVa
     return out
 
 
+def _check_scaffold_inputs(folder: Path, xml: Path, fmus: dict, tyres: dict, csvs: dict, force: bool) -> None:
+    """Every given file there, every experiment and axle name known, one route per suspension axle."""
+    if folder.exists() and not force:
+        raise InputFileError("car folder exists already; expected a new folder (or --force to write into it)", folder)
+    for what, p in [
+        ("vehicle XML", xml),
+        *[(f"FMU {k}", v) for k, v in fmus.items()],
+        *[(f"tyre {k}", v) for k, v in tyres.items()],
+        *[(f"CSV {k}", v) for k, v in csvs.items()],
+    ]:
+        if not Path(p).is_file():
+            raise InputFileError(f"{what}: file not found", p)
+    bad = sorted(set(fmus) - set(EXPERIMENT_SIGNALS))
+    if bad:
+        raise InputFileError(f"unknown experiment(s) {bad}; expected some of {list(EXPERIMENT_SIGNALS)}")
+    bad = sorted(set(csvs) - {"suspension_front", "suspension_rear"})
+    if bad:
+        raise InputFileError(f"unknown CSV experiment(s) {bad}; expected suspension_front, suspension_rear")
+    both = sorted(set(csvs) & set(fmus))
+    if both:
+        raise InputFileError(f"{both}: given both as FMU and as CSV; expected one route per axle")
+    bad = sorted(set(tyres) - {"front", "rear"})
+    if bad:
+        raise InputFileError(f"unknown tyre axle(s) {bad}; expected front and rear")
+
+
+def _copy_tyres(folder: Path, tyres: dict, suggestions: dict, values: list, files: list, notes: list) -> None:
+    """Each .tir to where the XML's tyre entry names it (relative, inside the folder), else to ``tyres/``."""
+    for axle, p in tyres.items():
+        cand = suggestions.get(f"{axle}.tyre_file") or []
+        rel = next((v.raw for v in values if v.path == cand[0].name), None) if cand else None
+        if rel and not Path(rel).is_absolute() and ".." not in Path(rel).parts:
+            dest = folder / rel
+        else:
+            dest = folder / "tyres" / Path(p).name
+            notes.append(
+                f"{axle} tyre copied to {dest.relative_to(folder)}; the XML's {axle}.tyre_file must name "
+                "it (relative to the XML)"
+            )
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(p, dest)
+        files.append(dest)
+
+
+def _vehicle_list_lengths(suggestions: dict, values: list) -> dict[str, int]:
+    """Vehicle parameter -> how many numbers its best suggested XML entry holds (lists only)."""
+    lengths = {}
+    for name, cands in suggestions.items():
+        if cands:
+            v = next((x for x in values if x.path == cands[0].name), None)
+            if v is not None and v.numbers:
+                lengths[name] = len(v.numbers)
+    return lengths
+
+
+def _scaffold_fmu(folder: Path, name: str, p, variables: list, context: tuple, files: list) -> list[str]:
+    """Copy FMU ``name`` with its mapping skeleton; the car.toml lines of its experiment."""
+    from carparam.fmu.runner import read_fmu_description
+
+    vehicle_lists, tir_keys, known_si = context
+    dest = folder / "fmus" / f"{name}.fmu"
+    dest.parent.mkdir(exist_ok=True)
+    shutil.copyfile(p, dest)
+    files.append(dest)
+    de = read_fmu_description(p).defaultExperiment
+    default_exp = {
+        k: float(getattr(de, a))
+        for k, a in (("start_time", "startTime"), ("stop_time", "stopTime"), ("step_size", "stepSize"))
+        if de is not None and getattr(de, a, None) not in (None, "")
+    }
+    mpath = folder / "mappings" / f"{name}.toml"
+    atomic_write_text(
+        mpath,
+        _experiment_mapping_text(name, Path(p).name, variables, default_exp, vehicle_lists, tir_keys, known_si),
+    )
+    files.append(mpath)
+    toml = ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
+    if name in _EXPERIMENT_OPTIONS:
+        toml += [""] + _EXPERIMENT_OPTIONS[name]
+    if name == "vehicle_dynamics":
+        toml += [""] + _manoeuvre_options(variables)
+    if name == "acceleration":
+        toml += [""] + _acceleration_options(variables)
+    return toml
+
+
+def _scaffold_csv(folder: Path, name: str, p, files: list) -> list[str]:
+    """Copy sweep CSV ``name`` with its ``[columns]`` mapping skeleton; the car.toml lines of its experiment."""
+    dest = folder / "sweeps" / f"{name.split('_')[1]}.csv"
+    dest.parent.mkdir(exist_ok=True)
+    shutil.copyfile(p, dest)
+    mpath = folder / "mappings" / f"{name}.toml"
+    atomic_write_text(mpath, _csv_mapping_text(name, p))
+    files += [dest, mpath]
+    return ["", f"[experiments.{name}]", f'csv = "sweeps/{dest.name}"', f'mapping = "mappings/{name}.toml"']
+
+
+def _car_toml_head(car_id: str, xml_name: str) -> list[str]:
+    return [
+        f"# The car {car_id!r}: which files make it, and the run options of each stage (written by carparam",
+        '# new-car; paths relative to this folder). Lines starting with "# confirm: " are values to check and',
+        '# uncomment. Schema: README ("Point it at your own car") and docs/.',
+        "",
+        "[car]",
+        f"id = {_toml_str(car_id)}",
+        f"name = {_toml_str(car_id)}",
+        f"vehicle_xml = {_toml_str(xml_name)}",
+        'vehicle_mapping = "mappings/vehicle.toml"',
+    ]
+
+
+def _car_toml_options(fmus: dict) -> list[str]:
+    """The options tables a user must confirm: braking's driver inputs, the tyre fit, the sweep ranges."""
+    toml = [
+        "",
+        "[options.braking]",
+        "# driver inputs, not in the vehicle XML (required by the braking stage):",
+        f"{CONFIRM}max_pressure_bar = 120.0    # brake line pressure at full pedal [bar]",
+        f"{CONFIRM}brake_bias_front = 0.60     # front share of the brake pressure [-]",
+        "",
+        "[options.tyre]",
+        "# fields of carparam.tyre.fit.TyreFitOptions (SI), e.g. kappa_range = [-0.3, 0.3]",
+    ]
+    if {"suspension_front", "suspension_rear"} & set(fmus):
+        toml += [
+            "",
+            "[options.suspension]",
+            "# sweep ranges per axle (docs/suspension.md):",
+            f"{CONFIRM}front = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, rack_travel_min_mm = "
+            "-44.0, rack_travel_max_mm = 44.0, steer_steps = 5, opposite_steps = 5, ramp_points = 61 }",
+            f"{CONFIRM}rear = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, opposite_steps = 5, "
+            "ramp_points = 61 }",
+        ]
+    return toml
+
+
+def _unset_notes(folder: Path, xml_name: str, suggestions: dict, fmus: dict) -> list[str]:
+    """What the scaffold could not fill: required vehicle parameters and FMU signals without a match."""
+    from carparam.vehicle import PARAMETERS
+
+    notes = []
+    doubtful = [n for n, c in suggestions.items() if c and not c[0].confident and PARAMETERS[n].required]
+    if doubtful:
+        notes.append(
+            "required vehicle parameters left unset, their suggestions not confident (candidates and why "
+            f"in mappings/vehicle.toml): {', '.join(doubtful)}"
+        )
+    lost = [n for n, c in suggestions.items() if not c and PARAMETERS[n].required]
+    if lost:
+        notes.append(
+            f"required vehicle parameters not found in {xml_name} (write their paths in "
+            f"mappings/vehicle.toml): {', '.join(lost)}"
+        )
+    for name in fmus:
+        text = (folder / "mappings" / f"{name}.toml").read_text()
+        lost = list(
+            dict.fromkeys(  # a signal and an input of one name (brake_pressure) are listed once
+                s.name
+                for s in EXPERIMENT_SIGNALS[name]
+                if s.required and f"# no FMU variable looks like it: {s.name} = " in text
+            )
+        )
+        if lost:
+            notes.append(
+                f"required {name} signals with no FMU variable like them (mappings/{name}.toml): {', '.join(lost)}"
+            )
+    return notes
+
+
 def scaffold_car(
     folder: str | os.PathLike,
     *,
@@ -1197,170 +1366,39 @@ def scaffold_car(
     """
     from carparam.tyre import read_tir
 
-    folder = Path(folder)
-    fmus = dict(fmus or {})
-    tyres = dict(tyres or {})
-    if folder.exists() and not force:
-        raise InputFileError("car folder exists already; expected a new folder (or --force to write into it)", folder)
-    xml = Path(xml)
-    csvs = dict(csvs or {})
-    for what, p in [
-        ("vehicle XML", xml),
-        *[(f"FMU {k}", v) for k, v in fmus.items()],
-        *[(f"tyre {k}", v) for k, v in tyres.items()],
-        *[(f"CSV {k}", v) for k, v in csvs.items()],
-    ]:
-        if not Path(p).is_file():
-            raise InputFileError(f"{what}: file not found", p)
-    bad = sorted(set(fmus) - set(EXPERIMENT_SIGNALS))
-    if bad:
-        raise InputFileError(f"unknown experiment(s) {bad}; expected some of {list(EXPERIMENT_SIGNALS)}")
-    bad = sorted(set(csvs) - {"suspension_front", "suspension_rear"})
-    if bad:
-        raise InputFileError(f"unknown CSV experiment(s) {bad}; expected suspension_front, suspension_rear")
-    both = sorted(set(csvs) & set(fmus))
-    if both:
-        raise InputFileError(f"{both}: given both as FMU and as CSV; expected one route per axle")
-    bad = sorted(set(tyres) - {"front", "rear"})
-    if bad:
-        raise InputFileError(f"unknown tyre axle(s) {bad}; expected front and rear")
+    folder, xml = Path(folder), Path(xml)
+    fmus, tyres, csvs = dict(fmus or {}), dict(tyres or {}), dict(csvs or {})
+    _check_scaffold_inputs(folder, xml, fmus, tyres, csvs, force)
     values = xml_values(xml)  # malformed XML stops here, before anything is written
     suggestions = suggest_xml_paths(xml)
     variables = {name: fmu_variables(p) for name, p in fmus.items()}
     tir_keys = {axle: sorted(read_tir(p).params) for axle, p in tyres.items()}
-    from carparam.fmu.runner import read_fmu_description
-
-    files, notes = [], []
+    files: list[Path] = []
+    notes: list[str] = []
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "mappings").mkdir(exist_ok=True)
     xml_dest = folder / xml.name
     shutil.copyfile(xml, xml_dest)
     files.append(xml_dest)
-    for axle, p in tyres.items():
-        cand = suggestions.get(f"{axle}.tyre_file") or []
-        rel = next((v.raw for v in values if v.path == cand[0].name), None) if cand else None
-        if rel and not Path(rel).is_absolute() and ".." not in Path(rel).parts:
-            dest = folder / rel
-        else:
-            dest = folder / "tyres" / Path(p).name
-            notes.append(
-                f"{axle} tyre copied to {dest.relative_to(folder)}; the XML's {axle}.tyre_file must name "
-                "it (relative to the XML)"
-            )
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(p, dest)
-        files.append(dest)
-    vehicle_lists = {}
-    for name, cands in suggestions.items():
-        if cands:
-            v = next((x for x in values if x.path == cands[0].name), None)
-            if v is not None and v.numbers:
-                vehicle_lists[name] = len(v.numbers)
-    known_si = _known_values_si(suggestions, values, tyres)
+    _copy_tyres(folder, tyres, suggestions, values, files, notes)
+    context = (_vehicle_list_lengths(suggestions, values), tir_keys, _known_values_si(suggestions, values, tyres))
     car_id = car_id or folder.resolve().name
-    toml = [
-        f"# The car {car_id!r}: which files make it, and the run options of each stage (written by carparam",
-        '# new-car; paths relative to this folder). Lines starting with "# confirm: " are values to check and',
-        '# uncomment. Schema: README ("Point it at your own car") and docs/.',
-        "",
-        "[car]",
-        f"id = {_toml_str(car_id)}",
-        f"name = {_toml_str(car_id)}",
-        f"vehicle_xml = {_toml_str(xml.name)}",
-        'vehicle_mapping = "mappings/vehicle.toml"',
-    ]
+    toml = _car_toml_head(car_id, xml.name)
     for name, p in fmus.items():
-        dest = folder / "fmus" / f"{name}.fmu"
-        dest.parent.mkdir(exist_ok=True)
-        shutil.copyfile(p, dest)
-        files.append(dest)
-        md = read_fmu_description(p)
-        de = md.defaultExperiment
-        default_exp = {
-            k: float(getattr(de, a))
-            for k, a in (("start_time", "startTime"), ("stop_time", "stopTime"), ("step_size", "stepSize"))
-            if de is not None and getattr(de, a, None) not in (None, "")
-        }
-        mpath = folder / "mappings" / f"{name}.toml"
-        atomic_write_text(
-            mpath,
-            _experiment_mapping_text(
-                name, Path(p).name, variables[name], default_exp, vehicle_lists, tir_keys, known_si
-            ),
-        )
-        files.append(mpath)
-        toml += ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
-        if name in _EXPERIMENT_OPTIONS:
-            toml += [""] + _EXPERIMENT_OPTIONS[name]
-        if name == "vehicle_dynamics":
-            toml += [""] + _manoeuvre_options(variables[name])
-        if name == "acceleration":
-            toml += [""] + _acceleration_options(variables[name])
+        toml += _scaffold_fmu(folder, name, p, variables[name], context, files)
     for name, p in csvs.items():
-        dest = folder / "sweeps" / f"{name.split('_')[1]}.csv"
-        dest.parent.mkdir(exist_ok=True)
-        shutil.copyfile(p, dest)
-        mpath = folder / "mappings" / f"{name}.toml"
-        atomic_write_text(mpath, _csv_mapping_text(name, p))
-        files += [dest, mpath]
-        toml += ["", f"[experiments.{name}]", f'csv = "sweeps/{dest.name}"', f'mapping = "mappings/{name}.toml"']
+        toml += _scaffold_csv(folder, name, p, files)
     if "static" not in fmus:
         toml += ["", '# [experiments.static] is required: fmu = "fmus/static.fmu", mapping = "mappings/static.toml"']
         notes.append("no static FMU given: the flow needs [experiments.static]")
-    toml += [
-        "",
-        "[options.braking]",
-        "# driver inputs, not in the vehicle XML (required by the braking stage):",
-        f"{CONFIRM}max_pressure_bar = 120.0    # brake line pressure at full pedal [bar]",
-        f"{CONFIRM}brake_bias_front = 0.60     # front share of the brake pressure [-]",
-        "",
-        "[options.tyre]",
-        "# fields of carparam.tyre.fit.TyreFitOptions (SI), e.g. kappa_range = [-0.3, 0.3]",
-    ]
-    if {"suspension_front", "suspension_rear"} & set(fmus):
-        toml += [
-            "",
-            "[options.suspension]",
-            "# sweep ranges per axle (docs/suspension.md):",
-            f"{CONFIRM}front = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, rack_travel_min_mm = "
-            "-44.0, rack_travel_max_mm = 44.0, steer_steps = 5, opposite_steps = 5, ramp_points = 61 }",
-            f"{CONFIRM}rear = {{ wheel_travel_min_mm = -30.0, wheel_travel_max_mm = 30.0, opposite_steps = 5, "
-            "ramp_points = 61 }",
-        ]
-    toml.append("")
+    toml += _car_toml_options(fmus) + [""]
     car_toml = folder / "car.toml"
     atomic_write_text(car_toml, "\n".join(toml))
     vmap = folder / "mappings" / "vehicle.toml"
     atomic_write_text(vmap, _vehicle_mapping_text(suggestions, xml.name))
     files += [car_toml, vmap]
     to_confirm = sum(len(unconfirmed_lines(f)) for f in {car_toml, *(folder / "mappings").glob("*.toml")})
-    from carparam.vehicle import PARAMETERS
-
-    doubtful = [n for n, c in suggestions.items() if c and not c[0].confident and PARAMETERS[n].required]
-    if doubtful:
-        notes.append(
-            "required vehicle parameters left unset, their suggestions not confident (candidates and why "
-            f"in mappings/vehicle.toml): {', '.join(doubtful)}"
-        )
-    lost = [n for n, c in suggestions.items() if not c and PARAMETERS[n].required]
-    if lost:
-        notes.append(
-            f"required vehicle parameters not found in {xml.name} (write their paths in "
-            f"mappings/vehicle.toml): {', '.join(lost)}"
-        )
-    for name in fmus:
-        text = (folder / "mappings" / f"{name}.toml").read_text()
-        lost = list(
-            dict.fromkeys(  # a signal and an input of one name (brake_pressure) are listed once
-                s.name
-                for s in EXPERIMENT_SIGNALS[name]
-                if s.required and f"# no FMU variable looks like it: {s.name} = " in text
-            )
-        )
-        if lost:
-            notes.append(
-                f"required {name} signals with no FMU variable like them (mappings/{name}.toml): {', '.join(lost)}"
-            )
+    notes += _unset_notes(folder, xml.name, suggestions, fmus)
     return ScaffoldResult(folder, files, to_confirm, notes)
 
 

@@ -316,6 +316,259 @@ def _check_time_limit(t0: float, opt: TrainingOptions, where: str) -> None:
         )
 
 
+def _checked_arrays(table, opt: TrainingOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The table's inputs, outputs and map-node flags, checked (columns, rows, finite, nodes for their init)."""
+    missing = [c for c in (*opt.input_names, *opt.output_names) if c not in table.columns]
+    if missing:
+        raise StageError(f"training table lacks columns {missing}; have {list(table.columns)}")
+    x = table[list(opt.input_names)].to_numpy(dtype=float)
+    y = table[list(opt.output_names)].to_numpy(dtype=float)
+    if len(x) < 10:
+        raise StageError(f"training table has {len(x)} rows; expected at least 10")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise StageError("training table holds NaN/Inf values; expected finite inputs and outputs")
+    is_node = (
+        (table[MAP_NODE_COLUMN].to_numpy(dtype=float) == 1.0)
+        if MAP_NODE_COLUMN in table.columns
+        else np.zeros(len(x), dtype=bool)
+    )
+    if opt.first_layer_init == "map_nodes" and not is_node.any():
+        raise StageError(
+            f"first_layer_init = 'map_nodes' but the training table has no map nodes (column "
+            f"{MAP_NODE_COLUMN!r} = 1); expected a table from generate_training_data with "
+            "map_nodes = true, or first_layer_init = 'random'"
+        )
+    return x, y, is_node
+
+
+def _centre_and_half_range(v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per column ``(min, max, centre, half range)``; a constant column's half range is 1."""
+    v_min, v_max = v.min(axis=0), v.max(axis=0)
+    return v_min, v_max, 0.5 * (v_min + v_max), np.where(v_max > v_min, 0.5 * (v_max - v_min), 1.0)
+
+
+def _build_model(torch, opt: TrainingOptions, n_in: int, n_out: int, dtype, knots: list):
+    """The tanh (or relu) network, its first layer's knot neurons set; torch's seed set before."""
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[opt.activation]
+    layers, prev = [], n_in
+    for n in opt.hidden_layers:
+        layers += [torch.nn.Linear(prev, int(n)), act()]
+        prev = int(n)
+    layers.append(torch.nn.Linear(prev, n_out))
+    model = torch.nn.Sequential(*layers).to(dtype)
+    first = cast("torch.nn.Linear", model[0])  # the first layer built above
+    with torch.no_grad():
+        for r, (j, w, b) in enumerate(knots):
+            first.weight[r].zero_()
+            first.weight[r, j] = w
+            first.bias[r] = b
+    return model
+
+
+class _History:
+    """The loss history and the best weights of a training (held-out loss), checked for divergence."""
+
+    def __init__(self, torch, model, data, min_improvement: float):
+        self.torch, self.model, self.min_improvement = torch, model, min_improvement
+        self.xtr, self.ytr, self.xva, self.yva = data
+        self.mse = torch.nn.MSELoss()
+        tr0, va0 = self.losses()
+        self.iters, self.phases, self.train, self.validation = [0], ["init"], [tr0], [va0]
+        self.best_loss, self.best_step, self.best_weights = va0, 0, self.weights()
+
+    def weights(self) -> list:
+        return [p.detach().clone() for p in self.model.parameters()]
+
+    def losses(self) -> tuple[float, float]:
+        with self.torch.no_grad():
+            return float(self.mse(self.model(self.xtr), self.ytr)), float(self.mse(self.model(self.xva), self.yva))
+
+    def record(self, step: int, phase: str) -> bool:
+        """Log the losses after ``step``; keep the weights if best; whether it improved by min_improvement."""
+        tr, va = self.losses()
+        self.iters.append(step)
+        self.phases.append(phase)
+        self.train.append(tr)
+        self.validation.append(va)
+        if not math.isfinite(va):
+            raise StageError(
+                f"aero network training diverged: held-out loss = {va} at {phase} step {step}; "
+                "expected a finite loss (try another seed or a lower adam_learning_rate)"
+            )
+        improved = va < self.best_loss * (1.0 - self.min_improvement)
+        if va < self.best_loss:
+            self.best_loss, self.best_step, self.best_weights = va, step, self.weights()
+        return improved
+
+    def restore_best(self) -> None:
+        with self.torch.no_grad():
+            for p, b in zip(self.model.parameters(), self.best_weights):
+                p.copy_(b)
+
+
+def _run_adam(torch, history: _History, opt: TrainingOptions, t0: float) -> tuple[int, str]:
+    """Adam epochs (one-cycle learning rate, seeded batches) with early stopping; ``(epochs, reason)``."""
+    model, xtr, ytr, mse = history.model, history.xtr, history.ytr, history.mse
+    optim = torch.optim.Adam(model.parameters(), lr=opt.adam_learning_rate)
+    n_batches = math.ceil(len(xtr) / opt.adam_batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        optim, max_lr=opt.adam_learning_rate, total_steps=int(opt.max_iterations) * n_batches
+    )
+    gen = torch.Generator().manual_seed(opt.seed)
+    stale, step = 0, 0
+    for epoch in range(int(opt.max_iterations)):
+        perm = torch.randperm(len(xtr), generator=gen)
+        for k in range(0, len(xtr), opt.adam_batch_size):
+            idx = perm[k : k + opt.adam_batch_size]
+            optim.zero_grad()
+            loss = mse(model(xtr[idx]), ytr[idx])
+            loss.backward()
+            optim.step()
+            sched.step()
+        step += 1
+        stale = 0 if history.record(step, "adam") else stale + 1
+        if stale >= opt.patience:
+            return step, f"adam: early stopping after {epoch + 1} epochs"
+        _check_time_limit(t0, opt, f"Adam epoch {epoch + 1} of {opt.max_iterations}")
+    return step, f"adam: max_iterations after {step} epochs"
+
+
+def _run_lbfgs(torch, history: _History, step: int, opt: TrainingOptions, t0: float) -> str:
+    """L-BFGS from the best Adam weights, checked every ``check_every`` iterations; the stop reason."""
+    model, xtr, ytr, mse = history.model, history.xtr, history.ytr, history.mse
+    history.restore_best()
+    lbfgs = torch.optim.LBFGS(
+        model.parameters(),
+        lr=1.0,
+        max_iter=opt.check_every,
+        max_eval=3 * opt.check_every,
+        history_size=opt.lbfgs_history,
+        line_search_fn="strong_wolfe",
+        tolerance_grad=1e-12,
+        tolerance_change=1e-15,
+    )
+
+    def closure():
+        lbfgs.zero_grad()
+        loss = mse(model(xtr), ytr)
+        loss.backward()
+        return loss
+
+    done, stale, reason = 0, 0, "lbfgs_iterations"
+    while done < opt.lbfgs_iterations:
+        lbfgs.param_groups[0]["max_iter"] = min(opt.check_every, int(opt.lbfgs_iterations) - done)
+        before = lbfgs.state[lbfgs._params[0]].get("n_iter", 0)
+        lbfgs.step(closure)
+        ran = lbfgs.state[lbfgs._params[0]].get("n_iter", before) - before
+        done += max(ran, 1)
+        stale = 0 if history.record(step + done, "lbfgs") else stale + 1
+        if ran == 0:
+            reason = "converged (L-BFGS tolerances)"
+            break
+        if stale >= opt.lbfgs_patience:
+            reason = "early stopping"
+            break
+        _check_time_limit(t0, opt, f"L-BFGS iteration {done} of {opt.lbfgs_iterations}")
+    return f"lbfgs: {reason} after {done} iterations"
+
+
+def _fit_weights(torch, opt: TrainingOptions, xs: np.ndarray, ys: np.ndarray, split, knots: list):
+    """Train on the scaled data; ``(history, reasons, seconds, weights, biases)`` with the best weights."""
+    i_train, i_val = split
+    prev_threads = torch.get_num_threads()
+    prev_det = torch.are_deterministic_algorithms_enabled()
+    dtype = torch.float64 if opt.dtype == "float64" else torch.float32
+    torch.set_num_threads(max(1, int(opt.n_threads)))
+    torch.use_deterministic_algorithms(True)
+    try:
+        torch.manual_seed(opt.seed)
+        xt, yt = torch.as_tensor(xs, dtype=dtype), torch.as_tensor(ys, dtype=dtype)
+        model = _build_model(torch, opt, xs.shape[1], ys.shape[1], dtype, knots)
+        history = _History(torch, model, (xt[i_train], yt[i_train], xt[i_val], yt[i_val]), opt.min_improvement)
+        t0 = time.perf_counter()
+        reasons, step = [], 0
+        if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0:
+            step, reason = _run_adam(torch, history, opt, t0)
+            reasons.append(reason)
+        if opt.optimizer in ("adam+lbfgs", "lbfgs") and opt.lbfgs_iterations > 0:
+            reasons.append(_run_lbfgs(torch, history, step, opt, t0))
+        elapsed = time.perf_counter() - t0
+        history.restore_best()
+        linears = [m for m in model if isinstance(m, torch.nn.Linear)]
+        weights = tuple(m.weight.detach().to(torch.float64).numpy().copy() for m in linears)
+        biases = tuple(m.bias.detach().to(torch.float64).numpy().copy() for m in linears)
+    finally:
+        torch.set_num_threads(prev_threads)
+        torch.use_deterministic_algorithms(prev_det)
+    return history, reasons, elapsed, weights, biases
+
+
+def _validation_figures(network: AeroNetwork, x: np.ndarray, y: np.ndarray, y_range: np.ndarray, names) -> tuple:
+    """Held-out errors per output: RMS [SI], RMS, mean, p99 and max |error| [% of range]."""
+    err = network.evaluate(x) - y
+    abs_pct = 100.0 * np.abs(err) / y_range
+    rms = np.sqrt(np.mean(err**2, axis=0))
+    return tuple(
+        dict(zip(names, values.tolist()))
+        for values in (
+            rms,
+            100 * rms / y_range,
+            abs_pct.mean(axis=0),
+            np.percentile(abs_pct, 99, axis=0),
+            abs_pct.max(axis=0),
+        )
+    )
+
+
+def _network(opt: TrainingOptions, x: np.ndarray, y: np.ndarray, weights, biases, meta: dict) -> AeroNetwork:
+    """The exported network: the trained weights with the tables' scaling and ranges."""
+    x_min, x_max, x_off, x_sc = _centre_and_half_range(x)
+    y_min, y_max, y_off, y_sc = _centre_and_half_range(y)
+    return AeroNetwork(
+        input_names=tuple(opt.input_names),
+        input_units=tuple(INPUT_UNITS.get(n, "1") for n in opt.input_names),
+        output_names=tuple(opt.output_names),
+        output_units=tuple(OUTPUT_UNITS.get(n, "1") for n in opt.output_names),
+        input_offset=x_off,
+        input_scale=x_sc,
+        output_offset=y_off,
+        output_scale=y_sc,
+        weights=weights,
+        biases=biases,
+        activation=opt.activation,
+        input_min=x_min,
+        input_max=x_max,
+        output_min=y_min,
+        output_max=y_max,
+        metadata=meta,
+    )
+
+
+def _metadata(
+    opt: TrainingOptions, torch_version: str, is_node, split, held_out_from: str, n_knots: int, history, stop: str
+) -> dict:
+    """The exported network's record of its training.
+
+    No wall-clock figures: the same data and options give the same bytes (training_time_s stays on
+    the result object).
+    """
+    i_train, i_val = split
+    return {
+        "n_points": int(len(is_node)),
+        "n_map_nodes": int(is_node.sum()),
+        "n_train": int(len(i_train)),
+        "n_validation": int(len(i_val)),
+        "validation_points": held_out_from,
+        "n_knot_neurons": n_knots,
+        "best_iteration": int(history.best_step),
+        "stop_reason": stop,
+        "final_validation_loss": history.best_loss,
+        "options": _jsonable(asdict(opt)),
+        "loss": "mean squared error of the outputs scaled to [-1, 1] over their range",
+        "torch_version": torch_version,
+    }
+
+
 def train_network(table, options: TrainingOptions | None = None, *, out_dir=None) -> TrainingResult:
     """Train the aero network on a training-data table (method: module docstring).
 
@@ -345,224 +598,43 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     import torch  # lazily: the rest of carparam.aero works without torch
 
     opt = options or TrainingOptions()
-    missing = [c for c in (*opt.input_names, *opt.output_names) if c not in table.columns]
-    if missing:
-        raise StageError(f"training table lacks columns {missing}; have {list(table.columns)}")
-    x = table[list(opt.input_names)].to_numpy(dtype=float)
-    y = table[list(opt.output_names)].to_numpy(dtype=float)
-    if len(x) < 10:
-        raise StageError(f"training table has {len(x)} rows; expected at least 10")
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-        raise StageError("training table holds NaN/Inf values; expected finite inputs and outputs")
-    is_node = (
-        (table[MAP_NODE_COLUMN].to_numpy(dtype=float) == 1.0)
-        if MAP_NODE_COLUMN in table.columns
-        else np.zeros(len(x), dtype=bool)
-    )
-    if opt.first_layer_init == "map_nodes" and not is_node.any():
-        raise StageError(
-            f"first_layer_init = 'map_nodes' but the training table has no map nodes (column "
-            f"{MAP_NODE_COLUMN!r} = 1); expected a table from generate_training_data with "
-            "map_nodes = true, or first_layer_init = 'random'"
-        )
-
-    x_min, x_max = x.min(axis=0), x.max(axis=0)
-    x_off = 0.5 * (x_min + x_max)
-    x_sc = np.where(x_max > x_min, 0.5 * (x_max - x_min), 1.0)
-    y_min, y_max = y.min(axis=0), y.max(axis=0)
-    y_off = 0.5 * (y_min + y_max)
-    y_sc = np.where(y_max > y_min, 0.5 * (y_max - y_min), 1.0)
-    y_range = 2.0 * y_sc
+    x, y, is_node = _checked_arrays(table, opt)
+    x_min, x_max, x_off, x_sc = _centre_and_half_range(x)
+    _, _, y_off, y_sc = _centre_and_half_range(y)
     # held out: off-node points (map nodes are always trained on); a table of map nodes alone
     # holds out nodes (recorded in the metadata)
-    held_out_from = "off-node points" if (~is_node).sum() >= 2 else "all points (the table has only map nodes)"
+    off_node = (~is_node).sum() >= 2
+    held_out_from = "off-node points" if off_node else "all points (the table has only map nodes)"
     i_train, i_val = split_points(
-        len(x), opt.validation_fraction, opt.seed, np.flatnonzero(~is_node) if (~is_node).sum() >= 2 else None
+        len(x), opt.validation_fraction, opt.seed, np.flatnonzero(~is_node) if off_node else None
     )
     planes = knot_planes(x[is_node], x_min, x_max) if opt.first_layer_init == "map_nodes" else []
-
-    prev_threads = torch.get_num_threads()
-    prev_det = torch.are_deterministic_algorithms_enabled()
-    dtype = torch.float64 if opt.dtype == "float64" else torch.float32
-    torch.set_num_threads(max(1, int(opt.n_threads)))
-    torch.use_deterministic_algorithms(True)
-    try:
-        torch.manual_seed(opt.seed)
-        xt = torch.as_tensor((x - x_off) / x_sc, dtype=dtype)
-        yt = torch.as_tensor((y - y_off) / y_sc, dtype=dtype)
-        xtr, ytr, xva, yva = xt[i_train], yt[i_train], xt[i_val], yt[i_val]
-        act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[opt.activation]
-        layers, prev = [], x.shape[1]
-        for n in opt.hidden_layers:
-            layers += [torch.nn.Linear(prev, int(n)), act()]
-            prev = int(n)
-        layers.append(torch.nn.Linear(prev, y.shape[1]))
-        model = torch.nn.Sequential(*layers).to(dtype)
-        knots = _knot_layer(planes, x_off, x_sc, int(opt.hidden_layers[0]), opt.knot_steepness, opt.knot_share)
-        first = cast("torch.nn.Linear", model[0])  # the first layer built above
-        with torch.no_grad():
-            for r, (j, w, b) in enumerate(knots):
-                first.weight[r].zero_()
-                first.weight[r, j] = w
-                first.bias[r] = b
-        mse = torch.nn.MSELoss()
-
-        def losses():
-            with torch.no_grad():
-                return float(mse(model(xtr), ytr)), float(mse(model(xva), yva))
-
-        tr0, va0 = losses()
-        iters, phases, tr_l, va_l = [0], ["init"], [tr0], [va0]
-        best = [va0, 0, [p.detach().clone() for p in model.parameters()]]
-        t0 = time.perf_counter()
-        reasons = []
-
-        def record(step, phase):
-            tr, va = losses()
-            iters.append(step)
-            phases.append(phase)
-            tr_l.append(tr)
-            va_l.append(va)
-            if not math.isfinite(va):
-                raise StageError(
-                    f"aero network training diverged: held-out loss = {va} at {phase} step {step}; "
-                    "expected a finite loss (try another seed or a lower adam_learning_rate)"
-                )
-            improved = va < best[0] * (1.0 - opt.min_improvement)
-            if va < best[0]:
-                best[:] = [va, step, [p.detach().clone() for p in model.parameters()]]
-            return improved
-
-        step = 0
-        if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0:
-            optim = torch.optim.Adam(model.parameters(), lr=opt.adam_learning_rate)
-            n_batches = math.ceil(len(xtr) / opt.adam_batch_size)
-            sched = torch.optim.lr_scheduler.OneCycleLR(
-                optim, max_lr=opt.adam_learning_rate, total_steps=int(opt.max_iterations) * n_batches
-            )
-            gen = torch.Generator().manual_seed(opt.seed)
-            stale, reason = 0, "max_iterations"
-            for epoch in range(int(opt.max_iterations)):  # noqa: B007 - the count is reported after the loop
-                perm = torch.randperm(len(xtr), generator=gen)
-                for k in range(0, len(xtr), opt.adam_batch_size):
-                    idx = perm[k : k + opt.adam_batch_size]
-                    optim.zero_grad()
-                    loss = mse(model(xtr[idx]), ytr[idx])
-                    loss.backward()
-                    optim.step()
-                    sched.step()
-                step += 1
-                stale = 0 if record(step, "adam") else stale + 1
-                if stale >= opt.patience:
-                    reason = "early stopping"
-                    break
-                _check_time_limit(t0, opt, f"Adam epoch {epoch + 1} of {opt.max_iterations}")
-            reasons.append(f"adam: {reason} after {epoch + 1} epochs")
-        run_lbfgs = opt.optimizer in ("adam+lbfgs", "lbfgs") and opt.lbfgs_iterations > 0
-        if run_lbfgs:
-            with torch.no_grad():  # polish from the best Adam weights
-                for p, b in zip(model.parameters(), best[2]):
-                    p.copy_(b)
-            lbfgs = torch.optim.LBFGS(
-                model.parameters(),
-                lr=1.0,
-                max_iter=opt.check_every,
-                max_eval=3 * opt.check_every,
-                history_size=opt.lbfgs_history,
-                line_search_fn="strong_wolfe",
-                tolerance_grad=1e-12,
-                tolerance_change=1e-15,
-            )
-
-            def closure():
-                lbfgs.zero_grad()
-                loss = mse(model(xtr), ytr)
-                loss.backward()
-                return loss
-
-            done, stale, reason = 0, 0, "lbfgs_iterations"
-            while done < opt.lbfgs_iterations:
-                lbfgs.param_groups[0]["max_iter"] = min(opt.check_every, int(opt.lbfgs_iterations) - done)
-                before = lbfgs.state[lbfgs._params[0]].get("n_iter", 0)
-                lbfgs.step(closure)
-                n_now = lbfgs.state[lbfgs._params[0]].get("n_iter", before)
-                ran = n_now - before
-                done += max(ran, 1)
-                stale = 0 if record(step + done, "lbfgs") else stale + 1
-                if ran == 0:
-                    reason = "converged (L-BFGS tolerances)"
-                    break
-                if stale >= opt.lbfgs_patience:
-                    reason = "early stopping"
-                    break
-                _check_time_limit(t0, opt, f"L-BFGS iteration {done} of {opt.lbfgs_iterations}")
-            reasons.append(f"lbfgs: {reason} after {done} iterations")
-        elapsed = time.perf_counter() - t0
-        with torch.no_grad():
-            for p, b in zip(model.parameters(), best[2]):
-                p.copy_(b)
-        linears = [m for m in model if isinstance(m, torch.nn.Linear)]
-        weights = tuple(m.weight.detach().to(torch.float64).numpy().copy() for m in linears)
-        biases = tuple(m.bias.detach().to(torch.float64).numpy().copy() for m in linears)
-    finally:
-        torch.set_num_threads(prev_threads)
-        torch.use_deterministic_algorithms(prev_det)
-
-    stop = "; ".join(reasons)
-    # no wall-clock figures in the exported file: the same data and options give the same bytes
-    # (training_time_s stays on the result object)
-    meta = {
-        "n_points": int(len(x)),
-        "n_map_nodes": int(is_node.sum()),
-        "n_train": int(len(i_train)),
-        "n_validation": int(len(i_val)),
-        "validation_points": held_out_from,
-        "n_knot_neurons": len(knots),
-        "best_iteration": int(best[1]),
-        "stop_reason": stop,
-        "final_validation_loss": best[0],
-        "options": _jsonable(asdict(opt)),
-        "loss": "mean squared error of the outputs scaled to [-1, 1] over their range",
-        "torch_version": torch.__version__,
-    }
-    network = AeroNetwork(
-        input_names=tuple(opt.input_names),
-        input_units=tuple(INPUT_UNITS.get(n, "1") for n in opt.input_names),
-        output_names=tuple(opt.output_names),
-        output_units=tuple(OUTPUT_UNITS.get(n, "1") for n in opt.output_names),
-        input_offset=x_off,
-        input_scale=x_sc,
-        output_offset=y_off,
-        output_scale=y_sc,
-        weights=weights,
-        biases=biases,
-        activation=opt.activation,
-        input_min=x_min,
-        input_max=x_max,
-        output_min=y_min,
-        output_max=y_max,
-        metadata=meta,
+    knots = _knot_layer(planes, x_off, x_sc, int(opt.hidden_layers[0]), opt.knot_steepness, opt.knot_share)
+    history, reasons, elapsed, weights, biases = _fit_weights(
+        torch, opt, (x - x_off) / x_sc, (y - y_off) / y_sc, (i_train, i_val), knots
     )
-    err = network.evaluate(x[i_val]) - y[i_val]
-    abs_pct = 100.0 * np.abs(err) / y_range
-    rms = np.sqrt(np.mean(err**2, axis=0))
-    names = list(opt.output_names)
+    stop = "; ".join(reasons)
+    meta = _metadata(opt, torch.__version__, is_node, (i_train, i_val), held_out_from, len(knots), history, stop)
+    network = _network(opt, x, y, weights, biases, meta)
+    rms, rms_pct, mean_pct, p99_pct, max_pct = _validation_figures(
+        network, x[i_val], y[i_val], 2.0 * y_sc, list(opt.output_names)
+    )
     result = TrainingResult(
         network=network,
-        iterations=iters,
-        phases=phases,
-        train_losses=tr_l,
-        validation_losses=va_l,
-        best_iteration=int(best[1]),
+        iterations=history.iters,
+        phases=history.phases,
+        train_losses=history.train,
+        validation_losses=history.validation,
+        best_iteration=int(history.best_step),
         stop_reason=stop,
         training_time_s=elapsed,
         n_train=int(len(i_train)),
         n_validation=int(len(i_val)),
-        validation_rms=dict(zip(names, rms.tolist())),
-        validation_rms_pct=dict(zip(names, (100 * rms / y_range).tolist())),
-        validation_mean_abs_pct=dict(zip(names, abs_pct.mean(axis=0).tolist())),
-        validation_p99_pct=dict(zip(names, np.percentile(abs_pct, 99, axis=0).tolist())),
-        validation_max_pct=dict(zip(names, abs_pct.max(axis=0).tolist())),
+        validation_rms=rms,
+        validation_rms_pct=rms_pct,
+        validation_mean_abs_pct=mean_pct,
+        validation_p99_pct=p99_pct,
+        validation_max_pct=max_pct,
         n_knot_neurons=len(knots),
         options=opt,
     )
