@@ -34,6 +34,7 @@ import re
 import shutil
 import time
 import uuid
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -341,17 +342,9 @@ def publish_run(
 
     out = Path(out_dir)
     report_name = REPORT_DEFAULTS["filename"]
+    book = partial(write_outputs, car=car, inputs=inputs, code_version=code_version, stages=stages, curves=curves)
     with OutputCommit(out, keep=keep) as staged:
-        _, js = write_outputs(
-            staged.folder,
-            car=car,
-            inputs=inputs,
-            code_version=code_version,
-            stages=stages,
-            curves=curves,
-            extra=extra,
-            column_stages=column_stages,
-        )
+        _, js = book(staged.folder, extra=extra, column_stages=column_stages)
         _checkpoint("wrote:parameters")
         doc = json.loads(js.read_text())
         if network is not None:
