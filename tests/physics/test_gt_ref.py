@@ -21,11 +21,16 @@ GT = Path(__file__).resolve().parents[2] / "data" / "cars" / "gt-ref"
 
 @pytest.fixture(scope="module")
 def gt_built(tmp_path_factory) -> Path:
-    """A copy of gt-ref with every FMU built from its own files (FMI 2.0 co-simulation only)."""
+    """A copy of gt-ref with every FMU built from its own files (FMI 2.0 co-simulation only).
+
+    The checkout's FMUs (``make fmus``) come along: the builder keeps each whose fingerprint (model
+    sources, generated sources, start values) is the copy's, rebuilds any other, and writes the
+    copy's build records.
+    """
     from refcar.build import build_car_fmus
 
     folder = tmp_path_factory.mktemp("gt") / "gt-ref"
-    shutil.copytree(GT, folder, ignore=shutil.ignore_patterns("fmus", "*.fmu", "*.build.json"))
+    shutil.copytree(GT, folder, ignore=shutil.ignore_patterns("*.partial"))
     build_car_fmus(folder, kinds=None)
     return folder
 
