@@ -62,7 +62,7 @@ def test_budget_runs_out_where_the_hand_calculation_says():
     s_b = budget / force
     k = int(np.searchsorted(track.s_m, s_b - 1e-9))
     assert d.spent_at_m == pytest.approx(track.s_m[k])
-    assert 0.0 <= d.spent_at_m - s_b < ds
+    assert d.spent_at_m is not None and 0.0 <= d.spent_at_m - s_b < ds
     assert d.energy_used_j == pytest.approx(force * track.s_m[k], rel=1e-12)
     v = d.lap.speed_m_s
     assert v[k] == pytest.approx(math.sqrt(2 * a_on * track.s_m[k]), rel=1e-9)
@@ -106,6 +106,7 @@ def _with_budget(model, budget_j):
 def test_budget_zero_is_the_motorless_car(cars, envelopes, park):
     base, hybrid = cars
     d = budgeted_lap(_with_budget(hybrid, 0.0), envelopes[1], park, **GRID)
+    assert d is not None  # a car with a motor
     plain = simulate_lap(envelopes[0], park)
     assert d.energy_used_j == 0.0 and d.spent_at_m == 0.0
     assert d.lap.lap_time_s == pytest.approx(plain.lap_time_s, rel=1e-9)
@@ -115,6 +116,7 @@ def test_budget_zero_is_the_motorless_car(cars, envelopes, park):
 def test_unlimited_budget_is_the_lap_without_one(cars, envelopes, park):
     _, hybrid = cars
     d = budgeted_lap(_with_budget(hybrid, 1e9), envelopes[1], park, **GRID)
+    assert d is not None  # a car with a motor
     plain = simulate_lap(envelopes[1], park)
     assert d.spent_at_m is None and d.passes == 1
     assert d.lap.lap_time_s == plain.lap_time_s
@@ -128,6 +130,7 @@ def test_a_budget_in_between_runs_out_on_the_lap(cars, envelopes, park):
     used = float(np.sum(motor_segment_energy_j(hybrid, full)))
     model = _with_budget(hybrid, 0.5 * used)
     d = budgeted_lap(model, envelopes[1], park, **GRID)
+    assert d is not None  # a car with a motor
     assert d.spent_at_m is not None and 0.0 < d.spent_at_m < park.length_m
     assert d.energy_used_j == pytest.approx(0.5 * used, rel=0.01)  # within the last segment's energy
     assert full.lap_time_s < d.lap.lap_time_s < simulate_lap(envelopes[0], park).lap_time_s

@@ -77,7 +77,7 @@ def car(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(car, tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
-    calls = []
+    calls: list = []
     with _no_prefect(calls):
         result = _run(car, out, n_jobs=1)
     return SimpleNamespace(
@@ -186,10 +186,11 @@ def test_corner_damper_matches_python_reference_kinematics(run, reference_front)
     assert abs(fit["value"][0] - ref0) <= fit["max_residual"]
 
 
-def test_options_hold_the_xml_sweep_ranges(car):
+def test_options_hold_the_xml_sweep_ranges():
     from refcar.kinematics import read_kinematics_xml
     from refcar.suspension import sweep_spec
 
+    car = CarInputs.from_folder(CAR, experiments=[])  # car.toml and the XML only: no FMU built
     axles = read_kinematics_xml(car.vehicle_xml.path)
     opts = car.stage_options("suspension")
     for axle in ("front", "rear"):
@@ -214,7 +215,7 @@ def _csv_car(folder, options=None):
 
 @pytest.mark.slow  # the suspension stage on CSV sweeps (about 5 s)
 def test_csv_route(tmp_path):
-    calls = []
+    calls: list = []
     car = CarInputs.from_folder(_csv_car(tmp_path / "car"))
     with _no_prefect(calls):
         res = _run(car, tmp_path / "out")
