@@ -734,15 +734,36 @@ STANDING_START_SIGNALS = ("vehicle_speed", "distance", "slip_ratio", "clutch_loc
 STANDING_START_SHIFT_SIGNALS = ("wheel_speed", "wheel_torque", "clutch", "gear")
 
 
-def standing_start_slip(time_s, speed_m_s, slip, clutch, clutch_locked, launch_time_s: float, *, step_m_s: float = 0.5):
+def standing_start_slip(
+    time_s,
+    speed_m_s,
+    slip,
+    clutch,
+    clutch_locked,
+    launch_time_s: float,
+    *,
+    step_m_s: float = 0.5,
+    torque_fraction=None,
+    slip_target: float | None = None,
+    full_torque: float = 0.99,
+):
     """The driven-wheel slip a standing start's traction control holds, against vehicle speed.
 
     The samples from the launch end (``launch_time_s``) on, outside the upshifts' interruptions (after
     the launch clutch's first lock-up, a clutch command below 0.999 is an upshift), binned by vehicle
     speed every ``step_m_s`` [m/s]; per bin its mean speed and the median slip, held within
     0.001..0.99. Returns ``(speed [m/s], slip [-])``, the speeds increasing.
+
+    With ``torque_fraction`` (per sample, the wheel torque over the full-throttle traction curve at
+    the wheel speed [-]) and ``slip_target`` (the traction control's slip target [-]): a bin whose
+    median fraction is ``full_torque`` or more is one where the engine, not the traction control,
+    limits the drive; the slip there is what the engine's torque needs at the car's wheel load, not
+    a limit the controller holds, so the bin holds ``slip_target`` (the most the controller allows).
     """
     t, v, k, c, lk = (np.asarray(x, dtype=float) for x in (time_s, speed_m_s, slip, clutch, clutch_locked))
+    frac = None if torque_fraction is None else np.asarray(torque_fraction, dtype=float)
+    if (frac is None) != (slip_target is None):
+        raise ValueError("standing_start_slip: torque_fraction and slip_target go together")
     locked = np.nonzero(lk > 0.5)[0]
     t_lock = t[locked[0]] if locked.size else np.inf
     sel = (t >= launch_time_s) & ((c >= 0.999) | (t < t_lock))
@@ -752,7 +773,10 @@ def standing_start_slip(time_s, speed_m_s, slip, clutch, clutch_locked, launch_t
     for b in np.unique(bins):
         m = bins == b
         speeds.append(float(v[m].mean()))
-        slips.append(float(np.clip(np.median(k[m]), 1e-3, 0.99)))
+        held = float(np.median(k[m]))
+        if frac is not None and float(np.median(frac[sel][m])) >= full_torque:
+            held = float(slip_target)  # type: ignore[arg-type]  # given with torque_fraction
+        slips.append(float(np.clip(held, 1e-3, 0.99)))
     return np.asarray(speeds), np.asarray(slips)
 
 
@@ -934,23 +958,9 @@ class AccelerationStage(Stage[AccelerationOptions]):
             if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
                 launch_params |= self._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)
             if "clutch" in standing_signals:
-                sv, sk = standing_start_slip(
-                    standing_signals["time"],
-                    standing_signals["vehicle_speed"],
-                    standing_signals["slip_ratio"],
-                    standing_signals["clutch"],
-                    standing_signals["clutch_locked"],
-                    launch.time_s,
+                launch_params |= self._standing_start_slip(
+                    standing_signals, launch, curve, envelope, car, options, lsrc
                 )
-                ssrc = lsrc.split(":")[0] + ": from the launch end on, clutch closed, median per 0.5 m/s of speed"
-                launch_params |= {
-                    "standing_start_slip_speed": P(
-                        sv.tolist(), "m/s", "standing start: vehicle speed of each driven-wheel slip bin", ssrc
-                    ),
-                    "standing_start_slip": P(
-                        sk.tolist(), "1", "standing start: driven-wheel slip the traction control holds", ssrc
-                    ),
-                }
         return StageResult(
             "acceleration",
             parameters=launch_params
@@ -1008,10 +1018,46 @@ class AccelerationStage(Stage[AccelerationOptions]):
             detail=(log, curve, envelope, standing),
         )
 
+    @classmethod
+    def _standing_start_slip(cls, sig: dict, launch, curve, envelope, car, options, lsrc: str) -> dict:
+        """The slip the standing start's traction control holds against speed (:func:`standing_start_slip`);
+        where the mapping has the upshifts' signals, the engine-limited bins at the slip target."""
+        P = ParameterValue
+        limited = {}
+        ssrc = lsrc.split(":")[0] + ": from the launch end on, clutch closed, median per 0.5 m/s of speed"
+        if all(x in sig for x in STANDING_START_SHIFT_SIGNALS):
+            cw, ct = cls._full_traction_curve(curve, envelope, car)
+            full = np.interp(np.asarray(sig["wheel_speed"], float), cw, ct)
+            limited = dict(
+                torque_fraction=np.asarray(sig["wheel_torque"], float) / np.maximum(full, 1e-9),
+                slip_target=float(options.launch_slip_target),
+            )
+            ssrc += (
+                f"; where the wheel torque is at the traction curve (the engine limits) the slip "
+                f"target {options.launch_slip_target:g}"
+            )
+        sv, sk = standing_start_slip(
+            sig["time"],
+            sig["vehicle_speed"],
+            sig["slip_ratio"],
+            sig["clutch"],
+            sig["clutch_locked"],
+            launch.time_s,
+            **limited,
+        )
+        return {
+            "standing_start_slip_speed": P(
+                sv.tolist(), "m/s", "standing start: vehicle speed of each driven-wheel slip bin", ssrc
+            ),
+            "standing_start_slip": P(
+                sk.tolist(), "1", "standing start: driven-wheel slip the traction control holds", ssrc
+            ),
+        }
+
     @staticmethod
-    def _standing_start_shifts(sig: dict, curve, envelope, car, lsrc: str) -> dict:
-        """The standing start's upshifts (:func:`standing_start_shifts`) against the traction curve the
-        model reads: the cleaned curve, below its first speed the engine envelope (plus a hybrid's motor,
+    def _full_traction_curve(curve, envelope, car) -> tuple[np.ndarray, np.ndarray]:
+        """Wheel speed [rad/s] and full-throttle wheel torque [N m] of the traction curve the model
+        reads: the cleaned curve, below its first speed the engine envelope (plus a hybrid's motor,
         as :func:`carparam.traction.traction_curve`)."""
         t_m = float(car.vehicle.get("hybrid.motor_max_torque") or 0.0)
         p_m = float(car.vehicle.get("hybrid.motor_max_power") or 0.0)
@@ -1020,6 +1066,13 @@ class AccelerationStage(Stage[AccelerationOptions]):
         motor = np.minimum(t_m, p_m / np.maximum(w_env[low], 1e-9)) if t_m > 0 and p_m > 0 else 0.0
         cw = np.concatenate([w_env[low], curve.wheel_speed])
         ct = np.concatenate([t_env[low] + motor, curve.wheel_torque])
+        return cw, ct
+
+    @classmethod
+    def _standing_start_shifts(cls, sig: dict, curve, envelope, car, lsrc: str) -> dict:
+        """The standing start's upshifts (:func:`standing_start_shifts`) against the traction curve the
+        model reads (:meth:`_full_traction_curve`)."""
+        cw, ct = cls._full_traction_curve(curve, envelope, car)
         shifts = standing_start_shifts(
             sig["time"],
             sig["vehicle_speed"],

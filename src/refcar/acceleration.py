@@ -103,13 +103,14 @@ REFERENCE_REAR_TYRE: dict = {
     "LVX": 1.0,
 }
 
-#: .tir keys the FMU reads (pure longitudinal MF5.2 at zero camber); other keys are ignored.
+#: .tir keys the FMU reads (pure longitudinal MF5.2 at the inclination ``tyre_inclination``); other keys are ignored.
 TYRE_KEYS = (
     "FNOMIN",
     "LFZO",
     "PCX1",
     "PDX1",
     "PDX2",
+    "PDX3",
     "PEX1",
     "PEX2",
     "PEX3",
@@ -123,6 +124,7 @@ TYRE_KEYS = (
     "PVX2",
     "LCX",
     "LMUX",
+    "LGAX",
     "LEX",
     "LKX",
     "LHX",

@@ -16,6 +16,7 @@ import numpy as np
 from carparam.engine import full_throttle_curve, wheel_torque_envelope
 from carparam.tyre import effective_rolling_radius_m
 from refcar import acceleration as acc
+from refcar.kinematics import read_kinematics_xml
 
 RPM = 60.0 / (2.0 * math.pi)
 G = 9.80665  # [m/s2], the full-vehicle model's gravity
@@ -87,9 +88,108 @@ def acceleration_hook(car, vehicle, tyres):
         motor_power_max=v["hybrid.motor_max_power"] if hybrid else 0.0,
         gravity=G,
         tyre_rolling_law=1.0,
+        # the driven tyres' inclination to the ground at the static camber, as the vehicle FMU's
+        tyre_inclination=-v["rear.static_camber"],
         **_tyre_rolling_parameters(tyres),
+        **body_pitch_parameters(vehicle, tyres, read_kinematics_xml(car.vehicle_xml)),
     )
     return start, sources
+
+
+def body_pitch_parameters(vehicle, tyres, axles) -> dict:
+    """The ``body_pitch = 1`` start values of the acceleration FMU: the full-vehicle model's pitch plane.
+
+    Sprung mass, CoG and pitch inertia as the vehicle FMU forms them
+    (:func:`refcar.vehicle.sprung_mass_properties`), both wheels' unsprung mass per axle at the
+    unloaded tyre radius, the tyres' vertical damping, and each axle's heave rate and damping at
+    the wheel centres from the car's suspension kinematics (:func:`axle_heave_rates`).
+
+    Parameters
+    ----------
+    vehicle : carparam.vehicle.VehicleParameters
+        The car's vehicle parameters (SI).
+    tyres : dict
+        ``front``/``rear`` -> :class:`carparam.tyre.TyreProperties`.
+    axles : dict
+        ``front``/``rear`` -> :class:`refcar.kinematics.AxleKinematics`.
+    """
+    from refcar.vehicle import sprung_mass_properties
+
+    v = vehicle
+    mp = sprung_mass_properties(v)
+    out = {
+        "body_pitch": 1.0,
+        "sprung_mass": mp["mass"],
+        "sprung_iyy": mp["iyy"],
+        "sprung_cog_height": mp["z"],
+        "sprung_cog_to_front_axle": mp["x"] - v["front.wheel_centre_x"],
+    }
+    x_front = out["sprung_cog_to_front_axle"]
+    wheelbase = v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]
+    for axle, share in (("front", 1.0 - x_front / wheelbase), ("rear", x_front / wheelbase)):
+        rate, damping = axle_heave_rates(axles[axle], v, axle, share * mp["mass"] * G)
+        out.update(
+            {
+                f"unsprung_mass_{axle}": 2.0 * v[f"{axle}.unsprung_mass"],
+                f"unsprung_cog_height_{axle}": tyres[axle].unloaded_radius_m,
+                f"suspension_rate_{axle}": rate,
+                f"suspension_damping_{axle}": damping,
+                f"{axle}_tyre_vertical_damping": float(tyres[axle].require("VERTICAL_DAMPING")),
+            }
+        )
+    return out
+
+
+def axle_heave_rates(kinematics, vehicle, axle: str, load_n: float, *, step_m: float = 1e-3) -> tuple[float, float]:
+    """Heave rate [N/m] and damping [N s/m] of one axle at the wheel centres, both wheels together.
+
+    The force of the vehicle FMU's suspension on the body in pure heave (both wheels at travel
+    ``d``): the corner springs ``k_c s_c(d) / MR(d)`` per side (springs at free length at design,
+    ``MR = dz_w/ds``) plus the heave spring ``k_h h(d) dh/dd``; its slope at the travel where it
+    carries ``load_n`` (the sprung weight share: the static sag), by central differences of the
+    linkage solution. Damping at that travel: ``c_c / MR^2`` per side plus ``c_h (dh_d/dd)^2``.
+    The anti-roll bar does not twist in heave.
+
+    Parameters
+    ----------
+    kinematics : refcar.kinematics.AxleKinematics
+        The axle's linkage (``vehicle.xml`` ``<kinematics>``).
+    vehicle : carparam.vehicle.VehicleParameters
+        Spring and damper rates of ``axle`` (SI).
+    axle : str
+        ``front`` or ``rear``.
+    load_n : float
+        Load the axle's springs carry at rest [N].
+    step_m : float
+        Travel step of the grid and the differences [m].
+
+    Raises
+    ------
+    ValueError
+        The springs do not carry ``load_n`` inside the linkage's travel range.
+    """
+    from refcar.kinematics import AxleModel
+
+    v = vehicle
+    sweep = kinematics.sweep
+    d = np.arange(0.0, sweep.wheel_travel_max_m - step_m, step_m)
+    res = AxleModel(kinematics).solve_path(d, d, 0.0)
+    kc, cc = v[f"{axle}.spring_rate"], v[f"{axle}.damper_rate"]
+    kh, ch = v[f"{axle}.heave_spring_rate"], v[f"{axle}.heave_damper_rate"]
+    hs, hd = res["heave_spring_compression"], res["heave_damper_compression"]
+    dhs, dhd = np.gradient(hs, d, edge_order=2), np.gradient(hd, d, edge_order=2)
+    force = kh * hs * dhs
+    damping = ch * dhd**2
+    for side in ("left", "right"):
+        force = force + kc * res[f"damper_compression_{side}"] / res[f"mr_damper_{side}"]
+        damping = damping + cc / res[f"mr_damper_{side}"] ** 2
+    if not force[0] <= load_n <= force[-1]:
+        raise ValueError(
+            f"{axle} suspension: carries {force[0]:.0f}..{force[-1]:.0f} N over 0..{d[-1] * 1e3:.0f} mm of travel; "
+            f"expected the static load {load_n:.0f} N inside it"
+        )
+    rate = np.gradient(force, d, edge_order=2)
+    return float(np.interp(load_n, force, rate)), float(np.interp(load_n, force, damping))
 
 
 def _tyre_rolling_parameters(tyres) -> dict:

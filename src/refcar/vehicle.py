@@ -32,6 +32,7 @@ __all__ = [
     "TYRE_KEYS",
     "TABLE_DEFAULTS",
     "kinematics_tables",
+    "sprung_mass_properties",
     "tables_header",
     "vehicle_build_inputs",
     "vehicle_hook",
@@ -267,7 +268,7 @@ def tables_header(tyres: dict, tables: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-def _mass_properties(v) -> dict:
+def sprung_mass_properties(v) -> dict:
     """Sprung mass, CoG (XML axes) and inertias about the sprung CoG, as the static FMU forms them."""
     parts = [
         (v["chassis.mass"], v["chassis.cog_x"], v["chassis.cog_y"], v["chassis.cog_z"]),
@@ -312,7 +313,7 @@ def vehicle_build_inputs(
     from refcar.aeromap import fmu_build_inputs as aero_inputs
 
     v = vehicle
-    mp = _mass_properties(v)
+    mp = sprung_mass_properties(v)
     xf, xr = v["front.wheel_centre_x"], v["rear.wheel_centre_x"]
     rpm = 60.0 / (2.0 * math.pi)
     speed_rpm = np.asarray(v["engine.speed"]) * rpm

@@ -252,6 +252,29 @@ def test_standing_start_slip_bins_by_speed_and_leaves_out_the_upshifts():
     assert not np.any((speeds > 20.0) & (speeds < 21.0))  # the upshift's interruption
 
 
+def test_standing_start_slip_is_the_target_where_the_engine_limits():
+    """v = 10 t, clutch closed from the launch end (0.5 s): below 10 m/s the traction control holds the
+    torque at 90 % of the traction curve at slip 0.06, above it the car delivers the full curve
+    (99.5 %) at slip 0.03, what the engine's torque needs: those bins hold the slip target 0.08 (the
+    most the controller allows), the others the measured 0.06; without the torque fraction every bin
+    is the measured slip."""
+    from carparam.acceleration import standing_start_slip
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    v = 10.0 * t
+    engine = v >= 10.0
+    slip = np.where(engine, 0.03, 0.06)
+    fraction = np.where(engine, 0.995, 0.90)
+    closed, locked = np.ones_like(t), (t >= 0.5).astype(float)
+    speeds, slips = standing_start_slip(t, v, slip, closed, locked, 0.5, torque_fraction=fraction, slip_target=0.08)
+    assert_allclose(slips[speeds < 9.9], 0.06, atol=0)
+    assert_allclose(slips[speeds > 10.1], 0.08, atol=0)
+    _, measured = standing_start_slip(t, v, slip, closed, locked, 0.5)
+    assert_allclose(measured[speeds > 10.1], 0.03, atol=0)
+    with pytest.raises(ValueError, match="torque_fraction and slip_target go together"):
+        standing_start_slip(t, v, slip, closed, locked, 0.5, torque_fraction=fraction)
+
+
 def test_model_standing_start_holds_the_measured_slip_profile():
     """From standstill with the standing start's slip against speed the driven tyres are capped at
     that slip (here 0.05, below the constant cap 0.08), a rolling start at the constant cap."""

@@ -303,6 +303,8 @@ def test_standing_start_matches_the_acceleration_experiment(car, law, clutch_ram
         step_size=0.01,
     )
     old = {"rear_axle_inertia": 2.0 * car["vehicle"]["rear.wheel_spin_inertia"] + 0.1} if law == 0.0 else {}
+    if law == 0.0:
+        old["body_pitch"] = 0.0  # the body's pitch needs the tyres' vertical law
     ra = simulate_fmu(
         car["car"].experiments["acceleration"]["fmu"],
         start_values={
@@ -325,6 +327,82 @@ def test_standing_start_matches_the_acceleration_experiment(car, law, clutch_ram
         assert abs(ramp) < clutch_ramp and abs(gain) < traction
     else:
         assert ramp < -clutch_ramp and gain < -traction
+
+
+def _reach(time, speed, target):
+    """Time [s] the speed first reaches ``target`` (linear between samples)."""
+    k = int(np.nonzero(speed >= target)[0][0])
+    return float(time[k - 1] + (target - speed[k - 1]) / (speed[k] - speed[k - 1]) * (time[k] - time[k - 1]))
+
+
+def _upshift_speeds(speed, gear):
+    return [float(speed[i]) for i in range(1, len(gear)) if gear[i] > gear[i - 1]]
+
+
+def test_launch_and_upshifts_match_the_acceleration_experiment_with_the_body_pitch(car):
+    """From standstill, as the stages run them (aero on: the vehicle FMU's map, the acceleration FMU's
+    constants at the static ride heights), the acceleration FMU with the sprung body's pitch
+    (``body_pitch = 1``, as built) reaches 18 km/h (the launch end) within 1 ms of the vehicle FMU
+    (measured 0.1 ms), shifts at its speeds within 0.05 km/h (0.01) and pitches by the same angle
+    at 1 s within 3 % (-1.34 mrad both); without the pitch (the driven axle's load quasi-static) it
+    is more than 8 ms late at 18 km/h (11.8 ms): the pitch inertia keeps the driven axle loaded
+    through the launch's slip overshoot."""
+    from carparam.manoeuvres import acceleration_case, manoeuvre_inputs
+
+    mi = manoeuvre_inputs(car["car"])
+    case = acceleration_case(mi.mapping, mi.options)
+    stop = 3.6  # past the second upshift (120 km/h)
+    rv = simulate_fmu(
+        car["fmu"],
+        start_values=dict(case.start_values or {}),
+        stop_time=stop,
+        output=["vx", "gear", "pitch_angle"],
+        step_size=0.001,
+    )
+    fmu = car["car"].experiments["acceleration"]["fmu"]
+    runs = {
+        pitch: simulate_fmu(
+            fmu,
+            start_values={"standing_start": 1.0, "body_pitch": pitch},
+            stop_time=stop,
+            output=["vehicle_speed", "gear", "pitch_angle"],
+            step_size=0.001,
+        )
+        for pitch in (1.0, 0.0)
+    }
+    t_ref = _reach(rv["time"], rv["vx"], 5.0)
+    ra = runs[1.0]
+    assert abs(_reach(ra["time"], ra["vehicle_speed"], 5.0) - t_ref) < 1e-3
+    assert _reach(runs[0.0]["time"], runs[0.0]["vehicle_speed"], 5.0) - t_ref > 8e-3
+    shifts_ref, shifts = _upshift_speeds(rv["vx"], rv["gear"]), _upshift_speeds(ra["vehicle_speed"], ra["gear"])
+    assert len(shifts_ref) == len(shifts) == 2
+    np.testing.assert_allclose(shifts, shifts_ref, atol=0.05 / 3.6)
+    k1 = int(np.argmin(np.abs(rv["time"] - 1.0)))
+    d_ref, d = rv["pitch_angle"][k1] - rv["pitch_angle"][0], ra["pitch_angle"][k1] - ra["pitch_angle"][0]
+    assert d_ref < -1e-3
+    assert abs(d - d_ref) < 0.03 * abs(d_ref)
+
+
+def test_acceleration_fmu_at_rest_carries_the_weight_on_its_axles(car):
+    """Standing start at t = 0 (after the vertical settling): the axle loads add up to the car's
+    weight and split by the CoG found by hand from the XML's parts (sprung parts, unsprung masses at
+    the wheel centres), to 1 N; the body pitch with the static sag of each axle's springs."""
+    v = car["vehicle"]
+    r = simulate_fmu(
+        car["car"].experiments["acceleration"]["fmu"],
+        start_values={"standing_start": 1.0, "launch_clutch_time": 100.0},
+        stop_time=0.002,
+        output=["front_axle_load", "rear_axle_load", "vehicle_speed"],
+        step_size=0.001,
+    )
+    parts = [(v[f"{p}.mass"], v[f"{p}.cog_x"]) for p in ("chassis", "driver", "ballast")]
+    parts += [(2.0 * v[f"{a}.unsprung_mass"], v[f"{a}.wheel_centre_x"]) for a in ("front", "rear")]
+    mass = sum(m for m, _ in parts)
+    x = sum(m * xp for m, xp in parts) / mass - v["front.wheel_centre_x"]
+    wheelbase = v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]
+    assert abs(r["vehicle_speed"][0]) < 1e-9
+    assert abs(r["front_axle_load"][0] + r["rear_axle_load"][0] - mass * G) < 1.0
+    assert abs(r["rear_axle_load"][0] - mass * G * x / wheelbase) < 1.0
 
 
 def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):

@@ -19,7 +19,7 @@
  * R_l = R0 - Fz / Cz as the lever of Fx (R Fx above) and the effective rolling radius at the wheel
  * load as the slip radius (R in kappa), the front inertia I_f / (R_e,f R_l,f).
  * Tyre: MF5.2 pure longitudinal Fx0 per driven tyre (see ../shared/reference/MF52_EQUATIONS.md),
- * zero camber, E clipped to <= 1, Fz = half the rear axle load:
+ * at the static inclination tyre_inclination (0: zero camber), E clipped to <= 1, Fz = half the rear axle load:
  *   Fz_r = m g lf / L + m a h / L + 0.5 rho ClA_r v^2   (a = acceleration of the previous sub-step)
  * Upshift at engine speed >= upshift_rpm[gear]: clutch opens (ramp, throttle cut), gear changes
  * with the clutch open, clutch re-engages (ramp, full throttle) and slips until synchronised.
@@ -47,14 +47,20 @@
 #define EPS_MF 1e-6
 #define MAX_GEARS 8
 
-#define NY 6             /* continuous states: v, ww, we, x, energy, traction-control factor */
+/* continuous states: v, ww, we, x, energy, traction-control factor, then (body_pitch = 1) the
+   sprung body's heave z, dz/dt, pitch theta, dtheta/dt and the front and rear unsprung masses'
+   wheel-centre heights zu_f, dzu_f/dt, zu_r, dzu_r/dt */
+#define NY 14
+enum { Y_V, Y_WW, Y_WE, Y_X, Y_E, Y_TC, Y_Z, Y_ZD, Y_TH, Y_THD, Y_ZUF, Y_ZUFD, Y_ZUR, Y_ZURD };
 
 typedef struct {
-    double T_e, T_m, T_cl, T_wheel, Fx, Fz_r, F_drag, F_roll, kappa, throttle, c, u_tc;
+    double T_e, T_m, T_cl, T_wheel, Fx, Fz_r, Fz_f, F_drag, F_roll, kappa, throttle, c, u_tc;
     double dv, dww, dwe, dx, denergy, dtc;
+    double dbody[8]; /* derivatives of the body states Y_Z.. (body_pitch = 1) */
 } Eval;
 
-/* MF5.2 pure longitudinal force of one tyre [N] (ISO-W, kappa > 0 driving, zero camber) */
+/* MF5.2 pure longitudinal force of one tyre [N] (ISO-W, kappa > 0 driving, at the inclination
+   tyre_inclination: its peak mu_x (1 - PDX3 gamma^2), as ../vehicle/model.c) */
 static double mf52_fx0(const ModelInstance *m, double kappa, double fz) {
     if (fz <= 0.0) return 0.0;
     double fz0 = R(tyre_LFZO) * R(tyre_FNOMIN);
@@ -62,7 +68,8 @@ static double mf52_fx0(const ModelInstance *m, double kappa, double fz) {
     double shx = (R(tyre_PHX1) + R(tyre_PHX2) * dfz) * R(tyre_LHX);
     double kx = kappa + shx;
     double cx = R(tyre_PCX1) * R(tyre_LCX);
-    double mux = (R(tyre_PDX1) + R(tyre_PDX2) * dfz) * R(tyre_LMUX);
+    double gx = R(tyre_inclination) * R(tyre_LGAX);
+    double mux = (R(tyre_PDX1) + R(tyre_PDX2) * dfz) * (1.0 - R(tyre_PDX3) * gx * gx) * R(tyre_LMUX);
     double dx = mux * fz;
     double ex = (R(tyre_PEX1) + R(tyre_PEX2) * dfz + R(tyre_PEX3) * dfz * dfz) * (1.0 - R(tyre_PEX4) * sgn1(kx))
                 * R(tyre_LEX);
@@ -77,13 +84,69 @@ static double mf52_fx0(const ModelInstance *m, double kappa, double fz) {
 /* tyre rolling law (tyre_rolling_law = 1, as ../vehicle/model.c): effective rolling radius at the
    wheel load fz [m] (MF-Tyre 5.2, deflection fz / Cz) */
 #define TYRE(axle, name) (axle ? R(rear_tyre_##name) : R(front_tyre_##name))
-static double effective_radius(const ModelInstance *m, int rear, double fz) {
-    double defl = fz > 0.0 ? fz / TYRE(rear, vertical_stiffness) : 0.0;
+static double effective_radius_at(const ModelInstance *m, int rear, double defl) {
+    if (defl < 0.0) defl = 0.0;
     if (TYRE(rear, has_reff) > 0.5) {
         double rho0 = TYRE(rear, fnomin) / TYRE(rear, vertical_stiffness), rd = defl / rho0;
         return TYRE(rear, unloaded_radius) - rho0 * (TYRE(rear, dreff) * atan(TYRE(rear, breff) * rd) + TYRE(rear, freff) * rd);
     }
     return TYRE(rear, unloaded_radius) - defl / 3.0;
+}
+
+static double effective_radius(const ModelInstance *m, int rear, double fz) {
+    return effective_radius_at(m, rear, fz > 0.0 ? fz / TYRE(rear, vertical_stiffness) : 0.0);
+}
+
+/* body_pitch = 1, the pitch plane of ../vehicle/model.c with both wheels of an axle together:
+ * axle a at x_a from the sprung CoG (x_f = sprung_cog_to_front_axle, x_r = x_f - wheelbase),
+ * suspension travel d_a = (zu_a - R0_a) - (z - x_a theta) from the design position (wheel centre at
+ * R0 from the ground, springs at free length: the vehicle FMU's default), force on the body
+ * F_a = K_a d_a + C_a dd_a (K_a, C_a: heave rate and damping at the static sag),
+ * tyres Fzt_a = 2 (kt_a (R0_a - zu_a) + ct_a (-dzu_a/dt)) >= 0, wheel loads
+ * Fz_a = Fzt_a -+ (m_uf h_uf + m_ur h_ur) a / L (the unsprung masses' own transfer, a of the
+ * previous sub-step), and
+ *   ms d2z/dt2      = F_f + F_r - ms g - DF_f - DF_r
+ *   Iyy d2theta/dt2 = -(x_f F_f + x_r F_r) - ms hs (a - g theta) + x_f DF_f + x_r DF_r - hs D
+ *   mu_a d2zu_a/dt2 = Fzt_a - F_a - mu_a g
+ * with the downforces DF_a = q ClA_a on the body at the axles and the drag D at the CoG height. */
+typedef struct { double Fz[2], Fs[2], Ft[2], defl[2], zu[2]; } Body;
+
+static void body_loads(const ModelInstance *m, const double *y, double accel_prev, Body *b) {
+    double L = R(wheelbase);
+    double x[2] = {R(sprung_cog_to_front_axle), R(sprung_cog_to_front_axle) - L};
+    double K[2] = {R(suspension_rate_front), R(suspension_rate_rear)};
+    double C[2] = {R(suspension_damping_front), R(suspension_damping_rear)};
+    double mhu = R(unsprung_mass_front) * R(unsprung_cog_height_front) + R(unsprung_mass_rear) * R(unsprung_cog_height_rear);
+    for (int a = 0; a < 2; a++) {
+        double zu = y[a ? Y_ZUR : Y_ZUF], zud = y[a ? Y_ZURD : Y_ZUFD];
+        double d = (zu - TYRE(a, unloaded_radius)) - (y[Y_Z] - x[a] * y[Y_TH]);
+        double dd = zud - (y[Y_ZD] - x[a] * y[Y_THD]);
+        b->Fs[a] = K[a] * d + C[a] * dd;
+        double defl = TYRE(a, unloaded_radius) - zu;
+        double ft = 2.0 * (TYRE(a, vertical_stiffness) * defl - TYRE(a, vertical_damping) * zud);
+        b->Ft[a] = (defl > 0.0 && ft > 0.0) ? ft : 0.0;
+        b->defl[a] = defl > 0.0 ? defl : 0.0;
+        b->zu[a] = zu;
+        double fz = b->Ft[a] + (a ? 1.0 : -1.0) * mhu * accel_prev / L;
+        b->Fz[a] = fz > 0.0 ? fz : 0.0;
+    }
+}
+
+static void body_derivatives(const ModelInstance *m, const double *y, const Body *b, double ax, double q,
+                             double drag, double *dy) {
+    double L = R(wheelbase), g = R(gravity), ms = R(sprung_mass), hs = R(sprung_cog_height);
+    double x[2] = {R(sprung_cog_to_front_axle), R(sprung_cog_to_front_axle) - L};
+    double df[2] = {q * R(cla_front), q * R(cla_rear)};
+    double mu[2] = {R(unsprung_mass_front), R(unsprung_mass_rear)};
+    dy[0] = y[Y_ZD];
+    dy[1] = (b->Fs[0] + b->Fs[1] - ms * g - df[0] - df[1]) / ms;
+    dy[2] = y[Y_THD];
+    dy[3] = (-(x[0] * b->Fs[0] + x[1] * b->Fs[1]) - ms * hs * (ax - g * y[Y_TH]) + x[0] * df[0] + x[1] * df[1]
+             - hs * drag) / R(sprung_iyy);
+    for (int a = 0; a < 2; a++) {
+        dy[4 + 2 * a] = y[a ? Y_ZURD : Y_ZUFD];
+        dy[5 + 2 * a] = (b->Ft[a] - b->Fs[a]) / mu[a] - g;
+    }
 }
 
 /* loaded radius (wheel-centre height) at the wheel load fz [m]: the lever of the tyre's Fx */
@@ -112,9 +175,10 @@ static double clutch_command(const ModelInstance *m, int phase, double tp) {
 }
 
 /* right-hand side for the continuous states y = {v, ww, we, x, energy, u_tc} in the current modes;
-   launch: the standing start's launch control is active (tp is then the time since the start) */
+   launch: the standing start's launch control is active (tp is then the time since the start);
+   settling: only the body's vertical states move (speed, wheel and engine held) */
 static void evaluate(const ModelInstance *m, const double *y, int gear, int phase, double tp, int locked,
-                     int launch, double slip_sign, double accel_prev, Eval *e) {
+                     int launch, double slip_sign, double accel_prev, int settling, Eval *e) {
     double v = y[0], ww = y[1], we = y[2], energy = y[4];
     double N = overall_ratio(m, gear), eta = R(driveline_efficiency);
     double Iw = R(rear_axle_inertia), Ie = R(engine_inertia);
@@ -145,18 +209,35 @@ static void evaluate(const ModelInstance *m, const double *y, int gear, int phas
 
     double q = 0.5 * rho * v * v;
     e->F_drag = q * R(cda) * (v >= 0 ? 1.0 : -1.0);
-    e->Fz_r = M * g * R(cog_to_front_axle) / R(wheelbase) + M * accel_prev * R(cog_height) / R(wheelbase)
-              + q * R(cla_rear);
+    int pitch = R(body_pitch) > 0.5;
+    Body b;
+    double Fz_f;
+    if (pitch) {
+        body_loads(m, y, accel_prev, &b);
+        e->Fz_r = b.Fz[1];
+        Fz_f = b.Fz[0];
+    } else {
+        e->Fz_r = M * g * R(cog_to_front_axle) / R(wheelbase) + M * accel_prev * R(cog_height) / R(wheelbase)
+                  + q * R(cla_rear);
+        Fz_f = M * g - M * g * R(cog_to_front_axle) / R(wheelbase) - M * accel_prev * R(cog_height) / R(wheelbase)
+               + q * R(cla_front);
+        if (Fz_f < 0.0) Fz_f = 0.0;
+    }
+    e->Fz_f = Fz_f;
     double Rf = R(front_rolling_radius), lever = Rr, My_r = 0.0, m_front = R(front_axle_inertia) / (Rf * Rf);
     if (R(tyre_rolling_law) > 0.5) {
         /* as the full-vehicle model: rolling resistance is each tyre's moment on its wheel, the rear's
-           on the driven axle, the front's through the front wheels' loaded radius on the body */
-        double Fz_f = M * g - M * g * R(cog_to_front_axle) / R(wheelbase) - M * accel_prev * R(cog_height) / R(wheelbase)
-                      + q * R(cla_front);
-        if (Fz_f < 0.0) Fz_f = 0.0;
+           on the driven axle, the front's through the front wheels' loaded radius on the body; with
+           body_pitch the radii follow the tyres' deflection and the wheel-centre heights */
         double re_f = effective_radius(m, 0, 0.5 * Fz_f), rl_f = loaded_radius(m, 0, 0.5 * Fz_f);
         Rr = effective_radius(m, 1, 0.5 * e->Fz_r);
         lever = loaded_radius(m, 1, 0.5 * e->Fz_r);
+        if (pitch) {
+            re_f = effective_radius_at(m, 0, b.defl[0]);
+            rl_f = b.zu[0];
+            Rr = effective_radius_at(m, 1, b.defl[1]);
+            lever = b.zu[1];
+        }
         My_r = rolling_moment(m, 1, e->Fz_r, v, ww);
         e->F_roll = rolling_moment(m, 0, Fz_f, v, v / re_f) / rl_f;
         m_front = R(front_axle_inertia) / (re_f * rl_f);
@@ -188,6 +269,9 @@ static void evaluate(const ModelInstance *m, const double *y, int gear, int phas
     double dtc = standing ? R(tc_gain) * (R(tc_slip_target) - e->kappa) : 0.0;
     if ((u_tc >= 1.0 && dtc > 0.0) || (u_tc <= 0.0 && dtc < 0.0)) dtc = 0.0;
     e->dtc = dtc;
+    for (int i = 0; i < 8; i++) e->dbody[i] = 0.0;
+    if (pitch) body_derivatives(m, y, &b, settling ? 0.0 : e->dv, q, e->F_drag, e->dbody);
+    if (settling) e->dv = e->dww = e->dwe = e->dx = e->denergy = e->dtc = 0.0;
 }
 
 static void write_outputs(ModelInstance *m, const Eval *e) {
@@ -208,6 +292,8 @@ static void write_outputs(ModelInstance *m, const Eval *e) {
     R(slip_ratio) = e->kappa;
     R(tyre_force_x) = e->Fx;
     R(rear_axle_load) = e->Fz_r;
+    R(front_axle_load) = e->Fz_f;
+    R(pitch_angle) = R(st_th);
     R(drag_force) = e->F_drag;
     R(distance) = R(st_x);
     R(motor_energy_used) = R(st_energy);
@@ -217,7 +303,38 @@ static void write_outputs(ModelInstance *m, const Eval *e) {
 }
 
 static void load_state(const ModelInstance *m, double *y) {
-    y[0] = R(st_v); y[1] = R(st_ww); y[2] = R(st_we); y[3] = R(st_x); y[4] = R(st_energy); y[5] = R(st_tc);
+    y[Y_V] = R(st_v); y[Y_WW] = R(st_ww); y[Y_WE] = R(st_we); y[Y_X] = R(st_x); y[Y_E] = R(st_energy); y[Y_TC] = R(st_tc);
+    y[Y_Z] = R(st_z); y[Y_ZD] = R(st_zd); y[Y_TH] = R(st_th); y[Y_THD] = R(st_thd);
+    y[Y_ZUF] = R(st_zuf); y[Y_ZUFD] = R(st_zufd); y[Y_ZUR] = R(st_zur); y[Y_ZURD] = R(st_zurd);
+}
+
+static void store_state(ModelInstance *m, const double *y) {
+    R(st_v) = y[Y_V]; R(st_ww) = y[Y_WW]; R(st_we) = y[Y_WE]; R(st_x) = y[Y_X]; R(st_energy) = y[Y_E]; R(st_tc) = y[Y_TC];
+    R(st_z) = y[Y_Z]; R(st_zd) = y[Y_ZD]; R(st_th) = y[Y_TH]; R(st_thd) = y[Y_THD];
+    R(st_zuf) = y[Y_ZUF]; R(st_zufd) = y[Y_ZUFD]; R(st_zur) = y[Y_ZUR]; R(st_zurd) = y[Y_ZURD];
+}
+
+typedef struct { int gear, phase, locked, launch, settling; double tp, sgn, ap; } Modes;
+
+static void derivatives(const ModelInstance *m, const double *y, const Modes *md, double tp, Eval *e, double *k) {
+    evaluate(m, y, md->gear, md->phase, tp, md->locked, md->launch, md->sgn, md->ap, md->settling, e);
+    k[Y_V] = e->dv; k[Y_WW] = e->dww; k[Y_WE] = e->dwe; k[Y_X] = e->dx; k[Y_E] = e->denergy; k[Y_TC] = e->dtc;
+    for (int i = 0; i < 8; i++) k[Y_Z + i] = e->dbody[i];
+}
+
+/* one RK4 step of dt in the modes md; returns the acceleration averaged over the step [m/s2] */
+static double rk4_step(const ModelInstance *m, double *y, const Modes *md, double dt) {
+    double yt[NY], k1[NY], k2[NY], k3[NY], k4[NY];
+    Eval e;
+    derivatives(m, y, md, md->tp, &e, k1);
+    for (int i = 0; i < NY; i++) yt[i] = y[i] + 0.5 * dt * k1[i];
+    derivatives(m, yt, md, md->tp + 0.5 * dt, &e, k2);
+    for (int i = 0; i < NY; i++) yt[i] = y[i] + 0.5 * dt * k2[i];
+    derivatives(m, yt, md, md->tp + 0.5 * dt, &e, k3);
+    for (int i = 0; i < NY; i++) yt[i] = y[i] + dt * k3[i];
+    derivatives(m, yt, md, md->tp + dt, &e, k4);
+    for (int i = 0; i < NY; i++) y[i] += dt / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    return k1[Y_V] / 6.0 + k2[Y_V] / 3.0 + k3[Y_V] / 3.0 + k4[Y_V] / 6.0;
 }
 
 /* direction of the clutch friction torque while slipping: sign of the slip speed, or at zero slip
@@ -230,7 +347,7 @@ static double slip_direction(const ModelInstance *m) {
     double y[NY];
     Eval e;
     load_state(m, y);
-    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), 1, R(st_launch) > 0.5, 1.0, R(st_accel), &e);
+    evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), 1, R(st_launch) > 0.5, 1.0, R(st_accel), 0, &e);
     return e.T_cl >= 0.0 ? 1.0 : -1.0;
 }
 
@@ -239,10 +356,47 @@ static void current(const ModelInstance *m, Eval *e) {
     int locked = R(st_locked) > 0.5;
     load_state(m, y);
     evaluate(m, y, (int)R(st_gear), (int)R(st_phase), R(st_phase_time), locked, R(st_launch) > 0.5,
-             locked ? 1.0 : slip_direction(m), R(st_accel), e);
+             locked ? 1.0 : slip_direction(m), R(st_accel), 0, e);
 }
 
 #define CHECK(cond, ...) do { if (!(cond)) { model_log(m, __VA_ARGS__); return 1; } } while (0)
+
+/* body_pitch = 1: the body's vertical states at rest (the tyres' static deflections, the springs'
+   static sag W_a / K_a of the sprung weight share), then settle_time of vertical motion alone at
+   the start speed */
+static int settle_body(ModelInstance *m, double *y, int gear, int standing) {
+    double L = R(wheelbase), g = R(gravity), ms = R(sprung_mass), xf = R(sprung_cog_to_front_axle);
+    CHECK(ms > 0 && R(sprung_iyy) > 0 && R(unsprung_mass_front) > 0 && R(unsprung_mass_rear) > 0,
+          "sprung_mass/sprung_iyy/unsprung_mass_front/unsprung_mass_rear = %g kg/%g kg m2/%g kg/%g kg; expected > 0 "
+          "with body_pitch = 1", ms, R(sprung_iyy), R(unsprung_mass_front), R(unsprung_mass_rear));
+    double mt = ms + R(unsprung_mass_front) + R(unsprung_mass_rear);
+    CHECK(fabs(mt - R(mass)) <= 1e-4 * R(mass), "sprung_mass + unsprung_mass_front + unsprung_mass_rear = %g kg; "
+          "expected mass = %g kg with body_pitch = 1", mt, R(mass));
+    CHECK(R(tyre_rolling_law) > 0.5, "body_pitch = 1 with tyre_rolling_law = %g; expected tyre_rolling_law = 1 "
+          "(the tyres' vertical stiffness and radii)", R(tyre_rolling_law));
+    CHECK(R(suspension_rate_front) > 0 && R(suspension_rate_rear) > 0 && R(suspension_damping_front) >= 0
+          && R(suspension_damping_rear) >= 0 && R(settle_time) >= 0,
+          "suspension_rate_front/rear = %g/%g N/m, suspension_damping_front/rear = %g/%g N s/m, settle_time = %g s; "
+          "expected > 0, >= 0, >= 0 with body_pitch = 1", R(suspension_rate_front), R(suspension_rate_rear),
+          R(suspension_damping_front), R(suspension_damping_rear), R(settle_time));
+    double W[2] = {ms * g * (L - xf) / L, ms * g * xf / L}, mu[2] = {R(unsprung_mass_front), R(unsprung_mass_rear)};
+    double zc[2];
+    for (int a = 0; a < 2; a++) {
+        double defl = (W[a] + mu[a] * g) / (2.0 * TYRE(a, vertical_stiffness));
+        y[a ? Y_ZUR : Y_ZUF] = TYRE(a, unloaded_radius) - defl;
+        zc[a] = -defl - W[a] / (a ? R(suspension_rate_rear) : R(suspension_rate_front));
+    }
+    y[Y_TH] = (zc[1] - zc[0]) / L;
+    y[Y_Z] = zc[0] + xf * y[Y_TH];
+    Modes md = {gear, 0, !standing, standing, 1, 0.0, 1.0, 0.0};
+    int n = (int)ceil(R(settle_time) / R(max_substep) - 1e-9);
+    for (int k = 0; k < n; k++) {
+        rk4_step(m, y, &md, R(max_substep));
+        for (int i = Y_Z; i < NY; i++) CHECK(isfinite(y[i]), "state %d became %g while settling (step %d)", i, y[i], k);
+    }
+    for (int i = Y_ZD; i < NY; i += 2) y[i] = 0.0;
+    return 0;
+}
 
 int model_setup(ModelInstance *m) {
     int ng = (int)R(n_gears);
@@ -311,6 +465,18 @@ int model_setup(ModelInstance *m) {
     R(st_locked) = standing ? 0.0 : 1.0;
     R(st_launch) = standing ? 1.0 : 0.0;
     R(st_accel) = 0.0;
+    double y[NY];
+    load_state(m, y);
+    for (int i = Y_Z; i < NY; i++) y[i] = 0.0;
+    if (R(body_pitch) > 0.5) {
+        int rc = settle_body(m, y, gear, standing);
+        if (rc) return rc;
+        if (!standing) {
+            y[Y_WW] = v0 / effective_radius_at(m, 1, TYRE(1, unloaded_radius) - y[Y_ZUR]);
+            y[Y_WE] = overall_ratio(m, gear) * y[Y_WW];
+        }
+    }
+    store_state(m, y);
     Eval e;
     current(m, &e);
     write_outputs(m, &e);
@@ -363,43 +529,29 @@ static void try_lock(ModelInstance *m, double slip_sign) {
 }
 
 int model_step(ModelInstance *m, double t, double h) {
-    (void)t;
     if (h <= 0.0) return 0;
     int n = (int)ceil(h / R(max_substep) - 1e-9);
     if (n < 1) n = 1;
     double dt = h / n;
     for (int s = 0; s < n; s++) {
         update_modes(m);
-        int gear = (int)R(st_gear), phase = (int)R(st_phase), locked = R(st_locked) > 0.5;
-        int launch = R(st_launch) > 0.5;
-        double tp = R(st_phase_time), ap = R(st_accel);
-        double N = overall_ratio(m, gear);
-        double y[NY], yt[NY], k1[NY], k2[NY], k3[NY], k4[NY];
-        Eval e;
+        Modes md = {(int)R(st_gear), (int)R(st_phase), R(st_locked) > 0.5, R(st_launch) > 0.5, 0,
+                    R(st_phase_time), 1.0, R(st_accel)};
+        double y[NY];
         load_state(m, y);
-        double sgn = locked ? 1.0 : slip_direction(m);
-#define DERIV(k, yy, tt) do { evaluate(m, yy, gear, phase, tt, locked, launch, sgn, ap, &e); \
-        k[0] = e.dv; k[1] = e.dww; k[2] = e.dwe; k[3] = e.dx; k[4] = e.denergy; k[5] = e.dtc; } while (0)
-        DERIV(k1, y, tp);
-        for (int i = 0; i < NY; i++) yt[i] = y[i] + 0.5 * dt * k1[i];
-        DERIV(k2, yt, tp + 0.5 * dt);
-        for (int i = 0; i < NY; i++) yt[i] = y[i] + 0.5 * dt * k2[i];
-        DERIV(k3, yt, tp + 0.5 * dt);
-        for (int i = 0; i < NY; i++) yt[i] = y[i] + dt * k3[i];
-        DERIV(k4, yt, tp + dt);
-#undef DERIV
-        for (int i = 0; i < NY; i++) y[i] += dt / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-        if (locked) y[2] = N * y[1];
+        md.sgn = md.locked ? 1.0 : slip_direction(m);
+        double accel = rk4_step(m, y, &md, dt);
+        if (md.locked) y[Y_WE] = overall_ratio(m, md.gear) * y[Y_WW];
         for (int i = 0; i < NY; i++) {
             if (!isfinite(y[i])) {
-                model_log(m, "state %d became %g at t = %g s (gear %d, phase %d)", i, y[i], t + s * dt, gear, phase);
+                model_log(m, "state %d became %g at t = %g s (gear %d, phase %d)", i, y[i], t + s * dt, md.gear, md.phase);
                 return 1;
             }
         }
-        R(st_v) = y[0]; R(st_ww) = y[1]; R(st_we) = y[2]; R(st_x) = y[3]; R(st_energy) = y[4]; R(st_tc) = y[5];
-        R(st_phase_time) = tp + dt;
-        R(st_accel) = k1[0] / 6.0 + k2[0] / 3.0 + k3[0] / 3.0 + k4[0] / 6.0;
-        if (!locked) try_lock(m, sgn);
+        store_state(m, y);
+        R(st_phase_time) = md.tp + dt;
+        R(st_accel) = accel;
+        if (!md.locked) try_lock(m, md.sgn);
     }
     Eval e;
     current(m, &e);
