@@ -954,6 +954,14 @@ class AccelerationStage(Stage[AccelerationOptions]):
                     launch.distance_m, "m", "standing start: distance travelled by the launch end", lsrc
                 ),
             }
+            locked = np.nonzero(np.asarray(standing_signals["clutch_locked"], float) > 0.5)[0]
+            if locked.size:
+                launch_params["standing_start_lockup_speed"] = P(
+                    float(standing_signals["vehicle_speed"][locked[0]]),
+                    "m/s",
+                    "standing start: vehicle speed at the launch clutch's first lock-up",
+                    lsrc.split(":")[0] + ": the first sample with clutch_locked",
+                )
             standing = (standing_signals, launch)
             if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
                 launch_params |= self._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)

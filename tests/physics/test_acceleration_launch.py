@@ -297,3 +297,47 @@ def test_model_standing_start_holds_the_measured_slip_profile():
     assert_allclose(
         standing.ax_m_s2[k], np.interp(standing.speed_m_s[k], rolling_cap.speed_m_s, rolling_cap.ax_m_s2), rtol=1e-3
     )
+
+
+def test_below_the_clutch_lockup_the_slipping_clutch_drives_the_standing_start():
+    """A power-limited synthetic car (mu 3, no aero, no rolling resistance, no wheel slip), engine
+    inertia 0.05 kg m2 through first gear 9:1 (45 kg at the wheel), wheel torque rising 900 -> 1800 N m
+    over 5..65 rad/s; the launch clutch locks at 15 m/s (50 rad/s, 1575 N m): below it the engine is
+    held at its lock-up speed, so at 8 m/s a = 1575 / 0.3 / 600 (torque held, no engine inertia)
+    where the locked driveline gives T(26.7 rad/s) / 0.3 / 645; above it both are the locked
+    driveline's. A lock-up below the launch end's speed is refused."""
+    doc = synthetic_doc(mu=3.0)
+    w = np.linspace(5.0, 300.0, 60)
+    torque = np.interp(w, [5.0, 65.0], [900.0, 1800.0])
+    doc["stages"]["traction"]["wheel_torque"]["value"] = torque.tolist()
+    doc["stages"]["traction"]["wheel_speed"]["value"] = w.tolist()
+    doc["stages"]["engine"].update(
+        {
+            "engine_inertia": {"value": 0.05, "unit": "kg.m2"},
+            "gear_ratios": {"value": [3.0, 2.0, 1.5], "unit": "1"},
+            "final_drive": {"value": 3.0, "unit": "1"},
+            "primary_ratio": {"value": 1.0, "unit": "1"},
+        }
+    )
+    launch = {"launch_time": (0.5, "s"), "launch_speed": (3.0, "m/s"), "launch_distance": (0.75, "m")}
+    doc["stages"]["acceleration"] = {k: {"value": v, "unit": u} for k, (v, u) in launch.items()}
+    options = ModelOptions(aero=False, rolling_resistance=0.0, wheel_slip=False, loaded_radius=False)
+    net = synthetic_network()
+    locked = solve_acceleration(DoubleTrackModel(parse_model_parameters(doc, network=net), options))
+    doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 15.0, "unit": "m/s"}
+    slipping = solve_acceleration(DoubleTrackModel(parse_model_parameters(doc, network=net), options))
+    mass, m_engine = 600.0, 0.05 * 9.0**2 / R_ROLL**2
+
+    def ax_at(run, v):
+        k = int(np.searchsorted(run.speed_m_s, v))
+        return float(run.ax_m_s2[k])
+
+    t_lock = float(np.interp(15.0 / R_ROLL, w, torque))
+    assert_allclose(ax_at(slipping, 8.0), t_lock / R_ROLL / mass, rtol=2e-3)
+    assert_allclose(
+        ax_at(locked, 8.0), float(np.interp(8.0 / R_ROLL, w, torque)) / R_ROLL / (mass + m_engine), rtol=2e-3
+    )
+    assert_allclose(ax_at(slipping, 20.0), ax_at(locked, 20.0), rtol=1e-9)
+    doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 2.0, "unit": "m/s"}
+    with pytest.raises(StageError, match=r"standing_start_lockup_speed = 2\.0 m/s; expected at or above"):
+        parse_model_parameters(doc, network=net)

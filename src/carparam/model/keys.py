@@ -141,6 +141,14 @@ def _powertrain() -> list[ModelKey]:
                 "[experiments.acceleration] (acceleration stage: equivalent traction loss per upshift)",
                 required=False,
             ),
+            ModelKey(
+                "acceleration",
+                "standing_start_lockup_speed",
+                ("m/s",),
+                "[experiments.acceleration] with [options.acceleration] standing_start (acceleration stage: "
+                "vehicle speed at the launch clutch's lock-up)",
+                required=False,
+            ),
         ]
         + [
             ModelKey(

@@ -325,6 +325,9 @@ class LaunchPhase:
         The standing start's driven-wheel slip against vehicle speed from the launch end on, as its
         traction control holds it [m/s], [-] (empty where the workbook has none): the standing start's
         slip cap (``ModelOptions.drive_slip_profile``).
+    lockup_speed_m_s : float or None
+        Vehicle speed at which the standing start's launch clutch first locks [m/s] (None where the
+        workbook has none): below it the engine is held at its lock-up speed by the slipping clutch.
     """
 
     time_s: float
@@ -333,6 +336,7 @@ class LaunchPhase:
     shift_speed_m_s: tuple = ()
     slip_speed_m_s: tuple = ()
     slip: tuple = ()
+    lockup_speed_m_s: float | None = None
 
 
 _LAUNCH_KEYS = ("launch_time", "launch_speed", "launch_distance")
@@ -406,7 +410,16 @@ def _launch_phase(vals: dict, first_shift_m_s: float | None, problems: list) -> 
     elif any(("acceleration", k) in vals for k in keys):
         problems.append("stages.acceleration has one of standing_start_slip_speed, standing_start_slip; expected both")
         return None
-    return LaunchPhase(t, v, s, speeds, slip_v, slip)
+    lockup = None
+    if ("acceleration", "standing_start_lockup_speed") in vals:
+        lockup = float(vals[("acceleration", "standing_start_lockup_speed")])
+        if not lockup >= v:
+            problems.append(
+                f"stages.acceleration.standing_start_lockup_speed = {lockup!r} m/s; expected at or above the "
+                f"launch end's speed {v:.4g} m/s (the launch clutch locks after the launch is over)"
+            )
+            return None
+    return LaunchPhase(t, v, s, speeds, slip_v, slip, lockup)
 
 
 def _lookup(stages: dict, row: ModelKey):

@@ -24,7 +24,7 @@ state, force and yaw-moment balance hold at every point.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -234,6 +234,22 @@ class AccelerationRun:
         return float(self.time_s[k - 1] + (v_m_s - v0) / (v1 - v0) * (self.time_s[k] - self.time_s[k - 1]))
 
 
+def _slipping_clutch_limit(model: DoubleTrackModel, v_m_s, rim_lock_m_s: float) -> np.ndarray:
+    """Largest forward acceleration [m/s2] at speeds ``v_m_s`` while a standing start's launch clutch slips.
+
+    The slipping clutch holds the engine at the speed it locks at (the driven wheels' rim speed
+    ``rim_lock_m_s`` [m/s] at the lock-up): the driveline passes the traction curve's torque there at
+    every lower wheel speed (where the curve is below it), and the engine's inertia does not load
+    the wheels (its speed does not follow them).
+    """
+    p = model.params
+    w, t = p.traction_wheel_speed_rad_s, p.traction_wheel_torque_nm
+    w_lock = rim_lock_m_s / p.rolling_radius_rear_m
+    held = np.where(w < w_lock, np.maximum(t, float(np.interp(w_lock, w, t))), t)
+    slipping = DoubleTrackModel(replace(p, traction_wheel_torque_nm=held, engine_inertia_kgm2=0.0), model.options)
+    return limit_acceleration(slipping, v_m_s, 0.0)[0]
+
+
 def solve_acceleration(
     model: DoubleTrackModel,
     *,
@@ -259,6 +275,11 @@ def solve_acceleration(
     (``launch.shift_speed_m_s``: the acceleration stage's ``standing_start_shift_speed``) the
     upshifts come at those vehicle speeds, where the car shifted (its slip and radius), instead of
     where the model's rim speed reaches the engine stage's shift wheel speeds.
+
+    From standstill with the launch clutch's lock-up speed in the workbook
+    (``launch.lockup_speed_m_s``: the acceleration stage's ``standing_start_lockup_speed``) the
+    speeds below it are driven as the slipping clutch drives them (:func:`_slipping_clutch_limit`:
+    the engine held at its lock-up speed, its inertia decoupled) instead of with the driveline locked.
 
     From standstill (``start_speed_m_s = 0``) with a launch in the workbook
     (``model.params.launch``: the acceleration stage's ``launch_time``, ``launch_speed``,
@@ -292,6 +313,10 @@ def solve_acceleration(
     ax_grid, limit_state = limit_acceleration(model, grid, 0.0)
     # the driven wheels' rim speed: the upshifts come at their wheel speed, slip included
     rim_grid = grid * (1.0 + limit_state.drive_slip_ratio)
+    if start_speed_m_s == 0.0 and launch is not None and launch.lockup_speed_m_s:
+        slipping = grid < launch.lockup_speed_m_s
+        rim_lock = float(np.interp(launch.lockup_speed_m_s, grid, rim_grid))
+        ax_grid = np.where(slipping, _slipping_clutch_limit(model, grid, rim_lock), ax_grid)
     # coasting deceleration (traction interrupted): drag + rolling at the static-attitude state
     coast_state = model.state(grid, 0.0, 0.0)
     coast = -(coast_state.drag_n + sum(model.rolling_resistance_n(grid, coast_state.fz))) / (
