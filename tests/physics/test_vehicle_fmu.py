@@ -405,6 +405,30 @@ def test_acceleration_fmu_at_rest_carries_the_weight_on_its_axles(car):
     assert abs(r["rear_axle_load"][0] - mass * G * x / wheelbase) < 1.0
 
 
+@pytest.mark.parametrize(
+    "start, message",
+    [
+        ({"tyre_rolling_law": 0.0}, "body_pitch = 1 with tyre_rolling_law = 0; expected tyre_rolling_law = 1"),
+        (
+            {"sprung_mass": 500.0},
+            "sprung_mass \\+ unsprung_mass_front \\+ unsprung_mass_rear = 586 kg; expected mass = 673 kg",
+        ),
+    ],
+)
+def test_acceleration_fmu_refuses_a_body_pitch_it_cannot_model(car, start, message):
+    """The pitch needs the tyres' vertical law, and its masses must add up to the car's."""
+    from carparam.errors import FmuError
+
+    with pytest.raises(FmuError, match=message):
+        simulate_fmu(
+            car["car"].experiments["acceleration"]["fmu"],
+            start_values=start,
+            stop_time=0.01,
+            output=["vehicle_speed"],
+            step_size=0.001,
+        )
+
+
 def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):
     """At one line pressure and bias, the FMU's wheel brake torques are the braking stage's axle torques
     (2 BB p A R mu, thesis sec. 4.2) split over the two wheels: the two sides share one convention."""
