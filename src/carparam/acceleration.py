@@ -812,8 +812,10 @@ def standing_start_shifts(
 ) -> StandingStartShifts:
     """Where the car upshifts in its standing start and what each upshift costs.
 
-    An upshift is a sample where ``gear`` increases. It starts at the last sample before it with the
-    clutch closed (``clutch >= 0.999``: the request) and ends at the first sample after it with the
+    An upshift is a sample where ``gear`` increases. It starts at the last sample before it, and
+    after the previous upshift's gear change, with the clutch closed (``clutch >= 0.999``: the
+    request), or where no sample between the two is closed (an upshift requested while the last one
+    re-engages), at the clutch's largest engagement between them; it ends at the first sample after it with the
     clutch closed again from which the wheel torque stays at ``recovered`` of the full-throttle
     curve at the wheel speed or above for ``hold_s`` (the re-engagement's spike is over and the
     traction control has let the engine back to full torque), or at the next upshift's start. Its loss is ``integral of (1 - T / T_full(omega)) dt`` over that window
@@ -826,9 +828,15 @@ def standing_start_shifts(
     changes = np.nonzero(np.diff(g) > 0.5)[0] + 1
     closed = c >= 0.999
     starts = []
+    previous = 0
     for k in changes:
-        before = np.nonzero(closed[:k])[0]
-        starts.append(int(before[-1]) if before.size else int(k))
+        between = np.arange(previous, k)
+        before = between[closed[between]]
+        if before.size:
+            starts.append(int(before[-1]))
+        else:
+            starts.append(int(between[np.argmax(c[between])]) if between.size else int(k))
+        previous = int(k)
     speeds, losses = [], []
     for n, (k, a) in enumerate(zip(changes, starts)):
         stop = starts[n + 1] if n + 1 < len(starts) else len(t) - 1

@@ -211,6 +211,27 @@ def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
     assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
 
 
+def test_an_upshift_requested_while_the_last_re_engages_starts_at_its_own_request():
+    """Two upshifts, v = 10 t: the clutch opens at 1.0 s (gear change 1.02 s), re-engages linearly to
+    0.99 at 1.10 s and opens again from there (gear change 1.12 s, never closed in between), closed
+    from 1.2 s on. The first request is the last closed sample (1.0 s, 10 m/s), the second the
+    clutch's largest engagement between the two gear changes (1.10 s, 11 m/s): speeds increasing."""
+    from carparam.acceleration import standing_start_shifts
+
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    clutch = np.ones_like(t)
+    first = (t > 1.0 + DT / 2) & (t < 1.02)
+    rising = (t >= 1.02) & (t <= 1.10 + DT / 2)
+    second = (t > 1.10 + DT / 2) & (t < 1.2 - DT / 2)
+    clutch[first] = 0.0
+    clutch[rising] = 0.99 * (t[rising] - 1.02) / 0.08
+    clutch[second] = 0.0
+    gear = np.where(t < 1.02, 1.0, np.where(t < 1.12, 2.0, 3.0))
+    full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
+    s = standing_start_shifts(t, 10.0 * t, 50.0 + 10.0 * t, 1000.0 * clutch, gear, clutch, full_w, full_t)
+    assert_allclose(s.speed_m_s, [10.0, 11.0], atol=0.011)
+
+
 def test_model_shifts_at_the_standing_starts_measured_speeds():
     """From standstill with the standing start's upshift speeds the model's traction cut starts at
     those speeds (the speed stops rising there), not where its rim speed reaches the engine stage's
