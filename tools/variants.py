@@ -13,7 +13,8 @@ The variants (:data:`VARIANTS`):
 
 - ``grip-15``: both tyres' friction scaled by 0.85 (``LMUX``, ``LMUY``);
 - ``long-gearing``: final drive 3.10 -> 2.85, engine torque map x 1.15, downforce (``Czf``,
-  ``Czr`` of the map and of the logged lap) x 1.3;
+  ``Czr`` of the map and of the logged lap, the acceleration experiment's ``cla_front``,
+  ``cla_rear``) x 1.3;
 - ``short-final``: final drive 3.10 -> 3.45, top speed on the rev limiter about 229 km/h;
 - ``heavy-rear-high``: chassis 60 kg heavier, its CoG 150 mm further back and 40 mm higher;
 - ``brakes``: pad friction 0.45 -> 0.38, rear piston area 2463 -> 3000 mm2, brake bias 60 -> 56 %
@@ -84,6 +85,14 @@ def long_gearing(folder: Path) -> None:
         xml = _scale_table(xml, f'table name="{table}"', 1.3)
     (folder / "vehicle.xml").write_text(xml)
     _scale_logged_lap(folder / "logged_lap.csv", ("Czf", "Czr"), 1.3)
+    # the acceleration experiment's constant downforce is the map's at the static ride heights: scaled alike
+    mapping = folder / "mappings" / "acceleration.toml"
+    text = mapping.read_text()
+    for key in ("cla_front", "cla_rear"):
+        text = _sub(
+            text, rf"^({key} = )(\S+)$", lambda m: m.group(1) + f"{float(m.group(2)) * 1.3:.6g}", f"acceleration {key}"
+        )
+    mapping.write_text(text)
 
 
 def _scale_logged_lap(path: Path, columns: tuple, factor: float) -> None:
