@@ -326,7 +326,8 @@ def test_below_the_clutch_lockup_the_slipping_clutch_drives_the_standing_start()
     over 5..65 rad/s; the launch clutch locks at 15 m/s (50 rad/s, 1575 N m): below it the engine is
     held at its lock-up speed, so at 8 m/s a = 1575 / 0.3 / 600 (torque held, no engine inertia)
     where the locked driveline gives T(26.7 rad/s) / 0.3 / 645; above it both are the locked
-    driveline's. A lock-up below the launch end's speed is refused."""
+    driveline's. A lock-up inside the measured launch (below its end's 3 m/s) changes nothing; a
+    speed not above 0 is refused."""
     doc = synthetic_doc(mu=3.0)
     w = np.linspace(5.0, 300.0, 60)
     torque = np.interp(w, [5.0, 65.0], [900.0, 1800.0])
@@ -360,5 +361,8 @@ def test_below_the_clutch_lockup_the_slipping_clutch_drives_the_standing_start()
     )
     assert_allclose(ax_at(slipping, 20.0), ax_at(locked, 20.0), rtol=1e-9)
     doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 2.0, "unit": "m/s"}
-    with pytest.raises(StageError, match=r"standing_start_lockup_speed = 2\.0 m/s; expected at or above"):
+    inside = solve_acceleration(DoubleTrackModel(parse_model_parameters(doc, network=net), options))
+    assert_allclose(inside.time_to_speed(20.0), locked.time_to_speed(20.0), rtol=1e-12)
+    doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 0.0, "unit": "m/s"}
+    with pytest.raises(StageError, match=r"standing_start_lockup_speed = 0\.0 m/s; expected > 0"):
         parse_model_parameters(doc, network=net)

@@ -327,7 +327,8 @@ class LaunchPhase:
         slip cap (``ModelOptions.drive_slip_profile``).
     lockup_speed_m_s : float or None
         Vehicle speed at which the standing start's launch clutch first locks [m/s] (None where the
-        workbook has none): below it the engine is held at its lock-up speed by the slipping clutch.
+        workbook has none): below it the engine is held at its lock-up speed by the slipping clutch
+        (a lock-up inside the measured launch, below ``speed_m_s``, changes nothing).
     """
 
     time_s: float
@@ -413,10 +414,10 @@ def _launch_phase(vals: dict, first_shift_m_s: float | None, problems: list) -> 
     lockup = None
     if ("acceleration", "standing_start_lockup_speed") in vals:
         lockup = float(vals[("acceleration", "standing_start_lockup_speed")])
-        if not lockup >= v:
+        if not lockup > 0:
             problems.append(
-                f"stages.acceleration.standing_start_lockup_speed = {lockup!r} m/s; expected at or above the "
-                f"launch end's speed {v:.4g} m/s (the launch clutch locks after the launch is over)"
+                f"stages.acceleration.standing_start_lockup_speed = {lockup!r} m/s; expected > 0 (the vehicle "
+                "speed at the launch clutch's first lock-up)"
             )
             return None
     return LaunchPhase(t, v, s, speeds, slip_v, slip, lockup)
