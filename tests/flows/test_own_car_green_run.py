@@ -43,8 +43,8 @@ CONFIRM = "# confirm: "
 EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
     ("acceleration", "standing_start_slip"): "the acceleration FMU's own stop_time (30 s, the scaffold's "
     "suggestion) runs past the reference mapping's 20 s: the traction curve comes out the same, "
-    "but the standing start's last speed bin of the slip profile holds more samples (69.6085 vs "
-    "69.6036 m/s, slip 0.0095833 vs 0.0095836)",
+    "but the standing start's last speed bin of the slip profile holds more samples (its mean speed "
+    "69.6255 vs 69.6201 m/s; engine-limited, the slip target in both)",
     ("aero", "lap_"): "no logged lap: [experiments.aero_map] logged_lap is optional and new-car takes none",
     ("reference_lap", ""): "no driven lap: [options.reference_lap] track is optional and new-car names none",
     ("consistency", "lap_"): "no driven lap to compare (no track named)",
