@@ -211,6 +211,27 @@ def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
     assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
 
 
+def test_an_upshift_requested_while_the_last_re_engages_starts_at_its_own_request():
+    """Two upshifts, v = 10 t: the clutch opens at 1.0 s (gear change 1.02 s), re-engages linearly to
+    0.99 at 1.10 s and opens again from there (gear change 1.12 s, never closed in between), closed
+    from 1.2 s on. The first request is the last closed sample (1.0 s, 10 m/s), the second the
+    clutch's largest engagement between the two gear changes (1.10 s, 11 m/s): speeds increasing."""
+    from carparam.acceleration import standing_start_shifts
+
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    clutch = np.ones_like(t)
+    first = (t > 1.0 + DT / 2) & (t < 1.02)
+    rising = (t >= 1.02) & (t <= 1.10 + DT / 2)
+    second = (t > 1.10 + DT / 2) & (t < 1.2 - DT / 2)
+    clutch[first] = 0.0
+    clutch[rising] = 0.99 * (t[rising] - 1.02) / 0.08
+    clutch[second] = 0.0
+    gear = np.where(t < 1.02, 1.0, np.where(t < 1.12, 2.0, 3.0))
+    full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
+    s = standing_start_shifts(t, 10.0 * t, 50.0 + 10.0 * t, 1000.0 * clutch, gear, clutch, full_w, full_t)
+    assert_allclose(s.speed_m_s, [10.0, 11.0], atol=0.011)
+
+
 def test_model_shifts_at_the_standing_starts_measured_speeds():
     """From standstill with the standing start's upshift speeds the model's traction cut starts at
     those speeds (the speed stops rising there), not where its rim speed reaches the engine stage's
@@ -252,6 +273,29 @@ def test_standing_start_slip_bins_by_speed_and_leaves_out_the_upshifts():
     assert not np.any((speeds > 20.0) & (speeds < 21.0))  # the upshift's interruption
 
 
+def test_standing_start_slip_is_the_target_where_the_engine_limits():
+    """v = 10 t, clutch closed from the launch end (0.5 s): below 10 m/s the traction control holds the
+    torque at 90 % of the traction curve at slip 0.06, above it the car delivers the full curve
+    (99.5 %) at slip 0.03, what the engine's torque needs: those bins hold the slip target 0.08 (the
+    most the controller allows), the others the measured 0.06; without the torque fraction every bin
+    is the measured slip."""
+    from carparam.acceleration import standing_start_slip
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    v = 10.0 * t
+    engine = v >= 10.0
+    slip = np.where(engine, 0.03, 0.06)
+    fraction = np.where(engine, 0.995, 0.90)
+    closed, locked = np.ones_like(t), (t >= 0.5).astype(float)
+    speeds, slips = standing_start_slip(t, v, slip, closed, locked, 0.5, torque_fraction=fraction, slip_target=0.08)
+    assert_allclose(slips[speeds < 9.9], 0.06, atol=0)
+    assert_allclose(slips[speeds > 10.1], 0.08, atol=0)
+    _, measured = standing_start_slip(t, v, slip, closed, locked, 0.5)
+    assert_allclose(measured[speeds > 10.1], 0.03, atol=0)
+    with pytest.raises(ValueError, match="torque_fraction and slip_target go together"):
+        standing_start_slip(t, v, slip, closed, locked, 0.5, torque_fraction=fraction)
+
+
 def test_model_standing_start_holds_the_measured_slip_profile():
     """From standstill with the standing start's slip against speed the driven tyres are capped at
     that slip (here 0.05, below the constant cap 0.08), a rolling start at the constant cap."""
@@ -274,3 +318,51 @@ def test_model_standing_start_holds_the_measured_slip_profile():
     assert_allclose(
         standing.ax_m_s2[k], np.interp(standing.speed_m_s[k], rolling_cap.speed_m_s, rolling_cap.ax_m_s2), rtol=1e-3
     )
+
+
+def test_below_the_clutch_lockup_the_slipping_clutch_drives_the_standing_start():
+    """A power-limited synthetic car (mu 3, no aero, no rolling resistance, no wheel slip), engine
+    inertia 0.05 kg m2 through first gear 9:1 (45 kg at the wheel), wheel torque rising 900 -> 1800 N m
+    over 5..65 rad/s; the launch clutch locks at 15 m/s (50 rad/s, 1575 N m): below it the engine is
+    held at its lock-up speed, so at 8 m/s a = 1575 / 0.3 / 600 (torque held, no engine inertia)
+    where the locked driveline gives T(26.7 rad/s) / 0.3 / 645; above it both are the locked
+    driveline's. A lock-up inside the measured launch (below its end's 3 m/s) changes nothing; a
+    speed not above 0 is refused."""
+    doc = synthetic_doc(mu=3.0)
+    w = np.linspace(5.0, 300.0, 60)
+    torque = np.interp(w, [5.0, 65.0], [900.0, 1800.0])
+    doc["stages"]["traction"]["wheel_torque"]["value"] = torque.tolist()
+    doc["stages"]["traction"]["wheel_speed"]["value"] = w.tolist()
+    doc["stages"]["engine"].update(
+        {
+            "engine_inertia": {"value": 0.05, "unit": "kg.m2"},
+            "gear_ratios": {"value": [3.0, 2.0, 1.5], "unit": "1"},
+            "final_drive": {"value": 3.0, "unit": "1"},
+            "primary_ratio": {"value": 1.0, "unit": "1"},
+        }
+    )
+    launch = {"launch_time": (0.5, "s"), "launch_speed": (3.0, "m/s"), "launch_distance": (0.75, "m")}
+    doc["stages"]["acceleration"] = {k: {"value": v, "unit": u} for k, (v, u) in launch.items()}
+    options = ModelOptions(aero=False, rolling_resistance=0.0, wheel_slip=False, loaded_radius=False)
+    net = synthetic_network()
+    locked = solve_acceleration(DoubleTrackModel(parse_model_parameters(doc, network=net), options))
+    doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 15.0, "unit": "m/s"}
+    slipping = solve_acceleration(DoubleTrackModel(parse_model_parameters(doc, network=net), options))
+    mass, m_engine = 600.0, 0.05 * 9.0**2 / R_ROLL**2
+
+    def ax_at(run, v):
+        k = int(np.searchsorted(run.speed_m_s, v))
+        return float(run.ax_m_s2[k])
+
+    t_lock = float(np.interp(15.0 / R_ROLL, w, torque))
+    assert_allclose(ax_at(slipping, 8.0), t_lock / R_ROLL / mass, rtol=2e-3)
+    assert_allclose(
+        ax_at(locked, 8.0), float(np.interp(8.0 / R_ROLL, w, torque)) / R_ROLL / (mass + m_engine), rtol=2e-3
+    )
+    assert_allclose(ax_at(slipping, 20.0), ax_at(locked, 20.0), rtol=1e-9)
+    doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 2.0, "unit": "m/s"}
+    inside = solve_acceleration(DoubleTrackModel(parse_model_parameters(doc, network=net), options))
+    assert_allclose(inside.time_to_speed(20.0), locked.time_to_speed(20.0), rtol=1e-12)
+    doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 0.0, "unit": "m/s"}
+    with pytest.raises(StageError, match=r"standing_start_lockup_speed = 0\.0 m/s; expected > 0"):
+        parse_model_parameters(doc, network=net)
