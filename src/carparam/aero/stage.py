@@ -15,6 +15,7 @@ retraining::
 
 from __future__ import annotations
 
+import logging
 import tempfile
 from pathlib import Path
 from typing import Any, Literal, cast
@@ -285,7 +286,12 @@ class AeroTrainingStage(Stage):
 
         table = inputs.upstream["aero_training_data"].read_table("table")
         opt = options.training_options()
-        result = train_network(table, opt)
+        # a run killed mid-training resumes from its checkpoint, to the same network
+        result = train_network(table, opt, checkpoint_dir=inputs.settings.chunk_cache)
+        if result.resumed_at_step is not None:
+            logging.getLogger("carparam").info(
+                "aero_training resumed from its checkpoint at step %d", result.resumed_at_step
+            )
         with tempfile.TemporaryDirectory() as tmp:
             written = write_training_outputs(result, tmp)
             network = Path(written["aero_nn.json"]).read_bytes()

@@ -199,6 +199,8 @@ class TrainingResult:
         p99 and max absolute error per output on the held-out split, % of range [%].
     n_knot_neurons : int
         First-layer neurons started on the map's node planes.
+    resumed_at_step : int or None
+        The step of the checkpoint this training resumed from (None: it ran from the start).
     options : TrainingOptions
     files : dict
         Files written (``aero_nn.json``, ``training_curve.png``, ``training_curve.csv``) when an
@@ -222,6 +224,7 @@ class TrainingResult:
     validation_p99_pct: dict = field(default_factory=dict)
     validation_max_pct: dict = field(default_factory=dict)
     n_knot_neurons: int = 0
+    resumed_at_step: int | None = None
     files: dict = field(default_factory=dict)
 
     @property
@@ -316,7 +319,9 @@ def _check_time_limit(t0: float, opt: TrainingOptions, where: str) -> None:
         )
 
 
-def train_network(table, options: TrainingOptions | None = None, *, out_dir=None) -> TrainingResult:
+def train_network(
+    table, options: TrainingOptions | None = None, *, out_dir=None, checkpoint_dir=None, checkpoint_every: int = 10
+) -> TrainingResult:
     """Train the aero network on a training-data table (method: module docstring).
 
     Parameters
@@ -330,6 +335,13 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     out_dir : path, optional
         If given, ``aero_nn.json``, ``training_curve.csv`` and ``training_curve.png`` are written
         there; otherwise nothing is written.
+    checkpoint_dir : path, optional
+        If given, the training's state is saved there every ``checkpoint_every`` Adam epochs and
+        at every L-BFGS check (:mod:`carparam.aero.checkpoint`), a training killed before the end
+        resumes from its last checkpoint, to the same result as an uninterrupted one, and the
+        checkpoint is removed at the end.
+    checkpoint_every : int
+        Adam epochs between checkpoints [1].
 
     Returns
     -------
@@ -380,6 +392,7 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         len(x), opt.validation_fraction, opt.seed, np.flatnonzero(~is_node) if (~is_node).sum() >= 2 else None
     )
     planes = knot_planes(x[is_node], x_min, x_max) if opt.first_layer_init == "map_nodes" else []
+    ckpt = _checkpoint(checkpoint_dir, checkpoint_every, x, y, is_node, opt)
 
     prev_threads = torch.get_num_threads()
     prev_det = torch.are_deterministic_algorithms_enabled()
@@ -415,7 +428,31 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         iters, phases, tr_l, va_l = [0], ["init"], [tr0], [va0]
         best = [va0, 0, [p.detach().clone() for p in model.parameters()]]
         t0 = time.perf_counter()
-        reasons = []
+        reasons: list[str] = []
+        saved = ckpt.load() if ckpt is not None else None
+        resumed_at = None if saved is None else int(saved["iters"][-1])
+        if saved is not None:  # resume: the records, the best weights and the current weights
+            iters, phases, tr_l, va_l, reasons = (saved[k] for k in ("iters", "phases", "tr_l", "va_l", "reasons"))
+            best = [saved["best_loss"], saved["best_step"], saved["best_params"]]
+            with torch.no_grad():
+                for p, b in zip(model.parameters(), saved["params"]):
+                    p.copy_(b)
+
+        def snapshot(phase: str, **counters) -> dict:
+            """What :class:`TrainingCheckpoint` saves: the records, weights and the phase's counters."""
+            return dict(
+                phase=phase,
+                iters=iters,
+                phases=phases,
+                tr_l=tr_l,
+                va_l=va_l,
+                reasons=reasons,
+                best_loss=best[0],
+                best_step=best[1],
+                best_params=best[2],
+                params=[p.detach().clone() for p in model.parameters()],
+                **counters,
+            )
 
         def record(step, phase):
             tr, va = losses()
@@ -433,16 +470,23 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                 best[:] = [va, step, [p.detach().clone() for p in model.parameters()]]
             return improved
 
-        step = 0
-        if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0:
+        step = 0 if saved is None else saved["step"]
+        in_lbfgs = saved is not None and saved["phase"] == "lbfgs"
+        if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0 and not in_lbfgs:
             optim = torch.optim.Adam(model.parameters(), lr=opt.adam_learning_rate)
             n_batches = math.ceil(len(xtr) / opt.adam_batch_size)
             sched = torch.optim.lr_scheduler.OneCycleLR(
                 optim, max_lr=opt.adam_learning_rate, total_steps=int(opt.max_iterations) * n_batches
             )
             gen = torch.Generator().manual_seed(opt.seed)
-            stale, reason = 0, "max_iterations"
-            for epoch in range(int(opt.max_iterations)):  # noqa: B007 - the count is reported after the loop
+            stale, reason, start = 0, "max_iterations", 0
+            if saved is not None:  # resume Adam at the epoch after the checkpoint
+                optim.load_state_dict(saved["optimizer"])
+                sched.load_state_dict(saved["schedule"])
+                gen.set_state(saved["generator"])
+                stale, start = saved["stale"], saved["epoch"]
+            epoch = start - 1
+            for epoch in range(start, int(opt.max_iterations)):  # noqa: B007 - the count is reported after the loop
                 perm = torch.randperm(len(xtr), generator=gen)
                 for k in range(0, len(xtr), opt.adam_batch_size):
                     idx = perm[k : k + opt.adam_batch_size]
@@ -457,12 +501,25 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                     reason = "early stopping"
                     break
                 _check_time_limit(t0, opt, f"Adam epoch {epoch + 1} of {opt.max_iterations}")
+                if ckpt is not None and (epoch + 1) % ckpt.every == 0:
+                    ckpt.save(
+                        snapshot(
+                            "adam",
+                            step=step,
+                            epoch=epoch + 1,
+                            stale=stale,
+                            optimizer=optim.state_dict(),
+                            schedule=sched.state_dict(),
+                            generator=gen.get_state(),
+                        )
+                    )
             reasons.append(f"adam: {reason} after {epoch + 1} epochs")
         run_lbfgs = opt.optimizer in ("adam+lbfgs", "lbfgs") and opt.lbfgs_iterations > 0
         if run_lbfgs:
-            with torch.no_grad():  # polish from the best Adam weights
-                for p, b in zip(model.parameters(), best[2]):
-                    p.copy_(b)
+            if not in_lbfgs:
+                with torch.no_grad():  # polish from the best Adam weights
+                    for p, b in zip(model.parameters(), best[2]):
+                        p.copy_(b)
             lbfgs = torch.optim.LBFGS(
                 model.parameters(),
                 lr=1.0,
@@ -481,6 +538,9 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                 return loss
 
             done, stale, reason = 0, 0, "lbfgs_iterations"
+            if in_lbfgs and saved is not None:  # resume L-BFGS after the checkpointed check
+                lbfgs.load_state_dict(saved["optimizer"])
+                done, stale = saved["done"], saved["stale"]
             while done < opt.lbfgs_iterations:
                 lbfgs.param_groups[0]["max_iter"] = min(opt.check_every, int(opt.lbfgs_iterations) - done)
                 before = lbfgs.state[lbfgs._params[0]].get("n_iter", 0)
@@ -496,6 +556,8 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
                     reason = "early stopping"
                     break
                 _check_time_limit(t0, opt, f"L-BFGS iteration {done} of {opt.lbfgs_iterations}")
+                if ckpt is not None:
+                    ckpt.save(snapshot("lbfgs", step=step, done=done, stale=stale, optimizer=lbfgs.state_dict()))
             reasons.append(f"lbfgs: {reason} after {done} iterations")
         elapsed = time.perf_counter() - t0
         with torch.no_grad():
@@ -507,6 +569,8 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     finally:
         torch.set_num_threads(prev_threads)
         torch.use_deterministic_algorithms(prev_det)
+    if ckpt is not None:
+        ckpt.remove()
 
     stop = "; ".join(reasons)
     # no wall-clock figures in the exported file: the same data and options give the same bytes
@@ -564,11 +628,24 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         validation_p99_pct=dict(zip(names, np.percentile(abs_pct, 99, axis=0).tolist())),
         validation_max_pct=dict(zip(names, abs_pct.max(axis=0).tolist())),
         n_knot_neurons=len(knots),
+        resumed_at_step=resumed_at,
         options=opt,
     )
     if out_dir is not None:
         result.files.update(write_training_outputs(result, out_dir))
     return result
+
+
+def _checkpoint(folder, every: int, x, y, is_node, opt: TrainingOptions):
+    """The training's :class:`TrainingCheckpoint` in ``folder`` (None without a folder)."""
+    if folder is None:
+        return None
+    import torch
+
+    from carparam.aero.checkpoint import TrainingCheckpoint, training_fingerprint
+
+    fp = training_fingerprint(x, y, is_node, _jsonable(asdict(opt)), torch.__version__)
+    return TrainingCheckpoint(folder, fp, every)
 
 
 def write_training_outputs(result: TrainingResult, out_dir) -> dict:
