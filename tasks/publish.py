@@ -55,6 +55,48 @@ def _summary_markdown(
     return "\n".join(lines)
 
 
+def _stages_markdown(
+    car: str, results: list[dict], out_dir: str, skipped: dict | None, checks_failed: dict | None
+) -> str:
+    """Every stage of the run in the flow's order (``carparam.registry.STAGES``): its result, figures, tables.
+
+    The UI lists a run's artifact cards by their random ids (Prefect 3.9 sorts them by ``ID_DESC``;
+    the ids are uuid4 and no client can choose them or the order), so this one card is the run's
+    artifacts in stage order; a stage taken from the cache, which publishes no card of its own, is
+    listed too.
+    """
+    from carparam.artefacts import ArtefactStore
+    from carparam.links import link_url
+    from carparam.registry import STAGES
+
+    store = ArtefactStore(out_dir)
+    by_name = {r["stage"]: r for r in results}
+    skipped, checks_failed = skipped or {}, checks_failed or {}
+    lines = [
+        f"# {car}: stages in the order of the flow",
+        "",
+        "| # | stage | result | figures and tables |",
+        "|---|---|---|---|",
+    ]
+    for i, stage in enumerate((s for s in STAGES if s.name in by_name or s.name in skipped), 1):
+        r = by_name.get(stage.name)
+        if r is None:
+            lines.append(f"| {i} | {stage.name} | skipped: {skipped[stage.name]} | |")
+            continue
+        verdict = f"**check failed**: {checks_failed[stage.name]}" if stage.name in checks_failed else ""
+        n = len(r["result"]["parameters"])
+        links = [
+            f"[{what.removeprefix('figure:')}]({link_url(store.path(rec))})"
+            for what, rec in r["artefacts"].items()
+            if what != "parameters"
+        ]
+        published = f" (as {r['publish_as']})" if r["publish_as"] != stage.name else ""
+        lines.append(
+            f"| {i} | {stage.name}{published} | {n} parameter{'s' * (n != 1)} {verdict} | {', '.join(links)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 @task(name="write-outputs")
 def write_outputs_task(
     car: str,
@@ -184,6 +226,12 @@ def write_outputs_task(
         "summary",
         _summary_markdown(car, stages, skipped, warnings, defaulted, checks_failed, results, head=head),
         "key parameters of this run",
+    )
+    publish_markdown(
+        car,
+        "stages",
+        _stages_markdown(car, results, out_dir, skipped, checks_failed),
+        "every stage of this run in the order of the flow, with its figures and tables",
     )
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", report_path, "HTML report: figures and parameter tables")

@@ -77,3 +77,37 @@ def test_verdict_counts_the_driven_lap_where_it_ran():
     assert "**lap_time 2.80 % (target 1 %, missed)**" in missed
     failed = verdict_markdown(_table(**base) | {"lap_time_rel_error": {"value": None, "unit": "1"}})
     assert "**lap_time: not compared (missed)**" in failed
+
+
+def test_stages_card_lists_the_stages_in_the_flows_order(tmp_path):
+    """Results given out of order, a skipped stage and a failed check: one row each, in STAGES order."""
+    from carparam.registry import STAGES
+    from tasks.publish import _stages_markdown
+
+    def result(name, publish_as=None, **artefacts):
+        params = {"x": {"value": 1.0, "unit": "m"}}
+        return {
+            "stage": name,
+            "publish_as": publish_as or name,
+            "result": {"parameters": params},
+            "artefacts": artefacts,
+        }
+
+    rec = {"path": "artefacts/static/loads__0123.csv"}
+    results = [
+        result("consistency", **{"figure:overlay": {"path": "artefacts/consistency/overlay__ab.png"}}),
+        result("static", loads=rec, parameters={"path": "artefacts/static/parameters__9.json"}),
+        result("aero_validation", "aero"),
+    ]
+    text = _stages_markdown(
+        "f3-ref", results, str(tmp_path), {"suspension": "no suspension experiment"}, {"consistency": "missed"}
+    )
+    rows = [line.split(" | ") for line in text.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    order = [s.name for s in STAGES if s.name in {"static", "suspension", "aero_validation", "consistency"}]
+    assert [r[1] for r in rows] == [n if n != "aero_validation" else "aero_validation (as aero)" for n in order]
+    assert [r[0] for r in rows] == ["| 1", "| 2", "| 3", "| 4"]
+    static, suspension, _aero, consistency = rows
+    assert static[2] == "1 parameter " and static[3].startswith("[loads](") and "parameters__9" not in static[3]
+    assert static[3].endswith("artefacts/static/loads__0123.csv) |")
+    assert suspension[2] == "skipped: no suspension experiment"
+    assert "**check failed**: missed" in consistency[2] and consistency[3].startswith("[overlay](")
