@@ -7,6 +7,9 @@ which can take a while to land (measured: two workers kept taking new runs for o
 signal sets a flag the polling checks before every query, so no run is taken after it; the runs in
 progress finish, then the worker exits 0. A second signal stops at once (the runs in progress are
 cancelled and crash, as with ``prefect worker start``'s second signal).
+
+At start it creates (or updates) the recovery automations of :mod:`deployments.recovery`: a run
+whose process died (with the worker or alone) is found and rerun once (``--zombie-after``).
 """
 
 from __future__ import annotations
@@ -75,13 +78,27 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m deployments.worker", description=__doc__.splitlines()[0])
     ap.add_argument("--pool", default="carparam", help="work pool (default: %(default)s)")
     ap.add_argument("--limit", type=int, default=1, help="flow runs at a time (default: %(default)s)")
+    ap.add_argument(
+        "--zombie-after",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="a run without heartbeat for this long is crashed and rerun once "
+        "(default: 3 x PREFECT_FLOWS_HEARTBEAT_FREQUENCY; docs/operations.md)",
+    )
     args = ap.parse_args(argv)
     if not os.environ.get("PREFECT_API_URL"):
         print("carparam worker: error: PREFECT_API_URL is not set (start a server: make server)", file=sys.stderr)
         return 2
+    from deployments.recovery import ensure_recovery
     from deployments.server import talking_to
 
     print(f"carparam worker: {talking_to()}", flush=True)
+    try:
+        print(f"carparam worker: {ensure_recovery(args.zombie_after)}", flush=True)
+    except ValueError as exc:
+        print(f"carparam worker: error: {exc}", file=sys.stderr)
+        return 2
     import anyio
 
     return anyio.run(_run, args.pool, args.limit)
