@@ -15,7 +15,7 @@ export PREFECT_HOME := $(CURDIR)/.prefect
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PYTHONUNBUFFERED := 1
 
-.PHONY: all setup fmus run server stop-server check test lint bench serve deploy watch clean
+.PHONY: all setup fmus run server stop-server check test lint bench serve deploy watch watch-run clean
 
 all: run
 
@@ -57,9 +57,15 @@ serve: fmus server
 deploy: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.setup_kind worker
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(VENV)/bin/prefect --no-prompt deploy --prefect-file deployments/prefect.yaml --all
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.recovery
 
 watch: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch
+
+# the warm path of one person's edit loop: the watcher runs the flow itself, in its warm process
+# (instead of an event for the on-change deployment; docs/operations.md)
+watch-run: fmus server
+	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) -m deployments.watch --run --out out
 
 # ruff (lint + format check) and mypy, configured in pyproject.toml; run by `make test` and so by CI
 lint: $(STAMP)

@@ -1,6 +1,6 @@
 """Watch car folders; emit a Prefect event when the CONTENT of one of a car's files changes.
 
-    python -m deployments.watch [DIR...] [--state FILE] [--poll SECONDS] [--once]
+    python -m deployments.watch [DIR...] [--state FILE] [--poll SECONDS] [--once] [--run [--out out]]
     carparam watch DIR...
 
 DIR is a car folder (with ``car.toml``) or a folder of car folders (e.g. ``data/cars``); without DIR the
@@ -21,6 +21,13 @@ is emitted only when a sha256 changes (touching a file, or saving it unchanged, 
 ``full-car`` run with the changed car as parameter. At start the state file is compared with the
 folders: changes made while the watcher was down are emitted; a car seen for the first time only
 records its baseline.
+
+``--run`` is the warm path of one person's edit loop: instead of an event, the watcher runs the
+``full-car`` flow itself, in its own process where the flow and carparam are already imported (no
+event, automation, worker poll or new interpreter on the way; the run is a flow run in the UI
+like any other, named by car). A car's new sha256s are recorded only after its run has ended, so
+a watcher killed during a run reruns it when it starts again. Use it instead of the ``on-change``
+deployment, not beside it (each edit would run twice).
 
 Stop it with SIGINT (Ctrl-C) or SIGTERM: it finishes the check in progress, flushes the events and exits 0.
 A missing folder, or one without any car, is an error (exit status 2) before anything is watched.
@@ -273,6 +280,29 @@ def prefect_emitter(change: CarChange) -> None:
     print(f"{time.strftime('%H:%M:%S')} {change.car_id}: changed {files} -> event {EVENT}", flush=True)
 
 
+def flow_runner(out: str | os.PathLike):
+    """An emitter that runs the ``full-car`` flow for the changed car in this process (``--run``).
+
+    The flow module is imported here, once: each run then starts in an already warm process. A
+    run that fails prints its one-line error and the watcher goes on.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as flows.full_car sets it (before numpy loads)
+    from flows.full_car import full_car
+
+    out = str(Path(out).resolve())
+
+    def run(change: CarChange) -> None:
+        files = ", ".join(c["path"] for c in change.changed)
+        print(f"{time.strftime('%H:%M:%S')} {change.car_id}: changed {files} -> running full-car here", flush=True)
+        t0 = time.perf_counter()
+        state = full_car(car=str(change.car_dir), out=out, return_state=True)
+        took = time.perf_counter() - t0
+        why = "" if state.is_completed() else f": {' '.join(str(state.message or '').split())}"
+        print(f"{time.strftime('%H:%M:%S')} {change.car_id}: run {state.name} in {took:.1f} s{why}", flush=True)
+
+    return run
+
+
 def _flush_events(timeout_s: float = 10.0) -> None:
     try:
         from prefect.events.worker import EventsWorker
@@ -305,6 +335,12 @@ def main(argv=None) -> int:
         help="poll every SECONDS instead of file-system notifications",
     )
     ap.add_argument("--once", action="store_true", help="check once (emit for changes since the last check), exit")
+    ap.add_argument(
+        "--run",
+        action="store_true",
+        help="run the full-car flow here, in this warm process, instead of emitting an event (the warm path)",
+    )
+    ap.add_argument("--out", default="out", help="output root of --run (default: %(default)s)")
     args = ap.parse_args(argv)
     try:
         if args.dirs:
@@ -316,13 +352,17 @@ def main(argv=None) -> int:
     except CarparamError as exc:
         print(f"carparam watch: error: {exc}", file=sys.stderr)
         return 2
+    if not os.environ.get("PREFECT_API_URL") and args.run:
+        print("carparam watch: error: --run needs PREFECT_API_URL (start a server: make server)", file=sys.stderr)
+        return 2
     if not os.environ.get("PREFECT_API_URL"):
         print("carparam watch: warning: PREFECT_API_URL is not set; events go to no server", file=sys.stderr)
     else:
         from deployments.server import talking_to
 
         print(f"carparam watch: events: {talking_to()}", flush=True)
-    watcher = CarWatcher(cars, args.state or default_state_path(), prefect_emitter)
+    emit = flow_runner(args.out) if args.run else prefect_emitter
+    watcher = CarWatcher(cars, args.state or default_state_path(), emit)
     try:
         if args.once:
             watcher.check()
