@@ -13,6 +13,11 @@ finished (server timestamps), and lists which stages each triggered run recomput
 Prints a small table. The served runner polls every ``--poll`` seconds (its default is 5 s, which adds
 up to that to the CLI-run and trigger latencies).
 
+Then the warm path: the watcher restarted with ``--run`` (it runs the flow itself, in its own
+already-imported process) and the same edits timed from the save to the end of the flow run it
+ran (server timestamps), printed beside the triggered path's figures with their ratio; its first
+run in a fresh watcher process is listed apart (the first run pays the stages' lazy imports).
+
 ``--baseline REF`` measures the same, one after the other in this one invocation, on the git revision
 REF (exported with ``git archive`` to a temporary folder, the built FMUs copied in) and on this
 checkout, and prints both side by side (before / after a change), with the load average of the
@@ -299,6 +304,10 @@ def measure(args) -> dict:
             latency_started=lat_started,
             recomputed=recomputed,
         )
+        _stop(watch)
+        watch = None
+        if "--run" in (REPO / "deployments" / "watch.py").read_text():  # a checkout with the warm path
+            watch, result["warm"] = _warm_edits(tmp, car, out, args.edits + 1)
         result["process_start_s"] = {
             "import prefect": _process_start_s("import prefect"),
             "import flows.full_car": _process_start_s("import flows.full_car"),
@@ -311,6 +320,68 @@ def measure(args) -> dict:
         if server is not None:
             _stop(server)
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _warm_edits(tmp: Path, car: Path, out: Path, n: int):
+    """The watcher with ``--run``: ``n`` XML edits, each timed to the end of the flow run it ran [s]."""
+    from datetime import datetime
+
+    from prefect.client.schemas.filters import FlowFilter, FlowFilterName, FlowRunFilter, FlowRunFilterStartTime
+
+    log = tmp / "watch-run.log"
+    with open(log, "w") as f:
+        watch = subprocess.Popen(
+            [sys.executable, "-m", "deployments.watch", str(car), "--run", "--out", str(out)]
+            + ["--state", str(tmp / "watch-run.json")],
+            cwd=REPO,
+            env=_env(),
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+    while "watching" not in log.read_text():
+        if watch.poll() is not None:
+            raise RuntimeError(log.read_text())
+        time.sleep(0.2)
+    xml, latencies, flow_runs = car / "vehicle.xml", [], []
+    flows = FlowFilter(name=FlowFilterName(any_=["full-car"]))
+    for i in range(n):
+        text = xml.read_text()
+        old = text.split('<brake_pad friction="', 1)[1].split('"', 1)[0]
+        t_edit = datetime.now(UTC)
+        xml.write_text(text.replace(f'<brake_pad friction="{old}"/>', f'<brake_pad friction="{0.6 + 0.01 * i:.2f}"/>'))
+        runs_filter = FlowRunFilter(start_time=FlowRunFilterStartTime(after_=t_edit))
+        deadline, fr = time.monotonic() + 180, None
+        while fr is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+            runs = _api(lambda c, f=runs_filter: c.read_flow_runs(flow_filter=flows, flow_run_filter=f))
+            done = [r for r in runs if r.deployment_id is None and r.state and r.state.type.value in FINAL]
+            fr = done[0] if done else None
+        if fr is None:
+            raise TimeoutError(f"no warm run finished after edit {i + 1}: {log.read_text()[-2000:]}")
+        assert fr.state.type.value == "COMPLETED", fr.state.message
+        latencies.append((fr.end_time - t_edit).total_seconds())
+        flow_runs.append((fr.end_time - fr.start_time).total_seconds())
+    return watch, {"latency": latencies, "flow_run": flow_runs}
+
+
+def _print_warm(r: dict) -> None:
+    if "warm" not in r:
+        return
+    lat, run = r["warm"]["latency"], r["warm"]["flow_run"]
+    warm, warm_run = lat[1:], run[1:]  # the first run in a fresh watcher process pays the lazy imports
+    cold = statistics.median(r["latency"])
+    print(f"\n{'XML edit -> run finished':<44} {'median':>8} {'min':>8} {'max':>8}")
+    print(
+        f"{'  triggered (event, worker, new process) [s]':<44} {cold:>8.2f} {min(r['latency']):>8.2f} "
+        f"{max(r['latency']):>8.2f}  (n={len(r['latency'])})"
+    )
+    print(
+        f"{'  warm (watcher --run, this process) [s]':<44} {statistics.median(warm):>8.2f} {min(warm):>8.2f} "
+        f"{max(warm):>8.2f}  (n={len(warm)}; flow run itself median {statistics.median(warm_run):.2f} s)"
+    )
+    print(f"{'  first run in a fresh watcher process [s]':<44} {lat[0]:>8.2f}")
+    print(f"{'  triggered / warm (medians)':<44} {cold / statistics.median(warm):>8.2f}")
 
 
 def _print_one(r: dict) -> None:
@@ -334,6 +405,7 @@ def _print_one(r: dict) -> None:
     print(f"  stages recomputed per edit: {r['recomputed'][0]}")
     for what, t in r["process_start_s"].items():
         print(f"  fresh interpreter + {what}: {t:.2f} s (median of 3)")
+    _print_warm(r)
 
 
 def _print_side_by_side(before: dict, after: dict, ref: str) -> None:
@@ -365,6 +437,7 @@ def _print_side_by_side(before: dict, after: dict, ref: str) -> None:
             f"after {after['process_start_s'][what]:.2f} s"
         )
     print(f"  before = {ref}, after = this checkout")
+    _print_warm(after)
 
 
 def _export(ref: str, dest: Path) -> Path:
