@@ -283,7 +283,8 @@ def measure(args) -> dict:
                 runs = _api(
                     lambda c: c.read_flow_runs(deployment_filter=flt, sort=FlowRunSort.EXPECTED_START_TIME_DESC)
                 )
-                fresh = [r for r in runs if r.id not in seen]
+                # created after the edit: not a run the previous edit's FMU rebuild triggered
+                fresh = [r for r in runs if r.id not in seen and r.created >= t_edit]
                 run = fresh[0] if fresh else None
                 time.sleep(0.25)
             if run is None:
@@ -305,7 +306,8 @@ def measure(args) -> dict:
             recomputed=recomputed,
         )
         _stop(watch)
-        watch = None
+        _stop(serve)  # the warm path needs no worker; a run it still had queued must not take the car's lock
+        watch = serve = None
         if "--run" in (REPO / "deployments" / "watch.py").read_text():  # a checkout with the warm path
             watch, result["warm"] = _warm_edits(tmp, car, out, args.edits + 1)
         result["process_start_s"] = {
