@@ -199,6 +199,8 @@ class TrainingResult:
         p99 and max absolute error per output on the held-out split, % of range [%].
     n_knot_neurons : int
         First-layer neurons started on the map's node planes.
+    resumed_at_step : int or None
+        The step of the checkpoint this training resumed from (None: it ran from the start).
     options : TrainingOptions
     files : dict
         Files written (``aero_nn.json``, ``training_curve.png``, ``training_curve.csv``) when an
@@ -222,6 +224,7 @@ class TrainingResult:
     validation_p99_pct: dict = field(default_factory=dict)
     validation_max_pct: dict = field(default_factory=dict)
     n_knot_neurons: int = 0
+    resumed_at_step: int | None = None
     files: dict = field(default_factory=dict)
 
     @property
@@ -400,14 +403,39 @@ class _History:
             self.best_loss, self.best_step, self.best_weights = va, step, self.weights()
         return improved
 
+    def snapshot(self) -> dict:
+        """The records, the best and the current weights, as a checkpoint holds them."""
+        return dict(
+            iters=self.iters,
+            phases=self.phases,
+            tr_l=self.train,
+            va_l=self.validation,
+            best_loss=self.best_loss,
+            best_step=self.best_step,
+            best_params=self.best_weights,
+            params=self.weights(),
+        )
+
+    def resume(self, saved: dict) -> None:
+        """Continue from a checkpoint's records and weights (:meth:`snapshot`)."""
+        self.iters, self.phases, self.train, self.validation = (saved[k] for k in ("iters", "phases", "tr_l", "va_l"))
+        self.best_loss, self.best_step, self.best_weights = saved["best_loss"], saved["best_step"], saved["best_params"]
+        with self.torch.no_grad():
+            for p, b in zip(self.model.parameters(), saved["params"]):
+                p.copy_(b)
+
     def restore_best(self) -> None:
         with self.torch.no_grad():
             for p, b in zip(self.model.parameters(), self.best_weights):
                 p.copy_(b)
 
 
-def _run_adam(torch, history: _History, opt: TrainingOptions, t0: float) -> tuple[int, str]:
-    """Adam epochs (one-cycle learning rate, seeded batches) with early stopping; ``(epochs, reason)``."""
+def _run_adam(torch, history: _History, opt: TrainingOptions, t0: float, ckpt=None, saved=None) -> tuple[int, str]:
+    """Adam epochs (one-cycle learning rate, seeded batches) with early stopping; ``(epochs, reason)``.
+
+    With ``ckpt`` the state is saved every ``ckpt.every`` epochs; ``saved`` (an Adam-phase
+    checkpoint) resumes at the epoch after it.
+    """
     model, xtr, ytr, mse = history.model, history.xtr, history.ytr, history.mse
     optim = torch.optim.Adam(model.parameters(), lr=opt.adam_learning_rate)
     n_batches = math.ceil(len(xtr) / opt.adam_batch_size)
@@ -415,8 +443,13 @@ def _run_adam(torch, history: _History, opt: TrainingOptions, t0: float) -> tupl
         optim, max_lr=opt.adam_learning_rate, total_steps=int(opt.max_iterations) * n_batches
     )
     gen = torch.Generator().manual_seed(opt.seed)
-    stale, step = 0, 0
-    for epoch in range(int(opt.max_iterations)):
+    stale, step, start = 0, 0, 0
+    if saved is not None:
+        optim.load_state_dict(saved["optimizer"])
+        sched.load_state_dict(saved["schedule"])
+        gen.set_state(saved["generator"])
+        stale, step, start = int(saved["stale"]), int(saved["step"]), int(saved["epoch"])
+    for epoch in range(start, int(opt.max_iterations)):
         perm = torch.randperm(len(xtr), generator=gen)
         for k in range(0, len(xtr), opt.adam_batch_size):
             idx = perm[k : k + opt.adam_batch_size]
@@ -430,13 +463,24 @@ def _run_adam(torch, history: _History, opt: TrainingOptions, t0: float) -> tupl
         if stale >= opt.patience:
             return step, f"adam: early stopping after {epoch + 1} epochs"
         _check_time_limit(t0, opt, f"Adam epoch {epoch + 1} of {opt.max_iterations}")
+        if ckpt is not None and (epoch + 1) % ckpt.every == 0:
+            state = dict(step=step, epoch=epoch + 1, stale=stale, optimizer=optim.state_dict())
+            state.update(schedule=sched.state_dict(), generator=gen.get_state())
+            ckpt.save({**history.snapshot(), "phase": "adam", "reasons": [], **state})
     return step, f"adam: max_iterations after {step} epochs"
 
 
-def _run_lbfgs(torch, history: _History, step: int, opt: TrainingOptions, t0: float) -> str:
-    """L-BFGS from the best Adam weights, checked every ``check_every`` iterations; the stop reason."""
+def _run_lbfgs(
+    torch, history: _History, step: int, opt: TrainingOptions, t0: float, ckpt=None, saved=None, reasons=()
+) -> str:
+    """L-BFGS from the best Adam weights, checked every ``check_every`` iterations; the stop reason.
+
+    With ``ckpt`` the state is saved at every check (with the earlier phases' ``reasons``);
+    ``saved`` (an L-BFGS-phase checkpoint) resumes after its check.
+    """
     model, xtr, ytr, mse = history.model, history.xtr, history.ytr, history.mse
-    history.restore_best()
+    if saved is None:
+        history.restore_best()
     lbfgs = torch.optim.LBFGS(
         model.parameters(),
         lr=1.0,
@@ -455,6 +499,9 @@ def _run_lbfgs(torch, history: _History, step: int, opt: TrainingOptions, t0: fl
         return loss
 
     done, stale, reason = 0, 0, "lbfgs_iterations"
+    if saved is not None:
+        lbfgs.load_state_dict(saved["optimizer"])
+        done, stale = int(saved["done"]), int(saved["stale"])
     while done < opt.lbfgs_iterations:
         lbfgs.param_groups[0]["max_iter"] = min(opt.check_every, int(opt.lbfgs_iterations) - done)
         before = lbfgs.state[lbfgs._params[0]].get("n_iter", 0)
@@ -469,11 +516,15 @@ def _run_lbfgs(torch, history: _History, step: int, opt: TrainingOptions, t0: fl
             reason = "early stopping"
             break
         _check_time_limit(t0, opt, f"L-BFGS iteration {done} of {opt.lbfgs_iterations}")
+        if ckpt is not None:
+            state = dict(step=step, done=done, stale=stale, optimizer=lbfgs.state_dict())
+            ckpt.save({**history.snapshot(), "phase": "lbfgs", "reasons": list(reasons), **state})
     return f"lbfgs: {reason} after {done} iterations"
 
 
-def _fit_weights(torch, opt: TrainingOptions, xs: np.ndarray, ys: np.ndarray, split, knots: list):
-    """Train on the scaled data; ``(history, reasons, seconds, weights, biases)`` with the best weights."""
+def _fit_weights(torch, opt: TrainingOptions, xs: np.ndarray, ys: np.ndarray, split, knots: list, ckpt=None):
+    """Train on the scaled data; ``(history, reasons, seconds, weights, biases, resumed_at)`` with the best
+    weights; resumed from ``ckpt``'s saved state where there is one (``resumed_at`` its step, else None)."""
     i_train, i_val = split
     prev_threads = torch.get_num_threads()
     prev_det = torch.are_deterministic_algorithms_enabled()
@@ -485,13 +536,19 @@ def _fit_weights(torch, opt: TrainingOptions, xs: np.ndarray, ys: np.ndarray, sp
         xt, yt = torch.as_tensor(xs, dtype=dtype), torch.as_tensor(ys, dtype=dtype)
         model = _build_model(torch, opt, xs.shape[1], ys.shape[1], dtype, knots)
         history = _History(torch, model, (xt[i_train], yt[i_train], xt[i_val], yt[i_val]), opt.min_improvement)
+        saved = ckpt.load() if ckpt is not None else None
+        resumed_at = None if saved is None else int(saved["iters"][-1])
+        reasons: list[str] = [] if saved is None else list(saved["reasons"])
+        if saved is not None:
+            history.resume(saved)
+        in_lbfgs = saved is not None and saved["phase"] == "lbfgs"
         t0 = time.perf_counter()
-        reasons, step = [], 0
-        if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0:
-            step, reason = _run_adam(torch, history, opt, t0)
+        step = 0 if saved is None else int(saved["step"])
+        if opt.optimizer in ("adam+lbfgs", "adam") and opt.max_iterations > 0 and not in_lbfgs:
+            step, reason = _run_adam(torch, history, opt, t0, ckpt, saved)
             reasons.append(reason)
         if opt.optimizer in ("adam+lbfgs", "lbfgs") and opt.lbfgs_iterations > 0:
-            reasons.append(_run_lbfgs(torch, history, step, opt, t0))
+            reasons.append(_run_lbfgs(torch, history, step, opt, t0, ckpt, saved if in_lbfgs else None, reasons))
         elapsed = time.perf_counter() - t0
         history.restore_best()
         linears = [m for m in model if isinstance(m, torch.nn.Linear)]
@@ -500,7 +557,7 @@ def _fit_weights(torch, opt: TrainingOptions, xs: np.ndarray, ys: np.ndarray, sp
     finally:
         torch.set_num_threads(prev_threads)
         torch.use_deterministic_algorithms(prev_det)
-    return history, reasons, elapsed, weights, biases
+    return history, reasons, elapsed, weights, biases, resumed_at
 
 
 def _validation_figures(network: AeroNetwork, x: np.ndarray, y: np.ndarray, y_range: np.ndarray, names) -> tuple:
@@ -569,7 +626,9 @@ def _metadata(
     }
 
 
-def train_network(table, options: TrainingOptions | None = None, *, out_dir=None) -> TrainingResult:
+def train_network(
+    table, options: TrainingOptions | None = None, *, out_dir=None, checkpoint_dir=None, checkpoint_every: int = 10
+) -> TrainingResult:
     """Train the aero network on a training-data table (method: module docstring).
 
     Parameters
@@ -583,6 +642,13 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     out_dir : path, optional
         If given, ``aero_nn.json``, ``training_curve.csv`` and ``training_curve.png`` are written
         there; otherwise nothing is written.
+    checkpoint_dir : path, optional
+        If given, the training's state is saved there every ``checkpoint_every`` Adam epochs and
+        at every L-BFGS check (:mod:`carparam.aero.checkpoint`), a training killed before the end
+        resumes from its last checkpoint, to the same result as an uninterrupted one, and the
+        checkpoint is removed at the end.
+    checkpoint_every : int
+        Adam epochs between checkpoints [1].
 
     Returns
     -------
@@ -610,9 +676,12 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
     )
     planes = knot_planes(x[is_node], x_min, x_max) if opt.first_layer_init == "map_nodes" else []
     knots = _knot_layer(planes, x_off, x_sc, int(opt.hidden_layers[0]), opt.knot_steepness, opt.knot_share)
-    history, reasons, elapsed, weights, biases = _fit_weights(
-        torch, opt, (x - x_off) / x_sc, (y - y_off) / y_sc, (i_train, i_val), knots
+    ckpt = _checkpoint(checkpoint_dir, checkpoint_every, x, y, is_node, opt)
+    history, reasons, elapsed, weights, biases, resumed_at = _fit_weights(
+        torch, opt, (x - x_off) / x_sc, (y - y_off) / y_sc, (i_train, i_val), knots, ckpt
     )
+    if ckpt is not None:
+        ckpt.remove()
     stop = "; ".join(reasons)
     meta = _metadata(opt, torch.__version__, is_node, (i_train, i_val), held_out_from, len(knots), history, stop)
     network = _network(opt, x, y, weights, biases, meta)
@@ -636,11 +705,24 @@ def train_network(table, options: TrainingOptions | None = None, *, out_dir=None
         validation_p99_pct=p99_pct,
         validation_max_pct=max_pct,
         n_knot_neurons=len(knots),
+        resumed_at_step=resumed_at,
         options=opt,
     )
     if out_dir is not None:
         result.files.update(write_training_outputs(result, out_dir))
     return result
+
+
+def _checkpoint(folder, every: int, x, y, is_node, opt: TrainingOptions):
+    """The training's :class:`TrainingCheckpoint` in ``folder`` (None without a folder)."""
+    if folder is None:
+        return None
+    import torch
+
+    from carparam.aero.checkpoint import TrainingCheckpoint, training_fingerprint
+
+    fp = training_fingerprint(x, y, is_node, _jsonable(asdict(opt)), torch.__version__)
+    return TrainingCheckpoint(folder, fp, every)
 
 
 def write_training_outputs(result: TrainingResult, out_dir) -> dict:
