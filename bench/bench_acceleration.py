@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from carparam.acceleration import acceleration_log_from_signals, compare_to_envelope, extract_wheel_torque_curve
-from carparam.engine import full_throttle_curve, wheel_torque_envelope
+from carparam.stages.acceleration import acceleration_log_from_signals, compare_to_envelope, extract_wheel_torque_curve
+from carparam.stages.engine import full_throttle_curve, wheel_torque_envelope
 
 
 def best_of(fn, repeat=5):

@@ -28,7 +28,7 @@ _CHILD = r"""
 import json, sys, tempfile, time
 import flows.full_car  # the flow process's own setup (its environment) before the steps
 t0 = time.perf_counter()
-from carparam.consistency import compare_with_reference, plot_consistency
+from carparam.comparison.manoeuvres import compare_with_reference, plot_consistency
 from carparam.model import DoubleTrackModel, ModelOptions, read_model_parameters
 out = sys.argv[1]
 t1 = time.perf_counter()

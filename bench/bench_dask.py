@@ -34,8 +34,8 @@ def main() -> int:
     args = ap.parse_args()
     from distributed import Client
 
-    from carparam.car import load_car
     from carparam.fmu import read_experiment_mapping
+    from carparam.io.car import load_car
     from carparam.suspension import SweepSpec, run_sweep, sweep_cases
     from refcar.build import build_car_fmus
 

@@ -34,13 +34,13 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
     """
     import pandas as pd
 
-    from carparam.car import load_car
-    from carparam.driven_lap import DriverOptions, SteerMap, path_from_lap
     from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.io.car import load_car
+    from carparam.laptime.driven_lap import DriverOptions, SteerMap, path_from_lap
     from carparam.laptime.qss import simulate_lap
     from carparam.laptime.track import read_track
-    from carparam.manoeuvres import ManoeuvreOptions, _start
     from carparam.model import DoubleTrackModel, build_envelope, read_model_parameters
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions, _start
 
     curves = sorted(glob.glob(str(workbook / "artefacts" / "reference_manoeuvres" / "cornering_curves__*.csv")))
     if not (workbook / "parameters.json").is_file() or not curves:
@@ -91,8 +91,8 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
 
 def single_lap_rows(job: dict, lap) -> list[tuple[str, str]]:
     """Real-time factor of one driven lap in this process, in a worker, and the open-loop FMU run."""
-    from carparam.driven_lap import drive_path, drive_path_isolated
     from carparam.fmu import simulate_fmu
+    from carparam.laptime.driven_lap import drive_path, drive_path_isolated
 
     t0 = time.perf_counter()
     driven = drive_path(**job)
@@ -131,8 +131,8 @@ def single_lap_rows(job: dict, lap) -> list[tuple[str, str]]:
 
 def fan_out_rows(jobs: dict[str, dict]) -> list[tuple[str, str]]:
     """The laps one after another in this process, then fanned out on one pool worker each."""
-    from carparam.driven_lap import drive_path, drive_paths
     from carparam.fmu import FmuPool
+    from carparam.laptime.driven_lap import drive_path, drive_paths
 
     serial = {}
     t0 = time.perf_counter()

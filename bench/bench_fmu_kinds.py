@@ -105,8 +105,8 @@ def bench_kinds(tmp: Path, n: int) -> list[tuple[str, float, str]]:
 
 
 def bench_heavy(n: int, use_dask: bool) -> list[tuple[str, float, str]]:
-    from carparam.car import load_car
     from carparam.fmu import BatchCase, FmuPool, run_batch
+    from carparam.io.car import load_car
     from refcar.build import build_car_fmus
 
     car_dir = REPO / "data" / "cars" / "f3-ref"

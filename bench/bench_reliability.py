@@ -31,7 +31,7 @@ t0 = time.perf_counter()
 import carparam.fmu.runner as runner
 from carparam.inputs import CarInputs
 from carparam.stage import StageInputs
-from carparam.static import StaticStage
+from carparam.stages.static import StaticStage
 runner.DEFAULTS["isolate"] = sys.argv[1] == "1"
 car = CarInputs.from_folder(sys.argv[2], experiments=["static"])
 st = StaticStage()
@@ -56,7 +56,7 @@ def bench_static(reps: int) -> list[tuple[str, float]]:
     import carparam.fmu.runner as runner
     from carparam.inputs import CarInputs
     from carparam.stage import StageInputs
-    from carparam.static import StaticStage
+    from carparam.stages.static import StaticStage
 
     cold = {"in process": [], "guarded worker": []}
     for _ in range(max(1, reps // 2)):
@@ -81,9 +81,9 @@ def bench_static(reps: int) -> list[tuple[str, float]]:
 
 
 def bench_stale_check(reps: int) -> list[tuple[str, float]]:
-    from carparam.car import load_car
-    from carparam.check import check_car
-    from carparam.stale import stale_fmu_warnings
+    from carparam.carfolder.check import check_car
+    from carparam.io.car import load_car
+    from carparam.runs.stale import stale_fmu_warnings
 
     car = load_car(CAR)
     stale, whole = [], []

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from carparam.stages.tyre import compute_tyre_parameters
 from carparam.tyre import (
     fit_axle_curve,
     fit_simple_magic_formula,
@@ -20,7 +21,6 @@ from carparam.tyre import (
     read_tir,
     simple_magic_formula,
 )
-from carparam.tyre.stage import compute_tyre_parameters
 
 REPO = Path(__file__).resolve().parents[1]
 N_POINTS = 1_000_000

@@ -16,10 +16,16 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def main():
-    from carparam.car import load_car
     from carparam.fmu import run_batch, simulate_fmu
     from carparam.fmu.mapping import read_experiment_mapping
-    from carparam.manoeuvres import SIGNALS, ManoeuvreOptions, acceleration_case, braking_case, cornering_case
+    from carparam.io.car import load_car
+    from carparam.stages.reference_manoeuvres import (
+        SIGNALS,
+        ManoeuvreOptions,
+        acceleration_case,
+        braking_case,
+        cornering_case,
+    )
     from refcar.build import build_car_fmus
 
     car_dir = REPO / "data" / "cars" / "f3-ref"

@@ -1,4 +1,4 @@
-"""Benchmark of the hardened XML reader (carparam.xmlsafe) against stdlib ElementTree.
+"""Benchmark of the hardened XML reader (carparam.io.xmlsafe) against stdlib ElementTree.
 
     python bench/bench_xml.py [--sizes 1 10 50]
 
@@ -6,8 +6,8 @@ For each size (MB) a copy of the reference vehicle.xml whose ``<aero>`` Cx table
 size (one large element: the case that was quadratic) is parsed by
 
 * ``xml.etree.ElementTree.parse`` (C accelerated, no line numbers, no DTD/entity refusal),
-* ``carparam.xmlsafe.parse_xml_bytes`` (line numbers kept, DTD/entities refused), cold,
-* ``carparam.xmlsafe.parse_xml`` a second time on the same file (memo hit: read + sha256 only),
+* ``carparam.io.xmlsafe.parse_xml_bytes`` (line numbers kept, DTD/entities refused), cold,
+* ``carparam.io.xmlsafe.parse_xml`` a second time on the same file (memo hit: read + sha256 only),
 
 and, on small files only (``--quadratic-sizes``, default 1 2 4 MB), the previous reader's per-chunk
 string concatenation (quadratic: its time grows with the square of the element's size).
@@ -74,7 +74,7 @@ def _best(fn, repeat=3):
 
 
 def main() -> int:
-    from carparam.xmlsafe import clear_xml_cache, parse_xml, parse_xml_bytes
+    from carparam.io.xmlsafe import clear_xml_cache, parse_xml, parse_xml_bytes
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=float, nargs="+", default=[1.0, 10.0, 50.0])

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from carparam.errors import InputFileError
-from carparam.tomlfile import read_toml
+from carparam.io.tomlfile import read_toml
 
 __all__ = ["PROJECT_ROOT", "CONFIG_PATH", "DEFAULTS", "read_serve_config"]
 

@@ -5,7 +5,7 @@
 Bound to 127.0.0.1 by default: a colleague opens the links through a forwarded port
 (``ssh -L 4280:127.0.0.1:4280 server``), or the service binds another address on purpose (``--host``).
 ``make serve`` starts this server inside its process; as a service it runs beside the worker, whose runs
-then need ``CARPARAM_LINKS_BASE_URL`` and ``CARPARAM_LINKS_ROOT`` (see :mod:`carparam.links` and
+then need ``CARPARAM_LINKS_BASE_URL`` and ``CARPARAM_LINKS_ROOT`` (see :mod:`carparam.runs.links` and
 ``docs/operations.md``). Only GET and HEAD are answered; nothing outside the root is served.
 """
 
@@ -20,7 +20,7 @@ import threading
 from pathlib import Path
 from typing import Any, cast
 
-from carparam.links import ENV_BASE_URL, ENV_ROOT
+from carparam.runs.links import ENV_BASE_URL, ENV_ROOT
 
 __all__ = ["DEFAULTS", "FileServer", "main"]
 

@@ -47,10 +47,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from carparam.atomic import atomic_write_text
-from carparam.car import sha256_file as _sha256
 from carparam.errors import CarparamError, InputFileError
 from carparam.inputs import car_input_files
+from carparam.io.atomic import atomic_write_text
+from carparam.io.car import sha256_file as _sha256
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -28,9 +28,9 @@ os.environ.setdefault("PREFECT_UI_ENABLED", "true")
 from prefect import flow, get_run_logger  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam.aero import stage as aero  # noqa: E402
 from carparam.errors import CarparamError  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
+from carparam.stages import aero  # noqa: E402
 from tasks.stage_task import run_stage  # noqa: E402
 
 DEFAULT_CAR = "data/cars/f3-ref"

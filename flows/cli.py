@@ -31,8 +31,8 @@ def _report(argv) -> int:
     import argparse
 
     from carparam.errors import CarparamError
-    from carparam.report import write_report
-    from carparam.rundiff import load_run
+    from carparam.runs.diff import load_run
+    from carparam.runs.report import write_report
 
     ap = argparse.ArgumentParser(
         prog="carparam report", description="Write out/<car>/report.html from the folder's parameters.json."
@@ -68,8 +68,8 @@ def _pairs(items, what: str) -> dict:
 def _new_car(argv) -> int:
     import argparse
 
+    from carparam.carfolder.scaffold import CONFIRM, scaffold_car
     from carparam.errors import CarparamError
-    from carparam.scaffold import CONFIRM, scaffold_car
 
     ap = argparse.ArgumentParser(
         prog="carparam new-car",
@@ -120,12 +120,12 @@ def _new_car(argv) -> int:
 
 
 def _gc(argv) -> int:
-    """``carparam gc``: prune car output folders (see :mod:`carparam.retention`)."""
+    """``carparam gc``: prune car output folders (see :mod:`carparam.runs.retention`)."""
     import argparse
     from pathlib import Path
 
     from carparam.errors import CarparamError
-    from carparam.retention import DEFAULTS, RunInProgress, collect_garbage
+    from carparam.runs.retention import DEFAULTS, RunInProgress, collect_garbage
 
     ap = argparse.ArgumentParser(
         prog="carparam gc",
@@ -167,7 +167,7 @@ def _gc(argv) -> int:
     try:
         targets = [(Path(f), args.keep) for f in args.folders]
         for car in args.car:
-            from carparam.car import load_car
+            from carparam.io.car import load_car
 
             cfg = load_car(car)
             keep = DEFAULTS["keep"] if cfg.keep_runs is None else cfg.keep_runs  # checked by load_car
@@ -206,7 +206,7 @@ def _check(argv) -> int:
     )
     ap.add_argument("folder", nargs="?", default="data/cars/f3-ref", help="car folder (default: %(default)s)")
     args = ap.parse_args(argv)
-    from carparam.check import check_car
+    from carparam.carfolder.check import check_car
     from flows.full_car import STAGES, plan_stages
 
     result = check_car(args.folder, STAGES, plan_stages)

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from carparam.errors import CarparamError, InputFileError
-from carparam.rundiff import (
+from carparam.runs.diff import (
     DEFAULTS,
     attribute_changes,
     diff_fields,

@@ -7,7 +7,7 @@ reads in its ``upstream``). A stage whose experiment the car lacks is skipped wi
 others run through the one generic task (``tasks.stage_task.run_stage``), independent stages
 concurrently. Writes ``<out>/<car id>/parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and
 ``report.html`` as one committed set (a run folder ``runs/<id>`` made ``current`` by one rename, the
-stable names symlinks through it: :mod:`carparam.commit`) and the stage artefacts under
+stable names symlinks through it: :mod:`carparam.runs.commit`) and the stage artefacts under
 ``<out>/<car id>/artefacts``. Stages whose inputs (file
 contents, options, the carparam modules they import) did not change are taken from the cache.
 """
@@ -46,16 +46,16 @@ from prefect.futures import PrefectFuture  # noqa: E402
 from prefect.settings import PREFECT_API_URL, PREFECT_UI_API_URL, temporary_settings  # noqa: E402
 from prefect.utilities.annotations import quote  # noqa: E402
 
-from carparam.artefacts import code_version  # noqa: E402
-from carparam.check import check_car  # noqa: E402
-from carparam.cluster import check_dask_scheduler  # noqa: E402
-from carparam.commit import check_writable  # noqa: E402
+from carparam.carfolder.check import check_car  # noqa: E402
 from carparam.fmu import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
-from carparam.reference_lap import check_track_file, with_track  # noqa: E402
 from carparam.registry import STAGES, plan_stages  # noqa: E402
-from carparam.retention import run_lock  # noqa: E402
-from carparam.rundiff import vehicle_snapshot  # noqa: E402
+from carparam.runs.artefacts import code_version  # noqa: E402
+from carparam.runs.cluster import check_dask_scheduler  # noqa: E402
+from carparam.runs.commit import check_writable  # noqa: E402
+from carparam.runs.diff import vehicle_snapshot  # noqa: E402
+from carparam.runs.retention import run_lock  # noqa: E402
+from carparam.stages.reference_lap import check_track_file, with_track  # noqa: E402
 from flows.parameters import (  # noqa: E402
     CarFolder,
     Concurrent,
@@ -188,8 +188,8 @@ def full_car(
 
 def _rebuild_stale(car: str, logger) -> list[str]:
     """Rebuild the car's stale reference FMUs (their build records say how); the experiments rebuilt."""
-    from carparam.car import load_car
-    from carparam.stale import rebuild_stale_fmus
+    from carparam.io.car import load_car
+    from carparam.runs.stale import rebuild_stale_fmus
 
     config = load_car(car)
     return rebuild_stale_fmus(config.folder, config.id, config.experiments, say=logger.warning)

@@ -45,7 +45,7 @@ def resolve_output_folder(car: str, out: str = "out") -> Path:
     if (p / "parameters.json").is_file():
         return p.resolve()
     if (p / "car.toml").is_file():
-        from carparam.car import load_car
+        from carparam.io.car import load_car
 
         folder = Path(out) / load_car(p).id
         if not (folder / "parameters.json").is_file():

@@ -57,7 +57,7 @@ def publish_link(car: str, stage: str, what: str, path: Path, description: str =
         return
     from prefect.artifacts import create_link_artifact
 
-    from carparam.links import link_url
+    from carparam.runs.links import link_url
 
     create_link_artifact(
         key=artifact_key(car, stage, what), link=link_url(path), link_text=Path(path).name, description=description

@@ -65,9 +65,9 @@ def _stages_markdown(
     artifacts in stage order; a stage taken from the cache, which publishes no card of its own, is
     listed too.
     """
-    from carparam.artefacts import ArtefactStore
-    from carparam.links import link_url
     from carparam.registry import STAGES
+    from carparam.runs.artefacts import ArtefactStore
+    from carparam.runs.links import link_url
 
     store = ArtefactStore(out_dir)
     by_name = {r["stage"]: r for r in results}
@@ -114,7 +114,7 @@ def write_outputs_task(
 ) -> dict:
     """Publish ``parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and the report as one set.
 
-    When every parameter stage succeeded (a failed check does not withhold them). The set is committed at once (:func:`carparam.commit.publish_run`):
+    When every parameter stage succeeded (a failed check does not withhold them). The set is committed at once (:func:`carparam.runs.commit.publish_run`):
     a kill at any instant leaves the previous set or the new one visible, each complete.
 
     Parameters
@@ -133,14 +133,14 @@ def write_outputs_task(
         Published stage names whose workbook sheet is one column per entry
         (:attr:`carparam.stage.Stage.workbook_columns`: the traction curve).
     vehicle_inputs : dict, optional
-        :func:`carparam.rundiff.vehicle_snapshot` of the car's vehicle fields, stored with the run so
+        :func:`carparam.runs.diff.vehicle_snapshot` of the car's vehicle fields, stored with the run so
         that the next run's summary names the changed XML field.
     skipped : dict, optional
         Stage -> why it did not run (``flows.full_car.plan_stages``): in parameters.json
         (``skipped``), the Provenance sheet, the report and the summary.
     warnings : dict, optional
         Experiment -> warnings of ``carparam check`` (an FMU's built-in start value that the workbook
-        also publishes, :mod:`carparam.builtin_values`): the same four places (``warnings``).
+        also publishes, :mod:`carparam.fmu.builtin_values`): the same four places (``warnings``).
     defaulted : dict, optional
         Optional vehicle parameters absent from the XML -> the documented default used
         (``VehicleParameters.defaulted``): in parameters.json (``defaulted``), the Provenance sheet
@@ -162,12 +162,12 @@ def write_outputs_task(
 
     from prefect.runtime import flow_run
 
-    from carparam import consistency_stage
-    from carparam.commit import publish_run
-    from carparam.consistency import verdict_markdown
+    from carparam.comparison.manoeuvres import verdict_markdown
     from carparam.errors import StageError
-    from carparam.links import link_url
-    from carparam.rundiff import read_previous_run
+    from carparam.runs.commit import publish_run
+    from carparam.runs.diff import read_previous_run
+    from carparam.runs.links import link_url
+    from carparam.stages import consistency as consistency_stage
     from tasks.stage_task import integrity_events, verify_stage_record
 
     for r in results:  # nothing is published from a result whose artefacts changed since they were written
@@ -188,7 +188,7 @@ def write_outputs_task(
     # files a stage exports beside the workbook (the aero network as aero_nn.json, ready to load)
     exports = {name: Path(out_dir) / path for r in results for name, path in r["result"].get("exports", {}).items()}
     network = exports.get("aero_nn.json")
-    # workbook, JSON, aero_nn.json and report: one committed set (carparam.commit), visible together
+    # workbook, JSON, aero_nn.json and report: one committed set (carparam.runs.commit), visible together
     run = publish_run(
         target,
         car=car,

@@ -37,9 +37,9 @@ from typing import Any
 from prefect import task
 from prefect.utilities.annotations import quote
 
-from carparam.artefacts import ArtefactStore, json_default
 from carparam.errors import StageError
 from carparam.results import StageResult
+from carparam.runs.artefacts import ArtefactStore, json_default
 from carparam.stage import (
     RunSettings,
     Stage,

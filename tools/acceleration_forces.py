@@ -4,7 +4,7 @@
     PYTHONPATH=$PWD/src:$PWD .venv/bin/python tools/acceleration_forces.py \
         --car data/cars/f3-ref --workbook out/f3-ref --kmh 210 230 240 245 248
 
-The reference run is the standing-start case of :mod:`carparam.manoeuvres` on the car's
+The reference run is the standing-start case of :mod:`carparam.stages.reference_manoeuvres` on the car's
 vehicle-dynamics FMU (fmpy, every 0.01 s); at the first top-gear sample at or above each speed the
 model (the stage's options: the manoeuvres' traction-control slip cap) is solved at its limit
 acceleration at that speed. Prints a Markdown table [N, mm, rad/s] and the net-force surplus of the
@@ -43,8 +43,8 @@ def reference_run(car_dir: str) -> np.ndarray:
     """The standing start on the car's vehicle-dynamics FMU, signals of ``_OUT`` every 0.01 s."""
     from fmpy import simulate_fmu
 
-    from carparam.car import load_car
-    from carparam.manoeuvres import acceleration_case, manoeuvre_inputs
+    from carparam.io.car import load_car
+    from carparam.stages.reference_manoeuvres import acceleration_case, manoeuvre_inputs
 
     mi = manoeuvre_inputs(load_car(car_dir))
     case = acceleration_case(mi.mapping, mi.options)

@@ -37,8 +37,8 @@ REPO = Path(__file__).resolve().parents[1]
 BASE = REPO / "data" / "cars" / "f3-ref"
 sys.path.insert(0, str(REPO / "src"))
 
-from carparam.consistency import TARGETS  # noqa: E402
-from carparam.lap_consistency import LAP_TIME_TARGET  # noqa: E402
+from carparam.comparison.lap import LAP_TIME_TARGET  # noqa: E402
+from carparam.comparison.manoeuvres import TARGETS  # noqa: E402
 
 
 def _sub(text: str, pattern: str, repl, what: str) -> str:

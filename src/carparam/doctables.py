@@ -12,7 +12,7 @@ import re
 import sys
 from pathlib import Path
 
-from carparam.atomic import atomic_write_text
+from carparam.io.atomic import atomic_write_text
 from carparam.signals import EXPERIMENT_SIGNALS
 from carparam.units import UNITS, factor
 

@@ -1,6 +1,6 @@
 """Typed car inputs: every file a car is made of, read once per run.
 
-:class:`CarInputs` is built once from a car folder (on top of :func:`carparam.car.load_car`) and
+:class:`CarInputs` is built once from a car folder (on top of :func:`carparam.io.car.load_car`) and
 handed to every stage. It holds a :class:`FileRecord` (path + content sha256) per file, one
 :class:`ExperimentInputs` per ``[experiments.<name>]`` of ``car.toml``, the parsed vehicle
 parameters and each stage's raw ``[options.<stage>]`` table. :meth:`CarInputs.hashes` gives the
@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from carparam.car import load_car, sha256_file
 from carparam.errors import CarparamError, InputFileError, StageError
+from carparam.io.car import load_car, sha256_file
 
 if TYPE_CHECKING:  # the vehicle reader is imported where the XML is read
-    from carparam.vehicle import VehicleParameters
+    from carparam.io.vehicle import VehicleParameters
 
 __all__ = [
     "FileRecord",
@@ -115,7 +115,7 @@ class CarInputs:
         One per ``[experiments.<name>]``.
     options : dict
         Stage name -> raw ``[options.<stage>]`` table (validated by each stage's ``Options``).
-    vehicle : carparam.vehicle.VehicleParameters
+    vehicle : carparam.io.vehicle.VehicleParameters
         The parsed vehicle (XML through its mapping, with the car's ``[vehicle_overrides]``).
     vehicle_overrides : dict
         Canonical parameter -> SI value, from ``car.toml``.
@@ -160,7 +160,7 @@ class CarInputs:
         Raises
         ------
         InputFileError
-            From :func:`carparam.car.load_car`, the vehicle reader, or a file that does not exist.
+            From :func:`carparam.io.car.load_car`, the vehicle reader, or a file that does not exist.
         """
         car = load_car(folder)
         vehicle = car.read_vehicle()

@@ -4,30 +4,21 @@
 stages first); ``FLOW_STAGES`` are stages that flows of their own run (``python -m
 flows.aero_sensitivity``). Everything else about a stage is declared on the stage
 (:class:`carparam.stage.Stage`) and derived from here: the experiments and options tables car.toml
-may hold (:func:`experiment_specs`, :func:`option_tables`, read by :func:`carparam.car.load_car`),
+may hold (:func:`experiment_specs`, :func:`option_tables`, read by :func:`carparam.io.car.load_car`),
 ``carparam check``, the stage table of ``docs/architecture.md`` (:mod:`carparam.doctables`) and the
 tests' lists. Importing it imports the stage modules only (no Prefect, no torch: about 0.5 s).
 """
 
 from __future__ import annotations
 
-from carparam import (
-    acceleration,
-    aero_balance,
-    braking,
-    consistency_stage,
-    engine,
-    manoeuvres,
-    reference_lap,
-    static,
-    traction,
-)
-from carparam.aero import stage as aero
-from carparam.car import ExperimentSpec
 from carparam.errors import InputFileError, StageError
+from carparam.io.car import ExperimentSpec
+from carparam.powertrain import traction
 from carparam.stage import Stage, order_stages, result_source_problems
-from carparam.suspension import stage as suspension_stage
-from carparam.tyre import stage as tyre
+from carparam.stages import acceleration, aero, aero_balance, braking, engine, reference_lap, static, tyre
+from carparam.stages import consistency as consistency_stage
+from carparam.stages import reference_manoeuvres as manoeuvres
+from carparam.stages import suspension as suspension_stage
 
 __all__ = ["STAGES", "FLOW_STAGES", "all_stages", "by_name", "experiment_specs", "option_tables", "plan_stages"]
 

@@ -4,7 +4,7 @@ One table per experiment of ``car.toml`` (``[experiments.<name>]``). The names a
 the experiment mapping's ``[signals]`` (and, for the suspension sweeps, ``[inputs]``) sections;
 the unit is the SI unit the stage works in (a mapping may give any unit of the same dimension,
 converted when read). ``docs/fmu-mapping.md`` lists these tables (a test checks that it does), and
-``carparam new-car`` (:mod:`carparam.scaffold`) uses them to suggest FMU variables.
+``carparam new-car`` (:mod:`carparam.carfolder.scaffold`) uses them to suggest FMU variables.
 """
 
 from __future__ import annotations
@@ -249,7 +249,7 @@ def _vd(name, unit, text, required=True, causality="output", section="signals"):
 
 
 #: the full-vehicle FMU of the reference manoeuvres (``[experiments.vehicle_dynamics]``,
-#: :mod:`carparam.manoeuvres`): what every manoeuvre records and the inputs it sets
+#: :mod:`carparam.stages.reference_manoeuvres`): what every manoeuvre records and the inputs it sets
 VEHICLE_DYNAMICS: tuple[Signal, ...] = (
     *[
         _vd(

@@ -36,7 +36,7 @@ reads, and the canonical XML of the ``[groups]`` elements it declares in :attr:`
 So an edit of ``front.brake_pad_friction`` reruns ``braking`` (and what reads its result), an
 edit of a field no stage reads reruns nothing, and a value-identical edit (whitespace, a comment,
 ``0.50`` for ``0.5``, ``500 mm`` for ``0.5 m``) reruns nothing. The stage runs on a
-:class:`~carparam.vehicle.VehicleView` holding only those values: reading any other one is a
+:class:`~carparam.io.vehicle.VehicleView` holding only those values: reading any other one is a
 :class:`~carparam.errors.StageError` naming it, never a result published under a key that does not
 cover what it was computed from.
 
@@ -80,9 +80,9 @@ from typing import ClassVar, Generic, Self, TypeVar, cast
 from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 from pydantic_core import ErrorDetails, PydanticCustomError
 
-from carparam.car import ExperimentSpec
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
+from carparam.io.car import ExperimentSpec
 from carparam.results import StageResult
 
 __all__ = [
@@ -408,7 +408,7 @@ class Stage(Generic[OptionsT]):
     #: the names of the parameters its result publishes, where fixed (empty: known once it ran)
     publishes: ClassVar[tuple] = ()
     #: whether its experiment mappings may take start values from stage results (``static:total_mass``):
-    #: the stages that run their FMU through :func:`carparam.fmu_experiment.run_fmu_experiment`
+    #: the stages that run their FMU through :func:`carparam.fmu.experiment.run_fmu_experiment`
     reads_stage_results: ClassVar[bool] = False
     #: canonical vehicle parameters the stage's own code reads (keyed by value; see :func:`vehicle_reads`)
     vehicle_values: ClassVar[tuple] = ()
@@ -425,7 +425,7 @@ class Stage(Generic[OptionsT]):
     #: bad options tables it refuses (``tests/tasks/test_stage_registry.py``); None: no options
     option_examples: ClassVar[OptionExamples | None] = None
     #: its workbook sheet is one column per published entry (``name [unit]``, a scalar in the first
-    #: row: :func:`carparam.workbook.column_sheet`) instead of parameter rows, for a curve a spreadsheet
+    #: row: :func:`carparam.io.workbook.column_sheet`) instead of parameter rows, for a curve a spreadsheet
     #: model reads as it is (the traction curve)
     workbook_columns: ClassVar[bool] = False
 
@@ -453,7 +453,7 @@ class Stage(Generic[OptionsT]):
 
         Reads the mapping of every experiment of :attr:`experiments` that the car runs through an
         FMU (``car.experiments[name]``: :class:`~carparam.inputs.ExperimentInputs`, or the raw
-        car.toml table of :func:`carparam.car.load_car`). One entry per source (an FMU range is one).
+        car.toml table of :func:`carparam.io.car.load_car`). One entry per source (an FMU range is one).
 
         Raises
         ------
@@ -569,7 +569,7 @@ def _fmu_mapping_path(entry) -> Path | None:
     """The mapping of an experiment run through an FMU (None: no such experiment, or the CSV route)."""
     if entry is None:
         return None
-    if isinstance(entry, dict):  # the raw car.toml table (carparam.car.load_car)
+    if isinstance(entry, dict):  # the raw car.toml table (carparam.io.car.load_car)
         return Path(entry["mapping"]) if entry.get("fmu") is not None and entry.get("mapping") is not None else None
     if getattr(entry, "fmu", None) is None or getattr(entry, "mapping", None) is None:
         return None
@@ -592,7 +592,7 @@ def result_values(sources, upstream: dict) -> dict:
     dict
         ``"stage:key[index]"`` -> ``{"value", "unit"}`` as published (the element of a list where an
         index is given and inside the list; otherwise the whole value). A key the result lacks maps
-        to None (the stage then fails with the message of :func:`carparam.sources.published_value`).
+        to None (the stage then fails with the message of :func:`carparam.io.sources.published_value`).
     """
     out: dict = {}
     for src in sources:
@@ -619,7 +619,7 @@ def result_source_problems(stages, car) -> list[str]:
     A source naming a stage that does not exist (with the closest names), a key that a stage with
     a fixed :attr:`Stage.publishes` does not publish, and a cycle (a stage's experiment reading its
     own result or that of a stage downstream of it), with the cycle's path. Keys of a stage
-    without a fixed list are checked when the value is read (:func:`carparam.sources.published_value`).
+    without a fixed list are checked when the value is read (:func:`carparam.io.sources.published_value`).
 
     Parameters
     ----------
@@ -633,7 +633,7 @@ def result_source_problems(stages, car) -> list[str]:
     list of str
         One full message per problem (mapping file, line, entry, what was expected).
     """
-    from carparam.car import closest
+    from carparam.io.car import closest
 
     by_name = {s.name: s for s in stages}
     problems: list[str] = []
@@ -736,7 +736,7 @@ CONTRACT_MODULES = ("carparam.stage", "carparam.inputs")
 #: modules never part of a key: the list of stages (which stages exist changes no stage's result)
 UNKEYED_MODULES = ("carparam.registry",)
 #: the reader whose output a stage that reads the vehicle XML gets (keyed by value, code by closure)
-VEHICLE_READER = "carparam.vehicle"
+VEHICLE_READER = "carparam.io.vehicle"
 
 
 def _module_file(module: str, root: Path) -> Path | None:
@@ -821,7 +821,7 @@ def module_closure(module: str, *, root: str | Path | None = None) -> list[Path]
     Parameters
     ----------
     module : str
-        Dotted name, e.g. ``"carparam.static"``.
+        Dotted name, e.g. ``"carparam.stages.static"``.
     root : path, optional
         The ``carparam`` package folder (default: this installation's).
     """
@@ -874,7 +874,7 @@ def stage_closure(stage: Stage, *, root: str | Path | None = None) -> list[Path]
     Its module, what the module imports at module level, what the definitions its class uses
     (methods, helpers, options models, transitively) import inside their bodies, each with its
     :func:`module_closure`; and :data:`VEHICLE_READER`'s closure where the stage reads the vehicle
-    XML. Of a module holding several stages (``carparam/aero/stage.py``), each stage's key thus
+    XML. Of a module holding several stages (``carparam/stages/aero.py``), each stage's key thus
     covers its own imports only: the training's code is not in the validation's key.
     """
     root = _SRC if root is None else Path(root)
@@ -912,7 +912,7 @@ def closure_hash(module: str, *, root: str | Path | None = None) -> str:
 
 def _mapping_vehicle_sources(path: Path) -> set[str]:
     """Canonical parameters named by ``vehicle:`` sources in an experiment mapping's ``[parameters]``."""
-    from carparam.tomlfile import read_toml
+    from carparam.io.tomlfile import read_toml
 
     if "parameters" not in read_toml(path):  # CSV column mappings, mappings without start values
         return set()
@@ -955,7 +955,7 @@ def vehicle_key_values(stage: Stage, car: CarInputs) -> dict:
         ``{"parameters": {name: SI value (None: absent)}, "groups": {name: canonical XML (None:
         absent)}}``; empty when the stage reads nothing of the vehicle.
     """
-    from carparam.vehicle import group_text
+    from carparam.io.vehicle import group_text
 
     names, groups = vehicle_reads(stage, car)
     if not (names or groups):

@@ -241,7 +241,7 @@ def fmu_build_inputs(
         keep the FMU's defaults (scaling factors 1).
     upshift_engine_speed_rpm : float or sequence, optional
         Upshift engine speed: one value for all gears, or one per upshift (e.g. the ideal shift
-        speeds of :func:`carparam.engine.wheel_torque_envelope`) [rpm].
+        speeds of :func:`carparam.stages.engine.wheel_torque_envelope`) [rpm].
     hybrid_enabled : bool
         Enable the driven-axle electric motor.
     **vehicle

@@ -320,9 +320,9 @@ def aero_map_hook(car, vehicle, tyres) -> tuple[dict, dict]:
 
     Parameters
     ----------
-    car : carparam.car.CarConfig
+    car : carparam.io.car.CarConfig
         The car (its ``vehicle_xml`` names the file in messages).
-    vehicle : carparam.vehicle.VehicleParameters
+    vehicle : carparam.io.vehicle.VehicleParameters
         The car's vehicle parameters.
     tyres : dict
         Unused (the hook signature of ``refcar.build``).

@@ -6,7 +6,7 @@
 
 Each FMU is built from ``src/refcar/fmus/<model>/`` with start values taken from the car's vehicle
 XML and .tir files through the experiment's mapping file, into the path that ``car.toml`` names.
-Beside each FMU goes its build record (``<fmu>.build.json``, :mod:`carparam.stale`): the sha256 of
+Beside each FMU goes its build record (``<fmu>.build.json``, :mod:`carparam.runs.stale`): the sha256 of
 every car file and ``src/refcar`` source it was built from, written even when the build is skipped,
 so that ``carparam check`` and the flow can say which FMU is stale.
 
@@ -28,11 +28,11 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from carparam.car import load_car
 from carparam.errors import CarparamError
 from carparam.fmu.mapping import read_experiment_mapping
-from carparam.sources import make_resolver
-from carparam.stale import write_build_record
+from carparam.io.car import load_car
+from carparam.io.sources import make_resolver
+from carparam.runs.stale import write_build_record
 from carparam.tyre import read_tir
 from refcar.fmubuild import BuildError, build_fmu, kind_path
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from carparam.engine import full_throttle_curve, wheel_torque_envelope
+from carparam.stages.engine import full_throttle_curve, wheel_torque_envelope
 from carparam.tyre import effective_rolling_radius_m
 from refcar import acceleration as acc
 from refcar.kinematics import read_kinematics_xml
@@ -106,7 +106,7 @@ def body_pitch_parameters(vehicle, tyres, axles) -> dict:
 
     Parameters
     ----------
-    vehicle : carparam.vehicle.VehicleParameters
+    vehicle : carparam.io.vehicle.VehicleParameters
         The car's vehicle parameters (SI).
     tyres : dict
         ``front``/``rear`` -> :class:`carparam.tyre.TyreProperties`.
@@ -154,7 +154,7 @@ def axle_heave_rates(kinematics, vehicle, axle: str, load_n: float, *, step_m: f
     ----------
     kinematics : refcar.kinematics.AxleKinematics
         The axle's linkage (``vehicle.xml`` ``<kinematics>``).
-    vehicle : carparam.vehicle.VehicleParameters
+    vehicle : carparam.io.vehicle.VehicleParameters
         Spring and damper rates of ``axle`` (SI).
     axle : str
         ``front`` or ``rear``.

@@ -17,7 +17,7 @@ simplified double-track model is checked against. At build time this module
 
 What the XML does not describe stays at the model's documented defaults (clutch capacity, launch
 control, controller gains); the run options of a manoeuvre are FMU start values set by
-``carparam.manoeuvres``.
+``carparam.stages.reference_manoeuvres``.
 """
 
 from __future__ import annotations
@@ -293,7 +293,7 @@ def vehicle_build_inputs(
 
     Parameters
     ----------
-    vehicle : carparam.vehicle.VehicleParameters
+    vehicle : carparam.io.vehicle.VehicleParameters
         The car's vehicle parameters (SI).
     tyres : dict
         ``front``/``rear`` -> :class:`carparam.tyre.TyreProperties`.
@@ -308,7 +308,7 @@ def vehicle_build_inputs(
     -------
     start_values, generated_sources : dict
     """
-    from carparam.engine import full_throttle_curve, wheel_torque_envelope
+    from carparam.stages.engine import full_throttle_curve, wheel_torque_envelope
     from refcar.acceleration import common_sources, engine_map_header
     from refcar.aeromap import fmu_build_inputs as aero_inputs
 

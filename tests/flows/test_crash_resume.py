@@ -102,6 +102,6 @@ def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, car_copy, tmp_path
     resumed_doc = json.loads((out / "f3-ref" / "parameters.json").read_text())
     clean_doc = json.loads(Path(clean["json"]).read_text())
     assert resumed_doc["stages"] == clean_doc["stages"]
-    from carparam.workbook import read_workbook
+    from carparam.io.workbook import read_workbook
 
     assert read_workbook(out / "f3-ref" / "parameters.xlsx") == read_workbook(clean["xlsx"])

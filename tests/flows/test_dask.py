@@ -97,8 +97,8 @@ def dask_cluster(tmp_path_factory):
 def test_suspension_sweep_on_dask_equals_local(dask_cluster, reference_car_built):
     import pandas as pd
 
-    from carparam.car import load_car
     from carparam.fmu import read_experiment_mapping
+    from carparam.io.car import load_car
     from carparam.suspension import SweepSpec, run_sweep, sweep_cases
 
     car = load_car(reference_car_built)
@@ -116,8 +116,8 @@ def test_aero_training_data_on_dask_equals_local(dask_cluster, reference_car_bui
     import pandas as pd
 
     from carparam.aero import TrainingDataOptions, generate_training_data, read_aero_map
-    from carparam.car import load_car
     from carparam.fmu import read_experiment_mapping
+    from carparam.io.car import load_car
 
     car = load_car(reference_car_built)
     exp = car.experiment("aero_map")

@@ -194,7 +194,7 @@ def test_cli_run_writes_the_workbook(served, car_copy):
 
     art = _api(lambda c: c.read_latest_artifacts())
     data = next(a.data for a in art if a.key == "f3-ref-outputs-report")
-    # this run's report: in its committed run folder (runs/<id>/, carparam.commit), which the stable
+    # this run's report: in its committed run folder (runs/<id>/, carparam.runs.commit), which the stable
     # name out/f3-ref/report.html points at while it is the latest
     m = re.search(rf"http://127\.0\.0\.1:{_SERVED['files_port']}/f3-ref/runs/([^/)]+)/report\.html", data)
     assert m, data

@@ -1,4 +1,4 @@
-"""Links that open anywhere: carparam.links and the output file server (deployments.files)."""
+"""Links that open anywhere: carparam.runs.links and the output file server (deployments.files)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from html.parser import HTMLParser
 
 import pytest
 
-from carparam.links import ENV_BASE_URL, ENV_ROOT, link_url
+from carparam.runs.links import ENV_BASE_URL, ENV_ROOT, link_url
 from deployments.files import FileServer
 
 
@@ -80,9 +80,9 @@ def test_every_link_of_every_retained_runs_report_resolves_on_the_file_server(tm
     and every link of each retained run's report, read as the run's own copy and as the stable name."""
     import re
 
-    from carparam.artefacts import ArtefactStore
-    from carparam.commit import publish_run
-    from carparam.rundiff import read_previous_run
+    from carparam.runs.artefacts import ArtefactStore
+    from carparam.runs.commit import publish_run
+    from carparam.runs.diff import read_previous_run
 
     root = tmp_path / "out"
     out = root / "c"

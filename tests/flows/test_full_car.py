@@ -101,8 +101,8 @@ def test_cold_run_writes_workbook_and_json(first_run):
     from carparam.aero import AeroNetwork
 
     assert AeroNetwork.load(out / "f3-ref" / "aero_nn.json").evaluate([0.03, 0.05, 0.0, 0.0, 0.0]).shape[-1] == 6
-    # one committed set (carparam.commit): each stable name links through `current` into the run folder
-    from carparam.commit import OUTPUT_NAMES, current_run
+    # one committed set (carparam.runs.commit): each stable name links through `current` into the run folder
+    from carparam.runs.commit import OUTPUT_NAMES, current_run
 
     run_folder = current_run(out / "f3-ref")
     assert run_folder is not None and run_folder.parent.name == "runs"
@@ -144,7 +144,7 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     states = _task_states(_run(car, out))
     # keys hold the vehicle values a stage reads, not the XML's sha256: only braking reads the pad
     # friction, and the consistency check reads braking's result; the vehicle-dynamics FMU bakes the
-    # pad friction in, so the flow rebuilds it (stale, carparam.stale) and the reference manoeuvres
+    # pad friction in, so the flow rebuilds it (stale, carparam.runs.stale) and the reference manoeuvres
     # rerun on the edited car, and so the full vehicle's driven lap (its target lap brakes with the
     # braking stage's torques)
     assert {s: states[s] for s in STAGES} == {
@@ -209,7 +209,7 @@ def test_editing_stage_source_reruns_stage_and_dependants(first_run, repo_root, 
     # checkout: tests in other pytest-xdist workers key the same sources meanwhile
     copy = tmp_path / "src" / "carparam"
     shutil.copytree(repo_root / "src" / "carparam", copy, ignore=shutil.ignore_patterns("__pycache__"))
-    src = copy / "static.py"
+    src = copy / "stages/static.py"
     src.write_bytes(src.read_bytes() + b"\n# edited by test_editing_stage_source_reruns_stage_and_dependants\n")
     monkeypatch.setattr(carparam.stage, "_SRC", copy)
     states = _task_states(_run(car, out))

@@ -163,7 +163,7 @@ def _differs(a, b) -> bool:
 
 
 def test_own_car_from_new_car_to_a_run(prefect_server, reference_car_built, reference_run, tmp_path):
-    from carparam.check import check_car
+    from carparam.carfolder.check import check_car
     from flows.full_car import STAGES, plan_stages
     from refcar.build import build_car_fmus, read_renames
 

@@ -1,4 +1,4 @@
-"""Acceleration experiment: post-processing (carparam.acceleration) and the reference-car FMU."""
+"""Acceleration experiment: post-processing (carparam.stages.acceleration) and the reference-car FMU."""
 
 import shutil
 
@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from carparam.acceleration import (
+from carparam.errors import InputFileError, StageError
+from carparam.stages.acceleration import (
     DEFAULTS,
     AccelerationLog,
     acceleration_log_from_signals,
@@ -18,7 +19,6 @@ from carparam.acceleration import (
     extract_wheel_torque_curve,
     plot_experiment_curve,
 )
-from carparam.errors import InputFileError, StageError
 
 
 def true_torque(w):
@@ -113,7 +113,7 @@ needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not foun
 
 @pytest.fixture(scope="module")
 def reference_envelope():
-    from carparam.engine import full_throttle_curve, wheel_torque_envelope
+    from carparam.stages.engine import full_throttle_curve, wheel_torque_envelope
     from refcar.acceleration import REFERENCE, reference_engine_map
 
     curve = full_throttle_curve(*reference_engine_map())

@@ -1,4 +1,4 @@
-"""Standing start: the launch end of the acceleration experiment (carparam.acceleration), the model's
+"""Standing start: the launch end of the acceleration experiment (carparam.stages.acceleration), the model's
 standing start from it (carparam.model) and the reference FMU's launch control."""
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import pytest
 from numpy.testing import assert_allclose
 from synthetic_car import R_ROLL, synthetic_doc, synthetic_network, synthetic_parameters
 
-from carparam.acceleration import AccelerationOptions, find_launch_end, plot_standing_start
 from carparam.errors import InputFileError, StageError
 from carparam.model import DoubleTrackModel, LaunchPhase, ModelOptions, parse_model_parameters, solve_acceleration
+from carparam.stages.acceleration import AccelerationOptions, find_launch_end, plot_standing_start
 
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C compiler")
 
@@ -198,7 +198,7 @@ def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
     """One upshift at t = 1.0 s: the clutch opens 1.0 -> 1.1 s (no torque), closes, and the wheel
     torque is 50 % of the full curve for 0.2 s (the traction control's recovery), then full. The
     request is the last closed sample (1.0 s, v = 10 m/s); the loss 0.1 + 0.5 x 0.2 = 0.2 s."""
-    from carparam.acceleration import standing_start_shifts
+    from carparam.stages.acceleration import standing_start_shifts
 
     t = np.arange(0.0, 2.0 + DT / 2, DT)
     w = 50.0 + 10.0 * t
@@ -216,7 +216,7 @@ def test_an_upshift_requested_while_the_last_re_engages_starts_at_its_own_reques
     0.99 at 1.10 s and opens again from there (gear change 1.12 s, never closed in between), closed
     from 1.2 s on. The first request is the last closed sample (1.0 s, 10 m/s), the second the
     clutch's largest engagement between the two gear changes (1.10 s, 11 m/s): speeds increasing."""
-    from carparam.acceleration import standing_start_shifts
+    from carparam.stages.acceleration import standing_start_shifts
 
     t = np.arange(0.0, 2.0 + DT / 2, DT)
     clutch = np.ones_like(t)
@@ -259,7 +259,7 @@ def test_standing_start_slip_bins_by_speed_and_leaves_out_the_upshifts():
     """v = 10 t; the slip is 0.08 until the launch clutch locks (1.0 s), 0.06 after it, and 0.5 while an
     upshift's clutch is open (2.0-2.1 s): from the launch end (0.5 s) the bins of 0.5 m/s hold 0.08
     below 10 m/s and 0.06 above it, the upshift left out; the launch's own slipping clutch counts."""
-    from carparam.acceleration import standing_start_slip
+    from carparam.stages.acceleration import standing_start_slip
 
     t = np.arange(0.0, 3.0 + DT / 2, DT)
     v = 10.0 * t
@@ -279,7 +279,7 @@ def test_standing_start_slip_is_the_target_where_the_engine_limits():
     (99.5 %) at slip 0.03, what the engine's torque needs: those bins hold the slip target 0.08 (the
     most the controller allows), the others the measured 0.06; without the torque fraction every bin
     is the measured slip."""
-    from carparam.acceleration import standing_start_slip
+    from carparam.stages.acceleration import standing_start_slip
 
     t = np.arange(0.0, 3.0 + DT / 2, DT)
     v = 10.0 * t

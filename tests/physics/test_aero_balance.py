@@ -9,11 +9,11 @@ import pytest
 
 from carparam.aero.defaults import INPUT_NAMES, OUTPUT_NAMES
 from carparam.aero.maps import AeroMap
-from carparam.aero_balance import STAGE, downforce_share_front
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
 from carparam.results import ParameterValue, StageResult
 from carparam.stage import StageInputs, UpstreamResult, stage_car
+from carparam.stages.aero_balance import STAGE, downforce_share_front
 from tests.tasks.cars import REFERENCE
 
 AXES = {

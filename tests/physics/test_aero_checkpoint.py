@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -26,7 +27,7 @@ pytestmark = pytest.mark.slow  # three child processes that import torch
 REPO = Path(__file__).resolve().parents[2]
 #: small and quick, with checkpoints in both phases: 12 Adam epochs (a checkpoint every 3: 4), then
 #: L-BFGS checks every 5 iterations (one checkpoint each)
-OPTIONS = dict(
+OPTIONS: dict[str, Any] = dict(
     hidden_layers=(12, 12),
     output_names=("a", "b"),
     max_iterations=12,

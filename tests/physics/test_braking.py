@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from carparam.braking import BrakeAxle, compute_braking_parameters
-from carparam.car import load_car
 from carparam.errors import InputFileError
+from carparam.io.car import load_car
+from carparam.io.vehicle import read_vehicle
+from carparam.stages.braking import BrakeAxle, compute_braking_parameters
 from carparam.units import to_si
-from carparam.vehicle import read_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"

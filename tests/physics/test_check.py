@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from carparam.check import check_car
+from carparam.carfolder.check import check_car
 from carparam.errors import InputFileError
 
 

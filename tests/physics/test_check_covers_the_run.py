@@ -2,7 +2,7 @@
 
 Every bad-input case of the flow tests (``tests/flows/test_bad_input.py``,
 ``tests/flows/test_strict_flow.py``) is applied to a copy of the reference car and given to
-:func:`carparam.check.check_car` only; the message the flow test expects from the run must be
+:func:`carparam.carfolder.check.check_car` only; the message the flow test expects from the run must be
 among the check's problems. The cases that only a simulation or a fit can reveal are listed in
 :data:`NEEDS_A_RUN` with the reason. Further cases: problems the run met that the check used to
 pass (an empty ``[signals]``, two signals reading one FMU variable, a signal unit of another
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from carparam.check import check_car
+from carparam.carfolder.check import check_car
 from tests.flows import test_bad_input, test_strict_flow
 
 #: flow cases whose failure needs the FMU simulated or the fit run (not an input problem)

@@ -1,4 +1,4 @@
-"""The Dask address check (carparam.cluster) and its use before the first stage of the flow."""
+"""The Dask address check (carparam.runs.cluster) and its use before the first stage of the flow."""
 
 from __future__ import annotations
 
@@ -10,14 +10,14 @@ import time
 
 import pytest
 
-from carparam.cluster import (
+from carparam.errors import CarparamError
+from carparam.runs.cluster import (
     DaskAddress,
     DaskAddressError,
     DaskSchedulerUnreachable,
     check_dask_scheduler,
     parse_dask_address,
 )
-from carparam.errors import CarparamError
 
 
 def _free_port() -> int:

@@ -1,4 +1,4 @@
-"""carparam.commit: a run's outputs visible together or not at all, even when the writer is SIGKILLed."""
+"""carparam.runs.commit: a run's outputs visible together or not at all, even when the writer is SIGKILLed."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ from pathlib import Path
 
 import pytest
 
-from carparam.commit import OUTPUT_NAMES, OutputCommit, clean_stale, commit_outputs, current_run, read_output_set
+from carparam.runs.commit import OUTPUT_NAMES, OutputCommit, clean_stale, commit_outputs, current_run, read_output_set
 
 REPO = Path(__file__).resolve().parents[2]
 
 _WRITER = textwrap.dedent("""
     import os, signal, sys
-    import carparam.commit as c
+    import carparam.runs.commit as c
 
     out, tag, kill_at = sys.argv[1], sys.argv[2], sys.argv[3]
     seen = []
@@ -158,12 +158,12 @@ def test_unknown_names_and_stale_partials(tmp_path):
     assert not any(p.name.endswith(".partial") for p in out.rglob("*"))
 
 
-# -- the flow's publisher (carparam.commit.publish_run): real workbook, JSON, network and report --
+# -- the flow's publisher (carparam.runs.commit.publish_run): real workbook, JSON, network and report --
 
 _PUBLISHER = textwrap.dedent("""
     import os, shutil, signal, sys
     from pathlib import Path
-    import carparam.commit as c
+    import carparam.runs.commit as c
     from tests.physics.synthetic_car import synthetic_doc, synthetic_network
 
     out, tag, kill_at, expected = Path(sys.argv[1]), sys.argv[2], sys.argv[3], Path(sys.argv[4])
@@ -211,12 +211,12 @@ def test_publisher_killed_at_each_step_shows_the_complete_old_or_new_set(tmp_pat
     """SIGKILL of the real publisher at every step: the stable names show the previous set or the new
     one, each complete and byte-identical to what its writer produced; the next run removes the
     ``.partial`` leftovers."""
-    from carparam.report import write_report
-    from carparam.workbook import write_outputs
+    from carparam.io.workbook import write_outputs
+    from carparam.runs.report import write_report
     from tests.physics.synthetic_car import synthetic_doc, synthetic_network
 
     out = tmp_path / "out" / "synth"
-    if layout == "legacy":  # what the publisher before carparam.commit left: regular files, one by one
+    if layout == "legacy":  # what the publisher before carparam.runs.commit left: regular files, one by one
         doc = synthetic_doc()
         write_outputs(out, car="synth", inputs={}, code_version="old", stages=doc["stages"])
         synthetic_network().save(out / "aero_nn.json")
@@ -258,8 +258,8 @@ def test_publisher_killed_at_each_step_shows_the_complete_old_or_new_set(tmp_pat
     assert all((out / n).is_symlink() for n in OUTPUT_NAMES)
     # readers of the stable names: carparam diff, the model loader (laptime flow), gc
     from carparam.model.parameters import read_model_parameters
-    from carparam.retention import plan_gc
-    from carparam.rundiff import load_run
+    from carparam.runs.diff import load_run
+    from carparam.runs.retention import plan_gc
 
     assert load_run(out)["inputs"] == {"vehicle_xml": "99" * 64}
     assert read_model_parameters(out).mass_kg == pytest.approx(600.0)
@@ -268,7 +268,7 @@ def test_publisher_killed_at_each_step_shows_the_complete_old_or_new_set(tmp_pat
 
 def test_carparam_report_rewrites_through_the_link(tmp_path):
     """``carparam report`` on the committed layout rewrites the current run's report; the link stays."""
-    from carparam.report import write_report
+    from carparam.runs.report import write_report
     from tests.physics.synthetic_car import synthetic_doc
 
     out = tmp_path / "synth"

@@ -9,8 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 from synthetic_car import synthetic_parameters
 
-from carparam.consistency import REFERENCE_KEYS, compare_with_reference, plot_consistency
-from carparam.consistency_stage import ConsistencyOptions
+from carparam.comparison.manoeuvres import REFERENCE_KEYS, compare_with_reference, plot_consistency
 from carparam.errors import InputFileError, StageError
 from carparam.model import (
     DoubleTrackModel,
@@ -20,6 +19,7 @@ from carparam.model import (
     solve_max_lateral,
     top_speed,
 )
+from carparam.stages.consistency import ConsistencyOptions
 
 SPEEDS = np.arange(60, 261, 20) / 3.6
 

@@ -10,10 +10,10 @@ from numpy.testing import assert_allclose
 from synthetic_car import synthetic_doc, synthetic_network, synthetic_parameters
 from test_consistency import own_reference
 
-from carparam.consistency_stage import REFERENCE_STAGE, STAGE, model_from_upstream
 from carparam.inputs import CarInputs
 from carparam.results import ParameterValue, StageResult
 from carparam.stage import StageInputs, UpstreamResult
+from carparam.stages.consistency import REFERENCE_STAGE, STAGE, model_from_upstream
 
 REPO = Path(__file__).resolve().parents[2]
 PUBLISHED = {"aero_validation": "aero"}
@@ -77,7 +77,7 @@ def test_the_options_table_loads_from_car_toml(tmp_path):
     """``[options.consistency]`` as docs/consistency.md documents it: accepted, and its values reach the stage."""
     import shutil
 
-    from carparam.car import load_car
+    from carparam.io.car import load_car
 
     car_dir = tmp_path / "car"
     shutil.copytree(REPO / "data" / "cars" / "f3-ref", car_dir, ignore=shutil.ignore_patterns("fmus"))
@@ -92,7 +92,7 @@ def test_every_option_table_the_docs_name_loads():
     """Each ``[options.<name>]`` of docs/ and the README is a table some stage or flow reads."""
     import re
 
-    from carparam.car import known_option_tables
+    from carparam.io.car import known_option_tables
 
     tables = known_option_tables()
 

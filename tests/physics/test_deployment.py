@@ -11,6 +11,7 @@ import pytest
 from synthetic_car import synthetic_parameters
 
 from carparam.errors import StageError, VehicleParameterError
+from carparam.io.vehicle import read_vehicle
 from carparam.laptime.deployment import (
     budgeted_lap,
     deploy_lap,
@@ -24,7 +25,6 @@ from carparam.laptime.track import parse_track
 from carparam.model import DoubleTrackModel, ModelOptions, build_envelope
 from carparam.model.parameters import HybridMotor
 from carparam.model.solvers import GGVEnvelope
-from carparam.vehicle import read_vehicle
 
 GRID = {"n_speeds": 20, "n_directions": 36}
 MOTOR = HybridMotor(max_torque_nm=400.0, max_power_w=60e3, energy_max_j=1.0e6, speed_min_m_s=0.0, speed_max_m_s=100.0)
@@ -273,7 +273,7 @@ def test_a_partial_motor_in_the_workbook_is_one_error(tmp_path):
 
 
 def test_the_engine_stage_publishes_the_hybrids_motor_and_budget():
-    from carparam.engine import motor_parameters
+    from carparam.stages.engine import motor_parameters
 
     hybrid = read_vehicle(
         F3 / "vehicle.xml",
@@ -318,7 +318,7 @@ def test_part_load_throttle_carries_the_engines_closed_throttle_drag(cars):
 
 def test_the_engine_stage_publishes_the_closed_throttle_drag_of_the_map():
     # the reference map's throttle-0 column through the envelope's gear: eta N_g T_e(w N_g, 0)
-    from carparam.engine import closed_throttle_wheel_torque, envelope_from_vehicle
+    from carparam.stages.engine import closed_throttle_wheel_torque, envelope_from_vehicle
 
     v = read_vehicle(F3 / "vehicle.xml", F3 / "mappings" / "vehicle.toml")
     env = envelope_from_vehicle(v)

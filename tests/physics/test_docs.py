@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from carparam.vehicle import PARAMETERS
+from carparam.io.vehicle import PARAMETERS
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -50,10 +50,10 @@ def test_architecture_stage_table_is_the_generated_one():
 
 def test_signal_tables_name_what_the_stages_read():
     """carparam.signals agrees with each stage's own list of the signals it reads."""
-    from carparam.acceleration import _REQUIRED
     from carparam.aero import INPUT_NAMES, OUTPUT_NAMES
     from carparam.signals import signal_names
-    from carparam.static import STATIC_SIGNALS
+    from carparam.stages.acceleration import _REQUIRED
+    from carparam.stages.static import STATIC_SIGNALS
     from carparam.suspension import SEMANTIC_COLUMNS, SWEEP_INPUTS
 
     assert signal_names("static") == STATIC_SIGNALS
@@ -65,7 +65,7 @@ def test_signal_tables_name_what_the_stages_read():
         assert set(signal_names(axle)) == set(SEMANTIC_COLUMNS)
         assert signal_names(axle, section="inputs", required_only=True) == ("z_left", "z_right")
     assert signal_names("aero_map", required_only=True) == (*INPUT_NAMES, *OUTPUT_NAMES)
-    from carparam.manoeuvres import INPUTS, SIGNALS
+    from carparam.stages.reference_manoeuvres import INPUTS, SIGNALS
 
     assert set(signal_names("vehicle_dynamics", required_only=True)) == set(SIGNALS)
     assert set(signal_names("vehicle_dynamics", section="inputs", required_only=True)) == set(INPUTS)
@@ -93,11 +93,11 @@ def test_worked_mapping_of_the_fmu_mapping_doc_fits_the_fmu_and_the_xml(tmp_path
 
     if shutil.which(os.environ.get("CC", "gcc")) is None:
         pytest.skip("needs gcc (refcar.build)")
+    from carparam.carfolder.scaffold import fmu_variables
     from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
-    from carparam.scaffold import fmu_variables
-    from carparam.sources import make_resolver
+    from carparam.io.sources import make_resolver
+    from carparam.io.vehicle import read_vehicle
     from carparam.tyre import read_tir
-    from carparam.vehicle import read_vehicle
     from refcar.build import build_car_fmus
 
     text = (REPO / "docs" / "fmu-mapping.md").read_text()
@@ -132,7 +132,7 @@ def test_csv_route_car_toml_of_the_doc_loads_and_fits_without_an_fmu(tmp_path):
 
     from numpy.testing import assert_allclose
 
-    from carparam.car import load_car
+    from carparam.io.car import load_car
     from carparam.suspension import DEFAULTS, compute_suspension_parameters, read_suspension_csv
 
     text = (REPO / "docs" / "suspension-csv.md").read_text()

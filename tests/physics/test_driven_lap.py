@@ -1,11 +1,13 @@
-"""The driven lap (carparam.driven_lap): the reference vehicle FMU closed loop on known paths, and bad input."""
+"""The driven lap (carparam.laptime.driven_lap): the reference vehicle FMU closed loop on known paths, and bad input."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from carparam.driven_lap import (
+from carparam.errors import InputFileError, StageError
+from carparam.fmu import simulate_fmu
+from carparam.laptime.driven_lap import (
     DriverLostPath,
     DriverOptions,
     SteerMap,
@@ -16,9 +18,7 @@ from carparam.driven_lap import (
     straight_path,
     target_profile,
 )
-from carparam.errors import InputFileError, StageError
-from carparam.fmu import simulate_fmu
-from carparam.manoeuvres import (
+from carparam.stages.reference_manoeuvres import (
     SIGNALS,
     ManoeuvreOptions,
     acceleration_case,
@@ -32,8 +32,8 @@ CORNER_SPEED = 100.0 / 3.6  # [m/s]
 
 @pytest.fixture(scope="module")
 def setup(reference_car_built):
-    from carparam.car import load_car
     from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.io.car import load_car
 
     car = load_car(reference_car_built)
     exp = car.experiments["vehicle_dynamics"]
@@ -170,8 +170,8 @@ def gt_setup(repo_root):
     import fcntl
     import os
 
-    from carparam.car import load_car
     from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.io.car import load_car
     from refcar.build import build_car_fmus
 
     folder = repo_root / "data" / "cars" / "gt-ref"
@@ -205,7 +205,7 @@ def gt_setup(repo_root):
 
 def _lane_change(length_m: float, speed_m_s: float, offset_m: float, start_m: float, over_m: float):
     """An open straight with one smooth sideways step of ``offset_m`` from ``start_m`` over ``over_m``."""
-    from carparam.driven_lap import DrivenPath, _heading
+    from carparam.laptime.driven_lap import DrivenPath, _heading
 
     p = straight_path(length_m, speed_m_s)
     u = np.clip((p.s_m - start_m) / over_m, 0.0, 1.0)
@@ -239,8 +239,8 @@ def test_the_gt_settles_on_the_line_after_a_lane_change_near_its_top_speed(gt_se
 def test_laps_fanned_out_on_the_pool_equal_the_laps_driven_here(setup, cornering):
     """drive_paths: one lap per pool worker, the same laps as drive_path in this process; a lap that
     loses the path raises its own error type with its distance."""
-    from carparam.driven_lap import drive_paths
     from carparam.fmu import FmuPool
+    from carparam.laptime.driven_lap import drive_paths
 
     fmu, mapping, _, sv = setup
     point, steer_map = cornering

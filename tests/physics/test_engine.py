@@ -1,4 +1,4 @@
-"""Engine analysis: wheel-torque envelope with exact shift crossings (carparam.engine)."""
+"""Engine analysis: wheel-torque envelope with exact shift crossings (carparam.stages.engine)."""
 
 import matplotlib
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from carparam.engine import full_throttle_curve, plot_wheel_torque_per_gear, wheel_torque_envelope
 from carparam.errors import InputFileError, VehicleParameterError
+from carparam.stages.engine import full_throttle_curve, plot_wheel_torque_per_gear, wheel_torque_envelope
 
 RPM = np.pi / 30.0
 

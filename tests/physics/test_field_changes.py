@@ -1,4 +1,4 @@
-"""Field-level change summaries (carparam.rundiff), fits in the report, and ``carparam diff`` as a command.
+"""Field-level change summaries (carparam.runs.diff), fits in the report, and ``carparam diff`` as a command.
 
 The vehicle snapshot is read from the reference car's real XML and mapping; an edit of one attribute
 must come back as exactly that mapping key and XML path, with the values written in the file (converted
@@ -14,9 +14,9 @@ import sys
 
 import pytest
 
-from carparam.report import basis_term_unit, build_report_html
-from carparam.rundiff import changes_markdown, diff_fields, diff_parameters, format_diff, run_label, vehicle_snapshot
-from carparam.vehicle import read_vehicle
+from carparam.io.vehicle import read_vehicle
+from carparam.runs.diff import changes_markdown, diff_fields, diff_parameters, format_diff, run_label, vehicle_snapshot
+from carparam.runs.report import basis_term_unit, build_report_html
 
 EDIT = ('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
 FRICTION_PATH = "axle[@name='front']/brake_pad@friction"

@@ -105,7 +105,7 @@ def _stage_car(tmp_path: Path, experiment: str, fmu: Path, mapping: Path):
 @pytest.mark.parametrize("how", ["hang", "abort"])
 def test_static_stage(fmus, tmp_path, how):
     from carparam.stage import StageInputs
-    from carparam.static import STATIC_SIGNALS, StaticStage
+    from carparam.stages.static import STATIC_SIGNALS, StaticStage
 
     key = {"hang": "hang_at", "abort": "abort_at"}[how]
     mapping = _mapping(tmp_path / "static.toml", STATIC_SIGNALS, {key: 0.05})
@@ -121,8 +121,8 @@ def test_static_stage(fmus, tmp_path, how):
 
 
 def test_acceleration_stage(fmus, tmp_path):
-    from carparam.acceleration import AccelerationStage
     from carparam.stage import StageInputs
+    from carparam.stages.acceleration import AccelerationStage
 
     signals = ("wheel_speed", "wheel_torque", "clutch")
     mapping = _mapping(tmp_path / "acceleration.toml", signals, {"hang_at": 0.1})
@@ -165,8 +165,8 @@ def test_aero_training_data(fmus, tmp_path):
 
 
 def test_reference_manoeuvres(fmus, tmp_path):
-    from carparam.manoeuvres import INPUTS, SIGNALS, ManoeuvreOptions, compute_reference_manoeuvres
-    from carparam.tomlfile import read_toml
+    from carparam.io.tomlfile import read_toml
+    from carparam.stages.reference_manoeuvres import INPUTS, SIGNALS, ManoeuvreOptions, compute_reference_manoeuvres
 
     # every semantic input onto a parameter the model ignores in co-simulation
     inputs = {n: "blowup_rate" for n in INPUTS}

@@ -313,7 +313,7 @@ def test_read_static_mapping():
     assert m.signals["settle_residual"].variable == "max_speed_residual"
     assert m.parameters["m_chassis"].kind == "vehicle" and m.parameters["m_chassis"].key == "chassis.mass"
     assert m.parameters["f_tyre_cz"].kind == "tir.front" and m.parameters["f_tyre_cz"].key == "VERTICAL_STIFFNESS"
-    from carparam.static import STATIC_SIGNALS
+    from carparam.stages.static import STATIC_SIGNALS
 
     assert set(STATIC_SIGNALS) <= set(m.signals)
     assert len(m.output_variables(STATIC_SIGNALS)) == len(STATIC_SIGNALS)

@@ -1,4 +1,4 @@
-"""Reference manoeuvres (carparam.manoeuvres) on the reference car's vehicle FMU: results and bad input."""
+"""Reference manoeuvres (carparam.stages.reference_manoeuvres) on the reference car's vehicle FMU: results and bad input."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu import simulate_fmu
-from carparam.manoeuvres import (
+from carparam.stages.reference_manoeuvres import (
     SIGNALS,
     ManoeuvreOptions,
     acceleration_case,
@@ -26,8 +26,8 @@ from carparam.manoeuvres import (
 
 @pytest.fixture(scope="module")
 def setup(reference_car_built):
-    from carparam.car import load_car
     from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.io.car import load_car
 
     car = load_car(reference_car_built)
     exp = car.experiments["vehicle_dynamics"]
@@ -59,7 +59,7 @@ def test_options_of_the_reference_car_and_every_problem_at_once(setup):
 
 
 def test_inputs_from_the_car_folder(setup):
-    from carparam.manoeuvres import manoeuvre_inputs
+    from carparam.stages.reference_manoeuvres import manoeuvre_inputs
 
     car, fmu, _, options = setup
     inp = manoeuvre_inputs(car)
@@ -152,7 +152,7 @@ def test_cornering_that_never_reaches_its_limit(setup):
 
 def test_a_cornering_speed_without_a_steady_limit_is_skipped_with_its_reason(setup):
     """One run cut before its limit: that speed skipped (the reason said), the other speed stands."""
-    from carparam.manoeuvres import _analyse_cornering_runs
+    from carparam.stages.reference_manoeuvres import _analyse_cornering_runs
 
     _, fmu, mapping, options = setup
     short = _run(fmu, mapping, dataclasses.replace(cornering_case(mapping, options, 100 / 3.6), stop_time=8.0))

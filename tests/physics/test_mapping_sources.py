@@ -11,8 +11,8 @@ import pytest
 
 from carparam.errors import InputFileError
 from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
-from carparam.sources import make_resolver
-from carparam.vehicle import read_vehicle
+from carparam.io.sources import make_resolver
+from carparam.io.vehicle import read_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"

@@ -22,9 +22,9 @@ from synthetic_car import (
     synthetic_parameters,
 )
 
-from carparam.acceleration import AccelerationLog, extract_wheel_torque_curve, shift_loss_times
 from carparam.errors import StageError
 from carparam.model import DoubleTrackModel, ModelOptions, limit_acceleration, parse_model_parameters
+from carparam.stages.acceleration import AccelerationLog, extract_wheel_torque_curve, shift_loss_times
 
 # the synthetic car's longitudinal Magic Formula (synthetic_doc): B 12, C 1.5, E 0
 B_X, C_X = 12.0, 1.5
@@ -189,8 +189,8 @@ def test_the_measured_shift_loss_replaces_the_xml_shift_time():
 
 
 def test_experiment_traction_curve_is_completed_with_the_hybrid_motor_below_its_first_speed():
+    from carparam.powertrain.traction import traction_curve
     from carparam.results import Curve, StageResult
-    from carparam.traction import traction_curve
 
     def curve_result(stage, w, t):
         return StageResult(stage, curves={"wheel_torque": Curve("wheel_speed", w, "rad/s", t, "N.m", "t", "s")})
@@ -215,11 +215,11 @@ def test_traction_stage_publishes_the_curve_its_method_picks(tmp_path):
     from pathlib import Path
 
     from carparam.inputs import CarInputs
+    from carparam.io.workbook import column_sheet, write_outputs
     from carparam.model.parameters import _traction_from_workbook
+    from carparam.powertrain.traction import STAGE, traction_curve
     from carparam.results import Curve, StageResult
     from carparam.stage import StageInputs, UpstreamResult
-    from carparam.traction import STAGE, traction_curve
-    from carparam.workbook import column_sheet, write_outputs
 
     def curve_result(stage, w, t):
         return StageResult(stage, curves={"wheel_torque": Curve("wheel_speed", w, "rad/s", t, "N.m", "t", "s")})

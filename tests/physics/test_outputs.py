@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carparam.artefacts import ArtefactStore, code_version
-from carparam.atomic import atomic_path, atomic_write_bytes, atomic_write_text
 from carparam.errors import StageError
+from carparam.io.atomic import atomic_path, atomic_write_bytes, atomic_write_text
+from carparam.io.workbook import read_workbook, write_outputs
 from carparam.results import ParameterValue, StageResult
-from carparam.workbook import read_workbook, write_outputs
+from carparam.runs.artefacts import ArtefactStore, code_version
 
 STAGES = {
     "static": StageResult(
@@ -229,7 +229,7 @@ def test_curves_get_their_own_sheet_and_fits_one_row_per_coefficient(tmp_path):
 
 
 def test_skipped_stages_in_json_provenance_and_report(tmp_path):
-    from carparam.report import build_report_html
+    from carparam.runs.report import build_report_html
 
     reason = "the car has no [experiments.aero_map] in car.toml; the aero_training_data stage needs it"
     xlsx, js = _write(tmp_path / "out" / "f3-ref", extra={"skipped": {"aero_training_data": reason}})
@@ -251,7 +251,7 @@ def test_skipped_stages_in_the_run_summary():
 
 def test_defaulted_vehicle_parameters_are_listed_in_the_workbook(tmp_path):
     """Optional XML parameters absent (VehicleParameters.defaulted): one Provenance row each, and in the JSON."""
-    from carparam.vehicle import PARAMETERS, read_vehicle
+    from carparam.io.vehicle import PARAMETERS, read_vehicle
 
     car = Path(__file__).resolve().parents[2] / "data" / "cars" / "f3-ref"
     text = (car / "vehicle.xml").read_text()

@@ -17,16 +17,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carparam.braking import BrakeAxle, compute_braking_parameters
-from carparam.car import load_car
-from carparam.engine import full_throttle_curve, wheel_torque_envelope
+from carparam.carfolder.scaffold import CONFIRM, unconfirmed_lines
 from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
-from carparam.scaffold import CONFIRM, unconfirmed_lines
-from carparam.sources import make_resolver
-from carparam.static import STATIC_SIGNALS, compute_static_parameters
+from carparam.io.car import load_car
+from carparam.io.sources import make_resolver
+from carparam.io.vehicle import HYBRID_DEPLOYMENT, PARAMETERS
+from carparam.stages.braking import BrakeAxle, compute_braking_parameters
+from carparam.stages.engine import full_throttle_curve, wheel_torque_envelope
+from carparam.stages.static import STATIC_SIGNALS, compute_static_parameters
 from carparam.tyre import read_tir
 from carparam.units import to_si
-from carparam.vehicle import HYBRID_DEPLOYMENT, PARAMETERS
 
 REPO = Path(__file__).resolve().parents[2]
 REF = REPO / "data" / "cars" / "f3-ref"

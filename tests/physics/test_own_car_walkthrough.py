@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from carparam.check import check_car
-from carparam.scaffold import CONFIRM
-from carparam.vehicle import read_vehicle
+from carparam.carfolder.check import check_car
+from carparam.carfolder.scaffold import CONFIRM
+from carparam.io.vehicle import read_vehicle
 from tests.physics.test_suggestions import OWN, REF
 
 

@@ -36,8 +36,8 @@ def test_every_reference_fmu_validates_clean(repo_root, car):
 )
 def test_sampled_model_exchange_equals_co_simulation(repo_root, experiment, outputs):
     """A model without continuous states runs in ME as a sampled model: the same numbers as CS."""
-    from carparam.car import load_car
     from carparam.fmu import simulate_fmu
+    from carparam.io.car import load_car
     from refcar.build import build_car_fmus
     from refcar.fmubuild import kind_path
 
@@ -53,9 +53,9 @@ def test_sampled_model_exchange_equals_co_simulation(repo_root, experiment, outp
 
 
 def _stage_inputs(repo_root, experiment, options=None):
-    from carparam.car import load_car
     from carparam.fmu import read_experiment_mapping
-    from carparam.sources import make_resolver
+    from carparam.io.car import load_car
+    from carparam.io.sources import make_resolver
     from carparam.tyre import read_tir
     from refcar.build import build_car_fmus
 
@@ -73,8 +73,8 @@ def _stage_inputs(repo_root, experiment, options=None):
 def _upstream_results(repo_root, vehicle):
     """The static and engine results the acceleration mapping reads (``static:total_mass``, ...):
     the static FMU's settled state through the static stage's formulas, the engine envelope's shifts."""
-    from carparam.engine import envelope_from_vehicle
     from carparam.results import ParameterValue, StageResult
+    from carparam.stages.engine import envelope_from_vehicle
 
     fmu, m, sv = _stage_inputs(repo_root, "static")
     engine = StageResult(
@@ -91,7 +91,7 @@ def _upstream_results(repo_root, vehicle):
 def _static_result(path, m, sv):
     """The static stage's formulas on the settled state of the static FMU at ``path``."""
     from carparam.fmu import simulate_fmu
-    from carparam.static import STATIC_SIGNALS, compute_static_parameters
+    from carparam.stages.static import STATIC_SIGNALS, compute_static_parameters
 
     r = simulate_fmu(
         path,
@@ -126,8 +126,12 @@ def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
 
 @pytest.mark.slow  # the acceleration stage on four FMU kinds (about 8 s)
 def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
-    from carparam.acceleration import AccelerationOptions, acceleration_log_from_signals, extract_wheel_torque_curve
     from carparam.fmu import simulate_fmu
+    from carparam.stages.acceleration import (
+        AccelerationOptions,
+        acceleration_log_from_signals,
+        extract_wheel_torque_curve,
+    )
     from refcar.fmubuild import kind_path
 
     fmu, m, sv = _stage_inputs(repo_root, "acceleration", AccelerationOptions(start_speed_m_s=35.0).run_options())
@@ -156,8 +160,8 @@ def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
 def test_car_toml_switches_an_experiment_to_another_kind_by_file_name(repo_root, tmp_path):
     import shutil
 
-    from carparam.car import load_car
     from carparam.fmu import fmu_kind, simulate_fmu
+    from carparam.io.car import load_car
     from refcar.build import build_car_fmus
 
     car = tmp_path / "f3-ref"

@@ -9,7 +9,7 @@ import pytest
 
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
-from carparam.reference_lap import STAGE, track_path
+from carparam.stages.reference_lap import STAGE, track_path
 
 
 def _edit(car_dir, old, new):
@@ -72,11 +72,11 @@ def test_a_lap_the_full_vehicle_cannot_drive_is_the_checks_result(tmp_path):
     was not compared instead of stopping."""
     from types import SimpleNamespace
 
-    from carparam.driven_lap import CannotFollowTrack
-    from carparam.lap_consistency import LAP_STAGE, add_lap_consistency
-    from carparam.reference_lap import _publish_failure
+    from carparam.comparison.lap import LAP_STAGE, add_lap_consistency
+    from carparam.laptime.driven_lap import CannotFollowTrack
     from carparam.results import ParameterValue, StageResult
     from carparam.stage import UpstreamResult
+    from carparam.stages.reference_lap import _publish_failure
 
     why = "park: at s = 2650.0 m along the lap the vehicle cannot follow the track at any speed tried"
     lap = _publish_failure(
@@ -97,7 +97,7 @@ def test_a_track_given_for_the_run_turns_the_driven_lap_on(car_copy, tmp_path):
     """``--track FILE`` (:func:`with_track`): a car naming no track drives one from outside its folder."""
     import shutil
 
-    from carparam.reference_lap import with_track
+    from carparam.stages.reference_lap import with_track
     from flows.full_car import plan_stages
 
     car = _edit(car_copy, NAMED, COMMENTED)
@@ -123,7 +123,7 @@ def test_a_track_given_for_the_run_turns_the_driven_lap_on(car_copy, tmp_path):
 
 
 def test_a_track_given_for_the_run_that_is_not_there_or_not_a_track(car_copy, tmp_path):
-    from carparam.reference_lap import with_track
+    from carparam.stages.reference_lap import with_track
 
     car = CarInputs.from_folder(car_copy)
     with pytest.raises(

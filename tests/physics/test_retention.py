@@ -1,4 +1,4 @@
-"""Retention (carparam.retention, ``carparam gc``): what is pruned is exactly what nothing kept references,
+"""Retention (carparam.runs.retention, ``carparam gc``): what is pruned is exactly what nothing kept references,
 and a run in progress (a real other process holding the lock) makes the collector refuse or wait."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import time
 
 import pytest
 
-from carparam.artefacts import ArtefactStore
-from carparam.retention import RunInProgress, collect_garbage, plan_gc
+from carparam.runs.artefacts import ArtefactStore
+from carparam.runs.retention import RunInProgress, collect_garbage, plan_gc
 
 
 def _folder(tmp_path):
@@ -86,7 +86,7 @@ def test_no_parameters_json_is_refused(tmp_path):
 
 _HOLDER = """
 import sys, time
-from carparam.retention import run_lock
+from carparam.runs.retention import run_lock
 with run_lock(sys.argv[1], what="run of c"):
     print("held", flush=True)
     time.sleep(float(sys.argv[2]))
@@ -146,7 +146,7 @@ def test_gc_command_with_car_toml_retention(tmp_path, capsys):
 def test_gc_prunes_committed_run_folders_too(tmp_path):
     """``runs/<id>/`` beyond the newest ``keep`` go (never the current one), and so do the artefacts
     only those folders referenced."""
-    from carparam.commit import commit_outputs, current_run
+    from carparam.runs.commit import commit_outputs, current_run
 
     out = tmp_path / "out" / "c"
     store = ArtefactStore(out)
@@ -167,7 +167,7 @@ def test_gc_prunes_committed_run_folders_too(tmp_path):
 
 
 def test_a_run_waiting_for_the_lock_says_so_and_for_whom(tmp_path):
-    from carparam.retention import run_lock
+    from carparam.runs.retention import run_lock
 
     out, _, _ = _folder(tmp_path)
     proc = _hold(out, 1.0)  # another process: "run of c" holds the folder for 1 s

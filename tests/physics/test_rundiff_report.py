@@ -1,4 +1,4 @@
-"""Run differences (carparam.rundiff, python -m flows.diff) and the HTML report (carparam.report).
+"""Run differences (carparam.runs.diff, python -m flows.diff) and the HTML report (carparam.runs.report).
 
 Documents are built by hand here, artefacts written with the real ArtefactStore, so every expected
 value (old, new, relative change, which input changed, embedded bytes) is known independently.
@@ -13,10 +13,9 @@ import json
 
 import pytest
 
-from carparam.artefacts import ArtefactStore
 from carparam.errors import InputFileError
-from carparam.report import build_report_html, figure_records, finish_run, write_report
-from carparam.rundiff import (
+from carparam.runs.artefacts import ArtefactStore
+from carparam.runs.diff import (
     archive_run,
     attribute_changes,
     changes_markdown,
@@ -28,6 +27,7 @@ from carparam.rundiff import (
     read_previous_run,
     stage_input_changes,
 )
+from carparam.runs.report import build_report_html, figure_records, finish_run, write_report
 
 SHA = {k: hashlib.sha256(k.encode()).hexdigest() for k in ("xml-a", "xml-b", "tir-f", "tir-r", "fmu", "map")}
 
@@ -310,7 +310,7 @@ def test_carparam_command_dispatch(tmp_path, capsys):
 
 def test_two_runs_of_one_name_keep_two_archives(tmp_path):
     """Run names are per minute (``f3-ref 2026-12-24 01:43``): a second run of the same name is archived beside the first."""
-    from carparam.rundiff import archive_run
+    from carparam.runs.diff import archive_run
 
     first = archive_run(tmp_path, {"run": 1}, "f3-ref 2026-12-24 01:43")
     second = archive_run(tmp_path, {"run": 2}, "f3-ref 2026-12-24 01:43")

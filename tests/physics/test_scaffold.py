@@ -1,4 +1,4 @@
-"""``carparam new-car`` (carparam.scaffold): a car folder from a user's files, suggestions to confirm."""
+"""``carparam new-car`` (carparam.carfolder.scaffold): a car folder from a user's files, suggestions to confirm."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from carparam.carfolder.scaffold import CONFIRM, scaffold_car, unconfirmed_lines, xml_values
 from carparam.errors import FmuError, InputFileError, VehicleParameterError
-from carparam.scaffold import CONFIRM, scaffold_car, unconfirmed_lines, xml_values
-from carparam.vehicle import read_vehicle_mapping
+from carparam.io.vehicle import read_vehicle_mapping
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"
@@ -181,7 +181,7 @@ def test_list_parameters_of_an_fmu_are_suggested_as_a_range_of_the_xml_list(tmp_
 
 def test_csv_route_mappings_equal_the_hand_written_column_mappings(tmp_path):
     """--csv: each sweep CSV copied to sweeps/, its [columns] suggested from the header (with units)."""
-    from carparam.car import load_car
+    from carparam.io.car import load_car
 
     res = REPO / "tests" / "resources" / "suspension"
     scaffold_car(

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import tomllib
 
-from carparam.check import mapping_signal_problems
+from carparam.carfolder.check import mapping_signal_problems
+from carparam.carfolder.scaffold import CONFIRM, scaffold_car
 from carparam.fmu.mapping import read_experiment_mapping
-from carparam.scaffold import CONFIRM, scaffold_car
 
 
 def _entries(doc: dict, section: str) -> dict:

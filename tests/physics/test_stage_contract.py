@@ -79,8 +79,8 @@ def test_result_refuses_a_name_twice_and_mismatched_curves():
 
 
 def test_options_error_names_car_toml_table_key_value_and_expectation(car):
-    from carparam.braking import STAGE as BRAKING
-    from carparam.tyre.stage import STAGE as TYRE
+    from carparam.stages.braking import STAGE as BRAKING
+    from carparam.stages.tyre import STAGE as TYRE
 
     where = str(car.car_toml)
     with pytest.raises(InputFileError) as exc:
@@ -114,14 +114,14 @@ def test_options_error_names_car_toml_table_key_value_and_expectation(car):
 
 
 def test_closure_follows_lazy_and_relative_imports_but_not_package_reexports():
-    files = {p.relative_to(SRC).as_posix() for p in module_closure("carparam.tyre.stage")}
-    assert {"tyre/stage.py", "tyre/plot.py", "tyre/fit.py", "tyre/tir.py"} <= files
+    files = {p.relative_to(SRC).as_posix() for p in module_closure("carparam.stages.tyre")}
+    assert {"stages/tyre.py", "tyre/plot.py", "tyre/fit.py", "tyre/tir.py"} <= files
     # tyre/__init__.py re-exports the package: a name taken from it counts as its own submodule
     assert "tyre/__init__.py" not in files and "__init__.py" not in files
     assert not any(f.startswith(("aero/", "fmu/")) for f in files)
-    assert "rundiff.py" not in files and "workbook.py" not in files and "registry.py" not in files
+    assert "runs/diff.py" not in files and "io/workbook.py" not in files and "registry.py" not in files
     # a lazy import inside a function counts: the acceleration stage computes the engine envelope
-    assert "engine.py" in {p.name for p in module_closure("carparam.acceleration")}
+    assert "engine.py" in {p.name for p in module_closure("carparam.stages.acceleration")}
     # the contract is hashed, what it imports to read the car folder is not followed
     assert {p.name for p in module_closure("carparam.stage")} == {"stage.py"}
 
@@ -132,7 +132,7 @@ def test_stage_closure_of_a_module_of_several_stages_is_per_stage():
     assert "aero/training.py" not in files["aero_validation"] | files["aero_training_data"]
     assert "aero/training_data.py" not in files["aero_training"] | files["aero_validation"]
     # the training reads only the training table: neither the XML reader nor car.toml's is in its key
-    assert not {"vehicle.py", "car.py", "tomlfile.py"} & files["aero_training"]
+    assert not {"io/vehicle.py", "io/car.py", "io/tomlfile.py"} & files["aero_training"]
     # braking computes from the XML's brake fields: no FMU runner in its key
     assert not any(f.startswith("fmu/") for f in files["braking"])
 
@@ -171,11 +171,11 @@ def test_comment_in_aero_training_changes_only_the_training_keys(src_copy):
 def test_editing_the_vehicle_xml_reader_changes_the_stages_that_read_the_xml(src_copy):
     readers = {n for n, s in BY_NAME.items() if s.reads_vehicle}
     assert "aero_training" not in readers and {"braking", "engine", "static", "aero_validation"} <= readers
-    # the driven lap's FMU code (reference_lap, and consistency through it) imports carparam.car, whose
+    # the driven lap's FMU code (reference_lap, and consistency through it) imports carparam.io.car, whose
     # CarConfig.read_vehicle imports the reader: their keys hold it though they read no vehicle value
     via_car = {"reference_lap", "consistency"}
     assert not via_car & readers
-    assert _changed_by(src_copy, {"vehicle.py": "\nXML_READER_EDITED = True\n"}) == readers | via_car
+    assert _changed_by(src_copy, {"io/vehicle.py": "\nXML_READER_EDITED = True\n"}) == readers | via_car
 
 
 def test_editing_aero_plots_changes_only_the_stages_that_draw_them(src_copy):
@@ -187,9 +187,16 @@ def test_editing_aero_plots_changes_only_the_stages_that_draw_them(src_copy):
 
 
 def test_comment_in_an_unrelated_module_changes_nothing_but_counts_inside_the_closure(src_copy):
-    unrelated = ("rundiff.py", "workbook.py", "report.py", "registry.py", "tyre/__init__.py", "aero/__init__.py")
+    unrelated = (
+        "runs/diff.py",
+        "io/workbook.py",
+        "runs/report.py",
+        "registry.py",
+        "tyre/__init__.py",
+        "aero/__init__.py",
+    )
     assert _changed_by(src_copy, dict.fromkeys(unrelated, "\n# a comment\n")) == set()
-    assert _changed_by(src_copy, {"static.py": "\n# a comment\n"}) == {"static"}
+    assert _changed_by(src_copy, {"stages/static.py": "\n# a comment\n"}) == {"static"}
 
 
 # ----------------------------------------------------------------------------- key convention
@@ -228,10 +235,10 @@ def test_key_convention_accepts(name):
 
 
 def test_stages_without_fmus_publish_conventional_keys_with_units(car):
-    from carparam.braking import STAGE as BRAKING
-    from carparam.engine import STAGE as ENGINE
     from carparam.stage import UpstreamResult
-    from carparam.tyre.stage import STAGE as TYRE
+    from carparam.stages.braking import STAGE as BRAKING
+    from carparam.stages.engine import STAGE as ENGINE
+    from carparam.stages.tyre import STAGE as TYRE
 
     braking = BRAKING.run(StageInputs(car), BRAKING.options(car))
     engine = ENGINE.run(StageInputs(car), ENGINE.options(car))

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from carparam.stale import record_path, stale_fmu_warnings
+from carparam.runs.stale import record_path, stale_fmu_warnings
 
 REPO = Path(__file__).resolve().parents[2]
 REFERENCE = REPO / "data" / "cars" / "f3-ref"
@@ -27,7 +27,7 @@ def car(tmp_path_factory):
 
 
 def _experiments(folder: Path) -> dict:
-    from carparam.car import load_car
+    from carparam.io.car import load_car
 
     return {k: v for k, v in load_car(folder).experiments.items() if k == "static"}
 
@@ -57,7 +57,7 @@ def test_an_xml_edit_names_the_fmu_the_file_and_the_rebuild(car, tmp_path):
         )
         assert f"-m refcar.build --car {car} (or make fmus CAR={car})" in message
         # carparam check reports it as a warning of the static experiment
-        from carparam.check import check_car
+        from carparam.carfolder.check import check_car
 
         assert message in check_car(car).warnings["static"]
         build_car_fmus(car, only=["static"], kinds=())  # the rebuild: a comment changes no start value
@@ -68,7 +68,7 @@ def test_an_xml_edit_names_the_fmu_the_file_and_the_rebuild(car, tmp_path):
 
 
 def test_a_source_edit_and_another_cars_build_are_found(car, monkeypatch, tmp_path):
-    import carparam.stale as stale
+    import carparam.runs.stale as stale
 
     # src/refcar as the build saw it, with one source edited since
     root = tmp_path / "refcar"
@@ -94,7 +94,7 @@ def test_the_flow_rebuilds_a_stale_fmu_so_the_run_uses_the_edited_xml(car):
     """What the flow does before any stage (flows.full_car._rebuild_stale): an XML edit reaches the FMU."""
     import fmpy
 
-    from carparam.stale import rebuild_stale_fmus
+    from carparam.runs.stale import rebuild_stale_fmus
 
     def chassis_mass(fmu):
         md = fmpy.read_model_description(str(fmu))

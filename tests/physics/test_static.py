@@ -12,10 +12,10 @@ import pytest
 
 from carparam.errors import StageError
 from carparam.fmu import read_experiment_mapping, simulate_fmu
-from carparam.sources import make_resolver
-from carparam.static import DEFAULTS, STATIC_SIGNALS, compute_static_parameters
+from carparam.io.sources import make_resolver
+from carparam.io.vehicle import read_vehicle
+from carparam.stages.static import DEFAULTS, STATIC_SIGNALS, compute_static_parameters
 from carparam.tyre import read_tir
-from carparam.vehicle import read_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"

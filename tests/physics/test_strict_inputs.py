@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carparam.car import EXPERIMENTS, ExperimentSpec, known_experiments, load_car, register_experiment
 from carparam.errors import InputFileError, VehicleParameterError
 from carparam.fmu import read_experiment_mapping
+from carparam.io.car import EXPERIMENTS, ExperimentSpec, known_experiments, load_car, register_experiment
+from carparam.io.vehicle import PARAMETERS, read_vehicle, read_vehicle_mapping
+from carparam.io.xmlsafe import clear_xml_cache, parse_xml
 from carparam.tyre import read_tir
-from carparam.vehicle import PARAMETERS, read_vehicle, read_vehicle_mapping
-from carparam.xmlsafe import clear_xml_cache, parse_xml
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"
@@ -359,7 +359,7 @@ def test_xml_is_parsed_once_per_content(tmp_path):
 def test_linear_reader_keeps_text_tails_and_lines():
     import xml.etree.ElementTree as ET
 
-    from carparam.xmlsafe import parse_xml_bytes
+    from carparam.io.xmlsafe import parse_xml_bytes
 
     data = b"<a>t1<b>x\ny</b>tail1<c/>tail2<!-- c -->more\n<d>y<e/>z</d></a>"
     doc, ref = parse_xml_bytes(data), ET.fromstring(data)
@@ -515,7 +515,7 @@ def test_csv_mapping_unknown_keys(tmp_path):
 
 
 def test_binary_or_folder_toml_is_one_message(tmp_path):
-    from carparam.tomlfile import read_toml
+    from carparam.io.tomlfile import read_toml
 
     path = tmp_path / "car.toml"
     path.write_bytes(SECRET.encode() + b"\xff\xfe\x00")
@@ -543,15 +543,20 @@ def test_duplicated_group_element_is_an_error(tmp_path):
     "options, stage, table, pattern",
     [
         (
-            "carparam.tyre.stage:TyreOptions",
+            "carparam.stages.tyre:TyreOptions",
             "tyre",
             {"load_factors": [0.8, "1.2"]},
             r"\[options\.tyre\] load_factors = \[0\.8, '1\.2'\]: item 2 = '1\.2' is a str; expected a number "
             r"\(write it without quotes\)",
         ),
-        ("carparam.tyre.stage:TyreOptions", "tyre", {"kappa_range": ["-0.2", 0.2]}, r"kappa_range .* item 1 = '-0\.2'"),
-        ("carparam.tyre.stage:TyreOptions", "tyre", {"load_factors": [1.0, True]}, r"item 2 = True is a bool"),
-        ("carparam.tyre.stage:TyreOptions", "tyre", {"n_points": "61"}, r"n_points = '61': input should be"),
+        (
+            "carparam.stages.tyre:TyreOptions",
+            "tyre",
+            {"kappa_range": ["-0.2", 0.2]},
+            r"kappa_range .* item 1 = '-0\.2'",
+        ),
+        ("carparam.stages.tyre:TyreOptions", "tyre", {"load_factors": [1.0, True]}, r"item 2 = True is a bool"),
+        ("carparam.stages.tyre:TyreOptions", "tyre", {"n_points": "61"}, r"n_points = '61': input should be"),
     ],
 )
 def test_quoted_number_in_a_list_option_is_refused(options, stage, table, pattern):
@@ -573,7 +578,7 @@ def test_quoted_number_in_a_list_option_is_refused(options, stage, table, patter
 
 def test_quoted_number_in_a_car_toml_list_option_stops_load(tmp_path):
     """At car level: [options.reference_manoeuvres] cornering_speeds_kmh with one quoted speed."""
-    from carparam.check import check_car
+    from carparam.carfolder.check import check_car
     from flows.full_car import STAGES, plan_stages
 
     car = _car_copy(tmp_path)

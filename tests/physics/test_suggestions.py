@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from carparam.scaffold import FmuVariable, suggest_fmu_variables, suggest_xml_paths
+from carparam.carfolder.scaffold import FmuVariable, suggest_fmu_variables, suggest_xml_paths
+from carparam.io.vehicle import HYBRID_DEPLOYMENT, PARAMETERS, _split_attr, read_vehicle
+from carparam.io.xmlsafe import parse_xml
 from carparam.signals import EXPERIMENT_SIGNALS
-from carparam.vehicle import HYBRID_DEPLOYMENT, PARAMETERS, _split_attr, read_vehicle
-from carparam.xmlsafe import parse_xml
 
 REPO = Path(__file__).resolve().parents[2]
 OWN = REPO / "tests" / "resources" / "own_cars"
@@ -97,7 +97,7 @@ def test_dymola_static_fmu_suggestions():
 
 
 def test_low_confidence_is_left_unset_with_its_candidates(tmp_path):
-    from carparam.scaffold import CONFIRM, scaffold_car
+    from carparam.carfolder.scaffold import CONFIRM, scaffold_car
 
     scaffold_car(tmp_path / "car", xml=OWN / "dymola" / "racecar.xml")
     text = (tmp_path / "car" / "mappings" / "vehicle.toml").read_text()
@@ -120,7 +120,7 @@ def test_one_xml_value_for_two_parameters_is_confident_for_neither(tmp_path):
 
 
 def test_a_cog_outside_the_wheelbase_or_below_the_floor_is_implausible():
-    from carparam.scaffold import _plausible_place
+    from carparam.carfolder.scaffold import _plausible_place
 
     wheelbase = {"front.wheel_centre_x": 0.0, "rear.wheel_centre_x": 2.88}
     assert _plausible_place(PARAMETERS["driver.cog_x"], 1.3, wheelbase) == ""
@@ -130,7 +130,7 @@ def test_a_cog_outside_the_wheelbase_or_below_the_floor_is_implausible():
 
 
 def test_the_scaffold_names_the_required_parameters_it_left_unset(tmp_path):
-    from carparam.scaffold import scaffold_car
+    from carparam.carfolder.scaffold import scaffold_car
 
     result = scaffold_car(tmp_path / "car", xml=OWN / "dymola" / "racecar.xml")
     (note,) = [n for n in result.notes if "left unset" in n]

@@ -3,7 +3,13 @@ the measured value, and an FMU parameter whose suggested source disagrees with t
 
 from __future__ import annotations
 
-from carparam.scaffold import FmuVariable, _parameter_sources, _tokens, _value_disagrees, suggest_fmu_variables
+from carparam.carfolder.scaffold import (
+    FmuVariable,
+    _parameter_sources,
+    _tokens,
+    _value_disagrees,
+    suggest_fmu_variables,
+)
 from carparam.signals import VEHICLE_DYNAMICS
 
 VARIABLES = [

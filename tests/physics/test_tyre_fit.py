@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from carparam.errors import FitDidNotConverge, StageError
+from carparam.stages.tyre import compute_tyre_parameters
 from carparam.tyre import (
     TyreFitOptions,
     fit_axle_curve,
@@ -28,7 +29,6 @@ from carparam.tyre import (
     sweep_longitudinal,
 )
 from carparam.tyre.plot import plot_tyre_fits
-from carparam.tyre.stage import compute_tyre_parameters
 
 REPO = Path(__file__).resolve().parents[2]
 REFERENCE = REPO / "data" / "cars" / "f3-ref" / "tyres"

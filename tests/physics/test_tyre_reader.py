@@ -405,8 +405,8 @@ def test_operating_range_load_above_fzmax_refused_or_warned():
 
 def test_tyre_stage_refuses_fzmax_below_the_loads_it_fits(tmp_path):
     """FZMAX below 1.4 x the static load: the stage stops before any (clipped) fit."""
+    from carparam.stages.tyre import compute_tyre_parameters
     from carparam.tyre.fit import TyreFitOptions
-    from carparam.tyre.stage import compute_tyre_parameters
 
     text = (REFERENCE / "front.tir").read_text().replace("FZMAX                    = 6000", "FZMAX = 1500")
     path = tmp_path / "front.tir"
@@ -429,8 +429,8 @@ def test_tyre_stage_refuses_fzmax_below_the_loads_it_fits(tmp_path):
 
 def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
     """out_of_range = "warn": the fits run, and the clipped load is listed, not hidden."""
+    from carparam.stages.tyre import compute_tyre_parameters
     from carparam.tyre.fit import TyreFitOptions
-    from carparam.tyre.stage import compute_tyre_parameters
 
     text = (REFERENCE / "front.tir").read_text().replace("FZMAX                    = 6000", "FZMAX = 1500")
     path = tmp_path / "front.tir"
@@ -464,7 +464,7 @@ def test_tyre_stage_warn_policy_lists_the_out_of_range_load(tmp_path):
 
 
 def test_allow_tir_defaults_option_validates_the_names():
-    from carparam.tyre.stage import TyreOptions
+    from carparam.stages.tyre import TyreOptions
 
     assert TyreOptions.from_table({}, stage="tyre").allow_tir_defaults is False
     assert TyreOptions.from_table({"allow_tir_defaults": ["rvy6"]}, stage="tyre").allow_tir_defaults == ("rvy6",)
@@ -478,8 +478,8 @@ def test_allow_tir_defaults_option_validates_the_names():
 def test_allow_tir_defaults_lets_named_defaults_through_and_lists_them(tmp_path):
     """A front .tir lacking PKY1: refused by default; with the option the stage runs, and the tyre sheet
     of the workbook and the run summary list PKY1 with the MFeval default used."""
-    from carparam.tyre.stage import TyreOptions, compute_tyre_parameters
-    from carparam.workbook import read_workbook, write_outputs
+    from carparam.io.workbook import read_workbook, write_outputs
+    from carparam.stages.tyre import TyreOptions, compute_tyre_parameters
     from tasks.publish import _summary_markdown
 
     text = (REFERENCE / "front.tir").read_text()
@@ -526,7 +526,7 @@ def test_allow_tir_defaults_lets_named_defaults_through_and_lists_them(tmp_path)
 def test_check_car_honours_allow_tir_defaults(tmp_path):
     import shutil
 
-    from carparam.check import check_car
+    from carparam.carfolder.check import check_car
     from flows.full_car import STAGES, plan_stages
 
     car = tmp_path / "f3-ref"

@@ -12,9 +12,9 @@ import re
 import pytest
 
 from carparam.errors import InputFileError, VehicleParameterError
+from carparam.io.vehicle import read_vehicle
 from carparam.tyre import parse_tir
 from carparam.units import UNITS, UnitError, dimension, from_si, si_unit, to_si
-from carparam.vehicle import read_vehicle
 
 LBF = 0.45359237 * 9.80665  # N
 

@@ -21,7 +21,7 @@ G = 9.80665
 
 @pytest.fixture(scope="module")
 def car(reference_car_built):
-    from carparam.car import load_car
+    from carparam.io.car import load_car
     from carparam.tyre import read_tir
 
     c = load_car(reference_car_built)
@@ -231,7 +231,7 @@ def test_at_rest_matches_the_static_experiment(car):
         ["ride_height_front", "ride_height_rear", "fz_fl", "fz_rl"],
     )
     mp = read_experiment_mapping(c.experiments["static"]["mapping"])
-    from carparam.sources import make_resolver
+    from carparam.io.sources import make_resolver
 
     resolve = make_resolver(car["vehicle"], car["tyres"], c.stage_options("static"), mp.path)
     st = simulate_fmu(
@@ -347,7 +347,7 @@ def test_launch_and_upshifts_match_the_acceleration_experiment_with_the_body_pit
     at 1 s within 3 % (-1.34 mrad both); without the pitch (the driven axle's load quasi-static) it
     is more than 8 ms late at 18 km/h (11.8 ms): the pitch inertia keeps the driven axle loaded
     through the launch's slip overshoot."""
-    from carparam.manoeuvres import acceleration_case, manoeuvre_inputs
+    from carparam.stages.reference_manoeuvres import acceleration_case, manoeuvre_inputs
 
     mi = manoeuvre_inputs(car["car"])
     case = acceleration_case(mi.mapping, mi.options)
@@ -432,7 +432,7 @@ def test_acceleration_fmu_refuses_a_body_pitch_it_cannot_model(car, start, messa
 def test_brake_torque_is_the_braking_stages_at_the_same_line_pressure(car):
     """At one line pressure and bias, the FMU's wheel brake torques are the braking stage's axle torques
     (2 BB p A R mu, thesis sec. 4.2) split over the two wheels: the two sides share one convention."""
-    from carparam.braking import BrakeAxle, compute_braking_parameters
+    from carparam.stages.braking import BrakeAxle, compute_braking_parameters
 
     v = car["vehicle"]
     p, bb = 3.0e6, 0.6

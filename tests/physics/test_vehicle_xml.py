@@ -1,4 +1,4 @@
-"""carparam.vehicle / xmlsafe: the vehicle XML through its mapping, in SI; bad files; other layouts."""
+"""carparam.io.vehicle / xmlsafe: the vehicle XML through its mapping, in SI; bad files; other layouts."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from carparam.errors import InputFileError, VehicleParameterError
+from carparam.io.vehicle import PARAMETERS, read_vehicle, read_vehicle_mapping
+from carparam.io.xmlsafe import parse_xml
 from carparam.units import to_si
-from carparam.vehicle import PARAMETERS, read_vehicle, read_vehicle_mapping
-from carparam.xmlsafe import parse_xml
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"

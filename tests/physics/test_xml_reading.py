@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from carparam.errors import VehicleParameterError
-from carparam.vehicle import read_vehicle
+from carparam.io.vehicle import read_vehicle
 
 CAR = Path(__file__).resolve().parents[2] / "data" / "cars" / "f3-ref"
 

@@ -8,13 +8,13 @@ from types import SimpleNamespace
 
 import pytest
 
-from carparam.check import check_car
+from carparam.carfolder.check import check_car
 from carparam.errors import InputFileError
 from carparam.fmu import read_experiment_mapping
 from carparam.inputs import CarInputs
+from carparam.io.sources import make_resolver
 from carparam.registry import STAGES, plan_stages
 from carparam.results import ParameterValue, StageResult
-from carparam.sources import make_resolver
 from tests.tasks.cars import REFERENCE, write_car
 
 BY_NAME = {s.name: s for s in STAGES}
@@ -255,7 +255,7 @@ def test_static_publishes_exactly_its_declared_list(tmp_path):
     ],
 )
 def test_workbook_match(name, unit, expected):
-    from carparam.builtin_values import workbook_match
+    from carparam.fmu.builtin_values import workbook_match
 
     assert workbook_match(name, unit) == expected
 

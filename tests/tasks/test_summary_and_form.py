@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from carparam.consistency import TARGETS, verdict_markdown
+from carparam.comparison.manoeuvres import TARGETS, verdict_markdown
 
 
 def _table(**errors) -> dict:

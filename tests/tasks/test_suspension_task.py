@@ -21,12 +21,12 @@ import pandas as pd
 import pytest
 from numpy.testing import assert_allclose
 
-from carparam.artefacts import ArtefactStore
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
+from carparam.runs.artefacts import ArtefactStore
 from carparam.stage import stage_fingerprint
+from carparam.stages.suspension import STAGE as SUSPENSION
 from carparam.suspension import SweepSpec, run_sweep, sweep_cases
-from carparam.suspension.stage import STAGE as SUSPENSION
 from tests.tasks.cars import write_car
 
 REPO = Path(__file__).resolve().parents[2]

@@ -175,7 +175,7 @@ def test_a_read_the_key_does_not_cover_is_refused(car_copy):
 def test_reference_manoeuvres_key_the_brake_bias_not_the_braking_result(car_copy):
     """The manoeuvres read only the bias of [options.braking]: a bias edit reruns them, a pressure edit does not."""
     toml = car_copy / "car.toml"
-    from carparam.manoeuvres import STAGE as manoeuvres
+    from carparam.stages.reference_manoeuvres import STAGE as manoeuvres
 
     assert manoeuvres in STAGES and "braking" not in manoeuvres.upstream
     assert manoeuvres.brake_bias(CarInputs.from_folder(car_copy)) == 0.60

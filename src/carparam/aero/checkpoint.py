@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from carparam.atomic import atomic_write_bytes
+from carparam.io.atomic import atomic_write_bytes
 
 __all__ = ["TrainingCheckpoint", "training_fingerprint"]
 

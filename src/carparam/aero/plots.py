@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from carparam.figures import save_figure
+from carparam.io.figures import save_figure
 
 
 def _plt():

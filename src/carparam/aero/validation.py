@@ -71,7 +71,7 @@ class ValidationResult:
 def read_logged_lap(path):
     """Read a logged lap CSV (``#`` comment lines allowed) and check its columns.
 
-    Read strictly (:mod:`carparam.csvfile`): duplicated headers, 0 rows, rows of another width
+    Read strictly (:mod:`carparam.io.csvfile`): duplicated headers, 0 rows, rows of another width
     (decimal commas), non-numeric values and a ``time`` column that is not strictly increasing
     (unsorted or repeated rows) are each one error naming the file and line.
 
@@ -80,7 +80,7 @@ def read_logged_lap(path):
     InputFileError
         Unreadable file, a missing column, non-finite values, or a defect listed above.
     """
-    from carparam.csvfile import check_increasing, numeric_column, read_csv_table
+    from carparam.io.csvfile import check_increasing, numeric_column, read_csv_table
 
     what = "logged lap CSV"
     table = read_csv_table(path, what=what, comment="#")

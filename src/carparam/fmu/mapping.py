@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from carparam.errors import InputFileError
-from carparam.tomlfile import read_toml
+from carparam.io.tomlfile import read_toml
 from carparam.units import UnitError, from_si, to_si
 
 __all__ = [

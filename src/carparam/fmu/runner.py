@@ -28,8 +28,8 @@ from typing import Any, cast
 
 import numpy as np
 
-from carparam.car import sha256_file as _sha256_file
 from carparam.errors import FmuError
+from carparam.io.car import sha256_file as _sha256_file
 
 __all__ = [
     "BatchCase",
@@ -905,7 +905,7 @@ def _load_chunk(path: Path, n: int) -> list[np.ndarray] | None:
 
 
 def _save_chunk(path: Path, results: list[np.ndarray]) -> None:
-    from carparam.atomic import atomic_path
+    from carparam.io.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:

@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from carparam.atomic import atomic_path
 from carparam.errors import StageError
+from carparam.io.atomic import atomic_path
 from carparam.model.solvers import GGVEnvelope, build_envelope
 from carparam.model.vehicle import DoubleTrackModel
 
@@ -67,7 +67,7 @@ def envelope_key(
     folder: str | os.PathLike, model: DoubleTrackModel, *, n_speeds: int, n_directions: int, grip_scale: float
 ) -> str:
     """Content key of the envelope of ``model`` read from the workbook in ``folder`` (24 hex)."""
-    from carparam.artefacts import code_version
+    from carparam.runs.artefacts import code_version
 
     h = hashlib.sha256()
     for name in ENVELOPE_DEFAULTS["workbook_files"]:

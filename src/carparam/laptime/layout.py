@@ -135,6 +135,6 @@ def centre_line_csv(segments=CARPARAM_PARK, *, step_m: float = 5.0, half_width_m
 if __name__ == "__main__":  # python -m carparam.laptime.layout data/tracks/carparam_park.csv
     import sys
 
-    from carparam.atomic import atomic_write_text
+    from carparam.io.atomic import atomic_write_text
 
     atomic_write_text(sys.argv[1], centre_line_csv())

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from carparam.atomic import atomic_write_text
+from carparam.io.atomic import atomic_write_text
 from carparam.laptime.racing_line import RacingLine
 
 __all__ = ["line_csv", "plot_line_map", "write_line_outputs"]

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from carparam.atomic import atomic_path, atomic_write_text
 from carparam.errors import StageError
+from carparam.io.atomic import atomic_path, atomic_write_text
 from carparam.laptime.compare import OtherLap, time_delta
 from carparam.laptime.energy import LapEnergy
 from carparam.laptime.qss import LapResult

@@ -20,8 +20,8 @@ Modules: :mod:`~carparam.suspension.fits` (polynomial basis and least-squares fi
 :mod:`~carparam.suspension.tables` (semantic columns, units, the CSV route),
 :mod:`~carparam.suspension.sweeps` (the sweep set of an FMU), :mod:`~carparam.suspension.elements`
 (the element recipes as :class:`ElementSpec` data and the fits of both axles),
-:mod:`~carparam.suspension.plots` (figures) and :mod:`~carparam.suspension.stage` (the stage, not
-re-exported here: ``from carparam.suspension.stage import STAGE``).
+:mod:`~carparam.suspension.plots` (figures) and :mod:`~carparam.stages.suspension` (the stage, not
+re-exported here: ``from carparam.stages.suspension import STAGE``).
 """
 
 from carparam.suspension.elements import (

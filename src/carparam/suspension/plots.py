@@ -23,7 +23,7 @@ def plot_suspension_fits(
     list of pathlib.Path
         The files written (``<parameter>.png``).
     """
-    from carparam.figures import new_figure, save_figure
+    from carparam.io.figures import new_figure, save_figure
 
     opts = {**DEFAULTS, **(options or {})}
     out = Path(out_dir)

@@ -344,10 +344,10 @@ def sweep_start_values(mapping, *, vehicle=None, tyres: dict | None = None, opti
     """FMU start values of a sweep mapping's ``[parameters]`` (``{}`` when it has none).
 
     ``vehicle`` / ``tyres`` are needed only for ``vehicle:`` / ``tir.*:`` sources (see
-    :func:`carparam.sources.make_resolver`); the values are in the FMU's units.
+    :func:`carparam.io.sources.make_resolver`); the values are in the FMU's units.
     """
     from carparam.fmu.mapping import read_experiment_mapping
-    from carparam.sources import make_resolver
+    from carparam.io.sources import make_resolver
 
     if isinstance(mapping, (str, os.PathLike)):
         mapping = read_experiment_mapping(mapping)

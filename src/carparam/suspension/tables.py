@@ -192,7 +192,7 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     InputFileError
         Missing column, unit mismatch, non-numeric value, duplicated header, no data rows, a row
         of another width (decimal commas) (names the file, line, column, value seen and expected;
-        :mod:`carparam.csvfile`).
+        :mod:`carparam.io.csvfile`).
     """
     import pandas as pd
 
@@ -204,7 +204,7 @@ def read_suspension_csv(path: str | os.PathLike, mapping: dict | str | os.PathLi
     for sem in required:
         if sem not in mapping:
             raise InputFileError(f"mapping has no {sem!r}; expected a column for it", p)
-    from carparam.csvfile import numeric_column, read_csv_table
+    from carparam.io.csvfile import numeric_column, read_csv_table
 
     raw = read_csv_table(p, what="suspension CSV")
     headers: dict[str, tuple[str, str | None]] = {}

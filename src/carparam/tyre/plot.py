@@ -85,7 +85,7 @@ def plot_curve_fit(curve_fit, path) -> Path:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    from carparam.figures import save_figure
+    from carparam.io.figures import save_figure
 
     return save_figure(fig, path, dpi=100)
 
@@ -95,8 +95,8 @@ def plot_tyre_fits(result, out_dir) -> list[Path]:
 
     Parameters
     ----------
-    result : carparam.tyre.stage.TyreFitDetail
-        The ``detail`` of :func:`carparam.tyre.stage.compute_tyre_parameters`.
+    result : carparam.stages.tyre.TyreFitDetail
+        The ``detail`` of :func:`carparam.stages.tyre.compute_tyre_parameters`.
     out_dir : str or os.PathLike
         Folder for the figures (created if absent).
 

@@ -47,7 +47,7 @@ _SOURCE = "simplified model vs full vehicle on the lap"
 
 def lap_stage_runs(car) -> bool:
     """Whether the ``reference_lap`` stage runs for this car (it names a track and has the vehicle FMU)."""
-    from carparam.reference_lap import STAGE
+    from carparam.stages.reference_lap import STAGE
 
     return STAGE.skip_reason(car) is None
 
@@ -136,7 +136,7 @@ def add_lap_consistency(result: StageResult, inputs) -> StageResult:
 
 def plot_lap_consistency(result: StageResult, out_dir) -> list[Path]:
     """Overlay figures of both laps (PNG): speed vs distance (with the difference), time delta, g-g."""
-    from carparam.figures import new_figure, save_figure
+    from carparam.io.figures import new_figure, save_figure
 
     frame = (result.detail or {}).get("lap")
     if frame is None:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from carparam.errors import InputFileError
-from carparam.tomlfile import read_toml
+from carparam.io.tomlfile import read_toml
 
 __all__ = [
     "CarConfig",
@@ -203,7 +203,7 @@ class CarConfig:
 
     def read_vehicle(self):
         """The car's vehicle parameters (XML through its mapping, with this car's overrides)."""
-        from carparam.vehicle import read_vehicle
+        from carparam.io.vehicle import read_vehicle
 
         return read_vehicle(
             self.vehicle_xml,
@@ -331,7 +331,7 @@ def _options(doc: dict, path: Path) -> dict:
 
 
 def _retention(doc: dict, path: Path) -> dict:
-    """``[retention]`` (read by carparam gc, :mod:`carparam.retention`)."""
+    """``[retention]`` (read by carparam gc, :mod:`carparam.runs.retention`)."""
     retention = _table(doc, "retention", path)
     for key, value in retention.items():
         if key != "keep_runs":

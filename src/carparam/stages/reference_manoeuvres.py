@@ -802,7 +802,7 @@ def manoeuvre_inputs(car) -> ManoeuvreInputs:
 
     Parameters
     ----------
-    car : carparam.car.CarConfig
+    car : carparam.io.car.CarConfig
         The car (``[experiments.vehicle_dynamics]``, ``[options.reference_manoeuvres]``,
         ``[options.braking] brake_bias_front`` and the XML's axle positions).
 
@@ -1025,7 +1025,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
         bias, so an edit of the brake hardware in the XML (which changes braking's torques) does
         not rerun the full-vehicle FMU runs.
         """
-        from carparam.braking import BrakingOptions
+        from carparam.stages.braking import BrakingOptions
 
         table = car.stage_options("braking")
         return float(BrakingOptions.from_table(table, stage="braking", path=car.car_toml).brake_bias_front)
@@ -1067,7 +1067,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
             figs["gg"] = plot_gg(full)
         from pathlib import Path
 
-        from carparam.figures import save_figure
+        from carparam.io.figures import save_figure
 
         return [save_figure(f, Path(folder) / f"{name}.png") for name, f in figs.items()]
 

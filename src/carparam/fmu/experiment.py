@@ -5,7 +5,7 @@ FMU's model description, resolves the start values (vehicle XML, .tir files, the
 and the results of upstream stages: ``source = "static:total_mass"``), simulates and returns the
 semantic signals in SI. The run goes to a guarded worker process (:func:`carparam.fmu.run_batch`):
 a hang ends after the mapping's timeout, a crash is reported with the case. (The FMU's own built-in start values that carparam does not set but the
-workbook publishes are listed by ``carparam check`` and the flow: :mod:`carparam.builtin_values`.)
+workbook publishes are listed by ``carparam check`` and the flow: :mod:`carparam.fmu.builtin_values`.)
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def run_fmu_experiment(inputs, experiment: str, signals, options: dict | None = 
         (failed, hung past its timeout or crashed: the FMU, the start values, the simulated time).
     """
     from carparam.fmu import BatchCase, check_variables, read_experiment_mapping, run_batch
-    from carparam.sources import make_resolver
+    from carparam.io.sources import make_resolver
     from carparam.tyre.tir import read_tir
 
     car = inputs.car

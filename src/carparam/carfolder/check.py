@@ -40,8 +40,8 @@ class CarCheck:
     warnings : dict of str -> list of str
         Experiment -> what the user should look at but that does not stop a run: the FMU's own
         built-in start values that the mapping does not set and the workbook also publishes
-        (:func:`carparam.builtin_values.builtin_published_values`); a reference FMU built from
-        older files than the car's (which to rebuild and how: :func:`carparam.stale.stale_fmu_warnings`).
+        (:func:`carparam.fmu.builtin_values.builtin_published_values`); a reference FMU built from
+        older files than the car's (which to rebuild and how: :func:`carparam.runs.stale.stale_fmu_warnings`).
     """
 
     folder: Path
@@ -186,8 +186,8 @@ def _group_problems(car, stages) -> list[str]:
 
     Read from the mapping and the XML alone, so that they are listed beside the XML's other problems.
     """
-    from carparam.vehicle import read_vehicle_mapping
-    from carparam.xmlsafe import parse_xml
+    from carparam.io.vehicle import read_vehicle_mapping
+    from carparam.io.xmlsafe import parse_xml
 
     readers: dict[str, list[str]] = {}
     for s in stages:
@@ -234,10 +234,10 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     CarCheck
     """
     from carparam.aero.validation import read_logged_lap
-    from carparam.builtin_values import builtin_published_values
-    from carparam.car import load_car
+    from carparam.fmu.builtin_values import builtin_published_values
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.fmu.runner import check_variables
+    from carparam.io.car import load_car
     from carparam.suspension import read_suspension_csv
     from carparam.tyre.tir import read_tir
 
@@ -262,7 +262,7 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     car_toml = car.folder / "car.toml"
     vehicle = attempt(car.read_vehicle)
     if vehicle is not None:
-        from carparam.engine import envelope_from_vehicle
+        from carparam.stages.engine import envelope_from_vehicle
 
         attempt(envelope_from_vehicle, vehicle)  # the engine map and gearbox checks of the engine stage
         allow = (car.options.get("tyre") or {}).get("allow_tir_defaults", False)  # validated with the options
@@ -310,7 +310,7 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
                     warnings[name] = found
         if "logged_lap" in entry:
             attempt(read_logged_lap, entry["logged_lap"])
-    from carparam.stale import stale_fmu_warnings
+    from carparam.runs.stale import stale_fmu_warnings
 
     for name, message in (attempt(stale_fmu_warnings, car.folder, car.id, car.experiments) or {}).items():
         warnings.setdefault(name, []).append(message)  # a reference FMU built from older files

@@ -1,6 +1,6 @@
 """What changed between two runs of the toolchain: parameters (old -> new, unit) and the inputs behind them.
 
-A run is its ``parameters.json`` document (see :mod:`carparam.workbook`)::
+A run is its ``parameters.json`` document (see :mod:`carparam.io.workbook`)::
 
     {"car", "code_version", "inputs": {name: sha256}, "stages": {stage: {name: {"value", "unit", ...}}},
      "artefacts": {stage: {what: {"path", "sha256"}}},
@@ -166,8 +166,8 @@ def vehicle_snapshot(vehicle, overrides: dict | None = None) -> dict:
 
     Parameters
     ----------
-    vehicle : carparam.vehicle.VehicleParameters
-        As returned by :func:`carparam.vehicle.read_vehicle` (overrides applied).
+    vehicle : carparam.io.vehicle.VehicleParameters
+        As returned by :func:`carparam.io.vehicle.read_vehicle` (overrides applied).
     overrides : dict, optional
         The overrides given to ``read_vehicle`` (``car.toml [vehicle_overrides]``): their keys are
         recorded with that path rather than the XML's.
@@ -179,7 +179,7 @@ def vehicle_snapshot(vehicle, overrides: dict | None = None) -> dict:
         [vehicle_overrides]"`` for an override, or ``"default"`` for an unmapped optional parameter;
         ``unit`` is the canonical SI unit (``"1"`` dimensionless, ``""`` for text).
     """
-    from carparam.vehicle import PARAMETERS
+    from carparam.io.vehicle import PARAMETERS
 
     entries = vehicle.mapping.entries
     out = {}
@@ -614,7 +614,7 @@ def read_previous_run(out_dir: str | os.PathLike) -> dict | None:
 
 def archive_run(out_dir: str | os.PathLike, doc: dict, run_name: str) -> Path:
     """Keep a copy of a run's document as ``<out_dir>/history/<run_name>.json`` (atomic) for ``carparam diff``."""
-    from carparam.atomic import atomic_write_text
+    from carparam.io.atomic import atomic_write_text
 
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "-" for ch in str(run_name))
     hist = Path(out_dir) / DEFAULTS["history_dir"]

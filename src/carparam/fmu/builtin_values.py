@@ -113,8 +113,8 @@ def builtin_published_values(fmu, mapping, *, experiment: str = "", kept: tuple 
     where = f" (mapping {Path(mapping_path).name})" if mapping_path else ""
     unknown = [k for k in kept if k not in groups]
     if unknown:
-        from carparam.car import closest
         from carparam.errors import InputFileError
+        from carparam.io.car import closest
 
         raise InputFileError(
             f"[experiments.{experiment}] keep_builtin names {', '.join(map(repr, unknown))}"

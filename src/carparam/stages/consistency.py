@@ -7,7 +7,7 @@ The model (:mod:`carparam.model`) reads exactly the parameters :data:`carparam.m
 lists, from the upstream stages' published tables (the same entries ``parameters.json`` holds: the
 ``traction`` stage's curve among them) and the aero network file of the ``aero_training`` stage. The
 comparison is
-:func:`carparam.consistency.compare_with_reference` (``docs/consistency.md``).
+:func:`carparam.comparison.manoeuvres.compare_with_reference` (``docs/consistency.md``).
 """
 
 from __future__ import annotations
@@ -39,8 +39,8 @@ MODEL_STAGES = (
 class ConsistencyOptions(StageOptions):
     """``[options.consistency]``: the ambient values the simplified model needs besides the workbook.
 
-    The targets are fixed (:data:`carparam.consistency.TARGETS`: 1 %, 1 %, 2 %, 2 %), not options.
-    The metric speeds default to the car's own (:func:`carparam.consistency.metric_speeds`); a speed
+    The targets are fixed (:data:`carparam.comparison.manoeuvres.TARGETS`: 1 %, 1 %, 2 %, 2 %), not options.
+    The metric speeds default to the car's own (:func:`carparam.comparison.manoeuvres.metric_speeds`); a speed
     named here that the reference's runs do not reach is an error naming the option.
     """
 
@@ -120,13 +120,13 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
 
     def upstream_for(self, car) -> tuple:
         """The declared upstream stages, and the driven lap where the car names a track."""
-        from carparam.lap_consistency import LAP_STAGE, lap_stage_runs
+        from carparam.comparison.lap import LAP_STAGE, lap_stage_runs
 
         return super().upstream_for(car) + ((LAP_STAGE,) if lap_stage_runs(car) else ())
 
     def run(self, inputs: StageInputs, options: ConsistencyOptions):
-        from carparam.consistency import compare_with_reference
-        from carparam.lap_consistency import add_lap_consistency
+        from carparam.comparison.lap import add_lap_consistency
+        from carparam.comparison.manoeuvres import compare_with_reference
 
         reference = inputs.upstream[REFERENCE_STAGE].result.parameter_table()
         return add_lap_consistency(
@@ -137,8 +137,8 @@ class ConsistencyStage(Stage[ConsistencyOptions]):
         )
 
     def figures(self, result, folder) -> list:
-        from carparam.consistency import plot_consistency
-        from carparam.lap_consistency import plot_lap_consistency
+        from carparam.comparison.lap import plot_lap_consistency
+        from carparam.comparison.manoeuvres import plot_consistency
 
         return [Path(p) for p in plot_consistency(result, Path(folder)).values()] + plot_lap_consistency(
             result, Path(folder)

@@ -23,9 +23,9 @@ from typing import Any, Literal, cast
 from pydantic import Field, create_model, model_validator
 
 from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, LAP_OUTPUT_NAMES, OUTPUT_UNITS
-from carparam.artefacts import artefact_path
 from carparam.errors import StageError
 from carparam.results import OutputFile, ParameterValue, StageResult, Table
+from carparam.runs.artefacts import artefact_path
 from carparam.stage import ExperimentSpec, OptionExamples, Stage, StageInputs, StageOptions
 
 __all__ = [

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from carparam.car import ExperimentSpec
 from carparam.errors import StageError
+from carparam.io.car import ExperimentSpec
 from carparam.results import ParameterValue, StageResult, Table
 from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
 
@@ -192,7 +192,7 @@ def plot_settling(signals: dict, path) -> Path:
     path : path
         PNG to write.
     """
-    from carparam.figures import new_figure, save_figure
+    from carparam.io.figures import new_figure, save_figure
 
     t = signals["time"]
     fig = new_figure(figsize=(8, 6))
@@ -249,7 +249,7 @@ class StaticStage(Stage[StaticOptions]):
         """Simulate the static experiment and derive the parameters from its last sample."""
         import pandas as pd
 
-        from carparam.fmu_experiment import run_fmu_experiment
+        from carparam.fmu.experiment import run_fmu_experiment
 
         car = inputs.car
         run = run_fmu_experiment(inputs, "static", STATIC_SIGNALS, options.model_dump())

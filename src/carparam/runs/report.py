@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from carparam.atomic import atomic_write_text
-from carparam.rundiff import DEFAULTS as DIFF_DEFAULTS
-from carparam.rundiff import (
+from carparam.io.atomic import atomic_write_text
+from carparam.runs.diff import DEFAULTS as DIFF_DEFAULTS
+from carparam.runs.diff import (
     archive_run,
     attribute_changes,
     changes_markdown,
@@ -191,11 +191,11 @@ def artefact_href(out_dir: Path | None, rel: str) -> str:
 
     The report is read as ``out/<car>/report.html`` and as ``out/<car>/runs/<run id>/report.html`` (the
     run's own, which the summary links): one relative path cannot hold for both, so the link is the
-    artefact's URL (:func:`carparam.links.link_url`: under the output file server, else ``file://``).
+    artefact's URL (:func:`carparam.runs.links.link_url`: under the output file server, else ``file://``).
     """
     if out_dir is None:
         return rel
-    from carparam.links import link_url
+    from carparam.runs.links import link_url
 
     return link_url(out_dir / rel)
 
@@ -379,7 +379,7 @@ def write_report(
     out_dir = Path(out_dir)
     text = build_report_html(doc, out_dir=out_dir, previous=previous, run_info=run_info)
     path = out_dir / DEFAULTS["filename"]
-    if path.is_symlink():  # the committed layout (carparam.commit): rewrite the current run's file, keep the link
+    if path.is_symlink():  # the committed layout (carparam.runs.commit): rewrite the current run's file, keep the link
         atomic_write_text(path.resolve(), text)
         return path
     return atomic_write_text(path, text)
@@ -411,7 +411,7 @@ def finish_run(
     doc : dict
         This run's ``parameters.json`` document.
     previous : dict or None
-        The previous document, read with :func:`carparam.rundiff.read_previous_run` BEFORE it was overwritten.
+        The previous document, read with :func:`carparam.runs.diff.read_previous_run` BEFORE it was overwritten.
     run_name : str, optional
         Name of the run (e.g. the Prefect flow-run name): the document is archived under it for
         ``carparam diff``.

@@ -41,8 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from carparam.comparison.lap import LAP_TIME_TARGET
 from carparam.errors import InputFileError, StageError
-from carparam.lap_consistency import LAP_TIME_TARGET
 from carparam.model import DoubleTrackModel, solve_acceleration, solve_braking, solve_max_lateral, top_speed
 from carparam.results import ParameterValue, StageResult
 
@@ -116,7 +116,7 @@ def verdict_markdown(published: dict | None, targets: dict = TARGETS) -> str:
             parts.append(f"{group} {value * 100:.2f} % (target {target * 100:.0f} %)")
     n = len(targets)
     lap = published.get("lap_time_rel_error")
-    if lap is not None:  # the driven lap (carparam.lap_consistency), where the car names a track
+    if lap is not None:  # the driven lap (carparam.comparison.lap), where the car names a track
         n += 1
         if lap.get("value") is None:
             parts.append("**lap_time: not compared (missed)**")
@@ -182,7 +182,7 @@ def metric_speeds(top_speed_m_s: float, braking_range_m_s: tuple, options=None, 
         Lowest and highest speed of the reference's braking run [m/s].
     options : object, optional
         ``acceleration_speeds_kmh``, ``braking_speeds_kmh``, ``trace_speeds_kmh`` (each None for
-        the default), e.g. :class:`~carparam.consistency_stage.ConsistencyOptions`.
+        the default), e.g. :class:`~carparam.stages.consistency.ConsistencyOptions`.
     where : path, optional
         The car.toml, named in the error.
 
@@ -545,7 +545,7 @@ def plot_consistency(result: StageResult, out_dir: str | os.PathLike) -> dict:
     dict
         Figure name -> path.
     """
-    from carparam.figures import new_figure, save_figure
+    from carparam.io.figures import new_figure, save_figure
 
     c = result.detail["curves"]
     out = {}

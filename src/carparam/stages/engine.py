@@ -391,7 +391,7 @@ def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str 
     pathlib.Path
         The file written.
     """
-    from carparam.figures import new_figure, save_figure
+    from carparam.io.figures import new_figure, save_figure
 
     fig = new_figure(figsize=(8, 5))
     ax = fig.subplots()
@@ -439,7 +439,7 @@ def envelope_from_vehicle(vehicle) -> WheelTorqueEnvelope:
 
     Parameters
     ----------
-    vehicle : carparam.vehicle.VehicleParameters
+    vehicle : carparam.io.vehicle.VehicleParameters
         ``engine.speed`` [rad/s], ``engine.throttle``, ``engine.torque`` [N m], ``drivetrain.*``.
     """
     curve = full_throttle_curve(
@@ -476,7 +476,7 @@ def motor_parameters(vehicle, source: str) -> dict:
     """The published motor keys of a car with a motor (``hybrid.motor_max_torque`` and ``_power`` > 0); else none.
 
     The vehicle reader has already refused a motor without its energy budget or speed window
-    (:func:`carparam.vehicle.read_vehicle`).
+    (:func:`carparam.io.vehicle.read_vehicle`).
     """
     if not (
         float(vehicle.get("hybrid.motor_max_torque") or 0.0) > 0

@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from carparam.atomic import atomic_path
+from carparam.io.atomic import atomic_path
 
 __all__ = ["column_sheet", "write_outputs", "read_workbook"]
 

@@ -41,9 +41,9 @@ from pathlib import Path
 import numpy as np
 
 from carparam.errors import VehicleParameterError
-from carparam.tomlfile import read_toml
+from carparam.io.tomlfile import read_toml
+from carparam.io.xmlsafe import XmlDocument, parse_xml
 from carparam.units import UnitError, dimension, to_si
-from carparam.xmlsafe import XmlDocument, parse_xml
 
 __all__ = [
     "Parameter",
@@ -489,8 +489,8 @@ class VehicleParameters:
             The path resolves outside the car folder and its allowed roots (or the XML's folder
             when none were given), or cannot be resolved (symlink loop).
         """
-        from carparam.car import resolve_inside
         from carparam.errors import InputFileError
+        from carparam.io.car import resolve_inside
 
         roots = self.allowed_roots or (Path(self.path).resolve().parent,)
         try:

@@ -5,12 +5,12 @@
 
 Runs when car.toml names a track (``[options.reference_lap] track = "..."``, relative to the car
 folder, inside its allowed roots) or the run is given one (``--track FILE``, :func:`with_track`). The target is the QSS lap (:func:`carparam.laptime.qss.simulate_lap`)
-of the simplified model the consistency stage uses (:func:`carparam.consistency_stage.model_from_upstream`,
+of the simplified model the consistency stage uses (:func:`carparam.stages.consistency.model_from_upstream`,
 ``[options.consistency]``; its driven tyres held to the traction control's slip cap, as for the
-standing start) on the track's centre line; the driver (:mod:`carparam.driven_lap`) takes
+standing start) on the track's centre line; the driver (:mod:`carparam.laptime.driven_lap`) takes
 its steer feed-forward from the reference manoeuvres' steady-cornering curves and its brake pressure
 range from ``[options.braking] max_pressure_bar`` (or ``brake_pressure_max_bar``). The comparison
-itself is published by the consistency stage (:mod:`carparam.lap_consistency`).
+itself is published by the consistency stage (:mod:`carparam.comparison.lap`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from carparam.driven_lap import DriverOptions
 from carparam.errors import InputFileError
+from carparam.laptime.driven_lap import DriverOptions
 from carparam.results import ParameterValue, StageResult, Table
 from carparam.stage import OptionExamples, Stage, StageInputs
 
@@ -55,7 +55,7 @@ def track_path(car) -> Path:
     InputFileError
         No track named, a path outside the allowed roots, or no such file.
     """
-    from carparam.car import load_car, resolve_inside
+    from carparam.io.car import load_car, resolve_inside
 
     rel = car.stage_options("reference_lap").get("track")
     if not rel:
@@ -105,7 +105,7 @@ def _options_table(car) -> dict:
     """``[options.reference_lap]`` of a car (``CarInputs``, ``CarConfig``, or anything with ``car_toml``)."""
     options = getattr(car, "options", None)
     if options is None:
-        from carparam.tomlfile import read_toml
+        from carparam.io.tomlfile import read_toml
 
         options = read_toml(car.car_toml).get("options", {})
     table = options.get("reference_lap", {})
@@ -113,14 +113,14 @@ def _options_table(car) -> dict:
 
 
 def _steer_map(inputs: StageInputs):
-    from carparam.driven_lap import SteerMap
+    from carparam.laptime.driven_lap import SteerMap
 
     t = inputs.upstream["reference_manoeuvres"].read_table("cornering_curves")
     return SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"])
 
 
 def _start_values(inputs: StageInputs, mapping, options: DriverOptions) -> dict:
-    from carparam.manoeuvres import ManoeuvreOptions, ReferenceManoeuvresStage, _start
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions, ReferenceManoeuvresStage, _start
 
     car = inputs.car
     man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car.car_toml)
@@ -297,7 +297,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
 
     def key_values(self, car) -> dict:
         """The track file's content and the option tables of other stages it reads."""
-        from carparam.car import sha256_file
+        from carparam.io.car import sha256_file
 
         named = bool(_options_table(car).get("track"))
         return {
@@ -308,13 +308,13 @@ class ReferenceLapStage(Stage[DriverOptions]):
         }
 
     def run(self, inputs: StageInputs, options: DriverOptions) -> StageResult:
-        from carparam.consistency_stage import ConsistencyOptions, model_from_upstream
-        from carparam.driven_lap import CannotFollowTrack, DriverLostPath, drive_path_isolated, path_from_lap
         from carparam.fmu.mapping import read_experiment_mapping
         from carparam.laptime.deployment import budgeted_lap
+        from carparam.laptime.driven_lap import CannotFollowTrack, DriverLostPath, drive_path_isolated, path_from_lap
         from carparam.laptime.qss import simulate_lap
         from carparam.laptime.track import read_track
         from carparam.model import build_envelope
+        from carparam.stages.consistency import ConsistencyOptions, model_from_upstream
 
         car = inputs.car
         copt = ConsistencyOptions.from_table(car.stage_options("consistency"), stage="consistency", path=car.car_toml)

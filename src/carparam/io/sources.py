@@ -33,7 +33,7 @@ def published_value(stage: str, result, key: str, mapping_path=None):
 
     table = result.parameter_table()  # what the workbook shows: scalars, curves, curve axes, fits
     if key not in table:
-        from carparam.car import closest
+        from carparam.io.car import closest
 
         raise InputFileError(
             f"source {stage}:{key}: the {stage} stage publishes no {key!r}{closest(key, table)}; "

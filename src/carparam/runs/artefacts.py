@@ -16,13 +16,13 @@ import os
 import re
 from pathlib import Path
 
-from carparam.atomic import atomic_write_bytes
 from carparam.errors import StageError
+from carparam.io.atomic import atomic_write_bytes
 
 __all__ = ["ArtefactStore", "code_version", "artefact_path"]
 
 _NAME = re.compile(r"^[a-z0-9][a-z0-9_\-]*$")
-_SRC = Path(__file__).resolve().parent
+_SRC = Path(__file__).resolve().parents[1]
 
 
 def code_version(modules: list[str] | None = None) -> str:

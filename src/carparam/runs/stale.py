@@ -23,7 +23,7 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-from carparam.car import sha256_file
+from carparam.io.car import sha256_file
 
 __all__ = [
     "RECORD_SUFFIX",
@@ -47,7 +47,7 @@ def record_path(fmu: str | os.PathLike) -> Path:
 
 def refcar_root() -> Path:
     """``src/refcar`` of this checkout (beside ``src/carparam``), where the reference FMUs' sources are."""
-    return Path(__file__).resolve().parents[1] / "refcar"
+    return Path(__file__).resolve().parents[2] / "refcar"
 
 
 def write_build_record(
@@ -66,7 +66,7 @@ def write_build_record(
     other bytes drops them). ``rebuild`` is the command, given ``--car <car folder>`` when shown.
     Written atomically.
     """
-    from carparam.atomic import atomic_path
+    from carparam.io.atomic import atomic_path
 
     fmu, car_folder, root = Path(fmu), Path(car_folder).resolve(), refcar_root()
     target = record_path(fmu)

@@ -317,13 +317,13 @@ def publish_run(
     out_dir : path
         ``out/<car>``.
     car, inputs, code_version, stages, curves, extra, column_stages
-        See :func:`carparam.workbook.write_outputs`.
+        See :func:`carparam.io.workbook.write_outputs`.
     network : path, optional
         The aero network file to publish as ``aero_nn.json`` (the aero stage's artefact).
     previous : dict, optional
-        The previous run's document (:func:`carparam.rundiff.read_previous_run`, read before this call).
+        The previous run's document (:func:`carparam.runs.diff.read_previous_run`, read before this call).
     run_name, run_info
-        See :func:`carparam.report.finish_run`.
+        See :func:`carparam.runs.report.finish_run`.
     keep : int
         Committed run folders kept.
 
@@ -335,10 +335,10 @@ def publish_run(
     """
     import json
 
-    from carparam.report import DEFAULTS as REPORT_DEFAULTS
-    from carparam.report import build_report_html
-    from carparam.rundiff import archive_run, changes_markdown
-    from carparam.workbook import write_outputs
+    from carparam.io.workbook import write_outputs
+    from carparam.runs.diff import archive_run, changes_markdown
+    from carparam.runs.report import DEFAULTS as REPORT_DEFAULTS
+    from carparam.runs.report import build_report_html
 
     out = Path(out_dir)
     report_name = REPORT_DEFAULTS["filename"]

@@ -8,7 +8,7 @@ An output folder ``out/<car>/`` grows with every edit: ``history/`` keeps every 
 * ``runs/``: the newest ``keep`` committed run folders stay, and the current one always; older go
   (with their report, workbook and JSON);
 * ``artefacts/``: a file stays when the latest outputs (``parameters.json``), a kept committed run
-  folder (``runs/<id>/``, :mod:`carparam.commit`) or a kept archived run reference it (the record's path),
+  folder (``runs/<id>/``, :mod:`carparam.runs.commit`) or a kept archived run reference it (the record's path),
   or when it is the JSON sidecar of such a file; others go;
 * ``.cache/``: an entry (a stage result) stays when every artefact it references stays, so a cache hit
   never hands out a record of a deleted file; others go. Entries that reference no artefact stay.
@@ -173,7 +173,7 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
         ``out_dir`` has no ``parameters.json`` (nothing tells which artefacts are in use).
     """
     from carparam.errors import InputFileError
-    from carparam.rundiff import list_runs
+    from carparam.runs.diff import list_runs
 
     if not isinstance(keep, int) or keep < 0:
         raise ValueError(f"keep = {keep!r}; expected an integer >= 0")
@@ -191,10 +191,10 @@ def plan_gc(out_dir: str | os.PathLike, keep: int = DEFAULTS["keep"]) -> GcPlan:
     referenced = _artefact_paths(latest, set())
     for r in kept:
         referenced |= _artefact_paths(_read_json(r), set())
-    from carparam.commit import prunable_run_folders
+    from carparam.runs.commit import prunable_run_folders
 
     run_folders = prunable_run_folders(out_dir, keep)  # the newest `keep` (and the current one) stay
-    for r in sorted((out_dir / "runs").glob("*/parameters.json")):  # committed run folders (carparam.commit)
+    for r in sorted((out_dir / "runs").glob("*/parameters.json")):  # committed run folders (carparam.runs.commit)
         if r.parent not in run_folders:
             referenced |= _artefact_paths(_read_json(r), set())
     artefacts = []

@@ -15,7 +15,7 @@ interruption, slipping re-engagement) and a transient at the start. The post-pro
    covers (the speed the car gained during a shift); those grid points are flagged ``filled``.
 
 :func:`compare_to_envelope` checks the result against the engine-analysis envelope
-(:func:`carparam.engine.wheel_torque_envelope`).
+(:func:`carparam.stages.engine.wheel_torque_envelope`).
 
 :func:`shift_loss_times` measures what each upshift costs as a time of full traction loss: in each
 shift window, ``t_loss = integral (1 - T(t) / T_clean(omega(t))) dt`` with ``T_clean`` the cleaned
@@ -45,11 +45,11 @@ from typing import Any
 import numpy as np
 from pydantic import Field, StrictBool, model_validator
 
-from carparam.car import ExperimentSpec
-from carparam.engine import ENVELOPE_PARAMETERS
 from carparam.errors import InputFileError, StageError
+from carparam.io.car import ExperimentSpec
 from carparam.results import Curve, ParameterValue, StageResult, Table
 from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stages.engine import ENVELOPE_PARAMETERS
 
 __all__ = [
     "DEFAULTS",
@@ -592,7 +592,7 @@ def plot_standing_start(time_s, speed_m_s, launch: LaunchEnd, path, *, title: st
     -------
     pathlib.Path
     """
-    from carparam.figures import new_figure, save_figure
+    from carparam.io.figures import new_figure, save_figure
 
     fig = new_figure(figsize=(8, 5))
     ax = fig.subplots()
@@ -632,8 +632,8 @@ def compare_to_envelope(
     ----------
     experiment : ExperimentCurve
         From :func:`extract_wheel_torque_curve`.
-    envelope : carparam.engine.WheelTorqueEnvelope
-        From :func:`carparam.engine.wheel_torque_envelope`.
+    envelope : carparam.stages.engine.WheelTorqueEnvelope
+        From :func:`carparam.stages.engine.wheel_torque_envelope`.
     same_gear_only : bool
         Compare only where the experiment's gear equals the envelope's gear (needs the gear log).
     speed_range : (float, float), optional
@@ -688,7 +688,7 @@ def plot_experiment_curve(
         The cleaned curve.
     path : str or os.PathLike
         Image file to write.
-    envelope : carparam.engine.WheelTorqueEnvelope, optional
+    envelope : carparam.stages.engine.WheelTorqueEnvelope, optional
         Drawn for comparison if given.
     title : str, optional
         Figure title.
@@ -697,7 +697,7 @@ def plot_experiment_curve(
     -------
     pathlib.Path
     """
-    from carparam.figures import new_figure, save_figure
+    from carparam.io.figures import new_figure, save_figure
 
     fig = new_figure(figsize=(8, 5))
     ax = fig.subplots()
@@ -928,9 +928,9 @@ class AccelerationStage(Stage[AccelerationOptions]):
     def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:
         import pandas as pd
 
-        from carparam.engine import envelope_from_vehicle
         from carparam.fmu import read_experiment_mapping
-        from carparam.fmu_experiment import run_fmu_experiment
+        from carparam.fmu.experiment import run_fmu_experiment
+        from carparam.stages.engine import envelope_from_vehicle
 
         car = inputs.car
         envelope = envelope_from_vehicle(car.vehicle)
@@ -1074,7 +1074,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
     def _full_traction_curve(curve, envelope, car) -> tuple[np.ndarray, np.ndarray]:
         """Wheel speed [rad/s] and full-throttle wheel torque [N m] of the traction curve the model
         reads: the cleaned curve, below its first speed the engine envelope (plus a hybrid's motor,
-        as :func:`carparam.traction.traction_curve`)."""
+        as :func:`carparam.powertrain.traction.traction_curve`)."""
         t_m = float(car.vehicle.get("hybrid.motor_max_torque") or 0.0)
         p_m = float(car.vehicle.get("hybrid.motor_max_power") or 0.0)
         w_env, t_env = np.asarray(envelope.wheel_speed, float), np.asarray(envelope.wheel_torque, float)
@@ -1120,7 +1120,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
     @staticmethod
     def _standing_start(inputs: StageInputs, options: AccelerationOptions, mapping) -> tuple[dict, LaunchEnd]:
         """The second run, from standstill, and the end of its launch."""
-        from carparam.fmu_experiment import run_fmu_experiment
+        from carparam.fmu.experiment import run_fmu_experiment
 
         if not any(p.kind == "option" and p.key == "standing_start" for p in mapping.parameters.values()):
             raise StageError(

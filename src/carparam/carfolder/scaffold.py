@@ -34,8 +34,8 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from carparam.atomic import atomic_write_text
 from carparam.errors import InputFileError
+from carparam.io.atomic import atomic_write_text
 from carparam.signals import EXPERIMENT_SIGNALS, Signal
 from carparam.units import UNITS, UnitError, dimension, to_si
 
@@ -302,7 +302,7 @@ def xml_values(xml_path: str | os.PathLike) -> list[XmlValue]:
     InputFileError
         The file is not well-formed XML (line and column).
     """
-    from carparam.xmlsafe import parse_xml
+    from carparam.io.xmlsafe import parse_xml
 
     doc = parse_xml(xml_path)
     out: list[XmlValue] = []
@@ -494,10 +494,10 @@ def suggest_xml_paths(xml_path: str | os.PathLike, *, n: int = 3) -> dict[str, l
     Returns
     -------
     dict
-        Parameter name (``carparam.vehicle.PARAMETERS``) -> up to ``n`` :class:`Candidate`
+        Parameter name (``carparam.io.vehicle.PARAMETERS``) -> up to ``n`` :class:`Candidate`
         (``name`` the mapping path, ``unit`` the XML's unit or ``None``); empty when nothing fits.
     """
-    from carparam.vehicle import PARAMETERS
+    from carparam.io.vehicle import PARAMETERS
 
     values = xml_values(xml_path)
     anchors: dict = {}
@@ -689,7 +689,7 @@ def _fmu_parameters(variables: list[FmuVariable]) -> list[tuple[str, FmuVariable
 
 def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) -> list[tuple[str, str, str]]:
     """(mapping key, suggested source, note) for the FMU's parameters with a plausible source."""
-    from carparam.vehicle import PARAMETERS
+    from carparam.io.vehicle import PARAMETERS
 
     lines = []
     for key, v, length in _fmu_parameters(variables):
@@ -761,7 +761,7 @@ def _key(s: str) -> str:
 
 
 def _vehicle_mapping_text(suggestions: dict[str, list[Candidate]], xml_name: str) -> str:
-    from carparam.vehicle import PARAMETERS
+    from carparam.io.vehicle import PARAMETERS
 
     out = [
         f"# Where each carparam parameter sits in {xml_name} (written by carparam new-car).",
@@ -1053,7 +1053,7 @@ def _option_fields(experiment: str) -> list[tuple[str, str]]:
     """(name, description) of the run options an experiment's mapping may pass to its FMU."""
     if experiment != "acceleration":
         return []
-    from carparam.acceleration import AccelerationOptions
+    from carparam.stages.acceleration import AccelerationOptions
 
     fields = AccelerationOptions.model_fields
     return [(k, fields[k].description or "") for k in _run_keys() if k in fields]
@@ -1061,7 +1061,7 @@ def _option_fields(experiment: str) -> list[tuple[str, str]]:
 
 def _run_keys() -> tuple[str, ...]:
     """AccelerationOptions' run keys (the options a mapping may pass to the FMU)."""
-    from carparam.acceleration import AccelerationOptions
+    from carparam.stages.acceleration import AccelerationOptions
 
     keys = AccelerationOptions.__private_attributes__["_RUN_KEYS"].default  # a pydantic private attribute
     return tuple(str(k) for k in keys) if isinstance(keys, tuple) else ()
@@ -1069,7 +1069,7 @@ def _run_keys() -> tuple[str, ...]:
 
 def _acceleration_options(variables: list[FmuVariable]) -> list[str]:
     """``[options.acceleration]``: every run setting that changes results, with the FMU's own value."""
-    from carparam.acceleration import AccelerationOptions
+    from carparam.stages.acceleration import AccelerationOptions
 
     fields = AccelerationOptions.model_fields
     by_option = {
@@ -1080,7 +1080,7 @@ def _acceleration_options(variables: list[FmuVariable]) -> list[str]:
     starts = {v.name: v for v in variables}
     out = [
         "[options.acceleration]",
-        "# the run settings (they change the results); filter options (carparam.acceleration):",
+        "# the run settings (they change the results); filter options (carparam.stages.acceleration):",
         "# clutch_threshold, margin_before_s, margin_after_s, start_transient_s, speed_step_rad_s, n_points",
     ]
     for name in _run_keys():
@@ -1107,15 +1107,15 @@ def _acceleration_options(variables: list[FmuVariable]) -> list[str]:
 
 def _manoeuvre_options(variables: list[FmuVariable]) -> list[str]:
     """``[options.reference_manoeuvres]``: every field of ManoeuvreOptions, required ones to confirm."""
-    from carparam.manoeuvres import ManoeuvreOptions
     from carparam.signals import VEHICLE_DYNAMICS
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions
 
     rack = next(s for s in VEHICLE_DYNAMICS if s.name == "rack_ratio")
     known = {"rack_ratio_m_per_rad": _fmu_start_si(variables, rack)}
     out = [
         "[options.reference_manoeuvres]",
         "# the test procedure of the reference manoeuvres (docs/vehicle-model.md; fields of",
-        "# carparam.manoeuvres.ManoeuvreOptions). Required fields: write a value for each '?' and delete",
+        "# carparam.stages.reference_manoeuvres.ManoeuvreOptions). Required fields: write a value for each '?' and delete",
         "# the leading '# '; the others keep the default shown.",
     ]
     for name, field_info in ManoeuvreOptions.model_fields.items():
@@ -1140,8 +1140,8 @@ def _known_values_si(suggestions: dict[str, list[Candidate]], values: list[XmlVa
 
     Vehicle parameters: the value of the confident XML suggestion, in its unit; ``.tir`` keys: the file's.
     """
+    from carparam.io.vehicle import PARAMETERS
     from carparam.tyre import read_tir
-    from carparam.vehicle import PARAMETERS
 
     out: dict[str, float] = {}
     by_path = {v.path: v for v in values}
@@ -1299,7 +1299,7 @@ def _car_toml_options(fmus: dict) -> list[str]:
 
 def _unset_notes(folder: Path, xml_name: str, suggestions: dict, fmus: dict) -> list[str]:
     """What the scaffold could not fill: required vehicle parameters and FMU signals without a match."""
-    from carparam.vehicle import PARAMETERS
+    from carparam.io.vehicle import PARAMETERS
 
     notes = []
     doubtful = [n for n, c in suggestions.items() if c and not c[0].confident and PARAMETERS[n].required]

@@ -1,0 +1,1 @@
+"""The car-folder commands: ``carparam check`` and ``carparam new-car``."""

@@ -1,0 +1,1 @@
+"""Powertrain physics shared by the stages: the workbook's traction curve."""
