@@ -8,6 +8,7 @@ between the marks. ``python -m carparam.doctables docs/fmu-mapping.md`` updates 
 
 from __future__ import annotations
 
+import ast
 import re
 import sys
 from pathlib import Path
@@ -16,7 +17,7 @@ from carparam.io.atomic import atomic_write_text
 from carparam.signals import EXPERIMENT_SIGNALS
 from carparam.units import UNITS, factor
 
-__all__ = ["signal_table", "units_table", "stage_table", "render"]
+__all__ = ["signal_table", "units_table", "stage_table", "layout_tree", "render"]
 
 _BLOCK = re.compile(r"(<!-- generated: (?P<what>[a-z_ ]+) -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 
@@ -56,16 +57,42 @@ def stage_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+def _summary(path: Path) -> str:
+    """The first sentence of a module's docstring, roles (``:mod:`x```) as plain code."""
+    doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
+    paragraph = " ".join(doc.strip().split("\n\n")[0].split())
+    paragraph = re.sub(r":[a-z]+:`~?([^`]+)`", r"`\1`", paragraph).replace("``", "`")
+    return re.split(r"(?<=[a-z)`])\.\s", paragraph, maxsplit=1)[0].rstrip(".")
+
+
+def layout_tree() -> str:
+    """The package tree of ``src/carparam`` in a code block: each package, then its modules, one line
+    each with the first sentence of its docstring; the top-level modules last."""
+    src = Path(__file__).resolve().parent
+    modules = sorted(p for p in src.glob("*.py") if p.name != "__init__.py")
+    packages = sorted(p.parent for p in src.glob("*/__init__.py"))
+    inner = {pkg: sorted(m for m in pkg.glob("*.py") if m.name != "__init__.py") for pkg in packages}
+    width = 2 + max(len(p.name) + 1 for p in [*modules, *packages, *(m for ms in inner.values() for m in ms)])
+    lines = ["```", "src/carparam/"]
+    for pkg, mods in inner.items():
+        lines.append(f"  {pkg.name + '/':<{width}}  {_summary(pkg / '__init__.py')}")
+        lines += [f"    {m.name:<{width - 2}}  {_summary(m)}" for m in mods]
+    lines += [f"  {m.name:<{width}}  {_summary(m)}" for m in modules]
+    return "\n".join([*lines, "```"]) + "\n"
+
+
 def _generate(what: str) -> str:
     parts = what.split()
     if parts[0] == "units" and len(parts) == 1:
         return units_table()
     if parts[0] == "stages" and len(parts) == 1:
         return stage_table()
+    if parts[0] == "layout" and len(parts) == 1:
+        return layout_tree()
     if parts[0] == "signals" and len(parts) == 2 and parts[1] in EXPERIMENT_SIGNALS:
         return signal_table(parts[1])
     raise ValueError(
-        f"unknown generated block {what!r}; expected 'units', 'stages' or 'signals <experiment>' with "
+        f"unknown generated block {what!r}; expected 'units', 'stages', 'layout' or 'signals <experiment>' with "
         f"experiment one of {list(EXPERIMENT_SIGNALS)}"
     )
 

@@ -48,6 +48,23 @@ def test_architecture_stage_table_is_the_generated_one():
     assert all(f"| `{s.name}`" in text for s in all_stages())
 
 
+def test_architecture_layout_lists_every_module_with_its_docstring():
+    """The layout block is generated: every module and package of src/carparam has its line, and the
+    line says what the module's docstring says (a module without one would show an empty line)."""
+    text = (REPO / "docs" / "architecture.md").read_text()
+    block = text.split("<!-- generated: layout -->\n", 1)[1].split("<!-- end generated -->", 1)[0]
+    src = REPO / "src" / "carparam"
+    names = {p.name for p in src.glob("*/*.py") if p.name != "__init__.py"}
+    names |= {p.name for p in src.glob("*.py") if p.name != "__init__.py"}
+    names |= {p.parent.name + "/" for p in src.glob("*/__init__.py")}
+    listed = {line.split()[0]: line.split(None, 1)[1:] for line in block.splitlines()[2:-1]}
+    assert set(listed) == names
+    assert all(summary for summary in listed.values()), [n for n, s in listed.items() if not s]
+    assert listed["registry.py"] == [
+        "The registry: every stage of carparam, in order, and what car.toml may hold because of them"
+    ]
+
+
 def test_signal_tables_name_what_the_stages_read():
     """carparam.signals agrees with each stage's own list of the signals it reads."""
     from carparam.aero import INPUT_NAMES, OUTPUT_NAMES
