@@ -89,6 +89,11 @@
   <hybrid>
     <motor_max_torque unit="N.m">0</motor_max_torque>
     <motor_max_power unit="kW">0</motor_max_power>
+    <!-- the motor's deployment rule (read only where torque and power are > 0): energy budget per lap
+         at the wheels, and the vehicle-speed window it deploys in -->
+    <motor_energy_max unit="MJ">0</motor_energy_max>
+    <motor_speed_min unit="km/h">0</motor_speed_min>
+    <motor_speed_max unit="km/h">360</motor_speed_max>
   </hybrid>
   <powertrain method="engine"/>
   <aero source="synthetic" order="row-major; last axis (steer_angle) fastest">
