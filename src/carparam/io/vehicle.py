@@ -35,6 +35,7 @@ import difflib
 import math
 import os
 import threading
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -575,7 +576,6 @@ def group_text(vehicle: VehicleParameters, name: str) -> str | None:
     does (``0.93`` and ``0.930`` count as different). Group readers split text on whitespace
     (``carparam.aero.maps``), so this never hides an edit they would see.
     """
-    import xml.etree.ElementTree as ET
 
     path = vehicle.mapping.groups.get(name)
     if path is None:
@@ -738,6 +738,10 @@ def _hybrid_problems(values: dict) -> list[str]:
     return out
 
 
+#: the outcome of a parameter that takes its documented default (``Parameter.default``)
+_DEFAULT = object()
+
+
 def read_vehicle(
     xml_path: str | os.PathLike, mapping_path: str | os.PathLike, overrides: dict | None = None, *, allowed_roots=None
 ) -> VehicleParameters:
@@ -770,112 +774,142 @@ def read_vehicle(
     xml_path = Path(xml_path)
     mapping = read_vehicle_mapping(mapping_path)
     doc = parse_xml(xml_path)
-    sha = doc.sha256
+    fname = xml_path.name
+    values, defaulted, problems = _read_parameters(doc, mapping, fname)
+    problems += _group_problems(doc, mapping, fname)
+    covered, parent = _covered_elements(doc, mapping)
+    problems += _unknown_subtrees(doc, mapping, covered, parent, fname)
+    problems += _unmatched_ignores(doc, mapping)
+    problems += _apply_overrides(values, defaulted, overrides or {})
+    problems += _hybrid_problems(values)
+    if problems:
+        raise VehicleParameterError(problems, xml_path)
+    roots = tuple(Path(r).resolve() for r in allowed_roots) if allowed_roots else ()
+    return VehicleParameters(str(xml_path), doc.sha256, values, doc, mapping, tuple(defaulted), roots)
+
+
+def _read_parameters(doc: XmlDocument, mapping: VehicleMapping, fname: str) -> tuple[dict, list[str], list[str]]:
+    """Every canonical parameter from the XML: ``(values [SI], defaulted names, problems)``, in ``PARAMETERS`` order."""
     values: dict = {}
     defaulted: list[str] = []
     problems: list[str] = []
-    fname = xml_path.name
-
-    def use_default(name, p):
-        if p.default is not None:
-            values[name] = p.default
-            defaulted.append(name)
-
     for name, p in PARAMETERS.items():
         entry = mapping.entries.get(name)
-        if entry is None:
-            use_default(name, p)
-            continue
-        elpath, attr = _split_attr(entry.path)
-        try:
-            found = doc.root.findall(elpath) if elpath not in ("", ".") else [doc.root]
-        except SyntaxError as exc:
-            problems.append(f"mapping path {entry.path!r} for {name} is not a valid path: {exc}")
-            continue
-        if len(found) > 1:
-            lines = ", ".join(str(doc.line_of(e)) for e in found)
-            problems.append(
-                f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: {name} (path '{elpath}') is given "
-                f"{len(found)} times, at lines {lines}; expected one element"
-            )
-            continue
-        el = found[0] if found else None
-        if el is None:
-            if p.required:
-                problems.append(
-                    f"{fname}: required parameter {name} missing: no element '{elpath}' (expected {p.description})"
-                )
-            else:
-                use_default(name, p)
-            continue
-        line = doc.line_of(el)
-        where = f"{fname}:{line} <{el.tag}>" + (f" @{attr}" if attr else "")
-        raw = el.get(attr) if attr else (el.text or "")
-        if raw is None:  # only an attribute can be absent (an element's text is "" at least)
-            if p.required:
-                problems.append(f"{where}: {name} has no value; expected {p.description}")
-            else:
-                use_default(name, p)
-            continue
-        if not raw.strip():
-            problems.append(
-                f"{where}: {name} is present but empty; expected {p.description}"
-                + (
-                    ""
-                    if p.required
-                    else f" (or leave the element out for the default {p.default if p.default is not None else 'none'})"
-                )
-            )
-            continue
-        if p.kind == "text":
-            values[name] = raw.strip()
-            continue
-        xml_unit = (el.get(f"{attr}_unit") if attr else None) or el.get("unit")
-        unit: str = (entry.unit or p.unit) if entry.unit_override else (xml_unit or entry.unit or p.unit)
-        try:
-            if dimension(unit) != dimension(p.unit):
-                problems.append(
-                    f"{where}: {name} given in {unit!r}, a {dimension(unit)}; expected a "
-                    f"{dimension(p.unit)} (e.g. {p.unit!r})"
-                )
-                continue
-        except UnitError as exc:
-            problems.append(f"{where}: {name}: {exc}")
-            continue
-        try:
-            if p.kind == "scalar":
-                nums = _numbers(raw)
-                if len(nums) != 1:
-                    raise ValueError(f"{len(nums)} numbers")
-                value = to_si(nums[0], unit)
-                arr = np.array([value])
-            elif p.kind == "list":
-                arr = to_si(np.array(_numbers(raw)), unit)
-                value = arr
-            else:
-                rows = [r for r in raw.strip().splitlines() if r.strip()]
-                table = [_numbers(r) for r in rows]
-                if len({len(r) for r in table}) != 1:
-                    raise ValueError(f"rows of unequal length {sorted({len(r) for r in table})}")
-                arr = to_si(np.array(table), unit)
-                value = arr
-        except ValueError as exc:
-            problems.append(
-                f"{where}: {name} = {raw.strip()[:60]!r} is not numeric ({exc}); expected "
-                f"{'a number' if p.kind == 'scalar' else 'whitespace-separated numbers'} in {unit}"
-            )
-            continue
-        if not np.all(np.isfinite(arr)):
-            problems.append(f"{where}: {name} contains NaN or infinity; expected finite values")
-            continue
-        if np.any(arr < p.low) or np.any(arr > p.high):
-            bad = arr[(arr < p.low) | (arr > p.high)].ravel()[0]
-            problems.append(
-                f"{where}: {name} = {bad:g} {p.unit} (SI) out of physical range; expected "
-                f"{p.low:g} .. {p.high:g} {p.unit}"
-            )
-            continue
-        values[name] = value
+        value, problem = (_DEFAULT, None) if entry is None else _read_parameter(doc, fname, name, p, entry)
+        if problem is not None:
+            problems.append(problem)
+        elif value is _DEFAULT:
+            if p.default is not None:
+                values[name] = p.default
+                defaulted.append(name)
+        else:
+            values[name] = value
+    return values, defaulted, problems
+
+
+def _read_parameter(doc: XmlDocument, fname: str, name: str, p: Parameter, entry) -> tuple[object, str | None]:
+    """One mapped parameter: ``(SI value, None)``, ``(_DEFAULT, None)`` when absent and optional, or ``(None, problem)``."""
+    elpath, attr = _split_attr(entry.path)
+    el, problem = _find_parameter_element(doc, fname, name, entry.path)
+    if problem is not None:
+        return None, problem
+    if el is None:
+        if p.required:
+            return None, f"{fname}: required parameter {name} missing: no element '{elpath}' (expected {p.description})"
+        return _DEFAULT, None
+    where = f"{fname}:{doc.line_of(el)} <{el.tag}>" + (f" @{attr}" if attr else "")
+    raw = el.get(attr) if attr else (el.text or "")
+    if raw is None:  # only an attribute can be absent (an element's text is "" at least)
+        return (None, f"{where}: {name} has no value; expected {p.description}") if p.required else (_DEFAULT, None)
+    if not raw.strip():
+        default = "" if p.required else f" (or leave the element out for the default {_default_text(p)})"
+        return None, f"{where}: {name} is present but empty; expected {p.description}{default}"
+    if p.kind == "text":
+        return raw.strip(), None
+    xml_unit = (el.get(f"{attr}_unit") if attr else None) or el.get("unit")
+    unit: str = (entry.unit or p.unit) if entry.unit_override else (xml_unit or entry.unit or p.unit)
+    problem = _unit_problem(where, name, unit, p)
+    if problem is not None:
+        return None, problem
+    try:
+        value, arr = _parse_value(raw, p.kind, unit)
+    except ValueError as exc:
+        return None, (
+            f"{where}: {name} = {raw.strip()[:60]!r} is not numeric ({exc}); expected "
+            f"{'a number' if p.kind == 'scalar' else 'whitespace-separated numbers'} in {unit}"
+        )
+    problem = _range_problem(where, name, arr, p)
+    return (None, problem) if problem is not None else (value, None)
+
+
+def _default_text(p: Parameter) -> str:
+    """How a problem names an optional parameter's default (``none`` without one)."""
+    return str(p.default) if p.default is not None else "none"
+
+
+def _find_parameter_element(doc: XmlDocument, fname: str, name: str, path: str) -> tuple[ET.Element | None, str | None]:
+    """The one element a mapping ``path`` names (None when absent), or a problem (bad path, given twice)."""
+    elpath, _attr = _split_attr(path)
+    try:
+        found = doc.root.findall(elpath) if elpath not in ("", ".") else [doc.root]
+    except SyntaxError as exc:
+        return None, f"mapping path {path!r} for {name} is not a valid path: {exc}"
+    if len(found) > 1:
+        lines = ", ".join(str(doc.line_of(e)) for e in found)
+        return None, (
+            f"{fname}:{doc.line_of(found[1])} <{found[1].tag}>: {name} (path '{elpath}') is given "
+            f"{len(found)} times, at lines {lines}; expected one element"
+        )
+    return (found[0] if found else None), None
+
+
+def _unit_problem(where: str, name: str, unit: str, p: Parameter) -> str | None:
+    """A problem when ``unit`` is unreadable or not of the parameter's dimension; None when it fits."""
+    try:
+        if dimension(unit) != dimension(p.unit):
+            return f"{where}: {name} given in {unit!r}, a {dimension(unit)}; expected a {dimension(p.unit)} (e.g. {p.unit!r})"
+    except UnitError as exc:
+        return f"{where}: {name}: {exc}"
+    return None
+
+
+def _parse_value(raw: str, kind: str, unit: str) -> tuple[object, np.ndarray]:
+    """``raw`` text of a ``scalar``, ``list`` or ``table`` in ``unit`` as ``(SI value, its values as an array)``.
+
+    Raises ValueError for text that is not numbers of that shape.
+    """
+    if kind == "scalar":
+        nums = _numbers(raw)
+        if len(nums) != 1:
+            raise ValueError(f"{len(nums)} numbers")
+        value = to_si(nums[0], unit)
+        return value, np.array([value])
+    if kind == "list":
+        arr = to_si(np.array(_numbers(raw)), unit)
+        return arr, arr
+    rows = [r for r in raw.strip().splitlines() if r.strip()]
+    table = [_numbers(r) for r in rows]
+    if len({len(r) for r in table}) != 1:
+        raise ValueError(f"rows of unequal length {sorted({len(r) for r in table})}")
+    arr = to_si(np.array(table), unit)
+    return arr, arr
+
+
+def _range_problem(where: str, name: str, arr: np.ndarray, p: Parameter) -> str | None:
+    """A problem when a value [SI] is not finite or outside the parameter's physical range; None when inside."""
+    if not np.all(np.isfinite(arr)):
+        return f"{where}: {name} contains NaN or infinity; expected finite values"
+    if np.any(arr < p.low) or np.any(arr > p.high):
+        bad = arr[(arr < p.low) | (arr > p.high)].ravel()[0]
+        return (
+            f"{where}: {name} = {bad:g} {p.unit} (SI) out of physical range; expected {p.low:g} .. {p.high:g} {p.unit}"
+        )
+    return None
+
+
+def _group_problems(doc: XmlDocument, mapping: VehicleMapping, fname: str) -> list[str]:
+    """One problem per ``[groups]`` entry whose path is invalid or names more than one element."""
+    problems = []
     for gname, gpath in mapping.groups.items():
         try:
             found = doc.root.findall(gpath)
@@ -888,10 +922,13 @@ def read_vehicle(
                 f"given {len(found)} times, at lines {', '.join(str(doc.line_of(e)) for e in found)}; "
                 "expected one element"
             )
-    covered, parent = _covered_elements(doc, mapping)
-    problems += _unknown_subtrees(doc, mapping, covered, parent, fname)
-    problems += _unmatched_ignores(doc, mapping)
-    for name, value in (overrides or {}).items():
+    return problems
+
+
+def _apply_overrides(values: dict, defaulted: list[str], overrides: dict) -> list[str]:
+    """Put each override [SI] into ``values`` (no longer defaulted); the problems of unknown or out-of-range ones."""
+    problems = []
+    for name, value in overrides.items():
         param = PARAMETERS.get(name)
         if param is None:
             problems.append(f"override {name!r} is not a carparam parameter{_closest(name, PARAMETERS)}")
@@ -908,8 +945,4 @@ def read_vehicle(
         values[name] = float(arr[0]) if param.kind == "scalar" else arr
         if name in defaulted:
             defaulted.remove(name)
-    problems += _hybrid_problems(values)
-    if problems:
-        raise VehicleParameterError(problems, xml_path)
-    roots = tuple(Path(r).resolve() for r in allowed_roots) if allowed_roots else ()
-    return VehicleParameters(str(xml_path), sha, values, doc, mapping, tuple(defaulted), roots)
+    return problems
