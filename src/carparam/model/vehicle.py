@@ -438,6 +438,10 @@ class DoubleTrackModel:
     def state(self, v_m_s, ax_m_s2, ay_m_s2) -> VehicleState:
         """Loads, attitude and tyre usage for a requested (ax, ay) at speed v (arrays broadcast).
 
+        A fixed-point iteration (``ModelOptions.iterations``) over aero forces, axle loads and ride
+        heights, roll and lateral transfer, lateral and longitudinal tyre forces, and the attitude
+        (slip angles, steer, body slip) the next pass's aero and loads see.
+
         Parameters
         ----------
         v_m_s : array_like
@@ -448,85 +452,24 @@ class DoubleTrackModel:
         p, o = self.params, self.options
         v, ax, ay = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v_m_s, ax_m_s2, ay_m_s2)))
         ay = np.abs(ay)
-        m, h, L, a, b = p.mass_kg, p.cog_height_m, p.wheelbase_m, p.cog_x_m, self.b_m
-        tf, tr = p.track_front_m, p.track_rear_m
-        Wf, Wr = 2.0 * p.wheel_load_front_n, 2.0 * p.wheel_load_rear_n  # static axle loads
-        q = 0.5 * o.air_density_kg_m3 * v**2
+        m = p.mass_kg
         zero = np.zeros_like(v)
         rhf, rhr = zero + p.ride_height_front_m, zero + p.ride_height_rear_m
         roll, beta, delta = zero, zero, zero
         zf, zr = zero, zero
-        ktf, ktr = p.tyre_front.vertical_stiffness_n_per_m, p.tyre_rear.vertical_stiffness_n_per_m
-        v2 = np.maximum(v**2, 1e-6)
         m_rot = self.rotating_mass(v, ax > 0)
         m_rot_free = self.rotating_mass(v, False, driven=False)  # the undriven (front) wheels
         for _ in range(max(1, o.iterations)):
-            if o.aero:
-                att = (beta, roll, delta) if o.aero_attitude else (0.0, 0.0, 0.0)
-                cx, czf, czr, outside = self.aero_coefficients(rhf, rhr, *(np.abs(x) for x in att))
-                drag, dff, dfr = q * cx, q * czf, q * czr
-            else:
-                drag = dff = dfr = zero
-                outside = np.zeros(v.shape, dtype=bool)
+            drag, dff, dfr, outside = self._aero_forces(v, rhf, rhr, beta, roll, delta)
             # body-x acceleration (path tangential ax, path-normal ay, body slip beta: nose inward +)
             ax_body = ax * np.cos(beta) + ay * np.sin(beta) if o.body_slip_frame else ax
-            dlong = (m * ax_body + (drag if o.drag_pitch else 0.0)) * h / L if o.load_transfer else zero
-            Ff, Fr = Wf + dff - dlong, Wr + dfr + dlong
-            kwf, khf, krf = p.suspension_front.wheel_rates(zf)
-            kwr, khr, krr = p.suspension_rear.wheel_rates(zr)
-            if o.ride_height:
-                kf_heave, kr_heave = 2.0 * (kwf + khf), 2.0 * (kwr + khr)
-                zf = (Ff - Wf) / kf_heave
-                zr = (Fr - Wr) / kr_heave
-                # the body's drop at each axle (springs and tyres), then at the reference points
-                sf = zf + (Ff - Wf) / (2.0 * ktf)
-                sr = zr + (Fr - Wr) / (2.0 * ktr)
-                rhf = p.ride_height_front_m - sf - (sr - sf) * self._rh_xi[0]
-                rhr = p.ride_height_rear_m - sf - (sr - sf) * self._rh_xi[1]
-            # roll: each axle's springs + ARB in series with its tyres
-            kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf**2 / 2.0))
-            kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr**2 / 2.0))
-            # roll axis through the roll centres; geometric transfer through them, elastic about the axis
-            hrf, hrr = p.roll_centre_height_front_m, p.roll_centre_height_rear_m
-            mroll = m * ay * (h - (hrf + (hrr - hrf) * a / L))
-            roll = mroll / (kf + kr)
-            if o.load_transfer:
-                dlat_f = kf / (kf + kr) * mroll / tf + m * ay * b / L * hrf / tf
-                dlat_r = kr / (kf + kr) * mroll / tr + m * ay * a / L * hrr / tr
-            else:
-                dlat_f = dlat_r = zero
+            Ff, Fr, zf, zr, rhf, rhr, krf, krr = self._axle_loads(ax_body, drag, dff, dfr, zf, zr, rhf, rhr)
+            roll, dlat_f, dlat_r = self._roll_transfer(ay, krf, krr, zero)
             fz = np.stack([Ff / 2 + dlat_f, Ff / 2 - dlat_f, Fr / 2 + dlat_r, Fr / 2 - dlat_r])
             fzc = np.maximum(fz, 1e-3)
-            mux = np.stack(
-                [
-                    p.tyre_front.mu_x(fzc[0]),
-                    p.tyre_front.mu_x(fzc[1]),
-                    p.tyre_rear.mu_x(fzc[2]),
-                    p.tyre_rear.mu_x(fzc[3]),
-                ]
-            )
-            muy = np.stack(
-                [
-                    p.tyre_front.mu_y(fzc[0]),
-                    p.tyre_front.mu_y(fzc[1]),
-                    p.tyre_rear.mu_y(fzc[2]),
-                    p.tyre_rear.mu_y(fzc[3]),
-                ]
-            )
+            mux, muy = self._friction_coefficients(fzc)
             capy = muy * fzc
-            cos_d = np.cos(delta) if o.steer_projection else 1.0
-            if o.yaw_balance:
-                # yaw about the CoG: a Fyf cos(d) - b Fyr - t_f/2 (Fy_o - Fy_i) sin(d) = 0, with the
-                # front force split outer/inner by the wheels' peak capacities (share s)
-                s_f = (capy[0] - capy[1]) / (capy[0] + capy[1]) if o.track_yaw and o.steer_projection else 0.0
-                fyf = m * ay * b / (L * cos_d - 0.5 * tf * s_f * np.sin(delta))
-                fyr = m * ay - fyf * cos_d
-                uyf = fyf / (capy[0] + capy[1])
-                uyr = fyr / (capy[2] + capy[3])
-            else:
-                fyf = m * ay * b / L
-                fyr = m * ay * a / L
-                uyf = uyr = m * ay / capy.sum(axis=0)
+            fyf, fyr, uyf, uyr = self._lateral_forces(ay, capy, delta)
             uy = np.stack([uyf, uyf, uyr, uyr])
             # longitudinal force the tyres must deliver
             roll_f, roll_r = self.rolling_resistance_n(v, fz)
@@ -535,58 +478,9 @@ class DoubleTrackModel:
                 fx_need = fx_need + fyf * np.sin(delta)
             # per-wheel longitudinal capacity left by the lateral usage
             capx = mux * fzc * (np.sqrt(np.clip(1.0 - uy**2, 0.0, None)) if o.combined_slip else 1.0)
-            cap_axle_f = 2.0 * np.minimum(capx[0], capx[1])
-            cap_axle_r = 2.0 * np.minimum(capx[2], capx[3])
-            drive = fx_need >= 0
-            bf_max, br_max = self._brake_force_max
-            # drive: rear axle, against its grip (a traction control's slip cap) and the traction curve
-            fd = np.where(drive, fx_need, 0.0)
-            # the driven tyres' force: the driveline's torque, less what spins up the driven wheels and
-            # the engine (their inertia torque comes from the engine, not through the road) and less
-            # the driven wheels' rolling-resistance moment
-            fd_tyre = np.where(drive, fx_need - (m_rot - m_rot_free) * ax - roll_r, 0.0)
-            # open differential: each driven wheel half the force, against what its slip cap leaves
-            cap_drive = 2.0 * np.minimum(
-                capx[2] * self.drive_grip_fraction_at(fzc[2], v), capx[3] * self.drive_grip_fraction_at(fzc[3], v)
-            )
-            u_grip_drive = fd_tyre / np.maximum(cap_drive, 1e-9)
-            if o.wheel_slip:
-                # the carrier turns at the wheels' mean
-                kap = 0.5 * sum(
-                    self.drive_slip_ratio(0.5 * fd_tyre / np.maximum(capx[i], 1e-9), fzc[i]) for i in (2, 3)
-                )
-            else:
-                kap = zero
-            trac = self.traction_force(v, kap, self.driven_loaded_radius(Fr) if o.loaded_radius else None)
-            u_power = fd / np.maximum(trac, 1e-9)
-            # braking: each axle up to min(brakes, grip)
-            cf, cr = np.minimum(cap_axle_f, bf_max), np.minimum(cap_axle_r, br_max)
-            fb = np.where(drive, 0.0, -fx_need)
-            u_brake = fb / np.maximum(cf + cr, 1e-9)
-            fxf_b = np.minimum(self.brake_share_front * fb, cf)
-            fxr_b = np.minimum(fb - fxf_b, cr)
-            fxf_b = fb - fxr_b
-            fx_front = np.where(drive, 0.0, -fxf_b)
-            fx_rear = np.where(drive, fd_tyre, -fxr_b)
-            # the axle's shape at its capacity-weighted wheel load (the loaded wheel sets the peak)
-            fz_eff_f = (capy[0] * fzc[0] + capy[1] * fzc[1]) / (capy[0] + capy[1])
-            fz_eff_r = (capy[2] * fzc[2] + capy[3] * fzc[3]) / (capy[2] + capy[3])
-            if o.combined_slip and o.combined_slip_angle:
-                # the lateral curve scaled by what the axle's longitudinal force leaves of the ellipse
-                uxf = np.abs(fx_front) / np.maximum(mux[0] * fzc[0] + mux[1] * fzc[1], 1e-9)
-                uxr = np.abs(fx_rear) / np.maximum(mux[2] * fzc[2] + mux[3] * fzc[3], 1e-9)
-                scale_f = np.sqrt(np.clip(1.0 - uxf**2, 1e-6, None))
-                scale_r = np.sqrt(np.clip(1.0 - uxr**2, 1e-6, None))
-            else:
-                scale_f = scale_r = 1.0
-            alpha_f = self._slip_angle(0, uyf / scale_f, fz_eff_f)
-            alpha_r = self._slip_angle(1, uyr / scale_r, fz_eff_r)
-            delta = L * ay / v2 + alpha_f - alpha_r
-            delta = np.clip(delta, -0.6, 0.6)
-            beta = alpha_r - b * ay / v2
-            beta = np.clip(beta, -0.6, 0.6)
-            if not o.ride_height:
-                zf, zr = zero, zero
+            fd_tyre, u_grip_drive, kap, u_power = self._drive(v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot - m_rot_free)
+            u_brake, fx_front, fx_rear = self._brake_split(fx_need, fd_tyre, capx)
+            delta, beta = self._attitude(v, ay, uyf, uyr, fx_front, fx_rear, mux, fzc, capy)
         u_lat = np.max(uy, axis=0)
         # with the ellipse the lateral usage alone must stay <= 1; longitudinal usage against what is left
         lift = np.min(fz, axis=0) <= 0.0
@@ -612,3 +506,162 @@ class DoubleTrackModel:
             aero_outside=outside,
             drive_slip_ratio=np.broadcast_to(kap, v.shape),
         )
+
+    def _aero_forces(self, v, rhf, rhr, beta, roll, delta):
+        """Drag, front and rear downforce [N] at speed ``v`` [m/s], ride heights [m] and attitude [rad].
+
+        Returns ``(drag, downforce_front, downforce_rear, outside)``, ``outside`` where the network
+        was asked outside its domain (zeros and False with ``aero`` off).
+        """
+        o = self.options
+        q = 0.5 * o.air_density_kg_m3 * v**2
+        if not o.aero:
+            zero = np.zeros_like(v)
+            return zero, zero, zero, np.zeros(v.shape, dtype=bool)
+        att = (beta, roll, delta) if o.aero_attitude else (0.0, 0.0, 0.0)
+        cx, czf, czr, outside = self.aero_coefficients(rhf, rhr, *(np.abs(x) for x in att))
+        return q * cx, q * czf, q * czr, outside
+
+    def _axle_loads(self, ax_body, drag, dff, dfr, zf, zr, rhf, rhr):
+        """Axle loads [N] with aero and pitch transfer, the heave travel [m] and the ride heights [m] they give.
+
+        Returns ``(Ff, Fr, zf, zr, rhf, rhr, roll_rate_front, roll_rate_rear)``: the wheel travels and
+        ride heights unchanged with ``ride_height`` off; the axles' roll rates [N.m/rad] at the
+        travels the pass started from.
+        """
+        p, o = self.params, self.options
+        m, h, L = p.mass_kg, p.cog_height_m, p.wheelbase_m
+        Wf, Wr = 2.0 * p.wheel_load_front_n, 2.0 * p.wheel_load_rear_n  # static axle loads
+        zero = np.zeros_like(ax_body)
+        dlong = (m * ax_body + (drag if o.drag_pitch else 0.0)) * h / L if o.load_transfer else zero
+        Ff, Fr = Wf + dff - dlong, Wr + dfr + dlong
+        kwf, khf, krf = p.suspension_front.wheel_rates(zf)
+        kwr, khr, krr = p.suspension_rear.wheel_rates(zr)
+        if o.ride_height:
+            ktf, ktr = p.tyre_front.vertical_stiffness_n_per_m, p.tyre_rear.vertical_stiffness_n_per_m
+            kf_heave, kr_heave = 2.0 * (kwf + khf), 2.0 * (kwr + khr)
+            zf = (Ff - Wf) / kf_heave
+            zr = (Fr - Wr) / kr_heave
+            # the body's drop at each axle (springs and tyres), then at the reference points
+            sf = zf + (Ff - Wf) / (2.0 * ktf)
+            sr = zr + (Fr - Wr) / (2.0 * ktr)
+            rhf = p.ride_height_front_m - sf - (sr - sf) * self._rh_xi[0]
+            rhr = p.ride_height_rear_m - sf - (sr - sf) * self._rh_xi[1]
+        return Ff, Fr, zf, zr, rhf, rhr, krf, krr
+
+    def _roll_transfer(self, ay, krf, krr, zero):
+        """Roll angle [rad] and lateral load transfer per axle [N] at lateral acceleration ``ay`` [m/s2].
+
+        Each axle's springs and anti-roll bar (roll rates ``krf``, ``krr`` [N.m/rad]) in series with
+        its tyres; the roll axis through the roll centres, the geometric transfer through them, the
+        elastic one about the axis (``zero`` for the transfer with ``load_transfer`` off).
+        """
+        p, o = self.params, self.options
+        m, h, L, a, b = p.mass_kg, p.cog_height_m, p.wheelbase_m, p.cog_x_m, self.b_m
+        tf, tr = p.track_front_m, p.track_rear_m
+        ktf, ktr = p.tyre_front.vertical_stiffness_n_per_m, p.tyre_rear.vertical_stiffness_n_per_m
+        kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf**2 / 2.0))
+        kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr**2 / 2.0))
+        hrf, hrr = p.roll_centre_height_front_m, p.roll_centre_height_rear_m
+        mroll = m * ay * (h - (hrf + (hrr - hrf) * a / L))
+        roll = mroll / (kf + kr)
+        if not o.load_transfer:
+            return roll, zero, zero
+        dlat_f = kf / (kf + kr) * mroll / tf + m * ay * b / L * hrf / tf
+        dlat_r = kr / (kf + kr) * mroll / tr + m * ay * a / L * hrr / tr
+        return roll, dlat_f, dlat_r
+
+    def _friction_coefficients(self, fzc):
+        """Peak friction coefficients ``(mu_x, mu_y)`` [-] of the four wheels at loads ``fzc`` [N] (FL, FR, RL, RR rows)."""
+        p = self.params
+        tyres = (p.tyre_front, p.tyre_front, p.tyre_rear, p.tyre_rear)
+        mux = np.stack([tyre.mu_x(fzc[i]) for i, tyre in enumerate(tyres)])
+        muy = np.stack([tyre.mu_y(fzc[i]) for i, tyre in enumerate(tyres)])
+        return mux, muy
+
+    def _lateral_forces(self, ay, capy, delta):
+        """Axle lateral forces [N] and usages [-] ``(fyf, fyr, uyf, uyr)`` for ``ay`` [m/s2] at steer ``delta`` [rad].
+
+        With ``yaw_balance``, yaw about the CoG: ``a Fyf cos(d) - b Fyr - t_f/2 (Fy_o - Fy_i) sin(d) = 0``,
+        the front force split outer/inner by the wheels' peak capacities ``capy`` [N] (share ``s``);
+        without, a point mass against the four wheels' capacity.
+        """
+        p, o = self.params, self.options
+        m, L, a, b, tf = p.mass_kg, p.wheelbase_m, p.cog_x_m, self.b_m, p.track_front_m
+        if not o.yaw_balance:
+            uy = m * ay / capy.sum(axis=0)
+            return m * ay * b / L, m * ay * a / L, uy, uy
+        cos_d = np.cos(delta) if o.steer_projection else 1.0
+        s_f = (capy[0] - capy[1]) / (capy[0] + capy[1]) if o.track_yaw and o.steer_projection else 0.0
+        fyf = m * ay * b / (L * cos_d - 0.5 * tf * s_f * np.sin(delta))
+        fyr = m * ay - fyf * cos_d
+        return fyf, fyr, fyf / (capy[0] + capy[1]), fyr / (capy[2] + capy[3])
+
+    def _drive(self, v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot_driven):
+        """The rear axle's drive against its grip (a traction control's slip cap) and the traction curve.
+
+        Returns ``(fd_tyre, u_grip_drive, kap, u_power)``: the driven tyres' force [N] (the driveline's
+        torque, less what spins up the driven wheels and the engine, ``m_rot_driven`` [kg], whose
+        inertia torque comes from the engine, not through the road, and less the driven wheels'
+        rolling-resistance moment ``roll_r`` [N]); their grip usage [-] with an open differential
+        (each wheel half the force, against what its slip cap leaves); the driven wheels' mean slip
+        ratio [-] (the carrier turns at the wheels' mean); the usage of the traction curve [-].
+        """
+        o = self.options
+        drive = fx_need >= 0
+        fd = np.where(drive, fx_need, 0.0)
+        fd_tyre = np.where(drive, fx_need - m_rot_driven * ax - roll_r, 0.0)
+        cap_drive = 2.0 * np.minimum(
+            capx[2] * self.drive_grip_fraction_at(fzc[2], v), capx[3] * self.drive_grip_fraction_at(fzc[3], v)
+        )
+        u_grip_drive = fd_tyre / np.maximum(cap_drive, 1e-9)
+        if o.wheel_slip:
+            kap = 0.5 * sum(self.drive_slip_ratio(0.5 * fd_tyre / np.maximum(capx[i], 1e-9), fzc[i]) for i in (2, 3))
+        else:
+            kap = np.zeros_like(v)
+        trac = self.traction_force(v, kap, self.driven_loaded_radius(Fr) if o.loaded_radius else None)
+        u_power = fd / np.maximum(trac, 1e-9)
+        return fd_tyre, u_grip_drive, kap, u_power
+
+    def _brake_split(self, fx_need, fd_tyre, capx):
+        """Brake usage [-] and the axles' longitudinal forces [N] ``(u_brake, fx_front, fx_rear)``.
+
+        Braking: each axle up to the smaller of its brakes and its grip (per-wheel capacities ``capx``
+        [N]), shared by the brakes' torque share; driving: the driven tyres' force ``fd_tyre`` [N].
+        """
+        drive = fx_need >= 0
+        bf_max, br_max = self._brake_force_max
+        cap_axle_f = 2.0 * np.minimum(capx[0], capx[1])
+        cap_axle_r = 2.0 * np.minimum(capx[2], capx[3])
+        cf, cr = np.minimum(cap_axle_f, bf_max), np.minimum(cap_axle_r, br_max)
+        fb = np.where(drive, 0.0, -fx_need)
+        u_brake = fb / np.maximum(cf + cr, 1e-9)
+        fxf_b = np.minimum(self.brake_share_front * fb, cf)
+        fxr_b = np.minimum(fb - fxf_b, cr)
+        fxf_b = fb - fxr_b
+        return u_brake, np.where(drive, 0.0, -fxf_b), np.where(drive, fd_tyre, -fxr_b)
+
+    def _attitude(self, v, ay, uyf, uyr, fx_front, fx_rear, mux, fzc, capy):
+        """Mean steer and body slip ``(delta, beta)`` [rad] from the axles' slip angles.
+
+        Each axle's slip angle at its capacity-weighted wheel load (the loaded wheel sets the peak); with
+        ``combined_slip_angle`` the lateral curve scaled by what the axle's longitudinal force leaves
+        of the ellipse.
+        """
+        o = self.options
+        L, b = self.params.wheelbase_m, self.b_m
+        v2 = np.maximum(v**2, 1e-6)
+        fz_eff_f = (capy[0] * fzc[0] + capy[1] * fzc[1]) / (capy[0] + capy[1])
+        fz_eff_r = (capy[2] * fzc[2] + capy[3] * fzc[3]) / (capy[2] + capy[3])
+        if o.combined_slip and o.combined_slip_angle:
+            uxf = np.abs(fx_front) / np.maximum(mux[0] * fzc[0] + mux[1] * fzc[1], 1e-9)
+            uxr = np.abs(fx_rear) / np.maximum(mux[2] * fzc[2] + mux[3] * fzc[3], 1e-9)
+            scale_f = np.sqrt(np.clip(1.0 - uxf**2, 1e-6, None))
+            scale_r = np.sqrt(np.clip(1.0 - uxr**2, 1e-6, None))
+        else:
+            scale_f = scale_r = 1.0
+        alpha_f = self._slip_angle(0, uyf / scale_f, fz_eff_f)
+        alpha_r = self._slip_angle(1, uyr / scale_r, fz_eff_r)
+        delta = np.clip(L * ay / v2 + alpha_f - alpha_r, -0.6, 0.6)
+        beta = np.clip(alpha_r - b * ay / v2, -0.6, 0.6)
+        return delta, beta
