@@ -322,6 +322,50 @@ def extract_wheel_torque_curve(
     InputFileError
         A filter option out of range.
     """
+    opt = _curve_options(
+        clutch_threshold, margin_before_s, margin_after_s, start_transient_s, speed_step_rad_s, n_points
+    )
+    t = np.asarray(log.time_s, dtype=float)
+    w = np.asarray(log.wheel_speed_rad_s, dtype=float)
+    tq = np.asarray(log.wheel_torque_nm, dtype=float)
+    c = np.asarray(log.clutch, dtype=float)
+    gear = None if log.gear is None else np.asarray(log.gear, dtype=float)
+
+    windows = _shift_windows(t, c, opt)
+    in_win, per_shift, ranges = _window_samples(t, w, windows)
+    start = (t < t[0] + opt["start_transient_s"] - _TIME_TOL_S) & ~in_win
+    kept = ~in_win & ~start
+    if kept.sum() < 2:
+        raise StageError(
+            f"acceleration log: {int(kept.sum())} sample(s) left after removing "
+            f"{len(windows)} shift window(s) and the start transient; expected a longer run"
+        )
+    segs = _rising_segments(w, tq, gear, kept)
+    grid = _speed_grid(segs, opt["n_points"], opt["speed_step_rad_s"])
+    torque, filled, best_gear = _upper_envelope(grid, segs)
+    return ExperimentCurve(
+        grid,
+        torque,
+        filled,
+        best_gear.astype(int),
+        windows,
+        ranges,
+        per_shift,
+        int(start.sum()),
+        int((~kept).sum()),
+        kept,
+        opt,
+    )
+
+
+def _curve_options(
+    clutch_threshold, margin_before_s, margin_after_s, start_transient_s, speed_step_rad_s, n_points
+) -> dict[str, Any]:
+    """The filter options of :func:`extract_wheel_torque_curve`, ``DEFAULTS`` where None, checked.
+
+    Raises InputFileError for a negative margin or start transient, a step <= 0 (without
+    ``n_points``) or ``n_points`` < 2.
+    """
     opt: dict[str, Any] = {
         "clutch_threshold": DEFAULTS["clutch_threshold"] if clutch_threshold is None else float(clutch_threshold),
         "margin_before_s": DEFAULTS["margin_before_s"] if margin_before_s is None else float(margin_before_s),
@@ -339,13 +383,14 @@ def extract_wheel_torque_curve(
         )
     if opt["n_points"] is not None and opt["n_points"] < 2:
         raise InputFileError(f"acceleration filter option n_points = {opt['n_points']}; expected >= 2")
+    return opt
 
-    t = np.asarray(log.time_s, dtype=float)
-    w = np.asarray(log.wheel_speed_rad_s, dtype=float)
-    tq = np.asarray(log.wheel_torque_nm, dtype=float)
-    c = np.asarray(log.clutch, dtype=float)
-    gear = None if log.gear is None else np.asarray(log.gear, dtype=float)
 
+def _shift_windows(t: np.ndarray, c: np.ndarray, opt: dict[str, Any]) -> np.ndarray:
+    """Time windows [s] of the shifts, shape (n, 2): clutch below the threshold, widened by the margins, overlaps merged.
+
+    Raises StageError when the clutch never drops below the threshold.
+    """
     low = c < opt["clutch_threshold"]
     if not np.any(low):
         raise StageError(
@@ -361,7 +406,11 @@ def extract_wheel_torque_curve(
             merged[-1][1] = max(merged[-1][1], b)
         else:
             merged.append(np.array([a, b]))
-    windows = np.array(merged)
+    return np.array(merged)
+
+
+def _window_samples(t: np.ndarray, w: np.ndarray, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples inside the shift windows: ``(in any window, count per window, wheel-speed range [rad/s] per window)``."""
     in_win = np.zeros(t.size, dtype=bool)
     per_shift = np.zeros(len(windows), dtype=int)
     ranges = np.zeros((len(windows), 2))
@@ -370,15 +419,17 @@ def extract_wheel_torque_curve(
         in_win |= sel
         per_shift[k] = int(sel.sum())
         ranges[k] = (w[sel].min(), w[sel].max()) if sel.any() else (np.nan, np.nan)
-    start = (t < t[0] + opt["start_transient_s"] - _TIME_TOL_S) & ~in_win
-    kept = ~in_win & ~start
-    if kept.sum() < 2:
-        raise StageError(
-            f"acceleration log: {int(kept.sum())} sample(s) left after removing "
-            f"{len(windows)} shift window(s) and the start transient; expected a longer run"
-        )
+    return in_win, per_shift, ranges
 
-    # segments of kept samples; each made a function of wheel speed (running maximum)
+
+def _rising_segments(
+    w: np.ndarray, tq: np.ndarray, gear: np.ndarray | None, kept: np.ndarray
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Runs of kept samples, each made a function of wheel speed (its running maximum).
+
+    Returns ``(wheel speed [rad/s], torque [N m], most frequent gear or 0)`` per run with at least
+    two new maxima. Raises StageError when none has.
+    """
     segs = []
     for a, b in _runs(kept):
         ws, ts = w[a:b], tq[a:b]
@@ -395,15 +446,25 @@ def extract_wheel_torque_curve(
             "acceleration log: no segment with increasing wheel speed left after filtering; "
             "expected the wheel speed to rise between shifts"
         )
+    return segs
+
+
+def _speed_grid(segs: list, n_points: int | None, step: float) -> np.ndarray:
+    """The output wheel-speed grid [rad/s] over the segments: ``n_points`` evenly, else multiples of ``step``."""
     lo = min(s[0][0] for s in segs)
     hi = max(s[0][-1] for s in segs)
-    if opt["n_points"] is not None:
-        grid = np.linspace(lo, hi, opt["n_points"])
-    else:
-        step = opt["speed_step_rad_s"]
-        grid = np.arange(np.ceil(lo / step) * step, hi + 1e-12, step)
-        if grid.size < 2:
-            grid = np.array([lo, hi])
+    if n_points is not None:
+        return np.linspace(lo, hi, n_points)
+    grid = np.arange(np.ceil(lo / step) * step, hi + 1e-12, step)
+    return np.array([lo, hi]) if grid.size < 2 else grid
+
+
+def _upper_envelope(grid: np.ndarray, segs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The segments' largest torque [N m] at each grid speed: ``(torque, filled, gear)``.
+
+    Grid points no segment covers are ``filled`` by interpolating their neighbours; ``gear`` is the
+    gear of the segment that gave each point (0 where filled).
+    """
     best = np.full(grid.size, -np.inf)
     best_gear = np.zeros(grid.size)
     for ws, ts, g in segs:
@@ -417,19 +478,7 @@ def extract_wheel_torque_curve(
     torque = best.copy()
     if filled.any():
         torque[filled] = np.interp(grid[filled], grid[~filled], best[~filled])
-    return ExperimentCurve(
-        grid,
-        torque,
-        filled,
-        best_gear.astype(int),
-        windows,
-        ranges,
-        per_shift,
-        int(start.sum()),
-        int((~kept).sum()),
-        kept,
-        opt,
-    )
+    return torque, filled, best_gear
 
 
 def shift_loss_times(log: AccelerationLog, curve: ExperimentCurve) -> np.ndarray:
