@@ -288,6 +288,26 @@ def wheel_torque_envelope(
         primary ratio not positive, efficiency outside (0, 1], or consecutive gears whose speed
         ranges do not overlap.
     """
+    speed, torque = _engine_curve(engine_speed_rpm, engine_torque_nm)
+    ratios, eta = _driveline(gear_ratios, final_drive, primary_ratio, efficiency)
+    overall = ratios * float(final_drive) * float(primary_ratio)
+    omega_e = speed * RPM_TO_RAD_S
+    gw = omega_e[None, :] / overall[:, None]  # (n_gears, n)
+    gt = torque[None, :] * overall[:, None] * eta  # (n_gears, n)
+    shift_w, crossed = _shift_points(gw, gt, ratios, speed)
+    shift_e = shift_w * overall[:-1] / RPM_TO_RAD_S
+    wheel_speed, wheel_torque, gear = _assemble_envelope(gw, gt, shift_w, crossed)
+    return WheelTorqueEnvelope(
+        wheel_speed, wheel_torque, gear, shift_w, shift_e, crossed, gw, gt, ratios.copy(), overall
+    )
+
+
+def _engine_curve(engine_speed_rpm, engine_torque_nm) -> tuple[np.ndarray, np.ndarray]:
+    """The full-throttle curve as arrays ``(speed [rpm], torque [N m])``, checked.
+
+    Raises InputFileError for a speed not strictly increasing, a torque of another length or a
+    torque that is not finite.
+    """
     speed = _as_1d("engine map speed", engine_speed_rpm)
     torque = _as_1d("engine map torque", engine_torque_nm)
     _check_strictly_increasing("engine map speed", speed, "rpm")
@@ -298,6 +318,15 @@ def wheel_torque_envelope(
         raise InputFileError(
             f"engine map torque[{k}] = {torque[k]} N m (speed {speed[k]:g} rpm); expected a finite number"
         )
+    return speed, torque
+
+
+def _driveline(gear_ratios, final_drive, primary_ratio, efficiency) -> tuple[np.ndarray, float]:
+    """The gear ratios [1] as an array and the driveline efficiency [1], checked.
+
+    Raises VehicleParameterError for fewer than 2 gears, ratios not finite, not positive or not
+    strictly decreasing, a final drive or primary ratio not > 0, an efficiency outside (0, 1].
+    """
     ratios = np.atleast_1d(np.asarray(gear_ratios, dtype=float))
     if ratios.ndim != 1 or ratios.size < 2:
         raise VehicleParameterError(f"gear ratios: {ratios.size} gear(s) given; expected at least 2")
@@ -318,16 +347,21 @@ def wheel_torque_envelope(
     eta = float(efficiency)
     if not np.isfinite(eta) or eta <= 0 or eta > 1:
         raise VehicleParameterError(f"driveline efficiency = {eta:g}; expected 0 < efficiency <= 1")
+    return ratios, eta
 
-    overall = ratios * float(final_drive) * float(primary_ratio)
-    omega_e = speed * RPM_TO_RAD_S
-    gw = omega_e[None, :] / overall[:, None]  # (n_gears, n)
-    gt = torque[None, :] * overall[:, None] * eta  # (n_gears, n)
+
+def _shift_points(
+    gw: np.ndarray, gt: np.ndarray, ratios: np.ndarray, speed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Upshift wheel speeds [rad/s] and whether each is a crossing of the two gears' curves.
+
+    ``gw``, ``gt``: wheel speed [rad/s] and torque [N m] per gear (rows) along the engine curve
+    ``speed`` [rpm]. Raises VehicleParameterError when consecutive gears do not overlap in wheel
+    speed or a gear is never the best one (shift speeds not increasing).
+    """
     n_gears = ratios.size
-
     shift_w = np.empty(n_gears - 1)
     crossed = np.zeros(n_gears - 1, dtype=bool)
-    kinds = []
     for i in range(n_gears - 1):
         if gw[i + 1, 0] >= gw[i, -1]:
             raise VehicleParameterError(
@@ -339,7 +373,6 @@ def wheel_torque_envelope(
         w, kind = _first_crossing(gw[i], gt[i], gw[i + 1], gt[i + 1])
         shift_w[i] = w
         crossed[i] = kind == "cross"
-        kinds.append(kind)
     if np.any(np.diff(shift_w) <= 0):
         k = int(np.flatnonzero(np.diff(shift_w) <= 0)[0])
         raise VehicleParameterError(
@@ -347,12 +380,20 @@ def wheel_torque_envelope(
             f"below shift {k + 2}->{k + 3} at {shift_w[k + 1]:.4g} rad/s; expected increasing shift speeds "
             "(check the gear ratios)"
         )
-    shift_e = shift_w * overall[:-1] / RPM_TO_RAD_S
+    return shift_w, crossed
 
-    # assemble the envelope: gear k from its start (previous shift) to its end (next shift). Where the
-    # curves do not cross (an upshift on the rev limit, or at the start of the overlap), the wheel
-    # torque steps at the shift: gear k+1's first point lies STEP_REL above the shift speed, so the
-    # published curve keeps strictly increasing wheel speeds and interpolates as the step it is.
+
+def _assemble_envelope(
+    gw: np.ndarray, gt: np.ndarray, shift_w: np.ndarray, crossed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The envelope ``(wheel speed [rad/s], wheel torque [N m], gear)``: each gear from its start to its end.
+
+    A gear runs from the previous shift to the next. Where the curves do not cross (an upshift on
+    the rev limit, or at the start of the overlap), the wheel torque steps at the shift: gear k+1's
+    first point lies ``ENVELOPE_STEP_REL`` above the shift speed, so the published curve keeps
+    strictly increasing wheel speeds and interpolates as the step it is.
+    """
+    n_gears = gw.shape[0]
     ws, ts, gs = [], [], []
     for k in range(n_gears):
         start = gw[k, 0] if k == 0 else shift_w[k - 1]
@@ -366,12 +407,7 @@ def wheel_torque_envelope(
         ws.append(pts)
         ts.append(tq)
         gs.append(np.full(pts.size, k + 1, dtype=int))
-    wheel_speed = np.concatenate(ws)
-    wheel_torque = np.concatenate(ts)
-    gear = np.concatenate(gs)
-    return WheelTorqueEnvelope(
-        wheel_speed, wheel_torque, gear, shift_w, shift_e, crossed, gw, gt, ratios.copy(), overall
-    )
+    return np.concatenate(ws), np.concatenate(ts), np.concatenate(gs)
 
 
 def plot_wheel_torque_per_gear(result: WheelTorqueEnvelope, path, *, title: str | None = None):
