@@ -1003,10 +1003,47 @@ def run_batch(
         pool = current_pool()
     output = list(output)
     cases = list(cases)
-    n = len(cases)
-    if n == 0:
+    if not cases:
         return []
-    # check the names once, here, for a clear error before any worker starts
+    _check_batch_names(path, output, cases)
+    workers = pool.n_workers if pool is not None else max(1, n_jobs)
+    all_chunks = _chunks(len(cases), chunk_size if chunk_size is not None else max(1, -(-len(cases) // (4 * workers))))
+    batch = _BatchResults(len(cases), progress)
+    chunks = (
+        all_chunks if chunk_cache is None else batch.load_cached(chunk_cache, path, cases, all_chunks, output, options)
+    )
+    timeout = _case_timeout(md, options, timeout_s, wall_s_per_simulated_s)
+    if dask_address:
+        from carparam.fmu.dask_runner import run_chunks_on_dask
+
+        for rng, res in run_chunks_on_dask(
+            dask_address, _run_chunk, path, cases, chunks, output, options, timeout_s=dask_timeout_s
+        ):
+            batch.store(rng, res)
+    elif chunks:
+        hint = timeout_option or "the timeout_s argument of run_batch"
+        _run_batch_chunks(
+            path,
+            cases,
+            chunks,
+            output,
+            options,
+            batch,
+            pool=pool,
+            timeout=timeout,
+            hint=hint,
+            workers=workers,
+            fan_out_test=workers > 1 and len(chunks) > 1 and auto_workers,
+            isolate=bool(DEFAULTS["isolate"]) if isolate is None else isolate,
+        )
+    return batch.results  # type: ignore[return-value]
+
+
+def _check_batch_names(path: str, output: list[str], cases: list[BatchCase]) -> None:
+    """Check every output, start-value and input name of a batch once, before any worker starts.
+
+    Raises FmuError for inputs that are not a structured array, or a name the FMU does not have.
+    """
     names = set(output)
     for c in cases:
         names.update((c.start_values or {}).keys())
@@ -1016,44 +1053,64 @@ def run_batch(
                 raise FmuError(f"{path}: inputs must be a structured array with a 'time' field")
             names.update(x for x in fields if x != "time")
     check_variables(path, sorted(names))
-    workers = pool.n_workers if pool is not None else max(1, n_jobs)
-    if chunk_size is None:
-        chunk_size = max(1, -(-n // (4 * workers)))
-    all_chunks = _chunks(n, chunk_size)
-    results: list[np.ndarray | None] = [None] * n
-    done = 0
-    keys: dict[int, Path] = {}
 
-    def _store(rng, res, save=True):
-        nonlocal done
+
+class _BatchResults:
+    """A batch's results as its chunks finish: kept in case order, saved to the chunk cache, progress reported.
+
+    ``keys`` maps a chunk's first case index to its file in the chunk cache (chunks not cached: absent).
+    """
+
+    def __init__(self, n: int, progress: Callable[[int, int], None] | None):
+        self.results: list[np.ndarray | None] = [None] * n
+        self.keys: dict[int, Path] = {}
+        self.done = 0
+        self._n = n
+        self._progress = progress
+
+    def store(self, rng: range, res: list[np.ndarray], save: bool = True) -> None:
+        """Keep the results ``res`` of the cases ``rng`` (and save them to their cache file unless ``save`` is False)."""
         for i, r in zip(rng, res):
-            results[i] = r
-        done += len(rng)
-        if save and rng.start in keys:
-            _save_chunk(keys[rng.start], res)
-        if progress is not None:
-            progress(done, n)
+            self.results[i] = r
+        self.done += len(rng)
+        if save and rng.start in self.keys:
+            _save_chunk(self.keys[rng.start], res)
+        if self._progress is not None:
+            self._progress(self.done, self._n)
 
-    chunks = all_chunks
-    if chunk_cache is not None:
+    def load_cached(
+        self, chunk_cache, path: str, cases: list[BatchCase], chunks: list[range], output, options
+    ) -> list[range]:
+        """Load the chunks finished in the ``chunk_cache`` folder; the chunks left to run.
+
+        A chunk's file is keyed by the FMU's content, the chunk's cases, ``output`` and ``options``.
+        """
         cache_dir = Path(chunk_cache)
         cache_dir.mkdir(parents=True, exist_ok=True)
         fmu_sha = _sha256_file(Path(path))
-        chunks = []
-        for rng in all_chunks:
+        left = []
+        for rng in chunks:
             key = cache_dir / (_chunk_key(fmu_sha, [cases[i] for i in rng], output, options) + ".npz")
-            keys[rng.start] = key
+            self.keys[rng.start] = key
             cached = _load_chunk(key, len(rng)) if key.exists() else None
             if cached is not None:
-                _store(rng, cached, save=False)
+                self.store(rng, cached, save=False)
             else:
-                chunks.append(rng)
+                left.append(rng)
+        return left
 
+
+def _case_timeout(md, options: dict, timeout_s: float | None, wall_s_per_simulated_s: float | None):
+    """The wall-clock limit [s] of one case, as a function of the case.
+
+    ``timeout_s`` when given; else :func:`default_timeout_s` of the case's simulated span (its own
+    stop time, else the options', else the FMU's default experiment, else 1 s).
+    """
     de = md.defaultExperiment
     start_time = options.get("start_time")
     t_start = float(start_time if start_time is not None else (de.startTime if de and de.startTime else 0.0))
 
-    def _timeout(case: BatchCase) -> float:
+    def timeout(case: BatchCase) -> float:
         if timeout_s is not None:
             return float(timeout_s)
         stop = case.stop_time if case.stop_time is not None else options.get("stop_time")
@@ -1061,19 +1118,13 @@ def run_batch(
             stop = de.stopTime if de and de.stopTime else t_start + 1.0
         return default_timeout_s(float(stop) - t_start, wall_s_per_simulated_s)
 
-    if dask_address:
-        from carparam.fmu.dask_runner import run_chunks_on_dask
+    return timeout
 
-        for rng, res in run_chunks_on_dask(
-            dask_address, _run_chunk, path, cases, chunks, output, options, timeout_s=dask_timeout_s
-        ):
-            _store(rng, res)
-        return results  # type: ignore[return-value]
-    if not chunks:
-        return results  # type: ignore[return-value]
-    hint = timeout_option or "the timeout_s argument of run_batch"
-    if isolate is None:
-        isolate = bool(DEFAULTS["isolate"])
+
+def _run_batch_chunks(
+    path, cases, chunks, output, options, batch: _BatchResults, *, pool, timeout, hint, workers, fan_out_test, isolate
+) -> None:
+    """Run the chunks on a started ``pool`` when given, else on this machine (:func:`_run_local`)."""
     if pool is not None:
         pool.run_chunks(
             path,
@@ -1081,28 +1132,27 @@ def run_batch(
             chunks,
             output,
             options,
-            store=_store,
-            timeout_s=_timeout,
+            store=batch.store,
+            timeout_s=timeout,
             timeout_option=hint,
             n_workers=min(pool.n_workers, len(chunks)),
         )
-        return results  # type: ignore[return-value]
+        return
     _run_local(
         path,
         cases,
         chunks,
         output,
         options,
-        results=results,
-        keys=keys,
-        store=_store,
-        timeout=_timeout,
+        results=batch.results,
+        keys=batch.keys,
+        store=batch.store,
+        timeout=timeout,
         hint=hint,
         workers=workers,
-        fan_out_test=workers > 1 and len(chunks) > 1 and auto_workers,
+        fan_out_test=fan_out_test,
         isolate=isolate,
     )
-    return results  # type: ignore[return-value]
 
 
 def _fan_out_width(per_case_s: float, rest_cases: int, workers: int) -> int:
