@@ -565,16 +565,50 @@ def simulate_fmu(
     """
     path = Path(filename)
     fmu = _open(path, interface)
-    md = fmu.md
-    de = md.defaultExperiment
+    de = fmu.md.defaultExperiment
+    t0, t1, step_size = _experiment_times(path, de, start_time, stop_time, step_size)
+    output, out_vrs, start_values, in_names, in_vrs = _check_io(fmu, path, output, start_values, inputs)
+    if fmu.interface == "cs":
+        times, rec_idx, data, t = _run_cs(
+            fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs
+        )
+    else:
+        tol = (
+            relative_tolerance
+            if relative_tolerance is not None
+            else (float(de.tolerance) if de is not None and de.tolerance else DEFAULTS["relative_tolerance"])
+        )
+        max_h = max_step if max_step else (t1 - t0) / 50.0
+        times, rec_idx, data, t = _run_me(
+            fmu, t0, t1, output_interval or step_size, start_values, inputs, in_names, in_vrs, out_vrs, tol, max_h
+        )
+    return _result_array(path, output, times, rec_idx, data, check_finite)
+
+
+def _experiment_times(path: Path, de, start_time, stop_time, step_size) -> tuple[float, float, float]:
+    """``(start, stop, step)`` [s] of a run: the arguments, else the FMU's default experiment ``de``.
+
+    Defaults without either: start 0, stop start + 1 s, step a 500th of the span. Raises FmuError
+    unless stop > start and step > 0.
+    """
     t0 = float(start_time if start_time is not None else (de.startTime if de and de.startTime else 0.0))
     t1 = float(stop_time if stop_time is not None else (de.stopTime if de and de.stopTime else t0 + 1.0))
     if step_size is None:
         step_size = float(de.stepSize) if de and de.stepSize else (t1 - t0) / 500.0
     if not (t1 > t0 and step_size > 0):
         raise FmuError(f"{path}: bad experiment: start {t0} s, stop {t1} s, step {step_size} s")
+    return t0, t1, step_size
+
+
+def _check_io(fmu: _OpenFmu, path: Path, output, start_values, inputs) -> tuple[list[str], list, dict, list[str], list]:
+    """The run's outputs, start values and inputs checked against the FMU, with their value references.
+
+    Returns ``(output, output vrs, start values, input names, input vrs)``; ``output`` None = the
+    FMU's outputs. Raises FmuError for an unknown name, inputs without a ``time`` field, an input
+    whose causality is not ``input`` or an output that is not Real / Float64.
+    """
     if output is None:
-        output = [v.name for v in md.modelVariables if v.causality == "output"]
+        output = [v.name for v in fmu.md.modelVariables if v.causality == "output"]
     output = list(output)
     out_vrs = _vr(fmu, output, "output variable")
     start_values = dict(start_values or {})
@@ -594,29 +628,14 @@ def simulate_fmu(
                 f"{path}: output '{n}' is of type {fmu.vars[n].type}; recorded outputs must be "
                 "Real (FMI 2.0) or Float64 (FMI 3.0)"
             )
-    if fmu.interface == "cs":
-        times, rec_idx, data, t = _run_cs(
-            fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs
-        )
-    else:
-        tol = (
-            relative_tolerance
-            if relative_tolerance is not None
-            else (float(de.tolerance) if de is not None and de.tolerance else DEFAULTS["relative_tolerance"])
-        )
-        times, rec_idx, data, t = _run_me(
-            fmu,
-            t0,
-            t1,
-            output_interval or step_size,
-            start_values,
-            inputs,
-            in_names,
-            in_vrs,
-            out_vrs,
-            tol,
-            max_step if max_step else (t1 - t0) / 50.0,
-        )
+    return output, out_vrs, start_values, in_names, in_vrs
+
+
+def _result_array(path: Path, output: list[str], times, rec_idx, data, check_finite: bool) -> np.ndarray:
+    """The recorded samples as a structured array (``time`` [s] and one field per output).
+
+    With ``check_finite``, raises FmuError naming the first non-finite output, its value and time.
+    """
     result = np.empty(len(rec_idx), dtype=[("time", float)] + [(n, float) for n in output])
     result["time"] = times[rec_idx]
     for j, n in enumerate(output):
