@@ -306,43 +306,84 @@ def solve_acceleration(
     if end > vtop:
         raise StageError(f"end speed {end * 3.6:.1f} km/h above the top speed {vtop * 3.6:.1f} km/h")
     grid = np.linspace(0.0, vtop, n_grid)
-    launch = model.params.launch
-    if start_speed_m_s == 0.0 and launch is not None and launch.slip:
+    launch = model.params.launch if start_speed_m_s == 0.0 else None
+    if launch is not None and launch.slip:
         # the standing start's traction control as the car's holds it: its slip against speed as the cap
         model = model.with_options(drive_slip_profile=(launch.slip_speed_m_s, launch.slip))
-    ax_grid, limit_state = limit_acceleration(model, grid, 0.0)
-    # the driven wheels' rim speed: the upshifts come at their wheel speed, slip included
-    rim_grid = grid * (1.0 + limit_state.drive_slip_ratio)
-    if start_speed_m_s == 0.0 and launch is not None and launch.lockup_speed_m_s:
-        slipping = grid < launch.lockup_speed_m_s
-        rim_lock = float(np.interp(launch.lockup_speed_m_s, grid, rim_grid))
-        ax_grid = np.where(slipping, _slipping_clutch_limit(model, grid, rim_lock), ax_grid)
-    # coasting deceleration (traction interrupted): drag + rolling at the static-attitude state
-    coast_state = model.state(grid, 0.0, 0.0)
-    coast = -(coast_state.drag_n + sum(model.rolling_resistance_n(grid, coast_state.fz))) / (
-        model.params.mass_kg + model.rotating_mass(grid, False)
-    )
+    ax_grid, rim_grid = _drive_acceleration_table(model, grid, launch)
+    coast = _coast_acceleration_table(model, grid)
 
     def acc(v):
         return float(np.interp(v, grid, ax_grid))
 
-    shift_v = model.params.shift_wheel_speed_rad_s * model.params.rolling_radius_rear_m
-    shift_t = model.params.shift_time_s or 0.0
     t, v, s = 0.0, float(start_speed_m_s), 0.0
-    ts, vs, ss, axs = [t], [v], [s], [acc(v)]
-    if start_speed_m_s == 0.0 and launch is not None and launch.time_s > 0:
+    run = ([t], [v], [s], [acc(v)])
+    if launch is not None and launch.time_s > 0:
         # the measured launch: standstill at 0, then its end, where the quasi-steady run takes over
         t, v, s = launch.time_s, launch.speed_m_s, launch.distance_m
-        axs[0] = v / t
-        ts, vs, ss, axs = ts + [t], vs + [v], ss + [s], axs + [acc(v)]
-    # the upshifts' vehicle speeds: where the rim speed reaches each shift's wheel speed
+        run[3][0] = v / t
+        for seq, x in zip(run, (t, v, s, acc(v))):
+            seq.append(x)
+    shift_v, shift_loss = _upshift_speeds(model, grid, rim_grid, launch)
+    _integrate_acceleration(run, acc, grid, coast, shift_v, shift_loss, end, max_time_s, dt)
+    ts, vs, ss, axs = run
+    vs_a = np.array(vs)
+    return AccelerationRun(np.array(ts), vs_a, np.array(ss), np.array(axs), model.gear(vs_a), vtop)
+
+
+def _drive_acceleration_table(model: DoubleTrackModel, grid: np.ndarray, launch) -> tuple[np.ndarray, np.ndarray]:
+    """Full-throttle ``ax_max`` [m/s2] and the driven wheels' rim speed [m/s] (slip included) at the ``grid`` speeds.
+
+    With a standing start's ``launch`` that has a lock-up speed, the speeds below it are driven as
+    the slipping clutch drives them (:func:`_slipping_clutch_limit`).
+    """
+    ax_grid, limit_state = limit_acceleration(model, grid, 0.0)
+    # the driven wheels' rim speed: the upshifts come at their wheel speed, slip included
+    rim_grid = grid * (1.0 + limit_state.drive_slip_ratio)
+    if launch is not None and launch.lockup_speed_m_s:
+        slipping = grid < launch.lockup_speed_m_s
+        rim_lock = float(np.interp(launch.lockup_speed_m_s, grid, rim_grid))
+        ax_grid = np.where(slipping, _slipping_clutch_limit(model, grid, rim_lock), ax_grid)
+    return ax_grid, rim_grid
+
+
+def _coast_acceleration_table(model: DoubleTrackModel, grid: np.ndarray) -> np.ndarray:
+    """Coasting deceleration [m/s2] (traction interrupted): drag and rolling resistance at the static-attitude state."""
+    coast_state = model.state(grid, 0.0, 0.0)
+    return -(coast_state.drag_n + sum(model.rolling_resistance_n(grid, coast_state.fz))) / (
+        model.params.mass_kg + model.rotating_mass(grid, False)
+    )
+
+
+def _upshift_speeds(
+    model: DoubleTrackModel, grid: np.ndarray, rim_grid: np.ndarray, launch
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vehicle speeds [m/s] of the upshifts and each shift's traction interruption [s].
+
+    Where the rim speed reaches each shift's wheel speed; with a standing start's ``launch`` that has
+    its own upshift speeds, those (where the car shifted, with its slip and radius) and the engine
+    stage's shifts beyond its last.
+    """
+    shift_v = model.params.shift_wheel_speed_rad_s * model.params.rolling_radius_rear_m
+    shift_t = model.params.shift_time_s or 0.0
     shift_v = np.interp(shift_v, rim_grid, grid)
     shift_loss = np.full(len(shift_v), shift_t)
-    if start_speed_m_s == 0.0 and launch is not None and launch.shift_speed_m_s:
-        # the car's own upshifts of its standing start: the vehicle speeds where it shifted, with its
-        # driven wheels' slip and radius (the engine stage's shifts beyond the run's last)
+    if launch is not None and launch.shift_speed_m_s:
         n = min(len(launch.shift_speed_m_s), len(shift_v))
         shift_v = np.concatenate([launch.shift_speed_m_s[:n], shift_v[n:]])
+    return shift_v, shift_loss
+
+
+def _integrate_acceleration(
+    run, acc, grid, coast, shift_v, shift_loss, end: float, max_time_s: float, dt: float
+) -> None:
+    """Integrate from the run's last sample up to speed ``end`` [m/s] or ``max_time_s`` [s], appending to ``run``.
+
+    ``run`` holds the lists (time [s], speed [m/s], distance [m], ax [m/s2]). RK4 on ``acc(v)``
+    [m/s2]; after each upshift with a loss the car coasts (``coast`` [m/s2] on ``grid``) for it.
+    """
+    ts, vs, ss, axs = run
+    t, v, s = ts[-1], vs[-1], ss[-1]
     next_shift = int(np.searchsorted(shift_v, v, side="right"))
     coast_until = -1.0
     while v < end and t < max_time_s:
@@ -365,8 +406,6 @@ def solve_acceleration(
         vs.append(v)
         ss.append(s)
         axs.append(a)
-    vs_a = np.array(vs)
-    return AccelerationRun(np.array(ts), vs_a, np.array(ss), np.array(axs), model.gear(vs_a), vtop)
 
 
 @dataclass(frozen=True)
