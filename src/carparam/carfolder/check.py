@@ -233,95 +233,133 @@ def check_car(folder: str | os.PathLike, stages=(), plan=None) -> CarCheck:
     -------
     CarCheck
     """
+    from carparam.io.car import load_car
+
+    folder = Path(folder)
+    found = _Problems()
+    # the experiments run by stages that may set start values from stage results (the others, e.g.
+    # the vehicle-dynamics truth model, keep their own numbers on purpose)
+    mappable = {e for s in stages if getattr(s, "reads_stage_results", False) for e in s.experiments}
+    car = found.attempt(load_car, folder)
+    if car is None:
+        return CarCheck(folder, found.problems)
+    car_toml = car.folder / "car.toml"
+    notes: list[str] = []
+    warnings: dict[str, list[str]] = {}
+    if not _check_vehicle(car, found):
+        notes.append("the .tir files were not checked: the vehicle XML that names them has problems")
+    for name, entry in car.experiments.items():
+        builtin = _check_experiment(name, entry, car_toml, name in mappable, found)
+        if builtin:
+            warnings[name] = builtin
+    from carparam.runs.stale import stale_fmu_warnings
+
+    for name, message in (found.attempt(stale_fmu_warnings, car.folder, car.id, car.experiments) or {}).items():
+        warnings.setdefault(name, []).append(message)  # a reference FMU built from older files
+    run, skipped = _check_plan_and_options(car, car_toml, stages, plan, found)
+    problems = found.problems + _group_problems(car, [s for s in stages if s.name in run])
+    problems = list(dict.fromkeys(problems))  # a mapping read by the check and the planner: once
+    return CarCheck(folder, problems, run, skipped, notes, warnings)
+
+
+class _Problems:
+    """The problems a check collects: each reader is attempted and its errors' messages kept."""
+
+    def __init__(self) -> None:
+        self.problems: list[str] = []
+
+    def attempt(self, fn, *args, **kwargs):
+        """``fn(*args, **kwargs)``, or None with its CarparamError's messages added to the problems."""
+        try:
+            return fn(*args, **kwargs)
+        except CarparamError as exc:
+            self.problems.extend(_messages(exc))
+        return None
+
+    def add(self, exc: CarparamError) -> None:
+        """Add the messages of an error found without a reader."""
+        self.problems.extend(_messages(exc))
+
+
+def _check_vehicle(car, found: _Problems) -> bool:
+    """Check the vehicle XML, the engine map and gearbox it holds and the .tir files it names.
+
+    Returns False when the XML has problems (the .tir files are then not checked).
+    """
+    from carparam.stages.engine import envelope_from_vehicle
+    from carparam.tyre.tir import read_tir
+
+    vehicle = found.attempt(car.read_vehicle)
+    if vehicle is None:
+        return False
+    found.attempt(envelope_from_vehicle, vehicle)  # the engine map and gearbox checks of the engine stage
+    allow = (car.options.get("tyre") or {}).get("allow_tir_defaults", False)  # validated with the options
+    allow = allow if isinstance(allow, bool) or all(isinstance(k, str) for k in allow or ()) else False
+    for axle in ("front", "rear"):
+        path = found.attempt(vehicle.resolve_path, vehicle[f"{axle}.tyre_file"], f"{axle}.tyre_file")
+        if path is not None:
+            found.attempt(read_tir, path, allow_defaults=allow)
+    return True
+
+
+def _check_experiment(name: str, entry: dict, car_toml: Path, mappable: bool, found: _Problems) -> list[str] | None:
+    """Check one ``[experiments.<name>]`` entry: its CSV or FMU, its mapping and the mapping's variables, its logged lap.
+
+    For an experiment whose mapping can take the workbook's numbers (``mappable``), returns the
+    warnings on the FMU's built-in values of published parameters (None or empty: none).
+    """
     from carparam.aero.validation import read_logged_lap
     from carparam.fmu.builtin_values import builtin_published_values
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.fmu.runner import check_variables
-    from carparam.io.car import load_car
     from carparam.suspension import read_suspension_csv
-    from carparam.tyre.tir import read_tir
 
-    folder = Path(folder)
-    problems: list[str] = []
-    notes: list[str] = []
-    warnings: dict[str, list[str]] = {}
-
-    def attempt(fn, *args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except CarparamError as exc:
-            problems.extend(_messages(exc))
+    if "csv" in entry:  # the CSV route: the mapping names CSV columns (docs/suspension-csv.md)
+        required = ("z_left", "z_right") + (("steer",) if name == "suspension_front" else ())
+        found.attempt(read_suspension_csv, entry["csv"], entry["mapping"], required=required)
         return None
-
-    # the experiments run by stages that may set start values from stage results (the others, e.g.
-    # the vehicle-dynamics truth model, keep their own numbers on purpose)
-    mappable = {e for s in stages if getattr(s, "reads_stage_results", False) for e in s.experiments}
-    car = attempt(load_car, folder)
-    if car is None:
-        return CarCheck(folder, problems)
-    car_toml = car.folder / "car.toml"
-    vehicle = attempt(car.read_vehicle)
-    if vehicle is not None:
-        from carparam.stages.engine import envelope_from_vehicle
-
-        attempt(envelope_from_vehicle, vehicle)  # the engine map and gearbox checks of the engine stage
-        allow = (car.options.get("tyre") or {}).get("allow_tir_defaults", False)  # validated with the options
-        allow = allow if isinstance(allow, bool) or all(isinstance(k, str) for k in allow or ()) else False
-        for axle in ("front", "rear"):
-            path = attempt(vehicle.resolve_path, vehicle[f"{axle}.tyre_file"], f"{axle}.tyre_file")
-            if path is not None:
-                attempt(read_tir, path, allow_defaults=allow)
-    else:
-        notes.append("the .tir files were not checked: the vehicle XML that names them has problems")
-    for name, entry in car.experiments.items():
-        if "csv" in entry:  # the CSV route: the mapping names CSV columns (docs/suspension-csv.md)
-            required = ("z_left", "z_right") + (("steer",) if name == "suspension_front" else ())
-            attempt(read_suspension_csv, entry["csv"], entry["mapping"], required=required)
-            continue
-        mapping = attempt(read_experiment_mapping, entry["mapping"])
-        if not Path(entry["fmu"]).is_file():
-            problems.append(
-                str(
-                    InputFileError(
-                        f"[experiments.{name}] fmu = {entry['fmu']}: file does not exist; expected an FMU", car_toml
-                    )
+    mapping = found.attempt(read_experiment_mapping, entry["mapping"])
+    fmu_exists = Path(entry["fmu"]).is_file()
+    if not fmu_exists:
+        found.problems.append(
+            str(
+                InputFileError(
+                    f"[experiments.{name}] fmu = {entry['fmu']}: file does not exist; expected an FMU", car_toml
                 )
             )
-        if mapping is not None:
-            problems.extend(mapping_signal_problems(name, mapping))
-        if mapping is not None and Path(entry["fmu"]).is_file():
-            inputs = [e["variable"] for e in (mapping.extra.get("inputs") or {}).values() if isinstance(e, dict)]
-            names = list(dict.fromkeys([s.variable for s in mapping.signals.values()] + inputs + mapping.fmu_variables))
-            checked = attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"])) is None
-            if checked and name in mappable:  # experiments whose mappings can take the workbook's numbers
-                kept = entry.get("keep_builtin", [])
-                if not (isinstance(kept, list) and all(isinstance(k, str) for k in kept)):
-                    problems.extend(
-                        _messages(
-                            InputFileError(
-                                f"[experiments.{name}] keep_builtin = {kept!r}; expected a list of FMU parameter names",
-                                car_toml,
-                            )
-                        )
+        )
+    if mapping is not None:
+        found.problems.extend(mapping_signal_problems(name, mapping))
+    builtin = None
+    if mapping is not None and fmu_exists:
+        inputs = [e["variable"] for e in (mapping.extra.get("inputs") or {}).values() if isinstance(e, dict)]
+        names = list(dict.fromkeys([s.variable for s in mapping.signals.values()] + inputs + mapping.fmu_variables))
+        checked = found.attempt(check_variables, entry["fmu"], names, mapping_file=str(entry["mapping"])) is None
+        if checked and mappable:  # experiments whose mappings can take the workbook's numbers
+            kept = entry.get("keep_builtin", [])
+            if not (isinstance(kept, list) and all(isinstance(k, str) for k in kept)):
+                found.add(
+                    InputFileError(
+                        f"[experiments.{name}] keep_builtin = {kept!r}; expected a list of FMU parameter names",
+                        car_toml,
                     )
-                    kept = []
-                found = attempt(builtin_published_values, entry["fmu"], mapping, experiment=name, kept=tuple(kept))
-                if found:
-                    warnings[name] = found
-        if "logged_lap" in entry:
-            attempt(read_logged_lap, entry["logged_lap"])
-    from carparam.runs.stale import stale_fmu_warnings
+                )
+                kept = []
+            builtin = found.attempt(builtin_published_values, entry["fmu"], mapping, experiment=name, kept=tuple(kept))
+    if "logged_lap" in entry:
+        found.attempt(read_logged_lap, entry["logged_lap"])
+    return builtin
 
-    for name, message in (attempt(stale_fmu_warnings, car.folder, car.id, car.experiments) or {}).items():
-        warnings.setdefault(name, []).append(message)  # a reference FMU built from older files
-    run, skipped = [], {}
+
+def _check_plan_and_options(car, car_toml: Path, stages, plan, found: _Problems) -> tuple[list, dict]:
+    """The stage plan ``(to run, {skipped: reason})`` (empty without ``plan``) and the options tables of the stages not skipped."""
+    run: list = []
+    skipped: dict = {}
     if plan is not None:
-        planned = attempt(plan, SimpleNamespace(experiments=car.experiments, car_toml=car_toml), list(stages))
+        planned = found.attempt(plan, SimpleNamespace(experiments=car.experiments, car_toml=car_toml), list(stages))
         if planned is not None:
             run, skipped = [s.name for s in planned[0]], dict(planned[1])
     for s in stages:  # the options of a stage that is skipped are not read by the run
         if s.name not in skipped:
-            attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
-    problems.extend(_group_problems(car, [s for s in stages if s.name in run]))
-    problems = list(dict.fromkeys(problems))  # a mapping read by the check and the planner: once
-    return CarCheck(folder, problems, run, skipped, notes, warnings)
+            found.attempt(s.Options.from_table, car.stage_options(s.name), stage=s.name, path=car_toml)
+    return run, skipped
