@@ -472,6 +472,33 @@ def fit_simple_magic_formula(
     ValueError
         Empty or mismatched data, ``fz_n <= 0``.
     """
+    x, y, peak = _checked_curve(slip, force_n, fz_n)
+    starts = [tuple(float(v) for v in initial)] if initial is not None else _start_points(x, y, fz_n)
+    bnd = DEFAULTS["bounds"]
+    sign = 1.0 if starts[0][2] >= 0 else -1.0
+    d_lb, d_ub = (bnd["D_abs"][0], bnd["D_abs"][1]) if sign > 0 else (-bnd["D_abs"][1], -bnd["D_abs"][0])
+    lbx = [bnd["B"][0], bnd["C"][0], d_lb, bnd["E"][0]]
+    ubx = [bnd["B"][1], bnd["C"][1], d_ub, bnd["E"][1]]
+    solver = _solver(x.size, int(max_iter), float(tol))
+    par = np.concatenate([x, y, [float(fz_n), x.size * peak**2]])
+    w0c, sol, stats = _best_solution(solver, starts, par, lbx, ubx)
+    b, c, d, e = (float(v) for v in np.asarray(sol["x"]).ravel())
+    result = _fit_result(x, y, fz_n, peak, (b, c, d, e), stats, w0c)
+    if raise_on_failure and not result.success:
+        raise FitDidNotConverge(
+            f"simple Magic Formula fit at Fz = {fz_n:g} N did not converge: IPOPT "
+            f"'{result.solver_message}' after {result.iterations} iterations "
+            f"(RMS error {result.rms_error_pct_of_peak:.3g} % of peak)"
+        )
+    return result
+
+
+def _checked_curve(slip, force_n, fz_n) -> tuple[np.ndarray, np.ndarray, float]:
+    """The measured curve as flat arrays ``(slip, force [N], peak |force| [N])``, checked.
+
+    Raises ValueError for lengths that differ or are below 4, ``fz_n`` not > 0, non-finite values
+    or a force that is zero everywhere.
+    """
     x = np.asarray(slip, dtype=float).ravel()
     y = np.asarray(force_n, dtype=float).ravel()
     if x.size != y.size or x.size < 4:
@@ -483,19 +510,22 @@ def fit_simple_magic_formula(
     peak = float(np.max(np.abs(y)))
     if peak == 0.0:
         raise ValueError("force_n is zero everywhere; nothing to fit")
-    if initial is not None:
-        starts = [tuple(float(v) for v in initial)]
-    else:
-        starts = [initial_guess(x, y, fz_n)]
-        k, y_pk, xm, _, inside = _curve_features(x, y)
-        starts += [_guess_for_c(k, y_pk, xm, inside, fz_n, c0) for c0 in DEFAULTS["extra_start_c"]]
-    bnd = DEFAULTS["bounds"]
-    sign = 1.0 if starts[0][2] >= 0 else -1.0
-    d_lb, d_ub = (bnd["D_abs"][0], bnd["D_abs"][1]) if sign > 0 else (-bnd["D_abs"][1], -bnd["D_abs"][0])
-    lbx = [bnd["B"][0], bnd["C"][0], d_lb, bnd["E"][0]]
-    ubx = [bnd["B"][1], bnd["C"][1], d_ub, bnd["E"][1]]
-    solver = _solver(x.size, int(max_iter), float(tol))
-    par = np.concatenate([x, y, [float(fz_n), x.size * peak**2]])
+    return x, y, peak
+
+
+def _start_points(x: np.ndarray, y: np.ndarray, fz_n: float) -> list[tuple]:
+    """Start points ``(B, C, D, E)`` of the fit: :func:`initial_guess`, then one per ``DEFAULTS["extra_start_c"]``."""
+    starts = [initial_guess(x, y, fz_n)]
+    k, y_pk, xm, _, inside = _curve_features(x, y)
+    starts += [_guess_for_c(k, y_pk, xm, inside, fz_n, c0) for c0 in DEFAULTS["extra_start_c"]]
+    return starts
+
+
+def _best_solution(solver, starts: list, par: np.ndarray, lbx: list, ubx: list) -> tuple[list, dict, dict]:
+    """Solve from every start (clipped to the bounds); the best run's ``(start, solution, solver stats)``.
+
+    Best: a converged run before a failed one, then the lower cost; the first of equals.
+    """
     best = None
     for w0 in starts:
         w0c = [float(np.clip(v, lo, hi)) for v, lo, hi in zip(w0, lbx, ubx)]
@@ -505,13 +535,17 @@ def fit_simple_magic_formula(
         if best is None or run[:2] < best[:2]:
             best = run
     assert best is not None  # starts is never empty
-    _, _, w0c, sol, stats = best
-    b, c, d, e = (float(v) for v in np.asarray(sol["x"]).ravel())
+    return best[2], best[3], best[4]
+
+
+def _fit_result(x, y, fz_n, peak: float, bcde: tuple, stats: dict, w0c: list) -> SimpleMFFitResult:
+    """The fit's result: coefficients ``bcde``, solver status from ``stats``, errors [N] and [% of ``peak``]."""
+    b, c, d, e = bcde
     fitted = simple_magic_formula(x, fz_n, b, c, d, e)
     err = fitted - y
     rms = float(np.sqrt(np.mean(err**2)))
     mx = float(np.max(np.abs(err)))
-    result = SimpleMFFitResult(
+    return SimpleMFFitResult(
         B=b,
         C=c,
         D=d,
@@ -530,13 +564,6 @@ def fit_simple_magic_formula(
         fz_n=float(fz_n),
         initial=cast("tuple[float, float, float, float]", tuple(w0c)),  # b, c, d, e
     )
-    if raise_on_failure and not result.success:
-        raise FitDidNotConverge(
-            f"simple Magic Formula fit at Fz = {fz_n:g} N did not converge: IPOPT "
-            f"'{result.solver_message}' after {result.iterations} iterations "
-            f"(RMS error {result.rms_error_pct_of_peak:.3g} % of peak)"
-        )
-    return result
 
 
 def fit_simple_magic_formula_or_raise(slip, force_n, fz_n, **kwargs) -> SimpleMFFitResult:
