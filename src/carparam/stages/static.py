@@ -107,6 +107,29 @@ def compute_static_parameters(
     StageError
         A signal missing or non-finite, the run not settled, or masses that do not add up.
     """
+    s = _checked_signals(signals, settle_tolerance_m_per_s)
+    w = {c: np.array([s[f"wheel_centre_{c}_{a}"] for a in "xyz"]) for c in CORNERS}
+    front_x = 0.5 * (w["fl"][0] + w["fr"][0])
+    rear_x = 0.5 * (w["rl"][0] + w["rr"][0])
+    wheelbase = rear_x - front_x
+    if wheelbase <= 0:
+        raise StageError(
+            f"static experiment: wheelbase {wheelbase:g} m from wheel centres; expected > 0 "
+            "(is x rearward in the mapping?)"
+        )
+    total_load = sum(s[f"wheel_load_{c}"] for c in CORNERS)
+    params = _static_parameter_values(s, w, front_x, wheelbase, source)
+    g = DEFAULTS["gravity_m_per_s2"]
+    metrics = {"load_balance_error": total_load / (s["total_mass"] * g) - 1.0, "settle_residual": s["settle_residual"]}
+    return StageResult("static", params, metrics=metrics)
+
+
+def _checked_signals(signals: dict[str, float], settle_tolerance_m_per_s: float | None) -> dict[str, float]:
+    """The static signals as floats, checked: all present and finite, settled, masses that add up.
+
+    Raises StageError for a missing or non-finite signal, a largest DOF speed at the end above the
+    tolerance [m/s], or sprung + unsprung masses not the total.
+    """
     missing = [s for s in STATIC_SIGNALS if s not in signals]
     if missing:
         raise StageError(f"static experiment: signals missing: {', '.join(missing)}")
@@ -126,20 +149,15 @@ def compute_static_parameters(
             f"static experiment: sprung {s['sprung_mass']:g} kg + unsprung {unsprung:g} kg "
             f"!= total {s['total_mass']:g} kg"
         )
-    w = {c: np.array([s[f"wheel_centre_{c}_{a}"] for a in "xyz"]) for c in CORNERS}
-    front_x = 0.5 * (w["fl"][0] + w["fr"][0])
-    rear_x = 0.5 * (w["rl"][0] + w["rr"][0])
-    wheelbase = rear_x - front_x
-    if wheelbase <= 0:
-        raise StageError(
-            f"static experiment: wheelbase {wheelbase:g} m from wheel centres; expected > 0 "
-            "(is x rearward in the mapping?)"
-        )
+    return s
+
+
+def _static_parameter_values(s: dict, w: dict, front_x: float, wheelbase: float, src: str) -> dict:
+    """The static stage's parameters from the settled signals ``s`` and wheel centres ``w`` [m] (SI)."""
     loads = {c: s[f"wheel_load_{c}"] for c in CORNERS}
     total_load = sum(loads.values())
-    src = source
     P = ParameterValue
-    params = {
+    return {
         "total_mass": P(s["total_mass"], "kg", "total vehicle mass incl. driver and ballast", src),
         "sprung_mass": P(s["sprung_mass"], "kg", "sprung mass incl. driver and ballast", src),
         "unsprung_mass_front": P(s["unsprung_mass_front"], "kg", "unsprung mass per front corner", src),
@@ -177,9 +195,6 @@ def compute_static_parameters(
             (loads["fl"] + loads["fr"]) / total_load, "1", "front share of the static tyre loads", src
         ),
     }
-    g = DEFAULTS["gravity_m_per_s2"]
-    metrics = {"load_balance_error": total_load / (s["total_mass"] * g) - 1.0, "settle_residual": s["settle_residual"]}
-    return StageResult("static", params, metrics=metrics)
 
 
 def plot_settling(signals: dict, path) -> Path:
