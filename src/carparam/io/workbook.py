@@ -108,22 +108,46 @@ def write_outputs(
         documented default used) one ``defaulted:<parameter>`` row each, ``checks_failed`` (check
         stage -> why) one ``check_failed:<stage>`` row each.
     """
-    from openpyxl import Workbook
-    from openpyxl.styles import Font
-
     out_dir = Path(out_dir)
     doc = {"car": car, "code_version": code_version, "inputs": inputs, "stages": stages, **(extra or {})}
+    from openpyxl import Workbook
+
     wb = Workbook()
     wb.remove(wb.active)
-    bold = Font(bold=True)
     curves = dict(curves or {}) | {stage: column_sheet(stages[stage]) for stage in column_stages if stage in stages}
+    curves |= _parameter_sheets(wb, stages, column_stages)
+    _curve_sheets(wb, curves)
+    _provenance_sheet(wb, doc, car, code_version, inputs)
+    xlsx = out_dir / "parameters.xlsx"
+    js = out_dir / "parameters.json"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(doc, indent=2, sort_keys=False)
+    # both files are complete in temporary files before either replaces the previous one
+    with atomic_path(js) as tmp_json:
+        Path(tmp_json).write_text(text)
+        with atomic_path(xlsx) as tmp_xlsx:
+            wb.save(tmp_xlsx)
+    return xlsx, js
+
+
+def _bold_header(ws, header) -> None:
+    """Append ``header`` as the sheet's first row, in bold."""
+    from openpyxl.styles import Font
+
+    ws.append(header)
+    bold = Font(bold=True)
+    for c in ws[1]:
+        c.font = bold
+
+
+def _parameter_sheets(wb, stages: dict, column_stages) -> dict:
+    """One sheet of parameters per stage (not those in ``column_stages``); the curves their rows hold, per sheet name."""
+    curves = {}
     for stage, params in stages.items():
         if stage in column_stages:
             continue
         ws = wb.create_sheet(stage[:31])
-        ws.append(_HEADER)
-        for c in ws[1]:
-            c.font = bold
+        _bold_header(ws, _HEADER)
         stage_curves: dict = {}
         for row in _rows(stage, params, stage_curves):
             ws.append(row)
@@ -133,19 +157,24 @@ def write_outputs(
         ws.column_dimensions["B"].width = 22
         ws.column_dimensions["D"].width = 28
         ws.column_dimensions["E"].width = 60
+    return curves
+
+
+def _curve_sheets(wb, curves: dict) -> None:
+    """One sheet per curve table: a column per name, shorter columns padded with empty cells."""
     for sheet, columns in curves.items():
         ws = wb.create_sheet(sheet[:31])
         names = list(columns)
-        ws.append(names)
-        for c in ws[1]:
-            c.font = bold
+        _bold_header(ws, names)
         n = max((len(v) for v in columns.values()), default=0)
         for i in range(n):
             ws.append([columns[k][i] if i < len(columns[k]) else None for k in names])
+
+
+def _provenance_sheet(wb, doc: dict, car: str, code_version: str, inputs: dict) -> None:
+    """The ``Provenance`` sheet: car, code version, input hashes, failed checks, skipped stages, warnings, defaults."""
     ws = wb.create_sheet("Provenance")
-    ws.append(("item", "value"))
-    for c in ws[1]:
-        c.font = bold
+    _bold_header(ws, ("item", "value"))
     ws.append(("car", car))
     ws.append(("code_version", code_version))
     for name, sha in inputs.items():
@@ -161,16 +190,6 @@ def write_outputs(
         ws.append((f"defaulted:{name}", f"{value!r} (documented default: absent from the vehicle XML)"))
     ws.column_dimensions["A"].width = 40
     ws.column_dimensions["B"].width = 70
-    xlsx = out_dir / "parameters.xlsx"
-    js = out_dir / "parameters.json"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(doc, indent=2, sort_keys=False)
-    # both files are complete in temporary files before either replaces the previous one
-    with atomic_path(js) as tmp_json:
-        Path(tmp_json).write_text(text)
-        with atomic_path(xlsx) as tmp_xlsx:
-            wb.save(tmp_xlsx)
-    return xlsx, js
 
 
 def read_workbook(path: str | os.PathLike) -> dict:
