@@ -59,15 +59,7 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
     import pandas as pd
 
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except IsADirectoryError:
-        raise InputFileError(f"is a folder; expected a {what}", p) from None
-    except OSError as exc:
-        raise InputFileError(f"cannot read {what}: {exc.strerror}", p) from None
-    if b"\x00" in raw[:65536]:
-        raise InputFileError(f"is not a text file (binary content); expected a {what}", p)
-    text = raw.decode("utf-8-sig", errors="replace")
+    text = _read_text(p, what)
     header: list[str] | None = None
     header_line = 0
     rows: list[list[str]] = []
@@ -78,30 +70,8 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
             continue
         fields = [f.strip() for f in next(csv.reader([line]))]
         if header is None:
+            _check_header(fields, what, p, lineno)
             header, header_line = fields, lineno
-            seen: dict[str, int] = {}
-            for k, name in enumerate(fields):
-                if name in seen:
-                    raise InputFileError(
-                        f"{what}: header {name!r} appears twice (columns {seen[name] + 1} and "
-                        f"{k + 1}); expected unique column names",
-                        p,
-                        lineno,
-                    )
-                seen[name] = k
-            if len(fields) == 1 and ";" in fields[0]:
-                raise InputFileError(
-                    f"{what}: the header is one ';'-separated field; expected ',' between "
-                    "fields and '.' as decimal point",
-                    p,
-                    lineno,
-                )
-            if any(not name for name in fields):
-                raise InputFileError(
-                    f"{what}: empty header name in column {fields.index('') + 1}; expected a name for every column",
-                    p,
-                    lineno,
-                )
             continue
         if len(fields) != len(header):
             hint = ""
@@ -123,6 +93,45 @@ def read_csv_table(path: str | os.PathLike, *, what: str = "CSV", comment: str |
     df.attrs["header_line"] = header_line
     df.attrs["source"] = str(p)
     return df
+
+
+def _read_text(p: Path, what: str) -> str:
+    """The file's text (UTF-8, a BOM dropped). Raises InputFileError for a folder, an unreadable or a binary file."""
+    try:
+        raw = p.read_bytes()
+    except IsADirectoryError:
+        raise InputFileError(f"is a folder; expected a {what}", p) from None
+    except OSError as exc:
+        raise InputFileError(f"cannot read {what}: {exc.strerror}", p) from None
+    if b"\x00" in raw[:65536]:
+        raise InputFileError(f"is not a text file (binary content); expected a {what}", p)
+    return raw.decode("utf-8-sig", errors="replace")
+
+
+def _check_header(fields: list[str], what: str, p: Path, lineno: int) -> None:
+    """Refuse a header with a name twice, one ``;``-separated field or an empty name (InputFileError at ``lineno``)."""
+    seen: dict[str, int] = {}
+    for k, name in enumerate(fields):
+        if name in seen:
+            raise InputFileError(
+                f"{what}: header {name!r} appears twice (columns {seen[name] + 1} and "
+                f"{k + 1}); expected unique column names",
+                p,
+                lineno,
+            )
+        seen[name] = k
+    if len(fields) == 1 and ";" in fields[0]:
+        raise InputFileError(
+            f"{what}: the header is one ';'-separated field; expected ',' between fields and '.' as decimal point",
+            p,
+            lineno,
+        )
+    if any(not name for name in fields):
+        raise InputFileError(
+            f"{what}: empty header name in column {fields.index('') + 1}; expected a name for every column",
+            p,
+            lineno,
+        )
 
 
 def numeric_column(df, column: str, *, what: str = "CSV", label: str | None = None, context: str = "") -> np.ndarray:
