@@ -590,6 +590,28 @@ def find_launch_end(
         raise InputFileError(f"launch_slip_band = {band!r}; expected >= 0")
     if not hold >= 0.0:
         raise InputFileError(f"launch_hold_s = {hold!r} s; expected >= 0")
+    t, v, x, k, locked = _standing_start_arrays(time_s, speed_m_s, distance_m, slip_ratio, clutch_locked)
+    n = t.size
+    i_lock = int(np.argmax(locked)) if locked.any() else n
+    candidates = _launch_end_candidates(t, k, i_lock, slip_target, band, hold)
+    if not candidates:
+        raise StageError(
+            f"standing-start log: the launch does not end within t = {t[0]:g}..{t[-1]:g} s (slip peak "
+            f"{k.max():.3g}, last slip {k[-1]:.3g}, clutch "
+            + (f"locked at t = {t[i_lock]:g} s" if i_lock < n else "never locked")
+            + f"); expected the slip to settle within {band:g} of the slip target {slip_target:g} for "
+            f"{hold:g} s, or to come back under it after the clutch locks (run longer or check the target)"
+        )
+    i, reason = min(candidates)
+    return LaunchEnd(float(t[i] - t[0]), float(v[i]), float(x[i] - x[0]), i, reason)
+
+
+def _standing_start_arrays(time_s, speed_m_s, distance_m, slip_ratio, clutch_locked):
+    """The standing start's signals as arrays ``(t [s], v [m/s], x [m], slip [-], clutch locked)``, checked.
+
+    Raises StageError for lengths that differ or are below 2, a time not strictly increasing, or a
+    start that is not from standstill with the clutch slipping.
+    """
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_m_s, dtype=float)
     x = np.asarray(distance_m, dtype=float)
@@ -606,7 +628,18 @@ def find_launch_end(
             f"standing-start log: speed {v[0]:g} m/s and clutch_locked {int(locked[0])} at t = {t[0]:g} s; "
             "expected a start from standstill with the clutch slipping (the FMU's standing_start = 1)"
         )
-    i_lock = int(np.argmax(locked)) if locked.any() else n
+    return t, v, x, k, locked
+
+
+def _launch_end_candidates(
+    t: np.ndarray, k: np.ndarray, i_lock: int, slip_target: float, band: float, hold: float
+) -> list[tuple[int, str]]:
+    """Sample indices where the launch may end, with their reason.
+
+    ``slip settled``: the first run after the slip peak and before the clutch locks (sample
+    ``i_lock``) that stays within ``band`` of ``slip_target`` for ``hold`` [s]; ``clutch locked``:
+    the first sample from the lock on with the slip at most ``slip_target + band``.
+    """
     candidates = []
     if i_lock > 0:
         i_peak = int(np.argmax(k[:i_lock]))
@@ -618,20 +651,11 @@ def find_launch_end(
             if t[b - 1] >= t[a] + hold - _TIME_TOL_S:
                 candidates.append((int(a), "slip settled"))
                 break
-    if i_lock < n:
+    if i_lock < t.size:
         after = np.flatnonzero(k[i_lock:] <= slip_target + band)
         if after.size:
             candidates.append((i_lock + int(after[0]), "clutch locked"))
-    if not candidates:
-        raise StageError(
-            f"standing-start log: the launch does not end within t = {t[0]:g}..{t[-1]:g} s (slip peak "
-            f"{k.max():.3g}, last slip {k[-1]:.3g}, clutch "
-            + (f"locked at t = {t[i_lock]:g} s" if i_lock < n else "never locked")
-            + f"); expected the slip to settle within {band:g} of the slip target {slip_target:g} for "
-            f"{hold:g} s, or to come back under it after the clutch locks (run longer or check the target)"
-        )
-    i, reason = min(candidates)
-    return LaunchEnd(float(t[i] - t[0]), float(v[i]), float(x[i] - x[0]), i, reason)
+    return candidates
 
 
 def plot_standing_start(time_s, speed_m_s, launch: LaunchEnd, path, *, title: str | None = None):
