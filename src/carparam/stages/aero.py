@@ -409,22 +409,7 @@ def validation_parameters(
             [int(n) for n in layer_sizes], "1", "nodes per layer, inputs first", "aero_training stage"
         ),
     }
-    for key, unit, what in (
-        ("n_points", "1", "training points (map nodes + interior points)"),
-        ("n_map_nodes", "1", "of them: nodes of the aero map inside the training box"),
-        ("n_validation", "1", "of them: held out for early stopping"),
-        ("best_iteration", "1", "optimiser step of the kept weights (Adam epochs + L-BFGS iterations)"),
-        ("stop_reason", "", "why each training phase stopped"),
-    ):
-        if training is not None and key in training:
-            name = {
-                "n_points": "training_points",
-                "n_map_nodes": "training_map_nodes",
-                "n_validation": "training_held_out_points",
-                "best_iteration": "training_best_step",
-                "stop_reason": "training_stop_reason",
-            }[key]
-            params[name] = P(training[key], unit, what, "aero_nn.json training metadata")
+    params.update(_training_parameters(training))
     n = metrics["n_offgrid_points"]
     for box, where in (("offgrid", "training box"), ("offgrid_lap_box", "logged lap's bounding box")):
         for coef, stats in metrics.get(box, {}).items():
@@ -451,6 +436,31 @@ def validation_parameters(
                 params[f"lap_{coef}_{comp}_{label}_error"] = P(
                     stats[key], "%", f"{label} {what} of {coef} over the logged lap, % of its range", src_lap
                 )
+    return params
+
+
+#: the published name of each training-metadata key of ``AeroNetwork.metadata``
+_TRAINING_NAMES = {
+    "n_points": "training_points",
+    "n_map_nodes": "training_map_nodes",
+    "n_validation": "training_held_out_points",
+    "best_iteration": "training_best_step",
+    "stop_reason": "training_stop_reason",
+}
+
+
+def _training_parameters(training: dict | None) -> dict:
+    """The ``training_*`` parameters from a network's training metadata (those it has; none without it)."""
+    params: dict = {}
+    for key, unit, what in (
+        ("n_points", "1", "training points (map nodes + interior points)"),
+        ("n_map_nodes", "1", "of them: nodes of the aero map inside the training box"),
+        ("n_validation", "1", "of them: held out for early stopping"),
+        ("best_iteration", "1", "optimiser step of the kept weights (Adam epochs + L-BFGS iterations)"),
+        ("stop_reason", "", "why each training phase stopped"),
+    ):
+        if training is not None and key in training:
+            params[_TRAINING_NAMES[key]] = ParameterValue(training[key], unit, what, "aero_nn.json training metadata")
     return params
 
 
