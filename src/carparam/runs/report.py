@@ -327,25 +327,39 @@ def build_report_html(
     if previous is not None:
         parts.append(_changes_section(previous, doc, out_dir, digits, rel_tol))
     for stage, params in stages.items():
-        parts.append(f'<h2 id="stage-{_e(stage)}">{_e(stage)}</h2>')
-        if params:
-            parts.append(_param_table(params, changed.get(stage, set()), digits, max_points))
-        if stage in figs:
-            parts.append(
-                '<div class="figs">' + "".join(_figure(out_dir, w, r, embed_figures) for w, r in figs[stage]) + "</div>"
-            )
-        others = [
-            (w, r)
-            for w, r in ((doc.get("artefacts") or {}).get(stage) or {}).items()
-            if isinstance(r, dict) and "path" in r and not str(r["path"]).lower().endswith(".png")
-        ]
-        if others:
-            parts.append(
-                "<p>Artefacts: "
-                + ", ".join(f'<a href="{_e(artefact_href(out_dir, r["path"]))}">{_e(w)}</a>' for w, r in others)
-                + "</p>"
-            )
-    parts.append('<h2 id="provenance">Provenance</h2><table><tr><th>item</th><th>value</th></tr>')
+        parts += _stage_section(
+            doc, stage, params, figs.get(stage), changed.get(stage, set()), out_dir, digits, max_points, embed_figures
+        )
+    parts += _provenance_section(doc, car, run_info)
+    return "\n".join(parts) + "\n"
+
+
+def _stage_section(doc, stage, params, stage_figs, changed, out_dir, digits, max_points, embed_figures) -> list[str]:
+    """A stage's part of the report: its heading, parameter table, figures (``stage_figs``: None, no block) and links to its other artefacts."""
+    parts = [f'<h2 id="stage-{_e(stage)}">{_e(stage)}</h2>']
+    if params:
+        parts.append(_param_table(params, changed, digits, max_points))
+    if stage_figs is not None:
+        parts.append(
+            '<div class="figs">' + "".join(_figure(out_dir, w, r, embed_figures) for w, r in stage_figs) + "</div>"
+        )
+    others = [
+        (w, r)
+        for w, r in ((doc.get("artefacts") or {}).get(stage) or {}).items()
+        if isinstance(r, dict) and "path" in r and not str(r["path"]).lower().endswith(".png")
+    ]
+    if others:
+        parts.append(
+            "<p>Artefacts: "
+            + ", ".join(f'<a href="{_e(artefact_href(out_dir, r["path"]))}">{_e(w)}</a>' for w, r in others)
+            + "</p>"
+        )
+    return parts
+
+
+def _provenance_section(doc: dict, car: str, run_info: dict | None) -> list[str]:
+    """The report's provenance table (car, run, code version, inputs, failed checks, skips, warnings) and file links."""
+    parts = ['<h2 id="provenance">Provenance</h2><table><tr><th>item</th><th>value</th></tr>']
     rows = [("car", car), ("run", run_label(doc)), ("code version (carparam sources)", doc.get("code_version", ""))]
     rows += [(k, v) for k, v in (run_info or {}).items()]
     rows += [(f"input: {k}", v) for k, v in (doc.get("inputs") or {}).items()]
@@ -357,7 +371,7 @@ def build_report_html(
         '</table><p>Workbook: <a href="parameters.xlsx">parameters.xlsx</a>, '
         'JSON: <a href="parameters.json">parameters.json</a></p></body></html>'
     )
-    return "\n".join(parts) + "\n"
+    return parts
 
 
 def _checks_failed_banner(doc: dict) -> str:
