@@ -246,6 +246,30 @@ def test_bad_vehicle_mapping(tmp_path):
         read_vehicle(XML, m)
 
 
+def test_a_mapping_path_elementtree_cannot_parse_is_one_problem_naming_the_entry(tmp_path):
+    """``chassis/[mass`` makes ElementTree raise TypeError (not SyntaxError) when the XML is read: the
+    mapping names the entry and the path instead, for a parameter, a group and an ignore entry."""
+    text = MAPPING.read_text()
+    line = '"chassis.mass" = { path = "chassis/mass", unit = "kg" }\n'
+    assert line in text and "[groups]\n" in text
+    m = tmp_path / "map.toml"
+    m.write_text(
+        'ignore = ["chassis/(x"]\n'
+        + text.replace(line, '"chassis.mass" = { path = "chassis/[mass", unit = "kg" }\n').replace(
+            "[groups]\n", '[groups]\nbroken = "aero/[x"\n'
+        )
+    )
+    with pytest.raises(VehicleParameterError) as info:
+        read_vehicle_mapping(m)
+    probs = info.value.problems
+    assert any(
+        p.startswith("[parameters] chassis.mass: path 'chassis/[mass' is not a valid element path") for p in probs
+    )
+    assert any(p.startswith("[groups] broken: path 'aero/[x' is not a valid element path") for p in probs)
+    assert any(p.startswith("ignore entry 'chassis/(x' is not a valid element path") for p in probs), probs
+    assert not any("not mapped; it is required" in p for p in probs)  # the bad entry is named, not "missing"
+
+
 # --- another layout, another mapping, same values ---------------------------------------------------
 
 # unit written for each SI unit in the alternative file (deliberately not the reference's units)

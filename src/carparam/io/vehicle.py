@@ -380,6 +380,15 @@ def _closest(word, choices) -> str:
     return f"; closest: {', '.join(near)}" if near else ""
 
 
+def _path_error(element_path: str) -> str | None:
+    """Why ``element_path`` is not an ElementTree path (``chassis/[mass``), or None for a valid one."""
+    try:
+        ET.Element("root").findall(element_path)
+    except (SyntaxError, TypeError, KeyError) as exc:  # ElementTree's path parser raises all three
+        return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return None
+
+
 def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
     """Read a vehicle mapping file (TOML); unknown parameter names are an error."""
     path = Path(path)
@@ -429,18 +438,28 @@ def read_vehicle_mapping(path: str | os.PathLike) -> VehicleMapping:
             except UnitError as exc:
                 problems.append(f"[parameters] {name}: unit {unit!r}: {exc}")
                 continue
+        bad_path = _path_error(_split_attr(entry["path"])[0] or ".")
+        if bad_path is not None:
+            problems.append(f"[parameters] {name}: path {entry['path']!r} is not a valid element path ({bad_path})")
+            continue
         entries[name] = MappingEntry(name, entry["path"], unit, override)
     for name, p in PARAMETERS.items():
-        if p.required and name not in entries and not any(q.startswith(name) for q in problems):
+        if p.required and name not in entries and not any(q.startswith(f"[parameters] {name}") for q in problems):
             problems.append(f"[parameters] {name!r} not mapped; it is required ({p.description})")
     groups = doc.get("groups", {})
     if not isinstance(groups, dict) or not all(isinstance(v, str) for v in groups.values()):
         problems.append(f'[groups] = {groups!r}; expected name = "element path" entries')
         groups = {}
+    for name, gpath in groups.items():
+        if (bad_path := _path_error(gpath)) is not None:
+            problems.append(f"[groups] {name}: path {gpath!r} is not a valid element path ({bad_path})")
     ignore = doc.get("ignore", [])
     if not isinstance(ignore, list) or not all(isinstance(v, str) and v.strip() for v in ignore):
         problems.append(f"ignore = {ignore!r}; expected a list of element paths")
         ignore = []
+    for entry in ignore:
+        if (bad_path := _path_error(entry)) is not None:
+            problems.append(f"ignore entry {entry!r} is not a valid element path ({bad_path})")
     if problems:
         raise VehicleParameterError(problems, path)
     return VehicleMapping(str(path), entries, dict(groups), tuple(ignore))
