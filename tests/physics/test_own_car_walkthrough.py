@@ -15,7 +15,7 @@ import pytest
 
 from carparam.carfolder.check import check_car
 from carparam.carfolder.scaffold import CONFIRM
-from carparam.io.vehicle import read_vehicle
+from carparam.io.vehicle import HYBRID_DEPLOYMENT, read_vehicle
 from tests.physics.test_suggestions import OWN, REF
 
 
@@ -70,7 +70,9 @@ def test_new_car_to_a_clean_check(reference_car_built, registry, tmp_path, capsy
     got = read_vehicle(car / "racecar.xml", mapping)
     want = read_vehicle(REF / "vehicle.xml", REF / "mappings" / "vehicle.toml")
     for name, value in want.values.items():
-        if isinstance(value, str):
+        if name in HYBRID_DEPLOYMENT:  # racecar.xml has no motor and no rule; the reference writes one (unused)
+            assert name not in got.values, name
+        elif isinstance(value, str):
             assert got[name] == value, name
         else:
             np.testing.assert_allclose(got[name], value, rtol=1e-12, atol=1e-15, err_msg=name)

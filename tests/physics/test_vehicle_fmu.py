@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from fmpy import read_model_description
 
 from carparam.fmu import simulate_fmu
 
@@ -534,3 +535,20 @@ def test_launch_hands_over_to_traction_control_without_a_torque_dip(car):
         drops[bumpless] = (before - r["engine_torque"][lock : lock + 20].min()) / before
     assert drops[1.0] < 0.05
     assert drops[0.0] > 0.3
+
+
+def test_an_fmus_message_reaches_its_own_run_after_another_fmu_was_opened(car):
+    """fmpy's logger proxy forwards to one global logger: with it shared, the acceleration FMU's
+    refusal, reused after the aero-map FMU was opened in the same process, arrived as a bare
+    'fmi2ExitInitializationMode failed' (its text went to the other FMU's instance)."""
+    from carparam.errors import FmuError
+
+    exps = car["car"].experiments
+    acc, aero = exps["acceleration"]["fmu"], exps["aero_map"]["fmu"]
+    simulate_fmu(acc, start_values={}, stop_time=0.01, output=["vehicle_speed"], step_size=0.001)
+    out = [v.name for v in read_model_description(str(aero)).modelVariables if v.causality == "output"][:1]
+    simulate_fmu(aero, start_values={}, stop_time=0.01, output=out, step_size=0.001)
+    with pytest.raises(FmuError, match="body_pitch = 1 with tyre_rolling_law = 0; expected tyre_rolling_law = 1"):
+        simulate_fmu(
+            acc, start_values={"tyre_rolling_law": 0.0}, stop_time=0.01, output=["vehicle_speed"], step_size=0.001
+        )

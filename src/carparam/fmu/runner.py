@@ -252,6 +252,29 @@ def _extract(path: Path, md, interface: str) -> str:
     return folder
 
 
+def _logger_proxy(folder: str):
+    """fmpy's native logger proxy (it formats an FMU's printf-style message), loaded for one instance.
+
+    The proxy library keeps the Python logger it forwards to in a global: shared by every instance of
+    the process, an FMU's error messages would reach the last instance created (an FMU reused after
+    another was opened reported a bare status). Each instance loads its own copy from its extraction
+    folder. None where fmpy ships no proxy for this platform (messages then arrive unformatted).
+    """
+    import ctypes
+
+    import fmpy
+
+    src = Path(fmpy.__file__).parent / "logging" / fmpy.platform / ("logging" + fmpy.sharedLibraryExtension)
+    if not src.is_file():  # pragma: no cover - fmpy ships it for linux64
+        return None
+    dst = Path(folder) / ("carparam-logger-proxy" + fmpy.sharedLibraryExtension)
+    shutil.copyfile(src, dst)
+    lib = ctypes.CDLL(str(dst))
+    lib.addLoggerProxy.argtypes = [ctypes.c_void_p]
+    lib.addLoggerProxy.restype = None
+    return lib
+
+
 class _OpenFmu:
     """An extracted FMU with one live instance of one interface, reused across runs in this process."""
 
@@ -308,13 +331,10 @@ class _OpenFmu:
             libc = CDLL(ctypes.util.find_library("c"))
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(libc.calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(libc.free)
-            try:
-                from fmpy.logging import addLoggerProxy
-
-                addLoggerProxy(byref(callbacks))
-            except Exception:  # pragma: no cover - proxy only formats varargs
-                pass
-            self._keep = (callbacks, _log, libc)
+            proxy = _logger_proxy(self.dir)
+            if proxy is not None:
+                proxy.addLoggerProxy(byref(callbacks))
+            self._keep = (callbacks, _log, libc, proxy)
             cls = FMU2Slave if self.interface == "cs" else FMU2Model
             self.fmu = cls(
                 guid=md.guid, unzipDirectory=self.dir, modelIdentifier=unit.modelIdentifier, instanceName="carparam"
