@@ -152,6 +152,27 @@ def scan_car(car_dir: Path, suffixes=DEFAULTS["suffixes"]) -> dict:
     return out
 
 
+def _rebuilt_since(car_dir: Path, before: dict, since: float) -> dict:
+    """{path: sha256} of the car's FMUs a build rewrote since ``since`` (epoch seconds).
+
+    A run started on a stale reference FMU rebuilds it (``refcar.build`` writes the FMU and its build
+    record) and runs its stages on the new file: the new content is this run's, not an edit to run
+    again. An FMU replaced without a new build record (a user's own export) stays a change.
+    """
+    from carparam.runs.stale import record_path
+
+    out = {}
+    for p, sha in scan_car(car_dir).items():
+        if not p.endswith(".fmu") or sha == before.get(p):
+            continue
+        try:
+            if record_path(car_dir / p).stat().st_mtime >= since:
+                out[p] = sha
+        except FileNotFoundError:
+            pass
+    return out
+
+
 class CarWatcher:
     """Content-change detector for a set of car folders, with a persistent sha256 state.
 
@@ -194,8 +215,10 @@ class CarWatcher:
             )
             if diff:
                 change = CarChange(car_id(car), car, diff)
+                started = time.time()
                 self.emit(change)
                 changes.append(change)
+                self.state[key] = {**new, **_rebuilt_since(car, new, started)}
         self._save()
         self._refresh_files()  # an edit of car.toml or the XML may name other files
         return changes

@@ -40,6 +40,38 @@ def test_a_change_whose_run_did_not_end_is_seen_again(tmp_path):
     assert [[c["path"] for c in ch.changed] for ch in seen] == [["vehicle.xml"]]
 
 
+def test_an_fmu_the_run_rebuilt_is_not_a_change_to_run_again(tmp_path):
+    """A run on a stale reference FMU rebuilds it (the FMU and its build record): the next check sees
+    no change. An FMU replaced without a new build record (a user's own export) is a change."""
+    car = tmp_path / "car"
+    (car / "fmus").mkdir(parents=True)
+    (car / "car.toml").write_text(
+        '[car]\nid = "c"\nvehicle_xml = "vehicle.xml"\n\n[experiments.static]\nfmu = "fmus/static.fmu"\n'
+    )
+    (car / "vehicle.xml").write_text("<vehicle><mass>1</mass></vehicle>\n")
+    fmu = car / "fmus" / "static.fmu"
+    fmu.write_bytes(b"old build")
+    state = tmp_path / "state.json"
+    CarWatcher([car], state, lambda c: None).check()  # baseline
+
+    def rebuilding_run(change):
+        fmu.write_bytes(b"rebuilt by the run")
+        (car / "fmus" / "static.fmu.build.json").write_text("{}")
+
+    (car / "vehicle.xml").write_text("<vehicle><mass>2</mass></vehicle>\n")
+    assert [c["path"] for c in CarWatcher([car], state, rebuilding_run).check()[0].changed] == ["vehicle.xml"]
+    assert CarWatcher([car], state, lambda c: None).check() == []  # the rebuilt FMU is the run's own
+
+    def replacing_run(change):
+        fmu.write_bytes(b"a user's export, no build record")
+
+    (car / "vehicle.xml").write_text("<vehicle><mass>3</mass></vehicle>\n")
+    CarWatcher([car], state, replacing_run).check()
+    seen: list = []
+    CarWatcher([car], state, seen.append).check()
+    assert [[c["path"] for c in ch.changed] for ch in seen] == [["fmus/static.fmu"]]
+
+
 def _edit(car: Path, value: str) -> None:
     xml = car / "vehicle.xml"
     text = xml.read_text()
