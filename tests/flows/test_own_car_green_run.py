@@ -193,6 +193,7 @@ def test_own_car_from_new_car_to_a_run(prefect_server, reference_car_built, refe
     )
     assert (with_problems, clean) == (1, 1), res.stderr[-3000:]
 
+    assert (tmp_path / "out" / "my-car" / "parameters.json").exists(), (run.returncode, run.stderr[-3000:])
     got = json.loads((tmp_path / "out" / "my-car" / "parameters.json").read_text())
     want = json.loads((reference_run / "parameters.json").read_text())
     # the same verdict as the reference car's (the reference car misses acceleration_trace: docs/consistency.md)

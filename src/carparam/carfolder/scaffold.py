@@ -205,6 +205,9 @@ _QUALIFIERS = {
     "target",
     "slip",
 }
+#: and for an FMU parameter: the sprung body's (or an unsprung mass's) CoG height or pitch inertia is
+#: not the whole car's (an XML's Sprung/ element holds the chassis's values, so not for XML entries)
+_FMU_QUALIFIERS = _QUALIFIERS | {"sprung", "unsprung"}
 
 
 def _side_conflict(a: set[str], b: set[str]) -> bool:
@@ -687,8 +690,14 @@ def _fmu_parameters(variables: list[FmuVariable]) -> list[tuple[str, FmuVariable
     return out
 
 
-def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) -> list[tuple[str, str, str]]:
-    """(mapping key, suggested source, note) for the FMU's parameters with a plausible source."""
+def _parameter_sources(
+    variables, vehicle_lists: dict[str, int], tyres: dict, available: set[str] | None = None
+) -> list[tuple[str, str, str]]:
+    """(mapping key, suggested source, note) for the FMU's parameters with a plausible source.
+
+    ``available``: the vehicle parameters the user's XML can give (an element suggested for them, or
+    a documented default); a ``vehicle:`` source is suggested for those only (None: any).
+    """
     from carparam.io.vehicle import PARAMETERS
 
     lines = []
@@ -700,6 +709,8 @@ def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) ->
         for p in PARAMETERS.values():
             if p.kind in ("text", "table") or (length > 1) != (p.kind == "list"):
                 continue
+            if available is not None and p.name not in available:
+                continue  # the XML has no element for it and it has no default: no value to take
             if dim is not None and v.unit and dim != _unit_dimension(p.unit):
                 continue
             ptoks = _tokens(p.name) | _tokens(p.description)
@@ -707,7 +718,7 @@ def _parameter_sources(variables, vehicle_lists: dict[str, int], tyres: dict) ->
                 continue  # the FMU wants the whole car's value (vehicle mass), not a part's (driver mass)
             if "both" in toks and "corner" in ptoks:
                 continue  # both wheels together is not one corner's value
-            if _tokens(v.name) & _QUALIFIERS - ptoks:
+            if _tokens(v.name) & _FMU_QUALIFIERS - ptoks:
                 continue  # the shift's open time is not the whole shift time
             name_tokens = _tokens(p.name) - {"drivetrain"}  # a group FMU names seldom repeat
             coverage = len(name_tokens & toks) / max(len(name_tokens), 1)
@@ -833,6 +844,7 @@ def _experiment_mapping_text(
     vehicle_lists: dict[str, int],
     tyres: dict,
     known_si: dict[str, float] | None = None,
+    available: set[str] | None = None,
 ) -> str:
     signals = EXPERIMENT_SIGNALS[experiment]
     sugg = suggest_fmu_variables(signals, md_variables)
@@ -878,7 +890,9 @@ def _experiment_mapping_text(
                 f"{CONFIRM}{s.name} = {{ variable = {_toml_str(best.name)}, unit = {_toml_str(unit)} }}"
                 f"   # {best.note}{'; ' + why if why else ''}; confidence high: {best.reason}{also}"
             )
-    params = _stage_and_option_sources(experiment, md_variables, _parameter_sources(md_variables, vehicle_lists, tyres))
+    params = _stage_and_option_sources(
+        experiment, md_variables, _parameter_sources(md_variables, vehicle_lists, tyres, available)
+    )
     suggested = {k.split("[")[0] for k, _, _ in params}
     rest = [k for k, _, _ in _fmu_parameters(md_variables) if k.split("[")[0] not in suggested]
     out += [
@@ -1023,7 +1037,7 @@ def _stage_and_option_sources(experiment: str, variables, sources: list) -> list
     """
     from carparam.model.keys import MODEL_KEYS
 
-    keys = [k for k in MODEL_KEYS if k.stage in _STAGE_RESULTS.get(experiment, ())]
+    keys = [k for k in MODEL_KEYS if k.stage in _STAGE_RESULTS.get(experiment, ()) and not k.only_for]
     options = _option_fields(experiment)
     out = {key: (key, src, note) for key, src, note in sources}
     for key, v, length in _fmu_parameters(variables):
@@ -1034,7 +1048,7 @@ def _stage_and_option_sources(experiment: str, variables, sources: list) -> list
             words = _tokens(k.key) - _WHOLE if toks & _WHOLE else _tokens(k.key)
             if (length > 1) != (k.kind == "curve") or (dim and v.unit and dim != _unit_dimension(k.units[0])):
                 continue
-            if words <= toks and not _tokens(v.name) & _QUALIFIERS - _tokens(k.key):
+            if words <= toks and not _tokens(v.name) & _FMU_QUALIFIERS - _tokens(k.key):
                 note = f"a stage result: the FMU runs with the workbook's {k.key}{default}"
                 base = key.split("[")[0]
                 for other in [o for o in out if o.split("[")[0] == base]:
@@ -1220,7 +1234,7 @@ def _scaffold_fmu(folder: Path, name: str, p, variables: list, context: tuple, f
     """Copy FMU ``name`` with its mapping skeleton; the car.toml lines of its experiment."""
     from carparam.fmu.runner import read_fmu_description
 
-    vehicle_lists, tir_keys, known_si = context
+    vehicle_lists, tir_keys, known_si, available = context
     dest = folder / "fmus" / f"{name}.fmu"
     dest.parent.mkdir(exist_ok=True)
     shutil.copyfile(p, dest)
@@ -1234,7 +1248,9 @@ def _scaffold_fmu(folder: Path, name: str, p, variables: list, context: tuple, f
     mpath = folder / "mappings" / f"{name}.toml"
     atomic_write_text(
         mpath,
-        _experiment_mapping_text(name, Path(p).name, variables, default_exp, vehicle_lists, tir_keys, known_si),
+        _experiment_mapping_text(
+            name, Path(p).name, variables, default_exp, vehicle_lists, tir_keys, known_si, available
+        ),
     )
     files.append(mpath)
     toml = ["", f"[experiments.{name}]", f'fmu = "fmus/{name}.fmu"', f'mapping = "mappings/{name}.toml"']
@@ -1391,7 +1407,16 @@ def scaffold_car(
     shutil.copyfile(xml, xml_dest)
     files.append(xml_dest)
     _copy_tyres(folder, tyres, suggestions, values, files, notes)
-    context = (_vehicle_list_lengths(suggestions, values), tir_keys, _known_values_si(suggestions, values, tyres))
+    from carparam.io.vehicle import PARAMETERS
+
+    available = {n for n, cands in suggestions.items() if cands}
+    available |= {n for n, par in PARAMETERS.items() if par.default is not None}
+    context = (
+        _vehicle_list_lengths(suggestions, values),
+        tir_keys,
+        _known_values_si(suggestions, values, tyres),
+        available,
+    )
     car_id = car_id or folder.resolve().name
     toml = _car_toml_head(car_id, xml.name)
     for name, p in fmus.items():

@@ -62,7 +62,7 @@ def workbook_match(name: str, unit: str | None = None) -> str | None:
     if words & _AERO_TOKENS or any(pair <= words for pair in _AERO_PAIRS):
         return "aero.network"
     for k in MODEL_KEYS:
-        if k.kind == "text":
+        if k.kind == "text" or k.only_for:  # a key some cars publish only: no source for every car
             continue
         for key in (k.key, *k.aliases):
             kw = _tokens(key)

@@ -35,6 +35,10 @@ class ModelKey:
     kind : str
         ``"number"``, ``"curve"`` (a list of numbers), ``"polynomial"`` (coefficients with a basis)
         or ``"text"``.
+    only_for : str
+        Non-empty where the stage publishes the key for some cars only (``"a car with a motor"``):
+        a mapping cannot take it as a ``source`` for every car, so no FMU parameter is matched to it
+        (the scaffold's suggestions, the built-in-value warnings of ``carparam check``).
     """
 
     stage: str
@@ -44,9 +48,11 @@ class ModelKey:
     aliases: tuple = ()
     required: bool = True
     kind: str = "number"
+    only_for: str = ""
 
 
 _STATIC = "[experiments.static] (static.fmu)"
+_MOTOR = "a car with a motor (hybrid.motor_max_torque and hybrid.motor_max_power > 0)"
 _TYRE = "tyre stage (.tir files of the vehicle XML at the static wheel loads)"
 _BRAKE = "braking stage (vehicle XML brakes + [options.braking])"
 _ENGINE = "engine stage (vehicle XML engine map and gears)"
@@ -134,11 +140,46 @@ def _powertrain() -> list[ModelKey]:
             ModelKey("engine", "final_drive", ("1",), _ENGINE + ": drivetrain.final_drive", required=False),
             ModelKey("engine", "primary_ratio", ("1",), _ENGINE + ": drivetrain.primary_ratio", required=False),
             ModelKey("engine", "shift_time", ("s",), _ENGINE + ": drivetrain.shift_time", required=False),
-            ModelKey("engine", "motor_max_torque", ("N.m",), _ENGINE + ": hybrid.motor_max_torque", required=False),
-            ModelKey("engine", "motor_max_power", ("W",), _ENGINE + ": hybrid.motor_max_power", required=False),
-            ModelKey("engine", "motor_energy_max", ("J",), _ENGINE + ": hybrid.motor_energy_max", required=False),
-            ModelKey("engine", "motor_speed_min", ("m/s",), _ENGINE + ": hybrid.motor_speed_min", required=False),
-            ModelKey("engine", "motor_speed_max", ("m/s",), _ENGINE + ": hybrid.motor_speed_max", required=False),
+            ModelKey(
+                "engine",
+                "motor_max_torque",
+                ("N.m",),
+                _ENGINE + ": hybrid.motor_max_torque",
+                required=False,
+                only_for=_MOTOR,
+            ),
+            ModelKey(
+                "engine",
+                "motor_max_power",
+                ("W",),
+                _ENGINE + ": hybrid.motor_max_power",
+                required=False,
+                only_for=_MOTOR,
+            ),
+            ModelKey(
+                "engine",
+                "motor_energy_max",
+                ("J",),
+                _ENGINE + ": hybrid.motor_energy_max",
+                required=False,
+                only_for=_MOTOR,
+            ),
+            ModelKey(
+                "engine",
+                "motor_speed_min",
+                ("m/s",),
+                _ENGINE + ": hybrid.motor_speed_min",
+                required=False,
+                only_for=_MOTOR,
+            ),
+            ModelKey(
+                "engine",
+                "motor_speed_max",
+                ("m/s",),
+                _ENGINE + ": hybrid.motor_speed_max",
+                required=False,
+                only_for=_MOTOR,
+            ),
             ModelKey(
                 "engine", "wheel_speed", ("rad/s",), _ENGINE + ": traction envelope", required=False, kind="curve"
             ),
