@@ -214,6 +214,7 @@ def test_the_reference_cars_acceleration_mapping_reads_the_workbooks_numbers():
     sources = {p.array or p.variable: f"{p.kind}:{p.key}" for p in m.stage_sources()}
     assert sources == {
         "mass": "static:total_mass",
+        "sprung_mass": "static:sprung_mass",  # the pitch plane's body: a ballast edit moves it with the mass
         "wheelbase": "static:wheelbase",
         "cog_to_front_axle": "static:cog_x",
         "cog_height": "static:cog_height",
