@@ -84,7 +84,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
         options=opts,
         start_values=sv,
         brake_pressure_max_pa=float(braking["max_pressure_bar"]) * 1e5,
-        steer_map=SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"]),
+        steer_map=SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"], t["body_slip"]),
     )
     return job, lap
 

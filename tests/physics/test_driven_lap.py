@@ -260,3 +260,44 @@ def test_laps_fanned_out_on_the_pool_equal_the_laps_driven_here(setup, cornering
         )
         with pytest.raises(DriverLostPath, match=r"at s = \d+\.\d m along the lap .*the driver lost the path"):
             drive_paths([jobs[0], lost], pool)
+
+
+def test_steer_map_limit_body_slip_is_the_body_slip_at_each_speeds_largest_ay():
+    speed = [20.0, 20.0, 20.0, 40.0, 40.0]
+    ay = [4.0, 12.0, 8.0, 6.0, 14.0]
+    sw = [0.02, 0.06, 0.04, 0.01, 0.03]
+    beta = [-0.01, -0.05, -0.03, -0.02, -0.09]
+    m = SteerMap.from_table(speed, ay, sw, beta)
+    assert m.limit_body_slip(20.0) == pytest.approx(0.05)
+    assert m.limit_body_slip(30.0) == pytest.approx(0.07)  # halfway between 0.05 and 0.09
+    assert m.limit_body_slip(50.0) == pytest.approx(0.09)  # held beyond the fastest block
+    assert SteerMap.from_table(speed, ay, sw).limit_body_slip(30.0) == float("inf")
+
+
+def test_throttle_holds_while_the_body_slip_is_past_the_steady_limit():
+    """Below the target speed the speed PI opens the throttle; past the steer map's steady-limit body
+    slip it holds the last throttle (and its integral), below the limit again it opens."""
+    from carparam.laptime.driven_lap import SIGNALS, _Driver
+
+    v_target, v = 30.0, 29.6  # [m/s]
+    path = straight_path(500.0, v_target)
+    steer_map = SteerMap.from_table([v_target] * 2, [5.0, 10.0], [0.05, 0.1], [-0.02, -0.05])
+    opts = DriverOptions(throttle_hold=True)
+    drv = _Driver(path, opts, 2.6, 0.1, 120e5, 0.01, None, steer_map)
+    y = [0.0] * len(SIGNALS)
+    y[3] = y[5] = v
+
+    def throttle(beta: float) -> float:
+        y[8] = beta
+        return drv.control(y, 100.0, False)[0]
+
+    first = throttle(-0.03)  # inside the limit: P on the 0.4 m/s error (the integral starts at 0)
+    assert first == pytest.approx(opts.speed_kp_per_m_s * 0.4)
+    integral = drv.state[1]
+    y[3] = y[5] = v - 0.2  # slower still: the PI alone would open further
+    assert [throttle(-0.08) for _ in range(5)] == [first] * 5
+    assert drv.state[1] == integral
+    assert throttle(-0.03) > first + 0.1  # back inside the limit: 0.6 m/s error
+    off = _Driver(path, opts.model_copy(update={"throttle_hold": False}), 2.6, 0.1, 120e5, 0.01, None, steer_map)
+    y[8] = -0.08
+    assert off.control(y, 100.0, False)[0] == pytest.approx(opts.speed_kp_per_m_s * 0.6)

@@ -160,6 +160,11 @@ class DriverOptions(StageOptions):
         None, gt=0, description="brake line pressure at full pedal [bar]; default [options.braking] max_pressure_bar"
     )
     traction_control_slip_target: float = Field(0.08, gt=0, lt=1, description="the car's traction control [1]")
+    throttle_hold: bool = Field(
+        False,
+        description="the throttle does not open while |body slip| exceeds the steady-cornering limit's "
+        "(the steer map's body slip at its largest ay)",
+    )
     laps: int = Field(1, ge=1, description="laps driven (closed paths); the last one is the result")
     stop_time_factor: float = Field(3.0, gt=1, description="stop after this x the target's time (a stuck run) [1]")
 
@@ -270,20 +275,36 @@ class SteerMap:
     speed_m_s: tuple
     ay_m_s2: tuple  # one array per speed, increasing
     steering_wheel_rad: tuple
+    #: |body slip| at each block's largest steady ay [rad] (None: not given)
+    limit_body_slip_rad: tuple | None = None
 
     @classmethod
-    def from_table(cls, speed, ay, steering_wheel) -> SteerMap:
-        """From the columns of the ``cornering_curves`` table (one block of rows per speed)."""
+    def from_table(cls, speed, ay, steering_wheel, body_slip=None) -> SteerMap:
+        """From the columns of the ``cornering_curves`` table (one block of rows per speed).
+
+        ``body_slip`` [rad], where given, sets :meth:`limit_body_slip` (the driver's throttle hold).
+        """
         speed, ay, sw = (np.asarray(c, float) for c in (speed, ay, steering_wheel))
         vs = sorted(set(speed.tolist()))
         if not vs:
             raise StageError("cornering_curves is empty; expected one block of rows per cornering speed")
         rows = [np.argsort(ay[speed == v]) for v in vs]
+        beta = None
+        if body_slip is not None:
+            b = np.asarray(body_slip, float)
+            beta = tuple(abs(float(b[speed == v][r][-1])) for v, r in zip(vs, rows))
         return cls(
             tuple(vs),
             tuple(np.r_[0.0, ay[speed == v][r]] for v, r in zip(vs, rows)),
             tuple(np.r_[0.0, sw[speed == v][r]] for v, r in zip(vs, rows)),
+            beta,
         )
+
+    def limit_body_slip(self, v: float) -> float:
+        """|Body slip| of the steady-cornering limit at speed ``v`` [rad] (linear between speeds; inf: not given)."""
+        if self.limit_body_slip_rad is None:
+            return math.inf
+        return float(np.interp(v, self.speed_m_s, self.limit_body_slip_rad))
 
     def limit_steering_wheel(self, v: float) -> float:
         """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
@@ -555,7 +576,12 @@ class _Driver:
         self.beyond_limit = False  # the last steer beyond the steer map's limit steer (the loop holds)
         self.alpha_peak = math.inf if alpha_peak is None else float(alpha_peak)
         self.set_path(path)
-        self.state = [0.0, 0.0, 1.0, 0.0, 0]  # I_k, I_v, f_abs, time at the steer stop, path index j
+        self.state: list = []
+        self.reset()
+
+    def reset(self) -> None:
+        """The controller state at the start: I_k, I_v, f_abs, time at the steer stop, path index j, last throttle."""
+        self.state[:] = [0.0, 0.0, 1.0, 0.0, 0, 0.0]
 
     def set_path(self, path: DrivenPath) -> None:
         self.n = len(path.s_m)
@@ -636,11 +662,17 @@ class _Driver:
             uff = 0.0
         ev = vt - v
         u = uff + o.speed_kp_per_m_s * ev + st[1]
-        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0)):
+        # past the steady-limit body slip the throttle holds: more drive would slide the rear further
+        hold = o.throttle_hold and self.steer_map is not None and abs(y[8]) > self.steer_map.limit_body_slip(v)
+        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0) or (hold and ev > 0)):
             st[1] += o.speed_ki_per_m * ev * dt
         slip = max(-y[13], -y[14], -y[15], -y[16])
         st[2] = min(1.0, max(0.2, st[2] + ABS_GAIN * (o.lock_slip_ratio - slip) * dt))
-        return min(max(u, 0.0), 1.0), min(max(-u, 0.0), 1.0) * self.p_max * st[2], swa
+        thr = min(max(u, 0.0), 1.0)
+        if hold:
+            thr = min(thr, st[5])
+        st[5] = thr
+        return thr, min(max(-u, 0.0), 1.0) * self.p_max * st[2], swa
 
     def at_stop(self, y) -> bool:
         """Steering at its stop, or the front tyres beyond their peak slip angle (more steer gives no more grip)."""
@@ -734,7 +766,7 @@ class _Run:
         self.ckpts, self.next_ck = [], 0.0
         self.sess.start(self.init_var, float(self.target.speed_m_s[0]))
         self.armed_at = None
-        self.drv.state[:] = [0.0, 0.0, 1.0, 0.0, 0]
+        self.drv.reset()
         for v in self.rec.values():
             v.clear()
 

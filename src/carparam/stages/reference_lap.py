@@ -116,7 +116,7 @@ def _steer_map(inputs: StageInputs):
     from carparam.laptime.driven_lap import SteerMap
 
     t = inputs.upstream["reference_manoeuvres"].read_table("cornering_curves")
-    return SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"])
+    return SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"], t["body_slip"])
 
 
 def _start_values(inputs: StageInputs, mapping, options: DriverOptions) -> dict:
