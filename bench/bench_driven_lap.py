@@ -40,6 +40,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
     from carparam.laptime.qss import simulate_lap
     from carparam.laptime.track import read_track
     from carparam.model import DoubleTrackModel, build_envelope, read_model_parameters
+    from carparam.stages.reference_lap import rev_limit_rad_s
     from carparam.stages.reference_manoeuvres import ManoeuvreOptions, _start
 
     curves = sorted(glob.glob(str(workbook / "artefacts" / "reference_manoeuvres" / "cornering_curves__*.csv")))
@@ -85,6 +86,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
         start_values=sv,
         brake_pressure_max_pa=float(braking["max_pressure_bar"]) * 1e5,
         steer_map=SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"], t["body_slip"]),
+        rev_limit_rad_s=rev_limit_rad_s(p),
     )
     return job, lap
 

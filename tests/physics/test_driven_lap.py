@@ -301,3 +301,23 @@ def test_throttle_holds_while_the_body_slip_is_past_the_steady_limit():
     off = _Driver(path, opts.model_copy(update={"throttle_hold": False}), 2.6, 0.1, 120e5, 0.01, None, steer_map)
     y[8] = -0.08
     assert off.control(y, 100.0, False)[0] == pytest.approx(opts.speed_kp_per_m_s * 0.6)
+
+
+def test_speed_integral_holds_on_the_rev_limiter():
+    """Below the target at the rev limit the speed integral stays (the limiter, not the throttle, holds
+    the speed); below the limit it grows by K_i,v (v_t - v) dt per step."""
+    from carparam.laptime.driven_lap import SIGNALS, _Driver
+
+    v_target, v, limit = 69.85, 69.75, 890.0  # [m/s], [m/s], [rad/s]
+    opts = DriverOptions()
+    drv = _Driver(straight_path(500.0, v_target), opts, 2.6, 0.1, 120e5, 0.01, None, None, (len(SIGNALS), limit))
+    y = [0.0] * (len(SIGNALS) + 1)
+    y[3] = y[5] = v
+    y[-1] = limit + 2.0  # engine speed on the limiter
+    throttles = [drv.control(y, 100.0, False)[0] for _ in range(50)]
+    assert drv.state[1] == 0.0
+    assert throttles == [pytest.approx(opts.speed_kp_per_m_s * (v_target - v))] * 50
+    y[-1] = limit - 50.0
+    for _ in range(50):
+        drv.control(y, 100.0, False)
+    assert drv.state[1] == pytest.approx(50 * opts.speed_ki_per_m * (v_target - v) * 0.01)

@@ -106,8 +106,9 @@ SIGNALS = (
     "alpha_fl",
     "alpha_fr",
 )
-#: Signals recorded where the mapping names them (a hybrid's energy counter).
-OPTIONAL_SIGNALS = ("motor_energy_used",)
+#: Signals read where the mapping names them: a hybrid's energy counter (recorded) and the engine
+#: speed (the speed loop's anti-windup on the rev limiter).
+OPTIONAL_SIGNALS = ("motor_energy_used", "engine_speed")
 #: Semantic inputs (mapping ``[inputs]``) the driver sets every step.
 CONTROLS = ("throttle", "brake_pressure", "steering_wheel_angle")
 #: Curvature above which a point belongs to a corner [1/m]; corners closer than CORNER_GAP_M merge.
@@ -508,6 +509,10 @@ class _Session:
         self._set = self.fmu.setter([self.fmu.vars[e["variable"]].valueReference for e in ins])
         self.t = 0.0
 
+    def signal_index(self, name: str) -> int | None:
+        """Index of optional signal ``name`` in :meth:`read`'s list (None: the mapping does not name it)."""
+        return len(SIGNALS) + self.optional.index(name) if name in self.optional else None
+
     def start(self, initial_speed_var: str, initial_speed: float) -> None:
         """(Re)initialise the FMU at time 0 with the start values and this initial speed."""
         fmu, f = self.fmu, self.fmu.fmu
@@ -570,9 +575,13 @@ class _Session:
 class _Driver:
     """Controller state and the control law of the module docstring (plain floats: it runs every step)."""
 
-    def __init__(self, path, options: DriverOptions, wheelbase_m, steer_ratio, p_max_pa, dt, alpha_peak, steer_map):
+    def __init__(
+        self, path, options: DriverOptions, wheelbase_m, steer_ratio, p_max_pa, dt, alpha_peak, steer_map, limiter=None
+    ):
         self.o, self.L, self.g_sw, self.p_max, self.dt = options, wheelbase_m, steer_ratio, p_max_pa, dt
         self.steer_map = steer_map
+        # (index of the engine speed in the signals, rev limit [rad/s]) or None
+        self.limiter = limiter
         self.beyond_limit = False  # the last steer beyond the steer map's limit steer (the loop holds)
         self.alpha_peak = math.inf if alpha_peak is None else float(alpha_peak)
         self.set_path(path)
@@ -664,7 +673,9 @@ class _Driver:
         u = uff + o.speed_kp_per_m_s * ev + st[1]
         # past the steady-limit body slip the throttle holds: more drive would slide the rear further
         hold = o.throttle_hold and self.steer_map is not None and abs(y[8]) > self.steer_map.limit_body_slip(v)
-        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0) or (hold and ev > 0)):
+        # on the rev limiter the speed error is the limiter's, not a lack of throttle: no wind-up
+        on_limiter = self.limiter is not None and y[self.limiter[0]] >= self.limiter[1]
+        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0) or ((hold or on_limiter) and ev > 0)):
             st[1] += o.speed_ki_per_m * ev * dt
         slip = max(-y[13], -y[14], -y[15], -y[16])
         st[2] = min(1.0, max(0.2, st[2] + ABS_GAIN * (o.lock_slip_ratio - slip) * dt))
@@ -827,7 +838,7 @@ class _Run:
             rec["y"],
         )
         r_me = rec["motor_energy"]
-        i_energy = len(SIGNALS) + sess.optional.index("motor_energy_used") if sess.optional else None
+        i_energy = sess.signal_index("motor_energy_used")
         dt = sess.step_s
         while True:
             y = sess.read()
@@ -922,6 +933,7 @@ def drive_path(
     brake_pressure_max_pa: float,
     front_slip_peak_rad: float | None = None,
     steer_map: SteerMap | None = None,
+    rev_limit_rad_s: float | None = None,
 ) -> DrivenLap:
     """Drive the vehicle FMU along ``path`` closed loop (in this process; :func:`drive_path_isolated` bounds it).
 
@@ -944,6 +956,9 @@ def drive_path(
     steer_map : SteerMap, optional
         The vehicle's steady-state steer vs lateral acceleration: the steer feed-forward (None:
         Ackermann, ``L k_cmd``, the curvature loop supplies the rest).
+    rev_limit_rad_s : float, optional
+        The engine's rev limit [rad/s]: at or above it (the mapping's ``engine_speed``) the speed
+        loop's integral does not grow (None, or no ``engine_speed`` signal: no such hold).
 
     Raises
     ------
@@ -969,8 +984,18 @@ def drive_path(
     y = sess.read()
     wheelbase = y[SIGNALS.index("wheel_x_front")] - y[SIGNALS.index("wheel_x_rear")]
     ratio = sess.steer_ratio()
+    i_rpm = sess.signal_index("engine_speed")
+    limiter = None if rev_limit_rad_s is None or i_rpm is None else (i_rpm, float(rev_limit_rad_s))
     drv = _Driver(
-        p0, options, wheelbase, ratio, float(brake_pressure_max_pa), sess.step_s, front_slip_peak_rad, steer_map
+        p0,
+        options,
+        wheelbase,
+        ratio,
+        float(brake_pressure_max_pa),
+        sess.step_s,
+        front_slip_peak_rad,
+        steer_map,
+        limiter,
     )
     run = _Run(sess, drv, p0, options, entry["variable"])
     run.run()

@@ -24,7 +24,15 @@ from carparam.laptime.driven_lap import DriverOptions
 from carparam.results import ParameterValue, StageResult, Table
 from carparam.stage import OptionExamples, Stage, StageInputs
 
-__all__ = ["ReferenceLapStage", "STAGE", "track_path", "with_track", "check_track_file", "LAP_TRACES_UNITS"]
+__all__ = [
+    "ReferenceLapStage",
+    "STAGE",
+    "track_path",
+    "with_track",
+    "check_track_file",
+    "rev_limit_rad_s",
+    "LAP_TRACES_UNITS",
+]
 
 #: Columns of the ``lap_traces`` table (one row per point of the model's lap grid) and their units.
 LAP_TRACES_UNITS = {
@@ -137,6 +145,17 @@ def _start_values(inputs: StageInputs, mapping, options: DriverOptions) -> dict:
         tc_slip_target=options.traction_control_slip_target,
         downshift_enabled=1.0,
     )
+
+
+def rev_limit_rad_s(params) -> float | None:
+    """The engine's rev limit [rad/s]: the traction curve's top wheel speed in the top gear.
+
+    ``params`` is the model's :class:`~carparam.model.ModelParameters`; None without gear ratios.
+    """
+    w, ratios = np.asarray(params.traction_wheel_speed_rad_s, float), params.overall_ratios
+    if not ratios or not w.size:
+        return None
+    return float(w.max()) * float(ratios[-1])
 
 
 def _brake_pressure_max_pa(car, options: DriverOptions) -> float:
@@ -338,6 +357,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
                 start_values=_start_values(inputs, mapping, options),
                 brake_pressure_max_pa=_brake_pressure_max_pa(car, options),
                 steer_map=_steer_map(inputs),
+                rev_limit_rad_s=rev_limit_rad_s(p),
             )
         except (DriverLostPath, CannotFollowTrack) as exc:
             # a check reports: the full vehicle's failure to drive the lap is its result
