@@ -33,10 +33,15 @@ the FMU at the start (one probe step from a saved state).
 Longitudinal: speed tracking by feed-forward from the target acceleration plus PI on the speed
 error, read at the distance ``s + v T_lon``::
 
-    u = u_ff + K_p (v_t - v) + I_v,   I_v <- I_v + K_i,v (v_t - v) dt  (held while u is saturated)
+    u = u_ff + K_p (v_t - v) + I_v,   I_v <- I_v + K_i,v (v_t - v) dt  (held while u is saturated,
+                                                                      or rising on the rev limiter)
     u_ff = 1 (a_t > a_eps: the QSS lap accelerates at its traction limit), a_t / a_brake (a_t < -a_eps), else 0
     throttle = clip(u, 0, 1),   brake pressure = clip(-u, 0, 1) p_max f_abs
 
+On the rev limiter (the mapping's ``engine_speed`` at or above ``rev_limit_rad_s``) the limiter,
+not a lack of throttle, holds the speed below the target: a wound-up throttle would only make a
+hybrid's motor, which the limiter does not cut, deploy more. With ``throttle_hold`` the throttle
+also holds while ``|beta|`` exceeds the steer map's steady-limit body slip (a breakdown switch).
 ``a_brake`` is the target's largest deceleration, ``p_max`` the car's brake pressure range; a
 wheel slipping beyond ``lock_slip_ratio`` lowers ``f_abs`` (the driver modulates as an ABS does,
 the model's brakes are ideal ABS). Downshifts are the FMU's own (``downshift_enabled``).
