@@ -44,7 +44,7 @@ def main():
         REFERENCE["driveline_efficiency"],
     )
     try:
-        from carparam.fmu import simulate_fmu
+        from carparam.fmu.simulate import simulate_fmu
     except ImportError:
         from fmpy import simulate_fmu
     out = [v for k, v in SIGNAL_MAPPING.items() if k != "time"]

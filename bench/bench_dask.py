@@ -34,7 +34,7 @@ def main() -> int:
     args = ap.parse_args()
     from distributed import Client
 
-    from carparam.fmu import read_experiment_mapping
+    from carparam.fmu.mapping import read_experiment_mapping
     from carparam.io.car import load_car
     from carparam.suspension import SweepSpec, run_sweep, sweep_cases
     from refcar.build import build_car_fmus

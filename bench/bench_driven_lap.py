@@ -91,7 +91,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
 
 def single_lap_rows(job: dict, lap) -> list[tuple[str, str]]:
     """Real-time factor of one driven lap in this process, in a worker, and the open-loop FMU run."""
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.laptime.driven_lap import drive_path, drive_path_isolated
 
     t0 = time.perf_counter()
@@ -131,7 +131,7 @@ def single_lap_rows(job: dict, lap) -> list[tuple[str, str]]:
 
 def fan_out_rows(jobs: dict[str, dict]) -> list[tuple[str, str]]:
     """The laps one after another in this process, then fanned out on one pool worker each."""
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
     from carparam.laptime.driven_lap import drive_path, drive_paths
 
     serial = {}

@@ -57,7 +57,7 @@ def _side_by_side(fns: dict, reps: int) -> tuple[dict, dict]:
 def bench_kinds(tmp: Path, n: int) -> list[tuple[str, float, str]]:
     import fmpy
 
-    from carparam.fmu import BatchCase, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
     from refcar.fmubuild import build_fmu
 
     rows = []
@@ -105,7 +105,8 @@ def bench_kinds(tmp: Path, n: int) -> list[tuple[str, float, str]]:
 
 
 def bench_heavy(n: int, use_dask: bool) -> list[tuple[str, float, str]]:
-    from carparam.fmu import BatchCase, FmuPool, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
+    from carparam.fmu.pool import FmuPool
     from carparam.io.car import load_car
     from refcar.build import build_car_fmus
 
@@ -184,7 +185,8 @@ def bench_heavy(n: int, use_dask: bool) -> list[tuple[str, float, str]]:
 
 
 def bench_crossover(tmp: Path) -> list[tuple[str, float, str]]:
-    from carparam.fmu import BatchCase, FmuPool, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
+    from carparam.fmu.pool import FmuPool
     from refcar.fmubuild import build_fmu
 
     fmu = build_fmu(STATIC_MODEL, tmp / "static.fmu")

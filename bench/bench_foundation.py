@@ -41,7 +41,7 @@ def _timed(fn):
 def bench_runner(fmu: Path, n: int) -> list[tuple[str, float, str]]:
     import fmpy
 
-    from carparam.fmu import BatchCase, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
 
     masses = _cases(n)
     cases = [BatchCase(start_values={"m_driver": m}) for m in masses]
@@ -62,7 +62,7 @@ def bench_runner(fmu: Path, n: int) -> list[tuple[str, float, str]]:
 
     t_plain, ref = _timed(plain)
     t_one, one = _timed(lambda: run_batch(fmu, cases, n_jobs=1, **opts))
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
 
     def cold():
         with FmuPool(2) as pool:

@@ -28,11 +28,11 @@ CAR = REPO / "data" / "cars" / "f3-ref"
 _COLD = """
 import sys, time
 t0 = time.perf_counter()
-import carparam.fmu.runner as runner
+import carparam.fmu.defaults as fmu_defaults
 from carparam.inputs import CarInputs
 from carparam.stage import StageInputs
 from carparam.stages.static import StaticStage
-runner.DEFAULTS["isolate"] = sys.argv[1] == "1"
+fmu_defaults.DEFAULTS["isolate"] = sys.argv[1] == "1"
 car = CarInputs.from_folder(sys.argv[2], experiments=["static"])
 st = StaticStage()
 t1 = time.perf_counter()
@@ -53,7 +53,7 @@ def _cold(isolate: bool) -> float:
 
 
 def bench_static(reps: int) -> list[tuple[str, float]]:
-    import carparam.fmu.runner as runner
+    import carparam.fmu.defaults as fmu_defaults
     from carparam.inputs import CarInputs
     from carparam.stage import StageInputs
     from carparam.stages.static import StaticStage
@@ -66,15 +66,15 @@ def bench_static(reps: int) -> list[tuple[str, float]]:
     st = StaticStage()
     warm = {"in process": [], "guarded worker": []}
     for iso in (False, True):  # one call each first: the FMU extracted, the worker started
-        runner.DEFAULTS["isolate"] = iso
+        fmu_defaults.DEFAULTS["isolate"] = iso
         st.run(StageInputs(car), st.options(car))
     for _ in range(reps):
         for name, iso in (("in process", False), ("guarded worker", True)):
-            runner.DEFAULTS["isolate"] = iso
+            fmu_defaults.DEFAULTS["isolate"] = iso
             t0 = time.perf_counter()
             st.run(StageInputs(car), st.options(car))
             warm[name].append(time.perf_counter() - t0)
-    runner.DEFAULTS["isolate"] = True
+    fmu_defaults.DEFAULTS["isolate"] = True
     return [(f"static stage, {k}, first call of a process", min(v)) for k, v in cold.items()] + [
         (f"static stage, {k}, warm", min(v)) for k, v in warm.items()
     ]

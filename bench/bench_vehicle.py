@@ -16,8 +16,9 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def main():
-    from carparam.fmu import run_batch, simulate_fmu
+    from carparam.fmu.batch import run_batch
     from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.io.car import load_car
     from carparam.stages.reference_manoeuvres import (
         SIGNALS,

@@ -47,7 +47,7 @@ from prefect.settings import PREFECT_API_URL, PREFECT_UI_API_URL, temporary_sett
 from prefect.utilities.annotations import quote  # noqa: E402
 
 from carparam.carfolder.check import check_car  # noqa: E402
-from carparam.fmu import FmuPool, use_pool  # noqa: E402
+from carparam.fmu.pool import FmuPool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.registry import STAGES, plan_stages  # noqa: E402
 from carparam.runs.artefacts import code_version  # noqa: E402

@@ -13,7 +13,7 @@ __all__ = ["task_progress"]
 
 @contextmanager
 def task_progress(car: str, stage: str, total: int, *, what: str = "runs", min_interval_s: float = 0.5):
-    """Yield ``progress(done, total)`` for :func:`carparam.fmu.run_batch`.
+    """Yield ``progress(done, total)`` for :func:`carparam.fmu.batch.run_batch`.
 
     Updates a terminal progress bar and, at most every ``min_interval_s``, the Prefect progress
     artifact ``<car>-<stage>-progress`` (shown on the flow run's page in the UI).

@@ -23,7 +23,7 @@ KMH = (100, 200, 250)
 
 def reference_times(car_dir: str, overrides: list[dict], n_jobs: int = 2) -> list[list[float]]:
     """0-100/200/250 km/h times [s] of the standing start with each set of FMU start values added."""
-    from carparam.fmu import BatchCase, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
     from carparam.io.car import load_car
     from carparam.stages.reference_manoeuvres import SIGNALS, acceleration_case, manoeuvre_inputs
 

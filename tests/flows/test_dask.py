@@ -97,7 +97,7 @@ def dask_cluster(tmp_path_factory):
 def test_suspension_sweep_on_dask_equals_local(dask_cluster, reference_car_built):
     import pandas as pd
 
-    from carparam.fmu import read_experiment_mapping
+    from carparam.fmu.mapping import read_experiment_mapping
     from carparam.io.car import load_car
     from carparam.suspension import SweepSpec, run_sweep, sweep_cases
 
@@ -116,7 +116,7 @@ def test_aero_training_data_on_dask_equals_local(dask_cluster, reference_car_bui
     import pandas as pd
 
     from carparam.aero import TrainingDataOptions, generate_training_data, read_aero_map
-    from carparam.fmu import read_experiment_mapping
+    from carparam.fmu.mapping import read_experiment_mapping
     from carparam.io.car import load_car
 
     car = load_car(reference_car_built)
@@ -149,7 +149,7 @@ def _same_except_network(a: dict, b: dict) -> bool:
 
 def test_unreachable_dask_address_fails_fast_with_a_clear_message(reference_car_built):
     from carparam.errors import FmuError
-    from carparam.fmu import BatchCase, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
 
     port = _free_port()  # nothing listens there
     fmu = reference_car_built / "fmus" / "static.fmu"

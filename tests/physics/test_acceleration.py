@@ -141,7 +141,7 @@ def reference_fmus(tmp_path_factory, reference_envelope):
 
 
 def run(path, v0):
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from refcar.acceleration import SIGNAL_MAPPING
 
     out = [v for k, v in SIGNAL_MAPPING.items() if k != "time"] + ["slip_ratio"]

@@ -154,7 +154,7 @@ def acceleration_fmu(tmp_path_factory):
 
 
 def _run(path, **start):
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
 
     out = ["vehicle_speed", "slip_ratio", "clutch_locked", "launch_active", "traction_control", "gear", "distance"]
     return simulate_fmu(str(path), start_values=start, stop_time=8.0, step_size=1e-3, output=out)

@@ -117,7 +117,7 @@ def test_xml_round_trip(ref_map, tmp_path):
 def test_fmu_matches_regular_grid_interpolator(ref_map, map_fmu):
     from fmpy.validation import validate_fmu
 
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
 
     assert validate_fmu(str(map_fmu)) == []
     pts = _random_points(ref_map, 400, seed=1)
@@ -141,7 +141,7 @@ def test_fmu_matches_regular_grid_interpolator(ref_map, map_fmu):
 
 
 def test_fmu_flags_and_clamps_out_of_range(ref_map, map_fmu):
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
 
     inside = {n: float(a[2]) for n, a in ref_map.axes.items()}
     outside = dict(inside, front_ride_height=0.001)  # below the 6 mm axis start

@@ -111,7 +111,9 @@ def test_worked_mapping_of_the_fmu_mapping_doc_fits_the_fmu_and_the_xml(tmp_path
     if shutil.which(os.environ.get("CC", "gcc")) is None:
         pytest.skip("needs gcc (refcar.build)")
     from carparam.carfolder.scaffold import fmu_variables
-    from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+    from carparam.fmu.description import check_variables
+    from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.io.sources import make_resolver
     from carparam.io.vehicle import read_vehicle
     from carparam.tyre import read_tir

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from carparam.errors import InputFileError, StageError
-from carparam.fmu import simulate_fmu
+from carparam.fmu.simulate import simulate_fmu
 from carparam.laptime.driven_lap import (
     DriverLostPath,
     DriverOptions,
@@ -239,7 +239,7 @@ def test_the_gt_settles_on_the_line_after_a_lane_change_near_its_top_speed(gt_se
 def test_laps_fanned_out_on_the_pool_equal_the_laps_driven_here(setup, cornering):
     """drive_paths: one lap per pool worker, the same laps as drive_path in this process; a lap that
     loses the path raises its own error type with its distance."""
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
     from carparam.laptime.driven_lap import drive_paths
 
     fmu, mapping, _, sv = setup

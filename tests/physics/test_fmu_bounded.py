@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from carparam.errors import FmuError
-from carparam.fmu import BatchCase, run_batch
+from carparam.fmu.batch import BatchCase, run_batch
 from carparam.fmu.mapping import read_experiment_mapping
 from tests.tasks.cars import REFERENCE, write_car
 
@@ -76,7 +76,7 @@ def test_a_single_run_that_aborts_is_reported_and_this_process_lives_on(fmus):
 
 
 def test_the_default_timeout_follows_the_stated_cost():
-    from carparam.fmu import default_timeout_s
+    from carparam.fmu.defaults import default_timeout_s
 
     # 10 s start allowance + 10 x (stated cost [s/s]) x simulated span [s]
     assert default_timeout_s(0.1) == pytest.approx(11.0)
@@ -184,7 +184,7 @@ def test_reference_manoeuvres(fmus, tmp_path):
 def test_no_extracted_fmu_of_a_killed_worker_is_left(fmus):
     import tempfile
 
-    from carparam.fmu.runner import EXTRACT_PREFIX
+    from carparam.fmu.instance import EXTRACT_PREFIX
 
     before = {n for n in os.listdir(tempfile.gettempdir()) if n.startswith(EXTRACT_PREFIX)}
     with pytest.raises(FmuError, match="FMU hung"):

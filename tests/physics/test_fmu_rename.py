@@ -50,7 +50,7 @@ def renamed(reference_car_built, tmp_path_factory):
 @pytest.mark.slow  # builds three renamed FMUs with gcc (the vehicle model's alone: about 40 s on 2 busy cores)
 @pytest.mark.parametrize("experiment", list(RUNS))
 def test_renamed_fmu_gives_bit_identical_outputs(reference_car_built, renamed, experiment):
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.io.car import load_car
 
     table = read_renames(RENAMES)[experiment]

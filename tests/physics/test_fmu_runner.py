@@ -14,7 +14,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from carparam.errors import FmuError, InputFileError
-from carparam.fmu import BatchCase, check_variables, read_experiment_mapping, run_batch, simulate_fmu
+from carparam.fmu.batch import BatchCase, run_batch
+from carparam.fmu.description import check_variables
+from carparam.fmu.mapping import read_experiment_mapping
+from carparam.fmu.simulate import simulate_fmu
 
 REPO = Path(__file__).resolve().parents[2]
 RES = REPO / "tests" / "resources" / "fmus"
@@ -142,7 +145,7 @@ def test_concurrent_threads_get_their_own_results(fmus):
 
 
 def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatch):
-    import carparam.fmu.runner as runner
+    import carparam.fmu.batch as batch
 
     cases = [BatchCase(start_values={"k": 100.0 + 50.0 * i}) for i in range(6)]
     first = run_batch(
@@ -153,7 +156,7 @@ def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatc
     def must_not_run(*args, **kwargs):
         raise AssertionError("a cached chunk was simulated again")
 
-    monkeypatch.setattr(runner, "_run_chunk", must_not_run)
+    monkeypatch.setattr(batch, "_run_chunk", must_not_run)
     again = run_batch(
         fmus["oscillator"], cases, output=["pos"], chunk_size=2, stop_time=0.5, chunk_cache=tmp_path / "chunks"
     )
@@ -161,13 +164,13 @@ def test_run_batch_chunk_cache_reuses_finished_chunks(fmus, tmp_path, monkeypatc
     monkeypatch.undo()
     # a changed case re-runs its chunk only
     calls: list[int] = []
-    real = runner._run_chunk
+    real = batch._run_chunk
 
     def counted(*a, **k):
         calls.append(len(a[1]))
         return real(*a, **k)
 
-    monkeypatch.setattr(runner, "_run_chunk", counted)
+    monkeypatch.setattr(batch, "_run_chunk", counted)
     changed = cases[:5] + [BatchCase(start_values={"k": 999.0})]
     out = run_batch(
         fmus["oscillator"],
@@ -420,7 +423,7 @@ def kinds(tmp_path_factory):
 def test_every_kind_matches_fmpy_on_the_same_fmu(kinds, kind):
     import fmpy
 
-    from carparam.fmu import fmu_kind
+    from carparam.fmu.description import fmu_kind
 
     for model, outs in (("oscillator", ["pos", "vel"]), ("static", ["cog_z", "fz_fl", "body_pitch"])):
         f = kinds[model, kind]
@@ -569,7 +572,7 @@ def test_zip_entry_escaping_the_folder_is_refused_and_nothing_written(kinds, tmp
 def test_hang_is_killed_and_reported_and_the_pool_goes_on(kinds, tmp_path):
     import time
 
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
 
     f = kinds["misbehaving", "cs2"]
     cases = [BatchCase({"hang_at": 2.0 + i}) for i in range(8)]
@@ -593,7 +596,7 @@ def test_hang_is_killed_and_reported_and_the_pool_goes_on(kinds, tmp_path):
 
 @pytest.mark.parametrize("param, signal_name", [("crash_at", "SIGSEGV"), ("abort_at", "SIGABRT")])
 def test_crash_in_a_worker_names_fmu_and_case(kinds, param, signal_name):
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
 
     f = kinds["misbehaving", "cs2"]
     cases = [BatchCase()] * 2 + [BatchCase({param: 0.25})] + [BatchCase()]
@@ -612,7 +615,7 @@ def test_crash_in_a_worker_names_fmu_and_case(kinds, param, signal_name):
 
 
 def test_pool_results_equal_in_process_bitwise(kinds):
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
 
     cases = [BatchCase(start_values={"m_driver": 60.0 + 5.0 * i}) for i in range(8)]
     for kind in ("cs3", "me2"):
@@ -626,7 +629,7 @@ def test_pool_results_equal_in_process_bitwise(kinds):
 
 
 def test_start_values_of_other_types_are_converted_never_rounded():
-    from carparam.fmu.runner import coerce_start_value
+    from carparam.fmu.instance import coerce_start_value
 
     assert coerce_start_value("x.fmu", "n", "Integer", 6.0) == 6 and coerce_start_value("x.fmu", "n", "Int32", 3) == 3
     assert coerce_start_value("x.fmu", "b", "Boolean", 1.0) is True
@@ -640,7 +643,7 @@ def test_start_values_of_other_types_are_converted_never_rounded():
 
 
 def test_use_pool_routes_every_fanned_out_batch_to_the_flow_pool(kinds):
-    from carparam.fmu import FmuPool, use_pool
+    from carparam.fmu.pool import FmuPool, use_pool
 
     f = kinds["misbehaving", "cs2"]
     cases = [BatchCase()] + [BatchCase({"crash_at": 0.5})]
@@ -689,7 +692,7 @@ def test_pool_runs_whole_calls_in_parallel_and_bounds_each():
     import time
 
     from carparam.errors import FmuError
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
 
     with FmuPool(2) as pool:
         assert pool.run_calls(

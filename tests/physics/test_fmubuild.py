@@ -210,7 +210,7 @@ def test_array_variables_expand_to_structured_names_and_contiguous_refs(array_fm
 
 
 def test_array_model_reads_its_block_row_major(array_fmu, tmp_path):
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
 
     r = simulate_fmu(array_fmu)[-1]
     # p = [[1, 2, 3], [4, 5, 6]]: column sums 5 7 9, weighted sum_k (k+1) p_k = 1+4+9+16+25+36

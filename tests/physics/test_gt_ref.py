@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from carparam.fmu.runner import model_variables
+from carparam.fmu.description import model_variables
 from carparam.io.car import load_car
 
 GT = Path(__file__).resolve().parents[2] / "data" / "cars" / "gt-ref"

@@ -275,7 +275,7 @@ def test_fmu_motion_ratios_equal_python_reference(front_fmu):
 def test_fmu_reports_toggle(tmp_path):
     pytest.importorskip("refcar.fmubuild")
     from carparam.errors import FmuError
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from refcar.suspension import build_suspension_fmu
 
     fmu = build_suspension_fmu(AxleKinematics("planar", PLANAR), tmp_path / "planar.fmu")

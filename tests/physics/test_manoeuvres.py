@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from carparam.errors import FmuError, InputFileError, StageError
-from carparam.fmu import simulate_fmu
+from carparam.fmu.simulate import simulate_fmu
 from carparam.stages.reference_manoeuvres import (
     SIGNALS,
     ManoeuvreOptions,

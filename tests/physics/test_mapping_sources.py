@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from carparam.errors import InputFileError
-from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+from carparam.fmu.description import check_variables
+from carparam.fmu.mapping import read_experiment_mapping
+from carparam.fmu.simulate import simulate_fmu
 from carparam.io.sources import make_resolver
 from carparam.io.vehicle import read_vehicle
 
@@ -179,7 +181,7 @@ def test_an_open_range_of_a_number_is_refused(tmp_path, vehicle):
 def test_an_open_range_longer_than_the_fmu_array_is_refused_by_the_fmu_check(tmp_path):
     """The reference acceleration FMU's gear_ratio has 8 elements: a list of 9 names gear_ratio[9]."""
     from carparam.errors import FmuError
-    from carparam.fmu import check_variables
+    from carparam.fmu.description import check_variables
 
     fmu = CAR / "fmus" / "acceleration.fmu"
     if not fmu.is_file():

@@ -18,7 +18,9 @@ import numpy as np
 import pytest
 
 from carparam.carfolder.scaffold import CONFIRM, unconfirmed_lines
-from carparam.fmu import check_variables, read_experiment_mapping, simulate_fmu
+from carparam.fmu.description import check_variables
+from carparam.fmu.mapping import read_experiment_mapping
+from carparam.fmu.simulate import simulate_fmu
 from carparam.io.car import load_car
 from carparam.io.sources import make_resolver
 from carparam.io.vehicle import HYBRID_DEPLOYMENT, PARAMETERS

@@ -36,7 +36,7 @@ def test_every_reference_fmu_validates_clean(repo_root, car):
 )
 def test_sampled_model_exchange_equals_co_simulation(repo_root, experiment, outputs):
     """A model without continuous states runs in ME as a sampled model: the same numbers as CS."""
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.io.car import load_car
     from refcar.build import build_car_fmus
     from refcar.fmubuild import kind_path
@@ -53,7 +53,7 @@ def test_sampled_model_exchange_equals_co_simulation(repo_root, experiment, outp
 
 
 def _stage_inputs(repo_root, experiment, options=None):
-    from carparam.fmu import read_experiment_mapping
+    from carparam.fmu.mapping import read_experiment_mapping
     from carparam.io.car import load_car
     from carparam.io.sources import make_resolver
     from carparam.tyre import read_tir
@@ -90,7 +90,7 @@ def _upstream_results(repo_root, vehicle):
 
 def _static_result(path, m, sv):
     """The static stage's formulas on the settled state of the static FMU at ``path``."""
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.stages.static import STATIC_SIGNALS, compute_static_parameters
 
     r = simulate_fmu(
@@ -126,7 +126,7 @@ def test_static_stage_gives_the_same_parameters_on_every_kind(repo_root):
 
 @pytest.mark.slow  # the acceleration stage on four FMU kinds (about 8 s)
 def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.stages.acceleration import (
         AccelerationOptions,
         acceleration_log_from_signals,
@@ -160,7 +160,8 @@ def test_acceleration_stage_gives_the_same_curve_on_every_kind(repo_root):
 def test_car_toml_switches_an_experiment_to_another_kind_by_file_name(repo_root, tmp_path):
     import shutil
 
-    from carparam.fmu import fmu_kind, simulate_fmu
+    from carparam.fmu.description import fmu_kind
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.io.car import load_car
     from refcar.build import build_car_fmus
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from carparam.errors import StageError
-from carparam.fmu import read_experiment_mapping, simulate_fmu
+from carparam.fmu.mapping import read_experiment_mapping
+from carparam.fmu.simulate import simulate_fmu
 from carparam.io.sources import make_resolver
 from carparam.io.vehicle import read_vehicle
 from carparam.stages.static import DEFAULTS, STATIC_SIGNALS, compute_static_parameters

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from carparam.errors import InputFileError, VehicleParameterError
-from carparam.fmu import read_experiment_mapping
+from carparam.fmu.mapping import read_experiment_mapping
 from carparam.io.car import EXPERIMENTS, ExperimentSpec, known_experiments, load_car, register_experiment
 from carparam.io.vehicle import PARAMETERS, read_vehicle, read_vehicle_mapping
 from carparam.io.xmlsafe import clear_xml_cache, parse_xml

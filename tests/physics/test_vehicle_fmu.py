@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from carparam.fmu import simulate_fmu
+from carparam.fmu.simulate import simulate_fmu
 
 WHEELS = ("fl", "fr", "rl", "rr")
 G = 9.80665

@@ -10,7 +10,7 @@ import pytest
 
 from carparam.carfolder.check import check_car
 from carparam.errors import InputFileError
-from carparam.fmu import read_experiment_mapping
+from carparam.fmu.mapping import read_experiment_mapping
 from carparam.inputs import CarInputs
 from carparam.io.sources import make_resolver
 from carparam.registry import STAGES, plan_stages

@@ -471,11 +471,11 @@ def evaluate_map_fmu(
     points : ndarray, shape (n, 5)
         Inputs in the order of ``INPUT_NAMES`` [SI].
     n_jobs, chunk_size, dask_address, progress
-        Fan-out (see :func:`carparam.fmu.run_batch`); ``progress(done_points, total_points)``.
+        Fan-out (see :func:`carparam.fmu.batch.run_batch`); ``progress(done_points, total_points)``.
     outputs : sequence of str
         Outputs wanted.
     chunk_cache : path, optional
-        Folder of finished FMU runs (see :func:`carparam.fmu.run_batch`): a rerun after a crash
+        Folder of finished FMU runs (see :func:`carparam.fmu.batch.run_batch`): a rerun after a crash
         runs only the chunks not stored there.
 
     Returns
@@ -490,7 +490,7 @@ def evaluate_map_fmu(
     FmuError
         Missing FMU variables, failed runs, or recorded inputs that do not match the points.
     """
-    from carparam.fmu import BatchCase, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
 
     sig = _resolve_mapping(mapping)
     missing = [n for n in (*INPUT_NAMES, *outputs) if n not in sig]
@@ -602,7 +602,7 @@ def generate_training_data(
     outputs : sequence of str
         Outputs to record.
     chunk_cache : path, optional
-        Folder of finished FMU runs, reused after a crash (see :func:`carparam.fmu.run_batch`).
+        Folder of finished FMU runs, reused after a crash (see :func:`carparam.fmu.batch.run_batch`).
 
     Returns
     -------

@@ -310,8 +310,8 @@ def _check_experiment(name: str, entry: dict, car_toml: Path, mappable: bool, fo
     """
     from carparam.aero.validation import read_logged_lap
     from carparam.fmu.builtin_values import builtin_published_values
+    from carparam.fmu.description import check_variables
     from carparam.fmu.mapping import read_experiment_mapping
-    from carparam.fmu.runner import check_variables
     from carparam.suspension import read_suspension_csv
 
     if "csv" in entry:  # the CSV route: the mapping names CSV columns (docs/suspension-csv.md)

@@ -555,7 +555,7 @@ def fmu_variables(fmu_path: str | os.PathLike) -> list[FmuVariable]:
     FmuError
         Not an FMI 2.0 co-simulation FMU.
     """
-    from carparam.fmu.runner import read_fmu_description
+    from carparam.fmu.description import read_fmu_description
 
     md = read_fmu_description(fmu_path)
     out = []
@@ -1232,7 +1232,7 @@ def _vehicle_list_lengths(suggestions: dict, values: list) -> dict[str, int]:
 
 def _scaffold_fmu(folder: Path, name: str, p, variables: list, context: tuple, files: list) -> list[str]:
     """Copy FMU ``name`` with its mapping skeleton; the car.toml lines of its experiment."""
-    from carparam.fmu.runner import read_fmu_description
+    from carparam.fmu.description import read_fmu_description
 
     vehicle_lists, tir_keys, known_si, available = context
     dest = folder / "fmus" / f"{name}.fmu"

@@ -101,7 +101,7 @@ def builtin_published_values(fmu, mapping, *, experiment: str = "", kept: tuple 
     InputFileError
         A ``kept`` name that is no parameter of the FMU (with the closest names).
     """
-    from carparam.fmu.runner import model_variables
+    from carparam.fmu.description import model_variables
 
     set_bases = {n.split("[", 1)[0] for n in mapping.fmu_variables}
     mapping_path = mapping.path

@@ -3,7 +3,7 @@
 :func:`run_fmu_experiment` reads the experiment's mapping, checks every mapped variable against the
 FMU's model description, resolves the start values (vehicle XML, .tir files, the stage's options
 and the results of upstream stages: ``source = "static:total_mass"``), simulates and returns the
-semantic signals in SI. The run goes to a guarded worker process (:func:`carparam.fmu.run_batch`):
+semantic signals in SI. The run goes to a guarded worker process (:func:`carparam.fmu.batch.run_batch`):
 a hang ends after the mapping's timeout, a crash is reported with the case. (The FMU's own built-in start values that carparam does not set but the
 workbook publishes are listed by ``carparam check`` and the flow: :mod:`carparam.fmu.builtin_values`.)
 """
@@ -60,7 +60,9 @@ def run_fmu_experiment(inputs, experiment: str, signals, options: dict | None = 
         A mapped variable the FMU lacks (all of them, with the closest names), or the simulation
         (failed, hung past its timeout or crashed: the FMU, the start values, the simulated time).
     """
-    from carparam.fmu import BatchCase, check_variables, read_experiment_mapping, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
+    from carparam.fmu.description import check_variables
+    from carparam.fmu.mapping import read_experiment_mapping
     from carparam.io.sources import make_resolver
     from carparam.tyre.tir import read_tir
 

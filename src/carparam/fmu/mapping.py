@@ -278,7 +278,7 @@ class ExperimentMapping:
     wall_s_per_simulated_s: float | None = None
 
     def run_limits(self) -> dict:
-        """The per-run timeout options of :func:`carparam.fmu.run_batch` this mapping states.
+        """The per-run timeout options of :func:`carparam.fmu.batch.run_batch` this mapping states.
 
         ``timeout_s`` [s] (a fixed limit) or ``wall_s_per_simulated_s`` [s/s] (the FMU's cost, from
         which the default limit follows), and where a user changes them (named in a hang's message).

@@ -97,7 +97,7 @@ def _close_spares() -> None:
 
 
 #: Modules the fork server imports once, so that every worker forked from it has them.
-PRELOAD = ["carparam.fmu.runner", "fmpy", "fmpy.fmi2", "fmpy.fmi3", "fmpy.sundials", "fmpy.simulation"]
+PRELOAD = ["carparam.fmu.batch", "fmpy", "fmpy.fmi2", "fmpy.fmi3", "fmpy.sundials", "fmpy.simulation"]
 _SERVER_STARTED = False
 #: Cost of starting workers [s]: the fork server's imports the first time, a fork afterwards.
 START_COST_S = {"first": 0.6, "later": 0.05}
@@ -124,16 +124,17 @@ _CALL = "call"
 
 
 def _worker_main(conn, progress_raw):
-    import carparam.fmu.runner as runner
+    from carparam.fmu.batch import _run_chunk
+    from carparam.fmu.instance import _remove_extracted, set_run_progress
 
-    runner._PROGRESS = np.frombuffer(progress_raw, dtype=np.float64)
+    set_run_progress(np.frombuffer(progress_raw, dtype=np.float64))
     while True:
         try:
             msg = conn.recv()
         except (EOFError, OSError):
             return
         if msg is None:
-            runner._remove_extracted()  # a worker ends with os._exit: atexit handlers do not run
+            _remove_extracted()  # a worker ends with os._exit: atexit handlers do not run
             return
         if msg[0] == _CALL:  # a whole run in one call (run_calls): the function, its arguments
             _, task_id, fn, args, kwargs = msg
@@ -144,18 +145,18 @@ def _worker_main(conn, progress_raw):
             try:
                 conn.send(reply)
             except OSError:
-                runner._remove_extracted()
+                _remove_extracted()
                 return
             continue
         task_id, path, cases, output, options, first_index = msg
         try:
-            reply = ("ok", task_id, runner._run_chunk(path, cases, output, options, first_index=first_index))
+            reply = ("ok", task_id, _run_chunk(path, cases, output, options, first_index=first_index))
         except Exception as exc:  # noqa: BLE001 - sent back to the parent as text
             reply = ("err", task_id, f"{type(exc).__name__}: {exc}" if not isinstance(exc, FmuError) else str(exc))
         try:
             conn.send(reply)
         except OSError:  # the parent is gone (killed, crashed): nobody waits for the result; end quietly
-            runner._remove_extracted()
+            _remove_extracted()
             return
 
 
@@ -201,7 +202,7 @@ class _Worker:
             pass
         self.proc.join(5)
         self.conn.close()
-        from carparam.fmu.runner import EXTRACT_PREFIX
+        from carparam.fmu.instance import EXTRACT_PREFIX
 
         # the FMUs the killed worker had extracted (its folders carry its pid)
         for folder in glob.glob(os.path.join(tempfile.gettempdir(), f"{EXTRACT_PREFIX}{self.proc.pid}-*")):
@@ -209,7 +210,7 @@ class _Worker:
 
 
 class FmuPool:
-    """Worker processes for :func:`carparam.fmu.run_batch`, started once and reused.
+    """Worker processes for :func:`carparam.fmu.batch.run_batch`, started once and reused.
 
     Parameters
     ----------

@@ -454,7 +454,7 @@ class _Session:
     """One FMI 2.0 co-simulation instance of the vehicle FMU, driven step by step."""
 
     def __init__(self, fmu_path, mapping: ExperimentMapping, start_values: dict, step_s: float):
-        from carparam.fmu.runner import _open
+        from carparam.fmu.instance import _open
 
         self.fmu = _open(Path(fmu_path), "cs")
         if self.fmu.kind != "cs2" or not self.fmu.md.coSimulation.canGetAndSetFMUstate:
@@ -967,7 +967,7 @@ def _drive_outcome(*args, **kwargs) -> tuple:
 
 def _lap_timeout_s(path: DrivenPath, options: DriverOptions) -> float:
     """The wall-time bound of one driven lap: the runner's timeout of the longest span it may simulate [s]."""
-    from carparam.fmu.runner import default_timeout_s
+    from carparam.fmu.defaults import default_timeout_s
 
     laps = options.laps if path.closed else 1
     return default_timeout_s(options.stop_time_factor * _travel_time(path) * laps + 10.0)

@@ -1001,8 +1001,8 @@ class AccelerationStage(Stage[AccelerationOptions]):
     def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:
         import pandas as pd
 
-        from carparam.fmu import read_experiment_mapping
         from carparam.fmu.experiment import run_fmu_experiment
+        from carparam.fmu.mapping import read_experiment_mapping
         from carparam.stages.engine import envelope_from_vehicle
 
         car = inputs.car

@@ -148,7 +148,7 @@ class AeroTrainingDataStage(Stage):
         import time
 
         from carparam.aero.training_data import MAP_NODE_COLUMN, build_training_points, generate_training_data
-        from carparam.fmu import read_experiment_mapping
+        from carparam.fmu.mapping import read_experiment_mapping
 
         settings = inputs.settings
         opt = options.training_data_options()

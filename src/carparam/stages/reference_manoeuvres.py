@@ -233,7 +233,7 @@ def _start(mapping: ExperimentMapping, **semantic) -> dict:
 
 def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):
     """Standing start at full speed demand (launch and traction control, engine driveline)."""
-    from carparam.fmu import BatchCase
+    from carparam.fmu.batch import BatchCase
 
     sv = _start(
         mapping,
@@ -257,7 +257,7 @@ def braking_case(
     brake_bias_front: float,
 ):
     """Straight-line braking at one constant line pressure from ``start_speed_m_s`` (driveline open)."""
-    from carparam.fmu import BatchCase
+    from carparam.fmu.batch import BatchCase
 
     end = options.braking_end_speed_kmh / 3.6
     stop = (start_speed_m_s - end) / (BRAKING_DECELERATION_MIN_G * G) + 1.0
@@ -283,7 +283,7 @@ def steer_ramp_rate(options: ManoeuvreOptions, speed_m_s: float) -> float:
 
 def cornering_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_m_s: float):
     """Steering-wheel ramp at constant speed (ideal driveline torque, PI speed control)."""
-    from carparam.fmu import BatchCase
+    from carparam.fmu.batch import BatchCase
 
     sv = _start(
         mapping,
@@ -317,7 +317,7 @@ def gg_case(
     Braking runs use the ideal driveline at zero command (no engine braking), driving runs the engine
     (its power limit belongs to the traction side of the g-g diagram).
     """
-    from carparam.fmu import BatchCase
+    from carparam.fmu.batch import BatchCase
 
     t0, ramp, t1 = GG_AY_RAMP
     tr = options.gg_ramp_time_s
@@ -694,7 +694,7 @@ def compute_reference_manoeuvres(
     """
     import time as _time
 
-    from carparam.fmu import run_batch
+    from carparam.fmu.batch import run_batch
 
     if not 0.0 < brake_bias_front < 1.0:
         raise InputFileError(f"brake_bias_front = {brake_bias_front!r}; expected 0 < BB < 1 (front share)")

@@ -159,7 +159,7 @@ class SuspensionStage(Stage[SuspensionOptions]):
         return sweep_start_values(exp.mapping.path, vehicle=car.vehicle, options=car.stage_options(self.name))
 
     def run(self, inputs: StageInputs, options: SuspensionOptions) -> StageResult:
-        from carparam.fmu import read_experiment_mapping
+        from carparam.fmu.mapping import read_experiment_mapping
         from carparam.suspension.elements import compute_suspension_parameters
         from carparam.suspension.sweeps import run_sweep, sweep_cases
         from carparam.suspension.tables import read_suspension_csv

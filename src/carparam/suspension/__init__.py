@@ -10,7 +10,7 @@ A sweep table (one per axle) is a pandas DataFrame with the semantic columns of
 
 - a sweep FMU (the reference car's or a user's): the sweep set of :func:`sweep_cases` (from a
   :class:`SweepSpec`, i.e. the ranges in ``[options.suspension]``) run by :func:`run_sweep` through
-  :func:`carparam.fmu.run_batch` with an experiment mapping (``[inputs]`` and ``[signals]``:
+  :func:`carparam.fmu.batch.run_batch` with an experiment mapping (``[inputs]`` and ``[signals]``:
   semantic names -> FMU variables), or any table mapped with a ``{semantic_name: column}`` dict
   (:func:`select_columns`);
 - CSV files exported from the user's own batch runs (thesis: Dymola scripts), read by

@@ -291,7 +291,7 @@ def sweep_inputs(mapping) -> dict:
     Parameters
     ----------
     mapping : carparam.fmu.ExperimentMapping
-        Read with :func:`carparam.fmu.read_experiment_mapping`; ``[inputs]`` is in ``mapping.extra``.
+        Read with :func:`carparam.fmu.mapping.read_experiment_mapping`; ``[inputs]`` is in ``mapping.extra``.
 
     Raises
     ------
@@ -406,7 +406,7 @@ def run_sweep(
     progress=None,
     key_columns=("z_left", "z_right", "steer"),
 ):
-    """Run a sweep set on a sweep FMU with :func:`carparam.fmu.run_batch`; one tidy table (SI).
+    """Run a sweep set on a sweep FMU with :func:`carparam.fmu.batch.run_batch`; one tidy table (SI).
 
     Parameters
     ----------
@@ -423,7 +423,7 @@ def run_sweep(
         FMU start values (default: the mapping's ``[parameters]`` that need no vehicle,
         :func:`sweep_start_values`).
     n_jobs, chunk_size, dask_address, chunk_cache, progress
-        Passed to :func:`carparam.fmu.run_batch`.
+        Passed to :func:`carparam.fmu.batch.run_batch`.
     key_columns : sequence of str
         See :func:`sweep_table`.
 
@@ -441,7 +441,7 @@ def run_sweep(
     FmuError
         Missing FMU variables, failed runs.
     """
-    from carparam.fmu import BatchCase, run_batch
+    from carparam.fmu.batch import BatchCase, run_batch
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.units import dimension, from_si
 

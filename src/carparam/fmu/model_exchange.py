@@ -1,0 +1,152 @@
+"""The model-exchange integrator: an FMU's continuous states integrated with FMPy's CVode.
+
+CVode (BDF, dense direct linear solver), state and time events handled as FMPy's own loop handles
+them, inputs interpolated at the output points. A failure names the solver's message, the time and
+the states reached.
+"""
+
+from __future__ import annotations
+
+from ctypes import POINTER, byref, c_double, c_int
+
+import numpy as np
+
+from carparam.errors import FmuError
+from carparam.fmu.instance import _fail, _OpenFmu, run_progress
+
+
+class _Inputs:
+    """Inputs of a model-exchange run, linearly interpolated and set at the given times (FMPy's ``Input``)."""
+
+    def __init__(self, fmu: _OpenFmu, inputs, in_names, in_vrs):
+        self.set = fmu.setter(in_vrs) if in_names else None
+        if self.set is not None:
+            self.t = np.asarray(inputs["time"], dtype=float)
+            self.u = [np.asarray(inputs[n], dtype=float) for n in in_names]
+
+    def apply(self, time, continuous=True, discrete=True, after_event=False):
+        if self.set is not None:
+            self.set([np.interp(time, self.t, u) for u in self.u])
+
+    def nextEvent(self, time):  # noqa: N802 - FMPy's name
+        return float("inf")
+
+
+def _cvode_time(solver, default: float) -> float:
+    """CVode's own current time [s] (where it failed), else ``default``."""
+    try:
+        from ctypes import c_void_p
+
+        from fmpy.sundials.libraries import sundials_cvode
+
+        fn = sundials_cvode.CVodeGetCurrentTime
+        fn.argtypes = [c_void_p, POINTER(c_double)]
+        fn.restype = c_int
+        tcur = c_double()
+        return float(tcur.value) if fn(solver.cvode_mem, byref(tcur)) == 0 else default
+    except Exception:  # pragma: no cover - older FMPy / SUNDIALS
+        return default
+
+
+def _run_me(fmu, t0, t1, times, rec_idx, start_values, inputs, in_names, in_vrs, out_vrs, rtol, max_step):
+    from fmpy.sundials import CVodeSolver
+
+    f = fmu.fmu
+    fmu.messages.clear()
+    data = np.empty((len(rec_idx), len(out_vrs)))
+    progress = run_progress()
+    t = t0
+    solver = None
+    v2 = fmu.version == 2
+
+    def update_discrete():
+        while True:
+            res = f.newDiscreteStates() if v2 else f.updateDiscreteStates()
+            need, terminate, _, _, defined, next_time = res
+            if terminate:
+                raise FmuError(f"the FMU asked to terminate at t = {t:g} s")
+            if not need:
+                return defined, next_time
+
+    try:
+        if not fmu.fresh:
+            f.reset()
+        fmu.fresh = False
+        inp = _Inputs(fmu, inputs, in_names, in_vrs)
+        if v2:
+            f.setupExperiment(startTime=t0, stopTime=t1)
+            fmu.set_start_values(start_values)
+            f.enterInitializationMode()
+            inp.apply(t0)
+            f.exitInitializationMode()
+        else:
+            fmu.set_start_values(start_values)
+            f.enterInitializationMode(startTime=t0, stopTime=t1)
+            inp.apply(t0)
+            f.exitInitializationMode()
+        event_defined, next_event = update_discrete()
+        f.enterContinuousTimeMode()
+        get = fmu.getter(out_vrs)
+        data[0] = get()
+        solver = CVodeSolver(
+            nx=fmu.nx,
+            nz=fmu.nz,
+            get_x=f.getContinuousStates,
+            set_x=f.setContinuousStates,
+            get_dx=f.getDerivatives if v2 else f.getContinuousStateDerivatives,
+            get_z=f.getEventIndicators,
+            get_nominals=f.getNominalsOfContinuousStates,
+            set_time=f.setTime,
+            input=inp,
+            startTime=t0,
+            maxStep=max_step,
+            relativeTolerance=rtol,
+            maxNumSteps=100000,
+        )
+        needs_completed = bool(fmu.md.modelExchange.needsCompletedIntegratorStep)
+        k = 1
+        eps = 1e-12 * max(1.0, abs(t1))
+        while k < len(rec_idx):
+            target = times[rec_idx[k]]
+            t_next = target
+            if event_defined and next_event < t_next - eps:
+                t_next = next_event
+            if progress is not None:
+                progress[0] = t
+            state_event, _, t = solver.step(t, t_next)
+            f.setTime(t)
+            inp.apply(t)
+            step_event = False
+            if needs_completed:
+                step_event, terminate = f.completedIntegratorStep()
+                if terminate:
+                    raise FmuError(f"the FMU asked to terminate at t = {t:g} s")
+            time_event = event_defined and abs(t - next_event) <= eps + 1e-9 * abs(next_event)
+            if state_event or time_event or step_event:
+                f.enterEventMode()
+                event_defined, next_event = update_discrete()
+                f.enterContinuousTimeMode()
+                solver.reset(t)
+            if abs(t - target) <= eps:
+                data[k] = get()
+                k += 1
+    except Exception as exc:
+        state = ""
+        try:
+            x = np.zeros(max(fmu.nx, 1))
+            f.getContinuousStates(x.ctypes.data_as(POINTER(c_double)), fmu.nx)
+            names = [v.name for v in fmu.states] if len(fmu.states) == fmu.nx else [f"x{i}" for i in range(fmu.nx)]
+            state = "; states: " + ", ".join(f"{n} = {x[i]:.6g}" for i, n in enumerate(names[:12]))
+            if fmu.nx > 12:
+                state += f" (+{fmu.nx - 12} more)"
+        except Exception:
+            pass
+        solver_failed = isinstance(exc, RuntimeError) and "CVode" in str(exc)
+        what = "model-exchange solver failed" if solver_failed else "simulation failed"
+        if solver_failed and solver is not None:
+            t = _cvode_time(solver, t)
+        err = _fail(fmu, t, exc, what)
+        raise FmuError(str(err) + state) from None
+    finally:
+        del solver
+    return times, rec_idx, data, t
