@@ -11,13 +11,13 @@
 
 and returns a small JSON-able dict ``{"stage", "publish_as", "result", "artefacts", "inputs"}``
 (persisted as the task's cached result). The cache key is the sha256 of
-:func:`carparam.stage.stage_fingerprint`: the stage's input files' content (not their paths), the
+:func:`carparam.stage_key.stage_fingerprint`: the stage's input files' content (not their paths), the
 SI values of the vehicle parameters it reads (not the XML's sha256: an XML edit reruns only the
 stages that read the edited field), its options table, its key values, the upstream results'
 sha256, the values its experiment mappings read from other stages' results (``result_values``:
 ``static:total_mass`` -> its published value and unit) and the hash of the carparam modules its
 module imports. Worker count and Dask address are not part of it. The stage runs on
-:func:`carparam.stage.stage_car`: a vehicle that refuses a read its key does not cover.
+:func:`carparam.stage_key.stage_car`: a vehicle that refuses a read its key does not cover.
 
 A stage named only by a mapping source (``source = "static:total_mass"``) is an upstream of the
 run (:meth:`carparam.stage.Stage.upstream_for`: it runs first, its result is handed over) but its
@@ -40,17 +40,9 @@ from prefect.utilities.annotations import quote
 from carparam.errors import StageError
 from carparam.results import StageResult
 from carparam.runs.artefacts import ArtefactStore, json_default
-from carparam.stage import (
-    RunSettings,
-    Stage,
-    StageInputs,
-    UpstreamResult,
-    fingerprint_key,
-    result_values,
-    stage_car,
-    stage_fingerprint,
-    vehicle_key_values,
-)
+from carparam.stage import RunSettings, Stage, StageInputs, UpstreamResult
+from carparam.stage_key import fingerprint_key, stage_car, stage_fingerprint, vehicle_key_values
+from carparam.stage_sources import result_values
 from tasks.common import publish_link, publish_table
 from tasks.progress import task_progress
 
@@ -92,7 +84,7 @@ def upstream_shas(stage: Stage, upstream: dict) -> dict:
 def stage_result_values(stage: Stage, car, upstream: dict) -> dict:
     """The values ``stage``'s experiment mappings read from the upstream results (part of its key).
 
-    ``{"static:total_mass": {"value": 673.0, "unit": "kg"}, ...}`` (:func:`carparam.stage.result_values`);
+    ``{"static:total_mass": {"value": 673.0, "unit": "kg"}, ...}`` (:func:`carparam.stage_sources.result_values`);
     empty for a stage whose mappings name no stage result.
     """
     return result_values(stage.result_sources(car), upstream or {})

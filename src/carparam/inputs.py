@@ -121,7 +121,7 @@ class CarInputs:
         Canonical parameter -> SI value, from ``car.toml``.
     readable : tuple of str or None
         The records :meth:`record` hands out (a stage's declared ``files``,
-        :func:`carparam.stage.stage_car`); None: every record.
+        :func:`carparam.stage_key.stage_car`); None: every record.
     reader : str
         Who reads (``stage braking``), named when :meth:`record` refuses an undeclared record.
     given_roots : tuple of pathlib.Path

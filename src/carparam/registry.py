@@ -14,7 +14,8 @@ from __future__ import annotations
 from carparam.errors import InputFileError, StageError
 from carparam.io.car import ExperimentSpec
 from carparam.powertrain import traction
-from carparam.stage import Stage, order_stages, result_source_problems
+from carparam.stage import Stage
+from carparam.stage_sources import order_stages, result_source_problems
 from carparam.stages import acceleration, aero, aero_balance, braking, engine, reference_lap, static, tyre
 from carparam.stages import consistency as consistency_stage
 from carparam.stages import reference_manoeuvres as manoeuvres
@@ -107,7 +108,7 @@ def plan_stages(car, stages=STAGES, requested: list[str] | None = None) -> tuple
     ------
     InputFileError
         An unknown stage name, a requested stage whose experiment the car lacks, or problems of
-        the stage-result sources of the car's mappings (:func:`carparam.stage.result_source_problems`:
+        the stage-result sources of the car's mappings (:func:`carparam.stage_sources.result_source_problems`:
         an unknown stage or key, a cycle), all of them in one error (``problems``).
     """
     by_name = {s.name: s for s in stages}

@@ -202,16 +202,16 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
 def test_editing_stage_source_reruns_stage_and_dependants(first_run, repo_root, tmp_path, monkeypatch):
     import shutil
 
-    import carparam.stage
+    import carparam.code_key
 
     car, out, _ = first_run
-    # the code keys are read from an edited copy of the sources (carparam.stage._SRC), never from the
+    # the code keys are read from an edited copy of the sources (carparam.code_key._SRC), never from the
     # checkout: tests in other pytest-xdist workers key the same sources meanwhile
     copy = tmp_path / "src" / "carparam"
     shutil.copytree(repo_root / "src" / "carparam", copy, ignore=shutil.ignore_patterns("__pycache__"))
     src = copy / "stages/static.py"
     src.write_bytes(src.read_bytes() + b"\n# edited by test_editing_stage_source_reruns_stage_and_dependants\n")
-    monkeypatch.setattr(carparam.stage, "_SRC", copy)
+    monkeypatch.setattr(carparam.code_key, "_SRC", copy)
     states = _task_states(_run(car, out))
     assert (states["static"], states["braking"], states["tyre"]) == ("Completed", "Cached", "Completed")
     assert (states["engine"], states["acceleration"], states["aero_validation"]) == ("Cached", "Cached", "Cached")

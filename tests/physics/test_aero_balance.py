@@ -12,7 +12,8 @@ from carparam.aero.maps import AeroMap
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
 from carparam.results import ParameterValue, StageResult
-from carparam.stage import StageInputs, UpstreamResult, stage_car
+from carparam.stage import StageInputs, UpstreamResult
+from carparam.stage_key import stage_car
 from carparam.stages.aero_balance import STAGE, downforce_share_front
 from tests.tasks.cars import REFERENCE
 

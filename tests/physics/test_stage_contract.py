@@ -10,12 +10,13 @@ from pathlib import Path
 import pytest
 
 import carparam
+from carparam.code_key import files_hash, module_closure, stage_closure
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
 from carparam.nomenclature import check_keys, key_problems
 from carparam.registry import all_stages
 from carparam.results import Curve, Fit, ParameterValue, StageResult
-from carparam.stage import StageInputs, files_hash, module_closure, stage_closure
+from carparam.stage import StageInputs
 
 REPO = Path(__file__).resolve().parents[2]
 CAR = REPO / "data" / "cars" / "f3-ref"
@@ -261,7 +262,7 @@ def test_stages_without_fmus_publish_conventional_keys_with_units(car):
 def test_stage_inputs_refuse_a_file_the_stage_does_not_declare():
     from carparam.errors import StageError
     from carparam.registry import by_name
-    from carparam.stage import stage_car
+    from carparam.stage_key import stage_car
 
     car = CarInputs.from_folder(CAR, experiments=["static"])
     braking = by_name("braking")

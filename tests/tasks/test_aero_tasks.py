@@ -17,7 +17,7 @@ import pytest
 from carparam.aero import INPUT_NAMES, OUTPUT_NAMES, AeroNetwork, interpolate_map, read_aero_map
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs, FileRecord
-from carparam.stage import stage_fingerprint
+from carparam.stage_key import stage_fingerprint
 from carparam.stages import aero
 
 REPO = Path(__file__).resolve().parents[2]

@@ -11,7 +11,7 @@ import pytest
 from carparam.errors import InputFileError, StageError
 from carparam.inputs import CarInputs
 from carparam.registry import STAGES, plan_stages
-from carparam.stage import NoOptions
+from carparam.stage_options import NoOptions
 from tests.tasks.cars import REFERENCE, write_car
 
 #: the stages with options (each declares two bad tables: ``Stage.option_examples``)
@@ -127,7 +127,7 @@ def _scalar_fields(stage):
     """``(field, quoted value)`` of every number or boolean field of a stage's options (no list, no table)."""
     import typing
 
-    from carparam.stage import _leaf_types
+    from carparam.stage_options import _leaf_types
 
     for name, f in stage.Options.model_fields.items():
         leaves = _leaf_types(f.annotation)

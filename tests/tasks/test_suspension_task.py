@@ -24,7 +24,7 @@ from numpy.testing import assert_allclose
 from carparam.errors import InputFileError
 from carparam.inputs import CarInputs
 from carparam.runs.artefacts import ArtefactStore
-from carparam.stage import stage_fingerprint
+from carparam.stage_key import stage_fingerprint
 from carparam.stages.suspension import STAGE as SUSPENSION
 from carparam.suspension import SweepSpec, run_sweep, sweep_cases
 from tests.tasks.cars import write_car

@@ -1,4 +1,4 @@
-"""Cache keys hold the vehicle values a stage reads, not the XML's sha256 (carparam.stage.vehicle_reads).
+"""Cache keys hold the vehicle values a stage reads, not the XML's sha256 (carparam.stage_key.vehicle_reads).
 
 Each test edits the reference car's vehicle XML (or a mapping) in a private copy and compares every
 registry stage's own cache key before and after: an edit must change the key of exactly the stages
@@ -17,7 +17,8 @@ import pytest
 from carparam.errors import StageError
 from carparam.inputs import CarInputs
 from carparam.registry import STAGES, all_stages
-from carparam.stage import StageInputs, fingerprint_key, stage_car, stage_fingerprint, vehicle_reads
+from carparam.stage import StageInputs
+from carparam.stage_key import fingerprint_key, stage_car, stage_fingerprint, vehicle_reads
 
 ALL_STAGES = all_stages()
 

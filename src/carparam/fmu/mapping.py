@@ -27,7 +27,7 @@ A source kind that is not one of :data:`SOURCE_KINDS` names a **stage** of the f
 parameter, converted from its published unit to SI. The named stage becomes an upstream stage of
 the stage that runs this experiment (:meth:`carparam.stage.Stage.result_sources`), and the values
 read are part of that stage's cache key. The stage names are checked against the flow's registry
-when the run is planned (:func:`carparam.stage.result_source_problems`), not here.
+when the run is planned (:func:`carparam.stage_sources.result_source_problems`), not here.
 
 A list element ``key[i]`` counts from 1 (first gear = ``[1]``); an index outside the list is an
 error naming the mapping file, the entry, the index and the list's length. A whole list goes onto

@@ -551,7 +551,7 @@ class VehicleView(VehicleParameters):
     """A vehicle of which only some parameters and groups may be read (what a cache key covers).
 
     A stage's cache key holds the values of the parameters and groups it reads, not the whole XML
-    (:func:`carparam.stage.vehicle_reads`); the stage runs on this view of the vehicle, so reading
+    (:func:`carparam.stage_key.vehicle_reads`); the stage runs on this view of the vehicle, so reading
     anything else (``view[name]``, ``view.get(name)``, ``view.group(name)``) raises
     :class:`~carparam.errors.StageError` instead of computing a result its key does not cover
     (which would be published stale after an edit of that field).

@@ -62,7 +62,7 @@ from pydantic import Field
 
 from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu.mapping import ExperimentMapping
-from carparam.stage import StageOptions
+from carparam.stage_options import StageOptions
 from carparam.units import from_si, to_si
 
 __all__ = [

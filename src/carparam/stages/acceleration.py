@@ -48,7 +48,8 @@ from pydantic import Field, StrictBool, model_validator
 from carparam.errors import InputFileError, StageError
 from carparam.io.car import ExperimentSpec
 from carparam.results import Curve, ParameterValue, StageResult, Table
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 from carparam.stages.engine import ENVELOPE_PARAMETERS
 
 __all__ = [

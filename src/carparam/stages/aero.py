@@ -26,7 +26,8 @@ from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, LAP_OUTPU
 from carparam.errors import StageError
 from carparam.results import OutputFile, ParameterValue, StageResult, Table
 from carparam.runs.artefacts import artefact_path
-from carparam.stage import ExperimentSpec, OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import ExperimentSpec, Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 
 __all__ = [
     "AeroTrainingDataOptions",

@@ -13,7 +13,8 @@ from pydantic import Field
 
 from carparam.errors import StageError
 from carparam.results import ParameterValue, StageResult
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 
 __all__ = ["AeroBalanceOptions", "AeroBalanceStage", "downforce_share_front", "STAGE"]
 

@@ -20,7 +20,8 @@ from pydantic import Field
 
 from carparam.errors import InputFileError
 from carparam.results import ParameterValue, StageResult
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 from carparam.units import to_si
 
 __all__ = ["BrakeAxle", "compute_braking_parameters", "BrakingOptions", "BrakingStage", "STAGE"]

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from pydantic import Field, field_validator
 
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 
 __all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "REFERENCE_STAGE", "model_from_upstream"]
 

@@ -22,7 +22,8 @@ import numpy as np
 from carparam.errors import InputFileError
 from carparam.laptime.driven_lap import DriverOptions
 from carparam.results import ParameterValue, StageResult, Table
-from carparam.stage import OptionExamples, Stage, StageInputs
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples
 
 __all__ = ["ReferenceLapStage", "STAGE", "track_path", "with_track", "check_track_file", "LAP_TRACES_UNITS"]
 

@@ -43,7 +43,8 @@ from pydantic import Field, model_validator
 from carparam.errors import InputFileError, StageError
 from carparam.fmu.mapping import ExperimentMapping
 from carparam.results import Curve, ParameterValue, StageResult, Table
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 from carparam.units import from_si
 
 __all__ = [

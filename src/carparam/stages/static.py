@@ -18,7 +18,8 @@ from pydantic import Field
 from carparam.errors import StageError
 from carparam.io.car import ExperimentSpec
 from carparam.results import ParameterValue, StageResult, Table
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 
 __all__ = ["STATIC_SIGNALS", "DEFAULTS", "compute_static_parameters", "plot_settling", "StaticStage", "STAGE"]
 

@@ -38,7 +38,8 @@ from pydantic import Field, model_validator
 
 from carparam.errors import InputFileError, StageError
 from carparam.results import Fit, ParameterValue, StageResult, Table
-from carparam.stage import ExperimentSpec, OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import ExperimentSpec, Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 from carparam.suspension.elements import DEFAULTS
 from carparam.suspension.sweeps import SweepSpec
 from carparam.suspension.tables import SEMANTIC_COLUMNS

@@ -20,7 +20,8 @@ from pydantic_core import PydanticCustomError
 
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.results import ParameterValue, StageResult
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 from carparam.tyre.fit import DEFAULTS, TyreFitOptions, fit_axle_curve, fit_load_sensitivity
 from carparam.tyre.tir import TyreProperties, check_operating_range, effective_rolling_radius_m, loaded_radius_m
 
