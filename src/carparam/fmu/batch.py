@@ -2,8 +2,24 @@
 
 Chunks of runs fan out over worker processes (:class:`carparam.fmu.pool.FmuPool`, killed and
 reported on a hang or a crash) or a Dask cluster; FMU instances cannot be pickled: workers receive
-the FMU path and open it themselves. Every finished chunk may be kept in a chunk cache keyed by the
-FMU's content, the chunk's cases and the options, so a rerun runs only the chunks not finished.
+the FMU path and open it themselves.
+
+Where the runs of :func:`run_batch` go: a given ``pool`` (the chunks to at most as many workers as
+there are chunks); else with ``n_jobs`` > 1 the pool of an enclosing
+:func:`carparam.fmu.pool.use_pool` block (one pool per flow run, shared by the stages); else, with
+``auto_workers``, the first case runs alone and more workers start only when the batch's estimated
+serial time exceeds what starting them costs (:func:`carparam.fmu.pool.worker_start_estimate_s`)
+and ``DEFAULTS["fanout_min_serial_s"]``; a single run goes to a guarded worker kept for the next
+call (``isolate``, :func:`carparam.fmu.pool.single_worker`), so a hang is killed after its timeout
+and a crash (segfault, abort) is reported instead of taking this process down (``isolate=False``
+runs in this process, unguarded). A run's timeout is ``timeout_s`` where given, else
+:func:`~carparam.fmu.defaults.default_timeout_s` of its simulated span and the FMU's stated cost;
+a run past it is killed and reported with the FMU, its case, start values, the simulated time
+reached and ``timeout_option``. Runs on a Dask cluster are not timed out.
+
+The chunk cache (``chunk_cache``): every finished chunk is stored as ``<sha256>.npz`` (written
+atomically), keyed by the FMU's content, the chunk's cases, the outputs and the options; a rerun
+after a crash (or of an unchanged sweep) loads the finished chunks and runs only the others.
 """
 
 from __future__ import annotations
@@ -121,55 +137,38 @@ def run_batch(
     auto_workers: bool = True,
     **options,
 ) -> list[np.ndarray]:
-    """Run many cases of one FMU, fanned out in chunks over worker processes or a Dask cluster.
+    """Run many cases of one FMU, fanned out in chunks (where they run, timeouts, cache: module docstring).
 
     Parameters
     ----------
     filename : path
         The ``.fmu`` (workers open it by path: it must be reachable from them).
-    cases : sequence of BatchCase
-        The runs, in order.
-    output : sequence of str
-        Variables to record in every run.
+    cases, output : sequence of BatchCase, sequence of str
+        The runs, in order, and the variables to record in every run.
     n_jobs : int
-        Local worker processes at most; 1 runs in this process. With ``auto_workers``, a batch too
-        light to pay for starting the workers runs in this process.
+        Local worker processes at most; 1 runs in this process (see ``auto_workers``).
     chunk_size : int, optional
-        Cases per chunk (one task per chunk); default splits the batch into about 4 chunks per worker.
-    dask_address : str, optional
-        ``tcp://host:port`` of a standing Dask scheduler; chunks run on its workers.
+        Cases per chunk (one task per chunk); default about 4 chunks per worker.
+    dask_address, dask_timeout_s : str, float
+        ``tcp://host:port`` of a standing Dask scheduler, and how long to wait for it [s].
     progress : callable, optional
         Called as ``progress(done_cases, total_cases)`` after each finished chunk.
-    dask_timeout_s : float
-        How long to wait for the Dask scheduler to answer [s].
     chunk_cache : path, optional
-        Folder where every finished chunk is stored (``<sha256>.npz``, written atomically), keyed by
-        the FMU's content, the chunk's cases and the options. A rerun after a crash (or of an
-        unchanged sweep) loads the finished chunks and runs only the others.
+        Folder of finished chunks (``<sha256>.npz``, written atomically): a rerun runs only the others.
     pool : carparam.fmu.pool.FmuPool, optional
-        Started worker processes to run on (one pool per flow run, shared by the stages); overrides
-        ``n_jobs``. The chunks go to at most as many workers as there are chunks. Default: with
-        ``n_jobs`` > 1, the pool of an enclosing :func:`carparam.fmu.pool.use_pool` block, if any.
-    timeout_s : float, optional
-        Wall-clock limit of one run [s]: a run past it is killed and reported with the FMU, its
-        case, start values, the simulated time reached and ``timeout_option``. ``None`` =
-        :func:`default_timeout_s` of the run's simulated span and ``wall_s_per_simulated_s``.
-    wall_s_per_simulated_s : float, optional
-        The FMU's stated cost [s of wall time per simulated s], for the default timeout.
+        Started workers to run on (overrides ``n_jobs``); default with ``n_jobs`` > 1: the pool of an
+        enclosing :func:`carparam.fmu.pool.use_pool` block, if any.
+    timeout_s, wall_s_per_simulated_s : float, optional
+        Wall-clock limit of one run [s] (``None``: :func:`~carparam.fmu.defaults.default_timeout_s`
+        of its span), and the FMU's stated cost [s of wall time per simulated s] for that default.
     timeout_option : str, optional
         Where a user raises the limit (named in a hang's message), e.g. the mapping's key.
     isolate : bool, optional
-        Run in worker processes even with ``n_jobs=1`` (``None`` = ``DEFAULTS["isolate"]``, True): a single run goes to a guarded
-        worker kept for the next call (:func:`carparam.fmu.pool.single_worker`), so a hang is
-        killed after ``timeout_s`` and a crash (segfault, abort) is reported instead of taking this
-        process down. ``False`` runs in this process, unguarded.
+        Single runs in a guarded worker process (``None``: ``DEFAULTS["isolate"]``); False: in this process.
     auto_workers : bool
-        With ``n_jobs`` > 1 and no pool: time the first case alone and start more workers only when
-        the batch's estimated serial time exceeds what starting them costs
-        (:func:`carparam.fmu.pool.worker_start_estimate_s`) and ``DEFAULTS["fanout_min_serial_s"]``.
+        With ``n_jobs`` > 1 and no pool: start workers only where the first case's time says they pay.
     **options
-        Passed to :func:`simulate_fmu` (``start_time``, ``stop_time``, ``step_size``, ``output_interval``,
-        ``interface``, ``relative_tolerance``, ``max_step``).
+        Passed to :func:`~carparam.fmu.simulate.simulate_fmu` (``stop_time``, ``step_size``, ``interface``, ...).
 
     Returns
     -------
@@ -179,53 +178,43 @@ def run_batch(
     Raises
     ------
     FmuError
-        A bad FMU or name, a failed run, or a run that hung or crashed in a worker (the FMU, the case,
-        its start values and the simulated time reached); the chunks finished before are kept in
-        ``chunk_cache``.
+        A bad FMU or name, a failed run, a run that hung or crashed in a worker (finished chunks stay cached).
     """
-
     path = str(Path(filename).resolve())
     md = read_fmu_description(path)
-    if pool is None and n_jobs > 1 and not dask_address:
-        from carparam.fmu.pool import current_pool
-
-        pool = current_pool()
-    output = list(output)
-    cases = list(cases)
+    pool = _enclosing_pool(pool, n_jobs, dask_address)
+    output, cases = list(output), list(cases)
     if not cases:
         return []
     _check_batch_names(path, output, cases)
     workers = pool.n_workers if pool is not None else max(1, n_jobs)
-    all_chunks = _chunks(len(cases), chunk_size if chunk_size is not None else max(1, -(-len(cases) // (4 * workers))))
     batch = _BatchResults(len(cases), progress)
-    chunks = (
-        all_chunks if chunk_cache is None else batch.load_cached(chunk_cache, path, cases, all_chunks, output, options)
-    )
+    chunks = batch.plan(path, cases, output, options, chunk_size=chunk_size, workers=workers, chunk_cache=chunk_cache)
     timeout = _case_timeout(md, options, timeout_s, wall_s_per_simulated_s)
     if dask_address:
-        from carparam.fmu.dask_runner import run_chunks_on_dask
-
-        for rng, res in run_chunks_on_dask(
-            dask_address, _run_chunk, path, cases, chunks, output, options, timeout_s=dask_timeout_s
-        ):
-            batch.store(rng, res)
+        _run_on_dask(dask_address, path, cases, chunks, output, options, batch, dask_timeout_s)
     elif chunks:
-        hint = timeout_option or "the timeout_s argument of run_batch"
         _run_batch_chunks(
-            path,
-            cases,
-            chunks,
-            output,
-            options,
-            batch,
-            pool=pool,
-            timeout=timeout,
-            hint=hint,
-            workers=workers,
-            fan_out_test=workers > 1 and len(chunks) > 1 and auto_workers,
-            isolate=bool(DEFAULTS["isolate"]) if isolate is None else isolate,
+            path, cases, chunks, output, options, batch, pool, timeout, timeout_option, auto_workers, isolate
         )
     return batch.results  # type: ignore[return-value]
+
+
+def _enclosing_pool(pool, n_jobs: int, dask_address: str | None):
+    """``pool``, else for a fanned-out local batch the pool of an enclosing ``use_pool`` block (or None)."""
+    if pool is None and n_jobs > 1 and not dask_address:
+        from carparam.fmu.pool import current_pool
+
+        return current_pool()
+    return pool
+
+
+def _run_on_dask(address: str, path: str, cases, chunks, output, options, batch: _BatchResults, timeout_s: float):
+    """Run the chunks on the Dask cluster at ``address``, storing each as it finishes."""
+    from carparam.fmu.dask_runner import run_chunks_on_dask
+
+    for rng, res in run_chunks_on_dask(address, _run_chunk, path, cases, chunks, output, options, timeout_s=timeout_s):
+        batch.store(rng, res)
 
 
 def _check_batch_names(path: str, output: list[str], cases: list[BatchCase]) -> None:
@@ -254,6 +243,8 @@ class _BatchResults:
         self.results: list[np.ndarray | None] = [None] * n
         self.keys: dict[int, Path] = {}
         self.done = 0
+        #: the worker processes the batch may use (:meth:`plan`)
+        self.workers = 1
         self._n = n
         self._progress = progress
 
@@ -266,6 +257,16 @@ class _BatchResults:
             _save_chunk(self.keys[rng.start], res)
         if self._progress is not None:
             self._progress(self.done, self._n)
+
+    def plan(
+        self, path: str, cases: list[BatchCase], output, options, *, chunk_size, workers: int, chunk_cache
+    ) -> list[range]:
+        """The batch's chunks left to run: ``chunk_size`` cases each (default: about 4 per worker),
+        those finished in ``chunk_cache`` loaded (:meth:`load_cached`); ``workers`` is kept as the batch's width."""
+        self.workers = workers
+        size = chunk_size if chunk_size is not None else max(1, -(-len(cases) // (4 * workers)))
+        chunks = _chunks(len(cases), size)
+        return chunks if chunk_cache is None else self.load_cached(chunk_cache, path, cases, chunks, output, options)
 
     def load_cached(
         self, chunk_cache, path: str, cases: list[BatchCase], chunks: list[range], output, options
@@ -311,9 +312,13 @@ def _case_timeout(md, options: dict, timeout_s: float | None, wall_s_per_simulat
 
 
 def _run_batch_chunks(
-    path, cases, chunks, output, options, batch: _BatchResults, *, pool, timeout, hint, workers, fan_out_test, isolate
+    path, cases, chunks, output, options, batch: _BatchResults, pool, timeout, timeout_option, auto_workers, isolate
 ) -> None:
     """Run the chunks on a started ``pool`` when given, else on this machine (:func:`_run_local`)."""
+    hint = timeout_option or "the timeout_s argument of run_batch"
+    workers = batch.workers
+    fan_out_test = workers > 1 and len(chunks) > 1 and auto_workers
+    isolate = bool(DEFAULTS["isolate"]) if isolate is None else isolate
     if pool is not None:
         pool.run_chunks(
             path,
