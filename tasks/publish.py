@@ -114,8 +114,11 @@ def write_outputs_task(
 ) -> dict:
     """Publish ``parameters.xlsx``, ``parameters.json``, ``aero_nn.json`` and the report as one set.
 
-    When every parameter stage succeeded (a failed check does not withhold them). The set is committed at once (:func:`carparam.runs.commit.publish_run`):
-    a kill at any instant leaves the previous set or the new one visible, each complete.
+    Written when every parameter stage succeeded (a failed check does not withhold them), committed
+    at once (:func:`carparam.runs.commit.publish_run`): a kill at any instant leaves the previous set
+    or the new one visible, each complete. With them the HTML report, the archived copy of the run
+    (``history/``, for ``carparam diff``) and the summary artifact of what changed since the
+    previous run of this car (old value, new value, which input changed).
 
     Parameters
     ----------
@@ -152,60 +155,77 @@ def write_outputs_task(
     checks_failed : dict, optional
         Check stage -> why it failed or did not run (``flows.full_car``): in parameters.json
         (``checks_failed``), the Provenance sheet, at the top of the report and of the summary.
-
-    Also writes the HTML report (``report.html``), the archived copy of the run (``history/``, for
-    ``carparam diff``) and the summary artifact with what changed since the previous run of this
-    car (old value, new value, which input changed).
     """
-    from datetime import datetime
-    from pathlib import Path
+    from tasks.stage_task import integrity_events
 
-    from prefect.runtime import flow_run
-
-    from carparam.comparison.manoeuvres import verdict_markdown
-    from carparam.errors import StageError
-    from carparam.runs.commit import publish_run
-    from carparam.runs.diff import read_previous_run
-    from carparam.runs.links import link_url
-    from carparam.stages import consistency as consistency_stage
-    from tasks.stage_task import integrity_events, verify_stage_record
-
-    for r in results:  # nothing is published from a result whose artefacts changed since they were written
-        problems = verify_stage_record(out_dir, r)
-        if problems:
-            raise StageError(f"stage {r['stage']}: not published, its stored result changed: " + "; ".join(problems))
+    _check_stored_results(out_dir, results)
     refused = integrity_events(out_dir)
     stages = {r["publish_as"]: r["result"]["parameters"] for r in results}
     warnings = {k: list(v) for k, v in (warnings or {}).items() if v}
-    target = publish_dir or out_dir
-    previous = read_previous_run(target)  # before the commit replaces it
-    run_meta = {
+    extra = {
+        "artefacts": {r["publish_as"]: r["artefacts"] for r in results},
+        "vehicle_inputs": vehicle_inputs or {},
+        "run": _run_meta(),
+        "skipped": dict(skipped or {}),
+        "warnings": warnings,
+        "defaulted": dict(defaulted or {}),
+        "checks_failed": dict(checks_failed or {}),
+    }
+    run = _commit_outputs(
+        publish_dir or out_dir, out_dir, car, inputs, code_version, stages, column_stages, results, extra
+    )
+    _publish_artifacts(car, stages, results, out_dir, run, refused, skipped, warnings, defaulted, checks_failed)
+    paths = {k: str(run[k]) for k in ("xlsx", "json", "report", "run_folder")}
+    return {**paths, "integrity": refused, "checks_failed": dict(checks_failed or {})}
+
+
+def _run_meta() -> dict:
+    """The flow run's name, id and start of publishing (``parameters.json`` ``run``)."""
+    from datetime import datetime
+
+    from prefect.runtime import flow_run
+
+    return {
         "name": flow_run.name,
         "id": str(flow_run.id) if flow_run.id else None,
         "time": datetime.now(UTC).isoformat(timespec="seconds"),
     }
-    artefacts = {r["publish_as"]: r["artefacts"] for r in results}
+
+
+def _check_stored_results(out_dir: str, results: list[dict]) -> None:
+    """Refuse to publish a result whose stored artefacts changed since they were written (StageError)."""
+    from carparam.errors import StageError
+    from tasks.stage_task import verify_stage_record
+
+    for r in results:
+        problems = verify_stage_record(out_dir, r)
+        if problems:
+            raise StageError(f"stage {r['stage']}: not published, its stored result changed: " + "; ".join(problems))
+
+
+def _commit_outputs(
+    target: str, out_dir: str, car: str, inputs: dict, code_version: str, stages: dict, column_stages, results, extra
+) -> dict:
+    """Commit the workbook, JSON, ``aero_nn.json`` and report into ``target`` as one set (:func:`publish_run`)."""
+    from pathlib import Path
+
+    from prefect.runtime import flow_run
+
+    from carparam.runs.commit import publish_run
+    from carparam.runs.diff import read_previous_run
+
+    previous = read_previous_run(target)  # before the commit replaces it
     # files a stage exports beside the workbook (the aero network as aero_nn.json, ready to load)
     exports = {name: Path(out_dir) / path for r in results for name, path in r["result"].get("exports", {}).items()}
-    network = exports.get("aero_nn.json")
-    # workbook, JSON, aero_nn.json and report: one committed set (carparam.runs.commit), visible together
-    run = publish_run(
+    return publish_run(
         target,
         car=car,
         inputs=inputs,
         code_version=code_version,
         stages=stages,
         column_stages=column_stages,
-        extra={
-            "artefacts": artefacts,
-            "vehicle_inputs": vehicle_inputs or {},
-            "run": run_meta,
-            "skipped": dict(skipped or {}),
-            "warnings": warnings,
-            "defaulted": dict(defaulted or {}),
-            "checks_failed": dict(checks_failed or {}),
-        },
-        network=network,
+        extra=extra,
+        network=exports.get("aero_nn.json"),
         previous=previous,
         run_name=flow_run.name,
         run_info={
@@ -213,6 +233,14 @@ def write_outputs_task(
             "scheduled start": str(flow_run.scheduled_start_time),
         },
     )
+
+
+def _publish_artifacts(car, stages, results, out_dir, run, refused, skipped, warnings, defaulted, checks_failed):
+    """The run's UI artifacts: the summary (verdict, report link, integrity, changes), the stages, the links."""
+    from carparam.comparison.manoeuvres import verdict_markdown
+    from carparam.runs.links import link_url
+    from carparam.stages import consistency as consistency_stage
+
     xlsx, report_path = run["xlsx"], run["report"]
     integrity = ("## integrity\n\n" + "\n".join(f"- {m}" for m in refused) + "\n\n") if refused else ""
     # first what a person looks for: is the model still consistent, what changed, where the report is
@@ -236,11 +264,3 @@ def write_outputs_task(
     )
     publish_link(car, "outputs", "workbook", xlsx, "parameter workbook")
     publish_link(car, "outputs", "report", report_path, "HTML report: figures and parameter tables")
-    return {
-        "xlsx": str(xlsx),
-        "json": str(run["json"]),
-        "report": str(report_path),
-        "run_folder": str(run["run_folder"]),
-        "integrity": refused,
-        "checks_failed": dict(checks_failed or {}),
-    }
