@@ -160,32 +160,39 @@ class SuspensionStage(Stage[SuspensionOptions]):
         return sweep_start_values(exp.mapping.path, vehicle=car.vehicle, options=car.stage_options(self.name))
 
     def run(self, inputs: StageInputs, options: SuspensionOptions) -> StageResult:
-        from carparam.fmu.mapping import read_experiment_mapping
         from carparam.suspension.elements import compute_suspension_parameters
-        from carparam.suspension.sweeps import run_sweep, sweep_cases
+
+        car = inputs.car
+        plans, total = _sweep_plans(car, options)
+        t0 = time.perf_counter()
+        frames, tables, metrics = self._sweep_tables(car, inputs.settings, plans, total)
+        metrics["sweep_wall_s"] = round(time.perf_counter() - t0, 3)
+        fit_options = options.fit_options()
+        steer_unit = frames["front"].attrs.get("steer_unit")
+        if steer_unit and "steer_unit" not in fit_options:
+            fit_options["steer_unit"] = steer_unit
+        result = compute_suspension_parameters(frames["front"], frames["rear"], options=fit_options)
+        fits = _published_fits(result, plans)
+        metrics["min_r2"] = min((f.statistics["r2"] for f in fits.values()), default=float("nan"))
+        return StageResult(
+            self.name,
+            _rate_parameters(car.vehicle),
+            fits=fits,
+            tables=tables,
+            metrics=metrics,
+            detail=(result, {k: v for k, v in fit_options.items() if k != "steer_unit"}),
+        )
+
+    def _sweep_tables(self, car, settings, plans: dict, total: int):
+        """Each axle's sweep table, read from its CSV or run through its FMU: ``(frames, tables, metrics)``."""
+        from carparam.fmu.mapping import read_experiment_mapping
+        from carparam.suspension.sweeps import run_sweep
         from carparam.suspension.tables import read_suspension_csv
 
-        car, settings = inputs.car, inputs.settings
-        plans: dict[str, tuple[str, ExperimentInputs, list[SweepCase] | None]] = {}
-        total = 0
-        for axle in AXLES:
-            exp = car.experiment(f"suspension_{axle}")
-            if exp.csv is not None:
-                plans[axle] = ("csv", exp, None)
-            elif exp.fmu is not None:
-                axle_cases = sweep_cases(options.sweep_spec(axle))
-                plans[axle] = ("fmu", exp, axle_cases)
-                total += len(axle_cases)
-            else:  # pragma: no cover - load_car requires fmu or csv
-                raise StageError(
-                    f"suspension {axle}: neither a sweep FMU nor a CSV; expected "
-                    f'[experiments.suspension_{axle}] fmu = "..." or csv = "..." in car.toml'
-                )
         frames: dict[str, pd.DataFrame] = {}
         tables: dict[str, Table] = {}
         metrics: dict[str, Any] = {}
         mappings: dict[str, ExperimentMapping | None] = {}
-        t0 = time.perf_counter()
         with settings.progress(max(total, 1), "runs") as progress:
             done = 0
             for axle, (route, exp, cases) in plans.items():
@@ -226,66 +233,82 @@ class SuspensionStage(Stage[SuspensionOptions]):
                 tables[f"sweep_{axle}"] = Table(
                     frame, units=_column_units(frame, mappings[axle]), description=f"{axle} axle sweep table (SI)"
                 )
-        metrics["sweep_wall_s"] = round(time.perf_counter() - t0, 3)
-
-        fit_options = options.fit_options()
-        steer_unit = frames["front"].attrs.get("steer_unit")
-        if steer_unit and "steer_unit" not in fit_options:
-            fit_options["steer_unit"] = steer_unit
-        result = compute_suspension_parameters(frames["front"], frames["rear"], options=fit_options)
-        fits: dict[str, Fit] = {}
-        for name, fit in result.fits.items():
-            elem, axle = name.rsplit("_", 1)
-            route, exp, _ = plans[axle]
-            record = exp.fmu if route == "fmu" else exp.csv
-            assert record is not None  # the plan's route names the record it read
-            src = (
-                f"suspension sweep FMU ({record.path.name})"
-                if route == "fmu"
-                else f"suspension sweep CSV ({record.path.name})"
-            )
-            p = fit.as_parameter()
-            fits[name] = Fit(
-                "polynomial",
-                p["value"],
-                p["basis"],
-                p["variables"],
-                p["range"],
-                p["unit"],
-                f"{axle} {_ELEMENT_TEXT[elem]} motion ratio: polynomial in ({', '.join(fit.variables)}), "
-                "coefficients in basis order",
-                f"{src}, least-squares polynomial",
-                statistics={k: p[k] for k in ("r2", "rms", "max_residual", "n_rows")},
-            )
-        metrics["min_r2"] = min((f.statistics["r2"] for f in fits.values()), default=float("nan"))
-        params: dict[str, ParameterValue] = {}
-        v = car.vehicle
-        for axle in AXLES:
-            for name, (key, unit, element, pairs) in ELEMENT_RATES.items():
-                params[f"{name}_{axle}"] = ParameterValue(
-                    float(v[f"{axle}.{key}"]),
-                    unit,
-                    f"{axle} {element} rate; pairs with {pairs.format(axle=axle)}",
-                    f"vehicle XML ({axle}.{key})",
-                )
-            for name, (key, unit, text) in NOMINAL_RATIOS.items():
-                params[f"{name}_{axle}"] = ParameterValue(
-                    float(v[f"{axle}.{key}"]), unit, f"{axle} {text}", f"vehicle XML ({axle}.{key})"
-                )
-        return StageResult(
-            self.name,
-            params,
-            fits=fits,
-            tables=tables,
-            metrics=metrics,
-            detail=(result, {k: v for k, v in fit_options.items() if k != "steer_unit"}),
-        )
+        return frames, tables, metrics
 
     def figures(self, result: StageResult, folder) -> list:
         from carparam.suspension.plots import plot_suspension_fits
 
         fits, fit_options = result.detail
         return plot_suspension_fits(fits, Path(folder), options=fit_options)
+
+
+def _sweep_plans(car, options: SuspensionOptions) -> tuple[dict, int]:
+    """Each axle's route: ``{axle: ("csv" | "fmu", experiment, sweep cases or None)}``, and the FMU runs in all."""
+    from carparam.suspension.sweeps import sweep_cases
+
+    plans: dict[str, tuple[str, ExperimentInputs, list[SweepCase] | None]] = {}
+    total = 0
+    for axle in AXLES:
+        exp = car.experiment(f"suspension_{axle}")
+        if exp.csv is not None:
+            plans[axle] = ("csv", exp, None)
+        elif exp.fmu is not None:
+            axle_cases = sweep_cases(options.sweep_spec(axle))
+            plans[axle] = ("fmu", exp, axle_cases)
+            total += len(axle_cases)
+        else:  # pragma: no cover - load_car requires fmu or csv
+            raise StageError(
+                f"suspension {axle}: neither a sweep FMU nor a CSV; expected "
+                f'[experiments.suspension_{axle}] fmu = "..." or csv = "..." in car.toml'
+            )
+    return plans, total
+
+
+def _published_fits(result, plans: dict) -> dict[str, Fit]:
+    """The motion-ratio polynomials as workbook fits, each naming the sweep it was fitted to."""
+    fits: dict[str, Fit] = {}
+    for name, fit in result.fits.items():
+        elem, axle = name.rsplit("_", 1)
+        route, exp, _ = plans[axle]
+        record = exp.fmu if route == "fmu" else exp.csv
+        assert record is not None  # the plan's route names the record it read
+        src = (
+            f"suspension sweep FMU ({record.path.name})"
+            if route == "fmu"
+            else f"suspension sweep CSV ({record.path.name})"
+        )
+        p = fit.as_parameter()
+        fits[name] = Fit(
+            "polynomial",
+            p["value"],
+            p["basis"],
+            p["variables"],
+            p["range"],
+            p["unit"],
+            f"{axle} {_ELEMENT_TEXT[elem]} motion ratio: polynomial in ({', '.join(fit.variables)}), "
+            "coefficients in basis order",
+            f"{src}, least-squares polynomial",
+            statistics={k: p[k] for k in ("r2", "rms", "max_residual", "n_rows")},
+        )
+    return fits
+
+
+def _rate_parameters(v) -> dict[str, ParameterValue]:
+    """The element rates and nominal ratios the workbook takes from the vehicle XML, per axle."""
+    params: dict[str, ParameterValue] = {}
+    for axle in AXLES:
+        for name, (key, unit, element, pairs) in ELEMENT_RATES.items():
+            params[f"{name}_{axle}"] = ParameterValue(
+                float(v[f"{axle}.{key}"]),
+                unit,
+                f"{axle} {element} rate; pairs with {pairs.format(axle=axle)}",
+                f"vehicle XML ({axle}.{key})",
+            )
+        for name, (key, unit, text) in NOMINAL_RATIOS.items():
+            params[f"{name}_{axle}"] = ParameterValue(
+                float(v[f"{axle}.{key}"]), unit, f"{axle} {text}", f"vehicle XML ({axle}.{key})"
+            )
+    return params
 
 
 STAGE = SuspensionStage()
