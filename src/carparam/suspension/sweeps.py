@@ -441,13 +441,53 @@ def run_sweep(
     FmuError
         Missing FMU variables, failed runs.
     """
-    from carparam.fmu.batch import BatchCase, run_batch
+    from carparam.fmu.batch import run_batch
     from carparam.fmu.mapping import read_experiment_mapping
-    from carparam.units import dimension, from_si
+    from carparam.units import dimension
 
     if isinstance(mapping, (str, os.PathLike)):
         mapping = read_experiment_mapping(mapping)
     inputs = sweep_inputs(mapping)
+    cases = _checked_sweep(mapping, inputs, cases, key_columns)
+    if start_values is None:
+        start_values = sweep_start_values(mapping)
+    step = mapping.step_size or float(cases[0].time_s[1] - cases[0].time_s[0])
+    res = run_batch(
+        fmu_path,
+        _batch_cases(cases, inputs, start_values),
+        output=mapping.output_variables(),
+        n_jobs=n_jobs,
+        chunk_size=chunk_size,
+        dask_address=dask_address,
+        chunk_cache=chunk_cache,
+        progress=progress,
+        step_size=step,
+        **mapping.run_limits(),
+    )
+    table = sweep_table(cases, _semantic_runs(mapping, inputs, cases, res), key_columns=key_columns)
+    if "steer" in inputs:
+        table.attrs["steer_unit"] = "m" if dimension(inputs["steer"].unit) == "length" else "rad"
+    return table
+
+
+def _semantic_runs(mapping, inputs: dict, cases: list[SweepCase], results: list) -> list[dict]:
+    """Each run's signals by semantic name (SI), the held steer filled in where no steer signal is recorded."""
+    data = []
+    for c, r in zip(cases, results):
+        sig = mapping.to_semantic(r)
+        sig.pop("time")  # the runner's communication time (may lead the pose by a step): not kept
+        if "steer" in inputs and "steer" not in sig:
+            sig["steer"] = np.full(len(r), c.steer)
+        data.append(sig)
+    return data
+
+
+def _checked_sweep(mapping, inputs: dict, cases, key_columns) -> list[SweepCase]:
+    """The cases as a list, after checking the mapping has a signal per key column and a steer input where needed.
+
+    Raises InputFileError (a key column without a signal, steer values without a steer input) or
+    StageError (no cases).
+    """
     for sem in key_columns:
         if sem != "steer" and sem not in mapping.signals:
             raise InputFileError(
@@ -465,8 +505,14 @@ def run_sweep(
             "steering angle",
             mapping.path,
         )
-    if start_values is None:
-        start_values = sweep_start_values(mapping)
+    return cases
+
+
+def _batch_cases(cases: list[SweepCase], inputs: dict, start_values: dict) -> list:
+    """One FMU run per sweep case: its ramps as input time series in the FMU's units, held one sample past the end."""
+    from carparam.fmu.batch import BatchCase
+    from carparam.units import from_si
+
     names = list(inputs)
     dtype = [("time", float)] + [(inputs[n].variable, float) for n in names]
     batch = []
@@ -481,27 +527,4 @@ def run_sweep(
             inp[inputs[n].variable][:-1] = v
             inp[inputs[n].variable][-1] = v[-1]
         batch.append(BatchCase(start_values=dict(start_values) or None, inputs=inp, stop_time=float(inp["time"][-1])))
-    step = mapping.step_size or float(cases[0].time_s[1] - cases[0].time_s[0])
-    res = run_batch(
-        fmu_path,
-        batch,
-        output=mapping.output_variables(),
-        n_jobs=n_jobs,
-        chunk_size=chunk_size,
-        dask_address=dask_address,
-        chunk_cache=chunk_cache,
-        progress=progress,
-        step_size=step,
-        **mapping.run_limits(),
-    )
-    data = []
-    for c, r in zip(cases, res):
-        sig = mapping.to_semantic(r)
-        sig.pop("time")  # the runner's communication time (may lead the pose by a step): not kept
-        if "steer" in inputs and "steer" not in sig:
-            sig["steer"] = np.full(len(r), c.steer)
-        data.append(sig)
-    table = sweep_table(cases, data, key_columns=key_columns)
-    if "steer" in inputs:
-        table.attrs["steer_unit"] = "m" if dimension(inputs["steer"].unit) == "length" else "rad"
-    return table
+    return batch
