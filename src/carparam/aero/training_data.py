@@ -490,7 +490,7 @@ def evaluate_map_fmu(
     FmuError
         Missing FMU variables, failed runs, or recorded inputs that do not match the points.
     """
-    from carparam.fmu.batch import BatchCase, run_batch
+    from carparam.fmu.batch import run_batch
 
     sig = _resolve_mapping(mapping)
     missing = [n for n in (*INPUT_NAMES, *outputs) if n not in sig]
@@ -501,20 +501,10 @@ def evaluate_map_fmu(
         )
     points = np.atleast_2d(np.asarray(points, dtype=float))
     in_vars = [sig[n].variable for n in INPUT_NAMES]
-    in_units = [sig[n].unit for n in INPUT_NAMES]
     out_vars = [sig[n].variable for n in outputs]
     flag_var = sig[OUT_OF_RANGE].variable if OUT_OF_RANGE in sig else None
     record = out_vars + ([flag_var] if flag_var else []) + in_vars
-    chunk_size = max(1, int(chunk_size))
-    starts = list(range(0, len(points), chunk_size))
-    cases = [
-        BatchCase(
-            inputs=_series(points[s : s + chunk_size], in_vars, in_units),
-            stop_time=float(len(points[s : s + chunk_size])),
-        )
-        for s in starts
-    ]
-    sizes = [len(points[s : s + chunk_size]) for s in starts]
+    starts, sizes, cases = _chunk_cases(points, max(1, int(chunk_size)), in_vars, [sig[n].unit for n in INPUT_NAMES])
     cum = np.cumsum([0] + sizes)
     cb = None if progress is None else (lambda done, total: progress(int(cum[done]), len(points)))
     extra: dict[str, Any] = {} if chunk_cache is None else {"chunk_cache": str(chunk_cache)}
@@ -534,30 +524,58 @@ def evaluate_map_fmu(
     )
     out = np.empty((len(points), len(outputs)))
     for s, n, res in zip(starts, sizes, results):
-        rows = res[1 : n + 1]
-        if len(rows) != n:
-            raise FmuError(f"{fmu_path}: a chunk of {n} points returned {len(res)} rows; expected {n + 1}")
-        got_in = np.column_stack([_from_fmu(np.asarray(rows[v], float), u) for v, u in zip(in_vars, in_units)])
-        want = points[s : s + n]
-        if not np.allclose(got_in, want, rtol=1e-9, atol=1e-12):
-            k = int(np.argmax(np.any(~np.isclose(got_in, want, rtol=1e-9, atol=1e-12), axis=1)))
-            raise FmuError(
-                f"{fmu_path}: recorded inputs after step {k + 1} are {got_in[k].tolist()}; expected "
-                f"point {s + k} = {want[k].tolist()} (input timing of the host/FMU differs)"
-            )
-        if flag_var is not None:
-            flagged = np.flatnonzero(np.asarray(rows[flag_var]) != 0)
-            if flagged.size:
-                k = int(flagged[0])
-                raise StageError(
-                    f"{fmu_path}: the map FMU flags {flagged.size} points out of range, first point "
-                    f"{s + k} = "
-                    + ", ".join(f"{nm} {v:.6g}" for nm, v in zip(INPUT_NAMES, want[k]))
-                    + "; expected training ranges inside the map's axes (no extrapolation)"
-                )
+        rows = _checked_chunk(fmu_path, res, points[s : s + n], s, sig, flag_var)
         for j, (v, nm) in enumerate(zip(out_vars, outputs)):
             out[s : s + n, j] = _from_fmu(np.asarray(rows[v], float), sig[nm].unit)
     return out
+
+
+def _chunk_cases(points: np.ndarray, chunk_size: int, in_vars: list, in_units: list):
+    """``(starts, sizes, cases)``: one FMU run per chunk of ``chunk_size`` points, one point per second."""
+    from carparam.fmu.batch import BatchCase
+
+    starts = list(range(0, len(points), chunk_size))
+    cases = [
+        BatchCase(
+            inputs=_series(points[s : s + chunk_size], in_vars, in_units),
+            stop_time=float(len(points[s : s + chunk_size])),
+        )
+        for s in starts
+    ]
+    sizes = [len(points[s : s + chunk_size]) for s in starts]
+    return starts, sizes, cases
+
+
+def _checked_chunk(fmu_path, res: np.ndarray, want: np.ndarray, s: int, sig: dict, flag_var: str | None):
+    """The rows of one chunk's run that hold its points (``want``, the first at index ``s``), checked.
+
+    Raises FmuError where the rows or the recorded inputs do not match the points, StageError where
+    the FMU flags a point out of range.
+    """
+    n = len(want)
+    rows = res[1 : n + 1]
+    if len(rows) != n:
+        raise FmuError(f"{fmu_path}: a chunk of {n} points returned {len(res)} rows; expected {n + 1}")
+    in_vars = [sig[nm].variable for nm in INPUT_NAMES]
+    in_units = [sig[nm].unit for nm in INPUT_NAMES]
+    got_in = np.column_stack([_from_fmu(np.asarray(rows[v], float), u) for v, u in zip(in_vars, in_units)])
+    if not np.allclose(got_in, want, rtol=1e-9, atol=1e-12):
+        k = int(np.argmax(np.any(~np.isclose(got_in, want, rtol=1e-9, atol=1e-12), axis=1)))
+        raise FmuError(
+            f"{fmu_path}: recorded inputs after step {k + 1} are {got_in[k].tolist()}; expected "
+            f"point {s + k} = {want[k].tolist()} (input timing of the host/FMU differs)"
+        )
+    if flag_var is not None:
+        flagged = np.flatnonzero(np.asarray(rows[flag_var]) != 0)
+        if flagged.size:
+            k = int(flagged[0])
+            raise StageError(
+                f"{fmu_path}: the map FMU flags {flagged.size} points out of range, first point "
+                f"{s + k} = "
+                + ", ".join(f"{nm} {v:.6g}" for nm, v in zip(INPUT_NAMES, want[k]))
+                + "; expected training ranges inside the map's axes (no extrapolation)"
+            )
+    return rows
 
 
 def generate_training_data(
@@ -617,31 +635,11 @@ def generate_training_data(
     FmuError
         FMU problems (missing variables with the closest names, failed runs).
     """
-    if options is None:
-        opt = TrainingDataOptions()
-    elif isinstance(options, TrainingDataOptions):
-        opt = options
-    else:
-        opt = TrainingDataOptions(ranges=dict(options), map_nodes=False, n_interior_points=0)
-        if not opt.grid_steps:
-            raise StageError(
-                f"training ranges {dict(options)} without steps; expected (start, stop, step) per "
-                "input for a grid, or TrainingDataOptions for map nodes and interior points"
-            )
+    opt = _training_options(options)
     chunk_size = opt.chunk_size if chunk_size is None else chunk_size
-    if domain is not None:
-        check_ranges_inside(opt.box, domain)
-    axes = domain
-    if opt.map_nodes and axes is None:
-        raise StageError(
-            "training-data option map_nodes = true needs the map's axes as domain "
-            "(AeroMap.axes); expected them, or map_nodes = false"
-        )
-    table = build_training_points(opt, axes)
-    sig = _resolve_mapping(mapping)
-    if OUT_OF_RANGE in sig:  # cheap pre-check: the 32 corners of the box in one run
-        box = opt.box
-        corners = np.array(list(itertools.product(*[box[n] for n in INPUT_NAMES])))
+    table = _checked_training_points(opt, domain)
+    if OUT_OF_RANGE in _resolve_mapping(mapping):  # cheap pre-check: the 32 corners of the box in one run
+        corners = np.array(list(itertools.product(*[opt.box[n] for n in INPUT_NAMES])))
         evaluate_map_fmu(fmu_path, mapping, corners, n_jobs=1, chunk_size=len(corners), outputs=outputs[:1])
     values = evaluate_map_fmu(
         fmu_path,
@@ -657,6 +655,36 @@ def generate_training_data(
     for j, n in enumerate(outputs):
         table[n] = values[:, j]
     return table
+
+
+def _checked_training_points(opt: TrainingDataOptions, domain: dict | None):
+    """The training points of ``opt`` (:func:`build_training_points`), its box checked inside ``domain`` first.
+
+    Raises StageError for a box outside the map's axes or ``map_nodes`` without them.
+    """
+    if domain is not None:
+        check_ranges_inside(opt.box, domain)
+    if opt.map_nodes and domain is None:
+        raise StageError(
+            "training-data option map_nodes = true needs the map's axes as domain "
+            "(AeroMap.axes); expected them, or map_nodes = false"
+        )
+    return build_training_points(opt, domain)
+
+
+def _training_options(options) -> TrainingDataOptions:
+    """``options`` as :class:`TrainingDataOptions` (None: the defaults; a dict of ranges: a grid alone)."""
+    if options is None:
+        return TrainingDataOptions()
+    if isinstance(options, TrainingDataOptions):
+        return options
+    opt = TrainingDataOptions(ranges=dict(options), map_nodes=False, n_interior_points=0)
+    if not opt.grid_steps:
+        raise StageError(
+            f"training ranges {dict(options)} without steps; expected (start, stop, step) per "
+            "input for a grid, or TrainingDataOptions for map nodes and interior points"
+        )
+    return opt
 
 
 #: Mapping of the reference car's map FMU (variables named as the semantic names, SI units).
