@@ -79,7 +79,12 @@ class Parameter:
 
 
 def _axle_params(axle: str) -> list[Parameter]:
-    a = axle
+    """The canonical parameters of one axle (``front`` / ``rear``): geometry, springs and dampers, tyre and brakes."""
+    return [*_axle_geometry_params(axle), *_axle_spring_params(axle), *_axle_brake_params(axle)]
+
+
+def _axle_geometry_params(a: str) -> list[Parameter]:
+    """Wheel position, unsprung mass and spin inertia of axle ``a``."""
     return [
         Parameter(
             f"{a}.wheel_centre_x",
@@ -105,6 +110,12 @@ def _axle_params(axle: str) -> list[Parameter]:
             default=0.0,
             description=f"{a} wheel+tyre spin inertia per corner [kg m^2]",
         ),
+    ]
+
+
+def _axle_spring_params(a: str) -> list[Parameter]:
+    """Springs, anti-roll bar, dampers (rates and nominal motion ratios) and static camber of axle ``a``."""
+    return [
         Parameter(
             f"{a}.spring_rate", "N/m", low=0.0, high=1e7, description=f"{a} corner spring rate at the element [N/m]"
         ),
@@ -170,6 +181,12 @@ def _axle_params(axle: str) -> list[Parameter]:
             default=0.0,
             description=f"{a} static camber (negative = top inward) [rad]",
         ),
+    ]
+
+
+def _axle_brake_params(a: str) -> list[Parameter]:
+    """Tyre property file and brake caliper / disc / pad of axle ``a``."""
+    return [
         Parameter(
             f"{a}.tyre_file", "1", kind="text", description=f"{a} tyre property file (.tir), relative to the XML"
         ),
