@@ -298,11 +298,27 @@ def run_stage(
     table = car.stage_options(stage.name) if options is None else dict(options)
     opts = stage.Options.from_table(table, stage=stage.name, path=car.car_toml)
     store = ArtefactStore(out_dir)
-    inputs = StageInputs(
+    result = stage.run(_stage_inputs(stage, car, {n: upstream[n] for n in needed}, out_dir, n_jobs, dask_address), opts)
+    side = sidecar_inputs(stage, car, upstream, table)
+    doc, artefacts = _store_result(stage, result, store, side)
+    _publish_stage(car.id, stage, result, doc, artefacts, store)
+    return {
+        "stage": stage.name,
+        "publish_as": stage.published_name,
+        "result": doc,
+        "artefacts": artefacts,
+        "inputs": side,
+        "key": content_key(doc, artefacts),
+    }
+
+
+def _stage_inputs(stage: Stage, car, upstream: dict, out_dir: str, n_jobs: int, dask_address: str | None):
+    """What ``stage.run`` gets: the car as its key covers it, the ``upstream`` results, the fan-out settings."""
+    return StageInputs(
         stage_car(stage, car),  # a vehicle that refuses any read the cache key does not cover
         {
-            n: UpstreamResult(StageResult.from_json(upstream[n]["result"]), upstream[n]["artefacts"], Path(out_dir))
-            for n in needed
+            n: UpstreamResult(StageResult.from_json(rec["result"]), rec["artefacts"], Path(out_dir))
+            for n, rec in upstream.items()
         },
         RunSettings(
             n_jobs=n_jobs,
@@ -311,9 +327,11 @@ def run_stage(
             progress=partial(_progress, car.id, stage.name),
         ),
     )
-    result = stage.run(inputs, opts)
+
+
+def _store_result(stage: Stage, result: StageResult, store: ArtefactStore, side: dict) -> tuple[dict, dict]:
+    """Store the result's tables, files, figures and (last) its JSON as artefacts: ``(result JSON, artefacts)``."""
     code = stage.code_version()
-    side = sidecar_inputs(stage, car, upstream, table)
     kw: dict[str, Any] = dict(inputs=side, code=code)
     name = stage.name
     artefacts = {}
@@ -329,20 +347,17 @@ def run_stage(
     # the stage's code version is part of the content, so a code edit reruns the dependants too;
     # written last: its presence means the stage's artefacts are complete
     artefacts["parameters"] = store.write_json(name, "parameters", doc, **kw)
-    publish_table(car.id, stage.published_name, doc["parameters"])
+    return doc, artefacts
+
+
+def _publish_stage(car_id: str, stage: Stage, result: StageResult, doc: dict, artefacts: dict, store) -> None:
+    """The stage's UI artifacts: its parameter table and a link per figure and table."""
+    publish_table(car_id, stage.published_name, doc["parameters"])
     for what, rec in artefacts.items():
         if what.startswith("figure:"):
-            publish_link(car.id, stage.published_name, what.split(":", 1)[1], store.path(rec), stage.description)
+            publish_link(car_id, stage.published_name, what.split(":", 1)[1], store.path(rec), stage.description)
         elif what in result.tables:
-            publish_link(car.id, stage.published_name, what, store.path(rec), result.tables[what].description)
-    return {
-        "stage": name,
-        "publish_as": stage.published_name,
-        "result": doc,
-        "artefacts": artefacts,
-        "inputs": side,
-        "key": content_key(doc, artefacts),
-    }
+            publish_link(car_id, stage.published_name, what, store.path(rec), result.tables[what].description)
 
 
 def _progress(car_id: str, stage: str, total: int, what: str = "runs"):
