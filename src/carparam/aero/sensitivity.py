@@ -103,55 +103,68 @@ def run_sensitivity_study(
     """
     import pandas as pd
 
-    from carparam.aero.validation import ValidationOptions, validate_network
-
     base = options or TrainingOptions()
     nodes, sizes = [int(n) for n in nodes], [int(n) for n in (sizes or ())]
     runs = [("neurons", dataclasses.replace(base, hidden_layers=(n,) * n_hidden_layers), table) for n in nodes]
-    if sizes:
-        if MAP_NODE_COLUMN not in table.columns:
-            raise StageError(
-                f"training-set sizes need the table's {MAP_NODE_COLUMN!r} column; expected a table "
-                "from generate_training_data"
-            )
-        interior = np.flatnonzero(table[MAP_NODE_COLUMN].to_numpy() != 1.0)
-        too_big = [s for s in sizes if s > len(interior)]
-        if too_big:
-            raise StageError(
-                f"training-set sizes {too_big} exceed the table's {len(interior)} interior points; "
-                f"expected sizes <= {len(interior)} (or more n_interior_points)"
-            )
-        keep_always = np.flatnonzero(table[MAP_NODE_COLUMN].to_numpy() == 1.0)
-        for s in sizes:
-            selected = np.sort(np.concatenate([keep_always, interior[:s]]))
-            runs.append(("training_size", base, table.iloc[selected].reset_index(drop=True)))
+    runs += [("training_size", base, tab) for tab in _training_size_tables(table, sizes)]
     rows, results = [], []
     for study, opt, tab in runs:
         res = train_network(tab, opt)
-        net = res.network
-        n_interior = int((tab[MAP_NODE_COLUMN] != 1.0).sum()) if MAP_NODE_COLUMN in tab.columns else len(tab)
-        row = {
-            "study": study,
-            "nodes": int(opt.hidden_layers[0]),
-            "n_interior_points": n_interior,
-            "n_points": int(len(tab)),
-            "n_parameters": _n_parameters(net.layer_sizes),
-            "training_time_s": res.training_time_s,
-            "validation_accuracy_pct": res.validation_accuracy_pct,
-            "validation_rms_pct": float(np.mean(list(res.validation_rms_pct.values()))),
-            "validation_p99_pct": float(max(res.validation_p99_pct.values())),
-            "validation_max_pct": float(max(res.validation_max_pct.values())),
-        }
+        row = _study_row(study, opt, tab, res)
         if map_axes is not None and map_tables is not None:
-            val = validate_network(
-                net, map_axes, map_tables, None, ValidationOptions(n_offgrid_points=n_offgrid_points)
-            )
-            off = val.metrics["offgrid"]
-            for key in ("mean_pct", "p99_pct", "max_pct"):
-                row[f"offgrid_{key}"] = float(max(v[key] for v in off.values()))
+            row.update(_offgrid_errors(res.network, map_axes, map_tables, n_offgrid_points))
         row.update({"iterations": int(res.iterations[-1]), "stop_reason": res.stop_reason})
         rows.append(row)
         results.append(res)
         if progress is not None:
             progress(len(results), len(runs))
     return SensitivityResult(table=pd.DataFrame(rows), results=results)
+
+
+def _training_size_tables(table, sizes: list[int]) -> list:
+    """One table per size: every map node plus the first ``size`` interior points (in sequence order).
+
+    Raises StageError for a table without the ``map_node`` column or a size above its interior points.
+    """
+    if not sizes:
+        return []
+    if MAP_NODE_COLUMN not in table.columns:
+        raise StageError(
+            f"training-set sizes need the table's {MAP_NODE_COLUMN!r} column; expected a table "
+            "from generate_training_data"
+        )
+    interior = np.flatnonzero(table[MAP_NODE_COLUMN].to_numpy() != 1.0)
+    too_big = [s for s in sizes if s > len(interior)]
+    if too_big:
+        raise StageError(
+            f"training-set sizes {too_big} exceed the table's {len(interior)} interior points; "
+            f"expected sizes <= {len(interior)} (or more n_interior_points)"
+        )
+    keep_always = np.flatnonzero(table[MAP_NODE_COLUMN].to_numpy() == 1.0)
+    return [table.iloc[np.sort(np.concatenate([keep_always, interior[:s]]))].reset_index(drop=True) for s in sizes]
+
+
+def _study_row(study: str, opt: TrainingOptions, tab, res) -> dict:
+    """The study table's row of one trained network: its size, its data, its time and validation errors."""
+    n_interior = int((tab[MAP_NODE_COLUMN] != 1.0).sum()) if MAP_NODE_COLUMN in tab.columns else len(tab)
+    return {
+        "study": study,
+        "nodes": int(opt.hidden_layers[0]),
+        "n_interior_points": n_interior,
+        "n_points": int(len(tab)),
+        "n_parameters": _n_parameters(res.network.layer_sizes),
+        "training_time_s": res.training_time_s,
+        "validation_accuracy_pct": res.validation_accuracy_pct,
+        "validation_rms_pct": float(np.mean(list(res.validation_rms_pct.values()))),
+        "validation_p99_pct": float(max(res.validation_p99_pct.values())),
+        "validation_max_pct": float(max(res.validation_max_pct.values())),
+    }
+
+
+def _offgrid_errors(net, map_axes: dict, map_tables: dict, n_offgrid_points: int) -> dict:
+    """The network's off-grid errors against the map: the largest mean, p99 and max over the coefficients [%]."""
+    from carparam.aero.validation import ValidationOptions, validate_network
+
+    val = validate_network(net, map_axes, map_tables, None, ValidationOptions(n_offgrid_points=n_offgrid_points))
+    off = val.metrics["offgrid"]
+    return {f"offgrid_{key}": float(max(v[key] for v in off.values())) for key in ("mean_pct", "p99_pct", "max_pct")}
