@@ -156,18 +156,7 @@ def validate_network(
         The network's training domain leaves the map, or an output the map does not have.
     """
     opt = options or ValidationOptions()
-    validate_map(map_axes, map_tables)
-    names = tuple(network.output_names)
-    if tuple(network.input_names) != INPUT_NAMES:
-        raise StageError(f"network inputs {list(network.input_names)}; expected {list(INPUT_NAMES)}")
-    unknown = [n for n in names if n not in map_tables]
-    if unknown:
-        raise StageError(f"network outputs {unknown} are not tables of the map ({sorted(map_tables)})")
-    lo, hi = np.asarray(network.input_min, float), np.asarray(network.input_max, float)
-    try:
-        check_inside(map_axes, np.vstack([lo, hi]), what="training-domain corner")
-    except InputFileError as exc:
-        raise StageError(f"the network's training domain leaves the map: {exc}") from None
+    names, lo, hi = _checked_network(network, map_axes, map_tables)
     rng = np.random.default_rng(opt.seed)
     pts = lo + (hi - lo) * rng.random((opt.n_offgrid_points, len(lo)))
     ref = interpolate_map(map_axes, map_tables, pts, names=names)
@@ -182,41 +171,71 @@ def validate_network(
     }
     lap = None
     if logged_lap_df is not None:
-        import pandas as pd
-
-        check_logged_lap(logged_lap_df, outputs=opt.lap_outputs)
-        lap_pts = logged_lap_df[list(INPUT_NAMES)].to_numpy(dtype=float)
-        idx = [names.index(c) for c in opt.lap_outputs]
-        li = interpolate_map(map_axes, map_tables, lap_pts, names=opt.lap_outputs)
-        ln = network.evaluate(lap_pts)[:, idx]
-        logged = logged_lap_df[list(opt.lap_outputs)].to_numpy(dtype=float)
-        r = value_range[idx]
-        metrics["lap"] = {
-            "network_vs_interpolation": _per_coef(error_stats(ln, li, r), opt.lap_outputs),
-            "network_vs_logged": _per_coef(error_stats(ln, logged, r), opt.lap_outputs),
-            "interpolation_vs_logged": _per_coef(error_stats(li, logged, r), opt.lap_outputs),
-        }
-        metrics["n_lap_points"] = int(len(lap_pts))
-        lap_lo, lap_hi = lap_pts.min(axis=0), lap_pts.max(axis=0)
-        metrics["lap_box"] = {n: [float(a), float(b)] for n, a, b in zip(INPUT_NAMES, lap_lo, lap_hi)}
-        # off-grid points in the lap's bounding box (inside the map: the lap's points are)
-        box_pts = lap_lo + (lap_hi - lap_lo) * np.random.default_rng(opt.seed + 1).random(
-            (opt.n_offgrid_points, len(lap_lo))
-        )
-        metrics["offgrid_lap_box"] = _per_coef(
-            error_stats(
-                network.evaluate(box_pts), interpolate_map(map_axes, map_tables, box_pts, names=names), value_range
-            ),
-            names,
-        )
-        metrics["lap_box_inside_training_box"] = bool(np.all(lap_lo >= lo - 1e-12) and np.all(lap_hi <= hi + 1e-12))
-        metrics["lap_points_outside_training_domain"] = int(np.sum(~network.inside_domain(lap_pts)))
-        cols = {"time": logged_lap_df["time"].to_numpy(dtype=float)}
-        for j, c in enumerate(opt.lap_outputs):
-            cols[f"{c}_logged"] = logged[:, j]
-            cols[f"{c}_interpolation"] = li[:, j]
-            cols[f"{c}_network"] = ln[:, j]
-        lap = pd.DataFrame(cols)
+        lap_metrics, lap = _lap_comparison(network, map_axes, map_tables, logged_lap_df, opt, value_range, (lo, hi))
+        metrics.update(lap_metrics)
     return ValidationResult(
         metrics=metrics, offgrid_points=pts, offgrid_interpolation=ref, offgrid_network=net, lap=lap, output_names=names
     )
+
+
+def _checked_network(network: AeroNetwork, map_axes: dict, map_tables: dict):
+    """``(output names, training-domain low, high)`` of a network the map can validate.
+
+    Raises InputFileError for a bad map, StageError for other inputs, an output the map lacks or a
+    training domain leaving the map.
+    """
+    validate_map(map_axes, map_tables)
+    names = tuple(network.output_names)
+    if tuple(network.input_names) != INPUT_NAMES:
+        raise StageError(f"network inputs {list(network.input_names)}; expected {list(INPUT_NAMES)}")
+    unknown = [n for n in names if n not in map_tables]
+    if unknown:
+        raise StageError(f"network outputs {unknown} are not tables of the map ({sorted(map_tables)})")
+    lo, hi = np.asarray(network.input_min, float), np.asarray(network.input_max, float)
+    try:
+        check_inside(map_axes, np.vstack([lo, hi]), what="training-domain corner")
+    except InputFileError as exc:
+        raise StageError(f"the network's training domain leaves the map: {exc}") from None
+    return names, lo, hi
+
+
+def _lap_comparison(network, map_axes, map_tables, logged_lap_df, opt, value_range, training_box):
+    """The logged lap's metrics (network, interpolation and log against each other; the lap's box) and its table."""
+    import pandas as pd
+
+    names = tuple(network.output_names)
+    lo, hi = training_box
+    check_logged_lap(logged_lap_df, outputs=opt.lap_outputs)
+    lap_pts = logged_lap_df[list(INPUT_NAMES)].to_numpy(dtype=float)
+    idx = [names.index(c) for c in opt.lap_outputs]
+    li = interpolate_map(map_axes, map_tables, lap_pts, names=opt.lap_outputs)
+    ln = network.evaluate(lap_pts)[:, idx]
+    logged = logged_lap_df[list(opt.lap_outputs)].to_numpy(dtype=float)
+    r = value_range[idx]
+    metrics: dict = {}
+    metrics["lap"] = {
+        "network_vs_interpolation": _per_coef(error_stats(ln, li, r), opt.lap_outputs),
+        "network_vs_logged": _per_coef(error_stats(ln, logged, r), opt.lap_outputs),
+        "interpolation_vs_logged": _per_coef(error_stats(li, logged, r), opt.lap_outputs),
+    }
+    metrics["n_lap_points"] = int(len(lap_pts))
+    lap_lo, lap_hi = lap_pts.min(axis=0), lap_pts.max(axis=0)
+    metrics["lap_box"] = {n: [float(a), float(b)] for n, a, b in zip(INPUT_NAMES, lap_lo, lap_hi)}
+    # off-grid points in the lap's bounding box (inside the map: the lap's points are)
+    box_pts = lap_lo + (lap_hi - lap_lo) * np.random.default_rng(opt.seed + 1).random(
+        (opt.n_offgrid_points, len(lap_lo))
+    )
+    metrics["offgrid_lap_box"] = _per_coef(
+        error_stats(
+            network.evaluate(box_pts), interpolate_map(map_axes, map_tables, box_pts, names=names), value_range
+        ),
+        names,
+    )
+    metrics["lap_box_inside_training_box"] = bool(np.all(lap_lo >= lo - 1e-12) and np.all(lap_hi <= hi + 1e-12))
+    metrics["lap_points_outside_training_domain"] = int(np.sum(~network.inside_domain(lap_pts)))
+    cols = {"time": logged_lap_df["time"].to_numpy(dtype=float)}
+    for j, c in enumerate(opt.lap_outputs):
+        cols[f"{c}_logged"] = logged[:, j]
+        cols[f"{c}_interpolation"] = li[:, j]
+        cols[f"{c}_network"] = ln[:, j]
+    return metrics, pd.DataFrame(cols)
