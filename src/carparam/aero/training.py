@@ -667,13 +667,7 @@ def train_network(
     x, y, is_node = _checked_arrays(table, opt)
     x_min, x_max, x_off, x_sc = _centre_and_half_range(x)
     _, _, y_off, y_sc = _centre_and_half_range(y)
-    # held out: off-node points (map nodes are always trained on); a table of map nodes alone
-    # holds out nodes (recorded in the metadata)
-    off_node = (~is_node).sum() >= 2
-    held_out_from = "off-node points" if off_node else "all points (the table has only map nodes)"
-    i_train, i_val = split_points(
-        len(x), opt.validation_fraction, opt.seed, np.flatnonzero(~is_node) if off_node else None
-    )
+    i_train, i_val, held_out_from = _held_out_split(len(x), is_node, opt)
     planes = knot_planes(x[is_node], x_min, x_max) if opt.first_layer_init == "map_nodes" else []
     knots = _knot_layer(planes, x_off, x_sc, int(opt.hidden_layers[0]), opt.knot_steepness, opt.knot_share)
     ckpt = _checkpoint(checkpoint_dir, checkpoint_every, x, y, is_node, opt)
@@ -685,10 +679,30 @@ def train_network(
     stop = "; ".join(reasons)
     meta = _metadata(opt, torch.__version__, is_node, (i_train, i_val), held_out_from, len(knots), history, stop)
     network = _network(opt, x, y, weights, biases, meta)
-    rms, rms_pct, mean_pct, p99_pct, max_pct = _validation_figures(
-        network, x[i_val], y[i_val], 2.0 * y_sc, list(opt.output_names)
-    )
-    result = TrainingResult(
+    figures = _validation_figures(network, x[i_val], y[i_val], 2.0 * y_sc, list(opt.output_names))
+    result = _training_result(network, history, stop, elapsed, (i_train, i_val), figures, len(knots), resumed_at, opt)
+    if out_dir is not None:
+        result.files.update(write_training_outputs(result, out_dir))
+    return result
+
+
+def _held_out_split(n: int, is_node: np.ndarray, opt: TrainingOptions) -> tuple[np.ndarray, np.ndarray, str]:
+    """``(train indices, validation indices, what the validation points are held out from)``.
+
+    Off-node points are held out (map nodes are always trained on); a table of map nodes alone
+    holds out nodes (recorded in the metadata).
+    """
+    off_node = (~is_node).sum() >= 2
+    held_out_from = "off-node points" if off_node else "all points (the table has only map nodes)"
+    i_train, i_val = split_points(n, opt.validation_fraction, opt.seed, np.flatnonzero(~is_node) if off_node else None)
+    return i_train, i_val, held_out_from
+
+
+def _training_result(network, history, stop: str, elapsed: float, split, figures, n_knots: int, resumed_at, opt):
+    """The :class:`TrainingResult` of a finished training (``figures``: :func:`_validation_figures`)."""
+    i_train, i_val = split
+    rms, rms_pct, mean_pct, p99_pct, max_pct = figures
+    return TrainingResult(
         network=network,
         iterations=history.iters,
         phases=history.phases,
@@ -704,13 +718,10 @@ def train_network(
         validation_mean_abs_pct=mean_pct,
         validation_p99_pct=p99_pct,
         validation_max_pct=max_pct,
-        n_knot_neurons=len(knots),
+        n_knot_neurons=n_knots,
         resumed_at_step=resumed_at,
         options=opt,
     )
-    if out_dir is not None:
-        result.files.update(write_training_outputs(result, out_dir))
-    return result
 
 
 def _checkpoint(folder, every: int, x, y, is_node, opt: TrainingOptions):
