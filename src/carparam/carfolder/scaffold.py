@@ -1407,18 +1407,8 @@ def scaffold_car(
     shutil.copyfile(xml, xml_dest)
     files.append(xml_dest)
     _copy_tyres(folder, tyres, suggestions, values, files, notes)
-    from carparam.io.vehicle import PARAMETERS
-
-    available = {n for n, cands in suggestions.items() if cands}
-    available |= {n for n, par in PARAMETERS.items() if par.default is not None}
-    context = (
-        _vehicle_list_lengths(suggestions, values),
-        tir_keys,
-        _known_values_si(suggestions, values, tyres),
-        available,
-    )
-    car_id = car_id or folder.resolve().name
-    toml = _car_toml_head(car_id, xml.name)
+    context = _mapping_context(suggestions, values, tyres, tir_keys)
+    toml = _car_toml_head(car_id or folder.resolve().name, xml.name)
     for name, p in fmus.items():
         toml += _scaffold_fmu(folder, name, p, variables[name], context, files)
     for name, p in csvs.items():
@@ -1435,6 +1425,21 @@ def scaffold_car(
     to_confirm = sum(len(unconfirmed_lines(f)) for f in {car_toml, *(folder / "mappings").glob("*.toml")})
     notes += _unset_notes(folder, xml.name, suggestions, fmus)
     return ScaffoldResult(folder, files, to_confirm, notes)
+
+
+def _mapping_context(suggestions: dict, values: dict, tyres: dict, tir_keys: dict) -> tuple:
+    """What the FMU mapping skeletons are suggested from: ``(XML list lengths, .tir keys, known SI values,
+    the vehicle parameters the car can give)`` (suggested in the XML, or with a documented default)."""
+    from carparam.io.vehicle import PARAMETERS
+
+    available = {n for n, cands in suggestions.items() if cands}
+    available |= {n for n, par in PARAMETERS.items() if par.default is not None}
+    return (
+        _vehicle_list_lengths(suggestions, values),
+        tir_keys,
+        _known_values_si(suggestions, values, tyres),
+        available,
+    )
 
 
 def unconfirmed_lines(path: str | os.PathLike) -> list[tuple[int, str]]:
