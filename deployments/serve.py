@@ -107,7 +107,8 @@ def build_deployments(
     return deps
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
+    """The command line of ``python -m deployments.serve``."""
     ap = argparse.ArgumentParser(prog="python -m deployments.serve", description=__doc__.splitlines()[0])
     ap.add_argument(
         "--car",
@@ -140,7 +141,11 @@ def main(argv=None) -> int:
         default=FILES["port"],
         help="port of the output file server; 0 = none, links are file:// (default: %(default)s)",
     )
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _checked_cars(args) -> list[str] | int:
+    """The car folders to serve, ``args`` completed from the serve configuration; an exit code on an error."""
     from carparam.errors import CarparamError
     from deployments.config import read_serve_config
 
@@ -160,14 +165,11 @@ def main(argv=None) -> int:
     if not os.environ.get("PREFECT_API_URL"):
         print("carparam serve: error: PREFECT_API_URL is not set (start a server: make server)", file=sys.stderr)
         return 2
-    from deployments.server import talking_to
-    from deployments.setup_kind import EXIT_OTHER, other_setup_message
+    return cars
 
-    print(f"carparam serve: {talking_to()}", flush=True)
-    other = other_setup_message("serve")  # never take over the worker set-up's deployments
-    if other:
-        print(f"carparam serve: error: {other}", file=sys.stderr)
-        return EXIT_OTHER
+
+def _start_file_server(args):
+    """The output file server (``--files-port``; None for 0), started; an exit code when it cannot bind."""
     files = None
     if args.files_port:
         from deployments.files import FileServer
@@ -183,6 +185,25 @@ def main(argv=None) -> int:
             return 2
         os.environ.update(files.environment())  # inherited by the flow-run processes: links use this address
         print(f"output files served at {files.base_url} (root {files.root})", flush=True)
+    return files
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    cars = _checked_cars(args)
+    if isinstance(cars, int):
+        return cars
+    from deployments.server import talking_to
+    from deployments.setup_kind import EXIT_OTHER, other_setup_message
+
+    print(f"carparam serve: {talking_to()}", flush=True)
+    other = other_setup_message("serve")  # never take over the worker set-up's deployments
+    if other:
+        print(f"carparam serve: error: {other}", file=sys.stderr)
+        return EXIT_OTHER
+    files = _start_file_server(args)
+    if isinstance(files, int):
+        return files
     from prefect import serve
 
     deps = build_deployments(
