@@ -173,6 +173,12 @@ def full_car(
             checks_failed=checks_failed,
             publish_dir=None if stages is None else str(Path(out_dir) / SELECTED_STAGES_DIR),
         )
+    _log_outcome(logger, stages, out_dir, paths, checks_failed)
+    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, "checks_failed": checks_failed, **paths}
+
+
+def _log_outcome(logger, stages: list[str] | None, out_dir: str, paths: dict, checks_failed: dict) -> None:
+    """Say where the outputs went (a run of selected stages: beside the full set) and which checks failed."""
     if stages is not None:
         logger.warning(
             "a run of selected stages (%s): its outputs are under %s; the full set in %s is unchanged",
@@ -183,7 +189,6 @@ def full_car(
     logger.info("parameters written: %s", paths["xlsx"])
     for name, why in checks_failed.items():
         logger.error("check %s failed (parameters published): %s", name, why)
-    return {"car": inputs.id, "out_dir": out_dir, "skipped": skipped, "checks_failed": checks_failed, **paths}
 
 
 def _rebuild_stale(car: str, logger) -> list[str]:
