@@ -199,7 +199,15 @@ def _checked_network(network: AeroNetwork, map_axes: dict, map_tables: dict):
     return names, lo, hi
 
 
-def _lap_comparison(network, map_axes, map_tables, logged_lap_df, opt, value_range, training_box):
+def _lap_comparison(
+    network: AeroNetwork,
+    map_axes: dict,
+    map_tables: dict,
+    logged_lap_df,
+    opt: ValidationOptions,
+    value_range,
+    training_box,
+) -> tuple[dict, object]:
     """The logged lap's metrics (network, interpolation and log against each other; the lap's box) and its table."""
     import pandas as pd
 

@@ -1427,7 +1427,7 @@ def scaffold_car(
     return ScaffoldResult(folder, files, to_confirm, notes)
 
 
-def _mapping_context(suggestions: dict, values: dict, tyres: dict, tir_keys: dict) -> tuple:
+def _mapping_context(suggestions: dict, values: list, tyres: dict, tir_keys: dict) -> tuple:
     """What the FMU mapping skeletons are suggested from: ``(XML list lengths, .tir keys, known SI values,
     the vehicle parameters the car can give)`` (suggested in the XML, or with a documented default)."""
     from carparam.io.vehicle import PARAMETERS
