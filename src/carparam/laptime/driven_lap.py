@@ -67,7 +67,7 @@ from pydantic import Field
 
 from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu.mapping import ExperimentMapping
-from carparam.stage import StageOptions
+from carparam.stage_options import StageOptions
 from carparam.units import from_si, to_si
 
 __all__ = [
@@ -481,7 +481,7 @@ class _Session:
     """One FMI 2.0 co-simulation instance of the vehicle FMU, driven step by step."""
 
     def __init__(self, fmu_path, mapping: ExperimentMapping, start_values: dict, step_s: float):
-        from carparam.fmu.runner import _open
+        from carparam.fmu.instance import _open
 
         self.fmu = _open(Path(fmu_path), "cs")
         if self.fmu.kind != "cs2" or not self.fmu.md.coSimulation.canGetAndSetFMUstate:
@@ -1029,7 +1029,7 @@ def _drive_outcome(*args, **kwargs) -> tuple:
 
 def _lap_timeout_s(path: DrivenPath, options: DriverOptions) -> float:
     """The wall-time bound of one driven lap: the runner's timeout of the longest span it may simulate [s]."""
-    from carparam.fmu.runner import default_timeout_s
+    from carparam.fmu.defaults import default_timeout_s
 
     laps = options.laps if path.closed else 1
     return default_timeout_s(options.stop_time_factor * _travel_time(path) * laps + 10.0)

@@ -26,7 +26,8 @@ from carparam.aero.defaults import DEFAULTS, INPUT_NAMES, INPUT_UNITS, LAP_OUTPU
 from carparam.errors import StageError
 from carparam.results import OutputFile, ParameterValue, StageResult, Table
 from carparam.runs.artefacts import artefact_path
-from carparam.stage import ExperimentSpec, OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import ExperimentSpec, Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 
 __all__ = [
     "AeroTrainingDataOptions",
@@ -148,7 +149,7 @@ class AeroTrainingDataStage(Stage):
         import time
 
         from carparam.aero.training_data import MAP_NODE_COLUMN, build_training_points, generate_training_data
-        from carparam.fmu import read_experiment_mapping
+        from carparam.fmu.mapping import read_experiment_mapping
 
         settings = inputs.settings
         opt = options.training_data_options()
