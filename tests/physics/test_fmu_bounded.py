@@ -12,6 +12,7 @@ import os
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 from carparam.errors import FmuError
@@ -186,8 +187,19 @@ def test_no_extracted_fmu_of_a_killed_worker_is_left(fmus):
 
     from carparam.fmu.instance import EXTRACT_PREFIX
 
-    before = {n for n in os.listdir(tempfile.gettempdir()) if n.startswith(EXTRACT_PREFIX)}
+    def orphans() -> set[str]:
+        """Extraction folders (named by the extracting process's pid) whose process is gone.
+
+        Other tests running beside this one extract into the same temporary folder; a live process's
+        folders are its own business, a dead one's are what a killed worker would leave."""
+        pids = {n: n[len(EXTRACT_PREFIX) :].split("-")[0] for n in os.listdir(tempfile.gettempdir())}
+        return {
+            n
+            for n, pid in pids.items()
+            if n.startswith(EXTRACT_PREFIX) and pid.isdigit() and not psutil.pid_exists(int(pid))
+        }
+
+    before = orphans()
     with pytest.raises(FmuError, match="FMU hung"):
         run_batch(fmus["hangs"], [BatchCase()], output=["y"], timeout_s=1.0)
-    after = {n for n in os.listdir(tempfile.gettempdir()) if n.startswith(EXTRACT_PREFIX)}
-    assert not (after - before)
+    assert not (orphans() - before)

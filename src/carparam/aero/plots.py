@@ -32,7 +32,8 @@ def plot_training_curve(result, folder, *, name: str = "training_curve.png") -> 
     ax.set_xlabel("step (Adam epochs, then L-BFGS iterations)")
     ax.set_ylabel("MSE of outputs scaled to [-1, 1] [1]")
     ax.set_title(
-        f"Aero network {'-'.join(str(n) for n in result.network.layer_sizes)}: {result.training_time_s:.1f} s",
+        f"Aero network {'-'.join(str(n) for n in result.network.layer_sizes)}: "
+        f"{result.iterations[-1] if len(result.iterations) else 0} steps, kept step {result.best_iteration}",
         fontsize=10,
     )
     ax.grid(True, which="both", alpha=0.3)
