@@ -198,3 +198,32 @@ def test_hybrid_experiment_above_envelope_by_motor_torque(reference_fmus, refere
     motor = np.interp(cmp.wheel_speed, log.wheel_speed_rad_s[kept], r["motor_torque_wheel"][kept])
     assert_allclose(motor, np.minimum(800.0, 120e3 / cmp.wheel_speed), rtol=1e-3)
     assert_allclose(cmp.difference_nm, motor, rtol=0.06)
+
+
+@needs_gcc
+def test_close_upshift_speeds_shift_one_gear_at_a_time(tmp_path):
+    """Fifth gear's upshift speed 3 % above where the 4->5 shift at 8300 rpm puts the engaged gear
+    (8300 x 1.30 / 1.49 = 7242 rpm), 850 rpm below the engine's speed at that shift: with a clutch of
+    600 N m the engine still flares above it when the close ramp ends (before, the car shifted into
+    sixth 81 ms after fifth, at 191.4 km/h), but the car stays in fifth until the fifth gear's own
+    engine speed, overall ratio x driven-wheel speed, reaches its upshift speed, as the vehicle FMU
+    shifts on a locked clutch: every gear is engaged, one at a time, none for less than a whole shift
+    sequence."""
+    pytest.importorskip("refcar.fmubuild")
+    from refcar.acceleration import REFERENCE, build_reference_fmu
+
+    ratios = np.array(REFERENCE["gear_ratios"])
+    up = [8300.0, 8300.0, 8300.0, 8300.0, 1.03 * 8300.0 * ratios[4] / ratios[3]]
+    fmu = build_reference_fmu(tmp_path / "close.fmu", upshift_engine_speed_rpm=up, clutch_capacity=600.0)
+    r = run(fmu, 20.0)
+    gear, t, v = r["gear"], r["time"], r["vehicle_speed"]
+    changes = np.nonzero(np.diff(gear) != 0)[0] + 1
+    assert gear[0] == 1 and list(gear[changes]) == [2, 3, 4, 5, 6]  # one gear up each time
+    sequence = REFERENCE["shift_open_time_s"] + REFERENCE["shift_gap_time_s"] + REFERENCE["shift_close_time_s"]
+    assert np.all(np.diff(t[changes]) > sequence)
+    # the 5->6 request (the last sample in fifth with the clutch closed): fifth's engine speed at its upshift speed
+    n5 = ratios[4] * REFERENCE["final_drive"] * REFERENCE["primary_ratio"]
+    request = np.nonzero((gear == 5) & (r["clutch_engagement"] >= 1.0))[0][-1]
+    assert n5 * r["wheel_speed"][request] * 30.0 / np.pi == pytest.approx(up[4], abs=10.0)
+    # ... about 3 % faster than the 4->5 shift (the wheels' slip apart)
+    assert v[changes[4]] / v[changes[3]] == pytest.approx(1.03, abs=0.01)

@@ -21,7 +21,8 @@
  * Tyre: MF5.2 pure longitudinal Fx0 per driven tyre (see ../shared/reference/MF52_EQUATIONS.md),
  * at the static inclination tyre_inclination (0: zero camber), E clipped to <= 1, Fz = half the rear axle load:
  *   Fz_r = m g lf / L + m a h / L + 0.5 rho ClA_r v^2   (a = acceleration of the previous sub-step)
- * Upshift at engine speed >= upshift_rpm[gear]: clutch opens (ramp, throttle cut), gear changes
+ * Upshift when the engaged gear's engine speed N ww (the engine speed once the clutch is locked; not the
+ * engine of a clutch still slipping after the last shift) >= upshift_rpm[gear]: clutch opens (ramp, throttle cut), gear changes
  * with the clutch open, clutch re-engages (ramp, full throttle) and slips until synchronised.
  * Motor (hybrid_enabled = 1): T_m = min(T_max_wheel, P_max / ww) while v is inside the speed window
  * and the used energy is below motor_energy_max.
@@ -487,7 +488,11 @@ int model_setup(ModelInstance *m) {
 static void update_modes(ModelInstance *m) {
     int gear = (int)R(st_gear), phase = (int)R(st_phase), ng = (int)R(n_gears);
     double tp = R(st_phase_time);
-    if (phase == 0 && R(st_launch) < 0.5 && gear < ng && R(st_we) >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) {
+    /* the upshift is requested on the speed the engaged gear gives the engine, N ww (the engine speed
+       itself once the clutch is locked): while the clutch still slips after a shift the engine flares
+       above it, and a next gear whose upshift speed lies below that flare would be shifted into at once */
+    double gear_speed = overall_ratio(m, gear) * R(st_ww);
+    if (phase == 0 && R(st_launch) < 0.5 && gear < ng && gear_speed >= m->r[VR_upshift_rpm + gear - 1] * RPM_TO_RAD_S) {
         phase = 1; tp = 0.0;
     } else if (phase == 1 && tp >= R(shift_open_time)) {
         phase = 2; tp = 0.0; gear += 1;
