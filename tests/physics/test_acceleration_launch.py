@@ -211,6 +211,111 @@ def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
     assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
 
 
+def test_a_traction_limited_upshift_is_measured_against_the_drive_before_its_request():
+    """The traction control holds the wheel torque at 600 N m, 60 % of the full curve's 1000 N m,
+    before the request (1.0 s); the clutch is open 1.0 -> 1.1 s (no torque), the re-engagement spikes
+    to 900 N m for 20 ms, the traction control's recovery holds 300 N m for 0.2 s, then 600 N m again.
+    Against the drive before the request (600 N m, the spike capped at it: torque above the grip spins
+    the wheels up) the loss is 0.1 + 0.5 x 0.2 = 0.2 s and the window ends at 1.32 s; the profile is
+    0 for 0.1 s, 1 for 20 ms, 0.5 for 0.2 s, then 1. Against the full curve it would be 0.2 s more
+    over the window and count the traction control's cap before and after it."""
+    from carparam.stages.acceleration import SHIFT_PROFILE_STEP_S, standing_start_shifts
+
+    t = np.arange(0.0, 2.0 + DT / 2, DT)
+    clutch = np.where((t > 1.0 + DT / 2) & (t < 1.1 - DT / 2), 0.0, 1.0)
+    torque = np.full_like(t, 600.0)
+    torque[clutch < 1.0] = 0.0
+    torque[(t >= 1.1 - DT / 2) & (t < 1.12 - DT / 2)] = 900.0
+    torque[(t >= 1.12 - DT / 2) & (t < 1.32 - DT / 2)] = 300.0
+    gear = np.where(t < 1.05, 1.0, 2.0)
+    full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
+    s = standing_start_shifts(t, 10.0 * t, 50.0 + 10.0 * t, torque, gear, clutch, full_w, full_t)
+    assert_allclose(s.speed_m_s, [10.0], atol=1e-9)
+    assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
+    assert_allclose(s.request_time_s, [1.0], atol=DT / 2)
+    assert_allclose(s.end_time_s, [1.32], atol=1.5 * DT)
+    assert s.profile_time_s[0] == 0.0
+    assert_allclose(np.diff(s.profile_time_s), SHIFT_PROFILE_STEP_S, rtol=1e-9)
+    f = s.drive_fraction[0]
+    tau = s.profile_time_s
+    assert_allclose(f[(tau > 0.005) & (tau < 0.095)], 0.0, atol=1e-9)
+    assert_allclose(f[(tau > 0.102) & (tau < 0.118)], 1.0, atol=1e-9)
+    assert_allclose(f[(tau > 0.125) & (tau < 0.315)], 0.5, atol=1e-9)
+    assert f[-1] == pytest.approx(1.0, abs=1e-9) and tau[-1] == pytest.approx(0.32, abs=SHIFT_PROFILE_STEP_S)
+
+
+def test_standing_start_slip_leaves_out_the_upshift_windows():
+    """v = 10 t, slip 0.08 everywhere but 0.05 in an upshift's recovery (2.1-2.4 s, clutch closed):
+    with the upshift's window (2.0, 2.4) no bin between 20 and 24 m/s, every bin 0.08."""
+    from carparam.stages.acceleration import standing_start_slip
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    v = 10.0 * t
+    clutch = np.where((t > 2.0) & (t < 2.1), 0.0, 1.0)
+    slip = np.where((t >= 2.1) & (t < 2.4), 0.05, 0.08)
+    locked = np.ones_like(t)
+    with_windows, slips = standing_start_slip(t, v, slip, clutch, locked, 0.5, upshift_windows=[(2.0, 2.4)])
+    assert not np.any((with_windows > 20.0) & (with_windows < 24.0))
+    assert_allclose(slips, 0.08, atol=0)
+    _, without = standing_start_slip(t, v, slip, clutch, locked, 0.5)
+    assert np.any(without == 0.05)
+
+
+def test_model_drives_the_standing_starts_upshift_profile():
+    """An upshift at 24 m/s with a drive profile: fraction 0 for 0.1 s then 1 is the same run as cutting
+    the drive for 0.1 s (the coast of the shift time, an independent path), and fraction 1 throughout
+    the same as no interruption (shift time 0); fraction 0.5 for 0.2 s loses between the two."""
+    tau = tuple(np.round(np.arange(0.0, 0.3001, 0.001), 6))
+
+    def run(shift_time, fraction=None):
+        launch = LaunchPhase(0.5, 6.0, 1.4, shift_speed_m_s=(24.0,))
+        if fraction is not None:
+            launch = dataclasses.replace(launch, shift_profile_time_s=tau, shift_drive_fraction=(fraction,))
+        p = dataclasses.replace(synthetic_parameters(), shift_time_s=shift_time, launch=launch)
+        r = solve_acceleration(DoubleTrackModel(p, ModelOptions()), start_speed_m_s=0.0, end_speed_m_s=45.0, dt_s=1e-4)
+        return lambda v: float(r.time_s[np.argmax(r.speed_m_s >= v)])  # first passage (coasting slows)
+
+    cut = tuple(0.0 if x < 0.1 - 1e-9 else 1.0 for x in tau)
+    half = tuple(0.5 if x < 0.2 - 1e-9 else 1.0 for x in tau)
+    coast, profiled = run(0.1), run(0.05, cut)
+    none, ones = run(0.0), run(0.05, tuple(1.0 for _ in tau))
+    halved = run(0.05, half)
+    for v in (20.0, 30.0, 40.0):
+        assert profiled(v) == pytest.approx(coast(v), abs=1e-3)  # the profile's 1 ms ramp at 0.1 s
+        assert ones(v) == pytest.approx(none(v), abs=1e-6)
+    assert none(30.0) + 0.05 < halved(30.0) < coast(30.0) + 0.05
+
+
+def test_workbook_upshift_profiles_are_read_per_upshift_and_checked():
+    """Two upshifts, a profile grid of 3 times: 6 fractions are two blocks of 3, in upshift order; 5
+    fractions, a grid not from 0 or one key without the other is one error naming the keys."""
+    doc = synthetic_doc()
+    acc = {
+        "launch_time": (0.5, "s"),
+        "launch_speed": (3.0, "m/s"),
+        "launch_distance": (0.75, "m"),
+        "standing_start_shift_speed": ([24.0, 40.0], "m/s"),
+        "standing_start_shift_profile_time": ([0.0, 0.05, 0.1], "s"),
+        "standing_start_shift_drive_fraction": ([0.0, 0.5, 1.0, 0.2, 0.7, 1.0], "1"),
+    }
+    doc["stages"]["acceleration"] = {k: {"value": v, "unit": u} for k, (v, u) in acc.items()}
+    launch = parse_model_parameters(doc, network=synthetic_network()).launch
+    assert launch is not None
+    assert launch.shift_profile_time_s == (0.0, 0.05, 0.1)
+    assert launch.shift_drive_fraction == ((0.0, 0.5, 1.0), (0.2, 0.7, 1.0))
+    for key, value in (
+        ("standing_start_shift_drive_fraction", [0.0, 0.5, 1.0, 0.2, 0.7]),
+        ("standing_start_shift_profile_time", [0.01, 0.05, 0.1]),
+    ):
+        bad = {**doc, "stages": {**doc["stages"], "acceleration": dict(doc["stages"]["acceleration"])}}
+        bad["stages"]["acceleration"][key] = {"value": value, "unit": acc[key][1]}
+        with pytest.raises(StageError, match="standing_start_shift_drive_fraction.*2 upshifts: 6 values"):
+            parse_model_parameters(bad, network=synthetic_network())
+    del doc["stages"]["acceleration"]["standing_start_shift_profile_time"]
+    with pytest.raises(StageError, match="one of standing_start_shift_profile_time, standing_start_shift_drive"):
+        parse_model_parameters(doc, network=synthetic_network())
+
+
 def test_an_upshift_requested_while_the_last_re_engages_starts_at_its_own_request():
     """Two upshifts, v = 10 t: the clutch opens at 1.0 s (gear change 1.02 s), re-engages linearly to
     0.99 at 1.10 s and opens again from there (gear change 1.12 s, never closed in between), closed

@@ -234,6 +234,8 @@ def _powertrain() -> list[ModelKey]:
             )
             for key, unit, what in (
                 ("standing_start_shift_speed", "m/s", "vehicle speed at the request"),
+                ("standing_start_shift_profile_time", "s", "time since the request (drive profile grid)"),
+                ("standing_start_shift_drive_fraction", "1", "drive kept over the drive before the request"),
                 ("standing_start_slip_speed", "m/s", "speed grid of the driven-wheel slip"),
                 ("standing_start_slip", "1", "driven-wheel slip the traction control holds"),
             )

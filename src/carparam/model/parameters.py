@@ -333,6 +333,12 @@ class LaunchPhase:
         Vehicle speed at which the standing start's launch clutch first locks [m/s] (None where the
         workbook has none): below it the engine is held at its lock-up speed by the slipping clutch
         (a lock-up inside the measured launch, below ``speed_m_s``, changes nothing).
+    shift_profile_time_s : tuple of float
+        Time since an upshift's request of the standing start's drive profiles [s] (empty where the
+        workbook has none: each upshift then cuts the drive for the shift time).
+    shift_drive_fraction : tuple of tuple of float
+        Per upshift of ``shift_speed_m_s``, the drive the car kept over the drive before the request at
+        ``shift_profile_time_s`` [-] (the acceleration stage's ``standing_start_shift_drive_fraction``).
     """
 
     time_s: float
@@ -342,6 +348,8 @@ class LaunchPhase:
     slip_speed_m_s: tuple = ()
     slip: tuple = ()
     lockup_speed_m_s: float | None = None
+    shift_profile_time_s: tuple = ()
+    shift_drive_fraction: tuple = ()
 
 
 _LAUNCH_KEYS = ("launch_time", "launch_speed", "launch_distance")
@@ -504,7 +512,41 @@ def _launch_phase(vals: dict, first_shift_m_s: float | None, problems: list) -> 
                 "speed at the launch clutch's first lock-up)"
             )
             return None
-    return LaunchPhase(t, v, s, speeds, slip_v, slip, lockup)
+    profiles = _shift_profiles(vals, len(speeds), problems)
+    if profiles is None:
+        return None
+    return LaunchPhase(t, v, s, speeds, slip_v, slip, lockup, *profiles)
+
+
+_PROFILE_KEYS = ("standing_start_shift_profile_time", "standing_start_shift_drive_fraction")
+
+
+def _shift_profiles(vals: dict, n_shifts: int, problems: list) -> tuple[tuple, tuple] | None:
+    """The standing start's upshift drive profiles (both keys or neither; ``((), ())`` where none), checked
+    against the ``n_shifts`` upshift speeds; None (and a problem) where they do not fit."""
+    have = [("acceleration", k) in vals for k in _PROFILE_KEYS]
+    if not any(have):
+        return (), ()
+    if not all(have):
+        problems.append(f"stages.acceleration has one of {', '.join(_PROFILE_KEYS)}; expected both")
+        return None
+    tau, frac = (tuple(float(x) for x in vals[("acceleration", k)]) for k in _PROFILE_KEYS)
+    if (
+        not tau
+        or tau[0] != 0.0
+        or np.any(np.diff(tau) <= 0)
+        or len(frac) != n_shifts * len(tau)
+        or not np.all(np.isfinite(frac))
+    ):
+        problems.append(
+            f"stages.acceleration.standing_start_shift_profile_time ({len(tau)} values from "
+            f"{tau[0] if tau else float('nan'):g} s), standing_start_shift_drive_fraction ({len(frac)} values); "
+            f"expected increasing times from 0 and one block of as many finite fractions per upshift of "
+            f"standing_start_shift_speed ({n_shifts} upshifts: {n_shifts * len(tau)} values)"
+        )
+        return None
+    n = len(tau)
+    return tau, tuple(frac[i * n : (i + 1) * n] for i in range(n_shifts))
 
 
 def _lookup(stages: dict, row: ModelKey):

@@ -274,7 +274,11 @@ def solve_acceleration(
     From standstill with the standing start's upshift speeds in the workbook
     (``launch.shift_speed_m_s``: the acceleration stage's ``standing_start_shift_speed``) the
     upshifts come at those vehicle speeds, where the car shifted (its slip and radius), instead of
-    where the model's rim speed reaches the engine stage's shift wheel speeds.
+    where the model's rim speed reaches the engine stage's shift wheel speeds. With the standing
+    start's drive profiles (``launch.shift_drive_fraction``: the acceleration stage's
+    ``standing_start_shift_drive_fraction``) each of those upshifts, instead of cutting the drive for
+    the shift time, drives at the car's measured fraction of the drive over the time since its request
+    (the clutch's opening, the gap, the re-engagement and the traction control's recovery).
 
     From standstill with the launch clutch's lock-up speed in the workbook
     (``launch.lockup_speed_m_s``: the acceleration stage's ``standing_start_lockup_speed``) the
@@ -324,8 +328,8 @@ def solve_acceleration(
         run[3][0] = v / t
         for seq, x in zip(run, (t, v, s, acc(v))):
             seq.append(x)
-    shift_v, shift_loss = _upshift_speeds(model, grid, rim_grid, launch)
-    _integrate_acceleration(run, acc, grid, coast, shift_v, shift_loss, end, max_time_s, dt)
+    shifts = _upshift_speeds(model, grid, rim_grid, launch)
+    _integrate_acceleration(run, acc, grid, coast, shifts, end, max_time_s, dt)
     ts, vs, ss, axs = run
     vs_a = np.array(vs)
     return AccelerationRun(np.array(ts), vs_a, np.array(ss), np.array(axs), model.gear(vs_a), vtop)
@@ -357,49 +361,68 @@ def _coast_acceleration_table(model: DoubleTrackModel, grid: np.ndarray) -> np.n
 
 def _upshift_speeds(
     model: DoubleTrackModel, grid: np.ndarray, rim_grid: np.ndarray, launch
-) -> tuple[np.ndarray, np.ndarray]:
-    """Vehicle speeds [m/s] of the upshifts and each shift's traction interruption [s].
+) -> tuple[np.ndarray, np.ndarray, list]:
+    """Vehicle speeds [m/s] of the upshifts, each shift's traction interruption [s] and drive profile.
 
     Where the rim speed reaches each shift's wheel speed; with a standing start's ``launch`` that has
     its own upshift speeds, those (where the car shifted, with its slip and radius) and the engine
-    stage's shifts beyond its last.
+    stage's shifts beyond its last. A profile is ``(time since the request [s], drive fraction [-])``
+    of the standing start's upshift (None: the drive is cut for the interruption).
     """
     shift_v = model.params.shift_wheel_speed_rad_s * model.params.rolling_radius_rear_m
     shift_t = model.params.shift_time_s or 0.0
     shift_v = np.interp(shift_v, rim_grid, grid)
     shift_loss = np.full(len(shift_v), shift_t)
+    profiles: list = [None] * len(shift_v)
     if launch is not None and launch.shift_speed_m_s:
         n = min(len(launch.shift_speed_m_s), len(shift_v))
         shift_v = np.concatenate([launch.shift_speed_m_s[:n], shift_v[n:]])
-    return shift_v, shift_loss
+        if launch.shift_drive_fraction:
+            tau = np.asarray(launch.shift_profile_time_s, dtype=float)
+            profiles[:n] = [(tau, np.asarray(f, dtype=float)) for f in launch.shift_drive_fraction[:n]]
+    return shift_v, shift_loss, profiles
 
 
-def _integrate_acceleration(
-    run, acc, grid, coast, shift_v, shift_loss, end: float, max_time_s: float, dt: float
-) -> None:
+def _integrate_acceleration(run, acc, grid, coast, shifts: tuple, end: float, max_time_s: float, dt: float) -> None:
     """Integrate from the run's last sample up to speed ``end`` [m/s] or ``max_time_s`` [s], appending to ``run``.
 
-    ``run`` holds the lists (time [s], speed [m/s], distance [m], ax [m/s2]). RK4 on ``acc(v)``
-    [m/s2]; after each upshift with a loss the car coasts (``coast`` [m/s2] on ``grid``) for it.
+    ``run`` holds the lists (time [s], speed [m/s], distance [m], ax [m/s2]); ``shifts`` is
+    :func:`_upshift_speeds`'s. RK4 on ``acc(v)`` [m/s2]; after each upshift with a drive profile the
+    car drives at ``coast + f(t - t_request) (acc - coast)`` until the profile's end (``coast`` [m/s2]
+    on ``grid``, ``f`` the profile's drive fraction), after one without it coasts for its loss.
     """
+    shift_v, shift_loss, profiles = shifts
     ts, vs, ss, axs = run
     t, v, s = ts[-1], vs[-1], ss[-1]
     next_shift = int(np.searchsorted(shift_v, v, side="right"))
     coast_until = -1.0
+    profile, t_request = None, 0.0
+
+    def drive(speed: float, time: float) -> float:
+        if profile is None:
+            return acc(speed)
+        c = float(np.interp(speed, grid, coast))
+        return c + float(np.interp(time - t_request, *profile, right=1.0)) * (acc(speed) - c)
+
     while v < end and t < max_time_s:
         if t < coast_until:
             a = float(np.interp(v, grid, coast))
             v, s = v + a * dt, s + v * dt + 0.5 * a * dt * dt
         else:
-            k1 = acc(v)
-            k2 = acc(v + 0.5 * dt * k1)
-            k3 = acc(v + 0.5 * dt * k2)
-            k4 = acc(v + dt * k3)
+            k1 = drive(v, t)
+            k2 = drive(v + 0.5 * dt * k1, t + 0.5 * dt)
+            k3 = drive(v + 0.5 * dt * k2, t + 0.5 * dt)
+            k4 = drive(v + dt * k3, t + dt)
             a = (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
             s += v * dt + dt * dt * (k1 + k2 + k3) / 6.0
             v += a * dt
-            if next_shift < len(shift_v) and shift_loss[next_shift] > 0 and v >= shift_v[next_shift]:
-                coast_until = t + dt + shift_loss[next_shift]
+            if profile is not None and t + dt - t_request > profile[0][-1]:
+                profile = None
+            if next_shift < len(shift_v) and v >= shift_v[next_shift]:
+                if profiles[next_shift] is not None:
+                    profile, t_request = profiles[next_shift], t + dt
+                elif shift_loss[next_shift] > 0:
+                    coast_until = t + dt + shift_loss[next_shift]
                 next_shift += 1
         t += dt
         ts.append(t)

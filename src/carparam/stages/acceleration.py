@@ -819,11 +819,14 @@ def standing_start_slip(
     torque_fraction=None,
     slip_target: float | None = None,
     full_torque: float = 0.99,
+    upshift_windows=(),
 ):
     """The driven-wheel slip a standing start's traction control holds, against vehicle speed.
 
     The samples from the launch end (``launch_time_s``) on, outside the upshifts' interruptions (after
-    the launch clutch's first lock-up, a clutch command below 0.999 is an upshift), binned by vehicle
+    the launch clutch's first lock-up, a clutch command below 0.999 is an upshift) and outside
+    ``upshift_windows`` (``(start, end)`` times [s]: each upshift from its request to the drive's
+    recovery, :func:`standing_start_shifts`, whose drive profile holds that part), binned by vehicle
     speed every ``step_m_s`` [m/s]; per bin its mean speed and the median slip, held within
     0.001..0.99. Returns ``(speed [m/s], slip [-])``, the speeds increasing.
 
@@ -840,6 +843,8 @@ def standing_start_slip(
     locked = np.nonzero(lk > 0.5)[0]
     t_lock = t[locked[0]] if locked.size else np.inf
     sel = (t >= launch_time_s) & ((c >= 0.999) | (t < t_lock))
+    for a, b in upshift_windows:
+        sel &= (t < a) | (t > b)
     v, k = v[sel], k[sel]
     bins = np.floor(v / step_m_s)
     speeds, slips = [], []
@@ -853,6 +858,10 @@ def standing_start_slip(
     return np.asarray(speeds), np.asarray(slips)
 
 
+#: time step of the standing start's upshift drive profiles (:func:`standing_start_shifts`) [s]
+SHIFT_PROFILE_STEP_S = 0.005
+
+
 @dataclass(frozen=True)
 class StandingStartShifts:
     """The upshifts of a standing start (:func:`standing_start_shifts`).
@@ -863,11 +872,47 @@ class StandingStartShifts:
         Vehicle speed at each upshift's request (the last sample with the clutch closed) [m/s].
     loss_time_s : numpy.ndarray
         Equivalent time of full traction loss of each upshift, the traction control's recovery after
-        the clutch closes included [s].
+        the clutch closes included: ``integral of (1 - drive fraction) dt`` over its window [s].
+    request_time_s, end_time_s : numpy.ndarray
+        Each upshift's window: from its request to the drive's recovery [s].
+    profile_time_s : numpy.ndarray, shape (n,)
+        Time since the request, every :data:`SHIFT_PROFILE_STEP_S` up to the longest window [s].
+    drive_fraction : numpy.ndarray, shape (n_upshifts, n)
+        Per upshift, the wheel torque over the torque the car drove with before its request, at
+        ``profile_time_s`` (1 after its window) [1].
     """
 
     speed_m_s: np.ndarray
     loss_time_s: np.ndarray
+    request_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    end_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    profile_time_s: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    drive_fraction: np.ndarray = field(default_factory=lambda: np.zeros((0, 1)))
+
+
+def _shift_requests(g: np.ndarray, c: np.ndarray, closed: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Sample of each gear increase and of its request (see :func:`standing_start_shifts`)."""
+    changes = np.nonzero(np.diff(g) > 0.5)[0] + 1
+    starts = []
+    previous = 0
+    for k in changes:
+        between = np.arange(previous, k)
+        before = between[closed[between]]
+        if before.size:
+            starts.append(int(before[-1]))
+        else:
+            starts.append(int(between[np.argmax(c[between])]) if between.size else int(k))
+        previous = int(k)
+    return changes, starts
+
+
+def _recovered_at(t, ok: np.ndarray, k: int, stop: int, hold_s: float) -> int:
+    """First sample from ``k`` on (before ``stop``) from which ``ok`` holds for ``hold_s``; else ``stop``."""
+    for i in np.nonzero(ok[k:stop])[0]:
+        held = (t[k:stop] >= t[k + i]) & (t[k:stop] <= t[k + i] + hold_s)
+        if ok[k:stop][held].all() and t[k + i] + hold_s <= t[stop]:
+            return int(k + i)
+    return stop
 
 
 def standing_start_shifts(
@@ -882,48 +927,59 @@ def standing_start_shifts(
     *,
     recovered: float = 0.99,
     hold_s: float = 0.05,
+    before_s: float = 0.05,
 ) -> StandingStartShifts:
-    """Where the car upshifts in its standing start and what each upshift costs.
+    """Where the car upshifts in its standing start and what each upshift costs, over time.
 
     An upshift is a sample where ``gear`` increases. It starts at the last sample before it, and
     after the previous upshift's gear change, with the clutch closed (``clutch >= 0.999``: the
     request), or where no sample between the two is closed (an upshift requested while the last one
-    re-engages), at the clutch's largest engagement between them; it ends at the first sample after it with the
-    clutch closed again from which the wheel torque stays at ``recovered`` of the full-throttle
-    curve at the wheel speed or above for ``hold_s`` (the re-engagement's spike is over and the
-    traction control has let the engine back to full torque), or at the next upshift's start. Its loss is ``integral of (1 - T / T_full(omega)) dt`` over that window
-    (trapezoid), ``T_full`` the curve (``curve_wheel_speed`` [rad/s], ``curve_wheel_torque`` [N m]:
-    the traction curve, full throttle and no traction control) at the logged wheel speed.
+    re-engages), at the clutch's largest engagement between them.
+
+    The drive the upshift interrupts, ``T_drive``: where the car drove at the full-throttle curve
+    (``curve_wheel_speed`` [rad/s], ``curve_wheel_torque`` [N m]: the traction curve, no traction
+    control) in the ``before_s`` before the request (median torque fraction ``recovered`` or more), that
+    curve at the logged wheel speed; where the traction control held it below, the smaller of the
+    curve and the median wheel torque of those samples (the torque the driven tyres' grip took).
+    The upshift ends at the first sample after the gear change with the clutch closed from which the
+    wheel torque stays at ``recovered`` of ``T_drive`` or above for ``hold_s`` (the re-engagement's spike
+    is over and the traction control has let the drive back), or at the next upshift's request. Its
+    drive fraction is ``T / T_drive`` from the request to that end (at most 1 where the traction
+    control held the drive: torque above it spins the driven wheels up, it does not push the car), its
+    loss ``integral of (1 - T / T_drive) dt`` (trapezoid).
     """
     t, v, w, T = (np.asarray(x, dtype=float) for x in (time_s, speed_m_s, wheel_speed_rad_s, wheel_torque_nm))
     g, c = np.asarray(gear, dtype=float), np.asarray(clutch, dtype=float)
     full = np.interp(w, np.asarray(curve_wheel_speed, float), np.asarray(curve_wheel_torque, float))
-    changes = np.nonzero(np.diff(g) > 0.5)[0] + 1
     closed = c >= 0.999
-    starts = []
-    previous = 0
-    for k in changes:
-        between = np.arange(previous, k)
-        before = between[closed[between]]
-        if before.size:
-            starts.append(int(before[-1]))
-        else:
-            starts.append(int(between[np.argmax(c[between])]) if between.size else int(k))
-        previous = int(k)
-    speeds, losses = [], []
+    changes, starts = _shift_requests(g, c, closed)
+    speeds, losses, ends, profiles = [], [], [], []
     for n, (k, a) in enumerate(zip(changes, starts)):
         stop = starts[n + 1] if n + 1 < len(starts) else len(t) - 1
-        ok = closed[k:stop] & (T[k:stop] >= recovered * full[k:stop])
-        b = stop
-        for i in np.nonzero(ok)[0]:
-            held = (t[k:stop] >= t[k + i]) & (t[k:stop] <= t[k + i] + hold_s)
-            if ok[held].all() and t[k + i] + hold_s <= t[stop]:
-                b = int(k + i)
-                break
+        pre = (t >= t[a] - before_s) & (t <= t[a]) & closed
+        pre[a] = True
+        limited = float(np.median(T[pre] / np.maximum(full[pre], 1e-9))) < recovered
+        drive = np.minimum(full, float(np.median(T[pre]))) if limited else full
+        b = _recovered_at(t, closed & (T >= recovered * drive), int(k), stop, hold_s)
         sel = slice(a, b + 1)
-        losses.append(float(np.trapezoid(1.0 - T[sel] / np.maximum(full[sel], 1e-9), t[sel])))
+        fraction = T[sel] / np.maximum(drive[sel], 1e-9)
+        if limited:
+            fraction = np.minimum(fraction, 1.0)
+        losses.append(float(np.trapezoid(1.0 - fraction, t[sel])))
         speeds.append(float(v[a]))
-    return StandingStartShifts(np.asarray(speeds), np.asarray(losses))
+        ends.append(float(t[b]))
+        profiles.append((t[sel] - t[a], fraction))
+    longest = max((p[0][-1] for p in profiles), default=0.0)
+    grid = np.arange(int(np.ceil(longest / SHIFT_PROFILE_STEP_S - 1e-9)) + 1) * SHIFT_PROFILE_STEP_S
+    drive_fraction = np.array([np.interp(grid, tau, f, right=1.0) for tau, f in profiles]).reshape(len(profiles), -1)
+    return StandingStartShifts(
+        np.asarray(speeds),
+        np.asarray(losses),
+        t[np.asarray(starts, dtype=int)] if starts else np.zeros(0),
+        np.asarray(ends),
+        grid,
+        drive_fraction,
+    )
 
 
 class AccelerationOptions(StageOptions):
@@ -999,8 +1055,6 @@ class AccelerationStage(Stage[AccelerationOptions]):
     Options = AccelerationOptions
 
     def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:
-        import pandas as pd
-
         from carparam.fmu import read_experiment_mapping
         from carparam.fmu.experiment import run_fmu_experiment
         from carparam.stages.engine import envelope_from_vehicle
@@ -1016,40 +1070,56 @@ class AccelerationStage(Stage[AccelerationOptions]):
         cmp = compare_to_envelope(curve, envelope)
         losses = shift_loss_times(log, curve)
         src = f"acceleration experiment ({fmu.name}), shift windows removed by the clutch signal"
-        cmp_src = "comparison with the engine-map envelope of the same vehicle"
-        P = ParameterValue
         launch_params: dict[str, ParameterValue] = {}
         standing: tuple[dict, LaunchEnd] | None = None  # the standing-start run's signals and launch end
         if options.standing_start:
-            standing_signals, launch = self._standing_start(inputs, options, mapping)
-            lsrc = (
-                f"acceleration experiment ({fmu.name}) from standstill (standing_start = 1): launch over when the "
-                f"driven-wheel slip is held at the slip target {options.launch_slip_target:g} "
-                f"(+-{options.launch_slip_band:g} for {options.launch_hold_s:g} s) or back under it after the "
-                f"clutch locks ({launch.reason})"
+            launch_params, standing = self._standing_start_parameters(
+                inputs, options, mapping, fmu.name, curve, envelope, car
             )
-            launch_params = {
-                "launch_time": P(launch.time_s, "s", "standing start: time at which the launch is over", lsrc),
-                "launch_speed": P(launch.speed_m_s, "m/s", "standing start: vehicle speed at the launch end", lsrc),
-                "launch_distance": P(
-                    launch.distance_m, "m", "standing start: distance travelled by the launch end", lsrc
-                ),
-            }
-            locked = np.nonzero(np.asarray(standing_signals["clutch_locked"], float) > 0.5)[0]
-            if locked.size:
-                launch_params["standing_start_lockup_speed"] = P(
-                    float(standing_signals["vehicle_speed"][locked[0]]),
-                    "m/s",
-                    "standing start: vehicle speed at the launch clutch's first lock-up",
-                    lsrc.split(":")[0] + ": the first sample with clutch_locked",
-                )
-            standing = (standing_signals, launch)
-            if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
-                launch_params |= self._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)
-            if "clutch" in standing_signals:
-                launch_params |= self._standing_start_slip(
-                    standing_signals, launch, curve, envelope, car, options, lsrc
-                )
+        return self._result(sig, log, curve, envelope, cmp, losses, src, launch_params, standing)
+
+    @classmethod
+    def _standing_start_parameters(
+        cls, inputs: StageInputs, options: AccelerationOptions, mapping, fmu_name: str, curve, envelope, car
+    ) -> tuple[dict[str, ParameterValue], tuple[dict, LaunchEnd]]:
+        """The standing-start run's parameters: its launch end, the launch clutch's lock-up, its upshifts
+        (speeds, losses, drive profiles) and the slip its traction control holds outside them."""
+        P = ParameterValue
+        standing_signals, launch = cls._standing_start(inputs, options, mapping)
+        lsrc = (
+            f"acceleration experiment ({fmu_name}) from standstill (standing_start = 1): launch over when the "
+            f"driven-wheel slip is held at the slip target {options.launch_slip_target:g} "
+            f"(+-{options.launch_slip_band:g} for {options.launch_hold_s:g} s) or back under it after the "
+            f"clutch locks ({launch.reason})"
+        )
+        params = {
+            "launch_time": P(launch.time_s, "s", "standing start: time at which the launch is over", lsrc),
+            "launch_speed": P(launch.speed_m_s, "m/s", "standing start: vehicle speed at the launch end", lsrc),
+            "launch_distance": P(launch.distance_m, "m", "standing start: distance travelled by the launch end", lsrc),
+        }
+        locked = np.nonzero(np.asarray(standing_signals["clutch_locked"], float) > 0.5)[0]
+        if locked.size:
+            params["standing_start_lockup_speed"] = P(
+                float(standing_signals["vehicle_speed"][locked[0]]),
+                "m/s",
+                "standing start: vehicle speed at the launch clutch's first lock-up",
+                lsrc.split(":")[0] + ": the first sample with clutch_locked",
+            )
+        windows: list[tuple[float, float]] = []
+        if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
+            shift_params, windows = cls._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)
+            params |= shift_params
+        if "clutch" in standing_signals:
+            params |= cls._standing_start_slip(standing_signals, launch, curve, envelope, car, options, lsrc, windows)
+        return params, (standing_signals, launch)
+
+    @staticmethod
+    def _result(sig, log, curve, envelope, cmp, losses, src: str, launch_params: dict, standing) -> StageResult:
+        """The stage's result from the rolling run's curve and losses and the standing start's parameters."""
+        import pandas as pd
+
+        cmp_src = "comparison with the engine-map envelope of the same vehicle"
+        P = ParameterValue
         return StageResult(
             "acceleration",
             parameters=launch_params
@@ -1108,12 +1178,15 @@ class AccelerationStage(Stage[AccelerationOptions]):
         )
 
     @classmethod
-    def _standing_start_slip(cls, sig: dict, launch, curve, envelope, car, options, lsrc: str) -> dict:
-        """The slip the standing start's traction control holds against speed (:func:`standing_start_slip`);
-        where the mapping has the upshifts' signals, the engine-limited bins at the slip target."""
+    def _standing_start_slip(cls, sig: dict, launch, curve, envelope, car, options, lsrc: str, windows) -> dict:
+        """The slip the standing start's traction control holds against speed (:func:`standing_start_slip`)
+        outside the upshifts' ``windows``; where the mapping has the upshifts' signals, the engine-limited
+        bins at the slip target."""
         P = ParameterValue
-        limited = {}
+        limited: dict[str, Any] = {}
         ssrc = lsrc.split(":")[0] + ": from the launch end on, clutch closed, median per 0.5 m/s of speed"
+        if windows:
+            ssrc += ", each upshift from its request to the drive's recovery left out"
         if all(x in sig for x in STANDING_START_SHIFT_SIGNALS):
             cw, ct = cls._full_traction_curve(curve, envelope, car)
             full = np.interp(np.asarray(sig["wheel_speed"], float), cw, ct)
@@ -1132,6 +1205,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
             sig["clutch"],
             sig["clutch_locked"],
             launch.time_s,
+            upshift_windows=windows,
             **limited,
         )
         return {
@@ -1158,9 +1232,11 @@ class AccelerationStage(Stage[AccelerationOptions]):
         return cw, ct
 
     @classmethod
-    def _standing_start_shifts(cls, sig: dict, curve, envelope, car, lsrc: str) -> dict:
+    def _standing_start_shifts(
+        cls, sig: dict, curve, envelope, car, lsrc: str
+    ) -> tuple[dict[str, ParameterValue], list[tuple[float, float]]]:
         """The standing start's upshifts (:func:`standing_start_shifts`) against the traction curve the
-        model reads (:meth:`_full_traction_curve`)."""
+        model reads (:meth:`_full_traction_curve`), and each one's window (request, recovery) [s]."""
         cw, ct = cls._full_traction_curve(curve, envelope, car)
         shifts = standing_start_shifts(
             sig["time"],
@@ -1172,9 +1248,9 @@ class AccelerationStage(Stage[AccelerationOptions]):
             cw,
             ct,
         )
-        src = lsrc.split(":")[0] + ": upshifts where the gear signal changes, loss against the traction curve"
+        src = lsrc.split(":")[0] + ": upshifts where the gear signal changes, loss against the drive before the request"
         P = ParameterValue
-        return {
+        params = {
             "standing_start_shift_speed": P(
                 [float(x) for x in shifts.speed_m_s],
                 "m/s",
@@ -1185,10 +1261,24 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 [float(x) for x in shifts.loss_time_s],
                 "s",
                 "standing start: per upshift, time of full traction loss that costs the same speed, the traction "
-                "control's recovery included: integral of (1 - T / T_full) from the request to full torque",
+                "control's recovery included: integral of (1 - T / T_drive) from the request to the drive's recovery",
+                src,
+            ),
+            "standing_start_shift_profile_time": P(
+                [float(x) for x in shifts.profile_time_s],
+                "s",
+                "standing start: time since an upshift's request, grid of standing_start_shift_drive_fraction",
+                src,
+            ),
+            "standing_start_shift_drive_fraction": P(
+                [float(x) for x in shifts.drive_fraction.ravel()],
+                "1",
+                "standing start: per upshift (one block of len(standing_start_shift_profile_time) values each, "
+                "in upshift order), the wheel torque over the drive before the request (1 after the recovery)",
                 src,
             ),
         }
+        return params, [(float(a), float(b)) for a, b in zip(shifts.request_time_s, shifts.end_time_s)]
 
     @staticmethod
     def _standing_start(inputs: StageInputs, options: AccelerationOptions, mapping) -> tuple[dict, LaunchEnd]:
