@@ -194,10 +194,16 @@ def test_fmu_standing_start_with_an_instant_clutch_and_no_traction_control_appro
 # ----------------------------------------------------------------------------- the standing start's upshifts
 
 
+def _speed_from_torque(t, torque, per_nm: float) -> np.ndarray:
+    """Speed [m/s] of a car whose acceleration is ``per_nm`` [m/s2 per N m] x the wheel torque, from 5 m/s."""
+    return 5.0 + np.concatenate([[0.0], np.cumsum(0.5 * (torque[1:] + torque[:-1]) * per_nm * np.diff(t))])
+
+
 def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
-    """One upshift at t = 1.0 s: the clutch opens 1.0 -> 1.1 s (no torque), closes, and the wheel
-    torque is 50 % of the full curve for 0.2 s (the traction control's recovery), then full. The
-    request is the last closed sample (1.0 s, v = 10 m/s); the loss 0.1 + 0.5 x 0.2 = 0.2 s."""
+    """One upshift at t = 1.0 s, the car at the full curve (1000 N m, 10 m/s2) before it: the clutch
+    opens 1.0 -> 1.1 s (no torque), closes, and the wheel torque is 50 % of the full curve for 0.2 s
+    (the traction control's recovery), then full; the acceleration follows the torque. The request is
+    the last closed sample (1.0 s); the loss 0.1 + 0.5 x 0.2 = 0.2 s, the upshift engine-limited."""
     from carparam.stages.acceleration import standing_start_shifts
 
     t = np.arange(0.0, 2.0 + DT / 2, DT)
@@ -206,42 +212,49 @@ def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
     clutch = np.where((t > 1.0 + DT / 2) & (t < 1.1 - DT / 2), 0.0, 1.0)
     torque = np.where(clutch < 1.0, 0.0, np.where((t >= 1.1 - DT / 2) & (t < 1.3 - DT / 2), 500.0, 1000.0))
     gear = np.where(t < 1.05, 1.0, 2.0)
-    s = standing_start_shifts(t, 10.0 * t, w, torque, gear, clutch, full_w, full_t)
-    assert_allclose(s.speed_m_s, [10.0], atol=1e-9)
+    v = _speed_from_torque(t, torque, 0.01)
+    s = standing_start_shifts(t, v, w, torque, gear, clutch, full_w, full_t)
+    assert_allclose(s.speed_m_s, [v[1000]], atol=1e-9)
     assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
+    assert list(s.traction_limited) == [False] and s.n_leading_traction_limited == 0
 
 
 def test_a_traction_limited_upshift_is_measured_against_the_drive_before_its_request():
-    """The traction control holds the wheel torque at 600 N m, 60 % of the full curve's 1000 N m,
-    before the request (1.0 s); the clutch is open 1.0 -> 1.1 s (no torque), the re-engagement spikes
-    to 900 N m for 20 ms, the traction control's recovery holds 300 N m for 0.2 s, then 600 N m again.
-    Against the drive before the request (600 N m, the spike capped at it: torque above the grip spins
-    the wheels up) the loss is 0.1 + 0.5 x 0.2 = 0.2 s and the window ends at 1.32 s; the profile is
-    0 for 0.1 s, 1 for 20 ms, 0.5 for 0.2 s, then 1. Against the full curve it would be 0.2 s more
-    over the window and count the traction control's cap before and after it."""
+    """The traction control holds the wheel torque at 600 N m, 60 % of the full curve's 1000 N m, and
+    the slip at 0.05 before the request (1.0 s); the acceleration is 10 m/s2 per 600 N m. The clutch
+    is open 1.0 -> 1.1 s (no torque), the re-engagement spikes the torque to 900 N m and the slip to
+    0.2 for 60 ms, the traction control's recovery holds 300 N m for 0.2 s, then 600 N m again. Against
+    the acceleration before the request: the profile 0 for 0.1 s, 1.5 for 60 ms, 0.5 for 0.2 s, then
+    1; the loss 0.1 - 0.5 x 0.06 + 0.5 x 0.2 = 0.17 s; the window ends at 1.36 s, after the spike (the
+    torque is above 99 % of the drive for longer than the 50 ms hold during it, but the slip is not
+    back: without the slip the window would end in the spike)."""
     from carparam.stages.acceleration import SHIFT_PROFILE_STEP_S, standing_start_shifts
 
     t = np.arange(0.0, 2.0 + DT / 2, DT)
     clutch = np.where((t > 1.0 + DT / 2) & (t < 1.1 - DT / 2), 0.0, 1.0)
     torque = np.full_like(t, 600.0)
     torque[clutch < 1.0] = 0.0
-    torque[(t >= 1.1 - DT / 2) & (t < 1.12 - DT / 2)] = 900.0
-    torque[(t >= 1.12 - DT / 2) & (t < 1.32 - DT / 2)] = 300.0
+    spike = (t >= 1.1 - DT / 2) & (t < 1.16 - DT / 2)
+    torque[spike] = 900.0
+    torque[(t >= 1.16 - DT / 2) & (t < 1.36 - DT / 2)] = 300.0
+    slip = np.where(spike, 0.2, 0.05)
     gear = np.where(t < 1.05, 1.0, 2.0)
+    v = _speed_from_torque(t, torque, 10.0 / 600.0)
     full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
-    s = standing_start_shifts(t, 10.0 * t, 50.0 + 10.0 * t, torque, gear, clutch, full_w, full_t)
-    assert_allclose(s.speed_m_s, [10.0], atol=1e-9)
-    assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
+    s = standing_start_shifts(t, v, 50.0 + 10.0 * t, torque, gear, clutch, full_w, full_t, slip)
+    assert list(s.traction_limited) == [True] and s.n_leading_traction_limited == 1
+    assert_allclose(s.loss_time_s, [0.17], atol=3 * DT)
     assert_allclose(s.request_time_s, [1.0], atol=DT / 2)
-    assert_allclose(s.end_time_s, [1.32], atol=1.5 * DT)
+    assert_allclose(s.end_time_s, [1.36], atol=1.5 * DT)
     assert s.profile_time_s[0] == 0.0
     assert_allclose(np.diff(s.profile_time_s), SHIFT_PROFILE_STEP_S, rtol=1e-9)
-    f = s.drive_fraction[0]
-    tau = s.profile_time_s
+    f, tau = s.drive_fraction[0], s.profile_time_s
     assert_allclose(f[(tau > 0.005) & (tau < 0.095)], 0.0, atol=1e-9)
-    assert_allclose(f[(tau > 0.102) & (tau < 0.118)], 1.0, atol=1e-9)
-    assert_allclose(f[(tau > 0.125) & (tau < 0.315)], 0.5, atol=1e-9)
-    assert f[-1] == pytest.approx(1.0, abs=1e-9) and tau[-1] == pytest.approx(0.32, abs=SHIFT_PROFILE_STEP_S)
+    assert_allclose(f[(tau > 0.103) & (tau < 0.157)], 1.5, atol=1e-9)
+    assert_allclose(f[(tau > 0.165) & (tau < 0.355)], 0.5, atol=1e-9)
+    assert tau[-1] == pytest.approx(0.36, abs=SHIFT_PROFILE_STEP_S)  # the window's end (1 after it)
+    early = standing_start_shifts(t, v, 50.0 + 10.0 * t, torque, gear, clutch, full_w, full_t)
+    assert_allclose(early.end_time_s, [1.1], atol=1.5 * DT)  # without the slip: in the spike
 
 
 def test_standing_start_slip_leaves_out_the_upshift_windows():
@@ -262,33 +275,35 @@ def test_standing_start_slip_leaves_out_the_upshift_windows():
 
 
 def test_model_drives_the_standing_starts_upshift_profile():
-    """An upshift at 24 m/s with a drive profile: fraction 0 for 0.1 s then 1 is the same run as cutting
-    the drive for 0.1 s (the coast of the shift time, an independent path), and fraction 1 throughout
-    the same as no interruption (shift time 0); fraction 0.5 for 0.2 s loses between the two."""
+    """An upshift at 24 m/s with a drive profile, the fraction of the acceleration at the request: 0 for
+    0.1 s then 1 holds the speed for 0.1 s, so every later speed comes exactly 0.1 s later than without
+    an interruption (the drive depends on the speed alone); 1 throughout is no interruption; 0.5 for
+    0.2 s is half the acceleration for 0.2 s, 0.1 s later within the acceleration's change over the
+    0.1 s x a the car gains meanwhile."""
     tau = tuple(np.round(np.arange(0.0, 0.3001, 0.001), 6))
 
-    def run(shift_time, fraction=None):
+    def run(fraction=None):
         launch = LaunchPhase(0.5, 6.0, 1.4, shift_speed_m_s=(24.0,))
         if fraction is not None:
             launch = dataclasses.replace(launch, shift_profile_time_s=tau, shift_drive_fraction=(fraction,))
-        p = dataclasses.replace(synthetic_parameters(), shift_time_s=shift_time, launch=launch)
+        p = dataclasses.replace(synthetic_parameters(), shift_time_s=0.0, launch=launch)
         r = solve_acceleration(DoubleTrackModel(p, ModelOptions()), start_speed_m_s=0.0, end_speed_m_s=45.0, dt_s=1e-4)
-        return lambda v: float(r.time_s[np.argmax(r.speed_m_s >= v)])  # first passage (coasting slows)
+        return lambda v: float(np.interp(v, r.speed_m_s, r.time_s))  # the speed never falls here
 
-    cut = tuple(0.0 if x < 0.1 - 1e-9 else 1.0 for x in tau)
-    half = tuple(0.5 if x < 0.2 - 1e-9 else 1.0 for x in tau)
-    coast, profiled = run(0.1), run(0.05, cut)
-    none, ones = run(0.0), run(0.05, tuple(1.0 for _ in tau))
-    halved = run(0.05, half)
-    for v in (20.0, 30.0, 40.0):
-        assert profiled(v) == pytest.approx(coast(v), abs=1e-3)  # the profile's 1 ms ramp at 0.1 s
-        assert ones(v) == pytest.approx(none(v), abs=1e-6)
-    assert none(30.0) + 0.05 < halved(30.0) < coast(30.0) + 0.05
+    held = run(tuple(0.0 if x < 0.1 - 1e-9 else 1.0 for x in tau))
+    half = run(tuple(0.5 if x < 0.2 - 1e-9 else 1.0 for x in tau))
+    none, ones = run(), run(tuple(1.0 for _ in tau))
+    assert held(20.0) == pytest.approx(none(20.0), abs=1e-9)
+    for v in (30.0, 40.0):
+        assert held(v) - none(v) == pytest.approx(0.1, abs=1e-3)  # the profile's 1 ms ramp at 0.1 s
+        assert ones(v) == pytest.approx(none(v), abs=1e-9)
+        assert half(v) - none(v) == pytest.approx(0.1, abs=5e-3)
 
 
 def test_workbook_upshift_profiles_are_read_per_upshift_and_checked():
-    """Two upshifts, a profile grid of 3 times: 6 fractions are two blocks of 3, in upshift order; 5
-    fractions, a grid not from 0 or one key without the other is one error naming the keys."""
+    """Two upshifts, a profile grid of 3 times: 6 fractions are two blocks of 3, in upshift order, 3 the
+    first upshift's alone; 5 fractions, a grid not from 0 or one key without the other is one error
+    naming the keys."""
     doc = synthetic_doc()
     acc = {
         "launch_time": (0.5, "s"),
@@ -303,13 +318,17 @@ def test_workbook_upshift_profiles_are_read_per_upshift_and_checked():
     assert launch is not None
     assert launch.shift_profile_time_s == (0.0, 0.05, 0.1)
     assert launch.shift_drive_fraction == ((0.0, 0.5, 1.0), (0.2, 0.7, 1.0))
+    one = {**doc, "stages": {**doc["stages"], "acceleration": dict(doc["stages"]["acceleration"])}}
+    one["stages"]["acceleration"]["standing_start_shift_drive_fraction"] = {"value": [0.0, 0.5, 1.0], "unit": "1"}
+    first = parse_model_parameters(one, network=synthetic_network()).launch
+    assert first is not None and first.shift_drive_fraction == ((0.0, 0.5, 1.0),)
     for key, value in (
         ("standing_start_shift_drive_fraction", [0.0, 0.5, 1.0, 0.2, 0.7]),
         ("standing_start_shift_profile_time", [0.01, 0.05, 0.1]),
     ):
         bad = {**doc, "stages": {**doc["stages"], "acceleration": dict(doc["stages"]["acceleration"])}}
         bad["stages"]["acceleration"][key] = {"value": value, "unit": acc[key][1]}
-        with pytest.raises(StageError, match="standing_start_shift_drive_fraction.*2 upshifts: 6 values"):
+        with pytest.raises(StageError, match="standing_start_shift_drive_fraction.*2 upshifts: at most 6 values"):
             parse_model_parameters(bad, network=synthetic_network())
     del doc["stages"]["acceleration"]["standing_start_shift_profile_time"]
     with pytest.raises(StageError, match="one of standing_start_shift_profile_time, standing_start_shift_drive"):

@@ -535,18 +535,21 @@ def _shift_profiles(vals: dict, n_shifts: int, problems: list) -> tuple[tuple, t
         not tau
         or tau[0] != 0.0
         or np.any(np.diff(tau) <= 0)
-        or len(frac) != n_shifts * len(tau)
+        or not frac
+        or len(frac) % len(tau)
+        or len(frac) > n_shifts * len(tau)
         or not np.all(np.isfinite(frac))
     ):
         problems.append(
             f"stages.acceleration.standing_start_shift_profile_time ({len(tau)} values from "
             f"{tau[0] if tau else float('nan'):g} s), standing_start_shift_drive_fraction ({len(frac)} values); "
-            f"expected increasing times from 0 and one block of as many finite fractions per upshift of "
-            f"standing_start_shift_speed ({n_shifts} upshifts: {n_shifts * len(tau)} values)"
+            f"expected increasing times from 0 and one block of as many finite fractions per profiled upshift, "
+            f"the first upshifts of standing_start_shift_speed ({n_shifts} upshifts: at most {n_shifts * len(tau)} "
+            "values)"
         )
         return None
     n = len(tau)
-    return tau, tuple(frac[i * n : (i + 1) * n] for i in range(n_shifts))
+    return tau, tuple(frac[i * n : (i + 1) * n] for i in range(len(frac) // n))
 
 
 def _lookup(stages: dict, row: ModelKey):

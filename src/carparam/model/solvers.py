@@ -379,7 +379,11 @@ def _upshift_speeds(
         shift_v = np.concatenate([launch.shift_speed_m_s[:n], shift_v[n:]])
         if launch.shift_drive_fraction:
             tau = np.asarray(launch.shift_profile_time_s, dtype=float)
-            profiles[:n] = [(tau, np.asarray(f, dtype=float)) for f in launch.shift_drive_fraction[:n]]
+            for i, fraction in enumerate(launch.shift_drive_fraction[:n]):
+                f = np.asarray(fraction, dtype=float)
+                kept = np.nonzero(f != 1.0)[0]  # the profile ends where its fraction is 1 for good
+                last = min(int(kept[-1]) + 2 if kept.size else 1, f.size)
+                profiles[i] = (tau[:last], f[:last])
     return shift_v, shift_loss, profiles
 
 
@@ -388,21 +392,21 @@ def _integrate_acceleration(run, acc, grid, coast, shifts: tuple, end: float, ma
 
     ``run`` holds the lists (time [s], speed [m/s], distance [m], ax [m/s2]); ``shifts`` is
     :func:`_upshift_speeds`'s. RK4 on ``acc(v)`` [m/s2]; after each upshift with a drive profile the
-    car drives at ``coast + f(t - t_request) (acc - coast)`` until the profile's end (``coast`` [m/s2]
-    on ``grid``, ``f`` the profile's drive fraction), after one without it coasts for its loss.
+    car drives at ``f(t - t_request) acc(v_request)`` until the profile's end (``f`` the profile's
+    fraction of the acceleration the car had at the request, as the acceleration stage measures it),
+    after one without it coasts (``coast`` [m/s2] on ``grid``) for its loss.
     """
     shift_v, shift_loss, profiles = shifts
     ts, vs, ss, axs = run
     t, v, s = ts[-1], vs[-1], ss[-1]
     next_shift = int(np.searchsorted(shift_v, v, side="right"))
     coast_until = -1.0
-    profile, t_request = None, 0.0
+    profile, t_request, a_request = None, 0.0, 0.0
 
     def drive(speed: float, time: float) -> float:
         if profile is None:
             return acc(speed)
-        c = float(np.interp(speed, grid, coast))
-        return c + float(np.interp(time - t_request, *profile, right=1.0)) * (acc(speed) - c)
+        return float(np.interp(time - t_request, *profile, right=1.0)) * a_request
 
     while v < end and t < max_time_s:
         if t < coast_until:
@@ -420,7 +424,7 @@ def _integrate_acceleration(run, acc, grid, coast, shifts: tuple, end: float, ma
                 profile = None
             if next_shift < len(shift_v) and v >= shift_v[next_shift]:
                 if profiles[next_shift] is not None:
-                    profile, t_request = profiles[next_shift], t + dt
+                    profile, t_request, a_request = profiles[next_shift], t + dt, acc(v)
                 elif shift_loss[next_shift] > 0:
                     coast_until = t + dt + shift_loss[next_shift]
                 next_shift += 1

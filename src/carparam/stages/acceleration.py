@@ -878,8 +878,10 @@ class StandingStartShifts:
     profile_time_s : numpy.ndarray, shape (n,)
         Time since the request, every :data:`SHIFT_PROFILE_STEP_S` up to the longest window [s].
     drive_fraction : numpy.ndarray, shape (n_upshifts, n)
-        Per upshift, the wheel torque over the torque the car drove with before its request, at
-        ``profile_time_s`` (1 after its window) [1].
+        Per upshift, the car's drive over the drive it had before its request, at ``profile_time_s``
+        (1 after its window) [1].
+    traction_limited : numpy.ndarray of bool
+        Per upshift, whether the traction control, not the engine, held the drive before the request.
     """
 
     speed_m_s: np.ndarray
@@ -888,6 +890,13 @@ class StandingStartShifts:
     end_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     profile_time_s: np.ndarray = field(default_factory=lambda: np.zeros(1))
     drive_fraction: np.ndarray = field(default_factory=lambda: np.zeros((0, 1)))
+    traction_limited: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    @property
+    def n_leading_traction_limited(self) -> int:
+        """How many upshifts from the first on are traction-limited (the standing start's traction phase)."""
+        lim = np.asarray(self.traction_limited, dtype=bool)
+        return int(np.argmin(lim)) if not lim.all() else int(lim.size)
 
 
 def _shift_requests(g: np.ndarray, c: np.ndarray, closed: np.ndarray) -> tuple[np.ndarray, list[int]]:
@@ -915,6 +924,20 @@ def _recovered_at(t, ok: np.ndarray, k: int, stop: int, hold_s: float) -> int:
     return stop
 
 
+def _spike_over(slip: np.ndarray, closed: np.ndarray, k: int, stop: int, calm: float) -> int:
+    """First sample from ``k`` on (before ``stop``) after the re-engagement's slip spike: the clutch closed
+    again and, where the slip rises above ``calm`` after that, back at ``calm`` or below."""
+    shut = np.nonzero(closed[k:stop])[0]
+    if not shut.size:
+        return stop
+    first = k + int(shut[0])
+    above = np.nonzero(slip[first:stop] > calm)[0]
+    if not above.size:
+        return first
+    back = np.nonzero(slip[first + int(above[0]) : stop] <= calm)[0]
+    return first + int(above[0]) + int(back[0]) if back.size else stop
+
+
 def standing_start_shifts(
     time_s,
     speed_m_s,
@@ -924,10 +947,13 @@ def standing_start_shifts(
     clutch,
     curve_wheel_speed,
     curve_wheel_torque,
+    slip_ratio=None,
     *,
     recovered: float = 0.99,
     hold_s: float = 0.05,
     before_s: float = 0.05,
+    slip_band: float = 0.005,
+    traction_limit: float = 0.95,
 ) -> StandingStartShifts:
     """Where the car upshifts in its standing start and what each upshift costs, over time.
 
@@ -936,35 +962,49 @@ def standing_start_shifts(
     request), or where no sample between the two is closed (an upshift requested while the last one
     re-engages), at the clutch's largest engagement between them.
 
-    The drive the upshift interrupts, ``T_drive``: where the car drove at the full-throttle curve
+    The drive it interrupts, ``T_drive``: where the car drove at the full-throttle curve
     (``curve_wheel_speed`` [rad/s], ``curve_wheel_torque`` [N m]: the traction curve, no traction
     control) in the ``before_s`` before the request (median torque fraction ``recovered`` or more), that
     curve at the logged wheel speed; where the traction control held it below, the smaller of the
-    curve and the median wheel torque of those samples (the torque the driven tyres' grip took).
-    The upshift ends at the first sample after the gear change with the clutch closed from which the
-    wheel torque stays at ``recovered`` of ``T_drive`` or above for ``hold_s`` (the re-engagement's spike
-    is over and the traction control has let the drive back), or at the next upshift's request. Its
-    drive fraction is ``T / T_drive`` from the request to that end (at most 1 where the traction
-    control held the drive: torque above it spins the driven wheels up, it does not push the car), its
-    loss ``integral of (1 - T / T_drive) dt`` (trapezoid).
+    curve and the median wheel torque of those samples (the torque the driven tyres' grip took). The
+    upshift is traction-limited where that median fraction is below ``traction_limit``.
+    The upshift ends at the first sample after the gear change with the clutch closed and (with
+    ``slip_ratio``) the driven wheels' slip back within ``slip_band`` of its median before the request
+    (the re-engagement's slip spike is over) from which the wheel torque stays at ``recovered`` of
+    ``T_drive`` or above for ``hold_s`` (the traction control has let the drive back), or at the next
+    upshift's request.
+
+    Its drive fraction, from the request to that end, is the car's acceleration ``a`` (the gradient of
+    ``speed_m_s``) over the acceleration it had before, ``a / (a_0 T_drive / T_drive(0))`` with ``a_0``
+    the median acceleration of the ``before_s`` before the request, scaled with the drive (negative
+    while the car coasts; a hybrid's motor driving through the shift keeps it above 0): the wheel
+    torque is not the force on the road while the re-engagement spins the driven wheels beyond the
+    tyre's peak slip, the acceleration is. Its loss is ``integral of (1 - fraction) dt`` (trapezoid),
+    in time of the acceleration before the request.
     """
     t, v, w, T = (np.asarray(x, dtype=float) for x in (time_s, speed_m_s, wheel_speed_rad_s, wheel_torque_nm))
     g, c = np.asarray(gear, dtype=float), np.asarray(clutch, dtype=float)
+    k_slip = None if slip_ratio is None else np.asarray(slip_ratio, dtype=float)
     full = np.interp(w, np.asarray(curve_wheel_speed, float), np.asarray(curve_wheel_torque, float))
+    acc = np.gradient(v, t)
     closed = c >= 0.999
     changes, starts = _shift_requests(g, c, closed)
-    speeds, losses, ends, profiles = [], [], [], []
+    speeds, losses, ends, profiles, held = [], [], [], [], []
     for n, (k, a) in enumerate(zip(changes, starts)):
         stop = starts[n + 1] if n + 1 < len(starts) else len(t) - 1
         pre = (t >= t[a] - before_s) & (t <= t[a]) & closed
         pre[a] = True
-        limited = float(np.median(T[pre] / np.maximum(full[pre], 1e-9))) < recovered
+        pre_fraction = float(np.median(T[pre] / np.maximum(full[pre], 1e-9)))
+        held.append(pre_fraction < traction_limit)
+        limited = pre_fraction < recovered
         drive = np.minimum(full, float(np.median(T[pre]))) if limited else full
-        b = _recovered_at(t, closed & (T >= recovered * drive), int(k), stop, hold_s)
+        ok = closed & (T >= recovered * drive)
+        if k_slip is not None:
+            ok[k : _spike_over(k_slip, closed, int(k), stop, float(np.median(k_slip[pre])) + slip_band)] = False
+        b = _recovered_at(t, ok, int(k), stop, hold_s)
         sel = slice(a, b + 1)
-        fraction = T[sel] / np.maximum(drive[sel], 1e-9)
-        if limited:
-            fraction = np.minimum(fraction, 1.0)
+        a_ref = float(np.median(acc[pre])) * drive[sel] / max(float(drive[a]), 1e-9)
+        fraction = acc[sel] / np.maximum(a_ref, 1e-9)
         losses.append(float(np.trapezoid(1.0 - fraction, t[sel])))
         speeds.append(float(v[a]))
         ends.append(float(t[b]))
@@ -979,6 +1019,7 @@ def standing_start_shifts(
         np.asarray(ends),
         grid,
         drive_fraction,
+        np.asarray(held, dtype=bool),
     )
 
 
@@ -1247,6 +1288,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
             sig["clutch"],
             cw,
             ct,
+            sig["slip_ratio"],
         )
         src = lsrc.split(":")[0] + ": upshifts where the gear signal changes, loss against the drive before the request"
         P = ParameterValue
@@ -1264,21 +1306,27 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 "control's recovery included: integral of (1 - T / T_drive) from the request to the drive's recovery",
                 src,
             ),
-            "standing_start_shift_profile_time": P(
-                [float(x) for x in shifts.profile_time_s],
+        }
+        n = shifts.n_leading_traction_limited
+        if n:
+            tau = shifts.profile_time_s
+            tau = tau[: int(np.nonzero(np.any(shifts.drive_fraction[:n] != 1.0, axis=0))[0][-1]) + 2]
+            params["standing_start_shift_profile_time"] = P(
+                [float(x) for x in tau],
                 "s",
                 "standing start: time since an upshift's request, grid of standing_start_shift_drive_fraction",
                 src,
-            ),
-            "standing_start_shift_drive_fraction": P(
-                [float(x) for x in shifts.drive_fraction.ravel()],
+            )
+            params["standing_start_shift_drive_fraction"] = P(
+                [float(x) for x in shifts.drive_fraction[:n, : tau.size].ravel()],
                 "1",
-                "standing start: per upshift (one block of len(standing_start_shift_profile_time) values each, "
-                "in upshift order), the wheel torque over the drive before the request (1 after the recovery)",
+                "standing start: per traction-limited upshift from the first on (one block of "
+                "len(standing_start_shift_profile_time) values each, in upshift order), the car's acceleration "
+                "over the one before the request (1 after the recovery)",
                 src,
-            ),
-        }
-        return params, [(float(a), float(b)) for a, b in zip(shifts.request_time_s, shifts.end_time_s)]
+            )
+        windows = zip(shifts.request_time_s[:n], shifts.end_time_s[:n])
+        return params, [(float(a), float(b)) for a, b in windows]
 
     @staticmethod
     def _standing_start(inputs: StageInputs, options: AccelerationOptions, mapping) -> tuple[dict, LaunchEnd]:
