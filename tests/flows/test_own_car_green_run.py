@@ -196,7 +196,7 @@ def test_own_car_from_new_car_to_a_run(prefect_server, reference_car_built, refe
     assert (tmp_path / "out" / "my-car" / "parameters.json").exists(), (run.returncode, run.stderr[-3000:])
     got = json.loads((tmp_path / "out" / "my-car" / "parameters.json").read_text())
     want = json.loads((reference_run / "parameters.json").read_text())
-    # the same verdict as the reference car's (the reference car misses acceleration_trace: docs/consistency.md)
+    # the same verdict as the reference car's (docs/consistency.md: its checks)
     assert got["checks_failed"] == want["checks_failed"], run.stderr[-3000:]
     assert run.returncode == (3 if want["checks_failed"] else 0), run.stderr[-3000:]
     mine, theirs = (
