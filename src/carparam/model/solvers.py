@@ -271,14 +271,10 @@ def solve_acceleration(
     against ``launch.slip_speed_m_s``: the acceleration stage's ``standing_start_slip``) that slip
     is the traction control's cap (``ModelOptions.drive_slip_profile``) instead of a constant.
 
-    From standstill with the standing start's upshift speeds in the workbook
-    (``launch.shift_speed_m_s``: the acceleration stage's ``standing_start_shift_speed``) the
-    upshifts come at those vehicle speeds, where the car shifted (its slip and radius), instead of
-    where the model's rim speed reaches the engine stage's shift wheel speeds. With the standing
-    start's drive profiles (``launch.shift_drive_fraction``: the acceleration stage's
-    ``standing_start_shift_drive_fraction``) each of those upshifts, instead of cutting the drive for
-    the shift time, drives at the car's measured fraction of the drive over the time since its request
-    (the clutch's opening, the gap, the re-engagement and the traction control's recovery).
+    From standstill with the standing start's upshift speeds (``launch.shift_speed_m_s``:
+    ``standing_start_shift_speed``) the upshifts come where the car shifted, not where the model's rim
+    speed reaches the engine stage's; with its drive profiles (``launch.shift_drive_fraction``) those
+    upshifts drive the car's fraction of its acceleration at the request instead of a cut.
 
     From standstill with the launch clutch's lock-up speed in the workbook
     (``launch.lockup_speed_m_s``: the acceleration stage's ``standing_start_lockup_speed``) the

@@ -1009,18 +1009,19 @@ def standing_start_shifts(
         speeds.append(float(v[a]))
         ends.append(float(t[b]))
         profiles.append((t[sel] - t[a], fraction))
+    grid, drive_fraction = _on_profile_grid(profiles)
+    requests = t[np.asarray(starts, dtype=int)] if starts else np.zeros(0)
+    return StandingStartShifts(
+        np.asarray(speeds), np.asarray(losses), requests, np.asarray(ends), grid, drive_fraction, np.asarray(held, bool)
+    )
+
+
+def _on_profile_grid(profiles: list) -> tuple[np.ndarray, np.ndarray]:
+    """``(time since the request, fraction)`` per upshift on one grid every :data:`SHIFT_PROFILE_STEP_S` up to
+    the longest (1 after each one's end): the grid [s] and the fractions, shape (n_upshifts, n)."""
     longest = max((p[0][-1] for p in profiles), default=0.0)
     grid = np.arange(int(np.ceil(longest / SHIFT_PROFILE_STEP_S - 1e-9)) + 1) * SHIFT_PROFILE_STEP_S
-    drive_fraction = np.array([np.interp(grid, tau, f, right=1.0) for tau, f in profiles]).reshape(len(profiles), -1)
-    return StandingStartShifts(
-        np.asarray(speeds),
-        np.asarray(losses),
-        t[np.asarray(starts, dtype=int)] if starts else np.zeros(0),
-        np.asarray(ends),
-        grid,
-        drive_fraction,
-        np.asarray(held, dtype=bool),
-    )
+    return grid, np.array([np.interp(grid, tau, f, right=1.0) for tau, f in profiles]).reshape(len(profiles), -1)
 
 
 class AccelerationOptions(StageOptions):
