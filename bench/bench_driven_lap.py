@@ -40,6 +40,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
     from carparam.laptime.qss import simulate_lap
     from carparam.laptime.track import read_track
     from carparam.model import DoubleTrackModel, build_envelope, read_model_parameters
+    from carparam.stages.reference_lap import rev_limit_rad_s
     from carparam.stages.reference_manoeuvres import ManoeuvreOptions, _start
 
     curves = sorted(glob.glob(str(workbook / "artefacts" / "reference_manoeuvres" / "cornering_curves__*.csv")))
@@ -84,14 +85,15 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
         options=opts,
         start_values=sv,
         brake_pressure_max_pa=float(braking["max_pressure_bar"]) * 1e5,
-        steer_map=SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"]),
+        steer_map=SteerMap.from_table(t["speed"], t["ay"], t["steering_wheel_angle"], t["body_slip"]),
+        rev_limit_rad_s=rev_limit_rad_s(p),
     )
     return job, lap
 
 
 def single_lap_rows(job: dict, lap) -> list[tuple[str, str]]:
     """Real-time factor of one driven lap in this process, in a worker, and the open-loop FMU run."""
-    from carparam.fmu import simulate_fmu
+    from carparam.fmu.simulate import simulate_fmu
     from carparam.laptime.driven_lap import drive_path, drive_path_isolated
 
     t0 = time.perf_counter()
@@ -131,7 +133,7 @@ def single_lap_rows(job: dict, lap) -> list[tuple[str, str]]:
 
 def fan_out_rows(jobs: dict[str, dict]) -> list[tuple[str, str]]:
     """The laps one after another in this process, then fanned out on one pool worker each."""
-    from carparam.fmu import FmuPool
+    from carparam.fmu.pool import FmuPool
     from carparam.laptime.driven_lap import drive_path, drive_paths
 
     serial = {}

@@ -27,7 +27,7 @@ A source kind that is not one of :data:`SOURCE_KINDS` names a **stage** of the f
 parameter, converted from its published unit to SI. The named stage becomes an upstream stage of
 the stage that runs this experiment (:meth:`carparam.stage.Stage.result_sources`), and the values
 read are part of that stage's cache key. The stage names are checked against the flow's registry
-when the run is planned (:func:`carparam.stage.result_source_problems`), not here.
+when the run is planned (:func:`carparam.stage_sources.result_source_problems`), not here.
 
 A list element ``key[i]`` counts from 1 (first gear = ``[1]``); an index outside the list is an
 error naming the mapping file, the entry, the index and the list's length. A whole list goes onto
@@ -278,7 +278,7 @@ class ExperimentMapping:
     wall_s_per_simulated_s: float | None = None
 
     def run_limits(self) -> dict:
-        """The per-run timeout options of :func:`carparam.fmu.run_batch` this mapping states.
+        """The per-run timeout options of :func:`carparam.fmu.batch.run_batch` this mapping states.
 
         ``timeout_s`` [s] (a fixed limit) or ``wall_s_per_simulated_s`` [s/s] (the FMU's cost, from
         which the default limit follows), and where a user changes them (named in a hang's message).

@@ -33,10 +33,15 @@ the FMU at the start (one probe step from a saved state).
 Longitudinal: speed tracking by feed-forward from the target acceleration plus PI on the speed
 error, read at the distance ``s + v T_lon``::
 
-    u = u_ff + K_p (v_t - v) + I_v,   I_v <- I_v + K_i,v (v_t - v) dt  (held while u is saturated)
+    u = u_ff + K_p (v_t - v) + I_v,   I_v <- I_v + K_i,v (v_t - v) dt  (held while u is saturated,
+                                                                      or rising on the rev limiter)
     u_ff = 1 (a_t > a_eps: the QSS lap accelerates at its traction limit), a_t / a_brake (a_t < -a_eps), else 0
     throttle = clip(u, 0, 1),   brake pressure = clip(-u, 0, 1) p_max f_abs
 
+On the rev limiter (the mapping's ``engine_speed`` at or above ``rev_limit_rad_s``) the limiter,
+not a lack of throttle, holds the speed below the target: a wound-up throttle would only make a
+hybrid's motor, which the limiter does not cut, deploy more. With ``throttle_hold`` the throttle
+also holds while ``|beta|`` exceeds the steer map's steady-limit body slip (a breakdown switch).
 ``a_brake`` is the target's largest deceleration, ``p_max`` the car's brake pressure range; a
 wheel slipping beyond ``lock_slip_ratio`` lowers ``f_abs`` (the driver modulates as an ABS does,
 the model's brakes are ideal ABS). Downshifts are the FMU's own (``downshift_enabled``).
@@ -62,7 +67,7 @@ from pydantic import Field
 
 from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu.mapping import ExperimentMapping
-from carparam.stage import StageOptions
+from carparam.stage_options import StageOptions
 from carparam.units import from_si, to_si
 
 __all__ = [
@@ -106,8 +111,9 @@ SIGNALS = (
     "alpha_fl",
     "alpha_fr",
 )
-#: Signals recorded where the mapping names them (a hybrid's energy counter).
-OPTIONAL_SIGNALS = ("motor_energy_used",)
+#: Signals read where the mapping names them: a hybrid's energy counter (recorded) and the engine
+#: speed (the speed loop's anti-windup on the rev limiter).
+OPTIONAL_SIGNALS = ("motor_energy_used", "engine_speed")
 #: Semantic inputs (mapping ``[inputs]``) the driver sets every step.
 CONTROLS = ("throttle", "brake_pressure", "steering_wheel_angle")
 #: Curvature above which a point belongs to a corner [1/m]; corners closer than CORNER_GAP_M merge.
@@ -160,6 +166,11 @@ class DriverOptions(StageOptions):
         None, gt=0, description="brake line pressure at full pedal [bar]; default [options.braking] max_pressure_bar"
     )
     traction_control_slip_target: float = Field(0.08, gt=0, lt=1, description="the car's traction control [1]")
+    throttle_hold: bool = Field(
+        False,
+        description="the throttle does not open while |body slip| exceeds the steady-cornering limit's "
+        "(the steer map's body slip at its largest ay)",
+    )
     laps: int = Field(1, ge=1, description="laps driven (closed paths); the last one is the result")
     stop_time_factor: float = Field(3.0, gt=1, description="stop after this x the target's time (a stuck run) [1]")
 
@@ -270,20 +281,36 @@ class SteerMap:
     speed_m_s: tuple
     ay_m_s2: tuple  # one array per speed, increasing
     steering_wheel_rad: tuple
+    #: |body slip| at each block's largest steady ay [rad] (None: not given)
+    limit_body_slip_rad: tuple | None = None
 
     @classmethod
-    def from_table(cls, speed, ay, steering_wheel) -> SteerMap:
-        """From the columns of the ``cornering_curves`` table (one block of rows per speed)."""
+    def from_table(cls, speed, ay, steering_wheel, body_slip=None) -> SteerMap:
+        """From the columns of the ``cornering_curves`` table (one block of rows per speed).
+
+        ``body_slip`` [rad], where given, sets :meth:`limit_body_slip` (the driver's throttle hold).
+        """
         speed, ay, sw = (np.asarray(c, float) for c in (speed, ay, steering_wheel))
         vs = sorted(set(speed.tolist()))
         if not vs:
             raise StageError("cornering_curves is empty; expected one block of rows per cornering speed")
         rows = [np.argsort(ay[speed == v]) for v in vs]
+        beta = None
+        if body_slip is not None:
+            b = np.asarray(body_slip, float)
+            beta = tuple(abs(float(b[speed == v][r][-1])) for v, r in zip(vs, rows))
         return cls(
             tuple(vs),
             tuple(np.r_[0.0, ay[speed == v][r]] for v, r in zip(vs, rows)),
             tuple(np.r_[0.0, sw[speed == v][r]] for v, r in zip(vs, rows)),
+            beta,
         )
+
+    def limit_body_slip(self, v: float) -> float:
+        """|Body slip| of the steady-cornering limit at speed ``v`` [rad] (linear between speeds; inf: not given)."""
+        if self.limit_body_slip_rad is None:
+            return math.inf
+        return float(np.interp(v, self.speed_m_s, self.limit_body_slip_rad))
 
     def limit_steering_wheel(self, v: float) -> float:
         """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
@@ -454,7 +481,7 @@ class _Session:
     """One FMI 2.0 co-simulation instance of the vehicle FMU, driven step by step."""
 
     def __init__(self, fmu_path, mapping: ExperimentMapping, start_values: dict, step_s: float):
-        from carparam.fmu.runner import _open
+        from carparam.fmu.instance import _open
 
         self.fmu = _open(Path(fmu_path), "cs")
         if self.fmu.kind != "cs2" or not self.fmu.md.coSimulation.canGetAndSetFMUstate:
@@ -486,6 +513,10 @@ class _Session:
         self.in_scale = [float(from_si(1.0, e.get("unit", "1")) - from_si(0.0, e.get("unit", "1"))) for e in ins]
         self._set = self.fmu.setter([self.fmu.vars[e["variable"]].valueReference for e in ins])
         self.t = 0.0
+
+    def signal_index(self, name: str) -> int | None:
+        """Index of optional signal ``name`` in :meth:`read`'s list (None: the mapping does not name it)."""
+        return len(SIGNALS) + self.optional.index(name) if name in self.optional else None
 
     def start(self, initial_speed_var: str, initial_speed: float) -> None:
         """(Re)initialise the FMU at time 0 with the start values and this initial speed."""
@@ -549,13 +580,22 @@ class _Session:
 class _Driver:
     """Controller state and the control law of the module docstring (plain floats: it runs every step)."""
 
-    def __init__(self, path, options: DriverOptions, wheelbase_m, steer_ratio, p_max_pa, dt, alpha_peak, steer_map):
+    def __init__(
+        self, path, options: DriverOptions, wheelbase_m, steer_ratio, p_max_pa, dt, alpha_peak, steer_map, limiter=None
+    ):
         self.o, self.L, self.g_sw, self.p_max, self.dt = options, wheelbase_m, steer_ratio, p_max_pa, dt
         self.steer_map = steer_map
+        # (index of the engine speed in the signals, rev limit [rad/s]) or None
+        self.limiter = limiter
         self.beyond_limit = False  # the last steer beyond the steer map's limit steer (the loop holds)
         self.alpha_peak = math.inf if alpha_peak is None else float(alpha_peak)
         self.set_path(path)
-        self.state = [0.0, 0.0, 1.0, 0.0, 0]  # I_k, I_v, f_abs, time at the steer stop, path index j
+        self.state: list = []
+        self.reset()
+
+    def reset(self) -> None:
+        """The controller state at the start: I_k, I_v, f_abs, time at the steer stop, path index j, last throttle."""
+        self.state[:] = [0.0, 0.0, 1.0, 0.0, 0, 0.0]
 
     def set_path(self, path: DrivenPath) -> None:
         self.n = len(path.s_m)
@@ -636,11 +676,19 @@ class _Driver:
             uff = 0.0
         ev = vt - v
         u = uff + o.speed_kp_per_m_s * ev + st[1]
-        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0)):
+        # past the steady-limit body slip the throttle holds: more drive would slide the rear further
+        hold = o.throttle_hold and self.steer_map is not None and abs(y[8]) > self.steer_map.limit_body_slip(v)
+        # on the rev limiter the speed error is the limiter's, not a lack of throttle: no wind-up
+        on_limiter = self.limiter is not None and y[self.limiter[0]] >= self.limiter[1]
+        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0) or ((hold or on_limiter) and ev > 0)):
             st[1] += o.speed_ki_per_m * ev * dt
         slip = max(-y[13], -y[14], -y[15], -y[16])
         st[2] = min(1.0, max(0.2, st[2] + ABS_GAIN * (o.lock_slip_ratio - slip) * dt))
-        return min(max(u, 0.0), 1.0), min(max(-u, 0.0), 1.0) * self.p_max * st[2], swa
+        thr = min(max(u, 0.0), 1.0)
+        if hold:
+            thr = min(thr, st[5])
+        st[5] = thr
+        return thr, min(max(-u, 0.0), 1.0) * self.p_max * st[2], swa
 
     def at_stop(self, y) -> bool:
         """Steering at its stop, or the front tyres beyond their peak slip angle (more steer gives no more grip)."""
@@ -734,7 +782,7 @@ class _Run:
         self.ckpts, self.next_ck = [], 0.0
         self.sess.start(self.init_var, float(self.target.speed_m_s[0]))
         self.armed_at = None
-        self.drv.state[:] = [0.0, 0.0, 1.0, 0.0, 0]
+        self.drv.reset()
         for v in self.rec.values():
             v.clear()
 
@@ -795,7 +843,7 @@ class _Run:
             rec["y"],
         )
         r_me = rec["motor_energy"]
-        i_energy = len(SIGNALS) + sess.optional.index("motor_energy_used") if sess.optional else None
+        i_energy = sess.signal_index("motor_energy_used")
         dt = sess.step_s
         while True:
             y = sess.read()
@@ -890,6 +938,7 @@ def drive_path(
     brake_pressure_max_pa: float,
     front_slip_peak_rad: float | None = None,
     steer_map: SteerMap | None = None,
+    rev_limit_rad_s: float | None = None,
 ) -> DrivenLap:
     """Drive the vehicle FMU along ``path`` closed loop (in this process; :func:`drive_path_isolated` bounds it).
 
@@ -912,6 +961,9 @@ def drive_path(
     steer_map : SteerMap, optional
         The vehicle's steady-state steer vs lateral acceleration: the steer feed-forward (None:
         Ackermann, ``L k_cmd``, the curvature loop supplies the rest).
+    rev_limit_rad_s : float, optional
+        The engine's rev limit [rad/s]: at or above it (the mapping's ``engine_speed``) the speed
+        loop's integral does not grow (None, or no ``engine_speed`` signal: no such hold).
 
     Raises
     ------
@@ -937,8 +989,18 @@ def drive_path(
     y = sess.read()
     wheelbase = y[SIGNALS.index("wheel_x_front")] - y[SIGNALS.index("wheel_x_rear")]
     ratio = sess.steer_ratio()
+    i_rpm = sess.signal_index("engine_speed")
+    limiter = None if rev_limit_rad_s is None or i_rpm is None else (i_rpm, float(rev_limit_rad_s))
     drv = _Driver(
-        p0, options, wheelbase, ratio, float(brake_pressure_max_pa), sess.step_s, front_slip_peak_rad, steer_map
+        p0,
+        options,
+        wheelbase,
+        ratio,
+        float(brake_pressure_max_pa),
+        sess.step_s,
+        front_slip_peak_rad,
+        steer_map,
+        limiter,
     )
     run = _Run(sess, drv, p0, options, entry["variable"])
     run.run()
@@ -967,7 +1029,7 @@ def _drive_outcome(*args, **kwargs) -> tuple:
 
 def _lap_timeout_s(path: DrivenPath, options: DriverOptions) -> float:
     """The wall-time bound of one driven lap: the runner's timeout of the longest span it may simulate [s]."""
-    from carparam.fmu.runner import default_timeout_s
+    from carparam.fmu.defaults import default_timeout_s
 
     laps = options.laps if path.closed else 1
     return default_timeout_s(options.stop_time_factor * _travel_time(path) * laps + 10.0)

@@ -48,7 +48,8 @@ from pydantic import Field, StrictBool, model_validator
 from carparam.errors import InputFileError, StageError
 from carparam.io.car import ExperimentSpec
 from carparam.results import Curve, ParameterValue, StageResult, Table
-from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.stage import Stage, StageInputs
+from carparam.stage_options import OptionExamples, StageOptions
 from carparam.stages.engine import ENVELOPE_PARAMETERS
 
 __all__ = [
@@ -1097,8 +1098,8 @@ class AccelerationStage(Stage[AccelerationOptions]):
     Options = AccelerationOptions
 
     def run(self, inputs: StageInputs, options: AccelerationOptions) -> StageResult:
-        from carparam.fmu import read_experiment_mapping
         from carparam.fmu.experiment import run_fmu_experiment
+        from carparam.fmu.mapping import read_experiment_mapping
         from carparam.stages.engine import envelope_from_vehicle
 
         car = inputs.car
