@@ -237,7 +237,7 @@ def acceleration_log_from_signals(signals, mapping: dict | None = None) -> Accel
     Parameters
     ----------
     signals : numpy structured array, dict of arrays or pandas.DataFrame
-        The log (e.g. the result of ``carparam.fmu.simulate_fmu``).
+        The log (e.g. the result of ``carparam.fmu.simulate.simulate_fmu``).
     mapping : dict, optional
         Semantic name -> column name for ``time``, ``wheel_speed``, ``wheel_torque``, ``clutch``
         and optionally ``gear`` (default :data:`DEFAULT_MAPPING`; given keys override it).

@@ -679,7 +679,7 @@ def compute_reference_manoeuvres(
     n_jobs : int
         Worker processes of the fan-outs.
     chunk_cache : path, optional
-        Passed to :func:`carparam.fmu.run_batch` (finished runs survive a crash).
+        Passed to :func:`carparam.fmu.batch.run_batch` (finished runs survive a crash).
     progress : callable, optional
         ``progress(done, total)`` of the fan-outs.
 
