@@ -110,24 +110,31 @@ def synthetic_doc(*, mu: float = MU, d1: float = 0.0) -> dict:
     }
 
 
-def synthetic_network(cx: float = 1.0, czf: float = 1.2, czr: float = 1.6) -> AeroNetwork:
+def synthetic_network(
+    cx: float = 1.0, czf: float = 1.2, czr: float = 1.6, side: tuple[float, float, float] | None = None
+) -> AeroNetwork:
+    """Constant coefficients; ``side``: constant ``(Cyf, Cyr, Cmx)`` [m2, m2, m3] as three more outputs."""
     lo = np.array([0.0, 0.0, -0.2, -0.1, -0.3])
     hi = np.array([0.08, 0.12, 0.2, 0.1, 0.3])
+    names, units, values = ["Cx", "Czf", "Czr"], ["m2", "m2", "m2"], [cx, czf, czr]
+    if side is not None:
+        names, units, values = names + ["Cyf", "Cyr", "Cmx"], units + ["m2", "m2", "m3"], values + list(side)
+    n = len(names)
     return AeroNetwork(
         input_names=("front_ride_height", "rear_ride_height", "yaw_angle", "roll_angle", "steer_angle"),
         input_units=("m", "m", "rad", "rad", "rad"),
-        output_names=("Cx", "Czf", "Czr"),
-        output_units=("m2", "m2", "m2"),
+        output_names=tuple(names),
+        output_units=tuple(units),
         input_offset=(lo + hi) / 2,
         input_scale=(hi - lo) / 2,
-        output_offset=np.array([cx, czf, czr]),
-        output_scale=np.ones(3),
-        weights=(np.zeros((3, 5)),),
-        biases=(np.zeros(3),),
+        output_offset=np.array(values),
+        output_scale=np.ones(n),
+        weights=(np.zeros((n, 5)),),
+        biases=(np.zeros(n),),
         input_min=lo,
         input_max=hi,
-        output_min=np.zeros(3),
-        output_max=np.ones(3) * 2,
+        output_min=-np.ones(n) * 2,
+        output_max=np.ones(n) * 2,
     )
 
 

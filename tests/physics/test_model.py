@@ -178,9 +178,10 @@ def test_a_driving_rear_axle_needs_the_slip_angle_of_the_lateral_curve_the_ellip
 
     p = synthetic_parameters()
     opts = ModelOptions(aero=False, rolling_resistance=0.0, steer_projection=False, iterations=60)
-    v, ax, ay = 40.0, 4.0, 9.0  # accelerating out of a turn: the rear tyres drive and corner
-    on = DoubleTrackModel(p, opts).state(v, ax, ay)
-    off = DoubleTrackModel(p, dataclasses.replace(opts, combined_slip_angle=False)).state(v, ax, ay)
+    v, ax, ay = 40.0, 3.0, 9.0  # accelerating out of a turn: the rear tyres drive and corner
+    per_wheel = DoubleTrackModel(p, opts).state(v, ax, ay)
+    pure = DoubleTrackModel(p, dataclasses.replace(opts, combined_slip_angle=False)).state(v, ax, ay)
+    per_axle = DoubleTrackModel(p, dataclasses.replace(opts, wheel_lateral_split=False)).state(v, ax, ay)
     t = p.tyre_rear
 
     def shape(a):  # the rear tyre's simple Magic Formula shape (B at the static load: no fy_B1)
@@ -189,19 +190,123 @@ def test_a_driving_rear_axle_needs_the_slip_angle_of_the_lateral_curve_the_ellip
 
     peak = brentq(lambda a: math.cos(t.fy_C * math.atan(t.fy_B * a)), 1e-6, 1.0)  # E = 0: dF/da = 0
 
-    def rear_slip_angle(st, combined):
+    def rear_slip_angle(st, how):
         fz = (float(st.fz[2]), float(st.fz[3]))
-        uy = float(st.fy_rear_n) / sum(t.mu_y(f) * f for f in fz)
-        ux = float(st.fx_rear_n) / sum(t.mu_x(f) * f for f in fz) if combined else 0.0
-        target = uy / math.sqrt(1.0 - ux**2) * shape(peak)
-        return brentq(lambda a: shape(a) - target, 0.0, peak)
+        fx = float(st.fx_rear_n)
+        if how == "per wheel":  # each wheel half the drive (open differential), its own ellipse
+            cap = sum(t.mu_y(f) * f * math.sqrt(1.0 - (0.5 * fx / (t.mu_x(f) * f)) ** 2) for f in fz)
+            target = float(st.fy_rear_n) / cap
+        else:
+            uy = float(st.fy_rear_n) / sum(t.mu_y(f) * f for f in fz)
+            ux = fx / sum(t.mu_x(f) * f for f in fz) if how == "per axle" else 0.0
+            target = uy / math.sqrt(1.0 - ux**2)
+        return brentq(lambda a: shape(a) - target * shape(peak), 0.0, peak)
 
-    assert float(on.fx_rear_n) > 0.3 * MASS * ax  # the drive force is a real share of the ellipse
+    assert float(per_wheel.fx_rear_n) > 0.3 * MASS * ax  # the drive force is a real share of the ellipse
     b = L - A
-    for st, combined in ((on, True), (off, False)):
+    for st, how in ((per_wheel, "per wheel"), (pure, "pure"), (per_axle, "per axle")):
         alpha_r = float(st.beta_rad) + b * ay / v**2  # beta = alpha_r - b ay / v^2
-        assert alpha_r == pytest.approx(rear_slip_angle(st, combined), rel=2e-4)
-    assert float(on.beta_rad) > float(off.beta_rad) + 1e-3  # the driving tyre slides more
+        assert alpha_r == pytest.approx(rear_slip_angle(st, how), rel=2e-4)
+    assert float(per_wheel.beta_rad) > float(pure.beta_rad) + 1e-3  # the driving tyre slides more
+    # the lightly loaded inner wheel's half of the drive takes more of its ellipse than the axle's mean
+    assert float(per_wheel.beta_rad) > float(per_axle.beta_rad) + 1e-4
+
+
+def test_open_differential_inner_wheel_gives_its_side_force_to_the_outer_one():
+    p = synthetic_parameters()
+    opts = ModelOptions(aero=False, rolling_resistance=0.0, steer_projection=False, iterations=60)
+    m = DoubleTrackModel(p, opts)
+    v, theta = 40.0, math.atan2(10.0, 3.0)  # driving out of a turn, ax : ay = 3 : 10
+    rho, st = limit_acceleration(m, v, theta, traction_limit=False)  # grip, not the engine
+    t = p.tyre_rear
+
+    def hand_usage(st):
+        """Largest usage of the per-wheel ellipses: each rear wheel half the drive, one slip angle."""
+        fo, fi = float(st.fz[2]), float(st.fz[3])
+        ux = [0.5 * float(st.fx_rear_n) / (t.mu_x(f) * f) for f in (fo, fi)]
+        cap = [t.mu_y(f) * f * math.sqrt(max(1.0 - u**2, 0.0)) for f, u in zip((fo, fi), ux)]
+        front = float(st.fy_front_n) / sum(p.tyre_front.mu_y(float(f)) * float(f) for f in st.fz[:2])
+        return max(float(st.fy_rear_n) / sum(cap), front, *ux), ux
+
+    usage, ux = hand_usage(st)
+    # the limit is where the hand ellipse is touched (to the fixed point's convergence in 60 passes)
+    assert usage == pytest.approx(1.0, abs=2e-5)
+    assert ux[1] > 0.5  # ... with the inner wheel's half of the drive a large share of its ellipse
+    # the old split (both rear wheels at the axle's lateral usage, the inner wheel's drive room what
+    # that leaves) binds on the inner wheel earlier: a lower limit in the same direction
+    old = DoubleTrackModel(p, dataclasses.replace(opts, wheel_lateral_split=False))
+    rho_old, _ = limit_acceleration(old, v, theta, traction_limit=False)
+    assert float(rho_old) < float(rho) - 0.05
+
+
+def test_wheels_peaking_at_their_own_slip_angles_give_the_axle_less_than_their_peaks():
+    from scipy.optimize import minimize_scalar
+
+    doc = synthetic_doc()
+    doc["stages"]["tyre"]["fy_B1_front"] = {"value": -6.0, "unit": "1/rad"}  # B 15 -> 9 at twice the load
+    doc["stages"]["tyre"]["fy_D0_rear"]["value"] *= 1.3  # a grippier rear: the front sets the limit
+    p = synthetic_parameters(doc)
+    v = 30.0
+    opts: dict = dict(NO_AERO, **RIGID)
+    results = {}
+    for split in (True, False):
+        m = DoubleTrackModel(p, ModelOptions(wheel_peak_slip=split, **opts))
+        ay = float(solve_max_lateral(m, [v]).ay_max_m_s2[0])
+        results[split] = ay, m.state(v, 0.0, ay)
+    t = p.tyre_front
+
+    def axle_force(alpha, fz):  # both front wheels at one slip angle, each with the B of its load
+        total = 0.0
+        for f in fz:
+            x = float(t.lateral_b(f)) * alpha
+            total += float(t.mu_y(f)) * f * math.sin(t.fy_C * math.atan(x - t.fy_E * (x - math.atan(x))))
+        return total
+
+    ay, st = results[True]
+    fz = (float(st.fz[0]), float(st.fz[1]))
+    best = minimize_scalar(lambda a: -axle_force(a, fz), bounds=(0.01, 0.3), method="bounded", options={"xatol": 1e-9})
+    peaks = sum(float(t.mu_y(f)) * f for f in fz)
+    assert float(st.fy_front_n) == pytest.approx(-best.fun, rel=2e-5)  # the limit: the front at its one-angle maximum
+    assert -best.fun < 0.995 * peaks  # ... which is below the sum of the two peaks
+    ay_sum, st_sum = results[False]
+    assert float(st_sum.fy_front_n) == pytest.approx(
+        sum(float(t.mu_y(float(f))) * float(f) for f in st_sum.fz[:2]), rel=1e-7
+    )
+    assert ay < ay_sum
+
+
+def test_aero_side_forces_at_the_axles_raise_each_axle_limit_by_their_share():
+    cyf, cyr = -0.3, -0.1  # map axes: q Cy to the right at a positive yaw, so -q Cy into this turn
+    net = synthetic_network(cx=0.0, czf=0.0, czr=0.0, side=(cyf, cyr, 0.0))
+    p = synthetic_parameters(synthetic_doc(d1=0.0), network=net)
+    opts: dict = dict(rolling_resistance=0.0, steer_projection=False, body_slip_frame=False)
+    v = 50.0
+    q = 0.5 * 1.2 * v**2
+    sf, sr = -q * cyf, -q * cyr
+    lat = solve_max_lateral(DoubleTrackModel(p, ModelOptions(**opts)), [v])
+    # axle totals from the yaw balance: front tyres m ay b / L - S_f against 2 mu W_f = mu m g b / L
+    b = L - A
+    front_limit = MU * G + sf * L / (MASS * b)
+    rear_limit = MU * G + sr * L / (MASS * A)
+    assert_allclose(lat.ay_max_m_s2[0], min(front_limit, rear_limit), rtol=1e-7)
+    st = DoubleTrackModel(p, ModelOptions(**opts)).state(v, 0.0, 12.0)
+    assert_allclose(float(st.fy_front_n + st.fy_rear_n) + sf + sr, MASS * 12.0, rtol=1e-12)
+    off = solve_max_lateral(DoubleTrackModel(p, ModelOptions(aero_side=False, **opts)), [v])
+    assert_allclose(off.ay_max_m_s2[0], MU * G, rtol=1e-7)
+
+
+def test_aero_rolling_moment_adds_to_the_elastic_transfer():
+    cmx = -0.2  # map axes: -q Cmx in the sense of the turn's own moment
+    net = synthetic_network(cx=0.0, czf=0.0, czr=0.0, side=(0.0, 0.0, cmx))
+    m = model(network=net, rolling_resistance=0.0, steer_projection=False, body_slip_frame=False)
+    v, ay = 40.0, 10.0
+    mx = -0.5 * 1.2 * v**2 * cmx
+    st = m.state(v, 0.0, ay)
+    kf, kr = _roll_stiffness("front", T_F), _roll_stiffness("rear", T_R)
+    moment = MASS * ay * H + mx  # roll centres at ground level
+    assert_allclose((st.fz[0] - st.fz[1]) / 2, kf / (kf + kr) * moment / T_F, rtol=1e-12)
+    assert_allclose((st.fz[2] - st.fz[3]) / 2, kr / (kf + kr) * moment / T_R, rtol=1e-12)
+    assert_allclose(st.roll_rad, moment / (kf + kr), rtol=1e-12)
 
 
 def test_lateral_b_load_sensitivity_scales_the_slip_angle_of_a_usage():

@@ -1,14 +1,19 @@
 """The quasi-steady double-track model: loads, ride heights, aero and tyre usage at (v, ax, ay).
 
-Frame and signs: ``ax`` forward, ``ay`` lateral (the model is mirror-symmetric, so only |ay| matters;
-the aero inputs yaw, roll and steer enter the network as magnitudes because Cx, Czf and Czr are even in
-each of them; Cy and Cmx, odd, are not used: a simplification). All quantities SI.
+Frame and signs: ``ax`` forward, ``ay`` lateral (the model is mirror-symmetric, so only |ay| matters:
+it is solved as a turn to the left, ISO axes). The aero network sees the attitude as the car meets the
+air in that turn: yaw ``-beta`` (the body-slip angle, ISO, is negative with the nose into the turn),
+roll ``-phi`` (the body rolls to the outside) and the mean steer ``delta``; its side forces Cyf, Cyr
+and rolling moment Cmx (ISO y to the left, x forward: ``F_y = -q Cy``, ``M_x = -q Cmx`` from the map's
+axes) enter the lateral, yaw and roll balances. All quantities SI.
 
 For a requested acceleration (ax, ay) at speed v, :meth:`DoubleTrackModel.state` solves by fixed-point
 iteration (``ModelOptions.iterations``):
 
 1. aero: ``F = q C`` with ``q = rho v^2 / 2`` and C from the network at the current ride heights, body
-   slip (yaw), roll and mean steer angle;
+   slip (yaw), roll and mean steer angle: drag, downforce per axle, side force per axle (acting at
+   the axles, towards the turn's centre when the air meets the car from outside the turn) and the
+   rolling moment;
 2. axle loads: static + aero downforce -/+ longitudinal transfer ``(m ax_b + drag) h / L``: the body-x
    acceleration ``ax_b = ax cos(beta) + ay sin(beta)`` (with body slip the turn has a body-x part) and
    the drag's pitch moment, the drag acting at the CoG height;
@@ -20,11 +25,14 @@ iteration (``ModelOptions.iterations``):
 4. lateral transfer per axle: geometric ``m_axle ay h_rc / t`` through its roll centre plus elastic
    ``K_axle / (K_f + K_r) * m ay (h - h_axis) / t_axle`` from each axle's roll stiffness (corner springs
    ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres ``k_t t^2 / 2``), ``h_axis``
-   the roll axis height at the CoG (roll centres at ground level where the workbook has none); roll
-   angle ``m ay (h - h_axis) / (K_f + K_r)``;
-5. forces: yaw and lateral balance ``a Fyf cos(delta) - b Fyr - t_f / 2 (Fy_o - Fy_i) sin(delta) = 0``
-   (the steered front wheels' unequal forces projected on the car's x axis), ``Fyf cos(delta) + Fyr =
-   m ay``; longitudinal ``Fx_tyres = m ax_b + m_rot ax + drag + rolling resistance + Fyf sin(delta)`` (``m_rot`` the
+   the roll axis height at the CoG (roll centres at ground level where the workbook has none), the
+   aero side forces taking their share of the tyres' geometric transfer and the rolling moment
+   ``M_x`` added to the elastic moment; roll angle ``(m ay (h - h_axis) + M_x + S_f h_rf + S_r h_rr) /
+   (K_f + K_r)``;
+5. forces: yaw and lateral balance ``a (Fyf cos(delta) + S_f) - b (Fyr + S_r) - t_f / 2 (Fy_o - Fy_i)
+   sin(delta) = 0`` (the steered front wheels' unequal forces projected on the car's x axis, the aero
+   side forces ``S_f``, ``S_r`` at the axles), ``Fyf cos(delta) + Fyr + S_f + S_r = m ay``; within an
+   axle Fy splits by what each wheel's own Fx leaves of its ellipse; longitudinal ``Fx_tyres = m ax_b + m_rot ax + drag + rolling resistance + Fyf sin(delta)`` (``m_rot`` the
    rotating parts' equivalent mass where the workbook carries their inertias): drive on the rear
    axle, braking split by the brake-torque share (an axle whose brakes ask for more than its grip is
    held at its peak, as with ideal ABS);
@@ -104,6 +112,23 @@ class ModelOptions:
         The steered front wheels' unequal lateral forces, projected on the car's x axis at half the
         front track, give a yaw moment ``t_f / 2 (Fy_o - Fy_i) sin(delta)`` against the turn that the
         yaw balance includes (False: the single-track balance ``Fyf cos(delta) L = m ay b``).
+    wheel_lateral_split : bool
+        Within an axle the lateral force splits by the lateral capacity each wheel's own longitudinal
+        force leaves on its ellipse, both wheels at one slip angle: with an open differential (and one
+        brake pressure per axle) each wheel carries half the axle's Fx, so the lightly loaded inner
+        wheel of a driven axle gives up side force to the outer one (False: by the pure peak
+        capacities, both wheels at the axle's lateral usage, the inner one's longitudinal room then
+        what that usage leaves).
+    wheel_peak_slip : bool
+        An axle's lateral capacity is the largest sum of its two wheels' forces at one slip angle, each
+        wheel's curve with the B of its own load (the workbook's ``fy_B1``): a loaded outer wheel
+        peaking at a larger slip angle than the inner one gives the axle less than the sum of their
+        peaks (False, or no ``fy_B1``: the sum of the peaks).
+    aero_side : bool
+        The network's side forces ``q Cyf``, ``q Cyr`` (at the front and rear axle) and rolling
+        moment ``q Cmx`` enter the lateral, yaw and roll balances (with ``aero_attitude`` the inputs
+        signed as the car meets the air in the turn; False, or a network without these outputs: no
+        side force, no rolling moment).
     wheel_slip : bool
         The driven wheels turn faster than the road by their slip ratio, so the traction curve is read
         at the wheel speed ``v (1 + kappa) / R_e`` (``kappa`` from the inverted longitudinal Magic
@@ -149,6 +174,9 @@ class ModelOptions:
     drag_pitch: bool = True
     body_slip_frame: bool = True
     track_yaw: bool = True
+    wheel_lateral_split: bool = True
+    wheel_peak_slip: bool = True
+    aero_side: bool = True
     wheel_slip: bool = True
     loaded_radius: bool = True
     ride_height_points: bool | None = None
@@ -257,6 +285,7 @@ class DoubleTrackModel:
         self.b_m = p.wheelbase_m - p.cog_x_m  # CoG to rear axle
         # inverse lateral shape per axle: usage (0..1) -> slip angle (0..peak)
         self._inv = []
+        self._x_peak = tuple(t.fy_B * t.peak_slip_angle() for t in (p.tyre_front, p.tyre_rear))  # B alpha at the peak
         for tyre in (p.tyre_front, p.tyre_rear):
             peak = tyre.peak_slip_angle()
             a = np.linspace(0.0, peak, 400)
@@ -291,6 +320,8 @@ class DoubleTrackModel:
         net = p.aero
         self._net_lo, self._net_hi = net.input_min, net.input_max
         self._iout = [list(net.output_names).index(n) for n in ("Cx", "Czf", "Czr")]
+        side = ("Cyf", "Cyr", "Cmx")
+        self._iside = [list(net.output_names).index(n) for n in side] if set(side) <= set(net.output_names) else None
         # brake force share by torque (at one pressure), per axle
         ff = p.max_brake_torque_front_nm / p.loaded_radius_front_m
         fr = p.max_brake_torque_rear_nm / p.loaded_radius_rear_m
@@ -364,6 +395,12 @@ class DoubleTrackModel:
         cx, czf, czr : ndarray
         outside : ndarray of bool
         """
+        y, outside = self._network(rh_front, rh_rear, yaw, roll, steer)
+        cx, czf, czr = (y[i] for i in self._iout)
+        return cx, czf, czr, outside
+
+    def _network(self, rh_front, rh_rear, yaw, roll, steer):
+        """Every output of the network (rows, the inputs' broadcast shape) and where it was asked outside its domain."""
         shape = np.broadcast(rh_front, rh_rear, yaw, roll, steer).shape
         x = np.stack(
             [np.broadcast_to(np.asarray(c, float), shape).ravel() for c in (rh_front, rh_rear, yaw, roll, steer)],
@@ -372,8 +409,7 @@ class DoubleTrackModel:
         outside = np.any((x < self._net_lo - 1e-12) | (x > self._net_hi + 1e-12), axis=1)
         x = np.clip(x, self._net_lo, self._net_hi)
         y = self.params.aero.evaluate(x)
-        cx, czf, czr = (y[:, i].reshape(shape) for i in self._iout)
-        return cx, czf, czr, outside.reshape(shape)
+        return [y[:, i].reshape(shape) for i in range(y.shape[1])], outside.reshape(shape)
 
     def rolling_resistance_n(self, v_m_s, fz_n):
         """Rolling-resistance force of each axle at the contacts [N]: ``(front, rear)``.
@@ -459,29 +495,36 @@ class DoubleTrackModel:
         zf, zr = zero, zero
         m_rot = self.rotating_mass(v, ax > 0)
         m_rot_free = self.rotating_mass(v, False, driven=False)  # the undriven (front) wheels
+        fyf = zero  # the front tyres' lateral force of the previous pass (its steer projection)
         for _ in range(max(1, o.iterations)):
-            drag, dff, dfr, outside = self._aero_forces(v, rhf, rhr, beta, roll, delta)
+            drag, dff, dfr, syf, syr, mx_aero = (aero := self._aero_forces(v, rhf, rhr, beta, roll, delta))[:6]
+            outside = aero[6]
             # body-x acceleration (path tangential ax, path-normal ay, body slip beta: nose inward +)
             ax_body = ax * np.cos(beta) + ay * np.sin(beta) if o.body_slip_frame else ax
             Ff, Fr, zf, zr, rhf, rhr, krf, krr = self._axle_loads(ax_body, drag, dff, dfr, zf, zr, rhf, rhr)
-            roll, dlat_f, dlat_r = self._roll_transfer(ay, krf, krr, zero)
+            roll, dlat_f, dlat_r = self._roll_transfer(ay, krf, krr, zero, (syf, syr, mx_aero))
             fz = np.stack([Ff / 2 + dlat_f, Ff / 2 - dlat_f, Fr / 2 + dlat_r, Fr / 2 - dlat_r])
             fzc = np.maximum(fz, 1e-3)
             mux, muy = self._friction_coefficients(fzc)
             capy = muy * fzc
-            fyf, fyr, uyf, uyr = self._lateral_forces(ay, capy, delta)
-            uy = np.stack([uyf, uyf, uyr, uyr])
             # longitudinal force the tyres must deliver
             roll_f, roll_r = self.rolling_resistance_n(v, fz)
-            fx_need = m * ax_body + m_rot * ax + drag + roll_f + roll_r
-            if o.steer_projection:
-                fx_need = fx_need + fyf * np.sin(delta)
+            fx_base = m * ax_body + m_rot * ax + drag + roll_f + roll_r
+            fx_est = fx_base + fyf * np.sin(delta) if o.steer_projection else fx_base
+            left = self._lateral_room(self._axle_fx_estimate(fx_est, ax, roll_r, m_rot - m_rot_free), mux, fzc)
+            caps = (
+                self._axle_lateral_capacity(0, capy[:2] * left[:2], fzc[:2]),
+                self._axle_lateral_capacity(1, capy[2:] * left[2:], fzc[2:]),
+            )
+            fyf, fyr, uyf, uyr = self._lateral_forces(ay, capy * left, delta, syf, syr, caps)
+            uy = np.stack([uyf, uyf, uyr, uyr]) * left  # each wheel's own lateral usage
+            fx_need = fx_base + fyf * np.sin(delta) if o.steer_projection else fx_base
             # per-wheel longitudinal capacity left by the lateral usage
             capx = mux * fzc * (np.sqrt(np.clip(1.0 - uy**2, 0.0, None)) if o.combined_slip else 1.0)
             fd_tyre, u_grip_drive, kap, u_power = self._drive(v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot - m_rot_free)
             u_brake, fx_front, fx_rear = self._brake_split(fx_need, fd_tyre, capx)
-            delta, beta = self._attitude(v, ay, uyf, uyr, fx_front, fx_rear, mux, fzc, capy)
-        u_lat = np.max(uy, axis=0)
+            delta, beta = self._attitude(v, ay, (uyf, uyr), (fx_front, fx_rear), mux, fzc, capy, left)
+        u_lat = np.maximum(uyf, uyr)
         # with the ellipse the lateral usage alone must stay <= 1; longitudinal usage against what is left
         lift = np.min(fz, axis=0) <= 0.0
         grip_usage = np.where(lift, np.inf, np.maximum(u_lat, np.maximum(u_grip_drive, u_brake)))
@@ -508,19 +551,29 @@ class DoubleTrackModel:
         )
 
     def _aero_forces(self, v, rhf, rhr, beta, roll, delta):
-        """Drag, front and rear downforce [N] at speed ``v`` [m/s], ride heights [m] and attitude [rad].
+        """Aero forces [N] and rolling moment [N.m] at speed ``v`` [m/s], ride heights [m] and attitude [rad].
 
-        Returns ``(drag, downforce_front, downforce_rear, outside)``, ``outside`` where the network
-        was asked outside its domain (zeros and False with ``aero`` off).
+        The attitude as the turn to the left meets the air: the network's yaw input ``-beta``, roll
+        ``-roll``, steer ``delta`` (model signs: body slip nose-in +, roll to the outside +).
+
+        Returns ``(drag, downforce_front, downforce_rear, side_front, side_rear, roll_moment, outside)``:
+        side forces towards the turn's centre (``-q Cyf``, ``-q Cyr``), the rolling moment in the sense
+        of the turn's own (``-q Cmx``), zeros without ``aero_side`` or where the network lacks them;
+        ``outside`` where the network was asked outside its domain (zeros and False with ``aero`` off).
         """
         o = self.options
         q = 0.5 * o.air_density_kg_m3 * v**2
+        zero = np.zeros_like(v)
         if not o.aero:
-            zero = np.zeros_like(v)
-            return zero, zero, zero, np.zeros(v.shape, dtype=bool)
-        att = (beta, roll, delta) if o.aero_attitude else (0.0, 0.0, 0.0)
-        cx, czf, czr, outside = self.aero_coefficients(rhf, rhr, *(np.abs(x) for x in att))
-        return q * cx, q * czf, q * czr, outside
+            return zero, zero, zero, zero, zero, zero, np.zeros(v.shape, dtype=bool)
+        att = (-beta, -roll, delta) if o.aero_attitude else (0.0, 0.0, 0.0)
+        y, outside = self._network(rhf, rhr, *att)
+        cx, czf, czr = (y[i] for i in self._iout)
+        if o.aero_side and self._iside is not None:
+            syf, syr, mx = (-q * y[i] for i in self._iside)
+        else:
+            syf, syr, mx = zero, zero, zero
+        return q * cx, q * czf, q * czr, syf, syr, mx, outside
 
     def _axle_loads(self, ax_body, drag, dff, dfr, zf, zr, rhf, rhr):
         """Axle loads [N] with aero and pitch transfer, the heave travel [m] and the ride heights [m] they give.
@@ -549,12 +602,14 @@ class DoubleTrackModel:
             rhr = p.ride_height_rear_m - sf - (sr - sf) * self._rh_xi[1]
         return Ff, Fr, zf, zr, rhf, rhr, krf, krr
 
-    def _roll_transfer(self, ay, krf, krr, zero):
+    def _roll_transfer(self, ay, krf, krr, zero, aero_side=(0.0, 0.0, 0.0)):
         """Roll angle [rad] and lateral load transfer per axle [N] at lateral acceleration ``ay`` [m/s2].
 
         Each axle's springs and anti-roll bar (roll rates ``krf``, ``krr`` [N.m/rad]) in series with
-        its tyres; the roll axis through the roll centres, the geometric transfer through them, the
-        elastic one about the axis (``zero`` for the transfer with ``load_transfer`` off).
+        its tyres; the roll axis through the roll centres, the geometric transfer through them (of the
+        tyres' share of the lateral force: the aero side forces ``aero_side[:2]`` [N] act on the body),
+        the elastic one about the axis with the aero rolling moment ``aero_side[2]`` [N.m] (``zero``
+        for the transfer with ``load_transfer`` off).
         """
         p, o = self.params, self.options
         m, h, L, a, b = p.mass_kg, p.cog_height_m, p.wheelbase_m, p.cog_x_m, self.b_m
@@ -563,12 +618,13 @@ class DoubleTrackModel:
         kf = 1.0 / (1.0 / krf + 1.0 / (ktf * tf**2 / 2.0))
         kr = 1.0 / (1.0 / krr + 1.0 / (ktr * tr**2 / 2.0))
         hrf, hrr = p.roll_centre_height_front_m, p.roll_centre_height_rear_m
-        mroll = m * ay * (h - (hrf + (hrr - hrf) * a / L))
+        syf, syr, mx = aero_side
+        mroll = m * ay * (h - (hrf + (hrr - hrf) * a / L)) + mx + syf * hrf + syr * hrr
         roll = mroll / (kf + kr)
         if not o.load_transfer:
             return roll, zero, zero
-        dlat_f = kf / (kf + kr) * mroll / tf + m * ay * b / L * hrf / tf
-        dlat_r = kr / (kf + kr) * mroll / tr + m * ay * a / L * hrr / tr
+        dlat_f = kf / (kf + kr) * mroll / tf + (m * ay * b / L - syf) * hrf / tf
+        dlat_r = kr / (kf + kr) * mroll / tr + (m * ay * a / L - syr) * hrr / tr
         return roll, dlat_f, dlat_r
 
     def _friction_coefficients(self, fzc):
@@ -579,23 +635,84 @@ class DoubleTrackModel:
         muy = np.stack([tyre.mu_y(fzc[i]) for i, tyre in enumerate(tyres)])
         return mux, muy
 
-    def _lateral_forces(self, ay, capy, delta):
+    def _axle_fx_estimate(self, fx_need, ax, roll_r, m_rot_driven):
+        """The axles' longitudinal tyre forces ``(front, rear)`` [N] a need ``fx_need`` [N] gives before the grip checks.
+
+        Driving: the driven (rear) tyres' force as :meth:`_drive` takes it (less what spins up the
+        driveline, ``m_rot_driven`` [kg], and the driven wheels' rolling moment ``roll_r`` [N]);
+        braking: the brakes' torque share (an axle held at its grip is not redistributed here).
+        """
+        drive = fx_need >= 0
+        fb = np.where(drive, 0.0, -fx_need)
+        rear = np.where(drive, fx_need - m_rot_driven * ax - roll_r, -(1.0 - self.brake_share_front) * fb)
+        return -self.brake_share_front * fb, rear
+
+    def _lateral_room(self, fx_axles, mux, fzc):
+        """Share of each wheel's lateral peak its own longitudinal force leaves on the ellipse [-] (shape (4, ...)).
+
+        With ``wheel_lateral_split`` (and ``combined_slip``): ``sqrt(1 - (Fx_i / (mu_x Fz_i))^2)`` with
+        each axle's force ``fx_axles = (front, rear)`` [N] shared equally by its two wheels (open
+        differential, one brake pressure per axle), so that at one slip angle a lightly loaded wheel
+        carrying half the drive gives up lateral force to its partner; else ones.
+        """
+        o = self.options
+        if not (o.wheel_lateral_split and o.combined_slip):
+            return np.ones_like(fzc)
+        fx_front, fx_rear = fx_axles
+        fx_w = 0.5 * np.stack([fx_front, fx_front, fx_rear, fx_rear])
+        ux = np.abs(fx_w) / np.maximum(mux * fzc, 1e-9)
+        return np.sqrt(np.clip(1.0 - ux**2, 1e-6, None))
+
+    def _axle_lateral_capacity(self, axle, peaks, fz):
+        """Largest lateral force [N] of axle ``axle`` (0 front, 1 rear) with both wheels at one slip angle.
+
+        ``peaks`` are the two wheels' peak forces [N] (what their longitudinal forces leave), ``fz``
+        their loads [N]. With ``wheel_peak_slip`` and a load-dependent B (``fy_B1``) each wheel's
+        curve ``peak sin(C atan(B(Fz) a - E (B(Fz) a - atan(B(Fz) a))))`` peaks at its own slip angle;
+        the sum's maximum lies between the two and is found on a grid between them refined by a
+        parabola through the best three points. Else the sum of the peaks.
+        """
+        tyre = (self.params.tyre_front, self.params.tyre_rear)[axle]
+        total = peaks[0] + peaks[1]
+        if not self.options.wheel_peak_slip or tyre.fy_B1 == 0.0:
+            return total
+        b = tyre.lateral_b(fz)
+        a_pk = self._x_peak[axle] / b
+        lo, hi = np.minimum(a_pk[0], a_pk[1]), np.maximum(a_pk[0], a_pk[1])
+        t = np.linspace(0.0, 1.0, 9).reshape((-1,) + (1,) * np.ndim(lo))
+        alpha = lo + (hi - lo) * t
+
+        def shape(bw):
+            x = bw * alpha
+            return np.sin(tyre.fy_C * np.arctan(x - tyre.fy_E * (x - np.arctan(x))))
+
+        f = peaks[0] * shape(b[0]) + peaks[1] * shape(b[1])
+        k = np.clip(np.argmax(f, axis=0), 1, len(t) - 2)
+        f0, f1, f2 = (np.take_along_axis(f, (k + j)[None], axis=0)[0] for j in (-1, 0, 1))
+        curv = f0 - 2.0 * f1 + f2
+        vertex = f1 - np.where(curv < 0.0, (f2 - f0) ** 2 / (8.0 * np.where(curv < 0.0, curv, -1.0)), 0.0)
+        return np.minimum(np.maximum(vertex, np.max(f, axis=0)), total)
+
+    def _lateral_forces(self, ay, capy, delta, syf=0.0, syr=0.0, caps=None):
         """Axle lateral forces [N] and usages [-] ``(fyf, fyr, uyf, uyr)`` for ``ay`` [m/s2] at steer ``delta`` [rad].
 
-        With ``yaw_balance``, yaw about the CoG: ``a Fyf cos(d) - b Fyr - t_f/2 (Fy_o - Fy_i) sin(d) = 0``,
-        the front force split outer/inner by the wheels' peak capacities ``capy`` [N] (share ``s``);
-        without, a point mass against the four wheels' capacity.
+        With ``yaw_balance``, yaw about the CoG: ``a (Fyf cos(d) + S_f) - b (Fyr + S_r) - t_f/2 (Fy_o -
+        Fy_i) sin(d) = 0`` with the aero side forces ``syf``, ``syr`` [N] at the axles, the front force
+        split outer/inner by the wheels' lateral capacities ``capy`` [N] (share ``s``); without, a point
+        mass against the four wheels' capacity. The usages are against the axles' capacities ``caps``
+        [N] (:meth:`_axle_lateral_capacity`; default: the sums of ``capy``).
         """
         p, o = self.params, self.options
         m, L, a, b, tf = p.mass_kg, p.wheelbase_m, p.cog_x_m, self.b_m, p.track_front_m
+        cap_f, cap_r = (capy[0] + capy[1], capy[2] + capy[3]) if caps is None else caps
         if not o.yaw_balance:
-            uy = m * ay / capy.sum(axis=0)
-            return m * ay * b / L, m * ay * a / L, uy, uy
+            uy = (m * ay - syf - syr) / (cap_f + cap_r)
+            return m * ay * b / L - syf, m * ay * a / L - syr, uy, uy
         cos_d = np.cos(delta) if o.steer_projection else 1.0
         s_f = (capy[0] - capy[1]) / (capy[0] + capy[1]) if o.track_yaw and o.steer_projection else 0.0
-        fyf = m * ay * b / (L * cos_d - 0.5 * tf * s_f * np.sin(delta))
-        fyr = m * ay - fyf * cos_d
-        return fyf, fyr, fyf / (capy[0] + capy[1]), fyr / (capy[2] + capy[3])
+        fyf = (m * ay * b - L * syf) / (L * cos_d - 0.5 * tf * s_f * np.sin(delta))
+        fyr = m * ay - syf - syr - fyf * cos_d
+        return fyf, fyr, fyf / cap_f, fyr / cap_r
 
     def _drive(self, v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot_driven):
         """The rear axle's drive against its grip (a traction control's slip cap) and the traction curve.
@@ -641,19 +758,30 @@ class DoubleTrackModel:
         fxf_b = fb - fxr_b
         return u_brake, np.where(drive, 0.0, -fxf_b), np.where(drive, fd_tyre, -fxr_b)
 
-    def _attitude(self, v, ay, uyf, uyr, fx_front, fx_rear, mux, fzc, capy):
+    def _attitude(self, v, ay, usages, fx_axles, mux, fzc, capy, left):
         """Mean steer and body slip ``(delta, beta)`` [rad] from the axles' slip angles.
 
-        Each axle's slip angle at its capacity-weighted wheel load (the loaded wheel sets the peak); with
-        ``combined_slip_angle`` the lateral curve scaled by what the axle's longitudinal force leaves
-        of the ellipse.
+        ``usages`` are the axles' lateral usages against ``capy * left`` (the wheels' pure peaks
+        ``capy`` [N] times the share ``left`` their own Fx leave, :meth:`_lateral_room`), ``fx_axles``
+        the axles' longitudinal forces [N]. Each axle's slip angle at its capacity-weighted wheel load
+        (the loaded wheel sets the peak); with ``combined_slip_angle`` the lateral curve scaled by what
+        the longitudinal force leaves of the ellipse (per wheel with ``wheel_lateral_split``: the
+        usage as it is; else the axle's), without it the pure curve's angle at the same force.
         """
         o = self.options
         L, b = self.params.wheelbase_m, self.b_m
+        uyf, uyr = usages
+        fx_front, fx_rear = fx_axles
         v2 = np.maximum(v**2, 1e-6)
-        fz_eff_f = (capy[0] * fzc[0] + capy[1] * fzc[1]) / (capy[0] + capy[1])
-        fz_eff_r = (capy[2] * fzc[2] + capy[3] * fzc[3]) / (capy[2] + capy[3])
-        if o.combined_slip and o.combined_slip_angle:
+        cap = capy * left
+        fz_eff_f = (cap[0] * fzc[0] + cap[1] * fzc[1]) / (cap[0] + cap[1])
+        fz_eff_r = (cap[2] * fzc[2] + cap[3] * fzc[3]) / (cap[2] + cap[3])
+        if o.wheel_lateral_split and o.combined_slip:
+            # the usages are against what each wheel's own Fx leaves; the pure curve's usage is smaller
+            combined = o.combined_slip_angle
+            scale_f = 1.0 if combined else (capy[0] + capy[1]) / (cap[0] + cap[1])
+            scale_r = 1.0 if combined else (capy[2] + capy[3]) / (cap[2] + cap[3])
+        elif o.combined_slip and o.combined_slip_angle:
             uxf = np.abs(fx_front) / np.maximum(mux[0] * fzc[0] + mux[1] * fzc[1], 1e-9)
             uxr = np.abs(fx_rear) / np.maximum(mux[2] * fzc[2] + mux[3] * fzc[3], 1e-9)
             scale_f = np.sqrt(np.clip(1.0 - uxf**2, 1e-6, None))
