@@ -676,22 +676,28 @@ class DoubleTrackModel:
         total = peaks[0] + peaks[1]
         if not self.options.wheel_peak_slip or tyre.fy_B1 == 0.0:
             return total
-        b = tyre.lateral_b(fz)
+        b = np.broadcast_to(tyre.lateral_b(fz), np.shape(peaks))
+        # only where the two wheels' B differ (a turn): on a straight the sum of the peaks is exact
+        sel = np.abs(b[0] - b[1]) > 1e-9 * np.abs(b[0])
+        if not np.any(sel):
+            return total
+        w, b = np.broadcast_to(peaks, b.shape)[:, sel], b[:, sel]
         a_pk = self._x_peak[axle] / b
         lo, hi = np.minimum(a_pk[0], a_pk[1]), np.maximum(a_pk[0], a_pk[1])
-        t = np.linspace(0.0, 1.0, 9).reshape((-1,) + (1,) * np.ndim(lo))
-        alpha = lo + (hi - lo) * t
+        alpha = lo + (hi - lo) * np.linspace(0.0, 1.0, 9)[:, None]
 
         def shape(bw):
             x = bw * alpha
             return np.sin(tyre.fy_C * np.arctan(x - tyre.fy_E * (x - np.arctan(x))))
 
-        f = peaks[0] * shape(b[0]) + peaks[1] * shape(b[1])
-        k = np.clip(np.argmax(f, axis=0), 1, len(t) - 2)
+        f = w[0] * shape(b[0]) + w[1] * shape(b[1])
+        k = np.clip(np.argmax(f, axis=0), 1, len(alpha) - 2)
         f0, f1, f2 = (np.take_along_axis(f, (k + j)[None], axis=0)[0] for j in (-1, 0, 1))
         curv = f0 - 2.0 * f1 + f2
         vertex = f1 - np.where(curv < 0.0, (f2 - f0) ** 2 / (8.0 * np.where(curv < 0.0, curv, -1.0)), 0.0)
-        return np.minimum(np.maximum(vertex, np.max(f, axis=0)), total)
+        out = np.array(total, dtype=float, copy=True)
+        out[sel] = np.minimum(np.maximum(vertex, np.max(f, axis=0)), total[sel])
+        return out
 
     def _lateral_forces(self, ay, capy, delta, syf=0.0, syr=0.0, caps=None):
         """Axle lateral forces [N] and usages [-] ``(fyf, fyr, uyf, uyr)`` for ``ay`` [m/s2] at steer ``delta`` [rad].
