@@ -22,7 +22,7 @@ iteration (``ModelOptions.iterations``):
    body's drop at each axle; with ``ride_height_points`` the ride heights are read at their
    reference points (the workbook's ``ride_height_x_front/rear`` behind the front axle), linear
    between the axles (a rigid body), else each moves with the axle below it;
-4. lateral transfer per axle: geometric ``m_axle ay h_rc / t`` through its roll centre plus elastic
+4. lateral transfer per axle: geometric ``(m_axle ay - S_axle) h_rc / t`` through its roll centre plus elastic
    ``K_axle / (K_f + K_r) * m ay (h - h_axis) / t_axle`` from each axle's roll stiffness (corner springs
    ``k_w t^2 / 2`` + ARB ``k_arb (t / MR_arb)^2``, in series with the tyres ``k_t t^2 / 2``), ``h_axis``
    the roll axis height at the CoG (roll centres at ground level where the workbook has none), the
@@ -497,8 +497,7 @@ class DoubleTrackModel:
         m_rot_free = self.rotating_mass(v, False, driven=False)  # the undriven (front) wheels
         fyf = zero  # the front tyres' lateral force of the previous pass (its steer projection)
         for _ in range(max(1, o.iterations)):
-            drag, dff, dfr, syf, syr, mx_aero = (aero := self._aero_forces(v, rhf, rhr, beta, roll, delta))[:6]
-            outside = aero[6]
+            drag, dff, dfr, syf, syr, mx_aero, outside = self._aero_forces(v, rhf, rhr, beta, roll, delta)
             # body-x acceleration (path tangential ax, path-normal ay, body slip beta: nose inward +)
             ax_body = ax * np.cos(beta) + ay * np.sin(beta) if o.body_slip_frame else ax
             Ff, Fr, zf, zr, rhf, rhr, krf, krr = self._axle_loads(ax_body, drag, dff, dfr, zf, zr, rhf, rhr)
