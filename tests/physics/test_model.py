@@ -295,6 +295,23 @@ def test_aero_side_forces_at_the_axles_raise_each_axle_limit_by_their_share():
     assert_allclose(off.ay_max_m_s2[0], MU * G, rtol=1e-7)
 
 
+def test_aero_side_force_follows_the_yaw_the_turn_meets_the_air_at():
+    base = synthetic_network(cx=0.0, czf=0.0, czr=0.0, side=(0.0, 0.0, 0.0))
+    k = 1.6  # map axes: Cyf = k yaw [m2/rad], as the reference map's (the car's yaw negative, nose in)
+    w = np.zeros((6, 5))
+    w[3, 2] = k * base.input_scale[2]  # the network's inputs are scaled: yaw / scale
+    net = dataclasses.replace(base, weights=(w,))
+    p = synthetic_parameters(synthetic_doc(d1=0.0), network=net)
+    m = DoubleTrackModel(p, ModelOptions(rolling_resistance=0.0, steer_projection=False, iterations=60))
+    v, ay = 50.0, 12.0
+    st = m.state(v, 0.0, ay)
+    beta = float(st.beta_rad)
+    assert beta > 0.01  # nose into the turn at speed
+    q = 0.5 * 1.2 * v**2
+    side = q * k * beta  # -q Cyf at the map's yaw -beta: towards the turn's centre
+    assert_allclose(float(st.fy_front_n + st.fy_rear_n), MASS * ay - side, rtol=1e-6)
+
+
 def test_aero_rolling_moment_adds_to_the_elastic_transfer():
     cmx = -0.2  # map axes: -q Cmx in the sense of the turn's own moment
     net = synthetic_network(cx=0.0, czf=0.0, czr=0.0, side=(0.0, 0.0, cmx))
