@@ -143,11 +143,12 @@ def _fit_parameters(pos: str, tyre: TyreProperties, fz: float, fits: dict, sens:
             ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}", source
         )
         params[f"{ch}_dD_dFz_{pos}"] = P(ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}", source)
+        b_loads = ", ".join(f"{f / fz:.3g}" for f in ls.b1_fz_n)
         params[f"{ch}_B1_{pos}"] = P(
             ls.b1,
             _FACTOR_TEXT["B"][1][ch],
             "load sensitivity B1 of B(Fz) = B + B1 (Fz - Fz_ref)/Fz_ref, with this axle's C and E the "
-            f"peak at the peak slip of MF5.2 at each load; fits at ({loads}) x Fz; {pos} {ch}",
+            f"peak at the peak slip of MF5.2 at each load; fits at ({b_loads}) x Fz; {pos} {ch}",
             source,
         )
     return params
@@ -318,6 +319,7 @@ class TyreOptions(StageOptions):
     # strict: a quoted number in car.toml (n_points = "61") is refused, not silently converted
     n_points: StrictInt = Field(DEFAULTS["n_points"], ge=5)
     load_factors: tuple[float, ...] = DEFAULTS["load_factors"]
+    lateral_b_load_factors: tuple[float, ...] = DEFAULTS["lateral_b_load_factors"]
     check_limits: StrictBool = DEFAULTS["check_limits"]
     vx_mps: StrictFloat | None = Field(DEFAULTS["vx_mps"], gt=0.0)
     max_iter: StrictInt = Field(DEFAULTS["max_iter"], ge=1)

@@ -71,6 +71,9 @@ DEFAULTS: dict = {
     "alpha_range_rad": (-0.26, 0.26),  # slip angle sweep [rad] (about +-15 deg)
     "n_points": 61,  # points of each sweep
     "load_factors": (0.6, 0.8, 1.0, 1.2, 1.4),  # loads of the load-sensitivity fits, x Fz
+    # loads of the lateral B line, x Fz (those inside the .tir's FZMIN..FZMAX): in a corner the
+    # loaded outer wheel reaches 2-3 x its static load and the inner one a third of it
+    "lateral_b_load_factors": (0.3, 0.6, 1.0, 1.5, 2.0, 2.5, 3.0),
     "check_limits": True,  # MF5.2 as MF-Tyre with limit checks
     "vx_mps": None,  # wheel speed for MF5.2 low-speed terms (None: off)
     "max_iter": 500,  # IPOPT iterations
@@ -102,6 +105,10 @@ class TyreFitOptions:
         Points per sweep.
     load_factors : tuple of float
         Loads of the load-sensitivity fits as multiples of the wheel load [-].
+    lateral_b_load_factors : tuple of float
+        Loads of the lateral B line (``fy_B1``) as multiples of the wheel load [-], those inside the
+        .tir's FZMIN..FZMAX (the loads used are in the result): a cornering car's loaded outer wheel
+        runs far above the D line's loads, where the peak slip angle keeps growing.
     check_limits : bool
         Evaluate MF5.2 with MF-Tyre limit checks (saturated inputs, E <= 1).
     vx_mps : float or None
@@ -121,6 +128,7 @@ class TyreFitOptions:
     alpha_range_rad: tuple[float, float] = DEFAULTS["alpha_range_rad"]
     n_points: int = DEFAULTS["n_points"]
     load_factors: tuple[float, ...] = DEFAULTS["load_factors"]
+    lateral_b_load_factors: tuple[float, ...] = DEFAULTS["lateral_b_load_factors"]
     check_limits: bool = DEFAULTS["check_limits"]
     vx_mps: float | None = DEFAULTS["vx_mps"]
     max_iter: int = DEFAULTS["max_iter"]
@@ -138,8 +146,10 @@ class TyreFitOptions:
                 raise ValueError(f"TyreFitOptions.{name} = {(lo, hi)}; expected (min, max) with max > min")
         if self.n_points < 5:
             raise ValueError(f"TyreFitOptions.n_points = {self.n_points}; expected >= 5")
-        if len(self.load_factors) < 2 or min(self.load_factors) <= 0:
-            raise ValueError(f"TyreFitOptions.load_factors = {self.load_factors}; expected at least two factors > 0")
+        for name in ("load_factors", "lateral_b_load_factors"):
+            factors = getattr(self, name)
+            if len(factors) < 2 or min(factors) <= 0:
+                raise ValueError(f"TyreFitOptions.{name} = {factors}; expected at least two factors > 0")
 
 
 # ------------------------------------------------------------------------------ formula
@@ -328,6 +338,9 @@ class LoadSensitivityResult:
         Every fit converged.
     fits : tuple of TyreCurveFit
         The fits, in load order.
+    b1_fz_n : tuple of float
+        Loads of the B line [N] (``lateral_b_load_factors`` inside the .tir's FZMIN..FZMAX for
+        ``"fy"``; the D line's loads for ``"fx"``).
     """
 
     channel: str
@@ -343,6 +356,7 @@ class LoadSensitivityResult:
     all_success: bool
     fits: tuple = field(repr=False)
     b1: float = 0.0
+    b1_fz_n: tuple[float, ...] = ()
 
 
 def peak_abscissa(c: float, e: float) -> float:
@@ -791,12 +805,14 @@ def fit_load_sensitivity(
         Per-load factors and the line.
     """
     opt = options or TyreFitOptions()
-    fits = []
-    for factor in opt.load_factors:
-        if nominal is not None and factor == 1.0:
-            fits.append(nominal)
-        else:
-            fits.append(fit_axle_curve(tyre, channel, factor * fz_ref_n, camber_rad, position=position, options=opt))
+    done: dict[float, TyreCurveFit] = {} if nominal is None else {1.0: nominal}
+
+    def fit_at(factor: float) -> TyreCurveFit:
+        if factor not in done:
+            done[factor] = fit_axle_curve(tyre, channel, factor * fz_ref_n, camber_rad, position=position, options=opt)
+        return done[factor]
+
+    fits = [fit_at(factor) for factor in opt.load_factors]
     fz = np.array([f.sweep.fz_n for f in fits])
     d = np.array([f.fit.D for f in fits])
     dfz = (fz - fz_ref_n) / fz_ref_n
@@ -804,8 +820,10 @@ def fit_load_sensitivity(
     # peak-equivalent B: the reference fit's C and E with the peak at each load's peak slip
     ref = fits[int(np.argmin(np.abs(dfz)))].fit
     x_ref = peak_abscissa(ref.C, ref.E)
-    s_peak = np.array([peak_abscissa(f.fit.C, f.fit.E) / f.fit.B for f in fits])
-    b1 = float(np.polyfit(dfz, x_ref / s_peak, 1)[0])
+    b_fits = fits if channel != "fy" else [fit_at(f) for f in _lateral_b_factors(tyre, fz_ref_n, opt)]
+    b_fz = np.array([f.sweep.fz_n for f in b_fits])
+    s_peak = np.array([peak_abscissa(f.fit.C, f.fit.E) / f.fit.B for f in b_fits])
+    b1 = float(np.polyfit((b_fz - fz_ref_n) / fz_ref_n, x_ref / s_peak, 1)[0])
     return LoadSensitivityResult(
         channel=channel,
         fz_ref_n=float(fz_ref_n),
@@ -817,7 +835,15 @@ def fit_load_sensitivity(
         d0=float(d0),
         d1=float(d1),
         dd_dfz_per_n=float(d1 / fz_ref_n),
-        all_success=all(f.fit.success for f in fits),
+        all_success=all(f.fit.success for f in (*fits, *b_fits)),
         fits=tuple(fits),
         b1=b1,
+        b1_fz_n=tuple(float(v) for v in b_fz),
     )
+
+
+def _lateral_b_factors(tyre: TyreProperties, fz_ref_n: float, opt: TyreFitOptions) -> list[float]:
+    """``lateral_b_load_factors`` whose loads lie inside the .tir's FZMIN..FZMAX (at least the D line's if fewer than two)."""
+    lo, hi = tyre.params.get("FZMIN", 0.0), tyre.params.get("FZMAX", np.inf)
+    inside = [f for f in opt.lateral_b_load_factors if lo <= f * fz_ref_n <= hi]
+    return inside if len(inside) >= 2 else list(opt.load_factors)
