@@ -1,8 +1,8 @@
 """Benchmark of the operations layer: edit-to-finished latency of the XML trigger, warm rerun vs cold run.
 
-    python bench/bench_operations.py [--edits 3] [--poll 1] [--mode worker|serve] [--baseline REF]
+    python bench/bench_operations.py [--edits 3] [--poll 1] [--mode worker|serve] [--baseline REF] [--port P]
 
-Starts a private Prefect server (temporary PREFECT_HOME, free port; the deployments made here must
+Starts a private Prefect server (temporary PREFECT_HOME, a free port or ``--port``; the deployments made here must
 not replace those of a user). ``--mode worker`` (default, the team setup): a process work pool,
 ``deployments/prefect.yaml`` deployed to it and a worker polling every ``--poll`` s; ``--mode serve``:
 one ``python -m deployments.serve`` process. Runs ``full-car`` cold and twice warm on a temporary copy of
@@ -197,7 +197,7 @@ def measure(args) -> dict:
         from deployments.server import start
 
         # always a private server: serving here must not replace the deployments of a user's `make serve`
-        port = _free_port()
+        port = args.port or _free_port()
         os.environ["PREFECT_HOME"] = str(tmp / "prefect")
         os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
         server = start(port, wait_s=120, log=tmp / "server.log")
@@ -465,6 +465,7 @@ def main(argv=None) -> int:
         help="worker: process work pool + prefect.yaml + worker (the team setup); serve: one "
         "deployments.serve process (default: %(default)s)",
     )
+    ap.add_argument("--port", type=int, default=0, help="port of the private Prefect server (default: a free one)")
     ap.add_argument("--baseline", help="also measure this git revision first and print both side by side")
     ap.add_argument("--repo", help=argparse.SUPPRESS)  # the checkout measured (set by --baseline)
     ap.add_argument("--json", help=argparse.SUPPRESS)  # write the result here (set by --baseline)
@@ -475,7 +476,7 @@ def main(argv=None) -> int:
             res = Path(tmp) / "before.json"
             subprocess.run(
                 [sys.executable, __file__, "--repo", str(base), "--json", str(res), "--mode", args.mode]
-                + ["--poll", str(args.poll), "--edits", str(args.edits)],
+                + ["--poll", str(args.poll), "--edits", str(args.edits), "--port", str(args.port)],
                 check=True,
             )
             before = json.loads(res.read_text())

@@ -6,9 +6,13 @@
 
 Each FMU is built from ``src/refcar/fmus/<model>/`` with start values taken from the car's vehicle
 XML and .tir files through the experiment's mapping file, into the path that ``car.toml`` names.
-Beside each FMU goes its build record (``<fmu>.build.json``, :mod:`carparam.runs.stale`): the sha256 of
-every car file and ``src/refcar`` source it was built from, written even when the build is skipped,
-so that ``carparam check`` and the flow can say which FMU is stale.
+Beside each FMU goes its build record (``<fmu>.build.json``, :mod:`carparam.runs.stale`), written
+even when the build is skipped, so that ``carparam check`` and the flow can say which FMU is stale:
+the sha256 of every ``src/refcar`` source, of the experiment's mapping and of the .tir files, and of
+the vehicle XML and car.toml only what the FMU bakes in: the vehicle values and groups and the
+``[options.*]`` tables its build hook read (:func:`baked_reads`). A value the experiment's mapping
+sets at run time (``[parameters]`` ``source = "vehicle:..."``, as for a user's FMU) is not baked
+in: an edit of it needs no rebuild (the stages that run the FMU key and set it).
 
 ``--rename FILE --out DIR`` builds the same FMUs with their variables named as a rename table says
 (``[static] total_mass = "vehicle.m_total"``, one table per experiment, the model's own name ->
@@ -20,19 +24,24 @@ build records or extra kinds.
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import re
 import sys
 import tomllib
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from carparam.errors import CarparamError
 from carparam.fmu.mapping import read_experiment_mapping
 from carparam.io.car import load_car
 from carparam.io.sources import make_resolver
-from carparam.runs.stale import write_build_record
+from carparam.runs.stale import group_digest, record_path, record_value, stale_fmu_warnings, write_build_record
 from carparam.tyre import read_tir
 from refcar.fmubuild import BuildError, build_fmu, kind_path
 
@@ -104,6 +113,9 @@ def build_car_fmus(
     for name, exp in car.experiments.items():
         if name not in EXPERIMENTS or "fmu" not in exp or (only and name not in only):
             continue
+        if not force and out_dir is None and _fresh(car, name, exp, kinds):
+            built[name] = Path(exp["fmu"])  # its record says what it baked in is the car's now
+            continue
         model, hook = EXPERIMENTS[name]
         mapping = read_experiment_mapping(exp["mapping"])
         options = car.stage_options(name) | PER_RUN_OPTIONS.get(name, {})
@@ -112,8 +124,9 @@ def build_car_fmus(
         build_time = replace(mapping, parameters={k: p for k, p in mapping.parameters.items() if not p.is_stage_result})
         start_values = {k: v for k, v in build_time.start_values(resolve).items()}
         generated: dict[str, str] = {}
+        reads = BakedReads()
         if hook is not None:
-            extra_start, generated = hook(car, vehicle, tyres)
+            extra_start, generated, reads = baked_reads(hook, car, vehicle, tyres, mapping, probe=out_dir is None)
             start_values.update(extra_start)
         if out_dir is not None:
             target = Path(out_dir) / f"{name}.fmu"
@@ -125,8 +138,9 @@ def build_car_fmus(
             write_build_record,
             car_id=car.id,
             car_folder=car.folder,
-            inputs=[car.folder / "car.toml", car.vehicle_xml, car.vehicle_mapping, exp["mapping"], *tyre_files],
+            inputs=[exp["mapping"], *tyre_files],
             sources=sources,
+            baked=reads.record(vehicle, car),
         )
         record(built[name])
         for kind in kinds or ():
@@ -134,6 +148,135 @@ def build_car_fmus(
             if extra != Path(exp["fmu"]):
                 record(build_fmu(FMUS_DIR / model, extra, start_values, generated, force=force, kind=kind))
     return built
+
+
+def _fresh(car, name: str, exp: dict, kinds) -> bool:
+    """Whether the experiment's FMU and each kind built beside it have a fresh build record of this car."""
+    paths = {Path(exp["fmu"]), *(kind_path(exp["fmu"], k) for k in kinds or ())}
+    if not all(p.is_file() and record_path(p).is_file() for p in paths):
+        return False
+    entries = {f"{name} {p.name}": {"fmu": p, "mapping": exp["mapping"]} for p in paths}
+    return not stale_fmu_warnings(car.folder, car.id, entries)
+
+
+@dataclass
+class BakedReads:
+    """What a build hook read of the car: vehicle parameters and groups, ``[options.<stage>]`` tables."""
+
+    parameters: set[str] = field(default_factory=set)
+    groups: set[str] = field(default_factory=set)
+    options: set[str] = field(default_factory=set)
+
+    def record(self, vehicle, car) -> dict:
+        """The ``baked`` part of the build record (:func:`carparam.runs.stale.write_build_record`)."""
+        return {
+            "vehicle_xml": os.path.relpath(Path(car.vehicle_xml).resolve(), Path(car.folder).resolve()),
+            "parameters": {n: record_value(vehicle.get(n)) for n in sorted(self.parameters)},
+            "groups": {g: group_digest(vehicle, g) for g in sorted(self.groups)},
+            "options": {o: record_value(car.stage_options(o)) for o in sorted(self.options)},
+        }
+
+
+class _VehicleReads:
+    """The car's vehicle as a build hook reads it: every parameter and group read is noted.
+
+    Parameters in ``shifted`` read as a slightly different number (:func:`_shifted`): the probe of
+    :func:`baked_reads` for whether the hook's output depends on them.
+    """
+
+    def __init__(self, vehicle, reads: BakedReads, shifted: frozenset = frozenset()):
+        self._vehicle, self._reads, self._shifted = vehicle, reads, shifted
+
+    def __getitem__(self, name: str):
+        self._reads.parameters.add(name)
+        value = self._vehicle[name]
+        return _shifted(value) if name in self._shifted else value
+
+    def get(self, name: str, default=None):
+        self._reads.parameters.add(name)
+        value = self._vehicle.get(name, default)
+        return _shifted(value) if name in self._shifted else value
+
+    def group(self, name: str):
+        self._reads.groups.add(name)
+        return self._vehicle.group(name)
+
+    def __getattr__(self, name: str):
+        return getattr(self._vehicle, name)
+
+
+class _CarReads:
+    """The car as a build hook reads it: every ``[options.<stage>]`` table read is noted."""
+
+    def __init__(self, car, reads: BakedReads):
+        self._car, self._reads = car, reads
+
+    def stage_options(self, name: str) -> dict:
+        self._reads.options.add(name)
+        return self._car.stage_options(name)
+
+    def __getattr__(self, name: str):
+        return getattr(self._car, name)
+
+
+def _shifted(value):
+    """``value`` moved by 0.1 % and 1e-3 (numbers and numeric arrays; anything else as it is)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.ndarray, list, tuple)):
+        return value
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return value
+    moved = arr * 1.001 + 1e-3
+    return float(moved) if arr.ndim == 0 else moved
+
+
+def _run_time_variables(mapping) -> set[str]:
+    """FMU variables (arrays by their base name) that the mapping's ``[parameters]`` set at run time."""
+    return {re.sub(r"\[.*$", "", p.array or var) for var, p in mapping.parameters.items()}
+
+
+def _baked_output(start: dict, generated: dict, run_time: set[str]) -> str:
+    """What a hook's output bakes into the FMU: its start values less those set at run time, its sources."""
+    kept = {k: record_value(v) for k, v in start.items() if re.sub(r"\[.*$", "", k) not in run_time}
+    return json.dumps([kept, generated], sort_keys=True)
+
+
+def baked_reads(hook: BuildHook, car, vehicle, tyres, mapping, *, probe: bool = True) -> tuple[dict, dict, BakedReads]:
+    """Run a build hook; return its start values, its generated sources and what of the car it baked in.
+
+    A vehicle parameter the hook read counts as baked in unless the experiment's mapping sets it at
+    run time (a ``vehicle:`` source of ``[parameters]``) and the hook's output less the variables
+    the mapping sets does not change when the parameter reads another value: the hook is run once
+    more with all such parameters moved (:func:`_shifted`: 0.1 % and 1e-3, so a zero crosses the
+    test ``> 0``), and where the output moves, once per parameter with those found free before
+    moved too (a free set moves together: ``a > 0 and b > 0`` keeps one of ``a``, ``b``). The
+    groups and options tables it read count as baked in. ``probe=False``: no such
+    runs (a build without a record).
+    """
+    reads = BakedReads()
+    start, generated = hook(_CarReads(car, reads), _VehicleReads(vehicle, reads), tyres)
+    run_time = _run_time_variables(mapping)
+    reference = _baked_output(start, generated, run_time)
+    set_at_run_time = {p.key for p in mapping.parameters.values() if p.kind == "vehicle"}
+
+    def unchanged(names: frozenset) -> bool:
+        try:
+            s, g = hook(car, _VehicleReads(vehicle, BakedReads(), names), tyres)
+        except Exception:  # a value the hook refuses once moved: it decides something baked in
+            return False
+        return _baked_output(s, g, run_time) == reference
+
+    moved = sorted(reads.parameters & set_at_run_time) if probe else []
+    if moved and unchanged(frozenset(moved)):
+        reads.parameters -= set(moved)
+    elif len(moved) > 1:
+        free: frozenset = frozenset()
+        for name in moved:  # one at a time, each with those found free before: they move together
+            if unchanged(free | {name}):
+                free |= {name}
+        reads.parameters -= free
+    return start, generated, reads
 
 
 def _source_files() -> list[Path]:

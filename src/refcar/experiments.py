@@ -16,7 +16,7 @@ import numpy as np
 from carparam.stages.engine import full_throttle_curve, wheel_torque_envelope
 from carparam.tyre import effective_rolling_radius_m
 from refcar import acceleration as acc
-from refcar.kinematics import read_kinematics_xml
+from refcar.kinematics import vehicle_kinematics
 
 RPM = 60.0 / (2.0 * math.pi)
 G = 9.80665  # [m/s2], the full-vehicle model's gravity
@@ -91,7 +91,7 @@ def acceleration_hook(car, vehicle, tyres):
         # the driven tyres' inclination to the ground at the static camber, as the vehicle FMU's
         tyre_inclination=-v["rear.static_camber"],
         **_tyre_rolling_parameters(tyres),
-        **body_pitch_parameters(vehicle, tyres, read_kinematics_xml(car.vehicle_xml)),
+        **body_pitch_parameters(vehicle, tyres, vehicle_kinematics(vehicle)),
     )
     return start, sources
 

@@ -57,6 +57,7 @@ __all__ = [
     "mirror_parameter_vector",
     "build_axle_function",
     "read_kinematics_xml",
+    "vehicle_kinematics",
     "parse_kinematics_xml",
 ]
 
@@ -823,6 +824,17 @@ def read_kinematics_xml(path) -> dict[str, AxleKinematics]:
     from pathlib import Path
 
     return parse_kinematics_xml(Path(path).read_text(encoding="utf-8"), path)
+
+
+def vehicle_kinematics(vehicle) -> dict[str, AxleKinematics]:
+    """The axles of a car's ``<kinematics>``, read as its vehicle mapping's group ``kinematics``.
+
+    Through the group (not the file) so that a build reading it records the element it baked in
+    (``refcar.build``), not the whole XML.
+    """
+    import xml.etree.ElementTree as ET
+
+    return parse_kinematics_xml(ET.tostring(vehicle.group("kinematics"), encoding="unicode"), vehicle.path)
 
 
 def to_xml(axles: dict[str, AxleKinematics], indent: str = "  ") -> str:

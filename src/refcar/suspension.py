@@ -282,9 +282,9 @@ def reference_sweep(axle: AxleKinematics, cases: list[SweepCase], *, options: di
 def _axle_hook(axle_name: str):
     def hook(car, vehicle, tyres):
         """Start values (hardpoints from the car's vehicle XML ``<kinematics>``) and the generated kinematics C."""
-        from refcar.kinematics import read_kinematics_xml
+        from refcar.kinematics import vehicle_kinematics
 
-        axles = read_kinematics_xml(car.vehicle_xml)
+        axles = vehicle_kinematics(vehicle)
         if axle_name not in axles:
             from carparam.errors import VehicleParameterError
 

@@ -423,9 +423,9 @@ def _table_options(car) -> dict:
 def vehicle_hook(car, vehicle, tyres) -> tuple[dict, dict]:
     """``refcar.build`` hook of the vehicle FMU (XML, .tir files, kinematics, aero map)."""
     from carparam.aero.maps import parse_aero_element
-    from refcar.kinematics import read_kinematics_xml
+    from refcar.kinematics import vehicle_kinematics
 
-    axles = read_kinematics_xml(car.vehicle_xml)
+    axles = vehicle_kinematics(vehicle)
     aero_map = parse_aero_element(vehicle.group("aero"), path=str(car.vehicle_xml))
     return vehicle_build_inputs(vehicle, tyres, axles, aero_map, table_options=_table_options(car))
 

@@ -49,10 +49,14 @@ def test_field_read_only_through_an_experiment_mapping_reruns_that_stage(car_cop
     assert _changed(before, _keys(car_copy)) == {"static"}
 
 
-def test_brake_pad_friction_reruns_braking_only(car_copy):
+def test_brake_pad_friction_reruns_braking_and_the_full_vehicle_runs_only(car_copy):
+    # braking reads it; the vehicle-dynamics mapping sets it on the FMU at run time (no rebuild), so
+    # the stages that run that FMU key it too; the consistency check reads their results
+    mapping = (car_copy / "mappings" / "vehicle_dynamics.toml").read_text()
+    assert 'brake_pad_friction_front = { source = "vehicle:front.brake_pad_friction" }' in mapping
     before = _keys(car_copy)
     _edit(car_copy / "vehicle.xml", '<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
-    assert _changed(before, _keys(car_copy)) == {"braking"}
+    assert _changed(before, _keys(car_copy)) == {"braking", "reference_manoeuvres", "reference_lap"}
 
 
 def test_field_no_stage_reads_reruns_nothing(car_copy):
@@ -140,7 +144,7 @@ def test_override_in_car_toml_reruns_the_stages_reading_it(car_copy):
     before = _keys(car_copy)
     toml = car_copy / "car.toml"
     toml.write_text(toml.read_text() + '\n[vehicle_overrides]\n"rear.brake_pad_friction" = 0.5\n')
-    assert _changed(before, _keys(car_copy)) == {"braking"}
+    assert _changed(before, _keys(car_copy)) == {"braking", "reference_manoeuvres", "reference_lap"}
 
 
 def test_vehicle_source_added_to_a_mapping_enters_the_key(car_copy):
@@ -152,7 +156,8 @@ def test_vehicle_source_added_to_a_mapping_enters_the_key(car_copy):
     assert "rear.brake_pad_friction" in vehicle_reads(acceleration, car)[0]
     before = _keys(car_copy)
     _edit(car_copy / "vehicle.xml", '<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>', 2)
-    assert _changed(before, _keys(car_copy)) == {"braking", "acceleration"}
+    # (the vehicle-dynamics mapping's own pad-friction entries key the full-vehicle stages as well)
+    assert _changed(before, _keys(car_copy)) == {"braking", "acceleration", "reference_manoeuvres", "reference_lap"}
 
 
 def test_a_read_the_key_does_not_cover_is_refused(car_copy):

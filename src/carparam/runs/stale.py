@@ -1,17 +1,27 @@
 """Stale reference FMUs: an FMU built from an older version of the car's files than those on disk.
 
-The reference car's FMUs are built from its vehicle XML, ``.tir`` files, mappings and ``car.toml``
-(start values baked in) and from the C and Python sources of ``src/refcar``. The build
-(``python -m refcar.build``) writes beside each FMU a **build record**, ``<fmu>.build.json``::
+The reference car's FMUs are built from the C and Python sources of ``src/refcar`` with some of the
+car's values baked in as start values and tables (what the build derives from its vehicle XML,
+``.tir`` files and ``[options.*]`` tables); the values an experiment mapping sets at run time
+(``[parameters]``) are not baked in. The build (``python -m refcar.build``) writes beside each FMU a
+**build record**, ``<fmu>.build.json``::
 
     {"fmu_sha256": "<sha256 of the .fmu built>",
      "builds": {"<car id>": {"inputs":  {"<path relative to the car folder>": "<sha256>", ...},
+                             "baked": {"vehicle_xml": "<its path relative to the car folder>",
+                                       "parameters": {"<canonical name>": <SI value>, ...},
+                                       "groups": {"<[groups] name>": "<sha256 of its canonical XML>"},
+                                       "options": {"<stage>": {<its [options.<stage>] table>}}},
                              "sources": {"<path relative to src/refcar>": "<sha256>", ...},
                              "rebuild": "<the command that rebuilds it, less --car FOLDER>",
                              "rebuild_module": "<the Python module that does, run with -m>"}}}
 
-one entry per car that built it (cars may share an FMU). :func:`stale_fmu_warnings` compares
-each recorded file's sha256 with the file now, and names the FMU, the files that changed and the
+one entry per car that built it (cars may share an FMU). ``inputs`` are files baked in whole (the
+experiment's mapping, the .tir files); ``baked`` the vehicle values, groups and options tables the
+build read, as the stages' cache keys hold them (:func:`carparam.stage.vehicle_key_values`): an
+edit of a value the FMU does not bake in (a brake pad's friction, which the vehicle-dynamics
+mapping sets at run time) leaves it fresh. :func:`stale_fmu_warnings` compares each recorded
+file's sha256 and each baked value with the car now, and names the FMU, what changed and the
 command. An FMU without a record (a user's own FMU) is not checked. carparam does not import
 refcar: the record is the whole contract (written with :func:`write_build_record`).
 """
@@ -27,6 +37,8 @@ from carparam.io.car import sha256_file
 
 __all__ = [
     "RECORD_SUFFIX",
+    "group_digest",
+    "record_value",
     "record_path",
     "write_build_record",
     "stale_fmu_warnings",
@@ -50,6 +62,30 @@ def refcar_root() -> Path:
     return Path(__file__).resolve().parents[2] / "refcar"
 
 
+def record_value(value):
+    """A value as exact JSON data (numbers as floats, arrays as nested lists, tables item by item)."""
+    if value is None or isinstance(value, (str, bool)):
+        return value
+    if isinstance(value, dict):
+        return {str(k): record_value(v) for k, v in value.items()}
+    import numpy as np
+
+    arr = np.asarray(value, dtype=float) if not isinstance(value, (list, tuple)) else None
+    if arr is not None:
+        return float(arr) if arr.ndim == 0 else arr.tolist()
+    return [record_value(v) for v in value]
+
+
+def group_digest(vehicle, name: str) -> str | None:
+    """sha256 of a vehicle group's canonical XML (:func:`carparam.io.vehicle.group_text`); None: absent."""
+    import hashlib
+
+    from carparam.io.vehicle import group_text
+
+    text = group_text(vehicle, name)
+    return None if text is None else hashlib.sha256(text.encode()).hexdigest()
+
+
 def write_build_record(
     fmu: str | os.PathLike,
     *,
@@ -57,14 +93,16 @@ def write_build_record(
     car_folder: str | os.PathLike,
     inputs: Iterable[str | os.PathLike],
     sources: Iterable[str | os.PathLike],
+    baked: dict | None = None,
     rebuild: str = ".venv/bin/python -m refcar.build",
     rebuild_module: str = "refcar.build",
 ) -> Path:
-    """Record, beside ``fmu``, which files of car ``car_id`` and of ``src/refcar`` it was built from.
+    """Record, beside ``fmu``, what of car ``car_id`` and of ``src/refcar`` it was built from.
 
-    Entries of other cars are kept while the FMU's content is the one they recorded (a rebuild to
-    other bytes drops them). ``rebuild`` is the command, given ``--car <car folder>`` when shown.
-    Written atomically.
+    ``inputs``: the car's files baked in whole; ``baked``: the vehicle values, groups and options
+    tables baked in (the record's ``baked`` entry, see the module docstring). Entries of other cars
+    are kept while the FMU's content is the one they recorded (a rebuild to other bytes drops them).
+    ``rebuild`` is the command, given ``--car <car folder>`` when shown. Written atomically.
     """
     from carparam.io.atomic import atomic_path
 
@@ -84,6 +122,8 @@ def write_build_record(
         "rebuild": rebuild,
         "rebuild_module": rebuild_module,
     }
+    if baked is not None:
+        record["builds"][car_id]["baked"] = baked
     with atomic_path(target) as tmp:
         Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
     return target
@@ -122,6 +162,33 @@ def stale_fmu_warnings(car_folder: str | os.PathLike, car_id: str, experiments: 
                 out.append(rel if hashes[p] is not None else f"{rel} (gone)")
         return out
 
+    car_now: list = []  # the car as it is now, read once, where a record holds baked values
+
+    def baked_changes(baked: dict) -> list[str]:
+        from carparam.errors import CarparamError
+        from carparam.io.car import load_car
+
+        if not car_now:
+            try:
+                car = load_car(folder)
+                car_now.extend([car, car.read_vehicle()])
+            except CarparamError as exc:
+                car_now.extend([exc, None])
+        car, vehicle = car_now
+        xml = Path(car_folder) / baked.get("vehicle_xml", "vehicle.xml")
+        if vehicle is None:
+            return [f"{xml} (the car cannot be read: {car})"]
+        names = [n for n, v in baked.get("parameters", {}).items() if record_value(vehicle.get(n)) != v]
+        names += [f"<{g}>" for g, d in baked.get("groups", {}).items() if group_digest(vehicle, g) != d]
+        out = [f"{xml} ({', '.join(names)})"] if names else []
+        toml = Path(car_folder) / "car.toml"
+        out += [
+            f"{toml} [options.{o}]"
+            for o, t in baked.get("options", {}).items()
+            if record_value(car.stage_options(o)) != t
+        ]
+        return out
+
     found = {}
     for name, entry in experiments.items():
         fmu = entry.get("fmu")
@@ -138,6 +205,11 @@ def stale_fmu_warnings(car_folder: str | os.PathLike, car_id: str, experiments: 
             )
             continue
         diff = [f"{Path(car_folder) / r}" for r in changed(folder, build.get("inputs", {}))]
+        if "baked" in build:
+            diff += baked_changes(build["baked"])
+            mapping = entry.get("mapping")
+            if mapping is not None and os.path.relpath(Path(mapping).resolve(), folder) not in build["inputs"]:
+                diff.append(f"{mapping} (it was built with another mapping)")
         if root.is_dir():
             diff += [f"src/refcar/{r}" for r in changed(root, build.get("sources", {}))]
         if diff:

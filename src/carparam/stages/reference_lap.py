@@ -120,11 +120,16 @@ def _steer_map(inputs: StageInputs):
 
 
 def _start_values(inputs: StageInputs, mapping, options: DriverOptions) -> dict:
-    from carparam.stages.reference_manoeuvres import ManoeuvreOptions, ReferenceManoeuvresStage, _start
+    from carparam.stages.reference_manoeuvres import (
+        ManoeuvreOptions,
+        ReferenceManoeuvresStage,
+        _start,
+        mapping_parameters,
+    )
 
     car = inputs.car
     man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car.car_toml)
-    return _start(
+    return mapping_parameters(mapping, car.vehicle) | _start(
         mapping,
         driveline_mode=1.0,
         speed_control=0.0,

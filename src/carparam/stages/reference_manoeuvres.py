@@ -231,6 +231,18 @@ def _start(mapping: ExperimentMapping, **semantic) -> dict:
     return out
 
 
+def mapping_parameters(mapping: ExperimentMapping, vehicle) -> dict[str, float]:
+    """FMU start values of the mapping's ``[parameters]``: the car's own values, set on every run.
+
+    ``vehicle:`` sources (SI, converted to the entry's unit) and constants, as a user's FMU takes
+    them (:meth:`carparam.fmu.mapping.ExperimentMapping.start_values`); the reference FMU bakes in
+    only what it derives from several values (docs/vehicle-model.md). Empty without ``[parameters]``.
+    """
+    from carparam.io.sources import make_resolver
+
+    return mapping.start_values(make_resolver(vehicle, mapping_path=mapping.path))
+
+
 def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):
     """Standing start at full speed demand (launch and traction control, engine driveline)."""
     from carparam.fmu import BatchCase
@@ -657,6 +669,7 @@ def compute_reference_manoeuvres(
     *,
     brake_bias_front: float,
     wheelbase_m: float,
+    parameters: dict | None = None,
     n_jobs: int = 1,
     chunk_cache=None,
     progress=None,
@@ -675,6 +688,8 @@ def compute_reference_manoeuvres(
         The car's brake bias (front share, 0..1), as the braking stage uses it [1].
     wheelbase_m : float
         Wheelbase for the Ackermann part of the understeer gradient [m].
+    parameters : dict, optional
+        FMU start values set on every run (the car's own values, :func:`mapping_parameters`).
     n_jobs : int
         Worker processes of the fan-outs.
     chunk_cache : path, optional
@@ -693,8 +708,13 @@ def compute_reference_manoeuvres(
         A manoeuvre did not reach its limit or a controller could not hold its target.
     """
     import time as _time
+    from dataclasses import replace
 
-    from carparam.fmu import run_batch
+    from carparam.fmu import run_batch as _run_batch
+
+    def run_batch(fmu, cases, **kw):
+        cases = [replace(c, start_values={**(parameters or {}), **(c.start_values or {})}) for c in cases]
+        return _run_batch(fmu, cases, **kw)
 
     if not 0.0 < brake_bias_front < 1.0:
         raise InputFileError(f"brake_bias_front = {brake_bias_front!r}; expected 0 < BB < 1 (front share)")
@@ -795,6 +815,8 @@ class ManoeuvreInputs:
     options: ManoeuvreOptions
     brake_bias_front: float
     wheelbase_m: float
+    #: FMU start values of every run: the car's own values through the mapping (:func:`mapping_parameters`)
+    parameters: dict = field(default_factory=dict)
 
 
 def manoeuvre_inputs(car) -> ManoeuvreInputs:
@@ -830,12 +852,14 @@ def manoeuvre_inputs(car) -> ManoeuvreInputs:
             path,
         )
     v = car.read_vehicle()
+    mapping = read_experiment_mapping(exp["mapping"])
     return ManoeuvreInputs(
         str(exp["fmu"]),
-        read_experiment_mapping(exp["mapping"]),
+        mapping,
         options,
         float(bias),
         float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]),
+        mapping_parameters(mapping, v),
     )
 
 
@@ -1048,6 +1072,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
                 options,
                 brake_bias_front=bias,
                 wheelbase_m=float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]),
+                parameters=mapping_parameters(mapping, v),
                 n_jobs=s.n_jobs,
                 chunk_cache=s.chunk_cache,
                 progress=update,
