@@ -182,6 +182,19 @@ def _task_states(run_id) -> dict[str, str]:
         time.sleep(0.25)
 
 
+def _task_seconds(run_id) -> dict[str, float]:
+    """Task -> its run's wall time [s] (start to end, server timestamps) of one finished flow run."""
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    flt = FlowRunFilter(id=FlowRunFilterId(any_=[run_id]))
+    runs = _api(lambda c: c.read_task_runs(flow_run_filter=flt))
+    return {
+        r.name.rsplit("-", 1)[0]: (r.end_time - r.start_time).total_seconds()
+        for r in runs
+        if r.start_time is not None and r.end_time is not None
+    }
+
+
 def _api_run() -> str:
     """What the UI's Run button does: create a flow run of full-car/full-car through the API."""
     dep = _api(lambda c: c.read_deployment_by_name("full-car/full-car"))
@@ -345,7 +358,7 @@ def _warm_edits(tmp: Path, car: Path, out: Path, n: int):
         if watch.poll() is not None:
             raise RuntimeError(log.read_text())
         time.sleep(0.2)
-    xml, latencies, flow_runs = car / "vehicle.xml", [], []
+    xml, latencies, flow_runs, tasks = car / "vehicle.xml", [], [], []
     flows = FlowFilter(name=FlowFilterName(any_=["full-car"]))
     for i in range(n):
         text = xml.read_text()
@@ -364,7 +377,8 @@ def _warm_edits(tmp: Path, car: Path, out: Path, n: int):
         assert fr.state.type.value == "COMPLETED", fr.state.message
         latencies.append((fr.end_time - t_edit).total_seconds())
         flow_runs.append((fr.end_time - fr.start_time).total_seconds())
-    return watch, {"latency": latencies, "flow_run": flow_runs}
+        tasks.append(_task_seconds(fr.id))
+    return watch, {"latency": latencies, "flow_run": flow_runs, "tasks": tasks}
 
 
 def _print_warm(r: dict) -> None:
@@ -384,6 +398,15 @@ def _print_warm(r: dict) -> None:
     )
     print(f"{'  first run in a fresh watcher process [s]':<44} {lat[0]:>8.2f}")
     print(f"{'  triggered / warm (medians)':<44} {cold / statistics.median(warm):>8.2f}")
+    tasks = r["warm"].get("tasks", [])[1:]
+    if tasks:  # the floor: where the warm runs' seconds go, task by task (medians over the warm edits)
+        names = sorted({n for t in tasks for n in t}, key=lambda n: -statistics.median(t.get(n, 0.0) for t in tasks))
+        print(f"\n{'warm run, task by task (median) [s]':<44}")
+        for n in names:
+            print(f"  {n:<42} {statistics.median(t.get(n, 0.0) for t in tasks):>8.2f}")
+        print(
+            f"  {'(edit -> run start: watcher debounce, hashing)':<42} {statistics.median(a - b for a, b in zip(warm, warm_run)):>8.2f}"
+        )
 
 
 def _print_one(r: dict) -> None:

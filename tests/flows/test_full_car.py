@@ -141,12 +141,13 @@ def test_editing_an_input_reruns_exactly_its_dependants(first_run):
     text = xml.read_text()
     assert text.count('<brake_pad friction="0.45"/>') == 2
     xml.write_text(text.replace('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>', 1))
+    vehicle_fmu = _sha(car / "fmus" / "vehicle_dynamics.fmu")
     states = _task_states(_run(car, out))
-    # keys hold the vehicle values a stage reads, not the XML's sha256: only braking reads the pad
-    # friction, and the consistency check reads braking's result; the vehicle-dynamics FMU bakes the
-    # pad friction in, so the flow rebuilds it (stale, carparam.runs.stale) and the reference manoeuvres
-    # rerun on the edited car, and so the full vehicle's driven lap (its target lap brakes with the
-    # braking stage's torques)
+    # keys hold the vehicle values a stage reads, not the XML's sha256: braking reads the pad friction,
+    # and the vehicle-dynamics mapping sets it on the FMU at run time (nothing rebuilt), so the
+    # reference manoeuvres and the full vehicle's driven lap rerun on the edited car; the consistency
+    # check reads their results and braking's
+    assert _sha(car / "fmus" / "vehicle_dynamics.fmu") == vehicle_fmu
     assert {s: states[s] for s in STAGES} == {
         **dict.fromkeys(STAGES, "Cached"),
         "braking": "Completed",
