@@ -54,7 +54,9 @@ FMUS_DIR = Path(__file__).resolve().parent / "fmus"
 PER_RUN_OPTIONS: dict[str, dict[str, float]] = {"acceleration": {"standing_start": 0.0}}
 
 # experiment name in car.toml -> model folder, and a hook giving (start values, generated sources)
-#: ``hook(car, vehicle, tyres) -> (start values, generated sources)``
+#: ``hook(car, vehicle, tyres) -> (start values, generated sources)``; a hook reads the car's values
+#: through ``vehicle`` (``vehicle[name]``, ``vehicle.group(name)``) and ``car.stage_options(name)``
+#: only, never the XML file itself: what it reads that way is what the build record holds (:func:`baked_reads`)
 BuildHook = Callable[[Any, Any, Any], tuple[dict, dict]]
 
 EXPERIMENTS: dict[str, tuple[str, BuildHook | None]] = {
