@@ -29,7 +29,8 @@ def reference_times(car_dir: str, overrides: list[dict], n_jobs: int = 2) -> lis
 
     mi = manoeuvre_inputs(load_car(car_dir))
     base = acceleration_case(mi.mapping, mi.options)
-    cases = [BatchCase(start_values={**(base.start_values or {}), **o}, stop_time=base.stop_time) for o in overrides]
+    sv = {**mi.parameters, **(base.start_values or {})}  # the car's own values, then the manoeuvre's
+    cases = [BatchCase(start_values={**sv, **o}, stop_time=base.stop_time) for o in overrides]
     runs = run_batch(
         mi.fmu_path,
         cases,

@@ -50,7 +50,7 @@ def reference_run(car_dir: str) -> np.ndarray:
     case = acceleration_case(mi.mapping, mi.options)
     return simulate_fmu(
         mi.fmu_path,
-        start_values=dict(case.start_values or {}),
+        start_values={**mi.parameters, **(case.start_values or {})},
         stop_time=case.stop_time,
         output=list(_OUT),
         step_size=mi.mapping.step_size or 0.01,
