@@ -137,6 +137,35 @@ def _read(path: Path) -> dict | None:
     return record if isinstance(record, dict) and isinstance(record.get("builds"), dict) else None
 
 
+def _baked_changes(car_folder, baked: dict, car_now: list) -> list[str]:
+    """What of a record's ``baked`` entry the car now differs in: ``["<xml> (name, <group>)", "<car.toml> [options.x]"]``.
+
+    ``car_now``: ``[car, vehicle]`` once read (filled on the first call; ``[error, None]`` when the
+    car cannot be read).
+    """
+    from carparam.errors import CarparamError
+    from carparam.io.car import load_car
+
+    if not car_now:
+        try:
+            car = load_car(Path(car_folder).resolve())
+            car_now.extend([car, car.read_vehicle()])
+        except CarparamError as exc:
+            car_now.extend([exc, None])
+    car, vehicle = car_now
+    xml = Path(car_folder) / baked.get("vehicle_xml", "vehicle.xml")
+    if vehicle is None:
+        return [f"{xml} (the car cannot be read: {car})"]
+    names = [n for n, v in baked.get("parameters", {}).items() if record_value(vehicle.get(n)) != v]
+    names += [f"<{g}>" for g, d in baked.get("groups", {}).items() if group_digest(vehicle, g) != d]
+    out = [f"{xml} ({', '.join(names)})"] if names else []
+    toml = Path(car_folder) / "car.toml"
+    out += [
+        f"{toml} [options.{o}]" for o, t in baked.get("options", {}).items() if record_value(car.stage_options(o)) != t
+    ]
+    return out
+
+
 def stale_fmu_warnings(car_folder: str | os.PathLike, car_id: str, experiments: dict) -> dict[str, str]:
     """Experiment -> why its reference FMU is stale and how to rebuild it (fresh ones are left out).
 
@@ -163,32 +192,6 @@ def stale_fmu_warnings(car_folder: str | os.PathLike, car_id: str, experiments: 
         return out
 
     car_now: list = []  # the car as it is now, read once, where a record holds baked values
-
-    def baked_changes(baked: dict) -> list[str]:
-        from carparam.errors import CarparamError
-        from carparam.io.car import load_car
-
-        if not car_now:
-            try:
-                car = load_car(folder)
-                car_now.extend([car, car.read_vehicle()])
-            except CarparamError as exc:
-                car_now.extend([exc, None])
-        car, vehicle = car_now
-        xml = Path(car_folder) / baked.get("vehicle_xml", "vehicle.xml")
-        if vehicle is None:
-            return [f"{xml} (the car cannot be read: {car})"]
-        names = [n for n, v in baked.get("parameters", {}).items() if record_value(vehicle.get(n)) != v]
-        names += [f"<{g}>" for g, d in baked.get("groups", {}).items() if group_digest(vehicle, g) != d]
-        out = [f"{xml} ({', '.join(names)})"] if names else []
-        toml = Path(car_folder) / "car.toml"
-        out += [
-            f"{toml} [options.{o}]"
-            for o, t in baked.get("options", {}).items()
-            if record_value(car.stage_options(o)) != t
-        ]
-        return out
-
     found = {}
     for name, entry in experiments.items():
         fmu = entry.get("fmu")
@@ -206,7 +209,7 @@ def stale_fmu_warnings(car_folder: str | os.PathLike, car_id: str, experiments: 
             continue
         diff = [f"{Path(car_folder) / r}" for r in changed(folder, build.get("inputs", {}))]
         if "baked" in build:
-            diff += baked_changes(build["baked"])
+            diff += _baked_changes(car_folder, build["baked"], car_now)
             mapping = entry.get("mapping")
             if mapping is not None and os.path.relpath(Path(mapping).resolve(), folder) not in build["inputs"]:
                 diff.append(f"{mapping} (it was built with another mapping)")
