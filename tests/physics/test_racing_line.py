@@ -56,8 +56,9 @@ def test_circle_runs_at_the_fixed_point_on_every_line(method, car, envelope):
     assert_allclose(lap.speed_m_s, v_star, rtol=3e-3)
     assert_allclose(line.offset_m, radius - r_line, atol=0.02)
     if method == "min-time":
-        # IPOPT converges here, and its own lap time is the QSS lap's on its line
-        assert line.stats["ipopt_status"] == "Solve_Succeeded" and line.stats["kept"] == "min-time"
+        # IPOPT converges here, its own lap time is the QSS lap's on its line, and the line search keeps it
+        assert line.stats["ipopt_status"] == "Solve_Succeeded" and line.stats["blend"] == 1.0
+        assert line.stats["kept"] == "min-time: the optimiser's line"
         assert_allclose(line.stats["ocp_lap_time_s"], lap.lap_time_s, rtol=1e-3)
 
 
@@ -71,22 +72,33 @@ def test_min_curvature_and_min_time_beat_the_centre_line(envelope):
         laps[method] = simulate_lap(envelope, line.track).lap_time_s
         if method == "min-time":
             assert line.stats["converged"], line.stats["ipopt_status"]
+            ocp_line_lap = line.stats["ocp_qss_lap_time_s"]
     assert laps["min-curvature"] < 0.97 * laps["centre"]
     assert laps["min-time"] <= laps["min-curvature"]
+    # the optimiser's own line, before the line search, laps faster than the min-curvature line
+    assert ocp_line_lap < laps["min-curvature"] - 0.05
     mc = compute_racing_line(track, "min-curvature", margin_m=margin)
     assert np.sum(mc.track.kappa_1pm**2) < 0.8 * np.sum(track.kappa_1pm**2)
     assert 0 < mc.max_offset_m <= 6.0 - margin + 1e-6
 
 
-def test_min_time_that_stops_early_is_reported_not_substituted(envelope, monkeypatch):
+def test_min_time_that_stops_early_is_reported_and_never_slower(envelope, monkeypatch):
     monkeypatch.setitem(min_time.MIN_TIME_DEFAULTS, "max_iter", 3)
     track = parse_track(centre_line_csv(HAIRPINS, step_m=5.0), name="hairpins")
     line = compute_racing_line(track, "min-time", margin_m=1.3, envelope=envelope)
     mc = compute_racing_line(track, "min-curvature", margin_m=1.3)
     assert line.stats["converged"] is False
     assert line.stats["ipopt_status"] == "Maximum_Iterations_Exceeded"
-    assert line.stats["kept"].startswith("min-curvature start: the minimum-time optimiser did not converge")
-    assert_allclose(line.offset_m, mc.offset_m)
+    # the published line is the line search's pick between the last iterate and the start, said so
+    laps = line.stats["line_search_lap_times_s"]
+    lap = simulate_lap(envelope, line.track).lap_time_s
+    assert_allclose(lap, laps[f"{line.stats['blend']:g}"], rtol=1e-12)
+    assert_allclose(laps["0"], simulate_lap(envelope, mc.track).lap_time_s, rtol=1e-12)
+    assert lap == min(laps.values()) <= laps["0"]
+    assert_allclose(line.stats["gain_over_min_curvature_s"], laps["0"] - lap, rtol=1e-12)
+    if line.stats["blend"] == 0.0:
+        assert line.stats["kept"].startswith("min-curvature line: no blend with the optimiser's line was faster")
+        assert_allclose(line.offset_m, mc.offset_m)
 
 
 def test_margin_wider_than_the_track_somewhere_names_the_distance():
@@ -116,3 +128,34 @@ def test_a_track_without_widths_takes_only_the_centre_line():
         compute_racing_line(track, "min-curvature", margin_m=1.0)
     with pytest.raises(ValueError, match=r"line method 'fastest'; expected one of centre, min-curvature, min-time"):
         compute_racing_line(track, "fastest", margin_m=1.0)
+
+
+def test_lateral_share_inverts_a_table_row():
+    # a row falling linearly, ax(f) = ax0 (1 - f): the largest f reaching u ax0 is 1 - u
+    u = np.linspace(0.0, 1.0, 11)
+    assert_allclose(min_time.lateral_share(np.linspace(8.0, 0.0, 41), u), (1.0 - u) ** 2, atol=1e-12)
+    # an elliptic row on 41 nodes: exact at the nodes, the chord between them
+    f = np.linspace(0.0, 1.0, 41)
+    row = 5.0 * np.sqrt(1.0 - f**2)
+    assert_allclose(min_time.lateral_share(row, row / 5.0), f**2, atol=1e-12)
+    # a row that still reaches 3 m/s2 at f = 1 (braking at the cornering limit): share 1 up to u = 0.3
+    assert_allclose(min_time.lateral_share(np.linspace(10.0, 3.0, 41), [0.0, 0.3, 0.65]), [1.0, 1.0, 0.25])
+
+
+def test_min_time_envelope_is_the_qss_tables(envelope):
+    from carparam.laptime.qss import LapTables
+
+    tab = min_time.table_envelope(envelope)
+    fns = min_time.envelope_functions(tab)
+    t = LapTables.from_envelope(envelope)
+    k = len(tab.speed_m_s)
+    # the interpolants pass through the tables at their speeds
+    assert_allclose([float(fns[0](v)) for v in tab.speed_m_s], t.ay_max_m_s2[:k], rtol=1e-9)
+    assert_allclose([float(fns[2](v)) for v in tab.speed_m_s], t.ax_brake_m_s2[:k].max(axis=1), rtol=1e-9)
+    inner = slice(len(min_time._USAGE_BELOW), len(tab.usage) - len(min_time._USAGE_ABOVE))
+    for i in (0, k // 2, k - 1):
+        got = [float(fns[3]([tab.speed_m_s[i], u])) for u in tab.usage[inner]]
+        assert_allclose(got, tab.lateral_drive[i, inner], atol=1e-9)
+    # between the nodes: the boundary distance to the QSS region, both ways, within the documented bounds
+    err = min_time.envelope_error(envelope, tab)
+    assert err["tighter_m_s2"] < 0.6 and err["looser_m_s2"] < 3.6

@@ -51,94 +51,233 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MIN_TIME_DEFAULTS", "SmoothEnvelope", "fit_smooth_envelope", "solve_min_time"]
+__all__ = [
+    "MIN_TIME_DEFAULTS",
+    "TableEnvelope",
+    "table_envelope",
+    "envelope_functions",
+    "envelope_constraints",
+    "envelope_error",
+    "lateral_share",
+    "solve_min_time",
+]
 
 MIN_TIME_DEFAULTS = {
     "max_iter": 1000,  # IPOPT iterations
     "tol": 1e-6,  # IPOPT tolerance (scaled problem)
     "rate_weight": 1e-4,  # weight of the squared node-to-node change of the scaled ax, ay
-    "smooth_m_s2": 0.2,  # width of the smooth positive part of ax [m/s2]
-    "lateral_floor": 1e-4,  # (ay / ay_max)^2 + this: |.|^p twice differentiable at ay = 0 for p < 2
+    "smooth_m_s2": 0.1,  # width of the smooth positive part of ax [m/s2]
     "ay_floor_fraction": 0.25,  # speeds with ay_max below this share of its peak are left out [-]
     "xi_max_rad": 1.0,  # bound on the heading error [rad]
+    "n_usage": 41,  # nodes of the usage grid 0..1 of the lateral-share tables
 }
 
 #: scales: offset [m], speed [m/s] (the unknowns), ax [m/s2], speed for the curvature term [m/s]
 _SCALES = (5.0, 50.0, 10.0, 50.0)
 
+#: usage nodes outside 0..1: a flat share below 0, a linear fall (infeasible, < 0) above 1; casadi's
+#: B-spline is 0 outside its grid, so the grid reaches past any ax an iterate can take
+_USAGE_BELOW = (-0.3, -0.2, -0.1)
+_USAGE_ABOVE = (1.05, 1.1, 1.2, 1.4, 1.7, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 40.0)
+
 
 @dataclass(frozen=True)
-class SmoothEnvelope:
-    """Smooth g-g-v envelope on the table speeds (SI): limits and superellipse exponents per speed."""
+class TableEnvelope:
+    """The QSS lap's envelope tables as the minimum-time problem reads them (SI).
+
+    Attributes
+    ----------
+    speed_m_s : ndarray, shape (n_v,)
+        The tables' speeds kept (``ay_max`` above ``ay_floor_fraction`` of its peak).
+    ay_max_m_s2 : ndarray, shape (n_v,)
+        Pure-cornering limit [m/s2].
+    ax_drive_m_s2, ax_brake_m_s2 : ndarray, shape (n_v,)
+        Largest drive and brake acceleration over all lateral fractions [m/s2] (brake positive).
+    usage : ndarray, shape (n_u,)
+        ``u = ax / ax_drive(v)`` (drive side) or ``-ax / ax_brake(v)`` (brake side), padded outside 0..1.
+    lateral_drive, lateral_brake : ndarray, shape (n_v, n_u)
+        ``(ay_lim / ay_max)^2`` at usage ``u``: the square of the largest lateral fraction ``f`` at
+        which the table's limit still reaches ``u`` times its peak (1 on the plateau where the
+        table reaches it at ``f = 1``; falling linearly below 0 past ``u = 1``).
+    """
 
     speed_m_s: np.ndarray
     ay_max_m_s2: np.ndarray
-    ax_drive_m_s2: np.ndarray  # pure traction (ay = 0)
-    ax_brake_m_s2: np.ndarray  # pure braking, positive deceleration
-    p_drive: np.ndarray
-    p_brake: np.ndarray
-
-    def ax_limits(self, v, f):
-        """Drive and brake limits [m/s2] at speed ``v`` and lateral fraction ``f = |ay| / ay_max(v)``."""
-        v = np.asarray(v, float)
-        f = np.clip(np.asarray(f, float), 0.0, 1.0)
-        out = []
-        for ax0, p in ((self.ax_drive_m_s2, self.p_drive), (self.ax_brake_m_s2, self.p_brake)):
-            pv = np.interp(v, self.speed_m_s, p)
-            out.append(np.interp(v, self.speed_m_s, ax0) * (1.0 - f**pv) ** (1.0 / pv))
-        return out[0], out[1]
+    ax_drive_m_s2: np.ndarray
+    ax_brake_m_s2: np.ndarray
+    usage: np.ndarray
+    lateral_drive: np.ndarray
+    lateral_brake: np.ndarray
 
 
-def _fit_exponent(fraction, ratio) -> float:
-    """Exponent p of ``(1 - f^p)^(1/p)`` closest (least squares) to ``ratio`` over ``fraction``."""
-    grid = np.linspace(1.2, 12.0, 217)
-    err = [np.sum(((1.0 - fraction**p) ** (1.0 / p) - ratio) ** 2) for p in grid]
-    return float(grid[int(np.argmin(err))])
+def _largest_fraction(row, ax):
+    """Largest ``f`` in 0..1 with ``row(f) >= ax`` (``row`` linear between equally spaced nodes)."""
+    ok = np.nonzero(row >= ax)[0]
+    if len(ok) == 0:
+        return 0.0
+    j = int(ok[-1])
+    if j == len(row) - 1:
+        return 1.0
+    return (j + (row[j] - ax) / (row[j] - row[j + 1])) / (len(row) - 1)
 
 
-def fit_smooth_envelope(envelope) -> SmoothEnvelope:
-    """The smooth envelope of ``envelope`` (a ``GGVEnvelope``) for the minimum-time problem.
+def lateral_share(row, usage) -> np.ndarray:
+    """``(largest f with row(f) >= u max(row))^2`` per usage ``u`` in 0..1 (``row``: ax over f = 0..1)."""
+    peak = float(np.max(row))
+    return np.array([_largest_fraction(row, u * peak) ** 2 for u in usage])
 
-    Speeds where ``ay_max`` has fallen below :data:`MIN_TIME_DEFAULTS` ``ay_floor_fraction`` of its
-    peak (the top of the speed range, where drag takes all the drive) are left out; the optimiser's
-    speed stays below the last kept one.
+
+def _padded_share(row, inner) -> np.ndarray:
+    share = lateral_share(row, inner)
+    slope = min((share[-1] - share[-2]) / (inner[-1] - inner[-2]), -1.0)
+    above = share[-1] + slope * (np.asarray(_USAGE_ABOVE) - 1.0)
+    return np.concatenate([np.full(len(_USAGE_BELOW), share[0]), share, above])
+
+
+def table_envelope(envelope) -> TableEnvelope:
+    """The tables of ``envelope`` (a ``GGVEnvelope``) the minimum-time problem interpolates.
+
+    The QSS lap's own tables (:class:`carparam.laptime.qss.LapTables`: ``ax`` over the speed and
+    the lateral fraction ``f = |ay| / ay_max(v)``), turned round: for each speed and each ``ax``,
+    the largest ``|ay|`` the table allows. Speeds where ``ay_max`` has fallen below
+    ``MIN_TIME_DEFAULTS["ay_floor_fraction"]`` of its peak (the top of the speed range, where drag
+    takes all the drive) are left out; the optimiser's speed stays below the last kept one.
     """
     from carparam.laptime.qss import LapTables
 
     t = LapTables.from_envelope(envelope)
     keep = t.ay_max_m_s2 >= MIN_TIME_DEFAULTS["ay_floor_fraction"] * np.max(t.ay_max_m_s2)
-    last = int(np.nonzero(keep)[0].max())
-    sl = slice(0, last + 1)
-    f = np.linspace(0.0, 1.0, t.ax_drive_m_s2.shape[1])
-    inner = f < 0.999
-    exps = []
-    for table in (t.ax_drive_m_s2[sl], t.ax_brake_m_s2[sl]):
-        row_p = []
-        for row in table:
-            ratio = np.clip(row / max(row[0], 1e-9), 0.0, 1.0)
-            row_p.append(_fit_exponent(f[inner], ratio[inner]) if row[0] > 1e-6 else 2.0)
-        exps.append(np.array(row_p))
-    drive0 = np.maximum(t.ax_drive_m_s2[sl, 0], 1e-3)
-    return SmoothEnvelope(
-        t.speed_m_s[sl].copy(), t.ay_max_m_s2[sl].copy(), drive0, t.ax_brake_m_s2[sl, 0].copy(), exps[0], exps[1]
+    sl = slice(0, int(np.nonzero(keep)[0].max()) + 1)
+    inner = np.linspace(0.0, 1.0, int(MIN_TIME_DEFAULTS["n_usage"]))
+    usage = np.concatenate([_USAGE_BELOW, inner, _USAGE_ABOVE])
+    drive = np.array([_padded_share(row, inner) for row in t.ax_drive_m_s2[sl]])
+    brake = np.array([_padded_share(row, inner) for row in t.ax_brake_m_s2[sl]])
+    return TableEnvelope(
+        t.speed_m_s[sl].copy(),
+        t.ay_max_m_s2[sl].copy(),
+        np.maximum(t.ax_drive_m_s2[sl].max(axis=1), 1e-3),
+        np.maximum(t.ax_brake_m_s2[sl].max(axis=1), 1e-3),
+        usage,
+        drive,
+        brake,
     )
 
 
-def _spline_functions(fit: SmoothEnvelope):
+_PAD = 3  # nodes added beyond each end of the speed grid
+
+
+def _pad_speeds(speed_m_s, values):
+    """The speed grid and ``values`` (first axis: speed) with ``_PAD`` more nodes each side, the
+    values extended linearly from the two end nodes (casadi's B-spline is 0 outside its grid)."""
+    sp, val = np.asarray(speed_m_s, float), np.asarray(values, float)
+    k = np.arange(1, _PAD + 1)
+    lo, hi = -k[::-1], k
+    dv0, dv1 = sp[1] - sp[0], sp[-1] - sp[-2]
+    grid = np.concatenate([sp[0] + dv0 * lo, sp, sp[-1] + dv1 * hi])
+    s0, s1 = val[1] - val[0], val[-1] - val[-2]
+    shape = (-1,) + (1,) * (val.ndim - 1)
+    pad_lo = val[0] + s0 * lo.reshape(shape)
+    pad_hi = val[-1] + s1 * hi.reshape(shape)
+    return grid, np.concatenate([pad_lo, val, pad_hi])
+
+
+def envelope_functions(tab: TableEnvelope):
+    """Cubic B-spline interpolants (casadi) of ``tab``: ay_max, drive peak, brake peak (of v),
+    lateral share on the drive and on the brake side (of v, u)."""
     import casadi as ca
 
-    # casadi's B-spline is 0 outside its grid: three more knots each side hold the end values
-    sp = fit.speed_m_s
-    pad = 3
-    v = np.concatenate(
-        [sp[0] - (sp[1] - sp[0]) * np.arange(pad, 0, -1), sp, sp[-1] + (sp[-1] - sp[-2]) * np.arange(1, pad + 1)]
-    )
-    names = ("ay_max", "ax_drive", "ax_brake", "p_drive", "p_brake")
-    values = (fit.ay_max_m_s2, fit.ax_drive_m_s2, fit.ax_brake_m_s2, fit.p_drive, fit.p_brake)
-    return [
-        ca.interpolant(nm, "bspline", [v.tolist()], np.pad(val, pad, mode="edge").tolist())
-        for nm, val in zip(names, values, strict=True)
-    ]
+    out = []
+    for nm, val in (("ay_max", tab.ay_max_m_s2), ("ax_drive", tab.ax_drive_m_s2), ("ax_brake", tab.ax_brake_m_s2)):
+        v, padded = _pad_speeds(tab.speed_m_s, val)
+        out.append(ca.interpolant(nm, "bspline", [v.tolist()], padded.tolist()))
+    for nm, val in (("share_drive", tab.lateral_drive), ("share_brake", tab.lateral_brake)):
+        v, padded = _pad_speeds(tab.speed_m_s, val)
+        out.append(ca.interpolant(nm, "bspline", [v.tolist(), tab.usage.tolist()], padded.ravel(order="F").tolist()))
+    return out
+
+
+def _smooth_positive(a):
+    """``max(a, 0)`` smoothed over ``smooth_m_s2``, 0 at ``a = 0`` (``(a + sqrt(a^2 + e^2) - e) / 2``)."""
+    import casadi as ca
+
+    eps = MIN_TIME_DEFAULTS["smooth_m_s2"]
+    return eps**2 / (2 * (ca.sqrt(a**2 + eps**2) - a)) - 0.5 * eps
+
+
+def envelope_constraints(ax, ay, v, fns):
+    """Lateral, drive-side and brake-side limits at (``ax``, ``ay``, ``v``) (column vectors), each <= 0."""
+    n = ax.shape[0]
+    ay_max_f, drive_f, brake_f, share_d, share_b = fns
+    aym, axd, axb = (f.map(n)(v.T).T for f in (ay_max_f, drive_f, brake_f))
+    import casadi as ca
+
+    lat = (ay / aym) ** 2
+    ud = _smooth_positive(ax) / axd
+    ub = _smooth_positive(-ax) / axb
+    sd = share_d.map(n)(ca.horzcat(v, ud).T).T
+    sb = share_b.map(n)(ca.horzcat(v, ub).T).T
+    return [lat - 1.0, lat - sd, lat - sb]
+
+
+def _distance_to_polyline(points, line):
+    """Distance [m/s2] of each point (n, 2) to the polyline ``line`` (m, 2)."""
+    a, b = line[:-1][None], line[1:][None]
+    d = b - a
+    t = np.clip(np.sum((points[:, None] - a) * d, axis=2) / np.maximum(np.sum(d * d, axis=2), 1e-300), 0.0, 1.0)
+    near = a + t[..., None] * d
+    return np.min(np.linalg.norm(points[:, None] - near, axis=2), axis=1)
+
+
+def envelope_error(envelope, tab: TableEnvelope | None = None, *, per_interval: int = 4, n_points: int = 201) -> dict:
+    """How far the interpolated envelope of the minimum-time problem is from the QSS lap's tables.
+
+    At speeds ``per_interval`` to each table interval (the table speeds included), on each side
+    (drive, brake), the boundary of the QSS lap's region (its tables linear in speed and in the
+    lateral fraction: ``(ax(v, f), f ay_max(v))`` for ``f`` in 0..1) and that of the problem's (``(ax,
+    ay_max(v) sqrt(min(1, share(v, u))))`` for ``u = ax / ax_peak(v)`` in 0..1, the B-splines of
+    :func:`envelope_functions`) in the (ax, |ay|) plane. ``tighter_m_s2``: the largest distance from
+    a point of the tables' boundary outside the problem's region to the problem's boundary (where
+    the problem's car is slower than the lap's); ``looser_m_s2`` the same the other way [m/s2].
+    """
+    import casadi as ca
+
+    from carparam.laptime.qss import LapTables
+
+    tab = table_envelope(envelope) if tab is None else tab
+    t = LapTables.from_envelope(envelope)
+    fns = envelope_functions(tab)
+    sp = tab.speed_m_s
+    vq = np.concatenate([np.linspace(a, b, per_interval, endpoint=False) for a, b in zip(sp[:-1], sp[1:])] + [sp[-1:]])
+    eps = MIN_TIME_DEFAULTS["smooth_m_s2"]
+    f_tab = np.linspace(0.0, 1.0, t.ax_drive_m_s2.shape[1])
+    f = np.linspace(0.0, 1.0, n_points)
+    worst = {"tighter_m_s2": 0.0, "looser_m_s2": 0.0}
+    for table, f_peak, f_share in ((t.ax_drive_m_s2, fns[1], fns[3]), (t.ax_brake_m_s2, fns[2], fns[4])):
+        for v in vq:
+            row = np.array([np.interp(v, t.speed_m_s, col) for col in table.T])
+            aym = float(np.interp(v, t.speed_m_s, t.ay_max_m_s2))
+            lap_pts = np.vstack([np.column_stack([np.interp(f, f_tab, row), f * aym]), [[0.0, aym]]])
+            ax = 1.5 * f * float(f_peak(v))  # past the peak: the share falls below 0 just beyond u = 1
+            u = 0.5 * (ax + np.sqrt(ax**2 + eps**2) - eps) / float(f_peak(v))
+            share = np.asarray(f_share.map(n_points)(ca.DM(np.vstack([np.full(n_points, v), u])))).ravel()
+            end = int(np.argmax(share <= 0.0)) if np.any(share <= 0.0) else n_points - 1
+            if share[end] <= 0.0 < end:  # the region ends where the share crosses 0
+                w = share[end - 1] / (share[end - 1] - share[end])
+                ax[end], u[end], share[end] = (x[end - 1] + w * (x[end] - x[end - 1]) for x in (ax, u, share))
+            ax, u, share = ax[: end + 1], u[: end + 1], share[: end + 1]
+            ocp_pts = np.column_stack([ax, float(fns[0](v)) * np.sqrt(np.clip(share, 0.0, 1.0))])
+            u_lap = np.interp(lap_pts[:, 0], ax, u, right=np.inf)
+            share_lap = np.interp(u_lap, u, share, right=-1.0)
+            outside_ocp = lap_pts[:, 1] > float(fns[0](v)) * np.sqrt(np.clip(share_lap, 0.0, 1.0)) + 1e-9
+            f_ocp = ocp_pts[:, 1] / aym
+            outside_lap = (f_ocp > 1.0 + 1e-9) | (ocp_pts[:, 0] > np.interp(np.minimum(f_ocp, 1.0), f_tab, row) + 1e-9)
+            for key, pts, other, out in (
+                ("tighter_m_s2", lap_pts, ocp_pts, outside_ocp),
+                ("looser_m_s2", ocp_pts, lap_pts, outside_lap),
+            ):
+                if out.any():
+                    worst[key] = max(worst[key], float(np.max(_distance_to_polyline(pts[out], other))))
+    return {**worst, "speed_range_m_s": [float(sp[0]), float(sp[-1])]}
 
 
 def _initial_speed(frame, offset, envelope):
@@ -176,26 +315,7 @@ def _line_geometry(frame, n):
     return seg, kappa, nxt
 
 
-def _superellipses(ax, ay, aym, axd, axb, pd, pb):
-    """Drive and brake superellipse constraints (each <= 1), exact at ``ax = 0, |ay| = ay_max``.
-
-    ``ax+ = (ax + sqrt(ax^2 + e^2)) / 2`` and ``(ay / ay_max)^2 + floor`` keep ``|.|^p`` twice
-    differentiable for ``p < 2``; the values of both smoothings at ``ax = 0, |ay| = ay_max`` are
-    taken off, so the pure-cornering limit is the table's.
-    """
-    import casadi as ca
-
-    d = MIN_TIME_DEFAULTS
-    eps, floor = d["smooth_m_s2"], d["lateral_floor"]
-    lat2 = (ay / aym) ** 2 + floor
-    out = []
-    for a, lim, p in ((ax, axd, pd), (-ax, axb, pb)):
-        pos = eps**2 / (2 * (ca.sqrt(a**2 + eps**2) - a))  # ax+ without cancellation
-        out.append((pos / lim) ** p + lat2 ** (p / 2) - (0.5 * eps / lim) ** p - (1 + floor) ** (p / 2) + 1)
-    return out
-
-
-def _nlp_curvilinear(frame, fit: SmoothEnvelope, time_scale_s: float):
+def _nlp_curvilinear(frame, tab: TableEnvelope, time_scale_s: float):
     """Stage 1: trapezoidal collocation in (n, xi, v; ax, ay), scaled unknowns."""
     import casadi as ca
 
@@ -219,34 +339,32 @@ def _nlp_curvilinear(frame, fit: SmoothEnvelope, time_scale_s: float):
         (nxt(w) - w - h / 2 * (fw + nxt(fw)) + c) / s
         for w, fw, c, s in zip((n, xi, v), rates, (0.0, turn, 0.0), (sc[0], sc[1], sc[2]), strict=True)
     ]
-    ay_max_f, drive_f, brake_f, pd_f, pb_f = (f.map(n_pts) for f in _spline_functions(fit))
-    aym, axd, axb, pd, pb = (f(v.T).T for f in (ay_max_f, drive_f, brake_f, pd_f, pb_f))
-    gg = _superellipses(ax, ay, aym, axd, axb, pd, pb)
+    gg = envelope_constraints(ax, ay, v, envelope_functions(tab))
     lap = h / 2 * ca.sum1(dt + nxt(dt))
     reg = ca.sum1((nxt(zs[3]) - zs[3]) ** 2 + (nxt(zs[4]) - zs[4]) ** 2)
     g = ca.vertcat(*defects, *gg)
-    lbg = np.concatenate([np.zeros(3 * n_pts), np.full(2 * n_pts, -np.inf)])
-    ubg = np.concatenate([np.zeros(3 * n_pts), np.ones(2 * n_pts)])
+    lbg = np.concatenate([np.zeros(3 * n_pts), np.full(3 * n_pts, -np.inf)])
+    ubg = np.zeros(6 * n_pts)
     nlp = {"x": z, "f": lap / time_scale_s + d["rate_weight"] * reg, "g": g}
     one = np.ones(n_pts)
-    lo = [frame.lower_m, -d["xi_max_rad"] * one, fit.speed_m_s[0] * one]
-    hi = [frame.upper_m, d["xi_max_rad"] * one, fit.speed_m_s[-1] * one]
-    lo += [-1.2 * np.max(fit.ax_brake_m_s2) * one, -1.2 * np.max(fit.ay_max_m_s2) * one]
-    hi += [1.2 * np.max(fit.ax_drive_m_s2) * one, 1.2 * np.max(fit.ay_max_m_s2) * one]
+    lo = [frame.lower_m, -d["xi_max_rad"] * one, tab.speed_m_s[0] * one]
+    hi = [frame.upper_m, d["xi_max_rad"] * one, tab.speed_m_s[-1] * one]
+    lo += [-1.2 * np.max(tab.ax_brake_m_s2) * one, -1.2 * np.max(tab.ay_max_m_s2) * one]
+    hi += [1.2 * np.max(tab.ax_drive_m_s2) * one, 1.2 * np.max(tab.ay_max_m_s2) * one]
     scale = np.repeat(sc, n_pts)
     return nlp, lbg, ubg, np.concatenate(lo) / scale, np.concatenate(hi) / scale, scale
 
 
-def _stage1(frame, fit, offset0, v0, lap0, opts):
+def _stage1(frame, tab, offset0, v0, lap0, opts):
     import casadi as ca
 
-    nlp, lbg, ubg, lbx, ubx, scale = _nlp_curvilinear(frame, fit, lap0)
+    from carparam.laptime.racing_line import _curvature_operator
+
+    nlp, lbg, ubg, lbx, ubx, scale = _nlp_curvilinear(frame, tab, lap0)
     x = frame.x_m + offset0 * frame.normal_x
     y = frame.y_m + offset0 * frame.normal_y
     dx, dy = np.roll(x, -1) - np.roll(x, 1), np.roll(y, -1) - np.roll(y, 1)
     xi0 = np.angle(np.exp(1j * (np.arctan2(dy, dx) - frame.heading_rad)))
-    from carparam.laptime.racing_line import _curvature_operator
-
     k0 = _curvature_operator(frame, offset0)[1]
     ax0 = (np.roll(v0, -1) ** 2 - np.roll(v0, 1) ** 2) / (4 * frame.step_m)
     x0 = np.concatenate([offset0, xi0, v0, ax0, v0**2 * k0]) / scale
@@ -254,10 +372,11 @@ def _stage1(frame, fit, offset0, v0, lap0, opts):
     sol = solver(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     z = np.asarray(sol["x"]).ravel() * scale
     n_pts = len(frame.s_m)
-    return z[:n_pts], z[2 * n_pts : 3 * n_pts], str(solver.stats().get("return_status", ""))
+    st = solver.stats()
+    return z[:n_pts], z[2 * n_pts : 3 * n_pts], str(st.get("return_status", "")), int(st.get("iter_count", -1))
 
 
-def _nlp(frame, fit: SmoothEnvelope, time_scale_s: float):
+def _nlp(frame, tab: TableEnvelope, time_scale_s: float):
     """The NLP in scaled unknowns (offset, speed): nlp dict, bounds of g, the lap-time function."""
     import casadi as ca
 
@@ -270,13 +389,24 @@ def _nlp(frame, fit: SmoothEnvelope, time_scale_s: float):
     ax = (nxt(v) ** 2 - v**2) / (2 * seg)  # on each segment, as the QSS lap's v dv/ds
     ay = 0.5 * (ay_node + nxt(ay_node))
     vm = 0.5 * (v + nxt(v))
-    ay_max_f, drive_f, brake_f, pd_f, pb_f = (f.map(n_pts) for f in _spline_functions(fit))
-    aym, axd, axb, pd, pb = (f(vm.T).T for f in (ay_max_f, drive_f, brake_f, pd_f, pb_f))
-    gg = [(ay_node / ay_max_f(v.T).T) ** 2, *_superellipses(ax, ay, aym, axd, axb, pd, pb)]
+    fns = envelope_functions(tab)
+    aym_node = fns[0].map(n_pts)(v.T).T
+    gg = [(ay_node / aym_node) ** 2 - 1.0, *envelope_constraints(ax, ay, vm, fns)[1:]]
     lap = ca.sum1(2 * seg / (v + nxt(v)))
     reg = ca.sum1(((nxt(ax) - ax) / _SCALES[2]) ** 2 + ((nxt(kappa) - kappa) * (v / _SCALES[3]) ** 2) ** 2)
     nlp = {"x": z, "f": lap / time_scale_s + d["rate_weight"] * reg, "g": ca.vertcat(*gg)}
-    return nlp, np.full(3 * n_pts, -np.inf), np.ones(3 * n_pts), ca.Function("lap", [z], [lap])
+    return nlp, np.full(3 * n_pts, -np.inf), np.zeros(3 * n_pts), ca.Function("lap", [z], [lap])
+
+
+def _ipopt_options(max_iter: int | None) -> dict:
+    d = MIN_TIME_DEFAULTS
+    return {
+        "max_iter": d["max_iter"] if max_iter is None else int(max_iter),
+        "tol": d["tol"],
+        "print_level": 0,
+        "sb": "yes",
+        "mu_strategy": "adaptive",
+    }
 
 
 def solve_min_time(frame, envelope, offset0, *, max_iter: int | None = None):
@@ -284,24 +414,18 @@ def solve_min_time(frame, envelope, offset0, *, max_iter: int | None = None):
 
     ``stats["converged"]`` is True where IPOPT ends with ``Solve_Succeeded`` or
     ``Solved_To_Acceptable_Level``; the offsets are then the optimum's, else IPOPT's last iterate.
+    ``stats["envelope_error"]`` is :func:`envelope_error` of the tables the problem read.
     """
     import casadi as ca
 
-    d = MIN_TIME_DEFAULTS
-    fit = fit_smooth_envelope(envelope)
+    tab = table_envelope(envelope)
     n_pts = len(frame.s_m)
     v0, lap0 = _initial_speed(frame, offset0, envelope)
-    lbx = np.concatenate([frame.lower_m / _SCALES[0], np.full(n_pts, fit.speed_m_s[0] / _SCALES[1])])
-    ubx = np.concatenate([frame.upper_m / _SCALES[0], np.full(n_pts, fit.speed_m_s[-1] / _SCALES[1])])
-    nlp, lbg, ubg, lap_f = _nlp(frame, fit, lap0)
-    opts = {
-        "max_iter": d["max_iter"] if max_iter is None else int(max_iter),
-        "tol": d["tol"],
-        "print_level": 0,
-        "sb": "yes",
-        "mu_strategy": "adaptive",
-    }
-    n1, v1, status1 = _stage1(frame, fit, offset0, 0.98 * v0, lap0, opts)
+    lbx = np.concatenate([frame.lower_m / _SCALES[0], np.full(n_pts, tab.speed_m_s[0] / _SCALES[1])])
+    ubx = np.concatenate([frame.upper_m / _SCALES[0], np.full(n_pts, tab.speed_m_s[-1] / _SCALES[1])])
+    nlp, lbg, ubg, lap_f = _nlp(frame, tab, lap0)
+    opts = _ipopt_options(max_iter)
+    n1, v1, status1, iter1 = _stage1(frame, tab, offset0, 0.98 * np.minimum(v0, tab.speed_m_s[-1]), lap0, opts)
     x0 = np.concatenate([n1 / _SCALES[0], v1 / _SCALES[1]])
     solver = ca.nlpsol("min_time", "ipopt", nlp, {"print_time": False, "ipopt": opts})
     sol = solver(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -311,9 +435,11 @@ def solve_min_time(frame, envelope, offset0, *, max_iter: int | None = None):
     status = str(stats.get("return_status", ""))
     return offset, {
         "stage1_ipopt_status": status1,
+        "stage1_ipopt_iterations": iter1,
         "ipopt_status": status,
         "ipopt_iterations": int(stats.get("iter_count", -1)),
         "converged": status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
         "ocp_lap_time_s": float(lap_f(z)),
-        "ocp_top_speed_m_s": float(fit.speed_m_s[-1]),
+        "ocp_top_speed_m_s": float(tab.speed_m_s[-1]),
+        "envelope_error": envelope_error(envelope, tab),
     }

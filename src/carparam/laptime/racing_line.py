@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -53,12 +54,13 @@ __all__ = [
 
 LINE_METHODS = ("centre", "min-curvature", "min-time")
 
-LINE_DEFAULTS = {
+LINE_DEFAULTS: dict[str, Any] = {
     "safety_m": 0.5,  # distance kept from the track edge beyond half the car's track [m]
     "step_m": 2.5,  # grid of the line optimisation [m]
     "iterations": 8,  # most re-linearisations of the minimum-curvature QP
     "tolerance_m": 0.01,  # the QP iteration stops when no offset moves more than this [m]
     "min_time_step_m": 5.0,  # grid of the minimum-time problem [m]
+    "blend": (0.0, 0.25, 0.5, 0.75, 0.9, 1.0),  # weights of the optimiser's line in the final line search
 }
 
 
@@ -332,23 +334,73 @@ def line_track(track: Track, frame: LineFrame, offset, method: str) -> tuple[Tra
     return line, per_point
 
 
-def _min_time_line(track, margin_m, frame, envelope, start, start_line, start_per_point, start_stats):
-    """The minimum-time line; where IPOPT did not converge, the minimum-curvature start, said in the stats."""
-    from carparam.laptime.min_time import solve_min_time
+def _on_frame(coarse: LineFrame, offset, frame: LineFrame):
+    """Offsets on ``coarse``'s nodes carried to ``frame``'s (a periodic cubic spline in distance) [m]."""
+    from scipy.interpolate import CubicSpline
+
+    s = np.append(coarse.s_m, coarse.length_m) * frame.length_m / coarse.length_m
+    spline = CubicSpline(s, np.append(offset, offset[0]), bc_type="periodic")
+    return np.clip(spline(frame.s_m), frame.lower_m, frame.upper_m)
+
+
+def _line_search(track, frame, envelope, start, candidate):
+    """QSS lap times of the lines ``start + w (candidate - start)`` for ``w`` in ``LINE_DEFAULTS["blend"]``.
+
+    Returns the weight of the fastest (the first of equals: the start's where none is faster), its
+    offsets and the lap time of every weight [s].
+    """
     from carparam.laptime.qss import simulate_lap
 
-    step = LINE_DEFAULTS["min_time_step_m"]
-    coarse = line_frame(track, margin_m, step)
+    laps = {}
+    for w in LINE_DEFAULTS["blend"]:
+        line, _ = line_track(track, frame, start + w * (candidate - start), "min-time")
+        laps[float(w)] = simulate_lap(envelope, line).lap_time_s
+    best = min(laps, key=lambda w: (laps[w], w))
+    return best, start + best * (candidate - start), laps
+
+
+def _min_time_line(track, margin_m, frame, envelope, start, start_stats):
+    """The minimum-time line, never slower than the minimum-curvature ``start`` (both on ``frame``).
+
+    The optimiser's line (IPOPT on the coarser ``min_time_step_m`` grid, started from ``start``) is
+    carried to ``frame`` and a line search on the QSS lap's time between the two lines picks the
+    published one: ``stats["blend"]`` is its weight (1: the optimiser's line, 0: the start), with the
+    QSS lap of every weight tried, the optimiser's own (``ocp_qss_lap_time_s``), the start's and the
+    gain over the start; ``kept`` says in words which line is published and why.
+    """
+    from carparam.laptime.min_time import solve_min_time
+
+    coarse = line_frame(track, margin_m, LINE_DEFAULTS["min_time_step_m"])
     start_c = np.interp(coarse.s_m, np.append(frame.s_m, frame.length_m), np.append(start, start[0]))
-    offset, stats = solve_min_time(coarse, envelope, np.clip(start_c, coarse.lower_m, coarse.upper_m))
-    line, per_point = line_track(track, coarse, offset, "min-time")
-    lap = simulate_lap(envelope, line).lap_time_s
-    lap_start = simulate_lap(envelope, start_line).lap_time_s
-    stats = {"min_curvature": start_stats, **stats, "qss_lap_time_s": lap, "start_qss_lap_time_s": lap_start}
-    if stats["converged"]:
-        return line, per_point, offset, {**stats, "kept": "min-time"}
-    note = f"min-curvature start: the minimum-time optimiser did not converge (IPOPT {stats['ipopt_status']})"
-    return start_line, start_per_point, start, {**stats, "kept": note}
+    offset_c, stats = solve_min_time(coarse, envelope, np.clip(start_c, coarse.lower_m, coarse.upper_m))
+    candidate = _on_frame(coarse, offset_c, frame)
+    blend, offset, laps = _line_search(track, frame, envelope, start, candidate)
+    lap_start, lap_ocp = laps[0.0], laps[1.0]
+    if blend == 1.0:
+        kept = "min-time: the optimiser's line"
+    elif blend == 0.0:
+        kept = (
+            f"min-curvature line: no blend with the optimiser's line was faster on the QSS lap (the optimiser's "
+            f"line {lap_ocp - lap_start:+.3f} s; IPOPT {stats['ipopt_status']})"
+        )
+    else:
+        kept = (
+            f"blend {blend:g} of the optimiser's line and the min-curvature line: faster on the QSS lap than either "
+            f"(the optimiser's line {lap_ocp - lap_start:+.3f} s, the blend {laps[blend] - lap_start:+.3f} s)"
+        )
+    line, per_point = line_track(track, frame, offset, "min-time")
+    stats = {
+        "min_curvature": start_stats,
+        **stats,
+        "blend": blend,
+        "line_search_lap_times_s": {f"{w:g}": t for w, t in laps.items()},
+        "qss_lap_time_s": laps[blend],
+        "ocp_qss_lap_time_s": lap_ocp,
+        "start_qss_lap_time_s": lap_start,
+        "gain_over_min_curvature_s": lap_start - laps[blend],
+        "kept": kept,
+    }
+    return line, per_point, offset, stats
 
 
 def compute_racing_line(
@@ -399,9 +451,7 @@ def compute_racing_line(
     offset, stats = solve_min_curvature(frame, iterations=iterations)
     line, per_point = line_track(track, frame, offset, method)
     if method == "min-time":
-        line, per_point, offset, stats = _min_time_line(
-            track, float(margin_m), frame, envelope, offset, line, per_point, stats
-        )
+        line, per_point, offset, stats = _min_time_line(track, float(margin_m), frame, envelope, offset, stats)
     head = _heading(track)
     lx, ly = track.x_m - per_point * np.sin(head), track.y_m + per_point * np.cos(head)
     return RacingLine(method, per_point, lx, ly, line, float(margin_m), float(np.max(np.abs(per_point))), stats, track)
