@@ -6,7 +6,10 @@ synthetic car of ``tests/physics/synthetic_car.py`` laps (said in the output). C
 surveyed files are: "straights" (long straights, a 15 m hairpin, a 10 m hairpin) and "sweepers"
 (fast 300 m and 200 m sweepers, a tight 25 m chicane, a 60 m S-bend). All figures from one run.
 For ``min-time`` the line says whether IPOPT converged (both stages of
-:mod:`carparam.laptime.min_time`), the optimiser's own lap time and which line was kept.
+:mod:`carparam.laptime.min_time`, iterations), the QSS lap on the optimiser's own line, the weight the
+final line search kept and its gain over min-curvature, and the OCP envelope's distance from the QSS
+tables. Solve times are CPU seconds of this process (``time.process_time``: the shared machine's
+load moves wall-clock times) and the ratio of the min-time solve to the min-curvature one.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from carparam.laptime.envelope import cached_envelope
 from carparam.laptime.layout import STRAIGHTS, SWEEPERS, centre_line_csv
 from carparam.laptime.qss import simulate_lap
 from carparam.laptime.racing_line import LINE_METHODS, compute_racing_line, default_line_margin_m
@@ -38,36 +42,53 @@ def _car(workbook: str | None):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workbook", default=str(REPO / "out" / "f3-ref"), help="full-car output folder")
+    ap.add_argument(
+        "--circuit",
+        action="append",
+        choices=("carparam_park", "straights", "sweepers"),
+        help="lap only this circuit (repeatable; default all three)",
+    )
     args = ap.parse_args(argv)
     params, which = _car(args.workbook)
     model = DoubleTrackModel(params)
-    env = build_envelope(model, n_speeds=20, n_directions=36)
+    if which.startswith("workbook"):  # the lap command's envelope cache in the workbook's folder
+        env = cached_envelope(model, args.workbook, n_speeds=20, n_directions=36).envelope
+    else:
+        env = build_envelope(model, n_speeds=20, n_directions=36)
     margin = default_line_margin_m(params)
     tracks = [
         read_track(REPO / "data" / "tracks" / "carparam_park.csv"),
         parse_track(centre_line_csv(STRAIGHTS, step_m=5.0), name="straights"),
         parse_track(centre_line_csv(SWEEPERS, step_m=5.0), name="sweepers"),
     ]
+    tracks = [t for t in tracks if not args.circuit or t.name in args.circuit]
     print(f"car: {which}; margin {margin:.2f} m; 1 m lap grid, 5 m survey points, 12 m wide")
     print(
-        f"{'circuit':<14} {'length m':>9} {'line':<14} {'lap s':>9} {'vs centre':>9} {'solve s':>8} {'max off m':>9}  stats"
+        f"{'circuit':<14} {'length m':>9} {'line':<14} {'lap s':>9} {'vs centre':>9} {'cpu s':>8} {'max off m':>9}  stats"
     )
     for track in tracks:
         base = None
+        solves = {}
         for method in LINE_METHODS:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             line = compute_racing_line(track, method, margin_m=margin, envelope=env)
-            solve = time.perf_counter() - t0
+            solve = time.process_time() - t0
             lap = simulate_lap(env, line.track).lap_time_s
             base = lap if base is None else base
             st = line.stats
+            solves[method] = solve
             note = ""
             if method == "min-curvature":
                 note = f"GN iterations {st['iterations']}, QP steps {st['qp_steps']}"
             elif method == "min-time":
+                err = st["envelope_error"]
                 note = (
-                    f"IPOPT stage 1 {st['stage1_ipopt_status']}, stage 2 {st['ipopt_status']} after "
-                    f"{st['ipopt_iterations']}; OCP lap {st['ocp_lap_time_s']:.3f} s; kept {st['kept']}"
+                    f"IPOPT stage 1 {st['stage1_ipopt_status']} ({st['stage1_ipopt_iterations']} it), stage 2 "
+                    f"{st['ipopt_status']} ({st['ipopt_iterations']} it); OCP lap {st['ocp_lap_time_s']:.3f} s; "
+                    f"QSS on the optimiser's line {st['ocp_qss_lap_time_s']:.3f} s; kept {st['line_search']!r}, "
+                    f"gain over min-curvature {st['gain_over_min_curvature_s']:.3f} s; solve / min-curvature "
+                    f"{solve / solves['min-curvature']:.0f}x; envelope vs tables: tighter <= "
+                    f"{err['tighter_m_s2']:.2f}, looser <= {err['looser_m_s2']:.2f} m/s2"
                 )
             print(
                 f"{track.name:<14} {track.length_m:>9.1f} {method:<14} {lap:>9.3f} {100 * (lap / base - 1):>8.1f}% "

@@ -57,8 +57,8 @@ def test_circle_runs_at_the_fixed_point_on_every_line(method, car, envelope):
     assert_allclose(line.offset_m, radius - r_line, atol=0.02)
     if method == "min-time":
         # IPOPT converges here, its own lap time is the QSS lap's on its line, and the line search keeps it
-        assert line.stats["ipopt_status"] == "Solve_Succeeded" and line.stats["blend"] == 1.0
-        assert line.stats["kept"] == "min-time: the optimiser's line"
+        assert line.stats["ipopt_status"] == "Solve_Succeeded"
+        assert_allclose(line.stats["qss_lap_time_s"], line.stats["ocp_qss_lap_time_s"], rtol=1e-6)
         assert_allclose(line.stats["ocp_lap_time_s"], lap.lap_time_s, rtol=1e-3)
 
 
@@ -89,15 +89,16 @@ def test_min_time_that_stops_early_is_reported_and_never_slower(envelope, monkey
     mc = compute_racing_line(track, "min-curvature", margin_m=1.3)
     assert line.stats["converged"] is False
     assert line.stats["ipopt_status"] == "Maximum_Iterations_Exceeded"
-    # the published line is the line search's pick between the last iterate and the start, said so
+    # the published line is the line search's pick among the start and blends with the last iterates, said so
     laps = line.stats["line_search_lap_times_s"]
     lap = simulate_lap(envelope, line.track).lap_time_s
-    assert_allclose(lap, laps[f"{line.stats['blend']:g}"], rtol=1e-12)
-    assert_allclose(laps["0"], simulate_lap(envelope, mc.track).lap_time_s, rtol=1e-12)
-    assert lap == min(laps.values()) <= laps["0"]
-    assert_allclose(line.stats["gain_over_min_curvature_s"], laps["0"] - lap, rtol=1e-12)
-    if line.stats["blend"] == 0.0:
-        assert line.stats["kept"].startswith("min-curvature line: no blend with the optimiser's line was faster")
+    assert_allclose(lap, laps[line.stats["line_search"]], rtol=1e-12)
+    assert_allclose(laps["min-curvature"], simulate_lap(envelope, mc.track).lap_time_s, rtol=1e-12)
+    assert {"optimiser 1", "stage-1 1", "optimiser 0.5"} <= set(laps)
+    assert lap == min(laps.values()) <= laps["min-curvature"]
+    assert_allclose(line.stats["gain_over_min_curvature_s"], laps["min-curvature"] - lap, rtol=1e-12)
+    if line.stats["line_search"] == "min-curvature":
+        assert line.stats["kept"].startswith("min-curvature line: no blend with the optimiser's lines was faster")
         assert_allclose(line.offset_m, mc.offset_m)
 
 
@@ -159,3 +160,20 @@ def test_min_time_envelope_is_the_qss_tables(envelope):
     # between the nodes: the boundary distance to the QSS region, both ways, within the documented bounds
     err = min_time.envelope_error(envelope, tab)
     assert err["tighter_m_s2"] < 0.6 and err["looser_m_s2"] < 3.6
+
+
+@pytest.mark.slow
+def test_min_time_is_never_slower_than_min_curvature_on_the_shipped_circuit(envelope):
+    from carparam.laptime.track import read_track
+
+    track = read_track("data/tracks/carparam_park.csv")
+    mt = compute_racing_line(track, "min-time", margin_m=1.3, envelope=envelope)
+    mc = compute_racing_line(track, "min-curvature", margin_m=1.3)
+    lap_mt = simulate_lap(envelope, mt.track).lap_time_s
+    lap_mc = simulate_lap(envelope, mc.track).lap_time_s
+    assert lap_mt <= lap_mc
+    assert_allclose(lap_mt, mt.stats["qss_lap_time_s"], rtol=1e-12)
+    assert_allclose(mt.stats["gain_over_min_curvature_s"], lap_mc - lap_mt, rtol=1e-9, atol=1e-12)
+    left, right = track.width_left_m, track.width_right_m
+    assert left is not None and right is not None
+    assert np.all(mt.offset_m <= left - 1.3 + 1e-6) and np.all(mt.offset_m >= -(right - 1.3) - 1e-6)

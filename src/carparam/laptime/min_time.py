@@ -1,4 +1,4 @@
-"""Minimum-time line: line and speed optimised together on a smooth g-g-v envelope (CasADi / IPOPT).
+"""Minimum-time line: line and speed optimised together on the QSS lap's envelope tables (CasADi / IPOPT).
 
 Two stages on a uniform grid along the centre line (step ``h``, periodic: the grid wraps, so the lap
 closes in every unknown), unknowns scaled to order one, IPOPT with ``mu_strategy`` adaptive.
@@ -23,18 +23,20 @@ closes in every unknown), unknowns scaled to order one, IPOPT with ``mu_strategy
    the QSS lap, ``ay`` there the mean of the nodes' ``v^2 kappa``; cost ``sum 2 |r_{i+1} - r_i| /
    (v_i + v_{i+1})`` plus a small penalty on the change of ``ax`` and of ``v^2 kappa``.
 
-Envelope, in both: ``|ay| <= ay_max(v)`` and two smooth superellipses per speed,
+Envelope, in both: the QSS lap's own tables (:class:`carparam.laptime.qss.LapTables`, ``ax`` limits
+over speed and lateral fraction ``f = |ay| / ay_max(v)``) turned round so that they are smooth where
+the g-g diagram has vertical or flat stretches: for each table speed and each usage ``u`` (``ax`` over
+the side's largest ``ax(v)``), the lateral share ``S(v, u) = (ay_lim / ay_max)^2`` of the largest
+``f`` at which the table still reaches ``u ax_peak(v)`` (:func:`lateral_share`). The constraints::
 
-    (ax+ / ax_drive(v))^p_d(v) + |ay / ay_max(v)|^p_d(v) <= 1,
-    (ax- / ax_brake(v))^p_b(v) + |ay / ay_max(v)|^p_b(v) <= 1,
+    (ay / ay_max(v))^2 <= 1,  (ay / ay_max(v))^2 <= S_drive(v, ax+ / ax_drive(v)),
+    (ay / ay_max(v))^2 <= S_brake(v, ax- / ax_brake(v)),
 
-``ax+``, ``ax-`` smooth positive parts of ``ax`` and ``-ax``. ``ay_max(v)``, ``ax_drive(v)`` (pure
-traction), ``ax_brake(v)`` come from the QSS lap's envelope tables
-(:class:`carparam.laptime.qss.LapTables`); the exponent at each table speed is the least-squares fit
-of ``ax(f) = ax(0) (1 - f^p)^(1/p)`` to the table's ``ax(v, f)`` over the lateral fraction ``f``
-(0 at ``f = 1``: braking still possible at ``|ay| = ay_max`` in the table is not used); each is a
-cubic B-spline in ``v`` (twice differentiable: the linear tables' kinks in ``f`` and ``v`` stopped
-IPOPT with restoration failures).
+``ax+``, ``ax-`` smooth positive parts of ``ax`` and ``-ax`` (0 at 0), every table a cubic B-spline
+through the table's values (``casadi.interpolant``, twice differentiable), ``S`` padded flat below
+``u = 0`` and falling linearly below 0 past ``u = 1`` (casadi's B-splines are 0 outside their grid).
+:func:`envelope_error` states how far it is from the tables between their nodes. Speeds where
+``ay_max`` has fallen below a quarter of its peak are left out (the optimiser's speed stays below).
 
 References
 ----------
@@ -65,6 +67,8 @@ __all__ = [
 MIN_TIME_DEFAULTS = {
     "max_iter": 1000,  # IPOPT iterations
     "tol": 1e-6,  # IPOPT tolerance (scaled problem)
+    "acceptable_tol": 1e-4,  # IPOPT stops at this tolerance once it has held for acceptable_iter iterations
+    "acceptable_iter": 10,
     "rate_weight": 1e-4,  # weight of the squared node-to-node change of the scaled ax, ay
     "smooth_m_s2": 0.1,  # width of the smooth positive part of ax [m/s2]
     "ay_floor_fraction": 0.25,  # speeds with ay_max below this share of its peak are left out [-]
@@ -129,6 +133,8 @@ def lateral_share(row, usage) -> np.ndarray:
 
 def _padded_share(row, inner) -> np.ndarray:
     share = lateral_share(row, inner)
+    # past u = 1 as steeply as at u = 1, at least -1 (a steeper fall where a row peaks at f > 0
+    # conditions stage 2 worse: 580 iterations instead of 99 on the hairpin loop)
     slope = min((share[-1] - share[-2]) / (inner[-1] - inner[-2]), -1.0)
     above = share[-1] + slope * (np.asarray(_USAGE_ABOVE) - 1.0)
     return np.concatenate([np.full(len(_USAGE_BELOW), share[0]), share, above])
@@ -403,6 +409,8 @@ def _ipopt_options(max_iter: int | None) -> dict:
     return {
         "max_iter": d["max_iter"] if max_iter is None else int(max_iter),
         "tol": d["tol"],
+        "acceptable_tol": d["acceptable_tol"],
+        "acceptable_iter": d["acceptable_iter"],
         "print_level": 0,
         "sb": "yes",
         "mu_strategy": "adaptive",
@@ -410,7 +418,7 @@ def _ipopt_options(max_iter: int | None) -> dict:
 
 
 def solve_min_time(frame, envelope, offset0, *, max_iter: int | None = None):
-    """Offsets [m] of the minimum-time line on ``frame`` (a ``LineFrame``) and IPOPT's statistics.
+    """Offsets [m] of the minimum-time line on ``frame`` (a ``LineFrame``), stage 1's, IPOPT's statistics.
 
     ``stats["converged"]`` is True where IPOPT ends with ``Solve_Succeeded`` or
     ``Solved_To_Acceptable_Level``; the offsets are then the optimum's, else IPOPT's last iterate.
@@ -433,13 +441,17 @@ def solve_min_time(frame, envelope, offset0, *, max_iter: int | None = None):
     z = np.asarray(sol["x"]).ravel()
     offset = np.clip(z[:n_pts] * _SCALES[0], frame.lower_m, frame.upper_m)
     status = str(stats.get("return_status", ""))
-    return offset, {
-        "stage1_ipopt_status": status1,
-        "stage1_ipopt_iterations": iter1,
-        "ipopt_status": status,
-        "ipopt_iterations": int(stats.get("iter_count", -1)),
-        "converged": status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
-        "ocp_lap_time_s": float(lap_f(z)),
-        "ocp_top_speed_m_s": float(tab.speed_m_s[-1]),
-        "envelope_error": envelope_error(envelope, tab),
-    }
+    return (
+        offset,
+        np.clip(n1, frame.lower_m, frame.upper_m),
+        {
+            "stage1_ipopt_status": status1,
+            "stage1_ipopt_iterations": iter1,
+            "ipopt_status": status,
+            "ipopt_iterations": int(stats.get("iter_count", -1)),
+            "converged": status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+            "ocp_lap_time_s": float(lap_f(z)),
+            "ocp_top_speed_m_s": float(tab.speed_m_s[-1]),
+            "envelope_error": envelope_error(envelope, tab),
+        },
+    )

@@ -15,10 +15,11 @@ the car's track plus a safety distance, :func:`default_line_margin_m`).
   shipped circuit CasADi's OSQP did not converge in 2e5 iterations and HiGHS took 30 s for the same
   QP, qrqp stopped 5 % above the optimum); ``r'`` is then updated from the new line and the QP solved
   again until the offsets move less than ``tolerance_m`` (their "iterative QP").
-* ``min-time``: :mod:`carparam.laptime.min_time` (optimal control on a smooth g-g-v envelope,
-  started from the minimum-curvature line). Where IPOPT does not converge the minimum-curvature
-  start is returned and ``stats["converged"]`` is False, ``stats["kept"]`` says so; both QSS lap
-  times (on the optimiser's last line and on the start) are in the stats either way.
+* ``min-time``: :mod:`carparam.laptime.min_time` (optimal control on the QSS lap's envelope
+  tables, started from the minimum-curvature line), then a line search on the QSS lap time between
+  the two lines (:func:`_min_time_line`): the published line is never slower than the
+  minimum-curvature line, and ``stats`` say which weight was kept, the lap of every weight tried,
+  the optimiser's line's own lap and whether IPOPT converged.
 
 The line becomes a :class:`~carparam.laptime.track.Track` of its own (its own distance and
 curvature, by the centre-line fit of :mod:`carparam.laptime.curvature` on exact points), which
@@ -60,7 +61,7 @@ LINE_DEFAULTS: dict[str, Any] = {
     "iterations": 8,  # most re-linearisations of the minimum-curvature QP
     "tolerance_m": 0.01,  # the QP iteration stops when no offset moves more than this [m]
     "min_time_step_m": 5.0,  # grid of the minimum-time problem [m]
-    "blend": (0.0, 0.25, 0.5, 0.75, 0.9, 1.0),  # weights of the optimiser's line in the final line search
+    "blend": (0.5, 0.75, 0.9, 1.0),  # weights of the optimiser's lines against min-curvature in the line search
 }
 
 
@@ -334,71 +335,82 @@ def line_track(track: Track, frame: LineFrame, offset, method: str) -> tuple[Tra
     return line, per_point
 
 
-def _on_frame(coarse: LineFrame, offset, frame: LineFrame):
-    """Offsets on ``coarse``'s nodes carried to ``frame``'s (a periodic cubic spline in distance) [m]."""
-    from scipy.interpolate import CubicSpline
-
-    s = np.append(coarse.s_m, coarse.length_m) * frame.length_m / coarse.length_m
-    spline = CubicSpline(s, np.append(offset, offset[0]), bc_type="periodic")
-    return np.clip(spline(frame.s_m), frame.lower_m, frame.upper_m)
-
-
-def _line_search(track, frame, envelope, start, candidate):
-    """QSS lap times of the lines ``start + w (candidate - start)`` for ``w`` in ``LINE_DEFAULTS["blend"]``.
-
-    Returns the weight of the fastest (the first of equals: the start's where none is faster), its
-    offsets and the lap time of every weight [s].
-    """
+def _line_search(track, coarse, envelope, start_c, candidates, start_lap_s):
+    """QSS lap times [s] of the lines ``start_c + w (c - start_c)`` on ``coarse``'s nodes for each
+    candidate ``c`` (name -> offsets) and each weight ``w`` of ``LINE_DEFAULTS["blend"]``; weight 0
+    is the minimum-curvature line itself (its lap ``start_lap_s``, on its own grid). Keys
+    ``"<name> <w>"``; returns the key of the fastest (``"min-curvature"`` where none is faster), its
+    offsets (None for the minimum-curvature line) and every lap."""
     from carparam.laptime.qss import simulate_lap
 
-    laps = {}
-    for w in LINE_DEFAULTS["blend"]:
-        line, _ = line_track(track, frame, start + w * (candidate - start), "min-time")
-        laps[float(w)] = simulate_lap(envelope, line).lap_time_s
-    best = min(laps, key=lambda w: (laps[w], w))
-    return best, start + best * (candidate - start), laps
+    laps = {"min-curvature": float(start_lap_s)}
+    lines = {"min-curvature": None}
+    for name, cand in candidates.items():
+        for w in LINE_DEFAULTS["blend"]:
+            key = f"{name} {w:g}"
+            lines[key] = start_c + w * (cand - start_c)
+            laps[key] = simulate_lap(envelope, line_track(track, coarse, lines[key], "min-time")[0]).lap_time_s
+    best = min(laps, key=lambda k: laps[k])
+    return best, lines[best], laps
 
 
-def _min_time_line(track, margin_m, frame, envelope, start, start_stats):
-    """The minimum-time line, never slower than the minimum-curvature ``start`` (both on ``frame``).
+def _kept(best: str, laps: dict, status: str) -> str:
+    """In words: which line the line search published and why."""
+    ocp = laps["optimiser 1"] - laps["min-curvature"]
+    if best == "optimiser 1":
+        return "min-time: the optimiser's line"
+    if best == "min-curvature":
+        return (
+            f"min-curvature line: no blend with the optimiser's lines was faster on the QSS lap (the optimiser's "
+            f"line {ocp:+.3f} s; IPOPT {status})"
+        )
+    name, w = best.rsplit(" ", 1)
+    what = "the optimiser's line" if name == "optimiser" else "the optimiser's stage-1 line"
+    return (
+        f"{what} at weight {w} against the min-curvature line: fastest on the QSS lap of the lines tried "
+        f"(the optimiser's line {ocp:+.3f} s, this one {laps[best] - laps['min-curvature']:+.3f} s)"
+    )
 
-    The optimiser's line (IPOPT on the coarser ``min_time_step_m`` grid, started from ``start``) is
-    carried to ``frame`` and a line search on the QSS lap's time between the two lines picks the
-    published one: ``stats["blend"]`` is its weight (1: the optimiser's line, 0: the start), with the
-    QSS lap of every weight tried, the optimiser's own (``ocp_qss_lap_time_s``), the start's and the
-    gain over the start; ``kept`` says in words which line is published and why.
+
+def _min_time_line(track, margin_m, frame, envelope, start, start_line, start_stats):
+    """The minimum-time line, never slower than the minimum-curvature line ``start`` on ``frame``.
+
+    IPOPT on the coarser ``min_time_step_m`` grid, started from ``start``; a line search on the QSS
+    lap's time (:func:`_line_search`) among the minimum-curvature line and blends of it with the
+    optimiser's line and with its stage-1 line picks the published one. The lines are lapped
+    through their own nodes (offsets carried between grids by interpolation add curvature the
+    optimiser did not see). ``stats``: ``line_search`` the key kept, the QSS lap of every line
+    tried, the optimiser's line's (``ocp_qss_lap_time_s``), the start's and the gain over it, and
+    ``kept`` in words.
     """
     from carparam.laptime.min_time import solve_min_time
+    from carparam.laptime.qss import simulate_lap
 
     coarse = line_frame(track, margin_m, LINE_DEFAULTS["min_time_step_m"])
     start_c = np.interp(coarse.s_m, np.append(frame.s_m, frame.length_m), np.append(start, start[0]))
-    offset_c, stats = solve_min_time(coarse, envelope, np.clip(start_c, coarse.lower_m, coarse.upper_m))
-    candidate = _on_frame(coarse, offset_c, frame)
-    blend, offset, laps = _line_search(track, frame, envelope, start, candidate)
-    lap_start, lap_ocp = laps[0.0], laps[1.0]
-    if blend == 1.0:
-        kept = "min-time: the optimiser's line"
-    elif blend == 0.0:
-        kept = (
-            f"min-curvature line: no blend with the optimiser's line was faster on the QSS lap (the optimiser's "
-            f"line {lap_ocp - lap_start:+.3f} s; IPOPT {stats['ipopt_status']})"
+    start_c = np.clip(start_c, coarse.lower_m, coarse.upper_m)
+    offset_c, stage1_c, stats = solve_min_time(coarse, envelope, start_c)
+    start_lap = simulate_lap(envelope, start_line).lap_time_s
+    candidates = {"optimiser": offset_c, "stage-1": stage1_c}
+    best, offset, laps = _line_search(track, coarse, envelope, start_c, candidates, start_lap)
+    if offset is None:
+        offset = start
+        line, per_point = (
+            start_line,
+            np.interp(track.s_m, np.append(frame.s_m, frame.length_m), np.append(start, start[0])),
         )
     else:
-        kept = (
-            f"blend {blend:g} of the optimiser's line and the min-curvature line: faster on the QSS lap than either "
-            f"(the optimiser's line {lap_ocp - lap_start:+.3f} s, the blend {laps[blend] - lap_start:+.3f} s)"
-        )
-    line, per_point = line_track(track, frame, offset, "min-time")
+        line, per_point = line_track(track, coarse, offset, "min-time")
     stats = {
         "min_curvature": start_stats,
         **stats,
-        "blend": blend,
-        "line_search_lap_times_s": {f"{w:g}": t for w, t in laps.items()},
-        "qss_lap_time_s": laps[blend],
-        "ocp_qss_lap_time_s": lap_ocp,
-        "start_qss_lap_time_s": lap_start,
-        "gain_over_min_curvature_s": lap_start - laps[blend],
-        "kept": kept,
+        "line_search": best,
+        "line_search_lap_times_s": laps,
+        "qss_lap_time_s": laps[best],
+        "ocp_qss_lap_time_s": laps["optimiser 1"],
+        "start_qss_lap_time_s": start_lap,
+        "gain_over_min_curvature_s": start_lap - laps[best],
+        "kept": _kept(best, laps, stats["ipopt_status"]),
     }
     return line, per_point, offset, stats
 
@@ -451,7 +463,7 @@ def compute_racing_line(
     offset, stats = solve_min_curvature(frame, iterations=iterations)
     line, per_point = line_track(track, frame, offset, method)
     if method == "min-time":
-        line, per_point, offset, stats = _min_time_line(track, float(margin_m), frame, envelope, offset, stats)
+        line, per_point, offset, stats = _min_time_line(track, float(margin_m), frame, envelope, offset, line, stats)
     head = _heading(track)
     lx, ly = track.x_m - per_point * np.sin(head), track.y_m + per_point * np.cos(head)
     return RacingLine(method, per_point, lx, ly, line, float(margin_m), float(np.max(np.abs(per_point))), stats, track)
