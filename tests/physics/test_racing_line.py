@@ -89,6 +89,7 @@ def test_min_time_that_stops_early_is_reported_and_never_slower(envelope, monkey
     mc = compute_racing_line(track, "min-curvature", margin_m=1.3)
     assert line.stats["converged"] is False
     assert line.stats["ipopt_status"] == "Maximum_Iterations_Exceeded"
+    assert "IPOPT Maximum_Iterations_Exceeded" in line.stats["kept"]
     # the published line is the line search's pick among the start and blends with the last iterates, said so
     laps = line.stats["line_search_lap_times_s"]
     lap = simulate_lap(envelope, line.track).lap_time_s

@@ -358,7 +358,7 @@ def _kept(best: str, laps: dict, status: str) -> str:
     """In words: which line the line search published and why."""
     ocp = laps["optimiser 1"] - laps["min-curvature"]
     if best == "optimiser 1":
-        return "min-time: the optimiser's line"
+        return f"min-time: the optimiser's line (IPOPT {status})"
     if best == "min-curvature":
         return (
             f"min-curvature line: no blend with the optimiser's lines was faster on the QSS lap (the optimiser's "
@@ -368,7 +368,7 @@ def _kept(best: str, laps: dict, status: str) -> str:
     what = "the optimiser's line" if name == "optimiser" else "the optimiser's stage-1 line"
     return (
         f"{what} at weight {w} against the min-curvature line: fastest on the QSS lap of the lines tried "
-        f"(the optimiser's line {ocp:+.3f} s, this one {laps[best] - laps['min-curvature']:+.3f} s)"
+        f"(the optimiser's line {ocp:+.3f} s, this one {laps[best] - laps['min-curvature']:+.3f} s; IPOPT {status})"
     )
 
 
