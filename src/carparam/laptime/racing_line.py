@@ -15,10 +15,11 @@ the car's track plus a safety distance, :func:`default_line_margin_m`).
   shipped circuit CasADi's OSQP did not converge in 2e5 iterations and HiGHS took 30 s for the same
   QP, qrqp stopped 5 % above the optimum); ``r'`` is then updated from the new line and the QP solved
   again until the offsets move less than ``tolerance_m`` (their "iterative QP").
-* ``min-time``: :mod:`carparam.laptime.min_time` (optimal control on a smooth g-g-v envelope,
-  started from the minimum-curvature line). Where IPOPT does not converge the minimum-curvature
-  start is returned and ``stats["converged"]`` is False, ``stats["kept"]`` says so; both QSS lap
-  times (on the optimiser's last line and on the start) are in the stats either way.
+* ``min-time``: :mod:`carparam.laptime.min_time` (optimal control on the QSS lap's envelope
+  tables, started from the minimum-curvature line), then a line search on the QSS lap time between
+  the two lines (:func:`_min_time_line`): the published line is never slower than the
+  minimum-curvature line, and ``stats`` say which weight was kept, the lap of every weight tried,
+  the optimiser's line's own lap and whether IPOPT converged.
 
 The line becomes a :class:`~carparam.laptime.track.Track` of its own (its own distance and
 curvature, by the centre-line fit of :mod:`carparam.laptime.curvature` on exact points), which
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -53,12 +55,13 @@ __all__ = [
 
 LINE_METHODS = ("centre", "min-curvature", "min-time")
 
-LINE_DEFAULTS = {
+LINE_DEFAULTS: dict[str, Any] = {
     "safety_m": 0.5,  # distance kept from the track edge beyond half the car's track [m]
     "step_m": 2.5,  # grid of the line optimisation [m]
     "iterations": 8,  # most re-linearisations of the minimum-curvature QP
     "tolerance_m": 0.01,  # the QP iteration stops when no offset moves more than this [m]
     "min_time_step_m": 5.0,  # grid of the minimum-time problem [m]
+    "blend": (0.5, 0.75, 0.9, 1.0),  # weights of the optimiser's lines against min-curvature in the line search
 }
 
 
@@ -332,23 +335,84 @@ def line_track(track: Track, frame: LineFrame, offset, method: str) -> tuple[Tra
     return line, per_point
 
 
-def _min_time_line(track, margin_m, frame, envelope, start, start_line, start_per_point, start_stats):
-    """The minimum-time line; where IPOPT did not converge, the minimum-curvature start, said in the stats."""
+def _line_search(track, coarse, envelope, start_c, candidates, start_lap_s):
+    """QSS lap times [s] of the lines ``start_c + w (c - start_c)`` on ``coarse``'s nodes for each
+    candidate ``c`` (name -> offsets) and each weight ``w`` of ``LINE_DEFAULTS["blend"]``; weight 0
+    is the minimum-curvature line itself (its lap ``start_lap_s``, on its own grid). Keys
+    ``"<name> <w>"``; returns the key of the fastest (``"min-curvature"`` where none is faster), its
+    offsets (None for the minimum-curvature line) and every lap."""
+    from carparam.laptime.qss import simulate_lap
+
+    laps = {"min-curvature": float(start_lap_s)}
+    lines = {"min-curvature": None}
+    for name, cand in candidates.items():
+        for w in LINE_DEFAULTS["blend"]:
+            key = f"{name} {w:g}"
+            lines[key] = start_c + w * (cand - start_c)
+            laps[key] = simulate_lap(envelope, line_track(track, coarse, lines[key], "min-time")[0]).lap_time_s
+    best = min(laps, key=lambda k: laps[k])
+    return best, lines[best], laps
+
+
+def _kept(best: str, laps: dict, status: str) -> str:
+    """In words: which line the line search published and why."""
+    ocp = laps["optimiser 1"] - laps["min-curvature"]
+    if best == "optimiser 1":
+        return f"min-time: the optimiser's line (IPOPT {status})"
+    if best == "min-curvature":
+        return (
+            f"min-curvature line: no blend with the optimiser's lines was faster on the QSS lap (the optimiser's "
+            f"line {ocp:+.3f} s; IPOPT {status})"
+        )
+    name, w = best.rsplit(" ", 1)
+    what = "the optimiser's line" if name == "optimiser" else "the optimiser's stage-1 line"
+    return (
+        f"{what} at weight {w} against the min-curvature line: fastest on the QSS lap of the lines tried "
+        f"(the optimiser's line {ocp:+.3f} s, this one {laps[best] - laps['min-curvature']:+.3f} s; IPOPT {status})"
+    )
+
+
+def _min_time_line(track, margin_m, frame, envelope, start, start_line, start_stats):
+    """The minimum-time line, never slower than the minimum-curvature line ``start`` on ``frame``.
+
+    IPOPT on the coarser ``min_time_step_m`` grid, started from ``start``; a line search on the QSS
+    lap's time (:func:`_line_search`) among the minimum-curvature line and blends of it with the
+    optimiser's line and with its stage-1 line picks the published one. The lines are lapped
+    through their own nodes (offsets carried between grids by interpolation add curvature the
+    optimiser did not see). ``stats``: ``line_search`` the key kept, the QSS lap of every line
+    tried, the optimiser's line's (``ocp_qss_lap_time_s``), the start's and the gain over it, and
+    ``kept`` in words.
+    """
     from carparam.laptime.min_time import solve_min_time
     from carparam.laptime.qss import simulate_lap
 
-    step = LINE_DEFAULTS["min_time_step_m"]
-    coarse = line_frame(track, margin_m, step)
+    coarse = line_frame(track, margin_m, LINE_DEFAULTS["min_time_step_m"])
     start_c = np.interp(coarse.s_m, np.append(frame.s_m, frame.length_m), np.append(start, start[0]))
-    offset, stats = solve_min_time(coarse, envelope, np.clip(start_c, coarse.lower_m, coarse.upper_m))
-    line, per_point = line_track(track, coarse, offset, "min-time")
-    lap = simulate_lap(envelope, line).lap_time_s
-    lap_start = simulate_lap(envelope, start_line).lap_time_s
-    stats = {"min_curvature": start_stats, **stats, "qss_lap_time_s": lap, "start_qss_lap_time_s": lap_start}
-    if stats["converged"]:
-        return line, per_point, offset, {**stats, "kept": "min-time"}
-    note = f"min-curvature start: the minimum-time optimiser did not converge (IPOPT {stats['ipopt_status']})"
-    return start_line, start_per_point, start, {**stats, "kept": note}
+    start_c = np.clip(start_c, coarse.lower_m, coarse.upper_m)
+    offset_c, stage1_c, stats = solve_min_time(coarse, envelope, start_c)
+    start_lap = simulate_lap(envelope, start_line).lap_time_s
+    candidates = {"optimiser": offset_c, "stage-1": stage1_c}
+    best, offset, laps = _line_search(track, coarse, envelope, start_c, candidates, start_lap)
+    if offset is None:
+        offset = start
+        line, per_point = (
+            start_line,
+            np.interp(track.s_m, np.append(frame.s_m, frame.length_m), np.append(start, start[0])),
+        )
+    else:
+        line, per_point = line_track(track, coarse, offset, "min-time")
+    stats = {
+        "min_curvature": start_stats,
+        **stats,
+        "line_search": best,
+        "line_search_lap_times_s": laps,
+        "qss_lap_time_s": laps[best],
+        "ocp_qss_lap_time_s": laps["optimiser 1"],
+        "start_qss_lap_time_s": start_lap,
+        "gain_over_min_curvature_s": start_lap - laps[best],
+        "kept": _kept(best, laps, stats["ipopt_status"]),
+    }
+    return line, per_point, offset, stats
 
 
 def compute_racing_line(
@@ -399,9 +463,7 @@ def compute_racing_line(
     offset, stats = solve_min_curvature(frame, iterations=iterations)
     line, per_point = line_track(track, frame, offset, method)
     if method == "min-time":
-        line, per_point, offset, stats = _min_time_line(
-            track, float(margin_m), frame, envelope, offset, line, per_point, stats
-        )
+        line, per_point, offset, stats = _min_time_line(track, float(margin_m), frame, envelope, offset, line, stats)
     head = _heading(track)
     lx, ly = track.x_m - per_point * np.sin(head), track.y_m + per_point * np.cos(head)
     return RacingLine(method, per_point, lx, ly, line, float(margin_m), float(np.max(np.abs(per_point))), stats, track)
