@@ -116,6 +116,8 @@ def _tyre() -> list[ModelKey]:
         out.append(
             ModelKey("tyre", f"longitudinal_reference_speed_{axle}", ("m/s",), _TYRE + ": .tir LONGVL", required=False)
         )
+    for key in ("drive_limit_slip_cap_rear", "drive_limit_lateral_usage_rear", "drive_limit_share_rear"):
+        out.append(ModelKey("tyre", key, ("1",), _TYRE + ": MF5.2 combined drive limit", required=False, kind="curve"))
     return out
 
 

@@ -69,6 +69,11 @@ class AxleTyre:
         ``(QSY1, QSY3, QSY4, LONGVL [m/s])`` of the .tir's rolling-resistance moment
         ``My = R0 Fz (QSY1 + QSY3 |Vx / LONGVL| + QSY4 (Vx / LONGVL)^4)``; None where the workbook has
         none (the model then takes ``ModelOptions.rolling_resistance``).
+    drive_limit : tuple of ndarray or None
+        ``(slip_caps, lateral_usages, share)``: the largest drive force over the pure peak a slip cap
+        leaves while the tyre carries a share of its pure lateral peak, MF5.2 combined slip at the
+        reference load (the tyre stage's ``drive_limit_*_rear``, :mod:`carparam.tyre.combined`;
+        ``share`` of shape (caps, usages)); None where the workbook has none.
     fy_B1 : float
         Load sensitivity of the lateral B [1/rad]: ``B(Fz) = fy_B + fy_B1 (Fz - Fz_ref) / Fz_ref``
         with C and E held, so the slip angle at a given usage scales with ``fy_B / B(Fz)`` (0: B
@@ -95,6 +100,7 @@ class AxleTyre:
     fx_B1: float = 0.0
     unloaded_radius_m: float = float("nan")
     rolling_moment: tuple[float, float, float, float] | None = None
+    drive_limit: tuple | None = None
 
     #: smallest B(Fz) / B: the B line is not extrapolated below this (loads far above the fit's)
     B_FLOOR = 0.25
@@ -664,6 +670,44 @@ def _tyre_rolling_moment(wb: _Workbook, axle: str) -> tuple[float, float, float,
     return qsy1, qsy3, qsy4, longvl
 
 
+_DRIVE_LIMIT_KEYS = ("drive_limit_slip_cap_rear", "drive_limit_lateral_usage_rear", "drive_limit_share_rear")
+
+
+def _drive_limit(wb: _Workbook, axle: str) -> tuple | None:
+    """The driven (rear) axle's MF5.2 drive-limit table ``(slip_caps, usages, share)``, checked; None where absent."""
+    if axle != "rear":
+        return None
+    have = [wb.has("tyre", k) for k in _DRIVE_LIMIT_KEYS]
+    if not any(have):
+        wb.assumptions.append(
+            "driven tyres under a slip cap and side force: the friction ellipse times the pure curve's share at "
+            "the cap (the workbook has no drive_limit_share_rear)"
+        )
+        return None
+    if not all(have):
+        wb.problems.append(
+            f"stages.tyre has {', '.join(k for k, h in zip(_DRIVE_LIMIT_KEYS, have) if h)} but not "
+            f"{', '.join(k for k, h in zip(_DRIVE_LIMIT_KEYS, have) if not h)}; expected all three (or none)"
+        )
+        return None
+    caps, usages, share = (np.asarray(wb.vals[("tyre", k)], dtype=float) for k in _DRIVE_LIMIT_KEYS)
+    if (
+        caps.size < 2
+        or usages.size < 2
+        or np.any(np.diff(caps) <= 0)
+        or np.any(np.diff(usages) <= 0)
+        or share.size != caps.size * usages.size
+        or np.any((share < 0) | (share > 1.0 + 1e-9))
+    ):
+        wb.problems.append(
+            f"stages.tyre drive limit: {caps.size} slip caps, {usages.size} usages, {share.size} shares "
+            f"(range {share.min():.3g}..{share.max():.3g}); expected increasing caps and usages and "
+            "caps x usages shares in 0..1"
+        )
+        return None
+    return caps, usages, share.reshape(caps.size, usages.size)
+
+
 def _axle_tyre(wb: _Workbook, axle: str) -> AxleTyre:
     """The axle's simple Magic Formula tyre, checked (B, C > 0, D0 non-zero), D1 signed as D0."""
     c = {f"{ch}_{k}": wb.v("tyre", f"{ch}_{k}_{axle}") for ch in ("fx", "fy") for k in ("B", "C", "E", "D0", "D1")}
@@ -699,6 +743,7 @@ def _axle_tyre(wb: _Workbook, axle: str) -> AxleTyre:
         fx_B1=0.0 if bx1 is None else bx1,
         unloaded_radius_m=wb.v("tyre", f"unloaded_radius_{axle}"),
         rolling_moment=rolling,
+        drive_limit=_drive_limit(wb, axle),
     )
 
 

@@ -147,6 +147,14 @@ class ModelOptions:
         -0.94 %; ay_max at 240 km/h goes from +0.52 % to +1.54 %: the model's smaller body slip at the
         cornering limit, which the front downforce error had hidden, then shows
         (docs/consistency.md, "What is left at 0-250 km/h").
+    combined_drive_limit : bool
+        Under a traction control's slip cap (``drive_slip_limit`` or ``drive_slip_profile``) a driven
+        wheel carrying side force delivers at most the MF5.2 combined-slip drive force the workbook's
+        table gives (``drive_limit_share_rear``: the largest ``Fx / Fx0_peak`` with the slip ratio
+        within the cap while ``|Fy|`` is the wheel's lateral usage of its pure peak; MF5.2's ``Gxa``
+        shrinks Fx at a fixed slip ratio as the slip angle grows), scaled by the pure curve's share at
+        the cap, ``T(kappa, u) / T(kappa, 0)``, in place of the friction ellipse's ``sqrt(1 - u^2)``
+        (False, no cap, a cap at or beyond the peak slip, or a workbook without the table: the ellipse).
     drive_slip_limit : float or None
         Largest driven-wheel slip ratio a traction control allows [-]: the driven tyres then deliver at
         most ``Fx(kappa_limit) / Fx(kappa_peak)`` of their peak (None or a value at or above the
@@ -179,6 +187,7 @@ class ModelOptions:
     aero_side: bool = True
     wheel_slip: bool = True
     loaded_radius: bool = True
+    combined_drive_limit: bool = True
     ride_height_points: bool | None = None
     drive_slip_limit: float | None = None
     drive_slip_profile: tuple | None = None
@@ -520,7 +529,9 @@ class DoubleTrackModel:
             fx_need = fx_base + fyf * np.sin(delta) if o.steer_projection else fx_base
             # per-wheel longitudinal capacity left by the lateral usage
             capx = mux * fzc * (np.sqrt(np.clip(1.0 - uy**2, 0.0, None)) if o.combined_slip else 1.0)
-            fd_tyre, u_grip_drive, kap, u_power = self._drive(v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot - m_rot_free)
+            fd_tyre, u_grip_drive, kap, u_power = self._drive(
+                v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot - m_rot_free, mux, uy
+            )
             u_brake, fx_front, fx_rear = self._brake_split(fx_need, fd_tyre, capx)
             delta, beta = self._attitude(v, ay, (uyf, uyr), (fx_front, fx_rear), mux, fzc, capy, left)
         u_lat = np.maximum(uyf, uyr)
@@ -719,7 +730,45 @@ class DoubleTrackModel:
         fyr = m * ay - syf - syr - fyf * cos_d
         return fyf, fyr, fyf / cap_f, fyr / cap_r
 
-    def _drive(self, v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot_driven):
+    def capped_drive_share(self, fz_n, uy, v_m_s):
+        """Share of a driven wheel's pure peak ``mu_x Fz`` its slip cap leaves at lateral usage ``uy`` [-], or None.
+
+        The workbook's MF5.2 table ``T(kappa_cap, u)`` (bilinear, held at its edges) at the cap mapped
+        onto the static load's curve (``kappa_cap B(Fz) / B``, as :meth:`drive_grip_fraction_at`), as
+        ``T(kappa, u) / T(kappa, 0)`` times the simple curve's share at the cap; where the cap lies at
+        or beyond the peak slip, the ellipse's ``sqrt(1 - u^2)``. None where the option is off, there
+        is no cap or no table.
+        """
+        o = self.options
+        table = self.params.tyre_rear.drive_limit
+        if not (o.combined_drive_limit and o.combined_slip) or table is None:
+            return None
+        lim = o.drive_slip_limit
+        if o.drive_slip_profile is not None and v_m_s is not None:
+            lim = np.interp(
+                v_m_s, np.asarray(o.drive_slip_profile[0], float), np.asarray(o.drive_slip_profile[1], float)
+            )
+        if lim is None:
+            return None
+        caps, usages, share = table
+        k_eq = np.broadcast_to(lim * self._drive_b_ratio(fz_n), np.shape(uy))
+        u = np.clip(uy, usages[0], usages[-1])
+        kc = np.clip(k_eq, caps[0], caps[-1])
+        i = np.clip(np.searchsorted(caps, kc) - 1, 0, caps.size - 2)
+        j = np.clip(np.searchsorted(usages, u) - 1, 0, usages.size - 2)
+        wi = (kc - caps[i]) / (caps[i + 1] - caps[i])
+        wj = (u - usages[j]) / (usages[j + 1] - usages[j])
+
+        def along_caps(jj):
+            return (1.0 - wi) * share[i, jj] + wi * share[i + 1, jj]
+
+        t_u = (1.0 - wj) * along_caps(j) + wj * along_caps(j + 1)
+        t_0 = along_caps(0)
+        ellipse = np.sqrt(np.clip(1.0 - np.asarray(uy) ** 2, 0.0, None))
+        capped = self.drive_grip_fraction_at(fz_n, v_m_s) * t_u / np.maximum(t_0, 1e-9)
+        return np.where(k_eq >= self._k_peak_x, ellipse, capped)
+
+    def _drive(self, v, ax, fx_need, roll_r, capx, fzc, Fr, m_rot_driven, mux=None, uy=None):
         """The rear axle's drive against its grip (a traction control's slip cap) and the traction curve.
 
         Returns ``(fd_tyre, u_grip_drive, kap, u_power)``: the driven tyres' force [N] (the driveline's
@@ -733,9 +782,13 @@ class DoubleTrackModel:
         drive = fx_need >= 0
         fd = np.where(drive, fx_need, 0.0)
         fd_tyre = np.where(drive, fx_need - m_rot_driven * ax - roll_r, 0.0)
-        cap_drive = 2.0 * np.minimum(
-            capx[2] * self.drive_grip_fraction_at(fzc[2], v), capx[3] * self.drive_grip_fraction_at(fzc[3], v)
-        )
+        shares = None if uy is None else [self.capped_drive_share(fzc[i], uy[i], v) for i in (2, 3)]
+        if shares is None or shares[0] is None:
+            cap_drive = 2.0 * np.minimum(
+                capx[2] * self.drive_grip_fraction_at(fzc[2], v), capx[3] * self.drive_grip_fraction_at(fzc[3], v)
+            )
+        else:
+            cap_drive = 2.0 * np.minimum(mux[2] * fzc[2] * shares[0], mux[3] * fzc[3] * shares[1])
         u_grip_drive = fd_tyre / np.maximum(cap_drive, 1e-9)
         if o.wheel_slip:
             kap = 0.5 * sum(self.drive_slip_ratio(0.5 * fd_tyre / np.maximum(capx[i], 1e-9), fzc[i]) for i in (2, 3))

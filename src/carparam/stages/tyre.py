@@ -21,6 +21,7 @@ from pydantic_core import PydanticCustomError
 from carparam.errors import FitDidNotConverge, StageError
 from carparam.results import ParameterValue, StageResult
 from carparam.stage import OptionExamples, Stage, StageInputs, StageOptions
+from carparam.tyre.combined import DRIVE_SLIP_CAPS, LATERAL_USAGES, drive_limit_table
 from carparam.tyre.fit import DEFAULTS, TyreFitOptions, fit_axle_curve, fit_load_sensitivity
 from carparam.tyre.tir import TyreProperties, check_operating_range, effective_rolling_radius_m, loaded_radius_m
 
@@ -242,6 +243,37 @@ def _rolling_parameters(pos: str, tyre: TyreProperties, notes: list[str]) -> dic
     return params
 
 
+def _drive_limit_parameters(tyre: TyreProperties, fz: float, camber: float) -> dict:
+    """The driven (rear) axle's drive-force limit under a slip cap and side force (:mod:`carparam.tyre.combined`).
+
+    Three lists: the slip caps (rows), the lateral usages (columns) and the table ``T`` row by row.
+    """
+    P = ParameterValue
+    table = drive_limit_table(tyre, fz, camber)
+    where = f"rear, {tyre.name}, MF5.2 combined slip at Fz = {fz:.0f} N"
+    return {
+        "drive_limit_slip_cap_rear": P(
+            list(DRIVE_SLIP_CAPS),
+            "1",
+            f"traction-control slip caps kappa_cap of the drive-limit table's rows; {where}",
+            tyre.name,
+        ),
+        "drive_limit_lateral_usage_rear": P(
+            list(LATERAL_USAGES),
+            "1",
+            f"lateral usages Fy / Fy0_peak of the drive-limit table's columns; {where}",
+            tyre.name,
+        ),
+        "drive_limit_share_rear": P(
+            [float(x) for x in table.ravel()],
+            "1",
+            "largest Fx / Fx0_peak with 0 <= kappa <= kappa_cap while |Fy| >= usage x Fy0_peak, row by row "
+            f"(one row per slip cap, one column per usage); {where}",
+            tyre.name,
+        ),
+    }
+
+
 def compute_tyre_parameters(
     front: TyreProperties,
     rear: TyreProperties,
@@ -276,7 +308,9 @@ def compute_tyre_parameters(
         ``{ch}_even_part_max_{axle}`` [N], ``{ch}_D0_{axle}``, ``{ch}_D1_{axle}``,
         ``{ch}_dD_dFz_{axle}`` [1/N], ``{ch}_B1_{axle}`` [as B]; and ``wheel_load_{axle}`` [N], ``camber_{axle}`` [rad],
         ``unloaded_radius_{axle}``, ``loaded_radius_{axle}``, ``rolling_radius_{axle}`` [m],
-        ``vertical_stiffness_{axle}`` [N/m]. ``detail`` is a :class:`TyreFitDetail`.
+        ``vertical_stiffness_{axle}`` [N/m]; the driven (rear) axle's drive limit under a slip cap,
+        ``drive_limit_slip_cap_rear``, ``drive_limit_lateral_usage_rear``, ``drive_limit_share_rear``
+        [1] (:func:`carparam.tyre.combined.drive_limit_table`). ``detail`` is a :class:`TyreFitDetail`.
 
     Raises
     ------
@@ -293,6 +327,7 @@ def compute_tyre_parameters(
         params |= _fit_parameters(pos, tyre, fz, fits, sens, opt, source)
         params |= _tir_parameters(pos, tyre, fz, camber, axle_warnings[pos])
         params |= _rolling_parameters(pos, tyre, roll_notes)
+    params |= _drive_limit_parameters(rear, wheel_load_rear_n, camber_rear_rad)
     detail = TyreFitDetail(fits=fits, load_sensitivity=sens, options=opt)
     warnings = tuple(w for pos in ("front", "rear") for w in axle_warnings[pos]) + tuple(roll_notes)
     defaults_used = tuple(
