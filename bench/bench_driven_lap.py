@@ -39,9 +39,10 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
     from carparam.laptime.driven_lap import DriverOptions, SteerMap, path_from_lap
     from carparam.laptime.qss import simulate_lap
     from carparam.laptime.track import read_track
+    from carparam.manoeuvres.cases import semantic_start_values
     from carparam.model import DoubleTrackModel, build_envelope, read_model_parameters
     from carparam.stages.reference_lap import rev_limit_rad_s
-    from carparam.stages.reference_manoeuvres import ManoeuvreOptions, _start
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions
 
     curves = sorted(glob.glob(str(workbook / "artefacts" / "reference_manoeuvres" / "cornering_curves__*.csv")))
     if not (workbook / "parameters.json").is_file() or not curves:
@@ -65,7 +66,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
     t = pd.read_csv(curves[-1])
     man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car_dir / "car.toml")
     braking = car.stage_options("braking")
-    sv = _start(
+    sv = semantic_start_values(
         mapping,
         driveline_mode=1.0,
         speed_control=0.0,

@@ -20,13 +20,8 @@ def main():
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.fmu.simulate import simulate_fmu
     from carparam.io.car import load_car
-    from carparam.stages.reference_manoeuvres import (
-        SIGNALS,
-        ManoeuvreOptions,
-        acceleration_case,
-        braking_case,
-        cornering_case,
-    )
+    from carparam.manoeuvres.cases import SIGNALS, acceleration_case, braking_case, cornering_case
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions
     from refcar.build import build_car_fmus
 
     car_dir = REPO / "data" / "cars" / "f3-ref"

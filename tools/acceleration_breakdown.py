@@ -5,7 +5,7 @@ then simplifications switched off on the reference side.
         --car data/cars/f3-ref --workbook out/f3-ref
 
 ``--workbook`` is the flow's output folder of the car (parameters.json, aero_nn.json). The
-reference runs are the standing-start case of :mod:`carparam.stages.reference_manoeuvres` on the car's
+reference runs are the standing-start case of :mod:`carparam.manoeuvres.cases` on the car's
 vehicle-dynamics FMU with the start values of each row added; the model rows switch the
 longitudinal options of :class:`carparam.model.ModelOptions` off and on. Prints a Markdown table of
 model / reference times [s] and errors at 0-100, 0-200 and 0-250 km/h.
@@ -25,7 +25,8 @@ def reference_times(car_dir: str, overrides: list[dict], n_jobs: int = 2) -> lis
     """0-100/200/250 km/h times [s] of the standing start with each set of FMU start values added."""
     from carparam.fmu.batch import BatchCase, run_batch
     from carparam.io.car import load_car
-    from carparam.stages.reference_manoeuvres import SIGNALS, acceleration_case, manoeuvre_inputs
+    from carparam.manoeuvres.cases import SIGNALS, acceleration_case
+    from carparam.stages.reference_manoeuvres import manoeuvre_inputs
 
     mi = manoeuvre_inputs(load_car(car_dir))
     base = acceleration_case(mi.mapping, mi.options)

@@ -44,7 +44,8 @@ def reference_run(car_dir: str) -> np.ndarray:
     from fmpy import simulate_fmu
 
     from carparam.io.car import load_car
-    from carparam.stages.reference_manoeuvres import acceleration_case, manoeuvre_inputs
+    from carparam.manoeuvres.cases import acceleration_case
+    from carparam.stages.reference_manoeuvres import manoeuvre_inputs
 
     mi = manoeuvre_inputs(load_car(car_dir))
     case = acceleration_case(mi.mapping, mi.options)

@@ -249,7 +249,7 @@ def _vd(name, unit, text, required=True, causality="output", section="signals"):
 
 
 #: the full-vehicle FMU of the reference manoeuvres (``[experiments.vehicle_dynamics]``,
-#: :mod:`carparam.stages.reference_manoeuvres`): what every manoeuvre records and the inputs it sets
+#: :mod:`carparam.manoeuvres.cases`): what every manoeuvre records and the inputs it sets
 VEHICLE_DYNAMICS: tuple[Signal, ...] = (
     *[
         _vd(

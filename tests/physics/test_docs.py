@@ -82,7 +82,7 @@ def test_signal_tables_name_what_the_stages_read():
         assert set(signal_names(axle)) == set(SEMANTIC_COLUMNS)
         assert signal_names(axle, section="inputs", required_only=True) == ("z_left", "z_right")
     assert signal_names("aero_map", required_only=True) == (*INPUT_NAMES, *OUTPUT_NAMES)
-    from carparam.stages.reference_manoeuvres import INPUTS, SIGNALS
+    from carparam.manoeuvres.cases import INPUTS, SIGNALS
 
     assert set(signal_names("vehicle_dynamics", required_only=True)) == set(SIGNALS)
     assert set(signal_names("vehicle_dynamics", section="inputs", required_only=True)) == set(INPUTS)

@@ -18,14 +18,9 @@ from carparam.laptime.driven_lap import (
     straight_path,
     target_profile,
 )
-from carparam.stages.reference_manoeuvres import (
-    SIGNALS,
-    ManoeuvreOptions,
-    acceleration_case,
-    analyse_acceleration,
-    analyse_cornering,
-    cornering_case,
-)
+from carparam.manoeuvres.analysis import analyse_acceleration, analyse_cornering
+from carparam.manoeuvres.cases import SIGNALS, acceleration_case, cornering_case
+from carparam.stages.reference_manoeuvres import ManoeuvreOptions
 
 CORNER_SPEED = 100.0 / 3.6  # [m/s]
 

@@ -167,7 +167,8 @@ def test_aero_training_data(fmus, tmp_path):
 
 def test_reference_manoeuvres(fmus, tmp_path):
     from carparam.io.tomlfile import read_toml
-    from carparam.stages.reference_manoeuvres import INPUTS, SIGNALS, ManoeuvreOptions, compute_reference_manoeuvres
+    from carparam.manoeuvres.cases import INPUTS, SIGNALS
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions, compute_reference_manoeuvres
 
     # every semantic input onto a parameter the model ignores in co-simulation
     inputs = {n: "blowup_rate" for n in INPUTS}

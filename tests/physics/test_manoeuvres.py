@@ -9,19 +9,10 @@ import pytest
 
 from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu.simulate import simulate_fmu
-from carparam.stages.reference_manoeuvres import (
-    SIGNALS,
-    ManoeuvreOptions,
-    acceleration_case,
-    analyse_acceleration,
-    analyse_cornering,
-    compute_reference_manoeuvres,
-    cornering_case,
-    plot_acceleration,
-    plot_braking,
-    plot_cornering,
-    plot_gg,
-)
+from carparam.manoeuvres.analysis import analyse_acceleration, analyse_cornering
+from carparam.manoeuvres.cases import SIGNALS, acceleration_case, cornering_case
+from carparam.manoeuvres.plots import plot_acceleration, plot_braking, plot_cornering, plot_gg
+from carparam.stages.reference_manoeuvres import ManoeuvreOptions, compute_reference_manoeuvres
 
 
 @pytest.fixture(scope="module")
@@ -152,17 +143,17 @@ def test_cornering_that_never_reaches_its_limit(setup):
 
 def test_a_cornering_speed_without_a_steady_limit_is_skipped_with_its_reason(setup):
     """One run cut before its limit: that speed skipped (the reason said), the other speed stands."""
-    from carparam.stages.reference_manoeuvres import _analyse_cornering_runs
+    from carparam.manoeuvres.analysis import analyse_cornering_runs
 
     _, fmu, mapping, options = setup
     short = _run(fmu, mapping, dataclasses.replace(cornering_case(mapping, options, 100 / 3.6), stop_time=8.0))
     full = _run(fmu, mapping, cornering_case(mapping, options, 100 / 3.6))
-    corners, skipped = _analyse_cornering_runs([short, full], options, [100 / 3.6, 100 / 3.6], 2.88)
+    corners, skipped = analyse_cornering_runs([short, full], options, [100 / 3.6, 100 / 3.6], 2.88)
     assert len(corners) == 1 and corners[0].ay_max_m_s2 > 15.0
     assert len(skipped) == 1 and skipped[0][0] == 100 / 3.6
     assert "lateral acceleration still rising when the stop time 8.0 s came" in skipped[0][1]
     with pytest.raises(StageError, match=r"cornering: no speed reached a steady limit; expected at least one: "):
-        _analyse_cornering_runs([short], options, [100 / 3.6], 2.88)
+        analyse_cornering_runs([short], options, [100 / 3.6], 2.88)
 
 
 def test_speed_controller_that_cannot_hold_its_target(setup):

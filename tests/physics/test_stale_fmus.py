@@ -149,8 +149,8 @@ def test_a_brake_edit_reaches_the_vehicle_fmu_through_its_mapping_without_a_rebu
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.fmu.simulate import simulate_fmu
     from carparam.io.car import load_car
+    from carparam.manoeuvres.cases import mapping_parameters
     from carparam.stages.braking import BrakeAxle, compute_braking_parameters
-    from carparam.stages.reference_manoeuvres import mapping_parameters
 
     xml = car_copy / "vehicle.xml"
     text = xml.read_text()

@@ -348,7 +348,8 @@ def test_launch_and_upshifts_match_the_acceleration_experiment_with_the_body_pit
     at 1 s within 3 % (-1.34 mrad both); without the pitch (the driven axle's load quasi-static) it
     is more than 8 ms late at 18 km/h (11.8 ms): the pitch inertia keeps the driven axle loaded
     through the launch's slip overshoot."""
-    from carparam.stages.reference_manoeuvres import acceleration_case, manoeuvre_inputs
+    from carparam.manoeuvres.cases import acceleration_case
+    from carparam.stages.reference_manoeuvres import manoeuvre_inputs
 
     mi = manoeuvre_inputs(car["car"])
     case = acceleration_case(mi.mapping, mi.options)

@@ -129,16 +129,12 @@ def _steer_map(inputs: StageInputs):
 
 
 def _start_values(inputs: StageInputs, mapping, options: DriverOptions) -> dict:
-    from carparam.stages.reference_manoeuvres import (
-        ManoeuvreOptions,
-        ReferenceManoeuvresStage,
-        _start,
-        mapping_parameters,
-    )
+    from carparam.manoeuvres.cases import mapping_parameters, semantic_start_values
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions, ReferenceManoeuvresStage
 
     car = inputs.car
     man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car.car_toml)
-    return mapping_parameters(mapping, car.vehicle) | _start(
+    return mapping_parameters(mapping, car.vehicle) | semantic_start_values(
         mapping,
         driveline_mode=1.0,
         speed_control=0.0,
