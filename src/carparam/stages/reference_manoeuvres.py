@@ -234,7 +234,7 @@ def manoeuvre_inputs(car) -> ManoeuvreInputs:
     )
 
 
-SOURCE = "vehicle-dynamics FMU"
+_SOURCE = "vehicle-dynamics FMU"
 
 
 def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:
@@ -251,7 +251,7 @@ def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult
 
 def _parameters(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> dict[str, ParameterValue]:
     """Braking, top speed, the traction control's slip target, the cornering limits and skipped speeds."""
-    P, src = ParameterValue, SOURCE
+    P, src = ParameterValue, _SOURCE
     a, b = res.acceleration, res.braking
     params = {
         "braking_start_speed": P(b.start_speed_m_s, "m/s", "braking: start speed", src),
@@ -289,7 +289,7 @@ def _parameters(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> dict[str
 
 def _gg_parameters(res: ReferenceManoeuvres) -> dict[str, ParameterValue]:
     """The g-g points (empty without a g-g sweep)."""
-    P, src = ParameterValue, SOURCE
+    P, src = ParameterValue, _SOURCE
     if not res.gg:
         return {}
     return {
@@ -311,7 +311,7 @@ def _curves(res: ReferenceManoeuvres) -> dict[str, Curve]:
     a, b = res.acceleration, res.braking
 
     def C(x_name, x, x_unit, y, unit, what, x_what):
-        return Curve(x_name, [float(v) for v in x], x_unit, [float(v) for v in y], unit, what, SOURCE, x_what)
+        return Curve(x_name, [float(v) for v in x], x_unit, [float(v) for v in y], unit, what, _SOURCE, x_what)
 
     ta, tb = "standing start: time", "braking: time from brake onset"
     speeds = [c.speed_m_s for c in res.cornering]
