@@ -490,3 +490,62 @@ def test_below_the_clutch_lockup_the_slipping_clutch_drives_the_standing_start()
     doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 0.0, "unit": "m/s"}
     with pytest.raises(StageError, match=r"standing_start_lockup_speed = 0\.0 m/s; expected > 0"):
         parse_model_parameters(doc, network=net)
+
+
+def test_standing_start_load_transfer_recovers_a_known_lever_and_downforce():
+    """dFz_r = k a + c v^2 built with k = m h / L (m 673 kg, h 0.29 m, L 2.88 m) and c 1.2 N s2/m2: the
+    fit over the clutch-closed samples between the launch end and the first upshift returns k, the
+    launch's and the shift's samples (another load law) left out."""
+    from carparam.stages.acceleration import standing_start_load_transfer
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    v = 2.0 + 10.0 * t - 0.8 * t**2  # the acceleration falls as the speed grows: a and v^2 are separable
+    a = 10.0 - 1.6 * t
+    k_true = 673.0 * 0.29 / 2.88
+    fz = 3750.0 + k_true * a + 1.2 * v**2
+    fz[t < 0.4] += 300.0  # the launch's pitch overshoot
+    fz[t > 2.5] -= 500.0  # the upshift
+    clutch = np.where((t > 2.6) & (t < 2.7), 0.0, 1.0)
+    fz[0] = 3750.0
+    k = standing_start_load_transfer(t, v, fz, a, clutch, launch_time_s=0.4, end_time_s=2.5)
+    assert_allclose(k, k_true, rtol=1e-9)
+    with pytest.raises(StageError, match=r"expected at least 20"):
+        standing_start_load_transfer(t, v, fz, a, clutch, launch_time_s=2.49, end_time_s=2.5)
+    with pytest.raises(StageError, match=r"singular fit"):
+        standing_start_load_transfer(t, v, fz, 0.0 * a, clutch, launch_time_s=0.4, end_time_s=2.5)
+
+
+def test_model_drive_transfer_acts_at_the_measured_height_and_braking_at_the_cog():
+    """Rear-axle load gained between two accelerations at the same speed: m dax h / L with the measured
+    height in drive (h = 1.1 x the CoG height), the CoG height under braking."""
+    p = synthetic_parameters()
+    h = 1.1 * p.cog_height_m
+    opts = ModelOptions(ride_height=False, aero=False)
+    base = DoubleTrackModel(p, opts)
+    meas = DoubleTrackModel(dataclasses.replace(p, drive_transfer_height_m=h), opts)
+    v = np.array([20.0, 20.0])
+    for mdl, lever, ax in (
+        (meas, h, (2.0, 8.0)),
+        (base, p.cog_height_m, (2.0, 8.0)),
+        (meas, p.cog_height_m, (-8.0, -2.0)),
+    ):
+        st = mdl.state(v, np.array(ax), 0.0)
+        rear = st.fz[2] + st.fz[3]
+        assert_allclose(rear[1] - rear[0], p.mass_kg * 6.0 * lever / p.wheelbase_m, rtol=1e-9)
+
+
+def test_workbook_load_transfer_is_read_as_a_height_and_checked():
+    net = synthetic_network()
+    doc = synthetic_doc()
+    m = doc["stages"]["static"]["total_mass"]["value"]
+    p0 = parse_model_parameters(doc, network=net)
+    L = p0.wheelbase_m
+    assert p0.drive_transfer_height_m is None
+    assert any("pitch transfer in drive acts at the CoG height" in a for a in p0.assumptions)
+    doc["stages"]["acceleration"] = {"standing_start_load_transfer": {"value": m * 0.3 / L, "unit": "kg"}}
+    h = parse_model_parameters(doc, network=net).drive_transfer_height_m
+    assert h is not None
+    assert_allclose(h, 0.3, rtol=1e-12)
+    doc["stages"]["acceleration"]["standing_start_load_transfer"]["value"] = -5.0
+    with pytest.raises(StageError, match=r"standing_start_load_transfer = -5\.0 kg .*expected a height between 0"):
+        parse_model_parameters(doc, network=net)

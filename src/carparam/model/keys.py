@@ -200,6 +200,14 @@ def _powertrain() -> list[ModelKey]:
             ),
             ModelKey(
                 "acceleration",
+                "standing_start_load_transfer",
+                ("kg",),
+                "[experiments.acceleration] with [options.acceleration] standing_start and the driven axle's "
+                "load among its signals (acceleration stage: driven-axle load per longitudinal acceleration)",
+                required=False,
+            ),
+            ModelKey(
+                "acceleration",
                 "standing_start_lockup_speed",
                 ("m/s",),
                 "[experiments.acceleration] with [options.acceleration] standing_start (acceleration stage: "

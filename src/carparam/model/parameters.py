@@ -256,6 +256,10 @@ class ModelParameters:
     motor : HybridMotor or None
         A hybrid's driven-axle motor and its energy budget (the traction curve already includes its
         torque); None without one.
+    drive_transfer_height_m : float or None
+        The height [m] the longitudinal load transfer acts at while the car accelerates (``ax > 0``),
+        from the standing start's measured driven-axle load per acceleration (``m h / L``); None
+        where the workbook does not carry it (``cog_height_m`` then; braking always uses it).
     suspension_front, suspension_rear : AxleSuspension
     aero : AeroNetwork
     assumptions : tuple of str
@@ -301,6 +305,7 @@ class ModelParameters:
     engine_inertia_kgm2: float = 0.0
     overall_ratios: tuple = ()
     motor: HybridMotor | None = None
+    drive_transfer_height_m: float | None = None
     assumptions: tuple = ()
     source: str = ""
     extra: dict = field(default_factory=dict, compare=False)
@@ -834,6 +839,26 @@ def _roll_centres(wb: _Workbook) -> tuple[float, float]:
     return 0.0, 0.0
 
 
+def _drive_transfer_height(wb: _Workbook, wheelbase_m: float) -> float | None:
+    """The load-transfer height in drive [m]: the acceleration stage's ``standing_start_load_transfer``
+    (``m h / L`` [kg]) x L / m, else None (the CoG height, said)."""
+    k = wb.optional("acceleration", "standing_start_load_transfer")
+    if k is None:
+        wb.assumptions.append(
+            "no measured load transfer of the standing start in the workbook: the pitch transfer in drive "
+            "acts at the CoG height"
+        )
+        return None
+    h = k * wheelbase_m / wb.v("static", "total_mass")
+    if not 0.0 < h < wheelbase_m:
+        wb.problems.append(
+            f"stages.acceleration.standing_start_load_transfer = {k!r} kg (a transfer height of {h:.4g} m); "
+            f"expected a height between 0 and the wheelbase {wheelbase_m:.4g} m"
+        )
+        return None
+    return h
+
+
 def _wheel_spin_inertias(wb: _Workbook) -> tuple[float, float]:
     """The wheels' spin inertias front, rear [kg m2]: the workbook's, else none (said)."""
     front = wb.optional("static", "wheel_spin_inertia_front")
@@ -892,7 +917,7 @@ def _drivetrain(wb: _Workbook, where: str) -> tuple[tuple[float, ...], float]:
 
 class _Parts(NamedTuple):
     """The checked parts of the model that every workbook has (wheelbase, CoG x [m], tyres, suspension,
-    traction curve [rad/s], [N m], shift time [s], launch)."""
+    traction curve [rad/s], [N m], shift time [s], launch, motor, load-transfer height in drive [m])."""
 
     wheelbase_m: float
     cog_x_m: float
@@ -902,6 +927,7 @@ class _Parts(NamedTuple):
     shift_time_s: float | None
     launch: LaunchPhase | None
     motor: HybridMotor | None
+    drive_transfer_height_m: float | None
 
 
 def _required_parts(wb: _Workbook, network: AeroNetwork | None) -> _Parts:
@@ -930,7 +956,7 @@ def _required_parts(wb: _Workbook, network: AeroNetwork | None) -> _Parts:
         )
     else:
         _check_network(network, wb.v("static", "ride_height_front"), wb.v("static", "ride_height_rear"), wb.problems)
-    return _Parts(L, a, (tf, tr), suspension, traction, shift, launch, motor)
+    return _Parts(L, a, (tf, tr), suspension, traction, shift, launch, motor, _drive_transfer_height(wb, L))
 
 
 def _assemble(wb: _Workbook, parts: _Parts, network: AeroNetwork, where: str) -> ModelParameters:
@@ -987,6 +1013,7 @@ def _assemble(wb: _Workbook, parts: _Parts, network: AeroNetwork, where: str) ->
         engine_inertia_kgm2=engine_i,
         overall_ratios=ratios,
         motor=parts.motor,
+        drive_transfer_height_m=parts.drive_transfer_height_m,
         assumptions=tuple(wb.assumptions),
         source=where,
     )

@@ -533,7 +533,9 @@ class DoubleTrackModel:
         m, h, L = p.mass_kg, p.cog_height_m, p.wheelbase_m
         Wf, Wr = 2.0 * p.wheel_load_front_n, 2.0 * p.wheel_load_rear_n  # static axle loads
         zero = np.zeros_like(ax_body)
-        dlong = (m * ax_body + (drag if o.drag_pitch else 0.0)) * h / L if o.load_transfer else zero
+        # the inertial force at the height the car's pitch transfer acts at in drive (measured), else the CoG's
+        h_in = h if p.drive_transfer_height_m is None else np.where(ax_body > 0, p.drive_transfer_height_m, h)
+        dlong = (m * ax_body * h_in + (drag * h if o.drag_pitch else 0.0)) / L if o.load_transfer else zero
         Ff, Fr = Wf + dff - dlong, Wr + dfr + dlong
         kwf, khf, krf = p.suspension_front.wheel_rates(zf)
         kwr, khr, krr = p.suspension_rear.wheel_rates(zr)

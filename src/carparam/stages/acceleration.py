@@ -806,6 +806,58 @@ def plot_experiment_curve(
 STANDING_START_SIGNALS = ("vehicle_speed", "distance", "slip_ratio", "clutch_locked")
 #: ... and those of its upshifts (:func:`standing_start_shifts`; the gear where the mapping has it)
 STANDING_START_SHIFT_SIGNALS = ("wheel_speed", "wheel_torque", "clutch", "gear")
+#: ... and those of its pitch transfer (:func:`standing_start_load_transfer`)
+STANDING_START_LOAD_SIGNALS = ("driven_axle_load", "longitudinal_acceleration")
+
+
+def _first_upshift_time(sig: dict, windows) -> float:
+    """Time [s] the standing start leaves first gear: the gear signal's first change where the mapping has
+    it, else the first measured upshift's request, else the run's end."""
+    if "gear" in sig:
+        g = np.asarray(sig["gear"], dtype=float)
+        up = np.nonzero(g > g[0] + 0.5)[0]
+        if up.size:
+            return float(sig["time"][up[0]])
+    return float(windows[0][0]) if windows else float(sig["time"][-1])
+
+
+def standing_start_load_transfer(
+    time_s, speed_m_s, driven_axle_load_n, acceleration_m_s2, clutch, launch_time_s: float, end_time_s: float
+) -> float:
+    """Driven-axle load the car gains per unit of longitudinal acceleration [N/(m/s2) = kg].
+
+    A least-squares fit ``Fz_r(t) - Fz_r(0) = k a(t) + c v(t)^2`` over the standing start's samples
+    after the launch end ``launch_time_s`` [s], with the clutch closed (>= 0.99), before
+    ``end_time_s`` [s] (the first upshift's request): the traction-controlled first gear, where
+    the acceleration is high and the speed low. ``c v^2`` takes the downforce on the driven axle
+    and the drag's pitch moment. ``k`` is ``m h / L`` with ``h`` the height the car's pitch
+    transfer acts at (the CoG height of a rigid car; a car whose suspension holds its body at
+    another height transfers by that one).
+
+    Raises
+    ------
+    StageError
+        Fewer than 20 such samples, or an acceleration that does not vary enough to separate
+        ``k`` from ``c`` (a fit whose matrix is singular).
+    """
+    t, v, fz, a, c = (
+        np.asarray(x, dtype=float) for x in (time_s, speed_m_s, driven_axle_load_n, acceleration_m_s2, clutch)
+    )
+    sel = (t > launch_time_s) & (t < end_time_s) & (c >= 0.99)
+    if int(sel.sum()) < 20:
+        raise StageError(
+            f"standing start: {int(sel.sum())} samples with the clutch closed between the launch end "
+            f"({launch_time_s:.3f} s) and the first upshift ({end_time_s:.3f} s); expected at least 20 to "
+            "measure the driven axle's load transfer"
+        )
+    x = np.column_stack([a[sel], v[sel] ** 2])
+    if np.linalg.matrix_rank(x) < 2:
+        raise StageError(
+            "standing start: the driven-axle load cannot be split into acceleration and speed terms "
+            "(singular fit between the launch end and the first upshift)"
+        )
+    coef, *_ = np.linalg.lstsq(x, fz[sel] - fz[0], rcond=None)
+    return float(coef[0])
 
 
 def standing_start_slip(
@@ -1152,6 +1204,22 @@ class AccelerationStage(Stage[AccelerationOptions]):
         if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
             shift_params, windows = cls._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)
             params |= shift_params
+        if all(x in standing_signals for x in (*STANDING_START_LOAD_SIGNALS, "clutch")):
+            end = _first_upshift_time(standing_signals, windows)
+            params["standing_start_load_transfer"] = P(
+                standing_start_load_transfer(
+                    standing_signals["time"],
+                    standing_signals["vehicle_speed"],
+                    standing_signals["driven_axle_load"],
+                    standing_signals["longitudinal_acceleration"],
+                    standing_signals["clutch"],
+                    launch.time_s,
+                    end,
+                ),
+                "kg",
+                "standing start: driven-axle load gained per unit longitudinal acceleration (m h / L)",
+                lsrc.split(":")[0] + ": least squares dFz_r = k ax + c v^2, launch end to the first upshift",
+            )
         if "clutch" in standing_signals:
             params |= cls._standing_start_slip(standing_signals, launch, curve, envelope, car, options, lsrc, windows)
         return params, (standing_signals, launch)
@@ -1341,7 +1409,7 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 'source "option:standing_start"; expected the FMU parameter that selects the standing start, '
                 'e.g. standing_start = { source = "option:standing_start" } (0: rolling run, 1: from standstill)'
             )
-        extra = [x for x in STANDING_START_SHIFT_SIGNALS if x in mapping.signals]
+        extra = [x for x in (*STANDING_START_SHIFT_SIGNALS, *STANDING_START_LOAD_SIGNALS) if x in mapping.signals]
         run = run_fmu_experiment(
             inputs, "acceleration", [*STANDING_START_SIGNALS, *extra], options.run_options(standing_start=True)
         )
