@@ -494,8 +494,8 @@ def test_below_the_clutch_lockup_the_slipping_clutch_drives_the_standing_start()
 
 def test_standing_start_load_transfer_recovers_a_known_lever_and_downforce():
     """dFz_r = k a + c v^2 built with k = m h / L (m 673 kg, h 0.29 m, L 2.88 m) and c 1.2 N s2/m2: the
-    fit over the clutch-closed samples between the launch end and the first upshift returns k, the
-    launch's and the shift's samples (another load law) left out."""
+    fit from 0.5 s after the launch end to the first upshift, 0.5 s after the lock-up left out,
+    returns k; the pitch transients there (another load law) do not enter it."""
     from carparam.stages.acceleration import standing_start_load_transfer
 
     t = np.arange(0.0, 3.0 + DT / 2, DT)
@@ -503,16 +503,18 @@ def test_standing_start_load_transfer_recovers_a_known_lever_and_downforce():
     a = 10.0 - 1.6 * t
     k_true = 673.0 * 0.29 / 2.88
     fz = 3750.0 + k_true * a + 1.2 * v**2
-    fz[t < 0.4] += 300.0  # the launch's pitch overshoot
+    fz[(t > 0.4) & (t < 0.9)] += 300.0 * np.sin(40.0 * t[(t > 0.4) & (t < 0.9)])  # the launch's pitch transient
+    fz[(t >= 1.5) & (t < 2.0)] -= 200.0  # the lock-up's
     fz[t > 2.5] -= 500.0  # the upshift
-    clutch = np.where((t > 2.6) & (t < 2.7), 0.0, 1.0)
     fz[0] = 3750.0
-    k = standing_start_load_transfer(t, v, fz, a, clutch, launch_time_s=0.4, end_time_s=2.5)
+    k = standing_start_load_transfer(t, v, fz, a, launch_time_s=0.4, end_time_s=2.5, lockup_time_s=1.5)
     assert_allclose(k, k_true, rtol=1e-9)
+    # the transients left in: another k (the test can fail)
+    assert abs(standing_start_load_transfer(t, v, fz, a, 0.4, 2.5, None, settle_s=0.0) - k_true) > 1.0
     with pytest.raises(StageError, match=r"expected at least 20"):
-        standing_start_load_transfer(t, v, fz, a, clutch, launch_time_s=2.49, end_time_s=2.5)
+        standing_start_load_transfer(t, v, fz, a, launch_time_s=1.99, end_time_s=2.5)
     with pytest.raises(StageError, match=r"singular fit"):
-        standing_start_load_transfer(t, v, fz, 0.0 * a, clutch, launch_time_s=0.4, end_time_s=2.5)
+        standing_start_load_transfer(t, v, fz, 0.0 * a, launch_time_s=0.4, end_time_s=2.5)
 
 
 def test_model_drive_transfer_acts_at_the_measured_height_and_braking_at_the_cog():

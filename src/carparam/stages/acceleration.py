@@ -822,33 +822,40 @@ def _first_upshift_time(sig: dict, windows) -> float:
 
 
 def standing_start_load_transfer(
-    time_s, speed_m_s, driven_axle_load_n, acceleration_m_s2, clutch, launch_time_s: float, end_time_s: float
+    time_s,
+    speed_m_s,
+    driven_axle_load_n,
+    acceleration_m_s2,
+    launch_time_s: float,
+    end_time_s: float,
+    lockup_time_s: float | None = None,
+    settle_s: float = 0.5,
 ) -> float:
     """Driven-axle load the car gains per unit of longitudinal acceleration [N/(m/s2) = kg].
 
     A least-squares fit ``Fz_r(t) - Fz_r(0) = k a(t) + c v(t)^2`` over the standing start's samples
-    after the launch end ``launch_time_s`` [s], with the clutch closed (>= 0.99), before
-    ``end_time_s`` [s] (the first upshift's request): the traction-controlled first gear, where
-    the acceleration is high and the speed low. ``c v^2`` takes the downforce on the driven axle
-    and the drag's pitch moment. ``k`` is ``m h / L`` with ``h`` the height the car's pitch
-    transfer acts at (the CoG height of a rigid car; a car whose suspension holds its body at
-    another height transfers by that one).
+    from ``settle_s`` [s] after the launch end ``launch_time_s`` [s] to ``end_time_s`` [s] (the first
+    upshift), leaving out ``settle_s`` after the launch clutch's lock-up ``lockup_time_s`` [s]: the
+    traction-limited first gear with the body's pitch settled (its transients after the launch's
+    slip overshoot and the lock-up are not the quasi-static transfer). ``c v^2`` takes the downforce
+    on the driven axle and the drag's pitch moment. ``k`` is ``m h / L`` with ``h`` the height the
+    car's pitch transfer acts at (the CoG height of a rigid car).
 
     Raises
     ------
     StageError
-        Fewer than 20 such samples, or an acceleration that does not vary enough to separate
-        ``k`` from ``c`` (a fit whose matrix is singular).
+        Fewer than 20 such samples, or an acceleration and speed that do not separate ``k`` from
+        ``c`` (a singular fit).
     """
-    t, v, fz, a, c = (
-        np.asarray(x, dtype=float) for x in (time_s, speed_m_s, driven_axle_load_n, acceleration_m_s2, clutch)
-    )
-    sel = (t > launch_time_s) & (t < end_time_s) & (c >= 0.99)
+    t, v, fz, a = (np.asarray(x, dtype=float) for x in (time_s, speed_m_s, driven_axle_load_n, acceleration_m_s2))
+    sel = (t >= launch_time_s + settle_s) & (t < end_time_s)
+    if lockup_time_s is not None:
+        sel &= ~((t >= lockup_time_s) & (t < lockup_time_s + settle_s))
     if int(sel.sum()) < 20:
         raise StageError(
-            f"standing start: {int(sel.sum())} samples with the clutch closed between the launch end "
-            f"({launch_time_s:.3f} s) and the first upshift ({end_time_s:.3f} s); expected at least 20 to "
-            "measure the driven axle's load transfer"
+            f"standing start: {int(sel.sum())} samples from {settle_s:g} s after the launch end "
+            f"({launch_time_s:.3f} s) to the first upshift ({end_time_s:.3f} s) with the pitch settled; "
+            "expected at least 20 to measure the driven axle's load transfer"
         )
     x = np.column_stack([a[sel], v[sel] ** 2])
     if np.linalg.matrix_rank(x) < 2:
@@ -1204,21 +1211,22 @@ class AccelerationStage(Stage[AccelerationOptions]):
         if all(x in standing_signals for x in STANDING_START_SHIFT_SIGNALS):
             shift_params, windows = cls._standing_start_shifts(standing_signals, curve, envelope, car, lsrc)
             params |= shift_params
-        if all(x in standing_signals for x in (*STANDING_START_LOAD_SIGNALS, "clutch")):
-            end = _first_upshift_time(standing_signals, windows)
+        if all(x in standing_signals for x in STANDING_START_LOAD_SIGNALS):
+            lockup = float(standing_signals["time"][locked[0]]) if locked.size else None
             params["standing_start_load_transfer"] = P(
                 standing_start_load_transfer(
                     standing_signals["time"],
                     standing_signals["vehicle_speed"],
                     standing_signals["driven_axle_load"],
                     standing_signals["longitudinal_acceleration"],
-                    standing_signals["clutch"],
                     launch.time_s,
-                    end,
+                    _first_upshift_time(standing_signals, windows),
+                    lockup,
                 ),
                 "kg",
                 "standing start: driven-axle load gained per unit longitudinal acceleration (m h / L)",
-                lsrc.split(":")[0] + ": least squares dFz_r = k ax + c v^2, launch end to the first upshift",
+                lsrc.split(":")[0] + ": least squares dFz_r = k ax + c v^2 in first gear, 0.5 s after the "
+                "launch end and the lock-up left out",
             )
         if "clutch" in standing_signals:
             params |= cls._standing_start_slip(standing_signals, launch, curve, envelope, car, options, lsrc, windows)
