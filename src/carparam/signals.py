@@ -133,6 +133,20 @@ ACCELERATION: tuple[Signal, ...] = (
         required=False,
         note="standing_start",
     ),
+    Signal(
+        "driven_axle_load",
+        "N",
+        "vertical load on the driven axle (both tyres); the standing-start run's load transfer",
+        required=False,
+        note="standing_start",
+    ),
+    Signal(
+        "longitudinal_acceleration",
+        "m/s2",
+        "vehicle longitudinal acceleration; the standing-start run's load transfer",
+        required=False,
+        note="standing_start",
+    ),
 )
 
 SUSPENSION_INPUTS: tuple[Signal, ...] = (
