@@ -517,6 +517,20 @@ def test_standing_start_load_transfer_recovers_a_known_lever_and_downforce():
         standing_start_load_transfer(t, v, fz, 0.0 * a, launch_time_s=0.4, end_time_s=2.5)
 
 
+def test_the_load_transfer_fit_ends_where_the_first_upshift_begins():
+    """The earliest of the clutch opening after the lock-up (1.80 s), the gear change (1.82 s) and the
+    measured request; the launch clutch's slip before the lock-up (clutch 0.4) is not an upshift."""
+    from carparam.stages.acceleration import _first_upshift_time
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    clutch = np.where(t < 1.0, 0.4, np.where((t >= 1.8) & (t < 1.9), 0.0, 1.0))
+    sig = {"time": t, "clutch": clutch, "clutch_locked": (t >= 1.0).astype(float), "gear": 1.0 + (t >= 1.82)}
+    assert _first_upshift_time(sig, []) == pytest.approx(1.8, abs=DT / 2)
+    assert _first_upshift_time({"time": t, "gear": sig["gear"]}, [(2.5, 2.8)]) == pytest.approx(1.82, abs=DT / 2)
+    assert _first_upshift_time({"time": t}, [(2.5, 2.8)]) == 2.5
+    assert _first_upshift_time({"time": t}, []) == pytest.approx(3.0)
+
+
 def test_model_drive_transfer_acts_at_the_measured_height_and_braking_at_the_cog():
     """Rear-axle load gained between two accelerations at the same speed: m dax h / L with the measured
     height in drive (h = 1.1 x the CoG height), the CoG height under braking."""

@@ -811,14 +811,23 @@ STANDING_START_LOAD_SIGNALS = ("driven_axle_load", "longitudinal_acceleration")
 
 
 def _first_upshift_time(sig: dict, windows) -> float:
-    """Time [s] the standing start leaves first gear: the gear signal's first change where the mapping has
-    it, else the first measured upshift's request, else the run's end."""
+    """Time [s] the standing start's first upshift begins: the earliest of the clutch's first opening
+    after the launch clutch's lock-up, the gear signal's first change and the first measured upshift's
+    request (those the mapping has), else the run's end."""
+    t = np.asarray(sig["time"], dtype=float)
+    ends = [float(t[-1])]
     if "gear" in sig:
         g = np.asarray(sig["gear"], dtype=float)
         up = np.nonzero(g > g[0] + 0.5)[0]
-        if up.size:
-            return float(sig["time"][up[0]])
-    return float(windows[0][0]) if windows else float(sig["time"][-1])
+        ends += [float(t[up[0]])] if up.size else []
+    if windows:
+        ends.append(float(windows[0][0]))
+    if "clutch" in sig and "clutch_locked" in sig:
+        locked = np.nonzero(np.asarray(sig["clutch_locked"], dtype=float) > 0.5)[0]
+        if locked.size:
+            opens = np.nonzero((np.asarray(sig["clutch"], dtype=float) < 0.99) & (t > t[locked[0]]))[0]
+            ends += [float(t[opens[0]])] if opens.size else []
+    return min(ends)
 
 
 def standing_start_load_transfer(
