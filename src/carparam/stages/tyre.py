@@ -22,6 +22,7 @@ from carparam.errors import FitDidNotConverge, StageError
 from carparam.results import ParameterValue, StageResult
 from carparam.stage import Stage, StageInputs
 from carparam.stage_options import OptionExamples, StageOptions
+from carparam.tyre.combined import DRIVE_SLIP_CAPS, LATERAL_USAGES, drive_limit_table
 from carparam.tyre.fit import DEFAULTS, TyreFitOptions, fit_axle_curve, fit_load_sensitivity
 from carparam.tyre.tir import TyreProperties, check_operating_range, effective_rolling_radius_m, loaded_radius_m
 
@@ -144,11 +145,12 @@ def _fit_parameters(pos: str, tyre: TyreProperties, fz: float, fits: dict, sens:
             ls.d1, "1", f"load sensitivity D1 of D = D0 + D1 (Fz - Fz_ref)/Fz_ref; {pos} {ch}", source
         )
         params[f"{ch}_dD_dFz_{pos}"] = P(ls.dd_dfz_per_n, "1/N", f"dD/dFz = D1 / Fz_ref; {pos} {ch}", source)
+        b_loads = ", ".join(f"{f / fz:.3g}" for f in ls.b1_fz_n)
         params[f"{ch}_B1_{pos}"] = P(
             ls.b1,
             _FACTOR_TEXT["B"][1][ch],
             "load sensitivity B1 of B(Fz) = B + B1 (Fz - Fz_ref)/Fz_ref, with this axle's C and E the "
-            f"peak at the peak slip of MF5.2 at each load; fits at ({loads}) x Fz; {pos} {ch}",
+            f"peak at the peak slip of MF5.2 at each load; fits at ({b_loads}) x Fz; {pos} {ch}",
             source,
         )
     return params
@@ -243,6 +245,37 @@ def _rolling_parameters(pos: str, tyre: TyreProperties, notes: list[str]) -> dic
     return params
 
 
+def _drive_limit_parameters(tyre: TyreProperties, fz: float, camber: float) -> dict:
+    """The driven (rear) axle's drive-force limit under a slip cap and side force (:mod:`carparam.tyre.combined`).
+
+    Three lists: the slip caps (rows), the lateral usages (columns) and the table ``T`` row by row.
+    """
+    P = ParameterValue
+    table = drive_limit_table(tyre, fz, camber)
+    where = f"rear, {tyre.name}, MF5.2 combined slip at Fz = {fz:.0f} N"
+    return {
+        "drive_limit_slip_cap_rear": P(
+            list(DRIVE_SLIP_CAPS),
+            "1",
+            f"traction-control slip caps kappa_cap of the drive-limit table's rows; {where}",
+            tyre.name,
+        ),
+        "drive_limit_lateral_usage_rear": P(
+            list(LATERAL_USAGES),
+            "1",
+            f"lateral usages Fy / Fy0_peak of the drive-limit table's columns; {where}",
+            tyre.name,
+        ),
+        "drive_limit_share_rear": P(
+            [float(x) for x in table.ravel()],
+            "1",
+            "largest Fx / Fx0_peak with 0 <= kappa <= kappa_cap while |Fy| >= usage x Fy0_peak, row by row "
+            f"(one row per slip cap, one column per usage); {where}",
+            tyre.name,
+        ),
+    }
+
+
 def compute_tyre_parameters(
     front: TyreProperties,
     rear: TyreProperties,
@@ -277,7 +310,9 @@ def compute_tyre_parameters(
         ``{ch}_even_part_max_{axle}`` [N], ``{ch}_D0_{axle}``, ``{ch}_D1_{axle}``,
         ``{ch}_dD_dFz_{axle}`` [1/N], ``{ch}_B1_{axle}`` [as B]; and ``wheel_load_{axle}`` [N], ``camber_{axle}`` [rad],
         ``unloaded_radius_{axle}``, ``loaded_radius_{axle}``, ``rolling_radius_{axle}`` [m],
-        ``vertical_stiffness_{axle}`` [N/m]. ``detail`` is a :class:`TyreFitDetail`.
+        ``vertical_stiffness_{axle}`` [N/m]; the driven (rear) axle's drive limit under a slip cap,
+        ``drive_limit_slip_cap_rear``, ``drive_limit_lateral_usage_rear``, ``drive_limit_share_rear``
+        [1] (:func:`carparam.tyre.combined.drive_limit_table`). ``detail`` is a :class:`TyreFitDetail`.
 
     Raises
     ------
@@ -294,6 +329,7 @@ def compute_tyre_parameters(
         params |= _fit_parameters(pos, tyre, fz, fits, sens, opt, source)
         params |= _tir_parameters(pos, tyre, fz, camber, axle_warnings[pos])
         params |= _rolling_parameters(pos, tyre, roll_notes)
+    params |= _drive_limit_parameters(rear, wheel_load_rear_n, camber_rear_rad)
     detail = TyreFitDetail(fits=fits, load_sensitivity=sens, options=opt)
     warnings = tuple(w for pos in ("front", "rear") for w in axle_warnings[pos]) + tuple(roll_notes)
     defaults_used = tuple(
@@ -319,6 +355,7 @@ class TyreOptions(StageOptions):
     # strict: a quoted number in car.toml (n_points = "61") is refused, not silently converted
     n_points: StrictInt = Field(DEFAULTS["n_points"], ge=5)
     load_factors: tuple[float, ...] = DEFAULTS["load_factors"]
+    lateral_b_load_factors: tuple[float, ...] = DEFAULTS["lateral_b_load_factors"]
     check_limits: StrictBool = DEFAULTS["check_limits"]
     vx_mps: StrictFloat | None = Field(DEFAULTS["vx_mps"], gt=0.0)
     max_iter: StrictInt = Field(DEFAULTS["max_iter"], ge=1)
