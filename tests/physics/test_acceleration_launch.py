@@ -490,3 +490,78 @@ def test_below_the_clutch_lockup_the_slipping_clutch_drives_the_standing_start()
     doc["stages"]["acceleration"]["standing_start_lockup_speed"] = {"value": 0.0, "unit": "m/s"}
     with pytest.raises(StageError, match=r"standing_start_lockup_speed = 0\.0 m/s; expected > 0"):
         parse_model_parameters(doc, network=net)
+
+
+def test_standing_start_load_transfer_recovers_a_known_lever_and_downforce():
+    """dFz_r = k a + c v^2 built with k = m h / L (m 673 kg, h 0.29 m, L 2.88 m) and c 1.2 N s2/m2: the
+    fit from 0.5 s after the launch end to the first upshift, 0.5 s after the lock-up left out,
+    returns k; the pitch transients there (another load law) do not enter it."""
+    from carparam.stages.acceleration import standing_start_load_transfer
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    v = 2.0 + 10.0 * t - 0.8 * t**2  # the acceleration falls as the speed grows: a and v^2 are separable
+    a = 10.0 - 1.6 * t
+    k_true = 673.0 * 0.29 / 2.88
+    fz = 3750.0 + k_true * a + 1.2 * v**2
+    fz[(t > 0.4) & (t < 0.9)] += 300.0 * np.sin(40.0 * t[(t > 0.4) & (t < 0.9)])  # the launch's pitch transient
+    fz[(t >= 1.5) & (t < 2.0)] -= 200.0  # the lock-up's
+    fz[t > 2.5] -= 500.0  # the upshift
+    fz[0] = 3750.0
+    k = standing_start_load_transfer(t, v, fz, a, launch_time_s=0.4, end_time_s=2.5, lockup_time_s=1.5)
+    assert_allclose(k, k_true, rtol=1e-9)
+    # the transients left in: another k (the test can fail)
+    assert abs(standing_start_load_transfer(t, v, fz, a, 0.4, 2.5, None, settle_s=0.0) - k_true) > 1.0
+    with pytest.raises(StageError, match=r"expected at least 20"):
+        standing_start_load_transfer(t, v, fz, a, launch_time_s=1.99, end_time_s=2.5)
+    with pytest.raises(StageError, match=r"singular fit"):
+        standing_start_load_transfer(t, v, fz, 0.0 * a, launch_time_s=0.4, end_time_s=2.5)
+
+
+def test_the_load_transfer_fit_ends_where_the_first_upshift_begins():
+    """The earliest of the clutch opening after the lock-up (1.80 s), the gear change (1.82 s) and the
+    measured request; the launch clutch's slip before the lock-up (clutch 0.4) is not an upshift."""
+    from carparam.stages.acceleration import _first_upshift_time
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    clutch = np.where(t < 1.0, 0.4, np.where((t >= 1.8) & (t < 1.9), 0.0, 1.0))
+    sig = {"time": t, "clutch": clutch, "clutch_locked": (t >= 1.0).astype(float), "gear": 1.0 + (t >= 1.82)}
+    assert _first_upshift_time(sig, []) == pytest.approx(1.8, abs=DT / 2)
+    assert _first_upshift_time({"time": t, "gear": sig["gear"]}, [(2.5, 2.8)]) == pytest.approx(1.82, abs=DT / 2)
+    assert _first_upshift_time({"time": t}, [(2.5, 2.8)]) == 2.5
+    assert _first_upshift_time({"time": t}, []) == pytest.approx(3.0)
+
+
+def test_model_drive_transfer_acts_at_the_measured_height_and_braking_at_the_cog():
+    """Rear-axle load gained between two accelerations at the same speed: m dax h / L with the measured
+    height in drive (h = 1.1 x the CoG height), the CoG height under braking."""
+    p = synthetic_parameters()
+    h = 1.1 * p.cog_height_m
+    opts = ModelOptions(ride_height=False, aero=False)
+    base = DoubleTrackModel(p, opts)
+    meas = DoubleTrackModel(dataclasses.replace(p, drive_transfer_height_m=h), opts)
+    v = np.array([20.0, 20.0])
+    for mdl, lever, ax in (
+        (meas, h, (2.0, 8.0)),
+        (base, p.cog_height_m, (2.0, 8.0)),
+        (meas, p.cog_height_m, (-8.0, -2.0)),
+    ):
+        st = mdl.state(v, np.array(ax), 0.0)
+        rear = st.fz[2] + st.fz[3]
+        assert_allclose(rear[1] - rear[0], p.mass_kg * 6.0 * lever / p.wheelbase_m, rtol=1e-9)
+
+
+def test_workbook_load_transfer_is_read_as_a_height_and_checked():
+    net = synthetic_network()
+    doc = synthetic_doc()
+    m = doc["stages"]["static"]["total_mass"]["value"]
+    p0 = parse_model_parameters(doc, network=net)
+    L = p0.wheelbase_m
+    assert p0.drive_transfer_height_m is None
+    assert any("pitch transfer in drive acts at the CoG height" in a for a in p0.assumptions)
+    doc["stages"]["acceleration"] = {"standing_start_load_transfer": {"value": m * 0.3 / L, "unit": "kg"}}
+    h = parse_model_parameters(doc, network=net).drive_transfer_height_m
+    assert h is not None
+    assert_allclose(h, 0.3, rtol=1e-12)
+    doc["stages"]["acceleration"]["standing_start_load_transfer"]["value"] = -5.0
+    with pytest.raises(StageError, match=r"standing_start_load_transfer = -5\.0 kg .*expected a height between 0"):
+        parse_model_parameters(doc, network=net)
