@@ -152,13 +152,17 @@ def _published(path: Path) -> dict[tuple[str, str], object]:
     return {(s, k): e.get("value") for s, entries in stages.items() for k, e in entries.items()}
 
 
-def _differs(a, b) -> bool:
+def _differs(a, b, key: str = "") -> bool:
+    """Beyond 1e-9 relative; a relative error (``*_rel_error``, a fraction that sits near 0 when the
+    model agrees) beyond 1e-9 absolute: where an expected difference above reaches the model the times
+    it compares still agree to 1e-12 relative, which a fraction of -7e-5 turns into 2e-9 of itself."""
     if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
-        return not (a == b or (math.isfinite(a) and abs(a - b) <= 1e-9 * max(abs(a), abs(b))))
+        scale = 1.0 if key.endswith("_rel_error") else max(abs(a), abs(b))
+        return not (a == b or (math.isfinite(a) and abs(a - b) <= 1e-9 * scale))
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) != len(b) or any(_differs(x, y) for x, y in zip(a, b))
+        return len(a) != len(b) or any(_differs(x, y, key) for x, y in zip(a, b))
     if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() != b.keys() or any(_differs(a[k], b[k]) for k in a)
+        return a.keys() != b.keys() or any(_differs(a[k], b[k], key) for k in a)
     return a != b
 
 
@@ -203,7 +207,7 @@ def test_own_car_from_new_car_to_a_run(prefect_server, reference_car_built, refe
         _published(tmp_path / "out" / "my-car" / "parameters.json"),
         _published(reference_run / "parameters.json"),
     )
-    differ = sorted(k for k in theirs.keys() | mine.keys() if _differs(mine.get(k), theirs.get(k)))
+    differ = sorted(k for k in theirs.keys() | mine.keys() if _differs(mine.get(k), theirs.get(k), k[1]))
     listing = "\n".join(
         f"{s}.{k}: {str(mine.get((s, k)))[:60]} vs reference {str(theirs.get((s, k)))[:60]} ({_why(s, k)})"
         for s, k in differ

@@ -206,3 +206,31 @@ def test_kinematics_table_that_does_not_cover_the_travel(setup, tmp_path):
             step_size=0.01,
             output=mapping.output_variables(SIGNALS),
         )
+
+
+def test_a_tyre_source_of_the_vehicle_mapping_reads_the_tyre_file_the_vehicle_names(tmp_path):
+    """``tir.front:`` / ``tir.rear:`` in the vehicle-dynamics ``[parameters]`` (as new-car suggests them for
+    a user's FMU) take the .tir's value of the axle's tyre file, in SI; a .tir edit reaches the run."""
+    import shutil
+    from pathlib import Path
+
+    from carparam.fmu.mapping import read_experiment_mapping
+    from carparam.io.car import load_car
+    from carparam.manoeuvres.cases import mapping_parameters
+
+    ref = Path(__file__).resolve().parents[2] / "data" / "cars" / "f3-ref"
+    car = tmp_path / "car"
+    shutil.copytree(ref, car, ignore=shutil.ignore_patterns("fmus"))
+    text = (car / "mappings" / "vehicle_dynamics.toml").read_text()
+    extra = (
+        'tyre_stiffness_front = { source = "tir.front:VERTICAL_STIFFNESS", unit = "kN/m" }\n'
+        'tyre_stiffness_rear = { source = "tir.rear:VERTICAL_STIFFNESS" }\n'
+    )
+    (car / "mappings" / "vehicle_dynamics.toml").write_text(text.replace("[parameters]\n", "[parameters]\n" + extra, 1))
+    rear = car / "tyres" / "rear.tir"
+    rear.write_text(rear.read_text().replace("VERTICAL_STIFFNESS       = 280000", "VERTICAL_STIFFNESS       = 251000"))
+    mapping = read_experiment_mapping(car / "mappings" / "vehicle_dynamics.toml")
+    values = mapping_parameters(mapping, load_car(car).read_vehicle())
+    assert values["tyre_stiffness_front"] == pytest.approx(240.0)  # 240000 N/m in the entry's kN/m
+    assert values["tyre_stiffness_rear"] == pytest.approx(251000.0)
+    assert values["spring_rate_front"] > 0  # the vehicle: sources still there

@@ -87,16 +87,26 @@ def semantic_start_values(mapping: ExperimentMapping, **semantic) -> dict:
     return out
 
 
-def mapping_parameters(mapping: ExperimentMapping, vehicle) -> dict[str, float]:
+def mapping_parameters(mapping: ExperimentMapping, vehicle, tyre_files: dict | None = None) -> dict[str, float]:
     """FMU start values of the mapping's ``[parameters]``: the car's own values, set on every run.
 
-    ``vehicle:`` sources (SI, converted to the entry's unit) and constants, as a user's FMU takes
-    them (:meth:`carparam.fmu.mapping.ExperimentMapping.start_values`); the reference FMU bakes in
-    only what it derives from several values (docs/vehicle-model.md). Empty without ``[parameters]``.
+    ``vehicle:`` sources (SI, converted to the entry's unit), ``tir.front:`` / ``tir.rear:`` sources
+    (a key of the ``.tir`` file the vehicle names for that axle, ``front.tyre_file``, in SI) and
+    constants, as a user's FMU takes them (:meth:`carparam.fmu.mapping.ExperimentMapping.start_values`);
+    the reference FMU bakes in only what it derives from several values (docs/vehicle-model.md).
+    Empty without ``[parameters]``.
+
+    ``tyre_files``: ``{"front": path, "rear": path}``, the stage's own records of the two ``.tir``
+    files (default: the files the vehicle names, read through ``vehicle``).
     """
     from carparam.io.sources import make_resolver
+    from carparam.tyre.tir import read_tir
 
-    return mapping.start_values(make_resolver(vehicle, mapping_path=mapping.path))
+    axles = {p.kind.split(".", 1)[1] for p in mapping.parameters.values() if p.kind.startswith("tir.")}
+    if tyre_files is None:
+        tyre_files = {a: vehicle.resolve_path(vehicle[f"{a}.tyre_file"]) for a in axles}
+    tyres = {a: read_tir(tyre_files[a]) for a in sorted(axles)}
+    return mapping.start_values(make_resolver(vehicle, tyres, mapping_path=mapping.path))
 
 
 def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):

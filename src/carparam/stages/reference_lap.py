@@ -134,7 +134,8 @@ def _start_values(inputs: StageInputs, mapping, options: DriverOptions) -> dict:
 
     car = inputs.car
     man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car.car_toml)
-    return mapping_parameters(mapping, car.vehicle) | semantic_start_values(
+    tyres = {"front": car.tyre_front.path, "rear": car.tyre_rear.path}
+    return mapping_parameters(mapping, car.vehicle, tyres) | semantic_start_values(
         mapping,
         driveline_mode=1.0,
         speed_control=0.0,
@@ -290,7 +291,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
     check = True  # the full vehicle's lap: a check of the workbook, not a parameter of it
     option_examples = OptionExamples(("preview_time_s", "long"), ("speed_factor_min", 1.5, "less than 1"))
     description = "vehicle-dynamics FMU + driver model on the simplified model's QSS lap of a track"
-    files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping")
+    files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "tyre_front", "tyre_rear")
     experiments = ("vehicle_dynamics",)
     upstream = (
         "static",

@@ -237,6 +237,11 @@ def manoeuvre_inputs(car) -> ManoeuvreInputs:
 _SOURCE = "vehicle-dynamics FMU"
 
 
+def _tyre_files(car) -> dict:
+    """The stage's records of the two ``.tir`` files (a ``tir.`` source of the mapping reads them)."""
+    return {"front": car.tyre_front.path, "rear": car.tyre_rear.path}
+
+
 def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:
     """The stage's result: parameters, curves, the cornering table and the run's metrics."""
     metrics = {
@@ -370,7 +375,14 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
     option_examples = OptionExamples(("braking_pressure_steps", "many"), ("lock_slip_ratio", 0.0, "greater than 0"))
     check = True  # the truth of the consistency check, not a workbook parameter
     description = "vehicle-dynamics FMU -> standing start, braking, steady cornering, g-g (truth curves)"
-    files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "vehicle_xml", "vehicle_mapping")
+    files = (
+        "vehicle_dynamics_fmu",
+        "vehicle_dynamics_mapping",
+        "vehicle_xml",
+        "vehicle_mapping",
+        "tyre_front",
+        "tyre_rear",
+    )
     experiments = ("vehicle_dynamics",)
     vehicle_values = ("front.wheel_centre_x", "rear.wheel_centre_x")  # the wheelbase
     Options = ManoeuvreOptions
@@ -406,7 +418,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
                 options,
                 brake_bias_front=bias,
                 wheelbase_m=float(v["rear.wheel_centre_x"] - v["front.wheel_centre_x"]),
-                parameters=mapping_parameters(mapping, v),
+                parameters=mapping_parameters(mapping, v, _tyre_files(inputs.car)),
                 n_jobs=s.n_jobs,
                 chunk_cache=s.chunk_cache,
                 progress=update,
