@@ -79,9 +79,10 @@ def test_standing_start_on_a_long_straight_equals_the_acceleration_run(flat_car,
     flying = simulate_lap(flat_envelope, track)
     run = solve_acceleration(flat_car, end_speed_m_s=0.99 * flat_envelope.top_speed_m_s)
     assert lap.speed_m_s[0] == 0.0 and lap.lap_time_s > flying.lap_time_s
-    # up to the envelope's last speed interval (there ax falls linearly to 0 at the top speed), long
-    # before the first corner's braking point: the time at each distance is the acceleration run's
-    keep = (lap.s_m > 5.0) & (lap.speed_m_s < flat_envelope.speed_m_s[-2]) & (lap.s_m < 1000.0)
+    # up to the envelope's last speed with the full low-speed drive (above it the drive falls to 0 at
+    # the top speed), long before the first corner's braking point: the time at each distance is the
+    # acceleration run's
+    keep = (lap.s_m > 5.0) & (lap.speed_m_s < _constant_drive_speed(flat_envelope)) & (lap.s_m < 1000.0)
     t_run = np.interp(lap.s_m[keep], run.distance_m, run.time_s)
     # constant ax (flat torque, no aero): t = sqrt(2 s / a) by hand as well
     a = flat_envelope.ax_m_s2[0, 0]

@@ -150,26 +150,31 @@ def test_min_time_envelope_is_the_qss_tables(envelope):
     tab = min_time.table_envelope(envelope)
     fns = min_time.envelope_functions(tab)
     t = LapTables.from_envelope(envelope)
-    k = len(tab.speed_m_s)
-    # the interpolants pass through the tables at their speeds
-    assert_allclose([float(fns[0](v)) for v in tab.speed_m_s], t.ay_max_m_s2[:k], rtol=1e-9)
-    assert_allclose([float(fns[2](v)) for v in tab.speed_m_s], t.ax_brake_m_s2[:k].max(axis=1), rtol=1e-9)
+    # the tables reach the top speed: they end below the first speed with less than 0.5 m/s2 of drive left
+    k = int(np.argmax(t.ax_drive_m_s2[:, 0] < 0.5))
+    assert t.ax_drive_m_s2[k - 1, 0] >= 0.5 and tab.speed_m_s[-1] == t.speed_m_s[k - 1]
+    assert tab.speed_m_s[-1] > 0.998 * envelope.top_speed_m_s
+    # the interpolants pass through the QSS tables at their speeds and, between them, through the
+    # tables' linear interpolation at the problem's added speeds
+    assert_allclose([float(fns[0](v)) for v in tab.speed_m_s], np.interp(tab.speed_m_s, t.speed_m_s, t.ay_max_m_s2))
+    assert_allclose([float(fns[2](v)) for v in t.speed_m_s[:k]], t.ax_brake_m_s2[:k].max(axis=1), rtol=1e-9)
     inner = slice(len(min_time._USAGE_BELOW), len(tab.usage) - len(min_time._USAGE_ABOVE))
-    for i in (0, k // 2, k - 1):
-        got = [float(fns[3]([tab.speed_m_s[i], u])) for u in tab.usage[inner]]
+    for v in (t.speed_m_s[0], t.speed_m_s[k // 2], t.speed_m_s[k - 1]):
+        i = int(np.argmin(np.abs(tab.speed_m_s - v)))
+        got = [float(fns[3]([v, u])) for u in tab.usage[inner]]
+        assert_allclose(
+            got,
+            min_time.lateral_share(t.ax_drive_m_s2[int(np.argmin(np.abs(t.speed_m_s - v)))], tab.usage[inner]),
+            atol=1e-9,
+        )
         assert_allclose(got, tab.lateral_drive[i, inner], atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured: with the model's per-wheel cornering and aero side forces the synthetic car's table "
-    "reaches 84.0 of its 88.4 m/s top speed and the OCP's envelope is 0.62 m/s2 tighter and 11.86 m/s2 looser "
-    "than the QSS tables there (bounds 0.6 / 3.6 held before); the published lap is the QSS lap on the line",
-)
 def test_min_time_envelope_between_the_nodes_is_within_the_documented_bounds(envelope):
-    # between the nodes: the boundary distance to the QSS region, both ways
+    # between the nodes: the boundary distance to the QSS region, both ways, up to the tables' top
     err = min_time.envelope_error(envelope, min_time.table_envelope(envelope))
     assert err["tighter_m_s2"] < 0.6 and err["looser_m_s2"] < 3.6
+    assert err["speed_range_m_s"][1] > 0.998 * envelope.top_speed_m_s
 
 
 @pytest.mark.slow

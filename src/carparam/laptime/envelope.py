@@ -9,7 +9,7 @@ fast, a corner or a grip-limited braking zone slows.
 Cache: an envelope is stored as ``<car output folder>/laptime/envelope-cache/<key>.npz``, written
 atomically; ``key`` is the sha256 (first 24 hex) of the workbook files the model reads
 (``parameters.json``, ``aero_nn.json``, ``parameters.xlsx``: their bytes, not their paths), the
-envelope grid, the grip scale, the model options and brake pressure, and carparam's code version.
+envelope grid (uniform speeds, speeds towards the top speed, directions), the grip scale, the model options and brake pressure, and carparam's code version.
 A second lap of the same car reads it instead of rebuilding it; any change of those inputs is a new
 key (a new build). The newest ``ENVELOPE_DEFAULTS["keep_entries"]`` entries are kept.
 """
@@ -27,6 +27,7 @@ import numpy as np
 
 from carparam.errors import StageError
 from carparam.io.atomic import atomic_path
+from carparam.model.solvers import DEFAULTS as SOLVER_DEFAULTS
 from carparam.model.solvers import GGVEnvelope, build_envelope
 from carparam.model.vehicle import DoubleTrackModel
 
@@ -80,6 +81,7 @@ def envelope_key(
             {
                 "n_speeds": int(n_speeds),
                 "n_directions": int(n_directions),
+                "top_nodes": int(SOLVER_DEFAULTS["envelope_top_nodes"]),
                 "grip_scale": float(grip_scale),
                 "brake_pressure_pa": repr(model.brake_pressure_pa),
                 "options": opts,

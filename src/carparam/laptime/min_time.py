@@ -24,19 +24,22 @@ closes in every unknown), unknowns scaled to order one, IPOPT with ``mu_strategy
    (v_i + v_{i+1})`` plus a small penalty on the change of ``ax`` and of ``v^2 kappa``.
 
 Envelope, in both: the QSS lap's own tables (:class:`carparam.laptime.qss.LapTables`, ``ax`` limits
-over speed and lateral fraction ``f = |ay| / ay_max(v)``) turned round so that they are smooth where
-the g-g diagram has vertical or flat stretches: for each table speed and each usage ``u`` (``ax`` over
+over speed and lateral fraction ``f = |ay| / ay_max(v)``, linear in speed between its nodes) read at
+``speed_subdivision`` speeds per table interval and turned round so that they are smooth where
+the g-g diagram has vertical or flat stretches: for each speed and each usage ``u`` (``ax`` over
 the side's largest ``ax(v)``), the lateral share ``S(v, u) = (ay_lim / ay_max)^2`` of the largest
 ``f`` at which the table still reaches ``u ax_peak(v)`` (:func:`lateral_share`). The constraints::
 
     (ay / ay_max(v))^2 <= 1,  (ay / ay_max(v))^2 <= S_drive(v, ax+ / ax_drive(v)),
-    (ay / ay_max(v))^2 <= S_brake(v, ax- / ax_brake(v)),
+    (ay / ay_max(v))^2 <= S_brake(v, ax- / ax_brake(v)),  -ax_brake(v) <= ax <= ax_drive(v),
 
 ``ax+``, ``ax-`` smooth positive parts of ``ax`` and ``-ax`` (0 at 0), every table a cubic B-spline
-through the table's values (``casadi.interpolant``, twice differentiable), ``S`` padded flat below
-``u = 0`` and falling linearly below 0 past ``u = 1`` (casadi's B-splines are 0 outside their grid).
-:func:`envelope_error` states how far it is from the tables between their nodes. Speeds where
-``ay_max`` has fallen below a quarter of its peak are left out (the optimiser's speed stays below).
+through the values (``casadi.interpolant``, twice differentiable), ``S`` padded flat below
+``u = 0`` and falling linearly below 0 past ``u = 1`` (casadi's B-splines are 0 outside their grid;
+the peaks end the region at ``u = 1``). :func:`envelope_error` states how far it is from the tables
+between their nodes. The tables end below the first speed with less than ``drive_left_m_s2`` of
+drive left on a straight (the envelope's speeds crowd towards the top speed, where the drive and
+``ay_max`` fall to 0): the optimiser's speed stays below the last speed kept.
 
 References
 ----------
@@ -71,9 +74,10 @@ MIN_TIME_DEFAULTS = {
     "acceptable_iter": 10,
     "rate_weight": 1e-4,  # weight of the squared node-to-node change of the scaled ax, ay
     "smooth_m_s2": 0.1,  # width of the smooth positive part of ax [m/s2]
-    "ay_floor_fraction": 0.25,  # speeds with ay_max below this share of its peak are left out [-]
+    "drive_left_m_s2": 0.5,  # the tables end below the first speed with less drive left on a straight [m/s2]
     "xi_max_rad": 1.0,  # bound on the heading error [rad]
-    "n_usage": 41,  # nodes of the usage grid 0..1 of the lateral-share tables
+    "n_usage": 81,  # nodes of the usage grid 0..1 of the lateral-share tables
+    "speed_subdivision": 3,  # speed nodes of the problem's tables per interval of the QSS tables
 }
 
 #: scales: offset [m], speed [m/s] (the unknowns), ax [m/s2], speed for the curvature term [m/s]
@@ -92,7 +96,7 @@ class TableEnvelope:
     Attributes
     ----------
     speed_m_s : ndarray, shape (n_v,)
-        The tables' speeds kept (``ay_max`` above ``ay_floor_fraction`` of its peak).
+        The problem's speeds: the QSS tables' speeds with drive left, ``speed_subdivision`` per interval.
     ay_max_m_s2 : ndarray, shape (n_v,)
         Pure-cornering limit [m/s2].
     ax_drive_m_s2, ax_brake_m_s2 : ndarray, shape (n_v,)
@@ -144,28 +148,36 @@ def table_envelope(envelope) -> TableEnvelope:
     """The tables of ``envelope`` (a ``GGVEnvelope``) the minimum-time problem interpolates.
 
     The QSS lap's own tables (:class:`carparam.laptime.qss.LapTables`: ``ax`` over the speed and
-    the lateral fraction ``f = |ay| / ay_max(v)``), turned round: for each speed and each ``ax``,
-    the largest ``|ay|`` the table allows. Speeds where ``ay_max`` has fallen below
-    ``MIN_TIME_DEFAULTS["ay_floor_fraction"]`` of its peak (the top of the speed range, where drag
-    takes all the drive) are left out; the optimiser's speed stays below the last kept one.
+    the lateral fraction ``f = |ay| / ay_max(v)``), read at ``MIN_TIME_DEFAULTS["speed_subdivision"]``
+    speeds per interval (linear in speed between the table's nodes, as the QSS lap reads them) and
+    turned round: for each speed and each ``ax``, the largest ``|ay|`` the table allows. The tables
+    end below the first speed whose drive left on a straight (``ax`` at ``f = 0``) is less than
+    ``MIN_TIME_DEFAULTS["drive_left_m_s2"]``: at the top speed it is 0 and ``ay_max`` with it; the
+    optimiser's speed stays below the last kept one.
     """
     from carparam.laptime.qss import LapTables
 
     t = LapTables.from_envelope(envelope)
-    keep = t.ay_max_m_s2 >= MIN_TIME_DEFAULTS["ay_floor_fraction"] * np.max(t.ay_max_m_s2)
-    sl = slice(0, int(np.nonzero(keep)[0].max()) + 1)
+    short = np.nonzero(t.ax_drive_m_s2[:, 0] < MIN_TIME_DEFAULTS["drive_left_m_s2"])[0]
+    k = int(short[0]) if len(short) else len(t.speed_m_s)
+    m = int(MIN_TIME_DEFAULTS["speed_subdivision"])
+    v_tab = t.speed_m_s[:k]
+    v = np.concatenate([np.linspace(a, b, m, endpoint=False) for a, b in zip(v_tab[:-1], v_tab[1:])] + [v_tab[-1:]])
+
+    def at_v(table):  # the QSS lap's table at the speeds v: linear in speed between its nodes
+        return np.array([np.interp(v, t.speed_m_s, col) for col in table.T]).T
+
+    up, lo = at_v(t.ax_drive_m_s2), at_v(t.ax_brake_m_s2)
     inner = np.linspace(0.0, 1.0, int(MIN_TIME_DEFAULTS["n_usage"]))
     usage = np.concatenate([_USAGE_BELOW, inner, _USAGE_ABOVE])
-    drive = np.array([_padded_share(row, inner) for row in t.ax_drive_m_s2[sl]])
-    brake = np.array([_padded_share(row, inner) for row in t.ax_brake_m_s2[sl]])
     return TableEnvelope(
-        t.speed_m_s[sl].copy(),
-        t.ay_max_m_s2[sl].copy(),
-        np.maximum(t.ax_drive_m_s2[sl].max(axis=1), 1e-3),
-        np.maximum(t.ax_brake_m_s2[sl].max(axis=1), 1e-3),
+        v,
+        np.interp(v, t.speed_m_s, t.ay_max_m_s2),
+        np.maximum(up.max(axis=1), 1e-3),
+        np.maximum(lo.max(axis=1), 1e-3),
         usage,
-        drive,
-        brake,
+        np.array([_padded_share(row, inner) for row in up]),
+        np.array([_padded_share(row, inner) for row in lo]),
     )
 
 
@@ -211,7 +223,12 @@ def _smooth_positive(a):
 
 
 def envelope_constraints(ax, ay, v, fns):
-    """Lateral, drive-side and brake-side limits at (``ax``, ``ay``, ``v``) (column vectors), each <= 0."""
+    """Lateral, drive-side, brake-side limits, drive and brake peaks at (``ax``, ``ay``, ``v``) (column vectors), each <= 0.
+
+    The peaks, ``ax <= ax_drive(v)`` and ``-ax <= ax_brake(v)``, end the region at the table's
+    largest acceleration on each side: the lateral share past ``u = 1`` only has to fall (the
+    region beyond it is cut by the peak, not by the share's fall).
+    """
     n = ax.shape[0]
     ay_max_f, drive_f, brake_f, share_d, share_b = fns
     aym, axd, axb = (f.map(n)(v.T).T for f in (ay_max_f, drive_f, brake_f))
@@ -222,7 +239,7 @@ def envelope_constraints(ax, ay, v, fns):
     ub = _smooth_positive(-ax) / axb
     sd = share_d.map(n)(ca.horzcat(v, ud).T).T
     sb = share_b.map(n)(ca.horzcat(v, ub).T).T
-    return [lat - 1.0, lat - sd, lat - sb]
+    return [lat - 1.0, lat - sd, lat - sb, ax / axd - 1.0, -ax / axb - 1.0]
 
 
 def _distance_to_polyline(points, line):
@@ -263,7 +280,7 @@ def envelope_error(envelope, tab: TableEnvelope | None = None, *, per_interval: 
             row = np.array([np.interp(v, t.speed_m_s, col) for col in table.T])
             aym = float(np.interp(v, t.speed_m_s, t.ay_max_m_s2))
             lap_pts = np.vstack([np.column_stack([np.interp(f, f_tab, row), f * aym]), [[0.0, aym]]])
-            ax = 1.5 * f * float(f_peak(v))  # past the peak: the share falls below 0 just beyond u = 1
+            ax = f * float(f_peak(v))  # up to the peak (``envelope_constraints``)
             u = 0.5 * (ax + np.sqrt(ax**2 + eps**2) - eps) / float(f_peak(v))
             share = np.asarray(f_share.map(n_points)(ca.DM(np.vstack([np.full(n_points, v), u])))).ravel()
             end = int(np.argmax(share <= 0.0)) if np.any(share <= 0.0) else n_points - 1
@@ -272,6 +289,9 @@ def envelope_error(envelope, tab: TableEnvelope | None = None, *, per_interval: 
                 ax[end], u[end], share[end] = (x[end - 1] + w * (x[end] - x[end - 1]) for x in (ax, u, share))
             ax, u, share = ax[: end + 1], u[: end + 1], share[: end + 1]
             ocp_pts = np.column_stack([ax, float(fns[0](v)) * np.sqrt(np.clip(share, 0.0, 1.0))])
+            if share[-1] > 0.0:  # the region ends at the peak: down to ay = 0 there
+                drop = np.linspace(ocp_pts[-1, 1], 0.0, 21)[1:]
+                ocp_pts = np.vstack([ocp_pts, np.column_stack([np.full(len(drop), ax[-1]), drop])])
             u_lap = np.interp(lap_pts[:, 0], ax, u, right=np.inf)
             share_lap = np.interp(u_lap, u, share, right=-1.0)
             outside_ocp = lap_pts[:, 1] > float(fns[0](v)) * np.sqrt(np.clip(share_lap, 0.0, 1.0)) + 1e-9
@@ -349,8 +369,8 @@ def _nlp_curvilinear(frame, tab: TableEnvelope, time_scale_s: float):
     lap = h / 2 * ca.sum1(dt + nxt(dt))
     reg = ca.sum1((nxt(zs[3]) - zs[3]) ** 2 + (nxt(zs[4]) - zs[4]) ** 2)
     g = ca.vertcat(*defects, *gg)
-    lbg = np.concatenate([np.zeros(3 * n_pts), np.full(3 * n_pts, -np.inf)])
-    ubg = np.zeros(6 * n_pts)
+    lbg = np.concatenate([np.zeros(3 * n_pts), np.full(len(gg) * n_pts, -np.inf)])
+    ubg = np.zeros((3 + len(gg)) * n_pts)
     nlp = {"x": z, "f": lap / time_scale_s + d["rate_weight"] * reg, "g": g}
     one = np.ones(n_pts)
     lo = [frame.lower_m, -d["xi_max_rad"] * one, tab.speed_m_s[0] * one]
@@ -401,7 +421,7 @@ def _nlp(frame, tab: TableEnvelope, time_scale_s: float):
     lap = ca.sum1(2 * seg / (v + nxt(v)))
     reg = ca.sum1(((nxt(ax) - ax) / _SCALES[2]) ** 2 + ((nxt(kappa) - kappa) * (v / _SCALES[3]) ** 2) ** 2)
     nlp = {"x": z, "f": lap / time_scale_s + d["rate_weight"] * reg, "g": ca.vertcat(*gg)}
-    return nlp, np.full(3 * n_pts, -np.inf), np.zeros(3 * n_pts), ca.Function("lap", [z], [lap])
+    return nlp, np.full(len(gg) * n_pts, -np.inf), np.zeros(len(gg) * n_pts), ca.Function("lap", [z], [lap])
 
 
 def _ipopt_options(max_iter: int | None) -> dict:

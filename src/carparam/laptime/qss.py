@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -187,15 +188,8 @@ class LapResult:
     sector_times_s: tuple
 
 
-def _bilinear(table, vgrid, v, f, dv, nv):
-    x = (v - vgrid[0]) / dv
-    if x <= 0.0:
-        i, tx = 0, 0.0
-    elif x >= nv - 1:
-        i, tx = nv - 2, 1.0
-    else:
-        i = int(x)
-        tx = x - i
+def _bilinear(table, i, tx, f):
+    """``table`` (rows: speeds, columns: lateral fractions) at speed interval ``i``, weight ``tx``, fraction ``f``."""
     y = f * (_N_FRACTION - 1)
     if y >= _N_FRACTION - 1:
         j, ty = _N_FRACTION - 2, 1.0
@@ -210,21 +204,25 @@ class _Table:
     """One envelope's boundary tables as Python lists (the passes run point by point)."""
 
     def __init__(self, tables: LapTables):
-        vg = tables.speed_m_s
-        self.vg = vg
-        self.v0, self.dv, self.nv = float(vg[0]), float(vg[1] - vg[0]), len(vg)
+        self.vg = tables.speed_m_s.tolist()
+        self.nv = len(self.vg)
         self.aym = tables.ay_max_m_s2.tolist()
         self.up = tables.ax_drive_m_s2.tolist()
         self.lo = tables.ax_brake_m_s2.tolist()
 
-    def ay_max(self, v):
-        x = (v - self.v0) / self.dv
-        if x <= 0:
-            return self.aym[0]
-        if x >= self.nv - 1:
-            return self.aym[-1]
-        i = int(x)
-        return self.aym[i] + (x - i) * (self.aym[i + 1] - self.aym[i])
+    def locate(self, v):
+        """Speed interval ``i`` and linear weight ``tx`` of ``v`` in the grid (held at its ends)."""
+        vg = self.vg
+        if v <= vg[0]:
+            return 0, 0.0
+        if v >= vg[-1]:
+            return self.nv - 2, 1.0
+        i = bisect.bisect_right(vg, v) - 1
+        return i, (v - vg[i]) / (vg[i + 1] - vg[i])
+
+    def ay_max_at(self, i, tx):
+        """``ay_max`` at speed interval ``i``, weight ``tx`` (:meth:`locate`) [m/s2]."""
+        return self.aym[i] + tx * (self.aym[i + 1] - self.aym[i])
 
 
 @dataclass(frozen=True)
@@ -238,11 +236,11 @@ class _Road:
     table: list  # index into the tables
 
 
-def _usage(t: _Table, road: _Road, i: int, v: float) -> float:
-    """ay demand over the lateral capacity at point i and speed v (banked balance; 1 at most)."""
+def _usage(ay_max: float, road: _Road, i: int, v: float) -> float:
+    """ay demand over the lateral capacity ``ay_max`` (flat road) at point i and speed v (banked balance; 1 at most)."""
     kv2 = v * v * road.kappa[i]
     demand = abs(kv2 * road.cos_b[i] - G * road.sin_b[i])
-    cap = t.ay_max(v) * (road.cos_b[i] + kv2 * road.sin_b[i] / G)
+    cap = ay_max * (road.cos_b[i] + kv2 * road.sin_b[i] / G)
     return min(1.0, demand / cap) if cap > 0 else 1.0
 
 
@@ -253,7 +251,8 @@ def _forward(tabs, road: _Road, lim, ds, v0):
     for i in range(n):
         v = out[i]
         t = tabs[road.table[i]]
-        a = _bilinear(t.up, t.vg, v, _usage(t, road, i, v), t.dv, t.nv) - road.g_slope[i]
+        k, tx = t.locate(v)
+        a = _bilinear(t.up, k, tx, _usage(t.ay_max_at(k, tx), road, i, v)) - road.g_slope[i]
         out[i + 1] = min(math.sqrt(max(v * v + 2.0 * a * ds, 0.0)), lim[i + 1])
     return out
 
@@ -265,7 +264,8 @@ def _backward(tabs, road: _Road, lim, ds, v_end):
     for i in range(n, 0, -1):
         v = out[i]
         t = tabs[road.table[i]]
-        a = _bilinear(t.lo, t.vg, v, _usage(t, road, i, v), t.dv, t.nv) + road.g_slope[i]
+        k, tx = t.locate(v)
+        a = _bilinear(t.lo, k, tx, _usage(t.ay_max_at(k, tx), road, i, v)) + road.g_slope[i]
         out[i - 1] = min(math.sqrt(max(v * v + 2.0 * a * ds, 0.0)), lim[i - 1])
     return out
 
@@ -345,7 +345,7 @@ def simulate_lap(
     Parameters
     ----------
     envelope : GGVEnvelope
-        Built on uniformly spaced speeds (``build_envelope``).
+        On increasing speeds (``build_envelope``'s grid: uniform, refined towards the top speed).
     track : Track
         Its ``elevation_m`` adds ``-g sin(slope)`` to the longitudinal limits, its ``banking_rad``
         changes the lateral balance (:func:`_banked_margin`).
@@ -378,15 +378,14 @@ def simulate_on_tables(
 ) -> LapResult:
     """:func:`simulate_lap` with one envelope's tables per point: ``tables[which[i]]`` at point ``i``.
 
-    ``tables`` are :class:`LapTables` (uniform speeds), ``which`` an int index per track point; the
+    ``tables`` are :class:`LapTables` (increasing speeds), ``which`` an int index per track point; the
     other arguments as :func:`simulate_lap`'s.
     """
     bounds = _sector_bounds(track, sectors_m)
     which = np.asarray(which, dtype=int)
     for t in tables:
-        dvs = np.diff(t.speed_m_s)
-        if not np.allclose(dvs, dvs[0], rtol=1e-9):
-            raise StageError("envelope speeds not uniformly spaced; expected build_envelope's grid")
+        if not np.all(np.diff(t.speed_m_s) > 0):
+            raise StageError("envelope speeds not increasing; expected build_envelope's grid")
     kappa = track.kappa_1pm
     n = len(kappa)
     ds = track.length_m / n

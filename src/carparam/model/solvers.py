@@ -44,6 +44,7 @@ __all__ = [
     "solve_braking",
     "solve_max_lateral",
     "build_envelope",
+    "envelope_speeds",
     "DEFAULTS",
 ]
 
@@ -54,6 +55,7 @@ DEFAULTS: dict[str, Any] = {
     "speed_max_m_s": 150.0,  # upper bracket of the top-speed search [m/s]
     "acceleration_dt_s": 0.005,  # RK4 step of the acceleration run [s]
     "braking_speed_step_m_s": 0.1,
+    "envelope_top_nodes": 6,  # envelope speeds added towards the top speed (``envelope_speeds``)
 }
 
 
@@ -595,10 +597,35 @@ class GGVEnvelope:
         return np.interp(v_m_s, self.speed_m_s, self.ay_m_s2[:, k])
 
 
+def envelope_speeds(min_speed_m_s: float, top_speed_m_s: float, n_speeds: int, top_nodes: int) -> np.ndarray:
+    """The envelope's speed grid [m/s]: ``n_speeds`` uniform speeds ``min_speed_m_s`` .. top speed,
+    plus ``top_nodes`` in the last interval at ``v_top - dv / 2^k`` (k = 1 .. ``top_nodes``).
+
+    Near the top speed the drive left to hold a speed falls to 0 and ``ay_max`` with it, roughly as
+    the square root of the drive left (the tyres' cornering drag needs drive): from its largest value
+    to 0 within the last 1 % of the speed on a rev-limited car. Nodes halving their distance to the
+    top speed resolve that fall at any scale.
+    """
+    v = np.linspace(min_speed_m_s, top_speed_m_s, n_speeds)
+    if n_speeds < 2 or top_nodes <= 0:
+        return v
+    dv = v[-1] - v[-2]
+    top = top_speed_m_s - dv / 2.0 ** np.arange(1, top_nodes + 1)
+    return np.concatenate([v[:-1], top, v[-1:]])
+
+
 def build_envelope(
-    model: DoubleTrackModel, *, n_speeds: int = 20, n_directions: int = 36, min_speed_m_s: float = 5.0, speeds_m_s=None
+    model: DoubleTrackModel,
+    *,
+    n_speeds: int = 20,
+    n_directions: int = 36,
+    min_speed_m_s: float = 5.0,
+    top_nodes: int = DEFAULTS["envelope_top_nodes"],
+    speeds_m_s=None,
 ) -> GGVEnvelope:
-    """The g-g-v envelope on ``n_speeds`` speeds (``min_speed_m_s`` .. top speed) x ``n_directions``.
+    """The g-g-v envelope on the speeds of :func:`envelope_speeds` (``n_speeds`` uniform ones
+    ``min_speed_m_s`` .. top speed and ``top_nodes`` towards the top speed), or on ``speeds_m_s``,
+    x ``n_directions``.
 
     Directions are ``2 pi k / n_directions`` (``n_directions`` divisible by 4, so that 0, pi/2 and pi
     are on the grid).
@@ -606,7 +633,11 @@ def build_envelope(
     if n_directions % 4:
         raise ValueError(f"n_directions = {n_directions}; expected a multiple of 4 (0, pi/2, pi on the grid)")
     vtop = top_speed(model)
-    v = np.linspace(min_speed_m_s, vtop, n_speeds) if speeds_m_s is None else np.asarray(speeds_m_s, float)
+    v = (
+        envelope_speeds(min_speed_m_s, vtop, n_speeds, top_nodes)
+        if speeds_m_s is None
+        else np.asarray(speeds_m_s, float)
+    )
     th = 2 * np.pi * np.arange(n_directions) / n_directions
     V, TH = np.meshgrid(v, th, indexing="ij")
     rho, st = limit_acceleration(model, V, TH)
