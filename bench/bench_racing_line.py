@@ -8,7 +8,7 @@ surveyed files are: "straights" (long straights, a 15 m hairpin, a 10 m hairpin)
 For ``min-time`` the line says whether IPOPT converged (both stages of
 :mod:`carparam.laptime.min_time`, iterations), the QSS lap on the optimiser's own line, the weight the
 final line search kept and its gain over min-curvature, and the OCP envelope's distance from the QSS
-tables. Solve times are CPU seconds of this process (``time.process_time``: the shared machine's
+tables up to the highest speed the problem's tables keep (against the car's top speed). Solve times are CPU seconds of this process (``time.process_time``: the shared machine's
 load moves wall-clock times) and the ratio of the min-time solve to the min-curvature one.
 """
 
@@ -88,7 +88,8 @@ def main(argv=None) -> int:
                     f"QSS on the optimiser's line {st['ocp_qss_lap_time_s']:.3f} s; kept {st['line_search']!r}, "
                     f"gain over min-curvature {st['gain_over_min_curvature_s']:.3f} s; solve / min-curvature "
                     f"{solve / solves['min-curvature']:.0f}x; envelope vs tables: tighter <= "
-                    f"{err['tighter_m_s2']:.2f}, looser <= {err['looser_m_s2']:.2f} m/s2"
+                    f"{err['tighter_m_s2']:.2f}, looser <= {err['looser_m_s2']:.2f} m/s2 up to "
+                    f"{st['ocp_top_speed_m_s']:.2f} m/s (top speed {env.top_speed_m_s:.2f} m/s)"
                 )
             print(
                 f"{track.name:<14} {track.length_m:>9.1f} {method:<14} {lap:>9.3f} {100 * (lap / base - 1):>8.1f}% "
