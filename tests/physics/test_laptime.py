@@ -55,6 +55,18 @@ def test_constant_radius_circle_runs_at_the_fixed_point(car, envelope):
     assert_allclose(lap.ax_m_s2, 0.0, atol=1e-9)
 
 
+def test_envelope_speeds_crowd_towards_the_top_speed(envelope):
+    from carparam.model.solvers import envelope_speeds
+
+    # 20 uniform speeds 5..24 m/s (1 m/s apart), then 24 - 1/2, 24 - 1/4, 24 - 1/8 before the top speed
+    v = envelope_speeds(5.0, 24.0, 20, 3)
+    assert_allclose(v, np.r_[np.arange(5.0, 24.0), 23.5, 23.75, 23.875, 24.0], rtol=0, atol=1e-12)
+    assert_allclose(envelope_speeds(5.0, 24.0, 20, 0), np.linspace(5.0, 24.0, 20))
+    # the lap's envelope: 40 uniform speeds and 6 towards the top, where the drive left falls to 0
+    assert len(envelope.speed_m_s) == 46 and np.all(np.diff(envelope.speed_m_s) > 0)
+    assert envelope.ax_m_s2[-1, 0] < 1e-6 < envelope.ax_m_s2[-2, 0]
+
+
 def test_straight_from_standstill_equals_the_acceleration_solve(car, envelope):
     s, v = straight_line_speeds(envelope, 800.0, spacing_m=0.5)
     run = solve_acceleration(car, end_speed_m_s=0.99 * envelope.top_speed_m_s)
