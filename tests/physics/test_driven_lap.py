@@ -210,25 +210,28 @@ def _lane_change(length_m: float, speed_m_s: float, offset_m: float, start_m: fl
 
 
 def test_the_gt_settles_on_the_line_after_a_lane_change_near_its_top_speed(gt_setup):
-    """gt-ref at 220 km/h after a 0.3 m lane change: the pursuit from the pose the vehicle reaches in
-    its response lag (prediction_time_s) settles on the line; from its present pose it weaves."""
+    """gt-ref at 220 km/h after a 0.3 m lane change: with the pursuit from the pose the vehicle reaches
+    in its response lag (prediction_time_s) or with the yaw-rate damping it settles on the line; from
+    its present pose without yaw-rate damping it weaves."""
     fmu, mapping, sv, steer_map = gt_setup
     path = _lane_change(1400.0, GT_WEAVE_SPEED, 0.3, 100.0, 60.0)
     late = {}
-    for tp in (0.0, DriverOptions().prediction_time_s):
+    for tp, k_r in ((0.0, 0.0), (DriverOptions().prediction_time_s, 0.0), (0.0, 1.0), (0.1, 1.0)):
         lap = drive_path(
             fmu,
             mapping,
             path,
-            DriverOptions(lower_target=False, prediction_time_s=tp),
+            DriverOptions(lower_target=False, prediction_time_s=tp, yaw_rate_gain=k_r),
             start_values=sv,
             brake_pressure_max_pa=120e5,
             steer_map=steer_map,
         )
-        late[tp] = float(np.max(np.abs(lap.path_error_m[lap.time_s > 12.0])))
-    assert DriverOptions().prediction_time_s == 0.1
-    assert late[0.1] < 0.01  # settled: under 1 cm from 12 s on (measured 0.7 mm; the step ends at 2.6 s)
-    assert late[0.0] > 0.05  # the present pose's pursuit keeps weaving (measured 0.11 m)
+        late[tp, k_r] = float(np.max(np.abs(lap.path_error_m[lap.time_s > 12.0])))
+    assert DriverOptions().prediction_time_s == 0.1 and DriverOptions().yaw_rate_gain == 1.0
+    assert late[0.1, 0.0] < 0.01  # settled: under 1 cm from 12 s on (measured 0.7 mm; the step ends at 2.6 s)
+    assert late[0.0, 0.0] > 0.05  # the present pose's pursuit keeps weaving (measured 0.11 m)
+    assert late[0.0, 1.0] < 0.01  # the yaw-rate damping alone settles it
+    assert late[0.1, 1.0] < 0.01  # the defaults
 
 
 def test_laps_fanned_out_on_the_pool_equal_the_laps_driven_here(setup, cornering):
@@ -316,3 +319,75 @@ def test_speed_integral_holds_on_the_rev_limiter():
     for _ in range(50):
         drv.control(y, 100.0, False)
     assert drv.state[1] == pytest.approx(50 * opts.speed_ki_per_m * (v_target - v) * 0.01)
+
+
+def test_steer_map_limit_rear_slip_is_the_rear_axles_slip_at_each_speeds_largest_ay():
+    """|beta + x_r a / v^2| at each block's largest steady ay (tan form), linear between the speeds."""
+    import math
+
+    m = SteerMap.from_table(
+        [20.0, 20.0, 40.0, 40.0], [4.0, 12.0, 6.0, 14.0], [0.02, 0.06, 0.01, 0.03], [0.01, -0.02, -0.02, -0.06]
+    )
+    x_r = -1.5  # [m] rear axle behind the CoG
+    at20 = abs(math.atan(math.tan(-0.02) + x_r * 12.0 / 20.0**2))  # 0.0649 rad
+    at40 = abs(math.atan(math.tan(-0.06) + x_r * 14.0 / 40.0**2))  # 0.0731 rad
+    assert m.limit_rear_slip(20.0, x_r) == pytest.approx(at20)
+    assert m.limit_rear_slip(30.0, x_r) == pytest.approx(0.5 * (at20 + at40))
+    assert m.limit_body_slip(20.0) == pytest.approx(0.02)  # |signed body slip| at the limit
+    assert SteerMap.from_table([20.0], [5.0], [0.05]).limit_rear_slip(20.0, x_r) == float("inf")
+
+
+def _driver_signals(v, yaw_rate=0.0, vy=0.0):
+    from carparam.laptime.driven_lap import SIGNALS
+
+    y = [0.0] * len(SIGNALS)
+    y[3], y[4], y[5], y[21] = v, vy, v, yaw_rate
+    assert SIGNALS[21] == "yaw_rate"
+    return y
+
+
+def test_rear_axle_sliding_beyond_its_steady_limit_counter_steers_and_cuts_the_throttle():
+    """Rear-axle slip angle atan((v_y + x_r r) / v_x) beyond the steady limit's: the steer moves by
+    rear_slip_steer_gain x the excess / g_sw (towards the slide), the throttle by rear_slip_throttle_gain."""
+    import math
+
+    from carparam.laptime.driven_lap import _Driver
+
+    v, x_r, g_sw = 30.0, -1.5, 0.1  # [m/s], [m], [1]
+    steer_map = SteerMap.from_table([v] * 2, [5.0, 10.0], [0.05, 0.1], [-0.01, -0.03])
+    lim = abs(math.atan(math.tan(-0.03) + x_r * 10.0 / v**2))
+    opts = DriverOptions(yaw_rate_gain=0.0, rear_slip_throttle_gain=5.0)
+    path = straight_path(500.0, v + 1.0)  # below the target: the throttle opens
+    within = _Driver(path, opts, 2.6, g_sw, 120e5, 0.01, None, steer_map, None, x_r)
+    sliding = _Driver(path, opts, 2.6, g_sw, 120e5, 0.01, None, steer_map, None, x_r)
+    # rear axle at lim - 0.01 rad / lim + 0.02 rad (slip angle negative: a left-hand turn's)
+    y_in = _driver_signals(v, vy=v * math.tan(-(lim - 0.01)))
+    y_out = _driver_signals(v, vy=v * math.tan(-(lim + 0.02)))
+    assert within.rear_slip_excess(y_in, v) == 0.0
+    assert sliding.rear_slip_excess(y_out, v) == pytest.approx(-0.02, abs=1e-9)
+    thr_in, _, sw_in = within.control(y_in, 100.0, False)
+    thr_out, _, sw_out = sliding.control(y_out, 100.0, False)
+    assert sw_out - sw_in == pytest.approx(opts.rear_slip_steer_gain * -0.02 / g_sw, rel=1e-6)  # to the right
+    assert thr_out == pytest.approx(thr_in * (1.0 - 5.0 * 0.02), rel=1e-6)
+    assert sliding.state[1] == 0.0 < within.state[1]  # the speed integral holds while the throttle is cut
+
+
+def test_yaw_rate_term_is_the_filtered_gain_times_the_yaw_rate_error_of_the_path():
+    """On a straight a yaw rate r gives the curvature -K_r r / v, through the first-order filter:
+    after n steps K_r r / v (1 - (1 - dt / T)^n); the steer moves by L x that / g_sw."""
+    from carparam.laptime.driven_lap import _Driver
+
+    v, r, L, g_sw, dt = 40.0, 0.02, 2.6, 0.1, 0.01  # [m/s], [rad/s], [m], [1], [s]
+    opts = DriverOptions(preview_time_s=5.0)  # a far pursuit point: its correction is small
+    off = opts.model_copy(update={"yaw_rate_gain": 0.0})
+    path = straight_path(2000.0, v)
+    damped = _Driver(path, opts, L, g_sw, 120e5, dt, None, None)
+    plain = _Driver(path, off, L, g_sw, 120e5, dt, None, None)
+    y = _driver_signals(v, yaw_rate=r)
+    for _ in range(10):
+        sw_d = damped.control(y, 100.0, False)[2]
+        sw_p = plain.control(y, 100.0, False)[2]
+    a = dt / opts.yaw_rate_filter_time_s
+    expected = -opts.yaw_rate_gain * r / v * (1.0 - (1.0 - a) ** 10)
+    assert damped.state[6] == pytest.approx(expected, rel=1e-9)
+    assert sw_d - sw_p == pytest.approx(L * expected / g_sw, rel=1e-6)  # turning left too fast: steer right

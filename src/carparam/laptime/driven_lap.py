@@ -110,6 +110,7 @@ SIGNALS = (
     "wheel_x_rear",
     "alpha_fl",
     "alpha_fr",
+    "yaw_rate",
 )
 #: Signals read where the mapping names them: a hybrid's energy counter (recorded) and the engine
 #: speed (the speed loop's anti-windup on the rev limiter).
@@ -170,6 +171,30 @@ class DriverOptions(StageOptions):
         False,
         description="the throttle does not open while |body slip| exceeds the steady-cornering limit's "
         "(the steer map's body slip at its largest ay)",
+    )
+    yaw_rate_gain: float = Field(
+        1.0,
+        ge=0,
+        description="steer on the yaw-rate error: curvature K_r (k(s + v T_ff) - r / v) added to the "
+        "command (r the yaw rate, v k(s + v T_ff) the path's) [1]",
+    )
+    yaw_rate_filter_time_s: float = Field(
+        0.05,
+        gt=0,
+        description="time constant of the first-order filter on the yaw-rate term (keeps the loop stable "
+        "where the yaw rate follows the steer within a step, at low speed) [s]",
+    )
+    rear_slip_steer_gain: float = Field(
+        2.0,
+        ge=0,
+        description="counter-steer per rad of rear-axle slip angle beyond the steady-cornering limit's "
+        "(road-wheel steer) [1]",
+    )
+    rear_slip_throttle_gain: float = Field(
+        0.0,
+        ge=0,
+        description="throttle taken off per rad of rear-axle slip angle beyond the steady-cornering limit's, "
+        "as a fraction of the commanded throttle [1/rad]",
     )
     laps: int = Field(1, ge=1, description="laps driven (closed paths); the last one is the result")
     stop_time_factor: float = Field(3.0, gt=1, description="stop after this x the target's time (a stuck run) [1]")
@@ -281,14 +306,15 @@ class SteerMap:
     speed_m_s: tuple
     ay_m_s2: tuple  # one array per speed, increasing
     steering_wheel_rad: tuple
-    #: |body slip| at each block's largest steady ay [rad] (None: not given)
+    #: body slip at each block's largest steady ay (a left-hand turn, ay > 0) [rad] (None: not given)
     limit_body_slip_rad: tuple | None = None
 
     @classmethod
     def from_table(cls, speed, ay, steering_wheel, body_slip=None) -> SteerMap:
         """From the columns of the ``cornering_curves`` table (one block of rows per speed).
 
-        ``body_slip`` [rad], where given, sets :meth:`limit_body_slip` (the driver's throttle hold).
+        ``body_slip`` [rad], where given, sets :meth:`limit_body_slip` and :meth:`limit_rear_slip`
+        (the driver's throttle hold and rear-slip feedback).
         """
         speed, ay, sw = (np.asarray(c, float) for c in (speed, ay, steering_wheel))
         vs = sorted(set(speed.tolist()))
@@ -298,7 +324,7 @@ class SteerMap:
         beta = None
         if body_slip is not None:
             b = np.asarray(body_slip, float)
-            beta = tuple(abs(float(b[speed == v][r][-1])) for v, r in zip(vs, rows))
+            beta = tuple(float(b[speed == v][r][-1]) for v, r in zip(vs, rows))
         return cls(
             tuple(vs),
             tuple(np.r_[0.0, ay[speed == v][r]] for v, r in zip(vs, rows)),
@@ -310,7 +336,21 @@ class SteerMap:
         """|Body slip| of the steady-cornering limit at speed ``v`` [rad] (linear between speeds; inf: not given)."""
         if self.limit_body_slip_rad is None:
             return math.inf
-        return float(np.interp(v, self.speed_m_s, self.limit_body_slip_rad))
+        return float(np.interp(v, self.speed_m_s, np.abs(self.limit_body_slip_rad)))
+
+    def limit_rear_slip(self, v: float, rear_axle_x_m: float) -> float:
+        """|Rear-axle slip angle| of the steady-cornering limit at speed ``v`` [rad] (inf: no body slip given).
+
+        Per speed block ``|beta + x_r a / v^2|`` at its largest steady ``a`` (steady: yaw rate ``a / v``;
+        ``x_r`` the rear axle's position ahead of the CoG [m], negative), linear between the speeds.
+        """
+        if self.limit_body_slip_rad is None:
+            return math.inf
+        lim = [
+            abs(math.atan(math.tan(b) + rear_axle_x_m * float(a[-1]) / vb**2))
+            for vb, a, b in zip(self.speed_m_s, self.ay_m_s2, self.limit_body_slip_rad)
+        ]
+        return float(np.interp(v, self.speed_m_s, lim))
 
     def limit_steering_wheel(self, v: float) -> float:
         """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
@@ -581,10 +621,22 @@ class _Driver:
     """Controller state and the control law of the module docstring (plain floats: it runs every step)."""
 
     def __init__(
-        self, path, options: DriverOptions, wheelbase_m, steer_ratio, p_max_pa, dt, alpha_peak, steer_map, limiter=None
+        self,
+        path,
+        options: DriverOptions,
+        wheelbase_m,
+        steer_ratio,
+        p_max_pa,
+        dt,
+        alpha_peak,
+        steer_map,
+        limiter=None,
+        rear_axle_x_m=None,
     ):
         self.o, self.L, self.g_sw, self.p_max, self.dt = options, wheelbase_m, steer_ratio, p_max_pa, dt
         self.steer_map = steer_map
+        # the rear axle's position ahead of the CoG [m] (negative); None: no rear-slip feedback
+        self.x_r = rear_axle_x_m
         # (index of the engine speed in the signals, rev limit [rad/s]) or None
         self.limiter = limiter
         self.beyond_limit = False  # the last steer beyond the steer map's limit steer (the loop holds)
@@ -594,8 +646,8 @@ class _Driver:
         self.reset()
 
     def reset(self) -> None:
-        """The controller state at the start: I_k, I_v, f_abs, time at the steer stop, path index j, last throttle."""
-        self.state[:] = [0.0, 0.0, 1.0, 0.0, 0, 0.0]
+        """The controller state: I_k, I_v, f_abs, time at the steer stop, path index j, last throttle, yaw term."""
+        self.state[:] = [0.0, 0.0, 1.0, 0.0, 0, 0.0, 0.0]
 
     def set_path(self, path: DrivenPath) -> None:
         self.n = len(path.s_m)
@@ -641,10 +693,22 @@ class _Driver:
         xv, yv = (xt - x) * c + (yt - y) * sn, -(xt - x) * sn + (yt - y) * c
         return 2.0 * yv / max(xv * xv + yv * yv, 1e-6)
 
-    def control(self, y, s, sat):
-        """(throttle, brake pressure [Pa], steering-wheel angle [rad]) from the signals ``y`` at distance ``s``."""
+    def rear_slip_excess(self, y, v) -> float:
+        """Rear-axle slip angle beyond the steady-cornering limit's, signed as the slip angle [rad] (0 within it).
+
+        ``atan((v_y + x_r r) / v_x)`` against :meth:`SteerMap.limit_rear_slip` at speed ``v``; 0 without a
+        steer map with body slip, without the rear axle's position, or below PREDICTION_MIN_SPEED_M_S.
+        """
+        if self.steer_map is None or self.x_r is None or y[5] < PREDICTION_MIN_SPEED_M_S:
+            return 0.0
+        lim = self.steer_map.limit_rear_slip(v, self.x_r)
+        alpha = math.atan2(y[4] + self.x_r * y[21], max(y[3], 0.5))
+        return alpha - min(max(alpha, -lim), lim)
+
+    def _steer(self, y, s, sat, v, excess):
+        """Steering-wheel angle [rad] and the commanded curvature [1/m] (lateral law of the module docstring)."""
         o, st, dt = self.o, self.state, self.dt
-        x, yy, yaw, vx, vy, v, ax, ay = y[0], y[1], y[2], y[3], y[4], max(y[5], 0.5), y[6], y[7]
+        x, yy, yaw, vx, vy, ax, ay = y[0], y[1], y[2], y[3], y[4], y[6], y[7]
         ld = max(o.lookahead_min_m, o.preview_time_s * v)
         k_act = (ay * vx - ax * vy) / v**3
         course = yaw + math.atan2(vy, vx)
@@ -656,16 +720,30 @@ class _Driver:
         sp = s + v * tp if y[5] > PREDICTION_MIN_SPEED_M_S else s
         kp = self._pursuit(x, yy, course, sp + ld)
         kp0 = self._pursuit(self._at(self.X, sp), self._at(self.Y, sp), self._at(self.H, sp), sp + ld)
-        k_cmd = self._at(self.K, s + v * o.curvature_preview_time_s) + kp - kp0
+        k_ff = self._at(self.K, s + v * o.curvature_preview_time_s)
+        k_cmd = k_ff + kp - kp0
         dk = k_cmd - k_act
         past_peak = max(abs(y[19]), abs(y[20])) > self.alpha_peak or self.beyond_limit
         if not (sat or (past_peak and dk * k_cmd > 0)):
             st[0] += o.curvature_gain_per_s * dk * dt
+        # yaw damping: the yaw rate against the path's, v k(s + v T_ff), filtered (no added steer past the peak)
+        st[6] += (o.yaw_rate_gain * (k_ff - y[21] / v) - st[6]) * min(1.0, dt / o.yaw_rate_filter_time_s)
+        dk_r = 0.0 if sat or (past_peak and st[6] * k_cmd > 0) else st[6]
+        # counter-steer while the rear axle slides beyond its steady-cornering limit
+        d_rear = o.rear_slip_steer_gain * excess / self.g_sw
         if self.steer_map is None:
-            swa = self.L * (k_cmd + st[0]) / self.g_sw
+            swa = self.L * (k_cmd + st[0] + dk_r) / self.g_sw + d_rear
         else:
-            swa = self.steer_map.steering_wheel(v, v * v * k_cmd) + self.L * st[0] / self.g_sw
+            swa = self.steer_map.steering_wheel(v, v * v * k_cmd) + self.L * (st[0] + dk_r) / self.g_sw + d_rear
             self.beyond_limit = abs(swa) > self.steer_map.limit_steering_wheel(v)
+        return swa
+
+    def control(self, y, s, sat):
+        """(throttle, brake pressure [Pa], steering-wheel angle [rad]) from the signals ``y`` at distance ``s``."""
+        o, st, dt = self.o, self.state, self.dt
+        v = max(y[5], 0.5)
+        excess = self.rear_slip_excess(y, v)
+        swa = self._steer(y, s, sat, v, excess)
         sl = s + v * o.speed_preview_time_s
         vt, at = self._at(self.V, sl), self._at(self.A, sl)
         if at > FEED_FORWARD_DEADBAND_M_S2:
@@ -678,13 +756,15 @@ class _Driver:
         u = uff + o.speed_kp_per_m_s * ev + st[1]
         # past the steady-limit body slip the throttle holds: more drive would slide the rear further
         hold = o.throttle_hold and self.steer_map is not None and abs(y[8]) > self.steer_map.limit_body_slip(v)
+        # the rear axle beyond its steady-limit slip angle: the throttle is cut in proportion
+        cut = max(0.0, 1.0 - o.rear_slip_throttle_gain * abs(excess))
         # on the rev limiter the speed error is the limiter's, not a lack of throttle: no wind-up
         on_limiter = self.limiter is not None and y[self.limiter[0]] >= self.limiter[1]
-        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0) or ((hold or on_limiter) and ev > 0)):
+        if not ((u >= 1.0 and ev > 0) or (u <= -1.0 and ev < 0) or ((hold or on_limiter or cut < 1.0) and ev > 0)):
             st[1] += o.speed_ki_per_m * ev * dt
         slip = max(-y[13], -y[14], -y[15], -y[16])
         st[2] = min(1.0, max(0.2, st[2] + ABS_GAIN * (o.lock_slip_ratio - slip) * dt))
-        thr = min(max(u, 0.0), 1.0)
+        thr = min(max(u, 0.0), 1.0) * cut
         if hold:
             thr = min(thr, st[5])
         st[5] = thr
@@ -1001,6 +1081,7 @@ def drive_path(
         front_slip_peak_rad,
         steer_map,
         limiter,
+        y[SIGNALS.index("wheel_x_rear")],
     )
     run = _Run(sess, drv, p0, options, entry["variable"])
     run.run()
