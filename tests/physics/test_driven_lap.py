@@ -357,19 +357,24 @@ def test_rear_axle_sliding_beyond_its_steady_limit_counter_steers_and_cuts_the_t
     steer_map = SteerMap.from_table([v] * 2, [5.0, 10.0], [0.05, 0.1], [-0.01, -0.03])
     lim = abs(math.atan(math.tan(-0.03) + x_r * 10.0 / v**2))
     opts = DriverOptions(yaw_rate_gain=0.0, rear_slip_throttle_gain=5.0)
+    off = opts.model_copy(update={"rear_slip_steer_gain": 0.0, "rear_slip_throttle_gain": 0.0})
     path = straight_path(500.0, v + 1.0)  # below the target: the throttle opens
-    within = _Driver(path, opts, 2.6, g_sw, 120e5, 0.01, None, steer_map, None, x_r)
-    sliding = _Driver(path, opts, 2.6, g_sw, 120e5, 0.01, None, steer_map, None, x_r)
+
+    def driver(o):
+        return _Driver(path, o, 2.6, g_sw, 120e5, 0.01, None, steer_map, None, x_r)
+
     # rear axle at lim - 0.01 rad / lim + 0.02 rad (slip angle negative: a left-hand turn's)
     y_in = _driver_signals(v, vy=v * math.tan(-(lim - 0.01)))
     y_out = _driver_signals(v, vy=v * math.tan(-(lim + 0.02)))
-    assert within.rear_slip_excess(y_in, v) == 0.0
-    assert sliding.rear_slip_excess(y_out, v) == pytest.approx(-0.02, abs=1e-9)
-    thr_in, _, sw_in = within.control(y_in, 100.0, False)
+    assert driver(opts).rear_slip_excess(y_in, v) == 0.0
+    assert driver(opts).rear_slip_excess(y_out, v) == pytest.approx(-0.02, abs=1e-9)
+    assert driver(opts).control(y_in, 100.0, False) == driver(off).control(y_in, 100.0, False)
+    sliding, plain = driver(opts), driver(off)
     thr_out, _, sw_out = sliding.control(y_out, 100.0, False)
-    assert sw_out - sw_in == pytest.approx(opts.rear_slip_steer_gain * -0.02 / g_sw, rel=1e-6)  # to the right
-    assert thr_out == pytest.approx(thr_in * (1.0 - 5.0 * 0.02), rel=1e-6)
-    assert sliding.state[1] == 0.0 < within.state[1]  # the speed integral holds while the throttle is cut
+    thr_off, _, sw_off = plain.control(y_out, 100.0, False)
+    assert sw_out - sw_off == pytest.approx(opts.rear_slip_steer_gain * -0.02 / g_sw, rel=1e-6)  # to the right
+    assert thr_out == pytest.approx(thr_off * (1.0 - 5.0 * 0.02), rel=1e-6)
+    assert sliding.state[1] == 0.0 < plain.state[1]  # the speed integral holds while the throttle is cut
 
 
 def test_yaw_rate_term_is_the_filtered_gain_times_the_yaw_rate_error_of_the_path():
