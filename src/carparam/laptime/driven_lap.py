@@ -20,7 +20,14 @@ The curvature command adds the path's curvature ahead as feed-forward::
 
     k_cmd = k(s + v T_ff) + (k_pp - k_pp0)
     I_k  <- I_k + K_i (k_cmd - a_n / v^2) dt      (held at the steering stop or past the front peak slip)
-    steering-wheel angle = SW(v, v^2 k_cmd) + L I_k / g_sw
+    D_r  <- D_r + (K_r (k(s + v T_ff) - r / v) - D_r) dt / T_r       (yaw-rate damping, filtered)
+    steering-wheel angle = SW(v, v^2 k_cmd) + L (I_k + D_r) / g_sw + K_a e_r / g_sw
+
+``r`` is the yaw rate, so ``v k(s + v T_ff)`` is the path's yaw rate: ``D_r`` damps the yaw
+motion against it (it adds no steer past the front peak slip). ``e_r`` is the rear axle's slip
+angle ``atan((v_y + x_r r) / v_x)`` beyond the steady-cornering limit's (:meth:`SteerMap.limit_rear_slip`,
+``x_r`` the rear axle's position from the CoG, negative): where the rear slides further than the
+steady corner needs (power oversteer at the limit), the driver counter-steers by ``K_a e_r``.
 
 ``SW(v, a)`` is the vehicle's own steady-state steering-wheel angle at speed ``v`` and path-normal
 acceleration ``a`` (:class:`SteerMap`, from the reference manoeuvres' steady cornering; without
@@ -41,7 +48,9 @@ error, read at the distance ``s + v T_lon``::
 On the rev limiter (the mapping's ``engine_speed`` at or above ``rev_limit_rad_s``) the limiter,
 not a lack of throttle, holds the speed below the target: a wound-up throttle would only make a
 hybrid's motor, which the limiter does not cut, deploy more. With ``throttle_hold`` the throttle
-also holds while ``|beta|`` exceeds the steer map's steady-limit body slip (a breakdown switch).
+also holds while ``|beta|`` exceeds the steer map's steady-limit body slip (a breakdown switch);
+``rear_slip_throttle_gain`` ``K_t`` takes the throttle to ``(1 - K_t |e_r|)`` of the command while
+the rear axle slides beyond its limit (a breakdown switch, off: it costs lap time).
 ``a_brake`` is the target's largest deceleration, ``p_max`` the car's brake pressure range; a
 wheel slipping beyond ``lock_slip_ratio`` lowers ``f_abs`` (the driver modulates as an ABS does,
 the model's brakes are ideal ABS). Downshifts are the FMU's own (``downshift_enabled``).
