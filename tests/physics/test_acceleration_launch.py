@@ -219,6 +219,39 @@ def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
     assert list(s.traction_limited) == [False] and s.n_leading_traction_limited == 0
 
 
+def test_every_upshift_traction_or_engine_limited_publishes_its_drive_profile():
+    """Two upshifts, the curve 1000 N m and 10 m/s2 per 1000 N m: before the first (request 1.0 s) the
+    traction control holds 600 N m (traction-limited), before the second (2.0 s) the car drives the
+    full curve (engine-limited). Each: clutch open 0.1 s (no torque), then 50 % of the drive before
+    it for 0.1 s, then that drive. Both publish their profile, one block each in upshift order: 0 in
+    the gap, 0.5 in the recovery; the grid ends with the longer window, at 0.2 s (the model reads 1
+    after it); the losses 0.1 + 0.5 x 0.1 = 0.15 s."""
+    from carparam.stages.acceleration import SHIFT_PROFILE_STEP_S, shift_profile_parameters, standing_start_shifts
+
+    t = np.arange(0.0, 3.0 + DT / 2, DT)
+    drive = np.where(t < 1.5, 600.0, 1000.0)
+    gap = ((t > 1.0 + DT / 2) & (t < 1.1 - DT / 2)) | ((t > 2.0 + DT / 2) & (t < 2.1 - DT / 2))
+    back = ((t >= 1.1 - DT / 2) & (t < 1.2 - DT / 2)) | ((t >= 2.1 - DT / 2) & (t < 2.2 - DT / 2))
+    clutch = np.where(gap, 0.0, 1.0)
+    torque = np.where(gap, 0.0, np.where(back, 0.5 * drive, drive))
+    gear = np.where(t < 1.05, 1.0, np.where(t < 2.05, 2.0, 3.0))
+    v = _speed_from_torque(t, torque, 0.01)
+    full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
+    s = standing_start_shifts(t, v, 50.0 + 10.0 * t, torque, gear, clutch, full_w, full_t, np.full(t.size, 0.05))
+    assert list(s.traction_limited) == [True, False]
+    assert_allclose(s.loss_time_s, [0.15, 0.15], atol=3 * DT)
+    params = shift_profile_parameters(s, "synthetic")
+    tau = np.asarray(params["standing_start_shift_profile_time"].value)
+    frac = np.asarray(params["standing_start_shift_drive_fraction"].value).reshape(2, -1)
+    assert params["standing_start_shift_profile_time"].unit == "s"
+    assert params["standing_start_shift_drive_fraction"].unit == "1"
+    assert 0.2 - SHIFT_PROFILE_STEP_S < tau[-1] <= 0.2 + 2 * SHIFT_PROFILE_STEP_S
+    for f in frac:  # the traction-limited and the engine-limited upshift alike
+        assert_allclose(f[(tau > 0.005) & (tau < 0.095)], 0.0, atol=1e-9)
+        assert_allclose(f[(tau > 0.105) & (tau < 0.195)], 0.5, atol=1e-9)
+    assert shift_profile_parameters(dataclasses.replace(s, speed_m_s=np.zeros(0)), "synthetic") == {}
+
+
 def test_a_traction_limited_upshift_is_measured_against_the_drive_before_its_request():
     """The traction control holds the wheel torque at 600 N m, 60 % of the full curve's 1000 N m, and
     the slip at 0.05 before the request (1.0 s); the acceleration is 10 m/s2 per 600 N m. The clutch

@@ -947,8 +947,8 @@ class StandingStartShifts:
     profile_time_s : numpy.ndarray, shape (n,)
         Time since the request, every :data:`SHIFT_PROFILE_STEP_S` up to the longest window [s].
     drive_fraction : numpy.ndarray, shape (n_upshifts, n)
-        Per upshift, the car's drive over the drive it had before its request, at ``profile_time_s``
-        (1 after its window) [1].
+        Per upshift, the car's acceleration over the acceleration it had before its request, at
+        ``profile_time_s`` (1 after its window) [1].
     traction_limited : numpy.ndarray of bool
         Per upshift, whether the traction control, not the engine, held the drive before the request.
     """
@@ -1044,12 +1044,14 @@ def standing_start_shifts(
     upshift's request.
 
     Its drive fraction, from the request to that end, is the car's acceleration ``a`` (the gradient of
-    ``speed_m_s``) over the acceleration it had before, ``a / (a_0 T_drive / T_drive(0))`` with ``a_0``
-    the median acceleration of the ``before_s`` before the request, scaled with the drive (negative
-    while the car coasts; a hybrid's motor driving through the shift keeps it above 0): the wheel
-    torque is not the force on the road while the re-engagement spins the driven wheels beyond the
-    tyre's peak slip, the acceleration is. Its loss is ``integral of (1 - fraction) dt`` (trapezoid),
-    in time of the acceleration before the request.
+    ``speed_m_s``) over the acceleration it had before, ``a / a_0`` with ``a_0`` the median
+    acceleration of the ``before_s`` before the request (negative while the car coasts; a hybrid's
+    motor driving through the shift keeps it above 0): the wheel torque is not the force on the road
+    while the re-engagement spins the driven wheels beyond the tyre's peak slip, the acceleration is.
+    After an engine-limited upshift it ends at the new gear's lower acceleration (its fraction
+    below 1), from where a model's own acceleration in that gear takes over. Its loss is ``integral
+    of (1 - fraction) dt`` (trapezoid), in time of the acceleration before the request (for an
+    engine-limited upshift the new gear's lower acceleration counted in).
     """
     t, v, w, T = (np.asarray(x, dtype=float) for x in (time_s, speed_m_s, wheel_speed_rad_s, wheel_torque_nm))
     g, c = np.asarray(gear, dtype=float), np.asarray(clutch, dtype=float)
@@ -1072,8 +1074,7 @@ def standing_start_shifts(
             ok[k : _spike_over(k_slip, closed, int(k), stop, float(np.median(k_slip[pre])) + slip_band)] = False
         b = _recovered_at(t, ok, int(k), stop, hold_s)
         sel = slice(a, b + 1)
-        a_ref = float(np.median(acc[pre])) * drive[sel] / max(float(drive[a]), 1e-9)
-        fraction = acc[sel] / np.maximum(a_ref, 1e-9)
+        fraction = acc[sel] / max(float(np.median(acc[pre])), 1e-9)
         losses.append(float(np.trapezoid(1.0 - fraction, t[sel])))
         speeds.append(float(v[a]))
         ends.append(float(t[b]))
@@ -1091,6 +1092,35 @@ def _on_profile_grid(profiles: list) -> tuple[np.ndarray, np.ndarray]:
     longest = max((p[0][-1] for p in profiles), default=0.0)
     grid = np.arange(int(np.ceil(longest / SHIFT_PROFILE_STEP_S - 1e-9)) + 1) * SHIFT_PROFILE_STEP_S
     return grid, np.array([np.interp(grid, tau, f, right=1.0) for tau, f in profiles]).reshape(len(profiles), -1)
+
+
+def shift_profile_parameters(shifts: StandingStartShifts, src: str) -> dict[str, ParameterValue]:
+    """The drive profiles of every upshift of a standing start (:func:`standing_start_shifts`), traction-
+    or engine-limited, as published: ``standing_start_shift_profile_time`` [s] (the grid, up to the last
+    time any upshift's fraction is not 1, and one step more) and ``standing_start_shift_drive_fraction``
+    [1] (one block per upshift, in upshift order); nothing where the run has no upshift."""
+    if not len(shifts.speed_m_s):
+        return {}
+    tau = shifts.profile_time_s
+    kept = np.nonzero(np.any(shifts.drive_fraction != 1.0, axis=0))[0]
+    tau = tau[: min(int(kept[-1]) + 2 if kept.size else 1, tau.size)]
+    P = ParameterValue
+    return {
+        "standing_start_shift_profile_time": P(
+            [float(x) for x in tau],
+            "s",
+            "standing start: time since an upshift's request, grid of standing_start_shift_drive_fraction",
+            src,
+        ),
+        "standing_start_shift_drive_fraction": P(
+            [float(x) for x in shifts.drive_fraction[:, : tau.size].ravel()],
+            "1",
+            "standing start: per upshift, traction- or engine-limited (one block of "
+            "len(standing_start_shift_profile_time) values each, in upshift order), the car's acceleration "
+            "over the one before the request (1 after the recovery)",
+            src,
+        ),
+    }
 
 
 class AccelerationOptions(StageOptions):
@@ -1394,25 +1424,8 @@ class AccelerationStage(Stage[AccelerationOptions]):
                 src,
             ),
         }
-        n = shifts.n_leading_traction_limited
-        if n:
-            tau = shifts.profile_time_s
-            tau = tau[: int(np.nonzero(np.any(shifts.drive_fraction[:n] != 1.0, axis=0))[0][-1]) + 2]
-            params["standing_start_shift_profile_time"] = P(
-                [float(x) for x in tau],
-                "s",
-                "standing start: time since an upshift's request, grid of standing_start_shift_drive_fraction",
-                src,
-            )
-            params["standing_start_shift_drive_fraction"] = P(
-                [float(x) for x in shifts.drive_fraction[:n, : tau.size].ravel()],
-                "1",
-                "standing start: per traction-limited upshift from the first on (one block of "
-                "len(standing_start_shift_profile_time) values each, in upshift order), the car's acceleration "
-                "over the one before the request (1 after the recovery)",
-                src,
-            )
-        windows = zip(shifts.request_time_s[:n], shifts.end_time_s[:n])
+        params |= shift_profile_parameters(shifts, src)
+        windows = zip(shifts.request_time_s, shifts.end_time_s)
         return params, [(float(a), float(b)) for a, b in windows]
 
     @staticmethod
