@@ -10,6 +10,11 @@ workbook, the manoeuvres' traction-control slip target as its slip cap, from sta
 workbook's measured launch). Prints a Markdown table: speed [km/h], reference time [s], model minus
 reference [ms], and the same with the model started at the reference's time at the launch speed
 (what the model's quasi-steady run adds after the launch alone).
+
+``--car DIR`` (the car folder) also runs the vehicle FMU's standing start (the reference-manoeuvre
+case, :func:`carparam.manoeuvres.cases.acceleration_case`) at its own communication step and prints
+the trace metric's largest relative errors against it and against the published samples (50 ms):
+a shift's speed plateau read across one published interval moves a time-to-speed by up to it.
 """
 
 from __future__ import annotations
@@ -38,12 +43,47 @@ def first_reach(t, v, target: float) -> float:
     return float(t[k - 1] + (target - v[k - 1]) / (v[k] - v[k - 1]) * (t[k] - t[k - 1]))
 
 
+def fmu_standing_start(car_dir: str) -> tuple[np.ndarray, np.ndarray]:
+    """Time [s] from 0 and speed [m/s] of the vehicle FMU's standing start at its communication step."""
+    from carparam.fmu.batch import BatchCase, run_batch
+    from carparam.io.car import load_car
+    from carparam.manoeuvres.cases import SIGNALS, acceleration_case
+    from carparam.stages.reference_manoeuvres import manoeuvre_inputs
+
+    mi = manoeuvre_inputs(load_car(car_dir))
+    case = acceleration_case(mi.mapping, mi.options)
+    sv = {**mi.parameters, **(case.start_values or {})}  # the car's own values, then the manoeuvre's
+    (run,) = run_batch(
+        mi.fmu_path,
+        [BatchCase(start_values=sv, stop_time=case.stop_time)],
+        output=mi.mapping.output_variables(SIGNALS),
+        n_jobs=1,
+        step_size=mi.mapping.step_size or 0.01,
+        chunk_size=1,
+    )
+    sem = mi.mapping.to_semantic(run, SIGNALS)
+    t = np.asarray(sem["time"], dtype=float)
+    return t - t[0], np.asarray(sem["speed"], dtype=float)
+
+
+def trace_extremes(t_model, v_model, t_ref, v_ref, v_from: float, v_to: float) -> str:
+    """The largest and the smallest ``(t_model - t_ref) / t_ref`` over ``v_from .. v_to`` [m/s] every
+    0.5 km/h, with their speeds."""
+    grid = np.append(np.arange(v_from, v_to, 0.5 / 3.6), v_to)
+    m = np.array([first_reach(t_model, v_model, v) for v in grid])
+    r = np.array([first_reach(t_ref, v_ref, v) for v in grid])
+    e = (m - r) / r
+    hi, lo = int(np.nanargmax(e)), int(np.nanargmin(e))
+    return f"{e[hi] * 100:+.3f} % at {grid[hi] * 3.6:.1f} km/h, {e[lo] * 100:+.3f} % at {grid[lo] * 3.6:.1f} km/h"
+
+
 def main(argv=None) -> int:
     from carparam.model import DoubleTrackModel, ModelOptions, read_model_parameters, solve_acceleration, top_speed
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workbook", required=True, help="the flow's output folder of the car")
     ap.add_argument("--kmh", type=float, nargs="+", default=list(KMH))
+    ap.add_argument("--car", help="the car folder: also compare with its vehicle FMU at the FMU's own step")
     a = ap.parse_args(argv)
     stages = json.loads((Path(a.workbook) / "parameters.json").read_text())["stages"]
     ref = {k: _value(v) for k, v in stages["reference_manoeuvres"].items()}
@@ -64,6 +104,11 @@ def main(argv=None) -> int:
     for kmh in a.kmh:
         r, m = first_reach(t_ref, v_ref, kmh / 3.6), first_reach(t_m, v_m, kmh / 3.6)
         print(f"| {kmh:g} | {r:.4f} | {(m - r) * 1e3:+.1f} | {(m + shift - r) * 1e3:+.1f} |")
+    if a.car:
+        v_from, v_to = 20.0 / 3.6, 0.95 * float(v_ref.max())
+        t_f, v_f = fmu_standing_start(a.car)
+        print(f"trace against the published samples: {trace_extremes(t_m, v_m, t_ref, v_ref, v_from, v_to)}")
+        print(f"trace against the vehicle FMU's own step: {trace_extremes(t_m, v_m, t_f, v_f, v_from, v_to)}")
     return 0
 
 
