@@ -5,7 +5,8 @@
 Each variant is an edited copy of ``data/cars/f3-ref`` (its vehicle XML, ``.tir`` files or car.toml)
 in a temporary folder, built by ``python -m refcar.build`` and run through the full flow
 (``python -m flows.full_car``), one after the other (each run already uses the machine's cores).
-``--car`` adds shipped car folders as they are (their FMUs as built). Prints one table: car,
+``--car`` adds shipped car folders as they are (their FMUs as built); ``--no-lap`` builds the
+variants without their track, so their flows skip the driven lap (minutes less per run). Prints one table: car,
 metric, reference, model, relative error, target, met; and each run's exit status (3: published,
 checks failed). A run costs minutes: this is a measurement to run by hand, not a test.
 
@@ -142,12 +143,15 @@ VARIANTS = {
 }
 
 
-def make_variant(name: str, root: Path) -> Path:
-    """A copy of f3-ref (no FMUs) edited by the variant, with its own car id ``f3-ref-<name>``."""
+def make_variant(name: str, root: Path, *, lap: bool = True) -> Path:
+    """A copy of f3-ref (no FMUs) edited by the variant, with its own car id ``f3-ref-<name>``
+    (``lap=False``: without its track, so the flow skips the driven lap)."""
     folder = root / f"f3-ref-{name}"
     shutil.copytree(BASE, folder, ignore=shutil.ignore_patterns("fmus"))
-    toml = (folder / "car.toml").read_text()
-    (folder / "car.toml").write_text(_sub(toml, r'^id = "f3-ref"$', f'id = "f3-ref-{name}"', "car id"))
+    toml = _sub((folder / "car.toml").read_text(), r'^id = "f3-ref"$', f'id = "f3-ref-{name}"', "car id")
+    if not lap:
+        toml = _sub(toml, r"^track = .*$", "", "[options.reference_lap] track")
+    (folder / "car.toml").write_text(toml)
     VARIANTS[name](folder)
     return folder
 
@@ -219,6 +223,7 @@ def main(argv=None) -> int:
     ap.add_argument("--car", action="append", default=[], help="also run this car folder as it is (repeatable)")
     ap.add_argument("--keep", help="build the variants and write the runs here instead of a temporary folder")
     ap.add_argument("--table-only", action="store_true", help="only print the table of the runs under --keep/out")
+    ap.add_argument("--no-lap", action="store_true", help="the variants without their track: no driven lap")
     args = ap.parse_args(argv)
     if args.table_only:
         if not args.keep:
@@ -234,7 +239,7 @@ def main(argv=None) -> int:
             rc, pj = run_car(REPO / car, root / "out", build=False)
             results[Path(car).name] = (rc, consistency_rows(pj) if pj.is_file() else [])
         for name in args.variant or list(VARIANTS):
-            folder = make_variant(name, root / "cars")
+            folder = make_variant(name, root / "cars", lap=not args.no_lap)
             rc, pj = run_car(folder, root / "out", build=True)
             results[folder.name] = (rc, consistency_rows(pj) if pj.is_file() else [])
         print_table(results)
