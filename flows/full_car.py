@@ -55,7 +55,7 @@ from carparam.runs.cluster import check_dask_scheduler  # noqa: E402
 from carparam.runs.commit import check_writable  # noqa: E402
 from carparam.runs.diff import vehicle_snapshot  # noqa: E402
 from carparam.runs.retention import run_lock  # noqa: E402
-from carparam.stages.reference_lap import check_track_file, with_track  # noqa: E402
+from carparam.stages.reference_lap import check_track_file, with_track, without_track  # noqa: E402
 from flows.parameters import (  # noqa: E402
     CarFolder,
     Concurrent,
@@ -78,6 +78,8 @@ SELECTED_STAGES_DIR = "selected_stages"
 #: exit status of a run that published every parameter but whose checks (``Stage.check``) failed;
 #: 1 is a run that failed (nothing published)
 EXIT_CHECKS_FAILED = 3
+#: ``--track none``: no driven lap this run, whatever car.toml names
+NO_TRACK = "none"
 
 
 def run_name() -> str:
@@ -131,7 +133,7 @@ def full_car(
     track : str, optional
         Track CSV of the driven lap (``reference_lap``) instead of car.toml's
         ``[options.reference_lap] track``; relative to the project root unless absolute. Read before
-        any stage runs.
+        any stage runs. ``"none"``: no driven lap (``reference_lap`` skipped, said so).
     """
     car, out = resolve_project_path(car), resolve_project_path(out)
     check_writable(out)  # a read-only --out: one message at the start, not after the whole computation
@@ -144,7 +146,9 @@ def full_car(
         checked = check_car(car, STAGES, plan_stages)
         checked.raise_if_problems()
     inputs = CarInputs.from_folder(car)
-    if track:
+    if track == NO_TRACK:
+        inputs = without_track(inputs)
+    elif track:
         inputs = with_track(inputs, resolve_project_path(track))
     out_dir = str((Path(out) / inputs.id).resolve())
     check_writable(out_dir)
@@ -310,7 +314,7 @@ def main(argv=None) -> int:
         check_writable(Path(args.out).resolve())  # before the flow (and a temporary server) starts
         if args.dask_address:  # before the flow starts: one message, no flow-run traceback
             check_dask_scheduler(args.dask_address)
-        track = None if args.track is None else str(check_track_file(args.track))  # relative to the shell's folder
+        track = args.track if args.track in (None, NO_TRACK) else str(check_track_file(args.track))  # shell-relative
         server, url = _server()
         # command-line paths are relative to the shell's folder
         with temporary_settings(updates={PREFECT_API_URL: url, PREFECT_UI_API_URL: url}):

@@ -93,6 +93,22 @@ def test_a_lap_the_full_vehicle_cannot_drive_is_the_checks_result(tmp_path):
     assert out.parameter_table()["max_rel_error_braking"]["value"] == 0.01  # the manoeuvres' metrics stay
 
 
+def test_track_none_turns_the_driven_lap_off_for_the_run(car_copy):
+    """``--track none`` (:func:`without_track`): a car naming a track runs without its driven lap."""
+    from carparam.stages.reference_lap import without_track
+    from flows.full_car import plan_stages
+
+    car = _edit(car_copy, NAMED, NAMED + "\nlaps = 2")
+    assert STAGE.skip_reason(car) is None
+    off = without_track(car)
+    reason = STAGE.skip_reason(off)
+    assert reason is not None and "names no track" in reason
+    _, skipped = plan_stages(off)
+    assert skipped["reference_lap"] == reason and "consistency" not in skipped
+    assert off.stage_options("reference_lap") == {"laps": 2}  # the car's other driver options stay
+    assert STAGE.skip_reason(car) is None  # the car itself is unchanged
+
+
 def test_a_track_given_for_the_run_turns_the_driven_lap_on(car_copy, tmp_path):
     """``--track FILE`` (:func:`with_track`): a car naming no track drives one from outside its folder."""
     import shutil

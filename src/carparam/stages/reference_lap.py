@@ -110,6 +110,19 @@ def with_track(car, path):
     return replace(car, options=options, given_roots=(*car.given_roots, p.parent))
 
 
+def without_track(car):
+    """``car`` (:class:`~carparam.inputs.CarInputs`) with no driven lap (``--track none``).
+
+    Any ``[options.reference_lap] track`` of car.toml is dropped for this run, so the stage is
+    skipped with its reason; the other driver options stay.
+    """
+    from dataclasses import replace
+
+    options = dict(car.options)
+    options["reference_lap"] = {k: v for k, v in _options_table(car).items() if k != "track"}
+    return replace(car, options=options)
+
+
 def _options_table(car) -> dict:
     """``[options.reference_lap]`` of a car (``CarInputs``, ``CarConfig``, or anything with ``car_toml``)."""
     options = getattr(car, "options", None)
