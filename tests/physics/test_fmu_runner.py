@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import subprocess
@@ -470,6 +471,36 @@ def test_interface_option_on_an_fmu_with_both(kinds):
     assert me.tobytes() != cs.tobytes() and np.max(np.abs(me["pos"] - cs["pos"])) < 1e-7
     with pytest.raises(FmuError, match=r"interface = 'cs' asked but the FMU has no CoSimulation interface"):
         simulate_fmu(kinds["oscillator", "me2"], output=["pos"], interface="cs")
+
+
+@dataclasses.dataclass(frozen=True)
+class _BelowZero:
+    """Stop once ``variable`` has been negative (module level: pickled to a worker)."""
+
+    variable: str
+
+    def __call__(self, rows) -> bool:
+        return bool(np.any(rows[self.variable] < 0.0))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_stop_when_ends_the_run_at_the_first_check_after_its_condition(kinds, kind):
+    """The free oscillator from x0 = 10 mm first crosses zero near a quarter period (0.128 s): a run
+    asked every 0.05 s ends at the first check at or after the first negative sample, with the
+    leading samples of the full run bit for bit."""
+    f = kinds["oscillator", kind]
+    full = simulate_fmu(f, output=["pos"], output_interval=0.01)
+    first = float(full["time"][np.argmax(full["pos"] < 0.0)])
+    assert 0.1 < first < 0.16 and full["time"][-1] == pytest.approx(2.0)
+    short = simulate_fmu(f, output=["pos"], output_interval=0.01, stop_when=_BelowZero("pos"), stop_check_s=0.05)
+    assert short["time"][-1] == pytest.approx(np.ceil(first / 0.05 - 1e-9) * 0.05, abs=1e-12)
+    assert short.tobytes() == full[: len(short)].tobytes()
+    never = simulate_fmu(f, output=["pos"], output_interval=0.01, stop_when=_BelowZero("time"))
+    assert never.tobytes() == full.tobytes()
+    if kind == "cs2":  # through a worker process (the case pickled), and keyed apart in the chunk cache
+        case = BatchCase(stop_when=_BelowZero("pos"))
+        got = run_batch(f, [case, BatchCase()], output=["pos"], output_interval=0.01, n_jobs=1, isolate=True)
+        assert got[0].tobytes() == full[: len(got[0])].tobytes() and len(got[0]) < len(got[1]) == len(full)
 
 
 def test_model_exchange_inputs_and_batch(kinds):

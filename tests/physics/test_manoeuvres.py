@@ -129,6 +129,46 @@ def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
         assert (tmp_path / "f.png").stat().st_size > 1000
 
 
+def _stopped(fmu, mapping, case):
+    """A case's run ended by its ``stop_when``, as semantic signals."""
+    r = simulate_fmu(
+        fmu,
+        start_values=case.start_values,
+        stop_time=case.stop_time,
+        step_size=0.01,
+        output=mapping.output_variables(SIGNALS),
+        stop_when=case.stop_when,
+    )
+    return mapping.to_semantic(r, SIGNALS)
+
+
+def test_a_run_ended_at_its_decision_point_gives_the_result_of_the_whole_run(setup):
+    """Cornering at 200 km/h (limit near t = 12.6 s of 40 s) and braking at 40 bar from 250 km/h
+    end early, their samples the leading ones of the whole run, and analyse to the same figures
+    bit for bit: the analysis reads nothing after the decision point."""
+    from carparam.manoeuvres.analysis import analyse_braking_run, cornering_end
+    from carparam.manoeuvres.cases import braking_case
+
+    car, fmu, mapping, options = setup
+    v = 200 / 3.6
+    case = cornering_case(mapping, options, v)
+    whole, short = _run(fmu, mapping, case), _stopped(fmu, mapping, case)
+    n = short["time"].size
+    assert n < 0.5 * whole["time"].size
+    assert all(np.array_equal(short[k], whole[k][:n]) for k in whole)
+    end = cornering_end(whole, v, options.steady_body_slip_rate_max_rad_per_s, options.steady_speed_error_max_m_per_s)
+    assert end is not None and end < n <= end + 11  # the first check (every 0.1 s) at or after it
+    a, b = analyse_cornering(whole, options, v, 2.88), analyse_cornering(short, options, v, 2.88)
+    assert a.limit == b.limit == "maximum" and a.ay_max_m_s2 == b.ay_max_m_s2
+    assert a.understeer_gradient_rad_per_m_s2 == b.understeer_gradient_rad_per_m_s2
+    assert np.array_equal(a.steer_rad, b.steer_rad) and np.array_equal(a.body_slip_rad, b.body_slip_rad)
+    brake = braking_case(mapping, options, 250 / 3.6, 40e5, car.stage_options("braking")["brake_bias_front"])
+    whole, short = _run(fmu, mapping, brake), _stopped(fmu, mapping, brake)
+    assert short["time"].size < 0.6 * whole["time"].size and short["speed"][-1] <= 50 / 3.6
+    ba, bb = analyse_braking_run(whole, options, 40e5), analyse_braking_run(short, options, 40e5)
+    assert ba.largest_slip == bb.largest_slip and np.array_equal(ba.distance_m, bb.distance_m)
+
+
 def test_cornering_that_never_reaches_its_limit(setup):
     _, fmu, mapping, options = setup
     case = cornering_case(mapping, options, 100 / 3.6)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -53,11 +53,16 @@ class BatchCase:
         Field ``time`` [s] plus one field per input variable, linearly interpolated.
     stop_time : float, optional
         Stop time [s]; ``None`` = the FMU's default experiment.
+    stop_when : callable, optional
+        Ends the run early on its own simulated signals (:func:`~carparam.fmu.simulate.simulate_fmu`'s
+        ``stop_when``). Pickled to the workers and part of the chunk cache's key through its
+        ``repr``: a module-level frozen dataclass (its repr names its class and fields).
     """
 
     start_values: dict | None = None
     inputs: np.ndarray | None = None
     stop_time: float | None = None
+    stop_when: Callable[[Mapping[str, np.ndarray]], bool] | None = None
 
 
 def _run_chunk(
@@ -77,6 +82,7 @@ def _run_chunk(
                 inputs=c.inputs,
                 output=output,
                 stop_time=c.stop_time if c.stop_time is not None else options.get("stop_time"),
+                stop_when=c.stop_when,
                 **{k: v for k, v in options.items() if k != "stop_time"},
             )
         )
@@ -94,6 +100,8 @@ def _chunk_key(fmu_sha: str, cases: list[BatchCase], output: list[str], options:
     for c in cases:
         h.update(repr(sorted((c.start_values or {}).items())).encode())
         h.update(repr(c.stop_time).encode())
+        if c.stop_when is not None:
+            h.update(repr(c.stop_when).encode())
         if c.inputs is not None:
             h.update(repr(c.inputs.dtype.descr).encode())
             h.update(np.ascontiguousarray(c.inputs).tobytes())

@@ -48,11 +48,11 @@ def _cvode_time(solver, default: float) -> float:
         return default
 
 
-def _run_me(fmu, t0, t1, times, rec_idx, start_values, inputs, in_names, in_vrs, out_vrs, rtol, max_step):
+def _run_me(fmu, t0, t1, times, rec_idx, start_values, inputs, in_names, in_vrs, out_vrs, rtol, max_step, stop=None):
     """Integrate one run from ``t0`` to ``t1`` [s], recording ``out_vrs`` at ``times[rec_idx]``.
 
     Returns ``(times, rec_idx, data, t)``: ``data`` one row per recorded time, ``t`` the time reached
-    [s]. Raises FmuError naming the time and the states reached (a solver failure: CVode's own time).
+    [s]; ``stop(recorded times, data, k)`` True ends the run after its first k samples. Raises FmuError naming the time and the states reached (a solver failure: CVode's own time).
     """
     run = _MeRun(fmu, t0)
     data = np.empty((len(rec_idx), len(out_vrs)))
@@ -62,12 +62,12 @@ def _run_me(fmu, t0, t1, times, rec_idx, start_values, inputs, in_names, in_vrs,
         get = fmu.getter(out_vrs)
         data[0] = get()
         run.start_solver(inp, max_step, rtol)
-        run.integrate(times, rec_idx, t1, inp, get, data)
+        k = run.integrate(times, rec_idx, t1, inp, get, data, stop)
     except Exception as exc:
         raise run.failure(exc) from None
     finally:
         run.solver = None
-    return times, rec_idx, data, run.t
+    return times, rec_idx[:k], data[:k], run.t
 
 
 class _MeRun:
@@ -133,12 +133,16 @@ class _MeRun:
             maxNumSteps=100000,
         )
 
-    def integrate(self, times, rec_idx, t1: float, inp: _Inputs, get, data: np.ndarray) -> None:
-        """Step to each recorded time (stopping at time events), handling events; rows into ``data``."""
+    def integrate(self, times, rec_idx, t1: float, inp: _Inputs, get, data: np.ndarray, stop=None) -> int:
+        """Step to each recorded time (stopping at time events), handling events; rows into ``data``.
+
+        Returns the number of rows recorded (fewer than ``len(rec_idx)`` where ``stop`` ended the run).
+        """
         f, solver, progress = self.f, self.solver, run_progress()
         assert solver is not None
         needs_completed = bool(self.fmu.md.modelExchange.needsCompletedIntegratorStep)
         k = 1
+        rec_times = np.asarray(times)[rec_idx]
         eps = 1e-12 * max(1.0, abs(t1))
         while k < len(rec_idx):
             target = times[rec_idx[k]]
@@ -165,6 +169,9 @@ class _MeRun:
             if abs(t - target) <= eps:
                 data[k] = get()
                 k += 1
+                if stop is not None and stop(rec_times, data, k):
+                    break
+        return k
 
     def failure(self, exc: BaseException) -> FmuError:
         """The run's error: what failed, at which time (a solver failure: CVode's own), the states reached."""

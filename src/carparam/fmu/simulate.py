@@ -10,7 +10,7 @@ requested outputs, inputs fed as time series; model exchange is integrated by
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from ctypes import byref, c_bool, c_double
 from pathlib import Path
 
@@ -20,6 +20,9 @@ from carparam.errors import FmuError
 from carparam.fmu.defaults import DEFAULTS
 from carparam.fmu.instance import _fail, _open, _OpenFmu, _vr, run_progress
 from carparam.fmu.model_exchange import _run_me
+
+#: Default interval of simulated time between two questions to a run's ``stop_when`` [s].
+STOP_CHECK_S = 0.1
 
 
 def simulate_fmu(
@@ -36,6 +39,8 @@ def simulate_fmu(
     interface: str = "auto",
     relative_tolerance: float | None = None,
     max_step: float | None = None,
+    stop_when: Callable[[Mapping[str, np.ndarray]], bool] | None = None,
+    stop_check_s: float = STOP_CHECK_S,
 ) -> np.ndarray:
     """Simulate an FMU: FMI 2.0 or 3.0, co-simulation or model exchange.
 
@@ -68,6 +73,12 @@ def simulate_fmu(
         ``None`` = the default experiment's tolerance, else 1e-5.
     max_step : float, optional
         Model exchange: the largest step CVode may take [s]; ``None`` = 1/50 of the span (FMPy's).
+    stop_when : callable, optional
+        ``stop_when(rows) -> bool``, ``rows`` ``{"time": ..., variable: ...}`` the samples recorded so
+        far (FMU units), asked after every ``stop_check_s`` of simulated time [s]: True ends the run
+        there, and the result holds the samples recorded up to that point. The run is otherwise the
+        same (the FMU is set up with ``stop_time``), so a condition on simulated signals gives the
+        same samples on every machine, and the leading samples of the run without it.
 
     Returns
     -------
@@ -85,9 +96,11 @@ def simulate_fmu(
     de = fmu.md.defaultExperiment
     t0, t1, step_size = _experiment_times(path, de, start_time, stop_time, step_size)
     output, out_vrs, start_values, in_names, in_vrs = _check_io(fmu, path, output, start_values, inputs)
+    sample_s = output_interval or step_size  # simulated time between two recorded samples [s]
+    stop = _StopCheck(stop_when, output, max(1, int(round(stop_check_s / sample_s)))) if stop_when else None
     if fmu.interface == "cs":
         times, rec_idx, data, t = _run_cs(
-            fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs
+            fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs, stop
         )
     else:
         tol = (
@@ -98,9 +111,23 @@ def simulate_fmu(
         max_h = max_step if max_step else (t1 - t0) / 50.0
         _, grid, rec_idx = _grid(t0, t1, output_interval or step_size, None)
         times, rec_idx, data, t = _run_me(
-            fmu, t0, t1, grid, rec_idx, start_values, inputs, in_names, in_vrs, out_vrs, tol, max_h
+            fmu, t0, t1, grid, rec_idx, start_values, inputs, in_names, in_vrs, out_vrs, tol, max_h, stop
         )
     return _result_array(path, output, times, rec_idx, data, check_finite)
+
+
+class _StopCheck:
+    """A run's ``stop_when``, asked every ``every`` recorded samples with the samples so far."""
+
+    def __init__(self, stop_when: Callable[[Mapping[str, np.ndarray]], bool], output: list[str], every: int):
+        self.stop_when, self.output, self.every = stop_when, output, every
+
+    def __call__(self, rec_times: np.ndarray, data: np.ndarray, k: int) -> bool:
+        """Whether the run ends after its first ``k`` recorded samples (asked after every ``every`` samples after the first)."""
+        if (k - 1) % self.every:
+            return False
+        rows = {"time": rec_times[:k], **{n: data[:k, j] for j, n in enumerate(self.output)}}
+        return bool(self.stop_when(rows))
 
 
 def _experiment_times(path: Path, de, start_time, stop_time, step_size) -> tuple[float, float, float]:
@@ -180,8 +207,9 @@ def _grid(t0: float, t1: float, step: float, output_interval: float | None):
     return n_steps, times, rec_idx
 
 
-def _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs):
+def _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs, stop=None):
     n_steps, times, rec_idx = _grid(t0, t1, step_size, output_interval)
+    rec_times = times[rec_idx]
     in_values = None
     if inputs is not None and in_names:
         tin = np.asarray(inputs["time"], dtype=float)
@@ -240,6 +268,8 @@ def _run_cs(fmu, t0, t1, step_size, output_interval, start_values, inputs, in_na
             if rec[i]:
                 get_row(k)
                 k += 1
+                if stop is not None and stop(rec_times, data, k):
+                    break
     except Exception as exc:
         raise _fail(fmu, t, exc) from None
-    return times, rec_idx, data, t
+    return times, rec_idx[:k], data[:k], t

@@ -3,6 +3,11 @@
 Each analysis trims one run at its limit (top speed, the braking end speed, the largest steady
 lateral acceleration, the g-g point) and raises :class:`~carparam.errors.StageError` naming the
 manoeuvre, the speed and what was reached when the run did not get there.
+
+Each manoeuvre has its decision point (``*_end``): the last sample its analysis reads, found from
+the samples up to it only (a run's later samples never move it). The analysis reads the run up to
+that sample, and the run may end there (:class:`carparam.manoeuvres.stops.ManoeuvreStop`): a run
+stopped at its decision point and one run to its stop time give the same result.
 """
 
 from __future__ import annotations
@@ -24,6 +29,90 @@ GG_AY_TOLERANCE = 0.03
 CURVE_AY_STEP_M_S2 = 0.25
 #: Output resolution of the published time curves [s].
 CURVE_TIME_STEP_S = 0.05
+#: A cornering run's limit is its first maximum: the steady path-normal acceleration of the steer
+#: ramp falling this far below its largest value so far ends the run [1] (5 times the 0.2 % by
+#: which a maximum must stand out, :func:`_limit_kind`).
+CORNERING_FALL = 0.01
+#: Duration of the averaging window of the standing start's acceleration [s] (shift gaps do not read as top speed).
+ACCELERATION_AVERAGE_S = 0.5
+
+
+def _upto(sig: dict, end: int | None) -> dict:
+    """The signals up to and including sample ``end`` (all of them for ``None``)."""
+    return sig if end is None else {k: v[: end + 1] for k, v in sig.items()}
+
+
+def path_normal_acceleration(sig: dict) -> np.ndarray:
+    """Acceleration normal to the path ``(ay vx - ax vy) / v`` [m/s2] (the tyres' resultant has a body-x part with body slip)."""
+    return (sig["ay"] * sig["vx"] - sig["ax"] * sig["vy"]) / np.maximum(sig["speed"], 1e-6)
+
+
+def _gg_masks(sig: dict, ay_target_m_s2: float, ay_tolerance_m_s2: float, lock_slip_ratio: float):
+    """``(after, held, ok)`` masks of a g-g run: after the longitudinal ramp's start, lateral target
+    held, and both with no wheel past ``lock_slip_ratio``."""
+    t = sig["time"]
+    a_n = path_normal_acceleration(sig)
+    slip = np.max(np.abs(np.stack([sig[f"kappa_{w}"] for w in ("fl", "fr", "rl", "rr")])), axis=0)
+    after = t >= GG_AY_RAMP[2]
+    held = np.abs(a_n - ay_target_m_s2) <= ay_tolerance_m_s2
+    return after, held, after & held & (slip <= lock_slip_ratio)
+
+
+def gg_end(sig: dict, ay_target_m_s2: float, ay_tolerance_m_s2: float, lock_slip_ratio: float) -> int | None:
+    """Decision point of a g-g run: its first sample after the ramp start with the lateral target
+    lost or a wheel past ``lock_slip_ratio`` (``None``: none yet)."""
+    after, _, ok = _gg_masks(sig, ay_target_m_s2, ay_tolerance_m_s2, lock_slip_ratio)
+    bad = np.nonzero(after & ~ok)[0]
+    return int(bad[0]) if bad.size else None
+
+
+def _average_samples(t: np.ndarray) -> int:
+    """Samples in the acceleration's averaging window (:data:`ACCELERATION_AVERAGE_S`)."""
+    return max(1, int(round(ACCELERATION_AVERAGE_S / max(np.median(np.diff(t)), 1e-9))))
+
+
+def _top_speed_candidates(t: np.ndarray, ax: np.ndarray, tolerance_m_s2: float) -> np.ndarray:
+    """Samples after 2 s whose centred average acceleration is below ``tolerance_m_s2``, with their whole window."""
+    n = _average_samples(t)
+    a_avg = np.convolve(ax, np.ones(n) / n, mode="same")
+    return np.nonzero((a_avg < tolerance_m_s2) & (t > 2.0) & (t < t[-1] - 0.5 * n * (t[1] - t[0])))[0]
+
+
+def acceleration_end(sig: dict, tolerance_m_s2: float) -> int | None:
+    """Decision point of a standing start: one averaging window after top speed (``None``: not reached yet)."""
+    t = sig["time"]
+    if t.size < 2 or t.size <= _average_samples(t):
+        return None
+    after = _top_speed_candidates(t, sig["ax"], tolerance_m_s2)
+    end = int(after[0]) + _average_samples(t) if after.size else t.size
+    return end if end < t.size else None
+
+
+def braking_end(sig: dict, end_speed_m_s: float) -> int | None:
+    """Decision point of a braking run: its first sample at or below the end speed (``None``: not yet)."""
+    below = np.nonzero(sig["speed"] <= end_speed_m_s)[0]
+    return int(below[0]) if below.size else None
+
+
+def _steady_mask(sig: dict, speed_m_s: float, body_slip_rate_max: float, speed_error_max: float):
+    """``(steady, body-slip rate)`` of each sample of a cornering run (options ``steady_*``)."""
+    mismatch = np.abs(sig["ay"] - sig["vx"] * sig["yaw_rate"]) / np.maximum(np.abs(sig["vx"]), 1.0)
+    steady = (mismatch <= body_slip_rate_max) & (np.abs(sig["speed"] - speed_m_s) <= speed_error_max)
+    return steady, mismatch
+
+
+def cornering_end(sig: dict, speed_m_s: float, body_slip_rate_max: float, speed_error_max: float) -> int | None:
+    """Decision point of a cornering run: during the steer ramp, its first unsteady sample or the
+    first at which the path-normal acceleration has fallen :data:`CORNERING_FALL` below its largest
+    value so far (``None``: neither yet)."""
+    ramp = np.nonzero(sig["time"] >= RAMP_START_S)[0]
+    if ramp.size == 0:
+        return None
+    steady, _ = _steady_mask(sig, speed_m_s, body_slip_rate_max, speed_error_max)
+    ay = np.abs(path_normal_acceleration(sig)[ramp])
+    fallen = ay < (1.0 - CORNERING_FALL) * np.maximum.accumulate(ay)
+    end = np.nonzero(~steady[ramp] | fallen)[0]
+    return int(ramp[end[0]]) if end.size else None
 
 
 @dataclass(frozen=True)
@@ -61,13 +150,12 @@ def analyse_gg_run(
     StageError
         The lateral target was not held when the longitudinal ramp started.
     """
+    sig = _upto(sig, gg_end(sig, ay_target_m_s2, ay_tolerance_m_s2, options.lock_slip_ratio))
     t = sig["time"]
     v = np.maximum(sig["speed"], 1e-6)
-    a_n = (sig["ay"] * sig["vx"] - sig["ax"] * sig["vy"]) / v
+    a_n = path_normal_acceleration(sig)
     a_t = (sig["ax"] * sig["vx"] + sig["ay"] * sig["vy"]) / v
-    slip = np.max(np.abs(np.stack([sig[f"kappa_{w}"] for w in ("fl", "fr", "rl", "rr")])), axis=0)
-    after = t >= GG_AY_RAMP[2]
-    held = np.abs(a_n - ay_target_m_s2) <= ay_tolerance_m_s2
+    after, held, ok = _gg_masks(sig, ay_target_m_s2, ay_tolerance_m_s2, options.lock_slip_ratio)
     k0 = int(np.argmax(after))
     if not held[k0]:
         raise StageError(
@@ -75,7 +163,6 @@ def analyse_gg_run(
             f"{ay_target_m_s2:.2f} m/s2 (reached {a_n[k0]:.2f} m/s2 at t = {t[k0]:.2f} s); expected it "
             f"within {ay_tolerance_m_s2:.2f} m/s2 before the {direction} ramp"
         )
-    ok = after & held & (slip <= options.lock_slip_ratio)
     bad = np.nonzero(after & ~ok)[0]
     last = bad[0] if bad.size else t.size
     seg = np.arange(k0, last)
@@ -169,14 +256,12 @@ def analyse_acceleration(sig: dict, options: ManoeuvreOptions) -> AccelerationRu
     StageError
         Top speed not reached within the stop time (names the speed and acceleration reached).
     """
+    sig = _upto(sig, acceleration_end(sig, options.top_speed_tolerance_m_per_s2))
     t, v, x, a = sig["time"], sig["speed"], sig["distance"], sig["ax"]
-    # acceleration averaged over 0.5 s so that shift gaps do not read as top speed
-    n = max(1, int(round(0.5 / max(np.median(np.diff(t)), 1e-9))))
-    a_avg = np.convolve(a, np.ones(n) / n, mode="same")
-    after = np.nonzero(
-        (a_avg < options.top_speed_tolerance_m_per_s2) & (t > 2.0) & (t < t[-1] - 0.5 * n * (t[1] - t[0]))
-    )[0]
+    n = _average_samples(t)
+    after = _top_speed_candidates(t, a, options.top_speed_tolerance_m_per_s2)
     if after.size == 0:
+        a_avg = np.convolve(a, np.ones(n) / n, mode="same")
         raise StageError(
             f"acceleration: top speed not reached within the stop time {options.acceleration_stop_time_s:g} s "
             f"(speed {v[-1]:.2f} m/s = {v[-1] * 3.6:.1f} km/h, acceleration {a_avg[-n]:.3f} m/s2 at the end); "
@@ -199,7 +284,7 @@ def analyse_braking_run(sig: dict, options: ManoeuvreOptions, pressure_pa: float
     """
     t, v, x = sig["time"], sig["speed"], sig["distance"]
     end = options.braking_end_speed_kmh / 3.6
-    below = np.nonzero(v <= end)[0]
+    below = np.nonzero(v <= end)[0]  # the first one is the decision point (braking_end)
     if below.size == 0:
         raise StageError(
             f"braking at {pressure_pa / 1e5:.1f} bar: end speed {end:.2f} m/s not reached within "
@@ -222,9 +307,14 @@ def analyse_cornering(sig: dict, options: ManoeuvreOptions, speed_m_s: float, wh
         The limit was not reached within the stop time, the speed controller could not hold the
         target before the limit, or the steering reached its stop before the limit.
     """
+    sig = _upto(
+        sig,
+        cornering_end(
+            sig, speed_m_s, options.steady_body_slip_rate_max_rad_per_s, options.steady_speed_error_max_m_per_s
+        ),
+    )
     seg, first_bad, mismatch = _steady_segment(sig, options, speed_m_s)
-    # lateral acceleration normal to the path (the tyres' resultant has a body-x part with body slip)
-    a_n = (sig["ay"] * sig["vx"] - sig["ax"] * sig["vy"]) / np.maximum(sig["speed"], 1e-6)
+    a_n = path_normal_acceleration(sig)
     ay = np.abs(a_n[seg])
     k = int(np.argmax(ay))
     limit = _limit_kind(sig, options, speed_m_s, seg, first_bad, mismatch, a_n, k)
@@ -262,9 +352,8 @@ def _steady_segment(sig: dict, options: ManoeuvreOptions, speed_m_s: float):
     kmh = speed_m_s * 3.6
     t = sig["time"]
     ramp = t >= RAMP_START_S
-    mismatch = np.abs(sig["ay"] - sig["vx"] * sig["yaw_rate"]) / np.maximum(np.abs(sig["vx"]), 1.0)
-    steady = (mismatch <= options.steady_body_slip_rate_max_rad_per_s) & (
-        np.abs(sig["speed"] - speed_m_s) <= options.steady_speed_error_max_m_per_s
+    steady, mismatch = _steady_mask(
+        sig, speed_m_s, options.steady_body_slip_rate_max_rad_per_s, options.steady_speed_error_max_m_per_s
     )
     idx = np.nonzero(ramp)[0]
     first_bad = idx[~steady[idx]]

@@ -110,8 +110,10 @@ def mapping_parameters(mapping: ExperimentMapping, vehicle, tyre_files: dict | N
 
 
 def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):
-    """Standing start at full speed demand (launch and traction control, engine driveline)."""
+    """Standing start at full speed demand (launch and traction control, engine driveline), ending
+    at its decision point (:func:`carparam.manoeuvres.analysis.acceleration_end`)."""
     from carparam.fmu.batch import BatchCase
+    from carparam.manoeuvres.stops import manoeuvre_stop
 
     sv = semantic_start_values(
         mapping,
@@ -124,7 +126,8 @@ def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):
         rack_ratio=options.rack_ratio_m_per_rad,
         tc_slip_target=options.traction_control_slip_target,
     )
-    return BatchCase(start_values=sv, stop_time=options.acceleration_stop_time_s)
+    stop = manoeuvre_stop(mapping, "acceleration", options.top_speed_tolerance_m_per_s2)
+    return BatchCase(start_values=sv, stop_time=options.acceleration_stop_time_s, stop_when=stop)
 
 
 def braking_case(
@@ -134,8 +137,10 @@ def braking_case(
     pressure_pa: float,
     brake_bias_front: float,
 ):
-    """Straight-line braking at one constant line pressure from ``start_speed_m_s`` (driveline open)."""
+    """Straight-line braking at one constant line pressure from ``start_speed_m_s`` (driveline open),
+    ending at the end speed (:func:`carparam.manoeuvres.analysis.braking_end`)."""
     from carparam.fmu.batch import BatchCase
+    from carparam.manoeuvres.stops import manoeuvre_stop
 
     end = options.braking_end_speed_kmh / 3.6
     stop = (start_speed_m_s - end) / (BRAKING_DECELERATION_MIN_G * G) + 1.0
@@ -151,7 +156,7 @@ def braking_case(
         steering_wheel_angle=0.0,
         rack_ratio=options.rack_ratio_m_per_rad,
     )
-    return BatchCase(start_values=sv, stop_time=stop)
+    return BatchCase(start_values=sv, stop_time=stop, stop_when=manoeuvre_stop(mapping, "braking", end))
 
 
 def steer_ramp_rate(options: ManoeuvreOptions, speed_m_s: float) -> float:
@@ -160,8 +165,10 @@ def steer_ramp_rate(options: ManoeuvreOptions, speed_m_s: float) -> float:
 
 
 def cornering_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_m_s: float):
-    """Steering-wheel ramp at constant speed (ideal driveline torque, PI speed control)."""
+    """Steering-wheel ramp at constant speed (ideal driveline torque, PI speed control), ending past
+    its first maximum or when the car leaves steady state (:func:`carparam.manoeuvres.analysis.cornering_end`)."""
     from carparam.fmu.batch import BatchCase
+    from carparam.manoeuvres.stops import manoeuvre_stop
 
     sv = semantic_start_values(
         mapping,
@@ -174,7 +181,14 @@ def cornering_case(mapping: ExperimentMapping, options: ManoeuvreOptions, speed_
         steer_ramp_rate=steer_ramp_rate(options, speed_m_s),
         rack_ratio=options.rack_ratio_m_per_rad,
     )
-    return BatchCase(start_values=sv, stop_time=options.cornering_stop_time_s)
+    stop = manoeuvre_stop(
+        mapping,
+        "cornering",
+        speed_m_s,
+        options.steady_body_slip_rate_max_rad_per_s,
+        options.steady_speed_error_max_m_per_s,
+    )
+    return BatchCase(start_values=sv, stop_time=options.cornering_stop_time_s, stop_when=stop)
 
 
 #: Start of the lateral-acceleration ramp, its duration and the start of the longitudinal ramp of a
@@ -189,13 +203,17 @@ def gg_case(
     ay_target_m_s2: float,
     direction: str,
     brake_bias_front: float,
+    ay_tolerance_m_s2: float,
 ):
-    """One g-g run: hold ``ay_target`` at ``speed`` (PI ay control), then ramp brake or throttle.
+    """One g-g run: hold ``ay_target`` at ``speed`` (PI ay control), then ramp brake or throttle,
+    ending when the target (within ``ay_tolerance_m_s2``) is lost or a wheel locks
+    (:func:`carparam.manoeuvres.analysis.gg_end`).
 
     Braking runs use the ideal driveline at zero command (no engine braking), driving runs the engine
     (its power limit belongs to the traction side of the g-g diagram).
     """
     from carparam.fmu.batch import BatchCase
+    from carparam.manoeuvres.stops import manoeuvre_stop
 
     t0, ramp, t1 = GG_AY_RAMP
     tr = options.gg_ramp_time_s
@@ -235,4 +253,5 @@ def gg_case(
         rack_ratio=options.rack_ratio_m_per_rad,
         tc_slip_target=options.traction_control_slip_target,
     )
-    return BatchCase(start_values=sv, inputs=inputs, stop_time=t1 + tr + 0.5)
+    stop = manoeuvre_stop(mapping, "gg", ay_target_m_s2, ay_tolerance_m_s2, options.lock_slip_ratio)
+    return BatchCase(start_values=sv, inputs=inputs, stop_time=t1 + tr + 0.5, stop_when=stop)

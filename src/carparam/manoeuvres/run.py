@@ -184,5 +184,5 @@ def _gg_sweep(
         for f in options.gg_lateral_fractions:
             for direction in ("brake", "drive"):
                 specs.append((v, f * lim, direction, GG_AY_TOLERANCE * lim))
-                cases.append(gg_case(mapping, options, v, f * lim, direction, brake_bias_front))
+                cases.append(gg_case(mapping, options, v, f * lim, direction, brake_bias_front, GG_AY_TOLERANCE * lim))
     return tuple(analyse_gg_run(s, options, *spec) for s, spec in zip(run(cases), specs))
