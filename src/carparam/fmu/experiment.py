@@ -63,16 +63,15 @@ def run_fmu_experiment(inputs, experiment: str, signals, options: dict | None = 
     from carparam.fmu.batch import BatchCase, run_batch
     from carparam.fmu.description import check_variables
     from carparam.fmu.mapping import read_experiment_mapping
-    from carparam.io.sources import make_resolver
-    from carparam.tyre.tir import read_tir
+    from carparam.io.sources import mapping_resolver
 
     car = inputs.car
     fmu = inputs.file(f"{experiment}_fmu")
-    tyres = {"front": read_tir(car.tyre_front.path), "rear": read_tir(car.tyre_rear.path)}
     mapping = read_experiment_mapping(inputs.file(f"{experiment}_mapping"))
     outputs = mapping.output_variables(list(signals))
     check_variables(fmu, outputs + mapping.fmu_variables, mapping_file=mapping.path)
-    resolve = make_resolver(car.vehicle, tyres, options or {}, mapping.path, stages=inputs.upstream)
+    tyre_files = {"front": car.tyre_front.path, "rear": car.tyre_rear.path}
+    resolve = mapping_resolver(mapping, car.vehicle, tyre_files, options, stages=inputs.upstream)
     start = mapping.start_values(resolve)
     check_variables(fmu, list(start), mapping_file=mapping.path)  # an open range as long as its list
     # in a guarded worker: a hang is killed after the mapping's timeout, a crash is reported

@@ -6,7 +6,7 @@ import numpy as np
 
 from carparam.errors import InputFileError
 
-__all__ = ["make_resolver", "published_value"]
+__all__ = ["make_resolver", "mapping_resolver", "published_value", "tir_axles"]
 
 
 def published_value(stage: str, result, key: str, mapping_path=None):
@@ -125,3 +125,29 @@ def make_resolver(
         return arr
 
     return resolve
+
+
+def mapping_resolver(mapping, vehicle, tyre_files: dict, options: dict | None = None, stages: dict | None = None):
+    """:func:`make_resolver` for the sources of one experiment mapping, with the ``.tir`` files it reads.
+
+    Parameters
+    ----------
+    mapping : carparam.fmu.mapping.ExperimentMapping
+        The mapping; each axle a ``tir.front:`` / ``tir.rear:`` source names has its file read.
+    vehicle : carparam.io.vehicle.Vehicle
+        The car's vehicle values (``vehicle:`` sources).
+    tyre_files : dict
+        ``{"front": path, "rear": path}``: the car's ``.tir`` files (the files the stage declares);
+        an axle missing here that a source names gives the resolver's "no ... tyre file" error.
+    options, stages : dict, optional
+        As for :func:`make_resolver`.
+    """
+    from carparam.tyre.tir import read_tir
+
+    tyres = {a: read_tir(tyre_files[a]) for a in tir_axles(mapping) if tyre_files.get(a) is not None}
+    return make_resolver(vehicle, tyres, options, mapping.path, stages)
+
+
+def tir_axles(mapping) -> list[str]:
+    """The axles (``front``, ``rear``) whose ``.tir`` file a ``tir.<axle>:`` source of ``mapping`` reads."""
+    return sorted({p.kind.split(".", 1)[1] for p in mapping.parameters.values() if p.kind.startswith("tir.")})

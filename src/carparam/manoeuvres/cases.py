@@ -99,14 +99,11 @@ def mapping_parameters(mapping: ExperimentMapping, vehicle, tyre_files: dict | N
     ``tyre_files``: ``{"front": path, "rear": path}``, the stage's own records of the two ``.tir``
     files (default: the files the vehicle names, read through ``vehicle``).
     """
-    from carparam.io.sources import make_resolver
-    from carparam.tyre.tir import read_tir
+    from carparam.io.sources import mapping_resolver, tir_axles
 
-    axles = {p.kind.split(".", 1)[1] for p in mapping.parameters.values() if p.kind.startswith("tir.")}
     if tyre_files is None:
-        tyre_files = {a: vehicle.resolve_path(vehicle[f"{a}.tyre_file"]) for a in axles}
-    tyres = {a: read_tir(tyre_files[a]) for a in sorted(axles)}
-    return mapping.start_values(make_resolver(vehicle, tyres, mapping_path=mapping.path))
+        tyre_files = {a: vehicle.resolve_path(vehicle[f"{a}.tyre_file"]) for a in tir_axles(mapping)}
+    return mapping.start_values(mapping_resolver(mapping, vehicle, tyre_files))
 
 
 def acceleration_case(mapping: ExperimentMapping, options: ManoeuvreOptions):

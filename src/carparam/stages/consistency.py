@@ -19,11 +19,12 @@ from pydantic import Field, field_validator
 from carparam.stage import Stage, StageInputs
 from carparam.stage_options import OptionExamples, StageOptions
 
-__all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "REFERENCE_STAGE", "model_from_upstream"]
+__all__ = ["ConsistencyOptions", "ConsistencyStage", "STAGE", "MODEL_STAGES", "REFERENCE_STAGE", "model_from_upstream"]
 
 #: the stage that publishes the reference manoeuvres
 REFERENCE_STAGE = "reference_manoeuvres"
-#: the stages whose published tables fill the model
+#: the stages whose published tables fill the model (:func:`model_from_upstream`; the stages that
+#: build the model, consistency and reference_lap, declare them as their upstream)
 MODEL_STAGES = (
     "static",
     "braking",

@@ -24,6 +24,7 @@ from carparam.laptime.driven_lap import DriverOptions
 from carparam.results import ParameterValue, StageResult, Table
 from carparam.stage import Stage, StageInputs
 from carparam.stage_options import OptionExamples
+from carparam.stages.consistency import MODEL_STAGES, REFERENCE_STAGE
 
 __all__ = [
     "ReferenceLapStage",
@@ -293,18 +294,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
     description = "vehicle-dynamics FMU + driver model on the simplified model's QSS lap of a track"
     files = ("vehicle_dynamics_fmu", "vehicle_dynamics_mapping", "tyre_front", "tyre_rear")
     experiments = ("vehicle_dynamics",)
-    upstream = (
-        "static",
-        "braking",
-        "tyre",
-        "engine",
-        "acceleration",
-        "traction",
-        "suspension",
-        "aero_training",
-        "aero_validation",
-        "reference_manoeuvres",
-    )
+    upstream = MODEL_STAGES + (REFERENCE_STAGE,)  # the simplified model (model_from_upstream) and the cornering curves
     Options = DriverOptions
 
     def skip_reason(self, car) -> str | None:
