@@ -28,7 +28,7 @@ GG_AY_TOLERANCE = 0.03
 #: Bin width of the published steer / body-slip vs lateral-acceleration curves [m/s2].
 CURVE_AY_STEP_M_S2 = 0.25
 #: Output resolution of the published time curves [s].
-CURVE_TIME_STEP_S = 0.05
+CURVE_TIME_STEP_S = 0.01
 #: A cornering run's limit is its first maximum: the steady path-normal acceleration of the steer
 #: ramp falling this far below its largest value so far ends the run [1] (5 times the 0.2 % by
 #: which a maximum must stand out, :func:`_limit_kind`).
