@@ -73,13 +73,20 @@ lint: $(STAMP)
 	$(PY) -m ruff format --check .
 	$(PY) -m mypy
 
+# pytest keeps the test modules it rewrote (and Python the modules it compiled) as bytecode under
+# __pycache__/: with PYTHONDONTWRITEBYTECODE set, every collection and every subprocess a test starts
+# compiles them again (collection about twice as long)
+TEST_ENV := env -u PYTHONDONTWRITEBYTECODE CARPARAM_FMUS_BUILT=1
+
 # the loop while editing: lint and the fast tests (no Prefect server, no flow run), on every core
 check: lint fmus
-	CARPARAM_FMUS_BUILT=1 $(PY) -m pytest -q -m "not slow" -n $(TEST_WORKERS) -p no:cacheprovider
+	$(TEST_ENV) $(PY) -m pytest -q -m "not slow" -n $(TEST_WORKERS) -p no:cacheprovider
 
-# everything, CI's target: the flow tests too, each worker with its own temporary Prefect server
+# everything, CI's target: the flow tests too, each worker with its own temporary Prefect server; the
+# tests that share a flow run (xdist_group, tests/flows/shared_run.py) go to one worker (loadgroup); the
+# 25 slowest tests' times are printed
 test: lint fmus
-	CARPARAM_FMUS_BUILT=1 $(PY) -m pytest -q -rs -n $(TEST_WORKERS)
+	$(TEST_ENV) $(PY) -m pytest -q -rs -n $(TEST_WORKERS) --dist loadgroup --durations=25
 
 bench: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) bench/run_all.py

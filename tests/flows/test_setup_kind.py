@@ -4,7 +4,6 @@ served ones, each saying how to switch (a real Prefect server; deployments of a 
 from __future__ import annotations
 
 import pytest
-from prefect import flow
 
 from deployments.setup_kind import other_setup_message
 
@@ -15,14 +14,11 @@ def _apply(name: str, **apply_args) -> None:
     """Create deployment ``name`` of the test flow (the sync call of Prefect's sync/async methods)."""
     from prefect.deployments.runner import RunnerDeployment
 
-    dep = _noop.to_deployment(name=name)
+    from tests.flows.sample_flows import noop
+
+    dep = noop.to_deployment(name=name)
     assert isinstance(dep, RunnerDeployment)
     dep.apply(**apply_args)
-
-
-@flow(name="setup-kind-test")
-def _noop() -> None:
-    pass
 
 
 def test_each_set_up_refuses_the_others_deployments(prefect_server):

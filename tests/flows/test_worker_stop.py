@@ -12,7 +12,6 @@ from pathlib import Path
 from uuid import UUID
 
 import pytest
-from prefect import flow
 
 from tests import processes
 
@@ -20,11 +19,6 @@ pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parents[2]
 POOL = "worker-stop-test"
-
-
-@flow(name="worker-stop-test")
-def _sleepy(seconds: float = 0.0) -> None:
-    time.sleep(seconds)
 
 
 def _state(client, run_id) -> str:
@@ -43,9 +37,11 @@ def test_sigterm_stops_taking_runs_at_once(prefect_server, tmp_path):
     from prefect.client.schemas.actions import WorkPoolCreate
     from prefect.deployments.runner import RunnerDeployment
 
+    from tests.flows.sample_flows import sleepy
+
     with get_client(sync_client=True) as client:
         client.create_work_pool(WorkPoolCreate(name=POOL, type="process"), overwrite=True)
-        deployment = _sleepy.to_deployment(name="sleepy", job_variables={"working_dir": str(REPO)})
+        deployment = sleepy.to_deployment(name="sleepy", job_variables={"working_dir": str(REPO)})
         assert isinstance(deployment, RunnerDeployment)  # the sync call of a sync/async method
         dep = deployment.apply(work_pool_name=POOL)
         assert isinstance(dep, UUID)
