@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 from carparam.errors import CarparamError
+from tests.flows.shared_run import SHORT_RUN_GROUP, copy_run
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
 
 
 def _sha(path: Path) -> str:
@@ -100,20 +101,11 @@ CASES = {
 
 
 @pytest.fixture(scope="module")
-def good_run(prefect_server, reference_car_built, tmp_path_factory):
-    """One good run of a car copy; each case then breaks a fresh copy of it into the same out folder."""
-    import shutil
-
-    from flows.full_car import full_car
-
-    base = tmp_path_factory.mktemp("bad-input")
-    car = base / "f3-ref"
-    shutil.copytree(reference_car_built, car)
-    toml = car / "car.toml"
-    toml.write_text(toml.read_text().replace("max_iterations = 100", "max_iterations = 3"))
-    out = base / "out"
-    full_car(car=str(car), out=str(out))
-    return car, out
+def good_run(short_run, tmp_path_factory):
+    """A copy of one good run (tests/flows/shared_run.py); each case then breaks a fresh copy of its car
+    into the same out folder."""
+    run = copy_run(short_run, tmp_path_factory.mktemp("bad-input"))
+    return run.car, run.out
 
 
 @pytest.mark.parametrize("case", list(CASES))

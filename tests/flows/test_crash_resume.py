@@ -17,16 +17,24 @@ import pytest
 pytestmark = pytest.mark.slow
 
 
+#: left out of the test car: the aero and full-vehicle stages do not wait for the sweep and would only
+#: lengthen each of the three runs
+DROPPED = ("experiments.aero_map", "options.aero_", "experiments.vehicle_dynamics", "options.reference_")
+#: the stages the test car runs
+RUN = ("static", "braking", "tyre", "engine", "acceleration", "traction", "suspension")
+
+
 def _heavy_suspension_sweep(car: Path) -> None:
     """41 steer x 41 opposite-wheel positions at the front (3,403 runs, ~8 s): room to kill mid-sweep."""
     toml = car / "car.toml"
     text = toml.read_text()
     front = [line for line in text.splitlines() if line.startswith("front = { wheel_travel_min_mm")]
     assert len(front) == 1 and "steer_steps = 5, opposite_steps = 5" in front[0]
-    text = text.replace(
-        front[0], front[0].replace("steer_steps = 5, opposite_steps = 5", "steer_steps = 41, opposite_steps = 41")
+    toml.write_text(
+        text.replace(
+            front[0], front[0].replace("steer_steps = 5, opposite_steps = 5", "steer_steps = 41, opposite_steps = 41")
+        )
     )
-    toml.write_text(text.replace("max_iterations = 100", "max_iterations = 3"))
 
 
 def _artefacts_intact(out: Path) -> None:
@@ -43,7 +51,10 @@ def _artefacts_intact(out: Path) -> None:
         assert hashlib.sha256(p.read_bytes()).hexdigest().startswith(stem), p
 
 
-def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, car_copy, tmp_path):
+def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, reference_car_built, tmp_path):
+    from tests.flows.test_workpool import _reduced_car
+
+    car_copy = _reduced_car(reference_car_built, tmp_path / "f3-ref", dropped=DROPPED)
     _heavy_suspension_sweep(car_copy)
     out = tmp_path / "out"
     chunks = out / "f3-ref" / ".chunks"
@@ -86,7 +97,7 @@ def test_sigkill_mid_sweep_then_rerun_resumes(prefect_server, car_copy, tmp_path
     assert state.is_completed()
     from tests.flows.test_full_car import _task_states
 
-    states = _task_states(state)
+    states = _task_states(state, expected=RUN + ("write-outputs",))
     # the stages that had finished before the kill come from the cache
     for stage in ("static", "braking", "tyre", "engine", "acceleration"):
         assert states[stage] == "Cached", (stage, states)

@@ -15,8 +15,9 @@ from pathlib import Path
 import pytest
 
 from tests import processes
+from tests.flows.shared_run import SHORT_RUN_GROUP
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
 
 DASK = str(Path(sys.executable).with_name("dask"))
 
@@ -130,14 +131,14 @@ def test_aero_training_data_on_dask_equals_local(dask_cluster, reference_car_bui
     assert len(local) == 7000 + 16384  # map nodes in the box + Sobol points
 
 
-def test_full_car_flow_with_dask_address_gives_the_local_parameters(dask_cluster, prefect_server, car_copy, tmp_path):
+def test_full_car_flow_with_dask_address_gives_the_local_parameters(dask_cluster, short_run_copy, tmp_path):
     from flows.full_car import full_car
 
-    toml = car_copy / "car.toml"
-    toml.write_text(toml.read_text().replace("max_iterations = 100", "max_iterations = 3"))
-    a = full_car(car=str(car_copy), out=str(tmp_path / "local"), n_jobs=1)
-    b = full_car(car=str(car_copy), out=str(tmp_path / "dask"), dask_address=dask_cluster)
-    pa = json.loads(Path(a["json"]).read_text())["stages"]
+    # the local run: the session's cold run of this car (tests/flows/shared_run.py); the Dask run is
+    # cold too, into an output root of its own
+    a = short_run_copy.out / short_run_copy.car.name / "parameters.json"
+    b = full_car(car=str(short_run_copy.car), out=str(tmp_path / "dask"), dask_address=dask_cluster)
+    pa = json.loads(a.read_text())["stages"]
     pb = json.loads(Path(b["json"]).read_text())["stages"]
     for stage in ("suspension", "aero"):
         assert pa[stage] == pb[stage] or stage == "aero" and _same_except_network(pa[stage], pb[stage])

@@ -1,6 +1,7 @@
 """The full-car flow against a real Prefect server: outputs, cache behaviour, bad input.
 
-Cache behaviour is asserted from the task-run states the server recorded for each flow run.
+Cache behaviour is asserted from the task-run states the server recorded for each flow run. Each test
+starts from its own copy of one cold run (``short_run``, tests/flows/shared_run.py).
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ from pathlib import Path
 import pytest
 
 from carparam.registry import STAGES as _REGISTRY
+from tests.flows.shared_run import SHORT_RUN_GROUP
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
 
 #: every stage of the registry: the reference car runs them all
 STAGES = tuple(s.name for s in _REGISTRY)
@@ -61,20 +63,11 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _short_training(car: Path) -> None:
-    """Keep the aero training of the test car short (the flow's behaviour, not the net, is tested)."""
-    toml = car / "car.toml"
-    text = toml.read_text()
-    assert "max_iterations = 100" in text
-    toml.write_text(text.replace("max_iterations = 100", "max_iterations = 3"))
-
-
 @pytest.fixture
-def first_run(prefect_server, car_copy, tmp_path):
-    _short_training(car_copy)
-    out = tmp_path / "out"
-    state = _run(car_copy, out)
-    return car_copy, out, state
+def first_run(short_run_copy):
+    """A cold run of the reference car with a short training (the session's, tests/flows/shared_run.py):
+    this test's own copy of its car and outputs, with the run's state."""
+    return short_run_copy.car, short_run_copy.out, short_run_copy.state
 
 
 def test_cold_run_writes_workbook_and_json(first_run):

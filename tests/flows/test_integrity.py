@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.flows.test_full_car import _run, _short_training, _task_states
+from tests.flows.shared_run import SHORT_RUN_GROUP
+from tests.flows.test_full_car import _run, _task_states
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
 
 
 def _cached(out_dir: Path, stage: str) -> tuple[Path, dict]:
@@ -28,10 +29,8 @@ def _cached(out_dir: Path, stage: str) -> tuple[Path, dict]:
     raise AssertionError(f"no cached result of {stage} under {out_dir / '.cache'}")
 
 
-def test_edited_cache_and_artefact_are_recomputed_not_published(prefect_server, car_copy, tmp_path):
-    _short_training(car_copy)
-    out = tmp_path / "out"
-    _run(car_copy, out)
+def test_edited_cache_and_artefact_are_recomputed_not_published(short_run_copy):
+    car_copy, out = short_run_copy.car, short_run_copy.out  # a good cold run (tests/flows/shared_run.py)
     car_out = out / "f3-ref"
     good = json.loads((car_out / "parameters.json").read_text())
     torque = good["stages"]["braking"]["max_brake_torque_front"]["value"]

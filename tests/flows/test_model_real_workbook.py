@@ -1,4 +1,5 @@
-"""The simplified model filled from a real workbook of the reference car (the full-car flow run here)."""
+"""The simplified model filled from a real workbook of the reference car (the session's reference run,
+tests/flows/conftest.py)."""
 
 from __future__ import annotations
 
@@ -7,17 +8,15 @@ import json
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow
+from tests.flows.shared_run import REFERENCE_RUN_GROUP
+
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(REFERENCE_RUN_GROUP)]
 
 _PENDING = ("spring_rate_front", "heave_spring_rate_front", "arb_rate_front")
 
 
-def test_reference_workbook_fills_the_model_and_laps(prefect_server, car_copy, tmp_path, repo_root):
-    from flows.full_car import full_car
-
-    out = tmp_path / "out"
-    full_car(car=str(car_copy), out=str(out), n_jobs=1)
-    folder = out / "f3-ref"
+def test_reference_workbook_fills_the_model_and_laps(reference_run, repo_root):
+    folder = reference_run
     stages = json.loads((folder / "parameters.json").read_text())["stages"]
     if not all(k in stages.get("suspension", {}) for k in _PENDING):
         pytest.skip("the suspension stage does not publish the XML spring / heave / ARB rates yet")

@@ -13,7 +13,8 @@ Counted: checks with problems, clean checks, runs (goal: 1, 1, 1). The car is th
 its workbook must be the reference car's: every published number equals a reference run's within
 1e-9 relative, but for :data:`EXPECTED_DIFFERENCES` (run settings the scaffold leaves at the FMU's
 own defaults, each with its cause), and its consistency verdict and exit status are the reference
-run's. ``CARPARAM_REFERENCE_RUN=out/f3-ref`` takes an existing reference run instead of running one.
+run's. The reference run is the session's ``reference_run`` (tests/flows/conftest.py, read by
+test_model_real_workbook.py too); ``CARPARAM_REFERENCE_RUN=out/f3-ref`` takes an existing one instead.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.slow
+from tests.flows.shared_run import REFERENCE_RUN_GROUP
+
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(REFERENCE_RUN_GROUP)]
 
 REPO = Path(__file__).resolve().parents[2]
 OWN = REPO / "tests" / "resources" / "own_cars"
@@ -66,18 +69,6 @@ def _cli(args: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "flows.cli", *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=1800
     )
-
-
-@pytest.fixture(scope="module")
-def reference_run(prefect_server, reference_car_built, tmp_path_factory) -> Path:
-    """The reference car's run folder (``parameters.json``) and its exit status."""
-    given = os.environ.get("CARPARAM_REFERENCE_RUN")
-    if given:
-        return Path(given)
-    out = tmp_path_factory.mktemp("reference-out")
-    res = _cli(["run", "--car", str(reference_car_built), "--out", str(out)])
-    assert res.returncode in (0, 3), res.stderr[-3000:]
-    return out / "f3-ref"
 
 
 def _accept_every_suggestion(car: Path) -> None:

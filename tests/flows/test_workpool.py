@@ -5,7 +5,7 @@ One module-scoped setup (pool, deploy, worker) serves the tests, in order:
 
 1. the deployment's parameter schema, read through the API: every parameter described;
 2. a run triggered through the API completes under the worker (reduced car: static, braking, tyre,
-   engine, acceleration), and a car folder that does not exist fails with the message;
+   engine, acceleration, traction), and a car folder that does not exist fails with the message;
 3. an XML edit seen by the watcher starts an ``on-change`` run under the worker;
 4. schedules survive a worker outage: the worker is stopped (bounded, by signals), a short interval
    schedule falls due while no worker is up, the run waits as Scheduled/Late, and runs when a new
@@ -38,8 +38,17 @@ FINAL = {"COMPLETED", "FAILED", "CRASHED", "CANCELLED"}
 EDIT = ('<brake_pad friction="0.45"/>', '<brake_pad friction="0.50"/>')
 NAMES = ("full-car/full-car", "full-car/nightly", "full-car/on-change")
 POOL = "carparam"
-# experiments (and their options) left out of the reduced test car: the sweeps are tested elsewhere
-DROPPED = ("experiments.aero_map", "options.aero_", "experiments.suspension_", "options.suspension")
+# experiments (and their options) left out of the reduced test car: the sweeps and the full vehicle's
+# manoeuvres are tested elsewhere (the vehicle-dynamics experiment would be most of each run, and the
+# tests' pad-friction edits rerun it)
+DROPPED = (
+    "experiments.aero_map",
+    "options.aero_",
+    "experiments.suspension_",
+    "options.suspension",
+    "experiments.vehicle_dynamics",
+    "options.reference_",
+)
 
 
 def _api(fn):
@@ -130,11 +139,12 @@ def _runs_of(dep_id):
     return _api(lambda c: c.read_flow_runs(deployment_filter=flt))
 
 
-def _reduced_car(src: Path, dst: Path) -> Path:
+def _reduced_car(src: Path, dst: Path, dropped: tuple[str, ...] = DROPPED) -> Path:
+    """A copy of the car folder ``src`` at ``dst`` without the car.toml tables that start with ``dropped``."""
     shutil.copytree(src, dst)
     text = (dst / "car.toml").read_text()
     blocks = re.split(r"(?m)^(?=\[)", text)
-    keep = [b for b in blocks if not any(b.startswith(f"[{d}") for d in DROPPED)]
+    keep = [b for b in blocks if not any(b.startswith(f"[{d}") for d in dropped)]
     (dst / "car.toml").write_text("".join(keep))
     return dst
 
