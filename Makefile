@@ -78,15 +78,17 @@ lint: $(STAMP)
 # compiles them again (collection about twice as long)
 TEST_ENV := env -u PYTHONDONTWRITEBYTECODE CARPARAM_FMUS_BUILT=1
 
+# each test file runs on one worker (--dist loadfile), so a module fixture (a server, a work pool,
+# FMUs built for the module, a trained network, a shared flow run) runs once, not once per worker
+
 # the loop while editing: lint and the fast tests (no Prefect server, no flow run), on every core
 check: lint fmus
-	$(TEST_ENV) $(PY) -m pytest -q -m "not slow" -n $(TEST_WORKERS) -p no:cacheprovider
+	$(TEST_ENV) $(PY) -m pytest -q -m "not slow" -n $(TEST_WORKERS) --dist loadfile -p no:cacheprovider
 
 # everything, CI's target: the flow tests too, each worker with its own temporary Prefect server; the
-# tests that share a flow run (xdist_group, tests/flows/shared_run.py) go to one worker (loadgroup); the
 # 25 slowest tests' times are printed
 test: lint fmus
-	$(TEST_ENV) $(PY) -m pytest -q -rs -n $(TEST_WORKERS) --dist loadgroup --durations=25
+	$(TEST_ENV) $(PY) -m pytest -q -rs -n $(TEST_WORKERS) --dist loadfile --durations=25
 
 bench: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) bench/run_all.py

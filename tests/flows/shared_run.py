@@ -1,14 +1,14 @@
 """Full-car runs shared by the flow tests that only start from them (fixtures in tests/flows/conftest.py).
 
 ``short_run`` is one cold run of a reference-car copy with a short aero training (the flow's behaviour
-is tested, not the network), made once per test session, that is once per pytest-xdist worker. The
-modules that read it are marked ``xdist_group(SHORT_RUN_GROUP)``: under ``--dist loadgroup`` (``make
-test``) one worker runs them all, so one cold run serves them. A test never edits it: it takes its own
-copy (the ``short_run_copy`` fixture, or :func:`copy_run` in a module fixture). The stage cache is
-keyed on content, not on paths, so a copy reruns nothing until the test edits it, as the original would.
+is tested, not the network), made once per test session, that is once per pytest-xdist worker that runs
+one of its tests (``make test`` sends each test file to one worker, ``--dist loadfile``). A test never
+edits it: it takes its own copy (the ``short_run_copy`` fixture, or :func:`copy_run` in a module
+fixture). The stage cache is keyed on content, not on paths, so a copy reruns nothing until the test
+edits it, as the original would.
 
 ``reference_run`` is the reference car run as a user runs it (full training, ``carparam run``), read
-by the modules of ``xdist_group(REFERENCE_RUN_GROUP)``.
+by the own-car walkthrough and the model test.
 """
 
 from __future__ import annotations
@@ -17,9 +17,6 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-SHORT_RUN_GROUP = "short-run"
-REFERENCE_RUN_GROUP = "reference-run"
 
 
 def short_training(car: Path) -> None:

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from carparam.errors import CarparamError
-from tests.flows.shared_run import SHORT_RUN_GROUP, copy_run
+from tests.flows.shared_run import copy_run
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
+pytestmark = pytest.mark.slow
 
 
 def _sha(path: Path) -> str:

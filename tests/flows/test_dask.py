@@ -15,9 +15,8 @@ from pathlib import Path
 import pytest
 
 from tests import processes
-from tests.flows.shared_run import SHORT_RUN_GROUP
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
+pytestmark = pytest.mark.slow
 
 DASK = str(Path(sys.executable).with_name("dask"))
 

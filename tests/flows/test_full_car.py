@@ -16,9 +16,8 @@ from pathlib import Path
 import pytest
 
 from carparam.registry import STAGES as _REGISTRY
-from tests.flows.shared_run import SHORT_RUN_GROUP
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
+pytestmark = pytest.mark.slow
 
 #: every stage of the registry: the reference car runs them all
 STAGES = tuple(s.name for s in _REGISTRY)

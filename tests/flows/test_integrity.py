@@ -13,10 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.flows.shared_run import SHORT_RUN_GROUP
 from tests.flows.test_full_car import _run, _task_states
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(SHORT_RUN_GROUP)]
+pytestmark = pytest.mark.slow
 
 
 def _cached(out_dir: Path, stage: str) -> tuple[Path, dict]:

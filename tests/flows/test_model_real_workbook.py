@@ -8,9 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from tests.flows.shared_run import REFERENCE_RUN_GROUP
-
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(REFERENCE_RUN_GROUP)]
+pytestmark = pytest.mark.slow
 
 _PENDING = ("spring_rate_front", "heave_spring_rate_front", "arb_rate_front")
 

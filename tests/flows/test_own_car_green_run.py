@@ -31,9 +31,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.flows.shared_run import REFERENCE_RUN_GROUP
-
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group(REFERENCE_RUN_GROUP)]
+pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parents[2]
 OWN = REPO / "tests" / "resources" / "own_cars"

@@ -36,12 +36,14 @@ N_SMALL = 7 * 8 * 5 * 5 * 5  # this grid is the map's nodes inside the box: no e
 #: Adam + L-BFGS iterations of the fast training
 FAST_ADAM_ITERATIONS, FAST_LBFGS_ITERATIONS = 40, 20
 FAST_TRAINING_ITERATIONS = FAST_ADAM_ITERATIONS + FAST_LBFGS_ITERATIONS
-#: Fast training for tests (a couple of seconds).
+#: Fast training for tests (a couple of seconds). The time limit is the stage's guard against a hang
+#: (never a stopping rule: the network is the same at any load), set well above the training's time on
+#: a shared machine: 20 s was passed at Adam epoch 36 of 40 at load 28 on 2 cores.
 FAST_TRAINING = {
     "hidden_layers": [24, 24],
     "max_iterations": FAST_ADAM_ITERATIONS,
     "lbfgs_iterations": FAST_LBFGS_ITERATIONS,
-    "time_limit_s": 20.0,
+    "time_limit_s": 300.0,
     "seed": 0,
 }
 #: Off-grid p99 error bound of the fast network [% of range] (measured: 1.5-4 %).
