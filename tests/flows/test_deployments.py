@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.flows.shared_run import short_training
+
 pytestmark = pytest.mark.slow
 
 # a cold run of the reference car on two busy cores (a run-harness bound, not a speed target: make bench)
@@ -175,20 +177,28 @@ def test_deployments_are_served_with_schedule_and_trigger(served):
     assert all(len(p.get("description") or "") > 20 for p in props.values()), props
 
 
-def test_cli_run_writes_the_workbook(served, car_copy):
+@pytest.fixture
+def short_car(car_copy):
+    """A copy of the reference car with a short aero training: the deployment's runs are tested, not the
+    network (the same content in both tests that run it, so the second one's baseline is cached)."""
+    short_training(car_copy)
+    return car_copy
+
+
+def test_cli_run_writes_the_workbook(served, short_car):
     from openpyxl import load_workbook
 
     out, log, deps = served
-    run_id = _cli_run(f"car={car_copy}")
+    run_id = _cli_run(f"car={short_car}")
     fr = _wait_final(run_id, log)
     assert fr.state.type.value == "COMPLETED", fr.state.message
-    assert fr.deployment_id == deps["full-car/full-car"].id and fr.parameters["car"] == str(car_copy)
+    assert fr.deployment_id == deps["full-car/full-car"].id and fr.parameters["car"] == str(short_car)
     wb = load_workbook(out / "f3-ref" / "parameters.xlsx", read_only=True)
     rows = {r[0]: r for r in wb["braking"].iter_rows(values_only=True)}
     # 2 BB p A R mu by hand
     assert rows["max_brake_torque_front"][1] == pytest.approx(2 * 0.6 * 120e5 * 4072e-6 * 0.115 * 0.45, rel=1e-12)
     prov = {r[0]: r[1] for r in wb["Provenance"].iter_rows(values_only=True)}
-    assert prov["input:vehicle_xml"] == _sha(car_copy / "vehicle.xml")
+    assert prov["input:vehicle_xml"] == _sha(short_car / "vehicle.xml")
     # the UI's link to the report points at the output file server (127.0.0.1), which serves it
     import urllib.request
 
@@ -213,15 +223,15 @@ def test_missing_car_folder_fails_fast_with_the_message(served, tmp_path):
     assert (fr.end_time - fr.start_time).total_seconds() < 30
 
 
-def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy, tmp_path):
+def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, short_car, tmp_path):
     out, log, deps = served
     # baseline (cached when an earlier test ran the same content)
-    assert _wait_final(_cli_run(f"car={car_copy}"), log).state.type.value == "COMPLETED"
+    assert _wait_final(_cli_run(f"car={short_car}"), log).state.type.value == "COMPLETED"
     before = json.loads((out / "f3-ref" / "parameters.json").read_text())
     wlog = tmp_path / "watch.log"
     with open(wlog, "w") as f:
         watcher = subprocess.Popen(
-            [sys.executable, "-m", "deployments.watch", str(car_copy), "--state", str(tmp_path / "watch-state.json")],
+            [sys.executable, "-m", "deployments.watch", str(short_car), "--state", str(tmp_path / "watch-state.json")],
             stdout=f,
             stderr=subprocess.STDOUT,
             start_new_session=True,
@@ -232,7 +242,7 @@ def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy
         while "watching 1 car(s)" not in wlog.read_text():
             assert watcher.poll() is None and time.monotonic() < deadline, wlog.read_text()
             time.sleep(0.2)
-        xml = car_copy / "vehicle.xml"
+        xml = short_car / "vehicle.xml"
         text = xml.read_text()
         assert text.count(EDIT[0]) == 2
         xml.write_text(text.replace(*EDIT, 1))
@@ -249,7 +259,7 @@ def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy
     finally:
         _stop(watcher)
     assert fr.state.type.value == "COMPLETED", fr.state.message
-    assert fr.parameters["car"] == str(car_copy.resolve())
+    assert fr.parameters["car"] == str(short_car.resolve())
     states = _task_states(fr.id)
     # only braking reads the brake pads' friction (stages are keyed on the vehicle values they read)
     assert (states["static"], states["braking"], states["tyre"]) == ("Cached", "Completed", "Cached")
@@ -259,4 +269,4 @@ def test_watcher_edit_starts_a_run_of_only_the_dependent_stages(served, car_copy
         / before["stages"]["braking"]["max_brake_torque_front"]["value"]
     )
     assert ratio == pytest.approx(0.50 / 0.45, rel=1e-12)
-    assert after["inputs"]["vehicle_xml"] == _sha(car_copy / "vehicle.xml")
+    assert after["inputs"]["vehicle_xml"] == _sha(short_car / "vehicle.xml")
