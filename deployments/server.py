@@ -163,7 +163,11 @@ def start(port: int, host: str = "127.0.0.1", wait_s: float = 90.0, log: Path | 
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline:
         if healthy(port, host):
-            write_marker(port, host)
+            try:
+                write_marker(port, host)
+            except BaseException:  # a server nobody will own: stop it before the error goes up
+                proc.terminate()
+                raise
             return proc
         if proc.poll() is not None:
             raise RuntimeError(f"prefect server exited with {proc.returncode}; see {log}")
