@@ -103,17 +103,21 @@ def simulate_fmu(
             fmu, t0, t1, step_size, output_interval, start_values, inputs, in_names, in_vrs, out_vrs, stop
         )
     else:
-        tol = (
-            relative_tolerance
-            if relative_tolerance is not None
-            else (float(de.tolerance) if de is not None and de.tolerance else DEFAULTS["relative_tolerance"])
-        )
-        max_h = max_step if max_step else (t1 - t0) / 50.0
+        tol, max_h = _me_tolerances(de, relative_tolerance, max_step, t1 - t0)
         _, grid, rec_idx = _grid(t0, t1, output_interval or step_size, None)
         times, rec_idx, data, t = _run_me(
             fmu, t0, t1, grid, rec_idx, start_values, inputs, in_names, in_vrs, out_vrs, tol, max_h, stop
         )
     return _result_array(path, output, times, rec_idx, data, check_finite)
+
+
+def _me_tolerances(de, relative_tolerance: float | None, max_step: float | None, span_s: float) -> tuple:
+    """Model exchange: CVode's relative tolerance [-] and largest step [s] (see :func:`simulate_fmu`)."""
+    if relative_tolerance is not None:
+        tol = relative_tolerance
+    else:
+        tol = float(de.tolerance) if de is not None and de.tolerance else DEFAULTS["relative_tolerance"]
+    return tol, (max_step if max_step else span_s / 50.0)
 
 
 class _StopCheck:
