@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from manoeuvre_runs import run_case
 
 from carparam.errors import InputFileError, StageError
-from carparam.fmu.simulate import simulate_fmu
 from carparam.laptime.driven_lap import (
     DriverLostPath,
     DriverOptions,
@@ -19,7 +19,7 @@ from carparam.laptime.driven_lap import (
     target_profile,
 )
 from carparam.manoeuvres.analysis import analyse_acceleration, analyse_cornering
-from carparam.manoeuvres.cases import SIGNALS, acceleration_case, cornering_case
+from carparam.manoeuvres.cases import acceleration_case, cornering_case
 from carparam.stages.reference_manoeuvres import ManoeuvreOptions
 
 CORNER_SPEED = 100.0 / 3.6  # [m/s]
@@ -47,14 +47,7 @@ def setup(reference_car_built):
 
 
 def _reference(fmu, mapping, case):
-    r = simulate_fmu(
-        fmu,
-        start_values=case.start_values,
-        stop_time=case.stop_time,
-        step_size=0.01,
-        output=mapping.output_variables(SIGNALS),
-    )
-    return mapping.to_semantic(r, SIGNALS)
+    return run_case(fmu, mapping, case)
 
 
 @pytest.fixture(scope="module")

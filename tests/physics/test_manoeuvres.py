@@ -6,6 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from manoeuvre_runs import run_case
 
 from carparam.errors import FmuError, InputFileError, StageError
 from carparam.fmu.simulate import simulate_fmu
@@ -28,11 +29,7 @@ def setup(reference_car_built):
 
 
 def _run(fmu, mapping, case, **overrides):
-    sv = {**case.start_values, **overrides}
-    r = simulate_fmu(
-        fmu, start_values=sv, stop_time=case.stop_time, step_size=0.01, output=mapping.output_variables(SIGNALS)
-    )
-    return mapping.to_semantic(r, SIGNALS)
+    return run_case(fmu, mapping, case, **overrides)
 
 
 def test_options_of_the_reference_car_and_every_problem_at_once(setup):
@@ -131,15 +128,7 @@ def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
 
 def _stopped(fmu, mapping, case):
     """A case's run ended by its ``stop_when``, as semantic signals."""
-    r = simulate_fmu(
-        fmu,
-        start_values=case.start_values,
-        stop_time=case.stop_time,
-        step_size=0.01,
-        output=mapping.output_variables(SIGNALS),
-        stop_when=case.stop_when,
-    )
-    return mapping.to_semantic(r, SIGNALS)
+    return run_case(fmu, mapping, case, stop=True)
 
 
 def test_a_run_ended_at_its_decision_point_gives_the_result_of_the_whole_run(setup):
