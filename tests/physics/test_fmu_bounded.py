@@ -168,7 +168,8 @@ def test_aero_training_data(fmus, tmp_path):
 def test_reference_manoeuvres(fmus, tmp_path):
     from carparam.io.tomlfile import read_toml
     from carparam.manoeuvres.cases import INPUTS, SIGNALS
-    from carparam.stages.reference_manoeuvres import ManoeuvreOptions, compute_reference_manoeuvres
+    from carparam.manoeuvres.run import run_reference_manoeuvres
+    from carparam.stages.reference_manoeuvres import ManoeuvreOptions
 
     # every semantic input onto a parameter the model ignores in co-simulation
     inputs = {n: "blowup_rate" for n in INPUTS}
@@ -180,7 +181,7 @@ def test_reference_manoeuvres(fmus, tmp_path):
     table = read_toml(REFERENCE / "car.toml")["options"]["reference_manoeuvres"]
     options = ManoeuvreOptions.from_table(table, stage="reference_manoeuvres")
     with pytest.raises(FmuError, match=HUNG.format(sv="blowup_rate = .*", t="0.3", mapping="vd.toml")):
-        compute_reference_manoeuvres(fmus["hangs"], mapping, options, brake_bias_front=0.6, wheelbase_m=2.8)
+        run_reference_manoeuvres(fmus["hangs"], mapping, options, brake_bias_front=0.6, wheelbase_m=2.8)
 
 
 def test_no_extracted_fmu_of_a_killed_worker_is_left(fmus):

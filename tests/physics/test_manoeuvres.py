@@ -13,7 +13,8 @@ from carparam.fmu.simulate import simulate_fmu
 from carparam.manoeuvres.analysis import analyse_acceleration, analyse_cornering
 from carparam.manoeuvres.cases import SIGNALS, acceleration_case, cornering_case
 from carparam.manoeuvres.plots import plot_acceleration, plot_braking, plot_cornering, plot_gg
-from carparam.stages.reference_manoeuvres import ManoeuvreOptions, compute_reference_manoeuvres
+from carparam.manoeuvres.run import run_reference_manoeuvres
+from carparam.stages.reference_manoeuvres import ManoeuvreOptions, publish_reference_manoeuvres
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +68,8 @@ def test_stage_publishes_consistent_truth_curves(setup, tmp_path):
         )
     )
     bias = car.stage_options("braking")["brake_bias_front"]
-    result, full = compute_reference_manoeuvres(fmu, mapping, opts, brake_bias_front=bias, wheelbase_m=2.88, n_jobs=2)
+    full = run_reference_manoeuvres(fmu, mapping, opts, brake_bias_front=bias, wheelbase_m=2.88, n_jobs=2)
+    result = publish_reference_manoeuvres(full, opts)
     from carparam.nomenclature import key_problems
 
     table = result.parameter_table()

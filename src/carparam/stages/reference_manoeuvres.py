@@ -51,7 +51,7 @@ from carparam.stage_options import OptionExamples, StageOptions
 
 __all__ = [
     "ManoeuvreOptions",
-    "compute_reference_manoeuvres",
+    "publish_reference_manoeuvres",
     "ManoeuvreInputs",
     "manoeuvre_inputs",
     "ReferenceManoeuvresStage",
@@ -141,45 +141,9 @@ class ManoeuvreOptions(StageOptions):
         return cls.from_table(options, stage="reference_manoeuvres", path=path)
 
 
-def compute_reference_manoeuvres(
-    fmu_path,
-    mapping: ExperimentMapping,
-    options: ManoeuvreOptions,
-    *,
-    brake_bias_front: float,
-    wheelbase_m: float,
-    parameters: dict | None = None,
-    n_jobs: int = 1,
-    chunk_cache=None,
-    progress=None,
-) -> tuple[StageResult, ReferenceManoeuvres]:
-    """Run the reference manoeuvres on a vehicle FMU and publish the truth curves.
-
-    The runs and their analyses are :func:`carparam.manoeuvres.run.run_reference_manoeuvres`
-    (same arguments, same errors).
-
-    Returns
-    -------
-    StageResult, ReferenceManoeuvres
-        The published parameters (keys in docs/vehicle-model.md) and the full result for plots.
-    """
-    full = run_reference_manoeuvres(
-        fmu_path,
-        mapping,
-        options,
-        brake_bias_front=brake_bias_front,
-        wheelbase_m=wheelbase_m,
-        parameters=parameters,
-        n_jobs=n_jobs,
-        chunk_cache=chunk_cache,
-        progress=progress,
-    )
-    return _publish(full, options), full
-
-
 @dataclass(frozen=True)
 class ManoeuvreInputs:
-    """What :func:`compute_reference_manoeuvres` needs from a car folder (see :func:`manoeuvre_inputs`)."""
+    """What :func:`~carparam.manoeuvres.run.run_reference_manoeuvres` needs from a car folder (see :func:`manoeuvre_inputs`)."""
 
     fmu_path: str
     mapping: ExperimentMapping
@@ -242,8 +206,9 @@ def _tyre_files(car) -> dict:
     return {"front": car.tyre_front.path, "rear": car.tyre_rear.path}
 
 
-def _publish(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:
-    """The stage's result: parameters, curves, the cornering table and the run's metrics."""
+def publish_reference_manoeuvres(res: ReferenceManoeuvres, options: ManoeuvreOptions) -> StageResult:
+    """The stage's result of :func:`~carparam.manoeuvres.run.run_reference_manoeuvres`'s runs and analyses:
+    parameters, curves, the cornering table and the run's metrics (keys in docs/vehicle-model.md)."""
     metrics = {
         "time_to_100kmh_s": res.acceleration.time_to_100kmh_s,
         "braking_pressures_tried_pa": list(res.braking_pressures_tried_pa),
@@ -412,7 +377,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
         mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
         s = inputs.settings
         with s.progress(1 + len(options.cornering_speeds_kmh), "manoeuvre runs") as update:
-            result, _ = compute_reference_manoeuvres(
+            full = run_reference_manoeuvres(
                 inputs.file("vehicle_dynamics_fmu"),
                 mapping,
                 options,
@@ -423,7 +388,7 @@ class ReferenceManoeuvresStage(Stage[ManoeuvreOptions]):
                 chunk_cache=s.chunk_cache,
                 progress=update,
             )
-        return result
+        return publish_reference_manoeuvres(full, options)
 
     def figures(self, result: StageResult, folder) -> list:
         full = result.detail
