@@ -216,7 +216,7 @@ def test_standing_start_shifts_speed_and_loss_of_a_known_interruption():
     s = standing_start_shifts(t, v, w, torque, gear, clutch, full_w, full_t)
     assert_allclose(s.speed_m_s, [v[1000]], atol=1e-9)
     assert_allclose(s.loss_time_s, [0.2], atol=2 * DT)
-    assert list(s.traction_limited) == [False] and s.n_leading_traction_limited == 0
+    assert list(s.traction_limited) == [False]
 
 
 def test_every_upshift_traction_or_engine_limited_publishes_its_drive_profile():
@@ -275,7 +275,7 @@ def test_a_traction_limited_upshift_is_measured_against_the_drive_before_its_req
     v = _speed_from_torque(t, torque, 10.0 / 600.0)
     full_w, full_t = np.array([0.0, 200.0]), np.array([1000.0, 1000.0])
     s = standing_start_shifts(t, v, 50.0 + 10.0 * t, torque, gear, clutch, full_w, full_t, slip)
-    assert list(s.traction_limited) == [True] and s.n_leading_traction_limited == 1
+    assert list(s.traction_limited) == [True]
     assert_allclose(s.loss_time_s, [0.17], atol=3 * DT)
     assert_allclose(s.request_time_s, [1.0], atol=DT / 2)
     assert_allclose(s.end_time_s, [1.36], atol=1.5 * DT)

@@ -961,12 +961,6 @@ class StandingStartShifts:
     drive_fraction: np.ndarray = field(default_factory=lambda: np.zeros((0, 1)))
     traction_limited: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
-    @property
-    def n_leading_traction_limited(self) -> int:
-        """How many upshifts from the first on are traction-limited (the standing start's traction phase)."""
-        lim = np.asarray(self.traction_limited, dtype=bool)
-        return int(np.argmin(lim)) if not lim.all() else int(lim.size)
-
 
 def _shift_requests(g: np.ndarray, c: np.ndarray, closed: np.ndarray) -> tuple[np.ndarray, list[int]]:
     """Sample of each gear increase and of its request (see :func:`standing_start_shifts`)."""
