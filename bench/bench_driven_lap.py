@@ -37,7 +37,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
     from carparam.fmu.mapping import read_experiment_mapping
     from carparam.io.car import load_car
     from carparam.laptime.driven_lap import DriverOptions, SteerMap, path_from_lap
-    from carparam.laptime.qss import simulate_lap
+    from carparam.laptime.qss import Upshifts, simulate_lap
     from carparam.laptime.track import read_track
     from carparam.manoeuvres.cases import semantic_start_values
     from carparam.model import DoubleTrackModel, build_envelope, read_model_parameters
@@ -62,6 +62,7 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
         build_envelope(model, n_speeds=20, n_directions=36),
         track,
         shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
+        upshifts=Upshifts.from_model(model),
     )
     t = pd.read_csv(curves[-1])
     man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car_dir / "car.toml")

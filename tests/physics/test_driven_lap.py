@@ -389,3 +389,43 @@ def test_yaw_rate_term_is_the_filtered_gain_times_the_yaw_rate_error_of_the_path
     expected = -opts.yaw_rate_gain * r / v * (1.0 - (1.0 - a) ** 10)
     assert damped.state[6] == pytest.approx(expected, rel=1e-9)
     assert sw_d - sw_p == pytest.approx(L * expected / g_sw, rel=1e-6)  # turning left too fast: steer right
+
+
+def test_speed_loop_feeds_forward_the_deceleration_ahead_and_tracks_the_nearer_target_speed():
+    """A straight braking at 5 m/s2 from 200 m, then 10 m/s2 from 300 m (a_brake = 10 m/s2): the brake is
+    (a_t(s + v T_lon) / a_brake + K_p (v - v_t(s + v T_fb))) p_max, hand values at 250 m."""
+    from carparam.laptime.driven_lap import _Driver
+
+    s_m = np.linspace(0.0, 500.0, 501)
+    v2 = np.where(s_m < 200.0, 40.0**2, 40.0**2 - 2.0 * 5.0 * (s_m - 200.0))
+    v2 = np.where(s_m < 300.0, v2, 40.0**2 - 2.0 * 5.0 * 100.0 - 2.0 * 10.0 * (s_m - 300.0))
+    path = straight_path(500.0, np.sqrt(np.maximum(v2, 1.0)))
+
+    def v_target(x):  # [m/s] the target speed, linear between the grid points as the driver reads it
+        return float(np.interp(x, path.s_m, path.speed_m_s))
+
+    opts = DriverOptions()
+    assert opts.speed_feedback_preview_time_s < opts.speed_preview_time_s
+    p_max, s = 120e5, 250.0
+    v = 40.0
+    for _ in range(50):  # the speed that is the target's at s + v T_fb
+        v = v_target(s + v * opts.speed_feedback_preview_time_s)
+
+    def brake(speed):
+        drv = _Driver(path, opts, 2.6, 0.1, p_max, 0.01, None, None)
+        y = [0.0] * 22
+        y[3] = y[5] = speed
+        return drv.control(y, s, False)[1]
+
+    assert s + v * opts.speed_preview_time_s < 300.0  # the feed-forward point is in the 5 m/s2 zone
+    assert brake(v) == pytest.approx(0.5 * p_max, rel=1e-6)  # on target: the feed-forward alone
+    fast = v + 0.4  # [m/s]
+    ev_fast = v_target(s + fast * opts.speed_feedback_preview_time_s) - fast  # about -0.40 m/s
+    assert brake(fast) == pytest.approx((0.5 - opts.speed_kp_per_m_s * ev_fast) * p_max, rel=1e-6)
+    # at the target speed of the feed-forward's point the car is slower than the nearer target: less brake
+    v_lon = v
+    for _ in range(50):
+        v_lon = v_target(s + v_lon * opts.speed_preview_time_s)
+    ev = v_target(s + v_lon * opts.speed_feedback_preview_time_s) - v_lon
+    assert ev > 0.1
+    assert brake(v_lon) == pytest.approx((0.5 - opts.speed_kp_per_m_s * ev) * p_max, rel=1e-6)

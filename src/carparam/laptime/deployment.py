@@ -162,6 +162,7 @@ def deploy_lap(
     sectors_m=None,
     shift_speed_m_s=None,
     standing_start: bool = False,
+    upshifts=None,
 ) -> DeployedLap:
     """The QSS lap of ``track`` with the motor's envelope until ``budget_j`` is spent (module docstring).
 
@@ -174,7 +175,7 @@ def deploy_lap(
     segment_energy : callable
         ``LapResult -> ndarray``: the energy the motor would use from each point to the next on that
         lap [J] (:func:`motor_segment_energy_j` of the motor's model).
-    sectors_m, shift_speed_m_s, standing_start
+    sectors_m, shift_speed_m_s, standing_start, upshifts
         As :func:`carparam.laptime.qss.simulate_lap`'s.
     """
     if not (np.isfinite(budget_j) and budget_j >= 0):
@@ -185,7 +186,13 @@ def deploy_lap(
     def run(k: int) -> LapResult:
         which = (np.arange(n) >= k).astype(int)
         return simulate_on_tables(
-            tables, which, track, sectors_m=sectors_m, shift_speed_m_s=shift_speed_m_s, standing_start=standing_start
+            tables,
+            which,
+            track,
+            sectors_m=sectors_m,
+            shift_speed_m_s=shift_speed_m_s,
+            standing_start=standing_start,
+            upshifts=upshifts,
         )
 
     lap = run(n)

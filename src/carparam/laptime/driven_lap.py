@@ -37,8 +37,10 @@ driving corner).
 ``L`` is the FMU's wheelbase, ``g_sw`` the road-wheel steer per steering-wheel angle, measured on
 the FMU at the start (one probe step from a saved state).
 
-Longitudinal: speed tracking by feed-forward from the target acceleration plus PI on the speed
-error, read at the distance ``s + v T_lon``::
+Longitudinal: speed tracking by feed-forward from the target acceleration ``a_t`` read at the
+distance ``s + v T_lon`` plus PI on the error against the target speed ``v_t`` read at ``s + v T_fb``
+(``T_fb`` < ``T_lon``: the feed-forward leads by the brake and throttle application, the speed
+error is the vehicle's own, so the brake starts where the target's braking does, not ``T_lon`` early)::
 
     u = u_ff + K_p (v_t - v) + I_v,   I_v <- I_v + K_i,v (v_t - v) dt  (held while u is saturated,
                                                                       or rising on the rev limiter)
@@ -153,7 +155,14 @@ class DriverOptions(StageOptions):
     )
     curvature_preview_time_s: float = Field(0.1, ge=0, description="preview T_ff of the curvature feed-forward [s]")
     curvature_gain_per_s: float = Field(1.0, ge=0, description="integral gain K_i of the curvature loop [1/s]")
-    speed_preview_time_s: float = Field(0.15, ge=0, description="preview T_lon of the speed target [s]")
+    speed_preview_time_s: float = Field(
+        0.1, ge=0, description="preview T_lon of the target acceleration (the speed feed-forward) [s]"
+    )
+    speed_feedback_preview_time_s: float = Field(
+        0.06,
+        ge=0,
+        description="preview T_fb of the target speed the speed PI tracks (the vehicle's longitudinal response lag) [s]",
+    )
     speed_kp_per_m_s: float = Field(0.5, gt=0, description="speed PI proportional gain [1 per m/s]")
     speed_ki_per_m: float = Field(0.5, ge=0, description="speed PI integral gain [1 per m]")
     path_error_limit_m: float = Field(1.0, gt=0, description="largest lateral path error before lowering [m]")
@@ -753,8 +762,8 @@ class _Driver:
         v = max(y[5], 0.5)
         excess = self.rear_slip_excess(y, v)
         swa = self._steer(y, s, sat, v, excess)
-        sl = s + v * o.speed_preview_time_s
-        vt, at = self._at(self.V, sl), self._at(self.A, sl)
+        at = self._at(self.A, s + v * o.speed_preview_time_s)
+        vt = self._at(self.V, s + v * o.speed_feedback_preview_time_s)
         if at > FEED_FORWARD_DEADBAND_M_S2:
             uff = 1.0
         elif at < -FEED_FORWARD_DEADBAND_M_S2:

@@ -18,7 +18,7 @@ from pathlib import Path
 from carparam.errors import InputFileError, StageError
 from carparam.laptime.compare import OtherLap, read_other_lap
 from carparam.laptime.envelope import ENVELOPE_DEFAULTS, CachedEnvelope, cached_envelope
-from carparam.laptime.qss import LapResult, simulate_lap
+from carparam.laptime.qss import LapResult, Upshifts, simulate_lap
 from carparam.laptime.racing_line import LINE_METHODS, RacingLine
 from carparam.laptime.track import Track, read_track
 from carparam.model.vehicle import DoubleTrackModel
@@ -196,6 +196,7 @@ def drive_lap(envelopes: list[CachedEnvelope], track: Track, model: DoubleTrackM
             sectors_m=options.sectors_m,
             shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
             standing_start=options.standing_start,
+            upshifts=Upshifts.from_model(model),
         )
         assert deployed is not None  # the model has a motor
         return deployed.lap
@@ -205,6 +206,7 @@ def drive_lap(envelopes: list[CachedEnvelope], track: Track, model: DoubleTrackM
         sectors_m=options.sectors_m,
         shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
         standing_start=options.standing_start,
+        upshifts=Upshifts.from_model(model),
         sector_envelopes=None if options.sector_grip is None else [e.envelope for e in envelopes],
     )
 

@@ -8,7 +8,15 @@
    and one backward pass with the braking boundary close the lap without a standing start.
 3. ``v = min(limit, forward, backward)``; time ``sum 2 ds / (v_i + v_{i+1})``. A standing start
    runs the forward pass from 0 m/s at the start line instead (the lap ends crossing it).
-4. Road shape: a slope ``theta`` (``Track.elevation_m``) adds ``-g sin(theta)`` to both
+4. Upshifts (``upshifts``, :class:`Upshifts`, from the workbook): where the forward pass's speed
+   reaches an upshift's speed the drive follows that upshift's measured profile, ``ax = f(tau)
+   ax_request`` (``tau`` the time since the request, ``tau += ds / v``; ``ax_request`` the drive
+   acceleration at the request; the standing start's profiles), or, without a profile, the car
+   coasts (drag and rolling resistance) for the upshift's loss time, as the straight-line
+   acceleration solver drives them (:func:`carparam.model.solvers.solve_acceleration`). The gear
+   falls back once the speed is DOWNSHIFT_FRACTION below the last upshift's speed (a corner), so
+   the next exit shifts again. Without ``upshifts`` the shifts take no time.
+5. Road shape: a slope ``theta`` (``Track.elevation_m``) adds ``-g sin(theta)`` to both
    longitudinal limits (``ax_max - g sin(theta)``, braking ``ax_min + g sin(theta)``); banking
    ``b`` makes the in-plane lateral demand ``|v^2 kappa cos b - g sin b|`` against the flat-road
    ``ay_max(v)`` scaled by the normal acceleration ``(g cos b + v^2 kappa sin b) / g``.
@@ -38,9 +46,121 @@ __all__ = [
     "LapTables",
     "straight_line_speeds",
     "CornerTooTight",
+    "Upshifts",
+    "DOWNSHIFT_FRACTION",
 ]
 
 _N_FRACTION = 41  # ay / ay_max grid of the boundary tables
+#: The forward pass's gear falls back below this fraction of its last upshift's speed [1] (so that the
+#: coast of an upshift cannot repeat it; braking into a corner falls much further).
+DOWNSHIFT_FRACTION = 0.95
+
+
+@dataclass(frozen=True)
+class Upshifts:
+    """The upshifts of the lap's forward pass and the drive each keeps (SI; module docstring, item 4).
+
+    Attributes
+    ----------
+    speed_m_s : tuple of float
+        Vehicle speed at each upshift's request, increasing [m/s].
+    loss_time_s : tuple of float
+        Per upshift without a profile: time the drive is cut (the car coasts) [s].
+    profiles : tuple
+        Per upshift ``(time since the request [s], drive fraction [1])`` arrays, or None (a cut of
+        ``loss_time_s``): the car's acceleration over its acceleration at the request.
+    coast_speed_m_s, coast_ax_m_s2 : ndarray
+        Coasting acceleration (drag and rolling resistance, no drive) vs speed [m/s], [m/s2].
+    """
+
+    speed_m_s: tuple
+    loss_time_s: tuple
+    profiles: tuple
+    coast_speed_m_s: np.ndarray
+    coast_ax_m_s2: np.ndarray
+
+    def __post_init__(self):
+        n = len(self.speed_m_s)
+        if len(self.loss_time_s) != n or len(self.profiles) != n or list(self.speed_m_s) != sorted(self.speed_m_s):
+            raise StageError(
+                f"upshifts: {n} speeds {list(self.speed_m_s)} m/s, {len(self.loss_time_s)} loss times and "
+                f"{len(self.profiles)} profiles; expected increasing speeds and one loss time and profile each"
+            )
+
+    @classmethod
+    def from_model(cls, model, *, n_grid: int = 200) -> Upshifts:
+        """The upshifts of a :class:`~carparam.model.DoubleTrackModel` as its straight-line acceleration drives them.
+
+        The speeds where its driven wheels' rim speed (slip included) reaches the engine stage's
+        shift wheel speeds, or the standing start's own upshift speeds and drive profiles where the
+        workbook has them (``launch``); the loss time ``shift_time_s`` (0 where the workbook has none).
+        """
+        from carparam.model.solvers import (
+            _coast_acceleration_table,
+            _drive_acceleration_table,
+            _upshift_speeds,
+            top_speed,
+        )
+
+        grid = np.linspace(0.0, top_speed(model), n_grid)
+        _, rim = _drive_acceleration_table(model, grid, None)
+        speeds, loss, profiles = _upshift_speeds(model, grid, rim, model.params.launch)
+        return cls(
+            tuple(float(x) for x in speeds),
+            tuple(float(x) for x in loss),
+            tuple(profiles),
+            grid,
+            _coast_acceleration_table(model, grid),
+        )
+
+
+class _Gearbox:
+    """The forward pass's gear and the drive of an upshift in progress (plain floats: it runs per point).
+
+    Each step of ``ds`` takes ``dt = ds / v``; the drive over it is the step's mean: a cut's coast for
+    the part of ``dt`` it still lasts, a profile's mean fraction over ``[tau, tau + dt]`` (exact for its
+    piecewise-linear samples), the table's drive for the rest.
+    """
+
+    def __init__(self, upshifts: Upshifts, v0: float):
+        self.u = upshifts
+        self.speeds = list(upshifts.speed_m_s)
+        self.gear = bisect.bisect_right(self.speeds, v0)  # upshifts done
+        self.coast_left = 0.0  # [s] of a cut
+        # (times, cumulative fraction integral, time since the request, ax at the request) or None
+        self.profile: tuple | None = None
+
+    def drive(self, a_table: float, v: float, ds: float) -> float:
+        """The mean drive acceleration over the step from ``v`` [m/s2]: the table's, or the upshift's in progress."""
+        dt = ds / max(v, 1.0)
+        if self.coast_left > 0.0:
+            w = min(1.0, self.coast_left / dt)
+            self.coast_left -= dt
+            return w * float(np.interp(v, self.u.coast_speed_m_s, self.u.coast_ax_m_s2)) + (1.0 - w) * a_table
+        if self.profile is not None:
+            times, cum, tau, a_request = self.profile
+            end = min(tau + dt, float(times[-1]))
+            w = max(end - tau, 0.0) / dt
+            mean = (float(np.interp(end, times, cum)) - float(np.interp(tau, times, cum))) / max(end - tau, 1e-12)
+            self.profile = None if tau + dt >= times[-1] else (times, cum, tau + dt, a_request)
+            return w * mean * a_request + (1.0 - w) * a_table
+        return a_table
+
+    def update(self, v_next: float, a_table: float) -> None:
+        """Downshift below DOWNSHIFT_FRACTION of the last upshift's speed; start an upshift at its speed."""
+        sp = self.speeds
+        while self.gear > 0 and v_next < DOWNSHIFT_FRACTION * sp[self.gear - 1]:
+            self.gear -= 1
+            self.coast_left, self.profile = 0.0, None
+        if self.gear < len(sp) and v_next >= sp[self.gear] and self.coast_left <= 0.0 and self.profile is None:
+            prof = self.u.profiles[self.gear]
+            if prof is not None:
+                t, f = np.asarray(prof[0], float), np.asarray(prof[1], float)
+                cum = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))])
+                self.profile = (t, cum, float(t[0]), a_table)
+            else:
+                self.coast_left = self.u.loss_time_s[self.gear]
+            self.gear += 1
 
 
 @dataclass(frozen=True)
@@ -244,16 +364,20 @@ def _usage(ay_max: float, road: _Road, i: int, v: float) -> float:
     return min(1.0, demand / cap) if cap > 0 else 1.0
 
 
-def _forward(tabs, road: _Road, lim, ds, v0):
+def _forward(tabs, road: _Road, lim, ds, v0, upshifts: Upshifts | None = None):
     n = len(lim) - 1
     out = [0.0] * (n + 1)
     out[0] = v0
+    box = None if upshifts is None else _Gearbox(upshifts, v0)
     for i in range(n):
         v = out[i]
         t = tabs[road.table[i]]
         k, tx = t.locate(v)
-        a = _bilinear(t.up, k, tx, _usage(t.ay_max_at(k, tx), road, i, v)) - road.g_slope[i]
+        a_table = _bilinear(t.up, k, tx, _usage(t.ay_max_at(k, tx), road, i, v))
+        a = (a_table if box is None else box.drive(a_table, v, ds)) - road.g_slope[i]
         out[i + 1] = min(math.sqrt(max(v * v + 2.0 * a * ds, 0.0)), lim[i + 1])
+        if box is not None:
+            box.update(out[i + 1], a_table)
     return out
 
 
@@ -339,6 +463,7 @@ def simulate_lap(
     shift_speed_m_s=None,
     standing_start: bool = False,
     sector_envelopes=None,
+    upshifts: Upshifts | None = None,
 ) -> LapResult:
     """Quasi-steady lap of ``track`` on ``envelope``: a flying lap, or from standstill.
 
@@ -358,6 +483,9 @@ def simulate_lap(
         Start from 0 m/s at the start line (the lap ends crossing it) instead of a flying lap.
     sector_envelopes : sequence of GGVEnvelope, optional
         One envelope per sector (e.g. per-sector grip), used on that sector's points.
+    upshifts : Upshifts, optional
+        The car's upshifts and the drive each keeps (module docstring, item 4;
+        :meth:`Upshifts.from_model`); None: the shifts take no time.
 
     Raises
     ------
@@ -369,12 +497,25 @@ def simulate_lap(
     bounds = _sector_bounds(track, sectors_m)
     tables, which = _point_tables(envelope, track, sector_envelopes, bounds)
     return simulate_on_tables(
-        tables, which, track, sectors_m=bounds, shift_speed_m_s=shift_speed_m_s, standing_start=standing_start
+        tables,
+        which,
+        track,
+        sectors_m=bounds,
+        shift_speed_m_s=shift_speed_m_s,
+        standing_start=standing_start,
+        upshifts=upshifts,
     )
 
 
 def simulate_on_tables(
-    tables, which, track: Track, *, sectors_m=None, shift_speed_m_s=None, standing_start: bool = False
+    tables,
+    which,
+    track: Track,
+    *,
+    sectors_m=None,
+    shift_speed_m_s=None,
+    standing_start: bool = False,
+    upshifts: Upshifts | None = None,
 ) -> LapResult:
     """:func:`simulate_lap` with one envelope's tables per point: ``tables[which[i]]`` at point ``i``.
 
@@ -410,7 +551,7 @@ def simulate_on_tables(
     )
     lim = vlim[order].tolist()
     tabs = [_Table(t) for t in tables]
-    fwd = _forward(tabs, road, lim, ds, 0.0 if standing_start else lim[0])
+    fwd = _forward(tabs, road, lim, ds, 0.0 if standing_start else lim[0], upshifts)
     bwd = _backward(tabs, road, lim, ds, lim[-1])
     v = np.minimum(np.array(fwd), np.array(bwd))
     if not standing_start and abs(v[0] - v[-1]) > 1e-9 * max(1.0, v[0]):

@@ -336,7 +336,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
         from carparam.fmu.mapping import read_experiment_mapping
         from carparam.laptime.deployment import budgeted_lap
         from carparam.laptime.driven_lap import CannotFollowTrack, DriverLostPath, drive_path_isolated, path_from_lap
-        from carparam.laptime.qss import simulate_lap
+        from carparam.laptime.qss import Upshifts, simulate_lap
         from carparam.laptime.track import read_track
         from carparam.model import build_envelope
         from carparam.stages.consistency import ConsistencyOptions, model_from_upstream
@@ -350,9 +350,11 @@ class ReferenceLapStage(Stage[DriverOptions]):
         p = model.params
         envelope = build_envelope(model, **_ENVELOPE)
         shifts = p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m
+        # the upshifts take the time the car's straight-line acceleration measured (the workbook's)
+        gears = {"shift_speed_m_s": shifts, "upshifts": Upshifts.from_model(model)}
         # a hybrid's motor deploys by the car's rule until its energy budget is spent
-        deployed = budgeted_lap(model, envelope, track, **_ENVELOPE, shift_speed_m_s=shifts)
-        lap = simulate_lap(envelope, track, shift_speed_m_s=shifts) if deployed is None else deployed.lap
+        deployed = budgeted_lap(model, envelope, track, **_ENVELOPE, **gears)
+        lap = simulate_lap(envelope, track, **gears) if deployed is None else deployed.lap
         mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
         try:
             driven = drive_path_isolated(
