@@ -364,16 +364,26 @@ class SteerMap:
         """
         if self.limit_body_slip_rad is None:
             return math.inf
-        lim = [
-            abs(math.atan(math.tan(b) + rear_axle_x_m * float(a[-1]) / vb**2))
-            for vb, a, b in zip(self.speed_m_s, self.ay_m_s2, self.limit_body_slip_rad)
-        ]
-        return float(np.interp(v, self.speed_m_s, lim))
+        return float(np.interp(v, self.speed_m_s, self.rear_slip_limits(rear_axle_x_m)))
+
+    def rear_slip_limits(self, rear_axle_x_m: float) -> np.ndarray:
+        """|Rear-axle slip angle| at each speed block's largest steady ay [rad] (:meth:`limit_rear_slip`'s nodes)."""
+        if self.limit_body_slip_rad is None:
+            return np.full(len(self.speed_m_s), math.inf)
+        return np.array(
+            [
+                abs(math.atan(math.tan(b) + rear_axle_x_m * float(a[-1]) / vb**2))
+                for vb, a, b in zip(self.speed_m_s, self.ay_m_s2, self.limit_body_slip_rad)
+            ]
+        )
+
+    def limit_steering_wheels(self) -> np.ndarray:
+        """Steering-wheel angle at each speed block's largest steady ay [rad] (:meth:`limit_steering_wheel`'s nodes)."""
+        return np.array([float(sw[-1]) for sw in self.steering_wheel_rad])
 
     def limit_steering_wheel(self, v: float) -> float:
         """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
-        top = [float(sw[-1]) for sw in self.steering_wheel_rad]
-        return float(np.interp(v, self.speed_m_s, top))
+        return float(np.interp(v, self.speed_m_s, self.limit_steering_wheels()))
 
     def steering_wheel(self, v: float, a: float) -> float:
         """Steering-wheel angle [rad] for path-normal acceleration ``a`` [m/s2] (signed) at speed ``v`` [m/s]."""
@@ -655,6 +665,12 @@ class _Driver:
         self.steer_map = steer_map
         # the rear axle's position ahead of the CoG [m] (negative); None: no rear-slip feedback
         self.x_r = rear_axle_x_m
+        # the steer map's limits per speed block, computed once (read every step)
+        if steer_map is not None:
+            self.map_speeds = np.asarray(steer_map.speed_m_s, float)
+            self.limit_sw = steer_map.limit_steering_wheels()
+            no_slip = rear_axle_x_m is None or steer_map.limit_body_slip_rad is None
+            self.limit_rear = None if no_slip else steer_map.rear_slip_limits(rear_axle_x_m)
         # (index of the engine speed in the signals, rev limit [rad/s]) or None
         self.limiter = limiter
         self.beyond_limit = False  # the last steer beyond the steer map's limit steer (the loop holds)
@@ -717,9 +733,9 @@ class _Driver:
         ``atan((v_y + x_r r) / v_x)`` against :meth:`SteerMap.limit_rear_slip` at speed ``v``; 0 without a
         steer map with body slip, without the rear axle's position, or below PREDICTION_MIN_SPEED_M_S.
         """
-        if self.steer_map is None or self.x_r is None or y[5] < PREDICTION_MIN_SPEED_M_S:
+        if self.steer_map is None or self.limit_rear is None or y[5] < PREDICTION_MIN_SPEED_M_S:
             return 0.0
-        lim = self.steer_map.limit_rear_slip(v, self.x_r)
+        lim = float(np.interp(v, self.map_speeds, self.limit_rear))
         alpha = math.atan2(y[4] + self.x_r * y[21], max(y[3], 0.5))
         return alpha - min(max(alpha, -lim), lim)
 
@@ -753,7 +769,7 @@ class _Driver:
             swa = self.L * (k_cmd + st[0] + dk_r) / self.g_sw + d_rear
         else:
             swa = self.steer_map.steering_wheel(v, v * v * k_cmd) + self.L * (st[0] + dk_r) / self.g_sw + d_rear
-            self.beyond_limit = abs(swa) > self.steer_map.limit_steering_wheel(v)
+            self.beyond_limit = abs(swa) > float(np.interp(v, self.map_speeds, self.limit_sw))
         return swa
 
     def control(self, y, s, sat):
