@@ -58,11 +58,12 @@ def lap_job(car_dir: Path, workbook: Path) -> tuple[dict, object] | None:
     )
     p = model.params
     track = read_track(TRACK)
+    envelope = build_envelope(model, n_speeds=20, n_directions=36)
     lap = simulate_lap(
-        build_envelope(model, n_speeds=20, n_directions=36),
+        envelope,
         track,
         shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
-        upshifts=Upshifts.from_model(model),
+        upshifts=Upshifts.from_model(model, top_speed_m_s=envelope.top_speed_m_s),
     )
     t = pd.read_csv(curves[-1])
     man = ManoeuvreOptions.from_dict(car.stage_options("reference_manoeuvres"), car_dir / "car.toml")

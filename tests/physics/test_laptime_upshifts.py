@@ -75,3 +75,24 @@ def test_upshifts_need_one_loss_time_and_profile_per_speed():
         Upshifts((30.0, 20.0), (0.1, 0.1), (None, None), grid, -np.ones(5))
     with pytest.raises(StageError, match=r"1 loss times and 2 profiles"):
         Upshifts((20.0, 30.0), (0.1,), (None, None), grid, -np.ones(5))
+
+
+def test_from_model_puts_the_upshifts_where_the_acceleration_solve_does():
+    """Without a standing start in the workbook: where the driven wheels' rim speed v (1 + slip(v))
+    reaches each shift wheel speed x R, the acceleration solve's speeds on its 600-speed grid (within
+    0.05 m/s), each cut for the shift time; the coast is drag and rolling resistance (< 0)."""
+    from synthetic_car import synthetic_parameters
+
+    from carparam.model import DoubleTrackModel, ModelOptions
+    from carparam.model.solvers import _drive_acceleration_table, _upshift_speeds, top_speed
+
+    model = DoubleTrackModel(synthetic_parameters(), ModelOptions(drive_slip_limit=0.08))
+    assert model.params.launch is None and len(model.params.shift_wheel_speed_rad_s) > 0
+    grid = np.linspace(0.0, top_speed(model), 600)
+    fine = _upshift_speeds(model, grid, _drive_acceleration_table(model, grid, None)[1], None)[0]
+    up = Upshifts.from_model(model)
+    np.testing.assert_allclose(up.speed_m_s, fine, atol=0.05)
+    rim = model.params.shift_wheel_speed_rad_s * model.params.rolling_radius_rear_m
+    assert np.all(np.asarray(up.speed_m_s) < rim)  # the wheels slip: the car is slower than its rim
+    assert up.loss_time_s == (model.params.shift_time_s or 0.0,) * len(rim) and up.profiles == (None,) * len(rim)
+    assert np.all(up.coast_ax_m_s2[1:] < 0.0)

@@ -179,6 +179,7 @@ def drive_lap(envelopes: list[CachedEnvelope], track: Track, model: DoubleTrackM
         Per-sector grip on a car with a motor (the budgeted lap runs on one grip).
     """
     p = model.params
+    upshifts = Upshifts.from_model(model, top_speed_m_s=envelopes[0].envelope.top_speed_m_s)
     if p.motor is not None:
         from carparam.laptime.deployment import budgeted_lap
 
@@ -196,7 +197,7 @@ def drive_lap(envelopes: list[CachedEnvelope], track: Track, model: DoubleTrackM
             sectors_m=options.sectors_m,
             shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
             standing_start=options.standing_start,
-            upshifts=Upshifts.from_model(model),
+            upshifts=upshifts,
         )
         assert deployed is not None  # the model has a motor
         return deployed.lap
@@ -206,7 +207,7 @@ def drive_lap(envelopes: list[CachedEnvelope], track: Track, model: DoubleTrackM
         sectors_m=options.sectors_m,
         shift_speed_m_s=p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m,
         standing_start=options.standing_start,
-        upshifts=Upshifts.from_model(model),
+        upshifts=upshifts,
         sector_envelopes=None if options.sector_grip is None else [e.envelope for e in envelopes],
     )
 

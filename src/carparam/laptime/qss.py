@@ -88,12 +88,14 @@ class Upshifts:
             )
 
     @classmethod
-    def from_model(cls, model, *, n_grid: int = 200) -> Upshifts:
+    def from_model(cls, model, *, top_speed_m_s: float | None = None, n_coast: int = 40) -> Upshifts:
         """The upshifts of a :class:`~carparam.model.DoubleTrackModel` as its straight-line acceleration drives them.
 
-        The speeds where its driven wheels' rim speed (slip included) reaches the engine stage's
-        shift wheel speeds, or the standing start's own upshift speeds and drive profiles where the
-        workbook has them (``launch``); the loss time ``shift_time_s`` (0 where the workbook has none).
+        The standing start's own upshift speeds and drive profiles where the workbook has them
+        (``launch``), else the speeds where the driven wheels' rim speed (slip included) reaches the
+        engine stage's shift wheel speeds (solved on 17 speeds below each: the slip is at most 20 %);
+        the loss time ``shift_time_s`` (0 where the workbook has none). The coasting acceleration on
+        ``n_coast`` speeds up to ``top_speed_m_s`` [m/s] (the envelope's; default the model's top speed).
         """
         from carparam.model.solvers import (
             _coast_acceleration_table,
@@ -102,15 +104,22 @@ class Upshifts:
             top_speed,
         )
 
-        grid = np.linspace(0.0, top_speed(model), n_grid)
-        _, rim = _drive_acceleration_table(model, grid, None)
-        speeds, loss, profiles = _upshift_speeds(model, grid, rim, model.params.launch)
+        p = model.params
+        launch = p.launch
+        rim = np.asarray(p.shift_wheel_speed_rad_s, float) * p.rolling_radius_rear_m  # [m/s] at each upshift
+        n_launch = len(launch.shift_speed_m_s) if launch is not None and launch.shift_speed_m_s else 0
+        near = [np.linspace(r / 1.2, r, 17) for r in rim[n_launch:]] or [rim[:0]]
+        grid = np.unique(np.concatenate([[0.0], *near]))
+        rim_grid = _drive_acceleration_table(model, grid, None)[1] if len(grid) > 1 else grid
+        speeds, loss, profiles = _upshift_speeds(model, grid, rim_grid, launch)
+        vmax = top_speed(model) if top_speed_m_s is None else float(top_speed_m_s)
+        coast_v = np.linspace(0.0, vmax, n_coast)
         return cls(
             tuple(float(x) for x in speeds),
             tuple(float(x) for x in loss),
             tuple(profiles),
-            grid,
-            _coast_acceleration_table(model, grid),
+            coast_v,
+            _coast_acceleration_table(model, coast_v),
         )
 
 

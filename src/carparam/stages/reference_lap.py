@@ -351,7 +351,10 @@ class ReferenceLapStage(Stage[DriverOptions]):
         envelope = build_envelope(model, **_ENVELOPE)
         shifts = p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m
         # the upshifts take the time the car's straight-line acceleration measured (the workbook's)
-        gears = {"shift_speed_m_s": shifts, "upshifts": Upshifts.from_model(model)}
+        gears = {
+            "shift_speed_m_s": shifts,
+            "upshifts": Upshifts.from_model(model, top_speed_m_s=envelope.top_speed_m_s),
+        }
         # a hybrid's motor deploys by the car's rule until its energy budget is spent
         deployed = budgeted_lap(model, envelope, track, **_ENVELOPE, **gears)
         lap = simulate_lap(envelope, track, **gears) if deployed is None else deployed.lap
