@@ -37,8 +37,10 @@ driving corner).
 ``L`` is the FMU's wheelbase, ``g_sw`` the road-wheel steer per steering-wheel angle, measured on
 the FMU at the start (one probe step from a saved state).
 
-Longitudinal: speed tracking by feed-forward from the target acceleration plus PI on the speed
-error, read at the distance ``s + v T_lon``::
+Longitudinal: speed tracking by feed-forward from the target acceleration ``a_t`` read at the
+distance ``s + v T_lon`` plus PI on the error against the target speed ``v_t`` read at ``s + v T_fb``
+(``T_fb`` < ``T_lon``: the feed-forward leads by the brake and throttle application, the speed
+error is the vehicle's own, so the brake starts where the target's braking does, not ``T_lon`` early)::
 
     u = u_ff + K_p (v_t - v) + I_v,   I_v <- I_v + K_i,v (v_t - v) dt  (held while u is saturated,
                                                                       or rising on the rev limiter)
@@ -153,7 +155,14 @@ class DriverOptions(StageOptions):
     )
     curvature_preview_time_s: float = Field(0.1, ge=0, description="preview T_ff of the curvature feed-forward [s]")
     curvature_gain_per_s: float = Field(1.0, ge=0, description="integral gain K_i of the curvature loop [1/s]")
-    speed_preview_time_s: float = Field(0.15, ge=0, description="preview T_lon of the speed target [s]")
+    speed_preview_time_s: float = Field(
+        0.1, ge=0, description="preview T_lon of the target acceleration (the speed feed-forward) [s]"
+    )
+    speed_feedback_preview_time_s: float = Field(
+        0.06,
+        ge=0,
+        description="preview T_fb of the target speed the speed PI tracks (the vehicle's longitudinal response lag) [s]",
+    )
     speed_kp_per_m_s: float = Field(0.5, gt=0, description="speed PI proportional gain [1 per m/s]")
     speed_ki_per_m: float = Field(0.5, ge=0, description="speed PI integral gain [1 per m]")
     path_error_limit_m: float = Field(1.0, gt=0, description="largest lateral path error before lowering [m]")
@@ -355,16 +364,26 @@ class SteerMap:
         """
         if self.limit_body_slip_rad is None:
             return math.inf
-        lim = [
-            abs(math.atan(math.tan(b) + rear_axle_x_m * float(a[-1]) / vb**2))
-            for vb, a, b in zip(self.speed_m_s, self.ay_m_s2, self.limit_body_slip_rad)
-        ]
-        return float(np.interp(v, self.speed_m_s, lim))
+        return float(np.interp(v, self.speed_m_s, self.rear_slip_limits(rear_axle_x_m)))
+
+    def rear_slip_limits(self, rear_axle_x_m: float) -> np.ndarray:
+        """|Rear-axle slip angle| at each speed block's largest steady ay [rad] (:meth:`limit_rear_slip`'s nodes)."""
+        if self.limit_body_slip_rad is None:
+            return np.full(len(self.speed_m_s), math.inf)
+        return np.array(
+            [
+                abs(math.atan(math.tan(b) + rear_axle_x_m * float(a[-1]) / vb**2))
+                for vb, a, b in zip(self.speed_m_s, self.ay_m_s2, self.limit_body_slip_rad)
+            ]
+        )
+
+    def limit_steering_wheels(self) -> np.ndarray:
+        """Steering-wheel angle at each speed block's largest steady ay [rad] (:meth:`limit_steering_wheel`'s nodes)."""
+        return np.array([float(sw[-1]) for sw in self.steering_wheel_rad])
 
     def limit_steering_wheel(self, v: float) -> float:
         """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
-        top = [float(sw[-1]) for sw in self.steering_wheel_rad]
-        return float(np.interp(v, self.speed_m_s, top))
+        return float(np.interp(v, self.speed_m_s, self.limit_steering_wheels()))
 
     def steering_wheel(self, v: float, a: float) -> float:
         """Steering-wheel angle [rad] for path-normal acceleration ``a`` [m/s2] (signed) at speed ``v`` [m/s]."""
@@ -646,6 +665,12 @@ class _Driver:
         self.steer_map = steer_map
         # the rear axle's position ahead of the CoG [m] (negative); None: no rear-slip feedback
         self.x_r = rear_axle_x_m
+        # the steer map's limits per speed block, computed once (read every step)
+        if steer_map is not None:
+            self.map_speeds = np.asarray(steer_map.speed_m_s, float)
+            self.limit_sw = steer_map.limit_steering_wheels()
+            no_slip = rear_axle_x_m is None or steer_map.limit_body_slip_rad is None
+            self.limit_rear = None if no_slip else steer_map.rear_slip_limits(rear_axle_x_m)
         # (index of the engine speed in the signals, rev limit [rad/s]) or None
         self.limiter = limiter
         self.beyond_limit = False  # the last steer beyond the steer map's limit steer (the loop holds)
@@ -708,9 +733,9 @@ class _Driver:
         ``atan((v_y + x_r r) / v_x)`` against :meth:`SteerMap.limit_rear_slip` at speed ``v``; 0 without a
         steer map with body slip, without the rear axle's position, or below PREDICTION_MIN_SPEED_M_S.
         """
-        if self.steer_map is None or self.x_r is None or y[5] < PREDICTION_MIN_SPEED_M_S:
+        if self.steer_map is None or self.limit_rear is None or y[5] < PREDICTION_MIN_SPEED_M_S:
             return 0.0
-        lim = self.steer_map.limit_rear_slip(v, self.x_r)
+        lim = float(np.interp(v, self.map_speeds, self.limit_rear))
         alpha = math.atan2(y[4] + self.x_r * y[21], max(y[3], 0.5))
         return alpha - min(max(alpha, -lim), lim)
 
@@ -744,7 +769,7 @@ class _Driver:
             swa = self.L * (k_cmd + st[0] + dk_r) / self.g_sw + d_rear
         else:
             swa = self.steer_map.steering_wheel(v, v * v * k_cmd) + self.L * (st[0] + dk_r) / self.g_sw + d_rear
-            self.beyond_limit = abs(swa) > self.steer_map.limit_steering_wheel(v)
+            self.beyond_limit = abs(swa) > float(np.interp(v, self.map_speeds, self.limit_sw))
         return swa
 
     def control(self, y, s, sat):
@@ -753,8 +778,8 @@ class _Driver:
         v = max(y[5], 0.5)
         excess = self.rear_slip_excess(y, v)
         swa = self._steer(y, s, sat, v, excess)
-        sl = s + v * o.speed_preview_time_s
-        vt, at = self._at(self.V, sl), self._at(self.A, sl)
+        at = self._at(self.A, s + v * o.speed_preview_time_s)
+        vt = self._at(self.V, s + v * o.speed_feedback_preview_time_s)
         if at > FEED_FORWARD_DEADBAND_M_S2:
             uff = 1.0
         elif at < -FEED_FORWARD_DEADBAND_M_S2:
