@@ -84,12 +84,12 @@ def test_from_model_puts_the_upshifts_where_the_acceleration_solve_does():
     from synthetic_car import synthetic_parameters
 
     from carparam.model import DoubleTrackModel, ModelOptions
-    from carparam.model.solvers import _drive_acceleration_table, _upshift_speeds, top_speed
+    from carparam.model.solvers import drive_acceleration_table, upshift_speeds, top_speed
 
     model = DoubleTrackModel(synthetic_parameters(), ModelOptions(drive_slip_limit=0.08))
     assert model.params.launch is None and len(model.params.shift_wheel_speed_rad_s) > 0
     grid = np.linspace(0.0, top_speed(model), 600)
-    fine = _upshift_speeds(model, grid, _drive_acceleration_table(model, grid, None)[1], None)[0]
+    fine = upshift_speeds(model, grid, drive_acceleration_table(model, grid, None)[1], None)[0]
     up = Upshifts.from_model(model)
     np.testing.assert_allclose(up.speed_m_s, fine, atol=0.05)
     rim = model.params.shift_wheel_speed_rad_s * model.params.rolling_radius_rear_m

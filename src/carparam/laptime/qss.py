@@ -98,9 +98,9 @@ class Upshifts:
         ``n_coast`` speeds up to ``top_speed_m_s`` [m/s] (the envelope's; default the model's top speed).
         """
         from carparam.model.solvers import (
-            _coast_acceleration_table,
-            _drive_acceleration_table,
-            _upshift_speeds,
+            coast_acceleration_table,
+            drive_acceleration_table,
+            upshift_speeds,
             top_speed,
         )
 
@@ -110,8 +110,8 @@ class Upshifts:
         n_launch = len(launch.shift_speed_m_s) if launch is not None and launch.shift_speed_m_s else 0
         near = [np.linspace(r / 1.2, r, 17) for r in rim[n_launch:]] or [rim[:0]]
         grid = np.unique(np.concatenate([[0.0], *near]))
-        rim_grid = _drive_acceleration_table(model, grid, None)[1] if len(grid) > 1 else grid
-        speeds, loss, profiles = _upshift_speeds(model, grid, rim_grid, launch)
+        rim_grid = drive_acceleration_table(model, grid, None)[1] if len(grid) > 1 else grid
+        speeds, loss, profiles = upshift_speeds(model, grid, rim_grid, launch)
         vmax = top_speed(model) if top_speed_m_s is None else float(top_speed_m_s)
         coast_v = np.linspace(0.0, vmax, n_coast)
         return cls(
@@ -119,7 +119,7 @@ class Upshifts:
             tuple(float(x) for x in loss),
             tuple(profiles),
             coast_v,
-            _coast_acceleration_table(model, coast_v),
+            coast_acceleration_table(model, coast_v),
         )
 
 

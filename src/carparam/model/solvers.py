@@ -45,6 +45,9 @@ __all__ = [
     "solve_max_lateral",
     "build_envelope",
     "envelope_speeds",
+    "drive_acceleration_table",
+    "coast_acceleration_table",
+    "upshift_speeds",
     "DEFAULTS",
 ]
 
@@ -312,8 +315,8 @@ def solve_acceleration(
     if launch is not None and launch.slip:
         # the standing start's traction control as the car's holds it: its slip against speed as the cap
         model = model.with_options(drive_slip_profile=(launch.slip_speed_m_s, launch.slip))
-    ax_grid, rim_grid = _drive_acceleration_table(model, grid, launch)
-    coast = _coast_acceleration_table(model, grid)
+    ax_grid, rim_grid = drive_acceleration_table(model, grid, launch)
+    coast = coast_acceleration_table(model, grid)
 
     def acc(v):
         return float(np.interp(v, grid, ax_grid))
@@ -326,14 +329,14 @@ def solve_acceleration(
         run[3][0] = v / t
         for seq, x in zip(run, (t, v, s, acc(v))):
             seq.append(x)
-    shifts = _upshift_speeds(model, grid, rim_grid, launch)
+    shifts = upshift_speeds(model, grid, rim_grid, launch)
     _integrate_acceleration(run, acc, grid, coast, shifts, end, max_time_s, dt)
     ts, vs, ss, axs = run
     vs_a = np.array(vs)
     return AccelerationRun(np.array(ts), vs_a, np.array(ss), np.array(axs), model.gear(vs_a), vtop)
 
 
-def _drive_acceleration_table(model: DoubleTrackModel, grid: np.ndarray, launch) -> tuple[np.ndarray, np.ndarray]:
+def drive_acceleration_table(model: DoubleTrackModel, grid: np.ndarray, launch) -> tuple[np.ndarray, np.ndarray]:
     """Full-throttle ``ax_max`` [m/s2] and the driven wheels' rim speed [m/s] (slip included) at the ``grid`` speeds.
 
     With a standing start's ``launch`` that has a lock-up speed, the speeds below it are driven as
@@ -349,7 +352,7 @@ def _drive_acceleration_table(model: DoubleTrackModel, grid: np.ndarray, launch)
     return ax_grid, rim_grid
 
 
-def _coast_acceleration_table(model: DoubleTrackModel, grid: np.ndarray) -> np.ndarray:
+def coast_acceleration_table(model: DoubleTrackModel, grid: np.ndarray) -> np.ndarray:
     """Coasting deceleration [m/s2] (traction interrupted): drag and rolling resistance at the static-attitude state."""
     coast_state = model.state(grid, 0.0, 0.0)
     return -(coast_state.drag_n + sum(model.rolling_resistance_n(grid, coast_state.fz))) / (
@@ -357,7 +360,7 @@ def _coast_acceleration_table(model: DoubleTrackModel, grid: np.ndarray) -> np.n
     )
 
 
-def _upshift_speeds(
+def upshift_speeds(
     model: DoubleTrackModel, grid: np.ndarray, rim_grid: np.ndarray, launch
 ) -> tuple[np.ndarray, np.ndarray, list]:
     """Vehicle speeds [m/s] of the upshifts, each shift's traction interruption [s] and drive profile.
@@ -389,7 +392,7 @@ def _integrate_acceleration(run, acc, grid, coast, shifts: tuple, end: float, ma
     """Integrate from the run's last sample up to speed ``end`` [m/s] or ``max_time_s`` [s], appending to ``run``.
 
     ``run`` holds the lists (time [s], speed [m/s], distance [m], ax [m/s2]); ``shifts`` is
-    :func:`_upshift_speeds`'s. RK4 on ``acc(v)`` [m/s2]; after each upshift with a drive profile the
+    :func:`upshift_speeds`'s. RK4 on ``acc(v)`` [m/s2]; after each upshift with a drive profile the
     car drives at ``f(t - t_request) acc(v_request)`` until the profile's end (``f`` the profile's
     fraction of the acceleration the car had at the request, as the acceleration stage measures it),
     after one without it coasts (``coast`` [m/s2] on ``grid``) for its loss.
