@@ -84,7 +84,7 @@ def test_from_model_puts_the_upshifts_where_the_acceleration_solve_does():
     from synthetic_car import synthetic_parameters
 
     from carparam.model import DoubleTrackModel, ModelOptions
-    from carparam.model.solvers import drive_acceleration_table, upshift_speeds, top_speed
+    from carparam.model.solvers import drive_acceleration_table, top_speed, upshift_speeds
 
     model = DoubleTrackModel(synthetic_parameters(), ModelOptions(drive_slip_limit=0.08))
     assert model.params.launch is None and len(model.params.shift_wheel_speed_rad_s) > 0

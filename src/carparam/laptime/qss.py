@@ -100,8 +100,8 @@ class Upshifts:
         from carparam.model.solvers import (
             coast_acceleration_table,
             drive_acceleration_table,
-            upshift_speeds,
             top_speed,
+            upshift_speeds,
         )
 
         p = model.params
