@@ -18,6 +18,9 @@ already-imported process) and the same edits timed from the save to the end of t
 ran (server timestamps), printed beside the triggered path's figures with their ratio; its first
 run in a fresh watcher process is listed apart (the first run pays the stages' lazy imports).
 
+``--warm-only`` measures the warm path alone (no worker, no triggered runs): the watcher's first
+edit runs the copy cold, each later edit is timed as above.
+
 ``--baseline REF`` measures the same, one after the other in this one invocation, on the git revision
 REF (exported with ``git archive`` to a temporary folder, the built FMUs copied in) and on this
 checkout, and prints both side by side (before / after a change), with the load average of the
@@ -222,6 +225,10 @@ def measure(args) -> dict:
         car = tmp / "cars" / "f3-ref"
         shutil.copytree(ref, car)
         out = tmp / "out"
+        if args.warm_only:  # the watcher's first edit runs the car cold, the others are the warm path
+            watch, result["warm"] = _warm_edits(tmp, car, out, args.edits + 1)
+            result["load_end"] = os.getloadavg()
+            return result
         if args.mode == "worker":
             serve = _start_worker(tmp, car, out, args.poll)
         else:
@@ -409,6 +416,33 @@ def _print_warm(r: dict) -> None:
         )
 
 
+def _print_warm_only(runs: list[tuple[str, dict]]) -> None:
+    """``--warm-only``: the warm path's edit -> run finished and its tasks, per measured checkout."""
+    med = statistics.median
+    print(f"{'warm path (watcher --run), XML edit -> run finished':<52} " + " ".join(f"{n:>10}" for n, _ in runs))
+    for label, fn in (
+        ("  median [s]", lambda w: med(w["latency"][1:])),
+        ("  min [s]", lambda w: min(w["latency"][1:])),
+        ("  max [s]", lambda w: max(w["latency"][1:])),
+        ("  of which the flow run itself, median [s]", lambda w: med(w["flow_run"][1:])),
+        ("  first run (cold cache, fresh watcher) [s]", lambda w: w["latency"][0]),
+    ):
+        print(f"{label:<52} " + " ".join(f"{fn(r['warm']):>10.2f}" for _, r in runs))
+    names = sorted(
+        {n for _, r in runs for t in r["warm"]["tasks"][1:] for n in t},
+        key=lambda n: -med(t.get(n, 0.0) for t in runs[-1][1]["warm"]["tasks"][1:]),
+    )
+    print("  task by task, median over the warm edits [s]")
+    for n in names:
+        print(
+            f"    {n:<48} " + " ".join(f"{med(t.get(n, 0.0) for t in r['warm']['tasks'][1:]):>10.2f}" for _, r in runs)
+        )
+    for name, r in runs:
+        print(
+            f"  {name}: n = {len(r['warm']['latency']) - 1}; load average {r['load_start'][0]:.1f} -> {r['load_end'][0]:.1f}"
+        )
+
+
 def _print_one(r: dict) -> None:
     print(f"{'case':<40} {'flow run [s]':>12} {'Run->done [s]':>14} {'Run->1st task [s]':>18}")
     for label, d, wall, tt in r["runs"]:
@@ -490,6 +524,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--port", type=int, default=0, help="port of the private Prefect server (default: a free one)")
     ap.add_argument("--baseline", help="also measure this git revision first and print both side by side")
+    ap.add_argument(
+        "--warm-only",
+        action="store_true",
+        help="only the warm path (watcher --run): a cold run, then the edits; no worker, no triggered runs",
+    )
     ap.add_argument("--repo", help=argparse.SUPPRESS)  # the checkout measured (set by --baseline)
     ap.add_argument("--json", help=argparse.SUPPRESS)  # write the result here (set by --baseline)
     args = ap.parse_args(argv)
@@ -499,11 +538,18 @@ def main(argv=None) -> int:
             res = Path(tmp) / "before.json"
             subprocess.run(
                 [sys.executable, __file__, "--repo", str(base), "--json", str(res), "--mode", args.mode]
-                + ["--poll", str(args.poll), "--edits", str(args.edits), "--port", str(args.port)],
+                + ["--poll", str(args.poll), "--edits", str(args.edits), "--port", str(args.port)]
+                + (["--warm-only"] if args.warm_only else []),
                 check=True,
             )
             before = json.loads(res.read_text())
         after = measure(args)
+        if args.warm_only:
+            print(
+                f"\nbench_operations --warm-only (server timestamps; before = {args.baseline}, after = this checkout)\n"
+            )
+            _print_warm_only([("before", before), ("after", after)])
+            return 0
         print("\nafter (this checkout):\n")
         _print_one(after)
         print(f"\nbench_operations ({args.mode}, poll {args.poll:g} s; server timestamps; 2-core shared machine)\n")
@@ -512,6 +558,9 @@ def main(argv=None) -> int:
     result = measure(args)
     if args.json:
         Path(args.json).write_text(json.dumps(result))
+    if args.warm_only:
+        _print_warm_only([("this checkout", result)])
+        return 0
     print(f"\nbench_operations ({args.mode}, poll {args.poll:g} s; server timestamps)\n")
     _print_one(result)
     return 0

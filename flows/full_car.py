@@ -47,7 +47,7 @@ from prefect.settings import PREFECT_API_URL, PREFECT_UI_API_URL, temporary_sett
 from prefect.utilities.annotations import quote  # noqa: E402
 
 from carparam.carfolder.check import check_car  # noqa: E402
-from carparam.fmu.pool import FmuPool, use_pool  # noqa: E402
+from carparam.fmu.pool import run_pool, use_pool  # noqa: E402
 from carparam.inputs import CarInputs  # noqa: E402
 from carparam.registry import STAGES, plan_stages  # noqa: E402
 from carparam.runs.artefacts import code_version  # noqa: E402
@@ -209,17 +209,15 @@ def _workers(n_jobs: int, dask_address: str | None):
     """One pool of FMU worker processes for the whole run, shared by every stage that fans out.
 
     Started on first use: a run whose FMU stages all come from the cache (an XML edit that touches
-    braking only) never pays for the workers' start.
+    braking only) never pays for the workers' start. A long-lived process that runs many flow runs
+    (the watcher's ``--run``) keeps the started workers and their open FMUs for the next run
+    (:func:`carparam.fmu.pool.keep_run_pools`).
     """
     if n_jobs <= 1 or dask_address:
         yield None
         return
-    pool = FmuPool(n_jobs, start=False)
-    try:
-        with use_pool(pool):
-            yield pool
-    finally:
-        pool.close()
+    with run_pool(n_jobs) as pool, use_pool(pool):
+        yield pool
 
 
 def _run_stages(to_run, inputs, out_dir, n_jobs, dask_address, concurrent, logger) -> tuple[list[dict], dict]:

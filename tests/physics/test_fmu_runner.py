@@ -659,6 +659,31 @@ def test_pool_results_equal_in_process_bitwise(kinds):
         assert serial[0]["fz_fl"][-1] != serial[-1]["fz_fl"][-1]
 
 
+def test_kept_run_pool_serves_the_next_run_on_the_same_workers_bitwise(kinds):
+    from carparam.fmu.pool import keep_run_pools, run_pool
+
+    f = kinds["static", "cs2"]
+    cases = [BatchCase(start_values={"m_driver": 60.0 + 5.0 * i}) for i in range(4)]
+    serial = run_batch(f, cases, output=["cog_z", "fz_fl"], isolate=False)
+    with run_pool(2) as once:
+        run_batch(f, cases[:2], output=["cog_z"], pool=once, chunk_size=1)
+    assert not once.warm  # not kept by default: closed with its run
+    keep_run_pools()
+    try:
+        runs, pids = [], []
+        for _ in range(2):  # two runs of a long-lived process
+            with run_pool(2) as pool:
+                runs.append(run_batch(f, cases, output=["cog_z", "fz_fl"], pool=pool, chunk_size=1))
+                pids.append([w.proc.pid for w in pool._workers])
+        assert pids[0] == pids[1] and pool.warm  # the second run found the first run's workers started
+    finally:
+        keep_run_pools(False)
+    assert not pool.warm  # closed when keeping stops
+    for res in runs:
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(serial, res))
+    assert serial[0]["fz_fl"][-1] != serial[-1]["fz_fl"][-1]  # the cases really differ
+
+
 def test_start_values_of_other_types_are_converted_never_rounded():
     from carparam.fmu.instance import coerce_start_value
 

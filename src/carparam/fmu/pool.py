@@ -38,7 +38,15 @@ import numpy as np
 
 from carparam.errors import FmuError
 
-__all__ = ["FmuPool", "worker_start_estimate_s", "use_pool", "current_pool", "single_worker"]
+__all__ = [
+    "FmuPool",
+    "worker_start_estimate_s",
+    "use_pool",
+    "current_pool",
+    "single_worker",
+    "run_pool",
+    "keep_run_pools",
+]
 
 _DEFAULT: list = []  # the pools of enclosing use_pool() blocks, innermost last
 _DEFAULT_LOCK = threading.Lock()
@@ -87,11 +95,58 @@ def single_worker():
             _SPARE.append(pool)
 
 
+_KEPT: dict[int, list] = {}  # n_workers -> idle pools of run_pool(), kept between runs (keep_run_pools)
+_KEEP = [False]
+
+
+def keep_run_pools(keep: bool = True) -> None:
+    """Keep the pools of :func:`run_pool` between runs in this process (a long-lived process runs many).
+
+    Their workers stay started and keep the FMUs they have opened (extracted, instantiated; reset
+    before each run as between the runs of one batch), so the next run pays neither. Off by
+    default: a process that runs one flow run closes its pool with it. ``keep=False`` closes the
+    idle kept pools.
+    """
+    _KEEP[0] = bool(keep)
+    if not keep:
+        with _DEFAULT_LOCK:
+            idle = [p for pools in _KEPT.values() for p in pools]
+            _KEPT.clear()
+        for pool in idle:
+            pool.close()
+
+
+@contextlib.contextmanager
+def run_pool(n_workers: int):
+    """The FMU pool of one run: ``n_workers`` workers started on first use.
+
+    With :func:`keep_run_pools`, an idle pool of the same size left by an earlier run in this
+    process is borrowed (concurrent runs each get their own) and kept afterwards; else the pool is
+    closed when the block ends. Kept pools are closed when this process exits.
+    """
+    pool = None
+    if _KEEP[0]:
+        with _DEFAULT_LOCK:
+            idle = _KEPT.get(n_workers)
+            pool = idle.pop() if idle else None
+    if pool is None:
+        pool = FmuPool(n_workers, start=False)
+    try:
+        yield pool
+    finally:
+        if _KEEP[0]:
+            with _DEFAULT_LOCK:
+                _KEPT.setdefault(n_workers, []).append(pool)
+        else:
+            pool.close()
+
+
 @atexit.register
 def _close_spares() -> None:
     with _DEFAULT_LOCK:
-        spares = list(_SPARE)
+        spares = list(_SPARE) + [p for idle in _KEPT.values() for p in idle]
         _SPARE.clear()
+        _KEPT.clear()
     for pool in spares:
         pool.close()
 

@@ -15,6 +15,7 @@ itself is published by the consistency stage (:mod:`carparam.comparison.lap`).
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,36 @@ LAP_TRACES_UNITS = {
     "path_error": "m",
 }
 _ENVELOPE = {"n_speeds": 20, "n_directions": 36}  # the lap-time flow's grid
+_TRACKS: dict[tuple[str, str], object] = {}  # (path, sha256) -> the parsed track (read-only arrays)
+_TRACKS_LOCK = threading.Lock()
+
+
+def _read_track_once(path: Path):
+    """The track file parsed once per content in this process (:func:`carparam.laptime.track.read_track`).
+
+    Parsing and the centre-line fit cost about a second and depend on the file alone, so a
+    long-lived process (the watcher's ``--run``) reuses the track while its sha256 stays the same.
+    Its arrays are made read-only: no run can change what the next one gets.
+    """
+    from dataclasses import fields
+
+    from carparam.io.car import sha256_file
+    from carparam.laptime.track import read_track
+
+    key = (str(path), sha256_file(path))
+    with _TRACKS_LOCK:
+        track = _TRACKS.get(key)
+    if track is None:
+        track = read_track(path)
+        for f in fields(track):
+            value = getattr(track, f.name)
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+        with _TRACKS_LOCK:
+            if len(_TRACKS) >= 8:  # the latest contents of a few tracks only
+                _TRACKS.pop(next(iter(_TRACKS)))
+            _TRACKS[key] = track
+    return track
 
 
 def track_path(car) -> Path:
@@ -337,7 +368,6 @@ class ReferenceLapStage(Stage[DriverOptions]):
         from carparam.laptime.deployment import budgeted_lap
         from carparam.laptime.driven_lap import CannotFollowTrack, DriverLostPath, drive_path_isolated, path_from_lap
         from carparam.laptime.qss import simulate_lap
-        from carparam.laptime.track import read_track
         from carparam.model import build_envelope
         from carparam.stages.consistency import ConsistencyOptions, model_from_upstream
 
@@ -346,7 +376,7 @@ class ReferenceLapStage(Stage[DriverOptions]):
         # the car's traction control holds the driven wheels' slip, as in the consistency stage's
         # standing start: the model's driven tyres are held to the same cap
         model = model_from_upstream(inputs, copt).with_options(drive_slip_limit=options.traction_control_slip_target)
-        track = read_track(track_path(car))
+        track = _read_track_once(track_path(car))
         p = model.params
         envelope = build_envelope(model, **_ENVELOPE)
         shifts = p.shift_wheel_speed_rad_s * p.rolling_radius_rear_m
