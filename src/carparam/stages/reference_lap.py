@@ -365,8 +365,15 @@ class ReferenceLapStage(Stage[DriverOptions]):
 
     def run(self, inputs: StageInputs, options: DriverOptions) -> StageResult:
         from carparam.fmu.mapping import read_experiment_mapping
+        from carparam.fmu.pool import current_pool
         from carparam.laptime.deployment import budgeted_lap
-        from carparam.laptime.driven_lap import CannotFollowTrack, DriverLostPath, drive_path_isolated, path_from_lap
+        from carparam.laptime.driven_lap import (
+            CannotFollowTrack,
+            DriverLostPath,
+            drive_path_isolated,
+            drive_paths,
+            path_from_lap,
+        )
         from carparam.laptime.qss import simulate_lap
         from carparam.model import build_envelope
         from carparam.stages.consistency import ConsistencyOptions, model_from_upstream
@@ -384,17 +391,21 @@ class ReferenceLapStage(Stage[DriverOptions]):
         deployed = budgeted_lap(model, envelope, track, **_ENVELOPE, shift_speed_m_s=shifts)
         lap = simulate_lap(envelope, track, shift_speed_m_s=shifts) if deployed is None else deployed.lap
         mapping = read_experiment_mapping(inputs.file("vehicle_dynamics_mapping"))
+        job = dict(
+            fmu_path=inputs.file("vehicle_dynamics_fmu"),
+            mapping=mapping,
+            path=path_from_lap(track, lap),
+            options=options,
+            start_values=_start_values(inputs, mapping, options),
+            brake_pressure_max_pa=_brake_pressure_max_pa(car, options),
+            steer_map=_steer_map(inputs),
+            rev_limit_rad_s=rev_limit_rad_s(p),
+        )
+        # on a worker of the run's FMU pool where there is one (it has the vehicle FMU open from the
+        # manoeuvres), else in a child of its own: bounded by the same timeout either way
+        pool = current_pool()
         try:
-            driven = drive_path_isolated(
-                inputs.file("vehicle_dynamics_fmu"),
-                mapping,
-                path_from_lap(track, lap),
-                options,
-                start_values=_start_values(inputs, mapping, options),
-                brake_pressure_max_pa=_brake_pressure_max_pa(car, options),
-                steer_map=_steer_map(inputs),
-                rev_limit_rad_s=rev_limit_rad_s(p),
-            )
+            driven = drive_paths([job], pool)[0] if pool is not None else drive_path_isolated(**job)
         except (DriverLostPath, CannotFollowTrack) as exc:
             # a check reports: the full vehicle's failure to drive the lap is its result
             return _publish_failure(track, lap, exc, deployed)
