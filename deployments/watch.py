@@ -307,7 +307,8 @@ def flow_runner(out: str | os.PathLike):
     """An emitter that runs the ``full-car`` flow for the changed car in this process (``--run``).
 
     The flow module is imported here, once: each run then starts in an already warm process, on
-    the FMU workers of the previous run (:func:`carparam.fmu.pool.keep_run_pools`). A run that fails prints its one-line error and the watcher goes on.
+    the FMU workers of the previous run (:func:`carparam.fmu.pool.keep_run_pools`). A run that
+    fails prints its one-line error and the watcher goes on.
     """
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as flows.full_car sets it (before numpy loads)
     from carparam.fmu.pool import keep_run_pools

@@ -159,3 +159,23 @@ def test_the_command_refuses_a_bad_track_before_the_run_starts(tmp_path, capsys)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("carparam: error: ") and "--track" in err[0] and "no such file" in err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_a_track_file_is_parsed_once_per_content(tmp_path):
+    from numpy.testing import assert_array_equal
+
+    from carparam.laptime.track import read_track
+    from carparam.stages.reference_lap import _read_track_once
+
+    src = Path(__file__).resolve().parents[2] / "data" / "tracks" / "carparam_park.csv"
+    p = tmp_path / "park.csv"
+    p.write_text(src.read_text())
+    first = _read_track_once(p)
+    assert _read_track_once(p) is first  # the same content: the parse of the first call
+    assert_array_equal(first.kappa_1pm, read_track(p).kappa_1pm)  # and what a fresh parse gives
+    with pytest.raises(ValueError, match="read-only"):
+        first.kappa_1pm[0] = 1.0  # no run can change what the next one gets
+    lines = src.read_text().splitlines(keepends=True)
+    p.write_text("".join(lines[:-1]))  # the same file, one point less: parsed again
+    second = _read_track_once(p)
+    assert second is not first and second.length_m != first.length_m
