@@ -4,14 +4,19 @@
   where that folder is absent, as on a user's fresh clone).
 * Prefect: every test session gets its own PREFECT_HOME and, for the flow tests, a real
   ``prefect server`` on a free 127.0.0.1 port (set before prefect is first imported).
+* ``CARPARAM_TEST_TIMELINE=FILE``: each test's wall-clock start and end (set-up and teardown
+  included) and the pytest-xdist worker that ran it are appended to FILE, one JSON line per test
+  (``tools/test_timeline.py FILE`` prints each worker's files in order and its busy time).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import socket
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -97,6 +102,19 @@ def car_copy(reference_car_built, tmp_path) -> Path:
     dst = tmp_path / "f3-ref"
     shutil.copytree(reference_car_built, dst)
     return dst
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """With ``CARPARAM_TEST_TIMELINE`` set, append this test's worker, start and end [s since the epoch]."""
+    timeline = os.environ.get("CARPARAM_TEST_TIMELINE")
+    start = time.time()
+    yield
+    if timeline:
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        line = json.dumps({"worker": worker, "test": item.nodeid, "start": start, "end": time.time()})
+        with open(timeline, "a") as f:  # one short write per line: workers append side by side
+            f.write(line + "\n")
 
 
 def pytest_sessionfinish(session, exitstatus):
