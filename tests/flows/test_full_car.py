@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from carparam.registry import STAGES as _REGISTRY
+from tests.flows.shared_run import task_states
 
 pytestmark = pytest.mark.slow
 
@@ -31,31 +32,10 @@ def _run(car: Path, out: Path):
     return state
 
 
-def _task_states(state, expected=STAGES + ("write-outputs",), timeout_s: float = 60.0) -> dict[str, str]:
-    """Stage name -> state name ('Completed' or 'Cached') of one flow run, read from the server.
-
-    Task-run states reach the server as events, a little after the flow returns: poll (bounded)
-    until every expected task run is there in a final state.
-    """
-    import time
-
-    import anyio
-    from prefect.client.orchestration import get_client
-    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
-
-    async def read():
-        async with get_client() as client:
-            runs = await client.read_task_runs(
-                flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[state.state_details.flow_run_id]))
-            )
-            return {r.name.rsplit("-", 1)[0]: (r.state.name if r.state else None) for r in runs}
-
-    deadline = time.monotonic() + timeout_s
-    while True:
-        states = anyio.run(read)
-        if all(states.get(name) in ("Completed", "Cached") for name in expected) or time.monotonic() > deadline:
-            return states
-        time.sleep(0.5)
+def _task_states(state, expected=STAGES + ("write-outputs",), timeout_s: float = 60.0) -> dict[str, str | None]:
+    """Stage name -> state name ('Completed' or 'Cached') of one flow run, read from the server
+    (:func:`~tests.flows.shared_run.task_states`: polled until every expected task run is final)."""
+    return task_states(state.state_details.flow_run_id, expected, timeout_s)
 
 
 def _sha(path: Path) -> str:
@@ -65,15 +45,15 @@ def _sha(path: Path) -> str:
 @pytest.fixture
 def first_run(short_run_copy):
     """A cold run of the reference car with a short training (the session's, tests/flows/shared_run.py):
-    this test's own copy of its car and outputs, with the run's state."""
-    return short_run_copy.car, short_run_copy.out, short_run_copy.state
+    this test's own copy of its car and outputs, with the run's task-run states (read from the server
+    that ran it)."""
+    return short_run_copy.car, short_run_copy.out, short_run_copy.task_states
 
 
 def test_cold_run_writes_workbook_and_json(first_run):
     from openpyxl import load_workbook
 
-    car, out, state = first_run
-    states = _task_states(state)
+    car, out, states = first_run
     assert {s: states[s] for s in STAGES} == {s: "Completed" for s in STAGES}
     doc = json.loads((out / "f3-ref" / "parameters.json").read_text())
     assert doc["car"] == "f3-ref"
