@@ -79,16 +79,19 @@ lint: $(STAMP)
 TEST_ENV := env -u PYTHONDONTWRITEBYTECODE CARPARAM_FMUS_BUILT=1
 
 # each test file runs on one worker (--dist loadfile), so a module fixture (a server, a work pool,
-# FMUs built for the module, a trained network, a shared flow run) runs once, not once per worker
+# FMUs built for the module, a trained network) runs once, not once per worker; the files go to the
+# workers in collection order (--no-loadscope-reorder; xdist would otherwise sort them by test count,
+# the one-test flow files last), which tests/conftest.py makes slowest first (tests/durations.json)
+XDIST := -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 # the loop while editing: lint and the fast tests (no Prefect server, no flow run), on every core
 check: lint fmus
-	$(TEST_ENV) $(PY) -m pytest -q -m "not slow" -n $(TEST_WORKERS) --dist loadfile -p no:cacheprovider
+	$(TEST_ENV) $(PY) -m pytest -q -m "not slow" $(XDIST) -p no:cacheprovider
 
 # everything, CI's target: the flow tests too, each worker with its own temporary Prefect server; the
 # 25 slowest tests' times are printed
 test: lint fmus
-	$(TEST_ENV) $(PY) -m pytest -q -rs -n $(TEST_WORKERS) --dist loadfile --durations=25
+	$(TEST_ENV) $(PY) -m pytest -q -rs $(XDIST) --durations=25
 
 bench: fmus server
 	PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api $(PY) bench/run_all.py

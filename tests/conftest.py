@@ -4,6 +4,11 @@
   where that folder is absent, as on a user's fresh clone).
 * Prefect: every test session gets its own PREFECT_HOME and, for the flow tests, a real
   ``prefect server`` on a free 127.0.0.1 port (set before prefect is first imported).
+* Order: test files run slowest first, by their times in ``tests/durations.json`` (a file not in it
+  first of all), so that pytest-xdist (``--dist loadfile --no-loadscope-reorder``: the files in
+  collection order) starts the long flow files first and ends on the short ones; ``make test``
+  refreshes nothing: ``tools/test_timeline.py TIMELINE --write-durations tests/durations.json``
+  does, from a timeline of a whole run (below).
 * ``CARPARAM_TEST_TIMELINE=FILE``: each test's wall-clock start and end (set-up and teardown
   included) and the pytest-xdist worker that ran it are appended to FILE, one JSON line per test
   (``tools/test_timeline.py FILE`` prints each worker's files in order and its busy time).
@@ -25,6 +30,7 @@ from tests import processes
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
+DURATIONS = REPO / "tests" / "durations.json"
 
 
 def _free_port() -> int:
@@ -40,6 +46,9 @@ os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_API_URL"] = f"http://127.0.0.1:{_PREFECT_PORT}/api"
 os.environ.setdefault("MPLBACKEND", "Agg")
 processes.install()  # SIGTERM / SIGINT stop the servers and clusters the fixtures started
+# the process of the outermost pytest (its xdist workers inherit it): a pytest that a test starts
+# in a subprocess writes no timeline
+os.environ.setdefault("CARPARAM_TEST_TIMELINE_SESSION", str(os.getpid()))
 
 
 @pytest.fixture(scope="session")
@@ -104,14 +113,26 @@ def car_copy(reference_car_built, tmp_path) -> Path:
     return dst
 
 
+def pytest_collection_modifyitems(session, config, items) -> None:
+    """Test files slowest first (``tests/durations.json`` [s]; a file not there first of all), each
+    file's tests in their own order."""
+    recorded: dict[str, float] = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+    files: dict[str, list] = {}
+    for item in items:
+        files.setdefault(item.nodeid.split("::", 1)[0], []).append(item)
+    order = sorted(files, key=lambda f: -recorded.get(f, float("inf")))
+    items[:] = [item for f in order for item in files[f]]
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """With ``CARPARAM_TEST_TIMELINE`` set, append this test's worker, start and end [s since the epoch]."""
     timeline = os.environ.get("CARPARAM_TEST_TIMELINE")
+    outermost = hasattr(item.config, "workerinput") or os.environ["CARPARAM_TEST_TIMELINE_SESSION"] == str(os.getpid())
     start = time.time()
     yield
-    if timeline:
-        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    if timeline and outermost:
+        worker = getattr(item.config, "workerinput", {}).get("workerid", "main")
         line = json.dumps({"worker": worker, "test": item.nodeid, "start": start, "end": time.time()})
         with open(timeline, "a") as f:  # one short write per line: workers append side by side
             f.write(line + "\n")
