@@ -70,7 +70,7 @@ distance of the corner.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -317,8 +317,14 @@ class SteerMap:
     """The vehicle's own steady-state steering-wheel angle vs path-normal acceleration, per speed (SI).
 
     From the reference manoeuvres' steady-cornering curves (``cornering_curves``: speed, ay,
-    steering_wheel_angle): the driver's steer feed-forward. Linear in speed between the blocks,
-    held outside them; beyond a block's largest ay its last angle (the limit) is held.
+    steering_wheel_angle): the driver's steer feed-forward. Linear in speed between the blocks;
+    beyond a block's largest ay its last angle (the limit) is held. Outside the blocks' speeds the
+    nearest block's angle at ``a`` plus the kinematic (Ackermann) steer the other speed needs for
+    the same ``a``, ``K a (1 / v^2 - 1 / v_b^2)`` (``K = kinematic_rad_m``, the angle per unit path
+    curvature: wheelbase over road-wheel steer per steering-wheel angle): below the slowest block
+    the same ``a`` is a tighter corner (a 15 m hairpin at 8 m/s needs about 4.6 x the slowest
+    block's geometric steer at 17 m/s), so holding that block's angle leaves the steer short and
+    the curvature loop winds up. ``K = 0``: the nearest block's angle is held.
     """
 
     speed_m_s: tuple
@@ -326,6 +332,8 @@ class SteerMap:
     steering_wheel_rad: tuple
     #: body slip at each block's largest steady ay (a left-hand turn, ay > 0) [rad] (None: not given)
     limit_body_slip_rad: tuple | None = None
+    #: steering-wheel angle per unit path curvature of the kinematic part, L / g_sw [rad m] (0: none)
+    kinematic_rad_m: float = 0.0
 
     @classmethod
     def from_table(cls, speed, ay, steering_wheel, body_slip=None) -> SteerMap:
@@ -377,27 +385,51 @@ class SteerMap:
             ]
         )
 
+    def limit_ay(self, v: float) -> float:
+        """Largest steady path-normal acceleration at speed ``v`` [m/s2] (linear between speeds, held outside)."""
+        return float(np.interp(v, self.speed_m_s, [float(a[-1]) for a in self.ay_m_s2]))
+
     def limit_steering_wheels(self) -> np.ndarray:
         """Steering-wheel angle at each speed block's largest steady ay [rad] (:meth:`limit_steering_wheel`'s nodes)."""
         return np.array([float(sw[-1]) for sw in self.steering_wheel_rad])
 
+    def _kinematic_beyond(self, v: float, a: float) -> float:
+        """The kinematic steer ``K a (1 / v^2 - 1 / v_b^2)`` a speed outside the blocks adds to the nearest block's [rad].
+
+        ``a`` [m/s2] (>= 0) is held at that block's largest steady ay; 0 within the blocks' speeds.
+        """
+        vs = self.speed_m_s
+        if self.kinematic_rad_m == 0 or vs[0] <= v <= vs[-1]:
+            return 0.0
+        k = 0 if v < vs[0] else len(vs) - 1
+        a = min(a, float(self.ay_m_s2[k][-1]))
+        return self.kinematic_rad_m * a * (1.0 / max(v, 1e-6) ** 2 - 1.0 / vs[k] ** 2)
+
     def limit_steering_wheel(self, v: float) -> float:
-        """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
-        return float(np.interp(v, self.speed_m_s, self.limit_steering_wheels()))
+        """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds).
+
+        Outside the blocks' speeds the nearest block's, plus the kinematic steer of that block's
+        limit ay at ``v`` (:meth:`steering_wheel`).
+        """
+        vs = self.speed_m_s
+        lim = float(np.interp(v, vs, self.limit_steering_wheels()))
+        return lim + self._kinematic_beyond(v, self.limit_ay(v))
 
     def steering_wheel(self, v: float, a: float) -> float:
         """Steering-wheel angle [rad] for path-normal acceleration ``a`` [m/s2] (signed) at speed ``v`` [m/s]."""
         vs = self.speed_m_s
         sign, a = (1.0, a) if a >= 0 else (-1.0, -a)
         if v <= vs[0] or len(vs) == 1:
-            return sign * float(np.interp(a, self.ay_m_s2[0], self.steering_wheel_rad[0]))
-        if v >= vs[-1]:
-            return sign * float(np.interp(a, self.ay_m_s2[-1], self.steering_wheel_rad[-1]))
-        k = next(i for i in range(1, len(vs)) if vs[i] >= v)
-        w = (v - vs[k - 1]) / (vs[k] - vs[k - 1])
-        lo = float(np.interp(a, self.ay_m_s2[k - 1], self.steering_wheel_rad[k - 1]))
-        hi = float(np.interp(a, self.ay_m_s2[k], self.steering_wheel_rad[k]))
-        return sign * (lo + w * (hi - lo))
+            sw = float(np.interp(a, self.ay_m_s2[0], self.steering_wheel_rad[0]))
+        elif v >= vs[-1]:
+            sw = float(np.interp(a, self.ay_m_s2[-1], self.steering_wheel_rad[-1]))
+        else:
+            k = next(i for i in range(1, len(vs)) if vs[i] >= v)
+            w = (v - vs[k - 1]) / (vs[k] - vs[k - 1])
+            lo = float(np.interp(a, self.ay_m_s2[k - 1], self.steering_wheel_rad[k - 1]))
+            hi = float(np.interp(a, self.ay_m_s2[k], self.steering_wheel_rad[k]))
+            sw = lo + w * (hi - lo)
+        return sign * (sw + self._kinematic_beyond(v, a))
 
 
 # --------------------------------------------------------------------------- target lowering
@@ -662,13 +694,15 @@ class _Driver:
         rear_axle_x_m=None,
     ):
         self.o, self.L, self.g_sw, self.p_max, self.dt = options, wheelbase_m, steer_ratio, p_max_pa, dt
+        if steer_map is not None and steer_map.kinematic_rad_m == 0:
+            # the map's kinematic part from this FMU's wheelbase and steer ratio
+            steer_map = replace(steer_map, kinematic_rad_m=wheelbase_m / steer_ratio)
         self.steer_map = steer_map
         # the rear axle's position ahead of the CoG [m] (negative); None: no rear-slip feedback
         self.x_r = rear_axle_x_m
-        # the steer map's limits per speed block, computed once (read every step)
+        # the steer map's rear-slip limits per speed block, computed once (read every step)
         if steer_map is not None:
             self.map_speeds = np.asarray(steer_map.speed_m_s, float)
-            self.limit_sw = steer_map.limit_steering_wheels()
             no_slip = rear_axle_x_m is None or steer_map.limit_body_slip_rad is None
             self.limit_rear = None if no_slip else steer_map.rear_slip_limits(rear_axle_x_m)
         # (index of the engine speed in the signals, rev limit [rad/s]) or None
@@ -769,7 +803,7 @@ class _Driver:
             swa = self.L * (k_cmd + st[0] + dk_r) / self.g_sw + d_rear
         else:
             swa = self.steer_map.steering_wheel(v, v * v * k_cmd) + self.L * (st[0] + dk_r) / self.g_sw + d_rear
-            self.beyond_limit = abs(swa) > float(np.interp(v, self.map_speeds, self.limit_sw))
+            self.beyond_limit = abs(swa) > self.steer_map.limit_steering_wheel(v)
         return swa
 
     def control(self, y, s, sat):
