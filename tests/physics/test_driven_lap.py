@@ -253,6 +253,52 @@ def test_laps_fanned_out_on_the_pool_equal_the_laps_driven_here(setup, cornering
             drive_paths([jobs[0], lost], pool)
 
 
+def test_tight_hairpin_circle_far_below_the_steer_maps_speed_is_held_on_the_line(setup, cornering):
+    """A 15 m circle at 8 m/s (ay = 8^2 / 15 = 4.3 m/s2, a quarter of the car's grip) with the map at 100 km/h.
+
+    The geometric steer there is L / R = 4.6 x the map's at 100 km/h for the same ay (R = 180 m):
+    the driver holds the line within the path-error limit without lowering, at the target speed.
+    """
+    fmu, mapping, _, sv = setup
+    _, steer_map = cornering
+    radius, v_target = 15.0, 8.0
+    opts = DriverOptions(lower_target=False, laps=2)
+    lap = drive_path(
+        fmu,
+        mapping,
+        circle_path(radius, v_target),
+        opts,
+        start_values=sv,
+        brake_pressure_max_pa=120e5,
+        steer_map=steer_map,
+    )
+    assert lap.retries == 0 and lap.lowered == ()
+    assert np.max(np.abs(lap.path_error_m)) < 0.5 * opts.path_error_limit_m
+    assert float(np.mean(lap.speed_m_s)) == pytest.approx(v_target, rel=0.01)
+
+
+def test_steer_map_adds_the_kinematic_steer_outside_its_speeds():
+    # one block at 20 m/s: sw = 0.1 rad at 4 m/s2 (its limit), K = L / g_sw = 30 rad m
+    m = SteerMap.from_table([20.0, 20.0], [2.0, 4.0], [0.05, 0.1], kinematic_rad_m=30.0)
+    assert m.steering_wheel(20.0, 2.0) == pytest.approx(0.05)  # at the block's speed its own angle
+    # at 10 m/s the same 2 m/s2 is a 50 m corner, not 200 m: + 30 x 2 x (1/100 - 1/400) = 0.45 rad
+    assert m.steering_wheel(10.0, 2.0) == pytest.approx(0.05 + 0.45)
+    assert m.steering_wheel(10.0, -2.0) == pytest.approx(-0.5)
+    # at the limit: 0.1 + 30 x 4 x (1/100 - 1/400) = 1.0 rad; beyond the limit ay it is held
+    assert m.limit_steering_wheel(10.0) == pytest.approx(1.0)
+    assert m.steering_wheel(10.0, 6.0) == pytest.approx(1.0)
+    # above the block: 30 x 2 x (1/1600 - 1/400) = -0.1125 rad less geometric steer
+    assert m.steering_wheel(40.0, 2.0) == pytest.approx(0.05 - 0.1125)
+    plain = SteerMap.from_table([20.0, 20.0], [2.0, 4.0], [0.05, 0.1])
+    assert plain.steering_wheel(10.0, 2.0) == pytest.approx(0.05)  # K = 0: the block held
+    # between two blocks the map is the blocks' linear interpolation with or without K
+    two = SteerMap.from_table(
+        [20.0, 20.0, 40.0, 40.0], [2.0, 4.0, 2.0, 4.0], [0.05, 0.1, 0.02, 0.04], kinematic_rad_m=30.0
+    )
+    assert two.steering_wheel(30.0, 2.0) == pytest.approx(0.035)
+    assert two.limit_steering_wheel(30.0) == pytest.approx(0.07)
+
+
 def test_steer_map_limit_body_slip_is_the_body_slip_at_each_speeds_largest_ay():
     speed = [20.0, 20.0, 20.0, 40.0, 40.0]
     ay = [4.0, 12.0, 8.0, 6.0, 14.0]

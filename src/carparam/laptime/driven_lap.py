@@ -30,8 +30,9 @@ angle ``atan((v_y + x_r r) / v_x)`` beyond the steady-cornering limit's (:meth:`
 steady corner needs (power oversteer at the limit), the driver counter-steers by ``K_a e_r``.
 
 ``SW(v, a)`` is the vehicle's own steady-state steering-wheel angle at speed ``v`` and path-normal
-acceleration ``a`` (:class:`SteerMap`, from the reference manoeuvres' steady cornering; without
-it ``L k_cmd / g_sw``, Ackermann). ``a_n / v^2`` is the curvature the vehicle's CoG runs on, so
+acceleration ``a`` (:class:`SteerMap`, from the reference manoeuvres' steady cornering; outside
+its speeds the nearest speed's plus the kinematic steer ``(L / g_sw) a (1 / v^2 - 1 / v_b^2)``;
+without it ``L k_cmd / g_sw``, Ackermann). ``a_n / v^2`` is the curvature the vehicle's CoG runs on, so
 ``I_k`` supplies what the feed-forward misses (transients, the combined slip of a braking or
 driving corner).
 ``L`` is the FMU's wheelbase, ``g_sw`` the road-wheel steer per steering-wheel angle, measured on
@@ -71,6 +72,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -336,11 +338,12 @@ class SteerMap:
     kinematic_rad_m: float = 0.0
 
     @classmethod
-    def from_table(cls, speed, ay, steering_wheel, body_slip=None) -> SteerMap:
+    def from_table(cls, speed, ay, steering_wheel, body_slip=None, *, kinematic_rad_m: float = 0.0) -> SteerMap:
         """From the columns of the ``cornering_curves`` table (one block of rows per speed).
 
         ``body_slip`` [rad], where given, sets :meth:`limit_body_slip` and :meth:`limit_rear_slip`
-        (the driver's throttle hold and rear-slip feedback).
+        (the driver's throttle hold and rear-slip feedback). ``kinematic_rad_m`` [rad m]: the
+        steering-wheel angle per unit path curvature (0: the driver sets it from the FMU).
         """
         speed, ay, sw = (np.asarray(c, float) for c in (speed, ay, steering_wheel))
         vs = sorted(set(speed.tolist()))
@@ -356,6 +359,7 @@ class SteerMap:
             tuple(np.r_[0.0, ay[speed == v][r]] for v, r in zip(vs, rows)),
             tuple(np.r_[0.0, sw[speed == v][r]] for v, r in zip(vs, rows)),
             beta,
+            float(kinematic_rad_m),
         )
 
     def limit_body_slip(self, v: float) -> float:
@@ -385,9 +389,14 @@ class SteerMap:
             ]
         )
 
+    @cached_property
+    def _limit_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each speed block's largest steady ay [m/s2] and its steering-wheel angle [rad] (built once: read every step)."""
+        return np.array([float(a[-1]) for a in self.ay_m_s2]), self.limit_steering_wheels()
+
     def limit_ay(self, v: float) -> float:
         """Largest steady path-normal acceleration at speed ``v`` [m/s2] (linear between speeds, held outside)."""
-        return float(np.interp(v, self.speed_m_s, [float(a[-1]) for a in self.ay_m_s2]))
+        return float(np.interp(v, self.speed_m_s, self._limit_nodes[0]))
 
     def limit_steering_wheels(self) -> np.ndarray:
         """Steering-wheel angle at each speed block's largest steady ay [rad] (:meth:`limit_steering_wheel`'s nodes)."""
@@ -411,9 +420,9 @@ class SteerMap:
         Outside the blocks' speeds the nearest block's, plus the kinematic steer of that block's
         limit ay at ``v`` (:meth:`steering_wheel`).
         """
+        lim = float(np.interp(v, self.speed_m_s, self._limit_nodes[1]))
         vs = self.speed_m_s
-        lim = float(np.interp(v, vs, self.limit_steering_wheels()))
-        return lim + self._kinematic_beyond(v, self.limit_ay(v))
+        return lim if vs[0] <= v <= vs[-1] else lim + self._kinematic_beyond(v, self.limit_ay(v))
 
     def steering_wheel(self, v: float, a: float) -> float:
         """Steering-wheel angle [rad] for path-normal acceleration ``a`` [m/s2] (signed) at speed ``v`` [m/s]."""
