@@ -30,8 +30,9 @@ angle ``atan((v_y + x_r r) / v_x)`` beyond the steady-cornering limit's (:meth:`
 steady corner needs (power oversteer at the limit), the driver counter-steers by ``K_a e_r``.
 
 ``SW(v, a)`` is the vehicle's own steady-state steering-wheel angle at speed ``v`` and path-normal
-acceleration ``a`` (:class:`SteerMap`, from the reference manoeuvres' steady cornering; without
-it ``L k_cmd / g_sw``, Ackermann). ``a_n / v^2`` is the curvature the vehicle's CoG runs on, so
+acceleration ``a`` (:class:`SteerMap`, from the reference manoeuvres' steady cornering; outside
+its speeds the nearest speed's plus the kinematic steer ``(L / g_sw) a (1 / v^2 - 1 / v_b^2)``;
+without it ``L k_cmd / g_sw``, Ackermann). ``a_n / v^2`` is the curvature the vehicle's CoG runs on, so
 ``I_k`` supplies what the feed-forward misses (transients, the combined slip of a braking or
 driving corner).
 ``L`` is the FMU's wheelbase, ``g_sw`` the road-wheel steer per steering-wheel angle, measured on
@@ -70,7 +71,8 @@ distance of the corner.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -317,8 +319,14 @@ class SteerMap:
     """The vehicle's own steady-state steering-wheel angle vs path-normal acceleration, per speed (SI).
 
     From the reference manoeuvres' steady-cornering curves (``cornering_curves``: speed, ay,
-    steering_wheel_angle): the driver's steer feed-forward. Linear in speed between the blocks,
-    held outside them; beyond a block's largest ay its last angle (the limit) is held.
+    steering_wheel_angle): the driver's steer feed-forward. Linear in speed between the blocks;
+    beyond a block's largest ay its last angle (the limit) is held. Outside the blocks' speeds the
+    nearest block's angle at ``a`` plus the kinematic (Ackermann) steer the other speed needs for
+    the same ``a``, ``K a (1 / v^2 - 1 / v_b^2)`` (``K = kinematic_rad_m``, the angle per unit path
+    curvature: wheelbase over road-wheel steer per steering-wheel angle): below the slowest block
+    the same ``a`` is a tighter corner (a 15 m hairpin at 8 m/s needs about 4.6 x the slowest
+    block's geometric steer at 17 m/s), so holding that block's angle leaves the steer short and
+    the curvature loop winds up. ``K = 0``: the nearest block's angle is held.
     """
 
     speed_m_s: tuple
@@ -326,13 +334,16 @@ class SteerMap:
     steering_wheel_rad: tuple
     #: body slip at each block's largest steady ay (a left-hand turn, ay > 0) [rad] (None: not given)
     limit_body_slip_rad: tuple | None = None
+    #: steering-wheel angle per unit path curvature of the kinematic part, L / g_sw [rad m] (0: none)
+    kinematic_rad_m: float = 0.0
 
     @classmethod
-    def from_table(cls, speed, ay, steering_wheel, body_slip=None) -> SteerMap:
+    def from_table(cls, speed, ay, steering_wheel, body_slip=None, *, kinematic_rad_m: float = 0.0) -> SteerMap:
         """From the columns of the ``cornering_curves`` table (one block of rows per speed).
 
         ``body_slip`` [rad], where given, sets :meth:`limit_body_slip` and :meth:`limit_rear_slip`
-        (the driver's throttle hold and rear-slip feedback).
+        (the driver's throttle hold and rear-slip feedback). ``kinematic_rad_m`` [rad m]: the
+        steering-wheel angle per unit path curvature (0: the driver sets it from the FMU).
         """
         speed, ay, sw = (np.asarray(c, float) for c in (speed, ay, steering_wheel))
         vs = sorted(set(speed.tolist()))
@@ -348,6 +359,7 @@ class SteerMap:
             tuple(np.r_[0.0, ay[speed == v][r]] for v, r in zip(vs, rows)),
             tuple(np.r_[0.0, sw[speed == v][r]] for v, r in zip(vs, rows)),
             beta,
+            float(kinematic_rad_m),
         )
 
     def limit_body_slip(self, v: float) -> float:
@@ -377,27 +389,56 @@ class SteerMap:
             ]
         )
 
+    @cached_property
+    def _limit_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each speed block's largest steady ay [m/s2] and its steering-wheel angle [rad] (built once: read every step)."""
+        return np.array([float(a[-1]) for a in self.ay_m_s2]), self.limit_steering_wheels()
+
+    def limit_ay(self, v: float) -> float:
+        """Largest steady path-normal acceleration at speed ``v`` [m/s2] (linear between speeds, held outside)."""
+        return float(np.interp(v, self.speed_m_s, self._limit_nodes[0]))
+
     def limit_steering_wheels(self) -> np.ndarray:
         """Steering-wheel angle at each speed block's largest steady ay [rad] (:meth:`limit_steering_wheel`'s nodes)."""
         return np.array([float(sw[-1]) for sw in self.steering_wheel_rad])
 
+    def _kinematic_beyond(self, v: float, a: float) -> float:
+        """The kinematic steer ``K a (1 / v^2 - 1 / v_b^2)`` a speed outside the blocks adds to the nearest block's [rad].
+
+        ``a`` [m/s2] (>= 0) is held at that block's largest steady ay; 0 within the blocks' speeds.
+        """
+        vs = self.speed_m_s
+        if self.kinematic_rad_m == 0 or vs[0] <= v <= vs[-1]:
+            return 0.0
+        k = 0 if v < vs[0] else len(vs) - 1
+        a = min(a, float(self.ay_m_s2[k][-1]))
+        return self.kinematic_rad_m * a * (1.0 / max(v, 1e-6) ** 2 - 1.0 / vs[k] ** 2)
+
     def limit_steering_wheel(self, v: float) -> float:
-        """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds)."""
-        return float(np.interp(v, self.speed_m_s, self.limit_steering_wheels()))
+        """Steering-wheel angle at the steady-cornering limit at speed ``v`` [rad] (linear between speeds).
+
+        Outside the blocks' speeds the nearest block's, plus the kinematic steer of that block's
+        limit ay at ``v`` (:meth:`steering_wheel`).
+        """
+        lim = float(np.interp(v, self.speed_m_s, self._limit_nodes[1]))
+        vs = self.speed_m_s
+        return lim if vs[0] <= v <= vs[-1] else lim + self._kinematic_beyond(v, self.limit_ay(v))
 
     def steering_wheel(self, v: float, a: float) -> float:
         """Steering-wheel angle [rad] for path-normal acceleration ``a`` [m/s2] (signed) at speed ``v`` [m/s]."""
         vs = self.speed_m_s
         sign, a = (1.0, a) if a >= 0 else (-1.0, -a)
         if v <= vs[0] or len(vs) == 1:
-            return sign * float(np.interp(a, self.ay_m_s2[0], self.steering_wheel_rad[0]))
-        if v >= vs[-1]:
-            return sign * float(np.interp(a, self.ay_m_s2[-1], self.steering_wheel_rad[-1]))
-        k = next(i for i in range(1, len(vs)) if vs[i] >= v)
-        w = (v - vs[k - 1]) / (vs[k] - vs[k - 1])
-        lo = float(np.interp(a, self.ay_m_s2[k - 1], self.steering_wheel_rad[k - 1]))
-        hi = float(np.interp(a, self.ay_m_s2[k], self.steering_wheel_rad[k]))
-        return sign * (lo + w * (hi - lo))
+            sw = float(np.interp(a, self.ay_m_s2[0], self.steering_wheel_rad[0]))
+        elif v >= vs[-1]:
+            sw = float(np.interp(a, self.ay_m_s2[-1], self.steering_wheel_rad[-1]))
+        else:
+            k = next(i for i in range(1, len(vs)) if vs[i] >= v)
+            w = (v - vs[k - 1]) / (vs[k] - vs[k - 1])
+            lo = float(np.interp(a, self.ay_m_s2[k - 1], self.steering_wheel_rad[k - 1]))
+            hi = float(np.interp(a, self.ay_m_s2[k], self.steering_wheel_rad[k]))
+            sw = lo + w * (hi - lo)
+        return sign * (sw + self._kinematic_beyond(v, a))
 
 
 # --------------------------------------------------------------------------- target lowering
@@ -662,13 +703,15 @@ class _Driver:
         rear_axle_x_m=None,
     ):
         self.o, self.L, self.g_sw, self.p_max, self.dt = options, wheelbase_m, steer_ratio, p_max_pa, dt
+        if steer_map is not None and steer_map.kinematic_rad_m == 0:
+            # the map's kinematic part from this FMU's wheelbase and steer ratio
+            steer_map = replace(steer_map, kinematic_rad_m=wheelbase_m / steer_ratio)
         self.steer_map = steer_map
         # the rear axle's position ahead of the CoG [m] (negative); None: no rear-slip feedback
         self.x_r = rear_axle_x_m
-        # the steer map's limits per speed block, computed once (read every step)
+        # the steer map's rear-slip limits per speed block, computed once (read every step)
         if steer_map is not None:
             self.map_speeds = np.asarray(steer_map.speed_m_s, float)
-            self.limit_sw = steer_map.limit_steering_wheels()
             no_slip = rear_axle_x_m is None or steer_map.limit_body_slip_rad is None
             self.limit_rear = None if no_slip else steer_map.rear_slip_limits(rear_axle_x_m)
         # (index of the engine speed in the signals, rev limit [rad/s]) or None
@@ -769,7 +812,7 @@ class _Driver:
             swa = self.L * (k_cmd + st[0] + dk_r) / self.g_sw + d_rear
         else:
             swa = self.steer_map.steering_wheel(v, v * v * k_cmd) + self.L * (st[0] + dk_r) / self.g_sw + d_rear
-            self.beyond_limit = abs(swa) > float(np.interp(v, self.map_speeds, self.limit_sw))
+            self.beyond_limit = abs(swa) > self.steer_map.limit_steering_wheel(v)
         return swa
 
     def control(self, y, s, sat):
