@@ -475,3 +475,48 @@ def test_speed_loop_feeds_forward_the_deceleration_ahead_and_tracks_the_nearer_t
     ev = v_target(s + v_lon * opts.speed_feedback_preview_time_s) - v_lon
     assert ev > 0.1
     assert brake(v_lon) == pytest.approx((0.5 - opts.speed_kp_per_m_s * ev) * p_max, rel=1e-6)
+
+
+def test_lateral_acceleration_without_yaw_rate_moves_the_steer_only_through_the_curvature_integral():
+    """The pursuit starts from the pose predicted on the yaw rate: a path-normal acceleration a_n with r = 0
+    (a steer step's first response at low speed, the front tyres' force before the yaw builds) moves the
+    steer in one step only by the curvature integral's K_i (0 - a_n / v^2) dt, as L x that / g_sw (Ackermann)."""
+    from carparam.laptime.driven_lap import _Driver
+
+    v, a_n, L, g_sw, dt = 8.0, 8.5, 2.9, 0.1, 0.01  # [m/s], [m/s2], [m], [1], [s]
+    opts = DriverOptions(yaw_rate_gain=0.0)
+    path = straight_path(500.0, v)
+    calm, pushed = (_Driver(path, opts, L, g_sw, 120e5, dt, None, None) for _ in range(2))
+    y_push = _driver_signals(v)
+    y_push[7] = a_n  # ay, vy = 0: the path-normal acceleration
+    sw_calm = calm.control(_driver_signals(v), 100.0, False)[2]
+    sw_push = pushed.control(y_push, 100.0, False)[2]
+    integral = opts.curvature_gain_per_s * (0.0 - a_n / v**2) * dt
+    assert pushed.state[0] - calm.state[0] == pytest.approx(integral, rel=1e-9)
+    assert sw_push - sw_calm == pytest.approx(L * integral / g_sw, rel=1e-6)  # -0.0039 rad
+
+
+def test_yaw_rate_turns_the_predicted_course_by_the_yaw_rate_times_the_prediction_time():
+    """On a straight with yaw rate r and no path-normal acceleration the pursuit starts from the pose
+    (v T cos(r T / 2), v T sin(r T / 2)) with course r T, against the line at s + v T: the curvature
+    command is the pure-pursuit 2 y_v / (x_v^2 + y_v^2) to the point L_d further on (hand geometry)."""
+    import math
+
+    from carparam.laptime.driven_lap import _Driver
+
+    v, r, L, g_sw, dt = 8.0, 0.3, 2.9, 0.1, 0.01  # [m/s], [rad/s], [m], [1], [s]
+    opts = DriverOptions(yaw_rate_gain=0.0, curvature_gain_per_s=0.0)
+    path = straight_path(500.0, v)
+    drv = _Driver(path, opts, L, g_sw, 120e5, dt, None, None)
+    s0, tp = 100.0, opts.prediction_time_s
+    ld = max(opts.lookahead_min_m, opts.preview_time_s * v)
+    dpsi = r * tp
+    px, py = s0 + v * tp * math.cos(0.5 * dpsi), v * tp * math.sin(0.5 * dpsi)
+    tx, ty = s0 + v * tp + ld, 0.0
+    xv = (tx - px) * math.cos(dpsi) + (ty - py) * math.sin(dpsi)
+    yv = -(tx - px) * math.sin(dpsi) + (ty - py) * math.cos(dpsi)
+    k_cmd = 2.0 * yv / (xv**2 + yv**2)  # k_pp0 = 0 on the line of a straight
+    y = _driver_signals(v, yaw_rate=r)
+    y[0] = s0
+    assert drv.control(y, s0, False)[2] == pytest.approx(L * k_cmd / g_sw, rel=1e-9)
+    assert k_cmd == pytest.approx(-2.0 * dpsi / ld - 2.0 * (v * tp * 0.5 * dpsi) / ld**2, rel=0.05)
