@@ -12,12 +12,10 @@ pure-pursuit curvature to the path point ``P(s + L_d)``, seen from the vehicle's
 course (yaw + body slip: the direction it moves in) at ``(x_v, y_v)``, is ``k_pp = 2 y_v / (x_v^2 + y_v^2)``. For a vehicle exactly on the path the
 same construction gives ``k_pp0`` (small errors: ``k_pp - k_pp0 = -2 e_y / L_d^2 - 2 e_psi / L_d``,
 gains that fall with speed). The pursuit starts from the pose the vehicle reaches in the prediction
-time ``T_pr`` (its lateral response lag) on its present yaw rate ``r``: position advanced by
-``v T_pr`` along the course turned by ``r T_pr / 2``, course turned by ``r T_pr``, against the path
-at ``s + v T_pr`` (not below PREDICTION_MIN_SPEED_M_S). Without it the steer lags the command and
-the loop weaves at speed (gt-ref above 200 km/h). The yaw rate, not ``a_n / v``: both are equal in
-a steady corner, but at low speed ``a_n`` answers a steer step within one step (the front tyres'
-force before the yaw builds), and a prediction on it closes a loop round the step that oscillates.
+time ``T_pr`` (its lateral response lag) on its present curvature ``k_v = a_n / v^2``: position
+advanced by ``v T_pr`` along the course turned by ``k_v v T_pr / 2``, course turned by ``k_v v T_pr``,
+against the path at ``s + v T_pr`` (not below PREDICTION_MIN_SPEED_M_S: a launch's ``a_n / v^2`` is
+noise). Without it the steer lags the command and the loop weaves at speed (gt-ref above 200 km/h).
 The curvature command adds the path's curvature ahead as feed-forward::
 
     k_cmd = k(s + v T_ff) + (k_pp - k_pp0)
@@ -792,8 +790,8 @@ class _Driver:
         k_act = (ay * vx - ax * vy) / v**3
         course = yaw + math.atan2(vy, vx)
         tp = o.prediction_time_s
-        if tp > 0 and y[5] > PREDICTION_MIN_SPEED_M_S:  # the pose it reaches in tp on its present yaw rate
-            dpsi = y[21] * tp
+        if tp > 0 and y[5] > PREDICTION_MIN_SPEED_M_S:  # the pose it reaches in tp on its present curvature
+            dpsi = k_act * v * tp
             x, yy = x + v * tp * math.cos(course + 0.5 * dpsi), yy + v * tp * math.sin(course + 0.5 * dpsi)
             course += dpsi
         sp = s + v * tp if y[5] > PREDICTION_MIN_SPEED_M_S else s
